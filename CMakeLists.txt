@@ -1,0 +1,39 @@
+cmake_minimum_required(VERSION 3.18...3.31)
+project(raycam LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+
+find_package(Python 3.10 COMPONENTS Interpreter Development.Module REQUIRED)
+
+# Eigen comes from the cmeel-eigen wheel: its files live in a folder `cmeel.prefix` on the build
+# interpreter's sys.path (also under pip's build isolation), so no system package is needed.
+execute_process(
+  COMMAND "${Python_EXECUTABLE}" -c
+    "import os, sys; print(next((os.path.join(p, 'cmeel.prefix') for p in sys.path if os.path.isdir(os.path.join(p, 'cmeel.prefix'))), ''))"
+  OUTPUT_VARIABLE RAYCAM_CMEEL_PREFIX OUTPUT_STRIP_TRAILING_WHITESPACE)
+if(RAYCAM_CMEEL_PREFIX)
+  list(APPEND CMAKE_PREFIX_PATH "${RAYCAM_CMEEL_PREFIX}")
+endif()
+find_package(Eigen3 3.3 CONFIG REQUIRED)
+
+execute_process(
+  COMMAND "${Python_EXECUTABLE}" -m nanobind --cmake_dir
+  OUTPUT_VARIABLE nanobind_ROOT OUTPUT_STRIP_TRAILING_WHITESPACE)
+find_package(nanobind CONFIG REQUIRED)
+
+# One binding file per area (cpp/bindings/<area>.cc defines bind_<area>), one kernel per header.
+file(GLOB RAYCAM_BINDINGS CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/cpp/bindings/*.cc")
+file(GLOB RAYCAM_SOURCES CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/cpp/src/*.cc")
+nanobind_add_module(_core NB_STATIC ${RAYCAM_BINDINGS} ${RAYCAM_SOURCES})
+target_include_directories(_core PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}/cpp/include")
+target_link_libraries(_core PRIVATE Eigen3::Eigen)
+target_compile_definitions(_core PRIVATE EIGEN_MPL2_ONLY)
+if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
+  target_compile_options(_core PRIVATE -O3 -Wall -Wextra -Wno-unused-parameter)
+endif()
+
+install(TARGETS _core LIBRARY DESTINATION raycam)

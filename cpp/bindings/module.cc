@@ -1,0 +1,10 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// raycam._core: the native kernels. One bind_<area> function per file in cpp/bindings/.
+#include "common.h"
+
+void bind_triangulate(nb::module_& m);
+
+NB_MODULE(_core, m) {
+  m.doc() = "raycam native kernels (private: use the public raycam API, which validates inputs)";
+  bind_triangulate(m);
+}

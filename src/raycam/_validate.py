@@ -1,0 +1,151 @@
+"""The one place where public inputs are checked and coerced.
+
+Every public function validates its arguments here before touching them, so errors name the
+function and the argument: ``"gp3p: points_world must have shape (3,3), got (2,3)"``.
+Arrays come back as C-contiguous float64 (the native core's only dtype), without a copy when
+they already are.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "as_array",
+    "as_float_array",
+    "as_index_array",
+    "check_choice",
+    "check_finite",
+    "check_positive",
+    "check_same_length",
+    "fmt_shape",
+]
+
+
+def fmt_shape(shape: Sequence[int | None | str]) -> str:
+    """Render an expected shape like ``(N,3)``; ``None`` renders as its name."""
+    return "(" + ",".join("N" if s is None else str(s) for s in shape) + ")"
+
+
+def _shape_ok(shape: tuple[int, ...], expected: Sequence[int | None | str]) -> bool:
+    if len(shape) != len(expected):
+        return False
+    return all(e is None or isinstance(e, str) or s == e for s, e in zip(shape, expected))
+
+
+def as_float_array(
+    func: str,
+    name: str,
+    value: ArrayLike,
+    shape: Sequence[int | None | str] | Iterable[Sequence[int | None | str]] | None = None,
+    *,
+    finite: bool = True,
+    min_rows: int | None = None,
+) -> NDArray[np.float64]:
+    """Coerce ``value`` to a C-contiguous float64 array and check its shape.
+
+    Args:
+        func, name: used in error messages.
+        shape: expected shape, ``None`` entries (or names) match any size; or a list of
+            alternative shapes.
+        finite: reject NaN and inf, naming the first bad row.
+        min_rows: minimum size of the first axis.
+    """
+    if isinstance(value, (str, bytes)) or value is None:
+        raise TypeError(f"{func}: {name} must be a numeric array, got {type(value).__name__}")
+    try:
+        arr = np.asarray(value)
+    except Exception as exc:  # ragged lists and the like
+        raise ValueError(f"{func}: {name} is not a valid numeric array ({exc})") from None
+    if arr.dtype == object or not (np.issubdtype(arr.dtype, np.number) or arr.dtype == bool):
+        raise TypeError(f"{func}: {name} must be a numeric array, got dtype {arr.dtype}")
+    if np.issubdtype(arr.dtype, np.complexfloating):
+        raise TypeError(f"{func}: {name} must be real, got dtype {arr.dtype}")
+    arr = np.ascontiguousarray(arr, dtype=np.float64)
+    if shape is not None:
+        alternatives = [shape] if not shape or not isinstance(next(iter(shape)), (tuple, list)) else list(shape)  # type: ignore[arg-type]
+        if not any(_shape_ok(arr.shape, alt) for alt in alternatives):
+            want = " or ".join(fmt_shape(a) for a in alternatives)
+            raise ValueError(f"{func}: {name} must have shape {want}, got {fmt_shape(arr.shape)}")
+    if min_rows is not None and (arr.ndim == 0 or arr.shape[0] < min_rows):
+        got = arr.shape[0] if arr.ndim else 0
+        raise ValueError(f"{func}: {name} needs at least {min_rows} rows, got {got}")
+    if finite:
+        check_finite(func, name, arr)
+    return arr
+
+
+as_array = as_float_array
+
+
+def check_finite(func: str, name: str, arr: NDArray[Any]) -> None:
+    """Raise ValueError naming the first row of ``arr`` that holds NaN or inf."""
+    if arr.size and not np.isfinite(arr).all():
+        bad = np.argwhere(~np.isfinite(arr))[0]
+        where = f"row {bad[0]}" if arr.ndim > 1 else f"index {bad[0]}"
+        if arr.ndim > 2:
+            where = "index " + str(tuple(int(b) for b in bad[:-1]))
+        raise ValueError(f"{func}: {name} must be finite, got NaN or inf at {where}")
+
+
+def as_index_array(func: str, name: str, value: ArrayLike, n: int | None = None) -> NDArray[np.int64]:
+    """Coerce to a 1-D int64 array; values must be integers (and in ``[0, n)`` if given)."""
+    arr = np.asarray(value)
+    if arr.ndim != 1:
+        raise ValueError(f"{func}: {name} must have shape (N,), got {fmt_shape(arr.shape)}")
+    if arr.size and not np.issubdtype(arr.dtype, np.integer):
+        if np.issubdtype(arr.dtype, np.floating) and np.all(np.isfinite(arr)) and np.all(arr == np.round(arr)):
+            arr = arr.astype(np.int64)
+        else:
+            raise TypeError(f"{func}: {name} must hold integers, got dtype {arr.dtype}")
+    arr = np.ascontiguousarray(arr, dtype=np.int64)
+    if arr.size and arr.min() < 0:
+        raise ValueError(f"{func}: {name} must be non-negative, got {int(arr.min())} at index {int(np.argmin(arr))}")
+    if n is not None and arr.size and arr.max() >= n:
+        raise ValueError(f"{func}: {name} must be < {n}, got {int(arr.max())} at index {int(np.argmax(arr))}")
+    return arr
+
+
+def check_same_length(func: str, **arrays: NDArray[Any]) -> int:
+    """All arrays share their first dimension; returns it."""
+    names = list(arrays)
+    n0 = arrays[names[0]].shape[0]
+    for nm in names[1:]:
+        if arrays[nm].shape[0] != n0:
+            raise ValueError(
+                f"{func}: {names[0]} and {nm} must have the same length, got {n0} and {arrays[nm].shape[0]}"
+            )
+    return n0
+
+
+def check_positive(func: str, name: str, value: float, *, allow_zero: bool = False) -> float:
+    """A finite positive (or non-negative) real number."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{func}: {name} must be a number, got {type(value).__name__}")
+    v = float(value)
+    ok = math.isfinite(v) and (v >= 0 if allow_zero else v > 0)
+    if not ok:
+        want = "non-negative" if allow_zero else "positive"
+        raise ValueError(f"{func}: {name} must be finite and {want}, got {value!r}")
+    return v
+
+
+def check_choice(func: str, name: str, value: str, choices: Iterable[str]) -> str:
+    """An option string from a fixed set; the error lists the choices."""
+    choices = list(choices)
+    if value not in choices:
+        raise ValueError(f"{func}: {name} must be one of {', '.join(map(repr, choices))}, got {value!r}")
+    return value
+
+
+def check_options(obj: Any) -> None:
+    """Run in ``__post_init__`` of frozen option dataclasses: numbers must be finite."""
+    for f in dataclasses.fields(obj):
+        v = getattr(obj, f.name)
+        if isinstance(v, float) and not math.isfinite(v):
+            raise ValueError(f"{type(obj).__name__}: {f.name} must be finite, got {v!r}")
