@@ -1,0 +1,84 @@
+"""Shared benchmark helpers: timing with warm-up, run metadata, single-threaded BLAS.
+
+Contract (benchmarks/README.md): warm-up, median and IQR over repeats, pinned seeds, the
+machine and versions in the output, losses reported as well as wins.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def single_thread() -> None:
+    """Pin BLAS/OpenMP to one thread (on 2 shared cores threads cost more than they give)."""
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+    try:
+        from threadpoolctl import threadpool_limits
+
+        threadpool_limits(1)
+    except ImportError:  # pragma: no cover
+        pass
+
+
+def time_call(fn: Callable[[], object], *, repeats: int = 7, warmup: int = 1, min_time: float = 0.0) -> dict:
+    """Median and IQR wall time (seconds) of ``fn()`` over ``repeats`` runs after warm-up."""
+    for _ in range(warmup):
+        fn()
+    times = []
+    t_total = time.perf_counter()
+    while len(times) < repeats or time.perf_counter() - t_total < min_time:
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    q1, med, q3 = np.percentile(times, [25, 50, 75])
+    return {"median_s": float(med), "iqr_s": float(q3 - q1), "n": len(times)}
+
+
+def run_metadata() -> dict:
+    """Commit, versions, CPU and thread settings, for the record."""
+    def _git(*args: str) -> str:
+        try:
+            return subprocess.check_output(["git", *args], cwd=ROOT, text=True, stderr=subprocess.DEVNULL).strip()
+        except Exception:
+            return "unknown"
+
+    versions = {"python": sys.version.split()[0], "numpy": np.__version__}
+    for mod in ("scipy", "cv2", "poselib", "pycolmap", "raycam"):
+        try:
+            m = __import__(mod)
+            versions[mod] = getattr(m, "__version__", "?")
+        except Exception:
+            versions[mod] = "not installed"
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {
+        "commit": _git("rev-parse", "--short", "HEAD"),
+        "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "threads": {k: os.environ.get(k) for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS")},
+        "versions": versions,
+    }
+
+
+def write_json(path: str | None, payload: dict) -> None:
+    if path:
+        Path(path).write_text(json.dumps(payload, indent=2, default=float))

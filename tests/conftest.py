@@ -1,0 +1,26 @@
+"""Shared fixtures: a per-test seeded RNG and the location of the real third-party data."""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+REAL_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real"
+
+
+@pytest.fixture
+def rng(request) -> np.random.Generator:
+    """A generator seeded from the test's node id: reproducible and independent per test."""
+    seed = int.from_bytes(hashlib.sha256(request.node.nodeid.encode()).digest()[:8], "little")
+    return np.random.default_rng(seed)
+
+
+@pytest.fixture
+def real_data() -> Path:
+    """``../shared/data/real`` beside the checkout; the test is skipped when it is absent."""
+    if not REAL_DATA.is_dir():
+        pytest.skip("real data (../shared/data/real) not present")
+    return REAL_DATA
