@@ -1,0 +1,160 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// LO-RANSAC with MSAC scoring, generic over an estimator.
+//
+// Estimator concept (all methods const, no allocation in the hot loop where avoidable):
+//   using Model = ...;                                   // e.g. raycam::Pose
+//   int sample_size() const;                              // minimal sample size
+//   int64_t num_data() const;                             // number of correspondences
+//   void generate_models(const int64_t* sample, std::vector<Model>* models) const;
+//                                                         // clear *models, append 0..k models
+//   double squared_error(const Model& m, int64_t i) const;  // residual^2 of datum i
+//   void refine(const std::vector<int64_t>& inliers, Model* m) const;
+//                                                         // local optimisation on the inliers
+//                                                         // (may leave *m unchanged)
+//
+// Scoring (MSAC, Torr & Zisserman 2000): score = sum_i min(e_i^2, tau^2); lower is better.
+// Local optimisation (Chum et al. 2003, as in PoseLib): whenever a sample gives a new best
+// model it is refined on its inliers and kept if the score improves. The number of iterations
+// adapts to the inlier ratio w: stop after k >= log(1 - p) / log(1 - w^s) iterations, bounded by
+// [min_iterations, max_iterations], so no input can make the loop run forever.
+#pragma once
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <random>
+#include <vector>
+
+namespace raycam {
+
+struct RansacOptions {
+  int64_t max_iterations = 10000;
+  int64_t min_iterations = 20;
+  double max_error = 1.0;        // inlier threshold tau, in the estimator's residual units
+  double success_prob = 0.9999;  // p: probability of drawing one all-inlier sample
+  uint64_t seed = 0;
+  bool final_refinement = true;  // refine the best model on its final inlier set
+};
+
+struct RansacStats {
+  int64_t iterations = 0;
+  int64_t num_inliers = 0;
+  int64_t refinements = 0;
+  double inlier_ratio = 0.0;
+  double score = std::numeric_limits<double>::infinity();
+  bool success = false;
+};
+
+namespace detail {
+
+// Required iterations for an all-inlier sample of size s with probability p at ratio w.
+inline int64_t ransac_required_iterations(double w, int s, double p, int64_t lo, int64_t hi) {
+  if (w <= 0.0) return hi;
+  if (w >= 1.0) return lo;
+  const double ws = std::pow(w, s);
+  if (ws <= 0.0) return hi;
+  const double k = std::log(1.0 - p) / std::log1p(-ws);
+  if (!(k < static_cast<double>(hi))) return hi;
+  return std::max(lo, static_cast<int64_t>(std::ceil(k)));
+}
+
+// s distinct indices in [0, n) (rejection sampling: s is small, n >= s).
+inline void draw_sample(std::mt19937_64& gen, int64_t n, int s, int64_t* out) {
+  std::uniform_int_distribution<int64_t> dist(0, n - 1);
+  for (int k = 0; k < s; ++k) {
+    while (true) {
+      const int64_t v = dist(gen);
+      bool dup = false;
+      for (int j = 0; j < k; ++j) dup |= (out[j] == v);
+      if (!dup) { out[k] = v; break; }
+    }
+  }
+}
+
+template <class Estimator>
+double msac_score(const Estimator& est, const typename Estimator::Model& m, double tau2,
+                  int64_t* n_inliers) {
+  const int64_t n = est.num_data();
+  double score = 0.0;
+  int64_t count = 0;
+  for (int64_t i = 0; i < n; ++i) {
+    const double e = est.squared_error(m, i);
+    if (e < tau2) { score += e; ++count; } else { score += tau2; }
+  }
+  *n_inliers = count;
+  return score;
+}
+
+template <class Estimator>
+void collect_inliers(const Estimator& est, const typename Estimator::Model& m, double tau2,
+                     std::vector<int64_t>* inliers) {
+  inliers->clear();
+  const int64_t n = est.num_data();
+  for (int64_t i = 0; i < n; ++i)
+    if (est.squared_error(m, i) < tau2) inliers->push_back(i);
+}
+
+}  // namespace detail
+
+// Runs LO-RANSAC; writes the best model to *best and returns statistics. If no sample gave a
+// model (or num_data < sample_size) success is false and *best is untouched.
+template <class Estimator>
+RansacStats ransac(const Estimator& est, const RansacOptions& opt,
+                   typename Estimator::Model* best) {
+  using Model = typename Estimator::Model;
+  RansacStats stats;
+  const int64_t n = est.num_data();
+  const int s = est.sample_size();
+  if (n < s || s <= 0) return stats;
+  const double tau2 = opt.max_error * opt.max_error;
+  std::mt19937_64 gen(opt.seed);
+  std::vector<int64_t> sample(static_cast<size_t>(s));
+  std::vector<Model> models;
+  std::vector<int64_t> inliers;
+  int64_t needed = opt.max_iterations;
+  for (stats.iterations = 0; stats.iterations < std::min(needed, opt.max_iterations);
+       ++stats.iterations) {
+    detail::draw_sample(gen, n, s, sample.data());
+    est.generate_models(sample.data(), &models);
+    for (Model& m : models) {
+      int64_t count = 0;
+      const double score = detail::msac_score(est, m, tau2, &count);
+      if (score >= stats.score) continue;
+      // New best: local optimisation on its inliers.
+      Model refined = m;
+      detail::collect_inliers(est, m, tau2, &inliers);
+      if (static_cast<int64_t>(inliers.size()) >= s) {
+        est.refine(inliers, &refined);
+        ++stats.refinements;
+        int64_t count_r = 0;
+        const double score_r = detail::msac_score(est, refined, tau2, &count_r);
+        if (score_r < score) {
+          *best = refined; stats.score = score_r; stats.num_inliers = count_r;
+        } else {
+          *best = m; stats.score = score; stats.num_inliers = count;
+        }
+      } else {
+        *best = m; stats.score = score; stats.num_inliers = count;
+      }
+      stats.success = true;
+      const double w = static_cast<double>(stats.num_inliers) / static_cast<double>(n);
+      needed = detail::ransac_required_iterations(w, s, opt.success_prob, opt.min_iterations,
+                                                  opt.max_iterations);
+    }
+  }
+  if (stats.success && opt.final_refinement) {
+    detail::collect_inliers(est, *best, tau2, &inliers);
+    if (static_cast<int64_t>(inliers.size()) >= s) {
+      Model refined = *best;
+      est.refine(inliers, &refined);
+      int64_t count_r = 0;
+      const double score_r = detail::msac_score(est, refined, tau2, &count_r);
+      if (score_r <= stats.score) { *best = refined; stats.score = score_r; stats.num_inliers = count_r; }
+    }
+  }
+  stats.inlier_ratio = static_cast<double>(stats.num_inliers) / static_cast<double>(n);
+  return stats;
+}
+
+}  // namespace raycam
