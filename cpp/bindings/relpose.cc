@@ -1,0 +1,102 @@
+// SPDX-License-Identifier: BSD-3-Clause
+#include "common.h"
+
+#include <algorithm>
+#include <stdexcept>
+
+#include "raycam/gen_relpose_17pt.h"
+#include "raycam/relative_pose.h"
+
+namespace {
+
+using Vec3s = CArr<double, nb::shape<-1, 3>>;
+
+raycam::RelposeData prepare(const char* fn, Vec3s o1, Vec3s d1, Vec3s o2, Vec3s d2) {
+  const size_t n = o1.shape(0);
+  if (d1.shape(0) != n || o2.shape(0) != n || d2.shape(0) != n)
+    throw std::invalid_argument(std::string(fn) + ": inconsistent array sizes");
+  return raycam::prepare_relpose_data(o1.data(), d1.data(), o2.data(), d2.data(), static_cast<int64_t>(n));
+}
+
+nb::dict pose_dict(const raycam::Pose& p) {
+  nb::dict d;
+  std::vector<double> t(p.t.data(), p.t.data() + 3);
+  Eigen::Matrix<double, 3, 3, Eigen::RowMajor> Rr = p.R;
+  d["R"] = std::vector<double>(Rr.data(), Rr.data() + 9);
+  d["t"] = t;
+  return d;
+}
+
+nb::dict geometry_dict(const raycam::RelposeData& D) {
+  nb::dict d;
+  d["side_nullity"] = nb::make_tuple(D.side1.nullity, D.side2.nullity);
+  d["n_locally_central"] = static_cast<int64_t>(std::count(D.local.begin(), D.local.end(), 1));
+  return d;
+}
+
+}  // namespace
+
+void bind_relpose(nb::module_& m) {
+  m.def(
+      "gen_relpose_17pt",
+      [](Vec3s o1, Vec3s d1, Vec3s o2, Vec3s d2) {
+        raycam::Relpose17Result r;
+        raycam::RelposeData D;
+        {
+          nb::gil_scoped_release nogil;
+          D = prepare("gen_relpose_17pt", o1, d1, o2, d2);
+          r = raycam::gen_relpose_17pt(D, nullptr, 0, true);
+        }
+        nb::dict out = geometry_dict(D);
+        out["success"] = r.success;
+        out["pose"] = pose_dict(r.pose);
+        out["scale_observable"] = r.scale_observable;
+        out["degeneracy"] = static_cast<int>(r.degeneracy);
+        out["null_dim"] = r.null_dim;
+        out["expected_null_dim"] = r.expected_null_dim;
+        out["sv"] = std::vector<double>(r.sv.data(), r.sv.data() + 18);
+        return out;
+      },
+      "origins1"_a.noconvert(), "directions1"_a.noconvert(), "origins2"_a.noconvert(),
+      "directions2"_a.noconvert(),
+      "Linear 17-point generalized relative pose with degeneracy handling (dict result).");
+  m.def(
+      "estimate_relative_pose",
+      [](Vec3s o1, Vec3s d1, Vec3s o2, Vec3s d2, double max_error_rad, int64_t max_iterations,
+         int64_t min_iterations, double success_prob, uint64_t seed, int refine_iterations,
+         int lo_iterations, MArr<bool, nb::shape<-1>> inliers) {
+        if (inliers.shape(0) != o1.shape(0))
+          throw std::invalid_argument("estimate_relative_pose: inliers has the wrong size");
+        raycam::RelativePoseOptions opt;
+        opt.max_error_rad = max_error_rad;
+        opt.max_iterations = max_iterations;
+        opt.min_iterations = min_iterations;
+        opt.success_prob = success_prob;
+        opt.seed = seed;
+        opt.refine_iterations = refine_iterations;
+        opt.lo_iterations = lo_iterations;
+        raycam::RelativePoseEstimate r;
+        raycam::RelposeData D;
+        {
+          nb::gil_scoped_release nogil;
+          D = prepare("estimate_relative_pose", o1, d1, o2, d2);
+          r = raycam::estimate_relative_pose(D, opt);
+          for (size_t i = 0; i < r.inliers.size(); ++i) inliers.data()[i] = r.inliers[i] != 0;
+        }
+        nb::dict out = geometry_dict(D);
+        out["success"] = r.success;
+        out["pose"] = pose_dict(r.pose);
+        out["scale_observable"] = r.scale_observable;
+        out["degeneracy"] = static_cast<int>(r.degeneracy);
+        out["iterations"] = r.stats.iterations;
+        out["refinements"] = r.stats.refinements;
+        out["num_inliers"] = r.stats.num_inliers;
+        out["rms_error_rad"] = r.rms_error_rad;
+        return out;
+      },
+      "origins1"_a.noconvert(), "directions1"_a.noconvert(), "origins2"_a.noconvert(),
+      "directions2"_a.noconvert(), "max_error_rad"_a, "max_iterations"_a, "min_iterations"_a,
+      "success_prob"_a, "seed"_a, "refine_iterations"_a, "lo_iterations"_a,
+      "inliers"_a.noconvert(),
+      "LO-RANSAC generalized relative pose with LM refinement (dict result).");
+}

@@ -1,0 +1,218 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// Robust generalized relative pose: LO-RANSAC (raycam/ransac.h) over the linear 17-point
+// solver and its reductions (raycam/gen_relpose_17pt.h), then Levenberg-Marquardt on an
+// angular error. Arbitrary rays: one origin per ray, no rig structure assumed.
+//
+// Output cam2_from_cam1 with R (o1 + l1 d1) + t = o2 + l2 d2 for the inliers (l1, l2 > 0).
+//
+// Error of a pair for (R, t): ray 1 moved into frame 2 (o1' = R o1 + t, d1' = R d1) and ray 2
+// have closest points at depths s (on ray 1) and u (on ray 2) and signed distance r along
+// the common normal. The mid-point X is r/2 from both rays, so the angles between each ray
+// and the direction from its origin to X are ~ r/(2s) and r/(2u):
+//     e^2 = r^2 (1/(4 s^2) + 1/(4 u^2))   [rad^2],
+// a first-order angular reprojection error of the mid-point triangulation. Pairs with s <= 0
+// or u <= 0 (behind a camera) get e^2 = kBehind. Nearly parallel rays (points at infinity)
+// get e^2 = 1 - (d1'.d2)^2, the squared sine of their angle.
+//
+// Sampling: the class of the whole data set picks the solver: both sides central -> 8 pairs
+// (8-point essential matrix), else 17 pairs (17-point, reduced per sample when the sample is
+// locally central or a side is axial). The iteration count is bounded by max_iterations, so
+// every input terminates: samples that give no model simply count as iterations.
+#pragma once
+
+#include <Eigen/Dense>
+#include <cmath>
+#include <cstdint>
+#include <vector>
+
+#include "raycam/gen_relpose_17pt.h"
+#include "raycam/pose.h"
+#include "raycam/ransac.h"
+
+namespace raycam {
+
+struct RelativePoseOptions {
+  double max_error_rad = 1e-3;   // inlier threshold on the angular error e
+  int64_t max_iterations = 10000;
+  int64_t min_iterations = 20;
+  double success_prob = 0.999;
+  uint64_t seed = 0;
+  int refine_iterations = 20;    // LM iterations of the final refinement
+  int lo_iterations = 3;         // LM iterations inside local optimisation
+};
+
+struct RelativePoseEstimate {
+  bool success = false;
+  Pose pose;                     // cam2_from_cam1, original frame
+  bool scale_observable = false;
+  RelDegeneracy degeneracy = RelDegeneracy::none;
+  std::vector<char> inliers;
+  RansacStats stats;
+  double rms_error_rad = std::numeric_limits<double>::quiet_NaN();
+};
+
+namespace detail {
+
+constexpr double kBehind = 1e6;
+
+inline double relpose_residual(const RelposeData& D, const Pose& p, int64_t i, bool* behind) {
+  const Eigen::Vector3d o1 = p.R * D.o1[i] + p.t, d1 = p.R * D.d1[i];
+  const Eigen::Vector3d& o2 = D.o2[i];
+  const Eigen::Vector3d& d2 = D.d2[i];
+  const Eigen::Vector3d w = o1 - o2;
+  const double c = d1.dot(d2), den = 1.0 - c * c;
+  *behind = false;
+  if (!(den > 1e-12)) return std::sqrt(std::max(den, 0.0));
+  const double bw = d2.dot(w), aw = d1.dot(w);
+  const double s = (c * bw - aw) / den, u = (bw - c * aw) / den;
+  *behind = !(s > 0 && u > 0);
+  const double r = w.dot(d1.cross(d2)) / std::sqrt(den);
+  return r * std::sqrt(0.25 / (s * s) + 0.25 / (u * u));
+}
+
+inline Eigen::Matrix3d so3_exp(const Eigen::Vector3d& w) {
+  const double th = w.norm();
+  if (th < 1e-12) return Eigen::Matrix3d::Identity();
+  return Eigen::AngleAxisd(th, w / th).toRotationMatrix();
+}
+
+// Levenberg-Marquardt on sum_i e_i^2 over the pairs idx (pose in the normalised frame);
+// forward-difference Jacobian in (rotation vector applied on the left, t).
+inline double refine_relpose(const RelposeData& D, const std::vector<int64_t>& idx, int iterations,
+                             Pose* pose) {
+  const int64_t n = static_cast<int64_t>(idx.size());
+  Eigen::VectorXd r(n), rp(n);
+  Eigen::Matrix<double, Eigen::Dynamic, 6> J(n, 6);
+  auto eval = [&](const Pose& p, Eigen::VectorXd* out) {
+    double cost = 0.0;
+    bool behind;
+    for (int64_t k = 0; k < n; ++k) {
+      (*out)(k) = relpose_residual(D, p, idx[k], &behind);
+      cost += (*out)(k) * (*out)(k);
+    }
+    return cost;
+  };
+  auto perturb = [](const Pose& p, const Eigen::Matrix<double, 6, 1>& dx) {
+    return Pose{so3_exp(dx.head<3>()) * p.R, p.t + dx.tail<3>()};
+  };
+  double cost = eval(*pose, &r);
+  double lambda = 1e-4;
+  for (int it = 0; it < iterations && n >= 6; ++it) {
+    const double h = 1e-7;
+    for (int j = 0; j < 6; ++j) {
+      Eigen::Matrix<double, 6, 1> dx = Eigen::Matrix<double, 6, 1>::Zero();
+      dx(j) = h;
+      eval(perturb(*pose, dx), &rp);
+      J.col(j) = (rp - r) / h;
+    }
+    const Eigen::Matrix<double, 6, 6> H = J.transpose() * J;
+    const Eigen::Matrix<double, 6, 1> g = J.transpose() * r;
+    bool improved = false;
+    for (int tries = 0; tries < 8 && !improved; ++tries) {
+      Eigen::Matrix<double, 6, 6> Hd = H;
+      Hd.diagonal() += lambda * (H.diagonal().array() + 1e-12).matrix();
+      const Eigen::Matrix<double, 6, 1> dx = -Hd.ldlt().solve(g);
+      const Pose cand = perturb(*pose, dx);
+      const double c2 = eval(cand, &rp);
+      if (c2 < cost) {
+        const double rel = (cost - c2) / std::max(cost, 1e-300);
+        *pose = cand; r = rp; cost = c2; lambda = std::max(lambda * 0.1, 1e-12); improved = true;
+        if (rel < 1e-12) return cost;
+      } else {
+        lambda *= 10.0;
+      }
+    }
+    if (!improved) break;
+  }
+  return cost;
+}
+
+struct RelposeEstimator {
+  using Model = Pose;  // normalised frame
+  const RelposeData* D;
+  RelDegeneracy mode;
+  int lo_iterations;
+  mutable std::vector<int64_t> all;
+
+  int sample_size() const { return relpose_min_pairs(mode); }
+  int64_t num_data() const { return D->size(); }
+  void generate_models(const int64_t* sample, std::vector<Pose>* models) const {
+    models->clear();
+    const Relpose17Result r = gen_relpose_17pt(*D, sample, sample_size(), false);
+    if (r.success) models->push_back(D->to_normalised(r.pose));
+  }
+  double squared_error(const Pose& m, int64_t i) const {
+    bool behind;
+    const double e = relpose_residual(*D, m, i, &behind);
+    return behind ? kBehind : e * e;
+  }
+  void refine(const std::vector<int64_t>& inliers, Pose* m) const {
+    refine_relpose(*D, inliers, lo_iterations, m);
+  }
+};
+
+}  // namespace detail
+
+// The robust estimator on prepared data (see prepare_relpose_data).
+inline RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const RelativePoseOptions& opt) {
+  RelativePoseEstimate out;
+  const int64_t n = D.size();
+  std::vector<int64_t> all(static_cast<size_t>(n));
+  for (int64_t i = 0; i < n; ++i) all[i] = i;
+  out.degeneracy = relpose_degeneracy(D, all.data(), n);
+  out.inliers.assign(static_cast<size_t>(n), 0);
+  if (out.degeneracy == RelDegeneracy::unobservable) return out;
+  detail::RelposeEstimator est{&D, out.degeneracy, opt.lo_iterations, {}};
+  RansacOptions ro;
+  ro.max_iterations = opt.max_iterations;
+  ro.min_iterations = opt.min_iterations;
+  ro.max_error = opt.max_error_rad;
+  ro.success_prob = opt.success_prob;
+  ro.seed = opt.seed;
+  ro.final_refinement = false;
+  Pose best;
+  out.stats = ransac(est, ro, &best);
+  if (!out.stats.success) return out;
+  const double tau2 = opt.max_error_rad * opt.max_error_rad;
+  std::vector<int64_t> inl;
+  for (int pass = 0; pass < 2; ++pass) {  // refine, re-select inliers, refine again
+    inl.clear();
+    for (int64_t i = 0; i < n; ++i)
+      if (est.squared_error(best, i) < tau2) inl.push_back(i);
+    if (static_cast<int>(inl.size()) < est.sample_size()) break;
+    detail::refine_relpose(D, inl, opt.refine_iterations, &best);
+  }
+  double ss = 0.0;
+  int64_t count = 0;
+  for (int64_t i = 0; i < n; ++i) {
+    const double e2 = est.squared_error(best, i);
+    if (e2 < tau2) { out.inliers[i] = 1; ss += e2; ++count; }
+  }
+  out.stats.num_inliers = count;
+  out.stats.inlier_ratio = n ? static_cast<double>(count) / static_cast<double>(n) : 0.0;
+  out.rms_error_rad = count ? std::sqrt(ss / static_cast<double>(count)) : out.rms_error_rad;
+  // Classification and scale observability on the final inliers.
+  inl.clear();
+  for (int64_t i = 0; i < n; ++i)
+    if (out.inliers[i]) inl.push_back(i);
+  out.degeneracy = relpose_degeneracy(D, inl.data(), static_cast<int64_t>(inl.size()));
+  if (out.degeneracy == RelDegeneracy::central || out.degeneracy == RelDegeneracy::unobservable) {
+    out.scale_observable = false;
+    if (out.degeneracy == RelDegeneracy::central) {
+      // unit distance between the centres, as the 8-point solver reports
+      Pose p = D.to_original(best);
+      const Eigen::Vector3d c1 = D.scale * D.side1.center + D.shift, c2 = D.scale * D.side2.center + D.shift;
+      const Eigen::Vector3d b = p.t + p.R * c1 - c2;
+      if (b.norm() > 0) p.t += b / b.norm() - b;
+      best = D.to_normalised(p);
+    }
+  } else {
+    Eigen::Vector3d t;
+    detail::solve_translation(D, inl.data(), static_cast<int64_t>(inl.size()), best.R, &t, &out.scale_observable);
+  }
+  out.pose = D.to_original(best);
+  out.success = count >= est.sample_size();
+  return out;
+}
+
+}  // namespace raycam

@@ -1,0 +1,234 @@
+"""Generalized relative pose (seed section 4.2): the linear 17-point method on the 6x6
+generalized essential matrix, its degenerate cases, and a robust estimator.
+
+Convention (DESIGN.md): results are ``cam2_from_cam1`` (x2 = R x1 + t) such that every
+inlier pair of rays meets, ``R (o1 + l1 d1) + t = o2 + l2 d2`` with l1, l2 > 0; in Plücker
+``[d, m]`` coordinates ``L2^T [[[t]x R, R], [R, 0]] L1 = 0``. Rays are arbitrary: one origin per
+ray, each side in its own camera frame. The native core is ``cpp/include/raycam/
+gen_relpose_17pt.h`` (linear solver, degeneracies) and ``relative_pose.h`` (LO-RANSAC, LM).
+See docs/relative_pose.md.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .. import _core
+from .._validate import as_float_array, check_options, check_positive
+from ..geometry import Pose
+
+__all__ = [
+    "DEGENERACIES",
+    "RelativePoseOptions",
+    "RelativePoseResult",
+    "estimate_relative_pose",
+    "gen_relpose_17pt",
+    "gec_residuals",
+]
+
+#: Degeneracy names, indexed by the native code.
+DEGENERACIES = ("none", "central", "locally-central", "axial", "unobservable")
+
+
+@dataclass(frozen=True)
+class RelativePoseResult:
+    """Outcome of :func:`gen_relpose_17pt` or :func:`estimate_relative_pose`.
+
+    Attributes:
+        success: a pose was found; ``pose`` is None otherwise.
+        pose: cam2_from_cam1 (x2 = R x1 + t). When ``scale_observable`` is False only the
+            direction of the baseline is known: the pose is scaled so that the two camera
+            centres (central case) are one unit apart.
+        scale_observable: the metric length of t is determined by the data.
+        degeneracy: ``"none"`` (generic rays, 17-point), ``"central"`` (both sides central:
+            essential matrix on bearings), ``"locally-central"`` (every pair inside one camera
+            of a rig: the reduced problem of Li, Hartley & Kim 2008), ``"axial"`` (a side whose
+            rays all meet one line: reduced problem), ``"unobservable"`` (no pose returned).
+        inliers: (N,) bool, pairs consistent with the pose (all True for the linear solver
+            when it succeeds).
+        iterations: RANSAC iterations (0 for the linear solver).
+        null_dim: measured dimension of the null space of the n x 18 GEC design matrix
+            (-1 when not measured: fewer than 18 pairs, or the estimator).
+        expected_null_dim: the dimension the ray geometry predicts (1 generic).
+        side_nullity: per side, the dimension of the space of lines meeting all its rays
+            (0 generic, 1 axial, >= 3 central).
+        rms_error_rad: RMS angular error of the inliers (estimator only, NaN otherwise).
+    """
+
+    success: bool
+    pose: Pose | None
+    scale_observable: bool
+    degeneracy: str
+    inliers: NDArray[np.bool_]
+    iterations: int = 0
+    null_dim: int = -1
+    expected_null_dim: int = 1
+    side_nullity: tuple[int, int] = (0, 0)
+    rms_error_rad: float = float("nan")
+
+
+@dataclass(frozen=True)
+class RelativePoseOptions:
+    """Options of :func:`estimate_relative_pose`.
+
+    Attributes:
+        max_error_rad: inlier threshold on the angular error of the mid-point of a pair (see
+            docs/relative_pose.md), radians.
+        max_iterations, min_iterations: bounds on the RANSAC iterations (the adaptive count
+            stops earlier when the inlier ratio allows; it never exceeds max_iterations).
+        success_prob: probability of drawing at least one all-inlier sample.
+        seed: RNG seed of the sampler.
+        refine_iterations: Levenberg-Marquardt iterations of the final refinement.
+        lo_iterations: LM iterations inside the local optimisation of RANSAC.
+    """
+
+    max_error_rad: float = 1e-3
+    max_iterations: int = 10000
+    min_iterations: int = 20
+    success_prob: float = 0.999
+    seed: int = 0
+    refine_iterations: int = 20
+    lo_iterations: int = 3
+
+    def __post_init__(self) -> None:
+        fn = "RelativePoseOptions"
+        check_options(self)
+        check_positive(fn, "max_error_rad", self.max_error_rad)
+        for name in ("max_iterations", "min_iterations", "seed", "refine_iterations", "lo_iterations"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
+                raise ValueError(f"{fn}: {name} must be a non-negative integer, got {v!r}")
+        if self.max_iterations < 1:
+            raise ValueError(f"{fn}: max_iterations must be >= 1, got {self.max_iterations}")
+        if self.min_iterations > self.max_iterations:
+            raise ValueError(f"{fn}: min_iterations must be <= max_iterations, got {self.min_iterations} > {self.max_iterations}")
+        if not 0.0 < self.success_prob < 1.0:
+            raise ValueError(f"{fn}: success_prob must be in (0, 1), got {self.success_prob!r}")
+
+
+def _rays(fn: str, origins1, directions1, origins2, directions2, min_pairs: int):
+    arrs = []
+    for name, v in (("origins1", origins1), ("directions1", directions1), ("origins2", origins2), ("directions2", directions2)):
+        arrs.append(as_float_array(fn, name, v, (None, 3)))
+    n = arrs[0].shape[0]
+    for name, a in zip(("directions1", "origins2", "directions2"), arrs[1:]):
+        if a.shape[0] != n:
+            raise ValueError(f"{fn}: origins1 and {name} must have the same length, got {n} and {a.shape[0]}")
+    if n < min_pairs:
+        raise ValueError(f"{fn}: needs at least {min_pairs} ray pairs, got {n}")
+    for name, d in (("directions1", arrs[1]), ("directions2", arrs[3])):
+        norm = np.linalg.norm(d, axis=1)
+        if np.any(norm == 0):
+            raise ValueError(f"{fn}: {name} must be non-zero, got a zero vector at row {int(np.argmin(norm))}")
+    return arrs
+
+
+def _pose(d: dict) -> Pose:
+    return Pose(np.asarray(d["R"]).reshape(3, 3), np.asarray(d["t"]), check=False)
+
+
+def gen_relpose_17pt(origins1: ArrayLike, directions1: ArrayLike, origins2: ArrayLike, directions2: ArrayLike) -> RelativePoseResult:
+    """Linear 17-point generalized relative pose (Pless 2003) with degeneracy handling.
+
+    Solves the GEC ``d2^T E d1 + d2^T R m1 + m2^T R d1 = 0`` (E = [t]x R) linearly in the 18
+    entries of (E, R) by least squares, reads R off the R block and t from E R^T. Degenerate
+    ray geometries (central, axial, locally central) enlarge the null space; they are
+    detected from the rays and reduced (docs/relative_pose.md), and a configuration without
+    a reduction gives ``success=False`` with ``degeneracy="unobservable"``.
+
+    Args:
+        origins1, directions1: (N,3) rays of camera 1 in its frame, N >= 17 (N >= 8 when both
+            cameras are central). Directions need not be unit length.
+        origins2, directions2: (N,3) the matching rays of camera 2 in its frame.
+
+    Returns:
+        RelativePoseResult with ``pose`` cam2_from_cam1, ``null_dim`` measured on the design
+        matrix and ``expected_null_dim`` from the ray geometry.
+
+    Raises:
+        ValueError: shapes (N,3) differ, N < 8, NaN/inf (first bad row named), zero direction.
+    """
+    fn = "gen_relpose_17pt"
+    o1, d1, o2, d2 = _rays(fn, origins1, directions1, origins2, directions2, 8)
+    r = _core.gen_relpose_17pt(o1, d1, o2, d2)
+    ok = bool(r["success"])
+    return RelativePoseResult(
+        success=ok,
+        pose=_pose(r["pose"]) if ok else None,
+        scale_observable=bool(r["scale_observable"]) and ok,
+        degeneracy=DEGENERACIES[r["degeneracy"]],
+        inliers=np.full(o1.shape[0], ok),
+        null_dim=int(r["null_dim"]),
+        expected_null_dim=int(r["expected_null_dim"]),
+        side_nullity=tuple(int(p) for p in r["side_nullity"]),
+    )
+
+
+def estimate_relative_pose(
+    origins1: ArrayLike,
+    directions1: ArrayLike,
+    origins2: ArrayLike,
+    directions2: ArrayLike,
+    options: RelativePoseOptions | None = None,
+) -> RelativePoseResult:
+    """Robust generalized relative pose: LO-RANSAC, then Levenberg-Marquardt.
+
+    Samples 17 pairs for the linear solver (8 when both cameras are central), scores by the
+    angular error of the mid-point of each pair (docs/relative_pose.md), refines on the
+    inliers. Terminates on every input (at most ``options.max_iterations`` samples); "no
+    model" is a result with ``success=False``.
+
+    Args:
+        origins1, directions1: (N,3) rays of camera 1 (frame 1); any origin per ray, with the
+            scene in front (positive depth along the directions).
+        origins2, directions2: (N,3) the matching rays of camera 2 (frame 2).
+        options: RelativePoseOptions (defaults if None).
+
+    Returns:
+        RelativePoseResult: pose cam2_from_cam1, inliers (N,) bool, iterations, degeneracy
+        and scale observability of the final inlier set.
+
+    Raises:
+        ValueError: bad shapes, NaN/inf, zero directions, N < 8.
+        TypeError: options of the wrong type.
+    """
+    fn = "estimate_relative_pose"
+    if options is None:
+        options = RelativePoseOptions()
+    if not isinstance(options, RelativePoseOptions):
+        raise TypeError(f"{fn}: options must be a RelativePoseOptions, got {type(options).__name__}")
+    o1, d1, o2, d2 = _rays(fn, origins1, directions1, origins2, directions2, 8)
+    inl = np.zeros(o1.shape[0], dtype=bool)
+    op = dataclasses.astuple(options)
+    r = _core.estimate_relative_pose(o1, d1, o2, d2, float(op[0]), *map(int, op[1:3]), float(op[3]), *map(int, op[4:]), inl)
+    ok = bool(r["success"])
+    return RelativePoseResult(
+        success=ok,
+        pose=_pose(r["pose"]) if ok else None,
+        scale_observable=bool(r["scale_observable"]) and ok,
+        degeneracy=DEGENERACIES[r["degeneracy"]],
+        inliers=inl if ok else np.zeros_like(inl),
+        iterations=int(r["iterations"]),
+        side_nullity=tuple(int(p) for p in r["side_nullity"]),
+        rms_error_rad=float(r["rms_error_rad"]) if ok else float("nan"),
+    )
+
+
+def gec_residuals(pose: Pose, origins1: ArrayLike, directions1: ArrayLike, origins2: ArrayLike, directions2: ArrayLike) -> NDArray[np.float64]:
+    """GEC residuals ``d2^T [t]x R d1 + d2^T R m1 + m2^T R d1`` per pair (NumPy reference).
+
+    Equal to the reciprocal product of ray 1 moved into frame 2 with ray 2: zero iff the two
+    lines meet. (N,) float64, with unit directions.
+    """
+    fn = "gec_residuals"
+    o1, d1, o2, d2 = _rays(fn, origins1, directions1, origins2, directions2, 1)
+    d1 = d1 / np.linalg.norm(d1, axis=1, keepdims=True)
+    d2 = d2 / np.linalg.norm(d2, axis=1, keepdims=True)
+    m1, m2 = np.cross(o1, d1), np.cross(o2, d2)
+    R, t = pose.R, pose.t
+    E = np.cross(t, R.T).T  # [t]x R, column by column
+    return np.einsum("ni,ij,nj->n", d2, E, d1) + np.einsum("ni,ij,nj->n", d2, R, m1) + np.einsum("ni,ij,nj->n", m2, R, d1)
