@@ -205,7 +205,9 @@ inline RelposeData prepare_relpose_data(const double* o1, const double* d1, cons
   for (int64_t i = 0; i < n; ++i) ss += (V3(o1 + 3 * i) - c).squaredNorm() + (V3(o2 + 3 * i) - c).squaredNorm();
   const double s = std::sqrt(ss / static_cast<double>(std::max<int64_t>(2 * n, 1)));
   D.shift = c;
-  D.scale = s > 0 ? s : 1.0;
+  // coincident origins (one central camera at the same place): keep the unit, since s is
+  // then rounding noise and dividing by it would scramble the origins
+  D.scale = s > 1e-9 * (1.0 + c.norm()) ? s : 1.0;
   for (auto* v : {&D.o1, &D.d1, &D.m1, &D.o2, &D.d2, &D.m2}) v->resize(static_cast<size_t>(n));
   D.local.resize(static_cast<size_t>(n));
   for (int64_t i = 0; i < n; ++i) {
@@ -255,7 +257,7 @@ inline Relpose17Result gen_relpose_17pt(const RelposeData& D, const int64_t* idx
   if (n < relpose_min_pairs(res.degeneracy)) return res;
   Eigen::Matrix<double, Eigen::Dynamic, 18> A;
   Eigen::Matrix<double, 18, 18> V;
-  const bool full = !(n == 17 && res.expected_null_dim == 1 && !measure);
+  const bool full = measure || n != 17;
   if (res.degeneracy != RelDegeneracy::unobservable && (measure || res.degeneracy != RelDegeneracy::central)) {
     A.resize(n, 18);
     for (int64_t k = 0; k < n; ++k) {
@@ -271,9 +273,17 @@ inline Relpose17Result gen_relpose_17pt(const RelposeData& D, const int64_t* idx
           if (res.sv(j) <= D.tol.null_space * res.sv(0)) ++res.null_dim;
       }
     } else {
-      // minimal sample: the null vector of A (17 x 18) is the last column of Q in A^T = Q R
-      Eigen::HouseholderQR<Eigen::Matrix<double, 18, Eigen::Dynamic>> qr(A.transpose());
-      V.col(17) = qr.householderQ() * Eigen::Matrix<double, 18, 1>::Unit(17);
+      // minimal sample: null(A) (A 17 x 18 of rank 18 - k) is spanned by the last k columns
+      // of Q in A^T P = Q R (pivoted QR reveals the rank in the degenerate cases)
+      const Eigen::Matrix<double, 18, 17> At = A.transpose();
+      if (res.expected_null_dim == 1) {
+        Eigen::HouseholderQR<Eigen::Matrix<double, 18, 17>> qr(At);
+        V.col(17) = qr.householderQ() * Eigen::Matrix<double, 18, 1>::Unit(17);
+      } else {
+        Eigen::ColPivHouseholderQR<Eigen::Matrix<double, 18, 17>> qr(At);
+        const Eigen::Matrix<double, 18, 18> Q = qr.householderQ();
+        V.rightCols(res.expected_null_dim) = Q.rightCols(res.expected_null_dim);
+      }
     }
   }
 
@@ -298,11 +308,13 @@ inline Relpose17Result gen_relpose_17pt(const RelposeData& D, const int64_t* idx
     Eigen::Matrix<double, 18, 1> x = V.col(17);
     Eigen::Matrix3d Rb = detail::block(x, 1);
     if (Rb.determinant() < 0) { x = -x; Rb = -Rb; }
-    Eigen::JacobiSVD<Eigen::Matrix3d> svd(Rb);
+    Eigen::JacobiSVD<Eigen::Matrix3d> svd(Rb, Eigen::ComputeFullU | Eigen::ComputeFullV);
     const double alpha = svd.singularValues().mean();
     if (!(alpha > 0)) return res;
     Pose p;
-    p.R = detail::nearest_rotation(Rb);
+    Eigen::Matrix3d Dg = Eigen::Matrix3d::Identity();
+    Dg(2, 2) = (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0 ? -1.0 : 1.0;
+    p.R = svd.matrixU() * Dg * svd.matrixV().transpose();
     p.t = detail::vee_skew(detail::block(x, 0) / alpha * p.R.transpose());
     res.pose = D.to_original(p);
     res.success = res.pose.t.allFinite() && res.pose.R.allFinite();

@@ -6,16 +6,15 @@
 // Output cam2_from_cam1 with R (o1 + l1 d1) + t = o2 + l2 d2 for the inliers (l1, l2 > 0).
 //
 // Error of a pair for (R, t): ray 1 moved into frame 2 (o1' = R o1 + t, d1' = R d1) and ray 2
-// have closest points at depths s (on ray 1) and u (on ray 2) and signed distance r along
-// the common normal. The mid-point X is r/2 from both rays, so the angles between each ray
-// and the direction from its origin to X are ~ r/(2s) and r/(2u):
-//     e^2 = r^2 (1/(4 s^2) + 1/(4 u^2))   [rad^2],
-// a first-order angular reprojection error of the mid-point triangulation. Pairs with s <= 0
+// have closest points at depths s (on ray 1) and u (on ray 2), r apart along the common normal.
+// Moving the two rays by angles a1, a2 about their origins closes the gap when
+// a1 s + a2 u = r; the smallest a1^2 + a2^2 doing so is the first-order angular error
+//     e^2 = r^2 / (s^2 + u^2)   [rad^2]. Pairs with s <= 0
 // or u <= 0 (behind a camera) get e^2 = kBehind. Nearly parallel rays (points at infinity)
 // get e^2 = 1 - (d1'.d2)^2, the squared sine of their angle.
 //
 // Sampling: the class of the whole data set picks the solver: both sides central -> 8 pairs
-// (8-point essential matrix), else 17 pairs (17-point, reduced per sample when the sample is
+// (8-point essential matrix), else 17 pairs, each with one probe pair (T(1,1) pre-test) (17-point, reduced per sample when the sample is
 // locally central or a side is axial). The iteration count is bounded by max_iterations, so
 // every input terminates: samples that give no model simply count as iterations.
 #pragma once
@@ -55,6 +54,21 @@ namespace detail {
 
 constexpr double kBehind = 1e6;
 
+// e^2 without square roots (the scoring hot loop): r^2 = (w.(d1' x d2))^2 / den and
+// s = (c bw - aw) / den, u = (bw - c aw) / den.
+inline double relpose_squared_error(const RelposeData& D, const Pose& p, int64_t i) {
+  const Eigen::Vector3d d1 = p.R * D.d1[i];
+  const Eigen::Vector3d w = p.R * D.o1[i] + p.t - D.o2[i];
+  const Eigen::Vector3d& d2 = D.d2[i];
+  const double c = d1.dot(d2), den = 1.0 - c * c;
+  if (!(den > 1e-12)) return std::max(den, 0.0);
+  const double bw = d2.dot(w), aw = d1.dot(w);
+  const double ps = c * bw - aw, pu = bw - c * aw;  // s * den, u * den
+  if (!(ps > 0 && pu > 0)) return kBehind;
+  const double g = w.dot(d1.cross(d2));
+  return g * g * den / (ps * ps + pu * pu);
+}
+
 inline double relpose_residual(const RelposeData& D, const Pose& p, int64_t i, bool* behind) {
   const Eigen::Vector3d o1 = p.R * D.o1[i] + p.t, d1 = p.R * D.d1[i];
   const Eigen::Vector3d& o2 = D.o2[i];
@@ -67,7 +81,7 @@ inline double relpose_residual(const RelposeData& D, const Pose& p, int64_t i, b
   const double s = (c * bw - aw) / den, u = (bw - c * aw) / den;
   *behind = !(s > 0 && u > 0);
   const double r = w.dot(d1.cross(d2)) / std::sqrt(den);
-  return r * std::sqrt(0.25 / (s * s) + 0.25 / (u * u));
+  return r / std::sqrt(s * s + u * u);
 }
 
 inline Eigen::Matrix3d so3_exp(const Eigen::Vector3d& w) {
@@ -134,18 +148,22 @@ struct RelposeEstimator {
   int lo_iterations;
   mutable std::vector<int64_t> all;
 
-  int sample_size() const { return relpose_min_pairs(mode); }
+  double tau2;
+
+  // The solver's pairs plus one probe pair: a model is kept only if the probe is an inlier
+  // (the T(1,1) pre-test of Matas & Chum 2004). Counting the probe in the sample size keeps
+  // the adaptive iteration bound exact: a sample passes iff all of its pairs are inliers.
+  int sample_size() const { return relpose_min_pairs(mode) + 1; }
   int64_t num_data() const { return D->size(); }
   void generate_models(const int64_t* sample, std::vector<Pose>* models) const {
     models->clear();
-    const Relpose17Result r = gen_relpose_17pt(*D, sample, sample_size(), false);
-    if (r.success) models->push_back(D->to_normalised(r.pose));
+    const int s = relpose_min_pairs(mode);
+    const Relpose17Result r = gen_relpose_17pt(*D, sample, s, false);
+    if (!r.success) return;
+    const Pose m = D->to_normalised(r.pose);
+    if (squared_error(m, sample[s]) < tau2) models->push_back(m);
   }
-  double squared_error(const Pose& m, int64_t i) const {
-    bool behind;
-    const double e = relpose_residual(*D, m, i, &behind);
-    return behind ? kBehind : e * e;
-  }
+  double squared_error(const Pose& m, int64_t i) const { return relpose_squared_error(*D, m, i); }
   void refine(const std::vector<int64_t>& inliers, Pose* m) const {
     refine_relpose(*D, inliers, lo_iterations, m);
   }
@@ -162,7 +180,7 @@ inline RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const R
   out.degeneracy = relpose_degeneracy(D, all.data(), n);
   out.inliers.assign(static_cast<size_t>(n), 0);
   if (out.degeneracy == RelDegeneracy::unobservable) return out;
-  detail::RelposeEstimator est{&D, out.degeneracy, opt.lo_iterations, {}};
+  detail::RelposeEstimator est{&D, out.degeneracy, opt.lo_iterations, {}, opt.max_error_rad * opt.max_error_rad};
   RansacOptions ro;
   ro.max_iterations = opt.max_iterations;
   ro.min_iterations = opt.min_iterations;
@@ -179,7 +197,7 @@ inline RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const R
     inl.clear();
     for (int64_t i = 0; i < n; ++i)
       if (est.squared_error(best, i) < tau2) inl.push_back(i);
-    if (static_cast<int>(inl.size()) < est.sample_size()) break;
+    if (static_cast<int>(inl.size()) < relpose_min_pairs(est.mode)) break;
     detail::refine_relpose(D, inl, opt.refine_iterations, &best);
   }
   double ss = 0.0;
@@ -211,7 +229,7 @@ inline RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const R
     detail::solve_translation(D, inl.data(), static_cast<int64_t>(inl.size()), best.R, &t, &out.scale_observable);
   }
   out.pose = D.to_original(best);
-  out.success = count >= est.sample_size();
+  out.success = count >= relpose_min_pairs(est.mode);
   return out;
 }
 

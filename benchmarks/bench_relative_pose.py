@@ -1,0 +1,128 @@
+"""Generalized relative pose: raycam vs poselib vs pycolmap on the same rig data, one thread.
+
+Data: a 4-camera non-axial rig (raycam.sfm._toy, kind "rig"), 1000 matches between any two of
+its cameras at the two times, 30 % outliers, direction noise 1e-3 rad per axis (about 0.5 px
+at f = 500). The same problems are given to poselib (PairwiseMatches per camera pair) and
+pycolmap (camera indices per match), as pixels of f = 500 pinholes; raycam gets the rays.
+A second data set of fully generic rays (one random origin per ray) runs raycam only: the
+rig-based estimators of poselib and pycolmap cannot express it.
+
+Usage: PYTHONPATH=src python benchmarks/bench_relative_pose.py [--problems 5] [--json out.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import run_metadata, single_thread, time_call, write_json  # noqa: E402
+
+single_thread()
+
+import numpy as np  # noqa: E402
+
+from raycam.geometry import rotation_angle  # noqa: E402
+from raycam.pose.relative import RelativePoseOptions, estimate_relative_pose  # noqa: E402
+from raycam.sfm._toy import relpose_problem  # noqa: E402
+
+F = 500.0
+RIG = np.array([[0.3, 0.0, 0.0], [-0.3, 0.0, 0.0], [0.0, 0.25, 0.1], [0.0, -0.2, -0.15]])  # _toy's rig4
+
+
+def errors(R, t, gt):
+    return float(np.rad2deg(rotation_angle(R @ gt.R.T))), float(np.linalg.norm(t - gt.t))
+
+
+def run_raycam(p, thr_rad):
+    o1, d1, o2, d2 = p[:4]
+    r = estimate_relative_pose(o1, d1, o2, d2, RelativePoseOptions(max_error_rad=thr_rad, success_prob=0.9999))
+    return (r.pose.R, r.pose.t, r.iterations) if r.success else (None, None, r.iterations)
+
+
+def cam_index(o):
+    return np.argmin(np.linalg.norm(o[:, None, :] - RIG[None], axis=2), axis=1)
+
+
+def run_poselib(p, thr_px):
+    import poselib
+
+    o1, d1, o2, d2 = p[:4]
+    k1, k2 = cam_index(o1), cam_index(o2)
+    x1, x2 = F * d1[:, :2] / d1[:, 2:], F * d2[:, :2] / d2[:, 2:]
+    matches = []
+    for a in range(4):
+        for b in range(4):
+            sel = (k1 == a) & (k2 == b)
+            if sel.any():
+                m = poselib.PairwiseMatches()
+                m.cam_id1, m.cam_id2, m.x1, m.x2 = a, b, x1[sel], x2[sel]
+                matches.append(m)
+    ext = [poselib.CameraPose() for _ in range(4)]
+    for e, c in zip(ext, RIG):
+        e.t = -c  # cam_from_rig with identity rotation
+    cams = [{"model": "SIMPLE_PINHOLE", "width": 2000, "height": 2000, "params": [F, 0.0, 0.0]}] * 4
+    pose, info = poselib.estimate_generalized_relative_pose(matches, ext, cams, ext, cams, {"max_epipolar_error": thr_px}, {})
+    return pose.R, pose.t, info.get("iterations", -1)
+
+
+def run_pycolmap(p, thr_px):
+    import pycolmap
+
+    o1, d1, o2, d2 = p[:4]
+    k1, k2 = cam_index(o1), cam_index(o2)
+    x1, x2 = F * d1[:, :2] / d1[:, 2:], F * d2[:, :2] / d2[:, 2:]
+    cams = [pycolmap.Camera(model="SIMPLE_PINHOLE", width=2000, height=2000, params=[F, 0.0, 0.0]) for _ in range(4)]
+    rigs = [pycolmap.Rigid3d(pycolmap.Rotation3d(), -c) for c in RIG]
+    opt = pycolmap.RANSACOptions()
+    opt.max_error = thr_px
+    r = pycolmap.estimate_generalized_relative_pose(x1, x2, list(k1), list(k2), rigs, cams, opt)
+    if r is None:
+        return None, None, -1
+    T = r["rig2_from_rig1"]
+    return T.rotation.matrix(), np.asarray(T.translation), r.get("num_inliers", -1)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--problems", type=int, default=5)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--json", default=None)
+    args = ap.parse_args()
+    rng = np.random.default_rng(12345)
+    thr_rad, thr_px = 4e-3, 2.0
+    rows = {}
+    sets = {"rig": [relpose_problem(rng, 1000, "rig", noise_rad=1e-3, outlier_ratio=0.3) for _ in range(args.problems)],
+            "generic": [relpose_problem(rng, 1000, "generic", noise_rad=1e-3, outlier_ratio=0.3) for _ in range(args.problems)]}
+    runners = {"raycam": lambda p: run_raycam(p, thr_rad), "poselib": lambda p: run_poselib(p, thr_px),
+               "pycolmap": lambda p: run_pycolmap(p, thr_px)}
+    for data, probs in sets.items():
+        for name, fn in runners.items():
+            if data == "generic" and name != "raycam":
+                continue
+            try:
+                __import__(name if name != "raycam" else "raycam")
+            except ImportError:
+                continue
+            eR, et, times = [], [], []
+            for p in probs:
+                R, t, _ = fn(p)
+                if R is None:
+                    eR.append(np.inf); et.append(np.inf)
+                else:
+                    a, b = errors(R, t, p[4]); eR.append(a); et.append(b)
+                times.append(time_call(lambda: fn(p), repeats=args.repeats, warmup=0)["median_s"])
+            rows[(data, name)] = {"median_rot_err_deg": float(np.median(eR)), "median_t_err": float(np.median(et)),
+                                  "max_rot_err_deg": float(np.max(eR)), "median_time_ms": 1e3 * float(np.median(times))}
+            print(f"{data:8s} {name:9s} rot {np.median(eR):.4f} deg (max {np.max(eR):.4f})  t {np.median(et):.4f}  "
+                  f"time {1e3 * np.median(times):8.1f} ms", flush=True)
+    base = rows.get(("rig", "poselib"))
+    if base:
+        for k, v in rows.items():
+            v["time_vs_poselib"] = v["median_time_ms"] / base["median_time_ms"]
+    write_json(args.json, {"meta": run_metadata(), "results": {f"{a}/{b}": v for (a, b), v in rows.items()}})
+
+
+if __name__ == "__main__":
+    main()
