@@ -12,7 +12,7 @@ from numpy.typing import NDArray
 
 from ..geometry import Pose, Rays, so3_exp
 
-__all__ = ["ToyPinhole", "ToyFisheye", "ToyRig", "relpose_problem", "RELPOSE_KINDS", "perturb_directions"]
+__all__ = ["ToyPinhole", "ToyFisheye", "ToyRig", "relpose_problem", "RELPOSE_KINDS", "perturb_directions", "observe", "hybrid_scene"]
 
 
 class ToyPinhole:
@@ -160,3 +160,24 @@ def relpose_problem(rng: np.random.Generator, n: int, kind: str = "generic", *, 
         d2[idx] /= np.linalg.norm(d2[idx], axis=1, keepdims=True)
         inlier[idx] = False
     return c1, d1, c2, d2, pose, X1, inlier
+
+
+def observe(camera, points_cam: NDArray[np.float64], rng: np.random.Generator, noise_px: float = 0.0):
+    """Pixels (K,2) and point ids (K,) of the points (in the camera frame) the camera sees.
+
+    A rig sees a point once per sub-camera that sees it (so possibly several times).
+    """
+    views = camera.project_all(points_cam) if hasattr(camera, "project_all") else [camera.project(points_cam)]
+    q = np.vstack([v[0][v[1]] for v in views])
+    ids = np.concatenate([np.nonzero(v[1])[0] for v in views])
+    return q + rng.normal(0.0, noise_px, q.shape) if noise_px else q, ids
+
+
+def hybrid_scene(rng: np.random.Generator, n_points: int = 200):
+    """Points (n,3) in frame 1 on two walls and a floor, 3-8 units in front of camera 1."""
+    k = rng.integers(0, 3, n_points)
+    u, v = rng.uniform(-1, 1, n_points), rng.uniform(-1, 1, n_points)
+    X = np.where(k[:, None] == 0, np.column_stack([3 * u, 2 * v, 7 + 0 * u]),
+                 np.where(k[:, None] == 1, np.column_stack([-3 + 0 * u, 2 * v, 5.5 + 1.5 * u]),
+                          np.column_stack([3 * u, 2 + 0 * u, 5.5 + 1.5 * v])))
+    return X
