@@ -1,7 +1,7 @@
 // SPDX-License-Identifier: BSD-3-Clause
 // Robust generalized relative pose: LO-RANSAC (raycam/ransac.h) over the linear 17-point
 // solver and its reductions (raycam/gen_relpose_17pt.h), then Levenberg-Marquardt on an
-// angular error. Arbitrary rays: one origin per ray, no rig structure assumed.
+// angular error with a Cauchy loss (scale = the inlier threshold). Arbitrary rays: one origin per ray, no rig structure assumed.
 //
 // Output cam2_from_cam1 with R (o1 + l1 d1) + t = o2 + l2 d2 for the inliers (l1, l2 > 0).
 //
@@ -90,19 +90,22 @@ inline Eigen::Matrix3d so3_exp(const Eigen::Vector3d& w) {
   return Eigen::AngleAxisd(th, w / th).toRotationMatrix();
 }
 
-// Levenberg-Marquardt on sum_i e_i^2 over the pairs idx (pose in the normalised frame);
-// forward-difference Jacobian in (rotation vector applied on the left, t).
+// Levenberg-Marquardt on the robust cost sum_i c^2 log(1 + e_i^2 / c^2) (Cauchy loss, scale c)
+// over the pairs idx (pose in the normalised frame), by iteratively reweighted Gauss-Newton
+// with weights 1 / (1 + e_i^2 / c^2); forward-difference Jacobian in (rotation vector
+// applied on the left, t).
 inline double refine_relpose(const RelposeData& D, const std::vector<int64_t>& idx, int iterations,
-                             Pose* pose) {
+                             double loss_scale, Pose* pose) {
   const int64_t n = static_cast<int64_t>(idx.size());
-  Eigen::VectorXd r(n), rp(n);
+  const double c2 = loss_scale * loss_scale;
+  Eigen::VectorXd r(n), rp(n), w(n);
   Eigen::Matrix<double, Eigen::Dynamic, 6> J(n, 6);
   auto eval = [&](const Pose& p, Eigen::VectorXd* out) {
     double cost = 0.0;
     bool behind;
     for (int64_t k = 0; k < n; ++k) {
       (*out)(k) = relpose_residual(D, p, idx[k], &behind);
-      cost += (*out)(k) * (*out)(k);
+      cost += c2 * std::log1p((*out)(k) * (*out)(k) / c2);
     }
     return cost;
   };
@@ -119,18 +122,19 @@ inline double refine_relpose(const RelposeData& D, const std::vector<int64_t>& i
       eval(perturb(*pose, dx), &rp);
       J.col(j) = (rp - r) / h;
     }
-    const Eigen::Matrix<double, 6, 6> H = J.transpose() * J;
-    const Eigen::Matrix<double, 6, 1> g = J.transpose() * r;
+    w = (1.0 + r.array().square() / c2).inverse().matrix();
+    const Eigen::Matrix<double, 6, 6> H = J.transpose() * w.asDiagonal() * J;
+    const Eigen::Matrix<double, 6, 1> g = J.transpose() * w.cwiseProduct(r);
     bool improved = false;
     for (int tries = 0; tries < 8 && !improved; ++tries) {
       Eigen::Matrix<double, 6, 6> Hd = H;
       Hd.diagonal() += lambda * (H.diagonal().array() + 1e-12).matrix();
       const Eigen::Matrix<double, 6, 1> dx = -Hd.ldlt().solve(g);
       const Pose cand = perturb(*pose, dx);
-      const double c2 = eval(cand, &rp);
-      if (c2 < cost) {
-        const double rel = (cost - c2) / std::max(cost, 1e-300);
-        *pose = cand; r = rp; cost = c2; lambda = std::max(lambda * 0.1, 1e-12); improved = true;
+      const double cc = eval(cand, &rp);
+      if (cc < cost) {
+        const double rel = (cost - cc) / std::max(cost, 1e-300);
+        *pose = cand; r = rp; cost = cc; lambda = std::max(lambda * 0.1, 1e-12); improved = true;
         if (rel < 1e-12) return cost;
       } else {
         lambda *= 10.0;
@@ -165,7 +169,7 @@ struct RelposeEstimator {
   }
   double squared_error(const Pose& m, int64_t i) const { return relpose_squared_error(*D, m, i); }
   void refine(const std::vector<int64_t>& inliers, Pose* m) const {
-    refine_relpose(*D, inliers, lo_iterations, m);
+    refine_relpose(*D, inliers, lo_iterations, std::sqrt(tau2), m);
   }
 };
 
@@ -193,12 +197,25 @@ inline RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const R
   if (!out.stats.success) return out;
   const double tau2 = opt.max_error_rad * opt.max_error_rad;
   std::vector<int64_t> inl;
+  auto score = [&](const Pose& m) {
+    double sc = 0.0;
+    for (int64_t i = 0; i < n; ++i) sc += std::min(est.squared_error(m, i), tau2);
+    return sc;
+  };
   for (int pass = 0; pass < 2; ++pass) {  // refine, re-select inliers, refine again
     inl.clear();
     for (int64_t i = 0; i < n; ++i)
       if (est.squared_error(best, i) < tau2) inl.push_back(i);
     if (static_cast<int>(inl.size()) < relpose_min_pairs(est.mode)) break;
-    detail::refine_relpose(D, inl, opt.refine_iterations, &best);
+    // the linear solver on all inliers is a second start: LM from a minimal sample's model
+    // can stop in a worse local minimum when the scale is weakly constrained
+    const Relpose17Result lin = gen_relpose_17pt(D, inl.data(), static_cast<int64_t>(inl.size()), false);
+    detail::refine_relpose(D, inl, opt.refine_iterations, opt.max_error_rad, &best);
+    if (lin.success) {
+      Pose alt = D.to_normalised(lin.pose);
+      detail::refine_relpose(D, inl, opt.refine_iterations, opt.max_error_rad, &alt);
+      if (score(alt) < score(best)) best = alt;
+    }
   }
   double ss = 0.0;
   int64_t count = 0;
