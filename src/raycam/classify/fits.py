@@ -21,7 +21,8 @@ constraint the class puts on a ray (its codimension in the 4-dimensional space o
   1 (the scene scale) on either side of the ray's point nearest the scene centre
   (2 components).
 
-Every function returns a :class:`Fit`; the squared residual norms per ray are in
+Every fit takes the frame and the noise level sigma (normalised units; only the x-slit uses
+it) and returns a :class:`Fit`; the squared residual norms per ray are in
 ``sq_residuals`` (normalised units squared).
 """
 
@@ -48,7 +49,14 @@ __all__ = [
     "fit_central_1d",
     "fit_single_ray",
     "fit_two_coplanar_lines",
+    "skewness",
+    "SKEW_SIGMAS",
 ]
+
+SKEW_SIGMAS = 10.0
+"""An x-slit fit is proper only if its slits are skew by more than this many sigma
+(:func:`skewness`: distance times sine of the angle); otherwise it is the degenerate pair of
+coplanar (two-coplanar-lines) or coincident (axial) lines, and its fit is marked invalid."""
 
 # |d x e| below this counts as parallel: the ray meets the line at infinity (projectively),
 # the residual is then the reciprocal product itself (which is ~0 for a parallel pair).
@@ -282,9 +290,11 @@ def _refine_lines(fr: Frame, lines: list[NDArray[np.float64]], at_infinity: list
     return np.array(out), resid(x)
 
 
-def _best_line_set(fr: Frame, inits: list[list[NDArray[np.float64]]]) -> Fit:
-    """Refine every initial line set, also trying far lines as lines at infinity; keep the best."""
-    best = None
+def _best_line_set(fr: Frame, inits: list[list[NDArray[np.float64]]], min_skew: float | None = None) -> Fit:
+    """Refine every initial line set, also trying far lines as lines at infinity; keep the one
+    of least RSS, among those whose two lines are skew by more than ``min_skew`` if any are
+    (a pair of coincident or coplanar lines is a degenerate x-slit: ``valid`` is then False)."""
+    found = []
     for lines in inits:
         flags = [False] * len(lines)
         variants = [flags]
@@ -294,10 +304,11 @@ def _best_line_set(fr: Frame, inits: list[list[NDArray[np.float64]]]) -> Fit:
         for fl in variants:
             L, r = _refine_lines(fr, lines, fl)
             rss = float(np.sum(r**2))
-            if np.isfinite(rss) and (best is None or rss < best[0]):
-                best = (rss, L, r)
-    rss, L, r = best
-    return _fit(lines=L, res=np.sum(r**2, axis=1))
+            if np.isfinite(rss):
+                ok = min_skew is None or skewness(L[0], L[1]) > min_skew
+                found.append((not ok, rss, L, r))
+    bad, rss, L, r = min(found, key=lambda f: (f[0], f[1]))
+    return _fit(lines=L, res=np.sum(r**2, axis=1), valid=not bad)
 
 
 def skewness(L1: NDArray[np.float64], L2: NDArray[np.float64]) -> float:
@@ -314,7 +325,7 @@ def skewness(L1: NDArray[np.float64], L2: NDArray[np.float64]) -> float:
 
 # ---------------------------------------------------------------- the fits
 
-def fit_central(fr: Frame) -> Fit:
+def fit_central(fr: Frame, sigma: float = 0.0) -> Fit:
     """One point closest to all rays (mid-point least squares: the exact minimiser of the summed
     squared ray-point distances, no refinement needed); also a point at infinity (the direction
     closest to all ray directions, residual |d x e|), whichever fits better."""
@@ -331,7 +342,7 @@ def fit_central(fr: Frame) -> Fit:
     return best
 
 
-def fit_axial(fr: Frame) -> Fit:
+def fit_axial(fr: Frame, sigma: float = 0.0) -> Fit:
     """One line meeting all rays: the smallest right singular vector of the reciprocal-product
     system, projected onto the Klein quadric, refined; a line at infinity (rays parallel to a
     plane: the smallest eigenvector of sum d d^T, exact) is also tried."""
@@ -344,14 +355,23 @@ def fit_axial(fr: Frame) -> Fit:
     return fit
 
 
-def fit_x_slit(fr: Frame) -> Fit:
-    """Two lines meeting all rays: the pencil of the two smallest right singular vectors meets
-    the Klein quadric in the two slits (real roots of a quadratic); without real roots the two
-    vectors themselves, projected on the quadric, start the refinement."""
+def fit_x_slit(fr: Frame, sigma: float) -> Fit:
+    """Two skew lines meeting all rays. The pencil of the two smallest right singular vectors
+    meets the Klein quadric in the two slits (real roots of a quadratic). Also tried: the two
+    vectors themselves projected on the quadric (for complex roots), and, for a slit at
+    infinity (pushbroom), the direction plane of the rays with the pencil line that is
+    orthogonal to it. The slits must be skew by more than SKEW_SIGMAS * sigma (normalised)."""
     _, V = line_set_null_space(fr)
+    inits = [[klein_project(V[0]), klein_project(V[1])]]
     roots = _pencil_on_quadric(V[0], V[1])
-    init = [klein_project(w) for w in roots] if roots else [klein_project(V[0]), klein_project(V[1])]
-    return _best_line_set(fr, [init])
+    if roots:
+        inits.insert(0, [klein_project(w) for w in roots])
+    _, E = _eig(fr.d.T @ fr.d)
+    w_inf = np.concatenate([np.zeros(3), E[:, 0]])
+    w_fin = V[0] * (V[1] @ w_inf) - V[1] * (V[0] @ w_inf)
+    if np.linalg.norm(w_fin[:3]) > 0:
+        inits.append([klein_project(w_fin), w_inf])
+    return _best_line_set(fr, inits, min_skew=SKEW_SIGMAS * sigma)
 
 
 def _plane_through(points: NDArray[np.float64], anchor: NDArray[np.float64] | None = None) -> tuple[NDArray[np.float64], float]:
@@ -379,7 +399,7 @@ def _plane_lines(n: NDArray[np.float64], c: float, count: int, through: NDArray[
     return np.array(out)
 
 
-def fit_plane(fr: Frame) -> Fit:
+def fit_plane(fr: Frame, sigma: float = 0.0) -> Fit:
     """Non-central 1D: all rays in one plane (they then meet any 3 non-concurrent lines of it).
     The plane minimising the plane residuals is the total least-squares plane of the 2N
     points feet +- d (exact, closed form). Entities: 3 lines of the plane (a triangle)."""
@@ -397,7 +417,7 @@ def _central_1d_residuals(x: NDArray[np.float64], fr: Frame) -> NDArray[np.float
     return np.concatenate([off, r3[:, None]], axis=1)
 
 
-def fit_central_1d(fr: Frame) -> Fit:
+def fit_central_1d(fr: Frame, sigma: float = 0.0) -> Fit:
     """A point C and a line L: all rays through C in one plane. Starts from the mid-point and the
     plane of the directions, refined jointly (C, n). Entity L is the line of the plane
     perpendicular to the mean in-plane ray direction u, at distance 1 (scene scale) from C."""
@@ -422,7 +442,7 @@ def _single_ray_residuals(x: NDArray[np.float64], fr: Frame) -> NDArray[np.float
     return np.concatenate([point_offsets(c + e, fr), point_offsets(c - e, fr)], axis=1)
 
 
-def fit_single_ray(fr: Frame) -> Fit:
+def fit_single_ray(fr: Frame, sigma: float = 0.0) -> Fit:
     """Two points P1, P2 on all rays (all rays are one line). The points are the points of the
     line at distance 1 (scene scale) on either side of its point c nearest the scene centre;
     the line (c, e) is refined from the mean direction and the mean ray foot."""
@@ -443,7 +463,7 @@ def _two_lines_residuals(x: NDArray[np.float64], fr: Frame, through: NDArray[np.
     return out
 
 
-def fit_two_coplanar_lines(fr: Frame) -> Fit:
+def fit_two_coplanar_lines(fr: Frame, sigma: float = 0.0) -> Fit:
     """Two coplanar lines (meeting at X, spanning the plane P): each ray passes through X or lies
     in P, and its residual is that of the nearer branch. The flat pencil spanned by the two
     smallest right singular vectors of the reciprocal-product system gives X and P; then a

@@ -36,7 +36,7 @@ from numpy.typing import NDArray
 from scipy.stats import chi2
 
 from . import fits
-from .fits import Fit, Frame
+from .fits import SKEW_SIGMAS, Fit, Frame
 
 __all__ = ["ClassSpec", "CLASSES", "CLASS_NAMES", "SKEW_SIGMAS", "CandidateFit", "Classification", "select"]
 
@@ -49,7 +49,7 @@ class ClassSpec:
     entities: str
     dim: int
     n_params: int
-    fit: Callable[[Frame], Fit] | None
+    fit: Callable[[Frame, float], Fit] | None
 
     @property
     def codim(self) -> int:
@@ -185,18 +185,6 @@ def _gric(sq_over_sigma2: NDArray[np.float64], spec: ClassSpec, n: int) -> float
     return float(rho + math.log(4.0) * spec.dim * n + math.log(4.0 * n) * spec.n_params)
 
 
-SKEW_SIGMAS = 10.0
-"""An x-slit fit is valid only if its slits are skew by more than this many sigma
-(:func:`raycam.classify.fits.skewness`, distance times sine of the angle): otherwise it is the
-degenerate pair of coplanar (two-coplanar-lines) or coincident (axial) lines."""
-
-
-def _valid(spec: ClassSpec, f: Fit, sigma_n: float) -> bool:
-    if spec.name == "x-slit":
-        return fits.skewness(f.lines[0], f.lines[1]) > SKEW_SIGMAS * sigma_n
-    return f.valid
-
-
 def select(fr: Frame, sigma: float) -> Classification:
     """Fit every class to the rays of ``fr`` and select the simplest accepted class."""
     n, s = fr.n, fr.scale
@@ -207,7 +195,7 @@ def select(fr: Frame, sigma: float) -> Classification:
             e2 = np.zeros(n)
             f = fits._fit(res=e2)
         else:
-            f = spec.fit(fr)
+            f = spec.fit(fr, sigma / s)
             e2 = f.sq_residuals * s * s
         x2 = e2 / (sigma * sigma)
         dof = spec.codim * n - spec.n_params
@@ -224,7 +212,7 @@ def select(fr: Frame, sigma: float) -> Classification:
             dof=dof,
             p_value=float(chi2.sf(x2.sum(), dof)) if dof > 0 else float("nan"),
             gric=(g := _gric(x2, spec, n)),
-            valid=(ok := _valid(spec, f, sigma / s)),
+            valid=(ok := f.valid),
             accepted=spec.fit is None or (ok and g < g_free),
         ))
     order = sorted(range(len(CLASSES)), key=lambda i: (CLASSES[i].dim, CLASSES[i].n_params, cands[i].gric))
