@@ -116,7 +116,9 @@ def triangulate_midpoint_reference(origins: ArrayLike, directions: ArrayLike, *,
 
     Used by the tests to check the native kernel; same formulas, no validation beyond shapes.
     """
-    o = np.asarray(origins, dtype=np.float64)
+    o_world = np.asarray(origins, dtype=np.float64)
+    ref = o_world[:, :1, :]  # centre on the first origin, as the kernel does
+    o = o_world - ref
     d = np.asarray(directions, dtype=np.float64)
     d = d / np.linalg.norm(d, axis=-1, keepdims=True)
     P = np.eye(3) - d[..., :, None] * d[..., None, :]  # (N,K,3,3)
@@ -126,7 +128,7 @@ def triangulate_midpoint_reference(origins: ArrayLike, directions: ArrayLike, *,
     valid = w > _min_eigenvalue(min_angle_rad) * (1 - 1e-9)
     X = np.full((o.shape[0], 3), np.nan)
     if np.any(valid):
-        X[valid] = np.linalg.solve(A[valid], b[valid][..., None])[..., 0]
+        X[valid] = np.linalg.solve(A[valid], b[valid][..., None])[..., 0] + ref[valid, 0]
     return X, valid
 
 

@@ -4,7 +4,9 @@
 // For rays o_k + lambda_k d_k the point X minimising sum_k dist(X, ray_k)^2 solves
 //     A X = b,   A = sum_k P_k,   b = sum_k P_k o_k,   P_k = I - d_k d_k^T / (d_k^T d_k),
 // a 3x3 symmetric system (the seed's (3+n)x(3+n) system with the lambdas eliminated).
-// Directions need not be unit length. The solve uses the adjugate (Cramer's rule).
+// Directions need not be unit length. The solve uses the adjugate (Cramer's rule), in
+// coordinates centred on one origin of the point's rays, so that the rounding error scales
+// with the rays' spread rather than with their distance from the world origin.
 //
 // Degeneracy: A is singular when all rays are parallel. The smallest eigenvalue of A is
 // estimated as det(A) / (sum of the principal 2x2 minors of A), which is a lower bound that is
@@ -28,13 +30,17 @@ namespace detail {
 
 struct NormalEq {
   double a00 = 0, a01 = 0, a02 = 0, a11 = 0, a12 = 0, a22 = 0, b0 = 0, b1 = 0, b2 = 0;
+  double c[3] = {0, 0, 0};  // the origin of the local frame (the first ray's origin)
+  bool has_ref = false;
 
   // Adds one ray; returns 0 if fine, else the InputIssue reason.
-  inline int add(const double* o, const double* d) {
+  inline int add(const double* o_world, const double* d) {
     const double dd = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-    const double oo = o[0] + o[1] + o[2];
+    const double oo = o_world[0] + o_world[1] + o_world[2];
     if (!std::isfinite(dd + oo)) return 1;
     if (dd == 0.0) return 2;
+    if (!has_ref) { c[0] = o_world[0]; c[1] = o_world[1]; c[2] = o_world[2]; has_ref = true; }
+    const double o[3] = {o_world[0] - c[0], o_world[1] - c[1], o_world[2] - c[2]};
     const double s = 1.0 / dd;
     const double e0 = d[0] * s, e1 = d[1] * s, e2 = d[2] * s;
     a00 += 1.0 - d[0] * e0;
@@ -65,9 +71,9 @@ struct NormalEq {
       return false;
     }
     const double inv = 1.0 / det;
-    X[0] = (c00 * b0 + c01 * b1 + c02 * b2) * inv;
-    X[1] = (c01 * b0 + c11 * b1 + c12 * b2) * inv;
-    X[2] = (c02 * b0 + c12 * b1 + c22 * b2) * inv;
+    X[0] = c[0] + (c00 * b0 + c01 * b1 + c02 * b2) * inv;
+    X[1] = c[1] + (c01 * b0 + c11 * b1 + c12 * b2) * inv;
+    X[2] = c[2] + (c02 * b0 + c12 * b1 + c22 * b2) * inv;
     return true;
   }
 };

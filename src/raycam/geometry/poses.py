@@ -62,8 +62,8 @@ def so3_log(R: ArrayLike) -> NDArray[np.float64]:
     """Rotation vectors of rotation matrices, (...,3,3) -> (...,3), angle in [0, pi].
 
     Stable everywhere: near 0 by the series of theta/sin(theta); near pi the axis is read
-    from the symmetric part (R + R^T)/2 = I + (1-cos theta) a a^T, its sign from the
-    antisymmetric part.
+    from the symmetric part (R + R^T)/2 = cos(theta) I + (1 - cos(theta)) a a^T, its sign from
+    the antisymmetric part.
     """
     R = as_float_array("so3_log", "R", R)
     if R.shape[-2:] != (3, 3):
@@ -88,8 +88,8 @@ def so3_log(R: ArrayLike) -> NDArray[np.float64]:
         thp = theta[near_pi] if theta.ndim else np.atleast_1d(theta)
         vp = v[near_pi] if v.ndim > 1 else v[None]
         S = 0.5 * (Rp + np.swapaxes(Rp, -1, -2))
-        one_minus_cos = 1.0 - np.cos(thp)
-        aat = (S - np.eye(3)) / one_minus_cos[:, None, None]
+        cos_p = np.cos(thp)
+        aat = (S - cos_p[:, None, None] * np.eye(3)) / (1.0 - cos_p)[:, None, None]
         # the column of a a^T with the largest diagonal gives a (up to sign) robustly
         idx = np.argmax(np.einsum("...ii->...i", aat), axis=-1)
         axis = aat[np.arange(len(idx)), :, idx]
