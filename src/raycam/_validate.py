@@ -28,8 +28,9 @@ __all__ = [
 
 
 def fmt_shape(shape: Sequence[int | None | str]) -> str:
-    """Render an expected shape like ``(N,3)``; ``None`` renders as its name."""
-    return "(" + ",".join("N" if s is None else str(s) for s in shape) + ")"
+    """Render a shape like ``(N,3)`` or ``(3,)``; ``None`` entries render as ``N``."""
+    parts = ["N" if s is None else str(s) for s in shape]
+    return "(" + ",".join(parts) + ("," if len(parts) == 1 else "") + ")"
 
 
 def _shape_ok(shape: tuple[int, ...], expected: Sequence[int | None | str]) -> bool:
