@@ -1,0 +1,226 @@
+"""Dense pixel -> screen correspondences from structured-light images of a flat screen.
+
+The seed's footnote: "a flat screen as calibration grid, taking images of several black & white
+patterns that together uniquely encode the position of pixels on the screen". raycam encodes
+each screen axis with a binary reflected Gray code (each bit shown with its inverse, so the
+per-pixel threshold needs no calibration) and refines the integer code with a sinusoidal
+phase shift (``n_phase`` images of period ``period_px``) to a sub-pixel screen position.
+
+    patterns = ScreenPatterns(screen_width_px=1920, screen_height_px=1080)
+    stack = patterns.images()                  # (K, 1080, 1920) float in [0, 1]: show these
+    captured = ...                             # (K, H, W) camera images, in the same order
+    code = decode_screen_patterns(captured, patterns)
+    code.screen_xy_px, code.valid              # (H, W, 2) screen pixel per camera pixel
+
+``render_screen_patterns`` simulates the captures for any ray source (a simulated device) so
+the whole chain is tested end to end.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .._validate import as_float_array, check_positive
+
+__all__ = ["ScreenPatterns", "ScreenDecoding", "decode_screen_patterns", "render_screen_patterns", "gray_encode", "gray_decode"]
+
+
+def gray_encode(n: ArrayLike) -> NDArray[np.int64]:
+    """Binary reflected Gray code of non-negative integers."""
+    n = np.asarray(n, dtype=np.int64)
+    return n ^ (n >> 1)
+
+
+def gray_decode(g: ArrayLike) -> NDArray[np.int64]:
+    """Inverse of :func:`gray_encode`."""
+    g = np.asarray(g, dtype=np.int64).copy()
+    shift = g >> 1
+    while np.any(shift):
+        g ^= shift
+        shift >>= 1
+    return g
+
+
+@dataclass(frozen=True)
+class ScreenPatterns:
+    """The pattern sequence for a screen of ``screen_width_px x screen_height_px`` pixels.
+
+    Order of the sequence, for axis x then axis y: for each Gray-code bit (most significant
+    first) the pattern and its inverse, then ``n_phase`` sinusoids shifted by 2 pi k / n_phase.
+    """
+
+    screen_width_px: int
+    screen_height_px: int
+    period_px: int = 16
+    n_phase: int = 4
+
+    def __post_init__(self):
+        for name in ("screen_width_px", "screen_height_px", "period_px", "n_phase"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise ValueError(f"ScreenPatterns: {name} must be a positive integer, got {v!r}")
+        if self.n_phase < 3:
+            raise ValueError(f"ScreenPatterns: n_phase must be >= 3, got {self.n_phase}")
+        if self.period_px < 4:
+            raise ValueError(f"ScreenPatterns: period_px must be >= 4, got {self.period_px}")
+
+    def bits(self, axis: int) -> int:
+        size = self.screen_width_px if axis == 0 else self.screen_height_px
+        return max(1, int(np.ceil(np.log2(size))))
+
+    def __len__(self) -> int:
+        return sum(2 * self.bits(a) + self.n_phase for a in (0, 1))
+
+    def values(self, screen_xy_px: ArrayLike) -> NDArray[np.float64]:
+        """Intensities (K, ...) of every pattern at continuous screen positions (..., 2).
+
+        Gray-code patterns are constant over each screen pixel (pixel i covers [i - 0.5, i + 0.5));
+        the sinusoids are evaluated at the continuous position.
+        """
+        s = np.asarray(screen_xy_px, dtype=np.float64)
+        out = []
+        for axis in (0, 1):
+            c = s[..., axis]
+            code = gray_encode(np.floor(c + 0.5).astype(np.int64).clip(0, None))
+            for b in reversed(range(self.bits(axis))):
+                bit = ((code >> b) & 1).astype(np.float64)
+                out += [bit, 1.0 - bit]
+            for k in range(self.n_phase):
+                out.append(0.5 + 0.5 * np.cos(2 * np.pi * c / self.period_px - 2 * np.pi * k / self.n_phase))
+        return np.stack(out)
+
+    def images(self) -> NDArray[np.float64]:
+        """(K, screen_height_px, screen_width_px) patterns to display, values in [0, 1]."""
+        y, x = np.mgrid[0:self.screen_height_px, 0:self.screen_width_px]
+        return self.values(np.stack([x, y], -1).astype(np.float64))
+
+
+@dataclass(frozen=True)
+class ScreenDecoding:
+    """Per camera pixel: the screen position it sees.
+
+    Attributes:
+        screen_xy_px: (H, W, 2) screen position in screen pixels (NaN where not valid).
+        valid: (H, W) bool: enough contrast in every bit, consistent code and phase.
+        modulation: (H, W) amplitude of the decoded sinusoid (a confidence).
+    """
+
+    screen_xy_px: NDArray[np.float64]
+    valid: NDArray[np.bool_]
+    modulation: NDArray[np.float64]
+
+    def correspondences(self, pixel_pitch: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Valid pixels (N,2) (u, v) and the screen points (N,3) in metric units (z = 0)."""
+        v, u = np.nonzero(self.valid)
+        xy = self.screen_xy_px[v, u] * float(pixel_pitch)
+        return np.c_[u, v].astype(np.float64), np.c_[xy, np.zeros(len(xy))]
+
+
+def decode_screen_patterns(captured: ArrayLike, patterns: ScreenPatterns, *, min_contrast: float = 0.1,
+                           max_code_phase_disagreement_px: float = 1.0) -> ScreenDecoding:
+    """Decode a captured pattern stack into screen positions.
+
+    Args:
+        captured: (K, H, W) camera images of the K patterns, in the order of
+            :class:`ScreenPatterns` (any intensity scale).
+        patterns: the sequence that was shown.
+        min_contrast: a pixel is invalid if any Gray bit differs from its inverse by less than
+            this fraction of the pixel's dynamic range (dark, saturated or off-screen pixels).
+        max_code_phase_disagreement_px: the phase-refined position must lie within this distance
+            of the Gray-code pixel; larger disagreements (wrong bits) are marked invalid.
+
+    Returns:
+        A :class:`ScreenDecoding`.
+    """
+    fn = "decode_screen_patterns"
+    img = as_float_array(fn, "captured", captured, (len(patterns), None, None))
+    check_positive(fn, "min_contrast", min_contrast)
+    lo, hi = img.min(axis=0), img.max(axis=0)
+    rng = np.maximum(hi - lo, 1e-12)
+    valid = (hi - lo) > 0
+    xy = np.empty(img.shape[1:] + (2,))
+    mod = np.full(img.shape[1:], np.inf)
+    k = 0
+    for axis in (0, 1):
+        nb = patterns.bits(axis)
+        code = np.zeros(img.shape[1:], dtype=np.int64)
+        for _ in range(nb):
+            diff = img[k] - img[k + 1]
+            valid &= np.abs(diff) > min_contrast * rng
+            code = (code << 1) | (diff > 0)
+            k += 2
+        integer = gray_decode(code).astype(np.float64)
+        ph = img[k:k + patterns.n_phase]
+        k += patterns.n_phase
+        shifts = 2 * np.pi * np.arange(patterns.n_phase) / patterns.n_phase
+        # I_k = a + b cos(phi - s_k): phi = atan2(sum I_k sin s_k, sum I_k cos s_k)
+        sn = np.tensordot(np.sin(shifts), ph, axes=1)
+        cs = np.tensordot(np.cos(shifts), ph, axes=1)
+        phi = np.arctan2(sn, cs)
+        amplitude = 2.0 * np.hypot(sn, cs) / patterns.n_phase
+        mod = np.minimum(mod, amplitude / rng)
+        frac = phi / (2 * np.pi) * patterns.period_px  # position modulo the period
+        # the refined position nearest the Gray-code pixel with the measured phase
+        refined = frac + patterns.period_px * np.round((integer - frac) / patterns.period_px)
+        valid &= np.abs(refined - integer) <= max_code_phase_disagreement_px
+        size = patterns.screen_width_px if axis == 0 else patterns.screen_height_px
+        valid &= (integer >= 0) & (integer < size)
+        xy[..., axis] = refined
+    valid &= mod > min_contrast
+    xy[~valid] = np.nan
+    return ScreenDecoding(xy, valid, mod)
+
+
+def render_screen_patterns(
+    rays_of_pixels: Callable[[NDArray[np.float64]], tuple[object, NDArray[np.bool_]]],
+    width: int,
+    height: int,
+    cam_from_screen,
+    patterns: ScreenPatterns,
+    pixel_pitch: float,
+    *,
+    noise: float = 0.0,
+    ambient: float = 0.05,
+    rng: np.random.Generator | None = None,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Simulate the camera images of the screen showing each pattern.
+
+    Each camera pixel's ray (``rays_of_pixels(pixels (N,2)) -> (Rays, valid)``, in the camera
+    frame) is intersected with the screen plane z = 0 of the screen frame; pixels that miss the
+    screen see only the ambient level.
+
+    Args:
+        width, height: camera image size.
+        cam_from_screen: raycam Pose of the screen in the camera frame.
+        pixel_pitch: screen pixel size in metric units.
+        noise: Gaussian noise sigma on the [0, 1] intensities.
+
+    Returns:
+        captured: (K, height, width) images.
+        truth_xy_px: (height, width, 2) the true screen position per camera pixel (NaN off screen).
+    """
+    rng = np.random.default_rng(0) if rng is None else rng
+    v, u = np.mgrid[0:height, 0:width]
+    px = np.c_[u.ravel(), v.ravel()].astype(np.float64)
+    rays, ok = rays_of_pixels(px)
+    screen_from_cam = cam_from_screen.inverse()
+    o = screen_from_cam.apply(np.nan_to_num(rays.origins))
+    d = screen_from_cam.apply_rotation(np.nan_to_num(rays.directions))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lam = -o[:, 2] / d[:, 2]
+    hit = ok & np.isfinite(lam) & (lam > 0)
+    P = o + lam[:, None] * d
+    s = P[:, :2] / pixel_pitch
+    hit &= np.all((s >= -0.5) & (s < [patterns.screen_width_px - 0.5, patterns.screen_height_px - 0.5]), axis=1)
+    s[~hit] = 0.0
+    vals = patterns.values(s)  # (K, N)
+    vals = ambient + (1 - 2 * ambient) * vals
+    vals[:, ~hit] = ambient
+    if noise > 0:
+        vals = vals + noise * rng.normal(size=vals.shape)
+    truth = np.where(hit[:, None], s, np.nan).reshape(height, width, 2)
+    return vals.reshape(len(patterns), height, width), truth
