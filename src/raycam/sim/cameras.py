@@ -500,7 +500,8 @@ class Catadioptric(Device):
     Projection: exact through ``focus`` for central mirrors (the mirror point is where the
     line from the focus to the scene point meets the mirror); otherwise by the radial root
     find (``radial=True``, rotationally symmetric) or by Newton from ``guide`` (a nearby
-    device, e.g. the aligned mirror).
+    device, e.g. the aligned mirror). ``image_radius`` (px) is the radius of the mirror's
+    image about the principal point for devices symmetric about the optical axis.
     """
 
     def __init__(self, name: str, description: str, width: int, height: int, Q: ArrayLike,

@@ -116,7 +116,8 @@ def _hyperbolic(width: int, height: int, a: float, c: float, max_elevation_deg: 
             f"effective viewpoint = near focus (0,0,{2 * c:g}); rim {max_elevation_deg:g} deg above the "
             f"focal plane, {r_img:.1f} px")
     aligned = Catadioptric("hyperbolic-mirror", desc, width, height, Q, sheet, rim, "central",
-                           {"points": F2[None].copy(), "lines": np.zeros((0, 6))}, K=K, focus=F2)
+                           {"points": F2[None].copy(), "lines": np.zeros((0, 6))}, K=K, focus=F2,
+                           image_radius=r_img)
     if offset is None:
         return aligned
     off = np.asarray(offset, dtype=np.float64)
@@ -166,7 +167,8 @@ def parabolic_mirror(width: int = 480, height: int = 480, h: float = 0.02, focus
             f"above the focal plane, {r_img:.1f} px")
     return Catadioptric("parabolic-mirror", desc, width, height, Q, _everywhere, lambda P: P[:, 2] <= z_rim, "central",
                         {"points": F[None].copy(), "lines": np.zeros((0, 6))},
-                        ortho_scale=scale, ortho_center=((width - 1) / 2.0, (height - 1) / 2.0), focus=F)
+                        ortho_scale=scale, ortho_center=((width - 1) / 2.0, (height - 1) / 2.0), focus=F,
+                        image_radius=r_img)
 
 
 def _ry(deg: float) -> np.ndarray:

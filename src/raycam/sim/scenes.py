@@ -104,9 +104,13 @@ def project_target_points(dev: Device, target: Target, cam_from_target: Pose) ->
 
 
 def _dense_hits(dev: Device, target: Target, cam_from_target: Pose, pixels: _F) -> tuple[_F, _I, NDArray[np.bool_]]:
+    """Target points (target frame) seen by the pixels, their patches and a hit mask."""
     rays, valid = dev.rays(pixels)
-    pts, pid, _ = intersect_target(rays.transform(cam_from_target.inverse()), target)
-    return pts, pid, valid & (pid >= 0)
+    pts = np.full((len(pixels), 3), np.nan)
+    pid = np.full(len(pixels), -1, dtype=np.int64)
+    if valid.any():
+        pts[valid], pid[valid], _ = intersect_target(rays[valid].transform(cam_from_target.inverse()), target)
+    return pts, pid, pid >= 0
 
 
 def _visible_fraction(dev: Device, target: Target, pose: Pose) -> float:
