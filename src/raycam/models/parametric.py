@@ -1,0 +1,577 @@
+"""Parametric central camera models: pinhole + Brown-Conrady, Kannala-Brandt, unified (Mei).
+
+All three map a point in the camera frame (x right, y down, z forward) to a pixel (u, v) with
+(0, 0) the centre of the top-left pixel, the OpenCV convention, so their pixels equal
+``cv2.projectPoints`` / ``cv2.fisheye.projectPoints`` for the same parameters.
+
+Every model offers
+
+- ``project(points_cam, return_jacobian=False)`` -> ``(pixels (N,2), valid (N,))`` and, with
+  the Jacobian, also ``dpixel_dpoint (N,2,3)`` and ``dpixel_dparams (N,2,P)`` (parameter order
+  of ``params``);
+- ``unproject(pixels)`` -> ``(unit directions (N,3), valid (N,))``, inverting the distortion
+  by a vectorised safeguarded Newton iteration;
+- ``to_generic(step=1, mask=None)`` -> a central :class:`~raycam.models.GenericCamera`.
+
+``valid`` is False (and the outputs NaN) where the model is not one-to-one: points behind a
+pinhole, beyond the radius where the radial distortion folds back, or outside the unified
+model's injective region.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .._validate import as_float_array, check_positive
+
+__all__ = ["PinholeBrown", "KannalaBrandt", "UnifiedOmni"]
+
+_NEWTON_ITERS = 50
+_SCAN = 20000  # samples used to find where a radial distortion stops being monotonic
+
+
+# ---------------------------------------------------------------- shared helpers
+
+def _points(func: str, points: ArrayLike) -> tuple[NDArray[np.float64], bool]:
+    P = as_float_array(func, "points_cam", points, [(None, 3), (3,)])
+    return np.atleast_2d(P), P.ndim == 1
+
+
+def _pixels(func: str, pixels: ArrayLike) -> tuple[NDArray[np.float64], bool]:
+    q = as_float_array(func, "pixels", pixels, [(None, 2), (2,)])
+    return np.atleast_2d(q), q.ndim == 1
+
+
+def _nan_where(valid: NDArray[np.bool_], *arrays: NDArray[np.float64]) -> None:
+    for a in arrays:
+        a[~valid] = np.nan
+
+
+def _squeeze(single: bool, out: tuple) -> tuple:
+    return tuple(o[0] for o in out) if single else out
+
+
+def _check_coeffs(func: str, name: str, value: ArrayLike, sizes: tuple[int, ...]) -> tuple[float, ...]:
+    c = as_float_array(func, name, value, [(n,) for n in sizes])
+    return tuple(float(x) for x in c)
+
+
+def _first_fold(g_prime, hi: float) -> float:
+    """Smallest t in (0, hi] where the sampled derivative g'(t) stops being positive, else hi."""
+    t = np.linspace(0.0, hi, _SCAN + 1)[1:]
+    bad = np.flatnonzero(~(g_prime(t) > 0))
+    return float(t[bad[0] - 1]) if bad.size else hi
+
+
+# ---------------------------------------------------------------- Brown-Conrady (normalised)
+
+def _brown_distort(x: NDArray, y: NDArray, k: NDArray):
+    """Brown-Conrady on normalised coordinates, OpenCV's rational form.
+
+    ``k`` = (k1, k2, p1, p2, k3, k4, k5, k6). Returns xd, yd (N,), d(xd,yd)/d(x,y) (N,2,2) and
+    d(xd,yd)/dk (N,2,8).
+    """
+    k1, k2, p1, p2, k3, k4, k5, k6 = k
+    r2 = x * x + y * y
+    A = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    B = 1 + r2 * (k4 + r2 * (k5 + r2 * k6))
+    rad = A / B
+    dA = k1 + r2 * (2 * k2 + 3 * k3 * r2)
+    dB = k4 + r2 * (2 * k5 + 3 * k6 * r2)
+    drad = (dA * B - A * dB) / (B * B)  # d rad / d r2
+    xy = x * y
+    xd = x * rad + 2 * p1 * xy + p2 * (r2 + 2 * x * x)
+    yd = y * rad + p1 * (r2 + 2 * y * y) + 2 * p2 * xy
+    J = np.empty(x.shape + (2, 2))
+    J[:, 0, 0] = rad + 2 * x * x * drad + 2 * p1 * y + 6 * p2 * x
+    J[:, 0, 1] = 2 * xy * drad + 2 * p1 * x + 2 * p2 * y
+    J[:, 1, 0] = 2 * xy * drad + 2 * p1 * x + 2 * p2 * y
+    J[:, 1, 1] = rad + 2 * y * y * drad + 6 * p1 * y + 2 * p2 * x
+    r4, r6 = r2 * r2, r2 * r2 * r2
+    Dk = np.zeros(x.shape + (2, 8))
+    for col, rp in ((0, r2), (1, r4), (4, r6)):
+        Dk[:, 0, col] = x * rp / B
+        Dk[:, 1, col] = y * rp / B
+    for col, rp in ((5, r2), (6, r4), (7, r6)):
+        Dk[:, 0, col] = -x * A * rp / (B * B)
+        Dk[:, 1, col] = -y * A * rp / (B * B)
+    Dk[:, 0, 2], Dk[:, 1, 2] = 2 * xy, r2 + 2 * y * y
+    Dk[:, 0, 3], Dk[:, 1, 3] = r2 + 2 * x * x, 2 * xy
+    return xd, yd, J, Dk
+
+
+def _brown_max_r2(k: NDArray) -> float:
+    """Largest r^2 (up to 400, i.e. 87 degrees off axis) on which r * rad(r^2) increases."""
+    k1, k2, _, _, k3, k4, k5, k6 = k
+
+    def g_prime(r2):
+        A = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
+        B = 1 + r2 * (k4 + r2 * (k5 + r2 * k6))
+        dA = k1 + r2 * (2 * k2 + 3 * k3 * r2)
+        dB = k4 + r2 * (2 * k5 + 3 * k6 * r2)
+        # d(r rad)/dr = rad + 2 r^2 rad', and B must stay positive
+        return np.where(B > 0, A / B + 2 * r2 * (dA * B - A * dB) / (B * B), -1.0)
+
+    return _first_fold(g_prime, 400.0)
+
+
+def _brown_inside(x, y, J, k, max_r2):
+    det = J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0]
+    return (x * x + y * y < max_r2) & (det > 0)
+
+
+def _brown_undistort(xd: NDArray, yd: NDArray, k: NDArray, max_r2: float):
+    """Invert :func:`_brown_distort` by damped Newton. Returns x, y (N,), ok (N,)."""
+    target = np.stack([xd, yd], axis=1)
+    z = target.copy()
+    n = len(z)
+    ok = np.zeros(n, dtype=bool)
+    active = np.arange(n)
+    for _ in range(_NEWTON_ITERS):
+        if active.size == 0:
+            break
+        za = z[active]
+        fx, fy, J, _ = _brown_distort(za[:, 0], za[:, 1], k)
+        res = np.stack([fx, fy], axis=1) - target[active]
+        err = np.linalg.norm(res, axis=1)
+        tol = 1e-14 * (1.0 + np.linalg.norm(target[active], axis=1))
+        done = err <= tol
+        ok[active[done]] = True
+        keep = ~done
+        active, za, J, res, err = active[keep], za[keep], J[keep], res[keep], err[keep]
+        det = J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0]
+        good = np.abs(det) > 1e-300
+        step = np.zeros_like(za)
+        step[good] = np.linalg.solve(J[good], res[good][:, :, None])[:, :, 0]
+        alpha = np.ones(len(za))
+        for _ in range(20):  # backtrack where the residual grows
+            zn = za - alpha[:, None] * step
+            gx, gy, _, _ = _brown_distort(zn[:, 0], zn[:, 1], k)
+            grew = np.hypot(gx - target[active, 0], gy - target[active, 1]) > err
+            if not grew.any():
+                break
+            alpha[grew] *= 0.5
+        z[active] = zn
+        still = good & (np.linalg.norm(alpha[:, None] * step, axis=1) > 0)
+        active = active[still]
+    if active.size:  # last check for rows that converged on the final step
+        fx, fy, _, _ = _brown_distort(z[active, 0], z[active, 1], k)
+        err = np.hypot(fx - xd[active], fy - yd[active])
+        ok[active] = err <= 1e-12 * (1.0 + np.hypot(xd[active], yd[active]))
+    x, y = z[:, 0], z[:, 1]
+    _, _, J, _ = _brown_distort(x, y, k)
+    ok &= _brown_inside(x, y, J, k, max_r2)
+    return x, y, ok
+
+
+# ---------------------------------------------------------------- base class
+
+class _Parametric:
+    """Shared behaviour: input checks, Jacobian plumbing, conversion to a GenericCamera."""
+
+    width: int
+    height: int
+
+    def _check_size(self) -> None:
+        name = type(self).__name__
+        for nm in ("width", "height"):
+            v = getattr(self, nm)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise ValueError(f"{name}: {nm} must be a positive integer, got {v!r}")
+
+    def project(self, points_cam: ArrayLike, *, return_jacobian: bool = False):
+        """Project points in the camera frame to pixels.
+
+        Args:
+            points_cam: (N,3) or (3,) points in the camera frame (x right, y down, z forward).
+            return_jacobian: also return the Jacobians.
+
+        Returns:
+            pixels: (N,2) (u, v), NaN where not ``valid``.
+            valid: (N,) bool, False where the model is not defined or not one-to-one.
+            dpixel_dpoint: (N,2,3), only with ``return_jacobian``; NaN where not valid.
+            dpixel_dparams: (N,2,P) in the order of :attr:`param_names`; only with
+                ``return_jacobian``.
+        """
+        P, single = _points(f"{type(self).__name__}.project", points_cam)
+        pix, valid, dp, dk = self._project(P)
+        _nan_where(valid, pix, dp, dk)
+        out = (pix, valid, dp, dk) if return_jacobian else (pix, valid)
+        return _squeeze(single, out)
+
+    def unproject(self, pixels: ArrayLike):
+        """Unit ray directions of pixels.
+
+        Args:
+            pixels: (N,2) or (2,) pixel positions (u, v), (0,0) the centre of the top-left pixel.
+
+        Returns:
+            directions: (N,3) unit vectors in the camera frame, NaN where not ``valid``.
+            valid: (N,) bool, False where no point projects to the pixel or the inverse of
+                the distortion did not converge.
+        """
+        q, single = _pixels(f"{type(self).__name__}.unproject", pixels)
+        d, valid = self._unproject(q)
+        _nan_where(valid, d)
+        return _squeeze(single, (d, valid))
+
+    def to_generic(self, step: int = 1, mask: ArrayLike | None = None):
+        """Sample this model as a central :class:`~raycam.models.GenericCamera` on a grid.
+
+        Samples sit at u = 0, step, 2 step, ... until the last column ``width - 1`` is covered
+        (the last sample may lie up to ``step - 1`` pixels beyond it), likewise for v, so
+        every pixel of the image can be interpolated.
+
+        Args:
+            step: grid spacing in pixels, a positive integer.
+            mask: optional (height, width) bool image; pixels where it is False are left
+                uncalibrated (samples beyond the image take the mask of the nearest pixel).
+
+        Returns:
+            GenericCamera of kind ``central`` with centre (0,0,0) and reference direction
+            +z (the optical axis), so bilinear interpolation is exact for a pinhole.
+        """
+        from .generic import GenericCamera, PixelGrid
+
+        func = f"{type(self).__name__}.to_generic"
+        if isinstance(step, bool) or not isinstance(step, (int, np.integer)) or step < 1:
+            raise ValueError(f"{func}: step must be a positive integer, got {step!r}")
+        nu = -(-(self.width - 1) // step) + 1
+        nv = -(-(self.height - 1) // step) + 1
+        grid = PixelGrid(u0=0.0, v0=0.0, step=float(step), nu=nu, nv=nv)
+        q = grid.pixels().reshape(-1, 2)
+        d, valid = self.unproject(q)
+        if mask is not None:
+            m = np.asarray(mask)
+            if m.shape != (self.height, self.width):
+                raise ValueError(f"{func}: mask must have shape ({self.height},{self.width}), got {m.shape}")
+            if m.dtype != bool:
+                raise TypeError(f"{func}: mask must be a bool array, got dtype {m.dtype}")
+            iu = np.minimum(q[:, 0].astype(int), self.width - 1)
+            iv = np.minimum(q[:, 1].astype(int), self.height - 1)
+            valid &= m[iv, iu]
+        d[~valid] = np.nan
+        return GenericCamera.central(
+            np.zeros(3), d.reshape(nv, nu, 3), width=self.width, height=self.height, grid=grid,
+            mask=valid.reshape(nv, nu), ref_direction=(0.0, 0.0, 1.0),
+            metadata={"source_model": repr(self)},
+        )
+
+
+# ---------------------------------------------------------------- pinhole + Brown-Conrady
+
+@dataclass(frozen=True)
+class PinholeBrown(_Parametric):
+    """Pinhole with Brown-Conrady distortion, exactly OpenCV's ``projectPoints`` model.
+
+    With x = X/Z, y = Y/Z, r^2 = x^2 + y^2::
+
+        rad = (1 + k1 r^2 + k2 r^4 + k3 r^6) / (1 + k4 r^2 + k5 r^4 + k6 r^6)
+        x'  = x rad + 2 p1 x y + p2 (r^2 + 2 x^2)
+        y'  = y rad + p1 (r^2 + 2 y^2) + 2 p2 x y
+        u   = fx x' + cx,   v = fy y' + cy
+
+    Args:
+        width, height: image size in pixels.
+        fx, fy, cx, cy: focal lengths and principal point in pixels.
+        dist: OpenCV's 5 coefficients (k1, k2, p1, p2, k3) or 8 (.., k4, k5, k6).
+
+    ``params`` = (fx, fy, cx, cy, *dist), P = 9 or 12. ``valid`` requires Z > 0, r below the
+    radius where the radial profile r*rad folds back (searched up to r = 20), and a positive
+    Jacobian determinant of the distortion (so tangential terms do not fold the image).
+    """
+
+    width: int
+    height: int
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    dist: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0)
+    _k: Any = field(init=False, repr=False, compare=False)
+    _max_r2: float = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        self._check_size()
+        for nm in ("fx", "fy"):
+            object.__setattr__(self, nm, check_positive("PinholeBrown", nm, getattr(self, nm)))
+        for nm in ("cx", "cy"):
+            v = getattr(self, nm)
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.number)) or not math.isfinite(v):
+                raise ValueError(f"PinholeBrown: {nm} must be a finite number, got {v!r}")
+            object.__setattr__(self, nm, float(v))
+        dist = _check_coeffs("PinholeBrown", "dist", self.dist, (5, 8))
+        object.__setattr__(self, "dist", dist)
+        k = np.zeros(8)
+        k[: len(dist)] = dist
+        object.__setattr__(self, "_k", k)
+        object.__setattr__(self, "_max_r2", _brown_max_r2(k))
+
+    @property
+    def param_names(self) -> tuple[str, ...]:
+        """Names of the entries of :attr:`params`, the columns of ``dpixel_dparams``."""
+        return ("fx", "fy", "cx", "cy") + ("k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6")[: len(self.dist)]
+
+    @property
+    def params(self) -> NDArray[np.float64]:
+        """(P,) = (fx, fy, cx, cy, *dist)."""
+        return np.array([self.fx, self.fy, self.cx, self.cy, *self.dist])
+
+    @classmethod
+    def from_params(cls, params: ArrayLike, width: int, height: int) -> "PinholeBrown":
+        """Inverse of :attr:`params`; P = 9 or 12."""
+        p = as_float_array("PinholeBrown.from_params", "params", params, [(9,), (12,)])
+        return cls(width, height, *p[:4], dist=tuple(p[4:]))
+
+    def camera_matrix(self) -> NDArray[np.float64]:
+        """The 3x3 OpenCV camera matrix K."""
+        return np.array([[self.fx, 0, self.cx], [0, self.fy, self.cy], [0, 0, 1.0]])
+
+    def _project(self, P):
+        Z = P[:, 2]
+        front = Z > 0
+        Zs = np.where(front, Z, 1.0)
+        x, y = P[:, 0] / Zs, P[:, 1] / Zs
+        xd, yd, J, Dk = _brown_distort(x, y, self._k)
+        valid = front & _brown_inside(x, y, J, self._k, self._max_r2)
+        f = np.array([self.fx, self.fy])
+        pix = np.stack([self.fx * xd + self.cx, self.fy * yd + self.cy], axis=1)
+        dxy_dP = np.zeros((len(P), 2, 3))
+        dxy_dP[:, 0, 0] = dxy_dP[:, 1, 1] = 1 / Zs
+        dxy_dP[:, 0, 2], dxy_dP[:, 1, 2] = -x / Zs, -y / Zs
+        dp = f[None, :, None] * (J @ dxy_dP)
+        dk = np.zeros((len(P), 2, 4 + len(self.dist)))
+        dk[:, 0, 0], dk[:, 1, 1] = xd, yd
+        dk[:, 0, 2] = dk[:, 1, 3] = 1.0
+        dk[:, :, 4:] = f[None, :, None] * Dk[:, :, : len(self.dist)]
+        return pix, valid, dp, dk
+
+    def _unproject(self, q):
+        xd, yd = (q[:, 0] - self.cx) / self.fx, (q[:, 1] - self.cy) / self.fy
+        x, y, ok = _brown_undistort(xd, yd, self._k, self._max_r2)
+        d = np.stack([x, y, np.ones_like(x)], axis=1)
+        return d / np.linalg.norm(d, axis=1, keepdims=True), ok
+
+
+# ---------------------------------------------------------------- Kannala-Brandt
+
+@dataclass(frozen=True)
+class KannalaBrandt(_Parametric):
+    """Kannala-Brandt fisheye, OpenCV's ``cv2.fisheye`` model (skew alpha = 0).
+
+    With theta the angle between the point and the optical axis (atan2, so points behind the
+    camera are allowed for fields of view beyond 180 degrees) and phi its azimuth::
+
+        theta_d = theta (1 + k1 theta^2 + k2 theta^4 + k3 theta^6 + k4 theta^8)
+        u = fx theta_d cos(phi) + cx,   v = fy theta_d sin(phi) + cy
+
+    Args:
+        width, height: image size in pixels.
+        fx, fy, cx, cy: in pixels.
+        k: (k1, k2, k3, k4).
+
+    ``params`` = (fx, fy, cx, cy, k1, k2, k3, k4). ``valid`` requires theta below the first
+    angle where theta_d stops increasing (at most pi) and a point off the origin.
+    """
+
+    width: int
+    height: int
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    k: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    _theta_max: float = field(init=False, repr=False, compare=False)
+
+    @property
+    def param_names(self) -> tuple[str, ...]:
+        """Names of the entries of :attr:`params`, the columns of ``dpixel_dparams``."""
+        return ("fx", "fy", "cx", "cy", "k1", "k2", "k3", "k4")
+
+    def __post_init__(self) -> None:
+        self._check_size()
+        for nm in ("fx", "fy"):
+            object.__setattr__(self, nm, check_positive("KannalaBrandt", nm, getattr(self, nm)))
+        for nm in ("cx", "cy"):
+            v = getattr(self, nm)
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.number)) or not math.isfinite(v):
+                raise ValueError(f"KannalaBrandt: {nm} must be a finite number, got {v!r}")
+            object.__setattr__(self, nm, float(v))
+        object.__setattr__(self, "k", _check_coeffs("KannalaBrandt", "k", self.k, (4,)))
+        object.__setattr__(self, "_theta_max", _first_fold(self._dtheta_d, math.pi))
+
+    @property
+    def params(self) -> NDArray[np.float64]:
+        return np.array([self.fx, self.fy, self.cx, self.cy, *self.k])
+
+    @classmethod
+    def from_params(cls, params: ArrayLike, width: int, height: int) -> "KannalaBrandt":
+        p = as_float_array("KannalaBrandt.from_params", "params", params, (8,))
+        return cls(width, height, *p[:4], k=tuple(p[4:]))
+
+    def _theta_d(self, t):
+        k1, k2, k3, k4 = self.k
+        t2 = t * t
+        return t * (1 + t2 * (k1 + t2 * (k2 + t2 * (k3 + t2 * k4))))
+
+    def _dtheta_d(self, t):
+        k1, k2, k3, k4 = self.k
+        t2 = t * t
+        return 1 + t2 * (3 * k1 + t2 * (5 * k2 + t2 * (7 * k3 + t2 * 9 * k4)))
+
+    def _project(self, P):
+        X, Y, Z = P[:, 0], P[:, 1], P[:, 2]
+        rho = np.hypot(X, Y)
+        n2 = rho * rho + Z * Z
+        valid = n2 > 0
+        theta = np.arctan2(rho, Z)
+        valid &= theta < self._theta_max
+        on_axis = rho == 0
+        rs = np.where(on_axis, 1.0, rho)
+        cphi, sphi = np.where(on_axis, 0.0, X / rs), np.where(on_axis, 0.0, Y / rs)
+        td = self._theta_d(theta)
+        f = np.array([self.fx, self.fy])
+        c = np.stack([cphi, sphi], axis=1)
+        pix = f * td[:, None] * c + np.array([self.cx, self.cy])
+        # d theta / dP and d(cos phi, sin phi) / dP
+        n2s = np.where(valid, n2, 1.0)
+        dth = np.stack([Z * cphi, Z * sphi, -rho], axis=1) / n2s[:, None]
+        dc = np.zeros((len(P), 2, 3))
+        r3 = rs**3
+        dc[:, 0, 0], dc[:, 0, 1] = Y * Y / r3, -X * Y / r3
+        dc[:, 1, 0], dc[:, 1, 1] = -X * Y / r3, X * X / r3
+        dtd = self._dtheta_d(theta)
+        dp = f[None, :, None] * (dtd[:, None, None] * c[:, :, None] * dth[:, None, :] + td[:, None, None] * dc)
+        # on the axis the azimuth is undefined but the limit is a pinhole: d(x',y')/d(X,Y) = I/Z
+        ax = np.flatnonzero(on_axis & valid)
+        dp[ax] = 0.0
+        dp[ax, 0, 0], dp[ax, 1, 1] = self.fx / Z[ax], self.fy / Z[ax]
+        dk = np.zeros((len(P), 2, 8))
+        dk[:, 0, 0], dk[:, 1, 1] = td * cphi, td * sphi
+        dk[:, 0, 2] = dk[:, 1, 3] = 1.0
+        for i in range(4):
+            tp = theta ** (2 * i + 3)
+            dk[:, :, 4 + i] = f * tp[:, None] * c
+        return pix, valid, dp, dk
+
+    def _unproject(self, q):
+        m = np.stack([(q[:, 0] - self.cx) / self.fx, (q[:, 1] - self.cy) / self.fy], axis=1)
+        td = np.linalg.norm(m, axis=1)
+        tmax = self._theta_max
+        ok = td < self._theta_d(tmax)
+        # safeguarded Newton on the increasing function theta_d(theta) over [0, theta_max]
+        lo, hi = np.zeros_like(td), np.full_like(td, tmax)
+        t = np.clip(td, 0.0, tmax)
+        for _ in range(_NEWTON_ITERS * 2):
+            g = self._theta_d(t) - td
+            lo, hi = np.where(g < 0, t, lo), np.where(g > 0, t, hi)
+            tn = t - g / self._dtheta_d(t)
+            outside = ~((tn > lo) & (tn < hi))
+            tn = np.where(outside, 0.5 * (lo + hi), tn)
+            if np.all(np.abs(tn - t) <= 1e-16 * (1 + t)):
+                t = tn
+                break
+            t = tn
+        ok &= np.abs(self._theta_d(t) - td) <= 1e-13 * (1 + td)
+        tds = np.where(td > 0, td, 1.0)
+        s = np.where(td > 0, np.sin(t) / tds, 0.0)
+        d = np.stack([m[:, 0] * s, m[:, 1] * s, np.cos(t)], axis=1)
+        return d, ok
+
+
+# ---------------------------------------------------------------- unified (Mei)
+
+@dataclass(frozen=True)
+class UnifiedOmni(_Parametric):
+    """Unified omnidirectional model (Geyer-Daniilidis, Mei-Rives) with optional distortion.
+
+    The point is put on the unit sphere, s = P/|P|, moved by xi along z and projected by a
+    pinhole with Brown-Conrady distortion on (k1, k2, p1, p2) (Mei's toolbox and OpenCV's
+    ``omnidir``; k3 is not part of this model)::
+
+        m = (s_x, s_y, s_z + xi);  (x, y) = (m_x/m_z, m_y/m_z);  then as PinholeBrown.
+
+    xi = 0 is a pinhole, xi = 1 a parabolic mirror with orthographic camera.
+
+    Args:
+        width, height: image size in pixels.
+        xi: mirror parameter, >= 0.
+        fx, fy, cx, cy: in pixels (generalised focal lengths).
+        dist: () for no distortion, or (k1, k2, p1, p2).
+
+    ``params`` = (xi, fx, fy, cx, cy, *dist), P = 5 or 9. ``valid`` requires s_z > -w with
+    w = min(xi, 1/xi), the region where the model is one-to-one, and the distortion
+    conditions of :class:`PinholeBrown`.
+    """
+
+    width: int
+    height: int
+    xi: float
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    dist: tuple[float, ...] = ()
+    _pin: Any = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        self._check_size()
+        object.__setattr__(self, "xi", check_positive("UnifiedOmni", "xi", self.xi, allow_zero=True))
+        dist = _check_coeffs("UnifiedOmni", "dist", self.dist, (0, 4))
+        object.__setattr__(self, "dist", dist)
+        brown = (tuple(dist) + (0.0,)) if dist else (0.0,) * 5
+        pin = PinholeBrown(self.width, self.height, self.fx, self.fy, self.cx, self.cy, dist=brown)
+        for nm in ("fx", "fy", "cx", "cy"):
+            object.__setattr__(self, nm, getattr(pin, nm))
+        object.__setattr__(self, "_pin", pin)
+
+    @property
+    def param_names(self) -> tuple[str, ...]:
+        """Names of the entries of :attr:`params`, the columns of ``dpixel_dparams``."""
+        return ("xi", "fx", "fy", "cx", "cy") + (("k1", "k2", "p1", "p2") if self.dist else ())
+
+    @property
+    def params(self) -> NDArray[np.float64]:
+        return np.array([self.xi, self.fx, self.fy, self.cx, self.cy, *self.dist])
+
+    @classmethod
+    def from_params(cls, params: ArrayLike, width: int, height: int) -> "UnifiedOmni":
+        p = as_float_array("UnifiedOmni.from_params", "params", params, [(5,), (9,)])
+        return cls(width, height, *p[:5], dist=tuple(p[5:]))
+
+    @property
+    def _w(self) -> float:
+        return min(self.xi, 1.0 / self.xi) if self.xi > 0 else 0.0
+
+    def _project(self, P):
+        n = np.linalg.norm(P, axis=1)
+        ns = np.where(n > 0, n, 1.0)
+        s = P / ns[:, None]
+        m = s + np.array([0.0, 0.0, self.xi])
+        pix, valid, dp_dm, dk_pin = self._pin._project(m)
+        valid &= (n > 0) & (s[:, 2] > -self._w)
+        ds_dP = (np.eye(3)[None] - s[:, :, None] * s[:, None, :]) / ns[:, None, None]
+        dp = dp_dm @ ds_dP
+        nd = len(self.dist)
+        dk = np.empty((len(P), 2, 5 + nd))
+        dk[:, :, 0] = dp_dm[:, :, 2]
+        dk[:, :, 1:5] = dk_pin[:, :, :4]
+        dk[:, :, 5:] = dk_pin[:, :, 4 : 4 + nd]
+        return pix, valid, dp, dk
+
+    def _unproject(self, q):
+        d_pin, ok = self._pin._unproject(q)
+        x, y = d_pin[:, 0] / d_pin[:, 2], d_pin[:, 1] / d_pin[:, 2]
+        r2 = x * x + y * y
+        xi = self.xi
+        disc = 1 + (1 - xi * xi) * r2
+        ok &= disc >= 0
+        lam = (xi + np.sqrt(np.maximum(disc, 0.0))) / (1 + r2)
+        s = np.stack([lam * x, lam * y, lam - xi], axis=1)
+        ok &= s[:, 2] > -self._w
+        return s / np.linalg.norm(s, axis=1, keepdims=True), ok
