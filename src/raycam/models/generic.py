@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._validate import as_float_array, check_choice, check_positive
+from .._validate import as_float_array, check_choice, check_positive, fmt_shape
 from ..geometry.rays import Rays
 
 __all__ = ["GenericCamera", "PixelGrid", "KINDS"]
@@ -155,12 +155,12 @@ class GenericCamera:
             self.grid = None
         else:
             if D.ndim != 3 or D.shape[-1] != 3:
-                raise ValueError(f"{func}: directions must have shape (nv,nu,3) on a grid, got {D.shape}")
+                raise ValueError(f"{func}: directions must have shape (nv,nu,3) on a grid, got {fmt_shape(D.shape)}")
             self.grid = grid if grid is not None else PixelGrid(0.0, 0.0, 1.0, D.shape[1], D.shape[0])
             self.sample_pixels = None
             shape = self.grid.shape
         if D.shape != shape + (3,):
-            raise ValueError(f"{func}: directions must have shape {shape + (3,)}, got {D.shape}")
+            raise ValueError(f"{func}: directions must have shape {fmt_shape(shape + (3,))}, got {fmt_shape(D.shape)}")
         if mask is None:
             m = np.isfinite(D).all(axis=-1)
         else:
@@ -168,7 +168,7 @@ class GenericCamera:
             if m.dtype != bool:
                 raise TypeError(f"{func}: mask must be a bool array, got dtype {m.dtype}")
             if m.shape != shape:
-                raise ValueError(f"{func}: mask must have shape {shape}, got {m.shape}")
+                raise ValueError(f"{func}: mask must have shape {fmt_shape(shape)}, got {fmt_shape(m.shape)}")
             m = m.copy()
         self.mask = m
         if not m.any():
@@ -318,9 +318,9 @@ class GenericCamera:
             if par.any():
                 raise ValueError(f"{func}: ray at row {int(np.flatnonzero(ok)[np.argmax(par)])} is parallel to the axis")
             w = a0 - o
-            s = (b * (w @ d) - (w @ a)) / (1 - b * b)
-            t = (w @ d) - b * (w @ a)
-            t = t / (1 - b * b)
+            wd, wa = np.sum(w * d, axis=1), w @ a
+            s = (b * wd - wa) / (1 - b * b)
+            t = (wd - b * wa) / (1 - b * b)
             off = np.linalg.norm(a0 + s[:, None] * a - (o + t[:, None] * d), axis=1)
             _check_offset(func, "the axis", off, max_offset, np.flatnonzero(ok))
             extra.update(axis_point=a0, axis_direction=a)
@@ -370,8 +370,9 @@ class GenericCamera:
         elif self.kind == "noncentral":
             q = self._flat(self.points)
             parts.append(q - (q @ r)[:, None] * h)
-        self._F = np.concatenate(parts, axis=1)
         self._m = self.mask.reshape(-1)
+        self._F = np.concatenate(parts, axis=1)
+        self._F[~self._m] = 0.0  # uncalibrated corners only ever enter with weight 0
         self._kdtree = None
         self._rbf = None
         if self.grid is None:
@@ -421,9 +422,27 @@ class GenericCamera:
             frac.append(a)
         (i0, i1), (j0, j1) = corner
         a, b = frac
-        idx = np.stack([j0 * g.nu + i0, j0 * g.nu + i1, j1 * g.nu + i0, j1 * g.nu + i1], axis=1)
-        valid &= self._m[idx].all(axis=1)
+
+        def corners(i0, i1, j0, j1):
+            return np.stack([j0 * g.nu + i0, j0 * g.nu + i1, j1 * g.nu + i0, j1 * g.nu + i1], axis=1)
+
+        idx = corners(i0, i1, j0, j1)
+        # on a node or an edge, take the neighbouring cell if it is fully calibrated and this
+        # one is not, so derivatives (used by project) come from a calibrated cell
+        for su, sv in ((1, 0), (0, 1), (1, 1)):
+            move = ~self._m[idx].all(axis=1) & (i0 >= su) & (j0 >= sv)
+            move &= ((a == 0) | (su == 0)) & ((b == 0) | (sv == 0))
+            if g.nu == 1 and su or g.nv == 1 and sv or not move.any():
+                continue
+            ni0, nj0 = i0 - su, j0 - sv
+            nidx = corners(ni0, ni0 + 1 if g.nu > 1 else ni0, nj0, nj0 + 1 if g.nv > 1 else nj0)
+            move &= self._m[nidx].all(axis=1)
+            i0, j0 = np.where(move, ni0, i0), np.where(move, nj0, j0)
+            i1, j1 = np.minimum(i0 + 1, g.nu - 1), np.minimum(j0 + 1, g.nv - 1)
+            a, b = np.where(move & (su == 1), 1.0, a), np.where(move & (sv == 1), 1.0, b)
+            idx = corners(i0, i1, j0, j1)
         w = np.stack([(1 - a) * (1 - b), a * (1 - b), (1 - a) * b, a * b], axis=1)
+        valid &= (self._m[idx] | (w == 0)).all(axis=1)  # closed region: edges of a cell count
         wu = np.stack([-(1 - b), 1 - b, -b, b], axis=1) / g.step
         wv = np.stack([-(1 - a), -a, 1 - a, a], axis=1) / g.step
         Fc = self._F[idx]  # (N,4,k)
@@ -466,8 +485,9 @@ class GenericCamera:
                 the point on the axis (axial), the foot of the perpendicular from the frame
                 origin (non-central). NaN rows where not ``valid``.
             valid: (N,) bool (a scalar for a (2,) input): inside the calibrated region (on a
-                grid, all four corners of the cell calibrated; scattered, inside the convex
-                hull of the calibrated samples).
+                grid, the corners of the cell that carry weight are calibrated: inside a
+                cell all four, on an edge its two ends, on a node the node; scattered,
+                inside the convex hull of the calibrated samples).
         """
         q = as_float_array("GenericCamera.rays", "pixels", pixels, [(None, 2), (2,)])
         x, d, _, _, valid = self._lines(np.atleast_2d(q))
