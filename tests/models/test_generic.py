@@ -210,13 +210,17 @@ class TestProject:
         assert abs(p[0, 0] - (PIN.cx - PIN.fx / 2.9)) < 1e-9
         assert abs(p[1, 0] - (PIN.cx + PIN.fx / 2.9)) < 0.05
 
-    def test_max_distance(self, rng):
-        cam, _ = _pushbroom_like()
-        rays, _ = cam.rays(_subpixels(rng, 10, margin=10))
-        X = rays.points_at(5.0) + np.cross(rays.directions, [0.0, 0.0, 1.0]) * 0  # on the rays
-        assert cam.project(X, max_distance=0.0)[1].sum() >= 0  # accepted call
+    def test_max_distance(self):
+        """Outside the field of view: rejected by default, the closest pixel with max_distance=inf."""
+        cam = _central(center=(0.0, 0.0, 0.0))
+        X = np.array([[5.0, 0.0, 0.5]])
+        assert not cam.project(X)[1][0]
         p, ok, dist = cam.project(X, max_distance=np.inf)
-        assert ok.all() and dist.max() < 1e-9
+        assert ok[0] and dist[0] > 0.1
+        assert abs(p[0, 0] - (cam.grid.nu - 1) * cam.grid.step) < 1e-6  # on the right border
+        rays, _ = cam.rays(p)
+        np.testing.assert_allclose(dist, rays.distance_to_points(X), rtol=1e-12)
+        assert not cam.project(X, max_distance=0.5 * dist[0])[1][0]
 
     def test_single_point(self):
         cam = _central()
@@ -255,14 +259,14 @@ class TestFromRays:
         cam, _ = _pushbroom_like()
         q = _subpixels(rng, 200)
         rays, _ = cam.rays(q)
-        o = rays.origins.copy()
-        o[5] = np.nan  # an invalid ray, as devices return them
-        back = GenericCamera.from_rays(q, Rays.__new__(Rays), kind="noncentral", width=W, height=H) \
-            if False else None
-        r = Rays(np.nan_to_num(o), rays.directions)
-        r.origins[5] = np.nan
+        r = Rays(rays.origins, rays.directions)
+        r.origins[5] = np.nan  # an invalid ray, as devices return them
         back = GenericCamera.from_rays(q, r, kind="noncentral", width=W, height=H)
         assert back.grid is None and len(back.sample_pixels) == 199
+        np.testing.assert_array_equal(back.sample_pixels, np.delete(q, 5, axis=0))
+        probe = _subpixels(rng, 50, margin=30)
+        r1, r2 = cam.rays(probe)[0], back.rays(probe)[0]
+        assert np.abs(np.cross(r2.origins - r1.origins, r1.directions)).max() < 1e-9
 
     def test_errors(self, rng):
         cam = _central()
