@@ -164,7 +164,9 @@ def read_camera_file(path: str | os.PathLike) -> tuple[dict[str, Any], dict[str,
     if missing:
         raise ValueError(f"{func}: {path}: missing key(s) {sorted(missing)}")
     for key, want in (("provenance", _PROVENANCE_KEYS), ("arrays", _ARRAYS_KEYS)):
-        sub = header.get(key, {})
+        if key not in header:
+            continue
+        sub = header[key]
         if not isinstance(sub, dict) or set(sub) != want:
             raise ValueError(f"{func}: {path}: {key} must have exactly the keys {sorted(want)}, "
                              f"got {sorted(sub) if isinstance(sub, dict) else type(sub).__name__}")
