@@ -136,6 +136,16 @@ class TestValidity:
         _, ok = m.unproject([[u_fold - 1.0, 240.0], [u_fold + 1.0, 240.0]])
         np.testing.assert_array_equal(ok, [True, False])
 
+    def test_fisheye_fold(self):
+        # theta (1 + k1 theta^2) stops increasing at theta^2 = -1 / (3 k1)
+        m = KannalaBrandt(W, H, 150.0, 150.0, 320.0, 240.0, k=(-0.3, 0.0, 0.0, 0.0))
+        t_fold = np.sqrt(1 / 0.9)
+        th = np.array([0.99, 1.01]) * t_fold
+        np.testing.assert_array_equal(m.project(np.c_[np.sin(th), np.zeros(2), np.cos(th)])[1], [True, False])
+        td_fold = t_fold * (1 - 0.3 * t_fold**2)
+        _, ok = m.unproject([[320.0 + 150.0 * 0.99 * td_fold, 240.0], [320.0 + 150.0 * 1.01 * td_fold, 240.0]])
+        np.testing.assert_array_equal(ok, [True, False])
+
     def test_fisheye_beyond_180_degrees(self):
         m = KannalaBrandt(W, H, 150.0, 150.0, 320.0, 240.0)  # equidistant, theta_max = pi
         th = np.deg2rad([100.0, 170.0])

@@ -551,8 +551,9 @@ class GenericCamera:
         Args:
             points: (N,3) or (3,) points in the camera frame.
             max_distance: largest remaining ray-point distance (scene units) accepted as a
-                projection; default ``1e-6`` times the distance of the point along the ray, a
-                1 microradian miss. ``np.inf`` returns the closest pixel whatever the miss.
+                projection; default ``1e-6`` times the distance of the point from the ray's
+                origin as :meth:`rays` returns it (a 1 microradian miss, plus 1e-12 (1 + |X|)).
+                ``np.inf`` returns the closest pixel whatever the miss.
 
         Returns:
             pixels: (N,2) (u, v), NaN where not ``valid``.
@@ -591,10 +592,16 @@ class GenericCamera:
                 alpha[idx[~acc]] *= 0.5
                 if not pending.any():
                     break
-            moved = ~pending & (np.linalg.norm(alpha[:, None] * step, axis=1) > 1e-12 * max(1.0, self.grid.step if self.grid else 1.0))
+            moved = ~pending & (np.linalg.norm(alpha[:, None] * step, axis=1) > 1e-12)
             active = active[moved & (cost[active] > 0)]
         dist = np.sqrt(cost)
-        tol = 1e-6 * np.abs(lam) if max_distance is None else max_distance
+        if max_distance is None:  # 1e-6 x the distance from the ray's origin (as rays() gives it)
+            along = np.abs(lam)
+            if self.kind == "noncentral":
+                along = np.abs(np.sum(X * self._lines(p)[1], axis=1))
+            tol = 1e-6 * along + 1e-12 * (1.0 + np.linalg.norm(X, axis=1))
+        else:
+            tol = max_distance
         valid = ok & (dist <= tol)
         if self.kind != "noncentral":
             valid &= lam > 0
