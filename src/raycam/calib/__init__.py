@@ -1,6 +1,7 @@
 """Generic calibration: linear calibration tensors (seed section 3.1), sparse targets."""
 
 from ._common import STATUSES, LinearCalibration, LinearOptions
+from .axial import calibrate_axial_3d, fit_axis
 from .linear import (
     calibrate_central_3d,
     calibrate_central_planar,
@@ -12,6 +13,8 @@ __all__ = [
     "STATUSES",
     "LinearCalibration",
     "LinearOptions",
+    "calibrate_axial_3d",
+    "fit_axis",
     "calibrate_central_3d",
     "calibrate_central_planar",
     "calibrate_noncentral_3d",
