@@ -48,11 +48,12 @@ def camera_rays(rng, kind, n, *, radius=0.3, half_angle=0.6):
 def grid_poses(rng, n, *, depth=5.0, tilt=0.5, parallel=()):
     """cam_from_object poses of planar grids facing the camera (camera on their -z side).
 
-    Grids listed in ``parallel`` get the same normal as grid 0 (rotation about z only)."""
+    ``parallel`` holds pairs (j, k), k < j: grid j gets the normal of grid k."""
     R, t = [], []
+    par = dict(parallel)
     for j in range(n):
-        if j in parallel:
-            Rj = R[0] @ so3_exp([0, 0, rng.uniform(-1, 1)])
+        if j in par:
+            Rj = R[par[j]] @ so3_exp([0, 0, rng.uniform(-1, 1)])
         else:
             ax = rng.normal(size=3)
             ax[2] = 0
@@ -156,3 +157,13 @@ def ray_errors(res, data):
 def pose_errors(res, data):
     rot, tr = res.ref_from_object.distance_to(data.ref_from_object)
     return float(np.max(rot)), float(np.max(tr))
+
+
+def with_noise(data, noise, scale):
+    """A copy of ``data`` with ``scale * noise`` (n,N,3) added to the valid object points
+    (planar data: keep z = 0 by passing noise with a zero z column)."""
+    from copy import copy
+
+    out = copy(data)
+    out.points = np.where(data.valid[..., None], data.points + scale * noise, np.nan)
+    return out

@@ -5,6 +5,7 @@ from .axial import calibrate_axial_3d, fit_axis
 from .linear import (
     calibrate_central_3d,
     calibrate_central_planar,
+    calibrate_linear,
     calibrate_noncentral_3d,
     calibrate_noncentral_planar,
 )
@@ -17,6 +18,7 @@ __all__ = [
     "fit_axis",
     "calibrate_central_3d",
     "calibrate_central_planar",
+    "calibrate_linear",
     "calibrate_noncentral_3d",
     "calibrate_noncentral_planar",
 ]

@@ -13,7 +13,7 @@ from typing import Any, Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._validate import as_float_array, check_options
+from .._validate import as_float_array, check_options, fmt_shape
 from ..geometry import Pose, Rays, project_to_so3
 
 __all__ = ["LinearOptions", "LinearCalibration", "STATUSES"]
@@ -165,7 +165,7 @@ def as_observations(
         if V.dtype != bool:
             raise TypeError(f"{func}: valid must be a bool array, got dtype {V.dtype}")
         if V.shape != (n, N):
-            raise ValueError(f"{func}: valid must have shape ({n},{N}), got {V.shape}")
+            raise ValueError(f"{func}: valid must have shape ({n},{N}), got {fmt_shape(V.shape)}")
     for j in range(n):
         bad = V[j] & ~np.isfinite(P[j]).all(axis=1)
         if bad.any():

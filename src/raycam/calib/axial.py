@@ -36,7 +36,7 @@ S. K. Lodha, "Theory and calibration for axial cameras", ACCV 2006.
 
 from __future__ import annotations
 
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -58,7 +58,7 @@ from ._common import (
 )
 from .linear import _checks_3d, _gap_warnings, _ids, noncentral_3d_design
 
-__all__ = ["calibrate_axial_3d", "fit_axis"]
+__all__ = ["calibrate_axial_3d", "fit_axis", "solve_known_rotations", "KnownRotationSolve"]
 
 _R1_BLOCKS = (slice(0, 3), slice(7, 10), slice(14, 17))
 _R2_BLOCKS = (slice(3, 6), slice(10, 13), slice(17, 20))
@@ -108,8 +108,53 @@ def fit_axis(origins: ArrayLike, directions: ArrayLike, valid: ArrayLike | None 
     n = np.linalg.norm(dA)
     dA, mA = dA / n, mA / n
     mA = mA - np.dot(mA, dA) * dA
-    gap = float(s[-1] / s[-2]) if s[-2] > 0 else 1.0
+    # a second (numerically) null direction: many lines meet all rays (central set) -> gap 1
+    gap = float(s[-1] / s[-2]) if s[-2] > 1e-10 * s[0] else 1.0
     return np.concatenate([dA, mA]), gap
+
+
+class KnownRotationSolve(NamedTuple):
+    """Outcome of :func:`solve_known_rotations` (normalised coordinates)."""
+
+    error: str | None
+    k: int
+    R1: NDArray[np.float64]
+    R2: NDArray[np.float64]
+    r1: float
+    r2: float
+    t1: NDArray[np.float64]
+    t2: NDArray[np.float64]
+    z: NDArray[np.float64]
+    s: NDArray[np.float64]
+    nullity: int
+    gap: float
+
+
+def solve_known_rotations(Q0: NDArray[np.float64], Q1: NDArray[np.float64], Q2: NDArray[np.float64],
+                          Vt: NDArray[np.float64], s69: NDArray[np.float64], opts: LinearOptions) -> KnownRotationSolve:
+    """Steps 1 and 2 of the module docstring on K pixels (normalised (K,3) points of the
+    3 images), given the SVD (``Vt``, ``s69``) of the 69-unknown design matrix."""
+    k = _structural_nullity(s69)
+    Nv = Vt[-k:]
+    R1, r1 = _rotation_from_blocks(Nv, _R1_BLOCKS)
+    R2, r2 = _rotation_from_blocks(Nv, _R2_BLOCKS)
+    nan3 = np.full(3, np.nan)
+    if max(r1, r2) > 0.1:
+        return KnownRotationSolve(
+            f"the rotation blocks of the {k}-dimensional null space are not of rank 1 (ratios {r1:.2g}, {r2:.2g}): "
+            "the object does not constrain the rotations (e.g. a two-plane object, D6)",
+            k, R1, R2, r1, r2, nan3, nan3, nan3, s69, k, float(s69[-1] / s69[-2]))
+    K = Q0.shape[0]
+    a = Q1 @ R1.T - Q0
+    b = Q2 @ R2.T - Q0
+    M = np.concatenate([-hat(b), hat(a), np.broadcast_to(np.eye(3), (K, 3, 3)), np.cross(a, b)[:, :, None]], axis=2)
+    Vt10, s, nullity, gap = null_space(M.reshape(3 * K, 10), opts)
+    y = Vt10[-1]
+    if gap > opts.gap_threshold or nullity > 1 or abs(y[9]) < 1e-12:
+        return KnownRotationSolve(f"the translation system is degenerate (nullity {nullity}, gap {gap:.2g})",
+                                  k, R1, R2, r1, r2, nan3, nan3, nan3, s, nullity, gap)
+    y = y / y[9]
+    return KnownRotationSolve(None, k, R1, R2, r1, r2, y[0:3], y[3:6], y[6:9], s, nullity, gap)
 
 
 def calibrate_axial_3d(object_points: Sequence[ArrayLike], valid: ArrayLike | None = None, *,
@@ -148,25 +193,11 @@ def calibrate_axial_3d(object_points: Sequence[ArrayLike], valid: ArrayLike | No
     Pn, scale, c = normalise(P, V, planar=False)
     Q0, Q1, Q2 = Pn[0, common], Pn[1, common], Pn[2, common]
     Vt, s69, _, _ = null_space(noncentral_3d_design(Q0, Q1, Q2), opts)
-    k = _structural_nullity(s69)
-    Nv = Vt[-k:]
-    R1, r1 = _rotation_from_blocks(Nv, _R1_BLOCKS)
-    R2, r2 = _rotation_from_blocks(Nv, _R2_BLOCKS)
-    if max(r1, r2) > 0.1:
-        return failed(meth, "RANK_DEFICIENT",
-                      f"the rotation blocks of the {k}-dimensional null space are not of rank 1 (ratios {r1:.2g}, {r2:.2g}): "
-                      "the object does not constrain the rotations (e.g. a two-plane object, D6)", N, s69, k,
-                      float(s69[-1] / s69[-2]), ids)
-    a = Q1 @ R1.T - Q0
-    b = Q2 @ R2.T - Q0
-    M = np.concatenate([-hat(b), hat(a), np.broadcast_to(np.eye(3), (K, 3, 3)), np.cross(a, b)[:, :, None]], axis=2)
-    Vt10, s, nullity, gap = null_space(M.reshape(3 * K, 10), opts)
-    y = Vt10[-1]
-    if gap > opts.gap_threshold or nullity > 1 or abs(y[9]) < 1e-12:
-        return failed(meth, "RANK_DEFICIENT", f"the translation system is degenerate (nullity {nullity}, gap {gap:.2g})",
-                      N, s, nullity, gap, ids)
-    y = y / y[9]
-    t1, t2, z = y[0:3], y[3:6], y[6:9]
+    sol = solve_known_rotations(Q0, Q1, Q2, Vt, s69, opts)
+    if sol.error:
+        return failed(meth, "RANK_DEFICIENT", sol.error, N, sol.s, sol.nullity, sol.gap, ids)
+    k, R1, R2, r1, r2, t1, t2, z, s, nullity, gap = (sol.k, sol.R1, sol.R2, sol.r1, sol.r2, sol.t1, sol.t2, sol.z,
+                                                       sol.s, sol.nullity, sol.gap)
     poses = denormalise_poses(np.stack([np.eye(3), R1, R2]), np.stack([np.zeros(3), t1, t2]), scale, c)
     X = to_reference(np.where(V[..., None], P, 0.0), poses)
     o, d, ok = fit_lines(X, V)

@@ -48,6 +48,7 @@ from ._common import (
 )
 
 __all__ = [
+    "calibrate_linear",
     "calibrate_noncentral_3d",
     "calibrate_central_3d",
     "calibrate_noncentral_planar",
@@ -158,6 +159,30 @@ def _rank1_blocks(Vt: NDArray[np.float64], k: int, blocks: Sequence[Sequence[sli
     return True
 
 
+def _axial_or_object(P, V, Pn, common, scale, c, Vt, s, nullity, gap, ids, opts) -> LinearCalibration:
+    """A degenerate NC-3D system whose rotation blocks survive (rank 1): axial rays (D3) or a
+    degenerate object (D6, e.g. two planes). Tell them apart by solving with the known
+    rotations (raycam.calib.axial) and asking whether the rays then meet one line."""
+    from .axial import fit_axis, solve_known_rotations  # axial builds on this module
+
+    N = P.shape[1]
+    sol = solve_known_rotations(Pn[0, common], Pn[1, common], Pn[2, common], Vt, s, opts)
+    if not sol.error:
+        poses = denormalise_poses(np.stack([np.eye(3), sol.R1, sol.R2]), np.stack([np.zeros(3), sol.t1, sol.t2]), scale, c)
+        o, d, ok = fit_lines(to_reference(np.where(V[..., None], P, 0.0), poses), V)
+        _, agap = fit_axis(o, d, ok)
+        if agap <= opts.gap_threshold:
+            return failed("noncentral_3d", "CAMERA_AXIAL",
+                          f"null space of dimension {nullity} (gap {gap:.2g}) with rotation blocks of rank 1, and the rays "
+                          f"meet one line (axis gap {agap:.2g}): the camera is axial (D3); use calibrate_axial_3d",
+                          N, s, nullity, gap, ids)
+    return failed("noncentral_3d", "RANK_DEFICIENT",
+                  f"null space of dimension {nullity} (gap {gap:.2g}) with rotation blocks of rank 1, but the rays do not "
+                  "meet one line: the object is degenerate for the 69-unknown tensor (e.g. two planes, D6); "
+                  "calibrate_axial_3d (rotations from the null space) may still solve it, or use >= 3 non-parallel faces",
+                  N, s, nullity, gap, ids)
+
+
 def _checks_3d(method: str, P: NDArray[np.float64], V: NDArray[np.bool_], opts: LinearOptions) -> tuple[str, str] | None:
     j = no_motion(P, V)
     if j is not None:
@@ -222,9 +247,7 @@ def calibrate_noncentral_3d(object_points: Sequence[ArrayLike], valid: ArrayLike
                 return failed("noncentral_3d", "CAMERA_CENTRAL",
                               f"null space of dimension {nullity} (gap {gap:.2g}) with rotation blocks of rank 1: the rays "
                               "are central (D2); use calibrate_central_3d", N, s, nullity, gap, ids)
-            return failed("noncentral_3d", "CAMERA_AXIAL",
-                          f"null space of dimension {nullity} (gap {gap:.2g}) with rotation blocks of rank 1: the rays are "
-                          "axial (D3); use calibrate_axial_3d", N, s, nullity, gap, ids)
+            return _axial_or_object(P, V, Pn, common, scale, c, Vt, s, nullity, gap, ids, opts)
         return failed("noncentral_3d", "RANK_DEFICIENT",
                       f"null space of dimension {nullity} (gap {gap:.2g}): the object/motion does not constrain the "
                       "problem, e.g. a two-plane object (D6); use >= 3 non-parallel faces seen in every image",
@@ -548,14 +571,14 @@ def calibrate_central_planar(object_points: Sequence[ArrayLike], valid: ArrayLik
                           N, sh, nh, gh, ids)
         Hs.append(H)
         rows.append(_iac_rows(H))
-    Vt, s, nullity, gap = null_space(np.concatenate(rows), opts)
+    norms = np.array([np.linalg.norm(r) for r in rows])  # ||H_j||_F = 1: O(1) unless grid j || grid 0
+    flat = np.flatnonzero(norms < opts.parallel_threshold)
+    if n - 1 - flat.size < 2:
+        return failed(meth, "GRID_PARALLEL_TO_REFERENCE", f"grid(s) {', '.join(str(f + 1) for f in flat)} parallel to "
+                      "grid 0 give no constraint on O, fewer than 2 tilted grids remain (D7)", N, empty, 0, float("nan"), ids)
+    Vt, s, nullity, gap = null_space(np.concatenate([r for r, nr in zip(rows, norms) if nr >= opts.parallel_threshold]), opts)
     if gap > opts.gap_threshold or nullity > 1:
-        norms = np.array([np.linalg.norm(r) for r in rows])
-        flat = np.flatnonzero(norms < opts.parallel_threshold)
-        if flat.size:
-            return failed(meth, "GRID_PARALLEL_TO_REFERENCE", f"grid(s) {', '.join(str(f + 1) for f in flat)} parallel to "
-                          f"grid 0 give no constraint on O (D7); IAC nullity {nullity}", N, s, nullity, gap, ids)
-        return failed(meth, "GRIDS_PARALLEL", f"the IAC system has nullity {nullity} (gap {gap:.2g}): the grids are "
+        return failed(meth, "GRIDS_PARALLEL", f"the IAC system has nullity {nullity} (gap {gap:.2g}): the tilted grids are "
                       "parallel to each other (D8/D9)", N, s, nullity, gap, ids)
     w = Vt[-1]
     O1, O2 = -w[1] / w[0], -w[2] / w[0]
@@ -584,3 +607,53 @@ def calibrate_central_planar(object_points: Sequence[ArrayLike], valid: ArrayLik
     return _finish(meth, P, V, poses, O, s, nullity, gap, ids, opts, warnings,
                    f"well posed: IAC null space of dimension 1 (gap {gap:.2g}) from {n - 1} homographies",
                    mirror=_mirror(poses))
+
+
+# --------------------------------------------------------------------------------------------
+# front end on the data model
+
+
+def calibrate_linear(corr, *, model: str, images: Sequence[int] | None = None,
+                     options: LinearOptions | None = None) -> LinearCalibration:
+    """Run the linear method that fits ``model`` and the object type of ``corr``.
+
+    Args:
+        corr: a :class:`raycam.capture.Correspondences`.
+        model: ``"noncentral"``, ``"central"`` or ``"axial"`` (3D objects only).
+        images: indices of the images to use, the first being the reference; default the
+            first 3 (non-central, axial), the first 2 (central, 3D object) or all (central,
+            planar grids).
+        options: degeneracy thresholds.
+
+    Returns:
+        The LinearCalibration; its rows are all pixel ids ``0..n_pixels-1`` (``pixel_ids``)
+        and ``ref_from_object[k]`` is the pose of image ``images[k]``.
+
+    Raises:
+        TypeError: corr is not a Correspondences. ValueError: unknown model, axial with a
+        planar object, bad image indices or the wrong number of images.
+    """
+    from ..capture import Correspondences  # capture sits below calib; imported lazily for speed
+    from .._validate import check_choice
+
+    func = "calibrate_linear"
+    if not isinstance(corr, Correspondences):
+        raise TypeError(f"{func}: corr must be a Correspondences, got {type(corr).__name__}")
+    check_choice(func, "model", model, ("noncentral", "central", "axial"))
+    if model == "axial" and corr.planar:
+        raise ValueError(f"{func}: model 'axial' needs a 3D object, got a planar one (use model='central' to initialise)")
+    if images is None:
+        count = {"noncentral": 3, "axial": 3, "central": 2 if not corr.planar else corr.n_images}[model]
+        if corr.n_images < count:
+            raise ValueError(f"{func}: corr must hold at least {count} images for model {model!r}, got {corr.n_images}")
+        images = list(range(count))
+    pts, val = corr.dense(images)
+    ids = np.arange(corr.n_pixels)
+    if model == "axial":
+        from .axial import calibrate_axial_3d
+        fn = calibrate_axial_3d
+    elif corr.planar:
+        fn = calibrate_noncentral_planar if model == "noncentral" else calibrate_central_planar
+    else:
+        fn = calibrate_noncentral_3d if model == "noncentral" else calibrate_central_3d
+    return fn(list(pts), val, pixel_ids=ids, options=options)

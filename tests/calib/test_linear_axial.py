@@ -1,0 +1,77 @@
+"""The linear axial calibration (raycam.calib.axial): rotations from the rank-1 blocks of the
+degenerate 69-unknown null space, translations from the 10-unknown system, axis fit."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from _calib_sim import cloud_data, corner_data, pose_errors, ray_errors
+
+from raycam.calib import calibrate_axial_3d, calibrate_noncentral_3d, fit_axis
+from raycam.geometry import point_line_distance
+
+
+def _run(fn, data, **kw):
+    return fn(list(data.points), data.valid, **kw)
+
+
+@pytest.mark.parametrize("kind", ["axial", "rig2"])
+def test_axial_devices_calibrate_from_scratch(rng, kind):
+    data = cloud_data(rng, kind, 150)
+    assert _run(calibrate_noncentral_3d, data).status == "CAMERA_AXIAL"
+    res = _run(calibrate_axial_3d, data)
+    assert res.ok, res.diagnosis
+    rot, tr = pose_errors(res, data)
+    ang, dist = ray_errors(res, data)
+    assert max(rot, tr, ang, dist) < 1e-9
+    # the axis passes through every true ray origin (they lie on the axis by construction)
+    assert res.axis is not None and "AXIS_UNDETERMINED" not in res.warnings
+    d_true = data.origins[np.argmax(np.linalg.norm(data.origins - data.origins[0], axis=1))] - data.origins[0]
+    assert np.linalg.norm(np.cross(res.axis[:3], d_true / np.linalg.norm(d_true))) < 1e-9
+    assert point_line_distance(data.origins, np.broadcast_to(res.axis, (len(data.origins), 6))).max() < 1e-9
+    assert abs(np.dot(res.axis[:3], res.axis[3:])) < 1e-12 and abs(np.linalg.norm(res.axis[:3]) - 1) < 1e-12
+
+
+def test_axial_method_reports_no_axis_for_central_or_noncentral_rays(rng):
+    for kind in ("central", "noncentral"):
+        res = _run(calibrate_axial_3d, cloud_data(rng, kind))
+        assert res.ok and res.axis is None and "AXIS_UNDETERMINED" in res.warnings
+
+
+def test_axial_method_solves_the_two_plane_object(rng):
+    """Beyond the note (D6): the rotations survive the two-plane degeneracy too."""
+    solved = 0
+    for _ in range(5):
+        data = corner_data(rng, "noncentral", 400, faces=2)
+        if _run(calibrate_noncentral_3d, data).status != "RANK_DEFICIENT":
+            continue
+        res = _run(calibrate_axial_3d, data)
+        if not res.ok:  # some face configurations lose one rotation too: reported, not guessed
+            assert res.status == "RANK_DEFICIENT", res.diagnosis
+            continue
+        rot, tr = pose_errors(res, data)
+        assert rot < 1e-9 and tr < 1e-8
+        solved += 1
+    assert solved >= 2
+
+
+def test_axial_method_with_noise(rng):
+    rot = []
+    for _ in range(5):
+        data = cloud_data(rng, "rig2", 200, sigma=1e-3)
+        res = _run(calibrate_axial_3d, data)
+        assert res.ok
+        rot.append(pose_errors(res, data)[0])
+    assert np.degrees(np.median(rot)) < 0.1
+
+
+def test_fit_axis_of_a_two_pinhole_rig(rng):
+    c = np.array([[0.0, 0, 0], [1.0, 0.5, 0.2]])
+    o = c[rng.integers(0, 2, 50)]
+    d = rng.normal(size=(50, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    axis, gap = fit_axis(o, d)
+    assert gap < 1e-10
+    assert point_line_distance(c, np.broadcast_to(axis, (2, 6))).max() < 1e-12
+    _, gap_central = fit_axis(np.zeros((50, 3)), d)
+    assert gap_central > 0.2
