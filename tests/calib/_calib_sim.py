@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import pytest
 
 from raycam.geometry import Pose, so3_exp
 
@@ -96,9 +97,9 @@ def planar_data(rng, kind, n_pixels=300, n_images=3, *, sigma=0.0, parallel=(), 
     return _finish(o, d, P, Q, np.ones((n_images, n_pixels), bool), kind == "central")
 
 
-def cloud_data(rng, kind, n_pixels=200, n_images=3, *, sigma=0.0, depth=(4.0, 8.0)):
+def cloud_data(rng, kind, n_pixels=200, n_images=3, *, sigma=0.0, depth=(4.0, 8.0), radius=0.3):
     """A generic 3D object: each ray meets the object at a random depth in each image."""
-    o, d = camera_rays(rng, kind, n_pixels)
+    o, d = camera_rays(rng, kind, n_pixels, radius=radius)
     P = Pose.random(rng, n_images, max_angle=0.8, translation_scale=1.0)
     Q = np.zeros((n_images, n_pixels, 3))
     for j in range(n_images):
@@ -167,3 +168,16 @@ def with_noise(data, noise, scale):
     out = copy(data)
     out.points = np.where(data.valid[..., None], data.points + scale * noise, np.nan)
     return out
+
+
+@pytest.fixture(autouse=True, scope="module")
+def single_blas_thread():
+    """Pin BLAS to one thread: the small SVDs here are ~50x slower with 2 OpenBLAS threads on
+    a loaded 2-core machine (measured). Import this fixture into a test module to use it."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - threadpoolctl is in the test extra
+        yield
+        return
+    with threadpool_limits(1):
+        yield

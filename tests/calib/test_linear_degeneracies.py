@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from _calib_sim import cloud_data, corner_data, planar_data, pose_errors, with_noise
+from _calib_sim import cloud_data, corner_data, planar_data, pose_errors, with_noise, single_blas_thread  # noqa: F401 (autouse fixture)
 
 from raycam.calib import (
     LinearOptions,
@@ -83,14 +83,10 @@ def test_noncentral_camera_given_to_central_3d_is_a_model_mismatch(rng):
 
 
 def test_near_central_camera_warns(rng):
-    from _calib_sim import Data  # noqa: F401  (documentation of the data type)
-    data = cloud_data(rng, "central")
-    # a tiny non-centrality: shift the ray origins by 1e-6 of the scene along random directions
-    data2 = cloud_data(np.random.default_rng(7), "noncentral")
-    mixed = with_noise(data, np.zeros_like(data.points), 0.0)
-    mixed.points = data.points + 1e-7 * (data2.points - data2.points.mean(axis=1, keepdims=True))
-    res = _run(calibrate_noncentral_3d, mixed)
-    assert res.status != "OK" or "NEAR_DEGENERATE" in res.warnings
+    """D4: ray origins spread over 1e-3 of the depth: s_{N-1}/s_1 ~ 7e-5 -> NEAR_DEGENERATE."""
+    res = _run(calibrate_noncentral_3d, cloud_data(rng, "noncentral", radius=0.003))
+    assert res.ok and "NEAR_DEGENERATE" in res.warnings, (res.status, res.singular_values[-2] / res.singular_values[0])
+    assert "NEAR_DEGENERATE" not in _run(calibrate_noncentral_3d, cloud_data(rng, "noncentral")).warnings
 
 
 # ---------------------------------------------------------------- D6: two-plane objects

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from _calib_sim import cloud_data, planar_data
+from _calib_sim import cloud_data, planar_data, single_blas_thread  # noqa: F401 (autouse fixture)
 
 from raycam.calib import (
     LinearOptions,

@@ -1,0 +1,144 @@
+"""The calibration data model and its file format."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+from raycam.capture import (
+    FORMAT_VERSION,
+    Correspondences,
+    ImageCorrespondences,
+    load_correspondences,
+    save_correspondences,
+)
+
+
+def _example(rng, planar=False):
+    ims = []
+    for j in range(3):
+        ids = rng.choice(50, size=30, replace=False)
+        pts = rng.normal(size=(30, 3))
+        if planar:
+            pts[:, 2] = 0.0
+        valid = rng.uniform(size=30) > 0.2
+        pts[~valid] = np.nan
+        ip = rng.uniform(0, 100, (30, 2)) if j != 1 else None
+        ims.append(ImageCorrespondences(ids, pts, valid, ip))
+    return Correspondences(tuple(ims), 50, planar=planar, pixel_positions=rng.uniform(0, 100, (50, 2)),
+                           metadata={"device": "test", "unit": "m"})
+
+
+def test_round_trip(tmp_path, rng):
+    corr = _example(rng, planar=True)
+    path = save_correspondences(tmp_path / "c.npz", corr)
+    back = load_correspondences(path)
+    assert back.n_images == 3 and back.n_pixels == 50 and back.planar and back.metadata == {"device": "test", "unit": "m"}
+    np.testing.assert_array_equal(back.pixel_positions, corr.pixel_positions)
+    for a, b in zip(corr.images, back.images):
+        np.testing.assert_array_equal(a.pixel_ids, b.pixel_ids)
+        np.testing.assert_array_equal(a.valid, b.valid)
+        np.testing.assert_array_equal(a.object_points, b.object_points)  # NaN compare equal here
+        assert (a.image_points is None) == (b.image_points is None)
+    assert [p.name for p in tmp_path.iterdir()] == ["c.npz"]  # no temporary file left behind
+
+
+def test_save_is_atomic_on_failure(tmp_path, rng, monkeypatch):
+    corr = _example(rng)
+    path = tmp_path / "c.npz"
+    save_correspondences(path, corr)
+    before = path.read_bytes()
+
+    def boom(*a, **k):
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr(np, "savez_compressed", boom)
+    with pytest.raises(RuntimeError):
+        save_correspondences(path, _example(rng))
+    assert path.read_bytes() == before and [p.name for p in tmp_path.iterdir()] == ["c.npz"]
+
+
+def test_dense_view_and_coverage(rng):
+    corr = _example(rng)
+    pts, val = corr.dense()
+    assert pts.shape == (3, 50, 3) and val.shape == (3, 50)
+    for j, im in enumerate(corr.images):
+        np.testing.assert_array_equal(val[j, im.pixel_ids], im.valid)
+        np.testing.assert_array_equal(pts[j, im.pixel_ids[im.valid]], im.object_points[im.valid])
+        others = np.setdiff1d(np.arange(50), im.pixel_ids)
+        assert not val[j, others].any() and np.isnan(pts[j, others]).all()
+    np.testing.assert_array_equal(corr.coverage(), val.sum(0))
+    sub = corr.subset([2, 0])
+    np.testing.assert_array_equal(sub.dense()[1], val[[2, 0]])
+
+
+def test_invalid_rows_become_nan(rng):
+    im = ImageCorrespondences([0, 1], [[1.0, 2, 3], [4, 5, 6]], np.array([True, False]))
+    assert np.isnan(im.object_points[1]).all() and im.n_valid == 1
+    with pytest.raises(ValueError):
+        im.object_points[0, 0] = 7.0  # frozen arrays
+
+
+def test_bad_image_input():
+    with pytest.raises(ValueError, match=r"ImageCorrespondences: pixel_ids and object_points must have the same length, got 2 and 3"):
+        ImageCorrespondences([0, 1], np.zeros((3, 3)))
+    with pytest.raises(ValueError, match=r"ImageCorrespondences: pixel_ids must be distinct, got id 4 more than once"):
+        ImageCorrespondences([4, 4], np.zeros((2, 3)))
+    with pytest.raises(ValueError, match=r"ImageCorrespondences: object_points must be finite where valid, got NaN or inf at row 1"):
+        ImageCorrespondences([0, 1], [[0, 0, 0], [np.nan, 0, 0]])
+    with pytest.raises(ValueError, match=r"ImageCorrespondences: object_points must have shape \(N,3\)"):
+        ImageCorrespondences([0, 1], np.zeros((2, 2)))
+    with pytest.raises(ValueError, match=r"ImageCorrespondences: pixel_ids must be non-negative"):
+        ImageCorrespondences([-1, 1], np.zeros((2, 3)))
+    with pytest.raises(ValueError, match=r"ImageCorrespondences: valid must have shape \(2,\)"):
+        ImageCorrespondences([0, 1], np.zeros((2, 3)), np.ones(3, bool))
+    with pytest.raises(ValueError, match=r"ImageCorrespondences: image_points must have shape \(2,2\)"):
+        ImageCorrespondences([0, 1], np.zeros((2, 3)), None, np.zeros((3, 2)))
+
+
+def test_bad_camera_input():
+    im = ImageCorrespondences([0, 9], np.zeros((2, 3)))
+    with pytest.raises(ValueError, match=r"Correspondences: images\[0\].pixel_ids must be < n_pixels = 5, got 9"):
+        Correspondences((im,), 5)
+    with pytest.raises(TypeError, match=r"Correspondences: images\[1\] must be an ImageCorrespondences"):
+        Correspondences((im, "x"), 10)
+    bumpy = ImageCorrespondences([0, 1], [[0, 0, 0], [0, 0, 0.5]])
+    with pytest.raises(ValueError, match=r"Correspondences: images\[0\].object_points must have z = 0 for a planar object"):
+        Correspondences((bumpy,), 10, planar=True)
+    with pytest.raises(ValueError, match=r"Correspondences: metadata must be JSON-serialisable"):
+        Correspondences((im,), 10, metadata={"x": object()})
+    with pytest.raises(ValueError, match=r"Correspondences: pixel_positions must have shape \(10,2\)"):
+        Correspondences((im,), 10, pixel_positions=np.zeros((9, 2)))
+
+
+def test_loader_rejects_foreign_and_future_files(tmp_path, rng):
+    np.savez(tmp_path / "other.npz", a=np.zeros(3))
+    with pytest.raises(ValueError, match=r"load_correspondences: .* has no header"):
+        load_correspondences(tmp_path / "other.npz")
+    (tmp_path / "junk.npz").write_bytes(b"not a zip")
+    with pytest.raises(ValueError, match=r"load_correspondences: cannot read"):
+        load_correspondences(tmp_path / "junk.npz")
+    path = save_correspondences(tmp_path / "c.npz", _example(rng))
+    with np.load(path) as z:
+        arrays = {k: z[k] for k in z.files}
+    header = json.loads(str(arrays["header"]))
+    header["version"] = FORMAT_VERSION + 1
+    arrays["header"] = np.array(json.dumps(header))
+    np.savez(tmp_path / "future.npz", **arrays)
+    with pytest.raises(ValueError, match=r"load_correspondences: unsupported version 2"):
+        load_correspondences(tmp_path / "future.npz")
+    del arrays["valid_1"]
+    header["version"] = FORMAT_VERSION
+    arrays["header"] = np.array(json.dumps(header))
+    np.savez(tmp_path / "broken.npz", **arrays)
+    with pytest.raises(ValueError, match=r"lacks the array 'valid_1'"):
+        load_correspondences(tmp_path / "broken.npz")
+    assert os.path.exists(path)
+
+
+def test_save_rejects_wrong_type(tmp_path):
+    with pytest.raises(TypeError, match=r"save_correspondences: corr must be a Correspondences"):
+        save_correspondences(tmp_path / "x.npz", {"a": 1})
