@@ -1,0 +1,307 @@
+"""Linear estimation of matching tensors from ray correspondences, pose read-off, residuals.
+
+Estimation is linear in the tensor: each correspondence tuple (L_1..L_n) gives one equation
+``<T, L_1 (x) ... (x) L_n> = 0``. Not every tensor of size 6^n is a matching tensor: the
+tensors of one row selection, over all poses, span a linear subspace V (e.g. for two views the
+18-dimensional ``{[[E, R], [R, 0]]}``: E and R free 3x3, the generalized essential matrices
+with the known zero block and the repeated R block). Estimating in V is the structured linear
+estimate (Pless's 17-point method for two views); ``dim V - 1`` generic correspondences fix
+T up to scale. :func:`tensor_subspace` computes V (an orthonormal basis) by evaluating the
+tensor at random poses; its dimension per Table 2 case is documented in docs/tensors.md.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .._validate import as_float_array, check_positive
+from ..geometry.poses import Pose, project_to_so3
+from .construction import RowSelection, _check_rows, _check_tensor, _lines_stack, contract, matching_tensor
+
+__all__ = [
+    "TensorEstimate",
+    "GeneralizedEssentialEstimate",
+    "tensor_subspace",
+    "design_matrix",
+    "estimate_tensor",
+    "estimate_generalized_essential",
+    "relative_pose_from_generalized_essential",
+    "tensor_residual",
+]
+
+_FULL2 = ((0, 1, 2, 3), (0, 1, 2, 3))
+
+
+@functools.lru_cache(maxsize=None)
+def _subspace_cached(sel: RowSelection, central: bool, convention: str) -> NDArray[np.float64]:
+    n = len(sel)
+    dim = 3 if central else 6
+    rng = np.random.default_rng(20240613)  # fixed: V is a property of the selection, not of data
+    support = None
+    samples = []
+    # enough random poses to exceed the support size: their tensors span V
+    n_samples = (3 if central else 6) ** n // 2 + 40
+    for _ in range(min(n_samples, 400)):
+        P = Pose.random(rng, n, translation_scale=1.0)
+        T = matching_tensor(P, sel, central=central, convention=convention).ravel()
+        samples.append(T)
+        support = np.abs(T) > 0 if support is None else support | (np.abs(T) > 0)
+        if len(samples) >= int(support.sum()) + 20 and len(samples) >= 30:
+            break
+    S = np.array(samples)
+    U, s, Vt = np.linalg.svd(S, full_matrices=False)
+    r = int(np.sum(s > 1e-9 * s[0]))
+    basis = Vt[:r].T.copy()
+    basis.setflags(write=False)
+    assert basis.shape == (dim**n, r)
+    return basis
+
+
+def tensor_subspace(rows: Sequence[Sequence[int]], *, central: bool = False, convention: str = "dm") -> NDArray[np.float64]:
+    """Orthonormal basis (6^n, r) of the span V of the tensors of one row selection.
+
+    V is spanned by :func:`~raycam.tensors.matching_tensor` over random rigid poses (fixed
+    seed; r is read off a singular value gap of 1e-9). Central: (3^n, r).
+    """
+    fn = "tensor_subspace"
+    n = len(rows)
+    sel = _check_rows(fn, rows, n, 3 if central else 4)
+    return _subspace_cached(sel, bool(central), convention)
+
+
+def design_matrix(lines: ArrayLike) -> NDArray[np.float64]:
+    """Rows ``L_1 (x) ... (x) L_n`` (N, dim^n) of the linear equations ``<T, ...> = 0``.
+
+    Args:
+        lines: (n, N, dim) lines (dim 6) or image points (dim 3) per view.
+    """
+    L = as_float_array("design_matrix", "lines", lines, (None, None, None))
+    out = L[0]
+    for i in range(1, L.shape[0]):
+        out = (out[:, :, None] * L[i][:, None, :]).reshape(L.shape[1], -1)
+    return out
+
+
+def _normalize(L: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Unit direction for lines (..., 6), unit length for image points (..., 3)."""
+    k = 3 if L.shape[-1] == 6 else L.shape[-1]
+    n = np.linalg.norm(L[..., :k], axis=-1, keepdims=True)
+    return L / np.where(n == 0, 1.0, n)
+
+
+@dataclass(frozen=True)
+class TensorEstimate:
+    """A linear tensor estimate.
+
+    Attributes:
+        tensor: (6,)*n (central (3,)*n), unit Frobenius norm, in the convention of the
+            input lines; NaN when not ``valid``.
+        valid: the solution is unique up to scale (null space of dimension 1).
+        null_dim: dimension of the (numerical) null space of the design matrix restricted to
+            V (``relative_tol``); 1 for enough generic correspondences, larger when the data are
+            degenerate (too few, central or axial rays given to a non-central tensor, ...).
+        n_unknowns: dim V (structured) or dim^n (unstructured).
+        singular_values: of the restricted design matrix, descending.
+        rows: the row selection.
+    """
+
+    tensor: NDArray[np.float64]
+    valid: bool
+    null_dim: int
+    n_unknowns: int
+    singular_values: NDArray[np.float64]
+    rows: RowSelection
+
+
+def _null_space(D: NDArray[np.float64], relative_tol: float) -> tuple[NDArray[np.float64], int, NDArray[np.float64]]:
+    _, s, Vt = np.linalg.svd(D, full_matrices=True)
+    k = D.shape[1]
+    s_full = np.zeros(k)
+    s_full[: s.size] = s
+    scale = s_full[0] if s_full[0] > 0 else 1.0
+    null_dim = int(np.sum(s_full <= relative_tol * scale))
+    return Vt[-1], null_dim, s_full
+
+
+def estimate_tensor(lines: ArrayLike, rows: Sequence[Sequence[int]], *, central: bool = False,
+                    structured: bool = True, convention: str = "dm", relative_tol: float = 1e-8,
+                    line_bases: Sequence[ArrayLike] | None = None) -> TensorEstimate:
+    """Linear estimate of one matching tensor from N correspondence tuples.
+
+    Args:
+        lines: (n, N, 6) Plücker lines (each view's rays in its own camera frame, in
+            ``convention``), or central (n, N, 3) image points / ray directions.
+        rows: the row selection of the tensor (see :func:`~raycam.tensors.useful_row_selections`).
+        central: estimate a central tensor.
+        structured: estimate within V (``dim V`` unknowns); else all ``dim^n`` entries.
+        relative_tol: singular values below ``relative_tol * s_max`` count as null.
+        line_bases: optional, non-central only: per view a (6, k_i) orthonormal basis of a
+            linear subspace holding all its rays (axial, x-slit, central cameras, see
+            :mod:`raycam.tensors.axial`); the estimate is then the restricted tensor
+            ``T|_W`` (shape (k_1, ..., k_n)) with ``dim V|_W`` unknowns, the part of T such
+            rays can observe.
+
+    Returns:
+        :class:`TensorEstimate`. Needs ``N >= n_unknowns - 1`` generic tuples for ``valid``.
+    """
+    fn = "estimate_tensor"
+    dim = 3 if central else 6
+    L = as_float_array(fn, "lines", lines, (None, None, dim))
+    n = L.shape[0]
+    sel = _check_rows(fn, rows, n, 3 if central else 4)
+    check_positive(fn, "relative_tol", relative_tol)
+    L = _normalize(L)
+    shape = (dim,) * n
+    V = tensor_subspace(sel, central=central, convention=convention) if structured else np.eye(dim**n)
+    if line_bases is not None:
+        if central:
+            raise ValueError(f"{fn}: line_bases applies to non-central tensors only")
+        from .axial import _bases
+
+        Bs = _bases(fn, line_bases, n)
+        L = np.stack([L[i] @ B for i, B in enumerate(Bs)]) if len({B.shape[1] for B in Bs}) == 1 else None
+        if L is None:
+            raise ValueError(f"{fn}: line_bases must all have the same number of columns")
+        K = Bs[0]
+        for B in Bs[1:]:
+            K = np.kron(K, B)
+        U, sv, _ = np.linalg.svd(K.T @ V, full_matrices=False)
+        V = U[:, sv > 1e-9 * sv[0]]
+        shape = tuple(B.shape[1] for B in Bs)
+    D = design_matrix(L) @ V
+    v, null_dim, s = _null_space(D, relative_tol)
+    T = V @ v
+    valid = null_dim == 1
+    T = (T / np.linalg.norm(T)).reshape(shape) if valid else np.full(shape, np.nan)
+    return TensorEstimate(T, valid, null_dim, D.shape[1], s, sel)
+
+
+@dataclass(frozen=True)
+class GeneralizedEssentialEstimate:
+    """Two-view estimate (17-point linear method) and the pose read off it.
+
+    Attributes:
+        E: (6,6) generalized essential matrix with ``L2^T E L1 = 0``, structure enforced
+            (``[[ [t]x R, R ], [R, 0]]`` exactly for the returned pose, in ``[d, m]``); NaN
+            when not ``valid``.
+        cam2_from_cam1: the pose (R and metric t), ``x2 = R x1 + t``; None when not valid.
+        valid: the linear system had a one-dimensional null space.
+        null_dim: its dimension (1 generic non-central; see docs/tensors.md for central,
+            axial and x-slit ray sets).
+        singular_values: (18,) of the 18-unknown design matrix, descending.
+        E_linear: (6,6) the raw linear estimate (unit norm), NaN when not valid.
+    """
+
+    E: NDArray[np.float64]
+    cam2_from_cam1: Pose | None
+    valid: bool
+    null_dim: int
+    singular_values: NDArray[np.float64]
+    E_linear: NDArray[np.float64]
+
+
+def relative_pose_from_generalized_essential(E: ArrayLike) -> Pose:
+    """Read R and metric t off a (noisy, arbitrarily scaled) 6x6 E with ``L2^T E L1 = 0``.
+
+    ``E ~ s [[ [t]x R, R ], [R, 0]]`` ([d, m] lines): the mean of the two R blocks is s R;
+    s is fixed (sign included) by the mean singular value and the sign of the determinant, R is
+    its projection onto SO(3), and t minimises ``|[t]x R - E_11 / s|_F``, i.e.
+    ``[t]x = skew(E_11 R^T) / s``. The lower-right block is ignored (it is 0 in theory).
+
+    Args:
+        E: (6,6) finite.
+    Returns:
+        ``cam2_from_cam1`` (x2 = R x1 + t, t in the unit of the ray moments).
+    """
+    fn = "relative_pose_from_generalized_essential"
+    E = as_float_array(fn, "E", E, (6, 6))
+    Rs = 0.5 * (E[:3, 3:] + E[3:, :3])
+    sv = np.linalg.svd(Rs, compute_uv=False)
+    det = np.linalg.det(Rs)
+    if sv[-1] <= 1e-12 * max(sv[0], 1e-300) or det == 0:
+        raise ValueError(f"{fn}: the R blocks of E are singular (not a generalized essential matrix)")
+    s = np.sign(det) * sv.mean()
+    R = project_to_so3(Rs / s)
+    X = E[:3, :3] @ R.T / s
+    W = 0.5 * (X - X.T)
+    t = np.array([W[2, 1], W[0, 2], W[1, 0]])
+    return Pose(R, t, check=False)
+
+
+def estimate_generalized_essential(L1: ArrayLike, L2: ArrayLike, *, relative_tol: float = 1e-8) -> GeneralizedEssentialEstimate:
+    """Linear 17-point estimate of the generalized essential matrix and the relative pose.
+
+    Unknowns are the 18 entries of E and R in ``[[E, R], [R, 0]]`` (the zero block and the
+    equal R blocks are imposed, so 17 generic correspondences fix them up to scale); then the
+    pose is read off (:func:`relative_pose_from_generalized_essential`) and the structure is
+    rebuilt from it.
+
+    Args:
+        L1: (N,6) rays of camera 1 in its frame, raycam ``[d, m]``; L2: (N,6) in camera 2's.
+        relative_tol: singular values below this (relative) count as null.
+
+    Returns:
+        :class:`GeneralizedEssentialEstimate`; ``valid`` False (E NaN, pose None) when the
+        null space is not one-dimensional: fewer than 17 correspondences, or degenerate rays
+        (central, axial, x-slit: docs/tensors.md gives the null-space dimensions).
+    """
+    fn = "estimate_generalized_essential"
+    L1 = as_float_array(fn, "L1", L1, (None, 6))
+    L2 = as_float_array(fn, "L2", L2, (None, 6))
+    if L1.shape[0] != L2.shape[0]:
+        raise ValueError(f"{fn}: L1 and L2 must have the same length, got {L1.shape[0]} and {L2.shape[0]}")
+    res = estimate_tensor(np.stack([L1, L2]), _FULL2, relative_tol=relative_tol)
+    nan = np.full((6, 6), np.nan)
+    if not res.valid:
+        return GeneralizedEssentialEstimate(nan, None, False, res.null_dim, res.singular_values, nan)
+    E_lin = res.tensor.T
+    pose = relative_pose_from_generalized_essential(E_lin)
+    from .construction import generalized_essential_matrix
+
+    return GeneralizedEssentialEstimate(generalized_essential_matrix(pose), pose, True, 1, res.singular_values, E_lin)
+
+
+def tensor_residual(T: ArrayLike, lines: ArrayLike) -> NDArray[np.float64]:
+    """Sampson-like first-order distance of N correspondence tuples to a tensor's constraint.
+
+    Each line is scaled to unit direction; the residual is ``f / |P g|`` with f the
+    multilinear form and g = (g_1..g_n) its gradient w.r.t. the line coordinates, each g_i
+    projected (P) onto the tangent space of unit-direction lines at L_i = [d, m], i.e.
+    orthogonal to ``[d, 0]`` (|d| = 1) and ``[m, d]`` (the Klein constraint d.m = 0): the
+    length of the smallest first-order change of the 6-vectors (directions in radians, moments
+    in scene units) that satisfies the constraint. Scale-free in T. Central tensors: image
+    points are scaled to unit length and g_i projected orthogonal to q_i, giving the angular
+    (radian) Sampson distance.
+
+    Args:
+        T: (6,)*n or (3,)*n, in the convention of ``lines`` (the projection is the same for
+            [d, m] and [d, -m]).
+        lines: (n, N, 6) or (n, N, 3); (n, 6) for one tuple.
+
+    Returns:
+        (N,) non-negative float64; NaN where the gradient vanishes (undefined distance).
+    """
+    fn = "tensor_residual"
+    T = _check_tensor(fn, T)
+    L = _normalize(_lines_stack(fn, T, lines))
+    f = contract(T, L)
+    g2 = np.zeros_like(f)
+    for i in range(T.ndim):
+        g = contract(T, L, skip=i)
+        if T.shape[0] == 6:
+            d, m = L[i][:, :3], L[i][:, 3:]
+            n1 = np.concatenate([d, np.zeros_like(d)], axis=1)
+            n2 = np.concatenate([m, d], axis=1)
+            g = g - np.sum(g * n1, 1, keepdims=True) * n1 - (np.sum(g * n2, 1) / np.sum(n2 * n2, 1))[:, None] * n2
+        else:
+            q = L[i]
+            g = g - np.sum(g * q, 1, keepdims=True) * q
+        g2 = g2 + np.sum(g * g, axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.abs(f) / np.sqrt(g2)
+    return np.where(g2 > 0, r, np.nan)
