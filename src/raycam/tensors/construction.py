@@ -224,34 +224,40 @@ def matching_tensor(cams_from_world: Pose | Sequence[Pose] | ArrayLike, rows: Se
     P = _pose_stack(fn, cams_from_world, per_view)
     n = P.shape[0]
     sel = _check_rows(fn, rows, n, per_view)
-    size = 4 + (1 if central else 2) * n
-    N0 = np.zeros((size, size))
-    offsets = np.cumsum([0] + [len(v) for v in sel])
-    for i, view in enumerate(sel):
-        N0[offsets[i]:offsets[i + 1], :4] = P[i][list(view)]
-    # per view: for each coordinate index, the unit column(s) (local row positions, -1 = absent)
-    if central:
-        units = [[(view.index(c) if c in view else -1,) for c in range(3)] for view in sel]
-    else:
-        units = [[tuple(view.index(r) if r in view else -1 for r in pair) for pair in SEED_PLUCKER_PAIRS] for view in sel]
-    dim = 3 if central else 6
-    k = 1 if central else 2
-    idx = list(itertools.product(range(dim), repeat=n))
-    stack = np.broadcast_to(N0, (len(idx), size, size)).copy()
-    alive = np.ones(len(idx), dtype=bool)
-    for m, multi in enumerate(idx):
-        for i, p in enumerate(multi):
-            for c, r in enumerate(units[i][p]):
-                if r < 0:
-                    alive[m] = False
-                else:
-                    stack[m, offsets[i] + r, 4 + k * i + c] = 1.0
-    T = np.zeros(len(idx))
-    T[alive] = np.linalg.det(stack[alive])
-    T = T.reshape((dim,) * n)
+    T = _tensor_batch(P[None], sel, central)[0]
     if not central and convention == "dm":
         T = T * dm_signs(n)
     return T
+
+
+def _tensor_batch(P: NDArray[np.float64], sel: RowSelection, central: bool) -> NDArray[np.float64]:
+    """Seed-convention tensors (S, dim, ..., dim) of S pose sets P (S, n, rows, 4)."""
+    S, n = P.shape[:2]
+    size = 4 + (1 if central else 2) * n
+    N0 = np.zeros((S, size, size))
+    offsets = np.cumsum([0] + [len(v) for v in sel])
+    for i, view in enumerate(sel):
+        N0[:, offsets[i]:offsets[i + 1], :4] = P[:, i][:, list(view)]
+    # per view and coordinate index: the local rows of its unit column(s), -1 = row not kept
+    if central:
+        units = [np.array([[view.index(c) if c in view else -1] for c in range(3)]) for view in sel]
+    else:
+        units = [np.array([[view.index(r) if r in view else -1 for r in pair] for pair in SEED_PLUCKER_PAIRS]) for view in sel]
+    dim, k = (3, 1) if central else (6, 2)
+    idx = np.indices((dim,) * n).reshape(n, -1).T  # (dim^n, n) multi-indices, C order
+    alive = np.ones(idx.shape[0], dtype=bool)
+    for i in range(n):
+        alive &= (units[i][idx[:, i]] >= 0).all(axis=1)
+    live = idx[alive]
+    stack = np.repeat(N0[:, None], len(live), axis=1)  # (S, K, size, size)
+    ar = np.arange(len(live))
+    for i in range(n):
+        local = units[i][live[:, i]]  # (K, k)
+        for c in range(k):
+            stack[:, ar, offsets[i] + local[:, c], 4 + k * i + c] = 1.0
+    T = np.zeros((S, idx.shape[0]))
+    T[:, alive] = np.linalg.det(stack)
+    return T.reshape((S,) + (dim,) * n)
 
 
 @dataclass(frozen=True)
@@ -334,11 +340,10 @@ def contract(T: NDArray[np.float64], L: NDArray[np.float64], skip: int | None = 
 
     Returns (N,) without ``skip``, else (N, dim): the gradient of the form w.r.t. view skip.
     """
-    out = np.broadcast_to(T, (L.shape[1],) + T.shape)
-    remaining = list(range(T.ndim))
-    for i in range(T.ndim):
-        if i == skip:
-            continue
+    order = [i for i in range(T.ndim) if i != skip]
+    out = np.tensordot(L[order[0]], T, axes=([1], [order[0]]))  # (N, remaining axes of T)
+    remaining = [i for i in range(T.ndim) if i != order[0]]
+    for i in order[1:]:
         ax = 1 + remaining.index(i)
         out = np.einsum("na...,na->n...", np.moveaxis(out, ax, 1), L[i])
         remaining.remove(i)

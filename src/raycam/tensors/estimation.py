@@ -21,7 +21,16 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._validate import as_float_array, check_positive
 from ..geometry.poses import Pose, project_to_so3
-from .construction import RowSelection, _check_rows, _check_tensor, _lines_stack, contract, matching_tensor
+from .construction import (
+    RowSelection,
+    _check_rows,
+    _check_tensor,
+    _lines_stack,
+    _tensor_batch,
+    contract,
+    dm_signs,
+    generalized_essential_matrix,
+)
 
 __all__ = [
     "TensorEstimate",
@@ -32,6 +41,7 @@ __all__ = [
     "estimate_generalized_essential",
     "relative_pose_from_generalized_essential",
     "tensor_residual",
+    "matching_residual",
 ]
 
 _FULL2 = ((0, 1, 2, 3), (0, 1, 2, 3))
@@ -42,23 +52,19 @@ def _subspace_cached(sel: RowSelection, central: bool, convention: str) -> NDArr
     n = len(sel)
     dim = 3 if central else 6
     rng = np.random.default_rng(20240613)  # fixed: V is a property of the selection, not of data
-    support = None
-    samples = []
-    # enough random poses to exceed the support size: their tensors span V
-    n_samples = (3 if central else 6) ** n // 2 + 40
-    for _ in range(min(n_samples, 400)):
-        P = Pose.random(rng, n, translation_scale=1.0)
-        T = matching_tensor(P, sel, central=central, convention=convention).ravel()
-        samples.append(T)
-        support = np.abs(T) > 0 if support is None else support | (np.abs(T) > 0)
-        if len(samples) >= int(support.sum()) + 20 and len(samples) >= 30:
-            break
-    S = np.array(samples)
-    U, s, Vt = np.linalg.svd(S, full_matrices=False)
+    # more random rigid pose sets than the number of entries that can be non-zero
+    n_samples = int(np.prod([len(v) * (len(v) - 1) // 2 if not central else len(v) for v in sel])) + 20
+    P = Pose.random(rng, n_samples * n)
+    mats = P.matrix() if central else P.matrix4()
+    S = _tensor_batch(mats.reshape((n_samples, n) + mats.shape[1:]), sel, central).reshape(n_samples, -1)
+    if not central and convention == "dm":
+        S = S * dm_signs(n).ravel()
+    support = np.flatnonzero(np.abs(S).max(axis=0) > 0)  # entries that can be non-zero at all
+    _, s, Vt = np.linalg.svd(S[:, support], full_matrices=False)
     r = int(np.sum(s > 1e-9 * s[0]))
-    basis = Vt[:r].T.copy()
+    basis = np.zeros((S.shape[1], r))
+    basis[support] = Vt[:r].T
     basis.setflags(write=False)
-    assert basis.shape == (dim**n, r)
     return basis
 
 
@@ -101,10 +107,11 @@ class TensorEstimate:
     Attributes:
         tensor: (6,)*n (central (3,)*n), unit Frobenius norm, in the convention of the
             input lines; NaN when not ``valid``.
-        valid: the solution is unique up to scale (null space of dimension 1).
+        valid: the least-squares solution is unique up to scale (``null_dim <= 1``).
         null_dim: dimension of the (numerical) null space of the design matrix restricted to
-            V (``relative_tol``); 1 for enough generic correspondences, larger when the data are
-            degenerate (too few, central or axial rays given to a non-central tensor, ...).
+            V (``relative_tol``); 1 for enough exact generic correspondences, 0 with noise,
+            larger when the data are degenerate (too few, central or axial rays given to a
+            non-central tensor, ...).
         n_unknowns: dim V (structured) or dim^n (unstructured).
         singular_values: of the restricted design matrix, descending.
         rows: the row selection.
@@ -176,7 +183,7 @@ def estimate_tensor(lines: ArrayLike, rows: Sequence[Sequence[int]], *, central:
     D = design_matrix(L) @ V
     v, null_dim, s = _null_space(D, relative_tol)
     T = V @ v
-    valid = null_dim == 1
+    valid = null_dim <= 1  # unique least-squares solution (noisy data: null_dim 0)
     T = (T / np.linalg.norm(T)).reshape(shape) if valid else np.full(shape, np.nan)
     return TensorEstimate(T, valid, null_dim, D.shape[1], s, sel)
 
@@ -190,9 +197,9 @@ class GeneralizedEssentialEstimate:
             (``[[ [t]x R, R ], [R, 0]]`` exactly for the returned pose, in ``[d, m]``); NaN
             when not ``valid``.
         cam2_from_cam1: the pose (R and metric t), ``x2 = R x1 + t``; None when not valid.
-        valid: the linear system had a one-dimensional null space.
-        null_dim: its dimension (1 generic non-central; see docs/tensors.md for central,
-            axial and x-slit ray sets).
+        valid: the linear least-squares solution was unique (``null_dim <= 1``).
+        null_dim: dimension of the numerical null space (1 exact generic non-central data, 0
+            noisy; docs/tensors.md gives it for central, axial and x-slit ray sets).
         singular_values: (18,) of the 18-unknown design matrix, descending.
         E_linear: (6,6) the raw linear estimate (unit norm), NaN when not valid.
     """
@@ -261,9 +268,7 @@ def estimate_generalized_essential(L1: ArrayLike, L2: ArrayLike, *, relative_tol
         return GeneralizedEssentialEstimate(nan, None, False, res.null_dim, res.singular_values, nan)
     E_lin = res.tensor.T
     pose = relative_pose_from_generalized_essential(E_lin)
-    from .construction import generalized_essential_matrix
-
-    return GeneralizedEssentialEstimate(generalized_essential_matrix(pose), pose, True, 1, res.singular_values, E_lin)
+    return GeneralizedEssentialEstimate(generalized_essential_matrix(pose), pose, True, res.null_dim, res.singular_values, E_lin)
 
 
 def tensor_residual(T: ArrayLike, lines: ArrayLike) -> NDArray[np.float64]:
@@ -305,3 +310,25 @@ def tensor_residual(T: ArrayLike, lines: ArrayLike) -> NDArray[np.float64]:
     with np.errstate(divide="ignore", invalid="ignore"):
         r = np.abs(f) / np.sqrt(g2)
     return np.where(g2 > 0, r, np.nan)
+
+
+def matching_residual(tensors: ArrayLike, lines: ArrayLike) -> NDArray[np.float64]:
+    """The largest :func:`tensor_residual` over several tensors of the same views.
+
+    Each residual is a first-order distance to one constraint's zero set, so their maximum is
+    a (first-order) lower bound on the distance of the tuple to the set of matching tuples;
+    with all useful tensors of Table 2 (``matching_tensors(...).tensors``) one constraint that
+    a false match happens to satisfy does not let it through.
+
+    Args:
+        tensors: (K, 6, ..., 6) (or (K, 3, ..., 3)); lines: (n, N, 6) (or (n, N, 3)).
+
+    Returns:
+        (N,) float64, NaN where every tensor's gradient vanishes.
+    """
+    Ts = as_float_array("matching_residual", "tensors", tensors)
+    if Ts.ndim < 3:
+        raise ValueError(f"matching_residual: tensors must have shape (K,6,...,6), got {Ts.shape}")
+    r = np.stack([tensor_residual(T, lines) for T in Ts])
+    with np.errstate(invalid="ignore"):
+        return np.where(np.all(np.isnan(r), 0), np.nan, np.nanmax(np.where(np.isnan(r), -np.inf, r), 0))

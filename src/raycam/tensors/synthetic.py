@@ -16,7 +16,7 @@ from .._validate import as_float_array, check_choice
 from ..geometry.lines import plucker_from_rays
 from ..geometry.poses import Pose
 
-__all__ = ["KINDS", "XSLIT_OFFSET", "rays_through_points", "random_views"]
+__all__ = ["KINDS", "XSLIT_OFFSET", "rays_through_points", "random_views", "perturb_lines"]
 
 KINDS = ("noncentral", "axial", "xslit", "central")
 #: the second slit of the canonical x-slit camera: the line {y = XSLIT_OFFSET, z = 0} along x.
@@ -71,3 +71,15 @@ def random_views(rng: np.random.Generator, n_views: int, n_points: int, kind: st
     poses = Pose(poses.R, poses.t + np.array([0.0, 0.0, 4.0]), check=False)
     lines = np.stack([rays_through_points(poses[i].apply(Q), kind, rng) for i in range(n_views)])
     return poses, lines, Q
+
+
+def perturb_lines(lines: ArrayLike, rng: np.random.Generator, *, angle_sigma_rad: float, offset_sigma: float) -> NDArray[np.float64]:
+    """Noisy copies of [d, m] lines (..., 6): each direction rotated by a random small angle
+    (Gaussian per tangent axis, ``angle_sigma_rad``) about the line's point nearest the origin,
+    which is moved by Gaussian noise ``offset_sigma`` (scene units) per axis."""
+    L = as_float_array("perturb_lines", "lines", lines)
+    d = L[..., :3] / np.linalg.norm(L[..., :3], axis=-1, keepdims=True)
+    p = np.cross(d, L[..., 3:])
+    d = d + rng.normal(scale=angle_sigma_rad, size=d.shape)
+    p = p + rng.normal(scale=offset_sigma, size=p.shape)
+    return plucker_from_rays(p, d)
