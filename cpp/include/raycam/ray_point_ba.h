@@ -1,0 +1,485 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// Ray-point bundle adjustment for generic (ray-based) calibration (seed section 3.3,
+// calibration_math.md section 6).
+//
+// Minimises, over the rays and the calibration-object poses 1..n-1 (pose 0 is the gauge and
+// stays fixed),
+//     F = 1/2 sum_ij rho(|e_ij|^2),   e_ij = (I - D_i D_i^T) (R_j P_ij + t_j - C_i),
+// the seed's cost E = sum |C_i + lambda_ij D_i - R_j P_ij - t_j|^2 with lambda_ij eliminated in
+// closed form (lambda* = D_i^T v_ij). rho is the identity, Huber or Cauchy (scale k):
+//     Huber   rho(s) = s                     (s <= k^2),  2 k sqrt(s) - k^2  otherwise
+//     Cauchy  rho(s) = k^2 log(1 + s / k^2)
+// and is handled by iteratively re-weighted least squares (weights rho'(s), no rho'' term).
+//
+// Models: non-central (each ray a line {C_i + lambda D_i}, |D_i| = 1, C_i . D_i = 0: 4 DOF) or
+// central (every ray through the common centre O: C_i = O, 2 DOF per ray + 3 for O).
+// Residuals are the 2-vectors r_ij = B_i^T v_ij (|r_ij| = |e_ij|), B_i (3x2) an orthonormal
+// basis of D_i^perp. Local updates (section 6.2):
+//     R_j <- exp([dw_j]x) R_j,  t_j <- t_j + dt_j,  D_i <- (D_i + B_i dd_i) / |.|,
+//     C_i <- C_i + B_i dc_i, then C_i <- C_i - (C_i . D_i) D_i,  O <- O + dO.
+// With X = R_j P + t_j, v = X - C, s = D^T v the Jacobians of r at the current point are
+//     dr/ddw = -B^T [R_j P]x,  dr/ddt = B^T,  dr/ddd = -s I_2,  dr/ddc = -I_2,  dr/dO = -B^T,
+// (the B-frame projection of section 6.3; it drops a term D (v^T B) of the size of the
+// residual, so the gradient is exact and J^T J is a Gauss-Newton matrix.)
+//
+// Solver: Levenberg-Marquardt with Marquardt scaling (H + mu diag(H)); each step eliminates the
+// per-ray blocks V_i by the Schur complement
+//     S = U - sum_i W_i^T V_i^-1 W_i,   S dg = -g_g + sum_i W_i^T V_i^-1 g_i,
+//     d_i = -V_i^-1 (g_i + W_i dg),
+// S is dense of size 6(n-1) (+3 for O) and solved by Cholesky (Eigen LLT). The Jacobians are
+// recomputed on the fly, so memory is O(rays + observations) for the inputs only.
+//
+// Preconditions (checked by the Python caller): observations sorted by ray, ray_start (n_rays+1)
+// the offsets of each ray's observations; every ray has >= 3 observations (non-central) or >= 2
+// (central), with distinct depths along the ray, else V_i is singular; every free pose sees
+// >= 3 non-collinear points of bundle rays. Degeneracy shows as a failed Cholesky factorisation,
+// which raises the damping; a run that cannot decrease the cost stops with kNoDecrease.
+#pragma once
+
+#include <Eigen/Cholesky>
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <vector>
+
+namespace raycam {
+namespace ba {
+
+enum Loss : int { kSquared = 0, kHuber = 1, kCauchy = 2 };
+
+enum Status : int {
+  kMaxIterations = 0,
+  kConvergedFunction = 1,  // relative cost decrease <= function_tolerance
+  kConvergedGradient = 2,  // max |gradient| <= gradient_tolerance
+  kConvergedStep = 3,      // |step| <= parameter_tolerance (|theta| + parameter_tolerance)
+  kNoDecrease = 4,         // damping exceeded its bound without a decrease
+};
+
+struct Options {
+  bool central = false;
+  int max_iterations = 100;
+  int loss = kSquared;
+  double loss_scale = 1.0;
+  double function_tolerance = 1e-12;
+  double gradient_tolerance = 1e-14;
+  double parameter_tolerance = 1e-12;
+  double initial_damping = 1e-4;
+};
+
+struct Report {
+  int iterations = 0;  // linear solves (accepted and rejected steps)
+  int accepted = 0;
+  double initial_cost = 0.0;
+  double final_cost = 0.0;
+  int status = kMaxIterations;
+};
+
+// Observations, sorted by ray (views into caller memory).
+struct Problem {
+  int64_t n_rays = 0, n_poses = 0;
+  const int64_t* ray_start = nullptr;  // (n_rays + 1)
+  const int64_t* obs_pose = nullptr;   // (m)
+  const double* obs_point = nullptr;   // (m, 3) object coordinates P_ij
+};
+
+// Parameters (views into caller memory, updated in place).
+struct Params {
+  double* D = nullptr;  // (n_rays, 3) unit directions
+  double* C = nullptr;  // (n_rays, 3) points on the rays, C . D = 0 (non-central only)
+  double* R = nullptr;  // (n_poses, 3, 3) row-major, x_ref = R P + t
+  double* t = nullptr;  // (n_poses, 3)
+  double* O = nullptr;  // (3) centre (central only)
+};
+
+namespace detail {
+
+using Vec2 = Eigen::Vector2d;
+using Vec3 = Eigen::Vector3d;
+using Mat3 = Eigen::Matrix3d;
+using Mat32 = Eigen::Matrix<double, 3, 2>;
+using Mat23 = Eigen::Matrix<double, 2, 3>;
+using Mat26 = Eigen::Matrix<double, 2, 6>;
+using RowMat3 = Eigen::Matrix<double, 3, 3, Eigen::RowMajor>;
+
+// Orthonormal basis of d^perp (d unit); Duff et al., "Building an orthonormal basis,
+// revisited" (JCGT 2017); continuous except across d_z = 0.
+inline Mat32 tangent_basis(const Vec3& d) {
+  const double sign = std::copysign(1.0, d.z());
+  const double a = -1.0 / (sign + d.z());
+  const double b = d.x() * d.y() * a;
+  Mat32 B;
+  B.col(0) << 1.0 + sign * d.x() * d.x() * a, sign * b, -sign * d.x();
+  B.col(1) << b, sign + d.y() * d.y() * a, -d.y();
+  return B;
+}
+
+inline Mat3 hat(const Vec3& v) {
+  Mat3 K;
+  K << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
+  return K;
+}
+
+inline Mat3 so3_exp(const Vec3& w) {
+  const double th2 = w.squaredNorm();
+  const Mat3 K = hat(w);
+  double a, b;
+  if (th2 < 1e-8) {
+    a = 1.0 - th2 / 6.0;
+    b = 0.5 - th2 / 24.0;
+  } else {
+    const double th = std::sqrt(th2);
+    a = std::sin(th) / th;
+    b = (1.0 - std::cos(th)) / th2;
+  }
+  return Mat3::Identity() + a * K + b * K * K;
+}
+
+// IRLS weight rho'(s) and loss rho(s) of a squared residual norm s.
+inline double loss_weight(int loss, double k, double s, double* rho) {
+  switch (loss) {
+    case kHuber: {
+      if (s <= k * k) { *rho = s; return 1.0; }
+      const double r = std::sqrt(s);
+      *rho = 2.0 * k * r - k * k;
+      return k / r;
+    }
+    case kCauchy: {
+      const double q = s / (k * k);
+      *rho = k * k * std::log1p(q);
+      return 1.0 / (1.0 + q);
+    }
+    default: *rho = s; return 1.0;
+  }
+}
+
+// Marquardt scaling, clamped as in common practice so that empty directions stay damped.
+inline double clamp_diag(double h) { return std::min(std::max(h, 1e-6), 1e32); }
+
+// One ray's linearisation: V (DOF x DOF), g (DOF), and its couplings W_a (DOF x width) to the
+// global columns (free poses, O).
+template <int DOF>
+struct RayLin {
+  using MatV = Eigen::Matrix<double, DOF, DOF>;
+  using VecV = Eigen::Matrix<double, DOF, 1>;
+  using MatW = Eigen::Matrix<double, DOF, 6>;
+  MatV V;
+  VecV g;
+  std::vector<MatW> W;      // one per observation with a free pose
+  std::vector<int64_t> col; // its first global column
+  Eigen::Matrix<double, DOF, 3> WO;  // coupling to O (central)
+};
+
+template <int DOF>
+class Solver {
+ public:
+  static constexpr bool kCentral = (DOF == 2);
+  using Lin = RayLin<DOF>;
+  using VecV = typename Lin::VecV;
+  using MatV = typename Lin::MatV;
+
+  Solver(const Problem& pb, const Params& p, const Options& o)
+      : pb_(pb), p_(p), opt_(o), nfree_(pb.n_poses - 1),
+        G_(6 * (pb.n_poses - 1) + (kCentral ? 3 : 0)) {}
+
+  int64_t global_size() const { return G_; }
+
+  // Cost 1/2 sum rho at parameters (D, C, R, t, O); optionally the per-observation distances.
+  double cost(const double* D, const double* C, const double* R, const double* t, const double* O,
+              double* dist) const {
+    double F = 0.0;
+    for (int64_t i = 0; i < pb_.n_rays; ++i) {
+      const Vec3 d(D + 3 * i);
+      const Vec3 c = kCentral ? Vec3(O) : Vec3(C + 3 * i);
+      for (int64_t a = pb_.ray_start[i]; a < pb_.ray_start[i + 1]; ++a) {
+        const int64_t j = pb_.obs_pose[a];
+        const Eigen::Map<const RowMat3> Rj(R + 9 * j);
+        const Vec3 v = Rj * Vec3(pb_.obs_point + 3 * a) + Vec3(t + 3 * j) - c;
+        const double s = d.cross(v).squaredNorm();
+        double rho;
+        loss_weight(opt_.loss, opt_.loss_scale, s, &rho);
+        F += rho;
+        if (dist) dist[a] = std::sqrt(s);
+      }
+    }
+    return 0.5 * F;
+  }
+
+  double cost_current(double* dist) const { return cost(p_.D, p_.C, p_.R, p_.t, p_.O, dist); }
+
+  // Linearise ray i at the current parameters into L; accumulates U and g_g when given.
+  void linearize_ray(int64_t i, Lin& L, Eigen::MatrixXd* U, Eigen::VectorXd* gg) const {
+    const Vec3 d(p_.D + 3 * i);
+    const Vec3 c = kCentral ? Vec3(p_.O) : Vec3(p_.C + 3 * i);
+    const Mat32 B = tangent_basis(d);
+    const Mat23 Bt = B.transpose();
+    L.V.setZero();
+    L.g.setZero();
+    L.WO.setZero();
+    L.W.clear();
+    L.col.clear();
+    for (int64_t a = pb_.ray_start[i]; a < pb_.ray_start[i + 1]; ++a) {
+      const int64_t j = pb_.obs_pose[a];
+      const Eigen::Map<const RowMat3> Rj(p_.R + 9 * j);
+      const Vec3 RP = Rj * Vec3(pb_.obs_point + 3 * a);
+      const Vec3 v = RP + Vec3(p_.t + 3 * j) - c;
+      const double s = d.dot(v);
+      const Vec2 r = Bt * v;
+      double rho;
+      const double w = loss_weight(opt_.loss, opt_.loss_scale, r.squaredNorm(), &rho);
+      Eigen::Matrix<double, 2, DOF> Jr;
+      Jr.template leftCols<2>() = -s * Eigen::Matrix2d::Identity();
+      if constexpr (!kCentral) Jr.template rightCols<DOF - 2>() = -Eigen::Matrix<double, 2, DOF - 2>::Identity();
+      L.V.noalias() += w * Jr.transpose() * Jr;
+      L.g.noalias() += w * Jr.transpose() * r;
+      Mat26 Jp;
+      if (j > 0) {
+        Jp.leftCols<3>() = -Bt * hat(RP);
+        Jp.rightCols<3>() = Bt;
+        const int64_t col = 6 * (j - 1);
+        L.W.push_back(w * Jr.transpose() * Jp);
+        L.col.push_back(col);
+        if (U) {
+          U->block<6, 6>(col, col).noalias() += w * Jp.transpose() * Jp;
+          gg->segment<6>(col).noalias() += w * Jp.transpose() * r;
+        }
+      }
+      if (kCentral) {
+        const Mat23 JO = -Bt;
+        L.WO.noalias() += w * Jr.transpose() * JO;
+        if (U) {
+          const int64_t o = 6 * nfree_;
+          U->block<3, 3>(o, o).noalias() += w * JO.transpose() * JO;
+          gg->segment<3>(o).noalias() += w * JO.transpose() * r;
+          if (j > 0) {
+            const Eigen::Matrix<double, 3, 6> UOj = w * JO.transpose() * Jp;
+            U->block<3, 6>(o, 6 * (j - 1)) += UOj;
+            U->block<6, 3>(6 * (j - 1), o) += UOj.transpose();
+          }
+        }
+      }
+    }
+  }
+
+  static MatV damp(const MatV& V, double mu) {
+    MatV Vd = V;
+    for (int k = 0; k < DOF; ++k) Vd(k, k) += mu * clamp_diag(V(k, k));
+    return Vd;
+  }
+
+  // The damped Gauss-Newton step at the current parameters. Outputs d_rays (n_rays x DOF),
+  // d_glob (G); returns false if S is not positive definite. Also returns the gradient max
+  // norm, g . delta and delta^T diag delta (for the predicted decrease).
+  bool step(double mu, double* d_rays, double* d_glob, double* grad_max, double* g_dot_d,
+            double* dDd) const {
+    Eigen::MatrixXd U = Eigen::MatrixXd::Zero(G_, G_);
+    Eigen::VectorXd gg = Eigen::VectorXd::Zero(G_);
+    Eigen::MatrixXd S = Eigen::MatrixXd::Zero(G_, G_);  // - sum W^T V^-1 W
+    Eigen::VectorXd rhs = Eigen::VectorXd::Zero(G_);    // + sum W^T V^-1 g
+    Lin L;
+    L.W.reserve(64);
+    L.col.reserve(64);
+    std::vector<Eigen::Matrix<double, DOF, 6>> Y;
+    Y.reserve(64);
+    double gmax = 0.0;
+    const int64_t o = 6 * nfree_;
+    for (int64_t i = 0; i < pb_.n_rays; ++i) {
+      linearize_ray(i, L, &U, &gg);
+      gmax = std::max(gmax, L.g.cwiseAbs().maxCoeff());
+      Eigen::LLT<MatV> llt(damp(L.V, mu));
+      if (llt.info() != Eigen::Success) return false;
+      const VecV y = llt.solve(L.g);
+      const size_t k = L.W.size();
+      Y.resize(k);
+      for (size_t a = 0; a < k; ++a) Y[a] = llt.solve(L.W[a]);
+      for (size_t a = 0; a < k; ++a) {
+        rhs.segment<6>(L.col[a]).noalias() += L.W[a].transpose() * y;
+        for (size_t b = a; b < k; ++b) {
+          const Eigen::Matrix<double, 6, 6> blk = L.W[a].transpose() * Y[b];
+          S.block<6, 6>(L.col[a], L.col[b]) -= blk;
+          if (b != a) S.block<6, 6>(L.col[b], L.col[a]) -= blk.transpose();
+        }
+      }
+      if (kCentral) {
+        const Eigen::Matrix<double, DOF, 3> YO = llt.solve(L.WO);
+        rhs.segment<3>(o).noalias() += L.WO.transpose() * y;
+        S.block<3, 3>(o, o).noalias() -= L.WO.transpose() * YO;
+        for (size_t a = 0; a < k; ++a) {
+          const Eigen::Matrix<double, 3, 6> blk = L.WO.transpose() * Y[a];
+          S.block<3, 6>(o, L.col[a]) -= blk;
+          S.block<6, 3>(L.col[a], o) -= blk.transpose();
+        }
+      }
+    }
+    if (G_ > 0) gmax = std::max(gmax, gg.cwiseAbs().maxCoeff());
+    S += U;
+    Eigen::VectorXd diagU = U.diagonal();
+    double gd = 0.0, dd = 0.0;
+    Eigen::Map<Eigen::VectorXd> dg(d_glob, G_);
+    if (G_ > 0) {
+      for (int64_t k = 0; k < G_; ++k) S(k, k) += mu * clamp_diag(diagU(k));
+      rhs -= gg;
+      Eigen::LLT<Eigen::MatrixXd> lltS(S);
+      if (lltS.info() != Eigen::Success) return false;
+      dg = lltS.solve(rhs);
+      gd += gg.dot(dg);
+      for (int64_t k = 0; k < G_; ++k) dd += clamp_diag(diagU(k)) * dg(k) * dg(k);
+    }
+    // back substitution
+    for (int64_t i = 0; i < pb_.n_rays; ++i) {
+      linearize_ray(i, L, nullptr, nullptr);
+      VecV b = L.g;
+      for (size_t a = 0; a < L.W.size(); ++a) b.noalias() += L.W[a] * dg.template segment<6>(L.col[a]);
+      if (kCentral) b.noalias() += L.WO * dg.template segment<3>(o);
+      const VecV di = -damp(L.V, mu).llt().solve(b);
+      Eigen::Map<VecV>(d_rays + DOF * i) = di;
+      gd += L.g.dot(di);
+      for (int k = 0; k < DOF; ++k) dd += clamp_diag(L.V(k, k)) * di(k) * di(k);
+    }
+    *grad_max = gmax;
+    *g_dot_d = gd;
+    *dDd = dd;
+    return true;
+  }
+
+  // Parameters after the step, written to the candidate buffers.
+  void apply(const double* d_rays, const double* d_glob, double* D, double* C, double* R,
+             double* t, double* O) const {
+    for (int64_t i = 0; i < pb_.n_rays; ++i) {
+      const Vec3 d(p_.D + 3 * i);
+      const Mat32 B = tangent_basis(d);
+      const Vec2 dd(d_rays + DOF * i);
+      const Vec3 dn = (d + B * dd).normalized();
+      Eigen::Map<Vec3>(D + 3 * i) = dn;
+      if (!kCentral) {
+        const Vec2 dc(d_rays + DOF * i + 2);
+        Vec3 c = Vec3(p_.C + 3 * i) + B * dc;
+        c -= c.dot(dn) * dn;
+        Eigen::Map<Vec3>(C + 3 * i) = c;
+      }
+    }
+    std::copy(p_.R, p_.R + 9, R);
+    std::copy(p_.t, p_.t + 3, t);
+    for (int64_t j = 1; j < pb_.n_poses; ++j) {
+      const double* dj = d_glob + 6 * (j - 1);
+      const Eigen::Map<const RowMat3> Rj(p_.R + 9 * j);
+      Eigen::Map<RowMat3>(R + 9 * j) = so3_exp(Vec3(dj)) * Rj;
+      Eigen::Map<Vec3>(t + 3 * j) = Vec3(p_.t + 3 * j) + Vec3(dj + 3);
+    }
+    if (kCentral) {
+      Eigen::Map<Vec3> Om(O);
+      Om = Vec3(p_.O) + Vec3(d_glob + 6 * nfree_);
+    }
+  }
+
+  // Norm of the position-like parameters (+1 per unit vector), for the step test.
+  double theta_norm() const {
+    double s = 0.0;
+    for (int64_t i = 0; i < pb_.n_rays; ++i) {
+      s += 1.0;
+      if (!kCentral) s += Vec3(p_.C + 3 * i).squaredNorm();
+    }
+    for (int64_t j = 1; j < pb_.n_poses; ++j) s += 3.0 + Vec3(p_.t + 3 * j).squaredNorm();
+    if (kCentral) s += Vec3(p_.O).squaredNorm();
+    return std::sqrt(s);
+  }
+
+  Report run(double* dist) {
+    Report rep;
+    const int64_t nr = pb_.n_rays, np = pb_.n_poses;
+    std::vector<double> dr(static_cast<size_t>(DOF * nr)), dgl(static_cast<size_t>(G_));
+    std::vector<double> D2(3 * nr), C2(kCentral ? 0 : 3 * nr), R2(9 * np), t2(3 * np);
+    double O2[3] = {0, 0, 0};
+    double F = cost_current(nullptr);
+    rep.initial_cost = F;
+    double mu = opt_.initial_damping, nu = 2.0;
+    bool relinearize = true;
+    double gmax = 0.0;
+    while (rep.iterations < opt_.max_iterations) {
+      double gd = 0.0, dDd = 0.0, gm = 0.0;
+      const bool ok = step(mu, dr.data(), dgl.data(), &gm, &gd, &dDd);
+      if (relinearize) {
+        gmax = gm;
+        relinearize = false;
+        if (gmax <= opt_.gradient_tolerance) { rep.status = kConvergedGradient; break; }
+      }
+      ++rep.iterations;
+      if (!ok) {
+        mu *= nu;
+        nu *= 2.0;
+        if (mu > 1e32) { rep.status = kNoDecrease; break; }
+        continue;
+      }
+      double step2 = 0.0;
+      for (double x : dr) step2 += x * x;
+      for (double x : dgl) step2 += x * x;
+      const double th = theta_norm();
+      if (std::sqrt(step2) <= opt_.parameter_tolerance * (th + opt_.parameter_tolerance)) {
+        rep.status = kConvergedStep;
+        break;
+      }
+      apply(dr.data(), dgl.data(), D2.data(), kCentral ? nullptr : C2.data(), R2.data(),
+            t2.data(), O2);
+      const double Fn = cost(D2.data(), kCentral ? nullptr : C2.data(), R2.data(), t2.data(),
+                             O2, nullptr);
+      const double pred = 0.5 * (mu * dDd - gd);
+      const double rho = (pred > 0.0) ? (F - Fn) / pred : -1.0;
+      if (Fn < F && rho > 0.0) {
+        std::copy(D2.begin(), D2.end(), p_.D);
+        if (!kCentral) std::copy(C2.begin(), C2.end(), p_.C);
+        std::copy(R2.begin(), R2.end(), p_.R);
+        std::copy(t2.begin(), t2.end(), p_.t);
+        if (kCentral) std::copy(O2, O2 + 3, p_.O);
+        ++rep.accepted;
+        const double dec = F - Fn;
+        F = Fn;
+        relinearize = true;
+        mu *= std::max(1.0 / 3.0, 1.0 - std::pow(2.0 * rho - 1.0, 3));
+        nu = 2.0;
+        if (dec <= opt_.function_tolerance * (F + dec)) { rep.status = kConvergedFunction; break; }
+      } else {
+        mu *= nu;
+        nu *= 2.0;
+        if (mu > 1e32) { rep.status = kNoDecrease; break; }
+      }
+    }
+    rep.final_cost = cost_current(dist);
+    return rep;
+  }
+
+ private:
+  Problem pb_;
+  Params p_;
+  Options opt_;
+  int64_t nfree_;
+  int64_t G_;
+};
+
+}  // namespace detail
+
+// Runs the bundle adjustment in place on p; dist (m, may be nullptr) receives the final
+// ray-point distance |e_ij| of every observation (in the sorted order).
+inline Report ray_point_ba(const Problem& pb, Params p, const Options& opt, double* dist) {
+  if (opt.central) return detail::Solver<2>(pb, p, opt).run(dist);
+  return detail::Solver<4>(pb, p, opt).run(dist);
+}
+
+// One damped step (for tests): d_rays (n_rays x DOF), d_glob (6(n-1) [+3]); returns the cost
+// and false in ok if a factorisation failed.
+inline double ray_point_ba_step(const Problem& pb, Params p, const Options& opt, double mu,
+                                double* d_rays, double* d_glob, bool* ok) {
+  double gm, gd, dd;
+  if (opt.central) {
+    detail::Solver<2> s(pb, p, opt);
+    *ok = s.step(mu, d_rays, d_glob, &gm, &gd, &dd);
+    return s.cost_current(nullptr);
+  }
+  detail::Solver<4> s(pb, p, opt);
+  *ok = s.step(mu, d_rays, d_glob, &gm, &gd, &dd);
+  return s.cost_current(nullptr);
+}
+
+}  // namespace ba
+}  // namespace raycam

@@ -1,0 +1,512 @@
+"""Ray-point bundle adjustment (seed section 3.3; calibration_math.md section 6).
+
+Refines the projection rays of a generic camera and the poses of the calibration object by
+minimising the seed's ray-point cost with the point parameters lambda eliminated in closed form,
+
+    F = 1/2 sum_ij rho(|(I - D_i D_i^T)(R_j P_ij + t_j - C_i)|^2),
+
+the (robustified) squared distance between each ray i and the point P_ij of object position j
+that its pixel sees. Frames: ``poses[j]`` is ``ref_from_object`` (``x_ref = R_j P + t_j``) and the
+rays are in the reference frame; pose 0 is held fixed and so defines the reference frame (the
+SE(3) gauge; there is no scale gauge since object coordinates are metric).
+
+Models:
+    * ``"non-central"``: every ray is a free line (4 DOF: direction on S^2, a point on the
+      line perpendicular to it). Only rays with >= 3 observations enter the adjustment (with 2
+      the line passes through both points: zero residual, no constraint on the poses).
+    * ``"central"``: all rays pass through a common centre O (2 DOF per ray + 3 for O). Only
+      rays with >= 2 observations enter.
+
+Rays with fewer observations are re-fitted afterwards from the refined poses: a non-central ray
+with 2 observations becomes the line through both points, a central ray with 1 observation the
+line from O through its point. Rays that cannot be determined (no observation, or 1 for
+non-central) are NaN with ``valid == False``.
+
+The solver (C++, ``raycam/ray_point_ba.h``) is Levenberg-Marquardt with the per-ray blocks
+eliminated by the Schur complement, so one step costs O(observations) plus a dense Cholesky of
+size 6(n-1) (+3), independent of the number of rays.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .. import _core
+from .._validate import (
+    as_float_array,
+    as_index_array,
+    check_choice,
+    check_options,
+    check_positive,
+    check_same_length,
+)
+from ..geometry import Pose, Rays
+
+__all__ = [
+    "RayPointOptions",
+    "RayPointResult",
+    "refine_ray_point",
+    "ray_point_distances",
+    "MIN_OBSERVATIONS",
+    "RayPointProblem",
+    "planar_target_problem",
+]
+
+Model = Literal["non-central", "central"]
+MODELS = ("non-central", "central")
+LOSSES = {"squared": 0, "huber": 1, "cauchy": 2}
+#: Observations a ray needs to enter the adjustment, per model.
+MIN_OBSERVATIONS = {"non-central": 3, "central": 2}
+_STATUS = {
+    0: "max_iterations",
+    1: "converged_function",
+    2: "converged_gradient",
+    3: "converged_step",
+    4: "no_decrease",
+}
+
+
+@dataclass(frozen=True)
+class RayPointOptions:
+    """Options of :func:`refine_ray_point`.
+
+    Attributes:
+        model: ``"non-central"`` (free 4-DOF lines) or ``"central"`` (rays through one centre).
+        loss: ``"squared"``, ``"huber"`` or ``"cauchy"`` on the ray-point distance.
+        loss_scale: the robust kernel's scale k, in the unit of the object (distance at which
+            Huber turns linear; Cauchy's half-weight distance).
+        max_iterations: linear solves (accepted plus rejected steps).
+        function_tolerance: stop when an accepted step lowers the cost by less than this
+            fraction of it.
+        gradient_tolerance: stop when the largest gradient component is below this (cost units
+            per parameter unit).
+        parameter_tolerance: stop when |step| <= tol * (|theta| + tol), theta the stacked
+            translations, ray points and one per unit vector.
+        initial_damping: initial Levenberg-Marquardt mu (relative to diag(J^T J)).
+    """
+
+    model: Model = "non-central"
+    loss: Literal["squared", "huber", "cauchy"] = "squared"
+    loss_scale: float = 1.0
+    max_iterations: int = 100
+    function_tolerance: float = 1e-12
+    gradient_tolerance: float = 1e-14
+    parameter_tolerance: float = 1e-12
+    initial_damping: float = 1e-4
+
+    def __post_init__(self) -> None:
+        fn = "RayPointOptions"
+        check_options(self)
+        check_choice(fn, "model", self.model, MODELS)
+        check_choice(fn, "loss", self.loss, LOSSES)
+        check_positive(fn, "loss_scale", self.loss_scale)
+        if isinstance(self.max_iterations, bool) or not isinstance(self.max_iterations, (int, np.integer)) or self.max_iterations < 0:
+            raise ValueError(f"{fn}: max_iterations must be a non-negative integer, got {self.max_iterations!r}")
+        for name in ("function_tolerance", "gradient_tolerance", "parameter_tolerance"):
+            check_positive(fn, name, getattr(self, name), allow_zero=True)
+        check_positive(fn, "initial_damping", self.initial_damping)
+
+
+@dataclass(frozen=True)
+class RayPointResult:
+    """Outcome of :func:`refine_ray_point`. All geometry is in the reference frame (pose 0).
+
+    Attributes:
+        rays: refined rays, ``origins`` (R,3) the point of each line closest to the reference
+            origin (non-central) or the centre (central), unit ``directions`` (R,3) with the
+            input's orientation; NaN rows where not ``valid``.
+        valid: (R,) the ray is determined (in the adjustment or re-fitted).
+        in_bundle: (R,) the ray had enough observations to enter the adjustment.
+        poses: refined ``ref_from_object`` poses, a batch of N; ``poses[0]`` is the input's.
+        centre: (3,) refined centre for the central model, else None.
+        model: the model refined.
+        initial_cost, final_cost: 1/2 sum rho(d^2) over the adjustment's observations.
+        distances: (M,) final ray-point distance of every observation (input order); NaN for
+            observations of rays that are not valid.
+        in_bundle_observation: (M,) the observation was used by the adjustment.
+        rms_per_image: (N,) RMS distance over each image's adjustment observations (NaN if none).
+        rms_per_ray: (R,) RMS distance over each valid ray's observations (NaN if not valid).
+        rms: RMS distance over all adjustment observations (NaN if none).
+        iterations: linear solves; accepted: accepted steps.
+        status: ``converged_function``, ``converged_gradient``, ``converged_step``,
+            ``max_iterations``, ``no_decrease`` or ``no_rays`` (nothing to adjust).
+    """
+
+    rays: Rays
+    valid: NDArray[np.bool_]
+    in_bundle: NDArray[np.bool_]
+    poses: Pose
+    centre: NDArray[np.float64] | None
+    model: str
+    initial_cost: float
+    final_cost: float
+    distances: NDArray[np.float64]
+    in_bundle_observation: NDArray[np.bool_]
+    rms_per_image: NDArray[np.float64]
+    rms_per_ray: NDArray[np.float64]
+    rms: float
+    iterations: int
+    accepted: int
+    status: str
+
+    @property
+    def success(self) -> bool:
+        """The solver stopped on a convergence test."""
+        return self.status.startswith("converged")
+
+
+@dataclass(frozen=True)
+class _Observations:
+    ray_index: NDArray[np.int64]
+    pose_index: NDArray[np.int64]
+    points: NDArray[np.float64]
+
+
+def _check_observations(fn: str, n_rays: int, n_poses: int, ray_index: ArrayLike, pose_index: ArrayLike,
+                        object_points: ArrayLike) -> _Observations:
+    ri = as_index_array(fn, "ray_index", ray_index, n_rays)
+    pi = as_index_array(fn, "pose_index", pose_index, n_poses)
+    P = as_float_array(fn, "object_points", object_points, (None, 3))
+    check_same_length(fn, ray_index=ri, pose_index=pi, object_points=P)
+    key = ri * n_poses + pi
+    uniq, counts = np.unique(key, return_counts=True)
+    if np.any(counts > 1):
+        k = int(uniq[np.argmax(counts > 1)])
+        raise ValueError(f"{fn}: duplicate observation of ray {k // n_poses} in image {k % n_poses}")
+    return _Observations(ri, pi, P)
+
+
+def ray_point_distances(origins: ArrayLike, directions: ArrayLike, poses: Pose, ray_index: ArrayLike,
+                        pose_index: ArrayLike, object_points: ArrayLike) -> NDArray[np.float64]:
+    """Distance between each observation's posed object point and its ray.
+
+    Args:
+        origins, directions: (R,3) rays in the reference frame (directions need not be unit).
+        poses: batch of N ``ref_from_object`` poses.
+        ray_index, pose_index: (M,) the ray and the image of each observation.
+        object_points: (M,3) the object point, in object coordinates.
+
+    Returns:
+        (M,) ``|(R_j P + t_j - C_i) x D_i| / |D_i|``.
+    """
+    fn = "ray_point_distances"
+    o = as_float_array(fn, "origins", origins, (None, 3), finite=False)
+    d = as_float_array(fn, "directions", directions, (None, 3), finite=False)
+    obs = _check_observations(fn, o.shape[0], len(poses), ray_index, pose_index, object_points)
+    return _distances(o, d, poses.R, poses.t, obs)
+
+
+def _distances(o, d, R, t, obs: _Observations) -> NDArray[np.float64]:
+    X = np.einsum("mij,mj->mi", R[obs.pose_index], obs.points) + t[obs.pose_index]
+    di = d[obs.ray_index]
+    return np.linalg.norm(np.cross(X - o[obs.ray_index], di), axis=1) / np.linalg.norm(di, axis=1)
+
+
+def _group_rms(sq: NDArray[np.float64], group: NDArray[np.int64], n: int) -> NDArray[np.float64]:
+    counts = np.bincount(group, minlength=n)
+    sums = np.bincount(group, weights=sq, minlength=n)
+    out = np.full(n, np.nan)
+    ok = counts > 0
+    out[ok] = np.sqrt(sums[ok] / counts[ok])
+    return out
+
+
+def refine_ray_point(
+    rays: Rays,
+    poses: Pose,
+    ray_index: ArrayLike,
+    pose_index: ArrayLike,
+    object_points: ArrayLike,
+    *,
+    centre: ArrayLike | None = None,
+    options: RayPointOptions | None = None,
+) -> RayPointResult:
+    """Ray-point bundle adjustment of a generic camera and its calibration-object poses.
+
+    Args:
+        rays: initial rays (R of them) in the reference frame. For the central model only the
+            directions are used (they are taken from ``centre``).
+        poses: initial ``ref_from_object`` poses, a batch of N >= 1; ``poses[0]`` stays fixed.
+        ray_index: (M,) int, the ray (pixel) of each observation, in [0, R).
+        pose_index: (M,) int, the image (object position) of each observation, in [0, N).
+        object_points: (M,3) the matched point on the calibration object, object coordinates.
+        centre: (3,) initial optical centre; required for (and only for) the central model.
+        options: :class:`RayPointOptions` (default: non-central, squared loss).
+
+    Returns:
+        :class:`RayPointResult`. Running out of iterations or failing to decrease is reported in
+        ``status``, not raised.
+
+    Raises:
+        TypeError: ``rays`` is not a :class:`~raycam.geometry.Rays`, ``poses`` not a batch
+            :class:`~raycam.geometry.Pose`, or ``options`` of the wrong type.
+        ValueError: bad shapes, NaN/inf, indices out of range, duplicate (ray, image) pairs, a
+            missing or superfluous ``centre``, or an image other than the first that sees fewer
+            than 3 points of adjustable rays (its pose would be undetermined).
+    """
+    fn = "refine_ray_point"
+    opt = RayPointOptions() if options is None else options
+    if not isinstance(opt, RayPointOptions):
+        raise TypeError(f"{fn}: options must be a RayPointOptions, got {type(opt).__name__}")
+    if not isinstance(rays, Rays):
+        raise TypeError(f"{fn}: rays must be a raycam.geometry.Rays, got {type(rays).__name__}")
+    if not isinstance(poses, Pose) or not poses.is_batch:
+        raise TypeError(f"{fn}: poses must be a batch Pose (ref_from_object), got {type(poses).__name__}")
+    n_rays, n_poses = len(rays), len(poses)
+    if n_poses < 1:
+        raise ValueError(f"{fn}: poses needs at least 1 pose, got 0")
+    central = opt.model == "central"
+    if central:
+        if centre is None:
+            raise ValueError(f"{fn}: the central model needs centre (3,)")
+        O = as_float_array(fn, "centre", centre, (3,)).copy()
+    else:
+        if centre is not None:
+            raise ValueError(f"{fn}: centre is only used by the central model (options.model='central')")
+        O = np.zeros(3)
+    obs = _check_observations(fn, n_rays, n_poses, ray_index, pose_index, object_points)
+    m = obs.ray_index.shape[0]
+
+    counts = np.bincount(obs.ray_index, minlength=n_rays)
+    in_bundle = counts >= MIN_OBSERVATIONS[opt.model]
+    use = in_bundle[obs.ray_index]
+    per_pose = np.bincount(obs.pose_index[use], minlength=n_poses)
+    if np.any(use) and n_poses > 1 and np.any(per_pose[1:] < 3):
+        j = 1 + int(np.argmax(per_pose[1:] < 3))
+        raise ValueError(
+            f"{fn}: image {j} sees {per_pose[j]} points of rays with >= {MIN_OBSERVATIONS[opt.model]} "
+            f"observations; its pose needs >= 3"
+        )
+
+    # the adjustment's problem: its rays renumbered 0..K-1, observations sorted by ray
+    ba_rays = np.flatnonzero(in_bundle)
+    renum = np.full(n_rays, -1, dtype=np.int64)
+    renum[ba_rays] = np.arange(ba_rays.size)
+    obs_ids = np.flatnonzero(use)
+    obs_ids = obs_ids[np.argsort(renum[obs.ray_index[obs_ids]], kind="stable")]
+    ray_start = np.concatenate([[0], np.cumsum(counts[ba_rays])]).astype(np.int64)
+    obs_pose = np.ascontiguousarray(obs.pose_index[obs_ids])
+    obs_point = np.ascontiguousarray(obs.points[obs_ids])
+    D = np.ascontiguousarray(rays.directions[ba_rays])
+    C = np.ascontiguousarray(rays.origins[ba_rays] - np.einsum("ij,ij->i", rays.origins[ba_rays], D)[:, None] * D)
+    R = poses.R.copy()
+    t = poses.t.copy()
+    dist_sorted = np.empty(obs_ids.size)
+    if ba_rays.size:
+        iterations, accepted, F0, F1, code = _core.ray_point_ba(
+            central, ray_start, obs_pose, obs_point, D, C, R, t, O, dist_sorted,
+            int(opt.max_iterations), LOSSES[opt.loss], float(opt.loss_scale),
+            float(opt.function_tolerance), float(opt.gradient_tolerance),
+            float(opt.parameter_tolerance), float(opt.initial_damping),
+        )
+        status = _STATUS[code]
+    else:
+        iterations, accepted, F0, F1, status = 0, 0, 0.0, 0.0, "no_rays"
+
+    # assemble all rays: adjusted ones, then the re-fitted ones from the refined poses
+    out_o = np.full((n_rays, 3), np.nan)
+    out_d = np.full((n_rays, 3), np.nan)
+    out_o[ba_rays] = O if central else C
+    out_d[ba_rays] = D
+    X = np.einsum("mij,mj->mi", R[obs.pose_index], obs.points) + t[obs.pose_index]
+    _refit_sparse_rays(central, O, counts, obs.ray_index, X, rays.directions, in_bundle, out_o, out_d)
+    valid = np.isfinite(out_d[:, 0])
+
+    distances = np.full(m, np.nan)
+    distances[obs_ids] = dist_sorted
+    other = ~use & valid[obs.ray_index]
+    if np.any(other):
+        sub = _Observations(obs.ray_index[other], obs.pose_index[other], obs.points[other])
+        distances[other] = _distances(out_o, out_d, R, t, sub)
+    ok_obs = np.isfinite(distances)
+    sq = distances**2
+    rms_per_image = _group_rms(sq[use], obs.pose_index[use], n_poses)
+    rms_per_ray = _group_rms(sq[ok_obs], obs.ray_index[ok_obs], n_rays)
+    rms = float(np.sqrt(np.mean(sq[use]))) if np.any(use) else float("nan")
+    out = Rays.__new__(Rays)
+    out.origins, out.directions = out_o, out_d  # NaN rows allowed for invalid rays
+    return RayPointResult(
+        rays=out, valid=valid, in_bundle=in_bundle, poses=Pose(R, t, check=False),
+        centre=O if central else None, model=opt.model, initial_cost=float(F0), final_cost=float(F1),
+        distances=distances, in_bundle_observation=use, rms_per_image=rms_per_image,
+        rms_per_ray=rms_per_ray, rms=rms, iterations=int(iterations), accepted=int(accepted), status=status,
+    )
+
+
+def _refit_sparse_rays(central: bool, O, counts, ray_index, X, d_in, in_bundle, out_o, out_d) -> None:
+    """Rays below the adjustment's observation count, fitted from the posed points ``X`` (M,3)."""
+    need = 1 if central else 2
+    sparse = ~in_bundle & (counts == need)
+    if not np.any(sparse):
+        return
+    sel = np.flatnonzero(sparse[ray_index])
+    order = sel[np.argsort(ray_index[sel], kind="stable")]
+    ids = ray_index[order[::need]]
+    if central:
+        d = X[order] - O
+        origin = np.broadcast_to(O, d.shape)
+    else:
+        a, b = X[order[0::2]], X[order[1::2]]
+        d = b - a
+        d = d * np.where(np.einsum("ij,ij->i", d, d_in[ids]) < 0, -1.0, 1.0)[:, None]
+        origin = a
+    n = np.linalg.norm(d, axis=1)
+    good = n > 1e-12 * (1.0 + np.linalg.norm(origin, axis=1))
+    d = d[good] / n[good, None]
+    origin = origin[good]
+    ids = ids[good]
+    if not central:
+        origin = origin - np.einsum("ij,ij->i", origin, d)[:, None] * d
+    out_o[ids] = origin
+    out_d[ids] = d
+
+
+@dataclass(frozen=True)
+class RayPointProblem:
+    """A synthetic ray-point problem (see :func:`planar_target_problem`); reference frame = the
+    frame of target position 0.
+
+    Attributes:
+        rays_true, poses_true, centre_true: the ground truth (``centre_true`` None if non-central).
+        rays_start, poses_start: the perturbed start (``poses_start[0] == poses_true[0]``).
+        ray_index, pose_index, object_points: the (M,) observations; ``object_points`` (M,3)
+            carry the noise.
+        size: (width, height) of the planar target.
+    """
+
+    rays_true: Rays
+    poses_true: Pose
+    centre_true: NDArray[np.float64] | None
+    rays_start: Rays
+    poses_start: Pose
+    ray_index: NDArray[np.int64]
+    pose_index: NDArray[np.int64]
+    object_points: NDArray[np.float64]
+    size: tuple[float, float]
+
+
+def _rotate_by(rng: np.random.Generator, v: NDArray[np.float64], angle: float) -> NDArray[np.float64]:
+    """Rotate each row of v by ``angle`` about a random axis perpendicular to it."""
+    from ..geometry import so3_exp
+
+    axis = np.cross(v, rng.normal(size=v.shape))
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    return np.einsum("nij,nj->ni", so3_exp(axis * angle), v)
+
+
+def planar_target_problem(
+    rng: np.random.Generator,
+    n_rays: int,
+    *,
+    n_poses: int = 20,
+    size: tuple[float, float] = (0.4, 0.3),
+    central: bool = False,
+    origin_radius: float = 0.05,
+    max_views: int = 11,
+    mean_views: float = 5.6,
+    noise: float = 1e-4,
+    pose_start: tuple[float, float] = (np.deg2rad(2.0), 0.02),
+    ray_start: tuple[float, float] = (np.deg2rad(0.3), 0.003),
+) -> RayPointProblem:
+    """Random rays in front of a camera-like region seeing ``n_poses`` positions of a planar target.
+
+    Rays start in a ball of radius ``origin_radius`` (or at one centre when ``central``) and
+    point forward (+z of the camera region); target positions are 0.7-1.1 units in front,
+    tilted up to 35 degrees, their centres within ~11 degrees of the axis. Each ray keeps a
+    random subset of its target hits of size 3 + Binomial(max_views - 3, p), p chosen for a mean
+    of ``mean_views``; a ray that hits fewer targets than drawn is redrawn. The target lies in its z = 0 plane,
+    centred on its origin. Observed object points get Gaussian in-plane noise ``noise`` (std per
+    axis). The start perturbs poses 1.. by a rotation of ``pose_start[0]`` rad and a translation
+    of length ``pose_start[1]``, and each ray by ``ray_start[0]`` rad in direction and
+    ``ray_start[1]`` sideways (non-central); a central start moves the centre by ``ray_start[1]``.
+    """
+    from ..geometry import so3_exp
+
+    w, h = size
+    # targets in the camera-like frame "cam": cam_from_obj
+    tilt_axis = np.concatenate([rng.normal(size=(n_poses, 2)), np.zeros((n_poses, 1))], axis=1)
+    tilt_axis /= np.linalg.norm(tilt_axis, axis=1, keepdims=True)
+    tilt = tilt_axis * rng.uniform(0.0, np.deg2rad(35.0), size=(n_poses, 1))
+    spin = np.zeros((n_poses, 3))
+    spin[:, 2] = rng.uniform(-0.3, 0.3, size=n_poses)
+    R_co = so3_exp(tilt) @ so3_exp(spin)
+    depth = rng.uniform(0.7, 1.1, size=n_poses)
+    t_co = np.stack([rng.uniform(-0.12, 0.12, n_poses) * depth, rng.uniform(-0.09, 0.09, n_poses) * depth, depth], 1)
+    n_co = R_co[:, :, 2]  # target normals in cam
+
+    origins = np.empty((0, 3))
+    dirs = np.empty((0, 3))
+    hits_P: list[NDArray[np.float64]] = []
+    hits_j: list[NDArray[np.int64]] = []
+    hits_i: list[NDArray[np.int64]] = []
+    have = 0
+    while have < n_rays:
+        k = int(1.5 * (n_rays - have)) + 16
+        if central:
+            o = np.zeros((k, 3))
+        else:
+            u = rng.normal(size=(k, 3))
+            o = u / np.linalg.norm(u, axis=1, keepdims=True) * origin_radius * rng.uniform(0, 1, (k, 1)) ** (1 / 3)
+        # aim at a random point of a random target
+        j0 = rng.integers(0, n_poses, size=k)
+        q = np.stack([rng.uniform(-w / 2, w / 2, k), rng.uniform(-h / 2, h / 2, k), np.zeros(k)], 1)
+        d = np.einsum("kij,kj->ki", R_co[j0], q) + t_co[j0] - o
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        # intersections with every target plane, in target coordinates
+        lam = np.einsum("jc,kjc->kj", n_co, t_co[None] - o[:, None]) / np.einsum("jc,kc->kj", n_co, d)
+        X = o[:, None] + lam[..., None] * d[:, None]
+        Q = np.einsum("jci,kjc->kji", R_co, X - t_co[None])
+        hit = (lam > 0) & (np.abs(Q[..., 0]) <= w / 2) & (np.abs(Q[..., 1]) <= h / 2)
+        # keep a random subset of 3 + Binomial(max_views - 3, p) hits; redraw rays with fewer hits
+        views = 3 + rng.binomial(max_views - 3, (mean_views - 3.0) / (max_views - 3), size=k)
+        keep = np.flatnonzero(hit.sum(1) >= views)[: n_rays - have]
+        score = np.where(hit, rng.uniform(size=hit.shape), -1.0)
+        rank = np.argsort(np.argsort(-score, axis=1), axis=1)
+        hit &= rank < views[:, None]
+        ii, jj = np.nonzero(hit[keep])
+        hits_i.append(have + ii)
+        hits_j.append(jj)
+        hits_P.append(Q[keep][ii, jj])
+        origins = np.concatenate([origins, o[keep]])
+        dirs = np.concatenate([dirs, d[keep]])
+        have += keep.size
+    ray_index = np.concatenate(hits_i).astype(np.int64)
+    pose_index = np.concatenate(hits_j).astype(np.int64)
+    P = np.concatenate(hits_P)
+    P[:, 2] = 0.0
+    P_noisy = P.copy()
+    P_noisy[:, :2] += noise * rng.normal(size=(P.shape[0], 2))
+
+    # express everything in the frame of target 0: ref_from_obj_j = obj0_from_cam @ cam_from_obj_j
+    cam_from_obj = Pose(R_co, t_co, check=False)
+    ref_from_cam = cam_from_obj[0].inverse()
+    poses_true = ref_from_cam @ cam_from_obj
+    o_ref = ref_from_cam.apply(origins)
+    d_ref = ref_from_cam.apply_rotation(dirs)
+    c_ref = o_ref - np.einsum("ij,ij->i", o_ref, d_ref)[:, None] * d_ref
+    centre = ref_from_cam.apply(np.zeros(3)) if central else None
+    rays_true = Rays(np.broadcast_to(centre, d_ref.shape) if central else c_ref, d_ref)
+
+    # perturbed start
+    rot = rng.normal(size=(n_poses, 3))
+    rot *= pose_start[0] / np.linalg.norm(rot, axis=1, keepdims=True)
+    dt = rng.normal(size=(n_poses, 3))
+    dt *= pose_start[1] / np.linalg.norm(dt, axis=1, keepdims=True)
+    rot[0] = dt[0] = 0.0
+    poses_start = Pose(so3_exp(rot) @ poses_true.R, poses_true.t + dt, check=False)
+    d0 = _rotate_by(rng, d_ref, ray_start[0])
+    if central:
+        shift = rng.normal(size=3)
+        c0 = np.broadcast_to(centre + ray_start[1] * shift / np.linalg.norm(shift), d0.shape)
+    else:
+        side = np.cross(d0, rng.normal(size=d0.shape))
+        c0 = c_ref + ray_start[1] * side / np.linalg.norm(side, axis=1, keepdims=True)
+    return RayPointProblem(
+        rays_true=rays_true, poses_true=poses_true, centre_true=centre, rays_start=Rays(c0, d0),
+        poses_start=poses_start, ray_index=ray_index, pose_index=pose_index, object_points=P_noisy,
+        size=(float(w), float(h)),
+    )

@@ -1,0 +1,362 @@
+"""Ray-point bundle adjustment: exactness, NumPy reference of the Jacobians and of one Schur
+step, gauge, robust loss, sparse-ray re-fit, statistics and bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from raycam import _core
+from raycam.calib.bundle import (
+    RayPointOptions,
+    planar_target_problem,
+    ray_point_distances,
+    refine_ray_point,
+)
+from raycam.calib.report import bundle_statistics, format_table3, scene_size
+from raycam.geometry import Pose, Rays, hat, so3_exp
+
+# ---------------------------------------------------------------------------------------------
+# NumPy reference of the cost, the local parametrisation and the Jacobians (math note 6.2-6.3)
+
+
+def tangent_basis(D):
+    """The same basis of D^perp as the C++ kernel (Duff et al. 2017), (K,3) -> (K,3,2)."""
+    x, y, z = D[:, 0], D[:, 1], D[:, 2]
+    sign = np.copysign(1.0, z)
+    a = -1.0 / (sign + z)
+    b = x * y * a
+    b1 = np.stack([1.0 + sign * x * x * a, sign * b, -sign * x], 1)
+    b2 = np.stack([b, sign + y * y * a, -y], 1)
+    return np.stack([b1, b2], 2)
+
+
+class Ref:
+    """Parameters (D, C, O, R, t) and observations sorted by ray, as the core sees them."""
+
+    def __init__(self, central, D, C, O, R, t, ri, pj, P):
+        self.central, self.D, self.C, self.O, self.R, self.t = central, D, C, O, R, t
+        self.ri, self.pj, self.P = ri, pj, P
+        self.dof = 2 if central else 4
+        self.nr, self.n = D.shape[0], R.shape[0]
+        self.G = 6 * (self.n - 1) + (3 if central else 0)
+
+    def retract(self, delta):
+        """Parameters after a local update delta = [rays (nr*dof) | poses 6(n-1) | O]."""
+        dr = delta[: self.nr * self.dof].reshape(self.nr, self.dof)
+        dg = delta[self.nr * self.dof:]
+        B = tangent_basis(self.D)
+        D = self.D + np.einsum("kij,kj->ki", B, dr[:, :2])
+        D /= np.linalg.norm(D, axis=1, keepdims=True)
+        C = self.C
+        if not self.central:
+            C = self.C + np.einsum("kij,kj->ki", B, dr[:, 2:])
+            C = C - np.einsum("ij,ij->i", C, D)[:, None] * D
+        R, t = self.R.copy(), self.t.copy()
+        for j in range(1, self.n):
+            w = dg[6 * (j - 1): 6 * (j - 1) + 3]
+            R[j] = so3_exp(w) @ self.R[j]
+            t[j] = self.t[j] + dg[6 * (j - 1) + 3: 6 * j]
+        O = self.O + dg[6 * (self.n - 1):] if self.central else self.O
+        return D, C, O, R, t
+
+    def e(self, D, C, O, R, t):
+        """(M,3) projected residuals (I - D D^T) v."""
+        c = np.broadcast_to(O, (self.ri.size, 3)) if self.central else C[self.ri]
+        v = np.einsum("mij,mj->mi", R[self.pj], self.P) + t[self.pj] - c
+        d = D[self.ri]
+        return v - np.einsum("mi,mi->m", d, v)[:, None] * d
+
+    def jacobian(self):
+        """The kernel's 2-vector residual r = B^T v and its Jacobian (2M, nr*dof + G)."""
+        m = self.ri.size
+        B = tangent_basis(self.D)[self.ri]
+        Bt = np.swapaxes(B, 1, 2)
+        c = np.broadcast_to(self.O, (m, 3)) if self.central else self.C[self.ri]
+        RP = np.einsum("mij,mj->mi", self.R[self.pj], self.P)
+        v = RP + self.t[self.pj] - c
+        s = np.einsum("mi,mi->m", self.D[self.ri], v)
+        r = np.einsum("mji,mj->mi", B, v)
+        J = np.zeros((2 * m, self.nr * self.dof + self.G))
+        for a in range(m):
+            rows = slice(2 * a, 2 * a + 2)
+            i, j = self.ri[a], self.pj[a]
+            c0 = self.dof * i
+            J[rows, c0:c0 + 2] = -s[a] * np.eye(2)
+            if not self.central:
+                J[rows, c0 + 2:c0 + 4] = -np.eye(2)
+            g0 = self.nr * self.dof
+            if j > 0:
+                p = g0 + 6 * (j - 1)
+                J[rows, p:p + 3] = -Bt[a] @ hat(RP[a])
+                J[rows, p + 3:p + 6] = Bt[a]
+            if self.central:
+                J[rows, g0 + 6 * (self.n - 1):] = -Bt[a]
+        return r.ravel(), J
+
+    def core_step(self, mu, loss=0, scale=1.0):
+        ray_start = np.concatenate([[0], np.cumsum(np.bincount(self.ri, minlength=self.nr))]).astype(np.int64)
+        d_rays = np.zeros((self.nr, self.dof))
+        d_glob = np.zeros(self.G)
+        C = self.C if not self.central else np.zeros((0, 3))
+        F, ok = _core.ray_point_ba_step(self.central, ray_start, self.pj, self.P, self.D.copy(), C.copy(),
+                                        self.R.copy(), self.t.copy(), self.O.copy(), loss, scale, mu, d_rays, d_glob)
+        assert ok
+        return F, np.concatenate([d_rays.ravel(), d_glob])
+
+
+def small_ref(rng, central, *, n_rays=12, n_poses=4, perturb=True):
+    pb = planar_target_problem(rng, n_rays, n_poses=n_poses, central=central, noise=1e-3 if perturb else 0.0,
+                               ray_start=(0.01, 0.01) if perturb else (0.0, 0.0),
+                               pose_start=(0.02, 0.02) if perturb else (0.0, 0.0))
+    order = np.argsort(pb.ray_index, kind="stable")
+    ri, pj, P = pb.ray_index[order], pb.pose_index[order], pb.object_points[order]
+    D = pb.rays_start.directions.copy()
+    C = pb.rays_start.origins - np.einsum("ij,ij->i", pb.rays_start.origins, D)[:, None] * D
+    O = pb.rays_start.origins[0].copy() if central else np.zeros(3)
+    return Ref(central, D, C, O, pb.poses_start.R.copy(), pb.poses_start.t.copy(), ri, pj, P)
+
+
+@pytest.mark.parametrize("central", [False, True])
+def test_jacobian_matches_finite_differences(rng, central):
+    ref = small_ref(rng, central)
+    r, J = ref.jacobian()
+    B0 = tangent_basis(ref.D)[ref.ri]
+    # the kernel's residual is r = B0^T e with the basis frozen at the linearisation point
+    def r_of(delta):
+        return np.einsum("mji,mj->mi", B0, ref.e(*ref.retract(delta))).ravel()
+    np.testing.assert_allclose(r_of(np.zeros(J.shape[1])), r, atol=1e-15)
+    h = 1e-7
+    J_fd = np.stack([(r_of(h * u) - r_of(-h * u)) / (2 * h) for u in np.eye(J.shape[1])], 1)
+    np.testing.assert_allclose(J, J_fd, atol=1e-7 * np.abs(J).max())
+
+
+@pytest.mark.parametrize("central", [False, True])
+def test_gradient_is_exact(rng, central):
+    """J^T r is the exact gradient of 1/2 sum |e|^2 (variable projection, dropped term ~ residual)."""
+    ref = small_ref(rng, central)
+    r, J = ref.jacobian()
+    def cost(delta):
+        return 0.5 * np.sum(ref.e(*ref.retract(delta)) ** 2)
+    h = 1e-6
+    g_fd = np.array([(cost(h * u) - cost(-h * u)) / (2 * h) for u in np.eye(J.shape[1])])
+    np.testing.assert_allclose(J.T @ r, g_fd, atol=1e-7 * np.abs(g_fd).max())
+
+
+@pytest.mark.parametrize("central,loss", [(False, 0), (True, 0), (False, 1), (True, 2)])
+def test_schur_step_equals_dense_solve(rng, central, loss):
+    ref = small_ref(rng, central)
+    r, J = ref.jacobian()
+    scale = 2e-3
+    s = np.sum(r.reshape(-1, 2) ** 2, axis=1)
+    if loss == 1:
+        w = np.where(s <= scale**2, 1.0, scale / np.sqrt(s))
+    elif loss == 2:
+        w = 1.0 / (1.0 + s / scale**2)
+    else:
+        w = np.ones_like(s)
+    W = np.repeat(w, 2)
+    H = J.T @ (W[:, None] * J)
+    g = J.T @ (W * r)
+    mu = 1e-3
+    Hd = H + mu * np.diag(np.clip(np.diag(H), 1e-6, 1e32))
+    delta_dense = np.linalg.solve(Hd, -g)
+    F, delta = ref.core_step(mu, loss, scale)
+    np.testing.assert_allclose(delta, delta_dense, rtol=1e-9, atol=1e-12 * np.abs(delta_dense).max())
+    rho = s if loss == 0 else (np.where(s <= scale**2, s, 2 * scale * np.sqrt(s) - scale**2) if loss == 1
+                               else scale**2 * np.log1p(s / scale**2))
+    assert F == pytest.approx(0.5 * rho.sum(), rel=1e-12)
+
+
+@pytest.mark.parametrize("central", [False, True])
+def test_gauge_six_dimensional_when_pose0_free(rng, central):
+    """At the (zero-residual) truth; elsewhere the frozen-basis residual keeps only the three
+    translations exactly in its null space (the cost itself stays SE(3)-invariant)."""
+    ref = small_ref(rng, central, n_rays=15, perturb=False)
+    _, J = ref.jacobian()
+    # add pose 0's columns (as for the other poses) to expose the SE(3) gauge
+    m = ref.ri.size
+    B = tangent_basis(ref.D)[ref.ri]
+    RP = np.einsum("mij,mj->mi", ref.R[ref.pj], ref.P)
+    J0 = np.zeros((2 * m, 6))
+    for a in np.flatnonzero(ref.pj == 0):
+        J0[2 * a:2 * a + 2, :3] = -B[a].T @ hat(RP[a])
+        J0[2 * a:2 * a + 2, 3:] = B[a].T
+    sv_fixed = np.linalg.svd(J, compute_uv=False)
+    sv_free = np.linalg.svd(np.hstack([J, J0]), compute_uv=False)
+    assert sv_fixed[-1] > 1e-8 * sv_fixed[0]  # full column rank with pose 0 fixed
+    assert np.all(sv_free[-6:] < 1e-10 * sv_free[0]) and sv_free[-7] > 1e-8 * sv_free[0]
+
+
+def solve(pb, central, **opts):
+    return refine_ray_point(pb.rays_start, pb.poses_start, pb.ray_index, pb.pose_index, pb.object_points,
+                            centre=pb.rays_start.origins[0] if central else None,
+                            options=RayPointOptions(model="central" if central else "non-central", **opts))
+
+
+def ray_errors(rays, truth):
+    ang = np.arctan2(np.linalg.norm(np.cross(rays.directions, truth.directions), axis=1),
+                     np.einsum("ij,ij->i", rays.directions, truth.directions))
+    pos = np.linalg.norm(np.cross(rays.origins - truth.origins, truth.directions), axis=1)
+    return ang, pos
+
+
+@pytest.mark.parametrize("central", [False, True])
+def test_noise_free_truth_stays_put(rng, central):
+    pb = planar_target_problem(rng, 200, n_poses=6, central=central, noise=0.0,
+                               pose_start=(0.0, 0.0), ray_start=(0.0, 0.0))
+    res = solve(pb, central)
+    assert res.success and res.initial_cost < 1e-26 and res.final_cost <= res.initial_cost
+    ang, dt = pb.poses_true.distance_to(res.poses)
+    assert np.max(ang) < 1e-12 and np.max(dt) < 1e-12
+    a, p = ray_errors(res.rays, pb.rays_true)
+    assert np.max(a) < 1e-11 and np.max(p) < 1e-12
+
+
+@pytest.mark.parametrize("central", [False, True])
+def test_noise_free_perturbed_start_converges_to_truth(rng, central):
+    pb = planar_target_problem(rng, 300, n_poses=6, central=central, noise=0.0)
+    res = solve(pb, central)
+    assert res.success, res.status
+    assert res.final_cost < 1e-22 < res.initial_cost
+    ang, dt = pb.poses_true.distance_to(res.poses)
+    assert np.max(ang) < 1e-9 and np.max(dt) < 1e-9
+    a, p = ray_errors(res.rays, pb.rays_true)
+    assert np.max(a) < 1e-9 and np.max(p) < 1e-9
+    if central:
+        assert np.linalg.norm(res.centre - pb.centre_true) < 1e-9
+    # pose 0 is the gauge: returned unchanged
+    np.testing.assert_array_equal(res.poses.R[0], pb.poses_start.R[0])
+    np.testing.assert_array_equal(res.poses.t[0], pb.poses_start.t[0])
+
+
+def test_noisy_rms_matches_noise_level(rng):
+    sigma = 1e-4
+    pb = planar_target_problem(rng, 2000, n_poses=8, noise=sigma)
+    res = solve(pb, False)
+    assert res.success
+    # 2-D in-plane noise projected across the ray, minus the fitted degrees of freedom
+    assert 0.6 * sigma < res.rms < 1.4 * sigma
+    ang, dt = pb.poses_true.distance_to(res.poses)
+    assert np.max(np.rad2deg(ang)) < 0.1 and np.max(dt) < 1e-3
+    np.testing.assert_allclose(res.final_cost, 0.5 * np.sum(res.distances[res.in_bundle_observation] ** 2), rtol=1e-9)
+
+
+def test_robust_loss_downweights_outliers(rng):
+    sigma = 1e-4
+    pb = planar_target_problem(rng, 1500, n_poses=8, noise=sigma)
+    clean = solve(pb, False)
+    ang, dt = pb.poses_true.distance_to(clean.poses)
+    err_clean = max(np.max(dt), np.max(ang))
+    P = pb.object_points.copy()
+    bad = rng.choice(P.shape[0], size=P.shape[0] // 20, replace=False)  # 5 % gross outliers
+    P[bad, :2] += rng.normal(size=(bad.size, 2)) * 0.02
+    from dataclasses import replace
+    pb = replace(pb, object_points=P)
+    errs = {}
+    for loss in ("squared", "huber", "cauchy"):
+        # IRLS converges linearly, and rays whose 3 observations lie at similar depths crawl
+        # under Huber's constant pull of an outlier: Huber gets a budget, not a convergence test
+        res = solve(pb, False, loss=loss, loss_scale=3 * sigma, function_tolerance=1e-9, max_iterations=100)
+        assert res.final_cost < res.initial_cost
+        assert res.success or loss == "huber", (loss, res.status)
+        ang, dt = pb.poses_true.distance_to(res.poses)
+        errs[loss] = max(np.max(dt), np.max(ang))
+        if loss != "squared":  # the outliers stand out in the residuals
+            good = np.setdiff1d(np.arange(P.shape[0]), bad)
+            assert np.median(res.distances[bad]) > 20 * np.median(res.distances[good])
+    assert errs["huber"] < errs["squared"] / 3 and errs["cauchy"] < errs["squared"] / 3
+    assert errs["cauchy"] < 3 * err_clean
+
+
+def test_sparse_rays_are_refitted(rng):
+    pb = planar_target_problem(rng, 200, n_poses=5, noise=0.0)
+    ri, pj, P = pb.ray_index, pb.pose_index, pb.object_points
+    # ray 0 keeps 2 observations, ray 1 keeps 1: drop the others
+    keep = np.ones(ri.size, bool)
+    keep[np.flatnonzero(ri == 0)[2:]] = False
+    keep[np.flatnonzero(ri == 1)[1:]] = False
+    res = refine_ray_point(pb.rays_start, pb.poses_start, ri[keep], pj[keep], P[keep])
+    assert res.success
+    assert not res.in_bundle[0] and res.valid[0] and not res.valid[1] and res.valid[2:].all()
+    assert np.isnan(res.rays.directions[1]).all() and np.isnan(res.rms_per_ray[1])
+    a, p = ray_errors(res.rays[[0]], pb.rays_true[[0]])
+    assert a[0] < 1e-9 and p[0] < 1e-9
+    # central: one observation is enough for a ray through the centre
+    pbc = planar_target_problem(rng, 200, n_poses=5, central=True, noise=0.0)
+    keep = np.ones(pbc.ray_index.size, bool)
+    keep[np.flatnonzero(pbc.ray_index == 0)[1:]] = False
+    res = solve(type(pbc)(**{**pbc.__dict__, "ray_index": pbc.ray_index[keep], "pose_index": pbc.pose_index[keep],
+                             "object_points": pbc.object_points[keep]}), True)
+    assert res.valid.all() and not res.in_bundle[0]
+    a, _ = ray_errors(res.rays[[0]], pbc.rays_true[[0]])
+    assert a[0] < 1e-9
+
+
+def test_status_and_no_rays(rng):
+    pb = planar_target_problem(rng, 100, n_poses=4, noise=1e-4)
+    res = solve(pb, False, max_iterations=1)
+    assert res.status == "max_iterations" and not res.success and res.iterations == 1
+    # a ray seen twice: nothing for the non-central adjustment, a result not an error
+    P = np.array([[0.0, 0, 0], [0.0, 0, 1.0]])
+    res = refine_ray_point(Rays([0, 0, 0], [0, 0, 1]), Pose.identity(2), [0, 0], [0, 1], P)
+    assert res.status == "no_rays" and not res.success and res.valid[0]
+
+
+def test_scene_size_and_table3(rng):
+    pb = planar_target_problem(rng, 300, n_poses=5, noise=0.0)
+    Xall = np.einsum("mij,mj->mi", pb.poses_true.R[pb.pose_index], pb.object_points) + pb.poses_true.t[pb.pose_index]
+    d = np.sqrt(np.max(np.sum((Xall[:, None] - Xall[None]) ** 2, -1)))
+    assert scene_size(pb.object_points, pb.pose_index, pb.poses_true) == pytest.approx(d, rel=1e-12)
+    res = solve(pb, False)
+    st = bundle_statistics(res, pb.object_points, pb.pose_index)
+    assert (st.images, st.rays, st.points) == (5, 300, pb.ray_index.size)
+    assert st.rms_percent == pytest.approx(100 * res.rms / d)
+    assert "(NC)" in format_table3({"sim": st})
+
+
+def test_ray_point_distances_reference(rng):
+    pb = planar_target_problem(rng, 50, n_poses=4, noise=0.0)
+    d = ray_point_distances(pb.rays_true.origins, pb.rays_true.directions, pb.poses_true,
+                            pb.ray_index, pb.pose_index, pb.object_points)
+    assert np.max(d) < 1e-13
+    d = ray_point_distances(pb.rays_true.origins + [0, 0, 0], pb.rays_true.directions * 3, pb.poses_start,
+                            pb.ray_index, pb.pose_index, pb.object_points)
+    assert np.max(d) > 1e-4
+
+
+def test_bad_input(rng):
+    pb = planar_target_problem(rng, 40, n_poses=4, noise=0.0)
+    args = (pb.rays_start, pb.poses_start, pb.ray_index, pb.pose_index, pb.object_points)
+    with pytest.raises(TypeError, match="refine_ray_point: rays must be"):
+        refine_ray_point(pb.rays_start.origins, *args[1:])
+    with pytest.raises(TypeError, match="refine_ray_point: poses must be a batch"):
+        refine_ray_point(args[0], pb.poses_start[0], *args[2:])
+    with pytest.raises(ValueError, match="refine_ray_point: pose_index must be < 4"):
+        refine_ray_point(*args[:3], pb.pose_index + 1, args[4])
+    with pytest.raises(ValueError, match="refine_ray_point: ray_index must be non-negative"):
+        refine_ray_point(*args[:2], pb.ray_index - 1, *args[3:])
+    P = pb.object_points.copy()
+    P[7, 1] = np.nan
+    with pytest.raises(ValueError, match="refine_ray_point: object_points must be finite, got NaN or inf at row 7"):
+        refine_ray_point(*args[:4], P)
+    with pytest.raises(ValueError, match="object_points must have the same length"):
+        refine_ray_point(*args[:4], pb.object_points[:-1])
+    twice = np.r_[np.arange(P.shape[0]), 0]
+    with pytest.raises(ValueError, match="duplicate observation of ray"):
+        refine_ray_point(*args[:2], pb.ray_index[twice], pb.pose_index[twice], pb.object_points[twice])
+    with pytest.raises(ValueError, match="the central model needs centre"):
+        refine_ray_point(*args, options=RayPointOptions(model="central"))
+    with pytest.raises(ValueError, match="centre is only used by the central model"):
+        refine_ray_point(*args, centre=np.zeros(3))
+    keep = pb.pose_index != 2
+    with pytest.raises(ValueError, match="image 2 sees 0 points"):
+        refine_ray_point(args[0], args[1], pb.ray_index[keep], pb.pose_index[keep], pb.object_points[keep])
+    with pytest.raises(ValueError, match="RayPointOptions: model must be one of"):
+        RayPointOptions(model="axial")
+    with pytest.raises(ValueError, match="RayPointOptions: loss_scale must be finite and positive"):
+        RayPointOptions(loss_scale=0.0)
+    with pytest.raises(ValueError, match="RayPointOptions: max_iterations"):
+        RayPointOptions(max_iterations=-1)
+    with pytest.raises(TypeError, match="options must be a RayPointOptions"):
+        refine_ray_point(*args, options={"model": "central"})
