@@ -316,7 +316,7 @@ class TestConstructionErrors:
             GenericCamera.central([0, 0, 0], d, mask=np.zeros((13, 17), bool), **kw)
         with pytest.raises(ValueError, match="give either grid or pixels"):
             GenericCamera.central([0, 0, 0], d, pixels=np.zeros((3, 2)), **kw)
-        with pytest.raises(ValueError, match=r"GenericCamera.central: center must have shape \(3\)"):
+        with pytest.raises(ValueError, match=r"GenericCamera.central: center must have shape \(3,\)"):
             GenericCamera.central([0, 0], d, **kw)
         with pytest.raises(ValueError, match="GenericCamera.axial: axis_direction must be non-zero"):
             GenericCamera.axial([0, 0, 0], [0, 0, 0], np.zeros((13, 17)), d, **kw)
@@ -334,11 +334,11 @@ class TestConstructionErrors:
 
     def test_call_errors(self):
         cam = _central()
-        with pytest.raises(ValueError, match=r"GenericCamera.rays: pixels must have shape \(N,2\) or \(2\), got \(3,3\)"):
+        with pytest.raises(ValueError, match=r"GenericCamera.rays: pixels must have shape \(N,2\) or \(2,\), got \(3,3\)"):
             cam.rays(np.zeros((3, 3)))
         with pytest.raises(ValueError, match="GenericCamera.rays: pixels must be finite"):
             cam.rays([[np.nan, 1.0]])
-        with pytest.raises(ValueError, match=r"GenericCamera.project: points must have shape \(N,3\) or \(3\)"):
+        with pytest.raises(ValueError, match=r"GenericCamera.project: points must have shape \(N,3\) or \(3,\)"):
             cam.project(np.zeros((3, 2)))
         with pytest.raises(ValueError, match="GenericCamera.project: max_distance must be finite and non-negative"):
             cam.project(np.ones((1, 3)), max_distance=-1.0)

@@ -230,7 +230,7 @@ class TestToGeneric:
 
 class TestExceptions:
     def test_construction(self):
-        with pytest.raises(ValueError, match=r"PinholeBrown: dist must have shape \(5\) or \(8\), got \(6\)"):
+        with pytest.raises(ValueError, match=r"PinholeBrown: dist must have shape \(5,\) or \(8,\), got \(6,\)"):
             PinholeBrown(W, H, 500, 500, 320, 240, dist=(0,) * 6)
         with pytest.raises(ValueError, match="PinholeBrown: fx must be finite and positive"):
             PinholeBrown(W, H, -500, 500, 320, 240)
@@ -238,22 +238,22 @@ class TestExceptions:
             PinholeBrown(0, H, 500, 500, 320, 240)
         with pytest.raises(ValueError, match="PinholeBrown: cx must be a finite number"):
             PinholeBrown(W, H, 500, 500, np.nan, 240)
-        with pytest.raises(ValueError, match=r"KannalaBrandt: k must have shape \(4\)"):
+        with pytest.raises(ValueError, match=r"KannalaBrandt: k must have shape \(4,\)"):
             KannalaBrandt(W, H, 300, 300, 320, 240, k=(0.1,))
         with pytest.raises(ValueError, match="UnifiedOmni: xi must be finite and non-negative"):
             UnifiedOmni(W, H, -0.5, 300, 300, 320, 240)
-        with pytest.raises(ValueError, match=r"UnifiedOmni: dist must have shape \(0\) or \(4\)"):
+        with pytest.raises(ValueError, match=r"UnifiedOmni: dist must have shape \(0,\) or \(4,\)"):
             UnifiedOmni(W, H, 0.5, 300, 300, 320, 240, dist=(0.1, 0.0, 0.0, 0.0, 0.0))
-        with pytest.raises(ValueError, match=r"PinholeBrown.from_params: params must have shape \(9\) or \(12\)"):
+        with pytest.raises(ValueError, match=r"PinholeBrown.from_params: params must have shape \(9,\) or \(12,\)"):
             PinholeBrown.from_params(np.ones(7), W, H)
 
     def test_inputs(self):
         m = MODELS["pinhole5"]
-        with pytest.raises(ValueError, match=r"PinholeBrown.project: points_cam must have shape \(N,3\) or \(3\), got \(4,2\)"):
+        with pytest.raises(ValueError, match=r"PinholeBrown.project: points_cam must have shape \(N,3\) or \(3,\), got \(4,2\)"):
             m.project(np.ones((4, 2)))
         with pytest.raises(ValueError, match="PinholeBrown.project: points_cam must be finite, got NaN or inf at row 1"):
             m.project([[0, 0, 1], [np.nan, 0, 1]])
-        with pytest.raises(ValueError, match=r"UnifiedOmni.unproject: pixels must have shape \(N,2\) or \(2\)"):
+        with pytest.raises(ValueError, match=r"UnifiedOmni.unproject: pixels must have shape \(N,2\) or \(2,\)"):
             MODELS["mei"].unproject(np.ones((3, 3)))
         with pytest.raises(TypeError, match="KannalaBrandt.unproject: pixels must be a numeric array"):
             MODELS["kb"].unproject("pixels")
