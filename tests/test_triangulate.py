@@ -202,3 +202,24 @@ class TestRefineAngular:
         P, rms = refine_points_angular(init, o.reshape(-1, 3), d.reshape(-1, 3), track=np.repeat(np.arange(3), 2))
         assert np.isnan(P[1]).all() and np.isnan(rms[1])
         assert np.allclose(P[[0, 2]], X[[0, 2]])
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+_c = st.floats(-10, 10, allow_nan=False, allow_infinity=False)
+_v = st.tuples(_c, _c, _c).map(np.array)
+
+
+@given(_v, _v, _v, st.integers(2, 6))
+@settings(max_examples=200, deadline=None)
+def test_property_point_on_all_rays_is_recovered(X, o1, o2, k):
+    """Any point lying on every ray is the mid-point, whatever the ray geometry."""
+    origins = np.stack([o1 + j * (o2 - o1) / k + np.array([0.0, j, -j]) for j in range(k)])
+    d = X - origins
+    if np.min(np.linalg.norm(d, axis=1)) < 1e-2:
+        return
+    # rays meeting at >= 0.05 rad: the 3x3 system has condition number < ~1e3
+    P, valid = triangulate_midpoint(origins[None], d[None], min_angle_rad=0.05)
+    if valid[0]:
+        assert np.allclose(P[0], X, atol=1e-11 * (1 + np.abs(X).max() + np.abs(origins).max()) * 1e3)
