@@ -1,7 +1,8 @@
 """Camera hierarchy (seed section 2, Table 1): which points and lines meet all rays of a camera.
 
 :func:`classify` fits the entities of every class of the hierarchy to a ray set and selects
-the class that explains the rays within the noise (GRIC). See docs/classify.md.
+the class that explains the rays within the noise (a chi-square test per class, then the
+simplest accepted class). See docs/classify.md.
 """
 
 from __future__ import annotations
@@ -11,22 +12,24 @@ import numpy as np
 from .._validate import check_finite, check_positive
 from ..geometry import Rays
 from .fits import Frame
-from .hierarchy import CLASS_NAMES, CLASSES, CandidateFit, Classification, ClassSpec, select
+from .hierarchy import CLASS_NAMES, CLASSES, CandidateFit, Classification, ClassifyOptions, ClassSpec, select
 
-__all__ = ["classify", "Classification", "CandidateFit", "ClassSpec", "CLASSES", "CLASS_NAMES", "MIN_RAYS"]
+__all__ = ["classify", "Classification", "ClassifyOptions", "CandidateFit", "ClassSpec", "CLASSES", "CLASS_NAMES", "MIN_RAYS"]
 
 MIN_RAYS = 8
 """Fewest rays accepted: the x-slit (8 parameters, 2 residuals per ray) needs 5, and a
 decision needs residual degrees of freedom in every fit."""
 
 
-def classify(rays: Rays, noise_level: float, *, scene_scale: float | None = None) -> Classification:
+def classify(rays: Rays, noise_level: float, *, scene_scale: float | None = None,
+             options: ClassifyOptions | None = None) -> Classification:
     """The class of seed Table 1 that explains the rays within the noise.
 
     Every class is fitted by least squares (linear initialisation from the mid-point system or
     the null space of the reciprocal-product system on the Klein quadric, then nonlinear
-    refinement of the summed squared ray-entity distances) and the class of smallest GRIC is
-    selected (docs/classify.md).
+    refinement of the summed squared ray-entity distances); each class is tested (chi-square
+    of its residuals against sigma) and the simplest accepted class is selected
+    (docs/classify.md).
 
     Args:
         rays: (N,) rays in one frame, N >= ``MIN_RAYS``; all finite (drop invalid pixels first).
@@ -41,6 +44,7 @@ def classify(rays: Rays, noise_level: float, *, scene_scale: float | None = None
             typical distance from the entities at which the rays were measured. Default: the
             RMS distance of the ray origins from their centroid; required when all origins
             coincide (e.g. a pinhole's rays all start at its centre).
+        options: :class:`ClassifyOptions` (test significance, sigma tolerance).
 
     Returns:
         :class:`Classification` (frozen): the class, its entities in the frame of the rays,
@@ -71,4 +75,8 @@ def classify(rays: Rays, noise_level: float, *, scene_scale: float | None = None
             raise ValueError(f"{fn}: scene_scale is required when all ray origins coincide (got origins with spread {s:.3g})")
     else:
         s = check_positive(fn, "scene_scale", scene_scale)
-    return select(Frame(centre=centre, scale=s, o=(o - centre) / s, d=d), sigma)
+    if options is None:
+        options = ClassifyOptions()
+    elif not isinstance(options, ClassifyOptions):
+        raise TypeError(f"{fn}: options must be a ClassifyOptions, got {type(options).__name__}")
+    return select(Frame(centre=centre, scale=s, o=(o - centre) / s, d=d), sigma, options)

@@ -42,6 +42,8 @@ __all__ = [
     "Fit",
     "klein_project",
     "line_set_null_space",
+    "line_distances",
+    "line_distances_jacobian",
     "fit_central",
     "fit_axial",
     "fit_x_slit",
@@ -143,12 +145,13 @@ def _unit(v: NDArray[np.float64]) -> NDArray[np.float64]:
     return v / np.linalg.norm(v)
 
 
-def _refine(fun, x0: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Levenberg-Marquardt on a residual function (gauge freedoms are damped, not removed)."""
+def _refine(fun, x0: NDArray[np.float64], jac=None) -> NDArray[np.float64]:
+    """Levenberg-Marquardt on a residual function (gauge freedoms are damped, not removed);
+    ``jac`` is the analytic Jacobian, forward differences without it."""
     r0 = fun(x0)
     if not np.all(np.isfinite(r0)) or r0.size < x0.size:
         return x0
-    sol = least_squares(fun, x0, jac=lambda x: _forward_jacobian(fun, x), method="lm",
+    sol = least_squares(fun, x0, jac=jac or (lambda x: _forward_jacobian(fun, x)), method="lm",
                         xtol=1e-10, ftol=1e-12, gtol=1e-12, max_nfev=100)
     return sol.x if np.sum(sol.fun**2) <= np.sum(r0**2) else x0
 
@@ -197,6 +200,28 @@ def line_distances(W: NDArray[np.float64], fr: Frame) -> NDArray[np.float64]:
         return np.full(fr.n, np.inf)
     sin = np.linalg.norm(np.cross(fr.d, e), axis=1)
     return (fr.d @ mu + fr.m @ e) / np.maximum(sin, _SIN_MIN * np.sqrt(ee))
+
+
+def line_distances_jacobian(W: NDArray[np.float64], fr: Frame) -> NDArray[np.float64]:
+    """(N,6) derivatives of :func:`line_distances` with respect to W = [e, mu].
+
+    With g = d . mu' + m . e (mu' = mu - (e . mu / e . e) e) and h = |d x e|, r = g / h:
+    dg/dmu = d - (d . e / e . e) e, dg/de = m - (mu (d . e) + (e . mu) d) / e.e
+    + 2 (e . mu)(d . e) e / (e . e)^2, dh/de = (e - (d . e) d) / h.
+    """
+    e, mu = W[:3], W[3:]
+    ee, em = float(e @ e), float(e @ mu)
+    de = fr.d @ e
+    mup = mu - em / ee * e
+    h = np.maximum(np.sqrt(np.maximum(ee - de * de, 0.0)), _SIN_MIN * np.sqrt(ee))
+    g = fr.d @ mup + fr.m @ e
+    dg_dmu = fr.d - (de / ee)[:, None] * e
+    dg_de = fr.m - (np.outer(de, mu) + em * fr.d) / ee + (2 * em * de / ee**2)[:, None] * e
+    dh_de = (e - de[:, None] * fr.d) / h[:, None]
+    J = np.empty((fr.n, 6))
+    J[:, :3] = dg_de / h[:, None] - (g / h**2)[:, None] * dh_de
+    J[:, 3:] = dg_dmu / h[:, None]
+    return J
 
 
 def infinite_line_residuals(n: NDArray[np.float64], fr: Frame) -> NDArray[np.float64]:
@@ -282,8 +307,21 @@ def _refine_lines(fr: Frame, lines: list[NDArray[np.float64]], at_infinity: list
         cols = [infinite_line_residuals(p, fr) if inf else line_distances(p, fr) for p, inf in zip(unpack(x), at_infinity)]
         return np.stack(cols, axis=1)
 
+    def jac(x):
+        J = np.zeros((fr.n, len(sizes), x.size))
+        i = 0
+        for j, (p, inf) in enumerate(zip(unpack(x), at_infinity)):
+            if inf:
+                nn = np.linalg.norm(p)
+                u = p / nn
+                J[:, j, i:i + 3] = (fr.d - np.outer(fr.d @ u, u)) * (_HALF_SQRT2 / nn)
+            else:
+                J[:, j, i:i + 6] = line_distances_jacobian(p, fr)
+            i += sizes[j]
+        return J.reshape(-1, x.size)
+
     x0 = np.concatenate([w[3:] if inf else w for w, inf in zip(lines, at_infinity)])
-    x = _refine(lambda x: resid(x).ravel(), x0)
+    x = _refine(lambda x: resid(x).ravel(), x0, jac=jac)
     out = []
     for p, inf in zip(unpack(x), at_infinity):
         out.append(np.concatenate([np.zeros(3), _unit(p)]) if inf else _unit(np.concatenate(_on_quadric(p))))

@@ -17,12 +17,15 @@ axial                1 line                           3   1     4
 noncentral           none                             4   0     0
 ==================== ================================ === ===== ========
 
-Selection uses Torr's Geometric Robust Information Criterion (GRIC, Torr 1998/2002),
-``GRIC = sum_i min(e_i^2 / sigma^2, 2 codim) + ln(4) dim N + ln(4 N) n_params`` with
-``e_i`` the ray's residual norm (scene units) and ``4`` the dimension of the data (a line).
-A class is *accepted* when its fit is valid and its GRIC is below that of the unconstrained
-non-central model (``4 ln(4) N``); the selected class is the simplest accepted one, in the
-order (dim, n_params, GRIC). docs/classify.md explains the choice over a chi-square test.
+Selection is a chi-square goodness-of-fit test per class followed by Occam's rule. With
+``e_i`` the residual norm of ray i (scene units), ``chi2 = sum_i e_i^2 / sigma^2`` follows
+chi-square with ``dof = codim N - n_params`` degrees of freedom when the rays belong to the
+class and carry the documented noise. A class is *accepted* when its fit is valid and
+``chi2 / (1 + tol)^2 <= chi2.ppf(1 - alpha, dof)``: the residuals are consistent with a noise
+level of at most ``(1 + tol) sigma`` at significance ``alpha`` (the level-alpha test of that
+composite hypothesis). The selected class is the simplest accepted one, in the order
+(dim, n_params, chi2 / dof); non-central (no constraint) is always accepted.
+docs/classify.md explains the choice (and why not GRIC).
 """
 
 from __future__ import annotations
@@ -35,10 +38,11 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.stats import chi2
 
+from .._validate import check_options
 from . import fits
-from .fits import SKEW_SIGMAS, Fit, Frame
+from .fits import Fit, Frame
 
-__all__ = ["ClassSpec", "CLASSES", "CLASS_NAMES", "SKEW_SIGMAS", "CandidateFit", "Classification", "select"]
+__all__ = ["ClassSpec", "CLASSES", "CLASS_NAMES", "ClassifyOptions", "CandidateFit", "Classification", "select"]
 
 
 @dataclass(frozen=True)
@@ -98,11 +102,11 @@ class CandidateFit:
         expected_rms_sigma: sqrt(codim): the value of rms_sigma under noise alone.
         chi2: sum_i e_i^2 / sigma^2.
         dof: codim N - n_params (degrees of freedom of chi2 under noise alone).
-        p_value: chi-square tail probability of chi2 (informative; not the decision rule).
-        gric: the GRIC score (smaller is better).
+        p_value: chi-square tail probability of chi2 at sigma (NaN when dof <= 0).
+        threshold: the largest accepted chi2: ``(1 + tol)^2 chi2.ppf(1 - alpha, dof)``.
         valid: the fit is a proper instance of the class (False for an x-slit whose slits
             are coplanar or coincident within SKEW_SIGMAS sigma: that is a degenerate fit).
-        accepted: valid and GRIC below the non-central GRIC.
+        accepted: valid, dof > 0 and chi2 <= threshold (always True for non-central).
     """
 
     name: str
@@ -115,7 +119,7 @@ class CandidateFit:
     chi2: float
     dof: int
     p_value: float
-    gric: float
+    threshold: float
     valid: bool
     accepted: bool
 
@@ -180,15 +184,34 @@ class Classification:
         return "; ".join(parts)
 
 
-def _gric(sq_over_sigma2: NDArray[np.float64], spec: ClassSpec, n: int) -> float:
-    rho = np.minimum(sq_over_sigma2, 2.0 * spec.codim).sum() if spec.codim else 0.0
-    return float(rho + math.log(4.0) * spec.dim * n + math.log(4.0 * n) * spec.n_params)
+@dataclass(frozen=True)
+class ClassifyOptions:
+    """Options of :func:`raycam.classify.classify`.
+
+    Attributes:
+        alpha: significance of the chi-square test of each class (probability of rejecting
+            the true class when sigma is right), in (0, 0.5).
+        sigma_tolerance: relative uncertainty of the given sigma, >= 0: a class is accepted if
+            its residuals are consistent with a noise level up to (1 + tol) sigma. It keeps a
+            large ray set (where the test resolves a few per cent of sigma) from rejecting the
+            true class for a slightly misjudged sigma; 0 gives the plain test.
+    """
+
+    alpha: float = 1e-3
+    sigma_tolerance: float = 0.15
+
+    def __post_init__(self) -> None:
+        check_options(self)
+        if not 0.0 < self.alpha < 0.5:
+            raise ValueError(f"ClassifyOptions: alpha must be in (0, 0.5), got {self.alpha!r}")
+        if not self.sigma_tolerance >= 0.0:
+            raise ValueError(f"ClassifyOptions: sigma_tolerance must be >= 0, got {self.sigma_tolerance!r}")
 
 
-def select(fr: Frame, sigma: float) -> Classification:
+def select(fr: Frame, sigma: float, options: ClassifyOptions = ClassifyOptions()) -> Classification:
     """Fit every class to the rays of ``fr`` and select the simplest accepted class."""
     n, s = fr.n, fr.scale
-    g_free = math.log(4.0) * 4 * n
+    widen = (1.0 + options.sigma_tolerance) ** 2
     cands = []
     for spec in CLASSES:
         if spec.fit is None:
@@ -211,11 +234,15 @@ def select(fr: Frame, sigma: float) -> Classification:
             chi2=float(x2.sum()),
             dof=dof,
             p_value=float(chi2.sf(x2.sum(), dof)) if dof > 0 else float("nan"),
-            gric=(g := _gric(x2, spec, n)),
-            valid=(ok := f.valid),
-            accepted=spec.fit is None or (ok and g < g_free),
+            threshold=(t := widen * float(chi2.ppf(1.0 - options.alpha, dof)) if dof > 0 else float("nan")),
+            valid=f.valid,
+            accepted=spec.fit is None or (f.valid and dof > 0 and float(x2.sum()) <= t),
         ))
-    order = sorted(range(len(CLASSES)), key=lambda i: (CLASSES[i].dim, CLASSES[i].n_params, cands[i].gric))
+
+    def per_dof(c: CandidateFit) -> float:
+        return c.chi2 / c.dof if c.dof > 0 else 0.0
+
+    order = sorted(range(len(CLASSES)), key=lambda i: (CLASSES[i].dim, CLASSES[i].n_params, per_dof(cands[i])))
     best = next(cands[i] for i in order if cands[i].accepted)
     simpler = [cands[i] for i in order[:order.index(CLASS_NAMES.index(best.name))] if cands[i].valid]
     # the nearest simpler class: the smallest residual relative to the noise-only value

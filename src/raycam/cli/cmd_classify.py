@@ -1,0 +1,75 @@
+"""Classify a simulated device in the camera hierarchy of seed Table 1.
+
+Takes the device's exact rays at every K-th valid pixel, re-draws each ray through its origin
+and the point DISTANCE further along it, both displaced by N(0, SIGMA^2) per axis (the noise a
+calibration leaves), and prints the selected class, its fitted entities and the residual of
+every candidate class (docs/classify.md).
+
+SYNOPSIS
+    $ raycam classify --device spherical-mirror
+    $ raycam classify --device hyperbolic-mirror-misaligned --noise 1e-4 --step 8 --seed 1
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+NAME = "classify"
+HELP = "tell the class (central, axial, x-slit, ...) of a simulated device from its rays"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--device", required=True, metavar="NAME", help="a raycam.sim device name (raycam.sim.DEVICES)")
+    p.add_argument("--noise", type=float, default=1e-4, metavar="SIGMA",
+                   help="ray noise sigma in scene units, metres for raycam.sim (default 1e-4)")
+    p.add_argument("--step", type=int, default=8, metavar="K", help="use every K-th pixel (default 8)")
+    p.add_argument("--distance", type=float, default=1.0,
+                   help="where the second point of each ray is measured, also the scene scale (default 1.0)")
+    p.add_argument("--seed", type=int, default=0, help="random seed of the noise (default 0)")
+
+
+def _fmt(v: np.ndarray) -> str:
+    return "(" + ", ".join(f"{x: .6g}" for x in v) + ")"
+
+
+def format_result(res, true_class: str | None = None) -> str:
+    """The report printed by the command: class, entities, candidates' residuals."""
+    lines = [f"class: {res.name}" + (f"   (true class: {true_class})" if true_class else "")]
+    for p in res.points:
+        lines.append(f"  point               {_fmt(p)}")
+    for e in res.points_at_infinity:
+        lines.append(f"  point at infinity   direction {_fmt(e)}")
+    for L in res.lines:
+        if np.any(L[:3]):
+            lines.append(f"  line  d {_fmt(L[:3])}  m {_fmt(L[3:])}")
+        else:
+            lines.append(f"  line at infinity of the planes with normal {_fmt(L[3:])}")
+    lines.append(f"summary: {res}")
+    lines.append("")
+    lines.append(f"{'candidate':20s} {'RMS residual':>13s} {'RMS/sigma':>10s} {'noise only':>10s} {'chi2/dof':>9s}  accepted")
+    for c in res.candidates:
+        if c.name == "noncentral":
+            lines.append(f"{c.name:20s} {'-':>13s} {'-':>10s} {'-':>10s} {'-':>9s}  yes (no constraint)")
+            continue
+        acc = "yes" if c.accepted else ("no (degenerate fit)" if not c.valid else "no")
+        lines.append(f"{c.name:20s} {c.rms:13.4g} {c.rms_sigma:10.2f} {c.expected_rms_sigma:10.2f} {c.chi2 / c.dof:9.3g}  {acc}")
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        from .. import sim
+    except ImportError:  # pragma: no cover - the simulator is part of raycam
+        raise ValueError("--device needs raycam.sim, which is not available") from None
+    from ..classify.devices import classify_device
+
+    if args.step < 1:
+        raise ValueError(f"--step must be a positive integer, got {args.step}")
+    dev = sim.device(args.device)
+    res = classify_device(dev, args.noise, np.random.default_rng(args.seed), step=args.step, distance=args.distance)
+    print(f"device: {args.device} ({dev.width}x{dev.height} px, every {args.step}th pixel: {res.n_rays} rays), "
+          f"noise sigma {args.noise:g}, scene scale {args.distance:g}")
+    print(format_result(res, dev.true_class))
+    return 0
