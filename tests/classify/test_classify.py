@@ -272,3 +272,46 @@ def test_pencil_meets_quadric_in_the_two_lines(rng):
     X = rng.normal(size=3)
     C1, C2 = plucker_from_points(X, X + rng.normal(size=3)), plucker_from_points(X, X + rng.normal(size=3))
     assert len(_pencil_on_quadric(C1, C2)) == 2
+
+
+@pytest.mark.parametrize("kind, dim", [("noncentral", 0), ("axial", 1), ("x_slit", 2), ("pushbroom", 2),
+                                       ("two_coplanar_lines", 2), ("central", 3), ("orthographic", 3),
+                                       ("noncentral_1d", 3), ("central_1d", 4), ("single_ray", 5)])
+def test_null_space_dimension_of_the_reciprocal_product_system(kind, dim, rng):
+    """docs/classify.md: the lines meeting all rays form a linear space of this dimension."""
+    from raycam.classify.fits import Frame, line_set_null_space
+
+    r = getattr(synth, kind)(rng).rays()
+    c = r.origins.mean(axis=0)
+    s, _ = line_set_null_space(Frame(centre=c, scale=1.0, o=r.origins - c, d=r.directions))
+    assert int(np.sum(s < 1e-9 * s[-1])) == dim, s
+
+
+def test_line_distance_jacobian_matches_finite_differences(rng):
+    from raycam.classify.fits import Frame, _forward_jacobian, line_distances, line_distances_jacobian
+
+    r = synth.noncentral(rng, n=30).rays()
+    fr = Frame(centre=np.zeros(3), scale=1.0, o=r.origins, d=r.directions)
+    W = rng.normal(size=6)
+    J = line_distances_jacobian(W, fr)
+    Jn = _forward_jacobian(lambda w: line_distances(w, fr), W)
+    np.testing.assert_allclose(J, Jn, atol=1e-5 * np.abs(J).max())
+
+
+def test_options(rng):
+    from raycam.classify import ClassifyOptions
+
+    with pytest.raises(ValueError, match=r"ClassifyOptions: alpha must be in \(0, 0.5\)"):
+        ClassifyOptions(alpha=0.0)
+    with pytest.raises(ValueError, match="ClassifyOptions: sigma_tolerance must be >= 0"):
+        ClassifyOptions(sigma_tolerance=-0.1)
+    with pytest.raises(ValueError, match="ClassifyOptions: alpha must be finite"):
+        ClassifyOptions(alpha=float("nan"))
+    rays = synth.central(rng).rays(1e-3, rng)
+    with pytest.raises(TypeError, match="classify: options must be a ClassifyOptions"):
+        classify(rays, 1e-3, scene_scale=1.0, options={"alpha": 0.1})
+    # the plain test (no sigma tolerance) still accepts the true class at the right sigma ...
+    assert classify(rays, 1e-3, scene_scale=1.0, options=ClassifyOptions(sigma_tolerance=0.0)).name == "central"
+    # ... a sigma 40 % too small rejects it; a sigma 10 % too small is within the default tolerance
+    assert classify(rays, 0.6e-3, scene_scale=1.0, options=ClassifyOptions(sigma_tolerance=0.0)).name != "central"
+    assert classify(rays, 0.9e-3, scene_scale=1.0).name == "central"

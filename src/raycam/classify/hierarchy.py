@@ -216,7 +216,7 @@ def select(fr: Frame, sigma: float, options: ClassifyOptions = ClassifyOptions()
     for spec in CLASSES:
         if spec.fit is None:
             e2 = np.zeros(n)
-            f = fits._fit(res=e2)
+            f = Fit(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 6)), e2)
         else:
             f = spec.fit(fr, sigma / s)
             e2 = f.sq_residuals * s * s
