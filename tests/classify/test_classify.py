@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from raycam.classify import CLASS_NAMES, MIN_RAYS, classify
-from raycam.classify.fits import SKEW_SIGMAS, _pencil_on_quadric, klein_project, skewness
+from raycam.classify.fits import _pencil_on_quadric, klein_project, skewness
 from raycam.geometry import Pose, Rays, klein_residual, plucker_from_points, point_line_distance, so3_exp, transform_lines
 
 from . import synth
@@ -197,7 +197,7 @@ def test_x_slit_on_axial_rays_is_not_the_axis_twice(rng):
     res = classify(rs.rays(1e-3, rng), 1e-3, scene_scale=1.0)
     assert res.name == "axial"
     xs = res.candidate("x-slit")
-    assert xs.valid and skewness(xs.lines[0], xs.lines[1]) > SKEW_SIGMAS * 1e-3  # scene scale 1
+    assert xs.valid and skewness(xs.lines[0], xs.lines[1]) > 10 * 1e-3  # clearly skew (scene scale 1)
     assert not xs.accepted and xs.rms_sigma > 10
 
 

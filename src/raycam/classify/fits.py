@@ -52,13 +52,14 @@ __all__ = [
     "fit_single_ray",
     "fit_two_coplanar_lines",
     "skewness",
-    "SKEW_SIGMAS",
+    "SKEW_Z",
 ]
 
-SKEW_SIGMAS = 10.0
-"""An x-slit fit is proper only if its slits are skew by more than this many sigma
-(:func:`skewness`: distance times sine of the angle); otherwise it is the degenerate pair of
-coplanar (two-coplanar-lines) or coincident (axial) lines, and its fit is marked invalid."""
+SKEW_Z = 5.0
+"""An x-slit fit is proper only if the skewness of its slits (:func:`skewness`: distance times
+sine of the angle) exceeds this many of its standard errors (propagated from the ray noise
+through the fit): otherwise the slits are coplanar (two-coplanar-lines) or coincident (axial)
+within the noise, a degenerate x-slit, and the fit is marked invalid."""
 
 # |d x e| below this counts as parallel: the ray meets the line at infinity (projectively),
 # the residual is then the reciprocal product itself (which is ~0 for a parallel pair).
@@ -211,6 +212,8 @@ def line_distances_jacobian(W: NDArray[np.float64], fr: Frame) -> NDArray[np.flo
     """
     e, mu = W[:3], W[3:]
     ee, em = float(e @ e), float(e @ mu)
+    if ee == 0.0:  # a line at infinity has no finite distance (line_distances gives inf)
+        return np.zeros((fr.n, 6))
     de = fr.d @ e
     mup = mu - em / ee * e
     h = np.maximum(np.sqrt(np.maximum(ee - de * de, 0.0)), _SIN_MIN * np.sqrt(ee))
@@ -291,9 +294,12 @@ def _pencil_on_quadric(W1: NDArray[np.float64], W2: NDArray[np.float64]) -> list
 
 # ---------------------------------------------------------------- line-set refinement
 
-def _refine_lines(fr: Frame, lines: list[NDArray[np.float64]], at_infinity: list[bool]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def _refine_lines(fr: Frame, lines: list[NDArray[np.float64]], at_infinity: list[bool],
+                  sigma: float = 0.0) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
     """Refine lines (finite: 6 params; at infinity: a 3-vector normal) to minimise the summed
-    squared ray-line residuals. Returns the lines (k,6) and the residuals (N,k)."""
+    squared ray-line residuals. Returns the lines (k,6), the residuals (N,k) and, for two
+    lines, the standard error of their :func:`skewness` under residual noise ``sigma``
+    (first-order propagation of the covariance ``sigma^2 (J^T J)^+``; NaN otherwise)."""
     sizes = [3 if inf else 6 for inf in at_infinity]
 
     def unpack(x):
@@ -320,18 +326,27 @@ def _refine_lines(fr: Frame, lines: list[NDArray[np.float64]], at_infinity: list
             i += sizes[j]
         return J.reshape(-1, x.size)
 
+    def as_lines(x):
+        return np.array([np.concatenate([np.zeros(3), _unit(p)]) if inf else _unit(np.concatenate(_on_quadric(p)))
+                         for p, inf in zip(unpack(x), at_infinity)])
+
     x0 = np.concatenate([w[3:] if inf else w for w, inf in zip(lines, at_infinity)])
     x = _refine(lambda x: resid(x).ravel(), x0, jac=jac)
-    out = []
-    for p, inf in zip(unpack(x), at_infinity):
-        out.append(np.concatenate([np.zeros(3), _unit(p)]) if inf else _unit(np.concatenate(_on_quadric(p))))
-    return np.array(out), resid(x)
+    L = as_lines(x)
+    std = float("nan")
+    if len(sizes) == 2 and sigma > 0:
+        g = _forward_jacobian(lambda y: np.array([skewness(*as_lines(y))]), x)[0]
+        J = jac(x)
+        cov = sigma * sigma * np.linalg.pinv(J.T @ J, rcond=1e-12, hermitian=True)
+        std = float(np.sqrt(max(g @ cov @ g, 0.0)))
+    return L, resid(x), std
 
 
-def _best_line_set(fr: Frame, inits: list[list[NDArray[np.float64]]], min_skew: float | None = None) -> Fit:
+def _best_line_set(fr: Frame, inits: list[list[NDArray[np.float64]]], sigma: float | None = None) -> Fit:
     """Refine every initial line set, also trying far lines as lines at infinity; keep the one
-    of least RSS, among those whose two lines are skew by more than ``min_skew`` if any are
-    (a pair of coincident or coplanar lines is a degenerate x-slit: ``valid`` is then False)."""
+    of least RSS. With ``sigma`` (two lines), prefer pairs whose skewness exceeds SKEW_Z
+    standard errors: a pair of coincident or coplanar lines is a degenerate x-slit, and the
+    fit is marked ``valid = False`` when no proper pair is found."""
     found = []
     for lines in inits:
         flags = [False] * len(lines)
@@ -340,10 +355,10 @@ def _best_line_set(fr: Frame, inits: list[list[NDArray[np.float64]]], min_skew: 
             if np.linalg.norm(w[:3]) < _FAR_LINE * np.linalg.norm(w):
                 variants.append(flags[:j] + [True] + flags[j + 1:])
         for fl in variants:
-            L, r = _refine_lines(fr, lines, fl)
+            L, r, std = _refine_lines(fr, lines, fl, sigma or 0.0)
             rss = float(np.sum(r**2))
             if np.isfinite(rss):
-                ok = min_skew is None or skewness(L[0], L[1]) > min_skew
+                ok = sigma is None or skewness(L[0], L[1]) > max(SKEW_Z * std, 1e-12)
                 found.append((not ok, rss, L, r))
     bad, rss, L, r = min(found, key=lambda f: (f[0], f[1]))
     return _fit(lines=L, res=np.sum(r**2, axis=1), valid=not bad)
@@ -398,7 +413,7 @@ def fit_x_slit(fr: Frame, sigma: float) -> Fit:
     meets the Klein quadric in the two slits (real roots of a quadratic). Also tried: the two
     vectors themselves projected on the quadric (for complex roots), and, for a slit at
     infinity (pushbroom), the direction plane of the rays with the pencil line that is
-    orthogonal to it. The slits must be skew by more than SKEW_SIGMAS * sigma (normalised)."""
+    orthogonal to it. The slits must be skew by more than SKEW_Z standard errors."""
     _, V = line_set_null_space(fr)
     inits = [[klein_project(V[0]), klein_project(V[1])]]
     roots = _pencil_on_quadric(V[0], V[1])
@@ -409,7 +424,7 @@ def fit_x_slit(fr: Frame, sigma: float) -> Fit:
     w_fin = V[0] * (V[1] @ w_inf) - V[1] * (V[0] @ w_inf)
     if np.linalg.norm(w_fin[:3]) > 0:
         inits.append([klein_project(w_fin), w_inf])
-    return _best_line_set(fr, inits, min_skew=SKEW_SIGMAS * sigma)
+    return _best_line_set(fr, inits, sigma=sigma)
 
 
 def _plane_through(points: NDArray[np.float64], anchor: NDArray[np.float64] | None = None) -> tuple[NDArray[np.float64], float]:

@@ -105,7 +105,7 @@ class CandidateFit:
         p_value: chi-square tail probability of chi2 at sigma (NaN when dof <= 0).
         threshold: the largest accepted chi2: ``(1 + tol)^2 chi2.ppf(1 - alpha, dof)``.
         valid: the fit is a proper instance of the class (False for an x-slit whose slits
-            are coplanar or coincident within SKEW_SIGMAS sigma: that is a degenerate fit).
+            are coplanar or coincident within SKEW_Z standard errors: a degenerate fit).
         accepted: valid, dof > 0 and chi2 <= threshold (always True for non-central).
     """
 
