@@ -2,6 +2,7 @@
 
 from ._common import STATUSES, LinearCalibration, LinearOptions
 from .axial import calibrate_axial_3d, fit_axis
+from .sparse import correspondences_from_corners, interpolate_corners
 from .linear import (
     calibrate_central_3d,
     calibrate_central_planar,
@@ -21,4 +22,6 @@ __all__ = [
     "calibrate_linear",
     "calibrate_noncentral_3d",
     "calibrate_noncentral_planar",
+    "correspondences_from_corners",
+    "interpolate_corners",
 ]
