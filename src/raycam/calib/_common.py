@@ -231,6 +231,14 @@ def null_space(M: NDArray[np.float64], opts: LinearOptions) -> tuple[NDArray[np.
     return Vt, s, max(nullity, 1), gap
 
 
+def is_degenerate(s: NDArray[np.float64], gap: float, opts: LinearOptions) -> bool:
+    """The null space is not 1-D: the gap test ``s_N / s_{N-1} > gap_threshold`` (note section
+    7), or a second singular value that is numerically zero (``s_{N-1} <= 1e-10 s_1``, which
+    the ratio of two rounding errors would not show). The nullity estimate is a report only:
+    with noise, ``s_{N-1}`` can come within its factor of ``s_N`` in well-posed problems."""
+    return bool(gap > opts.gap_threshold or s[-2] <= 1e-10 * s[0])
+
+
 # rays -------------------------------------------------------------------------------------
 
 def rays_unchecked(origins: NDArray[np.float64], directions: NDArray[np.float64]) -> Rays:

@@ -48,6 +48,7 @@ from ._common import (
     as_observations,
     denormalise_poses,
     failed,
+    is_degenerate,
     fit_lines,
     normalise,
     null_space,
@@ -150,7 +151,7 @@ def solve_known_rotations(Q0: NDArray[np.float64], Q1: NDArray[np.float64], Q2: 
     M = np.concatenate([-hat(b), hat(a), np.broadcast_to(np.eye(3), (K, 3, 3)), np.cross(a, b)[:, :, None]], axis=2)
     Vt10, s, nullity, gap = null_space(M.reshape(3 * K, 10), opts)
     y = Vt10[-1]
-    if gap > opts.gap_threshold or nullity > 1 or abs(y[9]) < 1e-12:
+    if is_degenerate(s, gap, opts) or abs(y[9]) < 1e-12:
         return KnownRotationSolve(f"the translation system is degenerate (nullity {nullity}, gap {gap:.2g})",
                                   k, R1, R2, r1, r2, nan3, nan3, nan3, s, nullity, gap)
     y = y / y[9]

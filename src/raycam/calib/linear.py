@@ -35,6 +35,7 @@ from ._common import (
     as_observations,
     denormalise_poses,
     failed,
+    is_degenerate,
     fit_central,
     fit_lines,
     no_motion,
@@ -239,7 +240,7 @@ def calibrate_noncentral_3d(object_points: Sequence[ArrayLike], valid: ArrayLike
         return failed("noncentral_3d", chk[0], chk[1], N, empty, 0, float("nan"), ids)
     Pn, scale, c = normalise(P, V, planar=False)
     Vt, s, nullity, gap = null_space(noncentral_3d_design(Pn[0, common], Pn[1, common], Pn[2, common]), opts)
-    if gap > opts.gap_threshold or nullity > 1:
+    if is_degenerate(s, gap, opts):
         k = max(nullity, 2)
         rot_blocks = [[slice(0, 3), slice(7, 10), slice(14, 17)], [slice(3, 6), slice(10, 13), slice(17, 20)]]
         if _rank1_blocks(Vt, k, rot_blocks):
@@ -325,7 +326,7 @@ def calibrate_central_3d(object_points: Sequence[ArrayLike], valid: ArrayLike | 
         return failed("central_3d", chk[0], chk[1], N, empty, 0, float("nan"), ids)
     Pn, scale, c = normalise(P, V, planar=False)
     Vt, s, nullity, gap = null_space(central_3d_design(Pn[0, common], Pn[1, common]), opts)
-    if gap > opts.gap_threshold or nullity > 1:
+    if is_degenerate(s, gap, opts):
         return failed("central_3d", "RANK_DEFICIENT", f"null space of dimension {nullity} (gap {gap:.2g})",
                       N, s, nullity, gap, ids)
     x = Vt[-1]
@@ -422,7 +423,7 @@ def calibrate_noncentral_planar(object_points: Sequence[ArrayLike], valid: Array
         return failed(meth, "NO_MOTION", f"grid {j} is at the same place as grid 0 (D13)", N, empty, 0, float("nan"), ids)
     Pn, scale, c = normalise(P, V, planar=True)
     Vt, s, nullity, gap = null_space(noncentral_planar_design(Pn[0, common], Pn[1, common], Pn[2, common]), opts)
-    if gap > opts.gap_threshold or nullity > 1:
+    if is_degenerate(s, gap, opts):
         if nullity >= 6:
             return failed(meth, "CAMERA_CENTRAL", f"null space of dimension {nullity} (gap {gap:.2g}): the rays are "
                           "central (D2); use calibrate_central_planar", N, s, nullity, gap, ids)
@@ -566,7 +567,7 @@ def calibrate_central_planar(object_points: Sequence[ArrayLike], valid: ArrayLik
     for j in range(1, n):
         both = V[0] & V[j]
         H, sh, nh, gh = _homography(Pn[0, both, :2], Pn[j, both, :2], opts)
-        if gh > opts.gap_threshold or nh > 1:
+        if is_degenerate(sh, gh, opts):
             return failed(meth, "RANK_DEFICIENT", f"the homography of grid {j} is not determined (nullity {nh}, gap {gh:.2g})",
                           N, sh, nh, gh, ids)
         Hs.append(H)
@@ -577,7 +578,7 @@ def calibrate_central_planar(object_points: Sequence[ArrayLike], valid: ArrayLik
         return failed(meth, "GRID_PARALLEL_TO_REFERENCE", f"grid(s) {', '.join(str(f + 1) for f in flat)} parallel to "
                       "grid 0 give no constraint on O, fewer than 2 tilted grids remain (D7)", N, empty, 0, float("nan"), ids)
     Vt, s, nullity, gap = null_space(np.concatenate([r for r, nr in zip(rows, norms) if nr >= opts.parallel_threshold]), opts)
-    if gap > opts.gap_threshold or nullity > 1:
+    if is_degenerate(s, gap, opts):
         return failed(meth, "GRIDS_PARALLEL", f"the IAC system has nullity {nullity} (gap {gap:.2g}): the tilted grids are "
                       "parallel to each other (D8/D9)", N, s, nullity, gap, ids)
     w = Vt[-1]
