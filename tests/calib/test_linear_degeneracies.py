@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from _calib_sim import cloud_data, corner_data, planar_data, pose_errors, with_noise, single_blas_thread  # noqa: F401 (autouse fixture)
+from _calib_sim import cloud_data, corner_data, planar_data, pose_errors, single_blas_thread  # noqa: F401 (autouse fixture)
 
 from raycam.calib import (
     LinearOptions,

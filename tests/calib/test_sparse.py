@@ -7,7 +7,7 @@ import pytest
 from _calib_sim import single_blas_thread  # noqa: F401 (autouse fixture)
 from _fisheye_sim import Fisheye, Pinhole, board, board_poses, detect, sample_pixels, true_points
 
-from raycam.calib import calibrate_central_planar, calibrate_linear, correspondences_from_corners, interpolate_corners
+from raycam.calib import calibrate_linear, correspondences_from_corners, interpolate_corners
 
 GI, OP = board()
 

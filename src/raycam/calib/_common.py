@@ -8,13 +8,13 @@ Frames: the reference frame is the frame of object position (image) 0; each imag
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Sequence
+from typing import Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .._validate import as_float_array, check_options, fmt_shape
-from ..geometry import Pose, Rays, project_to_so3
+from ..geometry import Pose, Rays
 
 __all__ = ["LinearOptions", "LinearCalibration", "STATUSES"]
 
@@ -303,10 +303,6 @@ def point_ray_residuals(X: NDArray[np.float64], V: NDArray[np.bool_], o: NDArray
 def to_reference(P: NDArray[np.float64], poses: Pose) -> NDArray[np.float64]:
     """(n,N,3) object points mapped to the reference frame by ``ref_from_object``."""
     return np.einsum("jab,jnb->jna", poses.R, P) + poses.t[:, None, :]
-
-
-def so3(A: NDArray[np.float64]) -> NDArray[np.float64]:
-    return project_to_so3(A)
 
 
 def planarity(P: NDArray[np.float64], V: NDArray[np.bool_]) -> NDArray[np.float64]:

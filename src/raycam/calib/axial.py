@@ -45,7 +45,6 @@ from ..geometry import hat
 from ._common import (
     LinearCalibration,
     LinearOptions,
-    as_observations,
     denormalise_poses,
     failed,
     is_degenerate,
@@ -54,35 +53,19 @@ from ._common import (
     null_space,
     point_ray_residuals,
     rays_unchecked,
-    so3,
     to_reference,
 )
-from .linear import _checks_3d, _gap_warnings, _ids, noncentral_3d_design
+from .linear import (
+    R1_BLOCKS,
+    R2_BLOCKS,
+    _gap_warnings,
+    _setup,
+    noncentral_3d_design,
+    rotation_from_blocks,
+    structural_nullity,
+)
 
 __all__ = ["calibrate_axial_3d", "fit_axis", "solve_known_rotations", "KnownRotationSolve"]
-
-_R1_BLOCKS = (slice(0, 3), slice(7, 10), slice(14, 17))
-_R2_BLOCKS = (slice(3, 6), slice(10, 13), slice(17, 20))
-
-
-def _structural_nullity(s: NDArray[np.float64], max_k: int = 11) -> int:
-    """The k (1..max_k) after which the ascending singular values jump the most."""
-    asc = s[::-1]
-    ratios = asc[1 : max_k + 1] / np.maximum(asc[:max_k], 1e-300)
-    return int(np.argmax(ratios)) + 1
-
-
-def _rotation_from_blocks(N: NDArray[np.float64], blocks: Sequence[slice]) -> tuple[NDArray[np.float64], float]:
-    """Principal 3x3 block direction over the null vectors N (k,69), scaled to a rotation.
-
-    Returns the rotation and the rank-1 ratio sigma_2 / sigma_1 of the block matrix."""
-    A = np.stack([np.concatenate([v[b] for b in blocks]) for v in N], axis=1)  # (9,k)
-    U, sv, _ = np.linalg.svd(A, full_matrices=False)
-    M = U[:, 0].reshape(3, 3)  # lambda R up to sign; det(lambda R) = lambda^3 fixes it
-    det = np.linalg.det(M)
-    M = M * np.sign(det) if det != 0 else M
-    ratio = float(sv[1] / sv[0]) if sv.size > 1 and sv[0] > 0 else 0.0
-    return so3(M), ratio
 
 
 def fit_axis(origins: ArrayLike, directions: ArrayLike, valid: ArrayLike | None = None) -> tuple[NDArray[np.float64], float]:
@@ -135,10 +118,9 @@ def solve_known_rotations(Q0: NDArray[np.float64], Q1: NDArray[np.float64], Q2: 
                           Vt: NDArray[np.float64], s69: NDArray[np.float64], opts: LinearOptions) -> KnownRotationSolve:
     """Steps 1 and 2 of the module docstring on K pixels (normalised (K,3) points of the
     3 images), given the SVD (``Vt``, ``s69``) of the 69-unknown design matrix."""
-    k = _structural_nullity(s69)
-    Nv = Vt[-k:]
-    R1, r1 = _rotation_from_blocks(Nv, _R1_BLOCKS)
-    R2, r2 = _rotation_from_blocks(Nv, _R2_BLOCKS)
+    k = structural_nullity(s69)
+    R1, r1 = rotation_from_blocks(Vt[-k:], R1_BLOCKS)
+    R2, r2 = rotation_from_blocks(Vt[-k:], R2_BLOCKS)
     nan3 = np.full(3, np.nan)
     if max(r1, r2) > 0.1:
         return KnownRotationSolve(
@@ -176,21 +158,12 @@ def calibrate_axial_3d(object_points: Sequence[ArrayLike], valid: ArrayLike | No
         TOO_FEW_POINTS (< 23 pixels), NO_MOTION, OBJECT_PLANAR_IN_IMAGE, RANK_DEFICIENT (the
         rotation blocks are not of rank 1, or the translation system is degenerate).
     """
-    func = "calibrate_axial_3d"
     meth = "axial_3d"
-    opts = options or LinearOptions()
-    P, V = as_observations(func, object_points, valid, n_images=3, min_images=3, planar=False)
+    opts, P, V, ids, common, fail = _setup("calibrate_axial_3d", meth, object_points, valid, pixel_ids, options,
+                                           n_images=3, min_pixels=23, planar=False)
+    if fail:
+        return fail
     N = P.shape[1]
-    ids = _ids(N, pixel_ids)
-    common = V.all(axis=0)
-    K = int(common.sum())
-    empty = np.zeros(0)
-    if K < 23:
-        return failed(meth, "TOO_FEW_POINTS", f"{K} pixels are seen in all 3 images; at least 23 are needed (D1)",
-                      N, empty, 0, float("nan"), ids)
-    chk = _checks_3d(meth, P, V, opts)
-    if chk:
-        return failed(meth, chk[0], chk[1], N, empty, 0, float("nan"), ids)
     Pn, scale, c = normalise(P, V, planar=False)
     Q0, Q1, Q2 = Pn[0, common], Pn[1, common], Pn[2, common]
     Vt, s69, _, _ = null_space(noncentral_3d_design(Q0, Q1, Q2), opts)

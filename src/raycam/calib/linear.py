@@ -23,12 +23,13 @@ wrong number of images) raises ValueError or TypeError naming the argument.
 
 from __future__ import annotations
 
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..geometry import Pose
+from ..geometry import project_to_so3 as so3
 from ._common import (
     LinearCalibration,
     LinearOptions,
@@ -44,7 +45,6 @@ from ._common import (
     planarity,
     point_ray_residuals,
     rays_unchecked,
-    so3,
     to_reference,
 )
 
@@ -148,16 +148,36 @@ def _finish(method: str, P: NDArray[np.float64], V: NDArray[np.bool_], poses: Po
                              s, nullity, gap, res, rms, ids, mirror)
 
 
-def _rank1_blocks(Vt: NDArray[np.float64], k: int, blocks: Sequence[Sequence[slice]]) -> bool:
-    """True if, over the k smallest right singular vectors, each 3x3 rotation block spans a 1-D
-    space (the signature of central / axial data in the NC-3D system, note D2/D3)."""
-    N = Vt[-k:]
-    for rows in blocks:
-        A = np.stack([np.concatenate([v[r] for r in rows]) for v in N], axis=1)
-        sv = np.linalg.svd(A, compute_uv=False)
-        if sv[0] == 0 or sv[1] > 0.1 * sv[0]:
-            return False
-    return True
+#: Slices of the R' and R'' blocks (rows m = 1..3) in the 69-unknown vector (note 2.3).
+R1_BLOCKS = (slice(0, 3), slice(7, 10), slice(14, 17))
+R2_BLOCKS = (slice(3, 6), slice(10, 13), slice(17, 20))
+
+
+def structural_nullity(s: NDArray[np.float64], max_k: int = 11) -> int:
+    """The k (1..max_k) after which the ascending singular values jump the most: the null
+    space dimension the data structure implies (1 NC, 4 axial, 11 central for NC-3D)."""
+    asc = s[::-1]
+    ratios = asc[1 : max_k + 1] / np.maximum(asc[:max_k], 1e-300)
+    return int(np.argmax(ratios)) + 1
+
+
+def rotation_from_blocks(null_vectors: NDArray[np.float64], blocks: Sequence[slice]) -> tuple[NDArray[np.float64], float]:
+    """The rotation that the 3x3 blocks of k null vectors (k,69) are multiples of.
+
+    Stacks the blocks into a 9 x k matrix; for central or axial rays (note D2/D3) it has rank
+    1 and its principal left singular vector is ``lambda R``, made a rotation by the sign of
+    its determinant (``det(lambda R) = lambda^3``) and ``project_to_so3``.
+
+    Returns:
+        (R, ratio) with ratio = sigma_2 / sigma_1 of the block matrix (0 for k = 1).
+    """
+    A = np.stack([np.concatenate([v[b] for b in blocks]) for v in null_vectors], axis=1)  # (9,k)
+    U, sv, _ = np.linalg.svd(A, full_matrices=False)
+    M = U[:, 0].reshape(3, 3)
+    det = np.linalg.det(M)
+    M = M * np.sign(det) if det != 0 else M
+    ratio = float(sv[1] / sv[0]) if sv.size > 1 and sv[0] > 0 else 0.0
+    return so3(M), ratio
 
 
 def _axial_or_object(P, V, Pn, common, scale, c, Vt, s, nullity, gap, ids, opts) -> LinearCalibration:
@@ -184,10 +204,13 @@ def _axial_or_object(P, V, Pn, common, scale, c, Vt, s, nullity, gap, ids, opts)
                   N, s, nullity, gap, ids)
 
 
-def _checks_3d(method: str, P: NDArray[np.float64], V: NDArray[np.bool_], opts: LinearOptions) -> tuple[str, str] | None:
+def _checks(P: NDArray[np.float64], V: NDArray[np.bool_], opts: LinearOptions, planar: bool) -> tuple[str, str] | None:
+    """Data-level degeneracies found before any SVD: D13 (no motion), D5 (3D methods only)."""
     j = no_motion(P, V)
     if j is not None:
         return "NO_MOTION", f"image {j} shows the object at the same place as image 0: no constraint (D13)"
+    if planar:
+        return None
     pl = planarity(P, V)
     if (pl < opts.planarity_threshold).any():
         j = int(np.argmax(pl < opts.planarity_threshold))
@@ -195,6 +218,35 @@ def _checks_3d(method: str, P: NDArray[np.float64], V: NDArray[np.bool_], opts: 
                 f"the object points seen in image {j} are (nearly) coplanar (singular-value ratio {pl[j]:.2g}); "
                 "use the planar method (D5)")
     return None
+
+
+class _Input(NamedTuple):
+    opts: LinearOptions
+    P: NDArray[np.float64]  # (n,N,3) object points, NaN where not valid
+    V: NDArray[np.bool_]  # (n,N)
+    ids: NDArray[np.int64]
+    common: NDArray[np.bool_]  # (N,) seen in every image
+    fail: LinearCalibration | None  # set when the input is degenerate before any SVD
+
+
+def _setup(func: str, meth: str, object_points: Sequence[ArrayLike], valid: ArrayLike | None, pixel_ids: ArrayLike | None,
+           options: LinearOptions | None, *, n_images: int, min_pixels: int, planar: bool) -> _Input:
+    """Validation and the pre-SVD degeneracy checks shared by the fixed-image-count methods."""
+    opts = options or LinearOptions()
+    P, V = as_observations(func, object_points, valid, n_images=n_images, min_images=n_images, planar=planar)
+    N = P.shape[1]
+    ids = _ids(N, pixel_ids)
+    common = V.all(axis=0)
+    K = int(common.sum())
+    fail = None
+    if K < min_pixels:
+        fail = failed(meth, "TOO_FEW_POINTS", f"{K} pixels are seen in all {n_images} images; at least {min_pixels} are "
+                      "needed (D1)", N, np.zeros(0), 0, float("nan"), ids)
+    else:
+        chk = _checks(P, V, opts, planar)
+        if chk:
+            fail = failed(meth, chk[0], chk[1], N, np.zeros(0), 0, float("nan"), ids)
+    return _Input(opts, P, V, ids, common, fail)
 
 
 # --------------------------------------------------------------------------------------------
@@ -224,27 +276,17 @@ def calibrate_noncentral_3d(object_points: Sequence[ArrayLike], valid: ArrayLike
     Raises:
         ValueError: not exactly 3 images, mismatched shapes, NaN at a valid entry.
     """
-    func = "calibrate_noncentral_3d"
-    opts = options or LinearOptions()
-    P, V = as_observations(func, object_points, valid, n_images=3, min_images=3, planar=False)
-    N = P.shape[1]
-    ids = _ids(N, pixel_ids)
-    common = V.all(axis=0)
-    K = int(common.sum())
-    empty = np.zeros(0)
-    if K < 23:
-        return failed("noncentral_3d", "TOO_FEW_POINTS", f"{K} pixels are seen in all 3 images; at least 23 are needed (D1)",
-                      N, empty, 0, float("nan"), ids)
-    chk = _checks_3d("noncentral_3d", P, V, opts)
-    if chk:
-        return failed("noncentral_3d", chk[0], chk[1], N, empty, 0, float("nan"), ids)
+    opts, P, V, ids, common, fail = _setup("calibrate_noncentral_3d", "noncentral_3d", object_points, valid, pixel_ids,
+                                           options, n_images=3, min_pixels=23, planar=False)
+    if fail:
+        return fail
+    N, K = P.shape[1], int(common.sum())
     Pn, scale, c = normalise(P, V, planar=False)
     Vt, s, nullity, gap = null_space(noncentral_3d_design(Pn[0, common], Pn[1, common], Pn[2, common]), opts)
     if is_degenerate(s, gap, opts):
-        k = max(nullity, 2)
-        rot_blocks = [[slice(0, 3), slice(7, 10), slice(14, 17)], [slice(3, 6), slice(10, 13), slice(17, 20)]]
-        if _rank1_blocks(Vt, k, rot_blocks):
-            if nullity >= 8:
+        k = max(structural_nullity(s), 2)
+        if max(rotation_from_blocks(Vt[-k:], R1_BLOCKS)[1], rotation_from_blocks(Vt[-k:], R2_BLOCKS)[1]) < 0.1:
+            if k >= 8:
                 return failed("noncentral_3d", "CAMERA_CENTRAL",
                               f"null space of dimension {nullity} (gap {gap:.2g}) with rotation blocks of rank 1: the rays "
                               "are central (D2); use calibrate_central_3d", N, s, nullity, gap, ids)
@@ -310,20 +352,11 @@ def calibrate_central_3d(object_points: Sequence[ArrayLike], valid: ArrayLike | 
         NO_MOTION, OBJECT_PLANAR_IN_IMAGE, RANK_DEFICIENT, MODEL_MISMATCH (only when
         ``options.max_rms_residual`` is set: the central model does not fit, D14).
     """
-    func = "calibrate_central_3d"
-    opts = options or LinearOptions()
-    P, V = as_observations(func, object_points, valid, n_images=2, min_images=2, planar=False)
-    N = P.shape[1]
-    ids = _ids(N, pixel_ids)
-    common = V.all(axis=0)
-    K = int(common.sum())
-    empty = np.zeros(0)
-    if K < 8:
-        return failed("central_3d", "TOO_FEW_POINTS", f"{K} pixels are seen in both images; at least 8 are needed (D1)",
-                      N, empty, 0, float("nan"), ids)
-    chk = _checks_3d("central_3d", P, V, opts)
-    if chk:
-        return failed("central_3d", chk[0], chk[1], N, empty, 0, float("nan"), ids)
+    opts, P, V, ids, common, fail = _setup("calibrate_central_3d", "central_3d", object_points, valid, pixel_ids,
+                                           options, n_images=2, min_pixels=8, planar=False)
+    if fail:
+        return fail
+    N, K = P.shape[1], int(common.sum())
     Pn, scale, c = normalise(P, V, planar=False)
     Vt, s, nullity, gap = null_space(central_3d_design(Pn[0, common], Pn[1, common]), opts)
     if is_degenerate(s, gap, opts):
@@ -406,21 +439,12 @@ def calibrate_noncentral_planar(object_points: Sequence[ArrayLike], valid: Array
         GRID_PARALLEL_TO_REFERENCE (D7), GRIDS_PARALLEL (D8), INVALID_METRIC_UPGRADE (D10).
         Warning ``AMBIGUOUS_SIDE`` when the viewpoint is not on the -z side of every grid.
     """
-    func = "calibrate_noncentral_planar"
-    opts = options or LinearOptions()
-    P, V = as_observations(func, object_points, valid, n_images=3, min_images=3, planar=True)
-    N = P.shape[1]
-    ids = _ids(N, pixel_ids)
-    common = V.all(axis=0)
-    K = int(common.sum())
-    empty = np.zeros(0)
     meth = "noncentral_planar"
-    if K < 11:
-        return failed(meth, "TOO_FEW_POINTS", f"{K} pixels are seen in all 3 grids; at least 11 are needed (D1)",
-                      N, empty, 0, float("nan"), ids)
-    j = no_motion(P, V)
-    if j is not None:
-        return failed(meth, "NO_MOTION", f"grid {j} is at the same place as grid 0 (D13)", N, empty, 0, float("nan"), ids)
+    opts, P, V, ids, common, fail = _setup("calibrate_noncentral_planar", meth, object_points, valid, pixel_ids, options,
+                                           n_images=3, min_pixels=11, planar=True)
+    if fail:
+        return fail
+    N, K = P.shape[1], int(common.sum())
     Pn, scale, c = normalise(P, V, planar=True)
     Vt, s, nullity, gap = null_space(noncentral_planar_design(Pn[0, common], Pn[1, common], Pn[2, common]), opts)
     if is_degenerate(s, gap, opts):
@@ -559,9 +583,9 @@ def calibrate_central_planar(object_points: Sequence[ArrayLike], valid: ArrayLik
         if Kj < 4:
             return failed(meth, "TOO_FEW_POINTS", f"grid {j} shares {Kj} pixels with grid 0; at least 4 are needed (D1)",
                           N, empty, 0, float("nan"), ids)
-    j = no_motion(P, V)
-    if j is not None:
-        return failed(meth, "NO_MOTION", f"grid {j} is at the same place as grid 0 (D13)", N, empty, 0, float("nan"), ids)
+    chk = _checks(P, V, opts, planar=True)
+    if chk:
+        return failed(meth, chk[0], chk[1], N, empty, 0, float("nan"), ids)
     Pn, scale, c = normalise(P, V, planar=True)
     Hs, rows = [], []
     for j in range(1, n):
