@@ -25,6 +25,7 @@ STATUSES = (
     "CAMERA_CENTRAL",  # D2: nullity of a central ray set (NC methods)
     "CAMERA_AXIAL",  # D3: nullity of an axial ray set (NC methods)
     "CAMERA_CENTRAL_OR_AXIAL",  # D2/D3 seen by the extraction checks, nullity inconclusive
+    "CAMERA_XSLIT",  # the rays meet two lines (x-slit, pushbroom): NC-3D tensor rank deficient
     "OBJECT_PLANAR_IN_IMAGE",  # D5
     "RANK_DEFICIENT",  # D6 and any other null space of dimension > 1
     "GRID_PARALLEL_TO_REFERENCE",  # D7

@@ -65,7 +65,36 @@ from .linear import (
     structural_nullity,
 )
 
-__all__ = ["calibrate_axial_3d", "fit_axis", "solve_known_rotations", "KnownRotationSolve"]
+__all__ = ["calibrate_axial_3d", "fit_axis", "meeting_lines_dimension", "solve_known_rotations", "KnownRotationSolve"]
+
+
+def _meeting_system(origins: ArrayLike, directions: ArrayLike, valid: ArrayLike | None):
+    """SVD of the (N,6) system ``d_A . m_i + m_A . d_i = 0`` (unknowns ``(d_A, m_A / scale)``)."""
+    o = np.asarray(origins, dtype=float)
+    d = np.asarray(directions, dtype=float)
+    ok = np.ones(len(o), bool) if valid is None else np.asarray(valid, bool)
+    o, d = o[ok], d[ok]
+    scale = max(float(np.abs(o).max(initial=0.0)), 1.0)
+    _, s, Vt = np.linalg.svd(np.hstack([np.cross(o, d) / scale, d]), full_matrices=False)
+    return s, Vt, scale
+
+
+def meeting_lines_dimension(origins: ArrayLike, directions: ArrayLike, valid: ArrayLike | None = None, *,
+                            gap_threshold: float = 0.2) -> int:
+    """Dimension of the linear family of lines meeting every ray: the camera class in one number.
+
+    The reciprocal-product system has a null space of dimension 0 for non-central rays, 1 for
+    axial rays (the axis), 2 for an x-slit (its two lines span it) and 3 for central rays
+    (the lines through O). Counted as the singular values below ``1e-8 s_1`` (exact data);
+    if there is none, 1 when ``s_6 / s_5 <= gap_threshold`` (a noisy axis), else 0. A relative
+    jump alone is not used: a near-central non-central camera has three small singular values
+    (measured ~0.01 s_1 against 0.45 s_1) without any line meeting its rays.
+    """
+    s, _, _ = _meeting_system(origins, directions, valid)
+    k = int(np.sum(s <= 1e-8 * s[0]))
+    if k:
+        return min(k, 4)
+    return 1 if s[-1] <= gap_threshold * s[-2] else 0
 
 
 def fit_axis(origins: ArrayLike, directions: ArrayLike, valid: ArrayLike | None = None) -> tuple[NDArray[np.float64], float]:
@@ -79,14 +108,7 @@ def fit_axis(origins: ArrayLike, directions: ArrayLike, valid: ArrayLike | None 
         gap: ``s_6 / s_5`` of the (N,6) system; near 0 when a unique axis exists, large for
             a central ray set (every line through O qualifies) or a non-axial one.
     """
-    o = np.asarray(origins, dtype=float)
-    d = np.asarray(directions, dtype=float)
-    ok = np.ones(len(o), bool) if valid is None else np.asarray(valid, bool)
-    o, d = o[ok], d[ok]
-    m = np.cross(o, d)
-    scale = max(float(np.abs(o).max(initial=0.0)), 1.0)
-    M = np.hstack([m / scale, d])  # unknowns (d_A, m_A / scale)
-    _, s, Vt = np.linalg.svd(M, full_matrices=False)
+    s, Vt, scale = _meeting_system(origins, directions, valid)
     L = Vt[-1]
     dA, mA = L[:3], L[3:] * scale
     n = np.linalg.norm(dA)

@@ -181,27 +181,32 @@ def rotation_from_blocks(null_vectors: NDArray[np.float64], blocks: Sequence[sli
 
 
 def _axial_or_object(P, V, Pn, common, scale, c, Vt, s, nullity, gap, ids, opts) -> LinearCalibration:
-    """A degenerate NC-3D system whose rotation blocks survive (rank 1): axial rays (D3) or a
-    degenerate object (D6, e.g. two planes). Tell them apart by solving with the known
-    rotations (raycam.calib.axial) and asking whether the rays then meet one line."""
-    from .axial import fit_axis, solve_known_rotations  # axial builds on this module
+    """A degenerate NC-3D system whose rotation blocks survive (rank 1): axial rays (D3), an
+    x-slit, or a degenerate object (D6, e.g. two planes). Tell them apart by solving with the
+    known rotations (raycam.calib.axial) and counting the lines that meet all the rays
+    recovered then (1 axial, 2 x-slit, 0 a non-central camera: the object is to blame)."""
+    from .axial import meeting_lines_dimension, solve_known_rotations  # axial builds on this module
 
     N = P.shape[1]
+    head = f"null space of dimension {nullity} (gap {gap:.2g}) with rotation blocks of rank 1"
     sol = solve_known_rotations(Pn[0, common], Pn[1, common], Pn[2, common], Vt, s, opts)
     if not sol.error:
         poses = denormalise_poses(np.stack([np.eye(3), sol.R1, sol.R2]), np.stack([np.zeros(3), sol.t1, sol.t2]), scale, c)
         o, d, ok = fit_lines(to_reference(np.where(V[..., None], P, 0.0), poses), V)
-        _, agap = fit_axis(o, d, ok)
-        if agap <= opts.gap_threshold:
-            return failed("noncentral_3d", "CAMERA_AXIAL",
-                          f"null space of dimension {nullity} (gap {gap:.2g}) with rotation blocks of rank 1, and the rays "
-                          f"meet one line (axis gap {agap:.2g}): the camera is axial (D3); use calibrate_axial_3d",
-                          N, s, nullity, gap, ids)
+        k = meeting_lines_dimension(o, d, ok, gap_threshold=opts.gap_threshold)
+        if k == 1:
+            return failed("noncentral_3d", "CAMERA_AXIAL", f"{head}, and the rays meet one line: the camera is axial "
+                          "(D3); use calibrate_axial_3d", N, s, nullity, gap, ids)
+        if k == 2:
+            return failed("noncentral_3d", "CAMERA_XSLIT", f"{head}, and the rays meet two lines: the camera is an x-slit "
+                          "(or pushbroom); use calibrate_axial_3d", N, s, nullity, gap, ids)
+        if k == 3:
+            return failed("noncentral_3d", "CAMERA_CENTRAL", f"{head}, and the rays meet in a point: the camera is "
+                          "central (D2); use calibrate_central_3d", N, s, nullity, gap, ids)
     return failed("noncentral_3d", "RANK_DEFICIENT",
-                  f"null space of dimension {nullity} (gap {gap:.2g}) with rotation blocks of rank 1, but the rays do not "
-                  "meet one line: the object is degenerate for the 69-unknown tensor (e.g. two planes, D6); "
-                  "calibrate_axial_3d (rotations from the null space) may still solve it, or use >= 3 non-parallel faces",
-                  N, s, nullity, gap, ids)
+                  f"{head}, but the rays recovered with those rotations are general: the object is degenerate for the "
+                  "69-unknown tensor (e.g. two planes, D6); calibrate_axial_3d (rotations from the null space) may "
+                  "still solve it, or use >= 3 non-parallel faces seen in every image", N, s, nullity, gap, ids)
 
 
 def _checks(P: NDArray[np.float64], V: NDArray[np.bool_], opts: LinearOptions, planar: bool) -> tuple[str, str] | None:
@@ -268,8 +273,9 @@ def calibrate_noncentral_3d(object_points: Sequence[ArrayLike], valid: ArrayLike
         LinearCalibration with ``method="noncentral_3d"``. Pixels seen in all 3 images build
         the system; every pixel with >= 2 observations gets a ray (orthogonal regression).
         Statuses: OK, TOO_FEW_POINTS (< 23 pixels), NO_MOTION, OBJECT_PLANAR_IN_IMAGE,
-        CAMERA_CENTRAL (nullity >= 8, rotation blocks rank 1), CAMERA_AXIAL (nullity 2-7,
-        rotation blocks rank 1: use :func:`raycam.calib.calibrate_axial_3d`),
+        CAMERA_CENTRAL (nullity >= 8, or the rays recovered with the surviving rotations meet
+        in a point), CAMERA_AXIAL (they meet one line: use
+        :func:`raycam.calib.calibrate_axial_3d`), CAMERA_XSLIT (they meet two lines: idem),
         RANK_DEFICIENT (e.g. a two-plane object, D6), CAMERA_CENTRAL_OR_AXIAL (extraction
         checks failed).
 
@@ -434,8 +440,9 @@ def calibrate_noncentral_planar(object_points: Sequence[ArrayLike], valid: Array
     Returns:
         LinearCalibration with ``method="noncentral_planar"`` and the rejected mirror solution
         in ``mirror_ref_from_object``. Statuses: OK, TOO_FEW_POINTS (< 11 pixels), NO_MOTION,
-        CAMERA_CENTRAL (nullity >= 6), CAMERA_AXIAL (nullity 2-5; use the central model then
-        refine, or a 3D object with :func:`raycam.calib.calibrate_axial_3d`),
+        CAMERA_CENTRAL (nullity 8), CAMERA_AXIAL (nullity 3; use the central model then
+        refine, or a 3D object with :func:`raycam.calib.calibrate_axial_3d`), RANK_DEFICIENT
+        (other nullities, e.g. x-slit or pushbroom rays),
         GRID_PARALLEL_TO_REFERENCE (D7), GRIDS_PARALLEL (D8), INVALID_METRIC_UPGRADE (D10).
         Warning ``AMBIGUOUS_SIDE`` when the viewpoint is not on the -z side of every grid.
     """
@@ -448,11 +455,17 @@ def calibrate_noncentral_planar(object_points: Sequence[ArrayLike], valid: Array
     Pn, scale, c = normalise(P, V, planar=True)
     Vt, s, nullity, gap = null_space(noncentral_planar_design(Pn[0, common], Pn[1, common], Pn[2, common]), opts)
     if is_degenerate(s, gap, opts):
-        if nullity >= 6:
-            return failed(meth, "CAMERA_CENTRAL", f"null space of dimension {nullity} (gap {gap:.2g}): the rays are "
-                          "central (D2); use calibrate_central_planar", N, s, nullity, gap, ids)
-        return failed(meth, "CAMERA_AXIAL", f"null space of dimension {nullity} (gap {gap:.2g}): the rays are axial "
-                      "or the grids degenerate (D3); initialise with the central model and refine", N, s, nullity, gap, ids)
+        k = structural_nullity(s, 10)
+        if k == 8:
+            return failed(meth, "CAMERA_CENTRAL", f"null space of dimension 8 (gap {gap:.2g}): the rays are central "
+                          "(D2); use calibrate_central_planar", N, s, nullity, gap, ids)
+        if k == 3:
+            return failed(meth, "CAMERA_AXIAL", f"null space of dimension 3 (gap {gap:.2g}): the rays are axial (D3); "
+                          "initialise with the central model and refine, or use a 3D object and calibrate_axial_3d",
+                          N, s, nullity, gap, ids)
+        return failed(meth, "RANK_DEFICIENT", f"null space of dimension {k} (gap {gap:.2g}): not the signature of central "
+                      "(8) or axial (3) rays; x-slit and pushbroom ray sets give 5 and 7, degenerate grid poses others",
+                      N, s, nullity, gap, ids)
     x = Vt[-1]
     u, v, w = x[0:2], -x[2:4], x[4]
     B = [x[5:14].reshape(3, 3), x[14:23].reshape(3, 3)]
