@@ -89,9 +89,10 @@ def _corr(data, planar, drop=()):
 def test_calibrate_linear_front_end(rng):
     d = cloud_data(rng, "noncentral", 80)
     res = calibrate_linear(_corr(d, False, drop=[3, 5]), model="noncentral")
-    assert res.ok and not res.valid[3] and not res.valid[5] and res.valid.sum() == 78
-    assert np.isnan(res.rays.origins[3]).all()
-    np.testing.assert_array_equal(res.pixel_ids, np.arange(80))
+    assert res.ok and res.valid.all() and len(res.rays) == 78
+    np.testing.assert_array_equal(res.pixel_ids, np.setdiff1d(np.arange(80), [3, 5]))
+    np.testing.assert_allclose(res.rays.directions, np.delete(calibrate_noncentral_3d(list(d.points)).rays.directions,
+                                                              [3, 5], axis=0), atol=1e-9)
     dc = planar_data(rng, "central", 80, 4)
     assert calibrate_linear(_corr(dc, True), model="central").ref_from_object.R.shape == (4, 3, 3)
     assert calibrate_linear(_corr(dc, True), model="central", images=[2, 0, 1]).ok

@@ -664,8 +664,9 @@ def calibrate_linear(corr, *, model: str, images: Sequence[int] | None = None,
         options: degeneracy thresholds.
 
     Returns:
-        The LinearCalibration; its rows are all pixel ids ``0..n_pixels-1`` (``pixel_ids``)
-        and ``ref_from_object[k]`` is the pose of image ``images[k]``.
+        The LinearCalibration; its rows are the pixels observed in at least one of the used
+        images, ``pixel_ids`` gives their ids, and ``ref_from_object[k]`` is the pose of image
+        ``images[k]``.
 
     Raises:
         TypeError: corr is not a Correspondences. ValueError: unknown model, axial with a
@@ -686,7 +687,8 @@ def calibrate_linear(corr, *, model: str, images: Sequence[int] | None = None,
             raise ValueError(f"{func}: corr must hold at least {count} images for model {model!r}, got {corr.n_images}")
         images = list(range(count))
     pts, val = corr.dense(images)
-    ids = np.arange(corr.n_pixels)
+    keep = val.any(axis=0)
+    pts, val, ids = pts[:, keep], val[:, keep], np.flatnonzero(keep)
     if model == "axial":
         from .axial import calibrate_axial_3d
         fn = calibrate_axial_3d

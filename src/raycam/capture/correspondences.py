@@ -123,8 +123,9 @@ class Correspondences:
         images: the per-image observations, in capture order; image 0 is the reference
             (gauge) of the linear methods.
         n_pixels: number of pixel ids; every id is in ``[0, n_pixels)``.
-        planar: True if the object is a planar target (all object points have z = 0 and the
-            camera looks at its -z side, note section 1).
+        planar: True if the object is a planar target (all object points have z = 0, up to
+            1e-12 relative rounding which is then set to exactly 0; the camera looks at its -z
+            side, note section 1).
         pixel_positions: (n_pixels,2) image position (u, v) of each pixel id, or None.
         metadata: JSON-serialisable information (device name, units, ...).
 
@@ -153,8 +154,13 @@ class Correspondences:
                 raise ValueError(f"{f}: images[{k}].pixel_ids must be < n_pixels = {n}, got {int(im.pixel_ids.max())}")
             if self.planar and im.n_valid:
                 z = np.abs(im.object_points[im.valid, 2])
-                if z.max() > 0.0:
+                tol = 1e-12 * max(1.0, float(np.abs(im.object_points[im.valid, :2]).max()))
+                if z.max() > tol:
                     raise ValueError(f"{f}: images[{k}].object_points must have z = 0 for a planar object, got |z| = {z.max():.3g} at row {int(np.flatnonzero(im.valid)[np.argmax(z)])}")
+                if z.max() > 0:  # rounding from a frame change: make the plane exact
+                    pts = im.object_points.copy()
+                    pts[:, 2] = np.where(im.valid, 0.0, np.nan)
+                    images = images[:k] + (dataclasses.replace(im, object_points=pts),) + images[k + 1:]
         pp = None
         if self.pixel_positions is not None:
             pp = _frozen(as_float_array(f, "pixel_positions", self.pixel_positions, (n, 2)))
@@ -167,6 +173,25 @@ class Correspondences:
         object.__setattr__(self, "planar", bool(self.planar))
         object.__setattr__(self, "pixel_positions", pp)
         object.__setattr__(self, "metadata", meta)
+
+    @classmethod
+    def from_observations(cls, observations: Sequence[Any], *, n_pixels: int, planar: bool,
+                          pixel_positions: NDArray[np.float64] | None = None,
+                          metadata: Mapping[str, Any] | None = None) -> "Correspondences":
+        """From dense simulator observations (``raycam.sim.observe``): any objects with
+        ``pixel_ids`` (M,), ``points_target`` (M,3) and ``pixels`` (M,2).
+
+        Raises:
+            ValueError: an observation without pixel ids (sparse corners: use
+                :func:`raycam.calib.correspondences_from_corners`).
+        """
+        images = []
+        for j, ob in enumerate(observations):
+            if getattr(ob, "pixel_ids", None) is None:
+                raise ValueError(f"Correspondences.from_observations: observations[{j}] has no pixel_ids (sparse); "
+                                 "interpolate corner detections with raycam.calib.correspondences_from_corners")
+            images.append(ImageCorrespondences(ob.pixel_ids, ob.points_target, image_points=ob.pixels))
+        return cls(tuple(images), n_pixels, planar, pixel_positions, dict(metadata or {}))
 
     @property
     def n_images(self) -> int:
