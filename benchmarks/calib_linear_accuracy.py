@@ -26,9 +26,10 @@ from common import run_metadata, single_thread  # noqa: E402
 
 single_thread()
 
-from _calib_sim import cloud_data, corner_data, planar_data, pose_errors, ray_errors  # noqa: E402
+from _calib_sim import cloud_data, corner_data, overlapping_poses, planar_data, pose_errors, ray_errors  # noqa: E402
 from _fisheye_sim import Fisheye, board, board_poses, detect, sample_pixels, true_points  # noqa: E402
 
+import raycam.sim as sim  # noqa: E402
 from raycam.calib import (  # noqa: E402
     calibrate_axial_3d,
     calibrate_central_3d,
@@ -163,6 +164,51 @@ def sparse(trials: int) -> None:
     print()
 
 
+DEVICE_RUNS = [
+    ("pinhole", "central", "screen", 3), ("pinhole", "central", "3 planes", 2),
+    ("fisheye", "central", "screen", 3), ("fisheye", "central", "3 planes", 2),
+    ("hyperbolic-mirror", "central", "screen", 3), ("parabolic-mirror", "central", "screen", 3),
+    ("hyperbolic-mirror-misaligned", "noncentral", "3 planes", 3), ("hyperbolic-mirror-misaligned", "noncentral", "screen", 3),
+    ("three-camera-rig", "noncentral", "3 planes", 3),
+    ("stereo-rig", "noncentral", "3 planes", 3), ("stereo-rig", "noncentral", "screen", 3), ("stereo-rig", "axial", "3 planes", 3),
+    ("spherical-mirror", "noncentral", "3 planes", 3), ("spherical-mirror", "noncentral", "screen", 3),
+    ("spherical-mirror", "axial", "3 planes", 3),
+    ("fisheye-noncentral", "noncentral", "3 planes", 3), ("fisheye-noncentral", "axial", "3 planes", 3),
+    ("x-slit", "noncentral", "3 planes", 3), ("x-slit", "noncentral", "screen", 3), ("x-slit", "axial", "3 planes", 3),
+    ("pushbroom", "noncentral", "3 planes", 3), ("pushbroom", "axial", "3 planes", 3),
+]
+
+
+def devices(trials: int) -> None:
+    from raycam.capture import Correspondences
+
+    print("## The simulator's devices (raycam.sim), noise-free, dense observations every 4 px\n")
+    print("Poses around one viewing ray so that the images overlap (`overlapping_poses` in tests/calib/_calib_sim.py); "
+          "screen 0.4 x 0.3 m, 3-plane object 6 x 6 x 0.03 m, at 2-3.5 target radii.\n")
+    print("| device (class) | model | target | statuses | max rotation error (rad) | max translation error (m) |")
+    print("|---|---|---|---|---|---|")
+    for name, model, tname, n in DEVICE_RUNS:
+        rng = np.random.default_rng(5)
+        dev = sim.device(name)
+        st, rot, tr = collections.Counter(), [], []
+        for _ in range(max(1, trials // 4)):
+            target = sim.Screen() if tname == "screen" else sim.Object3D.three_planes()
+            poses = overlapping_poses(dev, target, n, rng)
+            obs = sim.observe(dev, target, poses, rng, dense=True, step=4)
+            corr = Correspondences.from_observations(obs, n_pixels=dev.width * dev.height, planar=tname == "screen")
+            res = calibrate_linear(corr, model=model, images=list(range(n)))
+            st[res.status] += 1
+            if res.ok:
+                ref_from_cam = poses[0].inverse()
+                for j, p in enumerate(poses):
+                    r, t = res.ref_from_object[j].distance_to(ref_from_cam @ p)
+                    rot.append(r), tr.append(t)
+        fmt = (lambda v: f"{max(v):.1e}") if rot else (lambda v: "-")
+        print(f"| {name} ({dev.true_class}) | {model} | {tname} | {', '.join(f'{k} {v}' for k, v in st.most_common())} | "
+              f"{fmt(rot)} | {fmt(tr)} |")
+    print()
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--trials", type=int, default=10)
@@ -172,6 +218,7 @@ def main() -> None:
           f"commit {meta.get('commit', '?')} -->\n")
     accuracy(args.trials)
     degeneracies(args.trials)
+    devices(args.trials)
     sparse(args.trials)
 
 

@@ -5,39 +5,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from _calib_sim import single_blas_thread  # noqa: F401 (autouse fixture)
+from _calib_sim import overlapping_poses, single_blas_thread  # noqa: F401 (autouse fixture)
 
 from raycam.calib import calibrate_linear
 from raycam.capture import Correspondences
-from raycam.geometry import Pose, so3_exp
 
 sim = pytest.importorskip("raycam.sim")
-
-
-def _frame(z, angle):
-    a = np.array([1.0, 0, 0]) if abs(z[0]) < 0.9 else np.array([0, 1.0, 0])
-    x = a - (a @ z) * z
-    x /= np.linalg.norm(x)
-    return np.stack([x, np.cross(z, x), z], 1) @ so3_exp([0, 0, angle])
-
-
-def overlapping_poses(dev, target, n, rng, tilt=0.5):
-    """cam_from_target poses around ONE viewing ray, so that the images share pixels (the
-    simulator's random_target_poses spreads them around panoramic devices)."""
-    px = dev.pixels(max(1, min(dev.width, dev.height) // 40))
-    rays, ok = dev.rays(px)
-    if "mirror" in dev.name:  # the image centre sees the camera itself
-        i = rng.integers(ok.sum())
-    else:
-        i = np.argmin(np.linalg.norm(px[ok] - px[ok].mean(0), axis=1))
-    o, d = rays.origins[ok][i], rays.directions[ok][i]
-    poses = []
-    for _ in range(n):
-        ax = np.cross(d, rng.normal(size=3))
-        z = so3_exp(ax / np.linalg.norm(ax) * rng.uniform(0.2, 1.0) * tilt) @ d
-        R = _frame(z, rng.uniform(-np.pi, np.pi))
-        poses.append(Pose(R, o + rng.uniform(2.0, 3.5) * target.radius * d - R @ target.center, check=False))
-    return poses
 
 
 def _calibrate(name, target, n, model, rng, step=6):
