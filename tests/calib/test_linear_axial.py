@@ -75,3 +75,24 @@ def test_fit_axis_of_a_two_pinhole_rig(rng):
     assert point_line_distance(c, np.broadcast_to(axis, (2, 6))).max() < 1e-12
     _, gap_central = fit_axis(np.zeros((50, 3)), d)
     assert gap_central > 0.2
+
+
+def test_meeting_lines_dimension_names_the_class(rng):
+    from raycam.calib.axial import meeting_lines_dimension
+
+    n = 60
+    d = rng.normal(size=(n, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    central = np.tile([0.3, -0.1, 0.2], (n, 1))
+    axial = np.array([0.0, 0.1, 0.0]) + rng.uniform(-1, 1, (n, 1)) * np.array([1.0, 0.2, 0.0])
+    # x-slit: each ray through a point of line 1 (x-axis) and a point of line 2 (y = 1 plane, along z)
+    p1 = np.stack([rng.uniform(-1, 1, n), np.zeros(n), np.zeros(n)], 1)
+    p2 = np.stack([np.zeros(n), np.ones(n), rng.uniform(-1, 1, n)], 1)
+    dx = (p2 - p1) / np.linalg.norm(p2 - p1, axis=1, keepdims=True)
+    general = rng.normal(size=(n, 3))
+    assert meeting_lines_dimension(central, d) == 3
+    assert meeting_lines_dimension(axial, d) == 1
+    assert meeting_lines_dimension(p1, dx) == 2
+    assert meeting_lines_dimension(general, d) == 0
+    near_central = central + 1e-3 * rng.normal(size=(n, 3))  # no line meets these rays exactly
+    assert meeting_lines_dimension(near_central, d) == 0
