@@ -50,7 +50,7 @@ from ._common import (
     is_degenerate,
     fit_lines,
     normalise,
-    null_space,
+    design_null_space,
     point_ray_residuals,
     rays_unchecked,
     to_reference,
@@ -65,7 +65,8 @@ from .linear import (
     structural_nullity,
 )
 
-__all__ = ["calibrate_axial_3d", "fit_axis", "meeting_lines_dimension", "solve_known_rotations", "KnownRotationSolve"]
+__all__ = ["calibrate_axial_3d", "fit_axis", "meeting_lines_dimension", "solve_known_rotations", "translation_design",
+           "KnownRotationSolve"]
 
 
 def _meeting_system(origins: ArrayLike, directions: ArrayLike, valid: ArrayLike | None):
@@ -119,6 +120,17 @@ def fit_axis(origins: ArrayLike, directions: ArrayLike, valid: ArrayLike | None 
     return np.concatenate([dA, mA]), gap
 
 
+def translation_design(Q0: NDArray[np.float64], Q1: NDArray[np.float64], Q2: NDArray[np.float64],
+                       R1: NDArray[np.float64], R2: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Rows ``[-[b]x, [a]x, I, a x b]`` (3 per pixel, (3K,10)) of the collinearity with known
+    rotations, unknowns ``(t', t'', t' x t'', 1)``; ``a = R1 Q1 - Q0``, ``b = R2 Q2 - Q0``."""
+    K = Q0.shape[0]
+    a = Q1 @ R1.T - Q0
+    b = Q2 @ R2.T - Q0
+    M = np.concatenate([-hat(b), hat(a), np.broadcast_to(np.eye(3), (K, 3, 3)), np.cross(a, b)[:, :, None]], axis=2)
+    return M.reshape(3 * K, 10)
+
+
 class KnownRotationSolve(NamedTuple):
     """Outcome of :func:`solve_known_rotations` (normalised coordinates)."""
 
@@ -149,11 +161,7 @@ def solve_known_rotations(Q0: NDArray[np.float64], Q1: NDArray[np.float64], Q2: 
             f"the rotation blocks of the {k}-dimensional null space are not of rank 1 (ratios {r1:.2g}, {r2:.2g}): "
             "the object does not constrain the rotations (e.g. a two-plane object, D6)",
             k, R1, R2, r1, r2, nan3, nan3, nan3, s69, k, float(s69[-1] / s69[-2]))
-    K = Q0.shape[0]
-    a = Q1 @ R1.T - Q0
-    b = Q2 @ R2.T - Q0
-    M = np.concatenate([-hat(b), hat(a), np.broadcast_to(np.eye(3), (K, 3, 3)), np.cross(a, b)[:, :, None]], axis=2)
-    Vt10, s, nullity, gap = null_space(M.reshape(3 * K, 10), opts)
+    Vt10, s, nullity, gap = design_null_space(lambda q0, q1, q2: translation_design(q0, q1, q2, R1, R2), (Q0, Q1, Q2), opts)
     y = Vt10[-1]
     if is_degenerate(s, gap, opts) or abs(y[9]) < 1e-12:
         return KnownRotationSolve(f"the translation system is degenerate (nullity {nullity}, gap {gap:.2g})",
@@ -188,7 +196,7 @@ def calibrate_axial_3d(object_points: Sequence[ArrayLike], valid: ArrayLike | No
     N = P.shape[1]
     Pn, scale, c = normalise(P, V, planar=False)
     Q0, Q1, Q2 = Pn[0, common], Pn[1, common], Pn[2, common]
-    Vt, s69, _, _ = null_space(noncentral_3d_design(Q0, Q1, Q2), opts)
+    Vt, s69, _, _ = design_null_space(noncentral_3d_design, (Q0, Q1, Q2), opts)
     sol = solve_known_rotations(Q0, Q1, Q2, Vt, s69, opts)
     if sol.error:
         return failed(meth, "RANK_DEFICIENT", sol.error, N, sol.s, sol.nullity, sol.gap, ids)

@@ -35,6 +35,7 @@ from ._common import (
     LinearOptions,
     as_observations,
     denormalise_poses,
+    design_null_space,
     failed,
     is_degenerate,
     fit_central,
@@ -288,7 +289,7 @@ def calibrate_noncentral_3d(object_points: Sequence[ArrayLike], valid: ArrayLike
         return fail
     N, K = P.shape[1], int(common.sum())
     Pn, scale, c = normalise(P, V, planar=False)
-    Vt, s, nullity, gap = null_space(noncentral_3d_design(Pn[0, common], Pn[1, common], Pn[2, common]), opts)
+    Vt, s, nullity, gap = design_null_space(noncentral_3d_design, (Pn[0, common], Pn[1, common], Pn[2, common]), opts)
     if is_degenerate(s, gap, opts):
         k = max(structural_nullity(s), 2)
         if max(rotation_from_blocks(Vt[-k:], R1_BLOCKS)[1], rotation_from_blocks(Vt[-k:], R2_BLOCKS)[1]) < 0.1:
@@ -364,7 +365,7 @@ def calibrate_central_3d(object_points: Sequence[ArrayLike], valid: ArrayLike | 
         return fail
     N, K = P.shape[1], int(common.sum())
     Pn, scale, c = normalise(P, V, planar=False)
-    Vt, s, nullity, gap = null_space(central_3d_design(Pn[0, common], Pn[1, common]), opts)
+    Vt, s, nullity, gap = design_null_space(central_3d_design, (Pn[0, common], Pn[1, common]), opts)
     if is_degenerate(s, gap, opts):
         return failed("central_3d", "RANK_DEFICIENT", f"null space of dimension {nullity} (gap {gap:.2g})",
                       N, s, nullity, gap, ids)
@@ -453,7 +454,7 @@ def calibrate_noncentral_planar(object_points: Sequence[ArrayLike], valid: Array
         return fail
     N, K = P.shape[1], int(common.sum())
     Pn, scale, c = normalise(P, V, planar=True)
-    Vt, s, nullity, gap = null_space(noncentral_planar_design(Pn[0, common], Pn[1, common], Pn[2, common]), opts)
+    Vt, s, nullity, gap = design_null_space(noncentral_planar_design, (Pn[0, common], Pn[1, common], Pn[2, common]), opts)
     if is_degenerate(s, gap, opts):
         k = structural_nullity(s, 10)
         if k == 8:
@@ -543,14 +544,20 @@ def calibrate_noncentral_planar(object_points: Sequence[ArrayLike], valid: Array
 # central, planar grids, >= 3 images
 
 
-def _homography(q0: NDArray[np.float64], qj: NDArray[np.float64], opts: LinearOptions):
-    """DLT of ``q0 ~ H qj`` (rows nu1, nu2 of note 4.2); inputs (K,2), normalised coordinates."""
+def homography_design(q0: NDArray[np.float64], qj: NDArray[np.float64]) -> NDArray[np.float64]:
+    """DLT rows of ``q0 ~ H qj`` (nu1, nu2 of note 4.2) for (K,2) points: (2K, 9), unknowns the
+    rows of H."""
     K = q0.shape[0]
     qp = np.hstack([qj, np.ones((K, 1))])
     M = np.zeros((K, 2, 9))
     M[:, 0, 3:6], M[:, 0, 6:9] = -qp, q0[:, 1:2] * qp
     M[:, 1, 0:3], M[:, 1, 6:9] = -qp, q0[:, 0:1] * qp
-    Vt, s, nullity, gap = null_space(M.reshape(2 * K, 9), opts)
+    return M.reshape(2 * K, 9)
+
+
+def _homography(q0: NDArray[np.float64], qj: NDArray[np.float64], opts: LinearOptions):
+    """H (||H||_F = 1) of grid j onto grid 0 and the DLT diagnostics; normalised coordinates."""
+    Vt, s, nullity, gap = design_null_space(homography_design, (q0, qj), opts)
     H = Vt[-1].reshape(3, 3)
     return H / np.linalg.norm(H), s, nullity, gap
 
