@@ -209,6 +209,44 @@ def devices(trials: int) -> None:
     print()
 
 
+def sim_fisheye_observations(rng, n, *, pixel_noise_px=0.0, step=3):
+    """The simulator's fisheye (raycam.sim, 640 x 480, 190 deg) and a 10 x 8 corner grid (30 mm):
+    per image (detections, sample pixels, exact object point per sample pixel or NaN)."""
+    dev = sim.device("fisheye")
+    grid = sim.PlanarGrid(10, 8, 0.03)
+    poses = sim.random_target_poses(dev, grid, n, rng, distance_range=(1.5, 3.0))
+    pix = dev.pixels(step).astype(float)
+    sparse_obs = sim.observe(dev, grid, poses, rng, dense=False, pixel_noise_px=pixel_noise_px)
+    dense_obs = sim.observe(dev, grid, poses, rng, dense=True, pixels=pix)
+    row = {tuple(p): k for k, p in enumerate(pix.astype(int))}
+    out = []
+    for sp, de in zip(sparse_obs, dense_obs):
+        gi = np.stack([sp.point_ids // grid.nx, sp.point_ids % grid.nx], 1)  # (row, col) of corner j*nx + i
+        truth = np.full((len(pix), 3), np.nan)
+        truth[[row[tuple(p)] for p in de.pixels.astype(int)]] = de.points_target
+        out.append(((sp.pixels, gi, sp.points_target), pix, truth))
+    return out
+
+
+def sparse_sim(trials: int) -> None:
+    print("## Sparse targets on the simulator's fisheye (raycam.sim `fisheye`, 640 x 480, 190 deg; 10 x 8 corners, "
+          "30 mm squares, at 1.5-3 target radii; sample pixels every 3 px)\n")
+    print("| method | corner noise (px) | median (mm) | RMS (mm) | max (mm) | median / square |")
+    print("|---|---|---|---|---|---|")
+    for sigma_px in (0.0, 0.1):
+        for method in ("homography", "poly"):
+            rng = np.random.default_rng(7)
+            e = []
+            for det, pix, truth in sim_fisheye_observations(rng, trials, pixel_noise_px=sigma_px):
+                Y, ok = interpolate_corners(*det, pix, method=method)
+                both = ok & np.isfinite(truth[:, 0])
+                e.append(np.linalg.norm(Y[both] - truth[both], axis=1))
+            e = np.concatenate(e) * 1e3
+            print(f"| {method} | {sigma_px:g} | {np.median(e):.3g} | {np.sqrt(np.mean(e**2)):.3g} | {e.max():.3g} | "
+                  f"{np.median(e) / 30:.2g} |")
+    print()
+
+
 def timing() -> None:
     print("## Run time (single-threaded BLAS, median of 3 after a warm-up; the machine is shared)\n")
     print("| method | pixels | images | median (s) | IQR (s) |")
@@ -242,6 +280,7 @@ def main() -> None:
     degeneracies(args.trials)
     devices(args.trials)
     sparse(args.trials)
+    sparse_sim(args.trials)
 
 
 if __name__ == "__main__":

@@ -91,3 +91,24 @@ def test_bad_input():
         interpolate_corners(np.zeros((1, 2)), np.zeros((1, 2), int), np.zeros((1, 2)), np.zeros((1, 3)))
     with pytest.raises(ValueError, match=r"correspondences_from_corners: detections\[0\] must be"):
         correspondences_from_corners([np.zeros((4, 2))], np.zeros((1, 2)))
+
+
+def test_bias_on_the_simulators_fisheye(rng):
+    sim = pytest.importorskip("raycam.sim")
+    dev = sim.device("fisheye")
+    grid = sim.PlanarGrid(10, 8, 0.03)
+    poses = sim.random_target_poses(dev, grid, 2, rng, distance_range=(1.5, 3.0))
+    pix = dev.pixels(6).astype(float)
+    row = {tuple(p): k for k, p in enumerate(pix.astype(int))}
+    med = {"homography": [], "poly": []}
+    for sp, de in zip(sim.observe(dev, grid, poses, rng, dense=False), sim.observe(dev, grid, poses, rng, pixels=pix)):
+        gi = np.stack([sp.point_ids // grid.nx, sp.point_ids % grid.nx], 1)
+        truth = np.full((len(pix), 3), np.nan)
+        truth[[row[tuple(p)] for p in de.pixels.astype(int)]] = de.points_target
+        for m in med:
+            Y, ok = interpolate_corners(sp.pixels, gi, sp.points_target, pix, method=m)
+            both = ok & np.isfinite(truth[:, 0])
+            assert both.sum() > 20
+            med[m].append(np.median(np.linalg.norm(Y[both] - truth[both], axis=1)))
+    assert 2e-5 < np.median(med["homography"]) < 1e-3  # 0.02-1 mm on 30 mm squares
+    assert np.median(med["poly"]) < np.median(med["homography"]) / 10
