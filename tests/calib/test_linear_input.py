@@ -106,3 +106,13 @@ def test_calibrate_linear_front_end(rng):
         calibrate_linear(_corr(d, False), model="noncentral", images=[0, 1, 5])
     with pytest.raises(ValueError, match=r"calibrate_linear: corr must hold at least 3 images"):
         calibrate_linear(_corr(d, False).subset([0, 1]), model="noncentral")
+
+
+def test_pixel_ids_are_checked(rng):
+    d = cloud_data(rng, "noncentral", 30)
+    res = calibrate_noncentral_3d(list(d.points), pixel_ids=np.arange(100, 130))
+    np.testing.assert_array_equal(res.pixel_ids, np.arange(100, 130))
+    with pytest.raises(ValueError, match=r"calibrate_noncentral_3d: pixel_ids must have 30 entries"):
+        calibrate_noncentral_3d(list(d.points), pixel_ids=np.arange(29))
+    with pytest.raises(TypeError, match=r"calibrate_central_planar: pixel_ids must hold integers"):
+        calibrate_central_planar([p[:, :2] for p in planar_data(rng, "central", 30).points], pixel_ids=np.full(30, 0.5))

@@ -28,6 +28,7 @@ from typing import NamedTuple, Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._validate import as_index_array
 from ..geometry import Pose
 from ..geometry import project_to_so3 as so3
 from ._common import (
@@ -122,8 +123,13 @@ def noncentral_planar_design(Q: NDArray[np.float64], Q1: NDArray[np.float64], Q2
 # helpers
 
 
-def _ids(N: int, pixel_ids: ArrayLike | None) -> NDArray[np.int64]:
-    return np.arange(N, dtype=np.int64) if pixel_ids is None else np.asarray(pixel_ids, dtype=np.int64)
+def _ids(func: str, N: int, pixel_ids: ArrayLike | None) -> NDArray[np.int64]:
+    if pixel_ids is None:
+        return np.arange(N, dtype=np.int64)
+    ids = as_index_array(func, "pixel_ids", pixel_ids)
+    if ids.shape[0] != N:
+        raise ValueError(f"{func}: pixel_ids must have {N} entries (one per row of object_points), got {ids.shape[0]}")
+    return ids
 
 
 def _gap_warnings(s: NDArray[np.float64], opts: LinearOptions) -> tuple[str, ...]:
@@ -241,7 +247,7 @@ def _setup(func: str, meth: str, object_points: Sequence[ArrayLike], valid: Arra
     opts = options or LinearOptions()
     P, V = as_observations(func, object_points, valid, n_images=n_images, min_images=n_images, planar=planar)
     N = P.shape[1]
-    ids = _ids(N, pixel_ids)
+    ids = _ids(func, N, pixel_ids)
     common = V.all(axis=0)
     K = int(common.sum())
     fail = None
@@ -595,7 +601,7 @@ def calibrate_central_planar(object_points: Sequence[ArrayLike], valid: ArrayLik
     opts = options or LinearOptions()
     P, V = as_observations(func, object_points, valid, n_images=None, min_images=3, planar=True)
     n, N = P.shape[:2]
-    ids = _ids(N, pixel_ids)
+    ids = _ids(func, N, pixel_ids)
     meth = "central_planar"
     empty = np.zeros(0)
     for j in range(1, n):
