@@ -5,9 +5,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from _calib_sim import cloud_data, corner_data, pose_errors, ray_errors, single_blas_thread  # noqa: F401 (autouse fixture)
+from _calib_sim import cloud_data, corner_data, planar_data, pose_errors, ray_errors, single_blas_thread, with_noise  # noqa: F401 (autouse fixture)
 
-from raycam.calib import calibrate_axial_3d, calibrate_noncentral_3d, fit_axis
+from raycam.calib import (
+    calibrate_axial_3d,
+    calibrate_axial_planar,
+    calibrate_noncentral_3d,
+    calibrate_noncentral_planar,
+    fit_axis,
+)
 from raycam.geometry import point_line_distance
 
 
@@ -96,3 +102,61 @@ def test_meeting_lines_dimension_names_the_class(rng):
     assert meeting_lines_dimension(general, d) == 0
     near_central = central + 1e-3 * rng.normal(size=(n, 3))  # no line meets these rays exactly
     assert meeting_lines_dimension(near_central, d) == 0
+
+
+# ------------------------------------------------------------------------ planar grids
+
+def test_axial_planar_null_space_structure(rng):
+    """What calibrate_axial_planar rests on: for axial rays S1 has a 3-D null space whose a3
+    blocks span one direction, and the true vector is in it."""
+    from raycam.calib.linear import noncentral_planar_design
+
+    for kind in ("axial", "rig2"):
+        d = planar_data(rng, kind, 200)
+        _, s, Vt = np.linalg.svd(noncentral_planar_design(*d.points))
+        assert s[-3] < 1e-12 * s[0] < s[-4]
+        sv = np.linalg.svd(Vt[-3:, :5], compute_uv=False)
+        assert sv[1] < 1e-10 * sv[0]
+
+
+@pytest.mark.parametrize("kind", ["axial", "rig2", "noncentral", "rig3"])
+def test_axial_planar_exact(rng, kind):
+    data = planar_data(rng, kind, 300)
+    if kind in ("axial", "rig2"):
+        assert _run(calibrate_noncentral_planar, data).status == "CAMERA_AXIAL"
+    res = _run(calibrate_axial_planar, data)
+    assert res.ok, res.diagnosis
+    rot, tr = pose_errors(res, data)
+    ang, dist = ray_errors(res, data)
+    assert max(rot, tr, ang, dist) < 1e-9, (rot, tr, ang, dist)
+    assert (res.axis is not None) == (kind in ("axial", "rig2"))
+
+
+def test_axial_planar_refuses_central_rays(rng):
+    res = _run(calibrate_axial_planar, planar_data(rng, "central", 200))
+    assert res.status == "RANK_DEFICIENT" and "calibrate_central_planar" in res.diagnosis
+
+
+def test_axial_planar_error_is_linear_in_small_noise(rng):
+    data = planar_data(rng, "rig2", 300)
+    noise = rng.normal(size=data.points.shape)
+    noise[..., 2] = 0
+    errs = []
+    for k in (1.0, 2.0):
+        res = _run(calibrate_axial_planar, with_noise(data, noise, k * 1e-8))
+        assert res.ok
+        errs.append(np.array(pose_errors(res, data)))
+    ratio = errs[1] / errs[0]
+    assert np.all((ratio > 1.7) & (ratio < 2.3)), ratio
+
+
+def test_axial_planar_noisy_answers_are_refused_or_close(rng):
+    """Much more noise-sensitive than the 3D method (measured in the docs): at sigma = 1e-4
+    (2e-5 of the scene) it either refuses (RANK_DEFICIENT) or lands within 3 degrees."""
+    for _ in range(6):
+        data = planar_data(rng, "rig2", 300, sigma=1e-4)
+        res = _run(calibrate_axial_planar, data)
+        if res.ok:
+            assert pose_errors(res, data)[0] < np.radians(3)
+        else:
+            assert res.status in ("RANK_DEFICIENT", "INVALID_METRIC_UPGRADE", "GRIDS_PARALLEL")

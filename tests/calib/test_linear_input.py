@@ -98,8 +98,6 @@ def test_calibrate_linear_front_end(rng):
     assert calibrate_linear(_corr(dc, True), model="central", images=[2, 0, 1]).ok
     with pytest.raises(ValueError, match=r"calibrate_linear: model must be one of"):
         calibrate_linear(_corr(d, False), model="pinhole")
-    with pytest.raises(ValueError, match=r"calibrate_linear: model 'axial' needs a 3D object"):
-        calibrate_linear(_corr(dc, True), model="axial")
     with pytest.raises(TypeError, match=r"calibrate_linear: corr must be a Correspondences"):
         calibrate_linear(d, model="central")
     with pytest.raises(ValueError, match=r"Correspondences.dense: images must index 0..2, got 5"):

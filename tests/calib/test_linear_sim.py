@@ -73,6 +73,7 @@ def test_axial_devices(rng, name):
     dev, poses, corr, res = _calibrate(name, sim.Object3D.three_planes(), 3, "axial", rng)
     _check_exact(dev, poses, corr, res)
     assert res.axis is not None
+    _check_exact(*_calibrate(name, sim.Screen(), 3, "axial", rng))
 
 
 def test_xslit_device(rng):

@@ -1,7 +1,7 @@
 """Generic calibration: linear calibration tensors (seed section 3.1), sparse targets."""
 
 from ._common import STATUSES, LinearCalibration, LinearOptions
-from .axial import calibrate_axial_3d, fit_axis
+from .axial import calibrate_axial_3d, calibrate_axial_planar, fit_axis
 from .sparse import correspondences_from_corners, interpolate_corners
 from .linear import (
     calibrate_central_3d,
@@ -16,6 +16,7 @@ __all__ = [
     "LinearCalibration",
     "LinearOptions",
     "calibrate_axial_3d",
+    "calibrate_axial_planar",
     "fit_axis",
     "calibrate_central_3d",
     "calibrate_central_planar",

@@ -36,6 +36,7 @@ S. K. Lodha, "Theory and calibration for axial cameras", ACCV 2006.
 
 from __future__ import annotations
 
+import dataclasses
 from typing import NamedTuple, Sequence
 
 import numpy as np
@@ -65,7 +66,7 @@ from .linear import (
     structural_nullity,
 )
 
-__all__ = ["calibrate_axial_3d", "fit_axis", "meeting_lines_dimension", "solve_known_rotations", "translation_design",
+__all__ = ["calibrate_axial_3d", "calibrate_axial_planar", "fit_axis", "meeting_lines_dimension", "solve_known_rotations", "translation_design",
            "KnownRotationSolve"]
 
 
@@ -219,3 +220,68 @@ def calibrate_axial_3d(object_points: Sequence[ArrayLike], valid: ArrayLike | No
         status, diag = "MODEL_MISMATCH", diag + f"; RMS residual {rms:.3g} > max_rms_residual"
     return LinearCalibration(meth, status, diag, warnings, poses, rays_unchecked(o, d), ok, None, axis,
                              s, nullity, gap, res, rms, ids)
+
+
+def calibrate_axial_planar(object_points: Sequence[ArrayLike], valid: ArrayLike | None = None, *,
+                           pixel_ids: ArrayLike | None = None, options: LinearOptions | None = None) -> LinearCalibration:
+    """Axial (or non-central) camera from 3 images of a planar grid (our derivation).
+
+    For axial rays the 23-unknown system S1 (note 4.1) has a 3-D null space (D3). Measured
+    (``test_axial_planar_null_space_structure``): over that null space the ``a3`` block
+    ``(R'_31, R'_32, -R''_31, -R''_32, t'_3 - t''_3)`` spans one direction, so the two
+    spurious directions live in the ``B`` blocks only. The true vector also satisfies
+    ``vec(B_m[:2,:2]) = G y_m`` (note 4.1 step 2), i.e. ``vec(B_m[:2,:2])`` is orthogonal to
+    the left null vector ``g`` of the rank-3 matrix ``G(u, v)``, with u, v read from that
+    ``a3`` direction: two linear equations (m = 1, 2) on the 3 null-space coefficients, which
+    leave exactly one vector. The note's extraction (rigidity, mirror choice, translations)
+    then runs unchanged. Non-central rays (a 1-D null space) go straight to the extraction.
+
+    Args, returns: as :func:`raycam.calib.calibrate_noncentral_planar`
+    (``method="axial_planar"``), with ``axis`` as in :func:`calibrate_axial_3d`. Statuses:
+    those of the planar method, plus RANK_DEFICIENT when the null space is neither 1-D nor
+    of the axial structure (central rays: use :func:`raycam.calib.calibrate_central_planar`).
+    """
+    from .linear import _extract_planar, noncentral_planar_design, shift_matrix
+
+    meth = "axial_planar"
+    opts, P, V, ids, common, fail = _setup("calibrate_axial_planar", meth, object_points, valid, pixel_ids, options,
+                                           n_images=3, min_pixels=11, planar=True)
+    if fail:
+        return fail
+    N, K = P.shape[1], int(common.sum())
+    Pn, scale, c = normalise(P, V, planar=True)
+    Vt, s, nullity, gap = design_null_space(noncentral_planar_design, (Pn[0, common], Pn[1, common], Pn[2, common]), opts)
+    k = structural_nullity(s, 10) if is_degenerate(s, gap, opts) else 1
+    if k == 1:
+        x, diag = Vt[-1], f"null space of dimension 1 (gap {gap:.2g}): non-central rays, from {K} pixels"
+    else:
+        Nv = Vt[-k:]
+        U, sa, _ = np.linalg.svd(Nv[:, :5].T)
+        a3_ratio = float(sa[1] / sa[0]) if sa[0] > 0 else 1.0
+        if k != 3 or a3_ratio > 0.1:
+            return failed(meth, "RANK_DEFICIENT", f"null space of dimension {k} (gap {gap:.2g}), a3-block rank-1 ratio "
+                          f"{a3_ratio:.2g}: not the axial structure (3, rank 1); central rays give 8 "
+                          "(use calibrate_central_planar)", N, s, nullity, gap, ids)
+        u, v = U[0:2, 0], -U[2:4, 0]
+        g = np.linalg.svd(shift_matrix(u, v).T)[2][-1]  # left null vector of G
+        # the 2 constraints g . vec(B_m[:2,:2]) = 0 on x (23,), imposed on the whole system
+        C = np.zeros((2, 23))
+        for r, off in enumerate((5, 14)):
+            C[r, off + np.array([0, 1, 3, 4])] = g  # B_m[:2,:2] = entries (0,0), (0,1), (1,0), (1,1) of the 3x3
+        Z = np.linalg.svd(C)[2][2:].T  # (23,21) basis of null(C)
+        Vz, sz, nz, gz = design_null_space(lambda a, b, cc: noncentral_planar_design(a, b, cc) @ Z,
+                                           (Pn[0, common], Pn[1, common], Pn[2, common]), opts)
+        if is_degenerate(sz, gz, opts):
+            return failed(meth, "RANK_DEFICIENT", f"the axial constraints do not single out one vector (nullity {nz}, "
+                          f"gap {gz:.2g})", N, sz, nz, gz, ids)
+        x = Z @ Vz[-1]
+        s, nullity, gap = sz, nz, gz
+        diag = (f"S1 null space of dimension 3 with a rank-1 a3 block (ratio {a3_ratio:.2g}): axial rays; with the 2 "
+                f"shift-matrix constraints the null space is 1-D (gap {gz:.2g}), from {K} pixels")
+    res = _extract_planar(meth, x, P, V, scale, c, s, nullity, gap, ids, opts, diag)
+    if not res.ok:
+        return res
+    axis, agap = fit_axis(res.rays.origins, res.rays.directions, res.valid)
+    if agap > opts.gap_threshold:
+        return dataclasses.replace(res, warnings=res.warnings + ("AXIS_UNDETERMINED",))
+    return dataclasses.replace(res, axis=axis)

@@ -473,7 +473,26 @@ def calibrate_noncentral_planar(object_points: Sequence[ArrayLike], valid: Array
         return failed(meth, "RANK_DEFICIENT", f"null space of dimension {k} (gap {gap:.2g}): not the signature of central "
                       "(8) or axial (3) rays; x-slit and pushbroom ray sets give 5 and 7, degenerate grid poses others",
                       N, s, nullity, gap, ids)
-    x = Vt[-1]
+    return _extract_planar(meth, Vt[-1], P, V, scale, c, s, nullity, gap, ids, opts,
+                           f"well posed: null space of dimension 1 (gap {gap:.2g}) from {K} pixels")
+
+
+def shift_matrix(u: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.float64]:
+    """G (4,4) with ``vec(B_m[:2,:2]) = G y_m`` for ``y_m = (R'_m1, R'_m2, R''_m1, R''_m2)``
+    (note 4.1 step 2: ``(B_m)_jk = R'_mj v_k - u_j R''_mk``). Rank 3, null vector (u, v)."""
+    G = np.zeros((4, 4))
+    for jj in range(2):
+        for kk in range(2):
+            G[2 * jj + kk, jj] = v[kk]
+            G[2 * jj + kk, 2 + kk] = -u[jj]
+    return G
+
+
+def _extract_planar(meth: str, x: NDArray[np.float64], P: NDArray[np.float64], V: NDArray[np.bool_], scale: float,
+                    c: NDArray[np.float64], s: NDArray[np.float64], nullity: int, gap: float, ids: NDArray[np.int64],
+                    opts: LinearOptions, diagnosis: str) -> LinearCalibration:
+    """Note 4.1 steps 1-7 from the S1 vector x (23,) in normalised coordinates."""
+    N = P.shape[1]
     u, v, w = x[0:2], -x[2:4], x[4]
     B = [x[5:14].reshape(3, 3), x[14:23].reshape(3, 3)]
     bnorm = max(np.linalg.norm(B[0]), np.linalg.norm(B[1]))
@@ -483,12 +502,7 @@ def calibrate_noncentral_planar(object_points: Sequence[ArrayLike], valid: Array
                           f"{np.linalg.norm(vec) / bnorm:.2g} relative): it gives no constraint (D7)", N, s, nullity, gap, ids)
     e = np.concatenate([u, v])
     # rows 1, 2 of R', R'' (first two columns) up to the shift kappa_m e: (B_m)_jk = y_m[j] v_k - u_j y_m[2+k]
-    G = np.zeros((4, 4))
-    for jj in range(2):
-        for kk in range(2):
-            G[2 * jj + kk, jj] = v[kk]
-            G[2 * jj + kk, 2 + kk] = -u[jj]
-    Gp = np.linalg.pinv(G, rcond=1e-10)
+    Gp = np.linalg.pinv(shift_matrix(u, v), rcond=1e-10)
     y0 = [Gp @ B[m][:2, :2].reshape(4) for m in range(2)]
     # rigidity of grids 1 and 2: linear in (kappa1, kappa2, D), D = kappa1^2 + kappa2^2 + lambda^-2
     A, rhs = [], []
@@ -542,8 +556,7 @@ def calibrate_noncentral_planar(object_points: Sequence[ArrayLike], valid: Array
     if not _side_ok(view, poses):
         warnings += ("AMBIGUOUS_SIDE",)
     return _finish(meth, P, V, poses, None, s, nullity, gap, ids, opts, warnings,
-                   f"well posed: null space of dimension 1 (gap {gap:.2g}) from {K} pixels; mirror solution rejected by "
-                   "the side convention", mirror=cands[1 - pick][0])
+                   diagnosis + "; mirror solution rejected by the side convention", mirror=cands[1 - pick][0])
 
 
 # --------------------------------------------------------------------------------------------
@@ -670,7 +683,7 @@ def calibrate_linear(corr, *, model: str, images: Sequence[int] | None = None,
 
     Args:
         corr: a :class:`raycam.capture.Correspondences`.
-        model: ``"noncentral"``, ``"central"`` or ``"axial"`` (3D objects only).
+        model: ``"noncentral"``, ``"central"`` or ``"axial"``.
         images: indices of the images to use, the first being the reference; default the
             first 3 (non-central, axial), the first 2 (central, 3D object) or all (central,
             planar grids).
@@ -692,8 +705,6 @@ def calibrate_linear(corr, *, model: str, images: Sequence[int] | None = None,
     if not isinstance(corr, Correspondences):
         raise TypeError(f"{func}: corr must be a Correspondences, got {type(corr).__name__}")
     check_choice(func, "model", model, ("noncentral", "central", "axial"))
-    if model == "axial" and corr.planar:
-        raise ValueError(f"{func}: model 'axial' needs a 3D object, got a planar one (use model='central' to initialise)")
     if images is None:
         count = {"noncentral": 3, "axial": 3, "central": 2 if not corr.planar else corr.n_images}[model]
         if corr.n_images < count:
@@ -703,8 +714,8 @@ def calibrate_linear(corr, *, model: str, images: Sequence[int] | None = None,
     keep = val.any(axis=0)
     pts, val, ids = pts[:, keep], val[:, keep], np.flatnonzero(keep)
     if model == "axial":
-        from .axial import calibrate_axial_3d
-        fn = calibrate_axial_3d
+        from .axial import calibrate_axial_3d, calibrate_axial_planar
+        fn = calibrate_axial_planar if corr.planar else calibrate_axial_3d
     elif corr.planar:
         fn = calibrate_noncentral_planar if model == "noncentral" else calibrate_central_planar
     else:
