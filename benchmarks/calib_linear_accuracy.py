@@ -32,6 +32,7 @@ from _fisheye_sim import Fisheye, board, board_poses, detect, sample_pixels, tru
 import raycam.sim as sim  # noqa: E402
 from raycam.calib import (  # noqa: E402
     calibrate_axial_3d,
+    calibrate_axial_planar,
     calibrate_central_3d,
     calibrate_central_planar,
     calibrate_linear,
@@ -50,6 +51,8 @@ CASES = [
     ("axial 3D, 2-camera rig", calibrate_axial_3d, lambda r, s: cloud_data(r, "rig2", 300, sigma=s)),
     ("axial 3D, axial rays", calibrate_axial_3d, lambda r, s: cloud_data(r, "axial", 300, sigma=s)),
     ("axial 3D on a central camera", calibrate_axial_3d, lambda r, s: cloud_data(r, "central", 300, sigma=s)),
+    ("axial planar, 2-camera rig", calibrate_axial_planar, lambda r, s: planar_data(r, "rig2", 300, sigma=s)),
+    ("axial planar, axial rays", calibrate_axial_planar, lambda r, s: planar_data(r, "axial", 300, sigma=s)),
 ]
 
 
@@ -58,7 +61,7 @@ def accuracy(trials: int) -> None:
     print("| method | sigma | ok | rotation (deg) | translation | ray angle (deg) | ray distance | gap s_N/s_N-1 |")
     print("|---|---|---|---|---|---|---|---|")
     for name, fn, make in CASES:
-        for sigma in (0.0, 1e-4, 1e-3):
+        for sigma in ((0.0, 1e-5, 1e-4, 1e-3) if fn is calibrate_axial_planar else (0.0, 1e-4, 1e-3)):
             rng = np.random.default_rng(1)
             errs, gaps, n_ok = [], [], 0
             for _ in range(trials):
@@ -70,6 +73,9 @@ def accuracy(trials: int) -> None:
                 errs.append([np.degrees(pose_errors(res, d)[0]), pose_errors(res, d)[1],
                              np.degrees(ray_errors(res, d)[0]), ray_errors(res, d)[1]])
                 gaps.append(res.gap_ratio)
+            if not errs:
+                print(f"| {name} | {sigma:g} | 0/{trials} | - | - | - | - | - |")
+                continue
             e = np.array(errs)
             agg = e.max(axis=0) if sigma == 0 else np.median(e, axis=0)
             label = "max" if sigma == 0 else "median"
@@ -171,9 +177,11 @@ DEVICE_RUNS = [
     ("hyperbolic-mirror-misaligned", "noncentral", "3 planes", 3), ("hyperbolic-mirror-misaligned", "noncentral", "screen", 3),
     ("three-camera-rig", "noncentral", "3 planes", 3),
     ("stereo-rig", "noncentral", "3 planes", 3), ("stereo-rig", "noncentral", "screen", 3), ("stereo-rig", "axial", "3 planes", 3),
+    ("stereo-rig", "axial", "screen", 3),
     ("spherical-mirror", "noncentral", "3 planes", 3), ("spherical-mirror", "noncentral", "screen", 3),
-    ("spherical-mirror", "axial", "3 planes", 3),
+    ("spherical-mirror", "axial", "3 planes", 3), ("spherical-mirror", "axial", "screen", 3),
     ("fisheye-noncentral", "noncentral", "3 planes", 3), ("fisheye-noncentral", "axial", "3 planes", 3),
+    ("fisheye-noncentral", "axial", "screen", 3),
     ("x-slit", "noncentral", "3 planes", 3), ("x-slit", "noncentral", "screen", 3), ("x-slit", "axial", "3 planes", 3),
     ("pushbroom", "noncentral", "3 planes", 3), ("pushbroom", "axial", "3 planes", 3),
 ]

@@ -128,7 +128,7 @@ def test_axial_planar_exact(rng, kind):
     assert res.ok, res.diagnosis
     rot, tr = pose_errors(res, data)
     ang, dist = ray_errors(res, data)
-    assert max(rot, tr, ang, dist) < 1e-9, (rot, tr, ang, dist)
+    assert rot < 1e-9 and ang < 1e-9 and max(tr, dist) < 5e-9, (rot, tr, ang, dist)  # scene ~5 units
     assert (res.axis is not None) == (kind in ("axial", "rig2"))
 
 
