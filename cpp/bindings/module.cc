@@ -3,8 +3,10 @@
 #include "common.h"
 
 void bind_triangulate(nb::module_& m);
+void bind_pose(nb::module_& m);
 
 NB_MODULE(_core, m) {
   m.doc() = "raycam native kernels (private: use the public raycam API, which validates inputs)";
   bind_triangulate(m);
+  bind_pose(m);
 }

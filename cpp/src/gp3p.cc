@@ -1,0 +1,444 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// gp3p: see raycam/gp3p.h for the equations and the elimination.
+#include "raycam/gp3p.h"
+
+#include <Eigen/Geometry>
+#include <Eigen/LU>
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+namespace raycam {
+namespace detail {
+namespace {
+
+constexpr int kMaxDeg = 8;
+
+// Univariate polynomial sum_k c[k] x^k, degree <= 8.
+struct Poly {
+  double c[kMaxDeg + 1] = {0};
+  int deg = 0;
+};
+
+inline Poly mul(const Poly& a, const Poly& b) {
+  Poly r;
+  r.deg = std::min(a.deg + b.deg, kMaxDeg);
+  for (int i = 0; i <= a.deg; ++i)
+    for (int j = 0; j <= b.deg && i + j <= kMaxDeg; ++j) r.c[i + j] += a.c[i] * b.c[j];
+  return r;
+}
+
+inline void axpy(double s, const Poly& x, Poly* y) {  // y += s x
+  for (int i = 0; i <= x.deg; ++i) y->c[i] += s * x.c[i];
+  y->deg = std::max(y->deg, x.deg);
+}
+
+inline double horner(const double* c, int deg, double x, double* dfdx) {
+  double f = c[deg], df = 0.0;
+  for (int k = deg - 1; k >= 0; --k) {
+    df = df * x + f;
+    f = f * x + c[k];
+  }
+  *dfdx = df;
+  return f;
+}
+
+inline double max_abs(const double* c, int deg) {
+  double m = 0.0;
+  for (int k = 0; k <= deg; ++k) m = std::max(m, std::abs(c[k]));
+  return m;
+}
+
+// Sturm sequence of a square-free-by-assumption polynomial; sign changes at x.
+struct Sturm {
+  double s[kMaxDeg + 1][kMaxDeg + 1];
+  int deg[kMaxDeg + 1];
+  int len = 0;
+  alignas(16) double t_[kMaxDeg + 1][kMaxDeg + 1];
+
+  Sturm(const double* c, int n) {
+    const double m = max_abs(c, n);
+    for (int k = 0; k <= n; ++k) s[0][k] = c[k] / m;
+    deg[0] = n;
+    for (int k = 1; k <= n; ++k) s[1][k - 1] = k * s[0][k];
+    deg[1] = n - 1;
+    normalise(1);
+    len = 2;
+    while (deg[len - 1] > 0 && len <= kMaxDeg) {
+      // r = -rem(s[len-2], s[len-1])
+      double r[kMaxDeg + 1];
+      const double* a = s[len - 2];
+      const double* b = s[len - 1];
+      const int da = deg[len - 2], db = deg[len - 1];
+      std::copy(a, a + da + 1, r);
+      for (int k = da; k >= db; --k) {
+        const double q = r[k] / b[db];
+        for (int j = 0; j <= db; ++j) r[k - db + j] -= q * b[j];
+        r[k] = 0.0;
+      }
+      int dr = db - 1;
+      const double scale = std::max(max_abs(a, da), 1.0);
+      while (dr >= 0 && std::abs(r[dr]) <= 1e-13 * scale) --dr;
+      if (dr < 0) break;  // exact gcd: a multiple root; the sequence ends here
+      for (int j = 0; j <= dr; ++j) s[len][j] = -r[j];
+      deg[len] = dr;
+      normalise(len);
+      ++len;
+    }
+    // Coefficient-major copy zero-padded to kMaxDeg + 1 members of degree kMaxDeg:
+    // changes() evaluates all members in lock-step with fixed trip counts (vectorised).
+    for (int k = 0; k <= kMaxDeg; ++k)
+      for (int i = 0; i <= kMaxDeg; ++i) t_[k][i] = (i < len && k <= deg[i]) ? s[i][k] : 0.0;
+  }
+
+  void normalise(int i) {
+    const double m = max_abs(s[i], deg[i]);
+    if (m > 0)
+      for (int k = 0; k <= deg[i]; ++k) s[i][k] /= m;
+  }
+
+  // Sign changes of the sequence at x (zeros skipped).
+  int changes(double x) const {
+    double v[kMaxDeg + 1];
+    for (int i = 0; i <= kMaxDeg; ++i) v[i] = t_[kMaxDeg][i];
+    for (int k = kMaxDeg - 1; k >= 0; --k)
+      for (int i = 0; i <= kMaxDeg; ++i) v[i] = v[i] * x + t_[k][i];
+    return count(v);
+  }
+
+  // Sign changes at 0 and at +infinity (constant and leading coefficients).
+  int changes_at_zero() const { return count(t_[0]); }
+  int changes_at_infinity() const {
+    double v[kMaxDeg + 1];
+    for (int i = 0; i < len; ++i) v[i] = s[i][deg[i]];
+    return count(v);
+  }
+
+  int count(const double* v) const {
+    int c = 0, zeros = 0;
+    for (int i = 0; i + 1 < len; ++i) c += (v[i] * v[i + 1] < 0.0);
+    for (int i = 0; i < len; ++i) zeros += (v[i] == 0.0);
+    if (zeros == 0) return c;
+    c = 0;  // rare: an exact zero inside the sequence, skip it
+    double prev = 0.0;
+    for (int i = 0; i < len; ++i) {
+      if (v[i] == 0.0) continue;
+      if (prev != 0.0 && (v[i] > 0) != (prev > 0)) ++c;
+      prev = v[i];
+    }
+    return c;
+  }
+};
+
+// The single root of c in (a, b] (f(a), f(b) of opposite signs or f(b) = 0): Newton with a
+// bisection safeguard.
+double polish_bracketed(const double* c, int n, double a, double b) {
+  double d;
+  double fa = horner(c, n, a, &d);
+  const double fb = horner(c, n, b, &d);
+  if (fb == 0.0) return b;
+  if ((fa > 0) == (fb > 0)) return 0.5 * (a + b);  // even-multiplicity cluster: no sign change
+  double x = 0.5 * (a + b);
+  for (int it = 0; it < 100; ++it) {
+    double df;
+    const double f = horner(c, n, x, &df);
+    if (f == 0.0) return x;
+    if ((f > 0) == (fa > 0)) { a = x; fa = f; } else { b = x; }
+    double xn = (df != 0.0) ? x - f / df : 0.5 * (a + b);
+    if (!(xn > a && xn < b)) xn = 0.5 * (a + b);
+    if (std::abs(xn - x) <= 1e-12 * std::abs(x) || b - a <= 1e-12 * std::abs(x)) return xn;
+    x = xn;
+  }
+  return x;
+}
+
+}  // namespace
+
+// Bound on the moduli of the roots of sum_k c[k] x^k (Fujiwara: 2 max_k |c_k/c_n|^(1/(n-k)),
+// c_0 halved) or, with positive_only, on its positive roots (only the coefficients of sign
+// opposite to c_n count). Rounded up to a power of two from the binary exponents (no pow), so
+// within a factor 2 of the bound itself; 0 if there is no such root.
+double root_bound(const double* c, int n, bool positive_only) {
+  int e_max = std::numeric_limits<int>::min();
+  for (int k = 0; k < n; ++k) {
+    double r = c[k] / c[n];
+    if (positive_only ? !(r < 0.0) : r == 0.0) continue;
+    r = std::abs(r);
+    if (k == 0 && !positive_only) r *= 0.5;
+    int e;
+    std::frexp(r, &e);  // r < 2^e
+    const int m = n - k;
+    const int q = e >= 0 ? (e + m - 1) / m : -((-e) / m);  // ceil(e / m)
+    e_max = std::max(e_max, q);
+  }
+  if (e_max == std::numeric_limits<int>::min()) return 0.0;
+  return std::ldexp(2.0, e_max);
+}
+
+int real_roots_sturm(const double* c_in, int n, double lo, double hi, double* roots) {
+  const double m = max_abs(c_in, n);
+  if (!(m > 0.0) || !std::isfinite(m)) return 0;
+  while (n > 0 && std::abs(c_in[n]) <= 1e-14 * m) --n;
+  if (n == 0) return 0;
+  double c[kMaxDeg + 1];
+  for (int k = 0; k <= n; ++k) c[k] = c_in[k] / m;
+  const double bound = root_bound(c, n, lo >= 0.0) * (1.0 + 1e-12);
+  hi = std::min(hi, bound);
+  lo = std::max(lo, -hi);
+  if (!(lo < hi)) return 0;
+  const Sturm st(c, n);
+  struct Interval { double a, b; int va, vb, depth; };
+  Interval stack[64 * kMaxDeg];
+  int top = 0, found = 0;
+  // V(hi) = V(+inf) when hi bounds the roots (Sturm: both count the roots above lo).
+  const bool hi_is_bound = hi == bound;
+  stack[top++] = {lo, hi, lo == 0.0 ? st.changes_at_zero() : st.changes(lo),
+                  hi_is_bound ? st.changes_at_infinity() : st.changes(hi), 0};
+  while (top > 0 && found < kMaxDeg) {
+    const Interval iv = stack[--top];
+    const int k = iv.va - iv.vb;  // distinct roots in (a, b]
+    if (k <= 0) continue;
+    if (k == 1) {
+      roots[found++] = polish_bracketed(c, n, iv.a, iv.b);
+      continue;
+    }
+    const double mid = 0.5 * (iv.a + iv.b);
+    if (iv.depth >= 60 || iv.b - iv.a <= 1e-15 * std::max(1.0, std::abs(mid))) {
+      roots[found++] = mid;  // a cluster below resolution: one root
+      continue;
+    }
+    const int vm = st.changes(mid);
+    if (top + 2 > 64 * kMaxDeg) break;
+    stack[top++] = {mid, iv.b, vm, iv.vb, iv.depth + 1};
+    stack[top++] = {iv.a, mid, iv.va, vm, iv.depth + 1};
+  }
+  std::sort(roots, roots + found);
+  return found;
+}
+
+}  // namespace detail
+
+namespace {
+
+// Orthonormal frame on a triangle: e1 along y1 -> y2, e3 normal to the triangle.
+inline bool triangle_frame(const Eigen::Vector3d y[3], Eigen::Matrix3d* F) {
+  const Eigen::Vector3d a = y[1] - y[0], b = y[2] - y[0];
+  const Eigen::Vector3d n = a.cross(b);
+  const double na = a.norm(), nn = n.norm();
+  if (!(na > 0.0) || !(nn > 0.0)) return false;
+  F->col(0) = a / na;
+  F->col(2) = n / nn;
+  F->col(1) = F->col(2).cross(F->col(0));
+  return true;
+}
+
+// Unit vectors spanning the plane orthogonal to the unit vector d.
+inline void tangent_basis(const Eigen::Vector3d& d, Eigen::Vector3d* b1, Eigen::Vector3d* b2) {
+  const Eigen::Vector3d h = std::abs(d.x()) < 0.6 ? Eigen::Vector3d::UnitX()
+                            : std::abs(d.y()) < 0.6 ? Eigen::Vector3d::UnitY()
+                                                    : Eigen::Vector3d::UnitZ();
+  *b1 = d.cross(h).normalized();
+  *b2 = d.cross(*b1);
+}
+
+inline Eigen::Matrix3d so3_exp(const Eigen::Vector3d& w) {
+  const double th = w.norm();
+  if (th == 0.0) return Eigen::Matrix3d::Identity();
+  return Eigen::AngleAxisd(th, w / th).toRotationMatrix();
+}
+
+// Newton on the six perpendicular residuals B_i^T (R X_i + t - o_i) = 0.
+void polish_pose(const Eigen::Vector3d o[3], const Eigen::Vector3d d[3], const Eigen::Vector3d X[3],
+                 Pose* pose) {
+  Eigen::Vector3d b1[3], b2[3];
+  for (int i = 0; i < 3; ++i) tangent_basis(d[i], &b1[i], &b2[i]);
+  auto residual = [&](const Pose& p, Eigen::Matrix<double, 6, 1>* r) {
+    for (int i = 0; i < 3; ++i) {
+      const Eigen::Vector3d v = p.R * X[i] + p.t - o[i];
+      (*r)(2 * i) = b1[i].dot(v);
+      (*r)(2 * i + 1) = b2[i].dot(v);
+    }
+    return r->squaredNorm();
+  };
+  Eigen::Matrix<double, 6, 1> r;
+  double err = residual(*pose, &r);
+  for (int it = 0; it < 3 && err > 0.0; ++it) {
+    Eigen::Matrix<double, 6, 6> J;
+    for (int i = 0; i < 3; ++i) {
+      const Eigen::Vector3d y = pose->R * X[i];
+      // d(R X + t) = w x (R X) + dt
+      J.block<1, 3>(2 * i, 0) = y.cross(b1[i]).transpose();
+      J.block<1, 3>(2 * i, 3) = b1[i].transpose();
+      J.block<1, 3>(2 * i + 1, 0) = y.cross(b2[i]).transpose();
+      J.block<1, 3>(2 * i + 1, 3) = b2[i].transpose();
+    }
+    const Eigen::PartialPivLU<Eigen::Matrix<double, 6, 6>> lu(J);
+    const Eigen::Matrix<double, 6, 1> step = -lu.solve(r);
+    if (!step.allFinite()) return;
+    Pose cand;
+    cand.R = so3_exp(step.head<3>()) * pose->R;
+    cand.t = pose->t + step.tail<3>();
+    Eigen::Matrix<double, 6, 1> rc;
+    const double err_c = residual(cand, &rc);
+    if (!(err_c < err)) return;
+    *pose = cand; r = rc; err = err_c;
+  }
+}
+
+}  // namespace
+
+int gp3p(const Eigen::Vector3d o_in[3], const Eigen::Vector3d d_in[3], const Eigen::Vector3d X[3],
+         std::vector<Pose>* out) {
+  out->clear();
+  Eigen::Vector3d d[3];
+  for (int i = 0; i < 3; ++i) {
+    const double nd = d_in[i].norm();
+    if (!(nd > 0.0) || !std::isfinite(nd)) return 0;
+    d[i] = d_in[i] / nd;
+  }
+  const double D12 = (X[0] - X[1]).squaredNorm(), D13 = (X[0] - X[2]).squaredNorm(),
+               D23 = (X[1] - X[2]).squaredNorm();
+  const double s2 = std::max({D12, D13, D23});
+  if (!(s2 > 0.0) || !std::isfinite(s2)) return 0;
+  // Collinear world points: the rotation about their line is free.
+  if ((X[1] - X[0]).cross(X[2] - X[0]).squaredNorm() <= 1e-20 * s2 * s2) return 0;
+  const double s = std::sqrt(s2), inv_s = 1.0 / s;
+  const Eigen::Vector3d oc = (o_in[0] + o_in[1] + o_in[2]) / 3.0;
+  Eigen::Vector3d o[3];
+  for (int i = 0; i < 3; ++i) o[i] = (o_in[i] - oc) * inv_s;
+  const Eigen::Vector3d o12 = o[0] - o[1], o13 = o[0] - o[2], o23 = o[1] - o[2];
+  const double e12 = o12.squaredNorm() - D12 / s2, e13 = o13.squaredNorm() - D13 / s2,
+               e23 = o23.squaredNorm() - D23 / s2;
+  const double c12 = d[0].dot(d[1]), c13 = d[0].dot(d[2]), c23 = d[1].dot(d[2]);
+
+  // e_13 = l3^2 + p1(l1) l3 + q1(l1) and e_23 = l3^2 + p2(l2) l3 + q2(l2). Their resultant
+  // G = (q1 - q2)^2 + (p1 - p2)(p1 q2 - p2 q1) is a sum of products f(l1) g(l2):
+  // G = q1^2 + q2^2 + q1 (p2^2 - 2 q2) + p1^2 q2 - p1 q1 p2 - p1 p2 q2.
+  using detail::Poly;
+  Poly p1, q1;
+  p1.deg = 1; p1.c[0] = -2.0 * d[2].dot(o13); p1.c[1] = -2.0 * c13;
+  q1.deg = 2; q1.c[0] = e13; q1.c[1] = 2.0 * d[0].dot(o13); q1.c[2] = 1.0;
+  const double p2[2] = {-2.0 * d[2].dot(o23), -2.0 * c23};
+  const double q2[3] = {e23, 2.0 * d[1].dot(o23), 1.0};
+  const double q2q2[5] = {q2[0] * q2[0], 2 * q2[0] * q2[1], q2[1] * q2[1] + 2 * q2[0], 2 * q2[1], 1.0};
+  const double w2[3] = {p2[0] * p2[0] - 2 * q2[0], 2 * p2[0] * p2[1] - 2 * q2[1], p2[1] * p2[1] - 2};
+  const double p2q2[4] = {p2[0] * q2[0], p2[0] * q2[1] + p2[1] * q2[0], p2[0] + p2[1] * q2[1], p2[1]};
+  const Poly q1q1 = detail::mul(q1, q1), p1p1 = detail::mul(p1, p1), p1q1 = detail::mul(p1, q1);
+  // G = sum_k r_k(l1) l2^k, then reduced modulo e_12 = l2^2 + p(l1) l2 + q(l1).
+  Poly r[5], p, q;
+  for (int k = 0; k < 5; ++k) {
+    r[k].deg = 4 - k;
+    r[k].c[0] = q2q2[k];
+    if (k <= 2) { detail::axpy(w2[k], q1, &r[k]); detail::axpy(q2[k], p1p1, &r[k]); }
+    if (k <= 1) detail::axpy(-p2[k], p1q1, &r[k]);
+    if (k <= 3) detail::axpy(-p2q2[k], p1, &r[k]);
+  }
+  detail::axpy(1.0, q1q1, &r[0]);
+  p.deg = 1; p.c[0] = -2.0 * d[1].dot(o12); p.c[1] = -2.0 * c12;
+  q.deg = 2; q.c[0] = e12; q.c[1] = 2.0 * d[0].dot(o12); q.c[2] = 1.0;
+  for (int k = 4; k >= 2; --k) {
+    detail::axpy(-1.0, detail::mul(p, r[k]), &r[k - 1]);
+    detail::axpy(-1.0, detail::mul(q, r[k]), &r[k - 2]);
+  }
+  const Poly& A = r[1];
+  const Poly& B = r[0];
+  Poly F = detail::mul(B, B);
+  detail::axpy(-1.0, detail::mul(p, detail::mul(A, B)), &F);
+  detail::axpy(1.0, detail::mul(q, detail::mul(A, A)), &F);
+
+  double roots[detail::kMaxDeg];
+  const int nr =
+      detail::real_roots_sturm(F.c, F.deg, 0.0, std::numeric_limits<double>::infinity(), roots);
+
+  Eigen::Matrix3d FX = Eigen::Matrix3d::Identity();
+  if (!triangle_frame(X, &FX)) return 0;
+  const Eigen::Vector3d Xc = (X[0] + X[1] + X[2]) / 3.0;
+  const double Dn[3] = {D12 / s2, D13 / s2, D23 / s2};
+  auto quad_roots = [](double b, double c, double* x) {  // x^2 + b x + c = 0 (real parts)
+    const double disc = std::max(0.25 * b * b - c, 0.0);
+    const double h = -0.5 * b - std::copysign(std::sqrt(disc), b);
+    x[0] = h;
+    x[1] = (h != 0.0) ? c / h : 0.0;
+  };
+  for (int k = 0; k < nr; ++k) {
+    double l[3] = {roots[k], 0.0, 0.0};
+    double l2s[2], l3s[2];
+    quad_roots(p.c[0] + p.c[1] * l[0], q.c[0] + l[0] * (q.c[1] + l[0]), l2s);
+    quad_roots(p1.c[0] + p1.c[1] * l[0], q1.c[0] + l[0] * (q1.c[1] + l[0]), l3s);
+    double best = std::numeric_limits<double>::infinity();
+    for (double a : l2s)
+      for (double b : l3s) {
+        const double e = std::abs((o23 + a * d[1] - b * d[2]).squaredNorm() - Dn[2]);
+        if (e < best) { best = e; l[1] = a; l[2] = b; }
+      }
+    if (!(best < 1e-4)) continue;
+    // Newton on the three distance equations e_ij(l) = 0 (polishes the octic's root too).
+    for (int it = 0; it < 3; ++it) {
+      const Eigen::Vector3d v12 = o12 + l[0] * d[0] - l[1] * d[1];
+      const Eigen::Vector3d v13 = o13 + l[0] * d[0] - l[2] * d[2];
+      const Eigen::Vector3d v23 = o23 + l[1] * d[1] - l[2] * d[2];
+      const Eigen::Vector3d e(v12.squaredNorm() - Dn[0], v13.squaredNorm() - Dn[1],
+                              v23.squaredNorm() - Dn[2]);
+      Eigen::Matrix3d J;
+      J << 2 * d[0].dot(v12), -2 * d[1].dot(v12), 0.0,
+           2 * d[0].dot(v13), 0.0, -2 * d[2].dot(v13),
+           0.0, 2 * d[1].dot(v23), -2 * d[2].dot(v23);
+      const double det = J.determinant();
+      if (!(std::abs(det) > 1e-300)) break;
+      const Eigen::Vector3d step = J.inverse() * e;
+      if (!step.allFinite()) break;
+      for (int i = 0; i < 3; ++i) l[i] -= step[i];
+      if (step.cwiseAbs().maxCoeff() <= 1e-15 * (std::abs(l[0]) + std::abs(l[1]) + std::abs(l[2])))
+        break;
+    }
+    if (!(l[0] > 0.0 && l[1] > 0.0 && l[2] > 0.0)) continue;
+    Eigen::Vector3d Pc[3];
+    for (int i = 0; i < 3; ++i) Pc[i] = o_in[i] + (l[i] * s) * d[i];
+    Eigen::Matrix3d FP;
+    if (!triangle_frame(Pc, &FP)) continue;
+    Pose pose;
+    pose.R = FP * FX.transpose();
+    pose.t = (Pc[0] + Pc[1] + Pc[2]) / 3.0 - pose.R * Xc;
+    // The six perpendicular residuals; Newton on them only when the frames left any.
+    double res = 0.0;
+    for (int i = 0; i < 3; ++i)
+      res = std::max(res, (pose.R * X[i] + pose.t - o_in[i]).cross(d[i]).norm());
+    if (res > 1e-13 * s) polish_pose(o_in, d, X, &pose);
+    bool dup = false;
+    for (const Pose& other : *out)
+      dup |= (other.R - pose.R).cwiseAbs().maxCoeff() < 1e-9 &&
+             (other.t - pose.t).cwiseAbs().maxCoeff() < 1e-9 * s;
+    if (!dup) out->push_back(pose);
+  }
+  return static_cast<int>(out->size());
+}
+
+void gp3p_batch(const double* origins, const double* directions, const double* points, int64_t n,
+                double* R, double* t, int64_t* count) {
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  std::vector<Pose> sols;
+  sols.reserve(8);
+  for (int64_t i = 0; i < n; ++i) {
+    Eigen::Vector3d o[3], d[3], X[3];
+    for (int j = 0; j < 3; ++j) {
+      o[j] = Eigen::Map<const Eigen::Vector3d>(origins + 9 * i + 3 * j);
+      d[j] = Eigen::Map<const Eigen::Vector3d>(directions + 9 * i + 3 * j);
+      X[j] = Eigen::Map<const Eigen::Vector3d>(points + 9 * i + 3 * j);
+    }
+    const int k = gp3p(o, d, X, &sols);
+    count[i] = k;
+    double* Ri = R + 72 * i;
+    double* ti = t + 24 * i;
+    for (int j = 0; j < 8; ++j) {
+      if (j < k) {
+        Eigen::Map<Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(Ri + 9 * j) = sols[j].R;
+        Eigen::Map<Eigen::Vector3d>(ti + 3 * j) = sols[j].t;
+      } else {
+        std::fill(Ri + 9 * j, Ri + 9 * j + 9, nan);
+        std::fill(ti + 3 * j, ti + 3 * j + 3, nan);
+      }
+    }
+  }
+}
+
+}  // namespace raycam
