@@ -7,14 +7,24 @@ world frame and ``lambda_i > 0``.
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .. import _core
-from .._validate import as_float_array
+from .._validate import as_float_array, check_options, check_same_length
 from ..geometry import Pose
 
-__all__ = ["gp3p", "gp3p_batch"]
+__all__ = [
+    "AbsolutePoseOptions",
+    "AbsolutePoseResult",
+    "estimate_absolute_pose",
+    "gp3p",
+    "gp3p_batch",
+    "refine_absolute_pose",
+]
 
 
 def _check_directions(fn: str, d: NDArray[np.float64]) -> None:
@@ -105,3 +115,178 @@ def gp3p(origins: ArrayLike, directions: ArrayLike, points_world: ArrayLike) -> 
     count = np.empty(1, dtype=np.int64)
     _core.gp3p_batch(o[None], d[None], X[None], R, t, count)
     return [Pose(R[0, k], t[0, k], check=False) for k in range(int(count[0]))]
+
+
+@dataclass(frozen=True)
+class AbsolutePoseOptions:
+    """Options of :func:`estimate_absolute_pose`.
+
+    Attributes:
+        max_angle_rad: inlier threshold on the angle between a ray and the direction from its
+            origin to its transformed point, in (0, pi/2). About 3 sigma of the angular noise
+            (1 px is 1/f rad for a pinhole of focal length f px).
+        max_iterations: upper bound on RANSAC iterations (the loop always terminates).
+        min_iterations: lower bound on RANSAC iterations.
+        success_prob: confidence of drawing one all-inlier sample; sets the adaptive number of
+            iterations from the inlier ratio.
+        seed: random seed of the sampler (runs are reproducible).
+        refine: Levenberg-Marquardt refinement (local optimisation inside RANSAC and the
+            final refinement on the inliers); False gives plain MSAC on minimal samples.
+    """
+
+    max_angle_rad: float = 0.005
+    max_iterations: int = 10000
+    min_iterations: int = 20
+    success_prob: float = 0.9999
+    seed: int = 0
+    refine: bool = True
+
+    def __post_init__(self) -> None:
+        check_options(self)
+        name = type(self).__name__
+        a = self.max_angle_rad
+        if isinstance(a, bool) or not isinstance(a, (int, float)) or not (0.0 < a < math.pi / 2):
+            raise ValueError(f"{name}: max_angle_rad must be in (0, pi/2), got {a!r}")
+        for field in ("max_iterations", "min_iterations", "seed"):
+            v = getattr(self, field)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
+                raise ValueError(f"{name}: {field} must be a non-negative integer, got {v!r}")
+        if self.max_iterations < 1 or self.min_iterations > self.max_iterations:
+            raise ValueError(
+                f"{name}: need 1 <= max_iterations and min_iterations <= max_iterations, "
+                f"got {self.min_iterations} and {self.max_iterations}"
+            )
+        p = self.success_prob
+        if isinstance(p, bool) or not isinstance(p, (int, float)) or not (0.0 < p < 1.0):
+            raise ValueError(f"{name}: success_prob must be in (0, 1), got {p!r}")
+        if not isinstance(self.refine, (bool, np.bool_)):
+            raise ValueError(f"{name}: refine must be a bool, got {self.refine!r}")
+
+
+@dataclass(frozen=True)
+class AbsolutePoseResult:
+    """Result of :func:`estimate_absolute_pose`.
+
+    Attributes:
+        success: a pose supported by at least 4 inliers was found.
+        cam_from_world: the pose, ``o_i + lambda_i d_i = R X_i + t`` for the inliers; None
+            when not successful.
+        inliers: (N,) bool, angle below ``max_angle_rad`` under the returned pose (all False
+            when not successful).
+        n_inliers: number of inliers.
+        iterations: RANSAC iterations run.
+        score: MSAC score, sum_i min(sin^2 theta_i, sin^2 max_angle_rad) (lower is better).
+        rms_angle_rad: RMS angle of the inliers, radians (NaN when not successful).
+    """
+
+    success: bool
+    cam_from_world: Pose | None
+    inliers: NDArray[np.bool_]
+    n_inliers: int
+    iterations: int
+    score: float
+    rms_angle_rad: float
+
+
+def _rays_and_points(fn: str, origins: ArrayLike, directions: ArrayLike, points_world: ArrayLike):
+    o = as_float_array(fn, "origins", origins, (None, 3))
+    d = as_float_array(fn, "directions", directions, (None, 3))
+    X = as_float_array(fn, "points_world", points_world, (None, 3))
+    check_same_length(fn, origins=o, directions=d)
+    check_same_length(fn, origins=o, points_world=X)
+    _check_directions(fn, d)
+    return o, d, X
+
+
+def _collinear(X: NDArray[np.float64]) -> bool:
+    """All points on one line (or one point): rank of the centred set <= 1."""
+    s = np.linalg.svd(X - X.mean(axis=0), compute_uv=False)
+    return bool(s[0] == 0 or s[1] <= 1e-9 * s[0])
+
+
+def estimate_absolute_pose(
+    origins: ArrayLike,
+    directions: ArrayLike,
+    points_world: ArrayLike,
+    options: AbsolutePoseOptions = AbsolutePoseOptions(),
+) -> AbsolutePoseResult:
+    """Robust generalized absolute pose from ray-point correspondences.
+
+    LO-RANSAC (MSAC scoring, Chum et al. 2003) over :func:`gp3p` on arbitrary rays: every
+    correspondence may have its own origin (rigs, non-central cameras, generic rays). The error
+    of correspondence i is the angle theta_i between its ray direction d_i and
+    ``R X_i + t - o_i``; points behind their ray are outliers. Each of gp3p's up to 8
+    solutions is scored, so the consensus picks among them. The best pose is refined by
+    Levenberg-Marquardt on the inliers' tangent-plane error (|r_i| = sin theta_i), inliers
+    re-collected and refined again until the set is stable.
+
+    Args:
+        origins: (N,3) ray origins o_i, camera (rig) frame.
+        directions: (N,3) ray directions d_i, camera frame, non-zero (any length).
+        points_world: (N,3) points X_i, world frame.
+        options: :class:`AbsolutePoseOptions`.
+
+    Returns:
+        :class:`AbsolutePoseResult`. "No model" is a result with ``success`` False: when no
+        sample gives a pose with at least 4 inliers, or when all points are collinear (the
+        rotation about their line is then free; reported without running RANSAC).
+
+    Raises:
+        ValueError: fewer than 3 correspondences, mismatched lengths, NaN/inf, zero
+            directions.
+        TypeError: options is not an AbsolutePoseOptions.
+    """
+    fn = "estimate_absolute_pose"
+    if not isinstance(options, AbsolutePoseOptions):
+        raise TypeError(f"{fn}: options must be an AbsolutePoseOptions, got {type(options).__name__}")
+    o, d, X = _rays_and_points(fn, origins, directions, points_world)
+    n = o.shape[0]
+    if n < 3:
+        raise ValueError(f"{fn}: needs at least 3 correspondences, got {n}")
+    R = np.eye(3)
+    t = np.zeros(3)
+    mask = np.zeros(n, dtype=bool)
+    if _collinear(X):
+        return AbsolutePoseResult(False, None, mask, 0, 0, math.inf, math.nan)
+    ok, iterations, n_inl, score, rms, _ = _core.estimate_absolute_pose(
+        o, d, X, float(options.max_angle_rad), int(options.max_iterations), int(options.min_iterations),
+        float(options.success_prob), int(options.seed), bool(options.refine), R, t, mask,
+    )
+    if not (ok and n_inl >= 4):
+        mask[:] = False
+        return AbsolutePoseResult(False, None, mask, 0, int(iterations), float(score), math.nan)
+    return AbsolutePoseResult(True, Pose(R, t, check=False), mask, int(n_inl), int(iterations), float(score), float(rms))
+
+
+def refine_absolute_pose(
+    origins: ArrayLike,
+    directions: ArrayLike,
+    points_world: ArrayLike,
+    cam_from_world: Pose,
+    *,
+    max_iterations: int = 50,
+) -> Pose:
+    """Levenberg-Marquardt refinement of a pose on all given correspondences (no outliers).
+
+    Minimises ``sum_i |B_i^T v_i / |v_i||^2`` with ``v_i = R X_i + t - o_i`` and B_i an
+    orthonormal basis of the plane normal to d_i: the squared sines of the ray angles.
+
+    Args:
+        origins, directions, points_world: as for :func:`estimate_absolute_pose`, (N,3) each,
+            N >= 3, all inliers.
+        cam_from_world: initial pose.
+        max_iterations: LM iterations.
+
+    Returns:
+        The refined cam_from_world.
+    """
+    fn = "refine_absolute_pose"
+    o, d, X = _rays_and_points(fn, origins, directions, points_world)
+    if o.shape[0] < 3:
+        raise ValueError(f"{fn}: needs at least 3 correspondences, got {o.shape[0]}")
+    if not isinstance(cam_from_world, Pose) or cam_from_world.is_batch:
+        raise TypeError(f"{fn}: cam_from_world must be a single Pose")
+    R = np.ascontiguousarray(cam_from_world.R, dtype=np.float64).copy()
+    t = np.ascontiguousarray(cam_from_world.t, dtype=np.float64).copy()
+    _core.refine_absolute_pose(o, d, X, int(max_iterations), R, t)
+    return Pose(R, t, check=False)
