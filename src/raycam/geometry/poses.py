@@ -165,13 +165,17 @@ class Pose:
 
     __slots__ = ("R", "t")
 
+    # ``check``: verify that R is a rotation and everything is finite (public construction);
+    # the library passes check=False for values it computed itself.
     def __init__(self, R: ArrayLike | None = None, t: ArrayLike | None = None, *, check: bool = True):
         if R is None:
             R = np.eye(3)
-        R = as_float_array("Pose", "R", R, [(3, 3), (None, 3, 3)])
+        # check=False is for trusted internal values: it also lets NaN through (batches where
+        # some poses are unknown, e.g. images a calibration could not pose)
+        R = as_float_array("Pose", "R", R, [(3, 3), (None, 3, 3)], finite=check)
         if t is None:
             t = np.zeros(R.shape[:-1])
-        t = as_float_array("Pose", "t", t, [(3,), (None, 3)])
+        t = as_float_array("Pose", "t", t, [(3,), (None, 3)], finite=check)
         if R.shape[:-1] != t.shape:
             raise ValueError(f"Pose: R {R.shape} and t {t.shape} do not describe the same number of poses")
         if check:

@@ -1,0 +1,474 @@
+"""The general calibration approach (seed section 3.2, note section 5), end to end.
+
+1. Initial calibration with a basic linear method (:mod:`raycam.calib.linear`) on the images
+   that share the largest covered region (a triple for non-central cameras, a pair for
+   central cameras and 3D objects, a reference grid and its best partners for central
+   cameras and planar grids), then a ray-point bundle adjustment of that subset.
+2. Alternate, until no image is left: (a) the pose of the image with the most already
+   calibrated pixels, by LO-RANSAC over the generalized 3-point pose
+   (:func:`raycam.pose.estimate_absolute_pose`); (b) rays for the pixels that are now seen in
+   enough posed images (non-central: a line fit to >= 2 points; central: a line through the
+   optical centre from >= 1 point), re-fitting the rays that gained observations;
+   (c) a bundle adjustment over everything posed so far (without it the note measured a
+   15 degree drift on a 9-image non-central chain).
+3. A final bundle adjustment (optionally robust) and the seed's Table 3 statistics.
+
+All geometry is expressed in the frame of the initial set's reference image (the gauge).
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass, field
+from itertools import combinations
+from typing import Callable, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .._validate import check_choice, check_options, check_positive
+from ..geometry import Pose, Rays
+from ._common import LinearCalibration, LinearOptions, fit_central, fit_lines
+from .bundle import RayPointOptions, RayPointResult, refine_ray_point
+from .linear import calibrate_linear
+from .report import BundleStatistics, bundle_statistics
+
+__all__ = ["CalibrationOptions", "Calibration", "calibrate", "choose_initial_images"]
+
+Model = Literal["central", "noncentral"]
+MODELS = ("central", "noncentral")
+#: observations a pixel needs before it gets a ray, per model (note section 5.3)
+MIN_RAY_OBSERVATIONS = {"central": 1, "noncentral": 2}
+# the bundle adjustment's spelling of the model names
+_BA_MODEL = {"central": "central", "noncentral": "non-central"}
+#: an image takes part in a bundle adjustment only if it sees this many points of rays that
+#: are determined by the other images too
+MIN_BUNDLE_POINTS = 6
+
+
+@dataclass(frozen=True)
+class CalibrationOptions:
+    """Options of :func:`calibrate`.
+
+    Attributes:
+        min_pose_pixels: an image is posed only when at least this many of its pixels already
+            have rays (note: K_min = 20).
+        max_pose_angle_rad: inlier threshold of the pose RANSAC (angle between a calibrated
+            ray and the direction to the posed object point).
+        min_pose_inlier_ratio: reject a pose whose inliers are fewer than this fraction of the
+            image's calibrated pixels.
+        bundle_each_image: run a bundle adjustment after every added image (recommended for
+            non-central models, see the module docstring).
+        bundle_iterations: iteration cap of each intermediate adjustment (the final one gets 4x).
+        loss, loss_scale: robust loss of the final adjustment (``"squared"``, ``"huber"``,
+            ``"cauchy"``; scale in object units).
+        min_ray_extent: non-central rays need their object points to span at least this
+            fraction of the calibration object's size along the ray.
+        initial_candidates: how many initial image sets to try when the linear method reports
+            a degeneracy.
+        max_planar_partners: central planar grids: partners of the reference grid in the
+            initial linear calibration.
+        linear: thresholds of the linear methods' degeneracy tests.
+        progress: print one line per step to stderr.
+    """
+
+    min_pose_pixels: int = 20
+    max_pose_angle_rad: float = 0.01
+    min_pose_inlier_ratio: float = 0.5
+    bundle_each_image: bool = True
+    bundle_iterations: int = 30
+    loss: Literal["squared", "huber", "cauchy"] = "squared"
+    loss_scale: float = 1.0
+    min_ray_extent: float = 0.1
+    initial_candidates: int = 5
+    max_planar_partners: int = 6
+    linear: LinearOptions = field(default_factory=LinearOptions)
+    progress: bool = False
+
+    def __post_init__(self) -> None:
+        fn = "CalibrationOptions"
+        check_options(self)
+        for name in ("min_pose_pixels", "bundle_iterations", "initial_candidates", "max_planar_partners"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise ValueError(f"{fn}: {name} must be a positive integer, got {v!r}")
+        check_positive(fn, "max_pose_angle_rad", self.max_pose_angle_rad)
+        check_positive(fn, "loss_scale", self.loss_scale)
+        check_positive(fn, "min_ray_extent", self.min_ray_extent, allow_zero=True)
+        if not 0 <= self.min_pose_inlier_ratio <= 1:
+            raise ValueError(f"{fn}: min_pose_inlier_ratio must be in [0, 1], got {self.min_pose_inlier_ratio!r}")
+        check_choice(fn, "loss", self.loss, ("squared", "huber", "cauchy"))
+        if not isinstance(self.linear, LinearOptions):
+            raise TypeError(f"{fn}: linear must be a LinearOptions, got {type(self.linear).__name__}")
+
+
+@dataclass(frozen=True, eq=False)
+class Calibration:
+    """A generic calibration: one ray per calibrated pixel, and the object poses.
+
+    Attributes:
+        model: ``"central"`` or ``"noncentral"``.
+        success: a calibration was obtained (the linear initialisation worked).
+        status: ``"OK"`` or the linear method's failure status.
+        diagnosis: a sentence on what happened.
+        reference_image: the image whose object frame is the gauge (reference frame).
+        rays: (n_pixels,) rays in the reference frame, NaN rows where not ``valid``.
+        valid: (n_pixels,) bool, pixels with a ray.
+        centre: (3,) optical centre (central model), else None.
+        ref_from_object: (n_images,) batch of poses; NaN for images that were not posed.
+        posed: (n_images,) bool.
+        order: images in the order they were added (``order[0]`` is the reference).
+        linear: the initial linear calibration.
+        bundle: the final bundle adjustment (None on failure).
+        statistics: the seed's Table 3 row (None on failure).
+        history: one dict per step: image, pose inliers, calibrated pixels, RMS after it.
+    """
+
+    model: str
+    success: bool
+    status: str
+    diagnosis: str
+    reference_image: int
+    rays: Rays
+    valid: NDArray[np.bool_]
+    centre: NDArray[np.float64] | None
+    ref_from_object: Pose
+    posed: NDArray[np.bool_]
+    order: tuple[int, ...]
+    linear: LinearCalibration | None
+    bundle: RayPointResult | None
+    statistics: BundleStatistics | None
+    history: tuple[dict, ...]
+
+    @property
+    def n_calibrated(self) -> int:
+        return int(self.valid.sum())
+
+    def summary(self) -> str:
+        if not self.success:
+            return f"{self.model} calibration failed: {self.status}: {self.diagnosis}"
+        s = self.statistics
+        return (f"{self.model} calibration: {self.posed.sum()}/{len(self.posed)} images posed, "
+                f"{self.n_calibrated} pixels calibrated, {s.rays} rays and {s.points} points in the "
+                f"bundle adjustment, RMS ray-point distance {s.rms:.4g} ({s.rms_percent:.3f} % of the scene)")
+
+
+def _log(opts: CalibrationOptions, msg: str) -> None:
+    if opts.progress:
+        print(f"[raycam calibrate] {msg}", file=sys.stderr, flush=True)
+
+
+def choose_initial_images(valid: NDArray[np.bool_], model: str, planar: bool, *, count: int = 5,
+                          max_partners: int = 6) -> list[list[int]]:
+    """Candidate initial image sets, best first, from the coverage ``valid`` (n_images, n_pixels).
+
+    Non-central: the triples with the most pixels seen in all three. Central, 3D object: the
+    pairs with the most common pixels. Central, planar grids: a reference grid and up to
+    ``max_partners`` partners ordered by their overlap with it (pixels need only be seen in the
+    reference and one partner), references ranked by the smaller of their two best overlaps.
+    """
+    V = valid.astype(np.float32)
+    pair = V @ V.T
+    n = len(valid)
+    np.fill_diagonal(pair, 0)
+    if model == "central" and planar:
+        cands = []
+        for r in range(n):
+            partners = [int(j) for j in np.argsort(-pair[r]) if j != r and pair[r, j] >= 4][:max_partners]
+            if len(partners) >= 2:
+                cands.append((min(pair[r, partners[0]], pair[r, partners[1]]), [r] + partners))
+        cands.sort(key=lambda c: -c[0])
+        return [c[1] for c in cands[:count]]
+    if model == "central":
+        i, j = np.unravel_index(np.argsort(-pair, axis=None), pair.shape)
+        out = [[int(a), int(b)] for a, b in zip(i, j) if a < b]
+        return out[:count]
+    # triples: rank the best pairs, then their best third image
+    order = np.argsort(-pair, axis=None)
+    scored = {}
+    for flat in order[: min(len(order), 4 * n)]:
+        a, b = np.unravel_index(flat, pair.shape)
+        if a >= b:
+            continue
+        common = valid[a] & valid[b]
+        third = valid[:, common].sum(axis=1)
+        third[[a, b]] = -1
+        for c in np.argsort(-third)[:3]:
+            if third[c] > 0:
+                key = tuple(sorted((int(a), int(b), int(c))))
+                scored[key] = int(third[c])
+    best = sorted(scored.items(), key=lambda kv: -kv[1])
+    return [list(k) for k, _ in best[:count]]
+
+
+def _fit_rays(model: str, Xref: NDArray[np.float64], V: NDArray[np.bool_], centre: NDArray[np.float64] | None,
+              min_extent: float = 0.0):
+    """Rays for every pixel from its points in the reference frame (n, N, 3).
+
+    Non-central rays whose points span less than ``min_extent`` along the line are left
+    uncalibrated: two nearly coincident points do not determine a direction.
+    """
+    if model == "central":
+        return fit_central(Xref, V, centre)
+    o, d, ok = fit_lines(Xref, V, min_points=MIN_RAY_OBSERVATIONS[model])
+    if min_extent > 0:
+        lam = np.einsum("jna,na->jn", np.where(V[..., None], Xref, 0.0), np.nan_to_num(d))
+        span = np.where(V, lam, -np.inf).max(axis=0) - np.where(V, lam, np.inf).min(axis=0)
+        weak = ok & ~(span >= min_extent)
+        ok &= ~weak
+        o[weak] = np.nan
+        d[weak] = np.nan
+    return o, d, ok
+
+
+class _Session:
+    """The mutable state of one calibration: poses of the posed images, centre, order."""
+
+    def __init__(self, model: str, P: NDArray[np.float64], V: NDArray[np.bool_], opts: CalibrationOptions):
+        self.model, self.P, self.V, self.opts = model, P, V, opts
+        n_img = V.shape[0]
+        self.R = np.full((n_img, 3, 3), np.nan)
+        self.t = np.full((n_img, 3), np.nan)
+        self.posed = np.zeros(n_img, bool)
+        self.order: list[int] = []
+        self.centre: NDArray[np.float64] | None = None
+        self.history: list[dict] = []
+        self.rejected: set[int] = set()
+        # non-central refinement of a central start: rays with fewer than 3 observations are not
+        # determined as free lines (2 points fit exactly); they keep the central model's ray
+        self.fallback: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]] | None = None
+        fin = P[V]
+        self.min_extent = opts.min_ray_extent * float(np.linalg.norm(np.ptp(fin, axis=0))) if fin.size else 0.0
+
+    def reference_points(self) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+        idx = self.order
+        X = np.einsum("jab,jnb->jna", self.R[idx], self.P[idx]) + self.t[idx][:, None, :]
+        return X, self.V[idx]
+
+    def rays(self):
+        X, Vp = self.reference_points()
+        o, d, ok = _fit_rays(self.model, X, Vp, self.centre, self.min_extent)
+        if self.fallback is not None:
+            fo, fd, fok = self.fallback
+            weak = (Vp.sum(axis=0) < 3) & fok
+            o[weak], d[weak], ok[weak] = fo[weak], fd[weak], True
+        return o, d, ok
+
+    def adjust(self, iterations: int, loss: str = "squared") -> tuple[RayPointResult, NDArray, NDArray, NDArray]:
+        """Bundle adjustment over the posed images; returns it with the rays' pixel ids and the
+        observations (image position in ``order``, pixel id).
+
+        An image (other than the reference) that sees fewer than ``MIN_BUNDLE_POINTS`` points of
+        rays that are determined without it cannot have its pose refined: it is held out of the
+        adjustment (its pose stays; its observations still fit rays afterwards).
+        """
+        o, d, ok = self.rays()
+        X, Vp = self.reference_points()
+        need = 3 if self.model == "noncentral" else 2
+        use_img = np.ones(len(self.order), bool)
+        while True:
+            Vu = Vp & use_img[:, None]
+            strong = Vu.sum(axis=0) >= need
+            per_img = (Vu & strong[None]).sum(axis=1)
+            drop = use_img & (per_img < MIN_BUNDLE_POINTS)
+            drop[0] = False
+            if not drop.any():
+                break
+            use_img &= ~drop
+        Vu = Vp & use_img[:, None] & ok[None]
+        obs_img, obs_pix = np.nonzero(Vu)
+        rays_idx = np.flatnonzero(Vu.any(axis=0))
+        renum = np.full(self.V.shape[1], -1)
+        renum[rays_idx] = np.arange(rays_idx.size)
+        rays = Rays.__new__(Rays)
+        rays.origins, rays.directions = o[rays_idx], d[rays_idx]
+        ba_opts = RayPointOptions(model=_BA_MODEL[self.model], loss=loss, loss_scale=self.opts.loss_scale,
+                                  max_iterations=iterations)
+        order = np.array(self.order)
+        kept = np.flatnonzero(use_img)  # positions in order; kept[0] == 0 (the reference)
+        remap = np.full(len(order), -1)
+        remap[kept] = np.arange(kept.size)
+        res = refine_ray_point(rays, Pose(self.R[order[kept]], self.t[order[kept]], check=False), renum[obs_pix],
+                               remap[obs_img], self.P[order[obs_img], obs_pix],
+                               centre=self.centre if self.model == "central" else None, options=ba_opts)
+        self.R[order[kept]], self.t[order[kept]] = res.poses.R, res.poses.t
+        if self.model == "central":
+            self.centre = res.centre.copy()
+        return res, rays_idx, remap[obs_img], obs_pix, order[kept]
+
+    def extend(self) -> None:
+        """Alternate pose estimation and ray fitting until no image can be added."""
+        from ..pose import AbsolutePoseOptions, estimate_absolute_pose
+
+        opts = self.opts
+        while True:
+            remaining = [j for j in range(len(self.posed)) if not self.posed[j] and j not in self.rejected]
+            if not remaining:
+                return
+            o, d, ok = self.rays()
+            counts = np.array([np.count_nonzero(self.V[j] & ok) for j in remaining])
+            best = int(np.argmax(counts))
+            j = remaining[best]
+            if counts[best] < opts.min_pose_pixels:
+                _log(opts, f"stop: the best remaining image {j} has {counts[best]} calibrated pixels "
+                           f"(< {opts.min_pose_pixels})")
+                return
+            sel = self.V[j] & ok
+            pose = estimate_absolute_pose(o[sel], d[sel], self.P[j, sel],
+                                          AbsolutePoseOptions(max_angle_rad=opts.max_pose_angle_rad, seed=j))
+            if not pose.success or pose.n_inliers < max(opts.min_pose_pixels, opts.min_pose_inlier_ratio * sel.sum()):
+                self.rejected.add(j)
+                self.history.append(dict(step="rejected", image=j, calibrated_pixels=int(sel.sum()),
+                                         inliers=int(pose.n_inliers)))
+                _log(opts, f"image {j}: pose rejected ({pose.n_inliers} inliers of {int(sel.sum())})")
+                continue
+            self.R[j], self.t[j] = pose.cam_from_world.R, pose.cam_from_world.t
+            self.posed[j] = True
+            self.order.append(j)
+            rms = float("nan")
+            if opts.bundle_each_image:
+                rms = self.adjust(opts.bundle_iterations)[0].rms
+            n_ok = int(self.rays()[2].sum())
+            self.history.append(dict(step="added", image=j, calibrated_pixels=int(sel.sum()),
+                                     inliers=int(pose.n_inliers), rays=n_ok, rms=rms))
+            _log(opts, f"image {j}: posed from {int(sel.sum())} calibrated pixels ({pose.n_inliers} inliers); "
+                       f"{n_ok} rays; RMS {rms:.4g}")
+
+    def finish(self, lin: LinearCalibration, diagnosis: str) -> "Calibration":
+        opts = self.opts
+        ba, rays_idx, obs_img, obs_pix, ba_images = self.adjust(4 * opts.bundle_iterations, loss=opts.loss)
+        o, d, ok = self.rays()
+        # the adjustment's own rays (it re-fits those with too few observations itself)
+        o[rays_idx], d[rays_idx] = ba.rays.origins, ba.rays.directions
+        ok[rays_idx] = ba.valid
+        out = Rays.__new__(Rays)
+        out.origins, out.directions = o, d
+        stats = bundle_statistics(ba, self.P[ba_images[obs_img], obs_pix], obs_img)
+        held = sorted(set(self.order) - set(ba_images.tolist()))
+        if held:
+            diagnosis += f"; image(s) {held} held out of the bundle adjustment (too few shared rays)"
+        _log(opts, f"final {self.model} bundle adjustment: RMS {ba.rms:.4g} ({stats.rms_percent:.3f} % of the "
+                   f"scene), {ba.status}")
+        if self.rejected:
+            diagnosis += f"; image(s) {sorted(self.rejected)} rejected (pose not found)"
+        return Calibration(self.model, True, "OK", diagnosis, int(self.order[0]), out, ok, self.centre,
+                           Pose(self.R, self.t, check=False), self.posed.copy(), tuple(self.order), lin, ba,
+                           stats, tuple(self.history))
+
+
+#: linear statuses meaning "the rays are (nearly) central or axial": the non-central linear
+#: methods are degenerate, so initialise with the central model and refine non-centrally
+_USE_CENTRAL_START = ("CAMERA_CENTRAL", "CAMERA_AXIAL", "CAMERA_CENTRAL_OR_AXIAL")
+
+
+def calibrate(corr, *, model: Model = "noncentral", options: CalibrationOptions | None = None) -> Calibration:
+    """Calibrate a generic camera from images of a calibration object (seed section 3.2).
+
+    Non-central cameras that are axial or nearly central (for which the non-central linear
+    methods are degenerate, note section 7) are initialised with the central model and then
+    refined non-centrally; the diagnosis says so.
+
+    Args:
+        corr: a :class:`raycam.capture.Correspondences` (pixel ids -> object points per image).
+        model: ``"noncentral"`` (free lines) or ``"central"`` (rays through one centre).
+        options: :class:`CalibrationOptions`.
+
+    Returns:
+        A :class:`Calibration`; when the linear initialisation fails on every candidate set the
+        result has ``success`` False and the linear method's status and diagnosis.
+
+    Raises:
+        TypeError: corr is not a Correspondences. ValueError: unknown model, too few images.
+    """
+    from ..capture import Correspondences
+
+    fn = "calibrate"
+    if not isinstance(corr, Correspondences):
+        raise TypeError(f"{fn}: corr must be a Correspondences, got {type(corr).__name__}")
+    check_choice(fn, "model", model, MODELS)
+    opts = CalibrationOptions() if options is None else options
+    if not isinstance(opts, CalibrationOptions):
+        raise TypeError(f"{fn}: options must be a CalibrationOptions, got {type(opts).__name__}")
+    need = 3 if model == "noncentral" or corr.planar else 2
+    if corr.n_images < need:
+        raise ValueError(f"{fn}: corr must hold at least {need} images for a {model} calibration, got {corr.n_images}")
+    P, V = corr.dense()  # (n, N, 3), (n, N)
+    n_img, n_pix = V.shape
+
+    lin, initial, tried = None, None, []
+    for cand in choose_initial_images(V, model, corr.planar, count=opts.initial_candidates,
+                                      max_partners=opts.max_planar_partners):
+        res = calibrate_linear(corr, model=model, images=cand, options=opts.linear)
+        tried.append((cand, res.status))
+        _log(opts, f"linear {res.method} on images {cand}: {res.status}, {int(res.valid.sum())} rays, "
+                   f"RMS {res.rms_residual:.3g}")
+        if res.ok:
+            lin, initial = res, cand
+            break
+    if lin is None:
+        if model == "noncentral" and tried and all(st in _USE_CENTRAL_START for _, st in tried):
+            _log(opts, f"the non-central linear method reports {tried[0][1]}: starting from the central model")
+            central = calibrate(corr, model="central", options=opts)
+            if not central.success:
+                return central
+            sess = _Session("noncentral", P, V, opts)
+            sess.order = list(central.order)
+            sess.posed = central.posed.copy()
+            sess.R, sess.t = central.ref_from_object.R.copy(), central.ref_from_object.t.copy()
+            sess.history = list(central.history) + [dict(step="noncentral refinement from the central model")]
+            sess.fallback = (central.rays.origins, central.rays.directions, central.valid)
+            sess.rejected = set(j for j in range(n_img) if not sess.posed[j])
+            return sess.finish(central.linear, f"non-central linear method: {tried[0][1]} (nullity of a central "
+                                               f"or axial camera); initialised with the central model "
+                                               f"({central.diagnosis}) and refined non-centrally; rays seen in fewer than 3 "
+                                               f"images keep their central estimate")
+        nan_rays = Rays.__new__(Rays)
+        nan_rays.origins = np.full((n_pix, 3), np.nan)
+        nan_rays.directions = np.full((n_pix, 3), np.nan)
+        last = tried[-1][1] if tried else "TOO_FEW_POINTS"
+        diag = "; ".join(f"images {c}: {st}" for c, st in tried) or "no image set shares enough pixels"
+        nan_pose = Pose(np.full((n_img, 3, 3), np.nan), np.full((n_img, 3), np.nan), check=False)
+        return Calibration(model, False, last, f"no initial image set calibrated linearly ({diag})", -1,
+                           nan_rays, np.zeros(n_pix, bool), None, nan_pose, np.zeros(n_img, bool), (), None,
+                           None, None, ())
+
+    sess = _Session(model, P, V, opts)
+    for k, j in enumerate(initial):
+        sess.R[j], sess.t[j] = lin.ref_from_object.R[k], lin.ref_from_object.t[k]
+    sess.order = list(initial)
+    sess.posed[initial] = True
+    sess.centre = None if lin.center is None else np.asarray(lin.center, dtype=np.float64).copy()
+    sess.history.append(dict(step="linear", images=list(initial), rays=int(lin.valid.sum()),
+                             rms=float(lin.rms_residual)))
+    ba = sess.adjust(opts.bundle_iterations)[0]
+    _log(opts, f"bundle adjustment of the initial set: RMS {ba.rms:.4g}, {ba.status}")
+    sess.extend()
+    return sess.finish(lin, f"initial images {initial} ({lin.method})")
+
+
+def _to_camera(self: Calibration, corr, width: int, height: int):
+    """The calibration as a :class:`raycam.models.GenericCamera` (rays in the reference frame).
+
+    Pixels must lie on a regular grid (``corr.pixel_positions``); the camera's kind is the
+    calibration's model.
+    """
+    from ..models import GenericCamera, PixelGrid
+
+    if corr.pixel_positions is None:
+        raise ValueError("Calibration.to_camera: corr has no pixel_positions")
+    uv = corr.pixel_positions
+    us, vs = np.unique(uv[:, 0]), np.unique(uv[:, 1])
+    step = float(min(np.min(np.diff(us)) if len(us) > 1 else 1.0, np.min(np.diff(vs)) if len(vs) > 1 else 1.0))
+    grid = PixelGrid(float(us[0]), float(vs[0]), step, int(round((us[-1] - us[0]) / step)) + 1,
+                     int(round((vs[-1] - vs[0]) / step)) + 1)
+    ok = self.valid
+    rays = Rays.__new__(Rays)
+    rays.origins, rays.directions = self.rays.origins[ok], self.rays.directions[ok]
+    meta = {"frame": f"object frame of calibration image {self.reference_image}", "model": self.model,
+            "rms_ray_point_distance": float(self.statistics.rms) if self.statistics else None}
+    kind = "central" if self.model == "central" else "noncentral"
+    return GenericCamera.from_rays(uv[ok], rays, kind=kind, width=width, height=height, grid=grid,
+                                   center=self.centre if kind == "central" else None, metadata=meta)
+
+
+Calibration.to_camera = _to_camera

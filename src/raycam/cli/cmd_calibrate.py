@@ -1,0 +1,158 @@
+"""Calibrate a generic camera (seed section 3): one ray per pixel, central and/or non-central.
+
+With no input it simulates a calibration session of a built-in device (the fisheye: a flat
+grid moved across its 190 degree field of view), calibrates it with both models, prints the
+seed's Table 3 for them beside the errors against the ground truth, and writes the results.
+
+SYNOPSIS
+    $ raycam calibrate                                   # simulated fisheye, both models
+    $ raycam calibrate --device spherical-mirror --images 24 --noise-px 0.3
+    $ raycam calibrate --input corr.npz --model central --out results/
+
+OUTPUT (in --out, default ./raycam-calibration)
+    camera_<model>.json + .npz   the calibrated GenericCamera (rays in the reference object frame)
+    report.json                  Table 3 statistics, per-image RMS, history, ground-truth errors
+    coverage.png                 the regions covered by the object in each image (seed Fig. 2)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+NAME = "calibrate"
+HELP = "calibrate a camera generically (simulated device by default, or a correspondence file)"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    src = p.add_argument_group("input (one of)")
+    src.add_argument("--device", default="fisheye", help="simulated device (default fisheye); see raycam.sim.DEVICES")
+    src.add_argument("--input", help="correspondence file written by raycam.capture.save_correspondences")
+    p.add_argument("--model", choices=("central", "noncentral", "both"), default="both", help="camera model (default both)")
+    sim = p.add_argument_group("simulation")
+    sim.add_argument("--images", type=int, default=16, help="images of the target (default 16)")
+    sim.add_argument("--step", type=int, default=4, help="calibrate every STEP-th pixel (default 4)")
+    sim.add_argument("--noise-px", type=float, default=0.2, help="pixel (decoding) noise sigma (default 0.2)")
+    sim.add_argument("--target", choices=("grid", "object3d"), default="grid", help="calibration object (default grid)")
+    sim.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--out", default="raycam-calibration", help="output folder (default ./raycam-calibration)")
+    p.add_argument("--no-figure", action="store_true", help="do not draw coverage.png")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+
+
+def _simulate(args):
+    from .. import sim
+    from ..capture.simulated import correspondences_from_observations
+    from ..experiments.sessions import calibration_session
+
+    if args.images < 3:
+        raise ValueError(f"--images must be >= 3, got {args.images}")
+    if args.step < 1:
+        raise ValueError(f"--step must be >= 1, got {args.step}")
+    if not args.noise_px >= 0:
+        raise ValueError(f"--noise-px must be non-negative, got {args.noise_px}")
+    rng = np.random.default_rng(args.seed)
+    dev = sim.device(args.device)
+    target = sim.PlanarGrid(12, 9, 0.03) if args.target == "grid" else sim.Object3D.three_planes()
+    poses = calibration_session(dev, target, args.images, rng)
+    obs = sim.observe(dev, target, poses, rng, dense=True, step=args.step, pixel_noise_px=args.noise_px)
+    meta = {"device": args.device, "target": args.target, "noise_px": args.noise_px, "step": args.step,
+            "seed": args.seed, "width": dev.width, "height": dev.height}
+    corr = correspondences_from_observations(obs, dev.width, planar=args.target == "grid", metadata=meta)
+    return corr, dev, poses, dev.width, dev.height
+
+
+def _write_json(path: Path, payload: dict) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(payload, indent=2, default=lambda x: x.tolist() if hasattr(x, "tolist") else str(x)))
+    os.replace(tmp, path)
+
+
+def run(args: argparse.Namespace) -> int:
+    from .. import __version__
+    from ..calib.pipeline import CalibrationOptions, calibrate
+    from ..capture import load_correspondences
+    from ..experiments.evaluation import calibration_errors
+
+    t0 = time.perf_counter()
+    if args.input:
+        corr = load_correspondences(args.input)
+        dev = poses = None
+        width = int(corr.metadata.get("width", 0)) or int(np.nanmax(corr.pixel_positions[:, 0]) + 1)
+        height = int(corr.metadata.get("height", 0)) or int(np.nanmax(corr.pixel_positions[:, 1]) + 1)
+        label = Path(args.input).stem
+    else:
+        corr, dev, poses, width, height = _simulate(args)
+        label = args.device
+        if not args.quiet:
+            print(f"simulated {dev}", file=sys.stderr)
+            print(f"  {corr.n_images} images of a {args.target}, {corr.n_pixels} pixels observed "
+                  f"(every {args.step}th), noise {args.noise_px} px", file=sys.stderr)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    models = ("central", "noncentral") if args.model == "both" else (args.model,)
+    opts = CalibrationOptions(progress=not args.quiet)
+    report = {"generated_by": f"raycam {__version__} on {time.strftime('%Y-%m-%d %H:%M:%S')}: "
+                                        f"{' '.join(sys.argv)}", "input": dict(corr.metadata), "models": {}}
+    last = None
+    for model in models:
+        cal = calibrate(corr, model=model, options=opts)
+        entry = {"success": cal.success, "status": cal.status, "diagnosis": cal.diagnosis, "summary": cal.summary(),
+                 "history": list(cal.history)}
+        if cal.success:
+            s = cal.statistics
+            entry.update(images=s.images, rays=s.rays, points=s.points, rms=s.rms, scene_size=s.scene_size,
+                         rms_percent=s.rms_percent, rms_per_image=s.rms_per_image, order=list(cal.order),
+                         reference_image=cal.reference_image)
+            cam = cal.to_camera(corr, width, height)
+            cam.save(str(out / f"camera_{model}.json"))
+            last = cal
+        if dev is not None:
+            entry["errors_vs_truth"] = calibration_errors(cal, corr, dev, poses)
+        report["models"][model] = entry
+    _write_json(out / "report.json", report)
+    figure = last is not None and not args.no_figure
+    if figure:
+        try:
+            from ..viz.coverage import coverage_figure
+
+            coverage_figure(corr.pixel_positions, corr.dense()[1], width, height, out / "coverage.png",
+                            calibrated=last.valid, mask=None if dev is None else dev.mask(),
+                            title=f"{label}: regions covered by the calibration object in {corr.n_images} images")
+        except ImportError as exc:
+            figure = False
+            print(f"coverage.png skipped: {exc}", file=sys.stderr)
+
+    print("\nBundle adjustment statistics (seed Table 3; RMS ray-point distance in % of the scene size)")
+    print(f"{'camera':<28}{'images':>8}{'rays':>8}{'points':>8}{'RMS (%)':>10}")
+    for model in models:
+        e = report["models"][model]
+        tag = "C" if model == "central" else "NC"
+        if e["success"]:
+            print(f"{label + ' (' + tag + ')':<28}{e['images']:>8d}{e['rays']:>8d}{e['points']:>8d}{e['rms_percent']:>10.3f}")
+        else:
+            print(f"{label + ' (' + tag + ')':<28}  failed: {e['status']}")
+    if dev is not None:
+        print(f"\nErrors against the ground truth of the simulated {label}")
+        print(f"{'model':<12}{'rays':>7}{'posed':>7}{'ray angle (deg)':>22}{'ray-point dist':>18}{'pose rot (deg)':>18}{'pose trans':>14}")
+        print(f"{'':<12}{'':>7}{'':>7}{'median / p90':>22}{'median / p90':>18}{'median / max':>18}{'median':>14}")
+        for model in models:
+            e = report["models"][model].get("errors_vs_truth", {})
+            if not e.get("success"):
+                continue
+            a, dd, r, tt = e["ray_angle_deg"], e["ray_distance"], e["rotation_deg"], e["translation"]
+            print(f"{model:<12}{e['rays']:>7d}{e['images_posed']:>7d}{a['median']:>12.4f} / {a['p90']:<7.4f}"
+                  f"{dd['median']:>9.2e} / {dd['p90']:<7.1e}{r['median']:>9.4f} / {r['max']:<7.4f}{tt['median']:>12.2e}")
+    for model in models:
+        e = report["models"][model]
+        print(f"\n{model}: {e['diagnosis']}")
+    print(f"\nwrote {out}/ (report.json{', coverage.png' if figure else ''}"
+          f"{''.join(', camera_' + m + '.json' for m in models if report['models'][m]['success'])}) "
+          f"in {time.perf_counter() - t0:.1f} s")
+    return 0 if any(report["models"][m]["success"] for m in models) else 1

@@ -1,0 +1,1 @@
+"""The seed's experiments (section 7), runnable and reproducible."""

@@ -1,0 +1,75 @@
+"""The seed's Fig. 2: the image regions covered by each image's calibration object."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+
+def _pyplot():
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg", force=False)
+        import matplotlib.pyplot as plt
+    except ImportError as exc:  # pragma: no cover
+        raise ImportError('figures need matplotlib: pip install "raycam[plot]"') from exc
+    return plt
+
+
+def coverage_figure(pixel_positions: np.ndarray, valid: np.ndarray, width: int, height: int, path: str | Path, *,
+                    calibrated: np.ndarray | None = None, mask: np.ndarray | None = None,
+                    title: str = "") -> Path:
+    """Draw, over the image frame, the outline of the region each image's object covers.
+
+    Args:
+        pixel_positions: (N,2) (u, v) of each pixel id, on a regular grid.
+        valid: (n_images, N) bool, which pixel ids each image observed.
+        width, height: image size.
+        path: PNG to write (written to a temporary name, then renamed).
+        calibrated: (N,) bool, pixels that received a ray (shaded).
+        mask: (height, width) bool, the pixels that see anything (outlined dashed).
+        title: figure title.
+
+    Returns:
+        The path written.
+    """
+    plt = _pyplot()
+    path = Path(path)
+    uv = np.asarray(pixel_positions, dtype=np.float64)
+    us, vs = np.unique(uv[:, 0]), np.unique(uv[:, 1])
+    step = float(np.min(np.diff(us))) if len(us) > 1 else 1.0
+    iu = np.round((uv[:, 0] - us[0]) / step).astype(int)
+    iv = np.round((uv[:, 1] - vs[0]) / step).astype(int)
+    nu, nv = iu.max() + 1, iv.max() + 1
+    U = us[0] + step * np.arange(nu)
+    Vv = vs[0] + step * np.arange(nv)
+    fig, ax = plt.subplots(figsize=(6.4, 6.4 * height / max(width, 1) + 0.6), dpi=110)
+    if calibrated is not None:
+        grid = np.zeros((nv, nu))
+        grid[iv, iu] = np.asarray(calibrated, dtype=float)
+        ax.imshow(grid, extent=(U[0] - step / 2, U[-1] + step / 2, Vv[-1] + step / 2, Vv[0] - step / 2),
+                  cmap="Greys", vmin=0, vmax=4, alpha=0.6, interpolation="nearest")
+    if mask is not None:
+        ax.contour(np.arange(width), np.arange(height), np.asarray(mask, dtype=float), levels=[0.5],
+                   colors="k", linestyles="--", linewidths=0.8)
+    colors = plt.cm.tab20(np.linspace(0, 1, max(len(valid), 1)))
+    for j, mask in enumerate(np.asarray(valid, dtype=bool)):
+        if mask.sum() < 3:
+            continue
+        grid = np.zeros((nv, nu))
+        grid[iv[mask], iu[mask]] = 1.0
+        ax.contour(U, Vv, grid, levels=[0.5], colors=[colors[j]], linewidths=1.4)
+    ax.set_xlim(-0.5, width - 0.5)
+    ax.set_ylim(height - 0.5, -0.5)
+    ax.set_aspect("equal")
+    ax.set_xlabel("u (px)")
+    ax.set_ylabel("v (px)")
+    ax.set_title(title or f"regions covered by the calibration object in {len(valid)} images")
+    fig.tight_layout()
+    tmp = path.with_name(path.name + ".tmp.png")
+    fig.savefig(tmp)
+    plt.close(fig)
+    tmp.replace(path)
+    return path
