@@ -43,7 +43,7 @@ KINDS = ("central", "axial", "noncentral")
 _MIN_COS = 0.1  # below this d . r the homogeneous scale is frozen (see the module docstring)
 _ON_GRID_TOL = 1e-9  # in grid steps: how close a pixel must be to a node of a 1-sample axis
 _GN_ITERS = 50
-_MAX_CANDIDATES = 4096  # rays tried to start the non-central projection
+_MAX_CANDIDATES = 1024  # rays tried (a strided subset) to start the non-central projection
 _RBF_GLOBAL_MAX = 1000  # up to this many scattered samples the RBF is global, else local
 _RBF_NEIGHBORS = 64
 _FD_STEP_PX = 1e-3  # central differences for the derivatives of the scattered interpolant
@@ -518,14 +518,17 @@ class GenericCamera:
         else:
             o = self._flat(self.points)[cand]
         dc = d[cand]
+        od, oo = np.sum(o * dc, axis=1), np.sum(o * o, axis=1)
         best = np.empty(len(X), dtype=np.int64)
-        chunk = max(1, 2_000_000 // (3 * len(cand)))
+        chunk = max(1, 4_000_000 // len(cand))
         for s in range(0, len(X), chunk):
-            w = X[s : s + chunk, None, :] - o[None]  # (n,C,3)
-            lam = np.einsum("nci,ci->nc", w, dc)
-            dist2 = np.einsum("nci,nci->nc", w, w) - lam**2
+            Xc = X[s : s + chunk]
+            # |X - o|^2 and lambda = (X - o).d for every (point, candidate) pair, by matmul
+            w2 = np.sum(Xc * Xc, axis=1)[:, None] - 2.0 * (Xc @ o.T) + oo
+            lam = Xc @ dc.T - od
+            dist2 = w2 - lam * lam
             if self.kind == "axial":  # half-rays: behind the axis point counts its distance
-                dist2 = np.where(lam >= 0, dist2, np.einsum("nci,nci->nc", w, w))
+                dist2 = np.where(lam >= 0, dist2, w2)
             best[s : s + chunk] = np.argmin(dist2, axis=1)
         return sp[cand[best]]
 

@@ -70,11 +70,11 @@ def _first_fold(g_prime, hi: float) -> float:
 
 # ---------------------------------------------------------------- Brown-Conrady (normalised)
 
-def _brown_distort(x: NDArray, y: NDArray, k: NDArray):
+def _brown_distort(x: NDArray, y: NDArray, k: NDArray, with_dk: bool = True):
     """Brown-Conrady on normalised coordinates, OpenCV's rational form.
 
     ``k`` = (k1, k2, p1, p2, k3, k4, k5, k6). Returns xd, yd (N,), d(xd,yd)/d(x,y) (N,2,2) and
-    d(xd,yd)/dk (N,2,8).
+    d(xd,yd)/dk (N,2,8) (None unless ``with_dk``).
     """
     k1, k2, p1, p2, k3, k4, k5, k6 = k
     r2 = x * x + y * y
@@ -92,6 +92,8 @@ def _brown_distort(x: NDArray, y: NDArray, k: NDArray):
     J[:, 0, 1] = 2 * xy * drad + 2 * p1 * x + 2 * p2 * y
     J[:, 1, 0] = 2 * xy * drad + 2 * p1 * x + 2 * p2 * y
     J[:, 1, 1] = rad + 2 * y * y * drad + 6 * p1 * y + 2 * p2 * x
+    if not with_dk:
+        return xd, yd, J, None
     r4, r6 = r2 * r2, r2 * r2 * r2
     Dk = np.zeros(x.shape + (2, 8))
     for col, rp in ((0, r2), (1, r4), (4, r6)):
@@ -136,7 +138,7 @@ def _brown_undistort(xd: NDArray, yd: NDArray, k: NDArray, max_r2: float):
         if active.size == 0:
             break
         za = z[active]
-        fx, fy, J, _ = _brown_distort(za[:, 0], za[:, 1], k)
+        fx, fy, J, _ = _brown_distort(za[:, 0], za[:, 1], k, False)
         res = np.stack([fx, fy], axis=1) - target[active]
         err = np.linalg.norm(res, axis=1)
         tol = 1e-14 * (1.0 + np.linalg.norm(target[active], axis=1))
@@ -146,12 +148,14 @@ def _brown_undistort(xd: NDArray, yd: NDArray, k: NDArray, max_r2: float):
         active, za, J, res, err = active[keep], za[keep], J[keep], res[keep], err[keep]
         det = J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0]
         good = np.abs(det) > 1e-300
-        step = np.zeros_like(za)
-        step[good] = np.linalg.solve(J[good], res[good][:, :, None])[:, :, 0]
+        dets = np.where(good, det, 1.0)
+        step = np.stack([J[:, 1, 1] * res[:, 0] - J[:, 0, 1] * res[:, 1],
+                         J[:, 0, 0] * res[:, 1] - J[:, 1, 0] * res[:, 0]], axis=1) / dets[:, None]
+        step[~good] = 0.0
         alpha = np.ones(len(za))
         for _ in range(20):  # backtrack where the residual grows
             zn = za - alpha[:, None] * step
-            gx, gy, _, _ = _brown_distort(zn[:, 0], zn[:, 1], k)
+            gx, gy, _, _ = _brown_distort(zn[:, 0], zn[:, 1], k, False)
             grew = np.hypot(gx - target[active, 0], gy - target[active, 1]) > err
             if not grew.any():
                 break
@@ -160,11 +164,11 @@ def _brown_undistort(xd: NDArray, yd: NDArray, k: NDArray, max_r2: float):
         still = good & (np.linalg.norm(alpha[:, None] * step, axis=1) > 0)
         active = active[still]
     if active.size:  # last check for rows that converged on the final step
-        fx, fy, _, _ = _brown_distort(z[active, 0], z[active, 1], k)
+        fx, fy, _, _ = _brown_distort(z[active, 0], z[active, 1], k, False)
         err = np.hypot(fx - xd[active], fy - yd[active])
         ok[active] = err <= 1e-12 * (1.0 + np.hypot(xd[active], yd[active]))
     x, y = z[:, 0], z[:, 1]
-    _, _, J, _ = _brown_distort(x, y, k)
+    _, _, J, _ = _brown_distort(x, y, k, False)
     ok &= _brown_inside(x, y, J, k, max_r2)
     return x, y, ok
 
@@ -199,9 +203,12 @@ class _Parametric:
                 ``return_jacobian``.
         """
         P, single = _points(f"{type(self).__name__}.project", points_cam)
-        pix, valid, dp, dk = self._project(P)
+        pix, valid, dp, dk = self._project(P, bool(return_jacobian))
+        if not return_jacobian:
+            _nan_where(valid, pix)
+            return _squeeze(single, (pix, valid))
         _nan_where(valid, pix, dp, dk)
-        out = (pix, valid, dp, dk) if return_jacobian else (pix, valid)
+        out = (pix, valid, dp, dk)
         return _squeeze(single, out)
 
     def unproject(self, pixels: ArrayLike):
@@ -332,15 +339,17 @@ class PinholeBrown(_Parametric):
         """The 3x3 OpenCV camera matrix K."""
         return np.array([[self.fx, 0, self.cx], [0, self.fy, self.cy], [0, 0, 1.0]])
 
-    def _project(self, P):
+    def _project(self, P, jac=True):
         Z = P[:, 2]
         front = Z > 0
         Zs = np.where(front, Z, 1.0)
         x, y = P[:, 0] / Zs, P[:, 1] / Zs
-        xd, yd, J, Dk = _brown_distort(x, y, self._k)
+        xd, yd, J, Dk = _brown_distort(x, y, self._k, jac)
         valid = front & _brown_inside(x, y, J, self._k, self._max_r2)
         f = np.array([self.fx, self.fy])
         pix = np.stack([self.fx * xd + self.cx, self.fy * yd + self.cy], axis=1)
+        if not jac:
+            return pix, valid, None, None
         dxy_dP = np.zeros((len(P), 2, 3))
         dxy_dP[:, 0, 0] = dxy_dP[:, 1, 1] = 1 / Zs
         dxy_dP[:, 0, 2], dxy_dP[:, 1, 2] = -x / Zs, -y / Zs
@@ -424,7 +433,7 @@ class KannalaBrandt(_Parametric):
         t2 = t * t
         return 1 + t2 * (3 * k1 + t2 * (5 * k2 + t2 * (7 * k3 + t2 * 9 * k4)))
 
-    def _project(self, P):
+    def _project(self, P, jac=True):
         X, Y, Z = P[:, 0], P[:, 1], P[:, 2]
         rho = np.hypot(X, Y)
         n2 = rho * rho + Z * Z
@@ -438,6 +447,8 @@ class KannalaBrandt(_Parametric):
         f = np.array([self.fx, self.fy])
         c = np.stack([cphi, sphi], axis=1)
         pix = f * td[:, None] * c + np.array([self.cx, self.cy])
+        if not jac:
+            return pix, valid, None, None
         # d theta / dP and d(cos phi, sin phi) / dP
         n2s = np.where(valid, n2, 1.0)
         dth = np.stack([Z * cphi, Z * sphi, -rho], axis=1) / n2s[:, None]
@@ -548,13 +559,15 @@ class UnifiedOmni(_Parametric):
     def _w(self) -> float:
         return min(self.xi, 1.0 / self.xi) if self.xi > 0 else 0.0
 
-    def _project(self, P):
+    def _project(self, P, jac=True):
         n = np.linalg.norm(P, axis=1)
         ns = np.where(n > 0, n, 1.0)
         s = P / ns[:, None]
         m = s + np.array([0.0, 0.0, self.xi])
-        pix, valid, dp_dm, dk_pin = self._pin._project(m)
+        pix, valid, dp_dm, dk_pin = self._pin._project(m, jac)
         valid &= (n > 0) & (s[:, 2] > -self._w)
+        if not jac:
+            return pix, valid, None, None
         ds_dP = (np.eye(3)[None] - s[:, :, None] * s[:, None, :]) / ns[:, None, None]
         dp = dp_dm @ ds_dP
         nd = len(self.dist)

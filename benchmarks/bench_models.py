@@ -1,0 +1,104 @@
+"""Camera models: raycam's parametric models against OpenCV, and GenericCamera throughput.
+
+Usage: PYTHONPATH=src python benchmarks/bench_models.py [--n 100000] [--json PATH]
+
+Rows: project (raycam vs cv2.projectPoints / cv2.fisheye.projectPoints), unproject (raycam's
+Newton vs cv2.undistortPoints / cv2.fisheye.undistortPoints, with their round-trip error in
+pixels: OpenCV's default iteration counts are not exact), and GenericCamera.rays / project on a
+640x480 grid (step 1 and step 8) for central and non-central cameras.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from common import run_metadata, single_thread, time_call, write_json
+
+single_thread()
+
+from raycam.models import GenericCamera, KannalaBrandt, PinholeBrown  # noqa: E402
+
+W, H = 640, 480
+
+
+def _rows(n: int) -> list[dict]:
+    rng = np.random.default_rng(0)
+    rows = []
+    pin = PinholeBrown(W, H, 500.0, 505.0, 320.5, 240.5, dist=(-0.25, 0.08, 0.001, -0.0005, -0.01))
+    kb = KannalaBrandt(W, H, 250.0, 250.0, 320.0, 240.0, k=(0.02, -0.005, 0.001, -0.0002))
+    try:
+        import cv2
+    except ImportError:  # pragma: no cover
+        cv2 = None
+    for name, m in (("pinhole+brown5", pin), ("kannala-brandt", kb)):
+        q = np.c_[rng.uniform(0, W - 1, 2 * n), rng.uniform(0, H - 1, 2 * n)]
+        d, ok = m.unproject(q)
+        P = (d[ok] * rng.uniform(1, 10, (ok.sum(), 1)))[:n]
+        q = m.project(P)[0]
+        K = np.array([[m.fx, 0, m.cx], [0, m.fy, m.cy], [0, 0, 1.0]])
+        t_rc = time_call(lambda: m.project(P))["median_s"]
+        t_rcj = time_call(lambda: m.project(P, return_jacobian=True))["median_s"]
+        t_ru = time_call(lambda: m.unproject(q))["median_s"]
+        d_rc = m.unproject(q)[0]
+        err_rc = np.abs(m.project(d_rc)[0] - q).max()
+        row = {"model": name, "n": len(P), "raycam_project_ms": 1e3 * t_rc, "raycam_project_jac_ms": 1e3 * t_rcj,
+               "raycam_unproject_ms": 1e3 * t_ru, "raycam_roundtrip_px": err_rc}
+        if cv2 is not None:
+            if m is pin:
+                D = np.array(m.dist)
+                proj = lambda: cv2.projectPoints(P, np.zeros(3), np.zeros(3), K, D)  # noqa: E731
+                und = lambda: cv2.undistortPoints(q[:, None], K, D)  # noqa: E731
+            else:
+                D = np.array(m.k)
+                proj = lambda: cv2.fisheye.projectPoints(P[:, None], np.zeros(3), np.zeros(3), K, D)  # noqa: E731
+                und = lambda: cv2.fisheye.undistortPoints(q[:, None], K, D)  # noqa: E731
+            row["cv2_project_ms"] = 1e3 * time_call(proj)["median_s"]
+            row["cv2_unproject_ms"] = 1e3 * time_call(und)["median_s"]
+            xy = und()[:, 0]
+            row["cv2_roundtrip_px"] = float(np.abs(m.project(np.c_[xy, np.ones(len(xy))])[0] - q).max())
+            row["cv2_project_agree_px"] = float(np.abs(proj()[0][:, 0] - m.project(P)[0]).max())
+        rows.append(row)
+    # GenericCamera
+    for step in (1, 8):
+        g = pin.to_generic(step=step)
+        px = g.grid.pixels()
+        pts = np.stack([1e-3 * px[..., 0], 0.0 * px[..., 1], np.zeros(px.shape[:2])], axis=-1)
+        gn = GenericCamera.noncentral(pts, g.directions, width=W, height=H, grid=g.grid)
+        m = min(n, 20000)
+        q = np.c_[rng.uniform(1, W - 2, m), rng.uniform(1, H - 2, m)]
+        for kind, cam in (("central", g), ("noncentral", gn)):
+            rays, _ = cam.rays(q)
+            X = rays.points_at(rng.uniform(1, 10, m))
+            t_r = time_call(lambda: cam.rays(q), repeats=5)["median_s"]
+            cam.project(X[:10])  # build the KD-tree once
+            t_p = time_call(lambda: cam.project(X), repeats=3)["median_s"]
+            p, ok, _ = cam.project(X)
+            rows.append({"model": f"generic-{kind} step {step}", "n": m, "rays_ms": 1e3 * t_r,
+                         "project_ms": 1e3 * t_p, "project_valid": float(ok.mean()),
+                         "project_of_rays_err_px": float(np.abs(p[ok] - q[ok]).max())})
+    return rows
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--n", type=int, default=100000)
+    ap.add_argument("--json")
+    args = ap.parse_args()
+    rows = _rows(args.n)
+    meta = run_metadata()
+    print(f"# bench_models  commit {meta['commit']}  {meta['cpu']}  {meta['date']}\n")
+    keys = []
+    for r in rows:
+        keys += [k for k in r if k not in keys]
+    print("| " + " | ".join(keys) + " |")
+    print("|" + "---|" * len(keys))
+    for r in rows:
+        print("| " + " | ".join(
+            ("" if k not in r else f"{r[k]:.3g}" if isinstance(r[k], float) else str(r[k])) for k in keys) + " |")
+    write_json(args.json, {"meta": meta, "rows": rows})
+
+
+if __name__ == "__main__":
+    main()
