@@ -4,8 +4,8 @@ Usage: PYTHONPATH=src python benchmarks/bench_models.py [--n 100000] [--json PAT
 
 Rows: project (raycam vs cv2.projectPoints / cv2.fisheye.projectPoints), unproject (raycam's
 Newton vs cv2.undistortPoints / cv2.fisheye.undistortPoints, with their round-trip error in
-pixels: OpenCV's default iteration counts are not exact), and GenericCamera.rays / project on a
-640x480 grid (step 1 and step 8) for central and non-central cameras.
+pixels: OpenCV's default iteration counts are not exact), (OpenCV's fisheye rows are limited to 80 degrees off axis, since it works on X/Z), and
+GenericCamera.rays / project on a 640x480 grid (step 1 and step 8) for central and non-central cameras.
 """
 
 from __future__ import annotations
@@ -35,6 +35,8 @@ def _rows(n: int) -> list[dict]:
     for name, m in (("pinhole+brown5", pin), ("kannala-brandt", kb)):
         q = np.c_[rng.uniform(0, W - 1, 2 * n), rng.uniform(0, H - 1, 2 * n)]
         d, ok = m.unproject(q)
+        if m is kb:  # OpenCV's fisheye works on X/Z: keep it within 80 degrees of the axis
+            ok &= d[:, 2] > np.cos(np.deg2rad(80.0))
         P = (d[ok] * rng.uniform(1, 10, (ok.sum(), 1)))[:n]
         q = m.project(P)[0]
         K = np.array([[m.fx, 0, m.cx], [0, m.fy, m.cy], [0, 0, 1.0]])
