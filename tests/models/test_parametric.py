@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from raycam.models import GenericCamera, KannalaBrandt, PinholeBrown, UnifiedOmni
 
@@ -136,6 +138,12 @@ class TestValidity:
         _, ok = m.unproject([[u_fold - 1.0, 240.0], [u_fold + 1.0, 240.0]])
         np.testing.assert_array_equal(ok, [True, False])
 
+    def test_fold_below_the_scan_resolution(self):
+        # a fold at r^2 = 1/3e6, far below the first scan sample, is still found
+        m = PinholeBrown(W, H, 400.0, 400.0, 320.0, 240.0, dist=(-1e6, 0.0, 0.0, 0.0, 0.0))
+        r_fold = np.sqrt(1 / 3e6)
+        np.testing.assert_array_equal(m.project([[0.99 * r_fold, 0, 1], [1.01 * r_fold, 0, 1]])[1], [True, False])
+
     def test_fisheye_fold(self):
         # theta (1 + k1 theta^2) stops increasing at theta^2 = -1 / (3 k1)
         m = KannalaBrandt(W, H, 150.0, 150.0, 320.0, 240.0, k=(-0.3, 0.0, 0.0, 0.0))
@@ -257,3 +265,33 @@ class TestExceptions:
             MODELS["mei"].unproject(np.ones((3, 3)))
         with pytest.raises(TypeError, match="KannalaBrandt.unproject: pixels must be a numeric array"):
             MODELS["kb"].unproject("pixels")
+
+
+class TestPropertyRoundTrip:
+    """Random coefficients (hypothesis, derandomised): unproject then project returns the pixel."""
+
+    coef = st.floats(-0.3, 0.3)
+
+    @settings(max_examples=40, deadline=None, derandomize=True)
+    @given(k1=coef, k2=coef, p1=st.floats(-0.01, 0.01), p2=st.floats(-0.01, 0.01), k3=coef,
+           k4=st.floats(0, 0.3), k5=st.floats(0, 0.3), k6=st.floats(0, 0.3))
+    def test_pinhole_brown(self, k1, k2, p1, p2, k3, k4, k5, k6):
+        m = PinholeBrown(W, H, 400.0, 410.0, 320.0, 240.0, dist=(k1, k2, p1, p2, k3, k4, k5, k6))
+        self._check(m)
+
+    @settings(max_examples=40, deadline=None, derandomize=True)
+    @given(k1=coef, k2=st.floats(-0.05, 0.05), k3=st.floats(-0.01, 0.01), k4=st.floats(-0.002, 0.002),
+           xi=st.floats(0.0, 3.0))
+    def test_fisheye_and_unified(self, k1, k2, k3, k4, xi):
+        self._check(KannalaBrandt(W, H, 200.0, 200.0, 320.0, 240.0, k=(k1, k2, k3, k4)))
+        self._check(UnifiedOmni(W, H, xi, 300.0, 300.0, 320.0, 240.0, dist=(k1 / 3, k2, 0.001, -0.001)))
+
+    @staticmethod
+    def _check(m):
+        g = np.stack(np.meshgrid(np.linspace(0, W - 1, 17), np.linspace(0, H - 1, 13)), -1).reshape(-1, 2)
+        d, ok = m.unproject(g)
+        assert np.isnan(d[~ok]).all()
+        if ok.any():
+            px, valid = m.project(d[ok])
+            assert valid.all()
+            assert np.abs(px - g[ok]).max() < 1e-9

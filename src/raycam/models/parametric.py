@@ -62,10 +62,20 @@ def _check_coeffs(func: str, name: str, value: ArrayLike, sizes: tuple[int, ...]
 
 
 def _first_fold(g_prime, hi: float) -> float:
-    """Smallest t in (0, hi] where the sampled derivative g'(t) stops being positive, else hi."""
-    t = np.linspace(0.0, hi, _SCAN + 1)[1:]
-    bad = np.flatnonzero(~(g_prime(t) > 0))
-    return float(t[bad[0] - 1]) if bad.size else hi
+    """First t in (0, hi] where g'(t) stops being positive (g'(0) > 0 assumed), else hi.
+
+    Sampled on a uniform grid, then refined by bisection between the last positive and the
+    first non-positive sample.
+    """
+    t = np.linspace(0.0, hi, _SCAN + 1)
+    bad = np.flatnonzero(~(g_prime(t[1:]) > 0))
+    if not bad.size:
+        return hi
+    lo, up = float(t[bad[0]]), float(t[bad[0] + 1])
+    for _ in range(60):
+        mid = 0.5 * (lo + up)
+        lo, up = (mid, up) if g_prime(np.array([mid]))[0] > 0 else (lo, mid)
+    return lo
 
 
 # ---------------------------------------------------------------- Brown-Conrady (normalised)
