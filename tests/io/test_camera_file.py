@@ -142,6 +142,15 @@ class TestErrors:
         with pytest.raises(ValueError, match=r"GenericCamera.load: unknown params key\(s\) \['focal'\]"):
             GenericCamera.load(path)
 
+    def test_scattered_count_mismatch(self, rng, tmp_path):
+        path = tmp_path / "cam.json"
+        _cameras(rng)["scattered"].save(path)
+        h = json.loads(path.read_text())
+        h["grid"]["n"] = 3
+        _rewrite(path, h)
+        with pytest.raises(ValueError, match="grid n is 3 but the sidecar holds 60 sample pixels"):
+            GenericCamera.load(path)
+
     def test_newer_version(self, rng, tmp_path):
         path, h = _saved(rng, tmp_path)
         h["format_version"] = FORMAT_VERSION + 1

@@ -677,7 +677,11 @@ class GenericCamera:
             grid, pixels = PixelGrid(**g), None
         elif gtype == "scattered":
             _check_keys(func, "grid", g, {"n"})
-            grid, pixels = None, arrays.pop("sample_pixels", None)
+            if "sample_pixels" not in arrays:
+                raise ValueError(f"{func}: missing arrays key(s) ['sample_pixels']")
+            grid, pixels = None, arrays.pop("sample_pixels")
+            if len(pixels) != g["n"]:
+                raise ValueError(f"{func}: grid n is {g['n']} but the sidecar holds {len(pixels)} sample pixels")
         else:
             raise ValueError(f"{func}: grid type must be 'dense' or 'scattered', got {gtype!r}")
         params = dict(header["params"])
