@@ -11,7 +11,7 @@ import pytest
 
 import raycam
 from raycam.io import FORMAT_VERSION, read_camera_file, write_camera_file
-from raycam.models import GenericCamera, KannalaBrandt, PinholeBrown
+from raycam.models import GenericCamera, KannalaBrandt, PinholeBrown, UnifiedOmni, load_camera
 
 W, H = 96, 64
 PIN = PinholeBrown(W, H, 60.0, 61.0, 47.7, 31.2, dist=(-0.1, 0.01, 0.001, 0.0, 0.0))
@@ -225,3 +225,38 @@ class TestErrors:
         with pytest.raises(TypeError, match="write_camera_file: header is not JSON-serialisable"):
             write_camera_file(tmp_path / "a.json", {**base, "metadata": {"x": object()}})
         assert list(tmp_path.iterdir()) == []
+
+
+class TestParametricFiles:
+    @pytest.mark.parametrize("model", [
+        PinholeBrown(W, H, 60.0, 61.0, 47.7, 31.2, dist=(-0.1, 0.01, 0.001, 0.0, 0.0)),
+        PinholeBrown(W, H, 60.0, 61.0, 47.7, 31.2, dist=(-0.1, 0.01, 0.001, 0.0, 0.0, 0.1, 0.2, 0.3)),
+        KannalaBrandt(W, H, 20.0, 20.5, 47.5, 31.5, k=(0.01, -0.002, 1e-4, -1e-5)),
+        UnifiedOmni(W, H, 0.8, 30.0, 30.0, 47.5, 31.5),
+        UnifiedOmni(W, H, 0.8, 30.0, 30.0, 47.5, 31.5, dist=(-0.1, 0.01, 1e-3, -1e-3)),
+    ])
+    def test_round_trip(self, model, tmp_path):
+        path = tmp_path / "m.json"
+        model.save(path)
+        back = type(model).load(path)
+        assert back == model and back.params.tobytes() == model.params.tobytes()
+        assert load_camera(path) == model
+        h = json.loads(path.read_text())
+        assert h["params"] == dict(zip(model.param_names, model.params.tolist())) and "arrays" not in h
+        assert [p.name for p in tmp_path.iterdir()] == ["m.json"]
+
+    def test_load_camera_dispatch_and_errors(self, rng, tmp_path):
+        cam = _cameras(rng)["axial"]
+        cam.save(tmp_path / "g.json")
+        assert isinstance(load_camera(tmp_path / "g.json"), GenericCamera)
+        write_camera_file(tmp_path / "x.json", {"model": "mrcal-splined", "width": 1, "height": 1, "params": {}})
+        with pytest.raises(ValueError, match="load_camera: model must be one of 'generic-central'.*got 'mrcal-splined'"):
+            load_camera(tmp_path / "x.json")
+        with pytest.raises(ValueError, match="KannalaBrandt.load: model must be 'kannala-brandt', got 'generic-axial'"):
+            KannalaBrandt.load(tmp_path / "g.json")
+        PinholeBrown(W, H, 60.0, 61.0, 47.7, 31.2).save(tmp_path / "p.json")
+        h = json.loads((tmp_path / "p.json").read_text())
+        h["params"]["k7"] = 0.0
+        (tmp_path / "p.json").write_text(json.dumps(h))
+        with pytest.raises(ValueError, match="PinholeBrown.load: params must have the keys"):
+            PinholeBrown.load(tmp_path / "p.json")

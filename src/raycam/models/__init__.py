@@ -1,6 +1,25 @@
 """Camera models: the generic ray-based camera and parametric central models."""
 
 from .generic import KINDS, GenericCamera, PixelGrid
-from .parametric import KannalaBrandt, PinholeBrown, UnifiedOmni
+from .parametric import PARAMETRIC_MODELS, KannalaBrandt, PinholeBrown, UnifiedOmni
 
-__all__ = ["GenericCamera", "KINDS", "KannalaBrandt", "PinholeBrown", "PixelGrid", "UnifiedOmni"]
+
+def load_camera(path):
+    """Read any camera file: a :class:`GenericCamera` or a parametric model, by its ``model``.
+
+    Raises:
+        ValueError: an unknown model string, or any error of the model's ``load``.
+    """
+    from ..io.camera_file import read_camera_file
+
+    model = read_camera_file(path)[0]["model"]
+    if isinstance(model, str) and model.startswith("generic-"):
+        return GenericCamera.load(path)
+    if model not in PARAMETRIC_MODELS:
+        choices = [f"generic-{k}" for k in KINDS] + list(PARAMETRIC_MODELS)
+        raise ValueError(f"load_camera: model must be one of {', '.join(map(repr, choices))}, got {model!r}")
+    return PARAMETRIC_MODELS[model].load(path)
+
+
+__all__ = ["GenericCamera", "KINDS", "KannalaBrandt", "PARAMETRIC_MODELS", "PinholeBrown", "PixelGrid",
+           "UnifiedOmni", "load_camera"]

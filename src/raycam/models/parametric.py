@@ -22,14 +22,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .._validate import as_float_array, check_positive
 
-__all__ = ["PinholeBrown", "KannalaBrandt", "UnifiedOmni"]
+__all__ = ["PinholeBrown", "KannalaBrandt", "UnifiedOmni", "PARAMETRIC_MODELS"]
 
 _NEWTON_ITERS = 50
 _SCAN = 20000  # samples used to find where a radial distortion stops being monotonic
@@ -191,6 +191,49 @@ class _Parametric:
     width: int
     height: int
 
+    MODEL: str  # the camera file's model string
+    _NAME_SETS: tuple  # the parameter names, one tuple per allowed size of ``params``
+
+    @property
+    def param_names(self) -> tuple[str, ...]:
+        """Names of the entries of :attr:`params`, the columns of ``dpixel_dparams``."""
+        n = len(self.params)
+        return next(names for names in self._NAME_SETS if len(names) == n)
+
+    def save(self, path) -> None:
+        """Write the model as a camera file (JSON header only: ``params`` by name).
+
+        See :mod:`raycam.io.camera_file`; the round trip through :meth:`load` is exact.
+        """
+        from ..io.camera_file import write_camera_file
+
+        write_camera_file(path, {"model": self.MODEL, "width": self.width, "height": self.height,
+                                 "params": dict(zip(self.param_names, self.params.tolist()))})
+
+    @classmethod
+    def load(cls, path):
+        """Read a model written by :meth:`save`.
+
+        Raises:
+            ValueError: another model, unknown or missing parameter names, a grid or arrays.
+        """
+        from ..io.camera_file import read_camera_file
+
+        func = f"{cls.__name__}.load"
+        header, _ = read_camera_file(path)
+        if header["model"] != cls.MODEL:
+            raise ValueError(f"{func}: model must be {cls.MODEL!r}, got {header['model']!r}")
+        extra = {"grid", "arrays"} & set(header)
+        if extra:
+            raise ValueError(f"{func}: a {cls.MODEL} file has no {sorted(extra)}")
+        params = header["params"]
+        for names in cls._NAME_SETS:
+            if isinstance(params, dict) and set(params) == set(names):
+                return cls.from_params([params[n] for n in names], header["width"], header["height"])
+        want = " or ".join(str(list(n)) for n in cls._NAME_SETS)
+        got = sorted(params) if isinstance(params, dict) else type(params).__name__
+        raise ValueError(f"{func}: params must have the keys {want}, got {got}")
+
     def _check_size(self) -> None:
         name = type(self).__name__
         for nm in ("width", "height"):
@@ -303,6 +346,9 @@ class PinholeBrown(_Parametric):
     Jacobian determinant of the distortion (so tangential terms do not fold the image).
     """
 
+    MODEL: ClassVar[str] = "pinhole-brown"
+    _NAME_SETS: ClassVar[tuple] = (("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3"),
+                                   ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6"))
     width: int
     height: int
     fx: float
@@ -328,11 +374,6 @@ class PinholeBrown(_Parametric):
         k[: len(dist)] = dist
         object.__setattr__(self, "_k", k)
         object.__setattr__(self, "_max_r2", _brown_max_r2(k))
-
-    @property
-    def param_names(self) -> tuple[str, ...]:
-        """Names of the entries of :attr:`params`, the columns of ``dpixel_dparams``."""
-        return ("fx", "fy", "cx", "cy") + ("k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6")[: len(self.dist)]
 
     @property
     def params(self) -> NDArray[np.float64]:
@@ -398,6 +439,8 @@ class KannalaBrandt(_Parametric):
     angle where theta_d stops increasing (at most pi) and a point off the origin.
     """
 
+    MODEL: ClassVar[str] = "kannala-brandt"
+    _NAME_SETS: ClassVar[tuple] = (("fx", "fy", "cx", "cy", "k1", "k2", "k3", "k4"),)
     width: int
     height: int
     fx: float
@@ -406,11 +449,6 @@ class KannalaBrandt(_Parametric):
     cy: float
     k: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
     _theta_max: float = field(init=False, repr=False, compare=False)
-
-    @property
-    def param_names(self) -> tuple[str, ...]:
-        """Names of the entries of :attr:`params`, the columns of ``dpixel_dparams``."""
-        return ("fx", "fy", "cx", "cy", "k1", "k2", "k3", "k4")
 
     def __post_init__(self) -> None:
         self._check_size()
@@ -530,6 +568,8 @@ class UnifiedOmni(_Parametric):
     conditions of :class:`PinholeBrown`.
     """
 
+    MODEL: ClassVar[str] = "unified-omni"
+    _NAME_SETS: ClassVar[tuple] = (("xi", "fx", "fy", "cx", "cy"), ("xi", "fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2"))
     width: int
     height: int
     xi: float
@@ -550,11 +590,6 @@ class UnifiedOmni(_Parametric):
         for nm in ("fx", "fy", "cx", "cy"):
             object.__setattr__(self, nm, getattr(pin, nm))
         object.__setattr__(self, "_pin", pin)
-
-    @property
-    def param_names(self) -> tuple[str, ...]:
-        """Names of the entries of :attr:`params`, the columns of ``dpixel_dparams``."""
-        return ("xi", "fx", "fy", "cx", "cy") + (("k1", "k2", "p1", "p2") if self.dist else ())
 
     @property
     def params(self) -> NDArray[np.float64]:
@@ -598,3 +633,6 @@ class UnifiedOmni(_Parametric):
         s = np.stack([lam * x, lam * y, lam - xi], axis=1)
         ok &= s[:, 2] > -self._w
         return s / np.linalg.norm(s, axis=1, keepdims=True), ok
+
+
+PARAMETRIC_MODELS = {cls.MODEL: cls for cls in (PinholeBrown, KannalaBrandt, UnifiedOmni)}
