@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from raycam.geometry import Rays, Pose, so3_exp
+from raycam.geometry import Rays, so3_exp
 from raycam.models import GenericCamera, KannalaBrandt, PinholeBrown, PixelGrid
 
 W, H = 160, 120
@@ -44,11 +44,6 @@ def _two_sided_rig(step=4):
     mask = g.mask.copy()
     mask[:, np.argmax(~left[0]) - 1] = False
     return GenericCamera.axial([0, 0, 0], [0, 0, 1], s, d, width=W, height=H, grid=g.grid, mask=mask)
-
-
-def _line_distance(o1, d1, o2, d2):
-    n = np.cross(d1, d2)
-    return np.abs(np.sum((o2 - o1) * n, axis=1)) / np.linalg.norm(n, axis=1)
 
 
 class TestRays:

@@ -27,7 +27,6 @@ that are affine in pixels) inside the convex hull of the calibrated samples.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -36,6 +35,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._validate import as_float_array, check_choice, check_positive, fmt_shape
 from ..geometry.rays import Rays
+from ._checks import finite_number, positive_int
 
 __all__ = ["GenericCamera", "PixelGrid", "KINDS"]
 
@@ -67,16 +67,10 @@ class PixelGrid:
 
     def __post_init__(self) -> None:
         for nm in ("u0", "v0"):
-            v = getattr(self, nm)
-            if isinstance(v, bool) or not isinstance(v, (int, float, np.number)) or not math.isfinite(v):
-                raise ValueError(f"PixelGrid: {nm} must be a finite number, got {v!r}")
-            object.__setattr__(self, nm, float(v))
+            object.__setattr__(self, nm, finite_number("PixelGrid", nm, getattr(self, nm)))
         object.__setattr__(self, "step", check_positive("PixelGrid", "step", self.step))
         for nm in ("nu", "nv"):
-            v = getattr(self, nm)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-                raise ValueError(f"PixelGrid: {nm} must be a positive integer, got {v!r}")
-            object.__setattr__(self, nm, int(v))
+            object.__setattr__(self, nm, positive_int("PixelGrid", nm, getattr(self, nm)))
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -140,10 +134,7 @@ class GenericCamera:
                  ref_direction: ArrayLike = (0.0, 0.0, 1.0), metadata: dict | None = None):
         func = f"GenericCamera.{kind}" if kind in KINDS else "GenericCamera"
         self.kind = check_choice("GenericCamera", "kind", kind, KINDS)
-        for nm, v in (("width", width), ("height", height)):
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-                raise ValueError(f"{func}: {nm} must be a positive integer, got {v!r}")
-        self.width, self.height = int(width), int(height)
+        self.width, self.height = positive_int(func, "width", width), positive_int(func, "height", height)
         if grid is not None and pixels is not None:
             raise ValueError(f"{func}: give either grid or pixels (scattered samples), not both")
         if grid is not None and not isinstance(grid, PixelGrid):

@@ -28,6 +28,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .._validate import as_float_array, check_positive
+from ._checks import finite_number, positive_int
 
 __all__ = ["PinholeBrown", "KannalaBrandt", "UnifiedOmni", "PARAMETRIC_MODELS"]
 
@@ -234,12 +235,15 @@ class _Parametric:
         got = sorted(params) if isinstance(params, dict) else type(params).__name__
         raise ValueError(f"{func}: params must have the keys {want}, got {got}")
 
-    def _check_size(self) -> None:
+    def _check_intrinsics(self) -> None:
+        """width, height positive integers; fx, fy positive; cx, cy finite (set as float)."""
         name = type(self).__name__
         for nm in ("width", "height"):
-            v = getattr(self, nm)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-                raise ValueError(f"{name}: {nm} must be a positive integer, got {v!r}")
+            object.__setattr__(self, nm, positive_int(name, nm, getattr(self, nm)))
+        for nm in ("fx", "fy"):
+            object.__setattr__(self, nm, check_positive(name, nm, getattr(self, nm)))
+        for nm in ("cx", "cy"):
+            object.__setattr__(self, nm, finite_number(name, nm, getattr(self, nm)))
 
     def project(self, points_cam: ArrayLike, *, return_jacobian: bool = False):
         """Project points in the camera frame to pixels.
@@ -299,8 +303,7 @@ class _Parametric:
         from .generic import GenericCamera, PixelGrid
 
         func = f"{type(self).__name__}.to_generic"
-        if isinstance(step, bool) or not isinstance(step, (int, np.integer)) or step < 1:
-            raise ValueError(f"{func}: step must be a positive integer, got {step!r}")
+        step = positive_int(func, "step", step)
         nu = -(-(self.width - 1) // step) + 1
         nv = -(-(self.height - 1) // step) + 1
         grid = PixelGrid(u0=0.0, v0=0.0, step=float(step), nu=nu, nv=nv)
@@ -360,14 +363,7 @@ class PinholeBrown(_Parametric):
     _max_r2: float = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        self._check_size()
-        for nm in ("fx", "fy"):
-            object.__setattr__(self, nm, check_positive("PinholeBrown", nm, getattr(self, nm)))
-        for nm in ("cx", "cy"):
-            v = getattr(self, nm)
-            if isinstance(v, bool) or not isinstance(v, (int, float, np.number)) or not math.isfinite(v):
-                raise ValueError(f"PinholeBrown: {nm} must be a finite number, got {v!r}")
-            object.__setattr__(self, nm, float(v))
+        self._check_intrinsics()
         dist = _check_coeffs("PinholeBrown", "dist", self.dist, (5, 8))
         object.__setattr__(self, "dist", dist)
         k = np.zeros(8)
@@ -451,14 +447,7 @@ class KannalaBrandt(_Parametric):
     _theta_max: float = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        self._check_size()
-        for nm in ("fx", "fy"):
-            object.__setattr__(self, nm, check_positive("KannalaBrandt", nm, getattr(self, nm)))
-        for nm in ("cx", "cy"):
-            v = getattr(self, nm)
-            if isinstance(v, bool) or not isinstance(v, (int, float, np.number)) or not math.isfinite(v):
-                raise ValueError(f"KannalaBrandt: {nm} must be a finite number, got {v!r}")
-            object.__setattr__(self, nm, float(v))
+        self._check_intrinsics()
         object.__setattr__(self, "k", _check_coeffs("KannalaBrandt", "k", self.k, (4,)))
         object.__setattr__(self, "_theta_max", _first_fold(self._dtheta_d, math.pi))
 
@@ -581,14 +570,12 @@ class UnifiedOmni(_Parametric):
     _pin: Any = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        self._check_size()
+        self._check_intrinsics()
         object.__setattr__(self, "xi", check_positive("UnifiedOmni", "xi", self.xi, allow_zero=True))
         dist = _check_coeffs("UnifiedOmni", "dist", self.dist, (0, 4))
         object.__setattr__(self, "dist", dist)
         brown = (tuple(dist) + (0.0,)) if dist else (0.0,) * 5
         pin = PinholeBrown(self.width, self.height, self.fx, self.fy, self.cx, self.cy, dist=brown)
-        for nm in ("fx", "fy", "cx", "cy"):
-            object.__setattr__(self, nm, getattr(pin, nm))
         object.__setattr__(self, "_pin", pin)
 
     @property
