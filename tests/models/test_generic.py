@@ -337,3 +337,26 @@ class TestConstructionErrors:
             cam.project(np.zeros((3, 2)))
         with pytest.raises(ValueError, match="GenericCamera.project: max_distance must be finite and non-negative"):
             cam.project(np.ones((1, 3)), max_distance=-1.0)
+
+
+class TestInterpolantDerivatives:
+    """The pixel derivatives that drive project's Gauss-Newton match finite differences."""
+
+    @pytest.mark.parametrize("build", ["central", "noncentral", "axial", "distorted"])
+    def test_finite_differences(self, build, rng):
+        cam = {"central": _central, "noncentral": lambda: _pushbroom_like()[0], "axial": _two_sided_rig,
+               "distorted": lambda: PinholeBrown(W, H, 90.0, 90.0, 80.0, 60.0,
+                                                 dist=(-0.3, 0.1, 0.0, 0.0, 0.0)).to_generic(step=5)}[build]()
+        # keep away from cell edges, where the bilinear interpolant has kinks
+        step = cam.grid.step
+        q = (np.floor(_subpixels(rng, 50, margin=5) / step) + rng.uniform(0.2, 0.8, (50, 2))) * step
+        x, d, dx, dd, valid = cam._lines(q)
+        assert valid.sum() > 40
+        h = 1e-5
+        for k in range(2):
+            e = np.zeros(2)
+            e[k] = h
+            xp, dp, *_ = cam._lines(q + e)
+            xm, dm, *_ = cam._lines(q - e)
+            np.testing.assert_allclose(dd[valid, :, k], ((dp - dm) / (2 * h))[valid], atol=1e-8)
+            np.testing.assert_allclose(dx[valid, :, k], ((xp - xm) / (2 * h))[valid], atol=1e-8)

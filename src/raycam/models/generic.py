@@ -20,8 +20,8 @@ keeps the scheme continuous for fields of view past 180 degrees. The interpolate
 is ``h / |h|``. Axial cameras interpolate ``s`` (so the ray meets the axis exactly) and ``h``;
 non-central cameras interpolate ``h`` and the point ``x_i = q_i - (q_i . r) h_i`` where the line
 crosses the plane through the origin normal to ``r`` (again affine in pixels for a pinhole, so
-exact). On a grid the interpolation is bilinear and needs all four corners of its cell
-calibrated; scattered samples use a thin-plate-spline RBF with a linear term (exact for fields
+exact). On a grid the interpolation is bilinear and needs the corners of its cell that carry
+weight calibrated (four inside a cell, two on an edge, one on a node); scattered samples use a thin-plate-spline RBF with a linear term (exact for fields
 that are affine in pixels) inside the convex hull of the calibrated samples.
 """
 
