@@ -152,7 +152,8 @@ class TestRays:
 
 
 class TestProject:
-    @pytest.mark.parametrize("build", ["central", "noncentral", "axial", "kb-wide", "scattered"])
+    @pytest.mark.parametrize("build", ["central", "noncentral", "axial", "kb-wide", "scattered",
+                                       "scattered-axial"])
     def test_project_of_rays_is_identity(self, build, rng):
         q = _subpixels(rng, 300, margin=1.0)
         if build == "central":
@@ -164,13 +165,19 @@ class TestProject:
         elif build == "kb-wide":  # 200 degree equidistant fisheye, interpolation not exact
             kb = KannalaBrandt(W, H, 30.0, 30.0, 79.5, 59.5)
             cam = kb.to_generic(step=3)
-        else:
+        elif build == "scattered":
             sp = _subpixels(rng, 300)
             cam = GenericCamera.central([0, 0, 0], PIN.unproject(sp)[0], width=W, height=H, pixels=sp)
             q = _subpixels(rng, 100, margin=25.0)
+        else:
+            sp = _subpixels(rng, 300)
+            s = 0.05 * np.sin(sp[:, 0] / 40.0)
+            cam = GenericCamera.axial([0, 0, 0], [1.0, 0.2, 0.0], s, PIN.unproject(sp)[0],
+                                      width=W, height=H, pixels=sp)
+            q = _subpixels(rng, 100, margin=25.0)
         rays, valid = cam.rays(q)
         q, rays = q[valid], rays[valid]
-        assert len(q) > 200 or build == "scattered"
+        assert len(q) > 200 or build.startswith("scattered")
         X = rays.points_at(rng.uniform(0.5, 20.0, len(q)))
         p, ok, dist = cam.project(X)
         assert ok.all()
