@@ -212,6 +212,20 @@ class TestProject:
         assert abs(p[0, 0] - (PIN.cx - PIN.fx / 2.9)) < 1e-9
         assert abs(p[1, 0] - (PIN.cx + PIN.fx / 2.9)) < 0.05
 
+    def test_restart_after_a_failed_start(self, monkeypatch):
+        """Where refinement from the best start fails, project retries from the next ones."""
+        cam = _two_sided_rig()
+        X = np.array([[-1.0, 0.0, 3.0], [-1.0, 0.5, -4.0]])
+        p_true, ok_true, _ = cam.project(X)
+        assert ok_true.all()
+        bad = np.array([-50.0, -50.0])  # outside the grid: refinement cannot start there
+        assert not cam._refine(X[:1], bad[None].copy(), None)[2][0]
+        real = cam._start_pixels
+        monkeypatch.setattr(cam, "_start_pixels", lambda X, k: np.concatenate(
+            [np.broadcast_to(bad, (len(X), 1, 2)), real(X, k - 1)], axis=1))
+        p, ok, _ = cam.project(X)
+        assert ok.all() and np.abs(p - p_true).max() < 1e-9
+
     def test_max_distance(self):
         """Outside the field of view: rejected by default, the closest pixel with max_distance=inf."""
         cam = _central(center=(0.0, 0.0, 0.0))

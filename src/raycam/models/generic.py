@@ -44,6 +44,7 @@ _MIN_COS = 0.1  # below this d . r the homogeneous scale is frozen (see the modu
 _ON_GRID_TOL = 1e-9  # in grid steps: how close a pixel must be to a node of a 1-sample axis
 _GN_ITERS = 50
 _MAX_CANDIDATES = 1024  # rays tried (a strided subset) to start the non-central projection
+_N_STARTS = 4  # project restarts from the next-best start where refinement fails
 _RBF_GLOBAL_MAX = 1000  # up to this many scattered samples the RBF is global, else local
 _RBF_NEIGHBORS = 64
 _FD_STEP_PX = 1e-3  # central differences for the derivatives of the scattered interpolant
@@ -488,10 +489,11 @@ class GenericCamera:
 
     # ------------------------------------------------------------ projection
 
-    def _start_pixels(self, X: NDArray) -> NDArray:
-        """A calibrated sample per point to start the projection from."""
+    def _start_pixels(self, X: NDArray, k: int) -> NDArray:
+        """(N,k,2) calibrated sample pixels to start the projection from, best first."""
         sp = self.sample_pixels if self.grid is None else self.grid.pixels().reshape(-1, 2)
         cal = np.flatnonzero(self._m)
+        k = min(k, len(cal))
         d = self._flat(self.directions)
         if self.kind == "central":
             if self._kdtree is None:
@@ -500,17 +502,18 @@ class GenericCamera:
                 self._kdtree = cKDTree(d[cal])
             t = X - self.center
             t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-300)
-            _, k = self._kdtree.query(t)
-            return sp[cal[k]]
-        # axial / non-central: the sample whose ray passes closest, from a strided subset
+            _, best = self._kdtree.query(t, k=k)
+            return sp[cal[best.reshape(len(X), k)]]
+        # axial / non-central: the samples whose rays pass closest, from a strided subset
         cand = cal[:: max(1, -(-len(cal) // _MAX_CANDIDATES))]
+        k = min(k, len(cand))
         if self.kind == "axial":
             o = self.axis_point + self._flat(self.axis_position)[cand, None] * self.axis_direction
         else:
             o = self._flat(self.points)[cand]
         dc = d[cand]
         od, oo = np.sum(o * dc, axis=1), np.sum(o * o, axis=1)
-        best = np.empty(len(X), dtype=np.int64)
+        best = np.empty((len(X), k), dtype=np.int64)
         chunk = max(1, 4_000_000 // len(cand))
         for s in range(0, len(X), chunk):
             Xc = X[s : s + chunk]
@@ -520,7 +523,10 @@ class GenericCamera:
             dist2 = w2 - lam * lam
             if self.kind == "axial":  # half-rays: behind the axis point counts its distance
                 dist2 = np.where(lam >= 0, dist2, w2)
-            best[s : s + chunk] = np.argmin(dist2, axis=1)
+            top = np.argpartition(dist2, k - 1, axis=1)[:, :k] if k < len(cand) else \
+                np.broadcast_to(np.arange(k), (len(Xc), k))
+            order = np.argsort(np.take_along_axis(dist2, top, axis=1), axis=1)
+            best[s : s + chunk] = np.take_along_axis(top, order, axis=1)
         return sp[cand[best]]
 
     def _residual(self, X: NDArray, p: NDArray):
@@ -534,34 +540,8 @@ class GenericCamera:
              - d[:, :, None] * np.einsum("ni,nij->nj", w, dd)[:, None, :] - lam[:, None, None] * dd)
         return r, J, lam, valid
 
-    def project(self, points: ArrayLike, *, max_distance: float | None = None):
-        """The pixel whose interpolated ray passes through each point.
-
-        Starts from the calibrated sample with the closest direction (central, a KD-tree) or
-        the closest ray (axial, non-central) and refines the sub-pixel position by damped
-        Gauss-Newton on the ray-point distance. A point seen by several pixels (a rig) gets
-        the one reached from the best start.
-
-        Args:
-            points: (N,3) or (3,) points in the camera frame.
-            max_distance: largest remaining ray-point distance (scene units) accepted as a
-                projection; default ``1e-6`` times the distance of the point from the ray's
-                origin as :meth:`rays` returns it (a 1 microradian miss, plus 1e-12 (1 + |X|)).
-                ``np.inf`` returns the closest pixel whatever the miss.
-
-        Returns:
-            pixels: (N,2) (u, v), NaN where not ``valid``.
-            valid: (N,) bool: the pixel lies in the calibrated region, the point is in front
-                of the ray (central and axial) and the miss is within ``max_distance``.
-            ray_point_distance: (N,) the remaining distance, NaN where not ``valid``.
-        """
-        func = "GenericCamera.project"
-        X0 = as_float_array(func, "points", points, [(None, 3), (3,)])
-        if max_distance is not None:
-            max_distance = check_positive(func, "max_distance", max_distance, allow_zero=True) \
-                if max_distance != np.inf else np.inf
-        X = np.atleast_2d(X0)
-        p = self._start_pixels(X).astype(np.float64)
+    def _refine(self, X: NDArray, p: NDArray, max_distance: float | None):
+        """Damped Gauss-Newton from pixels p (N,2): pixels, distance (N,), valid (N,)."""
         r, J, lam, ok = self._residual(X, p)
         cost = np.sum(r * r, axis=1)
         active = np.flatnonzero(ok & (cost > 0))
@@ -599,6 +579,47 @@ class GenericCamera:
         valid = ok & (dist <= tol)
         if self.kind != "noncentral":
             valid &= lam > 0
+        return p, dist, valid
+
+    def project(self, points: ArrayLike, *, max_distance: float | None = None):
+        """The pixel whose interpolated ray passes through each point.
+
+        Starts from the calibrated sample with the closest direction (central, a KD-tree) or
+        the closest ray (axial, non-central) and refines the sub-pixel position by damped
+        Gauss-Newton on the ray-point distance; where that fails, restarts from the next
+        best samples (4 starts in all). A point seen by several pixels (a rig) gets
+        the one reached from the best start.
+
+        Args:
+            points: (N,3) or (3,) points in the camera frame.
+            max_distance: largest remaining ray-point distance (scene units) accepted as a
+                projection; default ``1e-6`` times the distance of the point from the ray's
+                origin as :meth:`rays` returns it (a 1 microradian miss, plus 1e-12 (1 + |X|)).
+                ``np.inf`` returns the closest pixel whatever the miss.
+
+        Returns:
+            pixels: (N,2) (u, v), NaN where not ``valid``.
+            valid: (N,) bool: the pixel lies in the calibrated region, the point is in front
+                of the ray (central and axial) and the miss is within ``max_distance``.
+            ray_point_distance: (N,) the remaining distance, NaN where not ``valid``.
+        """
+        func = "GenericCamera.project"
+        X0 = as_float_array(func, "points", points, [(None, 3), (3,)])
+        if max_distance is not None:
+            max_distance = check_positive(func, "max_distance", max_distance, allow_zero=True) \
+                if max_distance != np.inf else np.inf
+        X = np.atleast_2d(X0)
+        starts = self._start_pixels(X, _N_STARTS)
+        p = np.full((len(X), 2), np.nan)
+        dist = np.full(len(X), np.nan)
+        valid = np.zeros(len(X), dtype=bool)
+        todo = np.arange(len(X))
+        for k in range(starts.shape[1]):  # restart from the next-best sample where it failed
+            pk, dk, ok = self._refine(X[todo], starts[todo, k].astype(np.float64), max_distance)
+            p[todo], dist[todo], valid[todo] = pk, dk, ok
+            todo = todo[~ok]
+            if todo.size == 0:
+                break
         p[~valid] = np.nan
         dist = np.where(valid, dist, np.nan)
         if X0.ndim == 1:
