@@ -376,3 +376,12 @@ def test_central_1d_rays_are_coplanar(rng):
 def test_misaligned_mirror_is_only_slightly_noncentral(rng):
     _, rms = _point_fit_rms(_rays("hyperbolic-mirror-misaligned", rng))
     assert 1e-5 < rms < 2e-3  # 2 mm pinhole offset: sub-millimetre miss of the best centre
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_empty_inputs(name):
+    d = dev(name)
+    rays, ok = d.rays(np.zeros((0, 2)))
+    assert len(rays) == 0 and ok.shape == (0,)
+    uv, ok = d.project(np.zeros((0, 3)))
+    assert uv.shape == (0, 2) and ok.shape == (0,)

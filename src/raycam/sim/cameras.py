@@ -146,6 +146,8 @@ class Device:
         return [self.project(points)]
 
     def _project_verified(self, X: _F) -> tuple[_F, _B]:
+        if len(X) == 0:
+            return np.zeros((0, 2)), np.zeros(0, dtype=bool)
         with np.errstate(invalid="ignore", divide="ignore"):
             uv, valid = self._project(X)
         uv = np.where(valid[:, None], uv, np.nan)
@@ -196,7 +198,7 @@ class Device:
 # numerical projection helpers shared by devices without a closed-form inverse
 # ----------------------------------------------------------------------------------------
 def radial_project(trace: Callable[[_F], tuple[_F, _F, _B]], X: _F, cx: float, cy: float,
-                   r_max: float, n_samples: int = 64, n_bisect: int = 60) -> tuple[_F, _B]:
+                   r_max: float, n_samples: int = 40, n_bisect: int = 36) -> tuple[_F, _B]:
     """Project through a device symmetric about the z axis, whose image is centred at (cx, cy).
 
     The pixel at radius r and azimuth phi has a ray in the meridian plane of azimuth phi, so
@@ -204,7 +206,7 @@ def radial_project(trace: Callable[[_F], tuple[_F, _F, _B]], X: _F, cx: float, c
     h(r) = signed angle from the ray direction to (X - origin) in that plane. h is sampled
     on [0, r_max] (denser near r_max, where mirrors graze), the first sign change with
     |h| < 2.5 rad on both sides is kept (a wrap of +-pi marks the backward half-line, not a
-    root) and bisected to machine precision.
+    root), bisected 36 times (a bracket of ~1e-10 px) and finished by one regula-falsi step.
     """
     N = len(X)
     rho = np.hypot(X[:, 0], X[:, 1])
@@ -228,7 +230,7 @@ def radial_project(trace: Callable[[_F], tuple[_F, _F, _B]], X: _F, cx: float, c
         return ang.reshape(shape), (ok & np.isfinite(ang)).reshape(shape)
 
     t = np.linspace(0.0, 1.0, n_samples)
-    r_grid = r_max * (1.0 - (1.0 - t) ** 2)
+    r_grid = r_max * (1.0 - 1e-12) * (1.0 - (1.0 - t) ** 2)  # the rim itself may round outside
     H, ok = h(np.broadcast_to(r_grid, (N, n_samples)).copy())
     good = ok[:, :-1] & ok[:, 1:] & (np.abs(H[:, :-1]) < 2.5) & (np.abs(H[:, 1:]) < 2.5)
     good &= np.sign(H[:, :-1]) * np.sign(H[:, 1:]) <= 0
@@ -236,13 +238,17 @@ def radial_project(trace: Callable[[_F], tuple[_F, _F, _B]], X: _F, cx: float, c
     k = np.argmax(good, axis=1)
     lo, hi = r_grid[k], r_grid[k + 1]
     h_lo = H[np.arange(N), k]
+    h_hi = H[np.arange(N), k + 1]
     for _ in range(n_bisect):
         mid = 0.5 * (lo + hi)
         h_mid, _ = h(mid)
         same = np.sign(h_mid) * np.sign(h_lo) > 0
         lo, h_lo = np.where(same, mid, lo), np.where(same, h_mid, h_lo)
-        hi = np.where(same, hi, mid)
-    r = 0.5 * (lo + hi)
+        hi, h_hi = np.where(same, hi, mid), np.where(same, h_hi, h_mid)
+    # one regula-falsi step in the tiny bracket (h is linear there); the midpoint if flat
+    den = h_hi - h_lo
+    sec = lo - h_lo * (hi - lo) / np.where(den != 0, den, 1.0)
+    r = np.where((den != 0) & (sec >= lo) & (sec <= hi), sec, 0.5 * (lo + hi))
     uv = np.stack([cx + r * c, cy + r * s], 1)
     return uv, found
 
@@ -464,9 +470,10 @@ def quadric_first_hit(o: _F, d: _F, Q: _F, ok: Callable[[_F], _B]) -> _F:
     """
     oh = np.c_[o, np.ones(len(o))]
     dh = np.c_[d, np.zeros(len(d))]
-    A = np.einsum("ni,ij,nj->n", dh, Q, dh)
-    B = np.einsum("ni,ij,nj->n", dh, Q, oh)
-    C = np.einsum("ni,ij,nj->n", oh, Q, oh)
+    Qo = oh @ Q  # Q is symmetric
+    A = np.einsum("ni,ni->n", dh @ Q, dh)
+    B = np.einsum("ni,ni->n", Qo, dh)
+    C = np.einsum("ni,ni->n", Qo, oh)
     disc = B * B - A * C
     with np.errstate(invalid="ignore", divide="ignore"):
         q = -(B + np.where(B >= 0, 1.0, -1.0) * np.sqrt(disc))
@@ -583,7 +590,7 @@ class Catadioptric(Device):
             return self._central_candidate(X, extended=False)
         if self.radial:
             cx, cy = (self.K[0, 2], self.K[1, 2]) if self.K is not None else self.ortho_center
-            return radial_project(self._trace, X, cx, cy, self.image_radius * (1 - 1e-12))
+            return radial_project(self._trace, X, cx, cy, self.image_radius)
         # Newton on the mirror continued beyond its rim (smooth there), from the guide's exact
         # projection; the verification in Device.project then applies the rim.
         uv0, ok0 = self._guide._central_candidate(X, extended=True)
