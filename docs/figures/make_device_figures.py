@@ -26,7 +26,7 @@ from raycam.geometry import point_on_line  # noqa: E402
 RAY_LENGTH = {"pinhole": 0.6, "central-1d": 0.6, "fisheye": 0.5, "fisheye-noncentral": 0.5,
               "spherical-mirror": 0.12, "hyperbolic-mirror": 0.1, "hyperbolic-mirror-misaligned": 0.1,
               "parabolic-mirror": 0.08, "stereo-rig": 0.5, "three-camera-rig": 0.5, "x-slit": 0.25,
-              "pushbroom": 0.5}
+              "pushbroom": 0.5, "noncentral-1d": 0.12}
 
 
 def fan_pixels(dev: sim.Device, n: int = 9) -> np.ndarray:

@@ -11,7 +11,7 @@ from raycam.geometry import Rays, point_line_distance, reciprocal_product
 NAMES = [
     "pinhole", "fisheye", "fisheye-noncentral", "spherical-mirror", "hyperbolic-mirror",
     "hyperbolic-mirror-misaligned", "parabolic-mirror", "stereo-rig", "three-camera-rig",
-    "x-slit", "pushbroom", "central-1d",
+    "x-slit", "pushbroom", "central-1d", "noncentral-1d",
 ]
 CLASSES = {"noncentral", "central", "single-ray", "axial", "central-1d", "x-slit",
            "two-coplanar-lines", "noncentral-1d"}
@@ -328,7 +328,8 @@ def test_true_entities_meet_all_rays(name, rng):
     for line in ent["lines"]:
         assert np.abs(reciprocal_product(L, line)).max() < 1e-12
     n_entities = len(ent["points"]) + len(ent["lines"])
-    expected = {"central": 1, "axial": 1, "x-slit": 2, "central-1d": 2, "noncentral": 0}[d.true_class]
+    expected = {"central": 1, "axial": 1, "x-slit": 2, "central-1d": 2, "noncentral-1d": 3,
+                "noncentral": 0}[d.true_class]
     assert n_entities == expected
 
 
@@ -368,9 +369,24 @@ def test_xslit_devices_have_two_lines(name, rng):
     assert sv[-1] < 1e-12 and sv[-2] < 1e-12 and sv[-3] > 1e-6 * sv[0]
 
 
-def test_central_1d_rays_are_coplanar(rng):
-    rays = _rays("central-1d", rng)
-    assert np.abs(rays.directions[:, 1]).max() < 1e-15 and np.abs(rays.origins).max() == 0
+@pytest.mark.parametrize("name", ["central-1d", "noncentral-1d"])
+def test_1d_rays_are_coplanar(name, rng):
+    rays = _rays(name, rng)
+    assert np.abs(rays.directions[:, 1]).max() < 1e-15 and np.abs(rays.origins[:, 1]).max() < 1e-15
+    # v is not a coordinate of a line sensor: any |v| <= 0.5 gives the row's ray
+    r0, _ = dev(name).rays([[100.0, 0.0]])
+    r1, ok = dev(name).rays([[100.0, 0.49]])
+    assert ok.all() and np.array_equal(r0.directions, r1.directions)
+
+
+def test_noncentral_1d_witnesses_have_no_common_point():
+    L = dev("noncentral-1d").entities["lines"]
+    d, m = L[:, :3], L[:, 3:]
+    assert np.allclose(d[:, 1], 0) and np.allclose(m[:, [0, 2]], 0)  # all in the plane y = 0
+    # a common point X would satisfy X x d_i = m_i for all three lines: least squares misses
+    A = np.concatenate([-np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]]) for v in d])
+    X = np.linalg.lstsq(A, m.ravel(), rcond=None)[0]
+    assert np.linalg.norm(A @ X - m.ravel()) > 1e-3  # metres; rounding would be ~1e-17
 
 
 def test_misaligned_mirror_is_only_slightly_noncentral(rng):

@@ -139,7 +139,7 @@ def test_dense_observations_lie_on_the_pixel_rays(name, tname, rng):
         assert o.point_ids is None
 
 
-@pytest.mark.parametrize("name", [n for n in sim.DEVICES if n != "central-1d"])
+@pytest.mark.parametrize("name", [n for n in sim.DEVICES if not n.endswith("-1d")])
 def test_sparse_observations_are_the_seen_corners(name, rng):
     d, t = dev(name), TARGETS["two-planes"]()
     poses = sim.random_target_poses(d, t, 2, rng)

@@ -7,11 +7,11 @@ from .cameras import (
     Catadioptric,
     Device,
     Fisheye,
-    LineCamera,
     NoncentralFisheye,
     Pinhole,
     Pushbroom,
     Rig,
+    Row,
     XSlit,
 )
 from .registry import DEVICES, device

@@ -32,7 +32,7 @@ from ..geometry import Pose, Rays, plucker_from_rays
 __all__ = [
     "Device",
     "Pinhole",
-    "LineCamera",
+    "Row",
     "Fisheye",
     "NoncentralFisheye",
     "Catadioptric",
@@ -336,37 +336,40 @@ class Pinhole(Device):
         return f"fx={K[0, 0]:g}, fy={K[1, 1]:g}, cx={K[0, 2]:g}, cy={K[1, 2]:g}"
 
 
-class LineCamera(Pinhole):
-    """One row of a pinhole camera (central 1D): a line sensor of ``width`` pixels.
+class Row(Device):
+    """One row of another device: a line sensor of ``base.width`` pixels.
 
-    The sensor has no second coordinate: the ray of (u, v) is the ray of (u, 0) for
-    |v| <= 0.5, so every ray lies in the plane y = 0 through the centre. Points off that
-    plane are not seen (``project`` marks them invalid).
+    The sensor has no second coordinate: the ray of (u, v) is the base device's ray of
+    (u, ``row``) for |v| <= 0.5. Points the row does not see (off its ray surface) are
+    invalid in ``project``. One row of a pinhole is central 1D (rays through one point, in
+    one plane); the row through the centre of a spherical-mirror image is non-central 1D
+    (rays in the meridian plane, not concurrent).
     """
 
-    name = "central-1d"
-
-    def __init__(self, f: float, cx: float, width: int):
-        f = check_positive("LineCamera", "f", f)
-        super().__init__(np.array([[f, 0.0, cx], [0.0, f, 0.0], [0.0, 0.0, 1.0]]), width, 1)
-
-    true_class = "central-1d"
+    def __init__(self, name: str, base: Device, row: float, true_class: str, entities: dict[str, _F],
+                 description: str):
+        super().__init__(base.width, 1)
+        if not -0.5 <= row <= base.height - 0.5:
+            raise ValueError(f"Row: row must be inside the base image, got {row!r}")
+        self.name, self.base, self.row = name, base, float(row)
+        self.true_class = true_class
+        self._entities = entities
+        self._description = description
 
     @property
     def entities(self) -> dict[str, _F]:
-        # the centre, and a line in the ray plane y = 0 not through the centre (any such line)
-        return {"points": np.zeros((1, 3)), "lines": plucker_from_rays([0.0, 0.0, 1.0], [1.0, 0.0, 0.0])[None]}
+        return {k: v.copy() for k, v in self._entities.items()}
 
     def _trace(self, uv: _F) -> tuple[_F, _F, _B]:
-        return super()._trace(np.c_[uv[:, 0], np.zeros(len(uv))])
+        return self.base._trace_checked(np.c_[uv[:, 0], np.full(len(uv), self.row)])
 
     def _project(self, X: _F) -> tuple[_F, _B]:
-        uv, ok = super()._project(X)
-        uv[:, 1] = 0.0
-        return uv, ok & (np.abs(X[:, 1]) <= _VERIFY_TOL * np.linalg.norm(X, axis=1))
+        uv, ok = self.base._project_verified(X)
+        ok &= np.abs(uv[:, 1] - self.row) <= 1e-6
+        return np.c_[uv[:, 0], np.zeros(len(uv))], ok
 
     def _describe(self) -> str:
-        return f"f={self.K[0, 0]:g}, cx={self.K[0, 2]:g}, rays in the plane y=0"
+        return self._description
 
 
 class Fisheye(Device):

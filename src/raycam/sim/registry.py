@@ -17,11 +17,11 @@ from .cameras import (
     Catadioptric,
     Device,
     Fisheye,
-    LineCamera,
     NoncentralFisheye,
     Pinhole,
     Pushbroom,
     Rig,
+    Row,
     XSlit,
     quadric_first_hit,
 )
@@ -211,9 +211,27 @@ def pushbroom(width: int = 400, height: int = 300, f: float = 350.0, speed: floa
     return Pushbroom(f, speed, width, height)
 
 
-def central_1d(width: int = 640, f: float = 500.0) -> LineCamera:
-    """One row of pixels of a pinhole: rays through one point, in one plane."""
-    return LineCamera(f, (width - 1) / 2.0, width)
+def central_1d(width: int = 640, f: float = 500.0) -> Row:
+    """One row of pixels of a pinhole: rays through one point, in one plane (y = 0)."""
+    f = check_positive("device('central-1d')", "f", f)
+    base = Pinhole(_K(f, (width - 1) / 2.0, 0.0), width, 1)
+    # witnesses: the centre, and a line of the ray plane y = 0 not through the centre
+    ent = {"points": np.zeros((1, 3)), "lines": np.array([[1.0, 0.0, 0.0, 0.0, 1.0, 0.0]])}
+    return Row("central-1d", base, 0.0, "central-1d", ent,
+               f"one pinhole row, f={f:g} px, cx={(width - 1) / 2.0:g}: rays through (0,0,0) in the plane y=0")
+
+
+def noncentral_1d(width: int = 480, radius: float = 0.05, distance: float = 0.15) -> Row:
+    """The row through the image centre of the spherical mirror: rays in the meridian plane
+    y = 0, not concurrent (spherical aberration)."""
+    base = spherical_mirror(width, width, radius, distance)
+    X, Z = np.eye(3)[0], np.eye(3)[2]
+    # witnesses: three lines of the ray plane y = 0 without a common point
+    lines = np.array([np.r_[Z, 0.0, 0.0, 0.0], np.r_[X, 0.0, 0.0, 0.0],
+                      np.r_[(X + Z) / np.sqrt(2), np.cross(distance * Z, (X + Z) / np.sqrt(2))]])
+    return Row("noncentral-1d", base, (width - 1) / 2.0, "noncentral-1d", {"points": np.zeros((0, 3)), "lines": lines},
+               f"the central row of spherical-mirror({width}x{width}, radius={radius:g}, distance={distance:g}): "
+               "rays in the meridian plane y=0, not through one point")
 
 
 DEVICES: dict[str, Callable[..., Device]] = {
@@ -229,6 +247,7 @@ DEVICES: dict[str, Callable[..., Device]] = {
     "x-slit": x_slit,
     "pushbroom": pushbroom,
     "central-1d": central_1d,
+    "noncentral-1d": noncentral_1d,
 }
 
 
