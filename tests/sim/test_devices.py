@@ -401,3 +401,25 @@ def test_empty_inputs(name):
     assert len(rays) == 0 and ok.shape == (0,)
     uv, ok = d.project(np.zeros((0, 3)))
     assert uv.shape == (0, 2) and ok.shape == (0,)
+
+
+# peers as oracles ---------------------------------------------------------------------
+def test_pinhole_matches_opencv(rng):
+    cv2 = pytest.importorskip("cv2")
+    d = sim.device("pinhole", f=612.0, cx=300.2, cy=251.7)
+    X = rng.uniform([-1, -1, 1], [1, 1, 4], (500, 3))
+    ours, ok = d.project(X)
+    theirs = cv2.projectPoints(X, np.zeros(3), np.zeros(3), d.K, None)[0].reshape(-1, 2)
+    assert np.abs(ours[ok] - theirs[ok]).max() < 1e-9 and ok.mean() > 0.5
+
+
+def test_fisheye_matches_opencv_equidistant(rng):
+    """OpenCV's fisheye model with zero distortion is r = f theta (theta < pi/2 there)."""
+    cv2 = pytest.importorskip("cv2")
+    d = sim.device("fisheye", fov_deg=170.0)
+    dirs = rng.normal(size=(500, 3))
+    dirs[:, 2] = np.abs(dirs[:, 2]) + 0.2
+    ours, ok = d.project(dirs)
+    K = np.array([[d.f, 0, d.cx], [0, d.f, d.cy], [0, 0, 1.0]])
+    theirs = cv2.fisheye.projectPoints(dirs[None], np.zeros(3), np.zeros(3), K, np.zeros(4))[0].reshape(-1, 2)
+    assert ok.all() and np.abs(ours - theirs).max() < 1e-9
