@@ -286,11 +286,15 @@ def test_noncentral_fisheye_pupil(rng):
 
 def test_xslit_rays_meet_both_slits(rng):
     d = sim.device("x-slit", z1=0.03, z2=0.09)
-    rays, _ = d.rays(sample_pixels(d, rng))
-    lam1 = 0.03 / rays.directions[:, 2]
-    lam2 = 0.09 / rays.directions[:, 2]
-    assert np.allclose(rays.points_at(lam1)[:, 1], 0.0, atol=1e-15)  # slit 1: y = 0 at z1
-    assert np.allclose(rays.points_at(lam2)[:, 0], 0.0, atol=1e-15)  # slit 2: x = 0 at z2
+    uv = sample_pixels(d, rng)
+    rays, _ = d.rays(uv)
+    o, dz = rays.origins, rays.directions[:, 2]
+    assert np.allclose(o[:, 2], 0.09)  # the ray leaves the camera at the farther slit
+    assert np.allclose(rays.points_at((0.03 - o[:, 2]) / dz)[:, 1], 0.0, atol=1e-15)  # slit 1: y = 0 at z1
+    assert np.allclose(o[:, 0], 0.0, atol=1e-15)  # slit 2: x = 0 at z2
+    # and back on the sensor z = 0 at the pixel's position
+    sensor = rays.points_at(-o[:, 2] / dz)
+    assert np.allclose(sensor[:, :2] / d.pitch + [d.cx, d.cy], uv, atol=1e-9) and np.allclose(sensor[:, 2], 0, atol=1e-15)
 
 
 # true classes, geometrically ----------------------------------------------------------

@@ -327,9 +327,9 @@ class Pinhole(Device):
         return np.zeros_like(d), d, np.ones(len(uv), dtype=bool)
 
     def _project(self, X: _F) -> tuple[_F, _B]:
-        p = X @ self.K.T
         z = X[:, 2]
-        return p[:, :2] / np.where(z > 0, z, 1.0)[:, None], (z > 0) & self._in_image(p[:, :2] / np.where(z > 0, z, 1.0)[:, None])
+        uv = (X @ self.K.T)[:, :2] / np.where(z > 0, z, 1.0)[:, None]
+        return uv, z > 0
 
     def _describe(self) -> str:
         K = self.K
@@ -692,7 +692,8 @@ class XSlit(Device):
     The sensor point p = (pitch (u - cx), pitch (v - cy), 0) sees along the unique line
     through p meeting both slits, X(z) = (p_x (1 - z/z2), p_y (1 - z/z1), z), so its
     direction is (-p_x / z2, -p_y / z1, 1) (the image is inverted, as behind a pinhole).
-    Points are seen when beyond both slits (z > max(z1, z2)); projection is exact.
+    The ray starts where it leaves the camera, at the farther slit (z = max(z1, z2)), so
+    the points in front of it are those beyond both slits; projection is exact.
     """
 
     name = "x-slit"
@@ -714,7 +715,8 @@ class XSlit(Device):
 
     def _trace(self, uv: _F) -> tuple[_F, _F, _B]:
         px, py = self.pitch * (uv[:, 0] - self.cx), self.pitch * (uv[:, 1] - self.cy)
-        o = np.stack([px, py, np.zeros(len(uv))], 1)
+        z = max(self.z1, self.z2)
+        o = np.stack([px * (1 - z / self.z2), py * (1 - z / self.z1), np.full(len(uv), z)], 1)
         d = _unit(np.stack([-px / self.z2, -py / self.z1, np.ones(len(uv))], 1))
         return o, d, np.ones(len(uv), dtype=bool)
 
