@@ -427,3 +427,22 @@ def test_fisheye_matches_opencv_equidistant(rng):
     K = np.array([[d.f, 0, d.cx], [0, d.f, d.cy], [0, 0, 1.0]])
     theirs = cv2.fisheye.projectPoints(dirs[None], np.zeros(3), np.zeros(3), K, np.zeros(4))[0].reshape(-1, 2)
     assert ok.all() and np.abs(ours - theirs).max() < 1e-9
+
+
+@pytest.mark.parametrize("name,params", [
+    ("fisheye", {"fov_deg": 120.0, "width": 300, "height": 200}),
+    ("fisheye-noncentral", {"fov_deg": 220.0, "pupil_shift": -0.01, "width": 200, "height": 200}),
+    ("spherical-mirror", {"radius": 0.02, "distance": 0.5, "width": 201, "height": 151}),
+    ("spherical-mirror", {"radius": 0.1, "distance": 0.11, "width": 200, "height": 200}),
+    ("hyperbolic-mirror", {"a": 0.01, "c": 0.05, "max_elevation_deg": -10.0, "width": 200, "height": 200}),
+    ("hyperbolic-mirror-misaligned", {"offset": (0.0, -0.003, 0.004), "width": 200, "height": 200}),
+    ("parabolic-mirror", {"h": 0.05, "focus_distance": 0.2, "max_elevation_deg": 40.0, "width": 200, "height": 200}),
+    ("x-slit", {"z1": 0.1, "z2": 0.02}),
+])
+def test_roundtrip_other_parameters(name, params, rng):
+    d = sim.device(name, **params)
+    uv = sample_pixels(d, rng, 200)
+    rays, _ = d.rays(uv)
+    X = rays.points_at(rng.uniform(0.2, 5.0, len(uv)))
+    pix, ok = d.project(X)
+    assert ok.all() and np.abs(pix - uv).max() < 1e-9
