@@ -446,3 +446,13 @@ def test_roundtrip_other_parameters(name, params, rng):
     X = rays.points_at(rng.uniform(0.2, 5.0, len(uv)))
     pix, ok = d.project(X)
     assert ok.all() and np.abs(pix - uv).max() < 1e-9
+
+
+def test_line_sensor_rims():
+    c1 = dev("central-1d")
+    _, ok = c1.rays([[-0.5, 0.0], [-0.5 - 1e-9, 0.0], [c1.width - 0.5, 0.5], [c1.width - 0.5, 0.5 + 1e-9]])
+    assert ok.tolist() == [True, False, True, False]
+    n1 = dev("noncentral-1d")  # the sphere's silhouette, 238 px from the centre of the row
+    c, r = (n1.width - 1) / 2.0, n1.width / 2.0 - 2.0
+    _, ok = n1.rays([[c - r + 1e-6, 0.0], [c - r - 1e-6, 0.0], [c + r - 1e-6, 0.0], [c + r + 1e-6, 0.0]])
+    assert ok.tolist() == [True, False, True, False]
