@@ -236,6 +236,8 @@ def test_observe_errors(rng):
         sim.observe(d, t, poses, rng, pixel_noise_px=-1.0)
     with pytest.raises(ValueError, match="pixels must be integer"):
         sim.observe(d, t, poses, rng, pixels=[[0.5, 1.0]])
+    with pytest.raises(ValueError, match="pixels can only be given for dense"):
+        sim.observe(d, t, poses, rng, dense=False, pixels=[[1.0, 1.0]])
     with pytest.raises(TypeError, match="observe: target must be"):
         sim.observe(d, "board", poses, rng)
     with pytest.raises(TypeError, match="observe: poses must be a list of single Pose"):

@@ -234,6 +234,8 @@ def observe(dev: Device, target: Target, poses: list[Pose], rng: np.random.Gener
     coverage = check_positive(func, "coverage", coverage)
     if coverage > 1:
         raise ValueError(f"{func}: coverage must be in (0, 1], got {coverage!r}")
+    if pixels is not None and not dense:
+        raise ValueError(f"{func}: pixels can only be given for dense observations (sparse ones are the corners)")
     if dense:
         if pixels is None:
             grid = dev.pixels(step)
