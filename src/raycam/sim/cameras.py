@@ -111,6 +111,7 @@ class Device:
         Returns:
             Rays (N) in the device frame (invalid rows NaN) and valid (N,) bool: inside the
             image and seeing something (inside the mirror rim, image circle, sub-image).
+            Select ``rays[valid]`` before transforming (``Pose.apply`` rejects NaN).
         """
         uv = np.atleast_2d(as_float_array(f"{self.name}.rays", "pixels", pixels, [(None, 2), (2,)]))
         o, d, valid = self._trace_checked(uv)
