@@ -250,7 +250,7 @@ class _Session:
         o, d, ok = _fit_rays(self.model, X, Vp, self.centre, self.min_extent)
         if self.fallback is not None:
             fo, fd, fok = self.fallback
-            weak = (Vp.sum(axis=0) < 3) & fok
+            weak = (~ok | (Vp.sum(axis=0) < 3)) & fok
             o[weak], d[weak], ok[weak] = fo[weak], fd[weak], True
         return o, d, ok
 

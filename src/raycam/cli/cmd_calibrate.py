@@ -36,7 +36,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     src.add_argument("--input", help="correspondence file written by raycam.capture.save_correspondences")
     p.add_argument("--model", choices=("central", "noncentral", "both"), default="both", help="camera model (default both)")
     sim = p.add_argument_group("simulation")
-    sim.add_argument("--images", type=int, default=16, help="images of the target (default 16)")
+    sim.add_argument("--images", type=int, default=20, help="images of the target (default 20)")
     sim.add_argument("--step", type=int, default=4, help="calibrate every STEP-th pixel (default 4)")
     sim.add_argument("--noise-px", type=float, default=0.2, help="pixel (decoding) noise sigma (default 0.2)")
     sim.add_argument("--target", choices=("grid", "object3d"), default="grid", help="calibration object (default grid)")

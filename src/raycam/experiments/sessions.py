@@ -27,7 +27,7 @@ def _frame_facing(z: np.ndarray, rng: np.random.Generator) -> np.ndarray:
 
 def calibration_session(dev, target, n: int, rng: np.random.Generator, *, n_initial: int = 4,
                         distance_radii: tuple[float, float] = (1.5, 4.0), tilt_rad: tuple[float, float] = (0.35, 0.7),
-                        reach: float = 0.8, min_visible: float = 0.3, max_tries: int = 200) -> list[Pose]:
+                        reach: float = 0.4, min_visible: float = 0.3, max_tries: int = 200) -> list[Pose]:
     """``n`` poses ``cam_from_target`` that cover the device's field of view with overlap.
 
     Args:
