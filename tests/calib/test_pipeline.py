@@ -41,7 +41,29 @@ def test_noncentral_axial_device_starts_central_noise_free(rng):
     assert "CAMERA_AXIAL" in cal.diagnosis or "CAMERA_CENTRAL" in cal.diagnosis
     err = calibration_errors(cal, corr, dev, poses)
     assert err["rotation_deg"]["max"] < 1e-6
-    assert err["ray_distance"]["p90"] < 1e-8
+    # free lines (pixels seen in >= 3 posed images, or 2 far enough apart) are exact; the
+    # others keep the central ray, off by the entrance pupil's travel (5 mm) at most
+    free = cal.valid & (cal.n_observations >= 3)
+    d = _line_errors(cal, corr, dev, poses, free)
+    assert free.sum() > 100 and np.max(d) < 1e-9
+    two = cal.valid & (cal.n_observations == 2)
+    assert np.median(_line_errors(cal, corr, dev, poses, two)) < 1e-9
+    once = cal.valid & (cal.n_observations == 1)
+    assert np.max(_line_errors(cal, corr, dev, poses, once)) < 5e-3
+
+
+def _line_errors(cal, corr, dev, poses, sel):
+    """Distance of each selected calibrated line to the true ray, at the true ray's origin and
+    0.5 m along it (device frame)."""
+    dev_from_ref = poses[cal.reference_image]
+    truth, _ = dev.rays(corr.pixel_positions[sel])
+    o = dev_from_ref.apply(cal.rays.origins[sel])
+    d = dev_from_ref.apply_rotation(cal.rays.directions[sel])
+    out = []
+    for lam in (0.0, 0.5):
+        X = truth.origins + lam * truth.directions
+        out.append(np.linalg.norm(np.cross(X - o, d), axis=1))
+    return np.max(out, axis=0)
 
 
 def test_central_noise_statistics(rng):

@@ -114,6 +114,8 @@ class Calibration:
         reference_image: the image whose object frame is the gauge (reference frame).
         rays: (n_pixels,) rays in the reference frame, NaN rows where not ``valid``.
         valid: (n_pixels,) bool, pixels with a ray.
+        n_observations: (n_pixels,) int, posed images that observe each pixel (a non-central
+            model started from the central one keeps central rays where this is 1).
         centre: (3,) optical centre (central model), else None.
         ref_from_object: (n_images,) batch of poses; NaN for images that were not posed.
         posed: (n_images,) bool.
@@ -131,6 +133,7 @@ class Calibration:
     reference_image: int
     rays: Rays
     valid: NDArray[np.bool_]
+    n_observations: NDArray[np.int64]
     centre: NDArray[np.float64] | None
     ref_from_object: Pose
     posed: NDArray[np.bool_]
@@ -234,8 +237,8 @@ class _Session:
         self.centre: NDArray[np.float64] | None = None
         self.history: list[dict] = []
         self.rejected: set[int] = set()
-        # non-central refinement of a central start: rays with fewer than 3 observations are not
-        # determined as free lines (2 points fit exactly); they keep the central model's ray
+        # non-central refinement of a central start: pixels whose free line is not determined
+        # (one observation, or points too close together) keep the central model's ray
         self.fallback: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]] | None = None
         fin = P[V]
         self.min_extent = opts.min_ray_extent * float(np.linalg.norm(np.ptp(fin, axis=0))) if fin.size else 0.0
@@ -250,7 +253,7 @@ class _Session:
         o, d, ok = _fit_rays(self.model, X, Vp, self.centre, self.min_extent)
         if self.fallback is not None:
             fo, fd, fok = self.fallback
-            weak = (~ok | (Vp.sum(axis=0) < 3)) & fok
+            weak = ~ok & fok
             o[weak], d[weak], ok[weak] = fo[weak], fd[weak], True
         return o, d, ok
 
@@ -337,10 +340,10 @@ class _Session:
     def finish(self, lin: LinearCalibration, diagnosis: str) -> "Calibration":
         opts = self.opts
         ba, rays_idx, obs_img, obs_pix, ba_images = self.adjust(4 * opts.bundle_iterations, loss=opts.loss)
-        o, d, ok = self.rays()
-        # the adjustment's own rays (it re-fits those with too few observations itself)
-        o[rays_idx], d[rays_idx] = ba.rays.origins, ba.rays.directions
-        ok[rays_idx] = ba.valid
+        o, d, ok = self.rays()  # every ray, fitted with the final poses
+        # the adjusted rays as the adjustment left them
+        adj = rays_idx[ba.in_bundle]
+        o[adj], d[adj] = ba.rays.origins[ba.in_bundle], ba.rays.directions[ba.in_bundle]
         out = Rays.__new__(Rays)
         out.origins, out.directions = o, d
         stats = bundle_statistics(ba, self.P[ba_images[obs_img], obs_pix], obs_img)
@@ -351,7 +354,8 @@ class _Session:
                    f"scene), {ba.status}")
         if self.rejected:
             diagnosis += f"; image(s) {sorted(self.rejected)} rejected (pose not found)"
-        return Calibration(self.model, True, "OK", diagnosis, int(self.order[0]), out, ok, self.centre,
+        n_obs = self.V[self.order].sum(axis=0).astype(np.int64)
+        return Calibration(self.model, True, "OK", diagnosis, int(self.order[0]), out, ok, n_obs, self.centre,
                            Pose(self.R, self.t, check=False), self.posed.copy(), tuple(self.order), lin, ba,
                            stats, tuple(self.history))
 
@@ -420,8 +424,8 @@ def calibrate(corr, *, model: Model = "noncentral", options: CalibrationOptions 
             sess.rejected = set(j for j in range(n_img) if not sess.posed[j])
             return sess.finish(central.linear, f"non-central linear method: {tried[0][1]} (nullity of a central "
                                                f"or axial camera); initialised with the central model "
-                                               f"({central.diagnosis}) and refined non-centrally; rays seen in fewer than 3 "
-                                               f"images keep their central estimate")
+                                               f"({central.diagnosis}) and refined non-centrally; pixels whose free line is not "
+                                               f"determined keep their central ray")
         nan_rays = Rays.__new__(Rays)
         nan_rays.origins = np.full((n_pix, 3), np.nan)
         nan_rays.directions = np.full((n_pix, 3), np.nan)
@@ -429,7 +433,7 @@ def calibrate(corr, *, model: Model = "noncentral", options: CalibrationOptions 
         diag = "; ".join(f"images {c}: {st}" for c, st in tried) or "no image set shares enough pixels"
         nan_pose = Pose(np.full((n_img, 3, 3), np.nan), np.full((n_img, 3), np.nan), check=False)
         return Calibration(model, False, last, f"no initial image set calibrated linearly ({diag})", -1,
-                           nan_rays, np.zeros(n_pix, bool), None, nan_pose, np.zeros(n_img, bool), (), None,
+                           nan_rays, np.zeros(n_pix, bool), np.zeros(n_pix, np.int64), None, nan_pose, np.zeros(n_img, bool), (), None,
                            None, None, ())
 
     sess = _Session(model, P, V, opts)
