@@ -123,5 +123,5 @@ def restricted_dimension(rows: Sequence[Sequence[int]], bases: Sequence[ArrayLik
     for B in Bs[1:]:
         K = np.kron(K, B)
     R = K.T @ V
-    s = np.linalg.svd(R, compute_uv=False)
-    return V.shape[1], int(np.sum(s > 1e-9 * s[0]))
+    s = np.linalg.svd(R, compute_uv=False)  # <= 1: V and the bases are orthonormal
+    return V.shape[1], int(np.sum(s > 1e-9))

@@ -178,7 +178,9 @@ def estimate_tensor(lines: ArrayLike, rows: Sequence[Sequence[int]], *, central:
         for B in Bs[1:]:
             K = np.kron(K, B)
         U, sv, _ = np.linalg.svd(K.T @ V, full_matrices=False)
-        V = U[:, sv > 1e-9 * sv[0]]
+        V = U[:, sv > 1e-9]  # singular values <= 1 (orthonormal V and bases)
+        if V.shape[1] == 0:
+            raise ValueError(f"{fn}: rays in these line subspaces cannot observe this tensor (it restricts to 0)")
         shape = tuple(B.shape[1] for B in Bs)
     D = design_matrix(L) @ V
     v, null_dim, s = _null_space(D, relative_tol)
