@@ -335,10 +335,10 @@ def _check_tensor(func: str, T: ArrayLike) -> NDArray[np.float64]:
     return T
 
 
-def contract(T: NDArray[np.float64], L: NDArray[np.float64], skip: int | None = None) -> NDArray[np.float64]:
-    """Contract T ((dim,)*n) with L[i] ((N, dim) per view) on every axis but ``skip``.
+def contract(T: NDArray[np.float64], L: Sequence[NDArray[np.float64]], skip: int | None = None) -> NDArray[np.float64]:
+    """Contract T ((k_1, ..., k_n)) with L[i] ((N, k_i) per view) on every axis but ``skip``.
 
-    Returns (N,) without ``skip``, else (N, dim): the gradient of the form w.r.t. view skip.
+    Returns (N,) without ``skip``, else (N, k_skip): the gradient of the form w.r.t. that view.
     """
     order = [i for i in range(T.ndim) if i != skip]
     out = np.tensordot(L[order[0]], T, axes=([1], [order[0]]))  # (N, remaining axes of T)

@@ -296,10 +296,17 @@ def tensor_residual(T: ArrayLike, lines: ArrayLike) -> NDArray[np.float64]:
     fn = "tensor_residual"
     T = _check_tensor(fn, T)
     L = _normalize(_lines_stack(fn, T, lines))
-    f = contract(T, L)
+    # only the coordinates a tensor uses (a 3-row view uses 3 of 6) enter the contractions
+    active = [np.flatnonzero(np.abs(np.moveaxis(T, i, 0)).reshape(T.shape[0], -1).max(axis=1) > 0) for i in range(T.ndim)]
+    if any(a.size == 0 for a in active):
+        return np.full(L.shape[1], np.nan)
+    Tc = T[np.ix_(*active)]
+    Lc = [L[i][:, a] for i, a in enumerate(active)]
+    f = contract(Tc, Lc)
     g2 = np.zeros_like(f)
     for i in range(T.ndim):
-        g = contract(T, L, skip=i)
+        g = np.zeros_like(L[i])
+        g[:, active[i]] = contract(Tc, Lc, skip=i)
         if T.shape[0] == 6:
             d, m = L[i][:, :3], L[i][:, 3:]
             n1 = np.concatenate([d, np.zeros_like(d)], axis=1)
