@@ -126,3 +126,26 @@ def test_restrict_tensor_matches_form(rng):
     assert restrict_tensor(T, B) @ y2 @ y1 == pytest.approx((B[0] @ y1) @ T @ (B[1] @ y2))
     with pytest.raises(ValueError, match="restrict_tensor: need one line basis per view"):
         restrict_tensor(T, B[:1])
+
+
+def test_axial_16_point_exact_and_noisy(rng):
+    from raycam.tensors.axial import estimate_generalized_essential_axial
+    from raycam.tensors.synthetic import perturb_lines
+
+    poses, L, _ = random_views(rng, 2, 16, "axial")
+    est = estimate_generalized_essential_axial(L[0], L[1])
+    ang, dt = (poses[1] @ poses[0].inverse()).distance_to(est.cam2_from_cam1)
+    assert est.valid and ang < 1e-9 and dt < 1e-9
+    assert not estimate_generalized_essential_axial(L[0, :15], L[1, :15]).valid
+    errs = []
+    for _ in range(10):
+        poses, L, _ = random_views(rng, 2, 100, "axial")
+        Ln = perturb_lines(L, rng, angle_sigma_rad=1e-4, offset_sigma=0.0)
+        Ln[..., 5] = 0.0  # noise that keeps the rays on the axis (noisy positions along it)
+        e = estimate_generalized_essential_axial(Ln[0], Ln[1])
+        errs.append((poses[1] @ poses[0].inverse()).distance_to(e.cam2_from_cam1))
+    errs = np.array(errs)
+    assert np.median(errs[:, 0]) < 5e-3 and np.median(errs[:, 1]) < 5e-2
+    _, Lg, _ = random_views(rng, 2, 20)
+    with pytest.raises(ValueError, match="estimate_generalized_essential_axial: rays of L1 must meet the z-axis"):
+        estimate_generalized_essential_axial(Lg[0], Lg[1])

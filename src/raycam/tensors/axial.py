@@ -18,7 +18,7 @@ such rays are fed to the generic estimator. docs/tensors.md lists the counts.
 
 from __future__ import annotations
 
-from typing import Sequence
+from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -27,12 +27,16 @@ from .._validate import as_float_array
 from .construction import _check_rows
 from .estimation import tensor_subspace
 
+if TYPE_CHECKING:
+    from .estimation import GeneralizedEssentialEstimate
+
 __all__ = [
     "axial_line_subspace",
     "xslit_line_subspace",
     "central_line_subspace",
     "restrict_tensor",
     "restricted_dimension",
+    "estimate_generalized_essential_axial",
 ]
 
 
@@ -125,3 +129,61 @@ def restricted_dimension(rows: Sequence[Sequence[int]], bases: Sequence[ArrayLik
     R = K.T @ V
     s = np.linalg.svd(R, compute_uv=False)  # <= 1: V and the bases are orthonormal
     return V.shape[1], int(np.sum(s > 1e-9))
+
+
+def estimate_generalized_essential_axial(L1: ArrayLike, L2: ArrayLike, *, relative_tol: float = 1e-8,
+                                         axis_tol: float = 1e-6) -> "GeneralizedEssentialEstimate":
+    """Relative pose of two axial cameras from >= 16 correspondences (16-point linear method).
+
+    Each camera's rays must meet its own z-axis (``m_z = 0``; move the axis there with a rigid
+    change of frame first). Then R_33 multiplies only ``d2_z m1_z`` and ``m2_z d1_z`` and is
+    unobservable (the generic 17-point system has a 2-dimensional null space); the 17 other
+    unknowns of ``[[E, R], [R, 0]]`` are estimated linearly, R_33 is completed from the
+    rotation constraint ``r_3 = r_1 x r_2`` (for ``s R``: ``s R_33 = (s r_1 x s r_2)_z / s``),
+    and the pose is read off as in the generic case.
+
+    Args:
+        L1, L2: (N,6) [d, m] rays in each camera's frame, all meeting that frame's z-axis.
+        axis_tol: largest allowed ``|m_z|`` of a unit-direction ray (scene units).
+
+    Returns:
+        :class:`~raycam.tensors.estimation.GeneralizedEssentialEstimate` (``null_dim`` of the
+        17-unknown system: 1 for exact generic axial data).
+    """
+    from .estimation import GeneralizedEssentialEstimate, _normalize, estimate_tensor, relative_pose_from_generalized_essential
+    from .construction import generalized_essential_matrix
+
+    fn = "estimate_generalized_essential_axial"
+    L1 = as_float_array(fn, "L1", L1, (None, 6))
+    L2 = as_float_array(fn, "L2", L2, (None, 6))
+    if L1.shape[0] != L2.shape[0]:
+        raise ValueError(f"{fn}: L1 and L2 must have the same length, got {L1.shape[0]} and {L2.shape[0]}")
+    for name, L in (("L1", L1), ("L2", L2)):
+        bad = np.flatnonzero(np.abs(_normalize(L)[:, 5]) > axis_tol)
+        if bad.size:
+            raise ValueError(f"{fn}: rays of {name} must meet the z-axis (m_z = 0), got |m_z| > {axis_tol} at row {bad[0]}")
+    B = axial_line_subspace()
+    est = estimate_tensor(np.stack([L1, L2]), ((0, 1, 2, 3), (0, 1, 2, 3)), relative_tol=relative_tol, line_bases=[B, B])
+    nan = np.full((6, 6), np.nan)
+    if not est.valid:
+        return GeneralizedEssentialEstimate(nan, None, False, est.null_dim, est.singular_values, nan)
+    E = (B @ est.tensor @ B.T).T  # L2^T E L1 layout; entries with m_z are 0 (unobserved)
+    R = np.zeros((3, 3))
+    R[:, :2], R[:2, :] = E[:3, 3:5], E[3:5, :3]  # columns from d2^T R m1, rows from m2^T R d1
+    R[:2, :2] = 0.5 * (E[:3, 3:5][:2] + E[3:5, :3][:, :2])
+    s = np.sqrt(0.5 * (R[:, 0] @ R[:, 0] + R[:, 1] @ R[:, 1]))
+    if s == 0:
+        return GeneralizedEssentialEstimate(nan, None, False, est.null_dim, est.singular_values, nan)
+    # R holds s R_true with unknown sign of s: complete for both and keep the scaled rotation
+    cands = []
+    for sign in (1.0, -1.0):
+        Rc = R.copy()
+        Rc[2, 2] = np.cross(R[:, 0], R[:, 1])[2] / (sign * s)
+        sv = np.linalg.svd(Rc, compute_uv=False)
+        cands.append((np.ptp(sv) if np.linalg.det(Rc) * sign > 0 else np.inf, Rc))
+    R = min(cands, key=lambda c: c[0])[1]
+    E_full = E.copy()
+    E_full[:3, 3:] = R
+    E_full[3:, :3] = R
+    pose = relative_pose_from_generalized_essential(E_full)
+    return GeneralizedEssentialEstimate(generalized_essential_matrix(pose), pose, True, est.null_dim, est.singular_values, E_full / np.linalg.norm(E_full))
