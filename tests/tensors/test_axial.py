@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from raycam.geometry import Pose, plucker_from_points, transform_lines
+from raycam.geometry import Pose, closest_points, plucker_from_points, plucker_from_rays, transform_lines
 from raycam.tensors import matching_tensor, useful_row_selections
 from raycam.tensors.axial import (
     axial_line_subspace,
@@ -130,8 +130,6 @@ def test_restrict_tensor_matches_form(rng):
 
 def test_axial_16_point_exact_and_noisy(rng):
     from raycam.tensors.axial import estimate_generalized_essential_axial
-    from raycam.tensors.synthetic import perturb_lines
-
     poses, L, _ = random_views(rng, 2, 16, "axial")
     est = estimate_generalized_essential_axial(L[0], L[1])
     ang, dt = (poses[1] @ poses[0].inverse()).distance_to(est.cam2_from_cam1)
@@ -140,8 +138,10 @@ def test_axial_16_point_exact_and_noisy(rng):
     errs = []
     for _ in range(10):
         poses, L, _ = random_views(rng, 2, 100, "axial")
-        Ln = perturb_lines(L, rng, angle_sigma_rad=1e-4, offset_sigma=0.0)
-        Ln[..., 5] = 0.0  # noise that keeps the rays on the axis (noisy positions along it)
+        # noise that keeps the rays on the axis: direction 1e-4 rad, position along it 1e-4
+        on_axis = closest_points(L, np.broadcast_to(Z_AXIS, L.shape))[1]
+        on_axis[..., 2] += rng.normal(scale=1e-4, size=on_axis.shape[:-1])
+        Ln = plucker_from_rays(on_axis, L[..., :3] + rng.normal(scale=1e-4, size=on_axis.shape))
         e = estimate_generalized_essential_axial(Ln[0], Ln[1])
         errs.append((poses[1] @ poses[0].inverse()).distance_to(e.cam2_from_cam1))
     errs = np.array(errs)
