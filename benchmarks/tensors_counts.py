@@ -17,11 +17,12 @@ from common import run_metadata, single_thread, time_call  # noqa: E402
 
 single_thread()
 
-from raycam.geometry import Pose, so3_exp  # noqa: E402
+from raycam.geometry import Pose, closest_points, plucker_from_rays, so3_exp  # noqa: E402
 from raycam.tensors import (  # noqa: E402
     axial_line_subspace,
     central_line_subspace,
     estimate_generalized_essential,
+    estimate_generalized_essential_axial,
     estimate_tensor,
     estimate_three_view_poses,
     matching_residual,
@@ -121,12 +122,20 @@ def main() -> None:
     print("\n## Accuracy with noise (ray noise 1e-4 rad on directions, 1e-4 units on positions; scene ~4 units away)\n")
     print("| method | correspondences | trials | median rot err (rad) | median trans err (units) | 90% rot | 90% trans |")
     print("|---|---|---|---|---|---|---|")
-    for name, n, N in (("17-point (2 views)", 2, 100), ("4-3-3 read-off (3 views)", 3, 200)):
+    for name, n, N in (("17-point (2 views)", 2, 100), ("16-point axial (2 axial views)", 2, 100), ("4-3-3 read-off (3 views)", 3, 200)):
         errs = []
         for _ in range(50):
-            poses, L, _ = random_views(rng, n, N)
-            Ln = perturb_lines(L, rng, angle_sigma_rad=1e-4, offset_sigma=1e-4)
-            if n == 2:
+            poses, L, _ = random_views(rng, n, N, "axial" if "axial" in name else "noncentral")
+            if "axial" in name:  # noise keeping the rays on the axis
+                on_axis = closest_points(L, np.broadcast_to([0.0, 0, 1, 0, 0, 0], L.shape))[1]
+                on_axis[..., 2] += rng.normal(scale=1e-4, size=on_axis.shape[:-1])
+                Ln = plucker_from_rays(on_axis, L[..., :3] + rng.normal(scale=1e-4, size=on_axis.shape))
+                out = [estimate_generalized_essential_axial(Ln[0], Ln[1]).cam2_from_cam1]
+            else:
+                Ln = perturb_lines(L, rng, angle_sigma_rad=1e-4, offset_sigma=1e-4)
+            if "axial" in name:
+                pass
+            elif n == 2:
                 est = estimate_generalized_essential(Ln[0], Ln[1])
                 out = [est.cam2_from_cam1]
             else:

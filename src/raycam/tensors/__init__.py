@@ -7,6 +7,7 @@ is available with ``convention="seed"``. See docs/tensors.md for the derivations
 from .axial import (
     axial_line_subspace,
     central_line_subspace,
+    estimate_generalized_essential_axial,
     restrict_tensor,
     restricted_dimension,
     xslit_line_subspace,
