@@ -186,3 +186,24 @@ def test_estimation_errors(rng):
         estimate_tensor(np.zeros((2, 20, 6)), (FULL, FULL), relative_tol=0)
     with pytest.raises(ValueError, match="matching_residual: tensors must have shape"):
         matching_residual(np.zeros((6, 6)), np.zeros((2, 3, 6)))
+
+
+def test_central_estimation_and_residual(rng):
+    """Central tensors: the 8-point count for 3-3, 11 triplets for one 3-2-2 tensor; the angular
+    Sampson residual is in radians."""
+    poses = Pose.random(rng, 3, max_angle=0.5)
+    Q = rng.uniform(-1, 1, size=(200, 3)) + np.array([0.0, 0.0, 5.0])
+    poses = Pose(poses.R, poses.t * 0.5, check=False)
+    q = np.stack([poses[i].apply(Q) for i in range(3)])
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    sel2 = ((0, 1, 2), (0, 1, 2))
+    est = estimate_tensor(q[:2, :8], sel2, central=True)
+    assert est.valid and _same_up_to_sign(est.tensor, matching_tensor(poses[[0, 1]], sel2, central=True)) < 1e-9
+    sel3 = useful_row_selections(3, central=True)[4]
+    assert not estimate_tensor(q[:, :10], sel3, central=True).valid
+    est3 = estimate_tensor(q[:, :11], sel3, central=True)
+    assert est3.valid and _same_up_to_sign(est3.tensor, matching_tensor(poses, sel3, central=True)) < 1e-9
+    sigma = 1e-3
+    qn = q + rng.normal(scale=sigma, size=q.shape)
+    r = tensor_residual(matching_tensor(poses[[0, 1]], sel2, central=True), qn[:2])
+    assert 0.2 * sigma < np.median(r) < 5 * sigma

@@ -95,6 +95,14 @@ def _bases(func: str, bases: Sequence[ArrayLike], n: int) -> list[NDArray[np.flo
     return [as_float_array(func, f"bases[{i}]", B, (6, None)) for i, B in enumerate(bases)]
 
 
+def _kron(Bs: Sequence[NDArray[np.float64]]) -> NDArray[np.float64]:
+    """``B_1 (x) ... (x) B_n``: maps restricted coordinates to the C-order raveled tensor index."""
+    K = Bs[0]
+    for B in Bs[1:]:
+        K = np.kron(K, B)
+    return K
+
+
 def restrict_tensor(T: ArrayLike, bases: Sequence[ArrayLike]) -> NDArray[np.float64]:
     """The tensor seen by rays in the subspaces: ``T`` contracted with ``B_i`` on axis i.
 
@@ -123,10 +131,7 @@ def restricted_dimension(rows: Sequence[Sequence[int]], bases: Sequence[ArrayLik
     sel = _check_rows(fn, rows, len(rows), 4)
     Bs = _bases(fn, bases, len(sel))
     V = tensor_subspace(sel, convention=convention)
-    K = Bs[0]
-    for B in Bs[1:]:
-        K = np.kron(K, B)
-    R = K.T @ V
+    R = _kron(Bs).T @ V
     s = np.linalg.svd(R, compute_uv=False)  # <= 1: V and the bases are orthonormal
     return V.shape[1], int(np.sum(s > 1e-9))
 
@@ -150,20 +155,23 @@ def estimate_generalized_essential_axial(L1: ArrayLike, L2: ArrayLike, *, relati
         :class:`~raycam.tensors.estimation.GeneralizedEssentialEstimate` (``null_dim`` of the
         17-unknown system: 1 for exact generic axial data).
     """
-    from .estimation import GeneralizedEssentialEstimate, _normalize, estimate_tensor, relative_pose_from_generalized_essential
     from .construction import generalized_essential_matrix
+    from .estimation import (
+        GeneralizedEssentialEstimate,
+        _line_pairs,
+        _normalize,
+        estimate_tensor,
+        relative_pose_from_generalized_essential,
+    )
 
     fn = "estimate_generalized_essential_axial"
-    L1 = as_float_array(fn, "L1", L1, (None, 6))
-    L2 = as_float_array(fn, "L2", L2, (None, 6))
-    if L1.shape[0] != L2.shape[0]:
-        raise ValueError(f"{fn}: L1 and L2 must have the same length, got {L1.shape[0]} and {L2.shape[0]}")
-    for name, L in (("L1", L1), ("L2", L2)):
+    pair = _line_pairs(fn, L1, L2)
+    for name, L in zip(("L1", "L2"), pair):
         bad = np.flatnonzero(np.abs(_normalize(L)[:, 5]) > axis_tol)
         if bad.size:
             raise ValueError(f"{fn}: rays of {name} must meet the z-axis (m_z = 0), got |m_z| > {axis_tol} at row {bad[0]}")
     B = axial_line_subspace()
-    est = estimate_tensor(np.stack([L1, L2]), ((0, 1, 2, 3), (0, 1, 2, 3)), relative_tol=relative_tol, line_bases=[B, B])
+    est = estimate_tensor(pair, ((0, 1, 2, 3), (0, 1, 2, 3)), relative_tol=relative_tol, line_bases=[B, B])
     nan = np.full((6, 6), np.nan)
     if not est.valid:
         return GeneralizedEssentialEstimate(nan, None, False, est.null_dim, est.singular_values, nan)

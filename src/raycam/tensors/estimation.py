@@ -168,16 +168,13 @@ def estimate_tensor(lines: ArrayLike, rows: Sequence[Sequence[int]], *, central:
     if line_bases is not None:
         if central:
             raise ValueError(f"{fn}: line_bases applies to non-central tensors only")
-        from .axial import _bases
+        from .axial import _bases, _kron
 
         Bs = _bases(fn, line_bases, n)
-        L = np.stack([L[i] @ B for i, B in enumerate(Bs)]) if len({B.shape[1] for B in Bs}) == 1 else None
-        if L is None:
+        if len({B.shape[1] for B in Bs}) != 1:
             raise ValueError(f"{fn}: line_bases must all have the same number of columns")
-        K = Bs[0]
-        for B in Bs[1:]:
-            K = np.kron(K, B)
-        U, sv, _ = np.linalg.svd(K.T @ V, full_matrices=False)
+        L = np.stack([L[i] @ B for i, B in enumerate(Bs)])
+        U, sv, _ = np.linalg.svd(_kron(Bs).T @ V, full_matrices=False)
         V = U[:, sv > 1e-9]  # singular values <= 1 (orthonormal V and bases)
         if V.shape[1] == 0:
             raise ValueError(f"{fn}: rays in these line subspaces cannot observe this tensor (it restricts to 0)")
@@ -242,6 +239,15 @@ def relative_pose_from_generalized_essential(E: ArrayLike) -> Pose:
     return Pose(R, t, check=False)
 
 
+def _line_pairs(fn: str, L1: ArrayLike, L2: ArrayLike) -> NDArray[np.float64]:
+    """(2, N, 6) from two (N,6) line arrays of equal length."""
+    L1 = as_float_array(fn, "L1", L1, (None, 6))
+    L2 = as_float_array(fn, "L2", L2, (None, 6))
+    if L1.shape[0] != L2.shape[0]:
+        raise ValueError(f"{fn}: L1 and L2 must have the same length, got {L1.shape[0]} and {L2.shape[0]}")
+    return np.stack([L1, L2])
+
+
 def estimate_generalized_essential(L1: ArrayLike, L2: ArrayLike, *, relative_tol: float = 1e-8) -> GeneralizedEssentialEstimate:
     """Linear 17-point estimate of the generalized essential matrix and the relative pose.
 
@@ -259,12 +265,7 @@ def estimate_generalized_essential(L1: ArrayLike, L2: ArrayLike, *, relative_tol
         null space is not one-dimensional: fewer than 17 correspondences, or degenerate rays
         (central, axial, x-slit: docs/tensors.md gives the null-space dimensions).
     """
-    fn = "estimate_generalized_essential"
-    L1 = as_float_array(fn, "L1", L1, (None, 6))
-    L2 = as_float_array(fn, "L2", L2, (None, 6))
-    if L1.shape[0] != L2.shape[0]:
-        raise ValueError(f"{fn}: L1 and L2 must have the same length, got {L1.shape[0]} and {L2.shape[0]}")
-    res = estimate_tensor(np.stack([L1, L2]), _FULL2, relative_tol=relative_tol)
+    res = estimate_tensor(_line_pairs("estimate_generalized_essential", L1, L2), _FULL2, relative_tol=relative_tol)
     nan = np.full((6, 6), np.nan)
     if not res.valid:
         return GeneralizedEssentialEstimate(nan, None, False, res.null_dim, res.singular_values, nan)
