@@ -178,7 +178,7 @@ def test_residual_is_first_order_distance(rng):
 
 
 def test_estimation_errors(rng):
-    with pytest.raises(ValueError, match=r"estimate_tensor: lines must have shape \(N,N,6\)"):
+    with pytest.raises(ValueError, match=r"estimate_tensor: lines must have shape \(n,N,6\)"):
         estimate_tensor(np.zeros((2, 5, 5)), (FULL, FULL))
     with pytest.raises(ValueError, match="estimate_generalized_essential: L1 and L2 must have the same length"):
         estimate_generalized_essential(np.zeros((17, 6)), np.zeros((18, 6)))

@@ -45,11 +45,13 @@ def test_estimate_three_view_poses_exact_and_minimal(rng):
     poses, L, _ = random_views(rng, 3, 53)
     est = estimate_three_view_poses(L)
     assert est.valid and est.null_dim == 1
+    np.testing.assert_allclose(est.tensor_from_poses, est.tensor, atol=1e-8)
     for k, p in ((1, est.cam2_from_cam1), (2, est.cam3_from_cam1)):
         ang, dt = (poses[k] @ poses[0].inverse()).distance_to(p)
         assert ang < 1e-8 and dt < 1e-8
     short = estimate_three_view_poses(L[:, :52])
     assert not short.valid and short.null_dim == 2 and short.cam2_from_cam1 is None
+    assert np.isnan(short.tensor_from_poses).all()
 
 
 def test_estimate_three_view_poses_noisy(rng):

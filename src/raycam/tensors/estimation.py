@@ -86,7 +86,7 @@ def design_matrix(lines: ArrayLike) -> NDArray[np.float64]:
     Args:
         lines: (n, N, dim) lines (dim 6) or image points (dim 3) per view.
     """
-    L = as_float_array("design_matrix", "lines", lines, (None, None, None))
+    L = as_float_array("design_matrix", "lines", lines, ("n", "N", "dim"))
     out = L[0]
     for i in range(1, L.shape[0]):
         out = (out[:, :, None] * L[i][:, None, :]).reshape(L.shape[1], -1)
@@ -158,7 +158,7 @@ def estimate_tensor(lines: ArrayLike, rows: Sequence[Sequence[int]], *, central:
     """
     fn = "estimate_tensor"
     dim = 3 if central else 6
-    L = as_float_array(fn, "lines", lines, (None, None, dim))
+    L = as_float_array(fn, "lines", lines, ("n", "N", dim))
     n = L.shape[0]
     sel = _check_rows(fn, rows, n, 3 if central else 4)
     check_positive(fn, "relative_tol", relative_tol)

@@ -31,6 +31,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._validate import as_float_array
 from ..geometry.poses import Pose, project_to_so3
+from .construction import matching_tensor
 from .estimation import estimate_tensor
 
 __all__ = ["TRIFOCAL_ROWS", "ThreeViewEstimate", "poses_from_trifocal_tensor", "estimate_three_view_poses"]
@@ -101,12 +102,15 @@ class ThreeViewEstimate:
 
     Attributes:
         tensor: (6,6,6) unit-norm linear estimate ([d, m]), NaN when not valid.
+        tensor_from_poses: (6,6,6) the tensor of the read-off poses (the structure enforced),
+            unit norm with the sign of ``tensor``; NaN when not valid.
         cam2_from_cam1, cam3_from_cam1: poses (None when not valid).
         valid: unique least-squares solution and a successful read-off.
         null_dim: null-space dimension of the 54-unknown design matrix.
     """
 
     tensor: NDArray[np.float64]
+    tensor_from_poses: NDArray[np.float64]
     cam2_from_cam1: Pose | None
     cam3_from_cam1: Pose | None
     valid: bool
@@ -126,10 +130,14 @@ def estimate_three_view_poses(lines: ArrayLike, *, relative_tol: float = 1e-8) -
     fn = "estimate_three_view_poses"
     L = as_float_array(fn, "lines", lines, (3, None, 6))
     est = estimate_tensor(L, TRIFOCAL_ROWS, relative_tol=relative_tol)
+    nan = np.full((6, 6, 6), np.nan)
     if not est.valid:
-        return ThreeViewEstimate(est.tensor, None, None, False, est.null_dim)
+        return ThreeViewEstimate(est.tensor, nan, None, None, False, est.null_dim)
     try:
         p2, p3 = poses_from_trifocal_tensor(est.tensor)
     except ValueError:
-        return ThreeViewEstimate(np.full((6, 6, 6), np.nan), None, None, False, est.null_dim)
-    return ThreeViewEstimate(est.tensor, p2, p3, True, est.null_dim)
+        return ThreeViewEstimate(nan, nan, None, None, False, est.null_dim)
+    T = matching_tensor([Pose.identity(), p2, p3], TRIFOCAL_ROWS)
+    T = T / np.linalg.norm(T)
+    T = T if np.sum(T * est.tensor) >= 0 else -T
+    return ThreeViewEstimate(est.tensor, T, p2, p3, True, est.null_dim)
