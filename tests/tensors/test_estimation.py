@@ -207,3 +207,26 @@ def test_central_estimation_and_residual(rng):
     qn = q + rng.normal(scale=sigma, size=q.shape)
     r = tensor_residual(matching_tensor(poses[[0, 1]], sel2, central=True), qn[:2])
     assert 0.2 * sigma < np.median(r) < 5 * sigma
+
+
+@pytest.mark.parametrize("which, dim, eqs", [("view1", 72, 4), ("all", 135, 12)])
+def test_joint_family_estimation_needs_fewer_tuples(rng, which, dim, eqs):
+    """The 16 tensors with view 1 as the 4-row view (or all 48) of 3 views, jointly: family
+    dimension 72 (135) and 4 (12) independent equations per triplet, so ceil((dim-1)/eqs)
+    triplets: 18 (12) instead of 53."""
+    from raycam.tensors.estimation import estimate_tensor_family
+
+    sels = useful_row_selections(3)
+    if which == "view1":
+        sels = [s for s in sels if len(s[0]) == 4]
+    n_min = -(-(dim - 1) // eqs)
+    poses, L, _ = random_views(rng, 3, n_min)
+    est = estimate_tensor_family(L, sels)
+    assert est.n_unknowns == dim and est.valid and est.null_dim == 1
+    truth = np.stack([matching_tensor(poses, s) for s in sels])
+    c = (truth.ravel() @ est.tensors.ravel()) / (truth.ravel() @ truth.ravel())
+    assert np.abs(est.tensors - c * truth).max() < 1e-9 * np.abs(est.tensors).max()
+    short = estimate_tensor_family(L[:, : n_min - 1], sels)
+    assert not short.valid and short.null_dim == dim - eqs * (n_min - 1) and np.isnan(short.tensors).all()
+    with pytest.raises(ValueError, match="estimate_tensor_family: rows must hold at least one row selection"):
+        estimate_tensor_family(L, [])

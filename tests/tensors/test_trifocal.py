@@ -71,3 +71,13 @@ def test_read_off_errors():
         poses_from_trifocal_tensor(np.zeros((6, 6, 6)))
     with pytest.raises(ValueError, match=r"estimate_three_view_poses: lines must have shape \(3,N,6\)"):
         estimate_three_view_poses(np.zeros((2, 60, 6)))
+
+
+def test_joint_three_view_poses_from_12_triplets(rng):
+    poses, L, _ = random_views(rng, 3, 12)
+    est = estimate_three_view_poses(L, joint=True)
+    assert est.valid
+    for k, p in ((1, est.cam2_from_cam1), (2, est.cam3_from_cam1)):
+        ang, dt = (poses[k] @ poses[0].inverse()).distance_to(p)
+        assert ang < 1e-8 and dt < 1e-8
+    assert not estimate_three_view_poses(L[:, :11], joint=True).valid

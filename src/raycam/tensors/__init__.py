@@ -26,11 +26,13 @@ from .construction import (
     useful_row_selections,
 )
 from .estimation import (
+    FamilyEstimate,
     GeneralizedEssentialEstimate,
     TensorEstimate,
     design_matrix,
     estimate_generalized_essential,
     estimate_tensor,
+    estimate_tensor_family,
     matching_residual,
     relative_pose_from_generalized_essential,
     tensor_residual,

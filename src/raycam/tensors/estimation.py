@@ -42,6 +42,8 @@ __all__ = [
     "relative_pose_from_generalized_essential",
     "tensor_residual",
     "matching_residual",
+    "FamilyEstimate",
+    "estimate_tensor_family",
 ]
 
 _FULL2 = ((0, 1, 2, 3), (0, 1, 2, 3))
@@ -126,7 +128,8 @@ class TensorEstimate:
 
 
 def _null_space(D: NDArray[np.float64], relative_tol: float) -> tuple[NDArray[np.float64], int, NDArray[np.float64]]:
-    _, s, Vt = np.linalg.svd(D, full_matrices=True)
+    # full Vt is needed only when there are fewer equations than unknowns
+    _, s, Vt = np.linalg.svd(D, full_matrices=D.shape[0] < D.shape[1])
     k = D.shape[1]
     s_full = np.zeros(k)
     s_full[: s.size] = s
@@ -342,3 +345,92 @@ def matching_residual(tensors: ArrayLike, lines: ArrayLike) -> NDArray[np.float6
     r = np.stack([tensor_residual(T, lines) for T in Ts])
     with np.errstate(invalid="ignore"):
         return np.where(np.all(np.isnan(r), 0), np.nan, np.nanmax(np.where(np.isnan(r), -np.inf, r), 0))
+
+
+@functools.lru_cache(maxsize=None)
+def _family_cached(sels: tuple[RowSelection, ...], convention: str) -> tuple[tuple[NDArray[np.int64], ...], tuple[NDArray[np.float64], ...]]:
+    n = len(sels[0])
+    rng = np.random.default_rng(20240614)
+    n_samples = 300
+    while True:
+        P = Pose.random(rng, n_samples * n).matrix4().reshape(n_samples, n, 4, 4)
+        blocks = []
+        supports = []
+        for sel in sels:
+            T = _tensor_batch(P, sel, False).reshape(n_samples, -1)
+            if convention == "dm":
+                T = T * dm_signs(n).ravel()
+            sup = np.flatnonzero(np.abs(T).max(axis=0) > 0)
+            supports.append(sup)
+            blocks.append(T[:, sup])
+        S = np.concatenate(blocks, axis=1)
+        _, s, Vt = np.linalg.svd(S, full_matrices=False)
+        r = int(np.sum(s > 1e-9 * s[0]))
+        if r < n_samples - 50:
+            break
+        n_samples *= 2
+    splits = np.cumsum([b.shape[1] for b in blocks])[:-1]
+    parts = tuple(np.ascontiguousarray(p) for p in np.split(Vt[:r].T, splits, axis=0))
+    for p in parts:
+        p.setflags(write=False)
+    return tuple(supports), parts
+
+
+@dataclass(frozen=True)
+class FamilyEstimate:
+    """A joint linear estimate of several tensors of the same views from the same tuples.
+
+    Attributes:
+        tensors: (K, 6, ..., 6), each of unit norm with a common scale factor (one null vector
+            of the joint system), NaN when not valid.
+        valid: unique least-squares solution (``null_dim <= 1``).
+        null_dim: null-space dimension of the joint design matrix.
+        n_unknowns: dimension of the joint family (span of the K tensors over all poses).
+        rows: the K row selections.
+    """
+
+    tensors: NDArray[np.float64]
+    valid: bool
+    null_dim: int
+    n_unknowns: int
+    rows: tuple[RowSelection, ...]
+
+
+def estimate_tensor_family(lines: ArrayLike, rows: Sequence[Sequence[Sequence[int]]], *, convention: str = "dm",
+                           relative_tol: float = 1e-8) -> FamilyEstimate:
+    """Joint linear estimate of K non-central tensors (e.g. all useful ones of n views).
+
+    The K tensors of one pose set are not independent: over all poses, their concatenation
+    spans a family space of dimension r much smaller than the sum of the dim V, and each tuple
+    gives K equations, several of them independent (a 3-row view's plane through its ray is any
+    plane of a 2-dimensional pencil, so up to 2 per 3-row view: 4 per triplet for the 16
+    tensors with a fixed 4-row view, 12 for all 48, 16 per quadruplet for all 256). Measured
+    family dimensions and minimal counts are in docs/tensors.md (e.g. 3 views, all 48 tensors:
+    r = 135, 12 triplets; 4 views, all 256: r = 189, 12 quadruplets).
+
+    Args:
+        lines: (n, N, 6) rays in each camera's frame.
+        rows: K row selections of n views (:func:`~raycam.tensors.useful_row_selections`).
+
+    Returns:
+        :class:`FamilyEstimate`.
+    """
+    fn = "estimate_tensor_family"
+    L = as_float_array(fn, "lines", lines, ("n", "N", 6))
+    n = L.shape[0]
+    if len(rows) == 0:
+        raise ValueError(f"{fn}: rows must hold at least one row selection")
+    sels = tuple(_check_rows(fn, r, n, 4) for r in rows)
+    check_positive(fn, "relative_tol", relative_tol)
+    supports, parts = _family_cached(sels, convention)
+    D = design_matrix(_normalize(L))
+    A = np.concatenate([D[:, sup] @ V for sup, V in zip(supports, parts)], axis=0)
+    v, null_dim, _ = _null_space(A, relative_tol)
+    valid = null_dim <= 1
+    T = np.full((len(sels), 6**n), np.nan)
+    if valid:
+        T[:] = 0.0
+        for k, (sup, V) in enumerate(zip(supports, parts)):
+            T[k, sup] = V @ v
+        T /= np.linalg.norm(T, axis=1).max()
+    return FamilyEstimate(T.reshape((len(sels),) + (6,) * n), valid, null_dim, parts[0].shape[1], sels)

@@ -31,8 +31,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._validate import as_float_array
 from ..geometry.poses import Pose, project_to_so3
-from .construction import matching_tensor
-from .estimation import estimate_tensor
+from .construction import matching_tensor, useful_row_selections
+from .estimation import estimate_tensor, estimate_tensor_family
 
 __all__ = ["TRIFOCAL_ROWS", "ThreeViewEstimate", "poses_from_trifocal_tensor", "estimate_three_view_poses"]
 
@@ -117,27 +117,39 @@ class ThreeViewEstimate:
     null_dim: int
 
 
-def estimate_three_view_poses(lines: ArrayLike, *, relative_tol: float = 1e-8) -> ThreeViewEstimate:
-    """Relative poses of three non-central cameras from >= 53 ray triplets, linearly.
+def estimate_three_view_poses(lines: ArrayLike, *, joint: bool = False, relative_tol: float = 1e-8) -> ThreeViewEstimate:
+    """Relative poses of three non-central cameras from ray triplets, linearly.
 
     Args:
         lines: (3, N, 6) [d, m] rays of each correspondence in each camera's frame.
-        relative_tol: null-space tolerance of :func:`~raycam.tensors.estimation.estimate_tensor`.
+        joint: estimate all 48 useful 3-view tensors jointly
+            (:func:`~raycam.tensors.estimation.estimate_tensor_family`, 12 equations per
+            triplet, >= 12 triplets) and read the poses off its :data:`TRIFOCAL_ROWS` member;
+            else the 54-unknown single tensor (>= 53 triplets).
+        relative_tol: null-space tolerance of the linear solve.
 
     Returns:
         :class:`ThreeViewEstimate` with metric ``cam2_from_cam1`` and ``cam3_from_cam1``.
     """
     fn = "estimate_three_view_poses"
     L = as_float_array(fn, "lines", lines, (3, None, 6))
-    est = estimate_tensor(L, TRIFOCAL_ROWS, relative_tol=relative_tol)
     nan = np.full((6, 6, 6), np.nan)
-    if not est.valid:
-        return ThreeViewEstimate(est.tensor, nan, None, None, False, est.null_dim)
+    if joint:
+        sels = useful_row_selections(3)
+        fam = estimate_tensor_family(L, sels, relative_tol=relative_tol)
+        valid, null_dim = fam.valid, fam.null_dim
+        T_est = fam.tensors[sels.index(TRIFOCAL_ROWS)] if valid else nan
+        T_est = T_est / np.linalg.norm(T_est) if valid else T_est
+    else:
+        est = estimate_tensor(L, TRIFOCAL_ROWS, relative_tol=relative_tol)
+        valid, null_dim, T_est = est.valid, est.null_dim, est.tensor
+    if not valid:
+        return ThreeViewEstimate(nan, nan, None, None, False, null_dim)
     try:
-        p2, p3 = poses_from_trifocal_tensor(est.tensor)
+        p2, p3 = poses_from_trifocal_tensor(T_est)
     except ValueError:
-        return ThreeViewEstimate(nan, nan, None, None, False, est.null_dim)
+        return ThreeViewEstimate(nan, nan, None, None, False, null_dim)
     T = matching_tensor([Pose.identity(), p2, p3], TRIFOCAL_ROWS)
     T = T / np.linalg.norm(T)
-    T = T if np.sum(T * est.tensor) >= 0 else -T
-    return ThreeViewEstimate(est.tensor, T, p2, p3, True, est.null_dim)
+    T = T if np.sum(T * T_est) >= 0 else -T
+    return ThreeViewEstimate(T_est, T, p2, p3, True, null_dim)
