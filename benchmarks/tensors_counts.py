@@ -24,6 +24,7 @@ from raycam.tensors import (  # noqa: E402
     estimate_generalized_essential,
     estimate_generalized_essential_axial,
     estimate_tensor,
+    estimate_tensor_family,
     estimate_three_view_poses,
     matching_residual,
     matching_tensor,
@@ -108,6 +109,25 @@ def main() -> None:
                   f"{', '.join(f'{a}/{b}' for a, b in obs)} | {fmt(rho['axial'])} | {fmt(rho['xslit'])} | {fmt(rho['central'])} | "
                   f"{fmt(nulls['axial'])} | {fmt(nulls['xslit'])} | {fmt(nulls['central'])} |")
 
+    print("\n## Joint estimation of tensor families (all tensors from the same tuples)\n")
+    print("| n | tensors | family dimension | independent equations per tuple | minimal tuples (measured) | single-tensor minimum |")
+    print("|---|---|---|---|---|---|")
+    fams = [(3, "view 1 has 4 rows", [s for s in useful_row_selections(3) if len(s[0]) == 4]),
+            (3, "all", useful_row_selections(3)), (4, "all", useful_row_selections(4))]
+    for n, label, sels in fams:
+        N_min, eqs, dim = None, None, None
+        for N in range(2, 60):
+            _, L, _ = random_views(rng, n, N)
+            est = estimate_tensor_family(L, sels)
+            dim = est.n_unknowns
+            if N == 2:
+                eqs = (dim - est.null_dim) // 2
+            if est.valid:
+                N_min = N
+                break
+        single = min(tensor_subspace(s).shape[1] for s in sels) - 1
+        print(f"| {n} | {len(sels)} ({label}) | {dim} | {eqs} | {N_min} | {single} |")
+
     print("\n## 17-point null space by camera class (2 views, 60 correspondences, 5 random scenes)\n")
     print("| rays | null_dim of the 18-unknown system | unstructured 36-unknown system |")
     print("|---|---|---|")
@@ -122,7 +142,8 @@ def main() -> None:
     print("\n## Accuracy with noise (ray noise 1e-4 rad on directions, 1e-4 units on positions; scene ~4 units away)\n")
     print("| method | correspondences | trials | median rot err (rad) | median trans err (units) | 90% rot | 90% trans |")
     print("|---|---|---|---|---|---|---|")
-    for name, n, N in (("17-point (2 views)", 2, 100), ("16-point axial (2 axial views)", 2, 100), ("4-3-3 read-off (3 views)", 3, 200)):
+    for name, n, N in (("17-point (2 views)", 2, 100), ("16-point axial (2 axial views)", 2, 100), ("4-3-3 read-off (3 views)", 3, 200),
+                       ("4-3-3 read-off, joint 48 tensors (3 views)", 3, 200), ("4-3-3 read-off, joint 48 tensors (3 views)", 3, 30)):
         errs = []
         for _ in range(50):
             poses, L, _ = random_views(rng, n, N, "axial" if "axial" in name else "noncentral")
@@ -139,7 +160,7 @@ def main() -> None:
                 est = estimate_generalized_essential(Ln[0], Ln[1])
                 out = [est.cam2_from_cam1]
             else:
-                est = estimate_three_view_poses(Ln)
+                est = estimate_three_view_poses(Ln, joint="joint" in name)
                 out = [est.cam2_from_cam1, est.cam3_from_cam1]
             for k, p in enumerate(out, start=1):
                 errs.append((poses[k] @ poses[0].inverse()).distance_to(p))
@@ -171,6 +192,7 @@ def main() -> None:
     print(f"| estimate_generalized_essential, 100 rays | {1e3 * time_call(lambda: estimate_generalized_essential(L[0], L[1]))['median_s']:.2f} |")
     _, L3, _ = random_views(rng, 3, 200)
     print(f"| estimate_three_view_poses, 200 triplets | {1e3 * time_call(lambda: estimate_three_view_poses(L3))['median_s']:.2f} |")
+    print(f"| estimate_three_view_poses(joint=True), 200 triplets (family basis cached) | {1e3 * time_call(lambda: estimate_three_view_poses(L3, joint=True))['median_s']:.2f} |")
     _, L4, _ = random_views(rng, 4, 1000)
     Ts = matching_tensors(Pose.random(rng, 4)).tensors
     print(f"| matching_residual, 4 views x 256 tensors x 1000 tuples | {1e3 * time_call(lambda: matching_residual(Ts, L4), repeats=3)['median_s']:.2f} |")
