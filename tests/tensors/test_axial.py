@@ -149,3 +149,19 @@ def test_axial_16_point_exact_and_noisy(rng):
     _, Lg, _ = random_views(rng, 2, 20)
     with pytest.raises(ValueError, match="estimate_generalized_essential_axial: rays of L1 must meet the z-axis"):
         estimate_generalized_essential_axial(Lg[0], Lg[1])
+
+
+@pytest.mark.parametrize("kind1, kind2, null", [("noncentral", "central", 1), ("axial", "central", 4),
+                                                 ("axial", "xslit", 3), ("xslit", "central", 7)])
+def test_mixed_camera_pairs(rng, kind1, kind2, null):
+    """17-point null space for two different camera classes: 18 - rho + 1 with rho of the pair."""
+    from raycam.tensors.synthetic import rays_through_points
+
+    poses = Pose.random(rng, 2, max_angle=0.6, translation_scale=0.5)
+    poses = Pose(poses.R, poses.t + np.array([0.0, 0.0, 4.0]), check=False)
+    Q = rng.uniform(-1, 1, size=(60, 3))
+    L1 = rays_through_points(poses[0].apply(Q), kind1, rng)
+    L2 = rays_through_points(poses[1].apply(Q), kind2, rng)
+    B = {"noncentral": np.eye(6), "axial": _bases("axial"), "xslit": _bases("xslit"), "central": _bases("central")}
+    assert 18 - restricted_dimension((FULL, FULL), [B[kind1], B[kind2]])[1] + 1 == null
+    assert estimate_generalized_essential(L1, L2).null_dim == null
