@@ -184,6 +184,8 @@ def test_estimation_errors(rng):
         estimate_generalized_essential(np.zeros((17, 6)), np.zeros((18, 6)))
     with pytest.raises(ValueError, match="estimate_tensor: relative_tol must be finite and positive"):
         estimate_tensor(np.zeros((2, 20, 6)), (FULL, FULL), relative_tol=0)
+    with pytest.raises(ValueError, match="tensor_subspace: convention must be one of 'dm', 'seed'"):
+        tensor_subspace((FULL, FULL), convention="DM")
     with pytest.raises(ValueError, match="matching_residual: tensors must have shape"):
         matching_residual(np.zeros((6, 6)), np.zeros((2, 3, 6)))
 

@@ -19,7 +19,7 @@ from typing import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._validate import as_float_array, check_positive
+from .._validate import as_float_array, check_choice, check_positive
 from ..geometry.poses import Pose, project_to_so3
 from .construction import (
     RowSelection,
@@ -77,6 +77,7 @@ def tensor_subspace(rows: Sequence[Sequence[int]], *, central: bool = False, con
     seed; r is read off a singular value gap of 1e-9). Central: (3^n, r).
     """
     fn = "tensor_subspace"
+    check_choice(fn, "convention", convention, ("dm", "seed"))
     n = len(rows)
     sel = _check_rows(fn, rows, n, 3 if central else 4)
     return _subspace_cached(sel, bool(central), convention)
@@ -416,6 +417,7 @@ def estimate_tensor_family(lines: ArrayLike, rows: Sequence[Sequence[Sequence[in
         :class:`FamilyEstimate`.
     """
     fn = "estimate_tensor_family"
+    check_choice(fn, "convention", convention, ("dm", "seed"))
     L = as_float_array(fn, "lines", lines, ("n", "N", 6))
     n = L.shape[0]
     if len(rows) == 0:
