@@ -199,3 +199,19 @@ def test_errors(rng):
         multilinear_form(np.zeros((6, 6)), np.zeros((3, 4, 6)))
     with pytest.raises(TypeError, match="generalized_essential_matrix: cam2_from_cam1 must be a single Pose"):
         generalized_essential_matrix(P)
+
+
+@pytest.mark.parametrize("pattern", [(3, 3, 1), (3, 2, 2, 1), (1, 3, 3, 1)])
+def test_central_one_row_view_gives_tensor_independent_of_its_pose(rng, pattern):
+    """Central Table 2: a view with a single row contributes one image coordinate and nothing of
+    its projection matrix, so central constraints linking all views need >= 2 rows per view."""
+    n = len(pattern)
+    sel = tuple(tuple(sorted(rng.choice(3, size=k, replace=False))) for k in pattern)
+    P = rng.normal(size=(n, 3, 4))
+    T = matching_tensor(P, sel, central=True)
+    assert np.abs(T).max() > 1e-6
+    for i in [i for i, k in enumerate(pattern) if k == 1]:
+        P2 = P.copy()
+        P2[i] = rng.normal(size=(3, 4))
+        np.testing.assert_allclose(matching_tensor(P2, sel, central=True), T, atol=1e-12)
+        assert np.count_nonzero(np.abs(np.moveaxis(T, i, 0)).reshape(3, -1).max(1) > 0) == 1
