@@ -45,44 +45,57 @@ from ..geometry import hat
 from ._common import (
     LinearCalibration,
     LinearOptions,
-    as_observations,
     denormalise_poses,
     failed,
     is_degenerate,
     fit_lines,
     normalise,
-    null_space,
+    design_null_space,
     point_ray_residuals,
     rays_unchecked,
-    so3,
     to_reference,
 )
-from .linear import _checks_3d, _gap_warnings, _ids, noncentral_3d_design
+from .linear import (
+    R1_BLOCKS,
+    R2_BLOCKS,
+    _gap_warnings,
+    _setup,
+    noncentral_3d_design,
+    rotation_from_blocks,
+    structural_nullity,
+)
 
-__all__ = ["calibrate_axial_3d", "fit_axis", "solve_known_rotations", "KnownRotationSolve"]
-
-_R1_BLOCKS = (slice(0, 3), slice(7, 10), slice(14, 17))
-_R2_BLOCKS = (slice(3, 6), slice(10, 13), slice(17, 20))
+__all__ = ["calibrate_axial_3d", "fit_axis", "meeting_lines_dimension", "solve_known_rotations", "translation_design",
+           "KnownRotationSolve"]
 
 
-def _structural_nullity(s: NDArray[np.float64], max_k: int = 11) -> int:
-    """The k (1..max_k) after which the ascending singular values jump the most."""
-    asc = s[::-1]
-    ratios = asc[1 : max_k + 1] / np.maximum(asc[:max_k], 1e-300)
-    return int(np.argmax(ratios)) + 1
+def _meeting_system(origins: ArrayLike, directions: ArrayLike, valid: ArrayLike | None):
+    """SVD of the (N,6) system ``d_A . m_i + m_A . d_i = 0`` (unknowns ``(d_A, m_A / scale)``)."""
+    o = np.asarray(origins, dtype=float)
+    d = np.asarray(directions, dtype=float)
+    ok = np.ones(len(o), bool) if valid is None else np.asarray(valid, bool)
+    o, d = o[ok], d[ok]
+    scale = max(float(np.abs(o).max(initial=0.0)), 1.0)
+    _, s, Vt = np.linalg.svd(np.hstack([np.cross(o, d) / scale, d]), full_matrices=False)
+    return s, Vt, scale
 
 
-def _rotation_from_blocks(N: NDArray[np.float64], blocks: Sequence[slice]) -> tuple[NDArray[np.float64], float]:
-    """Principal 3x3 block direction over the null vectors N (k,69), scaled to a rotation.
+def meeting_lines_dimension(origins: ArrayLike, directions: ArrayLike, valid: ArrayLike | None = None, *,
+                            gap_threshold: float = 0.2) -> int:
+    """Dimension of the linear family of lines meeting every ray: the camera class in one number.
 
-    Returns the rotation and the rank-1 ratio sigma_2 / sigma_1 of the block matrix."""
-    A = np.stack([np.concatenate([v[b] for b in blocks]) for v in N], axis=1)  # (9,k)
-    U, sv, _ = np.linalg.svd(A, full_matrices=False)
-    M = U[:, 0].reshape(3, 3)  # lambda R up to sign; det(lambda R) = lambda^3 fixes it
-    det = np.linalg.det(M)
-    M = M * np.sign(det) if det != 0 else M
-    ratio = float(sv[1] / sv[0]) if sv.size > 1 and sv[0] > 0 else 0.0
-    return so3(M), ratio
+    The reciprocal-product system has a null space of dimension 0 for non-central rays, 1 for
+    axial rays (the axis), 2 for an x-slit (its two lines span it) and 3 for central rays
+    (the lines through O). Counted as the singular values below ``1e-8 s_1`` (exact data);
+    if there is none, 1 when ``s_6 / s_5 <= gap_threshold`` (a noisy axis), else 0. A relative
+    jump alone is not used: a near-central non-central camera has three small singular values
+    (measured ~0.01 s_1 against 0.45 s_1) without any line meeting its rays.
+    """
+    s, _, _ = _meeting_system(origins, directions, valid)
+    k = int(np.sum(s <= 1e-8 * s[0]))
+    if k:
+        return min(k, 4)
+    return 1 if s[-1] <= gap_threshold * s[-2] else 0
 
 
 def fit_axis(origins: ArrayLike, directions: ArrayLike, valid: ArrayLike | None = None) -> tuple[NDArray[np.float64], float]:
@@ -96,14 +109,7 @@ def fit_axis(origins: ArrayLike, directions: ArrayLike, valid: ArrayLike | None 
         gap: ``s_6 / s_5`` of the (N,6) system; near 0 when a unique axis exists, large for
             a central ray set (every line through O qualifies) or a non-axial one.
     """
-    o = np.asarray(origins, dtype=float)
-    d = np.asarray(directions, dtype=float)
-    ok = np.ones(len(o), bool) if valid is None else np.asarray(valid, bool)
-    o, d = o[ok], d[ok]
-    m = np.cross(o, d)
-    scale = max(float(np.abs(o).max(initial=0.0)), 1.0)
-    M = np.hstack([m / scale, d])  # unknowns (d_A, m_A / scale)
-    _, s, Vt = np.linalg.svd(M, full_matrices=False)
+    s, Vt, scale = _meeting_system(origins, directions, valid)
     L = Vt[-1]
     dA, mA = L[:3], L[3:] * scale
     n = np.linalg.norm(dA)
@@ -112,6 +118,17 @@ def fit_axis(origins: ArrayLike, directions: ArrayLike, valid: ArrayLike | None 
     # a second (numerically) null direction: many lines meet all rays (central set) -> gap 1
     gap = float(s[-1] / s[-2]) if s[-2] > 1e-10 * s[0] else 1.0
     return np.concatenate([dA, mA]), gap
+
+
+def translation_design(Q0: NDArray[np.float64], Q1: NDArray[np.float64], Q2: NDArray[np.float64],
+                       R1: NDArray[np.float64], R2: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Rows ``[-[b]x, [a]x, I, a x b]`` (3 per pixel, (3K,10)) of the collinearity with known
+    rotations, unknowns ``(t', t'', t' x t'', 1)``; ``a = R1 Q1 - Q0``, ``b = R2 Q2 - Q0``."""
+    K = Q0.shape[0]
+    a = Q1 @ R1.T - Q0
+    b = Q2 @ R2.T - Q0
+    M = np.concatenate([-hat(b), hat(a), np.broadcast_to(np.eye(3), (K, 3, 3)), np.cross(a, b)[:, :, None]], axis=2)
+    return M.reshape(3 * K, 10)
 
 
 class KnownRotationSolve(NamedTuple):
@@ -135,21 +152,16 @@ def solve_known_rotations(Q0: NDArray[np.float64], Q1: NDArray[np.float64], Q2: 
                           Vt: NDArray[np.float64], s69: NDArray[np.float64], opts: LinearOptions) -> KnownRotationSolve:
     """Steps 1 and 2 of the module docstring on K pixels (normalised (K,3) points of the
     3 images), given the SVD (``Vt``, ``s69``) of the 69-unknown design matrix."""
-    k = _structural_nullity(s69)
-    Nv = Vt[-k:]
-    R1, r1 = _rotation_from_blocks(Nv, _R1_BLOCKS)
-    R2, r2 = _rotation_from_blocks(Nv, _R2_BLOCKS)
+    k = structural_nullity(s69)
+    R1, r1 = rotation_from_blocks(Vt[-k:], R1_BLOCKS)
+    R2, r2 = rotation_from_blocks(Vt[-k:], R2_BLOCKS)
     nan3 = np.full(3, np.nan)
     if max(r1, r2) > 0.1:
         return KnownRotationSolve(
             f"the rotation blocks of the {k}-dimensional null space are not of rank 1 (ratios {r1:.2g}, {r2:.2g}): "
             "the object does not constrain the rotations (e.g. a two-plane object, D6)",
             k, R1, R2, r1, r2, nan3, nan3, nan3, s69, k, float(s69[-1] / s69[-2]))
-    K = Q0.shape[0]
-    a = Q1 @ R1.T - Q0
-    b = Q2 @ R2.T - Q0
-    M = np.concatenate([-hat(b), hat(a), np.broadcast_to(np.eye(3), (K, 3, 3)), np.cross(a, b)[:, :, None]], axis=2)
-    Vt10, s, nullity, gap = null_space(M.reshape(3 * K, 10), opts)
+    Vt10, s, nullity, gap = design_null_space(lambda q0, q1, q2: translation_design(q0, q1, q2, R1, R2), (Q0, Q1, Q2), opts)
     y = Vt10[-1]
     if is_degenerate(s, gap, opts) or abs(y[9]) < 1e-12:
         return KnownRotationSolve(f"the translation system is degenerate (nullity {nullity}, gap {gap:.2g})",
@@ -176,24 +188,15 @@ def calibrate_axial_3d(object_points: Sequence[ArrayLike], valid: ArrayLike | No
         TOO_FEW_POINTS (< 23 pixels), NO_MOTION, OBJECT_PLANAR_IN_IMAGE, RANK_DEFICIENT (the
         rotation blocks are not of rank 1, or the translation system is degenerate).
     """
-    func = "calibrate_axial_3d"
     meth = "axial_3d"
-    opts = options or LinearOptions()
-    P, V = as_observations(func, object_points, valid, n_images=3, min_images=3, planar=False)
+    opts, P, V, ids, common, fail = _setup("calibrate_axial_3d", meth, object_points, valid, pixel_ids, options,
+                                           n_images=3, min_pixels=23, planar=False)
+    if fail:
+        return fail
     N = P.shape[1]
-    ids = _ids(N, pixel_ids)
-    common = V.all(axis=0)
-    K = int(common.sum())
-    empty = np.zeros(0)
-    if K < 23:
-        return failed(meth, "TOO_FEW_POINTS", f"{K} pixels are seen in all 3 images; at least 23 are needed (D1)",
-                      N, empty, 0, float("nan"), ids)
-    chk = _checks_3d(meth, P, V, opts)
-    if chk:
-        return failed(meth, chk[0], chk[1], N, empty, 0, float("nan"), ids)
     Pn, scale, c = normalise(P, V, planar=False)
     Q0, Q1, Q2 = Pn[0, common], Pn[1, common], Pn[2, common]
-    Vt, s69, _, _ = null_space(noncentral_3d_design(Q0, Q1, Q2), opts)
+    Vt, s69, _, _ = design_null_space(noncentral_3d_design, (Q0, Q1, Q2), opts)
     sol = solve_known_rotations(Q0, Q1, Q2, Vt, s69, opts)
     if sol.error:
         return failed(meth, "RANK_DEFICIENT", sol.error, N, sol.s, sol.nullity, sol.gap, ids)
