@@ -445,7 +445,7 @@ def planar_target_problem(
     hits_i: list[NDArray[np.int64]] = []
     have = 0
     while have < n_rays:
-        k = int(1.5 * (n_rays - have)) + 16
+        k = min(int(1.5 * (n_rays - have)) + 16, 200_000)  # chunks bound the memory
         if central:
             o = np.zeros((k, 3))
         else:

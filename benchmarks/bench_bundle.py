@@ -1,0 +1,208 @@
+"""Ray-point bundle adjustment: raycam (LM + per-ray Schur complement, C++) against SciPy's
+``least_squares`` (trf, lsmr, sparse analytic Jacobian) on the issue's problem, and raycam's
+scaling to 1,000,000 rays.
+
+Problem (issue 4, section 4): 10,000 non-central rays (4-DOF lines) and 20 poses of a
+0.4 x 0.3 planar target (the first fixed: 40,114 parameters), each ray seen by 3-11 targets
+(about 5.6 on average), target-point noise 0.1 mm, start 2 deg / 2 cm per target and
+0.3 deg / 3 mm per ray off the truth. Units: metres.
+
+    PYTHONPATH=src python benchmarks/bench_bundle.py [--repeats 3] [--scaling 1e4,1e5,1e6] [--json out.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import run_metadata, single_thread, time_call, write_json  # noqa: E402
+
+single_thread()
+
+import scipy.sparse as sp  # noqa: E402
+from scipy.optimize import least_squares  # noqa: E402
+
+from raycam.calib.bundle import RayPointOptions, planar_target_problem, refine_ray_point  # noqa: E402
+from raycam.geometry import hat, so3_exp  # noqa: E402
+
+TOL = 1e-12
+
+
+def tangent_basis(D):
+    """Any orthonormal basis of D^perp, (K,3) -> (K,3,2)."""
+    a = np.where(np.abs(D[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]])
+    b1 = np.cross(D, a)
+    b1 /= np.linalg.norm(b1, axis=1, keepdims=True)
+    return np.stack([b1, np.cross(D, b1)], 2)
+
+
+def left_jacobian(w):
+    """SO(3) left Jacobian: d(exp(w) x)/dw = -[exp(w) x]x J_l(w), (K,3) -> (K,3,3)."""
+    th2 = np.sum(w * w, axis=1)
+    th = np.sqrt(th2)
+    small = th2 < 1e-8
+    safe = np.where(small, 1.0, th)
+    a = np.where(small, 0.5 - th2 / 24.0, (1.0 - np.cos(safe)) / safe**2)
+    b = np.where(small, 1.0 / 6.0 - th2 / 120.0, (safe - np.sin(safe)) / safe**3)
+    K = hat(w)
+    return np.eye(3) + a[:, None, None] * K + b[:, None, None] * K @ K
+
+
+class ScipyProblem:
+    """The same cost for scipy: x = [per ray (dd, dc) in a chart at the start | rotvec, t of poses 1..].
+
+    Ray i is the line {C_i + lambda D_i}, D_i = (D0_i + B0_i dd) / |.|, C_i = C0_i + B0_i dc;
+    pose j: R_j = exp(w_j) R0_j, t_j. Residuals: e_ij = (I - D D^T)(R_j P + t_j - C_i), (3M,).
+    """
+
+    def __init__(self, rays, poses, ri, pj, P):
+        self.D0, self.C0 = rays.directions, rays.origins
+        self.B0 = tangent_basis(self.D0)
+        self.R0, self.t0 = poses.R, poses.t
+        self.ri, self.pj, self.P = ri, pj, P
+        self.nr, self.n = self.D0.shape[0], self.R0.shape[0]
+        w0 = np.zeros((self.n - 1, 3))
+        self.x0 = np.concatenate([np.zeros(4 * self.nr), np.hstack([w0, self.t0[1:]]).ravel()])
+        # CSR structure: per observation 3 rows, each [4 ray columns | 6 pose columns if j > 0]
+        m = ri.size
+        free = pj > 0
+        self.indptr = np.concatenate([[0], np.cumsum(np.repeat(4 + 6 * free, 3))])
+        ray_cols = 4 * ri[:, None] + np.arange(4)
+        pose_cols = 4 * self.nr + 6 * (pj[:, None] - 1) + np.arange(6)
+        full = np.concatenate([ray_cols, pose_cols], 1)  # (m, 10)
+        mask = np.concatenate([np.ones((m, 4), bool), np.repeat(free[:, None], 6, 1)], 1)
+        self.indices = np.repeat(full[:, None, :], 3, 1)[np.repeat(mask[:, None, :], 3, 1)]
+        self.mask3 = np.repeat(mask[:, None, :], 3, 1)
+        self.shape = (3 * m, self.x0.size)
+
+    def unpack(self, x):
+        xr = x[: 4 * self.nr].reshape(self.nr, 4)
+        xp = x[4 * self.nr:].reshape(self.n - 1, 6)
+        Du = self.D0 + np.einsum("kij,kj->ki", self.B0, xr[:, :2])
+        nD = np.linalg.norm(Du, axis=1)
+        D = Du / nD[:, None]
+        C = self.C0 + np.einsum("kij,kj->ki", self.B0, xr[:, 2:])
+        w = np.vstack([np.zeros((1, 3)), xp[:, :3]])
+        R = so3_exp(w) @ self.R0
+        t = np.vstack([self.t0[:1], xp[:, 3:]])
+        return D, nD, C, w, R, t
+
+    def fun(self, x):
+        D, _, C, _, R, t = self.unpack(x)
+        v = np.einsum("mij,mj->mi", R[self.pj], self.P) + t[self.pj] - C[self.ri]
+        d = D[self.ri]
+        return (v - np.einsum("mi,mi->m", d, v)[:, None] * d).ravel()
+
+    def jac(self, x):
+        D, nD, C, w, R, t = self.unpack(x)
+        ri, pj = self.ri, self.pj
+        RP = np.einsum("mij,mj->mi", R[pj], self.P)
+        v = RP + t[pj] - C[ri]
+        d = D[ri]
+        s = np.einsum("mi,mi->m", d, v)
+        Pi = np.eye(3) - d[:, :, None] * d[:, None, :]
+        B0 = self.B0[ri]
+        de_dD = -(s[:, None, None] * np.eye(3) + d[:, :, None] * v[:, None, :])
+        J_dd = de_dD @ (Pi @ B0) / nD[ri, None, None]
+        J_dc = -Pi @ B0
+        J_w = -Pi @ hat(RP) @ left_jacobian(w)[pj]
+        J = np.concatenate([J_dd, J_dc, J_w, Pi], 2)  # (m, 3, 10)
+        return sp.csr_matrix((J[self.mask3], self.indices, self.indptr), shape=self.shape)
+
+
+#: SciPy set-ups: x_scale="jac" is needed (without it trf/lsmr had not converged after 60
+#: evaluations); "tight" also tightens lsmr's inner tolerances, which it needs to reach the optimum.
+SCIPY = {
+    "scipy trf/lsmr, x_scale=jac, tol 1e-10, lsmr atol/btol 1e-10": dict(
+        x_scale="jac", ftol=1e-10, xtol=1e-10, gtol=1e-10, tr_options=dict(atol=1e-10, btol=1e-10)),
+    "scipy trf/lsmr, x_scale=jac, tol 1e-12, lsmr atol/btol 1e-12": dict(
+        x_scale="jac", ftol=TOL, xtol=TOL, gtol=TOL, tr_options=dict(atol=TOL, btol=TOL)),
+    "scipy trf/lsmr, x_scale=jac, default tol 1e-8": dict(x_scale="jac"),
+}
+
+
+def run_scipy(pb, kw):
+    sc = ScipyProblem(pb.rays_start, pb.poses_start, pb.ray_index, pb.pose_index, pb.object_points)
+    return least_squares(sc.fun, sc.x0, jac=sc.jac, method="trf", tr_solver="lsmr", max_nfev=100, **kw)
+
+
+def run_raycam(pb):
+    return refine_ray_point(pb.rays_start, pb.poses_start, pb.ray_index, pb.pose_index, pb.object_points,
+                            options=RayPointOptions())  # defaults: function_tolerance 1e-12
+
+
+def pose_errors(pb, poses):
+    ang, dt = pb.poses_true.distance_to(poses)
+    return float(np.rad2deg(np.max(ang))), float(np.max(dt))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--scaling", default="1e4,3e4,1e5,3e5,1e6")
+    ap.add_argument("--seed", type=int, default=2026)
+    ap.add_argument("--json")
+    args = ap.parse_args()
+    meta = run_metadata()
+    rng = np.random.default_rng(args.seed)
+    pb = planar_target_problem(rng, 10_000)
+    m = pb.ray_index.size
+    n_params = 4 * 10_000 + 6 * 19
+    views = np.bincount(pb.ray_index)
+    print(f"problem: 10000 rays, 20 poses, {m} observations ({views.min()}-{views.max()} per ray, "
+          f"mean {views.mean():.2f}), {n_params} parameters")
+
+    res_rc = run_raycam(pb)
+    t_rc = time_call(lambda: run_raycam(pb), repeats=args.repeats, warmup=0)
+    rows = [("raycam LM + Schur (C++), defaults", t_rc["median_s"], t_rc["iqr_s"], res_rc.iterations,
+             res_rc.final_cost, *pose_errors(pb, res_rc.poses), res_rc.status)]
+    record = {"raycam": {**t_rc, "cost": res_rc.final_cost}}
+    for name, kw in SCIPY.items():
+        out = []
+        t_sc = time_call(lambda: out.append(run_scipy(pb, kw)), repeats=max(1, args.repeats // 3), warmup=0)
+        res_sc = out[-1]
+        # scipy's cost is 1/2 sum |e|^2, the same definition as raycam's
+        rows.append((name, t_sc["median_s"], t_sc["iqr_s"], res_sc.nfev, float(res_sc.cost),
+                     *pose_errors(pb, _scipy_poses(pb, res_sc.x)), f"status {res_sc.status}"))
+        record[name] = {**t_sc, "cost": float(res_sc.cost)}
+    print("\n| solver | time (s) | IQR (s) | iterations (nfev) | final cost | rel. cost diff vs raycam "
+          "| speed-up of raycam | max pose err (deg) | max pose err (m) | status |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        rel = abs(r[4] - res_rc.final_cost) / r[4]
+        print(f"| {r[0]} | {r[1]:.3f} | {r[2]:.3f} | {r[3]} | {r[4]:.12e} | {rel:.1e} | {r[1] / t_rc['median_s']:.1f}x "
+              f"| {r[5]:.2e} | {r[6]:.2e} | {r[7]} |")
+    print(f"\ninitial cost {res_rc.initial_cost:.6e}; raycam RMS ray-point distance {res_rc.rms:.3e} m")
+
+    scaling = []
+    print("\n| rays | observations | time (s) | iterations | time / iteration / 1e5 obs (s) | RMS (m) | status |")
+    print("|---|---|---|---|---|---|---|")
+    for n in [int(float(s)) for s in args.scaling.split(",") if s]:
+        pbn = planar_target_problem(np.random.default_rng(args.seed + n), n)
+        t0 = time.perf_counter()
+        r = run_raycam(pbn)
+        dt = time.perf_counter() - t0
+        mo = pbn.ray_index.size
+        scaling.append({"rays": n, "observations": mo, "time_s": dt, "iterations": r.iterations, "status": r.status})
+        print(f"| {n} | {mo} | {dt:.2f} | {r.iterations} | {dt / r.iterations / mo * 1e5:.4f} | {r.rms:.3e} | {r.status} |")
+        del pbn, r
+    print(f"\nmachine: {meta['cpu']}, {meta['cores']} cores, one thread; commit {meta['commit']}")
+    write_json(args.json, {"meta": meta, "runs": record, "scaling": scaling})
+
+
+def _scipy_poses(pb, x):
+    from raycam.geometry import Pose
+
+    xp = x[4 * len(pb.rays_start):].reshape(-1, 6)
+    R = np.concatenate([pb.poses_start.R[:1], so3_exp(xp[:, :3]) @ pb.poses_start.R[1:]])
+    t = np.concatenate([pb.poses_start.t[:1], xp[:, 3:]])
+    return Pose(R, t, check=False)
+
+
+if __name__ == "__main__":
+    main()
