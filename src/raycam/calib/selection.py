@@ -1,0 +1,317 @@
+"""Central versus non-central: model selection by prediction and by a penalised criterion.
+
+The non-central model always fits the calibration data at least as well as the central one
+(it has 4 instead of 2 parameters per ray), but on a nearly central camera it can predict worse
+(seed, Tables 3 and 4: overfitting). This module measures both:
+
+* **Prediction (cross-validation over images).** Images are held out in folds (never image 0,
+  which defines the reference frame). Both models are calibrated by bundle adjustment on the
+  remaining images; then the pose of every held-out image is estimated from its observations
+  with each model's rays (generalised pose: Gauss-Newton on the ray-point cost from the given
+  initial pose), and the RMS ray-point distance of the held-out observations is the prediction
+  error. Both models are scored on the same held-out observations (rays valid in both).
+* **Penalised criteria** on a bundle adjustment over all images, on the same data for both
+  models (rays with >= 3 observations): with RSS the sum of squared ray-point distances, N the
+  number of scalar residuals (2 per observation: the distance is a 2-D perpendicular offset)
+  and k the number of parameters,
+      AIC = N log(RSS / N) + 2 k,     BIC = N log(RSS / N) + k log N,
+  k = 4 r + 6 (n-1) (non-central) or 2 r + 3 + 6 (n-1) (central). Lower is better.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .._validate import as_float_array, as_index_array, check_options, check_positive
+from ..geometry import Pose, Rays, hat, so3_exp
+from ..triangulate import triangulate_midpoint
+from .bundle import RayPointOptions, RayPointResult, _check_observations, refine_ray_point
+
+__all__ = [
+    "SelectionOptions",
+    "ModelScore",
+    "ModelSelectionResult",
+    "select_camera_model",
+    "refine_generalized_pose",
+    "format_model_selection",
+]
+
+_MODELS = ("central", "non-central")
+
+
+@dataclass(frozen=True)
+class SelectionOptions:
+    """Options of :func:`select_camera_model`.
+
+    Attributes:
+        n_folds: number of cross-validation folds over images 1..n-1 (clipped to n-1).
+        bundle: options for the bundle adjustments (``model`` is set per model).
+        pose_iterations: Gauss-Newton iterations of the held-out pose estimation.
+    """
+
+    n_folds: int = 5
+    bundle: RayPointOptions = field(default_factory=RayPointOptions)
+    pose_iterations: int = 20
+
+    def __post_init__(self) -> None:
+        check_options(self)
+        if not isinstance(self.n_folds, (int, np.integer)) or isinstance(self.n_folds, bool) or self.n_folds < 1:
+            raise ValueError(f"SelectionOptions: n_folds must be a positive integer, got {self.n_folds!r}")
+        if not isinstance(self.bundle, RayPointOptions):
+            raise TypeError(f"SelectionOptions: bundle must be a RayPointOptions, got {type(self.bundle).__name__}")
+        if not isinstance(self.pose_iterations, (int, np.integer)) or self.pose_iterations < 1:
+            raise ValueError(f"SelectionOptions: pose_iterations must be a positive integer, got {self.pose_iterations!r}")
+
+
+@dataclass(frozen=True)
+class ModelScore:
+    """One model's scores.
+
+    Attributes:
+        model: ``"central"`` or ``"non-central"``.
+        n_params: k of the full-data adjustment.
+        n_residuals: N (2 per observation).
+        rss: sum of squared ray-point distances of the full-data adjustment.
+        rms: its RMS distance.
+        aic, bic: the penalised criteria.
+        holdout_rms: RMS ray-point distance of the held-out observations (prediction error).
+        holdout_rms_per_image: (n,) per held-out image (NaN for image 0 and failed poses).
+        full: the full-data :class:`~raycam.calib.bundle.RayPointResult`.
+    """
+
+    model: str
+    n_params: int
+    n_residuals: int
+    rss: float
+    rms: float
+    aic: float
+    bic: float
+    holdout_rms: float
+    holdout_rms_per_image: NDArray[np.float64]
+    full: RayPointResult
+
+
+@dataclass(frozen=True)
+class ModelSelectionResult:
+    """Both models side by side.
+
+    Attributes:
+        central, non_central: the two :class:`ModelScore`.
+        by_prediction: the model with the lower held-out RMS.
+        by_bic: the model with the lower BIC.
+        by_aic: the model with the lower AIC.
+        holdout_observations: number of held-out observations scored (same for both models).
+    """
+
+    central: ModelScore
+    non_central: ModelScore
+    by_prediction: str
+    by_bic: str
+    by_aic: str
+    holdout_observations: int
+
+
+def refine_generalized_pose(
+    origins: ArrayLike,
+    directions: ArrayLike,
+    object_points: ArrayLike,
+    initial: Pose,
+    *,
+    iterations: int = 20,
+) -> tuple[Pose, float, bool]:
+    """Pose of an object seen by calibrated rays: min sum |(I - D D^T)(R P + t - C)|^2.
+
+    Gauss-Newton over (dw, dt) with ``R <- exp([dw]x) R`` (math note 5.2), from ``initial``,
+    with step halving so the cost never increases.
+
+    Args:
+        origins, directions: (K,3) the rays of the observations, reference frame (unit directions).
+        object_points: (K,3) the matched object points, object coordinates.
+        initial: initial ``ref_from_object`` pose.
+        iterations: maximum Gauss-Newton iterations.
+
+    Returns:
+        (pose, rms ray-point distance, ok); ok is False for fewer than 3 points or a singular
+        system (the pose is then the initial one and rms NaN).
+    """
+    fn = "refine_generalized_pose"
+    C = as_float_array(fn, "origins", origins, (None, 3))
+    D = as_float_array(fn, "directions", directions, (None, 3))
+    P = as_float_array(fn, "object_points", object_points, (None, 3))
+    if not (C.shape == D.shape == P.shape):
+        raise ValueError(f"{fn}: origins, directions and object_points must have the same shape")
+    if C.shape[0] < 3:
+        return initial, float("nan"), False
+    Pi = np.eye(3) - D[:, :, None] * D[:, None, :]
+
+    def residual(R, t):
+        return np.einsum("kij,kj->ki", Pi, P @ R.T + t - C)
+
+    R, t = initial.R.copy(), initial.t.copy()
+    e = residual(R, t)
+    F = np.sum(e * e)
+    for _ in range(iterations):
+        RP = P @ R.T
+        J = np.concatenate([-Pi @ hat(RP), Pi], axis=2).reshape(-1, 6)
+        H = J.T @ J
+        g = J.T @ e.ravel()
+        try:
+            delta = -np.linalg.solve(H, g)
+        except np.linalg.LinAlgError:
+            return initial, float("nan"), False
+        if np.linalg.cond(H) > 1e14:
+            return initial, float("nan"), False
+        step = 1.0
+        while step > 1e-6:
+            Rn = so3_exp(step * delta[:3]) @ R
+            tn = t + step * delta[3:]
+            en = residual(Rn, tn)
+            Fn = np.sum(en * en)
+            if Fn <= F:
+                break
+            step *= 0.5
+        else:
+            break
+        done = F - Fn <= 1e-14 * F
+        R, t, e, F = Rn, tn, en, Fn
+        if done:
+            break
+    return Pose(R, t, check=False), float(np.sqrt(F / P.shape[0])), True
+
+
+def _criteria(res: RayPointResult, n_poses: int) -> tuple[int, int, float, float, float]:
+    r = int(np.count_nonzero(res.in_bundle))
+    k = (2 * r + 3 if res.model == "central" else 4 * r) + 6 * (n_poses - 1)
+    d = res.distances[res.in_bundle_observation]
+    N = 2 * d.size
+    rss = float(np.sum(d * d))
+    ll = N * np.log(max(rss, 1e-300) / N)
+    return k, N, rss, ll + 2 * k, ll + k * np.log(N)
+
+
+def select_camera_model(
+    rays: Rays,
+    poses: Pose,
+    ray_index: ArrayLike,
+    pose_index: ArrayLike,
+    object_points: ArrayLike,
+    *,
+    centre: ArrayLike | None = None,
+    options: SelectionOptions | None = None,
+) -> ModelSelectionResult:
+    """Compare the central and the non-central model on the same calibration data.
+
+    Args:
+        rays: initial rays (R of them, reference frame), e.g. from a linear calibration.
+        poses: initial ``ref_from_object`` poses, a batch of n >= 3 (image 0 is the gauge).
+        ray_index, pose_index, object_points: (M,), (M,), (M,3) observations as for
+            :func:`~raycam.calib.bundle.refine_ray_point`.
+        centre: (3,) initial centre of the central model; default the point closest to all
+            initial rays (mid-point of the rays).
+        options: :class:`SelectionOptions`.
+
+    Returns:
+        :class:`ModelSelectionResult`. Only rays with >= 3 observations are used, so both models
+        see the same data.
+
+    Raises:
+        TypeError, ValueError: as :func:`~raycam.calib.bundle.refine_ray_point`; fewer than 3
+            images.
+    """
+    fn = "select_camera_model"
+    opt = SelectionOptions() if options is None else options
+    if not isinstance(opt, SelectionOptions):
+        raise TypeError(f"{fn}: options must be a SelectionOptions, got {type(opt).__name__}")
+    if not isinstance(rays, Rays):
+        raise TypeError(f"{fn}: rays must be a raycam.geometry.Rays, got {type(rays).__name__}")
+    if not isinstance(poses, Pose) or not poses.is_batch:
+        raise TypeError(f"{fn}: poses must be a batch Pose (ref_from_object), got {type(poses).__name__}")
+    n = len(poses)
+    if n < 3:
+        raise ValueError(f"{fn}: needs at least 3 images (one to hold out besides the reference), got {n}")
+    obs = _check_observations(fn, len(rays), n, ray_index, pose_index, object_points)
+    if centre is None:
+        X, ok = triangulate_midpoint(rays.origins, rays.directions, track=np.zeros(len(rays), np.int64))
+        if not ok[0]:
+            raise ValueError(f"{fn}: the initial rays do not determine a centre; give centre")
+        O = X[0]
+    else:
+        O = as_float_array(fn, "centre", centre, (3,))
+    # the same data for both models: rays with >= 3 observations
+    keep = (np.bincount(obs.ray_index, minlength=len(rays)) >= 3)[obs.ray_index]
+    ri, pj, P = obs.ray_index[keep], obs.pose_index[keep], obs.points[keep]
+
+    def fit(model, sel):
+        """Adjust on the observations sel; the images they use keep their order (0 first)."""
+        used = np.unique(pj[sel])
+        renum = np.full(n, -1, dtype=np.int64)
+        renum[used] = np.arange(used.size)
+        bo = RayPointOptions(**{**opt.bundle.__dict__, "model": model})
+        return refine_ray_point(rays, poses[used], ri[sel], renum[pj[sel]], P[sel],
+                                centre=O if model == "central" else None, options=bo)
+
+    full = {m: fit(m, np.ones(ri.size, bool)) for m in _MODELS}
+
+    # cross-validation over images 1..n-1
+    images = np.arange(1, n)
+    n_folds = min(opt.n_folds, images.size)
+    sq = {m: np.full(ri.size, np.nan) for m in _MODELS}
+    for f in range(n_folds):
+        held = images[f::n_folds]
+        test = np.isin(pj, held)
+        trained = {m: fit(m, ~test) for m in _MODELS}
+        for h in held:
+            sel = np.flatnonzero(pj == h)
+            both = trained["central"].valid[ri[sel]] & trained["non-central"].valid[ri[sel]]
+            sel = sel[both]
+            for m in _MODELS:
+                tr = trained[m]
+                pose, _, ok = refine_generalized_pose(tr.rays.origins[ri[sel]], tr.rays.directions[ri[sel]], P[sel],
+                                                      poses[int(h)], iterations=opt.pose_iterations)
+                if not ok:
+                    continue
+                X = P[sel] @ pose.R.T + pose.t
+                c = tr.rays.origins[ri[sel]]
+                d = tr.rays.directions[ri[sel]]
+                sq[m][sel] = np.sum(np.cross(X - c, d) ** 2, axis=1)
+    scored = np.isfinite(sq["central"]) & np.isfinite(sq["non-central"])
+    scores = {}
+    for m in _MODELS:
+        k, N, rss, aic, bic = _criteria(full[m], n)
+        per_image = np.full(n, np.nan)
+        for h in images:
+            s = scored & (pj == h)
+            if np.any(s):
+                per_image[h] = np.sqrt(np.mean(sq[m][s]))
+        hold = float(np.sqrt(np.mean(sq[m][scored]))) if np.any(scored) else float("nan")
+        scores[m] = ModelScore(model=m, n_params=k, n_residuals=N, rss=rss, rms=full[m].rms, aic=float(aic),
+                               bic=float(bic), holdout_rms=hold, holdout_rms_per_image=per_image, full=full[m])
+    c, nc = scores["central"], scores["non-central"]
+    return ModelSelectionResult(
+        central=c, non_central=nc,
+        by_prediction="central" if c.holdout_rms <= nc.holdout_rms else "non-central",
+        by_bic="central" if c.bic <= nc.bic else "non-central",
+        by_aic="central" if c.aic <= nc.aic else "non-central",
+        holdout_observations=int(np.count_nonzero(scored)),
+    )
+
+
+def format_model_selection(result: ModelSelectionResult, *, scene_size: float | None = None) -> str:
+    """The two models side by side; RMS values also in percent of ``scene_size`` when given."""
+    check_positive("format_model_selection", "scene_size", scene_size) if scene_size is not None else None
+
+    def fmt(x):
+        return f"{x:.4g}" + (f" ({100 * x / scene_size:.3f}%)" if scene_size else "")
+
+    rows = [("parameters", lambda s: f"{s.n_params}"), ("RMS fit", lambda s: fmt(s.rms)),
+            ("RMS held-out", lambda s: fmt(s.holdout_rms)), ("AIC", lambda s: f"{s.aic:.1f}"),
+            ("BIC", lambda s: f"{s.bic:.1f}")]
+    out = [f"{'':<14}{'central':>24}{'non-central':>24}"]
+    for name, f in rows:
+        out.append(f"{name:<14}{f(result.central):>24}{f(result.non_central):>24}")
+    out.append(f"selected: by prediction {result.by_prediction}, by BIC {result.by_bic}, by AIC {result.by_aic} "
+               f"({result.holdout_observations} held-out observations)")
+    return "\n".join(out)
