@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from raycam.calib.bundle import RayPointOptions, planar_target_problem
+from raycam.calib.incremental import refine_generalized_pose
 from raycam.calib.selection import (
     SelectionOptions,
     format_model_selection,
-    refine_generalized_pose,
     select_camera_model,
 )
 from raycam.geometry import Pose, so3_exp

@@ -116,9 +116,10 @@ class RayPointResult:
     """Outcome of :func:`refine_ray_point`. All geometry is in the reference frame (pose 0).
 
     Attributes:
-        rays: refined rays, ``origins`` (R,3) the point of each line closest to the reference
-            origin (non-central) or the centre (central), unit ``directions`` (R,3) with the
-            input's orientation; NaN rows where not ``valid``.
+        rays: refined rays, unit ``directions`` (R,3) with the input's orientation and
+            ``origins`` (R,3): the centre (central), or the foot on each line of the point
+            closest to all lines (non-central: a point inside the camera, so that the
+            observations lie at lambda > 0); NaN rows where not ``valid``.
         valid: (R,) the ray is determined (in the adjustment or re-fitted).
         in_bundle: (R,) the ray had enough observations to enter the adjustment.
         poses: refined ``ref_from_object`` poses, a batch of N; ``poses[0]`` is the input's.
@@ -315,6 +316,8 @@ def refine_ray_point(
     X = np.einsum("mij,mj->mi", R[obs.pose_index], obs.points) + t[obs.pose_index]
     _refit_sparse_rays(central, O, counts, obs.ray_index, X, rays.directions, in_bundle, out_o, out_d)
     valid = np.isfinite(out_d[:, 0])
+    if not central and np.any(valid):
+        out_o[valid] = anchor_origins(out_o[valid], out_d[valid])
 
     distances = np.full(m, np.nan)
     distances[obs_ids] = dist_sorted
@@ -335,6 +338,19 @@ def refine_ray_point(
         distances=distances, in_bundle_observation=use, rms_per_image=rms_per_image,
         rms_per_ray=rms_per_ray, rms=rms, iterations=int(iterations), accepted=int(accepted), status=status,
     )
+
+
+def lines_midpoint(origins: NDArray[np.float64], directions: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The point closest (least squares) to all lines ``origins + lambda directions`` (unit)."""
+    Pi = np.eye(3) - directions[:, :, None] * directions[:, None, :]
+    return np.linalg.lstsq(Pi.sum(0), np.einsum("kij,kj->i", Pi, origins), rcond=None)[0]
+
+
+def anchor_origins(origins: NDArray[np.float64], directions: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Slide each line's origin to the foot of the perpendicular from the point closest to all
+    lines (a point inside a non-central camera), so that ``lambda >= 0`` means "in front"."""
+    m = lines_midpoint(origins, directions)
+    return origins + np.einsum("ij,ij->i", m - origins, directions)[:, None] * directions
 
 
 def _refit_sparse_rays(central: bool, O, counts, ray_index, X, d_in, in_bundle, out_o, out_d) -> None:

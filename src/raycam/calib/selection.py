@@ -26,16 +26,16 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .._validate import as_float_array, as_index_array, check_options, check_positive
-from ..geometry import Pose, Rays, hat, so3_exp
+from ..geometry import Pose, Rays
 from ..triangulate import triangulate_midpoint
 from .bundle import RayPointOptions, RayPointResult, _check_observations, refine_ray_point
+from .incremental import refine_generalized_pose
 
 __all__ = [
     "SelectionOptions",
     "ModelScore",
     "ModelSelectionResult",
     "select_camera_model",
-    "refine_generalized_pose",
     "format_model_selection",
 ]
 
@@ -112,74 +112,6 @@ class ModelSelectionResult:
     by_bic: str
     by_aic: str
     holdout_observations: int
-
-
-def refine_generalized_pose(
-    origins: ArrayLike,
-    directions: ArrayLike,
-    object_points: ArrayLike,
-    initial: Pose,
-    *,
-    iterations: int = 20,
-) -> tuple[Pose, float, bool]:
-    """Pose of an object seen by calibrated rays: min sum |(I - D D^T)(R P + t - C)|^2.
-
-    Gauss-Newton over (dw, dt) with ``R <- exp([dw]x) R`` (math note 5.2), from ``initial``,
-    with step halving so the cost never increases.
-
-    Args:
-        origins, directions: (K,3) the rays of the observations, reference frame (unit directions).
-        object_points: (K,3) the matched object points, object coordinates.
-        initial: initial ``ref_from_object`` pose.
-        iterations: maximum Gauss-Newton iterations.
-
-    Returns:
-        (pose, rms ray-point distance, ok); ok is False for fewer than 3 points or a singular
-        system (the pose is then the initial one and rms NaN).
-    """
-    fn = "refine_generalized_pose"
-    C = as_float_array(fn, "origins", origins, (None, 3))
-    D = as_float_array(fn, "directions", directions, (None, 3))
-    P = as_float_array(fn, "object_points", object_points, (None, 3))
-    if not (C.shape == D.shape == P.shape):
-        raise ValueError(f"{fn}: origins, directions and object_points must have the same shape")
-    if C.shape[0] < 3:
-        return initial, float("nan"), False
-    Pi = np.eye(3) - D[:, :, None] * D[:, None, :]
-
-    def residual(R, t):
-        return np.einsum("kij,kj->ki", Pi, P @ R.T + t - C)
-
-    R, t = initial.R.copy(), initial.t.copy()
-    e = residual(R, t)
-    F = np.sum(e * e)
-    for _ in range(iterations):
-        RP = P @ R.T
-        J = np.concatenate([-Pi @ hat(RP), Pi], axis=2).reshape(-1, 6)
-        H = J.T @ J
-        g = J.T @ e.ravel()
-        try:
-            delta = -np.linalg.solve(H, g)
-        except np.linalg.LinAlgError:
-            return initial, float("nan"), False
-        if np.linalg.cond(H) > 1e14:
-            return initial, float("nan"), False
-        step = 1.0
-        while step > 1e-6:
-            Rn = so3_exp(step * delta[:3]) @ R
-            tn = t + step * delta[3:]
-            en = residual(Rn, tn)
-            Fn = np.sum(en * en)
-            if Fn <= F:
-                break
-            step *= 0.5
-        else:
-            break
-        done = F - Fn <= 1e-14 * F
-        R, t, e, F = Rn, tn, en, Fn
-        if done:
-            break
-    return Pose(R, t, check=False), float(np.sqrt(F / P.shape[0])), True
 
 
 def _criteria(res: RayPointResult, n_poses: int) -> tuple[int, int, float, float, float]:
