@@ -147,7 +147,11 @@ def main() -> None:
     ap.add_argument("--scaling", default="1e4,3e4,1e5,3e5,1e6")
     ap.add_argument("--seed", type=int, default=2026)
     ap.add_argument("--json")
+    ap.add_argument("--selection", action="store_true", help="only the central/non-central model selection report")
     args = ap.parse_args()
+    if args.selection:
+        selection_report(args.seed)
+        return
     meta = run_metadata()
     rng = np.random.default_rng(args.seed)
     pb = planar_target_problem(rng, 10_000)
@@ -193,6 +197,31 @@ def main() -> None:
         del pbn, r
     print(f"\nmachine: {meta['cpu']}, {meta['cores']} cores, one thread; commit {meta['commit']}")
     write_json(args.json, {"meta": meta, "runs": record, "scaling": scaling})
+
+
+def selection_report(seed: int) -> None:
+    """Seed Tables 3-4 on simulated cameras: both models side by side (fit, prediction, BIC)."""
+    from raycam.calib.report import bundle_statistics, format_table3, scene_size
+    from raycam.calib.selection import SelectionOptions, format_model_selection, select_camera_model
+
+    cams = [("central", True, 0.0), ("nearly central (1 mm)", False, 0.001), ("non-central (5 cm)", False, 0.05)]
+    for name, central, radius in cams:
+        pb = planar_target_problem(np.random.default_rng(seed), 2000, n_poses=12, central=central,
+                                   origin_radius=radius, noise=1e-4)
+        t0 = time.perf_counter()
+        sel = select_camera_model(pb.rays_start, pb.poses_start, pb.ray_index, pb.pose_index, pb.object_points,
+                                  options=SelectionOptions(n_folds=4))
+        dt = time.perf_counter() - t0
+        size = scene_size(pb.object_points, pb.pose_index, pb.poses_true)
+        print(f"\n### {name}: 2000 rays, 12 images, noise 0.1 mm, scene size {size:.3f} m ({dt:.1f} s)\n")
+        rows = [(name, bundle_statistics(sel.central.full, *_sel_obs(pb))),
+                (name, bundle_statistics(sel.non_central.full, *_sel_obs(pb)))]
+        print("```\n" + format_table3(rows) + "\n\n" + format_model_selection(sel, scene_size=size) + "\n```")
+
+
+def _sel_obs(pb):
+    keep = (np.bincount(pb.ray_index) >= 3)[pb.ray_index]  # the data select_camera_model uses
+    return pb.object_points[keep], pb.pose_index[keep]
 
 
 def _scipy_poses(pb, x):

@@ -9,7 +9,7 @@ the reference frame.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Mapping
+from typing import Iterable, Mapping
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -134,10 +134,17 @@ def bundle_statistics(result: RayPointResult, object_points: ArrayLike, pose_ind
     )
 
 
-def format_table3(rows: Mapping[str, BundleStatistics]) -> str:
-    """Plain-text table in the seed's Table 3 layout: label, images, rays, points, RMS (%)."""
-    lines = [f"{'camera':<24}{'images':>8}{'rays':>10}{'points':>10}{'RMS (%)':>10}"]
-    for label, s in rows.items():
+def format_table3(rows: Mapping[str, BundleStatistics] | Iterable[tuple[str, BundleStatistics]]) -> str:
+    """Plain-text table in the seed's Table 3 layout: camera (model), images, rays, points, RMS (%).
+
+    Args:
+        rows: (label, statistics) pairs, or a mapping label -> statistics; the model tag
+            (C) or (NC) is appended to the label.
+    """
+    pairs = list(rows.items()) if isinstance(rows, Mapping) else list(rows)
+    width = max([24] + [len(label) + 7 for label, _ in pairs])
+    lines = [f"{'camera':<{width}}{'images':>8}{'rays':>10}{'points':>10}{'RMS (%)':>10}"]
+    for label, s in pairs:
         tag = "C" if s.model == "central" else "NC"
-        lines.append(f"{label + ' (' + tag + ')':<24}{s.images:>8d}{s.rays:>10d}{s.points:>10d}{s.rms_percent:>10.3f}")
+        lines.append(f"{label + ' (' + tag + ')':<{width}}{s.images:>8d}{s.rays:>10d}{s.points:>10d}{s.rms_percent:>10.3f}")
     return "\n".join(lines)
