@@ -181,6 +181,13 @@ def _check_observations(fn: str, n_rays: int, n_poses: int, ray_index: ArrayLike
     return _Observations(ri, pi, P)
 
 
+def _check_rays_poses(fn: str, rays: Rays, poses: Pose) -> None:
+    if not isinstance(rays, Rays):
+        raise TypeError(f"{fn}: rays must be a raycam.geometry.Rays, got {type(rays).__name__}")
+    if not isinstance(poses, Pose) or not poses.is_batch:
+        raise TypeError(f"{fn}: poses must be a batch Pose (ref_from_object), got {type(poses).__name__}")
+
+
 def ray_point_distances(origins: ArrayLike, directions: ArrayLike, poses: Pose, ray_index: ArrayLike,
                         pose_index: ArrayLike, object_points: ArrayLike) -> NDArray[np.float64]:
     """Distance between each observation's posed object point and its ray.
@@ -253,10 +260,7 @@ def refine_ray_point(
     opt = RayPointOptions() if options is None else options
     if not isinstance(opt, RayPointOptions):
         raise TypeError(f"{fn}: options must be a RayPointOptions, got {type(opt).__name__}")
-    if not isinstance(rays, Rays):
-        raise TypeError(f"{fn}: rays must be a raycam.geometry.Rays, got {type(rays).__name__}")
-    if not isinstance(poses, Pose) or not poses.is_batch:
-        raise TypeError(f"{fn}: poses must be a batch Pose (ref_from_object), got {type(poses).__name__}")
+    _check_rays_poses(fn, rays, poses)
     n_rays, n_poses = len(rays), len(poses)
     if n_poses < 1:
         raise ValueError(f"{fn}: poses needs at least 1 pose, got 0")

@@ -25,10 +25,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._validate import as_float_array, as_index_array, check_options, check_positive
+from .._validate import as_float_array, check_options, check_positive
 from ..geometry import Pose, Rays
 from ..triangulate import triangulate_midpoint
-from .bundle import RayPointOptions, RayPointResult, _check_observations, refine_ray_point
+from .bundle import RayPointOptions, RayPointResult, _check_observations, _check_rays_poses, refine_ray_point
 from .incremental import refine_generalized_pose
 
 __all__ = [
@@ -157,10 +157,7 @@ def select_camera_model(
     opt = SelectionOptions() if options is None else options
     if not isinstance(opt, SelectionOptions):
         raise TypeError(f"{fn}: options must be a SelectionOptions, got {type(opt).__name__}")
-    if not isinstance(rays, Rays):
-        raise TypeError(f"{fn}: rays must be a raycam.geometry.Rays, got {type(rays).__name__}")
-    if not isinstance(poses, Pose) or not poses.is_batch:
-        raise TypeError(f"{fn}: poses must be a batch Pose (ref_from_object), got {type(poses).__name__}")
+    _check_rays_poses(fn, rays, poses)
     n = len(poses)
     if n < 3:
         raise ValueError(f"{fn}: needs at least 3 images (one to hold out besides the reference), got {n}")
