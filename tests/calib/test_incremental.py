@@ -154,3 +154,26 @@ def test_bad_input(rng):
         calibrate_incremental(*args, options={})
     with pytest.raises(ValueError, match="choose_initial_images: size must be 2 or 3"):
         choose_initial_images(4, pb.ray_index, pb.pose_index, size=4)
+
+
+def test_bundle_after_each_image_prevents_drift():
+    """A chain of partially overlapping target positions (math note 5.4): posing image after
+    image from rays fitted to few points drifts; an adjustment after each image holds it."""
+    from raycam.calib.bundle import target_chain
+
+    rng = np.random.default_rng(1)
+    pb = planar_target_problem(rng, 2500, noise=1e-4, cam_from_target=target_chain(rng, n_positions=7),
+                               max_views=6, mean_views=3.6)
+    init = choose_initial_images(14, pb.ray_index, pb.pose_index)
+    ref = pb.poses_true[init[0]].inverse()
+    worst, final = {}, {}
+    for every in (1, 0):
+        res = calibrate_incremental(2500, pb.ray_index, pb.pose_index, pb.object_points, initial_images=init,
+                                    initial_poses=ref @ pb.poses_true[list(init)],
+                                    options=IncrementalOptions(bundle_every=every))
+        assert res.posed.all()
+        truth = ref @ pb.poses_true
+        worst[every] = max(truth[s.image].distance_to(s.pose)[0] for s in res.steps)
+        final[every] = np.max(truth.distance_to(res.poses)[0])
+    assert worst[0] > 3 * worst[1]
+    assert final[0] == pytest.approx(final[1], rel=1e-3) and np.rad2deg(final[1]) < 0.5

@@ -54,6 +54,7 @@ __all__ = [
     "MIN_OBSERVATIONS",
     "RayPointProblem",
     "planar_target_problem",
+    "target_chain",
 ]
 
 Model = Literal["non-central", "central"]
@@ -418,6 +419,23 @@ def _rotate_by(rng: np.random.Generator, v: NDArray[np.float64], angle: float) -
     return np.einsum("nij,nj->ni", so3_exp(axis * angle), v)
 
 
+def target_chain(rng: np.random.Generator, *, n_positions: int = 9, step_deg: float = 15.0,
+                 depths: tuple[float, ...] = (0.7, 1.0), tilt_rad: float = 0.25) -> Pose:
+    """``cam_from_target`` poses of a chain for :func:`planar_target_problem`: the target at
+    ``n_positions`` yaw angles ``step_deg`` apart around the camera's y axis, at each of
+    ``depths``, randomly tilted (std ``tilt_rad`` per axis); neighbours overlap, distant
+    positions share no pixel (the partial-coverage case of the incremental approach)."""
+    from ..geometry import so3_exp
+
+    yaw = np.deg2rad(step_deg) * (np.arange(n_positions) - (n_positions - 1) / 2)
+    R, t = [], []
+    for a in yaw:
+        for depth in depths:
+            R.append(so3_exp([0.0, a, 0.0]) @ so3_exp(rng.normal(size=3) * tilt_rad))
+            t.append(depth * np.array([np.sin(a), 0.0, np.cos(a)]))
+    return Pose(np.array(R), np.array(t))
+
+
 def planar_target_problem(
     rng: np.random.Generator,
     n_rays: int,
@@ -431,6 +449,7 @@ def planar_target_problem(
     noise: float = 1e-4,
     pose_start: tuple[float, float] = (np.deg2rad(2.0), 0.02),
     ray_start: tuple[float, float] = (np.deg2rad(0.3), 0.003),
+    cam_from_target: Pose | None = None,
 ) -> RayPointProblem:
     """Random rays in front of a camera-like region seeing ``n_poses`` positions of a planar target.
 
@@ -443,10 +462,14 @@ def planar_target_problem(
     axis). The start perturbs poses 1.. by a rotation of ``pose_start[0]`` rad and a translation
     of length ``pose_start[1]``, and each ray by ``ray_start[0]`` rad in direction and
     ``ray_start[1]`` sideways (non-central); a central start moves the centre by ``ray_start[1]``.
+    ``cam_from_target`` (a batch) replaces the random target positions (``n_poses`` is then its
+    length); the camera region is the frame "cam" with the rays pointing to the targets.
     """
     from ..geometry import so3_exp
 
     w, h = size
+    if cam_from_target is not None:
+        n_poses = len(cam_from_target)
     # targets in the camera-like frame "cam": cam_from_obj
     tilt_axis = np.concatenate([rng.normal(size=(n_poses, 2)), np.zeros((n_poses, 1))], axis=1)
     tilt_axis /= np.linalg.norm(tilt_axis, axis=1, keepdims=True)
@@ -456,6 +479,8 @@ def planar_target_problem(
     R_co = so3_exp(tilt) @ so3_exp(spin)
     depth = rng.uniform(0.7, 1.1, size=n_poses)
     t_co = np.stack([rng.uniform(-0.12, 0.12, n_poses) * depth, rng.uniform(-0.09, 0.09, n_poses) * depth, depth], 1)
+    if cam_from_target is not None:
+        R_co, t_co = cam_from_target.R, cam_from_target.t
     n_co = R_co[:, :, 2]  # target normals in cam
 
     origins = np.empty((0, 3))

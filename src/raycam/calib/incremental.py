@@ -229,9 +229,11 @@ class IncrementalOptions:
     Attributes:
         model: ``"non-central"`` or ``"central"``.
         min_rays: an image is posed only if it sees at least this many calibrated pixels (K_min).
-        max_pose_rms: reject a new image whose RMS ray-point distance (object units) after its
-            pose refinement exceeds this; None: 10x the current adjustment's RMS plus 1e-9
-            (the rays of a young calibration are fitted to few points and predict worse).
+        min_inlier_ratio: reject a new image whose RANSAC inliers are fewer than this fraction
+            of its calibrated pixels (wrong correspondences, a wrong pose).
+        max_pose_rms: also reject a new image whose RMS ray-point distance (object units) over
+            its inliers exceeds this (None: no such test; the rays of a young calibration,
+            fitted to 2 points, predict much worse than the adjustment's RMS suggests).
             A rejected image is tried again once another image has been added.
         bundle_every: bundle-adjust after every ``bundle_every``-th new image (0: only at the end).
         bundle: options of the adjustments (``model`` is overridden by ``model``).
@@ -242,6 +244,7 @@ class IncrementalOptions:
 
     model: str = "non-central"
     min_rays: int = 20
+    min_inlier_ratio: float = 0.5
     max_pose_rms: float | None = None
     bundle_every: int = 1
     bundle: RayPointOptions = field(default_factory=RayPointOptions)
@@ -257,6 +260,8 @@ class IncrementalOptions:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < (3 if name == "min_rays" else 0):
                 raise ValueError(f"{fn}: {name} must be an integer >= {3 if name == 'min_rays' else 0}, got {v!r}")
+        if not (0.0 <= self.min_inlier_ratio <= 1.0):
+            raise ValueError(f"{fn}: min_inlier_ratio must be in [0, 1], got {self.min_inlier_ratio!r}")
         if self.max_pose_rms is not None:
             check_positive(fn, "max_pose_rms", self.max_pose_rms)
         if not isinstance(self.bundle, RayPointOptions):
@@ -266,9 +271,11 @@ class IncrementalOptions:
 
 @dataclass(frozen=True)
 class IncrementalStep:
-    """One step of the schedule: the image added, its support and the residuals after it."""
+    """One step of the schedule: the image added, its support, its ``ref_from_object`` pose
+    right after the step (after the adjustment when one ran) and the residuals."""
 
     image: int
+    pose: Pose
     calibrated_pixels: int
     inliers: int
     pose_rms: float
@@ -425,13 +432,12 @@ def calibrate_incremental(
         sel = np.flatnonzero(cand & (pj == j))
         o, d, Pj = rays_o[ri[sel]], rays_d[ri[sel]], P[sel]
         pose_res = estimate_absolute_pose(o, d, Pj, AbsolutePoseOptions(max_angle_rad=opt.max_angle_rad))
-        if not pose_res.success or pose_res.n_inliers < opt.min_rays:
+        if not pose_res.success or pose_res.n_inliers < max(opt.min_rays, opt.min_inlier_ratio * sel.size):
             tried.append(j)
             continue
         inl = pose_res.inliers
         pose, rms, ok = refine_generalized_pose(o[inl], d[inl], Pj[inl], pose_res.cam_from_world)
-        limit = opt.max_pose_rms if opt.max_pose_rms is not None else 10.0 * bundle_rms + 1e-9
-        if not ok or rms > limit:  # a NaN limit (no adjusted rays yet) accepts
+        if not ok or (opt.max_pose_rms is not None and rms > opt.max_pose_rms):
             tried.append(j)
             continue
         tried.clear()  # more calibrated rays now: rejected images get another chance
@@ -444,7 +450,7 @@ def calibrate_incremental(
             res = adjust()
             bundle_rms = res.rms
             rays_o, rays_d, valid = refit()
-        step = IncrementalStep(image=j, calibrated_pixels=int(k[j]), inliers=int(pose_res.n_inliers), pose_rms=rms,
+        step = IncrementalStep(image=j, pose=Pose(R[j].copy(), t[j].copy(), check=False), calibrated_pixels=int(k[j]), inliers=int(pose_res.n_inliers), pose_rms=rms,
                                bundle_rms=bundle_rms, posed_images=len(order), calibrated_rays=int(valid.sum()))
         steps.append(step)
         if callable(opt.progress):
