@@ -148,9 +148,13 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=2026)
     ap.add_argument("--json")
     ap.add_argument("--selection", action="store_true", help="only the central/non-central model selection report")
+    ap.add_argument("--incremental", action="store_true", help="only the incremental drift report")
     args = ap.parse_args()
     if args.selection:
         selection_report(args.seed)
+        return
+    if args.incremental:
+        incremental_report(args.seed)
         return
     meta = run_metadata()
     rng = np.random.default_rng(args.seed)
@@ -217,6 +221,32 @@ def selection_report(seed: int) -> None:
         rows = [(name, bundle_statistics(sel.central.full, *_sel_obs(pb))),
                 (name, bundle_statistics(sel.non_central.full, *_sel_obs(pb)))]
         print("```\n" + format_table3(rows) + "\n\n" + format_model_selection(sel, scene_size=size) + "\n```")
+
+
+def incremental_report(seed: int) -> None:
+    """Drift of the incremental approach on a chain with and without intermediate adjustment."""
+    from raycam.calib.bundle import target_chain
+    from raycam.calib.incremental import IncrementalOptions, calibrate_incremental, choose_initial_images
+
+    rng = np.random.default_rng(seed)
+    pb = planar_target_problem(rng, 4000, noise=1e-4, cam_from_target=target_chain(rng), max_views=6, mean_views=3.6)
+    n = len(pb.poses_true)
+    init = choose_initial_images(n, pb.ray_index, pb.pose_index)
+    ref = pb.poses_true[init[0]].inverse()
+    truth = ref @ pb.poses_true
+    print(f"\nchain: {n} target positions (9 yaw angles 15 deg apart x 2 depths), 4000 non-central rays, "
+          f"{pb.ray_index.size} observations, noise 0.1 mm; initial images {init} with true poses\n")
+    print("| adjustment | time (s) | pose error of each added image when added (deg) | final max pose error (deg / mm) |")
+    print("|---|---|---|---|")
+    for every, name in ((1, "after every image"), (0, "only at the end")):
+        t0 = time.perf_counter()
+        res = calibrate_incremental(4000, pb.ray_index, pb.pose_index, pb.object_points, initial_images=init,
+                                    initial_poses=ref @ pb.poses_true[list(init)],
+                                    options=IncrementalOptions(bundle_every=every))
+        dt = time.perf_counter() - t0
+        steps = " ".join(f"{np.rad2deg(truth[s.image].distance_to(s.pose)[0]):.2f}" for s in res.steps)
+        ang, dtr = truth[res.posed].distance_to(res.poses[res.posed])
+        print(f"| {name} | {dt:.2f} | {steps} | {np.rad2deg(ang.max()):.3f} / {1e3 * dtr.max():.2f} |")
 
 
 def _sel_obs(pb):
