@@ -360,3 +360,13 @@ def test_bad_input(rng):
         RayPointOptions(max_iterations=-1)
     with pytest.raises(TypeError, match="options must be a RayPointOptions"):
         refine_ray_point(*args, options={"model": "central"})
+
+
+def test_depth_spread_flags_undetermined_rays(rng):
+    pb = planar_target_problem(rng, 100, n_poses=4, noise=0.0)
+    res = solve(pb, False)
+    X = np.einsum("mij,mj->mi", pb.poses_true.R[pb.pose_index], pb.object_points) + pb.poses_true.t[pb.pose_index]
+    lam = np.einsum("mi,mi->m", X - pb.rays_true.origins[pb.ray_index], pb.rays_true.directions[pb.ray_index])
+    i = 7
+    np.testing.assert_allclose(res.depth_spread[i], np.std(lam[pb.ray_index == i]), rtol=1e-9)
+    assert np.all(res.depth_spread > 0.01)

@@ -32,8 +32,10 @@
 // Preconditions (checked by the Python caller): observations sorted by ray, ray_start (n_rays+1)
 // the offsets of each ray's observations; every ray has >= 3 observations (non-central) or >= 2
 // (central), with distinct depths along the ray, else V_i is singular; every free pose sees
-// >= 3 non-collinear points of bundle rays. Degeneracy shows as a failed Cholesky factorisation,
-// which raises the damping; a run that cannot decrease the cost stops with kNoDecrease.
+// >= 3 non-collinear points of bundle rays. A singular V_i or S (degenerate data) is regularised
+// by the damping (diag(H) clamped to >= 1e-6), a failed factorisation raises the damping, and a
+// run that cannot decrease the cost stops with kNoDecrease; the caller reports each ray's depth
+// spread so that rays with (nearly) coincident depths, whose direction is undetermined, show.
 #pragma once
 
 #include <Eigen/Cholesky>

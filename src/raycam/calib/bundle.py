@@ -132,6 +132,9 @@ class RayPointResult:
         in_bundle_observation: (M,) the observation was used by the adjustment.
         rms_per_image: (N,) RMS distance over each image's adjustment observations (NaN if none).
         rms_per_ray: (R,) RMS distance over each valid ray's observations (NaN if not valid).
+        depth_spread: (R,) standard deviation of the observations' positions along each valid
+            ray (NaN if not valid). A non-central ray's direction is only determined by points
+            at different depths: a spread near 0 flags an undetermined ray.
         rms: RMS distance over all adjustment observations (NaN if none).
         iterations: linear solves; accepted: accepted steps.
         status: ``converged_function``, ``converged_gradient``, ``converged_step``,
@@ -150,6 +153,7 @@ class RayPointResult:
     in_bundle_observation: NDArray[np.bool_]
     rms_per_image: NDArray[np.float64]
     rms_per_ray: NDArray[np.float64]
+    depth_spread: NDArray[np.float64]
     rms: float
     iterations: int
     accepted: int
@@ -215,13 +219,18 @@ def _distances(o, d, R, t, obs: _Observations) -> NDArray[np.float64]:
     return np.linalg.norm(np.cross(X - o[obs.ray_index], di), axis=1) / np.linalg.norm(di, axis=1)
 
 
-def _group_rms(sq: NDArray[np.float64], group: NDArray[np.int64], n: int) -> NDArray[np.float64]:
+def _group_mean(x: NDArray[np.float64], group: NDArray[np.int64], n: int) -> NDArray[np.float64]:
+    """Mean of x over each group 0..n-1 (NaN for empty groups)."""
     counts = np.bincount(group, minlength=n)
-    sums = np.bincount(group, weights=sq, minlength=n)
+    sums = np.bincount(group, weights=x, minlength=n)
     out = np.full(n, np.nan)
     ok = counts > 0
-    out[ok] = np.sqrt(sums[ok] / counts[ok])
+    out[ok] = sums[ok] / counts[ok]
     return out
+
+
+def _group_rms(sq: NDArray[np.float64], group: NDArray[np.int64], n: int) -> NDArray[np.float64]:
+    return np.sqrt(_group_mean(sq, group, n))
 
 
 def refine_ray_point(
@@ -335,13 +344,18 @@ def refine_ray_point(
     rms_per_image = _group_rms(sq[use], obs.pose_index[use], n_poses)
     rms_per_ray = _group_rms(sq[ok_obs], obs.ray_index[ok_obs], n_rays)
     rms = float(np.sqrt(np.mean(sq[use]))) if np.any(use) else float("nan")
+    lam = np.full(m, np.nan)
+    lam[ok_obs] = np.einsum("mi,mi->m", X[ok_obs] - out_o[obs.ray_index[ok_obs]], out_d[obs.ray_index[ok_obs]])
+    mean_lam = _group_mean(lam[ok_obs], obs.ray_index[ok_obs], n_rays)
+    mean_sq = _group_mean(lam[ok_obs] ** 2, obs.ray_index[ok_obs], n_rays)
+    depth_spread = np.sqrt(np.maximum(mean_sq - mean_lam**2, 0.0))
     out = Rays.__new__(Rays)
     out.origins, out.directions = out_o, out_d  # NaN rows allowed for invalid rays
     return RayPointResult(
         rays=out, valid=valid, in_bundle=in_bundle, poses=Pose(R, t, check=False),
         centre=O if central else None, model=opt.model, initial_cost=float(F0), final_cost=float(F1),
         distances=distances, in_bundle_observation=use, rms_per_image=rms_per_image,
-        rms_per_ray=rms_per_ray, rms=rms, iterations=int(iterations), accepted=int(accepted), status=status,
+        rms_per_ray=rms_per_ray, depth_spread=depth_spread, rms=rms, iterations=int(iterations), accepted=int(accepted), status=status,
     )
 
 
