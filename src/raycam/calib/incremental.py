@@ -37,6 +37,7 @@ __all__ = [
     "IncrementalResult",
     "calibrate_incremental",
     "choose_initial_images",
+    "estimate_generalized_pose",
     "fit_rays",
     "refine_generalized_pose",
 ]
@@ -107,6 +108,46 @@ def refine_generalized_pose(
         if done:
             break
     return Pose(R, t, check=False), float(np.sqrt(F / P.shape[0])), True
+
+
+def estimate_generalized_pose(
+    origins: ArrayLike,
+    directions: ArrayLike,
+    object_points: ArrayLike,
+    *,
+    max_angle_rad: float = 0.01,
+    iterations: int = 20,
+) -> tuple[Pose | None, float, NDArray[np.bool_]]:
+    """Pose of an object seen by calibrated rays, without a starting value.
+
+    LO-RANSAC over gP3P (:func:`raycam.pose.estimate_absolute_pose`, angular inlier threshold
+    ``max_angle_rad``), then :func:`refine_generalized_pose` on the inliers. The rays must be
+    half-rays with the points in front (``origins`` inside the camera).
+
+    Args:
+        origins, directions: (K,3) rays in the reference frame.
+        object_points: (K,3) matched object points, object coordinates.
+        max_angle_rad: RANSAC inlier threshold.
+        iterations: Gauss-Newton iterations of the refinement.
+
+    Returns:
+        (``ref_from_object`` pose or None when no pose is found, RMS ray-point distance of the
+        inliers (NaN if none), inliers (K,) bool).
+    """
+    from ..pose import AbsolutePoseOptions, estimate_absolute_pose
+
+    k = np.asarray(origins).shape[0]
+    if k < 3:
+        return None, float("nan"), np.zeros(k, bool)
+    res = estimate_absolute_pose(origins, directions, object_points, AbsolutePoseOptions(max_angle_rad=max_angle_rad))
+    if not res.success:
+        return None, float("nan"), res.inliers
+    inl = res.inliers
+    o, d, P = (np.asarray(a, dtype=np.float64)[inl] for a in (origins, directions, object_points))
+    pose, rms, ok = refine_generalized_pose(o, d, P, res.cam_from_world, iterations=iterations)
+    if not ok:
+        return None, float("nan"), inl
+    return pose, rms, inl
 
 
 def fit_rays(
@@ -352,8 +393,6 @@ def calibrate_incremental(
         ValueError: bad observations (as :func:`~raycam.calib.bundle.refine_ray_point`), initial
             images out of range or repeated, a pose count that does not match, a missing centre.
     """
-    from ..pose import AbsolutePoseOptions, estimate_absolute_pose
-
     fn = "calibrate_incremental"
     opt = IncrementalOptions() if options is None else options
     if not isinstance(opt, IncrementalOptions):
@@ -430,14 +469,11 @@ def calibrate_incremental(
         if n_poses == 0 or k[j] < opt.min_rays:
             break
         sel = np.flatnonzero(cand & (pj == j))
-        o, d, Pj = rays_o[ri[sel]], rays_d[ri[sel]], P[sel]
-        pose_res = estimate_absolute_pose(o, d, Pj, AbsolutePoseOptions(max_angle_rad=opt.max_angle_rad))
-        if not pose_res.success or pose_res.n_inliers < max(opt.min_rays, opt.min_inlier_ratio * sel.size):
-            tried.append(j)
-            continue
-        inl = pose_res.inliers
-        pose, rms, ok = refine_generalized_pose(o[inl], d[inl], Pj[inl], pose_res.cam_from_world)
-        if not ok or (opt.max_pose_rms is not None and rms > opt.max_pose_rms):
+        pose, rms, inl = estimate_generalized_pose(rays_o[ri[sel]], rays_d[ri[sel]], P[sel],
+                                                   max_angle_rad=opt.max_angle_rad)
+        n_inl = int(np.count_nonzero(inl))
+        if (pose is None or n_inl < max(opt.min_rays, opt.min_inlier_ratio * sel.size)
+                or (opt.max_pose_rms is not None and rms > opt.max_pose_rms)):
             tried.append(j)
             continue
         tried.clear()  # more calibrated rays now: rejected images get another chance
@@ -450,7 +486,7 @@ def calibrate_incremental(
             res = adjust()
             bundle_rms = res.rms
             rays_o, rays_d, valid = refit()
-        step = IncrementalStep(image=j, pose=Pose(R[j].copy(), t[j].copy(), check=False), calibrated_pixels=int(k[j]), inliers=int(pose_res.n_inliers), pose_rms=rms,
+        step = IncrementalStep(image=j, pose=Pose(R[j].copy(), t[j].copy(), check=False), calibrated_pixels=int(k[j]), inliers=n_inl, pose_rms=rms,
                                bundle_rms=bundle_rms, posed_images=len(order), calibrated_rays=int(valid.sum()))
         steps.append(step)
         if callable(opt.progress):

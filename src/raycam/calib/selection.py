@@ -7,9 +7,9 @@ The non-central model always fits the calibration data at least as well as the c
 * **Prediction (cross-validation over images).** Images are held out in folds (never image 0,
   which defines the reference frame). Both models are calibrated by bundle adjustment on the
   remaining images; then the pose of every held-out image is estimated from its observations
-  with each model's rays (generalised pose: Gauss-Newton on the ray-point cost from the given
-  initial pose), and the RMS ray-point distance of the held-out observations is the prediction
-  error. Both models are scored on the same held-out observations (rays valid in both).
+  with each model's rays (generalised pose without a starting value: LO-RANSAC over gP3P, then
+  Gauss-Newton on the ray-point cost), and the RMS ray-point distance of the held-out
+  observations is the prediction error. Both models are scored on the same held-out observations (rays valid in both).
 * **Penalised criteria** on a bundle adjustment over all images, on the same data for both
   models (rays with >= 3 observations): with RSS the sum of squared ray-point distances, N the
   number of scalar residuals (2 per observation: the distance is a 2-D perpendicular offset)
@@ -29,7 +29,7 @@ from .._validate import as_float_array, check_options, check_positive
 from ..geometry import Pose, Rays
 from ..triangulate import triangulate_midpoint
 from .bundle import RayPointOptions, RayPointResult, _check_observations, _check_rays_poses, refine_ray_point
-from .incremental import refine_generalized_pose
+from .incremental import estimate_generalized_pose
 
 __all__ = [
     "SelectionOptions",
@@ -50,11 +50,14 @@ class SelectionOptions:
         n_folds: number of cross-validation folds over images 1..n-1 (clipped to n-1).
         bundle: options for the bundle adjustments (``model`` is set per model).
         pose_iterations: Gauss-Newton iterations of the held-out pose estimation.
+        max_angle_rad: RANSAC inlier threshold of the held-out pose estimation (the prediction
+            error is scored on all held-out observations, inliers or not).
     """
 
     n_folds: int = 5
     bundle: RayPointOptions = field(default_factory=RayPointOptions)
     pose_iterations: int = 20
+    max_angle_rad: float = 0.01
 
     def __post_init__(self) -> None:
         check_options(self)
@@ -64,6 +67,7 @@ class SelectionOptions:
             raise TypeError(f"SelectionOptions: bundle must be a RayPointOptions, got {type(self.bundle).__name__}")
         if not isinstance(self.pose_iterations, (int, np.integer)) or self.pose_iterations < 1:
             raise ValueError(f"SelectionOptions: pose_iterations must be a positive integer, got {self.pose_iterations!r}")
+        check_positive("SelectionOptions", "max_angle_rad", self.max_angle_rad)
 
 
 @dataclass(frozen=True)
@@ -198,9 +202,9 @@ def select_camera_model(
             sel = sel[both]
             for m in _MODELS:
                 tr = trained[m]
-                pose, _, ok = refine_generalized_pose(tr.rays.origins[ri[sel]], tr.rays.directions[ri[sel]], P[sel],
-                                                      poses[int(h)], iterations=opt.pose_iterations)
-                if not ok:
+                pose, _, _ = estimate_generalized_pose(tr.rays.origins[ri[sel]], tr.rays.directions[ri[sel]], P[sel],
+                                                       max_angle_rad=opt.max_angle_rad, iterations=opt.pose_iterations)
+                if pose is None:
                     continue
                 X = P[sel] @ pose.R.T + pose.t
                 c = tr.rays.origins[ri[sel]]
