@@ -177,3 +177,24 @@ def test_bundle_after_each_image_prevents_drift():
         final[every] = np.max(truth.distance_to(res.poses)[0])
     assert worst[0] > 3 * worst[1]
     assert final[0] == pytest.approx(final[1], rel=1e-3) and np.rad2deg(final[1]) < 0.5
+
+
+@pytest.mark.parametrize("central", [False, True])
+def test_estimate_generalized_pose_without_start(rng, central):
+    from raycam.calib.bundle import anchor_origins
+    from raycam.calib.incremental import estimate_generalized_pose
+
+    pb = planar_target_problem(rng, 400, n_poses=4, central=central, noise=0.0)
+    sel = pb.pose_index == 3
+    i = pb.ray_index[sel]
+    o = pb.rays_true.origins if central else anchor_origins(pb.rays_true.origins, pb.rays_true.directions)
+    P = pb.object_points[sel].copy()
+    bad = rng.choice(P.shape[0], P.shape[0] // 5, replace=False)  # 20 % wrong matches
+    P[bad] = P[rng.permutation(bad)]
+    pose, rms, inl = estimate_generalized_pose(o[i], pb.rays_true.directions[i], P)
+    ang, dt = pb.poses_true[3].distance_to(pose)
+    assert ang < 1e-9 and dt < 1e-9 and rms < 1e-10
+    shift = np.linalg.norm(P - pb.object_points[sel], axis=1)  # a permutation may move a few only a little
+    assert not inl[shift > 0.05].any() and inl[shift == 0].all()
+    pose, rms, inl = estimate_generalized_pose(o[i][:2], pb.rays_true.directions[i][:2], P[:2])
+    assert pose is None and np.isnan(rms) and not inl.any()
