@@ -370,3 +370,30 @@ def test_depth_spread_flags_undetermined_rays(rng):
     i = 7
     np.testing.assert_allclose(res.depth_spread[i], np.std(lam[pb.ray_index == i]), rtol=1e-9)
     assert np.all(res.depth_spread > 0.01)
+
+
+def test_scene_size_3d_object_and_degenerate(rng):
+    P = rng.normal(size=(200, 3))
+    j = rng.integers(0, 3, size=200)
+    poses = Pose.random(rng, 3, translation_scale=2.0)
+    X = np.einsum("mij,mj->mi", poses.R[j], P) + poses.t[j]
+    d = np.sqrt(np.max(np.sum((X[:, None] - X[None]) ** 2, -1)))
+    assert scene_size(P, j, poses) == pytest.approx(d, rel=1e-12)
+    line = np.outer(np.linspace(0, 1, 20), [1.0, 2.0, 0.0])  # collinear points of one pose
+    assert scene_size(line, np.zeros(20, int), Pose.identity(1)) == pytest.approx(np.sqrt(5.0))
+    assert scene_size(np.zeros((0, 3)), np.zeros(0, int), Pose.identity(1)) == 0.0
+
+
+def test_core_rejects_inconsistent_sizes(rng):
+    ref = small_ref(rng, False)
+    ray_start = np.concatenate([[0], np.cumsum(np.bincount(ref.ri, minlength=ref.nr))]).astype(np.int64)
+    args = [ref.pj, ref.P, ref.D.copy(), ref.C.copy(), ref.R.copy(), ref.t.copy(), ref.O.copy(), np.zeros(ref.ri.size)]
+    opts = (10, 0, 1.0, 1e-12, 1e-14, 1e-12, 1e-4)
+    with pytest.raises(ValueError, match="ray_point_ba: ray_start must run from 0"):
+        _core.ray_point_ba(False, ray_start + 1, *args, *opts)
+    with pytest.raises(ValueError, match="ray_point_ba: inconsistent array sizes"):
+        _core.ray_point_ba(False, ray_start[:-1], *args, *opts)
+    bad_pose = ref.pj.copy()
+    bad_pose[0] = ref.n
+    with pytest.raises(ValueError, match="ray_point_ba: obs_pose out of range"):
+        _core.ray_point_ba(False, ray_start, bad_pose, *args[1:], *opts)
