@@ -22,9 +22,9 @@ struct Poly {
 
 inline Poly mul(const Poly& a, const Poly& b) {
   Poly r;
-  r.deg = std::min(a.deg + b.deg, kMaxDeg);
+  r.deg = a.deg + b.deg;  // callers keep it <= kMaxDeg (the octic is the largest product)
   for (int i = 0; i <= a.deg; ++i)
-    for (int j = 0; j <= b.deg && i + j <= kMaxDeg; ++j) r.c[i + j] += a.c[i] * b.c[j];
+    for (int j = 0; j <= b.deg; ++j) r.c[i + j] += a.c[i] * b.c[j];
   return r;
 }
 
@@ -85,10 +85,13 @@ struct Sturm {
       normalise(len);
       ++len;
     }
-    // Coefficient-major copy zero-padded to kMaxDeg + 1 members of degree kMaxDeg:
-    // changes() evaluates all members in lock-step with fixed trip counts (vectorised).
+    // Coefficient-major copy, zero-padded to degree kMaxDeg and to kMaxDeg + 1 members (copies
+    // of the last): changes() evaluates all members in lock-step with fixed trip counts.
     for (int k = 0; k <= kMaxDeg; ++k)
-      for (int i = 0; i <= kMaxDeg; ++i) t_[k][i] = (i < len && k <= deg[i]) ? s[i][k] : 0.0;
+      for (int i = 0; i <= kMaxDeg; ++i) {
+        const int m = std::min(i, len - 1);
+        t_[k][i] = k <= deg[m] ? s[m][k] : 0.0;
+      }
   }
 
   void normalise(int i) {
@@ -110,14 +113,16 @@ struct Sturm {
   int changes_at_zero() const { return count(t_[0]); }
   int changes_at_infinity() const {
     double v[kMaxDeg + 1];
-    for (int i = 0; i < len; ++i) v[i] = s[i][deg[i]];
+    for (int i = 0; i <= kMaxDeg; ++i) v[i] = s[std::min(i, len - 1)][deg[std::min(i, len - 1)]];
     return count(v);
   }
 
+  // Members beyond len are padded with copies of the last one (t_ rows), so they add no
+  // sign change and the loops have fixed trip counts.
   int count(const double* v) const {
     int c = 0, zeros = 0;
-    for (int i = 0; i + 1 < len; ++i) c += (v[i] * v[i + 1] < 0.0);
-    for (int i = 0; i < len; ++i) zeros += (v[i] == 0.0);
+    for (int i = 0; i < kMaxDeg; ++i) c += (v[i] * v[i + 1] < 0.0);
+    for (int i = 0; i <= kMaxDeg; ++i) zeros += (v[i] == 0.0);
     if (zeros == 0) return c;
     c = 0;  // rare: an exact zero inside the sequence, skip it
     double prev = 0.0;
@@ -379,6 +384,7 @@ int gp3p(const Eigen::Vector3d o_in[3], const Eigen::Vector3d d_in[3], const Eig
       const Eigen::Vector3d v23 = o23 + l[1] * d[1] - l[2] * d[2];
       const Eigen::Vector3d e(v12.squaredNorm() - Dn[0], v13.squaredNorm() - Dn[1],
                               v23.squaredNorm() - Dn[2]);
+      if (e.cwiseAbs().maxCoeff() <= 1e-16) break;  // lengths are normalised to ~1
       Eigen::Matrix3d J;
       J << 2 * d[0].dot(v12), -2 * d[1].dot(v12), 0.0,
            2 * d[0].dot(v13), 0.0, -2 * d[2].dot(v13),

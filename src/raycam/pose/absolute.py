@@ -28,11 +28,18 @@ __all__ = [
 
 
 def _check_directions(fn: str, d: NDArray[np.float64]) -> None:
-    norms = np.linalg.norm(d, axis=-1)
-    if np.any(norms == 0):
-        bad = np.argwhere(norms == 0)[0]
+    zero = ~np.any(d, axis=-1)
+    if zero.any():
+        bad = np.argwhere(zero)[0]
         where = f"row {bad[-1]}" if d.ndim == 2 else f"index {tuple(int(b) for b in bad)}"
         raise ValueError(f"{fn}: directions must be non-zero, got a zero vector at {where}")
+
+
+def _pose(R: NDArray[np.float64], t: NDArray[np.float64]) -> Pose:
+    """A Pose from solver output that is a rotation by construction (skips re-validation)."""
+    p = Pose.__new__(Pose)
+    p.R, p.t = R, t
+    return p
 
 
 def gp3p_batch(
@@ -114,7 +121,7 @@ def gp3p(origins: ArrayLike, directions: ArrayLike, points_world: ArrayLike) -> 
     t = np.empty((1, 8, 3))
     count = np.empty(1, dtype=np.int64)
     _core.gp3p_batch(o[None], d[None], X[None], R, t, count)
-    return [Pose(R[0, k], t[0, k], check=False) for k in range(int(count[0]))]
+    return [_pose(R[0, k], t[0, k]) for k in range(int(count[0]))]
 
 
 @dataclass(frozen=True)
