@@ -239,7 +239,7 @@ def bench_absolute(n_problems=10, seed=1):
         for name, fn in methods.items():
             times, errs, fails = [], [], 0
             for p in problems:
-                t = time_call(lambda: fn(p), repeats=3, warmup=1)
+                t = time_call(lambda: fn(p), repeats=5, warmup=1)
                 times.append(t["median_s"])
                 pose, _ = fn(p)
                 if pose is None:

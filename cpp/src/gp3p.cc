@@ -121,8 +121,11 @@ struct Sturm {
   // sign change and the loops have fixed trip counts.
   int count(const double* v) const {
     int c = 0, zeros = 0;
-    for (int i = 0; i < kMaxDeg; ++i) c += (v[i] * v[i + 1] < 0.0);
-    for (int i = 0; i <= kMaxDeg; ++i) zeros += (v[i] == 0.0);
+    for (int i = 0; i < kMaxDeg; ++i) {
+      const double pr = v[i] * v[i + 1];
+      c += (pr < 0.0);
+      zeros += (pr == 0.0);  // (an underflowing product also takes the careful path)
+    }
     if (zeros == 0) return c;
     c = 0;  // rare: an exact zero inside the sequence, skip it
     double prev = 0.0;
@@ -151,7 +154,9 @@ double polish_bracketed(const double* c, int n, double a, double b) {
     if ((f > 0) == (fa > 0)) { a = x; fa = f; } else { b = x; }
     double xn = (df != 0.0) ? x - f / df : 0.5 * (a + b);
     if (!(xn > a && xn < b)) xn = 0.5 * (a + b);
-    if (std::abs(xn - x) <= 1e-12 * std::abs(x) || b - a <= 1e-12 * std::abs(x)) return xn;
+    // Quadratic convergence: after a step below 1e-9 |x| the new iterate is accurate to
+    // ~1e-18 |x| (the depth Newton in gp3p finishes anyway).
+    if (std::abs(xn - x) <= 1e-9 * std::abs(x) || b - a <= 1e-15 * std::abs(x)) return xn;
     x = xn;
   }
   return x;
@@ -237,26 +242,11 @@ inline bool triangle_frame(const Eigen::Vector3d y[3], Eigen::Matrix3d* F) {
   return true;
 }
 
-// Unit vectors spanning the plane orthogonal to the unit vector d.
-inline void tangent_basis(const Eigen::Vector3d& d, Eigen::Vector3d* b1, Eigen::Vector3d* b2) {
-  const Eigen::Vector3d h = std::abs(d.x()) < 0.6 ? Eigen::Vector3d::UnitX()
-                            : std::abs(d.y()) < 0.6 ? Eigen::Vector3d::UnitY()
-                                                    : Eigen::Vector3d::UnitZ();
-  *b1 = d.cross(h).normalized();
-  *b2 = d.cross(*b1);
-}
-
-inline Eigen::Matrix3d so3_exp(const Eigen::Vector3d& w) {
-  const double th = w.norm();
-  if (th == 0.0) return Eigen::Matrix3d::Identity();
-  return Eigen::AngleAxisd(th, w / th).toRotationMatrix();
-}
-
 // Newton on the six perpendicular residuals B_i^T (R X_i + t - o_i) = 0.
 void polish_pose(const Eigen::Vector3d o[3], const Eigen::Vector3d d[3], const Eigen::Vector3d X[3],
                  Pose* pose) {
   Eigen::Vector3d b1[3], b2[3];
-  for (int i = 0; i < 3; ++i) tangent_basis(d[i], &b1[i], &b2[i]);
+  for (int i = 0; i < 3; ++i) detail::tangent_basis(d[i], &b1[i], &b2[i]);
   auto residual = [&](const Pose& p, Eigen::Matrix<double, 6, 1>* r) {
     for (int i = 0; i < 3; ++i) {
       const Eigen::Vector3d v = p.R * X[i] + p.t - o[i];
@@ -281,7 +271,7 @@ void polish_pose(const Eigen::Vector3d o[3], const Eigen::Vector3d d[3], const E
     const Eigen::Matrix<double, 6, 1> step = -lu.solve(r);
     if (!step.allFinite()) return;
     Pose cand;
-    cand.R = so3_exp(step.head<3>()) * pose->R;
+    cand.R = detail::so3_exp(step.head<3>()) * pose->R;
     cand.t = pose->t + step.tail<3>();
     Eigen::Matrix<double, 6, 1> rc;
     const double err_c = residual(cand, &rc);

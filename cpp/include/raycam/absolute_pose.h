@@ -45,11 +45,7 @@ class AbsolutePoseEstimator {
     for (int64_t i = 0; i < n; ++i) {
       const Eigen::Vector3d di = Eigen::Map<const Eigen::Vector3d>(d + 3 * i).normalized();
       d_[i] = di;
-      const Eigen::Vector3d h = std::abs(di.x()) < 0.6 ? Eigen::Vector3d::UnitX()
-                                : std::abs(di.y()) < 0.6 ? Eigen::Vector3d::UnitY()
-                                                         : Eigen::Vector3d::UnitZ();
-      b1_[i] = di.cross(h).normalized();
-      b2_[i] = di.cross(b1_[i]);
+      detail::tangent_basis(di, &b1_[i], &b2_[i]);
     }
   }
 
@@ -89,9 +85,7 @@ class AbsolutePoseEstimator {
       const Eigen::Matrix<double, 6, 1> step = -A.partialPivLu().solve(g);
       if (!step.allFinite()) return;
       Pose cand;
-      const double th = step.head<3>().norm();
-      cand.R = (th > 0 ? Eigen::AngleAxisd(th, step.head<3>() / th).toRotationMatrix()
-                       : Eigen::Matrix3d::Identity()) * m->R;
+      cand.R = detail::so3_exp(step.head<3>()) * m->R;
       cand.t = m->t + step.tail<3>();
       Eigen::Matrix<double, 6, 6> Hc;
       Eigen::Matrix<double, 6, 1> gc;

@@ -33,6 +33,9 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <cmath>
+#include <cstdint>
 #include <vector>
 
 #include "raycam/pose.h"
@@ -50,6 +53,22 @@ void gp3p_batch(const double* origins, const double* directions, const double* p
                 double* R, double* t, int64_t* count);
 
 namespace detail {
+// Unit vectors b1, b2 spanning the plane orthogonal to the unit vector d (b1 x b2 = d).
+inline void tangent_basis(const Eigen::Vector3d& d, Eigen::Vector3d* b1, Eigen::Vector3d* b2) {
+  const Eigen::Vector3d h = std::abs(d.x()) < 0.6 ? Eigen::Vector3d::UnitX()
+                            : std::abs(d.y()) < 0.6 ? Eigen::Vector3d::UnitY()
+                                                    : Eigen::Vector3d::UnitZ();
+  *b1 = d.cross(h).normalized();
+  *b2 = d.cross(*b1);
+}
+
+// Rotation exp([w]x) (Rodrigues).
+inline Eigen::Matrix3d so3_exp(const Eigen::Vector3d& w) {
+  const double th = w.norm();
+  if (th == 0.0) return Eigen::Matrix3d::Identity();
+  return Eigen::AngleAxisd(th, w / th).toRotationMatrix();
+}
+
 // Real roots of the polynomial sum_k c[k] x^k (degree <= 8) in the open interval (lo, hi),
 // ascending; returns their number. Sturm-sequence isolation + safeguarded Newton. Exposed for
 // testing.
