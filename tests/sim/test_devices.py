@@ -11,7 +11,7 @@ from raycam.geometry import Rays, point_line_distance, reciprocal_product
 NAMES = [
     "pinhole", "fisheye", "fisheye-noncentral", "spherical-mirror", "hyperbolic-mirror",
     "hyperbolic-mirror-misaligned", "parabolic-mirror", "stereo-rig", "three-camera-rig",
-    "x-slit", "pushbroom", "central-1d",
+    "x-slit", "pushbroom", "central-1d", "noncentral-1d",
 ]
 CLASSES = {"noncentral", "central", "single-ray", "axial", "central-1d", "x-slit",
            "two-coplanar-lines", "noncentral-1d"}
@@ -286,11 +286,15 @@ def test_noncentral_fisheye_pupil(rng):
 
 def test_xslit_rays_meet_both_slits(rng):
     d = sim.device("x-slit", z1=0.03, z2=0.09)
-    rays, _ = d.rays(sample_pixels(d, rng))
-    lam1 = 0.03 / rays.directions[:, 2]
-    lam2 = 0.09 / rays.directions[:, 2]
-    assert np.allclose(rays.points_at(lam1)[:, 1], 0.0, atol=1e-15)  # slit 1: y = 0 at z1
-    assert np.allclose(rays.points_at(lam2)[:, 0], 0.0, atol=1e-15)  # slit 2: x = 0 at z2
+    uv = sample_pixels(d, rng)
+    rays, _ = d.rays(uv)
+    o, dz = rays.origins, rays.directions[:, 2]
+    assert np.allclose(o[:, 2], 0.09)  # the ray leaves the camera at the farther slit
+    assert np.allclose(rays.points_at((0.03 - o[:, 2]) / dz)[:, 1], 0.0, atol=1e-15)  # slit 1: y = 0 at z1
+    assert np.allclose(o[:, 0], 0.0, atol=1e-15)  # slit 2: x = 0 at z2
+    # and back on the sensor z = 0 at the pixel's position
+    sensor = rays.points_at(-o[:, 2] / dz)
+    assert np.allclose(sensor[:, :2] / d.pitch + [d.cx, d.cy], uv, atol=1e-9) and np.allclose(sensor[:, 2], 0, atol=1e-15)
 
 
 # true classes, geometrically ----------------------------------------------------------
@@ -328,7 +332,8 @@ def test_true_entities_meet_all_rays(name, rng):
     for line in ent["lines"]:
         assert np.abs(reciprocal_product(L, line)).max() < 1e-12
     n_entities = len(ent["points"]) + len(ent["lines"])
-    expected = {"central": 1, "axial": 1, "x-slit": 2, "central-1d": 2, "noncentral": 0}[d.true_class]
+    expected = {"central": 1, "axial": 1, "x-slit": 2, "central-1d": 2, "noncentral-1d": 3,
+                "noncentral": 0}[d.true_class]
     assert n_entities == expected
 
 
@@ -368,11 +373,86 @@ def test_xslit_devices_have_two_lines(name, rng):
     assert sv[-1] < 1e-12 and sv[-2] < 1e-12 and sv[-3] > 1e-6 * sv[0]
 
 
-def test_central_1d_rays_are_coplanar(rng):
-    rays = _rays("central-1d", rng)
-    assert np.abs(rays.directions[:, 1]).max() < 1e-15 and np.abs(rays.origins).max() == 0
+@pytest.mark.parametrize("name", ["central-1d", "noncentral-1d"])
+def test_1d_rays_are_coplanar(name, rng):
+    rays = _rays(name, rng)
+    assert np.abs(rays.directions[:, 1]).max() < 1e-15 and np.abs(rays.origins[:, 1]).max() < 1e-15
+    # v is not a coordinate of a line sensor: any |v| <= 0.5 gives the row's ray
+    r0, _ = dev(name).rays([[100.0, 0.0]])
+    r1, ok = dev(name).rays([[100.0, 0.49]])
+    assert ok.all() and np.array_equal(r0.directions, r1.directions)
+
+
+def test_noncentral_1d_witnesses_have_no_common_point():
+    L = dev("noncentral-1d").entities["lines"]
+    d, m = L[:, :3], L[:, 3:]
+    assert np.allclose(d[:, 1], 0) and np.allclose(m[:, [0, 2]], 0)  # all in the plane y = 0
+    # a common point X would satisfy X x d_i = m_i for all three lines: least squares misses
+    A = np.concatenate([-np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]]) for v in d])
+    X = np.linalg.lstsq(A, m.ravel(), rcond=None)[0]
+    assert np.linalg.norm(A @ X - m.ravel()) > 1e-3  # metres; rounding would be ~1e-17
 
 
 def test_misaligned_mirror_is_only_slightly_noncentral(rng):
     _, rms = _point_fit_rms(_rays("hyperbolic-mirror-misaligned", rng))
     assert 1e-5 < rms < 2e-3  # 2 mm pinhole offset: sub-millimetre miss of the best centre
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_empty_inputs(name):
+    d = dev(name)
+    rays, ok = d.rays(np.zeros((0, 2)))
+    assert len(rays) == 0 and ok.shape == (0,)
+    uv, ok = d.project(np.zeros((0, 3)))
+    assert uv.shape == (0, 2) and ok.shape == (0,)
+
+
+# peers as oracles ---------------------------------------------------------------------
+def test_pinhole_matches_opencv(rng):
+    cv2 = pytest.importorskip("cv2")
+    d = sim.device("pinhole", f=612.0, cx=300.2, cy=251.7)
+    X = rng.uniform([-1, -1, 1], [1, 1, 4], (500, 3))
+    ours, ok = d.project(X)
+    theirs = cv2.projectPoints(X, np.zeros(3), np.zeros(3), d.K, None)[0].reshape(-1, 2)
+    assert np.abs(ours[ok] - theirs[ok]).max() < 1e-9 and ok.mean() > 0.5
+
+
+def test_fisheye_matches_opencv_equidistant(rng):
+    """OpenCV's fisheye model with zero distortion is r = f theta (theta < pi/2 there)."""
+    cv2 = pytest.importorskip("cv2")
+    d = sim.device("fisheye", fov_deg=170.0)
+    dirs = rng.normal(size=(500, 3))
+    dirs[:, 2] = np.abs(dirs[:, 2]) + 0.2
+    ours, ok = d.project(dirs)
+    K = np.array([[d.f, 0, d.cx], [0, d.f, d.cy], [0, 0, 1.0]])
+    theirs = cv2.fisheye.projectPoints(dirs[None], np.zeros(3), np.zeros(3), K, np.zeros(4))[0].reshape(-1, 2)
+    assert ok.all() and np.abs(ours - theirs).max() < 1e-9
+
+
+@pytest.mark.parametrize("name,params", [
+    ("fisheye", {"fov_deg": 120.0, "width": 300, "height": 200}),
+    ("fisheye-noncentral", {"fov_deg": 220.0, "pupil_shift": -0.01, "width": 200, "height": 200}),
+    ("spherical-mirror", {"radius": 0.02, "distance": 0.5, "width": 201, "height": 151}),
+    ("spherical-mirror", {"radius": 0.1, "distance": 0.11, "width": 200, "height": 200}),
+    ("hyperbolic-mirror", {"a": 0.01, "c": 0.05, "max_elevation_deg": -10.0, "width": 200, "height": 200}),
+    ("hyperbolic-mirror-misaligned", {"offset": (0.0, -0.003, 0.004), "width": 200, "height": 200}),
+    ("parabolic-mirror", {"h": 0.05, "focus_distance": 0.2, "max_elevation_deg": 40.0, "width": 200, "height": 200}),
+    ("x-slit", {"z1": 0.1, "z2": 0.02}),
+])
+def test_roundtrip_other_parameters(name, params, rng):
+    d = sim.device(name, **params)
+    uv = sample_pixels(d, rng, 200)
+    rays, _ = d.rays(uv)
+    X = rays.points_at(rng.uniform(0.2, 5.0, len(uv)))
+    pix, ok = d.project(X)
+    assert ok.all() and np.abs(pix - uv).max() < 1e-9
+
+
+def test_line_sensor_rims():
+    c1 = dev("central-1d")
+    _, ok = c1.rays([[-0.5, 0.0], [-0.5 - 1e-9, 0.0], [c1.width - 0.5, 0.5], [c1.width - 0.5, 0.5 + 1e-9]])
+    assert ok.tolist() == [True, False, True, False]
+    n1 = dev("noncentral-1d")  # the sphere's silhouette, 238 px from the centre of the row
+    c, r = (n1.width - 1) / 2.0, n1.width / 2.0 - 2.0
+    _, ok = n1.rays([[c - r + 1e-6, 0.0], [c - r - 1e-6, 0.0], [c + r - 1e-6, 0.0], [c + r + 1e-6, 0.0]])
+    assert ok.tolist() == [True, False, True, False]

@@ -139,7 +139,7 @@ def test_dense_observations_lie_on_the_pixel_rays(name, tname, rng):
         assert o.point_ids is None
 
 
-@pytest.mark.parametrize("name", [n for n in sim.DEVICES if n != "central-1d"])
+@pytest.mark.parametrize("name", [n for n in sim.DEVICES if not n.endswith("-1d")])
 def test_sparse_observations_are_the_seen_corners(name, rng):
     d, t = dev(name), TARGETS["two-planes"]()
     poses = sim.random_target_poses(d, t, 2, rng)
@@ -236,6 +236,8 @@ def test_observe_errors(rng):
         sim.observe(d, t, poses, rng, pixel_noise_px=-1.0)
     with pytest.raises(ValueError, match="pixels must be integer"):
         sim.observe(d, t, poses, rng, pixels=[[0.5, 1.0]])
+    with pytest.raises(ValueError, match="pixels can only be given for dense"):
+        sim.observe(d, t, poses, rng, dense=False, pixels=[[1.0, 1.0]])
     with pytest.raises(TypeError, match="observe: target must be"):
         sim.observe(d, "board", poses, rng)
     with pytest.raises(TypeError, match="observe: poses must be a list of single Pose"):

@@ -54,6 +54,7 @@ __all__ = [
     "MIN_OBSERVATIONS",
     "RayPointProblem",
     "planar_target_problem",
+    "target_chain",
 ]
 
 Model = Literal["non-central", "central"]
@@ -116,9 +117,10 @@ class RayPointResult:
     """Outcome of :func:`refine_ray_point`. All geometry is in the reference frame (pose 0).
 
     Attributes:
-        rays: refined rays, ``origins`` (R,3) the point of each line closest to the reference
-            origin (non-central) or the centre (central), unit ``directions`` (R,3) with the
-            input's orientation; NaN rows where not ``valid``.
+        rays: refined rays, unit ``directions`` (R,3) with the input's orientation and
+            ``origins`` (R,3): the centre (central), or the foot on each line of the point
+            closest to all lines (non-central: a point inside the camera, so that the
+            observations lie at lambda > 0); NaN rows where not ``valid``.
         valid: (R,) the ray is determined (in the adjustment or re-fitted).
         in_bundle: (R,) the ray had enough observations to enter the adjustment.
         poses: refined ``ref_from_object`` poses, a batch of N; ``poses[0]`` is the input's.
@@ -130,6 +132,9 @@ class RayPointResult:
         in_bundle_observation: (M,) the observation was used by the adjustment.
         rms_per_image: (N,) RMS distance over each image's adjustment observations (NaN if none).
         rms_per_ray: (R,) RMS distance over each valid ray's observations (NaN if not valid).
+        depth_spread: (R,) standard deviation of the observations' positions along each valid
+            ray (NaN if not valid). A non-central ray's direction is only determined by points
+            at different depths: a spread near 0 flags an undetermined ray.
         rms: RMS distance over all adjustment observations (NaN if none).
         iterations: linear solves; accepted: accepted steps.
         status: ``converged_function``, ``converged_gradient``, ``converged_step``,
@@ -148,6 +153,7 @@ class RayPointResult:
     in_bundle_observation: NDArray[np.bool_]
     rms_per_image: NDArray[np.float64]
     rms_per_ray: NDArray[np.float64]
+    depth_spread: NDArray[np.float64]
     rms: float
     iterations: int
     accepted: int
@@ -180,6 +186,13 @@ def _check_observations(fn: str, n_rays: int, n_poses: int, ray_index: ArrayLike
     return _Observations(ri, pi, P)
 
 
+def _check_rays_poses(fn: str, rays: Rays, poses: Pose) -> None:
+    if not isinstance(rays, Rays):
+        raise TypeError(f"{fn}: rays must be a raycam.geometry.Rays, got {type(rays).__name__}")
+    if not isinstance(poses, Pose) or not poses.is_batch:
+        raise TypeError(f"{fn}: poses must be a batch Pose (ref_from_object), got {type(poses).__name__}")
+
+
 def ray_point_distances(origins: ArrayLike, directions: ArrayLike, poses: Pose, ray_index: ArrayLike,
                         pose_index: ArrayLike, object_points: ArrayLike) -> NDArray[np.float64]:
     """Distance between each observation's posed object point and its ray.
@@ -206,13 +219,18 @@ def _distances(o, d, R, t, obs: _Observations) -> NDArray[np.float64]:
     return np.linalg.norm(np.cross(X - o[obs.ray_index], di), axis=1) / np.linalg.norm(di, axis=1)
 
 
-def _group_rms(sq: NDArray[np.float64], group: NDArray[np.int64], n: int) -> NDArray[np.float64]:
+def _group_mean(x: NDArray[np.float64], group: NDArray[np.int64], n: int) -> NDArray[np.float64]:
+    """Mean of x over each group 0..n-1 (NaN for empty groups)."""
     counts = np.bincount(group, minlength=n)
-    sums = np.bincount(group, weights=sq, minlength=n)
+    sums = np.bincount(group, weights=x, minlength=n)
     out = np.full(n, np.nan)
     ok = counts > 0
-    out[ok] = np.sqrt(sums[ok] / counts[ok])
+    out[ok] = sums[ok] / counts[ok]
     return out
+
+
+def _group_rms(sq: NDArray[np.float64], group: NDArray[np.int64], n: int) -> NDArray[np.float64]:
+    return np.sqrt(_group_mean(sq, group, n))
 
 
 def refine_ray_point(
@@ -252,10 +270,7 @@ def refine_ray_point(
     opt = RayPointOptions() if options is None else options
     if not isinstance(opt, RayPointOptions):
         raise TypeError(f"{fn}: options must be a RayPointOptions, got {type(opt).__name__}")
-    if not isinstance(rays, Rays):
-        raise TypeError(f"{fn}: rays must be a raycam.geometry.Rays, got {type(rays).__name__}")
-    if not isinstance(poses, Pose) or not poses.is_batch:
-        raise TypeError(f"{fn}: poses must be a batch Pose (ref_from_object), got {type(poses).__name__}")
+    _check_rays_poses(fn, rays, poses)
     n_rays, n_poses = len(rays), len(poses)
     if n_poses < 1:
         raise ValueError(f"{fn}: poses needs at least 1 pose, got 0")
@@ -315,6 +330,8 @@ def refine_ray_point(
     X = np.einsum("mij,mj->mi", R[obs.pose_index], obs.points) + t[obs.pose_index]
     _refit_sparse_rays(central, O, counts, obs.ray_index, X, rays.directions, in_bundle, out_o, out_d)
     valid = np.isfinite(out_d[:, 0])
+    if not central and np.any(valid):
+        out_o[valid] = anchor_origins(out_o[valid], out_d[valid])
 
     distances = np.full(m, np.nan)
     distances[obs_ids] = dist_sorted
@@ -327,14 +344,32 @@ def refine_ray_point(
     rms_per_image = _group_rms(sq[use], obs.pose_index[use], n_poses)
     rms_per_ray = _group_rms(sq[ok_obs], obs.ray_index[ok_obs], n_rays)
     rms = float(np.sqrt(np.mean(sq[use]))) if np.any(use) else float("nan")
+    lam = np.full(m, np.nan)
+    lam[ok_obs] = np.einsum("mi,mi->m", X[ok_obs] - out_o[obs.ray_index[ok_obs]], out_d[obs.ray_index[ok_obs]])
+    mean_lam = _group_mean(lam[ok_obs], obs.ray_index[ok_obs], n_rays)
+    mean_sq = _group_mean(lam[ok_obs] ** 2, obs.ray_index[ok_obs], n_rays)
+    depth_spread = np.sqrt(np.maximum(mean_sq - mean_lam**2, 0.0))
     out = Rays.__new__(Rays)
     out.origins, out.directions = out_o, out_d  # NaN rows allowed for invalid rays
     return RayPointResult(
         rays=out, valid=valid, in_bundle=in_bundle, poses=Pose(R, t, check=False),
         centre=O if central else None, model=opt.model, initial_cost=float(F0), final_cost=float(F1),
         distances=distances, in_bundle_observation=use, rms_per_image=rms_per_image,
-        rms_per_ray=rms_per_ray, rms=rms, iterations=int(iterations), accepted=int(accepted), status=status,
+        rms_per_ray=rms_per_ray, depth_spread=depth_spread, rms=rms, iterations=int(iterations), accepted=int(accepted), status=status,
     )
+
+
+def lines_midpoint(origins: NDArray[np.float64], directions: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The point closest (least squares) to all lines ``origins + lambda directions`` (unit)."""
+    Pi = np.eye(3) - directions[:, :, None] * directions[:, None, :]
+    return np.linalg.lstsq(Pi.sum(0), np.einsum("kij,kj->i", Pi, origins), rcond=None)[0]
+
+
+def anchor_origins(origins: NDArray[np.float64], directions: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Slide each line's origin to the foot of the perpendicular from the point closest to all
+    lines (a point inside a non-central camera), so that ``lambda >= 0`` means "in front"."""
+    m = lines_midpoint(origins, directions)
+    return origins + np.einsum("ij,ij->i", m - origins, directions)[:, None] * directions
 
 
 def _refit_sparse_rays(central: bool, O, counts, ray_index, X, d_in, in_bundle, out_o, out_d) -> None:
@@ -398,6 +433,23 @@ def _rotate_by(rng: np.random.Generator, v: NDArray[np.float64], angle: float) -
     return np.einsum("nij,nj->ni", so3_exp(axis * angle), v)
 
 
+def target_chain(rng: np.random.Generator, *, n_positions: int = 9, step_deg: float = 15.0,
+                 depths: tuple[float, ...] = (0.7, 1.0), tilt_rad: float = 0.25) -> Pose:
+    """``cam_from_target`` poses of a chain for :func:`planar_target_problem`: the target at
+    ``n_positions`` yaw angles ``step_deg`` apart around the camera's y axis, at each of
+    ``depths``, randomly tilted (std ``tilt_rad`` per axis); neighbours overlap, distant
+    positions share no pixel (the partial-coverage case of the incremental approach)."""
+    from ..geometry import so3_exp
+
+    yaw = np.deg2rad(step_deg) * (np.arange(n_positions) - (n_positions - 1) / 2)
+    R, t = [], []
+    for a in yaw:
+        for depth in depths:
+            R.append(so3_exp([0.0, a, 0.0]) @ so3_exp(rng.normal(size=3) * tilt_rad))
+            t.append(depth * np.array([np.sin(a), 0.0, np.cos(a)]))
+    return Pose(np.array(R), np.array(t))
+
+
 def planar_target_problem(
     rng: np.random.Generator,
     n_rays: int,
@@ -411,6 +463,7 @@ def planar_target_problem(
     noise: float = 1e-4,
     pose_start: tuple[float, float] = (np.deg2rad(2.0), 0.02),
     ray_start: tuple[float, float] = (np.deg2rad(0.3), 0.003),
+    cam_from_target: Pose | None = None,
 ) -> RayPointProblem:
     """Random rays in front of a camera-like region seeing ``n_poses`` positions of a planar target.
 
@@ -423,10 +476,14 @@ def planar_target_problem(
     axis). The start perturbs poses 1.. by a rotation of ``pose_start[0]`` rad and a translation
     of length ``pose_start[1]``, and each ray by ``ray_start[0]`` rad in direction and
     ``ray_start[1]`` sideways (non-central); a central start moves the centre by ``ray_start[1]``.
+    ``cam_from_target`` (a batch) replaces the random target positions (``n_poses`` is then its
+    length); the camera region is the frame "cam" with the rays pointing to the targets.
     """
     from ..geometry import so3_exp
 
     w, h = size
+    if cam_from_target is not None:
+        n_poses = len(cam_from_target)
     # targets in the camera-like frame "cam": cam_from_obj
     tilt_axis = np.concatenate([rng.normal(size=(n_poses, 2)), np.zeros((n_poses, 1))], axis=1)
     tilt_axis /= np.linalg.norm(tilt_axis, axis=1, keepdims=True)
@@ -436,6 +493,8 @@ def planar_target_problem(
     R_co = so3_exp(tilt) @ so3_exp(spin)
     depth = rng.uniform(0.7, 1.1, size=n_poses)
     t_co = np.stack([rng.uniform(-0.12, 0.12, n_poses) * depth, rng.uniform(-0.09, 0.09, n_poses) * depth, depth], 1)
+    if cam_from_target is not None:
+        R_co, t_co = cam_from_target.R, cam_from_target.t
     n_co = R_co[:, :, 2]  # target normals in cam
 
     origins = np.empty((0, 3))
@@ -445,7 +504,7 @@ def planar_target_problem(
     hits_i: list[NDArray[np.int64]] = []
     have = 0
     while have < n_rays:
-        k = int(1.5 * (n_rays - have)) + 16
+        k = min(int(1.5 * (n_rays - have)) + 16, 200_000)  # chunks bound the memory
         if central:
             o = np.zeros((k, 3))
         else:
