@@ -188,7 +188,7 @@ DEVICE_RUNS = [
 
 
 def devices(trials: int) -> None:
-    from raycam.capture import Correspondences
+    from raycam.capture import correspondences_from_observations
 
     print("## The simulator's devices (raycam.sim), noise-free, dense observations every 4 px\n")
     print("Poses around one viewing ray so that the images overlap (`overlapping_poses` in tests/calib/_calib_sim.py); "
@@ -203,7 +203,7 @@ def devices(trials: int) -> None:
             target = sim.Screen() if tname == "screen" else sim.Object3D.three_planes()
             poses = overlapping_poses(dev, target, n, rng)
             obs = sim.observe(dev, target, poses, rng, dense=True, step=4)
-            corr = Correspondences.from_observations(obs, n_pixels=dev.width * dev.height, planar=tname == "screen")
+            corr = correspondences_from_observations(obs, dev.width, planar=tname == "screen")
             res = calibrate_linear(corr, model=model, images=list(range(n)))
             st[res.status] += 1
             if res.ok:

@@ -8,7 +8,7 @@ import pytest
 from _calib_sim import overlapping_poses, single_blas_thread  # noqa: F401 (autouse fixture)
 
 from raycam.calib import calibrate_linear
-from raycam.capture import Correspondences
+from raycam.capture import correspondences_from_observations
 
 sim = pytest.importorskip("raycam.sim")
 
@@ -17,7 +17,7 @@ def _calibrate(name, target, n, model, rng, step=6):
     dev = sim.device(name)
     poses = overlapping_poses(dev, target, n, rng)
     obs = sim.observe(dev, target, poses, rng, dense=True, step=step)
-    corr = Correspondences.from_observations(obs, n_pixels=dev.width * dev.height, planar=isinstance(target, sim.Screen))
+    corr = correspondences_from_observations(obs, dev.width, planar=isinstance(target, sim.Screen))
     res = calibrate_linear(corr, model=model, images=list(range(n)))
     return dev, poses, corr, res
 
@@ -36,8 +36,7 @@ def _check_exact(dev, poses, corr, res, tol=1e-9):
     pts, val = pts[:, res.pixel_ids], val[:, res.pixel_ids]  # rows of the result
     rows = np.flatnonzero(val.all(axis=0) & res.valid)
     assert rows.size >= 23
-    ids = res.pixel_ids[rows]
-    uv = np.stack([ids % dev.width, ids // dev.width], 1).astype(float)
+    uv = corr.pixel_positions[res.pixel_ids[rows]]
     true_rays, ok = dev.rays(uv)
     assert ok.all()
     true_rays = true_rays.transform(ref_from_cam)
@@ -79,11 +78,3 @@ def test_axial_devices(rng, name):
 def test_xslit_device(rng):
     assert _calibrate("x-slit", sim.Object3D.three_planes(), 3, "noncentral", rng)[3].status == "CAMERA_XSLIT"
     _check_exact(*_calibrate("x-slit", sim.Object3D.three_planes(), 3, "axial", rng))
-
-
-def test_from_observations_rejects_sparse(rng):
-    dev = sim.device("pinhole")
-    grid = sim.PlanarGrid(6, 5, 0.04)
-    obs = sim.observe(dev, grid, overlapping_poses(dev, grid, 1, rng), rng, dense=False)
-    with pytest.raises(ValueError, match=r"Correspondences.from_observations: observations\[0\] has no pixel_ids"):
-        Correspondences.from_observations(obs, n_pixels=dev.width * dev.height, planar=True)

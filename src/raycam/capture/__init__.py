@@ -8,12 +8,14 @@ from .correspondences import (
     load_correspondences,
     save_correspondences,
 )
+from .simulated import correspondences_from_observations
 
 __all__ = [
     "FORMAT_NAME",
     "FORMAT_VERSION",
     "Correspondences",
     "ImageCorrespondences",
+    "correspondences_from_observations",
     "load_correspondences",
     "save_correspondences",
 ]

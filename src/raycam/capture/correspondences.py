@@ -174,25 +174,6 @@ class Correspondences:
         object.__setattr__(self, "pixel_positions", pp)
         object.__setattr__(self, "metadata", meta)
 
-    @classmethod
-    def from_observations(cls, observations: Sequence[Any], *, n_pixels: int, planar: bool,
-                          pixel_positions: NDArray[np.float64] | None = None,
-                          metadata: Mapping[str, Any] | None = None) -> "Correspondences":
-        """From dense simulator observations (``raycam.sim.observe``): any objects with
-        ``pixel_ids`` (M,), ``points_target`` (M,3) and ``pixels`` (M,2).
-
-        Raises:
-            ValueError: an observation without pixel ids (sparse corners: use
-                :func:`raycam.calib.correspondences_from_corners`).
-        """
-        images = []
-        for j, ob in enumerate(observations):
-            if getattr(ob, "pixel_ids", None) is None:
-                raise ValueError(f"Correspondences.from_observations: observations[{j}] has no pixel_ids (sparse); "
-                                 "interpolate corner detections with raycam.calib.correspondences_from_corners")
-            images.append(ImageCorrespondences(ob.pixel_ids, ob.points_target, image_points=ob.pixels))
-        return cls(tuple(images), n_pixels, planar, pixel_positions, dict(metadata or {}))
-
     @property
     def n_images(self) -> int:
         return len(self.images)
