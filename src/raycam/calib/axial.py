@@ -241,16 +241,14 @@ def calibrate_axial_planar(object_points: Sequence[ArrayLike], valid: ArrayLike 
     those of the planar method, plus RANK_DEFICIENT when the null space is neither 1-D nor
     of the axial structure (central rays: use :func:`raycam.calib.calibrate_central_planar`).
     """
-    from .linear import _extract_planar, noncentral_planar_design, shift_matrix
+    from .linear import _extract_planar, noncentral_planar_design, s1_system, shift_matrix
 
     meth = "axial_planar"
-    opts, P, V, ids, common, fail = _setup("calibrate_axial_planar", meth, object_points, valid, pixel_ids, options,
-                                           n_images=3, min_pixels=11, planar=True)
-    if fail:
-        return fail
+    sys1 = s1_system("calibrate_axial_planar", meth, object_points, valid, pixel_ids, options)
+    if isinstance(sys1, LinearCalibration):
+        return sys1
+    (opts, P, V, ids, common, _), Pn, scale, c, Vt, s, nullity, gap = sys1
     N, K = P.shape[1], int(common.sum())
-    Pn, scale, c = normalise(P, V, planar=True)
-    Vt, s, nullity, gap = design_null_space(noncentral_planar_design, (Pn[0, common], Pn[1, common], Pn[2, common]), opts)
     k = structural_nullity(s, 10) if is_degenerate(s, gap, opts) else 1
     if k == 1:
         x, diag = Vt[-1], f"null space of dimension 1 (gap {gap:.2g}): non-central rays, from {K} pixels"

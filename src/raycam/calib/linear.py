@@ -454,13 +454,11 @@ def calibrate_noncentral_planar(object_points: Sequence[ArrayLike], valid: Array
         Warning ``AMBIGUOUS_SIDE`` when the viewpoint is not on the -z side of every grid.
     """
     meth = "noncentral_planar"
-    opts, P, V, ids, common, fail = _setup("calibrate_noncentral_planar", meth, object_points, valid, pixel_ids, options,
-                                           n_images=3, min_pixels=11, planar=True)
-    if fail:
-        return fail
+    sys1 = s1_system("calibrate_noncentral_planar", meth, object_points, valid, pixel_ids, options)
+    if isinstance(sys1, LinearCalibration):
+        return sys1
+    (opts, P, V, ids, common, _), Pn, scale, c, Vt, s, nullity, gap = sys1
     N, K = P.shape[1], int(common.sum())
-    Pn, scale, c = normalise(P, V, planar=True)
-    Vt, s, nullity, gap = design_null_space(noncentral_planar_design, (Pn[0, common], Pn[1, common], Pn[2, common]), opts)
     if is_degenerate(s, gap, opts):
         k = structural_nullity(s, 10)
         if k == 8:
@@ -475,6 +473,19 @@ def calibrate_noncentral_planar(object_points: Sequence[ArrayLike], valid: Array
                       N, s, nullity, gap, ids)
     return _extract_planar(meth, Vt[-1], P, V, scale, c, s, nullity, gap, ids, opts,
                            f"well posed: null space of dimension 1 (gap {gap:.2g}) from {K} pixels")
+
+
+def s1_system(func: str, meth: str, object_points: Sequence[ArrayLike], valid: ArrayLike | None,
+              pixel_ids: ArrayLike | None, options: LinearOptions | None):
+    """Set-up, normalisation and SVD of system S1 for the two planar 3-image methods; a failed
+    LinearCalibration when the input is degenerate before any SVD."""
+    inp = _setup(func, meth, object_points, valid, pixel_ids, options, n_images=3, min_pixels=11, planar=True)
+    if inp.fail:
+        return inp.fail
+    Pn, scale, c = normalise(inp.P, inp.V, planar=True)
+    cm = inp.common
+    Vt, s, nullity, gap = design_null_space(noncentral_planar_design, (Pn[0, cm], Pn[1, cm], Pn[2, cm]), inp.opts)
+    return inp, Pn, scale, c, Vt, s, nullity, gap
 
 
 def shift_matrix(u: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.float64]:
