@@ -11,6 +11,18 @@ import pytest
 REAL_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real"
 
 
+@pytest.fixture(autouse=True, scope="session")
+def _one_blas_thread():
+    """Many small SVDs: on a shared 2-core machine threaded BLAS made them 50x slower."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # a plain user install without the test extra
+        yield
+        return
+    with threadpool_limits(1):
+        yield
+
+
 @pytest.fixture
 def rng(request) -> np.random.Generator:
     """A generator seeded from the test's node id: reproducible and independent per test."""
