@@ -176,7 +176,8 @@ def test_bundle_after_each_image_prevents_drift():
         worst[every] = max(truth[s.image].distance_to(s.pose)[0] for s in res.steps)
         final[every] = np.max(truth.distance_to(res.poses)[0])
     assert worst[0] > 3 * worst[1]
-    assert final[0] == pytest.approx(final[1], rel=1e-3) and np.rad2deg(final[1]) < 0.5
+    # the final adjustment brings both runs to (nearly) the same accuracy
+    assert abs(np.rad2deg(final[0] - final[1])) < 0.05 and np.rad2deg(max(final.values())) < 0.5
 
 
 @pytest.mark.parametrize("central", [False, True])

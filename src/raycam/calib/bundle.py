@@ -471,7 +471,7 @@ def planar_target_problem(
     point forward (+z of the camera region); target positions are 0.7-1.1 units in front,
     tilted up to 35 degrees, their centres within ~11 degrees of the axis. Each ray keeps a
     random subset of its target hits of size 3 + Binomial(max_views - 3, p), p chosen for a mean
-    of ``mean_views``; a ray that hits fewer targets than drawn is redrawn. The target lies in its z = 0 plane,
+    of ``mean_views``; a ray that hits fewer targets than its size is redrawn (so the mean holds). The target lies in its z = 0 plane,
     centred on its origin. Observed object points get Gaussian in-plane noise ``noise`` (std per
     axis). The start perturbs poses 1.. by a rotation of ``pose_start[0]`` rad and a translation
     of length ``pose_start[1]``, and each ray by ``ray_start[0]`` rad in direction and
@@ -497,14 +497,24 @@ def planar_target_problem(
         R_co, t_co = cam_from_target.R, cam_from_target.t
     n_co = R_co[:, :, 2]  # target normals in cam
 
-    origins = np.empty((0, 3))
-    dirs = np.empty((0, 3))
+    # each ray slot wants 3 + Binomial(max_views - 3, p) views; a slot is redrawn until its ray
+    # hits that many targets (if a layout makes that rare, the wish drops by one every 200 rounds)
+    want = 3 + rng.binomial(max_views - 3, (mean_views - 3.0) / (max_views - 3), size=n_rays)
+    origins = np.empty((n_rays, 3))
+    dirs = np.empty((n_rays, 3))
     hits_P: list[NDArray[np.float64]] = []
     hits_j: list[NDArray[np.int64]] = []
     hits_i: list[NDArray[np.int64]] = []
-    have = 0
-    while have < n_rays:
-        k = min(int(1.5 * (n_rays - have)) + 16, 200_000)  # chunks bound the memory
+    pending = np.arange(n_rays)
+    rounds = 0
+    while pending.size:
+        rounds += 1
+        if rounds % 200 == 0:
+            if np.all(want[pending] <= 3):
+                raise ValueError("planar_target_problem: the target layout gives too few rays seeing 3 targets")
+            want[pending] = np.maximum(3, want[pending] - 1)
+        slots = pending[:200_000]  # chunks bound the memory
+        k = slots.size
         if central:
             o = np.zeros((k, 3))
         else:
@@ -520,19 +530,21 @@ def planar_target_problem(
         X = o[:, None] + lam[..., None] * d[:, None]
         Q = np.einsum("jci,kjc->kji", R_co, X - t_co[None])
         hit = (lam > 0) & (np.abs(Q[..., 0]) <= w / 2) & (np.abs(Q[..., 1]) <= h / 2)
-        # keep a random subset of 3 + Binomial(max_views - 3, p) hits; redraw rays with fewer hits
-        views = 3 + rng.binomial(max_views - 3, (mean_views - 3.0) / (max_views - 3), size=k)
-        keep = np.flatnonzero(hit.sum(1) >= views)[: n_rays - have]
+        views = want[slots]
+        keep = np.flatnonzero(hit.sum(1) >= views)
+        # a random subset of the wanted size of each kept ray's hits
         score = np.where(hit, rng.uniform(size=hit.shape), -1.0)
         rank = np.argsort(np.argsort(-score, axis=1), axis=1)
         hit &= rank < views[:, None]
         ii, jj = np.nonzero(hit[keep])
-        hits_i.append(have + ii)
+        hits_i.append(slots[keep][ii])
         hits_j.append(jj)
         hits_P.append(Q[keep][ii, jj])
-        origins = np.concatenate([origins, o[keep]])
-        dirs = np.concatenate([dirs, d[keep]])
-        have += keep.size
+        origins[slots[keep]] = o[keep]
+        dirs[slots[keep]] = d[keep]
+        done = np.zeros(n_rays, bool)
+        done[slots[keep]] = True
+        pending = pending[~done[pending]]
     ray_index = np.concatenate(hits_i).astype(np.int64)
     pose_index = np.concatenate(hits_j).astype(np.int64)
     P = np.concatenate(hits_P)
