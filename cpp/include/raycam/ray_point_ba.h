@@ -160,27 +160,35 @@ inline double loss_weight(int loss, double k, double s, double* rho) {
 // Marquardt scaling, clamped as in common practice so that empty directions stay damped.
 inline double clamp_diag(double h) { return std::min(std::max(h, 1e-6), 1e32); }
 
-// One ray's linearisation: V (DOF x DOF), g (DOF), and its couplings W_a (DOF x width) to the
-// global columns (free poses, O).
-template <int DOF>
+// One ray's linearisation. Its Jacobian has the Kronecker form Jr_a = -(u_a^T (x) I_2) with
+// u_a = (s_a, 1) (non-central: [dd | dc]) or u_a = (s_a) (central), so with K = DOF / 2
+//     V = A (x) I_2,  A = sum_a w_a u_a u_a^T (K x K),   g = vec(G),  G = -sum_a w_a r_a u_a^T,
+//     W_a = -w_a (u_a (x) Jp_a)  (the coupling to pose j_a, Jp_a the 2x6 pose Jacobian),
+// and the Schur terms reduce to K x K algebra and 2x6 products:
+//     W_a^T V^-1 W_b = w_a w_b (u_a^T A^-1 u_b) Jp_a^T Jp_b,  W_a^T V^-1 g = -w_a Jp_a^T (G A^-1 u_a).
+// Central rays also couple to O through JO = -B^T: W_O = q (x) B^T with q = sum_a w_a u_a.
+template <int K>
 struct RayLin {
-  using MatV = Eigen::Matrix<double, DOF, DOF>;
-  using VecV = Eigen::Matrix<double, DOF, 1>;
-  using MatW = Eigen::Matrix<double, DOF, 6>;
-  MatV V;
-  VecV g;
-  std::vector<MatW> W;      // one per observation with a free pose
-  std::vector<int64_t> col; // its first global column
-  Eigen::Matrix<double, DOF, 3> WO;  // coupling to O (central)
+  using MatK = Eigen::Matrix<double, K, K>;
+  using VecK = Eigen::Matrix<double, K, 1>;
+  MatK A;
+  Eigen::Matrix<double, 2, K> G;
+  VecK q;                               // sum w u (central O coupling)
+  Mat32 B;                              // tangent basis of the ray
+  std::vector<Mat26> Jp;                // per observation with a free pose
+  std::vector<VecK> wu;                 // w_a u_a for those observations
+  std::vector<int64_t> col;             // first global column of their pose
 };
 
 template <int DOF>
 class Solver {
  public:
   static constexpr bool kCentral = (DOF == 2);
-  using Lin = RayLin<DOF>;
-  using VecV = typename Lin::VecV;
-  using MatV = typename Lin::MatV;
+  static constexpr int K = DOF / 2;
+  using Lin = RayLin<K>;
+  using MatK = typename Lin::MatK;
+  using VecK = typename Lin::VecK;
+  using VecV = Eigen::Matrix<double, DOF, 1>;
 
   Solver(const Problem& pb, const Params& p, const Options& o)
       : pb_(pb), p_(p), opt_(o), nfree_(pb.n_poses - 1),
@@ -215,13 +223,15 @@ class Solver {
   void linearize_ray(int64_t i, Lin& L, Eigen::MatrixXd* U, Eigen::VectorXd* gg) const {
     const Vec3 d(p_.D + 3 * i);
     const Vec3 c = kCentral ? Vec3(p_.O) : Vec3(p_.C + 3 * i);
-    const Mat32 B = tangent_basis(d);
-    const Mat23 Bt = B.transpose();
-    L.V.setZero();
-    L.g.setZero();
-    L.WO.setZero();
-    L.W.clear();
+    L.B = tangent_basis(d);
+    const Mat23 Bt = L.B.transpose();
+    L.A.setZero();
+    L.G.setZero();
+    L.q.setZero();
+    L.Jp.clear();
+    L.wu.clear();
     L.col.clear();
+    const int64_t o = 6 * nfree_;
     for (int64_t a = pb_.ray_start[i]; a < pb_.ray_start[i + 1]; ++a) {
       const int64_t j = pb_.obs_pose[a];
       const Eigen::Map<const RowMat3> Rj(p_.R + 9 * j);
@@ -231,49 +241,61 @@ class Solver {
       const Vec2 r = Bt * v;
       double rho;
       const double w = loss_weight(opt_.loss, opt_.loss_scale, r.squaredNorm(), &rho);
-      Eigen::Matrix<double, 2, DOF> Jr;
-      Jr.template leftCols<2>() = -s * Eigen::Matrix2d::Identity();
-      if constexpr (!kCentral) Jr.template rightCols<DOF - 2>() = -Eigen::Matrix<double, 2, DOF - 2>::Identity();
-      L.V.noalias() += w * Jr.transpose() * Jr;
-      L.g.noalias() += w * Jr.transpose() * r;
+      VecK u;
+      u(0) = s;
+      if constexpr (K == 2) u(1) = 1.0;
+      const VecK wu = w * u;
+      L.A.noalias() += wu * u.transpose();
+      L.G.noalias() -= r * wu.transpose();
+      L.q += wu;
       Mat26 Jp;
       if (j > 0) {
         Jp.leftCols<3>() = -Bt * hat(RP);
         Jp.rightCols<3>() = Bt;
         const int64_t col = 6 * (j - 1);
-        L.W.push_back(w * Jr.transpose() * Jp);
+        L.Jp.push_back(Jp);
+        L.wu.push_back(wu);
         L.col.push_back(col);
         if (U) {
           U->block<6, 6>(col, col).noalias() += w * Jp.transpose() * Jp;
           gg->segment<6>(col).noalias() += w * Jp.transpose() * r;
         }
       }
-      if (kCentral) {
-        const Mat23 JO = -Bt;
-        L.WO.noalias() += w * Jr.transpose() * JO;
-        if (U) {
-          const int64_t o = 6 * nfree_;
-          U->block<3, 3>(o, o).noalias() += w * JO.transpose() * JO;
-          gg->segment<3>(o).noalias() += w * JO.transpose() * r;
-          if (j > 0) {
-            const Eigen::Matrix<double, 3, 6> UOj = w * JO.transpose() * Jp;
-            U->block<3, 6>(o, 6 * (j - 1)) += UOj;
-            U->block<6, 3>(6 * (j - 1), o) += UOj.transpose();
-          }
+      if (kCentral && U) {  // JO = -B^T
+        U->block<3, 3>(o, o).noalias() += w * L.B * Bt;
+        gg->segment<3>(o).noalias() -= w * L.B * r;
+        if (j > 0) {
+          const Eigen::Matrix<double, 3, 6> UOj = -w * L.B * Jp;
+          U->block<3, 6>(o, 6 * (j - 1)) += UOj;
+          U->block<6, 3>(6 * (j - 1), o) += UOj.transpose();
         }
       }
     }
   }
 
-  static MatV damp(const MatV& V, double mu) {
-    MatV Vd = V;
-    for (int k = 0; k < DOF; ++k) Vd(k, k) += mu * clamp_diag(V(k, k));
-    return Vd;
+  // A with Marquardt damping: diag(V) = (A_00, A_00, A_11, A_11), so the damping keeps the form.
+  static MatK damp(const MatK& A, double mu) {
+    MatK Ad = A;
+    for (int k = 0; k < K; ++k) Ad(k, k) += mu * clamp_diag(A(k, k));
+    return Ad;
+  }
+
+  // Inverse of a damped A (1x1 or 2x2); false if not positive definite.
+  static bool inverse(const MatK& A, MatK* Ainv) {
+    if constexpr (K == 1) {
+      if (!(A(0, 0) > 0.0)) return false;
+      (*Ainv)(0, 0) = 1.0 / A(0, 0);
+    } else {
+      const double det = A(0, 0) * A(1, 1) - A(0, 1) * A(1, 0);
+      if (!(A(0, 0) > 0.0) || !(det > 0.0)) return false;
+      *Ainv << A(1, 1) / det, -A(0, 1) / det, -A(1, 0) / det, A(0, 0) / det;
+    }
+    return true;
   }
 
   // The damped Gauss-Newton step at the current parameters. Outputs d_rays (n_rays x DOF),
-  // d_glob (G); returns false if S is not positive definite. Also returns the gradient max
-  // norm, g . delta and delta^T diag delta (for the predicted decrease).
+  // d_glob (G); returns false if a block or S is not positive definite. Also returns the
+  // gradient max norm, g . delta and delta^T diag delta (for the predicted decrease).
   bool step(double mu, double* d_rays, double* d_glob, double* grad_max, double* g_dot_d,
             double* dDd) const {
     Eigen::MatrixXd U = Eigen::MatrixXd::Zero(G_, G_);
@@ -281,35 +303,38 @@ class Solver {
     Eigen::MatrixXd S = Eigen::MatrixXd::Zero(G_, G_);  // - sum W^T V^-1 W
     Eigen::VectorXd rhs = Eigen::VectorXd::Zero(G_);    // + sum W^T V^-1 g
     Lin L;
-    L.W.reserve(64);
+    L.Jp.reserve(64);
+    L.wu.reserve(64);
     L.col.reserve(64);
-    std::vector<Eigen::Matrix<double, DOF, 6>> Y;
-    Y.reserve(64);
+    std::vector<VecK> Aw;  // A^-1 w_a u_a
+    Aw.reserve(64);
     double gmax = 0.0;
     const int64_t o = 6 * nfree_;
     for (int64_t i = 0; i < pb_.n_rays; ++i) {
       linearize_ray(i, L, &U, &gg);
-      gmax = std::max(gmax, L.g.cwiseAbs().maxCoeff());
-      Eigen::LLT<MatV> llt(damp(L.V, mu));
-      if (llt.info() != Eigen::Success) return false;
-      const VecV y = llt.solve(L.g);
-      const size_t k = L.W.size();
-      Y.resize(k);
-      for (size_t a = 0; a < k; ++a) Y[a] = llt.solve(L.W[a]);
+      gmax = std::max(gmax, L.G.cwiseAbs().maxCoeff());
+      MatK Ai;
+      if (!inverse(damp(L.A, mu), &Ai)) return false;
+      const Eigen::Matrix<double, 2, K> Y = L.G * Ai;  // V^-1 g as 2 x K
+      const size_t k = L.Jp.size();
+      Aw.resize(k);
+      for (size_t a = 0; a < k; ++a) Aw[a] = Ai * L.wu[a];
       for (size_t a = 0; a < k; ++a) {
-        rhs.segment<6>(L.col[a]).noalias() += L.W[a].transpose() * y;
+        const Eigen::Matrix<double, 6, 2> JaT = L.Jp[a].transpose();
+        rhs.segment<6>(L.col[a]).noalias() -= JaT * (Y * L.wu[a]);
         for (size_t b = a; b < k; ++b) {
-          const Eigen::Matrix<double, 6, 6> blk = L.W[a].transpose() * Y[b];
+          const double cab = L.wu[a].dot(Aw[b]);
+          const Eigen::Matrix<double, 6, 6> blk = cab * JaT * L.Jp[b];
           S.block<6, 6>(L.col[a], L.col[b]) -= blk;
           if (b != a) S.block<6, 6>(L.col[b], L.col[a]) -= blk.transpose();
         }
       }
-      if (kCentral) {
-        const Eigen::Matrix<double, DOF, 3> YO = llt.solve(L.WO);
-        rhs.segment<3>(o).noalias() += L.WO.transpose() * y;
-        S.block<3, 3>(o, o).noalias() -= L.WO.transpose() * YO;
+      if (kCentral) {  // W_O = q (x) B^T
+        const VecK Aq = Ai * L.q;
+        rhs.segment<3>(o).noalias() += L.B * (Y * L.q);
+        S.block<3, 3>(o, o).noalias() -= L.q.dot(Aq) * L.B * L.B.transpose();
         for (size_t a = 0; a < k; ++a) {
-          const Eigen::Matrix<double, 3, 6> blk = L.WO.transpose() * Y[a];
+          const Eigen::Matrix<double, 3, 6> blk = -Aq.dot(L.wu[a]) * L.B * L.Jp[a];
           S.block<3, 6>(o, L.col[a]) -= blk;
           S.block<6, 3>(L.col[a], o) -= blk.transpose();
         }
@@ -329,16 +354,21 @@ class Solver {
       gd += gg.dot(dg);
       for (int64_t k = 0; k < G_; ++k) dd += clamp_diag(diagU(k)) * dg(k) * dg(k);
     }
-    // back substitution
+    // back substitution: d_i = -V^-1 (g_i + W_i dg), as 2 x K: -(G + sum W_a dg_a) A^-1
     for (int64_t i = 0; i < pb_.n_rays; ++i) {
       linearize_ray(i, L, nullptr, nullptr);
-      VecV b = L.g;
-      for (size_t a = 0; a < L.W.size(); ++a) b.noalias() += L.W[a] * dg.template segment<6>(L.col[a]);
-      if (kCentral) b.noalias() += L.WO * dg.template segment<3>(o);
-      const VecV di = -damp(L.V, mu).llt().solve(b);
-      Eigen::Map<VecV>(d_rays + DOF * i) = di;
-      gd += L.g.dot(di);
-      for (int k = 0; k < DOF; ++k) dd += clamp_diag(L.V(k, k)) * di(k) * di(k);
+      Eigen::Matrix<double, 2, K> Bm = L.G;
+      for (size_t a = 0; a < L.Jp.size(); ++a)
+        Bm.noalias() -= (L.Jp[a] * dg.template segment<6>(L.col[a])) * L.wu[a].transpose();
+      if (kCentral) Bm.noalias() += (L.B.transpose() * dg.template segment<3>(o)) * L.q.transpose();
+      MatK Ai;
+      inverse(damp(L.A, mu), &Ai);  // succeeded in the first pass
+      const Eigen::Matrix<double, 2, K> Di = -Bm * Ai;
+      for (int kk = 0; kk < K; ++kk) {
+        Eigen::Map<Vec2>(d_rays + DOF * i + 2 * kk) = Di.col(kk);
+        gd += L.G.col(kk).dot(Di.col(kk));
+        dd += clamp_diag(L.A(kk, kk)) * Di.col(kk).squaredNorm();
+      }
     }
     *grad_max = gmax;
     *g_dot_d = gd;
