@@ -228,6 +228,21 @@ def incremental_report(seed: int) -> None:
     from raycam.calib.bundle import target_chain
     from raycam.calib.incremental import IncrementalOptions, calibrate_incremental, choose_initial_images
 
+    print("| noise (mm) | model | status | images posed | time (s) | max pose error (deg / mm) | rays | RMS (mm) |")
+    print("|---|---|---|---|---|---|---|---|")
+    for noise in (0.0, 1e-4):  # from scratch (linear planar initialisation), default target layout
+        for central in (False, True):
+            pb = planar_target_problem(np.random.default_rng(4), 3000, n_poses=9, central=central, noise=noise)
+            t0 = time.perf_counter()
+            res = calibrate_incremental(3000, pb.ray_index, pb.pose_index, pb.object_points,
+                                        options=IncrementalOptions(model="central" if central else "non-central"))
+            dt = time.perf_counter() - t0
+            ref = pb.poses_true[res.order[0]].inverse()
+            ang, dtr = (ref @ pb.poses_true)[res.posed].distance_to(res.poses[res.posed])
+            print(f"| {1e3 * noise:g} | {'central' if central else 'non-central'} | {res.status} | {res.posed.sum()}/9 "
+                  f"| {dt:.2f} | {np.rad2deg(ang.max()):.2e} / {1e3 * dtr.max():.2e} | {res.valid.sum()} "
+                  f"| {1e3 * res.bundle.rms:.3g} |")
+
     rng = np.random.default_rng(seed)
     pb = planar_target_problem(rng, 4000, noise=1e-4, cam_from_target=target_chain(rng), max_views=6, mean_views=3.6)
     n = len(pb.poses_true)
@@ -236,8 +251,8 @@ def incremental_report(seed: int) -> None:
     truth = ref @ pb.poses_true
     print(f"\nchain: {n} target positions (9 yaw angles 15 deg apart x 2 depths), 4000 non-central rays, "
           f"{pb.ray_index.size} observations, noise 0.1 mm; initial images {init} with true poses\n")
-    print("| adjustment | time (s) | pose error of each added image when added (deg) | final max pose error (deg / mm) |")
-    print("|---|---|---|---|")
+    print("| adjustment | images posed | time (s) | pose error of each added image when added (deg) | final max pose error (deg / mm) |")
+    print("|---|---|---|---|---|")
     for every, name in ((1, "after every image"), (0, "only at the end")):
         t0 = time.perf_counter()
         res = calibrate_incremental(4000, pb.ray_index, pb.pose_index, pb.object_points, initial_images=init,
@@ -246,7 +261,7 @@ def incremental_report(seed: int) -> None:
         dt = time.perf_counter() - t0
         steps = " ".join(f"{np.rad2deg(truth[s.image].distance_to(s.pose)[0]):.2f}" for s in res.steps)
         ang, dtr = truth[res.posed].distance_to(res.poses[res.posed])
-        print(f"| {name} | {dt:.2f} | {steps} | {np.rad2deg(ang.max()):.3f} / {1e3 * dtr.max():.2f} |")
+        print(f"| {name} | {res.posed.sum()}/{n} | {dt:.2f} | {steps} | {np.rad2deg(ang.max()):.3f} / {1e3 * dtr.max():.2f} |")
 
 
 def _sel_obs(pb):
