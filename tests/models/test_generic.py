@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from raycam.geometry import Rays, Pose, so3_exp
+from raycam.geometry import Rays, so3_exp
 from raycam.models import GenericCamera, KannalaBrandt, PinholeBrown, PixelGrid
 
 W, H = 160, 120
@@ -44,11 +44,6 @@ def _two_sided_rig(step=4):
     mask = g.mask.copy()
     mask[:, np.argmax(~left[0]) - 1] = False
     return GenericCamera.axial([0, 0, 0], [0, 0, 1], s, d, width=W, height=H, grid=g.grid, mask=mask)
-
-
-def _line_distance(o1, d1, o2, d2):
-    n = np.cross(d1, d2)
-    return np.abs(np.sum((o2 - o1) * n, axis=1)) / np.linalg.norm(n, axis=1)
 
 
 class TestRays:
@@ -157,7 +152,8 @@ class TestRays:
 
 
 class TestProject:
-    @pytest.mark.parametrize("build", ["central", "noncentral", "axial", "kb-wide", "scattered"])
+    @pytest.mark.parametrize("build", ["central", "noncentral", "axial", "kb-wide", "scattered",
+                                       "scattered-axial"])
     def test_project_of_rays_is_identity(self, build, rng):
         q = _subpixels(rng, 300, margin=1.0)
         if build == "central":
@@ -169,13 +165,19 @@ class TestProject:
         elif build == "kb-wide":  # 200 degree equidistant fisheye, interpolation not exact
             kb = KannalaBrandt(W, H, 30.0, 30.0, 79.5, 59.5)
             cam = kb.to_generic(step=3)
-        else:
+        elif build == "scattered":
             sp = _subpixels(rng, 300)
             cam = GenericCamera.central([0, 0, 0], PIN.unproject(sp)[0], width=W, height=H, pixels=sp)
             q = _subpixels(rng, 100, margin=25.0)
+        else:
+            sp = _subpixels(rng, 300)
+            s = 0.05 * np.sin(sp[:, 0] / 40.0)
+            cam = GenericCamera.axial([0, 0, 0], [1.0, 0.2, 0.0], s, PIN.unproject(sp)[0],
+                                      width=W, height=H, pixels=sp)
+            q = _subpixels(rng, 100, margin=25.0)
         rays, valid = cam.rays(q)
         q, rays = q[valid], rays[valid]
-        assert len(q) > 200 or build == "scattered"
+        assert len(q) > 200 or build.startswith("scattered")
         X = rays.points_at(rng.uniform(0.5, 20.0, len(q)))
         p, ok, dist = cam.project(X)
         assert ok.all()
@@ -209,6 +211,20 @@ class TestProject:
         # interpolation falls back to normalised directions: close, not exact
         assert abs(p[0, 0] - (PIN.cx - PIN.fx / 2.9)) < 1e-9
         assert abs(p[1, 0] - (PIN.cx + PIN.fx / 2.9)) < 0.05
+
+    def test_restart_after_a_failed_start(self, monkeypatch):
+        """Where refinement from the best start fails, project retries from the next ones."""
+        cam = _two_sided_rig()
+        X = np.array([[-1.0, 0.0, 3.0], [-1.0, 0.5, -4.0]])
+        p_true, ok_true, _ = cam.project(X)
+        assert ok_true.all()
+        bad = np.array([-50.0, -50.0])  # outside the grid: refinement cannot start there
+        assert not cam._refine(X[:1], bad[None].copy(), None)[2][0]
+        real = cam._start_pixels
+        monkeypatch.setattr(cam, "_start_pixels", lambda X, k: np.concatenate(
+            [np.broadcast_to(bad, (len(X), 1, 2)), real(X, k - 1)], axis=1))
+        p, ok, _ = cam.project(X)
+        assert ok.all() and np.abs(p - p_true).max() < 1e-9
 
     def test_max_distance(self):
         """Outside the field of view: rejected by default, the closest pixel with max_distance=inf."""
@@ -342,3 +358,26 @@ class TestConstructionErrors:
             cam.project(np.zeros((3, 2)))
         with pytest.raises(ValueError, match="GenericCamera.project: max_distance must be finite and non-negative"):
             cam.project(np.ones((1, 3)), max_distance=-1.0)
+
+
+class TestInterpolantDerivatives:
+    """The pixel derivatives that drive project's Gauss-Newton match finite differences."""
+
+    @pytest.mark.parametrize("build", ["central", "noncentral", "axial", "distorted"])
+    def test_finite_differences(self, build, rng):
+        cam = {"central": _central, "noncentral": lambda: _pushbroom_like()[0], "axial": _two_sided_rig,
+               "distorted": lambda: PinholeBrown(W, H, 90.0, 90.0, 80.0, 60.0,
+                                                 dist=(-0.3, 0.1, 0.0, 0.0, 0.0)).to_generic(step=5)}[build]()
+        # keep away from cell edges, where the bilinear interpolant has kinks
+        step = cam.grid.step
+        q = (np.floor(_subpixels(rng, 50, margin=5) / step) + rng.uniform(0.2, 0.8, (50, 2))) * step
+        x, d, dx, dd, valid = cam._lines(q)
+        assert valid.sum() > 40
+        h = 1e-5
+        for k in range(2):
+            e = np.zeros(2)
+            e[k] = h
+            xp, dp, *_ = cam._lines(q + e)
+            xm, dm, *_ = cam._lines(q - e)
+            np.testing.assert_allclose(dd[valid, :, k], ((dp - dm) / (2 * h))[valid], atol=1e-8)
+            np.testing.assert_allclose(dx[valid, :, k], ((xp - xm) / (2 * h))[valid], atol=1e-8)

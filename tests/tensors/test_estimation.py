@@ -178,11 +178,57 @@ def test_residual_is_first_order_distance(rng):
 
 
 def test_estimation_errors(rng):
-    with pytest.raises(ValueError, match=r"estimate_tensor: lines must have shape \(N,N,6\)"):
+    with pytest.raises(ValueError, match=r"estimate_tensor: lines must have shape \(n,N,6\)"):
         estimate_tensor(np.zeros((2, 5, 5)), (FULL, FULL))
     with pytest.raises(ValueError, match="estimate_generalized_essential: L1 and L2 must have the same length"):
         estimate_generalized_essential(np.zeros((17, 6)), np.zeros((18, 6)))
     with pytest.raises(ValueError, match="estimate_tensor: relative_tol must be finite and positive"):
         estimate_tensor(np.zeros((2, 20, 6)), (FULL, FULL), relative_tol=0)
+    with pytest.raises(ValueError, match="tensor_subspace: convention must be one of 'dm', 'seed'"):
+        tensor_subspace((FULL, FULL), convention="DM")
     with pytest.raises(ValueError, match="matching_residual: tensors must have shape"):
         matching_residual(np.zeros((6, 6)), np.zeros((2, 3, 6)))
+
+
+def test_central_estimation_and_residual(rng):
+    """Central tensors: the 8-point count for 3-3, 11 triplets for one 3-2-2 tensor; the angular
+    Sampson residual is in radians."""
+    poses = Pose.random(rng, 3, max_angle=0.5)
+    Q = rng.uniform(-1, 1, size=(200, 3)) + np.array([0.0, 0.0, 5.0])
+    poses = Pose(poses.R, poses.t * 0.5, check=False)
+    q = np.stack([poses[i].apply(Q) for i in range(3)])
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    sel2 = ((0, 1, 2), (0, 1, 2))
+    est = estimate_tensor(q[:2, :8], sel2, central=True)
+    assert est.valid and _same_up_to_sign(est.tensor, matching_tensor(poses[[0, 1]], sel2, central=True)) < 1e-9
+    sel3 = useful_row_selections(3, central=True)[4]
+    assert not estimate_tensor(q[:, :10], sel3, central=True).valid
+    est3 = estimate_tensor(q[:, :11], sel3, central=True)
+    assert est3.valid and _same_up_to_sign(est3.tensor, matching_tensor(poses, sel3, central=True)) < 1e-9
+    sigma = 1e-3
+    qn = q + rng.normal(scale=sigma, size=q.shape)
+    r = tensor_residual(matching_tensor(poses[[0, 1]], sel2, central=True), qn[:2])
+    assert 0.2 * sigma < np.median(r) < 5 * sigma
+
+
+@pytest.mark.parametrize("which, dim, eqs", [("view1", 72, 4), ("all", 135, 12)])
+def test_joint_family_estimation_needs_fewer_tuples(rng, which, dim, eqs):
+    """The 16 tensors with view 1 as the 4-row view (or all 48) of 3 views, jointly: family
+    dimension 72 (135) and 4 (12) independent equations per triplet, so ceil((dim-1)/eqs)
+    triplets: 18 (12) instead of 53."""
+    from raycam.tensors.estimation import estimate_tensor_family
+
+    sels = useful_row_selections(3)
+    if which == "view1":
+        sels = [s for s in sels if len(s[0]) == 4]
+    n_min = -(-(dim - 1) // eqs)
+    poses, L, _ = random_views(rng, 3, n_min)
+    est = estimate_tensor_family(L, sels)
+    assert est.n_unknowns == dim and est.valid and est.null_dim == 1
+    truth = np.stack([matching_tensor(poses, s) for s in sels])
+    c = (truth.ravel() @ est.tensors.ravel()) / (truth.ravel() @ truth.ravel())
+    assert np.abs(est.tensors - c * truth).max() < 1e-9 * np.abs(est.tensors).max()
+    short = estimate_tensor_family(L[:, : n_min - 1], sels)
+    assert not short.valid and short.null_dim == dim - eqs * (n_min - 1) and np.isnan(short.tensors).all()
+    with pytest.raises(ValueError, match="estimate_tensor_family: rows must hold at least one row selection"):
+        estimate_tensor_family(L, [])

@@ -22,14 +22,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .._validate import as_float_array, check_positive
+from ._checks import finite_number, positive_int
 
-__all__ = ["PinholeBrown", "KannalaBrandt", "UnifiedOmni"]
+__all__ = ["PinholeBrown", "KannalaBrandt", "UnifiedOmni", "PARAMETRIC_MODELS"]
 
 _NEWTON_ITERS = 50
 _SCAN = 20000  # samples used to find where a radial distortion stops being monotonic
@@ -62,19 +63,29 @@ def _check_coeffs(func: str, name: str, value: ArrayLike, sizes: tuple[int, ...]
 
 
 def _first_fold(g_prime, hi: float) -> float:
-    """Smallest t in (0, hi] where the sampled derivative g'(t) stops being positive, else hi."""
-    t = np.linspace(0.0, hi, _SCAN + 1)[1:]
-    bad = np.flatnonzero(~(g_prime(t) > 0))
-    return float(t[bad[0] - 1]) if bad.size else hi
+    """First t in (0, hi] where g'(t) stops being positive (g'(0) > 0 assumed), else hi.
+
+    Sampled on a uniform grid, then refined by bisection between the last positive and the
+    first non-positive sample.
+    """
+    t = np.linspace(0.0, hi, _SCAN + 1)
+    bad = np.flatnonzero(~(g_prime(t[1:]) > 0))
+    if not bad.size:
+        return hi
+    lo, up = float(t[bad[0]]), float(t[bad[0] + 1])
+    for _ in range(60):
+        mid = 0.5 * (lo + up)
+        lo, up = (mid, up) if g_prime(np.array([mid]))[0] > 0 else (lo, mid)
+    return lo
 
 
 # ---------------------------------------------------------------- Brown-Conrady (normalised)
 
-def _brown_distort(x: NDArray, y: NDArray, k: NDArray):
+def _brown_distort(x: NDArray, y: NDArray, k: NDArray, with_dk: bool = True):
     """Brown-Conrady on normalised coordinates, OpenCV's rational form.
 
     ``k`` = (k1, k2, p1, p2, k3, k4, k5, k6). Returns xd, yd (N,), d(xd,yd)/d(x,y) (N,2,2) and
-    d(xd,yd)/dk (N,2,8).
+    d(xd,yd)/dk (N,2,8) (None unless ``with_dk``).
     """
     k1, k2, p1, p2, k3, k4, k5, k6 = k
     r2 = x * x + y * y
@@ -92,6 +103,8 @@ def _brown_distort(x: NDArray, y: NDArray, k: NDArray):
     J[:, 0, 1] = 2 * xy * drad + 2 * p1 * x + 2 * p2 * y
     J[:, 1, 0] = 2 * xy * drad + 2 * p1 * x + 2 * p2 * y
     J[:, 1, 1] = rad + 2 * y * y * drad + 6 * p1 * y + 2 * p2 * x
+    if not with_dk:
+        return xd, yd, J, None
     r4, r6 = r2 * r2, r2 * r2 * r2
     Dk = np.zeros(x.shape + (2, 8))
     for col, rp in ((0, r2), (1, r4), (4, r6)):
@@ -136,7 +149,7 @@ def _brown_undistort(xd: NDArray, yd: NDArray, k: NDArray, max_r2: float):
         if active.size == 0:
             break
         za = z[active]
-        fx, fy, J, _ = _brown_distort(za[:, 0], za[:, 1], k)
+        fx, fy, J, _ = _brown_distort(za[:, 0], za[:, 1], k, False)
         res = np.stack([fx, fy], axis=1) - target[active]
         err = np.linalg.norm(res, axis=1)
         tol = 1e-14 * (1.0 + np.linalg.norm(target[active], axis=1))
@@ -146,12 +159,14 @@ def _brown_undistort(xd: NDArray, yd: NDArray, k: NDArray, max_r2: float):
         active, za, J, res, err = active[keep], za[keep], J[keep], res[keep], err[keep]
         det = J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0]
         good = np.abs(det) > 1e-300
-        step = np.zeros_like(za)
-        step[good] = np.linalg.solve(J[good], res[good][:, :, None])[:, :, 0]
+        dets = np.where(good, det, 1.0)
+        step = np.stack([J[:, 1, 1] * res[:, 0] - J[:, 0, 1] * res[:, 1],
+                         J[:, 0, 0] * res[:, 1] - J[:, 1, 0] * res[:, 0]], axis=1) / dets[:, None]
+        step[~good] = 0.0
         alpha = np.ones(len(za))
         for _ in range(20):  # backtrack where the residual grows
             zn = za - alpha[:, None] * step
-            gx, gy, _, _ = _brown_distort(zn[:, 0], zn[:, 1], k)
+            gx, gy, _, _ = _brown_distort(zn[:, 0], zn[:, 1], k, False)
             grew = np.hypot(gx - target[active, 0], gy - target[active, 1]) > err
             if not grew.any():
                 break
@@ -160,11 +175,11 @@ def _brown_undistort(xd: NDArray, yd: NDArray, k: NDArray, max_r2: float):
         still = good & (np.linalg.norm(alpha[:, None] * step, axis=1) > 0)
         active = active[still]
     if active.size:  # last check for rows that converged on the final step
-        fx, fy, _, _ = _brown_distort(z[active, 0], z[active, 1], k)
+        fx, fy, _, _ = _brown_distort(z[active, 0], z[active, 1], k, False)
         err = np.hypot(fx - xd[active], fy - yd[active])
         ok[active] = err <= 1e-12 * (1.0 + np.hypot(xd[active], yd[active]))
     x, y = z[:, 0], z[:, 1]
-    _, _, J, _ = _brown_distort(x, y, k)
+    _, _, J, _ = _brown_distort(x, y, k, False)
     ok &= _brown_inside(x, y, J, k, max_r2)
     return x, y, ok
 
@@ -177,12 +192,58 @@ class _Parametric:
     width: int
     height: int
 
-    def _check_size(self) -> None:
+    MODEL: str  # the camera file's model string
+    _NAME_SETS: tuple  # the parameter names, one tuple per allowed size of ``params``
+
+    @property
+    def param_names(self) -> tuple[str, ...]:
+        """Names of the entries of :attr:`params`, the columns of ``dpixel_dparams``."""
+        n = len(self.params)
+        return next(names for names in self._NAME_SETS if len(names) == n)
+
+    def save(self, path) -> None:
+        """Write the model as a camera file (JSON header only: ``params`` by name).
+
+        See :mod:`raycam.io.camera_file`; the round trip through :meth:`load` is exact.
+        """
+        from ..io.camera_file import write_camera_file
+
+        write_camera_file(path, {"model": self.MODEL, "width": self.width, "height": self.height,
+                                 "params": dict(zip(self.param_names, self.params.tolist()))})
+
+    @classmethod
+    def load(cls, path):
+        """Read a model written by :meth:`save`.
+
+        Raises:
+            ValueError: another model, unknown or missing parameter names, a grid or arrays.
+        """
+        from ..io.camera_file import read_camera_file
+
+        func = f"{cls.__name__}.load"
+        header, _ = read_camera_file(path)
+        if header["model"] != cls.MODEL:
+            raise ValueError(f"{func}: model must be {cls.MODEL!r}, got {header['model']!r}")
+        extra = {"grid", "arrays"} & set(header)
+        if extra:
+            raise ValueError(f"{func}: a {cls.MODEL} file has no {sorted(extra)}")
+        params = header["params"]
+        for names in cls._NAME_SETS:
+            if isinstance(params, dict) and set(params) == set(names):
+                return cls.from_params([params[n] for n in names], header["width"], header["height"])
+        want = " or ".join(str(list(n)) for n in cls._NAME_SETS)
+        got = sorted(params) if isinstance(params, dict) else type(params).__name__
+        raise ValueError(f"{func}: params must have the keys {want}, got {got}")
+
+    def _check_intrinsics(self) -> None:
+        """width, height positive integers; fx, fy positive; cx, cy finite (set as float)."""
         name = type(self).__name__
         for nm in ("width", "height"):
-            v = getattr(self, nm)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-                raise ValueError(f"{name}: {nm} must be a positive integer, got {v!r}")
+            object.__setattr__(self, nm, positive_int(name, nm, getattr(self, nm)))
+        for nm in ("fx", "fy"):
+            object.__setattr__(self, nm, check_positive(name, nm, getattr(self, nm)))
+        for nm in ("cx", "cy"):
+            object.__setattr__(self, nm, finite_number(name, nm, getattr(self, nm)))
 
     def project(self, points_cam: ArrayLike, *, return_jacobian: bool = False):
         """Project points in the camera frame to pixels.
@@ -199,9 +260,12 @@ class _Parametric:
                 ``return_jacobian``.
         """
         P, single = _points(f"{type(self).__name__}.project", points_cam)
-        pix, valid, dp, dk = self._project(P)
+        pix, valid, dp, dk = self._project(P, bool(return_jacobian))
+        if not return_jacobian:
+            _nan_where(valid, pix)
+            return _squeeze(single, (pix, valid))
         _nan_where(valid, pix, dp, dk)
-        out = (pix, valid, dp, dk) if return_jacobian else (pix, valid)
+        out = (pix, valid, dp, dk)
         return _squeeze(single, out)
 
     def unproject(self, pixels: ArrayLike):
@@ -239,8 +303,7 @@ class _Parametric:
         from .generic import GenericCamera, PixelGrid
 
         func = f"{type(self).__name__}.to_generic"
-        if isinstance(step, bool) or not isinstance(step, (int, np.integer)) or step < 1:
-            raise ValueError(f"{func}: step must be a positive integer, got {step!r}")
+        step = positive_int(func, "step", step)
         nu = -(-(self.width - 1) // step) + 1
         nv = -(-(self.height - 1) // step) + 1
         grid = PixelGrid(u0=0.0, v0=0.0, step=float(step), nu=nu, nv=nv)
@@ -286,6 +349,9 @@ class PinholeBrown(_Parametric):
     Jacobian determinant of the distortion (so tangential terms do not fold the image).
     """
 
+    MODEL: ClassVar[str] = "pinhole-brown"
+    _NAME_SETS: ClassVar[tuple] = (("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3"),
+                                   ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6"))
     width: int
     height: int
     fx: float
@@ -297,25 +363,13 @@ class PinholeBrown(_Parametric):
     _max_r2: float = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        self._check_size()
-        for nm in ("fx", "fy"):
-            object.__setattr__(self, nm, check_positive("PinholeBrown", nm, getattr(self, nm)))
-        for nm in ("cx", "cy"):
-            v = getattr(self, nm)
-            if isinstance(v, bool) or not isinstance(v, (int, float, np.number)) or not math.isfinite(v):
-                raise ValueError(f"PinholeBrown: {nm} must be a finite number, got {v!r}")
-            object.__setattr__(self, nm, float(v))
+        self._check_intrinsics()
         dist = _check_coeffs("PinholeBrown", "dist", self.dist, (5, 8))
         object.__setattr__(self, "dist", dist)
         k = np.zeros(8)
         k[: len(dist)] = dist
         object.__setattr__(self, "_k", k)
         object.__setattr__(self, "_max_r2", _brown_max_r2(k))
-
-    @property
-    def param_names(self) -> tuple[str, ...]:
-        """Names of the entries of :attr:`params`, the columns of ``dpixel_dparams``."""
-        return ("fx", "fy", "cx", "cy") + ("k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6")[: len(self.dist)]
 
     @property
     def params(self) -> NDArray[np.float64]:
@@ -332,15 +386,17 @@ class PinholeBrown(_Parametric):
         """The 3x3 OpenCV camera matrix K."""
         return np.array([[self.fx, 0, self.cx], [0, self.fy, self.cy], [0, 0, 1.0]])
 
-    def _project(self, P):
+    def _project(self, P, jac=True):
         Z = P[:, 2]
         front = Z > 0
         Zs = np.where(front, Z, 1.0)
         x, y = P[:, 0] / Zs, P[:, 1] / Zs
-        xd, yd, J, Dk = _brown_distort(x, y, self._k)
+        xd, yd, J, Dk = _brown_distort(x, y, self._k, jac)
         valid = front & _brown_inside(x, y, J, self._k, self._max_r2)
         f = np.array([self.fx, self.fy])
         pix = np.stack([self.fx * xd + self.cx, self.fy * yd + self.cy], axis=1)
+        if not jac:
+            return pix, valid, None, None
         dxy_dP = np.zeros((len(P), 2, 3))
         dxy_dP[:, 0, 0] = dxy_dP[:, 1, 1] = 1 / Zs
         dxy_dP[:, 0, 2], dxy_dP[:, 1, 2] = -x / Zs, -y / Zs
@@ -379,6 +435,8 @@ class KannalaBrandt(_Parametric):
     angle where theta_d stops increasing (at most pi) and a point off the origin.
     """
 
+    MODEL: ClassVar[str] = "kannala-brandt"
+    _NAME_SETS: ClassVar[tuple] = (("fx", "fy", "cx", "cy", "k1", "k2", "k3", "k4"),)
     width: int
     height: int
     fx: float
@@ -388,20 +446,8 @@ class KannalaBrandt(_Parametric):
     k: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
     _theta_max: float = field(init=False, repr=False, compare=False)
 
-    @property
-    def param_names(self) -> tuple[str, ...]:
-        """Names of the entries of :attr:`params`, the columns of ``dpixel_dparams``."""
-        return ("fx", "fy", "cx", "cy", "k1", "k2", "k3", "k4")
-
     def __post_init__(self) -> None:
-        self._check_size()
-        for nm in ("fx", "fy"):
-            object.__setattr__(self, nm, check_positive("KannalaBrandt", nm, getattr(self, nm)))
-        for nm in ("cx", "cy"):
-            v = getattr(self, nm)
-            if isinstance(v, bool) or not isinstance(v, (int, float, np.number)) or not math.isfinite(v):
-                raise ValueError(f"KannalaBrandt: {nm} must be a finite number, got {v!r}")
-            object.__setattr__(self, nm, float(v))
+        self._check_intrinsics()
         object.__setattr__(self, "k", _check_coeffs("KannalaBrandt", "k", self.k, (4,)))
         object.__setattr__(self, "_theta_max", _first_fold(self._dtheta_d, math.pi))
 
@@ -424,7 +470,7 @@ class KannalaBrandt(_Parametric):
         t2 = t * t
         return 1 + t2 * (3 * k1 + t2 * (5 * k2 + t2 * (7 * k3 + t2 * 9 * k4)))
 
-    def _project(self, P):
+    def _project(self, P, jac=True):
         X, Y, Z = P[:, 0], P[:, 1], P[:, 2]
         rho = np.hypot(X, Y)
         n2 = rho * rho + Z * Z
@@ -438,6 +484,8 @@ class KannalaBrandt(_Parametric):
         f = np.array([self.fx, self.fy])
         c = np.stack([cphi, sphi], axis=1)
         pix = f * td[:, None] * c + np.array([self.cx, self.cy])
+        if not jac:
+            return pix, valid, None, None
         # d theta / dP and d(cos phi, sin phi) / dP
         n2s = np.where(valid, n2, 1.0)
         dth = np.stack([Z * cphi, Z * sphi, -rho], axis=1) / n2s[:, None]
@@ -509,6 +557,8 @@ class UnifiedOmni(_Parametric):
     conditions of :class:`PinholeBrown`.
     """
 
+    MODEL: ClassVar[str] = "unified-omni"
+    _NAME_SETS: ClassVar[tuple] = (("xi", "fx", "fy", "cx", "cy"), ("xi", "fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2"))
     width: int
     height: int
     xi: float
@@ -520,20 +570,13 @@ class UnifiedOmni(_Parametric):
     _pin: Any = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        self._check_size()
+        self._check_intrinsics()
         object.__setattr__(self, "xi", check_positive("UnifiedOmni", "xi", self.xi, allow_zero=True))
         dist = _check_coeffs("UnifiedOmni", "dist", self.dist, (0, 4))
         object.__setattr__(self, "dist", dist)
         brown = (tuple(dist) + (0.0,)) if dist else (0.0,) * 5
         pin = PinholeBrown(self.width, self.height, self.fx, self.fy, self.cx, self.cy, dist=brown)
-        for nm in ("fx", "fy", "cx", "cy"):
-            object.__setattr__(self, nm, getattr(pin, nm))
         object.__setattr__(self, "_pin", pin)
-
-    @property
-    def param_names(self) -> tuple[str, ...]:
-        """Names of the entries of :attr:`params`, the columns of ``dpixel_dparams``."""
-        return ("xi", "fx", "fy", "cx", "cy") + (("k1", "k2", "p1", "p2") if self.dist else ())
 
     @property
     def params(self) -> NDArray[np.float64]:
@@ -548,13 +591,15 @@ class UnifiedOmni(_Parametric):
     def _w(self) -> float:
         return min(self.xi, 1.0 / self.xi) if self.xi > 0 else 0.0
 
-    def _project(self, P):
+    def _project(self, P, jac=True):
         n = np.linalg.norm(P, axis=1)
         ns = np.where(n > 0, n, 1.0)
         s = P / ns[:, None]
         m = s + np.array([0.0, 0.0, self.xi])
-        pix, valid, dp_dm, dk_pin = self._pin._project(m)
+        pix, valid, dp_dm, dk_pin = self._pin._project(m, jac)
         valid &= (n > 0) & (s[:, 2] > -self._w)
+        if not jac:
+            return pix, valid, None, None
         ds_dP = (np.eye(3)[None] - s[:, :, None] * s[:, None, :]) / ns[:, None, None]
         dp = dp_dm @ ds_dP
         nd = len(self.dist)
@@ -575,3 +620,6 @@ class UnifiedOmni(_Parametric):
         s = np.stack([lam * x, lam * y, lam - xi], axis=1)
         ok &= s[:, 2] > -self._w
         return s / np.linalg.norm(s, axis=1, keepdims=True), ok
+
+
+PARAMETRIC_MODELS = {cls.MODEL: cls for cls in (PinholeBrown, KannalaBrandt, UnifiedOmni)}
