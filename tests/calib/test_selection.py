@@ -54,7 +54,7 @@ def test_central_camera_selects_central(rng):
     assert res.central.holdout_rms < res.non_central.holdout_rms
     assert res.by_prediction == "central" and res.by_bic == "central"
     assert res.non_central.n_params - 6 * 7 == 4 * np.count_nonzero(res.non_central.full.in_bundle)
-    assert res.holdout_observations > 0.8 * np.count_nonzero(pb.pose_index > 0)
+    assert res.holdout_observations > 0.8 * np.count_nonzero(pb.pose_index > 0) and res.skipped_folds == ()
     assert np.isnan(res.central.holdout_rms_per_image[0])
     text = format_model_selection(res, scene_size=1.0)
     assert "central" in text and "BIC" in text

@@ -108,6 +108,8 @@ class ModelSelectionResult:
         by_bic: the model with the lower BIC.
         by_aic: the model with the lower AIC.
         holdout_observations: number of held-out observations scored (same for both models).
+        skipped_folds: folds that could not be trained (holding their images out left another
+            image with fewer than 3 points of adjustable rays); their images are not scored.
     """
 
     central: ModelScore
@@ -116,6 +118,7 @@ class ModelSelectionResult:
     by_bic: str
     by_aic: str
     holdout_observations: int
+    skipped_folds: tuple[int, ...] = ()
 
 
 def _criteria(res: RayPointResult, n_poses: int) -> tuple[int, int, float, float, float]:
@@ -192,10 +195,15 @@ def select_camera_model(
     images = np.arange(1, n)
     n_folds = min(opt.n_folds, images.size)
     sq = {m: np.full(ri.size, np.nan) for m in _MODELS}
+    skipped: list[int] = []
     for f in range(n_folds):
         held = images[f::n_folds]
         test = np.isin(pj, held)
-        trained = {m: fit(m, ~test) for m in _MODELS}
+        try:
+            trained = {m: fit(m, ~test) for m in _MODELS}
+        except ValueError:  # without these images another one is left with too few points
+            skipped.append(f)
+            continue
         for h in held:
             sel = np.flatnonzero(pj == h)
             both = trained["central"].valid[ri[sel]] & trained["non-central"].valid[ri[sel]]
@@ -229,6 +237,7 @@ def select_camera_model(
         by_bic="central" if c.bic <= nc.bic else "non-central",
         by_aic="central" if c.aic <= nc.aic else "non-central",
         holdout_observations=int(np.count_nonzero(scored)),
+        skipped_folds=tuple(skipped),
     )
 
 
