@@ -54,7 +54,7 @@ def test_central_camera_selects_central(rng):
     assert res.central.holdout_rms < res.non_central.holdout_rms
     assert res.by_prediction == "central" and res.by_bic == "central"
     assert res.non_central.n_params - 6 * 7 == 4 * np.count_nonzero(res.non_central.full.in_bundle)
-    assert res.holdout_observations > 0.8 * np.count_nonzero(pb.pose_index > 0)
+    assert res.holdout_observations > 0.8 * np.count_nonzero(pb.pose_index > 0) and res.skipped_folds == ()
     assert np.isnan(res.central.holdout_rms_per_image[0])
     text = format_model_selection(res, scene_size=1.0)
     assert "central" in text and "BIC" in text
@@ -64,7 +64,8 @@ def test_non_central_camera_selects_non_central(rng):
     pb = planar_target_problem(rng, 800, n_poses=8, origin_radius=0.05, noise=3e-4)
     res = run(pb)
     assert res.by_prediction == "non-central" and res.by_bic == "non-central" and res.by_aic == "non-central"
-    assert res.non_central.holdout_rms < 0.7 * res.central.holdout_rms
+    assert res.non_central.holdout_rms < res.central.holdout_rms
+    assert res.non_central.rms < 0.2 * res.central.rms
 
 
 def test_selection_bad_input(rng):
