@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import run_metadata, single_thread, time_call, write_json  # noqa: E402
+from common import run_metadata, single_thread, write_json  # noqa: E402
 
 single_thread()
 
@@ -40,6 +40,18 @@ try:
     import pycolmap
 except ImportError:  # pragma: no cover
     pycolmap = None
+
+
+def timed(fn, repeats):
+    """(median, min) wall time in seconds of fn() over `repeats` runs after one warm-up. On a
+    shared, loaded machine the minimum is the least disturbed estimate (as timeit advises)."""
+    fn()
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times)), float(np.min(times))
 
 
 def rot_err_deg(Ra, Rb):
@@ -62,11 +74,12 @@ def gp3p_problems(rng, n):
 def gp3p_stats(best_err_deg, seconds, n):
     e = np.asarray(best_err_deg)
     return {
+        "us_median": seconds[0] / n * 1e6,
+        "us_min": seconds[1] / n * 1e6,
         "median_deg": float(np.median(e)),
         "p99_deg": float(np.percentile(e, 99)),
         "max_deg": float(np.max(e)),
         "fail_1e-6deg": int(np.sum(e > 1e-6)),
-        "us_per_problem": seconds / n * 1e6,
     }
 
 
@@ -74,25 +87,26 @@ def bench_gp3p(n=10000, seed=0):
     rng = np.random.default_rng(seed)
     o, d, X, gt = gp3p_problems(rng, n)
     rows = {}
-    t = time_call(lambda: gp3p_batch(o, d, X), repeats=7)
+    t = timed(lambda: gp3p_batch(o, d, X), 15)
     R, _, count = gp3p_batch(o, d, X)
     err = np.where(np.isnan(R[..., 0, 0]), np.inf, rot_err_deg(R, gt.R[:, None])).min(1)
-    rows["raycam gp3p_batch"] = gp3p_stats(err, t["median_s"], n)
+    rows["raycam gp3p_batch"] = gp3p_stats(err, t, n)
     rows["raycam gp3p_batch"]["mean_solutions"] = float(count.mean())
-    t = time_call(lambda: [gp3p(o[i], d[i], X[i]) for i in range(n)], repeats=3)
-    rows["raycam gp3p (per call)"] = gp3p_stats(err, t["median_s"], n)
+    t = timed(lambda: [gp3p(o[i], d[i], X[i]) for i in range(n)], 3)
+    rows["raycam gp3p (per call)"] = gp3p_stats(err, t, n)
     if poselib is not None:
-        t = time_call(lambda: [poselib.gp3p(o[i], d[i], X[i]) for i in range(n)], repeats=7)
+        t = timed(lambda: [poselib.gp3p(o[i], d[i], X[i]) for i in range(n)], 7)
         perr = []
         n_sol = 0
         for i in range(n):
             sols = poselib.gp3p(o[i], d[i], X[i])
             n_sol += len(sols)
             perr.append(min((float(rot_err_deg(s.R, gt.R[i])) for s in sols), default=np.inf))
-        rows["poselib gp3p (per call)"] = gp3p_stats(perr, t["median_s"], n)
+        rows["poselib gp3p (per call)"] = gp3p_stats(perr, t, n)
         rows["poselib gp3p (per call)"]["mean_solutions"] = n_sol / n
-        ratio = rows["raycam gp3p_batch"]["us_per_problem"] / rows["poselib gp3p (per call)"]["us_per_problem"]
-        rows["raycam gp3p_batch"]["time_vs_poselib"] = ratio
+        for key in ("us_median", "us_min"):
+            ratio = rows["raycam gp3p_batch"][key] / rows["poselib gp3p (per call)"][key]
+            rows["raycam gp3p_batch"][f"ratio_{key[3:]}_vs_poselib"] = ratio
     return rows
 
 
@@ -237,10 +251,11 @@ def bench_absolute(n_problems=10, seed=1):
             "median_t": float(np.median(oracle[:, 1])),
         }
         for name, fn in methods.items():
-            times, errs, fails = [], [], 0
+            times, tmins, errs, fails = [], [], [], 0
             for p in problems:
-                t = time_call(lambda: fn(p), repeats=5, warmup=1)
-                times.append(t["median_s"])
+                t = timed(lambda: fn(p), 5)
+                times.append(t[0])
+                tmins.append(t[1])
                 pose, _ = fn(p)
                 if pose is None:
                     fails += 1
@@ -251,6 +266,7 @@ def bench_absolute(n_problems=10, seed=1):
             errs = np.array(errs)
             rows[f"{kind}: {name}"] = {
                 "median_ms": float(np.median(times) * 1e3),
+                "min_ms": float(np.median(tmins) * 1e3),
                 "median_rot_deg": float(np.degrees(np.median(errs[:, 0]))),
                 "median_t": float(np.median(errs[:, 1])),
                 "rot_vs_oracle": float(np.median(errs[:, 0] / oracle[:, 0])),
@@ -284,14 +300,16 @@ def main(argv=None):
         rows = bench_gp3p()
         payload["gp3p"] = rows
         print("### gp3p, 10,000 noise-free problems\n")
-        print(table(rows, ["us_per_problem", "time_vs_poselib", "median_deg", "p99_deg", "max_deg", "fail_1e-6deg", "mean_solutions"]))
+        print(table(rows, ["us_median", "us_min", "ratio_median_vs_poselib", "ratio_min_vs_poselib", "median_deg", "p99_deg",
+                           "max_deg", "fail_1e-6deg", "mean_solutions"]))
         print()
     if args.section in ("absolute", "all"):
         rows = bench_absolute(args.n_problems)
         payload["absolute"] = rows
         print(f"### absolute pose RANSAC, 1000 correspondences, 30 % outliers, 1 px noise, {THRESH_PX} px threshold, "
               f"median over {args.n_problems} problems\n")
-        print(table(rows, ["median_ms", "median_rot_deg", "median_t", "rot_vs_oracle", "failures"]))
+        print("(median_ms: median over problems of the median of 5 runs; min_ms: of the fastest run)\n")
+        print(table(rows, ["median_ms", "min_ms", "median_rot_deg", "median_t", "rot_vs_oracle", "failures"]))
     write_json(args.json, payload)
 
 
