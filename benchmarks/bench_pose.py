@@ -61,11 +61,12 @@ def rot_err_deg(Ra, Rb):
 
 
 # ------------------------------------------------------------------------------------- gp3p
-def gp3p_problems(rng, n):
+def gp3p_problems(rng, n, spread=1.0):
+    """n triples; origins spread `spread` (the scene has unit spread); 0 = central."""
     gt = Pose.random(rng, n)
     X = rng.normal(size=(n, 3, 3))
     Y = np.einsum("nij,nkj->nki", gt.R, X) + gt.t[:, None, :]
-    o = rng.normal(size=(n, 3, 3))
+    o = rng.normal(size=(n, 3, 3)) * spread
     d = Y - o
     d /= np.linalg.norm(d, axis=-1, keepdims=True)
     return o, d, X, gt
@@ -84,17 +85,20 @@ def gp3p_stats(best_err_deg, seconds, n):
 
 
 def bench_gp3p(n=10000, seed=0):
-    rng = np.random.default_rng(seed)
-    o, d, X, gt = gp3p_problems(rng, n)
     rows = {}
-    t = timed(lambda: gp3p_batch(o, d, X), 15)
-    R, _, count = gp3p_batch(o, d, X)
-    err = np.where(np.isnan(R[..., 0, 0]), np.inf, rot_err_deg(R, gt.R[:, None])).min(1)
-    rows["raycam gp3p_batch"] = gp3p_stats(err, t, n)
-    rows["raycam gp3p_batch"]["mean_solutions"] = float(count.mean())
-    t = timed(lambda: [gp3p(o[i], d[i], X[i]) for i in range(n)], 3)
-    rows["raycam gp3p (per call)"] = gp3p_stats(err, t, n)
-    if poselib is not None:
+    for spread, kind in ((1.0, "generic"), (1e-6, "near-central 1e-6"), (0.0, "central")):
+        rng = np.random.default_rng(seed)
+        o, d, X, gt = gp3p_problems(rng, n, spread)
+        t = timed(lambda: gp3p_batch(o, d, X), 15)
+        R, _, count = gp3p_batch(o, d, X)
+        err = np.where(np.isnan(R[..., 0, 0]), np.inf, rot_err_deg(R, gt.R[:, None])).min(1)
+        mine = rows[f"{kind}: raycam gp3p_batch"] = gp3p_stats(err, t, n)
+        mine["mean_solutions"] = float(count.mean())
+        if spread == 1.0:
+            t = timed(lambda: [gp3p(o[i], d[i], X[i]) for i in range(n)], 3)
+            rows[f"{kind}: raycam gp3p (per call)"] = gp3p_stats(err, t, n)
+        if poselib is None:
+            continue
         t = timed(lambda: [poselib.gp3p(o[i], d[i], X[i]) for i in range(n)], 7)
         perr = []
         n_sol = 0
@@ -102,11 +106,10 @@ def bench_gp3p(n=10000, seed=0):
             sols = poselib.gp3p(o[i], d[i], X[i])
             n_sol += len(sols)
             perr.append(min((float(rot_err_deg(s.R, gt.R[i])) for s in sols), default=np.inf))
-        rows["poselib gp3p (per call)"] = gp3p_stats(perr, t, n)
-        rows["poselib gp3p (per call)"]["mean_solutions"] = n_sol / n
+        theirs = rows[f"{kind}: poselib gp3p (per call)"] = gp3p_stats(perr, t, n)
+        theirs["mean_solutions"] = n_sol / n
         for key in ("us_median", "us_min"):
-            ratio = rows["raycam gp3p_batch"][key] / rows["poselib gp3p (per call)"][key]
-            rows["raycam gp3p_batch"][f"ratio_{key[3:]}_vs_poselib"] = ratio
+            mine[f"ratio_{key[3:]}_vs_poselib"] = mine[key] / theirs[key]
     return rows
 
 

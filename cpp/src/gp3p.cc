@@ -33,16 +33,6 @@ inline void axpy(double s, const Poly& x, Poly* y) {  // y += s x
   y->deg = std::max(y->deg, x.deg);
 }
 
-inline double horner(const double* c, int deg, double x, double* dfdx) {
-  double f = c[deg], df = 0.0;
-  for (int k = deg - 1; k >= 0; --k) {
-    df = df * x + f;
-    f = f * x + c[k];
-  }
-  *dfdx = df;
-  return f;
-}
-
 inline double max_abs(const double* c, int deg) {
   double m = 0.0;
   for (int k = 0; k <= deg; ++k) m = std::max(m, std::abs(c[k]));
@@ -71,8 +61,9 @@ struct Sturm {
       const double* b = s[len - 1];
       const int da = deg[len - 2], db = deg[len - 1];
       std::copy(a, a + da + 1, r);
+      const double inv_lead = 1.0 / b[db];
       for (int k = da; k >= db; --k) {
-        const double q = r[k] / b[db];
+        const double q = r[k] * inv_lead;
         for (int j = 0; j <= db; ++j) r[k - db + j] -= q * b[j];
         r[k] = 0.0;
       }
@@ -96,8 +87,10 @@ struct Sturm {
 
   void normalise(int i) {
     const double m = max_abs(s[i], deg[i]);
-    if (m > 0)
-      for (int k = 0; k <= deg[i]; ++k) s[i][k] /= m;
+    if (m > 0) {
+      const double inv = 1.0 / m;
+      for (int k = 0; k <= deg[i]; ++k) s[i][k] *= inv;
+    }
   }
 
   // Sign changes of the sequence at x (zeros skipped).
@@ -138,18 +131,28 @@ struct Sturm {
   }
 };
 
-// The single root of c in (a, b] (f(a), f(b) of opposite signs or f(b) = 0): Newton with a
-// bisection safeguard.
-double polish_bracketed(const double* c, int n, double a, double b) {
+// f and f' of the polynomial c (zero-padded to degree 8; dc = its derivative, degree 7) by
+// Estrin's scheme: a shallower dependency chain than Horner's, which the Newton loop waits on.
+inline double estrin8(const double* c, const double* dc, double x, double* df) {
+  const double x2 = x * x, x4 = x2 * x2;
+  *df = ((dc[0] + dc[1] * x) + (dc[2] + dc[3] * x) * x2) +
+        ((dc[4] + dc[5] * x) + (dc[6] + dc[7] * x) * x2) * x4;
+  return ((c[0] + c[1] * x) + (c[2] + c[3] * x) * x2) +
+         ((c[4] + c[5] * x) + (c[6] + c[7] * x) * x2) * x4 + c[8] * (x4 * x4);
+}
+
+// The single root of c (padded to degree 8, dc its derivative) in (a, b] (f(a), f(b) of
+// opposite signs or f(b) = 0): Newton with a bisection safeguard.
+double polish_bracketed(const double* c, const double* dc, double a, double b) {
   double d;
-  double fa = horner(c, n, a, &d);
-  const double fb = horner(c, n, b, &d);
+  double fa = estrin8(c, dc, a, &d);
+  const double fb = estrin8(c, dc, b, &d);
   if (fb == 0.0) return b;
   if ((fa > 0) == (fb > 0)) return 0.5 * (a + b);  // even-multiplicity cluster: no sign change
   double x = 0.5 * (a + b);
   for (int it = 0; it < 100; ++it) {
     double df;
-    const double f = horner(c, n, x, &df);
+    const double f = estrin8(c, dc, x, &df);
     if (f == 0.0) return x;
     if ((f > 0) == (fa > 0)) { a = x; fa = f; } else { b = x; }
     double xn = (df != 0.0) ? x - f / df : 0.5 * (a + b);
@@ -190,8 +193,10 @@ int real_roots_sturm(const double* c_in, int n, double lo, double hi, double* ro
   if (!(m > 0.0) || !std::isfinite(m)) return 0;
   while (n > 0 && std::abs(c_in[n]) <= 1e-14 * m) --n;
   if (n == 0) return 0;
-  double c[kMaxDeg + 1];
-  for (int k = 0; k <= n; ++k) c[k] = c_in[k] / m;
+  double c[kMaxDeg + 1] = {0}, dc[kMaxDeg] = {0};
+  const double inv_m = 1.0 / m;
+  for (int k = 0; k <= n; ++k) c[k] = c_in[k] * inv_m;
+  for (int k = 1; k <= n; ++k) dc[k - 1] = k * c[k];
   const double bound = root_bound(c, n, lo >= 0.0) * (1.0 + 1e-12);
   hi = std::min(hi, bound);
   lo = std::max(lo, -hi);
@@ -209,7 +214,7 @@ int real_roots_sturm(const double* c_in, int n, double lo, double hi, double* ro
     const int k = iv.va - iv.vb;  // distinct roots in (a, b]
     if (k <= 0) continue;
     if (k == 1) {
-      roots[found++] = polish_bracketed(c, n, iv.a, iv.b);
+      roots[found++] = polish_bracketed(c, dc, iv.a, iv.b);
       continue;
     }
     const double mid = 0.5 * (iv.a + iv.b);
