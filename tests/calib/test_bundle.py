@@ -360,3 +360,40 @@ def test_bad_input(rng):
         RayPointOptions(max_iterations=-1)
     with pytest.raises(TypeError, match="options must be a RayPointOptions"):
         refine_ray_point(*args, options={"model": "central"})
+
+
+def test_depth_spread_flags_undetermined_rays(rng):
+    pb = planar_target_problem(rng, 100, n_poses=4, noise=0.0)
+    res = solve(pb, False)
+    X = np.einsum("mij,mj->mi", pb.poses_true.R[pb.pose_index], pb.object_points) + pb.poses_true.t[pb.pose_index]
+    lam = np.einsum("mi,mi->m", X - pb.rays_true.origins[pb.ray_index], pb.rays_true.directions[pb.ray_index])
+    i = 7
+    np.testing.assert_allclose(res.depth_spread[i], np.std(lam[pb.ray_index == i]), rtol=1e-9)
+    assert np.all(res.depth_spread > 0.01)
+
+
+def test_scene_size_3d_object_and_degenerate(rng):
+    P = rng.normal(size=(200, 3))
+    j = rng.integers(0, 3, size=200)
+    poses = Pose.random(rng, 3, translation_scale=2.0)
+    X = np.einsum("mij,mj->mi", poses.R[j], P) + poses.t[j]
+    d = np.sqrt(np.max(np.sum((X[:, None] - X[None]) ** 2, -1)))
+    assert scene_size(P, j, poses) == pytest.approx(d, rel=1e-12)
+    line = np.outer(np.linspace(0, 1, 20), [1.0, 2.0, 0.0])  # collinear points of one pose
+    assert scene_size(line, np.zeros(20, int), Pose.identity(1)) == pytest.approx(np.sqrt(5.0))
+    assert scene_size(np.zeros((0, 3)), np.zeros(0, int), Pose.identity(1)) == 0.0
+
+
+def test_core_rejects_inconsistent_sizes(rng):
+    ref = small_ref(rng, False)
+    ray_start = np.concatenate([[0], np.cumsum(np.bincount(ref.ri, minlength=ref.nr))]).astype(np.int64)
+    args = [ref.pj, ref.P, ref.D.copy(), ref.C.copy(), ref.R.copy(), ref.t.copy(), ref.O.copy(), np.zeros(ref.ri.size)]
+    opts = (10, 0, 1.0, 1e-12, 1e-14, 1e-12, 1e-4)
+    with pytest.raises(ValueError, match="ray_point_ba: ray_start must run from 0"):
+        _core.ray_point_ba(False, ray_start + 1, *args, *opts)
+    with pytest.raises(ValueError, match="ray_point_ba: inconsistent array sizes"):
+        _core.ray_point_ba(False, ray_start[:-1], *args, *opts)
+    bad_pose = ref.pj.copy()
+    bad_pose[0] = ref.n
+    with pytest.raises(ValueError, match="ray_point_ba: obs_pose out of range"):
+        _core.ray_point_ba(False, ray_start, bad_pose, *args[1:], *opts)

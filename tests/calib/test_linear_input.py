@@ -89,19 +89,28 @@ def _corr(data, planar, drop=()):
 def test_calibrate_linear_front_end(rng):
     d = cloud_data(rng, "noncentral", 80)
     res = calibrate_linear(_corr(d, False, drop=[3, 5]), model="noncentral")
-    assert res.ok and not res.valid[3] and not res.valid[5] and res.valid.sum() == 78
-    assert np.isnan(res.rays.origins[3]).all()
-    np.testing.assert_array_equal(res.pixel_ids, np.arange(80))
+    assert res.ok and res.valid.all() and len(res.rays) == 78
+    np.testing.assert_array_equal(res.pixel_ids, np.setdiff1d(np.arange(80), [3, 5]))
+    np.testing.assert_allclose(res.rays.directions, np.delete(calibrate_noncentral_3d(list(d.points)).rays.directions,
+                                                              [3, 5], axis=0), atol=1e-9)
     dc = planar_data(rng, "central", 80, 4)
     assert calibrate_linear(_corr(dc, True), model="central").ref_from_object.R.shape == (4, 3, 3)
     assert calibrate_linear(_corr(dc, True), model="central", images=[2, 0, 1]).ok
     with pytest.raises(ValueError, match=r"calibrate_linear: model must be one of"):
         calibrate_linear(_corr(d, False), model="pinhole")
-    with pytest.raises(ValueError, match=r"calibrate_linear: model 'axial' needs a 3D object"):
-        calibrate_linear(_corr(dc, True), model="axial")
     with pytest.raises(TypeError, match=r"calibrate_linear: corr must be a Correspondences"):
         calibrate_linear(d, model="central")
     with pytest.raises(ValueError, match=r"Correspondences.dense: images must index 0..2, got 5"):
         calibrate_linear(_corr(d, False), model="noncentral", images=[0, 1, 5])
     with pytest.raises(ValueError, match=r"calibrate_linear: corr must hold at least 3 images"):
         calibrate_linear(_corr(d, False).subset([0, 1]), model="noncentral")
+
+
+def test_pixel_ids_are_checked(rng):
+    d = cloud_data(rng, "noncentral", 30)
+    res = calibrate_noncentral_3d(list(d.points), pixel_ids=np.arange(100, 130))
+    np.testing.assert_array_equal(res.pixel_ids, np.arange(100, 130))
+    with pytest.raises(ValueError, match=r"calibrate_noncentral_3d: pixel_ids must have 30 entries"):
+        calibrate_noncentral_3d(list(d.points), pixel_ids=np.arange(29))
+    with pytest.raises(TypeError, match=r"calibrate_central_planar: pixel_ids must hold integers"):
+        calibrate_central_planar([p[:, :2] for p in planar_data(rng, "central", 30).points], pixel_ids=np.full(30, 0.5))

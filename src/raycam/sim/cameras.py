@@ -32,7 +32,7 @@ from ..geometry import Pose, Rays, plucker_from_rays
 __all__ = [
     "Device",
     "Pinhole",
-    "LineCamera",
+    "Row",
     "Fisheye",
     "NoncentralFisheye",
     "Catadioptric",
@@ -111,6 +111,7 @@ class Device:
         Returns:
             Rays (N) in the device frame (invalid rows NaN) and valid (N,) bool: inside the
             image and seeing something (inside the mirror rim, image circle, sub-image).
+            Select ``rays[valid]`` before transforming (``Pose.apply`` rejects NaN).
         """
         uv = np.atleast_2d(as_float_array(f"{self.name}.rays", "pixels", pixels, [(None, 2), (2,)]))
         o, d, valid = self._trace_checked(uv)
@@ -146,6 +147,8 @@ class Device:
         return [self.project(points)]
 
     def _project_verified(self, X: _F) -> tuple[_F, _B]:
+        if len(X) == 0:
+            return np.zeros((0, 2)), np.zeros(0, dtype=bool)
         with np.errstate(invalid="ignore", divide="ignore"):
             uv, valid = self._project(X)
         uv = np.where(valid[:, None], uv, np.nan)
@@ -196,7 +199,7 @@ class Device:
 # numerical projection helpers shared by devices without a closed-form inverse
 # ----------------------------------------------------------------------------------------
 def radial_project(trace: Callable[[_F], tuple[_F, _F, _B]], X: _F, cx: float, cy: float,
-                   r_max: float, n_samples: int = 64, n_bisect: int = 60) -> tuple[_F, _B]:
+                   r_max: float, n_samples: int = 40, n_bisect: int = 36) -> tuple[_F, _B]:
     """Project through a device symmetric about the z axis, whose image is centred at (cx, cy).
 
     The pixel at radius r and azimuth phi has a ray in the meridian plane of azimuth phi, so
@@ -204,7 +207,7 @@ def radial_project(trace: Callable[[_F], tuple[_F, _F, _B]], X: _F, cx: float, c
     h(r) = signed angle from the ray direction to (X - origin) in that plane. h is sampled
     on [0, r_max] (denser near r_max, where mirrors graze), the first sign change with
     |h| < 2.5 rad on both sides is kept (a wrap of +-pi marks the backward half-line, not a
-    root) and bisected to machine precision.
+    root), bisected 36 times (a bracket of ~1e-10 px) and finished by one regula-falsi step.
     """
     N = len(X)
     rho = np.hypot(X[:, 0], X[:, 1])
@@ -228,7 +231,7 @@ def radial_project(trace: Callable[[_F], tuple[_F, _F, _B]], X: _F, cx: float, c
         return ang.reshape(shape), (ok & np.isfinite(ang)).reshape(shape)
 
     t = np.linspace(0.0, 1.0, n_samples)
-    r_grid = r_max * (1.0 - (1.0 - t) ** 2)
+    r_grid = r_max * (1.0 - 1e-12) * (1.0 - (1.0 - t) ** 2)  # the rim itself may round outside
     H, ok = h(np.broadcast_to(r_grid, (N, n_samples)).copy())
     good = ok[:, :-1] & ok[:, 1:] & (np.abs(H[:, :-1]) < 2.5) & (np.abs(H[:, 1:]) < 2.5)
     good &= np.sign(H[:, :-1]) * np.sign(H[:, 1:]) <= 0
@@ -236,13 +239,17 @@ def radial_project(trace: Callable[[_F], tuple[_F, _F, _B]], X: _F, cx: float, c
     k = np.argmax(good, axis=1)
     lo, hi = r_grid[k], r_grid[k + 1]
     h_lo = H[np.arange(N), k]
+    h_hi = H[np.arange(N), k + 1]
     for _ in range(n_bisect):
         mid = 0.5 * (lo + hi)
         h_mid, _ = h(mid)
         same = np.sign(h_mid) * np.sign(h_lo) > 0
         lo, h_lo = np.where(same, mid, lo), np.where(same, h_mid, h_lo)
-        hi = np.where(same, hi, mid)
-    r = 0.5 * (lo + hi)
+        hi, h_hi = np.where(same, hi, mid), np.where(same, h_hi, h_mid)
+    # one regula-falsi step in the tiny bracket (h is linear there); the midpoint if flat
+    den = h_hi - h_lo
+    sec = lo - h_lo * (hi - lo) / np.where(den != 0, den, 1.0)
+    r = np.where((den != 0) & (sec >= lo) & (sec <= hi), sec, 0.5 * (lo + hi))
     uv = np.stack([cx + r * c, cy + r * s], 1)
     return uv, found
 
@@ -321,46 +328,49 @@ class Pinhole(Device):
         return np.zeros_like(d), d, np.ones(len(uv), dtype=bool)
 
     def _project(self, X: _F) -> tuple[_F, _B]:
-        p = X @ self.K.T
         z = X[:, 2]
-        return p[:, :2] / np.where(z > 0, z, 1.0)[:, None], (z > 0) & self._in_image(p[:, :2] / np.where(z > 0, z, 1.0)[:, None])
+        uv = (X @ self.K.T)[:, :2] / np.where(z > 0, z, 1.0)[:, None]
+        return uv, z > 0
 
     def _describe(self) -> str:
         K = self.K
         return f"fx={K[0, 0]:g}, fy={K[1, 1]:g}, cx={K[0, 2]:g}, cy={K[1, 2]:g}"
 
 
-class LineCamera(Pinhole):
-    """One row of a pinhole camera (central 1D): a line sensor of ``width`` pixels.
+class Row(Device):
+    """One row of another device: a line sensor of ``base.width`` pixels.
 
-    The sensor has no second coordinate: the ray of (u, v) is the ray of (u, 0) for
-    |v| <= 0.5, so every ray lies in the plane y = 0 through the centre. Points off that
-    plane are not seen (``project`` marks them invalid).
+    The sensor has no second coordinate: the ray of (u, v) is the base device's ray of
+    (u, ``row``) for |v| <= 0.5. Points the row does not see (off its ray surface) are
+    invalid in ``project``. One row of a pinhole is central 1D (rays through one point, in
+    one plane); the row through the centre of a spherical-mirror image is non-central 1D
+    (rays in the meridian plane, not concurrent).
     """
 
-    name = "central-1d"
-
-    def __init__(self, f: float, cx: float, width: int):
-        f = check_positive("LineCamera", "f", f)
-        super().__init__(np.array([[f, 0.0, cx], [0.0, f, 0.0], [0.0, 0.0, 1.0]]), width, 1)
-
-    true_class = "central-1d"
+    def __init__(self, name: str, base: Device, row: float, true_class: str, entities: dict[str, _F],
+                 description: str):
+        super().__init__(base.width, 1)
+        if not -0.5 <= row <= base.height - 0.5:
+            raise ValueError(f"Row: row must be inside the base image, got {row!r}")
+        self.name, self.base, self.row = name, base, float(row)
+        self.true_class = true_class
+        self._entities = entities
+        self._description = description
 
     @property
     def entities(self) -> dict[str, _F]:
-        # the centre, and a line in the ray plane y = 0 not through the centre (any such line)
-        return {"points": np.zeros((1, 3)), "lines": plucker_from_rays([0.0, 0.0, 1.0], [1.0, 0.0, 0.0])[None]}
+        return {k: v.copy() for k, v in self._entities.items()}
 
     def _trace(self, uv: _F) -> tuple[_F, _F, _B]:
-        return super()._trace(np.c_[uv[:, 0], np.zeros(len(uv))])
+        return self.base._trace_checked(np.c_[uv[:, 0], np.full(len(uv), self.row)])
 
     def _project(self, X: _F) -> tuple[_F, _B]:
-        uv, ok = super()._project(X)
-        uv[:, 1] = 0.0
-        return uv, ok & (np.abs(X[:, 1]) <= _VERIFY_TOL * np.linalg.norm(X, axis=1))
+        uv, ok = self.base._project_verified(X)
+        ok &= np.abs(uv[:, 1] - self.row) <= 1e-6
+        return np.c_[uv[:, 0], np.zeros(len(uv))], ok
 
     def _describe(self) -> str:
-        return f"f={self.K[0, 0]:g}, cx={self.K[0, 2]:g}, rays in the plane y=0"
+        return self._description
 
 
 class Fisheye(Device):
@@ -464,9 +474,10 @@ def quadric_first_hit(o: _F, d: _F, Q: _F, ok: Callable[[_F], _B]) -> _F:
     """
     oh = np.c_[o, np.ones(len(o))]
     dh = np.c_[d, np.zeros(len(d))]
-    A = np.einsum("ni,ij,nj->n", dh, Q, dh)
-    B = np.einsum("ni,ij,nj->n", dh, Q, oh)
-    C = np.einsum("ni,ij,nj->n", oh, Q, oh)
+    Qo = oh @ Q  # Q is symmetric
+    A = np.einsum("ni,ni->n", dh @ Q, dh)
+    B = np.einsum("ni,ni->n", Qo, dh)
+    C = np.einsum("ni,ni->n", Qo, oh)
     disc = B * B - A * C
     with np.errstate(invalid="ignore", divide="ignore"):
         q = -(B + np.where(B >= 0, 1.0, -1.0) * np.sqrt(disc))
@@ -583,7 +594,7 @@ class Catadioptric(Device):
             return self._central_candidate(X, extended=False)
         if self.radial:
             cx, cy = (self.K[0, 2], self.K[1, 2]) if self.K is not None else self.ortho_center
-            return radial_project(self._trace, X, cx, cy, self.image_radius * (1 - 1e-12))
+            return radial_project(self._trace, X, cx, cy, self.image_radius)
         # Newton on the mirror continued beyond its rim (smooth there), from the guide's exact
         # projection; the verification in Device.project then applies the rim.
         uv0, ok0 = self._guide._central_candidate(X, extended=True)
@@ -682,7 +693,8 @@ class XSlit(Device):
     The sensor point p = (pitch (u - cx), pitch (v - cy), 0) sees along the unique line
     through p meeting both slits, X(z) = (p_x (1 - z/z2), p_y (1 - z/z1), z), so its
     direction is (-p_x / z2, -p_y / z1, 1) (the image is inverted, as behind a pinhole).
-    Points are seen when beyond both slits (z > max(z1, z2)); projection is exact.
+    The ray starts where it leaves the camera, at the farther slit (z = max(z1, z2)), so
+    the points in front of it are those beyond both slits; projection is exact.
     """
 
     name = "x-slit"
@@ -704,7 +716,8 @@ class XSlit(Device):
 
     def _trace(self, uv: _F) -> tuple[_F, _F, _B]:
         px, py = self.pitch * (uv[:, 0] - self.cx), self.pitch * (uv[:, 1] - self.cy)
-        o = np.stack([px, py, np.zeros(len(uv))], 1)
+        z = max(self.z1, self.z2)
+        o = np.stack([px * (1 - z / self.z2), py * (1 - z / self.z1), np.full(len(uv), z)], 1)
         d = _unit(np.stack([-px / self.z2, -py / self.z1, np.ones(len(uv))], 1))
         return o, d, np.ones(len(uv), dtype=bool)
 

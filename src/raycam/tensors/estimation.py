@@ -19,7 +19,7 @@ from typing import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._validate import as_float_array, check_positive
+from .._validate import as_float_array, check_choice, check_positive
 from ..geometry.poses import Pose, project_to_so3
 from .construction import (
     RowSelection,
@@ -42,6 +42,8 @@ __all__ = [
     "relative_pose_from_generalized_essential",
     "tensor_residual",
     "matching_residual",
+    "FamilyEstimate",
+    "estimate_tensor_family",
 ]
 
 _FULL2 = ((0, 1, 2, 3), (0, 1, 2, 3))
@@ -75,6 +77,7 @@ def tensor_subspace(rows: Sequence[Sequence[int]], *, central: bool = False, con
     seed; r is read off a singular value gap of 1e-9). Central: (3^n, r).
     """
     fn = "tensor_subspace"
+    check_choice(fn, "convention", convention, ("dm", "seed"))
     n = len(rows)
     sel = _check_rows(fn, rows, n, 3 if central else 4)
     return _subspace_cached(sel, bool(central), convention)
@@ -86,7 +89,7 @@ def design_matrix(lines: ArrayLike) -> NDArray[np.float64]:
     Args:
         lines: (n, N, dim) lines (dim 6) or image points (dim 3) per view.
     """
-    L = as_float_array("design_matrix", "lines", lines, (None, None, None))
+    L = as_float_array("design_matrix", "lines", lines, ("n", "N", "dim"))
     out = L[0]
     for i in range(1, L.shape[0]):
         out = (out[:, :, None] * L[i][:, None, :]).reshape(L.shape[1], -1)
@@ -126,7 +129,8 @@ class TensorEstimate:
 
 
 def _null_space(D: NDArray[np.float64], relative_tol: float) -> tuple[NDArray[np.float64], int, NDArray[np.float64]]:
-    _, s, Vt = np.linalg.svd(D, full_matrices=True)
+    # full Vt is needed only when there are fewer equations than unknowns
+    _, s, Vt = np.linalg.svd(D, full_matrices=D.shape[0] < D.shape[1])
     k = D.shape[1]
     s_full = np.zeros(k)
     s_full[: s.size] = s
@@ -158,7 +162,7 @@ def estimate_tensor(lines: ArrayLike, rows: Sequence[Sequence[int]], *, central:
     """
     fn = "estimate_tensor"
     dim = 3 if central else 6
-    L = as_float_array(fn, "lines", lines, (None, None, dim))
+    L = as_float_array(fn, "lines", lines, ("n", "N", dim))
     n = L.shape[0]
     sel = _check_rows(fn, rows, n, 3 if central else 4)
     check_positive(fn, "relative_tol", relative_tol)
@@ -168,17 +172,16 @@ def estimate_tensor(lines: ArrayLike, rows: Sequence[Sequence[int]], *, central:
     if line_bases is not None:
         if central:
             raise ValueError(f"{fn}: line_bases applies to non-central tensors only")
-        from .axial import _bases
+        from .axial import _bases, _kron
 
         Bs = _bases(fn, line_bases, n)
-        L = np.stack([L[i] @ B for i, B in enumerate(Bs)]) if len({B.shape[1] for B in Bs}) == 1 else None
-        if L is None:
+        if len({B.shape[1] for B in Bs}) != 1:
             raise ValueError(f"{fn}: line_bases must all have the same number of columns")
-        K = Bs[0]
-        for B in Bs[1:]:
-            K = np.kron(K, B)
-        U, sv, _ = np.linalg.svd(K.T @ V, full_matrices=False)
-        V = U[:, sv > 1e-9 * sv[0]]
+        L = np.stack([L[i] @ B for i, B in enumerate(Bs)])
+        U, sv, _ = np.linalg.svd(_kron(Bs).T @ V, full_matrices=False)
+        V = U[:, sv > 1e-9]  # singular values <= 1 (orthonormal V and bases)
+        if V.shape[1] == 0:
+            raise ValueError(f"{fn}: rays in these line subspaces cannot observe this tensor (it restricts to 0)")
         shape = tuple(B.shape[1] for B in Bs)
     D = design_matrix(L) @ V
     v, null_dim, s = _null_space(D, relative_tol)
@@ -240,6 +243,15 @@ def relative_pose_from_generalized_essential(E: ArrayLike) -> Pose:
     return Pose(R, t, check=False)
 
 
+def _line_pairs(fn: str, L1: ArrayLike, L2: ArrayLike) -> NDArray[np.float64]:
+    """(2, N, 6) from two (N,6) line arrays of equal length."""
+    L1 = as_float_array(fn, "L1", L1, (None, 6))
+    L2 = as_float_array(fn, "L2", L2, (None, 6))
+    if L1.shape[0] != L2.shape[0]:
+        raise ValueError(f"{fn}: L1 and L2 must have the same length, got {L1.shape[0]} and {L2.shape[0]}")
+    return np.stack([L1, L2])
+
+
 def estimate_generalized_essential(L1: ArrayLike, L2: ArrayLike, *, relative_tol: float = 1e-8) -> GeneralizedEssentialEstimate:
     """Linear 17-point estimate of the generalized essential matrix and the relative pose.
 
@@ -257,12 +269,7 @@ def estimate_generalized_essential(L1: ArrayLike, L2: ArrayLike, *, relative_tol
         null space is not one-dimensional: fewer than 17 correspondences, or degenerate rays
         (central, axial, x-slit: docs/tensors.md gives the null-space dimensions).
     """
-    fn = "estimate_generalized_essential"
-    L1 = as_float_array(fn, "L1", L1, (None, 6))
-    L2 = as_float_array(fn, "L2", L2, (None, 6))
-    if L1.shape[0] != L2.shape[0]:
-        raise ValueError(f"{fn}: L1 and L2 must have the same length, got {L1.shape[0]} and {L2.shape[0]}")
-    res = estimate_tensor(np.stack([L1, L2]), _FULL2, relative_tol=relative_tol)
+    res = estimate_tensor(_line_pairs("estimate_generalized_essential", L1, L2), _FULL2, relative_tol=relative_tol)
     nan = np.full((6, 6), np.nan)
     if not res.valid:
         return GeneralizedEssentialEstimate(nan, None, False, res.null_dim, res.singular_values, nan)
@@ -294,10 +301,17 @@ def tensor_residual(T: ArrayLike, lines: ArrayLike) -> NDArray[np.float64]:
     fn = "tensor_residual"
     T = _check_tensor(fn, T)
     L = _normalize(_lines_stack(fn, T, lines))
-    f = contract(T, L)
+    # only the coordinates a tensor uses (a 3-row view uses 3 of 6) enter the contractions
+    active = [np.flatnonzero(np.abs(np.moveaxis(T, i, 0)).reshape(T.shape[0], -1).max(axis=1) > 0) for i in range(T.ndim)]
+    if any(a.size == 0 for a in active):
+        return np.full(L.shape[1], np.nan)
+    Tc = T[np.ix_(*active)]
+    Lc = [L[i][:, a] for i, a in enumerate(active)]
+    f = contract(Tc, Lc)
     g2 = np.zeros_like(f)
     for i in range(T.ndim):
-        g = contract(T, L, skip=i)
+        g = np.zeros_like(L[i])
+        g[:, active[i]] = contract(Tc, Lc, skip=i)
         if T.shape[0] == 6:
             d, m = L[i][:, :3], L[i][:, 3:]
             n1 = np.concatenate([d, np.zeros_like(d)], axis=1)
@@ -332,3 +346,93 @@ def matching_residual(tensors: ArrayLike, lines: ArrayLike) -> NDArray[np.float6
     r = np.stack([tensor_residual(T, lines) for T in Ts])
     with np.errstate(invalid="ignore"):
         return np.where(np.all(np.isnan(r), 0), np.nan, np.nanmax(np.where(np.isnan(r), -np.inf, r), 0))
+
+
+@functools.lru_cache(maxsize=None)
+def _family_cached(sels: tuple[RowSelection, ...], convention: str) -> tuple[tuple[NDArray[np.int64], ...], tuple[NDArray[np.float64], ...]]:
+    n = len(sels[0])
+    rng = np.random.default_rng(20240614)
+    n_samples = 300
+    while True:
+        P = Pose.random(rng, n_samples * n).matrix4().reshape(n_samples, n, 4, 4)
+        blocks = []
+        supports = []
+        for sel in sels:
+            T = _tensor_batch(P, sel, False).reshape(n_samples, -1)
+            if convention == "dm":
+                T = T * dm_signs(n).ravel()
+            sup = np.flatnonzero(np.abs(T).max(axis=0) > 0)
+            supports.append(sup)
+            blocks.append(T[:, sup])
+        S = np.concatenate(blocks, axis=1)
+        _, s, Vt = np.linalg.svd(S, full_matrices=False)
+        r = int(np.sum(s > 1e-9 * s[0]))
+        if r < n_samples - 50:
+            break
+        n_samples *= 2
+    splits = np.cumsum([b.shape[1] for b in blocks])[:-1]
+    parts = tuple(np.ascontiguousarray(p) for p in np.split(Vt[:r].T, splits, axis=0))
+    for p in parts:
+        p.setflags(write=False)
+    return tuple(supports), parts
+
+
+@dataclass(frozen=True)
+class FamilyEstimate:
+    """A joint linear estimate of several tensors of the same views from the same tuples.
+
+    Attributes:
+        tensors: (K, 6, ..., 6), each of unit norm with a common scale factor (one null vector
+            of the joint system), NaN when not valid.
+        valid: unique least-squares solution (``null_dim <= 1``).
+        null_dim: null-space dimension of the joint design matrix.
+        n_unknowns: dimension of the joint family (span of the K tensors over all poses).
+        rows: the K row selections.
+    """
+
+    tensors: NDArray[np.float64]
+    valid: bool
+    null_dim: int
+    n_unknowns: int
+    rows: tuple[RowSelection, ...]
+
+
+def estimate_tensor_family(lines: ArrayLike, rows: Sequence[Sequence[Sequence[int]]], *, convention: str = "dm",
+                           relative_tol: float = 1e-8) -> FamilyEstimate:
+    """Joint linear estimate of K non-central tensors (e.g. all useful ones of n views).
+
+    The K tensors of one pose set are not independent: over all poses, their concatenation
+    spans a family space of dimension r much smaller than the sum of the dim V, and each tuple
+    gives K equations, several of them independent (a 3-row view's plane through its ray is any
+    plane of a 2-dimensional pencil, so up to 2 per 3-row view: 4 per triplet for the 16
+    tensors with a fixed 4-row view, 12 for all 48, 16 per quadruplet for all 256). Measured
+    family dimensions and minimal counts are in docs/tensors.md (e.g. 3 views, all 48 tensors:
+    r = 135, 12 triplets; 4 views, all 256: r = 189, 12 quadruplets).
+
+    Args:
+        lines: (n, N, 6) rays in each camera's frame.
+        rows: K row selections of n views (:func:`~raycam.tensors.useful_row_selections`).
+
+    Returns:
+        :class:`FamilyEstimate`.
+    """
+    fn = "estimate_tensor_family"
+    check_choice(fn, "convention", convention, ("dm", "seed"))
+    L = as_float_array(fn, "lines", lines, ("n", "N", 6))
+    n = L.shape[0]
+    if len(rows) == 0:
+        raise ValueError(f"{fn}: rows must hold at least one row selection")
+    sels = tuple(_check_rows(fn, r, n, 4) for r in rows)
+    check_positive(fn, "relative_tol", relative_tol)
+    supports, parts = _family_cached(sels, convention)
+    D = design_matrix(_normalize(L))
+    A = np.concatenate([D[:, sup] @ V for sup, V in zip(supports, parts)], axis=0)
+    v, null_dim, _ = _null_space(A, relative_tol)
+    valid = null_dim <= 1
+    T = np.full((len(sels), 6**n), np.nan)
+    if valid:
+        T[:] = 0.0
+        for k, (sup, V) in enumerate(zip(supports, parts)):
+            T[k, sup] = V @ v
+        T /= np.linalg.norm(T, axis=1).max()
+    return FamilyEstimate(T.reshape((len(sels),) + (6,) * n), valid, null_dim, parts[0].shape[1], sels)
