@@ -115,8 +115,8 @@ def single_ray(rng, n=200):
 
 
 def noncentral_1d(rng, n=200):
-    """Random lines of a plane; anchors one scene scale either side of each line's point
-    nearest the plane centre (the plane residual's convention)."""
+    """Random lines of a plane; anchors at each line's point nearest the plane centre and one
+    scene scale further along it (the plane residual's points: the origin and o + s d)."""
     nrm = _random_unit(rng, 1)[0]
     c = 0.2
     u, v = _in_plane(rng, n, nrm)
@@ -125,7 +125,7 @@ def noncentral_1d(rng, n=200):
     ang = rng.uniform(0, 2 * np.pi, (n, 1))
     d = np.cos(ang) * u + np.sin(ang) * v
     F = P - np.einsum("ij,ij->i", P - c * nrm, d)[:, None] * d
-    return RaySet("noncentral-1d", F - SCALE * d, F + SCALE * d, plane=(nrm, c))
+    return RaySet("noncentral-1d", F, F + SCALE * d, plane=(nrm, c))
 
 
 def two_coplanar_lines(rng, n=200):

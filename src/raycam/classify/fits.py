@@ -17,8 +17,8 @@ constraint the class puts on a ray (its codimension in the 4-dimensional space o
   component): the direction error of a ray through two points one scene scale apart, each
   displaced by sigma, is sqrt(2) sigma per axis;
 - point at infinity e (all rays parallel to e): ``(d x e) / sqrt(2)`` (2 components), idem;
-- plane (n, c): the signed distances from the plane of the two points of the ray at distance
-  1 (the scene scale) on either side of the ray's point nearest the scene centre
+- plane (n, c): the signed distances from the plane of two points of the ray: its origin and
+  the point 1 (the scene scale) further along it, where a calibration measures a ray
   (2 components).
 
 Every fit takes the frame and the noise level sigma (normalised units; only the x-slit uses
@@ -233,10 +233,9 @@ def infinite_line_residuals(n: NDArray[np.float64], fr: Frame) -> NDArray[np.flo
 
 
 def plane_residuals(n: NDArray[np.float64], c: float, fr: Frame) -> NDArray[np.float64]:
-    """(N,2) signed distances from the plane n.x = c (n unit) of the points feet +- d."""
-    base = fr.feet @ n - c
-    tilt = fr.d @ n
-    return np.stack([base + tilt, base - tilt], axis=1)
+    """(N,2) signed distances from the plane n.x = c (n unit) of the points o and o + d."""
+    base = fr.o @ n - c
+    return np.stack([base, base + fr.d @ n], axis=1)
 
 
 # ---------------------------------------------------------------- line algebra
@@ -455,8 +454,8 @@ def _plane_lines(n: NDArray[np.float64], c: float, count: int, through: NDArray[
 def fit_plane(fr: Frame, sigma: float = 0.0) -> Fit:
     """Non-central 1D: all rays in one plane (they then meet any 3 non-concurrent lines of it).
     The plane minimising the plane residuals is the total least-squares plane of the 2N
-    points feet +- d (exact, closed form). Entities: 3 lines of the plane (a triangle)."""
-    n, c = _plane_through(np.concatenate([fr.feet + fr.d, fr.feet - fr.d]))
+    points o and o + d (exact, closed form). Entities: 3 lines of the plane (a triangle)."""
+    n, c = _plane_through(np.concatenate([fr.o, fr.o + fr.d]))
     r = np.sum(plane_residuals(n, c, fr) ** 2, axis=1)
     return _fit(lines=_plane_lines(n, c, 3), res=r)
 
