@@ -1,0 +1,34 @@
+"""Bouguet mono: generic central calibration on views 1-20, held-out views 21-25, vs OpenCV."""
+import sys, time
+import numpy as np
+import cv2
+from raycam.capture.datasets import load_bouguet_mono
+from raycam.capture.real import dataset_correspondences, evaluate_held_out
+from raycam.calib.pipeline import calibrate
+
+step = int(sys.argv[1]) if len(sys.argv) > 1 else 8
+ds = load_bouguet_mono()
+train, test = list(range(20)), list(range(20, 25))
+t0 = time.time()
+corr = dataset_correspondences(ds, step=step, views=train)
+print("corr", corr.n_images, corr.n_pixels, [im.n_valid for im in corr.images][:5], f"{time.time()-t0:.1f}s")
+t0 = time.time()
+cal = calibrate(corr, model="central")
+print(cal.summary(), f"{time.time()-t0:.1f}s"); print(cal.diagnosis)
+cam = cal.to_camera(corr, ds.width, ds.height)
+ev = evaluate_held_out(cam, [ds.views[j] for j in test])
+print("raycam held-out RMS px", ev.rms_px, ev.n_points, ev.n_missing, [round(v.rms_px, 3) for v in ev.views])
+evt = evaluate_held_out(cam, [ds.views[j] for j in train])
+print("raycam train RMS px", evt.rms_px, evt.n_missing)
+obj = [ds.views[j].points.astype(np.float32) for j in train]
+img = [ds.views[j].pixels.astype(np.float32) for j in train]
+rms, K, dist, _, _ = cv2.calibrateCamera(obj, img, (ds.width, ds.height), None, None)
+print("opencv train rms", rms, K[0, 0], K[1, 1], K[0, 2], K[1, 2], dist.ravel())
+errs = []
+for j in test:
+    v = ds.views[j]
+    ok, rv, tv = cv2.solvePnP(v.points, v.pixels, K, dist)
+    p, _ = cv2.projectPoints(v.points, rv, tv, K, dist)
+    errs.append(np.linalg.norm(p.reshape(-1, 2) - v.pixels, axis=1))
+e = np.concatenate(errs)
+print("opencv held-out RMS px", np.sqrt(np.mean(e**2)), [round(float(np.sqrt(np.mean(x**2))), 3) for x in errs])

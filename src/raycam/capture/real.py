@@ -1,0 +1,217 @@
+"""Real corner detections -> generic calibration data, and the held-out evaluation.
+
+The generic (per-pixel) calibration needs the *same* pixel to see the target in several
+images. Checkerboard corners land on different pixels in every image, so a corner id is not
+a pixel. Instead we fix a regular grid of sample pixels over the image and, in every view,
+interpolate the target point each sample pixel sees from the detected corners around it
+(:func:`raycam.calib.sparse.interpolate_corners`). A sample pixel outside the view's detected
+cells simply has no observation in that view.
+
+Frames and units: target points in the target frame, in the data set's unit (mm or cm);
+pixels (u, v) in raycam's convention (DESIGN.md), which the loaders' data already follow
+(tests/capture/test_datasets.py settles it by reprojection).
+
+The evaluation follows BabelCalib's protocol: keep the calibration fixed, estimate the pose
+of each held-out view from its corners (rays of the calibrated camera at the corner pixels
+-> generalized absolute pose), project the target points with the calibrated camera
+(:meth:`raycam.models.GenericCamera.project`) and report the RMS pixel distance to the
+detected corners.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .._validate import check_choice
+from ..geometry import Pose
+from .correspondences import Correspondences, ImageCorrespondences
+from .datasets import TargetDataset, TargetView
+
+__all__ = ["lattice_indices", "sample_grid", "dataset_correspondences", "ViewError", "HeldOutEvaluation",
+           "evaluate_held_out"]
+
+
+def lattice_indices(points: NDArray[np.float64], spacing: float | None = None) -> NDArray[np.int64]:
+    """(row, col) lattice indices of planar checkerboard points (z = 0, square lattice).
+
+    Args:
+        points: (K,3) target points on z = 0, on a square lattice aligned with x and y.
+        spacing: the lattice step; default the smallest non-zero coordinate difference.
+
+    Returns:
+        (K,2) int64 (row along y, col along x), counted from the smallest coordinate.
+
+    Raises:
+        ValueError: points off z = 0, or not on the lattice (an off-lattice point would
+            silently form wrong cells).
+    """
+    P = np.asarray(points, dtype=np.float64)
+    if P.ndim != 2 or P.shape[1] != 3:
+        raise ValueError(f"lattice_indices: points must have shape (K,3), got {P.shape}")
+    if np.abs(P[:, 2]).max(initial=0.0) > 1e-9:
+        raise ValueError("lattice_indices: points must lie on z = 0 (a planar target)")
+    xy = P[:, :2] - P[:, :2].min(axis=0)
+    if spacing is None:
+        steps = np.concatenate([np.diff(np.unique(np.round(xy[:, k], 9))) for k in (0, 1)])
+        steps = steps[steps > 1e-9]
+        if steps.size == 0:
+            raise ValueError("lattice_indices: points do not span a lattice")
+        spacing = float(steps.min())
+    ij = xy / spacing
+    idx = np.rint(ij)
+    if np.abs(ij - idx).max(initial=0.0) > 1e-3:
+        raise ValueError(f"lattice_indices: points are not on a square lattice of step {spacing:g}")
+    return idx[:, ::-1].astype(np.int64)
+
+
+def sample_grid(width: int, height: int, step: int) -> NDArray[np.float64]:
+    """(P,2) sample pixels (u, v) every ``step`` pixels, starting at (step//2, step//2); pixel
+    id = row-major index (v slowest)."""
+    if step < 1:
+        raise ValueError(f"sample_grid: step must be >= 1, got {step}")
+    us = np.arange(step // 2, width, step, dtype=np.float64)
+    vs = np.arange(step // 2, height, step, dtype=np.float64)
+    U, V = np.meshgrid(us, vs)
+    return np.stack([U.ravel(), V.ravel()], axis=1)
+
+
+def dataset_correspondences(datasets: TargetDataset | Sequence[TargetDataset], *, step: int = 8,
+                            views: Sequence[int] | None = None, method: str = "poly") -> Correspondences:
+    """Per-pixel correspondences for the generic calibration from corner detections.
+
+    Args:
+        datasets: one planar :class:`TargetDataset`, or several with the same number of views
+            taken at the same instants (a synchronised rig, e.g. Bouguet's stereo pair): their
+            images are put side by side (the k-th data set's pixels shifted by the sum of the
+            widths before it) and calibrated as ONE camera.
+        step: sample pixel spacing in pixels.
+        views: indices of the views to use (default all), e.g. a training split.
+        method: corner interpolation, see :func:`raycam.calib.sparse.interpolate_corners`.
+
+    Returns:
+        A planar :class:`Correspondences` whose pixel ids index ``pixel_positions`` (the sample
+        grid of the side-by-side image); metadata names the data sets, views, step and widths.
+
+    Raises:
+        ValueError: a non-planar target (the cube; see docs/real_data.md), rigs with different
+            view counts, a bad step or method.
+    """
+    from ..calib.sparse import METHODS, interpolate_corners
+
+    check_choice("dataset_correspondences", "method", method, METHODS)
+    dss = [datasets] if isinstance(datasets, TargetDataset) else list(datasets)
+    if not dss or not all(isinstance(d, TargetDataset) for d in dss):
+        raise TypeError("dataset_correspondences: datasets must be a TargetDataset or a sequence of them")
+    n_views = len(dss[0].views)
+    if any(len(d.views) != n_views for d in dss):
+        raise ValueError("dataset_correspondences: the data sets of a rig must have the same number of views, got "
+                         + ", ".join(str(len(d.views)) for d in dss))
+    views = list(range(n_views)) if views is None else [int(j) for j in views]
+    if any(not 0 <= j < n_views for j in views):
+        raise ValueError(f"dataset_correspondences: views must be in [0, {n_views}), got {views}")
+    grids, offsets, u0 = [], [0], 0
+    for d in dss:
+        if np.abs(d.target_points[:, 2]).max() > 1e-9:
+            raise ValueError(f"dataset_correspondences: {d.name} has a non-planar target; only planar targets "
+                             "are supported")
+        g = sample_grid(d.width, d.height, step)
+        grids.append(g + [u0, 0.0])
+        offsets.append(offsets[-1] + len(g))
+        u0 += d.width
+    pixels = np.concatenate(grids)
+    images = []
+    for j in views:
+        ids, pts = [], []
+        for k, d in enumerate(dss):
+            v = d.views[j]
+            local = grids[k] - [sum(x.width for x in dss[:k]), 0.0]  # the sample pixels in this image
+            P, ok = interpolate_corners(v.pixels, lattice_indices(v.points), v.points, local, method=method)
+            ids.append(offsets[k] + np.flatnonzero(ok))
+            pts.append(P[ok])
+        ids_a = np.concatenate(ids)
+        images.append(ImageCorrespondences(ids_a, np.concatenate(pts), image_points=pixels[ids_a]))
+    meta = {"datasets": [d.name for d in dss], "views": [dss[0].views[j].image for j in views], "step": int(step),
+            "widths": [d.width for d in dss], "unit": dss[0].unit, "sparse_method": method}
+    return Correspondences(tuple(images), len(pixels), planar=True, pixel_positions=pixels, metadata=meta)
+
+
+@dataclass(frozen=True)
+class ViewError:
+    """Held-out error of one view.
+
+    Attributes:
+        image: the view's image name.
+        success: a pose was found and at least one target point projected.
+        cam_from_target: the estimated pose (camera = calibration reference frame), or None.
+        rms_px: RMS distance between projected target points and detected corners (NaN if not
+            ``success``).
+        residuals_px: (K,) per-corner distance, NaN where the ray or the projection failed.
+        n_corners: detected corners in the view.
+    """
+
+    image: str
+    success: bool
+    cam_from_target: Pose | None
+    rms_px: float
+    residuals_px: NDArray[np.float64]
+    n_corners: int
+
+
+@dataclass(frozen=True)
+class HeldOutEvaluation:
+    """Held-out reprojection errors of a calibrated camera (BabelCalib's protocol).
+
+    Attributes:
+        views: one :class:`ViewError` per evaluated view.
+        rms_px: RMS over all projected corners of all views.
+        n_points: corners that entered ``rms_px``; n_missing: corners whose ray or projection
+            failed (outside the calibrated region).
+    """
+
+    views: tuple[ViewError, ...]
+    rms_px: float
+    n_points: int
+    n_missing: int
+
+
+def evaluate_held_out(camera, views: Sequence[TargetView], *, pixel_offset: tuple[float, float] = (0.0, 0.0),
+                      max_angle_rad: float = 0.01) -> HeldOutEvaluation:
+    """Fix the calibration, estimate each view's pose from its corners, report reprojection.
+
+    Args:
+        camera: a :class:`raycam.models.GenericCamera` (e.g. ``Calibration.to_camera``).
+        views: held-out :class:`TargetView` s.
+        pixel_offset: added to the views' pixels (the right image of a side-by-side rig).
+        max_angle_rad: inlier threshold of the pose RANSAC (the final pose is refined on the
+            inliers; the RMS is over all corners, outliers included).
+
+    Returns:
+        A :class:`HeldOutEvaluation`.
+    """
+    from ..pose import AbsolutePoseOptions, estimate_absolute_pose
+
+    out, all_res = [], []
+    for v in views:
+        px = v.pixels + np.asarray(pixel_offset, dtype=np.float64)
+        rays, ok = camera.rays(px)
+        res = np.full(len(px), np.nan)
+        pose = None
+        if ok.sum() >= 6:
+            est = estimate_absolute_pose(rays.origins[ok], rays.directions[ok], v.points[ok],
+                                         AbsolutePoseOptions(max_angle_rad=max_angle_rad))
+            if est.success:
+                pose = est.cam_from_world
+                proj, pok, _ = camera.project(pose.apply(v.points))  # invalid outside the calibrated region
+                res[pok] = np.linalg.norm(proj[pok] - px[pok], axis=1)
+        fin = np.isfinite(res)
+        rms = float(np.sqrt(np.mean(res[fin] ** 2))) if fin.any() else float("nan")
+        out.append(ViewError(v.image, bool(fin.any()), pose, rms, res, len(px)))
+        all_res.append(res)
+    r = np.concatenate(all_res) if all_res else np.zeros(0)
+    fin = np.isfinite(r)
+    return HeldOutEvaluation(tuple(out), float(np.sqrt(np.mean(r[fin] ** 2))) if fin.any() else float("nan"),
+                             int(fin.sum()), int((~fin).sum()))
