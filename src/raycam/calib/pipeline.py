@@ -406,7 +406,9 @@ def calibrate(corr, *, model: Model = "noncentral", options: CalibrationOptions 
             lin, initial = res, cand
             break
     if lin is None:
-        if model == "noncentral" and tried and all(st in _USE_CENTRAL_START for _, st in tried):
+        # candidates with too few shared pixels say nothing about the camera's class
+        informative = [st for _, st in tried if st != "TOO_FEW_POINTS"]
+        if model == "noncentral" and informative and all(st in _USE_CENTRAL_START for st in informative):
             _log(opts, f"the non-central linear method reports {tried[0][1]}: starting from the central model")
             central = calibrate(corr, model="central", options=opts)
             if not central.success:

@@ -31,7 +31,7 @@ from ..geometry import Pose
 from .correspondences import Correspondences, ImageCorrespondences
 from .datasets import TargetDataset, TargetView
 
-__all__ = ["lattice_indices", "sample_grid", "dataset_correspondences", "ViewError", "HeldOutEvaluation",
+__all__ = ["lattice_indices", "sample_grid", "dataset_correspondences", "ViewError", "HeldOutEvaluation", "rig_centres",
            "evaluate_held_out"]
 
 
@@ -215,3 +215,47 @@ def evaluate_held_out(camera, views: Sequence[TargetView], *, pixel_offset: tupl
     fin = np.isfinite(r)
     return HeldOutEvaluation(tuple(out), float(np.sqrt(np.mean(r[fin] ** 2))) if fin.any() else float("nan"),
                              int(fin.sum()), int((~fin).sum()))
+
+
+def rig_centres(calibration, corr: Correspondences, *, min_observations: int = 3) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]]:
+    """Centre of each camera of a side-by-side rig calibrated as one non-central camera.
+
+    The sample pixels are split by the image widths stored in ``corr.metadata["widths"]``
+    (see :func:`dataset_correspondences`); each group's centre is the point closest to its
+    rays (seed section 5 mid-point). Only rays observed in at least ``min_observations``
+    posed images are used: the pipeline gives rays with fewer observations their estimate
+    under the central start, which would pull every centre towards the single centre.
+
+    Args:
+        calibration: a :class:`raycam.calib.pipeline.Calibration` of ``corr``.
+        corr: the correspondences it was calibrated from.
+        min_observations: observations a ray needs to be used.
+
+    Returns:
+        centres: (G,3) in the calibration's reference frame, NaN where a group has < 2 rays.
+        rms_distance: (G,) RMS distance of the group's rays from its centre (object units).
+        n_rays: (G,) rays used per group.
+    """
+    from ..triangulate import triangulate_midpoint
+
+    widths = corr.metadata.get("widths") if corr.metadata else None
+    if not widths or corr.pixel_positions is None:
+        raise ValueError("rig_centres: corr must come from dataset_correspondences (metadata['widths'])")
+    _, V = corr.dense()
+    seen = V[np.asarray(calibration.posed)].sum(axis=0)
+    use = np.asarray(calibration.valid) & (seen >= min_observations)
+    edges = np.concatenate([[0.0], np.cumsum(widths)])
+    u = corr.pixel_positions[:, 0]
+    G = len(widths)
+    centres, rms, count = np.full((G, 3), np.nan), np.full(G, np.nan), np.zeros(G, np.int64)
+    for g in range(G):
+        sel = use & (u >= edges[g]) & (u < edges[g + 1])
+        count[g] = sel.sum()
+        if count[g] < 2:
+            continue
+        o, d = calibration.rays.origins[sel], calibration.rays.directions[sel]
+        X, ok = triangulate_midpoint(o, d, track=np.zeros(count[g], np.int64))
+        if ok[0]:
+            centres[g] = X[0]
+            rms[g] = float(np.sqrt(np.mean(np.sum(np.cross(X[0] - o, d) ** 2, axis=1))))
+    return centres, rms, count
