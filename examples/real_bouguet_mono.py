@@ -32,3 +32,25 @@ for j in test:
     errs.append(np.linalg.norm(p.reshape(-1, 2) - v.pixels, axis=1))
 e = np.concatenate(errs)
 print("opencv held-out RMS px", np.sqrt(np.mean(e**2)), [round(float(np.sqrt(np.mean(x**2))), 3) for x in errs])
+
+# the calibrated rays as a parametric camera: fit OpenCV's model (rotation, K, 5 coefficients;
+# camera at the calibrated centre) to (ray direction -> sample pixel) by least squares
+from scipy.optimize import least_squares
+from raycam.geometry import absolute_orientation
+ok = cal.valid
+D, pix = cal.rays.directions[ok], corr.pixel_positions[ok]
+f0, c0 = 600.0, np.array([ds.width / 2, ds.height / 2])
+q = np.c_[(pix - c0) / f0, np.ones(len(pix))]
+q /= np.linalg.norm(q, axis=1, keepdims=True)
+R0 = absolute_orientation(D, q)[0].R  # cam_from_ref, ignoring distortion
+def resid(x):
+    K = np.array([[x[3], 0, x[5]], [0, x[4], x[6]], [0, 0, 1]])
+    p, _ = cv2.projectPoints(D, x[:3], np.zeros(3), K, x[7:])
+    return (p.reshape(-1, 2) - pix).ravel()
+x0 = np.r_[cv2.Rodrigues(R0)[0].ravel(), f0, f0, c0, np.zeros(5)]
+fit = least_squares(resid, x0, method="lm")
+x = fit.x.copy()
+x[3:5] = np.abs(x[3:5])  # (-fx, -fy) with R is the same camera as (fx, fy) with Rz(pi) R
+ref = ds.reference["20img"]
+print(f"PinholeBrown fitted to the {ok.sum()} rays: rms {np.sqrt(np.mean(fit.fun**2 * 2)):.3f} px, fc {x[3]:.2f} {x[4]:.2f}, cc {x[5]:.2f} {x[6]:.2f}, kc {np.round(x[7:], 4)}")
+print(f"Bouguet reference (20 img): fc {ref['fc'][0]:.2f} {ref['fc'][1]:.2f}, cc {ref['cc'][0]:.2f} {ref['cc'][1]:.2f}, kc {np.round(ref['kc'], 4)}")
