@@ -1,0 +1,174 @@
+"""Generic calibration of real third-party data (skipped cleanly without ../shared/data/real).
+
+The thresholds are the measured values (docs/real_data.md, with the commands) plus a margin.
+"""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from raycam.calib.pipeline import calibrate
+from raycam.capture.datasets import (
+    TargetDataset,
+    TargetView,
+    load_babelcalib,
+    load_bouguet_mono,
+    load_bouguet_stereo,
+    load_ocamcalib,
+)
+from raycam.capture.real import (
+    dataset_correspondences,
+    evaluate_held_out,
+    lattice_indices,
+    rig_centres,
+    sample_grid,
+)
+
+
+# ------------------------------------------------------------------ synthetic (no data needed)
+
+def _pinhole_dataset(rng, width=320, height=240, n_views=3, shift=0.0):
+    K = np.array([[300.0, 0, 160], [0, 300.0, 120], [0, 0, 1]])
+    g = np.stack(np.meshgrid(np.arange(8), np.arange(6)), -1).reshape(-1, 2) * 20.0
+    target = np.c_[g, np.zeros(len(g))]
+    views, poses = [], []
+    for j in range(n_views):
+        a = rng.normal(size=3) * 0.15
+        from raycam.geometry import so3_exp
+
+        R = so3_exp(a)
+        t = np.array([-70.0 + shift, -50.0, 400.0 + 30 * j])
+        Xc = target @ R.T + t
+        x = Xc @ K.T
+        views.append(TargetView(f"v{j}", x[:, :2] / x[:, 2:], target.copy(), np.arange(len(target))))
+        poses.append((R, t))
+    return TargetDataset("synthetic", width, height, views, target, "mm", "raycam", Path(".")), K, poses
+
+
+def test_lattice_indices_and_errors():
+    P = np.array([[0, 0, 0], [30, 0, 0], [0, 30, 0], [60, 30, 0.0]])
+    np.testing.assert_array_equal(lattice_indices(P), [[0, 0], [0, 1], [1, 0], [1, 2]])
+    with pytest.raises(ValueError, match="lattice_indices: points must lie on z = 0"):
+        lattice_indices(P + [0, 0, 1.0])
+    with pytest.raises(ValueError, match="lattice_indices: points are not on a square lattice"):
+        lattice_indices(np.r_[P, [[10.0, 0, 0]]], spacing=30.0)
+    with pytest.raises(ValueError, match=r"lattice_indices: points must have shape \(K,3\)"):
+        lattice_indices(P[:, :2])
+    with pytest.raises(ValueError, match="sample_grid: step must be >= 1"):
+        sample_grid(10, 10, 0)
+
+
+def test_sample_pixels_see_the_exact_target_point(rng):
+    """A pinhole sees a plane through a homography, so the per-cell homography interpolation is
+    exact: each sample pixel's interpolated target point projects back onto that pixel."""
+    ds, K, poses = _pinhole_dataset(rng)
+    corr = dataset_correspondences(ds, step=7, method="homography")
+    assert corr.planar and corr.n_images == 3
+    for im, (R, t) in zip(corr.images, poses):
+        assert len(im) > 100
+        x = (im.object_points @ R.T + t) @ K.T
+        np.testing.assert_allclose(x[:, :2] / x[:, 2:], corr.pixel_positions[im.pixel_ids], atol=1e-9)
+
+
+def test_rig_images_side_by_side(rng):
+    left, K, poses = _pinhole_dataset(rng)
+    right, _, _ = _pinhole_dataset(np.random.default_rng(1), shift=-40.0)
+    corr = dataset_correspondences([left, right], step=8, method="homography", views=[0, 2])
+    n_half = len(sample_grid(left.width, left.height, 8))
+    assert corr.n_pixels == 2 * n_half and corr.metadata["widths"] == [320, 320]
+    np.testing.assert_array_equal(corr.pixel_positions[n_half:], sample_grid(320, 240, 8) + [320, 0])
+    alone = dataset_correspondences(right, step=8, method="homography", views=[0, 2])
+    for both, one in zip(corr.images, alone.images):
+        sel = both.pixel_ids >= n_half
+        np.testing.assert_array_equal(both.pixel_ids[sel] - n_half, one.pixel_ids)
+        np.testing.assert_allclose(both.object_points[sel], one.object_points, atol=1e-12)
+    with pytest.raises(ValueError, match="dataset_correspondences: the data sets of a rig must have the same number"):
+        dataset_correspondences([left, _pinhole_dataset(rng, n_views=2)[0]])
+    with pytest.raises(ValueError, match=r"dataset_correspondences: views must be in \[0, 3\)"):
+        dataset_correspondences(left, views=[3])
+    with pytest.raises(ValueError, match="dataset_correspondences: method must be one of"):
+        dataset_correspondences(left, method="spline")
+
+
+# ------------------------------------------------------------------ real data
+
+def _opencv_held_out(ds, train, test):
+    cv2 = pytest.importorskip("cv2")
+    obj = [ds.views[j].points.astype(np.float32) for j in train]
+    img = [ds.views[j].pixels.astype(np.float32) for j in train]
+    _, K, dist, _, _ = cv2.calibrateCamera(obj, img, (ds.width, ds.height), None, None)
+    e = []
+    for j in test:
+        v = ds.views[j]
+        _, rv, tv = cv2.solvePnP(v.points, v.pixels, K, dist)
+        p, _ = cv2.projectPoints(v.points, rv, tv, K, dist)
+        e.append(np.linalg.norm(p.reshape(-1, 2) - v.pixels, axis=1))
+    e = np.concatenate(e)
+    return float(np.sqrt(np.mean(e ** 2)))
+
+
+def test_bouguet_mono_held_out_matches_opencv(real_data):
+    """Generic central calibration on views 1-20, poses of views 21-25 re-estimated with the
+    calibration fixed. Measured: 0.172 px over 760 of 780 corners; OpenCV 0.171 px."""
+    ds = load_bouguet_mono(real_data)
+    train, test = range(20), range(20, 25)
+    corr = dataset_correspondences(ds, step=16, views=train)
+    cal = calibrate(corr, model="central")
+    assert cal.success and cal.posed.all()
+    assert cal.statistics.rms < 0.15  # mm; measured 0.096
+    ev = evaluate_held_out(cal.to_camera(corr, ds.width, ds.height), [ds.views[j] for j in test])
+    assert ev.n_points >= 0.95 * (ev.n_points + ev.n_missing)
+    assert all(v.success for v in ev.views)
+    cv_rms = _opencv_held_out(ds, train, test)
+    assert ev.rms_px < 0.22
+    assert ev.rms_px < 1.2 * cv_rms
+
+
+def test_babelcalib_plane_held_out(real_data):
+    """Train split -> test split of BabelCalib's OV fisheye plane. Measured at step 16: see
+    docs/real_data.md (0.43 px at step 10)."""
+    train, test = load_babelcalib("ov_plane", "train", real_data), load_babelcalib("ov_plane", "test", real_data)
+    corr = dataset_correspondences(train, step=16)
+    cal = calibrate(corr, model="central")
+    assert cal.success and cal.posed.all()
+    ev = evaluate_held_out(cal.to_camera(corr, train.width, train.height), test.views)
+    assert all(v.success for v in ev.views)
+    assert ev.n_points >= 0.9 * (ev.n_points + ev.n_missing)
+    assert ev.rms_px < 0.6
+
+
+def test_catadioptric_coverage_limits_the_generic_method(real_data):
+    """The OCamCalib/Mei sets put the board at different places around the mirror: no sample
+    pixel is seen in more than 3 views, so free (non-central) lines are determined only where
+    3 views overlap. The pipeline then starts from the central model (CAMERA_CENTRAL from the
+    linear method) and refines non-centrally."""
+    ds = load_ocamcalib("VMRImage", real_data)
+    corr = dataset_correspondences(ds, step=8)
+    _, V = corr.dense()
+    seen = V.sum(axis=0)
+    assert seen.max() == 3 and 100 < (seen == 3).sum() < 400  # measured 218
+    central = calibrate(corr, model="central")
+    nonc = calibrate(corr, model="noncentral")
+    assert central.success and central.posed.sum() == 8  # views 2 and 3 overlap only each other
+    assert nonc.success and "initialised with the central model" in nonc.diagnosis
+    # on the same observations the free lines fit at least as well as rays through one centre
+    assert nonc.statistics.rms <= central.statistics.rms
+    assert central.statistics.rms_percent < 0.05 and nonc.statistics.rms_percent < 0.05  # measured 0.019, 0.010
+
+    mei = load_ocamcalib("Mei_paracatadioptric", real_data)
+    _, Vm = dataset_correspondences(mei, step=8).dense()
+    assert Vm.sum(axis=0).max() == 3 and (Vm.sum(axis=0) == 3).sum() < 60  # measured 29
+
+
+def test_bouguet_stereo_as_one_noncentral_camera(real_data):
+    """Left and right images side by side, calibrated as one non-central camera; the centres
+    of the two halves are 99.4 mm apart (measured at step 8); Bouguet's stereo T is 99.81 mm."""
+    left, right = load_bouguet_stereo(real_data)
+    corr = dataset_correspondences([left, right], step=8)
+    cal = calibrate(corr, model="noncentral")
+    assert cal.success
+    centres, rms, n = rig_centres(cal, corr)
+    assert (n > 500).all()
+    T = np.linalg.norm(left.reference["stereo_results"]["T"])
+    assert abs(np.linalg.norm(centres[1] - centres[0]) - T) < 0.02 * T
