@@ -20,6 +20,7 @@ from raycam.capture.datasets import (
 from raycam.capture.real import (
     dataset_correspondences,
     evaluate_held_out,
+    calibrate_rig,
     lattice_indices,
     rig_centres,
     sample_grid,
@@ -126,16 +127,16 @@ def test_bouguet_mono_held_out_matches_opencv(real_data):
 
 
 def test_babelcalib_plane_held_out(real_data):
-    """Train split -> test split of BabelCalib's OV fisheye plane. Measured at step 16: see
-    docs/real_data.md (0.43 px at step 10)."""
+    """Train split -> test split of BabelCalib's OV fisheye plane (step 16, per-cell
+    homographies to keep it fast). Measured 0.499 px; 0.430 px at step 10 with "poly"."""
     train, test = load_babelcalib("ov_plane", "train", real_data), load_babelcalib("ov_plane", "test", real_data)
-    corr = dataset_correspondences(train, step=16)
+    corr = dataset_correspondences(train, step=16, method="homography")
     cal = calibrate(corr, model="central")
     assert cal.success and cal.posed.all()
     ev = evaluate_held_out(cal.to_camera(corr, train.width, train.height), test.views)
     assert all(v.success for v in ev.views)
-    assert ev.n_points >= 0.9 * (ev.n_points + ev.n_missing)
-    assert ev.rms_px < 0.6
+    assert ev.n_points >= 0.95 * (ev.n_points + ev.n_missing)  # measured 2638 of 2723
+    assert ev.rms_px < 0.6  # measured 0.499
 
 
 def test_catadioptric_coverage_limits_the_generic_method(real_data):
@@ -162,13 +163,16 @@ def test_catadioptric_coverage_limits_the_generic_method(real_data):
 
 
 def test_bouguet_stereo_as_one_noncentral_camera(real_data):
-    """Left and right images side by side, calibrated as one non-central camera; the centres
-    of the two halves are 99.4 mm apart (measured at step 8); Bouguet's stereo T is 99.81 mm."""
+    """Left and right images side by side as ONE non-central camera (per-camera central start,
+    joint non-central adjustment). Measured at step 16: all 14 pairs posed, RMS 0.093 mm, the
+    centres of the two halves 99.68 mm apart; Bouguet's stereo T is 99.81 mm."""
     left, right = load_bouguet_stereo(real_data)
-    corr = dataset_correspondences([left, right], step=8)
-    cal = calibrate(corr, model="noncentral")
-    assert cal.success
-    centres, rms, n = rig_centres(cal, corr)
-    assert (n > 500).all()
+    rig = calibrate_rig([left, right], step=16)
+    assert rig.posed.all() and rig.bundle.rms < 0.15
+    corr = dataset_correspondences([left, right], step=16)
+    centres, rms, n = rig_centres(rig, corr)
+    assert (n > 300).all() and (rms < 1.0).all()  # mm; measured 0.50, 0.60
     T = np.linalg.norm(left.reference["stereo_results"]["T"])
-    assert abs(np.linalg.norm(centres[1] - centres[0]) - T) < 0.02 * T
+    assert abs(np.linalg.norm(centres[1] - centres[0]) - T) < 0.005 * T
+    with pytest.raises(ValueError, match="calibrate_rig: datasets must hold >= 2 cameras"):
+        calibrate_rig([left])

@@ -32,6 +32,7 @@ from .correspondences import Correspondences, ImageCorrespondences
 from .datasets import TargetDataset, TargetView
 
 __all__ = ["lattice_indices", "sample_grid", "dataset_correspondences", "ViewError", "HeldOutEvaluation", "rig_centres",
+           "RigCalibration", "calibrate_rig",
            "evaluate_held_out"]
 
 
@@ -259,3 +260,123 @@ def rig_centres(calibration, corr: Correspondences, *, min_observations: int = 3
             centres[g] = X[0]
             rms[g] = float(np.sqrt(np.mean(np.sum(np.cross(X[0] - o, d) ** 2, axis=1))))
     return centres, rms, count
+
+
+@dataclass(frozen=True, eq=False)
+class RigCalibration:
+    """A rig of central cameras calibrated as ONE non-central camera (:func:`calibrate_rig`).
+
+    Attributes:
+        rays: (n_pixels,) rays in the reference frame (the object frame of camera 0's
+            reference image), NaN rows where not ``valid``; pixel ids as in
+            ``dataset_correspondences(datasets)``.
+        valid: (n_pixels,) bool.
+        ref_from_object: (n_images,) poses of the target, NaN where not ``posed``.
+        posed: (n_images,) bool.
+        reference_image: the gauge image.
+        initial_ref_from_camera: (G,) the rig from the per-camera central calibrations: camera
+            k's calibration frame -> the reference frame (identity for k = 0).
+        initial_centres: (G,3) the per-camera centres in the reference frame, before the joint
+            non-central adjustment.
+        bundle: the joint non-central :class:`raycam.calib.bundle.RayPointResult`.
+        cameras: the per-camera central :class:`raycam.calib.pipeline.Calibration` s.
+    """
+
+    rays: "Rays"
+    valid: NDArray[np.bool_]
+    ref_from_object: Pose
+    posed: NDArray[np.bool_]
+    reference_image: int
+    initial_ref_from_camera: Pose
+    initial_centres: NDArray[np.float64]
+    bundle: object
+    cameras: tuple
+
+
+def calibrate_rig(datasets: Sequence[TargetDataset], *, step: int = 8, views: Sequence[int] | None = None,
+                  method: str = "poly", min_observations: int = 3, options=None) -> RigCalibration:
+    """Calibrate synchronised cameras as one non-central camera, initialised per camera.
+
+    The pipeline's own route for such a rig (:func:`raycam.calib.pipeline.calibrate` with
+    ``model="noncentral"``) starts from ONE central model of all the rays (the non-central linear
+    method is degenerate for a rig of two cameras: axial), which is wrong by the baseline and
+    can lead the non-central adjustment into a wrong minimum (measured on Bouguet's stereo
+    pair: docs/real_data.md). Here each camera is first calibrated centrally on its own, the
+    rig is read off the poses of the target images the cameras share, and one non-central
+    ray-point bundle adjustment refines every ray and pose jointly.
+
+    Args:
+        datasets: G >= 2 :class:`TargetDataset` s with the same views (same instants).
+        step, views, method: as :func:`dataset_correspondences`.
+        min_observations: a ray enters the joint adjustment when it is seen in this many
+            posed images (>= 3: two points fit any line exactly); the others keep their
+            central estimate.
+        options: :class:`raycam.calib.pipeline.CalibrationOptions` of the per-camera runs.
+
+    Returns:
+        A :class:`RigCalibration`.
+
+    Raises:
+        ValueError: fewer than 2 data sets, a camera whose central calibration fails, or
+            cameras that share fewer than 1 posed image.
+    """
+    from ..calib.bundle import RayPointOptions, refine_ray_point
+    from ..calib.pipeline import calibrate
+    from ..geometry import Rays, project_to_so3
+
+    dss = list(datasets)
+    if len(dss) < 2:
+        raise ValueError(f"calibrate_rig: datasets must hold >= 2 cameras, got {len(dss)}")
+    joint = dataset_correspondences(dss, step=step, views=views, method=method)
+    cals = []
+    for d in dss:
+        c = calibrate(dataset_correspondences(d, step=step, views=views, method=method), model="central", options=options)
+        if not c.success:
+            raise ValueError(f"calibrate_rig: the central calibration of {d.name} failed: {c.diagnosis}")
+        cals.append(c)
+    n_img = joint.n_images
+    ref = cals[0].reference_image
+    R0, t0 = cals[0].ref_from_object.R, cals[0].ref_from_object.t
+    rig_R, rig_t, centres = [], [], []
+    o_all, d_all, ok_all = [], [], []
+    R, t = R0.copy(), t0.copy()
+    posed = cals[0].posed.copy()
+    for k, c in enumerate(cals):
+        common = np.flatnonzero(cals[0].posed & c.posed)
+        if common.size == 0:
+            raise ValueError(f"calibrate_rig: camera {k} shares no posed image with camera 0")
+        # ref_from_camk = ref_from_object_j @ (camk_from_object_j)^-1, averaged over shared images
+        Rk = R0[common] @ np.transpose(c.ref_from_object.R[common], (0, 2, 1))
+        tk = t0[common] - np.einsum("jab,jb->ja", Rk, c.ref_from_object.t[common])
+        Rm, tm = project_to_so3(Rk.sum(axis=0)), tk.mean(axis=0)
+        rig_R.append(Rm)
+        rig_t.append(tm)
+        centres.append(Rm @ c.centre + tm)
+        o_all.append(c.rays.origins @ Rm.T + tm)
+        d_all.append(c.rays.directions @ Rm.T)
+        ok_all.append(c.valid)
+        extra = c.posed & ~posed  # images seen by this camera only
+        R[extra] = Rm @ c.ref_from_object.R[extra]
+        t[extra] = c.ref_from_object.t[extra] @ Rm.T + tm
+        posed |= extra
+    o, d, ok = np.concatenate(o_all), np.concatenate(d_all), np.concatenate(ok_all)
+    P, V = joint.dense()
+    V = V & posed[:, None] & ok[None]
+    strong = V.sum(axis=0) >= min_observations
+    order = [ref] + [j for j in np.flatnonzero(posed) if j != ref]
+    obs_img, obs_pix = np.nonzero(V[order][:, strong])
+    ray_ids = np.flatnonzero(strong)
+    rays = Rays(o[ray_ids], d[ray_ids])
+    ba = refine_ray_point(rays, Pose(R[order], t[order], check=False), obs_pix, obs_img,
+                          P[np.asarray(order)[obs_img], ray_ids[obs_pix]],
+                          options=RayPointOptions(model="non-central", max_iterations=200))
+    o, d = o.copy(), d.copy()
+    o[ray_ids], d[ray_ids] = ba.rays.origins, ba.rays.directions
+    ok = ok.copy()
+    ok[ray_ids] = ba.valid
+    R[order], t[order] = ba.poses.R, ba.poses.t
+    R[~posed], t[~posed] = np.nan, np.nan
+    out = Rays.__new__(Rays)
+    out.origins, out.directions = o, d
+    return RigCalibration(out, ok, Pose(R, t, check=False), posed, int(ref),
+                          Pose(np.array(rig_R), np.array(rig_t), check=False), np.array(centres), ba, tuple(cals))
