@@ -176,3 +176,14 @@ def test_bouguet_stereo_as_one_noncentral_camera(real_data):
     assert abs(np.linalg.norm(centres[1] - centres[0]) - T) < 0.005 * T
     with pytest.raises(ValueError, match="calibrate_rig: datasets must hold >= 2 cameras"):
         calibrate_rig([left])
+
+
+def test_cli_calibrate_dataset(real_data, tmp_path, capsys):
+    from raycam.cli import main
+
+    rc = main(["calibrate-dataset", "vmrimage", "--model", "central", "--step", "16", "--quiet",
+               "--root", str(real_data), "--out", str(tmp_path)])
+    assert rc == 0
+    assert (tmp_path / "camera_central.json").exists() and (tmp_path / "report.json").exists()
+    assert "central" in capsys.readouterr().out
+    assert main(["calibrate-dataset", "vmrimage", "--step", "0", "--root", str(real_data), "--out", str(tmp_path)]) == 2
