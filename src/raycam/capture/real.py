@@ -31,7 +31,7 @@ from ..geometry import Pose
 from .correspondences import Correspondences, ImageCorrespondences
 from .datasets import TargetDataset, TargetView
 
-__all__ = ["lattice_indices", "sample_grid", "dataset_correspondences", "ViewError", "HeldOutEvaluation", "rig_centres",
+__all__ = ["lattice_indices", "sample_grid", "dataset_correspondences", "board_frames", "ViewError", "HeldOutEvaluation", "rig_centres",
            "RigCalibration", "calibrate_rig",
            "evaluate_held_out"]
 
@@ -85,7 +85,8 @@ def dataset_correspondences(datasets: TargetDataset | Sequence[TargetDataset], *
     """Per-pixel correspondences for the generic calibration from corner detections.
 
     Args:
-        datasets: one planar :class:`TargetDataset`, or several with the same number of views
+        datasets: one :class:`TargetDataset` (planar, or several planar boards such as
+            BabelCalib's cube, split by :func:`board_frames`), or several with the same number of views
             taken at the same instants (a synchronised rig, e.g. Bouguet's stereo pair): their
             images are put side by side (the k-th data set's pixels shifted by the sum of the
             widths before it) and calibrated as ONE camera.
@@ -94,14 +95,14 @@ def dataset_correspondences(datasets: TargetDataset | Sequence[TargetDataset], *
         method: corner interpolation, see :func:`raycam.calib.sparse.interpolate_corners`.
 
     Returns:
-        A planar :class:`Correspondences` whose pixel ids index ``pixel_positions`` (the sample
+        A :class:`Correspondences` (planar when every target is) whose pixel ids index ``pixel_positions`` (the sample
         grid of the side-by-side image); metadata names the data sets, views, step and widths.
 
     Raises:
-        ValueError: a non-planar target (the cube; see docs/real_data.md), rigs with different
-            view counts, a bad step or method.
+        ValueError: rigs with different view counts, a bad step or method, a board that is
+            not a square lattice.
     """
-    from ..calib.sparse import METHODS, interpolate_corners
+    from ..calib.sparse import METHODS
 
     check_choice("dataset_correspondences", "method", method, METHODS)
     dss = [datasets] if isinstance(datasets, TargetDataset) else list(datasets)
@@ -114,11 +115,9 @@ def dataset_correspondences(datasets: TargetDataset | Sequence[TargetDataset], *
     views = list(range(n_views)) if views is None else [int(j) for j in views]
     if any(not 0 <= j < n_views for j in views):
         raise ValueError(f"dataset_correspondences: views must be in [0, {n_views}), got {views}")
+    planar = all(np.abs(d.target_points[:, 2]).max() <= 1e-9 for d in dss)
     grids, offsets, u0 = [], [0], 0
     for d in dss:
-        if np.abs(d.target_points[:, 2]).max() > 1e-9:
-            raise ValueError(f"dataset_correspondences: {d.name} has a non-planar target; only planar targets "
-                             "are supported")
         g = sample_grid(d.width, d.height, step)
         grids.append(g + [u0, 0.0])
         offsets.append(offsets[-1] + len(g))
@@ -130,14 +129,73 @@ def dataset_correspondences(datasets: TargetDataset | Sequence[TargetDataset], *
         for k, d in enumerate(dss):
             v = d.views[j]
             local = grids[k] - [sum(x.width for x in dss[:k]), 0.0]  # the sample pixels in this image
-            P, ok = interpolate_corners(v.pixels, lattice_indices(v.points), v.points, local, method=method)
+            P, ok = _interpolate_view(v, local, method, planar)
             ids.append(offsets[k] + np.flatnonzero(ok))
             pts.append(P[ok])
         ids_a = np.concatenate(ids)
         images.append(ImageCorrespondences(ids_a, np.concatenate(pts), image_points=pixels[ids_a]))
     meta = {"datasets": [d.name for d in dss], "views": [dss[0].views[j].image for j in views], "step": int(step),
             "widths": [d.width for d in dss], "unit": dss[0].unit, "sparse_method": method}
-    return Correspondences(tuple(images), len(pixels), planar=True, pixel_positions=pixels, metadata=meta)
+    return Correspondences(tuple(images), len(pixels), planar=planar, pixel_positions=pixels, metadata=meta)
+
+
+def board_frames(points: NDArray[np.float64]) -> list[tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64]]]:
+    """Split the corners of a multi-board 3D target (e.g. BabelCalib's cube) into its boards.
+
+    Two corners are lattice neighbours when they are at most 1.25 lattice steps apart (the
+    step is the smallest distance between two corners); a board is a connected set of
+    neighbours. Boards must be farther apart than that, as on a cube whose boards keep a
+    margin from the edges.
+
+    Args:
+        points: (K,3) target points of one view, target frame.
+
+    Returns:
+        Per board with >= 4 corners: ``(indices (k,), origin (3,), axes (2,3))`` with unit
+        lattice-aligned ``axes``, so that ``points[indices] = origin + local @ axes`` for the
+        board's local coordinates ``local`` (k,2).
+
+    Raises:
+        ValueError: a board whose corners are not coplanar.
+    """
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    P = np.asarray(points, dtype=np.float64)
+    D = np.linalg.norm(P[:, None] - P[None], axis=2)
+    step = D[D > 1e-9].min()
+    n, label = connected_components(csr_matrix((D > 1e-9) & (D < 1.25 * step)), directed=False)
+    out = []
+    for b in range(n):
+        idx = np.flatnonzero(label == b)
+        if idx.size < 4:
+            continue
+        Q = P[idx] - P[idx[0]]
+        normal = np.linalg.svd(Q)[2][2]
+        if np.abs(Q @ normal).max() > 1e-3 * step:
+            raise ValueError("board_frames: the corners of a board are not coplanar")
+        nb = idx[np.argmin(np.where(D[idx[0], idx] > 1e-9, D[idx[0], idx], np.inf))]
+        e1 = (P[nb] - P[idx[0]]) / np.linalg.norm(P[nb] - P[idx[0]])
+        e2 = np.cross(normal, e1)
+        out.append((idx, P[idx[0]].copy(), np.stack([e1, e2])))
+    return out
+
+
+def _interpolate_view(v: TargetView, pixels: NDArray[np.float64], method: str, planar: bool):
+    """Target point seen by each sample pixel in one view: (P,3) points, (P,) valid."""
+    from ..calib.sparse import interpolate_corners
+
+    if planar:
+        return interpolate_corners(v.pixels, lattice_indices(v.points), v.points, pixels, method=method)
+    out = np.full((len(pixels), 3), np.nan)
+    valid = np.zeros(len(pixels), dtype=bool)
+    for idx, origin, axes in board_frames(v.points):
+        local = np.c_[(v.points[idx] - origin) @ axes.T, np.zeros(idx.size)]
+        Q, ok = interpolate_corners(v.pixels[idx], lattice_indices(local), local, pixels, method=method)
+        ok &= ~valid  # a pixel inside cells of two boards keeps the first
+        out[ok] = origin + Q[ok, :2] @ axes
+        valid |= ok
+    return out, valid
 
 
 @dataclass(frozen=True)
