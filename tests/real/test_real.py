@@ -20,6 +20,7 @@ from raycam.capture.datasets import (
 from raycam.capture.real import (
     dataset_correspondences,
     evaluate_held_out,
+    board_frames,
     calibrate_rig,
     lattice_indices,
     rig_centres,
@@ -29,10 +30,17 @@ from raycam.capture.real import (
 
 # ------------------------------------------------------------------ synthetic (no data needed)
 
-def _pinhole_dataset(rng, width=320, height=240, n_views=3, shift=0.0):
+def _two_boards():
+    """Two 6 x 5 boards (step 20) on the faces x = 0 and z = 0 of a cube, 20 from the edge."""
+    g = np.stack(np.meshgrid(np.arange(6), np.arange(5)), -1).reshape(-1, 2) * 20.0 + 20.0
+    return np.r_[np.c_[g, np.zeros(len(g))], np.c_[np.zeros(len(g)), g[:, 1], g[:, 0]]]
+
+
+def _pinhole_dataset(rng, width=320, height=240, n_views=3, shift=0.0, target=None):
     K = np.array([[300.0, 0, 160], [0, 300.0, 120], [0, 0, 1]])
-    g = np.stack(np.meshgrid(np.arange(8), np.arange(6)), -1).reshape(-1, 2) * 20.0
-    target = np.c_[g, np.zeros(len(g))]
+    if target is None:
+        g = np.stack(np.meshgrid(np.arange(8), np.arange(6)), -1).reshape(-1, 2) * 20.0
+        target = np.c_[g, np.zeros(len(g))]
     views, poses = [], []
     for j in range(n_views):
         a = rng.normal(size=3) * 0.15
@@ -68,6 +76,35 @@ def test_sample_pixels_see_the_exact_target_point(rng):
     assert corr.planar and corr.n_images == 3
     for im, (R, t) in zip(corr.images, poses):
         assert len(im) > 100
+        x = (im.object_points @ R.T + t) @ K.T
+        np.testing.assert_allclose(x[:, :2] / x[:, 2:], corr.pixel_positions[im.pixel_ids], atol=1e-9)
+
+
+def test_board_frames_split_a_cube_target():
+    P = _two_boards()
+    boards = board_frames(P)
+    assert sorted(len(i) for i, _, _ in boards) == [30, 30]
+    for idx, origin, axes in boards:
+        np.testing.assert_allclose(axes @ axes.T, np.eye(2), atol=1e-12)
+        local = (P[idx] - origin) @ axes.T
+        np.testing.assert_allclose(origin + local @ axes, P[idx], atol=1e-12)
+        assert np.allclose(local / 20.0, np.rint(local / 20.0))  # lattice aligned
+    with pytest.raises(ValueError, match="board_frames: the corners of a board are not coplanar"):
+        bent = P[:30].copy()
+        bent[bent[:, 1] == 100.0, 2] = 5.0  # one row lifted off the plane, still neighbours
+        board_frames(bent)
+
+
+def test_cube_target_sample_pixels_are_exact(rng):
+    """Per board, the homography interpolation is exact for a pinhole; the points are returned
+    in the 3D target frame, on the right board."""
+    ds, K, poses = _pinhole_dataset(rng, target=_two_boards())
+    corr = dataset_correspondences(ds, step=5, method="homography")
+    assert not corr.planar
+    for im, (R, t) in zip(corr.images, poses):
+        assert len(im) > 50
+        on_a_face = np.isclose(im.object_points[:, 0], 0) | np.isclose(im.object_points[:, 2], 0)
+        assert on_a_face.all()
         x = (im.object_points @ R.T + t) @ K.T
         np.testing.assert_allclose(x[:, :2] / x[:, 2:], corr.pixel_positions[im.pixel_ids], atol=1e-9)
 
@@ -137,6 +174,20 @@ def test_babelcalib_plane_held_out(real_data):
     assert all(v.success for v in ev.views)
     assert ev.n_points >= 0.95 * (ev.n_points + ev.n_missing)  # measured 2638 of 2723
     assert ev.rms_px < 0.6  # measured 0.499
+
+
+def test_babelcalib_cube_held_out(real_data):
+    """The cube (4 boards, a 3D object per image) with the central 3D linear method. Measured
+    at step 16 (homography): 15/15 posed, held-out 0.377 px over 1273 of 1446 corners."""
+    train, test = load_babelcalib("ov_cube", "train", real_data), load_babelcalib("ov_cube", "test", real_data)
+    corr = dataset_correspondences(train, step=16, method="homography")
+    assert not corr.planar
+    cal = calibrate(corr, model="central")
+    assert cal.success and cal.posed.all() and cal.linear.method == "central_3d"
+    ev = evaluate_held_out(cal.to_camera(corr, train.width, train.height), test.views)
+    assert all(v.success for v in ev.views)
+    assert ev.n_points >= 0.85 * (ev.n_points + ev.n_missing)
+    assert ev.rms_px < 0.5
 
 
 def test_catadioptric_coverage_limits_the_generic_method(real_data):
