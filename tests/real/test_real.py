@@ -21,6 +21,7 @@ from raycam.capture.real import (
     dataset_correspondences,
     evaluate_held_out,
     board_frames,
+    camera_side,
     calibrate_rig,
     lattice_indices,
     rig_centres,
@@ -107,6 +108,27 @@ def test_cube_target_sample_pixels_are_exact(rng):
         assert on_a_face.all()
         x = (im.object_points @ R.T + t) @ K.T
         np.testing.assert_allclose(x[:, :2] / x[:, 2:], corr.pixel_positions[im.pixel_ids], atol=1e-9)
+
+
+def test_camera_side_from_image_orientation(rng):
+    """The synthetic pinhole looks at the grid from its -z side; turning the target frame by
+    180 degrees about x (same pixels) puts the camera on the +z side, and the conversion turns
+    it back so that the planar methods see the camera on the -z side."""
+    ds, K, poses = _pinhole_dataset(rng)
+    assert camera_side(ds) == "-z"
+    flip = np.diag([1.0, -1.0, -1.0])
+    turned = TargetDataset("turned", ds.width, ds.height,
+                           [TargetView(v.image, v.pixels, v.points @ flip, v.point_ids) for v in ds.views],
+                           ds.target_points @ flip, "mm", "raycam", Path("."))
+    assert camera_side(turned) == "+z"
+    a = dataset_correspondences(ds, step=9, method="homography")
+    b = dataset_correspondences(turned, step=9, method="homography")
+    assert b.metadata["target_frame_rotation"] == flip.tolist()
+    for ia, ib in zip(a.images, b.images):
+        np.testing.assert_array_equal(ia.pixel_ids, ib.pixel_ids)
+        np.testing.assert_allclose(ia.object_points, ib.object_points, atol=1e-9)
+    with pytest.raises(ValueError, match="dataset_correspondences: side must be one of"):
+        dataset_correspondences(ds, side="front")
 
 
 def test_rig_images_side_by_side(rng):
@@ -223,8 +245,28 @@ def test_bouguet_stereo_as_one_noncentral_camera(real_data):
     corr = dataset_correspondences([left, right], step=16)
     centres, rms, n = rig_centres(rig, corr)
     assert (n > 300).all() and (rms < 1.0).all()  # mm; measured 0.50, 0.60
-    T = np.linalg.norm(left.reference["stereo_results"]["T"])
+    ref = left.reference["stereo_results"]
+    T = np.linalg.norm(ref["T"])
     assert abs(np.linalg.norm(centres[1] - centres[0]) - T) < 0.005 * T
+    # each half's frame: the rotation mapping Bouguet's rays of the same pixels onto ours
+    cv2 = pytest.importorskip("cv2")
+    from raycam.geometry import project_to_so3, so3_log
+
+    u = corr.pixel_positions[:, 0]
+    rot = []
+    for k, side in enumerate(("left", "right")):
+        sel = rig.valid & ((u >= left.width) == (k == 1))
+        Kk = np.array([[ref[f"fc_{side}"][0], 0, ref[f"cc_{side}"][0]], [0, ref[f"fc_{side}"][1], ref[f"cc_{side}"][1]], [0, 0, 1]])
+        x = cv2.undistortPoints((corr.pixel_positions[sel] - [k * left.width, 0]).reshape(-1, 1, 2), Kk,
+                                np.asarray(ref[f"kc_{side}"])).reshape(-1, 2)
+        d_ref = np.c_[x, np.ones(len(x))] / np.linalg.norm(np.c_[x, np.ones(len(x))], axis=1, keepdims=True)
+        R = project_to_so3(rig.rays.directions[sel].T @ d_ref)
+        ang = np.arccos(np.clip(np.sum(d_ref @ R.T * rig.rays.directions[sel], axis=1), -1, 1))
+        assert np.degrees(np.median(ang)) < 0.1  # measured 0.048, 0.044 deg (a mirrored camera: 17 deg)
+        rot.append(R)
+    R_rl, T_rl = rot[1].T @ rot[0], rot[1].T @ (centres[0] - centres[1])
+    assert np.linalg.norm(T_rl - ref["T"]) < 1.0  # mm; measured 0.30
+    assert np.degrees(np.linalg.norm(so3_log(np.asarray(ref["R"]).T @ R_rl))) < 0.2  # measured 0.069 deg
     with pytest.raises(ValueError, match="calibrate_rig: datasets must hold >= 2 cameras"):
         calibrate_rig([left])
 

@@ -31,7 +31,7 @@ from ..geometry import Pose
 from .correspondences import Correspondences, ImageCorrespondences
 from .datasets import TargetDataset, TargetView
 
-__all__ = ["lattice_indices", "sample_grid", "dataset_correspondences", "board_frames", "ViewError", "HeldOutEvaluation", "rig_centres",
+__all__ = ["lattice_indices", "sample_grid", "dataset_correspondences", "camera_side", "board_frames", "ViewError", "HeldOutEvaluation", "rig_centres",
            "RigCalibration", "calibrate_rig",
            "evaluate_held_out"]
 
@@ -80,8 +80,35 @@ def sample_grid(width: int, height: int, step: int) -> NDArray[np.float64]:
     return np.stack([U.ravel(), V.ravel()], axis=1)
 
 
+def camera_side(dataset: TargetDataset) -> str:
+    """Which side of a planar target the camera is on, from the orientation of its images.
+
+    A camera whose image is not mirrored (a lens: pinhole, fisheye) sees the target's x and y
+    axes with the orientation det(d(u,v)/d(x,y)) < 0 from the +z side and > 0 from the -z
+    side (camera frame x right, y down, z forward). The sign is taken from a least-squares
+    affine map target -> image per view, by majority over the views.
+
+    Returns:
+        ``"+z"`` or ``"-z"``. For an image formed through one mirror reflection
+        (catadioptric) the physical side is the other one.
+    """
+    dets = []
+    for v in dataset.views:
+        if len(v.points) < 3:
+            continue
+        A = np.c_[v.points[:, :2], np.ones(len(v.points))]
+        M = np.linalg.lstsq(A, v.pixels, rcond=None)[0][:2].T  # (2,2) d(u,v)/d(x,y)
+        dets.append(np.sign(np.linalg.det(M)))
+    return "+z" if np.sum(dets) < 0 else "-z"
+
+
+#: rotation of the target frame by 180 degrees about x: (x, y, z) -> (x, -y, -z)
+_FLIP = np.diag([1.0, -1.0, -1.0])
+
+
 def dataset_correspondences(datasets: TargetDataset | Sequence[TargetDataset], *, step: int = 8,
-                            views: Sequence[int] | None = None, method: str = "poly") -> Correspondences:
+                            views: Sequence[int] | None = None, method: str = "poly",
+                            side: str = "auto") -> Correspondences:
     """Per-pixel correspondences for the generic calibration from corner detections.
 
     Args:
@@ -93,6 +120,14 @@ def dataset_correspondences(datasets: TargetDataset | Sequence[TargetDataset], *
         step: sample pixel spacing in pixels.
         views: indices of the views to use (default all), e.g. a training split.
         method: corner interpolation, see :func:`raycam.calib.sparse.interpolate_corners`.
+        side: planar targets only: the side of the target the camera is on, ``"+z"``,
+            ``"-z"`` or ``"auto"`` (:func:`camera_side` of the first data set). raycam's planar
+            methods assume the camera on the -z side (:class:`Correspondences`); from the +z
+            side they return the MIRROR IMAGE of the camera (the two are indistinguishable
+            from planar data), so for ``"+z"`` the target frame is turned by 180 degrees about
+            x, ``(x, y, z) -> (x, -y, -z)``: the object points of the result are in that
+            frame (``metadata["target_frame_rotation"]``). Give it explicitly for a
+            catadioptric camera (one mirror reflection makes ``"auto"`` pick the wrong side).
 
     Returns:
         A :class:`Correspondences` (planar when every target is) whose pixel ids index ``pixel_positions`` (the sample
@@ -116,6 +151,10 @@ def dataset_correspondences(datasets: TargetDataset | Sequence[TargetDataset], *
     if any(not 0 <= j < n_views for j in views):
         raise ValueError(f"dataset_correspondences: views must be in [0, {n_views}), got {views}")
     planar = all(np.abs(d.target_points[:, 2]).max() <= 1e-9 for d in dss)
+    check_choice("dataset_correspondences", "side", side, ("auto", "+z", "-z"))
+    if side == "auto":
+        side = camera_side(dss[0]) if planar else "-z"
+    turn = _FLIP if planar and side == "+z" else np.eye(3)
     grids, offsets, u0 = [], [0], 0
     for d in dss:
         g = sample_grid(d.width, d.height, step)
@@ -131,11 +170,12 @@ def dataset_correspondences(datasets: TargetDataset | Sequence[TargetDataset], *
             local = grids[k] - [sum(x.width for x in dss[:k]), 0.0]  # the sample pixels in this image
             P, ok = _interpolate_view(v, local, method, planar)
             ids.append(offsets[k] + np.flatnonzero(ok))
-            pts.append(P[ok])
+            pts.append(P[ok] @ turn.T)
         ids_a = np.concatenate(ids)
         images.append(ImageCorrespondences(ids_a, np.concatenate(pts), image_points=pixels[ids_a]))
     meta = {"datasets": [d.name for d in dss], "views": [dss[0].views[j].image for j in views], "step": int(step),
-            "widths": [d.width for d in dss], "unit": dss[0].unit, "sparse_method": method}
+            "widths": [d.width for d in dss], "unit": dss[0].unit, "sparse_method": method,
+            "target_frame_rotation": turn.tolist()}
     return Correspondences(tuple(images), len(pixels), planar=planar, pixel_positions=pixels, metadata=meta)
 
 
@@ -352,7 +392,7 @@ class RigCalibration:
 
 
 def calibrate_rig(datasets: Sequence[TargetDataset], *, step: int = 8, views: Sequence[int] | None = None,
-                  method: str = "poly", min_observations: int = 3, options=None) -> RigCalibration:
+                  method: str = "poly", side: str = "auto", min_observations: int = 3, options=None) -> RigCalibration:
     """Calibrate synchronised cameras as one non-central camera, initialised per camera.
 
     The pipeline's own route for such a rig (:func:`raycam.calib.pipeline.calibrate` with
@@ -365,7 +405,8 @@ def calibrate_rig(datasets: Sequence[TargetDataset], *, step: int = 8, views: Se
 
     Args:
         datasets: G >= 2 :class:`TargetDataset` s with the same views (same instants).
-        step, views, method: as :func:`dataset_correspondences`.
+        step, views, method, side: as :func:`dataset_correspondences` (``"auto"`` decides once,
+            from the first camera, for all).
         min_observations: a ray enters the joint adjustment when it is seen in this many
             posed images (>= 3: two points fit any line exactly); the others keep their
             central estimate.
@@ -385,10 +426,12 @@ def calibrate_rig(datasets: Sequence[TargetDataset], *, step: int = 8, views: Se
     dss = list(datasets)
     if len(dss) < 2:
         raise ValueError(f"calibrate_rig: datasets must hold >= 2 cameras, got {len(dss)}")
-    joint = dataset_correspondences(dss, step=step, views=views, method=method)
+    joint = dataset_correspondences(dss, step=step, views=views, method=method, side=side)
+    side = "+z" if joint.metadata["target_frame_rotation"][1][1] < 0 else "-z"
     cals = []
     for d in dss:
-        c = calibrate(dataset_correspondences(d, step=step, views=views, method=method), model="central", options=options)
+        c = calibrate(dataset_correspondences(d, step=step, views=views, method=method, side=side), model="central",
+                      options=options)
         if not c.success:
             raise ValueError(f"calibrate_rig: the central calibration of {d.name} failed: {c.diagnosis}")
         cals.append(c)

@@ -45,6 +45,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="camera model (default central; bouguet-stereo is always non-central)")
     p.add_argument("--step", type=int, default=8, help="sample pixel spacing in pixels (default 8)")
     p.add_argument("--method", choices=("poly", "homography"), default="poly", help="corner interpolation (default poly)")
+    p.add_argument("--side", choices=("auto", "+z", "-z"), default="auto",
+                   help="side of the planar target the camera is on (default: from the image orientation, "
+                        "right for lenses; give it for mirrors, see raycam.capture.real.dataset_correspondences)")
     p.add_argument("--root", help="folder of the real data sets (default ../shared/data/real)")
     p.add_argument("--out", help="output folder (default ./raycam-<name>)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -78,14 +81,14 @@ def run(args: argparse.Namespace) -> int:
     data, train, held_out = _load(args.name, args.root)
     out = Path(args.out or f"raycam-{args.name}")
     out.mkdir(parents=True, exist_ok=True)
-    corr = dataset_correspondences(data, step=args.step, views=train, method=args.method)
+    corr = dataset_correspondences(data, step=args.step, views=train, method=args.method, side=args.side)
     report = {"generated_by": f"raycam {__version__}: {' '.join(sys.argv)}", "input": dict(corr.metadata), "models": {}}
     if not args.quiet:
         print(f"{args.name}: {corr.n_images} images, {corr.n_pixels} sample pixels (every {args.step} px)", file=sys.stderr)
 
     if args.name == "bouguet-stereo":
         left = data[0]
-        rig = calibrate_rig(data, step=args.step, method=args.method)
+        rig = calibrate_rig(data, step=args.step, method=args.method, side=args.side)
         centres, rms, n = rig_centres(rig, corr)
         T = float(np.linalg.norm(left.reference["stereo_results"]["T"]))
         base = float(np.linalg.norm(centres[1] - centres[0]))
