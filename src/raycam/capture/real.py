@@ -9,7 +9,9 @@ cells simply has no observation in that view.
 
 Frames and units: target points in the target frame, in the data set's unit (mm or cm);
 pixels (u, v) in raycam's convention (DESIGN.md), which the loaders' data already follow
-(tests/capture/test_datasets.py settles it by reprojection).
+(tests/capture/test_datasets.py settles it by reprojection). A planar target seen from its +z
+side is turned by 180 degrees about x (see :func:`dataset_correspondences`, ``side``), because
+the planar methods would otherwise return the mirror image of the camera.
 
 The evaluation follows BabelCalib's protocol: keep the calibration fixed, estimate the pose
 of each held-out view from its corners (rays of the calibrated camera at the corner pixels
@@ -31,9 +33,19 @@ from ..geometry import Pose
 from .correspondences import Correspondences, ImageCorrespondences
 from .datasets import TargetDataset, TargetView
 
-__all__ = ["lattice_indices", "sample_grid", "dataset_correspondences", "camera_side", "board_frames", "ViewError", "HeldOutEvaluation", "rig_centres",
-           "RigCalibration", "calibrate_rig",
-           "evaluate_held_out"]
+__all__ = [
+    "lattice_indices",
+    "sample_grid",
+    "camera_side",
+    "board_frames",
+    "dataset_correspondences",
+    "ViewError",
+    "HeldOutEvaluation",
+    "evaluate_held_out",
+    "rig_centres",
+    "RigCalibration",
+    "calibrate_rig",
+]
 
 
 def lattice_indices(points: NDArray[np.float64], spacing: float | None = None) -> NDArray[np.int64]:
