@@ -2,7 +2,10 @@
 (BabelCalib's protocol: calibration fixed, test poses re-estimated), beside OpenCV's fisheye
 model (Kannala-Brandt) calibrated on the same training views.
 
-    PYTHONPATH=src python examples/real_babelcalib.py [STEP]
+    PYTHONPATH=src python examples/real_babelcalib.py [STEP] [ov_plane|ov_cube]
+
+The cube (4 boards: a 3D object per image) is calibrated by the central 3D method; OpenCV's
+fisheye calibration needs a planar target, so it is run for the plane only.
 """
 import sys
 import time
@@ -15,7 +18,8 @@ from raycam.capture.datasets import load_babelcalib
 from raycam.capture.real import dataset_correspondences, evaluate_held_out
 
 step = int(sys.argv[1]) if len(sys.argv) > 1 else 10
-train, test = load_babelcalib("ov_plane", "train"), load_babelcalib("ov_plane", "test")
+subset = sys.argv[2] if len(sys.argv) > 2 else "ov_plane"
+train, test = load_babelcalib(subset, "train"), load_babelcalib(subset, "test")
 t0 = time.time()
 corr = dataset_correspondences(train, step=step)
 cal = calibrate(corr, model="central")
@@ -25,6 +29,8 @@ ev = evaluate_held_out(cam, test.views)
 print(f"raycam generic central: held-out RMS {ev.rms_px:.3f} px over {ev.n_points} corners "
       f"({ev.n_missing} outside the calibrated region); per view {[round(v.rms_px, 3) for v in ev.views]}")
 
+if subset != "ov_plane":
+    sys.exit(0)
 obj = [v.points.reshape(-1, 1, 3) for v in train.views]
 img = [v.pixels.reshape(-1, 1, 2) for v in train.views]
 flags = cv2.fisheye.CALIB_RECOMPUTE_EXTRINSIC | cv2.fisheye.CALIB_FIX_SKEW

@@ -54,3 +54,13 @@ x[3:5] = np.abs(x[3:5])  # (-fx, -fy) with R is the same camera as (fx, fy) with
 ref = ds.reference["20img"]
 print(f"PinholeBrown fitted to the {ok.sum()} rays: rms {np.sqrt(np.mean(fit.fun**2 * 2)):.3f} px, fc {x[3]:.2f} {x[4]:.2f}, cc {x[5]:.2f} {x[6]:.2f}, kc {np.round(x[7:], 4)}")
 print(f"Bouguet reference (20 img): fc {ref['fc'][0]:.2f} {ref['fc'][1]:.2f}, cc {ref['cc'][0]:.2f} {ref['cc'][1]:.2f}, kc {np.round(ref['kc'], 4)}")
+
+# the calibrated rays against Bouguet's reference rays of the same pixels, after the best rotation
+from raycam.geometry import project_to_so3
+Kref = np.array([[ref["fc"][0], 0, ref["cc"][0]], [0, ref["fc"][1], ref["cc"][1]], [0, 0, 1]])
+x = cv2.undistortPoints(pix.reshape(-1, 1, 2), Kref, np.asarray(ref["kc"])).reshape(-1, 2)
+d_ref = np.c_[x, np.ones(len(x))] / np.linalg.norm(np.c_[x, np.ones(len(x))], axis=1, keepdims=True)
+Rb = project_to_so3(D.T @ d_ref)
+ang = np.degrees(np.arccos(np.clip(np.sum(d_ref @ Rb.T * D, axis=1), -1, 1)))
+print(f"angle between the calibrated rays and Bouguet's (20 img) after the best rotation: median {np.median(ang):.4f} deg, "
+      f"p95 {np.percentile(ang, 95):.4f} deg, max {ang.max():.4f} deg ({np.median(ang) * np.pi / 180 * ref['fc'][0]:.3f} px median at f)")

@@ -183,6 +183,18 @@ def test_bouguet_mono_held_out_matches_opencv(real_data):
     cv_rms = _opencv_held_out(ds, train, test)
     assert ev.rms_px < 0.22
     assert ev.rms_px < 1.2 * cv_rms
+    # the rays against Bouguet's reference rays of the same pixels, after the best rotation
+    import cv2
+    from raycam.geometry import project_to_so3
+
+    ref = ds.reference["20img"]
+    K = np.array([[ref["fc"][0], 0, ref["cc"][0]], [0, ref["fc"][1], ref["cc"][1]], [0, 0, 1]])
+    D = cal.rays.directions[cal.valid]
+    x = cv2.undistortPoints(corr.pixel_positions[cal.valid].reshape(-1, 1, 2), K, np.asarray(ref["kc"])).reshape(-1, 2)
+    d_ref = np.c_[x, np.ones(len(x))] / np.linalg.norm(np.c_[x, np.ones(len(x))], axis=1, keepdims=True)
+    R = project_to_so3(D.T @ d_ref)
+    ang = np.degrees(np.arccos(np.clip(np.sum(d_ref @ R.T * D, axis=1), -1, 1)))
+    assert np.median(ang) < 0.03 and ang.max() < 0.1  # measured 0.015 and 0.043 deg
 
 
 def test_babelcalib_plane_held_out(real_data):
