@@ -10,6 +10,7 @@ reprojection error of the target points is reported (BabelCalib's protocol).
 DATA SETS
     bouguet-mono       25 views, ordinary lens; train views 1-20, held out 21-25
     babelcalib-plane   very wide fisheye (OV plane); BabelCalib's train / test split
+    babelcalib-cube    the same camera and a cube of 4 boards (a 3D object per image)
     vmrimage           catadioptric (OCamCalib sample), 10 views, no split
     mei                paracatadioptric (Mei toolbox sample), 10 views, no split
     bouguet-stereo     the stereo pair side by side as ONE non-central camera; prints the
@@ -36,7 +37,7 @@ import numpy as np
 
 NAME = "calibrate-dataset"
 HELP = "calibrate generically from a real data set in ../shared/data/real (Bouguet, OCamCalib, BabelCalib)"
-DATASETS = ("bouguet-mono", "babelcalib-plane", "vmrimage", "mei", "bouguet-stereo")
+DATASETS = ("bouguet-mono", "babelcalib-plane", "babelcalib-cube", "vmrimage", "mei", "bouguet-stereo")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -60,8 +61,9 @@ def _load(name: str, root):
     if name == "bouguet-mono":
         ds = D.load_bouguet_mono(root)
         return ds, list(range(20)), ds.views[20:]
-    if name == "babelcalib-plane":
-        return D.load_babelcalib("ov_plane", "train", root), None, D.load_babelcalib("ov_plane", "test", root).views
+    if name.startswith("babelcalib-"):
+        subset = "ov_" + name.split("-")[1]
+        return D.load_babelcalib(subset, "train", root), None, D.load_babelcalib(subset, "test", root).views
     if name == "bouguet-stereo":
         return list(D.load_bouguet_stereo(root)), None, []
     return D.load_ocamcalib("VMRImage" if name == "vmrimage" else "Mei_paracatadioptric", root), None, []
