@@ -291,10 +291,21 @@ def table(rows: dict, cols: list[str]) -> str:
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--section", choices=["gp3p", "absolute", "all"], default="all")
+    ap.add_argument("--section", choices=["gp3p", "absolute", "all", "gp3p-loop"], default="all",
+                    help="gp3p-loop: solve 20,000 problems once with --solver and exit (for instruction "
+                         "counts: valgrind --tool=callgrind python bench_pose.py --section gp3p-loop ...)")
+    ap.add_argument("--solver", choices=["raycam", "poselib", "none"], default="raycam")
     ap.add_argument("--n-problems", type=int, default=10, help="RANSAC problems per setting")
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
+    if args.section == "gp3p-loop":
+        o, d, X, _ = gp3p_problems(np.random.default_rng(0), 20000)
+        if args.solver == "raycam":
+            gp3p_batch(o, d, X)
+        elif args.solver == "poselib":
+            for i in range(len(o)):
+                poselib.gp3p(o[i], d[i], X[i])
+        return
     meta = run_metadata()
     payload = {"meta": meta}
     print(f"machine: {meta['cpu']} ({meta['cores']} cores), commit {meta['commit']}, {meta['date']}")
