@@ -28,6 +28,17 @@ inline Poly mul(const Poly& a, const Poly& b) {
   return r;
 }
 
+// The same with degrees known at compile time (unrolled; the elimination's fixed shapes).
+template <int DA, int DB>
+inline Poly mul(const Poly& a, const Poly& b) {
+  static_assert(DA + DB <= kMaxDeg, "degree");
+  Poly r;
+  r.deg = DA + DB;
+  for (int i = 0; i <= DA; ++i)
+    for (int j = 0; j <= DB; ++j) r.c[i + j] += a.c[i] * b.c[j];
+  return r;
+}
+
 inline void axpy(double s, const Poly& x, Poly* y) {  // y += s x
   for (int i = 0; i <= x.deg; ++i) y->c[i] += s * x.c[i];
   y->deg = std::max(y->deg, x.deg);
@@ -79,10 +90,11 @@ struct Sturm {
     // Coefficient-major copy, zero-padded to degree kMaxDeg and to kMaxDeg + 1 members (copies
     // of the last): changes() evaluates all members in lock-step with fixed trip counts.
     for (int k = 0; k <= kMaxDeg; ++k)
-      for (int i = 0; i <= kMaxDeg; ++i) {
-        const int m = std::min(i, len - 1);
-        t_[k][i] = k <= deg[m] ? s[m][k] : 0.0;
-      }
+      for (int i = 0; i <= kMaxDeg; ++i) t_[k][i] = 0.0;
+    for (int i = 0; i < len; ++i)
+      for (int k = 0; k <= deg[i]; ++k) t_[k][i] = s[i][k];
+    for (int k = 0; k <= deg[len - 1]; ++k)
+      for (int i = len; i <= kMaxDeg; ++i) t_[k][i] = s[len - 1][k];
   }
 
   void normalise(int i) {
@@ -323,7 +335,8 @@ int gp3p(const Eigen::Vector3d o_in[3], const Eigen::Vector3d d_in[3], const Eig
   const double q2q2[5] = {q2[0] * q2[0], 2 * q2[0] * q2[1], q2[1] * q2[1] + 2 * q2[0], 2 * q2[1], 1.0};
   const double w2[3] = {p2[0] * p2[0] - 2 * q2[0], 2 * p2[0] * p2[1] - 2 * q2[1], p2[1] * p2[1] - 2};
   const double p2q2[4] = {p2[0] * q2[0], p2[0] * q2[1] + p2[1] * q2[0], p2[0] + p2[1] * q2[1], p2[1]};
-  const Poly q1q1 = detail::mul(q1, q1), p1p1 = detail::mul(p1, p1), p1q1 = detail::mul(p1, q1);
+  const Poly q1q1 = detail::mul<2, 2>(q1, q1), p1p1 = detail::mul<1, 1>(p1, p1),
+             p1q1 = detail::mul<1, 2>(p1, q1);
   // G = sum_k r_k(l1) l2^k, then reduced modulo e_12 = l2^2 + p(l1) l2 + q(l1).
   Poly r[5], p, q;
   for (int k = 0; k < 5; ++k) {
@@ -342,9 +355,9 @@ int gp3p(const Eigen::Vector3d o_in[3], const Eigen::Vector3d d_in[3], const Eig
   }
   const Poly& A = r[1];
   const Poly& B = r[0];
-  Poly F = detail::mul(B, B);
-  detail::axpy(-1.0, detail::mul(p, detail::mul(A, B)), &F);
-  detail::axpy(1.0, detail::mul(q, detail::mul(A, A)), &F);
+  Poly F = detail::mul<4, 4>(B, B);
+  detail::axpy(-1.0, detail::mul<1, 7>(p, detail::mul<3, 4>(A, B)), &F);
+  detail::axpy(1.0, detail::mul<2, 6>(q, detail::mul<3, 3>(A, A)), &F);
 
   double roots[detail::kMaxDeg];
   const int nr =
