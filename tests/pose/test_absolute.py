@@ -164,3 +164,10 @@ def test_refine_absolute_pose_converges_from_perturbed(rng):
     out = refine_absolute_pose(o, d, X, start)
     er, et = out.distance_to(gt)
     assert er < 1e-10 and et < 1e-9
+
+
+def test_three_correspondences_are_ambiguous(rng):
+    # Three exact correspondences leave up to 8 poses: reported as no confident model.
+    o, d, X, gt, inl = rig_problem(rng, n=3, outlier_ratio=0.0, noise_px=0.0)
+    res = estimate_absolute_pose(o, d, X, OPTS)
+    assert not res.success and res.cam_from_world is None and res.n_inliers == 0
