@@ -5,8 +5,11 @@ projection rays, one per pixel. raycam calibrates such cameras generically, tell
 of the camera hierarchy they belong to, and does pose, motion, triangulation and multi-view
 geometry with them. See README.md and docs/.
 
-Conventions (DESIGN.md): poses ``b_from_a`` with ``x_b = R x_a + t``; Plücker lines ``[d, m]``
-with ``m = o x d``; pixels (u, v) with (0, 0) the centre of the top-left pixel.
+Conventions (docs/conventions.md): poses ``b_from_a`` with ``x_b = R x_a + t``; Plücker lines
+``[d, m]`` with ``m = o x d``; pixels (u, v) with (0, 0) the centre of the top-left pixel.
+
+Subpackages (layers, bottom up): ``geometry``, ``triangulate``; ``models``, ``sim``;
+``capture``; ``tensors``, ``classify``; ``calib``, ``pose``, ``sfm``; ``experiments``, ``cli``.
 """
 
 from __future__ import annotations
@@ -16,12 +19,58 @@ __version__ = "0.1.0"
 from .geometry import Pose, Rays, absolute_orientation, plucker_from_rays  # noqa: E402
 from .triangulate import refine_points_angular, triangulate_midpoint  # noqa: E402
 
+# The rest is imported on first use (PEP 562): the classifier and the calibration pull in
+# scipy.stats / scipy.optimize, which cost seconds of start-up on a small machine.
+_LAZY = {
+    "GenericCamera": "models", "KannalaBrandt": "models", "PinholeBrown": "models", "PixelGrid": "models",
+    "UnifiedOmni": "models", "load_camera": "models",
+    "Correspondences": "capture", "ImageCorrespondences": "capture", "load_correspondences": "capture",
+    "save_correspondences": "capture",
+    "AbsolutePoseOptions": "pose", "AbsolutePoseResult": "pose", "estimate_absolute_pose": "pose",
+    "gp3p": "pose", "gp3p_batch": "pose", "refine_absolute_pose": "pose",
+    "Calibration": "calib.pipeline", "CalibrationOptions": "calib.pipeline", "calibrate": "calib.pipeline",
+}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        value = getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'raycam' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))
+
+
 __all__ = [
     "__version__",
+    "AbsolutePoseOptions",
+    "AbsolutePoseResult",
+    "Calibration",
+    "CalibrationOptions",
+    "Correspondences",
+    "GenericCamera",
+    "ImageCorrespondences",
+    "KannalaBrandt",
+    "PinholeBrown",
+    "PixelGrid",
     "Pose",
     "Rays",
+    "UnifiedOmni",
     "absolute_orientation",
+    "calibrate",
+    "estimate_absolute_pose",
+    "gp3p",
+    "gp3p_batch",
+    "load_camera",
+    "load_correspondences",
     "plucker_from_rays",
+    "refine_absolute_pose",
     "refine_points_angular",
+    "save_correspondences",
     "triangulate_midpoint",
 ]
