@@ -410,10 +410,11 @@ def calibrate(corr, *, model: Model = "noncentral", options: CalibrationOptions 
             lin, initial = res, cand
             break
     if lin is None:
-        # candidates with too few shared pixels say nothing about the camera's class
-        informative = [st for _, st in tried if st != "TOO_FEW_POINTS"]
-        if model == "noncentral" and informative and all(st in _USE_CENTRAL_START for st in informative):
-            _log(opts, f"the non-central linear method reports {tried[0][1]}: starting from the central model")
+        # one candidate that sees a central or axial camera is enough: with noise the others
+        # may come out RANK_DEFICIENT, and sets with too few shared pixels say nothing
+        seen = [st for _, st in tried if st in _USE_CENTRAL_START]
+        if model == "noncentral" and seen:
+            _log(opts, f"the non-central linear method reports {seen[0]}: starting from the central model")
             central = calibrate(corr, model="central", options=opts)
             if not central.success:
                 return central
@@ -424,7 +425,7 @@ def calibrate(corr, *, model: Model = "noncentral", options: CalibrationOptions 
             sess.history = list(central.history) + [dict(step="noncentral refinement from the central model")]
             sess.fallback = (central.rays.origins, central.rays.directions, central.valid)
             sess.rejected = set(j for j in range(n_img) if not sess.posed[j])
-            return sess.finish(central.linear, f"non-central linear method: {tried[0][1]} (nullity of a central "
+            return sess.finish(central.linear, f"non-central linear method: {seen[0]} (nullity of a central "
                                                f"or axial camera); initialised with the central model "
                                                f"({central.diagnosis}) and refined non-centrally; pixels whose free line is not "
                                                f"determined keep their central ray")
