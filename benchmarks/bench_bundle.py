@@ -235,11 +235,11 @@ def incremental_report(seed: int) -> None:
             pb = planar_target_problem(np.random.default_rng(4), 3000, n_poses=9, central=central, noise=noise)
             t0 = time.perf_counter()
             res = calibrate_incremental(3000, pb.ray_index, pb.pose_index, pb.object_points,
-                                        options=IncrementalOptions(model="central" if central else "non-central"))
+                                        options=IncrementalOptions(model="central" if central else "noncentral"))
             dt = time.perf_counter() - t0
             ref = pb.poses_true[res.order[0]].inverse()
             ang, dtr = (ref @ pb.poses_true)[res.posed].distance_to(res.poses[res.posed])
-            print(f"| {1e3 * noise:g} | {'central' if central else 'non-central'} | {res.status} | {res.posed.sum()}/9 "
+            print(f"| {1e3 * noise:g} | {'central' if central else 'noncentral'} | {res.status} | {res.posed.sum()}/9 "
                   f"| {dt:.2f} | {np.rad2deg(ang.max()):.2e} / {1e3 * dtr.max():.2e} | {res.valid.sum()} "
                   f"| {1e3 * res.bundle.rms:.3g} |")
 

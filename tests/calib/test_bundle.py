@@ -191,7 +191,7 @@ def test_gauge_six_dimensional_when_pose0_free(rng, central):
 def solve(pb, central, **opts):
     return refine_ray_point(pb.rays_start, pb.poses_start, pb.ray_index, pb.pose_index, pb.object_points,
                             centre=pb.rays_start.origins[0] if central else None,
-                            options=RayPointOptions(model="central" if central else "non-central", **opts))
+                            options=RayPointOptions(model="central" if central else "noncentral", **opts))
 
 
 def ray_errors(rays, truth):

@@ -34,7 +34,7 @@ def ray_errors(res, pb, ref):
 
 def run(pb, central, **kw):
     return calibrate_incremental(len(pb.rays_true), pb.ray_index, pb.pose_index, pb.object_points,
-                                 options=IncrementalOptions(model="central" if central else "non-central", **kw))
+                                 options=IncrementalOptions(model="central" if central else "noncentral", **kw))
 
 
 @pytest.mark.parametrize("central", [False, True])

@@ -63,7 +63,7 @@ def test_central_camera_selects_central(rng):
 def test_non_central_camera_selects_non_central(rng):
     pb = planar_target_problem(rng, 800, n_poses=8, origin_radius=0.05, noise=3e-4)
     res = run(pb)
-    assert res.by_prediction == "non-central" and res.by_bic == "non-central" and res.by_aic == "non-central"
+    assert res.by_prediction == "noncentral" and res.by_bic == "noncentral" and res.by_aic == "noncentral"
     assert res.non_central.holdout_rms < res.central.holdout_rms
     assert res.non_central.rms < 0.2 * res.central.rms
 

@@ -11,7 +11,7 @@ rays are in the reference frame; pose 0 is held fixed and so defines the referen
 SE(3) gauge; there is no scale gauge since object coordinates are metric).
 
 Models:
-    * ``"non-central"``: every ray is a free line (4 DOF: direction on S^2, a point on the
+    * ``"noncentral"``: every ray is a free line (4 DOF: direction on S^2, a point on the
       line perpendicular to it). Only rays with >= 3 observations enter the adjustment (with 2
       the line passes through both points: zero residual, no constraint on the poses).
     * ``"central"``: all rays pass through a common centre O (2 DOF per ray + 3 for O). Only
@@ -57,11 +57,11 @@ __all__ = [
     "target_chain",
 ]
 
-Model = Literal["non-central", "central"]
-MODELS = ("non-central", "central")
+Model = Literal["noncentral", "central"]
+MODELS = ("noncentral", "central")
 LOSSES = {"squared": 0, "huber": 1, "cauchy": 2}
 #: Observations a ray needs to enter the adjustment, per model.
-MIN_OBSERVATIONS = {"non-central": 3, "central": 2}
+MIN_OBSERVATIONS = {"noncentral": 3, "central": 2}
 _STATUS = {
     0: "max_iterations",
     1: "converged_function",
@@ -76,7 +76,7 @@ class RayPointOptions:
     """Options of :func:`refine_ray_point`.
 
     Attributes:
-        model: ``"non-central"`` (free 4-DOF lines) or ``"central"`` (rays through one centre).
+        model: ``"noncentral"`` (free 4-DOF lines) or ``"central"`` (rays through one centre).
         loss: ``"squared"``, ``"huber"`` or ``"cauchy"`` on the ray-point distance.
         loss_scale: the robust kernel's scale k, in the unit of the object (distance at which
             Huber turns linear; Cauchy's half-weight distance).
@@ -90,7 +90,7 @@ class RayPointOptions:
         initial_damping: initial Levenberg-Marquardt mu (relative to diag(J^T J)).
     """
 
-    model: Model = "non-central"
+    model: Model = "noncentral"
     loss: Literal["squared", "huber", "cauchy"] = "squared"
     loss_scale: float = 1.0
     max_iterations: int = 100

@@ -268,7 +268,7 @@ class IncrementalOptions:
     """Options of :func:`calibrate_incremental`.
 
     Attributes:
-        model: ``"non-central"`` or ``"central"``.
+        model: ``"noncentral"`` or ``"central"``.
         min_rays: an image is posed only if it sees at least this many calibrated pixels (K_min).
         min_inlier_ratio: reject a new image whose RANSAC inliers are fewer than this fraction
             of its calibrated pixels (wrong correspondences, a wrong pose).
@@ -283,7 +283,7 @@ class IncrementalOptions:
             :class:`IncrementalStep` (a callable), or stay quiet (False).
     """
 
-    model: str = "non-central"
+    model: str = "noncentral"
     min_rays: int = 20
     min_inlier_ratio: float = 0.5
     max_pose_rms: float | None = None
@@ -296,7 +296,7 @@ class IncrementalOptions:
         fn = "IncrementalOptions"
         check_options(self)
         if self.model not in MIN_OBSERVATIONS:
-            raise ValueError(f"{fn}: model must be one of 'non-central', 'central', got {self.model!r}")
+            raise ValueError(f"{fn}: model must be one of 'noncentral', 'central', got {self.model!r}")
         for name in ("min_rays", "bundle_every"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < (3 if name == "min_rays" else 0):

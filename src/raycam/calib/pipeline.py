@@ -39,8 +39,6 @@ Model = Literal["central", "noncentral"]
 MODELS = ("central", "noncentral")
 #: observations a pixel needs before it gets a ray, per model (note section 5.3)
 MIN_RAY_OBSERVATIONS = {"central": 1, "noncentral": 2}
-# the bundle adjustment's spelling of the model names
-_BA_MODEL = {"central": "central", "noncentral": "non-central"}
 #: an image takes part in a bundle adjustment only if it sees this many points of rays that
 #: are determined by the other images too
 MIN_BUNDLE_POINTS = 6
@@ -285,7 +283,7 @@ class _Session:
         renum[rays_idx] = np.arange(rays_idx.size)
         rays = Rays.__new__(Rays)
         rays.origins, rays.directions = o[rays_idx], d[rays_idx]
-        ba_opts = RayPointOptions(model=_BA_MODEL[self.model], loss=loss, loss_scale=self.opts.loss_scale,
+        ba_opts = RayPointOptions(model=self.model, loss=loss, loss_scale=self.opts.loss_scale,
                                   max_iterations=iterations)
         order = np.array(self.order)
         kept = np.flatnonzero(use_img)  # positions in order; kept[0] == 0 (the reference)

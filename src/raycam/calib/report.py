@@ -26,7 +26,7 @@ class BundleStatistics:
     """One row of the seed's Table 3.
 
     Attributes:
-        model: ``"central"`` or ``"non-central"``.
+        model: ``"central"`` or ``"noncentral"``.
         images: object positions with at least one adjustment observation.
         rays: rays in the adjustment.
         points: ray-point observations in the adjustment.

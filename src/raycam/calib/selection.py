@@ -39,7 +39,7 @@ __all__ = [
     "format_model_selection",
 ]
 
-_MODELS = ("central", "non-central")
+_MODELS = ("central", "noncentral")
 
 
 @dataclass(frozen=True)
@@ -75,7 +75,7 @@ class ModelScore:
     """One model's scores.
 
     Attributes:
-        model: ``"central"`` or ``"non-central"``.
+        model: ``"central"`` or ``"noncentral"``.
         n_params: k of the full-data adjustment.
         n_residuals: N (2 per observation).
         rss: sum of squared ray-point distances of the full-data adjustment.
@@ -206,7 +206,7 @@ def select_camera_model(
             continue
         for h in held:
             sel = np.flatnonzero(pj == h)
-            both = trained["central"].valid[ri[sel]] & trained["non-central"].valid[ri[sel]]
+            both = trained["central"].valid[ri[sel]] & trained["noncentral"].valid[ri[sel]]
             sel = sel[both]
             for m in _MODELS:
                 tr = trained[m]
@@ -218,7 +218,7 @@ def select_camera_model(
                 c = tr.rays.origins[ri[sel]]
                 d = tr.rays.directions[ri[sel]]
                 sq[m][sel] = np.sum(np.cross(X - c, d) ** 2, axis=1)
-    scored = np.isfinite(sq["central"]) & np.isfinite(sq["non-central"])
+    scored = np.isfinite(sq["central"]) & np.isfinite(sq["noncentral"])
     scores = {}
     for m in _MODELS:
         k, N, rss, aic, bic = _criteria(full[m], n)
@@ -230,12 +230,12 @@ def select_camera_model(
         hold = float(np.sqrt(np.mean(sq[m][scored]))) if np.any(scored) else float("nan")
         scores[m] = ModelScore(model=m, n_params=k, n_residuals=N, rss=rss, rms=full[m].rms, aic=float(aic),
                                bic=float(bic), holdout_rms=hold, holdout_rms_per_image=per_image, full=full[m])
-    c, nc = scores["central"], scores["non-central"]
+    c, nc = scores["central"], scores["noncentral"]
     return ModelSelectionResult(
         central=c, non_central=nc,
-        by_prediction="central" if c.holdout_rms <= nc.holdout_rms else "non-central",
-        by_bic="central" if c.bic <= nc.bic else "non-central",
-        by_aic="central" if c.aic <= nc.aic else "non-central",
+        by_prediction="central" if c.holdout_rms <= nc.holdout_rms else "noncentral",
+        by_bic="central" if c.bic <= nc.bic else "noncentral",
+        by_aic="central" if c.aic <= nc.aic else "noncentral",
         holdout_observations=int(np.count_nonzero(scored)),
         skipped_folds=tuple(skipped),
     )
@@ -251,7 +251,7 @@ def format_model_selection(result: ModelSelectionResult, *, scene_size: float | 
     rows = [("parameters", lambda s: f"{s.n_params}"), ("RMS fit", lambda s: fmt(s.rms)),
             ("RMS held-out", lambda s: fmt(s.holdout_rms)), ("AIC", lambda s: f"{s.aic:.1f}"),
             ("BIC", lambda s: f"{s.bic:.1f}")]
-    out = [f"{'':<14}{'central':>24}{'non-central':>24}"]
+    out = [f"{'':<14}{'central':>24}{'noncentral':>24}"]
     for name, f in rows:
         out.append(f"{name:<14}{f(result.central):>24}{f(result.non_central):>24}")
     out.append(f"selected: by prediction {result.by_prediction}, by BIC {result.by_bic}, by AIC {result.by_aic} "
