@@ -1,5 +1,7 @@
 """End-to-end generic calibration (seed section 3.2) on simulated devices."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -116,3 +118,114 @@ def test_to_camera_round_trip(rng, tmp_path):
     assert np.allclose(np.abs(np.einsum("ij,ij->i", rays.directions[ok], cal.rays.directions[cal.valid][ok])), 1, atol=1e-9)
     cam.save(str(tmp_path / "cam.json"))
     assert (tmp_path / "cam.json").exists()
+
+
+# --- the generic schedule on synthetic ray sets (raycam.calib.bundle.planar_target_problem) ---
+
+from raycam.calib.bundle import planar_target_problem, target_chain  # noqa: E402
+from raycam.geometry import Pose  # noqa: E402
+
+
+def _truth_in_gauge(pb, cal):
+    """Ground-truth poses and rays in the calibration's frame (its reference image)."""
+    ref = pb.poses_true[cal.reference_image].inverse()
+    return ref, ref @ pb.poses_true
+
+
+@pytest.mark.parametrize("model", ["noncentral", "central"])
+def test_synthetic_noise_free_from_scratch_is_exact(rng, model):
+    pb = planar_target_problem(rng, 1500, n_poses=7, central=model == "central", noise=0.0)
+    cal = calibrate(pb.correspondences(), model=model)
+    assert cal.success and cal.posed.all() and "rejected" not in cal.diagnosis
+    ref, truth = _truth_in_gauge(pb, cal)
+    ang, dt = truth.distance_to(cal.ref_from_object)
+    assert ang.max() < 1e-9 and dt.max() < 1e-9
+    v = cal.valid
+    assert v.mean() > 0.99  # non-central: a few pixels whose two points nearly coincide stay out
+    d_true = ref.apply_rotation(pb.rays_true.directions)[v]
+    o_true = ref.apply(pb.rays_true.origins)[v]
+    assert np.max(np.linalg.norm(cal.rays.directions[v] - d_true, axis=1)) < 1e-9  # oriented too
+    assert np.max(np.linalg.norm(np.cross(cal.rays.origins[v] - o_true, d_true), axis=1)) < 1e-9
+    if model == "central":
+        assert np.linalg.norm(cal.centre - ref.apply(pb.centre_true)) < 1e-9
+    # half-rays: every observation in front of its ray's origin
+    ok = v[pb.ray_index]
+    X = Pose(cal.ref_from_object.R[pb.pose_index], cal.ref_from_object.t[pb.pose_index], check=False).apply(pb.object_points)
+    lam = np.einsum("mi,mi->m", X[ok] - cal.rays.origins[pb.ray_index[ok]], cal.rays.directions[pb.ray_index[ok]])
+    assert lam.min() > 0
+
+
+def test_synthetic_noisy_accuracy(rng):
+    sigma = 1e-4
+    pb = planar_target_problem(rng, 1500, n_poses=7, noise=sigma)
+    cal = calibrate(pb.correspondences(), model="noncentral")
+    assert cal.posed.all()
+    _, truth = _truth_in_gauge(pb, cal)
+    ang, dt = truth.distance_to(cal.ref_from_object)
+    assert np.rad2deg(ang.max()) < 0.2 and dt.max() < 1e-3
+    assert 0.6 * sigma < cal.statistics.rms < 1.4 * sigma
+    assert all(h["rms"] < 2 * sigma for h in cal.history if h["step"] == "added")
+
+
+def _non_initial_image(pb):
+    V = pb.correspondences().dense()[1]
+    init = choose_initial_images(V, "noncentral", planar=True)[0]
+    return next(k for k in range(len(V)) if k not in init)
+
+
+def test_image_with_few_calibrated_pixels_is_not_posed(rng):
+    pb = planar_target_problem(rng, 800, n_poses=6, noise=0.0)
+    j = _non_initial_image(pb)
+    keep = (pb.pose_index != j) | (np.cumsum(pb.pose_index == j) <= 10)  # 10 pixels < min_pose_pixels
+    pb = dataclasses.replace(pb, ray_index=pb.ray_index[keep], pose_index=pb.pose_index[keep],
+                             object_points=pb.object_points[keep])
+    cal = calibrate(pb.correspondences(), model="noncentral")
+    assert cal.success and not cal.posed[j] and np.isnan(cal.ref_from_object.R[j]).all() and cal.posed.sum() == 5
+
+
+def test_image_with_wrong_correspondences_is_rejected(rng):
+    pb = planar_target_problem(rng, 800, n_poses=6, noise=0.0)
+    j = _non_initial_image(pb)
+    P = pb.object_points.copy()
+    sel = np.flatnonzero(pb.pose_index == j)
+    P[sel] = P[rng.permutation(sel)]  # scrambled: no pose explains them
+    cal = calibrate(dataclasses.replace(pb, object_points=P).correspondences(), model="noncentral")
+    assert not cal.posed[j] and cal.posed.sum() == 5 and f"[{j}] rejected" in cal.diagnosis
+    # tried again after every image added since its first rejection, rejected each time
+    steps = [(h["step"], h.get("image")) for h in cal.history]
+    first = steps.index(("rejected", j))
+    assert steps.count(("rejected", j)) == 1 + sum(st == "added" for st, _ in steps[first:])
+    _, truth = _truth_in_gauge(pb, cal)
+    ang, dt = truth[cal.posed].distance_to(cal.ref_from_object[cal.posed])
+    assert ang.max() < 1e-9 and dt.max() < 1e-9  # the others are unaffected
+
+
+def test_max_pose_rms_rejects(rng):
+    pb = planar_target_problem(rng, 800, n_poses=6, noise=1e-4)
+    cal = calibrate(pb.correspondences(), model="noncentral", options=CalibrationOptions(max_pose_rms=1e-7))
+    n_init = len(cal.linear.ref_from_object)
+    assert cal.success and cal.posed.sum() == n_init and "rejected" in cal.diagnosis
+    rej = [h for h in cal.history if h["step"] == "rejected"]
+    assert rej and all(h["pose_rms"] > 1e-7 for h in rej)
+    with pytest.raises(ValueError, match="CalibrationOptions: max_pose_rms must be finite and positive"):
+        CalibrationOptions(max_pose_rms=0.0)
+
+
+def test_bundle_after_each_image_prevents_drift():
+    """A chain of partially overlapping target positions (note 5.4): posing image after image
+    from rays fitted to few points drifts; an adjustment after each image holds it."""
+    rng = np.random.default_rng(1)
+    pb = planar_target_problem(rng, 2500, noise=3e-5, cam_from_target=target_chain(rng, n_positions=7),
+                               max_views=6, mean_views=3.6)
+    corr = pb.correspondences()
+    worst, final = {}, {}
+    for each in (True, False):
+        cal = calibrate(corr, model="noncentral", options=CalibrationOptions(bundle_each_image=each))
+        assert cal.success and cal.posed.all() and "noncentral_planar" in cal.diagnosis
+        _, truth = _truth_in_gauge(pb, cal)
+        worst[each] = max(truth[h["image"]].distance_to(Pose(h["rotation"], h["translation"]))[0]
+                          for h in cal.history if h["step"] == "added")
+        final[each] = np.max(truth.distance_to(cal.ref_from_object)[0])
+    assert worst[False] > 3 * worst[True]
+    # the final adjustment brings both runs to (nearly) the same accuracy
+    assert abs(np.rad2deg(final[False] - final[True])) < 0.05 and np.rad2deg(max(final.values())) < 0.5

@@ -423,6 +423,15 @@ class RayPointProblem:
     object_points: NDArray[np.float64]
     size: tuple[float, float]
 
+    def correspondences(self):
+        """The observations as a :class:`raycam.capture.Correspondences` (planar target; pixel
+        id = ray index), the input of :func:`raycam.calib.calibrate`."""
+        from ..capture import Correspondences, ImageCorrespondences
+
+        images = tuple(ImageCorrespondences(self.ray_index[self.pose_index == j], self.object_points[self.pose_index == j])
+                       for j in range(len(self.poses_true)))
+        return Correspondences(images, len(self.rays_true), planar=True)
+
 
 def _rotate_by(rng: np.random.Generator, v: NDArray[np.float64], angle: float) -> NDArray[np.float64]:
     """Rotate each row of v by ``angle`` about a random axis perpendicular to it."""

@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 from .._validate import check_choice, check_options, check_positive
 from ..geometry import Pose, Rays
 from ._common import LinearCalibration, LinearOptions, fit_central, fit_lines
-from .bundle import RayPointOptions, RayPointResult, refine_ray_point
+from .bundle import RayPointOptions, RayPointResult, lines_midpoint, refine_ray_point
 from .linear import calibrate_linear
 from .report import BundleStatistics, bundle_statistics
 
@@ -55,6 +55,9 @@ class CalibrationOptions:
             ray and the direction to the posed object point).
         min_pose_inlier_ratio: reject a pose whose inliers are fewer than this fraction of the
             image's calibrated pixels.
+        max_pose_rms: also reject a pose whose RMS ray-point distance over its inliers (object
+            units) exceeds this; None: no such test. A rejected image is tried again after the
+            next image has been added (its pose then rests on more rays).
         bundle_each_image: run a bundle adjustment after every added image (recommended for
             non-central models, see the module docstring).
         bundle_iterations: iteration cap of each intermediate adjustment (the final one gets 4x).
@@ -73,6 +76,7 @@ class CalibrationOptions:
     min_pose_pixels: int = 20
     max_pose_angle_rad: float = 0.01
     min_pose_inlier_ratio: float = 0.5
+    max_pose_rms: float | None = None
     bundle_each_image: bool = True
     bundle_iterations: int = 30
     loss: Literal["squared", "huber", "cauchy"] = "squared"
@@ -92,6 +96,8 @@ class CalibrationOptions:
                 raise ValueError(f"{fn}: {name} must be a positive integer, got {v!r}")
         check_positive(fn, "max_pose_angle_rad", self.max_pose_angle_rad)
         check_positive(fn, "loss_scale", self.loss_scale)
+        if self.max_pose_rms is not None:
+            check_positive(fn, "max_pose_rms", self.max_pose_rms)
         check_positive(fn, "min_ray_extent", self.min_ray_extent, allow_zero=True)
         if not 0 <= self.min_pose_inlier_ratio <= 1:
             raise ValueError(f"{fn}: min_pose_inlier_ratio must be in [0, 1], got {self.min_pose_inlier_ratio!r}")
@@ -121,7 +127,9 @@ class Calibration:
         linear: the initial linear calibration.
         bundle: the final bundle adjustment (None on failure).
         statistics: the seed's Table 3 row (None on failure).
-        history: one dict per step: image, pose inliers, calibrated pixels, RMS after it.
+        history: one dict per step: image, pose inliers, calibrated pixels, RMS after it; an
+            added image also has its ``ref_from_object`` pose right after the step
+            (``rotation`` (3,3), ``translation`` (3,), after the adjustment when one ran).
     """
 
     model: str
@@ -207,7 +215,10 @@ def _fit_rays(model: str, Xref: NDArray[np.float64], V: NDArray[np.bool_], centr
     """Rays for every pixel from its points in the reference frame (n, N, 3).
 
     Non-central rays whose points span less than ``min_extent`` along the line are left
-    uncalibrated: two nearly coincident points do not determine a direction.
+    uncalibrated: two nearly coincident points do not determine a direction. Non-central rays
+    are half-rays like central ones (the generalized pose counts points behind a ray as
+    outliers): each direction points from the camera (the point closest to all lines) to the
+    pixel's points, and each origin is the foot of the perpendicular from that point.
     """
     if model == "central":
         return fit_central(Xref, V, centre)
@@ -219,6 +230,11 @@ def _fit_rays(model: str, Xref: NDArray[np.float64], V: NDArray[np.bool_], centr
         ok &= ~weak
         o[weak] = np.nan
         d[weak] = np.nan
+    if ok.any():
+        inside = lines_midpoint(o[ok], d[ok])
+        mean = np.where(V[..., None], Xref, 0.0).sum(axis=0)[ok] / V.sum(axis=0)[ok, None]
+        d[ok] *= np.where(np.einsum("na,na->n", mean - inside, d[ok]) < 0, -1.0, 1.0)[:, None]
+        o[ok] = o[ok] + np.einsum("na,na->n", inside - o[ok], d[ok])[:, None] * d[ok]
     return o, d, ok
 
 
@@ -317,12 +333,20 @@ class _Session:
             sel = self.V[j] & ok
             pose = estimate_absolute_pose(o[sel], d[sel], self.P[j, sel],
                                           AbsolutePoseOptions(max_angle_rad=opts.max_pose_angle_rad, seed=j))
-            if not pose.success or pose.n_inliers < max(opts.min_pose_pixels, opts.min_pose_inlier_ratio * sel.sum()):
+            pose_rms = float("nan")
+            if pose.success:  # RMS ray-point distance of the inliers (object units)
+                inl = np.flatnonzero(sel)[pose.inliers]
+                X = self.P[j, inl] @ pose.cam_from_world.R.T + pose.cam_from_world.t
+                pose_rms = float(np.sqrt(np.mean(np.sum(np.cross(X - o[inl], d[inl]) ** 2, axis=1))))
+            if (not pose.success or pose.n_inliers < max(opts.min_pose_pixels, opts.min_pose_inlier_ratio * sel.sum())
+                    or (opts.max_pose_rms is not None and not pose_rms <= opts.max_pose_rms)):
                 self.rejected.add(j)
                 self.history.append(dict(step="rejected", image=j, calibrated_pixels=int(sel.sum()),
-                                         inliers=int(pose.n_inliers)))
-                _log(opts, f"image {j}: pose rejected ({pose.n_inliers} inliers of {int(sel.sum())})")
+                                         inliers=int(pose.n_inliers), pose_rms=pose_rms))
+                _log(opts, f"image {j}: pose rejected ({pose.n_inliers} inliers of {int(sel.sum())}, "
+                           f"RMS {pose_rms:.4g}); tried again after the next added image")
                 continue
+            self.rejected.clear()  # more rays once this image is in: rejected images get another chance
             self.R[j], self.t[j] = pose.cam_from_world.R, pose.cam_from_world.t
             self.posed[j] = True
             self.order.append(j)
@@ -331,9 +355,10 @@ class _Session:
                 rms = self.adjust(opts.bundle_iterations)[0].rms
             n_ok = int(self.rays()[2].sum())
             self.history.append(dict(step="added", image=j, calibrated_pixels=int(sel.sum()),
-                                     inliers=int(pose.n_inliers), rays=n_ok, rms=rms))
-            _log(opts, f"image {j}: posed from {int(sel.sum())} calibrated pixels ({pose.n_inliers} inliers); "
-                       f"{n_ok} rays; RMS {rms:.4g}")
+                                     inliers=int(pose.n_inliers), pose_rms=pose_rms, rays=n_ok, rms=rms,
+                                     rotation=self.R[j].copy(), translation=self.t[j].copy()))
+            _log(opts, f"image {j}: posed from {int(sel.sum())} calibrated pixels ({pose.n_inliers} inliers, "
+                       f"RMS {pose_rms:.4g}); {n_ok} rays; RMS {rms:.4g}")
 
     def finish(self, lin: LinearCalibration, diagnosis: str) -> "Calibration":
         opts = self.opts
