@@ -148,13 +148,14 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=2026)
     ap.add_argument("--json")
     ap.add_argument("--selection", action="store_true", help="only the central/non-central model selection report")
-    ap.add_argument("--incremental", action="store_true", help="only the incremental drift report")
+    ap.add_argument("--incremental", action="store_true", help="only the incremental calibration and drift report")
+    ap.add_argument("--chain-noise", type=float, default=3e-5, help="object-point noise of the drift chain (m)")
     args = ap.parse_args()
     if args.selection:
         selection_report(args.seed)
         return
     if args.incremental:
-        incremental_report(args.seed)
+        incremental_report(args.seed, args.chain_noise)
         return
     meta = run_metadata()
     rng = np.random.default_rng(args.seed)
@@ -223,45 +224,52 @@ def selection_report(seed: int) -> None:
         print("```\n" + format_table3(rows) + "\n\n" + format_model_selection(sel, scene_size=size) + "\n```")
 
 
-def incremental_report(seed: int) -> None:
-    """Drift of the incremental approach on a chain with and without intermediate adjustment."""
+def incremental_report(seed: int, chain_noise: float = 3e-5) -> None:
+    """The incremental calibration (raycam.calib.calibrate) from scratch, and its drift on a
+    chain with and without the adjustment after each image."""
+    from raycam.calib import CalibrationOptions, calibrate
     from raycam.calib.bundle import target_chain
-    from raycam.calib.incremental import IncrementalOptions, calibrate_incremental, choose_initial_images
+    from raycam.geometry import Pose
 
-    print("| noise (mm) | model | status | images posed | time (s) | max pose error (deg / mm) | rays | RMS (mm) |")
+    def pose_errors(cal, truth):
+        ang, dtr = truth[cal.posed].distance_to(cal.ref_from_object[cal.posed])
+        return f"{np.rad2deg(ang.max()):.2e} / {1e3 * dtr.max():.2e}"
+
+    print("| noise (mm) | model | success | images posed | time (s) | max pose error (deg / mm) | rays | RMS (mm) |")
     print("|---|---|---|---|---|---|---|---|")
-    for noise in (0.0, 1e-4):  # from scratch (linear planar initialisation), default target layout
-        for central in (False, True):
-            pb = planar_target_problem(np.random.default_rng(4), 3000, n_poses=9, central=central, noise=noise)
+    for noise in (0.0, 1e-4):  # default target layout, linear planar initialisation
+        for model in ("noncentral", "central"):
+            pb = planar_target_problem(np.random.default_rng(4), 3000, n_poses=9, central=model == "central",
+                                       noise=noise)
             t0 = time.perf_counter()
-            res = calibrate_incremental(3000, pb.ray_index, pb.pose_index, pb.object_points,
-                                        options=IncrementalOptions(model="central" if central else "noncentral"))
+            cal = calibrate(pb.correspondences(), model=model)
             dt = time.perf_counter() - t0
-            ref = pb.poses_true[res.order[0]].inverse()
-            ang, dtr = (ref @ pb.poses_true)[res.posed].distance_to(res.poses[res.posed])
-            print(f"| {1e3 * noise:g} | {'central' if central else 'noncentral'} | {res.status} | {res.posed.sum()}/9 "
-                  f"| {dt:.2f} | {np.rad2deg(ang.max()):.2e} / {1e3 * dtr.max():.2e} | {res.valid.sum()} "
-                  f"| {1e3 * res.bundle.rms:.3g} |")
+            truth = pb.poses_true[cal.reference_image].inverse() @ pb.poses_true
+            print(f"| {1e3 * noise:g} | {model} | {cal.success} | {cal.posed.sum()}/9 | {dt:.2f} "
+                  f"| {pose_errors(cal, truth)} | {cal.n_calibrated} | {1e3 * cal.statistics.rms:.3g} |")
 
     rng = np.random.default_rng(seed)
-    pb = planar_target_problem(rng, 4000, noise=1e-4, cam_from_target=target_chain(rng), max_views=6, mean_views=3.6)
+    pb = planar_target_problem(rng, 4000, noise=chain_noise, cam_from_target=target_chain(rng), max_views=6,
+                               mean_views=3.6)
     n = len(pb.poses_true)
-    init = choose_initial_images(n, pb.ray_index, pb.pose_index)
-    ref = pb.poses_true[init[0]].inverse()
-    truth = ref @ pb.poses_true
+    corr = pb.correspondences()
     print(f"\nchain: {n} target positions (9 yaw angles 15 deg apart x 2 depths), 4000 non-central rays, "
-          f"{pb.ray_index.size} observations, noise 0.1 mm; initial images {init} with true poses\n")
-    print("| adjustment | images posed | time (s) | pose error of each added image when added (deg) | final max pose error (deg / mm) |")
-    print("|---|---|---|---|---|")
-    for every, name in ((1, "after every image"), (0, "only at the end")):
+          f"{pb.ray_index.size} observations, noise {1e3 * chain_noise:g} mm; from scratch "
+          f"(calibrate(corr, model='noncentral'))\n")
+    print("| adjustment | initial set | images posed | time (s) | pose error of each added image when added (deg) "
+          "| final max pose error (deg / mm) |")
+    print("|---|---|---|---|---|---|")
+    for each, name in ((True, "after every image"), (False, "only at the end")):
         t0 = time.perf_counter()
-        res = calibrate_incremental(4000, pb.ray_index, pb.pose_index, pb.object_points, initial_images=init,
-                                    initial_poses=ref @ pb.poses_true[list(init)],
-                                    options=IncrementalOptions(bundle_every=every))
+        cal = calibrate(corr, model="noncentral", options=CalibrationOptions(bundle_each_image=each))
         dt = time.perf_counter() - t0
-        steps = " ".join(f"{np.rad2deg(truth[s.image].distance_to(s.pose)[0]):.2f}" for s in res.steps)
-        ang, dtr = truth[res.posed].distance_to(res.poses[res.posed])
-        print(f"| {name} | {res.posed.sum()}/{n} | {dt:.2f} | {steps} | {np.rad2deg(ang.max()):.3f} / {1e3 * dtr.max():.2f} |")
+        truth = pb.poses_true[cal.reference_image].inverse() @ pb.poses_true
+        steps = " ".join(f"{np.rad2deg(truth[h['image']].distance_to(Pose(h['rotation'], h['translation']))[0]):.2f}"
+                         for h in cal.history if h["step"] == "added")
+        init = cal.history[0].get("images", "?")
+        ang, dtr = truth[cal.posed].distance_to(cal.ref_from_object[cal.posed])
+        print(f"| {name} | {init} | {cal.posed.sum()}/{n} | {dt:.2f} | {steps} "
+              f"| {np.rad2deg(ang.max()):.3f} / {1e3 * dtr.max():.2f} |")
 
 
 def _sel_obs(pb):

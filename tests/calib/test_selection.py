@@ -5,14 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from raycam.calib.bundle import RayPointOptions, planar_target_problem
-from raycam.calib.incremental import refine_generalized_pose
+from raycam.calib import CalibrationOptions, calibrate, select_camera_model_from
+from raycam.calib.bundle import RayPointOptions, anchor_origins, planar_target_problem
 from raycam.calib.selection import (
     SelectionOptions,
     format_model_selection,
     select_camera_model,
 )
 from raycam.geometry import Pose, so3_exp
+from raycam.pose import AbsolutePoseOptions, estimate_absolute_pose, refine_absolute_pose
 
 
 def observations_of(pb, j):
@@ -22,23 +23,29 @@ def observations_of(pb, j):
 
 
 @pytest.mark.parametrize("central", [False, True])
-def test_generalized_pose_noise_free_exact(rng, central):
-    pb = planar_target_problem(rng, 300, n_poses=4, central=central, noise=0.0)
-    C, D, P = observations_of(pb, 2)
-    truth = pb.poses_true[2]
-    start = Pose(so3_exp([0.03, -0.02, 0.01]) @ truth.R, truth.t + [0.02, -0.01, 0.015], check=False)
-    pose, rms, ok = refine_generalized_pose(C, D, P, start)
-    ang, dt = truth.distance_to(pose)
-    assert ok and ang < 1e-10 and dt < 1e-10 and rms < 1e-12
-
-
-def test_generalized_pose_degenerate_and_bad_input(rng):
-    pb = planar_target_problem(rng, 50, n_poses=3, noise=0.0)
-    C, D, P = observations_of(pb, 1)
-    pose, rms, ok = refine_generalized_pose(C[:2], D[:2], P[:2], pb.poses_start[1])
-    assert not ok and np.isnan(rms)
-    with pytest.raises(ValueError, match="refine_generalized_pose: origins, directions and object_points must have the same shape"):
-        refine_generalized_pose(C, D, P[:-1], pb.poses_start[1])
+def test_held_out_pose_without_start(rng, central):
+    """The held-out pose (raycam.pose, no starting value) on a bundle adjustment's half-rays:
+    exact without noise despite 20 % wrong matches, which come out as outliers."""
+    pb = planar_target_problem(rng, 400, n_poses=4, central=central, noise=0.0)
+    C, D, P0 = observations_of(pb, 3)
+    if not central:
+        C = anchor_origins(C, D)  # the adjustment's origins: points in front of them
+    P = P0.copy()
+    bad = rng.choice(P.shape[0], P.shape[0] // 5, replace=False)
+    P[bad] = P[rng.permutation(bad)]
+    res = estimate_absolute_pose(C, D, P, AbsolutePoseOptions(max_angle_rad=0.01))
+    shift = np.linalg.norm(P - P0, axis=1)  # a permutation may move a few only a little
+    assert res.success and not res.inliers[shift > 0.05].any() and res.inliers[shift == 0].all()
+    ang, dt = pb.poses_true[3].distance_to(res.cam_from_world)
+    assert ang < 1e-2 and dt < 1e-2  # exact unless a slightly moved wrong match is an inlier
+    inl = shift == 0
+    pose = refine_absolute_pose(C[inl], D[inl], P[inl], res.cam_from_world)
+    ang, dt = pb.poses_true[3].distance_to(pose)
+    assert ang < 1e-9 and dt < 1e-9
+    # and from a perturbed start on the inliers
+    start = Pose(so3_exp([0.03, -0.02, 0.01]) @ pb.poses_true[3].R, pb.poses_true[3].t + [0.02, -0.01, 0.015])
+    ang, dt = pb.poses_true[3].distance_to(refine_absolute_pose(C[inl], D[inl], P[inl], start))
+    assert ang < 1e-9 and dt < 1e-9
 
 
 def run(pb):
@@ -78,3 +85,27 @@ def test_selection_bad_input(rng):
                             options=RayPointOptions())
     with pytest.raises(ValueError, match="SelectionOptions: n_folds must be a positive integer"):
         SelectionOptions(n_folds=0)
+
+
+@pytest.mark.parametrize("central", [True, False])
+def test_select_from_calibration(rng, central):
+    """From a calibrate() result: the same verdicts as from the raw data."""
+    pb = planar_target_problem(rng, 800, n_poses=8, central=central, noise=3e-4)
+    corr = pb.correspondences()
+    cal = calibrate(corr, model="noncentral" if central else "central")  # either model is a start
+    assert cal.success and cal.posed.all()
+    res = select_camera_model_from(cal, corr, options=SelectionOptions(n_folds=3))
+    want = "central" if central else "noncentral"
+    assert res.by_prediction == want and res.by_bic == want
+    assert res.non_central.rss < res.central.rss
+    assert res.holdout_observations > 0.8 * np.count_nonzero(pb.pose_index != cal.reference_image)
+
+
+def test_select_from_calibration_bad_input(rng):
+    pb = planar_target_problem(rng, 300, n_poses=4, noise=0.0)
+    corr = pb.correspondences()
+    cal = calibrate(corr, model="noncentral", options=CalibrationOptions(bundle_iterations=5))
+    with pytest.raises(TypeError, match="select_camera_model_from: calibration must be a raycam.calib.Calibration"):
+        select_camera_model_from(pb, corr)
+    with pytest.raises(ValueError, match="select_camera_model_from: corr must be the calibration's data"):
+        select_camera_model_from(cal, corr.subset([0, 1, 2]))

@@ -433,8 +433,9 @@ def calibrate(corr, *, model: Model = "noncentral", options: CalibrationOptions 
             lin, initial = res, cand
             break
     if lin is None:
-        if model == "noncentral" and tried and all(st in _USE_CENTRAL_START for _, st in tried):
-            _log(opts, f"the non-central linear method reports {tried[0][1]}: starting from the central model")
+        central_like = [st for _, st in tried if st in _USE_CENTRAL_START]
+        if model == "noncentral" and central_like:
+            _log(opts, f"the non-central linear method reports {central_like[0]}: starting from the central model")
             central = calibrate(corr, model="central", options=opts)
             if not central.success:
                 return central
@@ -445,7 +446,7 @@ def calibrate(corr, *, model: Model = "noncentral", options: CalibrationOptions 
             sess.history = list(central.history) + [dict(step="noncentral refinement from the central model")]
             sess.fallback = (central.rays.origins, central.rays.directions, central.valid)
             sess.rejected = set(j for j in range(n_img) if not sess.posed[j])
-            return sess.finish(central.linear, f"non-central linear method: {tried[0][1]} (nullity of a central "
+            return sess.finish(central.linear, f"non-central linear method: {central_like[0]} (nullity of a central "
                                                f"or axial camera); initialised with the central model "
                                                f"({central.diagnosis}) and refined non-centrally; pixels whose free line is not "
                                                f"determined keep their central ray")

@@ -7,8 +7,9 @@ The non-central model always fits the calibration data at least as well as the c
 * **Prediction (cross-validation over images).** Images are held out in folds (never image 0,
   which defines the reference frame). Both models are calibrated by bundle adjustment on the
   remaining images; then the pose of every held-out image is estimated from its observations
-  with each model's rays (generalised pose without a starting value: LO-RANSAC over gP3P, then
-  Gauss-Newton on the ray-point cost), and the RMS ray-point distance of the held-out
+  with each model's rays (generalised pose without a starting value:
+  :func:`raycam.pose.estimate_absolute_pose`, LO-RANSAC over gP3P, then
+  :func:`raycam.pose.refine_absolute_pose` on its inliers), and the RMS ray-point distance of the held-out
   observations is the prediction error. Both models are scored on the same held-out observations (rays valid in both).
 * **Penalised criteria** on a bundle adjustment over all images, on the same data for both
   models (rays with >= 3 observations): with RSS the sum of squared ray-point distances, N the
@@ -29,13 +30,13 @@ from .._validate import as_float_array, check_options, check_positive
 from ..geometry import Pose, Rays
 from ..triangulate import triangulate_midpoint
 from .bundle import RayPointOptions, RayPointResult, _check_observations, _check_rays_poses, refine_ray_point
-from .incremental import estimate_generalized_pose
 
 __all__ = [
     "SelectionOptions",
     "ModelScore",
     "ModelSelectionResult",
     "select_camera_model",
+    "select_camera_model_from",
     "format_model_selection",
 ]
 
@@ -49,7 +50,8 @@ class SelectionOptions:
     Attributes:
         n_folds: number of cross-validation folds over images 1..n-1 (clipped to n-1).
         bundle: options for the bundle adjustments (``model`` is set per model).
-        pose_iterations: Gauss-Newton iterations of the held-out pose estimation.
+        pose_iterations: Levenberg-Marquardt iterations of the held-out pose refinement
+            (:func:`raycam.pose.refine_absolute_pose` on the RANSAC inliers).
         max_angle_rad: RANSAC inlier threshold of the held-out pose estimation (the prediction
             error is scored on all held-out observations, inliers or not).
     """
@@ -210,8 +212,7 @@ def select_camera_model(
             sel = sel[both]
             for m in _MODELS:
                 tr = trained[m]
-                pose, _, _ = estimate_generalized_pose(tr.rays.origins[ri[sel]], tr.rays.directions[ri[sel]], P[sel],
-                                                       max_angle_rad=opt.max_angle_rad, iterations=opt.pose_iterations)
+                pose = _held_out_pose(tr.rays.origins[ri[sel]], tr.rays.directions[ri[sel]], P[sel], opt)
                 if pose is None:
                     continue
                 X = P[sel] @ pose.R.T + pose.t
@@ -239,6 +240,75 @@ def select_camera_model(
         holdout_observations=int(np.count_nonzero(scored)),
         skipped_folds=tuple(skipped),
     )
+
+
+def _held_out_pose(o, d, P, opt: SelectionOptions) -> Pose | None:
+    """``ref_from_object`` of a held-out image from the trained rays, without a start."""
+    from ..pose import AbsolutePoseOptions, estimate_absolute_pose, refine_absolute_pose
+
+    if P.shape[0] < 3:
+        return None
+    res = estimate_absolute_pose(o, d, P, AbsolutePoseOptions(max_angle_rad=opt.max_angle_rad))
+    if not res.success:
+        return None
+    inl = res.inliers
+    return refine_absolute_pose(o[inl], d[inl], P[inl], res.cam_from_world, max_iterations=opt.pose_iterations)
+
+
+def select_camera_model_from(calibration, corr, *, options: SelectionOptions | None = None) -> ModelSelectionResult:
+    """:func:`select_camera_model` started from a :func:`raycam.calib.calibrate` result.
+
+    The data are the posed images of ``calibration`` in its ``order`` (the reference image
+    first: it is the gauge and is never held out) and their observations of the calibrated
+    pixels; the start is the calibration's rays, poses and centre (if central). Images that
+    see fewer than 3 points of rays observed >= 3 times cannot be adjusted and are left out.
+    Either model's calibration is a valid start: both models are re-adjusted from it.
+
+    Args:
+        calibration: a successful :class:`raycam.calib.Calibration`.
+        corr: the :class:`raycam.capture.Correspondences` it was computed from.
+        options: :class:`SelectionOptions`.
+
+    Returns:
+        :class:`ModelSelectionResult`; its per-image arrays are indexed by position in
+        ``[j for j in calibration.order if j was kept]``.
+
+    Raises:
+        TypeError: wrong argument types. ValueError: an unsuccessful calibration, a
+            ``corr`` of another size, or fewer than 3 usable images.
+    """
+    from ..capture import Correspondences
+    from .pipeline import Calibration
+
+    fn = "select_camera_model_from"
+    if not isinstance(calibration, Calibration):
+        raise TypeError(f"{fn}: calibration must be a raycam.calib.Calibration, got {type(calibration).__name__}")
+    if not isinstance(corr, Correspondences):
+        raise TypeError(f"{fn}: corr must be a Correspondences, got {type(corr).__name__}")
+    if not calibration.success:
+        raise ValueError(f"{fn}: calibration must be successful, got status {calibration.status}")
+    if corr.n_images != len(calibration.posed) or corr.n_pixels != len(calibration.valid):
+        raise ValueError(f"{fn}: corr must be the calibration's data ({len(calibration.posed)} images, "
+                         f"{len(calibration.valid)} pixels), got {corr.n_images} images, {corr.n_pixels} pixels")
+    P, V = corr.dense(list(calibration.order))
+    V = V & calibration.valid[None]
+    use = np.ones(len(calibration.order), bool)
+    while True:  # drop the images the adjustment cannot pose (the reference stays)
+        strong = (V & use[:, None]).sum(axis=0) >= 3
+        weak = use & ((V & strong[None]).sum(axis=1) < 3)
+        weak[0] = False
+        if not weak.any():
+            break
+        use &= ~weak
+    images = np.asarray(calibration.order)[use]
+    P, V = P[use], V[use]
+    pix = np.flatnonzero(V.any(axis=0))
+    pj, k = np.nonzero(V[:, pix])
+    rays = Rays(calibration.rays.origins[pix], calibration.rays.directions[pix])
+    poses = calibration.ref_from_object[images]
+    centre = calibration.centre if calibration.model == "central" else None
+    return select_camera_model(rays, Pose(poses.R, poses.t, check=False), k, pj, P[pj, pix[k]], centre=centre,
+                               options=options)
 
 
 def format_model_selection(result: ModelSelectionResult, *, scene_size: float | None = None) -> str:
