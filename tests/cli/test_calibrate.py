@@ -25,3 +25,28 @@ def test_calibrate_bad_arguments(tmp_path, capsys):
     assert "--images must be >= 3" in capsys.readouterr().err
     assert main(["calibrate", "--device", "nope", "--out", str(tmp_path)]) == 2
     assert "pinhole" in capsys.readouterr().err  # the error lists the device names
+
+
+def test_calibrate_both_models_prints_the_model_selection(tmp_path, capsys):
+    out = tmp_path / "both"
+    assert main(["calibrate", "--images", "8", "--step", "8", "--out", str(out), "--quiet", "--no-figure"]) == 0
+    text = capsys.readouterr().out
+    assert "fisheye (C)" in text and "fisheye (NC)" in text
+    # the selection follows the two Table 3 rows
+    assert text.index("fisheye (NC)") < text.index("Model selection") < text.index("ground truth")
+    assert "RMS held-out" in text and "BIC" in text and "selected: by prediction" in text
+    sel = json.loads((out / "report.json").read_text())["model_selection"]
+    assert sel["success"] and sel["by_prediction"] in ("central", "noncentral")
+    for model in ("central", "noncentral"):
+        assert sel[model]["holdout_rms"] > 0 and sel[model]["n_params"] > 0
+    # the simulated fisheye is central: held-out prediction and BIC say so
+    assert sel["by_prediction"] == "central" and sel["by_bic"] == "central"
+    assert sel["holdout_observations"] > 0
+
+
+def test_calibrate_single_model_has_no_selection(tmp_path, capsys):
+    out = tmp_path / "one"
+    assert main(["calibrate", "--images", "6", "--step", "10", "--model", "central", "--out", str(out), "--quiet",
+                 "--no-figure"]) == 0
+    assert "Model selection" not in capsys.readouterr().out
+    assert "model_selection" not in json.loads((out / "report.json").read_text())

@@ -11,7 +11,8 @@ SYNOPSIS
 
 OUTPUT (in --out, default ./raycam-calibration)
     camera_<model>.json + .npz   the calibrated GenericCamera (rays in the reference object frame)
-    report.json                  Table 3 statistics, per-image RMS, history, ground-truth errors
+    report.json                  Table 3 statistics, per-image RMS, history, ground-truth errors,
+                                 and (--model both) the central/non-central model selection
     coverage.png                 the regions covered by the object in each image (seed Fig. 2)
 """
 
@@ -74,6 +75,31 @@ def _write_json(path: Path, payload: dict) -> None:
     os.replace(tmp, path)
 
 
+def _model_selection(cals: dict, corr, *, quiet: bool) -> tuple[str, dict] | None:
+    """Central versus non-central (raycam.calib.select_camera_model_from) from the better-fitting
+    successful calibration: the table to print and the report.json entry; None if neither worked."""
+    from ..calib import format_model_selection, select_camera_model_from
+
+    ok = [c for c in (cals["noncentral"], cals["central"]) if c.success]
+    if not ok:
+        return None
+    start = ok[0]
+    if not quiet:
+        print(f"[raycam calibrate] model selection from the {start.model} calibration", file=sys.stderr, flush=True)
+    try:
+        res = select_camera_model_from(start, corr)
+    except ValueError as exc:  # too few usable images
+        return f"not available: {exc}", {"success": False, "diagnosis": str(exc)}
+    size = start.statistics.scene_size
+    entry = {"success": True, "start": start.model, "by_prediction": res.by_prediction, "by_bic": res.by_bic,
+             "by_aic": res.by_aic, "holdout_observations": res.holdout_observations,
+             "skipped_folds": list(res.skipped_folds), "scene_size": size}
+    for s in (res.central, res.non_central):
+        entry[s.model] = {"n_params": s.n_params, "n_residuals": s.n_residuals, "rss": s.rss, "rms": s.rms,
+                          "holdout_rms": s.holdout_rms, "aic": s.aic, "bic": s.bic}
+    return format_model_selection(res, scene_size=size), entry
+
+
 def run(args: argparse.Namespace) -> int:
     from .. import __version__
     from ..calib.pipeline import CalibrationOptions, calibrate
@@ -101,8 +127,9 @@ def run(args: argparse.Namespace) -> int:
     report = {"generated_by": f"raycam {__version__} on {time.strftime('%Y-%m-%d %H:%M:%S')}: "
                                         f"{' '.join(sys.argv)}", "input": dict(corr.metadata), "models": {}}
     last = None
+    cals = {}
     for model in models:
-        cal = calibrate(corr, model=model, options=opts)
+        cal = cals[model] = calibrate(corr, model=model, options=opts)
         entry = {"success": cal.success, "status": cal.status, "diagnosis": cal.diagnosis, "summary": cal.summary(),
                  "history": list(cal.history)}
         if cal.success:
@@ -116,6 +143,9 @@ def run(args: argparse.Namespace) -> int:
         if dev is not None:
             entry["errors_vs_truth"] = calibration_errors(cal, corr, dev, poses)
         report["models"][model] = entry
+    selection = _model_selection(cals, corr, quiet=args.quiet) if args.model == "both" else None
+    if selection is not None:
+        report["model_selection"] = selection[1]
     _write_json(out / "report.json", report)
     figure = last is not None and not args.no_figure
     if figure:
@@ -138,6 +168,10 @@ def run(args: argparse.Namespace) -> int:
             print(f"{label + ' (' + tag + ')':<28}{e['images']:>8d}{e['rays']:>8d}{e['points']:>8d}{e['rms_percent']:>10.3f}")
         else:
             print(f"{label + ' (' + tag + ')':<28}  failed: {e['status']}")
+    if selection is not None:
+        print("\nModel selection (RMS ray-point distance of held-out images with re-estimated poses; "
+              "AIC/BIC of the full fit; lower is better)")
+        print(selection[0])
     if dev is not None:
         print(f"\nErrors against the ground truth of the simulated {label}")
         print(f"{'model':<12}{'rays':>7}{'posed':>7}{'ray angle (deg)':>22}{'ray-point dist':>18}{'pose rot (deg)':>18}{'pose trans':>14}")
