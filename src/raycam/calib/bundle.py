@@ -373,7 +373,12 @@ def anchor_origins(origins: NDArray[np.float64], directions: NDArray[np.float64]
 
 
 def _refit_sparse_rays(central: bool, O, counts, ray_index, X, d_in, in_bundle, out_o, out_d) -> None:
-    """Rays below the adjustment's observation count, fitted from the posed points ``X`` (M,3)."""
+    """Rays below the adjustment's observation count, fitted from the posed points ``X`` (M,3):
+    a non-central ray with 2 points becomes the line through them (oriented as ``d_in``), a
+    central ray with 1 point the line from O through it (:func:`._common.fit_lines`,
+    :func:`._common.fit_central`); coincident points (or a point at O) give no ray."""
+    from ._common import fit_central, fit_lines
+
     need = 1 if central else 2
     sparse = ~in_bundle & (counts == need)
     if not np.any(sparse):
@@ -381,23 +386,20 @@ def _refit_sparse_rays(central: bool, O, counts, ray_index, X, d_in, in_bundle, 
     sel = np.flatnonzero(sparse[ray_index])
     order = sel[np.argsort(ray_index[sel], kind="stable")]
     ids = ray_index[order[::need]]
+    Xd = X[order].reshape(-1, need, 3).transpose(1, 0, 2)  # (need, rays, 3): each ray's points
+    V = np.ones(Xd.shape[:2], bool)
     if central:
-        d = X[order] - O
-        origin = np.broadcast_to(O, d.shape)
+        origin, d, _ = fit_central(Xd, V, O)
+        spread = np.linalg.norm(Xd[0] - O, axis=1)
+        scale = np.linalg.norm(O)
     else:
-        a, b = X[order[0::2]], X[order[1::2]]
-        d = b - a
+        origin, d, _ = fit_lines(Xd, V)
         d = d * np.where(np.einsum("ij,ij->i", d, d_in[ids]) < 0, -1.0, 1.0)[:, None]
-        origin = a
-    n = np.linalg.norm(d, axis=1)
-    good = n > 1e-12 * (1.0 + np.linalg.norm(origin, axis=1))
-    d = d[good] / n[good, None]
-    origin = origin[good]
-    ids = ids[good]
-    if not central:
-        origin = origin - np.einsum("ij,ij->i", origin, d)[:, None] * d
-    out_o[ids] = origin
-    out_d[ids] = d
+        spread = np.linalg.norm(Xd[1] - Xd[0], axis=1)
+        scale = np.linalg.norm(Xd[0], axis=1)
+    good = spread > 1e-12 * (1.0 + scale)
+    out_o[ids[good]] = origin[good]
+    out_d[ids[good]] = d[good]
 
 
 @dataclass(frozen=True)
