@@ -354,6 +354,7 @@ def test_bad_input(rng):
         refine_ray_point(args[0], args[1], pb.ray_index[keep], pb.pose_index[keep], pb.object_points[keep])
     with pytest.raises(ValueError, match="RayPointOptions: model must be one of"):
         RayPointOptions(model="axial")
+    assert RayPointOptions(model="non-central").model == "noncentral"  # the former spelling
     with pytest.raises(ValueError, match="RayPointOptions: loss_scale must be finite and positive"):
         RayPointOptions(loss_scale=0.0)
     with pytest.raises(ValueError, match="RayPointOptions: max_iterations"):

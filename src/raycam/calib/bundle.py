@@ -76,7 +76,8 @@ class RayPointOptions:
     """Options of :func:`refine_ray_point`.
 
     Attributes:
-        model: ``"noncentral"`` (free 4-DOF lines) or ``"central"`` (rays through one centre).
+        model: ``"noncentral"`` (free 4-DOF lines) or ``"central"`` (rays through one centre);
+            the former spelling ``"non-central"`` is accepted and stored as ``"noncentral"``.
         loss: ``"squared"``, ``"huber"`` or ``"cauchy"`` on the ray-point distance.
         loss_scale: the robust kernel's scale k, in the unit of the object (distance at which
             Huber turns linear; Cauchy's half-weight distance).
@@ -102,6 +103,8 @@ class RayPointOptions:
     def __post_init__(self) -> None:
         fn = "RayPointOptions"
         check_options(self)
+        if self.model == "non-central":  # the former spelling, still used by capture/real.py
+            object.__setattr__(self, "model", "noncentral")
         check_choice(fn, "model", self.model, MODELS)
         check_choice(fn, "loss", self.loss, LOSSES)
         check_positive(fn, "loss_scale", self.loss_scale)

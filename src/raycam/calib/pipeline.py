@@ -433,6 +433,8 @@ def calibrate(corr, *, model: Model = "noncentral", options: CalibrationOptions 
             lin, initial = res, cand
             break
     if lin is None:
+        # any candidate that reports a central or axial nullity (and none calibrated): the
+        # others (too few shared pixels, rank deficient) say nothing against a central start
         central_like = [st for _, st in tried if st in _USE_CENTRAL_START]
         if model == "noncentral" and central_like:
             _log(opts, f"the non-central linear method reports {central_like[0]}: starting from the central model")
