@@ -6,9 +6,11 @@
    cameras and planar grids), then a ray-point bundle adjustment of that subset.
 2. Alternate, until no image is left: (a) the pose of the image with the most already
    calibrated pixels, by LO-RANSAC over the generalized 3-point pose
-   (:func:`raycam.pose.estimate_absolute_pose`); (b) rays for the pixels that are now seen in
-   enough posed images (non-central: a line fit to >= 2 points; central: a line through the
-   optical centre from >= 1 point), re-fitting the rays that gained observations;
+   (:func:`raycam.pose.estimate_absolute_pose`; a pose with too few inliers, or optionally a
+   large RMS, is rejected and the image tried again after the next added image); (b) rays for
+   the pixels that are now seen in enough posed images (non-central: a line fit to >= 2
+   points, oriented as a half-ray from the camera; central: a line through the optical centre
+   from >= 1 point), re-fitting the rays that gained observations;
    (c) a bundle adjustment over everything posed so far (without it the note measured a
    15 degree drift on a 9-image non-central chain).
 3. A final bundle adjustment (optionally robust) and the seed's Table 3 statistics.
