@@ -191,7 +191,7 @@ def test_gauge_six_dimensional_when_pose0_free(rng, central):
 def solve(pb, central, **opts):
     return refine_ray_point(pb.rays_start, pb.poses_start, pb.ray_index, pb.pose_index, pb.object_points,
                             centre=pb.rays_start.origins[0] if central else None,
-                            options=RayPointOptions(model="central" if central else "non-central", **opts))
+                            options=RayPointOptions(model="central" if central else "noncentral", **opts))
 
 
 def ray_errors(rays, truth):
@@ -354,6 +354,7 @@ def test_bad_input(rng):
         refine_ray_point(args[0], args[1], pb.ray_index[keep], pb.pose_index[keep], pb.object_points[keep])
     with pytest.raises(ValueError, match="RayPointOptions: model must be one of"):
         RayPointOptions(model="axial")
+    assert RayPointOptions(model="non-central").model == "noncentral"  # the former spelling
     with pytest.raises(ValueError, match="RayPointOptions: loss_scale must be finite and positive"):
         RayPointOptions(loss_scale=0.0)
     with pytest.raises(ValueError, match="RayPointOptions: max_iterations"):

@@ -11,7 +11,7 @@ rays are in the reference frame; pose 0 is held fixed and so defines the referen
 SE(3) gauge; there is no scale gauge since object coordinates are metric).
 
 Models:
-    * ``"non-central"``: every ray is a free line (4 DOF: direction on S^2, a point on the
+    * ``"noncentral"``: every ray is a free line (4 DOF: direction on S^2, a point on the
       line perpendicular to it). Only rays with >= 3 observations enter the adjustment (with 2
       the line passes through both points: zero residual, no constraint on the poses).
     * ``"central"``: all rays pass through a common centre O (2 DOF per ray + 3 for O). Only
@@ -57,11 +57,11 @@ __all__ = [
     "target_chain",
 ]
 
-Model = Literal["non-central", "central"]
-MODELS = ("non-central", "central")
+Model = Literal["noncentral", "central"]
+MODELS = ("noncentral", "central")
 LOSSES = {"squared": 0, "huber": 1, "cauchy": 2}
 #: Observations a ray needs to enter the adjustment, per model.
-MIN_OBSERVATIONS = {"non-central": 3, "central": 2}
+MIN_OBSERVATIONS = {"noncentral": 3, "central": 2}
 _STATUS = {
     0: "max_iterations",
     1: "converged_function",
@@ -76,7 +76,8 @@ class RayPointOptions:
     """Options of :func:`refine_ray_point`.
 
     Attributes:
-        model: ``"non-central"`` (free 4-DOF lines) or ``"central"`` (rays through one centre).
+        model: ``"noncentral"`` (free 4-DOF lines) or ``"central"`` (rays through one centre);
+            the former spelling ``"non-central"`` is accepted and stored as ``"noncentral"``.
         loss: ``"squared"``, ``"huber"`` or ``"cauchy"`` on the ray-point distance.
         loss_scale: the robust kernel's scale k, in the unit of the object (distance at which
             Huber turns linear; Cauchy's half-weight distance).
@@ -90,7 +91,7 @@ class RayPointOptions:
         initial_damping: initial Levenberg-Marquardt mu (relative to diag(J^T J)).
     """
 
-    model: Model = "non-central"
+    model: Model = "noncentral"
     loss: Literal["squared", "huber", "cauchy"] = "squared"
     loss_scale: float = 1.0
     max_iterations: int = 100
@@ -102,6 +103,8 @@ class RayPointOptions:
     def __post_init__(self) -> None:
         fn = "RayPointOptions"
         check_options(self)
+        if self.model == "non-central":  # the former spelling, still used by capture/real.py
+            object.__setattr__(self, "model", "noncentral")
         check_choice(fn, "model", self.model, MODELS)
         check_choice(fn, "loss", self.loss, LOSSES)
         check_positive(fn, "loss_scale", self.loss_scale)
@@ -373,7 +376,12 @@ def anchor_origins(origins: NDArray[np.float64], directions: NDArray[np.float64]
 
 
 def _refit_sparse_rays(central: bool, O, counts, ray_index, X, d_in, in_bundle, out_o, out_d) -> None:
-    """Rays below the adjustment's observation count, fitted from the posed points ``X`` (M,3)."""
+    """Rays below the adjustment's observation count, fitted from the posed points ``X`` (M,3):
+    a non-central ray with 2 points becomes the line through them (oriented as ``d_in``), a
+    central ray with 1 point the line from O through it (:func:`._common.fit_lines`,
+    :func:`._common.fit_central`); coincident points (or a point at O) give no ray."""
+    from ._common import fit_central, fit_lines
+
     need = 1 if central else 2
     sparse = ~in_bundle & (counts == need)
     if not np.any(sparse):
@@ -381,23 +389,20 @@ def _refit_sparse_rays(central: bool, O, counts, ray_index, X, d_in, in_bundle, 
     sel = np.flatnonzero(sparse[ray_index])
     order = sel[np.argsort(ray_index[sel], kind="stable")]
     ids = ray_index[order[::need]]
+    Xd = X[order].reshape(-1, need, 3).transpose(1, 0, 2)  # (need, rays, 3): each ray's points
+    V = np.ones(Xd.shape[:2], bool)
     if central:
-        d = X[order] - O
-        origin = np.broadcast_to(O, d.shape)
+        origin, d, _ = fit_central(Xd, V, O)
+        spread = np.linalg.norm(Xd[0] - O, axis=1)
+        scale = np.linalg.norm(O)
     else:
-        a, b = X[order[0::2]], X[order[1::2]]
-        d = b - a
+        origin, d, _ = fit_lines(Xd, V)
         d = d * np.where(np.einsum("ij,ij->i", d, d_in[ids]) < 0, -1.0, 1.0)[:, None]
-        origin = a
-    n = np.linalg.norm(d, axis=1)
-    good = n > 1e-12 * (1.0 + np.linalg.norm(origin, axis=1))
-    d = d[good] / n[good, None]
-    origin = origin[good]
-    ids = ids[good]
-    if not central:
-        origin = origin - np.einsum("ij,ij->i", origin, d)[:, None] * d
-    out_o[ids] = origin
-    out_d[ids] = d
+        spread = np.linalg.norm(Xd[1] - Xd[0], axis=1)
+        scale = np.linalg.norm(Xd[0], axis=1)
+    good = spread > 1e-12 * (1.0 + scale)
+    out_o[ids[good]] = origin[good]
+    out_d[ids[good]] = d[good]
 
 
 @dataclass(frozen=True)
@@ -422,6 +427,15 @@ class RayPointProblem:
     pose_index: NDArray[np.int64]
     object_points: NDArray[np.float64]
     size: tuple[float, float]
+
+    def correspondences(self):
+        """The observations as a :class:`raycam.capture.Correspondences` (planar target; pixel
+        id = ray index), the input of :func:`raycam.calib.calibrate`."""
+        from ..capture import Correspondences, ImageCorrespondences
+
+        images = tuple(ImageCorrespondences(self.ray_index[self.pose_index == j], self.object_points[self.pose_index == j])
+                       for j in range(len(self.poses_true)))
+        return Correspondences(images, len(self.rays_true), planar=True)
 
 
 def _rotate_by(rng: np.random.Generator, v: NDArray[np.float64], angle: float) -> NDArray[np.float64]:
