@@ -1,0 +1,183 @@
+"""Seed Table 4: circle fits to grid points on a turntable, central against non-central model.
+
+A grid on a turntable is imaged at several turntable positions: its poses are rotations
+about one fixed (vertical) axis, so each grid point moves on a circle in 3D. The device is
+calibrated from a separate session (both models); then the pose of every turntable grid is
+estimated from the calibrated rays alone (:func:`raycam.pose.estimate_absolute_pose`, a
+prediction, not a fit), one grid point is mapped by the estimated poses, and a least-squares
+circle is fitted to its positions (:func:`raycam.experiments.common.fit_circle_3d`). The RMS
+of the fit is given relative to the scene size (largest distance between calibration-grid
+points), in percent, as in the seed.
+
+The turntable: its axis is the device axis most perpendicular to the viewing direction of the
+grid (camera y for the fisheye, the mirror axis z for the catadioptric devices), through a
+point one grid radius behind the grid's centre; the grid starts at the pose of the first
+calibration image and turns over +-35 degrees.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..geometry import Pose, so3_exp
+from .common import fit_circle_3d, markdown_table, percent, simulate_calibration
+
+__all__ = ["DEVICES", "turntable_poses", "turntable_errors", "run", "format_table", "to_markdown", "plot"]
+
+#: (label, device, calibration images, turntable grids) as in the seed's Table 4
+DEVICES = (("Fisheye", "fisheye", 16, 14), ("Spherical", "spherical-mirror", 16, 19),
+           ("Hyperbolic (misaligned)", "hyperbolic-mirror-misaligned", 16, 12))
+QUICK_DEVICES = (("Spherical", "spherical-mirror", 8, 7),)
+MAX_TURN_RAD = np.radians(35.0)
+
+
+def turntable_poses(cam_from_target0: Pose, target, n: int, *, max_turn_rad: float = MAX_TURN_RAD,
+                    radius: float | None = None) -> tuple[list[Pose], np.ndarray, np.ndarray]:
+    """``n`` poses ``cam_from_target`` of the grid on a turntable, and the axis (point, direction).
+
+    Pose k is ``Rot(axis, theta_k) o cam_from_target0`` with ``theta_k`` evenly spread over
+    ``[-max_turn_rad, max_turn_rad]``; the axis passes ``radius`` (default: the grid radius)
+    behind the grid centre along the viewing direction, along the camera axis most
+    perpendicular to it.
+    """
+    c0 = cam_from_target0.apply(target.center)
+    view = c0 / np.linalg.norm(c0)
+    e = np.eye(3)[int(np.argmin(np.abs(view)))]
+    axis = e - (e @ view) * view
+    axis /= np.linalg.norm(axis)
+    point = c0 + (target.radius if radius is None else radius) * view
+    poses = []
+    for th in np.linspace(-max_turn_rad, max_turn_rad, n):
+        Ra = so3_exp(th * axis)
+        poses.append(Pose(Ra @ cam_from_target0.R, Ra @ (cam_from_target0.t - point) + point, check=False))
+    return poses, point, axis
+
+
+def turntable_errors(cal, corr, tt_obs, target, point_index: int, *, max_angle_rad: float = 0.01,
+                     min_pixels: int = 20) -> dict:
+    """Poses of the turntable grids from the calibrated rays, and the circle fit of one point.
+
+    Args:
+        cal: a :class:`raycam.calib.pipeline.Calibration`; corr: its correspondences.
+        tt_obs: dense :class:`raycam.sim.Observation` of the turntable grids (same pixel grid).
+        target: the grid; point_index: the grid point whose circle is fitted.
+
+    Returns:
+        dict: ``ref_from_grid`` (list of Pose or None per grid), ``positions`` ((k,3) of the
+        point for the posed grids), ``circle`` (:class:`CircleFit` or None), ``grids`` (posed).
+    """
+    from ..pose import AbsolutePoseOptions, estimate_absolute_pose
+
+    width = int(corr.metadata["width"])
+    index = {int(v * width + u): i for i, (u, v) in enumerate(corr.pixel_positions.astype(np.int64))}
+    o, d, ok = cal.rays.origins, cal.rays.directions, cal.valid
+    poses = []
+    for ob in tt_obs:
+        idx = np.array([index.get(int(p), -1) for p in ob.pixel_ids], dtype=np.int64)
+        sel = idx >= 0
+        sel[sel] = ok[idx[sel]]
+        if sel.sum() < min_pixels:
+            poses.append(None)
+            continue
+        res = estimate_absolute_pose(o[idx[sel]], d[idx[sel]], ob.points_target[sel],
+                                     AbsolutePoseOptions(max_angle_rad=max_angle_rad, seed=ob.image_index))
+        poses.append(res.cam_from_world if res.success else None)
+    X = np.array([p.apply(target.points[point_index]) for p in poses if p is not None]).reshape(-1, 3)
+    circle = fit_circle_3d(X) if len(X) >= 3 else None
+    return dict(ref_from_grid=poses, positions=X, circle=circle, grids=len(X))
+
+
+def run(*, quick: bool = False, seed: int = 0, noise_px: float = 0.2) -> list[dict]:
+    """One row per device and model: grids posed, circle RMS (% of scene), pose errors vs truth."""
+    from .. import sim
+    from ..calib.pipeline import calibrate
+
+    rows = []
+    for label, name, n_cal, n_tt in (QUICK_DEVICES if quick else DEVICES):
+        rng = np.random.default_rng(seed)
+        step = 6 if quick else 4
+        run_ = simulate_calibration(name, n_cal, noise_px, rng, step=step)
+        tt, _, _ = turntable_poses(run_.poses[0], run_.target, n_tt)
+        tt_obs = sim.observe(run_.dev, run_.target, tt, rng, dense=True, step=step, pixel_noise_px=noise_px)
+        point = int(np.argmax(np.linalg.norm(run_.target.points - run_.target.center, axis=1)))  # a corner
+        for model in ("central", "noncentral"):
+            cal = calibrate(run_.corr, model=model)
+            row = dict(camera=label, device=name, model=model, noise_px=noise_px, success=cal.success,
+                       status=cal.status, grids=0, circle_rms_percent=None, rotation_deg=None,
+                       rotation_max_deg=None, positions=None, circle=None, ba_rms_percent=None)
+            if cal.success:
+                e = turntable_errors(cal, run_.corr, tt_obs, run_.target, point)
+                ref = run_.poses[cal.reference_image]
+                rot = [np.degrees((ref.inverse() @ t).distance_to(p)[0]) for t, p in zip(tt, e["ref_from_grid"])
+                       if p is not None]
+                size = cal.statistics.scene_size
+                row.update(grids=e["grids"], positions=e["positions"], circle=e["circle"],
+                           ba_rms_percent=cal.statistics.rms_percent,
+                           circle_rms_percent=None if e["circle"] is None else percent(e["circle"].rms, size),
+                           rotation_deg=float(np.median(rot)) if rot else None,
+                           rotation_max_deg=float(np.max(rot)) if rot else None)
+            rows.append(row)
+    return rows
+
+
+def _by_device(rows):
+    out = {}
+    for r in rows:
+        out.setdefault(r["camera"], {})[r["model"]] = r
+    return out
+
+
+def format_table(rows: list[dict]) -> str:
+    lines = [f"{'Camera':<26}{'Grids':>6}{'Central':>10}{'Non-Central':>13}   | pose rot. median / max vs truth (deg): C, NC"]
+    for cam, m in _by_device(rows).items():
+        c, nc = m.get("central"), m.get("noncentral")
+        f = (lambda r: "failed" if r is None or r["circle_rms_percent"] is None else f"{r['circle_rms_percent']:.3f}")
+        g = (lambda r: "-" if r is None or r["rotation_deg"] is None else
+             f"{r['rotation_deg']:.3f} / {r['rotation_max_deg']:.2f}")
+        lines.append(f"{cam:<26}{max(c['grids'], nc['grids']):>6d}{f(c):>10}{f(nc):>13}   | {g(c)}, {g(nc)}"
+                     f"  (grids posed C {c['grids']}, NC {nc['grids']})")
+    return "\n".join(lines)
+
+
+def to_markdown(rows: list[dict]) -> str:
+    body = []
+    for cam, m in _by_device(rows).items():
+        c, nc = m["central"], m["noncentral"]
+        body.append([cam, f"{c['grids']} / {nc['grids']}", c["circle_rms_percent"], nc["circle_rms_percent"],
+                     None if c["rotation_deg"] is None else f"{c['rotation_deg']:.3g} / {c['rotation_max_deg']:.3g}",
+                     None if nc["rotation_deg"] is None else f"{nc['rotation_deg']:.3g} / {nc['rotation_max_deg']:.3g}",
+                     c["ba_rms_percent"], nc["ba_rms_percent"]])
+    return markdown_table(["Camera", "Grids posed (C / NC)", "Central circle RMS (%)", "Non-Central circle RMS (%)",
+                           "C pose rot. median / max (deg)", "NC pose rot. median / max (deg)", "C BA RMS (%)",
+                           "NC BA RMS (%)"], body)
+
+
+def plot(rows: list[dict], path) -> None:
+    """Recovered positions of the grid point and the fitted circles (seed Fig. 3, bottom right)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    devs = _by_device(rows)
+    fig = plt.figure(figsize=(4.2 * len(devs), 4))
+    for k, (cam, m) in enumerate(devs.items()):
+        ax = fig.add_subplot(1, len(devs), k + 1, projection="3d")
+        for model, c in (("central", "tab:blue"), ("noncentral", "tab:orange")):
+            r = m.get(model)
+            if r is None or r["circle"] is None:
+                continue
+            X, cf = r["positions"], r["circle"]
+            ax.scatter(*X.T, color=c, s=10, label=f"{model}: RMS {r['circle_rms_percent']:.2f} %")
+            e1 = np.cross(cf.normal, [1.0, 0, 0] if abs(cf.normal[0]) < 0.9 else [0, 1.0, 0])
+            e1 /= np.linalg.norm(e1)
+            e2 = np.cross(cf.normal, e1)
+            t = np.linspace(0, 2 * np.pi, 200)
+            C = cf.centre + cf.radius * (np.cos(t)[:, None] * e1 + np.sin(t)[:, None] * e2)
+            ax.plot(*C.T, color=c, lw=0.8)
+        ax.set_title(cam, fontsize=9)
+        ax.legend(fontsize=7)
+    fig.suptitle("Table 4: one grid point on a turntable, positions from the estimated poses, circle fits", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
