@@ -64,7 +64,7 @@ def run(*, quick: bool = False, seed: int = 0, noise_px: float = 0.2) -> list[di
     """Table 3 for :data:`DEVICES` (``quick``: 2 small devices) at ``noise_px``."""
     rows = []
     for label, name, n, models in (QUICK_DEVICES if quick else DEVICES):
-        rows += run_device(label, name, n, models, noise_px, seed, step=8 if quick else 4)
+        rows += run_device(label, name, n, models, noise_px, seed, step=6 if quick else 4)
     return rows
 
 
