@@ -60,10 +60,10 @@ def run_device(label: str, name: str, n_images: int, models, noise_px: float, se
     return rows
 
 
-def run(*, quick: bool = False, seed: int = 0, noise_px: float = 0.2) -> list[dict]:
-    """Table 3 for :data:`DEVICES` (``quick``: 2 small devices) at ``noise_px``."""
+def run(*, quick: bool = False, seed: int = 0, noise_px: float = 0.2, devices=None) -> list[dict]:
+    """Table 3 for ``devices`` (default :data:`DEVICES`; ``quick``: 2 small ones) at ``noise_px``."""
     rows = []
-    for label, name, n, models in (QUICK_DEVICES if quick else DEVICES):
+    for label, name, n, models in devices or (QUICK_DEVICES if quick else DEVICES):
         rows += run_device(label, name, n, models, noise_px, seed, step=6 if quick else 4)
     return rows
 

@@ -87,13 +87,17 @@ def turntable_errors(cal, corr, tt_obs, target, point_index: int, *, max_angle_r
     return dict(ref_from_grid=poses, positions=X, circle=circle, grids=len(X))
 
 
-def run(*, quick: bool = False, seed: int = 0, noise_px: float = 0.2) -> list[dict]:
-    """One row per device and model: grids posed, circle RMS (% of scene), pose errors vs truth."""
+def run(*, quick: bool = False, seed: int = 0, noise_px: float = 0.2, devices=None) -> list[dict]:
+    """One row per device and model: grids posed, circle RMS (% of scene), pose errors vs truth.
+
+    ``devices``: (label, device, calibration images, turntable grids) tuples, default
+    :data:`DEVICES` (``quick``: :data:`QUICK_DEVICES`, every 6th pixel).
+    """
     from .. import sim
     from ..calib.pipeline import calibrate
 
     rows = []
-    for label, name, n_cal, n_tt in (QUICK_DEVICES if quick else DEVICES):
+    for label, name, n_cal, n_tt in devices or (QUICK_DEVICES if quick else DEVICES):
         rng = np.random.default_rng(seed)
         step = 6 if quick else 4
         run_ = simulate_calibration(name, n_cal, noise_px, rng, step=step)
