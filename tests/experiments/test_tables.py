@@ -73,3 +73,14 @@ def test_table5_noisy_discrepancies_are_low():
     for r in res["rows"] + res["truth"]:
         assert np.all(np.array(r["R"]) < 0.05) and np.all(np.array(r["t"]) < 3.0) and r["center"] < 5.0
     assert "R2" in table5.format_table(res) and "Center" in table5.to_markdown(res)
+
+
+def test_overlap_more_pixels_seen_three_times_helps_the_noncentral_model():
+    from raycam.experiments import overlap
+
+    rows = overlap.run(quick=True)
+    nc = {r["reach"]: r for r in rows if r["model"] == "noncentral"}
+    sparse, dense = nc[0.8], nc[0.3]
+    assert dense["seen3"] > 2 * sparse["seen3"]
+    assert dense["success"] and sparse["success"]
+    assert dense["rotation_deg"] < sparse["rotation_deg"]

@@ -9,6 +9,7 @@ SYNOPSIS
     $ raycam reproduce table4            # turntable circle fits (seed Table 4)
     $ raycam reproduce table5            # three-camera rig vs plane-based calibration (seed Table 5)
     $ raycam reproduce accuracy          # errors vs truth per device, noise-free and noisy
+    $ raycam reproduce overlap           # why the non-central model needs pixels seen >= 3 times
     $ raycam reproduce all --out docs/figures/reproduction
     $ raycam reproduce table4 --quick    # the small version run by the tests
 """
@@ -26,11 +27,12 @@ import numpy as np
 
 NAME = "reproduce"
 HELP = "reproduce the seed's experiments (Tables 3-5, accuracy per device) on the simulators"
-EXPERIMENTS = ("table3", "table4", "table5", "accuracy")
+EXPERIMENTS = ("table3", "table4", "table5", "accuracy", "overlap")
 TITLES = {"table3": "Table 3: bundle adjustment statistics, central (C) vs non-central (NC)",
           "table4": "Table 4: RMS of circle fits to a grid point on a turntable (% of scene size)",
           "table5": "Table 5: three-camera rig as one non-central camera vs plane-based calibration",
-          "accuracy": "Calibration accuracy per device against the ground truth"}
+          "accuracy": "Calibration accuracy per device against the ground truth",
+          "overlap": "Session overlap and the non-central model (a measured limitation)"}
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

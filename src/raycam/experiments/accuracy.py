@@ -18,24 +18,29 @@ from .table3 import run_device
 __all__ = ["DEVICES", "run", "format_table", "to_markdown", "plot"]
 
 #: (device, images): every calibratable device with a 12 x 9 grid session
-DEVICES = (("pinhole", 6), ("fisheye", 16), ("fisheye-noncentral", 16), ("spherical-mirror", 16),
-           ("hyperbolic-mirror", 16), ("hyperbolic-mirror-misaligned", 16), ("parabolic-mirror", 16),
-           ("stereo-rig", 6), ("three-camera-rig", 6))
+DEVICES = (("pinhole", 6), ("fisheye", 24), ("fisheye-noncentral", 24), ("spherical-mirror", 24),
+           ("hyperbolic-mirror", 24), ("hyperbolic-mirror-misaligned", 24), ("parabolic-mirror", 24),
+           ("stereo-rig", 6), ("three-camera-rig", 3))
 QUICK_DEVICES = (("pinhole", 4),)
 NOISES_PX = (0.0, 0.2)
 
 
 def run(*, quick: bool = False, seed: int = 0, noises_px=NOISES_PX) -> list[dict]:
     """Rows of :func:`raycam.experiments.table3.run_device` for every device, noise and model."""
-    from .sessions import calibration_session
     from .. import sim
-    from .common import GRID
+    from .common import GRID, REACH
+    from .sessions import calibration_session
+    from .table5 import RIGS, rig_poses
 
     rows = []
     for name, n in (QUICK_DEVICES if quick else DEVICES):
         rng = np.random.default_rng(seed)
         try:
-            poses = calibration_session(sim.device(name), sim.PlanarGrid(**GRID), n, rng)
+            if name in RIGS:
+                poses = rig_poses(n, rng, sim.PlanarGrid(**GRID))
+            else:
+                poses = calibration_session(sim.device(name), sim.PlanarGrid(**GRID), n, rng, reach=REACH,
+                                            n_initial=min(4, n))
         except ValueError as exc:  # no session for this device
             rows.append(dict(camera=name, device=name, model="-", noise_px=None, success=False,
                              status=f"no session: {exc}"))

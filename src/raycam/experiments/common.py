@@ -18,6 +18,11 @@ __all__ = ["SimulatedRun", "simulate_calibration", "fit_circle_3d", "CircleFit",
 
 #: the calibration grid of every experiment: 12 x 9 corners, 3 cm apart (0.39 x 0.30 m board)
 GRID = dict(nx=12, ny=9, spacing=0.03)
+#: session overlap of the experiments (``calibration_session(reach=...)``): a new grid centre
+#: within 0.3 image radii of a used one, so that most pixels see >= 3 grids. The session's
+#: default 0.8 leaves most pixels seen once or twice, which starves the non-central model
+#: (a line through 2 points fits exactly); see :mod:`raycam.experiments.overlap`.
+REACH = 0.3
 
 
 @dataclass(frozen=True, eq=False)
@@ -40,7 +45,7 @@ class SimulatedRun:
 
 
 def simulate_calibration(name: str, n_images: int, noise_px: float, rng: np.random.Generator, *,
-                         step: int = 4, poses: list[Pose] | None = None) -> SimulatedRun:
+                         step: int = 4, poses: list[Pose] | None = None, reach: float = REACH) -> SimulatedRun:
     """A calibration session of the simulated device ``name`` (grid swept across the field of view).
 
     Args:
@@ -50,6 +55,7 @@ def simulate_calibration(name: str, n_images: int, noise_px: float, rng: np.rand
         rng: the random generator.
         step: calibrate every ``step``-th pixel.
         poses: explicit ``cam_from_target`` poses instead of a session.
+        reach: overlap of the session (see :data:`REACH`).
     """
     from .. import sim
     from ..capture.simulated import correspondences_from_observations
@@ -58,7 +64,7 @@ def simulate_calibration(name: str, n_images: int, noise_px: float, rng: np.rand
     dev = sim.device(name)
     target = sim.PlanarGrid(**GRID)
     if poses is None:
-        poses = calibration_session(dev, target, n_images, rng, n_initial=min(4, n_images))
+        poses = calibration_session(dev, target, n_images, rng, n_initial=min(4, n_images), reach=reach)
     obs = sim.observe(dev, target, poses, rng, dense=True, step=step, pixel_noise_px=noise_px)
     meta = {"device": name, "noise_px": noise_px, "step": step, "width": dev.width, "height": dev.height}
     corr = correspondences_from_observations(obs, dev.width, planar=True, metadata=meta)

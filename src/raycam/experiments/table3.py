@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .common import markdown_table, simulate_calibration
+from .common import GRID, markdown_table, simulate_calibration
 
 __all__ = ["DEVICES", "run_device", "run", "format_table", "to_markdown", "plot"]
 
@@ -21,7 +21,7 @@ DEVICES = (
     ("Fisheye", "fisheye", 23, ("central", "noncentral")),
     ("Sphere", "spherical-mirror", 24, ("central", "noncentral")),
     ("Hyperbolic (misaligned)", "hyperbolic-mirror-misaligned", 24, ("central", "noncentral")),
-    ("Multi-Cam", "three-camera-rig", 3, ("noncentral",)),
+    ("Multi-Cam", "three-camera-rig", 3, ("noncentral",)),  # the grid poses of Table 5
 )
 QUICK_DEVICES = (("Pinhole", "pinhole", 3, ("central", "noncentral")),
                  ("Sphere", "spherical-mirror", 10, ("central", "noncentral")))
@@ -62,9 +62,18 @@ def run_device(label: str, name: str, n_images: int, models, noise_px: float, se
 
 def run(*, quick: bool = False, seed: int = 0, noise_px: float = 0.2, devices=None) -> list[dict]:
     """Table 3 for ``devices`` (default :data:`DEVICES`; ``quick``: 2 small ones) at ``noise_px``."""
+    from .. import sim
+    from .table5 import RIGS, rig_poses
+
     rows = []
     for label, name, n, models in devices or (QUICK_DEVICES if quick else DEVICES):
-        rows += run_device(label, name, n, models, noise_px, seed, step=6 if quick else 4)
+        step = 6 if quick else 4
+        sim_run = None
+        if name in RIGS:  # a session that sweeps the field of view does not suit a rig: Table 5's poses
+            rng = np.random.default_rng(seed)
+            poses = rig_poses(n, rng, sim.PlanarGrid(**GRID))
+            sim_run = simulate_calibration(name, n, noise_px, rng, poses=poses, step=step)
+        rows += run_device(label, name, n, models, noise_px, seed, step=step, sim_run=sim_run)
     return rows
 
 

@@ -25,9 +25,9 @@ from .common import fit_circle_3d, markdown_table, percent, simulate_calibration
 __all__ = ["DEVICES", "turntable_poses", "turntable_errors", "run", "format_table", "to_markdown", "plot"]
 
 #: (label, device, calibration images, turntable grids) as in the seed's Table 4
-DEVICES = (("Fisheye", "fisheye", 16, 14), ("Spherical", "spherical-mirror", 16, 19),
-           ("Hyperbolic (misaligned)", "hyperbolic-mirror-misaligned", 16, 12))
-QUICK_DEVICES = (("Spherical", "spherical-mirror", 8, 7),)
+DEVICES = (("Fisheye", "fisheye", 24, 14), ("Spherical", "spherical-mirror", 24, 19),
+           ("Hyperbolic (misaligned)", "hyperbolic-mirror-misaligned", 24, 12))
+QUICK_DEVICES = (("Spherical", "spherical-mirror", 10, 7),)
 MAX_TURN_RAD = np.radians(35.0)
 
 

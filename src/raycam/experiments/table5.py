@@ -26,6 +26,8 @@ from .common import GRID, markdown_table, percent, simulate_calibration
 __all__ = ["rig_poses", "plane_based", "rig_centres", "run", "format_table", "to_markdown", "plot"]
 
 DEVICE = "three-camera-rig"
+#: multi-camera devices: their grids are placed by :func:`rig_poses` (seen by every camera)
+RIGS = ("stereo-rig", "three-camera-rig")
 
 
 def _pinhole_flags() -> int:

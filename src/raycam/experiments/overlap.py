@@ -1,0 +1,88 @@
+"""Why the non-central model fails on sessions with little overlap (a measured limitation).
+
+A non-central ray is a free line (4 DOF): two object points fit it exactly, so only pixels
+seen in >= 3 images constrain it, and the points must spread along the ray. raycam's
+non-central calibration of a (nearly) central device starts from the central model and keeps
+the central ray where a pixel is seen in fewer than 3 posed images. When few pixels are seen
+3+ times, the non-central bundle adjustment is nearly free: its residual drops below the
+central one while poses drift by tens of degrees (overfitting in the strongest sense).
+
+This study calibrates the same devices from sessions of two overlaps
+(:func:`raycam.experiments.sessions.calibration_session` ``reach``: 0.8, the default of
+``raycam calibrate``, against 0.3 with more images, :data:`raycam.experiments.common.REACH`)
+and reports the share of pixels seen >= 3 times next to the errors against the truth.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .common import markdown_table, simulate_calibration
+from .table3 import run_device
+
+__all__ = ["SESSIONS", "DEVICES", "run", "format_table", "to_markdown", "plot"]
+
+#: (reach, images): the default session against the dense one
+SESSIONS = ((0.8, 16), (0.3, 24))
+DEVICES = ("fisheye", "spherical-mirror", "hyperbolic-mirror-misaligned")
+
+
+def run(*, quick: bool = False, seed: int = 0, noise_px: float = 0.2) -> list[dict]:
+    rows = []
+    for name in DEVICES[:1] if quick else DEVICES:
+        for reach, n in SESSIONS:
+            n = min(n, 12) if quick else n
+            sim_run = simulate_calibration(name, n, noise_px, np.random.default_rng(seed), reach=reach,
+                                           step=6 if quick else 4)
+            seen = sim_run.corr.dense()[1].sum(axis=0)
+            for r in run_device(name, name, n, ("central", "noncentral"), noise_px, seed, sim_run=sim_run):
+                r.update(reach=reach, seen3=float(np.mean(seen >= 3)), seen_mean=float(seen.mean()))
+                rows.append(r)
+    return rows
+
+
+def _header():
+    return ["device", "reach", "images", "pixels seen >= 3 times", "model", "BA RMS (%)",
+            "ray angle median / p90 (deg)", "pose rot. median / max (deg)"]
+
+
+def _cells(r):
+    head = [r["device"], r["reach"], r["images"] if r["success"] else None, f"{100 * r['seen3']:.0f} %", r["model"]]
+    if not r["success"]:
+        return head + [f"failed: {r['status']}", None, None]
+    return head + [f"{r['rms_percent']:.3g}", f"{r['ray_angle_deg']:.3g} / {r['ray_angle_p90_deg']:.3g}",
+                   f"{r['rotation_deg']:.3g} / {r['rotation_max_deg']:.3g}"]
+
+
+def format_table(rows: list[dict]) -> str:
+    widths = [30, 7, 8, 12, 12, 12, 22, 20]
+    lines = ["".join(f"{h[:w - 1]:<{w}}" for h, w in zip(_header(), widths))]
+    lines += ["".join(f"{'' if c is None else str(c):<{w}}" for c, w in zip(_cells(r), widths)) for r in rows]
+    return "\n".join(lines)
+
+
+def to_markdown(rows: list[dict]) -> str:
+    return markdown_table(_header(), [_cells(r) for r in rows])
+
+
+def plot(rows: list[dict], path) -> None:
+    """Median pose rotation error, C and NC, for the two overlaps."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ok = [r for r in rows if r["success"]]
+    labels = [f"{r['device']}\nreach {r['reach']}" for r in ok if r["model"] == "central"]
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    for k, (model, c) in enumerate((("central", "tab:blue"), ("noncentral", "tab:orange"))):
+        vals = [max(r["rotation_deg"], 1e-12) for r in ok if r["model"] == model]
+        ax.bar(np.arange(len(vals)) + 0.4 * k - 0.2, vals, width=0.4, color=c, label=model)
+    ax.set_xticks(range(len(labels)), labels, fontsize=7)
+    ax.set_yscale("log")
+    ax.set_ylabel("median pose rotation error (deg)")
+    ax.legend(fontsize=7)
+    ax.set_title("session overlap and the non-central model (noise 0.2 px)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
