@@ -40,11 +40,12 @@ def test_turntable_poses_move_points_on_circles():
     assert np.linalg.norm(np.cross(f.centre - point, axis)) < 1e-12
 
 
-def test_table4_noise_free_central_fisheye_gives_exact_circles():
-    rows = table4.run(devices=(("Fisheye", "fisheye", 6, 5),), noise_px=0.0, quick=True)
-    c = next(r for r in rows if r["model"] == "central")
-    assert c["grids"] == 5
-    assert c["circle_rms_percent"] < 1e-7 and c["rotation_max_deg"] < 1e-6
+def test_table4_noise_free_fisheye_gives_exact_circles_with_both_models():
+    rows = table4.run(devices=(("Fisheye", "fisheye", 8, 5),), noise_px=0.0, quick=True)
+    for r in rows:
+        assert r["grids"] == 5, r["model"]
+        # also checks that non-central rays point at the scene (a flipped ray gives a 180 deg pose)
+        assert r["circle_rms_percent"] < 1e-7 and r["rotation_max_deg"] < 1e-6, r["model"]
 
 
 def test_table4_central_model_predicts_well_with_noise():

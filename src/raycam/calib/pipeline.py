@@ -221,6 +221,29 @@ def _fit_rays(model: str, Xref: NDArray[np.float64], V: NDArray[np.bool_], centr
     return o, d, ok
 
 
+def _anchor_lines(o, d, ok, X, V):
+    """Free lines as rays that start near the device and point at the scene.
+
+    A fitted line's direction has an arbitrary sign and its origin is any point of it (the
+    bundle adjustment and :func:`fit_lines` only fix the line). Each origin is moved to the
+    line's point closest to the point nearest all lines (the device's approximate centre), and
+    each direction is flipped so that the line's observed points lie ahead (positive lambda),
+    as a ray consumer (e.g. the pose solver, which rejects points behind a ray) expects.
+    """
+    from ..triangulate import triangulate_midpoint
+
+    if ok.sum() < 2:
+        return o, d
+    c, c_ok = triangulate_midpoint(o[ok][None], d[ok][None])
+    o, d = o.copy(), d.copy()
+    if c_ok[0]:
+        o[ok] += np.einsum("na,na->n", c[0] - o[ok], d[ok])[:, None] * d[ok]
+    lam = np.einsum("jna,na->n", np.where(V[..., None], X - o[None], 0.0), np.nan_to_num(d))
+    flip = ok & (lam < 0)
+    d[flip] *= -1.0
+    return o, d
+
+
 class _Session:
     """The mutable state of one calibration: poses of the posed images, centre, order."""
 
@@ -341,6 +364,8 @@ class _Session:
         # the adjustment's own rays (it re-fits those with too few observations itself)
         o[rays_idx], d[rays_idx] = ba.rays.origins, ba.rays.directions
         ok[rays_idx] = ba.valid
+        if self.model == "noncentral":
+            o, d = _anchor_lines(o, d, ok, *self.reference_points())
         out = Rays.__new__(Rays)
         out.origins, out.directions = o, d
         stats = bundle_statistics(ba, self.P[ba_images[obs_img], obs_pix], obs_img)
