@@ -44,6 +44,9 @@ _BA_MODEL = {"central": "central", "noncentral": "non-central"}
 #: an image takes part in a bundle adjustment only if it sees this many points of rays that
 #: are determined by the other images too
 MIN_BUNDLE_POINTS = 6
+#: non-central refinement of a central start: a ray seen in only 2 images keeps its free line
+#: only within this angle of the central model's ray (a 2-point line fits any pose error exactly)
+MAX_TWO_POINT_DEVIATION_RAD = 0.05
 
 
 @dataclass(frozen=True)
@@ -201,6 +204,12 @@ def choose_initial_images(valid: NDArray[np.bool_], model: str, planar: bool, *,
     return [list(k) for k, _ in best[:count]]
 
 
+def _extent(X: NDArray[np.float64], V: NDArray[np.bool_], d: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(N,) extent along each ray direction d (N,3) of its observed points X (n,N,3)."""
+    lam = np.einsum("jna,na->jn", np.where(V[..., None], X, 0.0), np.nan_to_num(d))
+    return np.where(V, lam, -np.inf).max(axis=0) - np.where(V, lam, np.inf).min(axis=0)
+
+
 def _fit_rays(model: str, Xref: NDArray[np.float64], V: NDArray[np.bool_], centre: NDArray[np.float64] | None,
               min_extent: float = 0.0):
     """Rays for every pixel from its points in the reference frame (n, N, 3).
@@ -212,9 +221,7 @@ def _fit_rays(model: str, Xref: NDArray[np.float64], V: NDArray[np.bool_], centr
         return fit_central(Xref, V, centre)
     o, d, ok = fit_lines(Xref, V, min_points=MIN_RAY_OBSERVATIONS[model])
     if min_extent > 0:
-        lam = np.einsum("jna,na->jn", np.where(V[..., None], Xref, 0.0), np.nan_to_num(d))
-        span = np.where(V, lam, -np.inf).max(axis=0) - np.where(V, lam, np.inf).min(axis=0)
-        weak = ok & ~(span >= min_extent)
+        weak = ok & ~(_extent(Xref, V, d) >= min_extent)
         ok &= ~weak
         o[weak] = np.nan
         d[weak] = np.nan
@@ -364,6 +371,17 @@ class _Session:
         # the adjustment's own rays (it re-fits those with too few observations itself)
         o[rays_idx], d[rays_idx] = ba.rays.origins, ba.rays.directions
         ok[rays_idx] = ba.valid
+        if self.fallback is not None:
+            # the adjustment fits a free line through the 2 points of a ray seen twice (exactly, so
+            # arbitrarily when one of them is off): such rays keep the central model's estimate
+            # unless their points span min_ray_extent along the line and the line stays within
+            # MAX_TWO_POINT_DEVIATION_RAD of the central ray
+            fo, fd, fok = self.fallback
+            X, Vp = self.reference_points()
+            cos = np.abs(np.einsum("na,na->n", np.nan_to_num(d), np.nan_to_num(fd)))
+            weak = (Vp.sum(axis=0) == 2) & fok & ~((_extent(X, Vp, d) >= self.min_extent)
+                                                  & (cos >= np.cos(MAX_TWO_POINT_DEVIATION_RAD)))
+            o[weak], d[weak], ok[weak] = fo[weak], fd[weak], True
         if self.model == "noncentral":
             o, d = _anchor_lines(o, d, ok, *self.reference_points())
         out = Rays.__new__(Rays)
