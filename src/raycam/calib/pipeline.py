@@ -374,13 +374,11 @@ class _Session:
         if self.fallback is not None:
             # the adjustment fits a free line through the 2 points of a ray seen twice (exactly, so
             # arbitrarily when one of them is off): such rays keep the central model's estimate
-            # unless their points span min_ray_extent along the line and the line stays within
-            # MAX_TWO_POINT_DEVIATION_RAD of the central ray
+            # unless the line stays within MAX_TWO_POINT_DEVIATION_RAD of the central ray
             fo, fd, fok = self.fallback
             X, Vp = self.reference_points()
             cos = np.abs(np.einsum("na,na->n", np.nan_to_num(d), np.nan_to_num(fd)))
-            weak = (Vp.sum(axis=0) == 2) & fok & ~((_extent(X, Vp, d) >= self.min_extent)
-                                                  & (cos >= np.cos(MAX_TWO_POINT_DEVIATION_RAD)))
+            weak = (Vp.sum(axis=0) == 2) & fok & ~(cos >= np.cos(MAX_TWO_POINT_DEVIATION_RAD))
             o[weak], d[weak], ok[weak] = fo[weak], fd[weak], True
         if self.model == "noncentral":
             o, d = _anchor_lines(o, d, ok, *self.reference_points())
