@@ -204,12 +204,6 @@ def choose_initial_images(valid: NDArray[np.bool_], model: str, planar: bool, *,
     return [list(k) for k, _ in best[:count]]
 
 
-def _extent(X: NDArray[np.float64], V: NDArray[np.bool_], d: NDArray[np.float64]) -> NDArray[np.float64]:
-    """(N,) extent along each ray direction d (N,3) of its observed points X (n,N,3)."""
-    lam = np.einsum("jna,na->jn", np.where(V[..., None], X, 0.0), np.nan_to_num(d))
-    return np.where(V, lam, -np.inf).max(axis=0) - np.where(V, lam, np.inf).min(axis=0)
-
-
 def _fit_rays(model: str, Xref: NDArray[np.float64], V: NDArray[np.bool_], centre: NDArray[np.float64] | None,
               min_extent: float = 0.0):
     """Rays for every pixel from its points in the reference frame (n, N, 3).
@@ -221,7 +215,9 @@ def _fit_rays(model: str, Xref: NDArray[np.float64], V: NDArray[np.bool_], centr
         return fit_central(Xref, V, centre)
     o, d, ok = fit_lines(Xref, V, min_points=MIN_RAY_OBSERVATIONS[model])
     if min_extent > 0:
-        weak = ok & ~(_extent(Xref, V, d) >= min_extent)
+        lam = np.einsum("jna,na->jn", np.where(V[..., None], Xref, 0.0), np.nan_to_num(d))
+        span = np.where(V, lam, -np.inf).max(axis=0) - np.where(V, lam, np.inf).min(axis=0)
+        weak = ok & ~(span >= min_extent)
         ok &= ~weak
         o[weak] = np.nan
         d[weak] = np.nan
@@ -376,7 +372,7 @@ class _Session:
             # arbitrarily when one of them is off): such rays keep the central model's estimate
             # unless the line stays within MAX_TWO_POINT_DEVIATION_RAD of the central ray
             fo, fd, fok = self.fallback
-            X, Vp = self.reference_points()
+            Vp = self.reference_points()[1]
             cos = np.abs(np.einsum("na,na->n", np.nan_to_num(d), np.nan_to_num(fd)))
             weak = (Vp.sum(axis=0) == 2) & fok & ~(cos >= np.cos(MAX_TWO_POINT_DEVIATION_RAD))
             o[weak], d[weak], ok[weak] = fo[weak], fd[weak], True
