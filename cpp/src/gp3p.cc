@@ -22,25 +22,15 @@ struct Poly {
 
 inline Poly mul(const Poly& a, const Poly& b) {
   Poly r;
-  r.deg = std::min(a.deg + b.deg, kMaxDeg);
+  r.deg = a.deg + b.deg;  // callers keep it <= kMaxDeg (the octic is the largest product)
   for (int i = 0; i <= a.deg; ++i)
-    for (int j = 0; j <= b.deg && i + j <= kMaxDeg; ++j) r.c[i + j] += a.c[i] * b.c[j];
+    for (int j = 0; j <= b.deg; ++j) r.c[i + j] += a.c[i] * b.c[j];
   return r;
 }
 
 inline void axpy(double s, const Poly& x, Poly* y) {  // y += s x
   for (int i = 0; i <= x.deg; ++i) y->c[i] += s * x.c[i];
   y->deg = std::max(y->deg, x.deg);
-}
-
-inline double horner(const double* c, int deg, double x, double* dfdx) {
-  double f = c[deg], df = 0.0;
-  for (int k = deg - 1; k >= 0; --k) {
-    df = df * x + f;
-    f = f * x + c[k];
-  }
-  *dfdx = df;
-  return f;
 }
 
 inline double max_abs(const double* c, int deg) {
@@ -71,8 +61,9 @@ struct Sturm {
       const double* b = s[len - 1];
       const int da = deg[len - 2], db = deg[len - 1];
       std::copy(a, a + da + 1, r);
+      const double inv_lead = 1.0 / b[db];
       for (int k = da; k >= db; --k) {
-        const double q = r[k] / b[db];
+        const double q = r[k] * inv_lead;
         for (int j = 0; j <= db; ++j) r[k - db + j] -= q * b[j];
         r[k] = 0.0;
       }
@@ -85,16 +76,21 @@ struct Sturm {
       normalise(len);
       ++len;
     }
-    // Coefficient-major copy zero-padded to kMaxDeg + 1 members of degree kMaxDeg:
-    // changes() evaluates all members in lock-step with fixed trip counts (vectorised).
+    // Coefficient-major copy, zero-padded to degree kMaxDeg and to kMaxDeg + 1 members (copies
+    // of the last): changes() evaluates all members in lock-step with fixed trip counts.
     for (int k = 0; k <= kMaxDeg; ++k)
-      for (int i = 0; i <= kMaxDeg; ++i) t_[k][i] = (i < len && k <= deg[i]) ? s[i][k] : 0.0;
+      for (int i = 0; i <= kMaxDeg; ++i) {
+        const int m = std::min(i, len - 1);
+        t_[k][i] = k <= deg[m] ? s[m][k] : 0.0;
+      }
   }
 
   void normalise(int i) {
     const double m = max_abs(s[i], deg[i]);
-    if (m > 0)
-      for (int k = 0; k <= deg[i]; ++k) s[i][k] /= m;
+    if (m > 0) {
+      const double inv = 1.0 / m;
+      for (int k = 0; k <= deg[i]; ++k) s[i][k] *= inv;
+    }
   }
 
   // Sign changes of the sequence at x (zeros skipped).
@@ -110,14 +106,19 @@ struct Sturm {
   int changes_at_zero() const { return count(t_[0]); }
   int changes_at_infinity() const {
     double v[kMaxDeg + 1];
-    for (int i = 0; i < len; ++i) v[i] = s[i][deg[i]];
+    for (int i = 0; i <= kMaxDeg; ++i) v[i] = s[std::min(i, len - 1)][deg[std::min(i, len - 1)]];
     return count(v);
   }
 
+  // Members beyond len are padded with copies of the last one (t_ rows), so they add no
+  // sign change and the loops have fixed trip counts.
   int count(const double* v) const {
     int c = 0, zeros = 0;
-    for (int i = 0; i + 1 < len; ++i) c += (v[i] * v[i + 1] < 0.0);
-    for (int i = 0; i < len; ++i) zeros += (v[i] == 0.0);
+    for (int i = 0; i < kMaxDeg; ++i) {
+      const double pr = v[i] * v[i + 1];
+      c += (pr < 0.0);
+      zeros += (pr == 0.0);  // (an underflowing product also takes the careful path)
+    }
     if (zeros == 0) return c;
     c = 0;  // rare: an exact zero inside the sequence, skip it
     double prev = 0.0;
@@ -130,23 +131,35 @@ struct Sturm {
   }
 };
 
-// The single root of c in (a, b] (f(a), f(b) of opposite signs or f(b) = 0): Newton with a
-// bisection safeguard.
-double polish_bracketed(const double* c, int n, double a, double b) {
+// f and f' of the polynomial c (zero-padded to degree 8; dc = its derivative, degree 7) by
+// Estrin's scheme: a shallower dependency chain than Horner's, which the Newton loop waits on.
+inline double estrin8(const double* c, const double* dc, double x, double* df) {
+  const double x2 = x * x, x4 = x2 * x2;
+  *df = ((dc[0] + dc[1] * x) + (dc[2] + dc[3] * x) * x2) +
+        ((dc[4] + dc[5] * x) + (dc[6] + dc[7] * x) * x2) * x4;
+  return ((c[0] + c[1] * x) + (c[2] + c[3] * x) * x2) +
+         ((c[4] + c[5] * x) + (c[6] + c[7] * x) * x2) * x4 + c[8] * (x4 * x4);
+}
+
+// The single root of c (padded to degree 8, dc its derivative) in (a, b] (f(a), f(b) of
+// opposite signs or f(b) = 0): Newton with a bisection safeguard.
+double polish_bracketed(const double* c, const double* dc, double a, double b) {
   double d;
-  double fa = horner(c, n, a, &d);
-  const double fb = horner(c, n, b, &d);
+  double fa = estrin8(c, dc, a, &d);
+  const double fb = estrin8(c, dc, b, &d);
   if (fb == 0.0) return b;
   if ((fa > 0) == (fb > 0)) return 0.5 * (a + b);  // even-multiplicity cluster: no sign change
   double x = 0.5 * (a + b);
   for (int it = 0; it < 100; ++it) {
     double df;
-    const double f = horner(c, n, x, &df);
+    const double f = estrin8(c, dc, x, &df);
     if (f == 0.0) return x;
     if ((f > 0) == (fa > 0)) { a = x; fa = f; } else { b = x; }
     double xn = (df != 0.0) ? x - f / df : 0.5 * (a + b);
     if (!(xn > a && xn < b)) xn = 0.5 * (a + b);
-    if (std::abs(xn - x) <= 1e-12 * std::abs(x) || b - a <= 1e-12 * std::abs(x)) return xn;
+    // Quadratic convergence: after a step below 1e-9 |x| the new iterate is accurate to
+    // ~1e-18 |x| (the depth Newton in gp3p finishes anyway).
+    if (std::abs(xn - x) <= 1e-9 * std::abs(x) || b - a <= 1e-15 * std::abs(x)) return xn;
     x = xn;
   }
   return x;
@@ -180,8 +193,10 @@ int real_roots_sturm(const double* c_in, int n, double lo, double hi, double* ro
   if (!(m > 0.0) || !std::isfinite(m)) return 0;
   while (n > 0 && std::abs(c_in[n]) <= 1e-14 * m) --n;
   if (n == 0) return 0;
-  double c[kMaxDeg + 1];
-  for (int k = 0; k <= n; ++k) c[k] = c_in[k] / m;
+  double c[kMaxDeg + 1] = {0}, dc[kMaxDeg] = {0};
+  const double inv_m = 1.0 / m;
+  for (int k = 0; k <= n; ++k) c[k] = c_in[k] * inv_m;
+  for (int k = 1; k <= n; ++k) dc[k - 1] = k * c[k];
   const double bound = root_bound(c, n, lo >= 0.0) * (1.0 + 1e-12);
   hi = std::min(hi, bound);
   lo = std::max(lo, -hi);
@@ -199,7 +214,7 @@ int real_roots_sturm(const double* c_in, int n, double lo, double hi, double* ro
     const int k = iv.va - iv.vb;  // distinct roots in (a, b]
     if (k <= 0) continue;
     if (k == 1) {
-      roots[found++] = polish_bracketed(c, n, iv.a, iv.b);
+      roots[found++] = polish_bracketed(c, dc, iv.a, iv.b);
       continue;
     }
     const double mid = 0.5 * (iv.a + iv.b);
@@ -232,26 +247,11 @@ inline bool triangle_frame(const Eigen::Vector3d y[3], Eigen::Matrix3d* F) {
   return true;
 }
 
-// Unit vectors spanning the plane orthogonal to the unit vector d.
-inline void tangent_basis(const Eigen::Vector3d& d, Eigen::Vector3d* b1, Eigen::Vector3d* b2) {
-  const Eigen::Vector3d h = std::abs(d.x()) < 0.6 ? Eigen::Vector3d::UnitX()
-                            : std::abs(d.y()) < 0.6 ? Eigen::Vector3d::UnitY()
-                                                    : Eigen::Vector3d::UnitZ();
-  *b1 = d.cross(h).normalized();
-  *b2 = d.cross(*b1);
-}
-
-inline Eigen::Matrix3d so3_exp(const Eigen::Vector3d& w) {
-  const double th = w.norm();
-  if (th == 0.0) return Eigen::Matrix3d::Identity();
-  return Eigen::AngleAxisd(th, w / th).toRotationMatrix();
-}
-
 // Newton on the six perpendicular residuals B_i^T (R X_i + t - o_i) = 0.
 void polish_pose(const Eigen::Vector3d o[3], const Eigen::Vector3d d[3], const Eigen::Vector3d X[3],
                  Pose* pose) {
   Eigen::Vector3d b1[3], b2[3];
-  for (int i = 0; i < 3; ++i) tangent_basis(d[i], &b1[i], &b2[i]);
+  for (int i = 0; i < 3; ++i) detail::tangent_basis(d[i], &b1[i], &b2[i]);
   auto residual = [&](const Pose& p, Eigen::Matrix<double, 6, 1>* r) {
     for (int i = 0; i < 3; ++i) {
       const Eigen::Vector3d v = p.R * X[i] + p.t - o[i];
@@ -276,7 +276,7 @@ void polish_pose(const Eigen::Vector3d o[3], const Eigen::Vector3d d[3], const E
     const Eigen::Matrix<double, 6, 1> step = -lu.solve(r);
     if (!step.allFinite()) return;
     Pose cand;
-    cand.R = so3_exp(step.head<3>()) * pose->R;
+    cand.R = detail::so3_exp(step.head<3>()) * pose->R;
     cand.t = pose->t + step.tail<3>();
     Eigen::Matrix<double, 6, 1> rc;
     const double err_c = residual(cand, &rc);
@@ -379,6 +379,7 @@ int gp3p(const Eigen::Vector3d o_in[3], const Eigen::Vector3d d_in[3], const Eig
       const Eigen::Vector3d v23 = o23 + l[1] * d[1] - l[2] * d[2];
       const Eigen::Vector3d e(v12.squaredNorm() - Dn[0], v13.squaredNorm() - Dn[1],
                               v23.squaredNorm() - Dn[2]);
+      if (e.cwiseAbs().maxCoeff() <= 1e-16) break;  // lengths are normalised to ~1
       Eigen::Matrix3d J;
       J << 2 * d[0].dot(v12), -2 * d[1].dot(v12), 0.0,
            2 * d[0].dot(v13), 0.0, -2 * d[2].dot(v13),
