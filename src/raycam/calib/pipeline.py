@@ -440,9 +440,10 @@ def calibrate(corr, *, model: Model = "noncentral", options: CalibrationOptions 
             lin, initial = res, cand
             break
     if lin is None:
-        # a candidate with too few shared pixels says nothing about the camera's class
-        if model == "noncentral" and any(st in _USE_CENTRAL_START for _, st in tried) and all(
-                st in _USE_CENTRAL_START + ("TOO_FEW_POINTS",) for _, st in tried):
+        # a candidate with too few shared pixels says nothing about the camera's class; with
+        # noise a (nearly) central or axial camera shows as a rank deficiency (no clear gap)
+        if model == "noncentral" and any(st != "TOO_FEW_POINTS" for _, st in tried) and all(
+                st in _USE_CENTRAL_START + ("RANK_DEFICIENT", "TOO_FEW_POINTS") for _, st in tried):
             _log(opts, f"the non-central linear method reports {tried[0][1]}: starting from the central model")
             central = calibrate(corr, model="central", options=opts)
             if not central.success:

@@ -19,8 +19,8 @@ __all__ = ["SimulatedRun", "simulate_calibration", "fit_circle_3d", "CircleFit",
 #: the calibration grid of every experiment: 12 x 9 corners, 3 cm apart (0.39 x 0.30 m board)
 GRID = dict(nx=12, ny=9, spacing=0.03)
 #: session overlap of the experiments (``calibration_session(reach=...)``): a new grid centre
-#: within 0.3 image radii of a used one, so that most pixels see >= 3 grids. The session's
-#: default 0.8 leaves most pixels seen once or twice, which starves the non-central model
+#: within 0.3 image radii of a used one, so that about half the pixels see >= 3 grids. A
+#: reach of 0.8 leaves most pixels seen once or twice, which starves the non-central model
 #: (a line through 2 points fits exactly); see :mod:`raycam.experiments.overlap`.
 REACH = 0.3
 

@@ -7,10 +7,11 @@ the central ray where a pixel is seen in fewer than 3 posed images. When few pix
 3+ times, the non-central bundle adjustment is nearly free: its residual drops below the
 central one while poses drift by tens of degrees (overfitting in the strongest sense).
 
-This study calibrates the same devices from sessions of two overlaps
-(:func:`raycam.experiments.sessions.calibration_session` ``reach``: 0.8, the default of
-``raycam calibrate``, against 0.3 with more images, :data:`raycam.experiments.common.REACH`)
-and reports the share of pixels seen >= 3 times next to the errors against the truth.
+This study calibrates the same devices from sessions of three overlaps
+(:func:`raycam.experiments.sessions.calibration_session` ``reach``: 0.8, its former default;
+0.4, its current default used by ``raycam calibrate``; 0.3 with more images,
+:data:`raycam.experiments.common.REACH`) and reports the share of pixels seen >= 3 times next
+to the errors against the truth.
 """
 
 from __future__ import annotations
@@ -22,8 +23,8 @@ from .table3 import run_device
 
 __all__ = ["SESSIONS", "DEVICES", "run", "format_table", "to_markdown", "plot"]
 
-#: (reach, images): the default session against the dense one
-SESSIONS = ((0.8, 16), (0.3, 24))
+#: (reach, images): the former and the current default session, and the experiments' one
+SESSIONS = ((0.8, 16), (0.4, 16), (0.3, 24))
 DEVICES = ("fisheye", "spherical-mirror", "hyperbolic-mirror-misaligned")
 
 
