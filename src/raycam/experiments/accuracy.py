@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .common import markdown_table, simulate_calibration
+from .common import markdown_table, pyplot, simulate_calibration, text_table
 from .table3 import run_device
 
 __all__ = ["DEVICES", "run", "format_table", "to_markdown", "plot"]
@@ -66,11 +66,7 @@ def _cells(r: dict) -> list:
 
 
 def format_table(rows: list[dict]) -> str:
-    widths = [30, 7, 11, 7, 8, 9, 20, 12, 20, 10]
-    lines = ["".join(f"{h[:w - 1]:<{w}}" for h, w in zip(_header(), widths))]
-    for r in rows:
-        lines.append("".join(f"{'' if c is None else str(c):<{w}}" for c, w in zip(_cells(r), widths)))
-    return "\n".join(lines)
+    return text_table(_header(), [_cells(r) for r in rows], [30, 7, 11, 7, 8, 9, 20, 12, 20, 10])
 
 
 def to_markdown(rows: list[dict]) -> str:
@@ -79,10 +75,7 @@ def to_markdown(rows: list[dict]) -> str:
 
 def plot(rows: list[dict], path) -> None:
     """Median ray angle error per device, central and non-central, at each noise level."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     ok = [r for r in rows if r["success"]]
     devices = list(dict.fromkeys(r["device"] for r in ok))

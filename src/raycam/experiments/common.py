@@ -14,7 +14,8 @@ from numpy.typing import NDArray
 
 from ..geometry import Pose
 
-__all__ = ["SimulatedRun", "simulate_calibration", "fit_circle_3d", "CircleFit", "markdown_table", "percent"]
+__all__ = ["SimulatedRun", "simulate_calibration", "fit_circle_3d", "CircleFit", "markdown_table", "text_table",
+           "percent", "pyplot"]
 
 #: the calibration grid of every experiment: 12 x 9 corners, 3 cm apart (0.39 x 0.30 m board)
 GRID = dict(nx=12, ny=9, spacing=0.03)
@@ -140,3 +141,20 @@ def markdown_table(header: list[str], rows: list[list]) -> str:
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
     lines += ["| " + " | ".join(cell(v) for v in r) + " |" for r in rows]
     return "\n".join(lines) + "\n"
+
+
+def text_table(header: list[str], rows: list[list], widths: list[int]) -> str:
+    """A fixed-width text table (columns of ``widths`` characters; None as an empty cell)."""
+    lines = ["".join(f"{h[:w - 1]:<{w}}" for h, w in zip(header, widths))]
+    lines += ["".join(f"{'' if c is None else str(c):<{w}}" for c, w in zip(r, widths)) for r in rows]
+    return "\n".join(lines)
+
+
+def pyplot():
+    """matplotlib.pyplot on the non-interactive Agg backend (matplotlib is optional: ImportError)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt

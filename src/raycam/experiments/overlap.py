@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .common import markdown_table, simulate_calibration
+from .common import markdown_table, pyplot, simulate_calibration, text_table
 from .table3 import run_device
 
 __all__ = ["SESSIONS", "DEVICES", "run", "format_table", "to_markdown", "plot"]
@@ -56,10 +56,7 @@ def _cells(r):
 
 
 def format_table(rows: list[dict]) -> str:
-    widths = [30, 7, 8, 12, 12, 12, 22, 20]
-    lines = ["".join(f"{h[:w - 1]:<{w}}" for h, w in zip(_header(), widths))]
-    lines += ["".join(f"{'' if c is None else str(c):<{w}}" for c, w in zip(_cells(r), widths)) for r in rows]
-    return "\n".join(lines)
+    return text_table(_header(), [_cells(r) for r in rows], [30, 7, 8, 12, 12, 12, 22, 20])
 
 
 def to_markdown(rows: list[dict]) -> str:
@@ -68,10 +65,7 @@ def to_markdown(rows: list[dict]) -> str:
 
 def plot(rows: list[dict], path) -> None:
     """Median pose rotation error, C and NC, for the two overlaps."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     ok = [r for r in rows if r["success"]]
     labels = [f"{r['device']}\nreach {r['reach']}" for r in ok if r["model"] == "central"]

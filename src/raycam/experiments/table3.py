@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .common import GRID, markdown_table, simulate_calibration
+from .common import GRID, markdown_table, pyplot, simulate_calibration
 
 __all__ = ["DEVICES", "run_device", "run", "format_table", "to_markdown", "plot"]
 
@@ -112,10 +112,7 @@ def to_markdown(rows: list[dict]) -> str:
 
 def plot(rows: list[dict], path) -> None:
     """Bars: bundle-adjustment RMS (% of scene) and median ray angle error, C beside NC."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     ok = [r for r in rows if r["success"]]
     labels = [f"{r['camera']}\n({_tag(r['model'])})" for r in ok]

@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..geometry import Pose, so3_exp
-from .common import fit_circle_3d, markdown_table, percent, simulate_calibration
+from .common import fit_circle_3d, markdown_table, percent, pyplot, simulate_calibration
 
 __all__ = ["DEVICES", "turntable_poses", "turntable_errors", "run", "format_table", "to_markdown", "plot"]
 
@@ -158,10 +158,7 @@ def to_markdown(rows: list[dict]) -> str:
 
 def plot(rows: list[dict], path) -> None:
     """Recovered positions of the grid point and the fitted circles (seed Fig. 3, bottom right)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     devs = _by_device(rows)
     fig = plt.figure(figsize=(4.2 * len(devs), 4))

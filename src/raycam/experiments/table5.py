@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..geometry import Pose, so3_exp
-from .common import GRID, markdown_table, percent, simulate_calibration
+from .common import GRID, markdown_table, percent, pyplot, simulate_calibration
 
 __all__ = ["rig_poses", "plane_based", "rig_centres", "run", "format_table", "to_markdown", "plot"]
 
@@ -199,10 +199,7 @@ def to_markdown(res: dict) -> str:
 
 def plot(res: dict, path) -> None:
     """Recovered rays of each sub-camera and the grid poses (seed Fig. 4, right)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig = plt.figure(figsize=(5, 4.5))
     ax = fig.add_subplot(projection="3d")
