@@ -440,11 +440,15 @@ def calibrate(corr, *, model: Model = "noncentral", options: CalibrationOptions 
             lin, initial = res, cand
             break
     if lin is None:
-        # a candidate with too few shared pixels says nothing about the camera's class; with
-        # noise a (nearly) central or axial camera shows as a rank deficiency (no clear gap)
-        if model == "noncentral" and any(st != "TOO_FEW_POINTS" for _, st in tried) and all(
-                st in _USE_CENTRAL_START + ("RANK_DEFICIENT", "TOO_FEW_POINTS") for _, st in tried):
-            _log(opts, f"the non-central linear method reports {tried[0][1]}: starting from the central model")
+        # one candidate that sees a central or axial camera is enough: with noise the others
+        # may come out RANK_DEFICIENT, and sets with too few shared pixels say nothing
+        seen = [st for _, st in tried if st in _USE_CENTRAL_START]
+        if not seen and tried and all(st in ("RANK_DEFICIENT", "TOO_FEW_POINTS") for _, st in tried):
+            # every informative candidate rank deficient: measured for noisy nearly central
+            # devices (0.2 px, sparse pixel grids), where no candidate shows the clean nullity
+            seen = [st for _, st in tried if st == "RANK_DEFICIENT"]
+        if model == "noncentral" and seen:
+            _log(opts, f"the non-central linear method reports {seen[0]}: starting from the central model")
             central = calibrate(corr, model="central", options=opts)
             if not central.success:
                 return central
@@ -455,7 +459,7 @@ def calibrate(corr, *, model: Model = "noncentral", options: CalibrationOptions 
             sess.history = list(central.history) + [dict(step="noncentral refinement from the central model")]
             sess.fallback = (central.rays.origins, central.rays.directions, central.valid)
             sess.rejected = set(j for j in range(n_img) if not sess.posed[j])
-            return sess.finish(central.linear, f"non-central linear method: {tried[0][1]} (nullity of a central "
+            return sess.finish(central.linear, f"non-central linear method: {seen[0]} (nullity of a central "
                                                f"or axial camera); initialised with the central model "
                                                f"({central.diagnosis}) and refined non-centrally; pixels whose free line is not "
                                                f"determined keep their central ray")
