@@ -44,6 +44,9 @@ MIN_RAY_OBSERVATIONS = {"central": 1, "noncentral": 2}
 #: an image takes part in a bundle adjustment only if it sees this many points of rays that
 #: are determined by the other images too
 MIN_BUNDLE_POINTS = 6
+#: non-central refinement of a central start: a ray seen in only 2 images keeps its free line
+#: only within this angle of the central model's ray (a 2-point line fits any pose error exactly)
+MAX_TWO_POINT_DEVIATION_RAD = 0.05
 
 
 @dataclass(frozen=True)
@@ -240,6 +243,29 @@ def _fit_rays(model: str, Xref: NDArray[np.float64], V: NDArray[np.bool_], centr
     return o, d, ok
 
 
+def _anchor_lines(o, d, ok, X, V):
+    """Free lines as rays that start near the device and point at the scene.
+
+    A fitted line's direction has an arbitrary sign and its origin is any point of it (the
+    bundle adjustment and :func:`fit_lines` only fix the line). Each origin is moved to the
+    line's point closest to the point nearest all lines (the device's approximate centre), and
+    each direction is flipped so that the line's observed points lie ahead (positive lambda),
+    as a ray consumer (e.g. the pose solver, which rejects points behind a ray) expects.
+    """
+    from ..triangulate import triangulate_midpoint
+
+    if ok.sum() < 2:
+        return o, d
+    c, c_ok = triangulate_midpoint(o[ok][None], d[ok][None])
+    o, d = o.copy(), d.copy()
+    if c_ok[0]:
+        o[ok] += np.einsum("na,na->n", c[0] - o[ok], d[ok])[:, None] * d[ok]
+    lam = np.einsum("jna,na->n", np.where(V[..., None], X - o[None], 0.0), np.nan_to_num(d))
+    flip = ok & (lam < 0)
+    d[flip] *= -1.0
+    return o, d
+
+
 class _Session:
     """The mutable state of one calibration: poses of the posed images, centre, order."""
 
@@ -269,7 +295,9 @@ class _Session:
         o, d, ok = _fit_rays(self.model, X, Vp, self.centre, self.min_extent)
         if self.fallback is not None:
             fo, fd, fok = self.fallback
-            weak = ~ok & fok
+            cos = np.abs(np.einsum("na,na->n", np.nan_to_num(d), np.nan_to_num(fd)))
+            two = (Vp.sum(axis=0) == 2) & ~(cos >= np.cos(MAX_TWO_POINT_DEVIATION_RAD))
+            weak = (~ok | two) & fok
             o[weak], d[weak], ok[weak] = fo[weak], fd[weak], True
         return o, d, ok
 
@@ -369,6 +397,8 @@ class _Session:
         # the adjusted rays as the adjustment left them
         adj = rays_idx[ba.in_bundle]
         o[adj], d[adj] = ba.rays.origins[ba.in_bundle], ba.rays.directions[ba.in_bundle]
+        if self.model == "noncentral":
+            o, d = _anchor_lines(o, d, ok, *self.reference_points())
         out = Rays.__new__(Rays)
         out.origins, out.directions = o, d
         stats = bundle_statistics(ba, self.P[ba_images[obs_img], obs_pix], obs_img)
@@ -435,11 +465,15 @@ def calibrate(corr, *, model: Model = "noncentral", options: CalibrationOptions 
             lin, initial = res, cand
             break
     if lin is None:
-        # any candidate that reports a central or axial nullity (and none calibrated): the
-        # others (too few shared pixels, rank deficient) say nothing against a central start
-        central_like = [st for _, st in tried if st in _USE_CENTRAL_START]
-        if model == "noncentral" and central_like:
-            _log(opts, f"the non-central linear method reports {central_like[0]}: starting from the central model")
+        # one candidate that sees a central or axial camera is enough: with noise the others
+        # may come out RANK_DEFICIENT, and sets with too few shared pixels say nothing
+        seen = [st for _, st in tried if st in _USE_CENTRAL_START]
+        if not seen and tried and all(st in ("RANK_DEFICIENT", "TOO_FEW_POINTS") for _, st in tried):
+            # every informative candidate rank deficient: measured for noisy nearly central
+            # devices (0.2 px, sparse pixel grids), where no candidate shows the clean nullity
+            seen = [st for _, st in tried if st == "RANK_DEFICIENT"]
+        if model == "noncentral" and seen:
+            _log(opts, f"the non-central linear method reports {seen[0]}: starting from the central model")
             central = calibrate(corr, model="central", options=opts)
             if not central.success:
                 return central
@@ -450,7 +484,7 @@ def calibrate(corr, *, model: Model = "noncentral", options: CalibrationOptions 
             sess.history = list(central.history) + [dict(step="noncentral refinement from the central model")]
             sess.fallback = (central.rays.origins, central.rays.directions, central.valid)
             sess.rejected = set(j for j in range(n_img) if not sess.posed[j])
-            return sess.finish(central.linear, f"non-central linear method: {central_like[0]} (nullity of a central "
+            return sess.finish(central.linear, f"non-central linear method: {seen[0]} (nullity of a central "
                                                f"or axial camera); initialised with the central model "
                                                f"({central.diagnosis}) and refined non-centrally; pixels whose free line is not "
                                                f"determined keep their central ray")

@@ -482,7 +482,7 @@ def calibrate_rig(datasets: Sequence[TargetDataset], *, step: int = 8, views: Se
     rays = Rays(o[ray_ids], d[ray_ids])
     ba = refine_ray_point(rays, Pose(R[order], t[order], check=False), obs_pix, obs_img,
                           P[np.asarray(order)[obs_img], ray_ids[obs_pix]],
-                          options=RayPointOptions(model="non-central", max_iterations=200))
+                          options=RayPointOptions(model="noncentral", max_iterations=200))
     o, d = o.copy(), d.copy()
     o[ray_ids], d[ray_ids] = ba.rays.origins, ba.rays.directions
     ok = ok.copy()
