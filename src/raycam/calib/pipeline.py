@@ -21,7 +21,7 @@ All geometry is expressed in the frame of the initial set's reference image (the
 from __future__ import annotations
 
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from itertools import combinations
 from typing import Callable, Literal
 
@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 from .._validate import check_choice, check_options, check_positive
 from ..geometry import Pose, Rays
 from ._common import LinearCalibration, LinearOptions, fit_central, fit_lines
-from .bundle import RayPointOptions, RayPointResult, lines_midpoint, refine_ray_point
+from .bundle import RayPointOptions, RayPointResult, anchor_origins, refine_ray_point
 from .linear import calibrate_linear
 from .report import BundleStatistics, bundle_statistics
 
@@ -132,6 +132,8 @@ class Calibration:
         linear: the initial linear calibration.
         bundle: the final bundle adjustment (None on failure).
         statistics: the seed's Table 3 row (None on failure).
+        warnings: codes of doubts about a successful result (``CENTRAL_START_POOR``: a
+            non-central calibration started from a central model that fits far worse).
         history: one dict per step: image, pose inliers, calibrated pixels, RMS after it; an
             added image also has its ``ref_from_object`` pose right after the step
             (``rotation`` (3,3), ``translation`` (3,), after the adjustment when one ran).
@@ -153,6 +155,7 @@ class Calibration:
     bundle: RayPointResult | None
     statistics: BundleStatistics | None
     history: tuple[dict, ...]
+    warnings: tuple[str, ...] = ()
 
     @property
     def n_calibrated(self) -> int:
@@ -235,11 +238,7 @@ def _fit_rays(model: str, Xref: NDArray[np.float64], V: NDArray[np.bool_], centr
         ok &= ~weak
         o[weak] = np.nan
         d[weak] = np.nan
-    if ok.any():
-        inside = lines_midpoint(o[ok], d[ok])
-        mean = np.where(V[..., None], Xref, 0.0).sum(axis=0)[ok] / V.sum(axis=0)[ok, None]
-        d[ok] *= np.where(np.einsum("na,na->n", mean - inside, d[ok]) < 0, -1.0, 1.0)[:, None]
-        o[ok] = o[ok] + np.einsum("na,na->n", inside - o[ok], d[ok])[:, None] * d[ok]
+    o, d = _anchor_lines(o, d, ok, Xref, V)
     return o, d, ok
 
 
@@ -252,14 +251,10 @@ def _anchor_lines(o, d, ok, X, V):
     each direction is flipped so that the line's observed points lie ahead (positive lambda),
     as a ray consumer (e.g. the pose solver, which rejects points behind a ray) expects.
     """
-    from ..triangulate import triangulate_midpoint
-
     if ok.sum() < 2:
         return o, d
-    c, c_ok = triangulate_midpoint(o[ok][None], d[ok][None])
     o, d = o.copy(), d.copy()
-    if c_ok[0]:
-        o[ok] += np.einsum("na,na->n", c[0] - o[ok], d[ok])[:, None] * d[ok]
+    o[ok] = anchor_origins(o[ok], d[ok])
     lam = np.einsum("jna,na->n", np.where(V[..., None], X - o[None], 0.0), np.nan_to_num(d))
     flip = ok & (lam < 0)
     d[flip] *= -1.0
@@ -415,6 +410,10 @@ class _Session:
                            stats, tuple(self.history))
 
 
+#: a non-central refinement of a central start is flagged when the central model's RMS is
+#: this many times the final RMS
+CENTRAL_START_MAX_RMS_RATIO = 5.0
+
 #: linear statuses meaning "the rays are (nearly) central or axial": the non-central linear
 #: methods are degenerate, so initialise with the central model and refine non-centrally
 _USE_CENTRAL_START = ("CAMERA_CENTRAL", "CAMERA_AXIAL", "CAMERA_CENTRAL_OR_AXIAL")
@@ -484,10 +483,20 @@ def calibrate(corr, *, model: Model = "noncentral", options: CalibrationOptions 
             sess.history = list(central.history) + [dict(step="noncentral refinement from the central model")]
             sess.fallback = (central.rays.origins, central.rays.directions, central.valid)
             sess.rejected = set(j for j in range(n_img) if not sess.posed[j])
-            return sess.finish(central.linear, f"non-central linear method: {seen[0]} (nullity of a central "
-                                               f"or axial camera); initialised with the central model "
-                                               f"({central.diagnosis}) and refined non-centrally; pixels whose free line is not "
-                                               f"determined keep their central ray")
+            result = sess.finish(central.linear, f"non-central linear method: {seen[0]} (nullity of a central "
+                                                 f"or axial camera); initialised with the central model "
+                                                 f"({central.diagnosis}) and refined non-centrally; pixels whose free "
+                                                 f"line is not determined keep their central ray")
+            ratio = central.statistics.rms / max(result.statistics.rms, 1e-300)
+            if ratio > CENTRAL_START_MAX_RMS_RATIO:
+                # the central model explains the data far worse than the final one: the camera
+                # is far from central, and a refinement started there may end in a wrong minimum
+                result = replace(result, warnings=result.warnings + ("CENTRAL_START_POOR",), diagnosis=(
+                    result.diagnosis + f"; WARNING: the central start fits {ratio:.0f}x worse (RMS "
+                    f"{central.statistics.rms:.3g}) than the result ({result.statistics.rms:.3g}): the camera is far "
+                    f"from central and the poses may be a wrong local minimum; prefer a 3D calibration object, "
+                    f"or per-camera starts for a rig (raycam.capture.real.calibrate_rig)"))
+            return result
         nan_rays = Rays.__new__(Rays)
         nan_rays.origins = np.full((n_pix, 3), np.nan)
         nan_rays.directions = np.full((n_pix, 3), np.nan)
