@@ -1,0 +1,517 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// Ray-point bundle adjustment for generic (ray-based) calibration (seed section 3.3,
+// calibration_math.md section 6).
+//
+// Minimises, over the rays and the calibration-object poses 1..n-1 (pose 0 is the gauge and
+// stays fixed),
+//     F = 1/2 sum_ij rho(|e_ij|^2),   e_ij = (I - D_i D_i^T) (R_j P_ij + t_j - C_i),
+// the seed's cost E = sum |C_i + lambda_ij D_i - R_j P_ij - t_j|^2 with lambda_ij eliminated in
+// closed form (lambda* = D_i^T v_ij). rho is the identity, Huber or Cauchy (scale k):
+//     Huber   rho(s) = s                     (s <= k^2),  2 k sqrt(s) - k^2  otherwise
+//     Cauchy  rho(s) = k^2 log(1 + s / k^2)
+// and is handled by iteratively re-weighted least squares (weights rho'(s), no rho'' term).
+//
+// Models: non-central (each ray a line {C_i + lambda D_i}, |D_i| = 1, C_i . D_i = 0: 4 DOF) or
+// central (every ray through the common centre O: C_i = O, 2 DOF per ray + 3 for O).
+// Residuals are the 2-vectors r_ij = B_i^T v_ij (|r_ij| = |e_ij|), B_i (3x2) an orthonormal
+// basis of D_i^perp. Local updates (section 6.2):
+//     R_j <- exp([dw_j]x) R_j,  t_j <- t_j + dt_j,  D_i <- (D_i + B_i dd_i) / |.|,
+//     C_i <- C_i + B_i dc_i, then C_i <- C_i - (C_i . D_i) D_i,  O <- O + dO.
+// With X = R_j P + t_j, v = X - C, s = D^T v the Jacobians of r at the current point are
+//     dr/ddw = -B^T [R_j P]x,  dr/ddt = B^T,  dr/ddd = -s I_2,  dr/ddc = -I_2,  dr/dO = -B^T,
+// (the B-frame projection of section 6.3; it drops a term D (v^T B) of the size of the
+// residual, so the gradient is exact and J^T J is a Gauss-Newton matrix.)
+//
+// Solver: Levenberg-Marquardt with Marquardt scaling (H + mu diag(H)); each step eliminates the
+// per-ray blocks V_i by the Schur complement
+//     S = U - sum_i W_i^T V_i^-1 W_i,   S dg = -g_g + sum_i W_i^T V_i^-1 g_i,
+//     d_i = -V_i^-1 (g_i + W_i dg),
+// S is dense of size 6(n-1) (+3 for O) and solved by Cholesky (Eigen LLT). The Jacobians are
+// recomputed on the fly, so memory is O(rays + observations) for the inputs only.
+//
+// Preconditions (checked by the Python caller): observations sorted by ray, ray_start (n_rays+1)
+// the offsets of each ray's observations; every ray has >= 3 observations (non-central) or >= 2
+// (central), with distinct depths along the ray, else V_i is singular; every free pose sees
+// >= 3 non-collinear points of bundle rays. A singular V_i or S (degenerate data) is regularised
+// by the damping (diag(H) clamped to >= 1e-6), a failed factorisation raises the damping, and a
+// run that cannot decrease the cost stops with kNoDecrease; the caller reports each ray's depth
+// spread so that rays with (nearly) coincident depths, whose direction is undetermined, show.
+#pragma once
+
+#include <Eigen/Cholesky>
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <vector>
+
+namespace raycam {
+namespace ba {
+
+enum Loss : int { kSquared = 0, kHuber = 1, kCauchy = 2 };
+
+enum Status : int {
+  kMaxIterations = 0,
+  kConvergedFunction = 1,  // relative cost decrease <= function_tolerance
+  kConvergedGradient = 2,  // max |gradient| <= gradient_tolerance
+  kConvergedStep = 3,      // |step| <= parameter_tolerance (|theta| + parameter_tolerance)
+  kNoDecrease = 4,         // damping exceeded its bound without a decrease
+};
+
+struct Options {
+  bool central = false;
+  int max_iterations = 100;
+  int loss = kSquared;
+  double loss_scale = 1.0;
+  double function_tolerance = 1e-12;
+  double gradient_tolerance = 1e-14;
+  double parameter_tolerance = 1e-12;
+  double initial_damping = 1e-4;
+};
+
+struct Report {
+  int iterations = 0;  // linear solves (accepted and rejected steps)
+  int accepted = 0;
+  double initial_cost = 0.0;
+  double final_cost = 0.0;
+  int status = kMaxIterations;
+};
+
+// Observations, sorted by ray (views into caller memory).
+struct Problem {
+  int64_t n_rays = 0, n_poses = 0;
+  const int64_t* ray_start = nullptr;  // (n_rays + 1)
+  const int64_t* obs_pose = nullptr;   // (m)
+  const double* obs_point = nullptr;   // (m, 3) object coordinates P_ij
+};
+
+// Parameters (views into caller memory, updated in place).
+struct Params {
+  double* D = nullptr;  // (n_rays, 3) unit directions
+  double* C = nullptr;  // (n_rays, 3) points on the rays, C . D = 0 (non-central only)
+  double* R = nullptr;  // (n_poses, 3, 3) row-major, x_ref = R P + t
+  double* t = nullptr;  // (n_poses, 3)
+  double* O = nullptr;  // (3) centre (central only)
+};
+
+namespace detail {
+
+using Vec2 = Eigen::Vector2d;
+using Vec3 = Eigen::Vector3d;
+using Mat3 = Eigen::Matrix3d;
+using Mat32 = Eigen::Matrix<double, 3, 2>;
+using Mat23 = Eigen::Matrix<double, 2, 3>;
+using Mat26 = Eigen::Matrix<double, 2, 6>;
+using RowMat3 = Eigen::Matrix<double, 3, 3, Eigen::RowMajor>;
+
+// Orthonormal basis of d^perp (d unit); Duff et al., "Building an orthonormal basis,
+// revisited" (JCGT 2017); continuous except across d_z = 0.
+inline Mat32 tangent_basis(const Vec3& d) {
+  const double sign = std::copysign(1.0, d.z());
+  const double a = -1.0 / (sign + d.z());
+  const double b = d.x() * d.y() * a;
+  Mat32 B;
+  B.col(0) << 1.0 + sign * d.x() * d.x() * a, sign * b, -sign * d.x();
+  B.col(1) << b, sign + d.y() * d.y() * a, -d.y();
+  return B;
+}
+
+inline Mat3 hat(const Vec3& v) {
+  Mat3 K;
+  K << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
+  return K;
+}
+
+inline Mat3 so3_exp(const Vec3& w) {
+  const double th2 = w.squaredNorm();
+  const Mat3 K = hat(w);
+  double a, b;
+  if (th2 < 1e-8) {
+    a = 1.0 - th2 / 6.0;
+    b = 0.5 - th2 / 24.0;
+  } else {
+    const double th = std::sqrt(th2);
+    a = std::sin(th) / th;
+    b = (1.0 - std::cos(th)) / th2;
+  }
+  return Mat3::Identity() + a * K + b * K * K;
+}
+
+// IRLS weight rho'(s) and loss rho(s) of a squared residual norm s.
+inline double loss_weight(int loss, double k, double s, double* rho) {
+  switch (loss) {
+    case kHuber: {
+      if (s <= k * k) { *rho = s; return 1.0; }
+      const double r = std::sqrt(s);
+      *rho = 2.0 * k * r - k * k;
+      return k / r;
+    }
+    case kCauchy: {
+      const double q = s / (k * k);
+      *rho = k * k * std::log1p(q);
+      return 1.0 / (1.0 + q);
+    }
+    default: *rho = s; return 1.0;
+  }
+}
+
+// Marquardt scaling, clamped as in common practice so that empty directions stay damped.
+inline double clamp_diag(double h) { return std::min(std::max(h, 1e-6), 1e32); }
+
+// One ray's linearisation. Its Jacobian has the Kronecker form Jr_a = -(u_a^T (x) I_2) with
+// u_a = (s_a, 1) (non-central: [dd | dc]) or u_a = (s_a) (central), so with K = DOF / 2
+//     V = A (x) I_2,  A = sum_a w_a u_a u_a^T (K x K),   g = vec(G),  G = -sum_a w_a r_a u_a^T,
+//     W_a = -w_a (u_a (x) Jp_a)  (the coupling to pose j_a, Jp_a the 2x6 pose Jacobian),
+// and the Schur terms reduce to K x K algebra and 2x6 products:
+//     W_a^T V^-1 W_b = w_a w_b (u_a^T A^-1 u_b) Jp_a^T Jp_b,  W_a^T V^-1 g = -w_a Jp_a^T (G A^-1 u_a).
+// Central rays also couple to O through JO = -B^T: W_O = q (x) B^T with q = sum_a w_a u_a.
+template <int K>
+struct RayLin {
+  using MatK = Eigen::Matrix<double, K, K>;
+  using VecK = Eigen::Matrix<double, K, 1>;
+  MatK A;
+  Eigen::Matrix<double, 2, K> G;
+  VecK q;                               // sum w u (central O coupling)
+  Mat32 B;                              // tangent basis of the ray
+  std::vector<Mat26> Jp;                // per observation with a free pose
+  std::vector<VecK> wu;                 // w_a u_a for those observations
+  std::vector<int64_t> col;             // first global column of their pose
+};
+
+template <int DOF>
+class Solver {
+ public:
+  static constexpr bool kCentral = (DOF == 2);
+  static constexpr int K = DOF / 2;
+  using Lin = RayLin<K>;
+  using MatK = typename Lin::MatK;
+  using VecK = typename Lin::VecK;
+  using VecV = Eigen::Matrix<double, DOF, 1>;
+
+  Solver(const Problem& pb, const Params& p, const Options& o)
+      : pb_(pb), p_(p), opt_(o), nfree_(pb.n_poses - 1),
+        G_(6 * (pb.n_poses - 1) + (kCentral ? 3 : 0)) {}
+
+  int64_t global_size() const { return G_; }
+
+  // Cost 1/2 sum rho at parameters (D, C, R, t, O); optionally the per-observation distances.
+  double cost(const double* D, const double* C, const double* R, const double* t, const double* O,
+              double* dist) const {
+    double F = 0.0;
+    for (int64_t i = 0; i < pb_.n_rays; ++i) {
+      const Vec3 d(D + 3 * i);
+      const Vec3 c = kCentral ? Vec3(O) : Vec3(C + 3 * i);
+      for (int64_t a = pb_.ray_start[i]; a < pb_.ray_start[i + 1]; ++a) {
+        const int64_t j = pb_.obs_pose[a];
+        const Eigen::Map<const RowMat3> Rj(R + 9 * j);
+        const Vec3 v = Rj * Vec3(pb_.obs_point + 3 * a) + Vec3(t + 3 * j) - c;
+        const double s = d.cross(v).squaredNorm();
+        double rho;
+        loss_weight(opt_.loss, opt_.loss_scale, s, &rho);
+        F += rho;
+        if (dist) dist[a] = std::sqrt(s);
+      }
+    }
+    return 0.5 * F;
+  }
+
+  double cost_current(double* dist) const { return cost(p_.D, p_.C, p_.R, p_.t, p_.O, dist); }
+
+  // Linearise ray i at the current parameters into L; accumulates U and g_g when given.
+  void linearize_ray(int64_t i, Lin& L, Eigen::MatrixXd* U, Eigen::VectorXd* gg) const {
+    const Vec3 d(p_.D + 3 * i);
+    const Vec3 c = kCentral ? Vec3(p_.O) : Vec3(p_.C + 3 * i);
+    L.B = tangent_basis(d);
+    const Mat23 Bt = L.B.transpose();
+    L.A.setZero();
+    L.G.setZero();
+    L.q.setZero();
+    L.Jp.clear();
+    L.wu.clear();
+    L.col.clear();
+    const int64_t o = 6 * nfree_;
+    for (int64_t a = pb_.ray_start[i]; a < pb_.ray_start[i + 1]; ++a) {
+      const int64_t j = pb_.obs_pose[a];
+      const Eigen::Map<const RowMat3> Rj(p_.R + 9 * j);
+      const Vec3 RP = Rj * Vec3(pb_.obs_point + 3 * a);
+      const Vec3 v = RP + Vec3(p_.t + 3 * j) - c;
+      const double s = d.dot(v);
+      const Vec2 r = Bt * v;
+      double rho;
+      const double w = loss_weight(opt_.loss, opt_.loss_scale, r.squaredNorm(), &rho);
+      VecK u;
+      u(0) = s;
+      if constexpr (K == 2) u(1) = 1.0;
+      const VecK wu = w * u;
+      L.A.noalias() += wu * u.transpose();
+      L.G.noalias() -= r * wu.transpose();
+      L.q += wu;
+      Mat26 Jp;
+      if (j > 0) {
+        Jp.leftCols<3>() = -Bt * hat(RP);
+        Jp.rightCols<3>() = Bt;
+        const int64_t col = 6 * (j - 1);
+        L.Jp.push_back(Jp);
+        L.wu.push_back(wu);
+        L.col.push_back(col);
+        if (U) {
+          U->block<6, 6>(col, col).noalias() += w * Jp.transpose() * Jp;
+          gg->segment<6>(col).noalias() += w * Jp.transpose() * r;
+        }
+      }
+      if (kCentral && U) {  // JO = -B^T
+        U->block<3, 3>(o, o).noalias() += w * L.B * Bt;
+        gg->segment<3>(o).noalias() -= w * L.B * r;
+        if (j > 0) {
+          const Eigen::Matrix<double, 3, 6> UOj = -w * L.B * Jp;
+          U->block<3, 6>(o, 6 * (j - 1)) += UOj;
+          U->block<6, 3>(6 * (j - 1), o) += UOj.transpose();
+        }
+      }
+    }
+  }
+
+  // A with Marquardt damping: diag(V) = (A_00, A_00, A_11, A_11), so the damping keeps the form.
+  static MatK damp(const MatK& A, double mu) {
+    MatK Ad = A;
+    for (int k = 0; k < K; ++k) Ad(k, k) += mu * clamp_diag(A(k, k));
+    return Ad;
+  }
+
+  // Inverse of a damped A (1x1 or 2x2); false if not positive definite.
+  static bool inverse(const MatK& A, MatK* Ainv) {
+    if constexpr (K == 1) {
+      if (!(A(0, 0) > 0.0)) return false;
+      (*Ainv)(0, 0) = 1.0 / A(0, 0);
+    } else {
+      const double det = A(0, 0) * A(1, 1) - A(0, 1) * A(1, 0);
+      if (!(A(0, 0) > 0.0) || !(det > 0.0)) return false;
+      *Ainv << A(1, 1) / det, -A(0, 1) / det, -A(1, 0) / det, A(0, 0) / det;
+    }
+    return true;
+  }
+
+  // The damped Gauss-Newton step at the current parameters. Outputs d_rays (n_rays x DOF),
+  // d_glob (G); returns false if a block or S is not positive definite. Also returns the
+  // gradient max norm, g . delta and delta^T diag delta (for the predicted decrease).
+  bool step(double mu, double* d_rays, double* d_glob, double* grad_max, double* g_dot_d,
+            double* dDd) const {
+    Eigen::MatrixXd U = Eigen::MatrixXd::Zero(G_, G_);
+    Eigen::VectorXd gg = Eigen::VectorXd::Zero(G_);
+    Eigen::MatrixXd S = Eigen::MatrixXd::Zero(G_, G_);  // - sum W^T V^-1 W
+    Eigen::VectorXd rhs = Eigen::VectorXd::Zero(G_);    // + sum W^T V^-1 g
+    Lin L;
+    L.Jp.reserve(64);
+    L.wu.reserve(64);
+    L.col.reserve(64);
+    std::vector<VecK> Aw;  // A^-1 w_a u_a
+    Aw.reserve(64);
+    double gmax = 0.0;
+    const int64_t o = 6 * nfree_;
+    for (int64_t i = 0; i < pb_.n_rays; ++i) {
+      linearize_ray(i, L, &U, &gg);
+      gmax = std::max(gmax, L.G.cwiseAbs().maxCoeff());
+      MatK Ai;
+      if (!inverse(damp(L.A, mu), &Ai)) return false;
+      const Eigen::Matrix<double, 2, K> Y = L.G * Ai;  // V^-1 g as 2 x K
+      const size_t k = L.Jp.size();
+      Aw.resize(k);
+      for (size_t a = 0; a < k; ++a) Aw[a] = Ai * L.wu[a];
+      for (size_t a = 0; a < k; ++a) {
+        const Eigen::Matrix<double, 6, 2> JaT = L.Jp[a].transpose();
+        rhs.segment<6>(L.col[a]).noalias() -= JaT * (Y * L.wu[a]);
+        for (size_t b = a; b < k; ++b) {
+          const double cab = L.wu[a].dot(Aw[b]);
+          const Eigen::Matrix<double, 6, 6> blk = cab * JaT * L.Jp[b];
+          S.block<6, 6>(L.col[a], L.col[b]) -= blk;
+          if (b != a) S.block<6, 6>(L.col[b], L.col[a]) -= blk.transpose();
+        }
+      }
+      if (kCentral) {  // W_O = q (x) B^T
+        const VecK Aq = Ai * L.q;
+        rhs.segment<3>(o).noalias() += L.B * (Y * L.q);
+        S.block<3, 3>(o, o).noalias() -= L.q.dot(Aq) * L.B * L.B.transpose();
+        for (size_t a = 0; a < k; ++a) {
+          const Eigen::Matrix<double, 3, 6> blk = -Aq.dot(L.wu[a]) * L.B * L.Jp[a];
+          S.block<3, 6>(o, L.col[a]) -= blk;
+          S.block<6, 3>(L.col[a], o) -= blk.transpose();
+        }
+      }
+    }
+    if (G_ > 0) gmax = std::max(gmax, gg.cwiseAbs().maxCoeff());
+    S += U;
+    Eigen::VectorXd diagU = U.diagonal();
+    double gd = 0.0, dd = 0.0;
+    Eigen::Map<Eigen::VectorXd> dg(d_glob, G_);
+    if (G_ > 0) {
+      for (int64_t k = 0; k < G_; ++k) S(k, k) += mu * clamp_diag(diagU(k));
+      rhs -= gg;
+      Eigen::LLT<Eigen::MatrixXd> lltS(S);
+      if (lltS.info() != Eigen::Success) return false;
+      dg = lltS.solve(rhs);
+      gd += gg.dot(dg);
+      for (int64_t k = 0; k < G_; ++k) dd += clamp_diag(diagU(k)) * dg(k) * dg(k);
+    }
+    // back substitution: d_i = -V^-1 (g_i + W_i dg), as 2 x K: -(G + sum W_a dg_a) A^-1
+    for (int64_t i = 0; i < pb_.n_rays; ++i) {
+      linearize_ray(i, L, nullptr, nullptr);
+      Eigen::Matrix<double, 2, K> Bm = L.G;
+      for (size_t a = 0; a < L.Jp.size(); ++a)
+        Bm.noalias() -= (L.Jp[a] * dg.template segment<6>(L.col[a])) * L.wu[a].transpose();
+      if (kCentral) Bm.noalias() += (L.B.transpose() * dg.template segment<3>(o)) * L.q.transpose();
+      MatK Ai;
+      inverse(damp(L.A, mu), &Ai);  // succeeded in the first pass
+      const Eigen::Matrix<double, 2, K> Di = -Bm * Ai;
+      for (int kk = 0; kk < K; ++kk) {
+        Eigen::Map<Vec2>(d_rays + DOF * i + 2 * kk) = Di.col(kk);
+        gd += L.G.col(kk).dot(Di.col(kk));
+        dd += clamp_diag(L.A(kk, kk)) * Di.col(kk).squaredNorm();
+      }
+    }
+    *grad_max = gmax;
+    *g_dot_d = gd;
+    *dDd = dd;
+    return true;
+  }
+
+  // Parameters after the step, written to the candidate buffers.
+  void apply(const double* d_rays, const double* d_glob, double* D, double* C, double* R,
+             double* t, double* O) const {
+    for (int64_t i = 0; i < pb_.n_rays; ++i) {
+      const Vec3 d(p_.D + 3 * i);
+      const Mat32 B = tangent_basis(d);
+      const Vec2 dd(d_rays + DOF * i);
+      const Vec3 dn = (d + B * dd).normalized();
+      Eigen::Map<Vec3>(D + 3 * i) = dn;
+      if (!kCentral) {
+        const Vec2 dc(d_rays + DOF * i + 2);
+        Vec3 c = Vec3(p_.C + 3 * i) + B * dc;
+        c -= c.dot(dn) * dn;
+        Eigen::Map<Vec3>(C + 3 * i) = c;
+      }
+    }
+    std::copy(p_.R, p_.R + 9, R);
+    std::copy(p_.t, p_.t + 3, t);
+    for (int64_t j = 1; j < pb_.n_poses; ++j) {
+      const double* dj = d_glob + 6 * (j - 1);
+      const Eigen::Map<const RowMat3> Rj(p_.R + 9 * j);
+      Eigen::Map<RowMat3>(R + 9 * j) = so3_exp(Vec3(dj)) * Rj;
+      Eigen::Map<Vec3>(t + 3 * j) = Vec3(p_.t + 3 * j) + Vec3(dj + 3);
+    }
+    if (kCentral) {
+      Eigen::Map<Vec3> Om(O);
+      Om = Vec3(p_.O) + Vec3(d_glob + 6 * nfree_);
+    }
+  }
+
+  // Norm of the position-like parameters (+1 per unit vector), for the step test.
+  double theta_norm() const {
+    double s = 0.0;
+    for (int64_t i = 0; i < pb_.n_rays; ++i) {
+      s += 1.0;
+      if (!kCentral) s += Vec3(p_.C + 3 * i).squaredNorm();
+    }
+    for (int64_t j = 1; j < pb_.n_poses; ++j) s += 3.0 + Vec3(p_.t + 3 * j).squaredNorm();
+    if (kCentral) s += Vec3(p_.O).squaredNorm();
+    return std::sqrt(s);
+  }
+
+  Report run(double* dist) {
+    Report rep;
+    const int64_t nr = pb_.n_rays, np = pb_.n_poses;
+    std::vector<double> dr(static_cast<size_t>(DOF * nr)), dgl(static_cast<size_t>(G_));
+    std::vector<double> D2(3 * nr), C2(kCentral ? 0 : 3 * nr), R2(9 * np), t2(3 * np);
+    double O2[3] = {0, 0, 0};
+    double F = cost_current(nullptr);
+    rep.initial_cost = F;
+    double mu = opt_.initial_damping, nu = 2.0;
+    bool relinearize = true;
+    double gmax = 0.0;
+    while (rep.iterations < opt_.max_iterations) {
+      double gd = 0.0, dDd = 0.0, gm = 0.0;
+      const bool ok = step(mu, dr.data(), dgl.data(), &gm, &gd, &dDd);
+      if (relinearize) {
+        gmax = gm;
+        relinearize = false;
+        if (gmax <= opt_.gradient_tolerance) { rep.status = kConvergedGradient; break; }
+      }
+      ++rep.iterations;
+      if (!ok) {
+        mu *= nu;
+        nu *= 2.0;
+        if (mu > 1e32) { rep.status = kNoDecrease; break; }
+        continue;
+      }
+      double step2 = 0.0;
+      for (double x : dr) step2 += x * x;
+      for (double x : dgl) step2 += x * x;
+      const double th = theta_norm();
+      if (std::sqrt(step2) <= opt_.parameter_tolerance * (th + opt_.parameter_tolerance)) {
+        rep.status = kConvergedStep;
+        break;
+      }
+      apply(dr.data(), dgl.data(), D2.data(), kCentral ? nullptr : C2.data(), R2.data(),
+            t2.data(), O2);
+      const double Fn = cost(D2.data(), kCentral ? nullptr : C2.data(), R2.data(), t2.data(),
+                             O2, nullptr);
+      const double pred = 0.5 * (mu * dDd - gd);
+      const double rho = (pred > 0.0) ? (F - Fn) / pred : -1.0;
+      if (Fn < F && rho > 0.0) {
+        std::copy(D2.begin(), D2.end(), p_.D);
+        if (!kCentral) std::copy(C2.begin(), C2.end(), p_.C);
+        std::copy(R2.begin(), R2.end(), p_.R);
+        std::copy(t2.begin(), t2.end(), p_.t);
+        if (kCentral) std::copy(O2, O2 + 3, p_.O);
+        ++rep.accepted;
+        const double dec = F - Fn;
+        F = Fn;
+        relinearize = true;
+        mu *= std::max(1.0 / 3.0, 1.0 - std::pow(2.0 * rho - 1.0, 3));
+        nu = 2.0;
+        if (dec <= opt_.function_tolerance * (F + dec)) { rep.status = kConvergedFunction; break; }
+      } else {
+        mu *= nu;
+        nu *= 2.0;
+        if (mu > 1e32) { rep.status = kNoDecrease; break; }
+      }
+    }
+    rep.final_cost = cost_current(dist);
+    return rep;
+  }
+
+ private:
+  Problem pb_;
+  Params p_;
+  Options opt_;
+  int64_t nfree_;
+  int64_t G_;
+};
+
+}  // namespace detail
+
+// Runs the bundle adjustment in place on p; dist (m, may be nullptr) receives the final
+// ray-point distance |e_ij| of every observation (in the sorted order).
+inline Report ray_point_ba(const Problem& pb, Params p, const Options& opt, double* dist) {
+  if (opt.central) return detail::Solver<2>(pb, p, opt).run(dist);
+  return detail::Solver<4>(pb, p, opt).run(dist);
+}
+
+// One damped step (for tests): d_rays (n_rays x DOF), d_glob (6(n-1) [+3]); returns the cost
+// and false in ok if a factorisation failed.
+inline double ray_point_ba_step(const Problem& pb, Params p, const Options& opt, double mu,
+                                double* d_rays, double* d_glob, bool* ok) {
+  double gm, gd, dd;
+  if (opt.central) {
+    detail::Solver<2> s(pb, p, opt);
+    *ok = s.step(mu, d_rays, d_glob, &gm, &gd, &dd);
+    return s.cost_current(nullptr);
+  }
+  detail::Solver<4> s(pb, p, opt);
+  *ok = s.step(mu, d_rays, d_glob, &gm, &gd, &dd);
+  return s.cost_current(nullptr);
+}
+
+}  // namespace ba
+}  // namespace raycam

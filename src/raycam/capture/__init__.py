@@ -1,0 +1,21 @@
+"""Capture: correspondences between pixels and calibration-object points."""
+
+from .correspondences import (
+    FORMAT_NAME,
+    FORMAT_VERSION,
+    Correspondences,
+    ImageCorrespondences,
+    load_correspondences,
+    save_correspondences,
+)
+from .simulated import correspondences_from_observations
+
+__all__ = [
+    "FORMAT_NAME",
+    "FORMAT_VERSION",
+    "Correspondences",
+    "ImageCorrespondences",
+    "correspondences_from_observations",
+    "load_correspondences",
+    "save_correspondences",
+]

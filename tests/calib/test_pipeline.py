@@ -1,0 +1,231 @@
+"""End-to-end generic calibration (seed section 3.2) on simulated devices."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import raycam.sim as sim
+from raycam.calib.pipeline import CalibrationOptions, calibrate, choose_initial_images
+from raycam.capture import Correspondences, ImageCorrespondences
+from raycam.capture.simulated import correspondences_from_observations
+from raycam.experiments.evaluation import calibration_errors
+from raycam.experiments.sessions import calibration_session
+
+
+def session(name, n, noise, rng, step=6):
+    dev = sim.device(name)
+    target = sim.PlanarGrid(12, 9, 0.03)
+    poses = calibration_session(dev, target, n, rng)
+    obs = sim.observe(dev, target, poses, rng, dense=True, step=step, pixel_noise_px=noise)
+    return dev, poses, correspondences_from_observations(obs, dev.width, planar=True)
+
+
+def test_central_fisheye_noise_free_is_exact(rng):
+    dev, poses, corr = session("fisheye", 12, 0.0, rng)
+    cal = calibrate(corr, model="central")
+    assert cal.success and cal.posed.sum() >= 10
+    err = calibration_errors(cal, corr, dev, poses)
+    assert err["ray_angle_deg"]["max"] < 1e-5
+    assert err["rotation_deg"]["max"] < 1e-9 and err["translation"]["max"] < 1e-10
+    assert cal.statistics.rms < 1e-12
+    # the incremental extension calibrated far more pixels than the initial linear set
+    assert cal.n_calibrated > 1.3 * cal.linear.valid.sum()
+    assert [h["step"] for h in cal.history][0] == "linear"
+
+
+def test_noncentral_axial_device_starts_central_noise_free(rng):
+    # an axial camera: the non-central linear method is degenerate (note D3), so the pipeline
+    # starts from the central model and refines non-centrally; exact without noise
+    dev, poses, corr = session("fisheye-noncentral", 14, 0.0, rng)
+    cal = calibrate(corr, model="noncentral")
+    assert cal.success
+    assert "CAMERA_AXIAL" in cal.diagnosis or "CAMERA_CENTRAL" in cal.diagnosis
+    err = calibration_errors(cal, corr, dev, poses)
+    assert err["rotation_deg"]["max"] < 1e-6
+    # free lines (pixels seen in >= 3 posed images, or 2 far enough apart) are exact; the
+    # others keep the central ray, off by the entrance pupil's travel (5 mm) at most
+    free = cal.valid & (cal.n_observations >= 3)
+    d = _line_errors(cal, corr, dev, poses, free)
+    assert free.sum() > 100 and np.max(d) < 1e-9
+    two = cal.valid & (cal.n_observations == 2)
+    assert np.median(_line_errors(cal, corr, dev, poses, two)) < 1e-9
+    once = cal.valid & (cal.n_observations == 1)
+    assert np.max(_line_errors(cal, corr, dev, poses, once)) < 5e-3
+
+
+def _line_errors(cal, corr, dev, poses, sel):
+    """Distance of each selected calibrated line to the true ray, at the true ray's origin and
+    0.5 m along it (device frame)."""
+    dev_from_ref = poses[cal.reference_image]
+    truth, _ = dev.rays(corr.pixel_positions[sel])
+    o = dev_from_ref.apply(cal.rays.origins[sel])
+    d = dev_from_ref.apply_rotation(cal.rays.directions[sel])
+    out = []
+    for lam in (0.0, 0.5):
+        X = truth.origins + lam * truth.directions
+        out.append(np.linalg.norm(np.cross(X - o, d), axis=1))
+    return np.max(out, axis=0)
+
+
+def test_central_noise_statistics(rng):
+    dev, poses, corr = session("fisheye", 16, 0.2, rng)
+    cal = calibrate(corr, model="central")
+    err = calibration_errors(cal, corr, dev, poses)
+    # 0.2 px on a 143 px focal length is 0.08 deg per observation; poses of a 0.36 m grid at
+    # 0.3-0.8 m come out at a fraction of a degree
+    assert cal.success and 0.005 < err["ray_angle_deg"]["median"] < 1.5
+    assert err["rotation_deg"]["median"] < 2.0
+    assert 1e-4 < cal.statistics.rms < 5e-3
+
+
+def test_choose_initial_images_prefers_overlap():
+    V = np.zeros((5, 100), bool)
+    V[0, :60] = V[1, 10:70] = V[2, 20:80] = True  # three images overlapping on 40 pixels
+    V[3, 90:] = V[4, 85:] = True
+    assert choose_initial_images(V, "noncentral", planar=True)[0] == [0, 1, 2]
+    assert choose_initial_images(V, "central", planar=False)[0] in ([0, 1], [1, 2])
+
+
+def test_failure_is_a_result(rng):
+    # three images of one pixel each: nothing can be calibrated linearly
+    ims = tuple(ImageCorrespondences(np.array([0]), np.array([[0.1 * j, 0.0, 0.0]])) for j in range(3))
+    cal = calibrate(Correspondences(ims, 1, planar=True), model="central")
+    assert not cal.success and not cal.valid.any() and "linearly" in cal.diagnosis
+
+
+def test_errors(rng):
+    _, _, corr = session("pinhole", 4, 0.0, rng, step=20)
+    with pytest.raises(ValueError, match="model must be one of"):
+        calibrate(corr, model="axial")
+    with pytest.raises(TypeError, match="corr must be a Correspondences"):
+        calibrate("corr")
+    with pytest.raises(ValueError, match="at least 3 images"):
+        calibrate(corr.subset([0, 1]), model="noncentral")
+    with pytest.raises(ValueError, match="min_pose_pixels must be a positive integer"):
+        CalibrationOptions(min_pose_pixels=0)
+    with pytest.raises(ValueError, match="loss must be one of"):
+        CalibrationOptions(loss="l1")
+
+
+def test_to_camera_round_trip(rng, tmp_path):
+    dev, poses, corr = session("fisheye", 8, 0.0, rng)
+    cal = calibrate(corr, model="central")
+    cam = cal.to_camera(corr, dev.width, dev.height)
+    px = corr.pixel_positions[cal.valid]
+    rays, ok = cam.rays(px)
+    assert ok.mean() > 0.99
+    assert np.allclose(np.abs(np.einsum("ij,ij->i", rays.directions[ok], cal.rays.directions[cal.valid][ok])), 1, atol=1e-9)
+    cam.save(str(tmp_path / "cam.json"))
+    assert (tmp_path / "cam.json").exists()
+
+
+# --- the generic schedule on synthetic ray sets (raycam.calib.bundle.planar_target_problem) ---
+
+from raycam.calib.bundle import planar_target_problem, target_chain  # noqa: E402
+from raycam.geometry import Pose  # noqa: E402
+
+
+def _truth_in_gauge(pb, cal):
+    """Ground-truth poses and rays in the calibration's frame (its reference image)."""
+    ref = pb.poses_true[cal.reference_image].inverse()
+    return ref, ref @ pb.poses_true
+
+
+@pytest.mark.parametrize("model", ["noncentral", "central"])
+def test_synthetic_noise_free_from_scratch_is_exact(rng, model):
+    pb = planar_target_problem(rng, 1500, n_poses=7, central=model == "central", noise=0.0)
+    cal = calibrate(pb.correspondences(), model=model)
+    assert cal.success and cal.posed.all() and "rejected" not in cal.diagnosis
+    ref, truth = _truth_in_gauge(pb, cal)
+    ang, dt = truth.distance_to(cal.ref_from_object)
+    assert ang.max() < 1e-9 and dt.max() < 1e-9
+    v = cal.valid
+    assert v.mean() > 0.99  # non-central: a few pixels whose two points nearly coincide stay out
+    d_true = ref.apply_rotation(pb.rays_true.directions)[v]
+    o_true = ref.apply(pb.rays_true.origins)[v]
+    assert np.max(np.linalg.norm(cal.rays.directions[v] - d_true, axis=1)) < 1e-9  # oriented too
+    assert np.max(np.linalg.norm(np.cross(cal.rays.origins[v] - o_true, d_true), axis=1)) < 1e-9
+    if model == "central":
+        assert np.linalg.norm(cal.centre - ref.apply(pb.centre_true)) < 1e-9
+    # half-rays: every observation in front of its ray's origin
+    ok = v[pb.ray_index]
+    X = Pose(cal.ref_from_object.R[pb.pose_index], cal.ref_from_object.t[pb.pose_index], check=False).apply(pb.object_points)
+    lam = np.einsum("mi,mi->m", X[ok] - cal.rays.origins[pb.ray_index[ok]], cal.rays.directions[pb.ray_index[ok]])
+    assert lam.min() > 0
+
+
+def test_synthetic_noisy_accuracy(rng):
+    sigma = 1e-4
+    pb = planar_target_problem(rng, 1500, n_poses=7, noise=sigma)
+    cal = calibrate(pb.correspondences(), model="noncentral")
+    assert cal.posed.all()
+    _, truth = _truth_in_gauge(pb, cal)
+    ang, dt = truth.distance_to(cal.ref_from_object)
+    assert np.rad2deg(ang.max()) < 0.2 and dt.max() < 1e-3
+    assert 0.6 * sigma < cal.statistics.rms < 1.4 * sigma
+    assert all(h["rms"] < 2 * sigma for h in cal.history if h["step"] == "added")
+
+
+def _non_initial_image(pb):
+    V = pb.correspondences().dense()[1]
+    init = choose_initial_images(V, "noncentral", planar=True)[0]
+    return next(k for k in range(len(V)) if k not in init)
+
+
+def test_image_with_few_calibrated_pixels_is_not_posed(rng):
+    pb = planar_target_problem(rng, 800, n_poses=6, noise=0.0)
+    j = _non_initial_image(pb)
+    keep = (pb.pose_index != j) | (np.cumsum(pb.pose_index == j) <= 10)  # 10 pixels < min_pose_pixels
+    pb = dataclasses.replace(pb, ray_index=pb.ray_index[keep], pose_index=pb.pose_index[keep],
+                             object_points=pb.object_points[keep])
+    cal = calibrate(pb.correspondences(), model="noncentral")
+    assert cal.success and not cal.posed[j] and np.isnan(cal.ref_from_object.R[j]).all() and cal.posed.sum() == 5
+
+
+def test_image_with_wrong_correspondences_is_rejected(rng):
+    pb = planar_target_problem(rng, 800, n_poses=6, noise=0.0)
+    j = _non_initial_image(pb)
+    P = pb.object_points.copy()
+    sel = np.flatnonzero(pb.pose_index == j)
+    P[sel] = P[rng.permutation(sel)]  # scrambled: no pose explains them
+    cal = calibrate(dataclasses.replace(pb, object_points=P).correspondences(), model="noncentral")
+    assert not cal.posed[j] and cal.posed.sum() == 5 and f"[{j}] rejected" in cal.diagnosis
+    # tried again after every image added since its first rejection, rejected each time
+    steps = [(h["step"], h.get("image")) for h in cal.history]
+    first = steps.index(("rejected", j))
+    assert steps.count(("rejected", j)) == 1 + sum(st == "added" for st, _ in steps[first:])
+    _, truth = _truth_in_gauge(pb, cal)
+    ang, dt = truth[cal.posed].distance_to(cal.ref_from_object[cal.posed])
+    assert ang.max() < 1e-9 and dt.max() < 1e-9  # the others are unaffected
+
+
+def test_max_pose_rms_rejects(rng):
+    pb = planar_target_problem(rng, 800, n_poses=6, noise=1e-4)
+    cal = calibrate(pb.correspondences(), model="noncentral", options=CalibrationOptions(max_pose_rms=1e-7))
+    n_init = len(cal.linear.ref_from_object)
+    assert cal.success and cal.posed.sum() == n_init and "rejected" in cal.diagnosis
+    rej = [h for h in cal.history if h["step"] == "rejected"]
+    assert rej and all(h["pose_rms"] > 1e-7 for h in rej)
+    with pytest.raises(ValueError, match="CalibrationOptions: max_pose_rms must be finite and positive"):
+        CalibrationOptions(max_pose_rms=0.0)
+
+
+def test_bundle_after_each_image_prevents_drift():
+    """A chain of partially overlapping target positions (note 5.4): posing image after image
+    from rays fitted to few points drifts; an adjustment after each image holds it."""
+    rng = np.random.default_rng(1)
+    pb = planar_target_problem(rng, 2500, noise=3e-5, cam_from_target=target_chain(rng, n_positions=7),
+                               max_views=6, mean_views=3.6)
+    corr = pb.correspondences()
+    worst, final = {}, {}
+    for each in (True, False):
+        cal = calibrate(corr, model="noncentral", options=CalibrationOptions(bundle_each_image=each))
+        assert cal.success and cal.posed.all() and "noncentral_planar" in cal.diagnosis
+        _, truth = _truth_in_gauge(pb, cal)
+        worst[each] = max(truth[h["image"]].distance_to(Pose(h["rotation"], h["translation"]))[0]
+                          for h in cal.history if h["step"] == "added")
+        final[each] = np.max(truth.distance_to(cal.ref_from_object)[0])
+    assert worst[False] > 3 * worst[True]
+    # the final adjustment brings both runs to (nearly) the same accuracy
+    assert abs(np.rad2deg(final[False] - final[True])) < 0.05 and np.rad2deg(max(final.values())) < 0.5
