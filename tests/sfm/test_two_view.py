@@ -58,3 +58,17 @@ def test_bad_input():
         reconstruct_two_view(cam, cam, np.zeros((5, 2)) + 300, np.arange(5), np.zeros((5, 2)) + 300, np.arange(5))
     with pytest.raises(ValueError, match="one id per pixel"):
         reconstruct_two_view(cam, cam, np.zeros((5, 2)), np.arange(4), np.zeros((5, 2)), np.arange(5))
+
+
+@pytest.mark.parametrize("first, scale", [("stereo-rig", True), ("pinhole", False)])
+def test_with_raycam_sim_devices(rng, first, scale):
+    sim = pytest.importorskip("raycam.sim")
+    cam1, cam2 = sim.device(first), sim.device("fisheye")
+    X = hybrid_scene(rng, 200)
+    q1, id1 = observe(cam1, X, rng, 0.25)
+    q2, id2 = observe(cam2, GT.apply(X), rng, 0.25)
+    rec = reconstruct_two_view(cam1, cam2, q1, id1, q2, id2)
+    assert rec.success and rec.scale_observable is scale
+    assert np.rad2deg(rotation_angle(rec.cam2_from_cam1.R @ GT.R.T)) < 1.0
+    s = 1.0 if scale else np.linalg.norm(GT.t)
+    assert np.linalg.norm(s * rec.cam2_from_cam1.t - GT.t) < 0.15 * np.linalg.norm(GT.t)
