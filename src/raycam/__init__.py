@@ -28,6 +28,8 @@ _LAZY = {
     "save_correspondences": "capture",
     "AbsolutePoseOptions": "pose", "AbsolutePoseResult": "pose", "estimate_absolute_pose": "pose",
     "gp3p": "pose", "gp3p_batch": "pose", "refine_absolute_pose": "pose",
+    "RelativePoseOptions": "pose", "RelativePoseResult": "pose", "estimate_relative_pose": "pose",
+    "gen_relpose_17pt": "pose",
     "Calibration": "calib.pipeline", "CalibrationOptions": "calib.pipeline", "calibrate": "calib.pipeline",
 }
 
@@ -70,6 +72,10 @@ __all__ = [
     "load_correspondences",
     "plucker_from_rays",
     "refine_absolute_pose",
+    "RelativePoseOptions",
+    "RelativePoseResult",
+    "estimate_relative_pose",
+    "gen_relpose_17pt",
     "refine_points_angular",
     "save_correspondences",
     "triangulate_midpoint",

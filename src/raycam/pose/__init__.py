@@ -8,8 +8,22 @@ from .absolute import (
     gp3p_batch,
     refine_absolute_pose,
 )
+from .relative import (
+    DEGENERACIES,
+    RelativePoseOptions,
+    RelativePoseResult,
+    estimate_relative_pose,
+    gec_residuals,
+    gen_relpose_17pt,
+)
 
 __all__ = [
+    "DEGENERACIES",
+    "RelativePoseOptions",
+    "RelativePoseResult",
+    "estimate_relative_pose",
+    "gec_residuals",
+    "gen_relpose_17pt",
     "AbsolutePoseOptions",
     "AbsolutePoseResult",
     "estimate_absolute_pose",
