@@ -483,10 +483,12 @@ def calibrate(corr, *, model: Model = "noncentral", options: CalibrationOptions 
             sess.history = list(central.history) + [dict(step="noncentral refinement from the central model")]
             sess.fallback = (central.rays.origins, central.rays.directions, central.valid)
             sess.rejected = set(j for j in range(n_img) if not sess.posed[j])
-            result = sess.finish(central.linear, f"non-central linear method: {seen[0]} (nullity of a central "
-                                                 f"or axial camera); initialised with the central model "
-                                                 f"({central.diagnosis}) and refined non-centrally; pixels whose free "
-                                                 f"line is not determined keep their central ray")
+            why = ("the nullity of a central or axial camera" if seen[0] in _USE_CENTRAL_START
+                   else "every initial set rank deficient, as noisy nearly central cameras give")
+            result = sess.finish(central.linear, f"non-central linear method: {seen[0]} ({why}); initialised "
+                                                 f"with the central model ({central.diagnosis}) and refined "
+                                                 f"non-centrally; pixels whose free line is not determined keep "
+                                                 f"their central ray")
             ratio = central.statistics.rms / max(result.statistics.rms, 1e-300)
             if ratio > CENTRAL_START_MAX_RMS_RATIO:
                 # the central model explains the data far worse than the final one: the camera
