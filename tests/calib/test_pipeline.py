@@ -229,3 +229,21 @@ def test_bundle_after_each_image_prevents_drift():
     assert worst[False] > 3 * worst[True]
     # the final adjustment brings both runs to (nearly) the same accuracy
     assert abs(np.rad2deg(final[False] - final[True])) < 0.05 and np.rad2deg(max(final.values())) < 0.5
+
+
+def test_central_start_that_fits_poorly_is_flagged(rng, monkeypatch):
+    """A non-central result refined from a central start is flagged when the central model fits
+    the data much worse than the result and poorly in absolute terms (thresholds lowered here so
+    an axial device with a 5 mm pupil shift trips it; the defaults, 5x and 0.5 % of the scene,
+    are for cameras far from central)."""
+    import raycam.calib.pipeline as pipeline
+
+    dev, poses, corr = session("fisheye-noncentral", 14, 0.0, rng)
+    cal = calibrate(corr, model="noncentral")
+    assert cal.success and cal.warnings == ()
+    monkeypatch.setattr(pipeline, "CENTRAL_START_MAX_RMS_RATIO", 1.0)
+    monkeypatch.setattr(pipeline, "CENTRAL_START_MAX_RMS_PERCENT", 0.0)
+    flagged = calibrate(corr, model="noncentral")
+    assert flagged.warnings == ("CENTRAL_START_POOR",) and "WARNING" in flagged.diagnosis
+    # the flag does not change the result itself
+    assert np.array_equal(flagged.valid, cal.valid)

@@ -411,8 +411,10 @@ class _Session:
 
 
 #: a non-central refinement of a central start is flagged when the central model's RMS is
-#: this many times the final RMS
+#: this many times the final RMS and above this percentage of the scene size (a central start
+#: that is merely imperfect, e.g. on noise-free data of a slightly non-central camera, is fine)
 CENTRAL_START_MAX_RMS_RATIO = 5.0
+CENTRAL_START_MAX_RMS_PERCENT = 0.5
 
 #: linear statuses meaning "the rays are (nearly) central or axial": the non-central linear
 #: methods are degenerate, so initialise with the central model and refine non-centrally
@@ -490,7 +492,7 @@ def calibrate(corr, *, model: Model = "noncentral", options: CalibrationOptions 
                                                  f"non-centrally; pixels whose free line is not determined keep "
                                                  f"their central ray")
             ratio = central.statistics.rms / max(result.statistics.rms, 1e-300)
-            if ratio > CENTRAL_START_MAX_RMS_RATIO:
+            if ratio > CENTRAL_START_MAX_RMS_RATIO and central.statistics.rms_percent > CENTRAL_START_MAX_RMS_PERCENT:
                 # the central model explains the data far worse than the final one: the camera
                 # is far from central, and a refinement started there may end in a wrong minimum
                 result = replace(result, warnings=result.warnings + ("CENTRAL_START_POOR",), diagnosis=(
