@@ -21,15 +21,16 @@ crash never leaves half a file.
 from __future__ import annotations
 
 import dataclasses
+import io
 import json
 import os
-import tempfile
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
 
+from .._atomic import write_atomic
 from .._validate import as_float_array, as_index_array
 
 __all__ = [
@@ -250,17 +251,9 @@ def save_correspondences(path: str | os.PathLike[str], corr: Correspondences) ->
         arrays[f"valid_{j}"] = im.valid
         if im.image_points is not None:
             arrays[f"image_points_{j}"] = im.image_points
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent if str(path.parent) else ".")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez_compressed(fh, **arrays)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)
+    write_atomic(path, buf.getvalue())
     return path
 
 

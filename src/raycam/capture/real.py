@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._validate import check_choice
-from ..geometry import Pose
+from ..geometry import Pose, Rays
 from .correspondences import Correspondences, ImageCorrespondences
 from .datasets import TargetDataset, TargetView
 
@@ -392,7 +392,7 @@ class RigCalibration:
         cameras: the per-camera central :class:`raycam.calib.pipeline.Calibration` s.
     """
 
-    rays: "Rays"
+    rays: Rays
     valid: NDArray[np.bool_]
     ref_from_object: Pose
     posed: NDArray[np.bool_]
@@ -447,7 +447,6 @@ def calibrate_rig(datasets: Sequence[TargetDataset], *, step: int = 8, views: Se
         if not c.success:
             raise ValueError(f"calibrate_rig: the central calibration of {d.name} failed: {c.diagnosis}")
         cals.append(c)
-    n_img = joint.n_images
     ref = cals[0].reference_image
     R0, t0 = cals[0].ref_from_object.R, cals[0].ref_from_object.t
     rig_R, rig_t, centres = [], [], []

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import time
 from pathlib import Path
@@ -70,9 +69,9 @@ def _simulate(args):
 
 
 def _write_json(path: Path, payload: dict) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(payload, indent=2, default=lambda x: x.tolist() if hasattr(x, "tolist") else str(x)))
-    os.replace(tmp, path)
+    from .._atomic import write_atomic
+
+    write_atomic(path, json.dumps(payload, indent=2, default=lambda x: x.tolist() if hasattr(x, "tolist") else str(x)))
 
 
 def _model_selection(cals: dict, corr, *, quiet: bool) -> tuple[str, dict] | None:

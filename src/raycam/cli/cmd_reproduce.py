@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import time
 from pathlib import Path
@@ -60,9 +59,9 @@ def _jsonable(x):
 
 
 def _write(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+    from .._atomic import write_atomic
+
+    write_atomic(path, text)
 
 
 def run_experiment(name: str, out: Path, *, quick: bool, seed: int, plot: bool = True):

@@ -33,12 +33,13 @@ import io
 import json
 import os
 import sys
-import tempfile
 from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
 from numpy.typing import NDArray
+
+from .._atomic import write_atomic
 
 __all__ = ["FORMAT_VERSION", "write_camera_file", "read_camera_file"]
 
@@ -51,20 +52,6 @@ _PROVENANCE_KEYS = {"raycam_version", "date", "argv"}
 
 def _stem(path: Path) -> str:
     return path.name[: -len(".json")] if path.name.endswith(".json") else path.name
-
-
-def _atomic_write(target: Path, data: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, target)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def _provenance(argv: list[str] | None) -> dict[str, Any]:
@@ -125,8 +112,8 @@ def write_camera_file(path: str | os.PathLike, header: Mapping[str, Any],
     except (OSError, ValueError, AttributeError):
         pass
     if sidecar is not None and not sidecar.exists():
-        _atomic_write(sidecar, data)
-    _atomic_write(path, text.encode())
+        write_atomic(sidecar, data)
+    write_atomic(path, text)
     if old_sidecar is not None and old_sidecar != sidecar and old_sidecar.exists():
         old_sidecar.unlink()
 

@@ -52,7 +52,6 @@ _FULL2 = ((0, 1, 2, 3), (0, 1, 2, 3))
 @functools.lru_cache(maxsize=None)
 def _subspace_cached(sel: RowSelection, central: bool, convention: str) -> NDArray[np.float64]:
     n = len(sel)
-    dim = 3 if central else 6
     rng = np.random.default_rng(20240613)  # fixed: V is a property of the selection, not of data
     # more random rigid pose sets than the number of entries that can be non-zero
     n_samples = int(np.prod([len(v) * (len(v) - 1) // 2 if not central else len(v) for v in sel])) + 20

@@ -68,8 +68,8 @@ def coverage_figure(pixel_positions: np.ndarray, valid: np.ndarray, width: int, 
     ax.set_ylabel("v (px)")
     ax.set_title(title or f"regions covered by the calibration object in {len(valid)} images")
     fig.tight_layout()
-    tmp = path.with_name(path.name + ".tmp.png")
-    fig.savefig(tmp)
+    from .._atomic import save_figure_atomic
+
+    save_figure_atomic(fig, path)
     plt.close(fig)
-    tmp.replace(path)
     return path
