@@ -11,10 +11,11 @@ from raycam.calib.bundle import (
     RayPointOptions,
     planar_target_problem,
     ray_point_distances,
+    pose_uncertainty,
     refine_ray_point,
 )
 from raycam.calib.report import bundle_statistics, format_table3, scene_size
-from raycam.geometry import Pose, Rays, hat, so3_exp
+from raycam.geometry import Pose, Rays, hat, so3_exp, so3_log
 
 # ---------------------------------------------------------------------------------------------
 # NumPy reference of the cost, the local parametrisation and the Jacobians (math note 6.2-6.3)
@@ -399,3 +400,95 @@ def test_core_rejects_inconsistent_sizes(rng):
     bad_pose[0] = ref.n
     with pytest.raises(ValueError, match="ray_point_ba: obs_pose out of range"):
         _core.ray_point_ba(False, ray_start, bad_pose, *args[1:], *opts)
+
+
+def _full_jacobian_pose_covariance(res, pr, noise_sigma):
+    """Pose covariance from the Gauss-Newton matrix of ALL parameters (poses, rays, centre),
+    by forward differences of the 3-vector residuals (X - C) x D: the reference for
+    pose_uncertainty's Schur-complement route."""
+    use = res.in_bundle_observation
+    ri, pi, P = pr.ray_index[use], pr.pose_index[use], pr.object_points[use]
+    rays, rk = np.unique(ri, return_inverse=True)
+    central = res.model == "central"
+    D0 = res.rays.directions[rays]
+    C0 = res.rays.origins[rays]
+    R0, t0 = res.poses.R, res.poses.t
+    N, K = len(R0), rays.size
+    a = np.where(np.abs(D0[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]])
+    b1 = np.cross(D0, a)
+    b1 /= np.linalg.norm(b1, axis=1, keepdims=True)
+    B = np.stack([b1, np.cross(D0, b1)], axis=2)
+    kr = 2 if central else 4
+    n_par = 6 * (N - 1) + kr * K + (3 if central else 0)
+
+    def resid(x):
+        w = np.vstack([np.zeros(3), x[: 6 * (N - 1)].reshape(-1, 6)[:, :3]])
+        dt = np.vstack([np.zeros(3), x[: 6 * (N - 1)].reshape(-1, 6)[:, 3:]])
+        R = so3_exp(w) @ R0
+        p = x[6 * (N - 1): 6 * (N - 1) + kr * K].reshape(K, kr)
+        d = D0 + np.einsum("kij,kj->ki", B, p[:, :2])
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        c = np.broadcast_to(res.centre + x[-3:], d.shape) if central else C0 + np.einsum("kij,kj->ki", B, p[:, 2:])
+        X = np.einsum("mij,mj->mi", R[pi], P) + (t0 + dt)[pi]
+        return np.cross(X - c[rk], d[rk]).ravel()
+
+    r0, h = resid(np.zeros(n_par)), 1e-7
+    J = np.stack([(resid(h * e) - r0) / h for e in np.eye(n_par)], axis=1)
+    cov = np.linalg.inv(J.T @ J)[: 6 * (N - 1), : 6 * (N - 1)] * noise_sigma**2
+    return np.stack([np.zeros((6, 6))] + [cov[6 * j: 6 * j + 6, 6 * j: 6 * j + 6] for j in range(N - 1)])
+
+
+@pytest.mark.parametrize("central", [False, True])
+def test_pose_uncertainty_equals_the_full_gauss_newton_covariance(rng, central):
+    pr = planar_target_problem(rng, 40, n_poses=5, noise=1e-4, central=central, max_views=5, mean_views=4)
+    opt = RayPointOptions(model="central" if central else "noncentral", max_iterations=200)
+    res = refine_ray_point(pr.rays_start, pr.poses_start, pr.ray_index, pr.pose_index, pr.object_points,
+                           centre=pr.centre_true + 1e-3 if central else None, options=opt)
+    assert res.success
+    pu = pose_uncertainty(res, pr.ray_index, pr.pose_index, pr.object_points)
+    ref = _full_jacobian_pose_covariance(res, pr, pu.noise_sigma)
+    scale = np.abs(ref[1:]).max(axis=(1, 2))
+    assert np.all(np.abs(pu.covariance[1:] - ref[1:]).max(axis=(1, 2)) < 2e-3 * scale)  # finite differences
+    assert np.all(pu.covariance[0] == 0) and pu.rotation_sigma_rad[0] == 0
+    ev = np.linalg.eigvalsh(pu.covariance[1:, :3, :3])[:, -1]
+    assert np.allclose(pu.rotation_sigma_rad[1:], np.sqrt(ev))
+    # the residual noise estimate recovers the simulated point noise (1e-4 per coordinate)
+    assert 0.8e-4 < pu.noise_sigma < 1.2e-4
+
+
+def test_pose_uncertainty_predicts_the_pose_scatter(rng):
+    """Seeded Monte Carlo: the predicted rotation sigma matches the spread of the refined poses
+    over noise draws (same geometry, 40 draws), within the sampling error."""
+    base = planar_target_problem(np.random.default_rng(5), 300, n_poses=6, noise=0.0)
+    pred, errs = [], []
+    for _ in range(40):
+        pts = base.object_points + rng.normal(0, 1e-4, base.object_points.shape) * [1, 1, 0]
+        res = refine_ray_point(base.rays_true, base.poses_true, base.ray_index, base.pose_index, pts,
+                               options=RayPointOptions(max_iterations=50))
+        pu = pose_uncertainty(res, base.ray_index, base.pose_index, pts)
+        pred.append(pu.covariance[1:, :3, :3])
+        errs.append(np.array([so3_log(res.poses.R[j] @ base.poses_true.R[j].T) for j in range(1, 6)]))
+    emp = np.einsum("kja,kjb->jab", np.array(errs), np.array(errs)) / len(errs)  # (5,3,3) about the truth
+    pred = np.mean(pred, axis=0)
+    ratio = np.trace(emp, axis1=1, axis2=2) / np.trace(pred, axis1=1, axis2=2)
+    assert np.all((ratio > 0.6) & (ratio < 1.6)), ratio  # chi-square(40 x 3) spread: about +-25 %
+
+
+def test_pose_uncertainty_grows_for_a_weakly_seen_image(rng):
+    pr = planar_target_problem(rng, 200, n_poses=5, noise=1e-4, max_views=5, mean_views=4.5)
+    res = refine_ray_point(pr.rays_true, pr.poses_true, pr.ray_index, pr.pose_index, pr.object_points)
+    pu = pose_uncertainty(res, pr.ray_index, pr.pose_index, pr.object_points)
+    assert np.all(np.isfinite(pu.rotation_sigma_rad)) and np.degrees(pu.rotation_sigma_rad.max()) < 0.5
+    # keep only 4 of image 4's observations: its pose rests on 4 rays, the others' do not change much
+    own = np.flatnonzero(pr.pose_index == 4)
+    keep = np.ones(pr.ray_index.size, bool)
+    keep[own[4:]] = False
+    ri, pi, P = pr.ray_index[keep], pr.pose_index[keep], pr.object_points[keep]
+    res4 = refine_ray_point(pr.rays_true, pr.poses_true, ri, pi, P)
+    pu4 = pose_uncertainty(res4, ri, pi, P)
+    assert pu4.rotation_sigma_rad[4] > 3 * pu.rotation_sigma_rad[4]  # measured 4.6x
+    assert np.all(pu4.rotation_sigma_rad[1:4] < 1.5 * pu.rotation_sigma_rad[1:4])
+    with pytest.raises(TypeError, match="pose_uncertainty: result must be a RayPointResult"):
+        pose_uncertainty(pr, pr.ray_index, pr.pose_index, pr.object_points)
+    with pytest.raises(ValueError, match="pose_uncertainty: the observations must be those of the adjustment"):
+        pose_uncertainty(res, pr.ray_index[:-1], pr.pose_index[:-1], pr.object_points[:-1])

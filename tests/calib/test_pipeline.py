@@ -34,24 +34,30 @@ def test_central_fisheye_noise_free_is_exact(rng):
     assert [h["step"] for h in cal.history][0] == "linear"
 
 
-def test_noncentral_axial_device_starts_central_noise_free(rng):
+def test_noncentral_axial_device_noise_free_starts_axial(rng):
     # an axial camera: the non-central linear method is degenerate (note D3), so the pipeline
-    # starts from the central model and refines non-centrally; exact without noise
+    # starts from the axial linear method and refines non-centrally; exact without noise
     dev, poses, corr = session("fisheye-noncentral", 14, 0.0, rng)
     cal = calibrate(corr, model="noncentral")
-    assert cal.success
-    assert "CAMERA_AXIAL" in cal.diagnosis or "CAMERA_CENTRAL" in cal.diagnosis
+    assert cal.success and "axial_planar" in cal.diagnosis and cal.warnings == ()
     err = calibration_errors(cal, corr, dev, poses)
     assert err["rotation_deg"]["max"] < 1e-6
-    # free lines (pixels seen in >= 3 posed images, or 2 far enough apart) are exact; the
-    # others keep the central ray, off by the entrance pupil's travel (5 mm) at most
-    free = cal.valid & (cal.n_observations >= 3)
-    d = _line_errors(cal, corr, dev, poses, free)
-    assert free.sum() > 100 and np.max(d) < 1e-9
-    two = cal.valid & (cal.n_observations == 2)
-    assert np.median(_line_errors(cal, corr, dev, poses, two)) < 1e-9
+    # every ray is a free line through >= 2 points, exact; pixels seen once get none
+    d = _line_errors(cal, corr, dev, poses, cal.valid)
+    assert cal.valid.sum() > 300 and np.max(d) < 1e-9
+    assert not (cal.valid & (cal.n_observations < 2)).any()
+
+
+def test_noncentral_nearly_central_device_starts_central_noise_free(rng):
+    # a central device given to the non-central model: the non-central linear method reports
+    # the nullity of central rays, so the pipeline starts from the central model; exact
+    dev, poses, corr = session("fisheye", 12, 0.0, rng)
+    cal = calibrate(corr, model="noncentral")
+    assert cal.success and "CAMERA_CENTRAL" in cal.diagnosis
+    err = calibration_errors(cal, corr, dev, poses)
+    assert err["rotation_deg"]["max"] < 1e-6
     once = cal.valid & (cal.n_observations == 1)
-    assert np.max(_line_errors(cal, corr, dev, poses, once)) < 5e-3
+    assert once.sum() > 0 and np.max(_line_errors(cal, corr, dev, poses, cal.valid)) < 1e-9
 
 
 def _line_errors(cal, corr, dev, poses, sel):
@@ -238,12 +244,90 @@ def test_central_start_that_fits_poorly_is_flagged(rng, monkeypatch):
     are for cameras far from central)."""
     import raycam.calib.pipeline as pipeline
 
-    dev, poses, corr = session("fisheye-noncentral", 14, 0.0, rng)
+    dev, poses, corr = session("fisheye-noncentral", 14, 0.2, rng)  # noisy: the central start is used
     cal = calibrate(corr, model="noncentral")
-    assert cal.success and cal.warnings == ()
+    assert cal.success and "central model" in cal.diagnosis and "CENTRAL_START_POOR" not in cal.warnings
     monkeypatch.setattr(pipeline, "CENTRAL_START_MAX_RMS_RATIO", 1.0)
     monkeypatch.setattr(pipeline, "CENTRAL_START_MAX_RMS_PERCENT", 0.0)
     flagged = calibrate(corr, model="noncentral")
-    assert flagged.warnings == ("CENTRAL_START_POOR",) and "WARNING" in flagged.diagnosis
+    assert flagged.warnings == cal.warnings + ("CENTRAL_START_POOR",) and "WARNING" in flagged.diagnosis
     # the flag does not change the result itself
     assert np.array_equal(flagged.valid, cal.valid)
+
+
+def _accuracy_session(name, n, noise, rig=False):
+    """One session of raycam.experiments.accuracy (docs/calibration_accuracy.md), seed 0."""
+    from raycam.experiments.common import GRID, REACH, simulate_calibration
+    from raycam.experiments.table5 import rig_poses
+
+    rng = np.random.default_rng(0)
+    target = sim.PlanarGrid(**GRID)
+    poses = rig_poses(n, rng, target) if rig else calibration_session(sim.device(name), target, n, rng, reach=REACH,
+                                                                      n_initial=4)
+    simulate_calibration(name, n, 0.0, rng, poses=poses, step=4)  # the experiment's noise-free run first
+    return simulate_calibration(name, n, noise, rng, poses=poses, step=4)
+
+
+def test_undetermined_poses_are_dropped_not_returned(monkeypatch):
+    """The misaligned hyperbolic mirror at 0.2 px with the non-central model: three images whose
+    pixels are seen by too few other images have first-order rotation sigma 10-100 deg; kept, they
+    came out 12-139 deg wrong while success was reported. They are dropped and said so."""
+    import raycam.calib.pipeline as pipeline
+
+    run = _accuracy_session("hyperbolic-mirror-misaligned", 24, 0.2)
+    cal = calibrate(run.corr, model="noncentral")
+    assert cal.success and "IMAGES_DROPPED" in cal.warnings and "dropped" in cal.diagnosis
+    dropped = [h for h in cal.history if h["step"] == "dropped"]
+    assert len(dropped) >= 1 and all(h["rotation_sigma_deg"] > 5 for h in dropped)
+    assert not any(cal.posed[h["image"]] for h in dropped)
+    err = calibration_errors(cal, run.corr, run.dev, run.poses)
+    assert err["rotation_deg"]["max"] < 3.0  # measured 1.06
+    kept = cal.posed & np.isfinite(cal.pose_sigma_deg)
+    assert np.all(cal.pose_sigma_deg[kept] < 2.0) and cal.pose_sigma_deg[cal.reference_image] == 0
+    # the test can fail: without the rule the same data give a badly wrong, confident pose
+    monkeypatch.setattr(pipeline, "POSE_SIGMA_OUTLIER", np.inf)
+    bad = calibrate(run.corr, model="noncentral")
+    assert bad.success and bad.warnings == ()
+    assert calibration_errors(bad, run.corr, run.dev, run.poses)["rotation_deg"]["max"] > 10  # measured 139
+
+
+def test_axial_rig_without_rig_cameras_fails_and_with_them_is_accurate():
+    """A stereo rig (axial, 12 cm baseline) at 0.2 px, grids parallel to its baseline: the axial
+    linear method resolves no image set, and a central start converged to 132 deg pose errors.
+    Without rig_cameras the calibration fails with CAMERA_AXIAL; with them each camera starts
+    centrally and the joint non-central refinement is accurate."""
+    run = _accuracy_session("stereo-rig", 6, 0.2, rig=True)
+    cal = calibrate(run.corr, model="noncentral")
+    assert not cal.success and cal.status == "CAMERA_AXIAL" and "rig_cameras" in cal.diagnosis
+    assert not cal.valid.any() and not cal.posed.any()
+    u = run.corr.pixel_positions[:, 0]
+    cams = np.full(len(u), -1)
+    for k, (a, b) in enumerate(run.dev.sub_image_bounds()):
+        cams[(u >= a) & (u <= b)] = k
+    rig = calibrate(run.corr, model="noncentral", rig_cameras=cams)
+    assert rig.success and rig.posed.all() and rig.rig is not None
+    err = calibration_errors(rig, run.corr, run.dev, run.poses)
+    assert err["rotation_deg"]["max"] < 0.5 and err["ray_angle_deg"]["median"] < 0.2  # measured 0.12, 0.08
+    assert abs(np.linalg.norm(rig.rig.centres[1] - rig.rig.centres[0]) - 0.12) < 1e-3
+    assert len(rig.rig.cameras) == 2 and all(c.model == "central" for c in rig.rig.cameras)
+
+
+def test_rig_cameras_noise_free_is_exact_and_bad_input_raises():
+    run = _accuracy_session("stereo-rig", 6, 0.0, rig=True)
+    u = run.corr.pixel_positions[:, 0]
+    cams = (u > run.dev.sub_image_bounds()[0][1]).astype(int)
+    rig = calibrate(run.corr, model="noncentral", rig_cameras=cams)
+    err = calibration_errors(rig, run.corr, run.dev, run.poses)
+    assert err["rotation_deg"]["max"] < 1e-9 and err["ray_angle_deg"]["max"] < 1e-5
+    with pytest.raises(ValueError, match="calibrate: rig_cameras needs model='noncentral'"):
+        calibrate(run.corr, model="central", rig_cameras=cams)
+    with pytest.raises(ValueError, match=r"calibrate: rig_cameras must have shape"):
+        calibrate(run.corr, rig_cameras=cams[:-1])
+    with pytest.raises(ValueError, match="calibrate: rig_cameras must label pixels with cameras 0..G-1"):
+        calibrate(run.corr, rig_cameras=np.zeros_like(cams))
+    with pytest.raises(ValueError, match="calibrate: rig_cameras must label pixels with cameras 0..G-1"):
+        calibrate(run.corr, rig_cameras=2 * cams)
+    with pytest.raises(ValueError, match="calibrate: rig_cameras must be >= -1"):
+        calibrate(run.corr, rig_cameras=cams - 2)
+    with pytest.raises(TypeError, match="calibrate: rig_cameras must hold integers"):
+        calibrate(run.corr, rig_cameras=cams + 0.5)

@@ -142,3 +142,20 @@ def test_loader_rejects_foreign_and_future_files(tmp_path, rng):
 def test_save_rejects_wrong_type(tmp_path):
     with pytest.raises(TypeError, match=r"save_correspondences: corr must be a Correspondences"):
         save_correspondences(tmp_path / "x.npz", {"a": 1})
+
+
+def test_restrict_pixels_keeps_ids_and_drops_the_rest():
+    ims = (ImageCorrespondences(np.array([0, 2, 3]), np.arange(9.0).reshape(3, 3)),
+           ImageCorrespondences(np.array([1, 3]), np.ones((2, 3)), valid=np.array([True, False])))
+    corr = Correspondences(ims, 4)
+    keep = np.array([False, True, False, True])
+    sub = corr.restrict_pixels(keep)
+    assert sub.n_pixels == 4 and sub.n_images == 2
+    assert sub.images[0].pixel_ids.tolist() == [3] and np.array_equal(sub.images[0].object_points, [[6.0, 7, 8]])
+    assert sub.images[1].pixel_ids.tolist() == [1, 3] and sub.images[1].valid.tolist() == [True, False]
+    P, V = sub.dense()
+    assert not V[:, [0, 2]].any()
+    with pytest.raises(ValueError, match=r"Correspondences.restrict_pixels: keep must be a bool array of shape \(4,\)"):
+        corr.restrict_pixels(np.ones(3, bool))
+    with pytest.raises(ValueError, match="restrict_pixels: keep must be a bool array"):
+        corr.restrict_pixels(np.ones(4))

@@ -3,7 +3,7 @@ approach (section 3.2), ray-point bundle adjustment (3.3), Table 3 statistics, m
 
 from ._common import STATUSES, LinearCalibration, LinearOptions
 from .axial import calibrate_axial_3d, calibrate_axial_planar, fit_axis
-from .bundle import RayPointOptions, RayPointResult, refine_ray_point
+from .bundle import PoseUncertainty, RayPointOptions, RayPointResult, pose_uncertainty, refine_ray_point
 from .linear import (
     calibrate_central_3d,
     calibrate_central_planar,
@@ -11,7 +11,7 @@ from .linear import (
     calibrate_noncentral_3d,
     calibrate_noncentral_planar,
 )
-from .pipeline import Calibration, CalibrationOptions, calibrate
+from .pipeline import Calibration, CalibrationOptions, RigStart, calibrate
 from .report import BundleStatistics, bundle_statistics, format_table3, scene_size
 from .selection import (
     ModelSelectionResult,
@@ -42,6 +42,9 @@ __all__ = [
     "refine_ray_point",
     "RayPointOptions",
     "RayPointResult",
+    "pose_uncertainty",
+    "PoseUncertainty",
+    "RigStart",
     "bundle_statistics",
     "BundleStatistics",
     "format_table3",

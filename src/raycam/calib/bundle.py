@@ -44,7 +44,7 @@ from .._validate import (
     check_positive,
     check_same_length,
 )
-from ..geometry import Pose, Rays
+from ..geometry import Pose, Rays, hat
 
 __all__ = [
     "RayPointOptions",
@@ -592,3 +592,118 @@ def planar_target_problem(
         poses_start=poses_start, ray_index=ray_index, pose_index=pose_index, object_points=P_noisy,
         size=(float(w), float(h)),
     )
+
+
+@dataclass(frozen=True)
+class PoseUncertainty:
+    """First-order uncertainty of the object poses of a ray-point bundle adjustment.
+
+    The Gauss-Newton matrix of the adjustment with every ray eliminated (its Schur complement
+    over the poses, and the centre for the central model) is the information about the poses;
+    its inverse scaled by the residual variance is their covariance. A pose the rays do not
+    determine (for example an image whose pixels are each seen by only one other image: a free
+    line through two points fits any pose of it exactly) shows as a huge or infinite standard
+    deviation, whatever its residual.
+
+    Attributes:
+        covariance: (N, 6, 6) covariance of each pose's perturbation (rotation vector applied on
+            the left of R, then t), reference frame; zero for the reference pose 0; inf where the
+            information is singular.
+        rotation_sigma_rad: (N,) square root of the largest eigenvalue of the rotation block.
+        translation_sigma: (N,) the same for the translation (object units).
+        noise_sigma: estimated standard deviation of one ray-point residual coordinate (object
+            units): sqrt(sum d^2 / (2 M - parameters)); NaN when there is no redundancy.
+    """
+
+    covariance: NDArray[np.float64]
+    rotation_sigma_rad: NDArray[np.float64]
+    translation_sigma: NDArray[np.float64]
+    noise_sigma: float
+
+
+def pose_uncertainty(result: RayPointResult, ray_index: ArrayLike, pose_index: ArrayLike,
+                     object_points: ArrayLike) -> PoseUncertainty:
+    """Covariance of the poses refined by :func:`refine_ray_point` (first order, at its optimum).
+
+    Args:
+        result: the adjustment's result.
+        ray_index, pose_index, object_points: the observations given to the adjustment
+            ((M,), (M,), (M,3)); only its ``in_bundle_observation`` ones are used.
+
+    Returns:
+        :class:`PoseUncertainty`. The noise is estimated from the residuals (squared loss; the
+        robust losses' weights are not applied), so noise-free data give zero covariance for
+        determined poses and inf for undetermined ones.
+    """
+    fn = "pose_uncertainty"
+    if not isinstance(result, RayPointResult):
+        raise TypeError(f"{fn}: result must be a RayPointResult, got {type(result).__name__}")
+    n_rays, n_poses = len(result.rays), len(result.poses)
+    obs = _check_observations(fn, n_rays, n_poses, ray_index, pose_index, object_points)
+    if obs.ray_index.shape[0] != result.in_bundle_observation.shape[0]:
+        raise ValueError(f"{fn}: the observations must be those of the adjustment "
+                         f"({result.in_bundle_observation.shape[0]}), got {obs.ray_index.shape[0]}")
+    central = result.model == "central"
+    use = result.in_bundle_observation
+    ri, pi, P = obs.ray_index[use], obs.pose_index[use], obs.points[use]
+    rays_used, ri = np.unique(ri, return_inverse=True)
+    D = result.rays.directions[rays_used]
+    C = np.broadcast_to(result.centre, D.shape) if central else result.rays.origins[rays_used]
+    # tangent basis of each ray (any orthonormal one: the information is invariant to it)
+    a = np.where(np.abs(D[:, :1]) < 0.9, np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]]))
+    b1 = np.cross(D, a)
+    b1 /= np.linalg.norm(b1, axis=1, keepdims=True)
+    B = np.stack([b1, np.cross(D, b1)], axis=2)  # (K, 3, 2)
+    RP = np.einsum("mij,mj->mi", result.poses.R[pi], P)
+    v = RP + result.poses.t[pi] - C[ri]
+    s = np.einsum("mi,mi->m", v, D[ri])
+    Bt = np.transpose(B[ri], (0, 2, 1))  # (m, 2, 3)
+    # pose Jacobian of the residual B^T v: d/dw = -B^T [RP]x, d/dt = B^T
+    Jp = np.concatenate([-Bt @ hat(RP), Bt], axis=2)  # (m, 2, 6)
+    n_free = 6 * (n_poses - 1)
+    n_glob = n_free + (3 if central else 0)
+    K = 1 if central else 2
+    u = s[:, None] if central else np.stack([s, np.ones_like(s)], axis=1)  # ray Jacobian -(u^T (x) I_2)
+    # S = sum_a G_a^T G_a - sum_i W_i^T (A_i^-1 (x) I_2) W_i with G_a the observation's global
+    # Jacobian (its pose's 6 columns, none for the reference; the centre's 3 for central) and
+    # W_i = sum_a (u_a (x) I_2) G_a, A_i = sum_a u_a u_a^T: the rays eliminated
+    S = np.zeros((n_glob, n_glob))
+    W = np.zeros((rays_used.size, K, 2, n_glob))
+    for j in range(1, n_poses):
+        sel = pi == j
+        c = slice(6 * (j - 1), 6 * j)
+        S[c, c] = np.einsum("mai,maj->ij", Jp[sel], Jp[sel])
+        if central:
+            S[c, n_free:] = -np.einsum("mai,maj->ij", Jp[sel], Bt[sel])
+            S[n_free:, c] = S[c, n_free:].T
+        W[ri[sel], :, :, c] = u[sel][:, :, None, None] * Jp[sel][:, None]  # one observation per (ray, image)
+    if central:
+        S[n_free:, n_free:] = np.einsum("mai,maj->ij", Bt, Bt)
+        np.add.at(W[..., n_free:], ri, -u[:, :, None, None] * Bt[:, None])
+    A = np.zeros((rays_used.size, K, K))
+    np.add.at(A, ri, u[:, :, None] * u[:, None, :])
+    L = np.linalg.cholesky(np.linalg.inv(A))  # A^-1 = L L^T
+    Y = np.einsum("rkl,rkan->rlan", L, W).reshape(-1, n_glob)
+    S -= Y.T @ Y
+    dof = 2 * ri.size - (n_glob + (2 if central else 4) * rays_used.size)
+    sq = np.einsum("mai,mi->ma", Bt, v)
+    noise2 = float(np.sum(sq**2)) / dof if dof > 0 else float("nan")
+    cov = np.zeros((n_poses, 6, 6))
+    if n_free:
+        w, Q = np.linalg.eigh(S)
+        tiny = w <= 1e-12 * max(w[-1], 1e-300)
+        inv = np.where(tiny, 0.0, 1.0 / np.where(tiny, 1.0, w))
+        full = (Q * inv) @ Q.T * noise2
+        blocks = full[:n_free, :n_free].reshape(n_poses - 1, 6, n_poses - 1, 6)
+        cov[1:] = blocks[np.arange(n_poses - 1), :, np.arange(n_poses - 1), :]
+        if tiny.any():  # poses touched by an undetermined direction
+            null = np.abs(Q[:n_free, tiny]).reshape(n_poses - 1, 6, -1).max(axis=(1, 2)) > 1e-6
+            cov[1:][null] = np.inf
+    ev_r = np.linalg.eigvalsh(np.nan_to_num(cov[:, :3, :3], posinf=1e300))
+    ev_t = np.linalg.eigvalsh(np.nan_to_num(cov[:, 3:, 3:], posinf=1e300))
+    rot = np.sqrt(np.maximum(ev_r[:, -1], 0.0))
+    tr = np.sqrt(np.maximum(ev_t[:, -1], 0.0))
+    inf = np.isinf(cov).any(axis=(1, 2))
+    rot[inf], tr[inf] = np.inf, np.inf
+    return PoseUncertainty(cov, rot, tr, float(np.sqrt(noise2)))
+

@@ -25,16 +25,16 @@ from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from .._validate import check_choice, check_options, check_positive
 from ..geometry import Pose, Rays
 from ._common import LinearCalibration, LinearOptions, fit_central, fit_lines
-from .bundle import RayPointOptions, RayPointResult, anchor_origins, refine_ray_point
+from .bundle import RayPointOptions, RayPointResult, anchor_origins, pose_uncertainty, refine_ray_point
 from .linear import calibrate_linear
 from .report import BundleStatistics, bundle_statistics
 
-__all__ = ["CalibrationOptions", "Calibration", "calibrate", "choose_initial_images"]
+__all__ = ["CalibrationOptions", "Calibration", "RigStart", "calibrate", "choose_initial_images"]
 
 Model = Literal["central", "noncentral"]
 MODELS = ("central", "noncentral")
@@ -43,6 +43,15 @@ MIN_RAY_OBSERVATIONS = {"central": 1, "noncentral": 2}
 #: an image takes part in a bundle adjustment only if it sees this many points of rays that
 #: are determined by the other images too
 MIN_BUNDLE_POINTS = 6
+#: a posed image is dropped when the final adjustment leaves its pose far more uncertain than
+#: the others': first-order standard deviation (rotation or translation) above this many times
+#: the median over the images, and above an absolute floor (rad; fraction of the scene size).
+#: Measured at 0.2 px on the nearly central devices: the non-central model fits images whose
+#: pixels are seen by only one other image exactly at almost any pose; those had rotation sigma
+#: 26-400x the median (5.7-101 deg; their errors 11-139 deg), all other images at most 9.5x
+POSE_SIGMA_OUTLIER = 15.0
+MIN_OUTLIER_SIGMA_RAD = np.deg2rad(1.0)
+MIN_OUTLIER_SIGMA_SCENE = 0.01
 #: non-central refinement of a central start: a ray seen in only 2 images keeps its free line
 #: only within this angle of the central model's ray (a 2-point line fits any pose error exactly)
 MAX_TWO_POINT_DEVIATION_RAD = 0.05
@@ -132,7 +141,14 @@ class Calibration:
         bundle: the final bundle adjustment (None on failure).
         statistics: the seed's Table 3 row (None on failure).
         warnings: codes of doubts about a successful result (``CENTRAL_START_POOR``: a
-            non-central calibration started from a central model that fits far worse).
+            non-central calibration started from a central model that fits far worse;
+            ``IMAGES_DROPPED``: images whose pose the rays do not determine were left out, see
+            the diagnosis and the history).
+        pose_sigma_deg: (n_images,) first-order standard deviation of each pose's rotation
+            (degrees, largest axis; :func:`raycam.calib.bundle.pose_uncertainty`), 0 for the
+            reference, NaN for images not in the final adjustment. None on failure.
+        translation_sigma: (n_images,) the same for the translation (object units).
+        rig: the per-camera start when calibrated with ``rig_cameras``, else None.
         history: one dict per step: image, pose inliers, calibrated pixels, RMS after it; an
             added image also has its ``ref_from_object`` pose right after the step
             (``rotation`` (3,3), ``translation`` (3,), after the adjustment when one ran).
@@ -155,6 +171,9 @@ class Calibration:
     statistics: BundleStatistics | None
     history: tuple[dict, ...]
     warnings: tuple[str, ...] = ()
+    pose_sigma_deg: NDArray[np.float64] | None = None
+    translation_sigma: NDArray[np.float64] | None = None
+    rig: "RigStart | None" = None
 
     @property
     def n_calibrated(self) -> int:
@@ -273,6 +292,8 @@ class _Session:
         self.centre: NDArray[np.float64] | None = None
         self.history: list[dict] = []
         self.rejected: set[int] = set()
+        #: images dropped at the end: (rotation sigma rad, translation sigma) of their pose
+        self.dropped: dict[int, tuple[float, float]] = {}
         # non-central refinement of a central start: pixels whose free line is not determined
         # (one observation, or points too close together) keep the central model's ray
         self.fallback: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]] | None = None
@@ -396,6 +417,31 @@ class _Session:
         out = Rays.__new__(Rays)
         out.origins, out.directions = o, d
         stats = bundle_statistics(ba, self.P[ba_images[obs_img], obs_pix], obs_img)
+        unc = pose_uncertainty(ba, np.searchsorted(rays_idx, obs_pix), obs_img, self.P[ba_images[obs_img], obs_pix])
+        weak = np.zeros(len(ba_images), bool)
+        if len(ba_images) > 2:
+            med_r, med_t = np.median(unc.rotation_sigma_rad[1:]), np.median(unc.translation_sigma[1:])
+            weak[1:] = (((unc.rotation_sigma_rad[1:] > POSE_SIGMA_OUTLIER * med_r)
+                         & (unc.rotation_sigma_rad[1:] > MIN_OUTLIER_SIGMA_RAD))
+                        | ((unc.translation_sigma[1:] > POSE_SIGMA_OUTLIER * med_t)
+                           & (unc.translation_sigma[1:] > MIN_OUTLIER_SIGMA_SCENE * stats.scene_size)))
+        if weak.any():
+            # the rays do not determine these poses (their pixels are seen too few times): drop
+            # the images rather than return poses that may be arbitrarily wrong, and adjust again
+            for k in np.flatnonzero(weak):
+                j = int(ba_images[k])
+                self.dropped[j] = (float(unc.rotation_sigma_rad[k]), float(unc.translation_sigma[k]))
+                self.posed[j] = False
+                self.R[j], self.t[j] = np.nan, np.nan
+                self.order.remove(j)
+                self.history.append(dict(step="dropped", image=j, rotation_sigma_deg=float(np.degrees(unc.rotation_sigma_rad[k])),
+                                         translation_sigma=float(unc.translation_sigma[k])))
+                _log(opts, f"image {j}: dropped, its pose is not determined by the rays (rotation sigma "
+                           f"{np.degrees(unc.rotation_sigma_rad[k]):.3g} deg)")
+            return self.finish(lin, diagnosis)
+        sigma_rot = np.full(len(self.posed), np.nan)
+        sigma_t = np.full(len(self.posed), np.nan)
+        sigma_rot[ba_images], sigma_t[ba_images] = np.degrees(unc.rotation_sigma_rad), unc.translation_sigma
         held = sorted(set(self.order) - set(ba_images.tolist()))
         if held:
             diagnosis += f"; image(s) {held} held out of the bundle adjustment (too few shared rays)"
@@ -403,10 +449,15 @@ class _Session:
                    f"scene), {ba.status}")
         if self.rejected:
             diagnosis += f"; image(s) {sorted(self.rejected)} rejected (pose not found)"
+        warnings: tuple[str, ...] = ()
+        if self.dropped:
+            warnings = ("IMAGES_DROPPED",)
+            diagnosis += "; image(s) {} dropped: their poses are not determined by the rays (rotation sigma {} deg)".format(
+                sorted(self.dropped), ", ".join(f"{np.degrees(self.dropped[j][0]):.3g}" for j in sorted(self.dropped)))
         n_obs = self.V[self.order].sum(axis=0).astype(np.int64)
         return Calibration(self.model, True, "OK", diagnosis, int(self.order[0]), out, ok, n_obs, self.centre,
                            Pose(self.R, self.t, check=False), self.posed.copy(), tuple(self.order), lin, ba,
-                           stats, tuple(self.history))
+                           stats, tuple(self.history), warnings, sigma_rot, sigma_t)
 
 
 #: a non-central refinement of a central start is flagged when the central model's RMS is
@@ -418,19 +469,31 @@ CENTRAL_START_MAX_RMS_PERCENT = 0.5
 #: linear statuses meaning "the rays are (nearly) central or axial": the non-central linear
 #: methods are degenerate, so initialise with the central model and refine non-centrally
 _USE_CENTRAL_START = ("CAMERA_CENTRAL", "CAMERA_AXIAL", "CAMERA_CENTRAL_OR_AXIAL")
+#: linear statuses under which the axial linear method is tried first
+_AXIAL_STATUSES = ("CAMERA_AXIAL", "CAMERA_CENTRAL_OR_AXIAL")
 
 
-def calibrate(corr, *, model: Model = "noncentral", options: CalibrationOptions | None = None) -> Calibration:
+def calibrate(corr, *, model: Model = "noncentral", options: CalibrationOptions | None = None,
+              rig_cameras: ArrayLike | None = None) -> Calibration:
     """Calibrate a generic camera from images of a calibration object (seed section 3.2).
 
-    Non-central cameras that are axial or nearly central (for which the non-central linear
-    methods are degenerate, note section 7) are initialised with the central model and then
-    refined non-centrally; the diagnosis says so.
+    Non-central cameras for which the non-central linear methods are degenerate (note
+    section 7) start elsewhere: axial cameras from the axial linear method
+    (:mod:`raycam.calib.axial`) where it resolves an image set, nearly central ones from the
+    central model; both are then refined non-centrally, and the diagnosis says which. A
+    clearly axial camera that the axial method cannot start (e.g. a stereo rig seen by grids
+    parallel to its baseline) fails with ``CAMERA_AXIAL`` unless ``rig_cameras`` is given: a
+    central start is wrong by the baseline there and leads to a wrong minimum.
 
     Args:
         corr: a :class:`raycam.capture.Correspondences` (pixel ids -> object points per image).
         model: ``"noncentral"`` (free lines) or ``"central"`` (rays through one centre).
         options: :class:`CalibrationOptions`.
+        rig_cameras: (n_pixels,) int, for a rig of central cameras calibrated as ONE
+            non-central camera (``model="noncentral"`` only): the camera (0..G-1, G >= 2) of
+            each pixel, -1 for pixels to leave out. Each camera is calibrated centrally on its
+            own, the rig is read off the poses of the images the cameras share (camera 0's
+            reference image is the gauge), and the non-central calibration starts there.
 
     Returns:
         A :class:`Calibration`; when the linear initialisation fails on every candidate set the
@@ -453,6 +516,21 @@ def calibrate(corr, *, model: Model = "noncentral", options: CalibrationOptions 
         raise ValueError(f"{fn}: corr must hold at least {need} images for a {model} calibration, got {corr.n_images}")
     P, V = corr.dense()  # (n, N, 3), (n, N)
     n_img, n_pix = V.shape
+    if rig_cameras is not None:
+        if model != "noncentral":
+            raise ValueError(f"{fn}: rig_cameras needs model='noncentral', got {model!r}")
+        cams = np.asarray(rig_cameras)
+        if cams.shape != (n_pix,):
+            raise ValueError(f"{fn}: rig_cameras must have shape ({n_pix},), got {cams.shape}")
+        if not np.issubdtype(cams.dtype, np.integer):
+            raise TypeError(f"{fn}: rig_cameras must hold integers, got dtype {cams.dtype}")
+        cams = cams.astype(np.int64)
+        if cams.min() < -1:
+            raise ValueError(f"{fn}: rig_cameras must be >= -1, got {int(cams.min())} at pixel {int(np.argmin(cams))}")
+        if np.unique(cams[cams >= 0]).size < 2 or cams.max() + 1 != np.unique(cams[cams >= 0]).size:
+            raise ValueError(f"{fn}: rig_cameras must label pixels with cameras 0..G-1, G >= 2, got labels "
+                             f"{np.unique(cams).tolist()[:10]}")
+        return _calibrate_rig(corr, cams, opts, P, V)
 
     lin, initial, tried = None, None, []
     for cand in choose_initial_images(V, model, corr.planar, count=opts.initial_candidates,
@@ -464,6 +542,16 @@ def calibrate(corr, *, model: Model = "noncentral", options: CalibrationOptions 
         if res.ok:
             lin, initial = res, cand
             break
+    if lin is None and model == "noncentral" and any(st in _AXIAL_STATUSES for _, st in tried):
+        # axial rays (a stereo rig, a spherical mirror): the axial linear method (our own
+        # derivation, raycam.calib.axial) calibrates them from scratch where it finds a set
+        # whose grid poses it can resolve; the central start below is the fallback
+        for cand, _ in tried:
+            res = calibrate_linear(corr, model="axial", images=cand, options=opts.linear)
+            _log(opts, f"linear {res.method} on images {cand}: {res.status}, {int(res.valid.sum())} rays")
+            if res.ok:
+                lin, initial = res, cand
+                break
     if lin is None:
         # one candidate that sees a central or axial camera is enough: with noise the others
         # may come out RANK_DEFICIENT, and sets with too few shared pixels say nothing
@@ -472,6 +560,15 @@ def calibrate(corr, *, model: Model = "noncentral", options: CalibrationOptions 
             # every informative candidate rank deficient: measured for noisy nearly central
             # devices (0.2 px, sparse pixel grids), where no candidate shows the clean nullity
             seen = [st for _, st in tried if st == "RANK_DEFICIENT"]
+        if model == "noncentral" and "CAMERA_AXIAL" in seen:
+            # the axial nullity rises above the noise only for a camera far from central (a
+            # nearly central one reports CAMERA_CENTRAL or RANK_DEFICIENT): a central start
+            # would be wrong by its non-centrality (measured on the stereo rig: 132 deg poses)
+            diag = "; ".join(f"images {c}: {st}" for c, st in tried)
+            return _failed(model, n_img, n_pix, "CAMERA_AXIAL", (
+                f"the rays are axial and far from central ({diag}), and the axial linear method resolved no "
+                f"initial image set (grids parallel to the camera axis are degenerate for it); for a rig of "
+                f"central cameras pass rig_cameras, or use more varied grid orientations or a 3D object"))
         if model == "noncentral" and seen:
             _log(opts, f"the non-central linear method reports {seen[0]}: starting from the central model")
             central = calibrate(corr, model="central", options=opts)
@@ -500,15 +597,9 @@ def calibrate(corr, *, model: Model = "noncentral", options: CalibrationOptions 
                     f"from central and the poses may be a wrong local minimum; prefer a 3D calibration object, "
                     f"or per-camera starts for a rig (raycam.capture.real.calibrate_rig)"))
             return result
-        nan_rays = Rays.__new__(Rays)
-        nan_rays.origins = np.full((n_pix, 3), np.nan)
-        nan_rays.directions = np.full((n_pix, 3), np.nan)
         last = tried[-1][1] if tried else "TOO_FEW_POINTS"
         diag = "; ".join(f"images {c}: {st}" for c, st in tried) or "no image set shares enough pixels"
-        nan_pose = Pose(np.full((n_img, 3, 3), np.nan), np.full((n_img, 3), np.nan), check=False)
-        return Calibration(model, False, last, f"no initial image set calibrated linearly ({diag})", -1,
-                           nan_rays, np.zeros(n_pix, bool), np.zeros(n_pix, np.int64), None, nan_pose, np.zeros(n_img, bool), (), None,
-                           None, None, ())
+        return _failed(model, n_img, n_pix, last, f"no initial image set calibrated linearly ({diag})")
 
     sess = _Session(model, P, V, opts)
     for k, j in enumerate(initial):
@@ -522,6 +613,84 @@ def calibrate(corr, *, model: Model = "noncentral", options: CalibrationOptions 
     _log(opts, f"bundle adjustment of the initial set: RMS {ba.rms:.4g}, {ba.status}")
     sess.extend()
     return sess.finish(lin, f"initial images {initial} ({lin.method})")
+
+
+def _failed(model: str, n_img: int, n_pix: int, status: str, diagnosis: str) -> Calibration:
+    """An unsuccessful calibration: NaN rays and poses, nothing valid."""
+    nan_rays = Rays.__new__(Rays)
+    nan_rays.origins = np.full((n_pix, 3), np.nan)
+    nan_rays.directions = np.full((n_pix, 3), np.nan)
+    nan_pose = Pose(np.full((n_img, 3, 3), np.nan), np.full((n_img, 3), np.nan), check=False)
+    return Calibration(model, False, status, diagnosis, -1, nan_rays, np.zeros(n_pix, bool), np.zeros(n_pix, np.int64),
+                       None, nan_pose, np.zeros(n_img, bool), (), None, None, None, ())
+
+
+@dataclass(frozen=True, eq=False)
+class RigStart:
+    """The per-camera start of a rig calibration (``calibrate(..., rig_cameras=...)``).
+
+    Attributes:
+        cameras: (G,) the central :class:`Calibration` of each camera on its own pixels.
+        ref_from_camera: (G,) batch of poses, camera k's calibration frame -> the reference
+            frame (camera 0's reference image; identity for k = 0), averaged over the images
+            both cameras posed.
+        centres: (G,3) the cameras' centres in the reference frame, before the joint
+            non-central adjustment.
+    """
+
+    cameras: tuple[Calibration, ...]
+    ref_from_camera: Pose
+    centres: NDArray[np.float64]
+
+
+def _calibrate_rig(corr, cams: NDArray[np.int64], opts: CalibrationOptions, P, V) -> Calibration:
+    """The rig start of :func:`calibrate` (see its ``rig_cameras``), then the non-central session."""
+    from ..geometry import project_to_so3
+
+    n_img, n_pix = V.shape
+    G = int(cams.max()) + 1
+    cals = []
+    for k in range(G):
+        c = calibrate(corr.restrict_pixels(cams == k), model="central", options=opts)
+        if not c.success:
+            return replace(c, model="noncentral", diagnosis=f"rig camera {k}: {c.diagnosis}")
+        _log(opts, f"rig camera {k}: {c.summary()}")
+        cals.append(c)
+    R0, t0 = cals[0].ref_from_object.R, cals[0].ref_from_object.t
+    R, t, posed = R0.copy(), t0.copy(), cals[0].posed.copy()
+    o, d, ok = np.full((n_pix, 3), np.nan), np.full((n_pix, 3), np.nan), np.zeros(n_pix, bool)
+    rig_R, rig_t, centres = [], [], []
+    for k, c in enumerate(cals):
+        common = np.flatnonzero(cals[0].posed & c.posed)
+        if common.size == 0:
+            return _failed("noncentral", n_img, n_pix, "TOO_FEW_POINTS",
+                           f"rig camera {k} shares no posed image with camera 0: the rig is not observable")
+        # ref_from_camk = ref_from_object_j (camk_from_object_j)^-1, averaged over the shared images
+        Rk = R0[common] @ np.transpose(c.ref_from_object.R[common], (0, 2, 1))
+        tk = t0[common] - np.einsum("jab,jb->ja", Rk, c.ref_from_object.t[common])
+        Rm, tm = project_to_so3(Rk.sum(axis=0)), tk.mean(axis=0)
+        rig_R.append(Rm)
+        rig_t.append(tm)
+        centres.append(Rm @ c.centre + tm)
+        mine = c.valid & (cams == k)
+        o[mine], d[mine], ok[mine] = c.rays.origins[mine] @ Rm.T + tm, c.rays.directions[mine] @ Rm.T, True
+        extra = c.posed & ~posed  # images posed by this camera only
+        R[extra] = Rm @ c.ref_from_object.R[extra]
+        t[extra] = c.ref_from_object.t[extra] @ Rm.T + tm
+        posed |= extra
+    sess = _Session("noncentral", P, V, opts)
+    ref = cals[0].reference_image
+    sess.order = [ref] + [int(j) for j in np.flatnonzero(posed) if j != ref]
+    sess.posed, sess.R, sess.t = posed, R, t
+    sess.history = [dict(step="rig camera", camera=k, images_posed=int(c.posed.sum()), rays=int(c.valid.sum()))
+                    for k, c in enumerate(cals)] + [dict(step="noncentral refinement from the rig start")]
+    sess.fallback = (o, d, ok)
+    sess.rejected = set(j for j in range(n_img) if not posed[j])
+    start = RigStart(tuple(cals), Pose(np.array(rig_R), np.array(rig_t), check=False), np.array(centres))
+    baseline = ", ".join(f"{np.linalg.norm(c - centres[0]):.4g}" for c in centres[1:])
+    result = sess.finish(cals[0].linear, f"rig of {G} cameras, each calibrated centrally (distance of the centres "
+                                         f"from camera 0: {baseline}), then refined as one non-central camera")
+    return replace(result, rig=start)
 
 
 def _to_camera(self: Calibration, corr, width: int, height: int):

@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from .._atomic import write_atomic
 from .._validate import as_float_array, as_index_array
@@ -218,6 +218,20 @@ class Correspondences:
         """The same camera with only the given images (in that order)."""
         idx = self._check_images("Correspondences.subset", images)
         return dataclasses.replace(self, images=tuple(self.images[j] for j in idx))
+
+    def restrict_pixels(self, keep: ArrayLike) -> "Correspondences":
+        """The same images with only the pixels where ``keep`` (n_pixels,) bool is True (ids
+        unchanged), e.g. one camera of a rig."""
+        keep = np.asarray(keep)
+        if keep.dtype != bool or keep.shape != (self.n_pixels,):
+            raise ValueError(f"Correspondences.restrict_pixels: keep must be a bool array of shape ({self.n_pixels},), "
+                             f"got {keep.dtype} {keep.shape}")
+        ims = []
+        for im in self.images:
+            sel = keep[im.pixel_ids]
+            ims.append(ImageCorrespondences(im.pixel_ids[sel], im.object_points[sel], im.valid[sel],
+                                            None if im.image_points is None else im.image_points[sel]))
+        return dataclasses.replace(self, images=tuple(ims))
 
 
 def save_correspondences(path: str | os.PathLike[str], corr: Correspondences) -> Path:

@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._validate import check_choice
-from ..geometry import Pose, Rays
+from ..geometry import Pose
 from .correspondences import Correspondences, ImageCorrespondences
 from .datasets import TargetDataset, TargetView
 
@@ -43,7 +43,6 @@ __all__ = [
     "HeldOutEvaluation",
     "evaluate_held_out",
     "rig_centres",
-    "RigCalibration",
     "calibrate_rig",
 ]
 
@@ -372,123 +371,42 @@ def rig_centres(calibration, corr: Correspondences, *, min_observations: int = 3
     return centres, rms, count
 
 
-@dataclass(frozen=True, eq=False)
-class RigCalibration:
-    """A rig of central cameras calibrated as ONE non-central camera (:func:`calibrate_rig`).
-
-    Attributes:
-        rays: (n_pixels,) rays in the reference frame (the object frame of camera 0's
-            reference image), NaN rows where not ``valid``; pixel ids as in
-            ``dataset_correspondences(datasets)``.
-        valid: (n_pixels,) bool.
-        ref_from_object: (n_images,) poses of the target, NaN where not ``posed``.
-        posed: (n_images,) bool.
-        reference_image: the gauge image.
-        initial_ref_from_camera: (G,) the rig from the per-camera central calibrations: camera
-            k's calibration frame -> the reference frame (identity for k = 0).
-        initial_centres: (G,3) the per-camera centres in the reference frame, before the joint
-            non-central adjustment.
-        bundle: the joint non-central :class:`raycam.calib.bundle.RayPointResult`.
-        cameras: the per-camera central :class:`raycam.calib.pipeline.Calibration` s.
-    """
-
-    rays: Rays
-    valid: NDArray[np.bool_]
-    ref_from_object: Pose
-    posed: NDArray[np.bool_]
-    reference_image: int
-    initial_ref_from_camera: Pose
-    initial_centres: NDArray[np.float64]
-    bundle: object
-    cameras: tuple
-
-
 def calibrate_rig(datasets: Sequence[TargetDataset], *, step: int = 8, views: Sequence[int] | None = None,
-                  method: str = "poly", side: str = "auto", min_observations: int = 3, options=None) -> RigCalibration:
-    """Calibrate synchronised cameras as one non-central camera, initialised per camera.
+                  method: str = "poly", side: str = "auto", options=None):
+    """Calibrate synchronised cameras as ONE non-central camera, initialised per camera.
 
-    The pipeline's own route for such a rig (:func:`raycam.calib.pipeline.calibrate` with
-    ``model="noncentral"``) starts from ONE central model of all the rays (the non-central linear
-    method is degenerate for a rig of two cameras: axial), which is wrong by the baseline and
-    can lead the non-central adjustment into a wrong minimum (measured on Bouguet's stereo
-    pair: docs/real_data.md). Here each camera is first calibrated centrally on its own, the
-    rig is read off the poses of the target images the cameras share, and one non-central
-    ray-point bundle adjustment refines every ray and pose jointly.
+    The data sets are put side by side (:func:`dataset_correspondences`) and calibrated by
+    :func:`raycam.calib.pipeline.calibrate` with ``rig_cameras`` set from their widths: each
+    camera is calibrated centrally on its own, the rig is read off the target images the
+    cameras share, and one non-central calibration refines every ray and pose jointly. (A
+    start from one central model of all the rays is wrong by the baseline and can lead the
+    non-central adjustment into a wrong minimum: measured on Bouguet's stereo pair,
+    docs/real_data.md.)
 
     Args:
         datasets: G >= 2 :class:`TargetDataset` s with the same views (same instants).
         step, views, method, side: as :func:`dataset_correspondences` (``"auto"`` decides once,
             from the first camera, for all).
-        min_observations: a ray enters the joint adjustment when it is seen in this many
-            posed images (>= 3: two points fit any line exactly); the others keep their
-            central estimate.
-        options: :class:`raycam.calib.pipeline.CalibrationOptions` of the per-camera runs.
+        options: :class:`raycam.calib.pipeline.CalibrationOptions`.
 
     Returns:
-        A :class:`RigCalibration`.
+        The :class:`raycam.calib.pipeline.Calibration`; its ``rig`` holds the per-camera
+        calibrations, the initial rig and centres.
 
     Raises:
-        ValueError: fewer than 2 data sets, a camera whose central calibration fails, or
-            cameras that share fewer than 1 posed image.
+        ValueError: fewer than 2 data sets, or the calibration fails (its diagnosis is the
+            message: e.g. a camera whose central calibration fails, or cameras that share no
+            posed image).
     """
-    from ..calib.bundle import RayPointOptions, refine_ray_point
     from ..calib.pipeline import calibrate
-    from ..geometry import Rays, project_to_so3
 
     dss = list(datasets)
     if len(dss) < 2:
         raise ValueError(f"calibrate_rig: datasets must hold >= 2 cameras, got {len(dss)}")
     joint = dataset_correspondences(dss, step=step, views=views, method=method, side=side)
-    side = "+z" if joint.metadata["target_frame_rotation"][1][1] < 0 else "-z"
-    cals = []
-    for d in dss:
-        c = calibrate(dataset_correspondences(d, step=step, views=views, method=method, side=side), model="central",
-                      options=options)
-        if not c.success:
-            raise ValueError(f"calibrate_rig: the central calibration of {d.name} failed: {c.diagnosis}")
-        cals.append(c)
-    ref = cals[0].reference_image
-    R0, t0 = cals[0].ref_from_object.R, cals[0].ref_from_object.t
-    rig_R, rig_t, centres = [], [], []
-    o_all, d_all, ok_all = [], [], []
-    R, t = R0.copy(), t0.copy()
-    posed = cals[0].posed.copy()
-    for k, c in enumerate(cals):
-        common = np.flatnonzero(cals[0].posed & c.posed)
-        if common.size == 0:
-            raise ValueError(f"calibrate_rig: camera {k} shares no posed image with camera 0")
-        # ref_from_camk = ref_from_object_j @ (camk_from_object_j)^-1, averaged over shared images
-        Rk = R0[common] @ np.transpose(c.ref_from_object.R[common], (0, 2, 1))
-        tk = t0[common] - np.einsum("jab,jb->ja", Rk, c.ref_from_object.t[common])
-        Rm, tm = project_to_so3(Rk.sum(axis=0)), tk.mean(axis=0)
-        rig_R.append(Rm)
-        rig_t.append(tm)
-        centres.append(Rm @ c.centre + tm)
-        o_all.append(c.rays.origins @ Rm.T + tm)
-        d_all.append(c.rays.directions @ Rm.T)
-        ok_all.append(c.valid)
-        extra = c.posed & ~posed  # images seen by this camera only
-        R[extra] = Rm @ c.ref_from_object.R[extra]
-        t[extra] = c.ref_from_object.t[extra] @ Rm.T + tm
-        posed |= extra
-    o, d, ok = np.concatenate(o_all), np.concatenate(d_all), np.concatenate(ok_all)
-    P, V = joint.dense()
-    V = V & posed[:, None] & ok[None]
-    strong = V.sum(axis=0) >= min_observations
-    order = [ref] + [j for j in np.flatnonzero(posed) if j != ref]
-    obs_img, obs_pix = np.nonzero(V[order][:, strong])
-    ray_ids = np.flatnonzero(strong)
-    rays = Rays(o[ray_ids], d[ray_ids])
-    ba = refine_ray_point(rays, Pose(R[order], t[order], check=False), obs_pix, obs_img,
-                          P[np.asarray(order)[obs_img], ray_ids[obs_pix]],
-                          options=RayPointOptions(model="noncentral", max_iterations=200))
-    o, d = o.copy(), d.copy()
-    o[ray_ids], d[ray_ids] = ba.rays.origins, ba.rays.directions
-    ok = ok.copy()
-    ok[ray_ids] = ba.valid
-    R[order], t[order] = ba.poses.R, ba.poses.t
-    R[~posed], t[~posed] = np.nan, np.nan
-    out = Rays.__new__(Rays)
-    out.origins, out.directions = o, d
-    return RigCalibration(out, ok, Pose(R, t, check=False), posed, int(ref),
-                          Pose(np.array(rig_R), np.array(rig_t), check=False), np.array(centres), ba, tuple(cals))
+    edges = np.concatenate([[0.0], np.cumsum(joint.metadata["widths"])])
+    cams = np.searchsorted(edges, joint.pixel_positions[:, 0], side="right") - 1
+    cal = calibrate(joint, model="noncentral", options=options, rig_cameras=cams)
+    if not cal.success:
+        raise ValueError(f"calibrate_rig: {cal.status}: {cal.diagnosis}")
+    return cal

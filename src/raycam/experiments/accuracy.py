@@ -47,7 +47,8 @@ def run(*, quick: bool = False, seed: int = 0, noises_px=NOISES_PX) -> list[dict
             continue
         for noise in noises_px:
             sim_run = simulate_calibration(name, n, noise, rng, poses=poses, step=8 if quick else 4)
-            rows += run_device(name, name, n, ("central", "noncentral"), noise, seed, sim_run=sim_run)
+            models = ("central", "noncentral") + (("noncentral-rig",) if name in RIGS else ())
+            rows += run_device(name, name, n, models, noise, seed, sim_run=sim_run)
     return rows
 
 

@@ -13,7 +13,7 @@ import numpy as np
 
 from .common import GRID, markdown_table, pyplot, simulate_calibration
 
-__all__ = ["DEVICES", "run_device", "run", "format_table", "to_markdown", "plot"]
+__all__ = ["DEVICES", "rig_pixel_cameras", "run_device", "run", "format_table", "to_markdown", "plot"]
 
 #: (label, raycam.sim device, images, models) as in the seed's Table 3
 DEVICES = (
@@ -25,6 +25,16 @@ DEVICES = (
 )
 QUICK_DEVICES = (("Pinhole", "pinhole", 3, ("central", "noncentral")),
                  ("Sphere", "spherical-mirror", 10, ("central", "noncentral")))
+
+
+def rig_pixel_cameras(dev, corr) -> np.ndarray:
+    """(n_pixels,) the sub-camera of each pixel of a simulated rig (-1 in the gaps between
+    sub-images), the ``rig_cameras`` of :func:`raycam.calib.pipeline.calibrate`."""
+    u = corr.pixel_positions[:, 0]
+    cams = np.full(len(u), -1)
+    for k, (lo, hi) in enumerate(dev.sub_image_bounds()):
+        cams[(u >= lo) & (u <= hi)] = k
+    return cams
 
 
 def run_device(label: str, name: str, n_images: int, models, noise_px: float, seed: int, *, step: int = 4,
@@ -43,7 +53,10 @@ def run_device(label: str, name: str, n_images: int, models, noise_px: float, se
         sim_run = simulate_calibration(name, n_images, noise_px, np.random.default_rng(seed), step=step)
     rows = []
     for model in models:
-        cal = calibrate(sim_run.corr, model=model)
+        if model == "noncentral-rig":  # the rig start: each sub-camera's pixels labelled
+            cal = calibrate(sim_run.corr, model="noncentral", rig_cameras=rig_pixel_cameras(sim_run.dev, sim_run.corr))
+        else:
+            cal = calibrate(sim_run.corr, model=model)
         row = dict(camera=label, device=name, model=model, noise_px=noise_px, seed=seed, success=cal.success,
                    status=cal.status, diagnosis=cal.diagnosis, images=None, rays=None, points=None,
                    rms_percent=None, calibrated=None, posed=None, ray_angle_deg=None, ray_angle_p90_deg=None,
