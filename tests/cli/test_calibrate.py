@@ -50,3 +50,13 @@ def test_calibrate_single_model_has_no_selection(tmp_path, capsys):
                  "--no-figure"]) == 0
     assert "Model selection" not in capsys.readouterr().out
     assert "model_selection" not in json.loads((out / "report.json").read_text())
+
+
+def test_calibrate_simulated_rig_uses_the_per_camera_start(tmp_path):
+    out = tmp_path / "rig"
+    assert main(["calibrate", "--device", "stereo-rig", "--images", "6", "--step", "8", "--model", "noncentral",
+                 "--noise-px", "0.2", "--out", str(out), "--quiet", "--no-figure"]) == 0
+    rep = json.loads((out / "report.json").read_text())
+    nc = rep["models"]["noncentral"]
+    assert nc["success"] and "rig of 2 cameras" in nc["diagnosis"]
+    assert len(nc["pose_sigma_deg"]) == 6 and max(nc["pose_sigma_deg"]) < 1.0

@@ -127,15 +127,23 @@ def run(args: argparse.Namespace) -> int:
                                         f"{' '.join(sys.argv)}", "input": dict(corr.metadata), "models": {}}
     last = None
     cals = {}
+    # a simulated rig: its pixels labelled by sub-camera give the non-central model a per-camera start
+    rig_cameras = None
+    if dev is not None and hasattr(dev, "sub_image_bounds"):
+        from ..experiments.table3 import rig_pixel_cameras
+
+        rig_cameras = rig_pixel_cameras(dev, corr)
     for model in models:
-        cal = cals[model] = calibrate(corr, model=model, options=opts)
+        cal = cals[model] = calibrate(corr, model=model, options=opts,
+                                      rig_cameras=rig_cameras if model == "noncentral" else None)
         entry = {"success": cal.success, "status": cal.status, "diagnosis": cal.diagnosis, "summary": cal.summary(),
-                 "history": list(cal.history)}
+                 "warnings": list(cal.warnings), "history": list(cal.history)}
         if cal.success:
             s = cal.statistics
             entry.update(images=s.images, rays=s.rays, points=s.points, rms=s.rms, scene_size=s.scene_size,
                          rms_percent=s.rms_percent, rms_per_image=s.rms_per_image, order=list(cal.order),
-                         reference_image=cal.reference_image)
+                         reference_image=cal.reference_image, pose_sigma_deg=cal.pose_sigma_deg,
+                         translation_sigma=cal.translation_sigma)
             cam = cal.to_camera(corr, width, height)
             cam.save(str(out / f"camera_{model}.json"))
             last = cal
