@@ -222,6 +222,13 @@ def test_babelcalib_cube_held_out(real_data):
     assert all(v.success for v in ev.views)
     assert ev.n_points >= 0.85 * (ev.n_points + ev.n_missing)
     assert ev.rms_px < 0.5
+    # the non-central model: central start, a better fit, a worse prediction (overfitting;
+    # measured at step 10 / poly: 0.017 % vs 0.020 %, held-out 0.98 px vs 0.32 px)
+    nc = calibrate(corr, model="noncentral")
+    assert nc.success and nc.posed.all() and "central model" in nc.diagnosis
+    assert nc.statistics.rms < cal.statistics.rms
+    ev_nc = evaluate_held_out(nc.to_camera(corr, train.width, train.height), test.views)
+    assert ev_nc.rms_px > ev.rms_px
 
 
 def test_catadioptric_coverage_limits_the_generic_method(real_data):
