@@ -263,6 +263,9 @@ def incremental_report(seed: int, chain_noise: float = 3e-5) -> None:
         t0 = time.perf_counter()
         cal = calibrate(corr, model="noncentral", options=CalibrationOptions(bundle_each_image=each))
         dt = time.perf_counter() - t0
+        if not cal.success:
+            print(f"| {name} | - | 0/{n} | {dt:.2f} | failed: {cal.status} | - |")
+            continue
         truth = pb.poses_true[cal.reference_image].inverse() @ pb.poses_true
         steps = " ".join(f"{np.rad2deg(truth[h['image']].distance_to(Pose(h['rotation'], h['translation']))[0]):.2f}"
                          for h in cal.history if h["step"] == "added")

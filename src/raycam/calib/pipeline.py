@@ -561,14 +561,17 @@ def calibrate(corr, *, model: Model = "noncentral", options: CalibrationOptions 
             # devices (0.2 px, sparse pixel grids), where no candidate shows the clean nullity
             seen = [st for _, st in tried if st == "RANK_DEFICIENT"]
         if model == "noncentral" and "CAMERA_AXIAL" in seen:
-            # the axial nullity rises above the noise only for a camera far from central (a
-            # nearly central one reports CAMERA_CENTRAL or RANK_DEFICIENT): a central start
-            # would be wrong by its non-centrality (measured on the stereo rig: 132 deg poses)
+            # the axial nullity rises above the noise only for a camera clearly not central (a
+            # nearly central one reports CAMERA_CENTRAL or RANK_DEFICIENT): a central start was
+            # measured to end in wrong minima there (stereo rig: 132 deg poses; a 5 cm
+            # non-central camera at 0.1 mm noise: 175 deg), reported as success
             diag = "; ".join(f"images {c}: {st}" for c, st in tried)
             return _failed(model, n_img, n_pix, "CAMERA_AXIAL", (
-                f"the rays are axial and far from central ({diag}), and the axial linear method resolved no "
-                f"initial image set (grids parallel to the camera axis are degenerate for it); for a rig of "
-                f"central cameras pass rig_cameras, or use more varied grid orientations or a 3D object"))
+                f"the non-central linear method sees the null space of axial rays ({diag}): an axial camera, "
+                f"or a non-central one whose non-centrality is near the noise; the axial linear method resolved no "
+                f"initial image set (grids parallel to the camera axis are degenerate for it), and a central "
+                f"start would be off by the non-centrality. For a rig of central cameras pass rig_cameras; "
+                f"otherwise use more varied grid orientations, more overlap, or a 3D object"))
         if model == "noncentral" and seen:
             _log(opts, f"the non-central linear method reports {seen[0]}: starting from the central model")
             central = calibrate(corr, model="central", options=opts)
