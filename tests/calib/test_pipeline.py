@@ -331,3 +331,19 @@ def test_rig_cameras_noise_free_is_exact_and_bad_input_raises():
         calibrate(run.corr, rig_cameras=cams - 2)
     with pytest.raises(TypeError, match="calibrate: rig_cameras must hold integers"):
         calibrate(run.corr, rig_cameras=cams + 0.5)
+
+
+def test_low_overlap_session_is_flagged():
+    """Sessions where few pixels are seen in >= 3 posed images (reach 0.8: 7 % on the spherical
+    mirror) ended with poses tens of degrees off that the pose uncertainty does not show; they
+    are flagged. The overlapping session (reach 0.3) is not."""
+    from raycam.experiments.common import simulate_calibration
+
+    low = simulate_calibration("spherical-mirror", 16, 0.2, np.random.default_rng(0), reach=0.8, step=4)
+    cal = calibrate(low.corr, model="central")
+    assert cal.success and "LOW_OVERLAP" in cal.warnings and "WARNING" in cal.diagnosis
+    assert calibration_errors(cal, low.corr, low.dev, low.poses)["rotation_deg"]["max"] > 10  # measured 111
+    good = simulate_calibration("spherical-mirror", 24, 0.2, np.random.default_rng(0), reach=0.3, step=4)
+    cal = calibrate(good.corr, model="central")
+    assert cal.success and "LOW_OVERLAP" not in cal.warnings
+    assert calibration_errors(cal, good.corr, good.dev, good.poses)["rotation_deg"]["max"] < 2  # measured 0.89

@@ -50,6 +50,11 @@ MIN_BUNDLE_POINTS = 6
 #: pixels are seen by only one other image exactly at almost any pose; those had rotation sigma
 #: 26-400x the median (5.7-101 deg; their errors 11-139 deg), all other images at most 9.5x
 POSE_SIGMA_OUTLIER = 15.0
+#: warn ``LOW_OVERLAP`` when fewer calibrated pixels than this share are seen in >= 3 posed
+#: images: measured (docs/reproduction.md, "The non-central model needs overlap") with 7-11 %
+#: in sessions whose non-central calibrations ended 16-122 deg off (one central one too, the
+#: spherical mirror's), against 40-56 % in sessions that calibrated well
+MIN_SEEN3_SHARE = 0.2
 MIN_OUTLIER_SIGMA_RAD = np.deg2rad(1.0)
 MIN_OUTLIER_SIGMA_SCENE = 0.01
 #: non-central refinement of a central start: a ray seen in only 2 images keeps its free line
@@ -143,7 +148,8 @@ class Calibration:
         warnings: codes of doubts about a successful result (``CENTRAL_START_POOR``: a
             non-central calibration started from a central model that fits far worse;
             ``IMAGES_DROPPED``: images whose pose the rays do not determine were left out, see
-            the diagnosis and the history).
+            the diagnosis and the history; ``LOW_OVERLAP``: too few pixels are seen in >= 3
+            posed images for the poses to be trusted).
         pose_sigma_deg: (n_images,) first-order standard deviation of each pose's rotation
             (degrees, largest axis; :func:`raycam.calib.bundle.pose_uncertainty`), 0 for the
             reference, NaN for images not in the final adjustment. None on failure.
@@ -455,6 +461,12 @@ class _Session:
             diagnosis += "; image(s) {} dropped: their poses are not determined by the rays (rotation sigma {} deg)".format(
                 sorted(self.dropped), ", ".join(f"{np.degrees(self.dropped[j][0]):.3g}" for j in sorted(self.dropped)))
         n_obs = self.V[self.order].sum(axis=0).astype(np.int64)
+        seen3 = float(np.mean(n_obs[ok] >= 3)) if ok.any() else 0.0
+        if seen3 < MIN_SEEN3_SHARE:
+            warnings += ("LOW_OVERLAP",)
+            diagnosis += (f"; WARNING: only {100 * seen3:.0f} % of the calibrated pixels are seen in >= 3 posed images "
+                          f"(sessions with < {100 * MIN_SEEN3_SHARE:.0f} % were measured to end in poses tens of degrees "
+                          f"off, which the pose uncertainty does not show); add images that overlap more")
         return Calibration(self.model, True, "OK", diagnosis, int(self.order[0]), out, ok, n_obs, self.centre,
                            Pose(self.R, self.t, check=False), self.posed.copy(), tuple(self.order), lin, ba,
                            stats, tuple(self.history), warnings, sigma_rot, sigma_t)
