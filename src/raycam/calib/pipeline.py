@@ -191,7 +191,8 @@ class Calibration:
         s = self.statistics
         return (f"{self.model} calibration: {self.posed.sum()}/{len(self.posed)} images posed, "
                 f"{self.n_calibrated} pixels calibrated, {s.rays} rays and {s.points} points in the "
-                f"bundle adjustment, RMS ray-point distance {s.rms:.4g} ({s.rms_percent:.3f} % of the scene)")
+                f"bundle adjustment, RMS ray-point distance {s.rms:.4g} ({s.rms_percent:.3f} % of the scene)"
+                + (f"; warnings: {', '.join(self.warnings)}" if self.warnings else ""))
 
 
 def _log(opts: CalibrationOptions, msg: str) -> None:
