@@ -6,6 +6,7 @@
 #include <Eigen/LU>
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 
 namespace raycam {
@@ -50,23 +51,46 @@ inline double max_abs(const double* c, int deg) {
   return m;
 }
 
-// Sturm sequence of a square-free-by-assumption polynomial; sign changes at x.
+// Sign changes of v[0..n-1], zeros skipped (the careful path).
+inline int sign_changes_skipping_zeros(const double* v, int n) {
+  int c = 0;
+  double prev = 0.0;
+  for (int i = 0; i < n; ++i) {
+    if (v[i] == 0.0) continue;
+    c += (prev != 0.0 && (v[i] > 0) != (prev > 0));
+    prev = v[i];
+  }
+  return c;
+}
+
+inline uint64_t sign_bit(double x) {
+  uint64_t u;
+  std::memcpy(&u, &x, sizeof u);
+  return u >> 63;
+}
+
+// Sturm sequence s_0 = c, s_1 = c', s_{i+1} = -rem(s_{i-1}, s_i), each member scaled to unit
+// max coefficient. Kept as the quotients of the divisions: s_{i-1} = q_i s_i - m_{i+1} s_{i+1}
+// (m_{i+1} > 0 the scale), so the sequence is evaluated bottom-up from its last two members in
+// O(degree). Generically every q_i is linear and the last member a constant.
 struct Sturm {
-  double s[kMaxDeg + 1][kMaxDeg + 1];
+  double s[kMaxDeg + 1][kMaxDeg + 1];  // the members, s[i][k] x^k
   int deg[kMaxDeg + 1];
+  double q[kMaxDeg + 1][kMaxDeg + 1];  // q[i]: the quotient of s_{i-1} by s_i, degree qdeg[i]
+  int qdeg[kMaxDeg + 1];
+  double m[kMaxDeg + 1];
   int len = 0;
-  alignas(16) double t_[kMaxDeg + 1][kMaxDeg + 1];
+  bool generic = true;  // every quotient linear, the last member constant
 
   Sturm(const double* c, int n) {
-    const double m = max_abs(c, n);
-    for (int k = 0; k <= n; ++k) s[0][k] = c[k] / m;
+    const double m0 = max_abs(c, n);
+    for (int k = 0; k <= n; ++k) s[0][k] = c[k] / m0;
     deg[0] = n;
     for (int k = 1; k <= n; ++k) s[1][k - 1] = k * s[0][k];
     deg[1] = n - 1;
-    normalise(1);
+    m[1] = normalise(1);
     len = 2;
-    while (deg[len - 1] > 0 && len <= kMaxDeg) {
-      // r = -rem(s[len-2], s[len-1])
+    while (deg[len - 1] > 0) {
       double r[kMaxDeg + 1];
       const double* a = s[len - 2];
       const double* b = s[len - 1];
@@ -74,72 +98,74 @@ struct Sturm {
       std::copy(a, a + da + 1, r);
       const double inv_lead = 1.0 / b[db];
       for (int k = da; k >= db; --k) {
-        const double q = r[k] * inv_lead;
-        for (int j = 0; j <= db; ++j) r[k - db + j] -= q * b[j];
+        const double qk = r[k] * inv_lead;
+        q[len - 1][k - db] = qk;
+        for (int j = 0; j <= db; ++j) r[k - db + j] -= qk * b[j];
         r[k] = 0.0;
       }
+      qdeg[len - 1] = da - db;
+      generic &= qdeg[len - 1] == 1;
       int dr = db - 1;
-      const double scale = std::max(max_abs(a, da), 1.0);
-      while (dr >= 0 && std::abs(r[dr]) <= 1e-13 * scale) --dr;
+      while (dr >= 0 && std::abs(r[dr]) <= 1e-13) --dr;  // members have unit max coefficient
       if (dr < 0) break;  // exact gcd: a multiple root; the sequence ends here
       for (int j = 0; j <= dr; ++j) s[len][j] = -r[j];
       deg[len] = dr;
-      normalise(len);
+      m[len] = normalise(len);
       ++len;
     }
-    // Coefficient-major copy, zero-padded to degree kMaxDeg and to kMaxDeg + 1 members (copies
-    // of the last): changes() evaluates all members in lock-step with fixed trip counts.
-    for (int k = 0; k <= kMaxDeg; ++k)
-      for (int i = 0; i <= kMaxDeg; ++i) t_[k][i] = 0.0;
-    for (int i = 0; i < len; ++i)
-      for (int k = 0; k <= deg[i]; ++k) t_[k][i] = s[i][k];
-    for (int k = 0; k <= deg[len - 1]; ++k)
-      for (int i = len; i <= kMaxDeg; ++i) t_[k][i] = s[len - 1][k];
+    generic &= deg[len - 1] == 0;
   }
 
-  void normalise(int i) {
-    const double m = max_abs(s[i], deg[i]);
-    if (m > 0) {
-      const double inv = 1.0 / m;
-      for (int k = 0; k <= deg[i]; ++k) s[i][k] *= inv;
-    }
+  double normalise(int i) {
+    const double mi = max_abs(s[i], deg[i]);
+    const double inv = 1.0 / mi;  // > 0: zero remainders are never kept
+    for (int k = 0; k <= deg[i]; ++k) s[i][k] *= inv;
+    return mi;
   }
 
-  // Sign changes of the sequence at x (zeros skipped).
-  int changes(double x) const {
+  // Sign changes of the sequence at x; *f0 = s_0(x) as the recurrence gives it.
+  int changes(double x, double* f0) const {
     double v[kMaxDeg + 1];
-    for (int i = 0; i <= kMaxDeg; ++i) v[i] = t_[kMaxDeg][i];
-    for (int k = kMaxDeg - 1; k >= 0; --k)
-      for (int i = 0; i <= kMaxDeg; ++i) v[i] = v[i] * x + t_[k][i];
-    return count(v);
+    const int L = len;
+    if (generic) {
+      v[L - 1] = s[L - 1][0];
+      v[L - 2] = s[L - 2][0] + s[L - 2][1] * x;
+      for (int i = L - 2; i >= 1; --i) v[i - 1] = (q[i][0] + q[i][1] * x) * v[i] - m[i + 1] * v[i + 1];
+    } else {
+      for (int i = L - 2; i < L; ++i) {
+        double y = s[i][deg[i]];
+        for (int k = deg[i] - 1; k >= 0; --k) y = y * x + s[i][k];
+        v[i] = y;
+      }
+      for (int i = L - 2; i >= 1; --i) {
+        double y = q[i][qdeg[i]];
+        for (int k = qdeg[i] - 1; k >= 0; --k) y = y * x + q[i][k];
+        v[i - 1] = y * v[i] - m[i + 1] * v[i + 1];
+      }
+      if (v[L - 1] == 0.0) {  // x is a multiple root: the gcd (last member) vanishes too
+        *f0 = v[0];
+        return sign_changes_skipping_zeros(v, L);
+      }
+    }
+    *f0 = v[0];
+    // Sign bits: a zero v_i inside the sequence adds exactly one change, as it must, since the
+    // recurrence then gives v_{i-1} = -m_{i+1} v_{i+1}; a zero v_0 (x a root) is skipped.
+    int c = 0;
+    for (int i = (v[0] == 0.0); i < L - 1; ++i) c += static_cast<int>(sign_bit(v[i]) ^ sign_bit(v[i + 1]));
+    return c;
   }
 
-  // Sign changes at 0 and at +infinity (constant and leading coefficients).
-  int changes_at_zero() const { return count(t_[0]); }
+  // Sign changes at 0 and at +infinity (constant and leading coefficients of the members).
+  int changes_at_zero(double* f0) const {
+    double v[kMaxDeg + 1];
+    for (int i = 0; i < len; ++i) v[i] = s[i][0];
+    *f0 = v[0];
+    return sign_changes_skipping_zeros(v, len);
+  }
   int changes_at_infinity() const {
     double v[kMaxDeg + 1];
-    for (int i = 0; i <= kMaxDeg; ++i) v[i] = s[std::min(i, len - 1)][deg[std::min(i, len - 1)]];
-    return count(v);
-  }
-
-  // Members beyond len are padded with copies of the last one (t_ rows), so they add no
-  // sign change and the loops have fixed trip counts.
-  int count(const double* v) const {
-    int c = 0, zeros = 0;
-    for (int i = 0; i < kMaxDeg; ++i) {
-      const double pr = v[i] * v[i + 1];
-      c += (pr < 0.0);
-      zeros += (pr == 0.0);  // (an underflowing product also takes the careful path)
-    }
-    if (zeros == 0) return c;
-    c = 0;  // rare: an exact zero inside the sequence, skip it
-    double prev = 0.0;
-    for (int i = 0; i < len; ++i) {
-      if (v[i] == 0.0) continue;
-      if (prev != 0.0 && (v[i] > 0) != (prev > 0)) ++c;
-      prev = v[i];
-    }
-    return c;
+    for (int i = 0; i < len; ++i) v[i] = s[i][deg[i]];
+    return sign_changes_skipping_zeros(v, len);
   }
 };
 
@@ -153,20 +179,19 @@ inline double estrin8(const double* c, const double* dc, double x, double* df) {
          ((c[4] + c[5] * x) + (c[6] + c[7] * x) * x2) * x4 + c[8] * (x4 * x4);
 }
 
-// The single root of c (padded to degree 8, dc its derivative) in (a, b] (f(a), f(b) of
-// opposite signs or f(b) = 0): Newton with a bisection safeguard.
-double polish_bracketed(const double* c, const double* dc, double a, double b) {
-  double d;
-  double fa = estrin8(c, dc, a, &d);
-  const double fb = estrin8(c, dc, b, &d);
+// The single root of c (padded to degree 8, dc its derivative) in (a, b], given the signs of
+// f(a) and f(b) (fa, fb: opposite, or fb = 0, or fa = 0 when the root lies strictly inside):
+// Newton with a bisection safeguard, started at the midpoint.
+double polish_bracketed(const double* c, const double* dc, double a, double b, double fa,
+                        double fb) {
   if (fb == 0.0) return b;
-  if ((fa > 0) == (fb > 0)) return 0.5 * (a + b);  // even-multiplicity cluster: no sign change
+  if (fa == 0.0) fa = -fb;  // the root at a belongs to the interval on the left
   double x = 0.5 * (a + b);
   for (int it = 0; it < 100; ++it) {
     double df;
     const double f = estrin8(c, dc, x, &df);
     if (f == 0.0) return x;
-    if ((f > 0) == (fa > 0)) { a = x; fa = f; } else { b = x; }
+    if ((f > 0) == (fa > 0)) a = x; else b = x;
     double xn = (df != 0.0) ? x - f / df : 0.5 * (a + b);
     if (!(xn > a && xn < b)) xn = 0.5 * (a + b);
     // Quadratic convergence: after a step below 1e-9 |x| the new iterate is accurate to
@@ -214,19 +239,27 @@ int real_roots_sturm(const double* c_in, int n, double lo, double hi, double* ro
   lo = std::max(lo, -hi);
   if (!(lo < hi)) return 0;
   const Sturm st(c, n);
-  struct Interval { double a, b; int va, vb, depth; };
+  // (a, b] with the sign counts va, vb and the values of c (from the sequence) at its ends.
+  struct Interval { double a, b, fa, fb; int va, vb, depth; };
   Interval stack[64 * kMaxDeg];
   int top = 0, found = 0;
-  // V(hi) = V(+inf) when hi bounds the roots (Sturm: both count the roots above lo).
-  const bool hi_is_bound = hi == bound;
-  stack[top++] = {lo, hi, lo == 0.0 ? st.changes_at_zero() : st.changes(lo),
-                  hi_is_bound ? st.changes_at_infinity() : st.changes(hi), 0};
+  Interval all{lo, hi, 0.0, 0.0, 0, 0, 0};
+  all.va = lo == 0.0 ? st.changes_at_zero(&all.fa) : st.changes(lo, &all.fa);
+  if (hi == bound) {  // V(hi) = V(+inf) when hi bounds the roots; c has the sign of c_n there
+    all.vb = st.changes_at_infinity();
+    all.fb = c[n];
+  } else {
+    all.vb = st.changes(hi, &all.fb);
+  }
+  stack[top++] = all;
   while (top > 0 && found < kMaxDeg) {
     const Interval iv = stack[--top];
     const int k = iv.va - iv.vb;  // distinct roots in (a, b]
     if (k <= 0) continue;
-    if (k == 1) {
-      roots[found++] = polish_bracketed(c, dc, iv.a, iv.b);
+    // One root and a sign change: polish. One root without (an even multiplicity, or a sign
+    // lost to rounding next to an end): keep bisecting, like a cluster of roots.
+    if (k == 1 && (iv.fa * iv.fb < 0.0 || iv.fb == 0.0 || iv.fa == 0.0)) {
+      roots[found++] = polish_bracketed(c, dc, iv.a, iv.b, iv.fa, iv.fb);
       continue;
     }
     const double mid = 0.5 * (iv.a + iv.b);
@@ -234,10 +267,11 @@ int real_roots_sturm(const double* c_in, int n, double lo, double hi, double* ro
       roots[found++] = mid;  // a cluster below resolution: one root
       continue;
     }
-    const int vm = st.changes(mid);
+    double fm;
+    const int vm = st.changes(mid, &fm);
     if (top + 2 > 64 * kMaxDeg) break;
-    stack[top++] = {mid, iv.b, vm, iv.vb, iv.depth + 1};
-    stack[top++] = {iv.a, mid, iv.va, vm, iv.depth + 1};
+    stack[top++] = {mid, iv.b, fm, iv.fb, vm, iv.vb, iv.depth + 1};
+    stack[top++] = {iv.a, mid, iv.fa, fm, iv.va, vm, iv.depth + 1};
   }
   std::sort(roots, roots + found);
   return found;
