@@ -226,6 +226,7 @@ double root_bound(const double* c, int n, bool positive_only) {
 }
 
 int real_roots_sturm(const double* c_in, int n, double lo, double hi, double* roots) {
+  const double hi_in = hi;
   const double m = max_abs(c_in, n);
   if (!(m > 0.0) || !std::isfinite(m)) return 0;
   while (n > 0 && std::abs(c_in[n]) <= 1e-14 * m) --n;
@@ -234,7 +235,8 @@ int real_roots_sturm(const double* c_in, int n, double lo, double hi, double* ro
   const double inv_m = 1.0 / m;
   for (int k = 0; k <= n; ++k) c[k] = c_in[k] * inv_m;
   for (int k = 1; k <= n; ++k) dc[k - 1] = k * c[k];
-  const double bound = root_bound(c, n, lo >= 0.0) * (1.0 + 1e-12);
+  // A finite hi from the caller is used as it is; otherwise Fujiwara's bound.
+  const double bound = std::isfinite(hi) ? hi : root_bound(c, n, lo >= 0.0) * (1.0 + 1e-12);
   hi = std::min(hi, bound);
   lo = std::max(lo, -hi);
   if (!(lo < hi)) return 0;
@@ -245,7 +247,7 @@ int real_roots_sturm(const double* c_in, int n, double lo, double hi, double* ro
   int top = 0, found = 0;
   Interval all{lo, hi, 0.0, 0.0, 0, 0, 0};
   all.va = lo == 0.0 ? st.changes_at_zero(&all.fa) : st.changes(lo, &all.fa);
-  if (hi == bound) {  // V(hi) = V(+inf) when hi bounds the roots; c has the sign of c_n there
+  if (hi == bound && !std::isfinite(hi_in)) {  // V(hi) = V(+inf) when hi bounds the roots; c has the sign of c_n there
     all.vb = st.changes_at_infinity();
     all.fb = c[n];
   } else {
@@ -334,8 +336,7 @@ void polish_pose(const Eigen::Vector3d o[3], const Eigen::Vector3d d[3], const E
 }  // namespace
 
 int gp3p(const Eigen::Vector3d o_in[3], const Eigen::Vector3d d_in[3], const Eigen::Vector3d X[3],
-         std::vector<Pose>* out) {
-  out->clear();
+         Pose out[8]) {
   Eigen::Vector3d d[3];
   for (int i = 0; i < 3; ++i) {
     const double nd = d_in[i].norm();
@@ -353,25 +354,28 @@ int gp3p(const Eigen::Vector3d o_in[3], const Eigen::Vector3d d_in[3], const Eig
   Eigen::Vector3d o[3];
   for (int i = 0; i < 3; ++i) o[i] = (o_in[i] - oc) * inv_s;
   const Eigen::Vector3d o12 = o[0] - o[1], o13 = o[0] - o[2], o23 = o[1] - o[2];
-  const double e12 = o12.squaredNorm() - D12 / s2, e13 = o13.squaredNorm() - D13 / s2,
-               e23 = o23.squaredNorm() - D23 / s2;
+  const double Dn[3] = {D12 / s2, D13 / s2, D23 / s2};
+  const double e12 = o12.squaredNorm() - Dn[0], e13 = o13.squaredNorm() - Dn[1],
+               e23 = o23.squaredNorm() - Dn[2];
   const double c12 = d[0].dot(d[1]), c13 = d[0].dot(d[2]), c23 = d[1].dot(d[2]);
+  const double g2 = d[1].dot(o23), g3 = d[2].dot(o23);  // e_23 = e23 + l2^2 + l3^2 + 2 g2 l2 - 2 g3 l3 - 2 c23 l2 l3
 
   // e_13 = l3^2 + p1(l1) l3 + q1(l1) and e_23 = l3^2 + p2(l2) l3 + q2(l2). Their resultant
   // G = (q1 - q2)^2 + (p1 - p2)(p1 q2 - p2 q1) is a sum of products f(l1) g(l2):
   // G = q1^2 + q2^2 + q1 (p2^2 - 2 q2) + p1^2 q2 - p1 q1 p2 - p1 p2 q2.
   using detail::Poly;
+  using detail::mul;
   Poly p1, q1;
   p1.deg = 1; p1.c[0] = -2.0 * d[2].dot(o13); p1.c[1] = -2.0 * c13;
   q1.deg = 2; q1.c[0] = e13; q1.c[1] = 2.0 * d[0].dot(o13); q1.c[2] = 1.0;
-  const double p2[2] = {-2.0 * d[2].dot(o23), -2.0 * c23};
-  const double q2[3] = {e23, 2.0 * d[1].dot(o23), 1.0};
+  const double p2[2] = {-2.0 * g3, -2.0 * c23};
+  const double q2[3] = {e23, 2.0 * g2, 1.0};
   const double q2q2[5] = {q2[0] * q2[0], 2 * q2[0] * q2[1], q2[1] * q2[1] + 2 * q2[0], 2 * q2[1], 1.0};
   const double w2[3] = {p2[0] * p2[0] - 2 * q2[0], 2 * p2[0] * p2[1] - 2 * q2[1], p2[1] * p2[1] - 2};
   const double p2q2[4] = {p2[0] * q2[0], p2[0] * q2[1] + p2[1] * q2[0], p2[0] + p2[1] * q2[1], p2[1]};
-  const Poly q1q1 = detail::mul<2, 2>(q1, q1), p1p1 = detail::mul<1, 1>(p1, p1),
-             p1q1 = detail::mul<1, 2>(p1, q1);
-  // G = sum_k r_k(l1) l2^k, then reduced modulo e_12 = l2^2 + p(l1) l2 + q(l1).
+  const Poly q1q1 = mul<2, 2>(q1, q1), p1p1 = mul<1, 1>(p1, p1), p1q1 = mul<1, 2>(p1, q1);
+  // G = sum_k r_k(l1) l2^k (deg r_k = 4 - k), then reduced modulo e_12 = l2^2 + p(l1) l2 + q(l1)
+  // from the top: l2^k = l2^(k-2) (l2^2 - e_12) leaves r_{k-1} -= p r_k, r_{k-2} -= q r_k.
   Poly r[5], p, q;
   for (int k = 0; k < 5; ++k) {
     r[k].deg = 4 - k;
@@ -383,30 +387,37 @@ int gp3p(const Eigen::Vector3d o_in[3], const Eigen::Vector3d d_in[3], const Eig
   detail::axpy(1.0, q1q1, &r[0]);
   p.deg = 1; p.c[0] = -2.0 * d[1].dot(o12); p.c[1] = -2.0 * c12;
   q.deg = 2; q.c[0] = e12; q.c[1] = 2.0 * d[0].dot(o12); q.c[2] = 1.0;
-  for (int k = 4; k >= 2; --k) {
-    detail::axpy(-1.0, detail::mul(p, r[k]), &r[k - 1]);
-    detail::axpy(-1.0, detail::mul(q, r[k]), &r[k - 2]);
-  }
+  detail::axpy(-1.0, mul<1, 0>(p, r[4]), &r[3]);
+  detail::axpy(-1.0, mul<2, 0>(q, r[4]), &r[2]);
+  detail::axpy(-1.0, mul<1, 1>(p, r[3]), &r[2]);
+  detail::axpy(-1.0, mul<2, 1>(q, r[3]), &r[1]);
+  detail::axpy(-1.0, mul<1, 2>(p, r[2]), &r[1]);
+  detail::axpy(-1.0, mul<2, 2>(q, r[2]), &r[0]);
   const Poly& A = r[1];
   const Poly& B = r[0];
-  Poly F = detail::mul<4, 4>(B, B);
-  detail::axpy(-1.0, detail::mul<1, 7>(p, detail::mul<3, 4>(A, B)), &F);
-  detail::axpy(1.0, detail::mul<2, 6>(q, detail::mul<3, 3>(A, A)), &F);
+  Poly F = mul<4, 4>(B, B);
+  detail::axpy(-1.0, mul<1, 7>(p, mul<3, 4>(A, B)), &F);
+  detail::axpy(1.0, mul<2, 6>(q, mul<3, 3>(A, A)), &F);
 
+  // Real solutions have P_1 = o_1 + l1 d_1 within sqrt(D_1j) of ray j, so
+  // l1 |d_1 x d_j| <= sqrt(D_1j) + |o_1j x d_j| (j = 2, 3) bounds the roots worth isolating.
+  double hi = std::numeric_limits<double>::infinity();
+  const double sin12 = d[0].cross(d[1]).norm(), sin13 = d[0].cross(d[2]).norm();
+  if (sin12 > 0.0) hi = std::min(hi, (std::sqrt(Dn[0]) + o12.cross(d[1]).norm()) / sin12);
+  if (sin13 > 0.0) hi = std::min(hi, (std::sqrt(Dn[1]) + o13.cross(d[2]).norm()) / sin13);
   double roots[detail::kMaxDeg];
-  const int nr =
-      detail::real_roots_sturm(F.c, F.deg, 0.0, std::numeric_limits<double>::infinity(), roots);
+  const int nr = detail::real_roots_sturm(F.c, F.deg, 0.0, hi * (1.0 + 1e-6), roots);
 
   Eigen::Matrix3d FX = Eigen::Matrix3d::Identity();
   if (!triangle_frame(X, &FX)) return 0;
   const Eigen::Vector3d Xc = (X[0] + X[1] + X[2]) / 3.0;
-  const double Dn[3] = {D12 / s2, D13 / s2, D23 / s2};
   auto quad_roots = [](double b, double c, double* x) {  // x^2 + b x + c = 0 (real parts)
     const double disc = std::max(0.25 * b * b - c, 0.0);
     const double h = -0.5 * b - std::copysign(std::sqrt(disc), b);
     x[0] = h;
     x[1] = (h != 0.0) ? c / h : 0.0;
   };
+  int count = 0;
   for (int k = 0; k < nr; ++k) {
     double l[3] = {roots[k], 0.0, 0.0};
     double l2s[2], l3s[2];
@@ -415,57 +426,72 @@ int gp3p(const Eigen::Vector3d o_in[3], const Eigen::Vector3d d_in[3], const Eig
     double best = std::numeric_limits<double>::infinity();
     for (double a : l2s)
       for (double b : l3s) {
-        const double e = std::abs((o23 + a * d[1] - b * d[2]).squaredNorm() - Dn[2]);
+        const double e = std::abs(e23 + a * (a + 2.0 * g2) + b * (b - 2.0 * g3) - 2.0 * c23 * a * b);
         if (e < best) { best = e; l[1] = a; l[2] = b; }
       }
-    if (!(best < 1e-4)) continue;
-    // Newton on the three distance equations e_ij(l) = 0 (polishes the octic's root too).
-    for (int it = 0; it < 3; ++it) {
+    // Depths are accurate to ~1e-8 here even next to a double root; clearly negative ones stay so.
+    if (!(best < 1e-4) || l[1] < -1e-6 || l[2] < -1e-6) continue;
+    // Newton on the three distance equations e_ij(l) = 0 (polishes the octic's root too). The
+    // Jacobian is 2 [a1 b1 0; a2 0 c2; 0 b3 c3]; solved by Cramer's rule.
+    bool converged = false;
+    for (int it = 0; it < 3 && !converged; ++it) {
       const Eigen::Vector3d v12 = o12 + l[0] * d[0] - l[1] * d[1];
       const Eigen::Vector3d v13 = o13 + l[0] * d[0] - l[2] * d[2];
       const Eigen::Vector3d v23 = o23 + l[1] * d[1] - l[2] * d[2];
-      const Eigen::Vector3d e(v12.squaredNorm() - Dn[0], v13.squaredNorm() - Dn[1],
-                              v23.squaredNorm() - Dn[2]);
-      if (e.cwiseAbs().maxCoeff() <= 1e-16) break;  // lengths are normalised to ~1
-      Eigen::Matrix3d J;
-      J << 2 * d[0].dot(v12), -2 * d[1].dot(v12), 0.0,
-           2 * d[0].dot(v13), 0.0, -2 * d[2].dot(v13),
-           0.0, 2 * d[1].dot(v23), -2 * d[2].dot(v23);
-      const double det = J.determinant();
+      const double r1 = 0.5 * (v12.squaredNorm() - Dn[0]), r2 = 0.5 * (v13.squaredNorm() - Dn[1]),
+                   r3 = 0.5 * (v23.squaredNorm() - Dn[2]);
+      converged = std::max({std::abs(r1), std::abs(r2), std::abs(r3)}) <= 0.5e-16;  // lengths ~1
+      if (converged) break;
+      const double a1 = d[0].dot(v12), b1 = -d[1].dot(v12), a2 = d[0].dot(v13),
+                   c2 = -d[2].dot(v13), b3 = d[1].dot(v23), c3 = -d[2].dot(v23);
+      const double det = -(a1 * c2 * b3 + b1 * a2 * c3);
       if (!(std::abs(det) > 1e-300)) break;
-      const Eigen::Vector3d step = J.inverse() * e;
-      if (!step.allFinite()) break;
-      for (int i = 0; i < 3; ++i) l[i] -= step[i];
-      if (step.cwiseAbs().maxCoeff() <= 1e-15 * (std::abs(l[0]) + std::abs(l[1]) + std::abs(l[2])))
-        break;
+      const double inv = 1.0 / det;
+      const double s1 = (b1 * (c2 * r3 - c3 * r2) - c2 * b3 * r1) * inv;
+      const double s2n = (a1 * (c3 * r2 - c2 * r3) - a2 * c3 * r1) * inv;
+      const double s3 = (a2 * (b3 * r1 - b1 * r3) - a1 * b3 * r2) * inv;
+      if (!std::isfinite(s1 + s2n + s3)) break;
+      l[0] -= s1; l[1] -= s2n; l[2] -= s3;
+      converged = std::max({std::abs(s1), std::abs(s2n), std::abs(s3)}) <=
+                  1e-15 * (std::abs(l[0]) + std::abs(l[1]) + std::abs(l[2]));
     }
     if (!(l[0] > 0.0 && l[1] > 0.0 && l[2] > 0.0)) continue;
     Eigen::Vector3d Pc[3];
     for (int i = 0; i < 3; ++i) Pc[i] = o_in[i] + (l[i] * s) * d[i];
     Eigen::Matrix3d FP;
     if (!triangle_frame(Pc, &FP)) continue;
-    Pose pose;
+    Pose& pose = out[count];
     pose.R = FP * FX.transpose();
     pose.t = (Pc[0] + Pc[1] + Pc[2]) / 3.0 - pose.R * Xc;
-    // The six perpendicular residuals; Newton on them only when the frames left any.
-    double res = 0.0;
-    for (int i = 0; i < 3; ++i)
-      res = std::max(res, (pose.R * X[i] + pose.t - o_in[i]).cross(d[i]).norm());
-    if (res > 1e-13 * s) polish_pose(o_in, d, X, &pose);
+    // With the distance equations met the triangles are congruent and the frames map X_i onto
+    // P_i exactly. Otherwise Newton on the six perpendicular residuals if any is left.
+    if (!converged) {
+      double res2 = 0.0;
+      for (int i = 0; i < 3; ++i)
+        res2 = std::max(res2, (pose.R * X[i] + pose.t - o_in[i]).cross(d[i]).squaredNorm());
+      if (res2 > 1e-26 * s2) polish_pose(o_in, d, X, &pose);
+    }
     bool dup = false;
-    for (const Pose& other : *out)
-      dup |= (other.R - pose.R).cwiseAbs().maxCoeff() < 1e-9 &&
-             (other.t - pose.t).cwiseAbs().maxCoeff() < 1e-9 * s;
-    if (!dup) out->push_back(pose);
+    for (int j = 0; j < count; ++j)
+      dup |= (out[j].R - pose.R).cwiseAbs().maxCoeff() < 1e-9 &&
+             (out[j].t - pose.t).cwiseAbs().maxCoeff() < 1e-9 * s;
+    count += !dup;
   }
-  return static_cast<int>(out->size());
+  return count;
+}
+
+int gp3p(const Eigen::Vector3d o[3], const Eigen::Vector3d d[3], const Eigen::Vector3d X[3],
+         std::vector<Pose>* out) {
+  Pose sols[8];
+  const int k = gp3p(o, d, X, sols);
+  out->assign(sols, sols + k);
+  return k;
 }
 
 void gp3p_batch(const double* origins, const double* directions, const double* points, int64_t n,
                 double* R, double* t, int64_t* count) {
   const double nan = std::numeric_limits<double>::quiet_NaN();
-  std::vector<Pose> sols;
-  sols.reserve(8);
+  Pose sols[8];
   for (int64_t i = 0; i < n; ++i) {
     Eigen::Vector3d o[3], d[3], X[3];
     for (int j = 0; j < 3; ++j) {
@@ -473,19 +499,16 @@ void gp3p_batch(const double* origins, const double* directions, const double* p
       d[j] = Eigen::Map<const Eigen::Vector3d>(directions + 9 * i + 3 * j);
       X[j] = Eigen::Map<const Eigen::Vector3d>(points + 9 * i + 3 * j);
     }
-    const int k = gp3p(o, d, X, &sols);
+    const int k = gp3p(o, d, X, sols);
     count[i] = k;
     double* Ri = R + 72 * i;
     double* ti = t + 24 * i;
-    for (int j = 0; j < 8; ++j) {
-      if (j < k) {
-        Eigen::Map<Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(Ri + 9 * j) = sols[j].R;
-        Eigen::Map<Eigen::Vector3d>(ti + 3 * j) = sols[j].t;
-      } else {
-        std::fill(Ri + 9 * j, Ri + 9 * j + 9, nan);
-        std::fill(ti + 3 * j, ti + 3 * j + 3, nan);
-      }
+    for (int j = 0; j < k; ++j) {
+      Eigen::Map<Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(Ri + 9 * j) = sols[j].R;
+      Eigen::Map<Eigen::Vector3d>(ti + 3 * j) = sols[j].t;
     }
+    std::fill(Ri + 9 * k, Ri + 72, nan);
+    std::fill(ti + 3 * k, ti + 24, nan);
   }
 }
 

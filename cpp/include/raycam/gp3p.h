@@ -42,8 +42,10 @@
 
 namespace raycam {
 
-// o, d, X: three 3-vectors each. Clears *out and appends the solutions; returns their number
-// (0..8).
+// o, d, X: three 3-vectors each. Writes the solutions to out[0..k) and returns k (0..8).
+int gp3p(const Eigen::Vector3d o[3], const Eigen::Vector3d d[3], const Eigen::Vector3d X[3],
+         Pose out[8]);
+// The same into a vector (cleared first).
 int gp3p(const Eigen::Vector3d o[3], const Eigen::Vector3d d[3], const Eigen::Vector3d X[3],
          std::vector<Pose>* out);
 
