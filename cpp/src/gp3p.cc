@@ -91,24 +91,33 @@ struct Sturm {
     m[1] = normalise(1);
     len = 2;
     while (deg[len - 1] > 0) {
-      double r[kMaxDeg + 1];
       const double* a = s[len - 2];
       const double* b = s[len - 1];
+      double* r = s[len];  // receives -rem(a, b)
       const int da = deg[len - 2], db = deg[len - 1];
-      std::copy(a, a + da + 1, r);
       const double inv_lead = 1.0 / b[db];
-      for (int k = da; k >= db; --k) {
-        const double qk = r[k] * inv_lead;
-        q[len - 1][k - db] = qk;
-        for (int j = 0; j <= db; ++j) r[k - db + j] -= qk * b[j];
-        r[k] = 0.0;
+      if (da == db + 1) {  // the generic case, a linear quotient q1 x + q0
+        const double q1 = a[da] * inv_lead;
+        const double q0 = (a[db] - q1 * b[db - 1]) * inv_lead;
+        q[len - 1][0] = q0;
+        q[len - 1][1] = q1;
+        r[0] = q0 * b[0] - a[0];
+        for (int j = 1; j < db; ++j) r[j] = q0 * b[j] + q1 * b[j - 1] - a[j];
+      } else {
+        double w[kMaxDeg + 1];
+        std::copy(a, a + da + 1, w);
+        for (int k = da; k >= db; --k) {
+          const double qk = w[k] * inv_lead;
+          q[len - 1][k - db] = qk;
+          for (int j = 0; j <= db; ++j) w[k - db + j] -= qk * b[j];
+        }
+        for (int j = 0; j < db; ++j) r[j] = -w[j];
+        generic = false;
       }
       qdeg[len - 1] = da - db;
-      generic &= qdeg[len - 1] == 1;
       int dr = db - 1;
       while (dr >= 0 && std::abs(r[dr]) <= 1e-13) --dr;  // members have unit max coefficient
       if (dr < 0) break;  // exact gcd: a multiple root; the sequence ends here
-      for (int j = 0; j <= dr; ++j) s[len][j] = -r[j];
       deg[len] = dr;
       m[len] = normalise(len);
       ++len;
@@ -155,13 +164,7 @@ struct Sturm {
     return c;
   }
 
-  // Sign changes at 0 and at +infinity (constant and leading coefficients of the members).
-  int changes_at_zero(double* f0) const {
-    double v[kMaxDeg + 1];
-    for (int i = 0; i < len; ++i) v[i] = s[i][0];
-    *f0 = v[0];
-    return sign_changes_skipping_zeros(v, len);
-  }
+  // Sign changes at +infinity (the leading coefficients of the members).
   int changes_at_infinity() const {
     double v[kMaxDeg + 1];
     for (int i = 0; i < len; ++i) v[i] = s[i][deg[i]];
@@ -246,7 +249,7 @@ int real_roots_sturm(const double* c_in, int n, double lo, double hi, double* ro
   Interval stack[64 * kMaxDeg];
   int top = 0, found = 0;
   Interval all{lo, hi, 0.0, 0.0, 0, 0, 0};
-  all.va = lo == 0.0 ? st.changes_at_zero(&all.fa) : st.changes(lo, &all.fa);
+  all.va = st.changes(lo, &all.fa);
   if (hi == bound && !std::isfinite(hi_in)) {  // V(hi) = V(+inf) when hi bounds the roots; c has the sign of c_n there
     all.vb = st.changes_at_infinity();
     all.fb = c[n];
@@ -275,7 +278,9 @@ int real_roots_sturm(const double* c_in, int n, double lo, double hi, double* ro
     stack[top++] = {mid, iv.b, fm, iv.fb, vm, iv.vb, iv.depth + 1};
     stack[top++] = {iv.a, mid, iv.fa, fm, iv.va, vm, iv.depth + 1};
   }
-  std::sort(roots, roots + found);
+  // Left halves are taken first, so the roots come out ascending (insertion sort for safety).
+  for (int i = 1; i < found; ++i)
+    for (int j = i; j > 0 && roots[j] < roots[j - 1]; --j) std::swap(roots[j], roots[j - 1]);
   return found;
 }
 
@@ -503,12 +508,12 @@ void gp3p_batch(const double* origins, const double* directions, const double* p
     count[i] = k;
     double* Ri = R + 72 * i;
     double* ti = t + 24 * i;
+    for (int j = 0; j < 72; ++j) Ri[j] = nan;  // fixed trip counts: vectorised stores
+    for (int j = 0; j < 24; ++j) ti[j] = nan;
     for (int j = 0; j < k; ++j) {
       Eigen::Map<Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(Ri + 9 * j) = sols[j].R;
       Eigen::Map<Eigen::Vector3d>(ti + 3 * j) = sols[j].t;
     }
-    std::fill(Ri + 9 * k, Ri + 72, nan);
-    std::fill(ti + 3 * k, ti + 24, nan);
   }
 }
 
