@@ -196,10 +196,13 @@ double polish_bracketed(const double* c, const double* dc, double a, double b, d
     if (f == 0.0) return x;
     if ((f > 0) == (fa > 0)) a = x; else b = x;
     double xn = (df != 0.0) ? x - f / df : 0.5 * (a + b);
-    if (!(xn > a && xn < b)) xn = 0.5 * (a + b);
-    // Quadratic convergence: after a step below 1e-9 |x| the new iterate is accurate to
-    // ~1e-18 |x| (the depth Newton in gp3p finishes anyway).
-    if (std::abs(xn - x) <= 1e-9 * std::abs(x) || b - a <= 1e-15 * std::abs(x)) return xn;
+    // Quadratic convergence: after a Newton step below 1e-9 |x| the new iterate is accurate to
+    // ~1e-18 |x| (the depth Newton in gp3p finishes anyway). Tested before the safeguard: a
+    // converged iterate may sit on the bracket's end.
+    const double tol = 1e-9 * std::abs(x);
+    if (std::abs(xn - x) <= tol && xn >= a && xn <= b) return xn;
+    if (!(xn > a && xn < b)) xn = 0.5 * (a + b);  // bisection
+    if (std::abs(xn - x) <= tol || b - a <= 1e-15 * std::abs(x)) return xn;
     x = xn;
   }
   return x;
