@@ -21,15 +21,7 @@ struct Poly {
   int deg = 0;
 };
 
-inline Poly mul(const Poly& a, const Poly& b) {
-  Poly r;
-  r.deg = a.deg + b.deg;  // callers keep it <= kMaxDeg (the octic is the largest product)
-  for (int i = 0; i <= a.deg; ++i)
-    for (int j = 0; j <= b.deg; ++j) r.c[i + j] += a.c[i] * b.c[j];
-  return r;
-}
-
-// The same with degrees known at compile time (unrolled; the elimination's fixed shapes).
+// a b, degrees known at compile time (unrolled; the elimination has fixed shapes).
 template <int DA, int DB>
 inline Poly mul(const Poly& a, const Poly& b) {
   static_assert(DA + DB <= kMaxDeg, "degree");
@@ -40,9 +32,10 @@ inline Poly mul(const Poly& a, const Poly& b) {
   return r;
 }
 
-inline void axpy(double s, const Poly& x, Poly* y) {  // y += s x
-  for (int i = 0; i <= x.deg; ++i) y->c[i] += s * x.c[i];
-  y->deg = std::max(y->deg, x.deg);
+template <int D>
+inline void axpy(double s, const Poly& x, Poly* y) {  // y += s x, deg x = D
+  for (int i = 0; i <= D; ++i) y->c[i] += s * x.c[i];
+  y->deg = std::max(y->deg, D);
 }
 
 inline double max_abs(const double* c, int deg) {
@@ -134,13 +127,11 @@ struct Sturm {
 
   // Sign changes of the sequence at x; *f0 = s_0(x) as the recurrence gives it.
   int changes(double x, double* f0) const {
+    if (generic) return len == kMaxDeg + 1 ? changes_generic(kMaxDeg + 1, x, f0)  // unrolled
+                                           : changes_generic(len, x, f0);
     double v[kMaxDeg + 1];
     const int L = len;
-    if (generic) {
-      v[L - 1] = s[L - 1][0];
-      v[L - 2] = s[L - 2][0] + s[L - 2][1] * x;
-      for (int i = L - 2; i >= 1; --i) v[i - 1] = (q[i][0] + q[i][1] * x) * v[i] - m[i + 1] * v[i + 1];
-    } else {
+    {
       for (int i = L - 2; i < L; ++i) {
         double y = s[i][deg[i]];
         for (int k = deg[i] - 1; k >= 0; --k) y = y * x + s[i][k];
@@ -162,6 +153,22 @@ struct Sturm {
     int c = 0;
     for (int i = (v[0] == 0.0); i < L - 1; ++i) c += static_cast<int>(sign_bit(v[i]) ^ sign_bit(v[i + 1]));
     return c;
+  }
+
+  // The same for a generic sequence of length L (linear quotients, constant last member), the
+  // recurrence and the sign count fused.
+  inline int changes_generic(int L, double x, double* f0) const {
+    double v1 = s[L - 1][0], v0 = s[L - 2][0] + s[L - 2][1] * x;  // v_{i+1}, v_i
+    uint64_t c = sign_bit(v0) ^ sign_bit(v1);
+    for (int i = L - 2; i >= 1; --i) {
+      const double vn = (q[i][0] + q[i][1] * x) * v0 - m[i + 1] * v1;
+      c += sign_bit(vn) ^ sign_bit(v0);
+      v1 = v0;
+      v0 = vn;
+    }
+    *f0 = v0;
+    if (v0 == 0.0) c -= sign_bit(v0) ^ sign_bit(v1);  // x is a root: v_0 is skipped
+    return static_cast<int>(c);
   }
 
   // Sign changes at +infinity (the leading coefficients of the members).
@@ -188,22 +195,25 @@ inline double estrin8(const double* c, const double* dc, double x, double* df) {
 double polish_bracketed(const double* c, const double* dc, double a, double b, double fa,
                         double fb) {
   if (fb == 0.0) return b;
-  if (fa == 0.0) fa = -fb;  // the root at a belongs to the interval on the left
+  const bool neg_left = fa != 0.0 ? fa < 0.0 : fb > 0.0;  // the sign of f left of the root
   double x = 0.5 * (a + b);
   for (int it = 0; it < 100; ++it) {
     double df;
     const double f = estrin8(c, dc, x, &df);
     if (f == 0.0) return x;
-    if ((f > 0) == (fa > 0)) a = x; else b = x;
-    double xn = (df != 0.0) ? x - f / df : 0.5 * (a + b);
-    // Quadratic convergence: after a Newton step below 1e-9 |x| the new iterate is accurate to
-    // ~1e-18 |x| (the depth Newton in gp3p finishes anyway). Tested before the safeguard: a
-    // converged iterate may sit on the bracket's end.
+    if ((f < 0.0) == neg_left) a = x; else b = x;
+    const double xn = x - f / df;  // NaN or inf when df = 0: fails the test below
     const double tol = 1e-9 * std::abs(x);
-    if (std::abs(xn - x) <= tol && xn >= a && xn <= b) return xn;
-    if (!(xn > a && xn < b)) xn = 0.5 * (a + b);  // bisection
-    if (std::abs(xn - x) <= tol || b - a <= 1e-15 * std::abs(x)) return xn;
-    x = xn;
+    if (xn >= a && xn <= b) {
+      // Quadratic convergence: after a Newton step below 1e-9 |x| the new iterate is accurate
+      // to ~1e-18 |x| (the depth Newton in gp3p finishes anyway). Tested before any bisection:
+      // a converged iterate may sit on the bracket's end.
+      if (std::abs(xn - x) <= tol) return xn;
+      x = xn;
+    } else {
+      x = 0.5 * (a + b);  // bisection
+      if (b - a <= 2.0 * tol) return x;
+    }
   }
   return x;
 }
@@ -341,6 +351,47 @@ void polish_pose(const Eigen::Vector3d o[3], const Eigen::Vector3d d[3], const E
   }
 }
 
+// The octic F(l1) of the header. G = res_l3(e_13, e_23) = (q1 - q2)^2 + (p1 - p2)(p1 q2 - p2 q1),
+// expanded as a sum of products f(l1) g(l2):
+//   G = q1^2 + q2^2 + q1 (p2^2 - 2 q2) + p1^2 q2 - p1 q1 p2 - p1 p2 q2 = sum_k r_k(l1) l2^k,
+// deg r_k = 4 - k; then reduced modulo e_12 from the top (l2^k = l2^(k-2) (l2^2 - e_12) leaves
+// r_{k-1} -= p r_k, r_{k-2} -= q r_k) to G = A l2 + B, and F = B^2 - p A B + q A^2.
+detail::Poly octic(const detail::Poly& p, const detail::Poly& q, const detail::Poly& p1,
+                   const detail::Poly& q1, const double p2[2], const double q2[3]) {
+  using detail::axpy;
+  using detail::mul;
+  using detail::Poly;
+  const double q2q2[5] = {q2[0] * q2[0], 2 * q2[0] * q2[1], q2[1] * q2[1] + 2 * q2[0], 2 * q2[1], 1.0};
+  const double w2[3] = {p2[0] * p2[0] - 2 * q2[0], 2 * p2[0] * p2[1] - 2 * q2[1], p2[1] * p2[1] - 2};
+  const double p2q2[4] = {p2[0] * q2[0], p2[0] * q2[1] + p2[1] * q2[0], p2[0] + p2[1] * q2[1], p2[1]};
+  const Poly q1q1 = mul<2, 2>(q1, q1), p1p1 = mul<1, 1>(p1, p1), p1q1 = mul<1, 2>(p1, q1);
+  Poly r[5];
+  for (int k = 0; k < 5; ++k) {
+    r[k].deg = 4 - k;
+    r[k].c[0] = q2q2[k];
+  }
+  for (int k = 0; k <= 2; ++k) {
+    axpy<2>(w2[k], q1, &r[k]);
+    axpy<2>(q2[k], p1p1, &r[k]);
+  }
+  for (int k = 0; k <= 1; ++k) axpy<3>(-p2[k], p1q1, &r[k]);
+  for (int k = 0; k <= 3; ++k) axpy<1>(-p2q2[k], p1, &r[k]);
+  axpy<4>(1.0, q1q1, &r[0]);
+  // r_4 = 1
+  axpy<1>(-1.0, p, &r[3]);
+  axpy<2>(-1.0, q, &r[2]);
+  axpy<2>(-1.0, mul<1, 1>(p, r[3]), &r[2]);
+  axpy<3>(-1.0, mul<2, 1>(q, r[3]), &r[1]);
+  axpy<3>(-1.0, mul<1, 2>(p, r[2]), &r[1]);
+  axpy<4>(-1.0, mul<2, 2>(q, r[2]), &r[0]);
+  const Poly& A = r[1];
+  const Poly& B = r[0];
+  Poly F = mul<4, 4>(B, B);
+  axpy<8>(-1.0, mul<1, 7>(p, mul<3, 4>(A, B)), &F);
+  axpy<8>(1.0, mul<2, 6>(q, mul<3, 3>(A, A)), &F);
+  return F;
+}
+
 }  // namespace
 
 int gp3p(const Eigen::Vector3d o_in[3], const Eigen::Vector3d d_in[3], const Eigen::Vector3d X[3],
@@ -368,44 +419,17 @@ int gp3p(const Eigen::Vector3d o_in[3], const Eigen::Vector3d d_in[3], const Eig
   const double c12 = d[0].dot(d[1]), c13 = d[0].dot(d[2]), c23 = d[1].dot(d[2]);
   const double g2 = d[1].dot(o23), g3 = d[2].dot(o23);  // e_23 = e23 + l2^2 + l3^2 + 2 g2 l2 - 2 g3 l3 - 2 c23 l2 l3
 
-  // e_13 = l3^2 + p1(l1) l3 + q1(l1) and e_23 = l3^2 + p2(l2) l3 + q2(l2). Their resultant
-  // G = (q1 - q2)^2 + (p1 - p2)(p1 q2 - p2 q1) is a sum of products f(l1) g(l2):
-  // G = q1^2 + q2^2 + q1 (p2^2 - 2 q2) + p1^2 q2 - p1 q1 p2 - p1 p2 q2.
+  // e_12 = l2^2 + p(l1) l2 + q(l1), e_13 = l3^2 + p1(l1) l3 + q1(l1),
+  // e_23 = l3^2 + p2(l2) l3 + q2(l2).
   using detail::Poly;
-  using detail::mul;
-  Poly p1, q1;
+  Poly p, q, p1, q1;
+  p.deg = 1; p.c[0] = -2.0 * d[1].dot(o12); p.c[1] = -2.0 * c12;
+  q.deg = 2; q.c[0] = e12; q.c[1] = 2.0 * d[0].dot(o12); q.c[2] = 1.0;
   p1.deg = 1; p1.c[0] = -2.0 * d[2].dot(o13); p1.c[1] = -2.0 * c13;
   q1.deg = 2; q1.c[0] = e13; q1.c[1] = 2.0 * d[0].dot(o13); q1.c[2] = 1.0;
   const double p2[2] = {-2.0 * g3, -2.0 * c23};
   const double q2[3] = {e23, 2.0 * g2, 1.0};
-  const double q2q2[5] = {q2[0] * q2[0], 2 * q2[0] * q2[1], q2[1] * q2[1] + 2 * q2[0], 2 * q2[1], 1.0};
-  const double w2[3] = {p2[0] * p2[0] - 2 * q2[0], 2 * p2[0] * p2[1] - 2 * q2[1], p2[1] * p2[1] - 2};
-  const double p2q2[4] = {p2[0] * q2[0], p2[0] * q2[1] + p2[1] * q2[0], p2[0] + p2[1] * q2[1], p2[1]};
-  const Poly q1q1 = mul<2, 2>(q1, q1), p1p1 = mul<1, 1>(p1, p1), p1q1 = mul<1, 2>(p1, q1);
-  // G = sum_k r_k(l1) l2^k (deg r_k = 4 - k), then reduced modulo e_12 = l2^2 + p(l1) l2 + q(l1)
-  // from the top: l2^k = l2^(k-2) (l2^2 - e_12) leaves r_{k-1} -= p r_k, r_{k-2} -= q r_k.
-  Poly r[5], p, q;
-  for (int k = 0; k < 5; ++k) {
-    r[k].deg = 4 - k;
-    r[k].c[0] = q2q2[k];
-    if (k <= 2) { detail::axpy(w2[k], q1, &r[k]); detail::axpy(q2[k], p1p1, &r[k]); }
-    if (k <= 1) detail::axpy(-p2[k], p1q1, &r[k]);
-    if (k <= 3) detail::axpy(-p2q2[k], p1, &r[k]);
-  }
-  detail::axpy(1.0, q1q1, &r[0]);
-  p.deg = 1; p.c[0] = -2.0 * d[1].dot(o12); p.c[1] = -2.0 * c12;
-  q.deg = 2; q.c[0] = e12; q.c[1] = 2.0 * d[0].dot(o12); q.c[2] = 1.0;
-  detail::axpy(-1.0, mul<1, 0>(p, r[4]), &r[3]);
-  detail::axpy(-1.0, mul<2, 0>(q, r[4]), &r[2]);
-  detail::axpy(-1.0, mul<1, 1>(p, r[3]), &r[2]);
-  detail::axpy(-1.0, mul<2, 1>(q, r[3]), &r[1]);
-  detail::axpy(-1.0, mul<1, 2>(p, r[2]), &r[1]);
-  detail::axpy(-1.0, mul<2, 2>(q, r[2]), &r[0]);
-  const Poly& A = r[1];
-  const Poly& B = r[0];
-  Poly F = mul<4, 4>(B, B);
-  detail::axpy(-1.0, mul<1, 7>(p, mul<3, 4>(A, B)), &F);
-  detail::axpy(1.0, mul<2, 6>(q, mul<3, 3>(A, A)), &F);
+  const Poly F = octic(p, q, p1, q1, p2, q2);
 
   // Real solutions have P_1 = o_1 + l1 d_1 within sqrt(D_1j) of ray j, so
   // l1 |d_1 x d_j| <= sqrt(D_1j) + |o_1j x d_j| (j = 2, 3) bounds the roots worth isolating.
