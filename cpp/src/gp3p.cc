@@ -535,8 +535,8 @@ void gp3p_batch(const double* origins, const double* directions, const double* p
     count[i] = k;
     double* Ri = R + 72 * i;
     double* ti = t + 24 * i;
-    for (int j = 0; j < 72; ++j) Ri[j] = nan;  // fixed trip counts: vectorised stores
-    for (int j = 0; j < 24; ++j) ti[j] = nan;
+    Eigen::Map<Eigen::Matrix<double, 72, 1>>(Ri).setConstant(nan);
+    Eigen::Map<Eigen::Matrix<double, 24, 1>>(ti).setConstant(nan);
     for (int j = 0; j < k; ++j) {
       Eigen::Map<Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(Ri + 9 * j) = sols[j].R;
       Eigen::Map<Eigen::Vector3d>(ti + 3 * j) = sols[j].t;
