@@ -241,7 +241,9 @@ double root_bound(const double* c, int n, bool positive_only) {
   return std::ldexp(2.0, e_max);
 }
 
-int real_roots_sturm(const double* c_in, int n, double lo, double hi, double* roots) {
+int real_roots_sturm(const double* c_in, int n, double lo, double hi, double* roots,
+                     double* near_double) {
+  if (near_double) *near_double = std::numeric_limits<double>::quiet_NaN();
   const double hi_in = hi;
   const double m = max_abs(c_in, n);
   if (!(m > 0.0) || !std::isfinite(m)) return 0;
@@ -290,6 +292,16 @@ int real_roots_sturm(const double* c_in, int n, double lo, double hi, double* ro
     if (top + 2 > 64 * kMaxDeg) break;
     stack[top++] = {mid, iv.b, fm, iv.fb, vm, iv.vb, iv.depth + 1};
     stack[top++] = {iv.a, mid, iv.fa, fm, iv.va, vm, iv.depth + 1};
+  }
+  // A tiny last remainder (the constant member's scale) says that the linear member before it is
+  // nearly gcd(c, c'): its root is nearly a double root. Reported when no root was found there
+  // (rounding turned the double root into a complex pair within ~1e-3 of the real axis).
+  if (near_double && st.generic && st.len >= 3 && st.m[st.len - 1] < 1e-6) {
+    const double* g = st.s[st.len - 2];
+    const double x = -g[0] / g[1];
+    bool seen = false;
+    for (int i = 0; i < found; ++i) seen |= std::abs(roots[i] - x) <= 1e-6 * std::max(1.0, std::abs(x));
+    if (x > lo && x <= hi && !seen) *near_double = x;
   }
   // Left halves are taken first, so the roots come out ascending (insertion sort for safety).
   for (int i = 1; i < found; ++i)
@@ -437,8 +449,10 @@ int gp3p(const Eigen::Vector3d o_in[3], const Eigen::Vector3d d_in[3], const Eig
   const double sin12 = d[0].cross(d[1]).norm(), sin13 = d[0].cross(d[2]).norm();
   if (sin12 > 0.0) hi = std::min(hi, (std::sqrt(Dn[0]) + o12.cross(d[1]).norm()) / sin12);
   if (sin13 > 0.0) hi = std::min(hi, (std::sqrt(Dn[1]) + o13.cross(d[2]).norm()) / sin13);
-  double roots[detail::kMaxDeg];
-  const int nr = detail::real_roots_sturm(F.c, F.deg, 0.0, hi * (1.0 + 1e-6), roots);
+  double roots[detail::kMaxDeg + 1], near_double;
+  int nr = detail::real_roots_sturm(F.c, F.deg, 0.0, hi * (1.0 + 1e-6), roots, &near_double);
+  const int n_simple = nr;  // roots[n_simple], if any, is a near-double root: checked harder
+  if (std::isfinite(near_double)) roots[nr++] = near_double;
 
   Eigen::Matrix3d FX = Eigen::Matrix3d::Identity();
   if (!triangle_frame(X, &FX)) return 0;
@@ -464,16 +478,26 @@ int gp3p(const Eigen::Vector3d o_in[3], const Eigen::Vector3d d_in[3], const Eig
     // Depths are accurate to ~1e-8 here even next to a double root; clearly negative ones stay so.
     if (!(best < 1e-4) || l[1] < -1e-6 || l[2] < -1e-6) continue;
     // Newton on the three distance equations e_ij(l) = 0 (polishes the octic's root too). The
-    // Jacobian is 2 [a1 b1 0; a2 0 c2; 0 b3 c3]; solved by Cramer's rule.
+    // Jacobian is 2 [a1 b1 0; a2 0 c2; 0 b3 c3]; solved by Cramer's rule. A step that raises
+    // the residual above its rounding level is undone: next to a double root (a singular
+    // Jacobian) a step from rounding-level residuals would throw the depths away.
     bool converged = false;
+    double prev_l[3] = {l[0], l[1], l[2]}, prev_r = std::numeric_limits<double>::infinity();
     for (int it = 0; it < 3 && !converged; ++it) {
       const Eigen::Vector3d v12 = o12 + l[0] * d[0] - l[1] * d[1];
       const Eigen::Vector3d v13 = o13 + l[0] * d[0] - l[2] * d[2];
       const Eigen::Vector3d v23 = o23 + l[1] * d[1] - l[2] * d[2];
       const double r1 = 0.5 * (v12.squaredNorm() - Dn[0]), r2 = 0.5 * (v13.squaredNorm() - Dn[1]),
                    r3 = 0.5 * (v23.squaredNorm() - Dn[2]);
-      converged = std::max({std::abs(r1), std::abs(r2), std::abs(r3)}) <= 0.5e-16;  // lengths ~1
+      const double rmax = std::max({std::abs(r1), std::abs(r2), std::abs(r3)});
+      converged = rmax <= 0.5e-16;  // lengths are normalised to ~1
       if (converged) break;
+      if (!(rmax <= 4.0 * prev_r + 1e-15)) {
+        std::copy(prev_l, prev_l + 3, l);
+        break;
+      }
+      std::copy(l, l + 3, prev_l);
+      prev_r = rmax;
       const double a1 = d[0].dot(v12), b1 = -d[1].dot(v12), a2 = d[0].dot(v13),
                    c2 = -d[2].dot(v13), b3 = d[1].dot(v23), c3 = -d[2].dot(v23);
       const double det = -(a1 * c2 * b3 + b1 * a2 * c3);
@@ -488,6 +512,12 @@ int gp3p(const Eigen::Vector3d o_in[3], const Eigen::Vector3d d_in[3], const Eig
                   1e-15 * (std::abs(l[0]) + std::abs(l[1]) + std::abs(l[2]));
     }
     if (!(l[0] > 0.0 && l[1] > 0.0 && l[2] > 0.0)) continue;
+    if (k == n_simple) {  // a near-double root must solve the distance equations, not nearly
+      const double r1 = (o12 + l[0] * d[0] - l[1] * d[1]).squaredNorm() - Dn[0],
+                   r2 = (o13 + l[0] * d[0] - l[2] * d[2]).squaredNorm() - Dn[1],
+                   r3 = (o23 + l[1] * d[1] - l[2] * d[2]).squaredNorm() - Dn[2];
+      if (!(std::max({std::abs(r1), std::abs(r2), std::abs(r3)}) <= 1e-12)) continue;
+    }
     Eigen::Vector3d Pc[3];
     for (int i = 0; i < 3; ++i) Pc[i] = o_in[i] + (l[i] * s) * d[i];
     Eigen::Matrix3d FP;

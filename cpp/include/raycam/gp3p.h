@@ -74,7 +74,10 @@ inline Eigen::Matrix3d so3_exp(const Eigen::Vector3d& w) {
 // Real roots of the polynomial sum_k c[k] x^k (degree <= 8) in the open interval (lo, hi),
 // ascending; returns their number. Sturm-sequence isolation + safeguarded Newton. Exposed for
 // testing.
-int real_roots_sturm(const double* c, int degree, double lo, double hi, double* roots);
+// near_double (optional): set to a point of (lo, hi] where c nearly has a double root but no
+// root was found (rounding made it a complex pair close to the real axis), else NaN.
+int real_roots_sturm(const double* c, int degree, double lo, double hi, double* roots,
+                     double* near_double = nullptr);
 // Upper bound on the moduli of the roots (Fujiwara), or on the positive roots only.
 double root_bound(const double* c, int degree, bool positive_only);
 }  // namespace detail
