@@ -57,6 +57,21 @@ void bind_pose(nb::module_& m) {
       "gp3p on n triples into preallocated outputs R (n,8,3,3), t (n,8,3), count (n).");
 
   m.def(
+      "_real_roots",
+      [](CArr<double, nb::shape<-1>> c, double lo, double hi) {
+        const size_t n = c.shape(0);
+        if (n < 1 || n > 9)
+          throw std::invalid_argument("_real_roots: needs 1 to 9 coefficients");
+        double roots[9], near_double;
+        const int k = raycam::detail::real_roots_sturm(c.data(), static_cast<int>(n) - 1, lo, hi,
+                                                       roots, &near_double);
+        return nb::make_tuple(std::vector<double>(roots, roots + k), near_double);
+      },
+      "coeffs"_a.noconvert(), "lo"_a, "hi"_a,
+      "Testing hook of gp3p's root finder: (real roots of sum_k c[k] x^k in (lo, hi], ascending; "
+      "a near-double root there that has no root next to it, or NaN).");
+
+  m.def(
       "estimate_absolute_pose",
       [](Vec3s o, Vec3s d, Vec3s X, double max_angle_rad, int64_t max_iterations,
          int64_t min_iterations, double success_prob, uint64_t seed, bool refine, Mat3Out R,

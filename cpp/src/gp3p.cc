@@ -73,7 +73,7 @@ struct Sturm {
   int qdeg[kMaxDeg + 1];
   double m[kMaxDeg + 1];
   int len = 0;
-  bool generic = true;  // every quotient linear, the last member constant
+  bool generic = true;  // degrees n, n - 1, ..., 0 (so every quotient linear)
 
   Sturm(const double* c, int n) {
     const double m0 = max_abs(c, n);
@@ -115,7 +115,7 @@ struct Sturm {
       m[len] = normalise(len);
       ++len;
     }
-    generic &= deg[len - 1] == 0;
+    generic &= len == n + 1;  // degrees n, n - 1, ..., 0: every member one below the last
   }
 
   double normalise(int i) {

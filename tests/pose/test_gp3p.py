@@ -242,3 +242,115 @@ def test_bad_inputs():
         gp3p_batch(np.zeros((2, 3, 3)), np.ones((3, 3, 3)), np.ones((3, 3, 3)))
     with pytest.raises(ValueError, match=r"gp3p_batch: directions must have shape \(N,3,3\)"):
         gp3p_batch(np.zeros((2, 3, 3)), np.ones((2, 3)), np.ones((2, 3, 3)))
+
+
+# --- the root finder (Sturm isolation + polish), through its testing hook
+P = np.polynomial.polynomial
+
+
+def real_roots(coeffs, lo, hi):
+    from raycam import _core
+
+    roots, near_double = _core._real_roots(np.asarray(coeffs, dtype=float), lo, hi)
+    return np.array(roots), near_double
+
+
+def test_root_finder_random_octics(rng):
+    # 0-8 real roots (and complex pairs for the rest), compared with the known roots in (lo, hi]
+    tested = 0
+    for _ in range(400):
+        n_real = rng.integers(0, 9)
+        n_real -= (8 - n_real) % 2
+        r = np.sort(rng.uniform(-3, 3, n_real))
+        if n_real > 1 and np.min(np.diff(r)) < 0.05:
+            continue  # (closer roots of rounded coefficients move by more than the tolerance)
+        pairs = [(a, b) for a, b in zip(rng.uniform(-3, 3, 4), rng.uniform(0.1, 2, 4))][: (8 - n_real) // 2]
+        c = P.polyfromroots(r) if n_real else np.array([1.0])
+        for a, b in pairs:
+            c = P.polymul(c, [a * a + b * b, -2 * a, 1.0])
+        c = c * rng.uniform(0.1, 10) * rng.choice([-1, 1])
+        lo, hi = (0.0, np.inf) if rng.random() < 0.5 else (-np.inf, np.inf)
+        found, near = real_roots(c, lo, hi)
+        want = r[(r > lo) & (r <= hi)]
+        assert len(found) == len(want)
+        assert np.allclose(found, want, rtol=0, atol=1e-9)
+        # a near-double candidate is a hint the caller validates; never on top of a found root
+        assert np.isnan(near) or np.all(np.abs(found - near) > 1e-6)
+        tested += 1
+    assert tested > 100
+
+
+@pytest.mark.parametrize(
+    "coeffs, lo, hi, want",
+    [
+        ([-1, 0, 0, 0, 0, 0, 0, 0, 1], 0.0, np.inf, [1.0]),  # Sturm chain degrees 8, 7, 0
+        ([-1, 0, 0, 0, 0, 0, 0, 0, 1], -2.0, 2.0, [-1.0, 1.0]),
+        (P.polymul([-1, 0, 0, 0, 1], [-2, 0, 0, 0, 1]), -np.inf, np.inf,  # drops by 4
+         [-(2 ** 0.25), -1.0, 1.0, 2 ** 0.25]),
+        ([0, -1, 0, 1], -2.0, 2.0, [-1.0, 0.0, 1.0]),  # a root at an evaluation point
+        (P.polyfromroots([1, 3]), 0.0, 1.0, [1.0]),  # (lo, hi]: the root at hi counts
+        (P.polyfromroots([1, 3]), 1.0, 3.0, [3.0]),  # ... the one at lo does not
+        ([2, -3, 1, 0, 0], -10.0, 10.0, [1.0, 2.0]),  # leading zeros: degree 2
+        (P.polyfromroots(np.arange(1.0, 9.0)), 0.0, np.inf, np.arange(1.0, 9.0)),  # Wilkinson-like
+    ],
+)
+def test_root_finder_special_cases(coeffs, lo, hi, want):
+    found, _ = real_roots(coeffs, lo, hi)
+    assert np.allclose(found, want, rtol=0, atol=1e-9)
+
+
+def test_root_finder_double_roots():
+    # a double root is one root (accurate to ~sqrt(eps)); a complex pair 1e-7 off the real axis
+    # is one root or reported as a near-double root; 1e-2 off it is neither
+    found, near = real_roots(P.polyfromroots([1, 1, 2, -3]), 0.0, np.inf)
+    assert np.allclose(found, [1, 2], atol=1e-7) and np.isnan(near)
+    for eps, expect in ((1e-7, True), (1e-2, False)):
+        c = P.polymul([1 + eps**2, -2, 1], P.polyfromroots([2, -3, 4, -5, 6, 0.5]))
+        found, near = real_roots(c, 0.0, np.inf)
+        near_one = np.any(np.abs(found - 1) < 1e-6) or abs(near - 1) < 1e-6
+        assert near_one == expect
+        assert np.allclose(found[np.abs(found - 1) > 1e-6], [0.5, 2, 4, 6], atol=1e-9)
+
+
+def double_root_triple(rng):
+    """A triple whose true pose is a double root of the octic: the depth Jacobian of the three
+    distance equations is singular at the true depths (l3 chosen so)."""
+    from scipy.optimize import brentq
+
+    def det_j(o, d, lam):
+        P_ = o + lam[:, None] * d
+        v12, v13, v23 = P_[0] - P_[1], P_[0] - P_[2], P_[1] - P_[2]
+        a1, b1, a2 = d[0] @ v12, -d[1] @ v12, d[0] @ v13
+        c2, b3, c3 = -d[2] @ v13, d[1] @ v23, -d[2] @ v23
+        return -(a1 * c2 * b3 + b1 * a2 * c3)
+
+    while True:
+        o = rng.normal(size=(3, 3))
+        d = rng.normal(size=(3, 3))
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        lam = rng.uniform(1, 4, 3)
+        f = lambda l3: det_j(o, d, np.array([lam[0], lam[1], l3]))  # noqa: E731
+        grid = np.linspace(0.05, 10, 200)
+        vals = np.array([f(x) for x in grid])
+        change = np.nonzero(vals[:-1] * vals[1:] < 0)[0]
+        if len(change):
+            lam[2] = brentq(f, grid[change[0]], grid[change[0] + 1], xtol=1e-15)
+            gt = Pose.random(rng)
+            X = gt.inverse().apply(o + lam[:, None] * d)
+            return o, d, X, gt
+
+
+def test_double_root_triple(rng):
+    # The truth is a double root: found to ~sqrt(eps) (rounding may even turn it into a complex
+    # pair next to the real axis); whatever is returned solves the equations.
+    errs = []
+    for _ in range(40):
+        o, d, X, gt = double_root_triple(rng)
+        R, t, count = gp3p_batch(o[None], d[None], X[None])
+        errs.append(np.min(rot_err(R[0, : count[0]], gt.R), initial=np.inf))
+        dist, depth = residuals(R, t, o[None], d[None], X[None])
+        ok = np.arange(8) < count[0]
+        assert np.all(dist[0, ok] < 1e-6) and np.all(depth[0, ok] > 0)
+    errs = np.degrees(errs)
+    assert np.median(errs) < 1e-5
+    assert np.mean(errs < 1e-3) >= 0.9

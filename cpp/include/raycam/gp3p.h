@@ -71,9 +71,9 @@ inline Eigen::Matrix3d so3_exp(const Eigen::Vector3d& w) {
   return Eigen::AngleAxisd(th, w / th).toRotationMatrix();
 }
 
-// Real roots of the polynomial sum_k c[k] x^k (degree <= 8) in the open interval (lo, hi),
-// ascending; returns their number. Sturm-sequence isolation + safeguarded Newton. Exposed for
-// testing.
+// Real roots of the polynomial sum_k c[k] x^k (degree <= 8) in (lo, hi], ascending (a multiple
+// root once); returns their number. Sturm-sequence isolation + safeguarded Newton. Exposed for
+// testing (raycam._core._real_roots).
 // near_double (optional): set to a point of (lo, hi] where c nearly has a double root but no
 // root was found (rounding made it a complex pair close to the real axis), else NaN.
 int real_roots_sturm(const double* c, int degree, double lo, double hi, double* roots,
