@@ -151,7 +151,8 @@ struct Sturm {
     // Sign bits: a zero v_i inside the sequence adds exactly one change, as it must, since the
     // recurrence then gives v_{i-1} = -m_{i+1} v_{i+1}; a zero v_0 (x a root) is skipped.
     int c = 0;
-    for (int i = (v[0] == 0.0); i < L - 1; ++i) c += static_cast<int>(sign_bit(v[i]) ^ sign_bit(v[i + 1]));
+    for (int i = (v[0] == 0.0); i < L - 1; ++i)
+      c += static_cast<int>(sign_bit(v[i]) ^ sign_bit(v[i + 1]));
     return c;
   }
 
@@ -244,7 +245,6 @@ double root_bound(const double* c, int n, bool positive_only) {
 int real_roots_sturm(const double* c_in, int n, double lo, double hi, double* roots,
                      double* near_double) {
   if (near_double) *near_double = std::numeric_limits<double>::quiet_NaN();
-  const double hi_in = hi;
   const double m = max_abs(c_in, n);
   if (!(m > 0.0) || !std::isfinite(m)) return 0;
   while (n > 0 && std::abs(c_in[n]) <= 1e-14 * m) --n;
@@ -254,8 +254,8 @@ int real_roots_sturm(const double* c_in, int n, double lo, double hi, double* ro
   for (int k = 0; k <= n; ++k) c[k] = c_in[k] * inv_m;
   for (int k = 1; k <= n; ++k) dc[k - 1] = k * c[k];
   // A finite hi from the caller is used as it is; otherwise Fujiwara's bound.
-  const double bound = std::isfinite(hi) ? hi : root_bound(c, n, lo >= 0.0) * (1.0 + 1e-12);
-  hi = std::min(hi, bound);
+  const bool hi_is_bound = !std::isfinite(hi);
+  if (hi_is_bound) hi = root_bound(c, n, lo >= 0.0) * (1.0 + 1e-12);
   lo = std::max(lo, -hi);
   if (!(lo < hi)) return 0;
   const Sturm st(c, n);
@@ -265,7 +265,7 @@ int real_roots_sturm(const double* c_in, int n, double lo, double hi, double* ro
   int top = 0, found = 0;
   Interval all{lo, hi, 0.0, 0.0, 0, 0, 0};
   all.va = st.changes(lo, &all.fa);
-  if (hi == bound && !std::isfinite(hi_in)) {  // V(hi) = V(+inf) when hi bounds the roots; c has the sign of c_n there
+  if (hi_is_bound) {  // V(hi) = V(+inf) when hi bounds the roots; c has the sign of c_n there
     all.vb = st.changes_at_infinity();
     all.fb = c[n];
   } else {
@@ -300,7 +300,8 @@ int real_roots_sturm(const double* c_in, int n, double lo, double hi, double* ro
     const double* g = st.s[st.len - 2];
     const double x = -g[0] / g[1];
     bool seen = false;
-    for (int i = 0; i < found; ++i) seen |= std::abs(roots[i] - x) <= 1e-6 * std::max(1.0, std::abs(x));
+    for (int i = 0; i < found; ++i)
+      seen |= std::abs(roots[i] - x) <= 1e-6 * std::max(1.0, std::abs(x));
     if (x > lo && x <= hi && !seen) *near_double = x;
   }
   // Left halves are taken first, so the roots come out ascending (insertion sort for safety).
@@ -429,7 +430,8 @@ int gp3p(const Eigen::Vector3d o_in[3], const Eigen::Vector3d d_in[3], const Eig
   const double e12 = o12.squaredNorm() - Dn[0], e13 = o13.squaredNorm() - Dn[1],
                e23 = o23.squaredNorm() - Dn[2];
   const double c12 = d[0].dot(d[1]), c13 = d[0].dot(d[2]), c23 = d[1].dot(d[2]);
-  const double g2 = d[1].dot(o23), g3 = d[2].dot(o23);  // e_23 = e23 + l2^2 + l3^2 + 2 g2 l2 - 2 g3 l3 - 2 c23 l2 l3
+  // e_23 = e23 + l2^2 + l3^2 + 2 g2 l2 - 2 g3 l3 - 2 c23 l2 l3
+  const double g2 = d[1].dot(o23), g3 = d[2].dot(o23);
 
   // e_12 = l2^2 + p(l1) l2 + q(l1), e_13 = l3^2 + p1(l1) l3 + q1(l1),
   // e_23 = l3^2 + p2(l2) l3 + q2(l2).
@@ -472,7 +474,8 @@ int gp3p(const Eigen::Vector3d o_in[3], const Eigen::Vector3d d_in[3], const Eig
     double best = std::numeric_limits<double>::infinity();
     for (double a : l2s)
       for (double b : l3s) {
-        const double e = std::abs(e23 + a * (a + 2.0 * g2) + b * (b - 2.0 * g3) - 2.0 * c23 * a * b);
+        const double e =
+            std::abs(e23 + a * (a + 2.0 * g2) + b * (b - 2.0 * g3) - 2.0 * c23 * a * b);
         if (e < best) { best = e; l[1] = a; l[2] = b; }
       }
     // Depths are accurate to ~1e-8 here even next to a double root; clearly negative ones stay so.

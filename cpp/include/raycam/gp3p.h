@@ -16,12 +16,23 @@
 // Reducing G modulo e_12 = l2^2 + p(l1) l2 + q(l1) leaves G = A(l1) l2 + B(l1), and the
 // resultant in l2 of e_12 with that line is the univariate octic
 //     F(l1) = B^2 - p A B + q A^2                                (degree <= 8 = 2 * 4, Bezout).
-// Positive real roots of F are isolated with a Sturm sequence and polished by safeguarded
-// Newton; l2 and l3 are the roots of e_12 and e_13 that satisfy e_23 best. The pose then maps
-// the world triangle X_i onto the camera-frame triangle P_i = o_i + l_i d_i (orthonormal frames
-// built on both triangles), and each pose gets Newton steps on the six perpendicular
-// residuals B_i^T (R X_i + t - o_i) (B_i: an orthonormal basis of d_i's normal plane), the
-// original equations with the depths eliminated.
+// Roots and depths:
+//  - Only l1 in the range where real solutions can exist is searched: P_1 must lie within D_1j
+//    of line j, so l1 |d_1 x d_j| <= D_1j + |o_1j x d_j| (j = 2, 3) bounds it from above.
+//  - Real roots of F in (0, that bound] are isolated with a Sturm sequence, kept as the
+//    quotients of its divisions (s_{i-1} = q_i s_i - m_{i+1} s_{i+1}) and so evaluated bottom-up
+//    in O(8) operations, and polished by Newton with a bisection safeguard.
+//  - Double roots: where rounding turned a double root of F into a complex pair next to the
+//    real axis, the Sturm chain's last remainder is tiny and the root of its linear member
+//    (nearly gcd(F, F')) is tried too, kept only if it solves the distance equations.
+//  - l2 and l3 are the roots of e_12 and e_13 that satisfy e_23 best; then Newton on the three
+//    distance equations (a sparse 3x3 Jacobian, Cramer's rule), a step being undone if it raises
+//    the residual above its rounding level (the Jacobian is singular at a double root).
+// The pose maps the world triangle X_i onto the camera-frame triangle P_i = o_i + l_i d_i
+// (orthonormal frames built on both triangles), exact when the distance equations hold; when
+// the depth Newton did not converge, Newton steps on the six perpendicular residuals
+// B_i^T (R X_i + t - o_i) (B_i: an orthonormal basis of d_i's normal plane), the original
+// equations with the depths eliminated. Fixed-size storage only: no allocation per problem.
 //
 // Conditioning: origins are centred and all lengths divided by the largest D_ij before the
 // elimination. No step divides by the spread of the origins, so near-central triples are as
@@ -29,7 +40,8 @@
 //
 // Preconditions: directions non-zero (not necessarily unit), inputs finite.
 // Degeneracies (0 solutions are returned): collinear or coincident world points (a rotation
-// about their line is free), an identically vanishing octic.
+// about their line is free), an identically vanishing octic. A true pose at a double root of F
+// (two solutions merging) is found to ~sqrt(machine epsilon), as its conditioning allows.
 #pragma once
 
 #include <Eigen/Core>
