@@ -5,6 +5,7 @@
 #include <stdexcept>
 
 #include "raycam/gen_relpose_17pt.h"
+#include "raycam/gen_relpose_minimal.h"
 #include "raycam/relative_pose.h"
 
 namespace {
@@ -61,12 +62,39 @@ void bind_relpose(nb::module_& m) {
       "directions2"_a.noconvert(),
       "Linear 17-point generalized relative pose with degeneracy handling (dict result).");
   m.def(
+      "gen_relpose_minimal",
+      [](Vec3s o1, Vec3s d1, Vec3s o2, Vec3s d2, CArr<double, nb::shape<3, 3>> R0, int max_iterations) {
+        const int64_t n = static_cast<int64_t>(o1.shape(0));
+        if (n < 6 || n > raycam::detail::kMinimalRelposeMaxPairs)
+          throw std::invalid_argument("gen_relpose_minimal: needs 6 to 16 ray pairs");
+        raycam::MinimalRelposeResult r;
+        {
+          nb::gil_scoped_release nogil;
+          const raycam::RelposeData D = prepare("gen_relpose_minimal", o1, d1, o2, d2);
+          const Eigen::Matrix3d R = Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(R0.data());
+          r = raycam::gen_relpose_minimal(D.d1.data(), D.m1.data(), D.d2.data(), D.m2.data(), static_cast<int>(n), R,
+                                          max_iterations);
+          r.pose = D.to_original(r.pose);
+        }
+        nb::dict out;
+        out["converged"] = r.converged;
+        out["pose"] = pose_dict(r.pose);
+        out["cost"] = r.cost;
+        out["iterations"] = r.iterations;
+        return out;
+      },
+      "origins1"_a.noconvert(), "directions1"_a.noconvert(), "origins2"_a.noconvert(),
+      "directions2"_a.noconvert(), "rotation0"_a.noconvert(), "max_iterations"_a,
+      "Near-minimal generalized relative pose from 6-16 pairs by rotation-only LM (dict result).");
+  m.def(
       "estimate_relative_pose",
       [](Vec3s o1, Vec3s d1, Vec3s o2, Vec3s d2, double max_error_rad, int64_t max_iterations,
          int64_t min_iterations, double success_prob, uint64_t seed, int refine_iterations,
-         int lo_iterations, MArr<bool, nb::shape<-1>> inliers) {
+         int lo_iterations, int minimal_pairs, MArr<bool, nb::shape<-1>> inliers) {
         if (inliers.shape(0) != o1.shape(0))
           throw std::invalid_argument("estimate_relative_pose: inliers has the wrong size");
+        if (minimal_pairs != 0 && (minimal_pairs < 6 || minimal_pairs > raycam::detail::kMinimalRelposeMaxPairs))
+          throw std::invalid_argument("estimate_relative_pose: minimal_pairs must be 0 or in [6, 16]");
         raycam::RelativePoseOptions opt;
         opt.max_error_rad = max_error_rad;
         opt.max_iterations = max_iterations;
@@ -75,6 +103,7 @@ void bind_relpose(nb::module_& m) {
         opt.seed = seed;
         opt.refine_iterations = refine_iterations;
         opt.lo_iterations = lo_iterations;
+        opt.minimal_pairs = minimal_pairs;
         raycam::RelativePoseEstimate r;
         raycam::RelposeData D;
         {
@@ -97,6 +126,6 @@ void bind_relpose(nb::module_& m) {
       "origins1"_a.noconvert(), "directions1"_a.noconvert(), "origins2"_a.noconvert(),
       "directions2"_a.noconvert(), "max_error_rad"_a, "max_iterations"_a, "min_iterations"_a,
       "success_prob"_a, "seed"_a, "refine_iterations"_a, "lo_iterations"_a,
-      "inliers"_a.noconvert(),
+      "minimal_pairs"_a, "inliers"_a.noconvert(),
       "LO-RANSAC generalized relative pose with LM refinement (dict result).");
 }

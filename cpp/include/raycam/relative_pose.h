@@ -25,6 +25,7 @@
 #include <vector>
 
 #include "raycam/gen_relpose_17pt.h"
+#include "raycam/gen_relpose_minimal.h"
 #include "raycam/pose.h"
 #include "raycam/ransac.h"
 
@@ -38,6 +39,9 @@ struct RelativePoseOptions {
   uint64_t seed = 0;
   int refine_iterations = 20;    // LM iterations of the final refinement
   int lo_iterations = 3;         // LM iterations inside local optimisation
+  // pairs per sample of the near-minimal solver (gen_relpose_minimal.h) for generic rays;
+  // 0 samples the linear 17-point solver instead. Degenerate data always uses the latter.
+  int minimal_pairs = 6;
 };
 
 struct RelativePoseEstimate {
@@ -150,22 +154,45 @@ struct RelposeEstimator {
   const RelposeData* D;
   RelDegeneracy mode;
   int lo_iterations;
-  mutable std::vector<int64_t> all;
-
   double tau2;
+  int minimal_pairs;        // > 0: near-minimal sampler (generic data only)
+  const Pose* best = nullptr;  // RANSAC's best model so far (non-finite R before the first)
 
+  bool minimal() const { return mode == RelDegeneracy::none && minimal_pairs > 0; }
+  int solver_pairs() const { return minimal() ? minimal_pairs : relpose_min_pairs(mode); }
   // The solver's pairs plus one probe pair: a model is kept only if the probe is an inlier
   // (the T(1,1) pre-test of Matas & Chum 2004). Counting the probe in the sample size keeps
   // the adaptive iteration bound exact: a sample passes iff all of its pairs are inliers.
-  int sample_size() const { return relpose_min_pairs(mode) + 1; }
+  int sample_size() const { return solver_pairs() + 1; }
   int64_t num_data() const { return D->size(); }
   void generate_models(const int64_t* sample, std::vector<Pose>* models) const {
     models->clear();
-    const int s = relpose_min_pairs(mode);
-    const Relpose17Result r = gen_relpose_17pt(*D, sample, s, false);
-    if (!r.success) return;
-    const Pose m = D->to_normalised(r.pose);
-    if (squared_error(m, sample[s]) < tau2) models->push_back(m);
+    const int s = solver_pairs();
+    if (!minimal()) {
+      const Relpose17Result r = gen_relpose_17pt(*D, sample, s, false);
+      if (!r.success) return;
+      const Pose m = D->to_normalised(r.pose);
+      if (squared_error(m, sample[s]) < tau2) models->push_back(m);
+      return;
+    }
+    Eigen::Vector3d d1[kMinimalRelposeMaxPairs], m1[kMinimalRelposeMaxPairs];
+    Eigen::Vector3d d2[kMinimalRelposeMaxPairs], m2[kMinimalRelposeMaxPairs];
+    for (int k = 0; k < s; ++k) {
+      const int64_t i = sample[k];
+      d1[k] = D->d1[i]; m1[k] = D->m1[i]; d2[k] = D->d2[i]; m2[k] = D->m2[i];
+    }
+    // starts: the best model so far (once there is one), then the identity
+    Eigen::Matrix3d starts[2];
+    int ns = 0;
+    if (best != nullptr && best->R.allFinite()) starts[ns++] = best->R;
+    starts[ns++] = Eigen::Matrix3d::Identity();
+    for (int j = 0; j < ns; ++j) {
+      const MinimalRelposeResult r = gen_relpose_minimal(d1, m1, d2, m2, s, starts[j]);
+      if (!r.converged || !r.pose.t.allFinite()) continue;
+      bool in_front = true;
+      for (int k = 0; k < s && in_front; ++k) in_front = squared_error(r.pose, sample[k]) < kBehind;
+      if (in_front && squared_error(r.pose, sample[s]) < tau2) { models->push_back(r.pose); return; }
+    }
   }
   double squared_error(const Pose& m, int64_t i) const { return relpose_squared_error(*D, m, i); }
   void refine(const std::vector<int64_t>& inliers, Pose* m) const {
@@ -184,7 +211,10 @@ inline RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const R
   out.degeneracy = relpose_degeneracy(D, all.data(), n);
   out.inliers.assign(static_cast<size_t>(n), 0);
   if (out.degeneracy == RelDegeneracy::unobservable) return out;
-  detail::RelposeEstimator est{&D, out.degeneracy, opt.lo_iterations, {}, opt.max_error_rad * opt.max_error_rad};
+  Pose best;
+  best.R.setConstant(std::numeric_limits<double>::quiet_NaN());
+  const detail::RelposeEstimator est{&D, out.degeneracy, opt.lo_iterations, opt.max_error_rad * opt.max_error_rad,
+                                     opt.minimal_pairs, &best};
   RansacOptions ro;
   ro.max_iterations = opt.max_iterations;
   ro.min_iterations = opt.min_iterations;
@@ -192,7 +222,6 @@ inline RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const R
   ro.success_prob = opt.success_prob;
   ro.seed = opt.seed;
   ro.final_refinement = false;
-  Pose best;
   out.stats = ransac(est, ro, &best);
   if (!out.stats.success) return out;
   const double tau2 = opt.max_error_rad * opt.max_error_rad;

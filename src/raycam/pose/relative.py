@@ -11,14 +11,13 @@ See docs/relative_pose.md.
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .. import _core
-from .._validate import as_float_array, check_options, check_positive
+from .._validate import as_float_array, check_choice, check_options, check_positive
 from ..geometry import Pose
 
 __all__ = [
@@ -27,8 +26,12 @@ __all__ = [
     "RelativePoseResult",
     "estimate_relative_pose",
     "gen_relpose_17pt",
+    "gen_relpose_minimal",
     "gec_residuals",
 ]
+
+#: Sampling solvers of :class:`RelativePoseOptions`.
+SAMPLERS = ("minimal", "17pt")
 
 #: Degeneracy names, indexed by the native code.
 DEGENERACIES = ("none", "central", "locally-central", "axial", "unobservable")
@@ -84,6 +87,11 @@ class RelativePoseOptions:
         seed: RNG seed of the sampler.
         refine_iterations: Levenberg-Marquardt iterations of the final refinement.
         lo_iterations: LM iterations inside the local optimisation of RANSAC.
+        sampler: solver of the RANSAC samples for generic (non-degenerate) rays:
+            ``"minimal"`` (:func:`gen_relpose_minimal` on ``minimal_pairs`` pairs) or
+            ``"17pt"`` (the linear solver on 17 pairs). Central, axial and locally central
+            data always sample the linear solver and its reductions.
+        minimal_pairs: pairs per sample of the minimal sampler, 6 (minimal) to 16.
     """
 
     max_error_rad: float = 1e-3
@@ -93,12 +101,14 @@ class RelativePoseOptions:
     seed: int = 0
     refine_iterations: int = 20
     lo_iterations: int = 3
+    sampler: str = "minimal"
+    minimal_pairs: int = 6
 
     def __post_init__(self) -> None:
         fn = "RelativePoseOptions"
         check_options(self)
         check_positive(fn, "max_error_rad", self.max_error_rad)
-        for name in ("max_iterations", "min_iterations", "seed", "refine_iterations", "lo_iterations"):
+        for name in ("max_iterations", "min_iterations", "seed", "refine_iterations", "lo_iterations", "minimal_pairs"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
                 raise ValueError(f"{fn}: {name} must be a non-negative integer, got {v!r}")
@@ -108,6 +118,9 @@ class RelativePoseOptions:
             raise ValueError(f"{fn}: min_iterations must be <= max_iterations, got {self.min_iterations} > {self.max_iterations}")
         if not 0.0 < self.success_prob < 1.0:
             raise ValueError(f"{fn}: success_prob must be in (0, 1), got {self.success_prob!r}")
+        check_choice(fn, "sampler", self.sampler, SAMPLERS)
+        if not 6 <= self.minimal_pairs <= 16:
+            raise ValueError(f"{fn}: minimal_pairs must be in [6, 16], got {self.minimal_pairs}")
 
 
 def _rays(fn: str, origins1, directions1, origins2, directions2, min_pairs: int):
@@ -168,6 +181,54 @@ def gen_relpose_17pt(origins1: ArrayLike, directions1: ArrayLike, origins2: Arra
     )
 
 
+def gen_relpose_minimal(
+    origins1: ArrayLike,
+    directions1: ArrayLike,
+    origins2: ArrayLike,
+    directions2: ArrayLike,
+    rotation0: ArrayLike | None = None,
+    max_iterations: int = 20,
+) -> RelativePoseResult:
+    """Near-minimal generalized relative pose from 6 to 16 pairs, by local search from a start.
+
+    For a fixed R the GEC is linear in t, ``((R d1) x d2) . t + d2 . R m1 + m2 . R d1 = 0``;
+    t is eliminated by least squares and the remaining cost minimised over R by
+    Levenberg-Marquardt (variable projection; ``cpp/include/raycam/gen_relpose_minimal.h``).
+    It converges to the solution whose basin holds ``rotation0``; with 6 pairs the problem has
+    up to 64 solutions, so the result must be checked against further data (RANSAC does).
+
+    Args:
+        origins1, directions1: (K,3) rays of camera 1 in its frame, 6 <= K <= 16, generic
+            (not central, axial or locally central).
+        origins2, directions2: (K,3) the matching rays of camera 2 in its frame.
+        rotation0: (3,3) start rotation of cam2_from_cam1 (identity if None).
+        max_iterations: LM iterations.
+
+    Returns:
+        RelativePoseResult: ``success`` the iteration converged (to a stationary point, not
+        necessarily the true pose), pose cam2_from_cam1, ``iterations`` the LM iterations.
+
+    Raises:
+        ValueError: shapes, K outside [6, 16], NaN/inf, zero directions, rotation0 not (3,3).
+    """
+    fn = "gen_relpose_minimal"
+    o1, d1, o2, d2 = _rays(fn, origins1, directions1, origins2, directions2, 6)
+    if o1.shape[0] > 16:
+        raise ValueError(f"{fn}: takes at most 16 ray pairs, got {o1.shape[0]}")
+    R0 = np.eye(3) if rotation0 is None else as_float_array(fn, "rotation0", rotation0, (3, 3))
+    check_positive(fn, "max_iterations", max_iterations)
+    r = _core.gen_relpose_minimal(o1, d1, o2, d2, np.ascontiguousarray(R0), int(max_iterations))
+    ok = bool(r["converged"]) and np.all(np.isfinite(r["pose"]["t"]))
+    return RelativePoseResult(
+        success=ok,
+        pose=_pose(r["pose"]) if ok else None,
+        scale_observable=ok,
+        degeneracy="none",
+        inliers=np.full(o1.shape[0], ok),
+        iterations=int(r["iterations"]),
+    )
+
+
 def estimate_relative_pose(
     origins1: ArrayLike,
     directions1: ArrayLike,
@@ -177,7 +238,10 @@ def estimate_relative_pose(
 ) -> RelativePoseResult:
     """Robust generalized relative pose: LO-RANSAC, then Levenberg-Marquardt.
 
-    Samples 17 pairs for the linear solver (8 when both cameras are central), scores by the
+    Samples ``options.minimal_pairs`` pairs for :func:`gen_relpose_minimal` on generic rays
+    (started from the best model so far and from the identity), 17 pairs for the linear solver
+    when the rays are degenerate or ``options.sampler="17pt"`` (8 when both cameras are
+    central), each plus one probe pair; scores by the
     angular error of the mid-point of each pair (docs/relative_pose.md), refines on the
     inliers. Terminates on every input (at most ``options.max_iterations`` samples); "no
     model" is a result with ``success=False``.
@@ -203,8 +267,10 @@ def estimate_relative_pose(
         raise TypeError(f"{fn}: options must be a RelativePoseOptions, got {type(options).__name__}")
     o1, d1, o2, d2 = _rays(fn, origins1, directions1, origins2, directions2, 8)
     inl = np.zeros(o1.shape[0], dtype=bool)
-    op = dataclasses.astuple(options)
-    r = _core.estimate_relative_pose(o1, d1, o2, d2, float(op[0]), *map(int, op[1:3]), float(op[3]), *map(int, op[4:]), inl)
+    op = options
+    r = _core.estimate_relative_pose(
+        o1, d1, o2, d2, float(op.max_error_rad), int(op.max_iterations), int(op.min_iterations), float(op.success_prob),
+        int(op.seed), int(op.refine_iterations), int(op.lo_iterations), int(op.minimal_pairs) if op.sampler == "minimal" else 0, inl)
     ok = bool(r["success"])
     return RelativePoseResult(
         success=ok,
