@@ -21,6 +21,7 @@
 
 #include <Eigen/Dense>
 #include <cmath>
+#include <array>
 #include <cstdint>
 #include <vector>
 
@@ -149,6 +150,23 @@ inline double refine_relpose(const RelposeData& D, const std::vector<int64_t>& i
   return cost;
 }
 
+// The 24 rotations of the cube (signed permutation matrices with determinant 1), identity first.
+inline const std::array<Eigen::Matrix3d, 24>& cube_rotations() {
+  static const std::array<Eigen::Matrix3d, 24> rots = [] {
+    std::array<Eigen::Matrix3d, 24> out;
+    const int perms[6][3] = {{0, 1, 2}, {1, 2, 0}, {2, 0, 1}, {0, 2, 1}, {2, 1, 0}, {1, 0, 2}};
+    size_t c = 0;
+    for (const auto& pm : perms)
+      for (int signs = 0; signs < 8; ++signs) {
+        Eigen::Matrix3d M = Eigen::Matrix3d::Zero();
+        for (int r = 0; r < 3; ++r) M(r, pm[r]) = (signs >> r) & 1 ? -1.0 : 1.0;
+        if (M.determinant() > 0) out[c++] = M;
+      }
+    return out;
+  }();
+  return rots;
+}
+
 struct RelposeEstimator {
   using Model = Pose;  // normalised frame
   const RelposeData* D;
@@ -157,6 +175,7 @@ struct RelposeEstimator {
   double tau2;
   int minimal_pairs;        // > 0: near-minimal sampler (generic data only)
   const Pose* best = nullptr;  // RANSAC's best model so far (non-finite R before the first)
+  mutable int64_t calls = 0;   // samples solved so far (cycles the extra start)
 
   bool minimal() const { return mode == RelDegeneracy::none && minimal_pairs > 0; }
   int solver_pairs() const { return minimal() ? minimal_pairs : relpose_min_pairs(mode); }
@@ -181,11 +200,15 @@ struct RelposeEstimator {
       const int64_t i = sample[k];
       d1[k] = D->d1[i]; m1[k] = D->m1[i]; d2[k] = D->d2[i]; m2[k] = D->m2[i];
     }
-    // starts: the best model so far (once there is one), then the identity
-    Eigen::Matrix3d starts[2];
+    // starts: the best model so far (once there is one), the identity, and one of the 23
+    // other rotations of the cube group in turn (every rotation lies within 62.8 deg of one
+    // of the 24, so large rotations are reached too; docs/relative_pose.md)
+    Eigen::Matrix3d starts[3];
     int ns = 0;
     if (best != nullptr && best->R.allFinite()) starts[ns++] = best->R;
     starts[ns++] = Eigen::Matrix3d::Identity();
+    const std::array<Eigen::Matrix3d, 24>& cube = cube_rotations();
+    starts[ns++] = cube[1 + static_cast<size_t>(calls++ % 23)];
     for (int j = 0; j < ns; ++j) {
       const MinimalRelposeResult r = gen_relpose_minimal(d1, m1, d2, m2, s, starts[j]);
       if (!r.converged || !r.pose.t.allFinite()) continue;
