@@ -5,9 +5,12 @@ its cameras at the two times, 30 % outliers, direction noise 1e-3 rad per axis (
 at f = 500). The same problems are given to poselib (PairwiseMatches per camera pair) and
 pycolmap (camera indices per match), as pixels of f = 500 pinholes; raycam gets the rays.
 A second data set of fully generic rays (one random origin per ray) runs raycam only: the
-rig-based estimators of poselib and pycolmap cannot express it.
+rig-based estimators of poselib and pycolmap cannot express it. raycam runs with both RANSAC
+samplers (the near-minimal solver, default, and the linear 17-point one). Reported per method:
+median, mean and max rotation error, median |t - t_gt|, median RANSAC samples (pycolmap does
+not report them) and median time.
 
-Usage: PYTHONPATH=src python benchmarks/bench_relative_pose.py [--problems 5] [--json out.json]
+Usage: PYTHONPATH=src python benchmarks/bench_relative_pose.py [--problems 20] [--json out.json]
 """
 
 from __future__ import annotations
@@ -35,9 +38,9 @@ def errors(R, t, gt):
     return float(np.rad2deg(rotation_angle(R @ gt.R.T))), float(np.linalg.norm(t - gt.t))
 
 
-def run_raycam(p, thr_rad):
+def run_raycam(p, thr_rad, sampler="minimal"):
     o1, d1, o2, d2 = p[:4]
-    r = estimate_relative_pose(o1, d1, o2, d2, RelativePoseOptions(max_error_rad=thr_rad, success_prob=0.9999))
+    r = estimate_relative_pose(o1, d1, o2, d2, RelativePoseOptions(max_error_rad=thr_rad, success_prob=0.9999, sampler=sampler))
     return (r.pose.R, r.pose.t, r.iterations) if r.success else (None, None, r.iterations)
 
 
@@ -81,12 +84,12 @@ def run_pycolmap(p, thr_px):
     if r is None:
         return None, None, -1
     T = r["rig2_from_rig1"]
-    return T.rotation.matrix(), np.asarray(T.translation), r.get("num_inliers", -1)
+    return T.rotation.matrix(), np.asarray(T.translation), -1
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--problems", type=int, default=5)
+    ap.add_argument("--problems", type=int, default=20)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
@@ -95,28 +98,30 @@ def main() -> None:
     rows = {}
     sets = {"rig": [relpose_problem(rng, 1000, "rig", noise_rad=1e-3, outlier_ratio=0.3) for _ in range(args.problems)],
             "generic": [relpose_problem(rng, 1000, "generic", noise_rad=1e-3, outlier_ratio=0.3) for _ in range(args.problems)]}
-    runners = {"raycam": lambda p: run_raycam(p, thr_rad), "poselib": lambda p: run_poselib(p, thr_px),
-               "pycolmap": lambda p: run_pycolmap(p, thr_px)}
+    runners = {"raycam": lambda p: run_raycam(p, thr_rad), "raycam-17pt": lambda p: run_raycam(p, thr_rad, "17pt"),
+               "poselib": lambda p: run_poselib(p, thr_px), "pycolmap": lambda p: run_pycolmap(p, thr_px)}
     for data, probs in sets.items():
         for name, fn in runners.items():
-            if data == "generic" and name != "raycam":
+            if data == "generic" and not name.startswith("raycam"):
                 continue
             try:
-                __import__(name if name != "raycam" else "raycam")
+                __import__(name.split("-")[0])
             except ImportError:
                 continue
-            eR, et, times = [], [], []
+            eR, et, times, its = [], [], [], []
             for p in probs:
-                R, t, _ = fn(p)
+                R, t, k = fn(p)
+                its.append(k)
                 if R is None:
                     eR.append(np.inf); et.append(np.inf)
                 else:
                     a, b = errors(R, t, p[4]); eR.append(a); et.append(b)
                 times.append(time_call(lambda: fn(p), repeats=args.repeats, warmup=0)["median_s"])
-            rows[(data, name)] = {"median_rot_err_deg": float(np.median(eR)), "median_t_err": float(np.median(et)),
-                                  "max_rot_err_deg": float(np.max(eR)), "median_time_ms": 1e3 * float(np.median(times))}
-            print(f"{data:8s} {name:9s} rot {np.median(eR):.4f} deg (max {np.max(eR):.4f})  t {np.median(et):.4f}  "
-                  f"time {1e3 * np.median(times):8.1f} ms", flush=True)
+            rows[(data, name)] = {"median_rot_err_deg": float(np.median(eR)), "mean_rot_err_deg": float(np.mean(eR)),
+                                  "max_rot_err_deg": float(np.max(eR)), "median_t_err": float(np.median(et)),
+                                  "median_samples": float(np.median(its)), "median_time_ms": 1e3 * float(np.median(times))}
+            print(f"{data:8s} {name:12s} rot med {np.median(eR):.4f} mean {np.mean(eR):.4f} max {np.max(eR):.4f} deg  "
+                  f"t {np.median(et):.4f}  samples {np.median(its):6.0f}  time {1e3 * np.median(times):8.1f} ms", flush=True)
     base = rows.get(("rig", "poselib"))
     if base:
         for k, v in rows.items():

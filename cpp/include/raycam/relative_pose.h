@@ -1,7 +1,9 @@
 // SPDX-License-Identifier: BSD-3-Clause
-// Robust generalized relative pose: LO-RANSAC (raycam/ransac.h) over the linear 17-point
-// solver and its reductions (raycam/gen_relpose_17pt.h), then Levenberg-Marquardt on an
-// angular error with a Cauchy loss (scale = the inlier threshold). Arbitrary rays: one origin per ray, no rig structure assumed.
+// Robust generalized relative pose: LO-RANSAC (raycam/ransac.h) over the near-minimal solver
+// (raycam/gen_relpose_minimal.h) for generic rays, or the linear 17-point solver and its
+// reductions (raycam/gen_relpose_17pt.h) for degenerate ones, then Levenberg-Marquardt on an
+// angular error with a Cauchy loss (scale: the noise level, then the inlier threshold).
+// Arbitrary rays: one origin per ray, no rig structure assumed.
 //
 // Output cam2_from_cam1 with R (o1 + l1 d1) + t = o2 + l2 d2 for the inliers (l1, l2 > 0).
 //
@@ -13,13 +15,18 @@
 // or u <= 0 (behind a camera) get e^2 = kBehind. Nearly parallel rays (points at infinity)
 // get e^2 = 1 - (d1'.d2)^2, the squared sine of their angle.
 //
-// Sampling: the class of the whole data set picks the solver: both sides central -> 8 pairs
-// (8-point essential matrix), else 17 pairs, each with one probe pair (T(1,1) pre-test) (17-point, reduced per sample when the sample is
-// locally central or a side is axial). The iteration count is bounded by max_iterations, so
-// every input terminates: samples that give no model simply count as iterations.
+// Sampling: the class of the whole data set picks the solver. Generic rays (degeneracy none):
+// minimal_pairs pairs (default 6) for gen_relpose_minimal, started from RANSAC's best model so
+// far, the identity and one of the 24 cube-group rotations in turn (the first start whose
+// solution passes the probe wins). Both sides central: 8 pairs (8-point essential matrix).
+// Otherwise 17 pairs (17-point, reduced per sample when the sample is locally central or a
+// side is axial). Each sample has one more probe pair (T(1,1) pre-test). Refinement: the linear
+// 17-point solution on all inliers is a second LM start. The iteration count is bounded by
+// max_iterations, so every input terminates: samples that give no model count as iterations.
 #pragma once
 
 #include <Eigen/Dense>
+#include <algorithm>
 #include <cmath>
 #include <array>
 #include <cstdint>
@@ -167,6 +174,17 @@ inline const std::array<Eigen::Matrix3d, 24>& cube_rotations() {
   return rots;
 }
 
+// 1.4826 x the median absolute error of the pairs idx (the standard deviation for Gaussian
+// errors, insensitive to a minority of outliers).
+inline double robust_sigma(const RelposeData& D, const Pose& p, const std::vector<int64_t>& idx) {
+  std::vector<double> a(idx.size());
+  bool behind;
+  for (size_t k = 0; k < idx.size(); ++k) a[k] = std::abs(relpose_residual(D, p, idx[k], &behind));
+  if (a.empty()) return 0.0;
+  std::nth_element(a.begin(), a.begin() + static_cast<std::ptrdiff_t>(a.size() / 2), a.end());
+  return 1.4826 * a[a.size() / 2];
+}
+
 struct RelposeEstimator {
   using Model = Pose;  // normalised frame
   const RelposeData* D;
@@ -259,13 +277,20 @@ inline RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const R
     for (int64_t i = 0; i < n; ++i)
       if (est.squared_error(best, i) < tau2) inl.push_back(i);
     if (static_cast<int>(inl.size()) < relpose_min_pairs(est.mode)) break;
+    // Pass 0 uses a Cauchy scale at the noise level (robust sigma of the inliers' errors), so
+    // that the few outliers straddling the threshold get little weight: with the loose scale
+    // tau they can drag the weakly constrained rotation/scale direction into a
+    // self-consistent wrong fit. Pass 1 refines on the re-selected inliers with scale tau.
+    // (floored so that noise-free data keep a well-defined loss)
+    const double c = pass == 0 ? std::clamp(detail::robust_sigma(D, best, inl), 1e-6 * opt.max_error_rad, opt.max_error_rad)
+                               : opt.max_error_rad;
     // the linear solver on all inliers is a second start: LM from a minimal sample's model
     // can stop in a worse local minimum when the scale is weakly constrained
     const Relpose17Result lin = gen_relpose_17pt(D, inl.data(), static_cast<int64_t>(inl.size()), false);
-    detail::refine_relpose(D, inl, opt.refine_iterations, opt.max_error_rad, &best);
+    detail::refine_relpose(D, inl, opt.refine_iterations, c, &best);
     if (lin.success) {
       Pose alt = D.to_normalised(lin.pose);
-      detail::refine_relpose(D, inl, opt.refine_iterations, opt.max_error_rad, &alt);
+      detail::refine_relpose(D, inl, opt.refine_iterations, c, &alt);
       if (score(alt) < score(best)) best = alt;
     }
   }
