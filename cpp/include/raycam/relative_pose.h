@@ -112,19 +112,25 @@ inline double refine_relpose(const RelposeData& D, const std::vector<int64_t>& i
   const double c2 = loss_scale * loss_scale;
   Eigen::VectorXd r(n), rp(n), w(n);
   Eigen::Matrix<double, Eigen::Dynamic, 6> J(n, 6);
-  auto eval = [&](const Pose& p, Eigen::VectorXd* out) {
+  // the residual is blind to cheirality (a mirrored pose fits as well), so a step may not
+  // put more pairs behind a camera: with a free scale (central data) LM could else jump to -t
+  int64_t n_behind = 0;
+  auto eval = [&](const Pose& p, Eigen::VectorXd* out, int64_t* behind_count = nullptr) {
     double cost = 0.0;
     bool behind;
+    int64_t nb = 0;
     for (int64_t k = 0; k < n; ++k) {
       (*out)(k) = relpose_residual(D, p, idx[k], &behind);
       cost += c2 * std::log1p((*out)(k) * (*out)(k) / c2);
+      nb += behind;
     }
+    if (behind_count) *behind_count = nb;
     return cost;
   };
   auto perturb = [](const Pose& p, const Eigen::Matrix<double, 6, 1>& dx) {
     return Pose{so3_exp(dx.head<3>()) * p.R, p.t + dx.tail<3>()};
   };
-  double cost = eval(*pose, &r);
+  double cost = eval(*pose, &r, &n_behind);
   double lambda = 1e-4;
   for (int it = 0; it < iterations && n >= 6; ++it) {
     const double h = 1e-7;
@@ -143,10 +149,11 @@ inline double refine_relpose(const RelposeData& D, const std::vector<int64_t>& i
       Hd.diagonal() += lambda * (H.diagonal().array() + 1e-12).matrix();
       const Eigen::Matrix<double, 6, 1> dx = -Hd.ldlt().solve(g);
       const Pose cand = perturb(*pose, dx);
-      const double cc = eval(cand, &rp);
-      if (cc < cost) {
+      int64_t nb = 0;
+      const double cc = eval(cand, &rp, &nb);
+      if (cc < cost && nb <= n_behind) {
         const double rel = (cost - cc) / std::max(cost, 1e-300);
-        *pose = cand; r = rp; cost = cc; lambda = std::max(lambda * 0.1, 1e-12); improved = true;
+        *pose = cand; r = rp; cost = cc; n_behind = nb; lambda = std::max(lambda * 0.1, 1e-12); improved = true;
         if (rel < 1e-12) return cost;
       } else {
         lambda *= 10.0;
