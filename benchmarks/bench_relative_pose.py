@@ -10,7 +10,8 @@ samplers (the near-minimal solver, default, and the linear 17-point one). Report
 median, mean and max rotation error, median |t - t_gt|, median RANSAC samples (pycolmap does
 not report them) and median time.
 
-Usage: PYTHONPATH=src python benchmarks/bench_relative_pose.py [--problems 20] [--json out.json]
+Usage: PYTHONPATH=src python benchmarks/bench_relative_pose.py [--problems 20] [--seed 12345]
+       [--methods raycam,raycam-17pt,poselib,pycolmap] [--json out.json]
 """
 
 from __future__ import annotations
@@ -92,8 +93,10 @@ def main() -> None:
     ap.add_argument("--problems", type=int, default=20)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--json", default=None)
+    ap.add_argument("--seed", type=int, default=12345, help="seed of the problem generator")
+    ap.add_argument("--methods", default="raycam,raycam-17pt,poselib,pycolmap", help="comma-separated subset to run")
     args = ap.parse_args()
-    rng = np.random.default_rng(12345)
+    rng = np.random.default_rng(args.seed)
     thr_rad, thr_px = 4e-3, 2.0
     rows = {}
     sets = {"rig": [relpose_problem(rng, 1000, "rig", noise_rad=1e-3, outlier_ratio=0.3) for _ in range(args.problems)],
@@ -102,7 +105,7 @@ def main() -> None:
                "poselib": lambda p: run_poselib(p, thr_px), "pycolmap": lambda p: run_pycolmap(p, thr_px)}
     for data, probs in sets.items():
         for name, fn in runners.items():
-            if data == "generic" and not name.startswith("raycam"):
+            if name not in args.methods.split(",") or (data == "generic" and not name.startswith("raycam")):
                 continue
             try:
                 __import__(name.split("-")[0])

@@ -34,6 +34,7 @@
 #include <Eigen/Dense>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 
 #include "raycam/pose.h"
 
@@ -79,13 +80,10 @@ inline double minimal_relpose_cost(const Eigen::Vector3d* d1, const Eigen::Vecto
   return f;
 }
 
-inline Eigen::Matrix3d minimal_so3_exp(const Eigen::Vector3d& w) {
+// exp([w]x) (the rotation by |w| about w)
+inline Eigen::Matrix3d so3_exp(const Eigen::Vector3d& w) {
   const double th = w.norm();
-  if (th < 1e-12) {
-    Eigen::Matrix3d W;
-    W << 0, -w(2), w(1), w(2), 0, -w(0), -w(1), w(0), 0;
-    return Eigen::Matrix3d::Identity() + W;
-  }
+  if (th < 1e-12) return Eigen::Matrix3d::Identity();
   return Eigen::AngleAxisd(th, w / th).toRotationMatrix();
 }
 
@@ -131,7 +129,7 @@ inline MinimalRelposeResult gen_relpose_minimal(const Eigen::Vector3d* d1, const
       const double wn = w.norm();
       if (!(wn < 1e3)) { lambda *= 10.0; continue; }
       if (wn > 0.5) w *= 0.5 / wn;  // trust region on the rotation step
-      const Eigen::Matrix3d Rc = detail::minimal_so3_exp(w) * R;
+      const Eigen::Matrix3d Rc = detail::so3_exp(w) * R;
       Eigen::Matrix3d Ainv_c;
       Eigen::Vector3d t_c;
       Eigen::Vector3d pc[detail::kMinimalRelposeMaxPairs], qc[detail::kMinimalRelposeMaxPairs];

@@ -96,12 +96,6 @@ inline double relpose_residual(const RelposeData& D, const Pose& p, int64_t i, b
   return r / std::sqrt(s * s + u * u);
 }
 
-inline Eigen::Matrix3d so3_exp(const Eigen::Vector3d& w) {
-  const double th = w.norm();
-  if (th < 1e-12) return Eigen::Matrix3d::Identity();
-  return Eigen::AngleAxisd(th, w / th).toRotationMatrix();
-}
-
 // Levenberg-Marquardt on the robust cost sum_i c^2 log(1 + e_i^2 / c^2) (Cauchy loss, scale c)
 // over the pairs idx (pose in the normalised frame), by iteratively reweighted Gauss-Newton
 // with weights 1 / (1 + e_i^2 / c^2); forward-difference Jacobian in (rotation vector

@@ -1,11 +1,13 @@
 """Generalized relative pose (seed section 4.2): the linear 17-point method on the 6x6
-generalized essential matrix, its degenerate cases, and a robust estimator.
+generalized essential matrix, its degenerate cases, a near-minimal solver for sampling, and a
+robust estimator.
 
 Convention (DESIGN.md): results are ``cam2_from_cam1`` (x2 = R x1 + t) such that every
 inlier pair of rays meets, ``R (o1 + l1 d1) + t = o2 + l2 d2`` with l1, l2 > 0; in Plücker
 ``[d, m]`` coordinates ``L2^T [[[t]x R, R], [R, 0]] L1 = 0``. Rays are arbitrary: one origin per
 ray, each side in its own camera frame. The native core is ``cpp/include/raycam/
-gen_relpose_17pt.h`` (linear solver, degeneracies) and ``relative_pose.h`` (LO-RANSAC, LM).
+gen_relpose_17pt.h`` (linear solver, degeneracies), ``gen_relpose_minimal.h`` (near-minimal
+solver) and ``relative_pose.h`` (LO-RANSAC, LM).
 See docs/relative_pose.md.
 """
 
