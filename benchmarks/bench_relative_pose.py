@@ -11,7 +11,7 @@ median, mean and max rotation error, median |t - t_gt|, median RANSAC samples (p
 not report them) and median time.
 
 Usage: PYTHONPATH=src python benchmarks/bench_relative_pose.py [--problems 20] [--seed 12345]
-       [--methods raycam,raycam-17pt,poselib,pycolmap] [--json out.json]
+       [--outliers 0.3] [--methods raycam,raycam-17pt,poselib,pycolmap] [--json out.json]
 """
 
 from __future__ import annotations
@@ -94,13 +94,14 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--json", default=None)
     ap.add_argument("--seed", type=int, default=12345, help="seed of the problem generator")
+    ap.add_argument("--outliers", type=float, default=0.3, help="outlier ratio")
     ap.add_argument("--methods", default="raycam,raycam-17pt,poselib,pycolmap", help="comma-separated subset to run")
     args = ap.parse_args()
     rng = np.random.default_rng(args.seed)
     thr_rad, thr_px = 4e-3, 2.0
     rows = {}
-    sets = {"rig": [relpose_problem(rng, 1000, "rig", noise_rad=1e-3, outlier_ratio=0.3) for _ in range(args.problems)],
-            "generic": [relpose_problem(rng, 1000, "generic", noise_rad=1e-3, outlier_ratio=0.3) for _ in range(args.problems)]}
+    sets = {kind: [relpose_problem(rng, 1000, kind, noise_rad=1e-3, outlier_ratio=args.outliers) for _ in range(args.problems)]
+            for kind in ("rig", "generic")}
     runners = {"raycam": lambda p: run_raycam(p, thr_rad), "raycam-17pt": lambda p: run_raycam(p, thr_rad, "17pt"),
                "poselib": lambda p: run_poselib(p, thr_px), "pycolmap": lambda p: run_pycolmap(p, thr_px)}
     for data, probs in sets.items():

@@ -113,3 +113,11 @@ def test_minimal_bad_input(rng):
         RelativePoseOptions(minimal_pairs=5)
     with pytest.raises(ValueError, match="minimal_pairs must be a non-negative integer"):
         RelativePoseOptions(minimal_pairs=6.5)
+
+
+def test_estimator_sixty_percent_outliers(rng):
+    # 6 + 1 pairs: ~4300 samples at 40 % inliers; the 17-pair sampler would need ~1e7.
+    o1, d1, o2, d2, gt, _, inl = relpose_problem(rng, 300, "rig", noise_rad=2e-4, outlier_ratio=0.6)
+    r = estimate_relative_pose(o1, d1, o2, d2, RelativePoseOptions(max_error_rad=2e-3))
+    assert r.success and rotation_angle(r.pose.R @ gt.R.T) < np.deg2rad(0.2)
+    assert (r.inliers & inl).sum() >= 0.95 * inl.sum() and (r.inliers & ~inl).sum() <= 5
