@@ -20,7 +20,9 @@
 // and eliminating t gives the 3 x 3 normal matrix J_w^T J_w - (J_w^T A)(A^T A)^-1(A^T J_w) and
 // the gradient J_w^T e (A^T e = 0 at t(R)). With k = 6 the system is square (the 6-point
 // problem of Stewenius et al. 2005 has up to 64 solutions): the iteration converges to one
-// solution, the one whose basin holds the start. Nothing guarantees it is the true one; in
+// solution, the one whose basin holds the start, or stops at a local minimum of f with
+// f > 0 (measured: a run from 1 deg off the truth reaches it in 88 % of 6-pair and 100 % of
+// 8-pair generic problems). Nothing guarantees it is the true one; in
 // RANSAC a wrong solution (or no convergence) only wastes a sample, and the caller supplies
 // several starts (docs/relative_pose.md gives the measured convergence rates).
 //
@@ -91,8 +93,9 @@ inline Eigen::Matrix3d so3_exp(const Eigen::Vector3d& w) {
 
 // Solves for the pose from k pairs (6 <= k <= 16) starting at the rotation R0.
 // d1, m1: Plücker coordinates of the rays of camera 1 (frame 1), d2, m2: of camera 2.
-// converged: the rotation step fell below step_tol (radians) within max_iterations; the
-// caller still has to check the pose against data (a local minimum also converges).
+// converged: within max_iterations the rotation step fell below step_tol (radians) or no
+// damped step decreased f any more (a stationary point up to rounding); the caller still has
+// to check the pose against data (a local minimum also converges).
 inline MinimalRelposeResult gen_relpose_minimal(const Eigen::Vector3d* d1, const Eigen::Vector3d* m1,
                                                 const Eigen::Vector3d* d2, const Eigen::Vector3d* m2,
                                                 int k, const Eigen::Matrix3d& R0,
