@@ -1,7 +1,9 @@
 // SPDX-License-Identifier: BSD-3-Clause
-// Robust generalized relative pose: LO-RANSAC (raycam/ransac.h) over the linear 17-point
-// solver and its reductions (raycam/gen_relpose_17pt.h), then Levenberg-Marquardt on an
-// angular error with a Cauchy loss (scale = the inlier threshold). Arbitrary rays: one origin per ray, no rig structure assumed.
+// Robust generalized relative pose: LO-RANSAC (raycam/ransac.h) over the near-minimal solver
+// (raycam/gen_relpose_minimal.h) for generic rays, or the linear 17-point solver and its
+// reductions (raycam/gen_relpose_17pt.h) for degenerate ones, then Levenberg-Marquardt on an
+// angular error with a Cauchy loss (scale: the noise level, then the inlier threshold).
+// Arbitrary rays: one origin per ray, no rig structure assumed.
 //
 // Output cam2_from_cam1 with R (o1 + l1 d1) + t = o2 + l2 d2 for the inliers (l1, l2 > 0).
 //
@@ -13,18 +15,25 @@
 // or u <= 0 (behind a camera) get e^2 = kBehind. Nearly parallel rays (points at infinity)
 // get e^2 = 1 - (d1'.d2)^2, the squared sine of their angle.
 //
-// Sampling: the class of the whole data set picks the solver: both sides central -> 8 pairs
-// (8-point essential matrix), else 17 pairs, each with one probe pair (T(1,1) pre-test) (17-point, reduced per sample when the sample is
-// locally central or a side is axial). The iteration count is bounded by max_iterations, so
-// every input terminates: samples that give no model simply count as iterations.
+// Sampling: the class of the whole data set picks the solver. Generic rays (degeneracy none):
+// minimal_pairs pairs (default 6) for gen_relpose_minimal, started from RANSAC's best model so
+// far, the identity and one of the 24 cube-group rotations in turn (the first start whose
+// solution passes the probe wins). Both sides central: 8 pairs (8-point essential matrix).
+// Otherwise 17 pairs (17-point, reduced per sample when the sample is locally central or a
+// side is axial). Each sample has one more probe pair (T(1,1) pre-test). Refinement: the linear
+// 17-point solution on all inliers is a second LM start. The iteration count is bounded by
+// max_iterations, so every input terminates: samples that give no model count as iterations.
 #pragma once
 
 #include <Eigen/Dense>
+#include <algorithm>
 #include <cmath>
+#include <array>
 #include <cstdint>
 #include <vector>
 
 #include "raycam/gen_relpose_17pt.h"
+#include "raycam/gen_relpose_minimal.h"
 #include "raycam/pose.h"
 #include "raycam/ransac.h"
 
@@ -38,6 +47,9 @@ struct RelativePoseOptions {
   uint64_t seed = 0;
   int refine_iterations = 20;    // LM iterations of the final refinement
   int lo_iterations = 3;         // LM iterations inside local optimisation
+  // pairs per sample of the near-minimal solver (gen_relpose_minimal.h) for generic rays;
+  // 0 samples the linear 17-point solver instead. Degenerate data always uses the latter.
+  int minimal_pairs = 6;
 };
 
 struct RelativePoseEstimate {
@@ -84,12 +96,6 @@ inline double relpose_residual(const RelposeData& D, const Pose& p, int64_t i, b
   return r / std::sqrt(s * s + u * u);
 }
 
-inline Eigen::Matrix3d so3_exp(const Eigen::Vector3d& w) {
-  const double th = w.norm();
-  if (th < 1e-12) return Eigen::Matrix3d::Identity();
-  return Eigen::AngleAxisd(th, w / th).toRotationMatrix();
-}
-
 // Levenberg-Marquardt on the robust cost sum_i c^2 log(1 + e_i^2 / c^2) (Cauchy loss, scale c)
 // over the pairs idx (pose in the normalised frame), by iteratively reweighted Gauss-Newton
 // with weights 1 / (1 + e_i^2 / c^2); forward-difference Jacobian in (rotation vector
@@ -100,19 +106,25 @@ inline double refine_relpose(const RelposeData& D, const std::vector<int64_t>& i
   const double c2 = loss_scale * loss_scale;
   Eigen::VectorXd r(n), rp(n), w(n);
   Eigen::Matrix<double, Eigen::Dynamic, 6> J(n, 6);
-  auto eval = [&](const Pose& p, Eigen::VectorXd* out) {
+  // the residual is blind to cheirality (a mirrored pose fits as well), so a step may not
+  // put more pairs behind a camera: with a free scale (central data) LM could else jump to -t
+  int64_t n_behind = 0;
+  auto eval = [&](const Pose& p, Eigen::VectorXd* out, int64_t* behind_count = nullptr) {
     double cost = 0.0;
     bool behind;
+    int64_t nb = 0;
     for (int64_t k = 0; k < n; ++k) {
       (*out)(k) = relpose_residual(D, p, idx[k], &behind);
       cost += c2 * std::log1p((*out)(k) * (*out)(k) / c2);
+      nb += behind;
     }
+    if (behind_count) *behind_count = nb;
     return cost;
   };
   auto perturb = [](const Pose& p, const Eigen::Matrix<double, 6, 1>& dx) {
     return Pose{so3_exp(dx.head<3>()) * p.R, p.t + dx.tail<3>()};
   };
-  double cost = eval(*pose, &r);
+  double cost = eval(*pose, &r, &n_behind);
   double lambda = 1e-4;
   for (int it = 0; it < iterations && n >= 6; ++it) {
     const double h = 1e-7;
@@ -131,10 +143,11 @@ inline double refine_relpose(const RelposeData& D, const std::vector<int64_t>& i
       Hd.diagonal() += lambda * (H.diagonal().array() + 1e-12).matrix();
       const Eigen::Matrix<double, 6, 1> dx = -Hd.ldlt().solve(g);
       const Pose cand = perturb(*pose, dx);
-      const double cc = eval(cand, &rp);
-      if (cc < cost) {
+      int64_t nb = 0;
+      const double cc = eval(cand, &rp, &nb);
+      if (cc < cost && nb <= n_behind) {
         const double rel = (cost - cc) / std::max(cost, 1e-300);
-        *pose = cand; r = rp; cost = cc; lambda = std::max(lambda * 0.1, 1e-12); improved = true;
+        *pose = cand; r = rp; cost = cc; n_behind = nb; lambda = std::max(lambda * 0.1, 1e-12); improved = true;
         if (rel < 1e-12) return cost;
       } else {
         lambda *= 10.0;
@@ -145,27 +158,83 @@ inline double refine_relpose(const RelposeData& D, const std::vector<int64_t>& i
   return cost;
 }
 
+// The 24 rotations of the cube (signed permutation matrices with determinant 1), identity first.
+inline const std::array<Eigen::Matrix3d, 24>& cube_rotations() {
+  static const std::array<Eigen::Matrix3d, 24> rots = [] {
+    std::array<Eigen::Matrix3d, 24> out;
+    const int perms[6][3] = {{0, 1, 2}, {1, 2, 0}, {2, 0, 1}, {0, 2, 1}, {2, 1, 0}, {1, 0, 2}};
+    size_t c = 0;
+    for (const auto& pm : perms)
+      for (int signs = 0; signs < 8; ++signs) {
+        Eigen::Matrix3d M = Eigen::Matrix3d::Zero();
+        for (int r = 0; r < 3; ++r) M(r, pm[r]) = (signs >> r) & 1 ? -1.0 : 1.0;
+        if (M.determinant() > 0) out[c++] = M;
+      }
+    return out;
+  }();
+  return rots;
+}
+
+// 1.4826 x the median absolute error of the pairs idx (the standard deviation for Gaussian
+// errors, insensitive to a minority of outliers).
+inline double robust_sigma(const RelposeData& D, const Pose& p, const std::vector<int64_t>& idx) {
+  std::vector<double> a(idx.size());
+  bool behind;
+  for (size_t k = 0; k < idx.size(); ++k) a[k] = std::abs(relpose_residual(D, p, idx[k], &behind));
+  if (a.empty()) return 0.0;
+  std::nth_element(a.begin(), a.begin() + static_cast<std::ptrdiff_t>(a.size() / 2), a.end());
+  return 1.4826 * a[a.size() / 2];
+}
+
 struct RelposeEstimator {
   using Model = Pose;  // normalised frame
   const RelposeData* D;
   RelDegeneracy mode;
   int lo_iterations;
-  mutable std::vector<int64_t> all;
-
   double tau2;
+  int minimal_pairs;        // > 0: near-minimal sampler (generic data only)
+  const Pose* best = nullptr;  // RANSAC's best model so far (non-finite R before the first)
+  mutable int64_t calls = 0;   // samples solved so far (cycles the extra start)
 
+  bool minimal() const { return mode == RelDegeneracy::none && minimal_pairs > 0; }
+  int solver_pairs() const { return minimal() ? minimal_pairs : relpose_min_pairs(mode); }
   // The solver's pairs plus one probe pair: a model is kept only if the probe is an inlier
   // (the T(1,1) pre-test of Matas & Chum 2004). Counting the probe in the sample size keeps
   // the adaptive iteration bound exact: a sample passes iff all of its pairs are inliers.
-  int sample_size() const { return relpose_min_pairs(mode) + 1; }
+  int sample_size() const { return solver_pairs() + 1; }
   int64_t num_data() const { return D->size(); }
   void generate_models(const int64_t* sample, std::vector<Pose>* models) const {
     models->clear();
-    const int s = relpose_min_pairs(mode);
-    const Relpose17Result r = gen_relpose_17pt(*D, sample, s, false);
-    if (!r.success) return;
-    const Pose m = D->to_normalised(r.pose);
-    if (squared_error(m, sample[s]) < tau2) models->push_back(m);
+    const int s = solver_pairs();
+    if (!minimal()) {
+      const Relpose17Result r = gen_relpose_17pt(*D, sample, s, false);
+      if (!r.success) return;
+      const Pose m = D->to_normalised(r.pose);
+      if (squared_error(m, sample[s]) < tau2) models->push_back(m);
+      return;
+    }
+    Eigen::Vector3d d1[kMinimalRelposeMaxPairs], m1[kMinimalRelposeMaxPairs];
+    Eigen::Vector3d d2[kMinimalRelposeMaxPairs], m2[kMinimalRelposeMaxPairs];
+    for (int k = 0; k < s; ++k) {
+      const int64_t i = sample[k];
+      d1[k] = D->d1[i]; m1[k] = D->m1[i]; d2[k] = D->d2[i]; m2[k] = D->m2[i];
+    }
+    // starts: the best model so far (once there is one), the identity, and one of the 23
+    // other rotations of the cube group in turn (every rotation lies within 62.8 deg of one
+    // of the 24, so large rotations are reached too; docs/relative_pose.md)
+    Eigen::Matrix3d starts[3];
+    int ns = 0;
+    if (best != nullptr && best->R.allFinite()) starts[ns++] = best->R;
+    starts[ns++] = Eigen::Matrix3d::Identity();
+    const std::array<Eigen::Matrix3d, 24>& cube = cube_rotations();
+    starts[ns++] = cube[1 + static_cast<size_t>(calls++ % 23)];
+    for (int j = 0; j < ns; ++j) {
+      const MinimalRelposeResult r = gen_relpose_minimal(d1, m1, d2, m2, s, starts[j]);
+      if (!r.converged || !r.pose.t.allFinite()) continue;
+      bool in_front = true;
+      for (int k = 0; k < s && in_front; ++k) in_front = squared_error(r.pose, sample[k]) < kBehind;
+      if (in_front && squared_error(r.pose, sample[s]) < tau2) { models->push_back(r.pose); return; }
+    }
   }
   double squared_error(const Pose& m, int64_t i) const { return relpose_squared_error(*D, m, i); }
   void refine(const std::vector<int64_t>& inliers, Pose* m) const {
@@ -184,7 +253,10 @@ inline RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const R
   out.degeneracy = relpose_degeneracy(D, all.data(), n);
   out.inliers.assign(static_cast<size_t>(n), 0);
   if (out.degeneracy == RelDegeneracy::unobservable) return out;
-  detail::RelposeEstimator est{&D, out.degeneracy, opt.lo_iterations, {}, opt.max_error_rad * opt.max_error_rad};
+  Pose best;
+  best.R.setConstant(std::numeric_limits<double>::quiet_NaN());
+  const detail::RelposeEstimator est{&D, out.degeneracy, opt.lo_iterations, opt.max_error_rad * opt.max_error_rad,
+                                     opt.minimal_pairs, &best};
   RansacOptions ro;
   ro.max_iterations = opt.max_iterations;
   ro.min_iterations = opt.min_iterations;
@@ -192,7 +264,6 @@ inline RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const R
   ro.success_prob = opt.success_prob;
   ro.seed = opt.seed;
   ro.final_refinement = false;
-  Pose best;
   out.stats = ransac(est, ro, &best);
   if (!out.stats.success) return out;
   const double tau2 = opt.max_error_rad * opt.max_error_rad;
@@ -207,13 +278,20 @@ inline RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const R
     for (int64_t i = 0; i < n; ++i)
       if (est.squared_error(best, i) < tau2) inl.push_back(i);
     if (static_cast<int>(inl.size()) < relpose_min_pairs(est.mode)) break;
+    // Pass 0 uses a Cauchy scale at the noise level (robust sigma of the inliers' errors), so
+    // that the few outliers straddling the threshold get little weight: with the loose scale
+    // tau they can drag the weakly constrained rotation/scale direction into a
+    // self-consistent wrong fit. Pass 1 refines on the re-selected inliers with scale tau.
+    // (floored so that noise-free data keep a well-defined loss)
+    const double c = pass == 0 ? std::clamp(detail::robust_sigma(D, best, inl), 1e-6 * opt.max_error_rad, opt.max_error_rad)
+                               : opt.max_error_rad;
     // the linear solver on all inliers is a second start: LM from a minimal sample's model
     // can stop in a worse local minimum when the scale is weakly constrained
     const Relpose17Result lin = gen_relpose_17pt(D, inl.data(), static_cast<int64_t>(inl.size()), false);
-    detail::refine_relpose(D, inl, opt.refine_iterations, opt.max_error_rad, &best);
+    detail::refine_relpose(D, inl, opt.refine_iterations, c, &best);
     if (lin.success) {
       Pose alt = D.to_normalised(lin.pose);
-      detail::refine_relpose(D, inl, opt.refine_iterations, opt.max_error_rad, &alt);
+      detail::refine_relpose(D, inl, opt.refine_iterations, c, &alt);
       if (score(alt) < score(best)) best = alt;
     }
   }
