@@ -96,7 +96,7 @@ void bind_pose(nb::module_& m) {
         }
         write_pose(pose, R, t);
         return nb::make_tuple(s.stats.success, s.stats.iterations, s.stats.num_inliers,
-                              s.stats.score, s.rms_angle, s.stats.refinements);
+                              s.stats.score, s.rms_angle, s.stats.refinements, s.stats.confident);
       },
       "origins"_a.noconvert(), "directions"_a.noconvert(), "points"_a.noconvert(),
       "max_angle_rad"_a, "max_iterations"_a, "min_iterations"_a, "success_prob"_a, "seed"_a,

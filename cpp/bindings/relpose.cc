@@ -118,6 +118,7 @@ void bind_relpose(nb::module_& m) {
         out["scale_observable"] = r.scale_observable;
         out["degeneracy"] = static_cast<int>(r.degeneracy);
         out["iterations"] = r.stats.iterations;
+        out["confident"] = r.stats.confident;
         out["refinements"] = r.stats.refinements;
         out["num_inliers"] = r.stats.num_inliers;
         out["rms_error_rad"] = r.rms_error_rad;

@@ -29,7 +29,7 @@ _LAZY = {
     "AbsolutePoseOptions": "pose", "AbsolutePoseResult": "pose", "estimate_absolute_pose": "pose",
     "gp3p": "pose", "gp3p_batch": "pose", "refine_absolute_pose": "pose",
     "RelativePoseOptions": "pose", "RelativePoseResult": "pose", "estimate_relative_pose": "pose",
-    "gen_relpose_17pt": "pose",
+    "gen_relpose_17pt": "pose", "gen_relpose_minimal": "pose",
     "Calibration": "calib.pipeline", "CalibrationOptions": "calib.pipeline", "calibrate": "calib.pipeline",
 }
 
@@ -76,6 +76,7 @@ __all__ = [
     "RelativePoseResult",
     "estimate_relative_pose",
     "gen_relpose_17pt",
+    "gen_relpose_minimal",
     "refine_points_angular",
     "save_correspondences",
     "triangulate_midpoint",

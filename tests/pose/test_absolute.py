@@ -171,3 +171,13 @@ def test_three_correspondences_are_ambiguous(rng):
     o, d, X, gt, inl = rig_problem(rng, n=3, outlier_ratio=0.0, noise_px=0.0)
     res = estimate_absolute_pose(o, d, X, OPTS)
     assert not res.success and res.cam_from_world is None and res.n_inliers == 0
+
+
+def test_confidence_says_when_max_iterations_stopped_the_search(rng):
+    o, d, X, gt, inl = rig_problem(rng, n=500, outlier_ratio=0.3, noise_px=1.0)
+    r = estimate_absolute_pose(o, d, X, AbsolutePoseOptions(max_angle_rad=3 / FOCAL_PX))
+    assert r.success and r.confident and r.iterations < 1000
+    # 95 % outliers: the required count (~3.7e4 for p = 0.999 at w = 0.05) exceeds the cap
+    o, d, X, gt, inl = rig_problem(rng, n=500, outlier_ratio=0.95, noise_px=1.0)
+    r = estimate_absolute_pose(o, d, X, AbsolutePoseOptions(max_angle_rad=3 / FOCAL_PX, max_iterations=200))
+    assert r.iterations == 200 and not r.confident

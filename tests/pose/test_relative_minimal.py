@@ -121,3 +121,12 @@ def test_estimator_sixty_percent_outliers(rng):
     r = estimate_relative_pose(o1, d1, o2, d2, RelativePoseOptions(max_error_rad=2e-3))
     assert r.success and rotation_angle(r.pose.R @ gt.R.T) < np.deg2rad(0.2)
     assert (r.inliers & inl).sum() >= 0.95 * inl.sum() and (r.inliers & ~inl).sum() <= 5
+
+
+def test_confidence_flags_the_17pt_sampler_at_high_outlier_ratios(rng):
+    p = relpose_problem(rng, 1000, "rig", noise_rad=1e-3, outlier_ratio=0.6)
+    fast = estimate_relative_pose(*p[:4], RelativePoseOptions(max_error_rad=4e-3))
+    assert fast.success and fast.confident and fast.iterations < 10000
+    slow = estimate_relative_pose(*p[:4], RelativePoseOptions(max_error_rad=4e-3, sampler="17pt"))
+    # 0.4^18 per sample: the adaptive count is ~1e7, far above the 10000 cap
+    assert slow.success and slow.iterations == 10000 and not slow.confident

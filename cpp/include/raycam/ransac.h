@@ -44,6 +44,10 @@ struct RansacStats {
   double inlier_ratio = 0.0;
   double score = std::numeric_limits<double>::infinity();
   bool success = false;
+  // The iterations run reach the count the best model's inlier ratio requires for
+  // success_prob. False when max_iterations stopped the loop first (too many outliers, or a
+  // poor best model): the result may then be wrong, and callers report it.
+  bool confident = false;
 };
 
 namespace detail {
@@ -154,6 +158,9 @@ RansacStats ransac(const Estimator& est, const RansacOptions& opt,
     }
   }
   stats.inlier_ratio = static_cast<double>(stats.num_inliers) / static_cast<double>(n);
+  stats.confident = stats.success &&
+                    detail::ransac_required_iterations(stats.inlier_ratio, s, opt.success_prob, opt.min_iterations,
+                                                       std::numeric_limits<int64_t>::max() / 2) <= stats.iterations;
   return stats;
 }
 

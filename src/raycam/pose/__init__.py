@@ -15,6 +15,7 @@ from .relative import (
     estimate_relative_pose,
     gec_residuals,
     gen_relpose_17pt,
+    gen_relpose_minimal,
 )
 
 __all__ = [
@@ -24,6 +25,7 @@ __all__ = [
     "estimate_relative_pose",
     "gec_residuals",
     "gen_relpose_17pt",
+    "gen_relpose_minimal",
     "AbsolutePoseOptions",
     "AbsolutePoseResult",
     "estimate_absolute_pose",

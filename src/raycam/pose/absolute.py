@@ -184,6 +184,9 @@ class AbsolutePoseResult:
         iterations: RANSAC iterations run.
         score: MSAC score, sum_i min(sin^2 theta_i, sin^2 max_angle_rad) (lower is better).
         rms_angle_rad: RMS angle of the inliers, radians (NaN when not successful).
+        confident: the iterations run reach the count that the found inlier ratio requires
+            for ``success_prob``. False when ``max_iterations`` stopped the search first (too
+            many outliers, or a poor best model): then the pose may be wrong.
     """
 
     success: bool
@@ -193,6 +196,7 @@ class AbsolutePoseResult:
     iterations: int
     score: float
     rms_angle_rad: float
+    confident: bool = False
 
 
 def _rays_and_points(fn: str, origins: ArrayLike, directions: ArrayLike, points_world: ArrayLike):
@@ -255,14 +259,15 @@ def estimate_absolute_pose(
     mask = np.zeros(n, dtype=bool)
     if _collinear(X):
         return AbsolutePoseResult(False, None, mask, 0, 0, math.inf, math.nan)
-    ok, iterations, n_inl, score, rms, _ = _core.estimate_absolute_pose(
+    ok, iterations, n_inl, score, rms, _, confident = _core.estimate_absolute_pose(
         o, d, X, float(options.max_angle_rad), int(options.max_iterations), int(options.min_iterations),
         float(options.success_prob), int(options.seed), bool(options.refine), R, t, mask,
     )
     if not (ok and n_inl >= 4):
         mask[:] = False
         return AbsolutePoseResult(False, None, mask, 0, int(iterations), float(score), math.nan)
-    return AbsolutePoseResult(True, Pose(R, t, check=False), mask, int(n_inl), int(iterations), float(score), float(rms))
+    return AbsolutePoseResult(True, Pose(R, t, check=False), mask, int(n_inl), int(iterations), float(score), float(rms),
+                              bool(confident))
 
 
 def refine_absolute_pose(

@@ -62,6 +62,11 @@ class RelativePoseResult:
         side_nullity: per side, the dimension of the space of lines meeting all its rays
             (0 generic, 1 axial, >= 3 central).
         rms_error_rad: RMS angular error of the inliers (estimator only, NaN otherwise).
+        confident: the estimator's iterations reach the count that the found inlier ratio
+            requires for ``success_prob`` (True for a successful linear solve, False for the
+            local :func:`gen_relpose_minimal`). False
+            when ``max_iterations`` stopped the search first (e.g. the 17-point sampler at 50 %
+            outliers and more): then the pose may be wrong.
     """
 
     success: bool
@@ -74,6 +79,7 @@ class RelativePoseResult:
     expected_null_dim: int = 1
     side_nullity: tuple[int, int] = (0, 0)
     rms_error_rad: float = float("nan")
+    confident: bool = False
 
 
 @dataclass(frozen=True)
@@ -180,6 +186,7 @@ def gen_relpose_17pt(origins1: ArrayLike, directions1: ArrayLike, origins2: Arra
         null_dim=int(r["null_dim"]),
         expected_null_dim=int(r["expected_null_dim"]),
         side_nullity=tuple(int(p) for p in r["side_nullity"]),
+        confident=ok,
     )
 
 
@@ -283,6 +290,7 @@ def estimate_relative_pose(
         iterations=int(r["iterations"]),
         side_nullity=tuple(int(p) for p in r["side_nullity"]),
         rms_error_rad=float(r["rms_error_rad"]) if ok else float("nan"),
+        confident=ok and bool(r["confident"]),
     )
 
 
