@@ -11,7 +11,7 @@ median, mean and max rotation error, median |t - t_gt|, median RANSAC samples (p
 not report them) and median time.
 
 Usage: PYTHONPATH=src python benchmarks/bench_relative_pose.py [--problems 20] [--seed 12345]
-       [--outliers 0.3] [--methods raycam,raycam-17pt,poselib,pycolmap] [--json out.json]
+       [--outliers 0.3] [--methods raycam,raycam-17pt,poselib,poselib-min20,pycolmap] [--json out.json]
 """
 
 from __future__ import annotations
@@ -49,7 +49,7 @@ def cam_index(o):
     return np.argmin(np.linalg.norm(o[:, None, :] - RIG[None], axis=2), axis=1)
 
 
-def run_poselib(p, thr_px):
+def run_poselib(p, thr_px, min_iterations=None):
     import poselib
 
     o1, d1, o2, d2 = p[:4]
@@ -67,7 +67,10 @@ def run_poselib(p, thr_px):
     for e, c in zip(ext, RIG):
         e.t = -c  # cam_from_rig with identity rotation
     cams = [{"model": "SIMPLE_PINHOLE", "width": 2000, "height": 2000, "params": [F, 0.0, 0.0]}] * 4
-    pose, info = poselib.estimate_generalized_relative_pose(matches, ext, cams, ext, cams, {"max_epipolar_error": thr_px}, {})
+    ransac = {"max_epipolar_error": thr_px}
+    if min_iterations is not None:  # poselib's default minimum is 1000 samples
+        ransac["min_iterations"] = min_iterations
+    pose, info = poselib.estimate_generalized_relative_pose(matches, ext, cams, ext, cams, ransac, {})
     return pose.R, pose.t, info.get("iterations", -1)
 
 
@@ -95,7 +98,7 @@ def main() -> None:
     ap.add_argument("--json", default=None)
     ap.add_argument("--seed", type=int, default=12345, help="seed of the problem generator")
     ap.add_argument("--outliers", type=float, default=0.3, help="outlier ratio")
-    ap.add_argument("--methods", default="raycam,raycam-17pt,poselib,pycolmap", help="comma-separated subset to run")
+    ap.add_argument("--methods", default="raycam,raycam-17pt,poselib,poselib-min20,pycolmap", help="comma-separated subset to run")
     args = ap.parse_args()
     rng = np.random.default_rng(args.seed)
     thr_rad, thr_px = 4e-3, 2.0
@@ -103,7 +106,8 @@ def main() -> None:
     sets = {kind: [relpose_problem(rng, 1000, kind, noise_rad=1e-3, outlier_ratio=args.outliers) for _ in range(args.problems)]
             for kind in ("rig", "generic")}
     runners = {"raycam": lambda p: run_raycam(p, thr_rad), "raycam-17pt": lambda p: run_raycam(p, thr_rad, "17pt"),
-               "poselib": lambda p: run_poselib(p, thr_px), "pycolmap": lambda p: run_pycolmap(p, thr_px)}
+               "poselib": lambda p: run_poselib(p, thr_px), "poselib-min20": lambda p: run_poselib(p, thr_px, 20),
+               "pycolmap": lambda p: run_pycolmap(p, thr_px)}
     for data, probs in sets.items():
         for name, fn in runners.items():
             if name not in args.methods.split(",") or (data == "generic" and not name.startswith("raycam")):
