@@ -492,3 +492,31 @@ def test_pose_uncertainty_grows_for_a_weakly_seen_image(rng):
         pose_uncertainty(pr, pr.ray_index, pr.pose_index, pr.object_points)
     with pytest.raises(ValueError, match="pose_uncertainty: the observations must be those of the adjustment"):
         pose_uncertainty(res, pr.ray_index[:-1], pr.pose_index[:-1], pr.object_points[:-1])
+
+
+def test_pose_uncertainty_chunking_singular_rays_and_no_redundancy(rng, monkeypatch):
+    import raycam.calib.bundle as bundle
+
+    pr = planar_target_problem(rng, 60, n_poses=4, noise=1e-4, max_views=4, mean_views=3.5)
+    res = refine_ray_point(pr.rays_true, pr.poses_true, pr.ray_index, pr.pose_index, pr.object_points)
+    whole = pose_uncertainty(res, pr.ray_index, pr.pose_index, pr.object_points)
+    monkeypatch.setattr(bundle, "RAY_CHUNK", 7)  # many chunks, one ray split nowhere
+    assert np.allclose(pose_uncertainty(res, pr.ray_index, pr.pose_index, pr.object_points).covariance,
+                       whole.covariance, rtol=1e-9, atol=0)
+    # a ray whose points all lie at one depth (an image repeated): singular A, no crash
+    r0 = pr.ray_index[0]
+    obs = np.flatnonzero(pr.ray_index == r0)
+    P = pr.object_points.copy()
+    X = np.einsum("mij,mj->mi", pr.poses_true.R[pr.pose_index[obs]], P[obs]) + pr.poses_true.t[pr.pose_index[obs]]
+    d = pr.rays_true.directions[r0]
+    X = X - np.outer((X - X[0]) @ d, d)  # same depth along the ray
+    P[obs] = np.einsum("mji,mj->mi", pr.poses_true.R[pr.pose_index[obs]], X - pr.poses_true.t[pr.pose_index[obs]])
+    res2 = refine_ray_point(pr.rays_true, pr.poses_true, pr.ray_index, pr.pose_index, P)
+    pu = pose_uncertainty(res2, pr.ray_index, pr.pose_index, P)
+    assert np.all(np.isfinite(pu.rotation_sigma_rad))
+    # no redundancy (3 images, lines through 3 points each: 6 residuals for 4 + shared poses):
+    # the noise cannot be estimated and the sigmas are NaN, not zero
+    few = planar_target_problem(rng, 6, n_poses=3, noise=1e-4, max_views=4, mean_views=3.0)
+    r3 = refine_ray_point(few.rays_true, few.poses_true, few.ray_index, few.pose_index, few.object_points)
+    pu3 = pose_uncertainty(r3, few.ray_index, few.pose_index, few.object_points)
+    assert np.isnan(pu3.noise_sigma) and np.all(np.isnan(pu3.rotation_sigma_rad[1:]))

@@ -347,3 +347,32 @@ def test_low_overlap_session_is_flagged():
     cal = calibrate(good.corr, model="central")
     assert cal.success and "LOW_OVERLAP" not in cal.warnings
     assert calibration_errors(cal, good.corr, good.dev, good.poses)["rotation_deg"]["max"] < 2  # measured 0.89
+
+
+def test_review_regressions_repeated_image_noisy_central_camera_and_excluded_rig_pixels():
+    """Found in review: (1) an image given twice (coincident points on the rays only it sees)
+    crashed the pose uncertainty; (2) one CAMERA_AXIAL among noisy candidates sent a central
+    fisheye to the axial start, which "succeeded" with 179 deg poses; (3) rig pixels labelled
+    -1 were calibrated anyway."""
+    from raycam.experiments.common import simulate_calibration
+
+    run = simulate_calibration("fisheye", 12, 0.2, np.random.default_rng(0), step=6)
+    P, V = run.corr.dense()
+    k = int(np.argmax((V & (V.sum(0) == 1)).sum(1)))
+    twice = dataclasses.replace(run.corr, images=run.corr.images + (run.corr.images[k], run.corr.images[k]))
+    cal = calibrate(twice, model="noncentral")
+    assert cal.success and np.all(np.isfinite(cal.pose_sigma_deg[cal.posed & np.isfinite(cal.pose_sigma_deg)]))
+
+    noisy = simulate_calibration("fisheye", 16, 0.5, np.random.default_rng(1), step=6)
+    cal = calibrate(noisy.corr, model="noncentral")
+    assert cal.success and "axial_planar (" not in cal.diagnosis.split(";")[0]
+    assert calibration_errors(cal, noisy.corr, noisy.dev, noisy.poses)["rotation_deg"]["max"] < 10  # measured 2.9
+
+    rig = _accuracy_session("stereo-rig", 6, 0.2, rig=True)
+    from raycam.experiments.table3 import rig_pixel_cameras
+
+    cams = rig_pixel_cameras(rig.dev, rig.corr)
+    drop = np.flatnonzero(cams == 1)[::2]
+    cams[drop] = -1
+    cal = calibrate(rig.corr, model="noncentral", rig_cameras=cams)
+    assert cal.success and not cal.valid[drop].any() and cal.valid[cams == 1].sum() > 500

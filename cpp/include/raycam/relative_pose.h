@@ -30,6 +30,7 @@
 #include <cmath>
 #include <array>
 #include <cstdint>
+#include <stdexcept>
 #include <vector>
 
 #include "raycam/gen_relpose_17pt.h"
@@ -255,6 +256,8 @@ inline RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const R
   if (out.degeneracy == RelDegeneracy::unobservable) return out;
   Pose best;
   best.R.setConstant(std::numeric_limits<double>::quiet_NaN());
+  if (opt.minimal_pairs != 0 && (opt.minimal_pairs < 6 || opt.minimal_pairs > detail::kMinimalRelposeMaxPairs))
+    throw std::invalid_argument("estimate_relative_pose: minimal_pairs must be 0 (17-point sampler) or in [6, 16]");
   const detail::RelposeEstimator est{&D, out.degeneracy, opt.lo_iterations, opt.max_error_rad * opt.max_error_rad,
                                      opt.minimal_pairs, &best};
   RansacOptions ro;

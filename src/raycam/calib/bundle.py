@@ -62,6 +62,8 @@ MODELS = ("noncentral", "central")
 LOSSES = {"squared": 0, "huber": 1, "cauchy": 2}
 #: Observations a ray needs to enter the adjustment, per model.
 MIN_OBSERVATIONS = {"noncentral": 3, "central": 2}
+#: rays eliminated at a time by :func:`pose_uncertainty` (bounds its memory)
+RAY_CHUNK = 4096
 _STATUS = {
     0: "max_iterations",
     1: "converged_function",
@@ -609,7 +611,8 @@ class PoseUncertainty:
         covariance: (N, 6, 6) covariance of each pose's perturbation (rotation vector applied on
             the left of R, then t), reference frame; zero for the reference pose 0; inf where the
             information is singular.
-        rotation_sigma_rad: (N,) square root of the largest eigenvalue of the rotation block.
+        rotation_sigma_rad: (N,) square root of the largest eigenvalue of the rotation block
+            (inf: undetermined; NaN: no redundancy, so the noise and the sigmas are unknown).
         translation_sigma: (N,) the same for the translation (object units).
         noise_sigma: estimated standard deviation of one ray-point residual coordinate (object
             units): sqrt(sum d^2 / (2 M - parameters)); NaN when there is no redundancy.
@@ -664,11 +667,12 @@ def pose_uncertainty(result: RayPointResult, ray_index: ArrayLike, pose_index: A
     n_glob = n_free + (3 if central else 0)
     K = 1 if central else 2
     u = s[:, None] if central else np.stack([s, np.ones_like(s)], axis=1)  # ray Jacobian -(u^T (x) I_2)
-    # S = sum_a G_a^T G_a - sum_i W_i^T (A_i^-1 (x) I_2) W_i with G_a the observation's global
+    # S = sum_a G_a^T G_a - sum_i W_i^T (A_i^+ (x) I_2) W_i with G_a the observation's global
     # Jacobian (its pose's 6 columns, none for the reference; the centre's 3 for central) and
-    # W_i = sum_a (u_a (x) I_2) G_a, A_i = sum_a u_a u_a^T: the rays eliminated
+    # W_i = sum_a (u_a (x) I_2) G_a, A_i = sum_a u_a u_a^T: the rays eliminated. A ray whose
+    # points share one depth has a singular A_i (its direction is free): the pseudo-inverse
+    # eliminates only what the ray determines.
     S = np.zeros((n_glob, n_glob))
-    W = np.zeros((rays_used.size, K, 2, n_glob))
     for j in range(1, n_poses):
         sel = pi == j
         c = slice(6 * (j - 1), 6 * j)
@@ -676,15 +680,27 @@ def pose_uncertainty(result: RayPointResult, ray_index: ArrayLike, pose_index: A
         if central:
             S[c, n_free:] = -np.einsum("mai,maj->ij", Jp[sel], Bt[sel])
             S[n_free:, c] = S[c, n_free:].T
-        W[ri[sel], :, :, c] = u[sel][:, :, None, None] * Jp[sel][:, None]  # one observation per (ray, image)
     if central:
         S[n_free:, n_free:] = np.einsum("mai,maj->ij", Bt, Bt)
-        np.add.at(W[..., n_free:], ri, -u[:, :, None, None] * Bt[:, None])
-    A = np.zeros((rays_used.size, K, K))
-    np.add.at(A, ri, u[:, :, None] * u[:, None, :])
-    L = np.linalg.cholesky(np.linalg.inv(A))  # A^-1 = L L^T
-    Y = np.einsum("rkl,rkan->rlan", L, W).reshape(-1, n_glob)
-    S -= Y.T @ Y
+    order = np.argsort(ri, kind="stable")
+    starts = np.searchsorted(ri[order], np.arange(0, rays_used.size + RAY_CHUNK, RAY_CHUNK))
+    for c0 in range(0, rays_used.size, RAY_CHUNK):  # in chunks of rays: memory O(chunk x poses)
+        obs_c = order[starts[c0 // RAY_CHUNK]:starts[c0 // RAY_CHUNK + 1]]
+        nr = min(RAY_CHUNK, rays_used.size - c0)
+        rc, pc, uc = ri[obs_c] - c0, pi[obs_c], u[obs_c]
+        W = np.zeros((nr, K, 2, n_glob))
+        for j in np.unique(pc[pc > 0]):
+            sel = pc == j
+            W[rc[sel], :, :, 6 * (j - 1):6 * j] = uc[sel][:, :, None, None] * Jp[obs_c[sel]][:, None]  # one per (ray, image)
+        if central:
+            np.add.at(W[..., n_free:], rc, -uc[:, :, None, None] * Bt[obs_c][:, None])
+        A = np.zeros((nr, K, K))
+        np.add.at(A, rc, uc[:, :, None] * uc[:, None, :])
+        lam, Q = np.linalg.eigh(A)
+        keep = lam > 1e-12 * np.maximum(lam[:, -1:], 1e-300)
+        L = Q * np.where(keep, 1.0 / np.sqrt(np.where(keep, lam, 1.0)), 0.0)[:, None, :]  # A^+ = L L^T
+        Y = np.einsum("rkl,rkan->rlan", L, W).reshape(-1, n_glob)
+        S -= Y.T @ Y
     dof = 2 * ri.size - (n_glob + (2 if central else 4) * rays_used.size)
     sq = np.einsum("mai,mi->ma", Bt, v)
     noise2 = float(np.sum(sq**2)) / dof if dof > 0 else float("nan")
@@ -705,5 +721,7 @@ def pose_uncertainty(result: RayPointResult, ray_index: ArrayLike, pose_index: A
     tr = np.sqrt(np.maximum(ev_t[:, -1], 0.0))
     inf = np.isinf(cov).any(axis=(1, 2))
     rot[inf], tr[inf] = np.inf, np.inf
+    unknown = np.isnan(cov).any(axis=(1, 2)) & ~inf  # no redundancy: the noise is not estimable
+    rot[unknown], tr[unknown] = np.nan, np.nan
     return PoseUncertainty(cov, rot, tr, float(np.sqrt(noise2)))
 

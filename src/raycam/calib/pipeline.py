@@ -425,13 +425,17 @@ class _Session:
         out.origins, out.directions = o, d
         stats = bundle_statistics(ba, self.P[ba_images[obs_img], obs_pix], obs_img)
         unc = pose_uncertainty(ba, np.searchsorted(rays_idx, obs_pix), obs_img, self.P[ba_images[obs_img], obs_pix])
-        weak = np.zeros(len(ba_images), bool)
-        if len(ba_images) > 2:
-            med_r, med_t = np.median(unc.rotation_sigma_rad[1:]), np.median(unc.translation_sigma[1:])
-            weak[1:] = (((unc.rotation_sigma_rad[1:] > POSE_SIGMA_OUTLIER * med_r)
-                         & (unc.rotation_sigma_rad[1:] > MIN_OUTLIER_SIGMA_RAD))
-                        | ((unc.translation_sigma[1:] > POSE_SIGMA_OUTLIER * med_t)
-                           & (unc.translation_sigma[1:] > MIN_OUTLIER_SIGMA_SCENE * stats.scene_size)))
+        # an undetermined pose (infinite sigma) always goes; otherwise one far more uncertain than
+        # the median of the determined ones
+        weak = np.isinf(unc.rotation_sigma_rad) | np.isinf(unc.translation_sigma)
+        fin = ~weak[1:]
+        if fin.sum() > 1:
+            med_r, med_t = np.median(unc.rotation_sigma_rad[1:][fin]), np.median(unc.translation_sigma[1:][fin])
+            weak[1:] |= (((unc.rotation_sigma_rad[1:] > POSE_SIGMA_OUTLIER * med_r)
+                          & (unc.rotation_sigma_rad[1:] > MIN_OUTLIER_SIGMA_RAD))
+                         | ((unc.translation_sigma[1:] > POSE_SIGMA_OUTLIER * med_t)
+                            & (unc.translation_sigma[1:] > MIN_OUTLIER_SIGMA_SCENE * stats.scene_size)))
+        weak[0] = False  # the reference is the gauge
         if weak.any():
             # the rays do not determine these poses (their pixels are seen too few times): drop
             # the images rather than return poses that may be arbitrarily wrong, and adjust again
@@ -482,8 +486,11 @@ CENTRAL_START_MAX_RMS_PERCENT = 0.5
 #: linear statuses meaning "the rays are (nearly) central or axial": the non-central linear
 #: methods are degenerate, so initialise with the central model and refine non-centrally
 _USE_CENTRAL_START = ("CAMERA_CENTRAL", "CAMERA_AXIAL", "CAMERA_CENTRAL_OR_AXIAL")
-#: linear statuses under which the axial linear method is tried first
-_AXIAL_STATUSES = ("CAMERA_AXIAL", "CAMERA_CENTRAL_OR_AXIAL")
+#: an axial linear start is replaced by the central start when that fits below this fraction
+#: of its RMS, or when it poses fewer than this share of the central start's images (measured:
+#: noisy central fisheyes where the axial method "succeeded" with 179 deg poses)
+AXIAL_START_RMS_MARGIN = 0.9
+AXIAL_START_POSED_SHARE = 0.75
 
 
 def calibrate(corr, *, model: Model = "noncentral", options: CalibrationOptions | None = None,
@@ -555,10 +562,13 @@ def calibrate(corr, *, model: Model = "noncentral", options: CalibrationOptions 
         if res.ok:
             lin, initial = res, cand
             break
-    if lin is None and model == "noncentral" and any(st in _AXIAL_STATUSES for _, st in tried):
-        # axial rays (a stereo rig, a spherical mirror): the axial linear method (our own
-        # derivation, raycam.calib.axial) calibrates them from scratch where it finds a set
-        # whose grid poses it can resolve; the central start below is the fallback
+    informative = [st for _, st in tried if st != "TOO_FEW_POINTS"]
+    # axial rays (a stereo rig, a spherical mirror) when most informative candidates say so: a
+    # single CAMERA_AXIAL among noisy candidates was measured on central fisheyes (0.5-1 px)
+    axial_majority = model == "noncentral" and 2 * informative.count("CAMERA_AXIAL") > len(informative)
+    if lin is None and axial_majority:
+        # the axial linear method (our own derivation, raycam.calib.axial) calibrates them from
+        # scratch where it finds a set whose grid poses it can resolve
         for cand, _ in tried:
             res = calibrate_linear(corr, model="axial", images=cand, options=opts.linear)
             _log(opts, f"linear {res.method} on images {cand}: {res.status}, {int(res.valid.sum())} rays")
@@ -573,7 +583,7 @@ def calibrate(corr, *, model: Model = "noncentral", options: CalibrationOptions 
             # every informative candidate rank deficient: measured for noisy nearly central
             # devices (0.2 px, sparse pixel grids), where no candidate shows the clean nullity
             seen = [st for _, st in tried if st == "RANK_DEFICIENT"]
-        if model == "noncentral" and "CAMERA_AXIAL" in seen:
+        if axial_majority:
             # the axial nullity rises above the noise only for a camera clearly not central (a
             # nearly central one reports CAMERA_CENTRAL or RANK_DEFICIENT): a central start was
             # measured to end in wrong minima there (stereo rig: 132 deg poses; a 5 cm
@@ -586,33 +596,7 @@ def calibrate(corr, *, model: Model = "noncentral", options: CalibrationOptions 
                 f"start would be off by the non-centrality. For a rig of central cameras pass rig_cameras; "
                 f"otherwise use more varied grid orientations, more overlap, or a 3D object"))
         if model == "noncentral" and seen:
-            _log(opts, f"the non-central linear method reports {seen[0]}: starting from the central model")
-            central = calibrate(corr, model="central", options=opts)
-            if not central.success:
-                return central
-            sess = _Session("noncentral", P, V, opts)
-            sess.order = list(central.order)
-            sess.posed = central.posed.copy()
-            sess.R, sess.t = central.ref_from_object.R.copy(), central.ref_from_object.t.copy()
-            sess.history = list(central.history) + [dict(step="noncentral refinement from the central model")]
-            sess.fallback = (central.rays.origins, central.rays.directions, central.valid)
-            sess.rejected = set(j for j in range(n_img) if not sess.posed[j])
-            why = ("the nullity of a central or axial camera" if seen[0] in _USE_CENTRAL_START
-                   else "every initial set rank deficient, as noisy nearly central cameras give")
-            result = sess.finish(central.linear, f"non-central linear method: {seen[0]} ({why}); initialised "
-                                                 f"with the central model ({central.diagnosis}) and refined "
-                                                 f"non-centrally; pixels whose free line is not determined keep "
-                                                 f"their central ray")
-            ratio = central.statistics.rms / max(result.statistics.rms, 1e-300)
-            if ratio > CENTRAL_START_MAX_RMS_RATIO and central.statistics.rms_percent > CENTRAL_START_MAX_RMS_PERCENT:
-                # the central model explains the data far worse than the final one: the camera
-                # is far from central, and a refinement started there may end in a wrong minimum
-                result = replace(result, warnings=result.warnings + ("CENTRAL_START_POOR",), diagnosis=(
-                    result.diagnosis + f"; WARNING: the central start fits {ratio:.0f}x worse (RMS "
-                    f"{central.statistics.rms:.3g}) than the result ({result.statistics.rms:.3g}): the camera is far "
-                    f"from central and the poses may be a wrong local minimum; prefer a 3D calibration object, "
-                    f"or per-camera starts for a rig (raycam.capture.real.calibrate_rig)"))
-            return result
+            return _noncentral_from_central(corr, P, V, opts, seen[0])
         last = tried[-1][1] if tried else "TOO_FEW_POINTS"
         diag = "; ".join(f"images {c}: {st}" for c, st in tried) or "no image set shares enough pixels"
         return _failed(model, n_img, n_pix, last, f"no initial image set calibrated linearly ({diag})")
@@ -628,7 +612,54 @@ def calibrate(corr, *, model: Model = "noncentral", options: CalibrationOptions 
     ba = sess.adjust(opts.bundle_iterations)[0]
     _log(opts, f"bundle adjustment of the initial set: RMS {ba.rms:.4g}, {ba.status}")
     sess.extend()
-    return sess.finish(lin, f"initial images {initial} ({lin.method})")
+    result = sess.finish(lin, f"initial images {initial} ({lin.method})")
+    if lin.method.startswith("axial"):
+        # the axial linear method is noise-sensitive (docs/calibration_linear.md): keep its start
+        # only if the central start does not fit clearly better or pose clearly more images
+        exact = result.statistics.rms_percent < 1e-8  # noise-free: nothing to compare
+        alt = None if exact else _noncentral_from_central(corr, P, V, opts, "CAMERA_AXIAL")
+        if alt is not None and alt.success and (alt.statistics.rms < AXIAL_START_RMS_MARGIN * result.statistics.rms
+                                                or result.posed.sum() < AXIAL_START_POSED_SHARE * alt.posed.sum()):
+            _log(opts, f"the central start fits better (RMS {alt.statistics.rms:.4g} vs {result.statistics.rms:.4g}, "
+                       f"{alt.posed.sum()} vs {result.posed.sum()} images posed): keeping it")
+            return replace(alt, diagnosis=alt.diagnosis + f"; the axial linear start ({lin.method} on images {initial}) "
+                                                          f"fitted worse (RMS {result.statistics.rms:.3g}, "
+                                                          f"{result.posed.sum()} images posed)")
+    return result
+
+
+def _noncentral_from_central(corr, P, V, opts: CalibrationOptions, status: str) -> Calibration:
+    """The non-central calibration started from the central one (the non-central linear
+    methods are degenerate for (nearly) central cameras): central rays and poses, then the
+    non-central session; pixels whose free line is not determined keep their central ray."""
+    n_img = V.shape[0]
+    _log(opts, f"the non-central linear method reports {status}: starting from the central model")
+    central = calibrate(corr, model="central", options=opts)
+    if not central.success:
+        return central
+    sess = _Session("noncentral", P, V, opts)
+    sess.order = list(central.order)
+    sess.posed = central.posed.copy()
+    sess.R, sess.t = central.ref_from_object.R.copy(), central.ref_from_object.t.copy()
+    sess.history = list(central.history) + [dict(step="noncentral refinement from the central model")]
+    sess.fallback = (central.rays.origins, central.rays.directions, central.valid)
+    sess.rejected = set(j for j in range(n_img) if not sess.posed[j])
+    why = ("the nullity of a central or axial camera" if status in _USE_CENTRAL_START
+           else "every initial set rank deficient, as noisy nearly central cameras give")
+    result = sess.finish(central.linear, f"non-central linear method: {status} ({why}); initialised "
+                                         f"with the central model ({central.diagnosis}) and refined "
+                                         f"non-centrally; pixels whose free line is not determined keep "
+                                         f"their central ray")
+    ratio = central.statistics.rms / max(result.statistics.rms, 1e-300)
+    if ratio > CENTRAL_START_MAX_RMS_RATIO and central.statistics.rms_percent > CENTRAL_START_MAX_RMS_PERCENT:
+        # the central model explains the data far worse than the final one: the camera
+        # is far from central, and a refinement started there may end in a wrong minimum
+        result = replace(result, warnings=result.warnings + ("CENTRAL_START_POOR",), diagnosis=(
+            result.diagnosis + f"; WARNING: the central start fits {ratio:.0f}x worse (RMS "
+            f"{central.statistics.rms:.3g}) than the result ({result.statistics.rms:.3g}): the camera is far "
+            f"from central and the poses may be a wrong local minimum; prefer a 3D calibration object, "
+            f"or per-camera starts for a rig (raycam.capture.real.calibrate_rig)"))
+    return result
 
 
 def _failed(model: str, n_img: int, n_pix: int, status: str, diagnosis: str) -> Calibration:
@@ -664,6 +695,7 @@ def _calibrate_rig(corr, cams: NDArray[np.int64], opts: CalibrationOptions, P, V
     from ..geometry import project_to_so3
 
     n_img, n_pix = V.shape
+    V = V & (cams >= 0)[None]  # pixels labelled -1 are left out of the joint calibration too
     G = int(cams.max()) + 1
     cals = []
     for k in range(G):
