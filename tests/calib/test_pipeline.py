@@ -376,3 +376,30 @@ def test_review_regressions_repeated_image_noisy_central_camera_and_excluded_rig
     cams[drop] = -1
     cal = calibrate(rig.corr, model="noncentral", rig_cameras=cams)
     assert cal.success and not cal.valid[drop].any() and cal.valid[cams == 1].sum() > 500
+
+
+def test_rig_cameras_are_chained_through_shared_images():
+    """Camera 2 of the three-camera rig shares no image with camera 0, only with camera 1: the
+    rig is registered through camera 1 and the calibration is exact noise-free. With camera 1's
+    pixels left out the rig is not observable, and the result says so."""
+    from raycam.experiments.common import GRID, simulate_calibration
+    from raycam.experiments.table3 import rig_pixel_cameras
+    from raycam.experiments.table5 import rig_poses
+
+    rng = np.random.default_rng(0)
+    run = simulate_calibration("three-camera-rig", 6, 0.0, rng, poses=rig_poses(6, rng, sim.PlanarGrid(**GRID)), step=4)
+    cams = rig_pixel_cameras(run.dev, run.corr)
+    ims = []
+    for j, im in enumerate(run.corr.images):
+        c = cams[im.pixel_ids]
+        keep = ~((c == 0) & (j >= 3)) & ~((c == 2) & (j < 3))
+        ims.append(dataclasses.replace(im, pixel_ids=im.pixel_ids[keep], object_points=im.object_points[keep],
+                                       valid=im.valid[keep]))
+    corr = dataclasses.replace(run.corr, images=tuple(ims))
+    cal = calibrate(corr, model="noncentral", rig_cameras=cams)
+    assert cal.success and len(cal.rig.cameras) == 3
+    err = calibration_errors(cal, corr, run.dev, run.poses)
+    assert err["rotation_deg"]["max"] < 1e-9 and err["ray_angle_deg"]["max"] < 1e-5
+    two = np.where(cams == 1, -1, np.where(cams == 2, 1, cams))  # cameras 0 and (old) 2 only
+    bad = calibrate(corr, model="noncentral", rig_cameras=two)
+    assert not bad.success and "not observable" in bad.diagnosis

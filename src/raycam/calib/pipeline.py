@@ -680,7 +680,8 @@ class RigStart:
         cameras: (G,) the central :class:`Calibration` of each camera on its own pixels.
         ref_from_camera: (G,) batch of poses, camera k's calibration frame -> the reference
             frame (camera 0's reference image; identity for k = 0), averaged over the images
-            both cameras posed.
+            that camera k and the cameras registered before it posed (a camera need not share
+            an image with camera 0, only with some camera chained to it).
         centres: (G,3) the cameras' centres in the reference frame, before the joint
             non-central adjustment.
     """
@@ -707,19 +708,21 @@ def _calibrate_rig(corr, cams: NDArray[np.int64], opts: CalibrationOptions, P, V
     R0, t0 = cals[0].ref_from_object.R, cals[0].ref_from_object.t
     R, t, posed = R0.copy(), t0.copy(), cals[0].posed.copy()
     o, d, ok = np.full((n_pix, 3), np.nan), np.full((n_pix, 3), np.nan), np.zeros(n_pix, bool)
-    rig_R, rig_t, centres = [], [], []
-    for k, c in enumerate(cals):
-        common = np.flatnonzero(cals[0].posed & c.posed)
-        if common.size == 0:
+    rig_R, rig_t, centres = np.zeros((G, 3, 3)), np.zeros((G, 3)), np.zeros((G, 3))
+    todo = list(range(G))
+    while todo:  # register each camera through images posed by cameras registered before it
+        k = next((k for k in todo if (posed & cals[k].posed).any()), None)
+        if k is None:
             return _failed("noncentral", n_img, n_pix, "TOO_FEW_POINTS",
-                           f"rig camera {k} shares no posed image with camera 0: the rig is not observable")
+                           f"rig camera(s) {todo} share no posed image with the others: the rig is not observable")
+        todo.remove(k)
+        c = cals[k]
+        common = np.flatnonzero(posed & c.posed)
         # ref_from_camk = ref_from_object_j (camk_from_object_j)^-1, averaged over the shared images
-        Rk = R0[common] @ np.transpose(c.ref_from_object.R[common], (0, 2, 1))
-        tk = t0[common] - np.einsum("jab,jb->ja", Rk, c.ref_from_object.t[common])
+        Rk = R[common] @ np.transpose(c.ref_from_object.R[common], (0, 2, 1))
+        tk = t[common] - np.einsum("jab,jb->ja", Rk, c.ref_from_object.t[common])
         Rm, tm = project_to_so3(Rk.sum(axis=0)), tk.mean(axis=0)
-        rig_R.append(Rm)
-        rig_t.append(tm)
-        centres.append(Rm @ c.centre + tm)
+        rig_R[k], rig_t[k], centres[k] = Rm, tm, Rm @ c.centre + tm
         mine = c.valid & (cams == k)
         o[mine], d[mine], ok[mine] = c.rays.origins[mine] @ Rm.T + tm, c.rays.directions[mine] @ Rm.T, True
         extra = c.posed & ~posed  # images posed by this camera only
@@ -734,7 +737,7 @@ def _calibrate_rig(corr, cams: NDArray[np.int64], opts: CalibrationOptions, P, V
                     for k, c in enumerate(cals)] + [dict(step="noncentral refinement from the rig start")]
     sess.fallback = (o, d, ok)
     sess.rejected = set(j for j in range(n_img) if not posed[j])
-    start = RigStart(tuple(cals), Pose(np.array(rig_R), np.array(rig_t), check=False), np.array(centres))
+    start = RigStart(tuple(cals), Pose(rig_R, rig_t, check=False), centres)
     baseline = ", ".join(f"{np.linalg.norm(c - centres[0]):.4g}" for c in centres[1:])
     result = sess.finish(cals[0].linear, f"rig of {G} cameras, each calibrated centrally (distance of the centres "
                                          f"from camera 0: {baseline}), then refined as one non-central camera")
