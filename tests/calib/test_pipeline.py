@@ -300,10 +300,7 @@ def test_axial_rig_without_rig_cameras_fails_and_with_them_is_accurate():
     cal = calibrate(run.corr, model="noncentral")
     assert not cal.success and cal.status == "CAMERA_AXIAL" and "rig_cameras" in cal.diagnosis
     assert not cal.valid.any() and not cal.posed.any()
-    u = run.corr.pixel_positions[:, 0]
-    cams = np.full(len(u), -1)
-    for k, (a, b) in enumerate(run.dev.sub_image_bounds()):
-        cams[(u >= a) & (u <= b)] = k
+    cams = run.dev.camera_of(run.corr.pixel_positions)
     rig = calibrate(run.corr, model="noncentral", rig_cameras=cams)
     assert rig.success and rig.posed.all() and rig.rig is not None
     err = calibration_errors(rig, run.corr, run.dev, run.poses)
@@ -369,9 +366,7 @@ def test_review_regressions_repeated_image_noisy_central_camera_and_excluded_rig
     assert calibration_errors(cal, noisy.corr, noisy.dev, noisy.poses)["rotation_deg"]["max"] < 10  # measured 2.9
 
     rig = _accuracy_session("stereo-rig", 6, 0.2, rig=True)
-    from raycam.experiments.table3 import rig_pixel_cameras
-
-    cams = rig_pixel_cameras(rig.dev, rig.corr)
+    cams = rig.dev.camera_of(rig.corr.pixel_positions)
     drop = np.flatnonzero(cams == 1)[::2]
     cams[drop] = -1
     cal = calibrate(rig.corr, model="noncentral", rig_cameras=cams)
@@ -383,12 +378,11 @@ def test_rig_cameras_are_chained_through_shared_images():
     rig is registered through camera 1 and the calibration is exact noise-free. With camera 1's
     pixels left out the rig is not observable, and the result says so."""
     from raycam.experiments.common import GRID, simulate_calibration
-    from raycam.experiments.table3 import rig_pixel_cameras
     from raycam.experiments.table5 import rig_poses
 
     rng = np.random.default_rng(0)
     run = simulate_calibration("three-camera-rig", 6, 0.0, rng, poses=rig_poses(6, rng, sim.PlanarGrid(**GRID)), step=4)
-    cams = rig_pixel_cameras(run.dev, run.corr)
+    cams = run.dev.camera_of(run.corr.pixel_positions)
     ims = []
     for j, im in enumerate(run.corr.images):
         c = cams[im.pixel_ids]

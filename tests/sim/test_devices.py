@@ -456,3 +456,14 @@ def test_line_sensor_rims():
     c, r = (n1.width - 1) / 2.0, n1.width / 2.0 - 2.0
     _, ok = n1.rays([[c - r + 1e-6, 0.0], [c - r - 1e-6, 0.0], [c + r - 1e-6, 0.0], [c + r + 1e-6, 0.0]])
     assert ok.tolist() == [True, False, True, False]
+
+
+def test_rig_camera_of_labels_sub_images_and_gaps():
+    d = sim.device("three-camera-rig")
+    (a0, b0), (a1, _), _ = d.sub_image_bounds()
+    px = np.array([[a0 + 0.5, 10.0], [b0 - 0.5, 10.0], [a1 + 1.0, 5.0], [(b0 + a1) / 2, 5.0]])
+    assert a1 - b0 == d.gap == 8  # masked columns between the sub-images
+    assert d.camera_of(px).tolist() == [0, 0, 1, -1]
+    assert d.camera_of([a1 + 2.0, 1.0]).tolist() == [1]
+    with pytest.raises(ValueError, match="camera_of: pixels must have shape"):
+        d.camera_of(np.zeros((3, 3)))

@@ -129,10 +129,8 @@ def run(args: argparse.Namespace) -> int:
     cals = {}
     # a simulated rig: its pixels labelled by sub-camera give the non-central model a per-camera start
     rig_cameras = None
-    if dev is not None and hasattr(dev, "sub_image_bounds"):
-        from ..experiments.table3 import rig_pixel_cameras
-
-        rig_cameras = rig_pixel_cameras(dev, corr)
+    if dev is not None and hasattr(dev, "camera_of"):
+        rig_cameras = dev.camera_of(corr.pixel_positions)
     for model in models:
         cal = cals[model] = calibrate(corr, model=model, options=opts,
                                       rig_cameras=rig_cameras if model == "noncentral" else None)

@@ -13,7 +13,7 @@ import numpy as np
 
 from .common import GRID, markdown_table, pyplot, simulate_calibration
 
-__all__ = ["DEVICES", "rig_pixel_cameras", "run_device", "run", "format_table", "to_markdown", "plot"]
+__all__ = ["DEVICES", "run_device", "run", "format_table", "to_markdown", "plot"]
 
 #: (label, raycam.sim device, images, models) as in the seed's Table 3
 DEVICES = (
@@ -25,16 +25,6 @@ DEVICES = (
 )
 QUICK_DEVICES = (("Pinhole", "pinhole", 3, ("central", "noncentral")),
                  ("Sphere", "spherical-mirror", 10, ("central", "noncentral")))
-
-
-def rig_pixel_cameras(dev, corr) -> np.ndarray:
-    """(n_pixels,) the sub-camera of each pixel of a simulated rig (-1 in the gaps between
-    sub-images), the ``rig_cameras`` of :func:`raycam.calib.pipeline.calibrate`."""
-    u = corr.pixel_positions[:, 0]
-    cams = np.full(len(u), -1)
-    for k, (lo, hi) in enumerate(dev.sub_image_bounds()):
-        cams[(u >= lo) & (u <= hi)] = k
-    return cams
 
 
 def run_device(label: str, name: str, n_images: int, models, noise_px: float, seed: int, *, step: int = 4,
@@ -54,7 +44,7 @@ def run_device(label: str, name: str, n_images: int, models, noise_px: float, se
     rows = []
     for model in models:
         if model == "noncentral-rig":  # the rig start: each sub-camera's pixels labelled
-            cal = calibrate(sim_run.corr, model="noncentral", rig_cameras=rig_pixel_cameras(sim_run.dev, sim_run.corr))
+            cal = calibrate(sim_run.corr, model="noncentral", rig_cameras=sim_run.dev.camera_of(sim_run.corr.pixel_positions))
         else:
             cal = calibrate(sim_run.corr, model=model)
         row = dict(camera=label, device=name, model=model, noise_px=noise_px, seed=seed, success=cal.success,

@@ -678,6 +678,15 @@ class Rig(Device):
         """Per camera, the u range [first - 0.5, last + 0.5] of its sub-image."""
         return [(x0 - 0.5, x0 + c.width - 0.5) for c, x0 in zip(self.cams, self.x0)]
 
+    def camera_of(self, pixels: ArrayLike) -> NDArray[np.int64]:
+        """(N,) the sub-camera of each pixel (N,2), -1 in the gaps between sub-images: the
+        ``rig_cameras`` of :func:`raycam.calib.pipeline.calibrate`."""
+        uv = np.atleast_2d(as_float_array(f"{self.name}.camera_of", "pixels", pixels, [(None, 2), (2,)]))
+        cams = np.full(len(uv), -1, dtype=np.int64)
+        for k, (lo, hi) in enumerate(self.sub_image_bounds()):
+            cams[(uv[:, 0] >= lo) & (uv[:, 0] <= hi)] = k
+        return cams
+
     def _describe(self) -> str:
         centres = "; ".join(np.array2string(p.t, precision=3) for p in self.rig_from_cams)
         return f"{len(self.cams)} pinholes of {self.cams[0].width}x{self.height} px, gap {self.gap} px, centres {centres}"
