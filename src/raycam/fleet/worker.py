@@ -1,0 +1,147 @@
+"""What runs on a Dask worker: one camera, from its job to its record and output files.
+
+:func:`run_job` is a plain function of plain data, so it runs the same on a ``LocalCluster``
+worker, on a worker on another host (no shared file system needed: the corners file travels as
+bytes, the outputs come back as bytes) and in this process. It never raises for a camera that
+fails: the failure is the record's ``status`` and ``reason``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import math
+import os
+import socket
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+__all__ = ["run_job", "failed_record", "RECORD_FIELDS"]
+
+#: the columns of fleet.csv, in order
+RECORD_FIELDS = ("camera_id", "kind", "status", "model", "heldout_error", "heldout_unit", "truth_ray_angle_deg",
+                 "time_s", "warnings", "reason", "worker", "reused")
+
+
+def _where() -> str:
+    try:
+        from distributed import get_worker
+
+        return get_worker().address
+    except (ImportError, ValueError):
+        return f"local:{socket.gethostname()}:{os.getpid()}"
+
+
+def failed_record(job: dict[str, Any], reason: str, *, time_s: float = math.nan, worker: str = "") -> dict[str, Any]:
+    """A failed camera's record."""
+    return {"camera_id": job["camera_id"], "kind": job["kind"], "status": "failed", "model": "",
+            "heldout_error": math.nan, "heldout_unit": "", "truth_ray_angle_deg": math.nan, "time_s": time_s,
+            "warnings": "", "reason": reason, "worker": worker, "reused": False}
+
+
+def _simulated(job: dict[str, Any], tmp: Path, log: io.StringIO) -> dict[str, Any]:
+    """The ``raycam calibrate`` route, as its command line, into ``tmp``."""
+    from ..cli import main
+
+    argv = ["calibrate", "--device", job["device"], "--images", str(job["images"]), "--step", str(job["step"]),
+            "--noise-px", repr(job["noise_px"]), "--target", job["target"], "--seed", str(job["seed"]),
+            "--model", job["model"], "--out", str(tmp), "--quiet", "--no-figure"]
+    saved = sys.argv
+    sys.argv = ["raycam", *argv]  # the provenance of the files written names this command
+    try:
+        rc = main(argv)
+    finally:
+        sys.argv = saved
+    report_path = tmp / "report.json"
+    if rc == 2 or not report_path.exists():
+        said = [ln for ln in log.getvalue().splitlines() if ln.strip()]
+        return {"status": "failed", "reason": said[-1] if said else f"raycam calibrate exited with status {rc}"}
+    report = json.loads(report_path.read_text())
+    models = report["models"]
+    sel = report.get("model_selection") or {}
+    ok = [m for m in ("central", "noncentral") if models.get(m, {}).get("success")]
+    if not ok:
+        return {"status": "failed", "reason": "; ".join(f"{m}: {e['status']}: {e['diagnosis']}" for m, e in models.items())}
+    warnings = []
+    model = sel["by_prediction"] if sel.get("success") else ok[-1]  # raycam calibrate's last: non-central
+    if model not in ok:  # the selection prefers a model whose own calibration failed
+        warnings.append(f"SELECTED_{model.upper()}_FAILED")
+        model = ok[0]
+    heldout = 100.0 * sel[model]["holdout_rms"] / sel["scene_size"] if sel.get("success") else math.nan
+    if not math.isfinite(heldout) and len(models) > 1:
+        warnings.append("NO_HELDOUT")
+        heldout = math.nan
+    entry = models[model]
+    truth = entry.get("errors_vs_truth", {})
+    return {"status": "ok", "model": model, "heldout_error": heldout, "heldout_unit": "%scene",
+            "truth_ray_angle_deg": truth["ray_angle_deg"]["median"] if truth.get("success") else math.nan,
+            "warnings": ";".join(list(entry["warnings"]) + warnings), "reason": ""}
+
+
+def _corners(job: dict[str, Any], data: bytes, tmp: Path) -> dict[str, Any]:
+    """``raycam.calibrate_corners`` on the corners file, its results into ``tmp``."""
+    import raycam
+
+    calibrate_corners = getattr(raycam, "calibrate_corners", None)
+    if calibrate_corners is None:
+        return {"status": "failed", "reason": "calibrate_corners not available"}
+    try:
+        from ..io.corners import load_corners
+    except ImportError:
+        return {"status": "failed", "reason": "raycam.io.corners not available"}
+    src = tmp / "corners.json"
+    src.write_bytes(data)
+    corner_set = load_corners(src)
+    src.unlink()
+    cal = calibrate_corners(corner_set, model=job["model"])
+    ok = bool(getattr(cal, "success", False))
+    warnings = ";".join(getattr(cal, "warnings", ()) or ())
+    if not ok:
+        status = getattr(cal, "status", "FAILED")
+        return {"status": "failed", "reason": f"{status}: {getattr(cal, 'diagnosis', '')}".rstrip(": "),
+                "warnings": warnings}
+    save = getattr(cal, "save", None)
+    if save is not None:
+        save(str(tmp / "calibration.json"))
+    elif getattr(cal, "camera", None) is not None:
+        cal.camera.save(str(tmp / "camera.json"))
+    heldout = getattr(cal, "heldout_rms_px", None)
+    return {"status": "ok", "model": str(getattr(cal, "model", job["model"])),
+            "heldout_error": math.nan if heldout is None else float(heldout), "heldout_unit": "px",
+            "truth_ray_angle_deg": math.nan, "warnings": warnings, "reason": ""}
+
+
+def run_job(job: dict[str, Any], corners: bytes | None = None) -> dict[str, Any]:
+    """Calibrate one camera.
+
+    Args:
+        job: :meth:`raycam.fleet.FleetJob.resolved` (plain data).
+        corners: the corners file's content (corners jobs).
+
+    Returns:
+        ``{"record": dict (RECORD_FIELDS), "files": {name: bytes}}``: the files to put in
+        the camera's output folder (the calibrate route's outputs and ``log.txt``, what the
+        run printed). An exception inside the calibration is a failed record with its type
+        and message; only losing the worker itself fails the task.
+    """
+    t0 = time.perf_counter()
+    log = io.StringIO()
+    with tempfile.TemporaryDirectory(prefix="raycam-fleet-") as tmp_name:
+        tmp = Path(tmp_name)
+        try:
+            with contextlib.redirect_stdout(log), contextlib.redirect_stderr(log):
+                if job["kind"] == "simulated":
+                    res = _simulated(job, tmp, log)
+                else:
+                    res = _corners(job, corners or b"", tmp)
+        except Exception as exc:  # a failing camera is a failed row, never a failed run
+            res = {"status": "failed", "reason": f"{type(exc).__name__}: {exc}"}
+        files = {p.name: p.read_bytes() for p in sorted(tmp.iterdir()) if p.is_file()}
+    files["log.txt"] = log.getvalue().encode()
+    record = failed_record(job, "", time_s=time.perf_counter() - t0, worker=_where())
+    record.update(res)
+    return {"record": record, "files": files}

@@ -1,0 +1,128 @@
+"""The issue's three tests: a fleet on a 2-worker LocalCluster checked against the ground truth,
+a worker killed mid-run, and a re-run that computes nothing."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+
+import numpy as np
+import pytest
+
+distributed = pytest.importorskip("distributed")
+
+from raycam import sim  # noqa: E402
+from raycam.fleet import calibrate_fleet, read_fleet_csv, records_of  # noqa: E402
+from raycam.models import GenericCamera  # noqa: E402
+
+from _fleet_sim import FLEET, comparable, fleet_jobs, kabsch_angles_deg  # noqa: E402
+
+
+def _local_cluster():
+    return distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None)
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    with _local_cluster() as c, distributed.Client(c) as client:
+        yield c, client
+
+
+@pytest.fixture(scope="module")
+def fleet_run(cluster, tmp_path_factory):
+    out = tmp_path_factory.mktemp("fleet")
+    table = calibrate_fleet(fleet_jobs(), cluster[1], out=out, progress=False)
+    return out, records_of(table)
+
+
+def test_eight_cameras_on_two_workers_match_the_ground_truth(fleet_run):
+    out, records = fleet_run
+    assert [r["camera_id"] for r in records] == [cid for cid, _, _ in FLEET]
+    assert read_fleet_csv(out / "fleet.csv") == records
+    assert len({r["worker"] for r in records}) == 2  # both workers took cameras
+    for (cid, dev_name, _), r in zip(FLEET, records):
+        assert r["status"] == "ok", (cid, r["reason"])
+        assert not r["reused"] and r["time_s"] > 0
+        # the held-out prediction error of a 0.2 px session: a fraction of a percent of the scene
+        assert 0 < r["heldout_error"] < 1.5 and r["heldout_unit"] == "%scene", cid
+        folder = out / "cameras" / cid
+        assert (folder / f"camera_{r['model']}.json").exists() and (folder / "log.txt").exists()
+        meta = json.loads((folder / "result.json").read_text())
+        assert meta["job"]["device"] == dev_name and meta["record"]["model"] == r["model"]
+        # the route's own comparison with the true rays and poses
+        assert r["truth_ray_angle_deg"] < 2.0, cid
+        dev = sim.device(dev_name)
+        if dev_name == "stereo-rig":  # two centres 12 cm apart: the non-central model predicts better
+            assert r["model"] == "noncentral"
+            continue
+        assert r["model"] == "central", cid
+        # independently of the route: the calibrated directions are the device's, up to a rotation
+        cam = GenericCamera.load(str(folder / "camera_central.json"))
+        px = cam.grid.pixels().reshape(-1, 2)[cam.mask.ravel()]
+        mine = cam.directions.reshape(-1, 3)[cam.mask.ravel()]
+        truth, ok = dev.rays(px)
+        assert ok.mean() > 0.95
+        ang = kabsch_angles_deg(mine[ok], truth.directions[ok])
+        assert np.median(ang) < 2.0 and len(ang) >= 15, (cid, np.median(ang), len(ang))
+    assert not list((out / "cameras").glob(".*"))  # no temporary folder left
+
+
+def test_rerun_recomputes_nothing(fleet_run, cluster):
+    out, first = fleet_run
+    stamps = {p: p.stat().st_mtime_ns for p in (out / "cameras").rglob("*")}
+    seen = []
+    again = records_of(calibrate_fleet(fleet_jobs(), cluster[1], out=out, progress=False, figure=False,
+                                       callback=seen.append))
+    assert seen == []  # no camera was computed or committed
+    assert all(r["reused"] for r in again)
+    assert [r["time_s"] for r in again] == pytest.approx([r["time_s"] for r in first], rel=1e-5)
+    assert comparable(again) == comparable(first)
+    assert {p: p.stat().st_mtime_ns for p in (out / "cameras").rglob("*")} == stamps
+    # a damaged folder is not complete and valid: only that camera is computed again
+    victim = out / "cameras" / "fish2" / "log.txt"
+    victim.write_text("damaged")
+    third = records_of(calibrate_fleet(fleet_jobs(), cluster[1], out=out, progress=False, figure=False,
+                                       callback=seen.append))
+    assert [r["camera_id"] for r in seen] == ["fish2"]
+    assert [r["camera_id"] for r in third if not r["reused"]] == ["fish2"]
+    assert comparable(third) == comparable(first)
+    assert victim.read_text() != "damaged"
+    # a changed job (another seed) is another camera: computed again
+    jobs = fleet_jobs()
+    jobs[0]["seed"] = 5
+    fourth = records_of(calibrate_fleet(jobs, cluster[1], out=out, progress=False, figure=False))
+    assert [r["camera_id"] for r in fourth if not r["reused"]] == ["pin1"]
+
+
+def test_killed_worker_gives_the_single_process_result(tmp_path):
+    names = ("pin2", "fish1", "xslit2", "rig1", "fnc1")
+    single = records_of(calibrate_fleet(fleet_jobs(names), out=tmp_path / "single", workers=0, progress=False,
+                                        figure=False))
+    killed = []
+    with _local_cluster() as cluster, distributed.Client(cluster) as client:
+        def kill_a_busy_worker(_record):
+            if killed:
+                return
+            busy = [addr for addr, keys in client.processing().items() if keys]
+            if not busy:
+                return
+            nanny = next(n for n in cluster.workers.values() if n.worker_address == busy[0])
+            os.kill(nanny.pid, signal.SIGKILL)
+            killed.append(busy[0])
+
+        table = calibrate_fleet(fleet_jobs(names), client, out=tmp_path / "dask", progress=False, figure=False,
+                                callback=kill_a_busy_worker)
+    assert killed, "no worker was busy when the first camera finished"
+    records = records_of(table)
+    assert all(r["status"] == "ok" for r in records), [r["reason"] for r in records]
+    assert comparable(records) == comparable(single)
+    for cid in names:  # identical files: the camera sidecars are named by their SHA-256
+        a = sorted(p.name for p in (tmp_path / "single" / "cameras" / cid).iterdir())
+        b = sorted(p.name for p in (tmp_path / "dask" / "cameras" / cid).iterdir())
+        assert a == b, cid
+        ra = json.loads((tmp_path / "single" / "cameras" / cid / "report.json").read_text())
+        rb = json.loads((tmp_path / "dask" / "cameras" / cid / "report.json").read_text())
+        assert json.dumps(ra["models"], sort_keys=True) == json.dumps(rb["models"], sort_keys=True)
+    assert not any(math.isnan(r["heldout_error"]) for r in records)
