@@ -8,11 +8,14 @@ from .correspondences import (
     load_correspondences,
     save_correspondences,
 )
+from .observations import CornerSet, CornerView
 from .simulated import correspondences_from_observations
 
 __all__ = [
     "FORMAT_NAME",
     "FORMAT_VERSION",
+    "CornerSet",
+    "CornerView",
     "Correspondences",
     "ImageCorrespondences",
     "correspondences_from_observations",

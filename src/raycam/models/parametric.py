@@ -128,7 +128,8 @@ def _brown_max_r2(k: NDArray) -> float:
         dA = k1 + r2 * (2 * k2 + 3 * k3 * r2)
         dB = k4 + r2 * (2 * k5 + 3 * k6 * r2)
         # d(r rad)/dr = rad + 2 r^2 rad', and B must stay positive
-        return np.where(B > 0, A / B + 2 * r2 * (dA * B - A * dB) / (B * B), -1.0)
+        Bs = np.where(B > 0, B, 1.0)
+        return np.where(B > 0, A / Bs + 2 * r2 * (dA * Bs - A * dB) / (Bs * Bs), -1.0)
 
     return _first_fold(g_prime, 400.0)
 
@@ -200,6 +201,10 @@ class _Parametric:
         """Names of the entries of :attr:`params`, the columns of ``dpixel_dparams``."""
         n = len(self.params)
         return next(names for names in self._NAME_SETS if len(names) == n)
+
+    def with_params(self, params: ArrayLike):
+        """A model of the same kind and image size with other :attr:`params` (same length)."""
+        return type(self).from_params(params, self.width, self.height)
 
     def save(self, path) -> None:
         """Write the model as a camera file (JSON header only: ``params`` by name).
