@@ -45,33 +45,11 @@ def _pending_record(resolved: dict[str, Any]) -> dict[str, Any]:
     return rec
 
 
-class _Progress:
-    """tqdm over the cameras when installed, else one line per camera; silent when disabled."""
+def _progress_bar(total: int, done: int, enabled: bool):
+    from tqdm import tqdm
 
-    def __init__(self, total: int, done: int, enabled: bool):
-        self.bar, self.enabled, self.total, self.done, self.failed = None, enabled, total, done, 0
-        if enabled:
-            try:
-                from tqdm import tqdm
-
-                self.bar = tqdm(total=total, initial=done, desc="cameras", unit="cam", file=sys.stderr,
-                                dynamic_ncols=True)
-            except ImportError:
-                pass
-
-    def update(self, rec: dict[str, Any]) -> None:
-        self.done += 1
-        self.failed += rec["status"] != "ok"
-        if self.bar is not None:
-            self.bar.set_postfix_str(f"{rec['camera_id']} {rec['status']}, {self.failed} failed", refresh=False)
-            self.bar.update(1)
-        elif self.enabled:
-            print(f"[{self.done}/{self.total}] {rec['camera_id']}: {rec['status']} ({rec['time_s']:.1f} s)"
-                  + (f": {rec['reason']}" if rec["reason"] else ""), file=sys.stderr, flush=True)
-
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
+    return tqdm(total=total, initial=done, desc="cameras", unit="cam", file=sys.stderr, dynamic_ncols=True,
+                disable=not enabled)
 
 
 @contextlib.contextmanager
@@ -187,7 +165,8 @@ def calibrate_fleet(jobs: str | os.PathLike[str] | Iterable[FleetJob | Mapping[s
     def ordered() -> list[dict[str, Any]]:
         return [records.get(j.camera_id) or _pending_record(j.resolved()) for j in jobs]
 
-    bar = _Progress(len(jobs), len(jobs) - len(todo), progress)
+    bar = _progress_bar(len(jobs), len(jobs) - len(todo), progress)
+    n_failed = [0]
     last_write = [0.0]
 
     def finish(p: _Pending, result: dict | None, reason: str) -> None:
@@ -200,7 +179,9 @@ def calibrate_fleet(jobs: str | os.PathLike[str] | Iterable[FleetJob | Mapping[s
             except (OSError, ValueError) as exc:
                 rec = dict(rec, status="failed", reason=f"cannot write the output folder: {exc}")
         records[p.job.camera_id] = rec
-        bar.update(rec)
+        n_failed[0] += rec["status"] != "ok"
+        bar.set_postfix_str(f"{p.job.camera_id} {rec['status']}, {n_failed[0]} failed", refresh=False)
+        bar.update(1)
         if callback is not None:
             callback(rec)
         now = time.monotonic()

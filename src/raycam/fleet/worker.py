@@ -13,6 +13,7 @@ import io
 import json
 import math
 import os
+import shutil
 import socket
 import sys
 import tempfile
@@ -86,17 +87,19 @@ def _corners(job: dict[str, Any], data: bytes, tmp: Path) -> dict[str, Any]:
     """``raycam.calibrate_corners`` on the corners file, its results into ``tmp``."""
     import raycam
 
+    from ..io.corners import load_corners
+
     calibrate_corners = getattr(raycam, "calibrate_corners", None)
     if calibrate_corners is None:
         return {"status": "failed", "reason": "calibrate_corners not available"}
-    try:
-        from ..io.corners import load_corners
-    except ImportError:
-        return {"status": "failed", "reason": "raycam.io.corners not available"}
-    src = tmp / "corners.json"
+    src = tmp / "input" / Path(job["corners"]).name  # errors name the file, not a temporary name
+    src.parent.mkdir()
     src.write_bytes(data)
-    corner_set = load_corners(src)
-    src.unlink()
+    try:
+        corner_set = load_corners(src)
+    except ValueError as exc:
+        raise ValueError(str(exc).replace(str(src), job["corners"])) from None
+    shutil.rmtree(src.parent)
     cal = calibrate_corners(corner_set, model=job["model"])
     ok = bool(getattr(cal, "success", False))
     warnings = ";".join(getattr(cal, "warnings", ()) or ())

@@ -1,0 +1,198 @@
+"""The fleet without Dask (workers=0): corners jobs, failures as rows, resume rules, the command."""
+
+from __future__ import annotations
+
+import json
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+import raycam
+from raycam.capture.observations import CornerSet
+from raycam.cli import main
+from raycam.fleet import FleetJob, calibrate_fleet, read_fleet_csv, records_of
+from raycam.io.corners import save_corners
+
+
+def _run(jobs, out, **kw):
+    kw.setdefault("figure", False)
+    return records_of(calibrate_fleet(jobs, out=out, workers=0, progress=False, **kw))
+
+
+@pytest.fixture
+def corners_file(tmp_path, rng):
+    grid = np.stack(np.meshgrid(np.arange(4.0), np.arange(3.0)), -1).reshape(-1, 2) * 30.0
+    points = np.c_[grid, np.zeros(len(grid))]
+    pixels = [grid + 100 + rng.normal(size=2) for _ in range(3)]
+    path = tmp_path / "lab7.json"
+    save_corners(path, CornerSet.from_arrays(pixels, [points] * 3, (640, 480)))
+    return path
+
+
+@pytest.fixture
+def no_calibrate_corners(monkeypatch):
+    monkeypatch.setattr(raycam, "_LAZY", {k: v for k, v in raycam._LAZY.items() if k != "calibrate_corners"})
+    monkeypatch.delattr(raycam, "calibrate_corners", raising=False)
+
+
+class _FakeCamera:
+    def save(self, path):
+        with open(path, "w") as f:
+            f.write('{"fake": true}')
+
+
+def _fake_calibrate_corners(calls):
+    def calibrate_corners(corner_set, *, model):
+        calls.append((len(corner_set.views), model))
+        return SimpleNamespace(success=True, model="opencv8", warnings=("FEW_VIEWS",), heldout_rms_px=0.25,
+                               camera=_FakeCamera())
+    return calibrate_corners
+
+
+class TestCornersJobs:
+    def test_without_calibrate_corners_the_row_fails_with_the_reason(self, tmp_path, corners_file,
+                                                                     no_calibrate_corners):
+        recs = _run([FleetJob("lab7", corners=str(corners_file))], tmp_path / "out")
+        assert recs[0]["status"] == "failed" and recs[0]["reason"] == "calibrate_corners not available"
+        assert read_fleet_csv(tmp_path / "out" / "fleet.csv")[0]["reason"] == "calibrate_corners not available"
+
+    def test_calls_calibrate_corners_with_the_file_and_model(self, tmp_path, corners_file, monkeypatch):
+        calls = []
+        monkeypatch.setattr(raycam, "calibrate_corners", _fake_calibrate_corners(calls), raising=False)
+        recs = _run([FleetJob("lab7", corners=str(corners_file), model="kannala-brandt")], tmp_path / "out")
+        assert calls == [(3, "kannala-brandt")]
+        r = recs[0]
+        assert (r["status"], r["model"], r["heldout_error"], r["heldout_unit"], r["warnings"]) == \
+            ("ok", "opencv8", 0.25, "px", "FEW_VIEWS")
+        folder = tmp_path / "out" / "cameras" / "lab7"
+        assert sorted(p.name for p in folder.iterdir()) == ["camera.json", "log.txt", "result.json"]
+        # the same content under another path is the same camera: reused
+        moved = tmp_path / "moved.json"
+        moved.write_bytes(corners_file.read_bytes())
+        again = _run([FleetJob("lab7", corners=str(moved), model="kannala-brandt")], tmp_path / "out")
+        assert again[0]["reused"] and calls == [(3, "kannala-brandt")]
+
+    @pytest.mark.parametrize("result, reason", [
+        (SimpleNamespace(success=False, status="TOO_FEW_VIEWS", diagnosis="3 views, need 4"),
+         "TOO_FEW_VIEWS: 3 views, need 4"),
+        (RuntimeError("boom"), "RuntimeError: boom"),
+    ])
+    def test_a_failing_camera_is_a_row_not_a_failed_run(self, tmp_path, corners_file, monkeypatch, result, reason):
+        def calibrate_corners(corner_set, *, model):
+            if isinstance(result, Exception):
+                print("about to fail")
+                raise result
+            return result
+
+        monkeypatch.setattr(raycam, "calibrate_corners", calibrate_corners, raising=False)
+        recs = _run([FleetJob("lab7", corners=str(corners_file)), FleetJob("pin", device="pinhole", images=5, step=24,
+                                                                            model="central")], tmp_path / "out")
+        assert [r["status"] for r in recs] == ["failed", "ok"]
+        assert recs[0]["reason"] == reason
+        folder = tmp_path / "out" / "cameras" / "lab7"
+        assert json.loads((folder / "result.json").read_text())["record"]["reason"] == reason
+        assert recs[1]["model"] == "central" and math.isnan(recs[1]["heldout_error"])  # one model: no held-out
+
+    def test_bad_corners_file_names_the_manifest_path(self, tmp_path, monkeypatch):
+        monkeypatch.setattr(raycam, "calibrate_corners", _fake_calibrate_corners([]), raising=False)
+        bad = tmp_path / "bad.json"
+        bad.write_text("{nope")
+        recs = _run([FleetJob("lab7", corners=str(bad))], tmp_path / "out")
+        assert recs[0]["status"] == "failed"
+        assert recs[0]["reason"].startswith(f"ValueError: load_corners: {bad} is not valid JSON")
+
+    def test_unreadable_corners_file_is_retried_next_run(self, tmp_path, corners_file, monkeypatch):
+        calls = []
+        monkeypatch.setattr(raycam, "calibrate_corners", _fake_calibrate_corners(calls), raising=False)
+        missing = tmp_path / "later.json"
+        recs = _run([FleetJob("lab7", corners=str(missing))], tmp_path / "out")
+        assert recs[0]["status"] == "failed" and "cannot read the corners file" in recs[0]["reason"]
+        assert not (tmp_path / "out" / "cameras" / "lab7").exists()  # nothing to resume from
+        missing.write_bytes(corners_file.read_bytes())
+        assert _run([FleetJob("lab7", corners=str(missing))], tmp_path / "out")[0]["status"] == "ok"
+
+
+class TestResume:
+    def test_failed_cameras_are_kept_unless_retried(self, tmp_path, corners_file, no_calibrate_corners):
+        jobs = [FleetJob("lab7", corners=str(corners_file))]
+        _run(jobs, tmp_path / "out")
+        seen = []
+        assert _run(jobs, tmp_path / "out", callback=seen.append)[0]["reused"] and not seen
+        recs = _run(jobs, tmp_path / "out", callback=seen.append, retry_failed=True)
+        assert not recs[0]["reused"] and len(seen) == 1
+
+    def test_leftovers_of_a_crash_are_removed(self, tmp_path, no_calibrate_corners, corners_file):
+        stale = tmp_path / "out" / "cameras" / ".lab7.abc123.tmp"
+        stale.mkdir(parents=True)
+        (stale / "half.json").write_text("{")
+        _run([FleetJob("lab7", corners=str(corners_file))], tmp_path / "out")
+        assert sorted(p.name for p in (tmp_path / "out" / "cameras").iterdir()) == ["lab7"]
+
+    @pytest.mark.parametrize("damage", ["result", "missing", "format"])
+    def test_an_invalid_folder_is_computed_again(self, tmp_path, corners_file, no_calibrate_corners, damage):
+        jobs = [FleetJob("lab7", corners=str(corners_file))]
+        _run(jobs, tmp_path / "out")
+        folder = tmp_path / "out" / "cameras" / "lab7"
+        if damage == "result":
+            (folder / "result.json").write_text("{")
+        elif damage == "missing":
+            (folder / "log.txt").unlink()
+        else:
+            meta = json.loads((folder / "result.json").read_text())
+            meta["version"] = 2
+            (folder / "result.json").write_text(json.dumps(meta))
+        assert not _run(jobs, tmp_path / "out")[0]["reused"]
+
+
+class TestArguments:
+    @pytest.mark.parametrize("kwargs, match", [
+        ({"client": object(), "scheduler": "tcp://127.0.0.1:1"}, "client or scheduler, not both"),
+        ({"workers": -1}, "workers must be a non-negative integer"),
+        ({"workers": 0, "scheduler": "tcp://127.0.0.1:1"}, "workers=0 runs in this process"),
+    ])
+    def test_exceptions(self, tmp_path, kwargs, match):
+        with pytest.raises(ValueError, match=match):
+            calibrate_fleet([FleetJob("a", device="pinhole")], out=tmp_path, **kwargs)
+        with pytest.raises(ValueError, match="no jobs"):
+            calibrate_fleet([], out=tmp_path)
+
+
+class TestCommand:
+    def test_manifest_to_fleet_csv_summary_and_figure(self, tmp_path, capsys, corners_file, no_calibrate_corners):
+        manifest = tmp_path / "fleet.csv"
+        manifest.write_text(f"camera_id,device,corners,images,step,seed\npin,pinhole,,5,24,1\nfish,fisheye,,5,24,2\n"
+                            f"lab7,,{corners_file.name},,,\n")
+        out = tmp_path / "res"
+        assert main(["calibrate-fleet", str(manifest), "--out", str(out), "--workers", "0", "--quiet"]) == 0
+        text = capsys.readouterr().out
+        assert "3 cameras: 2 ok, 1 failed; 0 reused" in text and "central" in text
+        assert "lab7                 calibrate_corners not available" in text
+        rows = read_fleet_csv(out / "fleet.csv")
+        assert [(r["camera_id"], r["status"]) for r in rows] == [("pin", "ok"), ("fish", "ok"), ("lab7", "failed")]
+        assert (out / "fleet.csv").read_text().startswith("# generated by raycam ")
+        assert (out / "fleet_heldout.png").stat().st_size > 5000
+        report = json.loads((out / "cameras" / "pin" / "report.json").read_text())
+        assert "calibrate --device pinhole --images 5 --step 24" in report["generated_by"]  # the route, as a command
+        assert main(["calibrate-fleet", str(manifest), "--out", str(out), "--workers", "0", "--quiet"]) == 0
+        assert "3 reused from a previous run, 0 computed now" in capsys.readouterr().out
+
+    def test_user_errors_exit_2(self, tmp_path, capsys):
+        bad = tmp_path / "m.csv"
+        bad.write_text("camera_id,device\na,nope\n")
+        assert main(["calibrate-fleet", str(bad), "--out", str(tmp_path / "o")]) == 2
+        assert "device must be one of" in capsys.readouterr().err
+        assert main(["calibrate-fleet", str(tmp_path / "none.csv"), "--out", str(tmp_path / "o")]) == 2
+        assert main(["calibrate-fleet", str(bad), "--out", str(tmp_path / "o"), "--workers", "-1"]) == 2
+        assert "--workers must be >= 0" in capsys.readouterr().err
+        assert main(["calibrate-fleet", str(bad), "--out", str(tmp_path / "o"), "--workers", "2",
+                     "--scheduler", "tcp://127.0.0.1:1"]) == 2
+        assert "does not go with --scheduler" in capsys.readouterr().err
+
+    def test_all_failed_exits_1(self, tmp_path, corners_file, no_calibrate_corners, capsys):
+        manifest = tmp_path / "m.json"
+        manifest.write_text(json.dumps([{"camera_id": "lab7", "corners": str(corners_file)}]))
+        assert main(["calibrate-fleet", str(manifest), "--out", str(tmp_path / "o"), "--workers", "0", "--quiet",
+                     "--no-figure"]) == 1
+        assert not (tmp_path / "o" / "fleet_heldout.png").exists()
