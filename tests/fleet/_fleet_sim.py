@@ -29,3 +29,14 @@ def kabsch_angles_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def comparable(records) -> list[dict]:
     """Records without what depends on where and when they ran."""
     return [{k: v for k, v in r.items() if k not in ("time_s", "worker", "reused")} for r in records]
+
+
+def run_job_or_die(job, corners=None):
+    """:func:`raycam.fleet.run_job`, except that a camera named ``doomed*`` kills its worker process."""
+    import os
+
+    from raycam.fleet import run_job
+
+    if job["camera_id"].startswith("doomed"):
+        os._exit(13)
+    return run_job(job, corners)

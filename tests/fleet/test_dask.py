@@ -20,14 +20,19 @@ from raycam.models import GenericCamera  # noqa: E402
 from _fleet_sim import FLEET, comparable, fleet_jobs, kabsch_angles_deg  # noqa: E402
 
 
-def _local_cluster():
-    return distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None)
-
-
 @pytest.fixture(scope="module")
 def cluster():
-    with _local_cluster() as c, distributed.Client(c) as client:
+    """One 2-worker LocalCluster (processes, one thread each) for the module; the tests that kill
+    workers leave it with 2 workers again (the nannies restart them)."""
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as c, \
+            distributed.Client(c) as client:
         yield c, client
+
+
+def _set_allowed_failures(n, dask_scheduler=None):
+    before = dask_scheduler.allowed_failures
+    dask_scheduler.allowed_failures = n
+    return before
 
 
 @pytest.fixture(scope="module")
@@ -96,24 +101,26 @@ def test_rerun_recomputes_nothing(fleet_run, cluster):
     assert [r["camera_id"] for r in fourth if not r["reused"]] == ["pin1"]
 
 
-def test_killed_worker_gives_the_single_process_result(tmp_path):
+def test_killed_worker_gives_the_single_process_result(tmp_path, cluster):
     names = ("pin2", "fish1", "xslit2", "rig1", "fnc1")
     single = records_of(calibrate_fleet(fleet_jobs(names), out=tmp_path / "single", workers=0, progress=False,
                                         figure=False))
+    local, client = cluster
+    client.wait_for_workers(2)
     killed = []
-    with _local_cluster() as cluster, distributed.Client(cluster) as client:
-        def kill_a_busy_worker(_record):
-            if killed:
-                return
-            busy = [addr for addr, keys in client.processing().items() if keys]
-            if not busy:
-                return
-            nanny = next(n for n in cluster.workers.values() if n.worker_address == busy[0])
-            os.kill(nanny.pid, signal.SIGKILL)
-            killed.append(busy[0])
 
-        table = calibrate_fleet(fleet_jobs(names), client, out=tmp_path / "dask", progress=False, figure=False,
-                                callback=kill_a_busy_worker)
+    def kill_a_busy_worker(_record):
+        if killed:
+            return
+        busy = [addr for addr, keys in client.processing().items() if keys]
+        if not busy:
+            return
+        nanny = next(n for n in local.workers.values() if n.worker_address == busy[0])
+        os.kill(nanny.pid, signal.SIGKILL)  # the nanny starts a new worker process
+        killed.append(busy[0])
+
+    table = calibrate_fleet(fleet_jobs(names), client, out=tmp_path / "dask", progress=False, figure=False,
+                            callback=kill_a_busy_worker)
     assert killed, "no worker was busy when the first camera finished"
     records = records_of(table)
     assert all(r["status"] == "ok" for r in records), [r["reason"] for r in records]
@@ -126,3 +133,25 @@ def test_killed_worker_gives_the_single_process_result(tmp_path):
         rb = json.loads((tmp_path / "dask" / "cameras" / cid / "report.json").read_text())
         assert json.dumps(ra["models"], sort_keys=True) == json.dumps(rb["models"], sort_keys=True)
     assert not any(math.isnan(r["heldout_error"]) for r in records)
+
+
+def test_a_camera_that_kills_its_workers_is_a_failed_row(tmp_path, monkeypatch, cluster):
+    import cloudpickle
+
+    import _fleet_sim
+    from raycam.fleet import runner
+
+    cloudpickle.register_pickle_by_value(_fleet_sim)  # the workers cannot import the tests
+    monkeypatch.setattr(runner, "run_job", _fleet_sim.run_job_or_die)
+    jobs = [{"camera_id": "doomed", "device": "pinhole"}] + fleet_jobs(("pin2",))
+    client = cluster[1]
+    client.wait_for_workers(2)
+    before = client.run_on_scheduler(_set_allowed_failures, 0)  # the first death is final
+    try:
+        recs = records_of(calibrate_fleet(jobs, client, out=tmp_path, progress=False, figure=False))
+    finally:
+        client.run_on_scheduler(_set_allowed_failures, before)
+    assert recs[0]["status"] == "failed" and recs[0]["reason"].startswith("worker lost: KilledWorker"), recs[0]
+    assert recs[1]["status"] == "ok"
+    assert not (tmp_path / "cameras" / "doomed").exists()  # nothing stored: the next run tries it again
+    assert read_fleet_csv(tmp_path / "fleet.csv")[0]["reason"] == recs[0]["reason"]
