@@ -155,3 +155,17 @@ def test_a_camera_that_kills_its_workers_is_a_failed_row(tmp_path, monkeypatch, 
     assert recs[1]["status"] == "ok"
     assert not (tmp_path / "cameras" / "doomed").exists()  # nothing stored: the next run tries it again
     assert read_fleet_csv(tmp_path / "fleet.csv")[0]["reason"] == recs[0]["reason"]
+
+
+def test_no_scheduler_at_the_address_is_a_user_error(tmp_path, capsys):
+    import dask
+
+    from raycam.cli import main
+
+    manifest = tmp_path / "m.csv"
+    manifest.write_text("camera_id,device\na,pinhole\n")
+    with dask.config.set({"distributed.comm.timeouts.connect": "1s"}):
+        assert main(["calibrate-fleet", str(manifest), "--out", str(tmp_path / "o"), "--quiet",
+                     "--scheduler", "tcp://127.0.0.1:9"]) == 2
+    assert "raycam calibrate-fleet: error:" in capsys.readouterr().err
+    assert [r["status"] for r in read_fleet_csv(tmp_path / "o" / "fleet.csv")] == ["pending"]

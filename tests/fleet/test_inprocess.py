@@ -150,7 +150,8 @@ class TestArguments:
     @pytest.mark.parametrize("kwargs, match", [
         ({"client": object(), "scheduler": "tcp://127.0.0.1:1"}, "client or scheduler, not both"),
         ({"workers": -1}, "workers must be a non-negative integer"),
-        ({"workers": 0, "scheduler": "tcp://127.0.0.1:1"}, "workers=0 runs in this process"),
+        ({"workers": 0, "scheduler": "tcp://127.0.0.1:1"}, "workers sizes a local cluster"),
+        ({"workers": 2, "client": object()}, "workers sizes a local cluster"),
     ])
     def test_exceptions(self, tmp_path, kwargs, match):
         with pytest.raises(ValueError, match=match):

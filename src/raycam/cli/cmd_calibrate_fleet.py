@@ -58,7 +58,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         table = calibrate_fleet(jobs, out=args.out, scheduler=args.scheduler, workers=args.workers,
                                 retry_failed=args.retry_failed, progress=not args.quiet, figure=not args.no_figure)
-    except ImportError as exc:
+    except (ImportError, OSError) as exc:  # no dask; no scheduler at that address; an unwritable --out
         print(f"raycam {NAME}: error: {exc}", file=sys.stderr)
         return 2
     records = records_of(table)

@@ -138,8 +138,9 @@ def calibrate_fleet(jobs: str | os.PathLike[str] | Iterable[FleetJob | Mapping[s
         raise ValueError(f"{fn}: give client or scheduler, not both")
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 0):
         raise ValueError(f"{fn}: workers must be a non-negative integer or None, got {workers!r}")
-    if workers == 0 and (client is not None or scheduler is not None):
-        raise ValueError(f"{fn}: workers=0 runs in this process; it does not go with client or scheduler")
+    if workers is not None and (client is not None or scheduler is not None):
+        raise ValueError(f"{fn}: workers sizes a local cluster (0: this process); it does not go with client or "
+                         "scheduler")
     out = Path(out)
     (out / "cameras").mkdir(parents=True, exist_ok=True)
     remove_stale(out)
