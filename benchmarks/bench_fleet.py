@@ -55,6 +55,10 @@ def _rss_mb() -> float:
         return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
 
 
+def _cpu_s() -> float:
+    return time.process_time()
+
+
 def _comparable(records):
     return [{k: v for k, v in r.items() if k not in ("time_s", "worker", "reused")} for r in records]
 
@@ -79,53 +83,65 @@ def main(argv: list[str] | None = None) -> int:
     jobs = _jobs(args.cameras, args.images, args.step)
     root = Path(tempfile.mkdtemp(prefix="bench-fleet-"))
     load_before = os.getloadavg()
-    results, reference = {}, None
+    modes = {"in-process": 0, "dask 1 worker": 1, "dask 2 workers": 2}
+    runs = {m: {"wall": [], "compute": [], "cpu": []} for m in modes}
+    clusters, startup, base, reference, same = {}, {}, {}, None, {m: True for m in modes}
     try:
-        for mode, n_workers in (("in-process", 0), ("dask 1 worker", 1), ("dask 2 workers", 2)):
-            walls, computes, startup, rerun, mem, same = [], [], None, None, {}, True
-            cluster = client = None
-            try:
-                if n_workers:
-                    t0 = time.perf_counter()
-                    cluster = distributed.LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                                                       dashboard_address=None)
-                    client = distributed.Client(cluster)
-                    client.run(_warm)
-                    startup = time.perf_counter() - t0
-                    base = client.run(_rss_mb)
-                for rep in range(args.repeats):
-                    out = root / f"{n_workers}w-{rep}"
-                    t0 = time.perf_counter()
-                    recs = records_of(calibrate_fleet(jobs, client, out=out, workers=0 if not n_workers else None,
-                                                      progress=False, figure=False))
-                    walls.append(time.perf_counter() - t0)
-                    computes.append(float(sum(r["time_s"] for r in recs)))
-                    assert all(r["status"] == "ok" for r in recs), [r["reason"] for r in recs if r["status"] != "ok"]
-                    if reference is None:
-                        reference = _comparable(recs)
-                    same = same and _comparable(recs) == reference
+        for mode, n in modes.items():  # every cluster up front: idle workers cost no CPU
+            if n:
                 t0 = time.perf_counter()
-                calibrate_fleet(jobs, client, out=out, workers=0 if not n_workers else None, progress=False,
-                                figure=False)
-                rerun = time.perf_counter() - t0
-                if n_workers:
-                    peak = client.run(_peak_rss_mb)
-                    mem = {"worker_rss_after_imports_mb": float(np.median(list(base.values()))),
-                           "worker_peak_rss_mb": float(max(peak.values()))}
-                else:
-                    mem = {"process_peak_rss_mb": _peak_rss_mb()}
-            finally:
-                if client is not None:
-                    client.close()
-                    cluster.close()
-            q1, wall, q3 = np.percentile(walls, [25, 50, 75])
-            compute = float(np.median(computes))
-            per_worker = compute / max(n_workers, 1)
-            results[mode] = {"workers": n_workers, "wall_s": float(wall), "wall_iqr_s": float(q3 - q1),
-                             "compute_s": compute, "overhead_per_camera_ms": 1e3 * (wall - per_worker) / args.cameras,
-                             "startup_s": startup, "rerun_all_reused_s": rerun, "same_records_as_in_process": same,
-                             **mem}
+                cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                                   dashboard_address=None)
+                clusters[mode] = (cluster, distributed.Client(cluster))
+                clusters[mode][1].run(_warm)
+                startup[mode] = time.perf_counter() - t0
+                base[mode] = clusters[mode][1].run(_rss_mb)
+
+        def cpu_seconds(mode):
+            if mode not in clusters:
+                return time.process_time()
+            return sum(clusters[mode][1].run(_cpu_s).values())
+
+        def run(mode, out):
+            client = clusters[mode][1] if mode in clusters else None
+            return records_of(calibrate_fleet(jobs, client, out=out, workers=None if client else 0, progress=False,
+                                              figure=False))
+
+        for rep in range(args.repeats):  # the modes interleaved, so that a change of load hits them alike
+            order = list(modes)[rep % 3:] + list(modes)[:rep % 3]
+            for mode in order:
+                out = root / f"{modes[mode]}w-{rep}"
+                c0, t0 = cpu_seconds(mode), time.perf_counter()
+                recs = run(mode, out)
+                runs[mode]["wall"].append(time.perf_counter() - t0)
+                runs[mode]["cpu"].append(cpu_seconds(mode) - c0)
+                runs[mode]["compute"].append(float(sum(r["time_s"] for r in recs)))
+                assert all(r["status"] == "ok" for r in recs), [r["reason"] for r in recs if r["status"] != "ok"]
+                if reference is None:
+                    reference = _comparable(recs)
+                same[mode] = same[mode] and _comparable(recs) == reference
+        results = {}
+        for mode, n in modes.items():
+            t0 = time.perf_counter()
+            run(mode, root / f"{n}w-0")
+            rerun = time.perf_counter() - t0
+            if n:
+                peak = clusters[mode][1].run(_peak_rss_mb)
+                mem = {"worker_rss_after_imports_mb": float(np.median(list(base[mode].values()))),
+                       "worker_peak_rss_mb": float(max(peak.values()))}
+            else:
+                mem = {"process_peak_rss_mb": _peak_rss_mb()}
+            q1, wall, q3 = np.percentile(runs[mode]["wall"], [25, 50, 75])
+            compute = float(np.median(runs[mode]["compute"]))
+            results[mode] = {"workers": n, "wall_s": float(wall), "wall_iqr_s": float(q3 - q1), "compute_s": compute,
+                             "overhead_per_camera_ms": 1e3 * (wall - compute / max(n, 1)) / args.cameras,
+                             "cores_used": float(np.median(np.array(runs[mode]["cpu"]) / np.array(runs[mode]["wall"]))),
+                             "startup_s": startup.get(mode), "rerun_all_reused_s": rerun,
+                             "same_records_as_in_process": same[mode], **mem}
     finally:
+        for cluster, client in clusters.values():
+            client.close()
+            cluster.close()
         shutil.rmtree(root, ignore_errors=True)
     one = results["dask 1 worker"]["wall_s"]
     for r in results.values():
@@ -136,13 +152,13 @@ def main(argv: list[str] | None = None) -> int:
           f"model selection), {args.repeats} repeats; load average {load_before[0]:.1f} before, "
           f"{load_after[0]:.1f} after\n")
     print("| mode | wall (s) median / IQR | cameras' compute (s) | speed-up vs 1 worker | overhead per camera (ms) "
-          "| cluster start + warm-up (s) | re-run, all reused (s) | peak RSS (MB) | same records |")
-    print("|---|---|---|---|---|---|---|---|---|")
+          "| cores used | cluster start + warm-up (s) | re-run, all reused (s) | peak RSS (MB) | same records |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for mode, r in results.items():
         peak = r.get("worker_peak_rss_mb", r.get("process_peak_rss_mb"))
         start = "-" if r["startup_s"] is None else f"{r['startup_s']:.1f}"
         print(f"| {mode} | {r['wall_s']:.1f} / {r['wall_iqr_s']:.1f} | {r['compute_s']:.1f} | "
-              f"{r['speedup_vs_1_worker']:.2f}x | {r['overhead_per_camera_ms']:.0f} | {start} | "
+              f"{r['speedup_vs_1_worker']:.2f}x | {r['overhead_per_camera_ms']:.0f} | {r['cores_used']:.2f} | {start} | "
               f"{r['rerun_all_reused_s']:.2f} | {peak:.0f} | {'yes' if r['same_records_as_in_process'] else 'NO'} |")
     write_json(args.json, {"meta": run_metadata(), "load_average": [load_before, load_after], "args": {**vars(args), "json": str(args.json)},
                            "results": results})
