@@ -197,3 +197,20 @@ class TestCommand:
         assert main(["calibrate-fleet", str(manifest), "--out", str(tmp_path / "o"), "--workers", "0", "--quiet",
                      "--no-figure"]) == 1
         assert not (tmp_path / "o" / "fleet_heldout.png").exists()
+
+
+def test_histogram_one_panel_per_unit(tmp_path):
+    pytest.importorskip("matplotlib")
+    from raycam.viz.fleet import heldout_histogram
+
+    def rec(status, model, err, unit):
+        return {"status": status, "model": model, "heldout_error": err, "heldout_unit": unit}
+
+    recs = [rec("ok", "central", 0.1, "%scene"), rec("ok", "noncentral", 0.3, "%scene"), rec("ok", "opencv8", 0.4, "px"),
+            rec("ok", "central", math.inf, "%scene"), rec("ok", "central", math.nan, ""), rec("failed", "", math.nan, "")]
+    path = heldout_histogram(recs, tmp_path / "h.png")
+    import matplotlib.image
+
+    img = matplotlib.image.imread(path)
+    assert img.shape[1] > 1.8 * img.shape[0]  # two panels side by side
+    assert heldout_histogram(recs[-2:], tmp_path / "none.png").stat().st_size > 1000  # no error to draw: says so

@@ -27,10 +27,10 @@ def heldout_histogram(records: list[dict[str, Any]], path: str | Path) -> Path:
     """
     plt = _pyplot()
     ok = [r for r in records if r["status"] == "ok"]
-    units = sorted({r["heldout_unit"] for r in ok if not math.isnan(r["heldout_error"])}) or ["%scene"]
+    units = sorted({r["heldout_unit"] for r in ok if math.isfinite(r["heldout_error"])}) or ["%scene"]
     fig, axes = plt.subplots(1, len(units), figsize=(6.4 * len(units), 4.2), dpi=110, squeeze=False)
     for ax, unit in zip(axes[0], units):
-        rs = [r for r in ok if r["heldout_unit"] == unit and not math.isnan(r["heldout_error"])]
+        rs = [r for r in ok if r["heldout_unit"] == unit and math.isfinite(r["heldout_error"])]
         models = sorted({r["model"] for r in rs})
         values = [np.array([r["heldout_error"] for r in rs if r["model"] == m]) for m in models]
         if rs:
