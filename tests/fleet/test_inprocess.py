@@ -78,6 +78,7 @@ class TestCornersJobs:
         (SimpleNamespace(success=False, status="TOO_FEW_VIEWS", diagnosis="3 views, need 4"),
          "TOO_FEW_VIEWS: 3 views, need 4"),
         (RuntimeError("boom"), "RuntimeError: boom"),
+        (RuntimeError("two\nlines, \"quoted\""), 'RuntimeError: two lines, "quoted"'),
     ])
     def test_a_failing_camera_is_a_row_not_a_failed_run(self, tmp_path, corners_file, monkeypatch, result, reason):
         def calibrate_corners(corner_set, *, model):
@@ -93,6 +94,7 @@ class TestCornersJobs:
         assert recs[0]["reason"] == reason
         folder = tmp_path / "out" / "cameras" / "lab7"
         assert json.loads((folder / "result.json").read_text())["record"]["reason"] == reason
+        assert read_fleet_csv(tmp_path / "out" / "fleet.csv")[0]["reason"] == reason
         assert recs[1]["model"] == "central" and math.isnan(recs[1]["heldout_error"])  # one model: no held-out
 
     def test_bad_corners_file_names_the_manifest_path(self, tmp_path, monkeypatch):

@@ -111,9 +111,11 @@ def write_fleet_csv(path: Path, records: list[dict[str, Any]]) -> Path:
 
 def read_fleet_csv(path: str | Path) -> list[dict[str, Any]]:
     """The records of a ``fleet.csv`` (numbers as float, NaN where empty; ``reused`` as bool)."""
-    lines = [ln for ln in Path(path).read_text().splitlines() if not ln.startswith("#")]
+    text = Path(path).read_text()
+    if text.startswith("#"):
+        text = text.split("\n", 1)[1] if "\n" in text else ""
     rows = []
-    for row in csv.DictReader(lines):
+    for row in csv.DictReader(io.StringIO(text)):
         r: dict[str, Any] = dict(row)
         for k in _FLOATS:
             r[k] = float(r[k]) if r[k] else math.nan

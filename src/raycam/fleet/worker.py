@@ -147,4 +147,5 @@ def run_job(job: dict[str, Any], corners: bytes | None = None) -> dict[str, Any]
     files["log.txt"] = log.getvalue().encode()
     record = failed_record(job, "", time_s=time.perf_counter() - t0, worker=_where())
     record.update(res)
+    record["reason"] = " ".join(record["reason"].split())  # one line per camera in fleet.csv
     return {"record": record, "files": files}
