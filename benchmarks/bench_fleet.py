@@ -4,7 +4,9 @@ Reports per mode the wall time of ``calibrate_fleet`` (median and IQR over repea
 fresh output folder, the cluster started and warmed once before), the sum of the cameras' own
 compute times, the speed-up against 1 worker, the overhead per camera (wall time minus the
 compute time per worker, divided by the cameras: scheduling, transfer and the client's
-atomic writes), the cluster's start-up, a re-run that reuses every camera, the peak memory of a
+atomic writes), the CPU seconds spent by the process(es) that compute and the cores they got
+(CPU seconds / wall time: on a shared machine the speed-up is bounded by it), the cluster's
+start-up, a re-run that reuses every camera, the peak memory of a
 worker, and whether every mode gives the same records as the in-process run.
 
 Usage:  PYTHONPATH=src python benchmarks/bench_fleet.py [--json PATH] [--repeats 3] [--quick]
@@ -135,6 +137,7 @@ def main(argv: list[str] | None = None) -> int:
             compute = float(np.median(runs[mode]["compute"]))
             results[mode] = {"workers": n, "wall_s": float(wall), "wall_iqr_s": float(q3 - q1), "compute_s": compute,
                              "overhead_per_camera_ms": 1e3 * (wall - compute / max(n, 1)) / args.cameras,
+                             "cpu_s": float(np.median(runs[mode]["cpu"])),
                              "cores_used": float(np.median(np.array(runs[mode]["cpu"]) / np.array(runs[mode]["wall"]))),
                              "startup_s": startup.get(mode), "rerun_all_reused_s": rerun,
                              "same_records_as_in_process": same[mode], **mem}
@@ -152,13 +155,13 @@ def main(argv: list[str] | None = None) -> int:
           f"model selection), {args.repeats} repeats; load average {load_before[0]:.1f} before, "
           f"{load_after[0]:.1f} after\n")
     print("| mode | wall (s) median / IQR | cameras' compute (s) | speed-up vs 1 worker | overhead per camera (ms) "
-          "| cores used | cluster start + warm-up (s) | re-run, all reused (s) | peak RSS (MB) | same records |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+          "| CPU (s) | cores used | cluster start + warm-up (s) | re-run, all reused (s) | peak RSS (MB) | same records |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for mode, r in results.items():
         peak = r.get("worker_peak_rss_mb", r.get("process_peak_rss_mb"))
         start = "-" if r["startup_s"] is None else f"{r['startup_s']:.1f}"
         print(f"| {mode} | {r['wall_s']:.1f} / {r['wall_iqr_s']:.1f} | {r['compute_s']:.1f} | "
-              f"{r['speedup_vs_1_worker']:.2f}x | {r['overhead_per_camera_ms']:.0f} | {r['cores_used']:.2f} | {start} | "
+              f"{r['speedup_vs_1_worker']:.2f}x | {r['overhead_per_camera_ms']:.0f} | {r['cpu_s']:.1f} | {r['cores_used']:.2f} | {start} | "
               f"{r['rerun_all_reused_s']:.2f} | {peak:.0f} | {'yes' if r['same_records_as_in_process'] else 'NO'} |")
     write_json(args.json, {"meta": run_metadata(), "load_average": [load_before, load_after], "args": {**vars(args), "json": str(args.json)},
                            "results": results})
