@@ -80,6 +80,7 @@ def main(argv: list[str] | None = None) -> int:
     import distributed
 
     from raycam.fleet import calibrate_fleet, records_of
+    from raycam.fleet.runner import local_cluster
 
     _warm()
     jobs = _jobs(args.cameras, args.images, args.step)
@@ -92,8 +93,7 @@ def main(argv: list[str] | None = None) -> int:
         for mode, n in modes.items():  # every cluster up front: idle workers cost no CPU
             if n:
                 t0 = time.perf_counter()
-                cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                                   dashboard_address=None)
+                cluster = local_cluster(n)
                 clusters[mode] = (cluster, distributed.Client(cluster))
                 clusters[mode][1].run(_warm)
                 startup[mode] = time.perf_counter() - t0

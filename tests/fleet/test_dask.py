@@ -15,6 +15,7 @@ distributed = pytest.importorskip("distributed")
 
 from raycam import sim  # noqa: E402
 from raycam.fleet import calibrate_fleet, read_fleet_csv, records_of  # noqa: E402
+from raycam.fleet.runner import local_cluster  # noqa: E402
 from raycam.models import GenericCamera  # noqa: E402
 
 from _fleet_sim import FLEET, comparable, fleet_jobs, kabsch_angles_deg  # noqa: E402
@@ -24,8 +25,7 @@ from _fleet_sim import FLEET, comparable, fleet_jobs, kabsch_angles_deg  # noqa:
 def cluster():
     """One 2-worker LocalCluster (processes, one thread each) for the module; the tests that kill
     workers leave it with 2 workers again (the nannies restart them)."""
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as c, \
-            distributed.Client(c) as client:
+    with local_cluster(2) as c, distributed.Client(c) as client:
         yield c, client
 
 
@@ -169,3 +169,16 @@ def test_no_scheduler_at_the_address_is_a_user_error(tmp_path, capsys):
                      "--scheduler", "tcp://127.0.0.1:9"]) == 2
     assert "raycam calibrate-fleet: error:" in capsys.readouterr().err
     assert [r["status"] for r in read_fleet_csv(tmp_path / "o" / "fleet.csv")] == ["pending"]
+
+
+def test_the_command_starts_its_own_local_cluster(tmp_path, capsys):
+    from raycam.cli import main
+
+    manifest = tmp_path / "m.json"
+    manifest.write_text(json.dumps([{"camera_id": "pin", "device": "pinhole", "images": 5, "step": 24,
+                                     "model": "central"}]))
+    assert main(["calibrate-fleet", str(manifest), "--out", str(tmp_path / "o"), "--workers", "1", "--quiet",
+                 "--no-figure"]) == 0
+    assert "1 camera: 1 ok, 0 failed" in capsys.readouterr().out
+    (rec,) = read_fleet_csv(tmp_path / "o" / "fleet.csv")
+    assert rec["status"] == "ok" and rec["worker"].startswith("tcp://127.0.0.1:")

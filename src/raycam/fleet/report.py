@@ -31,7 +31,7 @@ def format_summary(table, *, elapsed_s: float | None = None) -> str:
     ok = [r for r in recs if r["status"] == "ok"]
     failed = [r for r in recs if r["status"] != "ok"]
     reused = sum(bool(r["reused"]) for r in recs)
-    head = (f"{len(recs)} cameras: {len(ok)} ok, {len(failed)} failed; {reused} reused from a previous run, "
+    head = (f"{len(recs)} camera{'s' if len(recs) != 1 else ''}: {len(ok)} ok, {len(failed)} failed; {reused} reused from a previous run, "
             f"{len(recs) - reused} computed now" + (f", in {elapsed_s:.1f} s" if elapsed_s is not None else ""))
     lines = [head, "", f"{'model':<14}{'unit':<8}{'cameras':>8}{'held-out error':>30}{'time (s)':>10}",
              f"{'':<14}{'':<8}{'':>8}{'median':>10}{'p90':>10}{'max':>10}{'median':>10}"]

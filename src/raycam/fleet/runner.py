@@ -23,7 +23,7 @@ from .jobs import FleetJob, as_jobs, load_manifest
 from .store import commit_camera, load_complete, remove_stale, write_fleet_csv
 from .worker import RECORD_FIELDS, failed_record, run_job
 
-__all__ = ["calibrate_fleet", "FLEET_CSV", "FLEET_FIGURE"]
+__all__ = ["calibrate_fleet", "local_cluster", "FLEET_CSV", "FLEET_FIGURE"]
 
 FLEET_CSV = "fleet.csv"
 FLEET_FIGURE = "fleet_heldout.png"
@@ -52,6 +52,15 @@ def _progress_bar(total: int, done: int, enabled: bool):
                 disable=not enabled)
 
 
+def local_cluster(n_workers: int):
+    """The ``LocalCluster`` the fleet starts: ``n_workers`` processes of one thread each, its
+    HTTP endpoint (health, metrics; the dashboard needs bokeh) on a free loopback port."""
+    from distributed import LocalCluster
+
+    return LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                        scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
+
+
 @contextlib.contextmanager
 def _connect(client, scheduler: str | None, workers: int | None, n_tasks: int) -> Iterator[Any]:
     """The given client, a client of ``scheduler``, or a LocalCluster (1 thread per worker)."""
@@ -59,7 +68,7 @@ def _connect(client, scheduler: str | None, workers: int | None, n_tasks: int) -
         yield client
         return
     try:
-        from distributed import Client, LocalCluster
+        from distributed import Client
     except ImportError as exc:
         raise ImportError('calibrate_fleet: running on Dask needs dask.distributed: pip install "raycam[fleet]" '
                           "(or workers=0 to run in this process)") from exc
@@ -68,8 +77,7 @@ def _connect(client, scheduler: str | None, workers: int | None, n_tasks: int) -
             yield c
         return
     n = workers if workers is not None else max(1, min(os.cpu_count() or 1, n_tasks))
-    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
-            Client(cluster) as c:
+    with local_cluster(n) as cluster, Client(cluster) as c:
         yield c
 
 
