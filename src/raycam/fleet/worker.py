@@ -52,7 +52,8 @@ def _simulated(job: dict[str, Any], tmp: Path, log: io.StringIO) -> dict[str, An
             "--noise-px", repr(job["noise_px"]), "--target", job["target"], "--seed", str(job["seed"]),
             "--model", job["model"], "--out", str(tmp), "--quiet", "--no-figure"]
     saved = sys.argv
-    sys.argv = ["raycam", *argv]  # the provenance of the files written names this command
+    # the files' provenance names this command, with the folder they end up in (not the temporary one)
+    sys.argv = ["raycam", *argv[:-3], "cameras/" + job["camera_id"], *argv[-2:]]
     try:
         rc = main(argv)
     finally:
