@@ -1,11 +1,12 @@
-"""Camera models: the generic ray-based camera and parametric central models."""
+"""Camera models: the generic ray-based camera, parametric central models, continuous splines."""
 
 from .generic import KINDS, GenericCamera, PixelGrid
 from .parametric import PARAMETRIC_MODELS, KannalaBrandt, PinholeBrown, UnifiedOmni
+from .spline import SplineCentral, SplineGrid
 
 
 def load_camera(path):
-    """Read any camera file: a :class:`GenericCamera` or a parametric model, by its ``model``.
+    """Read any camera file: a :class:`GenericCamera`, a parametric or a spline model, by its ``model``.
 
     Raises:
         ValueError: an unknown model string, or any error of the model's ``load``.
@@ -15,11 +16,13 @@ def load_camera(path):
     model = read_camera_file(path)[0]["model"]
     if isinstance(model, str) and model.startswith("generic-"):
         return GenericCamera.load(path)
+    if model == SplineCentral.MODEL:
+        return SplineCentral.load(path)
     if model not in PARAMETRIC_MODELS:
-        choices = [f"generic-{k}" for k in KINDS] + list(PARAMETRIC_MODELS)
+        choices = [f"generic-{k}" for k in KINDS] + list(PARAMETRIC_MODELS) + [SplineCentral.MODEL]
         raise ValueError(f"load_camera: model must be one of {', '.join(map(repr, choices))}, got {model!r}")
     return PARAMETRIC_MODELS[model].load(path)
 
 
 __all__ = ["GenericCamera", "KINDS", "KannalaBrandt", "PARAMETRIC_MODELS", "PinholeBrown", "PixelGrid",
-           "UnifiedOmni", "load_camera"]
+           "SplineCentral", "SplineGrid", "UnifiedOmni", "load_camera"]
