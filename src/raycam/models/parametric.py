@@ -29,6 +29,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._validate import as_float_array, check_positive
 from ._checks import finite_number, positive_int
+from ._newton import newton_2d
 
 __all__ = ["PinholeBrown", "KannalaBrandt", "UnifiedOmni", "PARAMETRIC_MODELS"]
 
@@ -141,44 +142,13 @@ def _brown_inside(x, y, J, k, max_r2):
 
 def _brown_undistort(xd: NDArray, yd: NDArray, k: NDArray, max_r2: float):
     """Invert :func:`_brown_distort` by damped Newton. Returns x, y (N,), ok (N,)."""
+    def fun(z, jac):
+        fx, fy, J, _ = _brown_distort(z[:, 0], z[:, 1], k, False)
+        return np.stack([fx, fy], axis=1), J
+
     target = np.stack([xd, yd], axis=1)
-    z = target.copy()
-    n = len(z)
-    ok = np.zeros(n, dtype=bool)
-    active = np.arange(n)
-    for _ in range(_NEWTON_ITERS):
-        if active.size == 0:
-            break
-        za = z[active]
-        fx, fy, J, _ = _brown_distort(za[:, 0], za[:, 1], k, False)
-        res = np.stack([fx, fy], axis=1) - target[active]
-        err = np.linalg.norm(res, axis=1)
-        tol = 1e-14 * (1.0 + np.linalg.norm(target[active], axis=1))
-        done = err <= tol
-        ok[active[done]] = True
-        keep = ~done
-        active, za, J, res, err = active[keep], za[keep], J[keep], res[keep], err[keep]
-        det = J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0]
-        good = np.abs(det) > 1e-300
-        dets = np.where(good, det, 1.0)
-        step = np.stack([J[:, 1, 1] * res[:, 0] - J[:, 0, 1] * res[:, 1],
-                         J[:, 0, 0] * res[:, 1] - J[:, 1, 0] * res[:, 0]], axis=1) / dets[:, None]
-        step[~good] = 0.0
-        alpha = np.ones(len(za))
-        for _ in range(20):  # backtrack where the residual grows
-            zn = za - alpha[:, None] * step
-            gx, gy, _, _ = _brown_distort(zn[:, 0], zn[:, 1], k, False)
-            grew = np.hypot(gx - target[active, 0], gy - target[active, 1]) > err
-            if not grew.any():
-                break
-            alpha[grew] *= 0.5
-        z[active] = zn
-        still = good & (np.linalg.norm(alpha[:, None] * step, axis=1) > 0)
-        active = active[still]
-    if active.size:  # last check for rows that converged on the final step
-        fx, fy, _, _ = _brown_distort(z[active, 0], z[active, 1], k, False)
-        err = np.hypot(fx - xd[active], fy - yd[active])
-        ok[active] = err <= 1e-12 * (1.0 + np.hypot(xd[active], yd[active]))
+    size = 1.0 + np.linalg.norm(target, axis=1)
+    z, ok = newton_2d(fun, target, target, 1e-14 * size, iters=_NEWTON_ITERS, final_tol=1e-12 * size)
     x, y = z[:, 0], z[:, 1]
     _, _, J, _ = _brown_distort(x, y, k, False)
     ok &= _brown_inside(x, y, J, k, max_r2)

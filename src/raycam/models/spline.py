@@ -39,6 +39,7 @@ from numpy.typing import ArrayLike, NDArray
 from .._validate import as_float_array, check_positive
 from ..geometry.rays import Rays
 from ._checks import finite_number, positive_int
+from ._newton import newton_2d
 
 __all__ = ["SplineCentral", "SplineGrid", "stereographic", "stereographic_inverse"]
 
@@ -441,42 +442,12 @@ class SplineCentral:
 
     def _newton(self, target: NDArray, q: NDArray):
         """Damped Newton on f q + c + S(q) = target. Returns q (N,2), converged (N,)."""
-        q = q.copy()
-        n = len(q)
-        done = np.zeros(n, dtype=bool)
-        active = np.arange(n)
+        def fun(z, jac):
+            pix, _, J, _, _ = self._warp(z, jac)
+            return pix, J
+
         tol = 2e-13 * (1.0 + np.abs(target).max(axis=1))
-        for _ in range(_NEWTON_ITERS):
-            if not active.size:
-                break
-            qa = q[active]
-            pix, _, J, _, _ = self._warp(qa, True)
-            res = pix - target[active]
-            err = np.linalg.norm(res, axis=1)
-            fin = err <= tol[active]
-            done[active[fin]] = True
-            keep = ~fin
-            active, qa, J, res, err = active[keep], qa[keep], J[keep], res[keep], err[keep]
-            det = self._det(J)
-            good = np.abs(det) > 1e-300
-            dets = np.where(good, det, 1.0)
-            step = np.stack([J[:, 1, 1] * res[:, 0] - J[:, 0, 1] * res[:, 1],
-                             J[:, 0, 0] * res[:, 1] - J[:, 1, 0] * res[:, 0]], axis=1) / dets[:, None]
-            step[~good] = 0.0
-            alpha = np.ones(len(qa))
-            for _ in range(30):  # backtrack where the residual grows
-                qn = qa - alpha[:, None] * step
-                grew = np.linalg.norm(self._warp(qn, False)[0] - target[active], axis=1) > err
-                if not grew.any():
-                    break
-                alpha[grew] *= 0.5
-            q[active] = qn
-            moved = good & (np.linalg.norm(alpha[:, None] * step, axis=1) > 1e-300)
-            active = active[moved]
-        if active.size:  # rows that converged on the final step
-            err = np.linalg.norm(self._warp(q[active], False)[0] - target[active], axis=1)
-            done[active] = err <= tol[active]
-        return q, done
+        return newton_2d(fun, target, q, tol, iters=_NEWTON_ITERS, backtracks=30)
 
     def _pixels_to_q(self, pixels: ArrayLike, func: str):
         """q (N,2) and valid (N,) of pixels: converged, inside the domain, one-to-one."""
