@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from raycam.models import KannalaBrandt, PinholeBrown, SplineCentral, SplineGrid, UnifiedOmni, load_camera
 from raycam.models.spline import stereographic, stereographic_inverse
@@ -266,21 +267,26 @@ class TestRegularisation:
         r, J = spline.regularisation()
         g = spline.grid
         assert J.shape == (2 * (g.ny * (g.nx - 2) + g.nx * (g.ny - 2)), len(spline.params))
-        np.testing.assert_allclose(r, J @ spline.params, atol=1e-12)
-        C = spline.control
+        assert spline.reference is not None  # the fit's result, kept by with_params
+        np.testing.assert_allclose(r, J @ (spline.params - spline.reference.ravel()), atol=1e-12)
+        C = spline.control - spline.reference
         dx = (C[:, :-2] - 2 * C[:, 1:-1] + C[:, 2:]).reshape(-1)
         dy = (C[:-2] - 2 * C[1:-1] + C[2:]).reshape(-1)
         np.testing.assert_allclose(r, spline.smoothness * np.r_[dx, dy], atol=1e-12)
         Js = spline.regularisation(sparse=True)[1]
         np.testing.assert_array_equal(Js.toarray(), J)
+        # without a reference the raw control values are penalised
+        raw = spline._replace(reference=None)
+        np.testing.assert_allclose(raw.regularisation()[0], J @ spline.params, atol=1e-9)
 
-    def test_zero_for_affine_field(self, spline, rng):
+    def test_zero_for_affine_deviation(self, spline, rng):
         g = spline.grid
         b, a = np.mgrid[0:g.ny, 0:g.nx]
         A = rng.normal(size=(3, 2))
-        control = a[..., None] * A[0] + b[..., None] * A[1] + A[2]
+        control = spline.reference + a[..., None] * A[0] + b[..., None] * A[1] + A[2]
         r, _ = spline.with_params(control.ravel()).regularisation()
-        assert np.abs(r).max() < 1e-12
+        assert np.abs(r).max() < 1e-10
+        assert np.abs(spline.regularisation()[0]).max() > 0.01
 
 
 class TestFiles:
@@ -292,6 +298,7 @@ class TestFiles:
         assert isinstance(back, SplineCentral)
         np.testing.assert_array_equal(back.params, cam.params)
         np.testing.assert_array_equal(back.support, cam.support)
+        np.testing.assert_array_equal(back.reference, cam.reference)
         assert (back.grid, back.fx, back.fy, back.cx, back.cy, back.smoothness, back.min_support) == \
             (cam.grid, cam.fx, cam.fy, cam.cx, cam.cy, cam.smoothness, cam.min_support)
         q = _pixels(np.random.default_rng(2), 50)
@@ -345,3 +352,140 @@ class TestRayUncertainty:
             spline.ray_uncertainty(np.zeros((1, 2)), np.eye(3))
         sigma, valid = spline.ray_uncertainty(np.array([[1e5, 0.0]]), np.eye(len(spline.params)))
         assert not valid[0] and np.isnan(sigma[0])
+
+
+# ---------------------------------------------------------------- a small bundle adjustment
+
+_CX, _CY, _R_IMG, _TH_MAX = 319.5, 239.5, 238.0, np.radians(95.0)
+
+
+class _Fisheye190:
+    """The simulated lens: a 190 deg Kannala-Brandt fisheye plus a smooth non-radial warp of
+    3 px at the image circle (decentering-like), which no Kannala-Brandt model can follow."""
+
+    width, height = W, H
+
+    def __init__(self):
+        k = (0.02, -0.005, 0.0, 0.0)
+        f = _R_IMG / (_TH_MAX * (1 + k[0] * _TH_MAX**2 + k[1] * _TH_MAX**4))
+        self.kb = KannalaBrandt(W, H, f, f, _CX, _CY, k=k)
+
+    @staticmethod
+    def _warp(p):
+        x, y = (p[:, 0] - _CX) / _R_IMG, (p[:, 1] - _CY) / _R_IMG
+        return 3.0 * np.c_[x * y, 0.5 * x * x - 0.3 * y * y * x]
+
+    def project(self, P):
+        p, ok = self.kb.project(P)
+        return p + self._warp(p), ok & (np.arctan2(np.hypot(P[:, 0], P[:, 1]), P[:, 2]) <= _TH_MAX)
+
+    def unproject(self, pixels):
+        p = pixels.copy()
+        for _ in range(60):  # the warp is a contraction: fixed-point iteration
+            p = pixels - self._warp(p)
+        return self.kb.unproject(p)
+
+
+def _rot(rotvec):
+    return Rotation.from_rotvec(rotvec)
+
+
+def _board_views(rng, lens, n_views):
+    """Poses of a 12 x 9 board (30 mm squares) 200-350 mm away in random directions up to
+    75 deg off axis, each facing the camera up to a random tilt; corners seen with 0.2 px noise."""
+    X = np.stack(np.meshgrid(np.arange(12) * 30.0, np.arange(9) * 30.0), -1).reshape(-1, 2)
+    X = np.c_[X - X.mean(0), np.zeros(len(X))]
+    views = []
+    while len(views) < n_views:
+        th, ph = rng.uniform(0, np.radians(75)), rng.uniform(0, 2 * np.pi)
+        z = np.array([np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)])
+        a = np.cross(z, [0, 1.0, 0])
+        a /= np.linalg.norm(a)
+        R = np.c_[a, np.cross(z, a), z] @ _rot(rng.normal(0, 0.3, 3) * [1, 1, 0.5]).as_matrix()
+        t = z * rng.uniform(200, 350)
+        px, ok = lens.project(X @ R.T + t)
+        if ok.sum() >= 30:
+            views.append((R, t, X[ok], px[ok] + rng.normal(0, 0.2, (ok.sum(), 2))))
+    return views
+
+
+def _bundle_adjust(cam0, views, x_poses):
+    """scipy least squares over the control values and one (rotation vector, t) per view."""
+    from scipy.optimize import least_squares
+
+    n_par, n_obs = len(cam0.params), sum(len(v[2]) for v in views)
+
+    def split(x):
+        return cam0.with_params(x[:n_par]), x[n_par:].reshape(-1, 6)
+
+    def fun(x):
+        cam, poses = split(x)
+        r = [np.where(ok[:, None], p - px, 100.0).ravel()
+             for pose, (_, _, X, px) in zip(poses, views)
+             for p, ok in [cam.project(_rot(pose[:3]).apply(X) + pose[3:])]]
+        return np.concatenate(r + [cam.regularisation()[0]])
+
+    def jac(x):
+        cam, poses = split(x)
+        reg = cam.regularisation()[1]
+        J = np.zeros((2 * n_obs + len(reg), len(x)))
+        row = 0
+        for i, (pose, (_, _, X, _)) in enumerate(zip(poses, views)):
+            _, ok, dp, idx, w = cam.project_compact(_rot(pose[:3]).apply(X) + pose[3:])
+            n = len(X)
+            J[row:row + 2 * n, :n_par] = cam.dense_param_jacobian(idx, np.nan_to_num(w)).reshape(2 * n, n_par)
+            dP = np.empty((n, 3, 6))
+            for j in range(3):  # d point / d rotation vector by central differences, d / dt = I
+                e = np.zeros(3)
+                e[j] = 1e-6
+                dP[:, :, j] = (_rot(pose[:3] + e).apply(X) - _rot(pose[:3] - e).apply(X)) / 2e-6
+            dP[:, :, 3:] = np.eye(3)
+            J[row:row + 2 * n, n_par + 6 * i:n_par + 6 * i + 6] = (np.nan_to_num(dp) @ dP).reshape(2 * n, 6)
+            row += 2 * n
+        J[row:, :n_par] = reg
+        return J
+
+    sol = least_squares(fun, np.r_[cam0.params, x_poses.ravel()], jac=jac, method="lm")
+    cam, poses = split(sol.x)
+    return cam, poses, np.sqrt(np.mean(sol.fun[:2 * n_obs] ** 2))
+
+
+def _ray_error_rad(dirs, truth):
+    """RMS angle between directions and the truth after the best rotation (the gauge)."""
+    rot = Rotation.align_vectors(truth, dirs)[0]
+    return float(np.sqrt(np.mean(np.arccos(np.clip(np.sum(rot.apply(dirs) * truth, 1), -1, 1)) ** 2)))
+
+
+def test_bundle_adjustment_beats_best_kannala_brandt(rng):
+    """Spline + poses from 0.2 px corners recover the rays of a 190 deg lens better than the
+    best Kannala-Brandt fitted noise-free to the lens itself (with a free rotation)."""
+    from scipy.optimize import least_squares
+
+    lens = _Fisheye190()
+    views = _board_views(rng, lens, 16)
+    # start: an equidistant lens of the nominal field of view, poses 1 deg / 3 mm off
+    start = KannalaBrandt(W, H, _R_IMG / _TH_MAX, _R_IMG / _TH_MAX, _CX, _CY)
+    cam0 = SplineCentral.from_camera(start, grid=8, mask=_disk(_R_IMG))
+    x_poses = np.array([np.r_[(_rot(rng.normal(0, np.radians(1), 3)) * Rotation.from_matrix(R)).as_rotvec(),
+                              t + rng.normal(0, 3.0, 3)] for R, t, _, _ in views])
+    cam, poses, rms_px = _bundle_adjust(cam0.with_support(np.concatenate([v[3] for v in views])), views, x_poses)
+    assert 0.17 < rms_px < 0.21
+
+    q = np.stack(np.meshgrid(np.linspace(0, W - 1, 48), np.linspace(0, H - 1, 36)), -1).reshape(-1, 2)
+    q = q[np.hypot(q[:, 0] - _CX, q[:, 1] - _CY) < _R_IMG - 5]
+    truth, ok = lens.unproject(q)
+    d, valid = cam.unproject(q)
+    inside = cam.in_domain(q)
+    assert ok.all() and valid.all() and inside.mean() > 0.8
+    spline_err = _ray_error_rad(d[inside], truth[inside])
+
+    def kb_residuals(y):
+        px, kb_ok = KannalaBrandt.from_params(y[:8], W, H).project(_rot(y[8:]).apply(truth))
+        return np.where(kb_ok[:, None], px - q, 100.0).ravel()
+
+    best = least_squares(kb_residuals, np.r_[lens.kb.params, 0.0, 0.0, 0.0]).x
+    kb_d, kb_ok = KannalaBrandt.from_params(best[:8], W, H).unproject(q[inside])
+    assert kb_ok.all()
+    kb_err = _ray_error_rad(kb_d, truth[inside])
+    # measured on 4 other seeds: spline 1.2-1.6e-3 rad, best Kannala-Brandt 3.8-4.1e-3 rad (docs/models.md)
+    assert spline_err < 0.5 * kb_err, (spline_err, kb_err)

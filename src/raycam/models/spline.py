@@ -257,6 +257,10 @@ class SplineCentral:
             supported.
         min_support: a pixel is :meth:`in_domain` when the 4 inner control points of its
             cell each have at least this support.
+        reference: optional (ny, nx, 2) control values the smoothness penalty is measured
+            from (:meth:`regularisation` penalises the second differences of
+            ``control - reference``); None: zero. :meth:`fit` sets it to its result, so a
+            spline started from a parametric model keeps that model's shape as its prior.
 
     Construct with :meth:`from_camera` or :meth:`fit`; :meth:`with_params` keeps the structure.
     """
@@ -276,6 +280,7 @@ class SplineCentral:
     smoothness: float = _DEFAULT_SMOOTHNESS
     support: Any = None
     min_support: float = _MIN_SUPPORT
+    reference: Any = None
     _starts: Any = field(init=False, repr=False, default=None)
 
     def __post_init__(self) -> None:
@@ -294,10 +299,11 @@ class SplineCentral:
             object.__setattr__(self, nm, finite_number(name, nm, getattr(self, nm)))
         object.__setattr__(self, "smoothness", check_positive(name, "smoothness", self.smoothness, allow_zero=True))
         object.__setattr__(self, "min_support", check_positive(name, "min_support", self.min_support, allow_zero=True))
-        if self.support is not None:
-            s = as_float_array(name, "support", self.support, (g.ny, g.nx))
-            s.setflags(write=False)
-            object.__setattr__(self, "support", s)
+        for nm, shape in (("support", (g.ny, g.nx)), ("reference", (g.ny, g.nx, 2))):
+            if getattr(self, nm) is not None:
+                a = as_float_array(name, nm, getattr(self, nm), shape)
+                a.setflags(write=False)
+                object.__setattr__(self, nm, a)
 
     # ------------------------------------------------------------ parameters
 
@@ -312,7 +318,7 @@ class SplineCentral:
         return tuple(f"{k}[{b},{a}]" for b in range(self.grid.ny) for a in range(self.grid.nx) for k in "uv")
 
     def with_params(self, params: ArrayLike) -> "SplineCentral":
-        """A model with the same structure (grid, linear part, support) and new control values."""
+        """A model with the same structure (grid, linear part, support, reference) and new control values."""
         p = as_float_array("SplineCentral.with_params", "params", params, (2 * self.grid.n_controls,))
         return self._replace(control=p.reshape(self.grid.ny, self.grid.nx, 2))
 
@@ -337,7 +343,7 @@ class SplineCentral:
 
     def _replace(self, **changes) -> "SplineCentral":
         kw = {nm: getattr(self, nm) for nm in ("width", "height", "grid", "control", "fx", "fy", "cx", "cy",
-                                               "smoothness", "support", "min_support")}
+                                               "smoothness", "support", "min_support", "reference")}
         kw.update(changes)
         return SplineCentral(**kw)
 
@@ -508,13 +514,14 @@ class SplineCentral:
     def regularisation(self, *, sparse: bool = False):
         """Smoothness penalty: weighted second differences of the control values.
 
-        ``residuals = smoothness * [D @ control_u, D @ control_v]`` interleaved per control
-        row as the parameters are (u and v of each second difference in turn), with ``D``
-        the second differences along x (every grid row) and along y (every grid column),
-        :meth:`SplineGrid.second_differences`. The residuals are in pixels and zero for a
-        spline that is affine in q; appended to pixel residuals (each weighted 1) they act as
-        a Gaussian prior of standard deviation ``sigma_px / smoothness`` on every second
-        difference.
+        ``residuals = smoothness * D2 @ (params - reference)``: for every second difference
+        of ``D`` (along x on every grid row, then along y on every grid column,
+        :meth:`SplineGrid.second_differences`) its u and then its v component. The
+        residuals are in pixels and zero when ``control - reference`` is affine in q;
+        appended to pixel residuals (each weighted 1) they act as a Gaussian prior of
+        standard deviation ``sigma_px / smoothness`` on every second difference of the
+        deviation from the reference (the parametric start of :meth:`fit`), so the penalty
+        does not pull a strongly curved lens (a fisheye) towards a stereographic one.
 
         Returns:
             residuals: (R,) with R = 2 (ny (nx - 2) + nx (ny - 2)).
@@ -524,8 +531,8 @@ class SplineCentral:
 
         D = self.grid.second_differences()
         J = sp.kron(D, sp.identity(2), format="csr") * self.smoothness
-        r = J @ self.params
-        return r, (J if sparse else J.toarray())
+        dev = self.params if self.reference is None else self.params - self.reference.ravel()
+        return J @ dev, (J if sparse else J.toarray())
 
     # ------------------------------------------------------------ uncertainty
 
@@ -578,7 +585,7 @@ class SplineCentral:
         against q; the control values then solve the linear problem
         ``min sum |f q + c + S(q) - pixel|^2 + fit_smoothness^2 sum |second differences|^2``
         exactly (a sparse normal-equation solve). The support of each control point is
-        recorded from the q of the pairs.
+        recorded from the q of the pairs, and the result is its own smoothness ``reference``.
 
         Args:
             pixels: (N,2) pixels.
@@ -625,7 +632,7 @@ class SplineCentral:
         control = np.stack([spsolve(N, W.T @ b[:, k]) for k in (0, 1)], axis=1)
         cam = cls(width, height, grid, control.reshape(grid.ny, grid.nx, 2), fx, fy, cx, cy,
                   smoothness=smoothness, min_support=min_support)
-        return cam._replace(support=cam._support_of(q))
+        return cam._replace(support=cam._support_of(q), reference=cam.control)
 
     @classmethod
     def from_camera(cls, camera, grid: SplineGrid | int | None = None, *, spacing: float | None = None,
@@ -670,15 +677,17 @@ class SplineCentral:
 
     def save(self, path) -> None:
         """Write the model as a camera file (``model`` ``"spline-central"``): the grid and
-        linear part in the JSON header, ``control`` (and ``support``) in the NPZ sidecar.
+        linear part in the JSON header, ``control`` (and ``support``, ``reference``) in the NPZ
+        sidecar.
         The round trip through :meth:`load` is exact."""
         from ..io.camera_file import write_camera_file
 
         params = {"fx": self.fx, "fy": self.fy, "cx": self.cx, "cy": self.cy,
                   "smoothness": self.smoothness, "min_support": self.min_support}
         arrays = {"control": np.asarray(self.control)}
-        if self.support is not None:
-            arrays["support"] = np.asarray(self.support)
+        for nm in ("support", "reference"):
+            if getattr(self, nm) is not None:
+                arrays[nm] = np.asarray(getattr(self, nm))
         write_camera_file(path, {"model": self.MODEL, "width": self.width, "height": self.height,
                                  "grid": self.grid.to_dict(), "params": params}, arrays)
 
@@ -704,11 +713,13 @@ class SplineCentral:
         if not isinstance(params, dict) or set(params) != want:
             raise ValueError(f"{func}: params must have the keys {sorted(want)}, got "
                              f"{sorted(params) if isinstance(params, dict) else type(params).__name__}")
-        if set(arrays) - {"support"} != {"control"}:
-            raise ValueError(f"{func}: arrays must be 'control' and optionally 'support', got {sorted(arrays)}")
+        if set(arrays) - {"support", "reference"} != {"control"}:
+            raise ValueError(f"{func}: arrays must be 'control' and optionally 'support', 'reference', "
+                             f"got {sorted(arrays)}")
         return cls(header["width"], header["height"], SplineGrid(**g), arrays["control"],
                    params["fx"], params["fy"], params["cx"], params["cy"], smoothness=params["smoothness"],
-                   support=arrays.get("support"), min_support=params["min_support"])
+                   support=arrays.get("support"), min_support=params["min_support"],
+                   reference=arrays.get("reference"))
 
     def __repr__(self) -> str:
         g = self.grid
