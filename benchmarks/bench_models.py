@@ -14,7 +14,7 @@ import argparse
 
 import numpy as np
 
-from common import run_metadata, single_thread, time_call, write_json
+from common import print_table, run_metadata, single_thread, time_call, write_json
 
 single_thread()
 
@@ -91,14 +91,7 @@ def main() -> None:
     rows = _rows(args.n)
     meta = run_metadata()
     print(f"# bench_models  commit {meta['commit']}  {meta['cpu']}  {meta['date']}\n")
-    keys = []
-    for r in rows:
-        keys += [k for k in r if k not in keys]
-    print("| " + " | ".join(keys) + " |")
-    print("|" + "---|" * len(keys))
-    for r in rows:
-        print("| " + " | ".join(
-            ("" if k not in r else f"{r[k]:.3g}" if isinstance(r[k], float) else str(r[k])) for k in keys) + " |")
+    print_table(rows)
     write_json(args.json, {"meta": meta, "rows": rows})
 
 

@@ -82,3 +82,15 @@ def run_metadata() -> dict:
 def write_json(path: str | None, payload: dict) -> None:
     if path:
         Path(path).write_text(json.dumps(payload, indent=2, default=float))
+
+
+def print_table(rows: list[dict]) -> None:
+    """Print rows (dicts) as one markdown table: the union of their keys, floats as %.3g."""
+    keys: list[str] = []
+    for r in rows:
+        keys += [k for k in r if k not in keys]
+    print("| " + " | ".join(keys) + " |")
+    print("|" + "---|" * len(keys))
+    for r in rows:
+        print("| " + " | ".join(
+            ("" if k not in r else f"{r[k]:.3g}" if isinstance(r[k], float) else str(r[k])) for k in keys) + " |")

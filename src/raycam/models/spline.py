@@ -201,13 +201,14 @@ class SplineGrid:
         """
         ix, wx, dwx, inx = _axis((q[:, 0] - self.x0) / self.hx, self.nx)
         iy, wy, dwy, iny = _axis((q[:, 1] - self.y0) / self.hy, self.ny)
-        k = np.arange(4)
-        idx = ((iy[:, None] + k)[:, :, None] * self.nx + (ix[:, None] + k)[:, None, :]).reshape(-1, 16)
+        offsets = (np.arange(4)[:, None] * self.nx + np.arange(4)).ravel()
+        idx = (iy * self.nx + ix)[:, None] + offsets
         w = (wy[:, :, None] * wx[:, None, :]).reshape(-1, 16)
         dw = None
         if with_derivatives:
-            dw = np.stack([(wy[:, :, None] * dwx[:, None, :]).reshape(-1, 16) / self.hx,
-                           (dwy[:, :, None] * wx[:, None, :]).reshape(-1, 16) / self.hy], axis=2)
+            dw = np.empty((len(q), 16, 2))
+            dw[:, :, 0] = (wy[:, :, None] * (dwx / self.hx)[:, None, :]).reshape(-1, 16)
+            dw[:, :, 1] = ((dwy / self.hy)[:, :, None] * wx[:, None, :]).reshape(-1, 16)
         return idx, w, dw, inx & iny
 
     def cell_controls(self, q: NDArray) -> NDArray:
@@ -282,6 +283,7 @@ class SplineCentral:
     min_support: float = _MIN_SUPPORT
     reference: Any = None
     _starts: Any = field(init=False, repr=False, default=None)
+    _uv: Any = field(init=False, repr=False, default=None)
 
     def __post_init__(self) -> None:
         name = "SplineCentral"
@@ -349,17 +351,28 @@ class SplineCentral:
 
     # ------------------------------------------------------------ the map q -> pixel
 
+    @property
+    def _control_uv(self) -> tuple[NDArray, NDArray]:
+        """The u and v control values as two contiguous flat arrays (cached)."""
+        if self._uv is None:
+            c = self.control.reshape(-1, 2)
+            object.__setattr__(self, "_uv", (np.ascontiguousarray(c[:, 0]), np.ascontiguousarray(c[:, 1])))
+        return self._uv
+
     def _warp(self, q: NDArray, with_jacobian: bool):
         """pixel (N,2), inside (N,), dpixel_dq (N,2,2) or None, indices (N,16), weights (N,16)."""
         idx, w, dw, inside = self.grid.weights(q, with_jacobian)
-        C = self.control.reshape(-1, 2)[idx]  # (N,16,2)
-        f = np.array([self.fx, self.fy])
-        pix = f * q + np.array([self.cx, self.cy]) + np.einsum("nj,njk->nk", w, C)
+        Cu, Cv = self._control_uv[0][idx], self._control_uv[1][idx]  # (N,16) each
+        pix = np.empty((len(q), 2))
+        pix[:, 0] = self.fx * q[:, 0] + self.cx + np.sum(w * Cu, axis=1)
+        pix[:, 1] = self.fy * q[:, 1] + self.cy + np.sum(w * Cv, axis=1)
         J = None
         if with_jacobian:
-            J = np.einsum("njk,njl->nkl", C, dw)
-            J[:, 0, 0] += self.fx
-            J[:, 1, 1] += self.fy
+            J = np.empty((len(q), 2, 2))
+            J[:, 0, 0] = self.fx + np.sum(Cu * dw[:, :, 0], axis=1)
+            J[:, 0, 1] = np.sum(Cu * dw[:, :, 1], axis=1)
+            J[:, 1, 0] = np.sum(Cv * dw[:, :, 0], axis=1)
+            J[:, 1, 1] = self.fy + np.sum(Cv * dw[:, :, 1], axis=1)
         return pix, inside, J, idx, w
 
     @staticmethod

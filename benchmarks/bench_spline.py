@@ -1,0 +1,78 @@
+"""SplineCentral: fit accuracy against parametric models, and throughput beside them.
+
+Usage: PYTHONPATH=src python benchmarks/bench_spline.py [--n 20000] [--json PATH]
+
+For each parametric camera (Kannala-Brandt fisheye, unified with distortion, pinhole + Brown)
+and knot count: the time of ``SplineCentral.from_camera`` (every 4th pixel), the spline's
+pixel error against the camera on ``n`` random pixels (max and RMS), and the time of
+project (plain, with the dense Jacobian, compact Jacobian) and unproject (safeguarded
+Newton) with its round-trip error. The parametric model's own project / unproject are timed
+in the same process on the same points (``*_ratio`` = spline time / parametric time).
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from common import print_table, run_metadata, single_thread, time_call, write_json
+
+single_thread()
+
+from raycam.models import KannalaBrandt, PinholeBrown, SplineCentral, UnifiedOmni  # noqa: E402
+
+W, H = 640, 480
+CAMERAS = {
+    "kannala-brandt": KannalaBrandt(W, H, 250.0, 255.0, 319.0, 241.0, k=(0.05, -0.01, 0.002, -0.0005)),
+    "unified+dist": UnifiedOmni(W, H, 0.9, 300.0, 305.0, 320.0, 240.0, dist=(-0.1, 0.01, 0.001, 0.001)),
+    "pinhole+brown5": PinholeBrown(W, H, 500.0, 510.0, 320.5, 240.2, dist=(-0.2, 0.05, 0.001, -0.002, 0.01)),
+}
+
+
+def _rows(n: int, counts: tuple[int, ...]) -> list[dict]:
+    rng = np.random.default_rng(0)
+    rows = []
+    for name, cam in CAMERAS.items():
+        d, ok = cam.unproject(np.c_[rng.uniform(0, W - 1, 2 * n), rng.uniform(0, H - 1, 2 * n)])
+        P = (d[ok] * rng.uniform(1, 10, (ok.sum(), 1)))[:n]
+        truth = cam.project(P)[0]
+        t_pp = time_call(lambda: cam.project(P), repeats=5)["median_s"]
+        t_pu = time_call(lambda: cam.unproject(truth), repeats=3)["median_s"]
+        for count in counts:
+            t_fit = time_call(lambda: SplineCentral.from_camera(cam, grid=count), repeats=3, warmup=0)["median_s"]
+            s = SplineCentral.from_camera(cam, grid=count)
+            px, valid = s.project(P)
+            err = np.linalg.norm(px - truth, axis=1)
+            t_p = time_call(lambda: s.project(P), repeats=5)["median_s"]
+            m = min(n, 2000)  # the dense Jacobian is (m, 2, P)
+            t_pj = time_call(lambda: s.project(P[:m], return_jacobian=True), repeats=3)["median_s"]
+            t_pc = time_call(lambda: s.project_compact(P[:m]), repeats=5)["median_s"]
+            t_u = time_call(lambda: s.unproject(px), repeats=3)["median_s"]
+            back = s.project(s.unproject(px)[0])[0]
+            rows.append({
+                "camera": name, "count": count, "P": len(s.params), "n": len(P), "valid": float(valid.mean()),
+                "fit_s": t_fit, "max_err_px": float(err.max()), "rms_err_px": float(np.sqrt(np.mean(err**2))),
+                "project_ms": 1e3 * t_p, "project_ratio": t_p / t_pp,
+                f"project_dense_jac_ms_{m}": 1e3 * t_pj, f"project_compact_ms_{m}": 1e3 * t_pc,
+                "unproject_ms": 1e3 * t_u, "unproject_ratio": t_u / t_pu,
+                "roundtrip_px": float(np.nanmax(np.abs(back - px))),
+            })
+    return rows
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--n", type=int, default=20000)
+    ap.add_argument("--counts", default="6,12,24", help="knot counts along the longer side, comma separated")
+    ap.add_argument("--json")
+    args = ap.parse_args()
+    rows = _rows(args.n, tuple(int(c) for c in args.counts.split(",")))
+    meta = run_metadata()
+    print(f"# bench_spline  commit {meta['commit']}  {meta['cpu']}  {meta['date']}\n")
+    print_table(rows)
+    write_json(args.json, {"meta": meta, "rows": rows})
+
+
+if __name__ == "__main__":
+    main()
