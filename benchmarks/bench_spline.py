@@ -16,7 +16,7 @@ import argparse
 
 import numpy as np
 
-from common import print_table, run_metadata, single_thread, time_call, write_json
+from common import report, single_thread, time_call
 
 single_thread()
 
@@ -68,10 +68,7 @@ def main() -> None:
     ap.add_argument("--json")
     args = ap.parse_args()
     rows = _rows(args.n, tuple(int(c) for c in args.counts.split(",")))
-    meta = run_metadata()
-    print(f"# bench_spline  commit {meta['commit']}  {meta['cpu']}  {meta['date']}\n")
-    print_table(rows)
-    write_json(args.json, {"meta": meta, "rows": rows})
+    report("bench_spline", rows, args.json)
 
 
 if __name__ == "__main__":

@@ -84,6 +84,14 @@ def write_json(path: str | None, payload: dict) -> None:
         Path(path).write_text(json.dumps(payload, indent=2, default=float))
 
 
+def report(name: str, rows: list[dict], json_path: str | None) -> None:
+    """Print the run's header line and the rows as a table; write them with the metadata as JSON."""
+    meta = run_metadata()
+    print(f"# {name}  commit {meta['commit']}  {meta['cpu']}  {meta['date']}\n")
+    print_table(rows)
+    write_json(json_path, {"meta": meta, "rows": rows})
+
+
 def print_table(rows: list[dict]) -> None:
     """Print rows (dicts) as one markdown table: the union of their keys, floats as %.3g."""
     keys: list[str] = []
