@@ -7,16 +7,20 @@ and knot count: the time of ``SplineCentral.from_camera`` (every 4th pixel), the
 pixel error against the camera on ``n`` random pixels (max and RMS), and the time of
 project (plain, with the dense Jacobian, compact Jacobian) and unproject (safeguarded
 Newton) with its round-trip error. The parametric model's own project / unproject are timed
-in the same process on the same points (``*_ratio`` = spline time / parametric time).
+in the same process on the same points (``*_ratio`` = spline time / parametric time). Times
+are this process's CPU time (``time.process_time``): on the shared 2-core machine the wall
+time of calls longer than a scheduler slice was 3-4x the CPU time.
 """
 
 from __future__ import annotations
 
 import argparse
+import time
 
 import numpy as np
 
-from common import report, single_thread, time_call
+from common import report, single_thread
+from common import time_call as _time_call
 
 single_thread()
 
@@ -28,6 +32,10 @@ CAMERAS = {
     "unified+dist": UnifiedOmni(W, H, 0.9, 300.0, 305.0, 320.0, 240.0, dist=(-0.1, 0.01, 0.001, 0.001)),
     "pinhole+brown5": PinholeBrown(W, H, 500.0, 510.0, 320.5, 240.2, dist=(-0.2, 0.05, 0.001, -0.002, 0.01)),
 }
+
+
+def time_call(fn, **kw):
+    return _time_call(fn, clock=time.process_time, **kw)
 
 
 def _rows(n: int, counts: tuple[int, ...]) -> list[dict]:

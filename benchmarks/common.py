@@ -32,16 +32,21 @@ def single_thread() -> None:
         pass
 
 
-def time_call(fn: Callable[[], object], *, repeats: int = 7, warmup: int = 1, min_time: float = 0.0) -> dict:
-    """Median and IQR wall time (seconds) of ``fn()`` over ``repeats`` runs after warm-up."""
+def time_call(fn: Callable[[], object], *, repeats: int = 7, warmup: int = 1, min_time: float = 0.0,
+              clock: Callable[[], float] = time.perf_counter) -> dict:
+    """Median and IQR time (seconds) of ``fn()`` over ``repeats`` runs after warm-up.
+
+    ``clock`` is wall time by default; ``time.process_time`` gives this process's CPU time,
+    which the other jobs on a shared machine disturb much less.
+    """
     for _ in range(warmup):
         fn()
     times = []
     t_total = time.perf_counter()
     while len(times) < repeats or time.perf_counter() - t_total < min_time:
-        t0 = time.perf_counter()
+        t0 = clock()
         fn()
-        times.append(time.perf_counter() - t0)
+        times.append(clock() - t0)
     q1, med, q3 = np.percentile(times, [25, 50, 75])
     return {"median_s": float(med), "iqr_s": float(q3 - q1), "n": len(times)}
 

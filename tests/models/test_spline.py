@@ -150,6 +150,19 @@ class TestProject:
         _, vc, _, idx, _ = spline.project_compact(P)
         assert (idx[:3] == -1).all() and (idx[3] >= 0).all()
 
+    def test_border_is_c1(self, spline):
+        """Beyond the domain the spline continues linearly: value and slope match at the edge."""
+        x0, x1, y0, y1 = spline.grid.domain
+        ys = np.linspace(y0, y1, 7)
+        for x in (x0, x1):
+            eps = 1e-9  # the mixed second derivative (~2e3 px per unit q^2) keeps the slope gap ~eps
+            inside, outside = np.c_[np.full(7, x), ys], np.c_[np.full(7, x + (eps if x == x1 else -eps)), ys]
+            pi, ini, Ji, _, _ = spline._warp(inside, True)
+            po, ino, Jo, _, _ = spline._warp(outside, True)
+            assert ini.all() and not ino.any()
+            np.testing.assert_allclose(po, pi + (Ji @ (outside - inside)[:, :, None])[:, :, 0], atol=1e-9)
+            np.testing.assert_allclose(Jo, Ji, atol=1e-4)
+
     def test_past_180_degrees(self):
         fish = KannalaBrandt(W, H, 140.0, 140.0, 319.5, 239.5)  # equidistant, r(95 deg) = 232 px
         cam = SplineCentral.from_camera(fish, grid=12, mask=_disk(238.0))
