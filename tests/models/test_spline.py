@@ -200,6 +200,7 @@ class TestUnproject:
         rays, valid = spline.rays(np.r_[q, [[1e5, 1e5]]])
         d, ok = spline.unproject(q)
         assert valid[:-1].all() and not valid[-1]
+        assert rays.origins.shape == rays.directions.shape == (51, 3)
         np.testing.assert_array_equal(rays.directions[:-1], d)
         np.testing.assert_array_equal(rays.origins[:-1], 0.0)
         assert np.isnan(rays.origins[-1]).all() and np.isnan(rays.directions[-1]).all()

@@ -508,7 +508,8 @@ class SplineCentral:
         q, valid = self._pixels_to_q(pixels, "SplineCentral.rays")
         d, _ = stereographic_inverse(q)
         _nan_where(valid, d)
-        o = np.where(valid[:, None], 0.0, np.nan)
+        o = np.zeros_like(d)
+        o[~valid] = np.nan
         r = Rays.__new__(Rays)
         r.origins, r.directions = o, d
         return r, (valid[0] if single else valid)
