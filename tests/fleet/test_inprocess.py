@@ -218,3 +218,28 @@ def test_histogram_one_panel_per_unit(tmp_path):
     img = matplotlib.image.imread(path)
     assert img.shape[1] > 1.8 * img.shape[0]  # two panels side by side
     assert heldout_histogram(recs[-2:], tmp_path / "none.png").stat().st_size > 1000  # no error to draw: says so
+
+
+def test_the_table_is_a_dataframe_when_pandas_is_installed(tmp_path, monkeypatch, corners_file, no_calibrate_corners):
+    import sys
+    import types
+
+    from raycam.fleet import RECORD_FIELDS
+
+    class DataFrame:
+        def __init__(self, records, columns):
+            self.records, self.columns = records, columns
+
+        @classmethod
+        def from_records(cls, records, columns):
+            return cls(records, columns)
+
+        def to_dict(self, orient):
+            assert orient == "records"
+            return self.records
+
+    monkeypatch.setitem(sys.modules, "pandas", types.SimpleNamespace(DataFrame=DataFrame))
+    table = calibrate_fleet([FleetJob("lab7", corners=str(corners_file))], out=tmp_path, workers=0, progress=False,
+                            figure=False)
+    assert isinstance(table, DataFrame) and table.columns == list(RECORD_FIELDS)
+    assert records_of(table)[0]["reason"] == "calibrate_corners not available"
