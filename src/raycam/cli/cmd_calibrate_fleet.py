@@ -7,14 +7,14 @@ local Dask cluster is started (--workers N, one thread each); with it, the run g
 ``dask scheduler`` and its workers, unchanged. See docs/fleet.md.
 
 SYNOPSIS
-    $ cat fleet.csv
+    $ cat cameras.csv
     camera_id,device,corners,seed,images
     cam01,pinhole,,1,8
     cam02,fisheye,,2,8
     lab07,,lab07/corners.json,,
-    $ raycam calibrate-fleet fleet.csv --out results/ --workers 2
-    $ raycam calibrate-fleet fleet.csv --out results/ --scheduler tcp://10.0.0.5:8786
-    $ raycam calibrate-fleet fleet.csv --out results/          # again: reuses every finished camera
+    $ raycam calibrate-fleet cameras.csv --out results/ --workers 2
+    $ raycam calibrate-fleet cameras.csv --out results/ --scheduler tcp://scheduler-host:8786
+    $ raycam calibrate-fleet cameras.csv --out results/          # again: reuses every finished camera
 
 OUTPUT (in --out)
     fleet.csv                 one row per camera: id, status, model, held-out error, time, warnings, reason
