@@ -11,7 +11,8 @@ from raycam.geometry import Rays, point_line_distance, reciprocal_product
 NAMES = [
     "pinhole", "fisheye", "fisheye-noncentral", "spherical-mirror", "hyperbolic-mirror",
     "hyperbolic-mirror-misaligned", "parabolic-mirror", "stereo-rig", "three-camera-rig",
-    "x-slit", "pushbroom", "central-1d", "noncentral-1d",
+    "x-slit", "pushbroom", "central-1d", "noncentral-1d", "omnivergent",
+    "seed-spherical-mirror", "seed-fisheye", "seed-hyperbolic-mirror", "seed-eye-pinhole",
 ]
 CLASSES = {"noncentral", "central", "single-ray", "axial", "central-1d", "x-slit",
            "two-coplanar-lines", "noncentral-1d"}

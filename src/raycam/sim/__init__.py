@@ -8,13 +8,14 @@ from .cameras import (
     Device,
     Fisheye,
     NoncentralFisheye,
+    Omnivergent,
     Pinhole,
     Pushbroom,
     Rig,
     Row,
     XSlit,
 )
-from .registry import DEVICES, device
+from .registry import DEVICES, SEED_DEVICES, device
 from .scenes import Observation, intersect_target, observe, project_target_points, random_target_poses
 from .targets import Object3D, PlanarGrid, Screen, Target
 

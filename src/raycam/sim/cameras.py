@@ -39,6 +39,7 @@ __all__ = [
     "Rig",
     "XSlit",
     "Pushbroom",
+    "Omnivergent",
 ]
 
 _F = NDArray[np.float64]
@@ -779,3 +780,48 @@ class Pushbroom(Device):
     def _describe(self) -> str:
         return (f"line sensor f={self.f:g} px moving along y at {self.speed:g} per row "
                 f"(path length {self.speed * (self.height - 1):g})")
+
+
+class Omnivergent(Device):
+    """An omnivergent (concentric-mosaic) panorama: every ray is tangent to a circle (seed Fig. 1d).
+
+    A camera turning on an arm of radius ``radius`` about the vertical axis (y, down) keeps one
+    off-centre column per arm angle, as in Peleg's omnistereo and Shum's concentric mosaics.
+    Column u is the arm angle phi = 2 pi (u + 0.5) / width, measured from +z towards +x; the
+    ray of (u, v) starts on the circle at c = radius (sin phi, 0, cos phi) with the horizontal
+    direction of the circle's tangent t = (cos phi, 0, -sin phi) and the vertical slope
+    (v - cy) / f. No point or line meets all rays: non-central. Projection is exact: a point
+    at horizontal distance rho > radius is seen from the tangent point phi = alpha - acos(r/rho)
+    where alpha is its azimuth, at the distance lambda = sqrt(rho^2 - r^2) along t.
+    """
+
+    name = "omnivergent"
+    true_class = "noncentral"
+
+    def __init__(self, radius: float, f: float, width: int, height: int):
+        super().__init__(width, height)
+        self.radius = check_positive("Omnivergent", "radius", radius)
+        self.f = check_positive("Omnivergent", "f", f)
+        self.cy = (height - 1) / 2.0
+
+    def _trace(self, uv: _F) -> tuple[_F, _F, _B]:
+        phi = 2 * np.pi * (uv[:, 0] + 0.5) / self.width
+        s, c = np.sin(phi), np.cos(phi)
+        o = self.radius * np.stack([s, np.zeros_like(s), c], 1)
+        d = _unit(np.stack([c, (uv[:, 1] - self.cy) / self.f, -s], 1))
+        return o, d, np.ones(len(uv), dtype=bool)
+
+    def _project(self, X: _F) -> tuple[_F, _B]:
+        rho = np.hypot(X[:, 0], X[:, 2])
+        ok = rho > self.radius * (1 + 1e-12)
+        alpha = np.arctan2(X[:, 0], X[:, 2])
+        phi = np.mod(alpha - np.arccos(np.clip(self.radius / np.where(ok, rho, 1.0), -1, 1)), 2 * np.pi)
+        lam = np.sqrt(np.maximum(rho * rho - self.radius ** 2, 0.0))
+        u = phi * self.width / (2 * np.pi) - 0.5
+        u = np.where(u < -0.5, u + self.width, u)
+        v = self.cy + self.f * X[:, 1] / np.where(ok, lam, 1.0)
+        return np.stack([u, v], 1), ok
+
+    def _describe(self) -> str:
+        return (f"rays tangent to a circle of radius {self.radius:g} in the plane y=0 (360 deg over "
+                f"{self.width} columns), vertical focal length {self.f:g} px")

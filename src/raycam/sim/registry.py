@@ -18,6 +18,7 @@ from .cameras import (
     Device,
     Fisheye,
     NoncentralFisheye,
+    Omnivergent,
     Pinhole,
     Pushbroom,
     Rig,
@@ -26,7 +27,7 @@ from .cameras import (
     quadric_first_hit,
 )
 
-__all__ = ["DEVICES", "device"]
+__all__ = ["DEVICES", "SEED_DEVICES", "device"]
 
 _Z_AXIS = np.array([[0.0, 0.0, 1.0, 0.0, 0.0, 0.0]])
 
@@ -234,6 +235,58 @@ def noncentral_1d(width: int = 480, radius: float = 0.05, distance: float = 0.15
                "rays in the meridian plane y=0, not through one point")
 
 
+def omnivergent(width: int = 720, height: int = 240, radius: float = 0.1, f: float = 200.0) -> Omnivergent:
+    """A concentric-mosaic panorama: rays tangent to a circle of ``radius`` (m) (seed Fig. 1d)."""
+    return Omnivergent(radius, f, width, height)
+
+
+def _renamed(dev: Device, name: str, why: str) -> Device:
+    dev.name = name
+    dev.seed_regime = why
+    return dev
+
+
+# The seed-regime devices (issue 13). The seed's Table 3 measured, on real devices, how far the
+# central model is from the data: the spherical mirror's central residual 8x its non-central
+# one (2.94 vs 0.37 % of the scene), the fisheye and the hyperbolic mirror close to central
+# (0.12 / 0.10 and 0.40 / 0.34 %). The devices above are far from that regime at the scale of
+# a 0.39 m board 0.3-1 m away (the sphere's noise-free central residual is 0.005 % there).
+# These keep the constructions and choose size and working distance (with the session of
+# raycam.experiments.seed_regime.SESSIONS) so that the measurable properties match; the
+# measurements are in docs/devices.md.
+def seed_spherical_mirror(width: int = 480, height: int = 480, radius: float = 0.08,
+                          distance: float = 0.2) -> Catadioptric:
+    """A mirror ball 16 cm across, the pinhole 12 cm from its surface; calibrated with grids 4-8
+    cm from the mirror (the scene a few ball radii): central residual >= 3x the non-central one."""
+    return _renamed(spherical_mirror(width, height, radius, distance), "seed-spherical-mirror",
+                    "sphere C/NC residual ratio >= 3 (seed: 2.94 / 0.37 %)")
+
+
+def seed_fisheye(width: int = 640, height: int = 480, fov_deg: float = 190.0,
+                 pupil_shift: float = 0.002) -> NoncentralFisheye:
+    """A 190 deg fisheye whose entrance pupil moves 2 mm along the axis towards the rim (real
+    fisheye lenses move it by millimetres): close to central, C and NC residuals within 10 %."""
+    return _renamed(fisheye_noncentral(width, height, fov_deg, pupil_shift), "seed-fisheye",
+                    "close to central (seed: 0.12 / 0.10 %)")
+
+
+def seed_hyperbolic_mirror(width: int = 480, height: int = 480, a: float = 0.03, c: float = 0.05,
+                           max_elevation_deg: float = 20.0,
+                           offset: tuple[float, float, float] = (0.002, 0.0, 0.0)) -> Catadioptric:
+    """The hyperbolic mirror with the pinhole 2 mm off the far focus (an imprecise setup, as the
+    seed suspects): close to central, so that the non-central model overfits."""
+    return _renamed(hyperbolic_mirror_misaligned(width, height, a, c, max_elevation_deg, offset),
+                    "seed-hyperbolic-mirror", "close to central (seed: 0.40 / 0.34 %)")
+
+
+def seed_eye_pinhole(width: int = 480, height: int = 480, radius: float = 0.0078,
+                     distance: float = 0.05) -> Catadioptric:
+    """Stand-in for the seed's Eye+Pinhole: a pinhole 5 cm from a cornea-sized mirror sphere
+    (r = 7.8 mm, the human cornea's curvature), seeing its reflection of the scene."""
+    return _renamed(spherical_mirror(width, height, radius, distance), "seed-eye-pinhole",
+                    "a pinhole viewing a cornea-like curved mirror (seed: 3 images, 29 rays)")
+
+
 DEVICES: dict[str, Callable[..., Device]] = {
     "pinhole": pinhole,
     "fisheye": fisheye,
@@ -248,7 +301,15 @@ DEVICES: dict[str, Callable[..., Device]] = {
     "pushbroom": pushbroom,
     "central-1d": central_1d,
     "noncentral-1d": noncentral_1d,
+    "omnivergent": omnivergent,
+    "seed-spherical-mirror": seed_spherical_mirror,
+    "seed-fisheye": seed_fisheye,
+    "seed-hyperbolic-mirror": seed_hyperbolic_mirror,
+    "seed-eye-pinhole": seed_eye_pinhole,
 }
+#: the devices in the regime of the seed's real cameras (Table 3), keyed by the seed's name
+SEED_DEVICES = {"Fisheye": "seed-fisheye", "Sphere": "seed-spherical-mirror",
+                "Hyperbolic": "seed-hyperbolic-mirror", "Eye+Pinhole": "seed-eye-pinhole"}
 
 
 def device(name: str, **params) -> Device:
