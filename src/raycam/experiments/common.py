@@ -46,7 +46,8 @@ class SimulatedRun:
 
 
 def simulate_calibration(name: str, n_images: int, noise_px: float, rng: np.random.Generator, *,
-                         step: int = 4, poses: list[Pose] | None = None, reach: float = REACH) -> SimulatedRun:
+                         step: int = 4, poses: list[Pose] | None = None, reach: float = REACH,
+                         grid: dict | None = None, distance_radii: tuple[float, float] = (1.5, 4.0)) -> SimulatedRun:
     """A calibration session of the simulated device ``name`` (grid swept across the field of view).
 
     Args:
@@ -57,15 +58,18 @@ def simulate_calibration(name: str, n_images: int, noise_px: float, rng: np.rand
         step: calibrate every ``step``-th pixel.
         poses: explicit ``cam_from_target`` poses instead of a session.
         reach: overlap of the session (see :data:`REACH`).
+        grid: the grid's ``PlanarGrid`` arguments (default :data:`GRID`).
+        distance_radii: grid distance along the ray of its centre pixel, in grid radii.
     """
     from .. import sim
     from ..capture.simulated import correspondences_from_observations
     from .sessions import calibration_session
 
     dev = sim.device(name)
-    target = sim.PlanarGrid(**GRID)
+    target = sim.PlanarGrid(**(GRID if grid is None else grid))
     if poses is None:
-        poses = calibration_session(dev, target, n_images, rng, n_initial=min(4, n_images), reach=reach)
+        poses = calibration_session(dev, target, n_images, rng, n_initial=min(4, n_images), reach=reach,
+                                    distance_radii=distance_radii)
     obs = sim.observe(dev, target, poses, rng, dense=True, step=step, pixel_noise_px=noise_px)
     meta = {"device": name, "noise_px": noise_px, "step": step, "width": dev.width, "height": dev.height}
     corr = correspondences_from_observations(obs, dev.width, planar=True, metadata=meta)

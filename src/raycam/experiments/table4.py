@@ -22,12 +22,16 @@ import numpy as np
 from ..geometry import Pose, so3_exp
 from .common import fit_circle_3d, markdown_table, percent, pyplot, simulate_calibration
 
-__all__ = ["DEVICES", "turntable_poses", "turntable_errors", "run", "format_table", "to_markdown", "plot"]
+__all__ = ["DEVICES", "SEED", "turntable_poses", "turntable_errors", "run", "findings", "format_table", "to_markdown", "plot"]
 
-#: (label, device, calibration images, turntable grids) as in the seed's Table 4
-DEVICES = (("Fisheye", "fisheye", 24, 14), ("Spherical", "spherical-mirror", 24, 19),
-           ("Hyperbolic (misaligned)", "hyperbolic-mirror-misaligned", 24, 12))
-QUICK_DEVICES = (("Spherical", "spherical-mirror", 10, 7),)
+#: (label, device, calibration images, turntable grids) as in the seed's Table 4 (seed-regime devices)
+DEVICES = (("Fisheye", "seed-fisheye", 23, 14), ("Spherical", "seed-spherical-mirror", 24, 19),
+           ("Hyperbolic", "seed-hyperbolic-mirror", 24, 12))
+QUICK_DEVICES = (("Spherical", "seed-spherical-mirror", 10, 7),)
+#: the seed's Table 4: camera -> (grids, central circle RMS %, non-central circle RMS %)
+SEED = {"Fisheye": (14, 0.64, 0.49), "Spherical": (19, 2.40, 1.60), "Hyperbolic": (12, 0.81, 1.17)}
+#: the seed's conclusion per camera: the model that reconstructs better
+SEED_WINNER = {"Fisheye": "noncentral", "Spherical": "noncentral", "Hyperbolic": "central"}
 MAX_TURN_RAD = np.radians(35.0)
 
 
@@ -64,7 +68,8 @@ def turntable_errors(cal, corr, tt_obs, target, point_index: int, *, max_angle_r
 
     Returns:
         dict: ``ref_from_grid`` (list of Pose or None per grid), ``positions`` ((k,3) of the
-        point for the posed grids), ``circle`` (:class:`CircleFit` or None), ``grids`` (posed).
+        point for the posed grids), ``circle`` (:class:`CircleFit` or None), ``grids`` (posed),
+        ``rms_all_points``: RMS over every grid point of its circle fit's RMS (object units).
     """
     from ..pose import AbsolutePoseOptions, estimate_absolute_pose
 
@@ -84,31 +89,54 @@ def turntable_errors(cal, corr, tt_obs, target, point_index: int, *, max_angle_r
         poses.append(res.cam_from_world if res.success else None)
     X = np.array([p.apply(target.points[point_index]) for p in poses if p is not None]).reshape(-1, 3)
     circle = fit_circle_3d(X) if len(X) >= 3 else None
-    return dict(ref_from_grid=poses, positions=X, circle=circle, grids=len(X))
+    # every grid point's circle (the seed's "circle fits to grid points"): RMS over all of them
+    posed = [p for p in poses if p is not None]
+    rms_all = None
+    if len(posed) >= 3:
+        tracks = np.stack([p.apply(target.points) for p in posed], axis=1)  # (points, grids, 3)
+        rms_all = float(np.sqrt(np.mean([fit_circle_3d(t).rms ** 2 for t in tracks])))
+    return dict(ref_from_grid=poses, positions=X, circle=circle, grids=len(X), rms_all_points=rms_all)
 
 
-def run(*, quick: bool = False, seed: int = 0, noise_px: float = 0.2, devices=None) -> list[dict]:
+def run(*, quick: bool = False, seed: int = 0, noise_px: float = 0.2, devices=None, progress=None,
+        cache: dict | None = None) -> list[dict]:
     """One row per device and model: grids posed, circle RMS (% of scene), pose errors vs truth.
 
-    ``devices``: (label, device, calibration images, turntable grids) tuples, default
-    :data:`DEVICES` (``quick``: :data:`QUICK_DEVICES`, every 6th pixel).
+    Each device is calibrated from its seed-regime session
+    (:func:`raycam.experiments.seed_regime.simulate`) with the central model and the
+    non-central one started from it (:func:`~raycam.experiments.seed_regime.calibrate_pair`);
+    the grid on the turntable starts at the pose of the session's first image.
+
+    Args:
+        devices: (label, device, calibration images, turntable grids) tuples, default
+            :data:`DEVICES` (``quick``: :data:`QUICK_DEVICES`, every 6th pixel).
+        progress: called with one line per device, or None.
+        cache: shared with :func:`raycam.experiments.table3.run` (same sessions, same calibrations).
     """
     from .. import sim
-    from ..calib.pipeline import calibrate
+    from .seed_regime import calibrate_pair, simulate
 
     rows = []
+    step = 6 if quick else 4
     for label, name, n_cal, n_tt in devices or (QUICK_DEVICES if quick else DEVICES):
-        rng = np.random.default_rng(seed)
-        step = 6 if quick else 4
-        run_ = simulate_calibration(name, n_cal, noise_px, rng, step=step)
+        if progress:
+            progress(f"table4: {label} ({name}, {n_cal} calibration images, {n_tt} turntable grids)")
+        key = (name, n_cal, seed, noise_px, step)
+        if cache is not None and key in cache:
+            run_, cals = cache[key]
+        else:
+            run_ = simulate(name, np.random.default_rng(seed), noise_px=noise_px, step=step, images=n_cal)
+            cals = calibrate_pair(run_.corr)
+            if cache is not None:
+                cache[key] = (run_, cals)
+        rng = np.random.default_rng([seed, 4])
         tt, _, _ = turntable_poses(run_.poses[0], run_.target, n_tt)
         tt_obs = sim.observe(run_.dev, run_.target, tt, rng, dense=True, step=step, pixel_noise_px=noise_px)
         point = int(np.argmax(np.linalg.norm(run_.target.points - run_.target.center, axis=1)))  # a corner
-        for model in ("central", "noncentral"):
-            cal = calibrate(run_.corr, model=model)
+        for model, cal in zip(("central", "noncentral"), cals):
             row = dict(camera=label, device=name, model=model, noise_px=noise_px, success=cal.success,
-                       status=cal.status, grids=0, circle_rms_percent=None, rotation_deg=None,
-                       rotation_max_deg=None, positions=None, circle=None, ba_rms_percent=None)
+                       status=cal.status, grids=0, circle_rms_percent=None, corner_rms_percent=None,
+                       rotation_deg=None, rotation_max_deg=None, positions=None, circle=None, ba_rms_percent=None)
             if cal.success:
                 e = turntable_errors(cal, run_.corr, tt_obs, run_.target, point)
                 ref = run_.poses[cal.reference_image]
@@ -117,11 +145,34 @@ def run(*, quick: bool = False, seed: int = 0, noise_px: float = 0.2, devices=No
                 size = cal.statistics.scene_size
                 row.update(grids=e["grids"], positions=e["positions"], circle=e["circle"],
                            ba_rms_percent=cal.statistics.rms_percent,
-                           circle_rms_percent=None if e["circle"] is None else percent(e["circle"].rms, size),
+                           circle_rms_percent=None if e["rms_all_points"] is None else percent(e["rms_all_points"], size),
+                           corner_rms_percent=None if e["circle"] is None else percent(e["circle"].rms, size),
                            rotation_deg=float(np.median(rot)) if rot else None,
                            rotation_max_deg=float(np.max(rot)) if rot else None)
             rows.append(row)
     return rows
+
+
+def findings(rows: list[dict]) -> list[dict]:
+    """The seed's Table 4 conclusions checked on ``rows`` (which model gives the lower circle RMS)."""
+    out = []
+    for cam, m in _by_device(rows).items():
+        if cam not in SEED:
+            continue
+        c, nc = m.get("central"), m.get("noncentral")
+        _, sc, snc = SEED[cam]
+        want = SEED_WINNER[cam]
+        if not (c and nc and c["circle_rms_percent"] is not None and nc["circle_rms_percent"] is not None):
+            out.append(dict(finding=f"{cam}: {want} reconstructs better", seed=f"C {sc} / NC {snc} %",
+                            raycam="no circle fit (a calibration failed or too few grids posed)", reproduced=False))
+            continue
+        got = "noncentral" if nc["circle_rms_percent"] < c["circle_rms_percent"] else "central"
+        out.append(dict(finding=f"{cam}: the {want} model reconstructs better", seed=f"C {sc} / NC {snc} %",
+                        raycam=(f"C {c['circle_rms_percent']:.3g} / NC {nc['circle_rms_percent']:.3g} % "
+                                f"({c['grids']} / {nc['grids']} grids posed; pose rot. median C "
+                                f"{c['rotation_deg']:.3g}, NC {nc['rotation_deg']:.3g} deg vs truth)"),
+                        reproduced=got == want, winner=got))
+    return out
 
 
 def _by_device(rows):

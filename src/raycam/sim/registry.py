@@ -272,9 +272,10 @@ def seed_fisheye(width: int = 640, height: int = 480, fov_deg: float = 190.0,
 
 def seed_hyperbolic_mirror(width: int = 480, height: int = 480, a: float = 0.03, c: float = 0.05,
                            max_elevation_deg: float = 20.0,
-                           offset: tuple[float, float, float] = (0.002, 0.0, 0.0)) -> Catadioptric:
-    """The hyperbolic mirror with the pinhole 2 mm off the far focus (an imprecise setup, as the
-    seed suspects): close to central, so that the non-central model overfits."""
+                           offset: tuple[float, float, float] = (0.001, 0.0, 0.0)) -> Catadioptric:
+    """The hyperbolic mirror with the pinhole 1 mm off the far focus (an imprecise setup, as the
+    seed suspects): close enough to central that the non-central model overfits (measured: with
+    2 mm the non-central model already predicts the turntable slightly better)."""
     return _renamed(hyperbolic_mirror_misaligned(width, height, a, c, max_elevation_deg, offset),
                     "seed-hyperbolic-mirror", "close to central (seed: 0.40 / 0.34 %)")
 
