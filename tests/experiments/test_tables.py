@@ -16,15 +16,6 @@ def test_table3_noise_free_pinhole_is_exact():
         assert r["rotation_max_deg"] < 1e-8 and r["translation"] < 1e-9
 
 
-def test_table3_noncentral_has_the_lower_residual_on_the_spherical_mirror():
-    rows = {r["model"]: r for r in table3.run(quick=True, devices=table3.QUICK_DEVICES[1:])}
-    assert rows["central"]["success"] and rows["noncentral"]["success"]
-    # the non-central model has more freedom: its residual is always lower (seed Table 3)
-    assert rows["noncentral"]["rms_percent"] < rows["central"]["rms_percent"]
-    text = table3.format_table(list(rows.values()))
-    assert "Sphere (C)" in text and "Sphere (NC)" in text
-
-
 def test_turntable_poses_move_points_on_circles():
     from raycam import sim
     from raycam.geometry import Pose

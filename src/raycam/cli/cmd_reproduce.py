@@ -11,6 +11,7 @@ SYNOPSIS
     $ raycam reproduce accuracy          # errors vs truth per device, noise-free and noisy
     $ raycam reproduce overlap           # why the non-central model needs pixels seen >= 3 times
     $ raycam reproduce all --out docs/figures/reproduction
+    $ raycam reproduce all --report report/   # Tables 3-5 beside the seed's, verdicts, figures (~5 min)
     $ raycam reproduce table4 --quick    # the small version run by the tests
 """
 
@@ -40,6 +41,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quick", action="store_true", help="a small version (seconds; used by the tests)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--no-plot", action="store_true", help="do not draw the PNGs")
+    p.add_argument("--report", metavar="DIR", default=None,
+                   help="with 'all': write DIR/report.md (every table beside the seed's numbers, a verdict per "
+                        "finding), the figures and results.json; DIR is replaced atomically")
 
 
 def _jsonable(x):
@@ -68,9 +72,14 @@ def run_experiment(name: str, out: Path, *, quick: bool, seed: int, plot: bool =
     """Run one experiment; print its table, write <name>.md/.json/.png to ``out``; return its result."""
     import importlib
 
+    import inspect
+
     mod = importlib.import_module(f"raycam.experiments.{name}")
     t0 = time.perf_counter()
-    res = mod.run(quick=quick, seed=seed)
+    print(f"running {name} ...", file=sys.stderr, flush=True)
+    kwargs = {"progress": lambda msg: print(f"  {msg}", file=sys.stderr, flush=True)} \
+        if "progress" in inspect.signature(mod.run).parameters else {}
+    res = mod.run(quick=quick, seed=seed, **kwargs)
     elapsed = time.perf_counter() - t0
     cmd = f"raycam reproduce {name} --seed {seed}{' --quick' if quick else ''}"
     print(f"\n{TITLES[name]}  ({cmd}, {elapsed:.0f} s)")
@@ -87,6 +96,15 @@ def run_experiment(name: str, out: Path, *, quick: bool, seed: int, plot: bool =
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.report is not None:
+        if args.name != "all":
+            raise ValueError(f"reproduce: --report needs the experiment 'all', got {args.name!r}")
+        from ..experiments.report import build_report
+
+        out = build_report(args.report, quick=args.quick, seed=args.seed, plot=not args.no_plot,
+                           argv=["raycam"] + sys.argv[1:] if sys.argv[0].endswith("raycam") else None)
+        print(f"wrote {out}/report.md")
+        return 0
     names = EXPERIMENTS if args.name == "all" else (args.name,)
     out = Path(args.out)
     for name in names:

@@ -33,6 +33,10 @@ SEED = {"Fisheye": (14, 0.64, 0.49), "Spherical": (19, 2.40, 1.60), "Hyperbolic"
 #: the seed's conclusion per camera: the model that reconstructs better
 SEED_WINNER = {"Fisheye": "noncentral", "Spherical": "noncentral", "Hyperbolic": "central"}
 MAX_TURN_RAD = np.radians(35.0)
+#: grid points per pose in the seed's data (Table 3: 60-100 points per image): the turntable
+#: poses are also estimated from this many pixels per grid, to measure why the circle RMS of
+#: dense correspondences is far below the seed's
+SPARSE_POSE_POINTS = 80
 
 
 def turntable_poses(cam_from_target0: Pose, target, n: int, *, max_turn_rad: float = MAX_TURN_RAD,
@@ -58,13 +62,15 @@ def turntable_poses(cam_from_target0: Pose, target, n: int, *, max_turn_rad: flo
 
 
 def turntable_errors(cal, corr, tt_obs, target, point_index: int, *, max_angle_rad: float = 0.01,
-                     min_pixels: int = 20) -> dict:
+                     min_pixels: int = 20, pose_points: int | None = None) -> dict:
     """Poses of the turntable grids from the calibrated rays, and the circle fit of one point.
 
     Args:
         cal: a :class:`raycam.calib.pipeline.Calibration`; corr: its correspondences.
         tt_obs: dense :class:`raycam.sim.Observation` of the turntable grids (same pixel grid).
         target: the grid; point_index: the grid point whose circle is fitted.
+        pose_points: pose each grid from at most this many of its calibrated pixels (a random
+            subset, seeded by the grid's index), as from a grid's corners; None: all.
 
     Returns:
         dict: ``ref_from_grid`` (list of Pose or None per grid), ``positions`` ((k,3) of the
@@ -84,6 +90,10 @@ def turntable_errors(cal, corr, tt_obs, target, point_index: int, *, max_angle_r
         if sel.sum() < min_pixels:
             poses.append(None)
             continue
+        if pose_points is not None and sel.sum() > pose_points:
+            keep = np.random.default_rng(ob.image_index).choice(np.flatnonzero(sel), pose_points, replace=False)
+            sel = np.zeros_like(sel)
+            sel[keep] = True
         res = estimate_absolute_pose(o[idx[sel]], d[idx[sel]], ob.points_target[sel],
                                      AbsolutePoseOptions(max_angle_rad=max_angle_rad, seed=ob.image_index))
         poses.append(res.cam_from_world if res.success else None)
@@ -103,7 +113,8 @@ def run(*, quick: bool = False, seed: int = 0, noise_px: float = 0.2, devices=No
     """One row per device and model: grids posed, circle RMS (% of scene), pose errors vs truth.
 
     Each device is calibrated from its seed-regime session
-    (:func:`raycam.experiments.seed_regime.simulate`) with the central model and the
+    (:func:`raycam.experiments.seed_regime.simulate`; other devices: the default session of
+    :func:`~raycam.experiments.common.simulate_calibration`) with the central model and the
     non-central one started from it (:func:`~raycam.experiments.seed_regime.calibrate_pair`);
     the grid on the turntable starts at the pose of the session's first image.
 
@@ -114,7 +125,7 @@ def run(*, quick: bool = False, seed: int = 0, noise_px: float = 0.2, devices=No
         cache: shared with :func:`raycam.experiments.table3.run` (same sessions, same calibrations).
     """
     from .. import sim
-    from .seed_regime import calibrate_pair, simulate
+    from .seed_regime import SESSIONS, calibrate_pair, simulate
 
     rows = []
     step = 6 if quick else 4
@@ -125,7 +136,9 @@ def run(*, quick: bool = False, seed: int = 0, noise_px: float = 0.2, devices=No
         if cache is not None and key in cache:
             run_, cals = cache[key]
         else:
-            run_ = simulate(name, np.random.default_rng(seed), noise_px=noise_px, step=step, images=n_cal)
+            rng = np.random.default_rng(seed)
+            run_ = (simulate(name, rng, noise_px=noise_px, step=step, images=n_cal) if name in SESSIONS
+                    else simulate_calibration(name, n_cal, noise_px, rng, step=step))
             cals = calibrate_pair(run_.corr)
             if cache is not None:
                 cache[key] = (run_, cals)
@@ -136,7 +149,8 @@ def run(*, quick: bool = False, seed: int = 0, noise_px: float = 0.2, devices=No
         for model, cal in zip(("central", "noncentral"), cals):
             row = dict(camera=label, device=name, model=model, noise_px=noise_px, success=cal.success,
                        status=cal.status, grids=0, circle_rms_percent=None, corner_rms_percent=None,
-                       rotation_deg=None, rotation_max_deg=None, positions=None, circle=None, ba_rms_percent=None)
+                       rotation_deg=None, rotation_max_deg=None, positions=None, circle=None, ba_rms_percent=None,
+                       sparse_circle_rms_percent=None)
             if cal.success:
                 e = turntable_errors(cal, run_.corr, tt_obs, run_.target, point)
                 ref = run_.poses[cal.reference_image]
@@ -149,6 +163,9 @@ def run(*, quick: bool = False, seed: int = 0, noise_px: float = 0.2, devices=No
                            corner_rms_percent=None if e["circle"] is None else percent(e["circle"].rms, size),
                            rotation_deg=float(np.median(rot)) if rot else None,
                            rotation_max_deg=float(np.max(rot)) if rot else None)
+                sparse = turntable_errors(cal, run_.corr, tt_obs, run_.target, point, pose_points=SPARSE_POSE_POINTS)
+                row["sparse_circle_rms_percent"] = (None if sparse["rms_all_points"] is None
+                                                    else percent(sparse["rms_all_points"], size))
             rows.append(row)
     return rows
 
@@ -195,16 +212,20 @@ def format_table(rows: list[dict]) -> str:
 
 
 def to_markdown(rows: list[dict]) -> str:
+    """The seed's Table 4 columns beside raycam's, with the pose errors against the truth."""
     body = []
     for cam, m in _by_device(rows).items():
         c, nc = m["central"], m["noncentral"]
-        body.append([cam, f"{c['grids']} / {nc['grids']}", c["circle_rms_percent"], nc["circle_rms_percent"],
+        sg, sc, snc = SEED.get(cam, (None, None, None))
+        body.append([cam, sg, sc, snc, f"{c['grids']} / {nc['grids']}", c["circle_rms_percent"],
+                     nc["circle_rms_percent"], c["sparse_circle_rms_percent"], nc["sparse_circle_rms_percent"],
+                     c["corner_rms_percent"], nc["corner_rms_percent"],
                      None if c["rotation_deg"] is None else f"{c['rotation_deg']:.3g} / {c['rotation_max_deg']:.3g}",
-                     None if nc["rotation_deg"] is None else f"{nc['rotation_deg']:.3g} / {nc['rotation_max_deg']:.3g}",
-                     c["ba_rms_percent"], nc["ba_rms_percent"]])
-    return markdown_table(["Camera", "Grids posed (C / NC)", "Central circle RMS (%)", "Non-Central circle RMS (%)",
-                           "C pose rot. median / max (deg)", "NC pose rot. median / max (deg)", "C BA RMS (%)",
-                           "NC BA RMS (%)"], body)
+                     None if nc["rotation_deg"] is None else f"{nc['rotation_deg']:.3g} / {nc['rotation_max_deg']:.3g}"])
+    return markdown_table(["Camera", "seed Grids", "seed Central (%)", "seed Non-Central (%)", "Grids posed (C / NC)",
+                           "Central (%)", "Non-Central (%)", f"C, {SPARSE_POSE_POINTS} points per pose (%)",
+                           f"NC, {SPARSE_POSE_POINTS} points per pose (%)", "corner C (%)", "corner NC (%)",
+                           "C pose rot. median / max (deg)", "NC pose rot. median / max (deg)"], body)
 
 
 def plot(rows: list[dict], path) -> None:
@@ -220,7 +241,7 @@ def plot(rows: list[dict], path) -> None:
             if r is None or r["circle"] is None:
                 continue
             X, cf = r["positions"], r["circle"]
-            ax.scatter(*X.T, color=c, s=10, label=f"{model}: RMS {r['circle_rms_percent']:.2f} %")
+            ax.scatter(*X.T, color=c, s=10, label=f"{model}: corner circle RMS {r['corner_rms_percent']:.3g} %")
             e1 = np.cross(cf.normal, [1.0, 0, 0] if abs(cf.normal[0]) < 0.9 else [0, 1.0, 0])
             e1 /= np.linalg.norm(e1)
             e2 = np.cross(cf.normal, e1)
