@@ -10,6 +10,8 @@ SYNOPSIS
     $ raycam reproduce table5            # three-camera rig vs plane-based calibration (seed Table 5)
     $ raycam reproduce accuracy          # errors vs truth per device, noise-free and noisy
     $ raycam reproduce overlap           # why the non-central model needs pixels seen >= 3 times
+    $ raycam reproduce hybrid_sfm        # Figs. 5-6: pinhole/stereo + fisheye, calibrated first
+    $ raycam reproduce structured_light  # footnote 1: screen patterns vs grid corners
     $ raycam reproduce all --out docs/figures/reproduction
     $ raycam reproduce all --report report/   # Tables 3-5 beside the seed's, verdicts, figures (~5 min)
     $ raycam reproduce table4 --quick    # the small version run by the tests
@@ -27,12 +29,14 @@ import numpy as np
 
 NAME = "reproduce"
 HELP = "reproduce the seed's experiments (Tables 3-5, accuracy per device) on the simulators"
-EXPERIMENTS = ("table3", "table4", "table5", "accuracy", "overlap")
+EXPERIMENTS = ("table3", "table4", "table5", "accuracy", "overlap", "hybrid_sfm", "structured_light")
 TITLES = {"table3": "Table 3: bundle adjustment statistics, central (C) vs non-central (NC)",
           "table4": "Table 4: RMS of circle fits to a grid point on a turntable (% of scene size)",
           "table5": "Table 5: three-camera rig as one non-central camera vs plane-based calibration",
           "accuracy": "Calibration accuracy per device against the ground truth",
-          "overlap": "Session overlap and the non-central model (a measured limitation)"}
+          "overlap": "Session overlap and the non-central model (a measured limitation)",
+          "hybrid_sfm": "Figs. 5-6: structure from motion with hybrid setups on raycam-calibrated cameras",
+          "structured_light": "Footnote 1: dense structured-light screen vs sparse grid corners"}
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -54,7 +58,8 @@ def _jsonable(x):
     if isinstance(x, np.ndarray):
         return [_jsonable(v) for v in x.tolist()]
     if isinstance(x, dict):
-        return {k: _jsonable(v) for k, v in x.items() if k not in ("cal", "dev", "corr", "target", "poses", "circle")}
+        return {k: _jsonable(v) for k, v in x.items()
+                if k not in ("cal", "dev", "corr", "target", "poses", "circle") and not str(k).startswith("_")}
     if isinstance(x, (list, tuple)):
         return [_jsonable(v) for v in x]
     if isinstance(x, (str, int, bool)) or x is None:

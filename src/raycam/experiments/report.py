@@ -51,6 +51,45 @@ def table5_findings(res: dict) -> list[dict]:
     return out
 
 
+def hybrid_findings(rows: list[dict]) -> list[dict]:
+    """The seed's Figs. 5-6: "qualitatively correct results" of hybrid structure from motion."""
+    out = []
+    for r in rows:
+        ok = r["success"] and r["rotation_deg"] < 2.0 and r["point_rms_percent"] < 10.0
+        metric = ""
+        if r["success"] and r["scale_observable"]:
+            ok = ok and abs(r["baseline_ratio"] - 1) < 0.1
+            metric = f", baseline {r['baseline_ratio']:.3g}x the true one (metric)"
+        out.append(dict(finding=f"{r['figure']}: {r['camera1']} + {r['camera2']}, both calibrated by raycam: motion "
+                                f"and structure qualitatively correct",
+                        seed="qualitatively correct (no numbers)",
+                        raycam=(f"failed: {r.get('status')}" if not r["success"] else
+                                f"rotation error {r['rotation_deg']:.2g} deg, translation direction "
+                                f"{r['translation_dir_deg']:.2g} deg{metric}, {r['points']} points, RMS "
+                                f"{r['point_rms_percent']:.2g} % of the scene after alignment"),
+                        reproduced=bool(ok)))
+    return out
+
+
+def structured_light_findings(rows: list[dict]) -> list[dict]:
+    """Footnote 1 (beyond the seed's numbers): the dense screen route against the sparse corners."""
+    out = []
+    by = {}
+    for r in rows:
+        by.setdefault(r["device"], {})[r["route"]] = r
+    for dev, m in by.items():
+        a, b = m.get("screen patterns"), m.get("grid corners")
+        if not (a and b and a["success"] and b["success"]):
+            continue
+        out.append(dict(finding=f"(footnote 1) {dev}: the structured-light screen calibrates more accurately than "
+                                f"grid corners", seed="proposed, not measured",
+                        raycam=(f"median ray angle error {a['ray_angle_deg']:.2g} vs {b['ray_angle_deg']:.2g} deg, "
+                                f"pose {a['rotation_deg']:.2g} vs {b['rotation_deg']:.2g} deg, "
+                                f"{a['calibrated']} vs {b['calibrated']} pixels"),
+                        reproduced=bool(a["ray_angle_deg"] < b["ray_angle_deg"]), beyond=True))
+    return out
+
+
 def _verdict_table(findings: list[dict]) -> str:
     from .common import markdown_table
 
@@ -118,7 +157,7 @@ def build_report(out: str | Path, *, quick: bool = False, seed: int = 0, plot: b
     from .. import __version__
     from .._atomic import atomic_directory, write_atomic
     from ..cli.cmd_reproduce import _jsonable
-    from . import table3, table4, table5
+    from . import hybrid_sfm, structured_light, table3, table4, table5
 
     t0 = time.perf_counter()
     if progress is None:
@@ -129,17 +168,25 @@ def build_report(out: str | Path, *, quick: bool = False, seed: int = 0, plot: b
     rows4 = table4.run(quick=quick, seed=seed, progress=progress, cache=cache)
     progress("table5: three-camera rig vs plane-based calibration")
     res5 = table5.run(quick=quick, seed=seed)
-    f3, f4, f5 = table3.findings(rows3), table4.findings(rows4), table5_findings(res5)
+    rows_h = hybrid_sfm.run(quick=quick, seed=seed, progress=progress)
+    rows_s = structured_light.run(quick=quick, seed=seed, progress=progress)
+    f3, f4 = table3.findings(rows3), table4.findings(rows4)
+    f5 = table5_findings(res5) + hybrid_findings(rows_h) + structured_light_findings(rows_s)
     out = Path(out)
     with atomic_directory(out) as tmp:
         figs = []
         if plot:
             try:
-                for name, mod, res in (("table3", table3, rows3), ("table4", table4, rows4), ("table5", table5, res5)):
+                captions = {"table3": "Table 3: residuals and errors vs truth",
+                            "table4": "Table 4 (Fig. 3 bottom analogue): a grid corner on the turntable, circle fits",
+                            "table5": "Fig. 4 analogue: rig rays and grids",
+                            "hybrid_sfm": "Figs. 5-6 analogues: hybrid SfM on raycam-calibrated cameras (top view)",
+                            "structured_light": "Footnote 1: structured-light screen vs grid corners, ray errors"}
+                for name, mod, res in (("table3", table3, rows3), ("table4", table4, rows4), ("table5", table5, res5),
+                                       ("hybrid_sfm", hybrid_sfm, rows_h),
+                                       ("structured_light", structured_light, rows_s)):
                     mod.plot(res, tmp / f"{name}.png")
-                    figs.append((f"{name}.png", {"table3": "Table 3: residuals and errors vs truth",
-                                                 "table4": "Table 4: a grid corner on the turntable, circle fits",
-                                                 "table5": "Fig. 4 analogue: rig rays and grids"}[name]))
+                    figs.append((f"{name}.png", captions[name]))
                     progress(f"figure {name}.png")
                 figs = _coverage_figures(cache, tmp, progress) + figs
             except ImportError as exc:
@@ -169,14 +216,26 @@ def build_report(out: str | Path, *, quick: bool = False, seed: int = 0, plot: b
                 "## Table 5: three-camera rig as one non-central camera vs plane-based calibration", "",
                 "Seed: camera 1 R 0.0117 / 0.0359, t 0.56 / 3.04, Center 2.78; camera 2 0.0149 / 0.0085, 0.44 / 2.80, "
                 "2.17; camera 3 0.0088 / 0.0249, 0.53 / 2.59, 1.16.", "",
-                table5.to_markdown(res5), ""]
+                table5.to_markdown(res5), "",
+                "## Figs. 5-6: structure from motion with hybrid camera setups", "",
+                "Each camera calibrated by raycam first (pinhole and fisheye central, the stereo rig as one "
+                "non-central camera); the reconstruction uses only the calibrated rays. Matches: true projections "
+                f"with {hybrid_sfm.MATCH_NOISE_PX} px noise.", "",
+                hybrid_sfm.to_markdown(rows_h), "",
+                "## Footnote 1: the structured-light screen against grid corners", "",
+                f"Screen patterns: Gray code + phase shift at {structured_light.PITCH * 1e3:g} mm screen pixels, "
+                f"rendered with intensity noise {structured_light.INTENSITY_NOISE} and decoded; grid corners: "
+                f"{structured_light.CORNER_NOISE_PX} px noise, interpolated to the same pixels. Central model, "
+                "same poses.", "",
+                structured_light.to_markdown(rows_s), ""]
         if figs:
             text += ["## Figures", ""] + [f"![{cap}]({f})\n\n{cap}\n" for f, cap in figs]
         text += ["## Not in this report", "",
-                 "Figs. 5-6 (hybrid structure from motion on calibrated cameras) and the dense structured-light "
-                 "chain (footnote 1) are not part of this run; see docs/reproduction.md."]
+                 "The omnivergent device (seed Fig. 1d, `raycam.sim.device('omnivergent')`) is simulated and "
+                 "classified but not calibrated here (see docs/reproduction.md)."]
         write_atomic(tmp / "report.md", "\n".join(text) + "\n")
         write_atomic(tmp / "results.json", json.dumps(_jsonable(dict(table3=rows3, table4=rows4, table5=res5,
+                                                                     hybrid_sfm=rows_h, structured_light=rows_s,
                                                                      findings=f3 + f4 + f5, seconds=elapsed)),
                                                       indent=1))
     progress(f"wrote {out}/report.md ({n_ok} of {len(seed_f)} of the seed's findings reproduced)")
