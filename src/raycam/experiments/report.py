@@ -136,7 +136,7 @@ def _findings_note_table4(rows4: list[dict]) -> str:
             f"(thousands of pixels), the seed's from its grid corners (60-100 per image, its Table 3). Posed from "
             f"{SPARSE_POSE_POINTS} random pixels per grid instead, the circle RMS grows by "
             + ", ".join(parts) + ". The rest of the gap: the seed's real data are noisier (its NC residuals are "
-            "5-8x ours) and a real turntable wobbles; the simulated one is exact.")
+            "2-8x ours) and a real turntable wobbles; the simulated one is exact.")
 
 
 def build_report(out: str | Path, *, quick: bool = False, seed: int = 0, plot: bool = True,
