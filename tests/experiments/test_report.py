@@ -44,3 +44,10 @@ def test_reproduce_all_report_quick(tmp_path, capsys):
 def test_report_needs_all(tmp_path, capsys):
     assert main(["reproduce", "table3", "--report", str(tmp_path / "x")]) == 2
     assert "--report needs the experiment 'all'" in capsys.readouterr().err
+
+
+def test_single_experiment_shows_progress(tmp_path, capsys):
+    assert main(["reproduce", "accuracy", "--quick", "--no-plot", "--out", str(tmp_path)]) == 0
+    err = capsys.readouterr().err
+    assert "running accuracy" in err and "accuracy: pinhole (4 images)" in err
+    assert (tmp_path / "accuracy.md").exists()

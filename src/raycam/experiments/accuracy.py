@@ -25,8 +25,9 @@ QUICK_DEVICES = (("pinhole", 4),)
 NOISES_PX = (0.0, 0.2)
 
 
-def run(*, quick: bool = False, seed: int = 0, noises_px=NOISES_PX) -> list[dict]:
-    """Rows of :func:`raycam.experiments.table3.run_device` for every device, noise and model."""
+def run(*, quick: bool = False, seed: int = 0, noises_px=NOISES_PX, progress=None) -> list[dict]:
+    """Rows of :func:`raycam.experiments.table3.run_device` for every device, noise and model
+    (``progress``: called with one line per device, or None)."""
     from .. import sim
     from .common import GRID, REACH
     from .sessions import calibration_session
@@ -34,6 +35,8 @@ def run(*, quick: bool = False, seed: int = 0, noises_px=NOISES_PX) -> list[dict
 
     rows = []
     for name, n in (QUICK_DEVICES if quick else DEVICES):
+        if progress:
+            progress(f"accuracy: {name} ({n} images)")
         rng = np.random.default_rng(seed)
         try:
             if name in RIGS:

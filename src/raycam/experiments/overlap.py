@@ -28,10 +28,12 @@ SESSIONS = ((0.8, 16), (0.4, 16), (0.3, 24))
 DEVICES = ("fisheye", "spherical-mirror", "hyperbolic-mirror-misaligned")
 
 
-def run(*, quick: bool = False, seed: int = 0, noise_px: float = 0.2) -> list[dict]:
+def run(*, quick: bool = False, seed: int = 0, noise_px: float = 0.2, progress=None) -> list[dict]:
     rows = []
     for name in DEVICES[:1] if quick else DEVICES:
         for reach, n in SESSIONS:
+            if progress:
+                progress(f"overlap: {name}, reach {reach}")
             n = min(n, 12) if quick else n
             sim_run = simulate_calibration(name, n, noise_px, np.random.default_rng(seed), reach=reach,
                                            step=6 if quick else 4)
