@@ -95,3 +95,13 @@ def test_omnivergent_rays_are_tangent_to_the_circle():
     assert np.abs(o[:, 0] * d[:, 0] + o[:, 2] * d[:, 2]).max() < 1e-12
     pix, valid = dev.project(np.array([[0.05, 0.0, 0.05], [3.0, -1.0, 0.0]]))
     assert not valid[0] and valid[1]  # inside the circle nothing is seen
+
+
+def test_omnivergent_row_is_clearly_noncentral():
+    rows = table3.run(quick=True, devices=(table3.DEVICES[-1],))
+    c, nc = rows
+    assert c["camera"] == "Omnivergent" and c["success"] and nc["success"]
+    assert c["common_rms_percent"] >= 3 * nc["common_rms_percent"]
+    assert nc["rotation_deg"] < 0.2 < c["rotation_deg"]  # the central model is wrong, not just worse
+    (f,) = table3.findings(rows)
+    assert f["reproduced"] and f["beyond"]

@@ -231,8 +231,8 @@ def build_report(out: str | Path, *, quick: bool = False, seed: int = 0, plot: b
         if figs:
             text += ["## Figures", ""] + [f"![{cap}]({f})\n\n{cap}\n" for f, cap in figs]
         text += ["## Not in this report", "",
-                 "The omnivergent device (seed Fig. 1d, `raycam.sim.device('omnivergent')`) is simulated and "
-                 "classified but not calibrated here (see docs/reproduction.md)."]
+                 "The accuracy and overlap studies of the former devices (`raycam reproduce accuracy`, "
+                 "`raycam reproduce overlap`); see docs/reproduction.md and docs/calibration_accuracy.md."]
         write_atomic(tmp / "report.md", "\n".join(text) + "\n")
         write_atomic(tmp / "results.json", json.dumps(_jsonable(dict(table3=rows3, table4=rows4, table5=res5,
                                                                      hybrid_sfm=rows_h, structured_light=rows_s,

@@ -53,6 +53,8 @@ SESSIONS = {
     "seed-spherical-mirror": Session(24, dict(nx=12, ny=9, spacing=0.02), (0.3, 0.6),
                                      "24 images (seed Fig. 2 right); a 0.22 m grid 4-8 cm from a 16 cm mirror ball"),
     "seed-hyperbolic-mirror": Session(24, dict(GRID), (0.4, 1.0), "24 images (seed Table 3); grid 0.1-0.25 m away"),
+    "omnivergent": Session(16, dict(GRID), (0.5, 1.5), "no seed numbers (Fig. 1d only): 16 images of the 3 cm grid "
+                                                       "0.1-0.4 m from the circle of the rays"),
     "seed-eye-pinhole": Session(3, dict(nx=12, ny=9, spacing=0.01), (1.0, 2.0),
                                 "3 images (seed Table 3); a 0.11 m grid 7-14 cm from the cornea; every "
                                 "14th pixel: about the seed's 29 rays", step=14),

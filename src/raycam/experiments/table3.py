@@ -28,6 +28,7 @@ DEVICES = (
     ("Hyperbolic", "seed-hyperbolic-mirror", 24, "pair"),
     ("Multi-Cam", "three-camera-rig", 3, ("noncentral",)),  # the grid poses of Table 5
     ("Eye+Pinhole", "seed-eye-pinhole", 3, ("central",)),
+    ("Omnivergent", "omnivergent", 16, "pair"),  # the seed's Fig. 1d; not in its Table 3
 )
 QUICK_DEVICES = (("Pinhole", "pinhole", 3, ("central", "noncentral")),
                  ("Sphere", "seed-spherical-mirror", 10, "pair"))
@@ -151,6 +152,15 @@ def findings(rows: list[dict]) -> list[dict]:
     claims = {"Sphere": ("the non-central residual is significantly lower (C/NC >= 3)", lambda q: q >= 3.0),
               "Fisheye": ("C and NC residuals close (NC lower, C/NC < 1.5)", lambda q: 1.0 <= q < 1.5),
               "Hyperbolic": ("C and NC residuals close (NC lower, C/NC < 1.5)", lambda q: 1.0 <= q < 1.5)}
+    if "Omnivergent" in pairs and pairs["Omnivergent"]["central"]["success"]:
+        c, nc = pairs["Omnivergent"]["central"], pairs["Omnivergent"]["noncentral"]
+        q = c["common_ratio"]
+        out.append(dict(finding="(Fig. 1d, beyond Table 3) omnivergent: clearly non-central (C/NC >= 3)",
+                        seed="not calibrated in the seed",
+                        raycam=(f"C {c['common_rms_percent']:.3g} / NC {nc['common_rms_percent']:.3g} % (ratio {q:.2g}); "
+                                f"on the same {c['common_images']} posed images; pose rot. median C "
+                                f"{c['rotation_deg']:.3g}, NC {nc['rotation_deg']:.3g} deg"),
+                        reproduced=bool(q >= 3.0), beyond=True))
     for cam, (text, ok) in claims.items():
         if cam not in pairs or "noncentral" not in pairs[cam]:
             continue
