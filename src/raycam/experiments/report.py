@@ -167,11 +167,16 @@ def build_report(out: str | Path, *, quick: bool = False, seed: int = 0, plot: b
     rows3 = table3.run(quick=quick, seed=seed, progress=progress, cache=cache)
     rows4 = table4.run(quick=quick, seed=seed, progress=progress, cache=cache)
     progress("table5: three-camera rig vs plane-based calibration")
-    res5 = table5.run(quick=quick, seed=seed)
+    try:
+        res5 = table5.run(quick=quick, seed=seed)
+    except ImportError as exc:  # the plane-based reference is OpenCV's (the "vision" extra)
+        progress(f"table5 skipped: {exc}")
+        res5 = None
     rows_h = hybrid_sfm.run(quick=quick, seed=seed, progress=progress)
     rows_s = structured_light.run(quick=quick, seed=seed, progress=progress)
     f3, f4 = table3.findings(rows3), table4.findings(rows4)
-    f5 = table5_findings(res5) + hybrid_findings(rows_h) + structured_light_findings(rows_s)
+    f5 = ((table5_findings(res5) if res5 is not None else [])
+          + hybrid_findings(rows_h) + structured_light_findings(rows_s))
     out = Path(out)
     with atomic_directory(out) as tmp:
         figs = []
@@ -185,6 +190,8 @@ def build_report(out: str | Path, *, quick: bool = False, seed: int = 0, plot: b
                 for name, mod, res in (("table3", table3, rows3), ("table4", table4, rows4), ("table5", table5, res5),
                                        ("hybrid_sfm", hybrid_sfm, rows_h),
                                        ("structured_light", structured_light, rows_s)):
+                    if res is None:
+                        continue
                     mod.plot(res, tmp / f"{name}.png")
                     figs.append((f"{name}.png", captions[name]))
                     progress(f"figure {name}.png")
@@ -216,7 +223,8 @@ def build_report(out: str | Path, *, quick: bool = False, seed: int = 0, plot: b
                 "## Table 5: three-camera rig as one non-central camera vs plane-based calibration", "",
                 "Seed: camera 1 R 0.0117 / 0.0359, t 0.56 / 3.04, Center 2.78; camera 2 0.0149 / 0.0085, 0.44 / 2.80, "
                 "2.17; camera 3 0.0088 / 0.0249, 0.53 / 2.59, 1.16.", "",
-                table5.to_markdown(res5), "",
+                table5.to_markdown(res5) if res5 is not None else
+                "Not run: the plane-based reference needs OpenCV (`pip install \"raycam[vision]\"`).", "",
                 "## Figs. 5-6: structure from motion with hybrid camera setups", "",
                 "Each camera calibrated by raycam first (pinhole and fisheye central, the stereo rig as one "
                 "non-central camera); the reconstruction uses only the calibrated rays. Matches: true projections "
