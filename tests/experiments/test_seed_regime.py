@@ -83,6 +83,8 @@ def test_table4_sphere_noncentral_reconstructs_better():
     c, nc = rows
     assert c["grids"] == nc["grids"] == 7
     assert nc["circle_rms_percent"] < c["circle_rms_percent"]
+    # posed from 80 pixels per grid (about the seed's corners per image) the circles are worse
+    assert nc["sparse_circle_rms_percent"] > nc["circle_rms_percent"]
 
 
 def test_omnivergent_rays_are_tangent_to_the_circle():

@@ -57,7 +57,7 @@ SESSIONS = {
                                                        "0.1-0.4 m from the circle of the rays"),
     "seed-eye-pinhole": Session(3, dict(nx=12, ny=9, spacing=0.01), (1.0, 2.0),
                                 "3 images (seed Table 3); a 0.11 m grid 7-14 cm from the cornea; every "
-                                "14th pixel: about the seed's 29 rays", step=14),
+                                "20th pixel: the seed's 29 rays", step=20),
 }
 
 

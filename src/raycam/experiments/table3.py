@@ -239,7 +239,7 @@ def plot(rows: list[dict], path) -> None:
     plt = pyplot()
 
     ok = [r for r in rows if r["success"]]
-    labels = [f"{r['camera']}\n({_tag(r['model'])})" for r in ok]
+    labels = [f"{r['camera']} ({_tag(r['model'])})" for r in ok]
     colors = ["tab:blue" if r["model"] == "central" else "tab:orange" for r in ok]
     fig, ax = plt.subplots(1, 2, figsize=(10, 3.6))
     ax[0].bar(range(len(ok)), [r["rms_percent"] for r in ok], color=colors)
@@ -248,7 +248,7 @@ def plot(rows: list[dict], path) -> None:
     ax[1].set_ylabel("median ray angle error vs truth (deg)")
     ax[1].set_yscale("log")
     for a in ax:
-        a.set_xticks(range(len(ok)), labels, fontsize=7)
+        a.set_xticks(range(len(ok)), labels, fontsize=7, rotation=60, ha="right")
     fig.suptitle("Table 3: residual (left, what the seed saw) and error against the truth (right); blue C, orange NC",
                  fontsize=9)
     fig.tight_layout()
