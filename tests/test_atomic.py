@@ -42,7 +42,7 @@ class TestWriteFolderAtomic:
 
     def test_failure_at_the_rename_puts_the_old_folder_back(self, tmp_path, monkeypatch):
         write_folder_atomic(tmp_path / "cam", {"a.txt": "old"})
-        real = os.rename
+        real = os.replace
         calls = []
 
         def rename(src, dst):
@@ -51,7 +51,7 @@ class TestWriteFolderAtomic:
                 raise OSError("disk gone")
             return real(src, dst)
 
-        monkeypatch.setattr(_atomic.os, "rename", rename)
+        monkeypatch.setattr(_atomic.os, "replace", rename)
         with pytest.raises(OSError, match="disk gone"):
             write_folder_atomic(tmp_path / "cam", {"a.txt": "new"})
         assert _tree(tmp_path / "cam") == {"a.txt": b"old"}
