@@ -201,15 +201,23 @@ class _Parametric:
         n = len(self.params)
         return next(names for names in self._NAME_SETS if len(names) == n)
 
-    def save(self, path) -> None:
+    def with_params(self, params: ArrayLike):
+        """The same model with new :attr:`params` (the bundle adjustment's update)."""
+        return type(self).from_params(params, self.width, self.height)
+
+    def save(self, path, *, metadata: dict | None = None) -> None:
         """Write the model as a camera file (JSON header only: ``params`` by name).
 
         See :mod:`raycam.io.camera_file`; the round trip through :meth:`load` is exact.
+        ``metadata`` (JSON-serialisable) is stored in the header's free ``metadata`` entry.
         """
         from ..io.camera_file import write_camera_file
 
-        write_camera_file(path, {"model": self.MODEL, "width": self.width, "height": self.height,
-                                 "params": dict(zip(self.param_names, self.params.tolist()))})
+        header = {"model": self.MODEL, "width": self.width, "height": self.height,
+                  "params": dict(zip(self.param_names, self.params.tolist()))}
+        if metadata is not None:
+            header["metadata"] = metadata
+        write_camera_file(path, header)
 
     @classmethod
     def load(cls, path):

@@ -1,0 +1,323 @@
+"""Bundle adjustment of a central camera model and target poses on pixel reprojection error.
+
+The corner route (:mod:`raycam.calib.corners`) calibrates from ordinary target corners: each
+observation is one corner of one view, a pixel (u, v) and its target point. This module holds
+the two numerical pieces it needs:
+
+- :func:`pose_from_rays`: a linear pose ``cam_from_target`` from unit rays and target points
+  (planar or 3D), valid for any field of view (no division by z);
+- :func:`adjust`: Levenberg-Marquardt on the pixel error of all corners of all views, jointly
+  over the model's intrinsics and one pose per view (either may be held fixed), with a robust
+  loss (Huber or Cauchy on the Euclidean pixel error) or plain least squares. The normal
+  equations are solved by the Schur complement over the 6x6 pose blocks, so the cost is
+  O(P^2 M + P^3) for P intrinsics and M corners.
+
+The model is any central camera with ``params``, ``with_params(params)`` (or the class method
+``from_params(params, width, height)``), ``project(points_cam, return_jacobian=True)`` ->
+(pixels, valid, dpixel_dpoint, dpixel_dparams), and optionally ``regularisation()`` ->
+(residuals (R,), d_residuals_dparams (R,P)) appended to the cost.
+
+A corner whose point the model cannot project (behind a pinhole, beyond a fold) adds a
+constant penalty to the cost and nothing to the Jacobian, so a step that loses corners is
+rejected unless it gains far more elsewhere.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..geometry import hat, project_to_so3, so3_exp
+
+__all__ = ["CornerTable", "AdjustResult", "adjust", "pose_from_rays", "with_params", "LOSSES"]
+
+LOSSES = ("squared", "huber", "cauchy")
+#: pixel error charged for a corner the model cannot project (squared-loss equivalent)
+UNPROJECTABLE_PX = 1e3
+#: an adjustment whose RMS error is below this has converged (noise-free data)
+EXACT_RMS_PX = 1e-11
+
+
+@dataclass(frozen=True)
+class CornerTable:
+    """All corners of all views, sorted by view.
+
+    Attributes:
+        pixels: (M,2) observed pixels (u, v).
+        points: (M,3) target points (already divided by the problem's length scale).
+        view: (M,) int, the view of each corner, non-decreasing.
+        n_views: number of views (a view may have no corners).
+    """
+
+    pixels: NDArray[np.float64]
+    points: NDArray[np.float64]
+    view: NDArray[np.int64]
+    n_views: int
+
+    @classmethod
+    def from_views(cls, pixels_list, points_list) -> "CornerTable":
+        view = np.concatenate([np.full(len(q), j, np.int64) for j, q in enumerate(pixels_list)]) \
+            if pixels_list else np.zeros(0, np.int64)
+        q = np.concatenate(pixels_list) if pixels_list else np.zeros((0, 2))
+        X = np.concatenate(points_list) if points_list else np.zeros((0, 3))
+        return cls(np.ascontiguousarray(q, float), np.ascontiguousarray(X, float), view, len(pixels_list))
+
+    @property
+    def bounds(self) -> NDArray[np.int64]:
+        """(n_views+1,) offsets: view j holds rows bounds[j]:bounds[j+1]."""
+        return np.searchsorted(self.view, np.arange(self.n_views + 1))
+
+    def subset(self, views) -> "CornerTable":
+        """The corners of ``views`` (indices, in that order), renumbered 0..len(views)-1."""
+        b = self.bounds
+        rows = [np.arange(b[j], b[j + 1]) for j in views]
+        return CornerTable.from_views([self.pixels[r] for r in rows], [self.points[r] for r in rows])
+
+
+@dataclass(frozen=True)
+class AdjustResult:
+    """The outcome of :func:`adjust`.
+
+    Attributes:
+        model: the adjusted camera model.
+        R, t: (V,3,3), (V,3) poses ``cam_from_target`` (in the table's length unit).
+        errors_px: (M,) Euclidean pixel error per corner, inf where not projectable.
+        cost: final value of the loss (sum over corners, plus regularisation).
+        iterations: accepted steps.
+        converged: the relative cost decrease fell below the tolerance.
+    """
+
+    model: object
+    R: NDArray[np.float64]
+    t: NDArray[np.float64]
+    errors_px: NDArray[np.float64]
+    cost: float
+    iterations: int
+    converged: bool
+
+    def view_rms(self, table: CornerTable) -> NDArray[np.float64]:
+        """(V,) RMS pixel error per view (inf if a corner is not projectable, NaN if empty)."""
+        b = table.bounds
+        out = np.full(table.n_views, np.nan)
+        for j in range(table.n_views):
+            e = self.errors_px[b[j]:b[j + 1]]
+            if e.size:
+                out[j] = float(np.sqrt(np.mean(e * e)))
+        return out
+
+
+def with_params(model, params: NDArray[np.float64]):
+    """A model like ``model`` with new parameters (``with_params`` if it has one)."""
+    if hasattr(model, "with_params"):
+        return model.with_params(params)
+    return type(model).from_params(params, model.width, model.height)
+
+
+def _rho(e2: NDArray[np.float64], loss: str, c: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Loss of squared errors e2 and the IRLS weight d rho / d e2."""
+    if loss == "squared":
+        return e2, np.ones_like(e2)
+    if loss == "huber":
+        e = np.sqrt(e2)
+        inside = e <= c
+        return np.where(inside, e2, 2 * c * e - c * c), np.where(inside, 1.0, c / np.maximum(e, 1e-300))
+    a = 1.0 + e2 / (c * c)
+    return c * c * np.log(a), 1.0 / a
+
+
+def _evaluate(model, table: CornerTable, R, t, loss: str, c: float, jacobian: bool):
+    X = table.points
+    RX = np.einsum("mab,mb->ma", R[table.view], X)
+    Xc = RX + t[table.view]
+    if jacobian:
+        pix, valid, dp_dX, dp_dk = model.project(Xc, return_jacobian=True)
+    else:
+        pix, valid = model.project(Xc)
+        dp_dX = dp_dk = None
+    r = pix - table.pixels
+    valid = valid & np.all(np.isfinite(r), axis=1)
+    r[~valid] = 0.0
+    e2 = np.einsum("ma,ma->m", r, r)
+    rho, w = _rho(e2, loss, c)
+    penalty = _rho(np.array([UNPROJECTABLE_PX ** 2]), loss, c)[0][0]
+    cost = float(rho[valid].sum() + penalty * np.count_nonzero(~valid))
+    reg = getattr(model, "regularisation", None)
+    reg_out = reg() if reg is not None else None
+    if reg_out is not None:
+        cost += float(np.sum(reg_out[0] ** 2))
+    errors = np.where(valid, np.sqrt(e2), np.inf)
+    if not jacobian:
+        return cost, errors
+    w = np.where(valid, w, 0.0)
+    dp_dX = np.where(valid[:, None, None], dp_dX, 0.0)
+    dp_dk = np.where(valid[:, None, None], dp_dk, 0.0)
+    # x_cam = exp(w) R X + t + dt: d x_cam / d w = -[R X]_x, d x_cam / d t = I
+    dXc = np.concatenate([-hat(RX), np.broadcast_to(np.eye(3), RX.shape + (3,))], axis=2)
+    dp_dpose = np.einsum("mab,mbc->mac", dp_dX, dXc)
+    return cost, errors, r, w, dp_dpose, dp_dk, reg_out
+
+
+def _solve(A: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    try:
+        return np.linalg.solve(A, b)
+    except np.linalg.LinAlgError:
+        return np.linalg.lstsq(A, b, rcond=None)[0]
+
+
+def adjust(model, table: CornerTable, R: NDArray[np.float64], t: NDArray[np.float64], *,
+           free_intrinsics: bool = True, free_poses: bool = True, loss: str = "squared",
+           loss_scale_px: float = 2.0, max_iterations: int = 100, tolerance: float = 1e-9) -> AdjustResult:
+    """Levenberg-Marquardt on the pixel reprojection error (see the module docstring).
+
+    Args:
+        model: the start model (see the module docstring for the interface).
+        table: the corners.
+        R, t: (V,3,3), (V,3) start poses ``cam_from_target``; views whose pose is NaN must
+            have no corners in ``table``.
+        free_intrinsics, free_poses: which blocks are optimised.
+        loss: ``"squared"``, ``"huber"`` or ``"cauchy"`` on the Euclidean pixel error, with
+            scale ``loss_scale_px``.
+        max_iterations: cap on the Levenberg-Marquardt iterations.
+        tolerance: stop when an accepted step lowers the cost by less than this fraction.
+
+    Returns:
+        An :class:`AdjustResult`.
+    """
+    if loss not in LOSSES:
+        raise ValueError(f"adjust: loss must be one of {LOSSES}, got {loss!r}")
+    R, t = np.array(R, float), np.array(t, float)
+    c = float(loss_scale_px)
+    V = table.n_views
+    b = table.bounds
+    p = np.array(model.params, float)
+    P = p.size
+    out = _evaluate(model, table, R, t, loss, c, True)
+    cost = out[0]
+    lam, it, converged = 1e-4, 0, False
+    for _ in range(max_iterations):
+        _, errors, r, w, Jp, Jk, reg = out
+        wr = w[:, None] * r
+        if free_intrinsics:
+            Jk2 = Jk.reshape(-1, P)
+            U = Jk2.T @ (np.repeat(w, 2)[:, None] * Jk2)
+            gk = Jk2.T @ wr.ravel()
+            if reg is not None:
+                U += reg[1].T @ reg[1]
+                gk += reg[1].T @ reg[0]
+        Vb = np.einsum("mai,m,maj->mij", Jp, w, Jp)
+        Vb = np.add.reduceat(Vb, b[:-1], axis=0) if len(Jp) else np.zeros((V, 6, 6))
+        gp = np.einsum("mai,ma->mi", Jp, wr)
+        gp = np.add.reduceat(gp, b[:-1], axis=0) if len(Jp) else np.zeros((V, 6))
+        empty = b[1:] == b[:-1]  # reduceat copies the next row for empty segments
+        Vb[empty], gp[empty] = 0.0, 0.0
+        if free_intrinsics and free_poses:
+            W = np.zeros((V, P, 6))
+            for j in range(V):
+                if b[j + 1] > b[j]:
+                    s = slice(b[j], b[j + 1])
+                    W[j] = Jk[s].reshape(-1, P).T @ (np.repeat(w[s], 2)[:, None] * Jp[s].reshape(-1, 6))
+        accepted = False
+        while lam < 1e12:
+            dk = np.zeros(P)
+            dpose = np.zeros((V, 6))
+            if free_poses:
+                Vd = Vb + lam * np.einsum("jii->ji", Vb)[:, :, None] * np.eye(6) + 1e-12 * np.eye(6)
+                Vinv = np.linalg.inv(Vd)
+            if free_intrinsics:
+                Ud = U + lam * np.diag(np.diag(U)) + 1e-12 * np.eye(P) * max(np.trace(U) / P, 1e-12)
+                if free_poses:
+                    WVi = np.einsum("jpa,jab->jpb", W, Vinv)
+                    S = Ud - np.einsum("jpb,jqb->pq", WVi, W)
+                    rhs = -gk + np.einsum("jpb,jb->p", WVi, gp)
+                    dk = _solve(S, rhs)
+                    dpose = -np.einsum("jab,jb->ja", Vinv, gp + np.einsum("jpb,p->jb", W, dk))
+                else:
+                    dk = _solve(Ud, -gk)
+            elif free_poses:
+                dpose = -np.einsum("jab,jb->ja", Vinv, gp)
+            try:
+                m_new = with_params(model, p + dk) if free_intrinsics else model
+            except ValueError:  # a step out of the model's domain (e.g. fx < 0)
+                lam *= 10
+                continue
+            R_new = so3_exp(dpose[:, :3]) @ R
+            t_new = t + dpose[:, 3:]
+            cost_new, _ = _evaluate(m_new, table, R_new, t_new, loss, c, False)
+            if np.isfinite(cost_new) and cost_new < cost:
+                decrease = (cost - cost_new) / max(cost, 1e-300)
+                model, p, R, t, cost = m_new, p + dk, R_new, t_new, cost_new
+                lam = max(lam / 5, 1e-9)
+                it += 1
+                accepted = True
+                converged = decrease < tolerance or cost < (EXACT_RMS_PX ** 2) * max(len(table.pixels), 1)
+                break
+            lam *= 10
+        if not accepted:
+            converged = True  # no step lowers the cost: a (local) minimum at machine precision
+            break
+        out = _evaluate(model, table, R, t, loss, c, True)
+        if converged:
+            break
+    errors = _evaluate(model, table, R, t, "squared", c, False)[1]
+    return AdjustResult(model, R, t, errors, float(cost), it, converged)
+
+
+def pose_from_rays(points: NDArray[np.float64], directions: NDArray[np.float64]):
+    """Linear ``cam_from_target`` (R, t) with ``directions_i ~ R points_i + t`` (positive scale).
+
+    Planar points (any plane) give a homography between the plane and the rays, 3D points a
+    3x4 projection; both are solved from ``d x (R X + t) = 0`` by SVD, so rays at or beyond
+    90 degrees from the optical axis are fine.
+
+    Args:
+        points: (N,3) target points, N >= 6 (non-collinear).
+        directions: (N,3) ray directions (any length); non-finite rows are ignored.
+
+    Returns:
+        (R (3,3), t (3,)), or None when the points are too few or degenerate.
+    """
+    ok = np.all(np.isfinite(directions), axis=1) & np.all(np.isfinite(points), axis=1)
+    X, d = points[ok], directions[ok]
+    if len(X) < 6:
+        return None
+    d = d / np.linalg.norm(d, axis=1, keepdims=True)
+    mu = X.mean(axis=0)
+    s = float(np.sqrt(np.mean(np.sum((X - mu) ** 2, axis=1))))
+    if not s > 0:
+        return None
+    Xn = (X - mu) / s
+    sv, basis = np.linalg.svd(Xn, full_matrices=False)[1:]
+    if sv[1] < 1e-6 * sv[0]:
+        return None  # collinear
+    planar = sv[2] < 1e-6 * sv[0]
+    D = hat(d)  # (N,3,3): rows of d x (.)
+    if planar:
+        B = basis.T.copy()
+        B[:, 2] = np.cross(B[:, 0], B[:, 1])  # a rotation: plane axes and normal
+        ab = Xn @ B[:, :2]
+        h = np.c_[ab, np.ones(len(ab))]
+        A = np.einsum("nij,nk->nijk", D, h).reshape(3 * len(h), 9)
+        H = np.linalg.svd(A, full_matrices=False)[2][-1].reshape(3, 3)
+        n1, n2 = np.linalg.norm(H[:, 0]), np.linalg.norm(H[:, 1])
+        H = H * (2.0 / (n1 + n2))
+        if np.sum(np.einsum("ni,ni->n", h @ H.T, d) > 0) < len(h) / 2:
+            H = -H
+        Rp = project_to_so3(np.c_[H[:, 0], H[:, 1], np.cross(H[:, 0], H[:, 1])])
+        Rt, tn = Rp @ B.T, H[:, 2]
+    else:
+        h = np.c_[Xn, np.ones(len(Xn))]
+        A = np.einsum("nij,nk->nijk", D, h).reshape(3 * len(h), 12)
+        M = np.linalg.svd(A, full_matrices=False)[2][-1].reshape(3, 4)
+        det = np.linalg.det(M[:, :3])
+        if abs(det) < 1e-300:
+            return None
+        M = M / np.cbrt(det)  # det +1: a proper rotation up to noise
+        if np.sum(np.einsum("ni,ni->n", h @ M.T, d) > 0) < len(h) / 2:
+            return None  # the rays see a mirror image of the target
+        Rt, tn = project_to_so3(M[:, :3]), M[:, 3]
+    t = s * tn - Rt @ mu
+    if not (np.all(np.isfinite(Rt)) and np.all(np.isfinite(t))):
+        return None
+    return Rt, t

@@ -1,0 +1,549 @@
+"""Calibrate a central camera from ordinary target corners: starts, bundle adjustment, selection.
+
+:func:`calibrate_corners` turns corner detections (pixel (u, v) and target point per corner,
+any number of views, planar or 3D targets, partial boards) into a self-contained
+:class:`CornerCalibration`:
+
+1. **Input** (:func:`corner_views`): one table of all corners; lengths divided by the target's
+   size, so the result does not depend on the unit (mm or km give the same camera).
+2. **Start** (:func:`equidistant_start`): an equidistant fisheye (Kannala-Brandt with k = 0)
+   centred on the image, its focal length swept over half-diagonal fields of view from 3 to
+   150 degrees; for each, every view is posed linearly from the start's rays
+   (:func:`~raycam.calib.corner_bundle.pose_from_rays`) and refined on pixel error, and the
+   focal length with the lowest robust cost is kept. Nothing is set per data set.
+3. **Models** (:data:`CORNER_MODELS`): each candidate is fitted to the start's poses (intrinsics
+   only), then bundle-adjusted jointly with all poses (Huber at 2 px, then plain least squares,
+   :func:`~raycam.calib.corner_bundle.adjust`).
+4. **Selection**: k-fold cross-validation over views, scored like the shared real-data
+   protocol: each fold's intrinsics fixed, one pose per held-out view fitted on the pixel error
+   of all its corners, RMS over all held-out corners; a corner the camera cannot project counts
+   as infinite. ``model="auto"`` takes the lowest held-out RMS (within ``parsimony`` of it, the
+   model with the fewest parameters) and the result lists every candidate.
+
+Central cameras are returned in the frame of their parametric model (z the optical axis, x
+towards +u); ``cam_from_target`` holds one pose per view in the input's length unit.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings as _warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .._validate import as_float_array, check_choice, check_options, check_positive
+from ..geometry import Pose
+from ..models import KannalaBrandt, PinholeBrown, UnifiedOmni
+from .corner_bundle import CornerTable, adjust, pose_from_rays
+
+__all__ = ["CORNER_MODELS", "CornerOptions", "CornerCalibration", "CandidateScore", "calibrate_corners",
+           "corner_views", "equidistant_start"]
+
+#: candidate models of ``model="auto"`` (name -> builder of the start from a Kannala-Brandt fit)
+CORNER_MODELS = ("opencv8", "kannala-brandt", "unified")
+#: statuses of a calibration; only "OK" is a success
+STATUSES = ("OK", "TOO_SPARSE", "POOR_FIT", "CENTRE_ON_BOARD_PLANE", "NO_MODEL")
+#: a view needs this many corners to be posed
+MIN_VIEW_CORNERS = 6
+#: half-diagonal fields of view of the focal-length sweep (radians)
+SWEEP_HALF_FOV_RAD = np.geomspace(0.05, 2.6, 25)
+#: Levenberg-Marquardt iterations of a candidate's intrinsics-only start fit
+START_ITERATIONS = 30
+#: a calibration whose median training error exceeds this share of the image diagonal failed
+MAX_MEDIAN_ERROR_DIAGONAL = 0.01
+#: a planar view whose board plane passes closer than this share of the board's size to the
+#: optical centre is the collapse of issue 10 (every corner on one image line)
+MIN_PLANE_DISTANCE = 1e-3
+
+
+@dataclass(frozen=True)
+class CornerOptions:
+    """Options of :func:`calibrate_corners`.
+
+    Attributes:
+        candidates: models compared by ``model="auto"`` (a subset of :data:`CORNER_MODELS`).
+        folds: cross-validation folds over views (at most the number of posed views).
+        loss_scale_px: scale of the Huber pass before the final plain least-squares pass.
+        max_iterations: Levenberg-Marquardt iterations per adjustment.
+        parsimony: models whose held-out RMS is within this fraction of the best compete on
+            their number of parameters (fewest wins).
+    """
+
+    candidates: tuple[str, ...] = CORNER_MODELS
+    folds: int = 5
+    loss_scale_px: float = 2.0
+    max_iterations: int = 100
+    parsimony: float = 0.01
+
+    def __post_init__(self) -> None:
+        fn = "CornerOptions"
+        check_options(self)
+        object.__setattr__(self, "candidates", tuple(self.candidates))
+        if not self.candidates:
+            raise ValueError(f"{fn}: candidates must name at least one model")
+        for m in self.candidates:
+            check_choice(fn, "candidates", m, CORNER_MODELS)
+        if isinstance(self.folds, bool) or not isinstance(self.folds, (int, np.integer)) or self.folds < 2:
+            raise ValueError(f"{fn}: folds must be an integer >= 2, got {self.folds!r}")
+        if isinstance(self.max_iterations, bool) or not isinstance(self.max_iterations, (int, np.integer)) \
+                or self.max_iterations < 1:
+            raise ValueError(f"{fn}: max_iterations must be a positive integer, got {self.max_iterations!r}")
+        check_positive(fn, "loss_scale_px", self.loss_scale_px)
+        check_positive(fn, "parsimony", self.parsimony, allow_zero=True)
+
+
+@dataclass(frozen=True)
+class CandidateScore:
+    """One candidate model of a corner calibration.
+
+    Attributes:
+        model: its name (:data:`CORNER_MODELS`).
+        n_params: number of intrinsic parameters.
+        train_rms_px: RMS pixel error over all training corners (inf if some are not
+            projectable).
+        heldout_rms_px: cross-validated RMS over all held-out corners (inf if some are not
+            projectable, NaN if not computed).
+        heldout_unscored: held-out corners the model could not project.
+        chosen: the candidate returned as the camera.
+    """
+
+    model: str
+    n_params: int
+    train_rms_px: float
+    heldout_rms_px: float
+    heldout_unscored: int
+    chosen: bool = False
+
+
+@dataclass(frozen=True, eq=False)
+class CornerCalibration:
+    """A self-contained corner calibration.
+
+    Attributes:
+        camera: the calibrated central model (``project``, ``unproject``, ``save``), in its own
+            frame; None when no model could be fitted.
+        model: name of the chosen model.
+        status: ``"OK"`` or a failure code of :data:`STATUSES`; ``success`` is ``status == "OK"``.
+        diagnosis: a sentence on what happened.
+        warnings: named doubts (``VIEWS_NOT_POSED``, ``IMAGE_SIZE_GUESSED``,
+            ``BOARD_SIDES_MIXED``, ``TARGET_MIRRORED``).
+        image_size: (width, height).
+        view_names: (V,) names of the views.
+        cam_from_target: (V,) batch of poses (input length unit); NaN for views not posed.
+        posed: (V,) bool.
+        view_rms_px: (V,) RMS training pixel error per view, NaN where not posed.
+        view_errors_px: per view, (N_j,) Euclidean pixel error of each corner (NaN where not posed).
+        camera_side: per view ``"+z"`` / ``"-z"``: the side of a planar target (its z = 0 plane)
+            the camera is on; ``"3d"`` for a non-planar target; ``""`` where not posed.
+        candidates: every candidate's :class:`CandidateScore`.
+        rms_px: RMS over all training corners of the posed views.
+    """
+
+    camera: object
+    model: str
+    status: str
+    diagnosis: str
+    warnings: tuple[str, ...]
+    image_size: tuple[int, int]
+    view_names: tuple[str, ...]
+    cam_from_target: Pose
+    posed: NDArray[np.bool_]
+    view_rms_px: NDArray[np.float64]
+    view_errors_px: tuple[NDArray[np.float64], ...]
+    camera_side: tuple[str, ...]
+    candidates: tuple[CandidateScore, ...]
+    rms_px: float
+    units: str = "mm"
+
+    @property
+    def success(self) -> bool:
+        return self.status == "OK"
+
+    def summary(self) -> str:
+        if not self.success:
+            return f"corner calibration failed: {self.status}: {self.diagnosis}"
+        cands = ", ".join(f"{c.model} {c.heldout_rms_px:.4g}" for c in self.candidates)
+        return (f"{self.model}: {int(self.posed.sum())}/{len(self.posed)} views posed, training RMS "
+                f"{self.rms_px:.4g} px; held-out RMS per candidate: {cands}"
+                + (f"; warnings: {', '.join(self.warnings)}" if self.warnings else ""))
+
+    def report(self) -> dict:
+        """A JSON-ready dict: candidates, per-view poses (rotation vector, t), residuals, warnings."""
+        from ..geometry import so3_log
+
+        views = []
+        for j, name in enumerate(self.view_names):
+            entry = {"name": name, "posed": bool(self.posed[j]), "camera_side": self.camera_side[j],
+                     "rms_px": _num(self.view_rms_px[j]),
+                     "errors_px": [_num(e) for e in self.view_errors_px[j]]}
+            if self.posed[j]:
+                entry["cam_from_target"] = {"rotvec": so3_log(self.cam_from_target.R[j]).tolist(),
+                                            "t": self.cam_from_target.t[j].tolist()}
+            views.append(entry)
+        return {"status": self.status, "success": self.success, "diagnosis": self.diagnosis,
+                "warnings": list(self.warnings), "model": self.model, "image_size": list(self.image_size),
+                "units": self.units, "rms_px": _num(self.rms_px),
+                "candidates": [{"model": c.model, "n_params": c.n_params, "train_rms_px": _num(c.train_rms_px),
+                                "heldout_rms_px": _num(c.heldout_rms_px), "heldout_unscored": c.heldout_unscored,
+                                "chosen": c.chosen} for c in self.candidates],
+                "views": views}
+
+
+def _num(x: float):
+    """A float for JSON: None for NaN, a string for infinities."""
+    x = float(x)
+    if math.isnan(x):
+        return None
+    return x if math.isfinite(x) else ("inf" if x > 0 else "-inf")
+
+
+# ------------------------------------------------------------------------------ input
+
+def corner_views(corners, image_size=None, *, func: str = "calibrate_corners"):
+    """Names, pixels, points and image size from a CornerSet or a list of views.
+
+    A view is an object with ``pixels`` and ``points`` attributes (a ``CornerView``), a dict
+    with those keys, or a pair ``(pixels, points)``.
+
+    Returns:
+        names (V,), pixels list of (N_j,2), points list of (N_j,3), (width, height), units,
+        and whether the image size was guessed from the pixels.
+    """
+    units = getattr(corners, "units", "mm")
+    views = getattr(corners, "views", corners)
+    if image_size is None:
+        image_size = getattr(corners, "image_size", None)
+    if isinstance(views, (str, bytes)) or not hasattr(views, "__len__"):
+        raise TypeError(f"{func}: corners must be a CornerSet or a list of views, got {type(corners).__name__}")
+    names, pixels, points = [], [], []
+    for j, v in enumerate(views):
+        if isinstance(v, dict):
+            q, X, name = v.get("pixels"), v.get("points"), v.get("name", f"view{j}")
+        elif isinstance(v, (tuple, list)) and len(v) == 2:
+            (q, X), name = v, f"view{j}"
+        elif hasattr(v, "pixels") and hasattr(v, "points"):
+            q, X, name = v.pixels, v.points, getattr(v, "name", f"view{j}")
+        else:
+            raise TypeError(f"{func}: corners[{j}] must be a CornerView, a dict or a (pixels, points) pair, "
+                            f"got {type(v).__name__}")
+        q = as_float_array(func, f"corners[{j}].pixels", q, (None, 2))
+        X = as_float_array(func, f"corners[{j}].points", X, (None, 3))
+        if len(q) != len(X):
+            raise ValueError(f"{func}: corners[{j}] has {len(q)} pixels but {len(X)} points")
+        names.append(str(name))
+        pixels.append(q)
+        points.append(X)
+    guessed = image_size is None
+    if guessed:
+        if not pixels or not any(len(q) for q in pixels):
+            raise ValueError(f"{func}: image_size is needed when no view has corners")
+        allq = np.concatenate(pixels)
+        image_size = (int(math.ceil(allq[:, 0].max())) + 1, int(math.ceil(allq[:, 1].max())) + 1)
+    if len(image_size) != 2:
+        raise ValueError(f"{func}: image_size must be (width, height), got {image_size!r}")
+    w, h = (int(x) for x in image_size)
+    if w < 1 or h < 1 or (w, h) != tuple(image_size):
+        raise ValueError(f"{func}: image_size must be two positive integers, got {image_size!r}")
+    return names, pixels, points, (w, h), units, guessed
+
+
+def _length_scale(points: list[NDArray[np.float64]]) -> float:
+    """The target's size: median over views of the RMS distance of the points from their mean."""
+    spreads = [np.sqrt(np.mean(np.sum((X - X.mean(0)) ** 2, axis=1))) for X in points if len(X) >= 2]
+    spreads = [s for s in spreads if s > 0]
+    return float(np.median(spreads)) if spreads else 1.0
+
+
+def _is_planar(X: NDArray[np.float64]) -> bool:
+    Xc = X - X.mean(0)
+    s = np.linalg.svd(Xc, compute_uv=False)
+    return bool(s[2] < 1e-6 * max(s[0], 1e-300))
+
+
+# ------------------------------------------------------------------------------ starts
+
+def _pose_views(camera, table: CornerTable, R0=None, t0=None, *, iterations: int = 30,
+                loss: str = "squared", loss_scale_px: float = 2.0, linear: bool = True):
+    """Pose every view with intrinsics fixed: the linear pose from the camera's rays (and the
+    given start poses where finite), each refined on pixel error; per view the lower RMS wins.
+
+    Returns R (V,3,3), t (V,3) (NaN where no pose was found) and errors (M,) (inf there)."""
+    V, b = table.n_views, table.bounds
+    seeds = []
+    d, ok = camera.unproject(table.pixels)
+    Rl, tl = np.full((V, 3, 3), np.nan), np.full((V, 3), np.nan)
+    for j in range(V if linear or R0 is None else 0):
+        s = slice(b[j], b[j + 1])
+        sol = pose_from_rays(table.points[s], np.where(ok[s, None], d[s], np.nan))
+        if sol is not None:
+            Rl[j], tl[j] = sol
+    if linear or R0 is None:
+        seeds.append((Rl, tl))
+    if R0 is not None:
+        seeds.append((np.asarray(R0, float), np.asarray(t0, float)))
+    R, t = np.full((V, 3, 3), np.nan), np.full((V, 3), np.nan)
+    errors = np.full(len(table.pixels), np.inf)
+    best = np.full(V, np.inf)
+    for Rs, ts in seeds:
+        have = np.flatnonzero(np.all(np.isfinite(Rs.reshape(V, -1)), axis=1) & np.all(np.isfinite(ts), axis=1))
+        if not have.size:
+            continue
+        sub = table.subset(have)
+        res = adjust(camera, sub, Rs[have], ts[have], free_intrinsics=False, loss=loss,
+                     loss_scale_px=loss_scale_px, max_iterations=iterations)
+        rms = res.view_rms(sub)
+        bs = sub.bounds
+        for k, j in enumerate(have):
+            score = rms[k] if np.isfinite(rms[k]) else np.inf
+            if score < best[j] or (not np.isfinite(best[j]) and not np.isfinite(R[j, 0, 0])):
+                best[j] = score
+                R[j], t[j] = res.R[k], res.t[k]
+                errors[b[j]:b[j + 1]] = res.errors_px[bs[k]:bs[k + 1]]
+    return R, t, errors
+
+
+def equidistant_start(table: CornerTable, width: int, height: int):
+    """The focal-length sweep of an equidistant camera (see the module docstring).
+
+    Returns (camera, R (V,3,3), t (V,3)) of the best focal length, the poses refined on a
+    robust pixel error (NaN for views that could not be posed).
+    """
+    cx, cy = (width - 1) / 2.0, (height - 1) / 2.0
+    rmax = math.hypot(width, height) / 2.0
+    c = 0.01 * rmax  # robust scale of the sweep: 1 % of the half diagonal
+    best = None
+    for theta in SWEEP_HALF_FOV_RAD:
+        f = rmax / theta
+        cam = KannalaBrandt(width, height, f, f, cx, cy)
+        R, t, e = _pose_views(cam, table, iterations=10, loss="huber", loss_scale_px=c)
+        e = np.minimum(e, 1e3 * c)
+        score = float(np.sum(np.where(e <= c, e * e, 2 * c * e - c * c)))
+        if best is None or score < best[0]:
+            best = (score, cam, R, t)
+    return best[1], best[2], best[3]
+
+
+def _start_for(name: str, kb: KannalaBrandt):
+    """Start models of candidate ``name`` from the Kannala-Brandt fit (same centre and scale)."""
+    w, h, f = kb.width, kb.height, 0.5 * (kb.fx + kb.fy)
+    if name == "kannala-brandt":
+        return [kb]
+    if name == "opencv8":
+        return [PinholeBrown(w, h, kb.fx, kb.fy, kb.cx, kb.cy, dist=(0.0,) * 8)]
+    if name == "unified":
+        # near the axis the unified model's focal length is (1 + xi) times the equidistant one
+        return [UnifiedOmni(w, h, xi, (1 + xi) * kb.fx, (1 + xi) * kb.fy, kb.cx, kb.cy, dist=(0.0,) * 4)
+                for xi in (0.5, 1.0, 2.0)]
+    raise ValueError(f"calibrate_corners: unknown model {name!r}; known: {', '.join(CORNER_MODELS)}")
+
+
+def _fit_model(starts, table: CornerTable, R, t, opts: CornerOptions):
+    """Intrinsics to the start's poses (robust), then the joint adjustment (robust, then plain)."""
+    best = None
+    for m in starts:
+        res = adjust(m, table, R, t, free_poses=False, loss="squared", max_iterations=START_ITERATIONS)
+        if best is None or res.cost < best.cost:
+            best = res
+    res = adjust(best.model, table, R, t, loss="huber", loss_scale_px=opts.loss_scale_px,
+                 max_iterations=opts.max_iterations)
+    return adjust(res.model, table, res.R, res.t, loss="squared", max_iterations=opts.max_iterations)
+
+
+def _cross_validate(fit, table: CornerTable, folds: int, opts: CornerOptions):
+    """Held-out errors (M,) of the fitted model over ``folds`` folds of the views (warm-started
+    from the fit on all views; each fold re-adjusted on its training views, then the held-out
+    views posed with those intrinsics fixed)."""
+    V, b = table.n_views, table.bounds
+    errors = np.full(len(table.pixels), np.inf)
+    for k in range(folds):
+        test = [j for j in range(V) if j % folds == k]
+        train = [j for j in range(V) if j % folds != k]
+        sub = table.subset(train)
+        res = adjust(fit.model, sub, fit.R[train], fit.t[train], loss="squared",
+                     max_iterations=opts.max_iterations)
+        ht = table.subset(test)
+        _, _, e = _pose_views(res.model, ht, fit.R[test], fit.t[test], iterations=opts.max_iterations,
+                              linear=False)
+        hb = ht.bounds
+        for i, j in enumerate(test):
+            errors[b[j]:b[j + 1]] = e[hb[i]:hb[i + 1]]
+    return errors
+
+
+def _rms(e: NDArray[np.float64]) -> float:
+    return float(np.sqrt(np.mean(e * e))) if e.size else float("nan")
+
+
+# ------------------------------------------------------------------------------ entry
+
+def calibrate_corners(corners, image_size=None, *, model: str = "auto",
+                      options: CornerOptions | None = None) -> CornerCalibration:
+    """Calibrate a central camera from target corners (see the module docstring).
+
+    Args:
+        corners: a ``CornerSet`` (its ``image_size`` and ``units`` are used), or a list of
+            views: ``CornerView`` objects, dicts with ``pixels`` (N,2) and ``points`` (N,3)
+            (and optionally ``name``), or ``(pixels, points)`` pairs. Pixels have (0, 0) at the
+            centre of the top-left pixel; points are in the target frame (planar or 3D).
+        image_size: (width, height); default the CornerSet's, else guessed from the pixels
+            (warning ``IMAGE_SIZE_GUESSED``).
+        model: ``"auto"`` (cross-validated choice among ``options.candidates``) or one of
+            :data:`CORNER_MODELS`.
+        options: :class:`CornerOptions`.
+
+    Returns:
+        A :class:`CornerCalibration`; a failure (too few corners, no model fits, a collapsed
+        pose) has ``success`` False and a named ``status``, never an exception.
+
+    Raises:
+        TypeError, ValueError: malformed input (named by argument).
+    """
+    fn = "calibrate_corners"
+    opts = CornerOptions() if options is None else options
+    if not isinstance(opts, CornerOptions):
+        raise TypeError(f"{fn}: options must be a CornerOptions, got {type(opts).__name__}")
+    check_choice(fn, "model", model, ("auto",) + CORNER_MODELS)
+    names, pixels, points, (w, h), units, guessed = corner_views(corners, image_size, func=fn)
+    V = len(names)
+    warn: list[str] = ["IMAGE_SIZE_GUESSED"] if guessed else []
+    notes: list[str] = []
+    candidates = opts.candidates if model == "auto" else (model,)
+    usable = [j for j in range(V) if len(pixels[j]) >= MIN_VIEW_CORNERS]
+    planar_views = [j for j in usable if _is_planar(points[j])]
+    n_corners = sum(len(pixels[j]) for j in usable)
+    n_min_params = min(len(_start_for(m, KannalaBrandt(w, h, 1.0, 1.0, 0.0, 0.0))[0].params) for m in candidates)
+    need_views = 1 if len(planar_views) < len(usable) else 2
+    if len(usable) < need_views or 2 * n_corners < 2 * (n_min_params + 6 * len(usable)):
+        return _failed(names, (w, h), units, "TOO_SPARSE", (
+            f"{len(usable)} view(s) with >= {MIN_VIEW_CORNERS} corners, {n_corners} corners in all: a central "
+            f"model of {n_min_params} parameters plus 6 per view needs at least {need_views} view(s) and twice as "
+            f"many corner coordinates as unknowns"), warn)
+    scale = _length_scale([points[j] for j in usable])
+    mirrored = False
+    table = CornerTable.from_views([pixels[j] for j in usable], [points[j] / scale for j in usable])
+    kb0, R, t = equidistant_start(table, w, h)
+    if len(planar_views) < len(usable) and _count_posed(R) < len(usable) / 2:
+        # a 3D target whose points the rays see mirrored (a left-handed target frame)
+        flip = np.array([1.0, -1.0, 1.0])
+        table_m = CornerTable(table.pixels, table.points * flip, table.view, table.n_views)
+        kb_m, R_m, t_m = equidistant_start(table_m, w, h)
+        if _count_posed(R_m) > _count_posed(R):
+            table, kb0, R, t, mirrored = table_m, kb_m, R_m, t_m, True
+            warn.append("TARGET_MIRRORED")
+            notes.append("the 3D target's points fit only mirrored (x, -y, z): its frame is left-handed; the poses "
+                         "are of the mirrored target")
+    have = np.flatnonzero(np.isfinite(R[:, 0, 0]))
+    # the Kannala-Brandt fit is the start of every candidate; views posed after it are re-posed
+    sub = table.subset(have)
+    kb = _fit_model(_start_for("kannala-brandt", kb0), sub, R[have], t[have], opts)
+    Rk, tk = np.full_like(R, np.nan), np.full_like(t, np.nan)
+    Rk[have], tk[have] = kb.R, kb.t
+    Rk, tk, _ = _pose_views(kb.model, table, Rk, tk, loss="huber", loss_scale_px=opts.loss_scale_px)
+    have = np.flatnonzero(np.isfinite(Rk[:, 0, 0]))
+    sub = table.subset(have)
+    folds = min(opts.folds, len(have))
+    fits, scores = {}, []
+    for name in candidates:
+        n_par = len(_start_for(name, kb.model)[0].params)
+        if 2 * len(sub.pixels) < 2 * (n_par + 6 * len(have)):
+            notes.append(f"{name}: too few corners for its {n_par} parameters")
+            continue
+        fit = _fit_model(_start_for(name, kb.model), sub, Rk[have], tk[have], opts)
+        fits[name] = fit
+        e_cv = _cross_validate(fit, sub, folds, opts) if folds >= 2 else np.full(len(sub.pixels), np.nan)
+        scores.append(CandidateScore(name, n_par, _rms(fit.errors_px), _rms(e_cv),
+                                     int(np.count_nonzero(~np.isfinite(e_cv)))))
+    finite = [s for s in scores if np.isfinite(s.heldout_rms_px) or folds < 2]
+    if not finite:
+        return _failed(names, (w, h), units, "NO_MODEL", "no candidate model projects every held-out corner ("
+                       + ", ".join(f"{s.model}: {s.heldout_unscored} unprojectable" for s in scores) + ")", warn,
+                       tuple(scores))
+    if folds >= 2:
+        best_rms = min(s.heldout_rms_px for s in finite)
+        near = [s for s in finite if s.heldout_rms_px <= (1 + opts.parsimony) * best_rms]
+        chosen = min(near, key=lambda s: (s.n_params, s.heldout_rms_px)).model
+    else:
+        chosen = min(finite, key=lambda s: s.train_rms_px).model
+    scores = tuple(CandidateScore(s.model, s.n_params, s.train_rms_px, s.heldout_rms_px, s.heldout_unscored,
+                                  s.model == chosen) for s in scores)
+    fit = fits[chosen]
+    return _result(fit, sub, have, usable, names, pixels, points, (w, h), units, scale, mirrored, warn, notes,
+                   scores, chosen)
+
+
+def _count_posed(R) -> int:
+    return int(np.count_nonzero(np.isfinite(R[:, 0, 0])))
+
+
+def _result(fit, sub, have, usable, names, pixels, points, size, units, scale, mirrored, warn, notes, scores,
+            chosen) -> CornerCalibration:
+    V = len(names)
+    R, t = np.full((V, 3, 3), np.nan), np.full((V, 3), np.nan)
+    posed = np.zeros(V, bool)
+    errs = [np.full(len(q), np.nan) for q in pixels]
+    view_rms = np.full(V, np.nan)
+    rms_sub = fit.view_rms(sub)
+    b = sub.bounds
+    flip = np.diag([1.0, -1.0, 1.0]) if mirrored else np.eye(3)
+    for k, i in enumerate(have):
+        j = usable[i]
+        posed[j] = True
+        R[j], t[j] = fit.R[k] @ flip, fit.t[k] * scale
+        errs[j] = fit.errors_px[b[k]:b[k + 1]].copy()
+        view_rms[j] = rms_sub[k]
+    side = []
+    status, diagnosis = "OK", f"model {chosen} chosen by {'cross-validated held-out' if len(scores) > 1 else 'its'} error"
+    collapsed = []
+    for j in range(V):
+        if not posed[j]:
+            side.append("")
+            continue
+        X = points[j]
+        centre = -R[j].T @ t[j]  # the camera centre in the target frame
+        if not _is_planar(X):
+            side.append("3d")
+            continue
+        # the distance of the centre from the view's board plane, against the board's size
+        mu = X.mean(0)
+        normal = np.linalg.svd(X - mu)[2][2]
+        size_j = float(np.sqrt(np.mean(np.sum((X - mu) ** 2, axis=1))))
+        if abs(float((centre - mu) @ normal)) < MIN_PLANE_DISTANCE * size_j:
+            collapsed.append(names[j])
+        on_z0 = np.abs(X[:, 2]).max() <= 1e-9 * max(size_j, 1e-300)
+        side.append(("+z" if centre[2] > 0 else "-z") if on_z0 else "plane")
+    planar_sides = {s for s in side if s in ("+z", "-z")}
+    if len(planar_sides) > 1:
+        warn.append("BOARD_SIDES_MIXED")
+        notes.append("the camera is on the +z side of some boards and the -z side of others (a board seen from "
+                     "behind, or boards whose coordinates are mirrored): check the corner ordering")
+    not_posed = [names[j] for j in range(V) if not posed[j]]
+    if not_posed:
+        warn.append("VIEWS_NOT_POSED")
+        notes.append(f"view(s) {not_posed} not posed (too few corners, or no pose fits them)")
+    allerr = np.concatenate([errs[j] for j in range(V) if posed[j]])
+    diag = math.hypot(*size)
+    if np.median(allerr) > MAX_MEDIAN_ERROR_DIAGONAL * diag:
+        status = "POOR_FIT"
+        diagnosis = (f"the median training error {np.median(allerr):.3g} px exceeds "
+                     f"{100 * MAX_MEDIAN_ERROR_DIAGONAL:g} % of the image diagonal: no model explains the corners")
+    if collapsed:
+        status = "CENTRE_ON_BOARD_PLANE"
+        diagnosis = (f"the optical centre lies on the board plane of view(s) {collapsed}: a degenerate pose "
+                     f"(every corner on one image line), not a calibration")
+    if notes:
+        diagnosis += "; " + "; ".join(notes)
+    if not_posed:
+        _warnings.warn(f"calibrate_corners: view(s) {not_posed} could not be posed", stacklevel=3)
+    return CornerCalibration(fit.model, chosen, status, diagnosis, tuple(warn), size, tuple(names),
+                             Pose(R, t, check=False), posed, view_rms, tuple(errs), tuple(side), scores,
+                             _rms(allerr), units)
+
+
+def _failed(names, size, units, status, diagnosis, warn, scores=()) -> CornerCalibration:
+    V = len(names)
+    return CornerCalibration(None, "", status, diagnosis, tuple(warn), size, tuple(names),
+                             Pose(np.full((V, 3, 3), np.nan), np.full((V, 3), np.nan), check=False),
+                             np.zeros(V, bool), np.full(V, np.nan), tuple(np.zeros(0) for _ in names),
+                             tuple("" for _ in names), tuple(scores), float("nan"), units)
