@@ -8,7 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-REAL_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real"
+import os
+
+# ``../shared/data/real`` beside the checkout, or where RAYCAM_REAL_DATA points (a worktree)
+REAL_DATA = Path(os.environ.get("RAYCAM_REAL_DATA", Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real"))
 
 
 @pytest.fixture(autouse=True, scope="session")

@@ -32,6 +32,7 @@ _LAZY = {
     "RelativePoseOptions": "pose", "RelativePoseResult": "pose", "estimate_relative_pose": "pose",
     "gen_relpose_17pt": "pose", "gen_relpose_minimal": "pose",
     "Calibration": "calib.pipeline", "CalibrationOptions": "calib.pipeline", "calibrate": "calib.pipeline",
+    "CornerCalibration": "calib.corners", "CornerOptions": "calib.corners", "calibrate_corners": "calib.corners",
 }
 
 
@@ -57,6 +58,8 @@ __all__ = [
     "CalibrationOptions",
     "CornerSet",
     "CornerView",
+    "CornerCalibration",
+    "CornerOptions",
     "Correspondences",
     "GenericCamera",
     "ImageCorrespondences",
@@ -68,6 +71,7 @@ __all__ = [
     "UnifiedOmni",
     "absolute_orientation",
     "calibrate",
+    "calibrate_corners",
     "estimate_absolute_pose",
     "fit_parametric",
     "gp3p",

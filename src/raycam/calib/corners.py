@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 import warnings as _warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -44,7 +44,7 @@ __all__ = ["CORNER_MODELS", "CornerOptions", "CornerCalibration", "CandidateScor
 #: candidate models of ``model="auto"`` (name -> builder of the start from a Kannala-Brandt fit)
 CORNER_MODELS = ("opencv8", "kannala-brandt", "unified")
 #: statuses of a calibration; only "OK" is a success
-STATUSES = ("OK", "TOO_SPARSE", "POOR_FIT", "CENTRE_ON_BOARD_PLANE", "NO_MODEL")
+STATUSES = ("OK", "TOO_SPARSE", "POOR_FIT", "CENTRE_ON_BOARD_PLANE")
 #: a view needs this many corners to be posed
 MIN_VIEW_CORNERS = 6
 #: half-diagonal fields of view of the focal-length sweep (radians)
@@ -106,6 +106,7 @@ class CandidateScore:
         heldout_rms_px: cross-validated RMS over all held-out corners (inf if some are not
             projectable, NaN if not computed).
         heldout_unscored: held-out corners the model could not project.
+        heldout_scored_rms_px: held-out RMS over the corners it could project.
         chosen: the candidate returned as the camera.
     """
 
@@ -114,6 +115,7 @@ class CandidateScore:
     train_rms_px: float
     heldout_rms_px: float
     heldout_unscored: int
+    heldout_scored_rms_px: float = float("nan")
     chosen: bool = False
 
 
@@ -128,7 +130,7 @@ class CornerCalibration:
         status: ``"OK"`` or a failure code of :data:`STATUSES`; ``success`` is ``status == "OK"``.
         diagnosis: a sentence on what happened.
         warnings: named doubts (``VIEWS_NOT_POSED``, ``IMAGE_SIZE_GUESSED``,
-            ``BOARD_SIDES_MIXED``, ``TARGET_MIRRORED``).
+            ``BOARD_SIDES_MIXED``, ``TARGET_MIRRORED``, ``HELDOUT_UNPROJECTABLE``).
         image_size: (width, height).
         view_names: (V,) names of the views.
         cam_from_target: (V,) batch of poses (input length unit); NaN for views not posed.
@@ -187,6 +189,7 @@ class CornerCalibration:
                 "units": self.units, "rms_px": _num(self.rms_px),
                 "candidates": [{"model": c.model, "n_params": c.n_params, "train_rms_px": _num(c.train_rms_px),
                                 "heldout_rms_px": _num(c.heldout_rms_px), "heldout_unscored": c.heldout_unscored,
+                                "heldout_scored_rms_px": _num(c.heldout_scored_rms_px),
                                 "chosen": c.chosen} for c in self.candidates],
                 "views": views}
 
@@ -452,25 +455,35 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
             continue
         fit = _fit_model(_start_for(name, kb.model), sub, Rk[have], tk[have], opts)
         fits[name] = fit
+        # one posed view (a 3D target) leaves nothing to hold out: selection by training error
         e_cv = _cross_validate(fit, sub, folds, opts) if folds >= 2 else np.full(len(sub.pixels), np.nan)
+        scored = np.isfinite(e_cv) | np.isnan(e_cv)
         scores.append(CandidateScore(name, n_par, _rms(fit.errors_px), _rms(e_cv),
-                                     int(np.count_nonzero(~np.isfinite(e_cv)))))
-    finite = [s for s in scores if np.isfinite(s.heldout_rms_px) or folds < 2]
-    if not finite:
-        return _failed(names, (w, h), units, "NO_MODEL", "no candidate model projects every held-out corner ("
-                       + ", ".join(f"{s.model}: {s.heldout_unscored} unprojectable" for s in scores) + ")", warn,
-                       tuple(scores))
-    if folds >= 2:
-        best_rms = min(s.heldout_rms_px for s in finite)
-        near = [s for s in finite if s.heldout_rms_px <= (1 + opts.parsimony) * best_rms]
-        chosen = min(near, key=lambda s: (s.n_params, s.heldout_rms_px)).model
-    else:
-        chosen = min(finite, key=lambda s: s.train_rms_px).model
-    scores = tuple(CandidateScore(s.model, s.n_params, s.train_rms_px, s.heldout_rms_px, s.heldout_unscored,
-                                  s.model == chosen) for s in scores)
+                                     int(np.count_nonzero(~scored)), _rms(e_cv[scored & np.isfinite(e_cv)])))
+    if not scores:
+        return _failed(names, (w, h), units, "TOO_SPARSE", "; ".join(notes), warn)
+    chosen = _select(scores, opts.parsimony)
+    scores = tuple(replace(sc, chosen=sc.model == chosen) for sc in scores)
+    if next(sc for sc in scores if sc.chosen).heldout_unscored:
+        warn.append("HELDOUT_UNPROJECTABLE")
+        notes.append(f"{chosen} (the best candidate) cannot project some held-out corners: it does not cover the "
+                     f"whole image")
     fit = fits[chosen]
     return _result(fit, sub, have, usable, names, pixels, points, (w, h), units, scale, mirrored, warn, notes,
                    scores, chosen)
+
+
+def _select(scores, parsimony: float) -> str:
+    """The candidate with the fewest unprojectable held-out corners, then the lowest held-out RMS
+    over the others; within ``parsimony`` of that RMS, the one with the fewest parameters."""
+    def key(sc):
+        return sc.heldout_unscored, (sc.heldout_scored_rms_px if np.isfinite(sc.heldout_scored_rms_px)
+                                     else sc.train_rms_px)
+
+    best = min(scores, key=key)
+    near = [sc for sc in scores if sc.heldout_unscored == best.heldout_unscored
+            and key(sc)[1] <= (1 + parsimony) * key(best)[1]]
+    return min(near, key=lambda sc: (sc.n_params, key(sc)[1])).model
 
 
 def _count_posed(R) -> int:

@@ -1,0 +1,76 @@
+"""Simulated checkerboard corner sets: a planar board seen by any central camera model.
+
+:func:`simulate_corner_views` places a board at random across a camera's field of view (up to
+beyond 180 degrees), facing the camera with a random tilt, and returns the corners that fall in
+the image as a :class:`raycam.capture.CornerSet`, with the true poses.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..geometry import Pose, so3_exp
+
+__all__ = ["board_points", "simulate_corner_views"]
+
+
+def board_points(nx: int = 10, ny: int = 8, spacing: float = 30.0) -> NDArray[np.float64]:
+    """(nx*ny, 3) corners of a planar board on z = 0, centred on the origin (row-major in y)."""
+    g = np.stack(np.meshgrid(np.arange(nx), np.arange(ny)), -1).reshape(-1, 2) * float(spacing)
+    g -= g.mean(axis=0)
+    return np.c_[g, np.zeros(len(g))]
+
+
+def simulate_corner_views(camera, n_views: int, rng: np.random.Generator, *, board: NDArray | None = None,
+                          max_angle_rad: float = 0.6, distance: float = 500.0, tilt_rad: float = 0.5,
+                          noise_px: float = 0.0, min_corners: int = 20, side: str = "-z",
+                          max_tries: int = 10000):
+    """Corner views of a board seen by ``camera`` (``project(points_cam) -> (pixels, valid)``).
+
+    Args:
+        camera: a central camera with ``width``, ``height`` and ``project``.
+        n_views: views to return.
+        rng: the random generator.
+        board: (N,3) target points (default :func:`board_points`).
+        max_angle_rad: the board centres lie up to this angle from the optical axis.
+        distance: distance of the board centre from the camera (target units).
+        tilt_rad: standard deviation of the board normal's tilt away from the viewing direction.
+        noise_px: Gaussian pixel noise (standard deviation per coordinate).
+        min_corners: a view keeps at least this many corners inside the image.
+        side: ``"-z"``: the camera on the board's -z side (OpenCV's boards), ``"+z"`` the other.
+
+    Returns:
+        (CornerSet, Pose batch cam_from_target of the views).
+
+    Raises:
+        RuntimeError: fewer than ``n_views`` views found in ``max_tries`` attempts.
+    """
+    from ..capture.observations import CornerSet
+
+    X = board_points() if board is None else np.asarray(board, float)
+    sign = 1.0 if side == "-z" else -1.0
+    px, pts, Rs, ts = [], [], [], []
+    for _ in range(max_tries):
+        if len(px) == n_views:
+            break
+        th, ph = np.arccos(1 - rng.uniform(0, 1 - np.cos(max_angle_rad))), rng.uniform(0, 2 * np.pi)
+        view = np.array([np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)])
+        z = so3_exp(rng.normal(size=3) * tilt_rad) @ view * sign  # the board's z axis, camera frame
+        a = np.cross(z, rng.normal(size=3))
+        x = a / np.linalg.norm(a)
+        R = np.c_[x, np.cross(z, x), z]
+        t = distance * view
+        q, ok = camera.project(X @ R.T + t)
+        ok &= np.all(np.isfinite(q), axis=1)
+        ok &= (q[:, 0] >= 0) & (q[:, 0] <= camera.width - 1) & (q[:, 1] >= 0) & (q[:, 1] <= camera.height - 1)
+        if ok.sum() < min_corners:
+            continue
+        px.append(q[ok] + rng.normal(size=(int(ok.sum()), 2)) * noise_px)
+        pts.append(X[ok])
+        Rs.append(R)
+        ts.append(t)
+    if len(px) < n_views:
+        raise RuntimeError(f"simulate_corner_views: found {len(px)} of {n_views} views in {max_tries} tries")
+    cs = CornerSet.from_arrays(px, pts, (camera.width, camera.height))
+    return cs, Pose(np.array(Rs), np.array(ts), check=False)

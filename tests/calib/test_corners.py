@@ -1,0 +1,200 @@
+"""Corner calibration (raycam.calibrate_corners): exactness, noise, units, sides, failures."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import raycam
+from raycam.calib.corner_bundle import CornerTable, adjust, pose_from_rays
+from raycam.calib.corners import CornerOptions, calibrate_corners
+from raycam.capture.observations import CornerSet
+from raycam.geometry import Pose, so3_exp
+from raycam.models import KannalaBrandt, PinholeBrown, UnifiedOmni
+from raycam.sim.corner_views import board_points, simulate_corner_views
+
+PINHOLE = PinholeBrown(640, 480, 500.0, 505.0, 322.0, 238.0, dist=(-0.2, 0.05, 0.001, -0.001, 0.0))
+# a 200 degree fisheye: theta_d(100 deg) = 1.72 -> 1.72 * 250 = 430 px from the centre
+FISHEYE = KannalaBrandt(1000, 1000, 250.0, 251.0, 501.0, 498.0, k=(0.01, -0.002, 0.0003, 0.0))
+OMNI = UnifiedOmni(800, 800, 0.9, 300.0, 302.0, 401.0, 399.0, dist=(-0.05, 0.01, 0.0005, -0.0003))
+
+
+def _rays_error(cam, truth, q=None, n=2000, seed=1, align=False):
+    """Largest angle (rad) between the rays of two cameras at pixels q (default random pixels
+    of the whole image) where both are defined."""
+    if q is None:
+        rng = np.random.default_rng(seed)
+        q = rng.uniform([0, 0], [truth.width - 1, truth.height - 1], size=(n, 2))
+    d1, ok1 = cam.unproject(q)
+    d2, ok2 = truth.unproject(q)
+    ok = ok1 & ok2
+    assert ok.mean() > 0.5
+    a, b = d1[ok], d2[ok]
+    if align:  # up to the best rotation: a small rotation trades with the principal point
+        U, _, Vt = np.linalg.svd(b.T @ a)
+        a = a @ (U @ np.diag([1, 1, np.linalg.det(U @ Vt)]) @ Vt).T
+    return float(np.max(np.arctan2(np.linalg.norm(np.cross(a, b), axis=1), np.sum(a * b, axis=1))))
+
+
+class TestPoseFromRays:
+    @pytest.mark.parametrize("planar", [True, False])
+    def test_noise_free(self, rng, planar):
+        X = rng.uniform(-100, 100, size=(30, 3))
+        if planar:
+            X[:, 2] = 0.0
+        R, t = so3_exp(rng.normal(size=3)), np.array([10.0, -20.0, 400.0])
+        d = X @ R.T + t
+        Rh, th = pose_from_rays(X, d / np.linalg.norm(d, axis=1, keepdims=True))
+        assert np.abs(Rh - R).max() < 1e-9 and np.abs(th - t).max() < 1e-7
+
+    def test_wide_angle_rays(self, rng):
+        """Rays beyond 90 degrees from the optical axis (no division by z)."""
+        X = board_points(6, 5, 20.0)
+        R, t = so3_exp([0.0, 2.0, 0.0]), np.array([-300.0, 0.0, -100.0])
+        d = X @ R.T + t
+        assert np.all(d[:, 2] < 0)
+        Rh, th = pose_from_rays(X, d)
+        assert np.abs(Rh - R).max() < 1e-9 and np.abs(th - t).max() < 1e-7
+
+    def test_degenerate(self):
+        X = np.c_[np.arange(10.0), np.zeros(10), np.zeros(10)]  # collinear
+        assert pose_from_rays(X, X + [0, 0, 100]) is None
+        assert pose_from_rays(X[:4], X[:4] + [0, 0, 100]) is None
+
+
+class TestAdjust:
+    def test_recovers_perturbed_start(self, rng):
+        cs, poses = simulate_corner_views(PINHOLE, 6, rng)
+        table = CornerTable.from_views([v.pixels for v in cs.views], [v.points / 100 for v in cs.views])
+        start = PINHOLE.with_params(PINHOLE.params * (1 + 0.01 * rng.normal(size=9)) + [0, 0, 0, 0, 0, 0, 0, 0, 0])
+        R = so3_exp(rng.normal(size=(6, 3)) * 0.01) @ poses.R
+        res = adjust(start, table, R, poses.t / 100 * 1.01)
+        assert res.converged and res.errors_px.max() < 1e-8
+        assert np.abs(res.model.params - PINHOLE.params).max() < 1e-6
+
+    def test_bad_loss(self, rng):
+        cs, poses = simulate_corner_views(PINHOLE, 2, rng)
+        table = CornerTable.from_views([v.pixels for v in cs.views], [v.points for v in cs.views])
+        with pytest.raises(ValueError, match="adjust: loss must be one of"):
+            adjust(PINHOLE, table, poses.R, poses.t, loss="l1")
+
+
+@pytest.mark.parametrize("truth,model,angle", [(PINHOLE, "opencv8", 0.6), (FISHEYE, "kannala-brandt", 1.7),
+                                               (OMNI, "unified", 1.6)])
+def test_noise_free_exact(rng, truth, model, angle):
+    """The model that fits the device recovers it exactly, from ordinary boards, no options."""
+    cs, poses = simulate_corner_views(truth, 10, rng, max_angle_rad=angle, distance=400.0)
+    cal = calibrate_corners(cs, model=model)
+    assert cal.success and cal.model == model and cal.posed.all()
+    assert cal.rms_px < 1e-7
+    # the rays of every observed corner (the rational model is nearly redundant beyond the data)
+    assert _rays_error(cal.camera, truth, np.concatenate([v.pixels for v in cs.views])) < 1e-9
+    assert np.abs(cal.cam_from_target.t - poses.t).max() < 1e-6
+    assert np.abs(cal.cam_from_target.R - poses.R).max() < 1e-9
+    assert all(s == "-z" for s in cal.camera_side)
+
+
+def test_auto_selects_the_device_model_and_reports_all(rng):
+    cs, _ = simulate_corner_views(FISHEYE, 8, rng, max_angle_rad=1.7, noise_px=0.2)
+    cal = raycam.calibrate_corners(cs)
+    names = [c.model for c in cal.candidates]
+    assert names == ["opencv8", "kannala-brandt", "unified"]
+    assert cal.success and cal.model in ("kannala-brandt", "unified")
+    scores = {c.model: c.heldout_rms_px for c in cal.candidates}
+    # a pinhole cannot project the points beyond 90 degrees: infinite held-out error
+    assert scores["opencv8"] == np.inf
+    assert sum(c.chosen for c in cal.candidates) == 1
+    assert 0.15 < scores[cal.model] < 0.35
+    rep = cal.report()
+    assert rep["model"] == cal.model and len(rep["views"]) == 8 and rep["candidates"][0]["heldout_rms_px"] == "inf"
+
+
+def test_noisy_statistics(rng):
+    """0.2 px noise: the training RMS matches sigma * sqrt(2 (1 - dof / n)); rays within 1 px."""
+    cs, _ = simulate_corner_views(PINHOLE, 12, rng, noise_px=0.2)
+    cal = calibrate_corners(cs, model="opencv8")
+    n = cs.n_corners
+    expect = 0.2 * np.sqrt(2 * (1 - (12 + 6 * 12) / (2 * n)))
+    assert abs(cal.rms_px / expect - 1) < 0.1
+    # within the observed region (the rational model extrapolates freely beyond it)
+    q = np.concatenate([v.pixels for v in cs.views])
+    assert _rays_error(cal.camera, PINHOLE, q, align=True) < 2e-3
+
+
+@pytest.mark.parametrize("factor", [1e-3, 1e6])
+def test_units_do_not_matter(rng, factor):
+    cs, _ = simulate_corner_views(PINHOLE, 6, rng, noise_px=0.3)
+    scaled = CornerSet.from_arrays([v.pixels for v in cs.views], [v.points * factor for v in cs.views],
+                                   cs.image_size)
+    a = calibrate_corners(cs, model="opencv8")
+    b = calibrate_corners(scaled, model="opencv8")
+    assert np.abs(a.camera.params - b.camera.params).max() < 1e-6 * np.abs(a.camera.params).max()
+    assert np.abs(b.cam_from_target.t / factor - a.cam_from_target.t).max() < 1e-6 * np.abs(a.cam_from_target.t).max()
+
+
+def test_board_side_and_mirrored_coordinates(rng):
+    """(x, -y, 0) coordinates are the board seen from its other side: same camera, side stated."""
+    cs, _ = simulate_corner_views(PINHOLE, 6, rng)
+    flip = np.array([1.0, -1.0, 1.0])
+    mirrored = CornerSet.from_arrays([v.pixels for v in cs.views], [v.points * flip for v in cs.views],
+                                     cs.image_size)
+    a = calibrate_corners(cs, model="opencv8")
+    b = calibrate_corners(mirrored, model="opencv8")
+    assert np.abs(a.camera.params - b.camera.params).max() < 1e-6
+    assert set(a.camera_side) == {"-z"} and set(b.camera_side) == {"+z"}
+    assert "BOARD_SIDES_MIXED" not in a.warnings + b.warnings
+    mixed = CornerSet.from_arrays([v.pixels for v in cs.views],
+                                  [v.points * (flip if k % 2 else 1.0) for k, v in enumerate(cs.views)], cs.image_size)
+    c = calibrate_corners(mixed, model="opencv8")
+    assert c.success and "BOARD_SIDES_MIXED" in c.warnings
+    assert np.abs(c.camera.params - a.camera.params).max() < 1e-6
+
+
+def test_mirrored_3d_target_is_named(rng):
+    """A 3D target given in a left-handed frame fits only mirrored: warned, never silent."""
+    X = np.r_[board_points(6, 5, 20.0), board_points(6, 5, 20.0) @ so3_exp([np.pi / 2, 0, 0]).T + [0, 50, 50]]
+    cs, _ = simulate_corner_views(PINHOLE, 6, rng, board=X, max_angle_rad=0.3, tilt_rad=0.2, distance=600.0)
+    good = calibrate_corners(cs, model="opencv8")
+    assert good.success and "TARGET_MIRRORED" not in good.warnings and set(good.camera_side) == {"3d"}
+    flip = np.array([1.0, -1.0, 1.0])
+    bad = CornerSet.from_arrays([v.pixels for v in cs.views], [v.points * flip for v in cs.views], cs.image_size)
+    cal = calibrate_corners(bad, model="opencv8")
+    assert "TARGET_MIRRORED" in cal.warnings
+    assert cal.success and np.abs(cal.camera.params - good.camera.params).max() < 1e-6
+
+
+def test_too_sparse_is_a_failed_status(rng):
+    cs, _ = simulate_corner_views(PINHOLE, 1, rng)
+    one = CornerSet.from_arrays([cs.views[0].pixels[:8]], [cs.views[0].points[:8]], cs.image_size)
+    cal = calibrate_corners(one)
+    assert not cal.success and cal.status == "TOO_SPARSE" and cal.camera is None
+    assert "needs at least" in cal.diagnosis
+
+
+def test_random_corners_are_not_a_success(rng):
+    cs, _ = simulate_corner_views(PINHOLE, 6, rng)
+    shuffled = CornerSet.from_arrays([rng.permutation(v.pixels) for v in cs.views], [v.points for v in cs.views],
+                                     cs.image_size)
+    cal = calibrate_corners(shuffled, model="opencv8")
+    assert not cal.success and cal.status == "POOR_FIT"
+
+
+def test_input_forms_and_errors(rng):
+    cs, _ = simulate_corner_views(PINHOLE, 4, rng)
+    pairs = [(v.pixels, v.points) for v in cs.views]
+    with pytest.warns(UserWarning, match="could not be posed"):
+        cal = calibrate_corners(pairs + [(cs.views[0].pixels[:3], cs.views[0].points[:3])], model="opencv8")
+    assert "IMAGE_SIZE_GUESSED" in cal.warnings and "VIEWS_NOT_POSED" in cal.warnings
+    assert list(cal.posed) == [True] * 4 + [False] and np.isnan(cal.cam_from_target.t[4]).all()
+    with pytest.raises(ValueError, match="calibrate_corners: model must be one of"):
+        calibrate_corners(cs, model="pinhole")
+    with pytest.raises(TypeError, match="calibrate_corners: options must be a CornerOptions"):
+        calibrate_corners(cs, options={"folds": 3})
+    with pytest.raises(ValueError, match=r"corners\[0\].pixels must have shape"):
+        calibrate_corners([(np.zeros((5, 3)), np.zeros((5, 3)))], (640, 480))
+    with pytest.raises(ValueError, match=r"corners\[0\] has 5 pixels but 4 points"):
+        calibrate_corners([(np.zeros((5, 2)), np.zeros((4, 3)))], (640, 480))
+    with pytest.raises(ValueError, match="CornerOptions: folds must be an integer >= 2"):
+        CornerOptions(folds=1)
+    with pytest.raises(ValueError, match="CornerOptions: candidates must be one of"):
+        CornerOptions(candidates=("opencv8", "spline9"))
