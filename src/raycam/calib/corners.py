@@ -51,6 +51,11 @@ MIN_VIEW_CORNERS = 6
 SWEEP_HALF_FOV_RAD = np.geomspace(0.05, 2.6, 25)
 #: Levenberg-Marquardt iterations of a candidate's intrinsics-only start fit
 START_ITERATIONS = 30
+#: relative cost decrease that ends a cross-validation fold's adjustments (warm-started; the
+#: held-out RMS changes by far less than its own sampling error below it)
+FOLD_TOLERANCE = 1e-6
+#: views (those with the most corners) scored in each step of the focal-length sweep
+SWEEP_VIEWS = 8
 #: a calibration whose median training error exceeds this share of the image diagonal failed
 MAX_MEDIAN_ERROR_DIAGONAL = 0.01
 #: a planar view whose board plane passes closer than this share of the board's size to the
@@ -268,7 +273,7 @@ def _is_planar(X: NDArray[np.float64]) -> bool:
 # ------------------------------------------------------------------------------ starts
 
 def _pose_views(camera, table: CornerTable, R0=None, t0=None, *, iterations: int = 30,
-                loss: str = "squared", loss_scale_px: float = 2.0, linear: bool = True):
+                loss: str = "squared", loss_scale_px: float = 2.0, linear: bool = True, tolerance: float = 1e-9):
     """Pose every view with intrinsics fixed: the linear pose from the camera's rays (and the
     given start poses where finite), each refined on pixel error; per view the lower RMS wins.
 
@@ -295,7 +300,7 @@ def _pose_views(camera, table: CornerTable, R0=None, t0=None, *, iterations: int
             continue
         sub = table.subset(have)
         res = adjust(camera, sub, Rs[have], ts[have], free_intrinsics=False, loss=loss,
-                     loss_scale_px=loss_scale_px, max_iterations=iterations)
+                     loss_scale_px=loss_scale_px, max_iterations=iterations, tolerance=tolerance)
         rms = res.view_rms(sub)
         bs = sub.bounds
         for k, j in enumerate(have):
@@ -316,16 +321,19 @@ def equidistant_start(table: CornerTable, width: int, height: int):
     cx, cy = (width - 1) / 2.0, (height - 1) / 2.0
     rmax = math.hypot(width, height) / 2.0
     c = 0.01 * rmax  # robust scale of the sweep: 1 % of the half diagonal
+    counts = np.diff(table.bounds)
+    few = table.subset(np.sort(np.argsort(-counts, kind="stable")[:SWEEP_VIEWS]))
     best = None
     for theta in SWEEP_HALF_FOV_RAD:
         f = rmax / theta
         cam = KannalaBrandt(width, height, f, f, cx, cy)
-        R, t, e = _pose_views(cam, table, iterations=10, loss="huber", loss_scale_px=c)
+        _, _, e = _pose_views(cam, few, iterations=10, loss="huber", loss_scale_px=c)
         e = np.minimum(e, 1e3 * c)
         score = float(np.sum(np.where(e <= c, e * e, 2 * c * e - c * c)))
         if best is None or score < best[0]:
-            best = (score, cam, R, t)
-    return best[1], best[2], best[3]
+            best = (score, cam)
+    R, t, _ = _pose_views(best[1], table, iterations=10, loss="huber", loss_scale_px=c)
+    return best[1], R, t
 
 
 def _start_for(name: str, kb: KannalaBrandt):
@@ -365,10 +373,10 @@ def _cross_validate(fit, table: CornerTable, folds: int, opts: CornerOptions):
         train = [j for j in range(V) if j % folds != k]
         sub = table.subset(train)
         res = adjust(fit.model, sub, fit.R[train], fit.t[train], loss="squared",
-                     max_iterations=opts.max_iterations)
+                     max_iterations=opts.max_iterations, tolerance=FOLD_TOLERANCE)
         ht = table.subset(test)
         _, _, e = _pose_views(res.model, ht, fit.R[test], fit.t[test], iterations=opts.max_iterations,
-                              linear=False)
+                              linear=False, tolerance=FOLD_TOLERANCE)
         hb = ht.bounds
         for i, j in enumerate(test):
             errors[b[j]:b[j + 1]] = e[hb[i]:hb[i + 1]]

@@ -4,10 +4,22 @@ With no input it simulates a calibration session of a built-in device (the fishe
 grid moved across its 190 degree field of view), calibrates it with both models, prints the
 seed's Table 3 for them beside the errors against the ground truth, and writes the results.
 
+From a corners file (``raycam-corners`` JSON, see raycam.io.corners) it calibrates a central
+parametric camera from the corners of every view (raycam.calibrate_corners): ``--model auto``
+(the default there) compares OpenCV's rational model, Kannala-Brandt and the unified model by
+cross-validated held-out error.
+
 SYNOPSIS
     $ raycam calibrate                                   # simulated fisheye, both models
     $ raycam calibrate --device spherical-mirror --images 24 --noise-px 0.3
     $ raycam calibrate --input corr.npz --model central --out results/
+    $ raycam calibrate --corners corners.json --out results/          # model auto
+
+OUTPUT of --corners (in --out, written atomically)
+    camera.json                  the camera (raycam.load_camera); its metadata holds the image
+                                 size and cam_from_target (rotation vector, t) of every view
+    report.json                  status, warnings, per-view poses and residuals, every
+                                 candidate's held-out error and the chosen model
 
 OUTPUT (in --out, default ./raycam-calibration)
     camera_<model>.json + .npz   the calibrated GenericCamera (rays in the reference object frame)
@@ -27,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 NAME = "calibrate"
+CORNER_CHOICES = ("auto", "opencv8", "kannala-brandt", "unified")
 HELP = "calibrate a camera generically (simulated device by default, or a correspondence file)"
 
 
@@ -34,7 +47,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     src = p.add_argument_group("input (one of)")
     src.add_argument("--device", default="fisheye", help="simulated device (default fisheye); see raycam.sim.DEVICES")
     src.add_argument("--input", help="correspondence file written by raycam.capture.save_correspondences")
-    p.add_argument("--model", choices=("central", "noncentral", "both"), default="both", help="camera model (default both)")
+    src.add_argument("--corners", help="corners file (raycam-corners JSON, raycam.io.save_corners)")
+    p.add_argument("--model", choices=("central", "noncentral", "both") + CORNER_CHOICES, default=None,
+                   help="camera model: central, noncentral or both (default) for the per-pixel route; "
+                        "auto (default) or one of " + ", ".join(CORNER_CHOICES[1:]) + " with --corners")
     sim = p.add_argument_group("simulation")
     sim.add_argument("--images", type=int, default=20, help="images of the target (default 20)")
     sim.add_argument("--step", type=int, default=4, help="calibrate every STEP-th pixel (default 4)")
@@ -106,6 +122,12 @@ def run(args: argparse.Namespace) -> int:
     from ..experiments.evaluation import calibration_errors
 
     t0 = time.perf_counter()
+    if args.corners:
+        return _run_corners(args, t0)
+    if args.model is None:
+        args.model = "both"
+    if args.model in CORNER_CHOICES:
+        raise ValueError(f"--model {args.model} needs --corners (the per-pixel route takes central, noncentral or both)")
     if args.input:
         corr = load_correspondences(args.input)
         dev = poses = None
@@ -195,3 +217,60 @@ def run(args: argparse.Namespace) -> int:
           f"{''.join(', camera_' + m + '.json' for m in models if report['models'][m]['success'])}) "
           f"in {time.perf_counter() - t0:.1f} s")
     return 0 if any(report["models"][m]["success"] for m in models) else 1
+
+
+def _run_corners(args: argparse.Namespace, t0: float) -> int:
+    """The corner route: calibrate_corners, then camera.json + report.json in --out."""
+    import os
+    import shutil
+    import tempfile
+
+    from .. import __version__
+    from ..calib.corners import calibrate_corners
+    from ..geometry import so3_log
+    from ..io.corners import load_corners
+
+    if args.input:
+        raise ValueError("give one of --corners and --input")
+    model = args.model or "auto"
+    if model not in CORNER_CHOICES:
+        raise ValueError(f"--model with --corners must be one of {', '.join(CORNER_CHOICES)}, got {model}")
+    corners = load_corners(args.corners)
+    cal = calibrate_corners(corners, model=model)
+    generated = f"raycam {__version__} on {time.strftime('%Y-%m-%d %H:%M:%S')}: {' '.join(sys.argv)}"
+    report = {"generated_by": generated, "input": str(args.corners), **cal.report()}
+    out = Path(args.out)
+    fresh = not out.exists()
+    target = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent if out.parent.exists() else None)) \
+        if fresh else out
+    try:
+        if cal.camera is not None:
+            poses = [{"name": n, "rotvec": so3_log(cal.cam_from_target.R[j]).tolist(),
+                      "t": cal.cam_from_target.t[j].tolist()} if cal.posed[j] else {"name": n, "rotvec": None, "t": None}
+                     for j, n in enumerate(cal.view_names)]
+            cal.camera.save(target / "camera.json", metadata={
+                "image_size": list(cal.image_size), "units": cal.units, "chosen_model": cal.model,
+                "status": cal.status, "cam_from_target": poses, "generated_by": generated})
+        _write_json(target / "report.json", report)
+        if fresh:
+            os.chmod(target, 0o777 & ~_umask())
+            os.replace(target, out)
+    except BaseException:
+        if fresh:
+            shutil.rmtree(target, ignore_errors=True)
+        raise
+    print(cal.summary())
+    for c in cal.candidates:
+        print(f"  {c.model:<16} {c.n_params:>3} params  train RMS {c.train_rms_px:.4g} px  held-out RMS "
+              f"{c.heldout_rms_px:.4g} px{'  (chosen)' if c.chosen else ''}")
+    print(f"wrote {out}/ ({'camera.json, ' if cal.camera is not None else ''}report.json) in "
+          f"{time.perf_counter() - t0:.1f} s")
+    return 0 if cal.success else 1
+
+
+def _umask() -> int:
+    import os
+
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
