@@ -153,9 +153,9 @@ def _evaluate(model, table: CornerTable, R, t, loss: str, c: float, jacobian: bo
     w = np.where(valid, w, 0.0)
     dp_dX = np.where(valid[:, None, None], dp_dX, 0.0)
     dp_dk = np.where(valid[:, None, None], dp_dk, 0.0)
-    # x_cam = exp(w) R X + t + dt: d x_cam / d w = -[R X]_x, d x_cam / d t = I
-    dXc = np.concatenate([-hat(RX), np.broadcast_to(np.eye(3), RX.shape + (3,))], axis=2)
-    dp_dpose = np.einsum("mab,mbc->mac", dp_dX, dXc)
+    # x_cam = exp(w) R X + t + dt: d x_cam / d w = -[R X]_x, d x_cam / d t = I; a row a of
+    # dpixel/dx_cam gives -a^T [R X]_x = (R X x a)^T
+    dp_dpose = np.concatenate([np.cross(RX[:, None, :], dp_dX), dp_dX], axis=2)
     return cost, errors, r, w, dp_dpose, dp_dk, reg_out
 
 
@@ -206,7 +206,7 @@ def adjust(model, table: CornerTable, R: NDArray[np.float64], t: NDArray[np.floa
             if reg is not None:
                 U += reg[1].T @ reg[1]
                 gk += reg[1].T @ reg[0]
-        Vb = np.einsum("mai,m,maj->mij", Jp, w, Jp)
+        Vb = np.matmul(np.swapaxes(Jp, 1, 2) * w[:, None, None], Jp)
         Vb = np.add.reduceat(Vb, b[:-1], axis=0) if len(Jp) else np.zeros((V, 6, 6))
         gp = np.einsum("mai,ma->mi", Jp, wr)
         gp = np.add.reduceat(gp, b[:-1], axis=0) if len(Jp) else np.zeros((V, 6))

@@ -362,15 +362,15 @@ def _fit_model(starts, table: CornerTable, R, t, opts: CornerOptions):
     return adjust(res.model, table, res.R, res.t, loss="squared", max_iterations=opts.max_iterations)
 
 
-def _cross_validate(fit, table: CornerTable, folds: int, opts: CornerOptions):
-    """Held-out errors (M,) of the fitted model over ``folds`` folds of the views (warm-started
-    from the fit on all views; each fold re-adjusted on its training views, then the held-out
-    views posed with those intrinsics fixed)."""
+def _cross_validate(fit, table: CornerTable, fold_of: NDArray[np.int64], opts: CornerOptions):
+    """Held-out errors (M,) of the fitted model, view j held out in fold ``fold_of[j]``
+    (warm-started from the fit on all views; each fold re-adjusted on its training views, then
+    the held-out views posed with those intrinsics fixed)."""
     V, b = table.n_views, table.bounds
     errors = np.full(len(table.pixels), np.inf)
-    for k in range(folds):
-        test = [j for j in range(V) if j % folds == k]
-        train = [j for j in range(V) if j % folds != k]
+    for k in np.unique(fold_of):
+        test = [j for j in range(V) if fold_of[j] == k]
+        train = [j for j in range(V) if fold_of[j] != k]
         sub = table.subset(train)
         res = adjust(fit.model, sub, fit.R[train], fit.t[train], loss="squared",
                      max_iterations=opts.max_iterations, tolerance=FOLD_TOLERANCE)
@@ -455,16 +455,20 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
     have = np.flatnonzero(np.isfinite(Rk[:, 0, 0]))
     sub = table.subset(have)
     folds = min(opts.folds, len(have))
+    fold_of = np.arange(len(have)) % max(folds, 1)
     fits, scores = {}, []
     for name in candidates:
         n_par = len(_start_for(name, kb.model)[0].params)
         if 2 * len(sub.pixels) < 2 * (n_par + 6 * len(have)):
             notes.append(f"{name}: too few corners for its {n_par} parameters")
             continue
+        # every candidate, Kannala-Brandt too, starts from the start fit and the views re-posed
+        # with it (measured: refitting Kannala-Brandt from there lowered mei_para's held-out RMS
+        # from 3.4 to 0.42 px, the first fit having stopped in a poor minimum)
         fit = _fit_model(_start_for(name, kb.model), sub, Rk[have], tk[have], opts)
         fits[name] = fit
         # one posed view (a 3D target) leaves nothing to hold out: selection by training error
-        e_cv = _cross_validate(fit, sub, folds, opts) if folds >= 2 else np.full(len(sub.pixels), np.nan)
+        e_cv = _cross_validate(fit, sub, fold_of, opts) if folds >= 2 else np.full(len(sub.pixels), np.nan)
         scored = np.isfinite(e_cv) | np.isnan(e_cv)
         scores.append(CandidateScore(name, n_par, _rms(fit.errors_px), _rms(e_cv),
                                      int(np.count_nonzero(~scored)), _rms(e_cv[scored & np.isfinite(e_cv)])))

@@ -34,7 +34,8 @@ from .bundle import RayPointOptions, RayPointResult, anchor_origins, pose_uncert
 from .linear import calibrate_linear
 from .report import BundleStatistics, bundle_statistics
 
-__all__ = ["CalibrationOptions", "Calibration", "RigStart", "calibrate", "choose_initial_images"]
+__all__ = ["CalibrationOptions", "Calibration", "RigStart", "calibrate", "centre_plane_distances",
+           "choose_initial_images"]
 
 Model = Literal["central", "noncentral"]
 MODELS = ("central", "noncentral")
@@ -55,6 +56,11 @@ POSE_SIGMA_OUTLIER = 15.0
 #: in sessions whose non-central calibrations ended 16-122 deg off (one central one too, the
 #: spherical mirror's), against 40-56 % in sessions that calibrated well
 MIN_SEEN3_SHARE = 0.2
+#: a central calibration of planar grids fails (``CENTRE_ON_BOARD_PLANE``) when the optical
+#: centre lies within this fraction of the scene size of the grid planes of at least half the
+#: posed images: the collapse of issue 10 (a ray-point bundle adjustment can lower its cost by
+#: moving the centre onto the common plane of the boards, where every ray meets its points)
+MIN_CENTRE_PLANE_DISTANCE = 0.02
 MIN_OUTLIER_SIGMA_RAD = np.deg2rad(1.0)
 MIN_OUTLIER_SIGMA_SCENE = 0.01
 #: non-central refinement of a central start: a ray seen in only 2 images keeps its free line
@@ -130,8 +136,11 @@ class Calibration:
 
     Attributes:
         model: ``"central"`` or ``"noncentral"``.
-        success: a calibration was obtained (the linear initialisation worked).
-        status: ``"OK"`` or the linear method's failure status.
+        success: a usable calibration was obtained (the linear initialisation worked and the
+            result is not degenerate).
+        status: ``"OK"``, the linear method's failure status, or ``"CENTRE_ON_BOARD_PLANE"``
+            (a central calibration of planar grids whose optical centre ended on the grids'
+            planes, :data:`MIN_CENTRE_PLANE_DISTANCE`; rays and poses are kept for inspection).
         diagnosis: a sentence on what happened.
         reference_image: the image whose object frame is the gauge (reference frame).
         rays: (n_pixels,) rays in the reference frame, NaN rows where not ``valid``.
@@ -461,6 +470,14 @@ class _Session:
         if self.rejected:
             diagnosis += f"; image(s) {sorted(self.rejected)} rejected (pose not found)"
         warnings: tuple[str, ...] = ()
+        collapsed = None
+        if self.model == "central" and self.centre is not None and np.all(self.P[self.V][:, 2] == 0):
+            d = centre_plane_distances(self.centre, self.R[self.order], self.t[self.order])
+            if np.mean(d < MIN_CENTRE_PLANE_DISTANCE * stats.scene_size) >= 0.5:
+                collapsed = (f"the optical centre lies on the grid planes of {int(np.sum(d < MIN_CENTRE_PLANE_DISTANCE * stats.scene_size))} "
+                             f"of {len(d)} posed images (median distance {np.median(d):.3g}, scene size "
+                             f"{stats.scene_size:.3g}): the bundle adjustment collapsed onto a degenerate minimum "
+                             f"(rays in the boards' plane meet their points), not a calibration")
         if self.dropped:
             warnings = ("IMAGES_DROPPED",)
             diagnosis += "; image(s) {} dropped: their poses are not determined by the rays (rotation sigma {} deg)".format(
@@ -472,9 +489,18 @@ class _Session:
             diagnosis += (f"; WARNING: only {100 * seen3:.0f} % of the calibrated pixels are seen in >= 3 posed images "
                           f"(sessions with < {100 * MIN_SEEN3_SHARE:.0f} % were measured to end in poses tens of degrees "
                           f"off, which the pose uncertainty does not show); add images that overlap more")
-        return Calibration(self.model, True, "OK", diagnosis, int(self.order[0]), out, ok, n_obs, self.centre,
+        if collapsed is not None:
+            diagnosis = collapsed + "; " + diagnosis
+        return Calibration(self.model, collapsed is None, "OK" if collapsed is None else "CENTRE_ON_BOARD_PLANE",
+                           diagnosis, int(self.order[0]), out, ok, n_obs, self.centre,
                            Pose(self.R, self.t, check=False), self.posed.copy(), tuple(self.order), lin, ba,
                            stats, tuple(self.history), warnings, sigma_rot, sigma_t)
+
+
+def centre_plane_distances(centre: NDArray[np.float64], R: NDArray[np.float64], t: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Distance of a point (the optical centre, reference frame) from the z = 0 grid plane of each
+    posed image: |n_j . (c - t_j)| with n_j = R_j e_z, for poses ``ref_from_object`` (R (n,3,3), t (n,3))."""
+    return np.abs(np.einsum("ja,ja->j", R[:, :, 2], np.asarray(centre, float)[None] - t))
 
 
 #: a non-central refinement of a central start is flagged when the central model's RMS is

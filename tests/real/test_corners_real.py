@@ -1,0 +1,61 @@
+"""raycam.calibrate_corners on the seven real sets, scored with the shared protocol
+(../shared/bench/realdata: intrinsics fixed, one pose per held-out view, RMS over ALL held-out
+corners). Skipped cleanly without ../shared. Bounds: the measured figures of
+benchmarks/RESULTS.md ("Corner calibration on real data") plus about 3 %."""
+
+import importlib.util
+import sys
+
+import numpy as np
+import pytest
+
+import raycam
+
+#: data set -> upper bound of the held-out RMS (px) with model="auto"
+BOUNDS = {
+    "bouguet_mono": 0.184,
+    "bouguet_stereo_left": 0.230,
+    "bouguet_stereo_right": 0.231,
+    "ocam_vmr": 0.384,
+    "mei_para": 3.75,
+    "babel_ov_plane": 0.49,
+    "babel_ov_cube": 0.304,
+}
+
+
+def _shared(real_data, name):
+    path = real_data.parents[1] / "bench" / "realdata" / f"{name}.py"
+    if not path.is_file():
+        pytest.skip(f"{path} not present")
+    key = f"realdata_{name}"
+    if key not in sys.modules:
+        spec = importlib.util.spec_from_file_location(key, path)
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[key] = mod
+        spec.loader.exec_module(mod)
+    return sys.modules[key]
+
+
+class _Protocol:
+    def __init__(self, cam):
+        self.cam = cam
+
+    def project(self, P):
+        return self.cam.project(np.asarray(P, float))[0]
+
+    def unproject(self, q):
+        return self.cam.unproject(np.asarray(q, float))[0]
+
+
+@pytest.mark.parametrize("name", sorted(BOUNDS))
+def test_every_held_out_corner_scored(real_data, name):
+    ds = _shared(real_data, "datasets").load(name)
+    views = [{"name": ds.views[i].name, "pixels": ds.views[i].corners, "points": ds.views[i].object_points}
+             for i in ds.train]
+    cal = raycam.calibrate_corners(views, tuple(ds.image_size))
+    assert cal.success, cal.diagnosis
+    assert cal.posed.all(), "every training image posed"
+    h = _shared(real_data, "common").holdout(_Protocol(cal.camera), ds)
+    assert h["test"]["n_points"] == sum(ds.views[i].n for i in ds.test)
+    assert np.isfinite(h["test"]["max_px"]), "a held-out corner the camera cannot project"
+    assert h["test"]["rms_px"] < BOUNDS[name]
