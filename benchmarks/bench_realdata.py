@@ -133,7 +133,7 @@ def main() -> int:
         mr = MRCAL[name]
         peers = [x for x in cvs + list(mr) if x is not None and np.isfinite(x)]
         best = min(peers) if peers else float("nan")
-        fmt = lambda x: "failed" if x is None else f"{x:.3f}"  # noqa: E731
+        fmt = lambda x: "failed" if x is None else f"{x:.4f}"  # noqa: E731
         rows.append(f"| {name} | {fmt(rc.get('test_rms_px'))} ({rc['model']}) | {rc['posed']} | "
                     f"{rc.get('test_n', 0)} / {rc.get('test_scored', 0)} views | "
                     + " | ".join(fmt(x) for x in cvs) + f" | {fmt(mr[0])} | {fmt(mr[1])} | {best:.3f} | "

@@ -49,7 +49,8 @@ STATUSES = ("OK", "TOO_SPARSE", "POOR_FIT", "CENTRE_ON_BOARD_PLANE")
 MIN_VIEW_CORNERS = 6
 #: half-diagonal fields of view of the focal-length sweep (radians)
 SWEEP_HALF_FOV_RAD = np.geomspace(0.05, 2.6, 25)
-#: Levenberg-Marquardt iterations of a candidate's intrinsics-only start fit
+#: Levenberg-Marquardt iterations of a candidate's intrinsics-only start fit and of its robust
+#: joint pass (the plain pass after it has ``CornerOptions.max_iterations``)
 START_ITERATIONS = 30
 #: relative cost decrease that ends a cross-validation fold's adjustments (warm-started; the
 #: held-out RMS changes by far less than its own sampling error below it)
@@ -353,12 +354,15 @@ def _start_for(name: str, kb: KannalaBrandt):
 def _fit_model(starts, table: CornerTable, R, t, opts: CornerOptions):
     """Intrinsics to the start's poses (robust), then the joint adjustment (robust, then plain)."""
     best = None
-    for m in starts:
-        res = adjust(m, table, R, t, free_poses=False, loss="squared", max_iterations=START_ITERATIONS)
+    for m in starts:  # a few iterations from each start, then the best one continued
+        res = adjust(m, table, R, t, free_poses=False, loss="squared",
+                     max_iterations=START_ITERATIONS // 3 if len(starts) > 1 else START_ITERATIONS)
         if best is None or res.cost < best.cost:
             best = res
+    if len(starts) > 1 and not best.converged:
+        best = adjust(best.model, table, R, t, free_poses=False, loss="squared", max_iterations=START_ITERATIONS)
     res = adjust(best.model, table, R, t, loss="huber", loss_scale_px=opts.loss_scale_px,
-                 max_iterations=opts.max_iterations)
+                 max_iterations=START_ITERATIONS)
     return adjust(res.model, table, res.R, res.t, loss="squared", max_iterations=opts.max_iterations)
 
 

@@ -1,0 +1,92 @@
+"""Speed and accuracy of raycam.calibrate_corners on simulated checkerboards, beside OpenCV.
+
+20 views x 100 corners (a 10 x 10 board) of a pinhole with Brown distortion at 0.2 px noise:
+raycam with model="auto" (three candidates, 5-fold cross-validation) and with one model
+(opencv8), and cv2.calibrateCamera (rational model) on the same corners in the same process.
+Reports wall time (median of 3 after a warm-up) and the ray error against the truth.
+
+    PYTHONPATH=src python benchmarks/bench_corners.py [--views 20] [--repeats 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import run_metadata, single_thread, time_call  # noqa: E402
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--views", type=int, default=20)
+    ap.add_argument("--repeats", type=int, default=3)
+    a = ap.parse_args()
+    single_thread()
+    import os
+
+    import raycam
+    from raycam.models import PinholeBrown
+    from raycam.sim.corner_views import board_points, simulate_corner_views
+
+    truth = PinholeBrown(640, 480, 500.0, 505.0, 322.0, 238.0, dist=(-0.2, 0.05, 0.001, -0.001, 0.0))
+    rng = np.random.default_rng(0)
+    cs, _ = simulate_corner_views(truth, a.views, rng, board=board_points(10, 10, 20.0), noise_px=0.2,
+                                  min_corners=100, distance=450.0, max_angle_rad=0.35)
+    q = rng.uniform([0, 0], [639, 479], size=(5000, 2))
+    d_true = truth.unproject(q)[0]
+
+    def ray_err(cam_unproject):
+        d = cam_unproject(q)
+        ok = np.all(np.isfinite(d), axis=1)
+        c = np.clip(np.sum(d[ok] * d_true[ok], axis=1), -1, 1)
+        return float(np.degrees(np.median(np.arctan2(np.linalg.norm(np.cross(d[ok], d_true[ok]), axis=1), c))))
+
+    rows = []
+    for label, kw in (("raycam auto", {}), ("raycam opencv8", {"model": "opencv8"})):
+        res = {}
+
+        def run():
+            res["cal"] = raycam.calibrate_corners(cs, **kw)
+
+        t = time_call(run, repeats=a.repeats, warmup=1)
+        cal = res["cal"]
+        rows.append((label, t["median_s"], cal.model, cal.rms_px, ray_err(lambda x: cal.camera.unproject(x)[0])))
+    try:
+        import cv2
+
+        cv2.setNumThreads(1)
+        obj = [v.points.astype(np.float32).reshape(-1, 1, 3) for v in cs.views]
+        img = [v.pixels.astype(np.float32).reshape(-1, 1, 2) for v in cs.views]
+        out = {}
+
+        def run_cv():
+            out["r"] = cv2.calibrateCamera(obj, img, cs.image_size, None, None, flags=cv2.CALIB_RATIONAL_MODEL)
+
+        t = time_call(run_cv, repeats=a.repeats, warmup=1)
+        rms, K, D = out["r"][:3]
+
+        def cv_unproject(x):
+            u = cv2.undistortPoints(x.reshape(-1, 1, 2), K, D).reshape(-1, 2)
+            d = np.c_[u, np.ones(len(u))]
+            return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+        rows.append(("cv2.calibrateCamera rational", t["median_s"], "rational8", rms, ray_err(cv_unproject)))
+    except ImportError:
+        pass
+    meta = run_metadata()
+    print(f"{a.views} views x {cs.n_corners // a.views} corners, 0.2 px noise; load average "
+          f"{os.getloadavg()[0]:.1f}; commit {meta.get('commit', '?')}")
+    print("| method | median time s | ratio vs cv2 | model | train RMS px | median ray error deg |")
+    print("|---|---|---|---|---|---|")
+    t_cv = rows[-1][1] if rows[-1][0].startswith("cv2") else float("nan")
+    for label, t, m, r, e in rows:
+        print(f"| {label} | {t:.2f} | {t / t_cv:.1f}x | {m} | {r:.4f} | {e:.2e} |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
