@@ -71,7 +71,7 @@ def run_raycam(ds) -> dict:
         h = _shared("common").holdout(ProtocolCamera(cal.camera), ds)
         out["test_rms_px"] = h["test"]["rms_px"]
         out["test_n"] = h["test"]["n_points"]
-        out["test_scored"] = int(sum(np.isfinite(v["rms_px"]) and v["n_points"] for v in h["test_per_view"]))
+        out["test_scored"] = int(sum(v["n_points"] for v in h["test_per_view"] if np.isfinite(v["rms_px"])))
         out["test_unscored_views"] = [v["view"] for v in h["test_per_view"] if not np.isfinite(v["rms_px"])]
     return out
 
@@ -135,11 +135,11 @@ def main() -> int:
         best = min(peers) if peers else float("nan")
         fmt = lambda x: "failed" if x is None else f"{x:.4f}"  # noqa: E731
         rows.append(f"| {name} | {fmt(rc.get('test_rms_px'))} ({rc['model']}) | {rc['posed']} | "
-                    f"{rc.get('test_n', 0)} / {rc.get('test_scored', 0)} views | "
-                    + " | ".join(fmt(x) for x in cvs) + f" | {fmt(mr[0])} | {fmt(mr[1])} | {best:.3f} | "
+                    f"{rc.get('test_scored', 0)} / {rc.get('test_n', 0)} | "
+                    + " | ".join(fmt(x) for x in cvs) + f" | {fmt(mr[0])} | {fmt(mr[1])} | {best:.4f} | "
                     f"{rc.get('test_rms_px', np.inf) / best:.3f} | {rc['time_s']:.1f} |")
         print(rows[-1], flush=True)
-    print("| data set | raycam auto (chosen) | train views posed | held-out corners / views scored | "
+    print("| data set | raycam auto (chosen) | train views posed | held-out corners scored / all | "
           + " | ".join(OPENCV) + " | mrcal opencv8 (README) | mrcal splined (README) | best peer | raycam / best | "
           "raycam time s |")
     print("|---" * 13 + "|")
