@@ -160,10 +160,15 @@ def _evaluate(model, table: CornerTable, R, t, loss: str, c: float, jacobian: bo
 
 
 def _solve(A: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Solve the symmetric positive (semi)definite A x = b, Jacobi-scaled first: intrinsics
+    span units from pixels (focal lengths ~1e3) to distortion coefficients (~1e-3), and an
+    unscaled solve loses the digits a nearly redundant model (OpenCV's rational one) needs."""
+    d = np.sqrt(np.maximum(np.diag(A), 1e-300))
+    As = A / d[:, None] / d[None, :]
     try:
-        return np.linalg.solve(A, b)
+        return np.linalg.solve(As, b / d) / d
     except np.linalg.LinAlgError:
-        return np.linalg.lstsq(A, b, rcond=None)[0]
+        return np.linalg.lstsq(As, b / d, rcond=None)[0] / d
 
 
 def adjust(model, table: CornerTable, R: NDArray[np.float64], t: NDArray[np.float64], *,
