@@ -3,7 +3,8 @@
 20 views x 100 corners (a 10 x 10 board) of a pinhole with Brown distortion at 0.2 px noise:
 raycam with model="auto" (three candidates, 5-fold cross-validation) and with one model
 (opencv8), and cv2.calibrateCamera (rational model) on the same corners in the same process.
-Reports wall time (median of 3 after a warm-up) and the ray error against the truth.
+Reports wall time (median of 3 after a warm-up), the process CPU time per call (less disturbed
+by other jobs on a shared machine) and the ray error against the truth.
 
     PYTHONPATH=src python benchmarks/bench_corners.py [--views 20] [--repeats 3]
 """
@@ -12,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -52,9 +54,11 @@ def main() -> int:
         def run():
             res["cal"] = raycam.calibrate_corners(cs, **kw)
 
+        c0 = time.process_time()
         t = time_call(run, repeats=a.repeats, warmup=1)
+        cpu = (time.process_time() - c0) / (a.repeats + 1)
         cal = res["cal"]
-        rows.append((label, t["median_s"], cal.model, cal.rms_px, ray_err(lambda x: cal.camera.unproject(x)[0])))
+        rows.append((label, t["median_s"], cpu, cal.model, cal.rms_px, ray_err(lambda x: cal.camera.unproject(x)[0])))
     try:
         import cv2
 
@@ -66,7 +70,9 @@ def main() -> int:
         def run_cv():
             out["r"] = cv2.calibrateCamera(obj, img, cs.image_size, None, None, flags=cv2.CALIB_RATIONAL_MODEL)
 
+        c0 = time.process_time()
         t = time_call(run_cv, repeats=a.repeats, warmup=1)
+        cpu = (time.process_time() - c0) / (a.repeats + 1)
         rms, K, D = out["r"][:3]
 
         def cv_unproject(x):
@@ -74,17 +80,17 @@ def main() -> int:
             d = np.c_[u, np.ones(len(u))]
             return d / np.linalg.norm(d, axis=1, keepdims=True)
 
-        rows.append(("cv2.calibrateCamera rational", t["median_s"], "rational8", rms, ray_err(cv_unproject)))
+        rows.append(("cv2.calibrateCamera rational", t["median_s"], cpu, "rational8", rms, ray_err(cv_unproject)))
     except ImportError:
         pass
     meta = run_metadata()
     print(f"{a.views} views x {cs.n_corners // a.views} corners, 0.2 px noise; load average "
           f"{os.getloadavg()[0]:.1f}; commit {meta.get('commit', '?')}")
-    print("| method | median time s | ratio vs cv2 | model | train RMS px | median ray error deg |")
-    print("|---|---|---|---|---|---|")
+    print("| method | median wall s | CPU s (mean) | wall ratio vs cv2 | model | train RMS px | median ray error deg |")
+    print("|---|---|---|---|---|---|---|")
     t_cv = rows[-1][1] if rows[-1][0].startswith("cv2") else float("nan")
-    for label, t, m, r, e in rows:
-        print(f"| {label} | {t:.2f} | {t / t_cv:.1f}x | {m} | {r:.4f} | {e:.2e} |")
+    for label, t, cpu, m, r, e in rows:
+        print(f"| {label} | {t:.2f} | {cpu:.2f} | {t / t_cv:.1f}x | {m} | {r:.4f} | {e:.2e} |")
     return 0
 
 

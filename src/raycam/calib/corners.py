@@ -52,11 +52,18 @@ SWEEP_HALF_FOV_RAD = np.geomspace(0.05, 2.6, 25)
 #: Levenberg-Marquardt iterations of a candidate's intrinsics-only start fit and of its robust
 #: joint pass (the plain pass after it has ``CornerOptions.max_iterations``)
 START_ITERATIONS = 30
+#: relative cost decrease that ends a candidate's joint adjustment: below it the RMS moves by
+#: less than 1e-7 of itself (a nearly redundant model, OpenCV's rational one, otherwise crawls
+#: along its valley for hundreds of iterations); noise-free data still converge to ~1e-11 px
+FIT_TOLERANCE = 1e-7
 #: relative cost decrease that ends a cross-validation fold's adjustments (warm-started; the
 #: held-out RMS changes by far less than its own sampling error below it)
 FOLD_TOLERANCE = 1e-6
 #: views (those with the most corners) scored in each step of the focal-length sweep
 SWEEP_VIEWS = 8
+#: a posed view whose RMS exceeds this many times the median view RMS (and 1 px) is named in
+#: the warning VIEWS_POORLY_FIT (it stays in the calibration)
+OUTLIER_VIEW_RATIO = 5.0
 #: a calibration whose median training error exceeds this share of the image diagonal failed
 MAX_MEDIAN_ERROR_DIAGONAL = 0.01
 #: a planar view whose board plane passes closer than this share of the board's size to the
@@ -80,7 +87,7 @@ class CornerOptions:
     candidates: tuple[str, ...] = CORNER_MODELS
     folds: int = 5
     loss_scale_px: float = 2.0
-    max_iterations: int = 100
+    max_iterations: int = 200
     parsimony: float = 0.01
 
     def __post_init__(self) -> None:
@@ -136,7 +143,8 @@ class CornerCalibration:
         status: ``"OK"`` or a failure code of :data:`STATUSES`; ``success`` is ``status == "OK"``.
         diagnosis: a sentence on what happened.
         warnings: named doubts (``VIEWS_NOT_POSED``, ``IMAGE_SIZE_GUESSED``,
-            ``BOARD_SIDES_MIXED``, ``TARGET_MIRRORED``, ``HELDOUT_UNPROJECTABLE``).
+            ``BOARD_SIDES_MIXED``, ``TARGET_MIRRORED``, ``HELDOUT_UNPROJECTABLE``,
+            ``VIEWS_POORLY_FIT``).
         image_size: (width, height).
         view_names: (V,) names of the views.
         cam_from_target: (V,) batch of poses (input length unit); NaN for views not posed.
@@ -362,8 +370,9 @@ def _fit_model(starts, table: CornerTable, R, t, opts: CornerOptions):
     if len(starts) > 1 and not best.converged:
         best = adjust(best.model, table, R, t, free_poses=False, loss="squared", max_iterations=START_ITERATIONS)
     res = adjust(best.model, table, R, t, loss="huber", loss_scale_px=opts.loss_scale_px,
-                 max_iterations=START_ITERATIONS)
-    return adjust(res.model, table, res.R, res.t, loss="squared", max_iterations=opts.max_iterations)
+                 max_iterations=START_ITERATIONS, tolerance=FIT_TOLERANCE)
+    return adjust(res.model, table, res.R, res.t, loss="squared", max_iterations=opts.max_iterations,
+                  tolerance=FIT_TOLERANCE)
 
 
 def _cross_validate(fit, table: CornerTable, fold_of: NDArray[np.int64], opts: CornerOptions):
@@ -547,6 +556,12 @@ def _result(fit, sub, have, usable, names, pixels, points, size, units, scale, m
         warn.append("BOARD_SIDES_MIXED")
         notes.append("the camera is on the +z side of some boards and the -z side of others (a board seen from "
                      "behind, or boards whose coordinates are mirrored): check the corner ordering")
+    med = np.nanmedian(view_rms) if posed.any() else np.nan
+    outliers = [names[j] for j in range(V) if posed[j] and view_rms[j] > max(OUTLIER_VIEW_RATIO * med, 1.0)]
+    if outliers:
+        warn.append("VIEWS_POORLY_FIT")
+        notes.append(f"view(s) {outliers} reproject more than {OUTLIER_VIEW_RATIO:g}x the median view RMS "
+                     f"({med:.3g} px) and above 1 px: check their corners (wrong ordering, a moved board)")
     not_posed = [names[j] for j in range(V) if not posed[j]]
     if not_posed:
         warn.append("VIEWS_NOT_POSED")

@@ -198,3 +198,15 @@ def test_input_forms_and_errors(rng):
         CornerOptions(folds=1)
     with pytest.raises(ValueError, match="CornerOptions: candidates must be one of"):
         CornerOptions(candidates=("opencv8", "spline9"))
+
+
+def test_a_badly_fitting_view_is_named(rng):
+    cs, _ = simulate_corner_views(PINHOLE, 6, rng, noise_px=0.2)
+    px = [v.pixels for v in cs.views]
+    px[3] = px[3] + rng.normal(size=px[3].shape) * 8.0  # one view's corners 8 px off
+    cal = calibrate_corners(CornerSet.from_arrays(px, [v.points for v in cs.views], cs.image_size),
+                            model="kannala-brandt")
+    assert cal.success and "VIEWS_POORLY_FIT" in cal.warnings and "view3" in cal.diagnosis
+    assert cal.view_rms_px[3] > 5 * np.median(cal.view_rms_px)
+    clean = calibrate_corners(cs, model="kannala-brandt")
+    assert "VIEWS_POORLY_FIT" not in clean.warnings
