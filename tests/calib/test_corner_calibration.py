@@ -210,3 +210,21 @@ def test_a_badly_fitting_view_is_named(rng):
     assert cal.view_rms_px[3] > 5 * np.median(cal.view_rms_px)
     clean = calibrate_corners(cs, model="kannala-brandt")
     assert "VIEWS_POORLY_FIT" not in clean.warnings
+
+
+def test_spline_candidate(rng):
+    """model="spline": the central B-spline started from the best parametric fit, jointly
+    adjusted with the poses (sparse Jacobian, smoothness prior); noise-level residuals."""
+    from raycam.models.spline import SplineCentral
+
+    cs, _ = simulate_corner_views(FISHEYE, 8, rng, max_angle_rad=1.5, noise_px=0.2)
+    cal = calibrate_corners(cs, model="spline", options=CornerOptions(candidates=("kannala-brandt",)))
+    assert cal.success and cal.model == "spline" and isinstance(cal.camera, SplineCentral)
+    assert [c.model for c in cal.candidates] == ["kannala-brandt", "spline"]
+    # measured 0.27 px and 9e-3 rad: the 10-knot spline fits this 200 degree fisheye worse than
+    # the Kannala-Brandt model that generated it (not yet tuned: knots, smoothness)
+    assert 0.12 < cal.rms_px < 0.35
+    q = np.concatenate([v.pixels for v in cs.views])
+    assert _rays_error(cal.camera, FISHEYE, q, align=True) < 2e-2
+    kb = next(c for c in cal.candidates if c.model == "kannala-brandt")
+    assert kb.train_rms_px < cal.rms_px

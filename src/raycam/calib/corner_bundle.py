@@ -131,7 +131,11 @@ def _evaluate(model, table: CornerTable, R, t, loss: str, c: float, jacobian: bo
     X = table.points
     RX = np.einsum("mab,mb->ma", R[table.view], X)
     Xc = RX + t[table.view]
-    if jacobian:
+    compact = jacobian and hasattr(model, "project_compact")
+    if compact:  # a spline: 16 control points per corner, the Jacobian as a sparse matrix
+        pix, valid, dp_dX, idx, wts = model.project_compact(Xc)
+        dp_dk = None
+    elif jacobian:
         pix, valid, dp_dX, dp_dk = model.project(Xc, return_jacobian=True)
     else:
         pix, valid = model.project(Xc)
@@ -152,11 +156,52 @@ def _evaluate(model, table: CornerTable, R, t, loss: str, c: float, jacobian: bo
         return cost, errors
     w = np.where(valid, w, 0.0)
     dp_dX = np.where(valid[:, None, None], dp_dX, 0.0)
-    dp_dk = np.where(valid[:, None, None], dp_dk, 0.0)
+    if compact:
+        dp_dk = _compact_jacobian(idx, wts, valid, len(model.params))
+    else:
+        dp_dk = np.where(valid[:, None, None], dp_dk, 0.0)
     # x_cam = exp(w) R X + t + dt: d x_cam / d w = -[R X]_x, d x_cam / d t = I; a row a of
     # dpixel/dx_cam gives -a^T [R X]_x = (R X x a)^T
     dp_dpose = np.concatenate([np.cross(RX[:, None, :], dp_dX), dp_dX], axis=2)
     return cost, errors, r, w, dp_dpose, dp_dk, reg_out
+
+
+def _compact_jacobian(idx, wts, valid, P):
+    """(2M,P) CSR matrix of d pixel / d params from a spline's compact form: row 2n+k (pixel
+    coordinate k of corner n) holds weights[n] at columns 2 idx[n] + k; rows of invalid corners
+    are empty."""
+    from scipy import sparse
+
+    M = len(idx)
+    ok = valid[:, None] & (idx >= 0)
+    n, j = np.nonzero(ok)
+    rows = np.concatenate([2 * n, 2 * n + 1])
+    cols = np.concatenate([2 * idx[n, j], 2 * idx[n, j] + 1])
+    vals = np.tile(wts[n, j], 2)
+    return sparse.csr_matrix((vals, (rows, cols)), shape=(2 * M, P))
+
+
+def _intrinsic_blocks(Jk, w, wr, Jp, b, P, need_w: bool):
+    """U = Jk^T W Jk (P,P), g = Jk^T W r (P,) and per view W_j = Jk_j^T W Jp_j (V,P,6), for a
+    dense (M,2,P) or sparse (2M,P) parameter Jacobian."""
+    V = len(b) - 1
+    w2 = np.repeat(w, 2)
+    if isinstance(Jk, np.ndarray):
+        Jk2 = Jk.reshape(-1, P)
+        U = Jk2.T @ (w2[:, None] * Jk2)
+        gk = Jk2.T @ wr.ravel()
+    else:
+        U = (Jk.T @ Jk.multiply(w2[:, None])).toarray()
+        gk = Jk.T @ wr.ravel()
+        Jk2 = Jk
+    W = np.zeros((V, P, 6))
+    if need_w:
+        Jp2 = (w2[:, None] * Jp.reshape(-1, 6))
+        for j in range(V):
+            if b[j + 1] > b[j]:
+                s = slice(2 * b[j], 2 * b[j + 1])
+                W[j] = Jk2[s].T @ Jp2[s]
+    return U, np.asarray(gk).ravel(), W
 
 
 def _solve(A: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -205,9 +250,7 @@ def adjust(model, table: CornerTable, R: NDArray[np.float64], t: NDArray[np.floa
         _, errors, r, w, Jp, Jk, reg = out
         wr = w[:, None] * r
         if free_intrinsics:
-            Jk2 = Jk.reshape(-1, P)
-            U = Jk2.T @ (np.repeat(w, 2)[:, None] * Jk2)
-            gk = Jk2.T @ wr.ravel()
+            U, gk, W = _intrinsic_blocks(Jk, w, wr, Jp, b, P, free_poses)
             if reg is not None:
                 U += reg[1].T @ reg[1]
                 gk += reg[1].T @ reg[0]
@@ -217,12 +260,6 @@ def adjust(model, table: CornerTable, R: NDArray[np.float64], t: NDArray[np.floa
         gp = np.add.reduceat(gp, b[:-1], axis=0) if len(Jp) else np.zeros((V, 6))
         empty = b[1:] == b[:-1]  # reduceat copies the next row for empty segments
         Vb[empty], gp[empty] = 0.0, 0.0
-        if free_intrinsics and free_poses:
-            W = np.zeros((V, P, 6))
-            for j in range(V):
-                if b[j + 1] > b[j]:
-                    s = slice(b[j], b[j + 1])
-                    W[j] = Jk[s].reshape(-1, P).T @ (np.repeat(w[s], 2)[:, None] * Jp[s].reshape(-1, 6))
         accepted = False
         while lam < 1e12:
             dk = np.zeros(P)

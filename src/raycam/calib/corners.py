@@ -42,7 +42,11 @@ __all__ = ["CORNER_MODELS", "CornerOptions", "CornerCalibration", "CandidateScor
            "corner_views", "equidistant_start"]
 
 #: candidate models of ``model="auto"`` (name -> builder of the start from a Kannala-Brandt fit)
-CORNER_MODELS = ("opencv8", "kannala-brandt", "unified")
+CORNER_MODELS = ("opencv8", "kannala-brandt", "unified", "spline")
+#: knot intervals of the spline candidate along the longer side of its stereographic domain
+SPLINE_KNOTS = 10
+#: the spline covers the image within this share of the diagonal from an observed corner
+SPLINE_MARGIN = 0.05
 #: statuses of a calibration; only "OK" is a success
 STATUSES = ("OK", "TOO_SPARSE", "POOR_FIT", "CENTRE_ON_BOARD_PLANE")
 #: a view needs this many corners to be posed
@@ -84,7 +88,7 @@ class CornerOptions:
             their number of parameters (fewest wins).
     """
 
-    candidates: tuple[str, ...] = CORNER_MODELS
+    candidates: tuple[str, ...] = ("opencv8", "kannala-brandt", "unified")
     folds: int = 5
     loss_scale_px: float = 2.0
     max_iterations: int = 200
@@ -359,6 +363,23 @@ def _start_for(name: str, kb: KannalaBrandt):
     raise ValueError(f"calibrate_corners: unknown model {name!r}; known: {', '.join(CORNER_MODELS)}")
 
 
+def _spline_start(camera, pixels: NDArray[np.float64]):
+    """The central B-spline (:class:`raycam.models.spline.SplineCentral`) through a parametric
+    fit's projection over the image region near the observed corners (within
+    ``SPLINE_MARGIN`` of the image diagonal of one), ``SPLINE_KNOTS`` intervals along the
+    longer side of its stereographic domain. (Over the whole image of a fisheye the domain
+    reaches directions far beyond the data and the knots become too coarse where it is.)"""
+    from scipy.spatial import cKDTree
+
+    from ..models.spline import SplineCentral
+
+    w, h = camera.width, camera.height
+    vv, uu = np.mgrid[0:h, 0:w]
+    dist = cKDTree(pixels).query(np.c_[uu.ravel(), vv.ravel()], k=1)[0]
+    mask = (dist <= SPLINE_MARGIN * math.hypot(w, h)).reshape(h, w)
+    return SplineCentral.from_camera(camera, SPLINE_KNOTS, mask=mask)
+
+
 def _fit_model(starts, table: CornerTable, R, t, opts: CornerOptions):
     """Intrinsics to the start's poses (robust), then the joint adjustment (robust, then plain)."""
     best = None
@@ -434,10 +455,13 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
     warn: list[str] = ["IMAGE_SIZE_GUESSED"] if guessed else []
     notes: list[str] = []
     candidates = opts.candidates if model == "auto" else (model,)
+    if model == "spline":  # a spline starts from the best parametric candidate
+        candidates = opts.candidates if "spline" in opts.candidates else opts.candidates + ("spline",)
     usable = [j for j in range(V) if len(pixels[j]) >= MIN_VIEW_CORNERS]
     planar_views = [j for j in usable if _is_planar(points[j])]
     n_corners = sum(len(pixels[j]) for j in usable)
-    n_min_params = min(len(_start_for(m, KannalaBrandt(w, h, 1.0, 1.0, 0.0, 0.0))[0].params) for m in candidates)
+    n_min_params = min(len(_start_for(m, KannalaBrandt(w, h, 1.0, 1.0, 0.0, 0.0))[0].params)
+                       for m in candidates if m != "spline") if set(candidates) - {"spline"} else 8
     need_views = 1 if len(planar_views) < len(usable) else 2
     if len(usable) < need_views or 2 * n_corners < 2 * (n_min_params + 6 * len(usable)):
         return _failed(names, (w, h), units, "TOO_SPARSE", (
@@ -470,15 +494,24 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
     folds = min(opts.folds, len(have))
     fold_of = np.arange(len(have)) % max(folds, 1)
     fits, scores = {}, []
-    for name in candidates:
-        n_par = len(_start_for(name, kb.model)[0].params)
+    # parametric candidates first: the spline starts from the best of them
+    for name in sorted(candidates, key=lambda m: m == "spline"):
+        if name == "spline":
+            if not scores:
+                notes.append("spline: no parametric fit to start from")
+                continue
+            base = fits[_select(scores, opts.parsimony)]
+            starts, R0, t0 = [_spline_start(base.model, sub.pixels)], base.R, base.t
+        else:
+            # every candidate, Kannala-Brandt too, starts from the start fit and the views re-posed
+            # with it (measured: refitting Kannala-Brandt from there lowered mei_para's held-out RMS
+            # from 3.4 to 0.42 px, the first fit having stopped in a poor minimum)
+            starts, R0, t0 = _start_for(name, kb.model), Rk[have], tk[have]
+        n_par = len(starts[0].params)
         if 2 * len(sub.pixels) < 2 * (n_par + 6 * len(have)):
             notes.append(f"{name}: too few corners for its {n_par} parameters")
             continue
-        # every candidate, Kannala-Brandt too, starts from the start fit and the views re-posed
-        # with it (measured: refitting Kannala-Brandt from there lowered mei_para's held-out RMS
-        # from 3.4 to 0.42 px, the first fit having stopped in a poor minimum)
-        fit = _fit_model(_start_for(name, kb.model), sub, Rk[have], tk[have], opts)
+        fit = _fit_model(starts, sub, R0, t0, opts)
         fits[name] = fit
         # one posed view (a 3D target) leaves nothing to hold out: selection by training error
         e_cv = _cross_validate(fit, sub, fold_of, opts) if folds >= 2 else np.full(len(sub.pixels), np.nan)
@@ -487,7 +520,7 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
                                      int(np.count_nonzero(~scored)), _rms(e_cv[scored & np.isfinite(e_cv)])))
     if not scores:
         return _failed(names, (w, h), units, "TOO_SPARSE", "; ".join(notes), warn)
-    chosen = _select(scores, opts.parsimony)
+    chosen = model if model in fits else _select(scores, opts.parsimony)
     scores = tuple(replace(sc, chosen=sc.model == chosen) for sc in scores)
     if next(sc for sc in scores if sc.chosen).heldout_unscored:
         warn.append("HELDOUT_UNPROJECTABLE")

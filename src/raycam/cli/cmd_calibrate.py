@@ -39,7 +39,7 @@ from pathlib import Path
 import numpy as np
 
 NAME = "calibrate"
-CORNER_CHOICES = ("auto", "opencv8", "kannala-brandt", "unified")
+CORNER_CHOICES = ("auto", "opencv8", "kannala-brandt", "unified", "spline")
 HELP = "calibrate a camera generically (simulated device by default, or a correspondence file)"
 
 
@@ -221,6 +221,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _run_corners(args: argparse.Namespace, t0: float) -> int:
     """The corner route: calibrate_corners, then camera.json + report.json in --out."""
+    import inspect
     import os
     import shutil
     import tempfile
@@ -248,9 +249,12 @@ def _run_corners(args: argparse.Namespace, t0: float) -> int:
             poses = [{"name": n, "rotvec": so3_log(cal.cam_from_target.R[j]).tolist(),
                       "t": cal.cam_from_target.t[j].tolist()} if cal.posed[j] else {"name": n, "rotvec": None, "t": None}
                      for j, n in enumerate(cal.view_names)]
-            cal.camera.save(target / "camera.json", metadata={
-                "image_size": list(cal.image_size), "units": cal.units, "chosen_model": cal.model,
-                "status": cal.status, "cam_from_target": poses, "generated_by": generated})
+            meta = {"image_size": list(cal.image_size), "units": cal.units, "chosen_model": cal.model,
+                    "status": cal.status, "cam_from_target": poses, "generated_by": generated}
+            if "metadata" in inspect.signature(cal.camera.save).parameters:
+                cal.camera.save(target / "camera.json", metadata=meta)
+            else:  # a model whose file has no free metadata (the spline): poses in report.json only
+                cal.camera.save(target / "camera.json")
         _write_json(target / "report.json", report)
         if fresh:
             os.chmod(target, 0o777 & ~_umask())
