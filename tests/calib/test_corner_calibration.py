@@ -221,10 +221,11 @@ def test_spline_candidate(rng):
     cal = calibrate_corners(cs, model="spline", options=CornerOptions(candidates=("kannala-brandt",)))
     assert cal.success and cal.model == "spline" and isinstance(cal.camera, SplineCentral)
     assert [c.model for c in cal.candidates] == ["kannala-brandt", "spline"]
-    # measured 0.27 px and 9e-3 rad: the 10-knot spline fits this 200 degree fisheye worse than
-    # the Kannala-Brandt model that generated it (not yet tuned: knots, smoothness)
-    assert 0.12 < cal.rms_px < 0.35
+    # 0.2 px per coordinate: a Euclidean RMS near 0.28 px. The rays: measured 9e-3 rad at the
+    # corners, far worse than the Kannala-Brandt model that generated the data (knots and
+    # smoothness not yet tuned)
+    assert 0.2 < cal.rms_px < 0.35
     q = np.concatenate([v.pixels for v in cs.views])
     assert _rays_error(cal.camera, FISHEYE, q, align=True) < 2e-2
     kb = next(c for c in cal.candidates if c.model == "kannala-brandt")
-    assert kb.train_rms_px < cal.rms_px
+    assert cal.rms_px <= kb.train_rms_px  # more flexible, started from it
