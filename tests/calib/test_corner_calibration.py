@@ -229,3 +229,15 @@ def test_spline_candidate(rng):
     assert _rays_error(cal.camera, FISHEYE, q, align=True) < 2e-2
     kb = next(c for c in cal.candidates if c.model == "kannala-brandt")
     assert cal.rms_px <= kb.train_rms_px  # more flexible, started from it
+
+
+def test_centre_on_board_plane_is_a_failed_status(rng, monkeypatch):
+    """The collapse check of the corner route (a pixel-error fit cannot reach it from real
+    views, so the threshold is raised above every view's distance to trigger it)."""
+    import raycam.calib.corners as corners
+
+    cs, _ = simulate_corner_views(PINHOLE, 4, rng)
+    assert calibrate_corners(cs, model="opencv8").status == "OK"
+    monkeypatch.setattr(corners, "MIN_PLANE_DISTANCE", 1e9)
+    cal = calibrate_corners(cs, model="opencv8")
+    assert not cal.success and cal.status == "CENTRE_ON_BOARD_PLANE" and "board plane" in cal.diagnosis
