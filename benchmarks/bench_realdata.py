@@ -9,7 +9,7 @@ corner with its target point, so the cube's four boards are one rigid 3D target)
 ``opencv_methods.run`` (one planar board per observation, as in the shared README); mrcal's
 figures are the README's (mrcal is not installable here).
 
-    PYTHONPATH=src python benchmarks/bench_realdata.py [--sets a,b] [--no-opencv] [--json out.json]
+    PYTHONPATH=src python benchmarks/bench_realdata.py [--sets a,b] [--no-opencv] [--model auto] [--json out.json]
 """
 
 from __future__ import annotations
@@ -58,11 +58,11 @@ def raycam_views(ds, indices):
             for i in indices]
 
 
-def run_raycam(ds) -> dict:
+def run_raycam(ds, model: str = "auto") -> dict:
     import raycam
 
     t0 = time.perf_counter()
-    cal = raycam.calibrate_corners(raycam_views(ds, ds.train), tuple(ds.image_size))
+    cal = raycam.calibrate_corners(raycam_views(ds, ds.train), tuple(ds.image_size), model=model)
     elapsed = time.perf_counter() - t0
     out = {"status": cal.status, "model": cal.model, "time_s": elapsed, "train_rms_px": cal.rms_px,
            "posed": f"{int(cal.posed.sum())}/{len(cal.posed)}", "warnings": list(cal.warnings),
@@ -110,6 +110,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--sets", default=",".join(SETS))
     ap.add_argument("--no-opencv", action="store_true")
+    ap.add_argument("--model", default="auto", help="raycam's model (default auto; 'spline' for the spline table)")
     ap.add_argument("--json")
     a = ap.parse_args()
     if not SHARED_BENCH.is_dir():
@@ -123,7 +124,7 @@ def main() -> int:
     rows, results = [], {}
     for name in a.sets.split(","):
         ds = datasets.load(name)
-        r = {"raycam": run_raycam(ds)}
+        r = {"raycam": run_raycam(ds, a.model)}
         if not a.no_opencv:
             r["opencv"] = run_opencv(ds)
         results[name] = r
