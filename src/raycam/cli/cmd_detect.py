@@ -1,0 +1,65 @@
+"""Detect a calibration board in images and write the corners file (raycam-corners JSON).
+
+Boards: chessboard:COLSxROWS:SQUARE (inner corners), charuco:COLSxROWS:SQUARE:MARKER:DICT
+(squares), circles:COLSxROWS:SPACING, acircles:COLSxROWS:SPACING; lengths in mm unless
+suffixed cm or m. Prints, per image, the number of corners or why the board was not found.
+Images where it was not found are left out of the file. Quote a glob to let raycam expand it.
+
+SYNOPSIS
+    $ raycam detect --board chessboard:12x13:30mm Image*.tif --out corners.json
+    $ raycam detect --board charuco:11x8:20mm:15mm:DICT_5X5_100 'shots/*.png' --out corners.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import re
+import sys
+from pathlib import Path
+
+NAME = "detect"
+HELP = "detect a chessboard / ChArUco / circle grid in images -> corners.json"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("images", nargs="+", metavar="IMAGE", help="image files or quoted globs")
+    p.add_argument("--board", required=True, metavar="SPEC", help="e.g. chessboard:9x6:25mm")
+    p.add_argument("--out", required=True, metavar="FILE", help="the corners file to write (JSON)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar and no per-image lines")
+
+
+def _natural_key(name: str) -> list:
+    return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", name)]
+
+
+def expand_images(patterns: list[str]) -> list[Path]:
+    """Files named or matched by the patterns, in order (a glob's matches in natural order:
+    Image2 before Image10)."""
+    out: list[Path] = []
+    for pat in patterns:
+        if any(ch in pat for ch in "*?["):
+            hits = sorted(glob.glob(pat), key=_natural_key)
+            if not hits:
+                raise ValueError(f"no image matches {pat!r}")
+            out.extend(Path(h) for h in hits)
+        else:
+            out.append(Path(pat))
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..capture.boards import detect_corners, parse_board
+    from ..io.corners import save_corners
+
+    board = parse_board(args.board)
+    images = expand_images(args.images)
+    corners, report = detect_corners(images, board, names=[p.name for p in images], progress=not args.quiet)
+    if not args.quiet:
+        for r in report:
+            print(r)
+    save_corners(args.out, corners)
+    n_found = sum(r.found for r in report)
+    print(f"{board.spec}: found in {n_found} of {len(report)} images, {corners.n_corners} corners -> {args.out}",
+          file=sys.stderr if args.quiet else sys.stdout)
+    return 0

@@ -1,0 +1,40 @@
+"""raycam detect: images in, corners file out."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+cv2 = pytest.importorskip("cv2")
+
+from raycam.capture.boards import parse_board  # noqa: E402
+from raycam.cli import main  # noqa: E402
+from raycam.cli.cmd_detect import expand_images  # noqa: E402
+from raycam.io.corners import load_corners  # noqa: E402
+from raycam.sim.board_images import board_homography, render_board  # noqa: E402
+
+
+def test_detect_cli(tmp_path, capsys):
+    b = parse_board("chessboard:9x6:25mm")
+    truths = []
+    for i, tilt in enumerate((0.0, 30.0)):
+        img, truth = render_board(b, board_homography(b, 320, 240, tilt_deg=tilt), 320, 240, supersample=2)
+        cv2.imwrite(str(tmp_path / f"shot{i + 9}.png"), img)
+        truths.append(truth)
+    cv2.imwrite(str(tmp_path / "shot11.png"), np.full((240, 320), 128, np.uint8))
+    out = tmp_path / "corners.json"
+    assert main(["detect", "--board", b.spec, str(tmp_path / "shot*.png"), "--out", str(out), "--quiet"]) == 0
+    cs = load_corners(out)
+    assert [v.name for v in cs.views] == ["shot9.png", "shot10.png"] and cs.image_size == (320, 240)
+    for v, truth in zip(cs.views, truths):
+        assert np.linalg.norm(v.pixels - truth[v.ids], axis=1).max() < 0.25
+    assert "found in 2 of 3 images" in capsys.readouterr().err
+
+
+def test_detect_cli_errors(tmp_path, capsys):
+    assert main(["detect", "--board", "chessboard:9x6", "x.png", "--out", str(tmp_path / "c.json")]) == 2
+    assert "expected chessboard:COLSxROWS:SQUARE" in capsys.readouterr().err
+    assert main(["detect", "--board", "chessboard:9x6:25mm", str(tmp_path / "*.png"), "--out", "c.json"]) == 2
+    assert "no image matches" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="no image matches"):
+        expand_images([str(tmp_path / "none*.jpg")])
