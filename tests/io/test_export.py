@@ -1,0 +1,165 @@
+"""Exports to OpenCV / COLMAP / mrcal files, checked against the peers' own projection."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+cv2 = pytest.importorskip("cv2")
+
+from raycam.io.export import export_camera, import_camera  # noqa: E402
+from raycam.models import GenericCamera, KannalaBrandt, PinholeBrown, UnifiedOmni  # noqa: E402
+
+PB = PinholeBrown(640, 480, 500.0, 505.0, 320.5, 238.2,
+                  dist=(-0.25, 0.1, 0.001, -0.0005, -0.02, 0.01, 0.002, 0.001))
+KB = KannalaBrandt(640, 480, 300.0, 301.0, 322.0, 241.0, k=(0.05, -0.01, 0.002, -0.0003))
+UO = UnifiedOmni(640, 480, 0.8, 400.0, 402.0, 318.0, 243.0, dist=(-0.1, 0.02, 0.001, -0.0005))
+
+
+def _points(rng, n=300, spread=0.6):
+    X = np.c_[rng.uniform(-spread, spread, (n, 2)), np.ones(n)]
+    return X * rng.uniform(0.5, 3.0, (n, 1))
+
+
+def _opencv_file(path):
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    assert fs.isOpened()
+    out = {k: fs.getNode(k).mat() for k in ("camera_matrix", "distortion_coefficients", "xi")}
+    out["size"] = (int(fs.getNode("image_width").real()), int(fs.getNode("image_height").real()))
+    fs.release()
+    return out
+
+
+def _peer_project(fmt, f, X):
+    K, D, z = f["camera_matrix"], f["distortion_coefficients"], np.zeros(3)
+    if fmt == "opencv":
+        return cv2.projectPoints(X, z, z, K, D)[0].reshape(-1, 2)
+    if fmt == "opencv-fisheye":
+        return cv2.fisheye.projectPoints(X.reshape(-1, 1, 3), z, z, K, D)[0].reshape(-1, 2)
+    return cv2.omnidir.projectPoints(X.reshape(-1, 1, 3), z, z, K, float(f["xi"].ravel()[0]), D)[0].reshape(-1, 2)
+
+
+class TestExportOpenCV:
+    @pytest.mark.parametrize("fmt, cam, ext", [("opencv", PB, "yaml"), ("opencv-fisheye", KB, "yml"),
+                                               ("omnidir", UO, "json")])
+    def test_exact_model(self, tmp_path, rng, fmt, cam, ext):
+        path = tmp_path / f"cam.{ext}"
+        res = export_camera(cam, fmt, path)
+        assert res.rms_px == 0.0 and res.warnings == ()
+        f = _opencv_file(path)
+        assert f["size"] == (640, 480)
+        X = _points(rng)
+        mine, ok = cam.project(X)
+        assert ok.all()
+        np.testing.assert_allclose(_peer_project(fmt, f, X), mine, atol=1e-9)
+        back = import_camera(path)
+        assert type(back) is type(cam) and np.allclose(back.params, res.camera.params, rtol=0, atol=1e-12)
+
+    @pytest.mark.parametrize("fmt, cam", [("opencv", PB), ("opencv-fisheye", KB), ("omnidir", UO)])
+    def test_fitted_generic(self, tmp_path, rng, fmt, cam):
+        """A GenericCamera (rays sampled from a model) is fitted; the peer's projection of the
+        export agrees with the true camera within the reported fit error."""
+        g = cam.to_generic(step=16)
+        res = export_camera(g, fmt, tmp_path / "cam.yaml")
+        assert res.rms_px < 0.02 and res.n > 500
+        X = _points(rng, spread=0.5)
+        true, ok = cam.project(X)
+        inside = ok & (true[:, 0] > 0) & (true[:, 0] < 639) & (true[:, 1] > 0) & (true[:, 1] < 479)
+        peer = _peer_project(fmt, _opencv_file(tmp_path / "cam.yaml"), X[inside])
+        assert np.abs(peer - true[inside]).max() <= max(2 * res.max_px, 1e-6)
+
+    def test_cross_model_fit_is_reported(self, tmp_path):
+        """A fisheye written as OpenCV's pinhole: the fit is poor, said and warned."""
+        wide = KannalaBrandt(640, 480, 200.0, 200.0, 320.0, 240.0, k=(0.0, 0.0, 0.0, 0.0))
+        with pytest.warns(UserWarning, match="fits the camera poorly"):
+            res = export_camera(wide, "opencv", tmp_path / "cam.yaml", warn_rms_px=0.01)
+        assert res.rms_px > 0.01 and any("poorly" in w for w in res.warnings)
+
+
+class TestExportColmap:
+    @pytest.mark.parametrize("model, cam", [("FULL_OPENCV", PB), ("OPENCV_FISHEYE", KB), ("OPENCV", PB)])
+    def test_pycolmap_agrees(self, tmp_path, rng, model, cam):
+        pycolmap = pytest.importorskip("pycolmap")
+        path = tmp_path / "cameras.txt"
+        res = export_camera(cam.to_generic(step=16), "colmap", path, colmap_model=model)
+        line = [ln for ln in path.read_text().splitlines() if not ln.startswith("#")]
+        assert len(line) == 1
+        parts = line[0].split()
+        pc = pycolmap.Camera(model=parts[1], width=int(parts[2]), height=int(parts[3]),
+                             params=[float(x) for x in parts[4:]])
+        X = _points(rng, spread=0.4)
+        true, ok = cam.project(X)
+        # COLMAP's pixel origin is the corner of the top-left pixel: its pixels are ours + 0.5
+        theirs = pc.img_from_cam(X[ok]) - 0.5
+        assert np.abs(theirs - true[ok]).max() <= max(2 * res.max_px, 1e-6)
+        back = import_camera(path)
+        assert np.allclose(back.project(X[ok])[0], res.camera.project(X[ok])[0], atol=1e-9)
+
+    def test_opencv_has_no_k3(self, tmp_path):
+        res = export_camera(PB, "colmap", tmp_path / "cameras.txt", colmap_model="OPENCV")
+        assert res.camera.dist[4] == 0.0 and res.rms_px > 0  # PB has k3..k6, OPENCV cannot hold them
+        assert len((tmp_path / "cameras.txt").read_text().splitlines()[-1].split()) == 4 + 8
+
+
+class TestExportMrcal:
+    def test_round_trip(self, tmp_path, rng):
+        path = tmp_path / "cam.cameramodel"
+        res = export_camera(PB, "mrcal", path)
+        text = path.read_text()
+        assert text.startswith("# generated by raycam") and "'lensmodel': 'LENSMODEL_OPENCV8'" in text
+        import ast
+        import re
+        d = ast.literal_eval(re.sub(r"#[^\n]*", "", text))
+        assert d["imagersize"] == [640, 480] and len(d["intrinsics"]) == 12 and d["rt_cam_ref"] == [0.0] * 6
+        back = import_camera(path)
+        X = _points(rng)
+        np.testing.assert_allclose(back.project(X)[0], PB.project(X)[0], atol=1e-9)
+        assert res.rms_px == 0.0
+
+    def test_mrcal_peer(self, tmp_path, rng):
+        mrcal = pytest.importorskip("mrcal")
+        path = tmp_path / "cam.cameramodel"
+        export_camera(PB, "mrcal", path)
+        m = mrcal.cameramodel(str(path))
+        X = _points(rng)
+        np.testing.assert_allclose(mrcal.project(X, *m.intrinsics()), PB.project(X)[0], atol=1e-6)
+
+
+class TestExportErrors:
+    def test_noncentral_refused(self, tmp_path, rng):
+        q = np.c_[rng.uniform(0, 639, 200), rng.uniform(0, 479, 200)]
+        d, _ = PB.unproject(q)
+        o = np.c_[rng.normal(0, 0.01, (200, 2)), np.zeros(200)]
+        cam = GenericCamera.noncentral(o, d, width=640, height=480, pixels=q)
+        with pytest.raises(ValueError, match="the camera is noncentral.*central_approximation=True"):
+            export_camera(cam, "opencv", tmp_path / "c.yaml")
+        with pytest.warns(UserWarning, match="central approximation"):
+            res = export_camera(cam, "opencv", tmp_path / "c.yaml", central_approximation=True)
+        assert any("RMS" in w for w in res.warnings) and (tmp_path / "c.yaml").exists()
+
+    def test_bad_options(self, tmp_path):
+        with pytest.raises(ValueError, match="format must be one of"):
+            export_camera(PB, "kalibr", tmp_path / "c.yaml")
+        with pytest.raises(ValueError, match="colmap_model must be one of"):
+            export_camera(PB, "colmap", tmp_path / "c.txt", colmap_model="RADIAL")
+        with pytest.raises(TypeError, match="camera must be a GenericCamera or a parametric camera"):
+            export_camera("cam", "opencv", tmp_path / "c.yaml")
+
+    def test_bad_imports(self, tmp_path):
+        with pytest.raises(FileNotFoundError, match="no such file"):
+            import_camera(tmp_path / "none.yaml")
+        p = tmp_path / "cameras.txt"
+        p.write_text("1 RADIAL 640 480 500 320 240 0 0\n")
+        with pytest.raises(ValueError, match="COLMAP model must be one of"):
+            import_camera(p)
+        p.write_text("1 OPENCV 640 480 500 500 320 240 0 0\n")
+        with pytest.raises(ValueError, match="OPENCV needs 8 parameters, got 6"):
+            import_camera(p)
+        m = tmp_path / "c.cameramodel"
+        m.write_text("{'lensmodel': 'LENSMODEL_SPLINED_STEREOGRAPHIC', 'intrinsics': [1], 'imagersize': [2, 2]}")
+        with pytest.raises(ValueError, match="lensmodel must be one of"):
+            import_camera(m)
+        y = tmp_path / "c.yaml"
+        y.write_text("%YAML:1.0\n---\nimage_width: 640\n")
+        with pytest.raises(ValueError, match="no 3x3 camera_matrix"):
+            import_camera(y)
