@@ -1,0 +1,56 @@
+"""Convert another tool's corner files to a raycam corners file (raycam-corners JSON).
+
+Formats (default from the file name): BabelCalib .orpc (several files; the target from
+--dsc and --tp), mrcal corners.vnl (the board from --board, the size from --image-size),
+MATLAB .mat of Mei's / Bouguet's toolbox or OCamCalib's Xp_abs/Yp_abs (--board for the
+latter), and OpenCV XML/YAML with objectPoints/imagePoints (omni_calib_data.xml). Pixels are
+shifted to raycam's convention ((0,0) the centre of the top-left pixel) as each tool needs.
+
+SYNOPSIS
+    $ raycam convert-corners corners.vnl --board chessboard:10x10:40mm --image-size 4000x3000 --out c.json
+    $ raycam convert-corners corners/train/*.orpc --dsc ov_plane.dsc --out c.json
+    $ raycam convert-corners imgParaPts.mat --image-size 1280x1024 --out c.json
+"""
+
+from __future__ import annotations
+
+import argparse
+
+NAME = "convert-corners"
+HELP = "convert BabelCalib / mrcal / MATLAB / OpenCV corner files to corners.json"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    from ..io.corner_formats import CORNER_FORMATS
+
+    p.add_argument("inputs", nargs="+", metavar="FILE")
+    p.add_argument("--out", required=True, metavar="FILE")
+    p.add_argument("--format", choices=CORNER_FORMATS)
+    p.add_argument("--board", metavar="SPEC", help="board geometry (mrcal .vnl, OCamCalib .mat)")
+    p.add_argument("--image-size", metavar="WxH")
+    p.add_argument("--dsc", metavar="FILE", help="BabelCalib target description (.orpc)")
+    p.add_argument("--tp", metavar="FILE", help="BabelCalib board poses (.orpc, multi-board targets)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..io.corner_formats import import_corners
+    from ..io.corners import save_corners
+
+    kw: dict = {}
+    if args.image_size:
+        try:
+            kw["image_size"] = tuple(int(x) for x in args.image_size.lower().split("x"))
+        except ValueError:
+            raise ValueError(f"--image-size must be WxH, got {args.image_size!r}") from None
+    fmt = args.format or ("orpc" if args.inputs[0].lower().endswith(".orpc") else None)
+    if fmt == "orpc":
+        if not args.dsc:
+            raise ValueError("BabelCalib .orpc files need --dsc (the target description)")
+        kw = {"dsc": args.dsc, "tp": args.tp}
+    if args.board:
+        kw["board"] = args.board
+    inputs = args.inputs if len(args.inputs) > 1 else args.inputs[0]
+    cs = import_corners(inputs, fmt, **kw)
+    save_corners(args.out, cs)
+    print(f"{len(cs)} views, {cs.n_corners} corners, {cs.width}x{cs.height} -> {args.out}")
+    return 0
