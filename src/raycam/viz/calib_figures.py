@@ -1,0 +1,187 @@
+"""Figures of a corner calibration: coverage, residuals over the image and per image, poses in 3D.
+
+Each function takes a :class:`~raycam.viz.calib_data.CalibrationData` (from
+:func:`~raycam.viz.calib_data.load_calibration_dir` or built in Python), writes one image
+atomically (PNG unless the file name says otherwise) and returns its path. What each figure
+shows is described in docs/images_in_camera_out.md.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .._atomic import save_figure_atomic
+from .calib_data import CalibrationData
+from .coverage import _pyplot
+
+__all__ = ["FIGURES", "corner_coverage_figure", "residual_vectors_figure", "residuals_per_image_figure",
+           "poses_figure", "draw"]
+
+
+def _frame(ax, data: CalibrationData) -> None:
+    ax.set_xlim(-0.5, data.width - 0.5)
+    ax.set_ylim(data.height - 0.5, -0.5)
+    ax.set_aspect("equal")
+    ax.set_xlabel("u (px)")
+    ax.set_ylabel("v (px)")
+    ax.plot([-0.5, data.width - 0.5, data.width - 0.5, -0.5, -0.5],
+            [-0.5, -0.5, data.height - 0.5, data.height - 0.5, -0.5], color="0.3", lw=1)
+
+
+def corner_coverage_figure(data: CalibrationData, path: str | Path) -> Path:
+    """Every view's corners over the image frame, each view's board outlined (its convex hull)
+    in its own colour: which parts of the image the calibration has seen (seed Fig. 2)."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(8, 8 * data.height / data.width + 0.8))
+    cmap = plt.get_cmap("tab20")
+    for i, v in enumerate(data.views):
+        c = cmap(i % 20)
+        ax.plot(v.pixels[:, 0], v.pixels[:, 1], ".", ms=2.5, color=c)
+        if len(v.pixels) >= 3:
+            try:
+                hull = ConvexHull(v.pixels)
+                loop = np.r_[hull.vertices, hull.vertices[:1]]
+                ax.plot(v.pixels[loop, 0], v.pixels[loop, 1], lw=1.2, color=c,
+                        ls="--" if v.held_out else "-")
+            except QhullError:
+                pass
+    _frame(ax, data)
+    n = sum(len(v.pixels) for v in data.views)
+    ax.set_title(f"{data.title}: corner coverage, {len(data.views)} views, {n} corners (dashed: held out)")
+    fig.tight_layout()
+    out = save_figure_atomic(fig, path, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def _residuals(data: CalibrationData):
+    have = [v for v in data.views if v.residuals is not None]
+    if not have:
+        raise ValueError("show: no residuals: the report has none and no camera with poses to compute them")
+    return have
+
+
+def residual_vectors_figure(data: CalibrationData, path: str | Path, *, scale: float | None = None) -> Path:
+    """Residual vectors (reprojected - observed) at the observed corners over the image, all views,
+    magnified by ``scale`` (default: the median residual drawn as 2 % of the image width) and
+    coloured by length (as mrcal's show-residuals)."""
+    plt = _pyplot()
+    views = _residuals(data)
+    q = np.concatenate([v.pixels for v in views])
+    r = np.concatenate([v.residuals for v in views])
+    ok = np.isfinite(r).all(axis=1)
+    q, r = q[ok], r[ok]
+    mag = np.linalg.norm(r, axis=1)
+    if scale is None:
+        med = float(np.median(mag)) if mag.size else 1.0
+        scale = 0.02 * data.width / max(med, 1e-12)
+    fig, ax = plt.subplots(figsize=(8.8, 8 * data.height / data.width + 0.8))
+    vmax = float(np.percentile(mag, 99)) if mag.size else 1.0
+    qv = ax.quiver(q[:, 0], q[:, 1], r[:, 0] * scale, r[:, 1] * scale, mag, angles="xy", scale_units="xy",
+                   scale=1.0, cmap="viridis", clim=(0, vmax), width=0.0025)
+    fig.colorbar(qv, ax=ax, label="residual (px)", shrink=0.8)
+    _frame(ax, data)
+    rms = float(np.sqrt(np.mean(mag**2))) if mag.size else float("nan")
+    ax.set_title(f"{data.title}: residuals x{scale:.0f}, RMS {rms:.3f} px over {len(mag)} corners")
+    fig.tight_layout()
+    out = save_figure_atomic(fig, path, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def residuals_per_image_figure(data: CalibrationData, path: str | Path) -> Path:
+    """Per image: RMS residual (bar) and the largest one (dot); held-out images hatched."""
+    plt = _pyplot()
+    views = _residuals(data)
+    rms, mx = [], []
+    for v in views:
+        m = np.linalg.norm(v.residuals, axis=1)
+        m = m[np.isfinite(m)]
+        rms.append(float(np.sqrt(np.mean(m**2))) if m.size else np.nan)
+        mx.append(float(m.max()) if m.size else np.nan)
+    x = np.arange(len(views))
+    fig, ax = plt.subplots(figsize=(max(6.0, 0.35 * len(views) + 2), 4.2))
+    bars = ax.bar(x, rms, color=["0.6" if v.held_out else "tab:blue" for v in views], label="RMS")
+    for b, v in zip(bars, views):
+        if v.held_out:
+            b.set_hatch("//")
+    ax.plot(x, mx, "o", color="tab:red", ms=4, label="max")
+    ax.set_xticks(x)
+    ax.set_xticklabels([v.name for v in views], rotation=70, fontsize=7)
+    ax.set_ylabel("residual (px)")
+    ax.set_title(f"{data.title}: residuals per image (grey hatched: held out)")
+    ax.legend()
+    ax.grid(axis="y", alpha=0.3)
+    fig.tight_layout()
+    out = save_figure_atomic(fig, path, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def poses_figure(data: CalibrationData, path: str | Path, *, n_rays: int = 9) -> Path:
+    """3D, camera frame: the boards at their poses (cam_from_target), the camera at the origin
+    with its axes and a fan of rays through a grid of pixels (seed Fig. 4)."""
+    plt = _pyplot()
+    posed = [v for v in data.views if v.pose is not None and v.points is not None and len(v.points)]
+    if not posed:
+        raise ValueError("show: no poses (cam_from_target) in the report")
+    fig = plt.figure(figsize=(8, 7))
+    ax = fig.add_subplot(projection="3d")
+    cmap = plt.get_cmap("tab20")
+    allp = []
+    for i, v in enumerate(posed):
+        R, t = v.pose
+        P = v.points @ R.T + t
+        allp.append(P)
+        ax.scatter(P[:, 0], P[:, 2], -P[:, 1], s=2, color=cmap(i % 20))
+        c = P.mean(axis=0)
+        ax.text(c[0], c[2], -c[1], v.name, fontsize=6)
+    allp = np.concatenate(allp)
+    depth = float(np.percentile(allp[:, 2], 90))
+    L = 0.25 * depth
+    for axis, col in zip(np.eye(3), ("r", "g", "b")):
+        a = axis * L
+        ax.plot([0, a[0]], [0, a[2]], [0, -a[1]], color=col, lw=2)
+    if data.camera is not None and (hasattr(data.camera, "rays") or hasattr(data.camera, "unproject")):
+        U, V = np.meshgrid(np.linspace(0, data.width - 1, n_rays), np.linspace(0, data.height - 1, n_rays))
+        q = np.c_[U.ravel(), V.ravel()]
+        if hasattr(data.camera, "rays"):
+            rays, ok = data.camera.rays(q)
+            o, d = rays.origins[ok], rays.directions[ok]
+        else:
+            d, ok = data.camera.unproject(q)
+            d, o = d[ok], np.zeros((int(ok.sum()), 3))
+        e = o + d * depth / np.maximum(d[:, 2:3], 0.2)
+        for a, b in zip(o, e):
+            ax.plot([a[0], b[0]], [a[2], b[2]], [-a[1], -b[1]], color="0.5", lw=0.5)
+        allp = np.r_[allp, e]
+    ax.set_xlabel("x")
+    ax.set_ylabel("z (forward)")
+    ax.set_zlabel("-y (up)")
+    span = np.ptp(np.r_[allp, np.zeros((1, 3))], axis=0).max()
+    mid = 0.5 * (allp.max(0) + np.minimum(allp.min(0), 0))
+    ax.set_xlim(mid[0] - span / 2, mid[0] + span / 2)
+    ax.set_ylim(mid[2] - span / 2, mid[2] + span / 2)
+    ax.set_zlim(-mid[1] - span / 2, -mid[1] + span / 2)
+    ax.set_title(f"{data.title}: {len(posed)} board poses in the camera frame")
+    fig.tight_layout()
+    out = save_figure_atomic(fig, path, dpi=110)
+    plt.close(fig)
+    return out
+
+
+#: name -> figure function, for ``raycam show``
+FIGURES = {"coverage": corner_coverage_figure, "residuals": residual_vectors_figure,
+           "residuals-per-image": residuals_per_image_figure, "poses": poses_figure}
+
+
+def draw(what: str, data: CalibrationData, path: str | Path) -> Path:
+    """Draw figure ``what`` (a key of :data:`FIGURES`) to ``path``."""
+    from .._validate import check_choice
+
+    check_choice("show", "what", what, FIGURES)
+    return FIGURES[what](data, path)

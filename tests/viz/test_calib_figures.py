@@ -1,0 +1,84 @@
+"""Calibration figures from an output folder: each is written and non-empty; the reader is tolerant."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("matplotlib")
+
+from raycam.capture.boards import parse_board  # noqa: E402
+from raycam.cli import main  # noqa: E402
+from raycam.geometry.poses import so3_exp  # noqa: E402
+from raycam.models import PinholeBrown  # noqa: E402
+from raycam.viz.calib_data import CalibrationData, ViewData, load_calibration_dir, pose_from_json  # noqa: E402
+from raycam.viz.calib_figures import FIGURES, draw  # noqa: E402
+
+CAM = PinholeBrown(640, 480, 500.0, 500.0, 319.5, 239.5, dist=(-0.2, 0.05, 0.0, 0.0, 0.0))
+
+
+def _calibration_dir(tmp_path, rng, *, with_residuals: bool):
+    """camera.json + report.json as a calibration might write them (poses in three layouts)."""
+    P = parse_board("chessboard:9x6:25mm").points() - np.array([100.0, 62.5, 0.0])
+    views = []
+    for i in range(6):
+        rv = rng.normal(0, 0.3, 3)
+        t = np.array([rng.uniform(-60, 60), rng.uniform(-40, 40), rng.uniform(400, 700)])
+        q, ok = CAM.project(P @ so3_exp(rv).T + t)
+        obs = q + rng.normal(0, 0.2, q.shape)
+        pose = [{"R": so3_exp(rv).tolist(), "t": t.tolist()}, {"rvec": rv.tolist(), "tvec": t.tolist()},
+                np.r_[rv, t].tolist()][i % 3]
+        v = {"name": f"img{i}.png", "pixels": obs.tolist(), "points": P.tolist(), "cam_from_target": pose,
+             "held_out": i == 5}
+        if with_residuals:
+            v["residuals"] = (q - obs).tolist()
+        views.append(v)
+    CAM.save(str(tmp_path / "camera.json"))
+    (tmp_path / "report.json").write_text(json.dumps({"image_size": [640, 480], "views": views, "extra": 1}))
+    return tmp_path
+
+
+@pytest.mark.parametrize("with_residuals", [True, False])
+def test_every_figure_is_written(tmp_path, rng, with_residuals):
+    d = _calibration_dir(tmp_path, rng, with_residuals=with_residuals)
+    data = load_calibration_dir(d)
+    assert len(data.views) == 6 and data.views[5].held_out
+    # residuals read, or computed from the camera and the poses: about the 0.2 px noise
+    r = np.concatenate([v.residuals for v in data.views])
+    assert 0.2 < np.sqrt(np.mean(np.sum(r**2, axis=1))) < 0.35
+    for name in FIGURES:
+        out = draw(name, data, tmp_path / f"{name}.png")
+        assert out.stat().st_size > 10_000
+        assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_show_cli(tmp_path, rng, capsys):
+    d = _calibration_dir(tmp_path, rng, with_residuals=True)
+    assert main(["show", "all", str(d), "--out-dir", str(tmp_path / "figs")]) == 0
+    assert sorted(p.name for p in (tmp_path / "figs").iterdir()) == sorted(f"{n}.png" for n in FIGURES)
+    assert main(["show", "residuals", str(d), "--out", str(tmp_path / "r.svg")]) == 0
+    assert (tmp_path / "r.svg").read_text().lstrip().startswith("<?xml")
+    assert main(["show", "coverage", str(tmp_path / "nothing")]) == 2
+    assert "neither report.json nor corners.json" in capsys.readouterr().err
+
+
+def test_python_data_and_missing_parts(tmp_path):
+    data = CalibrationData(100, 80, [ViewData("a", np.array([[10.0, 10.0], [50.0, 20.0], [30.0, 60.0]]))])
+    assert draw("coverage", data, tmp_path / "c.png").stat().st_size > 5000
+    with pytest.raises(ValueError, match="no residuals"):
+        draw("residuals", data, tmp_path / "r.png")
+    with pytest.raises(ValueError, match="no poses"):
+        draw("poses", data, tmp_path / "p.png")
+    with pytest.raises(ValueError, match="what must be one of"):
+        draw("histogram", data, tmp_path / "h.png")
+
+
+def test_pose_layouts():
+    rv, t = np.array([0.1, -0.2, 0.3]), np.array([1.0, 2.0, 3.0])
+    R = so3_exp(rv)
+    for p in ({"R": R.tolist(), "t": t.tolist()}, {"rvec": rv, "tvec": t}, np.r_[rv, t], np.c_[R, t]):
+        R2, t2 = pose_from_json(p)
+        assert np.allclose(R2, R) and np.allclose(t2, t)
+    assert pose_from_json("nonsense") is None and pose_from_json(None) is None
