@@ -51,6 +51,7 @@ EXPORT_FORMATS = {"opencv": "opencv8", "opencv-fisheye": "kannala-brandt", "omni
 #: COLMAP model -> (fitted model, number of distortion coefficients written)
 COLMAP_MODELS = {"OPENCV": ("opencv5", 4), "FULL_OPENCV": ("opencv8", 8), "OPENCV_FISHEYE": ("kannala-brandt", 4)}
 _COLMAP_SHIFT = 0.5  # COLMAP pixel = raycam pixel + 0.5
+_MAX_RAYS = 20000
 
 
 @dataclass(frozen=True)
@@ -85,7 +86,8 @@ def camera_samples(camera, *, step: int | None = None) -> tuple[NDArray[np.float
     """Calibrated (pixels (N,2), directions (N,3), origins (N,3)) of a camera, in the image.
 
     A :class:`~raycam.models.GenericCamera` gives its calibrated samples; a parametric camera
-    is sampled on a grid of ``step`` pixels (default: about 40 samples across).
+    is sampled on a grid of ``step`` pixels (default: about 40 samples across). At most
+    20000 rays, an even subset of them.
     """
     from ..models.generic import GenericCamera
 
@@ -104,7 +106,10 @@ def camera_samples(camera, *, step: int | None = None) -> tuple[NDArray[np.float
     else:
         raise TypeError(f"export_camera: camera must be a GenericCamera or a parametric camera, got {type(camera).__name__}")
     inside = (q[:, 0] >= -0.5) & (q[:, 0] <= camera.width - 0.5) & (q[:, 1] >= -0.5) & (q[:, 1] <= camera.height - 0.5)
-    return q[inside], d[inside], o[inside]
+    keep = np.flatnonzero(inside)
+    if len(keep) > _MAX_RAYS:  # a dense per-pixel camera: an even subset is plenty for 12 parameters
+        keep = keep[np.linspace(0, len(keep) - 1, _MAX_RAYS).astype(int)]
+    return q[keep], d[keep], o[keep]
 
 
 def _exact(camera, model: str):
