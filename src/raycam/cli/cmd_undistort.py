@@ -1,0 +1,100 @@
+"""Undistort images, or reproject them to an equirectangular / cylindrical / cube-map view.
+
+CAMERA is a raycam camera file, a folder holding camera.json, or an OpenCV / COLMAP / mrcal
+camera file (read by raycam.io.import_camera). Each image is written to DIR under its own
+name; a new DIR appears complete or not at all (written to a temporary folder, then renamed).
+Pixels the camera does not see are black.
+
+SYNOPSIS
+    $ raycam undistort out/camera.json Image*.tif --to pinhole --out undistorted/
+    $ raycam undistort camera.yaml 'fisheye/*.png' --to equirectangular --size 2048x1024 --out pano/
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+NAME = "undistort"
+HELP = "remap images through a camera: undistorted pinhole, equirectangular, cylindrical, cube map"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    from ..maps import PROJECTIONS
+
+    p.add_argument("camera", metavar="CAMERA")
+    p.add_argument("images", nargs="+", metavar="IMAGE", help="image files or quoted globs")
+    p.add_argument("--to", default="pinhole", choices=PROJECTIONS)
+    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--size", metavar="WxH", help="output size (cubemap: the face size S or SxS)")
+    p.add_argument("--fov", type=float, nargs="+", metavar="DEG", help="field of view in degrees (one or two)")
+
+
+def _load(path: str):
+    from ..io.export import import_camera
+    from .cmd_export import load_camera_arg
+
+    p = Path(path)
+    if p.is_file() and p.suffix.lower() in (".yaml", ".yml", ".xml", ".txt", ".cameramodel"):
+        return import_camera(p)
+    return load_camera_arg(path)
+
+
+def _parse_size(text: str | None):
+    if text is None:
+        return None
+    parts = text.lower().split("x")
+    try:
+        vals = [int(x) for x in parts]
+    except ValueError:
+        raise ValueError(f"--size must be WxH (or S for a cube face), got {text!r}") from None
+    return vals[0] if len(vals) == 1 else tuple(vals)
+
+
+def run(args: argparse.Namespace) -> int:
+    import cv2
+    import numpy as np
+    from tqdm import tqdm
+
+    from .._atomic import write_atomic
+    from ..maps import remap
+    from .cmd_detect import expand_images
+
+    camera = _load(args.camera)
+    images = expand_images(args.images)
+    fov = None if args.fov is None else (args.fov[0] if len(args.fov) == 1 else tuple(args.fov))
+    map_x, map_y = remap(camera, args.to, _parse_size(args.size), fov)
+    out = Path(args.out)
+    fresh = not out.exists()
+    target = Path(tempfile.mkdtemp(dir=out.parent if str(out.parent) else ".", prefix=f".{out.name}.")) if fresh else out
+    try:
+        for path in tqdm(images, desc="undistort", unit="image"):
+            img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+            if img is None:
+                raise ValueError(f"cannot read the image {path}")
+            if (img.shape[1], img.shape[0]) != (camera.width, camera.height):
+                raise ValueError(f"{path}: size {img.shape[1]}x{img.shape[0]} is not the camera's "
+                                 f"{camera.width}x{camera.height}")
+            res = cv2.remap(img, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+            ok, buf = cv2.imencode(path.suffix or ".png", res)
+            if not ok:
+                raise ValueError(f"cannot encode {path.name}")
+            write_atomic(target / path.name, np.asarray(buf).tobytes())
+        if fresh:
+            os.chmod(target, 0o777 & ~_umask())
+            os.replace(target, out)
+    except BaseException:
+        if fresh:
+            shutil.rmtree(target, ignore_errors=True)
+        raise
+    print(f"{len(images)} images -> {out}/ ({args.to}, {map_x.shape[1]}x{map_x.shape[0]})")
+    return 0
+
+
+def _umask() -> int:
+    m = os.umask(0)
+    os.umask(m)
+    return m

@@ -1,0 +1,34 @@
+"""raycam undistort: camera + images in, remapped images out (a folder written whole)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+cv2 = pytest.importorskip("cv2")
+
+from raycam.cli import main  # noqa: E402
+from raycam.io.export import export_camera  # noqa: E402
+from raycam.maps import remap  # noqa: E402
+from raycam.models import PinholeBrown  # noqa: E402
+
+CAM = PinholeBrown(160, 120, 120.0, 120.0, 79.5, 59.5, dist=(-0.2, 0.05, 0.0, 0.0, 0.0))
+
+
+def test_undistort_cli(tmp_path, rng, capsys):
+    img = rng.integers(0, 255, (120, 160), dtype=np.uint8)
+    cv2.imwrite(str(tmp_path / "a.png"), img)
+    export_camera(CAM, "opencv", tmp_path / "cam.yaml")
+    out = tmp_path / "out"
+    assert main(["undistort", str(tmp_path / "cam.yaml"), str(tmp_path / "a.png"), "--out", str(out)]) == 0
+    got = cv2.imread(str(out / "a.png"), cv2.IMREAD_UNCHANGED)
+    mx, my = remap(CAM, "pinhole")
+    want = cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    assert np.array_equal(got, want)
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".out.")]  # no temp folder left
+    # a failure leaves no output folder
+    cv2.imwrite(str(tmp_path / "small.png"), img[:50])
+    assert main(["undistort", str(tmp_path / "cam.yaml"), str(tmp_path / "a.png"), str(tmp_path / "small.png"),
+                 "--to", "cylindrical", "--out", str(tmp_path / "out2")]) == 2
+    assert "is not the camera's 160x120" in capsys.readouterr().err
+    assert not (tmp_path / "out2").exists() and not [p for p in tmp_path.iterdir() if p.name.startswith(".out2.")]

@@ -1,0 +1,117 @@
+"""raycam.maps.remap: C++ maps against the models' NumPy projection and against OpenCV's own maps."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from raycam.maps import output_directions, remap
+from raycam.models import KannalaBrandt, PinholeBrown, UnifiedOmni
+
+PB = PinholeBrown(640, 480, 500.0, 505.0, 320.5, 238.2,
+                  dist=(-0.25, 0.1, 0.001, -0.0005, -0.02, 0.01, 0.002, 0.001))
+PB5 = PinholeBrown(640, 480, 657.3, 657.8, 302.8, 242.4, dist=(-0.254, 0.121, -0.0002, 0.00002, 0.0))
+KB = KannalaBrandt(640, 480, 200.0, 201.0, 322.0, 241.0, k=(0.05, -0.01, 0.002, -0.0003))
+UO = UnifiedOmni(640, 480, 0.9, 300.0, 302.0, 318.0, 243.0, dist=(-0.1, 0.02, 0.001, -0.0005))
+
+
+def _turn(deg_y: float, deg_x: float) -> np.ndarray:
+    a, b = np.radians(deg_y), np.radians(deg_x)
+    Ry = np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]])
+    Rx = np.array([[1, 0, 0], [0, np.cos(b), -np.sin(b)], [0, np.sin(b), np.cos(b)]])
+    return Ry @ Rx
+
+
+class TestRemapReference:
+    """The C++ kernel equals the model's NumPy project() on the output directions."""
+
+    @pytest.mark.parametrize("cam", [PB, KB, UO], ids=["brown", "kb", "unified"])
+    @pytest.mark.parametrize("to, fov", [("pinhole", 80.0), ("equirectangular", (200.0, 120.0)),
+                                         ("cylindrical", 160.0)])
+    def test_matches_numpy(self, cam, to, fov):
+        R = _turn(10.0, -5.0)
+        mx, my = remap(cam, to, size=(96, 64), fov=fov, rotation=R)
+        assert mx.dtype == np.float32 and mx.shape == (64, 96)
+        from raycam.maps import _view
+        _, out = _view("t", cam, to, (96, 64), fov, None)
+        d = output_directions(to, out, 96, 64).reshape(-1, 3) @ R
+        ref, ok = cam.project(d)
+        got = np.c_[mx.ravel(), my.ravel()].astype(np.float64)
+        assert np.array_equal(np.isfinite(got[:, 0]), ok) and ok.sum() > 100
+        # float32 storage: relative 6e-8 of a ~1000 px value
+        assert np.abs(got[ok] - ref[ok]).max() < 1e-4
+
+    def test_cubemap_faces(self):
+        s = 32
+        mx, my = remap(KB, "cubemap", size=s)
+        assert mx.shape == (s, 6 * s)
+        # the front face is a 90 degree pinhole on the optical axis
+        f, _ = remap(KB, "pinhole", size=(s, s), fov=90.0)
+        assert np.array_equal(mx[:, :s], f, equal_nan=True)
+        # the centre of the right face looks along +x
+        u, v = KB.project(np.array([1.0, 0.0, 1e-9]))[0]
+        c = (s - 1) / 2
+        assert abs(np.interp(c, np.arange(s), mx[s // 2, s:2 * s]) - u) < 5  # near the image edge
+        # the back face (at least 125 degrees off the axis) falls outside this fisheye's image
+        bx, by = mx[:, 2 * s:3 * s], my[:, 2 * s:3 * s]
+        inside = (bx > -0.5) & (bx < 639.5) & (by > -0.5) & (by < 479.5)
+        assert not inside.any()
+
+    def test_generic_source(self):
+        g = PB5.to_generic(step=8)
+        mx, my = remap(g, "pinhole", size=(64, 48), fov=40.0, progress=False)
+        ref_x, ref_y = remap(PB5, "pinhole", size=(64, 48), fov=40.0)
+        ok = np.isfinite(mx)
+        assert ok.mean() > 0.95
+        # bilinear ray interpolation on an 8 px grid: within a few hundredths of a pixel
+        assert np.abs(mx[ok] - ref_x[ok]).max() < 0.05 and np.abs(my[ok] - ref_y[ok]).max() < 0.05
+
+    def test_exceptions(self):
+        with pytest.raises(ValueError, match="to must be one of"):
+            remap(PB, "mercator")
+        with pytest.raises(ValueError, match="size must be \\(width, height\\)"):
+            remap(PB, "pinhole", size=(0, 10))
+        with pytest.raises(ValueError, match="pinhole view needs fov below 180"):
+            remap(PB, "pinhole", fov=190.0)
+        with pytest.raises(ValueError, match="rotation must be a rotation matrix"):
+            remap(PB, "pinhole", rotation=2 * np.eye(3))
+        with pytest.raises(ValueError, match="camera_matrix is for to='pinhole' only"):
+            remap(PB, "cylindrical", camera_matrix=np.eye(3))
+        with pytest.raises(TypeError, match="camera must be a camera model"):
+            remap("cam")
+
+
+class TestAgainstOpenCV:
+    """An imported OpenCV camera's map equals OpenCV's within 1e-3 px."""
+
+    @pytest.mark.parametrize("cam", [PB, PB5], ids=["rational8", "bouguet5"])
+    def test_init_undistort_rectify_map(self, cam):
+        cv2 = pytest.importorskip("cv2")
+        K = cam.camera_matrix()
+        D = np.asarray(cam.dist)
+        newK = np.array([[420.0, 0, 319.5], [0, 420.0, 239.5], [0, 0, 1]])
+        R = _turn(3.0, 2.0)
+        cx, cy = cv2.initUndistortRectifyMap(K, D, R, newK, (640, 480), cv2.CV_32FC1)
+        mx, my = remap(cam, "pinhole", camera_matrix=newK, rotation=R)
+        ok = np.isfinite(mx)
+        assert ok.mean() > 0.99
+        assert np.abs(mx[ok] - cx[ok]).max() < 1e-3 and np.abs(my[ok] - cy[ok]).max() < 1e-3
+
+    def test_fisheye_init_undistort_rectify_map(self):
+        cv2 = pytest.importorskip("cv2")
+        K = np.array([[KB.fx, 0, KB.cx], [0, KB.fy, KB.cy], [0, 0, 1]])
+        newK = np.array([[150.0, 0, 319.5], [0, 150.0, 239.5], [0, 0, 1]])
+        R = _turn(-4.0, 3.0)
+        cx, cy = cv2.fisheye.initUndistortRectifyMap(K, np.asarray(KB.k), R, newK, (640, 480), cv2.CV_32FC1)
+        mx, my = remap(KB, "pinhole", camera_matrix=newK, rotation=R)
+        ok = np.isfinite(mx)
+        assert ok.all()
+        assert np.abs(mx - cx).max() < 1e-3 and np.abs(my - cy).max() < 1e-3
+
+    def test_cv2_remap_border_for_nan(self):
+        cv2 = pytest.importorskip("cv2")
+        img = np.full((480, 640), 200, np.uint8)
+        mx, my = remap(PB, "cubemap", size=16)
+        assert np.isnan(mx[:, 32:48]).all()  # a pinhole does not see behind it
+        out = cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+        assert (out[:, 32:48] == 0).all() and (out[4:12, 4:12] == 200).all()  # back face: border
