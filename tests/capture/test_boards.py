@@ -158,3 +158,19 @@ def test_bouguet_images(real_data):
     d = np.concatenate(dists)
     assert np.abs(np.mean(offsets, axis=0)).max() < 0.05  # a 0.5 or 1 px origin shift would show
     assert np.median(d) < 0.08 and np.percentile(d, 99) < 0.5
+
+
+def test_bouguet_detections_calibrate_to_the_reference(real_data):
+    """OpenCV's calibrateCamera on our detections of images 1-20 (k3 fixed, as Bouguet's kc(5) = 0)
+    lands within 2 sigma of Bouguet's reference fc and cc (his *_error are 3 sigma)."""
+    folder = real_data / "bouguet_calib_example_mono"
+    ref = json.loads((folder / "reference_calibration.json").read_text())["20img"]
+    corners, _ = detect_corners([folder / f"Image{i}.tif" for i in range(1, 21)], "chessboard:12x13:30mm",
+                                progress=False)
+    obj = [v.points.astype(np.float32) for v in corners.views]
+    img = [v.pixels.astype(np.float32) for v in corners.views]
+    rms, K, _, _, _ = cv2.calibrateCamera(obj, img, (640, 480), None, None, flags=cv2.CALIB_FIX_K3)
+    sigma_f, sigma_c = np.asarray(ref["fc_error"]) / 3, np.asarray(ref["cc_error"]) / 3
+    assert np.all(np.abs(np.diag(K)[:2] - ref["fc"]) < 2 * sigma_f)
+    assert np.all(np.abs(K[:2, 2] - ref["cc"]) < 2 * sigma_c)
+    assert rms < 0.2  # Bouguet's own corners give 0.164 px with the same call
