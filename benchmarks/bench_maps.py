@@ -1,7 +1,7 @@
 """Undistortion maps: raycam.maps.remap vs cv2.initUndistortRectifyMap, 1 MP, same process.
 
 Also board detection: raycam.capture.boards.detect_corners on Bouguet's 25 VGA images (when
-../shared/data/real is present).
+../shared/data/real or $RAYCAM_REAL_DATA is present).
 
     python benchmarks/bench_maps.py [--json out.json]
 
@@ -62,7 +62,10 @@ def main() -> None:
               f"({r['ratio_vs_1thread']:.2f}x)  OpenCV {default_threads} threads "
               f"{r[f'opencv_{default_threads}threads_ms']:7.1f} ms ({r['ratio_vs_default']:.2f}x)  max diff {r['max_diff_px']:.1e} px")
     detect = None
-    folder = ROOT.parent / "shared" / "data" / "real" / "bouguet_calib_example_mono"
+    import os
+
+    real = Path(os.environ.get("RAYCAM_REAL_DATA") or ROOT.parent / "shared" / "data" / "real")
+    folder = real / "bouguet_calib_example_mono"
     if folder.is_dir():
         from raycam.capture.boards import detect_corners
 
