@@ -108,6 +108,18 @@ class TestAgainstOpenCV:
         assert ok.all()
         assert np.abs(mx - cx).max() < 1e-3 and np.abs(my - cy).max() < 1e-3
 
+    def test_omnidir_init_undistort_rectify_map(self):
+        cv2 = pytest.importorskip("cv2")
+        K = np.array([[UO.fx, 0, UO.cx], [0, UO.fy, UO.cy], [0, 0, 1]])
+        newK = np.array([[200.0, 0, 319.5], [0, 200.0, 239.5], [0, 0, 1]])
+        R = _turn(5.0, -3.0)
+        cx, cy = cv2.omnidir.initUndistortRectifyMap(K, np.asarray(UO.dist).reshape(1, 4), np.array([[UO.xi]]), R, newK,
+                                                     (640, 480), cv2.CV_32FC1, cv2.omnidir.RECTIFY_PERSPECTIVE)
+        mx, my = remap(UO, "pinhole", camera_matrix=newK, rotation=R)
+        ok = np.isfinite(mx)
+        assert ok.all()
+        assert np.abs(mx - cx).max() < 1e-3 and np.abs(my - cy).max() < 1e-3
+
     def test_cv2_remap_border_for_nan(self):
         cv2 = pytest.importorskip("cv2")
         img = np.full((480, 640), 200, np.uint8)
