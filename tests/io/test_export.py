@@ -71,8 +71,11 @@ class TestExportOpenCV:
     def test_cross_model_fit_is_reported(self, tmp_path):
         """A fisheye written as OpenCV's pinhole: the fit is poor, said and warned."""
         wide = KannalaBrandt(640, 480, 200.0, 200.0, 320.0, 240.0, k=(0.0, 0.0, 0.0, 0.0))
-        with pytest.warns(UserWarning, match="fits the camera poorly"):
+        with pytest.warns(UserWarning) as record:
             res = export_camera(wide, "opencv", tmp_path / "cam.yaml", warn_rms_px=0.01)
+        assert any("fits the camera poorly" in str(w.message) for w in record)
+        # rays beyond 90 degrees cannot be a pinhole's: counted and said
+        assert any("outside the opencv8 model's domain" in str(w.message) for w in record)
         assert res.rms_px > 0.01 and any("poorly" in w for w in res.warnings)
 
 
