@@ -127,3 +127,35 @@ class TestAgainstOpenCV:
         assert np.isnan(mx[:, 32:48]).all()  # a pinhole does not see behind it
         out = cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
         assert (out[:, 32:48] == 0).all() and (out[4:12, 4:12] == 200).all()  # back face: border
+
+
+def test_undistorted_bouguet_boards_are_flat(real_data):
+    """Calibrate (OpenCV) on our detections of Bouguet's images 1-20, undistort the held-out
+    images 21-25 with remap: their boards become homographies of the board (straight lines)."""
+    cv2 = pytest.importorskip("cv2")
+    from raycam.capture.boards import detect_board, detect_corners
+
+    folder = real_data / "bouguet_calib_example_mono"
+    spec = "chessboard:12x13:30mm"
+    cs, _ = detect_corners([folder / f"Image{i}.tif" for i in range(1, 21)], spec, progress=False)
+    _, K, D, _, _ = cv2.calibrateCamera([v.points.astype(np.float32) for v in cs.views],
+                                        [v.pixels.astype(np.float32) for v in cs.views], (640, 480), None, None,
+                                        flags=cv2.CALIB_FIX_K3)
+    cam = PinholeBrown(640, 480, K[0, 0], K[1, 1], K[0, 2], K[1, 2], dist=tuple(D.ravel()[:5]))
+    mx, my = remap(cam, "pinhole")
+    board = np.c_[np.tile(np.arange(12.0), 13), np.repeat(np.arange(13.0), 12)]
+
+    def flatness(img):
+        px, ids, reason = detect_board(img, spec)
+        assert reason == ""
+        H, _ = cv2.findHomography(board[ids], px, 0)
+        q = cv2.perspectiveTransform(board[ids].reshape(-1, 1, 2), H).reshape(-1, 2)
+        return np.sqrt(np.mean(np.sum((q - px) ** 2, axis=1)))
+
+    raw, und = [], []
+    for i in range(21, 26):
+        img = cv2.imread(str(folder / f"Image{i}.tif"), cv2.IMREAD_GRAYSCALE)
+        raw.append(flatness(img))
+        und.append(flatness(cv2.remap(img, mx, my, cv2.INTER_LINEAR)))
+    # measured: raw median 1.09 px, undistorted median 0.18 px
+    assert np.median(und) < 0.3 and np.median(raw) > 3 * np.median(und)
