@@ -66,7 +66,7 @@ class TestRemapReference:
         # bilinear ray interpolation on an 8 px grid: within a few hundredths of a pixel
         assert np.abs(mx[ok] - ref_x[ok]).max() < 0.05 and np.abs(my[ok] - ref_y[ok]).max() < 0.05
 
-    def test_exceptions(self):
+    def test_exceptions(self, rng):
         with pytest.raises(ValueError, match="to must be one of"):
             remap(PB, "mercator")
         with pytest.raises(ValueError, match="size must be \\(width, height\\)"):
@@ -79,6 +79,12 @@ class TestRemapReference:
             remap(PB, "cylindrical", camera_matrix=np.eye(3))
         with pytest.raises(TypeError, match="camera must be a camera model"):
             remap("cam")
+        from raycam.models import GenericCamera
+        q = np.c_[rng.uniform(0, 639, 50), rng.uniform(0, 479, 50)]
+        d, _ = PB.unproject(q)
+        nc = GenericCamera.noncentral(np.c_[q / 1000, np.zeros(50)], d, width=640, height=480, pixels=q)
+        with pytest.raises(ValueError, match="the camera is noncentral"):
+            remap(nc, "pinhole", size=(8, 8), fov=30.0)
 
 
 class TestAgainstOpenCV:

@@ -137,6 +137,9 @@ def _single(camera, to: str, out_params: NDArray, R: NDArray, w: int, h: int, pr
         return map_x, map_y
     if not hasattr(camera, "project"):
         raise TypeError(f"remap: camera must be a parametric camera or a GenericCamera, got {type(camera).__name__}")
+    if getattr(camera, "kind", "central") != "central":
+        raise ValueError(f"remap: the camera is {camera.kind}: its pixels do not see directions but lines, so "
+                         "there is no single reprojection map; export its central approximation first")
     from tqdm import tqdm
 
     d = (output_directions(to, out_params, w, h).reshape(-1, 3) @ R)  # rows: R^T d_out

@@ -98,15 +98,16 @@ class TestDetectBoard:
         _, _, reason = detect_board(img, "chessboard:7x5:25mm")
         assert "no 7x5 chessboard found" in reason
 
-    def test_circles(self):
-        b = parse_board("circles:5x4:20mm")
+    @pytest.mark.parametrize("spec", ["circles:5x4:20mm", "acircles:4x5:15mm"])
+    def test_circles(self, spec):
+        b = parse_board(spec)
         H = board_homography(b, 640, 480, tilt_deg=20.0, fill=0.5)
         img = np.full((480, 640), 235, np.uint8)
         P = b.points()
         q = np.c_[P[:, :2], np.ones(len(P))] @ H.T
         truth = q[:, :2] / q[:, 2:]
         for u, v in truth:
-            cv2.circle(img, (int(round(u * 16)), int(round(v * 16))), 16 * 14, 20, -1, cv2.LINE_AA, shift=4)
+            cv2.circle(img, (int(round(u * 16)), int(round(v * 16))), 16 * 12, 20, -1, cv2.LINE_AA, shift=4)
         px, ids, reason = detect_board(img, b)
         assert reason == ""
         assert np.linalg.norm(px - truth[ids], axis=1).max() < 0.5
