@@ -60,6 +60,10 @@ def test_show_cli(tmp_path, rng, capsys):
     assert sorted(p.name for p in (tmp_path / "figs").iterdir()) == sorted(f"{n}.png" for n in FIGURES)
     assert main(["show", "residuals", str(d), "--out", str(tmp_path / "r.svg")]) == 0
     assert (tmp_path / "r.svg").read_text().lstrip().startswith("<?xml")
+    assert main(["show", "residuals", str(d), "--view", "img2.png", "--out", str(tmp_path / "one.png")]) == 0
+    assert (tmp_path / "one.png").stat().st_size > 10_000
+    assert main(["show", "residuals", str(d), "--view", "img9.png"]) == 2
+    assert "view must be one of 'img0.png'" in capsys.readouterr().err
     assert main(["show", "coverage", str(tmp_path / "nothing")]) == 2
     assert "neither report.json nor corners.json" in capsys.readouterr().err
 

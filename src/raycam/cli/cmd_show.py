@@ -3,11 +3,13 @@
 DIR is a calibration output folder (camera.json, report.json; corners.json is also used
 when present). WHAT is one of: coverage (each view's corners and board outline over the
 image), residuals (residual vectors over the image), residuals-per-image (RMS and max per
-image), poses (the boards and a fan of rays in the camera frame, 3D), or all. PNG by default,
+image; --view NAME for one image's), poses (the boards and a fan of rays in the camera
+frame, 3D), or all. PNG by default,
 written to DIR/<what>.png unless --out.
 
 SYNOPSIS
     $ raycam show residuals out/
+    $ raycam show residuals out/ --view Image7.tif --out image7.png
     $ raycam show all out/ --out-dir figures/
 """
 
@@ -27,6 +29,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("dir", metavar="DIR")
     p.add_argument("--out", metavar="FILE", help="the image file (one figure); the suffix sets the format")
     p.add_argument("--out-dir", metavar="DIR", help="where to write (default DIR)")
+    p.add_argument("--view", metavar="NAME", help="residuals: only this image's corners")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -44,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
     for name in names:
         path = Path(args.out) if args.out else folder / f"{name}.png"
         try:
-            print(draw(name, data, path))
+            print(draw(name, data, path, view=args.view if name == "residuals" else None))
         except ValueError as exc:
             if args.what != "all":
                 raise

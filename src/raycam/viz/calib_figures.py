@@ -65,12 +65,18 @@ def _residuals(data: CalibrationData):
     return have
 
 
-def residual_vectors_figure(data: CalibrationData, path: str | Path, *, scale: float | None = None) -> Path:
-    """Residual vectors (reprojected - observed) at the observed corners over the image, all views,
-    magnified by ``scale`` (default: the median residual drawn as 2 % of the image width) and
-    coloured by length (as mrcal's show-residuals)."""
+def residual_vectors_figure(data: CalibrationData, path: str | Path, *, scale: float | None = None,
+                            view: str | None = None) -> Path:
+    """Residual vectors (reprojected - observed) at the observed corners over the image, all views
+    or the one named ``view``, magnified by ``scale`` (default: the median residual drawn as 2 %
+    of the image width) and coloured by length (as mrcal's show-residuals)."""
     plt = _pyplot()
     views = _residuals(data)
+    if view is not None:
+        names = [v.name for v in views]
+        if view not in names:
+            raise ValueError(f"show: view must be one of {', '.join(map(repr, names))}, got {view!r}")
+        views = [views[names.index(view)]]
     q = np.concatenate([v.pixels for v in views])
     r = np.concatenate([v.residuals for v in views])
     ok = np.isfinite(r).all(axis=1)
@@ -86,7 +92,8 @@ def residual_vectors_figure(data: CalibrationData, path: str | Path, *, scale: f
     fig.colorbar(qv, ax=ax, label="residual (px)", shrink=0.8)
     _frame(ax, data)
     rms = float(np.sqrt(np.mean(mag**2))) if mag.size else float("nan")
-    ax.set_title(f"{data.title}: residuals x{scale:.0f}, RMS {rms:.3f} px over {len(mag)} corners")
+    which = f" of {view}" if view is not None else ""
+    ax.set_title(f"{data.title}: residuals{which} x{scale:.0f}, RMS {rms:.3f} px over {len(mag)} corners")
     fig.tight_layout()
     out = save_figure_atomic(fig, path, dpi=110)
     plt.close(fig)
@@ -179,9 +186,14 @@ FIGURES = {"coverage": corner_coverage_figure, "residuals": residual_vectors_fig
            "residuals-per-image": residuals_per_image_figure, "poses": poses_figure}
 
 
-def draw(what: str, data: CalibrationData, path: str | Path) -> Path:
-    """Draw figure ``what`` (a key of :data:`FIGURES`) to ``path``."""
+def draw(what: str, data: CalibrationData, path: str | Path, *, view: str | None = None) -> Path:
+    """Draw figure ``what`` (a key of :data:`FIGURES`) to ``path``; ``view`` names one image
+    for ``residuals``."""
     from .._validate import check_choice
 
     check_choice("show", "what", what, FIGURES)
+    if view is not None:
+        if what != "residuals":
+            raise ValueError(f"show: view is for the residuals figure only, got what={what!r}")
+        return residual_vectors_figure(data, path, view=view)
     return FIGURES[what](data, path)
