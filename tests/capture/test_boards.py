@@ -48,6 +48,7 @@ class TestParseBoard:
         ("chessboard:1x6:25mm", "cols must be an integer > 1"),
         ("charuco:11x8:20mm:25mm:DICT_5X5_100", "marker must be smaller than its square"),
         ("charuco:11x8:20mm:15mm:DICT_9X9_1", "dictionary must be one of"),
+        ("charuco:11x8:20mm:15mm:DICT_5X5_100:old", "last part of a charuco spec must be 'legacy'"),
     ])
     def test_exceptions(self, spec, match):
         with pytest.raises(ValueError, match=match):
@@ -76,6 +77,18 @@ class TestDetectBoard:
         assert reason == "" and len(ids) >= 60
         err = np.linalg.norm(px - truth[ids], axis=1)
         assert err.max() < 0.3 and np.median(err) < 0.1
+
+    def test_charuco_legacy(self):
+        """A board of OpenCV < 4.6 (even rows): found only with the legacy spec."""
+        spec = "charuco:7x6:20mm:15mm:DICT_4X4_50:legacy"
+        b = parse_board(spec)
+        assert b.legacy and parse_board(b.spec) == b
+        img, truth = render_board(b, board_homography(b, 640, 480, tilt_deg=20.0), 640, 480, supersample=2)
+        px, ids, reason = detect_board(img, b)
+        assert reason == "" and len(ids) >= 26  # of 30
+        assert np.linalg.norm(px - truth[ids], axis=1).max() < 0.3
+        _, ids_new, reason_new = detect_board(img, spec.rsplit(":", 1)[0])
+        assert len(ids_new) == 0 and "0 ChArUco corners" in reason_new
 
     def test_charuco_partial(self):
         b = parse_board(CHARUCO)

@@ -4,10 +4,10 @@ A board is named by a spec string:
 
 - ``chessboard:COLSxROWS:SQUARE``: COLS x ROWS *inner* corners (OpenCV's ``patternSize``),
   squares of side SQUARE; detected with ``cv2.findChessboardCornersSB`` (sub-pixel);
-- ``charuco:COLSxROWS:SQUARE:MARKER:DICT``: COLS x ROWS *squares*, ArUco markers of side
-  MARKER from the dictionary DICT (``DICT_5X5_100``, ...); detected with
+- ``charuco:COLSxROWS:SQUARE:MARKER:DICT[:legacy]``: COLS x ROWS *squares*, ArUco markers
+  of side MARKER from the dictionary DICT (``DICT_5X5_100``, ...); detected with
   ``cv2.aruco.CharucoDetector``; partial boards are kept, the ChArUco corner ids are the
-  point ids;
+  point ids; ``legacy`` for boards made by OpenCV before 4.6 (they differ when ROWS is even);
 - ``circles:COLSxROWS:SPACING`` and ``acircles:COLSxROWS:SPACING``: symmetric and asymmetric
   circle grids (``cv2.findCirclesGrid``), SPACING the distance between neighbouring centres
   (see :meth:`BoardSpec.points` for the asymmetric layout).
@@ -62,6 +62,7 @@ class BoardSpec:
         square_mm: square side (chessboard, charuco) or circle spacing, in mm.
         marker_mm: ArUco marker side (charuco only), else None.
         dictionary: ArUco dictionary name (charuco only), e.g. "DICT_5X5_100", else None.
+        legacy: charuco only: OpenCV's pre-4.6 layout (``CharucoBoard.setLegacyPattern``).
     """
 
     kind: str
@@ -70,6 +71,7 @@ class BoardSpec:
     square_mm: float
     marker_mm: float | None = None
     dictionary: str | None = None
+    legacy: bool = False
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -88,15 +90,15 @@ class BoardSpec:
             names = _aruco_dictionaries()
             if self.dictionary not in names:
                 raise ValueError(f"BoardSpec: dictionary must be one of {', '.join(names)}, got {self.dictionary!r}")
-        elif self.marker_mm is not None or self.dictionary is not None:
-            raise ValueError(f"BoardSpec: a {self.kind} board has no marker or dictionary")
+        elif self.marker_mm is not None or self.dictionary is not None or self.legacy:
+            raise ValueError(f"BoardSpec: a {self.kind} board has no marker, dictionary or legacy layout")
 
     @property
     def spec(self) -> str:
         """The spec string, :func:`parse_board`'s inverse."""
         s = f"{self.kind}:{self.cols}x{self.rows}:{self.square_mm:g}mm"
         if self.kind == "charuco":
-            s += f":{self.marker_mm:g}mm:{self.dictionary}"
+            s += f":{self.marker_mm:g}mm:{self.dictionary}" + (":legacy" if self.legacy else "")
         return s
 
     @property
@@ -124,7 +126,9 @@ class BoardSpec:
             raise ValueError(f"BoardSpec.charuco_board: not a charuco board: {self.spec}")
         cv2 = _cv2()
         d = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, self.dictionary))
-        return cv2.aruco.CharucoBoard((self.cols, self.rows), self.square_mm, self.marker_mm, d)
+        board = cv2.aruco.CharucoBoard((self.cols, self.rows), self.square_mm, self.marker_mm, d)
+        board.setLegacyPattern(bool(self.legacy))
+        return board
 
 
 def _aruco_dictionaries() -> list[str]:
@@ -144,13 +148,14 @@ def parse_board(spec: str | BoardSpec) -> BoardSpec:
         raise TypeError(f"parse_board: spec must be a str, got {type(spec).__name__}")
     parts = spec.strip().split(":")
     kind = parts[0].lower()
-    n_parts = {"chessboard": 3, "circles": 3, "acircles": 3, "charuco": 5}
+    n_parts = {"chessboard": (3,), "circles": (3,), "acircles": (3,), "charuco": (5, 6)}
     if kind not in n_parts:
         raise ValueError(f"parse_board: board kind must be one of {', '.join(KINDS)}, got {parts[0]!r} in {spec!r}")
-    if len(parts) != n_parts[kind]:
+    if len(parts) not in n_parts[kind]:
         form = {"chessboard": "chessboard:COLSxROWS:SQUARE (inner corners, e.g. chessboard:9x6:25mm)",
                 "circles": "circles:COLSxROWS:SPACING", "acircles": "acircles:COLSxROWS:SPACING",
-                "charuco": "charuco:COLSxROWS:SQUARE:MARKER:DICT (squares, e.g. charuco:11x8:20mm:15mm:DICT_5X5_100)"}
+                "charuco": "charuco:COLSxROWS:SQUARE:MARKER:DICT[:legacy] (squares, e.g. "
+                           "charuco:11x8:20mm:15mm:DICT_5X5_100)"}
         raise ValueError(f"parse_board: expected {form[kind]}, got {spec!r}")
     m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", parts[1])
     if not m:
@@ -160,7 +165,9 @@ def parse_board(spec: str | BoardSpec) -> BoardSpec:
     if kind != "charuco":
         return BoardSpec(kind, cols, rows, square)
     marker = _length_mm(spec, "marker size", parts[3])
-    return BoardSpec(kind, cols, rows, square, marker, parts[4].strip().upper())
+    if len(parts) == 6 and parts[5].strip().lower() != "legacy":
+        raise ValueError(f"parse_board: the last part of a charuco spec must be 'legacy', got {parts[5]!r} in {spec!r}")
+    return BoardSpec(kind, cols, rows, square, marker, parts[4].strip().upper(), legacy=len(parts) == 6)
 
 
 # ---------------------------------------------------------------- detection
