@@ -7,6 +7,7 @@ import pytest
 
 cv2 = pytest.importorskip("cv2")
 
+from raycam._atomic import _umask  # noqa: E402
 from raycam.cli import main  # noqa: E402
 from raycam.io.export import export_camera  # noqa: E402
 from raycam.maps import remap  # noqa: E402
@@ -26,6 +27,7 @@ def test_undistort_cli(tmp_path, rng, capsys):
     want = cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
     assert np.array_equal(got, want)
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".out.")]  # no temp folder left
+    assert (out.stat().st_mode & 0o777) == 0o777 & ~_umask()
     # a failure leaves no output folder
     cv2.imwrite(str(tmp_path / "small.png"), img[:50])
     assert main(["undistort", str(tmp_path / "cam.yaml"), str(tmp_path / "a.png"), str(tmp_path / "small.png"),

@@ -2,7 +2,7 @@
 
 CAMERA is a raycam camera file, a folder holding camera.json, or an OpenCV / COLMAP / mrcal
 camera file (read by raycam.io.import_camera). Each image is written to DIR under its own
-name; a new DIR appears complete or not at all (written to a temporary folder, then renamed).
+name; DIR appears complete or not at all (built in a temporary folder, then renamed over it).
 Pixels the camera does not see are black.
 
 SYNOPSIS
@@ -13,9 +13,6 @@ SYNOPSIS
 from __future__ import annotations
 
 import argparse
-import os
-import shutil
-import tempfile
 from pathlib import Path
 
 NAME = "undistort"
@@ -59,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
     from tqdm import tqdm
 
-    from .._atomic import write_atomic
+    from .._atomic import atomic_directory, write_atomic
     from ..maps import remap
     from .cmd_detect import expand_images
 
@@ -68,9 +65,7 @@ def run(args: argparse.Namespace) -> int:
     fov = None if args.fov is None else (args.fov[0] if len(args.fov) == 1 else tuple(args.fov))
     map_x, map_y = remap(camera, args.to, _parse_size(args.size), fov)
     out = Path(args.out)
-    fresh = not out.exists()
-    target = Path(tempfile.mkdtemp(dir=out.parent if str(out.parent) else ".", prefix=f".{out.name}.")) if fresh else out
-    try:
+    with atomic_directory(out) as target:
         for path in tqdm(images, desc="undistort", unit="image"):
             img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
             if img is None:
@@ -83,18 +78,6 @@ def run(args: argparse.Namespace) -> int:
             if not ok:
                 raise ValueError(f"cannot encode {path.name}")
             write_atomic(target / path.name, np.asarray(buf).tobytes())
-        if fresh:
-            os.chmod(target, 0o777 & ~_umask())
-            os.replace(target, out)
-    except BaseException:
-        if fresh:
-            shutil.rmtree(target, ignore_errors=True)
-        raise
     print(f"{len(images)} images -> {out}/ ({args.to}, {map_x.shape[1]}x{map_x.shape[0]})")
     return 0
 
-
-def _umask() -> int:
-    m = os.umask(0)
-    os.umask(m)
-    return m
