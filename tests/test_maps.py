@@ -103,27 +103,22 @@ class TestAgainstOpenCV:
         assert ok.mean() > 0.99
         assert np.abs(mx[ok] - cx[ok]).max() < 1e-3 and np.abs(my[ok] - cy[ok]).max() < 1e-3
 
-    def test_fisheye_init_undistort_rectify_map(self):
+    @pytest.mark.parametrize("cam, f, deg", [(KB, 150.0, (-4.0, 3.0)), (UO, 200.0, (5.0, -3.0))],
+                             ids=["fisheye", "omnidir"])
+    def test_fisheye_and_omnidir_maps(self, cam, f, deg):
+        """cv2.fisheye.initUndistortRectifyMap and cv2.omnidir's (RECTIFY_PERSPECTIVE)."""
         cv2 = pytest.importorskip("cv2")
-        K = np.array([[KB.fx, 0, KB.cx], [0, KB.fy, KB.cy], [0, 0, 1]])
-        newK = np.array([[150.0, 0, 319.5], [0, 150.0, 239.5], [0, 0, 1]])
-        R = _turn(-4.0, 3.0)
-        cx, cy = cv2.fisheye.initUndistortRectifyMap(K, np.asarray(KB.k), R, newK, (640, 480), cv2.CV_32FC1)
-        mx, my = remap(KB, "pinhole", camera_matrix=newK, rotation=R)
-        ok = np.isfinite(mx)
-        assert ok.all()
-        assert np.abs(mx - cx).max() < 1e-3 and np.abs(my - cy).max() < 1e-3
-
-    def test_omnidir_init_undistort_rectify_map(self):
-        cv2 = pytest.importorskip("cv2")
-        K = np.array([[UO.fx, 0, UO.cx], [0, UO.fy, UO.cy], [0, 0, 1]])
-        newK = np.array([[200.0, 0, 319.5], [0, 200.0, 239.5], [0, 0, 1]])
-        R = _turn(5.0, -3.0)
-        cx, cy = cv2.omnidir.initUndistortRectifyMap(K, np.asarray(UO.dist).reshape(1, 4), np.array([[UO.xi]]), R, newK,
-                                                     (640, 480), cv2.CV_32FC1, cv2.omnidir.RECTIFY_PERSPECTIVE)
-        mx, my = remap(UO, "pinhole", camera_matrix=newK, rotation=R)
-        ok = np.isfinite(mx)
-        assert ok.all()
+        K = np.array([[cam.fx, 0, cam.cx], [0, cam.fy, cam.cy], [0, 0, 1]])
+        newK = np.array([[f, 0, 319.5], [0, f, 239.5], [0, 0, 1]])
+        R = _turn(*deg)
+        if cam is KB:
+            cx, cy = cv2.fisheye.initUndistortRectifyMap(K, np.asarray(KB.k), R, newK, (640, 480), cv2.CV_32FC1)
+        else:
+            cx, cy = cv2.omnidir.initUndistortRectifyMap(K, np.asarray(UO.dist).reshape(1, 4), np.array([[UO.xi]]), R,
+                                                         newK, (640, 480), cv2.CV_32FC1,
+                                                         cv2.omnidir.RECTIFY_PERSPECTIVE)
+        mx, my = remap(cam, "pinhole", camera_matrix=newK, rotation=R)
+        assert np.isfinite(mx).all()
         assert np.abs(mx - cx).max() < 1e-3 and np.abs(my - cy).max() < 1e-3
 
     def test_cv2_remap_border_for_nan(self):
