@@ -148,21 +148,16 @@ class TestExportErrors:
         with pytest.raises(TypeError, match="camera must be a GenericCamera or a parametric camera"):
             export_camera("cam", "opencv", tmp_path / "c.yaml")
 
-    def test_bad_imports(self, tmp_path):
+    @pytest.mark.parametrize("name, text, match", [
+        ("cameras.txt", "1 RADIAL 640 480 500 320 240 0 0\n", "COLMAP model must be one of"),
+        ("cameras.txt", "1 OPENCV 640 480 500 500 320 240 0 0\n", "OPENCV needs 8 parameters, got 6"),
+        ("c.cameramodel", "{'lensmodel': 'LENSMODEL_SPLINED_STEREOGRAPHIC', 'intrinsics': [1], 'imagersize': [2, 2]}",
+         "lensmodel must be one of"),
+        ("c.yaml", "%YAML:1.0\n---\nimage_width: 640\n", "no 3x3 camera_matrix"),
+    ])
+    def test_bad_imports(self, tmp_path, name, text, match):
         with pytest.raises(FileNotFoundError, match="no such file"):
             import_camera(tmp_path / "none.yaml")
-        p = tmp_path / "cameras.txt"
-        p.write_text("1 RADIAL 640 480 500 320 240 0 0\n")
-        with pytest.raises(ValueError, match="COLMAP model must be one of"):
-            import_camera(p)
-        p.write_text("1 OPENCV 640 480 500 500 320 240 0 0\n")
-        with pytest.raises(ValueError, match="OPENCV needs 8 parameters, got 6"):
-            import_camera(p)
-        m = tmp_path / "c.cameramodel"
-        m.write_text("{'lensmodel': 'LENSMODEL_SPLINED_STEREOGRAPHIC', 'intrinsics': [1], 'imagersize': [2, 2]}")
-        with pytest.raises(ValueError, match="lensmodel must be one of"):
-            import_camera(m)
-        y = tmp_path / "c.yaml"
-        y.write_text("%YAML:1.0\n---\nimage_width: 640\n")
-        with pytest.raises(ValueError, match="no 3x3 camera_matrix"):
-            import_camera(y)
+        (tmp_path / name).write_text(text)
+        with pytest.raises(ValueError, match=match):
+            import_camera(tmp_path / name)
