@@ -33,7 +33,7 @@ def rng(request) -> np.random.Generator:
     return np.random.default_rng(seed)
 
 
-@pytest.fixture
+@pytest.fixture(scope="session")
 def real_data() -> Path:
     """``../shared/data/real`` beside the checkout; the test is skipped when it is absent."""
     if not REAL_DATA.is_dir():

@@ -14,6 +14,7 @@ SYNOPSIS
     $ raycam calibrate --device spherical-mirror --images 24 --noise-px 0.3
     $ raycam calibrate --input corr.npz --model central --out results/
     $ raycam calibrate --corners corners.json --out results/          # model auto
+    $ raycam calibrate --images 'shots/*.png' --board chessboard:9x6:25mm --out results/
 
 OUTPUT of --corners (in --out, written atomically)
     camera.json                  the camera (raycam.load_camera); its metadata holds the image
@@ -48,11 +49,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     src.add_argument("--device", default="fisheye", help="simulated device (default fisheye); see raycam.sim.DEVICES")
     src.add_argument("--input", help="correspondence file written by raycam.capture.save_correspondences")
     src.add_argument("--corners", help="corners file (raycam-corners JSON, raycam.io.save_corners)")
+    src.add_argument("--board", metavar="SPEC",
+                     help="detect this board in --images first (e.g. chessboard:9x6:25mm; see raycam detect --help)")
     p.add_argument("--model", choices=("central", "noncentral", "both") + CORNER_CHOICES, default=None,
                    help="camera model: central, noncentral or both (default) for the per-pixel route; "
                         "auto (default) or one of " + ", ".join(CORNER_CHOICES[1:]) + " with --corners")
     sim = p.add_argument_group("simulation")
-    sim.add_argument("--images", type=int, default=20, help="images of the target (default 20)")
+    sim.add_argument("--images", nargs="+", default=["20"], metavar="N | IMAGE",
+                     help="simulation: the number of images of the target (default 20); with --board: "
+                          "image files or quoted globs to detect the board in")
     sim.add_argument("--step", type=int, default=4, help="calibrate every STEP-th pixel (default 4)")
     sim.add_argument("--noise-px", type=float, default=0.2, help="pixel (decoding) noise sigma (default 0.2)")
     sim.add_argument("--target", choices=("grid", "object3d"), default="grid", help="calibration object (default grid)")
@@ -122,8 +127,12 @@ def run(args: argparse.Namespace) -> int:
     from ..experiments.evaluation import calibration_errors
 
     t0 = time.perf_counter()
-    if args.corners:
+    if args.board or args.corners:
         return _run_corners(args, t0)
+    if len(args.images) != 1 or not args.images[0].isdigit():
+        raise ValueError(f"--images must be one number of simulated images (or image files with --board), "
+                         f"got {' '.join(args.images)}")
+    args.images = int(args.images[0])
     if args.model is None:
         args.model = "both"
     if args.model in CORNER_CHOICES:
@@ -231,12 +240,15 @@ def _run_corners(args: argparse.Namespace, t0: float) -> int:
     from ..geometry import so3_log
     from ..io.corners import load_corners
 
-    if args.input:
-        raise ValueError("give one of --corners and --input")
+    if args.input or (args.board and args.corners):
+        raise ValueError("give one input: --corners FILE, --images ... --board SPEC, or --input FILE")
     model = args.model or "auto"
     if model not in CORNER_CHOICES:
-        raise ValueError(f"--model with --corners must be one of {', '.join(CORNER_CHOICES)}, got {model}")
-    corners = load_corners(args.corners)
+        raise ValueError(f"--model with --corners or --board must be one of {', '.join(CORNER_CHOICES)}, got {model}")
+    if args.board:
+        corners = _detect(args)
+    else:
+        corners = load_corners(args.corners)
     cal = calibrate_corners(corners, model=model)
     generated = f"raycam {__version__} on {time.strftime('%Y-%m-%d %H:%M:%S')}: {' '.join(sys.argv)}"
     report = {"generated_by": generated, "input": str(args.corners), **cal.report()}
@@ -270,6 +282,22 @@ def _run_corners(args: argparse.Namespace, t0: float) -> int:
     print(f"wrote {out}/ ({'camera.json, ' if cal.camera is not None else ''}report.json) in "
           f"{time.perf_counter() - t0:.1f} s")
     return 0 if cal.success else 1
+
+
+def _detect(args: argparse.Namespace):
+    """The board's corners in --images (raycam detect's route); every image's outcome printed."""
+    from ..capture.boards import detect_corners, parse_board
+    from .cmd_detect import expand_images
+
+    board = parse_board(args.board)
+    images = expand_images(args.images)
+    corners, report = detect_corners(images, board, names=[p.name for p in images], progress=not args.quiet)
+    if not args.quiet:
+        for r in report:
+            print(r, file=sys.stderr)
+    if not len(corners):
+        raise ValueError(f"the board {args.board} was found in none of the {len(images)} images")
+    return corners
 
 
 def _umask() -> int:
