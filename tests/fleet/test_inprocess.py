@@ -243,3 +243,32 @@ def test_the_table_is_a_dataframe_when_pandas_is_installed(tmp_path, monkeypatch
                             figure=False)
     assert isinstance(table, DataFrame) and table.columns == list(RECORD_FIELDS)
     assert records_of(table)[0]["reason"] == "calibrate_corners not available"
+
+
+def test_a_corners_job_runs_the_real_corner_calibration(tmp_path):
+    """No fake: a simulated unified camera's corners through the fleet, checked against the truth."""
+    from raycam.models import UnifiedOmni
+    from raycam.sim.corner_views import simulate_corner_views
+
+    truth = UnifiedOmni(640, 480, 0.8, 300.0, 300.0, 320.0, 240.0)
+    corners, _ = simulate_corner_views(truth, 10, np.random.default_rng(5), noise_px=0.2, max_angle_rad=1.0)
+    path = tmp_path / "cam.json"
+    save_corners(path, corners)
+    rec = _run([FleetJob("cam", corners=str(path))], tmp_path / "out")[0]
+    assert rec["status"] == "ok", rec["reason"]
+    assert rec["heldout_unit"] == "px" and 0.1 < rec["heldout_error"] < 0.5  # ~ the 0.2 px noise, held out
+    folder = tmp_path / "out" / "cameras" / "cam"
+    report = json.loads((folder / "report.json").read_text())
+    assert report["model"] == rec["model"] and report["success"]
+    cam = raycam.load_camera(str(folder / "camera.json"))
+    seen = np.concatenate([v.pixels for v in corners.views])  # compare where the boards were seen
+    lo, hi = seen.min(0) + 20, seen.max(0) - 20
+    q = np.stack(np.meshgrid(np.linspace(lo[0], hi[0], 8), np.linspace(lo[1], hi[1], 6)), -1).reshape(-1, 2)
+    d_true, d_cal = truth.unproject(q)[0], cam.unproject(q)[0]
+    # the calibrated frame is the model's own: compare the ray bundles up to a rotation
+    U, _, Vt = np.linalg.svd(d_cal.T @ d_true)
+    R = U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
+    angle = np.degrees(np.arccos(np.clip(np.sum(d_true @ R.T * d_cal, 1), -1, 1)))
+    # a small board 500 units away leaves the focal length weakly determined (0.26 deg at worst
+    # measured); a wrong model or frame is degrees off
+    assert angle.max() < 0.5, angle.max()

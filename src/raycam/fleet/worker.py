@@ -108,12 +108,14 @@ def _corners(job: dict[str, Any], data: bytes, tmp: Path) -> dict[str, Any]:
         status = getattr(cal, "status", "FAILED")
         return {"status": "failed", "reason": f"{status}: {getattr(cal, 'diagnosis', '')}".rstrip(": "),
                 "warnings": warnings}
-    save = getattr(cal, "save", None)
-    if save is not None:
-        save(str(tmp / "calibration.json"))
-    elif getattr(cal, "camera", None) is not None:
+    if getattr(cal, "camera", None) is not None:
         cal.camera.save(str(tmp / "camera.json"))
+    if callable(getattr(cal, "report", None)):  # what `raycam calibrate --corners` writes beside the camera
+        (tmp / "report.json").write_text(json.dumps(cal.report(), indent=2))
     heldout = getattr(cal, "heldout_rms_px", None)
+    if heldout is None:  # a CornerCalibration: the chosen candidate's cross-validated held-out error
+        chosen = [c for c in getattr(cal, "candidates", ()) if getattr(c, "chosen", False)]
+        heldout = chosen[0].heldout_rms_px if chosen else None
     return {"status": "ok", "model": str(getattr(cal, "model", job["model"])),
             "heldout_error": math.nan if heldout is None else float(heldout), "heldout_unit": "px",
             "truth_ray_angle_deg": math.nan, "warnings": warnings, "reason": ""}
