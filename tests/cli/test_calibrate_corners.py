@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+import pytest
 
 import raycam
 from raycam.cli import main
@@ -42,3 +43,27 @@ def test_calibrate_corners_bad_arguments(tmp_path, capsys):
     assert main(["calibrate", "--corners", str(bad), "--out", str(tmp_path / "y")]) == 2
     assert "raycam calibrate: error:" in capsys.readouterr().err
     assert not (tmp_path / "y").exists()
+
+
+def test_the_output_folder_is_self_contained_for_show(tmp_path, rng):
+    """corners.json is written beside the camera and the report, so `raycam show` draws every
+    figure from the folder alone, with residuals equal to the report's."""
+    pytest.importorskip("matplotlib")
+    from raycam.io.corners import load_corners
+    from raycam.viz.calib_data import load_calibration_dir
+
+    truth = PinholeBrown(640, 480, 500.0, 500.0, 320.0, 240.0, dist=(-0.1, 0.02, 0.0, 0.0, 0.0))
+    cs, _ = simulate_corner_views(truth, 5, rng, noise_px=0.3)
+    save_corners(tmp_path / "in.json", cs)
+    out = tmp_path / "res"
+    assert main(["calibrate", "--corners", str(tmp_path / "in.json"), "--model", "opencv8", "--out", str(out)]) == 0
+    back = load_corners(out / "corners.json")
+    assert [len(v) for v in back.views] == [len(v) for v in cs.views]
+    data = load_calibration_dir(out)
+    report = json.loads((out / "report.json").read_text())
+    for v, rv in zip(data.views, report["views"]):
+        assert v.pose is not None
+        np.testing.assert_allclose(np.linalg.norm(v.residuals, axis=1), rv["errors_px"], rtol=1e-6, atol=1e-9)
+    assert main(["show", "all", str(out)]) == 0
+    for name in ("coverage", "residuals", "residuals-per-image", "poses"):
+        assert (out / f"{name}.png").stat().st_size > 10_000

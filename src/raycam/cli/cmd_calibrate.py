@@ -21,6 +21,7 @@ OUTPUT of --corners (in --out, written atomically)
                                  size and cam_from_target (rotation vector, t) of every view
     report.json                  status, warnings, per-view poses and residuals, every
                                  candidate's held-out error and the chosen model
+    corners.json                 the corners calibrated from (detected with --images/--board)
 
 OUTPUT (in --out, default ./raycam-calibration)
     camera_<model>.json + .npz   the calibrated GenericCamera (rays in the reference object frame)
@@ -238,7 +239,7 @@ def _run_corners(args: argparse.Namespace, t0: float) -> int:
     from .. import __version__
     from ..calib.corners import calibrate_corners
     from ..geometry import so3_log
-    from ..io.corners import load_corners
+    from ..io.corners import load_corners, save_corners
 
     if args.input or (args.board and args.corners):
         raise ValueError("give one input: --corners FILE, --images ... --board SPEC, or --input FILE")
@@ -268,6 +269,7 @@ def _run_corners(args: argparse.Namespace, t0: float) -> int:
             else:  # a model whose file has no free metadata (the spline): poses in report.json only
                 cal.camera.save(target / "camera.json")
         _write_json(target / "report.json", report)
+        save_corners(target / "corners.json", corners)  # the input, so the folder is self-contained
         if fresh:
             os.chmod(target, 0o777 & ~_umask())
             os.replace(target, out)
@@ -279,7 +281,7 @@ def _run_corners(args: argparse.Namespace, t0: float) -> int:
     for c in cal.candidates:
         print(f"  {c.model:<16} {c.n_params:>3} params  train RMS {c.train_rms_px:.4g} px  held-out RMS "
               f"{c.heldout_rms_px:.4g} px{'  (chosen)' if c.chosen else ''}")
-    print(f"wrote {out}/ ({'camera.json, ' if cal.camera is not None else ''}report.json) in "
+    print(f"wrote {out}/ ({'camera.json, ' if cal.camera is not None else ''}report.json, corners.json) in "
           f"{time.perf_counter() - t0:.1f} s")
     return 0 if cal.success else 1
 
