@@ -272,3 +272,41 @@ def test_a_corners_job_runs_the_real_corner_calibration(tmp_path):
     # a small board 500 units away leaves the focal length weakly determined (0.26 deg at worst
     # measured); a wrong model or frame is degrees off
     assert angle.max() < 0.5, angle.max()
+
+
+def test_an_images_job_detects_then_calibrates(tmp_path):
+    """Rendered chessboard images of a known pinhole (f = 1.2 x width) through an images job:
+    corners.json kept, the focal length recovered; a changed image makes the job run again."""
+    cv2 = pytest.importorskip("cv2")
+    from raycam.capture.boards import parse_board
+    from raycam.sim.board_images import board_homography, render_board
+
+    board = parse_board("chessboard:7x5:20mm")
+    shots = tmp_path / "shots"
+    shots.mkdir()
+    for k, (tilt, roll) in enumerate([(-35, 5), (-20, -15), (0, 25), (15, -5), (30, 10), (40, -20)]):
+        img, _ = render_board(board, board_homography(board, 320, 240, tilt_deg=tilt, roll_deg=roll), 320, 240,
+                              supersample=2)
+        cv2.imwrite(str(shots / f"img{k}.png"), img)
+    job = FleetJob("cam", image_glob=str(shots / "*.png"), board="chessboard:7x5:20mm", model="opencv8")
+    rec = _run([job], tmp_path / "out")[0]
+    assert rec["status"] == "ok", rec["reason"]
+    folder = tmp_path / "out" / "cameras" / "cam"
+    assert len(raycam.load_corners(folder / "corners.json")) == 6
+    cam = raycam.load_camera(str(folder / "camera.json"))
+    assert abs(cam.fx / (1.2 * 320) - 1) < 0.02
+    assert _run([job], tmp_path / "out")[0]["reused"]
+    cv2.imwrite(str(shots / "img0.png"), np.flipud(cv2.imread(str(shots / "img0.png"))))
+    assert not _run([job], tmp_path / "out")[0]["reused"]
+
+
+def test_images_job_checks(tmp_path):
+    with pytest.raises(ValueError, match="image_glob and board go together"):
+        FleetJob("cam", image_glob="x/*.png")
+    with pytest.raises(ValueError, match="exactly one of device, corners and image_glob"):
+        FleetJob("cam", corners="c.json", image_glob="x/*.png", board="chessboard:7x5:20mm")
+    with pytest.raises(ValueError, match="board"):
+        FleetJob("cam", image_glob="x/*.png", board="chessboard:7")
+    rec = _run([FleetJob("cam", image_glob=str(tmp_path / "none*.png"), board="chessboard:7x5:20mm")],
+               tmp_path / "out")[0]
+    assert rec["status"] == "failed" and "cannot read the images: no image matches" in rec["reason"]

@@ -6,13 +6,16 @@ A job is one of
   :data:`raycam.sim.DEVICES`, calibrated by the ``raycam calibrate`` route with the options
   ``images``, ``step``, ``noise_px``, ``target``, ``seed`` and ``model`` (its defaults);
 * a **corners file** (``corners`` set): a ``raycam-corners`` JSON file, calibrated by
-  ``raycam.calibrate_corners(corner_set, model=model)`` (``model`` default ``"auto"``).
+  ``raycam.calibrate_corners(corner_set, model=model)`` (``model`` default ``"auto"``);
+* **images** (``image_glob`` and ``board`` set): the board (a ``raycam detect`` spec) is
+  detected in the images on the worker, then calibrated as a corners file. The workers read
+  the images at the same paths as the client (a shared file system, or a local cluster).
 
 Manifest, CSV: a header row naming the fields below (only ``camera_id`` and one of ``device`` /
-``corners`` are required), one job per row, empty cells take the default, lines starting with
+``corners`` / ``image_glob`` are required), one job per row, empty cells take the default, lines starting with
 ``#`` are comments. JSON: a list of objects with the same fields, or
 ``{"format": "raycam-fleet-manifest", "version": 1, "jobs": [...]}``. A relative ``corners``
-path is relative to the manifest's folder. Unknown fields are errors.
+path or ``image_glob`` is relative to the manifest's folder. Unknown fields are errors.
 """
 
 from __future__ import annotations
@@ -57,6 +60,8 @@ class FleetJob:
             ``-`` (up to 128, not starting with ``.``, ``_`` or ``-``).
         device: simulated device name (a simulated job), or None.
         corners: path of a ``raycam-corners`` file (a corners job), or None.
+        image_glob: a glob of image files (an images job, with ``board``), or None.
+        board: the board to detect in the images, e.g. ``chessboard:9x6:25mm``.
         model: simulated: ``central``, ``noncentral`` or ``both`` (default: both, then the
             one that predicts held-out images better); corners: passed to
             ``raycam.calibrate_corners`` (default ``auto``).
@@ -73,6 +78,8 @@ class FleetJob:
     noise_px: float | None = None
     target: str | None = None
     seed: int | None = None
+    image_glob: str | None = None
+    board: str | None = None
 
     def __post_init__(self) -> None:
         fn = "FleetJob"
@@ -81,19 +88,26 @@ class FleetJob:
         if not _ID.fullmatch(self.camera_id):
             raise ValueError(f"{fn}: camera_id must be 1-128 letters, digits, '.', '_' or '-' (not first), "
                              f"got {self.camera_id!r}")
-        for name in ("device", "corners", "model", "target"):
+        for name in ("device", "corners", "model", "target", "image_glob", "board"):
             v = getattr(self, name)
             if v is not None and not isinstance(v, str):
                 raise TypeError(f"{fn}: {name} must be a str or None, got {type(v).__name__}")
-        if (self.device is None) == (self.corners is None):
-            raise ValueError(f"{fn}: camera {self.camera_id!r} needs exactly one of device and corners, got "
-                             + ("both" if self.device is not None else "neither"))
-        if self.corners is not None:
+        given_inputs = [n for n in ("device", "corners", "image_glob") if getattr(self, n) is not None]
+        if len(given_inputs) != 1:
+            raise ValueError(f"{fn}: camera {self.camera_id!r} needs exactly one of device, corners and image_glob, "
+                             f"got {', '.join(given_inputs) if given_inputs else 'none'}")
+        if (self.board is None) != (self.image_glob is None):
+            raise ValueError(f"{fn}: camera {self.camera_id!r}: image_glob and board go together")
+        if self.image_glob is not None:
+            from ..capture.boards import parse_board
+
+            parse_board(self.board)  # a bad spec fails with the manifest, before any work
+        if self.corners is not None or self.image_glob is not None:
             given = [n for n in _SIM_FIELDS if getattr(self, n) is not None]
             if given:
                 raise ValueError(f"{fn}: camera {self.camera_id!r}: {', '.join(given)} apply to simulated jobs only")
-            if not self.corners:
-                raise ValueError(f"{fn}: camera {self.camera_id!r}: corners must be a path, got ''")
+            if not (self.corners or self.image_glob):
+                raise ValueError(f"{fn}: camera {self.camera_id!r}: corners / image_glob must be a path, got ''")
             if self.model is not None and not self.model:
                 raise ValueError(f"{fn}: camera {self.camera_id!r}: model must not be empty")
             return
@@ -118,14 +132,17 @@ class FleetJob:
 
     @property
     def kind(self) -> str:
-        """``"simulated"`` or ``"corners"``."""
-        return "simulated" if self.device is not None else "corners"
+        """``"simulated"``, ``"corners"`` or ``"images"``."""
+        return "simulated" if self.device is not None else "corners" if self.corners is not None else "images"
 
     def resolved(self) -> dict[str, Any]:
         """The job with every default filled in (what is calibrated), as a plain dict."""
         d = {"camera_id": self.camera_id, "kind": self.kind}
         if self.kind == "corners":
             d.update(corners=self.corners, model=self.model or "auto")
+            return d
+        if self.kind == "images":
+            d.update(image_glob=self.image_glob, board=self.board, model=self.model or "auto")
             return d
         d["device"] = self.device
         for name, default in _SIM_DEFAULTS.items():
@@ -138,10 +155,10 @@ class FleetJob:
         """SHA-256 over what determines the result: the resolved job and, for a corners job,
         the file's content (not its path: a moved file is the same camera)."""
         d = self.resolved()
-        if d.pop("corners", None) is not None:
+        if d.pop("corners", None) is not None or d.pop("image_glob", None) is not None:
             if corners_bytes is None:
-                raise ValueError("FleetJob.fingerprint: a corners job needs the file's content")
-            d["corners_sha256"] = hashlib.sha256(corners_bytes).hexdigest()
+                raise ValueError(f"FleetJob.fingerprint: a {self.kind} job needs its input's content")
+            d["input_sha256"] = hashlib.sha256(corners_bytes).hexdigest()
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()
 
     @classmethod
@@ -223,5 +240,11 @@ def load_manifest(path: str | os.PathLike[str]) -> list[FleetJob]:
         raise ValueError(f"{where}: no jobs")
     jobs = as_jobs(entries, where=where)
     base = path.resolve().parent
-    return [dataclasses.replace(j, corners=str(base / j.corners)) if j.corners and not os.path.isabs(j.corners) else j
-            for j in jobs]
+    def absolute(j: FleetJob) -> FleetJob:
+        if j.corners and not os.path.isabs(j.corners):
+            return dataclasses.replace(j, corners=str(base / j.corners))
+        if j.image_glob and not os.path.isabs(j.image_glob):
+            return dataclasses.replace(j, image_glob=str(base / j.image_glob))
+        return j
+
+    return [absolute(j) for j in jobs]

@@ -21,7 +21,7 @@ from typing import Any, Callable, Iterable, Iterator, Mapping
 
 from .jobs import FleetJob, as_jobs, load_manifest
 from .store import commit_camera, load_complete, remove_stale, write_fleet_csv
-from .worker import RECORD_FIELDS, failed_record, run_job
+from .worker import RECORD_FIELDS, failed_record, image_listing, run_job
 
 __all__ = ["calibrate_fleet", "local_cluster", "FLEET_CSV", "FLEET_FIGURE"]
 
@@ -163,6 +163,12 @@ def calibrate_fleet(jobs: str | os.PathLike[str] | Iterable[FleetJob | Mapping[s
                 data = Path(job.corners).read_bytes()
             except OSError as exc:
                 records[job.camera_id] = failed_record(resolved, f"cannot read the corners file: {exc}")
+                continue
+        elif job.kind == "images":
+            try:
+                data = image_listing(job.image_glob)
+            except (OSError, ValueError) as exc:
+                records[job.camera_id] = failed_record(resolved, f"cannot read the images: {exc}")
                 continue
         fp = job.fingerprint(data)
         rec = load_complete(out, job.camera_id, fp)

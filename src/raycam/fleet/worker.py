@@ -9,6 +9,7 @@ fails: the failure is the record's ``status`` and ``reason``.
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import io
 import json
 import math
@@ -21,7 +22,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-__all__ = ["run_job", "failed_record", "RECORD_FIELDS"]
+__all__ = ["run_job", "failed_record", "image_listing", "RECORD_FIELDS"]
 
 #: the columns of fleet.csv, in order
 RECORD_FIELDS = ("camera_id", "kind", "status", "model", "heldout_error", "heldout_unit", "truth_ray_angle_deg",
@@ -84,15 +85,37 @@ def _simulated(job: dict[str, Any], tmp: Path, log: io.StringIO) -> dict[str, An
             "warnings": ";".join(list(entry["warnings"]) + warnings), "reason": ""}
 
 
+def image_listing(pattern: str) -> bytes:
+    """The images of an images job as JSON bytes: their paths (natural order) and SHA-256, so
+    that the job's fingerprint changes when an image does."""
+    from ..cli.cmd_detect import expand_images
+
+    paths = expand_images([pattern])
+    files = [{"path": str(p), "sha256": hashlib.sha256(p.read_bytes()).hexdigest()} for p in paths]
+    return json.dumps({"images": files}).encode()
+
+
+def _images(job: dict[str, Any], data: bytes, tmp: Path) -> dict[str, Any]:
+    """Detect the board in the images (``raycam detect``'s route), keep the corners file, then
+    calibrate it as a corners job."""
+    from ..capture.boards import detect_corners, parse_board
+    from ..io.corners import save_corners
+
+    paths = [Path(f["path"]) for f in json.loads(data)["images"]]
+    corner_set, report = detect_corners(paths, parse_board(job["board"]), names=[p.name for p in paths],
+                                        progress=False)
+    for line in report:
+        print(line)
+    if not len(corner_set):
+        return {"status": "failed", "reason": f"the board {job['board']} was found in none of the {len(paths)} images"}
+    save_corners(tmp / "corners.json", corner_set)
+    return _calibrate(job, corner_set, tmp)
+
+
 def _corners(job: dict[str, Any], data: bytes, tmp: Path) -> dict[str, Any]:
     """``raycam.calibrate_corners`` on the corners file, its results into ``tmp``."""
-    import raycam
-
     from ..io.corners import load_corners
 
-    calibrate_corners = getattr(raycam, "calibrate_corners", None)
-    if calibrate_corners is None:
-        return {"status": "failed", "reason": "calibrate_corners not available"}
     src = tmp / "input" / Path(job["corners"]).name  # errors name the file, not a temporary name
     src.parent.mkdir()
     src.write_bytes(data)
@@ -101,6 +124,16 @@ def _corners(job: dict[str, Any], data: bytes, tmp: Path) -> dict[str, Any]:
     except ValueError as exc:
         raise ValueError(str(exc).replace(str(src), job["corners"])) from None
     shutil.rmtree(src.parent)
+    return _calibrate(job, corner_set, tmp)
+
+
+def _calibrate(job: dict[str, Any], corner_set, tmp: Path) -> dict[str, Any]:
+    """``raycam.calibrate_corners`` on a corner set, camera.json and report.json into ``tmp``."""
+    import raycam
+
+    calibrate_corners = getattr(raycam, "calibrate_corners", None)
+    if calibrate_corners is None:
+        return {"status": "failed", "reason": "calibrate_corners not available"}
     cal = calibrate_corners(corner_set, model=job["model"])
     ok = bool(getattr(cal, "success", False))
     warnings = ";".join(getattr(cal, "warnings", ()) or ())
@@ -142,6 +175,8 @@ def run_job(job: dict[str, Any], corners: bytes | None = None) -> dict[str, Any]
             with contextlib.redirect_stdout(log), contextlib.redirect_stderr(log):
                 if job["kind"] == "simulated":
                     res = _simulated(job, tmp, log)
+                elif job["kind"] == "images":
+                    res = _images(job, corners or b"", tmp)
                 else:
                     res = _corners(job, corners or b"", tmp)
         except Exception as exc:  # a failing camera is a failed row, never a failed run
