@@ -241,6 +241,17 @@ class TestFit:
         px, valid = refit.project(d[ok])
         assert valid.all() and np.abs(px - q[ok]).max() < 1e-8
 
+    def test_max_angle(self):
+        fish = KannalaBrandt(W, H, 140.0, 140.0, 319.5, 239.5)  # unprojects the image corners at ~160 deg
+        cam = SplineCentral.from_camera(fish, grid=12, max_angle_rad=np.radians(95.0))
+        q_max = np.tan(np.radians(95.0) / 2)
+        x0, x1, y0, y1 = cam.grid.domain
+        assert -q_max - cam.grid.hx < x0 < -q_max and q_max < x1 < q_max + cam.grid.hx
+        wide = SplineCentral.from_camera(fish, grid=12)
+        assert wide.grid.domain[1] > 3 * q_max
+        with pytest.raises(ValueError, match="SplineCentral.from_camera: max_angle_rad must be finite and positive"):
+            SplineCentral.from_camera(fish, max_angle_rad=-1.0)
+
     def test_support_and_in_domain(self, rng):
         fish = KannalaBrandt(W, H, 140.0, 140.0, 319.5, 239.5)
         cam = SplineCentral.from_camera(fish, grid=12, mask=_disk(150.0))

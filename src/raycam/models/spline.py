@@ -30,6 +30,7 @@ of the pixel's cell to be supported by the data the model was fitted on.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
@@ -650,12 +651,13 @@ class SplineCentral:
 
     @classmethod
     def from_camera(cls, camera, grid: SplineGrid | int | None = None, *, spacing: float | None = None,
-                    step: float = 4.0, mask: ArrayLike | None = None, **fit_options) -> "SplineCentral":
+                    step: float = 4.0, mask: ArrayLike | None = None, max_angle_rad: float | None = None,
+                    **fit_options) -> "SplineCentral":
         """Least-squares spline through a central camera's projection (e.g. a parametric model).
 
         Samples the image every ``step`` pixels (the last row and column included), keeps the
-        pixels the camera unprojects (and ``mask`` allows), and calls :meth:`fit` with their
-        directions. Options of :meth:`fit` pass through.
+        pixels the camera unprojects (and ``mask`` and ``max_angle_rad`` allow), and calls
+        :meth:`fit` with their directions. Options of :meth:`fit` pass through.
 
         Args:
             camera: any central camera with ``width``, ``height`` and
@@ -663,6 +665,9 @@ class SplineCentral:
             grid, spacing: as :meth:`fit`.
             step: sample spacing in pixels.
             mask: optional (height, width) bool image of the pixels to fit.
+            max_angle_rad: optional; pixels whose ray is further than this from +z are left
+                out (a fisheye's parametric model may unproject the image corners far beyond
+                the lens's field of view, which would stretch the grid over them).
         """
         func = "SplineCentral.from_camera"
         for nm in ("width", "height", "unproject"):
@@ -683,6 +688,9 @@ class SplineCentral:
                 raise TypeError(f"{func}: mask must be a bool array, got dtype {m.dtype}")
             q = q[m[q[:, 1].astype(int), q[:, 0].astype(int)]]
         d, ok = camera.unproject(q)
+        if max_angle_rad is not None:
+            c = math.cos(check_positive(func, "max_angle_rad", max_angle_rad))
+            ok &= np.where(ok, d[:, 2], -2.0) >= c * np.linalg.norm(np.where(ok[:, None], d, 1.0), axis=1)
         if ok.sum() < 16:
             raise ValueError(f"{func}: camera unprojects only {int(ok.sum())} of the sampled pixels, need 16")
         return cls.fit(q[ok], d[ok], W, H, grid=grid, spacing=spacing, **fit_options)
