@@ -241,6 +241,23 @@ class TestFit:
         px, valid = refit.project(d[ok])
         assert valid.all() and np.abs(px - q[ok]).max() < 1e-8
 
+    def test_strong_distortion_restarts(self, rng):
+        """A fold near the corners: Newton from the linear guess fails there and restarts from
+        the table of grid pixels; every supported pixel still unprojects, to the camera's ray."""
+        cam = PinholeBrown(W, H, 300.0, 300.0, 320.0, 240.0, dist=(-0.35, 0.12, 0.0, 0.0, -0.02))
+        fit = SplineCentral.from_camera(cam, grid=24)
+        q = _pixels(rng, 3000)
+        d_cam, ok_cam = cam.unproject(q)
+        d, ok = fit.unproject(q)
+        inside = fit.in_domain(q)
+        assert 0.5 < inside.mean() < 1.0 and (ok_cam & inside).sum() > 1000
+        assert ok[inside].all() and (~inside[~ok_cam]).mean() > 0.9  # beyond the data: flagged
+        sel = ok_cam & inside
+        # the fit's error, not the solver's: largest near the fold (0.076 px measured, median 1e-4)
+        err = np.linalg.norm(fit.project(d_cam[sel])[0] - q[sel], axis=1)
+        assert err.max() < 0.15 and np.median(err) < 1e-3
+        assert np.abs(fit.project(d[ok])[0] - q[ok]).max() < 1e-9
+
     def test_max_angle(self):
         fish = KannalaBrandt(W, H, 140.0, 140.0, 319.5, 239.5)  # unprojects the image corners at ~160 deg
         cam = SplineCentral.from_camera(fish, grid=12, max_angle_rad=np.radians(95.0))
