@@ -1,4 +1,4 @@
-"""SplineCentral: Jacobians, round trips, fits to parametric models, files, uncertainty, a small BA."""
+"""SplineCentral and SplineNoncentral: Jacobians, round trips, fits, files, uncertainty, a small BA."""
 
 from __future__ import annotations
 
@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from raycam.models import KannalaBrandt, PinholeBrown, SplineCentral, SplineGrid, UnifiedOmni, load_camera
+from raycam.models import (KannalaBrandt, PinholeBrown, SplineCentral, SplineGrid, SplineNoncentral, UnifiedOmni,
+                           load_camera)
 from raycam.models.spline import stereographic, stereographic_inverse
 
 W, H = 640, 480
@@ -531,3 +532,90 @@ def test_bundle_adjustment_beats_best_kannala_brandt(rng):
     kb_err = _ray_error_rad(kb_d, truth[inside])
     # measured on 4 other seeds: spline 1.2-1.6e-3 rad, best Kannala-Brandt 3.8-4.1e-3 rad (docs/models.md)
     assert spline_err < 0.5 * kb_err, (spline_err, kb_err)
+
+
+# ---------------------------------------------------------------- the non-central spline
+
+@pytest.fixture(scope="module")
+def noncentral():
+    from raycam.sim.registry import fisheye_noncentral
+
+    dev = fisheye_noncentral(320, 240, fov_deg=160.0)  # entrance pupil moving 5 mm along the axis
+    return dev, SplineNoncentral.from_camera(dev, grid=8)
+
+
+class TestSplineNoncentral:
+    def _seen(self, noncentral, rng, n=200):
+        dev, cam = noncentral
+        q = np.c_[rng.uniform(0, 319, n), rng.uniform(0, 239, n)]
+        rays, ok = cam.rays(q)
+        keep = ok & cam.in_domain(q) & dev.rays(q)[1]
+        return q[keep], rays[np.flatnonzero(keep)]
+
+    def test_fit_recovers_the_device(self, noncentral, rng):
+        dev, cam = noncentral
+        q, rays = self._seen(noncentral, rng)
+        truth, _ = dev.rays(q)
+        assert len(q) > 100 and not SplineNoncentral.central
+        cos = np.clip(np.sum(truth.directions * rays.directions, axis=1), -1, 1)
+        assert np.arccos(cos).max() < 3e-4  # measured 1.1e-4 rad at 8 knot intervals
+        foot = truth.origins - np.sum(truth.origins * truth.directions, 1, keepdims=True) * truth.directions
+        assert np.abs(foot - rays.origins).max() < 5e-5  # m; measured 1.1e-5 (the pupil moves 5e-3)
+        np.testing.assert_allclose(np.sum(rays.origins * rays.directions, axis=1), 0.0, atol=1e-14)
+
+    def test_project_round_trip_and_jacobians(self, noncentral, rng):
+        _, cam = noncentral
+        q, rays = self._seen(noncentral, rng, 60)
+        X = rays.points_at(rng.uniform(0.5, 5.0, len(q)))
+        px, valid, dp, dk = cam.project(X, return_jacobian=True)
+        assert valid.all() and np.abs(px - q).max() < 1e-9
+        assert dp.shape == (len(q), 2, 3) and dk.shape == (len(q), 2, len(cam.params))
+        for j in range(3):
+            e = np.zeros(3)
+            e[j] = 1e-6
+            np.testing.assert_allclose(dp[:, :, j], (cam.project(X + e)[0] - cam.project(X - e)[0]) / 2e-6,
+                                       rtol=1e-5, atol=1e-3)
+        p0 = cam.params
+        for c in np.flatnonzero(np.abs(dk).sum((0, 1)) > 0)[::7][:25]:
+            pp, pm = p0.copy(), p0.copy()
+            pp[c] += 1e-6
+            pm[c] -= 1e-6
+            fd = (cam.with_params(pp).project(X)[0] - cam.with_params(pm).project(X)[0]) / 2e-6
+            np.testing.assert_allclose(dk[:, :, c], fd, rtol=1e-5, atol=1e-3, err_msg=cam.param_names[c])
+
+    def test_project_invalid(self, noncentral):
+        _, cam = noncentral
+        px, valid = cam.project(np.array([[0.0, 0.0, -1.0], [0.0, 0.0, 1.0]]))
+        assert valid.tolist() == [False, True] and np.isnan(px[0]).all()
+        p1, v1 = cam.project([0.0, 0.0, 1.0])
+        assert p1.shape == (2,) and bool(v1)
+
+    def test_regularisation_and_files(self, noncentral, tmp_path):
+        _, cam = noncentral
+        r, J = cam.regularisation()
+        g = cam.grid
+        assert J.shape == (6 * (g.ny * (g.nx - 2) + g.nx * (g.ny - 2)), len(cam.params))
+        assert np.abs(r).max() == 0.0  # at its own reference
+        moved = cam.with_params(cam.params + np.random.default_rng(3).normal(size=len(cam.params)))
+        np.testing.assert_allclose(moved.regularisation()[0], J @ (moved.params - cam.params), atol=1e-9)
+        moved.save(tmp_path / "nc.json")
+        back = load_camera(tmp_path / "nc.json")
+        assert isinstance(back, SplineNoncentral) and back.grid == cam.grid
+        for nm in ("control", "support", "reference"):
+            np.testing.assert_array_equal(getattr(back, nm), getattr(moved, nm))
+        with pytest.raises(ValueError, match="SplineNoncentral.load: model must be 'spline-noncentral'"):
+            SplineNoncentral.load(_save_kb(tmp_path))
+
+    def test_exceptions(self, noncentral):
+        _, cam = noncentral
+        with pytest.raises(ValueError, match=r"SplineNoncentral.with_params: params must have shape"):
+            cam.with_params(np.zeros(3))
+        with pytest.raises(ValueError, match="SplineNoncentral.fit: rays must be Rays with one ray per pixel"):
+            SplineNoncentral.fit(np.zeros((4, 2)), np.zeros((4, 3)), 320, 240)
+        with pytest.raises(TypeError, match="SplineNoncentral.from_camera: camera must have width, height and rays"):
+            SplineNoncentral.from_camera(KB)
+
+
+def _save_kb(tmp_path):
+    KB.save(tmp_path / "kb.json")
+    return tmp_path / "kb.json"

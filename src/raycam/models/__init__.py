@@ -3,6 +3,7 @@
 from .generic import KINDS, GenericCamera, PixelGrid
 from .parametric import PARAMETRIC_MODELS, KannalaBrandt, PinholeBrown, UnifiedOmni
 from .spline import SplineCentral, SplineGrid
+from .spline_noncentral import SplineNoncentral
 
 
 def load_camera(path):
@@ -16,13 +17,14 @@ def load_camera(path):
     model = read_camera_file(path)[0]["model"]
     if isinstance(model, str) and model.startswith("generic-"):
         return GenericCamera.load(path)
-    if model == SplineCentral.MODEL:
-        return SplineCentral.load(path)
+    splines = {cls.MODEL: cls for cls in (SplineCentral, SplineNoncentral)}
+    if model in splines:
+        return splines[model].load(path)
     if model not in PARAMETRIC_MODELS:
-        choices = [f"generic-{k}" for k in KINDS] + list(PARAMETRIC_MODELS) + [SplineCentral.MODEL]
+        choices = [f"generic-{k}" for k in KINDS] + list(PARAMETRIC_MODELS) + list(splines)
         raise ValueError(f"load_camera: model must be one of {', '.join(map(repr, choices))}, got {model!r}")
     return PARAMETRIC_MODELS[model].load(path)
 
 
 __all__ = ["GenericCamera", "KINDS", "KannalaBrandt", "PARAMETRIC_MODELS", "PinholeBrown", "PixelGrid",
-           "SplineCentral", "SplineGrid", "UnifiedOmni", "load_camera"]
+           "SplineCentral", "SplineGrid", "SplineNoncentral", "UnifiedOmni", "load_camera"]

@@ -212,6 +212,14 @@ class SplineGrid:
             dw[:, :, 1] = ((dwy / self.hy)[:, :, None] * wx[:, None, :]).reshape(-1, 16)
         return idx, w, dw, inx & iny
 
+    def table(self, per_interval: int) -> NDArray:
+        """(M,2) a regular table of grid coordinates over the domain, ``per_interval`` steps
+        per knot interval along each axis (edges included)."""
+        x_min, x_max, y_min, y_max = self.domain
+        xs = np.linspace(x_min, x_max, (self.nx - 3) * per_interval + 1)
+        ys = np.linspace(y_min, y_max, (self.ny - 3) * per_interval + 1)
+        return np.stack(np.meshgrid(xs, ys), -1).reshape(-1, 2)
+
     def cell_controls(self, q: NDArray) -> NDArray:
         """(N,4) flat indices of the 4 inner control points of each q's cell (the heaviest)."""
         idx = self.weights(q)[0].reshape(-1, 4, 4)
@@ -234,6 +242,81 @@ class SplineGrid:
         return sparse.csr_matrix((vals, (rows, t.ravel())), shape=(len(t), nx * ny))
 
 
+def grid_support(grid: SplineGrid, coords: NDArray) -> NDArray:
+    """(ny, nx) sum of each control point's B-spline weights over the grid coordinates (N,2)."""
+    idx, w, _, _ = grid.weights(coords)
+    s = np.zeros(grid.n_controls)
+    np.add.at(s, idx.ravel(), w.ravel())
+    return s.reshape(grid.ny, grid.nx)
+
+
+def smoothness_residuals(grid: SplineGrid, params: NDArray, reference: NDArray | None, weight: float,
+                         n_out: int, sparse: bool):
+    """``weight * (D kron I_n_out) (params - reference)`` and its Jacobian (dense or CSR)."""
+    from scipy import sparse as sp
+
+    J = sp.kron(grid.second_differences(), sp.identity(n_out), format="csr") * weight
+    dev = params if reference is None else params - reference.ravel()
+    return J @ dev, (J if sparse else J.toarray())
+
+
+def grid_from_header(func: str, header: dict) -> SplineGrid:
+    """The :class:`SplineGrid` of a camera file's ``grid`` entry (``SplineGrid.to_dict``)."""
+    g = dict(header.get("grid") or {})
+    if g.pop("type", None) != "spline" or set(g) != {"x0", "y0", "hx", "hy", "nx", "ny"}:
+        raise ValueError(f"{func}: grid must have type 'spline' and the keys x0, y0, hx, hy, nx, ny, "
+                         f"got {sorted(header.get('grid') or {})}")
+    return SplineGrid(**g)
+
+
+def check_header_keys(func: str, header: dict, arrays: dict, want_params: set[str]) -> None:
+    """``params`` has exactly ``want_params``; the arrays are control (+ support, reference)."""
+    params = header["params"]
+    if not isinstance(params, dict) or set(params) != want_params:
+        raise ValueError(f"{func}: params must have the keys {sorted(want_params)}, got "
+                         f"{sorted(params) if isinstance(params, dict) else type(params).__name__}")
+    if set(arrays) - {"support", "reference"} != {"control"}:
+        raise ValueError(f"{func}: arrays must be 'control' and optionally 'support', 'reference', "
+                         f"got {sorted(arrays)}")
+
+
+def check_spline_fields(obj, n_out: int) -> None:
+    """Validate and coerce the fields a spline model shares (frozen dataclass ``obj``):
+    width, height, grid, control (ny, nx, n_out), support, reference, smoothness, min_support."""
+    name = type(obj).__name__
+    for nm in ("width", "height"):
+        object.__setattr__(obj, nm, positive_int(name, nm, getattr(obj, nm)))
+    if not isinstance(obj.grid, SplineGrid):
+        raise TypeError(f"{name}: grid must be a SplineGrid, got {type(obj.grid).__name__}")
+    g = obj.grid
+    for nm, shape in (("control", (g.ny, g.nx, n_out)), ("support", (g.ny, g.nx)), ("reference", (g.ny, g.nx, n_out))):
+        if nm == "control" or getattr(obj, nm) is not None:
+            a = as_float_array(name, nm, getattr(obj, nm), shape)
+            a.setflags(write=False)
+            object.__setattr__(obj, nm, a)
+    for nm in ("smoothness", "min_support"):
+        object.__setattr__(obj, nm, check_positive(name, nm, getattr(obj, nm), allow_zero=True))
+
+
+def camera_samples(func: str, camera, method: str, step: float) -> tuple[int, int, NDArray]:
+    """width, height and the (M,2) pixels every ``step`` pixels (last row and column
+    included) of a camera that must have ``width``, ``height`` and ``method``."""
+    for nm in ("width", "height", method):
+        if not hasattr(camera, nm):
+            raise TypeError(f"{func}: camera must have width, height and {method}, got {type(camera).__name__}")
+    step = check_positive(func, "step", step)
+    W, H = int(camera.width), int(camera.height)
+    us = np.unique(np.r_[np.arange(0.0, W - 1, step), W - 1.0])
+    vs = np.unique(np.r_[np.arange(0.0, H - 1, step), H - 1.0])
+    return W, H, np.stack(np.meshgrid(us, vs), -1).reshape(-1, 2)
+
+
+def spline_arrays(model) -> dict[str, NDArray]:
+    """control and, when set, support and reference: the sidecar of a spline camera file."""
+    return {nm: np.asarray(getattr(model, nm)) for nm in ("control", "support", "reference")
+            if getattr(model, nm) is not None}
+
+
 # ---------------------------------------------------------------- the model
 
 def _nan_where(valid: NDArray, *arrays: NDArray | None) -> None:
@@ -243,7 +326,63 @@ def _nan_where(valid: NDArray, *arrays: NDArray | None) -> None:
 
 
 @dataclass(frozen=True, eq=False)
-class SplineCentral:
+class _SplineModel:
+    """The fields and methods the spline models share: a grid, control values with
+    ``N_OUT`` outputs, their data support, the smoothness penalty and its reference."""
+
+    N_OUT: ClassVar[int]
+
+    width: int
+    height: int
+    grid: SplineGrid
+    control: Any
+    smoothness: float = field(default=_DEFAULT_SMOOTHNESS, kw_only=True)
+    support: Any = field(default=None, kw_only=True)
+    min_support: float = field(default=_MIN_SUPPORT, kw_only=True)
+    reference: Any = field(default=None, kw_only=True)
+
+    def __post_init__(self) -> None:
+        check_spline_fields(self, self.N_OUT)
+
+    @property
+    def params(self) -> NDArray[np.float64]:
+        """(P,) = control.ravel(), P = N_OUT nx ny (see the module docstring for the order)."""
+        return self.control.ravel().copy()
+
+    def with_params(self, params: ArrayLike):
+        """A model with the same structure (grid, fixed parts, support, reference) and new
+        control values."""
+        p = as_float_array(f"{type(self).__name__}.with_params", "params", params,
+                           (self.N_OUT * self.grid.n_controls,))
+        return self._replace(control=p.reshape(self.grid.ny, self.grid.nx, self.N_OUT))
+
+    def _replace(self, **changes):
+        import dataclasses
+
+        return dataclasses.replace(self, **changes)
+
+    def regularisation(self, *, sparse: bool = False):
+        """Smoothness penalty: weighted second differences of the control values.
+
+        ``residuals = smoothness * D2 @ (params - reference)``: for every second difference
+        of ``D`` (along x on every grid row, then along y on every grid column,
+        :meth:`SplineGrid.second_differences`) its ``N_OUT`` components in turn. The
+        residuals are in the unit of the control values (pixels for :class:`SplineCentral`)
+        and zero when ``control - reference`` is affine in the grid coordinates; appended to
+        pixel residuals (each weighted 1) they act as a Gaussian prior of standard deviation
+        ``sigma_px / smoothness`` on every second difference of the deviation from the
+        reference (the start of ``fit``), so the penalty does not pull a strongly curved lens
+        (a fisheye) towards a stereographic one.
+
+        Returns:
+            residuals: (R,) with R = N_OUT (ny (nx - 2) + nx (ny - 2)).
+            d_residuals_dparams: (R,P), dense (or scipy CSR with ``sparse=True``).
+        """
+        return smoothness_residuals(self.grid, self.params, self.reference, self.smoothness, self.N_OUT, sparse)
+
+
+@dataclass(frozen=True, eq=False)
+class SplineCentral(_SplineModel):
     """Central camera: stereographic direction coordinates warped by a cubic B-spline.
 
     ``pixel = f * q + c + S(q)`` with ``q = (X, Y) / (|P| + Z)`` (see the module docstring).
@@ -271,59 +410,29 @@ class SplineCentral:
     central: ClassVar[bool] = True
     axial: ClassVar[bool] = False
 
-    width: int
-    height: int
-    grid: SplineGrid
-    control: Any
+    N_OUT: ClassVar[int] = 2
+
     fx: float
     fy: float
     cx: float
     cy: float
-    smoothness: float = _DEFAULT_SMOOTHNESS
-    support: Any = None
-    min_support: float = _MIN_SUPPORT
-    reference: Any = None
     _starts: Any = field(init=False, repr=False, default=None)
     _uv: Any = field(init=False, repr=False, default=None)
 
     def __post_init__(self) -> None:
         name = "SplineCentral"
-        for nm in ("width", "height"):
-            object.__setattr__(self, nm, positive_int(name, nm, getattr(self, nm)))
-        if not isinstance(self.grid, SplineGrid):
-            raise TypeError(f"{name}: grid must be a SplineGrid, got {type(self.grid).__name__}")
-        g = self.grid
-        c = as_float_array(name, "control", self.control, (g.ny, g.nx, 2))
-        c.setflags(write=False)
-        object.__setattr__(self, "control", c)
+        super().__post_init__()
         for nm in ("fx", "fy"):
             object.__setattr__(self, nm, check_positive(name, nm, getattr(self, nm)))
         for nm in ("cx", "cy"):
             object.__setattr__(self, nm, finite_number(name, nm, getattr(self, nm)))
-        object.__setattr__(self, "smoothness", check_positive(name, "smoothness", self.smoothness, allow_zero=True))
-        object.__setattr__(self, "min_support", check_positive(name, "min_support", self.min_support, allow_zero=True))
-        for nm, shape in (("support", (g.ny, g.nx)), ("reference", (g.ny, g.nx, 2))):
-            if getattr(self, nm) is not None:
-                a = as_float_array(name, nm, getattr(self, nm), shape)
-                a.setflags(write=False)
-                object.__setattr__(self, nm, a)
 
     # ------------------------------------------------------------ parameters
-
-    @property
-    def params(self) -> NDArray[np.float64]:
-        """(P,) = control.ravel(), P = 2 nx ny (see the module docstring for the order)."""
-        return self.control.ravel().copy()
 
     @property
     def param_names(self) -> tuple[str, ...]:
         """``"u[b,a]"`` / ``"v[b,a]"``: output u or v of control point column a, row b."""
         return tuple(f"{k}[{b},{a}]" for b in range(self.grid.ny) for a in range(self.grid.nx) for k in "uv")
-
-    def with_params(self, params: ArrayLike) -> "SplineCentral":
-        """A model with the same structure (grid, linear part, support, reference) and new control values."""
-        p = as_float_array("SplineCentral.with_params", "params", params, (2 * self.grid.n_controls,))
-        return self._replace(control=p.reshape(self.grid.ny, self.grid.nx, 2))
 
     def with_support(self, pixels: ArrayLike | None, *, min_support: float | None = None) -> "SplineCentral":
         """Record the data support of each control point from observed pixels.
@@ -339,16 +448,7 @@ class SplineCentral:
                              min_support=self.min_support if min_support is None else min_support)
 
     def _support_of(self, q: NDArray) -> NDArray:
-        idx, w, _, _ = self.grid.weights(q)
-        s = np.zeros(self.grid.n_controls)
-        np.add.at(s, idx.ravel(), w.ravel())
-        return s.reshape(self.grid.ny, self.grid.nx)
-
-    def _replace(self, **changes) -> "SplineCentral":
-        kw = {nm: getattr(self, nm) for nm in ("width", "height", "grid", "control", "fx", "fy", "cx", "cy",
-                                               "smoothness", "support", "min_support", "reference")}
-        kw.update(changes)
-        return SplineCentral(**kw)
+        return grid_support(self.grid, q)
 
     # ------------------------------------------------------------ the map q -> pixel
 
@@ -450,11 +550,7 @@ class SplineCentral:
     def _start_table(self):
         """Pixels of a table of q inside the domain, for restarting Newton."""
         if self._starts is None:
-            g = self.grid
-            x_min, x_max, y_min, y_max = g.domain
-            qx = np.linspace(x_min, x_max, (g.nx - 3) * _STARTS_PER_AXIS + 1)
-            qy = np.linspace(y_min, y_max, (g.ny - 3) * _STARTS_PER_AXIS + 1)
-            q = np.stack(np.meshgrid(qx, qy), -1).reshape(-1, 2)
+            q = self.grid.table(_STARTS_PER_AXIS)
             pix, _, J, _, _ = self._warp(q, True)
             keep = self._det(J) > 0
             object.__setattr__(self, "_starts", (q[keep], pix[keep]))
@@ -523,31 +619,6 @@ class SplineCentral:
             s = self.support.ravel()[self.grid.cell_controls(q[valid])]
             valid[np.flatnonzero(valid)] = (s >= self.min_support).all(axis=1)
         return valid[0] if np.ndim(pixels) == 1 else valid
-
-    # ------------------------------------------------------------ smoothness
-
-    def regularisation(self, *, sparse: bool = False):
-        """Smoothness penalty: weighted second differences of the control values.
-
-        ``residuals = smoothness * D2 @ (params - reference)``: for every second difference
-        of ``D`` (along x on every grid row, then along y on every grid column,
-        :meth:`SplineGrid.second_differences`) its u and then its v component. The
-        residuals are in pixels and zero when ``control - reference`` is affine in q;
-        appended to pixel residuals (each weighted 1) they act as a Gaussian prior of
-        standard deviation ``sigma_px / smoothness`` on every second difference of the
-        deviation from the reference (the parametric start of :meth:`fit`), so the penalty
-        does not pull a strongly curved lens (a fisheye) towards a stereographic one.
-
-        Returns:
-            residuals: (R,) with R = 2 (ny (nx - 2) + nx (ny - 2)).
-            d_residuals_dparams: (R,P), dense (or scipy CSR with ``sparse=True``).
-        """
-        from scipy import sparse as sp
-
-        D = self.grid.second_differences()
-        J = sp.kron(D, sp.identity(2), format="csr") * self.smoothness
-        dev = self.params if self.reference is None else self.params - self.reference.ravel()
-        return J @ dev, (J if sparse else J.toarray())
 
     # ------------------------------------------------------------ uncertainty
 
@@ -670,16 +741,9 @@ class SplineCentral:
                 the lens's field of view, which would stretch the grid over them).
         """
         func = "SplineCentral.from_camera"
-        for nm in ("width", "height", "unproject"):
-            if not hasattr(camera, nm):
-                raise TypeError(f"{func}: camera must have width, height and unproject, got {type(camera).__name__}")
+        W, H, q = camera_samples(func, camera, "unproject", step)
         if not getattr(camera, "central", True):
             raise ValueError(f"{func}: camera must be central")
-        step = check_positive(func, "step", step)
-        W, H = int(camera.width), int(camera.height)
-        us = np.unique(np.r_[np.arange(0.0, W - 1, step), W - 1.0])
-        vs = np.unique(np.r_[np.arange(0.0, H - 1, step), H - 1.0])
-        q = np.stack(np.meshgrid(us, vs), -1).reshape(-1, 2)
         if mask is not None:
             m = np.asarray(mask)
             if m.shape != (H, W):
@@ -706,12 +770,8 @@ class SplineCentral:
 
         params = {"fx": self.fx, "fy": self.fy, "cx": self.cx, "cy": self.cy,
                   "smoothness": self.smoothness, "min_support": self.min_support}
-        arrays = {"control": np.asarray(self.control)}
-        for nm in ("support", "reference"):
-            if getattr(self, nm) is not None:
-                arrays[nm] = np.asarray(getattr(self, nm))
         write_camera_file(path, {"model": self.MODEL, "width": self.width, "height": self.height,
-                                 "grid": self.grid.to_dict(), "params": params}, arrays)
+                                 "grid": self.grid.to_dict(), "params": params}, spline_arrays(self))
 
     @classmethod
     def load(cls, path) -> "SplineCentral":
@@ -726,19 +786,10 @@ class SplineCentral:
         header, arrays = read_camera_file(path)
         if header["model"] != cls.MODEL:
             raise ValueError(f"{func}: model must be {cls.MODEL!r}, got {header['model']!r}")
-        g = dict(header.get("grid") or {})
-        if g.pop("type", None) != "spline" or set(g) != {"x0", "y0", "hx", "hy", "nx", "ny"}:
-            raise ValueError(f"{func}: grid must have type 'spline' and the keys x0, y0, hx, hy, nx, ny, "
-                             f"got {sorted(header.get('grid') or {})}")
+        grid = grid_from_header(func, header)
+        check_header_keys(func, header, arrays, {"fx", "fy", "cx", "cy", "smoothness", "min_support"})
         params = header["params"]
-        want = {"fx", "fy", "cx", "cy", "smoothness", "min_support"}
-        if not isinstance(params, dict) or set(params) != want:
-            raise ValueError(f"{func}: params must have the keys {sorted(want)}, got "
-                             f"{sorted(params) if isinstance(params, dict) else type(params).__name__}")
-        if set(arrays) - {"support", "reference"} != {"control"}:
-            raise ValueError(f"{func}: arrays must be 'control' and optionally 'support', 'reference', "
-                             f"got {sorted(arrays)}")
-        return cls(header["width"], header["height"], SplineGrid(**g), arrays["control"],
+        return cls(header["width"], header["height"], grid, arrays["control"],
                    params["fx"], params["fy"], params["cx"], params["cy"], smoothness=params["smoothness"],
                    support=arrays.get("support"), min_support=params["min_support"],
                    reference=arrays.get("reference"))

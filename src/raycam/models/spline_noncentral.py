@@ -1,0 +1,296 @@
+"""Continuous generic non-central camera: a cubic B-spline field of lines over the image.
+
+:class:`SplineNoncentral` gives every pixel ``p = (u, v)`` a line through the point ``x(p)``
+with direction ``h(p) / |h(p)|``, where ``[h, x] = S(p)`` is a tensor-product uniform cubic
+B-spline with six outputs over the pixel coordinates (the :class:`~raycam.models.spline.SplineGrid`
+is in pixels here, not in the stereographic plane). ``params`` = ``control.ravel()`` with
+``control (ny, nx, 6)``: parameter ``6 (b nx + a) + k`` is output k (h_x, h_y, h_z, x_x, x_y,
+x_z) of control (a, b).
+
+Gauge: the scale of ``h`` and the position of ``x`` along its line do not change the line;
+:meth:`rays` returns unit directions and, as origin, the foot of the perpendicular from the
+frame origin, and :meth:`regularisation` (second differences of ``control - reference``)
+ties the free directions to the fitted reference. Lines are half-rays: a point projects only
+in front of ``x`` along the direction.
+
+``project`` solves for the pixel whose line passes through the point by Gauss-Newton on the
+point's offset from the line, started from the nearest line of a table; its Jacobians follow
+from the implicit function theorem at the solution (exact where the point is on the line).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .._validate import as_float_array, check_positive
+from ..geometry.rays import Rays
+from ._checks import positive_int
+from .spline import (_DEFAULT_SMOOTHNESS, _FIT_SMOOTHNESS, _MIN_SUPPORT, SplineGrid, _nan_where, _SplineModel,
+                     camera_samples, check_header_keys, grid_from_header, grid_support, spline_arrays)
+
+__all__ = ["SplineNoncentral"]
+
+_GN_ITERS = 40
+_TABLE_STEP = 4  # table lines per knot interval and axis, to start the projection
+
+
+def _perp(d: NDArray) -> NDArray:
+    """(N,3,3) projectors I - d d^T."""
+    return np.eye(3)[None] - d[:, :, None] * d[:, None, :]
+
+
+@dataclass(frozen=True, eq=False)
+class SplineNoncentral(_SplineModel):
+    """Non-central camera: a B-spline field of lines over the image (see the module docstring).
+
+    Args:
+        width, height: image size in pixels.
+        grid: :class:`SplineGrid` over pixel coordinates (u, v).
+        control: (ny, nx, 6) control values ``[h, x]`` (direction, point).
+        smoothness: weight of :meth:`regularisation`.
+        support, min_support: data support per control point and the threshold of
+            :meth:`in_domain` (as :class:`~raycam.models.SplineCentral`).
+        reference: (ny, nx, 6) or None: the controls the smoothness is measured from.
+
+    Construct with :meth:`fit` or :meth:`from_camera`.
+    """
+
+    MODEL: ClassVar[str] = "spline-noncentral"
+    central: ClassVar[bool] = False
+    axial: ClassVar[bool] = False
+
+    N_OUT: ClassVar[int] = 6
+
+    _table: Any = field(init=False, repr=False, default=None)
+
+    # ------------------------------------------------------------ parameters
+
+    @property
+    def param_names(self) -> tuple[str, ...]:
+        keys = ("hx", "hy", "hz", "x", "y", "z")
+        return tuple(f"{k}[{b},{a}]" for b in range(self.grid.ny) for a in range(self.grid.nx) for k in keys)
+
+    def with_support(self, pixels: ArrayLike | None) -> "SplineNoncentral":
+        """Record the support of each control point from observed pixels (None forgets it)."""
+        if pixels is None:
+            return self._replace(support=None)
+        p = as_float_array("SplineNoncentral.with_support", "pixels", pixels, (None, 2))
+        return self._replace(support=grid_support(self.grid, p[self.grid.weights(p)[3]]))
+
+    # ------------------------------------------------------------ lines
+
+    def _lines(self, p: NDArray, jac: bool):
+        """h (N,3), x (N,3), dh_dp, dx_dp (N,3,2) or None, inside (N,), indices, weights."""
+        idx, w, dw, inside = self.grid.weights(p, jac)
+        C = self.control.reshape(-1, 6)[idx]  # (N,16,6)
+        vals = np.einsum("nj,njk->nk", w, C)
+        if not jac:
+            return vals[:, :3], vals[:, 3:], None, None, inside, idx, w
+        J = np.einsum("njk,njl->nkl", C, dw)
+        return vals[:, :3], vals[:, 3:], J[:, :3], J[:, 3:], inside, idx, w
+
+    def rays(self, pixels: ArrayLike) -> tuple[Rays, NDArray[np.bool_]]:
+        """Rays of pixels: unit directions, origins the foot of the perpendicular from the frame
+        origin; NaN rows where not ``valid`` (outside the grid's domain or a zero direction)."""
+        q = as_float_array("SplineNoncentral.rays", "pixels", pixels, [(None, 2), (2,)])
+        h, x, _, _, valid, _, _ = self._lines(np.atleast_2d(q), False)
+        n = np.linalg.norm(h, axis=1)
+        valid &= n > 0
+        d = h / np.where(valid, n, 1.0)[:, None]
+        o = x - np.sum(x * d, axis=1, keepdims=True) * d
+        _nan_where(valid, d, o)
+        r = Rays.__new__(Rays)
+        r.origins, r.directions = o, d
+        return r, (valid[0] if q.ndim == 1 else valid)
+
+    def in_domain(self, pixels: ArrayLike) -> NDArray[np.bool_]:
+        """Inside the grid's domain and the 4 inner controls of the cell supported."""
+        q = np.atleast_2d(as_float_array("SplineNoncentral.in_domain", "pixels", pixels, [(None, 2), (2,)]))
+        valid = self.grid.weights(q)[3]
+        if self.support is not None and valid.any():
+            s = self.support.ravel()[self.grid.cell_controls(q[valid])]
+            valid[np.flatnonzero(valid)] = (s >= self.min_support).all(axis=1)
+        return valid[0] if np.ndim(pixels) == 1 else valid
+
+    # ------------------------------------------------------------ projection
+
+    def _residual(self, X: NDArray, p: NDArray, jac: bool):
+        """Offset r (N,3) of X from the line of p, and what its derivatives need."""
+        h, x, dh, dx, inside, idx, w = self._lines(p, jac)
+        n = np.maximum(np.linalg.norm(h, axis=1), 1e-300)
+        d = h / n[:, None]
+        v = X - x
+        a = np.sum(v * d, axis=1)
+        r = v - a[:, None] * d
+        if not jac:
+            return r, a, inside
+        Pd = _perp(d)
+        # dr = (I - d d^T) dv - (d v^T + a I) dd,  dd = (I - d d^T) dh / |h|,  dv = -dx
+        M = -(d[:, :, None] * v[:, None, :] + a[:, None, None] * np.eye(3)) @ Pd / n[:, None, None]
+        Jp = -Pd @ dx + M @ dh  # dr/dp (N,3,2)
+        return r, a, inside, Jp, Pd, M, idx, w
+
+    def _start(self, X: NDArray) -> NDArray:
+        """(N,2) the supported table pixel whose line passes nearest each point (in front of it)."""
+        if self._table is None:
+            tp = self.grid.table(_TABLE_STEP)
+            rays, ok = self.rays(tp)
+            ok &= self.in_domain(tp)  # no start on lines the data did not support
+            object.__setattr__(self, "_table", (tp[ok], rays.origins[ok], rays.directions[ok]))
+        tp, to, td = self._table
+        best = np.zeros(len(X), dtype=np.int64)
+        for s in range(0, len(X), 256):
+            v = X[s:s + 256, None, :] - to[None]
+            a = np.sum(v * td[None], axis=2)
+            dist = np.linalg.norm(v - a[:, :, None] * td[None], axis=2) + np.where(a > 0, 0.0, np.inf)
+            best[s:s + 256] = np.argmin(dist, axis=1)
+        return tp[best].copy()
+
+    def _solve(self, X: NDArray):
+        """Gauss-Newton with backtracking on |r(p)|. Returns p (N,2), converged (N,)."""
+        p = self._start(X)
+        tol = 1e-13 * (1.0 + np.linalg.norm(X, axis=1))
+        done = np.zeros(len(X), dtype=bool)
+        active = np.arange(len(X))
+        for _ in range(_GN_ITERS):
+            if not active.size:
+                break
+            r, _, _, Jp, *_ = self._residual(X[active], p[active], True)
+            err = np.linalg.norm(r, axis=1)
+            fin = err <= tol[active]
+            done[active[fin]] = True
+            keep = ~fin
+            active, r, Jp, err = active[keep], r[keep], Jp[keep], err[keep]
+            JtJ = np.swapaxes(Jp, 1, 2) @ Jp
+            ok = np.abs(np.linalg.det(JtJ)) > 1e-300
+            step = np.zeros((len(active), 2))
+            step[ok] = np.linalg.solve(JtJ[ok], (np.swapaxes(Jp, 1, 2) @ r[:, :, None])[ok])[:, :, 0]
+            alpha = np.ones(len(active))
+            for _ in range(30):
+                pn = p[active] - alpha[:, None] * step
+                grew = np.linalg.norm(self._residual(X[active], pn, False)[0], axis=1) > err
+                if not grew.any():
+                    break
+                alpha[grew] *= 0.5
+            p[active] = pn
+            active = active[ok & (np.linalg.norm(alpha[:, None] * step, axis=1) > 0)]
+        left = np.flatnonzero(~done)
+        if left.size:
+            done[left] = np.linalg.norm(self._residual(X[left], p[left], False)[0], axis=1) <= tol[left]
+        return p, done
+
+    def project(self, points_cam: ArrayLike, *, return_jacobian: bool = False):
+        """Pixels whose lines pass through the points.
+
+        Returns:
+            pixels: (N,2), NaN where not ``valid``.
+            valid: (N,) bool: converged onto a line (offset below 1e-13 relative), the point in
+                front of the line's point, inside the grid's domain, the solution regular.
+            dpixel_dpoint: (N,2,3), dpixel_dparams: (N,2,P): only with ``return_jacobian``.
+        """
+        P = as_float_array("SplineNoncentral.project", "points_cam", points_cam, [(None, 3), (3,)])
+        X = np.atleast_2d(P)
+        p, valid = self._solve(X)
+        r, a, inside, Jp, Pd, M, idx, w = self._residual(X, p, True)
+        JtJ = np.swapaxes(Jp, 1, 2) @ Jp
+        det = np.linalg.det(JtJ)
+        valid &= inside & (a > 0) & (det > 1e-12 * np.einsum("nii->n", JtJ) ** 2)
+        out = [p, valid]
+        if return_jacobian:
+            G = np.zeros((len(X), 2, 3))  # -(J^T J)^-1 J^T
+            G[valid] = -np.linalg.solve(JtJ[valid], np.swapaxes(Jp[valid], 1, 2))
+            dp = G @ Pd  # dr/dX = I - d d^T
+            A = np.concatenate([G @ M, -G @ Pd], axis=2)  # (N,2,6): per unit weight of a control
+            dk = np.zeros((len(X), 2, 6 * self.grid.n_controls))
+            rows = np.flatnonzero(valid)
+            for j in range(16):
+                cols = 6 * idx[rows, j][:, None] + np.arange(6)
+                dk[rows[:, None, None], np.arange(2)[None, :, None], cols[:, None, :]] += \
+                    w[rows, j][:, None, None] * A[rows]
+            out += [dp, dk]
+        _nan_where(valid, *out[:1], *out[2:])
+        return tuple(o[0] for o in out) if P.ndim == 1 else tuple(out)
+
+    # ------------------------------------------------------------ fitting
+
+    @classmethod
+    def fit(cls, pixels: ArrayLike, rays: Rays, width: int, height: int, *, grid: SplineGrid | int | None = None,
+            fit_smoothness: float = _FIT_SMOOTHNESS, smoothness: float = _DEFAULT_SMOOTHNESS,
+            min_support: float = _MIN_SUPPORT) -> "SplineNoncentral":
+        """Linear least-squares B-spline through pixel / ray pairs.
+
+        The targets are the unit directions and the feet of the perpendiculars from the frame
+        origin (fixing the gauge); one sparse solve as :meth:`SplineCentral.fit`. ``grid``: a
+        :class:`SplineGrid` over pixels, or a knot count along the longer image side (default
+        8) for a grid covering the image with half a spacing of margin.
+        """
+        from scipy import sparse as sp
+        from scipy.sparse.linalg import spsolve
+
+        func = "SplineNoncentral.fit"
+        q = as_float_array(func, "pixels", pixels, (None, 2), min_rows=3)
+        if not isinstance(rays, Rays) or len(rays) != len(q):
+            raise ValueError(f"{func}: rays must be Rays with one ray per pixel ({len(q)})")
+        fs = check_positive(func, "fit_smoothness", fit_smoothness)
+        if not isinstance(grid, SplineGrid):
+            count = 8 if grid is None else positive_int(func, "grid", grid)
+            h = (max(width, height) - 1.0) / count
+            n_int = np.ceil(np.array([width - 1.0, height - 1.0]) / h + 1.0 - 1e-9).astype(int)
+            start = 0.5 * np.array([width - 1.0, height - 1.0]) - 0.5 * n_int * h
+            grid = SplineGrid(float(start[0]), float(start[1]), h, h, int(n_int[0]) + 3, int(n_int[1]) + 3)
+        d = rays.directions
+        o = rays.origins - np.sum(rays.origins * d, axis=1, keepdims=True) * d
+        idx, w, _, inside = grid.weights(q)
+        if not inside.all():
+            raise ValueError(f"{func}: grid must cover the pixels, got {int((~inside).sum())} outside its domain")
+        W = sp.csr_matrix((w.ravel(), (np.repeat(np.arange(len(q)), 16), idx.ravel())), shape=(len(q), grid.n_controls))
+        D = grid.second_differences()
+        N = (W.T @ W + fs * fs * (D.T @ D)).tocsc()
+        target = np.c_[d, o]
+        control = np.stack([spsolve(N, W.T @ target[:, k]) for k in range(6)], axis=1).reshape(grid.ny, grid.nx, 6)
+        return cls(width, height, grid, control, smoothness=smoothness, support=grid_support(grid, q),
+                   min_support=min_support, reference=control)
+
+    @classmethod
+    def from_camera(cls, camera, grid: SplineGrid | int | None = None, *, step: float = 4.0,
+                    **fit_options) -> "SplineNoncentral":
+        """Fit to any camera's ``rays(pixels)`` sampled every ``step`` pixels (valid ones)."""
+        func = "SplineNoncentral.from_camera"
+        Wd, Ht, q = camera_samples(func, camera, "rays", step)
+        rays, ok = camera.rays(q)
+        if ok.sum() < 16:
+            raise ValueError(f"{func}: camera gives only {int(ok.sum())} valid rays of the sampled pixels, need 16")
+        return cls.fit(q[ok], rays[np.flatnonzero(ok)], Wd, Ht, grid=grid, **fit_options)
+
+    # ------------------------------------------------------------ persistence
+
+    def save(self, path) -> None:
+        """Camera file with model ``"spline-noncentral"``; exact round trip through :meth:`load`."""
+        from ..io.camera_file import write_camera_file
+
+        write_camera_file(path, {"model": self.MODEL, "width": self.width, "height": self.height,
+                                 "grid": self.grid.to_dict(),
+                                 "params": {"smoothness": self.smoothness, "min_support": self.min_support}},
+                          spline_arrays(self))
+
+    @classmethod
+    def load(cls, path) -> "SplineNoncentral":
+        from ..io.camera_file import read_camera_file
+
+        func = "SplineNoncentral.load"
+        header, arrays = read_camera_file(path)
+        if header["model"] != cls.MODEL:
+            raise ValueError(f"{func}: model must be {cls.MODEL!r}, got {header['model']!r}")
+        grid = grid_from_header(func, header)
+        check_header_keys(func, header, arrays, {"smoothness", "min_support"})
+        return cls(header["width"], header["height"], grid, arrays["control"], smoothness=header["params"]["smoothness"],
+                   support=arrays.get("support"), min_support=header["params"]["min_support"],
+                   reference=arrays.get("reference"))
+
+    def __repr__(self) -> str:
+        g = self.grid
+        return f"SplineNoncentral({self.width}x{self.height}, grid {g.nx}x{g.ny} spacing {g.hx:.4g} px)"
