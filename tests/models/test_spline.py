@@ -1,4 +1,4 @@
-"""SplineCentral and SplineNoncentral: Jacobians, round trips, fits, files, uncertainty, a small BA."""
+"""SplineCentral, SplineNoncentral, SplineAxial: Jacobians, round trips, fits, files, uncertainty, a BA."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from raycam.models import (KannalaBrandt, PinholeBrown, SplineCentral, SplineGrid, SplineNoncentral, UnifiedOmni,
-                           load_camera)
+from raycam.models import (KannalaBrandt, PinholeBrown, SplineAxial, SplineCentral, SplineGrid, SplineNoncentral,
+                           UnifiedOmni, load_camera)
 from raycam.models.spline import stereographic, stereographic_inverse
 
 W, H = 640, 480
@@ -566,22 +566,7 @@ class TestSplineNoncentral:
     def test_project_round_trip_and_jacobians(self, noncentral, rng):
         _, cam = noncentral
         q, rays = self._seen(noncentral, rng, 60)
-        X = rays.points_at(rng.uniform(0.5, 5.0, len(q)))
-        px, valid, dp, dk = cam.project(X, return_jacobian=True)
-        assert valid.all() and np.abs(px - q).max() < 1e-9
-        assert dp.shape == (len(q), 2, 3) and dk.shape == (len(q), 2, len(cam.params))
-        for j in range(3):
-            e = np.zeros(3)
-            e[j] = 1e-6
-            np.testing.assert_allclose(dp[:, :, j], (cam.project(X + e)[0] - cam.project(X - e)[0]) / 2e-6,
-                                       rtol=1e-5, atol=1e-3)
-        p0 = cam.params
-        for c in np.flatnonzero(np.abs(dk).sum((0, 1)) > 0)[::7][:25]:
-            pp, pm = p0.copy(), p0.copy()
-            pp[c] += 1e-6
-            pm[c] -= 1e-6
-            fd = (cam.with_params(pp).project(X)[0] - cam.with_params(pm).project(X)[0]) / 2e-6
-            np.testing.assert_allclose(dk[:, :, c], fd, rtol=1e-5, atol=1e-3, err_msg=cam.param_names[c])
+        _check_line_projection(cam, q, rays.points_at(rng.uniform(0.5, 5.0, len(q))))
 
     def test_project_invalid(self, noncentral):
         _, cam = noncentral
@@ -616,6 +601,76 @@ class TestSplineNoncentral:
             SplineNoncentral.from_camera(KB)
 
 
+def _check_line_projection(cam, q, X):
+    """Points on the lines of pixels q project back to q; both Jacobians match finite differences."""
+    px, valid, dp, dk = cam.project(X, return_jacobian=True)
+    assert valid.all() and np.abs(px - q).max() < 1e-9
+    assert dp.shape == (len(q), 2, 3) and dk.shape == (len(q), 2, len(cam.params))
+    for j in range(3):
+        e = np.zeros(3)
+        e[j] = 1e-6
+        np.testing.assert_allclose(dp[:, :, j], (cam.project(X + e)[0] - cam.project(X - e)[0]) / 2e-6,
+                                   rtol=1e-5, atol=1e-3)
+    p0 = cam.params
+    for c in np.flatnonzero(np.abs(dk).sum((0, 1)) > 0)[::6][:25]:
+        pp, pm = p0.copy(), p0.copy()
+        pp[c] += 1e-6
+        pm[c] -= 1e-6
+        fd = (cam.with_params(pp).project(X)[0] - cam.with_params(pm).project(X)[0]) / 2e-6
+        np.testing.assert_allclose(dk[:, :, c], fd, rtol=1e-5, atol=1e-3, err_msg=cam.param_names[c])
+
+
 def _save_kb(tmp_path):
     KB.save(tmp_path / "kb.json")
     return tmp_path / "kb.json"
+
+
+@pytest.fixture(scope="module")
+def axial():
+    from raycam.sim.registry import spherical_mirror
+
+    dev = spherical_mirror(240, 240)  # a pinhole on the axis (z) of a mirror sphere
+    return dev, SplineAxial.from_camera(dev, [0.0, 0.0, 0.0], [0.0, 0.0, 1.0], grid=8)
+
+
+class TestSplineAxial:
+    def _seen(self, axial, rng, n=200):
+        """Pixels within 0.6 of the mirror's image radius (the rim is grazing and singular)."""
+        dev, cam = axial
+        r, t = rng.uniform(0, 0.6 * 117.5, n), rng.uniform(0, 2 * np.pi, n)
+        q = np.c_[119.5 + r * np.cos(t), 119.5 + r * np.sin(t)]
+        rays, ok = cam.rays(q)
+        assert ok.all() and cam.in_domain(q).all() and dev.rays(q)[1].all()
+        return q, rays
+
+    def test_fit_recovers_the_device(self, axial, rng):
+        dev, cam = axial
+        q, rays = self._seen(axial, rng)
+        truth, _ = dev.rays(q)
+        assert SplineAxial.axial and not SplineAxial.central
+        np.testing.assert_array_equal(rays.origins[:, :2], 0.0)  # on the axis by construction
+        cos = np.clip(np.sum(truth.directions * rays.directions, axis=1), -1, 1)
+        assert np.arccos(cos).max() < 4e-3  # measured 1.8e-3 rad at 8 knot intervals
+        assert truth.distance_to_points(rays.origins).max() < 1.5e-3  # m; measured 5.7e-4
+
+    def test_project_round_trip_and_jacobians(self, axial, rng):
+        _, cam = axial
+        q, rays = self._seen(axial, rng, 40)
+        # beyond the mirror, where the lines do not cross
+        _check_line_projection(cam, q, rays.points_at(rng.uniform(1.0, 10.0, len(q))))
+        assert cam.project(np.zeros((1, 3)) + [0, 0, 5.0], return_jacobian=True)[3].shape[2] == 4 * cam.grid.n_controls
+
+    def test_files_and_exceptions(self, axial, tmp_path):
+        _, cam = axial
+        cam.save(tmp_path / "ax.json")
+        back = load_camera(tmp_path / "ax.json")
+        assert isinstance(back, SplineAxial) and repr(back) == repr(cam)
+        np.testing.assert_array_equal(back.params, cam.params)
+        np.testing.assert_array_equal(back.axis_direction, cam.axis_direction)
+        with pytest.raises(ValueError, match="SplineAxial: axis_direction must be non-zero"):
+            SplineAxial(cam.width, cam.height, cam.grid, cam.control, [0, 0, 0], [0, 0, 0])
+        from raycam.geometry import Rays
+
+        with pytest.raises(ValueError, match="SplineAxial.fit: a ray is parallel to the axis"):
+            SplineAxial.fit(np.c_[np.arange(5.0) * 10, np.zeros(5)], Rays(np.zeros((5, 3)), np.tile([0, 0, 1.0], (5, 1))),
+                            240, 240, [0, 0, 0], [0, 0, 1.0])

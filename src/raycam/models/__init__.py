@@ -3,7 +3,7 @@
 from .generic import KINDS, GenericCamera, PixelGrid
 from .parametric import PARAMETRIC_MODELS, KannalaBrandt, PinholeBrown, UnifiedOmni
 from .spline import SplineCentral, SplineGrid
-from .spline_noncentral import SplineNoncentral
+from .spline_noncentral import SplineAxial, SplineNoncentral
 
 
 def load_camera(path):
@@ -17,7 +17,7 @@ def load_camera(path):
     model = read_camera_file(path)[0]["model"]
     if isinstance(model, str) and model.startswith("generic-"):
         return GenericCamera.load(path)
-    splines = {cls.MODEL: cls for cls in (SplineCentral, SplineNoncentral)}
+    splines = {cls.MODEL: cls for cls in (SplineCentral, SplineNoncentral, SplineAxial)}
     if model in splines:
         return splines[model].load(path)
     if model not in PARAMETRIC_MODELS:
@@ -27,4 +27,4 @@ def load_camera(path):
 
 
 __all__ = ["GenericCamera", "KINDS", "KannalaBrandt", "PARAMETRIC_MODELS", "PinholeBrown", "PixelGrid",
-           "SplineCentral", "SplineGrid", "SplineNoncentral", "UnifiedOmni", "load_camera"]
+           "SplineAxial", "SplineCentral", "SplineGrid", "SplineNoncentral", "UnifiedOmni", "load_camera"]

@@ -32,7 +32,7 @@ from ._checks import positive_int
 from .spline import (_DEFAULT_SMOOTHNESS, _FIT_SMOOTHNESS, _MIN_SUPPORT, SplineGrid, _nan_where, _SplineModel,
                      camera_samples, check_header_keys, grid_from_header, grid_support, spline_arrays)
 
-__all__ = ["SplineNoncentral"]
+__all__ = ["SplineAxial", "SplineNoncentral"]
 
 _GN_ITERS = 40
 _TABLE_STEP = 4  # table lines per knot interval and axis, to start the projection
@@ -83,15 +83,30 @@ class SplineNoncentral(_SplineModel):
 
     # ------------------------------------------------------------ lines
 
+    def _x_basis(self) -> tuple[NDArray, NDArray]:
+        """x = x0 + outputs[3:] @ B: here x0 = 0 and B = I (the point is free)."""
+        return np.zeros(3), np.eye(3)
+
+    def _origins(self, x: NDArray, d: NDArray) -> NDArray:
+        """The origins :meth:`rays` returns: the feet of the perpendiculars from the frame origin."""
+        return x - np.sum(x * d, axis=1, keepdims=True) * d
+
+    @staticmethod
+    def _fit_targets(d: NDArray, o: NDArray) -> NDArray:
+        """(N, N_OUT) what the controls are fitted to: unit directions and feet ``o``."""
+        return np.c_[d, o]
+
     def _lines(self, p: NDArray, jac: bool):
         """h (N,3), x (N,3), dh_dp, dx_dp (N,3,2) or None, inside (N,), indices, weights."""
         idx, w, dw, inside = self.grid.weights(p, jac)
-        C = self.control.reshape(-1, 6)[idx]  # (N,16,6)
+        C = self.control.reshape(-1, self.N_OUT)[idx]  # (N,16,N_OUT)
         vals = np.einsum("nj,njk->nk", w, C)
+        x0, B = self._x_basis()
+        x = x0 + vals[:, 3:] @ B
         if not jac:
-            return vals[:, :3], vals[:, 3:], None, None, inside, idx, w
+            return vals[:, :3], x, None, None, inside, idx, w
         J = np.einsum("njk,njl->nkl", C, dw)
-        return vals[:, :3], vals[:, 3:], J[:, :3], J[:, 3:], inside, idx, w
+        return vals[:, :3], x, J[:, :3], np.einsum("kc,nkl->ncl", B, J[:, 3:]), inside, idx, w
 
     def rays(self, pixels: ArrayLike) -> tuple[Rays, NDArray[np.bool_]]:
         """Rays of pixels: unit directions, origins the foot of the perpendicular from the frame
@@ -101,7 +116,7 @@ class SplineNoncentral(_SplineModel):
         n = np.linalg.norm(h, axis=1)
         valid &= n > 0
         d = h / np.where(valid, n, 1.0)[:, None]
-        o = x - np.sum(x * d, axis=1, keepdims=True) * d
+        o = self._origins(x, d)
         _nan_where(valid, d, o)
         r = Rays.__new__(Rays)
         r.origins, r.directions = o, d
@@ -139,7 +154,8 @@ class SplineNoncentral(_SplineModel):
         if self._table is None:
             tp = self.grid.table(_TABLE_STEP)
             rays, ok = self.rays(tp)
-            ok &= self.in_domain(tp)  # no start on lines the data did not support
+            if self.support is not None:  # start only on lines all 16 of whose controls the data supported
+                ok &= (self.support.ravel()[self.grid.weights(tp)[0]] >= self.min_support).all(axis=1)
             object.__setattr__(self, "_table", (tp[ok], rays.origins[ok], rays.directions[ok]))
         tp, to, td = self._table
         best = np.zeros(len(X), dtype=np.int64)
@@ -189,7 +205,7 @@ class SplineNoncentral(_SplineModel):
         Returns:
             pixels: (N,2), NaN where not ``valid``.
             valid: (N,) bool: converged onto a line (offset below 1e-13 relative), the point in
-                front of the line's point, inside the grid's domain, the solution regular.
+                front of the line's point, the pixel :meth:`in_domain`, the solution regular.
             dpixel_dpoint: (N,2,3), dpixel_dparams: (N,2,P): only with ``return_jacobian``.
         """
         P = as_float_array("SplineNoncentral.project", "points_cam", points_cam, [(None, 3), (3,)])
@@ -199,16 +215,20 @@ class SplineNoncentral(_SplineModel):
         JtJ = np.swapaxes(Jp, 1, 2) @ Jp
         det = np.linalg.det(JtJ)
         valid &= inside & (a > 0) & (det > 1e-12 * np.einsum("nii->n", JtJ) ** 2)
+        if self.support is not None and valid.any():  # a line the data did not support
+            valid[valid] = self.in_domain(p[valid])
         out = [p, valid]
         if return_jacobian:
             G = np.zeros((len(X), 2, 3))  # -(J^T J)^-1 J^T
             G[valid] = -np.linalg.solve(JtJ[valid], np.swapaxes(Jp[valid], 1, 2))
             dp = G @ Pd  # dr/dX = I - d d^T
-            A = np.concatenate([G @ M, -G @ Pd], axis=2)  # (N,2,6): per unit weight of a control
-            dk = np.zeros((len(X), 2, 6 * self.grid.n_controls))
+            B = self._x_basis()[1]
+            A = np.concatenate([G @ M, -(G @ Pd) @ B.T], axis=2)  # (N,2,N_OUT): per unit weight
+            k = self.N_OUT
+            dk = np.zeros((len(X), 2, k * self.grid.n_controls))
             rows = np.flatnonzero(valid)
             for j in range(16):
-                cols = 6 * idx[rows, j][:, None] + np.arange(6)
+                cols = k * idx[rows, j][:, None] + np.arange(k)
                 dk[rows[:, None, None], np.arange(2)[None, :, None], cols[:, None, :]] += \
                     w[rows, j][:, None, None] * A[rows]
             out += [dp, dk]
@@ -218,20 +238,22 @@ class SplineNoncentral(_SplineModel):
     # ------------------------------------------------------------ fitting
 
     @classmethod
-    def fit(cls, pixels: ArrayLike, rays: Rays, width: int, height: int, *, grid: SplineGrid | int | None = None,
+    def fit(cls, pixels: ArrayLike, rays: Rays, width: int, height: int, *structure,
+            grid: SplineGrid | int | None = None,
             fit_smoothness: float = _FIT_SMOOTHNESS, smoothness: float = _DEFAULT_SMOOTHNESS,
             min_support: float = _MIN_SUPPORT) -> "SplineNoncentral":
         """Linear least-squares B-spline through pixel / ray pairs.
 
         The targets are the unit directions and the feet of the perpendiculars from the frame
-        origin (fixing the gauge); one sparse solve as :meth:`SplineCentral.fit`. ``grid``: a
+        origin (fixing the gauge; :class:`SplineAxial`: directions and positions on its axis,
+        given as ``structure``); one sparse solve as :meth:`SplineCentral.fit`. ``grid``: a
         :class:`SplineGrid` over pixels, or a knot count along the longer image side (default
         8) for a grid covering the image with half a spacing of margin.
         """
         from scipy import sparse as sp
         from scipy.sparse.linalg import spsolve
 
-        func = "SplineNoncentral.fit"
+        func = f"{cls.__name__}.fit"
         q = as_float_array(func, "pixels", pixels, (None, 2), min_rows=3)
         if not isinstance(rays, Rays) or len(rays) != len(q):
             raise ValueError(f"{func}: rays must be Rays with one ray per pixel ({len(q)})")
@@ -250,21 +272,22 @@ class SplineNoncentral(_SplineModel):
         W = sp.csr_matrix((w.ravel(), (np.repeat(np.arange(len(q)), 16), idx.ravel())), shape=(len(q), grid.n_controls))
         D = grid.second_differences()
         N = (W.T @ W + fs * fs * (D.T @ D)).tocsc()
-        target = np.c_[d, o]
-        control = np.stack([spsolve(N, W.T @ target[:, k]) for k in range(6)], axis=1).reshape(grid.ny, grid.nx, 6)
-        return cls(width, height, grid, control, smoothness=smoothness, support=grid_support(grid, q),
+        target = cls._fit_targets(d, o, *structure)
+        control = np.stack([spsolve(N, W.T @ t) for t in target.T], axis=1).reshape(grid.ny, grid.nx, -1)
+        return cls(width, height, grid, control, *structure, smoothness=smoothness, support=grid_support(grid, q),
                    min_support=min_support, reference=control)
 
     @classmethod
-    def from_camera(cls, camera, grid: SplineGrid | int | None = None, *, step: float = 4.0,
+    def from_camera(cls, camera, *structure, grid: SplineGrid | int | None = None, step: float = 4.0,
                     **fit_options) -> "SplineNoncentral":
-        """Fit to any camera's ``rays(pixels)`` sampled every ``step`` pixels (valid ones)."""
-        func = "SplineNoncentral.from_camera"
+        """Fit to any camera's ``rays(pixels)`` sampled every ``step`` pixels (valid ones);
+        ``structure``: as :meth:`fit`."""
+        func = f"{cls.__name__}.from_camera"
         Wd, Ht, q = camera_samples(func, camera, "rays", step)
         rays, ok = camera.rays(q)
         if ok.sum() < 16:
             raise ValueError(f"{func}: camera gives only {int(ok.sum())} valid rays of the sampled pixels, need 16")
-        return cls.fit(q[ok], rays[np.flatnonzero(ok)], Wd, Ht, grid=grid, **fit_options)
+        return cls.fit(q[ok], rays[np.flatnonzero(ok)], Wd, Ht, *structure, grid=grid, **fit_options)
 
     # ------------------------------------------------------------ persistence
 
@@ -274,23 +297,91 @@ class SplineNoncentral(_SplineModel):
 
         write_camera_file(path, {"model": self.MODEL, "width": self.width, "height": self.height,
                                  "grid": self.grid.to_dict(),
-                                 "params": {"smoothness": self.smoothness, "min_support": self.min_support}},
-                          spline_arrays(self))
+                                 "params": self._header_params()}, spline_arrays(self))
+
+    def _header_params(self) -> dict:
+        return {"smoothness": self.smoothness, "min_support": self.min_support}
 
     @classmethod
     def load(cls, path) -> "SplineNoncentral":
         from ..io.camera_file import read_camera_file
 
-        func = "SplineNoncentral.load"
+        func = f"{cls.__name__}.load"
         header, arrays = read_camera_file(path)
         if header["model"] != cls.MODEL:
             raise ValueError(f"{func}: model must be {cls.MODEL!r}, got {header['model']!r}")
         grid = grid_from_header(func, header)
-        check_header_keys(func, header, arrays, {"smoothness", "min_support"})
-        return cls(header["width"], header["height"], grid, arrays["control"], smoothness=header["params"]["smoothness"],
+        extra = ("axis_point", "axis_direction") if cls.axial else ()
+        check_header_keys(func, header, arrays, {"smoothness", "min_support", *extra})
+        structure = [header["params"][k] for k in extra]
+        return cls(header["width"], header["height"], grid, arrays["control"], *structure,
+                   smoothness=header["params"]["smoothness"],
                    support=arrays.get("support"), min_support=header["params"]["min_support"],
                    reference=arrays.get("reference"))
 
     def __repr__(self) -> str:
         g = self.grid
-        return f"SplineNoncentral({self.width}x{self.height}, grid {g.nx}x{g.ny} spacing {g.hx:.4g} px)"
+        return f"{type(self).__name__}({self.width}x{self.height}, grid {g.nx}x{g.ny} spacing {g.hx:.4g} px)"
+
+
+@dataclass(frozen=True, eq=False, repr=False)
+class SplineAxial(SplineNoncentral):
+    """Axial camera: every pixel's line meets a fixed axis ``axis_point + s axis_direction``.
+
+    The spline has four outputs per control, ``[h, s]``: the direction and the position of the
+    line's point on the axis, so the axial constraint holds by construction. :meth:`rays`
+    returns the points on the axis as origins. ``params`` = ``control.ravel()`` with
+    ``control (ny, nx, 4)``; parameter ``4 (b nx + a) + k``, k over ``hx, hy, hz, s``.
+
+    Args:
+        width, height, grid, control: as :class:`SplineNoncentral` (control (ny, nx, 4)).
+        axis_point: (3,) a point of the axis.
+        axis_direction: (3,) its direction (normalised on construction).
+
+    Construct with ``SplineAxial.fit(pixels, rays, width, height, axis_point, axis_direction)``
+    or ``SplineAxial.from_camera(camera, axis_point, axis_direction)``.
+    """
+
+    MODEL: ClassVar[str] = "spline-axial"
+    axial: ClassVar[bool] = True
+    N_OUT: ClassVar[int] = 4
+
+    axis_point: Any
+    axis_direction: Any
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        a0 = as_float_array("SplineAxial", "axis_point", self.axis_point, (3,))
+        a = as_float_array("SplineAxial", "axis_direction", self.axis_direction, (3,))
+        if not np.linalg.norm(a) > 0:
+            raise ValueError("SplineAxial: axis_direction must be non-zero")
+        object.__setattr__(self, "axis_point", a0)
+        object.__setattr__(self, "axis_direction", a / np.linalg.norm(a))
+
+    @property
+    def param_names(self) -> tuple[str, ...]:
+        return tuple(f"{k}[{b},{a}]" for b in range(self.grid.ny) for a in range(self.grid.nx)
+                     for k in ("hx", "hy", "hz", "s"))
+
+    def _x_basis(self) -> tuple[NDArray, NDArray]:
+        return self.axis_point, self.axis_direction[None, :]
+
+    def _origins(self, x: NDArray, d: NDArray) -> NDArray:
+        return x
+
+    @staticmethod
+    def _fit_targets(d: NDArray, o: NDArray, axis_point, axis_direction) -> NDArray:
+        """Directions and the axis position s of each line's closest approach to the axis."""
+        a0 = as_float_array("SplineAxial.fit", "axis_point", axis_point, (3,))
+        a = as_float_array("SplineAxial.fit", "axis_direction", axis_direction, (3,))
+        a = a / np.linalg.norm(a)
+        w0 = o - a0
+        b = d @ a
+        denom = 1.0 - b * b
+        if np.any(denom < 1e-12):
+            raise ValueError("SplineAxial.fit: a ray is parallel to the axis")
+        return np.c_[d, (w0 @ a - b * np.sum(d * w0, axis=1)) / denom]
+
+    def _header_params(self) -> dict:
+        return {**super()._header_params(), "axis_point": self.axis_point.tolist(),
+                "axis_direction": self.axis_direction.tolist()}
