@@ -1,4 +1,4 @@
-"""SplineCentral: Jacobians, round trips, fits to parametric models, files, uncertainty, a small BA."""
+"""SplineCentral, SplineNoncentral, SplineAxial: Jacobians, round trips, fits, files, uncertainty, a BA."""
 
 from __future__ import annotations
 
@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from raycam.models import KannalaBrandt, PinholeBrown, SplineCentral, SplineGrid, UnifiedOmni, load_camera
+from raycam.models import (KannalaBrandt, PinholeBrown, SplineAxial, SplineCentral, SplineGrid, SplineNoncentral,
+                           UnifiedOmni, load_camera)
 from raycam.models.spline import stereographic, stereographic_inverse
 
 W, H = 640, 480
@@ -240,6 +241,34 @@ class TestFit:
         d, ok = spline.unproject(q)
         px, valid = refit.project(d[ok])
         assert valid.all() and np.abs(px - q[ok]).max() < 1e-8
+
+    def test_strong_distortion_restarts(self, rng):
+        """A fold near the corners: Newton from the linear guess fails there and restarts from
+        the table of grid pixels; every supported pixel still unprojects, to the camera's ray."""
+        cam = PinholeBrown(W, H, 300.0, 300.0, 320.0, 240.0, dist=(-0.35, 0.12, 0.0, 0.0, -0.02))
+        fit = SplineCentral.from_camera(cam, grid=24)
+        q = _pixels(rng, 3000)
+        d_cam, ok_cam = cam.unproject(q)
+        d, ok = fit.unproject(q)
+        inside = fit.in_domain(q)
+        assert 0.5 < inside.mean() < 1.0 and (ok_cam & inside).sum() > 1000
+        assert ok[inside].all() and (~inside[~ok_cam]).mean() > 0.9  # beyond the data: flagged
+        sel = ok_cam & inside
+        # the fit's error, not the solver's: largest near the fold (0.076 px measured, median 1e-4)
+        err = np.linalg.norm(fit.project(d_cam[sel])[0] - q[sel], axis=1)
+        assert err.max() < 0.15 and np.median(err) < 1e-3
+        assert np.abs(fit.project(d[ok])[0] - q[ok]).max() < 1e-9
+
+    def test_max_angle(self):
+        fish = KannalaBrandt(W, H, 140.0, 140.0, 319.5, 239.5)  # unprojects the image corners at ~160 deg
+        cam = SplineCentral.from_camera(fish, grid=12, max_angle_rad=np.radians(95.0))
+        q_max = np.tan(np.radians(95.0) / 2)
+        x0, x1, y0, y1 = cam.grid.domain
+        assert -q_max - cam.grid.hx < x0 < -q_max and q_max < x1 < q_max + cam.grid.hx
+        wide = SplineCentral.from_camera(fish, grid=12)
+        assert wide.grid.domain[1] > 3 * q_max
+        with pytest.raises(ValueError, match="SplineCentral.from_camera: max_angle_rad must be finite and positive"):
+            SplineCentral.from_camera(fish, max_angle_rad=-1.0)
 
     def test_support_and_in_domain(self, rng):
         fish = KannalaBrandt(W, H, 140.0, 140.0, 319.5, 239.5)
@@ -503,3 +532,145 @@ def test_bundle_adjustment_beats_best_kannala_brandt(rng):
     kb_err = _ray_error_rad(kb_d, truth[inside])
     # measured on 4 other seeds: spline 1.2-1.6e-3 rad, best Kannala-Brandt 3.8-4.1e-3 rad (docs/models.md)
     assert spline_err < 0.5 * kb_err, (spline_err, kb_err)
+
+
+# ---------------------------------------------------------------- the non-central spline
+
+@pytest.fixture(scope="module")
+def noncentral():
+    from raycam.sim.registry import fisheye_noncentral
+
+    dev = fisheye_noncentral(320, 240, fov_deg=160.0)  # entrance pupil moving 5 mm along the axis
+    return dev, SplineNoncentral.from_camera(dev, grid=8)
+
+
+class TestSplineNoncentral:
+    def _seen(self, noncentral, rng, n=200):
+        dev, cam = noncentral
+        q = np.c_[rng.uniform(0, 319, n), rng.uniform(0, 239, n)]
+        rays, ok = cam.rays(q)
+        keep = ok & cam.in_domain(q) & dev.rays(q)[1]
+        return q[keep], rays[np.flatnonzero(keep)]
+
+    def test_fit_recovers_the_device(self, noncentral, rng):
+        dev, cam = noncentral
+        q, rays = self._seen(noncentral, rng)
+        truth, _ = dev.rays(q)
+        assert len(q) > 100 and not SplineNoncentral.central
+        cos = np.clip(np.sum(truth.directions * rays.directions, axis=1), -1, 1)
+        assert np.arccos(cos).max() < 3e-4  # measured 1.1e-4 rad at 8 knot intervals
+        foot = truth.origins - np.sum(truth.origins * truth.directions, 1, keepdims=True) * truth.directions
+        assert np.abs(foot - rays.origins).max() < 5e-5  # m; measured 1.1e-5 (the pupil moves 5e-3)
+        np.testing.assert_allclose(np.sum(rays.origins * rays.directions, axis=1), 0.0, atol=1e-14)
+
+    def test_project_round_trip_and_jacobians(self, noncentral, rng):
+        _, cam = noncentral
+        q, rays = self._seen(noncentral, rng, 60)
+        _check_line_projection(cam, q, rays.points_at(rng.uniform(0.5, 5.0, len(q))))
+
+    def test_project_invalid(self, noncentral):
+        _, cam = noncentral
+        px, valid = cam.project(np.array([[0.0, 0.0, -1.0], [0.0, 0.0, 1.0]]))
+        assert valid.tolist() == [False, True] and np.isnan(px[0]).all()
+        p1, v1 = cam.project([0.0, 0.0, 1.0])
+        assert p1.shape == (2,) and bool(v1)
+
+    def test_regularisation_and_files(self, noncentral, tmp_path):
+        _, cam = noncentral
+        r, J = cam.regularisation()
+        g = cam.grid
+        assert J.shape == (6 * (g.ny * (g.nx - 2) + g.nx * (g.ny - 2)), len(cam.params))
+        assert np.abs(r).max() == 0.0  # at its own reference
+        moved = cam.with_params(cam.params + np.random.default_rng(3).normal(size=len(cam.params)))
+        np.testing.assert_allclose(moved.regularisation()[0], J @ (moved.params - cam.params), atol=1e-9)
+        moved.save(tmp_path / "nc.json")
+        back = load_camera(tmp_path / "nc.json")
+        assert isinstance(back, SplineNoncentral) and back.grid == cam.grid
+        for nm in ("control", "support", "reference"):
+            np.testing.assert_array_equal(getattr(back, nm), getattr(moved, nm))
+        with pytest.raises(ValueError, match="SplineNoncentral.load: model must be 'spline-noncentral'"):
+            SplineNoncentral.load(_save_kb(tmp_path))
+
+    def test_exceptions(self, noncentral):
+        _, cam = noncentral
+        with pytest.raises(ValueError, match=r"SplineNoncentral.with_params: params must have shape"):
+            cam.with_params(np.zeros(3))
+        with pytest.raises(ValueError, match="SplineNoncentral.fit: rays must be Rays with one ray per pixel"):
+            SplineNoncentral.fit(np.zeros((4, 2)), np.zeros((4, 3)), 320, 240)
+        with pytest.raises(TypeError, match="SplineNoncentral.from_camera: camera must have width, height and rays"):
+            SplineNoncentral.from_camera(KB)
+
+
+def _check_line_projection(cam, q, X):
+    """Points on the lines of pixels q project back to q; both Jacobians match finite differences."""
+    px, valid, dp, dk = cam.project(X, return_jacobian=True)
+    assert valid.all() and np.abs(px - q).max() < 1e-9
+    assert dp.shape == (len(q), 2, 3) and dk.shape == (len(q), 2, len(cam.params))
+    for j in range(3):
+        e = np.zeros(3)
+        e[j] = 1e-6
+        np.testing.assert_allclose(dp[:, :, j], (cam.project(X + e)[0] - cam.project(X - e)[0]) / 2e-6,
+                                   rtol=1e-5, atol=1e-3)
+    p0 = cam.params
+    for c in np.flatnonzero(np.abs(dk).sum((0, 1)) > 0)[::6][:25]:
+        pp, pm = p0.copy(), p0.copy()
+        pp[c] += 1e-6
+        pm[c] -= 1e-6
+        fd = (cam.with_params(pp).project(X)[0] - cam.with_params(pm).project(X)[0]) / 2e-6
+        np.testing.assert_allclose(dk[:, :, c], fd, rtol=1e-5, atol=1e-3, err_msg=cam.param_names[c])
+
+
+def _save_kb(tmp_path):
+    KB.save(tmp_path / "kb.json")
+    return tmp_path / "kb.json"
+
+
+@pytest.fixture(scope="module")
+def axial():
+    from raycam.sim.registry import spherical_mirror
+
+    dev = spherical_mirror(240, 240)  # a pinhole on the axis (z) of a mirror sphere
+    return dev, SplineAxial.from_camera(dev, [0.0, 0.0, 0.0], [0.0, 0.0, 1.0], grid=8)
+
+
+class TestSplineAxial:
+    def _seen(self, axial, rng, n=200):
+        """Pixels within 0.6 of the mirror's image radius (the rim is grazing and singular)."""
+        dev, cam = axial
+        r, t = rng.uniform(0, 0.6 * 117.5, n), rng.uniform(0, 2 * np.pi, n)
+        q = np.c_[119.5 + r * np.cos(t), 119.5 + r * np.sin(t)]
+        rays, ok = cam.rays(q)
+        assert ok.all() and cam.in_domain(q).all() and dev.rays(q)[1].all()
+        return q, rays
+
+    def test_fit_recovers_the_device(self, axial, rng):
+        dev, cam = axial
+        q, rays = self._seen(axial, rng)
+        truth, _ = dev.rays(q)
+        assert SplineAxial.axial and not SplineAxial.central
+        np.testing.assert_array_equal(rays.origins[:, :2], 0.0)  # on the axis by construction
+        cos = np.clip(np.sum(truth.directions * rays.directions, axis=1), -1, 1)
+        assert np.arccos(cos).max() < 4e-3  # measured 1.8e-3 rad at 8 knot intervals
+        assert truth.distance_to_points(rays.origins).max() < 1.5e-3  # m; measured 5.7e-4
+
+    def test_project_round_trip_and_jacobians(self, axial, rng):
+        _, cam = axial
+        q, rays = self._seen(axial, rng, 40)
+        # beyond the mirror, where the lines do not cross
+        _check_line_projection(cam, q, rays.points_at(rng.uniform(1.0, 10.0, len(q))))
+        assert cam.project(np.zeros((1, 3)) + [0, 0, 5.0], return_jacobian=True)[3].shape[2] == 4 * cam.grid.n_controls
+
+    def test_files_and_exceptions(self, axial, tmp_path):
+        _, cam = axial
+        cam.save(tmp_path / "ax.json")
+        back = load_camera(tmp_path / "ax.json")
+        assert isinstance(back, SplineAxial) and repr(back) == repr(cam)
+        np.testing.assert_array_equal(back.params, cam.params)
+        np.testing.assert_array_equal(back.axis_direction, cam.axis_direction)
+        with pytest.raises(ValueError, match="SplineAxial: axis_direction must be non-zero"):
+            SplineAxial(cam.width, cam.height, cam.grid, cam.control, [0, 0, 0], [0, 0, 0])
+        from raycam.geometry import Rays
+
+        with pytest.raises(ValueError, match="SplineAxial.fit: a ray is parallel to the axis"):
+            SplineAxial.fit(np.c_[np.arange(5.0) * 10, np.zeros(5)], Rays(np.zeros((5, 3)), np.tile([0, 0, 1.0], (5, 1))),
+                            240, 240, [0, 0, 0], [0, 0, 1.0])
