@@ -23,7 +23,8 @@ from .triangulate import refine_points_angular, triangulate_midpoint  # noqa: E4
 # scipy.stats / scipy.optimize, which cost seconds of start-up on a small machine.
 _LAZY = {
     "GenericCamera": "models", "KannalaBrandt": "models", "PinholeBrown": "models", "PixelGrid": "models",
-    "UnifiedOmni": "models", "load_camera": "models",
+    "UnifiedOmni": "models", "load_camera": "models", "SplineCentral": "models", "SplineNoncentral": "models",
+    "SplineAxial": "models",
     "Correspondences": "capture", "ImageCorrespondences": "capture", "load_correspondences": "capture",
     "save_correspondences": "capture", "CornerSet": "capture", "CornerView": "capture",
     "load_corners": "io", "save_corners": "io", "fit_parametric": "models.fit",
@@ -68,6 +69,9 @@ __all__ = [
     "PixelGrid",
     "Pose",
     "Rays",
+    "SplineAxial",
+    "SplineCentral",
+    "SplineNoncentral",
     "UnifiedOmni",
     "absolute_orientation",
     "calibrate",
