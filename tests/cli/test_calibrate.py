@@ -60,3 +60,43 @@ def test_calibrate_simulated_rig_uses_the_per_camera_start(tmp_path):
     nc = rep["models"]["noncentral"]
     assert nc["success"] and "rig of 2 cameras" in nc["diagnosis"]
     assert len(nc["pose_sigma_deg"]) == 6 and max(nc["pose_sigma_deg"]) < 1.0
+
+
+def test_calibrate_unsavable_session_fails_cleanly_and_atomically(tmp_path, capsys):
+    # issue 12: this session used to exit 2 writing NaN, after half the folder was written
+    out = tmp_path / "res"
+    rc = main(["calibrate", "--device", "hyperbolic-mirror-misaligned", "--images", "6", "--step", "16", "--seed",
+               "1", "--out", str(out), "--quiet", "--no-figure"])
+    assert rc == 1
+    text = capsys.readouterr().out
+    assert "failed: TOO_FEW_POINTS" in text
+    report = json.loads((out / "report.json").read_text())
+    assert not report["models"]["central"]["success"]
+    assert sorted(p.name for p in out.iterdir()) == ["report.json"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["res"]  # no temporary folder left
+
+
+def test_calibrate_refuses_an_out_folder_it_does_not_own(tmp_path, capsys):
+    mine = tmp_path / "data"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("keep me")
+    assert main(["calibrate", "--images", "4", "--step", "16", "--out", str(mine), "--quiet", "--no-figure"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "holds files this command does not write (notes.txt)" in err[0]
+    assert (mine / "notes.txt").read_text() == "keep me"
+    f = tmp_path / "file"
+    f.write_text("x")
+    assert main(["calibrate", "--out", str(f / "sub"), "--quiet"]) == 2
+    assert "which is not a folder" in capsys.readouterr().err
+    assert main(["calibrate", "--out", str(f), "--quiet"]) == 2
+    assert "exists and is not a folder" in capsys.readouterr().err
+
+
+def test_calibrate_replaces_its_own_previous_folder(tmp_path):
+    out = tmp_path / "res"
+    args = ["calibrate", "--images", "6", "--step", "10", "--model", "central", "--out", str(out), "--quiet",
+            "--no-figure"]
+    assert main(args) == 0
+    assert main(args + ["--seed", "3"]) == 0
+    assert json.loads((out / "report.json").read_text())["input"]["seed"] == 3
+    assert len(list(out.glob("camera_central*.npz"))) == 1  # the previous run's sidecar went with its folder

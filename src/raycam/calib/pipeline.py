@@ -636,7 +636,7 @@ def _noncentral_from_central(corr, P, V, opts: CalibrationOptions, status: str) 
     _log(opts, f"the non-central linear method reports {status}: starting from the central model")
     central = calibrate(corr, model="central", options=opts)
     if not central.success:
-        return central
+        return replace(central, model="noncentral", diagnosis=f"the central start failed: {central.diagnosis}")
     sess = _Session("noncentral", P, V, opts)
     sess.order = list(central.order)
     sess.posed = central.posed.copy()
@@ -770,3 +770,21 @@ def _to_camera(self: Calibration, corr, width: int, height: int):
 
 
 Calibration.to_camera = _to_camera
+
+
+def _usable_only(fn):
+    """``success`` means usable (:mod:`raycam.calib.checks`): every calibration :func:`calibrate`
+    returns, including those it makes for itself (central starts, rig cameras), is checked."""
+    from functools import wraps
+
+    from .checks import usable
+
+    @wraps(fn)
+    def checked(corr, **kwargs):
+        cal = fn(corr, **kwargs)
+        return usable(cal, *corr.dense(), corr.planar) if cal.success else cal
+
+    return checked
+
+
+calibrate = _usable_only(calibrate)

@@ -14,6 +14,8 @@ OUTPUT (in --out, default ./raycam-calibration)
     report.json                  Table 3 statistics, per-image RMS, history, ground-truth errors,
                                  and (--model both) the central/non-central model selection
     coverage.png                 the regions covered by the object in each image (seed Fig. 2)
+    The folder is built under a temporary name and renamed at the end (complete or absent); an
+    existing --out is replaced only if it holds nothing but these files.
 """
 
 from __future__ import annotations
@@ -100,6 +102,19 @@ def _model_selection(cals: dict, corr, *, quiet: bool) -> tuple[str, dict] | Non
 
 
 def run(args: argparse.Namespace) -> int:
+    from .._atomic import atomic_directory
+    from .output import check_output_folder
+
+    dest = check_output_folder("calibrate", args.out, OUTPUT_FILES)
+    with atomic_directory(dest) as tmp:  # the folder appears complete or not at all
+        return _run(args, tmp, dest)
+
+
+#: what this command writes in --out (an existing folder holding anything else is not replaced)
+OUTPUT_FILES = ("report.json", "coverage.png", "camera_*.json", "camera_*.npz")
+
+
+def _run(args: argparse.Namespace, out: Path, dest: Path) -> int:
     from .. import __version__
     from ..calib.pipeline import CalibrationOptions, calibrate
     from ..capture import load_correspondences
@@ -119,8 +134,6 @@ def run(args: argparse.Namespace) -> int:
             print(f"simulated {dev}", file=sys.stderr)
             print(f"  {corr.n_images} images of a {args.target}, {corr.n_pixels} pixels observed "
                   f"(every {args.step}th), noise {args.noise_px} px", file=sys.stderr)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     models = ("central", "noncentral") if args.model == "both" else (args.model,)
     opts = CalibrationOptions(progress=not args.quiet)
     report = {"generated_by": f"raycam {__version__} on {time.strftime('%Y-%m-%d %H:%M:%S')}: "
@@ -191,7 +204,7 @@ def run(args: argparse.Namespace) -> int:
     for model in models:
         e = report["models"][model]
         print(f"\n{model}: {e['diagnosis']}")
-    print(f"\nwrote {out}/ (report.json{', coverage.png' if figure else ''}"
+    print(f"\nwrote {dest}/ (report.json{', coverage.png' if figure else ''}"
           f"{''.join(', camera_' + m + '.json' for m in models if report['models'][m]['success'])}) "
           f"in {time.perf_counter() - t0:.1f} s")
     return 0 if any(report["models"][m]["success"] for m in models) else 1

@@ -1,0 +1,99 @@
+"""Checks that a successful :class:`raycam.calib.Calibration` is usable (issues 10 and 12).
+
+``success`` must mean usable: a result that cannot be saved, or that sits in a degenerate
+minimum of the ray-point cost, becomes a failed status with a named reason. The failed result
+keeps its rays and poses for inspection (``success`` False, ``status`` the reason).
+
+Two failure modes were measured in the per-pixel route:
+
+- ``TOO_FEW_POINTS``: the final bundle adjustment had no ray to adjust (every image but the
+  reference sees fewer than ``MIN_BUNDLE_POINTS`` points of shared rays), so the statistics are
+  NaN and the camera file refuses them (``raycam calibrate --device
+  hyperbolic-mirror-misaligned --images 6 --step 16 --seed 1``); ``NOT_FINITE``: any other
+  non-finite centre, ray or pose in a result.
+- ``CENTRE_ON_BOARD_PLANE``: a ray-point bundle adjustment of planar grids can lower its cost
+  to almost nothing by turning every grid plane through the optical centre: every ray then lies
+  in its grid's plane and meets its points. Measured from a central planar start 10 deg off at
+  1 px noise (hyperbolic mirror, 16 images, every 6th pixel) and from a central start of a
+  three-camera rig (the central model does not fit it, the start is 20-50 deg off): the centre
+  went to z = 0 in every grid frame, poses 125-158 deg off, ray errors 63-72 deg.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+__all__ = ["IN_PLANE_SINE", "IN_PLANE_SHARE", "collapse_share", "usable"]
+
+#: an observation's ray lies "in its grid's plane" when the sine of the angle between them is
+#: below this
+IN_PLANE_SINE = 0.01
+#: a calibration whose observations lie in their grid planes at least this often collapsed
+IN_PLANE_SHARE = 0.5
+
+
+def collapse_share(cal, P: np.ndarray, V: np.ndarray) -> float:
+    """Share of the posed observations whose ray lies in its grid's plane (planar grids).
+
+    For an observation of pixel i in image j: ``|n_j . d_i| < IN_PLANE_SINE`` with ``n_j`` the
+    grid normal (``ref_from_object`` R_j e_z) and ``d_i`` the unit ray direction, and the ray's
+    origin within ``IN_PLANE_SINE`` scene sizes of the plane (a ray merely parallel to a grid
+    does not meet its points). NaN when nothing is observed.
+    """
+    idx = np.flatnonzero(cal.posed)
+    Vp = V[idx] & cal.valid[None]
+    if not Vp.any():
+        return float("nan")
+    n = cal.ref_from_object.R[idx][:, :, 2]  # (m, 3) grid normals, reference frame
+    t = cal.ref_from_object.t[idx]
+    d = cal.rays.directions / np.linalg.norm(cal.rays.directions, axis=1, keepdims=True)
+    o = cal.rays.origins
+    X = np.einsum("jab,jnb->jna", cal.ref_from_object.R[idx], P[idx]) + t[:, None]
+    size = float(np.linalg.norm(np.ptp(X[Vp], axis=0))) or 1.0
+    sine = np.abs(np.einsum("ja,na->jn", n, np.nan_to_num(d)))
+    height = np.abs(np.einsum("ja,jna->jn", n, np.nan_to_num(o)[None] - t[:, None]))
+    flat = (sine < IN_PLANE_SINE) & (height < IN_PLANE_SINE * size)
+    return float(flat[Vp].mean())
+
+
+def _finite(cal) -> str | None:
+    """The first non-finite quantity of a successful calibration, named; None if all finite."""
+    s = cal.statistics
+    if cal.bundle is None or cal.bundle.status == "no_rays" or s is None or not np.isfinite(s.rms):
+        return ("the final bundle adjustment had no ray to adjust: no image other than the reference sees enough "
+                "points of rays that other images see too, so the calibration is not determined")
+    if cal.centre is not None and not np.all(np.isfinite(cal.centre)):
+        return "the optical centre is not finite"
+    ok = cal.valid
+    if not (np.all(np.isfinite(cal.rays.origins[ok])) and np.all(np.isfinite(cal.rays.directions[ok]))):
+        return "a calibrated ray is not finite"
+    if not (np.all(np.isfinite(cal.ref_from_object.R[cal.posed])) and np.all(np.isfinite(cal.ref_from_object.t[cal.posed]))):
+        return "a posed image has a non-finite pose"
+    return None
+
+
+def usable(cal, P: np.ndarray, V: np.ndarray, planar: bool):
+    """``cal`` if it is not successful or is usable, else a failed copy naming the reason.
+
+    Args:
+        cal: a :class:`raycam.calib.Calibration`.
+        P, V: the dense observations ``corr.dense()`` it was calibrated from.
+        planar: the object is a planar grid (``corr.planar``).
+    """
+    if not cal.success:
+        return cal
+    why = _finite(cal)
+    if why is not None:
+        status = "TOO_FEW_POINTS" if why.startswith("the final bundle") else "NOT_FINITE"
+        return replace(cal, success=False, status=status, diagnosis=f"{why}; {cal.diagnosis}")
+    if planar:
+        share = collapse_share(cal, P, V)
+        if share >= IN_PLANE_SHARE:
+            why = (f"{100 * share:.0f} % of the observations lie on rays inside their grid's plane: the bundle "
+                   f"adjustment collapsed onto the degenerate minimum where every grid plane passes through the "
+                   f"camera (every ray meets its points), not a calibration; the start was too far off (too much "
+                   f"noise or too little overlap, or a camera the {cal.model} model does not fit)")
+            return replace(cal, success=False, status="CENTRE_ON_BOARD_PLANE", diagnosis=f"{why}; {cal.diagnosis}")
+    return cal
