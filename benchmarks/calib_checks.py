@@ -3,9 +3,10 @@
 For each session (the ``raycam calibrate`` simulation with its defaults unless stated) and each
 model: the final status, the truth errors of the rays and poses (computed also for results the
 checks failed: their rays and poses are kept), and the share of observations on rays inside
-their grid's plane. A false alarm is a session whose rays are good (median ray error < 5 deg)
-that the checks fail; a miss is a session that ends with success and a median ray error above
-20 deg. Prints a markdown table and the counts.
+their grid's plane. A good session has a median ray error < 5 deg and a median pose error
+< 10 deg; a false alarm is a good session that the checks fail; a bad session has a median ray
+error above 20 deg, a miss is a bad one that ends with success. Prints a markdown table and the
+counts (also of the sessions with good rays but poses > 10 deg off, which are neither).
 
     PYTHONPATH=src python benchmarks/calib_checks.py [--quick]
 """
@@ -30,7 +31,7 @@ from raycam.cli.cmd_calibrate import _simulate  # noqa: E402
 from raycam.experiments.common import simulate_calibration  # noqa: E402
 from raycam.experiments.evaluation import calibration_errors  # noqa: E402
 
-GOOD_DEG, BAD_DEG = 5.0, 20.0
+GOOD_DEG, GOOD_POSE_DEG, BAD_DEG = 5.0, 10.0, 20.0
 
 
 def sessions(quick: bool):
@@ -55,9 +56,10 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     a = ap.parse_args()
-    print("| session | model | status | warnings | ray err median (deg) | pose err median (deg) | in-plane share |")
-    print("|---|---|---|---|---|---|---|")
-    counts = dict(good=0, false_alarm=0, bad=0, missed=0, failed_checks=0)
+    print("| session | model | status | warnings | ray err median (deg) | pose err median (deg) | in-plane share | pose sigma median (deg) |")
+    print("|---|---|---|---|---|---|---|---|")
+    counts = dict(good=0, false_alarm=0, bad=0, missed=0, failed_checks=0, pose_off=0, pose_off_failed=0,
+                  pose_off_success=0)
     for label, corr, dev, poses, cams in sessions(a.quick):
         P, V = corr.dense()
         for model in ("central", "noncentral"):
@@ -69,18 +71,26 @@ def main() -> None:
             ang = e["ray_angle_deg"]["median"] if e.get("success") else float("nan")
             rot = e["rotation_deg"]["median"] if e.get("success") else float("nan")
             share = collapse_share(cal, P, V) if view.success else float("nan")
+            sig = cal.pose_sigma_deg
+            sig = float(np.nanmedian(sig[np.flatnonzero(cal.posed)[1:]])) if sig is not None and cal.posed.sum() > 1 else float("nan")
             counts["failed_checks"] += by_checks
-            if ang < GOOD_DEG:
+            if ang < GOOD_DEG and rot < GOOD_POSE_DEG:
                 counts["good"] += 1
                 counts["false_alarm"] += by_checks
+            elif ang < GOOD_DEG and rot >= GOOD_POSE_DEG:
+                counts["pose_off"] += 1
+                counts["pose_off_failed"] += by_checks
+                counts["pose_off_success"] += cal.success
             if ang > BAD_DEG:
                 counts["bad"] += 1
                 counts["missed"] += cal.success
             print(f"| {label} | {model} | {cal.status if not cal.success else 'OK (success)'} | "
-                  f"{','.join(cal.warnings) or '-'} | {ang:.3g} | {rot:.3g} | {share:.2f} |", flush=True)
-    print(f"\nsessions x models with good rays (median < {GOOD_DEG} deg): {counts['good']}, failed by the checks "
-          f"(false alarms): {counts['false_alarm']}; with bad rays (> {BAD_DEG} deg): {counts['bad']}, "
-          f"still success: {counts['missed']}; failed by the checks in all: {counts['failed_checks']}")
+                  f"{','.join(cal.warnings) or '-'} | {ang:.3g} | {rot:.3g} | {share:.2f} | {sig:.3g} |", flush=True)
+    print(f"\nsessions x models good (ray median < {GOOD_DEG} deg, pose median < {GOOD_POSE_DEG} deg): {counts['good']}, "
+          f"failed by the checks (false alarms): {counts['false_alarm']}; with bad rays (> {BAD_DEG} deg): "
+          f"{counts['bad']}, still success: {counts['missed']}; good rays but poses >= {GOOD_POSE_DEG} deg off: "
+          f"{counts['pose_off']} (failed by the checks {counts['pose_off_failed']}, still success "
+          f"{counts['pose_off_success']}); failed by the checks in all: {counts['failed_checks']}")
 
 
 if __name__ == "__main__":
