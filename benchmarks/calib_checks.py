@@ -25,7 +25,7 @@ from common import single_thread  # noqa: E402
 
 single_thread()
 
-from raycam.calib.checks import collapse_share  # noqa: E402
+from raycam.calib.checks import collapse_share, refinement_drift_deg  # noqa: E402
 from raycam.calib.pipeline import calibrate  # noqa: E402
 from raycam.cli.cmd_calibrate import _simulate  # noqa: E402
 from raycam.experiments.common import simulate_calibration  # noqa: E402
@@ -56,15 +56,16 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     a = ap.parse_args()
-    print("| session | model | status | warnings | ray err median (deg) | pose err median (deg) | in-plane share | pose sigma median (deg) |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| session | model | status | warnings | ray err median (deg) | pose err median (deg) | in-plane share | pose sigma median (deg) | drift from central start (deg) |")
+    print("|---|---|---|---|---|---|---|---|---|")
     counts = dict(good=0, false_alarm=0, bad=0, missed=0, failed_checks=0, pose_off=0, pose_off_failed=0,
                   pose_off_success=0)
     for label, corr, dev, poses, cams in sessions(a.quick):
         P, V = corr.dense()
+        cals = {}
         for model in ("central", "noncentral"):
-            cal = calibrate(corr, model=model, rig_cameras=cams if model == "noncentral" else None)
-            by_checks = cal.status in ("CENTRE_ON_BOARD_PLANE", "NOT_FINITE") or (
+            cal = cals[model] = calibrate(corr, model=model, rig_cameras=cams if model == "noncentral" else None)
+            by_checks = cal.status in ("CENTRE_ON_BOARD_PLANE", "NOT_FINITE", "REFINEMENT_DRIFTED") or (
                 cal.status == "TOO_FEW_POINTS" and cal.statistics is not None)
             view = replace(cal, success=True) if by_checks else cal
             e = calibration_errors(view, corr, dev, poses) if view.success else {}
@@ -73,6 +74,9 @@ def main() -> None:
             share = collapse_share(cal, P, V) if view.success else float("nan")
             sig = cal.pose_sigma_deg
             sig = float(np.nanmedian(sig[np.flatnonzero(cal.posed)[1:]])) if sig is not None and cal.posed.sum() > 1 else float("nan")
+            drift = float("nan")
+            if model == "noncentral" and cals["central"].success and "initialised with the central model" in cal.diagnosis:
+                drift = refinement_drift_deg(cals["central"], view)
             counts["failed_checks"] += by_checks
             if ang < GOOD_DEG and rot < GOOD_POSE_DEG:
                 counts["good"] += 1
@@ -85,7 +89,7 @@ def main() -> None:
                 counts["bad"] += 1
                 counts["missed"] += cal.success
             print(f"| {label} | {model} | {cal.status if not cal.success else 'OK (success)'} | "
-                  f"{','.join(cal.warnings) or '-'} | {ang:.3g} | {rot:.3g} | {share:.2f} | {sig:.3g} |", flush=True)
+                  f"{','.join(cal.warnings) or '-'} | {ang:.3g} | {rot:.3g} | {share:.2f} | {sig:.3g} | {drift:.3g} |", flush=True)
     print(f"\nsessions x models good (ray median < {GOOD_DEG} deg, pose median < {GOOD_POSE_DEG} deg): {counts['good']}, "
           f"failed by the checks (false alarms): {counts['false_alarm']}; with bad rays (> {BAD_DEG} deg): "
           f"{counts['bad']}, still success: {counts['missed']}; good rays but poses >= {GOOD_POSE_DEG} deg off: "

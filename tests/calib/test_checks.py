@@ -8,7 +8,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from raycam.calib.checks import IN_PLANE_SHARE, collapse_share, usable
+from raycam.calib.checks import IN_PLANE_SHARE, collapse_share, refinement_drift_deg, usable
 from raycam.calib.pipeline import calibrate
 from raycam.cli.cmd_calibrate import _simulate
 from raycam.experiments.common import simulate_calibration
@@ -113,3 +113,32 @@ def test_usable_names_non_finite_results():
     bad = replace(cal, centre=np.array([np.nan, 0.0, 0.0]))
     out = usable(bad, P, V, True)
     assert not out.success and out.status == "NOT_FINITE" and "optical centre" in out.diagnosis
+
+
+def test_noncentral_refinement_that_turns_the_poses_fails():
+    # raycam calibrate --device spherical-mirror --images 4 --seed 2: the central start posed the images
+    # within 1.3 deg; the non-central refinement turned them by 129-163 deg and ended with success
+    corr, dev, poses, w, h = _session("spherical-mirror", 4, 4, 2)
+    central = calibrate(corr, model="central")
+    assert central.success
+    cal = calibrate(corr, model="noncentral")
+    assert not cal.success and cal.status == "REFINEMENT_DRIFTED"
+    assert refinement_drift_deg(central, cal) > 100
+    from dataclasses import replace
+
+    assert calibration_errors(replace(cal, success=True), corr, dev, poses)["rotation_deg"]["median"] > 100
+
+
+def test_refinement_drift_noise_free():
+    from raycam.geometry import so3_exp
+
+    R = np.stack([np.eye(3), so3_exp(np.array([0.0, 0.3, 0.0])), so3_exp(np.array([0.2, 0.0, 0.0]))])
+    start = SimpleNamespace(posed=np.ones(3, bool), reference_image=0, success=True,
+                            ref_from_object=Pose(R, np.zeros((3, 3)), check=False))
+    turn = so3_exp(np.array([0.0, 0.0, np.deg2rad(30.0)]))
+    moved = SimpleNamespace(posed=np.ones(3, bool), reference_image=0, success=True,
+                            ref_from_object=Pose(turn @ R, np.zeros((3, 3)), check=False))
+    assert refinement_drift_deg(start, moved) == pytest.approx(30.0, abs=1e-9)
+    assert refinement_drift_deg(start, start) == pytest.approx(0.0, abs=1e-9)
+    moved.posed[1:] = False  # only the reference in common
+    assert np.isnan(refinement_drift_deg(start, moved))

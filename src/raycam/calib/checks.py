@@ -25,13 +25,19 @@ from dataclasses import replace
 
 import numpy as np
 
-__all__ = ["IN_PLANE_SINE", "IN_PLANE_SHARE", "collapse_share", "usable"]
+__all__ = ["IN_PLANE_SINE", "IN_PLANE_SHARE", "MAX_REFINEMENT_DRIFT_DEG", "collapse_share", "refinement_drift_deg",
+           "refinement_kept", "usable"]
 
 #: an observation's ray lies "in its grid's plane" when the sine of the angle between them is
 #: below this
 IN_PLANE_SINE = 0.01
 #: a calibration whose observations lie in their grid planes at least this often collapsed
 IN_PLANE_SHARE = 0.5
+#: a non-central refinement of a central start fails (``REFINEMENT_DRIFTED``) when it turns the
+#: median pose more than this far from the start. Measured (benchmarks/calib_checks.py): good
+#: refinements move the poses by at most a few degrees; the drifted ones of small sessions
+#: (4-5 images, LOW_OVERLAP) by 60-130 deg, with rays still near the central ones
+MAX_REFINEMENT_DRIFT_DEG = 20.0
 
 
 def collapse_share(cal, P: np.ndarray, V: np.ndarray) -> float:
@@ -97,3 +103,32 @@ def usable(cal, P: np.ndarray, V: np.ndarray, planar: bool):
                    f"noise or too little overlap, or a camera the {cal.model} model does not fit)")
             return replace(cal, success=False, status="CENTRE_ON_BOARD_PLANE", diagnosis=f"{why}; {cal.diagnosis}")
     return cal
+
+
+def refinement_drift_deg(start, result) -> float:
+    """Median rotation (deg) between the poses of a start and of its refinement, over the images
+    both posed other than the reference (the two share their reference frame); NaN if none."""
+    from ..geometry import rotation_angle
+
+    both = start.posed & result.posed
+    both[result.reference_image] = False
+    if not both.any():
+        return float("nan")
+    dR = np.einsum("jba,jbc->jac", start.ref_from_object.R[both], result.ref_from_object.R[both])
+    return float(np.degrees(np.median(rotation_angle(dR))))
+
+
+def refinement_kept(start, result):
+    """``result`` (a non-central refinement of the central calibration ``start``), or a failed
+    ``REFINEMENT_DRIFTED`` copy when it turned the poses far from the start: a refinement of a
+    (nearly) central camera is a small correction; a large turn is a wrong minimum that the
+    free two-point lines of pixels seen in few images allow."""
+    if not (result.success and start.success) or start.reference_image != result.reference_image:
+        return result
+    drift = refinement_drift_deg(start, result)
+    if not drift > MAX_REFINEMENT_DRIFT_DEG:
+        return result
+    why = (f"the non-central refinement turned the poses by {drift:.0f} deg (median) from the central start "
+           f"(more than {MAX_REFINEMENT_DRIFT_DEG:.0f}): a wrong minimum, not a correction; use the central model "
+           f"or images that overlap more")
+    return replace(result, success=False, status="REFINEMENT_DRIFTED", diagnosis=f"{why}; {result.diagnosis}")

@@ -31,6 +31,7 @@ from .._validate import check_choice, check_options, check_positive
 from ..geometry import Pose, Rays
 from ._common import LinearCalibration, LinearOptions, fit_central, fit_lines
 from .bundle import RayPointOptions, RayPointResult, anchor_origins, pose_uncertainty, refine_ray_point
+from .checks import refinement_kept
 from .linear import calibrate_linear
 from .report import BundleStatistics, bundle_statistics
 
@@ -659,7 +660,7 @@ def _noncentral_from_central(corr, P, V, opts: CalibrationOptions, status: str) 
             f"{central.statistics.rms:.3g}) than the result ({result.statistics.rms:.3g}): the camera is far "
             f"from central and the poses may be a wrong local minimum; prefer a 3D calibration object, "
             f"or per-camera starts for a rig (raycam.capture.real.calibrate_rig)"))
-    return result
+    return refinement_kept(central, result)
 
 
 def _failed(model: str, n_img: int, n_pix: int, status: str, diagnosis: str) -> Calibration:
