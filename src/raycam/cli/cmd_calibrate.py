@@ -103,22 +103,8 @@ def _model_selection(cals: dict, corr, *, quiet: bool) -> tuple[str, dict] | Non
 
 def run(args: argparse.Namespace) -> int:
     from .._atomic import atomic_directory
-    from .output import check_output_folder
-
-    dest = check_output_folder("calibrate", args.out, OUTPUT_FILES)
-    with atomic_directory(dest) as tmp:  # the folder appears complete or not at all
-        return _run(args, tmp, dest)
-
-
-#: what this command writes in --out (an existing folder holding anything else is not replaced)
-OUTPUT_FILES = ("report.json", "coverage.png", "camera_*.json", "camera_*.npz")
-
-
-def _run(args: argparse.Namespace, out: Path, dest: Path) -> int:
-    from .. import __version__
-    from ..calib.pipeline import CalibrationOptions, calibrate
     from ..capture import load_correspondences
-    from ..experiments.evaluation import calibration_errors
+    from .output import check_output_folder
 
     t0 = time.perf_counter()
     if args.input:
@@ -134,6 +120,22 @@ def _run(args: argparse.Namespace, out: Path, dest: Path) -> int:
             print(f"simulated {dev}", file=sys.stderr)
             print(f"  {corr.n_images} images of a {args.target}, {corr.n_pixels} pixels observed "
                   f"(every {args.step}th), noise {args.noise_px} px", file=sys.stderr)
+    dest = check_output_folder("calibrate", args.out, OUTPUT_FILES)
+    with atomic_directory(dest) as out:  # the folder appears complete or not at all
+        return _calibrate_into(args, corr, dev, poses, width, height, label, out, dest, t0)
+
+
+#: what the per-pixel route writes in --out (an existing folder holding anything else is not replaced)
+OUTPUT_FILES = ("report.json", "coverage.png", "camera_*.json", "camera_*.npz")
+
+
+def _calibrate_into(args, corr, dev, poses, width: int, height: int, label: str, out: Path, dest: Path,
+                    t0: float) -> int:
+    """The per-pixel calibration of ``corr``, written into the temporary folder ``out`` (``dest`` when done)."""
+    from .. import __version__
+    from ..calib.pipeline import CalibrationOptions, calibrate
+    from ..experiments.evaluation import calibration_errors
+
     models = ("central", "noncentral") if args.model == "both" else (args.model,)
     opts = CalibrationOptions(progress=not args.quiet)
     report = {"generated_by": f"raycam {__version__} on {time.strftime('%Y-%m-%d %H:%M:%S')}: "
