@@ -31,6 +31,7 @@ from .._validate import check_choice, check_options, check_positive
 from ..geometry import Pose, Rays
 from ._common import LinearCalibration, LinearOptions, fit_central, fit_lines
 from .bundle import RayPointOptions, RayPointResult, anchor_origins, pose_uncertainty, refine_ray_point
+from .checks import refinement_kept
 from .linear import calibrate_linear
 from .report import BundleStatistics, bundle_statistics
 
@@ -662,7 +663,7 @@ def _noncentral_from_central(corr, P, V, opts: CalibrationOptions, status: str) 
     _log(opts, f"the non-central linear method reports {status}: starting from the central model")
     central = calibrate(corr, model="central", options=opts)
     if not central.success:
-        return central
+        return replace(central, model="noncentral", diagnosis=f"the central start failed: {central.diagnosis}")
     sess = _Session("noncentral", P, V, opts)
     sess.order = list(central.order)
     sess.posed = central.posed.copy()
@@ -685,7 +686,7 @@ def _noncentral_from_central(corr, P, V, opts: CalibrationOptions, status: str) 
             f"{central.statistics.rms:.3g}) than the result ({result.statistics.rms:.3g}): the camera is far "
             f"from central and the poses may be a wrong local minimum; prefer a 3D calibration object, "
             f"or per-camera starts for a rig (raycam.capture.real.calibrate_rig)"))
-    return result
+    return refinement_kept(central, result)
 
 
 def _failed(model: str, n_img: int, n_pix: int, status: str, diagnosis: str) -> Calibration:
@@ -796,3 +797,21 @@ def _to_camera(self: Calibration, corr, width: int, height: int):
 
 
 Calibration.to_camera = _to_camera
+
+
+def _usable_only(fn):
+    """``success`` means usable (:mod:`raycam.calib.checks`): every calibration :func:`calibrate`
+    returns, including those it makes for itself (central starts, rig cameras), is checked."""
+    from functools import wraps
+
+    from .checks import usable
+
+    @wraps(fn)
+    def checked(corr, **kwargs):
+        cal = fn(corr, **kwargs)
+        return usable(cal, *corr.dense(), corr.planar) if cal.success else cal
+
+    return checked
+
+
+calibrate = _usable_only(calibrate)

@@ -28,6 +28,8 @@ OUTPUT (in --out, default ./raycam-calibration)
     report.json                  Table 3 statistics, per-image RMS, history, ground-truth errors,
                                  and (--model both) the central/non-central model selection
     coverage.png                 the regions covered by the object in each image (seed Fig. 2)
+    The folder is built under a temporary name and renamed at the end (complete or absent); an
+    existing --out is replaced only if it holds nothing but these files.
 """
 
 from __future__ import annotations
@@ -122,10 +124,9 @@ def _model_selection(cals: dict, corr, *, quiet: bool) -> tuple[str, dict] | Non
 
 
 def run(args: argparse.Namespace) -> int:
-    from .. import __version__
-    from ..calib.pipeline import CalibrationOptions, calibrate
+    from .._atomic import atomic_directory
     from ..capture import load_correspondences
-    from ..experiments.evaluation import calibration_errors
+    from .output import check_output_folder
 
     t0 = time.perf_counter()
     if args.board or args.corners:
@@ -151,8 +152,22 @@ def run(args: argparse.Namespace) -> int:
             print(f"simulated {dev}", file=sys.stderr)
             print(f"  {corr.n_images} images of a {args.target}, {corr.n_pixels} pixels observed "
                   f"(every {args.step}th), noise {args.noise_px} px", file=sys.stderr)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    dest = check_output_folder("calibrate", args.out, OUTPUT_FILES)
+    with atomic_directory(dest) as out:  # the folder appears complete or not at all
+        return _calibrate_into(args, corr, dev, poses, width, height, label, out, dest, t0)
+
+
+#: what the per-pixel route writes in --out (an existing folder holding anything else is not replaced)
+OUTPUT_FILES = ("report.json", "coverage.png", "camera_*.json", "camera_*.npz")
+
+
+def _calibrate_into(args, corr, dev, poses, width: int, height: int, label: str, out: Path, dest: Path,
+                    t0: float) -> int:
+    """The per-pixel calibration of ``corr``, written into the temporary folder ``out`` (``dest`` when done)."""
+    from .. import __version__
+    from ..calib.pipeline import CalibrationOptions, calibrate
+    from ..experiments.evaluation import calibration_errors
+
     models = ("central", "noncentral") if args.model == "both" else (args.model,)
     opts = CalibrationOptions(progress=not args.quiet)
     report = {"generated_by": f"raycam {__version__} on {time.strftime('%Y-%m-%d %H:%M:%S')}: "
@@ -223,7 +238,7 @@ def run(args: argparse.Namespace) -> int:
     for model in models:
         e = report["models"][model]
         print(f"\n{model}: {e['diagnosis']}")
-    print(f"\nwrote {out}/ (report.json{', coverage.png' if figure else ''}"
+    print(f"\nwrote {dest}/ (report.json{', coverage.png' if figure else ''}"
           f"{''.join(', camera_' + m + '.json' for m in models if report['models'][m]['success'])}) "
           f"in {time.perf_counter() - t0:.1f} s")
     return 0 if any(report["models"][m]["success"] for m in models) else 1
