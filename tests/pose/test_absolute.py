@@ -181,3 +181,71 @@ def test_confidence_says_when_max_iterations_stopped_the_search(rng):
     o, d, X, gt, inl = rig_problem(rng, n=500, outlier_ratio=0.95, noise_px=1.0)
     r = estimate_absolute_pose(o, d, X, AbsolutePoseOptions(max_angle_rad=3 / FOCAL_PX, max_iterations=200))
     assert r.iterations == 200 and not r.confident
+
+
+# --- success means trustworthy (issue 12) -------------------------------------------------
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_all_outliers_never_success(seed):
+    o, d, X, gt, inl = rig_problem(np.random.default_rng(seed), n=200, outlier_ratio=1.0)
+    res = estimate_absolute_pose(o, d, X, dataclasses.replace(OPTS, seed=seed))
+    assert not res.success and res.cam_from_world is None and not res.inliers.any()
+    assert res.reason in ("not_significant", "not_confident")
+    assert res.min_inliers >= 6
+
+
+def test_all_outliers_with_unbounded_iterations_not_success():
+    # a huge cap lets the adaptive loop run until "confident" on a chance consensus of 5
+    o, d, X, gt, inl = rig_problem(np.random.default_rng(7), n=200, outlier_ratio=1.0)
+    res = estimate_absolute_pose(o, d, X, dataclasses.replace(OPTS, max_iterations=10**9))
+    assert res.iterations > 10000  # it did run long
+    assert not res.success and res.reason == "not_significant"
+    assert res.min_inliers > 5
+
+
+def test_rays_pointing_away_not_success(rng):
+    o, d, X, gt, inl = rig_problem(rng, n=200, outlier_ratio=0.0, noise_px=0.5)
+    res = estimate_absolute_pose(o, -d, X, OPTS)
+    assert not res.success and res.reason in ("no_model", "not_significant", "not_confident")
+
+
+@pytest.mark.parametrize("outliers, expect", [(0.0, True), (0.5, True), (0.85, True), (0.99, False), (1.0, False)])
+def test_success_against_outlier_ratio(outliers, expect):
+    rng = np.random.default_rng(int(outliers * 100))
+    o, d, X, gt, inl = rig_problem(rng, n=1000, outlier_ratio=outliers, noise_px=0.5)
+    res = estimate_absolute_pose(o, d, X, dataclasses.replace(OPTS, max_iterations=100000))
+    assert res.success == expect, (res.reason, res.n_inliers, res.min_inliers, inl.sum())
+    if expect:
+        er, et = res.cam_from_world.distance_to(gt)
+        assert er < 1e-2 and et < 1e-1 and res.confident
+
+
+def test_few_exact_correspondences_succeed(rng):
+    # noise-free, 6 points: the count is significant since C(6,3) = 20 samples cannot fake it
+    o, d, X, gt, inl = rig_problem(rng, n=6, outlier_ratio=0.0, noise_px=0.0)
+    res = estimate_absolute_pose(o, d, X, OPTS)
+    assert res.success and res.n_inliers == 6 and res.reason == ""
+    assert res.cam_from_world.distance_to(gt)[0] < 1e-8
+
+
+def test_min_significant_inliers_grows_with_chance_and_iterations():
+    from raycam.pose.absolute import min_significant_inliers
+
+    assert min_significant_inliers(3, 1e-5, 100) == 4
+    assert min_significant_inliers(200, 1e-4, 10**4) < min_significant_inliers(200, 1e-4, 10**6)
+    assert min_significant_inliers(200, 1e-5, 10**4) < min_significant_inliers(200, 1e-3, 10**4)
+    # certain chance: every point is an inlier, nothing is significant
+    assert min_significant_inliers(50, 1.0, 100) == 51
+
+
+@pytest.mark.parametrize("scale", [1e-3, 1e6, 1e150, 1e-150])
+def test_unit_of_the_scene_does_not_matter(scale):
+    o, d, X, gt, inl = rig_problem(np.random.default_rng(3), n=300, outlier_ratio=0.3, noise_px=0.5)
+    ref = estimate_absolute_pose(o, d, X, OPTS)
+    res = estimate_absolute_pose(o * scale, d * 1e-200, X * scale, OPTS)
+    assert res.success and np.array_equal(res.inliers, ref.inliers)
+    assert np.allclose(res.cam_from_world.R, ref.cam_from_world.R, atol=1e-9)
+    assert np.allclose(res.cam_from_world.t / scale, ref.cam_from_world.t, atol=1e-8)
+    out = refine_absolute_pose(o[inl] * scale, d[inl], X[inl] * scale, Pose(gt.R, gt.t * scale))
+    assert np.allclose(out.t / scale, oracle(o, d, X, gt, inl).t, atol=1e-8)

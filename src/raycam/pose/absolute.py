@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .. import _core
-from .._validate import as_float_array, check_options, check_same_length
+from .._validate import as_float_array, check_options, check_same_length, unit_vectors
 from ..geometry import Pose
 
 __all__ = [
@@ -23,16 +23,34 @@ __all__ = [
     "estimate_absolute_pose",
     "gp3p",
     "gp3p_batch",
+    "min_significant_inliers",
     "refine_absolute_pose",
 ]
 
 
-def _check_directions(fn: str, d: NDArray[np.float64]) -> None:
-    zero = ~np.any(d, axis=-1)
-    if zero.any():
-        bad = np.argwhere(zero)[0]
-        where = f"row {bad[-1]}" if d.ndim == 2 else f"index {tuple(int(b) for b in bad)}"
-        raise ValueError(f"{fn}: directions must be non-zero, got a zero vector at {where}")
+def _check_directions(fn: str, d: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Unit directions, scaled without overflow; a zero vector is a ValueError naming its row."""
+    return unit_vectors(fn, "directions", d)
+
+
+def _normalise(o: NDArray[np.float64], X: NDArray[np.float64]):
+    """Centre origins and points (..., k, 3) and divide both by one scale per problem.
+
+    ``o + lambda d = R X + t`` holds for ``o' = (o - co) / s``, ``X' = (X - cX) / s`` with
+    ``t' = (R cX + t - co) / s``; :func:`_denormalise_t` maps t' back. The solvers then see
+    O(1) coordinates whatever the unit (a scene of size 1e150 or 1e-150).
+    """
+    co = o.mean(axis=-2, keepdims=True)
+    cX = X.mean(axis=-2, keepdims=True)
+    s = np.maximum(np.abs(X - cX).max(axis=(-2, -1), keepdims=True), np.abs(o - co).max(axis=(-2, -1), keepdims=True))
+    s = np.where(s > 0, s, 1.0)
+    return np.ascontiguousarray((o - co) / s), np.ascontiguousarray((X - cX) / s), (co[..., 0, :], cX[..., 0, :], s[..., 0, 0])
+
+
+def _denormalise_t(R: NDArray[np.float64], t: NDArray[np.float64], frame) -> NDArray[np.float64]:
+    """t = s t' + co - R cX for R (..., 3, 3), t (..., 3); frame from :func:`_normalise`."""
+    co, cX, s = frame
+    return s[..., None] * t + co - np.einsum("...ij,...j->...i", R, cX)
 
 
 def _pose(R: NDArray[np.float64], t: NDArray[np.float64]) -> Pose:
@@ -76,13 +94,15 @@ def gp3p_batch(
             f"{fn}: origins, directions and points_world must have the same length, "
             f"got {o.shape[0]}, {d.shape[0]} and {X.shape[0]}"
         )
-    _check_directions(fn, d)
+    d = _check_directions(fn, d)
+    o, X, frame = _normalise(o, X)
     n = o.shape[0]
     R = np.empty((n, 8, 3, 3))
     t = np.empty((n, 8, 3))
     count = np.empty(n, dtype=np.int64)
     _core.gp3p_batch(o, d, X, R, t, count)
-    return R, t, count
+    co, cX, sc = frame
+    return R, _denormalise_t(R, t, (co[:, None], cX[:, None], sc[:, None])), count
 
 
 def gp3p(origins: ArrayLike, directions: ArrayLike, points_world: ArrayLike) -> list[Pose]:
@@ -116,11 +136,8 @@ def gp3p(origins: ArrayLike, directions: ArrayLike, points_world: ArrayLike) -> 
     o = as_float_array(fn, "origins", origins, (3, 3))
     d = as_float_array(fn, "directions", directions, (3, 3))
     X = as_float_array(fn, "points_world", points_world, (3, 3))
-    _check_directions(fn, d)
-    R = np.empty((1, 8, 3, 3))
-    t = np.empty((1, 8, 3))
-    count = np.empty(1, dtype=np.int64)
-    _core.gp3p_batch(o[None], d[None], X[None], R, t, count)
+    _check_directions(fn, d)  # the errors name gp3p; gp3p_batch normalises the same way
+    R, t, count = gp3p_batch(o[None], d[None], X[None])
     return [_pose(R[0, k], t[0, k]) for k in range(int(count[0]))]
 
 
@@ -175,7 +192,8 @@ class AbsolutePoseResult:
     """Result of :func:`estimate_absolute_pose`.
 
     Attributes:
-        success: a pose supported by at least 4 inliers was found.
+        success: the pose is trustworthy: its inlier count is one that random data cannot
+            reach (``n_inliers >= min_inliers``) and the search was ``confident``.
         cam_from_world: the pose, ``o_i + lambda_i d_i = R X_i + t`` for the inliers; None
             when not successful.
         inliers: (N,) bool, angle below ``max_angle_rad`` under the returned pose (all False
@@ -187,6 +205,10 @@ class AbsolutePoseResult:
         confident: the iterations run reach the count that the found inlier ratio requires
             for ``success_prob``. False when ``max_iterations`` stopped the search first (too
             many outliers, or a poor best model): then the pose may be wrong.
+        min_inliers: the smallest inlier count that random correspondences reach with
+            probability below 1 % in the hypotheses tried (see :func:`min_significant_inliers`).
+        reason: why ``success`` is False: ``"collinear"``, ``"no_model"``, ``"not_significant"``
+            (too few inliers to tell from chance) or ``"not_confident"``; ``""`` on success.
     """
 
     success: bool
@@ -197,6 +219,8 @@ class AbsolutePoseResult:
     score: float
     rms_angle_rad: float
     confident: bool = False
+    min_inliers: int = 4
+    reason: str = ""
 
 
 def _rays_and_points(fn: str, origins: ArrayLike, directions: ArrayLike, points_world: ArrayLike):
@@ -205,14 +229,56 @@ def _rays_and_points(fn: str, origins: ArrayLike, directions: ArrayLike, points_
     X = as_float_array(fn, "points_world", points_world, (None, 3))
     check_same_length(fn, origins=o, directions=d)
     check_same_length(fn, origins=o, points_world=X)
-    _check_directions(fn, d)
-    return o, d, X
+    return o, _check_directions(fn, d), X
 
 
 def _collinear(X: NDArray[np.float64]) -> bool:
     """All points on one line (or one point): rank of the centred set <= 1."""
     s = np.linalg.svd(X - X.mean(axis=0), compute_uv=False)
     return bool(s[0] == 0 or s[1] <= 1e-9 * s[0])
+
+
+_CHANCE_ALPHA = 0.01  # accepted probability that random data reach min_inliers
+_LO_FACTOR = 2.0  # local optimisation pulls near-miss points in: widen the chance cone
+
+
+def _chance_inlier_probability(d: NDArray[np.float64], max_angle_rad: float) -> float:
+    """Probability that a random point falls within ``max_angle_rad`` of a ray.
+
+    The larger of the uniform-sphere cap ``(1 - cos a) / 2`` and the fraction of pairs of the
+    given rays (up to 400, evenly picked) closer than ``a``: a wrong pose sends points into the
+    field of view the rays span, so a narrow field of view makes chance inliers likelier.
+    """
+    k = np.unique(np.linspace(0, d.shape[0] - 1, min(d.shape[0], 400)).astype(np.int64))
+    u = d[k] / np.linalg.norm(d[k], axis=1, keepdims=True)
+    m = u.shape[0]
+    close = (np.count_nonzero(u @ u.T > math.cos(max_angle_rad)) - m) / max(m * (m - 1), 1)
+    return float(min(1.0, _LO_FACTOR * max((1.0 - math.cos(max_angle_rad)) / 2.0, close)))
+
+
+def min_significant_inliers(n: int, p_chance: float, iterations: int) -> int:
+    """The smallest inlier count that random correspondences reach with probability < 1 %.
+
+    A RANSAC hypothesis from 3 correspondences fits them exactly; each other random
+    correspondence is an inlier with probability ``p_chance``. Over the hypotheses tried
+    (``min(iterations, C(n, 3))`` samples with up to 8 gp3p solutions each), the best count is
+    below ``3 + q`` with probability ``>= 0.99`` for the returned ``3 + q`` (Bonferroni bound on
+    the binomial tail). Never below 4.
+
+    Args:
+        n: number of correspondences.
+        p_chance: probability that one random correspondence is an inlier of a given pose.
+        iterations: RANSAC iterations run.
+    """
+    from scipy.stats import binom
+
+    hypotheses = 8.0 * max(1, min(int(iterations), math.comb(int(n), 3)))
+    m = max(int(n) - 3, 0)
+    q = np.arange(m + 2)
+    tail = binom.sf(q - 1, m, p_chance)  # P(X >= q)
+    ok = np.flatnonzero(hypotheses * tail <= _CHANCE_ALPHA)
+    q_min = int(ok[0]) if ok.size else m + 1
+    return max(4, 3 + q_min)
 
 
 def estimate_absolute_pose(
@@ -238,9 +304,12 @@ def estimate_absolute_pose(
         options: :class:`AbsolutePoseOptions`.
 
     Returns:
-        :class:`AbsolutePoseResult`. "No model" is a result with ``success`` False: when no
-        sample gives a pose with at least 4 inliers, or when all points are collinear (the
-        rotation about their line is then free; reported without running RANSAC).
+        :class:`AbsolutePoseResult`. "No model" is a result with ``success`` False and a
+        ``reason``: when all points are collinear (the rotation about their line is then free;
+        reported without running RANSAC), when no sample gives a pose, when the best pose has
+        fewer inliers than random data reach (``min_inliers``: 100 % outliers, rays pointing
+        away from their points), or when ``max_iterations`` stopped the search before it was
+        ``confident``. Then ``cam_from_world`` is None and ``inliers`` all False.
 
     Raises:
         ValueError: fewer than 3 correspondences, mismatched lengths, NaN/inf, zero
@@ -258,16 +327,21 @@ def estimate_absolute_pose(
     t = np.zeros(3)
     mask = np.zeros(n, dtype=bool)
     if _collinear(X):
-        return AbsolutePoseResult(False, None, mask, 0, 0, math.inf, math.nan)
+        return AbsolutePoseResult(False, None, mask, 0, 0, math.inf, math.nan, reason="collinear")
+    on, Xn, frame = _normalise(o, X)
     ok, iterations, n_inl, score, rms, _, confident = _core.estimate_absolute_pose(
-        o, d, X, float(options.max_angle_rad), int(options.max_iterations), int(options.min_iterations),
+        on, d, Xn, float(options.max_angle_rad), int(options.max_iterations), int(options.min_iterations),
         float(options.success_prob), int(options.seed), bool(options.refine), R, t, mask,
     )
-    if not (ok and n_inl >= 4):
+    k_min = min_significant_inliers(n, _chance_inlier_probability(d, float(options.max_angle_rad)), int(iterations))
+    reason = ("no_model" if not ok else "not_significant" if n_inl < k_min
+              else "not_confident" if not confident else "")
+    if reason:
         mask[:] = False
-        return AbsolutePoseResult(False, None, mask, 0, int(iterations), float(score), math.nan)
-    return AbsolutePoseResult(True, Pose(R, t, check=False), mask, int(n_inl), int(iterations), float(score), float(rms),
-                              bool(confident))
+        return AbsolutePoseResult(False, None, mask, 0, int(iterations), float(score), math.nan, bool(confident),
+                                  k_min, reason)
+    return AbsolutePoseResult(True, Pose(R, _denormalise_t(R, t, frame), check=False), mask, int(n_inl), int(iterations), float(score), float(rms),
+                              True, k_min)
 
 
 def refine_absolute_pose(
@@ -299,6 +373,8 @@ def refine_absolute_pose(
     if not isinstance(cam_from_world, Pose) or cam_from_world.is_batch:
         raise TypeError(f"{fn}: cam_from_world must be a single Pose")
     R = np.ascontiguousarray(cam_from_world.R, dtype=np.float64).copy()
-    t = np.ascontiguousarray(cam_from_world.t, dtype=np.float64).copy()
-    _core.refine_absolute_pose(o, d, X, int(max_iterations), R, t)
-    return Pose(R, t, check=False)
+    on, Xn, frame = _normalise(o, X)
+    co, cX, sc = frame
+    t = np.ascontiguousarray((R @ cX + cam_from_world.t - co) / sc, dtype=np.float64)
+    _core.refine_absolute_pose(on, d, Xn, int(max_iterations), R, t)
+    return Pose(R, _denormalise_t(R, t, frame), check=False)
