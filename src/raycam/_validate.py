@@ -23,7 +23,9 @@ __all__ = [
     "check_finite",
     "check_positive",
     "check_same_length",
+    "finite_result",
     "fmt_shape",
+    "unit_vectors",
 ]
 
 
@@ -150,3 +152,31 @@ def check_options(obj: Any) -> None:
         v = getattr(obj, f.name)
         if isinstance(v, float) and not math.isfinite(v):
             raise ValueError(f"{type(obj).__name__}: {f.name} must be finite, got {v!r}")
+
+
+def _where(bad: NDArray[Any]) -> str:
+    return f"row {bad[0]}" if len(bad) == 1 else "index " + str(tuple(int(b) for b in bad))
+
+
+def unit_vectors(func: str, name: str, v: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Vectors (...,3) scaled to unit length without overflow or underflow.
+
+    Each vector is divided by its largest absolute component before its norm is taken, so
+    lengths from 1e-320 to 1e308 give exact unit vectors (a plain norm squares them to 0 or
+    inf). Only an all-zero vector is refused: ``ValueError`` naming its row.
+    """
+    scale = np.max(np.abs(v), axis=-1, keepdims=True)
+    zero = scale[..., 0] == 0
+    if zero.any():
+        raise ValueError(f"{func}: {name} must be non-zero, got a zero vector at {_where(np.argwhere(zero)[0])}")
+    w = v / scale
+    return w / np.linalg.norm(w, axis=-1, keepdims=True)
+
+
+def finite_result(func: str, what: str, arr: NDArray[np.float64], hint: str) -> NDArray[np.float64]:
+    """Refuse a result that overflowed from finite inputs, with a message saying which input was too large."""
+    if arr.size and not np.isfinite(arr).all():
+        bad = np.argwhere(~np.isfinite(arr))[0][:-1] if arr.ndim > 1 else np.argwhere(~np.isfinite(arr))[0]
+        where = _where(bad) if len(bad) else "the input"
+        raise ValueError(f"{func}: {what} overflows the float64 range at {where}; {hint}")
+    return arr

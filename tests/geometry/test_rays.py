@@ -39,3 +39,25 @@ def test_transform_and_distance(rng):
     assert np.allclose(r2.distance_to_points(pose.apply(X)), 0, atol=1e-13)
     assert len(Rays.concatenate([r, r2])) == 12
     assert len(r[1:3]) == 2
+
+
+@pytest.mark.parametrize("scale", [1e-320, 1e-300, 1e-100, 1e100, 1e300, 1e307])
+def test_extreme_direction_lengths_normalise(scale):
+    from raycam.geometry import plucker_from_rays
+
+    d = np.array([[1.0, 2.0, 2.0], [0.0, -3.0, 4.0]]) * scale
+    unit = np.array([[1.0, 2.0, 2.0], [0.0, -3.0, 4.0]]) / [[3.0], [5.0]]
+    r = Rays(np.zeros((2, 3)), d)
+    assert np.allclose(r.directions, unit, rtol=1e-3 if scale < 1e-307 else 1e-15)
+    L = plucker_from_rays(np.ones((2, 3)), d)
+    assert np.allclose(L[:, :3], r.directions) and np.allclose(L[:, 3:], np.cross(np.ones(3), r.directions))
+
+
+def test_extreme_magnitudes_errors_are_clear():
+    from raycam.geometry import plucker_from_rays
+
+    with pytest.raises(ValueError, match="Rays: directions must be non-zero, got a zero vector at row 1"):
+        Rays(np.zeros((2, 3)), [[1.0, 0, 0], [0, 0, 0]])
+    with pytest.raises(ValueError, match="plucker_from_rays: the moment .* overflows") as e:
+        plucker_from_rays([[1.5e308, -1.5e308, 0.0]], [[1.0, 1.0, 0.0]])
+    assert "NaN or inf" not in str(e.value) and "zero" not in str(e.value)

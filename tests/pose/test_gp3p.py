@@ -354,3 +354,32 @@ def test_double_root_triple(rng):
     errs = np.degrees(errs)
     assert np.median(errs) < 1e-5
     assert np.mean(errs < 1e-3) >= 0.9
+
+
+@pytest.mark.parametrize("dir_scale", [1e-300, 1e-150, 1e200, 1e300])
+def test_direction_length_does_not_matter(rng, dir_scale):
+    o, d, X, gt = make_problems(rng, 20)
+    R, t, count = gp3p_batch(o, d * dir_scale, X)
+    er, et = best_errors(R, t, count, gt)
+    assert np.all(count > 0) and np.all(er < 1e-8) and np.all(et < 1e-8)
+
+
+@pytest.mark.parametrize("scene_scale", [1e-150, 1e-6, 1e6, 1e150])
+def test_scene_unit_does_not_matter(rng, scene_scale):
+    # scaling origins and points by s scales the translation by s and keeps the rotation
+    o, d, X, gt = make_problems(rng, 20)
+    R, t, count = gp3p_batch(o * scene_scale, d, X * scene_scale)
+    er, et = best_errors(R, t / scene_scale, count, gt)
+    assert np.all(count > 0) and np.all(er < 1e-8) and np.all(et < 1e-8)
+    poses = gp3p(o[0] * scene_scale, d[0], X[0] * scene_scale)
+    assert min(np.linalg.norm(p.t / scene_scale - gt.t[0]) for p in poses) < 1e-8
+
+
+def test_far_translation_from_origin(rng):
+    # a world frame 1e8 units away from the scene: centring keeps the solver conditioned
+    o, d, X, gt = make_problems(rng, 20)
+    shift = np.array([1e8, -2e8, 3e8])
+    R, t, count = gp3p_batch(o, d, X + shift)
+    t_gt = gt.t - np.einsum("nij,j->ni", gt.R, shift)
+    er, _ = best_errors(R, t, count, Pose(gt.R, t_gt, check=False))
+    assert np.all(er < 1e-6)

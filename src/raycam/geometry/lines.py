@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._validate import as_float_array
+from .._validate import as_float_array, finite_result, unit_vectors
 from .poses import Pose, hat
 
 __all__ = [
@@ -66,14 +66,21 @@ def normalize_lines(L: ArrayLike) -> NDArray[np.float64]:
 
 
 def plucker_from_rays(origins: ArrayLike, directions: ArrayLike) -> NDArray[np.float64]:
-    """Lines ``[d, o x d]`` with unit d, from ray origins and directions (...,3)."""
-    o = _vec3("plucker_from_rays", origins, "origins")
-    d = _vec3("plucker_from_rays", directions, "directions")
-    n = np.linalg.norm(d, axis=-1, keepdims=True)
-    if np.any(n == 0):
-        raise ValueError("plucker_from_rays: directions must be non-zero")
-    d = d / n
-    return np.concatenate([d, np.cross(o, d)], axis=-1)
+    """Lines ``[d, o x d]`` with unit d, from ray origins and directions (...,3).
+
+    Directions of any finite non-zero length (1e-320 to 1e308) are normalised exactly.
+
+    Raises:
+        ValueError: bad shapes, NaN/inf, a zero direction, or origins so large (~1e308) that
+            the moment overflows.
+    """
+    fn = "plucker_from_rays"
+    o = _vec3(fn, origins, "origins")
+    d = unit_vectors(fn, "directions", _vec3(fn, directions, "directions"))
+    with np.errstate(over="ignore", invalid="ignore"):
+        m = np.cross(o, d)
+    finite_result(fn, "the moment origins x directions", m, "origins must be below ~1e307 in magnitude")
+    return np.concatenate(np.broadcast_arrays(d, m), axis=-1)
 
 
 def plucker_from_points(p: ArrayLike, q: ArrayLike) -> NDArray[np.float64]:

@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._validate import as_float_array
+from .._validate import as_float_array, unit_vectors
 from .lines import plucker_from_rays
 from .poses import Pose
 
@@ -37,11 +37,8 @@ class Rays:
                 o = np.broadcast_to(o, d.shape).copy()
             else:
                 raise ValueError(f"Rays: origins {o.shape} and directions {d.shape} must have the same shape")
-        n = np.linalg.norm(d, axis=1)
-        if np.any(n == 0):
-            raise ValueError(f"Rays: directions must be non-zero, got a zero vector at row {int(np.argmin(n))}")
         self.origins = o
-        self.directions = d / n[:, None]
+        self.directions = unit_vectors("Rays", "directions", d)
 
     def __len__(self) -> int:
         return self.origins.shape[0]
