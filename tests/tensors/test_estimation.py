@@ -232,3 +232,32 @@ def test_joint_family_estimation_needs_fewer_tuples(rng, which, dim, eqs):
     assert not short.valid and short.null_dim == dim - eqs * (n_min - 1) and np.isnan(short.tensors).all()
     with pytest.raises(ValueError, match="estimate_tensor_family: rows must hold at least one row selection"):
         estimate_tensor_family(L, [])
+
+
+def test_generalized_essential_rejects_six_vectors_that_are_not_lines():
+    from raycam.tensors import estimate_generalized_essential
+
+    rng = np.random.default_rng(12)
+    L = rng.normal(size=(40, 6))  # random 6-vectors: d . m != 0
+    o = rng.normal(size=(40, 3))
+    d = rng.normal(size=(40, 3))
+    good = np.c_[d, np.cross(o, d)]
+    with pytest.raises(ValueError, match=r"estimate_generalized_essential: L1 must be Plücker lines .* at row 0"):
+        estimate_generalized_essential(L, good)
+    bad = good.copy()
+    bad[7, 3:] += 1e-3 * np.linalg.norm(bad[7, :3]) * bad[7, :3] / np.linalg.norm(bad[7, :3])
+    with pytest.raises(ValueError, match=r"L2 must be Plücker lines .* at row 7"):
+        estimate_generalized_essential(good, bad)
+    zero = good.copy()
+    zero[3, :3] = 0
+    with pytest.raises(ValueError, match=r"L1 must be rays with a non-zero direction d, got d = 0 at row 3"):
+        estimate_generalized_essential(zero, good)
+
+
+
+def test_generalized_essential_line_scale_does_not_matter(rng):
+    poses, L, _ = random_views(rng, 2, 30)
+    scale = 10.0 ** rng.uniform(-200, 200, size=(2, 30, 1))
+    est = estimate_generalized_essential(L[0] * scale[0], L[1] * scale[1])
+    ang, dt = _cam2_from_cam1(poses).distance_to(est.cam2_from_cam1)
+    assert est.valid and ang < 1e-9 and dt < 1e-9

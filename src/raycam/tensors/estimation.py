@@ -242,13 +242,34 @@ def relative_pose_from_generalized_essential(E: ArrayLike) -> Pose:
     return Pose(R, t, check=False)
 
 
+KLEIN_TOL = 1e-6  # |d . m| / (|d| |m| + |d|^2) above this: the 6-vector is not a line
+
+
+def _check_rays_are_lines(fn: str, name: str, L: NDArray[np.float64]) -> None:
+    """Every row a Plücker line of a ray: non-zero direction and on the Klein quadric."""
+    from ..geometry.lines import klein_residual
+
+    zero = ~np.any(L[:, :3], axis=1)
+    if zero.any():
+        raise ValueError(f"{fn}: {name} must be rays with a non-zero direction d, got d = 0 at row {int(np.argmax(zero))}")
+    scale = np.max(np.abs(L), axis=1, keepdims=True)  # klein_residual is scale-free: avoid overflow
+    off = np.abs(klein_residual(L / scale)) > KLEIN_TOL
+    if off.any():
+        i = int(np.argmax(off))
+        raise ValueError(f"{fn}: {name} must be Plücker lines [d, m] with d . m = 0, got a 6-vector off the "
+                         f"Klein quadric at row {i} (relative d . m = {float(klein_residual(L[i] / scale[i])):.3g})")
+
+
 def _line_pairs(fn: str, L1: ArrayLike, L2: ArrayLike) -> NDArray[np.float64]:
-    """(2, N, 6) from two (N,6) line arrays of equal length."""
+    """(2, N, 6) from two (N,6) arrays of ray lines of equal length (checked to be lines)."""
     L1 = as_float_array(fn, "L1", L1, (None, 6))
     L2 = as_float_array(fn, "L2", L2, (None, 6))
     if L1.shape[0] != L2.shape[0]:
         raise ValueError(f"{fn}: L1 and L2 must have the same length, got {L1.shape[0]} and {L2.shape[0]}")
-    return np.stack([L1, L2])
+    _check_rays_are_lines(fn, "L1", L1)
+    _check_rays_are_lines(fn, "L2", L2)
+    # lines are homogeneous: scale each row to max |entry| = 1 so products cannot overflow
+    return np.stack([L1 / np.max(np.abs(L1), axis=1, keepdims=True), L2 / np.max(np.abs(L2), axis=1, keepdims=True)])
 
 
 def estimate_generalized_essential(L1: ArrayLike, L2: ArrayLike, *, relative_tol: float = 1e-8) -> GeneralizedEssentialEstimate:
@@ -262,6 +283,10 @@ def estimate_generalized_essential(L1: ArrayLike, L2: ArrayLike, *, relative_tol
     Args:
         L1: (N,6) rays of camera 1 in its frame, raycam ``[d, m]``; L2: (N,6) in camera 2's.
         relative_tol: singular values below this (relative) count as null.
+
+    Raises:
+        ValueError: bad shapes, NaN/inf, or a row that is not the line of a ray (zero
+            direction, or ``|d . m| > 1e-6 (|d| |m| + |d|^2)``: off the Klein quadric).
 
     Returns:
         :class:`GeneralizedEssentialEstimate`; ``valid`` False (E NaN, pose None) when the
