@@ -42,9 +42,13 @@ def test_screen_images_decode_to_their_own_pixels():
     assert np.allclose(code.screen_xy_px[..., 1], y, atol=1e-9)
 
 
-# 1 % noise: phase sigma ~ 0.01 sqrt(2/4) / 0.45 rad -> 0.04 px at a 16 px period; p99 ~ 0.1 px
+# 1 % noise: phase sigma ~ 0.01 sqrt(2/4) / 0.45 rad -> 0.04 px at a 16 px period; p99 ~ 0.1 px.
+# Fixed seeds (not the per-test rng): seed 4 made the decoder without the consistency check
+# accept one off-screen pixel.
+@pytest.mark.parametrize("seed", [0, 4])
 @pytest.mark.parametrize("noise, tol_px", [(0.0, 1e-6), (0.01, 0.15)])
-def test_end_to_end_subpixel(noise, tol_px, rng):
+def test_end_to_end_subpixel(noise, tol_px, seed):
+    rng = np.random.default_rng(seed)
     p = ScreenPatterns(512, 256, period_px=16)
     cam_from_screen = Pose.from_rotvec([0.05, -0.1, 0.02], [-0.25, -0.12, 0.6])
     imgs, truth = render_screen_patterns(pinhole_rays(), 160, 120, cam_from_screen, p, pixel_pitch=1e-3,
@@ -85,3 +89,51 @@ def test_errors():
     p = ScreenPatterns(16, 16, period_px=4)
     with pytest.raises(ValueError, match=r"decode_screen_patterns: captured must have shape"):
         decode_screen_patterns(np.zeros((3, 4, 4)), p)
+
+
+SCENE = Pose.from_rotvec([0.05, -0.1, 0.02], [-0.25, -0.12, 0.6])
+
+
+@pytest.mark.parametrize("noise", [0.01, 0.03, 0.05])
+@pytest.mark.parametrize("seed", range(6))
+def test_no_off_screen_pixel_is_ever_valid(noise, seed):
+    p = ScreenPatterns(512, 256, period_px=16)
+    imgs, truth = render_screen_patterns(pinhole_rays(), 160, 120, SCENE, p, pixel_pitch=1e-3, noise=noise,
+                                         rng=np.random.default_rng(seed))
+    code = decode_screen_patterns(imgs, p)
+    on_screen = np.isfinite(truth[..., 0])
+    assert not code.valid[~on_screen].any()
+    assert code.valid[on_screen].mean() > 0.99
+    assert np.isnan(code.screen_xy_px[~code.valid]).all()
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_pure_noise_decodes_nowhere(seed):
+    p = ScreenPatterns(512, 256, period_px=16)
+    noise = np.random.default_rng(seed).uniform(size=(len(p), 120, 160))
+    assert not decode_screen_patterns(noise, p).valid.any()
+
+
+def test_inconsistent_patterns_are_invalid():
+    # a glint saturates one Gray image over a block: those pixels must not decode to a wrong code
+    p = ScreenPatterns(512, 256, period_px=16)
+    imgs, truth = render_screen_patterns(pinhole_rays(), 160, 120, SCENE, p, pixel_pitch=1e-3)
+    glint = imgs.copy()
+    glint[5, 40:60, 60:90] += 1.2  # brighter than the screen: bit 2 of x flips where it was 1
+    code = decode_screen_patterns(glint, p)
+    ok = code.valid[40:60, 60:90]
+    err = np.linalg.norm(code.screen_xy_px[40:60, 60:90][ok] - truth[40:60, 60:90][ok], axis=1)
+    assert np.all(err < 1e-6)  # whatever still decodes is right
+    assert not ok.any()  # one level no longer explains the pair: the whole block is rejected
+    assert np.array_equal(code.valid[:30], decode_screen_patterns(imgs, p).valid[:30])  # elsewhere unchanged
+
+
+def test_decoder_option_errors():
+    p = ScreenPatterns(16, 16, period_px=4)
+    imgs = p.images()
+    with pytest.raises(TypeError, match="decode_screen_patterns: patterns must be a ScreenPatterns"):
+        decode_screen_patterns(imgs, {"screen_width_px": 16})
+    with pytest.raises(ValueError, match="decode_screen_patterns: max_inconsistency must be finite and positive"):
+        decode_screen_patterns(imgs, p, max_inconsistency=0)
+    with pytest.raises(ValueError, match="decode_screen_patterns: captured must be finite"):
+        decode_screen_patterns(np.full_like(imgs, np.nan), p)

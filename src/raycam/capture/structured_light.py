@@ -121,36 +121,62 @@ class ScreenDecoding:
 
 
 def decode_screen_patterns(captured: ArrayLike, patterns: ScreenPatterns, *, min_contrast: float = 0.1,
-                           max_code_phase_disagreement_px: float = 1.0) -> ScreenDecoding:
+                           max_code_phase_disagreement_px: float = 1.0,
+                           max_inconsistency: float = 0.35) -> ScreenDecoding:
     """Decode a captured pattern stack into screen positions.
+
+    A pixel is valid only when every test of a lit, consistent screen pixel passes:
+
+    - contrast: each Gray bit differs from its inverse by more than ``min_contrast`` of the
+      pixel's own dynamic range AND of the stack's (the 99th percentile of the per-pixel
+      ranges), so a pixel that only sees noise around the ambient level never decodes;
+    - consistency: a bit and its inverse sum to the same level for every bit
+      (``I + I' = dark + bright``) with the same swing ``|I - I'|``, and the sinusoids oscillate
+      about that level; deviations above ``max_inconsistency`` of the swing mark the pixel
+      invalid (raise it for optics that blur the finest bits);
+    - the code lies on the screen and the phase-refined position agrees with it to within
+      ``max_code_phase_disagreement_px``.
 
     Args:
         captured: (K, H, W) camera images of the K patterns, in the order of
             :class:`ScreenPatterns` (any intensity scale).
         patterns: the sequence that was shown.
-        min_contrast: a pixel is invalid if any Gray bit differs from its inverse by less than
-            this fraction of the pixel's dynamic range (dark, saturated or off-screen pixels).
+        min_contrast: see above (a fraction in (0, 1)).
         max_code_phase_disagreement_px: the phase-refined position must lie within this distance
             of the Gray-code pixel; larger disagreements (wrong bits) are marked invalid.
+        max_inconsistency: tolerance of the consistency test, a fraction of the bit swing.
 
     Returns:
         A :class:`ScreenDecoding`.
+
+    Raises:
+        ValueError: a stack of the wrong length, NaN/inf, non-positive tolerances.
+        TypeError: ``patterns`` is not a ScreenPatterns.
     """
     fn = "decode_screen_patterns"
+    if not isinstance(patterns, ScreenPatterns):
+        raise TypeError(f"{fn}: patterns must be a ScreenPatterns, got {type(patterns).__name__}")
     img = as_float_array(fn, "captured", captured, (len(patterns), None, None))
     check_positive(fn, "min_contrast", min_contrast)
+    check_positive(fn, "max_code_phase_disagreement_px", max_code_phase_disagreement_px)
+    check_positive(fn, "max_inconsistency", max_inconsistency)
     lo, hi = img.min(axis=0), img.max(axis=0)
-    rng = np.maximum(hi - lo, 1e-12)
-    valid = (hi - lo) > 0
+    span = hi - lo
+    stack_span = float(np.percentile(span, 99)) if span.size else 0.0
+    rng = np.maximum(span, 1e-300)
+    valid = span > min_contrast * stack_span
     xy = np.empty(img.shape[1:] + (2,))
     mod = np.full(img.shape[1:], np.inf)
+    sums, swings = [], []
     k = 0
     for axis in (0, 1):
         nb = patterns.bits(axis)
         code = np.zeros(img.shape[1:], dtype=np.int64)
         for _ in range(nb):
             diff = img[k] - img[k + 1]
-            valid &= np.abs(diff) > min_contrast * rng
+            valid &= np.abs(diff) > min_contrast * np.maximum(rng, stack_span)
+            sums.append(img[k] + img[k + 1])
+            swings.append(np.abs(diff))
             code = (code << 1) | (diff > 0)
             k += 2
         integer = gray_decode(code).astype(np.float64)
@@ -163,6 +189,7 @@ def decode_screen_patterns(captured: ArrayLike, patterns: ScreenPatterns, *, min
         phi = np.arctan2(sn, cs)
         amplitude = 2.0 * np.hypot(sn, cs) / patterns.n_phase
         mod = np.minimum(mod, amplitude / rng)
+        sums.append(2.0 * ph.mean(axis=0))  # the sinusoids' mean level, as a bit-pair sum
         frac = phi / (2 * np.pi) * patterns.period_px  # position modulo the period
         # the refined position nearest the Gray-code pixel with the measured phase
         refined = frac + patterns.period_px * np.round((integer - frac) / patterns.period_px)
@@ -170,6 +197,11 @@ def decode_screen_patterns(captured: ArrayLike, patterns: ScreenPatterns, *, min
         size = patterns.screen_width_px if axis == 0 else patterns.screen_height_px
         valid &= (integer >= 0) & (integer < size)
         xy[..., axis] = refined
+    # consistency: one dark level and one bright level explain every pattern of the pixel
+    sums, swings = np.stack(sums), np.stack(swings)
+    swing = np.median(swings, axis=0)
+    valid &= np.all(np.abs(sums - np.median(sums, axis=0)) <= max_inconsistency * swing, axis=0)
+    valid &= np.all(np.abs(swings - swing) <= max_inconsistency * swing, axis=0)
     valid &= mod > min_contrast
     xy[~valid] = np.nan
     return ScreenDecoding(xy, valid, mod)
