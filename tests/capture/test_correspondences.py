@@ -8,6 +8,7 @@ import os
 import numpy as np
 import pytest
 
+from raycam._npz import arrays_digest
 from raycam.capture import (
     FORMAT_VERSION,
     Correspondences,
@@ -119,7 +120,7 @@ def test_loader_rejects_foreign_and_future_files(tmp_path, rng):
     with pytest.raises(ValueError, match=r"load_correspondences: .* has no header"):
         load_correspondences(tmp_path / "other.npz")
     (tmp_path / "junk.npz").write_bytes(b"not a zip")
-    with pytest.raises(ValueError, match=r"load_correspondences: cannot read"):
+    with pytest.raises(ValueError, match=r"load_correspondences: .*junk.npz.* is not a readable NPZ archive"):
         load_correspondences(tmp_path / "junk.npz")
     path = save_correspondences(tmp_path / "c.npz", _example(rng))
     with np.load(path) as z:
@@ -128,13 +129,14 @@ def test_loader_rejects_foreign_and_future_files(tmp_path, rng):
     header["version"] = FORMAT_VERSION + 1
     arrays["header"] = np.array(json.dumps(header))
     np.savez(tmp_path / "future.npz", **arrays)
-    with pytest.raises(ValueError, match=r"load_correspondences: unsupported version 2"):
+    with pytest.raises(ValueError, match=rf"load_correspondences: unsupported version {FORMAT_VERSION + 1}"):
         load_correspondences(tmp_path / "future.npz")
-    del arrays["valid_1"]
+    del arrays["valid_1"], arrays["header"]
     header["version"] = FORMAT_VERSION
+    header["sha256"] = arrays_digest(arrays)
     arrays["header"] = np.array(json.dumps(header))
     np.savez(tmp_path / "broken.npz", **arrays)
-    with pytest.raises(ValueError, match=r"lacks the array 'valid_1'"):
+    with pytest.raises(ValueError, match=r"does not hold the arrays its header lists; missing \['valid_1'\]"):
         load_correspondences(tmp_path / "broken.npz")
     assert os.path.exists(path)
 
@@ -159,3 +161,124 @@ def test_restrict_pixels_keeps_ids_and_drops_the_rest():
         corr.restrict_pixels(np.ones(3, bool))
     with pytest.raises(ValueError, match="restrict_pixels: keep must be a bool array"):
         corr.restrict_pixels(np.ones(4))
+
+
+# --- corrupted and hostile files (issue 12) ------------------------------------------------
+
+
+def _arrays_and_header(path):
+    with np.load(path) as z:
+        arrays = {k: z[k] for k in z.files}
+    return arrays, json.loads(str(arrays.pop("header")))
+
+
+def _write(path, arrays, header, *, digest=True):
+    if digest:
+        header = dict(header, sha256=arrays_digest(arrays))
+    np.savez(path, header=np.array(json.dumps(header)), **arrays)
+    return path
+
+
+def test_checksum_catches_a_changed_value(tmp_path, rng):
+    path = save_correspondences(tmp_path / "c.npz", _example(rng))
+    arrays, header = _arrays_and_header(path)
+    arrays["object_points_0"][3, 1] += 1e-9
+    _write(tmp_path / "x.npz", arrays, header, digest=False)
+    with pytest.raises(ValueError, match=r"load_correspondences: .* do not match the checksum"):
+        load_correspondences(tmp_path / "x.npz")
+
+
+def test_version_1_files_without_checksum_still_load(tmp_path, rng):
+    corr = _example(rng)
+    arrays, header = _arrays_and_header(save_correspondences(tmp_path / "c.npz", corr))
+    header["version"] = 1
+    del header["sha256"]
+    back = load_correspondences(_write(tmp_path / "v1.npz", arrays, header, digest=False))
+    np.testing.assert_array_equal(back.images[2].pixel_ids, corr.images[2].pixel_ids)
+
+
+@pytest.mark.parametrize("key, value, match", [
+    ("n_pixels", 10**13, r"header n_pixels must be an integer in \[0, 1099511627776\]"),
+    ("n_pixels", 10**12, r"pixel_positions must have shape \(1000000000000,2\), got \(50,2\)"),
+    ("n_pixels", 3.5, "header n_pixels must be an integer"),
+    ("n_pixels", True, "header n_pixels must be an integer"),
+    ("n_pixels", 10, r"pixel_ids must be < n_pixels = 10"),
+    ("n_images", 10**9, "header n_images must be an integer in"),
+    ("n_images", -1, "header n_images must be an integer in"),
+    ("n_images", "3", "header n_images must be an integer in"),
+    ("has_image_points", [True], "has_image_points must be a list of 3 booleans"),
+    ("has_image_points", None, "has_image_points must be a list of 3 booleans"),
+    ("planar", "yes", "header planar must be a boolean"),
+    ("has_pixel_positions", 1, "header has_pixel_positions must be a boolean"),
+    ("metadata", [1, 2], "header metadata must be a JSON object"),
+    ("format", "other", "has format 'other'"),
+    ("version", True, "unsupported version True"),
+])
+def test_hostile_header_values(tmp_path, rng, key, value, match):
+    arrays, header = _arrays_and_header(save_correspondences(tmp_path / "c.npz", _example(rng)))
+    header[key] = value
+    with pytest.raises(ValueError, match=match):
+        load_correspondences(_write(tmp_path / "x.npz", arrays, header))
+
+
+@pytest.mark.parametrize("header_text", ["[1, 2]", "null", "{", '"text"'])
+def test_header_that_is_not_an_object(tmp_path, header_text):
+    np.savez(tmp_path / "x.npz", header=np.array(header_text))
+    with pytest.raises(ValueError, match="load_correspondences: header of .* (must be a JSON object|is not valid JSON)"):
+        load_correspondences(tmp_path / "x.npz")
+
+
+def test_header_array_of_wrong_kind(tmp_path):
+    np.savez(tmp_path / "x.npz", header=np.zeros(3))
+    with pytest.raises(ValueError, match="header must be a JSON string"):
+        load_correspondences(tmp_path / "x.npz")
+
+
+def _npy_bytes(arr, declared_shape):
+    import io as _io
+    buf = _io.BytesIO()
+    np.lib.format.write_array_header_1_0(buf, {"descr": arr.dtype.str, "fortran_order": False, "shape": declared_shape})
+    return buf.getvalue() + arr.tobytes()
+
+
+def test_member_declaring_a_huge_shape_is_refused_before_allocating(tmp_path):
+    import zipfile
+
+    path = tmp_path / "bomb.npz"
+    with zipfile.ZipFile(path, "w") as zf:
+        zf.writestr("header.npy", _npy_bytes(np.array("{}"), ()))
+        zf.writestr("pixel_ids_0.npy", _npy_bytes(np.arange(4, dtype=np.int64), (10**12,)))
+    with pytest.raises(ValueError, match=r"member 'pixel_ids_0.npy' declares shape \(1000000000000,\)"):
+        load_correspondences(path)
+
+
+def test_object_arrays_are_never_unpickled(tmp_path):
+    import zipfile
+
+    path = tmp_path / "pickle.npz"
+    with zipfile.ZipFile(path, "w") as zf:
+        zf.writestr("header.npy", _npy_bytes(np.array([1], dtype=np.int64), (1,)).replace(b"<i8", b"|O "))
+    with pytest.raises(ValueError, match="holds Python objects|not a readable NPZ"):
+        load_correspondences(path)
+
+
+def test_dense_refuses_an_impossible_allocation():
+    corr = Correspondences((ImageCorrespondences([0, 5], np.zeros((2, 3))),), 10**12)
+    with pytest.raises(ValueError, match=r"Correspondences.dense: 1 images x n_pixels = 1000000000000 would take"):
+        corr.dense()
+
+
+@pytest.mark.parametrize("cut", [0, 10, 100, 0.5, 0.9, -1])
+def test_truncated_files(tmp_path, rng, cut):
+    data = save_correspondences(tmp_path / "c.npz", _example(rng)).read_bytes()
+    n = int(cut * len(data)) if isinstance(cut, float) else (cut if cut >= 0 else len(data) + cut)
+    (tmp_path / "t.npz").write_bytes(data[:n])
+    with pytest.raises(ValueError, match="load_correspondences: "):
+        load_correspondences(tmp_path / "t.npz")
+
+
+def test_missing_file_and_directory_are_os_errors(tmp_path):
+    with pytest.raises(FileNotFoundError):
+        load_correspondences(tmp_path / "nope.npz")
+    with pytest.raises(IsADirectoryError):
+        load_correspondences(tmp_path)

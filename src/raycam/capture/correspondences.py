@@ -13,9 +13,10 @@ the flat index ``v * width + u``); ``pixel_positions[id]`` optionally holds its 
 an observation that was attempted but failed is kept with ``valid = False`` and NaN object
 point (the NaN + mask convention of DESIGN.md).
 
-Files: one NPZ archive (``allow_pickle=False``) holding the arrays and a JSON header with the
-format name and version; written to a temporary name in the same directory and renamed, so a
-crash never leaves half a file.
+Files: one NPZ archive holding the arrays and a JSON header with the format name, the version
+and (version 2) the SHA-256 of the arrays; written to a temporary name in the same directory
+and renamed, so a crash never leaves half a file. Reading never unpickles, checks every size
+against the data before allocating, and turns any damage into a ``ValueError``.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .._atomic import write_atomic
+from .._npz import arrays_digest, read_npz
 from .._validate import as_float_array, as_index_array
 
 __all__ = [
@@ -43,7 +45,8 @@ __all__ = [
 ]
 
 FORMAT_NAME = "raycam-correspondences"
-FORMAT_VERSION = 1
+_DENSE_MAX_BYTES = 2**36  # Correspondences.dense refuses to allocate more (64 GiB)
+FORMAT_VERSION = 2  # 2: the header holds the SHA-256 of the arrays (version 1 files still read)
 
 
 def _frozen(a: NDArray[Any]) -> NDArray[Any]:
@@ -202,6 +205,10 @@ class Correspondences:
             valid: (n, n_pixels) bool.
         """
         idx = self._check_images("Correspondences.dense", images)
+        need = len(idx) * self.n_pixels * 25  # float64 x 3 + bool per pixel and image
+        if need > _DENSE_MAX_BYTES:
+            raise ValueError(f"Correspondences.dense: {len(idx)} images x n_pixels = {self.n_pixels} would take "
+                             f"{need / 2**30:.3g} GiB (limit {_DENSE_MAX_BYTES / 2**30:.0f} GiB); pass fewer images")
         pts = np.full((len(idx), self.n_pixels, 3), np.nan)
         val = np.zeros((len(idx), self.n_pixels), dtype=bool)
         for k, j in enumerate(idx):
@@ -256,7 +263,7 @@ def save_correspondences(path: str | os.PathLike[str], corr: Correspondences) ->
         "has_image_points": [im.image_points is not None for im in corr.images],
         "metadata": corr.metadata,
     }
-    arrays: dict[str, NDArray[Any]] = {"header": np.array(json.dumps(header))}
+    arrays: dict[str, NDArray[Any]] = {}
     if corr.pixel_positions is not None:
         arrays["pixel_positions"] = corr.pixel_positions
     for j, im in enumerate(corr.images):
@@ -265,44 +272,79 @@ def save_correspondences(path: str | os.PathLike[str], corr: Correspondences) ->
         arrays[f"valid_{j}"] = im.valid
         if im.image_points is not None:
             arrays[f"image_points_{j}"] = im.image_points
+    header["sha256"] = arrays_digest(arrays)
+    arrays["header"] = np.array(json.dumps(header))
     buf = io.BytesIO()
     np.savez_compressed(buf, **arrays)
     write_atomic(path, buf.getvalue())
     return path
 
 
+def _header_int(f: str, where: str, header: Mapping[str, Any], key: str, lo: int, hi: int) -> int:
+    v = header.get(key)
+    if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+        raise ValueError(f"{f}: {where}: header {key} must be an integer in [{lo}, {hi}], got {v!r}")
+    return v
+
+
 def load_correspondences(path: str | os.PathLike[str]) -> Correspondences:
     """Read a file written by :func:`save_correspondences`.
 
+    Every size in the header is checked against the arrays the file holds before anything is
+    allocated, and the arrays against the header's SHA-256 (files of version 2); a damaged or
+    hostile file raises ValueError, never another exception.
+
     Raises:
-        ValueError: not a raycam correspondence file, an unsupported version, or a missing
-            or inconsistent array (the validation of :class:`Correspondences` runs again).
+        FileNotFoundError, IsADirectoryError, PermissionError: the file cannot be opened.
+        ValueError: not a raycam correspondence file, an unsupported version, a corrupted
+            archive, a checksum mismatch, or a missing or inconsistent array (the validation of
+            :class:`Correspondences` runs again).
+        TypeError: an array of the wrong dtype (e.g. float pixel ids).
     """
     f = "load_correspondences"
+    where = repr(str(path))
+    data = Path(path).read_bytes()
+    npz = read_npz(f, where, data)
+    if "header" not in npz:
+        raise ValueError(f"{f}: {where} has no header; not a raycam correspondence file")
+    h = npz.pop("header")
+    if h.shape != () or h.dtype.kind != "U":
+        raise ValueError(f"{f}: {where}: header must be a JSON string, got a {h.dtype} array of shape {h.shape}")
     try:
-        npz = np.load(Path(path), allow_pickle=False)
-    except (OSError, ValueError) as exc:
-        raise ValueError(f"{f}: cannot read {str(path)!r} as an NPZ archive ({exc})") from None
-    with npz:
-        if "header" not in npz.files:
-            raise ValueError(f"{f}: {str(path)!r} has no header; not a raycam correspondence file")
-        try:
-            header = json.loads(str(npz["header"]))
-        except ValueError as exc:
-            raise ValueError(f"{f}: header of {str(path)!r} is not valid JSON ({exc})") from None
-        if header.get("format") != FORMAT_NAME:
-            raise ValueError(f"{f}: {str(path)!r} has format {header.get('format')!r}, expected {FORMAT_NAME!r}")
-        if header.get("version") != FORMAT_VERSION:
-            raise ValueError(f"{f}: unsupported version {header.get('version')!r} (this raycam reads version {FORMAT_VERSION})")
-
-        def get(name: str) -> NDArray[Any]:
-            if name not in npz.files:
-                raise ValueError(f"{f}: {str(path)!r} lacks the array {name!r}")
-            return npz[name]
-
-        images = []
-        for j in range(int(header["n_images"])):
-            ip = get(f"image_points_{j}") if header["has_image_points"][j] else None
-            images.append(ImageCorrespondences(get(f"pixel_ids_{j}"), get(f"object_points_{j}"), get(f"valid_{j}"), ip))
-        pp = get("pixel_positions") if header["has_pixel_positions"] else None
-        return Correspondences(tuple(images), int(header["n_pixels"]), bool(header["planar"]), pp, header["metadata"])
+        header = json.loads(str(h))
+    except ValueError as exc:
+        raise ValueError(f"{f}: header of {where} is not valid JSON ({exc})") from None
+    if not isinstance(header, dict):
+        raise ValueError(f"{f}: header of {where} must be a JSON object, got {type(header).__name__}")
+    if header.get("format") != FORMAT_NAME:
+        raise ValueError(f"{f}: {where} has format {header.get('format')!r}, expected {FORMAT_NAME!r}")
+    version = header.get("version")
+    if version not in (1, FORMAT_VERSION) or isinstance(version, bool):
+        raise ValueError(f"{f}: unsupported version {version!r} (this raycam reads versions 1 to {FORMAT_VERSION})")
+    n_images = _header_int(f, where, header, "n_images", 0, len(npz))
+    # n_pixels bounds the ids; dense() checks its own allocation. 2**40 keeps products in int64.
+    n_pixels = _header_int(f, where, header, "n_pixels", 0, 2**40)
+    has_ip = header.get("has_image_points")
+    if not (isinstance(has_ip, list) and len(has_ip) == n_images and all(isinstance(b, bool) for b in has_ip)):
+        raise ValueError(f"{f}: {where}: header has_image_points must be a list of {n_images} booleans")
+    for key in ("planar", "has_pixel_positions"):
+        if not isinstance(header.get(key), bool):
+            raise ValueError(f"{f}: {where}: header {key} must be a boolean, got {header.get(key)!r}")
+    if not isinstance(header.get("metadata"), dict):
+        raise ValueError(f"{f}: {where}: header metadata must be a JSON object")
+    if version >= 2:
+        if arrays_digest(npz) != header.get("sha256"):
+            raise ValueError(f"{f}: {where} is corrupted: its arrays do not match the checksum in its header")
+    expected = {f"{k}_{j}" for j in range(n_images) for k in ("pixel_ids", "object_points", "valid")}
+    expected |= {f"image_points_{j}" for j in range(n_images) if has_ip[j]}
+    expected |= {"pixel_positions"} if header["has_pixel_positions"] else set()
+    if set(npz) != expected:
+        missing, extra = sorted(expected - set(npz)), sorted(set(npz) - expected)
+        raise ValueError(f"{f}: {where} does not hold the arrays its header lists"
+                         + (f"; missing {missing[:5]}" if missing else "") + (f"; unexpected {extra[:5]}" if extra else ""))
+    images = []
+    for j in range(n_images):
+        ip = npz[f"image_points_{j}"] if has_ip[j] else None
+        images.append(ImageCorrespondences(npz[f"pixel_ids_{j}"], npz[f"object_points_{j}"], npz[f"valid_{j}"], ip))
+    pp = npz.get("pixel_positions")
+    return Correspondences(tuple(images), n_pixels, header["planar"], pp, header["metadata"])
