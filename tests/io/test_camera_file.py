@@ -260,3 +260,93 @@ class TestParametricFiles:
         (tmp_path / "p.json").write_text(json.dumps(h))
         with pytest.raises(ValueError, match="PinholeBrown.load: params must have the keys"):
             PinholeBrown.load(tmp_path / "p.json")
+
+
+def _hostile(rng, tmp_path, name="central", header_edit=None, array_edit=None):
+    """Save a camera, edit its header and arrays, rewrite the pair consistently (valid digest)."""
+    path = tmp_path / "cam.json"
+    _cameras(rng)[name].save(path)
+    h, arrays = read_camera_file(path)
+    h = {k: v for k, v in h.items() if k not in ("format_version", "arrays", "provenance")}
+    if header_edit:
+        header_edit(h)
+    if array_edit:
+        array_edit(arrays)
+    write_camera_file(path, h, arrays)
+    return path
+
+
+def _set(key, value):
+    return lambda h: h.__setitem__(key, value)
+
+
+def _arr(key, fn):
+    def edit(a):
+        a[key] = fn(a[key])
+    return edit
+
+
+HOSTILE_HEADERS = [
+    ("no grid", lambda h: h.pop("grid"), r"missing header key\(s\) \['grid'\]"),
+    ("width 2**63", _set("width", 2**63), r"width must be an integer in \[1, 16777216\], got 9223372036854775808"),
+    ("width 0", _set("width", 0), "width must be an integer in"),
+    ("width float", _set("width", 96.0), "width must be an integer in"),
+    ("width str", _set("width", "96"), "width must be an integer in"),
+    ("height bool", _set("height", True), "height must be an integer in"),
+    ("height -5", _set("height", -5), "height must be an integer in"),
+    ("grid list", _set("grid", [1, 2]), "grid must be a JSON object, got list"),
+    ("params str", _set("params", "x"), "params must be a JSON object, got str"),
+    ("metadata list", _set("metadata", [1]), "metadata must be a JSON object, got list"),
+    ("model int", _set("model", 3), "model must be one of"),
+    ("grid type", lambda h: h["grid"].__setitem__("type", "hex"), "grid type must be 'dense' or 'scattered'"),
+    ("grid nu huge", lambda h: h["grid"].__setitem__("nu", 2**40), r"grid nu must be an integer in \[1, 16777216\]"),
+    ("grid nu float", lambda h: h["grid"].__setitem__("nu", 3.5), "grid nu must be an integer"),
+    ("grid step 0", lambda h: h["grid"].__setitem__("step", 0), "PixelGrid: step must be finite and positive"),
+    ("grid extra", lambda h: h["grid"].__setitem__("rot", 1), r"unknown grid key\(s\) \['rot'\]"),
+    ("ref not unit", lambda h: h["params"].__setitem__("ref_direction", [0, 0, 2.0]), "params ref_direction must be stored as unit vectors"),
+    ("ref short", lambda h: h["params"].__setitem__("ref_direction", [0, 1.0]), r"ref_direction must have shape \(3,\)"),
+    ("ref text", lambda h: h["params"].__setitem__("ref_direction", "z"), "ref_direction must be a numeric array"),
+    ("center nan", lambda h: h["params"].__setitem__("center", [0, None, 0]), "center must be a numeric array|center"),
+    ("params missing", lambda h: h["params"].pop("center"), r"missing params key\(s\) \['center'\]"),
+]
+
+
+@pytest.mark.parametrize("edit, match", [c[1:] for c in HOSTILE_HEADERS], ids=[c[0] for c in HOSTILE_HEADERS])
+def test_hostile_header_is_a_clean_error(rng, tmp_path, edit, match):
+    path = _hostile(rng, tmp_path, header_edit=edit)
+    with pytest.raises((ValueError, TypeError), match=match):
+        GenericCamera.load(path)
+
+
+HOSTILE_ARRAYS = [
+    ("directions 1e300", _arr("directions", lambda d: d * 1e300), "directions must be stored as unit vectors, got length 1e\\+300"),
+    ("directions 1e-300", _arr("directions", lambda d: d * 1e-300), "directions must be stored as unit vectors"),
+    ("directions inf", _arr("directions", lambda d: np.where(np.isfinite(d), d * np.inf, d)), "directions must be finite where calibrated"),
+    ("directions shape", _arr("directions", lambda d: d[:, :, :2]), r"directions must have shape \(17,25,3\)"),
+    ("directions text", _arr("directions", lambda d: np.full(d.shape, "a")), "directions must be a numeric array"),
+    ("mask int", _arr("mask", lambda m: m.astype(np.int8)), "mask must be a bool array, got dtype int8"),
+    ("mask shape", _arr("mask", lambda m: m[:3]), r"directions must have shape \(3,25,3\)"),
+    ("mask none", _arr("mask", lambda m: np.zeros_like(m)), "no sample is calibrated"),
+    ("missing directions", lambda a: a.pop("directions"), r"missing arrays key\(s\) \['directions'\]"),
+    ("extra array", lambda a: a.__setitem__("colour", np.zeros(3)), r"unknown arrays key\(s\) \['colour'\]"),
+]
+
+
+@pytest.mark.parametrize("edit, match", [c[1:] for c in HOSTILE_ARRAYS], ids=[c[0] for c in HOSTILE_ARRAYS])
+def test_hostile_arrays_are_a_clean_error(rng, tmp_path, edit, match):
+    path = _hostile(rng, tmp_path, array_edit=edit)
+    with pytest.raises((ValueError, TypeError), match=match):
+        GenericCamera.load(path)
+
+
+def test_hostile_scattered_count(rng, tmp_path):
+    path = _hostile(rng, tmp_path, "scattered", header_edit=lambda h: h["grid"].__setitem__("n", True))
+    with pytest.raises(ValueError, match="grid n is True but the sidecar holds 60 sample pixels"):
+        GenericCamera.load(path)
+
+
+def test_binary_garbage_header(tmp_path):
+    p = tmp_path / "x.json"
+    p.write_bytes(b"\xff\xfe\x00garbage")
+    with pytest.raises(ValueError, match="read_camera_file: .* is not valid JSON"):
+        GenericCamera.load(p)

@@ -40,6 +40,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._atomic import write_atomic
+from .._npz import read_npz
 
 __all__ = ["FORMAT_VERSION", "write_camera_file", "read_camera_file"]
 
@@ -133,9 +134,9 @@ def read_camera_file(path: str | os.PathLike) -> tuple[dict[str, Any], dict[str,
     func = "read_camera_file"
     path = Path(path)
     try:
-        header = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{func}: {path} is not valid JSON ({exc})") from None
+        header = json.loads(path.read_bytes().decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+        raise ValueError(f"{func}: {path} is not valid JSON ({type(exc).__name__}: {exc})") from None
     if not isinstance(header, dict):
         raise ValueError(f"{func}: {path} must hold a JSON object, got {type(header).__name__}")
     ver = header.get("format_version")
@@ -169,8 +170,9 @@ def read_camera_file(path: str | os.PathLike) -> tuple[dict[str, Any], dict[str,
         data = side.read_bytes()
         if hashlib.sha256(data).hexdigest() != spec["sha256"]:
             raise ValueError(f"{func}: the sidecar {side} does not match the digest in {path}")
-        with np.load(io.BytesIO(data), allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files}
+        arrays = {k: np.array(v) for k, v in read_npz(func, f"the sidecar {side}", data).items()}  # writeable copies
+        if not isinstance(spec["names"], list) or not all(isinstance(n, str) for n in spec["names"]):
+            raise ValueError(f"{func}: {path}: arrays.names must be a list of strings")
         if sorted(arrays) != sorted(spec["names"]):
             raise ValueError(f"{func}: the sidecar {side} holds {sorted(arrays)}, the header lists {sorted(spec['names'])}")
     return header, arrays

@@ -670,30 +670,62 @@ class GenericCamera:
     def load(cls, path: str) -> "GenericCamera":
         """Read a camera written by :meth:`save`.
 
+        Everything in the file is checked before use: header keys and types, an image size of
+        at most ``2**24`` pixels a side, array shapes and dtypes, and stored directions that
+        are unit vectors (as :meth:`save` writes them). A damaged or hostile file raises
+        ValueError or TypeError, never another exception.
+
         Raises:
-            ValueError: unknown keys, a newer ``format_version``, a model that is not a
-                generic camera, or a sidecar that is missing or does not match.
+            FileNotFoundError: the header or its sidecar does not exist.
+            ValueError: unknown or missing keys, a newer ``format_version``, a model that is
+                not a generic camera, a sidecar that is missing or does not match, or values
+                out of range.
+            TypeError: an array of the wrong dtype.
         """
         from ..io.camera_file import read_camera_file
 
         header, arrays = read_camera_file(path)
         func = "GenericCamera.load"
+        try:
+            return cls._from_file(func, header, arrays)
+        except (ValueError, TypeError):
+            raise
+        except Exception as exc:  # e.g. the interpolant's geometry code on degenerate samples
+            raise ValueError(f"{func}: {path} holds an inconsistent camera ({type(exc).__name__}: {exc})") from None
+
+    @classmethod
+    def _from_file(cls, func: str, header: dict, arrays: dict) -> "GenericCamera":
         kinds = {f"generic-{k}": k for k in KINDS}
-        kind = kinds.get(header["model"])
+        model = header["model"]
+        kind = kinds.get(model) if isinstance(model, str) else None
         if kind is None:
-            raise ValueError(f"{func}: model must be one of {', '.join(map(repr, kinds))}, got {header['model']!r}")
+            raise ValueError(f"{func}: model must be one of {', '.join(map(repr, kinds))}, got {model!r}")
+        for key in ("width", "height"):
+            v = header[key]
+            if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= _MAX_SIZE_PX:
+                raise ValueError(f"{func}: {key} must be an integer in [1, {_MAX_SIZE_PX}], got {v!r}")
+        for key in ("grid", "params"):
+            if key not in header:
+                raise ValueError(f"{func}: missing header key(s) [{key!r}]")
+            if not isinstance(header[key], dict):
+                raise ValueError(f"{func}: {key} must be a JSON object, got {type(header[key]).__name__}")
+        if not isinstance(header.get("metadata", {}), dict):
+            raise ValueError(f"{func}: metadata must be a JSON object, got {type(header['metadata']).__name__}")
         g = dict(header["grid"])
         gtype = g.pop("type", None)
         if gtype == "dense":
             _check_keys(func, "grid", g, {"u0", "v0", "step", "nu", "nv"})
+            for key in ("nu", "nv"):
+                if isinstance(g[key], bool) or not isinstance(g[key], int) or not 1 <= g[key] <= _MAX_SIZE_PX:
+                    raise ValueError(f"{func}: grid {key} must be an integer in [1, {_MAX_SIZE_PX}], got {g[key]!r}")
             grid, pixels = PixelGrid(**g), None
         elif gtype == "scattered":
             _check_keys(func, "grid", g, {"n"})
             if "sample_pixels" not in arrays:
                 raise ValueError(f"{func}: missing arrays key(s) ['sample_pixels']")
             grid, pixels = None, arrays.pop("sample_pixels")
-            if len(pixels) != g["n"]:
-                raise ValueError(f"{func}: grid n is {g['n']} but the sidecar holds {len(pixels)} sample pixels")
+            if pixels.ndim != 2 or isinstance(g["n"], bool) or len(pixels) != g["n"]:
+                raise ValueError(f"{func}: grid n is {g['n']!r} but the sidecar holds {len(pixels) if pixels.ndim else 0} sample pixels")
         else:
             raise ValueError(f"{func}: grid type must be 'dense' or 'scattered', got {gtype!r}")
         params = dict(header["params"])
@@ -703,10 +735,20 @@ class GenericCamera:
         want = {"mask", "directions"} | ({"axis_position"} if kind == "axial" else set()) | \
             ({"points"} if kind == "noncentral" else set())
         _check_keys(func, "arrays", arrays, want)
+        for key in ("ref_direction", "axis_direction"):
+            if key in params:
+                _stored_unit(func, f"params {key}", as_float_array(func, key, params[key], (3,)), np.ones((), bool))
+        mask = arrays["mask"]
+        if mask.dtype != bool:
+            raise TypeError(f"{func}: mask must be a bool array, got dtype {mask.dtype}")
+        D = as_float_array(func, "directions", arrays["directions"], finite=False)
+        if D.shape != mask.shape + (3,):
+            raise ValueError(f"{func}: directions must have shape {fmt_shape(mask.shape + (3,))}, got {fmt_shape(D.shape)}")
+        _stored_unit(func, "directions", D, mask)
         cam = cls(kind, width=header["width"], height=header["height"], grid=grid, pixels=pixels,
                   metadata=header.get("metadata"), **params, **arrays)
         # the constructor renormalises; keep the stored bits so the round trip is exact
-        cam.directions = arrays["directions"]
+        cam.directions = D
         cam.ref_direction = np.array(params["ref_direction"], dtype=np.float64)
         if kind == "axial":
             cam.axis_direction = np.array(params["axis_direction"], dtype=np.float64)
@@ -720,6 +762,24 @@ class GenericCamera:
                  else f"{len(self.sample_pixels)} scattered samples")
         return (f"GenericCamera({self.kind}, {self.width}x{self.height}, {where}, "
                 f"{int(self.mask.sum())} calibrated)")
+
+
+_MAX_SIZE_PX = 2**24  # GenericCamera.load: the largest image side a file may declare
+_UNIT_TOL = 1e-9  # stored directions are unit vectors to this (relative) tolerance
+
+
+def _stored_unit(func: str, name: str, v: NDArray, mask: NDArray) -> None:
+    """Vectors (..., 3) that a file stores as unit length, where ``mask``: finite and |v| = 1."""
+    sel = v[mask] if v.ndim > 1 else v[None]
+    if not np.isfinite(sel).all():
+        raise ValueError(f"{func}: {name} must be finite where calibrated")
+    scale = np.max(np.abs(sel), axis=-1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        n = scale * np.linalg.norm(sel / scale[..., None], axis=-1)  # no overflow for |v| ~ 1e300
+    n = np.where(scale == 0, 0.0, n)
+    bad = ~(np.abs(n - 1.0) <= _UNIT_TOL)
+    if bad.any():
+        raise ValueError(f"{func}: {name} must be stored as unit vectors, got length {float(n[np.argmax(bad)]):.6g}")
 
 
 def _check_keys(func: str, what: str, d: dict, want: set[str]) -> None:
