@@ -1,4 +1,7 @@
+import importlib.util
 import json
+
+import pytest
 
 from raycam.cli import main
 from raycam.models import GenericCamera
@@ -7,14 +10,18 @@ from raycam.models import GenericCamera
 def test_calibrate_default_device_writes_everything(tmp_path, capsys):
     out = tmp_path / "res"
     assert main(["calibrate", "--images", "8", "--step", "8", "--model", "central", "--out", str(out), "--quiet"]) == 0
-    text = capsys.readouterr().out
+    cap = capsys.readouterr()
+    text = cap.out
     assert "fisheye (C)" in text and "RMS (%)" in text and "ground truth" in text
     report = json.loads((out / "report.json").read_text())
     entry = report["models"]["central"]
     assert entry["success"] and entry["rms_percent"] < 1.0
     assert entry["errors_vs_truth"]["ray_angle_deg"]["median"] < 2.0
     assert report["generated_by"].startswith("raycam ")
-    assert (out / "coverage.png").stat().st_size > 1000
+    if importlib.util.find_spec("matplotlib") is not None:
+        assert (out / "coverage.png").stat().st_size > 1000
+    else:  # the plot extra is not installed: the figure is skipped with a note, the rest written
+        assert not (out / "coverage.png").exists() and "coverage.png skipped" in cap.err
     cam = GenericCamera.load(str(out / "camera_central.json"))
     assert cam.kind == "central"
     assert not list(out.glob("*.tmp*"))
@@ -60,3 +67,43 @@ def test_calibrate_simulated_rig_uses_the_per_camera_start(tmp_path):
     nc = rep["models"]["noncentral"]
     assert nc["success"] and "rig of 2 cameras" in nc["diagnosis"]
     assert len(nc["pose_sigma_deg"]) == 6 and max(nc["pose_sigma_deg"]) < 1.0
+
+
+def test_without_matplotlib_the_figure_is_skipped_not_failed(tmp_path, capsys, monkeypatch):
+    import builtins
+
+    real_import = builtins.__import__
+
+    def no_matplotlib(name, *args, **kwargs):
+        if name == "matplotlib" or name.startswith("matplotlib."):
+            raise ImportError("No module named 'matplotlib'")
+        return real_import(name, *args, **kwargs)
+
+    import sys
+    for mod in [m for m in sys.modules if m.startswith("raycam.viz")]:
+        monkeypatch.delitem(sys.modules, mod)
+    monkeypatch.setattr(builtins, "__import__", no_matplotlib)
+    out = tmp_path / "nofig"
+    assert main(["calibrate", "--images", "6", "--step", "10", "--model", "central", "--out", str(out), "--quiet"]) == 0
+    assert "coverage.png skipped" in capsys.readouterr().err
+    assert (out / "report.json").exists() and (out / "camera_central.json").exists()
+    assert not (out / "coverage.png").exists()
+
+
+def test_pushbroom_writes_valid_json_and_every_file(tmp_path, capsys):
+    # the pushbroom used to die writing NaN after the first camera file
+    out = tmp_path / "pb"
+    rc = main(["calibrate", "--device", "pushbroom", "--images", "10", "--step", "8", "--out", str(out), "--quiet",
+               "--no-figure"])
+    assert rc in (0, 1)
+
+    def strict(text):
+        return json.loads(text, parse_constant=lambda c: pytest.fail(f"non-standard JSON constant {c}"))
+
+    report = strict((out / "report.json").read_text())
+    for model, entry in report["models"].items():
+        cam_file = out / f"camera_{model}.json"
+        assert entry["success"] == cam_file.exists(), model  # success means saved and usable
+        if cam_file.exists():
+            strict(cam_file.read_text())
+    assert not [p for p in out.iterdir() if ".tmp" in p.name]

@@ -304,6 +304,9 @@ def load_correspondences(path: str | os.PathLike[str]) -> Correspondences:
     f = "load_correspondences"
     where = repr(str(path))
     data = Path(path).read_bytes()
+    if data.lstrip()[:1] in (b"{", b"["):
+        raise ValueError(f"{f}: {where} is a JSON file (a camera file?), not a correspondence file; those are "
+                         "NPZ archives written by raycam.capture.save_correspondences")
     npz = read_npz(f, where, data)
     if "header" not in npz:
         raise ValueError(f"{f}: {where} has no header; not a raycam correspondence file")

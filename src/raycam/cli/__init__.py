@@ -3,6 +3,11 @@
 One subcommand per module ``raycam/cli/cmd_<name>.py``; each module defines ``NAME``,
 ``HELP``, ``add_arguments(parser)`` and ``run(args) -> int``. Subcommands are found by name,
 so adding a command is adding a file.
+
+Status: 0 success, 1 the work ran but produced no usable result (e.g. every calibration
+failed), 2 a user error (bad option, unreadable input, unusable --out), printed as one line
+``raycam <command>: error: <problem>``. Output folders are written whole or not at all
+(:func:`raycam._atomic.output_folder`).
 """
 
 from __future__ import annotations
@@ -23,13 +28,20 @@ def _commands():
             yield importlib.import_module(f"{__name__}.{info.name}")
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse, with a usage error as one line (the usage is in ``--help``)."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="raycam",
         description="Cameras as sets of projection rays: calibrate, classify, pose and reconstruct.",
     )
     parser.add_argument("--version", action="version", version=f"raycam {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for mod in _commands():
         p = sub.add_parser(mod.NAME, help=mod.HELP, description=(mod.__doc__ or mod.HELP),
                            formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -40,14 +52,19 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(argv)  # --help, --version and usage errors raise SystemExit (0, 0, 2)
     if not getattr(args, "_run", None):
         parser.print_help()
         return 2
     try:
         return int(args._run(args) or 0)
-    except (ValueError, TypeError, FileNotFoundError) as exc:
-        print(f"raycam {args.command}: error: {exc}", file=sys.stderr)
+    except (ValueError, TypeError, OSError) as exc:
+        # every user error (bad values, unreadable or corrupted files, an --out that cannot be
+        # a folder): one line naming the problem, exit status 2
+        msg = " ".join(str(exc).split()) or type(exc).__name__
+        if isinstance(exc, OSError) and exc.filename is not None and str(exc.filename) not in msg:
+            msg = f"{msg}: {exc.filename}"
+        print(f"raycam {args.command}: error: {msg}", file=sys.stderr)
         return 2
 
 

@@ -19,7 +19,6 @@ OUTPUT (in --out, default ./raycam-calibration)
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -30,20 +29,62 @@ NAME = "calibrate"
 HELP = "calibrate a camera generically (simulated device by default, or a correspondence file)"
 
 
+# the simulation's options: (flag, type, default, help); None on the command line means "not given"
+_SIM_OPTIONS = (
+    ("--images", int, 20, "images of the target (default 20)"),
+    ("--step", int, 4, "calibrate every STEP-th pixel (default 4)"),
+    ("--noise-px", float, 0.2, "pixel (decoding) noise sigma (default 0.2)"),
+    ("--target", str, "grid", "calibration object: grid or object3d (default grid)"),
+    ("--seed", int, 0, "random seed (default 0)"),
+)
+
+
+def _resolve_source(args: argparse.Namespace) -> None:
+    """--input excludes --device and the simulation options; fill in the simulation defaults."""
+    given = [f for f, *_ in _SIM_OPTIONS if getattr(args, f[2:].replace("-", "_")) is not None]
+    if args.input is not None:
+        if args.device is not None or given:
+            extra = ["--device"] * (args.device is not None) + given
+            raise ValueError(f"--input conflicts with {', '.join(extra)}: those describe a simulation; "
+                             "give either --input or a simulated --device")
+        return
+    if args.device is None:
+        args.device = "fisheye"
+    for flag, _, default, _ in _SIM_OPTIONS:
+        name = flag[2:].replace("-", "_")
+        if getattr(args, name) is None:
+            setattr(args, name, default)
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     src = p.add_argument_group("input (one of)")
-    src.add_argument("--device", default="fisheye", help="simulated device (default fisheye); see raycam.sim.DEVICES")
+    src.add_argument("--device", help="simulated device (default fisheye); see raycam.sim.DEVICES")
     src.add_argument("--input", help="correspondence file written by raycam.capture.save_correspondences")
     p.add_argument("--model", choices=("central", "noncentral", "both"), default="both", help="camera model (default both)")
-    sim = p.add_argument_group("simulation")
-    sim.add_argument("--images", type=int, default=20, help="images of the target (default 20)")
-    sim.add_argument("--step", type=int, default=4, help="calibrate every STEP-th pixel (default 4)")
-    sim.add_argument("--noise-px", type=float, default=0.2, help="pixel (decoding) noise sigma (default 0.2)")
-    sim.add_argument("--target", choices=("grid", "object3d"), default="grid", help="calibration object (default grid)")
-    sim.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    sim = p.add_argument_group("simulation (not with --input)")
+    for flag, kind, default, text in _SIM_OPTIONS:
+        if flag == "--target":
+            sim.add_argument(flag, choices=("grid", "object3d"), help=text)
+        else:
+            sim.add_argument(flag, type=kind, help=text)
     p.add_argument("--out", default="raycam-calibration", help="output folder (default ./raycam-calibration)")
     p.add_argument("--no-figure", action="store_true", help="do not draw coverage.png")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+
+
+def _input_size(corr) -> tuple[int, int]:
+    """Image size of a correspondence file: its width/height metadata, else its pixel positions."""
+    meta = corr.metadata
+    if "width" in meta or "height" in meta:
+        w, h = meta.get("width"), meta.get("height")
+        if any(isinstance(v, bool) or not isinstance(v, int) or v < 1 for v in (w, h)):
+            raise ValueError(f"--input: metadata width and height must be positive integers, got {w!r} and {h!r}")
+        return w, h
+    pp = corr.pixel_positions
+    if pp is None:
+        raise ValueError("--input: the file has neither width/height metadata nor pixel_positions, so the image "
+                         "size is unknown; save it with metadata={'width': ..., 'height': ...}")
+    return int(np.max(pp[:, 0])) + 1, int(np.max(pp[:, 1])) + 1
 
 
 def _simulate(args):
@@ -66,12 +107,6 @@ def _simulate(args):
             "seed": args.seed, "width": dev.width, "height": dev.height}
     corr = correspondences_from_observations(obs, dev.width, planar=args.target == "grid", metadata=meta)
     return corr, dev, poses, dev.width, dev.height
-
-
-def _write_json(path: Path, payload: dict) -> None:
-    from .._atomic import write_atomic
-
-    write_atomic(path, json.dumps(payload, indent=2, default=lambda x: x.tolist() if hasattr(x, "tolist") else str(x)))
 
 
 def _model_selection(cals: dict, corr, *, quiet: bool) -> tuple[str, dict] | None:
@@ -105,12 +140,16 @@ def run(args: argparse.Namespace) -> int:
     from ..capture import load_correspondences
     from ..experiments.evaluation import calibration_errors
 
+    from .._atomic import check_output_folder, output_folder
+    from ._output import save_cameras, write_json
+
     t0 = time.perf_counter()
+    _resolve_source(args)
+    out = check_output_folder("--out", args.out)  # before any work
     if args.input:
         corr = load_correspondences(args.input)
         dev = poses = None
-        width = int(corr.metadata.get("width", 0)) or int(np.nanmax(corr.pixel_positions[:, 0]) + 1)
-        height = int(corr.metadata.get("height", 0)) or int(np.nanmax(corr.pixel_positions[:, 1]) + 1)
+        width, height = _input_size(corr)
         label = Path(args.input).stem
     else:
         corr, dev, poses, width, height = _simulate(args)
@@ -119,14 +158,13 @@ def run(args: argparse.Namespace) -> int:
             print(f"simulated {dev}", file=sys.stderr)
             print(f"  {corr.n_images} images of a {args.target}, {corr.n_pixels} pixels observed "
                   f"(every {args.step}th), noise {args.noise_px} px", file=sys.stderr)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     models = ("central", "noncentral") if args.model == "both" else (args.model,)
     opts = CalibrationOptions(progress=not args.quiet)
     report = {"generated_by": f"raycam {__version__} on {time.strftime('%Y-%m-%d %H:%M:%S')}: "
                                         f"{' '.join(sys.argv)}", "input": dict(corr.metadata), "models": {}}
     last = None
     cals = {}
+    cameras = {}
     # a simulated rig: its pixels labelled by sub-camera give the non-central model a per-camera start
     rig_cameras = None
     if dev is not None and hasattr(dev, "camera_of"):
@@ -142,8 +180,7 @@ def run(args: argparse.Namespace) -> int:
                          rms_percent=s.rms_percent, rms_per_image=s.rms_per_image, order=list(cal.order),
                          reference_image=cal.reference_image, pose_sigma_deg=cal.pose_sigma_deg,
                          translation_sigma=cal.translation_sigma)
-            cam = cal.to_camera(corr, width, height)
-            cam.save(str(out / f"camera_{model}.json"))
+            cameras[model] = cal.to_camera(corr, width, height)
             last = cal
         if dev is not None:
             entry["errors_vs_truth"] = calibration_errors(cal, corr, dev, poses)
@@ -151,18 +188,20 @@ def run(args: argparse.Namespace) -> int:
     selection = _model_selection(cals, corr, quiet=args.quiet) if args.model == "both" else None
     if selection is not None:
         report["model_selection"] = selection[1]
-    _write_json(out / "report.json", report)
     figure = last is not None and not args.no_figure
-    if figure:
-        try:
-            from ..viz.coverage import coverage_figure
+    with output_folder("--out", out) as stage:  # written whole at the end, or not at all
+        save_cameras(stage, cameras, report)
+        write_json(stage / "report.json", report)
+        if figure:
+            try:
+                from ..viz.coverage import coverage_figure
 
-            coverage_figure(corr.pixel_positions, corr.dense()[1], width, height, out / "coverage.png",
-                            calibrated=last.valid, mask=None if dev is None else dev.mask(),
-                            title=f"{label}: regions covered by the calibration object in {corr.n_images} images")
-        except ImportError as exc:
-            figure = False
-            print(f"coverage.png skipped: {exc}", file=sys.stderr)
+                coverage_figure(corr.pixel_positions, corr.dense()[1], width, height, stage / "coverage.png",
+                                calibrated=last.valid, mask=None if dev is None else dev.mask(),
+                                title=f"{label}: regions covered by the calibration object in {corr.n_images} images")
+            except ImportError as exc:
+                figure = False
+                print(f"coverage.png skipped: {exc}", file=sys.stderr)
 
     print("\nBundle adjustment statistics (seed Table 3; RMS ray-point distance in % of the scene size)")
     print(f"{'camera':<28}{'images':>8}{'rays':>8}{'points':>8}{'RMS (%)':>10}")

@@ -75,14 +75,13 @@ def run(args: argparse.Namespace) -> int:
     from ..capture.real import calibrate_rig, dataset_correspondences, evaluate_held_out, rig_centres
     from ..geometry import Rays
     from ..models import GenericCamera
-    from .cmd_calibrate import _write_json
+    from .._atomic import check_output_folder
 
     if args.step < 1:
         raise ValueError(f"--step must be >= 1, got {args.step}")
     t0 = time.perf_counter()
+    out = check_output_folder("--out", Path(args.out or f"raycam-{args.name}"))  # before any work
     data, train, held_out = _load(args.name, args.root)
-    out = Path(args.out or f"raycam-{args.name}")
-    out.mkdir(parents=True, exist_ok=True)
     corr = dataset_correspondences(data, step=args.step, views=train, method=args.method, side=args.side)
     report = {"generated_by": f"raycam {__version__}: {' '.join(sys.argv)}", "input": dict(corr.metadata), "models": {}}
     if not args.quiet:
@@ -97,12 +96,12 @@ def run(args: argparse.Namespace) -> int:
         ok = rig.valid
         rays = Rays.__new__(Rays)
         rays.origins, rays.directions = rig.rays.origins[ok], rig.rays.directions[ok]
-        GenericCamera.from_rays(corr.pixel_positions[ok], rays, kind="noncentral", width=sum(d.width for d in data),
-                                height=left.height).save(str(out / "camera_noncentral.json"))
+        cam = GenericCamera.from_rays(corr.pixel_positions[ok], rays, kind="noncentral",
+                                      width=sum(d.width for d in data), height=left.height)
         report["models"]["noncentral"] = {"images": int(rig.posed.sum()), "rays": int(rig.bundle.in_bundle.sum()),
                                           "rms": rig.bundle.rms, "centres": centres, "centre_rms_distance": rms,
                                           "baseline": base, "reference_baseline": T}
-        _write_json(out / "report.json", report)
+        _write_outputs(out, {"noncentral": cam}, report)
         print(f"stereo pair as one non-central camera: {rig.posed.sum()}/{len(rig.posed)} pairs posed, "
               f"{int(rig.bundle.in_bundle.sum())} rays in the joint adjustment, RMS ray-point distance {rig.bundle.rms:.4f} mm")
         print(f"centres of the two halves {base:.2f} mm apart (rays {rms[0]:.2f} / {rms[1]:.2f} mm from them); "
@@ -113,15 +112,13 @@ def run(args: argparse.Namespace) -> int:
     ds = data
     models = ("central", "noncentral") if args.model == "both" else (args.model,)
     print(f"\n{'model':<12}{'images':>8}{'rays':>8}{'points':>8}{'RMS':>10}{'RMS (%)':>10}{'held-out RMS (px)':>20}")
-    status = 1
+    cameras = {}
     for model in models:
         cal = calibrate(corr, model=model, options=CalibrationOptions(progress=not args.quiet))
         entry = {"success": cal.success, "status": cal.status, "diagnosis": cal.diagnosis}
         if cal.success:
-            status = 0
             s = cal.statistics
-            cam = cal.to_camera(corr, ds.width, ds.height)
-            cam.save(str(out / f"camera_{model}.json"))
+            cam = cameras[model] = cal.to_camera(corr, ds.width, ds.height)
             entry.update(images=s.images, rays=s.rays, points=s.points, rms=s.rms, rms_percent=s.rms_percent)
             held = ""
             if held_out:
@@ -135,6 +132,17 @@ def run(args: argparse.Namespace) -> int:
         report["models"][model] = entry
     for model in models:
         print(f"\n{model}: {report['models'][model]['diagnosis']}")
-    _write_json(out / "report.json", report)
+    _write_outputs(out, cameras, report)
     print(f"\nwrote {out}/ in {time.perf_counter() - t0:.1f} s (RMS in {ds.unit})")
-    return status
+    return 0 if any(report["models"][m]["success"] for m in models) else 1
+
+
+def _write_outputs(out: Path, cameras: dict, report: dict) -> None:
+    """The cameras and report.json, as one folder written whole (a camera that cannot be saved
+    turns its model's entry into a failure)."""
+    from .._atomic import output_folder
+    from ._output import save_cameras, write_json
+
+    with output_folder("--out", out) as stage:
+        save_cameras(stage, cameras, report)
+        write_json(stage / "report.json", report)

@@ -652,7 +652,8 @@ class GenericCamera:
         """Write the camera as ``path`` (JSON header) plus its NPZ sidecar, atomically.
 
         See :mod:`raycam.io.camera_file` for the format. The round trip through
-        :meth:`load` is exact (bitwise equal arrays).
+        :meth:`load` is exact (bitwise equal arrays). Non-finite numbers in ``metadata``
+        (e.g. an RMS that could not be computed) are stored as JSON ``null``.
         """
         from ..io.camera_file import write_camera_file
 
@@ -662,7 +663,7 @@ class GenericCamera:
             "height": self.height,
             "grid": self.grid.to_dict() if self.grid is not None else {"type": "scattered", "n": len(self.sample_pixels)},
             "params": self._params(),
-            "metadata": self.metadata,
+            "metadata": _json_null_for_nonfinite(self.metadata),
         }
         write_camera_file(path, header, self.arrays())
 
@@ -762,6 +763,17 @@ class GenericCamera:
                  else f"{len(self.sample_pixels)} scattered samples")
         return (f"GenericCamera({self.kind}, {self.width}x{self.height}, {where}, "
                 f"{int(self.mask.sum())} calibrated)")
+
+
+def _json_null_for_nonfinite(x: Any) -> Any:
+    """A copy of JSON-like ``x`` with non-finite floats replaced by None (JSON null)."""
+    if isinstance(x, float):
+        return x if np.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: _json_null_for_nonfinite(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_json_null_for_nonfinite(v) for v in x]
+    return x
 
 
 _MAX_SIZE_PX = 2**24  # GenericCamera.load: the largest image side a file may declare

@@ -1,0 +1,49 @@
+"""What the commands write: JSON that is always valid (NaN and inf become null), atomically."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any, Iterable
+
+import numpy as np
+
+
+def jsonable(x: Any, drop: Iterable[str] = ()) -> Any:
+    """``x`` as plain JSON values: numpy scalars and arrays unpacked, non-finite floats None,
+    dict keys in ``drop`` left out, anything else by its ``str``."""
+    drop = frozenset(drop)
+    if isinstance(x, (bool, np.bool_)):
+        return bool(x)
+    if isinstance(x, (float, np.floating)):
+        return float(x) if math.isfinite(x) else None
+    if isinstance(x, (int, np.integer)):
+        return int(x)
+    if isinstance(x, np.ndarray):
+        return [jsonable(v, drop) for v in x.tolist()]
+    if isinstance(x, dict):
+        return {str(k): jsonable(v, drop) for k, v in x.items() if k not in drop}
+    if isinstance(x, (list, tuple)):
+        return [jsonable(v, drop) for v in x]
+    if isinstance(x, str) or x is None:
+        return x
+    return str(x)
+
+
+def write_json(path: Path, payload: Any, *, indent: int = 2, drop: Iterable[str] = ()) -> None:
+    """Write ``jsonable(payload)`` to ``path`` atomically (strict JSON: no NaN)."""
+    from .._atomic import write_atomic
+
+    write_atomic(path, json.dumps(jsonable(payload, drop), indent=indent, allow_nan=False) + "\n")
+
+
+def save_cameras(folder: Path, cameras: dict, report: dict) -> None:
+    """Save each ``cameras[model]`` as ``folder/camera_<model>.json``; a camera that cannot be
+    saved turns ``report["models"][model]`` into a failure (status NOT_SAVABLE), never success."""
+    for model, cam in cameras.items():
+        try:
+            cam.save(str(folder / f"camera_{model}.json"))
+        except ValueError as exc:
+            report["models"][model].update(success=False, status="NOT_SAVABLE",
+                                           diagnosis=f"the calibrated camera cannot be saved: {exc}")

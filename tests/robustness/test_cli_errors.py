@@ -1,0 +1,96 @@
+"""Every ordinary mistake on the command line: one line naming the problem, exit status 2."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from raycam.capture import Correspondences, ImageCorrespondences, save_correspondences
+from raycam.cli import main
+
+
+def run(argv) -> int:
+    """The exit status of ``raycam argv`` (argparse's usage errors raise SystemExit)."""
+    try:
+        return main(argv)
+    except SystemExit as exc:
+        return int(exc.code or 0)
+
+
+def _corr_file(path, **meta):
+    ims = tuple(ImageCorrespondences(np.arange(5), np.c_[np.arange(5.0), np.ones(5), np.zeros(5)]) for _ in range(3))
+    return save_correspondences(path, Correspondences(ims, 5, planar=True, metadata=meta))
+
+
+def _setup(tmp_path, name):
+    """Files a scenario needs; returns the substitutions for its argv."""
+    (tmp_path / "afile").write_text("x")
+    (tmp_path / "withsub" / "sub").mkdir(parents=True)
+    good = _corr_file(tmp_path / "good.npz", width=5, height=1)
+    data = good.read_bytes()
+    (tmp_path / "trunc.npz").write_bytes(data[: len(data) // 2])
+    (tmp_path / "cam.json").write_text(json.dumps({"format_version": 1, "model": "generic-central"}))
+    _corr_file(tmp_path / "nosize.npz")
+    np.savez(tmp_path / "foreign.npz", a=np.zeros(3))
+    return {"@": str(tmp_path)}
+
+
+CASES = [
+    # (id, argv, words the one-line message must contain)
+    ("out-is-file", ["calibrate", "--out", "@/afile"], ["--out", "is an existing file"]),
+    ("out-under-file", ["calibrate", "--out", "@/afile/res"], ["--out", "which is a file"]),
+    ("out-has-folders", ["calibrate", "--out", "@/withsub"], ["--out", "holds folders"]),
+    ("input-missing", ["calibrate", "--input", "@/absent.npz", "--out", "@/o"], ["No such file", "absent.npz"]),
+    ("input-truncated", ["calibrate", "--input", "@/trunc.npz", "--out", "@/o"], ["not a readable NPZ archive"]),
+    ("input-camera-json", ["calibrate", "--input", "@/cam.json", "--out", "@/o"], ["is a JSON file", "camera file"]),
+    ("input-folder", ["calibrate", "--input", "@", "--out", "@/o"], ["Is a directory"]),
+    ("input-foreign-npz", ["calibrate", "--input", "@/foreign.npz", "--out", "@/o"], ["has no header"]),
+    ("input-no-size", ["calibrate", "--input", "@/nosize.npz", "--out", "@/o"], ["image size is unknown"]),
+    ("input-with-device", ["calibrate", "--input", "@/good.npz", "--device", "fisheye"], ["--input conflicts with --device"]),
+    ("input-with-images", ["calibrate", "--input", "@/good.npz", "--images", "5"], ["--input conflicts with --images"]),
+    ("input-with-seed", ["calibrate", "--input", "@/good.npz", "--seed", "1", "--noise-px", "0.1"],
+     ["--noise-px", "--seed"]),
+    ("images-2", ["calibrate", "--images", "2", "--out", "@/o"], ["--images must be >= 3"]),
+    ("step-0", ["calibrate", "--step", "0", "--out", "@/o"], ["--step must be >= 1"]),
+    ("noise-negative", ["calibrate", "--noise-px", "-1", "--out", "@/o"], ["--noise-px must be non-negative"]),
+    ("noise-nan", ["calibrate", "--noise-px", "nan", "--out", "@/o"], ["--noise-px must be non-negative"]),
+    ("device-unknown", ["calibrate", "--device", "nope", "--out", "@/o"], ["nope", "pinhole"]),
+    ("model-unknown", ["calibrate", "--model", "bogus"], ["invalid choice", "bogus"]),
+    ("images-text", ["calibrate", "--images", "abc"], ["invalid int value"]),
+    ("unknown-option", ["calibrate", "--colour", "red"], ["unrecognized arguments"]),
+    ("unknown-command", ["calibrat"], ["invalid choice"]),
+    ("dataset-step-0", ["calibrate-dataset", "bouguet-mono", "--step", "0"], ["--step must be >= 1"]),
+    ("dataset-root-missing", ["calibrate-dataset", "bouguet-mono", "--root", "@/absent", "--out", "@/o"], ["absent"]),
+    ("dataset-out-file", ["calibrate-dataset", "bouguet-mono", "--root", "@/absent", "--out", "@/afile"],
+     ["is an existing file"]),
+    ("dataset-unknown", ["calibrate-dataset", "kitti"], ["invalid choice"]),
+    ("classify-no-device", ["classify"], ["required", "--device"]),
+    ("classify-unknown-device", ["classify", "--device", "nope"], ["nope"]),
+    ("classify-step-0", ["classify", "--device", "pinhole", "--step", "0"], ["--step must be a positive integer"]),
+    ("classify-noise-negative", ["classify", "--device", "pinhole", "--noise", "-1"], ["noise"]),
+    ("classify-distance-0", ["classify", "--device", "pinhole", "--distance", "0"], ["distance"]),
+    ("demo-points-0", ["demo", "--points", "0"], ["--points must be positive"]),
+    ("demo-noise-negative", ["demo", "--noise-px", "-0.5"], ["--noise-px must be non-negative"]),
+    ("reproduce-out-file", ["reproduce", "table4", "--quick", "--out", "@/afile"], ["is an existing file"]),
+    ("reproduce-out-under-file", ["reproduce", "table4", "--quick", "--out", "@/afile/x"], ["which is a file"]),
+    ("reproduce-unknown", ["reproduce", "table9"], ["invalid choice"]),
+]
+
+
+@pytest.mark.parametrize("argv, words", [c[1:] for c in CASES], ids=[c[0] for c in CASES])
+def test_user_error_is_one_line_and_status_2(tmp_path, capsys, argv, words):
+    subs = _setup(tmp_path, argv[0])
+    argv = [a.replace("@", subs["@"]) if a.startswith("@") else a for a in argv]
+    before = sorted(p.name for p in tmp_path.iterdir())
+    assert run(argv) == 2
+    cap = capsys.readouterr()
+    lines = [ln for ln in cap.err.splitlines() if ln.strip()]
+    assert len(lines) == 1, cap.err
+    assert lines[0].startswith("raycam") and ": error: " in lines[0]
+    assert "Traceback" not in cap.err and "allow_pickle" not in cap.err
+    for w in words:
+        assert w in lines[0], (w, lines[0])
+    # nothing was written: no output folder, no temporary
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
