@@ -22,12 +22,13 @@ import ctypes
 import ctypes.util
 import io
 import os
+import re
 import shutil
 import tempfile
 from pathlib import Path
 from typing import Iterator
 
-__all__ = ["check_output_folder", "output_folder", "save_figure_atomic", "write_atomic"]
+__all__ = ["check_output_folder", "output_folder", "save_figure_atomic", "sweep_temporaries", "write_atomic"]
 
 _TMP = ".tmp-"
 
@@ -42,18 +43,19 @@ def _alive(pid: int) -> bool:
     return True
 
 
-def _sweep(parent: Path, name: str) -> None:
-    """Remove ``.<name>.tmp-<pid>-*`` left in ``parent`` by processes that no longer run."""
-    prefix = f".{name}{_TMP}"
+def sweep_temporaries(parent: Path, name: str, *, pattern: str | None = None) -> None:
+    """Remove ``.<target>.tmp-<pid>-*`` left in ``parent`` by processes that no longer run.
+
+    The target is ``name``, or every name matching the regular expression ``pattern``.
+    """
+    rx = re.compile(pattern if pattern is not None else re.escape(name))
     try:
         entries = list(os.scandir(parent))
     except OSError:
         return
     for e in entries:
-        if not e.name.startswith(prefix):
-            continue
-        pid = e.name[len(prefix):].split("-", 1)[0]
-        if not pid.isdigit() or _alive(int(pid)):
+        m = re.fullmatch(r"\.(.+)" + re.escape(_TMP) + r"(\d+)-.*", e.name)
+        if m is None or not rx.fullmatch(m.group(1)) or _alive(int(m.group(2))):
             continue
         try:
             if e.is_dir(follow_symlinks=False):
@@ -73,7 +75,7 @@ def write_atomic(path: str | os.PathLike[str], data: bytes | str) -> Path:
     path = Path(path)
     raw = data.encode() if isinstance(data, str) else data
     parent = path.parent if str(path.parent) else Path(".")
-    _sweep(parent, path.name)
+    sweep_temporaries(parent, path.name)
     fd, tmp = tempfile.mkstemp(dir=parent, prefix=_tmp_prefix(path), suffix=".tmp")
     try:
         umask = os.umask(0)
@@ -163,7 +165,7 @@ def output_folder(option: str, path: str | os.PathLike[str]) -> Iterator[Path]:
     parent = path.parent if str(path.parent) else Path(".")
     parent.mkdir(parents=True, exist_ok=True)
     _restore_interrupted_swap(path)
-    _sweep(parent, path.name)
+    sweep_temporaries(parent, path.name)
     stage = Path(tempfile.mkdtemp(dir=parent, prefix=_tmp_prefix(path)))
     try:
         umask = os.umask(0)

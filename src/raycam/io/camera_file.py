@@ -21,8 +21,8 @@ Atomicity: the sidecar's name carries the first 12 hex digits of its SHA-256, so
 never overwrites the sidecar the current header points to. The sidecar is written to a
 temporary name and renamed first, then the header likewise (``os.replace``, the commit
 point), then the previous sidecar is removed. A crash at any moment leaves either the old or
-the new consistent pair (at worst plus an orphan sidecar); the header's digest catches a
-sidecar that was changed by other means.
+the new consistent pair (at worst plus an orphan sidecar, which the next write of the same
+header removes); the header's digest catches a sidecar that was changed by other means.
 """
 
 from __future__ import annotations
@@ -32,6 +32,7 @@ import hashlib
 import io
 import json
 import os
+import re
 import sys
 from pathlib import Path
 from typing import Any, Mapping
@@ -39,7 +40,7 @@ from typing import Any, Mapping
 import numpy as np
 from numpy.typing import NDArray
 
-from .._atomic import write_atomic
+from .._atomic import sweep_temporaries, write_atomic
 from .._npz import read_npz
 
 __all__ = ["FORMAT_VERSION", "write_camera_file", "read_camera_file"]
@@ -117,6 +118,16 @@ def write_camera_file(path: str | os.PathLike, header: Mapping[str, Any],
     write_atomic(path, text)
     if old_sidecar is not None and old_sidecar != sidecar and old_sidecar.exists():
         old_sidecar.unlink()
+    # sidecars orphaned by a writer killed between its header and its clean-up, and their temporaries
+    sidecar_rx = re.escape(_stem(path)) + r"\.[0-9a-f]{12}\.npz"
+    sweep_temporaries(path.parent, path.name, pattern=sidecar_rx)
+    pattern = re.compile(sidecar_rx)
+    for e in os.scandir(path.parent):
+        if pattern.fullmatch(e.name) and (sidecar is None or e.name != sidecar.name):
+            try:
+                os.unlink(e.path)
+            except OSError:
+                pass
 
 
 def read_camera_file(path: str | os.PathLike) -> tuple[dict[str, Any], dict[str, NDArray]]:
