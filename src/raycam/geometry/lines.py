@@ -42,7 +42,7 @@ __all__ = [
 ]
 
 
-def _lines(func: str, L: ArrayLike, name: str = "lines") -> NDArray[np.float64]:
+def _lines(func: str, L: ArrayLike, name: str = "L") -> NDArray[np.float64]:
     L = as_float_array(func, name, L)
     if L.shape[-1:] != (6,):
         raise ValueError(f"{func}: {name} must have shape (...,6), got {L.shape}")
@@ -221,7 +221,7 @@ def closest_points(L1: ArrayLike, L2: ArrayLike, *, parallel_tol: float = 1e-12)
 
 def line_distance(L1: ArrayLike, L2: ArrayLike) -> NDArray[np.float64]:
     """Shortest distance between lines (...,6); parallel lines handled."""
-    p1, p2, _ = closest_points(L1, L2)
+    p1, p2, _ = closest_points(_lines("line_distance", L1, "L1"), _lines("line_distance", L2, "L2"))
     return np.linalg.norm(p1 - p2, axis=-1)
 
 
