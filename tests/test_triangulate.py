@@ -223,3 +223,40 @@ def test_property_point_on_all_rays_is_recovered(X, o1, o2, k):
     P, valid = triangulate_midpoint(origins[None], d[None], min_angle_rad=0.05)
     if valid[0]:
         assert np.allclose(P[0], X, atol=1e-11 * (1 + np.abs(X).max() + np.abs(origins).max()) * 1e3)
+
+
+@pytest.mark.parametrize("threshold", [1e-4, 0.01, 0.3])
+def test_min_angle_rad_is_the_angle_between_two_rays(threshold):
+    # absolute semantics, not shared with the reference: 2 % either side of the threshold
+    def pair(angle):
+        o = np.array([[0.0, 0, 0], [1.0, 0, 0]])
+        d = np.array([[0.0, 0, 1], [np.sin(angle), 0, np.cos(angle)]])
+        return o, d
+
+    for angle, want in ((threshold * 1.02, True), (threshold * 0.98, False)):
+        o, d = pair(angle)
+        _, valid = triangulate_midpoint(o[None], d[None], min_angle_rad=threshold)
+        assert bool(valid[0]) is want, (angle, threshold)
+        _, valid = triangulate_midpoint(o, d, track=[0, 0], min_angle_rad=threshold)
+        assert bool(valid[0]) is want
+
+
+def test_exact_threshold_path_matches_the_kernel(rng):
+    # the re-decision of borderline points (numpy) gives what the kernel gives for valid points
+    from raycam.triangulate import _exact_threshold, _min_eigenvalue
+
+    o, d = rng.normal(size=(8, 3, 3)), rng.normal(size=(8, 3, 3))
+    X, v, r = triangulate_midpoint(o, d, return_rms=True)
+    X2, v2, r2 = np.full((8, 3), np.nan), np.zeros(8, bool), np.full(8, np.nan)
+    _exact_threshold(o.reshape(-1, 3), d.reshape(-1, 3), np.repeat(np.arange(8), 3), np.arange(8),
+                     _min_eigenvalue(1e-6), X2, v2, r2)
+    assert v.all() and v2.all()
+    np.testing.assert_allclose(X2, X, atol=1e-12)
+    np.testing.assert_allclose(r2, r, atol=1e-12)
+    # a large threshold just below the angle: valid, with the right point and RMS
+    a = 0.5
+    o1 = np.array([[[0.0, 0, 0], [1.0, 0, 0]]])
+    d1 = np.array([[[0.0, 0, 1], [-np.sin(a), 0, np.cos(a)]]])
+    P, ok, rms = triangulate_midpoint(o1, d1, min_angle_rad=0.49, return_rms=True)
+    assert ok[0] and rms[0] < 1e-12
+    np.testing.assert_allclose(P[0], [0, 0, 1 / np.tan(a)], atol=1e-12)

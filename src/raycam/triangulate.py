@@ -21,6 +21,44 @@ def _min_eigenvalue(min_angle_rad: float) -> float:
     return 2.0 * math.sin(0.5 * min_angle_rad) ** 2
 
 
+def _exact_threshold(o, d, group, points, min_eig, X, valid, rms) -> None:
+    """Re-decide the points the kernel called invalid with the exact smallest eigenvalue.
+
+    The kernel's test uses ``det(A) / (sum of principal 2x2 minors)``, a lower bound of the
+    smallest eigenvalue of A that is tight only for small angles (at 0.3 rad it is 4 % low);
+    the documented threshold is on the eigenvalue itself. Rays ``o, d`` (M,3) belong to
+    ``points[group]``; rows of X, valid and rms are updated in place.
+    """
+    m = points.size
+    dn = d / np.linalg.norm(d, axis=1, keepdims=True)
+    P = np.eye(3) - dn[:, :, None] * dn[:, None, :]
+    first = np.full(m, -1, dtype=np.int64)
+    first[group[::-1]] = np.arange(group.size)[::-1]  # centre each point's rays on its first origin
+    has = first >= 0
+    ref = np.zeros((m, 3))
+    ref[has] = o[first[has]]
+    oc = o - ref[group]
+    A = np.zeros((m, 3, 3))
+    b = np.zeros((m, 3))
+    np.add.at(A, group, P)
+    np.add.at(b, group, np.einsum("nij,nj->ni", P, oc))
+    ok = has & (np.linalg.eigvalsh(A)[:, 0] > min_eig)
+    if not ok.any():
+        return
+    Xi = np.linalg.solve(A[ok], b[ok][..., None])[..., 0] + ref[ok]
+    X[points[ok]] = Xi
+    valid[points[ok]] = True
+    if rms is not None:
+        pos = np.full(m, -1, dtype=np.int64)
+        pos[np.flatnonzero(ok)] = np.arange(int(ok.sum()))
+        r = ok[group]
+        v = Xi[pos[group[r]]] - o[r]
+        dist2 = np.sum(np.cross(v, dn[r]) ** 2, axis=1)
+        num = np.bincount(pos[group[r]], weights=dist2, minlength=int(ok.sum()))
+        cnt = np.bincount(pos[group[r]], minlength=int(ok.sum()))
+        rms[points[ok]] = np.sqrt(num / cnt)
+
+
 def _raise_issue(index: int, reason: int, k: int | None) -> None:
     where = f"ray {index}" if k is None else f"point {index // k}, ray {index % k}"
     if reason == 3:
@@ -92,6 +130,10 @@ def triangulate_midpoint(
         index, reason = _core.triangulate_midpoint(o, d, min_eig, X, valid, rms)
         if index >= 0:
             _raise_issue(index, reason, k)
+        redo = np.flatnonzero(~valid)
+        if redo.size:
+            _exact_threshold(o[redo].reshape(-1, 3), d[redo].reshape(-1, 3), np.repeat(np.arange(redo.size), k),
+                             redo, min_eig, X, valid, rms)
     else:
         if o.ndim != 2 or o.shape[1] != 3:
             raise ValueError(f"{fn}: with track, origins must have shape (M,3), got {o.shape}")
@@ -108,6 +150,12 @@ def triangulate_midpoint(
         index, reason = _core.triangulate_midpoint_tracks(o, d, tr, min_eig, X, valid, rms)
         if index >= 0:
             _raise_issue(index, reason, None)
+        redo = np.flatnonzero(~valid)
+        if redo.size:
+            local = np.full(valid.shape[0], -1, dtype=np.int64)
+            local[redo] = np.arange(redo.size)
+            sel = local[tr] >= 0
+            _exact_threshold(o[sel], d[sel], local[tr[sel]], redo, min_eig, X, valid, rms)
     return (X, valid, rms) if return_rms else (X, valid)
 
 
