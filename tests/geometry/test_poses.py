@@ -246,3 +246,35 @@ class TestAbsoluteOrientation:
             B = rng.normal(size=(4, 3))
             B[1, 2] = np.nan
             absolute_orientation(rng.normal(size=(4, 3)), B)
+
+
+class TestAbsoluteOrientationReflection:
+    """Umeyama's sign fix: the SVD's nearest orthogonal matrix can be a reflection."""
+
+    @pytest.mark.parametrize("seed", range(5))
+    def test_coplanar_points_recover_the_rotation(self, seed):
+        # coplanar points: the third singular value is 0 and its sign arbitrary, so without the
+        # fix about half of these come back as reflections
+        from raycam.geometry import absolute_orientation
+
+        rng = np.random.default_rng(seed)
+        a = np.c_[rng.normal(size=(12, 2)), np.zeros(12)]
+        gt = Pose.from_rotvec(rng.normal(size=3), rng.normal(size=3))
+        est, s = absolute_orientation(a, gt.apply(a))
+        assert np.linalg.det(est.R) > 0
+        assert est.distance_to(gt)[0] < 1e-10 and est.distance_to(gt)[1] < 1e-10
+
+    def test_mirrored_points_give_a_rotation_not_a_reflection(self):
+        from raycam.geometry import absolute_orientation
+
+        rng = np.random.default_rng(7)
+        a = rng.normal(size=(20, 3))
+        b = a * [1.0, 1.0, -1.0]  # a mirror image: no rotation maps a onto b
+        est, s = absolute_orientation(a, b, with_scale=True)
+        assert np.isclose(np.linalg.det(est.R), 1.0)
+        # it is the best rotation: no random rotation does better
+        cost = np.sum((b - (s * a @ est.R.T + est.t)) ** 2)
+        for _ in range(200):
+            R = Pose.from_rotvec(rng.normal(size=3)).R
+            t = b.mean(0) - s * R @ a.mean(0)
+            assert cost <= np.sum((b - (s * a @ R.T + t)) ** 2) + 1e-9
