@@ -315,3 +315,43 @@ def test_options(rng):
     # ... a sigma 40 % too small rejects it; a sigma 10 % too small is within the default tolerance
     assert classify(rays, 0.6e-3, scene_scale=1.0, options=ClassifyOptions(sigma_tolerance=0.0)).name != "central"
     assert classify(rays, 0.9e-3, scene_scale=1.0).name == "central"
+
+
+# ------------------------------------------------------------------ tests that can fail (issue 12)
+
+@pytest.mark.parametrize("kind", sorted(synth.GENERATORS))
+def test_chi_square_degrees_of_freedom_count_the_fitted_parameters(kind, rng):
+    from raycam.classify.hierarchy import CLASSES
+
+    rs = synth.GENERATORS[kind](rng, n=40)
+    res = classify(rs.rays(1e-3, rng), 1e-3, scene_scale=1.0)
+    for spec in CLASSES:
+        c = res.candidate(spec.name)
+        assert c.dof == spec.codim * 40 - spec.n_params, spec.name
+
+
+@pytest.mark.parametrize("kind", ["central", "axial"])
+def test_chi_square_mean_is_the_dof_on_few_rays(kind):
+    # seeded Monte Carlo on 10 rays: E[chi2] of the class's own fit is codim N - n_params
+    # (central 17, axial 6), which is what the table's n_params must say, not codim N (20, 10)
+    from raycam.classify import fits
+    from raycam.classify.hierarchy import CLASSES
+
+    spec = next(c for c in CLASSES if c.name == kind)
+    rng = np.random.default_rng(5)
+    n, sigma, vals = 10, 1e-4, []
+    for _ in range(300):
+        r = synth.GENERATORS[kind](rng, n=n).rays(sigma, rng)
+        fr = fits.Frame(centre=np.zeros(3), scale=1.0, o=r.origins, d=r.directions)
+        vals.append(spec.fit(fr, sigma).sq_residuals.sum() / sigma**2)
+    dof = spec.codim * n - spec.n_params
+    assert abs(np.mean(vals) - dof) < 4 * np.sqrt(2 * dof / len(vals)), (np.mean(vals), dof)
+
+
+@pytest.mark.parametrize("sigma", [1e-3, 1e-2, 3e-2])
+def test_axial_axis_stays_on_the_klein_quadric_under_noise(sigma, rng):
+    rs = synth.axial(rng, n=150)
+    res = classify(rs.rays(sigma, rng), sigma, scene_scale=1.0)
+    L = res.candidate("axial").lines[0]
+    assert abs(float(klein_residual(L))) < 1e-12
+    assert np.linalg.norm(L[:3]) > 0  # a finite axis, not the degenerate zero line
