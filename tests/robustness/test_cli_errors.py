@@ -19,9 +19,14 @@ def run(argv) -> int:
         return int(exc.code or 0)
 
 
-def _corr_file(path, **meta):
+def _corr_file(path, pixel_positions=None, **meta):
     ims = tuple(ImageCorrespondences(np.arange(5), np.c_[np.arange(5.0), np.ones(5), np.zeros(5)]) for _ in range(3))
-    return save_correspondences(path, Correspondences(ims, 5, planar=True, metadata=meta))
+    if pixel_positions is None and meta:
+        pixel_positions = np.c_[np.arange(5.0), np.zeros(5)]
+    if meta.pop("no_pixels", False):
+        pixel_positions = None
+    return save_correspondences(path, Correspondences(ims, 5, planar=True, pixel_positions=pixel_positions,
+                                                      metadata=meta))
 
 
 def _setup(tmp_path, name):
@@ -33,6 +38,11 @@ def _setup(tmp_path, name):
     (tmp_path / "trunc.npz").write_bytes(data[: len(data) // 2])
     (tmp_path / "cam.json").write_text(json.dumps({"format_version": 1, "model": "generic-central"}))
     _corr_file(tmp_path / "nosize.npz")
+    _corr_file(tmp_path / "offgrid.npz", pixel_positions=np.array([[0, 0], [1, 0], [2, 0], [3.3, 0], [4, 0.0]]),
+               width=5, height=1)
+    _corr_file(tmp_path / "outside.npz", pixel_positions=np.array([[0, 0], [1, 0], [2, 0], [3, 0], [9, 0.0]]),
+               width=5, height=1)
+    _corr_file(tmp_path / "nopixels.npz", width=5, height=1, no_pixels=True)
     np.savez(tmp_path / "foreign.npz", a=np.zeros(3))
     return {"@": str(tmp_path)}
 
@@ -48,6 +58,9 @@ CASES = [
     ("input-folder", ["calibrate", "--input", "@", "--out", "@/o"], ["Is a directory"]),
     ("input-foreign-npz", ["calibrate", "--input", "@/foreign.npz", "--out", "@/o"], ["has no header"]),
     ("input-no-size", ["calibrate", "--input", "@/nosize.npz", "--out", "@/o"], ["image size is unknown"]),
+    ("input-off-grid", ["calibrate", "--input", "@/offgrid.npz", "--out", "@/o"], ["row 1", "not on a regular grid"]),
+    ("input-outside-image", ["calibrate", "--input", "@/outside.npz", "--out", "@/o"], ["row 4", "outside the 5x1 image"]),
+    ("input-no-pixels", ["calibrate", "--input", "@/nopixels.npz", "--out", "@/o"], ["no pixel_positions"]),
     ("input-with-device", ["calibrate", "--input", "@/good.npz", "--device", "fisheye"], ["--input conflicts with --device"]),
     ("input-with-images", ["calibrate", "--input", "@/good.npz", "--images", "5"], ["--input conflicts with --images"]),
     ("input-with-seed", ["calibrate", "--input", "@/good.npz", "--seed", "1", "--noise-px", "0.1"],

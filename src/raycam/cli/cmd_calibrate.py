@@ -87,6 +87,26 @@ def _input_size(corr) -> tuple[int, int]:
     return int(np.max(pp[:, 0])) + 1, int(np.max(pp[:, 1])) + 1
 
 
+def _check_input_grid(corr, width: int, height: int) -> None:
+    """Refuse, before any work, sample pixels that the camera file cannot hold: off the image,
+    or off the regular grid (spacing: the smallest gap between distinct u or v) it stores."""
+    pp = corr.pixel_positions
+    if pp is None:
+        raise ValueError("--input: the file has no pixel_positions; the calibrated camera needs the image "
+                         "position of every pixel id")
+    bad = np.flatnonzero(~np.all((pp >= -0.5) & (pp < [width - 0.5, height - 0.5]), axis=1))
+    if bad.size:
+        raise ValueError(f"--input: pixel_positions row {bad[0]} {tuple(pp[bad[0]].tolist())} lies outside the "
+                         f"{width}x{height} image")
+    gaps = [np.diff(np.unique(pp[:, k])) for k in (0, 1)]
+    step = min([float(g.min()) for g in gaps if g.size] or [1.0])
+    node = (pp - pp.min(axis=0)) / step
+    off = np.flatnonzero(np.any(np.abs(node - np.rint(node)) > 1e-9, axis=1))
+    if off.size:
+        raise ValueError(f"--input: pixel_positions row {off[0]} {tuple(pp[off[0]].tolist())} is not on a regular grid of "
+                         f"step {step:g} px; the camera file stores rays on a grid of sample pixels")
+
+
 def _simulate(args):
     from .. import sim
     from ..capture.simulated import correspondences_from_observations
@@ -150,6 +170,7 @@ def run(args: argparse.Namespace) -> int:
         corr = load_correspondences(args.input)
         dev = poses = None
         width, height = _input_size(corr)
+        _check_input_grid(corr, width, height)
         label = Path(args.input).stem
     else:
         corr, dev, poses, width, height = _simulate(args)
