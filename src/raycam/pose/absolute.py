@@ -274,10 +274,9 @@ def min_significant_inliers(n: int, p_chance: float, iterations: int) -> int:
 
     hypotheses = 8.0 * max(1, min(int(iterations), math.comb(int(n), 3)))
     m = max(int(n) - 3, 0)
-    q = np.arange(m + 2)
-    tail = binom.sf(q - 1, m, p_chance)  # P(X >= q)
-    ok = np.flatnonzero(hypotheses * tail <= _CHANCE_ALPHA)
-    q_min = int(ok[0]) if ok.size else m + 1
+    # the smallest q with P(X >= q) = sf(q - 1) <= alpha / hypotheses, X ~ Binomial(m, p)
+    k = binom.isf(_CHANCE_ALPHA / hypotheses, m, min(max(p_chance, 0.0), 1.0))
+    q_min = m + 1 if not np.isfinite(k) else int(k) + 1
     return max(4, 3 + q_min)
 
 
