@@ -61,3 +61,23 @@ def test_extreme_magnitudes_errors_are_clear():
     with pytest.raises(ValueError, match="plucker_from_rays: the moment .* overflows") as e:
         plucker_from_rays([[1.5e308, -1.5e308, 0.0]], [[1.0, 1.0, 0.0]])
     assert "NaN or inf" not in str(e.value) and "zero" not in str(e.value)
+
+
+@pytest.mark.parametrize("scale", [1e-300, 1e-150, 1e150, 1e300])
+def test_plucker_from_points_any_scale(scale):
+    from raycam.geometry import plucker_from_points
+
+    p, q = np.array([0.0, 1.0, 0.0]), np.array([3.0, 1.0, 4.0])
+    L = plucker_from_points(p * scale, q * scale)
+    np.testing.assert_allclose(L[:3], [0.6, 0.0, 0.8])
+    np.testing.assert_allclose(L[3:], np.cross(p * scale, [0.6, 0.0, 0.8]))
+
+
+def test_plucker_from_points_overflow_is_clear():
+    from raycam.geometry import plucker_from_points
+
+    with pytest.raises(ValueError, match=r"plucker_from_points: q - p overflows") as e:
+        plucker_from_points([-1e308, 0, 0], [1e308, 0, 0])
+    assert "NaN or inf" not in str(e.value)
+    with pytest.raises(ValueError, match="plucker_from_points: p and q coincide"):
+        plucker_from_points([1.0, 2, 3], [1.0, 2, 3])

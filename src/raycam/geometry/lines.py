@@ -85,14 +85,19 @@ def plucker_from_rays(origins: ArrayLike, directions: ArrayLike) -> NDArray[np.f
 
 def plucker_from_points(p: ArrayLike, q: ArrayLike) -> NDArray[np.float64]:
     """The line through p and q, directed from p to q, with unit direction."""
-    p = _vec3("plucker_from_points", p, "p")
-    q = _vec3("plucker_from_points", q, "q")
-    d = q - p
-    n = np.linalg.norm(d, axis=-1, keepdims=True)
-    if np.any(n == 0):
-        raise ValueError("plucker_from_points: p and q coincide")
-    d = d / n
-    return np.concatenate([d, np.cross(p, d)], axis=-1)
+    fn = "plucker_from_points"
+    p = _vec3(fn, p, "p")
+    q = _vec3(fn, q, "q")
+    with np.errstate(over="ignore", invalid="ignore"):
+        d = q - p
+    finite_result(fn, "q - p", d, "p and q must be below ~1e307 in magnitude")
+    if np.any(~np.any(d, axis=-1)):
+        raise ValueError(f"{fn}: p and q coincide")
+    d = unit_vectors(fn, "q - p", d)
+    with np.errstate(over="ignore", invalid="ignore"):
+        m = np.cross(p, d)
+    finite_result(fn, "the moment p x d", m, "p must be below ~1e307 in magnitude")
+    return np.concatenate(np.broadcast_arrays(d, m), axis=-1)
 
 
 def plucker_from_homogeneous_seed(A: ArrayLike, B: ArrayLike) -> NDArray[np.float64]:
