@@ -102,6 +102,8 @@ def test_pushbroom_writes_valid_json_and_every_file(tmp_path, capsys):
 
     report = strict((out / "report.json").read_text())
     for model, entry in report["models"].items():
+        if entry["success"]:  # usable: a finite RMS
+            assert entry["rms"] is not None and entry["rms"] >= 0, model
         cam_file = out / f"camera_{model}.json"
         assert entry["success"] == cam_file.exists(), model  # success means saved and usable
         if cam_file.exists():

@@ -47,3 +47,12 @@ def save_cameras(folder: Path, cameras: dict, report: dict) -> None:
         except ValueError as exc:
             report["models"][model].update(success=False, status="NOT_SAVABLE",
                                            diagnosis=f"the calibrated camera cannot be saved: {exc}")
+
+
+def usable(cal) -> tuple[bool, str, str]:
+    """``(success, status, diagnosis)`` of a calibration as the commands report it: a success
+    whose statistics are not finite (an RMS of NaN: no observation left to measure it) is not
+    usable and is reported as NOT_USABLE."""
+    if cal.success and not (cal.statistics is not None and math.isfinite(cal.statistics.rms)):
+        return False, "NOT_USABLE", f"the calibration has no finite RMS (images posed: {cal.statistics.images if cal.statistics else 0}); {cal.diagnosis}"
+    return bool(cal.success), cal.status, cal.diagnosis

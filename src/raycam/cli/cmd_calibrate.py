@@ -134,7 +134,9 @@ def _model_selection(cals: dict, corr, *, quiet: bool) -> tuple[str, dict] | Non
     successful calibration: the table to print and the report.json entry; None if neither worked."""
     from ..calib import format_model_selection, select_camera_model_from
 
-    ok = [c for c in (cals["noncentral"], cals["central"]) if c.success]
+    from ._output import usable
+
+    ok = [c for c in (cals["noncentral"], cals["central"]) if usable(c)[0]]
     if not ok:
         return None
     start = ok[0]
@@ -161,7 +163,7 @@ def run(args: argparse.Namespace) -> int:
     from ..experiments.evaluation import calibration_errors
 
     from .._atomic import check_output_folder, output_folder
-    from ._output import save_cameras, write_json
+    from ._output import save_cameras, usable, write_json
 
     t0 = time.perf_counter()
     _resolve_source(args)
@@ -193,9 +195,10 @@ def run(args: argparse.Namespace) -> int:
     for model in models:
         cal = cals[model] = calibrate(corr, model=model, options=opts,
                                       rig_cameras=rig_cameras if model == "noncentral" else None)
-        entry = {"success": cal.success, "status": cal.status, "diagnosis": cal.diagnosis, "summary": cal.summary(),
+        ok, status, diagnosis = usable(cal)
+        entry = {"success": ok, "status": status, "diagnosis": diagnosis, "summary": cal.summary(),
                  "warnings": list(cal.warnings), "history": list(cal.history)}
-        if cal.success:
+        if ok:
             s = cal.statistics
             entry.update(images=s.images, rays=s.rays, points=s.points, rms=s.rms, scene_size=s.scene_size,
                          rms_percent=s.rms_percent, rms_per_image=s.rms_per_image, order=list(cal.order),

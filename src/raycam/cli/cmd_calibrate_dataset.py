@@ -76,6 +76,7 @@ def run(args: argparse.Namespace) -> int:
     from ..geometry import Rays
     from ..models import GenericCamera
     from .._atomic import check_output_folder
+    from ._output import usable
 
     if args.step < 1:
         raise ValueError(f"--step must be >= 1, got {args.step}")
@@ -115,8 +116,9 @@ def run(args: argparse.Namespace) -> int:
     cameras = {}
     for model in models:
         cal = calibrate(corr, model=model, options=CalibrationOptions(progress=not args.quiet))
-        entry = {"success": cal.success, "status": cal.status, "diagnosis": cal.diagnosis}
-        if cal.success:
+        ok, status, diagnosis = usable(cal)
+        entry = {"success": ok, "status": status, "diagnosis": diagnosis}
+        if ok:
             s = cal.statistics
             cam = cameras[model] = cal.to_camera(corr, ds.width, ds.height)
             entry.update(images=s.images, rays=s.rays, points=s.points, rms=s.rms, rms_percent=s.rms_percent)
@@ -128,7 +130,7 @@ def run(args: argparse.Namespace) -> int:
                 held = f"{ev.rms_px:.3f} ({ev.n_points}/{ev.n_points + ev.n_missing})"
             print(f"{model:<12}{s.images:>8d}{s.rays:>8d}{s.points:>8d}{s.rms:>10.4f}{s.rms_percent:>10.3f}{held:>20}")
         else:
-            print(f"{model:<12}  failed: {cal.status}")
+            print(f"{model:<12}  failed: {status}")
         report["models"][model] = entry
     for model in models:
         print(f"\n{model}: {report['models'][model]['diagnosis']}")
