@@ -260,3 +260,33 @@ def test_exact_threshold_path_matches_the_kernel(rng):
     P, ok, rms = triangulate_midpoint(o1, d1, min_angle_rad=0.49, return_rms=True)
     assert ok[0] and rms[0] < 1e-12
     np.testing.assert_allclose(P[0], [0, 0, 1 / np.tan(a)], atol=1e-12)
+
+
+# --- mutation survivors (docs/testing.md): each test kills one ---------------------------------
+
+def test_track_form_shape_errors_and_empty():
+    o = np.zeros((4, 2))
+    with pytest.raises(ValueError, match=r"triangulate_midpoint: with track, origins must have shape \(M,3\)"):
+        triangulate_midpoint(o, o, track=[0, 0, 1, 1])
+    X, valid = triangulate_midpoint(np.zeros((0, 3)), np.zeros((0, 3)), track=np.zeros(0, np.int64), n_points=0)
+    assert X.shape == (0, 3) and valid.shape == (0,)
+    with pytest.raises(ValueError, match="n_points must be a non-negative integer"):
+        triangulate_midpoint(np.zeros((0, 3)), np.zeros((0, 3)), track=np.zeros(0, np.int64), n_points=-1)
+
+
+def test_refine_points_angular_input_errors():
+    from raycam.triangulate import refine_points_angular
+
+    X = np.zeros((2, 3))
+    o = np.zeros((2, 2, 3))
+    d = np.ones((2, 2, 3))
+    with pytest.raises(ValueError, match=r"refine_points_angular: origins and directions must have shape \(2,K,3\)"):
+        refine_points_angular(X, o, d[:, :, :2])
+    with pytest.raises(ValueError, match=r"must have shape \(2,K,3\)"):
+        refine_points_angular(X, o[:1], d[:1])
+    with pytest.raises(ValueError, match="refine_points_angular: track must be < 2"):
+        refine_points_angular(X, o.reshape(-1, 3), d.reshape(-1, 3), track=[0, 1, 2, 1])
+    dz = d.reshape(-1, 3).copy()
+    dz[2] = 0
+    with pytest.raises(ValueError, match="refine_points_angular: directions must be non-zero, got a zero vector at row 2"):
+        refine_points_angular(X, o.reshape(-1, 3), dz, track=[0, 0, 1, 1])

@@ -9,7 +9,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core
-from ._validate import as_float_array, as_index_array, check_positive
+from ._validate import as_float_array, as_index_array, check_positive, unit_vectors
 
 __all__ = ["triangulate_midpoint", "triangulate_midpoint_reference", "refine_points_angular"]
 
@@ -220,7 +220,7 @@ def refine_points_angular(
         tr = as_index_array(fn, "track", track, X.shape[0])
         if o.shape != (tr.shape[0], 3) or d.shape != o.shape:
             raise ValueError(f"{fn}: origins and directions must have shape ({tr.shape[0]},3), got {o.shape} and {d.shape}")
-    d = d / np.linalg.norm(d, axis=1, keepdims=True)
+    d = unit_vectors(fn, "directions", d)
     n = X.shape[0]
     ok = np.all(np.isfinite(X), axis=1)
     P = np.eye(3) - d[:, :, None] * d[:, None, :]

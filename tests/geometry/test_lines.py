@@ -167,3 +167,15 @@ class TestDistances:
         assert np.allclose(point_line_distance(X, L), 1.5)
         assert np.allclose(point_line_distance(X, 7 * L), 1.5)  # homogeneous
         assert np.allclose(point_line_distance(foot, L), 0, atol=1e-14)
+
+
+def test_klein_residual_values_and_point_on_line_scale():
+    # exact values (mutation survivors: the normalisation of the residual, the point's scale)
+    from raycam.geometry.lines import klein_residual, point_on_line
+
+    assert klein_residual(np.array([1.0, 0, 0, 1.0, 0, 0])) == pytest.approx(0.5)  # d.m / (|d||m| + |d|^2)
+    assert klein_residual(np.array([2.0, 0, 0, 0, 3.0, 0])) == 0.0
+    assert klein_residual(np.array([0.0, 0, 0, 1.0, 0, 0])) == 0.0  # a line at infinity
+    L = np.array([0.0, 0, 1, 0, -2.0, 0])  # the line x = 2, y = 0 along z
+    np.testing.assert_allclose(point_on_line(L), [2.0, 0, 0])
+    np.testing.assert_allclose(point_on_line(3.0 * L), [2.0, 0, 0])  # homogeneous: any scale

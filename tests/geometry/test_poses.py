@@ -278,3 +278,17 @@ class TestAbsoluteOrientationReflection:
             R = Pose.from_rotvec(rng.normal(size=3)).R
             t = b.mean(0) - s * R @ a.mean(0)
             assert cost <= np.sum((b - (s * a @ R.T + t)) ** 2) + 1e-9
+
+
+def test_absolute_orientation_with_exactly_three_points(rng):
+    from raycam.geometry import absolute_orientation
+
+    a = rng.normal(size=(3, 3))
+    gt = Pose.from_rotvec(rng.normal(size=3), rng.normal(size=3))
+    est, _ = absolute_orientation(a, gt.apply(a))
+    assert est.distance_to(gt)[0] < 1e-10
+    w = np.array([1.0, 1.0, 1.0, 0.0])
+    est, _ = absolute_orientation(np.r_[a, [[9.0, 9, 9]]], np.r_[gt.apply(a), [[0.0, 0, 0]]], weights=w)
+    assert est.distance_to(gt)[0] < 1e-10  # the zero-weight outlier is ignored
+    with pytest.raises(ValueError, match="needs at least 3 points with non-zero weight, got 2"):
+        absolute_orientation(a, gt.apply(a), weights=[1.0, 1.0, 0.0])
