@@ -383,3 +383,13 @@ def test_far_translation_from_origin(rng):
     t_gt = gt.t - np.einsum("nij,j->ni", gt.R, shift)
     er, _ = best_errors(R, t, count, Pose(gt.R, t_gt, check=False))
     assert np.all(er < 1e-6)
+
+
+def test_fully_degenerate_triple_is_clean():
+    # one point seen three times from one origin: no pose, no floating-point exception anywhere
+    X = np.tile([1.0, 2.0, 3.0], (3, 1))
+    o = np.tile([0.5, 0.0, 0.0], (3, 1))
+    with np.errstate(all="raise"):
+        assert gp3p(o, X - o + [0, 0, 1], X) == []
+        R, t, count = gp3p_batch(o[None], (X - o + [0, 0, 1])[None], X[None])
+    assert count[0] == 0 and np.isnan(R[0]).all()
