@@ -179,3 +179,25 @@ def test_klein_residual_values_and_point_on_line_scale():
     L = np.array([0.0, 0, 1, 0, -2.0, 0])  # the line x = 2, y = 0 along z
     np.testing.assert_allclose(point_on_line(L), [2.0, 0, 0])
     np.testing.assert_allclose(point_on_line(3.0 * L), [2.0, 0, 0])  # homogeneous: any scale
+
+
+def test_distances_on_batches_of_every_rank():
+    # exact distances on (6,), (N,6) and (A,B,6) inputs (survivors used the wrong axis)
+    from raycam.geometry.lines import line_distance, lines_intersect, point_line_distance
+
+    z_axis = np.array([0.0, 0, 1, 0, 0, 0])
+    shifted = np.concatenate([[0.0, 1, 0], np.cross([2.0, 0, 0], [0.0, 1, 0])])  # y-direction line through x = 2
+    assert line_distance(z_axis, shifted) == pytest.approx(2.0)
+    L1 = np.broadcast_to(z_axis, (2, 3, 6))
+    L2 = np.broadcast_to(shifted, (2, 3, 6))
+    np.testing.assert_allclose(line_distance(L1, L2), np.full((2, 3), 2.0))
+    X = np.array([[3.0, 4.0, 7.0], [0.0, 1.0, -2.0]])
+    np.testing.assert_allclose(point_line_distance(X, np.broadcast_to(z_axis, (2, 6))), [5.0, 1.0])
+    np.testing.assert_allclose(point_line_distance(X[0], 2.0 * z_axis), 5.0)  # (3,) and (6,), any scale
+    np.testing.assert_allclose(point_line_distance(np.broadcast_to(X, (4, 2, 3)), np.broadcast_to(z_axis, (4, 2, 6))),
+                               np.tile([5.0, 1.0], (4, 1)))
+    # coplanarity is scale-free: a skew pair stays skew at any scale of either line, up to 1e-6 apart
+    skew = np.concatenate([[0.0, 1, 0], np.cross([1e-6, 0, 0], [0.0, 1, 0])])
+    for s1, s2 in ((1.0, 1.0), (1e-8, 1e8), (1e8, 1e-8)):
+        assert not lines_intersect(s1 * z_axis, s2 * skew, tol=1e-9)
+        assert lines_intersect(s1 * z_axis, s2 * np.concatenate([[0.0, 1, 0], [0, 0, 0]]))
