@@ -355,3 +355,24 @@ def test_axial_axis_stays_on_the_klein_quadric_under_noise(sigma, rng):
     L = res.candidate("axial").lines[0]
     assert abs(float(klein_residual(L))) < 1e-12
     assert np.linalg.norm(L[:3]) > 0  # a finite axis, not the degenerate zero line
+
+
+def test_noncentral_candidate_has_no_entities(rng):
+    res = classify(synth.noncentral(rng).rays(1e-3, rng), 1e-3, scene_scale=1.0)
+    c = res.candidate("noncentral")
+    assert c.points.shape == (0, 3) and c.points_at_infinity.shape == (0, 3) and c.lines.shape == (0, 6)
+    assert c.accepted and c.rms == 0.0
+
+
+@pytest.mark.parametrize("kind", ["x-slit", "pushbroom", "axial", "two-coplanar-lines", "noncentral-1d"])
+def test_classification_is_invariant_to_the_scene_unit(kind):
+    # the same rays in millimetres (x 1000, sigma and scene scale too): same class, same flags
+    rng = np.random.default_rng(11)
+    rs = synth.GENERATORS[kind](rng, n=120)
+    rays = rs.rays(1e-3, rng)
+    a = classify(rays, 1e-3, scene_scale=1.0)
+    b = classify(Rays(rays.origins * 1000.0, rays.directions), 1.0, scene_scale=1000.0)
+    assert a.name == b.name == rs.name
+    assert [c.valid for c in a.candidates] == [c.valid for c in b.candidates]
+    assert [c.accepted for c in a.candidates] == [c.accepted for c in b.candidates]
+    np.testing.assert_allclose([c.rms_sigma for c in b.candidates], [c.rms_sigma for c in a.candidates], rtol=1e-2)
