@@ -249,3 +249,18 @@ def test_unit_of_the_scene_does_not_matter(scale):
     assert np.allclose(res.cam_from_world.t / scale, ref.cam_from_world.t, atol=1e-8)
     out = refine_absolute_pose(o[inl] * scale, d[inl], X[inl] * scale, Pose(gt.R, gt.t * scale))
     assert np.allclose(out.t / scale, oracle(o, d, X, gt, inl).t, atol=1e-8)
+
+
+def test_refine_with_zero_iterations_returns_the_start(rng):
+    # the wrapper's centring and scaling round-trips the pose exactly (kills a sign mutant)
+    o, d, X, gt, inl = rig_problem(rng, n=50, outlier_ratio=0.0, noise_px=0.5)
+    start = Pose.from_rotvec([0.01, 0.02, -0.01]) @ gt
+    out = refine_absolute_pose(o + [5.0, -3.0, 2.0], d, X * 1.0, start, max_iterations=0)
+    np.testing.assert_allclose(out.R, start.R, atol=1e-12)
+    np.testing.assert_allclose(out.t, start.t, atol=1e-12)
+
+
+def test_collinear_result_reports_no_iterations():
+    X = np.outer(np.linspace(1, 2, 10), [0.0, 0, 1])
+    res = estimate_absolute_pose(np.zeros((10, 3)), X, X)
+    assert res.reason == "collinear" and res.iterations == 0 and res.score == np.inf

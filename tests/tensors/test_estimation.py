@@ -261,3 +261,11 @@ def test_generalized_essential_line_scale_does_not_matter(rng):
     est = estimate_generalized_essential(L[0] * scale[0], L[1] * scale[1])
     ang, dt = _cam2_from_cam1(poses).distance_to(est.cam2_from_cam1)
     assert est.valid and ang < 1e-9 and dt < 1e-9
+
+
+def test_invalid_results_keep_their_shapes(rng):
+    poses, L, _ = random_views(rng, 2, 16)
+    short = estimate_generalized_essential(L[0], L[1])
+    assert not short.valid and short.E.shape == (6, 6) and short.E_linear.shape == (6, 6)
+    r = tensor_residual(np.zeros((6, 6)), L[:, :5])
+    assert r.shape == (5,) and np.isnan(r).all()
