@@ -269,3 +269,9 @@ def test_invalid_results_keep_their_shapes(rng):
     assert not short.valid and short.E.shape == (6, 6) and short.E_linear.shape == (6, 6)
     r = tensor_residual(np.zeros((6, 6)), L[:, :5])
     assert r.shape == (5,) and np.isnan(r).all()
+
+
+def test_estimate_tensor_rows_out_of_range(rng):
+    poses, L, _ = random_views(rng, 2, 20)
+    with pytest.raises(ValueError, match=r"estimate_tensor: rows of a view must be distinct integers in 0..3, got \(0, 1, 4\)"):
+        estimate_tensor(L, ((0, 1, 2, 3), (0, 1, 4)))
