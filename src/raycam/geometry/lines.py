@@ -225,7 +225,12 @@ def closest_points(L1: ArrayLike, L2: ArrayLike, *, parallel_tol: float = 1e-12)
 
 
 def line_distance(L1: ArrayLike, L2: ArrayLike) -> NDArray[np.float64]:
-    """Shortest distance between lines (...,6); parallel lines handled."""
+    """Shortest distance between lines (...,6); parallel lines handled.
+
+    Pairs closer to parallel than ``closest_points``' ``parallel_tol`` (an angle of ~1e-6) are
+    measured as parallel lines: exact for parallel lines, but for lines that meet at such an
+    angle it depends on the frame by up to the angle times their distance from the origin.
+    """
     p1, p2, _ = closest_points(_lines("line_distance", L1, "L1"), _lines("line_distance", L2, "L2"))
     return np.linalg.norm(p1 - p2, axis=-1)
 
