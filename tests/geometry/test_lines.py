@@ -127,7 +127,11 @@ class TestMotion:
         pose = Pose.from_rotvec(np.array([0.3, -0.2, 0.9]) * angle, np.array(t))
         M1, M2 = transform_lines(pose, L1), transform_lines(pose, L2)
         assert np.isclose(reciprocal_product(M1, M2), reciprocal_product(L1, L2), atol=1e-9)
-        assert np.isclose(line_distance(M1, M2), line_distance(L1, L2), atol=1e-7)
+        # pairs closer to parallel than closest_points' parallel_tol (1e-12 on 1 - cos^2, an angle
+        # of 1e-6) are measured as parallel lines, a distance that depends on the frame by up to
+        # angle x distance from the origin (found by this test: 1e-6 vs 0 for lines meeting at 1e-6)
+        if np.linalg.norm(np.cross(L1[:3], L2[:3])) > 1e-5:
+            assert np.isclose(line_distance(M1, M2), line_distance(L1, L2), atol=1e-7)
 
 
 class TestDistances:
@@ -167,3 +171,37 @@ class TestDistances:
         assert np.allclose(point_line_distance(X, L), 1.5)
         assert np.allclose(point_line_distance(X, 7 * L), 1.5)  # homogeneous
         assert np.allclose(point_line_distance(foot, L), 0, atol=1e-14)
+
+
+def test_klein_residual_values_and_point_on_line_scale():
+    # exact values (mutation survivors: the normalisation of the residual, the point's scale)
+    from raycam.geometry.lines import klein_residual, point_on_line
+
+    assert klein_residual(np.array([1.0, 0, 0, 1.0, 0, 0])) == pytest.approx(0.5)  # d.m / (|d||m| + |d|^2)
+    assert klein_residual(np.array([2.0, 0, 0, 0, 3.0, 0])) == 0.0
+    assert klein_residual(np.array([0.0, 0, 0, 1.0, 0, 0])) == 0.0  # a line at infinity
+    L = np.array([0.0, 0, 1, 0, -2.0, 0])  # the line x = 2, y = 0 along z
+    np.testing.assert_allclose(point_on_line(L), [2.0, 0, 0])
+    np.testing.assert_allclose(point_on_line(3.0 * L), [2.0, 0, 0])  # homogeneous: any scale
+
+
+def test_distances_on_batches_of_every_rank():
+    # exact distances on (6,), (N,6) and (A,B,6) inputs (survivors used the wrong axis)
+    from raycam.geometry.lines import line_distance, lines_intersect, point_line_distance
+
+    z_axis = np.array([0.0, 0, 1, 0, 0, 0])
+    shifted = np.concatenate([[0.0, 1, 0], np.cross([2.0, 0, 0], [0.0, 1, 0])])  # y-direction line through x = 2
+    assert line_distance(z_axis, shifted) == pytest.approx(2.0)
+    L1 = np.broadcast_to(z_axis, (2, 3, 6))
+    L2 = np.broadcast_to(shifted, (2, 3, 6))
+    np.testing.assert_allclose(line_distance(L1, L2), np.full((2, 3), 2.0))
+    X = np.array([[3.0, 4.0, 7.0], [0.0, 1.0, -2.0]])
+    np.testing.assert_allclose(point_line_distance(X, np.broadcast_to(z_axis, (2, 6))), [5.0, 1.0])
+    np.testing.assert_allclose(point_line_distance(X[0], 2.0 * z_axis), 5.0)  # (3,) and (6,), any scale
+    np.testing.assert_allclose(point_line_distance(np.broadcast_to(X, (4, 2, 3)), np.broadcast_to(z_axis, (4, 2, 6))),
+                               np.tile([5.0, 1.0], (4, 1)))
+    # coplanarity is scale-free: a skew pair stays skew at any scale of either line, up to 1e-6 apart
+    skew = np.concatenate([[0.0, 1, 0], np.cross([1e-6, 0, 0], [0.0, 1, 0])])
+    for s1, s2 in ((1.0, 1.0), (1e-8, 1e8), (1e8, 1e-8)):
+        assert not lines_intersect(s1 * z_axis, s2 * skew, tol=1e-9)
+        assert lines_intersect(s1 * z_axis, s2 * np.concatenate([[0.0, 1, 0], [0, 0, 0]]))

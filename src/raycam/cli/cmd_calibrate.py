@@ -49,7 +49,7 @@ HELP = "calibrate a camera generically (simulated device by default, or a corres
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     src = p.add_argument_group("input (one of)")
-    src.add_argument("--device", default="fisheye", help="simulated device (default fisheye); see raycam.sim.DEVICES")
+    src.add_argument("--device", help="simulated device (default fisheye); see raycam.sim.DEVICES")
     src.add_argument("--input", help="correspondence file written by raycam.capture.save_correspondences")
     src.add_argument("--corners", help="corners file (raycam-corners JSON, raycam.io.save_corners)")
     src.add_argument("--board", metavar="SPEC",
@@ -58,16 +58,51 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="camera model: central, noncentral or both (default) for the per-pixel route; "
                         "auto (default) or one of " + ", ".join(CORNER_CHOICES[1:]) + " with --corners")
     sim = p.add_argument_group("simulation")
-    sim.add_argument("--images", nargs="+", default=["20"], metavar="N | IMAGE",
+    sim.add_argument("--images", nargs="+", metavar="N | IMAGE",
                      help="simulation: the number of images of the target (default 20); with --board: "
                           "image files or quoted globs to detect the board in")
-    sim.add_argument("--step", type=int, default=4, help="calibrate every STEP-th pixel (default 4)")
-    sim.add_argument("--noise-px", type=float, default=0.2, help="pixel (decoding) noise sigma (default 0.2)")
-    sim.add_argument("--target", choices=("grid", "object3d"), default="grid", help="calibration object (default grid)")
-    sim.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    sim.add_argument("--step", type=int, help="calibrate every STEP-th pixel (default 4)")
+    sim.add_argument("--noise-px", type=float, help="pixel (decoding) noise sigma (default 0.2)")
+    sim.add_argument("--target", choices=("grid", "object3d"), help="calibration object (default grid)")
+    sim.add_argument("--seed", type=int, help="random seed (default 0)")
     p.add_argument("--out", default="raycam-calibration", help="output folder (default ./raycam-calibration)")
     p.add_argument("--no-figure", action="store_true", help="do not draw coverage.png")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+
+
+def _input_size(corr) -> tuple[int, int]:
+    """Image size of a correspondence file: its width/height metadata, else its pixel positions."""
+    meta = corr.metadata
+    if "width" in meta or "height" in meta:
+        w, h = meta.get("width"), meta.get("height")
+        if any(isinstance(v, bool) or not isinstance(v, int) or v < 1 for v in (w, h)):
+            raise ValueError(f"--input: metadata width and height must be positive integers, got {w!r} and {h!r}")
+        return w, h
+    pp = corr.pixel_positions
+    if pp is None:
+        raise ValueError("--input: the file has neither width/height metadata nor pixel_positions, so the image "
+                         "size is unknown; save it with metadata={'width': ..., 'height': ...}")
+    return int(np.max(pp[:, 0])) + 1, int(np.max(pp[:, 1])) + 1
+
+
+def _check_input_grid(corr, width: int, height: int) -> None:
+    """Refuse, before any work, sample pixels that the camera file cannot hold: off the image,
+    or off the regular grid (spacing: the smallest gap between distinct u or v) it stores."""
+    pp = corr.pixel_positions
+    if pp is None:
+        raise ValueError("--input: the file has no pixel_positions; the calibrated camera needs the image "
+                         "position of every pixel id")
+    bad = np.flatnonzero(~np.all((pp >= -0.5) & (pp < [width - 0.5, height - 0.5]), axis=1))
+    if bad.size:
+        raise ValueError(f"--input: pixel_positions row {bad[0]} {tuple(pp[bad[0]].tolist())} lies outside the "
+                         f"{width}x{height} image")
+    gaps = [np.diff(np.unique(pp[:, k])) for k in (0, 1)]
+    step = min([float(g.min()) for g in gaps if g.size] or [1.0])
+    node = (pp - pp.min(axis=0)) / step
+    off = np.flatnonzero(np.any(np.abs(node - np.rint(node)) > 1e-9, axis=1))
+    if off.size:
+        raise ValueError(f"--input: pixel_positions row {off[0]} {tuple(pp[off[0]].tolist())} is not on a regular grid of "
+                         f"step {step:g} px; the camera file stores rays on a grid of sample pixels")
 
 
 def _simulate(args):
@@ -93,9 +128,9 @@ def _simulate(args):
 
 
 def _write_json(path: Path, payload: dict) -> None:
-    from .._atomic import write_atomic
+    from ._output import write_json
 
-    write_atomic(path, json.dumps(payload, indent=2, default=lambda x: x.tolist() if hasattr(x, "tolist") else str(x)))
+    write_json(path, payload)  # strict JSON: NaN and inf become null
 
 
 def _model_selection(cals: dict, corr, *, quiet: bool) -> tuple[str, dict] | None:
@@ -131,6 +166,12 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     if args.board or args.corners:
         return _run_corners(args, t0)
+    given = [f"--{k.replace('_', '-')}" for k in _SIM_DEFAULTS if getattr(args, k) is not None]
+    if args.input and given:
+        raise ValueError(f"--input conflicts with {', '.join(given)}: those describe a simulation")
+    for k, v in _SIM_DEFAULTS.items():
+        if getattr(args, k) is None:
+            setattr(args, k, v)
     if len(args.images) != 1 or not args.images[0].isdigit():
         raise ValueError(f"--images must be one number of simulated images (or image files with --board), "
                          f"got {' '.join(args.images)}")
@@ -139,11 +180,15 @@ def run(args: argparse.Namespace) -> int:
         args.model = "both"
     if args.model in CORNER_CHOICES:
         raise ValueError(f"--model {args.model} needs --corners (the per-pixel route takes central, noncentral or both)")
+    if args.input and args.device is not None:
+        raise ValueError("--input conflicts with --device: give either a correspondence file or a simulated device")
+    args.device = args.device or "fisheye"
+    dest = check_output_folder("calibrate", args.out, OUTPUT_FILES)  # before any work
     if args.input:
         corr = load_correspondences(args.input)
         dev = poses = None
-        width = int(corr.metadata.get("width", 0)) or int(np.nanmax(corr.pixel_positions[:, 0]) + 1)
-        height = int(corr.metadata.get("height", 0)) or int(np.nanmax(corr.pixel_positions[:, 1]) + 1)
+        width, height = _input_size(corr)
+        _check_input_grid(corr, width, height)
         label = Path(args.input).stem
     else:
         corr, dev, poses, width, height = _simulate(args)
@@ -152,13 +197,16 @@ def run(args: argparse.Namespace) -> int:
             print(f"simulated {dev}", file=sys.stderr)
             print(f"  {corr.n_images} images of a {args.target}, {corr.n_pixels} pixels observed "
                   f"(every {args.step}th), noise {args.noise_px} px", file=sys.stderr)
-    dest = check_output_folder("calibrate", args.out, OUTPUT_FILES)
     with atomic_directory(dest) as out:  # the folder appears complete or not at all
         return _calibrate_into(args, corr, dev, poses, width, height, label, out, dest, t0)
 
 
+#: the simulation's options and their defaults (None on the command line: not given)
+_SIM_DEFAULTS = {"images": ["20"], "step": 4, "noise_px": 0.2, "target": "grid", "seed": 0}
 #: what the per-pixel route writes in --out (an existing folder holding anything else is not replaced)
 OUTPUT_FILES = ("report.json", "coverage.png", "camera_*.json", "camera_*.npz")
+#: what the corner route writes (and `raycam show` adds)
+CORNER_OUTPUT_FILES = ("camera.json", "report.json", "corners.json", "*.png")
 
 
 def _calibrate_into(args, corr, dev, poses, width: int, height: int, label: str, out: Path, dest: Path,
@@ -189,9 +237,12 @@ def _calibrate_into(args, corr, dev, poses, width: int, height: int, label: str,
                          rms_percent=s.rms_percent, rms_per_image=s.rms_per_image, order=list(cal.order),
                          reference_image=cal.reference_image, pose_sigma_deg=cal.pose_sigma_deg,
                          translation_sigma=cal.translation_sigma)
-            cam = cal.to_camera(corr, width, height)
-            cam.save(str(out / f"camera_{model}.json"))
-            last = cal
+            try:  # success means usable and saved (issue 12)
+                cal.to_camera(corr, width, height).save(str(out / f"camera_{model}.json"))
+                last = cal
+            except ValueError as exc:
+                entry.update(success=False, status="NOT_SAVABLE",
+                             diagnosis=f"the calibrated camera cannot be saved: {exc}")
         if dev is not None:
             entry["errors_vs_truth"] = calibration_errors(cal, corr, dev, poses)
         report["models"][model] = entry
@@ -245,34 +296,32 @@ def _calibrate_into(args, corr, dev, poses, width: int, height: int, label: str,
 
 
 def _run_corners(args: argparse.Namespace, t0: float) -> int:
-    """The corner route: calibrate_corners, then camera.json + report.json in --out."""
+    """The corner route: calibrate_corners, then camera.json + report.json + corners.json in --out."""
     import inspect
-    import os
-    import shutil
-    import tempfile
 
     from .. import __version__
+    from .._atomic import atomic_directory
     from ..calib.corners import calibrate_corners
     from ..geometry import so3_log
     from ..io.corners import load_corners, save_corners
+    from .output import check_output_folder
 
     if args.input or (args.board and args.corners):
         raise ValueError("give one input: --corners FILE, --images ... --board SPEC, or --input FILE")
+    if args.device is not None:
+        raise ValueError("--device conflicts with --corners / --board: those calibrate your own camera")
+    if args.board and not args.images:
+        raise ValueError("--board needs --images: the image files (or quoted globs) to detect it in")
     model = args.model or "auto"
     if model not in CORNER_CHOICES:
         raise ValueError(f"--model with --corners or --board must be one of {', '.join(CORNER_CHOICES)}, got {model}")
-    if args.board:
-        corners = _detect(args)
-    else:
-        corners = load_corners(args.corners)
+    dest = check_output_folder("calibrate", args.out, CORNER_OUTPUT_FILES)  # before any work
+    corners = _detect(args) if args.board else load_corners(args.corners)
     cal = calibrate_corners(corners, model=model)
     generated = f"raycam {__version__} on {time.strftime('%Y-%m-%d %H:%M:%S')}: {' '.join(sys.argv)}"
     report = {"generated_by": generated, "input": str(args.corners), **cal.report()}
     out = Path(args.out)
-    fresh = not out.exists()
-    target = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent if out.parent.exists() else None)) \
-        if fresh else out
-    try:
+    with atomic_directory(dest) as target:  # the folder appears complete or not at all
         if cal.camera is not None:
             poses = [{"name": n, "rotvec": so3_log(cal.cam_from_target.R[j]).tolist(),
                       "t": cal.cam_from_target.t[j].tolist()} if cal.posed[j] else {"name": n, "rotvec": None, "t": None}
@@ -285,13 +334,6 @@ def _run_corners(args: argparse.Namespace, t0: float) -> int:
                 cal.camera.save(target / "camera.json")
         _write_json(target / "report.json", report)
         save_corners(target / "corners.json", corners)  # the input, so the folder is self-contained
-        if fresh:
-            os.chmod(target, 0o777 & ~_umask())
-            os.replace(target, out)
-    except BaseException:
-        if fresh:
-            shutil.rmtree(target, ignore_errors=True)
-        raise
     print(cal.summary())
     for c in cal.candidates:
         print(f"  {c.model:<16} {c.n_params:>3} params  train RMS {c.train_rms_px:.4g} px  held-out RMS "
@@ -315,11 +357,3 @@ def _detect(args: argparse.Namespace):
     if not len(corners):
         raise ValueError(f"the board {args.board} was found in none of the {len(images)} images")
     return corners
-
-
-def _umask() -> int:
-    import os
-
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask

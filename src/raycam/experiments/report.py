@@ -156,7 +156,7 @@ def build_report(out: str | Path, *, quick: bool = False, seed: int = 0, plot: b
     """
     from .. import __version__
     from .._atomic import atomic_directory, write_atomic
-    from ..cli.cmd_reproduce import _jsonable
+    from ..cli._output import jsonable
     from . import hybrid_sfm, structured_light, table3, table4, table5
 
     t0 = time.perf_counter()
@@ -242,9 +242,10 @@ def build_report(out: str | Path, *, quick: bool = False, seed: int = 0, plot: b
                  "The accuracy and overlap studies of the former devices (`raycam reproduce accuracy`, "
                  "`raycam reproduce overlap`); see docs/reproduction.md and docs/calibration_accuracy.md."]
         write_atomic(tmp / "report.md", "\n".join(text) + "\n")
-        write_atomic(tmp / "results.json", json.dumps(_jsonable(dict(table3=rows3, table4=rows4, table5=res5,
-                                                                     hybrid_sfm=rows_h, structured_light=rows_s,
-                                                                     findings=f3 + f4 + f5, seconds=elapsed)),
-                                                      indent=1))
+        write_atomic(tmp / "results.json", json.dumps(jsonable(dict(table3=rows3, table4=rows4, table5=res5,
+                                                                    hybrid_sfm=rows_h, structured_light=rows_s,
+                                                                    findings=f3 + f4 + f5, seconds=elapsed),
+                                                               drop=("cal", "dev", "corr", "target", "poses", "circle")),
+                                                      indent=1, allow_nan=False))
     progress(f"wrote {out}/report.md ({n_ok} of {len(seed_f)} of the seed's findings reproduced)")
     return out

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._validate import as_float_array
+from .._validate import as_float_array, finite_result, unit_vectors
 from .poses import Pose, hat
 
 __all__ = [
@@ -42,7 +42,7 @@ __all__ = [
 ]
 
 
-def _lines(func: str, L: ArrayLike, name: str = "lines") -> NDArray[np.float64]:
+def _lines(func: str, L: ArrayLike, name: str = "L") -> NDArray[np.float64]:
     L = as_float_array(func, name, L)
     if L.shape[-1:] != (6,):
         raise ValueError(f"{func}: {name} must have shape (...,6), got {L.shape}")
@@ -66,26 +66,38 @@ def normalize_lines(L: ArrayLike) -> NDArray[np.float64]:
 
 
 def plucker_from_rays(origins: ArrayLike, directions: ArrayLike) -> NDArray[np.float64]:
-    """Lines ``[d, o x d]`` with unit d, from ray origins and directions (...,3)."""
-    o = _vec3("plucker_from_rays", origins, "origins")
-    d = _vec3("plucker_from_rays", directions, "directions")
-    n = np.linalg.norm(d, axis=-1, keepdims=True)
-    if np.any(n == 0):
-        raise ValueError("plucker_from_rays: directions must be non-zero")
-    d = d / n
-    return np.concatenate([d, np.cross(o, d)], axis=-1)
+    """Lines ``[d, o x d]`` with unit d, from ray origins and directions (...,3).
+
+    Directions of any finite non-zero length (1e-320 to 1e308) are normalised exactly.
+
+    Raises:
+        ValueError: bad shapes, NaN/inf, a zero direction, or origins so large (~1e308) that
+            the moment overflows.
+    """
+    fn = "plucker_from_rays"
+    o = _vec3(fn, origins, "origins")
+    d = unit_vectors(fn, "directions", _vec3(fn, directions, "directions"))
+    with np.errstate(over="ignore", invalid="ignore"):
+        m = np.cross(o, d)
+    finite_result(fn, "the moment origins x directions", m, "origins must be below ~1e307 in magnitude")
+    return np.concatenate(np.broadcast_arrays(d, m), axis=-1)
 
 
 def plucker_from_points(p: ArrayLike, q: ArrayLike) -> NDArray[np.float64]:
     """The line through p and q, directed from p to q, with unit direction."""
-    p = _vec3("plucker_from_points", p, "p")
-    q = _vec3("plucker_from_points", q, "q")
-    d = q - p
-    n = np.linalg.norm(d, axis=-1, keepdims=True)
-    if np.any(n == 0):
-        raise ValueError("plucker_from_points: p and q coincide")
-    d = d / n
-    return np.concatenate([d, np.cross(p, d)], axis=-1)
+    fn = "plucker_from_points"
+    p = _vec3(fn, p, "p")
+    q = _vec3(fn, q, "q")
+    with np.errstate(over="ignore", invalid="ignore"):
+        d = q - p
+    finite_result(fn, "q - p", d, "p and q must be below ~1e307 in magnitude")
+    if np.any(~np.any(d, axis=-1)):
+        raise ValueError(f"{fn}: p and q coincide")
+    d = unit_vectors(fn, "q - p", d)
+    with np.errstate(over="ignore", invalid="ignore"):
+        m = np.cross(p, d)
+    finite_result(fn, "the moment p x d", m, "p must be below ~1e307 in magnitude")
+    return np.concatenate(np.broadcast_arrays(d, m), axis=-1)
 
 
 def plucker_from_homogeneous_seed(A: ArrayLike, B: ArrayLike) -> NDArray[np.float64]:
@@ -213,8 +225,13 @@ def closest_points(L1: ArrayLike, L2: ArrayLike, *, parallel_tol: float = 1e-12)
 
 
 def line_distance(L1: ArrayLike, L2: ArrayLike) -> NDArray[np.float64]:
-    """Shortest distance between lines (...,6); parallel lines handled."""
-    p1, p2, _ = closest_points(L1, L2)
+    """Shortest distance between lines (...,6); parallel lines handled.
+
+    Pairs closer to parallel than ``closest_points``' ``parallel_tol`` (an angle of ~1e-6) are
+    measured as parallel lines: exact for parallel lines, but for lines that meet at such an
+    angle it depends on the frame by up to the angle times their distance from the origin.
+    """
+    p1, p2, _ = closest_points(_lines("line_distance", L1, "L1"), _lines("line_distance", L2, "L2"))
     return np.linalg.norm(p1 - p2, axis=-1)
 
 
