@@ -274,14 +274,15 @@ inline Relpose17Result gen_relpose_17pt(const RelposeData& D, const int64_t* idx
       }
     } else {
       // minimal sample: null(A) (A 17 x 18 of rank 18 - k) is spanned by the last k columns
-      // of Q in A^T P = Q R (pivoted QR reveals the rank in the degenerate cases)
-      const Eigen::Matrix<double, 18, 17> At = A.transpose();
+      // of Q in A^T P = Q R (pivoted QR reveals the rank in the degenerate cases). Dynamic
+      // sizes: fixed 18 x 17 QRs cost minutes of compile time and gain nothing (see tall_svd).
+      const Eigen::MatrixXd At = A.transpose();
       if (res.expected_null_dim == 1) {
-        Eigen::HouseholderQR<Eigen::Matrix<double, 18, 17>> qr(At);
-        V.col(17) = qr.householderQ() * Eigen::Matrix<double, 18, 1>::Unit(17);
+        const Eigen::HouseholderQR<Eigen::MatrixXd> qr(At);
+        V.col(17) = qr.householderQ() * Eigen::VectorXd::Unit(18, 17);
       } else {
-        Eigen::ColPivHouseholderQR<Eigen::Matrix<double, 18, 17>> qr(At);
-        const Eigen::Matrix<double, 18, 18> Q = qr.householderQ();
+        const Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr(At);
+        const Eigen::MatrixXd Q = qr.householderQ();
         V.rightCols(res.expected_null_dim) = Q.rightCols(res.expected_null_dim);
       }
     }
@@ -327,7 +328,7 @@ inline Relpose17Result gen_relpose_17pt(const RelposeData& D, const int64_t* idx
   Eigen::Matrix3d cand[2];
   if (lc) {
     // E block is parasite-free: the null-space element with the largest E block.
-    Eigen::JacobiSVD<Eigen::Matrix<double, 9, Eigen::Dynamic>> s9(N.topRows<9>(), Eigen::ComputeFullV);
+    Eigen::JacobiSVD<Eigen::MatrixXd> s9(N.topRows<9>(), Eigen::ComputeFullV);
     const Eigen::Matrix<double, 18, 1> x = N * s9.matrixV().col(0);
     const std::array<Pose, 4> ep = decompose_essential(detail::block(x, 0));
     const Eigen::Matrix3d B = detail::block(x, 1);
@@ -353,7 +354,7 @@ inline Relpose17Result gen_relpose_17pt(const RelposeData& D, const int64_t* idx
       const Eigen::Matrix3d BP = use1 ? Eigen::Matrix3d(B * P) : Eigen::Matrix3d(B.transpose() * P);
       M.col(j) = Eigen::Map<const Eigen::Matrix<double, 9, 1>>(BP.data());
     }
-    Eigen::JacobiSVD<Eigen::Matrix<double, 9, Eigen::Dynamic>> s9(M, Eigen::ComputeFullV);
+    Eigen::JacobiSVD<Eigen::MatrixXd> s9(M, Eigen::ComputeFullV);
     const Eigen::Matrix<double, 18, 1> x = N * s9.matrixV().col(0);
     const Eigen::Matrix3d B = detail::block(x, 1);
     detail::rotations_from_axial_block(use1 ? B : Eigen::Matrix3d(B.transpose()), a, cand);

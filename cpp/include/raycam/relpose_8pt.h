@@ -25,13 +25,16 @@ namespace detail {
 
 // Right singular vectors (columns of V) and singular values (descending) of a tall A, via a
 // Householder QR first so that the SVD runs on a small square matrix (accurate and cheap).
+// The QR is Eigen's dynamic-size one whatever Cols is (the rows are dynamic anyway, and the QR
+// copies A in both cases): every fixed-size instantiation of Eigen's Householder QR costs tens
+// of seconds of -O3 compile time (issue 14), and this way the whole library shares one.
 template <int Cols>
 inline void tall_svd(const Eigen::Matrix<double, Eigen::Dynamic, Cols>& A,
                      Eigen::Matrix<double, Cols, 1>* sv, Eigen::Matrix<double, Cols, Cols>* V) {
   Eigen::Matrix<double, Cols, Cols> Rs = Eigen::Matrix<double, Cols, Cols>::Zero();
   if (A.rows() >= Cols) {
-    Eigen::HouseholderQR<Eigen::Matrix<double, Eigen::Dynamic, Cols>> qr(A);
-    Rs = qr.matrixQR().template topRows<Cols>().template triangularView<Eigen::Upper>();
+    const Eigen::HouseholderQR<Eigen::MatrixXd> qr(A);
+    Rs = qr.matrixQR().template topLeftCorner<Cols, Cols>().template triangularView<Eigen::Upper>();
   } else {
     Rs.topRows(A.rows()) = A;
   }
