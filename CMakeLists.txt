@@ -15,34 +15,14 @@ execute_process(
   COMMAND "${Python_EXECUTABLE}" -c
     "import os, sys; print(next((os.path.join(p, 'cmeel.prefix') for p in sys.path if os.path.isdir(os.path.join(p, 'cmeel.prefix'))), ''))"
   OUTPUT_VARIABLE RAYCAM_CMEEL_PREFIX OUTPUT_STRIP_TRAILING_WHITESPACE)
-
-# pip's build isolation installs nanobind and cmeel-eigen into a new temporary folder on every
-# `pip install`, so their paths (on the compile command lines) and their files' timestamps
-# change each time and ninja would rebuild everything in the persistent build-dir. Compile
-# against a copy in a stable folder of the build tree instead; a file is rewritten only when its
-# content differs (configure_file), so a second install with the same versions recompiles nothing.
-function(raycam_stable_copy src dst)
-  file(GLOB_RECURSE files RELATIVE "${src}" "${src}/*")
-  foreach(f IN LISTS files)
-    if(NOT f MATCHES "__pycache__")
-      configure_file("${src}/${f}" "${dst}/${f}" COPYONLY)
-    endif()
-  endforeach()
-endfunction()
-set(RAYCAM_DEPS_DIR "${CMAKE_CURRENT_BINARY_DIR}/stable-deps")
-
 if(RAYCAM_CMEEL_PREFIX)
-  raycam_stable_copy("${RAYCAM_CMEEL_PREFIX}/include/eigen3" "${RAYCAM_DEPS_DIR}/eigen/include/eigen3")
-  raycam_stable_copy("${RAYCAM_CMEEL_PREFIX}/share/eigen3" "${RAYCAM_DEPS_DIR}/eigen/share/eigen3")
-  set(Eigen3_DIR "${RAYCAM_DEPS_DIR}/eigen/share/eigen3/cmake" CACHE PATH "Eigen3 (stable copy)" FORCE)
+  list(APPEND CMAKE_PREFIX_PATH "${RAYCAM_CMEEL_PREFIX}")
 endif()
 find_package(Eigen3 3.3 CONFIG REQUIRED)
 
 execute_process(
-  COMMAND "${Python_EXECUTABLE}" -c "import nanobind, os; print(os.path.dirname(nanobind.__file__))"
-  OUTPUT_VARIABLE RAYCAM_NANOBIND_DIR OUTPUT_STRIP_TRAILING_WHITESPACE)
-raycam_stable_copy("${RAYCAM_NANOBIND_DIR}" "${RAYCAM_DEPS_DIR}/nanobind")
-set(nanobind_DIR "${RAYCAM_DEPS_DIR}/nanobind/cmake" CACHE PATH "nanobind (stable copy)" FORCE)
+  COMMAND "${Python_EXECUTABLE}" -m nanobind --cmake_dir
+  OUTPUT_VARIABLE nanobind_ROOT OUTPUT_STRIP_TRAILING_WHITESPACE)
 find_package(nanobind CONFIG REQUIRED)
 
 # One binding file per area (cpp/bindings/<area>.cc defines bind_<area>), one kernel per header.
