@@ -37,3 +37,9 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
 endif()
 
 install(TARGETS _core LIBRARY DESTINATION raycam)
+
+option(RAYCAM_BUILD_TESTS "ctest: every header compiles alone and together (cpp/tests)" OFF)
+if(RAYCAM_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(cpp/tests)
+endif()

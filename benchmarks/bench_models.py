@@ -62,24 +62,42 @@ def _rows(n: int) -> list[dict]:
             row["cv2_roundtrip_px"] = float(np.abs(m.project(np.c_[xy, np.ones(len(xy))])[0] - q).max())
             row["cv2_project_agree_px"] = float(np.abs(proj()[0][:, 0] - m.project(P)[0]).max())
         rows.append(row)
-    # GenericCamera
+    # GenericCamera (a sampled copy of `pin`): native ray lookup and projection, the NumPy
+    # reference path on a subset, and cv2.projectPoints of the parametric model on the same points
     for step in (1, 8):
         g = pin.to_generic(step=step)
         px = g.grid.pixels()
         pts = np.stack([1e-3 * px[..., 0], 0.0 * px[..., 1], np.zeros(px.shape[:2])], axis=-1)
         gn = GenericCamera.noncentral(pts, g.directions, width=W, height=H, grid=g.grid)
-        m = min(n, 20000)
+        m = min(n, 100000)
         q = np.c_[rng.uniform(1, W - 2, m), rng.uniform(1, H - 2, m)]
         for kind, cam in (("central", g), ("noncentral", gn)):
             rays, _ = cam.rays(q)
             X = rays.points_at(rng.uniform(1, 10, m))
             t_r = time_call(lambda: cam.rays(q), repeats=5)["median_s"]
-            cam.project(X[:10])  # build the KD-tree once
-            t_p = time_call(lambda: cam.project(X), repeats=3)["median_s"]
+            cam.project(X[:10])  # build the start table once
+            t_p = time_call(lambda: cam.project(X), repeats=5)["median_s"]
             p, ok, _ = cam.project(X)
-            rows.append({"model": f"generic-{kind} step {step}", "n": m, "rays_ms": 1e3 * t_r,
-                         "project_ms": 1e3 * t_p, "project_valid": float(ok.mean()),
-                         "project_of_rays_err_px": float(np.abs(p[ok] - q[ok]).max())})
+            k = 2000
+            cam._project_numpy(X[:10], None)  # build the KD-tree once
+            t_np = time_call(lambda: cam._project_numpy(X[:k], None), repeats=3)["median_s"] / k * m
+            p_np, ok_np, _ = cam._project_numpy(X[:k], None)
+            row = {"model": f"generic-{kind} step {step}", "n": m, "rays_us_per_pt": 1e6 * t_r / m,
+                   "project_us_per_pt": 1e6 * t_p / m, "numpy_project_us_per_pt": 1e6 * t_np / m,
+                   "native_vs_numpy": t_np / t_p, "project_valid": float(ok.mean()),
+                   "project_of_rays_err_px": float(np.abs(p[ok] - q[ok]).max()),
+                   "native_minus_numpy_px": float(np.abs(p[:k][ok_np] - p_np[ok_np]).max())}
+            far = cam.project(rays.points_at(np.full(m, 1e200))[:k])
+            row["far_1e200_valid"] = float(far[1].mean())
+            row["far_1e200_err_px"] = float(np.abs(far[0][far[1]] - q[:k][far[1]]).max())
+            if cv2 is not None:
+                K = np.array([[pin.fx, 0, pin.cx], [0, pin.fy, pin.cy], [0, 0, 1.0]])
+                Xc = X - (cam.center if kind == "central" else 0.0)
+                t_cv = time_call(lambda: cv2.projectPoints(Xc, np.zeros(3), np.zeros(3), K, np.array(pin.dist)),
+                                 repeats=5)["median_s"]
+                row["cv2_project_us_per_pt"] = 1e6 * t_cv / m
+                row["native_vs_cv2"] = t_p / t_cv
+            rows.append(row)
     return rows
 
 

@@ -10,14 +10,28 @@ samplers (the near-minimal solver, default, and the linear 17-point one). Report
 median, mean and max rotation error, median |t - t_gt|, median RANSAC samples (pycolmap does
 not report them) and median time.
 
+Suite "surround" (issue 14's problem, ``--suite surround``): a moving 4-camera surround rig
+(cameras 0.5 m from the rig centre looking outwards at yaw 0, 90, 180, 270 deg, 77 deg
+horizontal FOV, f = 800 px, 1280 x 960 pinholes), 1000 matches of points 2-20 m away (the
+camera that sees the point at time 1 and the one that sees it at time 2), 1 px Gaussian pixel
+noise, outliers (the pixel at time 2 replaced by a uniform one in the same camera). Motion:
+rotation up to 20 deg about a random axis, translation 0.5-1.5 m. raycam gets the rays in the
+rig frame and ``max_error_rad = thr_px / 800``; poselib ``estimate_generalized_relative_pose``
+per-camera-pair pixel matches and ``max_epipolar_error = thr_px``. Errors: rotation (deg) and
+scale ``| |t| / |t_gt| - 1 |``; a failure is > 1 deg or > 20 % scale (or no result). First the
+issue's setting (3 px, 30 %), then the grid thresholds 1-4 px x outliers 10-70 %.
+
 Usage: PYTHONPATH=src python benchmarks/bench_relative_pose.py [--problems 20] [--seed 12345]
        [--outliers 0.3] [--methods raycam,raycam-17pt,poselib,poselib-min20,pycolmap] [--json out.json]
+       PYTHONPATH=src python benchmarks/bench_relative_pose.py --suite surround [--problems 20]
+       [--grid-problems 10] [--no-grid] [--json out.json]
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -27,7 +41,7 @@ single_thread()
 
 import numpy as np  # noqa: E402
 
-from raycam.geometry import rotation_angle  # noqa: E402
+from raycam.geometry import rotation_angle, so3_exp  # noqa: E402
 from raycam.pose.relative import RelativePoseOptions, estimate_relative_pose  # noqa: E402
 from raycam.sfm._toy import relpose_problem  # noqa: E402
 
@@ -49,12 +63,10 @@ def cam_index(o):
     return np.argmin(np.linalg.norm(o[:, None, :] - RIG[None], axis=2), axis=1)
 
 
-def run_poselib(p, thr_px, min_iterations=None):
+def poselib_matches(k1, x1, k2, x2):
+    """poselib.PairwiseMatches per (camera at time 1, camera at time 2) of a 4-camera rig."""
     import poselib
 
-    o1, d1, o2, d2 = p[:4]
-    k1, k2 = cam_index(o1), cam_index(o2)
-    x1, x2 = F * d1[:, :2] / d1[:, 2:], F * d2[:, :2] / d2[:, 2:]
     matches = []
     for a in range(4):
         for b in range(4):
@@ -63,6 +75,16 @@ def run_poselib(p, thr_px, min_iterations=None):
                 m = poselib.PairwiseMatches()
                 m.cam_id1, m.cam_id2, m.x1, m.x2 = a, b, x1[sel], x2[sel]
                 matches.append(m)
+    return matches
+
+
+def run_poselib(p, thr_px, min_iterations=None):
+    import poselib
+
+    o1, d1, o2, d2 = p[:4]
+    k1, k2 = cam_index(o1), cam_index(o2)
+    x1, x2 = F * d1[:, :2] / d1[:, 2:], F * d2[:, :2] / d2[:, 2:]
+    matches = poselib_matches(k1, x1, k2, x2)
     ext = [poselib.CameraPose() for _ in range(4)]
     for e, c in zip(ext, RIG):
         e.t = -c  # cam_from_rig with identity rotation
@@ -91,6 +113,128 @@ def run_pycolmap(p, thr_px):
     return T.rotation.matrix(), np.asarray(T.translation), -1
 
 
+SF, W, H = 800.0, 1280, 960
+CX, CY = (W - 1) / 2, (H - 1) / 2
+YAWS = np.deg2rad([0.0, 90.0, 180.0, 270.0])
+R_RIG_CAM = np.array([[[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]] for a in YAWS])
+C_RIG = 0.5 * R_RIG_CAM[:, :, 2]  # centres 0.5 m out along each optical axis
+
+
+def _see(X_rig):
+    """Camera index seeing each rig-frame point (-1: none) and its pixel."""
+    k = np.full(len(X_rig), -1)
+    px = np.full((len(X_rig), 2), np.nan)
+    for c in range(4):
+        Xc = (X_rig - C_RIG[c]) @ R_RIG_CAM[c]  # cam_from_rig: R^T (X - c)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u, v = SF * Xc[:, 0] / Xc[:, 2] + CX, SF * Xc[:, 1] / Xc[:, 2] + CY
+        ok = (Xc[:, 2] > 0.1) & (u >= 0) & (u <= W - 1) & (v >= 0) & (v <= H - 1) & (k < 0)
+        k[ok], px[ok] = c, np.column_stack([u, v])[ok]
+    return k, px
+
+
+def surround_rays(k, px):
+    d = np.column_stack([(px[:, 0] - CX) / SF, (px[:, 1] - CY) / SF, np.ones(len(px))])
+    d = np.einsum("nij,nj->ni", R_RIG_CAM[k], d)
+    return C_RIG[k].copy(), d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+def surround_problem(rng, n=1000, outliers=0.3, noise_px=1.0):
+    """Matches (k1, px1, k2, px2), the truth rig2_from_rig1 (R, t) and the inlier mask."""
+    axis = rng.normal(size=3)
+    R = so3_exp(axis / np.linalg.norm(axis) * np.deg2rad(rng.uniform(0, 20)))
+    t = rng.normal(size=3)
+    t *= rng.uniform(0.5, 1.5) / np.linalg.norm(t)
+    K1, P1, K2, P2 = [], [], [], []
+    while sum(map(len, K1)) < n:
+        m = 4 * n
+        az, el = rng.uniform(0, 2 * np.pi, m), rng.uniform(-0.45, 0.45, m)
+        X = rng.uniform(2, 20, m)[:, None] * np.column_stack([np.sin(az) * np.cos(el), np.sin(el), np.cos(az) * np.cos(el)])
+        k1, p1 = _see(X)
+        k2, p2 = _see(X @ R.T + t)
+        ok = (k1 >= 0) & (k2 >= 0)
+        K1.append(k1[ok]); P1.append(p1[ok]); K2.append(k2[ok]); P2.append(p2[ok])
+    k1, p1, k2, p2 = (np.concatenate(a)[:n] for a in (K1, P1, K2, P2))
+    p1 = p1 + rng.normal(0, noise_px, p1.shape)
+    p2 = p2 + rng.normal(0, noise_px, p2.shape)
+    inl = np.ones(n, dtype=bool)
+    bad = rng.choice(n, int(round(outliers * n)), replace=False)
+    p2[bad] = rng.uniform([0, 0], [W - 1, H - 1], (len(bad), 2))
+    inl[bad] = False
+    return (k1, p1, k2, p2), (R, t), inl
+
+
+def surround_raycam(data, thr_px):
+    k1, p1, k2, p2 = data
+    o1, d1 = surround_rays(k1, p1)
+    o2, d2 = surround_rays(k2, p2)
+    r = estimate_relative_pose(o1, d1, o2, d2, RelativePoseOptions(max_error_rad=thr_px / SF))
+    return (r.pose.R, r.pose.t) if r.success else (None, None)
+
+
+def surround_poselib(data, thr_px):
+    import poselib
+
+    k1, p1, k2, p2 = data
+    matches = poselib_matches(k1, p1, k2, p2)
+    ext = []
+    for c in range(4):
+        e = poselib.CameraPose()
+        e.R = R_RIG_CAM[c].T
+        e.t = -R_RIG_CAM[c].T @ C_RIG[c]
+        ext.append(e)
+    cams = [{"model": "PINHOLE", "width": W, "height": H, "params": [SF, SF, CX, CY]}] * 4
+    pose, _ = poselib.estimate_generalized_relative_pose(matches, ext, cams, ext, cams, {"max_epipolar_error": thr_px}, {})
+    return pose.R, pose.t
+
+
+SURROUND_RUNNERS = {"raycam": surround_raycam, "poselib": surround_poselib}
+
+
+def surround_evaluate(probs, thr_px, methods):
+    out = {}
+    for name in methods:
+        eR, es, times = [], [], []
+        for data, (R, t), _ in probs:
+            t0 = time.perf_counter()
+            Re, te = SURROUND_RUNNERS[name](data, thr_px)
+            times.append(time.perf_counter() - t0)
+            if Re is None:
+                eR.append(np.inf); es.append(np.inf)
+            else:
+                eR.append(float(np.rad2deg(rotation_angle(Re @ R.T))))
+                es.append(abs(np.linalg.norm(te) / np.linalg.norm(t) - 1.0))
+        eR, es = np.array(eR), np.array(es)
+        out[name] = {"median_time_ms": 1e3 * float(np.median(times)), "median_rot_err_deg": float(np.median(eR)),
+                     "median_scale_err_pct": 100 * float(np.median(es)),
+                     "failures": int(np.sum((eR > 1.0) | (es > 0.2))), "problems": len(probs)}
+    if "raycam" in out and "poselib" in out:
+        out["raycam"]["time_vs_poselib"] = out["raycam"]["median_time_ms"] / out["poselib"]["median_time_ms"]
+    return out
+
+
+def surround_fmt(tag, res):
+    return "\n".join(f"{tag} {name:8s} time {v['median_time_ms']:7.1f} ms  rot {v['median_rot_err_deg']:.4f} deg  "
+                     f"scale {v['median_scale_err_pct']:.3f} %  failures {v['failures']}/{v['problems']}"
+                     + (f"  ratio {v['time_vs_poselib']:.2f}" if "time_vs_poselib" in v else "") for name, v in res.items())
+
+
+def surround_main(args) -> None:
+    methods = [m for m in args.methods.split(",") if m in SURROUND_RUNNERS]
+    rng = np.random.default_rng(args.seed)
+    results = {}
+    probs = [surround_problem(rng, outliers=args.outliers) for _ in range(args.problems)]
+    results[f"issue/3px/{args.outliers:.0%}"] = r = surround_evaluate(probs, 3.0, methods)
+    print(surround_fmt(f"issue 3px {args.outliers:.0%}", r), flush=True)
+    if not args.no_grid:
+        for out_ratio in (0.1, 0.3, 0.5, 0.7):
+            probs = [surround_problem(rng, outliers=out_ratio) for _ in range(args.grid_problems)]
+            for thr in (1.0, 2.0, 3.0, 4.0):
+                results[f"grid/{thr:g}px/{out_ratio:.0%}"] = r = surround_evaluate(probs, thr, methods)
+                print(surround_fmt(f"grid {thr:g}px {out_ratio:.0%}", r), flush=True)
+    write_json(args.json, {"meta": run_metadata(), "results": results})
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--problems", type=int, default=20)
@@ -99,7 +243,13 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=12345, help="seed of the problem generator")
     ap.add_argument("--outliers", type=float, default=0.3, help="outlier ratio")
     ap.add_argument("--methods", default="raycam,raycam-17pt,poselib,poselib-min20,pycolmap", help="comma-separated subset to run")
+    ap.add_argument("--suite", choices=("rig", "surround"), default="rig")
+    ap.add_argument("--grid-problems", type=int, default=10, help="surround suite: problems per grid cell")
+    ap.add_argument("--no-grid", action="store_true", help="surround suite: the issue's setting only")
     args = ap.parse_args()
+    if args.suite == "surround":
+        surround_main(args)
+        return
     rng = np.random.default_rng(args.seed)
     thr_rad, thr_px = 4e-3, 2.0
     rows = {}

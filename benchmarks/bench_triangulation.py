@@ -5,7 +5,9 @@ Two data sets, both noisy (1e-3 rad on the directions), one thread:
     two-view mid-point apply), N = 1e5 and 1e6;
   * 5 rays per point from 5 random origins per point (non-central), N = 1e5 and 1e6.
 Accuracy: max |X - X_numpy| against the NumPy solution of the same problem, and the median
-error against the noise-free truth.
+error against the noise-free truth. The indented raycam rows time the stages of its call
+separately: the validation pass, the output allocation and the native kernel alone (rate =
+points / time of that stage).
 
     python benchmarks/bench_triangulation.py [--json out.json] [--sizes 100000 1000000]
 """
@@ -100,6 +102,23 @@ def pycolmap_loop(o, d):
     return out
 
 
+def validation(o, d):
+    """The validation pass of raycam.triangulate_midpoint (coercion, shape checks)."""
+    from raycam._validate import as_float_array
+
+    return as_float_array("f", "origins", o, finite=False), as_float_array("f", "directions", d, finite=False)
+
+
+def allocation(n):
+    return np.empty((n, 3)), np.empty(n, dtype=bool)
+
+
+def kernel(o, d, X, valid):
+    from raycam import _core
+
+    return _core.triangulate_midpoint(o, d, 2.0 * np.sin(0.5e-6) ** 2, X, valid, None)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--sizes", type=int, nargs="+", default=[100_000, 1_000_000])
@@ -113,7 +132,11 @@ def main() -> None:
             X, o, d = make(rng, n)
             ref = numpy_two_ray(o, d) if k == 2 else numpy_cramer(o, d)
             ref_name = "numpy closed form" if k == 2 else "numpy Cramer"
-            methods = {"raycam": lambda: raycam.triangulate_midpoint(o, d)[0], ref_name: (lambda: numpy_two_ray(o, d)) if k == 2 else (lambda: numpy_cramer(o, d))}
+            methods = {"raycam": lambda: raycam.triangulate_midpoint(o, d)[0],
+                       "  raycam: validation (as_float_array x2)": ("part", lambda: validation(o, d)),
+                       "  raycam: output allocation": ("part", lambda: allocation(n)),
+                       "  raycam: native kernel alone": ("part", lambda: kernel(o, d, *allocation(n))),
+                       ref_name: (lambda: numpy_two_ray(o, d)) if k == 2 else (lambda: numpy_cramer(o, d))}
             if k == 5:
                 methods["numpy closed form"] = None
             if k == 2:
@@ -135,9 +158,17 @@ def main() -> None:
                 if fn is None:
                     continue
                 count = n
-                if isinstance(fn, tuple):
+                part = isinstance(fn, tuple) and fn[0] == "part"
+                if part:
+                    fn = fn[1]
+                elif isinstance(fn, tuple):
                     _, count, fn = fn
                 t = time_call(fn, repeats=5 if count >= 1_000_000 else 9, warmup=1)
+                if part:  # a stage of raycam's call: its time, no output to check
+                    rows.append(dict(n=n, k=k, method=name, points=count, median_s=t["median_s"], iqr_s=t["iqr_s"],
+                                     mpts=count / t["median_s"] / 1e6, max_diff_vs_numpy=float("nan"),
+                                     median_err_vs_truth=float("nan")))
+                    continue
                 out = fn()
                 err_ref = float(np.nanmax(np.abs(out - ref[:count])))
                 err_true = float(np.nanmedian(np.linalg.norm(out - X[:count], axis=1)))

@@ -6,6 +6,7 @@ void bind_triangulate(nb::module_& m);
 void bind_bundle(nb::module_& m);
 void bind_pose(nb::module_& m);
 void bind_relpose(nb::module_& m);
+void bind_generic(nb::module_& m);
 
 NB_MODULE(_core, m) {
   m.doc() = "raycam native kernels (private: use the public raycam API, which validates inputs)";
@@ -13,4 +14,5 @@ NB_MODULE(_core, m) {
   bind_bundle(m);
   bind_pose(m);
   bind_relpose(m);
+  bind_generic(m);
 }

@@ -2,6 +2,7 @@
 #include "common.h"
 
 #include <algorithm>
+#include <cmath>
 #include <stdexcept>
 
 #include "raycam/gen_relpose_17pt.h"
@@ -61,6 +62,63 @@ void bind_relpose(nb::module_& m) {
       "origins1"_a.noconvert(), "directions1"_a.noconvert(), "origins2"_a.noconvert(),
       "directions2"_a.noconvert(),
       "Linear 17-point generalized relative pose with degeneracy handling (dict result).");
+  m.def(
+      "gen_relpose_17pt_batch",
+      [](CArr<double, nb::shape<-1, -1, 3>> o1, CArr<double, nb::shape<-1, -1, 3>> d1,
+         CArr<double, nb::shape<-1, -1, 3>> o2, CArr<double, nb::shape<-1, -1, 3>> d2,
+         MArr<double, nb::shape<-1, 3, 3>> R, MArr<double, nb::shape<-1, 3>> t,
+         MArr<bool, nb::shape<-1>> success, MArr<bool, nb::shape<-1>> scale_observable,
+         MArr<int32_t, nb::shape<-1>> degeneracy) {
+        const size_t b = o1.shape(0), n = o1.shape(1);
+        for (size_t a : {d1.shape(0), o2.shape(0), d2.shape(0), R.shape(0), t.shape(0),
+                         success.shape(0), scale_observable.shape(0), degeneracy.shape(0)})
+          if (a != b) throw std::invalid_argument("gen_relpose_17pt_batch: inconsistent array sizes");
+        if (d1.shape(1) != n || o2.shape(1) != n || d2.shape(1) != n)
+          throw std::invalid_argument("gen_relpose_17pt_batch: inconsistent array sizes");
+        nb::gil_scoped_release nogil;
+        const size_t stride = 3 * n;
+        for (size_t k = 0; k < b; ++k) {
+          const raycam::RelposeData D = raycam::prepare_relpose_data(
+              o1.data() + k * stride, d1.data() + k * stride, o2.data() + k * stride,
+              d2.data() + k * stride, static_cast<int64_t>(n));
+          const raycam::Relpose17Result r = raycam::gen_relpose_17pt(D, nullptr, 0, false);
+          const bool ok = r.success && r.pose.R.allFinite() && r.pose.t.allFinite();
+          success.data()[k] = ok;
+          scale_observable.data()[k] = ok && r.scale_observable;
+          degeneracy.data()[k] = static_cast<int32_t>(r.degeneracy);
+          const Eigen::Matrix<double, 3, 3, Eigen::RowMajor> Rr = r.pose.R;
+          for (int i = 0; i < 9; ++i) R.data()[9 * k + i] = ok ? Rr.data()[i] : std::nan("");
+          for (int i = 0; i < 3; ++i) t.data()[3 * k + i] = ok ? r.pose.t[i] : std::nan("");
+        }
+      },
+      "origins1"_a.noconvert(), "directions1"_a.noconvert(), "origins2"_a.noconvert(),
+      "directions2"_a.noconvert(), "R"_a.noconvert(), "t"_a.noconvert(), "success"_a.noconvert(),
+      "scale_observable"_a.noconvert(), "degeneracy"_a.noconvert(),
+      "Linear 17-point generalized relative pose of many problems (b, n, 3) into preallocated "
+      "outputs (NaN pose where not success).");
+  m.def(
+      "_relpose_residual_jacobian",
+      [](Vec3s o1, Vec3s d1, Vec3s o2, Vec3s d2, CArr<double, nb::shape<3, 3>> R,
+         CArr<double, nb::shape<3>> t, MArr<double, nb::shape<-1>> r,
+         MArr<double, nb::shape<-1, 6>> J) {
+        const raycam::RelposeData D = prepare("_relpose_residual_jacobian", o1, d1, o2, d2);
+        if (r.shape(0) != o1.shape(0) || J.shape(0) != o1.shape(0))
+          throw std::invalid_argument("_relpose_residual_jacobian: inconsistent array sizes");
+        raycam::Pose p;
+        p.R = Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(R.data());
+        p.t = Eigen::Vector3d(t(0), t(1), t(2));
+        Eigen::Matrix<double, 6, 1> Ji;
+        bool behind;
+        for (int64_t i = 0; i < D.size(); ++i) {
+          r.data()[i] = raycam::detail::relpose_residual_jacobian(D, p, i, &behind, &Ji);
+          for (int k = 0; k < 6; ++k) J.data()[6 * i + k] = Ji[k];
+        }
+      },
+      "origins1"_a.noconvert(), "directions1"_a.noconvert(), "origins2"_a.noconvert(),
+      "directions2"_a.noconvert(), "R"_a.noconvert(), "t"_a.noconvert(), "r"_a.noconvert(),
+      "J"_a.noconvert(),
+      "Testing: the refinement's residuals and analytic Jacobians (w, tau) for a pose in the "
+      "normalised frame of the data.");
   m.def(
       "gen_relpose_minimal",
       [](Vec3s o1, Vec3s d1, Vec3s o2, Vec3s d2, CArr<double, nb::shape<3, 3>> R0, int max_iterations) {

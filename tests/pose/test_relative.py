@@ -167,3 +167,96 @@ def test_bad_input():
         RelativePoseOptions(success_prob=1.0)
     with pytest.raises(ValueError, match="min_iterations must be <= max_iterations"):
         RelativePoseOptions(min_iterations=50, max_iterations=10)
+
+
+def _central_plane_problem(rng, n=300, noise_rad=2e-4, outlier_ratio=0.2, planar=True):
+    """Two central cameras viewing points on one plane (or in a volume): rays from the centres."""
+    from raycam.geometry import so3_exp
+
+    gt = Pose(so3_exp([0.05, -0.1, 0.03]), np.array([0.4, -0.1, 0.05]))
+    xy = rng.uniform(-3, 3, (n, 2))
+    z = 6.0 + 0.3 * xy[:, 0] - 0.2 * xy[:, 1] if planar else rng.uniform(4, 10, n)
+    X1 = np.c_[xy, z]
+    c1, c2 = np.array([0.2, -0.1, 0.3]), np.array([-0.3, 0.2, 0.1])
+    d1 = X1 - c1
+    d2 = gt.apply(X1) - c2
+    d1 += noise_rad * np.linalg.norm(d1, axis=1, keepdims=True) * rng.normal(size=d1.shape)
+    d2 += noise_rad * np.linalg.norm(d2, axis=1, keepdims=True) * rng.normal(size=d2.shape)
+    k = int(outlier_ratio * n)
+    d2[:k] = np.c_[rng.uniform(-3, 3, (k, 2)), rng.uniform(4, 10, k)] - c2
+    return np.broadcast_to(c1, (n, 3)), d1, np.broadcast_to(c2, (n, 3)), d2, gt
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_ransac_central_planar_scene_is_flagged_not_success(seed):
+    """Issue 12: on a planar scene the 8-point essential matrix is arbitrary inside a 3-D
+    family; the estimator must not report it as a usable pose."""
+    rng = np.random.default_rng(seed)
+    o1, d1, o2, d2, gt = _central_plane_problem(rng)
+    r = estimate_relative_pose(o1, d1, o2, d2, RelativePoseOptions(max_error_rad=2e-3, max_iterations=2000))
+    assert not r.success and not r.confident
+    assert r.degeneracy == "planar" and r.pose is None and not r.inliers.any()
+
+
+def test_ransac_central_volume_scene_is_not_flagged(rng):
+    o1, d1, o2, d2, gt = _central_plane_problem(rng, planar=False)
+    r = estimate_relative_pose(o1, d1, o2, d2, RelativePoseOptions(max_error_rad=2e-3, max_iterations=2000))
+    assert r.success and r.degeneracy == "central"
+    assert _err(r.pose, gt)[0] < np.deg2rad(0.2)
+
+
+def test_ransac_central_pure_rotation_is_flagged(rng):
+    o1, d1, o2, d2, gt = _central_plane_problem(rng, planar=False, outlier_ratio=0.1)
+    # camera 2 at camera 1's centre: d2 = R d1 (no baseline), noise only
+    d2 = d1 @ gt.R.T + 2e-4 * rng.normal(size=d1.shape) * np.linalg.norm(d1, axis=1, keepdims=True)
+    r = estimate_relative_pose(o1, d1, o1, d2, RelativePoseOptions(max_error_rad=2e-3, max_iterations=2000))
+    assert not r.success and r.degeneracy == "planar"
+
+
+def test_17pt_batch_matches_single_calls(rng):
+    from raycam.pose.relative import gen_relpose_17pt_batch
+
+    probs = [relpose_problem(rng, 40, kind) for kind in ("generic", "rig", "generic", "central", "locally-central")]
+    o1, d1, o2, d2 = (np.stack([p[i] for p in probs]) for i in range(4))
+    R, t, ok, obs, deg = gen_relpose_17pt_batch(o1, d1, o2, d2)
+    assert R.shape == (5, 3, 3) and t.shape == (5, 3) and ok.dtype == bool
+    for b, p in enumerate(probs):
+        single = gen_relpose_17pt(*p[:4])
+        assert ok[b] == single.success and deg[b] == single.degeneracy and obs[b] == single.scale_observable
+        if single.success:
+            np.testing.assert_allclose(R[b], single.pose.R, atol=1e-12)
+            np.testing.assert_allclose(t[b], single.pose.t, atol=1e-12)
+        else:
+            assert np.isnan(R[b]).all() and np.isnan(t[b]).all()
+    for b in (0, 1, 2):  # generic and rig rays: exact
+        assert max(_err(Pose(R[b], t[b]), probs[b][4])) < 1e-9
+    with pytest.raises(ValueError, match=r"gen_relpose_17pt_batch: origins1 and directions2 must have the same shape"):
+        gen_relpose_17pt_batch(o1, d1, o2, d2[:, :30])
+    with pytest.raises(ValueError, match=r"gen_relpose_17pt_batch: directions1 must have shape \(N,N,3\)|directions1 must have shape"):
+        gen_relpose_17pt_batch(o1, d1[0], o2, d2)
+    z = d1.copy()
+    z[3, 7] = 0
+    with pytest.raises(ValueError, match=r"directions1 must be non-zero, got a zero vector at index \(3, 7\)"):
+        gen_relpose_17pt_batch(o1, z, o2, d2)
+    with pytest.raises(ValueError, match="needs at least 8 ray pairs per problem, got 5"):
+        gen_relpose_17pt_batch(o1[:, :5], d1[:, :5], o2[:, :5], d2[:, :5])
+
+
+def test_refinement_jacobian_matches_finite_differences(rng):
+    from raycam import _core
+    from raycam.geometry import so3_exp
+
+    o1, d1, o2, d2, gt, _, _ = relpose_problem(rng, 50, "rig", noise_rad=1e-3)
+    R0, t0 = so3_exp([0.01, -0.02, 0.005]) @ gt.R, gt.t * 0.3 + 0.01
+    r, J = np.empty(50), np.empty((50, 6))
+    _core._relpose_residual_jacobian(o1, d1, o2, d2, np.ascontiguousarray(R0), t0, r, J)
+    h = 1e-6
+    for k in range(6):
+        dx = np.zeros(6)
+        dx[k] = h
+        rp, rm, Jd = np.empty(50), np.empty(50), np.empty((50, 6))
+        _core._relpose_residual_jacobian(o1, d1, o2, d2, np.ascontiguousarray(so3_exp(dx[:3]) @ R0), t0 + dx[3:], rp, Jd)
+        _core._relpose_residual_jacobian(o1, d1, o2, d2, np.ascontiguousarray(so3_exp(-dx[:3]) @ R0), t0 - dx[3:], rm, Jd)
+        fd = (rp - rm) / (2 * h)
+        np.testing.assert_allclose(J[:, k], fd, rtol=1e-5, atol=1e-7 * np.abs(J).max())
+    assert np.abs(r).max() > 0 and np.abs(J).max() > 0

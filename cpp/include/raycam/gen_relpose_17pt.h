@@ -40,6 +40,7 @@
 
 #include "raycam/pose.h"
 #include "raycam/relpose_8pt.h"
+#include "raycam/so3.h"
 
 namespace raycam {
 
@@ -123,17 +124,6 @@ inline SideGeometry side_geometry(const std::vector<Eigen::Vector3d>& o,
 
 inline Eigen::Matrix3d block(const Eigen::Matrix<double, 18, 1>& x, int which) {
   return Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(x.data() + 9 * which);
-}
-
-inline Eigen::Vector3d vee_skew(const Eigen::Matrix3d& M) {
-  return 0.5 * Eigen::Vector3d(M(2, 1) - M(1, 2), M(0, 2) - M(2, 0), M(1, 0) - M(0, 1));
-}
-
-inline Eigen::Matrix3d nearest_rotation(const Eigen::Matrix3d& M) {
-  Eigen::JacobiSVD<Eigen::Matrix3d> svd(M, Eigen::ComputeFullU | Eigen::ComputeFullV);
-  Eigen::Matrix3d D = Eigen::Matrix3d::Identity();
-  D(2, 2) = (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0 ? -1.0 : 1.0;
-  return svd.matrixU() * D * svd.matrixV().transpose();
 }
 
 // One GEC row: coefficients of vec E (d2 d1^T) and vec R (d2 m1^T + m2 d1^T), row-major.

@@ -39,6 +39,7 @@
 #include <limits>
 
 #include "raycam/pose.h"
+#include "raycam/so3.h"
 
 namespace raycam {
 
@@ -80,13 +81,6 @@ inline double minimal_relpose_cost(const Eigen::Vector3d* d1, const Eigen::Vecto
     f += e * e;
   }
   return f;
-}
-
-// exp([w]x) (the rotation by |w| about w)
-inline Eigen::Matrix3d so3_exp(const Eigen::Vector3d& w) {
-  const double th = w.norm();
-  if (th < 1e-12) return Eigen::Matrix3d::Identity();
-  return Eigen::AngleAxisd(th, w / th).toRotationMatrix();
 }
 
 }  // namespace detail

@@ -51,6 +51,7 @@
 #include <vector>
 
 #include "raycam/pose.h"
+#include "raycam/so3.h"
 
 namespace raycam {
 
@@ -74,13 +75,6 @@ inline void tangent_basis(const Eigen::Vector3d& d, Eigen::Vector3d* b1, Eigen::
                                                     : Eigen::Vector3d::UnitZ();
   *b1 = d.cross(h).normalized();
   *b2 = d.cross(*b1);
-}
-
-// Rotation exp([w]x) (Rodrigues).
-inline Eigen::Matrix3d so3_exp(const Eigen::Vector3d& w) {
-  const double th = w.norm();
-  if (th == 0.0) return Eigen::Matrix3d::Identity();
-  return Eigen::AngleAxisd(th, w / th).toRotationMatrix();
 }
 
 // Real roots of the polynomial sum_k c[k] x^k (degree <= 8) in (lo, hi], ascending (a multiple

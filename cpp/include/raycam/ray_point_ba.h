@@ -47,6 +47,8 @@
 #include <cstdint>
 #include <vector>
 
+#include "raycam/so3.h"
+
 namespace raycam {
 namespace ba {
 
@@ -118,26 +120,8 @@ inline Mat32 tangent_basis(const Vec3& d) {
   return B;
 }
 
-inline Mat3 hat(const Vec3& v) {
-  Mat3 K;
-  K << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
-  return K;
-}
-
-inline Mat3 so3_exp(const Vec3& w) {
-  const double th2 = w.squaredNorm();
-  const Mat3 K = hat(w);
-  double a, b;
-  if (th2 < 1e-8) {
-    a = 1.0 - th2 / 6.0;
-    b = 0.5 - th2 / 24.0;
-  } else {
-    const double th = std::sqrt(th2);
-    a = std::sin(th) / th;
-    b = (1.0 - std::cos(th)) / th2;
-  }
-  return Mat3::Identity() + a * K + b * K * K;
-}
+using raycam::detail::hat;
+using raycam::detail::so3_exp;
 
 // IRLS weight rho'(s) and loss rho(s) of a squared residual norm s.
 inline double loss_weight(int loss, double k, double s, double* rho) {

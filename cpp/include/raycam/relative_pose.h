@@ -97,16 +97,56 @@ inline double relpose_residual(const RelposeData& D, const Pose& p, int64_t i, b
   return r / std::sqrt(s * s + u * u);
 }
 
+// The residual and its derivative J (6) with respect to (w, tau) of the perturbation
+// R <- exp([w]x) R, t <- t + tau. With p = R o1, d = R d1, w = p + t - o2 the perturbation moves
+// d by w x d and w by w x p + tau; r = g sqrt(den) / sqrt(ps^2 + pu^2) with g = w.(d x d2),
+// den = 1 - c^2, ps = c bw - aw, pu = bw - c aw (c = d.d2, bw = d2.w, aw = d.w), each
+// differentiated in closed form.
+inline double relpose_residual_jacobian(const RelposeData& D, const Pose& pose, int64_t i, bool* behind,
+                                        Eigen::Matrix<double, 6, 1>* J) {
+  const Eigen::Vector3d p = pose.R * D.o1[i], d = pose.R * D.d1[i];
+  const Eigen::Vector3d& d2 = D.d2[i];
+  const Eigen::Vector3d w = p + pose.t - D.o2[i];
+  const double c = d.dot(d2), den = 1.0 - c * c;
+  *behind = false;
+  J->setZero();
+  const Eigen::Vector3d n = d.cross(d2);
+  if (!(den > 1e-12)) {  // parallel rays: r = sqrt(den), dr = -c dc / sqrt(den)
+    const double r = std::sqrt(std::max(den, 0.0));
+    if (r > 0) J->head<3>() = -c / r * n;
+    return r;
+  }
+  const double bw = d2.dot(w), aw = d.dot(w), g = w.dot(n);
+  const double ps = c * bw - aw, pu = bw - c * aw;
+  *behind = !(ps > 0 && pu > 0);
+  using V6 = Eigen::Matrix<double, 6, 1>;
+  auto lin = [&](const Eigen::Vector3d& rot, const Eigen::Vector3d& trans) {
+    V6 v;
+    v << rot, trans;
+    return v;
+  };
+  const V6 dc = lin(n, Eigen::Vector3d::Zero());
+  const V6 dg = lin(p.cross(n) + aw * d2 - c * w, n);
+  const V6 dbw = lin(p.cross(d2), d2);
+  const V6 daw = lin(d.cross(w) + p.cross(d), d);
+  const V6 dps = bw * dc + c * dbw - daw;
+  const V6 dpu = dbw - aw * dc - c * daw;
+  const double q = ps * ps + pu * pu, sq = std::sqrt(q), sden = std::sqrt(den);
+  const double r = g * sden / sq;
+  // dr = dg sden / sq + g (-c dc / sden) / sq - g sden (ps dps + pu dpu) / q^(3/2)
+  *J = (sden / sq) * dg - (g * c / (sden * sq)) * dc - (g * sden / (q * sq)) * (ps * dps + pu * dpu);
+  return r;
+}
+
 // Levenberg-Marquardt on the robust cost sum_i c^2 log(1 + e_i^2 / c^2) (Cauchy loss, scale c)
 // over the pairs idx (pose in the normalised frame), by iteratively reweighted Gauss-Newton
-// with weights 1 / (1 + e_i^2 / c^2); forward-difference Jacobian in (rotation vector
-// applied on the left, t).
+// with weights 1 / (1 + e_i^2 / c^2); analytic Jacobian in (rotation vector applied on the
+// left, t) (relpose_residual_jacobian).
 inline double refine_relpose(const RelposeData& D, const std::vector<int64_t>& idx, int iterations,
                              double loss_scale, Pose* pose) {
   const int64_t n = static_cast<int64_t>(idx.size());
   const double c2 = loss_scale * loss_scale;
-  Eigen::VectorXd r(n), rp(n), w(n);
-  Eigen::Matrix<double, Eigen::Dynamic, 6> J(n, 6);
+  Eigen::VectorXd r(n), rp(n);
   // the residual is blind to cheirality (a mirrored pose fits as well), so a step may not
   // put more pairs behind a camera: with a free scale (central data) LM could else jump to -t
   int64_t n_behind = 0;
@@ -128,16 +168,16 @@ inline double refine_relpose(const RelposeData& D, const std::vector<int64_t>& i
   double cost = eval(*pose, &r, &n_behind);
   double lambda = 1e-4;
   for (int it = 0; it < iterations && n >= 6; ++it) {
-    const double h = 1e-7;
-    for (int j = 0; j < 6; ++j) {
-      Eigen::Matrix<double, 6, 1> dx = Eigen::Matrix<double, 6, 1>::Zero();
-      dx(j) = h;
-      eval(perturb(*pose, dx), &rp);
-      J.col(j) = (rp - r) / h;
+    Eigen::Matrix<double, 6, 6> H = Eigen::Matrix<double, 6, 6>::Zero();
+    Eigen::Matrix<double, 6, 1> g = Eigen::Matrix<double, 6, 1>::Zero(), Jk;
+    bool behind;
+    for (int64_t k = 0; k < n; ++k) {
+      const double rk = relpose_residual_jacobian(D, *pose, idx[k], &behind, &Jk);
+      const double wk = 1.0 / (1.0 + rk * rk / c2);
+      H.selfadjointView<Eigen::Lower>().rankUpdate(Jk, wk);
+      g += (wk * rk) * Jk;
     }
-    w = (1.0 + r.array().square() / c2).inverse().matrix();
-    const Eigen::Matrix<double, 6, 6> H = J.transpose() * w.asDiagonal() * J;
-    const Eigen::Matrix<double, 6, 1> g = J.transpose() * w.cwiseProduct(r);
+    H = H.selfadjointView<Eigen::Lower>();
     bool improved = false;
     for (int tries = 0; tries < 8 && !improved; ++tries) {
       Eigen::Matrix<double, 6, 6> Hd = H;

@@ -120,6 +120,51 @@ inline InputIssue dense_impl(const double* o, const double* d, int64_t n, int k_
   return issue;
 }
 
+// Two rays per point: the closed form of the mid-point of the common perpendicular (the same
+// point as the normal equations, in about half the flops), centred on the first origin. The
+// validity test is the normal equations' one written in c^2 = cos^2 of the angle:
+// det(A) / minors(A) = 2 (1 - c^2) / (5 - c^2) for A = 2 I - u1 u1^T - u2 u2^T.
+inline InputIssue dense_two(const double* o, const double* d, int64_t n, double min_eigenvalue,
+                            double* X, bool* valid, double* rms) {
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  for (int64_t i = 0; i < n; ++i) {
+    const double* o1 = o + 6 * i;
+    const double* o2 = o1 + 3;
+    const double* d1 = d + 6 * i;
+    const double* d2 = d1 + 3;
+    const double a = d1[0] * d1[0] + d1[1] * d1[1] + d1[2] * d1[2];
+    const double c = d2[0] * d2[0] + d2[1] * d2[1] + d2[2] * d2[2];
+    const double w0 = o1[0] - o2[0], w1 = o1[1] - o2[1], w2 = o1[2] - o2[2];
+    if (!std::isfinite(a + c + o1[0] + o1[1] + o1[2] + w0 + w1 + w2) || a == 0.0 || c == 0.0) {
+      for (int j = 0; j < 2; ++j) {  // the exact ray and reason, on the (rare) failure path
+        NormalEq probe;
+        const int r = probe.add(o + 6 * i + 3 * j, d + 6 * i + 3 * j);
+        if (r) return InputIssue{2 * i + j, r};
+      }
+    }
+    const double b = d1[0] * d2[0] + d1[1] * d2[1] + d1[2] * d2[2];
+    const double e = d1[0] * w0 + d1[1] * w1 + d1[2] * w2;
+    const double f = d2[0] * w0 + d2[1] * w1 + d2[2] * w2;
+    const double ac = a * c, den = ac - b * b;
+    const double cs = b * b / ac;
+    double* Xi = X + 3 * i;
+    const bool ok = den > 0.0 && 2.0 * (1.0 - cs) > min_eigenvalue * (5.0 - cs);
+    valid[i] = ok;
+    if (!ok) {
+      Xi[0] = Xi[1] = Xi[2] = nan;
+      if (rms) rms[i] = nan;
+      continue;
+    }
+    const double inv = 0.5 / den;
+    const double s = (b * f - c * e) * inv, u = (a * f - b * e) * inv;  // half depths
+    Xi[0] = o1[0] + s * d1[0] - 0.5 * w0 + u * d2[0];
+    Xi[1] = o1[1] + s * d1[1] - 0.5 * w1 + u * d2[1];
+    Xi[2] = o1[2] + s * d1[2] - 0.5 * w2 + u * d2[2];
+    if (rms) rms[i] = std::sqrt(0.5 * (ray_distance_sq(Xi, o1, d1) + ray_distance_sq(Xi, o2, d2)));
+  }
+  return InputIssue{};
+}
+
 }  // namespace detail
 
 // Dense form: origins and directions are (n, k, 3) row-major, k >= 2 rays per point.
@@ -128,7 +173,7 @@ inline InputIssue triangulate_midpoint(const double* origins, const double* dire
                                        int k, double min_eigenvalue, double* X, bool* valid,
                                        double* rms) {
   switch (k) {
-    case 2: return detail::dense_impl<2>(origins, directions, n, k, min_eigenvalue, X, valid, rms);
+    case 2: return detail::dense_two(origins, directions, n, min_eigenvalue, X, valid, rms);
     case 3: return detail::dense_impl<3>(origins, directions, n, k, min_eigenvalue, X, valid, rms);
     case 4: return detail::dense_impl<4>(origins, directions, n, k, min_eigenvalue, X, valid, rms);
     case 5: return detail::dense_impl<5>(origins, directions, n, k, min_eigenvalue, X, valid, rms);

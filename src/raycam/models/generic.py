@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .. import _core
 from .._validate import as_float_array, check_choice, check_positive, fmt_shape
 from ..geometry.rays import Rays
 from ._checks import finite_number, positive_int
@@ -48,6 +49,9 @@ _N_STARTS = 4  # project restarts from the next-best start where refinement fail
 _RBF_GLOBAL_MAX = 1000  # up to this many scattered samples the RBF is global, else local
 _RBF_NEIGHBORS = 64
 _FD_STEP_PX = 1e-3  # central differences for the derivatives of the scattered interpolant
+_TABLE_MAX_BINS = 256  # bins per cube face of the native projection's start table
+_TABLE_DILATE = 4  # passes that fill empty bins from their neighbours
+_FAR = 1e100  # points farther (max |coordinate|) are projected by the native path only
 
 
 @dataclass(frozen=True)
@@ -367,6 +371,7 @@ class GenericCamera:
         self._F[~self._m] = 0.0  # uncalibrated corners only ever enter with weight 0
         self._kdtree = None
         self._rbf = None
+        self._table = None
         if self.grid is None:
             from scipy.interpolate import RBFInterpolator
             from scipy.spatial import Delaunay
@@ -482,10 +487,79 @@ class GenericCamera:
                 inside the convex hull of the calibrated samples).
         """
         q = as_float_array("GenericCamera.rays", "pixels", pixels, [(None, 2), (2,)])
-        x, d, _, _, valid = self._lines(np.atleast_2d(q))
+        p = np.ascontiguousarray(np.atleast_2d(q))
+        if self.grid is None:
+            x, d, valid = self._rays_numpy(p)
+        else:
+            x, d = np.empty((len(p), 3)), np.empty((len(p), 3))
+            valid = np.empty(len(p), dtype=bool)
+            _core.generic_grid_rays(*self._native_grid(), p, x, d, valid)
+        return _nan_rays(x, d), (valid[0] if q.ndim == 1 else valid)
+
+    def _rays_numpy(self, p: NDArray):
+        """NumPy reference of the ray lookup (and the path of scattered samples)."""
+        x, d, _, _, valid = self._lines(p)
         if self.kind == "noncentral":
             x = x - np.sum(x * d, axis=1, keepdims=True) * d
-        return _nan_rays(x, d), (valid[0] if q.ndim == 1 else valid)
+        return x, d, valid
+
+    # ------------------------------------------------------------ native (grid) path
+
+    def _native_grid(self) -> tuple:
+        """The arguments describing the grid camera to raycam._core (generic_camera.h)."""
+        g = self.grid
+        kind = KINDS.index(self.kind)
+        if self.kind == "central":
+            point, axis = self.center, np.array([0.0, 0.0, 1.0])
+        elif self.kind == "axial":
+            point, axis = self.axis_point, self.axis_direction
+        else:
+            point, axis = np.zeros(3), np.array([0.0, 0.0, 1.0])
+        return (np.ascontiguousarray(self._F), np.ascontiguousarray(self._m), float(g.u0), float(g.v0),
+                float(g.step), int(g.nu), int(g.nv), kind, np.ascontiguousarray(point, dtype=np.float64),
+                np.ascontiguousarray(axis, dtype=np.float64))
+
+    def _start_table(self) -> tuple[NDArray[np.int64], int, NDArray[np.float64]]:
+        """Cube map of calibrated sample directions (6, n, n) -> sample index (or -1), its n and
+        the point the directions are taken from (the centre, else the point closest to all
+        calibrated lines): the native projection's start."""
+        if self._table is not None:
+            return self._table
+        cal = np.flatnonzero(self._m)
+        d = self._flat(self.directions)[cal]
+        if self.kind == "central":
+            c = self.center
+        else:
+            o = (self.axis_point + self._flat(self.axis_position)[cal, None] * self.axis_direction
+                 if self.kind == "axial" else self._flat(self.points)[cal])
+            P = np.eye(3)[None] - d[:, :, None] * d[:, None, :]
+            A, b = P.sum(axis=0), np.einsum("nij,nj->i", P, o)
+            c = np.linalg.solve(A, b) if np.linalg.cond(A) < 1e12 else o.mean(axis=0)
+        n = int(np.clip(np.sqrt(len(cal)) / 2, 4, _TABLE_MAX_BINS))
+        a = np.abs(d)
+        ax = np.argmax(a, axis=1)  # ties as the C++ lookup: x before y before z
+        ma = a[np.arange(len(d)), ax]
+        face = 2 * ax + (d[np.arange(len(d)), ax] < 0)
+        p = d[np.arange(len(d)), (ax + 1) % 3] / ma
+        q = d[np.arange(len(d)), (ax + 2) % 3] / ma
+        bp = np.clip(np.floor((p + 1) * 0.5 * n), 0, n - 1).astype(np.int64)
+        bq = np.clip(np.floor((q + 1) * 0.5 * n), 0, n - 1).astype(np.int64)
+        table = np.full((6, n, n), -1, dtype=np.int64)
+        table[face, bp, bq] = cal
+        for _ in range(_TABLE_DILATE):  # empty bins take a neighbour's sample (same face)
+            empty = table < 0
+            if not empty.any():
+                break
+            grown = table.copy()
+            for axis, sh in ((1, 1), (1, -1), (2, 1), (2, -1)):
+                nb = np.roll(table, sh, axis=axis)
+                edge = [slice(None)] * 3
+                edge[axis] = 0 if sh == 1 else -1
+                nb[tuple(edge)] = -1  # no wrap-around
+                grown = np.where((grown < 0) & (nb >= 0), nb, grown)
+            table = grown
+        self._table = (table.reshape(-1), n, np.asarray(c, dtype=np.float64).copy())
+        return self._table
 
     # ------------------------------------------------------------ projection
 
@@ -584,11 +658,15 @@ class GenericCamera:
     def project(self, points: ArrayLike, *, max_distance: float | None = None):
         """The pixel whose interpolated ray passes through each point.
 
-        Starts from the calibrated sample with the closest direction (central, a KD-tree) or
-        the closest ray (axial, non-central) and refines the sub-pixel position by damped
-        Gauss-Newton on the ray-point distance; where that fails, restarts from the next
-        best samples (4 starts in all). A point seen by several pixels (a rig) gets
-        the one reached from the best start.
+        On a grid, the native path (``cpp/include/raycam/generic_camera.h``) starts from the
+        calibrated sample whose direction (from the centre, or from the point closest to all
+        lines) falls in the point's bin of a cube-map table and refines the sub-pixel
+        position by damped Gauss-Newton on the ray-point distance, scaled so that points up
+        to the largest double stay finite. Where it fails, and always for scattered samples,
+        the NumPy path starts from the calibrated sample with the closest direction (central,
+        a KD-tree) or the closest ray (axial, non-central), with the same refinement, and
+        restarts from the next best samples (4 starts in all). A point seen by several pixels
+        (a rig) gets the one reached from the first start that succeeds.
 
         Args:
             points: (N,3) or (3,) points in the camera frame.
@@ -608,7 +686,27 @@ class GenericCamera:
         if max_distance is not None:
             max_distance = check_positive(func, "max_distance", max_distance, allow_zero=True) \
                 if max_distance != np.inf else np.inf
-        X = np.atleast_2d(X0)
+        X = np.ascontiguousarray(np.atleast_2d(X0))
+        if self.grid is None:
+            p, valid, dist = self._project_numpy(X, max_distance)
+        else:
+            p, dist = np.empty((len(X), 2)), np.empty(len(X))
+            valid = np.empty(len(X), dtype=bool)
+            table, n, c = self._start_table()
+            _core.generic_grid_project(*self._native_grid(), table, n, c, X,
+                                       -1.0 if max_distance is None else float(max_distance), p, dist, valid)
+            # no start in the table, or its refinement failed: the multi-start NumPy path, which
+            # squares distances, so not for points beyond 1e100 (the native path scales them)
+            retry = np.flatnonzero(~valid & (np.abs(X).max(axis=1) < _FAR))
+            if retry.size:
+                p[retry], valid[retry], dist[retry] = self._project_numpy(X[retry], max_distance)
+        if X0.ndim == 1:
+            return p[0], valid[0], dist[0]
+        return p, valid, dist
+
+    def _project_numpy(self, X: NDArray, max_distance: float | None):
+        """NumPy reference of the projection (multi-start; the path of scattered samples and
+        the retry of the native one)."""
         starts = self._start_pixels(X, _N_STARTS)
         p = np.full((len(X), 2), np.nan)
         dist = np.full(len(X), np.nan)
@@ -622,8 +720,6 @@ class GenericCamera:
                 break
         p[~valid] = np.nan
         dist = np.where(valid, dist, np.nan)
-        if X0.ndim == 1:
-            return p[0], valid[0], dist[0]
         return p, valid, dist
 
     # ------------------------------------------------------------ persistence

@@ -15,6 +15,7 @@ from .relative import (
     estimate_relative_pose,
     gec_residuals,
     gen_relpose_17pt,
+    gen_relpose_17pt_batch,
     gen_relpose_minimal,
 )
 
@@ -25,6 +26,7 @@ __all__ = [
     "estimate_relative_pose",
     "gec_residuals",
     "gen_relpose_17pt",
+    "gen_relpose_17pt_batch",
     "gen_relpose_minimal",
     "AbsolutePoseOptions",
     "AbsolutePoseResult",

@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .. import _core
-from .._validate import as_float_array, check_choice, check_options, check_positive
+from .._validate import as_float_array, check_choice, check_options, check_positive, fmt_shape
 from ..geometry import Pose
 
 __all__ = [
@@ -28,6 +28,7 @@ __all__ = [
     "RelativePoseResult",
     "estimate_relative_pose",
     "gen_relpose_17pt",
+    "gen_relpose_17pt_batch",
     "gen_relpose_minimal",
     "gec_residuals",
 ]
@@ -35,8 +36,12 @@ __all__ = [
 #: Sampling solvers of :class:`RelativePoseOptions`.
 SAMPLERS = ("minimal", "17pt")
 
-#: Degeneracy names, indexed by the native code.
-DEGENERACIES = ("none", "central", "locally-central", "axial", "unobservable")
+#: Degeneracy names, indexed by the native code; ``"planar"`` (index 5) is set by
+#: :func:`estimate_relative_pose` only (central data that a homography explains).
+DEGENERACIES = ("none", "central", "locally-central", "axial", "unobservable", "planar")
+
+# the central result is flagged when a homography explains this share of its inliers
+_PLANAR_SHARE = 0.9
 
 
 @dataclass(frozen=True)
@@ -52,7 +57,10 @@ class RelativePoseResult:
         degeneracy: ``"none"`` (generic rays, 17-point), ``"central"`` (both sides central:
             essential matrix on bearings), ``"locally-central"`` (every pair inside one camera
             of a rig: the reduced problem of Li, Hartley & Kim 2008), ``"axial"`` (a side whose
-            rays all meet one line: reduced problem), ``"unobservable"`` (no pose returned).
+            rays all meet one line: reduced problem), ``"unobservable"`` (no pose returned),
+            ``"planar"`` (both sides central and one homography maps the bearings of the
+            inliers within the threshold: a planar scene or a rotation without baseline,
+            where the essential matrix is not determined; ``success`` False, no pose).
         inliers: (N,) bool, pairs consistent with the pose (all True for the linear solver
             when it succeeds).
         iterations: RANSAC iterations (0 for the linear solver).
@@ -190,6 +198,47 @@ def gen_relpose_17pt(origins1: ArrayLike, directions1: ArrayLike, origins2: Arra
     )
 
 
+def gen_relpose_17pt_batch(origins1: ArrayLike, directions1: ArrayLike, origins2: ArrayLike, directions2: ArrayLike):
+    """:func:`gen_relpose_17pt` for B problems of N pairs each in one call (as ``gp3p_batch``).
+
+    Args:
+        origins1, directions1, origins2, directions2: (B,N,3) rays of the B problems, N >= 17
+            (N >= 8 when both cameras of a problem are central); directions any non-zero
+            length.
+
+    Returns:
+        R: (B,3,3) rotations of cam2_from_cam1, NaN where not ``success``.
+        t: (B,3) translations, NaN where not ``success``.
+        success: (B,) bool.
+        scale_observable: (B,) bool (see :class:`RelativePoseResult`).
+        degeneracy: (B,) str, names of :data:`DEGENERACIES`.
+
+    Raises:
+        ValueError: shapes differ or are not (B,N,3), N < 8, NaN/inf (first bad index
+            named), zero directions.
+    """
+    fn = "gen_relpose_17pt_batch"
+    arrs = [as_float_array(fn, nm, v, (None, None, 3)) for nm, v in
+            (("origins1", origins1), ("directions1", directions1), ("origins2", origins2), ("directions2", directions2))]
+    shape = arrs[0].shape
+    for nm, a in zip(("directions1", "origins2", "directions2"), arrs[1:]):
+        if a.shape != shape:
+            raise ValueError(f"{fn}: origins1 and {nm} must have the same shape, got {fmt_shape(shape)} and {fmt_shape(a.shape)}")
+    if shape[1] < 8:
+        raise ValueError(f"{fn}: needs at least 8 ray pairs per problem, got {shape[1]}")
+    for nm, d in (("directions1", arrs[1]), ("directions2", arrs[3])):
+        zero = ~np.any(d, axis=-1)
+        if zero.any():
+            b, i = np.argwhere(zero)[0]
+            raise ValueError(f"{fn}: {nm} must be non-zero, got a zero vector at index ({b}, {i})")
+    nb = shape[0]
+    R, t = np.empty((nb, 3, 3)), np.empty((nb, 3))
+    ok, obs = np.empty(nb, dtype=bool), np.empty(nb, dtype=bool)
+    deg = np.empty(nb, dtype=np.int32)
+    _core.gen_relpose_17pt_batch(*arrs, R, t, ok, obs, deg)
+    return R, t, ok, obs, np.array(DEGENERACIES[:5], dtype=object)[deg]
+
+
 def gen_relpose_minimal(
     origins1: ArrayLike,
     directions1: ArrayLike,
@@ -281,17 +330,46 @@ def estimate_relative_pose(
         o1, d1, o2, d2, float(op.max_error_rad), int(op.max_iterations), int(op.min_iterations), float(op.success_prob),
         int(op.seed), int(op.refine_iterations), int(op.lo_iterations), int(op.minimal_pairs) if op.sampler == "minimal" else 0, inl)
     ok = bool(r["success"])
+    degeneracy = DEGENERACIES[r["degeneracy"]]
+    if ok and degeneracy == "central" and _homography_explains(d1[inl], d2[inl], float(op.max_error_rad)):
+        ok, degeneracy = False, "planar"
     return RelativePoseResult(
         success=ok,
         pose=_pose(r["pose"]) if ok else None,
         scale_observable=bool(r["scale_observable"]) and ok,
-        degeneracy=DEGENERACIES[r["degeneracy"]],
+        degeneracy=degeneracy,
         inliers=inl if ok else np.zeros_like(inl),
         iterations=int(r["iterations"]),
         side_nullity=tuple(int(p) for p in r["side_nullity"]),
         rms_error_rad=float(r["rms_error_rad"]) if ok else float("nan"),
         confident=ok and bool(r["confident"]),
     )
+
+
+def _homography_explains(y1: NDArray, y2: NDArray, max_error_rad: float) -> bool:
+    """Whether one homography maps the bearings y1 to y2 (central cameras; directions from
+    the centres) within ``max_error_rad`` for at least ``_PLANAR_SHARE`` of the pairs.
+
+    Then the epipolar constraints of the pairs have a 3-dimensional solution space
+    (``[s]x H`` for every s), so the 8-point essential matrix, and the pose read off it, is
+    arbitrary inside it (a planar scene, or a rotation about the centre)."""
+    n = len(y1)
+    if n < 8:
+        return False
+    y1 = y1 / np.linalg.norm(y1, axis=1, keepdims=True)
+    y2 = y2 / np.linalg.norm(y2, axis=1, keepdims=True)
+    # DLT: y2 x (H y1) = 0, three rows per pair (rank 2), vec H row-major
+    A = np.zeros((n, 3, 9))
+    S = np.zeros((n, 3, 3))  # [y2]x
+    S[:, 0, 1], S[:, 0, 2], S[:, 1, 2] = -y2[:, 2], y2[:, 1], -y2[:, 0]
+    S -= S.transpose(0, 2, 1)
+    for j in range(3):
+        A[:, :, 3 * j : 3 * j + 3] = S[:, :, j : j + 1] * y1[:, None, :]
+    H = np.linalg.svd(A.reshape(-1, 9), full_matrices=False)[2][-1].reshape(3, 3)
+    Hy = y1 @ H.T
+    Hy /= np.maximum(np.linalg.norm(Hy, axis=1, keepdims=True), 1e-300)
+    err = np.linalg.norm(np.cross(Hy, y2), axis=1)  # sine of the transfer angle (either sign)
+    return bool(np.mean(err < max_error_rad) >= _PLANAR_SHARE)
 
 
 def gec_residuals(pose: Pose, origins1: ArrayLike, directions1: ArrayLike, origins2: ArrayLike, directions2: ArrayLike) -> NDArray[np.float64]:
