@@ -25,6 +25,8 @@ Usage: PYTHONPATH=src python benchmarks/bench_relative_pose.py [--problems 20] [
        [--outliers 0.3] [--methods raycam,raycam-17pt,poselib,poselib-min20,pycolmap] [--json out.json]
        PYTHONPATH=src python benchmarks/bench_relative_pose.py --suite surround [--problems 20]
        [--grid-problems 10] [--no-grid] [--json out.json]
+       PYTHONPATH=src python benchmarks/bench_relative_pose.py --suite batch17 --problems 500
+       (gen_relpose_17pt_batch vs a loop of gen_relpose_17pt, 40 generic pairs per problem)
 """
 
 from __future__ import annotations
@@ -235,6 +237,23 @@ def surround_main(args) -> None:
     write_json(args.json, {"meta": run_metadata(), "results": results})
 
 
+def batch17_main(args) -> None:
+    """gen_relpose_17pt_batch against a Python loop of gen_relpose_17pt on the same problems."""
+    from raycam.pose.relative import gen_relpose_17pt, gen_relpose_17pt_batch
+
+    rng = np.random.default_rng(args.seed)
+    probs = [relpose_problem(rng, 40, "generic", noise_rad=1e-4) for _ in range(args.problems)]
+    o1, d1, o2, d2 = (np.stack([p[i] for p in probs]) for i in range(4))
+    tb = time_call(lambda: gen_relpose_17pt_batch(o1, d1, o2, d2), repeats=args.repeats)["median_s"]
+    tl = time_call(lambda: [gen_relpose_17pt(*p[:4]) for p in probs], repeats=args.repeats)["median_s"]
+    R = gen_relpose_17pt_batch(o1, d1, o2, d2)[0]
+    diff = max(float(np.abs(R[i] - gen_relpose_17pt(*p[:4]).pose.R).max()) for i, p in enumerate(probs))
+    n = len(probs)
+    print(f"batch {1e6 * tb / n:.1f} us/problem, loop {1e6 * tl / n:.1f} us/problem, loop / batch {tl / tb:.2f}, "
+          f"max |R_batch - R_single| {diff:.1e}")
+    write_json(args.json, {"meta": run_metadata(), "batch_us": 1e6 * tb / n, "loop_us": 1e6 * tl / n})
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--problems", type=int, default=20)
@@ -243,12 +262,15 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=12345, help="seed of the problem generator")
     ap.add_argument("--outliers", type=float, default=0.3, help="outlier ratio")
     ap.add_argument("--methods", default="raycam,raycam-17pt,poselib,poselib-min20,pycolmap", help="comma-separated subset to run")
-    ap.add_argument("--suite", choices=("rig", "surround"), default="rig")
+    ap.add_argument("--suite", choices=("rig", "surround", "batch17"), default="rig")
     ap.add_argument("--grid-problems", type=int, default=10, help="surround suite: problems per grid cell")
     ap.add_argument("--no-grid", action="store_true", help="surround suite: the issue's setting only")
     args = ap.parse_args()
     if args.suite == "surround":
         surround_main(args)
+        return
+    if args.suite == "batch17":
+        batch17_main(args)
         return
     rng = np.random.default_rng(args.seed)
     thr_rad, thr_px = 4e-3, 2.0

@@ -260,3 +260,10 @@ def test_refinement_jacobian_matches_finite_differences(rng):
         fd = (rp - rm) / (2 * h)
         np.testing.assert_allclose(J[:, k], fd, rtol=1e-5, atol=1e-7 * np.abs(J).max())
     assert np.abs(r).max() > 0 and np.abs(J).max() > 0
+
+
+def test_ransac_locally_central_pure_translation(rng):
+    o1, d1, o2, d2, gt, _, _ = relpose_problem(rng, 200, "locally-central", max_angle=0.0, outlier_ratio=0.2)
+    r = estimate_relative_pose(o1, d1, o2, d2, RelativePoseOptions(max_error_rad=1e-4, max_iterations=20000))
+    assert r.success and r.degeneracy == "locally-central" and not r.scale_observable
+    assert _err(r.pose, gt)[0] < 1e-6
