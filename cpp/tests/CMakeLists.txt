@@ -2,6 +2,8 @@
 # uses) and all of them together (no duplicate definitions). Enabled with -DRAYCAM_BUILD_TESTS=ON;
 # the objects are not part of the default build, the test builds them:
 #   cmake -S . -B build/t -G Ninja -DRAYCAM_BUILD_TESTS=ON && ctest --test-dir build/t
+# (the test runs `cmake --build`: CMAKE_BUILD_PARALLEL_LEVEL=1 keeps it to one job on a shared
+# machine)
 file(GLOB RAYCAM_HEADERS CONFIGURE_DEPENDS "${PROJECT_SOURCE_DIR}/cpp/include/raycam/*.h")
 set(all_includes "")
 set(check_sources "")

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <Eigen/LU>   // determinant
 #include <Eigen/SVD>
 #include <cmath>
 
