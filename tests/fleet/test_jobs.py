@@ -26,8 +26,8 @@ class TestFleetJob:
         ({"camera_id": ".hidden", "device": "pinhole"}, ValueError, "camera_id must be"),
         ({"camera_id": "x" * 129, "device": "pinhole"}, ValueError, "camera_id must be"),
         ({"camera_id": 7, "device": "pinhole"}, TypeError, "camera_id must be a str"),
-        ({"camera_id": "a"}, ValueError, "exactly one of device and corners, got neither"),
-        ({"camera_id": "a", "device": "pinhole", "corners": "c.json"}, ValueError, "got both"),
+        ({"camera_id": "a"}, ValueError, "exactly one of device, corners and image_glob, got none"),
+        ({"camera_id": "a", "device": "pinhole", "corners": "c.json"}, ValueError, "got device, corners"),
         ({"camera_id": "a", "device": "nope"}, ValueError, "device must be one of .*'pinhole'"),
         ({"camera_id": "a", "device": "pinhole", "model": "auto"}, ValueError, "model must be one of"),
         ({"camera_id": "a", "device": "pinhole", "images": 2}, ValueError, "images must be >= 3"),
@@ -37,7 +37,7 @@ class TestFleetJob:
         ({"camera_id": "a", "device": "pinhole", "noise_px": float("nan")}, ValueError, "noise_px must be finite"),
         ({"camera_id": "a", "device": "pinhole", "target": "cube"}, ValueError, "target must be one of"),
         ({"camera_id": "a", "corners": "c.json", "seed": 1}, ValueError, "seed apply to simulated jobs only"),
-        ({"camera_id": "a", "corners": ""}, ValueError, "exactly one of|corners must be a path"),
+        ({"camera_id": "a", "corners": ""}, ValueError, "corners / image_glob must be a path"),
         ({"camera_id": "a", "corners": "c.json", "model": ""}, ValueError, "model must not be empty"),
     ])
     def test_exceptions(self, kwargs, exc, match):
@@ -52,12 +52,12 @@ class TestFleetJob:
         c1, c2 = FleetJob("c", corners="x/a.json"), FleetJob("c", corners="y/b.json")
         assert c1.fingerprint(b"{}") == c2.fingerprint(b"{}")  # a moved file is the same camera
         assert c1.fingerprint(b"{}") != c1.fingerprint(b"{ }")
-        with pytest.raises(ValueError, match="needs the file's content"):
+        with pytest.raises(ValueError, match="needs its input's content"):
             c1.fingerprint()
 
     def test_from_dict_rejects_unknown_fields(self):
-        with pytest.raises(ValueError, match="unknown field.*'board'"):
-            FleetJob.from_dict({"camera_id": "a", "device": "pinhole", "board": "9x6"})
+        with pytest.raises(ValueError, match="unknown field.*'lens'"):
+            FleetJob.from_dict({"camera_id": "a", "device": "pinhole", "lens": "9x6"})
         with pytest.raises(TypeError, match="a job must be an object"):
             FleetJob.from_dict(["a"])
 
