@@ -66,7 +66,9 @@ def run_raycam(ds, model: str = "auto") -> dict:
     elapsed = time.perf_counter() - t0
     out = {"status": cal.status, "model": cal.model, "time_s": elapsed, "train_rms_px": cal.rms_px,
            "posed": f"{int(cal.posed.sum())}/{len(cal.posed)}", "warnings": list(cal.warnings),
-           "candidates": {c.model: c.heldout_rms_px for c in cal.candidates}}
+           "candidates": {c.label: {"cv_rms_px": c.heldout_rms_px, "cv_se_px": c.heldout_se_px,
+                                    "n_params": c.n_params, "train_rms_px": c.train_rms_px}
+                          for c in cal.candidates}}
     if cal.camera is not None:
         h = _shared("common").holdout(ProtocolCamera(cal.camera), ds)
         out["test_rms_px"] = h["test"]["rms_px"]

@@ -97,10 +97,16 @@ def test_noise_free_exact(rng, truth, model, angle):
 def test_auto_selects_the_device_model_and_reports_all(rng):
     cs, _ = simulate_corner_views(FISHEYE, 8, rng, max_angle_rad=1.7, noise_px=0.2)
     cal = raycam.calibrate_corners(cs)
+    from raycam.calib.corners import SPLINE_KNOTS, SPLINE_SMOOTHNESS
+
     names = [c.model for c in cal.candidates]
-    assert names == ["opencv8", "kannala-brandt", "unified"]
+    # the spline's grid (knot spacing x smoothness) is cross-validated like the models
+    assert names == ["opencv8", "kannala-brandt", "unified"] + ["spline"] * (len(SPLINE_KNOTS) * len(SPLINE_SMOOTHNESS))
+    labels = [c.label for c in cal.candidates]
+    assert len(set(labels)) == len(labels) and "spline (knots=6 smoothness=0.5)" in labels
+    # a Kannala-Brandt device: the spline's ~200 parameters do not beat the model that made the data
     assert cal.success and cal.model in ("kannala-brandt", "unified")
-    scores = {c.model: c.heldout_rms_px for c in cal.candidates}
+    scores = {c.label: c.heldout_rms_px for c in cal.candidates}
     # a pinhole cannot project the points beyond 90 degrees: infinite held-out error
     assert scores["opencv8"] == np.inf
     assert sum(c.chosen for c in cal.candidates) == 1
@@ -220,7 +226,13 @@ def test_spline_candidate(rng):
     cs, _ = simulate_corner_views(FISHEYE, 8, rng, max_angle_rad=1.5, noise_px=0.2)
     cal = calibrate_corners(cs, model="spline", options=CornerOptions(candidates=("kannala-brandt",)))
     assert cal.success and cal.model == "spline" and isinstance(cal.camera, SplineCentral)
-    assert [c.model for c in cal.candidates] == ["kannala-brandt", "spline"]
+    splines = [c for c in cal.candidates if c.model == "spline"]
+    assert [c.model for c in cal.candidates] == ["kannala-brandt"] + ["spline"] * len(splines)
+    # the forced spline's setting is the cross-validated best one (fewest parameters within 1 %)
+    best = min(c.heldout_rms_px for c in splines)
+    chosen = next(c for c in cal.candidates if c.chosen)
+    assert chosen.model == "spline" and chosen.heldout_rms_px <= 1.01 * best
+    assert all(c.n_params <= chosen.n_params for c in splines if c.heldout_rms_px <= 1.01 * best)
     # 0.2 px per coordinate: a Euclidean RMS near 0.28 px. The rays: measured 9e-3 rad at the
     # corners, far worse than the Kannala-Brandt model that generated the data (knots and
     # smoothness not yet tuned)

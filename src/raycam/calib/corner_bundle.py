@@ -270,11 +270,13 @@ def adjust(model, table: CornerTable, R: NDArray[np.float64], t: NDArray[np.floa
             if free_intrinsics:
                 Ud = U + lam * np.diag(np.diag(U)) + 1e-12 * np.eye(P) * max(np.trace(U) / P, 1e-12)
                 if free_poses:
-                    WVi = np.einsum("jpa,jab->jpb", W, Vinv)
-                    S = Ud - np.einsum("jpb,jqb->pq", WVi, W)
-                    rhs = -gk + np.einsum("jpb,jb->p", WVi, gp)
+                    # the Schur complement as one BLAS product over (P, 6V) blocks
+                    WVi = np.matmul(W, Vinv)
+                    Wf = W.transpose(1, 0, 2).reshape(P, -1)
+                    S = Ud - WVi.transpose(1, 0, 2).reshape(P, -1) @ Wf.T
+                    rhs = -gk + WVi.transpose(1, 0, 2).reshape(P, -1) @ gp.ravel()
                     dk = _solve(S, rhs)
-                    dpose = -np.einsum("jab,jb->ja", Vinv, gp + np.einsum("jpb,p->jb", W, dk))
+                    dpose = -np.einsum("jab,jb->ja", Vinv, gp + (dk @ Wf).reshape(V, 6))
                 else:
                     dk = _solve(Ud, -gk)
             elif free_poses:

@@ -43,8 +43,12 @@ __all__ = ["CORNER_MODELS", "CornerOptions", "CornerCalibration", "CandidateScor
 
 #: candidate models of ``model="auto"`` (name -> builder of the start from a Kannala-Brandt fit)
 CORNER_MODELS = ("opencv8", "kannala-brandt", "unified", "spline")
-#: knot intervals of the spline candidate along the longer side of its stereographic domain
-SPLINE_KNOTS = 10
+#: the spline candidate's grid, compared by the same cross-validation as the models: knot
+#: intervals along the longer side of the data's stereographic extent (a spacing relative to the
+#: data, so nothing depends on the set), times the weight of its smoothness prior towards the
+#: parametric fit it starts from (:meth:`raycam.models.spline.SplineCentral.regularisation`)
+SPLINE_KNOTS = (6, 10)
+SPLINE_SMOOTHNESS = (0.05, 0.5)
 #: the spline covers the image within this share of the diagonal from an observed corner
 SPLINE_MARGIN = 0.05
 #: statuses of a calibration; only "OK" is a success
@@ -88,7 +92,7 @@ class CornerOptions:
             their number of parameters (fewest wins).
     """
 
-    candidates: tuple[str, ...] = ("opencv8", "kannala-brandt", "unified")
+    candidates: tuple[str, ...] = ("opencv8", "kannala-brandt", "unified", "spline")
     folds: int = 5
     loss_scale_px: float = 2.0
     max_iterations: int = 200
@@ -125,6 +129,9 @@ class CandidateScore:
         heldout_unscored: held-out corners the model could not project.
         heldout_scored_rms_px: held-out RMS over the corners it could project.
         chosen: the candidate returned as the camera.
+        setting: the spline's grid, ``"knots=K smoothness=S"``; ``""`` for the parametric models.
+        heldout_se_px: standard error of ``heldout_scored_rms_px`` with the held-out views as the
+            sampled units (the spread of their mean squared errors, weighted by corner count).
     """
 
     model: str
@@ -134,6 +141,13 @@ class CandidateScore:
     heldout_unscored: int
     heldout_scored_rms_px: float = float("nan")
     chosen: bool = False
+    setting: str = ""
+    heldout_se_px: float = float("nan")
+
+    @property
+    def label(self) -> str:
+        """The model name with its setting (unique among a calibration's candidates)."""
+        return f"{self.model} ({self.setting})" if self.setting else self.model
 
 
 @dataclass(frozen=True, eq=False)
@@ -184,7 +198,7 @@ class CornerCalibration:
     def summary(self) -> str:
         if not self.success:
             return f"corner calibration failed: {self.status}: {self.diagnosis}"
-        cands = ", ".join(f"{c.model} {c.heldout_rms_px:.4g}" for c in self.candidates)
+        cands = ", ".join(f"{c.label} {c.heldout_rms_px:.4g}" for c in self.candidates)
         return (f"{self.model}: {int(self.posed.sum())}/{len(self.posed)} views posed, training RMS "
                 f"{self.rms_px:.4g} px; held-out RMS per candidate: {cands}"
                 + (f"; warnings: {', '.join(self.warnings)}" if self.warnings else ""))
@@ -205,9 +219,10 @@ class CornerCalibration:
         return {"status": self.status, "success": self.success, "diagnosis": self.diagnosis,
                 "warnings": list(self.warnings), "model": self.model, "image_size": list(self.image_size),
                 "units": self.units, "rms_px": _num(self.rms_px),
-                "candidates": [{"model": c.model, "n_params": c.n_params, "train_rms_px": _num(c.train_rms_px),
+                "candidates": [{"model": c.model, "setting": c.setting, "n_params": c.n_params, "train_rms_px": _num(c.train_rms_px),
                                 "heldout_rms_px": _num(c.heldout_rms_px), "heldout_unscored": c.heldout_unscored,
                                 "heldout_scored_rms_px": _num(c.heldout_scored_rms_px),
+                                "heldout_se_px": _num(c.heldout_se_px),
                                 "chosen": c.chosen} for c in self.candidates],
                 "views": views}
 
@@ -363,11 +378,11 @@ def _start_for(name: str, kb: KannalaBrandt):
     raise ValueError(f"calibrate_corners: unknown model {name!r}; known: {', '.join(CORNER_MODELS)}")
 
 
-def _spline_start(camera, pixels: NDArray[np.float64]):
+def _spline_start(camera, pixels: NDArray[np.float64], knots: int, smoothness: float):
     """The central B-spline (:class:`raycam.models.spline.SplineCentral`) through a parametric
     fit's projection over the image region near the observed corners (within
-    ``SPLINE_MARGIN`` of the image diagonal of one), ``SPLINE_KNOTS`` intervals along the
-    longer side of its stereographic domain. (Over the whole image of a fisheye the domain
+    ``SPLINE_MARGIN`` of the image diagonal of one), ``knots`` intervals along the
+    longer side of its stereographic domain, its prior of weight ``smoothness`` towards that fit. (Over the whole image of a fisheye the domain
     reaches directions far beyond the data and the knots become too coarse where it is.)"""
     from scipy.spatial import cKDTree
 
@@ -377,7 +392,7 @@ def _spline_start(camera, pixels: NDArray[np.float64]):
     vv, uu = np.mgrid[0:h, 0:w]
     dist = cKDTree(pixels).query(np.c_[uu.ravel(), vv.ravel()], k=1)[0]
     mask = (dist <= SPLINE_MARGIN * math.hypot(w, h)).reshape(h, w)
-    return SplineCentral.from_camera(camera, SPLINE_KNOTS, mask=mask)
+    return SplineCentral.from_camera(camera, knots, mask=mask, smoothness=smoothness)
 
 
 def _fit_model(starts, table: CornerTable, R, t, opts: CornerOptions):
@@ -419,6 +434,21 @@ def _cross_validate(fit, table: CornerTable, fold_of: NDArray[np.int64], opts: C
 
 def _rms(e: NDArray[np.float64]) -> float:
     return float(np.sqrt(np.mean(e * e))) if e.size else float("nan")
+
+
+def _rms_standard_error(e: NDArray[np.float64], view: NDArray[np.int64]) -> float:
+    """Standard error of the RMS of the finite errors ``e``, the views being the sampled units:
+    the weighted spread of the per-view mean squared errors (delta method for the root)."""
+    ok = np.isfinite(e)
+    views, inv = np.unique(view[ok], return_inverse=True)
+    if len(views) < 2:
+        return float("nan")
+    n = np.bincount(inv).astype(float)
+    mse = np.bincount(inv, weights=e[ok] ** 2) / n
+    w = n / n.sum()
+    mean = float(w @ mse)
+    var = len(views) / (len(views) - 1) * float(np.sum(w * w * (mse - mean) ** 2))
+    return float(np.sqrt(var) / (2 * np.sqrt(mean))) if mean > 0 else 0.0
 
 
 # ------------------------------------------------------------------------------ entry
@@ -495,40 +525,49 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
     fold_of = np.arange(len(have)) % max(folds, 1)
     fits, scores = {}, []
     # parametric candidates first: the spline starts from the best of them
-    for name in sorted(candidates, key=lambda m: m == "spline"):
+    jobs = [(m, "") for m in candidates if m != "spline"]
+    if "spline" in candidates:
+        jobs += [("spline", f"knots={k} smoothness={s:g}") for k in SPLINE_KNOTS for s in SPLINE_SMOOTHNESS]
+    for name, setting in jobs:
         if name == "spline":
             if not scores:
                 notes.append("spline: no parametric fit to start from")
-                continue
-            base = fits[_select(scores, opts.parsimony)]
-            starts, R0, t0 = [_spline_start(base.model, sub.pixels)], base.R, base.t
+                break
+            base = fits[_select([sc for sc in scores if sc.model != "spline"], opts.parsimony)]
+            knots, smooth = (float(x.split("=")[1]) for x in setting.split())
+            starts, R0, t0 = [_spline_start(base.model, sub.pixels, int(knots), smooth)], base.R, base.t
         else:
             # every candidate, Kannala-Brandt too, starts from the start fit and the views re-posed
             # with it (measured: refitting Kannala-Brandt from there lowered mei_para's held-out RMS
             # from 3.4 to 0.42 px, the first fit having stopped in a poor minimum)
             starts, R0, t0 = _start_for(name, kb.model), Rk[have], tk[have]
+        label = CandidateScore(name, 0, 0.0, 0.0, 0, setting=setting).label
         n_par = len(starts[0].params)
         if 2 * len(sub.pixels) < 2 * (n_par + 6 * len(have)):
-            notes.append(f"{name}: too few corners for its {n_par} parameters")
+            notes.append(f"{label}: too few corners for its {n_par} parameters")
             continue
         fit = _fit_model(starts, sub, R0, t0, opts)
-        fits[name] = fit
+        fits[label] = fit
         # one posed view (a 3D target) leaves nothing to hold out: selection by training error
         e_cv = _cross_validate(fit, sub, fold_of, opts) if folds >= 2 else np.full(len(sub.pixels), np.nan)
         scored = np.isfinite(e_cv) | np.isnan(e_cv)
         scores.append(CandidateScore(name, n_par, _rms(fit.errors_px), _rms(e_cv),
-                                     int(np.count_nonzero(~scored)), _rms(e_cv[scored & np.isfinite(e_cv)])))
+                                     int(np.count_nonzero(~scored)), _rms(e_cv[scored & np.isfinite(e_cv)]),
+                                     setting=setting, heldout_se_px=_rms_standard_error(e_cv, sub.view)))
     if not scores:
         return _failed(names, (w, h), units, "TOO_SPARSE", "; ".join(notes), warn)
-    chosen = model if model in fits else _select(scores, opts.parsimony)
-    scores = tuple(replace(sc, chosen=sc.model == chosen) for sc in scores)
+    if model == "auto":
+        chosen = _select(scores, opts.parsimony)
+    else:  # the forced model; among the spline's settings the cross-validated best
+        chosen = _select([sc for sc in scores if sc.model == model] or scores, opts.parsimony)
+    scores = tuple(replace(sc, chosen=sc.label == chosen) for sc in scores)
     if next(sc for sc in scores if sc.chosen).heldout_unscored:
         warn.append("HELDOUT_UNPROJECTABLE")
         notes.append(f"{chosen} (the best candidate) cannot project some held-out corners: it does not cover the "
                      f"whole image")
     fit = fits[chosen]
     return _result(fit, sub, have, usable, names, pixels, points, (w, h), units, scale, mirrored, warn, notes,
-                   scores, chosen)
+                   scores, next(sc for sc in scores if sc.chosen).model)
 
 
 def _select(scores, parsimony: float) -> str:
@@ -541,7 +580,7 @@ def _select(scores, parsimony: float) -> str:
     best = min(scores, key=key)
     near = [sc for sc in scores if sc.heldout_unscored == best.heldout_unscored
             and key(sc)[1] <= (1 + parsimony) * key(best)[1]]
-    return min(near, key=lambda sc: (sc.n_params, key(sc)[1])).model
+    return min(near, key=lambda sc: (sc.n_params, key(sc)[1])).label
 
 
 def _count_posed(R) -> int:

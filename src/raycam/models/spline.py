@@ -31,6 +31,7 @@ of the pixel's cell to be supported by the data the model was fitted on.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import Any, ClassVar
 
 import numpy as np
@@ -231,6 +232,19 @@ class SplineGrid:
         rows = np.repeat(np.arange(len(t)), 3)
         vals = np.tile([1.0, -2.0, 1.0], len(t))
         return sparse.csr_matrix((vals, (rows, t.ravel())), shape=(len(t), nx * ny))
+
+
+@lru_cache(maxsize=16)
+def _control_second_differences(grid: SplineGrid):
+    """The second differences of the (u, v) control values, CSR and dense (R,P), per grid
+    (an adjustment evaluates the regularisation of one grid hundreds of times)."""
+    from scipy import sparse as sp
+
+    J = sp.kron(grid.second_differences(), sp.identity(2), format="csr")
+    Jd = J.toarray()
+    J.data.flags.writeable = False
+    Jd.flags.writeable = False
+    return J, Jd
 
 
 # ---------------------------------------------------------------- the model
@@ -541,12 +555,9 @@ class SplineCentral:
             residuals: (R,) with R = 2 (ny (nx - 2) + nx (ny - 2)).
             d_residuals_dparams: (R,P), dense (or scipy CSR with ``sparse=True``).
         """
-        from scipy import sparse as sp
-
-        D = self.grid.second_differences()
-        J = sp.kron(D, sp.identity(2), format="csr") * self.smoothness
+        J, Jd = _control_second_differences(self.grid)
         dev = self.params if self.reference is None else self.params - self.reference.ravel()
-        return J @ dev, (J if sparse else J.toarray())
+        return self.smoothness * (J @ dev), (J * self.smoothness if sparse else Jd * self.smoothness)
 
     # ------------------------------------------------------------ uncertainty
 
