@@ -91,7 +91,8 @@ def _shared(name: str):
     return sys.modules[key]
 
 
-def run_opencv(ds) -> dict:
+def opencv_result(ds, method: str) -> dict:
+    """``opencv_methods.run(ds, method)`` of the shared bench."""
     # opencv_methods imports the shared ``common`` and ``datasets`` by plain name
     saved = sys.modules.pop("common", None)
     sys.modules["common"] = _shared("common")
@@ -100,9 +101,13 @@ def run_opencv(ds) -> dict:
     finally:
         if saved is not None:
             sys.modules["common"] = saved
+    return opencv_methods.run(ds, method)
+
+
+def run_opencv(ds) -> dict:
     res = {}
     for m in OPENCV:
-        r = opencv_methods.run(ds, m)
+        r = opencv_result(ds, m)
         te = (r.get("test") or {}).get("rms_px")
         res[m] = {"status": r["status"], "test_rms_px": te, "time_s": r.get("time_s")}
     return res
