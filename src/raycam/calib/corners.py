@@ -89,14 +89,16 @@ class CornerOptions:
         loss_scale_px: scale of the Huber pass before the final plain least-squares pass.
         max_iterations: Levenberg-Marquardt iterations per adjustment.
         parsimony: models whose held-out RMS is within this fraction of the best compete on
-            their number of parameters (fewest wins).
+            their number of parameters (fewest wins). Default 0: the lowest held-out RMS wins
+            (a 1 % margin and the one-standard-error rule chose worse cameras on the real sets,
+            benchmarks/RESULTS.md).
     """
 
     candidates: tuple[str, ...] = ("opencv8", "kannala-brandt", "unified", "spline")
     folds: int = 5
     loss_scale_px: float = 2.0
     max_iterations: int = 200
-    parsimony: float = 0.01
+    parsimony: float = 0.0
 
     def __post_init__(self) -> None:
         fn = "CornerOptions"
