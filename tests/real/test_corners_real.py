@@ -13,9 +13,9 @@ import raycam
 
 #: data set -> upper bound of the held-out RMS (px) with model="auto"
 BOUNDS = {
-    "bouguet_mono": 0.174,  # measured 0.1690 (spline); best peer 0.1779
-    "bouguet_stereo_left": 0.230,  # 0.2232 (unified)
-    "bouguet_stereo_right": 0.231,  # 0.2234 (unified)
+    "bouguet_mono": 0.174,  # measured 0.1698 (spline); best peer 0.1779
+    "bouguet_stereo_left": 0.223,  # 0.2163 (spline); best peer 0.2227
+    "bouguet_stereo_right": 0.222,  # 0.2156 (spline); best peer 0.2170
     "ocam_vmr": 0.384,  # 0.3721 (unified)
     "mei_para": 3.72,  # 3.6086 (kannala-brandt)
     "babel_ov_plane": 0.437,  # 0.4239 (spline); best peer 0.4884
