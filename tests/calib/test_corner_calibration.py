@@ -253,3 +253,20 @@ def test_centre_on_board_plane_is_a_failed_status(rng, monkeypatch):
     monkeypatch.setattr(corners, "MIN_PLANE_DISTANCE", 1e9)
     cal = calibrate_corners(cs, model="opencv8")
     assert not cal.success and cal.status == "CENTRE_ON_BOARD_PLANE" and "board plane" in cal.diagnosis
+
+
+def test_heldout_standard_error_and_selection_rule():
+    """The standard error of a held-out RMS with views as units, and the selection rule:
+    the lowest held-out RMS wins by default; a parsimony margin prefers fewer parameters."""
+    from raycam.calib.corners import CandidateScore, _rms_standard_error, _select
+
+    view = np.repeat(np.arange(4), 10)
+    assert _rms_standard_error(np.ones(40), view) == 0.0  # every view the same error
+    e = np.repeat([1.0, 1.0, 3.0, 3.0], 10)  # mse per view 1, 1, 9, 9: mean 5
+    # var of the weighted mean of mse: 4/3 * sum((1/4)^2 (mse - 5)^2) = 4/3 * 4 = 16/3
+    assert np.isclose(_rms_standard_error(e, view), np.sqrt(16 / 3) / (2 * np.sqrt(5)))
+    assert np.isnan(_rms_standard_error(np.ones(10), np.zeros(10, np.int64)))
+    scores = [CandidateScore("kannala-brandt", 8, 0.3, 0.300, 0, 0.300),
+              CandidateScore("spline", 200, 0.28, 0.297, 0, 0.297, setting="knots=6 smoothness=0.5")]
+    assert _select(scores, 0.0) == "spline (knots=6 smoothness=0.5)"
+    assert _select(scores, 0.02) == "kannala-brandt"
