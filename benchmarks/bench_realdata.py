@@ -66,7 +66,9 @@ def run_raycam(ds, model: str = "auto") -> dict:
     elapsed = time.perf_counter() - t0
     out = {"status": cal.status, "model": cal.model, "time_s": elapsed, "train_rms_px": cal.rms_px,
            "posed": f"{int(cal.posed.sum())}/{len(cal.posed)}", "warnings": list(cal.warnings),
-           "candidates": {c.model: c.heldout_rms_px for c in cal.candidates}}
+           "candidates": {c.label: {"cv_rms_px": c.heldout_rms_px, "cv_se_px": c.heldout_se_px,
+                                    "n_params": c.n_params, "train_rms_px": c.train_rms_px}
+                          for c in cal.candidates}}
     if cal.camera is not None:
         h = _shared("common").holdout(ProtocolCamera(cal.camera), ds)
         out["test_rms_px"] = h["test"]["rms_px"]
@@ -89,7 +91,8 @@ def _shared(name: str):
     return sys.modules[key]
 
 
-def run_opencv(ds) -> dict:
+def opencv_result(ds, method: str) -> dict:
+    """``opencv_methods.run(ds, method)`` of the shared bench."""
     # opencv_methods imports the shared ``common`` and ``datasets`` by plain name
     saved = sys.modules.pop("common", None)
     sys.modules["common"] = _shared("common")
@@ -98,9 +101,13 @@ def run_opencv(ds) -> dict:
     finally:
         if saved is not None:
             sys.modules["common"] = saved
+    return opencv_methods.run(ds, method)
+
+
+def run_opencv(ds) -> dict:
     res = {}
     for m in OPENCV:
-        r = opencv_methods.run(ds, m)
+        r = opencv_result(ds, m)
         te = (r.get("test") or {}).get("rms_px")
         res[m] = {"status": r["status"], "test_rms_px": te, "time_s": r.get("time_s")}
     return res

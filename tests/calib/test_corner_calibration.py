@@ -97,10 +97,16 @@ def test_noise_free_exact(rng, truth, model, angle):
 def test_auto_selects_the_device_model_and_reports_all(rng):
     cs, _ = simulate_corner_views(FISHEYE, 8, rng, max_angle_rad=1.7, noise_px=0.2)
     cal = raycam.calibrate_corners(cs)
+    from raycam.calib.corners import SPLINE_KNOTS, SPLINE_SMOOTHNESS
+
     names = [c.model for c in cal.candidates]
-    assert names == ["opencv8", "kannala-brandt", "unified"]
+    # the spline's grid (knot spacing x smoothness) is cross-validated like the models
+    assert names == ["opencv8", "kannala-brandt", "unified"] + ["spline"] * (len(SPLINE_KNOTS) * len(SPLINE_SMOOTHNESS))
+    labels = [c.label for c in cal.candidates]
+    assert len(set(labels)) == len(labels) and "spline (knots=6 smoothness=0.5)" in labels
+    # a Kannala-Brandt device: the spline's ~200 parameters do not beat the model that made the data
     assert cal.success and cal.model in ("kannala-brandt", "unified")
-    scores = {c.model: c.heldout_rms_px for c in cal.candidates}
+    scores = {c.label: c.heldout_rms_px for c in cal.candidates}
     # a pinhole cannot project the points beyond 90 degrees: infinite held-out error
     assert scores["opencv8"] == np.inf
     assert sum(c.chosen for c in cal.candidates) == 1
@@ -220,7 +226,13 @@ def test_spline_candidate(rng):
     cs, _ = simulate_corner_views(FISHEYE, 8, rng, max_angle_rad=1.5, noise_px=0.2)
     cal = calibrate_corners(cs, model="spline", options=CornerOptions(candidates=("kannala-brandt",)))
     assert cal.success and cal.model == "spline" and isinstance(cal.camera, SplineCentral)
-    assert [c.model for c in cal.candidates] == ["kannala-brandt", "spline"]
+    splines = [c for c in cal.candidates if c.model == "spline"]
+    assert [c.model for c in cal.candidates] == ["kannala-brandt"] + ["spline"] * len(splines)
+    # the forced spline's setting is the cross-validated best one (fewest parameters within 1 %)
+    best = min(c.heldout_rms_px for c in splines)
+    chosen = next(c for c in cal.candidates if c.chosen)
+    assert chosen.model == "spline" and chosen.heldout_rms_px <= 1.01 * best
+    assert all(c.n_params <= chosen.n_params for c in splines if c.heldout_rms_px <= 1.01 * best)
     # 0.2 px per coordinate: a Euclidean RMS near 0.28 px. The rays: measured 9e-3 rad at the
     # corners, far worse than the Kannala-Brandt model that generated the data (knots and
     # smoothness not yet tuned)
@@ -241,3 +253,20 @@ def test_centre_on_board_plane_is_a_failed_status(rng, monkeypatch):
     monkeypatch.setattr(corners, "MIN_PLANE_DISTANCE", 1e9)
     cal = calibrate_corners(cs, model="opencv8")
     assert not cal.success and cal.status == "CENTRE_ON_BOARD_PLANE" and "board plane" in cal.diagnosis
+
+
+def test_heldout_standard_error_and_selection_rule():
+    """The standard error of a held-out RMS with views as units, and the selection rule:
+    the lowest held-out RMS wins by default; a parsimony margin prefers fewer parameters."""
+    from raycam.calib.corners import CandidateScore, _rms_standard_error, _select
+
+    view = np.repeat(np.arange(4), 10)
+    assert _rms_standard_error(np.ones(40), view) == 0.0  # every view the same error
+    e = np.repeat([1.0, 1.0, 3.0, 3.0], 10)  # mse per view 1, 1, 9, 9: mean 5
+    # var of the weighted mean of mse: 4/3 * sum((1/4)^2 (mse - 5)^2) = 4/3 * 4 = 16/3
+    assert np.isclose(_rms_standard_error(e, view), np.sqrt(16 / 3) / (2 * np.sqrt(5)))
+    assert np.isnan(_rms_standard_error(np.ones(10), np.zeros(10, np.int64)))
+    scores = [CandidateScore("kannala-brandt", 8, 0.3, 0.300, 0, 0.300),
+              CandidateScore("spline", 200, 0.28, 0.297, 0, 0.297, setting="knots=6 smoothness=0.5")]
+    assert _select(scores, 0.0) == "spline (knots=6 smoothness=0.5)"
+    assert _select(scores, 0.02) == "kannala-brandt"

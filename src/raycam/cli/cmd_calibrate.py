@@ -336,7 +336,7 @@ def _run_corners(args: argparse.Namespace, t0: float) -> int:
         save_corners(target / "corners.json", corners)  # the input, so the folder is self-contained
     print(cal.summary())
     for c in cal.candidates:
-        print(f"  {c.model:<16} {c.n_params:>3} params  train RMS {c.train_rms_px:.4g} px  held-out RMS "
+        print(f"  {c.label:<28} {c.n_params:>3} params  train RMS {c.train_rms_px:.4g} px  held-out RMS "
               f"{c.heldout_rms_px:.4g} px{'  (chosen)' if c.chosen else ''}")
     print(f"wrote {out}/ ({'camera.json, ' if cal.camera is not None else ''}report.json, corners.json) in "
           f"{time.perf_counter() - t0:.1f} s")

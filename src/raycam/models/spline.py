@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import Any, ClassVar
 
 import numpy as np
@@ -250,14 +251,25 @@ def grid_support(grid: SplineGrid, coords: NDArray) -> NDArray:
     return s.reshape(grid.ny, grid.nx)
 
 
+@lru_cache(maxsize=16)
+def _second_differences(grid: SplineGrid, n_out: int):
+    """The second differences of the control values (n_out per control point), CSR and dense
+    (R,P), per grid (an adjustment evaluates the regularisation of one grid hundreds of times)."""
+    from scipy import sparse as sp
+
+    J = sp.kron(grid.second_differences(), sp.identity(n_out), format="csr")
+    Jd = J.toarray()
+    J.data.flags.writeable = False
+    Jd.flags.writeable = False
+    return J, Jd
+
+
 def smoothness_residuals(grid: SplineGrid, params: NDArray, reference: NDArray | None, weight: float,
                          n_out: int, sparse: bool):
     """``weight * (D kron I_n_out) (params - reference)`` and its Jacobian (dense or CSR)."""
-    from scipy import sparse as sp
-
-    J = sp.kron(grid.second_differences(), sp.identity(n_out), format="csr") * weight
+    J, Jd = _second_differences(grid, n_out)
     dev = params if reference is None else params - reference.ravel()
-    return J @ dev, (J if sparse else J.toarray())
+    return weight * (J @ dev), (J * weight if sparse else Jd * weight)
 
 
 def grid_from_header(func: str, header: dict) -> SplineGrid:
