@@ -15,7 +15,11 @@ from pathlib import Path
 
 import pytest
 
-SRC = str(Path(__file__).resolve().parents[2] / "src")
+import raycam
+
+# the raycam under test (the checkout with PYTHONPATH=src, or the installed one in CI, which
+# alone holds the built _core)
+SRC = str(Path(raycam.__file__).resolve().parents[1])
 
 pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals")
 
