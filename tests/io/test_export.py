@@ -145,7 +145,7 @@ class TestExportErrors:
             export_camera(PB, "kalibr", tmp_path / "c.yaml")
         with pytest.raises(ValueError, match="colmap_model must be one of"):
             export_camera(PB, "colmap", tmp_path / "c.txt", colmap_model="RADIAL")
-        with pytest.raises(TypeError, match="camera must be a GenericCamera or a parametric camera"):
+        with pytest.raises(TypeError, match="camera must be a GenericCamera or a central camera"):
             export_camera("cam", "opencv", tmp_path / "c.yaml")
 
     @pytest.mark.parametrize("name, text, match", [
@@ -161,3 +161,26 @@ class TestExportErrors:
         (tmp_path / name).write_text(text)
         with pytest.raises(ValueError, match=match):
             import_camera(tmp_path / name)
+
+
+def test_a_rotated_generic_camera_exports_in_the_model_frame(tmp_path):
+    """A camera calibrated in another frame (a board's, or a spline's free roll) exports the
+    intrinsics of its model's own frame, exactly, and states the rotation."""
+    import warnings as w
+
+    from raycam.geometry.poses import so3_exp
+    from raycam.io.export import export_camera
+    from raycam.models import GenericCamera, PinholeBrown
+
+    truth = PinholeBrown(640, 480, 500.0, 505.0, 320.0, 240.0, dist=(-0.1, 0.02, 0.001, -0.001, 0.0))
+    gen = truth.to_generic(step=16)
+    R = so3_exp([0.02, -0.01, 0.2])  # camera_from_model
+    rotated = GenericCamera.central(np.zeros(3), gen.directions @ R.T, width=640, height=480, grid=gen.grid,
+                                    mask=gen.mask)
+    with w.catch_warnings(record=True) as caught:
+        w.simplefilter("always")
+        res = export_camera(rotated, "opencv", tmp_path / "cam.yaml")
+    assert any("rotated 11.5" in str(c.message) for c in caught)
+    assert res.rms_px < 1e-6
+    np.testing.assert_allclose([res.camera.fx, res.camera.fy, res.camera.cx, res.camera.cy], [500, 505, 320, 240],
+                               atol=1e-5)

@@ -64,9 +64,11 @@ def test_heldout_error_within_5_percent_of_opencv_and_intrinsics_of_bouguet(cali
     heldout = {k: float(np.sqrt(np.mean(np.concatenate(e) ** 2))) for k, e in errors.items()}
     assert heldout["raycam"] <= 1.05 * heldout["opencv"], heldout
     # Bouguet's *_error are three standard deviations (the toolbox's convention)
-    # (near the axis a unified camera is a pinhole of focal length f / (1 + xi))
-    near_axis = 1.0 + getattr(cam, "xi", 0.0)
-    for got, want, err3 in ((cam.fx / near_axis, ref["fc"][0], ref["fc_error"][0]),
-                            (cam.fy / near_axis, ref["fc"][1], ref["fc_error"][1]),
-                            (cam.cx, ref["cc"][0], ref["cc_error"][0]), (cam.cy, ref["cc"][1], ref["cc_error"][1])):
+    # any model: the principal point is the optical axis's pixel, the focal lengths the
+    # projection's derivative there (a pinhole's fx, fy)
+    eps = 1e-4
+    pix = cam.project(np.array([[0.0, 0.0, 1.0], [eps, 0.0, 1.0], [0.0, eps, 1.0]]))[0]
+    fx, fy = (pix[1, 0] - pix[0, 0]) / eps, (pix[2, 1] - pix[0, 1]) / eps
+    for got, want, err3 in ((fx, ref["fc"][0], ref["fc_error"][0]), (fy, ref["fc"][1], ref["fc_error"][1]),
+                            (pix[0, 0], ref["cc"][0], ref["cc_error"][0]), (pix[0, 1], ref["cc"][1], ref["cc_error"][1])):
         assert abs(got - want) <= 2 * err3 / 3, (got, want, err3)

@@ -41,6 +41,7 @@ from numpy.typing import NDArray
 
 from .._atomic import write_atomic
 from .._validate import check_choice
+from ..geometry.poses import so3_log
 from ..models.parametric import KannalaBrandt, PinholeBrown, UnifiedOmni
 
 __all__ = ["EXPORT_FORMATS", "COLMAP_MODELS", "ExportResult", "export_camera", "import_camera", "camera_samples"]
@@ -96,15 +97,19 @@ def camera_samples(camera, *, step: int | None = None) -> tuple[NDArray[np.float
         m = np.asarray(camera.mask).reshape(-1)
         rays, ok = camera.rays(q[m])
         q, d, o = q[m][ok], rays.directions[ok], rays.origins[ok]
-    elif isinstance(camera, (PinholeBrown, KannalaBrandt, UnifiedOmni)):
+    elif all(hasattr(camera, a) for a in ("width", "height", "unproject")) and getattr(camera, "central", True):
+        # a parametric or continuous central camera (SplineCentral: only where its data reached)
         step = step or max(1, max(camera.width, camera.height) // 40)
         v, u = np.mgrid[0:camera.height:step, 0:camera.width:step]
         q = np.c_[u.ravel(), v.ravel()].astype(np.float64)
         d, ok = camera.unproject(q)
+        if hasattr(camera, "in_domain"):
+            ok &= np.asarray(camera.in_domain(q), bool)
         q, d = q[ok], d[ok]
         o = np.zeros_like(d)
     else:
-        raise TypeError(f"export_camera: camera must be a GenericCamera or a parametric camera, got {type(camera).__name__}")
+        raise TypeError(f"export_camera: camera must be a GenericCamera or a central camera with width, height and "
+                        f"unproject, got {type(camera).__name__}")
     inside = (q[:, 0] >= -0.5) & (q[:, 0] <= camera.width - 0.5) & (q[:, 1] >= -0.5) & (q[:, 1] <= camera.height - 0.5)
     keep = np.flatnonzero(inside)
     if len(keep) > _MAX_RAYS:  # a dense per-pixel camera: an even subset is plenty for 12 parameters
@@ -191,8 +196,16 @@ def _parametric_for(camera, model: str, *, central_approximation: bool, func: st
                      "the pixel error below is that of the directions only")
     if len(q) < 8:
         raise ValueError(f"{func}: the camera has {len(q)} calibrated rays in the image, need at least 8")
-    fit = fit_parametric(q, d, fit_model, camera.width, camera.height)
+    # the model's own frame (z its optical axis): a generic camera's frame is the calibration's
+    # (a board's, or wherever the bundle adjustment's free rotation left it)
+    fit = fit_parametric(q, d, fit_model, camera.width, camera.height, fit_rotation=True)
     cam = fit.camera
+    angle = float(np.degrees(np.arccos(np.clip((np.trace(fit.rotation) - 1) / 2, -1.0, 1.0))))
+    if angle > 1e-6:
+        notes.append(f"the {model} model's frame is rotated {angle:.4g} deg from the camera's (rotation vector "
+                     f"model_from_camera {np.round(so3_log(fit.rotation), 9).tolist()}): poses given in the "
+                     "camera's frame need it")
+    d = d @ fit.rotation.T
     if model == "opencv4":
         cam = _fix_k3(cam, q, d)
     err = _errors(cam, q, d)
