@@ -35,6 +35,8 @@ def calibrated(real_data, tmp_path_factory):
     images = [str(folder / f"Image{i}.tif") for i in range(1, 26)]
     assert main(["detect", "--board", BOARD, *images, "--out", str(tmp / "all.json"), "--quiet"]) == 0
     assert main(["calibrate", "--images", *images[:20], "--board", BOARD, "--out", str(tmp / "cal"), "--quiet"]) == 0
+    assert main(["calibrate", "--images", *images[:20], "--board", BOARD, "--model", "opencv8", "--out",
+                 str(tmp / "cal8"), "--quiet"]) == 0
     ref = json.loads((folder / "reference_calibration.json").read_text())["20img"]
     return tmp, json.loads((tmp / "all.json").read_text()), ref
 
@@ -63,12 +65,10 @@ def test_heldout_error_within_5_percent_of_opencv_and_intrinsics_of_bouguet(cali
         errors["raycam"].append(_refit_pose(lambda P: cam.project(P)[0], X, q, rvec, tvec))
     heldout = {k: float(np.sqrt(np.mean(np.concatenate(e) ** 2))) for k, e in errors.items()}
     assert heldout["raycam"] <= 1.05 * heldout["opencv"], heldout
-    # Bouguet's *_error are three standard deviations (the toolbox's convention)
-    # any model: the principal point is the optical axis's pixel, the focal lengths the
-    # projection's derivative there (a pinhole's fx, fy)
-    eps = 1e-4
-    pix = cam.project(np.array([[0.0, 0.0, 1.0], [eps, 0.0, 1.0], [0.0, eps, 1.0]]))[0]
-    fx, fy = (pix[1, 0] - pix[0, 0]) / eps, (pix[2, 1] - pix[0, 1]) / eps
-    for got, want, err3 in ((fx, ref["fc"][0], ref["fc_error"][0]), (fy, ref["fc"][1], ref["fc_error"][1]),
-                            (pix[0, 0], ref["cc"][0], ref["cc_error"][0]), (pix[0, 1], ref["cc"][1], ref["cc_error"][1])):
+    # Bouguet's *_error are three standard deviations (the toolbox's convention). The intrinsics
+    # are compared in the pinhole family Bouguet's toolbox fits (auto picks the generic spline,
+    # whose focal length and principal point are not parameters)
+    cam8 = raycam.load_camera(str(tmp / "cal8" / "camera.json"))
+    for got, want, err3 in ((cam8.fx, ref["fc"][0], ref["fc_error"][0]), (cam8.fy, ref["fc"][1], ref["fc_error"][1]),
+                            (cam8.cx, ref["cc"][0], ref["cc_error"][0]), (cam8.cy, ref["cc"][1], ref["cc_error"][1])):
         assert abs(got - want) <= 2 * err3 / 3, (got, want, err3)
