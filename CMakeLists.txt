@@ -15,22 +15,39 @@ execute_process(
   COMMAND "${Python_EXECUTABLE}" -c
     "import os, sys; print(next((os.path.join(p, 'cmeel.prefix') for p in sys.path if os.path.isdir(os.path.join(p, 'cmeel.prefix'))), ''))"
   OUTPUT_VARIABLE RAYCAM_CMEEL_PREFIX OUTPUT_STRIP_TRAILING_WHITESPACE)
+# pip builds in a new isolated environment each time, so the paths of Eigen and nanobind change
+# from one install to the next and every object would be recompiled. Compile from copies at a
+# fixed place in the build folder instead: file(COPY) keeps the timestamps and skips unchanged
+# files, so a second install (the README's test command after its first) reuses the objects.
+set(RAYCAM_DEPS "${CMAKE_BINARY_DIR}/deps")
 if(RAYCAM_CMEEL_PREFIX)
   list(APPEND CMAKE_PREFIX_PATH "${RAYCAM_CMEEL_PREFIX}")
 endif()
-find_package(Eigen3 3.3 CONFIG REQUIRED)
+if(RAYCAM_CMEEL_PREFIX AND EXISTS "${RAYCAM_CMEEL_PREFIX}/include/eigen3/Eigen")
+  file(COPY "${RAYCAM_CMEEL_PREFIX}/include/eigen3/Eigen" "${RAYCAM_CMEEL_PREFIX}/include/eigen3/unsupported"
+       DESTINATION "${RAYCAM_DEPS}/eigen3")
+  add_library(raycam_eigen INTERFACE)
+  target_include_directories(raycam_eigen SYSTEM INTERFACE "${RAYCAM_DEPS}/eigen3")
+  set(RAYCAM_EIGEN raycam_eigen)
+else()
+  find_package(Eigen3 3.3 CONFIG REQUIRED)
+  set(RAYCAM_EIGEN Eigen3::Eigen)
+endif()
 
 execute_process(
   COMMAND "${Python_EXECUTABLE}" -m nanobind --cmake_dir
-  OUTPUT_VARIABLE nanobind_ROOT OUTPUT_STRIP_TRAILING_WHITESPACE)
-find_package(nanobind CONFIG REQUIRED)
+  OUTPUT_VARIABLE RAYCAM_NANOBIND_CMAKE OUTPUT_STRIP_TRAILING_WHITESPACE)
+get_filename_component(RAYCAM_NANOBIND_PKG "${RAYCAM_NANOBIND_CMAKE}" DIRECTORY)
+file(COPY "${RAYCAM_NANOBIND_PKG}/" DESTINATION "${RAYCAM_DEPS}/nanobind"
+     PATTERN "__pycache__" EXCLUDE)
+find_package(nanobind CONFIG REQUIRED PATHS "${RAYCAM_DEPS}/nanobind/cmake" NO_DEFAULT_PATH)
 
 # One binding file per area (cpp/bindings/<area>.cc defines bind_<area>), one kernel per header.
 file(GLOB RAYCAM_BINDINGS CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/cpp/bindings/*.cc")
 file(GLOB RAYCAM_SOURCES CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/cpp/src/*.cc")
 nanobind_add_module(_core NB_STATIC ${RAYCAM_BINDINGS} ${RAYCAM_SOURCES})
 target_include_directories(_core PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}/cpp/include")
-target_link_libraries(_core PRIVATE Eigen3::Eigen)
+target_link_libraries(_core PRIVATE ${RAYCAM_EIGEN})
 target_compile_definitions(_core PRIVATE EIGEN_MPL2_ONLY)
 if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   target_compile_options(_core PRIVATE -O3 -Wall -Wextra -Wno-unused-parameter)
