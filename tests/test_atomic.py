@@ -41,8 +41,9 @@ class TestWriteFolderAtomic:
         assert [p.name for p in tmp_path.iterdir()] == ["cam"]
 
     def test_failure_at_the_rename_puts_the_old_folder_back(self, tmp_path, monkeypatch):
+        # where renameat2 is missing: the old folder is moved aside, then the new one in
         write_folder_atomic(tmp_path / "cam", {"a.txt": "old"})
-        real = os.replace
+        real = os.rename
         calls = []
 
         def rename(src, dst):
@@ -51,7 +52,8 @@ class TestWriteFolderAtomic:
                 raise OSError("disk gone")
             return real(src, dst)
 
-        monkeypatch.setattr(_atomic.os, "replace", rename)
+        monkeypatch.setattr(_atomic, "_exchange", lambda a, b: False)
+        monkeypatch.setattr(_atomic.os, "rename", rename)
         with pytest.raises(OSError, match="disk gone"):
             write_folder_atomic(tmp_path / "cam", {"a.txt": "new"})
         assert _tree(tmp_path / "cam") == {"a.txt": b"old"}
@@ -62,3 +64,44 @@ class TestWriteFolderAtomic:
         with pytest.raises(ValueError, match="file names must be relative and stay inside"):
             write_folder_atomic(tmp_path / "cam", {name: "x"})
         assert not list(tmp_path.iterdir())
+
+
+class TestKeepPrevious:
+    def test_the_previous_files_and_folders_survive_and_new_ones_replace(self, tmp_path):
+        out = tmp_path / "res"
+        write_folder_atomic(out, {"a.md": "1", "sub/notes.txt": "the user's"})
+        with _atomic.atomic_directory(out, keep_previous=True) as stage:
+            _atomic.write_atomic(stage / "a.md", "2")
+            _atomic.write_atomic(stage / "b.md", "new")
+        assert _tree(out) == {"a.md": b"2", "b.md": b"new", "sub/notes.txt": b"the user's"}
+        assert [p.name for p in tmp_path.iterdir()] == ["res"]
+
+    def test_an_error_leaves_the_previous_folder_as_it_was(self, tmp_path):
+        out = tmp_path / "res"
+        write_folder_atomic(out, {"a.md": "1"})
+        with pytest.raises(RuntimeError, match="boom"):
+            with _atomic.atomic_directory(out, keep_previous=True) as stage:
+                _atomic.write_atomic(stage / "a.md", "2")  # a new file: the linked old one is intact
+                raise RuntimeError("boom")
+        assert _tree(out) == {"a.md": b"1"}
+        assert [p.name for p in tmp_path.iterdir()] == ["res"]
+
+
+class TestCheckOutputFolder:
+    def test_refuses_a_folder_holding_other_names_when_it_is_replaced_whole(self, tmp_path):
+        (tmp_path / "res").mkdir()
+        (tmp_path / "res" / "camera.json").write_text("{}")
+        assert _atomic.check_output_folder(tmp_path / "res", ["camera.json"]) == tmp_path / "res"
+        (tmp_path / "res" / "photo.png").write_text("x")
+        with pytest.raises(ValueError, match=r"--out .* holds files this command does not write \(photo.png\)"):
+            _atomic.check_output_folder(tmp_path / "res", ["camera.json"])
+        assert _atomic.check_output_folder(tmp_path / "res") == tmp_path / "res"  # kept: anything goes
+
+    @pytest.mark.parametrize("bad, match", [(".", "must name a folder of its own"),
+                                            ("afile", "exists and is not a folder"),
+                                            ("afile/x", "lies under .*, which is not a folder")])
+    def test_unusable_places(self, tmp_path, monkeypatch, bad, match):
+        monkeypatch.chdir(tmp_path)
+        (tmp_path / "afile").write_text("x")
+        with pytest.raises(ValueError, match=match):
+            _atomic.check_output_folder(bad, option="--report")

@@ -3,14 +3,11 @@
 Files: :func:`write_atomic` writes to a temporary name beside the target, flushes it to disk
 and renames it over the target (``os.replace``, atomic on POSIX).
 
-Folders: :func:`output_folder` stages a whole output folder beside the target (holding the
-target's previous files as hard links, so unrelated files survive) and swaps it in at the end,
-atomically on Linux (``renameat2(RENAME_EXCHANGE)``; elsewhere two renames, with the previous
-folder restored by the next run should a crash fall between them). The folder after a run is
-therefore either exactly what it was before, or the previous files plus everything the run
-wrote, never a mix of two runs. :func:`atomic_directory` (and :func:`write_folder_atomic` on
-it) instead builds a folder from nothing and replaces the previous one whole: the fleet's
-per-camera folders and the experiments' report, whose previous files must not survive.
+Folders: :func:`atomic_directory` stages a whole output folder beside the target (empty, or
+holding the previous files as hard links) and swaps it in at the end, atomically on Linux. The
+folder after a run is either exactly what it was before or exactly what the run made, never a
+mix of two runs. :func:`write_folder_atomic` writes a folder of files through it, and
+:func:`check_output_folder` is the one check of an ``--out`` before any work.
 
 Temporary names carry the writer's process id (``.<name>.tmp-<pid>-<random>``); a ``kill -9``
 cannot clean up after itself, so every later write to the same target first removes the
@@ -22,6 +19,7 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import ctypes.util
+import fnmatch
 import io
 import os
 import re
@@ -29,10 +27,10 @@ import shutil
 import tempfile
 import uuid
 from pathlib import Path, PurePosixPath
-from typing import Iterator, Mapping
+from typing import Iterator, Mapping, Sequence
 
-__all__ = ["atomic_directory", "check_output_folder", "output_folder", "save_figure_atomic", "sweep_temporaries",
-           "write_atomic", "write_folder_atomic"]
+__all__ = ["atomic_directory", "check_output_folder", "save_figure_atomic", "sweep_temporaries", "write_atomic",
+           "write_folder_atomic"]
 
 _TMP = ".tmp-"
 
@@ -116,30 +114,42 @@ def save_figure_atomic(fig, path: str | os.PathLike[str], **savefig_kwargs) -> P
     return write_atomic(path, buf.getvalue())
 
 
-def check_output_folder(option: str, path: str | os.PathLike[str]) -> Path:
-    """Check, before any work, that ``path`` can become an output folder.
+def check_output_folder(out: str | os.PathLike[str], patterns: Sequence[str] | None = None, *,
+                        option: str = "--out") -> Path:
+    """``out`` as a Path if a command may write its output folder there, else ValueError naming
+    the problem; call it before any work (issue 12: one line, exit status 2).
+
+    Args:
+        out: the ``--out`` argument (named so in the messages, which the CLI prefixes with
+            the command's name).
+        patterns: glob patterns of the names the command writes, for a folder that
+            :func:`atomic_directory` replaces whole: an existing folder holding any other name is
+            someone else's and is refused. None for a folder that keeps its previous files
+            (``keep_previous=True``): any content is accepted.
+        option: the option's name in the messages.
 
     Raises:
-        NotADirectoryError: ``path`` or one of its parents is an existing file.
-        ValueError: ``path`` is an existing folder holding subfolders (not an output folder
-            of raycam: it would not be replaced whole).
-        PermissionError: the folder that would hold it is not writable.
+        ValueError: ``out`` is the working or home folder, an existing file, lies under a file,
+            is not writable, or (with ``patterns``) holds a name no pattern matches.
     """
-    path = Path(path)
+    path = Path(out)
+    if str(out) in ("", ".", "..") or path.resolve() == Path.cwd().resolve() or path.resolve() == Path.home():
+        raise ValueError(f"{option} must name a folder of its own, got {str(out)!r}")
     if path.exists() and not path.is_dir():
-        raise NotADirectoryError(f"{option} {path} is an existing file, not a folder")
-    for parent in path.parents:
-        if parent.exists():
-            if not parent.is_dir():
-                raise NotADirectoryError(f"{option} {path} is under {parent}, which is a file")
-            if not os.access(parent, os.W_OK | os.X_OK):
-                raise PermissionError(f"{option} {path}: cannot write in {parent}")
+        raise ValueError(f"{option} {str(out)!r} exists and is not a folder")
+    for anc in path.parents:
+        if anc.exists():
+            if not anc.is_dir():
+                raise ValueError(f"{option} {str(out)!r} lies under {str(anc)!r}, which is not a folder")
+            if not os.access(anc, os.W_OK | os.X_OK):
+                raise ValueError(f"{option} {str(out)!r}: cannot write in {str(anc)!r}")
             break
-    if path.is_dir():
-        sub = [e.name for e in os.scandir(path) if e.is_dir(follow_symlinks=False)]
-        if sub:
-            raise ValueError(f"{option} {path} holds folders ({', '.join(sorted(sub)[:3])}); an output folder "
-                             "holds only files: choose a new or empty folder")
+    if patterns is not None and path.is_dir():
+        other = sorted(p.name for p in path.iterdir() if not any(fnmatch.fnmatch(p.name, pat) for pat in patterns))
+        if other:
+            raise ValueError(f"{option} {str(out)!r} holds files this command does not write "
+                             f"({', '.join(other[:3])}{', ...' if len(other) > 3 else ''}); it would be replaced: "
+                             f"choose a new folder")
     return path
 
 
@@ -168,45 +178,6 @@ def _restore_interrupted_swap(path: Path) -> None:
                 return
 
 
-@contextlib.contextmanager
-def output_folder(option: str, path: str | os.PathLike[str]) -> Iterator[Path]:
-    """Stage an output folder; on a clean exit it replaces ``path`` whole, on an error it vanishes.
-
-    Write every output into the yielded staging folder (which starts with the previous files of
-    ``path`` as hard links, so rewriting one with :func:`write_atomic` leaves the old one
-    intact until the swap). The folder gets the user's umask.
-    """
-    path = check_output_folder(option, path)
-    parent = path.parent if str(path.parent) else Path(".")
-    parent.mkdir(parents=True, exist_ok=True)
-    _restore_interrupted_swap(path)
-    sweep_temporaries(parent, path.name)
-    stage = Path(tempfile.mkdtemp(dir=parent, prefix=_tmp_prefix(path)))
-    try:
-        os.chmod(stage, 0o777 & ~_umask())
-        if path.is_dir():
-            for e in os.scandir(path):
-                if e.is_file(follow_symlinks=False):
-                    try:
-                        os.link(e.path, stage / e.name)
-                    except OSError:
-                        shutil.copy2(e.path, stage / e.name)
-        yield stage
-    except BaseException:
-        shutil.rmtree(stage, ignore_errors=True)
-        raise
-    if not path.exists():
-        os.rename(stage, path)
-        return
-    if _exchange(stage, path):  # stage now holds the previous folder
-        shutil.rmtree(stage, ignore_errors=True)
-        return
-    old = Path(str(stage) + ".old")
-    os.rename(path, old)
-    os.rename(stage, path)
-    shutil.rmtree(old, ignore_errors=True)
-
-
 def _fsync(path: Path) -> None:
     """Flush a file or a folder (its entries) to disk."""
     try:
@@ -220,41 +191,59 @@ def _fsync(path: Path) -> None:
 
 
 @contextlib.contextmanager
-def atomic_directory(path: str | os.PathLike[str]) -> Iterator[Path]:
-    """Build a folder under a temporary name beside ``path``; on success it becomes ``path``.
+def atomic_directory(path: str | os.PathLike[str], *, keep_previous: bool = False) -> Iterator[Path]:
+    """Stage a folder beside ``path``; on a clean exit it replaces ``path`` whole, on an error it
+    vanishes and ``path`` is left as it was.
 
-    Yields the temporary folder (created with the user's umask). When the block ends without an
-    exception, everything in it is flushed to disk and the folder is renamed to ``path``: a
-    previous ``path`` is moved aside first and removed after, so readers see the old folder,
-    for a moment none, or the new one, never half of one (if the last rename fails, the old
-    folder is put back). On an exception the temporary folder is removed and ``path`` is left
-    as it was. Temporary names are ``.<name>.tmp-<pid>-...`` (``.tmp`` / ``.old``), swept like
+    Yields the staging folder (with the user's umask). It starts empty, or with
+    ``keep_previous=True`` holding the previous folder's files as hard links (a command that adds
+    to a folder, such as ``reproduce`` run one experiment at a time: rewriting a file with
+    :func:`write_atomic` leaves the linked old one intact until the swap). At the end everything
+    is flushed to disk and the staging folder is swapped in: atomically on Linux
+    (``renameat2(RENAME_EXCHANGE)``), elsewhere by two renames, with the previous folder put back
+    by the next run should a crash fall between them. Readers therefore see the old folder or the
+    new one, never a mix of two runs. Temporary names are ``.<name>.tmp-<pid>-...``, swept like
     :func:`write_atomic`'s.
     """
     path = Path(path)
     parent = path.parent if str(path.parent) else Path(".")
     parent.mkdir(parents=True, exist_ok=True)
+    _restore_interrupted_swap(path)
     sweep_temporaries(parent, path.name)  # what a killed earlier writer left
-    tmp = Path(tempfile.mkdtemp(dir=parent, prefix=_tmp_prefix(path), suffix=".tmp"))
-    old = None
+    stage = Path(tempfile.mkdtemp(dir=parent, prefix=_tmp_prefix(path), suffix=".tmp"))
     try:
-        os.chmod(tmp, 0o777 & ~_umask())
-        yield tmp
-        for p in sorted(tmp.rglob("*"), reverse=True):  # files, then their folders
+        os.chmod(stage, 0o777 & ~_umask())
+        if keep_previous and path.is_dir():
+            shutil.copytree(path, stage, symlinks=True, dirs_exist_ok=True, copy_function=_link_or_copy)
+        yield stage
+        for p in sorted(stage.rglob("*"), reverse=True):  # files, then their folders
             _fsync(p)
-        _fsync(tmp)
-        if path.exists() or path.is_symlink():
-            old = parent / f"{_tmp_prefix(path)}{uuid.uuid4().hex[:12]}.old"
-            os.replace(path, old)
-        os.replace(tmp, path)
-        _fsync(parent)
+        _fsync(stage)
     except BaseException:
-        if old is not None and old.exists() and not path.exists():
-            os.replace(old, path)  # put the previous folder back
-        shutil.rmtree(tmp, ignore_errors=True)
+        shutil.rmtree(stage, ignore_errors=True)
         raise
-    if old is not None:
+    if not (path.exists() or path.is_symlink()):
+        os.rename(stage, path)
+    elif _exchange(stage, path):  # stage now holds the previous folder
+        shutil.rmtree(stage, ignore_errors=True)
+    else:
+        old = Path(str(stage)[: -len(".tmp")] + ".old")
+        os.rename(path, old)
+        try:
+            os.rename(stage, path)
+        except BaseException:
+            os.rename(old, path)  # put the previous folder back
+            shutil.rmtree(stage, ignore_errors=True)
+            raise
         shutil.rmtree(old, ignore_errors=True)
+    _fsync(parent)
+
+
+def _link_or_copy(src: str, dst: str) -> None:
+    try:
+        os.link(src, dst)
+    except OSError:
+        shutil.copy2(src, dst)
 
 
 def write_folder_atomic(path: str | os.PathLike[str], files: Mapping[str, bytes | str]) -> Path:

@@ -34,3 +34,7 @@ def test_undistort_cli(tmp_path, rng, capsys):
                  "--to", "cylindrical", "--out", str(tmp_path / "out2")]) == 2
     assert "is not the camera's 160x120" in capsys.readouterr().err
     assert not (tmp_path / "out2").exists() and not [p for p in tmp_path.iterdir() if p.name.startswith(".out2.")]
+    # the images' own folder is never taken for an output folder (it would be replaced whole)
+    assert main(["undistort", str(tmp_path / "cam.yaml"), str(tmp_path / "a.png"), "--out", str(tmp_path)]) == 2
+    assert "holds files this command does not write" in capsys.readouterr().err
+    assert (tmp_path / "a.png").exists() and (tmp_path / "cam.yaml").exists()

@@ -78,7 +78,7 @@ CASES = [
     ("dataset-step-0", ["calibrate-dataset", "bouguet-mono", "--step", "0"], ["--step must be >= 1"]),
     ("dataset-root-missing", ["calibrate-dataset", "bouguet-mono", "--root", "@/absent", "--out", "@/o"], ["absent"]),
     ("dataset-out-file", ["calibrate-dataset", "bouguet-mono", "--root", "@/absent", "--out", "@/afile"],
-     ["is an existing file"]),
+     ["exists and is not a folder"]),
     ("dataset-unknown", ["calibrate-dataset", "kitti"], ["invalid choice"]),
     ("classify-no-device", ["classify"], ["required", "--device"]),
     ("classify-unknown-device", ["classify", "--device", "nope"], ["nope"]),
@@ -87,8 +87,8 @@ CASES = [
     ("classify-distance-0", ["classify", "--device", "pinhole", "--distance", "0"], ["distance"]),
     ("demo-points-0", ["demo", "--points", "0"], ["--points must be positive"]),
     ("demo-noise-negative", ["demo", "--noise-px", "-0.5"], ["--noise-px must be non-negative"]),
-    ("reproduce-out-file", ["reproduce", "table4", "--quick", "--out", "@/afile"], ["is an existing file"]),
-    ("reproduce-out-under-file", ["reproduce", "table4", "--quick", "--out", "@/afile/x"], ["which is a file"]),
+    ("reproduce-out-file", ["reproduce", "table4", "--quick", "--out", "@/afile"], ["exists and is not a folder"]),
+    ("reproduce-out-under-file", ["reproduce", "table4", "--quick", "--out", "@/afile/x"], ["which is not a folder"]),
     ("reproduce-unknown", ["reproduce", "table9"], ["invalid choice"]),
 ]
 

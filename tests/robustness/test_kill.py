@@ -117,8 +117,8 @@ def test_kill_in_the_middle_of_an_output_folder(tmp_path):
     (out / "notes.txt").write_text("the user's")
     before = _tree(out)
     p = _python(SUICIDE + """
-from raycam._atomic import output_folder, write_atomic
-with output_folder("--out", "res") as stage:
+from raycam._atomic import atomic_directory, write_atomic
+with atomic_directory("res", keep_previous=True) as stage:
     write_atomic(stage / "report.json", '{"run": 2}')
     write_atomic(stage / "camera.json", "{}")
     die()
@@ -126,8 +126,8 @@ with output_folder("--out", "res") as stage:
     assert p.returncode == -signal.SIGKILL
     assert _tree(out) == before
     p = _python("""
-from raycam._atomic import output_folder, write_atomic
-with output_folder("--out", "res") as stage:
+from raycam._atomic import atomic_directory, write_atomic
+with atomic_directory("res", keep_previous=True) as stage:
     write_atomic(stage / "report.json", '{"run": 3}')
 """, tmp_path)
     assert p.returncode == 0
@@ -152,14 +152,14 @@ def rename(a, b):
     if len(calls) == 1:
         die()
 _atomic.os.rename = rename
-with _atomic.output_folder("--out", "res") as stage:
+with _atomic.atomic_directory("res", keep_previous=True) as stage:
     _atomic.write_atomic(stage / "report.json", '{"run": 2}')
 """, tmp_path)
     assert p.returncode == -signal.SIGKILL
     assert not out.exists()  # killed with the previous folder aside ...
     p = _python("""
-from raycam._atomic import output_folder, write_atomic
-with output_folder("--out", "res") as stage:
+from raycam._atomic import atomic_directory, write_atomic
+with atomic_directory("res", keep_previous=True) as stage:
     pass
 """, tmp_path)
     assert p.returncode == 0

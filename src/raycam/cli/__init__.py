@@ -7,7 +7,8 @@ so adding a command is adding a file.
 Status: 0 success, 1 the work ran but produced no usable result (e.g. every calibration
 failed), 2 a user error (bad option, unreadable input, unusable --out), printed as one line
 ``raycam <command>: error: <problem>``. Output folders are written whole or not at all
-(:func:`raycam._atomic.output_folder`).
+(:func:`raycam._atomic.atomic_directory`), checked before any work
+(:func:`raycam._atomic.check_output_folder`).
 """
 
 from __future__ import annotations

@@ -161,7 +161,7 @@ def _model_selection(cals: dict, corr, *, quiet: bool) -> tuple[str, dict] | Non
 def run(args: argparse.Namespace) -> int:
     from .._atomic import atomic_directory
     from ..capture import load_correspondences
-    from .output import check_output_folder
+    from .._atomic import check_output_folder
 
     t0 = time.perf_counter()
     if args.board or args.corners:
@@ -183,7 +183,7 @@ def run(args: argparse.Namespace) -> int:
     if args.input and args.device is not None:
         raise ValueError("--input conflicts with --device: give either a correspondence file or a simulated device")
     args.device = args.device or "fisheye"
-    dest = check_output_folder("calibrate", args.out, OUTPUT_FILES)  # before any work
+    dest = check_output_folder(args.out, OUTPUT_FILES)  # before any work
     if args.input:
         corr = load_correspondences(args.input)
         dev = poses = None
@@ -304,7 +304,7 @@ def _run_corners(args: argparse.Namespace, t0: float) -> int:
     from ..calib.corners import calibrate_corners
     from ..geometry import so3_log
     from ..io.corners import load_corners, save_corners
-    from .output import check_output_folder
+    from .._atomic import check_output_folder
 
     if args.input or (args.board and args.corners):
         raise ValueError("give one input: --corners FILE, --images ... --board SPEC, or --input FILE")
@@ -315,7 +315,7 @@ def _run_corners(args: argparse.Namespace, t0: float) -> int:
     model = args.model or "auto"
     if model not in CORNER_CHOICES:
         raise ValueError(f"--model with --corners or --board must be one of {', '.join(CORNER_CHOICES)}, got {model}")
-    dest = check_output_folder("calibrate", args.out, CORNER_OUTPUT_FILES)  # before any work
+    dest = check_output_folder(args.out, CORNER_OUTPUT_FILES)  # before any work
     corners = _detect(args) if args.board else load_corners(args.corners)
     cal = calibrate_corners(corners, model=model)
     generated = f"raycam {__version__} on {time.strftime('%Y-%m-%d %H:%M:%S')}: {' '.join(sys.argv)}"

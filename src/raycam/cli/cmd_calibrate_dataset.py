@@ -81,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
     if args.step < 1:
         raise ValueError(f"--step must be >= 1, got {args.step}")
     t0 = time.perf_counter()
-    out = check_output_folder("--out", Path(args.out or f"raycam-{args.name}"))  # before any work
+    out = check_output_folder(args.out or f"raycam-{args.name}")  # before any work
     data, train, held_out = _load(args.name, args.root)
     corr = dataset_correspondences(data, step=args.step, views=train, method=args.method, side=args.side)
     report = {"generated_by": f"raycam {__version__}: {' '.join(sys.argv)}", "input": dict(corr.metadata), "models": {}}
@@ -142,9 +142,9 @@ def run(args: argparse.Namespace) -> int:
 def _write_outputs(out: Path, cameras: dict, report: dict) -> None:
     """The cameras and report.json, as one folder written whole (a camera that cannot be saved
     turns its model's entry into a failure)."""
-    from .._atomic import output_folder
+    from .._atomic import atomic_directory
     from ._output import save_cameras, write_json
 
-    with output_folder("--out", out) as stage:
+    with atomic_directory(out, keep_previous=True) as stage:  # other files in the folder are kept
         save_cameras(stage, cameras, report)
         write_json(stage / "report.json", report)

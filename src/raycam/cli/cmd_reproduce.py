@@ -84,20 +84,21 @@ def run_experiment(name: str, out: Path, *, quick: bool, seed: int, plot: bool =
 
 
 def run(args: argparse.Namespace) -> int:
+    from .._atomic import atomic_directory, check_output_folder
+
     if args.report is not None:
         if args.name != "all":
             raise ValueError(f"reproduce: --report needs the experiment 'all', got {args.name!r}")
+        check_output_folder(args.report, ("*.md", "*.json", "*.png"), option="--report")  # replaced whole
         from ..experiments.report import build_report
 
         out = build_report(args.report, quick=args.quick, seed=args.seed, plot=not args.no_plot,
                            argv=["raycam"] + sys.argv[1:] if sys.argv[0].endswith("raycam") else None)
         print(f"wrote {out}/report.md")
         return 0
-    from .._atomic import output_folder
-
     names = EXPERIMENTS if args.name == "all" else (args.name,)
-    out = Path(args.out)
-    with output_folder("--out", out) as stage:  # the folder is replaced whole at the end, or not at all
+    out = check_output_folder(args.out)  # before any work; other files are kept
+    with atomic_directory(out, keep_previous=True) as stage:  # the new files appear all at once, or none
         for name in names:
             run_experiment(name, stage, quick=args.quick, seed=args.seed, plot=not args.no_plot)
     print(f"\nwrote {out}/ ({', '.join(n + '.md/.json' + ('' if args.no_plot else '/.png') for n in names)})")

@@ -56,15 +56,15 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
     from tqdm import tqdm
 
-    from .._atomic import atomic_directory, write_atomic
+    from .._atomic import atomic_directory, check_output_folder, write_atomic
     from ..maps import remap
     from .cmd_detect import expand_images
 
     camera = _load(args.camera)
     images = expand_images(args.images)
+    out = check_output_folder(args.out, [p.name for p in images])  # before any work
     fov = None if args.fov is None else (args.fov[0] if len(args.fov) == 1 else tuple(args.fov))
     map_x, map_y = remap(camera, args.to, _parse_size(args.size), fov)
-    out = Path(args.out)
     with atomic_directory(out) as target:
         for path in tqdm(images, desc="undistort", unit="image"):
             img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
