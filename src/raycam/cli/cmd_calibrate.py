@@ -44,7 +44,7 @@ import numpy as np
 
 NAME = "calibrate"
 CORNER_CHOICES = ("auto", "opencv8", "kannala-brandt", "unified", "spline")
-HELP = "calibrate a camera generically (simulated device by default, or a correspondence file)"
+HELP = "calibrate a camera: from board corners (--corners), images (--images --board), a correspondence file, or a simulated device (the default)"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
