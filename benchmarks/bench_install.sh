@@ -22,12 +22,12 @@ timed() {  # label, command...: wall and CPU (user + sys of the children) second
     { tail -40 "$work/$label.log"; exit 1; }
   tail -1 "$work/$label.log"
 }
-timed command1 bash -c 'pip install -q ".[plot]" && raycam calibrate'
+timed command1 bash -c 'pip install -q -r requirements-build.txt && pip install -q --no-build-isolation ".[plot]" && raycam calibrate'
 log=$(ls build/*/.ninja_log)
 steps1=$(grep -vc '^#' "$log")
 echo "first build: $steps1 ninja steps; slowest (s):"
 grep -v '^#' "$log" | awk '{printf "  %7.1f %s\n", ($2 - $1) / 1000, $4}' | sort -rn | head -5
-timed command2-install pip install -q ".[test,bench,vision,plot]"
+timed command2-install bash -c 'pip install -q -r requirements-build.txt && pip install -q --no-build-isolation ".[test,bench,vision,plot]"'
 steps2=$(( $(grep -vc '^#' "$log") - steps1 ))
 echo "second install: $steps2 ninja steps rerun:"
 grep -v '^#' "$log" | tail -n "$steps2" | awk '{printf "  %7.1f %s\n", ($2 - $1) / 1000, $4}' | head -5

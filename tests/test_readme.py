@@ -18,6 +18,17 @@ def test_readme_tour_runs(capsys):
 def test_readme_set_up_commands_are_what_ci_runs():
     text = README.read_text()
     ci = (README.parent / ".ci" / "run").read_text()
-    assert 'pip install ".[test,bench,vision,plot]" && python -m pytest -q' in text
-    assert 'pip install -q ".[test,bench,vision,plot]"' in ci and "python -m pytest -q" in ci
-    assert 'pip install ".[plot]" && raycam calibrate' in text
+    build = "pip install -r requirements-build.txt && pip install --no-build-isolation"
+    assert f'{build} ".[test,bench,vision,plot]" && python -m pytest -q' in text
+    assert 'pip install -q -r requirements-build.txt && pip install -q --no-build-isolation ".[test,bench,vision,plot]"' in ci
+    assert "python -m pytest -q" in ci
+    assert f'{build} ".[plot]" && raycam calibrate' in text
+
+
+def test_the_build_requirements_cover_pyproject_build_system():
+    import tomllib
+
+    requires = tomllib.loads((README.parent / "pyproject.toml").read_text())["build-system"]["requires"]
+    listed = [ln.strip() for ln in (README.parent / "requirements-build.txt").read_text().splitlines()
+              if ln.strip() and not ln.startswith("#")]
+    assert set(requires) <= set(listed)

@@ -23,7 +23,7 @@ list(APPEND check_sources "${all_src}")
 
 add_library(raycam_header_check OBJECT EXCLUDE_FROM_ALL ${check_sources})
 target_include_directories(raycam_header_check PRIVATE "${PROJECT_SOURCE_DIR}/cpp/include")
-target_link_libraries(raycam_header_check PRIVATE ${RAYCAM_EIGEN})
+target_link_libraries(raycam_header_check PRIVATE Eigen3::Eigen)
 target_compile_definitions(raycam_header_check PRIVATE EIGEN_MPL2_ONLY)
 if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   # unoptimised: the check is about what compiles, not the code
