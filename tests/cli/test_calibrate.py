@@ -1,8 +1,10 @@
 import importlib.util
 import json
 
+import numpy as np
 import pytest
 
+import raycam
 from raycam.cli import main
 from raycam.models import GenericCamera
 
@@ -25,6 +27,13 @@ def test_calibrate_default_device_writes_everything(tmp_path, capsys):
     cam = GenericCamera.load(str(out / "camera_central.json"))
     assert cam.kind == "central"
     assert not list(out.glob("*.tmp*"))
+    # the calibration block: the gauge frame and every image's pose, the reference image's the identity
+    cal = raycam.load_calibration(out / "camera_central.json")
+    ref = entry["reference_image"]
+    assert f"object frame of calibration image {ref}" in cal.frame and cal.image_names == tuple(f"image{j}" for j in range(8))
+    assert cal.posed.sum() == entry["images"]
+    np.testing.assert_allclose(cal.cam_from_target.R[ref], np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(cal.cam_from_target.t[ref], 0.0, atol=1e-12)
 
 
 def test_calibrate_bad_arguments(tmp_path, capsys):
@@ -67,6 +76,11 @@ def test_calibrate_simulated_rig_uses_the_per_camera_start(tmp_path):
     nc = rep["models"]["noncentral"]
     assert nc["success"] and "rig of 2 cameras" in nc["diagnosis"]
     assert len(nc["pose_sigma_deg"]) == 6 and max(nc["pose_sigma_deg"]) < 1.0
+    cal = raycam.load_calibration(out / "camera_noncentral.json")
+    assert cal.rig_cameras == (0, 1) and "rig frame" in cal.frame
+    np.testing.assert_allclose(cal.cam_from_rig.R[0], np.eye(3), atol=1e-12)  # camera 0 defines the rig frame
+    np.testing.assert_allclose(cal.cam_from_rig.t[0], 0.0, atol=1e-12)
+    assert np.isfinite(cal.cam_from_rig.t[1]).all() and np.linalg.norm(cal.cam_from_rig.t[1]) > 1e-3
 
 
 def test_calibrate_unsavable_session_fails_cleanly_and_atomically(tmp_path, capsys):

@@ -26,8 +26,11 @@ def test_calibrate_corners_file(tmp_path, rng, capsys):
     assert isinstance(cam, PinholeBrown) and (cam.width, cam.height) == (640, 480)
     assert abs(cam.fx - 500.0) < 1e-2
     meta = read_camera_file(out / "camera.json")[0]["metadata"]
-    assert meta["image_size"] == [640, 480] and len(meta["cam_from_target"]) == 5
-    assert np.allclose(meta["cam_from_target"][2]["t"], poses.t[2], atol=1e-2)
+    assert meta["image_size"] == [640, 480] and meta["chosen_model"] == "opencv8"
+    cal = raycam.load_calibration(out / "camera.json")
+    assert cal.units == "mm" and "opencv8" in cal.frame and len(cal.image_names) == 5 and cal.posed.all()
+    assert np.allclose(cal.cam_from_target.t[2], poses.t[2], atol=1e-2)
+    assert np.allclose(cal.pose(cal.image_names[2]).R, poses.R[2], atol=1e-4)
     report = json.loads((out / "report.json").read_text())
     assert report["success"] and report["model"] == "opencv8" and report["status"] == "OK"
     assert len(report["views"]) == 5 and report["views"][0]["camera_side"] == "-z"

@@ -44,6 +44,12 @@ def _setup(tmp_path, name):
                width=5, height=1)
     _corr_file(tmp_path / "nopixels.npz", width=5, height=1, no_pixels=True)
     np.savez(tmp_path / "foreign.npz", a=np.zeros(3))
+    from raycam.models import PinholeBrown
+
+    PinholeBrown(64, 48, 50.0, 50.0, 31.5, 23.5).save(tmp_path / "badcal.json")  # a corrupt calibration block
+    h = json.loads((tmp_path / "badcal.json").read_text())
+    h["calibration"] = {"frame": "f", "cam_from_target": [{"image": "a", "rotvec": [0, 0, "x"], "t": [0, 0, 1]}]}
+    (tmp_path / "badcal.json").write_text(json.dumps(h))
     return {"@": str(tmp_path)}
 
 
@@ -90,6 +96,8 @@ CASES = [
     ("reproduce-out-file", ["reproduce", "table4", "--quick", "--out", "@/afile"], ["is an existing file"]),
     ("reproduce-out-under-file", ["reproduce", "table4", "--quick", "--out", "@/afile/x"], ["which is a file"]),
     ("reproduce-unknown", ["reproduce", "table9"], ["invalid choice"]),
+    ("export-corrupt-calibration-block", ["export", "@/badcal.json", "--format", "opencv", "--out", "@/x.yaml"],
+     ["calibration.cam_from_target[0].rotvec must be a list of 3 finite numbers"]),
 ]
 
 

@@ -69,6 +69,16 @@ MUTATIONS = dict(
 )
 
 
+def _set_at(doc, where, value):
+    """A deep copy of the JSON ``doc`` with ``value`` at the key path ``where``."""
+    out = json.loads(json.dumps(doc))
+    target = out
+    for k in where[:-1]:
+        target = target[k]
+    target[where[-1]] = value
+    return out
+
+
 def _expect_clean(load, path):
     try:
         load(path)
@@ -187,12 +197,36 @@ def test_fuzz_parametric_camera_values(tmp_path):
     @FUZZ
     @given(where=st.sampled_from(paths), value=JSON)
     def run(where, value):
-        h = json.loads(json.dumps(h0))
-        target = h
-        for k in where[:-1]:
-            target = target[k]
-        target[where[-1]] = value
-        (tmp_path / "p.json").write_text(json.dumps(h))
+        (tmp_path / "p.json").write_text(json.dumps(_set_at(h0, where, value)))
         _expect_clean(load_camera, tmp_path / "p.json")
+
+    run()
+
+
+def test_fuzz_camera_calibration_block(tmp_path):
+    """A hostile calibration block (frame, cam_from_target, cam_from_rig) is a ValueError naming
+    the calibration field, or a file that loads; never another exception."""
+    from raycam.io import load_calibration, save_calibration
+
+    rng = np.random.default_rng(0)
+    cam = PinholeBrown(24, 16, 20.0, 20.0, 11.5, 7.5)
+    R = np.stack([np.eye(3)] * 3)
+    t = rng.normal(size=(3, 3))
+    save_calibration(tmp_path / "cam.json", cam, frame="f", image_names=["a", "b", "c"], cam_from_target=(R, t),
+                     units="mm", rig_cameras=[0, 1], cam_from_rig=(R[:2], t[:2]))
+    h0 = json.loads((tmp_path / "cam.json").read_text())
+    b0 = h0["calibration"]
+    paths = [("calibration",)] + [("calibration", k) for k in b0] + [
+        ("calibration", k, i, f) for k in ("cam_from_target", "cam_from_rig") for i in range(2) for f in b0[k][i]] + [
+        ("calibration", "cam_from_target", 0, "t", 1)]
+
+    @FUZZ
+    @given(where=st.sampled_from(paths), value=JSON)
+    def run(where, value):
+        (tmp_path / "cam.json").write_text(json.dumps(_set_at(h0, where, value)))
+        try:
+            load_calibration(tmp_path / "cam.json")
+        except ValueError as exc:
+            assert "calibration" in str(exc), exc
 
     run()

@@ -17,14 +17,18 @@ SYNOPSIS
     $ raycam calibrate --images 'shots/*.png' --board chessboard:9x6:25mm --out results/
 
 OUTPUT of --corners (in --out, written atomically)
-    camera.json                  the camera (raycam.load_camera); its metadata holds the image
-                                 size and cam_from_target (rotation vector, t) of every view
+    camera.json                  the camera (raycam.load_camera) with its calibration block: the
+                                 camera frame and every view's cam_from_target (rotation vector,
+                                 t; raycam.load_calibration); its metadata holds the image size,
+                                 units, chosen model and status
     report.json                  status, warnings, per-view poses and residuals, every
                                  candidate's held-out error and the chosen model
     corners.json                 the corners calibrated from (detected with --images/--board)
 
 OUTPUT (in --out, default ./raycam-calibration)
     camera_<model>.json + .npz   the calibrated GenericCamera (rays in the reference object frame)
+                                 with its calibration block: that frame, every image's
+                                 cam_from_target and, for a rig, cam_from_rig per camera
     report.json                  Table 3 statistics, per-image RMS, history, ground-truth errors,
                                  and (--model both) the central/non-central model selection
     coverage.png                 the regions covered by the object in each image (seed Fig. 2)
@@ -238,7 +242,7 @@ def _calibrate_into(args, corr, dev, poses, width: int, height: int, label: str,
                          reference_image=cal.reference_image, pose_sigma_deg=cal.pose_sigma_deg,
                          translation_sigma=cal.translation_sigma)
             try:  # success means usable and saved (issue 12)
-                cal.to_camera(corr, width, height).save(str(out / f"camera_{model}.json"))
+                _save_per_pixel(out / f"camera_{model}.json", cal, corr, width, height)
                 last = cal
             except ValueError as exc:
                 entry.update(success=False, status="NOT_SAVABLE",
@@ -295,14 +299,36 @@ def _calibrate_into(args, corr, dev, poses, width: int, height: int, label: str,
     return 0 if any(report["models"][m]["success"] for m in models) else 1
 
 
+def _image_names(corr) -> list[str]:
+    """The correspondence file's image names (metadata ``image_names``), else image0, image1, ..."""
+    names = corr.metadata.get("image_names")
+    if isinstance(names, list) and len(names) == corr.n_images and len(set(map(str, names))) == len(names):
+        return [str(n) for n in names]
+    return [f"image{j}" for j in range(corr.n_images)]
+
+
+def _save_per_pixel(path: Path, cal, corr, width: int, height: int) -> None:
+    """The per-pixel calibration's GenericCamera with its calibration block: the frame (the
+    reference image's object frame), every image's cam_from_target (= ref_from_object: the
+    camera's rays are in the reference frame) and, for a rig, each camera's cam_from_rig (the
+    rig frame is the reference frame; camera k's frame is its own central calibration's)."""
+    from ..io.calibration_file import save_calibration
+
+    camera = cal.to_camera(corr, width, height)
+    rig = {}
+    if cal.rig is not None:
+        rig = {"rig_cameras": list(range(len(cal.rig.cameras))), "cam_from_rig": cal.rig.ref_from_camera.inverse()}
+    frame = (f"the object frame of calibration image {cal.reference_image} (the {cal.model} calibration's gauge); "
+             "rays, centre and poses are expressed in it" + ("; the rig frame is this frame too" if rig else ""))
+    save_calibration(path, camera, frame=frame, image_names=_image_names(corr), cam_from_target=cal.ref_from_object,
+                     posed=cal.posed, **rig)
+
+
 def _run_corners(args: argparse.Namespace, t0: float) -> int:
     """The corner route: calibrate_corners, then camera.json + report.json + corners.json in --out."""
-    import inspect
-
     from .. import __version__
     from .._atomic import atomic_directory
     from ..calib.corners import calibrate_corners
-    from ..geometry import so3_log
     from ..io.corners import load_corners, save_corners
     from .output import check_output_folder
 
@@ -323,15 +349,7 @@ def _run_corners(args: argparse.Namespace, t0: float) -> int:
     out = Path(args.out)
     with atomic_directory(dest) as target:  # the folder appears complete or not at all
         if cal.camera is not None:
-            poses = [{"name": n, "rotvec": so3_log(cal.cam_from_target.R[j]).tolist(),
-                      "t": cal.cam_from_target.t[j].tolist()} if cal.posed[j] else {"name": n, "rotvec": None, "t": None}
-                     for j, n in enumerate(cal.view_names)]
-            meta = {"image_size": list(cal.image_size), "units": cal.units, "chosen_model": cal.model,
-                    "status": cal.status, "cam_from_target": poses, "generated_by": generated}
-            if "metadata" in inspect.signature(cal.camera.save).parameters:
-                cal.camera.save(target / "camera.json", metadata=meta)
-            else:  # a model whose file has no free metadata (the spline): poses in report.json only
-                cal.camera.save(target / "camera.json")
+            _save_corner_camera(target / "camera.json", cal, generated)
         _write_json(target / "report.json", report)
         save_corners(target / "corners.json", corners)  # the input, so the folder is self-contained
     print(cal.summary())
@@ -341,6 +359,20 @@ def _run_corners(args: argparse.Namespace, t0: float) -> int:
     print(f"wrote {out}/ ({'camera.json, ' if cal.camera is not None else ''}report.json, corners.json) in "
           f"{time.perf_counter() - t0:.1f} s")
     return 0 if cal.success else 1
+
+
+def _save_corner_camera(path: Path, cal, generated: str) -> None:
+    """camera.json of the corner route: the camera with its calibration block (frame and every
+    view's cam_from_target, raycam.load_calibration) and metadata: the image size, units, chosen
+    model and status."""
+    from ..io.calibration_file import save_calibration
+
+    frame = (f"the camera frame of the calibrated {cal.model} model: its centre at the origin, axes as the "
+             "model's project() takes them (z its optical axis); poses map the target's frame into it")
+    meta = {"image_size": list(cal.image_size), "units": cal.units, "chosen_model": cal.model,
+            "status": cal.status, "generated_by": generated}
+    save_calibration(path, cal.camera, frame=frame, image_names=list(cal.view_names),
+                     cam_from_target=cal.cam_from_target, posed=cal.posed, units=cal.units, metadata=meta)
 
 
 def _detect(args: argparse.Namespace):

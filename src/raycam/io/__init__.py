@@ -1,9 +1,12 @@
 """File formats: camera files (JSON header + NPZ sidecar), corners files, other tools' corner
-files (:mod:`.corner_formats`) and camera exports to OpenCV / COLMAP / mrcal (:mod:`.export`)."""
+files (:mod:`.corner_formats`), the calibration block of a camera file (frame, per-image
+poses, rig frames: :mod:`.calibration_file`) and camera exports to OpenCV / COLMAP / mrcal
+(:mod:`.export`)."""
 
+from .calibration_file import CameraCalibration, load_calibration, save_calibration
 from .camera_file import FORMAT_VERSION, read_camera_file, write_camera_file
 from .corners import load_corners, save_corners
 from .export import export_camera, import_camera
 
-__all__ = ["FORMAT_VERSION", "export_camera", "import_camera", "load_corners", "read_camera_file", "save_corners",
-           "write_camera_file"]
+__all__ = ["CameraCalibration", "FORMAT_VERSION", "export_camera", "import_camera", "load_calibration",
+           "load_corners", "read_camera_file", "save_calibration", "save_corners", "write_camera_file"]

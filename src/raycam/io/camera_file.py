@@ -9,6 +9,8 @@ Layout of ``cam.json`` (``format_version`` 1)::
       "grid": {...},                       # optional: sample layout of generic cameras
       "params": {...},                     # small model parameters, exact through JSON
       "metadata": {...},                   # optional, free user content
+      "calibration": {...},                # optional: frame, cam_from_target, cam_from_rig
+                                           # (raycam.io.calibration_file, checked on read)
       "arrays": {"file": "cam.3fa9c2d1e0b4.npz", "sha256": "...", "names": [...]},  # optional
       "provenance": {"raycam_version": "0.1.0", "date": "2026-...Z", "argv": [...]}
     }
@@ -47,9 +49,10 @@ __all__ = ["FORMAT_VERSION", "write_camera_file", "read_camera_file"]
 
 FORMAT_VERSION = 1
 _REQUIRED = {"format_version", "model", "width", "height", "params", "provenance"}
-_OPTIONAL = {"grid", "metadata", "arrays"}
+_OPTIONAL = {"grid", "metadata", "calibration", "arrays"}
 _ARRAYS_KEYS = {"file", "sha256", "names"}
 _PROVENANCE_KEYS = {"raycam_version", "date", "argv"}
+_ORDER = ("model", "width", "height", "grid", "params", "metadata", "calibration")
 
 
 def _stem(path: Path) -> str:
@@ -70,8 +73,10 @@ def write_camera_file(path: str | os.PathLike, header: Mapping[str, Any],
 
     Args:
         path: the JSON header's path (conventionally ``*.json``); the sidecar goes beside it.
-        header: ``model``, ``width``, ``height``, ``params`` and optionally ``grid`` and
-            ``metadata``; ``format_version``, ``arrays`` and ``provenance`` are filled in.
+        header: ``model``, ``width``, ``height``, ``params`` and optionally ``grid``,
+            ``metadata`` and ``calibration`` (checked by
+            :func:`raycam.io.calibration_file.check_calibration_block`); ``format_version``,
+            ``arrays`` and ``provenance`` are filled in.
         arrays: name -> array, stored in the NPZ sidecar (no sidecar when None or empty).
         argv: command line recorded in the provenance; default ``sys.argv``.
 
@@ -89,7 +94,11 @@ def write_camera_file(path: str | os.PathLike, header: Mapping[str, Any],
     if missing:
         raise ValueError(f"{func}: missing header key(s) {sorted(missing)}")
     out: dict[str, Any] = {"format_version": FORMAT_VERSION}
-    out.update({k: header[k] for k in sorted(user, key=lambda k: ("model", "width", "height", "grid", "params", "metadata").index(k))})
+    out.update({k: header[k] for k in sorted(user, key=lambda k: _ORDER.index(k))})
+    if "calibration" in out:
+        from .calibration_file import check_calibration_block
+
+        check_calibration_block(func, out["calibration"])
     sidecar = None
     if arrays:
         buf = io.BytesIO()
@@ -140,7 +149,8 @@ def read_camera_file(path: str | os.PathLike) -> tuple[dict[str, Any], dict[str,
     Raises:
         FileNotFoundError: the header or its sidecar does not exist.
         ValueError: not a camera file, unknown or missing keys, a newer ``format_version``,
-            or a sidecar whose digest or members do not match the header.
+            a damaged ``calibration`` block (the message names the field), or a sidecar
+            whose digest or members do not match the header.
     """
     func = "read_camera_file"
     path = Path(path)
@@ -169,6 +179,10 @@ def read_camera_file(path: str | os.PathLike) -> tuple[dict[str, Any], dict[str,
         if not isinstance(sub, dict) or set(sub) != want:
             raise ValueError(f"{func}: {path}: {key} must have exactly the keys {sorted(want)}, "
                              f"got {sorted(sub) if isinstance(sub, dict) else type(sub).__name__}")
+    if "calibration" in header:
+        from .calibration_file import check_calibration_block
+
+        check_calibration_block(f"{func}: {path}", header["calibration"])
     arrays: dict[str, NDArray] = {}
     if "arrays" in header:
         spec = header["arrays"]
