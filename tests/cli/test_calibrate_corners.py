@@ -68,5 +68,6 @@ def test_the_output_folder_is_self_contained_for_show(tmp_path, rng):
         assert v.pose is not None
         np.testing.assert_allclose(np.linalg.norm(v.residuals, axis=1), rv["errors_px"], rtol=1e-6, atol=1e-9)
     assert main(["show", "all", str(out)]) == 0
-    for name in ("coverage", "residuals", "residuals-per-image", "poses"):
+    assert report["ray_uncertainty"]["available"] and report["ray_uncertainty"]["sigma_px"] > 0.1
+    for name in ("coverage", "residuals", "residuals-per-image", "poses", "uncertainty"):
         assert (out / f"{name}.png").stat().st_size > 10_000

@@ -102,6 +102,8 @@ def test_save_errors(rng, tmp_path):
         save_calibration(tmp_path / "c.json", PIN, **{**args, "image_names": ["a", "b", "c"]})
     with pytest.raises(ValueError, match="marked posed but is not finite"):
         save_calibration(tmp_path / "c.json", PIN, **args, posed=[True, True])
+    with pytest.raises(ValueError, match=r"cam_from_target row 0 \('a'\) is not a rotation .*det -1"):
+        save_calibration(tmp_path / "c.json", PIN, **{**args, "cam_from_target": (R * [1, -1, 1], t)})
     with pytest.raises(ValueError, match="rig_cameras and cam_from_rig go together"):
         save_calibration(tmp_path / "c.json", PIN, **args, rig_cameras=[0])
     assert not list(tmp_path.iterdir())  # nothing written on an error

@@ -9,6 +9,7 @@ import pytest
 
 pytest.importorskip("matplotlib")
 
+from raycam.calib.ray_uncertainty import intrinsics_covariance, ray_uncertainty_grid  # noqa: E402
 from raycam.capture.boards import parse_board  # noqa: E402
 from raycam.cli import main  # noqa: E402
 from raycam.geometry.poses import so3_exp  # noqa: E402
@@ -22,7 +23,7 @@ CAM = PinholeBrown(640, 480, 500.0, 500.0, 319.5, 239.5, dist=(-0.2, 0.05, 0.0, 
 def _calibration_dir(tmp_path, rng, *, with_residuals: bool):
     """camera.json + report.json as a calibration might write them (poses in three layouts)."""
     P = parse_board("chessboard:9x6:25mm").points() - np.array([100.0, 62.5, 0.0])
-    views = []
+    views, seen = [], []
     for i in range(6):
         rv = rng.normal(0, 0.3, 3)
         t = np.array([rng.uniform(-60, 60), rng.uniform(-40, 40), rng.uniform(400, 700)])
@@ -35,8 +36,13 @@ def _calibration_dir(tmp_path, rng, *, with_residuals: bool):
         if with_residuals:
             v["residuals"] = (q - obs).tolist()
         views.append(v)
+        seen.append((obs, P, so3_exp(rv), t))
     CAM.save(str(tmp_path / "camera.json"))
-    (tmp_path / "report.json").write_text(json.dumps({"image_size": [640, 480], "views": views, "extra": 1}))
+    cov = intrinsics_covariance(CAM, *[[s[k] for s in seen] for k in range(4)])
+    ru = {"available": True, "sigma_px": cov.sigma_px,
+          **ray_uncertainty_grid(CAM, cov.covariance, observed=np.concatenate([s[0] for s in seen]))}
+    (tmp_path / "report.json").write_text(json.dumps({"image_size": [640, 480], "views": views, "extra": 1,
+                                                      "ray_uncertainty": ru}))
     return tmp_path
 
 
@@ -77,6 +83,31 @@ def test_python_data_and_missing_parts(tmp_path):
         draw("poses", data, tmp_path / "p.png")
     with pytest.raises(ValueError, match="what must be one of"):
         draw("histogram", data, tmp_path / "h.png")
+    with pytest.raises(ValueError, match="the ray uncertainty is not available: the report has no ray_uncertainty"):
+        draw("uncertainty", data, tmp_path / "u.png")
+    data.ray_uncertainty = {"available": False, "reason": "too few corners"}
+    with pytest.raises(ValueError, match="the ray uncertainty is not available: too few corners"):
+        draw("uncertainty", data, tmp_path / "u.png")
+    data.ray_uncertainty = {"u": [0, 1], "v": [0, 1], "sigma_deg": [[1.0, 2.0]]}
+    with pytest.raises(ValueError, match=r"ray_uncertainty is malformed: sigma_deg \(1, 2\) on a 2 x 2 grid"):
+        draw("uncertainty", data, tmp_path / "u.png")
+    assert not list(tmp_path.glob("u.png*"))
+
+
+def test_uncertainty_figure_without_report_entry_is_one_line(tmp_path, rng, capsys):
+    d = _calibration_dir(tmp_path, rng, with_residuals=True)
+    report = json.loads((d / "report.json").read_text())
+    sig = np.array(report["ray_uncertainty"]["sigma_deg"], float)
+    # smallest where the boards were seen (the middle), largest in an image corner
+    assert sig[len(sig) // 2, sig.shape[1] // 2] < np.median(sig) < max(sig[0, 0], sig[-1, -1], sig[0, -1], sig[-1, 0])
+    del report["ray_uncertainty"]
+    (d / "report.json").write_text(json.dumps(report))
+    assert main(["show", "uncertainty", str(d)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "the ray uncertainty is not available" in err[0]
+    assert main(["show", "all", str(d), "--out-dir", str(tmp_path / "f")]) == 0  # the others are drawn
+    assert "uncertainty: skipped (show: the ray uncertainty is not available" in capsys.readouterr().out
+    assert not (tmp_path / "f" / "uncertainty.png").exists() and (tmp_path / "f" / "poses.png").exists()
 
 
 def test_pose_layouts():
@@ -86,3 +117,41 @@ def test_pose_layouts():
         R2, t2 = pose_from_json(p)
         assert np.allclose(R2, R) and np.allclose(t2, t)
     assert pose_from_json("nonsense") is None and pose_from_json(None) is None
+
+
+def test_display_in_a_headless_session_is_one_line(tmp_path, rng, capsys, monkeypatch):
+    d = _calibration_dir(tmp_path, rng, with_residuals=True)
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setattr("sys.platform", "linux")
+    assert main(["show", "residuals", str(d), "--display"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--display needs a screen, and this is a headless session" in err[0]
+    assert "Traceback" not in err[0] and not (d / "residuals.png").exists()
+    # a display variable that points nowhere: no backend starts, one line again, back on Agg
+    monkeypatch.setenv("DISPLAY", ":987")
+    assert main(["show", "residuals", str(d), "--display"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--display found no interactive matplotlib backend that starts" in err[0]
+    import matplotlib
+
+    assert matplotlib.get_backend().lower() == "agg"
+
+
+def test_display_draws_shows_and_writes_only_when_asked(tmp_path, rng, monkeypatch):
+    """The display path with a stand-in backend (Agg, whose show is counted)."""
+    import matplotlib.pyplot as plt
+
+    d = _calibration_dir(tmp_path, rng, with_residuals=True)
+    monkeypatch.setenv("DISPLAY", ":0")
+    monkeypatch.setattr("raycam.viz.display.BACKENDS", ("Agg",))
+    shown = []
+    monkeypatch.setattr(plt, "show", lambda: shown.append(len(plt.get_fignums())))
+    plt.close("all")
+    assert main(["show", "uncertainty", str(d), "--display"]) == 0
+    assert shown == [1] and not (d / "uncertainty.png").exists()  # on screen only
+    plt.close("all")
+    assert main(["show", "all", str(d), "--display", "--out-dir", str(tmp_path / "both")]) == 0
+    assert shown[-1] == len(FIGURES)
+    assert all((tmp_path / "both" / f"{n}.png").stat().st_size > 10_000 for n in FIGURES)
+    plt.close("all")

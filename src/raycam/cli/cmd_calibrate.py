@@ -22,7 +22,9 @@ OUTPUT of --corners (in --out, written atomically)
                                  t; raycam.load_calibration); its metadata holds the image size,
                                  units, chosen model and status
     report.json                  status, warnings, per-view poses and residuals, every
-                                 candidate's held-out error and the chosen model
+                                 candidate's held-out error and the chosen model, and the
+                                 ray uncertainty over the image (ray_uncertainty: 1 sigma in
+                                 degrees on a grid; raycam show uncertainty)
     corners.json                 the corners calibrated from (detected with --images/--board)
 
 OUTPUT (in --out, default ./raycam-calibration)
@@ -346,6 +348,8 @@ def _run_corners(args: argparse.Namespace, t0: float) -> int:
     cal = calibrate_corners(corners, model=model)
     generated = f"raycam {__version__} on {time.strftime('%Y-%m-%d %H:%M:%S')}: {' '.join(sys.argv)}"
     report = {"generated_by": generated, "input": str(args.corners), **cal.report()}
+    if cal.camera is not None:
+        report["ray_uncertainty"] = _ray_uncertainty(cal, corners)
     out = Path(args.out)
     with atomic_directory(dest) as target:  # the folder appears complete or not at all
         if cal.camera is not None:
@@ -361,6 +365,28 @@ def _run_corners(args: argparse.Namespace, t0: float) -> int:
     return 0 if cal.success else 1
 
 
+def _ray_uncertainty(cal, corners) -> dict:
+    """report.json's ``ray_uncertainty``: the first-order angular standard deviation of the
+    rays on a grid over the image, from the final bundle adjustment's covariance
+    (raycam.calib.ray_uncertainty), or why it is not available."""
+    from ..calib.corners import corner_views
+    from ..calib.ray_uncertainty import intrinsics_covariance, ray_uncertainty_grid
+
+    _, pixels, points, *_ = corner_views(corners)
+    try:
+        cov = intrinsics_covariance(cal.camera, pixels, points, cal.cam_from_target.R, cal.cam_from_target.t)
+        seen = [q for q, ok in zip(pixels, cal.posed) if ok]
+        grid = ray_uncertainty_grid(cal.camera, cov.covariance, observed=np.concatenate(seen) if seen else None)
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        return {"available": False, "reason": str(exc)}
+    return {"available": True, "model": cal.model, "sigma_px": cov.sigma_px, "n_corners": cov.n_corners,
+            "n_views": cov.n_views, "dof": cov.dof,
+            "method": "first order: covariance of the intrinsics from the final bundle adjustment (Schur "
+                      "complement over the poses, corner noise estimated from the residuals), propagated to "
+                      "each ray's direction; 1 sigma in degrees; sigma_deg with the rotation common to the rays "
+                      "where corners were seen removed, sigma_camera_frame_deg without", **grid}
+
+
 def _save_corner_camera(path: Path, cal, generated: str) -> None:
     """camera.json of the corner route: the camera with its calibration block (frame and every
     view's cam_from_target, raycam.load_calibration) and metadata: the image size, units, chosen
@@ -371,8 +397,12 @@ def _save_corner_camera(path: Path, cal, generated: str) -> None:
              "model's project() takes them (z its optical axis); poses map the target's frame into it")
     meta = {"image_size": list(cal.image_size), "units": cal.units, "chosen_model": cal.model,
             "status": cal.status, "generated_by": generated}
+    # a mirrored target's pose is not a rotation (det -1): left out of the block, named here
+    proper = cal.posed & (np.linalg.det(np.where(cal.posed[:, None, None], cal.cam_from_target.R, np.eye(3))) > 0)
+    if (cal.posed & ~proper).any():
+        meta["mirrored_views"] = [n for n, m in zip(cal.view_names, cal.posed & ~proper) if m]
     save_calibration(path, cal.camera, frame=frame, image_names=list(cal.view_names),
-                     cam_from_target=cal.cam_from_target, posed=cal.posed, units=cal.units, metadata=meta)
+                     cam_from_target=cal.cam_from_target, posed=proper, units=cal.units, metadata=meta)
 
 
 def _detect(args: argparse.Namespace):

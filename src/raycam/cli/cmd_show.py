@@ -1,15 +1,21 @@
-"""Draw a figure of a calibration: corner coverage, residuals, board poses.
+"""Draw a figure of a calibration: corner coverage, residuals, board poses, ray uncertainty.
 
 DIR is a calibration output folder (camera.json, report.json; corners.json is also used
 when present). WHAT is one of: coverage (each view's corners and board outline over the
 image), residuals (residual vectors over the image), residuals-per-image (RMS and max per
 image; --view NAME for one image's), poses (the boards and a fan of rays in the camera
-frame, 3D), or all. PNG by default,
-written to DIR/<what>.png unless --out.
+frame, 3D), uncertainty (each pixel's ray-direction standard deviation over the image, from
+report.json's ray_uncertainty, which the corner route of raycam calibrate writes), or all.
+PNG by default, written to DIR/<what>.png unless --out.
+
+On screen only when asked: --display opens the figures in a window (matplotlib's interactive
+backend) and writes no file unless --out or --out-dir is also given. Without a display (a
+headless session) --display is a one-line error.
 
 SYNOPSIS
     $ raycam show residuals out/
     $ raycam show residuals out/ --view Image7.tif --out image7.png
+    $ raycam show uncertainty out/ --display
     $ raycam show all out/ --out-dir figures/
 """
 
@@ -19,7 +25,7 @@ import argparse
 from pathlib import Path
 
 NAME = "show"
-HELP = "figures of a calibration: coverage, residuals (over the image, per image), poses in 3D"
+HELP = "figures of a calibration: coverage, residuals (over the image, per image), poses in 3D, ray uncertainty"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -30,26 +36,47 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", metavar="FILE", help="the image file (one figure); the suffix sets the format")
     p.add_argument("--out-dir", metavar="DIR", help="where to write (default DIR)")
     p.add_argument("--view", metavar="NAME", help="residuals: only this image's corners")
+    p.add_argument("--display", action="store_true",
+                   help="show on screen (writes files only with --out / --out-dir); an error without a display")
 
 
 def run(args: argparse.Namespace) -> int:
+    from .._atomic import save_figure_atomic
     from ..viz.calib_data import load_calibration_dir
     from ..viz.calib_figures import FIGURES, draw
 
-    data = load_calibration_dir(args.dir)
-    for w in data.warnings:
-        print(f"warning: {w}")
     names = list(FIGURES) if args.what == "all" else [args.what]
     if args.out and len(names) > 1:
         raise ValueError("--out names one file; use --out-dir with 'all'")
+    plt = None
+    if args.display:  # before any work: a headless session is an error, not a traceback
+        from ..viz.display import interactive_pyplot
+
+        plt = interactive_pyplot()
+    data = load_calibration_dir(args.dir)
+    for w in data.warnings:
+        print(f"warning: {w}")
+    write = not args.display or args.out or args.out_dir
     folder = Path(args.out_dir or args.dir)
-    folder.mkdir(parents=True, exist_ok=True)
+    if write:
+        folder.mkdir(parents=True, exist_ok=True)
+    shown = 0
     for name in names:
-        path = Path(args.out) if args.out else folder / f"{name}.png"
+        path = (Path(args.out) if args.out else folder / f"{name}.png") if write else None
         try:
-            print(draw(name, data, path, view=args.view if name == "residuals" else None))
+            out = draw(name, data, None if args.display else path, view=args.view if name == "residuals" else None)
         except ValueError as exc:
             if args.what != "all":
                 raise
             print(f"{name}: skipped ({exc})")
+            continue
+        if args.display:
+            shown += 1
+            if path is not None:
+                save_figure_atomic(out, path, dpi=110)
+                print(path)
+        else:
+            print(out)
+    if plt is not None and shown:
+        plt.show()  # until the windows are closed
     return 0

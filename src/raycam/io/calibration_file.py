@@ -176,6 +176,10 @@ def _pose_entries(func: str, arg: str, label: str, keys: Sequence, R, t, posed) 
         if posed[j]:
             if not (np.isfinite(R[j]).all() and np.isfinite(t[j]).all()):
                 raise ValueError(f"{func}: {arg} row {j} ({k!r}) is marked posed but is not finite")
+            err = np.abs(R[j].T @ R[j] - np.eye(3)).max()
+            if err > 1e-6 or np.linalg.det(R[j]) < 0:
+                raise ValueError(f"{func}: {arg} row {j} ({k!r}) is not a rotation (|R^T R - I| = {err:.1e}, "
+                                 f"det {np.linalg.det(R[j]):+.3f})")
             out.append({label: k, "rotvec": so3_log(R[j]).tolist(), "t": t[j].tolist()})
         else:
             out.append({label: k, "rotvec": None, "t": None})

@@ -46,7 +46,8 @@ class ViewData:
 
 @dataclass
 class CalibrationData:
-    """What the figures draw: image size, views, and the camera (or None)."""
+    """What the figures draw: image size, views, the camera (or None) and the report's ray
+    uncertainty grid (or None)."""
 
     width: int
     height: int
@@ -54,6 +55,7 @@ class CalibrationData:
     camera: object | None = None
     title: str = ""
     warnings: list[str] = field(default_factory=list)
+    ray_uncertainty: dict | None = None  # report.json's ``ray_uncertainty`` entry
 
     def fill_residuals(self) -> None:
         """Residuals from the camera and the poses where the report has none."""
@@ -176,6 +178,8 @@ def load_calibration_dir(folder: str | Path) -> CalibrationData:
         w, h = corners.image_size
     else:
         raise ValueError(f"show: no image size in {folder} (report image_size, camera or corners)")
-    data = CalibrationData(w, h, views, camera, title=str(folder.name), warnings=warnings)
+    ru = report.get("ray_uncertainty")
+    data = CalibrationData(w, h, views, camera, title=str(folder.name), warnings=warnings,
+                           ray_uncertainty=ru if isinstance(ru, dict) else None)
     data.fill_residuals()
     return data

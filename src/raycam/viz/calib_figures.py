@@ -2,7 +2,8 @@
 
 Each function takes a :class:`~raycam.viz.calib_data.CalibrationData` (from
 :func:`~raycam.viz.calib_data.load_calibration_dir` or built in Python), writes one image
-atomically (PNG unless the file name says otherwise) and returns its path. What each figure
+atomically (PNG unless the file name says otherwise) and returns its path; with ``path=None``
+it returns the open matplotlib figure instead (``raycam show --display``). What each figure
 shows is described in docs/images_in_camera_out.md.
 """
 
@@ -17,7 +18,18 @@ from .calib_data import CalibrationData
 from .coverage import _pyplot
 
 __all__ = ["FIGURES", "corner_coverage_figure", "residual_vectors_figure", "residuals_per_image_figure",
-           "poses_figure", "draw"]
+           "poses_figure", "ray_uncertainty_figure", "draw"]
+
+
+def _finish(fig, path):
+    """Write ``fig`` to ``path`` atomically and close it (returns the path); with ``path`` None,
+    return the open figure (for the screen, :func:`raycam.viz.display.show_figures`)."""
+    fig.tight_layout()
+    if path is None:
+        return fig
+    out = save_figure_atomic(fig, path, dpi=110)
+    _pyplot().close(fig)
+    return out
 
 
 def _frame(ax, data: CalibrationData) -> None:
@@ -30,7 +42,7 @@ def _frame(ax, data: CalibrationData) -> None:
             [-0.5, -0.5, data.height - 0.5, data.height - 0.5, -0.5], color="0.3", lw=1)
 
 
-def corner_coverage_figure(data: CalibrationData, path: str | Path) -> Path:
+def corner_coverage_figure(data: CalibrationData, path: str | Path | None) -> Path:
     """Every view's corners over the image frame, each view's board outlined (its convex hull)
     in its own colour: which parts of the image the calibration has seen (seed Fig. 2)."""
     from scipy.spatial import ConvexHull, QhullError
@@ -52,10 +64,7 @@ def corner_coverage_figure(data: CalibrationData, path: str | Path) -> Path:
     _frame(ax, data)
     n = sum(len(v.pixels) for v in data.views)
     ax.set_title(f"{data.title}: corner coverage, {len(data.views)} views, {n} corners (dashed: held out)")
-    fig.tight_layout()
-    out = save_figure_atomic(fig, path, dpi=110)
-    plt.close(fig)
-    return out
+    return _finish(fig, path)
 
 
 def _residuals(data: CalibrationData):
@@ -65,7 +74,7 @@ def _residuals(data: CalibrationData):
     return have
 
 
-def residual_vectors_figure(data: CalibrationData, path: str | Path, *, scale: float | None = None,
+def residual_vectors_figure(data: CalibrationData, path: str | Path | None, *, scale: float | None = None,
                             view: str | None = None) -> Path:
     """Residual vectors (reprojected - observed) at the observed corners over the image, all views
     or the one named ``view``, magnified by ``scale`` (default: the median residual drawn as 2 %
@@ -94,13 +103,10 @@ def residual_vectors_figure(data: CalibrationData, path: str | Path, *, scale: f
     rms = float(np.sqrt(np.mean(mag**2))) if mag.size else float("nan")
     which = f" of {view}" if view is not None else ""
     ax.set_title(f"{data.title}: residuals{which} x{scale:.0f}, RMS {rms:.3f} px over {len(mag)} corners")
-    fig.tight_layout()
-    out = save_figure_atomic(fig, path, dpi=110)
-    plt.close(fig)
-    return out
+    return _finish(fig, path)
 
 
-def residuals_per_image_figure(data: CalibrationData, path: str | Path) -> Path:
+def residuals_per_image_figure(data: CalibrationData, path: str | Path | None) -> Path:
     """Per image: RMS residual (bar) and the largest one (dot); held-out images hatched."""
     plt = _pyplot()
     views = _residuals(data)
@@ -123,13 +129,10 @@ def residuals_per_image_figure(data: CalibrationData, path: str | Path) -> Path:
     ax.set_title(f"{data.title}: residuals per image (grey hatched: held out)")
     ax.legend()
     ax.grid(axis="y", alpha=0.3)
-    fig.tight_layout()
-    out = save_figure_atomic(fig, path, dpi=110)
-    plt.close(fig)
-    return out
+    return _finish(fig, path)
 
 
-def poses_figure(data: CalibrationData, path: str | Path, *, n_rays: int = 9) -> Path:
+def poses_figure(data: CalibrationData, path: str | Path | None, *, n_rays: int = 9) -> Path:
     """3D, camera frame: the boards at their poses (cam_from_target), the camera at the origin
     with its axes and a fan of rays through a grid of pixels (seed Fig. 4)."""
     plt = _pyplot()
@@ -175,18 +178,58 @@ def poses_figure(data: CalibrationData, path: str | Path, *, n_rays: int = 9) ->
     ax.set_ylim(mid[2] - span / 2, mid[2] + span / 2)
     ax.set_zlim(-mid[1] - span / 2, -mid[1] + span / 2)
     ax.set_title(f"{data.title}: {len(posed)} board poses in the camera frame")
-    fig.tight_layout()
-    out = save_figure_atomic(fig, path, dpi=110)
-    plt.close(fig)
-    return out
+    return _finish(fig, path)
+
+
+def ray_uncertainty_figure(data: CalibrationData, path: str | Path | None) -> Path:
+    """The first-order angular standard deviation of each pixel's ray over the image (the
+    report's ``ray_uncertainty`` grid, raycam.calib.ray_uncertainty), as colour with contour
+    lines, the calibration's corners as small dots: where the camera is known well (inside the
+    boards' coverage) and where it is extrapolated."""
+    from matplotlib.colors import LogNorm
+
+    plt = _pyplot()
+    ru = data.ray_uncertainty
+    if not isinstance(ru, dict) or not ru.get("available", "sigma_deg" in ru):
+        why = ru.get("reason", "no reason given") if isinstance(ru, dict) else (
+            "the report has no ray_uncertainty (written by the corner route of raycam calibrate, --corners or "
+            "--images; a per-pixel calibration has no intrinsics covariance)")
+        raise ValueError(f"show: the ray uncertainty is not available: {why}")
+    try:
+        u, v = np.asarray(ru["u"], float), np.asarray(ru["v"], float)
+        sig = np.array([[np.nan if x is None else x for x in row] for row in ru["sigma_deg"]], float)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ValueError(f"show: the report's ray_uncertainty is malformed ({type(exc).__name__}: {exc})") from None
+    if sig.shape != (len(v), len(u)) or sig.size == 0 or not np.isfinite(sig).any() or np.nanmin(sig) <= 0:
+        raise ValueError(f"show: the report's ray_uncertainty is malformed: sigma_deg {sig.shape} on a "
+                         f"{len(u)} x {len(v)} grid, needs positive values")
+    fig, ax = plt.subplots(figsize=(8.8, 8 * data.height / data.width + 0.8))
+    lo, hi = float(np.nanmin(sig)), float(np.nanmax(sig))
+    norm = LogNorm(lo, max(hi, lo * 1.01))
+    mesh = ax.pcolormesh(u, v, sig, shading="nearest", cmap="magma", norm=norm)
+    fig.colorbar(mesh, ax=ax, label="ray direction 1 sigma (deg, log scale)", shrink=0.8)
+    levels = np.geomspace(lo, hi, 7)[1:-1] if hi > lo * 1.05 else []
+    if len(levels):
+        cs = ax.contour(u, v, sig, levels=levels, colors="w", linewidths=0.7)
+        ax.clabel(cs, fmt=lambda x: f"{x:.2g}", fontsize=7)
+    for view in data.views:
+        ax.plot(view.pixels[:, 0], view.pixels[:, 1], ".", ms=1.0, color="c", alpha=0.5)
+    _frame(ax, data)
+    med = float(np.nanmedian(sig))
+    noise = ru.get("sigma_px")
+    note = f", corner noise {noise:.3g} px" if isinstance(noise, (int, float)) else ""
+    ax.set_title(f"{data.title}: ray uncertainty (1 sigma), median {med:.3g} deg, max {hi:.3g} deg{note}\n"
+                 "(cyan: the calibration's corners)", fontsize=10)
+    return _finish(fig, path)
 
 
 #: name -> figure function, for ``raycam show``
 FIGURES = {"coverage": corner_coverage_figure, "residuals": residual_vectors_figure,
-           "residuals-per-image": residuals_per_image_figure, "poses": poses_figure}
+           "residuals-per-image": residuals_per_image_figure, "poses": poses_figure,
+           "uncertainty": ray_uncertainty_figure}
 
 
-def draw(what: str, data: CalibrationData, path: str | Path, *, view: str | None = None) -> Path:
+def draw(what: str, data: CalibrationData, path: str | Path | None, *, view: str | None = None) -> Path:
     """Draw figure ``what`` (a key of :data:`FIGURES`) to ``path``; ``view`` names one image
     for ``residuals``."""
     from .._validate import check_choice

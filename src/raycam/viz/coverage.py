@@ -8,10 +8,15 @@ import numpy as np
 
 
 def _pyplot():
+    """pyplot; on the file backend Agg unless pyplot was already set up (e.g. on screen by
+    :func:`raycam.viz.display.interactive_pyplot`, or by the user)."""
+    import sys
+
     try:
         import matplotlib
 
-        matplotlib.use("Agg", force=False)
+        if "matplotlib.pyplot" not in sys.modules:
+            matplotlib.use("Agg", force=False)
         import matplotlib.pyplot as plt
     except ImportError as exc:  # pragma: no cover
         raise ImportError('figures need matplotlib: pip install "raycam[plot]"') from exc
