@@ -1,4 +1,4 @@
-"""Export a calibrated central camera to OpenCV, COLMAP or mrcal files.
+"""Export a calibrated central camera to OpenCV, COLMAP or mrcal files (OPENCV8 or splined).
 
 The camera's rays are fitted by the format's parametric model over the calibrated region,
 and the fit's RMS and maximum pixel error are printed (a poor fit also warns). A non-central
@@ -9,6 +9,7 @@ SYNOPSIS
     $ raycam export out/camera.json --format opencv --out camera.yaml
     $ raycam export out --format colmap --colmap-model OPENCV_FISHEYE --out cameras.txt
     $ raycam export out --format mrcal --out camera.cameramodel
+    $ raycam export out --format mrcal-splined --splined-nx 16 --out camera.cameramodel
 """
 
 from __future__ import annotations
@@ -31,6 +32,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--warn-rms-px", type=float, default=0.25, help="warn above this fit RMS (default 0.25)")
     p.add_argument("--central-approximation", action="store_true",
                    help="export a non-central camera as its best central approximation")
+    p.add_argument("--splined-nx", type=int, default=16, metavar="NX",
+                   help="mrcal-splined: knots across (default 16); Ny and the field of view follow from the camera")
 
 
 def load_camera_arg(path: str):
@@ -52,6 +55,7 @@ def run(args: argparse.Namespace) -> int:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # printed below from the result
         res = export_camera(camera, args.format, args.out, colmap_model=args.colmap_model,
-                            warn_rms_px=args.warn_rms_px, central_approximation=args.central_approximation)
+                            warn_rms_px=args.warn_rms_px, central_approximation=args.central_approximation,
+                            splined_nx=args.splined_nx)
     print(res)
     return 0

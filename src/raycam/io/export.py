@@ -13,6 +13,8 @@ Formats (``export_camera(camera, format, path)``):
                           FULL_OPENCV (``colmap_model``); COLMAP puts (0, 0) at the corner of
                           the top-left pixel, so cx, cy are shifted by +0.5
 ``mrcal``                 a ``.cameramodel`` (LENSMODEL_OPENCV8), mrcal's Python-literal text
+``mrcal-splined``         a ``.cameramodel`` with LENSMODEL_SPLINED_STEREOGRAPHIC (order 3),
+                          fitted in the camera's own frame (:mod:`raycam.io.mrcal_splined`)
 ========================  =====================================================================
 
 Every export fits the parametric model to the camera's rays over its calibrated region
@@ -48,7 +50,7 @@ __all__ = ["EXPORT_FORMATS", "COLMAP_MODELS", "ExportResult", "export_camera", "
 
 #: format -> the model fitted for it
 EXPORT_FORMATS = {"opencv": "opencv8", "opencv-fisheye": "kannala-brandt", "omnidir": "unified",
-                  "colmap": None, "mrcal": "opencv8"}
+                  "colmap": None, "mrcal": "opencv8", "mrcal-splined": "splined"}
 #: COLMAP model -> (fitted model, number of distortion coefficients written)
 COLMAP_MODELS = {"OPENCV": ("opencv5", 4), "FULL_OPENCV": ("opencv8", 8), "OPENCV_FISHEYE": ("kannala-brandt", 4)}
 _COLMAP_SHIFT = 0.5  # COLMAP pixel = raycam pixel + 0.5
@@ -62,7 +64,8 @@ class ExportResult:
     Attributes:
         path: the file.
         format: the format name (and COLMAP model, e.g. ``colmap:FULL_OPENCV``).
-        camera: the parametric camera written (raycam pixel convention).
+        camera: the camera written (a parametric model, or a
+            :class:`~raycam.io.mrcal_splined.MrcalSplined`; raycam pixel convention).
         rms_px, max_px: the fit's pixel error over the calibrated region (0 for an exact write).
         n: number of rays the error is over.
         warnings: poor fit, central approximation of a non-central camera, ...
@@ -70,7 +73,7 @@ class ExportResult:
 
     path: Path
     format: str
-    camera: PinholeBrown | KannalaBrandt | UnifiedOmni
+    camera: object  # PinholeBrown | KannalaBrandt | UnifiedOmni | MrcalSplined
     rms_px: float
     max_px: float
     n: int
@@ -87,7 +90,8 @@ def camera_samples(camera, *, step: int | None = None) -> tuple[NDArray[np.float
     """Calibrated (pixels (N,2), directions (N,3), origins (N,3)) of a camera, in the image.
 
     A :class:`~raycam.models.GenericCamera` gives its calibrated samples; a parametric camera
-    is sampled on a grid of ``step`` pixels (default: about 40 samples across). At most
+    is sampled on a grid of ``step`` pixels (default: about 40 samples across; the last row
+    and column included). At most
     20000 rays, an even subset of them.
     """
     from ..models.generic import GenericCamera
@@ -100,7 +104,9 @@ def camera_samples(camera, *, step: int | None = None) -> tuple[NDArray[np.float
     elif all(hasattr(camera, a) for a in ("width", "height", "unproject")) and getattr(camera, "central", True):
         # a parametric or continuous central camera (SplineCentral: only where its data reached)
         step = step or max(1, max(camera.width, camera.height) // 40)
-        v, u = np.mgrid[0:camera.height:step, 0:camera.width:step]
+        # the last column and row too, so that the fit and its error reach the image's edges
+        v, u = np.meshgrid(np.unique(np.r_[0:camera.height:step, camera.height - 1]),
+                           np.unique(np.r_[0:camera.width:step, camera.width - 1]), indexing="ij")
         q = np.c_[u.ravel(), v.ravel()].astype(np.float64)
         d, ok = camera.unproject(q)
         if hasattr(camera, "in_domain"):
@@ -171,14 +177,70 @@ def _fix_k3(fit_cam: PinholeBrown, q: NDArray, d: NDArray) -> PinholeBrown:
 def _parametric_for(camera, model: str, *, central_approximation: bool, func: str):
     """(parametric camera, rms, max, n, warnings) for writing ``camera`` as ``model``."""
     from ..models.fit import fit_parametric
-    from ..models.generic import GenericCamera
 
-    notes: list[str] = []
     fit_model = "opencv5" if model == "opencv4" else model
     exact = _exact(camera, model if model != "opencv4" else "opencv5")
     if exact is not None and (model != "opencv4" or exact.dist[4] == 0.0):
         q, d, _ = camera_samples(exact)
-        return exact, 0.0, 0.0, len(q), notes
+        return exact, 0.0, 0.0, len(q), []
+    q, d, notes = _central_samples(camera, model, central_approximation=central_approximation, func=func)
+    # the model's own frame (z its optical axis): a generic camera's frame is the calibration's
+    # (a board's, or wherever the bundle adjustment's free rotation left it)
+    fit = fit_parametric(q, d, fit_model, camera.width, camera.height, fit_rotation=True)
+    cam = fit.camera
+    _note_rotation(notes, model, fit.rotation)
+    d = d @ fit.rotation.T
+    if model == "opencv4":
+        cam = _fix_k3(cam, q, d)
+    return (cam, *_error_summary(cam, q, d, model, notes), notes)
+
+
+def _note_rotation(notes: list[str], model: str, R: NDArray) -> None:
+    angle = float(np.degrees(np.arccos(np.clip((np.trace(R) - 1) / 2, -1.0, 1.0))))
+    if angle > 1e-6:
+        notes.append(f"the {model} model's frame is rotated {angle:.4g} deg from the camera's (rotation vector "
+                     f"model_from_camera {np.round(so3_log(R), 9).tolist()}): poses given in the "
+                     "camera's frame need it")
+
+
+def _error_summary(cam, q: NDArray, d: NDArray, model: str, notes: list[str]) -> tuple[float, float, int]:
+    """(rms, max, n) pixel error of ``cam`` on the samples; rays outside its domain noted."""
+    err = _errors(cam, q, d)
+    ok = np.isfinite(err)
+    if not ok.all():
+        notes.append(f"{int((~ok).sum())} of {len(q)} calibrated rays are outside the {model} model's domain")
+    rms = float(np.sqrt(np.mean(err[ok] ** 2))) if ok.any() else float("nan")
+    return rms, float(err[ok].max()) if ok.any() else float("nan"), int(ok.sum())
+
+
+def _splined_for(camera, *, nx: int, central_approximation: bool, func: str):
+    """(MrcalSplined, rms, max, n, warnings): the splined model fitted in the camera's own frame
+    (a central model's), or, for a GenericCamera (whose frame is its calibration's), in the frame
+    of the Kannala-Brandt model that fits its rays best (z the optical axis; stated)."""
+    from ..models.fit import fit_parametric
+    from ..models.generic import GenericCamera
+    from .mrcal_splined import fit_mrcal_splined
+
+    q, d, notes = _central_samples(camera, "LENSMODEL_SPLINED_STEREOGRAPHIC", central_approximation=central_approximation,
+                                   func=func)
+    if isinstance(camera, GenericCamera):  # the error over the calibrated samples themselves
+        R = fit_parametric(q, d, "kannala-brandt", camera.width, camera.height, fit_rotation=True).rotation
+        _note_rotation(notes, "splined", R)
+        d = d @ R.T
+        cam = fit_mrcal_splined(q, d, camera.width, camera.height, nx=nx)
+        return (cam, *_error_summary(cam, q, d, "splined", notes), notes)
+    cam = fit_mrcal_splined(q, d, camera.width, camera.height, nx=nx)
+    # a continuous camera: the error on a grid twice as dense as the fitted one (between the samples too)
+    qe, de, _ = camera_samples(camera, step=max(1, max(camera.width, camera.height) // 80))
+    return (cam, *_error_summary(cam, qe, de, "splined", notes), notes)
+
+
+def _central_samples(camera, model: str, *, central_approximation: bool, func: str):
+    """(pixels, directions, notes): the camera's calibrated samples; a non-central camera is
+    refused unless ``central_approximation`` (then the rays' spread is noted)."""
+    from ..models.generic import GenericCamera
+
+    notes: list[str] = []
     if isinstance(camera, GenericCamera) and camera.kind != "central":
         if not central_approximation:
             raise ValueError(f"{func}: the camera is {camera.kind}, and {model} describes central cameras only; "
@@ -196,24 +258,7 @@ def _parametric_for(camera, model: str, *, central_approximation: bool, func: st
                      "the pixel error below is that of the directions only")
     if len(q) < 8:
         raise ValueError(f"{func}: the camera has {len(q)} calibrated rays in the image, need at least 8")
-    # the model's own frame (z its optical axis): a generic camera's frame is the calibration's
-    # (a board's, or wherever the bundle adjustment's free rotation left it)
-    fit = fit_parametric(q, d, fit_model, camera.width, camera.height, fit_rotation=True)
-    cam = fit.camera
-    angle = float(np.degrees(np.arccos(np.clip((np.trace(fit.rotation) - 1) / 2, -1.0, 1.0))))
-    if angle > 1e-6:
-        notes.append(f"the {model} model's frame is rotated {angle:.4g} deg from the camera's (rotation vector "
-                     f"model_from_camera {np.round(so3_log(fit.rotation), 9).tolist()}): poses given in the "
-                     "camera's frame need it")
-    d = d @ fit.rotation.T
-    if model == "opencv4":
-        cam = _fix_k3(cam, q, d)
-    err = _errors(cam, q, d)
-    ok = np.isfinite(err)
-    if not ok.all():
-        notes.append(f"{int((~ok).sum())} of {len(q)} calibrated rays are outside the {model} model's domain")
-    rms = float(np.sqrt(np.mean(err[ok] ** 2))) if ok.any() else float("nan")
-    return cam, rms, float(err[ok].max()) if ok.any() else float("nan"), int(ok.sum()), notes
+    return q, d, notes
 
 
 # ---------------------------------------------------------------- writers
@@ -267,12 +312,14 @@ def _write_colmap(path: Path, cam, colmap_model: str) -> None:
     write_atomic(path, text)
 
 
-def _write_mrcal(path: Path, cam: PinholeBrown, rms: float, mx: float) -> None:
+def _write_mrcal(path: Path, cam, rms: float, mx: float) -> None:
+    """A .cameramodel of an OPENCV8 (PinholeBrown) or a splined (MrcalSplined) camera."""
+    lens = getattr(cam, "lensmodel", "LENSMODEL_OPENCV8")
     vals = ", ".join(repr(float(x)) for x in cam.params)
-    text = ("# " + _header_line("mrcal LENSMODEL_OPENCV8") + "\n"
-            f"# parametric fit to the calibrated rays: RMS {rms:.6g} px, max {mx:.6g} px\n"
+    text = ("# " + _header_line(f"mrcal {lens}") + "\n"
+            f"# fit to the calibrated rays: RMS {rms:.6g} px, max {mx:.6g} px\n"
             "{\n"
-            "    'lensmodel': 'LENSMODEL_OPENCV8',\n"
+            f"    'lensmodel': '{lens}',\n"
             "    # intrinsics are fx,fy,cx,cy,distortion0,distortion1,....\n"
             f"    'intrinsics': [ {vals},],\n"
             "    # extrinsics are rt_fromref\n"
@@ -284,7 +331,7 @@ def _write_mrcal(path: Path, cam: PinholeBrown, rms: float, mx: float) -> None:
 
 
 def export_camera(camera, format: str, path: str | os.PathLike, *, colmap_model: str = "FULL_OPENCV",
-                  warn_rms_px: float = 0.25, central_approximation: bool = False) -> ExportResult:
+                  warn_rms_px: float = 0.25, central_approximation: bool = False, splined_nx: int = 16) -> ExportResult:
     """Write ``camera`` in another tool's format.
 
     Args:
@@ -294,6 +341,8 @@ def export_camera(camera, format: str, path: str | os.PathLike, *, colmap_model:
         colmap_model: for ``colmap``: OPENCV, FULL_OPENCV or OPENCV_FISHEYE.
         warn_rms_px: a fit with a larger RMS pixel error warns (``UserWarning``).
         central_approximation: export a non-central camera as its best central approximation.
+        splined_nx: for ``mrcal-splined``: knots across (Nx); Ny and fov_x_deg follow from the
+            calibrated region (:func:`raycam.io.mrcal_splined.fit_mrcal_splined`).
 
     Returns:
         :class:`ExportResult` with the fit's RMS and max pixel error.
@@ -310,7 +359,12 @@ def export_camera(camera, format: str, path: str | os.PathLike, *, colmap_model:
         model = {"OPENCV": "opencv4", "FULL_OPENCV": "opencv8", "OPENCV_FISHEYE": "kannala-brandt"}[colmap_model]
     else:
         model = EXPORT_FORMATS[format]
-    cam, rms, mx, n, notes = _parametric_for(camera, model, central_approximation=central_approximation, func=func)
+    if format == "mrcal-splined":
+        cam, rms, mx, n, notes = _splined_for(camera, nx=splined_nx, central_approximation=central_approximation,
+                                              func=func)
+    else:
+        cam, rms, mx, n, notes = _parametric_for(camera, model, central_approximation=central_approximation,
+                                                 func=func)
     if not (rms <= warn_rms_px):
         notes.append(f"the {model} model fits the camera poorly: RMS {rms:.3g} px, max {mx:.3g} px "
                      f"(warn_rms_px={warn_rms_px})")
@@ -417,6 +471,11 @@ def _read_mrcal(path: Path, func: str):
     if not isinstance(d, dict) or not {"lensmodel", "intrinsics", "imagersize"} <= set(d):
         raise ValueError(f"{func}: {path} needs the keys lensmodel, intrinsics, imagersize")
     lens, p = d["lensmodel"], np.asarray(d["intrinsics"], float)
+    if isinstance(lens, str) and lens.startswith("LENSMODEL_SPLINED_STEREOGRAPHIC_"):
+        from .mrcal_splined import MrcalSplined
+
+        w, h = (int(x) for x in d["imagersize"])
+        return MrcalSplined.from_intrinsics(lens, p, w, h)
     n = {"LENSMODEL_PINHOLE": 4, "LENSMODEL_OPENCV4": 8, "LENSMODEL_OPENCV5": 9, "LENSMODEL_OPENCV8": 12}
     if lens not in n:
         raise ValueError(f"{func}: lensmodel must be one of {', '.join(n)}, got {lens!r}")
@@ -438,7 +497,9 @@ def import_camera(path: str | os.PathLike, format: str | None = None, *, camera_
     Args:
         path: an OpenCV YAML/JSON/XML (``camera_matrix``, ``distortion_coefficients``, and
             ``xi`` for omnidir or ``distortion_model: fisheye``), a COLMAP ``cameras.txt`` or an
-            mrcal ``.cameramodel`` (LENSMODEL_PINHOLE / OPENCV4 / OPENCV5 / OPENCV8).
+            mrcal ``.cameramodel`` (LENSMODEL_PINHOLE / OPENCV4 / OPENCV5 / OPENCV8, and
+            SPLINED_STEREOGRAPHIC order 3 as a :class:`~raycam.io.mrcal_splined.MrcalSplined`,
+            which projects only).
         format: "opencv" (also covers opencv-fisheye and omnidir), "colmap" or "mrcal";
             default from the file name.
         camera_id: for COLMAP, which camera (default the first).
