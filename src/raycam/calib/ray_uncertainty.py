@@ -147,7 +147,11 @@ def ray_sigma(camera, pixels, covariance, *, align: NDArray[np.bool_] | None = N
             change of the ``align`` rays.
         valid: (N,) bool.
     """
-    d, J, valid = ray_jacobian(camera, pixels)
+    return _sigma(*ray_jacobian(camera, pixels), covariance, align)
+
+
+def _sigma(d, J, valid, covariance, align):
+    """:func:`ray_sigma` from the directions, their Jacobian and validity."""
     if align is not None:
         use = np.asarray(align, bool) & valid
         if use.sum() < 3:
@@ -187,8 +191,9 @@ def ray_uncertainty_grid(camera, covariance, *, observed=None, columns: int = 40
         iv = np.clip(np.rint(obs[:, 1] / (H - 1) * (nv - 1)).astype(int), 0, nv - 1)
         cells[:] = False
         cells[iv, iu] = True
-    rel, _ = ray_sigma(camera, q, covariance, align=cells.ravel())
-    absolute, _ = ray_sigma(camera, q, covariance)
+    rays = ray_jacobian(camera, q)  # once: an unprojection is the slow part
+    rel, _ = _sigma(*rays, covariance, cells.ravel())
+    absolute, _ = _sigma(*rays, covariance, None)
 
     def table(sig):
         deg = np.degrees(sig).reshape(nv, nu)
