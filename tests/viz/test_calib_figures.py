@@ -144,7 +144,9 @@ def test_display_draws_shows_and_writes_only_when_asked(tmp_path, rng, monkeypat
 
     d = _calibration_dir(tmp_path, rng, with_residuals=True)
     monkeypatch.setenv("DISPLAY", ":0")
-    monkeypatch.setattr("raycam.viz.display.BACKENDS", ("Agg",))
+    from raycam.viz import display
+
+    monkeypatch.setattr(display, "BACKENDS", ("Agg",))
     shown = []
     monkeypatch.setattr(plt, "show", lambda: shown.append(len(plt.get_fignums())))
     plt.close("all")
