@@ -1,0 +1,522 @@
+"""Simulated devices calibrated from sparse checkerboard corners: spline vs per-pixel vs the floor.
+
+Usage: PYTHONPATH=src python benchmarks/bench_spline_sim.py [--devices a,b] [--seeds 3]
+       [--views 20] [--json PATH]
+
+Issue 10's "done means" for simulated devices, measured. For each device a spline can
+represent, ``--views`` views of a 10 x 8 board (3 cm squares, 0.5 m away, the board's corners
+only) are made by :func:`raycam.sim.corner_views.simulate_corner_views`, and
+
+- noise-free: the device's own parametric model (``own``: OpenCV's 8-coefficient model for the
+  pinholes, Kannala-Brandt for the equidistant fisheye, the unified model for the central
+  mirrors) and the spline, each through ``raycam.calibrate_corners(model=...)``; their ray
+  error against the device must be ~1e-9 rad for ``own`` and small for the spline (its
+  representation error at the chosen knots);
+- 0.2 px noise, ``--seeds`` seeds: the ray error of the spline (``calibrate_corners(model=
+  "spline")``, candidates ``own`` and spline: the spline starts from ``own``), of the
+  per-pixel model (``raycam.calibrate(model="central")`` on correspondences interpolated from
+  the same corners every 8 px, :func:`raycam.capture.real.dataset_correspondences`; it covers
+  only pixels seen by several boards) and the Monte-Carlo floor: ``own`` refitted by the same
+  bundle adjustment to the same noisy corners (the error a model of the true class reaches
+  with these data).
+
+Ray error of a central camera: the angle between its ray and the device's, RMS over the pixels
+of an 8 px grid, after the rotation that best aligns the two ray sets (a calibrated camera's
+frame is known up to that rotation). The spline and the floor are compared on the pixels the
+spline covers (``in_domain``), the per-pixel model on the pixels it calibrated (the spline
+and the floor evaluated there too).
+
+Non-central (spherical mirror, axial about its axis): the central spline calibration is the
+start; a :class:`raycam.models.SplineAxial` with its axis on the central frame's optical axis is
+fitted to the central rays and then bundle-adjusted jointly with the poses on the pixel error
+of all corners (:func:`raycam.calib.corner_bundle.adjust`, which any model with ``params``,
+``with_params`` and ``project(..., return_jacobian=True)`` fits). Its ray error: after the
+rigid motion that best maps the calibrated board corners (the estimated poses) onto the true
+ones, the angle between rays and the distance of the true ray's point at 0.5 m from the
+calibrated line.
+
+Times are not the point here (the machine is shared by six engineers); every calibration
+uses ``CornerOptions(folds=FOLDS)``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import run_metadata, single_thread  # noqa: E402
+
+single_thread()
+
+import raycam  # noqa: E402
+import raycam.sim as sim  # noqa: E402
+from raycam.calib.corner_bundle import CornerTable, adjust  # noqa: E402
+from raycam.calib import corners as _corners  # noqa: E402
+from raycam.calib.corners import CornerOptions  # noqa: E402
+from raycam.models import PinholeBrown, SplineAxial  # noqa: E402
+from raycam.sim.corner_views import board_points, simulate_corner_views  # noqa: E402
+
+_CURRENT_SPLINE_START = _corners._spline_start
+NOISE_PX = 0.2
+EVAL_STEP = 8
+FOLDS = 3
+BOARD = board_points(10, 8, 0.03)
+DISTANCE = 0.5
+#: scene depth at which a non-central ray's position error is measured (m)
+DEPTH = 0.5
+
+
+def _pinhole_brown():
+    return PinholeBrown(640, 480, 500.0, 505.0, 320.5, 240.2, dist=(-0.25, 0.08, 0.001, -0.002, -0.01))
+
+
+#: device -> (builder, own parametric model, max angle of the board centres from the axis)
+CENTRAL = {
+    "pinhole": (lambda: sim.device("pinhole"), "opencv8", 0.45),
+    "pinhole-brown": (_pinhole_brown, "opencv8", 0.45),
+    "fisheye": (lambda: sim.device("fisheye"), "kannala-brandt", 1.5),
+    "hyperbolic-mirror": (lambda: sim.device("hyperbolic-mirror"), "unified", 1.4),
+    "parabolic-mirror": (lambda: sim.device("parabolic-mirror"), "unified", 1.4),
+}
+NONCENTRAL = {"spherical-mirror": (lambda: sim.device("spherical-mirror"), 2.6)}
+
+
+# ------------------------------------------------------------------------------ truth
+
+def true_rays(dev, pixels):
+    """Origins, unit directions and valid of the device's rays at pixels."""
+    if hasattr(dev, "rays"):
+        r, ok = dev.rays(pixels)
+        return r.origins, r.directions, ok
+    d, ok = dev.unproject(pixels)
+    return np.zeros_like(d), d, ok
+
+
+def eval_pixels(dev) -> np.ndarray:
+    us = np.arange(0.0, dev.width, EVAL_STEP)
+    vs = np.arange(0.0, dev.height, EVAL_STEP)
+    return np.stack(np.meshgrid(us, vs), -1).reshape(-1, 2)
+
+
+def rotation_aligned_angles(d_est: np.ndarray, d_true: np.ndarray) -> np.ndarray:
+    """Angles (rad) between true directions and estimated ones after the best orthogonal map:
+    a rotation or, when it fits better, a reflection (a mirror reflects the image once, and a
+    calibration from planar boards cannot tell the device from its mirror image)."""
+    U, _, Vt = np.linalg.svd(d_true.T @ d_est)
+    best = None
+    for sign in (1.0, -1.0):
+        A = U @ np.diag([1.0, 1.0, sign * np.linalg.det(U @ Vt)]) @ Vt
+        e = d_est @ A.T
+        ang = np.arctan2(np.linalg.norm(np.cross(e, d_true), axis=1), np.sum(e * d_true, axis=1))
+        if best is None or np.sum(ang ** 2) < np.sum(best ** 2):
+            best = ang
+    return best
+
+
+def _rms(x) -> float:
+    x = np.asarray(x, float)
+    return float(np.sqrt(np.mean(x * x))) if x.size else float("nan")
+
+
+# ------------------------------------------------------------------------------ central
+
+def central_directions(camera, pixels):
+    d, ok = camera.unproject(pixels)
+    if hasattr(camera, "in_domain"):
+        ok = ok & camera.in_domain(pixels)
+    return d, ok
+
+
+class Subset:
+    """A parametric model with some parameters held at their values: ``params`` are the free
+    ones (the true model class of a device: a pinhole is OpenCV's model without distortion)."""
+
+    def __init__(self, model, free):
+        self.model, self.free = model, np.asarray(free)
+        self.width, self.height = model.width, model.height
+
+    @property
+    def params(self):
+        return self.model.params[self.free]
+
+    def with_params(self, params):
+        p = self.model.params.copy()
+        p[self.free] = params
+        return Subset(self.model.with_params(p), self.free)
+
+    def project(self, points, *, return_jacobian: bool = False):
+        out = self.model.project(points, return_jacobian=return_jacobian)
+        return out if not return_jacobian else (*out[:3], out[3][:, :, self.free])
+
+    def unproject(self, pixels):
+        return self.model.unproject(pixels)
+
+
+def true_class(camera, own: str, device: str):
+    """The device's true model class, started from ``camera`` (the ``own`` corner fit): the
+    parameters the device does not have are set to 0 and held."""
+    p = camera.params.copy()
+    if device == "pinhole":  # fx fy cx cy of OpenCV's model
+        free = np.arange(4)
+    elif device == "pinhole-brown":  # fx fy cx cy k1 k2 p1 p2 k3 (OpenCV's 5 coefficients)
+        free = np.arange(9)
+    elif own == "kannala-brandt":  # the equidistant fisheye: k = 0
+        free = np.arange(4)
+    else:  # the central mirrors: unified without distortion
+        free = np.arange(5)
+    p[len(free):] = 0.0
+    return Subset(camera.with_params(p), free)
+
+
+def floor_calibration(cal_own, cs, own: str, device: str):
+    """The true class refitted by the bundle adjustment to the same corners, started from the
+    own model's corner calibration (its camera and poses)."""
+    posed = np.flatnonzero(cal_own.posed)
+    table = CornerTable.from_views([cs.views[j].pixels for j in posed], [cs.views[j].points for j in posed])
+    res = adjust(true_class(cal_own.camera, own, device), table, cal_own.cam_from_target.R[posed],
+                 cal_own.cam_from_target.t[posed], loss="squared", max_iterations=200, tolerance=1e-12)
+    return res.model
+
+
+#: the proposed change to raycam.calib.corners (measured with ``--proposed``): the spline's
+#: smoothness prior weights compared by cross-validation
+PROPOSED_SMOOTHNESS = (0.5, 5.0)
+
+
+def proposed_spline_start(camera, pixels, knots: int, smoothness: float):
+    """The proposed ``raycam.calib.corners._spline_start``: the same grid (over the directions
+    near the corners) and support, but the control values fitted to the parametric start over
+    every pixel whose direction lies inside the grid's domain, not only near the corners, so
+    that the smoothness prior's reference carries the parametric shape where corners are
+    sparse instead of the spline's linear continuation of it."""
+    from raycam.models.spline import SplineCentral, camera_samples, stereographic
+
+    near = _CURRENT_SPLINE_START(camera, pixels, knots, smoothness)
+    W, H, q = camera_samples("proposed_spline_start", camera, "unproject", 4.0)
+    d, ok = camera.unproject(q)
+    qs, okq, _ = stereographic(np.where(ok[:, None], d, 1.0), False)
+    keep = ok & okq & near.grid.weights(qs)[3]
+    full = SplineCentral.fit(q[keep], d[keep], W, H, grid=near.grid, smoothness=smoothness)
+    return full._replace(support=near.support)
+
+
+def use_proposed() -> None:
+    """Patch raycam.calib.corners with the proposed spline start and smoothness weights."""
+    from raycam.calib import corners
+
+    corners._spline_start = proposed_spline_start
+    corners.SPLINE_SMOOTHNESS = PROPOSED_SMOOTHNESS
+
+
+def corner_calibration(cs, model: str, own: str):
+    opts = CornerOptions(candidates=(own, "spline") if model == "spline" else (own,), folds=FOLDS)
+    return raycam.calibrate_corners(cs, model=model, options=opts)
+
+
+def per_pixel(cs, dev):
+    """The per-pixel central calibration from the corners: (pixels (K,2), directions (K,3))."""
+    from raycam.calib.pipeline import calibrate
+    from raycam.capture.datasets import TargetDataset, TargetView
+    from raycam.capture.real import dataset_correspondences
+
+    views = []
+    for j, v in enumerate(cs.views):
+        pid = np.argmin(np.linalg.norm(v.points[:, None] - BOARD[None], axis=2), axis=1)
+        views.append(TargetView(f"view{j}", v.pixels, v.points, pid))
+    ds = TargetDataset("sim", dev.width, dev.height, views, BOARD, "m", "(0,0) centre", Path("."))
+    corr = dataset_correspondences(ds, step=EVAL_STEP, side="-z")
+    cal = calibrate(corr, model="central")
+    if not cal.success:
+        return np.zeros((0, 2)), np.zeros((0, 3)), cal.status
+    return corr.pixel_positions[cal.valid], cal.rays.directions[cal.valid], cal.status
+
+
+def errors_on(camera, dev, pixels):
+    """Ray angles (rad) of a central camera on the pixels it and the device cover."""
+    _, dt, okt = true_rays(dev, pixels)
+    de, oke = central_directions(camera, pixels)
+    ok = okt & oke
+    return rotation_aligned_angles(de[ok], dt[ok]), ok
+
+
+def run_central(name: str, seeds: int, views: int, perpixel: bool = True) -> dict:
+    build, own, max_angle = CENTRAL[name]
+    dev = build()
+    px = eval_pixels(dev)
+    _, _, ok_dev = true_rays(dev, px)
+    out = {"device": name, "own": own, "kind": "central", "views": views, "eval_pixels": int(ok_dev.sum())}
+    cs, _ = simulate_corner_views(dev, views, np.random.default_rng(100), board=BOARD, distance=DISTANCE,
+                                  max_angle_rad=max_angle)
+    out["corners"] = int(sum(len(v.pixels) for v in cs.views))
+    for model in (own, "spline"):
+        t0 = time.process_time()
+        cal = corner_calibration(cs, model, own)
+        e, ok = errors_on(cal.camera, dev, px)
+        out[f"noise_free_{'own' if model == own else 'spline'}"] = {
+            "status": cal.status, "rms_rad": _rms(e), "max_rad": float(e.max()) if e.size else float("nan"),
+            "covered": float(ok.sum() / ok_dev.sum()), "train_rms_px": cal.rms_px,
+            "setting": next(c.setting for c in cal.candidates if c.chosen), "cpu_s": time.process_time() - t0}
+    runs = []
+    for seed in range(seeds):
+        rng = np.random.default_rng(seed)
+        cs, _ = simulate_corner_views(dev, views, rng, board=BOARD, distance=DISTANCE, max_angle_rad=max_angle,
+                                      noise_px=NOISE_PX)
+        r = {"seed": seed}
+        cal_s = corner_calibration(cs, "spline", own)
+        cal_o = corner_calibration(cs, own, own)
+        e_s, ok_s = errors_on(cal_s.camera, dev, px)
+        # the floor on the spline's pixels
+        sel = px[ok_s]
+        floor = floor_calibration(cal_o, cs, own, name)
+        e_o, ok_o = errors_on(floor, dev, sel)
+        e_w, _ = errors_on(cal_o.camera, dev, sel)
+        r.update(spline_rms_rad=_rms(e_s), spline_covered=float(ok_s.sum() / ok_dev.sum()),
+                 floor_rms_rad=_rms(e_o), floor_covered_of_spline=float(ok_o.mean()), own_rms_rad=_rms(e_w),
+                 spline_setting=next(c.setting for c in cal_s.candidates if c.chosen),
+                 spline_status=cal_s.status, floor_status=cal_o.status)
+        try:
+            if not perpixel:
+                raise RuntimeError("not run (--no-perpixel)")
+            pp_px, pp_d, pp_status = per_pixel(cs, dev)
+        except Exception as exc:  # the per-pixel route raising is a result to report
+            pp_px, pp_d, pp_status = np.zeros((0, 2)), np.zeros((0, 3)), f"error: {exc}"
+        r["perpixel_status"] = pp_status
+        if len(pp_px):
+            _, dt, okt = true_rays(dev, pp_px)
+            _, oks = central_directions(cal_s.camera, pp_px)
+            both = okt & oks
+            e_p = rotation_aligned_angles(pp_d[both], dt[both])
+            e_s2, _ = errors_on(cal_s.camera, dev, pp_px[both])
+            e_o2, _ = errors_on(floor, dev, pp_px[both])
+            r.update(perpixel_rms_rad=_rms(e_p), perpixel_covered=float(both.sum() / ok_dev.sum()),
+                     spline_on_perpixel_rms_rad=_rms(e_s2), floor_on_perpixel_rms_rad=_rms(e_o2))
+        runs.append(r)
+        print(f"  {name} seed {seed}: {json.dumps(r)}", flush=True)
+    out["noisy"] = runs
+    return out
+
+
+# ------------------------------------------------------------------------------ non-central
+
+def rigid_or_mirror(Pa, Pb):
+    """(A, b) with Pb ~ A Pa + b, A orthogonal (a rotation or, when it fits better, a
+    reflection): one mirror reflection (the spherical mirror) makes a calibration from planar
+    boards the mirror image of the device, which planar data cannot tell apart."""
+    ma, mb = Pa.mean(0), Pb.mean(0)
+    U, _, Vt = np.linalg.svd((Pb - mb).T @ (Pa - ma))
+    best = None
+    for sign in (1.0, -1.0):
+        A = U @ np.diag([1.0, 1.0, sign * np.linalg.det(U @ Vt)]) @ Vt
+        b = mb - A @ ma
+        e = np.sum((Pa @ A.T + b - Pb) ** 2)
+        if best is None or e < best[0]:
+            best = (e, A, b)
+    return best[1], best[2]
+
+
+def noncentral_errors(camera, dev, pixels, R_est, t_est, R_true, t_true):
+    """Angles (rad) and distances (m) at DEPTH between the device's rays and the camera's,
+    after the rigid motion mapping the estimated board corners onto the true ones."""
+    Pe = np.concatenate([BOARD @ R.T + t for R, t in zip(R_est, t_est)])
+    Pt = np.concatenate([BOARD @ R.T + t for R, t in zip(R_true, t_true)])
+    A, b = rigid_or_mirror(Pe, Pt)
+    ot, dt, okt = true_rays(dev, pixels)
+    r, oke = camera.rays(pixels)
+    ok = okt & oke & camera.in_domain(pixels)
+    oe = r.origins[ok] @ A.T + b
+    de = r.directions[ok] @ A.T
+    return _line_errors(oe, de, ot[ok], dt[ok]) + (ok,)
+
+
+def _line_errors(oe, de, ot, dt):
+    """Angles (rad) between directions and distances of the true rays' points at DEPTH from
+    the estimated lines."""
+    ang = np.arccos(np.clip(np.sum(de * dt, axis=1), -1.0, 1.0))
+    v = ot + DEPTH * dt - oe
+    return ang, np.linalg.norm(v - np.sum(v * de, axis=1, keepdims=True) * de, axis=1)
+
+
+#: radial bands (fraction of the mirror's image radius) the spherical mirror's errors are given in
+BANDS = (0.8, 0.9, 1.01)
+
+
+def banded(values: dict, pixels, ok, dev) -> dict:
+    """RMS of each array of ``values`` (over the pixels ``ok``) inside each radial band."""
+    c = np.array([(dev.width - 1) / 2.0, (dev.height - 1) / 2.0])
+    rr = np.linalg.norm(pixels[ok] - c, axis=1) / dev.image_radius
+    return {f"{k}_r<{b:g}": _rms(v[rr < b]) for k, v in values.items() for b in BANDS}
+
+
+def axial_spline_calibration(cs, knots: int = 8, smoothness: float = 0.05):
+    """The central spline corner calibration, then a SplineAxial (axis = the central frame's
+    optical axis) fitted to its rays and adjusted with the poses on all corners. Returns
+    (camera, R (V,3,3), t (V,3), central calibration) in the input's length unit."""
+    cal = raycam.calibrate_corners(cs, model="spline", options=CornerOptions(candidates=("unified", "spline"),
+                                                                                folds=FOLDS))
+    cen = cal.camera
+    W, H = cs.image_size
+    q = np.stack(np.meshgrid(np.arange(0.0, W, 4.0), np.arange(0.0, H, 4.0)), -1).reshape(-1, 2)
+    ok = cen.in_domain(q)
+    d, _ = cen.unproject(q[ok])
+    rays = raycam.Rays(np.zeros_like(d), d)
+    ax = SplineAxial.fit(q[ok], rays, W, H, np.zeros(3), np.array([0.0, 0.0, 1.0]), grid=knots,
+                         smoothness=smoothness)
+    posed = np.flatnonzero(cal.posed)
+    scale = 1.0  # the adjustment is metric in the input's unit; the corners are ~0.1 m apart
+    table = CornerTable.from_views([cs.views[j].pixels for j in posed], [cs.views[j].points / scale for j in posed])
+    ax = ax.with_support(table.pixels)
+    res = adjust(ax, table, cal.cam_from_target.R[posed], cal.cam_from_target.t[posed] / scale,
+                 loss="huber", max_iterations=30, tolerance=1e-7)
+    res = adjust(res.model, table, res.R, res.t, loss="squared", max_iterations=100, tolerance=1e-9)
+    return res, posed, cal
+
+
+#: the spherical mirror's corners are used within this share of its silhouette's radius: beyond
+#: it the reflected direction changes without bound and no spline over pixels represents it
+#: (measured: the rays' RMS error beyond 95 % of the radius is 0.025 rad with 8 knots); fitted
+#: with those corners, the adjustment bent the whole field (0.015 rad RMS inside 80 % from the
+#: true poses and the exact spline, against 0.001 rad without them)
+RIM = 0.85
+
+
+def inside_rim(cs, poses, dev, min_corners: int = 20):
+    """The corner views restricted to the mirror's image inside RIM of its radius."""
+    from raycam.capture.observations import CornerSet
+
+    c = np.array([(dev.width - 1) / 2.0, (dev.height - 1) / 2.0])
+    px, pts, keep = [], [], []
+    for j, v in enumerate(cs.views):
+        ok = np.linalg.norm(v.pixels - c, axis=1) < RIM * dev.image_radius
+        if ok.sum() >= min_corners:
+            px.append(v.pixels[ok])
+            pts.append(v.points[ok])
+            keep.append(j)
+    return CornerSet.from_arrays(px, pts, cs.image_size), poses[np.array(keep)]
+
+
+def run_noncentral(name: str, seeds: int, views: int) -> dict:
+    build, max_angle = NONCENTRAL[name]
+    dev = build()
+    px = eval_pixels(dev)
+    _, _, ok_dev = true_rays(dev, px)
+    out = {"device": name, "kind": "axial", "views": views, "eval_pixels": int(ok_dev.sum())}
+    rep = SplineAxial.from_camera(dev, np.zeros(3), np.array([0.0, 0.0, 1.0]), grid=8)
+    ot, dt, okt = true_rays(dev, px)
+    r, oke = rep.rays(px)
+    ok = okt & oke
+    ang, dist = _line_errors(r.origins[ok], r.directions[ok], ot[ok], dt[ok])
+    out["representation"] = banded({"rad": ang, "m": dist}, px, ok, dev)
+    runs = []
+    for seed in range(-1, seeds):
+        rng = np.random.default_rng(100 if seed < 0 else seed)
+        cs, poses = simulate_corner_views(dev, views, rng, board=BOARD, distance=DISTANCE, max_angle_rad=max_angle,
+                                          noise_px=0.0 if seed < 0 else NOISE_PX)
+        cs, poses = inside_rim(cs, poses, dev)
+        res, posed, cal = axial_spline_calibration(cs)
+        ang, dist, ok = noncentral_errors(res.model, dev, px, res.R, res.t, poses.R[posed], poses.t[posed])
+        # the central spline, scored the same way (its rays all start at its centre)
+        cen = cal.camera
+        ang_c, dist_c, ok_c = noncentral_errors(_CentralAsRays(cen), dev, px, cal.cam_from_target.R[posed],
+                                                cal.cam_from_target.t[posed], poses.R[posed], poses.t[posed])
+        row = {"seed": "noise-free" if seed < 0 else seed, "axial_covered": float(ok.sum() / ok_dev.sum()),
+               "axial_train_rms_px": _rms(res.errors_px[np.isfinite(res.errors_px)]),
+               "axial_unprojectable": int(np.count_nonzero(~np.isfinite(res.errors_px))),
+               "central_train_rms_px": cal.rms_px, "central_status": cal.status, "posed": int(len(posed)),
+               **banded({"axial_rad": ang, "axial_m": dist}, px, ok, dev),
+               **banded({"central_rad": ang_c, "central_m": dist_c}, px, ok_c, dev)}
+        runs.append(row)
+        print(f"  {name} seed {row['seed']}: {json.dumps(row)}", flush=True)
+    out["runs"] = runs
+    return out
+
+
+class _CentralAsRays:
+    """A central camera seen through rays / in_domain (origins at its centre)."""
+
+    def __init__(self, cam):
+        self.cam = cam
+
+    def rays(self, pixels):
+        d, ok = self.cam.unproject(pixels)
+        r = raycam.Rays.__new__(raycam.Rays)
+        r.origins, r.directions = np.where(ok[:, None], 0.0, np.nan) * np.ones_like(d), d
+        return r, ok
+
+    def in_domain(self, pixels):
+        return self.cam.in_domain(pixels)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--devices", default=",".join([*CENTRAL, *NONCENTRAL]))
+    ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--views", type=int, default=20)
+    ap.add_argument("--json", type=Path)
+    ap.add_argument("--proposed", action="store_true", help="measure the proposed change to calib/corners.py")
+    ap.add_argument("--no-perpixel", action="store_true", help="skip the per-pixel calibrations")
+    ap.add_argument("--table", nargs="+", type=Path, help="only print the table of saved --json files")
+    args = ap.parse_args(argv)
+    if args.table:
+        print_tables(args.table)
+        return 0
+    if args.proposed:
+        use_proposed()
+    meta = run_metadata()
+    print(f"machine: {meta['cpu']}, commit {meta['commit']}, one thread; shared with other jobs")
+    results = []
+    for name in args.devices.split(","):
+        t0 = time.time()
+        res = run_central(name, args.seeds, args.views, not args.no_perpixel) if name in CENTRAL else run_noncentral(name, args.seeds, args.views)
+        res["wall_s"] = time.time() - t0
+        results.append(res)
+        if args.json:
+            tmp = args.json.with_suffix(".tmp")
+            tmp.write_text(json.dumps({"meta": meta, "results": results}, indent=1))
+            tmp.replace(args.json)
+    print_summary(results)
+    return 0
+
+
+def _mc(rows, key):
+    """Monte-Carlo RMS over the seeds that have ``key``."""
+    v = [r[key] for r in rows if key in r and np.isfinite(r[key])]
+    return float(np.sqrt(np.mean(np.square(v)))) if v else float("nan")
+
+
+def print_summary(results) -> None:
+    """The central table: ray errors in mrad, RMS over seeds (Monte Carlo)."""
+    print("\n| device | own model | noise-free own (rad) | noise-free spline (rad) | spline (mrad) | floor (mrad) | "
+          "own (mrad) | spline / floor | per-pixel ok | per-pixel covers | spline / per-pixel on its pixels |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for r in results:
+        if r["kind"] != "central":
+            continue
+        n = r["noisy"]
+        pp = [x for x in n if "perpixel_rms_rad" in x]
+        s, f = _mc(n, "spline_rms_rad"), _mc(n, "floor_rms_rad")
+        nf = r.get("noise_free_own", {}).get("rms_rad", float("nan"))
+        ns = r.get("noise_free_spline", {}).get("rms_rad", float("nan"))
+        ratio_pp = (f"{_mc(pp, 'spline_on_perpixel_rms_rad') / _mc(pp, 'perpixel_rms_rad'):.2f} "
+                    f"({1e3 * _mc(pp, 'spline_on_perpixel_rms_rad'):.3g} / {1e3 * _mc(pp, 'perpixel_rms_rad'):.3g})"
+                    if pp else "-")
+        print(f"| {r['device']} | {r['own']} | {nf:.1e} | {ns:.1e} | {1e3 * s:.3g} | {1e3 * f:.3g} | "
+              f"{1e3 * _mc(n, 'own_rms_rad'):.3g} | {s / f:.2f} | {len(pp)}/{len(n)} | "
+              f"{np.mean([x.get('perpixel_covered', 0.0) for x in n]):.2f} | {ratio_pp} |")
+
+
+def print_tables(paths) -> None:
+    results = []
+    for p in paths:
+        results += json.loads(Path(p).read_text())["results"]
+    print_summary(results)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
