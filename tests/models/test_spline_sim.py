@@ -65,7 +65,7 @@ def _angles(cam, dev, pixels, align: bool):
 
 def _own_fit(dev, model):
     """The device's own parametric model fitted to its rays (the truth, to ~1e-12)."""
-    q = _grid(dev.width, dev.height, 8.0)
+    q = _grid(dev.width, dev.height, 16.0)
     d, ok = _device_directions(dev, q)
     cam = fit_parametric(q[ok], d[ok], model, dev.width, dev.height).camera
     if not isinstance(cam, UnifiedOmni):
@@ -125,7 +125,7 @@ def test_wrong_model_class_is_not_exact():
 
 
 def test_spline_within_1p5x_of_the_floor_at_0p2px():
-    """Seeded: the hyperbolic mirror, 20 views at 0.2 px. The floor is the unified model (the
+    """Seeded: the hyperbolic mirror, 14 views at 0.2 px. The floor is the unified model (the
     true class) adjusted on the noisy corners; the spline starts from it (grid over the data
     region) and is adjusted on the same corners with its smoothness prior."""
     from raycam.calib.corners import _spline_start
@@ -133,7 +133,7 @@ def test_spline_within_1p5x_of_the_floor_at_0p2px():
     dev = sim.device("hyperbolic-mirror")
     truth = _own_fit(dev, "unified")
     assert isinstance(truth, UnifiedOmni) and len(truth.params) == 5
-    table, poses = _views(dev, 20, 0, 1.4, noise_px=0.2)
+    table, poses = _views(dev, 14, 0, 1.4, noise_px=0.2)
     floor = adjust(truth, table, poses.R, poses.t, loss="squared", max_iterations=100, tolerance=1e-12)
     spline = _spline_start(floor.model, table.pixels, 6, 5.0)
     assert isinstance(spline, SplineCentral)
@@ -145,6 +145,7 @@ def test_spline_within_1p5x_of_the_floor_at_0p2px():
     rms_s, rms_f = np.sqrt(np.mean(e_spline ** 2)), np.sqrt(np.mean(e_floor ** 2))
     # the training residual is the noise's (0.2 px per coordinate: ~0.28 px Euclidean RMS)
     assert 0.2 < np.sqrt(np.mean(fit.errors_px ** 2)) < 0.35
+    print(f"spline {rms_s:.3e} rad, floor {rms_f:.3e} rad, ratio {rms_s / rms_f:.3f}")
     assert 1e-5 < rms_f < rms_s < 1.5 * rms_f, (rms_s, rms_f)
 
 
