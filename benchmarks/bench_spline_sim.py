@@ -1,7 +1,12 @@
 """Simulated devices calibrated from sparse checkerboard corners: spline vs per-pixel vs the floor.
 
 Usage: PYTHONPATH=src python benchmarks/bench_spline_sim.py [--devices a,b] [--seeds 3]
-       [--views 20] [--json PATH]
+       [--views 20] [--json PATH] [--no-perpixel] [--proposed [--knots 6]]
+       [--axial-smoothness 0.05]
+       PYTHONPATH=src python benchmarks/bench_spline_sim.py --table A.json [B.json ...]
+
+``--proposed`` measures a proposed change to raycam.calib.corners (see
+:func:`proposed_spline_start`) by patching that module in this process only.
 
 Issue 10's "done means" for simulated devices, measured. For each device a spline can
 represent, ``--views`` views of a 10 x 8 board (3 cm squares, 0.5 m away, the board's corners
@@ -21,13 +26,14 @@ only) are made by :func:`raycam.sim.corner_views.simulate_corner_views`, and
   with these data).
 
 Ray error of a central camera: the angle between its ray and the device's, RMS over the pixels
-of an 8 px grid, after the rotation that best aligns the two ray sets (a calibrated camera's
-frame is known up to that rotation). The spline and the floor are compared on the pixels the
+of an 8 px grid, after the orthogonal map that best aligns the two ray sets (a calibrated
+camera's frame is known up to a rotation; a mirror's calibration from planar boards up to a
+reflection too). The spline and the floor are compared on the pixels the
 spline covers (``in_domain``), the per-pixel model on the pixels it calibrated (the spline
 and the floor evaluated there too).
 
-Non-central (spherical mirror, axial about its axis): the central spline calibration is the
-start; a :class:`raycam.models.SplineAxial` with its axis on the central frame's optical axis is
+Non-central (spherical mirror, axial about its axis; corners within RIM of the silhouette's
+radius): the central spline calibration is the start; a :class:`raycam.models.SplineAxial` with its axis on the central frame's optical axis is
 fitted to the central rays and then bundle-adjusted jointly with the poses on the pixel error
 of all corners (:func:`raycam.calib.corner_bundle.adjust`, which any model with ``params``,
 ``with_params`` and ``project(..., return_jacobian=True)`` fits). Its ray error: after the
@@ -207,12 +213,13 @@ def proposed_spline_start(camera, pixels, knots: int, smoothness: float):
     return full._replace(support=near.support)
 
 
-def use_proposed() -> None:
-    """Patch raycam.calib.corners with the proposed spline start and smoothness weights."""
-    from raycam.calib import corners
-
-    corners._spline_start = proposed_spline_start
-    corners.SPLINE_SMOOTHNESS = PROPOSED_SMOOTHNESS
+def use_proposed(knots: tuple[int, ...] | None = None) -> None:
+    """Patch raycam.calib.corners with the proposed spline start and smoothness weights (and
+    knot counts, if given)."""
+    _corners._spline_start = proposed_spline_start
+    _corners.SPLINE_SMOOTHNESS = PROPOSED_SMOOTHNESS
+    if knots:
+        _corners.SPLINE_KNOTS = knots
 
 
 def corner_calibration(cs, model: str, own: str):
@@ -354,6 +361,10 @@ def banded(values: dict, pixels, ok, dev) -> dict:
     return {f"{k}_r<{b:g}": _rms(v[rr < b]) for k, v in values.items() for b in BANDS}
 
 
+#: weight of the axial spline's smoothness prior towards the central start (``--axial-smoothness``)
+AXIAL_SMOOTHNESS = 0.05
+
+
 def axial_spline_calibration(cs, knots: int = 8, smoothness: float = 0.05):
     """The central spline corner calibration, then a SplineAxial (axis = the central frame's
     optical axis) fitted to its rays and adjusted with the poses on all corners. Returns
@@ -419,7 +430,7 @@ def run_noncentral(name: str, seeds: int, views: int) -> dict:
         cs, poses = simulate_corner_views(dev, views, rng, board=BOARD, distance=DISTANCE, max_angle_rad=max_angle,
                                           noise_px=0.0 if seed < 0 else NOISE_PX)
         cs, poses = inside_rim(cs, poses, dev)
-        res, posed, cal = axial_spline_calibration(cs)
+        res, posed, cal = axial_spline_calibration(cs, smoothness=AXIAL_SMOOTHNESS)
         ang, dist, ok = noncentral_errors(res.model, dev, px, res.R, res.t, poses.R[posed], poses.t[posed])
         # the central spline, scored the same way (its rays all start at its centre)
         cen = cal.camera
@@ -461,19 +472,26 @@ def main(argv=None) -> int:
     ap.add_argument("--json", type=Path)
     ap.add_argument("--proposed", action="store_true", help="measure the proposed change to calib/corners.py")
     ap.add_argument("--no-perpixel", action="store_true", help="skip the per-pixel calibrations")
+    ap.add_argument("--knots", help="with --proposed: the spline's knot counts compared (default the corner route's)")
+    ap.add_argument("--axial-smoothness", type=float, default=AXIAL_SMOOTHNESS)
     ap.add_argument("--table", nargs="+", type=Path, help="only print the table of saved --json files")
     args = ap.parse_args(argv)
     if args.table:
         print_tables(args.table)
         return 0
+    global AXIAL_SMOOTHNESS
+    AXIAL_SMOOTHNESS = args.axial_smoothness
     if args.proposed:
-        use_proposed()
+        use_proposed(tuple(int(k) for k in args.knots.split(",")) if args.knots else None)
     meta = run_metadata()
     print(f"machine: {meta['cpu']}, commit {meta['commit']}, one thread; shared with other jobs")
     results = []
     for name in args.devices.split(","):
         t0 = time.time()
-        res = run_central(name, args.seeds, args.views, not args.no_perpixel) if name in CENTRAL else run_noncentral(name, args.seeds, args.views)
+        if name in CENTRAL:
+            res = run_central(name, args.seeds, args.views, not args.no_perpixel)
+        else:
+            res = run_noncentral(name, args.seeds, args.views)
         res["wall_s"] = time.time() - t0
         results.append(res)
         if args.json:
