@@ -479,8 +479,7 @@ def main(argv=None) -> int:
     if args.table:
         print_tables(args.table)
         return 0
-    global AXIAL_SMOOTHNESS
-    AXIAL_SMOOTHNESS = args.axial_smoothness
+    globals()["AXIAL_SMOOTHNESS"] = args.axial_smoothness
     if args.proposed:
         use_proposed(tuple(int(k) for k in args.knots.split(",")) if args.knots else None)
     meta = run_metadata()
