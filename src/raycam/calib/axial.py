@@ -60,6 +60,7 @@ from .linear import (
     R1_BLOCKS,
     R2_BLOCKS,
     _gap_warnings,
+    null_dimension,
     _setup,
     noncentral_3d_design,
     rotation_from_blocks,
@@ -153,7 +154,7 @@ def solve_known_rotations(Q0: NDArray[np.float64], Q1: NDArray[np.float64], Q2: 
                           Vt: NDArray[np.float64], s69: NDArray[np.float64], opts: LinearOptions) -> KnownRotationSolve:
     """Steps 1 and 2 of the module docstring on K pixels (normalised (K,3) points of the
     3 images), given the SVD (``Vt``, ``s69``) of the 69-unknown design matrix."""
-    k = structural_nullity(s69)
+    k = null_dimension(s69)
     R1, r1 = rotation_from_blocks(Vt[-k:], R1_BLOCKS)
     R2, r2 = rotation_from_blocks(Vt[-k:], R2_BLOCKS)
     nan3 = np.full(3, np.nan)

@@ -160,6 +160,9 @@ R1_BLOCKS = (slice(0, 3), slice(7, 10), slice(14, 17))
 R2_BLOCKS = (slice(3, 6), slice(10, 13), slice(17, 20))
 
 
+BLOCKS_VANISH = 1e-6  # sigma_1 of the 9 x k block matrix of unit null vectors below which R is not read
+
+
 def structural_nullity(s: NDArray[np.float64], max_k: int = 11) -> int:
     """The k (1..max_k) after which the ascending singular values jump the most: the null
     space dimension the data structure implies (1 NC, 4 axial, 11 central for NC-3D)."""
@@ -176,15 +179,27 @@ def rotation_from_blocks(null_vectors: NDArray[np.float64], blocks: Sequence[sli
     its determinant (``det(lambda R) = lambda^3``) and ``project_to_so3``.
 
     Returns:
-        (R, ratio) with ratio = sigma_2 / sigma_1 of the block matrix (0 for k = 1).
+        (R, ratio) with ratio = sigma_2 / sigma_1 of the block matrix (0 for k = 1), and 1
+        (not rank 1) when its sigma_1 is below :data:`BLOCKS_VANISH`: the null vectors'
+        blocks all vanish and R is not determined.
     """
     A = np.stack([np.concatenate([v[b] for b in blocks]) for v in null_vectors], axis=1)  # (9,k)
     U, sv, _ = np.linalg.svd(A, full_matrices=False)
     M = U[:, 0].reshape(3, 3)
     det = np.linalg.det(M)
     M = M * np.sign(det) if det != 0 else M
-    ratio = float(sv[1] / sv[0]) if sv.size > 1 and sv[0] > 0 else 0.0
+    if not sv[0] > BLOCKS_VANISH:
+        return so3(M), 1.0  # every null vector has (numerically) zero blocks: nothing to read R from
+    ratio = float(sv[1] / sv[0]) if sv.size > 1 else 0.0
     return so3(M), ratio
+
+
+def null_dimension(s: NDArray[np.float64], max_k: int = 11) -> int:
+    """The null space dimension to read the rotation blocks from: :func:`structural_nullity`,
+    or more when more singular values are numerically zero (``<= 1e-10 s_1``; e.g. 14 for
+    central rays on a two-plane object). Taking fewer would read the blocks from an arbitrary
+    part of the null space, which can hold vectors whose blocks vanish (issue 12)."""
+    return max(structural_nullity(s, max_k), int(np.sum(s <= 1e-10 * s[0])))
 
 
 def _axial_or_object(P, V, Pn, common, scale, c, Vt, s, nullity, gap, ids, opts) -> LinearCalibration:
@@ -297,7 +312,7 @@ def calibrate_noncentral_3d(object_points: Sequence[ArrayLike], valid: ArrayLike
     Pn, scale, c = normalise(P, V, planar=False)
     Vt, s, nullity, gap = design_null_space(noncentral_3d_design, (Pn[0, common], Pn[1, common], Pn[2, common]), opts)
     if is_degenerate(s, gap, opts):
-        k = max(structural_nullity(s), 2)
+        k = max(null_dimension(s), 2)
         if max(rotation_from_blocks(Vt[-k:], R1_BLOCKS)[1], rotation_from_blocks(Vt[-k:], R2_BLOCKS)[1]) < 0.1:
             if k >= 8:
                 return failed("noncentral_3d", "CAMERA_CENTRAL",
