@@ -40,6 +40,9 @@ __all__ = [
 ]
 
 
+XSLIT_SKEW_TOL = 1e-9  # relative reciprocal product below which two slits count as meeting or parallel
+
+
 def _complement(func: str, W: NDArray[np.float64]) -> NDArray[np.float64]:
     """Orthonormal basis of the orthogonal complement of the rows of W (k,6)."""
     _, s, Vt = np.linalg.svd(W)
@@ -70,11 +73,17 @@ def axial_line_subspace(axis: ArrayLike = (0.0, 0.0, 1.0, 0.0, 0.0, 0.0)) -> NDA
 
 
 def xslit_line_subspace(slit1: ArrayLike, slit2: ArrayLike) -> NDArray[np.float64]:
-    """Orthonormal basis (6,4) of the [d, m] 6-vectors of all lines meeting two skew slits."""
+    """Orthonormal basis (6,4) of the [d, m] 6-vectors of all lines meeting two skew slits.
+
+    The slits are degenerate (ValueError) when they meet or are parallel: their reciprocal
+    product (unit directions: distance times the sine of their angle) is below ``1e-9`` of
+    the larger moment ``|m|``. The distance between two lines is at most the sum of their
+    distances ``|m|`` from the origin, so the test does not depend on the scene's unit.
+    """
     fn = "xslit_line_subspace"
     a = _line(fn, "slit1", slit1)
     b = _line(fn, "slit2", slit2)
-    if abs(a[:3] @ b[3:] + b[:3] @ a[3:]) < 1e-12:
+    if abs(a[:3] @ b[3:] + b[:3] @ a[3:]) <= XSLIT_SKEW_TOL * max(np.linalg.norm(a[3:]), np.linalg.norm(b[3:])):
         raise ValueError(f"{fn}: slit1 and slit2 must be skew (they meet or are parallel)")
     W = np.stack([np.concatenate([a[3:], a[:3]]), np.concatenate([b[3:], b[:3]])])
     return _complement(fn, W)
