@@ -25,7 +25,7 @@ from dataclasses import replace
 
 import numpy as np
 
-__all__ = ["IN_PLANE_SINE", "IN_PLANE_SHARE", "MAX_REFINEMENT_DRIFT_DEG", "collapse_share", "refinement_drift_deg",
+__all__ = ["image_orientations", "IN_PLANE_SINE", "IN_PLANE_SHARE", "MAX_REFINEMENT_DRIFT_DEG", "collapse_share", "refinement_drift_deg",
            "refinement_kept", "usable"]
 
 #: an observation's ray lies "in its grid's plane" when the sine of the angle between them is
@@ -38,6 +38,48 @@ IN_PLANE_SHARE = 0.5
 #: refinements move the poses by at most a few degrees; the drifted ones of small sessions
 #: (4-5 images, LOW_OVERLAP) by 60-130 deg, with rays still near the central ones
 MAX_REFINEMENT_DRIFT_DEG = 20.0
+
+
+#: at most this many pixels per image enter the orientation reading (a subsample of dense data)
+ORIENTATION_MAX_PIXELS = 2000
+
+
+def image_orientations(corr) -> np.ndarray:
+    """Per image of a planar target: +1 if the image shows the board's x and y axes with the
+    orientation of a lens (not mirrored) camera on the board's -z side, -1 if mirrored, 0 if
+    not readable (no pixel positions, fewer than 3 points, a tie).
+
+    The rule (camera frame x right, y down, z forward; :func:`raycam.capture.real.camera_side`
+    reads it from an affine fit): a lens camera on the -z side maps the board's (x, y) to
+    (u, v) with a positive Jacobian determinant. Read here locally, so that a rig image or a
+    fisheye past 180 deg is read right: the sign of ``det(d uv) det(d xy)`` over the triangles
+    of a Delaunay triangulation of the image's pixels, by majority. A mirrored image is a lens
+    camera on the +z side (or a board with mirrored coordinates (x, -y)) or a catadioptric
+    camera (one mirror) on the -z side: the two are mirror images of each other with the same
+    residual, so the data alone cannot tell them apart.
+    """
+    from scipy.spatial import Delaunay, QhullError
+
+    out = np.zeros(corr.n_images, np.int64)
+    if corr.pixel_positions is None:
+        return out
+    for j, im in enumerate(corr.images):
+        ok = np.flatnonzero(im.valid)
+        if ok.size > ORIENTATION_MAX_PIXELS:
+            ok = ok[np.linspace(0, ok.size - 1, ORIENTATION_MAX_PIXELS).astype(int)]
+        if ok.size < 3:
+            continue
+        uv = corr.pixel_positions[im.pixel_ids[ok]]
+        xy = im.object_points[ok, :2]
+        try:
+            tri = Delaunay(uv).simplices
+        except (QhullError, ValueError):
+            continue
+        def det(a):
+            e1, e2 = a[tri[:, 1]] - a[tri[:, 0]], a[tri[:, 2]] - a[tri[:, 0]]
+            return e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+        out[j] = int(np.sign(np.sum(np.sign(det(uv) * det(xy)))))
+    return out
 
 
 def collapse_share(cal, P: np.ndarray, V: np.ndarray) -> float:

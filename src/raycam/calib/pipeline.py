@@ -36,7 +36,7 @@ from .linear import calibrate_linear
 from .report import BundleStatistics, bundle_statistics
 
 __all__ = ["CalibrationOptions", "Calibration", "RigStart", "calibrate", "centre_plane_distances",
-           "choose_initial_images"]
+           "choose_initial_images", "unit_scale"]
 
 Model = Literal["central", "noncentral"]
 MODELS = ("central", "noncentral")
@@ -96,6 +96,14 @@ class CalibrationOptions:
             initial linear calibration.
         linear: thresholds of the linear methods' degeneracy tests.
         progress: print one line per step to stderr.
+        board_side: planar targets: the side of the boards the camera is on, ``"-z"`` (raycam's
+            convention), ``"+z"`` (the boards are turned by 180 deg about x before and the
+            result turned back: the same as boards with mirrored coordinates (x, -y)), or
+            ``"auto"``: the correspondences' ``metadata["board_side"]`` if stated, else read
+            from the image orientation (:func:`raycam.calib.checks.image_orientations`): a
+            direct image is ``"-z"``; a mirrored one fails with ``BOARD_SIDE_AMBIGUOUS``,
+            since a lens camera on the +z side and a catadioptric camera on the -z side give
+            mirror-image calibrations with the same residual.
     """
 
     min_pose_pixels: int = 20
@@ -111,6 +119,7 @@ class CalibrationOptions:
     max_planar_partners: int = 6
     linear: LinearOptions = field(default_factory=LinearOptions)
     progress: bool = False
+    board_side: Literal["auto", "-z", "+z"] = "auto"
 
     def __post_init__(self) -> None:
         fn = "CalibrationOptions"
@@ -127,6 +136,7 @@ class CalibrationOptions:
         if not 0 <= self.min_pose_inlier_ratio <= 1:
             raise ValueError(f"{fn}: min_pose_inlier_ratio must be in [0, 1], got {self.min_pose_inlier_ratio!r}")
         check_choice(fn, "loss", self.loss, ("squared", "huber", "cauchy"))
+        check_choice(fn, "board_side", self.board_side, ("auto", "-z", "+z"))
         if not isinstance(self.linear, LinearOptions):
             raise TypeError(f"{fn}: linear must be a LinearOptions, got {type(self.linear).__name__}")
 
@@ -165,6 +175,9 @@ class Calibration:
             reference, NaN for images not in the final adjustment. None on failure.
         translation_sigma: (n_images,) the same for the translation (object units).
         rig: the per-camera start when calibrated with ``rig_cameras``, else None.
+        board_side: ``"-z"`` or ``"+z"``: the side of the boards the camera was calibrated on
+            (planar targets; how it was decided is in the diagnosis), ``"3d"`` for a 3D object,
+            ``""`` when not decided (``BOARD_SIDE_AMBIGUOUS``).
         history: one dict per step: image, pose inliers, calibrated pixels, RMS after it; an
             added image also has its ``ref_from_object`` pose right after the step
             (``rotation`` (3,3), ``translation`` (3,), after the adjustment when one ran).
@@ -190,6 +203,7 @@ class Calibration:
     pose_sigma_deg: NDArray[np.float64] | None = None
     translation_sigma: NDArray[np.float64] | None = None
     rig: "RigStart | None" = None
+    board_side: str = ""
 
     @property
     def n_calibrated(self) -> int:
@@ -815,3 +829,183 @@ def _usable_only(fn):
 
 
 calibrate = _usable_only(calibrate)
+
+
+# units: the calibration runs on object coordinates scaled to a unit-sized scene -----------
+
+#: history entries in object units (scaled back with the result)
+_HISTORY_LENGTHS = ("pose_rms", "rms", "translation_sigma")
+
+
+def unit_scale(corr) -> float:
+    """The power of two nearest to the scene size (the diagonal of the bounding box of every
+    observed object point); 1 for an empty or degenerate scene. Dividing by a power of two is
+    exact, so a scene already near unit size is calibrated bit for bit as it is."""
+    pts = [im.object_points[im.valid] for im in corr.images]
+    pts = np.concatenate(pts) if pts else np.zeros((0, 3))
+    size = float(np.linalg.norm(np.ptp(pts, axis=0))) if len(pts) else 0.0
+    return float(2.0 ** np.round(np.log2(size))) if np.isfinite(size) and size > 0 else 1.0
+
+
+def _scaled_corr(corr, k: float):
+    ims = tuple(replace(im, object_points=im.object_points * k) for im in corr.images)
+    return replace(corr, images=ims)
+
+
+def _scaled_options(opts: CalibrationOptions, k: float) -> CalibrationOptions:
+    """The options in units scaled by ``k`` (their lengths are object units)."""
+    lin = opts.linear
+    if lin.max_rms_residual is not None:
+        lin = replace(lin, max_rms_residual=lin.max_rms_residual * k)
+    return replace(opts, loss_scale=opts.loss_scale * k, linear=lin,
+                   max_pose_rms=None if opts.max_pose_rms is None else opts.max_pose_rms * k)
+
+
+class _Frame:
+    """A change of the reference and object frames ``x -> k F x`` (F a rotation, k > 0) applied
+    to a calibration: the unit (``k``, F = I) or the board's side (``F`` = a turn about x)."""
+
+    def __init__(self, k: float = 1.0, F: NDArray[np.float64] | None = None):
+        self.k, self.F = k, np.eye(3) if F is None else F
+
+    def pose(self, p: Pose | None) -> Pose | None:  # ref_from_object: both frames change
+        return None if p is None else Pose(self.F @ p.R @ self.F.T, self.k * p.t @ self.F.T, check=False)
+
+    def cam_pose(self, p: Pose) -> Pose:  # ref_from_camera: the camera frame stays
+        return Pose(self.F @ p.R, self.k * p.t @ self.F.T, check=False)
+
+    def point(self, x):
+        return None if x is None else self.k * np.asarray(x) @ self.F.T
+
+    def rays(self, r: Rays | None) -> Rays | None:
+        if r is None:
+            return None
+        out = Rays.__new__(Rays)
+        out.origins, out.directions = self.point(r.origins), r.directions @ self.F.T
+        return out
+
+    def step(self, h: dict) -> dict:
+        out = {key: (self.k * np.asarray(v) if key in _HISTORY_LENGTHS and v is not None else v) for key, v in h.items()}
+        if h.get("rotation") is not None:
+            out["rotation"] = self.F @ h["rotation"] @ self.F.T
+        if h.get("translation") is not None:
+            out["translation"] = self.point(h["translation"])
+        return out
+
+    def linear(self, lin: LinearCalibration | None) -> LinearCalibration | None:
+        if lin is None:
+            return None
+        axis = None if lin.axis is None else np.concatenate([lin.axis[:3] @ self.F.T, self.point(lin.axis[3:])])
+        return replace(lin, ref_from_object=self.pose(lin.ref_from_object), rays=self.rays(lin.rays),
+                       center=self.point(lin.center), axis=axis,
+                       residuals=None if lin.residuals is None else lin.residuals * self.k,
+                       rms_residual=lin.rms_residual * self.k, mirror_ref_from_object=self.pose(lin.mirror_ref_from_object))
+
+    def calibration(self, cal: Calibration) -> Calibration:
+        """``cal`` in the new frames: rays, centre, poses, residuals, costs, statistics, history
+        and the rig start; angles, counts and statuses are unchanged."""
+        k, ba, st, rig = self.k, cal.bundle, cal.statistics, cal.rig
+        if ba is not None:
+            ba = replace(ba, rays=self.rays(ba.rays), poses=self.pose(ba.poses), centre=self.point(ba.centre),
+                         initial_cost=ba.initial_cost * k * k, final_cost=ba.final_cost * k * k,
+                         distances=ba.distances * k, rms_per_image=ba.rms_per_image * k,
+                         rms_per_ray=ba.rms_per_ray * k, depth_spread=ba.depth_spread * k, rms=ba.rms * k)
+        if st is not None:
+            st = replace(st, rms=st.rms * k, scene_size=st.scene_size * k, rms_per_image=st.rms_per_image * k,
+                         rms_per_ray=st.rms_per_ray * k)
+        if rig is not None:
+            rig = RigStart(tuple(self.calibration(c) for c in rig.cameras), self.cam_pose(rig.ref_from_camera),
+                           self.point(rig.centres))
+        return replace(cal, rays=self.rays(cal.rays), centre=self.point(cal.centre), ref_from_object=self.pose(cal.ref_from_object),
+                       linear=self.linear(cal.linear), bundle=ba, statistics=st,
+                       history=tuple(self.step(h) for h in cal.history),
+                       translation_sigma=None if cal.translation_sigma is None else cal.translation_sigma * k, rig=rig)
+
+
+def _unit_free(fn):
+    """Results that do not depend on the unit of the object coordinates (issue 12): the
+    calibration runs on the object scaled by :func:`unit_scale` (options in object units
+    scaled with it) and its lengths are scaled back. Without it, a scene in units of 1e5 or
+    1e6 dropped 9 of 10 images and reported success with a NaN RMS."""
+    from functools import wraps
+
+    @wraps(fn)
+    def unit_free(corr, **kwargs):
+        from ..capture import Correspondences
+
+        if not isinstance(corr, Correspondences):
+            return fn(corr, **kwargs)  # the inner function raises the TypeError
+        k = unit_scale(corr)
+        if k == 1.0:
+            return fn(corr, **kwargs)
+        opts = kwargs.get("options")
+        if isinstance(opts, CalibrationOptions):
+            kwargs["options"] = _scaled_options(opts, 1.0 / k)
+        return _Frame(k).calibration(fn(_scaled_corr(corr, 1.0 / k), **kwargs))
+
+    return unit_free
+
+
+#: the turn of a board by 180 degrees about x, (x, y, z) -> (x, -y, -z): puts a camera on the
+#: +z side of a board on its -z side (a rotation: the camera is not mirrored)
+BOARD_TURN = np.diag([1.0, -1.0, -1.0])
+
+
+def _board_side(fn):
+    """The side of planar boards the camera is on: decided (CalibrationOptions.board_side),
+    applied (a +z side is turned to -z and the result turned back) and stated in the result
+    (issue 12: a board seen from +z, or with mirrored coordinates, calibrated with status OK to
+    the mirror image of the camera)."""
+    from functools import wraps
+
+    from .checks import image_orientations
+
+    @wraps(fn)
+    def sided(corr, **kwargs):
+        from ..capture import Correspondences
+
+        opts = kwargs.get("options")
+        opts = CalibrationOptions() if opts is None else opts
+        if not isinstance(corr, Correspondences) or not isinstance(opts, CalibrationOptions):
+            return fn(corr, **kwargs)  # the inner function raises the TypeError
+        if not corr.planar:
+            return replace(fn(corr, **kwargs), board_side="3d")
+        orient = image_orientations(corr)
+        direct, mirrored = np.flatnonzero(orient > 0).tolist(), np.flatnonzero(orient < 0).tolist()
+        side, how = opts.board_side, "as given"
+        if side == "auto":
+            stated = corr.metadata.get("board_side") if hasattr(corr.metadata, "get") else None
+            if stated in ("-z", "+z"):
+                side, how = stated, "as the correspondences state"
+            elif len(mirrored) > len(direct):
+                model = kwargs.get("model", "noncentral")
+                return _failed(model, corr.n_images, corr.n_pixels, "BOARD_SIDE_AMBIGUOUS", (
+                    f"the boards appear mirrored in {len(mirrored)} of {len(orient)} images: a lens camera on the "
+                    f"boards' +z side (or boards with mirrored coordinates (x, -y)), or a catadioptric camera (one "
+                    f"mirror) on their -z side; the two calibrate to mirror images of each other with the same "
+                    f"residual: pass CalibrationOptions(board_side='+z') for the first, '-z' for the second"))
+            else:
+                side = "-z"
+                how = ("read from the image orientation (a direct image)" if direct else
+                       "by convention: the image orientation is not readable (no pixel positions)")
+        kwargs["options"] = replace(opts, board_side="-z")  # inner calls: already on the -z side
+        if side == "+z":
+            turned = replace(corr, images=tuple(replace(im, object_points=im.object_points @ BOARD_TURN)
+                                                for im in corr.images))
+            cal = _Frame(1.0, BOARD_TURN).calibration(fn(turned, **kwargs))
+        else:
+            cal = fn(corr, **kwargs)
+        # a camera on one side sees all boards with one orientation; both: some boards are
+        # mirrored (coordinates (x, -y)) or seen from behind
+        minority = mirrored if len(direct) >= len(mirrored) else direct
+        warnings, diag = cal.warnings, cal.diagnosis + f"; camera on the {side} side of the boards ({how})"
+        if minority and cal.success:
+            warnings += ("BOARD_SIDES_MIXED",)
+            diag += (f"; WARNING: image(s) {minority} show the board with the other orientation than the rest (a "
+                     f"board with mirrored coordinates, or seen from behind): check them")
+        return replace(cal, board_side=side, warnings=warnings, diagnosis=diag)
+
+    return sided
+
+
+calibrate = _unit_free(_board_side(calibrate))

@@ -43,5 +43,8 @@ def correspondences_from_observations(observations: Sequence, width: int, *, pla
             pts[:, 2] = 0.0  # exactly on the plane (the simulator's hits carry round-off)
         images.append(ImageCorrespondences(ids, pts))
     positions = np.c_[all_ids % width, all_ids // width].astype(np.float64)
+    meta = dict(metadata or {})
+    if planar:  # the simulator sees a board from its front, the -z side (raycam.calib: board_side)
+        meta.setdefault("board_side", "-z")
     return Correspondences(tuple(images), int(all_ids.size), planar=planar, pixel_positions=positions,
-                           metadata=dict(metadata or {}))
+                           metadata=meta)

@@ -56,7 +56,8 @@ def _dense_route(dev, grid, poses, rng, step: int):
         decoded += int(keep.sum())
         images.append(ImageCorrespondences(ids[keep], grid_from_screen.apply(X[keep])))
     corr = Correspondences(tuple(images), len(pp), planar=True, pixel_positions=pp,
-                           metadata={"width": dev.width, "height": dev.height, "step": step, "route": "screen"})
+                           metadata={"width": dev.width, "height": dev.height, "step": step, "route": "screen",
+                                     "board_side": "-z"})  # the screen is seen from its front
     return corr, dict(patterns=len(patterns), decoded=decoded)
 
 
