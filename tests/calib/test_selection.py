@@ -109,3 +109,11 @@ def test_select_from_calibration_bad_input(rng):
         select_camera_model_from(pb, corr)
     with pytest.raises(ValueError, match="select_camera_model_from: corr must be the calibration's data"):
         select_camera_model_from(cal, corr.subset([0, 1, 2]))
+
+
+def test_selection_options_bounds_are_inclusive():
+    """One fold and one pose iteration are valid (the smallest positive integers)."""
+    assert SelectionOptions(n_folds=1).n_folds == 1
+    assert SelectionOptions(pose_iterations=1).pose_iterations == 1
+    with pytest.raises(ValueError, match="SelectionOptions: pose_iterations must be a positive integer"):
+        SelectionOptions(pose_iterations=0)

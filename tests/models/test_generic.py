@@ -381,3 +381,21 @@ class TestInterpolantDerivatives:
             xm, dm, *_ = cam._lines(q - e)
             np.testing.assert_allclose(dd[valid, :, k], ((dp - dm) / (2 * h))[valid], atol=1e-8)
             np.testing.assert_allclose(dx[valid, :, k], ((xp - xm) / (2 * h))[valid], atol=1e-8)
+
+
+def test_from_rays_max_offset_zero_accepts_rays_exactly_through_the_centre():
+    """``max_offset`` is the largest allowed distance: 0 accepts rays through the centre
+    exactly and refuses one that misses it by any amount."""
+    rng = np.random.default_rng(5)
+    q = np.c_[rng.uniform(0, 63, 20), rng.uniform(0, 47, 20)]
+    d = rng.normal(size=(20, 3))
+    d[:, 2] = np.abs(d[:, 2]) + 1
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    c = np.array([0.5, -0.25, 2.0])
+    cam = GenericCamera.from_rays(q, Rays(np.tile(c, (20, 1)), d), kind="central", width=64, height=48,
+                                  center=c, max_offset=0.0)
+    assert np.array_equal(cam.center, c)
+    o = np.tile(c, (20, 1))
+    o[3] += 1e-3 * np.cross(d[3], [1.0, 0.0, 0.0])
+    with pytest.raises(ValueError, match="the ray at row 3 misses"):
+        GenericCamera.from_rays(q, Rays(o, d), kind="central", width=64, height=48, center=c, max_offset=1e-6)

@@ -295,3 +295,37 @@ class TestPropertyRoundTrip:
             px, valid = m.project(d[ok])
             assert valid.all()
             assert np.abs(px - g[ok]).max() < 1e-9
+
+
+def test_unified_with_four_coefficients_is_opencv_omnidir():
+    """Mei's model with (k1, k2, p1, p2) has no k3: the Brown part must pad it with 0 (a
+    mutant padding 1 survived the suite); cv2.omnidir is the reference."""
+    cv2 = pytest.importorskip("cv2")
+    if not hasattr(cv2, "omnidir"):
+        pytest.skip("opencv-contrib (cv2.omnidir) not installed")
+    D = (-0.1, 0.01, 0.001, 0.002)
+    m = UnifiedOmni(W, H, 0.9, 300.0, 305.0, 320.0, 240.0, dist=D)
+    rng = np.random.default_rng(0)
+    X = rng.normal(size=(50, 3))
+    X[:, 2] = np.abs(X[:, 2]) + 0.5
+    uv, ok = m.project(X)
+    K = np.array([[300.0, 0.0, 320.0], [0.0, 305.0, 240.0], [0.0, 0.0, 1.0]])
+    ref, _ = cv2.omnidir.projectPoints(X.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), K, 0.9, np.array([D]))
+    assert ok.all()
+    np.testing.assert_allclose(uv, ref.reshape(-1, 2), atol=1e-9)
+
+
+def test_brown_projection_is_invalid_where_the_distortion_folds():
+    """Tangential distortion alone (k = 0) folds where det J <= 0, inside the radial domain:
+    J = [[1 + 2 p1 y + 6 p2 x, 2 p1 x + 2 p2 y], [same, 1 + 6 p1 y + 2 p2 x]]. A projection
+    there is not one-to-one and must be invalid; elsewhere valid."""
+    p1, p2 = 0.3, 0.1
+    m = PinholeBrown(W, H, 300.0, 300.0, 320.0, 240.0, dist=(0.0, 0.0, p1, p2, 0.0))
+    rng = np.random.default_rng(0)
+    x, y = rng.uniform(-2.5, 2.5, (2, 4000))
+    _, ok = m.project(np.c_[x, y, np.ones_like(x)])
+    j00, j11, j01 = 1 + 2 * p1 * y + 6 * p2 * x, 1 + 6 * p1 * y + 2 * p2 * x, 2 * p1 * x + 2 * p2 * y
+    det = j00 * j11 - j01 * j01
+    sure = np.abs(det) > 1e-6
+    assert (det < 0).sum() > 500 and (det > 0).sum() > 500
+    np.testing.assert_array_equal(ok[sure], det[sure] > 0)
