@@ -117,3 +117,11 @@ def test_selection_options_bounds_are_inclusive():
     assert SelectionOptions(pose_iterations=1).pose_iterations == 1
     with pytest.raises(ValueError, match="SelectionOptions: pose_iterations must be a positive integer"):
         SelectionOptions(pose_iterations=0)
+
+
+def test_three_images_are_enough(rng):
+    """The reference and two others: one to hold out besides the reference (the documented minimum)."""
+    pb = planar_target_problem(rng, 300, n_poses=3, central=True, noise=3e-4)
+    res = select_camera_model(pb.rays_start, pb.poses_start, pb.ray_index, pb.pose_index, pb.object_points,
+                              options=SelectionOptions(n_folds=2))
+    assert np.isfinite(res.central.rss) and np.isfinite(res.non_central.rss)
