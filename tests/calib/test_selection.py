@@ -125,3 +125,19 @@ def test_three_images_are_enough(rng):
     res = select_camera_model(pb.rays_start, pb.poses_start, pb.ray_index, pb.pose_index, pb.object_points,
                               options=SelectionOptions(n_folds=2))
     assert np.isfinite(res.central.rss) and np.isfinite(res.non_central.rss)
+
+
+def test_held_out_rms_per_image_is_each_images_own():
+    """An image whose points are 10x noisier than the rest has the largest held-out RMS of
+    its own under the central model (the per-image score is over that image's observations
+    only; the non-central held-out scores are too spread for one image to stand out)."""
+    rng = np.random.default_rng(1)
+    pb = planar_target_problem(rng, 600, n_poses=6, central=True, noise=1e-4)
+    P = pb.object_points.copy()
+    bad = pb.pose_index == 4
+    P[bad, :2] += rng.normal(scale=1e-3, size=(int(bad.sum()), 2))
+    res = select_camera_model(pb.rays_start, pb.poses_start, pb.ray_index, pb.pose_index, P,
+                              options=SelectionOptions(n_folds=5))
+    per = res.central.holdout_rms_per_image
+    assert np.isnan(per[0]) and int(np.nanargmax(per)) == 4, per
+    assert per[4] > 3 * np.nanmedian(per), per
