@@ -142,3 +142,19 @@ def test_refinement_drift_noise_free():
     assert refinement_drift_deg(start, start) == pytest.approx(0.0, abs=1e-9)
     moved.posed[1:] = False  # only the reference in common
     assert np.isnan(refinement_drift_deg(start, moved))
+
+
+@pytest.mark.parametrize("k", [1e-3, 1.0, 1e3])
+def test_collapse_share_does_not_depend_on_the_unit(k):
+    """Rays in their grid planes but with origins lifted off the plane: 0.5 % of the scene
+    size still counts as in the plane, 3 % does not, in any unit."""
+    for lift, want in ((0.005, 1.0), (0.03, 0.5)):
+        cal, P, V = _plane_world(0.0)
+        size = float(np.linalg.norm(np.ptp(np.einsum("jab,jnb->jna", cal.ref_from_object.R, P)[V], axis=0)))
+        o = cal.rays.origins.copy()
+        o[:4, 2] += lift * size  # grid 0 (z = 0): its rays' origins leave the plane along z
+        rays = Rays.__new__(Rays)
+        rays.origins, rays.directions = k * o, cal.rays.directions
+        scaled = SimpleNamespace(posed=cal.posed, valid=cal.valid, rays=rays,
+                                 ref_from_object=Pose(cal.ref_from_object.R, k * cal.ref_from_object.t, check=False))
+        assert collapse_share(scaled, k * P, V) == want
