@@ -520,3 +520,15 @@ def test_pose_uncertainty_chunking_singular_rays_and_no_redundancy(rng, monkeypa
     r3 = refine_ray_point(few.rays_true, few.poses_true, few.ray_index, few.pose_index, few.object_points)
     pu3 = pose_uncertainty(r3, few.ray_index, few.pose_index, few.object_points)
     assert np.isnan(pu3.noise_sigma) and np.all(np.isnan(pu3.rotation_sigma_rad[1:]))
+
+
+def test_ray_point_distances_of_an_invalid_ray_are_nan(rng):
+    """Rays follow the NaN + valid convention: a NaN ray gives NaN distances for its own
+    observations only, not an error."""
+    pb = planar_target_problem(rng, 50, n_poses=4, noise=0.0)
+    o, d = pb.rays_true.origins.copy(), pb.rays_true.directions.copy()
+    o[7], d[7] = np.nan, np.nan
+    dist = ray_point_distances(o, d, pb.poses_true, pb.ray_index, pb.pose_index, pb.object_points)
+    mine = pb.ray_index == 7
+    assert mine.any() and np.isnan(dist[mine]).all()
+    assert np.max(dist[~mine]) < 1e-13
