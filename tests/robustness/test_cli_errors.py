@@ -71,6 +71,7 @@ CASES = [
     ("noise-nan", ["calibrate", "--noise-px", "nan", "--out", "@/o"], ["--noise-px must be non-negative"]),
     ("device-unknown", ["calibrate", "--device", "nope", "--out", "@/o"], ["nope", "pinhole"]),
     ("model-unknown", ["calibrate", "--model", "bogus"], ["invalid choice", "bogus"]),
+    ("side-unknown", ["calibrate", "--side", "left"], ["invalid choice", "left"]),
     ("images-text", ["calibrate", "--images", "abc"], ["--images must be one number"]),
     ("board-without-images", ["calibrate", "--board", "chessboard:9x6:25mm"], ["--board needs --images"]),
     ("unknown-option", ["calibrate", "--colour", "red"], ["unrecognized arguments"]),
