@@ -158,3 +158,30 @@ def test_collapse_share_does_not_depend_on_the_unit(k):
         scaled = SimpleNamespace(posed=cal.posed, valid=cal.valid, rays=rays,
                                  ref_from_object=Pose(cal.ref_from_object.R, k * cal.ref_from_object.t, check=False))
         assert collapse_share(scaled, k * P, V) == want
+
+
+def test_refinement_kept_compares_only_two_successes_in_one_frame():
+    """A 30 deg turn is a drift only between two successful calibrations with the same
+    reference image (the poses share a frame); otherwise the result is returned as it is."""
+    from dataclasses import dataclass, replace
+
+    from raycam.calib.checks import refinement_kept
+    from raycam.geometry import so3_exp
+
+    @dataclass(frozen=True)
+    class Cal:
+        posed: np.ndarray
+        reference_image: int
+        success: bool
+        ref_from_object: Pose
+        status: str = "OK"
+        diagnosis: str = ""
+
+    R = np.stack([np.eye(3), so3_exp(np.array([0.0, 0.3, 0.0])), so3_exp(np.array([0.2, 0.0, 0.0]))])
+    turn = so3_exp(np.array([0.0, 0.0, np.deg2rad(30.0)]))
+    start = Cal(np.ones(3, bool), 0, True, Pose(R, np.zeros((3, 3)), check=False))
+    moved = Cal(np.ones(3, bool), 0, True, Pose(turn @ R, np.zeros((3, 3)), check=False))
+    assert refinement_kept(start, moved).status == "REFINEMENT_DRIFTED"
+    assert refinement_kept(replace(start, success=False), moved) is moved
+    assert refinement_kept(replace(start, reference_image=1), moved) is moved
+    assert refinement_kept(start, start) is start
