@@ -56,6 +56,8 @@ def test_rotation_blocks_not_of_rank_1_are_refused(kind, runs):
         if run in runs:
             assert res.status == "RANK_DEFICIENT", (run, res.status)
             assert "not of rank 1" in res.diagnosis, (run, res.diagnosis)
+            # the failed result reports the 69-unknown system it refused
+            assert res.gap_ratio == res.singular_values[-1] / res.singular_values[-2]
 
 
 def test_vanishing_rotation_blocks_are_not_read_as_a_rotation():
