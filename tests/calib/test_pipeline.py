@@ -397,3 +397,13 @@ def test_rig_cameras_are_chained_through_shared_images():
     two = np.where(cams == 1, -1, np.where(cams == 2, 1, cams))  # cameras 0 and (old) 2 only
     bad = calibrate(corr, model="noncentral", rig_cameras=two)
     assert not bad.success and "not observable" in bad.diagnosis
+
+
+def test_central_3d_candidates_are_the_distinct_pairs_by_overlap():
+    """Two different images, each pair once, most shared pixels first (never an image with itself)."""
+    rng = np.random.default_rng(0)
+    V = rng.random((4, 200)) < np.array([[0.9], [0.7], [0.5], [0.3]])
+    cands = choose_initial_images(V, "central", planar=False, count=10)
+    assert sorted(map(tuple, cands)) == [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)]
+    shared = [int((V[a] & V[b]).sum()) for a, b in cands]
+    assert shared == sorted(shared, reverse=True) and cands[0] == [0, 1]
