@@ -407,3 +407,20 @@ def test_central_3d_candidates_are_the_distinct_pairs_by_overlap():
     assert sorted(map(tuple, cands)) == [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)]
     shared = [int((V[a] & V[b]).sum()) for a, b in cands]
     assert shared == sorted(shared, reverse=True) and cands[0] == [0, 1]
+
+
+@pytest.mark.parametrize("n, seed, low", [(4, 0, True), (4, 1, False)])
+def test_low_overlap_is_the_share_seen_in_three_images(n, seed, low):
+    """LOW_OVERLAP warns when fewer than MIN_SEEN3_SHARE of the calibrated pixels are seen in
+    >= 3 posed images (4 images, seed 1: 32 % seen 3 times, 15 % seen 4 times: no warning)."""
+    from raycam.calib.pipeline import MIN_SEEN3_SHARE
+
+    rng = np.random.default_rng(seed)
+    dev = sim.device("fisheye")
+    target = sim.PlanarGrid(12, 9, 0.03)
+    poses = calibration_session(dev, target, n, rng)
+    obs = sim.observe(dev, target, poses, rng, dense=True, step=8)
+    cal = calibrate(correspondences_from_observations(obs, dev.width, planar=True), model="central")
+    share = np.mean(cal.n_observations[cal.valid] >= 3)
+    assert cal.success and (share < MIN_SEEN3_SHARE) == low
+    assert ("LOW_OVERLAP" in cal.warnings) == low
