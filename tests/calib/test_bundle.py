@@ -532,3 +532,17 @@ def test_ray_point_distances_of_an_invalid_ray_are_nan(rng):
     mine = pb.ray_index == 7
     assert mine.any() and np.isnan(dist[mine]).all()
     assert np.max(dist[~mine]) < 1e-13
+
+
+def test_pose_uncertainty_of_an_undetermined_pose_is_infinite():
+    """An image whose object points are collinear (all on the object's x axis) can turn about
+    that line freely: its pose sigma is inf, the other images' stay finite."""
+    rng = np.random.default_rng(3)
+    pr = planar_target_problem(rng, 200, n_poses=5, noise=1e-4, max_views=5, mean_views=4.5)
+    P = pr.object_points.copy()
+    P[pr.pose_index == 4, 1] = 0.0
+    res = refine_ray_point(pr.rays_true, pr.poses_true, pr.ray_index, pr.pose_index, P,
+                           options=RayPointOptions(max_iterations=5))
+    pu = pose_uncertainty(res, pr.ray_index, pr.pose_index, P)
+    assert np.isinf(pu.rotation_sigma_rad[4]) and np.isinf(pu.translation_sigma[4])
+    assert np.all(np.isfinite(pu.rotation_sigma_rad[:4])) and np.all(np.isfinite(pu.translation_sigma[:4]))
