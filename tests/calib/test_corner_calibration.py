@@ -17,6 +17,7 @@ PINHOLE = PinholeBrown(640, 480, 500.0, 505.0, 322.0, 238.0, dist=(-0.2, 0.05, 0
 # a 200 degree fisheye: theta_d(100 deg) = 1.72 -> 1.72 * 250 = 430 px from the centre
 FISHEYE = KannalaBrandt(1000, 1000, 250.0, 251.0, 501.0, 498.0, k=(0.01, -0.002, 0.0003, 0.0))
 OMNI = UnifiedOmni(800, 800, 0.9, 300.0, 302.0, 401.0, 399.0, dist=(-0.05, 0.01, 0.0005, -0.0003))
+SPHERE = UnifiedOmni(800, 800, 1.0, 300.0, 302.0, 401.0, 399.0)  # a parabolic mirror, no distortion
 
 
 def _rays_error(cam, truth, q=None, n=2000, seed=1, align=False):
@@ -80,7 +81,8 @@ class TestAdjust:
 
 
 @pytest.mark.parametrize("truth,model,angle", [(PINHOLE, "opencv8", 0.6), (FISHEYE, "kannala-brandt", 1.7),
-                                               (OMNI, "unified", 1.6)])
+                                               (OMNI, "unified", 1.6), (PINHOLE, "opencv5", 0.6),
+                                               (SPHERE, "unified-nodist", 1.6)])
 def test_noise_free_exact(rng, truth, model, angle):
     """The model that fits the device recovers it exactly, from ordinary boards, no options."""
     cs, poses = simulate_corner_views(truth, 10, rng, max_angle_rad=angle, distance=400.0)
@@ -101,14 +103,15 @@ def test_auto_selects_the_device_model_and_reports_all(rng):
 
     names = [c.model for c in cal.candidates]
     # the spline's grid (knot spacing x smoothness) is cross-validated like the models
-    assert names == ["opencv8", "kannala-brandt", "unified"] + ["spline"] * (len(SPLINE_KNOTS) * len(SPLINE_SMOOTHNESS))
+    assert names == ["opencv8", "opencv5", "kannala-brandt", "unified", "unified-nodist"] + \
+        ["spline"] * (len(SPLINE_KNOTS) * len(SPLINE_SMOOTHNESS))
     labels = [c.label for c in cal.candidates]
     assert len(set(labels)) == len(labels) and "spline (knots=6 smoothness=0.5)" in labels
     # a Kannala-Brandt device: the spline's ~200 parameters do not beat the model that made the data
     assert cal.success and cal.model in ("kannala-brandt", "unified")
     scores = {c.label: c.heldout_rms_px for c in cal.candidates}
     # a pinhole cannot project the points beyond 90 degrees: infinite held-out error
-    assert scores["opencv8"] == np.inf
+    assert scores["opencv8"] == scores["opencv5"] == np.inf
     assert sum(c.chosen for c in cal.candidates) == 1
     assert 0.15 < scores[cal.model] < 0.35
     rep = cal.report()
@@ -241,6 +244,18 @@ def test_spline_candidate(rng):
     assert _rays_error(cal.camera, FISHEYE, q, align=True) < 2e-2
     kb = next(c for c in cal.candidates if c.model == "kannala-brandt")
     assert cal.rms_px <= kb.train_rms_px  # more flexible, started from it
+    # the camera frame is its best-fitting Kannala-Brandt model's (the bundle adjustment's
+    # rotation gauge removed), and the poses went with it: every corner's error is unchanged
+    from raycam.io.export import camera_samples
+    from raycam.models.fit import fit_parametric
+
+    qs, ds, _ = camera_samples(cal.camera)
+    fit = fit_parametric(qs, ds, "kannala-brandt", cal.camera.width, cal.camera.height, fit_rotation=True)
+    assert np.abs(fit.rotation - np.eye(3)).max() < 1e-6
+    assert "axes of its best-fitting kannala-brandt model" in cal.diagnosis
+    for j, v in enumerate(cs.views):
+        p, _ = cal.camera.project(v.points @ cal.cam_from_target.R[j].T + cal.cam_from_target.t[j])
+        np.testing.assert_allclose(np.linalg.norm(p - v.pixels, axis=1), cal.view_errors_px[j], atol=1e-9)
 
 
 def test_centre_on_board_plane_is_a_failed_status(rng, monkeypatch):

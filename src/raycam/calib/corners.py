@@ -38,11 +38,20 @@ from ..geometry import Pose
 from ..models import KannalaBrandt, PinholeBrown, UnifiedOmni
 from .corner_bundle import CornerTable, adjust, pose_from_rays
 
-__all__ = ["CORNER_MODELS", "CornerOptions", "CornerCalibration", "CandidateScore", "calibrate_corners",
-           "corner_views", "equidistant_start"]
+__all__ = ["CORNER_MODELS", "CornerOptions", "CornerCalibration", "CandidateScore", "anchor_frame",
+           "calibrate_corners", "corner_views", "equidistant_start"]
 
-#: candidate models of ``model="auto"`` (name -> builder of the start from a Kannala-Brandt fit)
-CORNER_MODELS = ("opencv8", "kannala-brandt", "unified", "spline")
+#: candidate models of ``model="auto"`` (name -> builder of the start from a Kannala-Brandt fit):
+#: each parametric family at its standard orders, nested, so that the cross-validation also
+#: chooses how many distortion terms the data support (fewer terms extrapolate more tamely
+#: beyond the region the views cover): OpenCV's pinhole with 8 (rational) and 5 coefficients,
+#: Kannala-Brandt, the unified model with (k1, k2, p1, p2) and without distortion (Geyer and
+#: Daniilidis' sphere model, exact for every central catadioptric camera), and the spline
+CORNER_MODELS = ("opencv8", "opencv5", "kannala-brandt", "unified", "unified-nodist", "spline")
+#: the :data:`raycam.models.fit.FIT_MODELS` family of each parametric candidate (the frame a
+#: spline started from it is anchored to)
+FIT_FAMILY = {"opencv8": "opencv8", "opencv5": "opencv5", "kannala-brandt": "kannala-brandt",
+              "unified": "unified", "unified-nodist": "unified"}
 #: the spline candidate's grid, compared by the same cross-validation as the models: knot
 #: intervals along the longer side of the data's stereographic extent (a spacing relative to the
 #: data, so nothing depends on the set), times the weight of its smoothness prior towards the
@@ -94,7 +103,7 @@ class CornerOptions:
             benchmarks/RESULTS.md).
     """
 
-    candidates: tuple[str, ...] = ("opencv8", "kannala-brandt", "unified", "spline")
+    candidates: tuple[str, ...] = CORNER_MODELS
     folds: int = 5
     loss_scale_px: float = 2.0
     max_iterations: int = 200
@@ -371,12 +380,12 @@ def _start_for(name: str, kb: KannalaBrandt):
     w, h, f = kb.width, kb.height, 0.5 * (kb.fx + kb.fy)
     if name == "kannala-brandt":
         return [kb]
-    if name == "opencv8":
-        return [PinholeBrown(w, h, kb.fx, kb.fy, kb.cx, kb.cy, dist=(0.0,) * 8)]
-    if name == "unified":
+    if name in ("opencv8", "opencv5"):
+        return [PinholeBrown(w, h, kb.fx, kb.fy, kb.cx, kb.cy, dist=(0.0,) * int(name[-1]))]
+    if name in ("unified", "unified-nodist"):
         # near the axis the unified model's focal length is (1 + xi) times the equidistant one
-        return [UnifiedOmni(w, h, xi, (1 + xi) * kb.fx, (1 + xi) * kb.fy, kb.cx, kb.cy, dist=(0.0,) * 4)
-                for xi in (0.5, 1.0, 2.0)]
+        return [UnifiedOmni(w, h, xi, (1 + xi) * kb.fx, (1 + xi) * kb.fy, kb.cx, kb.cy,
+                            dist=(0.0,) * 4 if name == "unified" else ()) for xi in (0.5, 1.0, 2.0)]
     raise ValueError(f"calibrate_corners: unknown model {name!r}; known: {', '.join(CORNER_MODELS)}")
 
 
@@ -526,6 +535,7 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
     folds = min(opts.folds, len(have))
     fold_of = np.arange(len(have)) % max(folds, 1)
     fits, scores = {}, []
+    base_label = None  # the parametric candidate the spline starts from, and is anchored to
     # parametric candidates first: the spline starts from the best of them
     jobs = [(m, "") for m in candidates if m != "spline"]
     if "spline" in candidates:
@@ -535,7 +545,8 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
             if not scores:
                 notes.append("spline: no parametric fit to start from")
                 break
-            base = fits[_select([sc for sc in scores if sc.model != "spline"], opts.parsimony)]
+            base_label = _select([sc for sc in scores if sc.model != "spline"], opts.parsimony)
+            base = fits[base_label]
             knots, smooth = (float(x.split("=")[1]) for x in setting.split())
             starts, R0, t0 = [_spline_start(base.model, sub.pixels, int(knots), smooth)], base.R, base.t
         else:
@@ -568,8 +579,54 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
         notes.append(f"{chosen} (the best candidate) cannot project some held-out corners: it does not cover the "
                      f"whole image")
     fit = fits[chosen]
+    if hasattr(fit.model, "rotated"):  # a spline: its frame anchored to the parametric model
+        angle = float("nan")
+        if base_label is not None:
+            fit, angle = anchor_frame(fit, FIT_FAMILY[base_label])
+        notes.append(f"the spline's camera frame has the axes of its best-fitting {FIT_FAMILY.get(base_label)} model "
+                     f"({angle:.3g} deg from the adjustment's frame)" if np.isfinite(angle) else
+                     "the spline's camera frame is the adjustment's: no parametric model could be fitted to anchor it")
     return _result(fit, sub, have, usable, names, pixels, points, (w, h), units, scale, mirrored, warn, notes,
                    scores, next(sc for sc in scores if sc.chosen).model)
+
+
+def anchor_frame(fit, family: str):
+    """Re-express a fitted :class:`~raycam.models.spline.SplineCentral` and its poses in the
+    frame of its best-fitting parametric model ``family`` (a name of
+    :data:`raycam.models.fit.FIT_MODELS`): centre at the origin, z that model's optical axis, x
+    towards +u.
+
+    The bundle adjustment leaves the spline's rotation free (a gauge: rotating the frame and
+    every pose together changes no pixel). The parametric model and its rotation
+    ``model_from_spline`` are fitted to the spline's rays over its supported region
+    (:func:`raycam.models.fit.fit_parametric` with ``fit_rotation``, the samples of
+    :func:`raycam.io.export.camera_samples`, as an export does), and the camera becomes
+    ``camera.rotated(R)``, every pose ``R @ cam_from_target``: the pixels of every corner
+    are unchanged (to rounding) and an export needs no rotation.
+
+    Args:
+        fit: an adjustment result (``model``, ``R``, ``t``: poses ``cam_from_target``).
+        family: the parametric model whose axes the frame takes.
+
+    Returns:
+        (the result in the new frame, the rotation's angle in degrees); the result unchanged
+        (angle NaN) when the parametric fit fails.
+    """
+    from ..geometry import so3_log
+    from ..io.export import camera_samples
+    from ..models.fit import fit_parametric
+
+    cam = fit.model
+    q, d, _ = camera_samples(cam)
+    try:
+        par = fit_parametric(q, d, family, cam.width, cam.height, fit_rotation=True)
+    except ValueError:
+        return fit, float("nan")
+    R = par.rotation
+    if not np.all(np.isfinite(R)):
+        return fit, float("nan")
+    angle = float(np.degrees(np.linalg.norm(so3_log(R))))
+    return replace(fit, model=cam.rotated(R), R=R @ fit.R, t=fit.t @ R.T), angle
 
 
 def _select(scores, parsimony: float) -> str:

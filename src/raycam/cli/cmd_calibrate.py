@@ -43,7 +43,7 @@ from pathlib import Path
 import numpy as np
 
 NAME = "calibrate"
-CORNER_CHOICES = ("auto", "opencv8", "kannala-brandt", "unified", "spline")
+CORNER_CHOICES = ("auto", "opencv8", "opencv5", "kannala-brandt", "unified", "unified-nodist", "spline")
 HELP = "calibrate a camera generically (simulated device by default, or a correspondence file)"
 
 

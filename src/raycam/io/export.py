@@ -200,7 +200,8 @@ def _parametric_for(camera, model: str, *, central_approximation: bool, func: st
     # (a board's, or wherever the bundle adjustment's free rotation left it)
     fit = fit_parametric(q, d, fit_model, camera.width, camera.height, fit_rotation=True)
     cam = fit.camera
-    angle = float(np.degrees(np.arccos(np.clip((np.trace(fit.rotation) - 1) / 2, -1.0, 1.0))))
+    # the angle from the rotation vector: arccos of the trace has a rounding floor of ~1e-6 deg
+    angle = float(np.degrees(np.linalg.norm(so3_log(fit.rotation))))
     if angle > 1e-6:
         notes.append(f"the {model} model's frame is rotated {angle:.4g} deg from the camera's (rotation vector "
                      f"model_from_camera {np.round(so3_log(fit.rotation), 9).tolist()}): poses given in the "

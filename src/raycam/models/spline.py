@@ -20,6 +20,14 @@ control points of its cell. ``params`` is ``control.ravel()`` with ``control`` o
 ``(ny, nx, 2)``, so parameter ``2 * (b * nx + a) + k`` is output k (0 = u, 1 = v) of control
 ``(a, b)``.
 
+Frame: :class:`SplineCentral` may carry a fixed ``frame_rotation`` R (``spline_from_camera``):
+the stereographic map is then applied to ``R @ P``, so the spline's own frame (where its grid
+lives) and the camera frame the model is used in differ by that rotation. A calibrated spline
+is re-expressed in the axes of its best-fitting parametric model (z that model's optical axis,
+x towards +u) with :meth:`SplineCentral.rotated`, which only changes R: rays and pixels stay
+exactly the same. (Rotating the control values instead cannot be exact: a rotation of the
+direction is a Moebius map of q, which a B-spline over a fixed grid does not represent.)
+
 Validity: ``project`` is valid for points off the origin, not straight behind the camera, whose
 q lies inside the spline domain and where the map q -> pixel is locally one-to-one (positive
 Jacobian determinant). Internally the spline continues linearly (C1) beyond its domain, so the
@@ -414,6 +422,11 @@ class SplineCentral(_SplineModel):
             from (:meth:`regularisation` penalises the second differences of
             ``control - reference``); None: zero. :meth:`fit` sets it to its result, so a
             spline started from a parametric model keeps that model's shape as its prior.
+        frame_rotation: optional (3,3) rotation ``spline_from_camera``: a point P of the
+            camera frame is mapped to q through ``frame_rotation @ P`` (see the module
+            docstring, "Frame"); None: the identity (the camera frame is the spline's).
+            A corner calibration sets it so that the camera frame has the axes of the
+            best-fitting parametric model (:meth:`rotated`).
 
     Construct with :meth:`from_camera` or :meth:`fit`; :meth:`with_params` keeps the structure.
     """
@@ -428,6 +441,7 @@ class SplineCentral(_SplineModel):
     fy: float
     cx: float
     cy: float
+    frame_rotation: Any = field(default=None, kw_only=True)
     _starts: Any = field(init=False, repr=False, default=None)
     _uv: Any = field(init=False, repr=False, default=None)
 
@@ -438,6 +452,34 @@ class SplineCentral(_SplineModel):
             object.__setattr__(self, nm, check_positive(name, nm, getattr(self, nm)))
         for nm in ("cx", "cy"):
             object.__setattr__(self, nm, finite_number(name, nm, getattr(self, nm)))
+        if self.frame_rotation is not None:
+            R = as_float_array(name, "frame_rotation", self.frame_rotation, (3, 3))
+            if np.abs(R @ R.T - np.eye(3)).max() > 1e-9 or np.linalg.det(R) <= 0:
+                raise ValueError(f"{name}: frame_rotation must be a rotation matrix (orthonormal, det +1)")
+            R.setflags(write=False)
+            object.__setattr__(self, "frame_rotation", R)
+
+    def rotated(self, new_from_old: ArrayLike) -> "SplineCentral":
+        """The same camera in a rotated camera frame: ``x_new = new_from_old @ x_old``.
+
+        Only :attr:`frame_rotation` changes (to ``frame_rotation @ new_from_old.T``), so
+        ``rotated(R).project(R @ P)`` equals ``project(P)`` and the rays of every pixel are
+        rotated by R, to rounding. Poses ``cam_from_target`` of the old frame become
+        ``new_from_old @ cam_from_target``.
+        """
+        func = "SplineCentral.rotated"
+        R = as_float_array(func, "new_from_old", new_from_old, (3, 3))
+        if np.abs(R @ R.T - np.eye(3)).max() > 1e-9 or np.linalg.det(R) <= 0:
+            raise ValueError(f"{func}: new_from_old must be a rotation matrix (orthonormal, det +1)")
+        return self._replace(frame_rotation=self._frame() @ R.T)
+
+    def _frame(self) -> NDArray:
+        """``frame_rotation`` as a matrix (the identity when None)."""
+        return np.eye(3) if self.frame_rotation is None else self.frame_rotation
+
+    def _to_camera(self, d: NDArray) -> NDArray:
+        """Directions (N,3) of the spline's frame in the camera frame."""
+        return d if self.frame_rotation is None else d @ self.frame_rotation
 
     # ------------------------------------------------------------ parameters
 
@@ -495,10 +537,11 @@ class SplineCentral(_SplineModel):
     # ------------------------------------------------------------ projection
 
     def _project(self, P: NDArray, jac: bool):
-        q, ok, dq_dP = stereographic(P, True)
+        Rf = self.frame_rotation
+        q, ok, dq_dP = stereographic(P if Rf is None else P @ Rf.T, True)
         pix, inside, J, idx, w = self._warp(q, True)
         valid = ok & inside & (self._det(J) > 0)
-        dp = (J @ dq_dP) if jac else None
+        dp = (J @ (dq_dP if Rf is None else dq_dP @ Rf)) if jac else None
         return pix, valid, dp, idx, w
 
     def project(self, points_cam: ArrayLike, *, return_jacobian: bool = False):
@@ -607,7 +650,7 @@ class SplineCentral(_SplineModel):
         """
         single = np.ndim(pixels) == 1
         q, valid = self._pixels_to_q(pixels, "SplineCentral.unproject")
-        d, _ = stereographic_inverse(q)
+        d = self._to_camera(stereographic_inverse(q)[0])
         _nan_where(valid, d)
         return (d[0], valid[0]) if single else (d, valid)
 
@@ -615,7 +658,7 @@ class SplineCentral(_SplineModel):
         """Rays of pixels: origins (0,0,0), unit directions; NaN rows where not ``valid``."""
         single = np.ndim(pixels) == 1
         q, valid = self._pixels_to_q(pixels, "SplineCentral.rays")
-        d, _ = stereographic_inverse(q)
+        d = self._to_camera(stereographic_inverse(q)[0])
         _nan_where(valid, d)
         o = np.zeros_like(d)
         o[~valid] = np.nan
@@ -782,6 +825,10 @@ class SplineCentral(_SplineModel):
 
         params = {"fx": self.fx, "fy": self.fy, "cx": self.cx, "cy": self.cy,
                   "smoothness": self.smoothness, "min_support": self.min_support}
+        if self.frame_rotation is not None:  # files store rotation vectors
+            from ..geometry.poses import so3_log
+
+            params["frame_rotvec"] = so3_log(self.frame_rotation).tolist()
         write_camera_file(path, {"model": self.MODEL, "width": self.width, "height": self.height,
                                  "grid": self.grid.to_dict(), "params": params}, spline_arrays(self))
 
@@ -799,12 +846,18 @@ class SplineCentral(_SplineModel):
         if header["model"] != cls.MODEL:
             raise ValueError(f"{func}: model must be {cls.MODEL!r}, got {header['model']!r}")
         grid = grid_from_header(func, header)
-        check_header_keys(func, header, arrays, {"fx", "fy", "cx", "cy", "smoothness", "min_support"})
         params = header["params"]
+        optional = {"frame_rotvec"} & set(params) if isinstance(params, dict) else set()
+        check_header_keys(func, header, arrays, {"fx", "fy", "cx", "cy", "smoothness", "min_support"} | optional)
+        rotation = None
+        if optional:
+            from ..geometry.poses import so3_exp
+
+            rotation = so3_exp(as_float_array(func, "params.frame_rotvec", params["frame_rotvec"], (3,)))
         return cls(header["width"], header["height"], grid, arrays["control"],
                    params["fx"], params["fy"], params["cx"], params["cy"], smoothness=params["smoothness"],
                    support=arrays.get("support"), min_support=params["min_support"],
-                   reference=arrays.get("reference"))
+                   reference=arrays.get("reference"), frame_rotation=rotation)
 
     def __repr__(self) -> str:
         g = self.grid
