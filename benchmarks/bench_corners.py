@@ -1,7 +1,8 @@
 """Speed and accuracy of raycam.calibrate_corners on simulated checkerboards, beside OpenCV.
 
 20 views x 100 corners (a 10 x 10 board) of a pinhole with Brown distortion at 0.2 px noise:
-raycam with model="auto" (three candidates, 5-fold cross-validation) and with one model
+raycam with model="auto" (its default candidates, raycam.calib.corners.CORNER_MODELS: the
+parametric models and the spline's grid, each 5-fold cross-validated) and with one model
 (opencv8), and cv2.calibrateCamera (rational model) on the same corners in the same process.
 Reports wall time (median of 3 after a warm-up), the process CPU time per call (less disturbed
 by other jobs on a shared machine) and the ray error against the truth.

@@ -73,6 +73,21 @@ class TestAdjust:
         assert res.converged and res.errors_px.max() < 1e-8
         assert np.abs(res.model.params - PINHOLE.params).max() < 1e-6
 
+    def test_sparse_blocks_equal_dense(self, rng):
+        """The normal-equation blocks from a sparse (spline) parameter Jacobian equal the dense
+        ones, views of different sizes and an empty view included."""
+        from scipy import sparse
+
+        from raycam.calib.corner_bundle import _intrinsic_blocks
+
+        M, P, b = 300, 40, np.array([0, 50, 50, 120, 200, 300])
+        Jk = sparse.random(2 * M, P, density=0.2, random_state=1, format="csr")
+        Jp, w, wr = rng.normal(size=(M, 2, 6)), rng.uniform(size=M), rng.normal(size=(M, 2))
+        dense = _intrinsic_blocks(Jk.toarray().reshape(M, 2, P), w, wr, Jp, b, P, True)
+        for a, d in zip(_intrinsic_blocks(Jk, w, wr, Jp, b, P, True), dense):
+            np.testing.assert_allclose(a, d, atol=1e-12, rtol=0)
+        assert np.abs(dense[2][1]).max() == 0.0 and np.abs(dense[2][0]).max() > 0
+
     def test_bad_loss(self, rng):
         cs, poses = simulate_corner_views(PINHOLE, 2, rng)
         table = CornerTable.from_views([v.pixels for v in cs.views], [v.points for v in cs.views])

@@ -21,7 +21,10 @@ any number of views, planar or 3D targets, partial boards) into a self-contained
    model with the fewest parameters) and the result lists every candidate.
 
 Central cameras are returned in the frame of their parametric model (z the optical axis, x
-towards +u); ``cam_from_target`` holds one pose per view in the input's length unit.
+towards +u); a spline, whose rotation the bundle adjustment leaves free, is re-expressed in the
+frame of the parametric candidate it started from (:func:`anchor_frame`: its
+``frame_rotation`` and every pose change, no pixel does), so exports need no rotation.
+``cam_from_target`` holds one pose per view in the input's length unit.
 """
 
 from __future__ import annotations

@@ -339,6 +339,14 @@ def spline_arrays(model) -> dict[str, NDArray]:
 
 # ---------------------------------------------------------------- the model
 
+def _rotation(func: str, name: str, R: ArrayLike) -> NDArray:
+    """A (3,3) float array that must be a rotation matrix (orthonormal to 1e-9, det +1)."""
+    R = as_float_array(func, name, R, (3, 3))
+    if np.abs(R @ R.T - np.eye(3)).max() > 1e-9 or np.linalg.det(R) <= 0:
+        raise ValueError(f"{func}: {name} must be a rotation matrix (orthonormal, det +1)")
+    return R
+
+
 def _nan_where(valid: NDArray, *arrays: NDArray | None) -> None:
     for a in arrays:
         if a is not None:
@@ -453,9 +461,7 @@ class SplineCentral(_SplineModel):
         for nm in ("cx", "cy"):
             object.__setattr__(self, nm, finite_number(name, nm, getattr(self, nm)))
         if self.frame_rotation is not None:
-            R = as_float_array(name, "frame_rotation", self.frame_rotation, (3, 3))
-            if np.abs(R @ R.T - np.eye(3)).max() > 1e-9 or np.linalg.det(R) <= 0:
-                raise ValueError(f"{name}: frame_rotation must be a rotation matrix (orthonormal, det +1)")
+            R = _rotation(name, "frame_rotation", self.frame_rotation)
             R.setflags(write=False)
             object.__setattr__(self, "frame_rotation", R)
 
@@ -467,15 +473,9 @@ class SplineCentral(_SplineModel):
         rotated by R, to rounding. Poses ``cam_from_target`` of the old frame become
         ``new_from_old @ cam_from_target``.
         """
-        func = "SplineCentral.rotated"
-        R = as_float_array(func, "new_from_old", new_from_old, (3, 3))
-        if np.abs(R @ R.T - np.eye(3)).max() > 1e-9 or np.linalg.det(R) <= 0:
-            raise ValueError(f"{func}: new_from_old must be a rotation matrix (orthonormal, det +1)")
-        return self._replace(frame_rotation=self._frame() @ R.T)
-
-    def _frame(self) -> NDArray:
-        """``frame_rotation`` as a matrix (the identity when None)."""
-        return np.eye(3) if self.frame_rotation is None else self.frame_rotation
+        R = _rotation("SplineCentral.rotated", "new_from_old", new_from_old)
+        old = np.eye(3) if self.frame_rotation is None else self.frame_rotation
+        return self._replace(frame_rotation=old @ R.T)
 
     def _to_camera(self, d: NDArray) -> NDArray:
         """Directions (N,3) of the spline's frame in the camera frame."""
