@@ -17,7 +17,7 @@ BOUNDS = {
     "bouguet_stereo_left": 0.223,  # 0.2163 (spline); best peer 0.2227
     "bouguet_stereo_right": 0.222,  # 0.2156 (spline); best peer 0.2170
     "ocam_vmr": 0.384,  # 0.3721 (unified)
-    "mei_para": 3.72,  # 3.6086 (kannala-brandt)
+    "mei_para": 3.16,  # 3.0667 (unified-nodist); best peer 3.3192
     "babel_ov_plane": 0.437,  # 0.4239 (spline); best peer 0.4884
     "babel_ov_cube": 0.302,  # 0.2931 (spline); best peer 0.3024
 }
@@ -59,3 +59,13 @@ def test_every_held_out_corner_scored(real_data, name):
     assert h["test"]["n_points"] == sum(ds.views[i].n for i in ds.test)
     assert np.isfinite(h["test"]["max_px"]), "a held-out corner the camera cannot project"
     assert h["test"]["rms_px"] < BOUNDS[name]
+    if hasattr(cal.camera, "frame_rotation"):  # a spline: in its best-fitting parametric model's frame
+        from raycam.calib.corners import FIT_FAMILY
+        from raycam.io.export import camera_samples
+        from raycam.models.fit import fit_parametric
+
+        family = next(f for f in sorted(set(FIT_FAMILY.values()), key=len, reverse=True)
+                      if f"axes of its best-fitting {f} model" in cal.diagnosis)
+        q, d, _ = camera_samples(cal.camera)
+        fit = fit_parametric(q, d, family, cal.camera.width, cal.camera.height, fit_rotation=True)
+        assert np.abs(fit.rotation - np.eye(3)).max() < 1e-6
