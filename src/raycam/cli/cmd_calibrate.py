@@ -49,7 +49,7 @@ from pathlib import Path
 import numpy as np
 
 NAME = "calibrate"
-CORNER_CHOICES = ("auto", "opencv8", "kannala-brandt", "unified", "spline")
+CORNER_CHOICES = ("auto", "opencv8", "opencv5", "kannala-brandt", "unified", "unified-nodist", "spline")
 HELP = "calibrate a camera: from board corners (--corners), images (--images --board), a correspondence file, or a simulated device (the default)"
 
 

@@ -196,7 +196,8 @@ def _parametric_for(camera, model: str, *, central_approximation: bool, func: st
 
 
 def _note_rotation(notes: list[str], model: str, R: NDArray) -> None:
-    angle = float(np.degrees(np.arccos(np.clip((np.trace(R) - 1) / 2, -1.0, 1.0))))
+    # the angle from the rotation vector: arccos of the trace has a rounding floor of ~1e-6 deg
+    angle = float(np.degrees(np.linalg.norm(so3_log(R))))
     if angle > 1e-6:
         notes.append(f"the {model} model's frame is rotated {angle:.4g} deg from the camera's (rotation vector "
                      f"model_from_camera {np.round(so3_log(R), 9).tolist()}): poses given in the "
