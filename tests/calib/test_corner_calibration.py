@@ -193,6 +193,21 @@ def test_too_sparse_is_a_failed_status(rng):
     cal = calibrate_corners(one)
     assert not cal.success and cal.status == "TOO_SPARSE" and cal.camera is None
     assert "needs at least" in cal.diagnosis
+    with pytest.raises(ValueError, match="CornerCalibration.save: the calibration failed"):
+        cal.save("never.json")
+
+
+def test_save_writes_the_camera_with_its_poses(rng, tmp_path):
+    cs, poses = simulate_corner_views(PINHOLE, 6, rng, distance=400.0)
+    cal = calibrate_corners(cs, model="opencv5")
+    cal.save(tmp_path / "camera.json", generated_by="test")
+    back = raycam.load_calibration(tmp_path / "camera.json")
+    assert back.image_names == tuple(cal.view_names) and back.posed.all()
+    assert np.abs(back.cam_from_target.R - cal.cam_from_target.R).max() < 1e-12
+    assert np.abs(back.cam_from_target.t - cal.cam_from_target.t).max() < 1e-9
+    assert back.metadata["chosen_model"] == "opencv5" and back.metadata["generated_by"] == "test"
+    q = cs.views[0].pixels
+    assert np.abs(back.camera.unproject(q)[0] - cal.camera.unproject(q)[0]).max() < 1e-12
 
 
 def test_random_corners_are_not_a_success(rng):

@@ -217,6 +217,32 @@ class CornerCalibration:
                 f"{self.rms_px:.4g} px; held-out RMS per candidate: {cands}"
                 + (f"; warnings: {', '.join(self.warnings)}" if self.warnings else ""))
 
+    def save(self, path, *, generated_by: str | None = None) -> None:
+        """Write the camera with its calibration block (the frame and every view's
+        cam_from_target; read back by :func:`raycam.load_calibration`) and metadata (image size,
+        units, chosen model, status), atomically.
+
+        Raises:
+            ValueError: the calibration failed (there is no camera to save).
+        """
+        from ..io.calibration_file import save_calibration
+
+        if not self.success:
+            raise ValueError(f"CornerCalibration.save: the calibration failed ({self.status}); there is no camera")
+        frame = (f"the camera frame of the calibrated {self.model} model: its centre at the origin, axes as the "
+                 "model's project() takes them (z its optical axis); poses map the target's frame into it")
+        meta = {"image_size": list(self.image_size), "units": self.units, "chosen_model": self.model,
+                "status": self.status}
+        if generated_by is not None:
+            meta["generated_by"] = generated_by
+        # a mirrored target's pose is not a rotation (det -1): left out of the block, named here
+        R = np.where(self.posed[:, None, None], self.cam_from_target.R, np.eye(3))
+        proper = self.posed & (np.linalg.det(R) > 0)
+        if (self.posed & ~proper).any():
+            meta["mirrored_views"] = [n for n, m in zip(self.view_names, self.posed & ~proper) if m]
+        save_calibration(path, self.camera, frame=frame, image_names=list(self.view_names),
+                         cam_from_target=self.cam_from_target, posed=proper, units=self.units, metadata=meta)
+
     def report(self) -> dict:
         """A JSON-ready dict: candidates, per-view poses (rotation vector, t), residuals, warnings."""
         from ..geometry import so3_log

@@ -356,7 +356,7 @@ def _run_corners(args: argparse.Namespace, t0: float) -> int:
     out = Path(args.out)
     with atomic_directory(dest) as target:  # the folder appears complete or not at all
         if cal.camera is not None:
-            _save_corner_camera(target / "camera.json", cal, generated)
+            cal.save(target / "camera.json", generated_by=generated)
         _write_json(target / "report.json", report)
         save_corners(target / "corners.json", corners)  # the input, so the folder is self-contained
     print(cal.summary())
@@ -388,24 +388,6 @@ def _ray_uncertainty(cal, corners) -> dict:
                       "complement over the poses, corner noise estimated from the residuals), propagated to "
                       "each ray's direction; 1 sigma in degrees; sigma_deg with the rotation common to the rays "
                       "where corners were seen removed, sigma_camera_frame_deg without", **grid}
-
-
-def _save_corner_camera(path: Path, cal, generated: str) -> None:
-    """camera.json of the corner route: the camera with its calibration block (frame and every
-    view's cam_from_target, raycam.load_calibration) and metadata: the image size, units, chosen
-    model and status."""
-    from ..io.calibration_file import save_calibration
-
-    frame = (f"the camera frame of the calibrated {cal.model} model: its centre at the origin, axes as the "
-             "model's project() takes them (z its optical axis); poses map the target's frame into it")
-    meta = {"image_size": list(cal.image_size), "units": cal.units, "chosen_model": cal.model,
-            "status": cal.status, "generated_by": generated}
-    # a mirrored target's pose is not a rotation (det -1): left out of the block, named here
-    proper = cal.posed & (np.linalg.det(np.where(cal.posed[:, None, None], cal.cam_from_target.R, np.eye(3))) > 0)
-    if (cal.posed & ~proper).any():
-        meta["mirrored_views"] = [n for n, m in zip(cal.view_names, cal.posed & ~proper) if m]
-    save_calibration(path, cal.camera, frame=frame, image_names=list(cal.view_names),
-                     cam_from_target=cal.cam_from_target, posed=proper, units=cal.units, metadata=meta)
 
 
 def _detect(args: argparse.Namespace):

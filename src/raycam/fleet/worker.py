@@ -131,26 +131,15 @@ def _calibrate(job: dict[str, Any], corner_set, tmp: Path) -> dict[str, Any]:
     """``raycam.calibrate_corners`` on a corner set, camera.json and report.json into ``tmp``."""
     import raycam
 
-    calibrate_corners = getattr(raycam, "calibrate_corners", None)
-    if calibrate_corners is None:
-        return {"status": "failed", "reason": "calibrate_corners not available"}
-    cal = calibrate_corners(corner_set, model=job["model"])
-    ok = bool(getattr(cal, "success", False))
-    warnings = ";".join(getattr(cal, "warnings", ()) or ())
-    if not ok:
-        status = getattr(cal, "status", "FAILED")
-        return {"status": "failed", "reason": f"{status}: {getattr(cal, 'diagnosis', '')}".rstrip(": "),
-                "warnings": warnings}
-    if getattr(cal, "camera", None) is not None:
-        cal.camera.save(str(tmp / "camera.json"))
-    if callable(getattr(cal, "report", None)):  # what `raycam calibrate --corners` writes beside the camera
-        (tmp / "report.json").write_text(json.dumps(cal.report(), indent=2))
-    heldout = getattr(cal, "heldout_rms_px", None)
-    if heldout is None:  # a CornerCalibration: the chosen candidate's cross-validated held-out error
-        chosen = [c for c in getattr(cal, "candidates", ()) if getattr(c, "chosen", False)]
-        heldout = chosen[0].heldout_rms_px if chosen else None
-    return {"status": "ok", "model": str(getattr(cal, "model", job["model"])),
-            "heldout_error": math.nan if heldout is None else float(heldout), "heldout_unit": "px",
+    cal = raycam.calibrate_corners(corner_set, model=job["model"])  # through the package (a test's stand-in)
+    warnings = ";".join(cal.warnings)
+    if not cal.success:
+        return {"status": "failed", "reason": f"{cal.status}: {cal.diagnosis}".rstrip(": "), "warnings": warnings}
+    cal.save(tmp / "camera.json")
+    (tmp / "report.json").write_text(json.dumps(cal.report(), indent=2))  # as `raycam calibrate --corners`
+    chosen = [c for c in cal.candidates if c.chosen]  # the chosen candidate's cross-validated held-out error
+    heldout = chosen[0].heldout_rms_px if chosen else math.nan
+    return {"status": "ok", "model": cal.model, "heldout_error": float(heldout), "heldout_unit": "px",
             "truth_ray_angle_deg": math.nan, "warnings": warnings, "reason": ""}
 
 
