@@ -1,12 +1,12 @@
 """Simulated devices calibrated from sparse checkerboard corners: spline vs per-pixel vs the floor.
 
 Usage: PYTHONPATH=src python benchmarks/bench_spline_sim.py [--devices a,b] [--seeds 3]
-       [--views 20] [--json PATH] [--no-perpixel] [--proposed [--knots 6]]
+       [--views 20] [--json PATH] [--no-perpixel] [--knots 6]
        [--axial-smoothness 0.05]
        PYTHONPATH=src python benchmarks/bench_spline_sim.py --table A.json [B.json ...]
 
-``--proposed`` measures a proposed change to raycam.calib.corners (see
-:func:`proposed_spline_start`) by patching that module in this process only.
+``--knots`` replaces the corner route's knot counts (``raycam.calib.corners.SPLINE_KNOTS``) in
+this process only.
 
 Issue 10's "done means" for simulated devices, measured. For each device a spline can
 represent, ``--views`` views of a 10 x 8 board (3 cm squares, 0.5 m away, the board's corners
@@ -69,7 +69,6 @@ from raycam.calib.corners import CornerOptions  # noqa: E402
 from raycam.models import PinholeBrown, SplineAxial  # noqa: E402
 from raycam.sim.corner_views import board_points, simulate_corner_views  # noqa: E402
 
-_CURRENT_SPLINE_START = _corners._spline_start
 NOISE_PX = 0.2
 EVAL_STEP = 8
 FOLDS = 3
@@ -189,37 +188,6 @@ def floor_calibration(cal_own, cs, own: str, device: str):
     res = adjust(true_class(cal_own.camera, own, device), table, cal_own.cam_from_target.R[posed],
                  cal_own.cam_from_target.t[posed], loss="squared", max_iterations=200, tolerance=1e-12)
     return res.model
-
-
-#: the proposed change to raycam.calib.corners (measured with ``--proposed``): the spline's
-#: smoothness prior weights compared by cross-validation
-PROPOSED_SMOOTHNESS = (0.5, 5.0)
-
-
-def proposed_spline_start(camera, pixels, knots: int, smoothness: float):
-    """The proposed ``raycam.calib.corners._spline_start``: the same grid (over the directions
-    near the corners) and support, but the control values fitted to the parametric start over
-    every pixel whose direction lies inside the grid's domain, not only near the corners, so
-    that the smoothness prior's reference carries the parametric shape where corners are
-    sparse instead of the spline's linear continuation of it."""
-    from raycam.models.spline import SplineCentral, camera_samples, stereographic
-
-    near = _CURRENT_SPLINE_START(camera, pixels, knots, smoothness)
-    W, H, q = camera_samples("proposed_spline_start", camera, "unproject", 4.0)
-    d, ok = camera.unproject(q)
-    qs, okq, _ = stereographic(np.where(ok[:, None], d, 1.0), False)
-    keep = ok & okq & near.grid.weights(qs)[3]
-    full = SplineCentral.fit(q[keep], d[keep], W, H, grid=near.grid, smoothness=smoothness)
-    return full._replace(support=near.support)
-
-
-def use_proposed(knots: tuple[int, ...] | None = None) -> None:
-    """Patch raycam.calib.corners with the proposed spline start and smoothness weights (and
-    knot counts, if given)."""
-    _corners._spline_start = proposed_spline_start
-    _corners.SPLINE_SMOOTHNESS = PROPOSED_SMOOTHNESS
-    if knots:
-        _corners.SPLINE_KNOTS = knots
 
 
 def corner_calibration(cs, model: str, own: str):
@@ -470,9 +438,8 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--views", type=int, default=20)
     ap.add_argument("--json", type=Path)
-    ap.add_argument("--proposed", action="store_true", help="measure the proposed change to calib/corners.py")
     ap.add_argument("--no-perpixel", action="store_true", help="skip the per-pixel calibrations")
-    ap.add_argument("--knots", help="with --proposed: the spline's knot counts compared (default the corner route's)")
+    ap.add_argument("--knots", help="the spline's knot counts compared (default the corner route's)")
     ap.add_argument("--axial-smoothness", type=float, default=AXIAL_SMOOTHNESS)
     ap.add_argument("--table", nargs="+", type=Path, help="only print the table of saved --json files")
     args = ap.parse_args(argv)
@@ -480,8 +447,8 @@ def main(argv=None) -> int:
         print_tables(args.table)
         return 0
     globals()["AXIAL_SMOOTHNESS"] = args.axial_smoothness
-    if args.proposed:
-        use_proposed(tuple(int(k) for k in args.knots.split(",")) if args.knots else None)
+    if args.knots:
+        _corners.SPLINE_KNOTS = tuple(int(k) for k in args.knots.split(","))
     meta = run_metadata()
     print(f"machine: {meta['cpu']}, commit {meta['commit']}, one thread; shared with other jobs")
     results = []

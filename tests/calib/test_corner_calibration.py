@@ -273,7 +273,10 @@ def test_spline_candidate(rng):
     q = np.concatenate([v.pixels for v in cs.views])
     assert _rays_error(cal.camera, FISHEYE, q, align=True) < 2e-2
     kb = next(c for c in cal.candidates if c.model == "kannala-brandt")
-    assert cal.rms_px <= kb.train_rms_px  # more flexible, started from it
+    # started from it and held towards it by the smoothness prior: its training fit within 1 % of
+    # the generating model's (not below: the prior costs a little), its held-out error below
+    assert cal.rms_px <= 1.01 * kb.train_rms_px
+    assert chosen.heldout_rms_px < kb.heldout_rms_px
     # the camera frame is its best-fitting Kannala-Brandt model's (the bundle adjustment's
     # rotation gauge removed), and the poses went with it: every corner's error is unchanged
     from raycam.io.export import camera_samples

@@ -60,7 +60,7 @@ FIT_FAMILY = {"opencv8": "opencv8", "opencv5": "opencv5", "kannala-brandt": "kan
 #: data, so nothing depends on the set), times the weight of its smoothness prior towards the
 #: parametric fit it starts from (:meth:`raycam.models.spline.SplineCentral.regularisation`)
 SPLINE_KNOTS = (6, 10)
-SPLINE_SMOOTHNESS = (0.05, 0.5)
+SPLINE_SMOOTHNESS = (0.5, 5.0)
 #: the spline covers the image within this share of the diagonal from an observed corner
 SPLINE_MARGIN = 0.05
 #: statuses of a calibration; only "OK" is a success
@@ -426,13 +426,21 @@ def _spline_start(camera, pixels: NDArray[np.float64], knots: int, smoothness: f
     reaches directions far beyond the data and the knots become too coarse where it is.)"""
     from scipy.spatial import cKDTree
 
-    from ..models.spline import SplineCentral
+    from ..models.spline import SplineCentral, camera_samples, stereographic
 
     w, h = camera.width, camera.height
     vv, uu = np.mgrid[0:h, 0:w]
     dist = cKDTree(pixels).query(np.c_[uu.ravel(), vv.ravel()], k=1)[0]
     mask = (dist <= SPLINE_MARGIN * math.hypot(w, h)).reshape(h, w)
-    return SplineCentral.from_camera(camera, knots, mask=mask, smoothness=smoothness)
+    near = SplineCentral.from_camera(camera, knots, mask=mask, smoothness=smoothness)
+    # the control values fitted to the parametric start over every pixel whose direction lies in
+    # the grid's domain, so that the prior's reference carries the parametric shape where the
+    # corners are sparse (not the spline's continuation of it from near the corners)
+    W, H, q = camera_samples("calibrate_corners", camera, "unproject", 4.0)
+    d, ok = camera.unproject(q)
+    qs, okq, _ = stereographic(np.where(ok[:, None], d, 1.0), False)
+    keep = ok & okq & near.grid.weights(qs)[3]
+    return SplineCentral.fit(q[keep], d[keep], W, H, grid=near.grid, smoothness=smoothness)._replace(support=near.support)
 
 
 def _fit_model(starts, table: CornerTable, R, t, opts: CornerOptions):
