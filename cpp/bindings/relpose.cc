@@ -8,6 +8,7 @@
 #include "raycam/gen_relpose_17pt.h"
 #include "raycam/gen_relpose_minimal.h"
 #include "raycam/relative_pose.h"
+#include "raycam/relpose_5pt.h"
 
 namespace {
 
@@ -119,6 +120,27 @@ void bind_relpose(nb::module_& m) {
       "J"_a.noconvert(),
       "Testing: the refinement's residuals and analytic Jacobians (w, tau) for a pose in the "
       "normalised frame of the data.");
+  m.def(
+      "relpose_5pt",
+      [](CArr<double, nb::shape<5, 3>> y1, CArr<double, nb::shape<5, 3>> y2) {
+        Eigen::Vector3d a[5], b[5];
+        for (int k = 0; k < 5; ++k) {
+          a[k] = Eigen::Vector3d(y1(k, 0), y1(k, 1), y1(k, 2)).normalized();
+          b[k] = Eigen::Vector3d(y2(k, 0), y2(k, 1), y2(k, 2)).normalized();
+        }
+        std::array<raycam::Pose, 10> poses;
+        int np;
+        {
+          nb::gil_scoped_release nogil;
+          np = raycam::relpose_5pt(a, b, &poses);
+        }
+        nb::list out;
+        for (int k = 0; k < np; ++k) out.append(pose_dict(poses[k]));
+        return out;
+      },
+      "bearings1"_a.noconvert(), "bearings2"_a.noconvert(),
+      "Minimal 5-point essential-matrix relative pose of two central cameras: the poses "
+      "(|t| = 1) with all five points in front (list of dicts).");
   m.def(
       "gen_relpose_minimal",
       [](Vec3s o1, Vec3s d1, Vec3s o2, Vec3s d2, CArr<double, nb::shape<3, 3>> R0, int max_iterations) {

@@ -11,6 +11,10 @@
 //   void refine(const std::vector<int64_t>& inliers, Model* m) const;
 //                                                         // local optimisation on the inliers
 //                                                         // (may leave *m unchanged)
+// Optional:
+//   void draw_sample(std::mt19937_64& gen, int64_t* out) const;
+//                                                         // a structured sample of sample_size()
+//                                                         // distinct indices (default: uniform)
 //
 // Scoring (MSAC, Torr & Zisserman 2000): score = sum_i min(e_i^2, tau^2); lower is better.
 // Local optimisation (Chum et al. 2003, as in PoseLib): whenever a sample gives a new best
@@ -24,6 +28,8 @@
 #include <cstdint>
 #include <limits>
 #include <random>
+#include <type_traits>
+#include <utility>
 #include <vector>
 
 namespace raycam {
@@ -76,6 +82,13 @@ inline void draw_sample(std::mt19937_64& gen, int64_t n, int s, int64_t* out) {
   }
 }
 
+// Whether the estimator draws its own samples (Estimator::draw_sample).
+template <class E, class = void>
+struct has_draw_sample : std::false_type {};
+template <class E>
+struct has_draw_sample<E, std::void_t<decltype(std::declval<const E&>().draw_sample(
+                              std::declval<std::mt19937_64&>(), std::declval<int64_t*>()))>> : std::true_type {};
+
 template <class Estimator>
 double msac_score(const Estimator& est, const typename Estimator::Model& m, double tau2,
                   int64_t* n_inliers) {
@@ -119,7 +132,8 @@ RansacStats ransac(const Estimator& est, const RansacOptions& opt,
   int64_t needed = opt.max_iterations;
   for (stats.iterations = 0; stats.iterations < std::min(needed, opt.max_iterations);
        ++stats.iterations) {
-    detail::draw_sample(gen, n, s, sample.data());
+    if constexpr (detail::has_draw_sample<Estimator>::value) est.draw_sample(gen, sample.data());
+    else detail::draw_sample(gen, n, s, sample.data());
     est.generate_models(sample.data(), &models);
     for (Model& m : models) {
       int64_t count = 0;

@@ -19,6 +19,9 @@
 // minimal_pairs pairs (default 6) for gen_relpose_minimal, started from RANSAC's best model so
 // far, the identity and one of the 24 cube-group rotations in turn (the first start whose
 // solution passes the probe wins). Both sides central: 8 pairs (8-point essential matrix).
+// Pairs grouped by camera (same origin in both frames; gen_relpose_5p1pt.h), when at least
+// half of the pairs are (locally central data, or nearly: a few matches across cameras):
+// 5 pairs of one camera + 1 of another, no probe pair.
 // Otherwise 17 pairs (17-point, reduced per sample when the sample is locally central or a
 // side is axial). Each sample has one more probe pair (T(1,1) pre-test). Refinement: the linear
 // 17-point solution on all inliers is a second LM start. The iteration count is bounded by
@@ -34,6 +37,7 @@
 #include <vector>
 
 #include "raycam/gen_relpose_17pt.h"
+#include "raycam/gen_relpose_5p1pt.h"
 #include "raycam/gen_relpose_minimal.h"
 #include "raycam/pose.h"
 #include "raycam/ransac.h"
@@ -235,18 +239,33 @@ struct RelposeEstimator {
   double tau2;
   int minimal_pairs;        // > 0: near-minimal sampler (generic data only)
   const Pose* best = nullptr;  // RANSAC's best model so far (non-finite R before the first)
+  const RelposePairGroups* groups = nullptr;  // set: the 5 + 1 sampler (pairs grouped by camera)
   mutable int64_t calls = 0;   // samples solved so far (cycles the extra start)
 
   bool minimal() const { return mode == RelDegeneracy::none && minimal_pairs > 0; }
-  int solver_pairs() const { return minimal() ? minimal_pairs : relpose_min_pairs(mode); }
+  bool five_one() const { return groups != nullptr; }
+  int solver_pairs() const { return five_one() ? 6 : minimal() ? minimal_pairs : relpose_min_pairs(mode); }
   // The solver's pairs plus one probe pair: a model is kept only if the probe is an inlier
   // (the T(1,1) pre-test of Matas & Chum 2004). Counting the probe in the sample size keeps
   // the adaptive iteration bound exact: a sample passes iff all of its pairs are inliers.
-  int sample_size() const { return solver_pairs() + 1; }
+  // The 5 + 1 sampler has no probe: its models are few and cheap, and at 30 % inliers a
+  // seventh pair would triple the samples needed.
+  int sample_size() const { return solver_pairs() + (five_one() ? 0 : 1); }
   int64_t num_data() const { return D->size(); }
+  void draw_sample(std::mt19937_64& gen, int64_t* out) const {
+    if (five_one()) draw_5p1_sample(*groups, gen, out);
+    else detail::draw_sample(gen, D->size(), sample_size(), out);
+  }
   void generate_models(const int64_t* sample, std::vector<Pose>* models) const {
     models->clear();
     const int s = solver_pairs();
+    if (five_one()) {
+      std::array<Pose, 10> poses;
+      const int np = gen_relpose_5p1pt(*D, sample, groups->centre[static_cast<size_t>(groups->group[sample[0]])], &poses);
+      for (int k = 0; k < np; ++k)
+        if (squared_error(poses[k], sample[5]) < kBehind) models->push_back(poses[k]);
+      return;
+    }
     if (!minimal()) {
       const Relpose17Result r = gen_relpose_17pt(*D, sample, s, false);
       if (!r.success) return;
@@ -280,6 +299,17 @@ struct RelposeEstimator {
   double squared_error(const Pose& m, int64_t i) const { return relpose_squared_error(*D, m, i); }
   void refine(const std::vector<int64_t>& inliers, Pose* m) const {
     refine_relpose(*D, inliers, lo_iterations, std::sqrt(tau2), m);
+    if (!five_one()) return;
+    // a 5 + 1 model's scale rests on one pair, so its first inliers are mostly those of one
+    // camera: re-select and refine again while the inlier set grows
+    std::vector<int64_t> cur;
+    size_t prev = inliers.size();
+    for (int round = 0; round < 4; ++round) {
+      collect_inliers(*this, *m, tau2, &cur);
+      if (cur.size() <= prev) break;
+      prev = cur.size();
+      refine_relpose(*D, cur, lo_iterations, std::sqrt(tau2), m);
+    }
   }
 };
 
@@ -298,8 +328,15 @@ inline RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const R
   best.R.setConstant(std::numeric_limits<double>::quiet_NaN());
   if (opt.minimal_pairs != 0 && (opt.minimal_pairs < 6 || opt.minimal_pairs > detail::kMinimalRelposeMaxPairs))
     throw std::invalid_argument("estimate_relative_pose: minimal_pairs must be 0 (17-point sampler) or in [6, 16]");
+  // the 5 + 1 sampler when most pairs stay inside one camera (a few matches across cameras
+  // make the data generic, not the 6-pair sampler's ground) and a 5 + 1 sample exists
+  RelposePairGroups groups;
+  // (sampler "17pt", minimal_pairs = 0, keeps the 17-point sampler on generic data)
+  if (out.degeneracy == RelDegeneracy::locally_central || (out.degeneracy == RelDegeneracy::none && opt.minimal_pairs > 0))
+    groups = group_relpose_pairs(D);
+  const bool use_5p1 = groups.usable() && 2 * groups.num_grouped >= n;
   const detail::RelposeEstimator est{&D, out.degeneracy, opt.lo_iterations, opt.max_error_rad * opt.max_error_rad,
-                                     opt.minimal_pairs, &best};
+                                     opt.minimal_pairs, &best, use_5p1 ? &groups : nullptr};
   RansacOptions ro;
   ro.max_iterations = opt.max_iterations;
   ro.min_iterations = opt.min_iterations;
