@@ -24,7 +24,8 @@ issue's setting (3 px, 30 %), then the grid thresholds 1-4 px x outliers 10-70 %
 Usage: PYTHONPATH=src python benchmarks/bench_relative_pose.py [--problems 20] [--seed 12345]
        [--outliers 0.3] [--methods raycam,raycam-17pt,poselib,poselib-min20,pycolmap] [--json out.json]
        PYTHONPATH=src python benchmarks/bench_relative_pose.py --suite surround [--problems 20]
-       [--grid-problems 10] [--no-grid] [--json out.json]
+       [--grid-problems 10] [--no-grid] [--grid-outliers 0.1,0.3,0.5,0.7] [--grid-thresholds 1,2,3,4]
+       [--json out.json]
        PYTHONPATH=src python benchmarks/bench_relative_pose.py --suite batch17 --problems 500
        (gen_relpose_17pt_batch vs a loop of gen_relpose_17pt, 40 generic pairs per problem)
 """
@@ -229,9 +230,9 @@ def surround_main(args) -> None:
     results[f"issue/3px/{args.outliers:.0%}"] = r = surround_evaluate(probs, 3.0, methods)
     print(surround_fmt(f"issue 3px {args.outliers:.0%}", r), flush=True)
     if not args.no_grid:
-        for out_ratio in (0.1, 0.3, 0.5, 0.7):
+        for out_ratio in (float(v) for v in args.grid_outliers.split(",")):
             probs = [surround_problem(rng, outliers=out_ratio) for _ in range(args.grid_problems)]
-            for thr in (1.0, 2.0, 3.0, 4.0):
+            for thr in (float(v) for v in args.grid_thresholds.split(",")):
                 results[f"grid/{thr:g}px/{out_ratio:.0%}"] = r = surround_evaluate(probs, thr, methods)
                 print(surround_fmt(f"grid {thr:g}px {out_ratio:.0%}", r), flush=True)
     write_json(args.json, {"meta": run_metadata(), "results": results})
@@ -265,6 +266,8 @@ def main() -> None:
     ap.add_argument("--suite", choices=("rig", "surround", "batch17"), default="rig")
     ap.add_argument("--grid-problems", type=int, default=10, help="surround suite: problems per grid cell")
     ap.add_argument("--no-grid", action="store_true", help="surround suite: the issue's setting only")
+    ap.add_argument("--grid-outliers", default="0.1,0.3,0.5,0.7", help="surround suite: outlier ratios of the grid")
+    ap.add_argument("--grid-thresholds", default="1,2,3,4", help="surround suite: thresholds (px) of the grid")
     args = ap.parse_args()
     if args.suite == "surround":
         surround_main(args)

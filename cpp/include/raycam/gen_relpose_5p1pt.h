@@ -9,7 +9,8 @@
 // the rig's R. Five pairs of the group give R and the direction u of t' (up to 10 solutions,
 // cheirality on the five). One pair j of another group then fixes the scale: t = l u + c - R c
 // makes the generalized epipolar constraint t . (R d1_j x d2_j) = -(d2_j . R m1_j + m2_j . R d1_j)
-// linear in l, and l > 0 keeps the five in front. With one group only (all rays through one
+// linear in l, and l > 0 keeps the five in front (no information on l, e.g. pure translation:
+// l = 1). With one group only (all rays through one
 // point) the data is central and the scale unobservable (gen_relpose_17pt's central path).
 #pragma once
 
@@ -103,7 +104,11 @@ inline int gen_relpose_5p1pt(const RelposeData& D, const int64_t* sample, const 
     const Eigen::Vector3d nj = Rd1.cross(D.d2[j]);
     const double b = D.d2[j].dot(R * D.m1[j]) + D.m2[j].dot(Rd1);
     const Eigen::Vector3d shift = c - R * c;
-    const double l = -(b + shift.dot(nj)) / central[k].t.dot(nj);
+    const double den = central[k].t.dot(nj);
+    // den = 0 (e.g. pure translation: every camera moves along t, and pair j's epipolar
+    // plane holds t): the pair says nothing about the scale; keep the unit one, which the
+    // scoring judges and the final classification reports unobservable
+    const double l = std::abs(den) <= 1e-9 * nj.norm() ? 1.0 : -(b + shift.dot(nj)) / den;
     if (!(l > 0) || !std::isfinite(l)) continue;
     (*out)[count++] = Pose{R, l * central[k].t + shift};
   }

@@ -297,18 +297,68 @@ struct RelposeEstimator {
     }
   }
   double squared_error(const Pose& m, int64_t i) const { return relpose_squared_error(*D, m, i); }
+  // The scale of a 5 + 1 model along its camera's translation direction, chosen by consensus
+  // of all pairs outside that camera (the group holding most of the model's inliers): with R and
+  // u fixed, t = l u + c - R c, pair i meets its ray at l_i (GEC linear in l) and stays within
+  // tau over l_i +- tau / |de_i/dl| (first order); the l inside most intervals wins (a sweep),
+  // if it scores better. One pair fixes a 5 + 1 sample's scale, often badly under noise: this
+  // lets an all-inlier sample reach the pose from the first LO.
+  void rescale_by_consensus(const std::vector<int64_t>& inliers, Pose* m) const {
+    const RelposePairGroups& G = *groups;
+    std::vector<int64_t> cnt(G.members.size(), 0);
+    for (int64_t i : inliers)
+      if (G.group[i] >= 0) ++cnt[static_cast<size_t>(G.group[i])];
+    const int32_t g = static_cast<int32_t>(std::max_element(cnt.begin(), cnt.end()) - cnt.begin());
+    const Eigen::Matrix3d& R = m->R;
+    const Eigen::Vector3d shift = G.centre[static_cast<size_t>(g)] - R * G.centre[static_cast<size_t>(g)];
+    const double l0 = (m->t - shift).norm();
+    if (!(l0 > 0)) return;
+    const Eigen::Vector3d u = (m->t - shift) / l0;
+    const double tau = std::sqrt(tau2);
+    std::vector<std::pair<double, int>> ev;
+    ev.reserve(2 * static_cast<size_t>(D->size()));
+    for (int64_t i = 0; i < D->size(); ++i) {
+      if (G.group[i] == g) continue;
+      const Eigen::Vector3d Rd1 = R * D->d1[i];
+      const Eigen::Vector3d ni = Rd1.cross(D->d2[i]);
+      const double den = u.dot(ni);
+      if (!(std::abs(den) > 1e-9 * ni.norm())) continue;
+      const double li = -(D->d2[i].dot(R * D->m1[i]) + D->m2[i].dot(Rd1) + shift.dot(ni)) / den;
+      if (!(li > 0) || !std::isfinite(li)) continue;
+      const double h = 1e-3 * li;
+      const double e2 = squared_error(Pose{R, (li + h) * u + shift}, i);
+      if (!(e2 > 0) || e2 >= kBehind) continue;
+      const double half = tau * h / std::sqrt(e2);
+      ev.emplace_back(li - half, 1);
+      ev.emplace_back(li + half, -1);
+    }
+    if (ev.empty()) return;
+    std::sort(ev.begin(), ev.end(), [](const auto& a, const auto& b) { return a.first < b.first || (a.first == b.first && a.second > b.second); });
+    int cur = 0, best_count = 0;
+    double best_l = l0;
+    for (size_t k = 0; k + 1 < ev.size(); ++k) {
+      cur += ev[k].second;
+      if (cur > best_count) { best_count = cur; best_l = 0.5 * (ev[k].first + ev[k + 1].first); }
+    }
+    const Pose cand{R, best_l * u + shift};
+    int64_t n_old = 0, n_new = 0;
+    if (msac_score(*this, cand, tau2, &n_new) < msac_score(*this, *m, tau2, &n_old)) *m = cand;
+  }
   void refine(const std::vector<int64_t>& inliers, Pose* m) const {
-    refine_relpose(*D, inliers, lo_iterations, std::sqrt(tau2), m);
-    if (!five_one()) return;
+    if (!five_one()) {
+      refine_relpose(*D, inliers, lo_iterations, std::sqrt(tau2), m);
+      return;
+    }
     // a 5 + 1 model's scale rests on one pair, so its first inliers are mostly those of one
-    // camera: re-select and refine again while the inlier set grows
+    // camera: rescale by consensus, then re-select and refine while the inlier set grows
+    rescale_by_consensus(inliers, m);
     std::vector<int64_t> cur;
-    size_t prev = inliers.size();
-    for (int round = 0; round < 4; ++round) {
-      collect_inliers(*this, *m, tau2, &cur);
-      if (cur.size() <= prev) break;
+    collect_inliers(*this, *m, tau2, &cur);
+    size_t prev = 0;
+    for (int round = 0; round < 4 && cur.size() > prev; ++round) {
       prev = cur.size();
       refine_relpose(*D, cur, lo_iterations, std::sqrt(tau2), m);
+      collect_inliers(*this, *m, tau2, &cur);
     }
   }
 };

@@ -31,6 +31,7 @@ __all__ = [
     "gen_relpose_17pt_batch",
     "gen_relpose_minimal",
     "gec_residuals",
+    "relpose_5pt",
 ]
 
 #: Sampling solvers of :class:`RelativePoseOptions`.
@@ -105,8 +106,11 @@ class RelativePoseOptions:
         lo_iterations: LM iterations inside the local optimisation of RANSAC.
         sampler: solver of the RANSAC samples for generic (non-degenerate) rays:
             ``"minimal"`` (:func:`gen_relpose_minimal` on ``minimal_pairs`` pairs) or
-            ``"17pt"`` (the linear solver on 17 pairs). Central, axial and locally central
-            data always sample the linear solver and its reductions.
+            ``"17pt"`` (the linear solver on 17 pairs). Pairs grouped by camera (at least
+            half of them locally central with a common origin, several cameras) sample 5 + 1
+            pairs (:func:`relpose_5pt` plus a scale pair) unless ``"17pt"`` is asked for on
+            generic data; central, axial and other locally central data sample the linear
+            solver and its reductions (8 pairs when both sides are central).
         minimal_pairs: pairs per sample of the minimal sampler, 6 (minimal) to 16.
     """
 
@@ -287,6 +291,37 @@ def gen_relpose_minimal(
     )
 
 
+def relpose_5pt(bearings1: ArrayLike, bearings2: ArrayLike) -> list[Pose]:
+    """Minimal relative pose of two central cameras from 5 bearing pairs (essential matrix).
+
+    Nistér / Stewénius style: the 4-dimensional null space of the five epipolar equations
+    ``y2 . E y1 = 0``, the cubic trace and determinant constraints, elimination of the cubic
+    monomials and the roots from a 10 x 10 action matrix
+    (``cpp/include/raycam/relpose_5pt.h``). Bearings are directions of lines through the
+    centres, any direction on the sphere (wide fields of view, behind the image plane).
+
+    Args:
+        bearings1: (5,3) directions from camera 1's centre (any non-zero length).
+        bearings2: (5,3) the matching directions from camera 2's centre.
+
+    Returns:
+        list of Pose: up to 10 candidates cam2_from_cam1 (``x2 = R x1 + t``) with ``|t| = 1``
+        and all five points in front of both cameras; empty for a degenerate sample.
+
+    Raises:
+        ValueError: shapes other than (5,3), NaN/inf, zero directions.
+    """
+    fn = "relpose_5pt"
+    ys = []
+    for name, v in (("bearings1", bearings1), ("bearings2", bearings2)):
+        y = as_float_array(fn, name, v, (5, 3))
+        norm = np.linalg.norm(y, axis=1)
+        if np.any(norm == 0):
+            raise ValueError(f"{fn}: {name} must be non-zero, got a zero vector at row {int(np.argmin(norm))}")
+        ys.append(y)
+    return [_pose(d) for d in _core.relpose_5pt(ys[0], ys[1])]
+
+
 def estimate_relative_pose(
     origins1: ArrayLike,
     directions1: ArrayLike,
@@ -299,7 +334,13 @@ def estimate_relative_pose(
     Samples ``options.minimal_pairs`` pairs for :func:`gen_relpose_minimal` on generic rays
     (started from the best model so far and from the identity), 17 pairs for the linear solver
     when the rays are degenerate or ``options.sampler="17pt"`` (8 when both cameras are
-    central), each plus one probe pair; scores by the
+    central), each plus one probe pair. When at least half of the pairs stay inside one
+    camera of a rig (the same origin in both frames: "locally central" data, e.g. a moving
+    multi-camera rig whose cameras each match with themselves), it samples 5 pairs of one
+    camera for :func:`relpose_5pt` (rotation and that camera's translation direction) and one
+    pair of another camera, which fixes the metric scale linearly (no probe pair;
+    ``cpp/include/raycam/gen_relpose_5p1pt.h``); with a single camera the scale is
+    unobservable (``degeneracy="central"``). Scores by the
     angular error of the mid-point of each pair (docs/relative_pose.md), refines on the
     inliers. Terminates on every input (at most ``options.max_iterations`` samples); "no
     model" is a result with ``success=False``.
