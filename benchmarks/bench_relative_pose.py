@@ -25,7 +25,7 @@ Usage: PYTHONPATH=src python benchmarks/bench_relative_pose.py [--problems 20] [
        [--outliers 0.3] [--methods raycam,raycam-17pt,poselib,poselib-min20,pycolmap] [--json out.json]
        PYTHONPATH=src python benchmarks/bench_relative_pose.py --suite surround [--problems 20]
        [--grid-problems 10] [--no-grid] [--grid-outliers 0.1,0.3,0.5,0.7] [--grid-thresholds 1,2,3,4]
-       [--json out.json]
+       [--max-iterations N] [--json out.json]
        PYTHONPATH=src python benchmarks/bench_relative_pose.py --suite batch17 --problems 500
        (gen_relpose_17pt_batch vs a loop of gen_relpose_17pt, 40 generic pairs per problem)
 """
@@ -171,8 +171,11 @@ def surround_raycam(data, thr_px):
     k1, p1, k2, p2 = data
     o1, d1 = surround_rays(k1, p1)
     o2, d2 = surround_rays(k2, p2)
-    r = estimate_relative_pose(o1, d1, o2, d2, RelativePoseOptions(max_error_rad=thr_px / SF))
+    r = estimate_relative_pose(o1, d1, o2, d2, RelativePoseOptions(max_error_rad=thr_px / SF, **RAYCAM_OPTIONS))
     return (r.pose.R, r.pose.t) if r.success else (None, None)
+
+
+RAYCAM_OPTIONS = {}  # surround suite: --max-iterations
 
 
 def surround_poselib(data, thr_px):
@@ -224,6 +227,8 @@ def surround_fmt(tag, res):
 
 def surround_main(args) -> None:
     methods = [m for m in args.methods.split(",") if m in SURROUND_RUNNERS]
+    if args.max_iterations is not None:
+        RAYCAM_OPTIONS["max_iterations"] = args.max_iterations
     rng = np.random.default_rng(args.seed)
     results = {}
     probs = [surround_problem(rng, outliers=args.outliers) for _ in range(args.problems)]
@@ -268,6 +273,8 @@ def main() -> None:
     ap.add_argument("--no-grid", action="store_true", help="surround suite: the issue's setting only")
     ap.add_argument("--grid-outliers", default="0.1,0.3,0.5,0.7", help="surround suite: outlier ratios of the grid")
     ap.add_argument("--grid-thresholds", default="1,2,3,4", help="surround suite: thresholds (px) of the grid")
+    ap.add_argument("--max-iterations", type=int, default=None,
+                    help="surround suite: raycam's max_iterations (default: RelativePoseOptions')")
     args = ap.parse_args()
     if args.suite == "surround":
         surround_main(args)
