@@ -34,6 +34,7 @@
 #include <array>
 #include <cstdint>
 #include <stdexcept>
+#include <utility>
 #include <vector>
 
 #include "raycam/gen_relpose_17pt.h"
