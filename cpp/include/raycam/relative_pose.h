@@ -19,6 +19,9 @@
 // minimal_pairs pairs (default 6) for gen_relpose_minimal, started from RANSAC's best model so
 // far, the identity and one of the 24 cube-group rotations in turn (the first start whose
 // solution passes the probe wins). Both sides central: 8 pairs (8-point essential matrix).
+// Pairs grouped by camera (same origin in both frames; gen_relpose_5p1pt.h), when at least
+// half of the pairs are (locally central data, or nearly: a few matches across cameras):
+// 5 pairs of one camera + 1 of another, no probe pair.
 // Otherwise 17 pairs (17-point, reduced per sample when the sample is locally central or a
 // side is axial). Each sample has one more probe pair (T(1,1) pre-test). Refinement: the linear
 // 17-point solution on all inliers is a second LM start. The iteration count is bounded by
@@ -31,9 +34,11 @@
 #include <array>
 #include <cstdint>
 #include <stdexcept>
+#include <utility>
 #include <vector>
 
 #include "raycam/gen_relpose_17pt.h"
+#include "raycam/gen_relpose_5p1pt.h"
 #include "raycam/gen_relpose_minimal.h"
 #include "raycam/pose.h"
 #include "raycam/ransac.h"
@@ -235,18 +240,33 @@ struct RelposeEstimator {
   double tau2;
   int minimal_pairs;        // > 0: near-minimal sampler (generic data only)
   const Pose* best = nullptr;  // RANSAC's best model so far (non-finite R before the first)
+  const RelposePairGroups* groups = nullptr;  // set: the 5 + 1 sampler (pairs grouped by camera)
   mutable int64_t calls = 0;   // samples solved so far (cycles the extra start)
 
   bool minimal() const { return mode == RelDegeneracy::none && minimal_pairs > 0; }
-  int solver_pairs() const { return minimal() ? minimal_pairs : relpose_min_pairs(mode); }
+  bool five_one() const { return groups != nullptr; }
+  int solver_pairs() const { return five_one() ? 6 : minimal() ? minimal_pairs : relpose_min_pairs(mode); }
   // The solver's pairs plus one probe pair: a model is kept only if the probe is an inlier
   // (the T(1,1) pre-test of Matas & Chum 2004). Counting the probe in the sample size keeps
   // the adaptive iteration bound exact: a sample passes iff all of its pairs are inliers.
-  int sample_size() const { return solver_pairs() + 1; }
+  // The 5 + 1 sampler has no probe: its models are few and cheap, and at 30 % inliers a
+  // seventh pair would triple the samples needed.
+  int sample_size() const { return solver_pairs() + (five_one() ? 0 : 1); }
   int64_t num_data() const { return D->size(); }
+  void draw_sample(std::mt19937_64& gen, int64_t* out) const {
+    if (five_one()) draw_5p1_sample(*groups, gen, out);
+    else detail::draw_sample(gen, D->size(), sample_size(), out);
+  }
   void generate_models(const int64_t* sample, std::vector<Pose>* models) const {
     models->clear();
     const int s = solver_pairs();
+    if (five_one()) {
+      std::array<Pose, 10> poses;
+      const int np = gen_relpose_5p1pt(*D, sample, groups->centre[static_cast<size_t>(groups->group[sample[0]])], &poses);
+      for (int k = 0; k < np; ++k)
+        if (squared_error(poses[k], sample[5]) < kBehind) models->push_back(poses[k]);
+      return;
+    }
     if (!minimal()) {
       const Relpose17Result r = gen_relpose_17pt(*D, sample, s, false);
       if (!r.success) return;
@@ -278,8 +298,69 @@ struct RelposeEstimator {
     }
   }
   double squared_error(const Pose& m, int64_t i) const { return relpose_squared_error(*D, m, i); }
+  // The scale of a 5 + 1 model along its camera's translation direction, chosen by consensus
+  // of all pairs outside that camera (the group holding most of the model's inliers): with R and
+  // u fixed, t = l u + c - R c, pair i meets its ray at l_i (GEC linear in l) and stays within
+  // tau over l_i +- tau / |de_i/dl| (first order); the l inside most intervals wins (a sweep),
+  // if it scores better. One pair fixes a 5 + 1 sample's scale, often badly under noise: this
+  // lets an all-inlier sample reach the pose from the first LO.
+  void rescale_by_consensus(const std::vector<int64_t>& inliers, Pose* m) const {
+    const RelposePairGroups& G = *groups;
+    std::vector<int64_t> cnt(G.members.size(), 0);
+    for (int64_t i : inliers)
+      if (G.group[i] >= 0) ++cnt[static_cast<size_t>(G.group[i])];
+    const int32_t g = static_cast<int32_t>(std::max_element(cnt.begin(), cnt.end()) - cnt.begin());
+    const Eigen::Matrix3d& R = m->R;
+    const Eigen::Vector3d shift = G.centre[static_cast<size_t>(g)] - R * G.centre[static_cast<size_t>(g)];
+    const double l0 = (m->t - shift).norm();
+    if (!(l0 > 0)) return;
+    const Eigen::Vector3d u = (m->t - shift) / l0;
+    const double tau = std::sqrt(tau2);
+    std::vector<std::pair<double, int>> ev;
+    ev.reserve(2 * static_cast<size_t>(D->size()));
+    for (int64_t i = 0; i < D->size(); ++i) {
+      if (G.group[i] == g) continue;
+      const Eigen::Vector3d Rd1 = R * D->d1[i];
+      const Eigen::Vector3d ni = Rd1.cross(D->d2[i]);
+      const double den = u.dot(ni);
+      if (!(std::abs(den) > 1e-9 * ni.norm())) continue;
+      const double li = -(D->d2[i].dot(R * D->m1[i]) + D->m2[i].dot(Rd1) + shift.dot(ni)) / den;
+      if (!(li > 0) || !std::isfinite(li)) continue;
+      const double h = 1e-3 * li;
+      const double e2 = squared_error(Pose{R, (li + h) * u + shift}, i);
+      if (!(e2 > 0) || e2 >= kBehind) continue;
+      const double half = tau * h / std::sqrt(e2);
+      ev.emplace_back(li - half, 1);
+      ev.emplace_back(li + half, -1);
+    }
+    if (ev.empty()) return;
+    std::sort(ev.begin(), ev.end(), [](const auto& a, const auto& b) { return a.first < b.first || (a.first == b.first && a.second > b.second); });
+    int cur = 0, best_count = 0;
+    double best_l = l0;
+    for (size_t k = 0; k + 1 < ev.size(); ++k) {
+      cur += ev[k].second;
+      if (cur > best_count) { best_count = cur; best_l = 0.5 * (ev[k].first + ev[k + 1].first); }
+    }
+    const Pose cand{R, best_l * u + shift};
+    int64_t n_old = 0, n_new = 0;
+    if (msac_score(*this, cand, tau2, &n_new) < msac_score(*this, *m, tau2, &n_old)) *m = cand;
+  }
   void refine(const std::vector<int64_t>& inliers, Pose* m) const {
-    refine_relpose(*D, inliers, lo_iterations, std::sqrt(tau2), m);
+    if (!five_one()) {
+      refine_relpose(*D, inliers, lo_iterations, std::sqrt(tau2), m);
+      return;
+    }
+    // a 5 + 1 model's scale rests on one pair, so its first inliers are mostly those of one
+    // camera: rescale by consensus, then re-select and refine while the inlier set grows
+    rescale_by_consensus(inliers, m);
+    std::vector<int64_t> cur;
+    collect_inliers(*this, *m, tau2, &cur);
+    size_t prev = 0;
+    for (int round = 0; round < 4 && cur.size() > prev; ++round) {
+      prev = cur.size();
+      refine_relpose(*D, cur, lo_iterations, std::sqrt(tau2), m);
+      collect_inliers(*this, *m, tau2, &cur);
+    }
   }
 };
 
@@ -298,8 +379,15 @@ inline RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const R
   best.R.setConstant(std::numeric_limits<double>::quiet_NaN());
   if (opt.minimal_pairs != 0 && (opt.minimal_pairs < 6 || opt.minimal_pairs > detail::kMinimalRelposeMaxPairs))
     throw std::invalid_argument("estimate_relative_pose: minimal_pairs must be 0 (17-point sampler) or in [6, 16]");
+  // the 5 + 1 sampler when most pairs stay inside one camera (a few matches across cameras
+  // make the data generic, not the 6-pair sampler's ground) and a 5 + 1 sample exists
+  RelposePairGroups groups;
+  // (sampler "17pt", minimal_pairs = 0, keeps the 17-point sampler on generic data)
+  if (out.degeneracy == RelDegeneracy::locally_central || (out.degeneracy == RelDegeneracy::none && opt.minimal_pairs > 0))
+    groups = group_relpose_pairs(D);
+  const bool use_5p1 = groups.usable() && 2 * groups.num_grouped >= n;
   const detail::RelposeEstimator est{&D, out.degeneracy, opt.lo_iterations, opt.max_error_rad * opt.max_error_rad,
-                                     opt.minimal_pairs, &best};
+                                     opt.minimal_pairs, &best, use_5p1 ? &groups : nullptr};
   RansacOptions ro;
   ro.max_iterations = opt.max_iterations;
   ro.min_iterations = opt.min_iterations;
