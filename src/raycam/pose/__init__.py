@@ -17,6 +17,7 @@ from .relative import (
     gen_relpose_17pt,
     gen_relpose_17pt_batch,
     gen_relpose_minimal,
+    relpose_5pt,
 )
 
 __all__ = [
@@ -28,6 +29,7 @@ __all__ = [
     "gen_relpose_17pt",
     "gen_relpose_17pt_batch",
     "gen_relpose_minimal",
+    "relpose_5pt",
     "AbsolutePoseOptions",
     "AbsolutePoseResult",
     "estimate_absolute_pose",
