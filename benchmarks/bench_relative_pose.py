@@ -1,6 +1,6 @@
 """Generalized relative pose: raycam vs poselib vs pycolmap on the same rig data, one thread.
 
-Data: a 4-camera non-axial rig (raycam.sfm._toy, kind "rig"), 1000 matches between any two of
+Data: a 4-camera non-axial rig (raycam.sim.two_view, kind "rig"), 1000 matches between any two of
 its cameras at the two times, 30 % outliers, direction noise 1e-3 rad per axis (about 0.5 px
 at f = 500). The same problems are given to poselib (PairwiseMatches per camera pair) and
 pycolmap (camera indices per match), as pixels of f = 500 pinholes; raycam gets the rays.
@@ -46,10 +46,10 @@ import numpy as np  # noqa: E402
 
 from raycam.geometry import rotation_angle, so3_exp  # noqa: E402
 from raycam.pose.relative import RelativePoseOptions, estimate_relative_pose  # noqa: E402
-from raycam.sfm._toy import relpose_problem  # noqa: E402
+from raycam.sim.two_view import relpose_problem  # noqa: E402
 
 F = 500.0
-RIG = np.array([[0.3, 0.0, 0.0], [-0.3, 0.0, 0.0], [0.0, 0.25, 0.1], [0.0, -0.2, -0.15]])  # _toy's rig4
+RIG = np.array([[0.3, 0.0, 0.0], [-0.3, 0.0, 0.0], [0.0, 0.25, 0.1], [0.0, -0.2, -0.15]])  # raycam.sim.two_view's rig4
 
 
 def errors(R, t, gt):

@@ -3,7 +3,7 @@
 For checking that a change of the C++ build (e.g. dynamic-size matrices to cut compile time)
 leaves the run time alone. CPU time of this process (time.process_time), which other jobs on a
 shared machine disturb much less than wall time; run the two builds side by side at the same
-time to compare them. Problems: raycam.sfm._toy's 4-camera rig, 1000 matches, 30 % outliers,
+time to compare them. Problems: raycam.sim.two_view's 4-camera rig, 1000 matches, 30 % outliers,
 1e-3 rad noise, threshold 4e-3 rad. Timed: the linear solver on 17 pairs and on all 1000
 inlier-free pairs (raycam._core.gen_relpose_17pt), and estimate_relative_pose with both
 samplers (the 17-point sampler runs the minimal 17-pair path of the solver ~5600 times).
@@ -27,7 +27,7 @@ import numpy as np  # noqa: E402
 
 import raycam._core as core  # noqa: E402
 from raycam.pose.relative import RelativePoseOptions, estimate_relative_pose  # noqa: E402
-from raycam.sfm._toy import relpose_problem  # noqa: E402
+from raycam.sim.two_view import relpose_problem  # noqa: E402
 
 
 def main() -> None:

@@ -2,7 +2,7 @@
 
 ``raycam.pose.relative.gen_relpose_minimal`` is a local solver (rotation-only
 Levenberg-Marquardt, t eliminated): it reaches the true pose only from a start in its basin.
-This script measures, on noise-free random problems (raycam.sfm._toy.relpose_problem, kinds
+This script measures, on noise-free random problems (raycam.sim.two_view.relpose_problem, kinds
 "generic" and "rig"; k = 6, 7, 8 pairs), how often a run ends at the true pose (rotation and
 translation within 1e-8):
 
@@ -27,7 +27,7 @@ from scipy.spatial.transform import Rotation
 
 from raycam.geometry import rotation_angle, so3_exp
 from raycam.pose.relative import RelativePoseOptions, estimate_relative_pose, gen_relpose_minimal
-from raycam.sfm._toy import relpose_problem
+from raycam.sim.two_view import relpose_problem
 
 
 def cube_group():

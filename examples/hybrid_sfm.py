@@ -19,7 +19,7 @@ import numpy as np  # noqa: E402
 
 from raycam.geometry import Pose, rotation_angle  # noqa: E402
 from raycam.sfm import reconstruct_two_view  # noqa: E402
-from raycam.sfm._toy import ToyFisheye, ToyPinhole, ToyRig, hybrid_scene, observe  # noqa: E402
+from raycam.sim.two_view import ToyFisheye, ToyPinhole, ToyRig, hybrid_scene, observe  # noqa: E402
 
 GT = Pose.from_rotvec([0.05, -0.35, 0.02], [1.2, 0.1, 0.3])  # cam2_from_cam1
 

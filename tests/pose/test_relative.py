@@ -7,7 +7,7 @@ import pytest
 
 from raycam.geometry import Pose, hat, plucker_from_rays, rotation_angle
 from raycam.pose.relative import RelativePoseOptions, estimate_relative_pose, gec_residuals, gen_relpose_17pt
-from raycam.sfm._toy import relpose_problem
+from raycam.sim.two_view import relpose_problem
 
 
 def _err(pose, gt):

@@ -8,7 +8,7 @@ from scipy.spatial.transform import Rotation
 
 from raycam.geometry import Pose, rotation_angle, so3_exp
 from raycam.pose.relative import RelativePoseOptions, estimate_relative_pose, gec_residuals, gen_relpose_minimal
-from raycam.sfm._toy import relpose_problem
+from raycam.sim.two_view import relpose_problem
 
 
 def _turned(R, rng, deg):

@@ -7,7 +7,7 @@ import pytest
 
 from raycam.geometry import Pose, rotation_angle
 from raycam.sfm import reconstruct_two_view
-from raycam.sfm._toy import ToyFisheye, ToyPinhole, ToyRig, hybrid_scene, observe
+from raycam.sim.two_view import ToyFisheye, ToyPinhole, ToyRig, hybrid_scene, observe
 
 GT = Pose.from_rotvec([0.05, -0.35, 0.02], [1.2, 0.1, 0.3])  # cam2_from_cam1: fisheye beside
 

@@ -71,8 +71,8 @@ def _align(X: np.ndarray, Y: np.ndarray, scale: bool) -> np.ndarray:
 def run(*, quick: bool = False, seed: int = 0, progress=None, cache: dict | None = None) -> list[dict]:
     """One row per setup: calibrations, motion and structure errors against the truth."""
     from ..sfm import reconstruct_two_view
-    from ..sfm._toy import hybrid_scene
-    from ..sfm._toy import observe as observe_points
+    from ..sim.two_view import hybrid_scene
+    from ..sim.two_view import observe as observe_points
 
     step = 8 if quick else 4
     rows = []

@@ -1,8 +1,8 @@
-"""Private stand-ins for simulated cameras and relative-pose problems.
-
-Used by the relative-pose and SfM tests, the benchmark and the example until ``raycam.sim``
-is on main. Cameras expose ``rays(pixels) -> (Rays, valid)`` and ``project(points) ->
-(pixels, valid)`` in their own frame (x right, y down, z forward), like ``raycam.sim`` devices.
+"""Two-view problems: generalized relative-pose problems of rays, and scene points seen by small
+stand-in cameras (pinhole, equidistant fisheye, rig), for the relative-pose and SfM tests, the
+benchmarks and the hybrid-SfM experiment. Cameras expose ``rays(pixels) -> (Rays, valid)`` and
+``project(points) -> (pixels, valid)`` in their own frame (x right, y down, z forward), like the
+devices of :mod:`raycam.sim`.
 """
 
 from __future__ import annotations
