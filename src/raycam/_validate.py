@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from typing import Any, Iterable, Sequence
 
 import numpy as np
@@ -152,6 +153,18 @@ def check_options(obj: Any) -> None:
         v = getattr(obj, f.name)
         if isinstance(v, float) and not math.isfinite(v):
             raise ValueError(f"{type(obj).__name__}: {f.name} must be finite, got {v!r}")
+
+
+def resolve_threads(func: str, name: str, value: Any) -> int:
+    """A ``threads`` option as a count: None means every core this process may run on."""
+    if value is None:
+        try:
+            return max(1, len(os.sched_getaffinity(0)))
+        except AttributeError:  # not on Linux
+            return max(1, os.cpu_count() or 1)
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"{func}: {name} must be a positive integer or None (all cores), got {value!r}")
+    return int(value)
 
 
 def _where(bad: NDArray[Any]) -> str:

@@ -19,12 +19,13 @@ the whole chain is tested end to end.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable
+from concurrent.futures import ThreadPoolExecutor
+from typing import Callable, Iterator
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._validate import as_float_array, check_positive
+from .._validate import check_positive, resolve_threads
 
 __all__ = ["ScreenPatterns", "ScreenDecoding", "decode_screen_patterns", "render_screen_patterns", "gray_encode", "gray_decode"]
 
@@ -81,17 +82,20 @@ class ScreenPatterns:
         Gray-code patterns are constant over each screen pixel (pixel i covers [i - 0.5, i + 0.5));
         the sinusoids are evaluated at the continuous position.
         """
+        return np.stack(list(self.iter_values(screen_xy_px)))
+
+    def iter_values(self, screen_xy_px: ArrayLike) -> Iterator[NDArray[np.float64]]:
+        """The rows of :meth:`values` one pattern at a time (K arrays of shape ``(...)``)."""
         s = np.asarray(screen_xy_px, dtype=np.float64)
-        out = []
         for axis in (0, 1):
             c = s[..., axis]
             code = gray_encode(np.floor(c + 0.5).astype(np.int64).clip(0, None))
             for b in reversed(range(self.bits(axis))):
                 bit = ((code >> b) & 1).astype(np.float64)
-                out += [bit, 1.0 - bit]
+                yield bit
+                yield 1.0 - bit
             for k in range(self.n_phase):
-                out.append(0.5 + 0.5 * np.cos(2 * np.pi * c / self.period_px - 2 * np.pi * k / self.n_phase))
-        return np.stack(out)
+                yield 0.5 + 0.5 * np.cos(2 * np.pi * c / self.period_px - 2 * np.pi * k / self.n_phase)
 
     def images(self) -> NDArray[np.float64]:
         """(K, screen_height_px, screen_width_px) patterns to display, values in [0, 1]."""
@@ -120,9 +124,37 @@ class ScreenDecoding:
         return np.c_[u, v].astype(np.float64), np.c_[xy, np.zeros(len(xy))]
 
 
+#: camera pixels decoded at a time (one task of the thread pool); fixed, so that the result does
+#: not depend on the number of threads
+DECODE_BLOCK_PIXELS = 1 << 15
+
+
+def _as_stack(fn: str, captured: ArrayLike, k: int) -> NDArray:
+    """The (K, H, W) real stack as it is (uint8, float32, ... kept: no float64 copy of it all)."""
+    if isinstance(captured, (str, bytes)) or captured is None:
+        raise TypeError(f"{fn}: captured must be a numeric array, got {type(captured).__name__}")
+    img = np.asarray(captured)
+    if img.dtype == bool or not (np.issubdtype(img.dtype, np.integer) or np.issubdtype(img.dtype, np.floating)):
+        raise TypeError(f"{fn}: captured must be a real numeric array, got dtype {img.dtype}")
+    if img.ndim != 3 or img.shape[0] != k:
+        raise ValueError(f"{fn}: captured must have shape ({k}, H, W), got {img.shape}")
+    return img
+
+
+def _for_blocks(n_threads: int, blocks: list[tuple[int, int]], work: Callable[[int, int], None]) -> None:
+    """work(r0, r1) for every row block, on a pool of n_threads (NumPy releases the GIL)."""
+    if n_threads == 1 or len(blocks) == 1:
+        for r0, r1 in blocks:
+            work(r0, r1)
+        return
+    with ThreadPoolExecutor(max_workers=n_threads) as pool:
+        for f in [pool.submit(work, r0, r1) for r0, r1 in blocks]:
+            f.result()  # re-raises a block's error
+
+
 def decode_screen_patterns(captured: ArrayLike, patterns: ScreenPatterns, *, min_contrast: float = 0.1,
                            max_code_phase_disagreement_px: float = 1.0,
-                           max_inconsistency: float = 0.35) -> ScreenDecoding:
+                           max_inconsistency: float = 0.35, threads: int | None = None) -> ScreenDecoding:
     """Decode a captured pattern stack into screen positions.
 
     A pixel is valid only when every test of a lit, consistent screen pixel passes:
@@ -137,60 +169,107 @@ def decode_screen_patterns(captured: ArrayLike, patterns: ScreenPatterns, *, min
     - the code lies on the screen and the phase-refined position agrees with it to within
       ``max_code_phase_disagreement_px``.
 
+    The stack is decoded in blocks of :data:`DECODE_BLOCK_PIXELS` camera pixels (whole rows),
+    converted one block at a time: float64 captures are decoded in float64, every other dtype
+    (uint8, uint16, float32 as a camera gives them) in float32, so the memory beyond the stack
+    itself is that of the outputs. The blocks run on ``threads`` threads; the result is
+    identical for any number of threads (the blocks do not depend on it).
+
     Args:
         captured: (K, H, W) camera images of the K patterns, in the order of
-            :class:`ScreenPatterns` (any intensity scale).
+            :class:`ScreenPatterns` (any intensity scale, integer or floating dtype).
         patterns: the sequence that was shown.
         min_contrast: see above (a fraction in (0, 1)).
         max_code_phase_disagreement_px: the phase-refined position must lie within this distance
             of the Gray-code pixel; larger disagreements (wrong bits) are marked invalid.
         max_inconsistency: tolerance of the consistency test, a fraction of the bit swing.
+        threads: worker threads (None: all cores, 1: serial).
 
     Returns:
         A :class:`ScreenDecoding`.
 
     Raises:
-        ValueError: a stack of the wrong length, NaN/inf, non-positive tolerances.
-        TypeError: ``patterns`` is not a ScreenPatterns.
+        ValueError: a stack of the wrong length, NaN/inf, non-positive tolerances, threads < 1.
+        TypeError: ``patterns`` is not a ScreenPatterns; a non-numeric stack.
     """
     fn = "decode_screen_patterns"
     if not isinstance(patterns, ScreenPatterns):
         raise TypeError(f"{fn}: patterns must be a ScreenPatterns, got {type(patterns).__name__}")
-    img = as_float_array(fn, "captured", captured, (len(patterns), None, None))
+    img = _as_stack(fn, captured, len(patterns))
     check_positive(fn, "min_contrast", min_contrast)
     check_positive(fn, "max_code_phase_disagreement_px", max_code_phase_disagreement_px)
     check_positive(fn, "max_inconsistency", max_inconsistency)
-    lo, hi = img.min(axis=0), img.max(axis=0)
-    span = hi - lo
+    n_threads = resolve_threads(fn, "threads", threads)
+    work = np.float64 if img.dtype == np.float64 else np.float32
+    h, w = img.shape[1:]
+    rows = max(1, DECODE_BLOCK_PIXELS // max(w, 1))
+    blocks = [(r, min(r + rows, h)) for r in range(0, h, rows)]
+    span = np.empty((h, w), dtype=work)
+
+    def span_block(r0: int, r1: int) -> None:
+        b = img[:, r0:r1]
+        if work is np.float64 or np.issubdtype(img.dtype, np.floating):
+            bad = ~np.isfinite(b).all(axis=(1, 2))
+            if bad.any():
+                raise ValueError(f"{fn}: captured must be finite, got NaN or inf in image {int(np.argmax(bad))}")
+        np.subtract(b.max(axis=0), b.min(axis=0), out=span[r0:r1], dtype=work)
+
+    _for_blocks(n_threads, blocks, span_block)
     stack_span = float(np.percentile(span, 99)) if span.size else 0.0
-    rng = np.maximum(span, 1e-300)
+    xy = np.empty((h, w, 2))
+    valid = np.empty((h, w), dtype=bool)
+    mod = np.empty((h, w))
+    tol = (float(min_contrast), float(max_code_phase_disagreement_px), float(max_inconsistency))
+
+    def decode_block(r0: int, r1: int) -> None:
+        xy[r0:r1], valid[r0:r1], mod[r0:r1] = _decode_block(img[:, r0:r1].astype(work), span[r0:r1], stack_span,
+                                                            patterns, *tol)
+
+    _for_blocks(n_threads, blocks, decode_block)
+    return ScreenDecoding(xy, valid, mod)
+
+
+def _median0(a: NDArray) -> NDArray:
+    """np.median(a, axis=0), the same numbers, by a sort (4x faster than its partition on axis 0)."""
+    s = np.sort(a, axis=0)
+    m = a.shape[0] // 2
+    return s[m] if a.shape[0] % 2 else 0.5 * (s[m - 1] + s[m])
+
+
+def _decode_block(img: NDArray, span: NDArray, stack_span: float, patterns: ScreenPatterns, min_contrast: float,
+                  max_code_phase_disagreement_px: float, max_inconsistency: float):
+    """decode_screen_patterns on one block (K, h, w) of the stack, its per-pixel span (h, w)."""
+    rng = np.maximum(span, np.finfo(span.dtype).tiny)
     valid = span > min_contrast * stack_span
+    contrast = min_contrast * np.maximum(rng, stack_span)
     xy = np.empty(img.shape[1:] + (2,))
-    mod = np.full(img.shape[1:], np.inf)
+    mod = np.full(img.shape[1:], np.inf, dtype=img.dtype)
     sums, swings = [], []
     k = 0
+    shifts = 2 * np.pi * np.arange(patterns.n_phase) / patterns.n_phase
     for axis in (0, 1):
         nb = patterns.bits(axis)
         code = np.zeros(img.shape[1:], dtype=np.int64)
         for _ in range(nb):
             diff = img[k] - img[k + 1]
-            valid &= np.abs(diff) > min_contrast * np.maximum(rng, stack_span)
+            swing = np.abs(diff)
+            valid &= swing > contrast
             sums.append(img[k] + img[k + 1])
-            swings.append(np.abs(diff))
+            swings.append(swing)
             code = (code << 1) | (diff > 0)
             k += 2
         integer = gray_decode(code).astype(np.float64)
         ph = img[k:k + patterns.n_phase]
         k += patterns.n_phase
-        shifts = 2 * np.pi * np.arange(patterns.n_phase) / patterns.n_phase
-        # I_k = a + b cos(phi - s_k): phi = atan2(sum I_k sin s_k, sum I_k cos s_k)
-        sn = np.tensordot(np.sin(shifts), ph, axes=1)
-        cs = np.tensordot(np.cos(shifts), ph, axes=1)
+        # I_k = a + b cos(phi - s_k): phi = atan2(sum I_k sin s_k, sum I_k cos s_k), summed in a
+        # fixed order (no BLAS: its blocking may depend on the thread count)
+        sn = sum(float(np.sin(s)) * ph[q] for q, s in enumerate(shifts))
+        cs = sum(float(np.cos(s)) * ph[q] for q, s in enumerate(shifts))
         phi = np.arctan2(sn, cs)
         amplitude = 2.0 * np.hypot(sn, cs) / patterns.n_phase
         mod = np.minimum(mod, amplitude / rng)
         sums.append(2.0 * ph.mean(axis=0))  # the sinusoids' mean level, as a bit-pair sum
-        frac = phi / (2 * np.pi) * patterns.period_px  # position modulo the period
+        frac = phi.astype(np.float64) / (2 * np.pi) * patterns.period_px  # position modulo the period
         # the refined position nearest the Gray-code pixel with the measured phase
         refined = frac + patterns.period_px * np.round((integer - frac) / patterns.period_px)
         valid &= np.abs(refined - integer) <= max_code_phase_disagreement_px
@@ -199,12 +278,12 @@ def decode_screen_patterns(captured: ArrayLike, patterns: ScreenPatterns, *, min
         xy[..., axis] = refined
     # consistency: one dark level and one bright level explain every pattern of the pixel
     sums, swings = np.stack(sums), np.stack(swings)
-    swing = np.median(swings, axis=0)
-    valid &= np.all(np.abs(sums - np.median(sums, axis=0)) <= max_inconsistency * swing, axis=0)
+    swing = _median0(swings)
+    valid &= np.all(np.abs(sums - _median0(sums)) <= max_inconsistency * swing, axis=0)
     valid &= np.all(np.abs(swings - swing) <= max_inconsistency * swing, axis=0)
     valid &= mod > min_contrast
     xy[~valid] = np.nan
-    return ScreenDecoding(xy, valid, mod)
+    return xy, valid, mod
 
 
 def render_screen_patterns(
@@ -218,30 +297,40 @@ def render_screen_patterns(
     noise: float = 0.0,
     ambient: float = 0.05,
     rng: np.random.Generator | None = None,
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    dtype: type = np.float64,
+) -> tuple[NDArray, NDArray[np.float64]]:
     """Simulate the camera images of the screen showing each pattern.
 
     Each camera pixel's ray (``rays_of_pixels(pixels (N,2)) -> (Rays, valid)``, in the camera
     frame) is intersected with the screen plane z = 0 of the screen frame; pixels that miss the
-    screen see only the ambient level.
+    screen see only the ambient level. The images are made one pattern at a time, so the memory
+    beyond the output is a few arrays of one image.
 
     Args:
         width, height: camera image size.
         cam_from_screen: raycam Pose of the screen in the camera frame.
         pixel_pitch: screen pixel size in metric units.
         noise: Gaussian noise sigma on the [0, 1] intensities.
+        dtype: of the images: ``np.float64`` (the default; intensities in [0, 1] plus noise),
+            ``np.float32`` (the same, its noise drawn in float32), or ``np.uint8`` (a camera's
+            8 bits: ``round(255 * intensity)`` clipped to [0, 255]).
 
     Returns:
         captured: (K, height, width) images.
         truth_xy_px: (height, width, 2) the true screen position per camera pixel (NaN off screen).
     """
+    fn = "render_screen_patterns"
+    dt = np.dtype(dtype)
+    if dt not in (np.dtype(np.float64), np.dtype(np.float32), np.dtype(np.uint8)):
+        raise ValueError(f"{fn}: dtype must be float64, float32 or uint8, got {dt}")
     rng = np.random.default_rng(0) if rng is None else rng
     v, u = np.mgrid[0:height, 0:width]
     px = np.c_[u.ravel(), v.ravel()].astype(np.float64)
     rays, ok = rays_of_pixels(px)
     screen_from_cam = cam_from_screen.inverse()
-    o = screen_from_cam.apply(np.nan_to_num(rays.origins))
-    d = screen_from_cam.apply_rotation(np.nan_to_num(rays.directions))
+    R, t = np.asarray(screen_from_cam.R), np.asarray(screen_from_cam.t)
+    o = np.nan_to_num(rays.origins) @ R.T + t
+    d = np.nan_to_num(rays.directions) @ R.T
     with np.errstate(divide="ignore", invalid="ignore"):
         lam = -o[:, 2] / d[:, 2]
     hit = ok & np.isfinite(lam) & (lam > 0)
@@ -249,10 +338,19 @@ def render_screen_patterns(
     s = P[:, :2] / pixel_pitch
     hit &= np.all((s >= -0.5) & (s < [patterns.screen_width_px - 0.5, patterns.screen_height_px - 0.5]), axis=1)
     s[~hit] = 0.0
-    vals = patterns.values(s)  # (K, N)
-    vals = ambient + (1 - 2 * ambient) * vals
-    vals[:, ~hit] = ambient
-    if noise > 0:
-        vals = vals + noise * rng.normal(size=vals.shape)
+    out = np.empty((len(patterns), height * width), dtype=dt)
+    work = np.float64 if dt == np.float64 else np.float32
+    gain = np.where(hit, 1 - 2 * ambient, 0.0).astype(work)  # off the screen: the ambient level only
+    for k, val in enumerate(patterns.iter_values(s)):
+        val = ambient + gain * val.astype(work, copy=False)
+        if noise > 0:
+            if dt == np.float64:
+                val = val + noise * rng.normal(size=val.shape)
+            else:
+                val = val + noise * rng.standard_normal(size=val.shape, dtype=np.float32)
+        if dt == np.uint8:
+            val = np.rint(val * 255, out=val)
+            np.clip(val, 0, 255, out=val)
+        out[k] = val
     truth = np.where(hit[:, None], s, np.nan).reshape(height, width, 2)
-    return vals.reshape(len(patterns), height, width), truth
+    return out.reshape(len(patterns), height, width), truth
