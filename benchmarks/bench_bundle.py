@@ -131,9 +131,9 @@ def run_scipy(pb, kw):
     return least_squares(sc.fun, sc.x0, jac=sc.jac, method="trf", tr_solver="lsmr", max_nfev=100, **kw)
 
 
-def run_raycam(pb):
+def run_raycam(pb, threads: int = 1):
     return refine_ray_point(pb.rays_start, pb.poses_start, pb.ray_index, pb.pose_index, pb.object_points,
-                            options=RayPointOptions())  # defaults: function_tolerance 1e-12
+                            options=RayPointOptions(threads=threads))  # defaults: function_tolerance 1e-12
 
 
 def pose_errors(pb, poses):
@@ -147,6 +147,8 @@ def main() -> None:
     ap.add_argument("--scaling", default="1e4,3e4,1e5,3e5,1e6")
     ap.add_argument("--seed", type=int, default=2026)
     ap.add_argument("--json")
+    ap.add_argument("--threads", type=int, default=1,
+                    help="scaling: also run with this many threads and check the result is identical")
     ap.add_argument("--selection", action="store_true", help="only the central/non-central model selection report")
     ap.add_argument("--incremental", action="store_true", help="only the incremental calibration and drift report")
     ap.add_argument("--chain-noise", type=float, default=3e-5, help="object-point noise of the drift chain (m)")
@@ -189,16 +191,28 @@ def main() -> None:
     print(f"\ninitial cost {res_rc.initial_cost:.6e}; raycam RMS ray-point distance {res_rc.rms:.3e} m")
 
     scaling = []
-    print("\n| rays | observations | time (s) | iterations | time / iteration / 1e5 obs (s) | RMS (m) | status |")
-    print("|---|---|---|---|---|---|---|")
+    print("\n| rays | observations | time (s) | iterations | time / iteration / 1e5 obs (s) | RMS (m) | status "
+          "| threads: time (s), speed-up, identical |")
+    print("|---|---|---|---|---|---|---|---|")
     for n in [int(float(s)) for s in args.scaling.split(",") if s]:
         pbn = planar_target_problem(np.random.default_rng(args.seed + n), n)
         t0 = time.perf_counter()
         r = run_raycam(pbn)
         dt = time.perf_counter() - t0
         mo = pbn.ray_index.size
-        scaling.append({"rays": n, "observations": mo, "time_s": dt, "iterations": r.iterations, "status": r.status})
-        print(f"| {n} | {mo} | {dt:.2f} | {r.iterations} | {dt / r.iterations / mo * 1e5:.4f} | {r.rms:.3e} | {r.status} |")
+        row = {"rays": n, "observations": mo, "time_s": dt, "iterations": r.iterations, "status": r.status}
+        par = "-"
+        if args.threads > 1:
+            t0 = time.perf_counter()
+            rt = run_raycam(pbn, args.threads)
+            dtt = time.perf_counter() - t0
+            same = (np.array_equal(rt.rays.directions, r.rays.directions) and np.array_equal(rt.poses.R, r.poses.R)
+                    and np.array_equal(rt.rays.origins, r.rays.origins) and rt.final_cost == r.final_cost)
+            row.update(threads=args.threads, threads_time_s=dtt, identical=bool(same))
+            par = f"{args.threads}: {dtt:.2f}, {dt / dtt:.2f}x, {same}"
+        scaling.append(row)
+        print(f"| {n} | {mo} | {dt:.2f} | {r.iterations} | {dt / r.iterations / mo * 1e5:.4f} | {r.rms:.3e} | {r.status} "
+              f"| {par} |")
         del pbn, r
     print(f"\nmachine: {meta['cpu']}, {meta['cores']} cores, one thread; commit {meta['commit']}")
     write_json(args.json, {"meta": meta, "runs": record, "scaling": scaling})

@@ -49,7 +49,7 @@ Views make_views(bool central, I64s ray_start, I64s obs_pose, Vec3s obs_point,
 }
 
 raycam::ba::Options make_options(bool central, int max_iterations, int loss, double loss_scale,
-                                 double ftol, double gtol, double xtol, double mu0) {
+                                 double ftol, double gtol, double xtol, double mu0, int threads) {
   raycam::ba::Options o;
   o.central = central;
   o.max_iterations = max_iterations;
@@ -59,6 +59,8 @@ raycam::ba::Options make_options(bool central, int max_iterations, int loss, dou
   o.gradient_tolerance = gtol;
   o.parameter_tolerance = xtol;
   o.initial_damping = mu0;
+  if (threads < 1) throw std::invalid_argument("ray_point_ba: threads must be >= 1");
+  o.threads = threads;
   return o;
 }
 
@@ -71,11 +73,12 @@ void bind_bundle(nb::module_& m) {
          MArr<double, nb::shape<-1, 3>> D, MArr<double, nb::shape<-1, 3>> C,
          MArr<double, nb::shape<-1, 3, 3>> R, MArr<double, nb::shape<-1, 3>> t,
          MArr<double, nb::shape<3>> O, MArr<double, nb::shape<-1>> dist, int max_iterations,
-         int loss, double loss_scale, double ftol, double gtol, double xtol, double mu0) {
+         int loss, double loss_scale, double ftol, double gtol, double xtol, double mu0, int threads) {
         Views v = make_views(central, ray_start, obs_pose, obs_point, D, C, R, t, O);
         if (dist.shape(0) != obs_pose.shape(0))
           throw std::invalid_argument("ray_point_ba: dist has the wrong size");
-        const auto opt = make_options(central, max_iterations, loss, loss_scale, ftol, gtol, xtol, mu0);
+        const auto opt =
+            make_options(central, max_iterations, loss, loss_scale, ftol, gtol, xtol, mu0, threads);
         raycam::ba::Report r;
         {
           nb::gil_scoped_release nogil;
@@ -86,8 +89,9 @@ void bind_bundle(nb::module_& m) {
       "central"_a, "ray_start"_a.noconvert(), "obs_pose"_a.noconvert(), "obs_point"_a.noconvert(),
       "D"_a.noconvert(), "C"_a.noconvert(), "R"_a.noconvert(), "t"_a.noconvert(), "O"_a.noconvert(),
       "dist"_a.noconvert(), "max_iterations"_a, "loss"_a, "loss_scale"_a, "function_tolerance"_a,
-      "gradient_tolerance"_a, "parameter_tolerance"_a, "initial_damping"_a,
-      "Ray-point LM bundle adjustment in place (observations sorted by ray); returns "
+      "gradient_tolerance"_a, "parameter_tolerance"_a, "initial_damping"_a, "threads"_a = 1,
+      "Ray-point LM bundle adjustment in place (observations sorted by ray), on `threads` threads "
+      "over fixed ray blocks (the result does not depend on it); returns "
       "(iterations, accepted, initial_cost, final_cost, status).");
 
   m.def(
@@ -96,20 +100,24 @@ void bind_bundle(nb::module_& m) {
          MArr<double, nb::shape<-1, 3>> D, MArr<double, nb::shape<-1, 3>> C,
          MArr<double, nb::shape<-1, 3, 3>> R, MArr<double, nb::shape<-1, 3>> t,
          MArr<double, nb::shape<3>> O, int loss, double loss_scale, double mu,
-         MArr<double, nb::shape<-1, -1>> d_rays, MArr<double, nb::shape<-1>> d_glob) {
+         MArr<double, nb::shape<-1, -1>> d_rays, MArr<double, nb::shape<-1>> d_glob, int threads) {
         Views v = make_views(central, ray_start, obs_pose, obs_point, D, C, R, t, O);
         const int64_t dof = central ? 2 : 4;
         const int64_t G = 6 * (v.pb.n_poses - 1) + (central ? 3 : 0);
         if (static_cast<int64_t>(d_rays.shape(0)) != v.pb.n_rays ||
             static_cast<int64_t>(d_rays.shape(1)) != dof || static_cast<int64_t>(d_glob.shape(0)) != G)
           throw std::invalid_argument("ray_point_ba_step: step arrays have the wrong size");
-        const auto opt = make_options(central, 1, loss, loss_scale, 0, 0, 0, mu);
+        const auto opt = make_options(central, 1, loss, loss_scale, 0, 0, 0, mu, threads);
         bool ok = false;
-        const double F = raycam::ba::ray_point_ba_step(v.pb, v.p, opt, mu, d_rays.data(), d_glob.data(), &ok);
+        double F;
+        {
+          nb::gil_scoped_release nogil;
+          F = raycam::ba::ray_point_ba_step(v.pb, v.p, opt, mu, d_rays.data(), d_glob.data(), &ok);
+        }
         return nb::make_tuple(F, ok);
       },
       "central"_a, "ray_start"_a.noconvert(), "obs_pose"_a.noconvert(), "obs_point"_a.noconvert(),
       "D"_a.noconvert(), "C"_a.noconvert(), "R"_a.noconvert(), "t"_a.noconvert(), "O"_a.noconvert(),
-      "loss"_a, "loss_scale"_a, "mu"_a, "d_rays"_a.noconvert(), "d_glob"_a.noconvert(),
+      "loss"_a, "loss_scale"_a, "mu"_a, "d_rays"_a.noconvert(), "d_glob"_a.noconvert(), "threads"_a = 1,
       "One damped Schur-complement step (for tests); returns (cost, ok).");
 }

@@ -29,6 +29,11 @@
 // S is dense of size 6(n-1) (+3 for O) and solved by Cholesky (Eigen LLT). The Jacobians are
 // recomputed on the fly, so memory is O(rays + observations) for the inputs only.
 //
+// Threads: the rays are cut into fixed contiguous blocks whose boundaries depend on the number
+// of rays only (ray_blocks); each block accumulates its own partial sums (S, U, g, cost, ...)
+// and the partials are added in block order, so the result is bit-identical for any number of
+// threads (Options::threads, 1 = serial in the calling thread).
+//
 // Preconditions (checked by the Python caller): observations sorted by ray, ray_start (n_rays+1)
 // the offsets of each ray's observations; every ray has >= 3 observations (non-central) or >= 2
 // (central), with distinct depths along the ray, else V_i is singular; every free pose sees
@@ -43,8 +48,10 @@
 #include <Eigen/Geometry>
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstdint>
+#include <thread>
 #include <vector>
 
 #include "raycam/so3.h"
@@ -71,6 +78,7 @@ struct Options {
   double gradient_tolerance = 1e-14;
   double parameter_tolerance = 1e-12;
   double initial_damping = 1e-4;
+  int threads = 1;  // worker threads over the ray blocks (the result does not depend on it)
 };
 
 struct Report {
@@ -122,6 +130,34 @@ inline Mat32 tangent_basis(const Vec3& d) {
 
 using raycam::detail::hat;
 using raycam::detail::so3_exp;
+
+// Fixed block partition of n rays: at most kMaxBlocks blocks of >= kMinBlockRays rays. It
+// depends on n only, never on the thread count (the summation order is part of the result).
+constexpr int64_t kMinBlockRays = 2048;
+constexpr int64_t kMaxBlocks = 64;
+inline int64_t ray_blocks(int64_t n) {
+  return std::max<int64_t>(1, std::min(kMaxBlocks, (n + kMinBlockRays - 1) / kMinBlockRays));
+}
+inline int64_t block_begin(int64_t n, int64_t nb, int64_t b) { return n * b / nb; }
+
+// f(b) for every block b in [0, nb), on up to `threads` threads (the caller's among them).
+template <class F>
+void for_each_block(int64_t nb, int threads, const F& f) {
+  const int64_t T = std::max<int64_t>(1, std::min<int64_t>(threads, nb));
+  if (T == 1) {
+    for (int64_t b = 0; b < nb; ++b) f(b);
+    return;
+  }
+  std::atomic<int64_t> next{0};
+  auto work = [&]() {
+    for (int64_t b = next++; b < nb; b = next++) f(b);
+  };
+  std::vector<std::thread> pool;
+  pool.reserve(static_cast<size_t>(T - 1));
+  for (int64_t k = 1; k < T; ++k) pool.emplace_back(work);
+  work();
+  for (auto& th : pool) th.join();
+}
 
 // IRLS weight rho'(s) and loss rho(s) of a squared residual norm s.
 inline double loss_weight(int loss, double k, double s, double* rho) {
@@ -183,8 +219,22 @@ class Solver {
   // Cost 1/2 sum rho at parameters (D, C, R, t, O); optionally the per-observation distances.
   double cost(const double* D, const double* C, const double* R, const double* t, const double* O,
               double* dist) const {
+    const int64_t nb = ray_blocks(pb_.n_rays);
+    std::vector<double> part(static_cast<size_t>(nb), 0.0);
+    for_each_block(nb, opt_.threads, [&](int64_t b) {
+      part[b] = cost_block(block_begin(pb_.n_rays, nb, b), block_begin(pb_.n_rays, nb, b + 1), D, C, R,
+                           t, O, dist);
+    });
     double F = 0.0;
-    for (int64_t i = 0; i < pb_.n_rays; ++i) {
+    for (double x : part) F += x;
+    return 0.5 * F;
+  }
+
+  // sum rho over the observations of rays [i0, i1).
+  double cost_block(int64_t i0, int64_t i1, const double* D, const double* C, const double* R,
+                    const double* t, const double* O, double* dist) const {
+    double F = 0.0;
+    for (int64_t i = i0; i < i1; ++i) {
       const Vec3 d(D + 3 * i);
       const Vec3 c = kCentral ? Vec3(O) : Vec3(C + 3 * i);
       for (int64_t a = pb_.ray_start[i]; a < pb_.ray_start[i + 1]; ++a) {
@@ -198,7 +248,7 @@ class Solver {
         if (dist) dist[a] = std::sqrt(s);
       }
     }
-    return 0.5 * F;
+    return F;
   }
 
   double cost_current(double* dist) const { return cost(p_.D, p_.C, p_.R, p_.t, p_.O, dist); }
@@ -282,10 +332,71 @@ class Solver {
   // gradient max norm, g . delta and delta^T diag delta (for the predicted decrease).
   bool step(double mu, double* d_rays, double* d_glob, double* grad_max, double* g_dot_d,
             double* dDd) const {
+    const int64_t n = pb_.n_rays, nb = ray_blocks(n);
+    // per block: U, g_g, S (- sum W^T V^-1 W), rhs (+ sum W^T V^-1 g), max |g_i|, success
+    struct Part {
+      Eigen::MatrixXd U, S;
+      Eigen::VectorXd gg, rhs;
+      double gmax = 0.0, gd = 0.0, dd = 0.0;
+      bool ok = true;
+    };
+    std::vector<Part> parts(static_cast<size_t>(nb));
+    for_each_block(nb, opt_.threads, [&](int64_t b) {
+      Part& P = parts[b];
+      P.U = Eigen::MatrixXd::Zero(G_, G_);
+      P.S = Eigen::MatrixXd::Zero(G_, G_);
+      P.gg = Eigen::VectorXd::Zero(G_);
+      P.rhs = Eigen::VectorXd::Zero(G_);
+      P.ok = schur_block(block_begin(n, nb, b), block_begin(n, nb, b + 1), mu, P.U, P.S, P.gg, P.rhs,
+                         &P.gmax);
+    });
     Eigen::MatrixXd U = Eigen::MatrixXd::Zero(G_, G_);
+    Eigen::MatrixXd S = Eigen::MatrixXd::Zero(G_, G_);
     Eigen::VectorXd gg = Eigen::VectorXd::Zero(G_);
-    Eigen::MatrixXd S = Eigen::MatrixXd::Zero(G_, G_);  // - sum W^T V^-1 W
-    Eigen::VectorXd rhs = Eigen::VectorXd::Zero(G_);    // + sum W^T V^-1 g
+    Eigen::VectorXd rhs = Eigen::VectorXd::Zero(G_);
+    double gmax = 0.0;
+    for (const Part& P : parts) {  // fixed block order
+      if (!P.ok) return false;
+      U += P.U;
+      S += P.S;
+      gg += P.gg;
+      rhs += P.rhs;
+      gmax = std::max(gmax, P.gmax);
+    }
+    parts.clear();
+    if (G_ > 0) gmax = std::max(gmax, gg.cwiseAbs().maxCoeff());
+    S += U;
+    Eigen::VectorXd diagU = U.diagonal();
+    double gd = 0.0, dd = 0.0;
+    Eigen::Map<Eigen::VectorXd> dg(d_glob, G_);
+    if (G_ > 0) {
+      for (int64_t k = 0; k < G_; ++k) S(k, k) += mu * clamp_diag(diagU(k));
+      rhs -= gg;
+      Eigen::LLT<Eigen::MatrixXd> lltS(S);
+      if (lltS.info() != Eigen::Success) return false;
+      dg = lltS.solve(rhs);
+      gd += gg.dot(dg);
+      for (int64_t k = 0; k < G_; ++k) dd += clamp_diag(diagU(k)) * dg(k) * dg(k);
+    }
+    std::vector<double> gdp(static_cast<size_t>(nb), 0.0), ddp(static_cast<size_t>(nb), 0.0);
+    const Eigen::VectorXd dgv = dg;
+    for_each_block(nb, opt_.threads, [&](int64_t b) {
+      back_substitute(block_begin(n, nb, b), block_begin(n, nb, b + 1), mu, dgv, d_rays, &gdp[b], &ddp[b]);
+    });
+    for (int64_t b = 0; b < nb; ++b) {
+      gd += gdp[b];
+      dd += ddp[b];
+    }
+    *grad_max = gmax;
+    *g_dot_d = gd;
+    *dDd = dd;
+    return true;
+  }
+
+  // The Schur terms of rays [i0, i1) added to U, S, gg, rhs; false if a block is not positive
+  // definite.
+  bool schur_block(int64_t i0, int64_t i1, double mu, Eigen::MatrixXd& U, Eigen::MatrixXd& S,
+                   Eigen::VectorXd& gg, Eigen::VectorXd& rhs, double* grad_max) const {
     Lin L;
     L.Jp.reserve(64);
     L.wu.reserve(64);
@@ -294,7 +405,7 @@ class Solver {
     Aw.reserve(64);
     double gmax = 0.0;
     const int64_t o = 6 * nfree_;
-    for (int64_t i = 0; i < pb_.n_rays; ++i) {
+    for (int64_t i = i0; i < i1; ++i) {
       linearize_ray(i, L, &U, &gg);
       gmax = std::max(gmax, L.G.cwiseAbs().maxCoeff());
       MatK Ai;
@@ -324,22 +435,20 @@ class Solver {
         }
       }
     }
-    if (G_ > 0) gmax = std::max(gmax, gg.cwiseAbs().maxCoeff());
-    S += U;
-    Eigen::VectorXd diagU = U.diagonal();
-    double gd = 0.0, dd = 0.0;
-    Eigen::Map<Eigen::VectorXd> dg(d_glob, G_);
-    if (G_ > 0) {
-      for (int64_t k = 0; k < G_; ++k) S(k, k) += mu * clamp_diag(diagU(k));
-      rhs -= gg;
-      Eigen::LLT<Eigen::MatrixXd> lltS(S);
-      if (lltS.info() != Eigen::Success) return false;
-      dg = lltS.solve(rhs);
-      gd += gg.dot(dg);
-      for (int64_t k = 0; k < G_; ++k) dd += clamp_diag(diagU(k)) * dg(k) * dg(k);
-    }
-    // back substitution: d_i = -V^-1 (g_i + W_i dg), as 2 x K: -(G + sum W_a dg_a) A^-1
-    for (int64_t i = 0; i < pb_.n_rays; ++i) {
+    *grad_max = gmax;
+    return true;
+  }
+
+  // Back substitution of rays [i0, i1): d_i = -V^-1 (g_i + W_i dg), as 2 x K:
+  // -(G + sum W_a dg_a) A^-1; adds the rays' g . delta and delta^T diag delta to gd, dd.
+  void back_substitute(int64_t i0, int64_t i1, double mu, const Eigen::VectorXd& dg, double* d_rays,
+                       double* gd, double* dd) const {
+    Lin L;
+    L.Jp.reserve(64);
+    L.wu.reserve(64);
+    L.col.reserve(64);
+    const int64_t o = 6 * nfree_;
+    for (int64_t i = i0; i < i1; ++i) {
       linearize_ray(i, L, nullptr, nullptr);
       Eigen::Matrix<double, 2, K> Bm = L.G;
       for (size_t a = 0; a < L.Jp.size(); ++a)
@@ -350,32 +459,19 @@ class Solver {
       const Eigen::Matrix<double, 2, K> Di = -Bm * Ai;
       for (int kk = 0; kk < K; ++kk) {
         Eigen::Map<Vec2>(d_rays + DOF * i + 2 * kk) = Di.col(kk);
-        gd += L.G.col(kk).dot(Di.col(kk));
-        dd += clamp_diag(L.A(kk, kk)) * Di.col(kk).squaredNorm();
+        *gd += L.G.col(kk).dot(Di.col(kk));
+        *dd += clamp_diag(L.A(kk, kk)) * Di.col(kk).squaredNorm();
       }
     }
-    *grad_max = gmax;
-    *g_dot_d = gd;
-    *dDd = dd;
-    return true;
   }
 
   // Parameters after the step, written to the candidate buffers.
   void apply(const double* d_rays, const double* d_glob, double* D, double* C, double* R,
              double* t, double* O) const {
-    for (int64_t i = 0; i < pb_.n_rays; ++i) {
-      const Vec3 d(p_.D + 3 * i);
-      const Mat32 B = tangent_basis(d);
-      const Vec2 dd(d_rays + DOF * i);
-      const Vec3 dn = (d + B * dd).normalized();
-      Eigen::Map<Vec3>(D + 3 * i) = dn;
-      if (!kCentral) {
-        const Vec2 dc(d_rays + DOF * i + 2);
-        Vec3 c = Vec3(p_.C + 3 * i) + B * dc;
-        c -= c.dot(dn) * dn;
-        Eigen::Map<Vec3>(C + 3 * i) = c;
-      }
-    }
+    const int64_t nb = ray_blocks(pb_.n_rays);
+    for_each_block(nb, opt_.threads, [&](int64_t b) {
+      apply_rays(block_begin(pb_.n_rays, nb, b), block_begin(pb_.n_rays, nb, b + 1), d_rays, D, C);
+    });
     std::copy(p_.R, p_.R + 9, R);
     std::copy(p_.t, p_.t + 3, t);
     for (int64_t j = 1; j < pb_.n_poses; ++j) {
@@ -387,6 +483,23 @@ class Solver {
     if (kCentral) {
       Eigen::Map<Vec3> Om(O);
       Om = Vec3(p_.O) + Vec3(d_glob + 6 * nfree_);
+    }
+  }
+
+  // The rays [i0, i1) after the step.
+  void apply_rays(int64_t i0, int64_t i1, const double* d_rays, double* D, double* C) const {
+    for (int64_t i = i0; i < i1; ++i) {
+      const Vec3 d(p_.D + 3 * i);
+      const Mat32 B = tangent_basis(d);
+      const Vec2 dd(d_rays + DOF * i);
+      const Vec3 dn = (d + B * dd).normalized();
+      Eigen::Map<Vec3>(D + 3 * i) = dn;
+      if (!kCentral) {
+        const Vec2 dc(d_rays + DOF * i + 2);
+        Vec3 c = Vec3(p_.C + 3 * i) + B * dc;
+        c -= c.dot(dn) * dn;
+        Eigen::Map<Vec3>(C + 3 * i) = c;
+      }
     }
   }
 

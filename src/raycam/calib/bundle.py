@@ -43,6 +43,7 @@ from .._validate import (
     check_options,
     check_positive,
     check_same_length,
+    resolve_threads,
 )
 from ..geometry import Pose, Rays, hat
 
@@ -90,6 +91,8 @@ class RayPointOptions:
         parameter_tolerance: stop when |step| <= tol * (|theta| + tol), theta the stacked
             translations, ray points and one per unit vector.
         initial_damping: initial Levenberg-Marquardt mu (relative to diag(J^T J)).
+        threads: threads over the per-ray blocks (None: all cores, 1: serial); the result is
+            bit-identical for any value (fixed blocks, partial sums added in a fixed order).
     """
 
     model: Model = "noncentral"
@@ -100,10 +103,12 @@ class RayPointOptions:
     gradient_tolerance: float = 1e-14
     parameter_tolerance: float = 1e-12
     initial_damping: float = 1e-4
+    threads: int | None = None
 
     def __post_init__(self) -> None:
         fn = "RayPointOptions"
         check_options(self)
+        resolve_threads(fn, "threads", self.threads)
         check_choice(fn, "model", self.model, MODELS)
         check_choice(fn, "loss", self.loss, LOSSES)
         check_positive(fn, "loss_scale", self.loss_scale)
@@ -318,7 +323,7 @@ def refine_ray_point(
             central, ray_start, obs_pose, obs_point, D, C, R, t, O, dist_sorted,
             int(opt.max_iterations), LOSSES[opt.loss], float(opt.loss_scale),
             float(opt.function_tolerance), float(opt.gradient_tolerance),
-            float(opt.parameter_tolerance), float(opt.initial_damping),
+            float(opt.parameter_tolerance), float(opt.initial_damping), resolve_threads(fn, "threads", opt.threads),
         )
         status = _STATUS[code]
     else:

@@ -27,7 +27,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._validate import check_choice, check_options, check_positive
+from .._validate import check_choice, check_options, check_positive, resolve_threads
 from ..geometry import Pose, Rays
 from ._common import LinearCalibration, LinearOptions, fit_central, fit_lines
 from .bundle import RayPointOptions, RayPointResult, anchor_origins, pose_uncertainty, refine_ray_point
@@ -96,6 +96,8 @@ class CalibrationOptions:
             initial linear calibration.
         linear: thresholds of the linear methods' degeneracy tests.
         progress: print one line per step to stderr.
+        threads: threads of the bundle adjustments (None: all cores; the result does not
+            depend on it).
     """
 
     min_pose_pixels: int = 20
@@ -111,10 +113,12 @@ class CalibrationOptions:
     max_planar_partners: int = 6
     linear: LinearOptions = field(default_factory=LinearOptions)
     progress: bool = False
+    threads: int | None = None
 
     def __post_init__(self) -> None:
         fn = "CalibrationOptions"
         check_options(self)
+        resolve_threads(fn, "threads", self.threads)
         for name in ("min_pose_pixels", "bundle_iterations", "initial_candidates", "max_planar_partners"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
@@ -362,7 +366,7 @@ class _Session:
         rays = Rays.__new__(Rays)
         rays.origins, rays.directions = o[rays_idx], d[rays_idx]
         ba_opts = RayPointOptions(model=self.model, loss=loss, loss_scale=self.opts.loss_scale,
-                                  max_iterations=iterations)
+                                  max_iterations=iterations, threads=self.opts.threads)
         order = np.array(self.order)
         kept = np.flatnonzero(use_img)  # positions in order; kept[0] == 0 (the reference)
         remap = np.full(len(order), -1)
