@@ -365,14 +365,14 @@ class Solver {
     }
     parts.clear();
     if (G_ > 0) gmax = std::max(gmax, gg.cwiseAbs().maxCoeff());
-    S += U;
+    S += U;  // (U's upper triangle is added too; LLT reads only the lower one)
     Eigen::VectorXd diagU = U.diagonal();
     double gd = 0.0, dd = 0.0;
     Eigen::Map<Eigen::VectorXd> dg(d_glob, G_);
     if (G_ > 0) {
       for (int64_t k = 0; k < G_; ++k) S(k, k) += mu * clamp_diag(diagU(k));
       rhs -= gg;
-      Eigen::LLT<Eigen::MatrixXd> lltS(S);
+      Eigen::LLT<Eigen::MatrixXd, Eigen::Lower> lltS(S);  // S holds its lower triangle only
       if (lltS.info() != Eigen::Success) return false;
       dg = lltS.solve(rhs);
       gd += gg.dot(dg);
@@ -417,11 +417,13 @@ class Solver {
       for (size_t a = 0; a < k; ++a) {
         const Eigen::Matrix<double, 6, 2> JaT = L.Jp[a].transpose();
         rhs.segment<6>(L.col[a]).noalias() -= JaT * (Y * L.wu[a]);
-        for (size_t b = a; b < k; ++b) {
+        for (size_t b = a; b < k; ++b) {  // the lower block triangle only (what LLT reads)
           const double cab = L.wu[a].dot(Aw[b]);
           const Eigen::Matrix<double, 6, 6> blk = cab * JaT * L.Jp[b];
-          S.block<6, 6>(L.col[a], L.col[b]) -= blk;
-          if (b != a) S.block<6, 6>(L.col[b], L.col[a]) -= blk.transpose();
+          if (L.col[a] >= L.col[b])
+            S.block<6, 6>(L.col[a], L.col[b]) -= blk;
+          else
+            S.block<6, 6>(L.col[b], L.col[a]) -= blk.transpose();
         }
       }
       if (kCentral) {  // W_O = q (x) B^T
@@ -430,8 +432,7 @@ class Solver {
         S.block<3, 3>(o, o).noalias() -= L.q.dot(Aq) * L.B * L.B.transpose();
         for (size_t a = 0; a < k; ++a) {
           const Eigen::Matrix<double, 3, 6> blk = -Aq.dot(L.wu[a]) * L.B * L.Jp[a];
-          S.block<3, 6>(o, L.col[a]) -= blk;
-          S.block<6, 3>(L.col[a], o) -= blk.transpose();
+          S.block<3, 6>(o, L.col[a]) -= blk;  // lower triangle (o is the last block)
         }
       }
     }
