@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import hashlib
 import json
 import os
 import resource
@@ -128,7 +129,7 @@ def run_case(case: str, width: int, height: int, positions: int, threads: int, s
     with np.errstate(invalid="ignore"):
         rays, ok = dev.rays(pixels)  # the device's true rays, once (the simulation)
     ck.add("render", t0)
-    images, decoded = [], 0
+    images, decoded, decode_hash = [], 0, hashlib.sha256()
     noise_rng = np.random.default_rng([seed, 7])
     for pose in poses:
         t0 = ck.now()
@@ -140,6 +141,8 @@ def run_case(case: str, width: int, height: int, positions: int, threads: int, s
         del caps
         ck.add("decode", t0)
         t0 = ck.now()
+        for a in (code.valid, code.screen_xy_px, code.modulation):
+            decode_hash.update(np.ascontiguousarray(a).tobytes())
         vv, uu = np.nonzero(code.valid)
         xy = code.screen_xy_px[vv, uu] * PITCH
         images.append(ImageCorrespondences(vv.astype(np.int64) * width + uu, np.c_[xy, np.zeros(len(xy))]))
@@ -176,6 +179,10 @@ def run_case(case: str, width: int, height: int, positions: int, threads: int, s
                width=width, height=height, positions=positions, patterns=len(patterns), threads=threads,
                decoded=decoded, success=bool(cal.success), status=cal.status, times_s=t, cpu_s=cpu,
                maxrss_mb_after_decode=rss_decode, maxrss_mb=rss_cal)
+    cal_hash = hashlib.sha256()
+    for a in (cal.rays.origins, cal.rays.directions, cal.ref_from_object.R, cal.ref_from_object.t, cal.valid):
+        cal_hash.update(np.ascontiguousarray(a).tobytes())
+    row.update(decode_sha256=decode_hash.hexdigest(), calibration_sha256=cal_hash.hexdigest())
     if cal.success:
         e = calibration_errors(cal, corr, dev, poses)
         row.update(calibrated=int(cal.n_calibrated), posed=int(cal.posed.sum()), rms_percent=cal.statistics.rms_percent,
@@ -229,6 +236,10 @@ def main() -> None:
             r = json.loads(out.stdout.strip().splitlines()[-1])
             rows.append(r)
             print(_fmt(r), flush=True)
+    for case in {r["case"] for r in rows}:
+        same = {(r["decode_sha256"], r["calibration_sha256"]) for r in rows if r["case"] == case}
+        if len([r for r in rows if r["case"] == case]) > 1:
+            print(f"{case}: decode and calibration identical for threads {args.threads}: {len(same) == 1}")
     meta["uptime_end"] = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
     print(f"load at the end: {meta['uptime_end']}")
     write_json(args.json, {"meta": meta, "runs": rows})
