@@ -384,11 +384,13 @@ class _Session:
         from ..pose import AbsolutePoseOptions, estimate_absolute_pose
 
         opts = self.opts
+        fitted = None  # the rays of the current state (a rejection does not change it)
         while True:
             remaining = [j for j in range(len(self.posed)) if not self.posed[j] and j not in self.rejected]
             if not remaining:
                 return
-            o, d, ok = self.rays()
+            o, d, ok = self.rays() if fitted is None else fitted
+            fitted = (o, d, ok)
             counts = np.array([np.count_nonzero(self.V[j] & ok) for j in remaining])
             best = int(np.argmax(counts))
             j = remaining[best]
@@ -419,7 +421,8 @@ class _Session:
             rms = float("nan")
             if opts.bundle_each_image:
                 rms = self.adjust(opts.bundle_iterations)[0].rms
-            n_ok = int(self.rays()[2].sum())
+            fitted = self.rays()
+            n_ok = int(fitted[2].sum())
             self.history.append(dict(step="added", image=j, calibrated_pixels=int(sel.sum()),
                                      inliers=int(pose.n_inliers), pose_rms=pose_rms, rays=n_ok, rms=rms,
                                      rotation=self.R[j].copy(), translation=self.t[j].copy()))
