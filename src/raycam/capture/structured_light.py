@@ -133,7 +133,10 @@ def _as_stack(fn: str, captured: ArrayLike, k: int) -> NDArray:
     """The (K, H, W) real stack as it is (uint8, float32, ... kept: no float64 copy of it all)."""
     if isinstance(captured, (str, bytes)) or captured is None:
         raise TypeError(f"{fn}: captured must be a numeric array, got {type(captured).__name__}")
-    img = np.asarray(captured)
+    try:
+        img = np.asarray(captured)
+    except Exception as exc:  # ragged lists and the like
+        raise ValueError(f"{fn}: captured is not a valid numeric array ({exc})") from None
     if img.dtype == bool or not (np.issubdtype(img.dtype, np.integer) or np.issubdtype(img.dtype, np.floating)):
         raise TypeError(f"{fn}: captured must be a real numeric array, got dtype {img.dtype}")
     if img.ndim != 3 or img.shape[0] != k:
