@@ -337,7 +337,7 @@ class Solver {
     struct Part {
       Eigen::MatrixXd U, S;
       Eigen::VectorXd gg, rhs;
-      double gmax = 0.0, gd = 0.0, dd = 0.0;
+      double gmax = 0.0;
       bool ok = true;
     };
     std::vector<Part> parts(static_cast<size_t>(nb));
