@@ -27,7 +27,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._validate import check_choice, check_options, check_positive
+from .._validate import check_choice, check_options, check_positive, resolve_threads
 from ..geometry import Pose, Rays
 from ._common import LinearCalibration, LinearOptions, fit_central, fit_lines
 from .bundle import RayPointOptions, RayPointResult, anchor_origins, pose_uncertainty, refine_ray_point
@@ -104,6 +104,8 @@ class CalibrationOptions:
             direct image is ``"-z"``; a mirrored one fails with ``BOARD_SIDE_AMBIGUOUS``,
             since a lens camera on the +z side and a catadioptric camera on the -z side give
             mirror-image calibrations with the same residual.
+        threads: threads of the bundle adjustments (None: all cores; the result does not
+            depend on it).
     """
 
     min_pose_pixels: int = 20
@@ -120,10 +122,12 @@ class CalibrationOptions:
     linear: LinearOptions = field(default_factory=LinearOptions)
     progress: bool = False
     board_side: Literal["auto", "-z", "+z"] = "auto"
+    threads: int | None = None
 
     def __post_init__(self) -> None:
         fn = "CalibrationOptions"
         check_options(self)
+        resolve_threads(fn, "threads", self.threads)
         for name in ("min_pose_pixels", "bundle_iterations", "initial_candidates", "max_planar_partners"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
@@ -376,7 +380,7 @@ class _Session:
         rays = Rays.__new__(Rays)
         rays.origins, rays.directions = o[rays_idx], d[rays_idx]
         ba_opts = RayPointOptions(model=self.model, loss=loss, loss_scale=self.opts.loss_scale,
-                                  max_iterations=iterations)
+                                  max_iterations=iterations, threads=self.opts.threads)
         order = np.array(self.order)
         kept = np.flatnonzero(use_img)  # positions in order; kept[0] == 0 (the reference)
         remap = np.full(len(order), -1)
@@ -394,11 +398,13 @@ class _Session:
         from ..pose import AbsolutePoseOptions, estimate_absolute_pose
 
         opts = self.opts
+        fitted = None  # the rays of the current state (a rejection does not change it)
         while True:
             remaining = [j for j in range(len(self.posed)) if not self.posed[j] and j not in self.rejected]
             if not remaining:
                 return
-            o, d, ok = self.rays()
+            o, d, ok = self.rays() if fitted is None else fitted
+            fitted = (o, d, ok)
             counts = np.array([np.count_nonzero(self.V[j] & ok) for j in remaining])
             best = int(np.argmax(counts))
             j = remaining[best]
@@ -429,7 +435,8 @@ class _Session:
             rms = float("nan")
             if opts.bundle_each_image:
                 rms = self.adjust(opts.bundle_iterations)[0].rms
-            n_ok = int(self.rays()[2].sum())
+            fitted = self.rays()
+            n_ok = int(fitted[2].sum())
             self.history.append(dict(step="added", image=j, calibrated_pixels=int(sel.sum()),
                                      inliers=int(pose.n_inliers), pose_rms=pose_rms, rays=n_ok, rms=rms,
                                      rotation=self.R[j].copy(), translation=self.t[j].copy()))
