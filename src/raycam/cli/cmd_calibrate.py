@@ -74,6 +74,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--side", choices=("auto", "-z", "+z"), default="auto",
                    help="per-pixel route, planar boards: the side of the boards the camera is on (default: as the "
                         "input states, else from the image orientation; a mirrored image needs it stated)")
+    p.add_argument("--threads", type=int, default=None, metavar="N",
+                   help="per-pixel route: threads of the bundle adjustments (default: all cores; the result "
+                        "does not depend on it)")
     p.add_argument("--out", default="raycam-calibration", help="output folder (default ./raycam-calibration)")
     p.add_argument("--no-figure", action="store_true", help="do not draw coverage.png")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -226,7 +229,8 @@ def _calibrate_into(args, corr, dev, poses, width: int, height: int, label: str,
     from ..experiments.evaluation import calibration_errors
 
     models = ("central", "noncentral") if args.model == "both" else (args.model,)
-    opts = CalibrationOptions(progress=not args.quiet, board_side=getattr(args, "side", "auto"))
+    opts = CalibrationOptions(progress=not args.quiet, board_side=getattr(args, "side", "auto"),
+                              threads=getattr(args, "threads", None))
     report = {"generated_by": f"raycam {__version__} on {time.strftime('%Y-%m-%d %H:%M:%S')}: "
                                         f"{' '.join(sys.argv)}", "input": dict(corr.metadata), "models": {}}
     last = None

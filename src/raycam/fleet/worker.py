@@ -51,7 +51,7 @@ def _simulated(job: dict[str, Any], tmp: Path, log: io.StringIO) -> dict[str, An
 
     argv = ["calibrate", "--device", job["device"], "--images", str(job["images"]), "--step", str(job["step"]),
             "--noise-px", repr(job["noise_px"]), "--target", job["target"], "--seed", str(job["seed"]),
-            "--model", job["model"], "--out", str(tmp), "--quiet", "--no-figure"]
+            "--model", job["model"], "--threads", "1", "--out", str(tmp), "--quiet", "--no-figure"]  # one camera per core
     saved = sys.argv
     # the files' provenance names this command, with the folder they end up in (not the temporary one)
     sys.argv = ["raycam", *argv[:-3], "cameras/" + job["camera_id"], *argv[-2:]]
