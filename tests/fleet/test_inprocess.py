@@ -180,7 +180,7 @@ class TestCommand:
         assert (out / "fleet_heldout.png").stat().st_size > 5000
         report = json.loads((out / "cameras" / "pin" / "report.json").read_text())
         assert report["generated_by"].endswith("raycam calibrate --device pinhole --images 5 --step 24 --noise-px 0.2 "
-                                               "--target grid --seed 1 --model both --out cameras/pin --quiet "
+                                               "--target grid --seed 1 --model both --threads 1 --out cameras/pin --quiet "
                                                "--no-figure")  # the route, as a command
         assert main(["calibrate-fleet", str(manifest), "--out", str(out), "--workers", "0", "--quiet"]) == 0
         assert "3 reused from a previous run, 0 computed now" in capsys.readouterr().out
