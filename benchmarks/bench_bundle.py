@@ -27,7 +27,8 @@ single_thread()
 import scipy.sparse as sp  # noqa: E402
 from scipy.optimize import least_squares  # noqa: E402
 
-from raycam.calib.bundle import RayPointOptions, planar_target_problem, refine_ray_point  # noqa: E402
+from raycam.calib.bundle import RayPointOptions, refine_ray_point  # noqa: E402
+from raycam.sim.ray_point import planar_target_problem  # noqa: E402
 from raycam.geometry import hat, so3_exp  # noqa: E402
 
 TOL = 1e-12
@@ -242,7 +243,7 @@ def incremental_report(seed: int, chain_noise: float = 3e-5) -> None:
     """The incremental calibration (raycam.calib.calibrate) from scratch, and its drift on a
     chain with and without the adjustment after each image."""
     from raycam.calib import CalibrationOptions, calibrate
-    from raycam.calib.bundle import target_chain
+    from raycam.sim.ray_point import target_chain
     from raycam.geometry import Pose
 
     def pose_errors(cal, truth):

@@ -7,13 +7,8 @@ import numpy as np
 import pytest
 
 from raycam import _core
-from raycam.calib.bundle import (
-    RayPointOptions,
-    planar_target_problem,
-    ray_point_distances,
-    pose_uncertainty,
-    refine_ray_point,
-)
+from raycam.calib.bundle import RayPointOptions, ray_point_distances, pose_uncertainty, refine_ray_point
+from raycam.sim.ray_point import planar_target_problem
 from raycam.calib.report import bundle_statistics, format_table3, scene_size
 from raycam.geometry import Pose, Rays, hat, so3_exp, so3_log
 

@@ -6,7 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from raycam.calib.bundle import MIN_OBSERVATIONS, planar_target_problem, refine_ray_point
+from raycam.calib.bundle import MIN_OBSERVATIONS, refine_ray_point
+from raycam.sim.ray_point import planar_target_problem
 
 
 def _keep_k_points_of_image(pb, image, k):

@@ -6,7 +6,7 @@ import pytest
 
 from raycam import _core
 from raycam.calib import RayPointOptions, refine_ray_point
-from raycam.calib.bundle import planar_target_problem
+from raycam.sim.ray_point import planar_target_problem
 from raycam.calib.pipeline import CalibrationOptions, calibrate
 
 # 2048 rays a block (ray_point_ba.h kMinBlockRays): 7000 rays are 4 blocks

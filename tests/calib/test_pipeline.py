@@ -128,7 +128,7 @@ def test_to_camera_round_trip(rng, tmp_path):
 
 # --- the generic schedule on synthetic ray sets (raycam.calib.bundle.planar_target_problem) ---
 
-from raycam.calib.bundle import planar_target_problem, target_chain  # noqa: E402
+from raycam.sim.ray_point import planar_target_problem, target_chain  # noqa: E402
 from raycam.geometry import Pose  # noqa: E402
 
 

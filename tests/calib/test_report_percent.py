@@ -6,7 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from raycam.calib.bundle import planar_target_problem, refine_ray_point
+from raycam.calib.bundle import refine_ray_point
+from raycam.sim.ray_point import planar_target_problem
 from raycam.calib.report import bundle_statistics, scene_size
 
 

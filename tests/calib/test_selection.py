@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from raycam.calib import CalibrationOptions, calibrate, select_camera_model_from
-from raycam.calib.bundle import RayPointOptions, anchor_origins, planar_target_problem
+from raycam.calib.bundle import RayPointOptions, anchor_origins
+from raycam.sim.ray_point import planar_target_problem
 from raycam.calib.selection import (
     SelectionOptions,
     format_model_selection,
