@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
+    "as_ndarray",
     "as_array",
     "as_float_array",
     "as_index_array",
@@ -42,6 +43,17 @@ def _shape_ok(shape: tuple[int, ...], expected: Sequence[int | None | str]) -> b
     return all(e is None or isinstance(e, str) or s == e for s, e in zip(shape, expected))
 
 
+def as_ndarray(func: str, name: str, value: ArrayLike) -> NDArray[Any]:
+    """``np.asarray(value)`` with its dtype kept; TypeError for text or None, ValueError for what
+    NumPy cannot make an array of (ragged lists and the like). The caller checks the dtype."""
+    if isinstance(value, (str, bytes)) or value is None:
+        raise TypeError(f"{func}: {name} must be a numeric array, got {type(value).__name__}")
+    try:
+        return np.asarray(value)
+    except Exception as exc:  # ragged lists and the like
+        raise ValueError(f"{func}: {name} is not a valid numeric array ({exc})") from None
+
+
 def as_float_array(
     func: str,
     name: str,
@@ -60,12 +72,7 @@ def as_float_array(
         finite: reject NaN and inf, naming the first bad row.
         min_rows: minimum size of the first axis.
     """
-    if isinstance(value, (str, bytes)) or value is None:
-        raise TypeError(f"{func}: {name} must be a numeric array, got {type(value).__name__}")
-    try:
-        arr = np.asarray(value)
-    except Exception as exc:  # ragged lists and the like
-        raise ValueError(f"{func}: {name} is not a valid numeric array ({exc})") from None
+    arr = as_ndarray(func, name, value)
     if arr.dtype == object or not (np.issubdtype(arr.dtype, np.number) or arr.dtype == bool):
         raise TypeError(f"{func}: {name} must be a numeric array, got dtype {arr.dtype}")
     if np.issubdtype(arr.dtype, np.complexfloating):

@@ -25,7 +25,7 @@ from typing import Callable, Iterator
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._validate import check_positive, resolve_threads
+from .._validate import as_ndarray, check_positive, resolve_threads
 
 __all__ = ["ScreenPatterns", "ScreenDecoding", "decode_screen_patterns", "render_screen_patterns", "gray_encode", "gray_decode"]
 
@@ -131,12 +131,7 @@ DECODE_BLOCK_PIXELS = 1 << 15
 
 def _as_stack(fn: str, captured: ArrayLike, k: int) -> NDArray:
     """The (K, H, W) real stack as it is (uint8, float32, ... kept: no float64 copy of it all)."""
-    if isinstance(captured, (str, bytes)) or captured is None:
-        raise TypeError(f"{fn}: captured must be a numeric array, got {type(captured).__name__}")
-    try:
-        img = np.asarray(captured)
-    except Exception as exc:  # ragged lists and the like
-        raise ValueError(f"{fn}: captured is not a valid numeric array ({exc})") from None
+    img = as_ndarray(fn, "captured", captured)
     if img.dtype == bool or not (np.issubdtype(img.dtype, np.integer) or np.issubdtype(img.dtype, np.floating)):
         raise TypeError(f"{fn}: captured must be a real numeric array, got dtype {img.dtype}")
     if img.ndim != 3 or img.shape[0] != k:
