@@ -426,7 +426,7 @@ def _spline_start(camera, pixels: NDArray[np.float64], knots: int, smoothness: f
     reaches directions far beyond the data and the knots become too coarse where it is.)"""
     from scipy.spatial import cKDTree
 
-    from ..models.spline import SplineCentral, camera_samples, stereographic
+    from ..models.spline import SplineCentral, image_grid, stereographic
 
     w, h = camera.width, camera.height
     vv, uu = np.mgrid[0:h, 0:w]
@@ -436,7 +436,7 @@ def _spline_start(camera, pixels: NDArray[np.float64], knots: int, smoothness: f
     # the control values fitted to the parametric start over every pixel whose direction lies in
     # the grid's domain, so that the prior's reference carries the parametric shape where the
     # corners are sparse (not the spline's continuation of it from near the corners)
-    W, H, q = camera_samples("calibrate_corners", camera, "unproject", 4.0)
+    W, H, q = image_grid("calibrate_corners", camera, "unproject", 4.0)
     d, ok = camera.unproject(q)
     qs, okq, _ = stereographic(np.where(ok[:, None], d, 1.0), False)
     keep = ok & okq & near.grid.weights(qs)[3]

@@ -95,6 +95,7 @@ def camera_samples(camera, *, step: int | None = None) -> tuple[NDArray[np.float
     20000 rays, an even subset of them.
     """
     from ..models.generic import GenericCamera
+    from ..models.spline import image_grid
 
     if isinstance(camera, GenericCamera):
         q = camera.sample_pixels if camera.grid is None else camera.grid.pixels().reshape(-1, 2)
@@ -103,11 +104,8 @@ def camera_samples(camera, *, step: int | None = None) -> tuple[NDArray[np.float
         q, d, o = q[m][ok], rays.directions[ok], rays.origins[ok]
     elif all(hasattr(camera, a) for a in ("width", "height", "unproject")) and getattr(camera, "central", True):
         # a parametric or continuous central camera (SplineCentral: only where its data reached)
-        step = step or max(1, max(camera.width, camera.height) // 40)
         # the last column and row too, so that the fit and its error reach the image's edges
-        v, u = np.meshgrid(np.unique(np.r_[0:camera.height:step, camera.height - 1]),
-                           np.unique(np.r_[0:camera.width:step, camera.width - 1]), indexing="ij")
-        q = np.c_[u.ravel(), v.ravel()].astype(np.float64)
+        _, _, q = image_grid("export_camera", camera, "unproject", step or max(1, max(camera.width, camera.height) // 40))
         d, ok = camera.unproject(q)
         if hasattr(camera, "in_domain"):
             ok &= np.asarray(camera.in_domain(q), bool)

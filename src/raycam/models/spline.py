@@ -318,7 +318,7 @@ def check_spline_fields(obj, n_out: int) -> None:
         object.__setattr__(obj, nm, check_positive(name, nm, getattr(obj, nm), allow_zero=True))
 
 
-def camera_samples(func: str, camera, method: str, step: float) -> tuple[int, int, NDArray]:
+def image_grid(func: str, camera, method: str, step: float) -> tuple[int, int, NDArray]:
     """width, height and the (M,2) pixels every ``step`` pixels (last row and column
     included) of a camera that must have ``width``, ``height`` and ``method``."""
     for nm in ("width", "height", method):
@@ -796,7 +796,7 @@ class SplineCentral(_SplineModel):
                 the lens's field of view, which would stretch the grid over them).
         """
         func = "SplineCentral.from_camera"
-        W, H, q = camera_samples(func, camera, "unproject", step)
+        W, H, q = image_grid(func, camera, "unproject", step)
         if not getattr(camera, "central", True):
             raise ValueError(f"{func}: camera must be central")
         if mask is not None:

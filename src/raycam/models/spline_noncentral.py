@@ -30,7 +30,7 @@ from .._validate import as_float_array, check_positive
 from ..geometry.rays import Rays
 from ._checks import positive_int
 from .spline import (_DEFAULT_SMOOTHNESS, _FIT_SMOOTHNESS, _MIN_SUPPORT, SplineGrid, _nan_where, _SplineModel,
-                     camera_samples, check_header_keys, grid_from_header, grid_support, spline_arrays)
+                     check_header_keys, grid_from_header, grid_support, image_grid, spline_arrays)
 
 __all__ = ["SplineAxial", "SplineNoncentral"]
 
@@ -283,7 +283,7 @@ class SplineNoncentral(_SplineModel):
         """Fit to any camera's ``rays(pixels)`` sampled every ``step`` pixels (valid ones);
         ``structure``: as :meth:`fit`."""
         func = f"{cls.__name__}.from_camera"
-        Wd, Ht, q = camera_samples(func, camera, "rays", step)
+        Wd, Ht, q = image_grid(func, camera, "rays", step)
         rays, ok = camera.rays(q)
         if ok.sum() < 16:
             raise ValueError(f"{func}: camera gives only {int(ok.sum())} valid rays of the sampled pixels, need 16")
