@@ -204,6 +204,47 @@ def _intrinsic_blocks(Jk, w, wr, Jp, b, P, need_w: bool):
     return U, np.asarray(gk).ravel(), W
 
 
+def _normal_blocks(out, b, P: int, free_intrinsics: bool, free_poses: bool):
+    """The Gauss-Newton normal equations of an :func:`_evaluate` with its Jacobian: the
+    intrinsics' block U (P,P) and gradient gk (P,) with the regularisation (None when the
+    intrinsics are fixed), the cross blocks W (V,P,6), the pose blocks Vb (V,6,6) and gradients
+    gp (V,6)."""
+    _, _, r, w, Jp, Jk, reg = out
+    V = len(b) - 1
+    wr = w[:, None] * r
+    U = gk = W = None
+    if free_intrinsics:
+        U, gk, W = _intrinsic_blocks(Jk, w, wr, Jp, b, P, free_poses)
+        if reg is not None:
+            U += reg[1].T @ reg[1]
+            gk += reg[1].T @ reg[0]
+    Vb = np.matmul(np.swapaxes(Jp, 1, 2) * w[:, None, None], Jp)
+    Vb = np.add.reduceat(Vb, b[:-1], axis=0) if len(Jp) else np.zeros((V, 6, 6))
+    gp = np.einsum("mai,ma->mi", Jp, wr)
+    gp = np.add.reduceat(gp, b[:-1], axis=0) if len(Jp) else np.zeros((V, 6))
+    empty = b[1:] == b[:-1]  # reduceat copies the next row for empty segments
+    Vb[empty], gp[empty] = 0.0, 0.0
+    return U, gk, W, Vb, gp
+
+
+def intrinsics_information(model, table: CornerTable, R: NDArray[np.float64], t: NDArray[np.float64]):
+    """The information of the intrinsics at an adjusted ``(model, R, t)`` under the plain pixel
+    cost: ``S = U - sum_j W_j V_j^+ W_j^T`` (P,P), the Schur complement over the pose blocks of
+    the undamped normal equations (the regularisation included), with the residual sum of
+    squares, the number of projected corners and of views holding one.
+
+    Returns:
+        (S, rss, n_corners, n_views).
+    """
+    P = len(model.params)
+    out = _evaluate(model, table, R, t, "squared", 1.0, True)
+    U, _, W, Vb, _ = _normal_blocks(out, table.bounds, P, True, True)
+    S = U - sum(Wj @ np.linalg.pinv(Vj) @ Wj.T for Wj, Vj in zip(W, Vb))
+    seen = np.isfinite(out[1])
+    n_views = int(np.count_nonzero(np.bincount(table.view[seen], minlength=table.n_views)))
+    return S, float(np.sum(out[1][seen] ** 2)), int(seen.sum()), n_views
+
+
 def _solve(A: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
     """Solve the symmetric positive (semi)definite A x = b, Jacobi-scaled first: intrinsics
     span units from pixels (focal lengths ~1e3) to distortion coefficients (~1e-3), and an
@@ -247,19 +288,7 @@ def adjust(model, table: CornerTable, R: NDArray[np.float64], t: NDArray[np.floa
     cost = out[0]
     lam, it, converged = 1e-4, 0, False
     for _ in range(max_iterations):
-        _, errors, r, w, Jp, Jk, reg = out
-        wr = w[:, None] * r
-        if free_intrinsics:
-            U, gk, W = _intrinsic_blocks(Jk, w, wr, Jp, b, P, free_poses)
-            if reg is not None:
-                U += reg[1].T @ reg[1]
-                gk += reg[1].T @ reg[0]
-        Vb = np.matmul(np.swapaxes(Jp, 1, 2) * w[:, None, None], Jp)
-        Vb = np.add.reduceat(Vb, b[:-1], axis=0) if len(Jp) else np.zeros((V, 6, 6))
-        gp = np.einsum("mai,ma->mi", Jp, wr)
-        gp = np.add.reduceat(gp, b[:-1], axis=0) if len(Jp) else np.zeros((V, 6))
-        empty = b[1:] == b[:-1]  # reduceat copies the next row for empty segments
-        Vb[empty], gp[empty] = 0.0, 0.0
+        U, gk, W, Vb, gp = _normal_blocks(out, b, P, free_intrinsics, free_poses)
         accepted = False
         while lam < 1e12:
             dk = np.zeros(P)

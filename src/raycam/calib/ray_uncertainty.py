@@ -67,36 +67,17 @@ def intrinsics_covariance(camera, pixels_list, points_list, R, t) -> IntrinsicsC
     Raises:
         ValueError: fewer corner coordinates than unknowns (no residual degree of freedom).
     """
+    from .corner_bundle import CornerTable, intrinsics_information
+
+    posed = [j for j, (Rj, tj) in enumerate(zip(R, t)) if np.isfinite(Rj).all() and np.isfinite(tj).all()]
+    table = CornerTable.from_views([np.asarray(pixels_list[j], float) for j in posed],
+                                   [np.asarray(points_list[j], float) for j in posed])
+    S, rss, M, V = intrinsics_information(camera, table, np.asarray(R, float)[posed], np.asarray(t, float)[posed])
     P = len(camera.params)
-    U = np.zeros((P, P))
-    S = np.zeros((P, P))
-    rss, M, V = 0.0, 0, 0
-    for q, X, Rj, tj in zip(pixels_list, points_list, R, t):
-        if not (np.isfinite(Rj).all() and np.isfinite(tj).all()) or len(q) == 0:
-            continue
-        Xc = np.asarray(X, float) @ Rj.T + tj
-        pix, ok, dp_dX, dp_dk = camera.project(Xc, return_jacobian=True)[:4]
-        ok = ok & np.isfinite(pix).all(axis=1)
-        if not ok.any():
-            continue
-        r = pix[ok] - np.asarray(q, float)[ok]
-        Jk = np.asarray(dp_dk)[ok].reshape(-1, P)
-        # x_c = exp(w) R X + t: d x_c / d w = -hat(R X), d x_c / d t = I
-        Jp = np.concatenate([-dp_dX[ok] @ hat(Xc[ok] - tj), dp_dX[ok]], axis=2).reshape(-1, 6)
-        U += Jk.T @ Jk
-        W = Jk.T @ Jp
-        S -= W @ np.linalg.pinv(Jp.T @ Jp) @ W.T
-        rss += float(np.sum(r**2))
-        M += int(ok.sum())
-        V += 1
     dof = 2 * M - P - 6 * V
     if dof <= 0:
         raise ValueError(f"intrinsics_covariance: {M} corners in {V} views give {2 * M} coordinates for {P} "
                          f"intrinsics and {6 * V} pose unknowns: no residual degree of freedom")
-    if hasattr(camera, "regularisation"):
-        Jr = np.asarray(camera.regularisation()[1])
-        U += Jr.T @ Jr
-    S += U
     sigma2 = rss / dof
     cov = sigma2 * np.linalg.pinv(0.5 * (S + S.T), hermitian=True, rcond=1e-12)
     return IntrinsicsCovariance(cov, float(np.sqrt(sigma2)), M, V, dof)
