@@ -103,7 +103,9 @@ CASES = [
 
 
 @pytest.mark.parametrize("argv, words", [c[1:] for c in CASES], ids=[c[0] for c in CASES])
-def test_user_error_is_one_line_and_status_2(tmp_path, capsys, argv, words):
+def test_user_error_is_one_line_and_status_2(tmp_path, capsys, monkeypatch, argv, words):
+    # run inside tmp_path, so a default --out (./raycam-calibration) would be seen below
+    monkeypatch.chdir(tmp_path)
     subs = _setup(tmp_path, argv[0])
     argv = [a.replace("@", subs["@"]) if a.startswith("@") else a for a in argv]
     before = sorted(p.name for p in tmp_path.iterdir())
