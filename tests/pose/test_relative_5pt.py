@@ -8,6 +8,7 @@ import pytest
 from raycam.geometry import hat, rotation_angle, so3_exp
 from raycam.pose.relative import RelativePoseOptions, estimate_relative_pose, relpose_5pt
 
+from raycam.sim.two_view import relpose_problem
 from rig_problems import F_PX, surround_problem
 
 
@@ -123,3 +124,25 @@ def test_rig_pure_translation_has_no_scale(rng):
     assert _errors(r, gt)[0] < 1e-6
     cos = r.pose.t @ gt.t / np.linalg.norm(r.pose.t) / np.linalg.norm(gt.t)
     assert cos > 1 - 1e-9
+
+
+def test_all_outlier_pairs_are_not_a_success_at_the_default_cap():
+    # every match of the surround rig wrong: over the default 100000 samples a random pose
+    # gathers 22-25 chance inliers, which the estimator returned as a success before the
+    # significance test
+    o1, d1, o2, d2, _, _ = surround_problem(np.random.default_rng(0), 1000, outliers=1.0)
+    r = estimate_relative_pose(o1, d1, o2, d2, RelativePoseOptions(max_error_rad=4e-3))
+    assert not r.success and r.pose is None and not r.inliers.any()
+
+
+def test_significance_keeps_true_poses_and_scales_with_chance():
+    from raycam.pose.relative import _chance_pair_probability
+
+    rng = np.random.default_rng(4)
+    p = relpose_problem(rng, 300, "rig", noise_rad=1e-4, outlier_ratio=0.5)
+    r = estimate_relative_pose(*p[:4], RelativePoseOptions(max_error_rad=1e-3))
+    assert r.success and 6 < r.min_inliers < 0.25 * r.inliers.sum()
+    # a looser threshold makes chance inliers likelier
+    lo = _chance_pair_probability(r.pose, *p[:4], 1e-3)
+    hi = _chance_pair_probability(r.pose, *p[:4], 3e-2)
+    assert 0 < lo < hi <= 1

@@ -127,6 +127,6 @@ def test_confidence_flags_the_17pt_sampler_at_high_outlier_ratios(rng):
     p = relpose_problem(rng, 1000, "rig", noise_rad=1e-3, outlier_ratio=0.6)
     fast = estimate_relative_pose(*p[:4], RelativePoseOptions(max_error_rad=4e-3))
     assert fast.success and fast.confident and fast.iterations < 10000
-    slow = estimate_relative_pose(*p[:4], RelativePoseOptions(max_error_rad=4e-3, sampler="17pt"))
-    # 0.4^18 per sample: the adaptive count is ~1e7, far above the 10000 cap
+    slow = estimate_relative_pose(*p[:4], RelativePoseOptions(max_error_rad=4e-3, sampler="17pt", max_iterations=10000))
+    # 0.4^18 per sample: the adaptive count is ~1e7, far above a 10000 cap
     assert slow.success and slow.iterations == 10000 and not slow.confident

@@ -256,28 +256,32 @@ def _chance_inlier_probability(d: NDArray[np.float64], max_angle_rad: float) -> 
     return float(min(1.0, _LO_FACTOR * max((1.0 - math.cos(max_angle_rad)) / 2.0, close)))
 
 
-def min_significant_inliers(n: int, p_chance: float, iterations: int) -> int:
+def min_significant_inliers(n: int, p_chance: float, iterations: int, *, sample_size: int = 3,
+                            solutions: int = 8) -> int:
     """The smallest inlier count that random correspondences reach with probability < 1 %.
 
-    A RANSAC hypothesis from 3 correspondences fits them exactly; each other random
-    correspondence is an inlier with probability ``p_chance``. Over the hypotheses tried
-    (``min(iterations, C(n, 3))`` samples with up to 8 gp3p solutions each), the best count is
-    below ``3 + q`` with probability ``>= 0.99`` for the returned ``3 + q`` (Bonferroni bound on
-    the binomial tail). Never below 4.
+    A RANSAC hypothesis from ``sample_size`` correspondences fits them exactly; each other
+    random correspondence is an inlier with probability ``p_chance``. Over the hypotheses tried
+    (``min(iterations, C(n, sample_size))`` samples with up to ``solutions`` solutions each),
+    the best count is below ``sample_size + q`` with probability ``>= 0.99`` for the returned
+    ``sample_size + q`` (Bonferroni bound on the binomial tail). Never below
+    ``sample_size + 1``.
 
     Args:
         n: number of correspondences.
         p_chance: probability that one random correspondence is an inlier of a given pose.
         iterations: RANSAC iterations run.
+        sample_size: correspondences per sample (3 for gP3P).
+        solutions: most solutions a sample gives (8 for gP3P).
     """
     from scipy.stats import binom
 
-    hypotheses = 8.0 * max(1, min(int(iterations), math.comb(int(n), 3)))
-    m = max(int(n) - 3, 0)
+    hypotheses = float(solutions) * max(1, min(int(iterations), math.comb(int(n), int(sample_size))))
+    m = max(int(n) - int(sample_size), 0)
     # the smallest q with P(X >= q) = sf(q - 1) <= alpha / hypotheses, X ~ Binomial(m, p)
     k = binom.isf(_CHANCE_ALPHA / hypotheses, m, min(max(p_chance, 0.0), 1.0))
     q_min = m + 1 if not np.isfinite(k) else int(k) + 1
-    return max(4, 3 + q_min)
+    return max(sample_size + 1, sample_size + q_min)
 
 
 def estimate_absolute_pose(

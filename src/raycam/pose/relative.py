@@ -21,6 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 from .. import _core
 from .._validate import as_float_array, check_choice, check_options, check_positive, fmt_shape
 from ..geometry import Pose
+from .absolute import _LO_FACTOR, min_significant_inliers
 
 __all__ = [
     "DEGENERACIES",
@@ -71,6 +72,9 @@ class RelativePoseResult:
         side_nullity: per side, the dimension of the space of lines meeting all its rays
             (0 generic, 1 axial, >= 3 central).
         rms_error_rad: RMS angular error of the inliers (estimator only, NaN otherwise).
+        min_inliers: the smallest inlier count that random pairs reach with probability below
+            1 % over the hypotheses tried (estimator only; 0 otherwise): a pose with fewer
+            inliers is not told apart from chance, and ``success`` is False.
         confident: the estimator's iterations reach the count that the found inlier ratio
             requires for ``success_prob`` (True for a successful linear solve, False for the
             local :func:`gen_relpose_minimal`). False
@@ -89,6 +93,7 @@ class RelativePoseResult:
     side_nullity: tuple[int, int] = (0, 0)
     rms_error_rad: float = float("nan")
     confident: bool = False
+    min_inliers: int = 0
 
 
 @dataclass(frozen=True)
@@ -115,7 +120,7 @@ class RelativePoseOptions:
     """
 
     max_error_rad: float = 1e-3
-    max_iterations: int = 10000
+    max_iterations: int = 100000
     min_iterations: int = 20
     success_prob: float = 0.999
     seed: int = 0
@@ -374,6 +379,12 @@ def estimate_relative_pose(
     degeneracy = DEGENERACIES[r["degeneracy"]]
     if ok and degeneracy == "central" and _homography_explains(d1[inl], d2[inl], float(op.max_error_rad)):
         ok, degeneracy = False, "planar"
+    k_min = 0
+    if ok:
+        p_chance = _chance_pair_probability(_pose(r["pose"]), o1, d1, o2, d2, float(op.max_error_rad))
+        k_min = min_significant_inliers(o1.shape[0], p_chance, int(r["iterations"]), sample_size=_SAMPLE_PAIRS,
+                                        solutions=_SAMPLE_SOLUTIONS)
+        ok = int(inl.sum()) >= k_min
     return RelativePoseResult(
         success=ok,
         pose=_pose(r["pose"]) if ok else None,
@@ -384,7 +395,61 @@ def estimate_relative_pose(
         side_nullity=tuple(int(p) for p in r["side_nullity"]),
         rms_error_rad=float(r["rms_error_rad"]) if ok else float("nan"),
         confident=ok and bool(r["confident"]),
+        min_inliers=k_min,
     )
+
+
+#: the significance test of :func:`estimate_relative_pose` counts a sample as 6 pairs (the
+#: 5 + 1 and near-minimal samplers; the larger linear samples make it conservative) with up
+#: to 10 solutions (the 5-point solver's bound)
+_SAMPLE_PAIRS = 6
+_SAMPLE_SOLUTIONS = 10
+#: random pairs tried per pose when estimating the chance of an inlier
+_CHANCE_PAIRS = 2000
+
+
+def _pair_squared_errors(pose: Pose, o1, d1, o2, d2) -> NDArray[np.float64]:
+    """The estimator's squared angular error e^2 = r^2 / (s^2 + u^2) per pair (docs/
+    relative_pose.md, "Error"); inf for pairs behind a camera or parallel rays."""
+    a = d1 / np.linalg.norm(d1, axis=1, keepdims=True) @ pose.R.T
+    b = d2 / np.linalg.norm(d2, axis=1, keepdims=True)
+    w = o1 @ pose.R.T + pose.t - o2
+    c = np.einsum("ij,ij->i", a, b)
+    den = 1.0 - c * c
+    bw, aw = np.einsum("ij,ij->i", b, w), np.einsum("ij,ij->i", a, w)
+    ps, pu = c * bw - aw, bw - c * aw  # depths times den
+    g = np.einsum("ij,ij->i", w, np.cross(a, b))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        e2 = g * g * den / (ps * ps + pu * pu)
+    return np.where((den > 1e-12) & (ps > 0) & (pu > 0), e2, np.inf)
+
+
+def _chance_pair_probability(pose: Pose, o1, d1, o2, d2, max_error_rad: float) -> float:
+    """Probability that a random pair is an inlier of ``pose``: the inlier share of pairs
+    re-matched at random (a fixed permutation per round, so runs are reproducible), with
+    Laplace's (k + 1) / (m + 2) so that a count of zero does not claim certainty, widened by
+    the local optimisation's factor as in the absolute pose test. Pairs are re-matched among
+    pairs of the same camera pair where rays come grouped by their origins (a rig: a wrong
+    match is a wrong pixel of the same camera, and across cameras chance inliers are rarer)."""
+    n = o1.shape[0]
+    _, group = np.unique(np.hstack([o1, o2]), axis=0, return_inverse=True)
+    group = group.ravel()
+    if group.max() + 1 > n // 2:  # no grouping: any pair with any pair
+        group = np.zeros(n, dtype=np.int64)
+    order = np.argsort(group, kind="stable")
+    rng = np.random.default_rng(0)
+    rounds = max(1, -(-_CHANCE_PAIRS // n))
+    hits = tried = 0
+    for _ in range(rounds):
+        # a random key per pair, sorted inside each group: a permutation within the groups
+        j = order[np.lexsort((rng.random(n), group[order]))]
+        pi = np.empty(n, dtype=np.int64)
+        pi[order] = j
+        keep = pi != np.arange(n)
+        e2 = _pair_squared_errors(pose, o1[keep], d1[keep], o2[pi[keep]], d2[pi[keep]])
+        hits += int(np.count_nonzero(e2 < max_error_rad**2))
+        tried += int(keep.sum())
+    return min(1.0, _LO_FACTOR * (hits + 1) / (tried + 2))
 
 
 def _homography_explains(y1: NDArray, y2: NDArray, max_error_rad: float) -> bool:
