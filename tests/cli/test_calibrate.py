@@ -43,7 +43,7 @@ def test_calibrate_bad_arguments(tmp_path, capsys):
     assert "pinhole" in capsys.readouterr().err  # the error lists the device names
 
 
-def test_calibrate_both_models_prints_the_model_selection(tmp_path, capsys):
+def test_calibrate_default_auto_prints_the_model_selection_and_the_choice(tmp_path, capsys):
     out = tmp_path / "both"
     assert main(["calibrate", "--images", "8", "--step", "8", "--out", str(out), "--quiet", "--no-figure"]) == 0
     text = capsys.readouterr().out
@@ -58,6 +58,12 @@ def test_calibrate_both_models_prints_the_model_selection(tmp_path, capsys):
     # the simulated fisheye is central: held-out prediction and BIC say so
     assert sel["by_prediction"] == "central" and sel["by_bic"] == "central"
     assert sel["holdout_observations"] > 0
+    # model auto (the default) chose central, said why, and both cameras are written
+    report = json.loads((out / "report.json").read_text())
+    assert report["chosen_model"] == sel["chosen"] == "central" and report["camera"] == "camera_central.json"
+    assert sel["reason"].startswith("central by parsimony") and "rule" in sel
+    assert f"chosen: {sel['reason']}" in text
+    assert (out / "camera_central.json").exists() and (out / "camera_noncentral.json").exists()
 
 
 def test_calibrate_single_model_has_no_selection(tmp_path, capsys):

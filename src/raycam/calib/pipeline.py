@@ -38,8 +38,10 @@ from .report import BundleStatistics, bundle_statistics
 __all__ = ["CalibrationOptions", "Calibration", "RigStart", "calibrate", "centre_plane_distances",
            "choose_initial_images", "unit_scale"]
 
-Model = Literal["central", "noncentral"]
+Model = Literal["auto", "central", "noncentral"]
 MODELS = ("central", "noncentral")
+#: ``calibrate``'s model choices: either model, or ``"auto"`` (both, the better one by held-out error)
+MODEL_CHOICES = ("auto",) + MODELS
 #: observations a pixel needs before it gets a ray, per model (note section 5.3)
 MIN_RAY_OBSERVATIONS = {"central": 1, "noncentral": 2}
 #: an image takes part in a bundle adjustment only if it sees this many points of rays that
@@ -185,6 +187,9 @@ class Calibration:
         history: one dict per step: image, pose inliers, calibrated pixels, RMS after it; an
             added image also has its ``ref_from_object`` pose right after the step
             (``rotation`` (3,3), ``translation`` (3,), after the adjustment when one ran).
+        model_selection: ``model="auto"`` only: the
+            :class:`~raycam.calib.selection.ModelChoice` (both models' held-out scores, both
+            calibrations, the chosen model and why); None for an explicit model.
     """
 
     model: str
@@ -208,6 +213,7 @@ class Calibration:
     translation_sigma: NDArray[np.float64] | None = None
     rig: "RigStart | None" = None
     board_side: str = ""
+    model_selection: "ModelChoice | None" = None
 
     @property
     def n_calibrated(self) -> int:
@@ -217,7 +223,9 @@ class Calibration:
         if not self.success:
             return f"{self.model} calibration failed: {self.status}: {self.diagnosis}"
         s = self.statistics
-        return (f"{self.model} calibration: {self.posed.sum()}/{len(self.posed)} images posed, "
+        auto = "" if self.model_selection is None else " (model auto: {})".format(", ".join(
+            f"held-out RMS {m} {h:.4g}" for m, h in self.model_selection.holdout_rms.items()))
+        return (f"{self.model} calibration{auto}: {self.posed.sum()}/{len(self.posed)} images posed, "
                 f"{self.n_calibrated} pixels calibrated, {s.rays} rays and {s.points} points in the "
                 f"bundle adjustment, RMS ray-point distance {s.rms:.4g} ({s.rms_percent:.3f} % of the scene)"
                 + (f"; warnings: {', '.join(self.warnings)}" if self.warnings else ""))
@@ -555,10 +563,16 @@ def calibrate(corr, *, model: Model = "noncentral", options: CalibrationOptions 
 
     Args:
         corr: a :class:`raycam.capture.Correspondences` (pixel ids -> object points per image).
-        model: ``"noncentral"`` (free lines) or ``"central"`` (rays through one centre).
+        model: ``"auto"`` (default): both models, and the one that predicts held-out images
+            better under a parsimony rule (central unless non-central is clearly better:
+            :func:`raycam.calib.selection.choose_model`; the result's ``model_selection``
+            holds both); ``"noncentral"`` (free lines) or ``"central"`` (rays through one
+            centre). The non-central model always fits the data better, yet was measured to
+            predict worse on every real camera tried (issue 10), hence the rule.
         options: :class:`CalibrationOptions`.
         rig_cameras: (n_pixels,) int, for a rig of central cameras calibrated as ONE
-            non-central camera (``model="noncentral"`` only): the camera (0..G-1, G >= 2) of
+            non-central camera (``model="noncentral"``, or ``"auto"``, whose non-central
+            candidate gets it): the camera (0..G-1, G >= 2) of
             each pixel, -1 for pixels to leave out. Each camera is calibrated centrally on its
             own, the rig is read off the poses of the images the cameras share (camera 0's
             reference image is the gauge), and the non-central calibration starts there.
@@ -1015,4 +1029,30 @@ def _board_side(fn):
     return sided
 
 
-calibrate = _unit_free(_board_side(calibrate))
+_calibrate_model = _unit_free(_board_side(calibrate))
+
+
+def calibrate(corr, *, model: Model = "auto", options: CalibrationOptions | None = None,
+              rig_cameras: ArrayLike | None = None) -> Calibration:
+    check_choice("calibrate", "model", model, MODEL_CHOICES)
+    if model != "auto":
+        return _calibrate_model(corr, model=model, options=options, rig_cameras=rig_cameras)
+    from ..capture import Correspondences
+    from .selection import ModelChoice, choose_model
+
+    if isinstance(corr, Correspondences) and corr.n_images < 3 and rig_cameras is None:
+        central = _calibrate_model(corr, model="central", options=options)
+        nan = float("nan")
+        why = f"central: a non-central calibration needs at least 3 images, got {corr.n_images}"
+        return replace(central, diagnosis=f"{central.diagnosis}; model auto: {why}", model_selection=ModelChoice(
+            "central", why, {"central": nan, "noncentral": nan}, nan, None, {"central": central}))
+    # the non-central model first: its argument checks (rig_cameras) come before any work
+    noncentral = _calibrate_model(corr, model="noncentral", options=options, rig_cameras=rig_cameras)
+    central = _calibrate_model(corr, model="central", options=options)
+    choice = choose_model(central, noncentral, corr)
+    cal = choice.candidates[choice.chosen]
+    _log(CalibrationOptions() if options is None else options, f"model auto: {choice.reason}")
+    return replace(cal, diagnosis=f"{cal.diagnosis}; model auto: {choice.reason}", model_selection=choice)
+
+
+calibrate.__doc__ = _calibrate_model.__doc__

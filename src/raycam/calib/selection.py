@@ -38,6 +38,8 @@ __all__ = [
     "select_camera_model",
     "select_camera_model_from",
     "format_model_selection",
+    "ModelChoice",
+    "choose_model",
 ]
 
 _MODELS = ("central", "noncentral")
@@ -327,3 +329,121 @@ def format_model_selection(result: ModelSelectionResult, *, scene_size: float | 
     out.append(f"selected: by prediction {result.by_prediction}, by BIC {result.by_bic}, by AIC {result.by_aic} "
                f"({result.holdout_observations} held-out observations)")
     return "\n".join(out)
+
+
+#: ``calibrate(model="auto")``'s parsimony rule: the non-central model (twice the parameters per
+#: ray) is chosen only when its held-out RMS is at most this fraction of the central model's,
+#: and the improvement exceeds one standard error (see :func:`choose_model`)
+NONCENTRAL_MAX_HOLDOUT_RATIO = 0.9
+
+
+@dataclass(frozen=True, eq=False)
+class ModelChoice:
+    """Which model ``raycam.calibrate(model="auto")`` chose, and why.
+
+    Attributes:
+        chosen: ``"central"`` or ``"noncentral"``.
+        reason: a sentence: the held-out scores and the rule that decided.
+        holdout_rms: ``{"central": ..., "noncentral": ...}``, RMS ray-point distance of the
+            held-out observations (object units; NaN where not measured).
+        improvement_sigma: the non-central model's held-out improvement in units of its
+            standard error (paired over the held-out images); NaN where not measured.
+        selection: the full comparison (:class:`ModelSelectionResult`: AIC, BIC, per-image
+            errors), None where it could not be made (a model failed, too few images).
+        candidates: ``{"central": Calibration, "noncentral": Calibration}``, both models as
+            calibrated.
+    """
+
+    chosen: str
+    reason: str
+    holdout_rms: dict
+    improvement_sigma: float
+    selection: ModelSelectionResult | None
+    candidates: dict
+
+    def to_dict(self) -> dict:
+        """The report entry (JSON-ready: numbers, strings, lists)."""
+        out = {"chosen": self.chosen, "reason": self.reason, "improvement_sigma": self.improvement_sigma,
+               "rule": f"noncentral only if its held-out RMS <= {NONCENTRAL_MAX_HOLDOUT_RATIO} x central's and "
+                       f"its improvement exceeds one standard error (paired over held-out images)",
+               "success": self.selection is not None}
+        for m, cal in self.candidates.items():
+            out[m] = {"success": cal.success, "status": cal.status, "holdout_rms": self.holdout_rms[m]}
+        res = self.selection
+        if res is not None:
+            out.update(by_prediction=res.by_prediction, by_bic=res.by_bic, by_aic=res.by_aic,
+                       holdout_observations=res.holdout_observations, skipped_folds=list(res.skipped_folds))
+            for sc in (res.central, res.non_central):
+                out[sc.model].update(n_params=sc.n_params, n_residuals=sc.n_residuals, rss=sc.rss, rms=sc.rms,
+                                     aic=sc.aic, bic=sc.bic)
+        return out
+
+
+def _improvement_sigma(res: ModelSelectionResult) -> float:
+    """Mean over held-out images of (central MSE - non-central MSE), in units of its standard
+    error; +inf for a consistent improvement without spread, NaN with fewer than 2 images."""
+    c, nc = res.central.holdout_rms_per_image ** 2, res.non_central.holdout_rms_per_image ** 2
+    diff = (c - nc)[np.isfinite(c) & np.isfinite(nc)]
+    if diff.size < 2:
+        return float("nan")
+    se = float(np.std(diff, ddof=1) / np.sqrt(diff.size))
+    mean = float(np.mean(diff))
+    return mean / se if se > 0 else (float("inf") if mean > 0 else 0.0)
+
+
+def choose_model(central, noncentral, corr, *, options: SelectionOptions | None = None) -> ModelChoice:
+    """The model of ``raycam.calibrate(model="auto")`` from both calibrations of ``corr``.
+
+    Both are compared by :func:`select_camera_model_from` (cross-validated held-out error, both
+    models re-adjusted from the non-central calibration, or the central one if that failed).
+    Parsimony: the central model is kept unless the non-central one predicts clearly better:
+    its held-out RMS at most :data:`NONCENTRAL_MAX_HOLDOUT_RATIO` times the central one's AND
+    its mean per-image improvement of the held-out squared error above one standard error (the
+    one-standard-error rule of cross-validation). The non-central model always fits better, has
+    twice the parameters per ray, and was measured worse than central on every real set tried
+    (issue 10), so a tie or a gain within the noise of the estimate goes to central. Where a
+    model failed the other is chosen; where the comparison cannot be made (too few usable
+    images) the central model is kept if it calibrated.
+
+    Args:
+        central, noncentral: :class:`raycam.calib.Calibration` of ``corr`` with each model.
+        corr: the :class:`raycam.capture.Correspondences` both were computed from.
+        options: :class:`SelectionOptions` of the comparison.
+
+    Returns:
+        :class:`ModelChoice`.
+    """
+    cands = {"central": central, "noncentral": noncentral}
+    nan = float("nan")
+    ok = [m for m, c in cands.items() if c.success]
+    if not ok:
+        why = f"neither model calibrated (central: {central.status}, noncentral: {noncentral.status})"
+        return ModelChoice("central", why, {"central": nan, "noncentral": nan}, nan, None, cands)
+    try:  # the scores, also where one model failed (its re-adjustment from the other's start may work)
+        res = select_camera_model_from(cands[ok[-1]], corr, options=options)
+    except ValueError as exc:
+        res, missing = None, f"the held-out comparison is not available ({exc})"
+    hold = {"central": nan, "noncentral": nan} if res is None else \
+        {"central": res.central.holdout_rms, "noncentral": res.non_central.holdout_rms}
+    z = nan if res is None else _improvement_sigma(res)
+    if len(ok) == 1:
+        return ModelChoice(ok[0], f"{ok[0]}: the other model failed ({cands[_other(ok[0])].status})", hold, z,
+                           res, cands)
+    hc, hn = hold["central"], hold["noncentral"]
+    if res is None or not (np.isfinite(hc) and np.isfinite(hn)):
+        why = missing if res is None else "no held-out observation could be scored"
+        return ModelChoice("central", f"central by parsimony: {why}", hold, z, res, cands)
+    ratio = hn / hc if hc > 0 else (1.0 if hn == 0 else np.inf)
+    clear = ratio <= NONCENTRAL_MAX_HOLDOUT_RATIO and z > 1.0
+    scores = (f"held-out RMS noncentral {hn:.4g} vs central {hc:.4g} (ratio {ratio:.3g}, improvement "
+              f"{z:.3g} standard errors, {res.holdout_observations} observations)")
+    if clear:
+        why = f"noncentral: it predicts clearly better ({scores})"
+    else:
+        why = (f"central by parsimony: noncentral does not predict clearly better ({scores}; it needs a ratio "
+               f"<= {NONCENTRAL_MAX_HOLDOUT_RATIO} and > 1 standard error)")
+    return ModelChoice("noncentral" if clear else "central", why, hold, z, res, cands)
+
+
+def _other(model: str) -> str:
+    return "noncentral" if model == "central" else "central"

@@ -3,6 +3,9 @@
 With no input it simulates a calibration session of a built-in device (the fisheye: a flat
 grid moved across its 190 degree field of view), calibrates it with both models, prints the
 seed's Table 3 for them beside the errors against the ground truth, and writes the results.
+``--model auto`` (the default; ``both`` is a synonym) compares the two by cross-validated
+held-out error and chooses central unless non-central predicts clearly better
+(raycam.calib.selection.choose_model); ``--model central`` or ``noncentral`` calibrates one.
 
 From a corners file (``raycam-corners`` JSON, see raycam.io.corners) it calibrates a central
 parametric camera from the corners of every view (raycam.calibrate_corners): ``--model auto``
@@ -10,7 +13,7 @@ parametric camera from the corners of every view (raycam.calibrate_corners): ``-
 cross-validated held-out error.
 
 SYNOPSIS
-    $ raycam calibrate                                   # simulated fisheye, both models
+    $ raycam calibrate                                   # simulated fisheye, model auto
     $ raycam calibrate --device spherical-mirror --images 24 --noise-px 0.3
     $ raycam calibrate --input corr.npz --model central --out results/
     $ raycam calibrate --corners corners.json --out results/          # model auto
@@ -32,7 +35,9 @@ OUTPUT (in --out, default ./raycam-calibration)
                                  with its calibration block: that frame, every image's
                                  cam_from_target and, for a rig, cam_from_rig per camera
     report.json                  Table 3 statistics, per-image RMS, history, ground-truth errors,
-                                 and (--model both) the central/non-central model selection
+                                 and (--model auto) the central/non-central model selection:
+                                 both models' held-out errors, the chosen model and why
+                                 (model_selection; chosen_model names its camera file)
     coverage.png                 the regions covered by the object in each image (seed Fig. 2)
     The folder is built under a temporary name and renamed at the end (complete or absent); an
     existing --out is replaced only if it holds nothing but these files.
@@ -50,6 +55,8 @@ import numpy as np
 
 NAME = "calibrate"
 CORNER_CHOICES = ("auto", "opencv8", "opencv5", "kannala-brandt", "unified", "unified-nodist", "spline")
+#: the per-pixel route's models (``both``: the same as ``auto``, kept for existing scripts)
+PIXEL_CHOICES = ("auto", "central", "noncentral", "both")
 HELP = "calibrate a camera: from board corners (--corners), images (--images --board), a correspondence file, or a simulated device (the default)"
 
 
@@ -60,9 +67,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     src.add_argument("--corners", help="corners file (raycam-corners JSON, raycam.io.save_corners)")
     src.add_argument("--board", metavar="SPEC",
                      help="detect this board in --images first (e.g. chessboard:9x6:25mm; see raycam detect --help)")
-    p.add_argument("--model", choices=("central", "noncentral", "both") + CORNER_CHOICES, default=None,
-                   help="camera model: central, noncentral or both (default) for the per-pixel route; "
-                        "auto (default) or one of " + ", ".join(CORNER_CHOICES[1:]) + " with --corners")
+    p.add_argument("--model", choices=PIXEL_CHOICES + CORNER_CHOICES[1:], default=None,
+                   help="camera model: auto (default: both, the better one by held-out error; both is a "
+                        "synonym), central or noncentral for the per-pixel route; auto (default) or one of "
+                        + ", ".join(CORNER_CHOICES[1:]) + " with --corners")
     sim = p.add_argument_group("simulation")
     sim.add_argument("--images", nargs="+", metavar="N | IMAGE",
                      help="simulation: the number of images of the target (default 20); with --board: "
@@ -145,29 +153,20 @@ def _write_json(path: Path, payload: dict) -> None:
     write_json(path, payload)  # strict JSON: NaN and inf become null
 
 
-def _model_selection(cals: dict, corr, *, quiet: bool) -> tuple[str, dict] | None:
-    """Central versus non-central (raycam.calib.select_camera_model_from) from the better-fitting
-    successful calibration: the table to print and the report.json entry; None if neither worked."""
-    from ..calib import format_model_selection, select_camera_model_from
+def _model_selection(cal) -> tuple[str, dict]:
+    """The model choice of a ``model="auto"`` calibration: the table to print and the
+    report.json entry (raycam.calib.selection.ModelChoice)."""
+    from ..calib import format_model_selection
 
-    ok = [c for c in (cals["noncentral"], cals["central"]) if c.success]
-    if not ok:
-        return None
-    start = ok[0]
-    if not quiet:
-        print(f"[raycam calibrate] model selection from the {start.model} calibration", file=sys.stderr, flush=True)
-    try:
-        res = select_camera_model_from(start, corr)
-    except ValueError as exc:  # too few usable images
-        return f"not available: {exc}", {"success": False, "diagnosis": str(exc)}
-    size = start.statistics.scene_size
-    entry = {"success": True, "start": start.model, "by_prediction": res.by_prediction, "by_bic": res.by_bic,
-             "by_aic": res.by_aic, "holdout_observations": res.holdout_observations,
-             "skipped_folds": list(res.skipped_folds), "scene_size": size}
-    for s in (res.central, res.non_central):
-        entry[s.model] = {"n_params": s.n_params, "n_residuals": s.n_residuals, "rss": s.rss, "rms": s.rms,
-                          "holdout_rms": s.holdout_rms, "aic": s.aic, "bic": s.bic}
-    return format_model_selection(res, scene_size=size), entry
+    choice = cal.model_selection
+    entry = choice.to_dict()
+    res = choice.selection
+    if res is None:
+        return f"not available: {choice.reason}", entry
+    start = next(c for c in (choice.candidates["noncentral"], choice.candidates["central"]) if c.success)
+    entry.update(start=start.model, scene_size=start.statistics.scene_size)
+    table = format_model_selection(res, scene_size=start.statistics.scene_size)
+    return f"{table}\nchosen: {choice.reason}", entry
 
 
 def run(args: argparse.Namespace) -> int:
@@ -188,10 +187,10 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--images must be one number of simulated images (or image files with --board), "
                          f"got {' '.join(args.images)}")
     args.images = int(args.images[0])
-    if args.model is None:
-        args.model = "both"
-    if args.model in CORNER_CHOICES:
-        raise ValueError(f"--model {args.model} needs --corners (the per-pixel route takes central, noncentral or both)")
+    if args.model is None or args.model == "both":
+        args.model = "auto"
+    if args.model not in PIXEL_CHOICES:
+        raise ValueError(f"--model {args.model} needs --corners (the per-pixel route takes auto, central or noncentral)")
     if args.input and args.device is not None:
         raise ValueError("--input conflicts with --device: give either a correspondence file or a simulated device")
     args.device = args.device or "fisheye"
@@ -228,7 +227,6 @@ def _calibrate_into(args, corr, dev, poses, width: int, height: int, label: str,
     from ..calib.pipeline import CalibrationOptions, calibrate
     from ..experiments.evaluation import calibration_errors
 
-    models = ("central", "noncentral") if args.model == "both" else (args.model,)
     opts = CalibrationOptions(progress=not args.quiet, board_side=getattr(args, "side", "auto"),
                               threads=getattr(args, "threads", None))
     report = {"generated_by": f"raycam {__version__} on {time.strftime('%Y-%m-%d %H:%M:%S')}: "
@@ -239,9 +237,16 @@ def _calibrate_into(args, corr, dev, poses, width: int, height: int, label: str,
     rig_cameras = None
     if dev is not None and hasattr(dev, "camera_of"):
         rig_cameras = dev.camera_of(corr.pixel_positions)
+    chosen = None
+    if args.model == "auto":
+        chosen = calibrate(corr, model="auto", options=opts, rig_cameras=rig_cameras)
+        cals = dict(chosen.model_selection.candidates)
+    else:
+        cals = {args.model: calibrate(corr, model=args.model, options=opts,
+                                      rig_cameras=rig_cameras if args.model == "noncentral" else None)}
+    models = tuple(m for m in ("central", "noncentral") if m in cals)
     for model in models:
-        cal = cals[model] = calibrate(corr, model=model, options=opts,
-                                      rig_cameras=rig_cameras if model == "noncentral" else None)
+        cal = cals[model]
         entry = {"success": cal.success, "status": cal.status, "diagnosis": cal.diagnosis, "summary": cal.summary(),
                  "warnings": list(cal.warnings), "history": list(cal.history)}
         if cal.success:
@@ -259,9 +264,12 @@ def _calibrate_into(args, corr, dev, poses, width: int, height: int, label: str,
         if dev is not None:
             entry["errors_vs_truth"] = calibration_errors(cal, corr, dev, poses)
         report["models"][model] = entry
-    selection = _model_selection(cals, corr, quiet=args.quiet) if args.model == "both" else None
+    selection = _model_selection(chosen) if chosen is not None else None
     if selection is not None:
         report["model_selection"] = selection[1]
+        report["chosen_model"] = chosen.model
+        report["camera"] = f"camera_{chosen.model}.json"
+        last = cals[chosen.model] if report["models"][chosen.model]["success"] else last
     _write_json(out / "report.json", report)
     figure = last is not None and not args.no_figure
     if figure:
@@ -288,6 +296,8 @@ def _calibrate_into(args, corr, dev, poses, width: int, height: int, label: str,
         print("\nModel selection (RMS ray-point distance of held-out images with re-estimated poses; "
               "AIC/BIC of the full fit; lower is better)")
         print(selection[0])
+        if not report["models"][chosen.model]["success"]:
+            print(f"the chosen {chosen.model} camera could not be saved: {report['models'][chosen.model]['diagnosis']}")
     if dev is not None:
         print(f"\nErrors against the ground truth of the simulated {label}")
         print(f"{'model':<12}{'rays':>7}{'posed':>7}{'ray angle (deg)':>22}{'ray-point dist':>18}{'pose rot (deg)':>18}{'pose trans':>14}")
@@ -305,6 +315,8 @@ def _calibrate_into(args, corr, dev, poses, width: int, height: int, label: str,
     print(f"\nwrote {dest}/ (report.json{', coverage.png' if figure else ''}"
           f"{''.join(', camera_' + m + '.json' for m in models if report['models'][m]['success'])}) "
           f"in {time.perf_counter() - t0:.1f} s")
+    if chosen is not None:
+        return 0 if report["models"][chosen.model]["success"] else 1
     return 0 if any(report["models"][m]["success"] for m in models) else 1
 
 

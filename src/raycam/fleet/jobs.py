@@ -63,7 +63,8 @@ class FleetJob:
         image_glob: a glob of image files (an images job, with ``board``), or None.
         board: the board to detect in the images, e.g. ``chessboard:9x6:25mm``.
         model: simulated: ``central``, ``noncentral`` or ``both`` (default: both, then the
-            one that predicts held-out images better); corners: passed to
+            one ``raycam calibrate --model auto`` chooses: central unless non-central predicts
+            held-out images clearly better); corners: passed to
             ``raycam.calibrate_corners`` (default ``auto``).
         images, step, noise_px, target, seed: the simulated session (``raycam calibrate``'s
             options; None takes its default). Not allowed on a corners job.

@@ -70,7 +70,8 @@ def _simulated(job: dict[str, Any], tmp: Path, log: io.StringIO) -> dict[str, An
     if not ok:
         return {"status": "failed", "reason": "; ".join(f"{m}: {e['status']}: {e['diagnosis']}" for m, e in models.items())}
     warnings = []
-    model = sel["by_prediction"] if sel.get("success") else ok[-1]  # raycam calibrate's last: non-central
+    # model auto: the model raycam calibrate chose (parsimony rule); otherwise its last, non-central
+    model = report.get("chosen_model") or (sel["by_prediction"] if sel.get("success") else ok[-1])
     if model not in ok:  # the selection prefers a model whose own calibration failed
         warnings.append(f"SELECTED_{model.upper()}_FAILED")
         model = ok[0]
