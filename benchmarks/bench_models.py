@@ -5,7 +5,9 @@ Usage: PYTHONPATH=src python benchmarks/bench_models.py [--n 100000] [--json PAT
 Rows: project (raycam vs cv2.projectPoints / cv2.fisheye.projectPoints), unproject (raycam's
 Newton vs cv2.undistortPoints / cv2.fisheye.undistortPoints, with their round-trip error in
 pixels: OpenCV's default iteration counts are not exact), (OpenCV's fisheye rows are limited to 80 degrees off axis, since it works on X/Z), and
-GenericCamera.rays / project on a 640x480 grid (step 1 and step 8) for central and non-central cameras.
+GenericCamera.rays / project on a 640x480 grid (step 1 and step 8) for central and non-central cameras,
+and project with d pixel / d point (return_jacobian=True, native) beside cv2.projectPoints, which
+always returns its Jacobian too ((2N, 10 + k): d pixel / d (rvec, tvec, f, c, distortion)).
 """
 
 from __future__ import annotations
@@ -77,7 +79,8 @@ def _rows(n: int) -> list[dict]:
             t_r = time_call(lambda: cam.rays(q), repeats=5)["median_s"]
             cam.project(X[:10])  # build the start table once
             t_p = time_call(lambda: cam.project(X), repeats=5)["median_s"]
-            p, ok, _ = cam.project(X)
+            t_pj = time_call(lambda: cam.project(X, return_jacobian=True), repeats=5)["median_s"]
+            p, ok, _, J = cam.project(X, return_jacobian=True)
             k = 2000
             cam._project_numpy(X[:10], None)  # build the KD-tree once
             t_np = time_call(lambda: cam._project_numpy(X[:k], None), repeats=3)["median_s"] / k * m
@@ -86,7 +89,10 @@ def _rows(n: int) -> list[dict]:
                    "project_us_per_pt": 1e6 * t_p / m, "numpy_project_us_per_pt": 1e6 * t_np / m,
                    "native_vs_numpy": t_np / t_p, "project_valid": float(ok.mean()),
                    "project_of_rays_err_px": float(np.abs(p[ok] - q[ok]).max()),
-                   "native_minus_numpy_px": float(np.abs(p[:k][ok_np] - p_np[ok_np]).max())}
+                   "native_minus_numpy_px": float(np.abs(p[:k][ok_np] - p_np[ok_np]).max()),
+                   "project_jac_us_per_pt": 1e6 * t_pj / m, "jac_over_project": t_pj / t_p,
+                   "jac_native_vs_numpy_rel": float(np.abs(J[:k][ok[:k]] - cam._pixel_jacobian(
+                       X[:k][ok[:k]], p[:k][ok[:k]])).max() / np.abs(J[:k][ok[:k]]).max())}
             far = cam.project(rays.points_at(np.full(m, 1e200))[:k])
             row["far_1e200_valid"] = float(far[1].mean())
             row["far_1e200_err_px"] = float(np.abs(far[0][far[1]] - q[:k][far[1]]).max())
@@ -95,8 +101,9 @@ def _rows(n: int) -> list[dict]:
                 Xc = X - (cam.center if kind == "central" else 0.0)
                 t_cv = time_call(lambda: cv2.projectPoints(Xc, np.zeros(3), np.zeros(3), K, np.array(pin.dist)),
                                  repeats=5)["median_s"]
-                row["cv2_project_us_per_pt"] = 1e6 * t_cv / m
+                row["cv2_project_us_per_pt"] = 1e6 * t_cv / m  # with its Jacobian (always computed)
                 row["native_vs_cv2"] = t_p / t_cv
+                row["native_jac_vs_cv2_jac"] = t_pj / t_cv
             rows.append(row)
     return rows
 

@@ -64,12 +64,17 @@ void bind_generic(nb::module_& m) {
          int64_t nv, int kind, Vec3 point, Vec3 axis, CArr<int64_t, nb::shape<-1>> table,
          int64_t table_n, Vec3 table_center, CArr<double, nb::shape<-1, 3>> points,
          double max_distance, MArr<double, nb::shape<-1, 2>> pixels,
-         MArr<double, nb::shape<-1>> distance, MArr<bool, nb::shape<-1>> valid) {
+         MArr<double, nb::shape<-1>> distance, MArr<bool, nb::shape<-1>> valid,
+         MArr<double, nb::shape<-1, 2, 3>> dpixel_dpoint) {
         const auto g = grid_camera(F, mask, u0, v0, step, nu, nv, kind, point, axis);
         const int64_t n = static_cast<int64_t>(points.shape(0));
         if (pixels.shape(0) != points.shape(0) || distance.shape(0) != points.shape(0) ||
             valid.shape(0) != points.shape(0))
           throw std::invalid_argument("generic_grid_project: inconsistent array sizes");
+        const bool want_jac = dpixel_dpoint.shape(0) != 0;
+        if (want_jac && dpixel_dpoint.shape(0) != points.shape(0))
+          throw std::invalid_argument(
+              "generic_grid_project: dpixel_dpoint must have shape (0, 2, 3) or (n, 2, 3)");
         if (table_n < 0 || static_cast<int64_t>(table.shape(0)) != 6 * table_n * table_n)
           throw std::invalid_argument("generic_grid_project: table must hold 6 n^2 bins");
         for (size_t i = 0; i < table.shape(0); ++i)
@@ -81,12 +86,14 @@ void bind_generic(nb::module_& m) {
         T.center = Eigen::Vector3d(table_center(0), table_center(1), table_center(2));
         nb::gil_scoped_release nogil;
         raycam::grid_project(g, T, points.data(), n, max_distance, pixels.data(), distance.data(),
-                             valid.data());
+                             valid.data(), want_jac ? dpixel_dpoint.data() : nullptr);
       },
       "F"_a.noconvert(), "mask"_a.noconvert(), "u0"_a, "v0"_a, "step"_a, "nu"_a, "nv"_a,
       "kind"_a, "point"_a.noconvert(), "axis"_a.noconvert(), "table"_a.noconvert(),
       "table_n"_a, "table_center"_a.noconvert(), "points"_a.noconvert(), "max_distance"_a,
       "pixels"_a.noconvert(), "distance"_a.noconvert(), "valid"_a.noconvert(),
+      "dpixel_dpoint"_a.noconvert(),
       "Projection of points by a grid generic camera (one start from the direction table, "
-      "damped Gauss-Newton) into preallocated outputs; max_distance < 0: the default tolerance.");
+      "damped Gauss-Newton) into preallocated outputs; max_distance < 0: the default tolerance; "
+      "dpixel_dpoint (n, 2, 3) receives d(u, v)/dX, or pass a (0, 2, 3) array to skip it.");
 }

@@ -206,10 +206,29 @@ struct GridProjection {
   bool valid = false;
 };
 
+// d pixel / d point at a projection: the implicit function theorem on the Gauss-Newton
+// optimality J^T r = 0, to first order in the residual (exact for a point on its ray, r = 0):
+// d(u, v)/dX = -(J^T J)^-1 J^T (I - d d^T), with J = dr/d(u, v); here J is that of r / s and
+// (I - d d^T) / s the derivative of r / s with respect to X. Row-major (2, 3) into `out`.
+inline void grid_pixel_jacobian(const detail::ScaledResidual& R, double inv_s, double* out) {
+  const Eigen::Matrix2d H = R.J.transpose() * R.J;
+  const double det = H(0, 0) * H(1, 1) - H(0, 1) * H(1, 0);
+  Eigen::Matrix2d Hinv;
+  Hinv << H(1, 1), -H(0, 1), -H(1, 0), H(0, 0);
+  Hinv /= det;
+  const Eigen::Vector3d& d = R.L.d;
+  const Eigen::Matrix3d Pd = (Eigen::Matrix3d::Identity() - d * d.transpose()) * inv_s;
+  const Eigen::Matrix<double, 2, 3> D = -Hinv * (R.J.transpose() * Pd);
+  for (int a = 0; a < 2; ++a)
+    for (int b = 0; b < 3; ++b) out[3 * a + b] = D(a, b);
+}
+
 // Damped Gauss-Newton from the pixel (u, v) (GenericCamera._refine for one point).
 // max_distance < 0: the default tolerance 1e-6 |lambda| + 1e-12 (1 + |X|).
+// dpixel_dpoint: nullptr, or the (2, 3) row-major d(u, v)/dX at the result (grid_pixel_jacobian;
+// written when the projection is valid).
 inline GridProjection grid_refine(const GridCamera& g, const Eigen::Vector3d& X, double u,
-                                  double v, double max_distance) {
+                                  double v, double max_distance, double* dpixel_dpoint = nullptr) {
   GridProjection out;
   const double s = std::max(1.0, X.cwiseAbs().maxCoeff());
   const double inv_s = 1.0 / s;
@@ -252,6 +271,7 @@ inline GridProjection grid_refine(const GridCamera& g, const Eigen::Vector3d& X,
   out.u = u;
   out.v = v;
   out.distance = dist_s * s;
+  if (out.valid && dpixel_dpoint != nullptr) grid_pixel_jacobian(R, inv_s, dpixel_dpoint);
   return out;
 }
 
@@ -305,20 +325,24 @@ inline int64_t grid_start(const GridCamera& g, const StartTable& T, const Eigen:
 
 // Projects n points (row-major (n, 3)): pixels (n, 2), distance (n) and valid (n); NaN where
 // not valid. A point whose start is missing or whose refinement fails is left invalid (the
-// Python caller retries those with its multi-start NumPy path).
+// Python caller retries those with its multi-start NumPy path). dpixel_dpoint: nullptr, or
+// (n, 2, 3) row-major d(u, v)/dX (grid_pixel_jacobian), NaN where not valid.
 inline void grid_project(const GridCamera& g, const StartTable& T, const double* points,
                          int64_t n, double max_distance, double* pixels, double* distance,
-                         bool* valid) {
+                         bool* valid, double* dpixel_dpoint = nullptr) {
   const double nan = std::numeric_limits<double>::quiet_NaN();
   for (int64_t i = 0; i < n; ++i) {
     const Eigen::Vector3d X(points[3 * i], points[3 * i + 1], points[3 * i + 2]);
     GridProjection P;
     const int64_t s = grid_start(g, T, X);
+    double* jac = dpixel_dpoint == nullptr ? nullptr : dpixel_dpoint + 6 * i;
     if (s >= 0) {
       const double u = g.u0 + static_cast<double>(s % g.nu) * g.step;
       const double v = g.v0 + static_cast<double>(s / g.nu) * g.step;
-      P = grid_refine(g, X, u, v, max_distance);
+      P = grid_refine(g, X, u, v, max_distance, jac);
     }
+    if (jac != nullptr && !P.valid)
+      for (int c = 0; c < 6; ++c) jac[c] = nan;
     valid[i] = P.valid;
     pixels[2 * i] = P.valid ? P.u : nan;
     pixels[2 * i + 1] = P.valid ? P.v : nan;

@@ -614,6 +614,17 @@ class GenericCamera:
              - d[:, :, None] * np.einsum("ni,nij->nj", w, dd)[:, None, :] - lam[:, None, None] * dd)
         return r, J, lam, valid
 
+    def _pixel_jacobian(self, X: NDArray, p: NDArray) -> NDArray[np.float64]:
+        """d pixel / d point (N,2,3) at projections p of X (NumPy reference of the native
+        ``grid_pixel_jacobian``): the implicit function theorem on the Gauss-Newton optimality
+        J^T r = 0 to first order in r (exact for a point on its ray): -(J^T J)^-1 J^T (I - d d^T)."""
+        _, J, _, _ = self._residual(X, p)
+        d = self._lines(p)[1]
+        P = np.eye(3)[None] - d[:, :, None] * d[:, None, :]
+        JtJ = np.einsum("nki,nkj->nij", J, J)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return -np.linalg.solve(JtJ, np.einsum("nki,nkj->nij", J, P))
+
     def _refine(self, X: NDArray, p: NDArray, max_distance: float | None):
         """Damped Gauss-Newton from pixels p (N,2): pixels, distance (N,), valid (N,)."""
         r, J, lam, ok = self._residual(X, p)
@@ -655,7 +666,7 @@ class GenericCamera:
             valid &= lam > 0
         return p, dist, valid
 
-    def project(self, points: ArrayLike, *, max_distance: float | None = None):
+    def project(self, points: ArrayLike, *, max_distance: float | None = None, return_jacobian: bool = False):
         """The pixel whose interpolated ray passes through each point.
 
         On a grid, the native path (``cpp/include/raycam/generic_camera.h``) starts from the
@@ -674,35 +685,51 @@ class GenericCamera:
                 projection; default ``1e-6`` times the distance of the point from the ray's
                 origin as :meth:`rays` returns it (a 1 microradian miss, plus 1e-12 (1 + |X|)).
                 ``np.inf`` returns the closest pixel whatever the miss.
+            return_jacobian: also return d pixel / d point (native on a grid, in the same pass).
 
         Returns:
             pixels: (N,2) (u, v), NaN where not ``valid``.
             valid: (N,) bool: the pixel lies in the calibrated region, the point is in front
                 of the ray (central and axial) and the miss is within ``max_distance``.
             ray_point_distance: (N,) the remaining distance, NaN where not ``valid``.
+            dpixel_dpoint: (N,2,3), only with ``return_jacobian``: the derivative of the
+                projection, ``-(J^T J)^-1 J^T (I - d d^T)`` with J = d residual / d pixel and d
+                the ray's direction (exact for a point on its ray; to first order in the miss
+                otherwise); NaN where not ``valid``. Bilinear interpolation makes it
+                discontinuous across the sample grid's cell edges.
         """
         func = "GenericCamera.project"
         X0 = as_float_array(func, "points", points, [(None, 3), (3,)])
         if max_distance is not None:
             max_distance = check_positive(func, "max_distance", max_distance, allow_zero=True) \
                 if max_distance != np.inf else np.inf
+        if not isinstance(return_jacobian, (bool, np.bool_)):
+            raise TypeError(f"{func}: return_jacobian must be a bool, got {type(return_jacobian).__name__}")
         X = np.ascontiguousarray(np.atleast_2d(X0))
+        jac = np.full((len(X) if return_jacobian else 0, 2, 3), np.nan)
         if self.grid is None:
             p, valid, dist = self._project_numpy(X, max_distance)
+            retry = np.flatnonzero(valid) if return_jacobian else np.zeros(0, np.int64)
         else:
             p, dist = np.empty((len(X), 2)), np.empty(len(X))
             valid = np.empty(len(X), dtype=bool)
             table, n, c = self._start_table()
             _core.generic_grid_project(*self._native_grid(), table, n, c, X,
-                                       -1.0 if max_distance is None else float(max_distance), p, dist, valid)
+                                       -1.0 if max_distance is None else float(max_distance), p, dist, valid, jac)
             # no start in the table, or its refinement failed: the multi-start NumPy path, which
             # squares distances, so not for points beyond 1e100 (the native path scales them)
             retry = np.flatnonzero(~valid & (np.abs(X).max(axis=1) < _FAR))
             if retry.size:
                 p[retry], valid[retry], dist[retry] = self._project_numpy(X[retry], max_distance)
+            retry = retry[valid[retry]]
+        out = (p, valid, dist)
+        if return_jacobian:
+            if retry.size:  # the NumPy path's projections get the NumPy Jacobian
+                jac[retry] = self._pixel_jacobian(X[retry], p[retry])
+            out += (jac,)
         if X0.ndim == 1:
-            return p[0], valid[0], dist[0]
-        return p, valid, dist
+            return tuple(a[0] for a in out)
+        return out
 
     def _project_numpy(self, X: NDArray, max_distance: float | None):
         """NumPy reference of the projection (multi-start; the path of scattered samples and
