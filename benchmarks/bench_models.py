@@ -13,6 +13,7 @@ always returns its Jacobian too ((2N, 10 + k): d pixel / d (rvec, tvec, f, c, di
 from __future__ import annotations
 
 import argparse
+import time
 
 import numpy as np
 
@@ -80,6 +81,9 @@ def _rows(n: int) -> list[dict]:
             cam.project(X[:10])  # build the start table once
             t_p = time_call(lambda: cam.project(X), repeats=5)["median_s"]
             t_pj = time_call(lambda: cam.project(X, return_jacobian=True), repeats=5)["median_s"]
+            # this process's CPU time too, which the other jobs on a shared machine disturb less
+            c_p = time_call(lambda: cam.project(X), repeats=5, clock=time.process_time)["median_s"]
+            c_pj = time_call(lambda: cam.project(X, return_jacobian=True), repeats=5, clock=time.process_time)["median_s"]
             p, ok, _, J = cam.project(X, return_jacobian=True)
             k = 2000
             cam._project_numpy(X[:10], None)  # build the KD-tree once
@@ -91,6 +95,8 @@ def _rows(n: int) -> list[dict]:
                    "project_of_rays_err_px": float(np.abs(p[ok] - q[ok]).max()),
                    "native_minus_numpy_px": float(np.abs(p[:k][ok_np] - p_np[ok_np]).max()),
                    "project_jac_us_per_pt": 1e6 * t_pj / m, "jac_over_project": t_pj / t_p,
+                   "project_cpu_us_per_pt": 1e6 * c_p / m, "project_jac_cpu_us_per_pt": 1e6 * c_pj / m,
+                   "jac_over_project_cpu": c_pj / c_p,
                    "jac_native_vs_numpy_rel": float(np.abs(J[:k][ok[:k]] - cam._pixel_jacobian(
                        X[:k][ok[:k]], p[:k][ok[:k]])).max() / np.abs(J[:k][ok[:k]]).max())}
             far = cam.project(rays.points_at(np.full(m, 1e200))[:k])
@@ -104,6 +110,10 @@ def _rows(n: int) -> list[dict]:
                 row["cv2_project_us_per_pt"] = 1e6 * t_cv / m  # with its Jacobian (always computed)
                 row["native_vs_cv2"] = t_p / t_cv
                 row["native_jac_vs_cv2_jac"] = t_pj / t_cv
+                c_cv = time_call(lambda: cv2.projectPoints(Xc, np.zeros(3), np.zeros(3), K, np.array(pin.dist)),
+                                 repeats=5, clock=time.process_time)["median_s"]
+                row["cv2_project_cpu_us_per_pt"] = 1e6 * c_cv / m
+                row["native_jac_vs_cv2_cpu"] = c_pj / c_cv
             rows.append(row)
     return rows
 
