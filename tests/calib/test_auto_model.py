@@ -34,7 +34,7 @@ def test_central_pinhole_chooses_central():
     nc = ch.candidates["noncentral"]
     assert nc.statistics.rms < ch.candidates["central"].statistics.rms  # fits better ...
     assert ch.holdout_rms["noncentral"] > 2 * ch.holdout_rms["central"]  # ... predicts worse
-    assert ch.selection.by_prediction == "central" and "central by parsimony" in ch.reason
+    assert ch.selection.by_prediction == "central" and ch.reason.startswith("central: it predicts better")
     err = calibration_errors(cal, corr, dev, poses)
     assert err["ray_angle_deg"]["median"] < 0.1
 

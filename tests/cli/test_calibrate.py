@@ -61,7 +61,7 @@ def test_calibrate_default_auto_prints_the_model_selection_and_the_choice(tmp_pa
     # model auto (the default) chose central, said why, and both cameras are written
     report = json.loads((out / "report.json").read_text())
     assert report["chosen_model"] == sel["chosen"] == "central" and report["camera"] == "camera_central.json"
-    assert sel["reason"].startswith("central by parsimony") and "rule" in sel
+    assert sel["reason"].startswith("central: it predicts better") and "rule" in sel
     assert f"chosen: {sel['reason']}" in text
     assert (out / "camera_central.json").exists() and (out / "camera_noncentral.json").exists()
 

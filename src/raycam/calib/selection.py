@@ -439,6 +439,8 @@ def choose_model(central, noncentral, corr, *, options: SelectionOptions | None 
               f"{z:.3g} standard errors, {res.holdout_observations} observations)")
     if clear:
         why = f"noncentral: it predicts clearly better ({scores})"
+    elif ratio >= 1.0:
+        why = f"central: it predicts better ({scores})"
     else:
         why = (f"central by parsimony: noncentral does not predict clearly better ({scores}; it needs a ratio "
                f"<= {NONCENTRAL_MAX_HOLDOUT_RATIO} and > 1 standard error)")
