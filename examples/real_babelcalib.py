@@ -24,7 +24,7 @@ t0 = time.time()
 corr = dataset_correspondences(train, step=step)
 cal = calibrate(corr, model="central")
 print(cal.summary(), f"({time.time() - t0:.1f} s)")
-cam = cal.to_camera(corr, train.width, train.height)
+cam = cal.camera
 ev = evaluate_held_out(cam, test.views)
 print(f"raycam generic central: held-out RMS {ev.rms_px:.3f} px over {ev.n_points} corners "
       f"({ev.n_missing} outside the calibrated region); per view {[round(v.rms_px, 3) for v in ev.views]}")

@@ -15,7 +15,7 @@ print("corr", corr.n_images, corr.n_pixels, [im.n_valid for im in corr.images][:
 t0 = time.time()
 cal = calibrate(corr, model="central")
 print(cal.summary(), f"{time.time()-t0:.1f}s"); print(cal.diagnosis)
-cam = cal.to_camera(corr, ds.width, ds.height)
+cam = cal.camera
 ev = evaluate_held_out(cam, [ds.views[j] for j in test])
 print("raycam held-out RMS px", ev.rms_px, ev.n_points, ev.n_missing, [round(v.rms_px, 3) for v in ev.views])
 evt = evaluate_held_out(cam, [ds.views[j] for j in train])

@@ -190,6 +190,13 @@ class Calibration:
         model_selection: ``model="auto"`` only: the
             :class:`~raycam.calib.selection.ModelChoice` (both models' held-out scores, both
             calibrations, the chosen model and why); None for an explicit model.
+        pixel_positions: (n_pixels,2) image position (u, v) of each pixel id (the input's), or
+            None when the input had none.
+        image_size: (width, height) in pixels: :func:`calibrate`'s ``image_size``, else the
+            input's ``metadata["image_size"]``; None when neither states it.
+
+    ``cal.camera`` is the calibrated :class:`raycam.models.GenericCamera` (rays in the
+    reference frame), built from the calibration alone.
     """
 
     model: str
@@ -214,6 +221,26 @@ class Calibration:
     rig: "RigStart | None" = None
     board_side: str = ""
     model_selection: "ModelChoice | None" = None
+    pixel_positions: NDArray[np.float64] | None = None
+    image_size: tuple[int, int] | None = None
+
+    @property
+    def camera(self):
+        """The calibration as a :class:`raycam.models.GenericCamera` (see :meth:`to_camera`).
+
+        Raises:
+            ValueError: the calibration failed, or the input had no pixel positions, or the
+                image size is unknown (pass ``image_size=`` to :func:`calibrate`).
+        """
+        if not self.success:
+            raise ValueError(f"Calibration.camera: the calibration failed ({self.status}): there is no camera")
+        if self.pixel_positions is None:
+            raise ValueError("Calibration.camera: the correspondences had no pixel_positions, so the rays have no "
+                             "image positions")
+        if self.image_size is None:
+            raise ValueError("Calibration.camera: the image size is unknown: pass image_size=(width, height) to "
+                             "raycam.calibrate, or metadata['image_size'] in the correspondences")
+        return _camera(self, self.pixel_positions, *self.image_size)
 
     @property
     def n_calibrated(self) -> int:
@@ -576,6 +603,9 @@ def calibrate(corr, *, model: Model = "noncentral", options: CalibrationOptions 
             each pixel, -1 for pixels to leave out. Each camera is calibrated centrally on its
             own, the rig is read off the poses of the images the cameras share (camera 0's
             reference image is the gauge), and the non-central calibration starts there.
+        image_size: (width, height) of the images in pixels, kept in the result so that
+            ``cal.camera`` is the calibrated camera with no further argument; default the
+            correspondences' ``metadata["image_size"]`` (None if absent).
 
     Returns:
         A :class:`Calibration`; when the linear initialisation fails on every candidate set the
@@ -807,16 +837,21 @@ def _calibrate_rig(corr, cams: NDArray[np.int64], opts: CalibrationOptions, P, V
 
 
 def _to_camera(self: Calibration, corr, width: int, height: int):
-    """The calibration as a :class:`raycam.models.GenericCamera` (rays in the reference frame).
+    """The calibration as a :class:`raycam.models.GenericCamera` (rays in the reference frame),
+    with the pixel positions of ``corr`` and a ``width`` x ``height`` image (``cal.camera``
+    needs neither when the calibration holds them).
 
     Pixels must lie on a regular grid (``corr.pixel_positions``); the camera's kind is the
     calibration's model.
     """
-    from ..models import GenericCamera, PixelGrid
-
     if corr.pixel_positions is None:
         raise ValueError("Calibration.to_camera: corr has no pixel_positions")
-    uv = corr.pixel_positions
+    return _camera(self, corr.pixel_positions, width, height)
+
+
+def _camera(self: Calibration, uv: NDArray[np.float64], width: int, height: int):
+    from ..models import GenericCamera, PixelGrid
+
     us, vs = np.unique(uv[:, 0]), np.unique(uv[:, 1])
     step = float(min(np.min(np.diff(us)) if len(us) > 1 else 1.0, np.min(np.diff(vs)) if len(vs) > 1 else 1.0))
     grid = PixelGrid(float(us[0]), float(vs[0]), step, int(round((us[-1] - us[0]) / step)) + 1,
@@ -1033,7 +1068,36 @@ _calibrate_model = _unit_free(_board_side(calibrate))
 
 
 def calibrate(corr, *, model: Model = "auto", options: CalibrationOptions | None = None,
-              rig_cameras: ArrayLike | None = None) -> Calibration:
+              rig_cameras: ArrayLike | None = None, image_size: tuple[int, int] | None = None) -> Calibration:
+    size = _image_size(corr, image_size)
+    cal = _calibrate_auto(corr, model=model, options=options, rig_cameras=rig_cameras)
+    return replace(cal, pixel_positions=corr.pixel_positions, image_size=size)
+
+
+def _image_size(corr, image_size) -> tuple[int, int] | None:
+    """``image_size`` checked, else the correspondences' ``metadata["image_size"]`` (None when
+    absent or not two positive integers: then ``cal.camera`` says so)."""
+    from ..capture import Correspondences
+
+    if image_size is None:
+        stated = corr.metadata.get("image_size") if isinstance(corr, Correspondences) else None
+        try:
+            w, h = (int(v) for v in stated)
+        except (TypeError, ValueError):
+            return None
+        return (w, h) if w > 0 and h > 0 and tuple(stated) == (w, h) else None
+    try:
+        w, h = image_size
+        ok = all(isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v > 0 for v in (w, h))
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise ValueError(f"calibrate: image_size must be (width, height), two positive integers, got {image_size!r}")
+    return int(w), int(h)
+
+
+def _calibrate_auto(corr, *, model: Model = "auto", options: CalibrationOptions | None = None,
+                    rig_cameras: ArrayLike | None = None) -> Calibration:
     check_choice("calibrate", "model", model, MODEL_CHOICES)
     if model != "auto":
         return _calibrate_model(corr, model=model, options=options, rig_cameras=rig_cameras)

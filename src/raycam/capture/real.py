@@ -186,7 +186,7 @@ def dataset_correspondences(datasets: TargetDataset | Sequence[TargetDataset], *
         images.append(ImageCorrespondences(ids_a, np.concatenate(pts), image_points=pixels[ids_a]))
     meta = {"datasets": [d.name for d in dss], "views": [dss[0].views[j].image for j in views], "step": int(step),
             "widths": [d.width for d in dss], "unit": dss[0].unit, "sparse_method": method,
-            "target_frame_rotation": turn.tolist()}
+            "target_frame_rotation": turn.tolist(), "image_size": [int(u0), int(max(d.height for d in dss))]}
     if planar:  # after the turn the camera is on the -z side (raycam.calib: board_side)
         meta["board_side"] = "-z"
     return Correspondences(tuple(images), len(pixels), planar=planar, pixel_positions=pixels, metadata=meta)

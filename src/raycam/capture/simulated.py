@@ -12,7 +12,7 @@ __all__ = ["correspondences_from_observations"]
 
 
 def correspondences_from_observations(observations: Sequence, width: int, *, planar: bool,
-                                      metadata: dict | None = None) -> Correspondences:
+                                      metadata: dict | None = None, height: int | None = None) -> Correspondences:
     """Pack dense simulated observations (``raycam.sim.observe(..., dense=True)``).
 
     Pixel ids are renumbered compactly over the pixels that appear in any image (so a sparse
@@ -23,6 +23,8 @@ def correspondences_from_observations(observations: Sequence, width: int, *, pla
         width: image width of the device (the simulator's ids are ``v * width + u``).
         planar: the target is a planar grid or a screen (z = 0, seen from -z).
         metadata: stored with the correspondences (device, target, noise ...).
+        height: image height of the device; when given, ``metadata["image_size"]`` is
+            ``[width, height]`` (so ``raycam.calibrate(corr).camera`` needs no argument).
 
     Raises:
         ValueError: sparse observations (they have no pixel ids: interpolate corners first,
@@ -44,6 +46,8 @@ def correspondences_from_observations(observations: Sequence, width: int, *, pla
         images.append(ImageCorrespondences(ids, pts))
     positions = np.c_[all_ids % width, all_ids // width].astype(np.float64)
     meta = dict(metadata or {})
+    if height is not None:
+        meta.setdefault("image_size", [int(width), int(height)])
     if planar:  # the simulator sees a board from its front, the -z side (raycam.calib: board_side)
         meta.setdefault("board_side", "-z")
     return Correspondences(tuple(images), int(all_ids.size), planar=planar, pixel_positions=positions,

@@ -143,7 +143,7 @@ def _simulate(args):
     obs = sim.observe(dev, target, poses, rng, dense=True, step=args.step, pixel_noise_px=args.noise_px)
     meta = {"device": args.device, "target": args.target, "noise_px": args.noise_px, "step": args.step,
             "seed": args.seed, "width": dev.width, "height": dev.height}
-    corr = correspondences_from_observations(obs, dev.width, planar=args.target == "grid", metadata=meta)
+    corr = correspondences_from_observations(obs, dev.width, height=dev.height, planar=args.target == "grid", metadata=meta)
     return corr, dev, poses, dev.width, dev.height
 
 

@@ -72,7 +72,7 @@ def simulate_calibration(name: str, n_images: int, noise_px: float, rng: np.rand
                                     distance_radii=distance_radii)
     obs = sim.observe(dev, target, poses, rng, dense=True, step=step, pixel_noise_px=noise_px)
     meta = {"device": name, "noise_px": noise_px, "step": step, "width": dev.width, "height": dev.height}
-    corr = correspondences_from_observations(obs, dev.width, planar=True, metadata=meta)
+    corr = correspondences_from_observations(obs, dev.width, height=dev.height, planar=True, metadata=meta)
     return SimulatedRun(name, dev, target, list(poses), corr, float(noise_px))
 
 
