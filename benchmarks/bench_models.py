@@ -84,7 +84,7 @@ def _rows(n: int) -> list[dict]:
             # this process's CPU time too, which the other jobs on a shared machine disturb less
             c_p = time_call(lambda: cam.project(X), repeats=5, clock=time.process_time)["median_s"]
             c_pj = time_call(lambda: cam.project(X, return_jacobian=True), repeats=5, clock=time.process_time)["median_s"]
-            p, ok, _, J = cam.project(X, return_jacobian=True)
+            p, ok, J = cam.project(X, return_jacobian=True)
             k = 2000
             cam._project_numpy(X[:10], None)  # build the KD-tree once
             t_np = time_call(lambda: cam._project_numpy(X[:k], None), repeats=3)["median_s"] / k * m

@@ -36,7 +36,7 @@ def test_camera_needs_no_argument_and_equals_to_camera(rng):
     np.testing.assert_array_equal(r1.directions, r2.directions)
     # a point on a calibrated ray projects back to its pixel
     X = r1.origins + 2.0 * r1.directions
-    uv, ok, _ = cam.project(X)
+    uv, ok = cam.project(X)
     assert ok.all() and np.max(np.abs(uv - px)) < 1e-6
 
 

@@ -142,7 +142,7 @@ class TestRays:
         np.testing.assert_allclose(rays.directions, PIN.unproject(np.c_[u, np.zeros(50)])[0], atol=1e-14)
         assert not cam.rays([10.0, 0.5])[1]
         X = rays.points_at(3.0)
-        p, ok, _ = cam.project(X)
+        p, ok = cam.project(X)
         assert ok.all() and np.abs(p - np.c_[u, np.zeros(50)]).max() < 1e-9
 
     def test_single_pixel(self):
@@ -179,7 +179,7 @@ class TestProject:
         q, rays = q[valid], rays[valid]
         assert len(q) > 200 or build.startswith("scattered")
         X = rays.points_at(rng.uniform(0.5, 20.0, len(q)))
-        p, ok, dist = cam.project(X)
+        p, ok, dist = cam.project(X, return_distance=True)
         assert ok.all()
         assert np.abs(p - q).max() < 1e-9
         assert dist.max() < 1e-9
@@ -190,14 +190,14 @@ class TestProject:
         th = np.deg2rad(rng.uniform(95, 99, 50))
         ph = rng.uniform(-np.pi, np.pi, 50)
         X = np.c_[np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)] * 4.0
-        p, ok, _ = cam.project(X)
+        p, ok = cam.project(X)
         assert ok.all()
         # the interpolated model is a close approximation of the fisheye there
         assert np.abs(p - kb.project(X)[0]).max() < 0.05
 
     def test_outside_field_of_view_invalid(self):
         cam = _central(center=(0.0, 0.0, 0.0))
-        p, ok, dist = cam.project([[0.0, 0.0, 5.0], [5.0, 0.0, 0.1], [0.0, 0.0, -5.0]])
+        p, ok, dist = cam.project([[0.0, 0.0, 5.0], [5.0, 0.0, 0.1], [0.0, 0.0, -5.0]], return_distance=True)
         np.testing.assert_array_equal(ok, [True, False, False])
         assert np.isnan(p[1:]).all() and np.isnan(dist[1:]).all()
         np.testing.assert_allclose(p[0], [PIN.cx, PIN.cy], atol=1e-9)
@@ -205,7 +205,7 @@ class TestProject:
     def test_axial_two_sided_rig_picks_the_camera_in_front(self):
         cam = _two_sided_rig()
         # in front of camera A (z > 0.1): a pixel in the left half; in front of B: right half
-        p, ok, _ = cam.project([[-1.0, 0.0, 3.0], [-1.0, 0.0, -3.0]])
+        p, ok = cam.project([[-1.0, 0.0, 3.0], [-1.0, 0.0, -3.0]])
         assert ok.all()
         # A looks along the reference direction +z: exact; B looks along -z, where the
         # interpolation falls back to normalised directions: close, not exact
@@ -216,14 +216,14 @@ class TestProject:
         """Where refinement from the best start fails, project retries from the next ones."""
         cam = _two_sided_rig()
         X = np.array([[-1.0, 0.0, 3.0], [-1.0, 0.5, -4.0]])
-        p_true, ok_true, _ = cam.project(X)
+        p_true, ok_true = cam.project(X)
         assert ok_true.all()
         bad = np.array([-50.0, -50.0])  # outside the grid: refinement cannot start there
         assert not cam._refine(X[:1], bad[None].copy(), None)[2][0]
         real = cam._start_pixels
         monkeypatch.setattr(cam, "_start_pixels", lambda X, k: np.concatenate(
             [np.broadcast_to(bad, (len(X), 1, 2)), real(X, k - 1)], axis=1))
-        p, ok, _ = cam.project(X)
+        p, ok = cam.project(X)
         assert ok.all() and np.abs(p - p_true).max() < 1e-9
 
     def test_max_distance(self):
@@ -231,7 +231,7 @@ class TestProject:
         cam = _central(center=(0.0, 0.0, 0.0))
         X = np.array([[5.0, 0.0, 0.5]])
         assert not cam.project(X)[1][0]
-        p, ok, dist = cam.project(X, max_distance=np.inf)
+        p, ok, dist = cam.project(X, max_distance=np.inf, return_distance=True)
         assert ok[0] and dist[0] > 0.1
         assert abs(p[0, 0] - (cam.grid.nu - 1) * cam.grid.step) < 1e-6  # on the right border
         rays, _ = cam.rays(p)
@@ -240,7 +240,7 @@ class TestProject:
 
     def test_single_point(self):
         cam = _central()
-        p, ok, dist = cam.project([0.2, 0.1, 4.0])
+        p, ok, dist = cam.project([0.2, 0.1, 4.0], return_distance=True)
         assert p.shape == (2,) and ok.shape == () and bool(ok) and dist.shape == ()
 
 

@@ -65,8 +65,8 @@ def _finite_differences(cam, X, h=1e-5):
     for k in range(3):
         e = np.zeros(3)
         e[k] = h
-        pp, okp, _ = cam.project(X + e)
-        pm, okm, _ = cam.project(X - e)
+        pp, okp = cam.project(X + e)
+        pm, okm = cam.project(X - e)
         assert okp.all() and okm.all()
         out[:, :, k] = (pp - pm) / (2 * h)
     return out
@@ -80,10 +80,10 @@ def _rel(a, b):
 def test_native_jacobian_matches_finite_differences_and_numpy(kind, rng):
     cam = BUILD[kind]()
     q, X = _points_on_rays(cam, rng, 200)
-    p, ok, dist, J = cam.project(X, return_jacobian=True)
+    p, ok, J, dist = cam.project(X, return_jacobian=True, return_distance=True)
     assert ok.all() and J.shape == (200, 2, 3) and np.isfinite(J).all()
     np.testing.assert_allclose(p, q, atol=1e-9)
-    p0, ok0, dist0 = cam.project(X)  # the same projection with or without the Jacobian
+    p0, ok0, dist0 = cam.project(X, return_distance=True)  # the same projection with or without the Jacobian
     np.testing.assert_array_equal(p, p0)
     np.testing.assert_array_equal(dist, dist0)
     assert _rel(J, _numpy_reference(cam, X, p)) < 1e-6
@@ -100,7 +100,7 @@ def test_pinhole_jacobian_in_closed_form(rng):
     pin = PinholeBrown(W, H, 100.0, 104.0, 80.3, 59.6)
     cam = pin.to_generic(step=STEP)
     _, X = _points_on_rays(cam, rng, 50)
-    J = cam.project(X, return_jacobian=True)[3]
+    J = cam.project(X, return_jacobian=True)[2]
     x, y, z = X.T
     want = np.zeros((50, 2, 3))
     want[:, 0, 0], want[:, 0, 2] = pin.fx / z, -pin.fx * x / z**2
@@ -113,7 +113,7 @@ def test_numpy_retry_path_gets_the_numpy_jacobian(rng, monkeypatch):
     then comes from it, equal to the native one."""
     cam = _noncentral()
     _, X = _points_on_rays(cam, rng, 30)
-    native = cam.project(X, return_jacobian=True)[3]
+    native = cam.project(X, return_jacobian=True)[2]
     real = generic_module._core.generic_grid_project
 
     def fail_half(*args):
@@ -124,7 +124,7 @@ def test_numpy_retry_path_gets_the_numpy_jacobian(rng, monkeypatch):
             jac[::2] = np.nan
 
     monkeypatch.setattr(generic_module._core, "generic_grid_project", fail_half)
-    p, ok, _, J = cam.project(X, return_jacobian=True)
+    p, ok, J = cam.project(X, return_jacobian=True)
     assert ok.all() and np.isfinite(J).all()
     assert _rel(J, native) < 1e-6
 
@@ -136,7 +136,7 @@ def test_scattered_samples_numpy_jacobian(rng):
     q = np.c_[rng.uniform(40, W - 41, 20), rng.uniform(30, H - 31, 20)]
     rays, ok = cam.rays(q)
     X = rays.points_at(rng.uniform(1.0, 3.0, len(q)))
-    p, ok, _, J = cam.project(X, return_jacobian=True)
+    p, ok, J = cam.project(X, return_jacobian=True)
     assert ok.all()
     assert _rel(J, _finite_differences(cam, X, h=1e-4)) < 1e-4
 
@@ -144,13 +144,13 @@ def test_scattered_samples_numpy_jacobian(rng):
 def test_invalid_points_have_nan_rows_and_single_point_shapes():
     cam = _central()
     X = np.array([[0.1, -0.2, 5.0], [5.0, 0.0, 0.1], [0.0, 0.0, -5.0]])
-    p, ok, dist, J = cam.project(X, return_jacobian=True)
+    p, ok, J, dist = cam.project(X, return_jacobian=True, return_distance=True)
     np.testing.assert_array_equal(ok, [True, False, False])
     assert np.isfinite(J[0]).all() and np.isnan(J[1:]).all()
-    p1, ok1, d1, J1 = cam.project(X[0], return_jacobian=True)
+    p1, ok1, J1, d1 = cam.project(X[0], return_jacobian=True, return_distance=True)
     assert p1.shape == (2,) and ok1.shape == () and J1.shape == (2, 3)
     np.testing.assert_array_equal(J1, J[0])
-    assert len(cam.project(X)) == 3  # without it: pixels, valid, distance as before
+    assert len(cam.project(X)) == 2  # without it: pixels, valid (the Camera protocol)
 
 
 def test_return_jacobian_must_be_bool():

@@ -71,7 +71,7 @@ def test_project_matches_numpy_reference_and_is_exact_on_rays(build, rng):
     rays, valid = cam.rays(q)
     q, rays = q[valid], rays[valid]
     X = rays.points_at(rng.uniform(0.3, 50.0, len(q)))
-    p, ok, dist = cam.project(X)
+    p, ok, dist = cam.project(X, return_distance=True)
     p_ref, ok_ref, dist_ref = cam._project_numpy(X, None)
     assert ok.all() and ok_ref.all()
     assert np.abs(p - q).max() < 1e-9
@@ -84,7 +84,7 @@ def test_random_points_agree_with_numpy_reference(build, rng):
     """Points anywhere (in and out of the field of view, behind): same validity, same pixels."""
     cam = BUILDS[build]()
     X = rng.normal(size=(800, 3)) * [2.0, 2.0, 3.0] + [0.0, 0.0, 2.0]
-    p, ok, dist = cam.project(X)
+    p, ok, dist = cam.project(X, return_distance=True)
     p_ref, ok_ref, dist_ref = cam._project_numpy(X, None)
     np.testing.assert_array_equal(ok, ok_ref)
     assert 0.2 < ok.mean() < 0.9
@@ -100,11 +100,11 @@ def test_far_points_project_by_direction_never_a_wrong_pixel(build, far, rng):
     q = np.c_[rng.uniform(5, W - 5, 200), rng.uniform(5, H - 5, 200)]
     rays, valid = cam.rays(q)
     X = rays.points_at(np.full(len(q), far))
-    p, ok, _ = cam.project(X)
+    p, ok = cam.project(X)
     assert ok.all()
     assert np.abs(p - q).max() < 1e-6
     # behind the camera (central and axial: not valid; non-central lines see both ways)
-    p, ok, _ = cam.project(rays.origins - far * rays.directions)
+    p, ok = cam.project(rays.origins - far * rays.directions)
     if build != "noncentral":
         assert not ok.any() and np.isnan(p).all()
 
@@ -115,7 +115,7 @@ def test_holes_and_outside_are_invalid():
     g = PIN.to_generic(step=2)
     full = GenericCamera.central(cam.center, g.directions, width=W, height=H, grid=g.grid)
     X = full.rays(q)[0].points_at(np.full(3, 4.0))
-    p, ok, _ = cam.project(X)
+    p, ok = cam.project(X)
     np.testing.assert_array_equal(ok, [True, True, False])  # the third ray is in the hole
     assert not cam.project([[0.0, 0.0, -4.0]])[1][0]
 
@@ -129,7 +129,7 @@ def test_wide_fisheye_and_rotated_reference(rng):
         q = np.c_[rng.uniform(1, W - 2, 500), rng.uniform(1, H - 2, 500)]
         rays, valid = c.rays(q)
         X = rays.points_at(rng.uniform(0.5, 10, len(q)))[valid]
-        p, ok, _ = c.project(X)
+        p, ok = c.project(X)
         assert ok.all() and np.abs(p - q[valid]).max() < 1e-9
 
 

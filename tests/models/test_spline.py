@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -598,7 +600,7 @@ class TestSplineNoncentral:
         with pytest.raises(ValueError, match="SplineNoncentral.fit: rays must be Rays with one ray per pixel"):
             SplineNoncentral.fit(np.zeros((4, 2)), np.zeros((4, 3)), 320, 240)
         with pytest.raises(TypeError, match="SplineNoncentral.from_camera: camera must have width, height and rays"):
-            SplineNoncentral.from_camera(KB)
+            SplineNoncentral.from_camera(SimpleNamespace(width=320, height=240))  # no rays()
 
 
 def _check_line_projection(cam, q, X):

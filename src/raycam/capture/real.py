@@ -317,7 +317,7 @@ def evaluate_held_out(camera, views: Sequence[TargetView], *, pixel_offset: tupl
                                          AbsolutePoseOptions(max_angle_rad=max_angle_rad))
             if est.success:
                 pose = est.cam_from_world
-                proj, pok, _ = camera.project(pose.apply(v.points))  # invalid outside the calibrated region
+                proj, pok = camera.project(pose.apply(v.points))  # invalid outside the calibrated region
                 res[pok] = np.linalg.norm(proj[pok] - px[pok], axis=1)
         fin = np.isfinite(res)
         rms = float(np.sqrt(np.mean(res[fin] ** 2))) if fin.any() else float("nan")

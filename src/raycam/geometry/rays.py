@@ -40,6 +40,23 @@ class Rays:
         self.origins = o
         self.directions = unit_vectors("Rays", "directions", d)
 
+    @classmethod
+    def masked(cls, origins: NDArray[np.float64], directions: NDArray[np.float64], valid: NDArray[np.bool_]) -> "Rays":
+        """Rays with NaN rows where not ``valid`` (a camera's ``rays(pixels)`` result; the
+        constructor rejects NaN). The valid directions are normalised; nothing is checked.
+
+        Args:
+            origins, directions: (N,3); directions non-zero where ``valid``.
+            valid: (N,) bool.
+        """
+        keep = np.asarray(valid, dtype=bool)[:, None]
+        d = np.where(keep, directions, np.nan)
+        out = cls.__new__(cls)
+        out.origins = np.ascontiguousarray(np.where(keep, origins, np.nan), dtype=np.float64)
+        out.directions = np.ascontiguousarray(d / np.where(keep, np.linalg.norm(d, axis=1, keepdims=True), 1.0),
+                                              dtype=np.float64)
+        return out
+
     def __len__(self) -> int:
         return self.origins.shape[0]
 

@@ -1,5 +1,6 @@
 """Camera models: the generic ray-based camera, parametric central models, continuous splines."""
 
+from .camera import Camera
 from .generic import KINDS, GenericCamera, PixelGrid
 from .parametric import PARAMETRIC_MODELS, KannalaBrandt, PinholeBrown, UnifiedOmni
 from .spline import SplineCentral, SplineGrid
@@ -26,5 +27,5 @@ def load_camera(path):
     return PARAMETRIC_MODELS[model].load(path)
 
 
-__all__ = ["GenericCamera", "KINDS", "KannalaBrandt", "PARAMETRIC_MODELS", "PinholeBrown", "PixelGrid",
+__all__ = ["Camera", "GenericCamera", "KINDS", "KannalaBrandt", "PARAMETRIC_MODELS", "PinholeBrown", "PixelGrid",
            "SplineAxial", "SplineCentral", "SplineGrid", "SplineNoncentral", "UnifiedOmni", "load_camera"]

@@ -666,7 +666,8 @@ class GenericCamera:
             valid &= lam > 0
         return p, dist, valid
 
-    def project(self, points: ArrayLike, *, max_distance: float | None = None, return_jacobian: bool = False):
+    def project(self, points: ArrayLike, *, max_distance: float | None = None, return_jacobian: bool = False,
+                return_distance: bool = False):
         """The pixel whose interpolated ray passes through each point.
 
         On a grid, the native path (``cpp/include/raycam/generic_camera.h``) starts from the
@@ -686,25 +687,31 @@ class GenericCamera:
                 origin as :meth:`rays` returns it (a 1 microradian miss, plus 1e-12 (1 + |X|)).
                 ``np.inf`` returns the closest pixel whatever the miss.
             return_jacobian: also return d pixel / d point (native on a grid, in the same pass).
+            return_distance: also return the remaining ray-point distance.
 
         Returns:
             pixels: (N,2) (u, v), NaN where not ``valid``.
             valid: (N,) bool: the pixel lies in the calibrated region, the point is in front
                 of the ray (central and axial) and the miss is within ``max_distance``.
-            ray_point_distance: (N,) the remaining distance, NaN where not ``valid``.
             dpixel_dpoint: (N,2,3), only with ``return_jacobian``: the derivative of the
                 projection, ``-(J^T J)^-1 J^T (I - d d^T)`` with J = d residual / d pixel and d
                 the ray's direction (exact for a point on its ray; to first order in the miss
                 otherwise); NaN where not ``valid``. Bilinear interpolation makes it
                 discontinuous across the sample grid's cell edges.
+            ray_point_distance: (N,), only with ``return_distance``: the remaining distance,
+                NaN where not ``valid``.
+
+        ``(pixels, valid)`` first, as every camera's ``project`` (the Camera protocol,
+        :mod:`raycam.models.camera`).
         """
         func = "GenericCamera.project"
         X0 = as_float_array(func, "points", points, [(None, 3), (3,)])
         if max_distance is not None:
             max_distance = check_positive(func, "max_distance", max_distance, allow_zero=True) \
                 if max_distance != np.inf else np.inf
-        if not isinstance(return_jacobian, (bool, np.bool_)):
-            raise TypeError(f"{func}: return_jacobian must be a bool, got {type(return_jacobian).__name__}")
+        for name, flag in (("return_jacobian", return_jacobian), ("return_distance", return_distance)):
+            if not isinstance(flag, (bool, np.bool_)):
+                raise TypeError(f"{func}: {name} must be a bool, got {type(flag).__name__}")
         X = np.ascontiguousarray(np.atleast_2d(X0))
         jac = np.full((len(X) if return_jacobian else 0, 2, 3), np.nan)
         if self.grid is None:
@@ -722,11 +729,13 @@ class GenericCamera:
             if retry.size:
                 p[retry], valid[retry], dist[retry] = self._project_numpy(X[retry], max_distance)
             retry = retry[valid[retry]]
-        out = (p, valid, dist)
+        out = (p, valid)
         if return_jacobian:
             if retry.size:  # the NumPy path's projections get the NumPy Jacobian
                 jac[retry] = self._pixel_jacobian(X[retry], p[retry])
             out += (jac,)
+        if return_distance:
+            out += (dist,)
         if X0.ndim == 1:
             return tuple(a[0] for a in out)
         return out

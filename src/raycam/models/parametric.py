@@ -28,6 +28,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .._validate import as_float_array, check_positive
+from ..geometry import Rays
 from ._checks import finite_number, positive_int
 from ._newton import newton_2d
 
@@ -262,6 +263,22 @@ class _Parametric:
         d, valid = self._unproject(q)
         _nan_where(valid, d)
         return _squeeze(single, (d, valid))
+
+    def rays(self, pixels: ArrayLike) -> tuple[Rays, NDArray[np.bool_]]:
+        """Rays of pixels (the Camera protocol's lookup, :mod:`raycam.models.camera`): origins
+        (0,0,0), the unit directions of :meth:`unproject`; NaN rows where not ``valid``.
+
+        Args:
+            pixels: (N,2) or (2,) pixel positions (u, v).
+
+        Returns:
+            rays: (N) :class:`raycam.geometry.Rays` in the camera frame.
+            valid: (N,) bool (a bool for one pixel), as :meth:`unproject`.
+        """
+        q, single = _pixels(f"{type(self).__name__}.rays", pixels)
+        d, valid = self._unproject(q)
+        r = Rays.masked(np.zeros_like(d), d, valid)
+        return r, (bool(valid[0]) if single else valid)
 
     def to_generic(self, step: int = 1, mask: ArrayLike | None = None):
         """Sample this model as a central :class:`~raycam.models.GenericCamera` on a grid.

@@ -49,17 +49,6 @@ _B = NDArray[np.bool_]
 _VERIFY_TOL = 1e-8
 
 
-def _nan_rays(o: _F, d: _F, valid: _B) -> Rays:
-    """Rays with NaN rows where not valid (Rays() itself rejects NaN, so build directly)."""
-    o = np.where(valid[:, None], o, np.nan)
-    d = np.where(valid[:, None], d, np.nan)
-    n = np.linalg.norm(d, axis=1, keepdims=True)
-    out = Rays.__new__(Rays)
-    out.origins = np.ascontiguousarray(o)
-    out.directions = np.ascontiguousarray(d / np.where(valid[:, None], n, 1.0))
-    return out
-
-
 def _unit(v: _F) -> _F:
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
@@ -116,7 +105,7 @@ class Device:
         """
         uv = np.atleast_2d(as_float_array(f"{self.name}.rays", "pixels", pixels, [(None, 2), (2,)]))
         o, d, valid = self._trace_checked(uv)
-        return _nan_rays(o, d, valid), valid
+        return Rays.masked(o, d, valid), valid
 
     def _trace_checked(self, uv: _F) -> tuple[_F, _F, _B]:
         inside = self._in_image(uv)

@@ -1,0 +1,41 @@
+"""The Camera protocol: what every camera in raycam offers (DESIGN.md, "Calibration").
+
+Generic (:class:`~raycam.models.GenericCamera`), continuous (:class:`~raycam.models.SplineCentral`,
+:class:`~raycam.models.SplineNoncentral`, :class:`~raycam.models.SplineAxial`), parametric
+(:class:`~raycam.models.PinholeBrown`, :class:`~raycam.models.KannalaBrandt`,
+:class:`~raycam.models.UnifiedOmni`) and simulated (``raycam.sim.device(...)``) cameras all
+satisfy it, so code that needs only rays and projections takes any of them:
+
+- ``width``, ``height``: the image size in pixels;
+- ``rays(pixels (N,2)) -> (Rays (N), valid (N,))``: the ray of each pixel in the camera frame,
+  NaN rows where not ``valid``;
+- ``project(points_cam (N,3)) -> (pixels (N,2), valid (N,))``: the pixel whose ray passes
+  through each point, NaN rows where not ``valid``. Models add outputs only behind keywords
+  (``return_jacobian=True`` appends ``dpixel_dpoint`` (N,2,3) first; a generic camera's
+  ``return_distance=True`` appends the remaining ray-point distance).
+
+Pixels are (u, v) with (0, 0) the centre of the top-left pixel.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..geometry import Rays
+
+__all__ = ["Camera"]
+
+
+@runtime_checkable
+class Camera(Protocol):
+    """Structural type of a camera: ``isinstance(obj, Camera)`` checks the members by name."""
+
+    width: int
+    height: int
+
+    def rays(self, pixels: ArrayLike) -> tuple[Rays, NDArray[np.bool_]]: ...
+
+    def project(self, points_cam: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.bool_]]: ...
