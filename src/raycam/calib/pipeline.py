@@ -33,6 +33,7 @@ from ._common import LinearCalibration, LinearOptions, fit_central, fit_lines
 from .bundle import RayPointOptions, RayPointResult, anchor_origins, pose_uncertainty, refine_ray_point
 from .checks import refinement_kept
 from .linear import calibrate_linear
+from .ray_sums import RaySums
 from .report import BundleStatistics, bundle_statistics
 
 __all__ = ["CalibrationOptions", "Calibration", "RigStart", "calibrate", "centre_plane_distances",
@@ -291,11 +292,11 @@ def _fit_rays(model: str, Xref: NDArray[np.float64], V: NDArray[np.bool_], centr
         ok &= ~weak
         o[weak] = np.nan
         d[weak] = np.nan
-    o, d = _anchor_lines(o, d, ok, Xref, V)
+    o, d = _anchor_lines(o, d, ok, np.where(V[..., None], Xref, 0.0).sum(axis=0), V.sum(axis=0))
     return o, d, ok
 
 
-def _anchor_lines(o, d, ok, X, V):
+def _anchor_lines(o, d, ok, sum_x, count):
     """Free lines as rays that start near the device and point at the scene.
 
     A fitted line's direction has an arbitrary sign and its origin is any point of it (the
@@ -303,12 +304,15 @@ def _anchor_lines(o, d, ok, X, V):
     line's point closest to the point nearest all lines (the device's approximate centre), and
     each direction is flipped so that the line's observed points lie ahead (positive lambda),
     as a ray consumer (e.g. the pose solver, which rejects points behind a ray) expects.
+    ``sum_x`` (N,3) and ``count`` (N,) are the sum and number of each pixel's points: the sum of
+    their lambdas is ``sum_x . d - count (o . d)``.
     """
     if ok.sum() < 2:
         return o, d
     o, d = o.copy(), d.copy()
     o[ok] = anchor_origins(o[ok], d[ok])
-    lam = np.einsum("jna,na->n", np.where(V[..., None], X - o[None], 0.0), np.nan_to_num(d))
+    dz = np.nan_to_num(d)
+    lam = np.einsum("na,na->n", sum_x, dz) - count * np.einsum("na,na->n", np.nan_to_num(o), dz)
     flip = ok & (lam < 0)
     d[flip] *= -1.0
     return o, d
@@ -332,21 +336,35 @@ class _Session:
         # non-central refinement of a central start: pixels whose free line is not determined
         # (one observation, or points too close together) keep the central model's ray
         self.fallback: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]] | None = None
+        self._sums: RaySums | None = None
         fin = P[V]
         self.min_extent = opts.min_ray_extent * float(np.linalg.norm(np.ptp(fin, axis=0))) if fin.size else 0.0
 
-    def reference_points(self) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
-        idx = self.order
-        X = np.einsum("jab,jnb->jna", self.R[idx], self.P[idx]) + self.t[idx][:, None, :]
-        return X, self.V[idx]
+    def sums(self) -> RaySums:
+        """The moment sums of the posed images' points at the current poses: kept while the
+        poses (and centre) of the images already summed are unchanged, so that an added image
+        costs O(its observations) and refits only the rays it sees; rebuilt otherwise."""
+        s = self._sums
+        if s is None or not s.holds(self.order, self.R, self.t, self.centre):
+            s = self._sums = RaySums(self.model, self.P, self.V, self.centre, self.min_extent,
+                                     MIN_RAY_OBSERVATIONS["noncentral"])
+        summed = set(s.images)
+        for j in self.order:
+            if j not in summed:
+                s.add(j, self.R[j], self.t[j])
+        return s
 
     def rays(self):
-        X, Vp = self.reference_points()
-        o, d, ok = _fit_rays(self.model, X, Vp, self.centre, self.min_extent)
+        """Every pixel's ray fitted to its points in the posed images (:func:`_fit_rays`, from
+        the running sums)."""
+        s = self.sums()
+        o, d, ok = s.fit()
+        if self.model != "central":
+            o, d = _anchor_lines(o, d, ok, s.sum_points(), s.n)
         if self.fallback is not None:
             fo, fd, fok = self.fallback
             cos = np.abs(np.einsum("na,na->n", np.nan_to_num(d), np.nan_to_num(fd)))
-            two = (Vp.sum(axis=0) == 2) & ~(cos >= np.cos(MAX_TWO_POINT_DEVIATION_RAD))
+            two = (s.n == 2) & ~(cos >= np.cos(MAX_TWO_POINT_DEVIATION_RAD))
             weak = (~ok | two) & fok
             o[weak], d[weak], ok[weak] = fo[weak], fd[weak], True
         return o, d, ok
@@ -360,7 +378,7 @@ class _Session:
         adjustment (its pose stays; its observations still fit rays afterwards).
         """
         o, d, ok = self.rays()
-        X, Vp = self.reference_points()
+        Vp = self.V[self.order]
         need = 3 if self.model == "noncentral" else 2
         use_img = np.ones(len(self.order), bool)
         while True:
@@ -451,7 +469,8 @@ class _Session:
         adj = rays_idx[ba.in_bundle]
         o[adj], d[adj] = ba.rays.origins[ba.in_bundle], ba.rays.directions[ba.in_bundle]
         if self.model == "noncentral":
-            o, d = _anchor_lines(o, d, ok, *self.reference_points())
+            s = self.sums()
+            o, d = _anchor_lines(o, d, ok, s.sum_points(), s.n)
         out = Rays.__new__(Rays)
         out.origins, out.directions = o, d
         stats = bundle_statistics(ba, self.P[ba_images[obs_img], obs_pix], obs_img)
