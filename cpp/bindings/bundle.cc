@@ -120,4 +120,28 @@ void bind_bundle(nb::module_& m) {
       "D"_a.noconvert(), "C"_a.noconvert(), "R"_a.noconvert(), "t"_a.noconvert(), "O"_a.noconvert(),
       "loss"_a, "loss_scale"_a, "mu"_a, "d_rays"_a.noconvert(), "d_glob"_a.noconvert(), "threads"_a = 1,
       "One damped Schur-complement step (for tests); returns (cost, ok).");
+
+  m.def(
+      "ray_point_information",
+      [](bool central, I64s ray_start, I64s obs_pose, Vec3s obs_point,
+         MArr<double, nb::shape<-1, 3>> D, MArr<double, nb::shape<-1, 3>> C,
+         MArr<double, nb::shape<-1, 3, 3>> R, MArr<double, nb::shape<-1, 3>> t,
+         MArr<double, nb::shape<3>> O, MArr<double, nb::shape<-1, -1>> S, int threads) {
+        Views v = make_views(central, ray_start, obs_pose, obs_point, D, C, R, t, O);
+        const int64_t G = 6 * (v.pb.n_poses - 1) + (central ? 3 : 0);
+        if (static_cast<int64_t>(S.shape(0)) != G || static_cast<int64_t>(S.shape(1)) != G)
+          throw std::invalid_argument("ray_point_information: S has the wrong size");
+        const auto opt = make_options(central, 0, raycam::ba::kSquared, 1.0, 0, 0, 0, 0, threads);
+        double F;
+        {
+          nb::gil_scoped_release nogil;
+          F = raycam::ba::ray_point_information(v.pb, v.p, opt, S.data());
+        }
+        return F;
+      },
+      "central"_a, "ray_start"_a.noconvert(), "obs_pose"_a.noconvert(), "obs_point"_a.noconvert(),
+      "D"_a.noconvert(), "C"_a.noconvert(), "R"_a.noconvert(), "t"_a.noconvert(), "O"_a.noconvert(),
+      "S"_a.noconvert(), "threads"_a = 1,
+      "The poses' information (undamped Gauss-Newton matrix, rays eliminated by their blocks' "
+      "pseudo-inverses, squared loss) into S (G x G); returns the cost 1/2 sum |e|^2.");
 }

@@ -3,6 +3,8 @@ step, gauge, robust loss, sparse-ray re-fit, statistics and bad input."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -489,15 +491,76 @@ def test_pose_uncertainty_grows_for_a_weakly_seen_image(rng):
         pose_uncertainty(res, pr.ray_index[:-1], pr.pose_index[:-1], pr.object_points[:-1])
 
 
-def test_pose_uncertainty_chunking_singular_rays_and_no_redundancy(rng, monkeypatch):
-    import raycam.calib.bundle as bundle
+def _numpy_pose_information(res, ray_index, pose_index, object_points):
+    """The NumPy reference of the C++ information (_core.ray_point_information): the Gauss-Newton
+    matrix over the free poses (and centre) with every ray eliminated by the pseudo-inverse of
+    its block, S = sum_a G_a^T G_a - sum_i W_i^T (A_i^+ (x) I_2) W_i; and sum |r|^2."""
+    central = res.model == "central"
+    use = res.in_bundle_observation
+    ri, pi, P = ray_index[use], pose_index[use], object_points[use]
+    rays_used, ri = np.unique(ri, return_inverse=True)
+    n_poses = len(res.poses)
+    D = res.rays.directions[rays_used]
+    C = np.broadcast_to(res.centre, D.shape) if central else res.rays.origins[rays_used]
+    a = np.where(np.abs(D[:, :1]) < 0.9, np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]]))
+    b1 = np.cross(D, a)
+    b1 /= np.linalg.norm(b1, axis=1, keepdims=True)
+    B = np.stack([b1, np.cross(D, b1)], axis=2)
+    RP = np.einsum("mij,mj->mi", res.poses.R[pi], P)
+    v = RP + res.poses.t[pi] - C[ri]
+    s = np.einsum("mi,mi->m", v, D[ri])
+    Bt = np.transpose(B[ri], (0, 2, 1))
+    Jp = np.concatenate([-Bt @ hat(RP), Bt], axis=2)  # (m, 2, 6): d/dw, d/dt
+    n_free = 6 * (n_poses - 1)
+    n_glob = n_free + (3 if central else 0)
+    u = s[:, None] if central else np.stack([s, np.ones_like(s)], axis=1)
+    G = np.zeros((ri.size, 2, n_glob))
+    for m in range(ri.size):
+        if pi[m] > 0:
+            G[m, :, 6 * (pi[m] - 1):6 * pi[m]] = Jp[m]
+        if central:
+            G[m, :, n_free:] = -Bt[m]
+    S = np.einsum("mai,maj->ij", G, G)
+    for i in range(rays_used.size):
+        sel = ri == i
+        W = np.einsum("mk,man->kan", u[sel], G[sel])  # (K, 2, n_glob)
+        A = u[sel].T @ u[sel]
+        lam, Q = np.linalg.eigh(A)
+        keep = lam > 1e-12 * max(lam[-1], 1e-300)
+        Ap = (Q[:, keep] / lam[keep]) @ Q[:, keep].T
+        S -= np.einsum("kan,kl,lam->nm", W, Ap, W)
+    return S, float(np.sum(np.einsum("mai,mi->ma", Bt, v) ** 2))
 
+
+@pytest.mark.parametrize("central", [False, True])
+def test_pose_information_matches_numpy_and_does_not_depend_on_threads(rng, central):
+    pr = planar_target_problem(rng, 5000 if not central else 4500, n_poses=4, noise=1e-4, max_views=4,
+                               mean_views=3.5, central=central)
+    opt = RayPointOptions(model="central" if central else "noncentral")
+    res = refine_ray_point(pr.rays_true, pr.poses_true, pr.ray_index, pr.pose_index, pr.object_points,
+                           centre=pr.centre_true if central else None, options=opt)
+    sub = np.isin(pr.ray_index, np.arange(60))  # the reference is slow: a subset of the rays
+    res_sub = dataclasses.replace(res, in_bundle_observation=res.in_bundle_observation & sub)
+    S_ref, sq_ref = _numpy_pose_information(res_sub, pr.ray_index, pr.pose_index, pr.object_points)
+    pu = pose_uncertainty(res_sub, pr.ray_index, pr.pose_index, pr.object_points)
+    ri = pr.ray_index[res_sub.in_bundle_observation]
+    n_glob = S_ref.shape[0]
+    dof = 2 * ri.size - (n_glob + (2 if central else 4) * np.unique(ri).size)
+    assert pu.noise_sigma == pytest.approx(np.sqrt(sq_ref / dof), rel=1e-12)
+    cov_ref = np.linalg.inv(S_ref)[:12, :12] * sq_ref / dof
+    for j in (1, 2):
+        blk = cov_ref[6 * (j - 1):6 * j, 6 * (j - 1):6 * j]
+        np.testing.assert_allclose(pu.covariance[j], blk, rtol=1e-9, atol=1e-9 * np.abs(blk).max())
+    # several ray blocks (>= 2048 rays each) on 1, 2 and 3 threads: the same bits
+    whole = [pose_uncertainty(res, pr.ray_index, pr.pose_index, pr.object_points, threads=k) for k in (1, 2, 3)]
+    for other in whole[1:]:
+        assert np.array_equal(other.covariance, whole[0].covariance) and other.noise_sigma == whole[0].noise_sigma
+    with pytest.raises(ValueError, match="pose_uncertainty: threads must be a positive integer"):
+        pose_uncertainty(res, pr.ray_index, pr.pose_index, pr.object_points, threads=0)
+
+
+def test_pose_uncertainty_singular_rays_and_no_redundancy(rng):
     pr = planar_target_problem(rng, 60, n_poses=4, noise=1e-4, max_views=4, mean_views=3.5)
-    res = refine_ray_point(pr.rays_true, pr.poses_true, pr.ray_index, pr.pose_index, pr.object_points)
-    whole = pose_uncertainty(res, pr.ray_index, pr.pose_index, pr.object_points)
-    monkeypatch.setattr(bundle, "RAY_CHUNK", 7)  # many chunks, one ray split nowhere
-    assert np.allclose(pose_uncertainty(res, pr.ray_index, pr.pose_index, pr.object_points).covariance,
-                       whole.covariance, rtol=1e-9, atol=0)
     # a ray whose points all lie at one depth (an image repeated): singular A, no crash
     r0 = pr.ray_index[0]
     obs = np.flatnonzero(pr.ray_index == r0)
@@ -541,3 +604,18 @@ def test_pose_uncertainty_of_an_undetermined_pose_is_infinite():
     pu = pose_uncertainty(res, pr.ray_index, pr.pose_index, P)
     assert np.isinf(pu.rotation_sigma_rad[4]) and np.isinf(pu.translation_sigma[4])
     assert np.all(np.isfinite(pu.rotation_sigma_rad[:4])) and np.all(np.isfinite(pu.translation_sigma[:4]))
+
+
+@pytest.mark.parametrize("n_rays", [50, 10**6])
+def test_duplicate_observations_are_named_by_count_or_sort(n_rays):
+    """The duplicate check counts (ray, image) pairs when they are few against the observations
+    and sorts them otherwise; both name the first duplicate pair."""
+    from raycam.calib.bundle import _check_observations
+
+    ri = np.array([3, 9, 4, 9, 3])
+    pi = np.array([1, 2, 0, 2, 0])
+    P = np.zeros((5, 3))
+    with pytest.raises(ValueError, match=r"^f: duplicate observation of ray 9 in image 2$"):
+        _check_observations("f", n_rays, 3, ri, pi, P)
+    obs = _check_observations("f", n_rays, 3, ri[:3], pi[:3], P[:3])
+    assert np.array_equal(obs.ray_index, ri[:3])

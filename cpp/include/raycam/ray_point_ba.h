@@ -26,8 +26,10 @@
 // per-ray blocks V_i by the Schur complement
 //     S = U - sum_i W_i^T V_i^-1 W_i,   S dg = -g_g + sum_i W_i^T V_i^-1 g_i,
 //     d_i = -V_i^-1 (g_i + W_i dg),
-// S is dense of size 6(n-1) (+3 for O) and solved by Cholesky (Eigen LLT). The Jacobians are
-// recomputed on the fly, so memory is O(rays + observations) for the inputs only.
+// S is dense of size 6(n-1) (+3 for O) and solved by Cholesky (Eigen LLT). Each ray is
+// linearised once per parameter state (BlockLin: about 140 bytes per ray and 48 per
+// observation), and that serves the Schur pass of every damping tried and the back
+// substitution; a pose Jacobian is rebuilt from the stored R_j P (18 products) where needed.
 //
 // Threads: the rays are cut into fixed contiguous blocks whose boundaries depend on the number
 // of rays only (ray_blocks); each block accumulates its own partial sums (S, U, g, cost, ...)
@@ -45,6 +47,7 @@
 
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
+#include <Eigen/Eigenvalues>
 #include <Eigen/Geometry>
 
 #include <algorithm>
@@ -195,10 +198,39 @@ struct RayLin {
   Eigen::Matrix<double, 2, K> G;
   VecK q;                               // sum w u (central O coupling)
   Mat32 B;                              // tangent basis of the ray
-  std::vector<Mat26> Jp;                // per observation with a free pose
+  std::vector<Vec3> RP;                 // R_j P_a per observation with a free pose
   std::vector<VecK> wu;                 // w_a u_a for those observations
   std::vector<int64_t> col;             // first global column of their pose
 };
+
+// The linearisation of a block of rays, kept while the parameters stay: a rejected LM step
+// changes only the damping, so its Schur complement and every back substitution reuse it
+// instead of linearising each ray again. Per ray A, G, q, B and the range of its observations;
+// per observation with a free pose R_j P (its pose Jacobian is rebuilt from it, bit for bit),
+// w u and the pose's first column; the block's U and g_g and max |g_i| (damping-free).
+template <int K>
+struct BlockLin {
+  std::vector<Eigen::Matrix<double, K, K>> A;
+  std::vector<Eigen::Matrix<double, 2, K>> G;
+  std::vector<Eigen::Matrix<double, K, 1>> q;
+  std::vector<Mat32> B;
+  std::vector<int64_t> start;  // (rays + 1) offsets into RP, wu, col
+  std::vector<Vec3> RP;
+  std::vector<Eigen::Matrix<double, K, 1>> wu;
+  std::vector<int64_t> col;
+  Eigen::MatrixXd U;
+  Eigen::VectorXd gg;
+  double gmax = 0.0;
+};
+
+// The 2 x 6 Jacobian of a residual B^T v with respect to its pose (dw, dt): [-B^T [RP]x, B^T].
+inline Mat26 pose_jacobian(const Mat32& B, const Vec3& RP) {
+  const Mat23 Bt = B.transpose();
+  Mat26 Jp;
+  Jp.leftCols<3>() = -Bt * hat(RP);
+  Jp.rightCols<3>() = Bt;
+  return Jp;
+}
 
 template <int DOF>
 class Solver {
@@ -262,7 +294,7 @@ class Solver {
     L.A.setZero();
     L.G.setZero();
     L.q.setZero();
-    L.Jp.clear();
+    L.RP.clear();
     L.wu.clear();
     L.col.clear();
     const int64_t o = 6 * nfree_;
@@ -284,10 +316,9 @@ class Solver {
       L.q += wu;
       Mat26 Jp;
       if (j > 0) {
-        Jp.leftCols<3>() = -Bt * hat(RP);
-        Jp.rightCols<3>() = Bt;
+        Jp = pose_jacobian(L.B, RP);
         const int64_t col = 6 * (j - 1);
-        L.Jp.push_back(Jp);
+        L.RP.push_back(RP);
         L.wu.push_back(wu);
         L.col.push_back(col);
         if (U) {
@@ -305,6 +336,55 @@ class Solver {
         }
       }
     }
+  }
+
+  // The linearisation of rays [i0, i1) into bl (U, g_g and max |g_i| of the block included).
+  void linearize_block(int64_t i0, int64_t i1, BlockLin<K>& bl) const {
+    Lin L;
+    L.RP.reserve(64);
+    L.wu.reserve(64);
+    L.col.reserve(64);
+    const size_t nr = static_cast<size_t>(i1 - i0);
+    bl.A.resize(nr);
+    bl.G.resize(nr);
+    bl.q.resize(nr);
+    bl.B.resize(nr);
+    bl.start.assign(1, 0);
+    bl.start.reserve(nr + 1);
+    const size_t m = static_cast<size_t>(pb_.ray_start[i1] - pb_.ray_start[i0]);
+    bl.RP.clear();
+    bl.RP.reserve(m);
+    bl.wu.clear();
+    bl.wu.reserve(m);
+    bl.col.clear();
+    bl.col.reserve(m);
+    bl.U = Eigen::MatrixXd::Zero(G_, G_);
+    bl.gg = Eigen::VectorXd::Zero(G_);
+    bl.gmax = 0.0;
+    for (int64_t i = i0; i < i1; ++i) {
+      linearize_ray(i, L, &bl.U, &bl.gg);
+      bl.gmax = std::max(bl.gmax, L.G.cwiseAbs().maxCoeff());
+      const size_t r = static_cast<size_t>(i - i0);
+      bl.A[r] = L.A;
+      bl.G[r] = L.G;
+      bl.q[r] = L.q;
+      bl.B[r] = L.B;
+      bl.RP.insert(bl.RP.end(), L.RP.begin(), L.RP.end());
+      bl.wu.insert(bl.wu.end(), L.wu.begin(), L.wu.end());
+      bl.col.insert(bl.col.end(), L.col.begin(), L.col.end());
+      bl.start.push_back(static_cast<int64_t>(bl.col.size()));
+    }
+  }
+
+  // Every block's linearisation at the current parameters (once per parameter change).
+  void ensure_linearized() const {
+    if (lin_valid_) return;
+    const int64_t n = pb_.n_rays, nb = ray_blocks(n);
+    lin_.resize(static_cast<size_t>(nb));
+    for_each_block(nb, opt_.threads, [&](int64_t b) {
+      linearize_block(block_begin(n, nb, b), block_begin(n, nb, b + 1), lin_[b]);
+    });
+    lin_valid_ = true;
   }
 
   // A with Marquardt damping: diag(V) = (A_00, A_00, A_11, A_11), so the damping keeps the form.
@@ -327,41 +407,79 @@ class Solver {
     return true;
   }
 
+  // Pseudo-inverse of an undamped A (1x1 or 2x2, symmetric positive semi-definite): the
+  // eigenvalues at or below 1e-12 of the largest are dropped (a ray whose points share one
+  // depth has an undetermined direction; only what the ray determines is eliminated).
+  static void pseudo_inverse(const MatK& A, MatK* Ai) {
+    if constexpr (K == 1) {
+      (*Ai)(0, 0) = (A(0, 0) > 1e-12 * std::max(A(0, 0), 1e-300)) ? 1.0 / A(0, 0) : 0.0;
+    } else {
+      Eigen::SelfAdjointEigenSolver<MatK> es;
+      es.computeDirect(A);
+      const VecK lam = es.eigenvalues();
+      const double top = 1e-12 * std::max(lam(K - 1), 1e-300);
+      Ai->setZero();
+      for (int k = 0; k < K; ++k)
+        if (lam(k) > top) Ai->noalias() += (1.0 / lam(k)) * es.eigenvectors().col(k) * es.eigenvectors().col(k).transpose();
+    }
+  }
+
+  // The information about the global parameters (poses 1.., centre) at the current
+  // parameters: the Gauss-Newton matrix with every ray eliminated, S = U - sum_i W_i^T V_i^+ W_i
+  // (undamped; V_i^+ from pseudo_inverse), both triangles, into S_out (G x G, row-major).
+  // With the squared loss this is J^T J reduced to the poses (pose_uncertainty).
+  void information(double* S_out) const {
+    const int64_t n = pb_.n_rays, nb = ray_blocks(n);
+    ensure_linearized();
+    std::vector<Eigen::MatrixXd> Sb(static_cast<size_t>(nb));
+    for_each_block(nb, opt_.threads, [&](int64_t b) {
+      Sb[b] = Eigen::MatrixXd::Zero(G_, G_);
+      Eigen::VectorXd rhs = Eigen::VectorXd::Zero(G_);
+      schur_block(-1.0, lin_[b], Sb[b], rhs);
+    });
+    Eigen::MatrixXd U = Eigen::MatrixXd::Zero(G_, G_), S = Eigen::MatrixXd::Zero(G_, G_);
+    for (int64_t b = 0; b < nb; ++b) {  // fixed block order
+      U += lin_[b].U;
+      S += Sb[b];
+    }
+    S += U;  // S holds the lower triangle of the Schur terms; U is full
+    Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> out(S_out, G_, G_);
+    out = S.selfadjointView<Eigen::Lower>();
+  }
+
   // The damped Gauss-Newton step at the current parameters. Outputs d_rays (n_rays x DOF),
   // d_glob (G); returns false if a block or S is not positive definite. Also returns the
   // gradient max norm, g . delta and delta^T diag delta (for the predicted decrease).
   bool step(double mu, double* d_rays, double* d_glob, double* grad_max, double* g_dot_d,
             double* dDd) const {
     const int64_t n = pb_.n_rays, nb = ray_blocks(n);
-    // per block: U, g_g, S (- sum W^T V^-1 W), rhs (+ sum W^T V^-1 g), max |g_i|, success
+    ensure_linearized();  // U, g_g, max |g_i| per block: the same for every damping
+    // per block: S (- sum W^T V^-1 W), rhs (+ sum W^T V^-1 g), success
     struct Part {
-      Eigen::MatrixXd U, S;
-      Eigen::VectorXd gg, rhs;
-      double gmax = 0.0;
+      Eigen::MatrixXd S;
+      Eigen::VectorXd rhs;
       bool ok = true;
     };
     std::vector<Part> parts(static_cast<size_t>(nb));
     for_each_block(nb, opt_.threads, [&](int64_t b) {
       Part& P = parts[b];
-      P.U = Eigen::MatrixXd::Zero(G_, G_);
       P.S = Eigen::MatrixXd::Zero(G_, G_);
-      P.gg = Eigen::VectorXd::Zero(G_);
       P.rhs = Eigen::VectorXd::Zero(G_);
-      P.ok = schur_block(block_begin(n, nb, b), block_begin(n, nb, b + 1), mu, P.U, P.S, P.gg, P.rhs,
-                         &P.gmax);
+      P.ok = schur_block(mu, lin_[b], P.S, P.rhs);
     });
     Eigen::MatrixXd U = Eigen::MatrixXd::Zero(G_, G_);
     Eigen::MatrixXd S = Eigen::MatrixXd::Zero(G_, G_);
     Eigen::VectorXd gg = Eigen::VectorXd::Zero(G_);
     Eigen::VectorXd rhs = Eigen::VectorXd::Zero(G_);
     double gmax = 0.0;
-    for (const Part& P : parts) {  // fixed block order
+    for (int64_t b = 0; b < nb; ++b) {  // fixed block order
+      const Part& P = parts[b];
       if (!P.ok) return false;
-      U += P.U;
+      U += lin_[b].U;
       S += P.S;
-      gg += P.gg;
+      gg += lin_[b].gg;
       rhs += P.rhs;
-      gmax = std::max(gmax, P.gmax);
+      gmax = std::max(gmax, lin_[b].gmax);
     }
     parts.clear();
     if (G_ > 0) gmax = std::max(gmax, gg.cwiseAbs().maxCoeff());
@@ -381,7 +499,7 @@ class Solver {
     std::vector<double> gdp(static_cast<size_t>(nb), 0.0), ddp(static_cast<size_t>(nb), 0.0);
     const Eigen::VectorXd dgv = dg;
     for_each_block(nb, opt_.threads, [&](int64_t b) {
-      back_substitute(block_begin(n, nb, b), block_begin(n, nb, b + 1), mu, dgv, d_rays, &gdp[b], &ddp[b]);
+      back_substitute(block_begin(n, nb, b), mu, lin_[b], dgv, d_rays, &gdp[b], &ddp[b]);
     });
     for (int64_t b = 0; b < nb; ++b) {
       gd += gdp[b];
@@ -393,75 +511,78 @@ class Solver {
     return true;
   }
 
-  // The Schur terms of rays [i0, i1) added to U, S, gg, rhs; false if a block is not positive
-  // definite.
-  bool schur_block(int64_t i0, int64_t i1, double mu, Eigen::MatrixXd& U, Eigen::MatrixXd& S,
-                   Eigen::VectorXd& gg, Eigen::VectorXd& rhs, double* grad_max) const {
-    Lin L;
-    L.Jp.reserve(64);
-    L.wu.reserve(64);
-    L.col.reserve(64);
+  // The Schur terms of a block of rays (linearised in bl) added to S and rhs;
+  // false if a ray's block is not positive definite. mu < 0: undamped, with the pseudo-inverse
+  // of each ray's block (information).
+  bool schur_block(double mu, const BlockLin<K>& bl, Eigen::MatrixXd& S,
+                   Eigen::VectorXd& rhs) const {
+    std::vector<Mat26> Jp;
     std::vector<VecK> Aw;  // A^-1 w_a u_a
+    Jp.reserve(64);
     Aw.reserve(64);
-    double gmax = 0.0;
     const int64_t o = 6 * nfree_;
-    for (int64_t i = i0; i < i1; ++i) {
-      linearize_ray(i, L, &U, &gg);
-      gmax = std::max(gmax, L.G.cwiseAbs().maxCoeff());
+    for (size_t r = 0; r < bl.A.size(); ++r) {
       MatK Ai;
-      if (!inverse(damp(L.A, mu), &Ai)) return false;
-      const Eigen::Matrix<double, 2, K> Y = L.G * Ai;  // V^-1 g as 2 x K
-      const size_t k = L.Jp.size();
+      if (mu < 0.0)
+        pseudo_inverse(bl.A[r], &Ai);
+      else if (!inverse(damp(bl.A[r], mu), &Ai))
+        return false;
+      const Eigen::Matrix<double, 2, K> Y = bl.G[r] * Ai;  // V^-1 g as 2 x K
+      const int64_t a0 = bl.start[r];
+      const size_t k = static_cast<size_t>(bl.start[r + 1] - a0);
+      const VecK* wu = bl.wu.data() + a0;
+      const int64_t* col = bl.col.data() + a0;
+      Jp.resize(k);
       Aw.resize(k);
-      for (size_t a = 0; a < k; ++a) Aw[a] = Ai * L.wu[a];
       for (size_t a = 0; a < k; ++a) {
-        const Eigen::Matrix<double, 6, 2> JaT = L.Jp[a].transpose();
-        rhs.segment<6>(L.col[a]).noalias() -= JaT * (Y * L.wu[a]);
+        Jp[a] = pose_jacobian(bl.B[r], bl.RP[a0 + a]);
+        Aw[a] = Ai * wu[a];
+      }
+      for (size_t a = 0; a < k; ++a) {
+        const Eigen::Matrix<double, 6, 2> JaT = Jp[a].transpose();
+        rhs.segment<6>(col[a]).noalias() -= JaT * (Y * wu[a]);
         for (size_t b = a; b < k; ++b) {  // the lower block triangle only (what LLT reads)
-          const double cab = L.wu[a].dot(Aw[b]);
-          const Eigen::Matrix<double, 6, 6> blk = cab * JaT * L.Jp[b];
-          if (L.col[a] >= L.col[b])
-            S.block<6, 6>(L.col[a], L.col[b]) -= blk;
+          const double cab = wu[a].dot(Aw[b]);
+          const Eigen::Matrix<double, 6, 6> blk = cab * JaT * Jp[b];
+          if (col[a] >= col[b])
+            S.block<6, 6>(col[a], col[b]) -= blk;
           else
-            S.block<6, 6>(L.col[b], L.col[a]) -= blk.transpose();
+            S.block<6, 6>(col[b], col[a]) -= blk.transpose();
         }
       }
       if (kCentral) {  // W_O = q (x) B^T
-        const VecK Aq = Ai * L.q;
-        rhs.segment<3>(o).noalias() += L.B * (Y * L.q);
-        S.block<3, 3>(o, o).noalias() -= L.q.dot(Aq) * L.B * L.B.transpose();
+        const Mat32& B = bl.B[r];
+        const VecK Aq = Ai * bl.q[r];
+        rhs.segment<3>(o).noalias() += B * (Y * bl.q[r]);
+        S.block<3, 3>(o, o).noalias() -= bl.q[r].dot(Aq) * B * B.transpose();
         for (size_t a = 0; a < k; ++a) {
-          const Eigen::Matrix<double, 3, 6> blk = -Aq.dot(L.wu[a]) * L.B * L.Jp[a];
-          S.block<3, 6>(o, L.col[a]) -= blk;  // lower triangle (o is the last block)
+          const Eigen::Matrix<double, 3, 6> blk = -Aq.dot(wu[a]) * B * Jp[a];
+          S.block<3, 6>(o, col[a]) -= blk;  // lower triangle (o is the last block)
         }
       }
     }
-    *grad_max = gmax;
     return true;
   }
 
-  // Back substitution of rays [i0, i1): d_i = -V^-1 (g_i + W_i dg), as 2 x K:
-  // -(G + sum W_a dg_a) A^-1; adds the rays' g . delta and delta^T diag delta to gd, dd.
-  void back_substitute(int64_t i0, int64_t i1, double mu, const Eigen::VectorXd& dg, double* d_rays,
-                       double* gd, double* dd) const {
-    Lin L;
-    L.Jp.reserve(64);
-    L.wu.reserve(64);
-    L.col.reserve(64);
+  // Back substitution of the block of rays starting at i0: d_i = -V^-1 (g_i + W_i dg), as
+  // 2 x K: -(G + sum W_a dg_a) A^-1; adds the rays' g . delta and delta^T diag delta to gd, dd.
+  void back_substitute(int64_t i0, double mu, const BlockLin<K>& bl, const Eigen::VectorXd& dg,
+                       double* d_rays, double* gd, double* dd) const {
     const int64_t o = 6 * nfree_;
-    for (int64_t i = i0; i < i1; ++i) {
-      linearize_ray(i, L, nullptr, nullptr);
-      Eigen::Matrix<double, 2, K> Bm = L.G;
-      for (size_t a = 0; a < L.Jp.size(); ++a)
-        Bm.noalias() -= (L.Jp[a] * dg.template segment<6>(L.col[a])) * L.wu[a].transpose();
-      if (kCentral) Bm.noalias() += (L.B.transpose() * dg.template segment<3>(o)) * L.q.transpose();
+    for (size_t r = 0; r < bl.A.size(); ++r) {
+      const int64_t i = i0 + static_cast<int64_t>(r);
+      Eigen::Matrix<double, 2, K> Bm = bl.G[r];
+      for (int64_t a = bl.start[r]; a < bl.start[r + 1]; ++a)
+        Bm.noalias() -= (pose_jacobian(bl.B[r], bl.RP[a]) * dg.template segment<6>(bl.col[a])) *
+                        bl.wu[a].transpose();
+      if (kCentral) Bm.noalias() += (bl.B[r].transpose() * dg.template segment<3>(o)) * bl.q[r].transpose();
       MatK Ai;
-      inverse(damp(L.A, mu), &Ai);  // succeeded in the first pass
+      inverse(damp(bl.A[r], mu), &Ai);  // succeeded in the Schur pass
       const Eigen::Matrix<double, 2, K> Di = -Bm * Ai;
       for (int kk = 0; kk < K; ++kk) {
         Eigen::Map<Vec2>(d_rays + DOF * i + 2 * kk) = Di.col(kk);
-        *gd += L.G.col(kk).dot(Di.col(kk));
-        *dd += clamp_diag(L.A(kk, kk)) * Di.col(kk).squaredNorm();
+        *gd += bl.G[r].col(kk).dot(Di.col(kk));
+        *dd += clamp_diag(bl.A[r](kk, kk)) * Di.col(kk).squaredNorm();
       }
     }
   }
@@ -562,6 +683,7 @@ class Solver {
         std::copy(R2.begin(), R2.end(), p_.R);
         std::copy(t2.begin(), t2.end(), p_.t);
         if (kCentral) std::copy(O2, O2 + 3, p_.O);
+        lin_valid_ = false;  // new parameters: linearise again
         ++rep.accepted;
         const double dec = F - Fn;
         F = Fn;
@@ -585,6 +707,8 @@ class Solver {
   Options opt_;
   int64_t nfree_;
   int64_t G_;
+  mutable std::vector<BlockLin<K>> lin_;  // the linearisation at the current parameters
+  mutable bool lin_valid_ = false;
 };
 
 }  // namespace detail
@@ -608,6 +732,20 @@ inline double ray_point_ba_step(const Problem& pb, Params p, const Options& opt,
   }
   detail::Solver<4> s(pb, p, opt);
   *ok = s.step(mu, d_rays, d_glob, &gm, &gd, &dd);
+  return s.cost_current(nullptr);
+}
+
+// The information about the poses (and centre) at p: the undamped Gauss-Newton matrix with
+// the rays eliminated (Solver::information), G x G row-major into S; returns the cost 1/2 sum
+// rho. opt.loss should be kSquared for the plain J^T J.
+inline double ray_point_information(const Problem& pb, Params p, const Options& opt, double* S) {
+  if (opt.central) {
+    detail::Solver<2> s(pb, p, opt);
+    s.information(S);
+    return s.cost_current(nullptr);
+  }
+  detail::Solver<4> s(pb, p, opt);
+  s.information(S);
   return s.cost_current(nullptr);
 }
 

@@ -45,7 +45,7 @@ from .._validate import (
     check_same_length,
     resolve_threads,
 )
-from ..geometry import Pose, Rays, hat
+from ..geometry import Pose, Rays
 
 __all__ = [
     "RayPointOptions",
@@ -60,8 +60,6 @@ MODELS = ("noncentral", "central")
 LOSSES = {"squared": 0, "huber": 1, "cauchy": 2}
 #: Observations a ray needs to enter the adjustment, per model.
 MIN_OBSERVATIONS = {"noncentral": 3, "central": 2}
-#: rays eliminated at a time by :func:`pose_uncertainty` (bounds its memory)
-RAY_CHUNK = 4096
 _STATUS = {
     0: "max_iterations",
     1: "converged_function",
@@ -183,9 +181,14 @@ def _check_observations(fn: str, n_rays: int, n_poses: int, ray_index: ArrayLike
     P = as_float_array(fn, "object_points", object_points, (None, 3))
     check_same_length(fn, ray_index=ri, pose_index=pi, object_points=P)
     key = ri * n_poses + pi
-    uniq, counts = np.unique(key, return_counts=True)
-    if np.any(counts > 1):
-        k = int(uniq[np.argmax(counts > 1)])
+    if n_rays * n_poses <= 16 * max(key.size, 1024):  # a count per (ray, image): O(M), no sort
+        counts = np.bincount(key, minlength=n_rays * n_poses)
+        dup = np.flatnonzero(counts > 1)
+        k = int(dup[0]) if dup.size else -1
+    else:
+        uniq, counts = np.unique(key, return_counts=True)
+        k = int(uniq[np.argmax(counts > 1)]) if np.any(counts > 1) else -1
+    if k >= 0:
         raise ValueError(f"{fn}: duplicate observation of ray {k // n_poses} in image {k % n_poses}")
     return _Observations(ri, pi, P)
 
@@ -435,13 +438,15 @@ class PoseUncertainty:
 
 
 def pose_uncertainty(result: RayPointResult, ray_index: ArrayLike, pose_index: ArrayLike,
-                     object_points: ArrayLike) -> PoseUncertainty:
+                     object_points: ArrayLike, *, threads: int | None = 1) -> PoseUncertainty:
     """Covariance of the poses refined by :func:`refine_ray_point` (first order, at its optimum).
 
     Args:
         result: the adjustment's result.
         ray_index, pose_index, object_points: the observations given to the adjustment
             ((M,), (M,), (M,3)); only its ``in_bundle_observation`` ones are used.
+        threads: threads over fixed blocks of rays (None: all cores); the result does not
+            depend on it.
 
     Returns:
         :class:`PoseUncertainty`. The noise is estimated from the residuals (squared loss; the
@@ -459,61 +464,26 @@ def pose_uncertainty(result: RayPointResult, ray_index: ArrayLike, pose_index: A
     central = result.model == "central"
     use = result.in_bundle_observation
     ri, pi, P = obs.ray_index[use], obs.pose_index[use], obs.points[use]
-    rays_used, ri = np.unique(ri, return_inverse=True)
-    D = result.rays.directions[rays_used]
-    C = np.broadcast_to(result.centre, D.shape) if central else result.rays.origins[rays_used]
-    # tangent basis of each ray (any orthonormal one: the information is invariant to it)
-    a = np.where(np.abs(D[:, :1]) < 0.9, np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]]))
-    b1 = np.cross(D, a)
-    b1 /= np.linalg.norm(b1, axis=1, keepdims=True)
-    B = np.stack([b1, np.cross(D, b1)], axis=2)  # (K, 3, 2)
-    RP = np.einsum("mij,mj->mi", result.poses.R[pi], P)
-    v = RP + result.poses.t[pi] - C[ri]
-    s = np.einsum("mi,mi->m", v, D[ri])
-    Bt = np.transpose(B[ri], (0, 2, 1))  # (m, 2, 3)
-    # pose Jacobian of the residual B^T v: d/dw = -B^T [RP]x, d/dt = B^T
-    Jp = np.concatenate([-Bt @ hat(RP), Bt], axis=2)  # (m, 2, 6)
+    counts = np.bincount(ri, minlength=n_rays)
+    rays_used = np.flatnonzero(counts)
+    # the information of the poses (and centre) with the rays eliminated (C++, ray_point_ba.h:
+    # S = sum_a G_a^T G_a - sum_i W_i^T (A_i^+ (x) I_2) W_i, each ray's block by its
+    # pseudo-inverse: a ray whose points share one depth has a singular A_i, its direction free)
+    order = np.argsort(ri, kind="stable")
+    ray_start = np.concatenate([[0], np.cumsum(counts[rays_used])]).astype(np.int64)
+    D = np.ascontiguousarray(result.rays.directions[rays_used])
+    C = np.ascontiguousarray(result.rays.origins[rays_used]) if not central else np.zeros((0, 3))
+    O = np.ascontiguousarray(result.centre, dtype=np.float64) if central else np.zeros(3)
     n_free = 6 * (n_poses - 1)
     n_glob = n_free + (3 if central else 0)
-    K = 1 if central else 2
-    u = s[:, None] if central else np.stack([s, np.ones_like(s)], axis=1)  # ray Jacobian -(u^T (x) I_2)
-    # S = sum_a G_a^T G_a - sum_i W_i^T (A_i^+ (x) I_2) W_i with G_a the observation's global
-    # Jacobian (its pose's 6 columns, none for the reference; the centre's 3 for central) and
-    # W_i = sum_a (u_a (x) I_2) G_a, A_i = sum_a u_a u_a^T: the rays eliminated. A ray whose
-    # points share one depth has a singular A_i (its direction is free): the pseudo-inverse
-    # eliminates only what the ray determines.
     S = np.zeros((n_glob, n_glob))
-    for j in range(1, n_poses):
-        sel = pi == j
-        c = slice(6 * (j - 1), 6 * j)
-        S[c, c] = np.einsum("mai,maj->ij", Jp[sel], Jp[sel])
-        if central:
-            S[c, n_free:] = -np.einsum("mai,maj->ij", Jp[sel], Bt[sel])
-            S[n_free:, c] = S[c, n_free:].T
-    if central:
-        S[n_free:, n_free:] = np.einsum("mai,maj->ij", Bt, Bt)
-    order = np.argsort(ri, kind="stable")
-    starts = np.searchsorted(ri[order], np.arange(0, rays_used.size + RAY_CHUNK, RAY_CHUNK))
-    for c0 in range(0, rays_used.size, RAY_CHUNK):  # in chunks of rays: memory O(chunk x poses)
-        obs_c = order[starts[c0 // RAY_CHUNK]:starts[c0 // RAY_CHUNK + 1]]
-        nr = min(RAY_CHUNK, rays_used.size - c0)
-        rc, pc, uc = ri[obs_c] - c0, pi[obs_c], u[obs_c]
-        W = np.zeros((nr, K, 2, n_glob))
-        for j in np.unique(pc[pc > 0]):
-            sel = pc == j
-            W[rc[sel], :, :, 6 * (j - 1):6 * j] = uc[sel][:, :, None, None] * Jp[obs_c[sel]][:, None]  # one per (ray, image)
-        if central:
-            np.add.at(W[..., n_free:], rc, -uc[:, :, None, None] * Bt[obs_c][:, None])
-        A = np.zeros((nr, K, K))
-        np.add.at(A, rc, uc[:, :, None] * uc[:, None, :])
-        lam, Q = np.linalg.eigh(A)
-        keep = lam > 1e-12 * np.maximum(lam[:, -1:], 1e-300)
-        L = Q * np.where(keep, 1.0 / np.sqrt(np.where(keep, lam, 1.0)), 0.0)[:, None, :]  # A^+ = L L^T
-        Y = np.einsum("rkl,rkan->rlan", L, W).reshape(-1, n_glob)
-        S -= Y.T @ Y
+    cost = _core.ray_point_information(central, ray_start, np.ascontiguousarray(pi[order]),
+                                       np.ascontiguousarray(P[order]), D, C,
+                                       np.ascontiguousarray(result.poses.R, dtype=np.float64),
+                                       np.ascontiguousarray(result.poses.t, dtype=np.float64), O, S,
+                                       resolve_threads(fn, "threads", threads))
     dof = 2 * ri.size - (n_glob + (2 if central else 4) * rays_used.size)
-    sq = np.einsum("mai,mi->ma", Bt, v)
-    noise2 = float(np.sum(sq**2)) / dof if dof > 0 else float("nan")
+    noise2 = 2.0 * cost / dof if dof > 0 else float("nan")
     cov = np.zeros((n_poses, 6, 6))
     if n_free:
         w, Q = np.linalg.eigh(S)

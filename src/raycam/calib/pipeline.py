@@ -105,8 +105,8 @@ class CalibrationOptions:
             direct image is ``"-z"``; a mirrored one fails with ``BOARD_SIDE_AMBIGUOUS``,
             since a lens camera on the +z side and a catadioptric camera on the -z side give
             mirror-image calibrations with the same residual.
-        threads: threads of the bundle adjustments (None: all cores; the result does not
-            depend on it).
+        threads: threads of the bundle adjustments and the pose uncertainty (None: all cores;
+            the result does not depend on it).
     """
 
     min_pose_pixels: int = 20
@@ -474,7 +474,8 @@ class _Session:
         out = Rays.__new__(Rays)
         out.origins, out.directions = o, d
         stats = bundle_statistics(ba, self.P[ba_images[obs_img], obs_pix], obs_img)
-        unc = pose_uncertainty(ba, np.searchsorted(rays_idx, obs_pix), obs_img, self.P[ba_images[obs_img], obs_pix])
+        unc = pose_uncertainty(ba, np.searchsorted(rays_idx, obs_pix), obs_img, self.P[ba_images[obs_img], obs_pix],
+                               threads=opts.threads)
         # an undetermined pose (infinite sigma) always goes; otherwise one far more uncertain than
         # the median of the determined ones
         weak = np.isinf(unc.rotation_sigma_rad) | np.isinf(unc.translation_sigma)
