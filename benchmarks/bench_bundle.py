@@ -8,6 +8,11 @@ Problem (issue 4, section 4): 10,000 non-central rays (4-DOF lines) and 20 poses
 0.3 deg / 3 mm per ray off the truth. Units: metres.
 
     PYTHONPATH=src python benchmarks/bench_bundle.py [--repeats 3] [--scaling 1e4,1e5,1e6] [--json out.json]
+    PYTHONPATH=src python benchmarks/bench_bundle.py --ceres 1e4,1e5   # only raycam against Ceres
+
+Ceres (``--ceres``, pyceres from the bench extra; skipped when it is not installed): the same
+problem, start, residual and cost in Ceres' Levenberg-Marquardt with DENSE_SCHUR
+(benchmarks/ceres_ray_point.py), one thread each, in one process.
 """
 
 from __future__ import annotations
@@ -153,7 +158,11 @@ def main() -> None:
     ap.add_argument("--selection", action="store_true", help="only the central/non-central model selection report")
     ap.add_argument("--incremental", action="store_true", help="only the incremental calibration and drift report")
     ap.add_argument("--chain-noise", type=float, default=3e-5, help="object-point noise of the drift chain (m)")
+    ap.add_argument("--ceres", default=None, help="only raycam against Ceres (pyceres) at these ray counts, e.g. 1e4,1e5")
     args = ap.parse_args()
+    if args.ceres:
+        ceres_report([int(float(x)) for x in args.ceres.split(",") if x], args.seed, args.json)
+        return
     if args.selection:
         selection_report(args.seed)
         return
@@ -217,6 +226,50 @@ def main() -> None:
         del pbn, r
     print(f"\nmachine: {meta['cpu']}, {meta['cores']} cores, one thread; commit {meta['commit']}")
     write_json(args.json, {"meta": meta, "runs": record, "scaling": scaling})
+
+
+def ceres_report(sizes: list[int], seed: int, json_path: str | None) -> None:
+    """raycam's adjustment against Ceres on the same problems (one thread each, one process):
+    time, iterations, final cost, and the time Ceres takes to first reach raycam's final cost."""
+    from ceres_ray_point import pyceres, solve_ceres
+
+    meta = run_metadata()
+    if pyceres is None:
+        print("pyceres is not installed (pip install pyceres, or the bench extra): Ceres skipped")
+        return
+    rows = []
+    print("| rays | observations | raycam wall (s) | raycam CPU (s) | raycam it. | Ceres wall (s) | Ceres CPU (s) | "
+          "Ceres: Python cost evaluations (s) | Ceres: own time (s) | Ceres: own CPU, est. (s) | Ceres it. | Ceres "
+          "to raycam's cost (s, it.) | final cost raycam / Ceres | max pose diff (rad, m) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for n in sizes:
+        pb = planar_target_problem(np.random.default_rng(seed + n), n)
+        args = (pb.rays_start, pb.poses_start, pb.ray_index, pb.pose_index, pb.object_points)
+        t0, c0 = time.perf_counter(), time.process_time()
+        r = run_raycam(pb)
+        t_rc, c_rc = time.perf_counter() - t0, time.process_time() - c0
+        c = solve_ceres(*args)
+        evals = c["residual_eval_s"] + c["jacobian_eval_s"]
+        own_cpu = c["cpu_s"] * (c["total_s"] - evals) / c["total_s"]  # CPU in proportion to Ceres' own wall share
+        target = r.final_cost * (1 + 1e-9)
+        reach = next(((k, tt) for k, (tt, cost) in enumerate(c["trace"]) if cost <= target), None)
+        dR = float(np.max(np.abs(c["R"] - r.poses.R)))
+        dt = float(np.max(np.abs(c["t"] - r.poses.t)))
+        row = dict(rays=n, observations=int(pb.ray_index.size), raycam_wall_s=t_rc, raycam_cpu_s=c_rc,
+                   raycam_iterations=r.iterations, raycam_cost=r.final_cost, raycam_initial_cost=r.initial_cost,
+                   **{f"ceres_{k}": v for k, v in c.items() if k not in ("R", "t", "trace")},
+                   ceres_trace=c["trace"], ceres_reach=reach, ceres_own_cpu_estimate_s=own_cpu, pose_diff_rad=dR,
+                   pose_diff_m=dt)
+        rows.append(row)
+        reach_s = f"{reach[1]:.2f}, {reach[0]}" if reach else "not reached"
+        print(f"| {n} | {pb.ray_index.size} | {t_rc:.2f} | {c_rc:.2f} | {r.iterations} | {c['wall_s']:.2f} | "
+              f"{c['cpu_s']:.2f} | {evals:.2f} | {c['total_s'] - evals:.2f} | {own_cpu:.2f} | {c['iterations']} | {reach_s} | "
+              f"{r.final_cost:.12e} / {c['final_cost']:.12e} | {dR:.1e}, {dt:.1e} |", flush=True)
+        del pb, r, c
+    print(f"\nmachine: {meta['cpu']}, {meta['cores']} cores, one thread each; commit {meta['commit']}; "
+          f"Ceres' own time = its total minus its residual and Jacobian evaluations (Python callbacks); its own CPU is "
+          f"estimated as the solve's CPU times that share")
+    write_json(json_path, {"meta": meta, "ceres": rows})
 
 
 def selection_report(seed: int) -> None:
