@@ -7,9 +7,13 @@ and knot count: the time of ``SplineCentral.from_camera`` (every 4th pixel), the
 pixel error against the camera on ``n`` random pixels (max and RMS), and the time of
 project (plain, with the dense Jacobian, compact Jacobian) and unproject (safeguarded
 Newton) with its round-trip error. The parametric model's own project / unproject are timed
-in the same process on the same points (``*_ratio`` = spline time / parametric time). Times
-are this process's CPU time (``time.process_time``): on the shared 2-core machine the wall
-time of calls longer than a scheduler slice was 3-4x the CPU time.
+in the same process on the same points (``*_ratio`` = spline time / parametric time), and so is
+OpenCV's projection of the same parametric model (``cv2.projectPoints``, ``cv2.fisheye`` /
+``cv2.omnidir.projectPoints``): ``project_us_pt`` is the spline's projection per point (C++,
+raycam._core), ``cv2_us_pt`` OpenCV's, ``cv2_px`` the largest pixel difference between OpenCV and
+the parametric model (a check that both project the same camera). Times are this process's CPU
+time (``time.process_time``): on the shared 2-core machine the wall time of calls longer than a
+scheduler slice was 3-4x the CPU time.
 """
 
 from __future__ import annotations
@@ -38,6 +42,26 @@ def time_call(fn, **kw):
     return _time_call(fn, clock=time.process_time, **kw)
 
 
+def _cv2_project(name: str, cam, P):
+    """OpenCV's projection of the parametric camera ``name`` (None without cv2), as a callable."""
+    try:
+        import cv2
+    except ImportError:
+        return None
+    cv2.setNumThreads(1)
+    K = np.array([[cam.fx, 0.0, cam.cx], [0.0, cam.fy, cam.cy], [0.0, 0.0, 1.0]])
+    z = np.zeros(3)
+    if name == "kannala-brandt":
+        X = P.reshape(-1, 1, 3)
+        return lambda: cv2.fisheye.projectPoints(X, z, z, K, np.asarray(cam.k, float))[0].reshape(-1, 2)
+    if name.startswith("unified"):
+        X = P.reshape(1, -1, 3)
+        D = np.asarray(cam.dist, float).reshape(1, 4)
+        return lambda: cv2.omnidir.projectPoints(X, z, z, K, float(cam.xi), D)[0].reshape(-1, 2)
+    X = P.reshape(-1, 1, 3)
+    return lambda: cv2.projectPoints(X, z, z, K, np.asarray(cam.dist, float))[0].reshape(-1, 2)
+
+
 def _rows(n: int, counts: tuple[int, ...]) -> list[dict]:
     rng = np.random.default_rng(0)
     rows = []
@@ -47,6 +71,9 @@ def _rows(n: int, counts: tuple[int, ...]) -> list[dict]:
         truth = cam.project(P)[0]
         t_pp = time_call(lambda: cam.project(P), repeats=5)["median_s"]
         t_pu = time_call(lambda: cam.unproject(truth), repeats=3)["median_s"]
+        cv = _cv2_project(name, cam, P)
+        t_cv = time_call(cv, repeats=5)["median_s"] if cv is not None else float("nan")
+        cv_px = float(np.abs(cv() - truth).max()) if cv is not None else float("nan")
         for count in counts:
             t_fit = time_call(lambda: SplineCentral.from_camera(cam, grid=count), repeats=3, warmup=0)["median_s"]
             s = SplineCentral.from_camera(cam, grid=count)
@@ -62,6 +89,8 @@ def _rows(n: int, counts: tuple[int, ...]) -> list[dict]:
                 "camera": name, "count": count, "P": len(s.params), "n": len(P), "valid": float(valid.mean()),
                 "fit_s": t_fit, "max_err_px": float(err.max()), "rms_err_px": float(np.sqrt(np.mean(err**2))),
                 "project_ms": 1e3 * t_p, "project_ratio": t_p / t_pp,
+                "project_us_pt": 1e6 * t_p / len(P), "cv2_us_pt": 1e6 * t_cv / len(P), "project_vs_cv2": t_p / t_cv,
+                "cv2_px": cv_px,
                 f"project_dense_jac_ms_{m}": 1e3 * t_pj, f"project_compact_ms_{m}": 1e3 * t_pc,
                 "unproject_ms": 1e3 * t_u, "unproject_ratio": t_u / t_pu,
                 "roundtrip_px": float(np.nanmax(np.abs(back - px))),

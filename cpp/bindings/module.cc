@@ -8,6 +8,7 @@ void bind_pose(nb::module_& m);
 void bind_relpose(nb::module_& m);
 void bind_remap(nb::module_& m);
 void bind_generic(nb::module_& m);
+void bind_spline(nb::module_& m);
 
 NB_MODULE(_core, m) {
   m.doc() = "raycam native kernels (private: use the public raycam API, which validates inputs)";
@@ -17,4 +18,5 @@ NB_MODULE(_core, m) {
   bind_relpose(m);
   bind_remap(m);
   bind_generic(m);
+  bind_spline(m);
 }

@@ -73,20 +73,45 @@ class TestAdjust:
         assert res.converged and res.errors_px.max() < 1e-8
         assert np.abs(res.model.params - PINHOLE.params).max() < 1e-6
 
-    def test_sparse_blocks_equal_dense(self, rng):
-        """The normal-equation blocks from a sparse (spline) parameter Jacobian equal the dense
-        ones, views of different sizes and an empty view included."""
-        from scipy import sparse
+    @pytest.mark.parametrize("loss", ["squared", "huber", "cauchy"])
+    def test_native_spline_blocks_equal_numpy(self, rng, loss):
+        """The C++ pass of a spline (cost, errors, normal-equation blocks) equals the NumPy
+        route on the dense Jacobian: a frame rotation, an empty view, corners outside the
+        domain and behind the camera included, every combination of free blocks."""
+        from raycam.calib.corner_bundle import _evaluate
+        from raycam.models import SplineCentral
 
-        from raycam.calib.corner_bundle import _intrinsic_blocks
-
-        M, P, b = 300, 40, np.array([0, 50, 50, 120, 200, 300])
-        Jk = sparse.random(2 * M, P, density=0.2, random_state=1, format="csr")
-        Jp, w, wr = rng.normal(size=(M, 2, 6)), rng.uniform(size=M), rng.normal(size=(M, 2))
-        dense = _intrinsic_blocks(Jk.toarray().reshape(M, 2, P), w, wr, Jp, b, P, True)
-        for a, d in zip(_intrinsic_blocks(Jk, w, wr, Jp, b, P, True), dense):
-            np.testing.assert_allclose(a, d, atol=1e-12, rtol=0)
-        assert np.abs(dense[2][1]).max() == 0.0 and np.abs(dense[2][0]).max() > 0
+        cs, poses = simulate_corner_views(PINHOLE, 5, rng, noise_px=0.3)
+        sp = SplineCentral.from_camera(PINHOLE, 6)
+        sp = sp.with_params(sp.params + rng.normal(scale=0.5, size=len(sp.params))).rotated(so3_exp([0.02, -0.01, 0.03]))
+        pix = [v.pixels for v in cs.views]
+        pts = [v.points / 100 for v in cs.views]
+        pix.insert(2, np.zeros((0, 2)))
+        pts.insert(2, np.zeros((0, 3)))
+        pix[0] = pix[0] + rng.normal(scale=5.0, size=pix[0].shape)  # large errors: the robust branches
+        pts[1] = pts[1] * [1.0, 1.0, 1.0] + [0.0, 0.0, -20.0]  # behind the camera
+        pts[3] = pts[3] * 30.0  # beyond the spline's domain (some of them)
+        table = CornerTable.from_views(pix, pts)
+        R = np.insert(poses.R, 2, np.eye(3), axis=0)
+        t = np.insert(poses.t / 100, 2, np.zeros(3), axis=0)
+        for fi, fp in ((True, True), (True, False), (False, True)):
+            a = _evaluate(sp, table, R, t, loss, 2.0, True, free_intrinsics=fi, free_poses=fp)
+            d = _evaluate(sp, table, R, t, loss, 2.0, True, free_intrinsics=fi, free_poses=fp, native=False)
+            assert np.isinf(d[1]).sum() > 10 and np.isfinite(d[1]).sum() > 100
+            np.testing.assert_array_equal(np.isinf(a[1]), np.isinf(d[1]))
+            ok = np.isfinite(d[1])
+            np.testing.assert_allclose(a[1][ok], d[1][ok], rtol=0, atol=1e-9)
+            assert abs(a[0] - d[0]) <= 1e-12 * abs(d[0])
+            for x, y in zip(a[2], d[2]):
+                if y is None:
+                    assert x is None
+                    continue
+                if not (fi and fp) and y.ndim == 3 and y.shape[1] > 6:
+                    continue  # W: not used unless both blocks are free
+                np.testing.assert_allclose(x, y, rtol=0, atol=1e-9 * max(np.abs(y).max(), 1.0))
+            assert not fi or np.abs(d[2][0]).max() > 0
+        cost, errors = _evaluate(sp, table, R, t, loss, 2.0, False)
+        assert cost == a[0] and np.array_equal(errors, a[1])
 
     def test_bad_loss(self, rng):
         cs, poses = simulate_corner_views(PINHOLE, 2, rng)

@@ -130,6 +130,38 @@ class TestProject:
         np.testing.assert_array_equal(spline.dense_param_jacobian(idx, w), dk)
         assert (np.count_nonzero(dk, axis=2) <= 16).all()
 
+    @pytest.mark.parametrize("rotated", [False, True])
+    def test_native_equals_numpy(self, spline, rng, rotated):
+        """The C++ projection equals the NumPy map (stereographic, B-spline warp) to 1e-9 px,
+        with its point Jacobian, compact weights and validity; beyond the domain and behind the
+        camera included."""
+        cam = spline.rotated(Rotation.from_rotvec([0.1, -0.2, 0.05]).as_matrix()) if rotated else spline
+        P = np.r_[_points_in_view(spline, rng, 500), rng.normal(size=(200, 3)) * [3, 3, 1], [[0.0, 0, 0], [0, 0, -1]]]
+        Rf = np.eye(3) if cam.frame_rotation is None else cam.frame_rotation
+        q, ok, dq_dP = stereographic(P @ Rf.T, True)
+        pix, inside, J, idx, w = cam._warp(q, True)
+        valid = ok & inside & (J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0] > 0)
+        assert 0 < valid.sum() < len(P) - 20
+        px, vc, dpc, idc, wc = cam.project_compact(P)
+        np.testing.assert_array_equal(vc, valid)
+        np.testing.assert_allclose(px[valid], pix[valid], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(dpc[valid], (J @ dq_dP @ Rf)[valid], rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(idc[valid], idx[valid])
+        np.testing.assert_allclose(wc[valid], w[valid], rtol=0, atol=1e-12)
+
+    def test_native_checks_sizes(self, spline):
+        from raycam import _core
+
+        args = list(spline._native())
+        P, out = np.zeros((3, 3)), (np.empty((3, 2)), np.empty(3, bool), np.zeros(0), np.empty((3, 16), np.int64),
+                                    np.empty((3, 16)))
+        with pytest.raises(ValueError, match="control must hold 2 nx ny values"):
+            _core.spline_central_project(*args[:-1], args[-1][:-2], P, *out)
+        with pytest.raises(ValueError, match="frame must be empty or a 3x3"):
+            _core.spline_central_project(*args[:10], np.eye(2).ravel(), args[11], P, *out)
+        with pytest.raises(ValueError, match="spline_central_project: inconsistent array sizes"):
+            _core.spline_central_project(*args, P[:2], *out)
+
     def test_shapes_single_point(self, spline, rng):
         P = _points_in_view(spline, rng, 2)
         px, valid = spline.project(P[0])

@@ -14,8 +14,12 @@ the two numerical pieces it needs:
 
 The model is any central camera with ``params``, ``with_params(params)`` (or the class method
 ``from_params(params, width, height)``), ``project(points_cam, return_jacobian=True)`` ->
-(pixels, valid, dpixel_dpoint, dpixel_dparams), and optionally ``regularisation()`` ->
-(residuals (R,), d_residuals_dparams (R,P)) appended to the cost.
+(pixels, valid, dpixel_dpoint, dpixel_dparams), and optionally ``regularisation(sparse=True)`` ->
+(residuals (R,), d_residuals_dparams (R,P), dense or scipy sparse) appended to the cost. A model may also offer
+``native_corner_blocks`` (:class:`raycam.models.spline.SplineCentral` does): the cost, errors
+and normal-equation blocks computed in C++ in one pass over the corners, so an iteration of a
+spline of a few hundred parameters costs a few dense products instead of the NumPy route's
+(M,2,P) Jacobian; the NumPy route stays the tests' oracle.
 
 A corner whose point the model cannot project (behind a pinhole, beyond a fold) adds a
 constant penalty to the cost and nothing to the Jacobian, so a step that loses corners is
@@ -127,19 +131,51 @@ def _rho(e2: NDArray[np.float64], loss: str, c: float) -> tuple[NDArray[np.float
     return c * c * np.log(a), 1.0 / a
 
 
-def _evaluate(model, table: CornerTable, R, t, loss: str, c: float, jacobian: bool):
+def _evaluate(model, table: CornerTable, R, t, loss: str, c: float, jacobian: bool, *,
+              free_intrinsics: bool = True, free_poses: bool = True, native: bool = True):
+    """Cost and per-corner errors (M,) of ``model`` at poses (R, t); with ``jacobian`` also the
+    Gauss-Newton blocks of :func:`_blocks` (the regularisation included).
+
+    A model with ``native_corner_blocks`` (a spline: :mod:`raycam._core` computes cost, errors
+    and blocks in one pass, ``cpp/include/raycam/spline_central.h``) takes that route unless
+    ``native`` is False; every other model, and the tests' oracle, the NumPy route through
+    ``project(return_jacobian=True)``."""
+    kernel = getattr(model, "native_corner_blocks", None) if native else None
+    if kernel is not None:
+        out = kernel(table.points, table.pixels, table.view, R, t, LOSSES.index(loss), c, jacobian,
+                     jacobian and free_intrinsics)
+        cost, errors = out[0], out[1]
+    else:
+        out = _evaluate_numpy(model, table, R, t, loss, c, jacobian, free_intrinsics, free_poses)
+        cost, errors = out[0], out[1]
+    reg = getattr(model, "regularisation", None)
+    reg_out = reg(sparse=True) if reg is not None else None
+    if reg_out is not None:
+        cost += float(np.sum(reg_out[0] ** 2))
+    if not jacobian:
+        return cost, errors
+    U, gk, W, Vb, gp = out[2:]
+    if not free_intrinsics:
+        U = gk = None
+    elif reg_out is not None:
+        Jr = reg_out[1]  # sparse (second differences): J^T J costs O(P), not O(R P^2)
+        JtJ = Jr.T @ Jr
+        U += JtJ.toarray() if hasattr(JtJ, "toarray") else JtJ
+        gk += Jr.T @ reg_out[0]
+    return cost, errors, (U, gk, W, Vb, gp)
+
+
+def _evaluate_numpy(model, table: CornerTable, R, t, loss: str, c: float, jacobian: bool,
+                    free_intrinsics: bool, free_poses: bool):
+    """The NumPy route of :func:`_evaluate` (without the regularisation): cost, errors and with
+    ``jacobian`` the blocks U, gk (None when the intrinsics are fixed), W, Vb, gp."""
     X = table.points
     RX = np.einsum("mab,mb->ma", R[table.view], X)
     Xc = RX + t[table.view]
-    compact = jacobian and hasattr(model, "project_compact")
-    if compact:  # a spline: 16 control points per corner, the Jacobian as a sparse matrix
-        pix, valid, dp_dX, idx, wts = model.project_compact(Xc)
-        dp_dk = None
-    elif jacobian:
+    if jacobian:
         pix, valid, dp_dX, dp_dk = model.project(Xc, return_jacobian=True)
     else:
         pix, valid = model.project(Xc)
-        dp_dX = dp_dk = None
     r = pix - table.pixels
     valid = valid & np.all(np.isfinite(r), axis=1)
     r[~valid] = 0.0
@@ -147,77 +183,38 @@ def _evaluate(model, table: CornerTable, R, t, loss: str, c: float, jacobian: bo
     rho, w = _rho(e2, loss, c)
     penalty = _rho(np.array([UNPROJECTABLE_PX ** 2]), loss, c)[0][0]
     cost = float(rho[valid].sum() + penalty * np.count_nonzero(~valid))
-    reg = getattr(model, "regularisation", None)
-    reg_out = reg() if reg is not None else None
-    if reg_out is not None:
-        cost += float(np.sum(reg_out[0] ** 2))
     errors = np.where(valid, np.sqrt(e2), np.inf)
     if not jacobian:
         return cost, errors
     w = np.where(valid, w, 0.0)
     dp_dX = np.where(valid[:, None, None], dp_dX, 0.0)
-    if compact:
-        dp_dk = _compact_jacobian(idx, wts, valid, len(model.params))
-    else:
-        dp_dk = np.where(valid[:, None, None], dp_dk, 0.0)
+    dp_dk = np.where(valid[:, None, None], dp_dk, 0.0)
     # x_cam = exp(w) R X + t + dt: d x_cam / d w = -[R X]_x, d x_cam / d t = I; a row a of
     # dpixel/dx_cam gives -a^T [R X]_x = (R X x a)^T
     dp_dpose = np.concatenate([np.cross(RX[:, None, :], dp_dX), dp_dX], axis=2)
-    return cost, errors, r, w, dp_dpose, dp_dk, reg_out
+    return (cost, errors) + _blocks(r, w, dp_dpose, dp_dk, table.bounds, free_intrinsics, free_poses)
 
 
-def _compact_jacobian(idx, wts, valid, P):
-    """(2M,P) CSR matrix of d pixel / d params from a spline's compact form: row 2n+k (pixel
-    coordinate k of corner n) holds weights[n] at columns 2 idx[n] + k; rows of invalid corners
-    are empty."""
-    from scipy import sparse
-
-    M = len(idx)
-    ok = valid[:, None] & (idx >= 0)
-    n, j = np.nonzero(ok)
-    rows = np.concatenate([2 * n, 2 * n + 1])
-    cols = np.concatenate([2 * idx[n, j], 2 * idx[n, j] + 1])
-    vals = np.tile(wts[n, j], 2)
-    return sparse.csr_matrix((vals, (rows, cols)), shape=(2 * M, P))
-
-
-def _intrinsic_blocks(Jk, w, wr, Jp, b, P, need_w: bool):
-    """U = Jk^T W Jk (P,P), g = Jk^T W r (P,) and per view W_j = Jk_j^T W Jp_j (V,P,6), for a
-    dense (M,2,P) or sparse (2M,P) parameter Jacobian."""
-    V = len(b) - 1
-    w2 = np.repeat(w, 2)
-    if isinstance(Jk, np.ndarray):
+def _blocks(r, w, Jp, Jk, b, free_intrinsics: bool, free_poses: bool):
+    """The Gauss-Newton normal equations from residuals r (M,2), IRLS weights w (M,), the pose
+    Jacobian Jp (M,2,6) and the dense parameter Jacobian Jk (M,2,P): the intrinsics' block U
+    (P,P) and gradient gk (P,) (None when the intrinsics are fixed), the cross blocks W
+    (V,P,6) (zero unless both are free), the pose blocks Vb (V,6,6) and gradients gp (V,6)."""
+    V, P = len(b) - 1, Jk.shape[2]
+    wr = w[:, None] * r
+    U = gk = None
+    W = np.zeros((V, P, 6))
+    if free_intrinsics:
+        w2 = np.repeat(w, 2)
         Jk2 = Jk.reshape(-1, P)
         U = Jk2.T @ (w2[:, None] * Jk2)
         gk = Jk2.T @ wr.ravel()
-    else:
-        U = (Jk.T @ Jk.multiply(w2[:, None])).toarray()
-        gk = Jk.T @ wr.ravel()
-        Jk2 = Jk
-    W = np.zeros((V, P, 6))
-    if need_w:
-        Jp2 = (w2[:, None] * Jp.reshape(-1, 6))
-        for j in range(V):
-            if b[j + 1] > b[j]:
-                s = slice(2 * b[j], 2 * b[j + 1])
-                W[j] = Jk2[s].T @ Jp2[s]
-    return U, np.asarray(gk).ravel(), W
-
-
-def _normal_blocks(out, b, P: int, free_intrinsics: bool, free_poses: bool):
-    """The Gauss-Newton normal equations of an :func:`_evaluate` with its Jacobian: the
-    intrinsics' block U (P,P) and gradient gk (P,) with the regularisation (None when the
-    intrinsics are fixed), the cross blocks W (V,P,6), the pose blocks Vb (V,6,6) and gradients
-    gp (V,6)."""
-    _, _, r, w, Jp, Jk, reg = out
-    V = len(b) - 1
-    wr = w[:, None] * r
-    U = gk = W = None
-    if free_intrinsics:
-        U, gk, W = _intrinsic_blocks(Jk, w, wr, Jp, b, P, free_poses)
-        if reg is not None:
-            U += reg[1].T @ reg[1]
-            gk += reg[1].T @ reg[0]
+        if free_poses:
+            Jp2 = (w2[:, None] * Jp.reshape(-1, 6))
+            for j in range(V):
+                if b[j + 1] > b[j]:
+                    s = slice(2 * b[j], 2 * b[j + 1])
+                    W[j] = Jk2[s].T @ Jp2[s]
     Vb = np.matmul(np.swapaxes(Jp, 1, 2) * w[:, None, None], Jp)
     Vb = np.add.reduceat(Vb, b[:-1], axis=0) if len(Jp) else np.zeros((V, 6, 6))
     gp = np.einsum("mai,ma->mi", Jp, wr)
@@ -236,13 +233,11 @@ def intrinsics_information(model, table: CornerTable, R: NDArray[np.float64], t:
     Returns:
         (S, rss, n_corners, n_views).
     """
-    P = len(model.params)
-    out = _evaluate(model, table, R, t, "squared", 1.0, True)
-    U, _, W, Vb, _ = _normal_blocks(out, table.bounds, P, True, True)
+    _, errors, (U, _, W, Vb, _) = _evaluate(model, table, R, t, "squared", 1.0, True)
     S = U - sum(Wj @ np.linalg.pinv(Vj) @ Wj.T for Wj, Vj in zip(W, Vb))
-    seen = np.isfinite(out[1])
+    seen = np.isfinite(errors)
     n_views = int(np.count_nonzero(np.bincount(table.view[seen], minlength=table.n_views)))
-    return S, float(np.sum(out[1][seen] ** 2)), int(seen.sum()), n_views
+    return S, float(np.sum(errors[seen] ** 2)), int(seen.sum()), n_views
 
 
 def _solve(A: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -281,14 +276,14 @@ def adjust(model, table: CornerTable, R: NDArray[np.float64], t: NDArray[np.floa
     R, t = np.array(R, float), np.array(t, float)
     c = float(loss_scale_px)
     V = table.n_views
-    b = table.bounds
     p = np.array(model.params, float)
     P = p.size
-    out = _evaluate(model, table, R, t, loss, c, True)
-    cost = out[0]
+    free = {"free_intrinsics": free_intrinsics, "free_poses": free_poses}
+    cost, _, blocks = _evaluate(model, table, R, t, loss, c, True, **free)
     lam, it, converged = 1e-4, 0, False
     for _ in range(max_iterations):
-        U, gk, W, Vb, gp = _normal_blocks(out, b, P, free_intrinsics, free_poses)
+        U, gk, W, Vb, gp = blocks
+        dU = None if U is None else np.diag(U).copy()
         accepted = False
         while lam < 1e12:
             dk = np.zeros(P)
@@ -297,7 +292,9 @@ def adjust(model, table: CornerTable, R: NDArray[np.float64], t: NDArray[np.floa
                 Vd = Vb + lam * np.einsum("jii->ji", Vb)[:, :, None] * np.eye(6) + 1e-12 * np.eye(6)
                 Vinv = np.linalg.inv(Vd)
             if free_intrinsics:
-                Ud = U + lam * np.diag(np.diag(U)) + 1e-12 * np.eye(P) * max(np.trace(U) / P, 1e-12)
+                # U + lam diag(U) + eps I, written on the diagonal only (the same values)
+                Ud = U.copy()
+                Ud.flat[::P + 1] = (dU + lam * dU) + 1e-12 * max(np.trace(U) / P, 1e-12)
                 if free_poses:
                     # the Schur complement as one BLAS product over (P, 6V) blocks
                     WVi = np.matmul(W, Vinv)
@@ -330,7 +327,7 @@ def adjust(model, table: CornerTable, R: NDArray[np.float64], t: NDArray[np.floa
         if not accepted:
             converged = True  # no step lowers the cost: a (local) minimum at machine precision
             break
-        out = _evaluate(model, table, R, t, loss, c, True)
+        blocks = _evaluate(model, table, R, t, loss, c, True, **free)[2]
         if converged:
             break
     errors = _evaluate(model, table, R, t, "squared", c, False)[1]

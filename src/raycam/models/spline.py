@@ -534,15 +534,60 @@ class SplineCentral(_SplineModel):
     def _det(J: NDArray) -> NDArray:
         return J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0]
 
+    def _native(self) -> tuple:
+        """The arguments describing this spline to raycam._core (``spline_central.h``)."""
+        g, R = self.grid, self.frame_rotation
+        frame = np.zeros(0) if R is None else np.ascontiguousarray(R, dtype=float).ravel()
+        return (g.x0, g.y0, g.hx, g.hy, g.nx, g.ny, self.fx, self.fy, self.cx, self.cy, frame,
+                np.ascontiguousarray(self.control, dtype=float).ravel())
+
+    def native_corner_blocks(self, points: NDArray, pixels: NDArray, view: NDArray, R: NDArray, t: NDArray,
+                             loss: int, loss_scale: float, jacobian: bool, intrinsics: bool):
+        """The corner bundle adjustment's pass over the corners, in C++
+        (:mod:`raycam.calib.corner_bundle`, whose NumPy route is the oracle).
+
+        Args:
+            points, pixels: (M,3) target points, (M,2) observed pixels.
+            view: (M,) int64 view of each corner; R, t: (V,3,3), (V,3) poses cam_from_target.
+            loss: 0 squared, 1 Huber, 2 Cauchy (scale ``loss_scale`` px).
+            jacobian: also the Gauss-Newton blocks; intrinsics: with those of the parameters.
+
+        Returns:
+            cost (without the regularisation), errors (M,) (inf where not projectable), and with
+            ``jacobian`` U (P,P), gk (P,), W (V,P,6), Vb (V,6,6), gp (V,6) (U, gk, W zero unless
+            ``intrinsics``).
+        """
+        from .. import _core
+
+        M, V, P = len(points), len(R), 2 * self.grid.n_controls
+        errors = np.empty(M)
+        z = np.zeros(0)
+        if jacobian:
+            U, gk, W = (np.zeros((P, P)), np.zeros(P), np.zeros((V, P, 6))) if intrinsics else \
+                (z, z, np.zeros((V, P, 6)))
+            Vb, gp = np.zeros((V, 6, 6)), np.zeros((V, 6))
+        else:
+            U = gk = W = Vb = gp = z
+        cost = _core.spline_central_corner_blocks(
+            *self._native(), points, pixels, view, np.ascontiguousarray(R, dtype=float),
+            np.ascontiguousarray(t, dtype=float), int(loss), float(loss_scale), bool(jacobian), bool(intrinsics),
+            errors, U.reshape(-1), gk, W.reshape(-1), Vb.reshape(-1), gp.reshape(-1))
+        return (cost, errors) if not jacobian else (cost, errors, U, gk, W, Vb, gp)
+
     # ------------------------------------------------------------ projection
 
     def _project(self, P: NDArray, jac: bool):
-        Rf = self.frame_rotation
-        q, ok, dq_dP = stereographic(P if Rf is None else P @ Rf.T, True)
-        pix, inside, J, idx, w = self._warp(q, True)
-        valid = ok & inside & (self._det(J) > 0)
-        dp = (J @ (dq_dP if Rf is None else dq_dP @ Rf)) if jac else None
-        return pix, valid, dp, idx, w
+        """pixels (N,2), valid (N,), dpixel_dpoint (N,2,3) or None, indices and weights (N,16),
+        in C++ (``spline_central.h``; the tests hold the NumPy oracle)."""
+        from .. import _core
+
+        n = len(P)
+        pix, valid = np.empty((n, 2)), np.empty(n, bool)
+        dp = np.empty((n, 2, 3)) if jac else np.zeros(0)
+        idx, w = np.empty((n, 16), np.int64), np.empty((n, 16))
+        _core.spline_central_project(*self._native(), np.ascontiguousarray(P, dtype=float), pix, valid,
+                                     dp.reshape(-1), idx, w)
+        return pix, valid, dp if jac else None, idx, w
 
     def project(self, points_cam: ArrayLike, *, return_jacobian: bool = False):
         """Project points in the camera frame to pixels.
