@@ -113,6 +113,30 @@ class TestAdjust:
         cost, errors = _evaluate(sp, table, R, t, loss, 2.0, False)
         assert cost == a[0] and np.array_equal(errors, a[1])
 
+    @pytest.mark.parametrize("free_poses", [True, False])
+    def test_paired_elimination_equals_schur_over_poses(self, rng, free_poses):
+        """A spline's intrinsics come in (u, v) pairs (U = A kron I_2): eliminating them instead
+        of the poses gives the same steps to rounding, so the same adjustment."""
+        from raycam.calib.corner_bundle import _evaluate, _paired
+        from raycam.models import SplineCentral
+
+        cs, poses = simulate_corner_views(PINHOLE, 4, rng, noise_px=0.2)
+        table = CornerTable.from_views([v.pixels for v in cs.views], [v.points / 100 for v in cs.views])
+        sp = SplineCentral.from_camera(PinholeBrown(640, 480, 490.0, 500.0, 320.0, 240.0, dist=(-0.15, 0.03, 0, 0, 0)),
+                                       8, smoothness=0.5)
+        U = _evaluate(sp, table, poses.R, poses.t / 100, "squared", 2.0, True)[2][0]
+        assert len(U) >= 12 * 4 and _paired(U) is not None
+        U2 = U.copy()
+        U2[0, 1] = U2[1, 0] = 1e-3
+        assert _paired(U2) is None and _paired(U[:40, :40] * 0 + np.eye(40)) is None  # coupled; too small
+        R, t = so3_exp(rng.normal(size=(4, 3)) * 0.01) @ poses.R, poses.t / 100 * 1.01
+        a, b = (adjust(sp, table, R, t, pairs=pairs, free_poses=free_poses, max_iterations=30, tolerance=1e-12)
+                for pairs in (True, False))
+        assert a.iterations == b.iterations > 2
+        assert abs(a.cost - b.cost) <= 1e-10 * b.cost
+        np.testing.assert_allclose(a.model.params, b.model.params, rtol=0, atol=1e-6)
+        np.testing.assert_allclose(a.t, b.t, rtol=0, atol=1e-9)
+
     def test_bad_loss(self, rng):
         cs, poses = simulate_corner_views(PINHOLE, 2, rng)
         table = CornerTable.from_views([v.pixels for v in cs.views], [v.points for v in cs.views])

@@ -132,9 +132,12 @@ def _rho(e2: NDArray[np.float64], loss: str, c: float) -> tuple[NDArray[np.float
 
 
 def _evaluate(model, table: CornerTable, R, t, loss: str, c: float, jacobian: bool, *,
-              free_intrinsics: bool = True, free_poses: bool = True, native: bool = True):
+              free_intrinsics: bool = True, free_poses: bool = True, native: bool = True,
+              cache: dict | None = None):
     """Cost and per-corner errors (M,) of ``model`` at poses (R, t); with ``jacobian`` also the
-    Gauss-Newton blocks of :func:`_blocks` (the regularisation included).
+    Gauss-Newton blocks of :func:`_blocks` (the regularisation included). ``cache`` (a dict
+    kept by one adjustment, whose models share their structure) holds the regularisation's
+    constant J^T J once computed.
 
     A model with ``native_corner_blocks`` (a spline: :mod:`raycam._core` computes cost, errors
     and blocks in one pass, ``cpp/include/raycam/spline_central.h``) takes that route unless
@@ -159,8 +162,13 @@ def _evaluate(model, table: CornerTable, R, t, loss: str, c: float, jacobian: bo
         U = gk = None
     elif reg_out is not None:
         Jr = reg_out[1]  # sparse (second differences): J^T J costs O(P), not O(R P^2)
-        JtJ = Jr.T @ Jr
-        U += JtJ.toarray() if hasattr(JtJ, "toarray") else JtJ
+        JtJ = None if cache is None else cache.get("reg_JtJ")
+        if JtJ is None:
+            JtJ = Jr.T @ Jr
+            JtJ = JtJ.toarray() if hasattr(JtJ, "toarray") else np.asarray(JtJ)
+            if cache is not None:
+                cache["reg_JtJ"] = JtJ
+        U += JtJ
         gk += Jr.T @ reg_out[0]
     return cost, errors, (U, gk, W, Vb, gp)
 
@@ -252,9 +260,79 @@ def _solve(A: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64
         return np.linalg.lstsq(As, b / d, rcond=None)[0] / d
 
 
+def _paired(U: NDArray[np.float64]):
+    """A (P/2,P/2) when ``U = A kron I_2`` (the parameters in (u, v) pairs that share their
+    normal equations: a spline's control values, whose u and v outputs have the same B-spline
+    weights and prior), else None. Models of fewer than 64 parameters take the general route."""
+    P = len(U)
+    if P < 64 or P % 2:
+        return None
+    A = U[0::2, 0::2]
+    if np.any(U[0::2, 1::2]) or np.any(U[1::2, 0::2]) or \
+            np.abs(U[1::2, 1::2] - A).max() > 1e-12 * max(np.abs(A).max(), 1e-300):
+        return None
+    return np.ascontiguousarray(A)
+
+
+def _damped_step(U, dU, A, gk, W, Vb, gp, lam: float, eps: float, free_intrinsics: bool, free_poses: bool):
+    """The Levenberg-Marquardt step (dk (P,), dpose (V,6)) of the normal equations with
+    Marquardt damping ``lam diag(.)`` (plus ``eps`` on the intrinsics' diagonal).
+
+    General route: the pose blocks eliminated (Schur complement of size P). With ``A`` (the
+    intrinsics' block is ``A kron I_2``, :func:`_paired`) the intrinsics are eliminated
+    instead: their damped block is ``A_d kron I_2``, one Cholesky factorisation of size P/2,
+    and the reduced system has the size 6V of the poses (a spline of a few hundred parameters
+    seen in 20 views: about half the work)."""
+    from scipy.linalg import LinAlgError, cho_factor, cho_solve
+
+    V, P = W.shape[:2]
+    dk, dpose = np.zeros(P), np.zeros((V, 6))
+    if not (free_intrinsics or free_poses):
+        return dk, dpose
+    if free_poses:
+        Vd = Vb + lam * np.einsum("jii->ji", Vb)[:, :, None] * np.eye(6) + 1e-12 * np.eye(6)
+    if not free_intrinsics:
+        return dk, -np.einsum("jab,jb->ja", np.linalg.inv(Vd), gp)
+    if A is not None:
+        n = len(A)
+        Ad = A.copy()
+        dA = dU[0::2]
+        Ad.flat[::n + 1] = (dA + lam * dA) + eps
+        try:
+            cf = cho_factor(Ad, check_finite=False)
+        except LinAlgError:
+            A = None
+    if A is not None:
+        def solve_u(X):  # (A_d kron I_2)^-1 X: rows 2a, 2a+1 of X are one row of X.reshape(n, -1)
+            return cho_solve(cf, X.reshape(n, -1), check_finite=False).reshape(X.shape)
+
+        if not free_poses:
+            return -solve_u(gk), dpose
+        Wf = W.transpose(1, 0, 2).reshape(P, -1)
+        Y, z = solve_u(Wf), solve_u(gk)
+        S = -(Wf.T @ Y)
+        views = np.arange(V)
+        S.reshape(V, 6, V, 6)[views, :, views, :] += Vd
+        dp = _solve(S, -gp.ravel() + Wf.T @ z)
+        return -z - Y @ dp, dp.reshape(V, 6)
+    # U + lam diag(U) + eps I, written on the diagonal only
+    Ud = U.copy()
+    Ud.flat[::P + 1] = (dU + lam * dU) + eps
+    if not free_poses:
+        return _solve(Ud, -gk), dpose
+    # the Schur complement as one BLAS product over (P, 6V) blocks
+    Vinv = np.linalg.inv(Vd)
+    WVi = np.matmul(W, Vinv)
+    Wf = W.transpose(1, 0, 2).reshape(P, -1)
+    WVf = WVi.transpose(1, 0, 2).reshape(P, -1)
+    dk = _solve(Ud - WVf @ Wf.T, -gk + WVf @ gp.ravel())
+    return dk, -np.einsum("jab,jb->ja", Vinv, gp + (dk @ Wf).reshape(V, 6))
+
+
 def adjust(model, table: CornerTable, R: NDArray[np.float64], t: NDArray[np.float64], *,
            free_intrinsics: bool = True, free_poses: bool = True, loss: str = "squared",
-           loss_scale_px: float = 2.0, max_iterations: int = 100, tolerance: float = 1e-9) -> AdjustResult:
+           loss_scale_px: float = 2.0, max_iterations: int = 100, tolerance: float = 1e-9,
+           pairs: bool = True) -> AdjustResult:
     """Levenberg-Marquardt on the pixel reprojection error (see the module docstring).
 
     Args:
@@ -267,6 +345,9 @@ def adjust(model, table: CornerTable, R: NDArray[np.float64], t: NDArray[np.floa
             scale ``loss_scale_px``.
         max_iterations: cap on the Levenberg-Marquardt iterations.
         tolerance: stop when an accepted step lowers the cost by less than this fraction.
+        pairs: eliminate the intrinsics instead of the poses where their normal equations
+            come in (u, v) pairs (:func:`_damped_step`); False: always the poses (the same
+            steps to rounding; for tests).
 
     Returns:
         An :class:`AdjustResult`.
@@ -278,35 +359,19 @@ def adjust(model, table: CornerTable, R: NDArray[np.float64], t: NDArray[np.floa
     V = table.n_views
     p = np.array(model.params, float)
     P = p.size
-    free = {"free_intrinsics": free_intrinsics, "free_poses": free_poses}
+    free = {"free_intrinsics": free_intrinsics, "free_poses": free_poses, "cache": {}}
     cost, _, blocks = _evaluate(model, table, R, t, loss, c, True, **free)
     lam, it, converged = 1e-4, 0, False
     for _ in range(max_iterations):
         U, gk, W, Vb, gp = blocks
         dU = None if U is None else np.diag(U).copy()
         accepted = False
+        # eliminating the intrinsics pays where they outnumber the poses twice (measured: a
+        # spline of 336 parameters in 20 views 2.3x faster per step, of 180 parameters 1.4x slower)
+        A = _paired(U) if free_intrinsics and pairs and (P >= 12 * V or not free_poses) else None
+        eps = 1e-12 * max(np.trace(U) / P, 1e-12) if free_intrinsics else 0.0
         while lam < 1e12:
-            dk = np.zeros(P)
-            dpose = np.zeros((V, 6))
-            if free_poses:
-                Vd = Vb + lam * np.einsum("jii->ji", Vb)[:, :, None] * np.eye(6) + 1e-12 * np.eye(6)
-                Vinv = np.linalg.inv(Vd)
-            if free_intrinsics:
-                # U + lam diag(U) + eps I, written on the diagonal only (the same values)
-                Ud = U.copy()
-                Ud.flat[::P + 1] = (dU + lam * dU) + 1e-12 * max(np.trace(U) / P, 1e-12)
-                if free_poses:
-                    # the Schur complement as one BLAS product over (P, 6V) blocks
-                    WVi = np.matmul(W, Vinv)
-                    Wf = W.transpose(1, 0, 2).reshape(P, -1)
-                    S = Ud - WVi.transpose(1, 0, 2).reshape(P, -1) @ Wf.T
-                    rhs = -gk + WVi.transpose(1, 0, 2).reshape(P, -1) @ gp.ravel()
-                    dk = _solve(S, rhs)
-                    dpose = -np.einsum("jab,jb->ja", Vinv, gp + (dk @ Wf).reshape(V, 6))
-                else:
-                    dk = _solve(Ud, -gk)
-            elif free_poses:
-                dpose = -np.einsum("jab,jb->ja", Vinv, gp)
+            dk, dpose = _damped_step(U, dU, A, gk, W, Vb, gp, lam, eps, free_intrinsics, free_poses)
             try:
                 m_new = with_params(model, p + dk) if free_intrinsics else model
             except ValueError:  # a step out of the model's domain (e.g. fx < 0)
