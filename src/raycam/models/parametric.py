@@ -76,7 +76,7 @@ def _first_fold(g_prime, hi: float) -> float:
     lo, up = float(t[bad[0]]), float(t[bad[0] + 1])
     for _ in range(60):
         mid = 0.5 * (lo + up)
-        lo, up = (mid, up) if g_prime(np.array([mid]))[0] > 0 else (lo, mid)
+        lo, up = (mid, up) if g_prime(mid) > 0 else (lo, mid)  # a scalar: the same arithmetic, no array overhead
     return lo
 
 
