@@ -73,20 +73,69 @@ class TestAdjust:
         assert res.converged and res.errors_px.max() < 1e-8
         assert np.abs(res.model.params - PINHOLE.params).max() < 1e-6
 
-    def test_sparse_blocks_equal_dense(self, rng):
-        """The normal-equation blocks from a sparse (spline) parameter Jacobian equal the dense
-        ones, views of different sizes and an empty view included."""
-        from scipy import sparse
+    @pytest.mark.parametrize("loss", ["squared", "huber", "cauchy"])
+    def test_native_spline_blocks_equal_numpy(self, rng, loss):
+        """The C++ pass of a spline (cost, errors, normal-equation blocks) equals the NumPy
+        route on the dense Jacobian: a frame rotation, an empty view, corners outside the
+        domain and behind the camera included, every combination of free blocks."""
+        from raycam.calib.corner_bundle import _evaluate
+        from raycam.models import SplineCentral
 
-        from raycam.calib.corner_bundle import _intrinsic_blocks
+        cs, poses = simulate_corner_views(PINHOLE, 5, rng, noise_px=0.3)
+        sp = SplineCentral.from_camera(PINHOLE, 6)
+        sp = sp.with_params(sp.params + rng.normal(scale=0.5, size=len(sp.params))).rotated(so3_exp([0.02, -0.01, 0.03]))
+        pix = [v.pixels for v in cs.views]
+        pts = [v.points / 100 for v in cs.views]
+        pix.insert(2, np.zeros((0, 2)))
+        pts.insert(2, np.zeros((0, 3)))
+        pix[0] = pix[0] + rng.normal(scale=5.0, size=pix[0].shape)  # large errors: the robust branches
+        pts[1] = pts[1] * [1.0, 1.0, 1.0] + [0.0, 0.0, -20.0]  # behind the camera
+        pts[3] = pts[3] * 30.0  # beyond the spline's domain (some of them)
+        table = CornerTable.from_views(pix, pts)
+        R = np.insert(poses.R, 2, np.eye(3), axis=0)
+        t = np.insert(poses.t / 100, 2, np.zeros(3), axis=0)
+        for fi, fp in ((True, True), (True, False), (False, True)):
+            a = _evaluate(sp, table, R, t, loss, 2.0, True, free_intrinsics=fi, free_poses=fp)
+            d = _evaluate(sp, table, R, t, loss, 2.0, True, free_intrinsics=fi, free_poses=fp, native=False)
+            assert np.isinf(d[1]).sum() > 10 and np.isfinite(d[1]).sum() > 100
+            np.testing.assert_array_equal(np.isinf(a[1]), np.isinf(d[1]))
+            ok = np.isfinite(d[1])
+            np.testing.assert_allclose(a[1][ok], d[1][ok], rtol=0, atol=1e-9)
+            assert abs(a[0] - d[0]) <= 1e-12 * abs(d[0])
+            for x, y in zip(a[2], d[2]):
+                if y is None:
+                    assert x is None
+                    continue
+                if not (fi and fp) and y.ndim == 3 and y.shape[1] > 6:
+                    continue  # W: not used unless both blocks are free
+                np.testing.assert_allclose(x, y, rtol=0, atol=1e-9 * max(np.abs(y).max(), 1.0))
+            assert not fi or np.abs(d[2][0]).max() > 0
+        cost, errors = _evaluate(sp, table, R, t, loss, 2.0, False)
+        assert cost == a[0] and np.array_equal(errors, a[1])
 
-        M, P, b = 300, 40, np.array([0, 50, 50, 120, 200, 300])
-        Jk = sparse.random(2 * M, P, density=0.2, random_state=1, format="csr")
-        Jp, w, wr = rng.normal(size=(M, 2, 6)), rng.uniform(size=M), rng.normal(size=(M, 2))
-        dense = _intrinsic_blocks(Jk.toarray().reshape(M, 2, P), w, wr, Jp, b, P, True)
-        for a, d in zip(_intrinsic_blocks(Jk, w, wr, Jp, b, P, True), dense):
-            np.testing.assert_allclose(a, d, atol=1e-12, rtol=0)
-        assert np.abs(dense[2][1]).max() == 0.0 and np.abs(dense[2][0]).max() > 0
+    @pytest.mark.parametrize("free_poses", [True, False])
+    def test_paired_elimination_equals_schur_over_poses(self, rng, free_poses):
+        """A spline's intrinsics come in (u, v) pairs (U = A kron I_2): eliminating them instead
+        of the poses gives the same steps to rounding, so the same adjustment."""
+        from raycam.calib.corner_bundle import _evaluate, _paired
+        from raycam.models import SplineCentral
+
+        cs, poses = simulate_corner_views(PINHOLE, 4, rng, noise_px=0.2)
+        table = CornerTable.from_views([v.pixels for v in cs.views], [v.points / 100 for v in cs.views])
+        sp = SplineCentral.from_camera(PinholeBrown(640, 480, 490.0, 500.0, 320.0, 240.0, dist=(-0.15, 0.03, 0, 0, 0)),
+                                       8, smoothness=0.5)
+        U = _evaluate(sp, table, poses.R, poses.t / 100, "squared", 2.0, True)[2][0]
+        assert len(U) >= 12 * 4 and _paired(U) is not None
+        U2 = U.copy()
+        U2[0, 1] = U2[1, 0] = 1e-3
+        assert _paired(U2) is None and _paired(U[:40, :40] * 0 + np.eye(40)) is None  # coupled; too small
+        R, t = so3_exp(rng.normal(size=(4, 3)) * 0.01) @ poses.R, poses.t / 100 * 1.01
+        a, b = (adjust(sp, table, R, t, pairs=pairs, free_poses=free_poses, max_iterations=30, tolerance=1e-12)
+                for pairs in (True, False))
+        assert a.iterations == b.iterations > 2
+        assert abs(a.cost - b.cost) <= 1e-10 * b.cost
+        np.testing.assert_allclose(a.model.params, b.model.params, rtol=0, atol=1e-6)
+        np.testing.assert_allclose(a.t, b.t, rtol=0, atol=1e-9)
 
     def test_bad_loss(self, rng):
         cs, poses = simulate_corner_views(PINHOLE, 2, rng)
