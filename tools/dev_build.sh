@@ -6,4 +6,9 @@ here=$(cd "$(dirname "$0")/.." && pwd)
 py=${1:-python3}
 cmake -S "$here" -B "$here/build/dev" -G Ninja -DCMAKE_BUILD_TYPE=Release -DPython_EXECUTABLE="$(command -v "$py")" >/dev/null
 cmake --build "$here/build/dev" -j "${RAYCAM_BUILD_JOBS:-2}"
-cp -f "$here"/build/dev/_core*.so "$here/src/raycam/"
+# a new file renamed over the old one: a Python process that has the old module loaded
+# keeps its (unlinked) copy instead of crashing on a file rewritten under it
+for so in "$here"/build/dev/_core*.so; do
+  cp -f "$so" "$here/src/raycam/.$(basename "$so").tmp"
+  mv -f "$here/src/raycam/.$(basename "$so").tmp" "$here/src/raycam/$(basename "$so")"
+done
