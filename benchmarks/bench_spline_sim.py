@@ -3,6 +3,7 @@
 Usage: PYTHONPATH=src python benchmarks/bench_spline_sim.py [--devices a,b] [--seeds 3]
        [--views 20] [--json PATH] [--no-perpixel] [--knots 6]
        [--axial-smoothness 0.05]
+       PYTHONPATH=src python benchmarks/bench_spline_sim.py --where --devices fisheye [--seeds 3]
        PYTHONPATH=src python benchmarks/bench_spline_sim.py --table A.json [B.json ...]
 
 ``--knots`` replaces the corner route's knot counts (``raycam.calib.corners.SPLINE_KNOTS``) in
@@ -18,7 +19,8 @@ only) are made by :func:`raycam.sim.corner_views.simulate_corner_views`, and
   error against the device must be ~1e-9 rad for ``own`` and small for the spline (its
   representation error at the chosen knots);
 - 0.2 px noise, ``--seeds`` seeds: the ray error of the spline (``calibrate_corners(model=
-  "spline")``, candidates ``own`` and spline: the spline starts from ``own``), of the
+  "spline")``, candidates ``own`` and spline: the spline starts from ``own`` with the
+  coefficients the corners do not determine held at 0, ``calib.corners._spline_reference``), of the
   per-pixel model (``raycam.calibrate(model="central")`` on correspondences interpolated from
   the same corners every 8 px, :func:`raycam.capture.real.dataset_correspondences`; it covers
   only pixels seen by several boards) and the Monte-Carlo floor: ``own`` refitted by the same
@@ -65,7 +67,7 @@ import raycam  # noqa: E402
 import raycam.sim as sim  # noqa: E402
 from raycam.calib.corner_bundle import CornerTable, adjust  # noqa: E402
 from raycam.calib import corners as _corners  # noqa: E402
-from raycam.calib.corners import CornerOptions  # noqa: E402
+from raycam.calib.corners import CornerOptions, _Truncated  # noqa: E402
 from raycam.models import PinholeBrown, SplineAxial  # noqa: E402
 from raycam.sim.corner_views import board_points, simulate_corner_views  # noqa: E402
 
@@ -110,19 +112,24 @@ def eval_pixels(dev) -> np.ndarray:
     return np.stack(np.meshgrid(us, vs), -1).reshape(-1, 2)
 
 
-def rotation_aligned_angles(d_est: np.ndarray, d_true: np.ndarray) -> np.ndarray:
-    """Angles (rad) between true directions and estimated ones after the best orthogonal map:
-    a rotation or, when it fits better, a reflection (a mirror reflects the image once, and a
-    calibration from planar boards cannot tell the device from its mirror image)."""
+def rotation_aligned(d_est: np.ndarray, d_true: np.ndarray) -> np.ndarray:
+    """The estimated directions after the orthogonal map that best aligns them with the true
+    ones: a rotation or, when it fits better, a reflection (a mirror reflects the image once, and
+    a calibration from planar boards cannot tell the device from its mirror image)."""
     U, _, Vt = np.linalg.svd(d_true.T @ d_est)
     best = None
     for sign in (1.0, -1.0):
-        A = U @ np.diag([1.0, 1.0, sign * np.linalg.det(U @ Vt)]) @ Vt
-        e = d_est @ A.T
-        ang = np.arctan2(np.linalg.norm(np.cross(e, d_true), axis=1), np.sum(e * d_true, axis=1))
-        if best is None or np.sum(ang ** 2) < np.sum(best ** 2):
-            best = ang
-    return best
+        e = d_est @ (U @ np.diag([1.0, 1.0, sign * np.linalg.det(U @ Vt)]) @ Vt).T
+        cost = np.sum((e - d_true) ** 2)
+        if best is None or cost < best[0]:
+            best = (cost, e)
+    return best[1]
+
+
+def rotation_aligned_angles(d_est: np.ndarray, d_true: np.ndarray) -> np.ndarray:
+    """Angles (rad) between true directions and the estimated ones after :func:`rotation_aligned`."""
+    e = rotation_aligned(d_est, d_true)
+    return np.arctan2(np.linalg.norm(np.cross(e, d_true), axis=1), np.sum(e * d_true, axis=1))
 
 
 def _rms(x) -> float:
@@ -139,45 +146,18 @@ def central_directions(camera, pixels):
     return d, ok
 
 
-class Subset:
-    """A parametric model with some parameters held at their values: ``params`` are the free
-    ones (the true model class of a device: a pinhole is OpenCV's model without distortion)."""
-
-    def __init__(self, model, free):
-        self.model, self.free = model, np.asarray(free)
-        self.width, self.height = model.width, model.height
-
-    @property
-    def params(self):
-        return self.model.params[self.free]
-
-    def with_params(self, params):
-        p = self.model.params.copy()
-        p[self.free] = params
-        return Subset(self.model.with_params(p), self.free)
-
-    def project(self, points, *, return_jacobian: bool = False):
-        out = self.model.project(points, return_jacobian=return_jacobian)
-        return out if not return_jacobian else (*out[:3], out[3][:, :, self.free])
-
-    def unproject(self, pixels):
-        return self.model.unproject(pixels)
-
-
 def true_class(camera, own: str, device: str):
     """The device's true model class, started from ``camera`` (the ``own`` corner fit): the
     parameters the device does not have are set to 0 and held."""
-    p = camera.params.copy()
     if device == "pinhole":  # fx fy cx cy of OpenCV's model
-        free = np.arange(4)
+        n_free = 4
     elif device == "pinhole-brown":  # fx fy cx cy k1 k2 p1 p2 k3 (OpenCV's 5 coefficients)
-        free = np.arange(9)
+        n_free = 9
     elif own == "kannala-brandt":  # the equidistant fisheye: k = 0
-        free = np.arange(4)
+        n_free = 4
     else:  # the central mirrors: unified without distortion
-        free = np.arange(5)
-    p[len(free):] = 0.0
-    return Subset(camera.with_params(p), free)
+        n_free = 5
+    return _Truncated(camera, n_free)
 
 
 def floor_calibration(cal_own, cs, own: str, device: str):
@@ -276,6 +256,49 @@ def run_central(name: str, seeds: int, views: int, perpixel: bool = True) -> dic
         print(f"  {name} seed {seed}: {json.dumps(r)}", flush=True)
     out["noisy"] = runs
     return out
+
+
+#: field-angle bands (deg) of ``--where``
+ANGLE_BANDS = (0, 30, 60, 80, 90, 180)
+
+
+def where_central(name: str, seeds: int, views: int) -> None:
+    """Where the error of the spline, ``own`` and the floor is (``--where``): RMS (mrad) per
+    band of the true ray's angle from the axis, on the pixels the spline covers; then bias
+    against variance: the RMS over seeds and pixels of the error vectors (after alignment) and
+    the RMS of their mean over the seeds (with n seeds: bias^2 + variance / n)."""
+    build, own, max_angle = CENTRAL[name]
+    dev = build()
+    px = eval_pixels(dev)
+    _, dt, ok_dev = true_rays(dev, px)
+    angle = np.degrees(np.arccos(np.clip(dt[:, 2], -1.0, 1.0)))
+    vectors = {k: [] for k in ("spline", "own", "floor")}
+    for seed in range(seeds):
+        cs, _ = simulate_corner_views(dev, views, np.random.default_rng(seed), board=BOARD, distance=DISTANCE,
+                                      max_angle_rad=max_angle, noise_px=NOISE_PX)
+        cal_s, cal_o = corner_calibration(cs, "spline", own), corner_calibration(cs, own, own)
+        cams = {"spline": cal_s.camera, "own": cal_o.camera, "floor": floor_calibration(cal_o, cs, own, name)}
+        covered = ok_dev & central_directions(cal_s.camera, px)[1]
+        bands = []
+        for k, cam in cams.items():
+            d, ok = central_directions(cam, px)
+            v = np.full((len(px), 3), np.nan)
+            ok &= covered
+            v[ok] = rotation_aligned(d[ok], dt[ok]) - dt[ok]
+            vectors[k].append(v)
+            e = np.linalg.norm(v, axis=1)
+            bands.append(f"{k} " + " ".join(f"{1e3 * _rms(e[ok & (angle >= a) & (angle < b)]):.2f}"
+                                            for a, b in zip(ANGLE_BANDS[:-1], ANGLE_BANDS[1:])))
+        chosen = next(c.label for c in cal_s.candidates if c.chosen)
+        notes = [n for n in cal_s.diagnosis.split("; ") if n.startswith("spline: started")]
+        print(f"{name} seed {seed} (mrad by field angle {ANGLE_BANDS} deg): " + " | ".join(bands)
+              + f" | chosen {chosen}; {'; '.join(notes)}", flush=True)
+    for k, vs in vectors.items():
+        V = np.stack(vs)
+        ok = np.all(np.isfinite(V), axis=(0, 2))
+        total = float(np.sqrt(np.mean(np.sum(V[:, ok] ** 2, axis=2))))
+        mean = float(np.sqrt(np.mean(np.sum(V[:, ok].mean(axis=0) ** 2, axis=1))))
+        print(f"{name} {k}: RMS {1e3 * total:.3f} mrad, RMS of the mean over {seeds} seeds {1e3 * mean:.3f} mrad")
 
 
 # ------------------------------------------------------------------------------ non-central
@@ -442,9 +465,16 @@ def main(argv=None) -> int:
     ap.add_argument("--knots", help="the spline's knot counts compared (default the corner route's)")
     ap.add_argument("--axial-smoothness", type=float, default=AXIAL_SMOOTHNESS)
     ap.add_argument("--table", nargs="+", type=Path, help="only print the table of saved --json files")
+    ap.add_argument("--where", action="store_true",
+                    help="only the central devices' spline, own and floor errors by field angle, and their bias")
     args = ap.parse_args(argv)
     if args.table:
         print_tables(args.table)
+        return 0
+    if args.where:
+        for name in args.devices.split(","):
+            if name in CENTRAL:
+                where_central(name, args.seeds, args.views)
         return 0
     globals()["AXIAL_SMOOTHNESS"] = args.axial_smoothness
     if args.knots:

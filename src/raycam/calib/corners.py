@@ -59,10 +59,21 @@ FIT_FAMILY = {"opencv8": "opencv8", "opencv5": "opencv5", "kannala-brandt": "kan
 #: intervals along the longer side of the data's stereographic extent (a spacing relative to the
 #: data, so nothing depends on the set), times the weight of its smoothness prior towards the
 #: parametric fit it starts from (:meth:`raycam.models.spline.SplineCentral.regularisation`)
+#: (0.5 was dropped: on a 190 deg fisheye it let the weakly determined low-order shape drift to 2.3x
+#: the floor while the held-out pixel errors differed by 0.1 %; the real sets never chose it,
+#: benchmarks/RESULTS.md, "w-r")
 SPLINE_KNOTS = (6, 10)
-SPLINE_SMOOTHNESS = (0.5, 5.0)
+SPLINE_SMOOTHNESS = (5.0, 50.0)
 #: the spline covers the image within this share of the diagonal from an observed corner
 SPLINE_MARGIN = 0.05
+#: the spline's start (its prior's reference) is its parametric base with the fewest leading
+#: parameters (trailing distortion coefficients held at 0) whose increase of the residual sum
+#: of squares, in units of the base's noise variance, is within this quantile of chi-square with
+#: the held coefficients' count: coefficients the corners do not determine (a 190 deg fisheye's
+#: k3, k4) otherwise set the spline's shape where its own data are weak (benchmarks/RESULTS.md, "w-r")
+SPLINE_REFERENCE_QUANTILE = 0.99
+#: parameter names of the parametric models' core (never held at 0 by the reduction above)
+CORE_PARAMS = ("xi", "fx", "fy", "cx", "cy")
 #: statuses of a calibration; only "OK" is a success
 STATUSES = ("OK", "TOO_SPARSE", "POOR_FIT", "CENTRE_ON_BOARD_PLANE")
 #: a view needs this many corners to be posed
@@ -418,6 +429,58 @@ def _start_for(name: str, kb: KannalaBrandt):
     raise ValueError(f"calibrate_corners: unknown model {name!r}; known: {', '.join(CORNER_MODELS)}")
 
 
+class _Truncated:
+    """A parametric model whose parameters after the first ``n_free`` are held at 0: its
+    ``params`` are the free ones (the interface :func:`~raycam.calib.corner_bundle.adjust`
+    fits)."""
+
+    def __init__(self, model, n_free: int):
+        p = model.params.copy()
+        p[n_free:] = 0.0
+        self.model, self.n_free = model.with_params(p), n_free
+        self.width, self.height = model.width, model.height
+
+    @property
+    def params(self):
+        return self.model.params[:self.n_free]
+
+    def with_params(self, params):
+        return _Truncated(self.model.with_params(np.r_[params, self.model.params[self.n_free:]]), self.n_free)
+
+    def project(self, points, *, return_jacobian: bool = False):
+        out = self.model.project(points, return_jacobian=return_jacobian)
+        return out if not return_jacobian else (*out[:3], out[3][:, :, :self.n_free])
+
+    def unproject(self, pixels):
+        return self.model.unproject(pixels)
+
+
+def _spline_reference(base, table: CornerTable):
+    """The spline's start: the parametric fit ``base`` (an adjustment result on ``table``)
+    reduced to its fewest leading parameters that fit as well (:data:`SPLINE_REFERENCE_QUANTILE`).
+    Returns (adjustment result, parameters kept)."""
+    from scipy.stats import chi2
+
+    model = base.model
+    P = len(model.params)
+    n_core = sum(nm in CORE_PARAMS for nm in getattr(model, "param_names", ()))
+    ok = np.isfinite(base.errors_px)
+    rss = float(np.sum(base.errors_px[ok] ** 2))
+    dof = 2 * int(ok.sum()) - P - 6 * table.n_views
+    if not 0 < n_core < P or dof <= 0 or rss <= 0:
+        return base, P
+    var = rss / dof
+    for n in range(n_core, P):  # the fewest first
+        if not np.any(model.params[n:]):  # held at 0 already
+            return base, n
+        res = adjust(_Truncated(model, n), table, base.R, base.t, loss="squared", max_iterations=START_ITERATIONS,
+                     tolerance=FIT_TOLERANCE)
+        e = res.errors_px
+        if np.all(np.isfinite(e)) and (float(np.sum(e * e)) - rss) / var <= chi2.ppf(SPLINE_REFERENCE_QUANTILE, P - n):
+            return replace(res, model=res.model.model), n
+    return base, P
+
+
 def _spline_start(camera, pixels: NDArray[np.float64], knots: int, smoothness: float):
     """The central B-spline (:class:`raycam.models.spline.SplineCentral`) through a parametric
     fit's projection over the image region near the observed corners (within
@@ -582,8 +645,11 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
             if not scores:
                 notes.append("spline: no parametric fit to start from")
                 break
-            base_label = _select([sc for sc in scores if sc.model != "spline"], opts.parsimony)
-            base = fits[base_label]
+            if base_label is None:
+                base_label = _select([sc for sc in scores if sc.model != "spline"], opts.parsimony)
+                base, kept = _spline_reference(fits[base_label], sub)
+                notes.append(f"spline: started from {base_label} with its first {kept} of "
+                             f"{len(fits[base_label].model.params)} parameters")
             knots, smooth = (float(x.split("=")[1]) for x in setting.split())
             starts, R0, t0 = [_spline_start(base.model, sub.pixels, int(knots), smooth)], base.R, base.t
         else:
