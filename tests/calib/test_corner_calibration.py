@@ -121,7 +121,7 @@ def test_auto_selects_the_device_model_and_reports_all(rng):
     assert names == ["opencv8", "opencv5", "kannala-brandt", "unified", "unified-nodist"] + \
         ["spline"] * (len(SPLINE_KNOTS) * len(SPLINE_SMOOTHNESS))
     labels = [c.label for c in cal.candidates]
-    assert len(set(labels)) == len(labels) and "spline (knots=6 smoothness=5)" in labels
+    assert len(set(labels)) == len(labels) and "spline (knots=6 smoothness=0.5)" in labels
     # a Kannala-Brandt device: the spline's ~200 parameters do not beat the model that made the data
     assert cal.success and cal.model in ("kannala-brandt", "unified")
     scores = {c.label: c.heldout_rms_px for c in cal.candidates}

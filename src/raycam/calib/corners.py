@@ -59,11 +59,8 @@ FIT_FAMILY = {"opencv8": "opencv8", "opencv5": "opencv5", "kannala-brandt": "kan
 #: intervals along the longer side of the data's stereographic extent (a spacing relative to the
 #: data, so nothing depends on the set), times the weight of its smoothness prior towards the
 #: parametric fit it starts from (:meth:`raycam.models.spline.SplineCentral.regularisation`)
-#: (0.5 was dropped: on a 190 deg fisheye it let the weakly determined low-order shape drift to 2.3x
-#: the floor while the held-out pixel errors differed by 0.1 %; the real sets never chose it,
-#: benchmarks/RESULTS.md, "w-r")
 SPLINE_KNOTS = (6, 10)
-SPLINE_SMOOTHNESS = (5.0, 50.0)
+SPLINE_SMOOTHNESS = (0.5, 5.0)
 #: the spline covers the image within this share of the diagonal from an observed corner
 SPLINE_MARGIN = 0.05
 #: the spline's start (its prior's reference) is its parametric base with the fewest leading
