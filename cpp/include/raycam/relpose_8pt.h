@@ -29,19 +29,8 @@ namespace detail {
 // copies A in both cases): every fixed-size instantiation of Eigen's Householder QR costs tens
 // of seconds of -O3 compile time (issue 14), and this way the whole library shares one.
 template <int Cols>
-inline void tall_svd(const Eigen::Matrix<double, Eigen::Dynamic, Cols>& A,
-                     Eigen::Matrix<double, Cols, 1>* sv, Eigen::Matrix<double, Cols, Cols>* V) {
-  Eigen::Matrix<double, Cols, Cols> Rs = Eigen::Matrix<double, Cols, Cols>::Zero();
-  if (A.rows() >= Cols) {
-    const Eigen::HouseholderQR<Eigen::MatrixXd> qr(A);
-    Rs = qr.matrixQR().template topLeftCorner<Cols, Cols>().template triangularView<Eigen::Upper>();
-  } else {
-    Rs.topRows(A.rows()) = A;
-  }
-  Eigen::JacobiSVD<Eigen::Matrix<double, Cols, Cols>> svd(Rs, Eigen::ComputeFullV);
-  *sv = svd.singularValues();
-  *V = svd.matrixV();
-}
+void tall_svd(const Eigen::Matrix<double, Eigen::Dynamic, Cols>& A,
+              Eigen::Matrix<double, Cols, 1>* sv, Eigen::Matrix<double, Cols, Cols>* V);
 
 // Depths (s, u) of the closest points of the lines p + s a and q + u b (unit a, b); false if
 // the lines are parallel.
@@ -59,17 +48,7 @@ inline bool closest_depths(const Eigen::Vector3d& p, const Eigen::Vector3d& a,
 }  // namespace detail
 
 // Four (R, t) candidates with E ~ [t]x R, |t| = 1 (Hartley & Zisserman, result 9.19).
-inline std::array<Pose, 4> decompose_essential(const Eigen::Matrix3d& E) {
-  Eigen::JacobiSVD<Eigen::Matrix3d> svd(E, Eigen::ComputeFullU | Eigen::ComputeFullV);
-  Eigen::Matrix3d U = svd.matrixU(), V = svd.matrixV();
-  if (U.determinant() < 0) U.col(2) = -U.col(2);
-  if (V.determinant() < 0) V.col(2) = -V.col(2);
-  Eigen::Matrix3d W;
-  W << 0, -1, 0, 1, 0, 0, 0, 0, 1;
-  const Eigen::Matrix3d Ra = U * W * V.transpose(), Rb = U * W.transpose() * V.transpose();
-  const Eigen::Vector3d t = U.col(2);
-  return {Pose{Ra, t}, Pose{Ra, -t}, Pose{Rb, t}, Pose{Rb, -t}};
-}
+std::array<Pose, 4> decompose_essential(const Eigen::Matrix3d& E);
 
 // Number of correspondences with positive depth on both rays for cam2_from_cam1 = p, with
 // ray i: c1 + s y1_i (frame 1) and c2 + u y2_i (frame 2).
@@ -87,29 +66,7 @@ inline int64_t count_in_front(const Pose& p, const Eigen::Vector3d* o1, const Ei
 // The linear 8-point method on unit bearings y1, y2 (n >= 8) of cameras centred at c1 (frame
 // 1) and c2 (frame 2). Returns cam2_from_cam1 with the centres one unit apart:
 // t = c2 - R c1 + b, |b| = 1. *in_front receives the cheirality count of the chosen candidate.
-inline Pose relpose_8pt(const Eigen::Vector3d* y1, const Eigen::Vector3d* y2, int64_t n,
-                        const Eigen::Vector3d& c1, const Eigen::Vector3d& c2, int64_t* in_front) {
-  Eigen::Matrix<double, Eigen::Dynamic, 9> A(n, 9);
-  for (int64_t i = 0; i < n; ++i)
-    for (int j = 0; j < 3; ++j)
-      for (int k = 0; k < 3; ++k) A(i, 3 * j + k) = y2[i](j) * y1[i](k);
-  Eigen::Matrix<double, 9, 1> sv;
-  Eigen::Matrix<double, 9, 9> V;
-  detail::tall_svd<9>(A, &sv, &V);
-  const Eigen::Matrix3d E = Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(V.col(8).data());
-  const std::array<Pose, 4> cand = decompose_essential(E);
-  // Cheirality in the centred frames: rays from the centres.
-  std::vector<Eigen::Vector3d> zero(static_cast<size_t>(n), Eigen::Vector3d::Zero());
-  int best = 0;
-  int64_t best_count = -1;
-  for (int c = 0; c < 4; ++c) {
-    const int64_t cnt = count_in_front(cand[c], zero.data(), y1, zero.data(), y2, n);
-    if (cnt > best_count) { best_count = cnt; best = c; }
-  }
-  *in_front = best_count;
-  Pose out = cand[best];
-  out.t = c2 - out.R * c1 + out.t;
-  return out;
-}
+Pose relpose_8pt(const Eigen::Vector3d* y1, const Eigen::Vector3d* y2, int64_t n,
+                 const Eigen::Vector3d& c1, const Eigen::Vector3d& c2, int64_t* in_front);
 
 }  // namespace raycam

@@ -1,0 +1,107 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// The robust generalized relative pose: see raycam/relative_pose.h. Out of line so that the
+// RANSAC and its solvers compile in this file only (issue 14).
+#include "raycam/relative_pose.h"
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+#include <vector>
+
+namespace raycam {
+
+RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const RelativePoseOptions& opt) {
+  RelativePoseEstimate out;
+  const int64_t n = D.size();
+  std::vector<int64_t> all(static_cast<size_t>(n));
+  for (int64_t i = 0; i < n; ++i) all[i] = i;
+  out.degeneracy = relpose_degeneracy(D, all.data(), n);
+  out.inliers.assign(static_cast<size_t>(n), 0);
+  if (out.degeneracy == RelDegeneracy::unobservable) return out;
+  Pose best;
+  best.R.setConstant(std::numeric_limits<double>::quiet_NaN());
+  if (opt.minimal_pairs != 0 && (opt.minimal_pairs < 6 || opt.minimal_pairs > detail::kMinimalRelposeMaxPairs))
+    throw std::invalid_argument("estimate_relative_pose: minimal_pairs must be 0 (17-point sampler) or in [6, 16]");
+  // the 5 + 1 sampler when most pairs stay inside one camera (a few matches across cameras
+  // make the data generic, not the 6-pair sampler's ground) and a 5 + 1 sample exists
+  RelposePairGroups groups;
+  // (sampler "17pt", minimal_pairs = 0, keeps the 17-point sampler on generic data)
+  if (out.degeneracy == RelDegeneracy::locally_central || (out.degeneracy == RelDegeneracy::none && opt.minimal_pairs > 0))
+    groups = group_relpose_pairs(D);
+  const bool use_5p1 = groups.usable() && 2 * groups.num_grouped >= n;
+  const detail::RelposeEstimator est{&D, out.degeneracy, opt.lo_iterations, opt.max_error_rad * opt.max_error_rad,
+                                     opt.minimal_pairs, &best, use_5p1 ? &groups : nullptr};
+  RansacOptions ro;
+  ro.max_iterations = opt.max_iterations;
+  ro.min_iterations = opt.min_iterations;
+  ro.max_error = opt.max_error_rad;
+  ro.success_prob = opt.success_prob;
+  ro.seed = opt.seed;
+  ro.final_refinement = false;
+  out.stats = ransac(est, ro, &best);
+  if (!out.stats.success) return out;
+  const double tau2 = opt.max_error_rad * opt.max_error_rad;
+  std::vector<int64_t> inl;
+  auto score = [&](const Pose& m) {
+    double sc = 0.0;
+    for (int64_t i = 0; i < n; ++i) sc += std::min(est.squared_error(m, i), tau2);
+    return sc;
+  };
+  for (int pass = 0; pass < 2; ++pass) {  // refine, re-select inliers, refine again
+    inl.clear();
+    for (int64_t i = 0; i < n; ++i)
+      if (est.squared_error(best, i) < tau2) inl.push_back(i);
+    if (static_cast<int>(inl.size()) < relpose_min_pairs(est.mode)) break;
+    // Pass 0 uses a Cauchy scale at the noise level (robust sigma of the inliers' errors), so
+    // that the few outliers straddling the threshold get little weight: with the loose scale
+    // tau they can drag the weakly constrained rotation/scale direction into a
+    // self-consistent wrong fit. Pass 1 refines on the re-selected inliers with scale tau.
+    // (floored so that noise-free data keep a well-defined loss)
+    const double c = pass == 0 ? std::clamp(detail::robust_sigma(D, best, inl), 1e-6 * opt.max_error_rad, opt.max_error_rad)
+                               : opt.max_error_rad;
+    // the linear solver on all inliers is a second start: LM from a minimal sample's model
+    // can stop in a worse local minimum when the scale is weakly constrained
+    const Relpose17Result lin = gen_relpose_17pt(D, inl.data(), static_cast<int64_t>(inl.size()), false);
+    detail::refine_relpose(D, inl, opt.refine_iterations, c, &best);
+    if (lin.success) {
+      Pose alt = D.to_normalised(lin.pose);
+      detail::refine_relpose(D, inl, opt.refine_iterations, c, &alt);
+      if (score(alt) < score(best)) best = alt;
+    }
+  }
+  double ss = 0.0;
+  int64_t count = 0;
+  for (int64_t i = 0; i < n; ++i) {
+    const double e2 = est.squared_error(best, i);
+    if (e2 < tau2) { out.inliers[i] = 1; ss += e2; ++count; }
+  }
+  out.stats.num_inliers = count;
+  out.stats.inlier_ratio = n ? static_cast<double>(count) / static_cast<double>(n) : 0.0;
+  out.rms_error_rad = count ? std::sqrt(ss / static_cast<double>(count)) : out.rms_error_rad;
+  // Classification and scale observability on the final inliers.
+  inl.clear();
+  for (int64_t i = 0; i < n; ++i)
+    if (out.inliers[i]) inl.push_back(i);
+  out.degeneracy = relpose_degeneracy(D, inl.data(), static_cast<int64_t>(inl.size()));
+  if (out.degeneracy == RelDegeneracy::central || out.degeneracy == RelDegeneracy::unobservable) {
+    out.scale_observable = false;
+    if (out.degeneracy == RelDegeneracy::central) {
+      // unit distance between the centres, as the 8-point solver reports
+      Pose p = D.to_original(best);
+      const Eigen::Vector3d c1 = D.scale * D.side1.center + D.shift, c2 = D.scale * D.side2.center + D.shift;
+      const Eigen::Vector3d b = p.t + p.R * c1 - c2;
+      if (b.norm() > 0) p.t += b / b.norm() - b;
+      best = D.to_normalised(p);
+    }
+  } else {
+    Eigen::Vector3d t;
+    detail::solve_translation(D, inl.data(), static_cast<int64_t>(inl.size()), best.R, &t, &out.scale_observable);
+  }
+  out.pose = D.to_original(best);
+  out.success = count >= relpose_min_pairs(est.mode);
+  return out;
+}
+
+}  // namespace raycam
