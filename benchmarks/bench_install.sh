@@ -2,7 +2,8 @@
 # The README's two set-up commands, timed, from a fresh clone of HEAD in a fresh virtual
 # environment (issue 14, section 5). Prints the wall and CPU time of each command, the
 # slowest compile steps of the first build (ninja's log) and how many steps the second
-# command recompiled (0 when it reuses the first's build).
+# command recompiled (0 when it reuses the first's build), with the load average before and
+# after (on a shared machine wall time follows the load; CPU time much less).
 # Usage: benchmarks/bench_install.sh [python3]   (pip's wheel cache is used as it is)
 set -euo pipefail
 repo=$(cd "$(dirname "$0")/.." && pwd)
@@ -16,6 +17,7 @@ source "$work/venv/bin/activate"
 export PIP_DISABLE_PIP_VERSION_CHECK=1 MPLBACKEND=Agg
 cd "$work/raycam"
 git log -1 --format='commit %h %s'
+echo "before: $(uptime)"
 timed() {  # label, command...: wall and CPU (user + sys of the children) seconds
   local label=$1; shift
   /usr/bin/time -f "$label: wall %e s, CPU user %U s + sys %S s" "$@" >"$work/$label.log" 2>&1 ||
@@ -31,3 +33,4 @@ timed command2-install bash -c 'pip install -q -r requirements-build.txt && pip 
 steps2=$(( $(grep -vc '^#' "$log") - steps1 ))
 echo "second install: $steps2 ninja steps rerun:"
 grep -v '^#' "$log" | tail -n "$steps2" | awk '{printf "  %7.1f %s\n", ($2 - $1) / 1000, $4}' | head -5
+echo "after: $(uptime)"
