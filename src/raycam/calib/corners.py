@@ -478,28 +478,34 @@ def _spline_reference(base, table: CornerTable):
     return base, P
 
 
-def _spline_start(camera, pixels: NDArray[np.float64], knots: int, smoothness: float):
+def _spline_start(camera, pixels: NDArray[np.float64], knots: int, smoothness: float, cache: dict | None = None):
     """The central B-spline (:class:`raycam.models.spline.SplineCentral`) through a parametric
     fit's projection over the image region near the observed corners (within
     ``SPLINE_MARGIN`` of the image diagonal of one), ``knots`` intervals along the
     longer side of its stereographic domain, its prior of weight ``smoothness`` towards that fit. (Over the whole image of a fisheye the domain
-    reaches directions far beyond the data and the knots become too coarse where it is.)"""
+    reaches directions far beyond the data and the knots become too coarse where it is.)
+    ``cache``: a dict kept across the settings of one calibration (same camera and pixels),
+    which holds the pixel mask and the camera's samples (they do not depend on the setting)."""
     from scipy.spatial import cKDTree
 
     from ..models.spline import SplineCentral, image_grid, stereographic
 
-    w, h = camera.width, camera.height
-    vv, uu = np.mgrid[0:h, 0:w]
-    dist = cKDTree(pixels).query(np.c_[uu.ravel(), vv.ravel()], k=1)[0]
-    mask = (dist <= SPLINE_MARGIN * math.hypot(w, h)).reshape(h, w)
-    near = SplineCentral.from_camera(camera, knots, mask=mask, smoothness=smoothness)
-    # the control values fitted to the parametric start over every pixel whose direction lies in
-    # the grid's domain, so that the prior's reference carries the parametric shape where the
-    # corners are sparse (not the spline's continuation of it from near the corners)
-    W, H, q = image_grid("calibrate_corners", camera, "unproject", 4.0)
-    d, ok = camera.unproject(q)
-    qs, okq, _ = stereographic(np.where(ok[:, None], d, 1.0), False)
-    keep = ok & okq & near.grid.weights(qs)[3]
+    cache = {} if cache is None else cache
+    if "mask" not in cache:
+        w, h = camera.width, camera.height
+        vv, uu = np.mgrid[0:h, 0:w]
+        dist = cKDTree(pixels).query(np.c_[uu.ravel(), vv.ravel()], k=1)[0]
+        cache["mask"] = (dist <= SPLINE_MARGIN * math.hypot(w, h)).reshape(h, w)
+        # the control values are fitted to the parametric start over every pixel whose direction
+        # lies in the grid's domain, so that the prior's reference carries the parametric shape
+        # where the corners are sparse (not the spline's continuation of it from near the corners)
+        W, H, q = image_grid("calibrate_corners", camera, "unproject", 4.0)
+        d, ok = camera.unproject(q)
+        qs, okq, _ = stereographic(np.where(ok[:, None], d, 1.0), False)
+        cache["samples"] = (W, H, q, d, ok & okq, qs)
+    near = SplineCentral.from_camera(camera, knots, mask=cache["mask"], smoothness=smoothness)
+    W, H, q, d, ok, qs = cache["samples"]
+    keep = ok & near.grid.weights(qs)[3]
     return SplineCentral.fit(q[keep], d[keep], W, H, grid=near.grid, smoothness=smoothness)._replace(support=near.support)
 
 
@@ -637,6 +643,7 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
     jobs = [(m, "") for m in candidates if m != "spline"]
     if "spline" in candidates:
         jobs += [("spline", f"knots={k} smoothness={s:g}") for k in SPLINE_KNOTS for s in SPLINE_SMOOTHNESS]
+    start_cache: dict = {}  # the spline start's samples, shared by its settings
     for name, setting in jobs:
         if name == "spline":
             if not scores:
@@ -648,7 +655,7 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
                 notes.append(f"spline: started from {base_label} with its first {kept} of "
                              f"{len(fits[base_label].model.params)} parameters")
             knots, smooth = (float(x.split("=")[1]) for x in setting.split())
-            starts, R0, t0 = [_spline_start(base.model, sub.pixels, int(knots), smooth)], base.R, base.t
+            starts, R0, t0 = [_spline_start(base.model, sub.pixels, int(knots), smooth, start_cache)], base.R, base.t
         else:
             # every candidate, Kannala-Brandt too, starts from the start fit and the views re-posed
             # with it (measured: refitting Kannala-Brandt from there lowered mei_para's held-out RMS
