@@ -2,7 +2,7 @@
 
 Usage: PYTHONPATH=src python benchmarks/bench_spline_sim.py [--devices a,b] [--seeds 3]
        [--views 20] [--json PATH] [--no-perpixel] [--knots 6]
-       [--axial-smoothness 0.05]
+       [--nc-knots 8] [--nc-smoothness 1]
        PYTHONPATH=src python benchmarks/bench_spline_sim.py --table A.json [B.json ...]
 
 ``--knots`` replaces the corner route's knot counts (``raycam.calib.corners.SPLINE_KNOTS``) in
@@ -329,32 +329,96 @@ def banded(values: dict, pixels, ok, dev) -> dict:
     return {f"{k}_r<{b:g}": _rms(v[rr < b]) for k, v in values.items() for b in BANDS}
 
 
-#: weight of the axial spline's smoothness prior towards the central start (``--axial-smoothness``)
-AXIAL_SMOOTHNESS = 0.05
+#: the non-central spline's knots and prior weight (``--nc-knots``, ``--nc-smoothness``):
+#: :func:`raycam.calib.corners_noncentral.calibrate_corners_noncentral`
+NC_KNOTS = 8
+NC_SMOOTHNESS = 1.0
 
 
-def axial_spline_calibration(cs, knots: int = 8, smoothness: float = 0.05):
-    """The central spline corner calibration, then a SplineAxial (axis = the central frame's
-    optical axis) fitted to its rays and adjusted with the poses on all corners. Returns
-    (camera, R (V,3,3), t (V,3), central calibration) in the input's length unit."""
-    cal = raycam.calibrate_corners(cs, model="spline", options=CornerOptions(candidates=("unified", "spline"),
-                                                                                folds=FOLDS))
-    cen = cal.camera
-    W, H = cs.image_size
-    q = np.stack(np.meshgrid(np.arange(0.0, W, 4.0), np.arange(0.0, H, 4.0)), -1).reshape(-1, 2)
-    ok = cen.in_domain(q)
-    d, _ = cen.unproject(q[ok])
-    rays = raycam.Rays(np.zeros_like(d), d)
-    ax = SplineAxial.fit(q[ok], rays, W, H, np.zeros(3), np.array([0.0, 0.0, 1.0]), grid=knots,
-                         smoothness=smoothness)
+def noncentral_calibration(cs, model: str = "spline-axial"):
+    """The library's non-central corner route, central start as the central devices' spline."""
+    from raycam.calib.corners_noncentral import NoncentralOptions, calibrate_corners_noncentral
+
+    opts = NoncentralOptions(knots=NC_KNOTS, smoothness=NC_SMOOTHNESS, heldout=False,
+                             central=CornerOptions(candidates=("unified", "spline"), folds=FOLDS))
+    return calibrate_corners_noncentral(cs, model=model, options=opts)
+
+
+def sphere_device(f, cx, cy, radius, distance, width=480, height=480):
+    """The spherical mirror of ``raycam.sim.device("spherical-mirror")`` with free intrinsics."""
+    from raycam.sim.cameras import Catadioptric
+
+    Q = np.diag([1.0, 1.0, 1.0, distance * distance - radius * radius])
+    Q[2, 3] = Q[3, 2] = -distance
+    K = np.array([[f, 0.0, cx], [0.0, f, cy], [0.0, 0.0, 1.0]])
+    r_img = f * np.tan(np.arcsin(radius / distance))
+    every = lambda P: np.ones(len(P), bool)  # noqa: E731
+    return Catadioptric("spherical-mirror", "", width, height, Q, every, every, "axial",
+                        {"points": np.zeros((0, 3)), "lines": np.zeros((0, 6))}, K=K, radial=True,
+                        image_radius=r_img)
+
+
+class SphereFloor:
+    """The spherical mirror's own model (the true class): a pinhole (f, cx, cy) on the axis of a
+    mirror sphere (radius, distance), 5 parameters, for :func:`adjust`. Projection is the
+    device's; its Jacobians follow from the implicit function theorem on the offset of the
+    point from the traced ray, with the ray's derivatives by central differences."""
+
+    def __init__(self, params, width=480, height=480):
+        self.params = np.asarray(params, float)
+        self.width, self.height = width, height
+        self.dev = sphere_device(*self.params, width, height)
+
+    def with_params(self, params):
+        if not (params[0] > 0 and params[3] > 0 and params[4] > params[3]):
+            raise ValueError("SphereFloor: out of the model's domain")
+        return SphereFloor(params, self.width, self.height)
+
+    def rays(self, pixels):
+        return self.dev.rays(pixels)
+
+    def in_domain(self, pixels):
+        return self.dev.rays(pixels)[1]
+
+    def _offset(self, dev, p, X):
+        o, d, ok = dev._trace(p)
+        v = X - o
+        return v - np.sum(v * d, axis=1, keepdims=True) * d, d, ok
+
+    def project(self, X, *, return_jacobian=False):
+        p, ok = self.dev.project(X)
+        if not return_jacobian:
+            return p, ok
+        pp = np.where(ok[:, None], p, 0.5 * np.array([self.width, self.height]))
+        _, d, _ = self._offset(self.dev, pp, X)
+        h = 1e-4
+        Jp = np.stack([(self._offset(self.dev, pp + h * e, X)[0] - self._offset(self.dev, pp - h * e, X)[0]) / (2 * h)
+                       for e in np.eye(2)], axis=2)
+        Jk = []
+        for i in range(5):
+            s = 1e-6 * max(abs(self.params[i]), 1e-3)
+            hi, lo = self.params.copy(), self.params.copy()
+            hi[i] += s
+            lo[i] -= s
+            Jk.append((self._offset(sphere_device(*hi), pp, X)[0] - self._offset(sphere_device(*lo), pp, X)[0]) / (2 * s))
+        Jk = np.stack(Jk, axis=2)
+        JtJ = np.swapaxes(Jp, 1, 2) @ Jp
+        ok &= np.all(np.isfinite(Jp), axis=(1, 2)) & np.all(np.isfinite(Jk), axis=(1, 2)) & \
+            (np.abs(np.linalg.det(np.where(ok[:, None, None], JtJ, np.eye(2)))) > 0)
+        G = np.zeros((len(X), 2, 3))
+        G[ok] = -np.linalg.solve(JtJ[ok], np.swapaxes(Jp[ok], 1, 2))
+        Pd = np.eye(3)[None] - d[:, :, None] * d[:, None, :]
+        return p, ok, np.where(ok[:, None, None], G @ Pd, 0.0), np.where(ok[:, None, None], G @ Jk, 0.0)
+
+
+def sphere_floor(cs, cal, poses, dev):
+    """The true class adjusted on the same corners, started from the truth (parameters, poses)."""
     posed = np.flatnonzero(cal.posed)
-    scale = 1.0  # the adjustment is metric in the input's unit; the corners are ~0.1 m apart
-    table = CornerTable.from_views([cs.views[j].pixels for j in posed], [cs.views[j].points / scale for j in posed])
-    ax = ax.with_support(table.pixels)
-    res = adjust(ax, table, cal.cam_from_target.R[posed], cal.cam_from_target.t[posed] / scale,
-                 loss="huber", max_iterations=30, tolerance=1e-7)
-    res = adjust(res.model, table, res.R, res.t, loss="squared", max_iterations=100, tolerance=1e-9)
-    return res, posed, cal
+    table = CornerTable.from_views([cs.views[j].pixels for j in posed], [cs.views[j].points for j in posed])
+    f, cx, cy = dev.K[0, 0], dev.K[0, 2], dev.K[1, 2]
+    D = -dev.Q[2, 3]
+    start = SphereFloor([f, cx, cy, np.sqrt(D * D - dev.Q[3, 3]), D], dev.width, dev.height)
+    return adjust(start, table, poses.R[posed], poses.t[posed], loss="squared", max_iterations=50, tolerance=1e-10), posed
 
 
 #: the spherical mirror's corners are used within this share of its silhouette's radius: beyond
@@ -385,8 +449,15 @@ def run_noncentral(name: str, seeds: int, views: int) -> dict:
     dev = build()
     px = eval_pixels(dev)
     _, _, ok_dev = true_rays(dev, px)
-    out = {"device": name, "kind": "axial", "views": views, "eval_pixels": int(ok_dev.sum())}
-    rep = SplineAxial.from_camera(dev, np.zeros(3), np.array([0.0, 0.0, 1.0]), grid=8)
+    out = {"device": name, "kind": "axial", "views": views, "eval_pixels": int(ok_dev.sum()),
+           "knots": NC_KNOTS, "smoothness": NC_SMOOTHNESS}
+    # the spline's representation of the device (fitted inside RIM, the corners' region)
+    q = np.stack(np.meshgrid(np.arange(0.0, dev.width, 2.0), np.arange(0.0, dev.height, 2.0)), -1).reshape(-1, 2)
+    c = np.array([(dev.width - 1) / 2.0, (dev.height - 1) / 2.0])
+    r, okq = dev.rays(q)
+    sel = np.flatnonzero(okq & (np.linalg.norm(q - c, axis=1) < RIM * dev.image_radius))
+    rep = SplineAxial.fit(q[sel], r[sel], dev.width, dev.height, np.zeros(3), np.array([0.0, 0.0, 1.0]),
+                          grid=NC_KNOTS)
     ot, dt, okt = true_rays(dev, px)
     r, oke = rep.rays(px)
     ok = okt & oke
@@ -398,18 +469,76 @@ def run_noncentral(name: str, seeds: int, views: int) -> dict:
         cs, poses = simulate_corner_views(dev, views, rng, board=BOARD, distance=DISTANCE, max_angle_rad=max_angle,
                                           noise_px=0.0 if seed < 0 else NOISE_PX)
         cs, poses = inside_rim(cs, poses, dev)
-        res, posed, cal = axial_spline_calibration(cs, smoothness=AXIAL_SMOOTHNESS)
-        ang, dist, ok = noncentral_errors(res.model, dev, px, res.R, res.t, poses.R[posed], poses.t[posed])
+        t0 = time.process_time()
+        cal = noncentral_calibration(cs)
+        cpu = time.process_time() - t0
+        posed = np.flatnonzero(cal.posed)
+        ang, dist, ok = noncentral_errors(cal.camera, dev, px, cal.cam_from_target.R[posed],
+                                          cal.cam_from_target.t[posed], poses.R[posed], poses.t[posed])
         # the central spline, scored the same way (its rays all start at its centre)
-        cen = cal.camera
-        ang_c, dist_c, ok_c = noncentral_errors(_CentralAsRays(cen), dev, px, cal.cam_from_target.R[posed],
-                                                cal.cam_from_target.t[posed], poses.R[posed], poses.t[posed])
-        row = {"seed": "noise-free" if seed < 0 else seed, "axial_covered": float(ok.sum() / ok_dev.sum()),
-               "axial_train_rms_px": _rms(res.errors_px[np.isfinite(res.errors_px)]),
-               "axial_unprojectable": int(np.count_nonzero(~np.isfinite(res.errors_px))),
-               "central_train_rms_px": cal.rms_px, "central_status": cal.status, "posed": int(len(posed)),
+        cen = corner_calibration(cs, "spline", "unified")
+        pc = np.flatnonzero(cen.posed)
+        ang_c, dist_c, ok_c = noncentral_errors(_CentralAsRays(cen.camera), dev, px, cen.cam_from_target.R[pc],
+                                                cen.cam_from_target.t[pc], poses.R[pc], poses.t[pc])
+        # the floor: the true class on the same corners, scored on the spline's pixels
+        fl, fposed = sphere_floor(cs, cal, poses, dev)
+        ang_f, dist_f, ok_f = noncentral_errors(fl.model, dev, px[ok], fl.R, fl.t, poses.R[fposed], poses.t[fposed])
+        row = {"seed": "noise-free" if seed < 0 else seed, "status": cal.status, "cpu_s": cpu,
+               "axial_covered": float(ok.sum() / ok_dev.sum()), "axial_train_rms_px": cal.rms_px,
+               "central_train_rms_px": cen.rms_px, "floor_train_rms_px": _rms(fl.errors_px),
+               "floor_params": fl.model.params.tolist(), "posed": int(len(posed)),
                **banded({"axial_rad": ang, "axial_m": dist}, px, ok, dev),
-               **banded({"central_rad": ang_c, "central_m": dist_c}, px, ok_c, dev)}
+               **banded({"central_rad": ang_c, "central_m": dist_c}, px, ok_c, dev),
+               **banded({"floor_rad": ang_f, "floor_m": dist_f}, px[ok], ok_f, dev)}
+        runs.append(row)
+        print(f"  {name} seed {row['seed']}: {json.dumps(row)}", flush=True)
+    out["runs"] = runs
+    return out
+
+
+#: the multi-camera rigs: one central spline per camera plus cam_from_rig
+RIGS = ("stereo-rig", "three-camera-rig")
+
+
+def run_rig(name: str, seeds: int, views: int) -> dict:
+    """A rig from corners (:func:`raycam.calib.corners_rig.calibrate_rig_corners`) against the
+    floor: its true class (a pinhole fx fy cx cy per camera and cam_from_rig) adjusted from the
+    truth on the same corners; ray errors in the rig frame after the rigid motion of the board
+    corners, on the pixels the spline rig covers."""
+    from raycam.calib.corners_rig import SplineRig, _RigModel, calibrate_rig_corners, rig_table
+    from raycam.sim.corner_views import simulate_rig_corner_views
+
+    dev = sim.device(name)
+    sub = list(zip(dev.x0, [c.width for c in dev.cams]))
+    px = eval_pixels(dev)
+    _, _, ok_dev = true_rays(dev, px)
+    out = {"device": name, "kind": "rig", "views": views, "eval_pixels": int(ok_dev.sum())}
+    runs = []
+    for seed in range(-1, seeds):
+        rng = np.random.default_rng(100 if seed < 0 else seed)
+        cs, poses = simulate_rig_corner_views(dev, views, rng, board=BOARD, distance=DISTANCE, max_angle_rad=0.5,
+                                              noise_px=0.0 if seed < 0 else NOISE_PX)
+        t0 = time.process_time()
+        cal = calibrate_rig_corners(cs, sub_images=sub, options=CornerOptions(candidates=("opencv5", "spline"),
+                                                                              folds=FOLDS))
+        cpu = time.process_time() - t0
+        posed = np.flatnonzero(cal.posed)
+        ang, dist, ok = noncentral_errors(cal.camera, dev, px, cal.rig_from_target.R[posed],
+                                          cal.rig_from_target.t[posed], poses.R[posed], poses.t[posed])
+        # the floor
+        table, cam = rig_table([cs.views[j].pixels for j in posed], [cs.views[j].points for j in posed], sub)
+        pins = [Subset(PinholeBrown(c.width, c.height, c.K[0, 0], c.K[1, 1], c.K[0, 2], c.K[1, 2],
+                                    dist=(0.0,) * 5), np.arange(4)) for c in dev.cams]
+        cfr = [p.inverse() for p in dev.rig_from_cams]
+        fl = adjust(_RigModel(pins, np.array([p.R for p in cfr]), np.array([p.t for p in cfr]), cam), table,
+                    poses.R[posed], poses.t[posed], loss="squared", max_iterations=50, tolerance=1e-12)
+        frig = SplineRig(tuple(fl.model.cameras), raycam.Pose(fl.model.R, fl.model.t, check=False),
+                         np.array([x0 for x0, _ in sub], float), dev.width, dev.height)
+        ang_f, dist_f, ok_f = noncentral_errors(frig, dev, px[ok], fl.R, fl.t, poses.R[posed], poses.t[posed])
+        row = {"seed": "noise-free" if seed < 0 else seed, "status": cal.status, "cpu_s": cpu,
+               "covered": float(ok.sum() / ok_dev.sum()), "train_rms_px": cal.rms_px,
+               "floor_train_rms_px": _rms(fl.errors_px), "posed": int(len(posed)),
+               "rig_rad": _rms(ang), "rig_m": _rms(dist), "floor_rad": _rms(ang_f), "floor_m": _rms(dist_f)}
         runs.append(row)
         print(f"  {name} seed {row['seed']}: {json.dumps(row)}", flush=True)
     out["runs"] = runs
@@ -434,19 +563,20 @@ class _CentralAsRays:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--devices", default=",".join([*CENTRAL, *NONCENTRAL]))
+    ap.add_argument("--devices", default=",".join([*CENTRAL, *NONCENTRAL, *RIGS]))
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--views", type=int, default=20)
     ap.add_argument("--json", type=Path)
     ap.add_argument("--no-perpixel", action="store_true", help="skip the per-pixel calibrations")
     ap.add_argument("--knots", help="the spline's knot counts compared (default the corner route's)")
-    ap.add_argument("--axial-smoothness", type=float, default=AXIAL_SMOOTHNESS)
+    ap.add_argument("--nc-knots", type=int, default=NC_KNOTS)
+    ap.add_argument("--nc-smoothness", type=float, default=NC_SMOOTHNESS)
     ap.add_argument("--table", nargs="+", type=Path, help="only print the table of saved --json files")
     args = ap.parse_args(argv)
     if args.table:
         print_tables(args.table)
         return 0
-    globals()["AXIAL_SMOOTHNESS"] = args.axial_smoothness
+    globals()["NC_KNOTS"], globals()["NC_SMOOTHNESS"] = args.nc_knots, args.nc_smoothness
     if args.knots:
         _corners.SPLINE_KNOTS = tuple(int(k) for k in args.knots.split(","))
     meta = run_metadata()
@@ -456,6 +586,8 @@ def main(argv=None) -> int:
         t0 = time.time()
         if name in CENTRAL:
             res = run_central(name, args.seeds, args.views, not args.no_perpixel)
+        elif name in RIGS:
+            res = run_rig(name, args.seeds, args.views)
         else:
             res = run_noncentral(name, args.seeds, args.views)
         res["wall_s"] = time.time() - t0

@@ -154,8 +154,8 @@ class SplineNoncentral(_SplineModel):
         if self._table is None:
             tp = self.grid.table(_TABLE_STEP)
             rays, ok = self.rays(tp)
-            if self.support is not None:  # start only on lines all 16 of whose controls the data supported
-                ok &= (self.support.ravel()[self.grid.weights(tp)[0]] >= self.min_support).all(axis=1)
+            if self.support is not None:  # start only on lines the data supported (as in_domain)
+                ok &= self.in_domain(tp)
             object.__setattr__(self, "_table", (tp[ok], rays.origins[ok], rays.directions[ok]))
         tp, to, td = self._table
         best = np.zeros(len(X), dtype=np.int64)
@@ -166,9 +166,10 @@ class SplineNoncentral(_SplineModel):
             best[s:s + 256] = np.argmin(dist, axis=1)
         return tp[best].copy()
 
-    def _solve(self, X: NDArray):
-        """Gauss-Newton with backtracking on |r(p)|. Returns p (N,2), converged (N,)."""
-        p = self._start(X)
+    def _solve(self, X: NDArray, start: NDArray | None = None):
+        """Gauss-Newton with backtracking on |r(p)| from ``start`` (default :meth:`_start`).
+        Returns p (N,2), converged (N,)."""
+        p = self._start(X) if start is None else start.copy()
         tol = 1e-13 * (1.0 + np.linalg.norm(X, axis=1))
         done = np.zeros(len(X), dtype=bool)
         active = np.arange(len(X))
@@ -199,8 +200,11 @@ class SplineNoncentral(_SplineModel):
             done[left] = np.linalg.norm(self._residual(X[left], p[left], False)[0], axis=1) <= tol[left]
         return p, done
 
-    def project(self, points_cam: ArrayLike, *, return_jacobian: bool = False):
+    def project(self, points_cam: ArrayLike, *, return_jacobian: bool = False, start: ArrayLike | None = None):
         """Pixels whose lines pass through the points.
+
+        ``start``: (N,2) pixels to start the search from (e.g. the observed ones, for the
+        solution nearest them); default the supported table line passing nearest each point.
 
         Returns:
             pixels: (N,2), NaN where not ``valid``.
@@ -210,7 +214,10 @@ class SplineNoncentral(_SplineModel):
         """
         P = as_float_array("SplineNoncentral.project", "points_cam", points_cam, [(None, 3), (3,)])
         X = np.atleast_2d(P)
-        p, valid = self._solve(X)
+        if start is not None:
+            start = np.atleast_2d(as_float_array("SplineNoncentral.project", "start", start, [(len(X), 2), (2,)]))
+            start = np.where(np.isfinite(start), start, self._start(X))
+        p, valid = self._solve(X, start)
         r, a, inside, Jp, Pd, M, idx, w = self._residual(X, p, True)
         JtJ = np.swapaxes(Jp, 1, 2) @ Jp
         det = np.linalg.det(JtJ)

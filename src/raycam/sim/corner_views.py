@@ -12,7 +12,7 @@ from numpy.typing import NDArray
 
 from ..geometry import Pose, so3_exp
 
-__all__ = ["board_points", "simulate_corner_views"]
+__all__ = ["board_points", "simulate_corner_views", "simulate_rig_corner_views"]
 
 
 def board_points(nx: int = 10, ny: int = 8, spacing: float = 30.0) -> NDArray[np.float64]:
@@ -20,6 +20,17 @@ def board_points(nx: int = 10, ny: int = 8, spacing: float = 30.0) -> NDArray[np
     g = np.stack(np.meshgrid(np.arange(nx), np.arange(ny)), -1).reshape(-1, 2) * float(spacing)
     g -= g.mean(axis=0)
     return np.c_[g, np.zeros(len(g))]
+
+
+def _board_pose(rng: np.random.Generator, max_angle_rad: float, tilt_rad: float, distance: float, sign: float):
+    """A random board pose ``cam_from_target``: its centre ``distance`` away, up to
+    ``max_angle_rad`` from the z axis, its normal tilted from the viewing direction."""
+    th, ph = np.arccos(1 - rng.uniform(0, 1 - np.cos(max_angle_rad))), rng.uniform(0, 2 * np.pi)
+    view = np.array([np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)])
+    z = so3_exp(rng.normal(size=3) * tilt_rad) @ view * sign  # the board's z axis, camera frame
+    a = np.cross(z, rng.normal(size=3))
+    x = a / np.linalg.norm(a)
+    return np.c_[x, np.cross(z, x), z], distance * view
 
 
 def simulate_corner_views(camera, n_views: int, rng: np.random.Generator, *, board: NDArray | None = None,
@@ -54,13 +65,7 @@ def simulate_corner_views(camera, n_views: int, rng: np.random.Generator, *, boa
     for _ in range(max_tries):
         if len(px) == n_views:
             break
-        th, ph = np.arccos(1 - rng.uniform(0, 1 - np.cos(max_angle_rad))), rng.uniform(0, 2 * np.pi)
-        view = np.array([np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)])
-        z = so3_exp(rng.normal(size=3) * tilt_rad) @ view * sign  # the board's z axis, camera frame
-        a = np.cross(z, rng.normal(size=3))
-        x = a / np.linalg.norm(a)
-        R = np.c_[x, np.cross(z, x), z]
-        t = distance * view
+        R, t = _board_pose(rng, max_angle_rad, tilt_rad, distance, sign)
         q, ok = camera.project(X @ R.T + t)
         ok &= np.all(np.isfinite(q), axis=1)
         ok &= (q[:, 0] >= 0) & (q[:, 0] <= camera.width - 1) & (q[:, 1] >= 0) & (q[:, 1] <= camera.height - 1)
@@ -74,3 +79,41 @@ def simulate_corner_views(camera, n_views: int, rng: np.random.Generator, *, boa
         raise RuntimeError(f"simulate_corner_views: found {len(px)} of {n_views} views in {max_tries} tries")
     cs = CornerSet.from_arrays(px, pts, (camera.width, camera.height))
     return cs, Pose(np.array(Rs), np.array(ts), check=False)
+
+
+def simulate_rig_corner_views(rig, n_views: int, rng: np.random.Generator, *, board: NDArray | None = None,
+                              max_angle_rad: float = 0.6, distance: float = 500.0, tilt_rad: float = 0.5,
+                              noise_px: float = 0.0, min_corners: int = 20, max_tries: int = 10000):
+    """Corner views of a board seen by a multi-camera rig (:class:`raycam.sim.cameras.Rig`):
+    one view per rig shot holds every image of every corner in every sub-camera (a corner seen
+    by two cameras appears twice, with its two pixels), in the rig image's pixels.
+
+    Args, as :func:`simulate_corner_views` (poses relative to the rig frame); a view keeps at
+    least ``min_corners`` corners in all.
+
+    Returns:
+        (CornerSet, Pose batch rig_from_target of the views).
+    """
+    from ..capture.observations import CornerSet
+
+    X = board_points() if board is None else np.asarray(board, float)
+    px, pts, Rs, ts = [], [], [], []
+    for _ in range(max_tries):
+        if len(px) == n_views:
+            break
+        R, t = _board_pose(rng, max_angle_rad, tilt_rad, distance, 1.0)
+        q, Y = [], []
+        for uv, ok in rig.project_all(X @ R.T + t):
+            ok &= (uv[:, 1] >= 0) & (uv[:, 1] <= rig.height - 1)
+            q.append(uv[ok])
+            Y.append(X[ok])
+        q, Y = np.concatenate(q), np.concatenate(Y)
+        if len(q) < min_corners:
+            continue
+        px.append(q + rng.normal(size=q.shape) * noise_px)
+        pts.append(Y)
+        Rs.append(R)
+        ts.append(t)
+    if len(px) < n_views:
+        raise RuntimeError(f"simulate_rig_corner_views: found {len(px)} of {n_views} views in {max_tries} tries")
+    return CornerSet.from_arrays(px, pts, (rig.width, rig.height)), Pose(np.array(Rs), np.array(ts), check=False)

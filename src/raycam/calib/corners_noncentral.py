@@ -1,0 +1,341 @@
+"""Calibrate a non-central (or axial) continuous camera from ordinary target corners.
+
+:func:`calibrate_corners_noncentral` fits a :class:`~raycam.models.SplineAxial` or a
+:class:`~raycam.models.SplineNoncentral` jointly with one pose per view on the pixel error of all
+corners, started from the central spline corner calibration
+(:func:`raycam.calib.corners.calibrate_corners` with ``model="spline"``):
+
+1. **Start.** The central calibration's camera (in the frame of its best-fitting parametric
+   model: centre at the origin, z the optical axis) and poses. The non-central spline (``knots``
+   intervals along the longer image side) is fitted to its rays, all through the origin; the
+   axial one has its axis on the central frame's optical axis (the z axis).
+2. **Units.** Lengths are divided by the target's size (as the central route does), so the
+   result does not depend on the object's unit; poses and the model's lengths are returned in
+   the input's unit.
+3. **Cost** (:func:`~raycam.calib.corner_bundle.adjust`, Huber at ``loss_scale_px`` then plain
+   least squares): the pixel reprojection error of every corner through the model's own
+   ``project``, plus a prior in pixels (:class:`PixelPrior`): ``smoothness`` times the second
+   differences of ``control - start``, each output converted to pixels: direction components
+   (radians for a unit direction) times the camera's median pixels per radian ``f``, lengths
+   (line points, axis positions) times ``f / depth`` (``depth`` the median distance of the
+   corners from the camera), i.e. the pixel shift that a length change makes at the corners'
+   depth. A prior residual of 1 therefore weighs like a 1 px corner error, whatever the unit.
+4. **Gauge.** A non-central line field and every pose can move together by a rigid motion
+   without changing a pixel (the axial field: a rotation about its axis and a translation
+   along it), and each control's direction has a free length (a non-central control's point a
+   free position along its line). The prior fixes them: the frame is the central start's
+   (the mean displacement of the control points and the mean rotation of the control
+   directions from the start are zero: for :class:`SplineAxial` the mean axis position change
+   and the mean rotation about the axis), and per control the change of the direction along
+   itself (and of the point along the line) is tied to zero with a small weight
+   (:data:`CONTROL_GAUGE_WEIGHT` px). The
+   axial camera's axis is its frame's z axis through the origin.
+
+The result is a :class:`~raycam.calib.corners.CornerCalibration` whose ``camera`` is the
+non-central spline (``rays(pixels)``, ``project(points_cam)``, ``in_domain``), whose
+``candidates`` are the central route's plus the non-central fit (held-out RMS by the same
+cross-validation over views), and whose ``status`` is the central route's failure when that
+failed (e.g. ``TOO_SPARSE``), or ``NONCENTRAL_UNDETERMINED`` when the non-central fit cannot be
+trusted (its training error above the central one's).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .._validate import check_choice, check_options, check_positive
+from ..geometry.rays import Rays
+from .corner_bundle import AdjustResult, CornerTable, adjust
+from .corners import (CandidateScore, CornerCalibration, CornerOptions, _cross_validate, _length_scale,
+                      _result, _rms, _rms_standard_error, calibrate_corners, corner_views)
+
+__all__ = ["NONCENTRAL_MODELS", "NoncentralOptions", "PixelPrior", "calibrate_corners_noncentral",
+           "spline_start", "scaled_lengths"]
+
+#: the non-central corner models
+NONCENTRAL_MODELS = ("spline-axial", "spline-noncentral")
+#: status when the non-central fit is worse than its central start on the training corners
+UNDETERMINED = "NONCENTRAL_UNDETERMINED"
+#: the non-central fit fails (UNDETERMINED) when its training RMS exceeds the central start's by this factor
+UNDETERMINED_RATIO = 1.05
+#: pixel step of the central camera's samples the start spline is fitted to
+START_STEP_PX = 4.0
+#: weight (in pixels) of the global gauge residuals of :class:`PixelPrior` (exact gauge
+#: directions: any weight fixes them without changing a pixel)
+GAUGE_WEIGHT = 1.0
+#: weight (in pixels) of the per-control residuals (a direction's length, a point's position
+#: along its line): nearly free, not exactly (the spline blends neighbouring controls), so a
+#: small weight that only keeps the normal equations regular
+CONTROL_GAUGE_WEIGHT = 1e-3
+
+
+@dataclass(frozen=True)
+class NoncentralOptions:
+    """Options of :func:`calibrate_corners_noncentral`.
+
+    Attributes:
+        knots: knot intervals of the non-central spline along the longer image side.
+        smoothness: weight of the pixel-unit prior (:class:`PixelPrior`) towards the start.
+        loss_scale_px: scale of the Huber pass before the plain least-squares pass.
+        max_iterations: Levenberg-Marquardt iterations of each pass.
+        central: :class:`~raycam.calib.corners.CornerOptions` of the central start
+            (``model="spline"``).
+        heldout: also cross-validate the non-central fit over views (``central.folds`` folds).
+    """
+
+    knots: int = 8
+    smoothness: float = 1.0
+    loss_scale_px: float = 2.0
+    max_iterations: int = 100
+    central: CornerOptions = field(default_factory=CornerOptions)
+    heldout: bool = True
+
+    def __post_init__(self) -> None:
+        fn = "NoncentralOptions"
+        check_options(self)
+        for name in ("knots", "max_iterations"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise ValueError(f"{fn}: {name} must be a positive integer, got {v!r}")
+        if self.knots < 2:
+            raise ValueError(f"{fn}: knots must be >= 2, got {self.knots!r}")
+        check_positive(fn, "smoothness", self.smoothness, allow_zero=True)
+        check_positive(fn, "loss_scale_px", self.loss_scale_px)
+        if not isinstance(self.central, CornerOptions):
+            raise TypeError(f"{fn}: central must be a CornerOptions, got {type(self.central).__name__}")
+
+
+# ------------------------------------------------------------------------------ the prior
+
+def _length_outputs(model) -> NDArray[np.bool_]:
+    """(N_OUT,) which outputs of a non-central spline are lengths (the rest: direction)."""
+    return np.arange(model.N_OUT) >= 3
+
+
+class PixelPrior:
+    """A non-central spline with its prior in pixels, the model :func:`adjust` fits.
+
+    ``params``, ``with_params``, ``project``, ``rays`` and ``unproject`` (the lines'
+    directions) are the spline's; :meth:`regularisation` replaces the spline's own (see the
+    module docstring): ``smoothness * D2 (scale * (params - reference))`` with ``scale`` ``f``
+    on direction outputs and ``f / depth`` on lengths, plus the gauge residuals.
+
+    Args:
+        model: a :class:`~raycam.models.SplineAxial` or :class:`~raycam.models.SplineNoncentral`.
+        f_px: pixels per radian.
+        depth: the corners' median distance from the camera (the model's length unit).
+        smoothness: weight of the second differences.
+        reference: (P,) the start's parameters (default the model's).
+        observed: (M,2) the table's observed pixels: :meth:`project` of M points starts its
+            search from them.
+    """
+
+    def __init__(self, model, f_px: float, depth: float, smoothness: float, reference=None, observed=None):
+        self.model, self.f_px, self.depth, self.smoothness = model, float(f_px), float(depth), float(smoothness)
+        self.observed = observed
+        self.reference = model.params if reference is None else np.asarray(reference, float)
+        self.width, self.height = model.width, model.height
+        self._gauge = None
+
+    @property
+    def params(self) -> NDArray[np.float64]:
+        return self.model.params
+
+    def with_params(self, params) -> "PixelPrior":
+        out = PixelPrior(self.model.with_params(params), self.f_px, self.depth, self.smoothness, self.reference,
+                         self.observed)
+        out._gauge = self._gauge
+        return out
+
+    def project(self, points_cam, *, return_jacobian: bool = False):
+        """The spline's projection; for the table's points (as many as ``observed``) the
+        solution nearest the observed pixels (a reprojection error is the local one)."""
+        obs = self.observed
+        start = obs if obs is not None and len(obs) == len(np.atleast_2d(points_cam)) else None
+        return self.model.project(points_cam, return_jacobian=return_jacobian, start=start)
+
+    def rays(self, pixels):
+        return self.model.rays(pixels)
+
+    def unproject(self, pixels):
+        r, ok = self.model.rays(pixels)
+        return r.directions, ok
+
+    def output_scale(self) -> NDArray[np.float64]:
+        """(N_OUT,) pixels per unit of each output."""
+        return np.where(_length_outputs(self.model), self.f_px / self.depth, self.f_px)
+
+    def _gauge_rows(self) -> NDArray[np.float64]:
+        """(G,P) the gauge residuals' Jacobian (constant: linear in params - reference)."""
+        if self._gauge is not None:
+            return self._gauge
+        m = self.model
+        k, n = m.N_OUT, m.grid.n_controls
+        ref = self.reference.reshape(n, k)
+        h = ref[:, :3]
+        d = h / np.maximum(np.linalg.norm(h, axis=1, keepdims=True), 1e-300)
+        fx, fl = self.f_px, self.f_px / self.depth
+        rows = []
+        for i in range(n):  # a direction's own length; a non-central control's point along its line
+            r = np.zeros(n * k)
+            r[k * i:k * i + 3] = fx * d[i]
+            rows.append(r)
+            if k == 6:
+                r = np.zeros(n * k)
+                r[k * i + 3:k * i + 6] = fl * d[i]
+                rows.append(r)
+        # the mean rotation of the directions: mean over controls of d x dh (per axis)
+        rot = np.zeros((3, n * k))
+        for i in range(n):
+            rot[:, k * i:k * i + 3] = fx * _hat(d[i]) / n
+        if k == 6:
+            trans = np.zeros((3, n * k))
+            for i in range(n):
+                trans[:, k * i + 3:k * i + 6] = fl * np.eye(3) / n
+            glob = np.r_[rot, trans]
+        else:  # axial: the rotation about the axis, the mean position along it
+            a = m.axis_direction
+            pos = np.zeros((1, n * k))
+            pos[0, 3::k] = fl / n
+            glob = np.r_[(a @ rot)[None], pos]
+        G = np.r_[CONTROL_GAUGE_WEIGHT * np.array(rows), GAUGE_WEIGHT * np.sqrt(n) * glob]
+        self._gauge = G
+        return G
+
+    def regularisation(self):
+        from ..models.spline import _second_differences
+
+        m = self.model
+        dev = self.params - self.reference
+        s = np.tile(self.output_scale(), m.grid.n_controls)
+        Jd = _second_differences(m.grid, m.N_OUT)[1] * (self.smoothness * s)[None, :]
+        G = self._gauge_rows()
+        J = np.r_[Jd, G]
+        return J @ dev, J
+
+
+def _hat(v: NDArray) -> NDArray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def _pixels_per_radian(camera, table: CornerTable, R, t) -> tuple[float, float]:
+    """Median pixels per radian of a central camera at the corners, and the corners' median
+    distance from the camera (the table's unit)."""
+    Xc = np.einsum("mab,mb->ma", R[table.view], table.points) + t[table.view]
+    depth = np.linalg.norm(Xc, axis=1)
+    _, ok, J, _ = camera.project(Xc / depth[:, None], return_jacobian=True)
+    f = np.linalg.norm(J[ok], axis=(1, 2)) / np.sqrt(2.0)
+    return float(np.median(f)), float(np.median(depth))
+
+
+# ------------------------------------------------------------------------------ start
+
+def spline_start(central, model: str, knots: int):
+    """The non-central spline of ``model`` fitted to a central camera's rays (all through the
+    origin), sampled every :data:`START_STEP_PX` pixels where it is in its domain; the axial
+    one's axis is the z axis through the origin."""
+    from ..models import SplineAxial, SplineNoncentral
+
+    W, H = central.width, central.height
+    q = np.stack(np.meshgrid(np.arange(0.0, W, START_STEP_PX), np.arange(0.0, H, START_STEP_PX)), -1).reshape(-1, 2)
+    ok = central.in_domain(q)
+    d, okd = central.unproject(q[ok])
+    q, d = q[ok][okd], d[okd]
+    if model == "spline-axial":
+        keep = 1.0 - d[:, 2] ** 2 > 1e-9  # a ray along the axis has no position on it
+        q, d = q[keep], d[keep]
+        return SplineAxial.fit(q, Rays(np.zeros_like(d), d), W, H, np.zeros(3), np.array([0.0, 0.0, 1.0]),
+                               grid=knots)
+    return SplineNoncentral.fit(q, Rays(np.zeros_like(d), d), W, H, grid=knots)
+
+
+def _supported(model, pixels: NDArray[np.float64]):
+    """The model with the corners' support, its threshold lowered (if need be) so that every
+    corner is :meth:`in_domain` (the central route's margin does the same for its spline)."""
+    m = model.with_support(pixels)
+    s = m.support.ravel()[m.grid.cell_controls(pixels)].min(axis=1)
+    return replace(m, min_support=float(min(m.min_support, 0.999 * s.min())))
+
+
+def scaled_lengths(model, factor: float):
+    """The non-central spline with every length (line points, axis position) times ``factor``."""
+    L = _length_outputs(model)
+    c = model.control.copy()
+    c[..., L] *= factor
+    ref = None
+    if model.reference is not None:
+        ref = model.reference.copy()
+        ref[..., L] *= factor
+    changes = {"control": c, "reference": ref}
+    if model.axial:
+        changes["axis_point"] = model.axis_point * factor
+    return replace(model, **changes)
+
+
+# ------------------------------------------------------------------------------ entry
+
+def calibrate_corners_noncentral(corners, image_size=None, *, model: str = "spline-axial",
+                                 options: NoncentralOptions | None = None) -> CornerCalibration:
+    """Calibrate an axial or non-central spline camera from target corners (module docstring).
+
+    Args:
+        corners, image_size: as :func:`raycam.calib.corners.calibrate_corners`.
+        model: ``"spline-axial"`` or ``"spline-noncentral"``.
+        options: :class:`NoncentralOptions`.
+
+    Returns:
+        A :class:`~raycam.calib.corners.CornerCalibration` whose camera is the spline (its
+        lengths and the poses in the input's unit); a failure has ``success`` False and a
+        named ``status`` (the central start's, or ``NONCENTRAL_UNDETERMINED``).
+
+    Raises:
+        TypeError, ValueError: malformed input (named by argument).
+    """
+    fn = "calibrate_corners_noncentral"
+    opts = NoncentralOptions() if options is None else options
+    if not isinstance(opts, NoncentralOptions):
+        raise TypeError(f"{fn}: options must be a NoncentralOptions, got {type(opts).__name__}")
+    check_choice(fn, "model", model, NONCENTRAL_MODELS)
+    names, pixels, points, size, units, _ = corner_views(corners, image_size, func=fn)
+    cen = calibrate_corners(corners, image_size, model="spline", options=opts.central)
+    if not cen.success:
+        return cen
+    posed = np.flatnonzero(cen.posed)
+    scale = _length_scale([points[j] for j in posed])
+    table = CornerTable.from_views([pixels[j] for j in posed], [points[j] / scale for j in posed])
+    R0, t0 = cen.cam_from_target.R[posed], cen.cam_from_target.t[posed] / scale
+    f_px, depth = _pixels_per_radian(cen.camera, table, R0, t0)
+    start = _supported(spline_start(cen.camera, model, opts.knots), table.pixels)
+    prior = PixelPrior(start, f_px, depth, opts.smoothness, observed=table.pixels)
+    res = adjust(prior, table, R0, t0, loss="huber", loss_scale_px=opts.loss_scale_px,
+                 max_iterations=opts.max_iterations, tolerance=1e-7)
+    res = adjust(res.model, table, res.R, res.t, loss="squared", max_iterations=opts.max_iterations,
+                 tolerance=1e-10)
+    fit = replace(res, model=scaled_lengths(res.model.model, scale), t=res.t * scale)
+    # scored like the central candidates: training RMS, and held out over views
+    e_cv = np.full(len(table.pixels), np.nan)
+    if opts.heldout and len(posed) >= 2:
+        folds = min(opts.central.folds, len(posed))
+        fold_of = np.arange(len(posed)) % folds
+        e_cv = _cross_validate(res, table, fold_of, replace(opts.central, max_iterations=opts.max_iterations))
+    scored = np.isfinite(e_cv) | np.isnan(e_cv)
+    own = CandidateScore(model, len(start.params), _rms(res.errors_px), _rms(e_cv), int(np.count_nonzero(~scored)),
+                         _rms(e_cv[scored & np.isfinite(e_cv)]), chosen=True,
+                         setting=f"knots={opts.knots} smoothness={opts.smoothness:g}",
+                         heldout_se_px=_rms_standard_error(e_cv, table.view))
+    scores = tuple(replace(c, chosen=False) for c in cen.candidates) + (own,)
+    notes = [f"{model} started from the central spline calibration (training RMS {cen.rms_px:.4g} px) and adjusted "
+             f"with the poses; its frame: the central start's (see raycam.calib.corners_noncentral)"]
+    # the table holds the posed views only: rebuild the result over all views
+    usable = list(posed)
+    out = _result(AdjustResult(fit.model, fit.R, fit.t / scale, fit.errors_px, fit.cost, fit.iterations,
+                               fit.converged), table, np.arange(len(posed)), usable, names, pixels, points, size,
+                  units, scale, False, list(cen.warnings), notes, scores, model)
+    if out.success and not out.rms_px <= UNDETERMINED_RATIO * cen.rms_px + 1e-9:
+        out = replace(out, status=UNDETERMINED,
+                      diagnosis=f"the {model} fit reprojects the training corners worse ({out.rms_px:.4g} px) than "
+                                f"its central start ({cen.rms_px:.4g} px): not a calibration; " + out.diagnosis)
+    return out

@@ -1,0 +1,31 @@
+"""Shared by the corner-route tests: the rigid motion that maps calibrated board corners onto
+the true ones, and ray errors after it."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def board_alignment(board, R_est, t_est, R_true, t_true):
+    """(A, b) with A rotation: true corners ~ A @ estimated + b, over every view given."""
+    Pe = np.concatenate([board @ R.T + t for R, t in zip(R_est, t_est)])
+    Pt = np.concatenate([board @ R.T + t for R, t in zip(R_true, t_true)])
+    ma, mb = Pe.mean(0), Pt.mean(0)
+    U, _, Vt = np.linalg.svd((Pt - mb).T @ (Pe - ma))
+    A = U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
+    return A, mb - A @ ma
+
+
+def line_errors(camera, device, pixels, A, b, depth):
+    """Angles (rad) between the device's rays and the camera's (mapped by A, b), distances of
+    the true ray's point at ``depth`` from the camera's line, and the pixels both cover."""
+    rt, okt = device.rays(pixels)
+    re, oke = camera.rays(pixels)
+    ok = okt & oke
+    if hasattr(camera, "in_domain"):
+        ok &= camera.in_domain(pixels)
+    de = re.directions[ok] @ A.T
+    oe = re.origins[ok] @ A.T + b
+    ang = np.arccos(np.clip(np.sum(de * rt.directions[ok], axis=1), -1.0, 1.0))
+    v = rt.origins[ok] + depth * rt.directions[ok] - oe
+    return ang, np.linalg.norm(v - np.sum(v * de, axis=1, keepdims=True) * de, axis=1), ok

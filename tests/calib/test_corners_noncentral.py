@@ -1,0 +1,142 @@
+"""The non-central corner route: an axial / non-central spline with the poses from corners."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import raycam.sim as sim
+from _align import board_alignment, line_errors
+from raycam.calib.corners import CornerOptions
+from raycam.calib.corners_noncentral import (NoncentralOptions, PixelPrior, calibrate_corners_noncentral,
+                                             scaled_lengths)
+from raycam.capture.observations import CornerSet
+from raycam.models import SplineAxial
+from raycam.sim.corner_views import board_points, simulate_corner_views
+
+BOARD = board_points(8, 6, 0.03)
+CENTRAL = CornerOptions(candidates=("kannala-brandt", "spline"), folds=2)
+#: measured noise-free ray errors are below these (see test_noise_free)
+RAY_RAD, RAY_M = 1e-3, 1e-3
+NOISY_RAD = 1e-2
+
+
+@pytest.fixture(scope="module")
+def device():
+    """An axial camera that a coarse SplineAxial represents exactly: the spline fitted to a
+    non-central fisheye (its entrance pupil moves 1 cm along the axis) is the device."""
+    dev = sim.device("fisheye-noncentral", width=160, height=120, fov_deg=100.0, pupil_shift=0.01)
+    return SplineAxial.from_camera(dev, np.zeros(3), np.array([0.0, 0.0, 1.0]), grid=4).with_support(None)
+
+
+def _views(device, rng, noise_px=0.0, n=10):
+    return simulate_corner_views(device, n, rng, board=BOARD, distance=0.25, max_angle_rad=0.6, tilt_rad=0.6,
+                                 noise_px=noise_px, min_corners=20)
+
+
+def _ray_errors(cal, device, poses):
+    """Angles (rad) and distances at 0.25 m between the device's rays and the calibrated
+    ones, after the rigid motion mapping the calibrated board corners onto the true ones."""
+    posed = np.flatnonzero(cal.posed)
+    A, b = board_alignment(BOARD, cal.cam_from_target.R[posed], cal.cam_from_target.t[posed], poses.R[posed], poses.t[posed])
+    q = np.stack(np.meshgrid(np.arange(20.0, 140.0, 8.0), np.arange(20.0, 100.0, 8.0)), -1).reshape(-1, 2)
+    return line_errors(cal.camera, device, q, A, b, 0.25)
+
+
+NOISE_FREE = NoncentralOptions(knots=4, smoothness=0.0, central=CENTRAL, heldout=False, max_iterations=100)
+NOISY = NoncentralOptions(knots=4, central=CENTRAL, heldout=True, max_iterations=60)
+
+
+@pytest.fixture(scope="module")
+def noise_free(device):
+    cs, poses = _views(device, np.random.default_rng(5))
+    return cs, poses, calibrate_corners_noncentral(cs, model="spline-axial", options=NOISE_FREE)
+
+
+@pytest.fixture(scope="module")
+def noisy(device):
+    cs, poses = _views(device, np.random.default_rng(6), noise_px=0.2)
+    return cs, poses, calibrate_corners_noncentral(cs, model="spline-axial", options=NOISY)
+
+
+class TestCalibrateCornersNoncentral:
+    def test_noise_free(self, device, noise_free):
+        """A device of the model's class, noise-free corners: the central start reprojects
+        at ~1 px, the axial spline recovers the rays (within the crawl of its adjustment)."""
+        cs, poses, cal = noise_free
+        assert cal.success, cal.diagnosis
+        assert cal.model == "spline-axial" and isinstance(cal.camera, SplineAxial)
+        ang, dist, ok = _ray_errors(cal, device, poses)
+        assert ok.mean() > 0.8
+        central = min(c.train_rms_px for c in cal.candidates if c.model == "spline")
+        assert central > 0.5 and cal.rms_px < 0.01 * central
+        assert np.sqrt(np.mean(ang ** 2)) < RAY_RAD and np.sqrt(np.mean(dist ** 2)) < RAY_M
+
+    def test_object_unit(self, device, noise_free):
+        """The object in millimetres instead of metres: the same camera, lengths x 1000."""
+        cs, _, a = noise_free
+        mm = CornerSet.from_arrays([v.pixels for v in cs.views], [1e3 * v.points for v in cs.views], cs.image_size)
+        b = calibrate_corners_noncentral(mm, model="spline-axial", options=NOISE_FREE)
+        assert a.success and b.success
+        q = np.stack(np.meshgrid(np.arange(20.0, 140.0, 10.0), np.arange(20.0, 100.0, 10.0)), -1).reshape(-1, 2)
+        ra, oka = a.camera.rays(q)
+        rb, okb = b.camera.rays(q)
+        assert np.array_equal(oka, okb) and oka.any()
+        np.testing.assert_allclose(rb.directions[oka], ra.directions[oka], atol=1e-6)
+        np.testing.assert_allclose(rb.origins[oka], 1e3 * ra.origins[oka], atol=1e-3)
+        np.testing.assert_allclose(b.cam_from_target.t, 1e3 * a.cam_from_target.t, rtol=1e-5, atol=1e-3)
+        assert abs(a.rms_px - b.rms_px) < 1e-3 * a.rms_px + 1e-9
+
+    def test_noisy(self, device, noisy):
+        """0.2 px noise: the training error is the noise's (less the fitted share), the rays
+        are recovered to a few milliradians, the held-out error is scored."""
+        cs, poses, cal = noisy
+        assert cal.success, cal.diagnosis
+        M = sum(len(v.pixels) for v in cs.views)
+        P = len(cal.camera.params) + 6 * len(cs.views)
+        expected = 0.2 * np.sqrt(2.0 * (2 * M - P) / (2 * M))
+        assert 0.8 * expected < cal.rms_px < 1.1 * expected
+        ang, _, _ = _ray_errors(cal, device, poses)
+        assert np.sqrt(np.mean(ang ** 2)) < NOISY_RAD
+        own = next(c for c in cal.candidates if c.chosen)
+        assert own.model == "spline-axial" and own.heldout_rms_px > cal.rms_px
+
+    def test_too_few_views(self, device, rng):
+        cs, _ = _views(device, rng, n=1)
+        cal = calibrate_corners_noncentral(cs, model="spline-axial", options=NoncentralOptions(central=CENTRAL))
+        assert not cal.success and cal.status == "TOO_SPARSE" and cal.camera is None
+
+    def test_exceptions(self, device, rng):
+        cs, _ = _views(device, rng, n=2)
+        with pytest.raises(ValueError, match="calibrate_corners_noncentral: model must be one of"):
+            calibrate_corners_noncentral(cs, model="spline")
+        with pytest.raises(TypeError, match="calibrate_corners_noncentral: options must be a NoncentralOptions"):
+            calibrate_corners_noncentral(cs, options=CENTRAL)
+        with pytest.raises(ValueError, match="NoncentralOptions: knots must be"):
+            NoncentralOptions(knots=1)
+        with pytest.raises(ValueError, match="NoncentralOptions: smoothness"):
+            NoncentralOptions(smoothness=-1.0)
+
+
+class TestPixelPrior:
+    def test_units(self, device):
+        """The prior of a length change scales with 1 / length unit; a direction's does not."""
+        p = PixelPrior(device, 100.0, 0.5, 1.0)
+        big = PixelPrior(scaled_lengths(device, 1e3), 100.0, 500.0, 1.0)
+        rng = np.random.default_rng(0)
+        dp = 1e-3 * rng.normal(size=len(device.params))
+        r1 = p.with_params(p.params + dp).regularisation()[0]
+        dp2 = dp.reshape(-1, 4).copy()
+        dp2[:, 3] *= 1e3
+        r2 = big.with_params(big.params + dp2.ravel()).regularisation()[0]
+        np.testing.assert_allclose(r2, r1, rtol=1e-9, atol=1e-12)
+
+    def test_gauge(self, device):
+        """A rotation about the axis and a shift along it (a gauge: no pixel changes) are
+        charged by the gauge residuals; the Jacobian is the residuals' (linear)."""
+        p = PixelPrior(device, 100.0, 0.5, 0.0)
+        c = device.control.copy()
+        c[..., 3] += 0.01
+        r, J = p.with_params(c.ravel()).regularisation()
+        assert np.linalg.norm(r) > 1e-3
+        np.testing.assert_allclose(J @ (c.ravel() - device.params), r, atol=1e-12)
