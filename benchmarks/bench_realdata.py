@@ -49,6 +49,8 @@ class ProtocolCamera:
         return self.camera.project(np.asarray(P, float))[0]
 
     def unproject(self, q):
+        if not hasattr(self.camera, "unproject"):  # a non-central camera: its lines' directions
+            return self.camera.rays(np.asarray(q, float))[0].directions
         return self.camera.unproject(np.asarray(q, float))[0]
 
 

@@ -83,7 +83,8 @@ class NoncentralOptions:
         max_iterations: Levenberg-Marquardt iterations of each pass.
         central: :class:`~raycam.calib.corners.CornerOptions` of the central start
             (``model="spline"``).
-        heldout: also cross-validate the non-central fit over views (``central.folds`` folds).
+        heldout: also cross-validate the non-central fit over views (``central.folds`` folds;
+            one more non-central adjustment per fold, so off by default).
     """
 
     knots: int = 8
@@ -91,7 +92,7 @@ class NoncentralOptions:
     loss_scale_px: float = 2.0
     max_iterations: int = 100
     central: CornerOptions = field(default_factory=CornerOptions)
-    heldout: bool = True
+    heldout: bool = False
 
     def __post_init__(self) -> None:
         fn = "NoncentralOptions"
