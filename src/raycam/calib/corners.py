@@ -51,6 +51,9 @@ __all__ = ["CORNER_MODELS", "CornerOptions", "CornerCalibration", "CandidateScor
 #: Kannala-Brandt, the unified model with (k1, k2, p1, p2) and without distortion (Geyer and
 #: Daniilidis' sphere model, exact for every central catadioptric camera), and the spline
 CORNER_MODELS = ("opencv8", "opencv5", "kannala-brandt", "unified", "unified-nodist", "spline")
+#: non-central models reachable by ``model=`` only (not candidates of ``auto``):
+#: :func:`raycam.calib.corners_noncentral.calibrate_corners_noncentral`, started from "spline"
+NONCENTRAL_CORNER_MODELS = ("spline-axial", "spline-noncentral")
 #: the :data:`raycam.models.fit.FIT_MODELS` family of each parametric candidate (the frame a
 #: spline started from it is anchored to)
 FIT_FAMILY = {"opencv8": "opencv8", "opencv5": "opencv5", "kannala-brandt": "kannala-brandt",
@@ -513,7 +516,9 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
         image_size: (width, height); default the CornerSet's, else guessed from the pixels
             (warning ``IMAGE_SIZE_GUESSED``).
         model: ``"auto"`` (cross-validated choice among ``options.candidates``) or one of
-            :data:`CORNER_MODELS`.
+            :data:`CORNER_MODELS`, or of :data:`NONCENTRAL_CORNER_MODELS` (an axial or
+            non-central spline started from the central spline calibration, with the
+            defaults of :class:`~raycam.calib.corners_noncentral.NoncentralOptions`).
         options: :class:`CornerOptions`.
 
     Returns:
@@ -527,7 +532,11 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
     opts = CornerOptions() if options is None else options
     if not isinstance(opts, CornerOptions):
         raise TypeError(f"{fn}: options must be a CornerOptions, got {type(opts).__name__}")
-    check_choice(fn, "model", model, ("auto",) + CORNER_MODELS)
+    check_choice(fn, "model", model, ("auto",) + CORNER_MODELS + NONCENTRAL_CORNER_MODELS)
+    if model in NONCENTRAL_CORNER_MODELS:
+        from .corners_noncentral import NoncentralOptions, calibrate_corners_noncentral
+
+        return calibrate_corners_noncentral(corners, image_size, model=model, options=NoncentralOptions(central=opts))
     names, pixels, points, (w, h), units, guessed = corner_views(corners, image_size, func=fn)
     V = len(names)
     warn: list[str] = ["IMAGE_SIZE_GUESSED"] if guessed else []
