@@ -2,7 +2,7 @@
 
 Usage: PYTHONPATH=src python benchmarks/bench_spline_sim.py [--devices a,b] [--seeds 3]
        [--views 20] [--json PATH] [--no-perpixel] [--knots 6]
-       [--nc-knots 8] [--nc-smoothness 1]
+       [--nc-knots 8] [--nc-smoothness 0.1]
        PYTHONPATH=src python benchmarks/bench_spline_sim.py --table A.json [B.json ...]
 
 ``--knots`` replaces the corner route's knot counts (``raycam.calib.corners.SPLINE_KNOTS``) in
@@ -33,13 +33,21 @@ spline covers (``in_domain``), the per-pixel model on the pixels it calibrated (
 and the floor evaluated there too).
 
 Non-central (spherical mirror, axial about its axis; corners within RIM of the silhouette's
-radius): the central spline calibration is the start; a :class:`raycam.models.SplineAxial` with its axis on the central frame's optical axis is
-fitted to the central rays and then bundle-adjusted jointly with the poses on the pixel error
-of all corners (:func:`raycam.calib.corner_bundle.adjust`, which any model with ``params``,
-``with_params`` and ``project(..., return_jacobian=True)`` fits). Its ray error: after the
-rigid motion that best maps the calibrated board corners (the estimated poses) onto the true
-ones, the angle between rays and the distance of the true ray's point at 0.5 m from the
-calibrated line.
+radius): :func:`raycam.calib.corners_noncentral.calibrate_corners_noncentral` (a
+:class:`raycam.models.SplineAxial`, ``--nc-knots`` intervals, prior weight ``--nc-smoothness``
+in pixels, started from the central spline calibration and adjusted with the poses on the
+pixel error of all corners). The floor: the device's own model (a pinhole f, cx, cy on the
+axis of a mirror sphere of free radius and distance, :class:`SphereFloor`) adjusted from the
+truth on the same corners. Ray errors: after the rigid motion that best maps the calibrated
+board corners (the estimated poses) onto the true ones, the angle between rays and the
+distance of the true ray's point at 0.5 m from the calibrated line, in radial bands.
+
+Rigs (``stereo-rig``, ``three-camera-rig``; views from
+:func:`raycam.sim.corner_views.simulate_rig_corner_views`, every image of every corner):
+:func:`raycam.calib.corners_rig.calibrate_rig_corners` (one central spline per camera, started
+from ``opencv5``, plus ``cam_from_rig``), against the floor: a pinhole (fx fy cx cy) per camera
+and ``cam_from_rig`` adjusted from the truth on the same corners; errors in the rig frame as
+above, on the pixels the spline rig covers.
 
 Times are not the point here (the machine is shared by six engineers); every calibration
 uses ``CornerOptions(folds=FOLDS)``.
@@ -49,7 +57,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import time
 from pathlib import Path
@@ -332,7 +339,7 @@ def banded(values: dict, pixels, ok, dev) -> dict:
 #: the non-central spline's knots and prior weight (``--nc-knots``, ``--nc-smoothness``):
 #: :func:`raycam.calib.corners_noncentral.calibrate_corners_noncentral`
 NC_KNOTS = 8
-NC_SMOOTHNESS = 1.0
+NC_SMOOTHNESS = 0.1
 
 
 def noncentral_calibration(cs, model: str = "spline-axial"):
@@ -597,6 +604,7 @@ def main(argv=None) -> int:
             tmp.write_text(json.dumps({"meta": meta, "results": results}, indent=1))
             tmp.replace(args.json)
     print_summary(results)
+    print_noncentral(results)
     return 0
 
 
@@ -627,11 +635,36 @@ def print_summary(results) -> None:
               f"{np.mean([x.get('perpixel_covered', 0.0) for x in n]):.2f} | {ratio_pp} |")
 
 
+def print_noncentral(results) -> None:
+    """The non-central and rig table: ray errors in mrad and mm (RMS over the seeds; the
+    spherical mirror inside 80 % of its radius), the ratio to the floor."""
+    print("\n| device | run | status | spline (mrad / mm) | floor (mrad / mm) | spline / floor | central spline (mrad / mm) | "
+          "train RMS px spline / floor |")
+    print("|---|---|---|---|---|---|---|---|")
+    for r in results:
+        if r["kind"] not in ("axial", "rig"):
+            continue
+        sfx = "_r<0.8" if r["kind"] == "axial" else ""
+        pre = "axial_" if r["kind"] == "axial" else "rig_"
+        for label, rows in (("noise-free", [x for x in r["runs"] if x["seed"] == "noise-free"]),
+                            ("0.2 px (MC)", [x for x in r["runs"] if x["seed"] != "noise-free"])):
+            if not rows:
+                continue
+            a, am = _mc(rows, f"{pre}rad{sfx}"), _mc(rows, f"{pre}m{sfx}")
+            f, fm = _mc(rows, f"floor_rad{sfx}"), _mc(rows, f"floor_m{sfx}")
+            c, cm = _mc(rows, f"central_rad{sfx}"), _mc(rows, f"central_m{sfx}")
+            tr = _mc(rows, "axial_train_rms_px" if r["kind"] == "axial" else "train_rms_px")
+            print(f"| {r['device']} | {label} ({len(rows)}) | {','.join(sorted({x['status'] for x in rows}))} | "
+                  f"{1e3 * a:.3g} / {1e3 * am:.3g} | {1e3 * f:.3g} / {1e3 * fm:.3g} | {a / f if f > 0 else float('nan'):.2f} | "
+                  f"{1e3 * c:.3g} / {1e3 * cm:.3g} | {tr:.3g} / {_mc(rows, 'floor_train_rms_px'):.3g} |")
+
+
 def print_tables(paths) -> None:
     results = []
     for p in paths:
         results += json.loads(Path(p).read_text())["results"]
     print_summary(results)
+    print_noncentral(results)
 
 
 if __name__ == "__main__":

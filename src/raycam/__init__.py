@@ -35,6 +35,7 @@ _LAZY = {
     "gen_relpose_17pt": "pose", "gen_relpose_minimal": "pose",
     "Calibration": "calib.pipeline", "CalibrationOptions": "calib.pipeline", "calibrate": "calib.pipeline",
     "CornerCalibration": "calib.corners", "CornerOptions": "calib.corners", "calibrate_corners": "calib.corners",
+    "NoncentralOptions": "calib.corners_noncentral", "calibrate_rig_corners": "calib.corners_rig",
 }
 
 
@@ -78,6 +79,8 @@ __all__ = [
     "absolute_orientation",
     "calibrate",
     "calibrate_corners",
+    "calibrate_rig_corners",
+    "NoncentralOptions",
     "estimate_absolute_pose",
     "fit_parametric",
     "gp3p",

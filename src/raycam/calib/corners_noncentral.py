@@ -88,7 +88,7 @@ class NoncentralOptions:
     """
 
     knots: int = 8
-    smoothness: float = 1.0
+    smoothness: float = 0.1
     loss_scale_px: float = 2.0
     max_iterations: int = 100
     central: CornerOptions = field(default_factory=CornerOptions)

@@ -154,8 +154,9 @@ class SplineNoncentral(_SplineModel):
         if self._table is None:
             tp = self.grid.table(_TABLE_STEP)
             rays, ok = self.rays(tp)
-            if self.support is not None:  # start only on lines the data supported (as in_domain)
-                ok &= self.in_domain(tp)
+            if self.support is not None:  # start only on lines all 16 of whose controls the data supported
+                strict = ok & (self.support.ravel()[self.grid.weights(tp)[0]] >= self.min_support).all(axis=1)
+                ok = strict if strict.any() else ok & self.in_domain(tp)  # (or else on in_domain's)
             object.__setattr__(self, "_table", (tp[ok], rays.origins[ok], rays.directions[ok]))
         tp, to, td = self._table
         best = np.zeros(len(X), dtype=np.int64)
