@@ -34,9 +34,15 @@ corners, started from the central spline corner calibration
 The result is a :class:`~raycam.calib.corners.CornerCalibration` whose ``camera`` is the
 non-central spline (``rays(pixels)``, ``project(points_cam)``, ``in_domain``), whose
 ``candidates`` are the central route's plus the non-central fit (held-out RMS by the same
-cross-validation over views), and whose ``status`` is the central route's failure when that
-failed (e.g. ``TOO_SPARSE``), or ``NONCENTRAL_UNDETERMINED`` when the non-central fit cannot be
-trusted (its training error above the central one's).
+cross-validation over views when ``NoncentralOptions.heldout``), and whose ``status`` is the
+central route's failure when that failed (e.g. ``TOO_SPARSE``), or ``NONCENTRAL_UNDETERMINED``
+when the non-central fit cannot be trusted: its training RMS more than
+:data:`UNDETERMINED_RATIO` times its central start's (a model that contains the central one
+fitting worse did not converge). Known limits (benchmarks/RESULTS.md, section w-q): the line
+field is defined only where the training corners support it, and a corner of another table
+(a held-out view) starts its projection from the table of lines rather than from its pixel, so
+held-out corners may be unprojectable; on the simulated spherical mirror the axial spline does
+not beat the central spline with 0.2 px noise.
 """
 
 from __future__ import annotations
