@@ -9,8 +9,10 @@ held-out error and chooses central unless non-central predicts clearly better
 
 From a corners file (``raycam-corners`` JSON, see raycam.io.corners) it calibrates a central
 parametric camera from the corners of every view (raycam.calibrate_corners): ``--model auto``
-(the default there) compares OpenCV's rational model, Kannala-Brandt and the unified model by
-cross-validated held-out error.
+(the default there) compares OpenCV's rational and 5-coefficient models, Kannala-Brandt, the
+unified model with and without distortion and a central B-spline camera by cross-validated
+held-out error. (Non-central splines and rigs of splines from corners are in the Python API:
+raycam.calibrate_corners(model="spline-axial"), raycam.calibrate_rig_corners.)
 
 SYNOPSIS
     $ raycam calibrate                                   # simulated fisheye, model auto
