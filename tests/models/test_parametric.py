@@ -329,3 +329,38 @@ def test_brown_projection_is_invalid_where_the_distortion_folds():
     sure = np.abs(det) > 1e-6
     assert (det < 0).sum() > 500 and (det > 0).sum() > 500
     np.testing.assert_array_equal(ok[sure], det[sure] > 0)
+
+
+def test_brown_fold_equals_the_plain_scan_and_bisection():
+    """The chunked scan and the scalar bisection give the fold of the plain full scan exactly."""
+    from raycam.models.parametric import _SCAN, _brown_max_r2
+
+    def plain(k):
+        k1, k2, _, _, k3, k4, k5, k6 = k
+
+        def g(r2):
+            A = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
+            B = 1 + r2 * (k4 + r2 * (k5 + r2 * k6))
+            dA = k1 + r2 * (2 * k2 + 3 * k3 * r2)
+            dB = k4 + r2 * (2 * k5 + 3 * k6 * r2)
+            Bs = np.where(B > 0, B, 1.0)
+            return np.where(B > 0, A / Bs + 2 * r2 * (dA * Bs - A * dB) / (Bs * Bs), -1.0)
+
+        t = np.linspace(0.0, 400.0, _SCAN + 1)
+        bad = np.flatnonzero(~(g(t[1:]) > 0))
+        if not bad.size:
+            return 400.0
+        lo, up = float(t[bad[0]]), float(t[bad[0] + 1])
+        for _ in range(60):
+            mid = 0.5 * (lo + up)
+            lo, up = (mid, up) if g(mid) > 0 else (lo, mid)
+        return lo
+
+    rng = np.random.default_rng(5)
+    folds = 0
+    for _ in range(300):
+        k = rng.normal(0, [0.5, 0.3, 0.01, 0.01, 0.1, 0.3, 0.1, 0.05]) * rng.choice([0.01, 0.1, 1, 3])
+        got = _brown_max_r2(k)
+        assert got == plain(k)
+        folds += got < 400.0
+    assert 50 < folds < 300  # both branches exercised

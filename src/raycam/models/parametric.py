@@ -36,6 +36,7 @@ __all__ = ["PinholeBrown", "KannalaBrandt", "UnifiedOmni", "PARAMETRIC_MODELS"]
 
 _NEWTON_ITERS = 50
 _SCAN = 20000  # samples used to find where a radial distortion stops being monotonic
+_SCAN_CHUNK = 2500  # samples evaluated at a time
 
 
 # ---------------------------------------------------------------- shared helpers
@@ -64,20 +65,29 @@ def _check_coeffs(func: str, name: str, value: ArrayLike, sizes: tuple[int, ...]
     return tuple(float(x) for x in c)
 
 
-def _first_fold(g_prime, hi: float) -> float:
+def _first_fold(g_prime, hi: float, g_prime_scalar=None) -> float:
     """First t in (0, hi] where g'(t) stops being positive (g'(0) > 0 assumed), else hi.
 
     Sampled on a uniform grid, then refined by bisection between the last positive and the
-    first non-positive sample.
+    first non-positive sample. ``g_prime_scalar``: the same function on one Python float
+    (the same arithmetic in the same order, so the same result, without NumPy's per-call cost).
     """
     t = np.linspace(0.0, hi, _SCAN + 1)
-    bad = np.flatnonzero(~(g_prime(t[1:]) > 0))
-    if not bad.size:
+    first = None
+    for s in range(1, _SCAN + 1, _SCAN_CHUNK):  # in chunks: a fold near the centre ends the scan early
+        bad = np.flatnonzero(~(g_prime(t[s:s + _SCAN_CHUNK]) > 0))
+        if bad.size:
+            first = s + int(bad[0])
+            break
+    if first is None:
         return hi
-    lo, up = float(t[bad[0]]), float(t[bad[0] + 1])
+    g1 = g_prime if g_prime_scalar is None else g_prime_scalar
+    lo, up = float(t[first - 1]), float(t[first])
     for _ in range(60):
         mid = 0.5 * (lo + up)
-        lo, up = (mid, up) if g_prime(mid) > 0 else (lo, mid)  # a scalar: the same arithmetic, no array overhead
+        if not lo < mid < up:  # the interval is one float wide: further halvings change nothing
+            break
+        lo, up = (mid, up) if g1(mid) > 0 else (lo, mid)
     return lo
 
 
@@ -133,7 +143,16 @@ def _brown_max_r2(k: NDArray) -> float:
         Bs = np.where(B > 0, B, 1.0)
         return np.where(B > 0, A / Bs + 2 * r2 * (dA * Bs - A * dB) / (Bs * Bs), -1.0)
 
-    return _first_fold(g_prime, 400.0)
+    k1, k2, k3, k4, k5, k6 = (float(c) for c in (k1, k2, k3, k4, k5, k6))
+
+    def g_prime_scalar(r2: float) -> float:
+        A = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
+        B = 1 + r2 * (k4 + r2 * (k5 + r2 * k6))
+        dA = k1 + r2 * (2 * k2 + 3 * k3 * r2)
+        dB = k4 + r2 * (2 * k5 + 3 * k6 * r2)
+        return A / B + 2 * r2 * (dA * B - A * dB) / (B * B) if B > 0 else -1.0
+
+    return _first_fold(g_prime, 400.0, g_prime_scalar)
 
 
 def _brown_inside(x, y, J, k, max_r2):
