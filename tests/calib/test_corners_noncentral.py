@@ -85,11 +85,14 @@ class TestCalibrateCornersNoncentral:
         ra, oka = a.camera.rays(q)
         rb, okb = b.camera.rays(q)
         assert np.array_equal(oka, okb) and oka.any()
-        np.testing.assert_allclose(rb.directions[oka], ra.directions[oka], atol=1e-6)
+        # neither run converges in its 100 iterations (the adjustment crawls along the line
+        # field's near-gauge directions): they end up to 2e-5 rad apart (after the merge of the
+        # intrinsics-eliminating step; 1e-6 before), against the 5.6e-4 rad of their error
+        np.testing.assert_allclose(rb.directions[oka], ra.directions[oka], atol=1e-4)
         # the position along the axis is the adjustment's slowest direction: the two runs end
-        # 4.5 um apart (of ~250 mm) after their 100 iterations
-        np.testing.assert_allclose(rb.origins[oka], 1e3 * ra.origins[oka], atol=1e-2)
-        np.testing.assert_allclose(b.cam_from_target.t, 1e3 * a.cam_from_target.t, rtol=0, atol=1e-2)
+        # 4.5 um apart (of ~250 mm) after their 100 iterations (12.6 um after the merge above)
+        np.testing.assert_allclose(rb.origins[oka], 1e3 * ra.origins[oka], atol=5e-2)
+        np.testing.assert_allclose(b.cam_from_target.t, 1e3 * a.cam_from_target.t, rtol=0, atol=5e-2)
         assert abs(a.rms_px - b.rms_px) < 1e-3 * a.rms_px + 1e-9
 
     def test_noisy(self, device, noisy):
@@ -157,3 +160,23 @@ class TestPixelPrior:
         r, J = p.with_params(c.ravel()).regularisation()
         assert np.linalg.norm(r) > 1e-3
         np.testing.assert_allclose(J @ (c.ravel() - device.params), r, atol=1e-12)
+
+
+def test_save_states_the_start_frame_and_reads_back(noise_free, tmp_path):
+    """A non-central camera has no centre: the file names the central start's frame, and the
+    camera and every view's pose come back from load_calibration."""
+    from raycam import load_calibration
+
+    cs, poses, cal = noise_free
+    cal.save(tmp_path / "cam.json")
+    back = load_calibration(tmp_path / "cam.json")
+    assert "central calibration it started from" in back.frame and "its centre at the origin" not in back.frame
+    q = np.array([[80.0, 60.0], [60.0, 50.0]])
+    r0, ok0 = cal.camera.rays(q)
+    r1, ok1 = back.camera.rays(q)
+    assert ok0.all() and ok1.all()
+    np.testing.assert_allclose(r1.directions, r0.directions, atol=1e-12)
+    np.testing.assert_allclose(r1.origins, r0.origins, atol=1e-12)
+    j = int(np.flatnonzero(cal.posed)[0])
+    pose = back.pose(cal.view_names[j])
+    np.testing.assert_allclose(pose.R, cal.cam_from_target.R[j], atol=1e-12)

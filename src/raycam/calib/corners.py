@@ -240,8 +240,13 @@ class CornerCalibration:
 
         if not self.success:
             raise ValueError(f"CornerCalibration.save: the calibration failed ({self.status}); there is no camera")
-        frame = (f"the camera frame of the calibrated {self.model} model: its centre at the origin, axes as the "
-                 "model's project() takes them (z its optical axis); poses map the target's frame into it")
+        if self.model in NONCENTRAL_CORNER_MODELS:  # no centre: the central start's frame (corners_noncentral)
+            frame = (f"the camera frame of the {self.model} model: the frame of the central calibration it started "
+                     "from (that model's centre at the origin, z its optical axis; an axial camera's axis is the z "
+                     "axis); poses map the target's frame into it")
+        else:
+            frame = (f"the camera frame of the calibrated {self.model} model: its centre at the origin, axes as the "
+                     "model's project() takes them (z its optical axis); poses map the target's frame into it")
         meta = {"image_size": list(self.image_size), "units": self.units, "chosen_model": self.model,
                 "status": self.status}
         if generated_by is not None:

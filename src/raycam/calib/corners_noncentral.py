@@ -212,7 +212,10 @@ class PixelPrior:
         self._gauge = G
         return G
 
-    def regularisation(self):
+    def regularisation(self, *, sparse: bool = False):
+        """(residuals (R,), d residuals / d params (R,P)): the smoothness rows in pixels and the
+        gauge rows; dense whatever ``sparse`` asks (the gauge rows are dense), as
+        :func:`raycam.calib.corner_bundle.adjust` accepts."""
         from ..models.spline import _second_differences
 
         m = self.model

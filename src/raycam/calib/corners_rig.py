@@ -192,7 +192,8 @@ class _RigModel:
                     dk[rows, :, col + 3:col + 6] = J
         return (uv, valid, dX, dk) if return_jacobian else (uv, valid)
 
-    def regularisation(self):
+    def regularisation(self, *, sparse: bool = False):
+        """The cameras' smoothness rows side by side (dense whatever ``sparse`` asks)."""
         rs, Js = [], []
         for c, a, b in zip(self.cameras, self.offsets[:-1], self.offsets[1:]):
             reg = getattr(c, "regularisation", None)
