@@ -55,14 +55,14 @@ from numpy.typing import NDArray
 from .._validate import check_choice, check_options, check_positive
 from ..geometry.rays import Rays
 from .corner_bundle import AdjustResult, CornerTable, adjust
-from .corners import (CandidateScore, CornerCalibration, CornerOptions, _cross_validate, _length_scale,
-                      _result, _rms, _rms_standard_error, calibrate_corners, corner_views)
+from .corners import (NONCENTRAL_CORNER_MODELS, CandidateScore, CornerCalibration, CornerOptions, _cross_validate,
+                      _length_scale, _result, _rms, _rms_standard_error, calibrate_corners, corner_views)
 
 __all__ = ["NONCENTRAL_MODELS", "NoncentralOptions", "PixelPrior", "calibrate_corners_noncentral",
            "spline_start", "scaled_lengths"]
 
-#: the non-central corner models
-NONCENTRAL_MODELS = ("spline-axial", "spline-noncentral")
+#: the non-central corner models (one home: :data:`raycam.calib.corners.NONCENTRAL_CORNER_MODELS`)
+NONCENTRAL_MODELS = NONCENTRAL_CORNER_MODELS
 #: status when the non-central fit is worse than its central start on the training corners
 UNDETERMINED = "NONCENTRAL_UNDETERMINED"
 #: the non-central fit fails (UNDETERMINED) when its training RMS exceeds the central start's by this factor

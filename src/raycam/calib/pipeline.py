@@ -877,8 +877,7 @@ def _camera(self: Calibration, uv: NDArray[np.float64], width: int, height: int)
     grid = PixelGrid(float(us[0]), float(vs[0]), step, int(round((us[-1] - us[0]) / step)) + 1,
                      int(round((vs[-1] - vs[0]) / step)) + 1)
     ok = self.valid
-    rays = Rays.__new__(Rays)
-    rays.origins, rays.directions = self.rays.origins[ok], self.rays.directions[ok]
+    rays = self.rays[ok]
     meta = {"frame": f"object frame of calibration image {self.reference_image}", "model": self.model,
             "rms_ray_point_distance": float(self.statistics.rms) if self.statistics else None}
     kind = "central" if self.model == "central" else "noncentral"
