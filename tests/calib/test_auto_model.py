@@ -4,7 +4,8 @@ clearly better (parsimony: central otherwise), both reported in the result."""
 import numpy as np
 import pytest
 
-from raycam.calib.pipeline import _failed, calibrate
+from raycam.calib.calibration import failed_calibration as _failed
+from raycam.calib.pipeline import calibrate
 from raycam.calib.selection import NONCENTRAL_MAX_HOLDOUT_RATIO, ModelChoice, choose_model
 from raycam.experiments.evaluation import calibration_errors
 from test_pipeline import _accuracy_session

@@ -242,13 +242,13 @@ def test_central_start_that_fits_poorly_is_flagged(rng, monkeypatch):
     the data much worse than the result and poorly in absolute terms (thresholds lowered here so
     an axial device with a 5 mm pupil shift trips it; the defaults, 5x and 0.5 % of the scene,
     are for cameras far from central)."""
-    import raycam.calib.pipeline as pipeline
+    import raycam.calib.engine as engine
 
     dev, poses, corr = session("fisheye-noncentral", 14, 0.2, rng)  # noisy: the central start is used
     cal = calibrate(corr, model="noncentral")
     assert cal.success and "central model" in cal.diagnosis and "CENTRAL_START_POOR" not in cal.warnings
-    monkeypatch.setattr(pipeline, "CENTRAL_START_MAX_RMS_RATIO", 1.0)
-    monkeypatch.setattr(pipeline, "CENTRAL_START_MAX_RMS_PERCENT", 0.0)
+    monkeypatch.setattr(engine, "CENTRAL_START_MAX_RMS_RATIO", 1.0)
+    monkeypatch.setattr(engine, "CENTRAL_START_MAX_RMS_PERCENT", 0.0)
     flagged = calibrate(corr, model="noncentral")
     assert flagged.warnings == cal.warnings + ("CENTRAL_START_POOR",) and "WARNING" in flagged.diagnosis
     # the flag does not change the result itself
@@ -272,7 +272,7 @@ def test_undetermined_poses_are_dropped_not_returned(monkeypatch):
     """The misaligned hyperbolic mirror at 0.2 px with the non-central model: three images whose
     pixels are seen by too few other images have first-order rotation sigma 10-100 deg; kept, they
     came out 12-139 deg wrong while success was reported. They are dropped and said so."""
-    import raycam.calib.pipeline as pipeline
+    import raycam.calib.engine as engine
 
     run = _accuracy_session("hyperbolic-mirror-misaligned", 24, 0.2)
     cal = calibrate(run.corr, model="noncentral")
@@ -285,7 +285,7 @@ def test_undetermined_poses_are_dropped_not_returned(monkeypatch):
     kept = cal.posed & np.isfinite(cal.pose_sigma_deg)
     assert np.all(cal.pose_sigma_deg[kept] < 2.0) and cal.pose_sigma_deg[cal.reference_image] == 0
     # the test can fail: without the rule the same data give a badly wrong, confident pose
-    monkeypatch.setattr(pipeline, "POSE_SIGMA_OUTLIER", np.inf)
+    monkeypatch.setattr(engine, "POSE_SIGMA_OUTLIER", np.inf)
     bad = calibrate(run.corr, model="noncentral")
     assert bad.success and bad.warnings == ()
     assert calibration_errors(bad, run.corr, run.dev, run.poses)["rotation_deg"]["max"] > 10  # measured 139

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from raycam import sim
-from raycam.calib import pipeline
+from raycam.calib import engine
 from raycam.calib.pipeline import calibrate, centre_plane_distances
 from raycam.capture.simulated import correspondences_from_observations
 from raycam.experiments.sessions import calibration_session
@@ -40,12 +40,12 @@ def test_healthy_calibration_is_far_from_the_planes(fisheye_corr):
     assert cal.success and cal.status == "OK"
     d = centre_plane_distances(cal.centre, cal.ref_from_object.R[list(cal.order)],
                                cal.ref_from_object.t[list(cal.order)])
-    assert np.all(d > 10 * pipeline.MIN_CENTRE_PLANE_DISTANCE * cal.statistics.scene_size)
+    assert np.all(d > 10 * engine.MIN_CENTRE_PLANE_DISTANCE * cal.statistics.scene_size)
 
 
 def test_collapse_is_a_failed_status(fisheye_corr, monkeypatch):
     """With the threshold above every distance, the same session must come out failed."""
-    monkeypatch.setattr(pipeline, "MIN_CENTRE_PLANE_DISTANCE", 10.0)
+    monkeypatch.setattr(engine, "MIN_CENTRE_PLANE_DISTANCE", 10.0)
     cal = calibrate(fisheye_corr, model="central")
     assert not cal.success and cal.status == "CENTRE_ON_BOARD_PLANE"
     assert "optical centre lies on the grid planes" in cal.diagnosis

@@ -1,12 +1,37 @@
 """The running moment sums of the incremental calibration (raycam.calib.ray_sums) against the
-batch ray fits (pipeline._fit_rays over every posed image)."""
+batch ray fits (_fit_rays below, over every posed image)."""
 
 import numpy as np
 import pytest
 
-from raycam.calib.pipeline import CalibrationOptions, _fit_rays, _Session
+from raycam.calib._common import fit_central, fit_lines
+from raycam.calib.calibration import CalibrationOptions
+from raycam.calib.engine import MIN_RAY_OBSERVATIONS, _anchor_lines, _State
 from raycam.calib.ray_sums import RaySums
 from raycam.geometry import so3_exp
+
+
+def _fit_rays(model, Xref, V, centre, min_extent=0.0):
+    """The batch reference: rays for every pixel from its points in the reference frame (n, N, 3).
+
+    Non-central rays whose points span less than ``min_extent`` along the line are left
+    uncalibrated: two nearly coincident points do not determine a direction. Non-central rays
+    are half-rays like central ones (the generalized pose counts points behind a ray as
+    outliers): each direction points from the camera (the point closest to all lines) to the
+    pixel's points, and each origin is the foot of the perpendicular from that point.
+    """
+    if model == "central":
+        return fit_central(Xref, V, centre)
+    o, d, ok = fit_lines(Xref, V, min_points=MIN_RAY_OBSERVATIONS[model])
+    if min_extent > 0:
+        lam = np.einsum("jna,na->jn", np.where(V[..., None], Xref, 0.0), np.nan_to_num(d))
+        span = np.where(V, lam, -np.inf).max(axis=0) - np.where(V, lam, np.inf).min(axis=0)
+        weak = ok & ~(span >= min_extent)
+        ok &= ~weak
+        o[weak] = np.nan
+        d[weak] = np.nan
+    o, d = _anchor_lines(o, d, ok, np.where(V[..., None], Xref, 0.0).sum(axis=0), V.sum(axis=0))
+    return o, d, ok
 
 
 def _problem(rng, n_img=6, n_pix=4000, central=False):
@@ -52,7 +77,7 @@ def test_incremental_sums_match_the_batch_fit(rng, central):
 def test_session_rays_match_the_batch_fit_and_follow_pose_changes(rng):
     centre, R, t, P, V = _problem(rng)
     opts = CalibrationOptions(min_ray_extent=0.001)
-    sess = _Session("noncentral", P, V, opts)
+    sess = _State("noncentral", P, V, opts)
     sess.R[:], sess.t[:] = R, t
     for step, order in enumerate(([0, 1, 2], [0, 1, 2, 3], [0, 1, 2, 3, 4, 5])):
         sess.order = list(order)

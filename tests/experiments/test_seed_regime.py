@@ -64,9 +64,9 @@ def test_noise_free_central_device_pair_is_exact():
 
 
 def test_common_residual_of_failed_calibrations_is_nan():
-    from raycam.calib.pipeline import _failed
+    from raycam.calib.calibration import failed_calibration
 
-    bad = _failed("central", 3, 10, "TOO_FEW_POINTS", "test")
+    bad = failed_calibration("central", 3, 10, "TOO_FEW_POINTS", "test")
     out = seed_regime.common_residual(bad, bad, None)
     assert out["rays"] == 0 and np.isnan(out["ratio"])
 

@@ -104,17 +104,19 @@ def calibrate_pair(corr, options=None):
 
     Returns:
         (central, noncentral) :class:`raycam.calib.Calibration`; the non-central one is
-        ``raycam.calib.pipeline._noncentral_from_central`` (central rays and poses, then the
-        non-central session; pixels whose free line is not determined keep the central ray).
+        the calibration engine run from the central one (``raycam.calib.starts.from_central``:
+        central rays and poses, then the non-central adjustment; pixels whose free line is not
+        determined keep the central ray).
     """
-    from ..calib.pipeline import CalibrationOptions, _noncentral_from_central, calibrate
+    from ..calib import engine, starts
+    from ..calib.pipeline import CalibrationOptions, calibrate
 
     opts = CalibrationOptions() if options is None else options
     central = calibrate(corr, model="central", options=opts)
     if not central.success:
         return central, central
     P, V = corr.dense()
-    nc = _noncentral_from_central(corr, P, V, opts, "REQUESTED")
+    nc = engine.run(starts.from_central(central, "REQUESTED"), P, V, opts)
     if nc.success:  # the pipeline's wording assumes a degenerate linear method; say what happened
         rest = nc.diagnosis.split("; initialised with the central model", 1)[-1]
         nc = replace(nc, diagnosis="non-central refinement of the central calibration "
