@@ -13,7 +13,8 @@ import cv2
 import numpy as np
 
 from raycam.capture.datasets import load_bouguet_stereo
-from raycam.capture.real import calibrate_rig, dataset_correspondences, rig_centres
+from raycam.calib import calibrate_rig
+from raycam.capture.real import dataset_correspondences, rig_centres
 from raycam.geometry import project_to_so3, so3_log
 
 step = int(sys.argv[1]) if len(sys.argv) > 1 else 16

@@ -17,12 +17,12 @@ from raycam.capture.datasets import (
     load_bouguet_stereo,
     load_ocamcalib,
 )
+from raycam.calib import calibrate_rig
 from raycam.capture.real import (
     dataset_correspondences,
     evaluate_held_out,
     board_frames,
     camera_side,
-    calibrate_rig,
     lattice_indices,
     rig_centres,
     sample_grid,

@@ -11,7 +11,7 @@ from .linear import (
     calibrate_noncentral_3d,
     calibrate_noncentral_planar,
 )
-from .pipeline import Calibration, CalibrationOptions, RigStart, calibrate
+from .pipeline import Calibration, CalibrationOptions, RigStart, calibrate, calibrate_rig
 from .report import BundleStatistics, bundle_statistics, format_table3, scene_size
 from .selection import (
     ModelSelectionResult,
@@ -20,7 +20,7 @@ from .selection import (
     select_camera_model,
     select_camera_model_from,
 )
-from .sparse import correspondences_from_corners, interpolate_corners
+from ..capture.corner_interpolation import correspondences_from_corners, interpolate_corners
 
 __all__ = [
     "STATUSES",
@@ -37,6 +37,7 @@ __all__ = [
     "correspondences_from_corners",
     "interpolate_corners",
     "calibrate",
+    "calibrate_rig",
     "CalibrationOptions",
     "Calibration",
     "refine_ray_point",

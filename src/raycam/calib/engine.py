@@ -380,5 +380,5 @@ def _checked_refinement(central: Calibration, result: Calibration) -> Calibratio
             result.diagnosis + f"; WARNING: the central start fits {ratio:.0f}x worse (RMS "
             f"{central.statistics.rms:.3g}) than the result ({result.statistics.rms:.3g}): the camera is far "
             f"from central and the poses may be a wrong local minimum; prefer a 3D calibration object, "
-            f"or per-camera starts for a rig (raycam.capture.real.calibrate_rig)"))
+            f"or per-camera starts for a rig (raycam.calib.calibrate_rig)"))
     return refinement_kept(central, result)

@@ -42,7 +42,7 @@ from .engine import MIN_SEEN3_SHARE, centre_plane_distances  # noqa: F401 (re-ex
 from .selection import ModelChoice, choose_model
 from .starts import choose_initial_images  # noqa: F401 (re-exported)
 
-__all__ = ["CalibrationOptions", "Calibration", "RigStart", "calibrate", "centre_plane_distances",
+__all__ = ["CalibrationOptions", "Calibration", "RigStart", "calibrate", "calibrate_rig", "centre_plane_distances",
            "choose_initial_images", "unit_scale"]
 
 Model = Literal["auto", "central", "noncentral"]
@@ -118,6 +118,47 @@ def calibrate(corr, *, model: Model = "auto", options: CalibrationOptions | None
         cal = replace(cal, diagnosis=f"{cal.diagnosis}; model auto: {choice.reason}", model_selection=choice)
     return replace(cal, pixel_positions=corr.pixel_positions, image_size=size)
 
+
+
+def calibrate_rig(datasets, *, step: int = 8, views: Sequence[int] | None = None,
+                  method: str = "poly", side: str = "auto", options=None):
+    """Calibrate synchronised cameras as ONE non-central camera, initialised per camera.
+
+    The data sets are put side by side (:func:`raycam.capture.real.dataset_correspondences`) and calibrated by
+    :func:`calibrate` with ``rig_cameras`` set from their widths: each
+    camera is calibrated centrally on its own, the rig is read off the target images the
+    cameras share, and one non-central calibration refines every ray and pose jointly. (A
+    start from one central model of all the rays is wrong by the baseline and can lead the
+    non-central adjustment into a wrong minimum: measured on Bouguet's stereo pair,
+    docs/real_data.md.)
+
+    Args:
+        datasets: G >= 2 :class:`raycam.capture.datasets.TargetDataset` s with the same views (same instants).
+        step, views, method, side: as :func:`raycam.capture.real.dataset_correspondences` (``"auto"`` decides once,
+            from the first camera, for all).
+        options: :class:`CalibrationOptions`.
+
+    Returns:
+        The :class:`Calibration`; its ``rig`` holds the per-camera
+        calibrations, the initial rig and centres.
+
+    Raises:
+        ValueError: fewer than 2 data sets, or the calibration fails (its diagnosis is the
+            message: e.g. a camera whose central calibration fails, or cameras that share no
+            posed image).
+    """
+    from ..capture.real import dataset_correspondences
+
+    dss = list(datasets)
+    if len(dss) < 2:
+        raise ValueError(f"calibrate_rig: datasets must hold >= 2 cameras, got {len(dss)}")
+    joint = dataset_correspondences(dss, step=step, views=views, method=method, side=side)
+    edges = np.concatenate([[0.0], np.cumsum(joint.metadata["widths"])])
+    cams = np.searchsorted(edges, joint.pixel_positions[:, 0], side="right") - 1
+    cal = calibrate(joint, model="noncentral", options=options, rig_cameras=cams)
+    if not cal.success:
+        raise ValueError(f"calibrate_rig: {cal.status}: {cal.diagnosis}")
+    return cal
 
 
 # 1. the input, prepared once ------------------------------------------------------------

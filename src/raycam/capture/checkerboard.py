@@ -1,7 +1,7 @@
 """Checkerboard corner detection through OpenCV (the ``vision`` extra).
 
 Gives sparse pixel -> target-point correspondences for a planar checkerboard; the per-pixel
-calibration methods use them after interpolation (raycam.calib sparse targets).
+calibration methods use them after interpolation (raycam.capture.corner_interpolation).
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@ The generic (per-pixel) calibration needs the *same* pixel to see the target in 
 images. Checkerboard corners land on different pixels in every image, so a corner id is not
 a pixel. Instead we fix a regular grid of sample pixels over the image and, in every view,
 interpolate the target point each sample pixel sees from the detected corners around it
-(:func:`raycam.calib.sparse.interpolate_corners`). A sample pixel outside the view's detected
+(:func:`raycam.capture.corner_interpolation.interpolate_corners`). A sample pixel outside the view's detected
 cells simply has no observation in that view.
 
 Frames and units: target points in the target frame, in the data set's unit (mm or cm);
@@ -30,6 +30,7 @@ from numpy.typing import NDArray
 
 from .._validate import check_choice
 from ..geometry import Pose
+from .corner_interpolation import METHODS, interpolate_corners
 from .correspondences import Correspondences, ImageCorrespondences
 from .datasets import TargetDataset, TargetView
 
@@ -43,7 +44,6 @@ __all__ = [
     "HeldOutEvaluation",
     "evaluate_held_out",
     "rig_centres",
-    "calibrate_rig",
 ]
 
 
@@ -130,7 +130,7 @@ def dataset_correspondences(datasets: TargetDataset | Sequence[TargetDataset], *
             widths before it) and calibrated as ONE camera.
         step: sample pixel spacing in pixels.
         views: indices of the views to use (default all), e.g. a training split.
-        method: corner interpolation, see :func:`raycam.calib.sparse.interpolate_corners`.
+        method: corner interpolation, see :func:`raycam.capture.corner_interpolation.interpolate_corners`.
         side: planar targets only: the side of the target the camera is on, ``"+z"``,
             ``"-z"`` or ``"auto"`` (:func:`camera_side` of the first data set). raycam's planar
             methods assume the camera on the -z side (:class:`Correspondences`); from the +z
@@ -148,8 +148,6 @@ def dataset_correspondences(datasets: TargetDataset | Sequence[TargetDataset], *
         ValueError: rigs with different view counts, a bad step or method, a board that is
             not a square lattice.
     """
-    from ..calib.sparse import METHODS
-
     check_choice("dataset_correspondences", "method", method, METHODS)
     dss = [datasets] if isinstance(datasets, TargetDataset) else list(datasets)
     if not dss or not all(isinstance(d, TargetDataset) for d in dss):
@@ -236,8 +234,6 @@ def board_frames(points: NDArray[np.float64]) -> list[tuple[NDArray[np.int64], N
 
 def _interpolate_view(v: TargetView, pixels: NDArray[np.float64], method: str, planar: bool):
     """Target point seen by each sample pixel in one view: (P,3) points, (P,) valid."""
-    from ..calib.sparse import interpolate_corners
-
     if planar:
         return interpolate_corners(v.pixels, lattice_indices(v.points), v.points, pixels, method=method)
     out = np.full((len(pixels), 3), np.nan)
@@ -371,44 +367,3 @@ def rig_centres(calibration, corr: Correspondences, *, min_observations: int = 3
             centres[g] = X[0]
             rms[g] = float(np.sqrt(np.mean(np.sum(np.cross(X[0] - o, d) ** 2, axis=1))))
     return centres, rms, count
-
-
-def calibrate_rig(datasets: Sequence[TargetDataset], *, step: int = 8, views: Sequence[int] | None = None,
-                  method: str = "poly", side: str = "auto", options=None):
-    """Calibrate synchronised cameras as ONE non-central camera, initialised per camera.
-
-    The data sets are put side by side (:func:`dataset_correspondences`) and calibrated by
-    :func:`raycam.calib.pipeline.calibrate` with ``rig_cameras`` set from their widths: each
-    camera is calibrated centrally on its own, the rig is read off the target images the
-    cameras share, and one non-central calibration refines every ray and pose jointly. (A
-    start from one central model of all the rays is wrong by the baseline and can lead the
-    non-central adjustment into a wrong minimum: measured on Bouguet's stereo pair,
-    docs/real_data.md.)
-
-    Args:
-        datasets: G >= 2 :class:`TargetDataset` s with the same views (same instants).
-        step, views, method, side: as :func:`dataset_correspondences` (``"auto"`` decides once,
-            from the first camera, for all).
-        options: :class:`raycam.calib.pipeline.CalibrationOptions`.
-
-    Returns:
-        The :class:`raycam.calib.pipeline.Calibration`; its ``rig`` holds the per-camera
-        calibrations, the initial rig and centres.
-
-    Raises:
-        ValueError: fewer than 2 data sets, or the calibration fails (its diagnosis is the
-            message: e.g. a camera whose central calibration fails, or cameras that share no
-            posed image).
-    """
-    from ..calib.pipeline import calibrate
-
-    dss = list(datasets)
-    if len(dss) < 2:
-        raise ValueError(f"calibrate_rig: datasets must hold >= 2 cameras, got {len(dss)}")
-    joint = dataset_correspondences(dss, step=step, views=views, method=method, side=side)
-    edges = np.concatenate([[0.0], np.cumsum(joint.metadata["widths"])])
-    cams = np.searchsorted(edges, joint.pixel_positions[:, 0], side="right") - 1
-    cal = calibrate(joint, model="noncentral", options=options, rig_cameras=cams)
-    if not cal.success:
-        raise ValueError(f"calibrate_rig: {cal.status}: {cal.diagnosis}")
-    return cal

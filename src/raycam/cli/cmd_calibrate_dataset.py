@@ -72,7 +72,8 @@ def _load(name: str, root):
 def run(args: argparse.Namespace) -> int:
     from .. import __version__
     from ..calib.pipeline import CalibrationOptions, calibrate
-    from ..capture.real import calibrate_rig, dataset_correspondences, evaluate_held_out, rig_centres
+    from ..calib.pipeline import calibrate_rig
+    from ..capture.real import dataset_correspondences, evaluate_held_out, rig_centres
     from ..geometry import Rays
     from ..models import GenericCamera
     from .._atomic import check_output_folder

@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .._validate import as_float_array, check_choice
-from ..capture import Correspondences, ImageCorrespondences
+from .correspondences import Correspondences, ImageCorrespondences
 
 __all__ = ["interpolate_corners", "correspondences_from_corners", "METHODS"]
 
