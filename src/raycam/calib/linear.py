@@ -52,6 +52,7 @@ from ._common import (
 
 __all__ = [
     "calibrate_linear",
+    "calibrate_linear_dense",
     "calibrate_noncentral_3d",
     "calibrate_central_3d",
     "calibrate_noncentral_planar",
@@ -736,13 +737,20 @@ def calibrate_linear(corr, *, model: str, images: Sequence[int] | None = None,
         if corr.n_images < count:
             raise ValueError(f"{func}: corr must hold at least {count} images for model {model!r}, got {corr.n_images}")
         images = list(range(count))
-    pts, val = corr.dense(images)
-    keep = val.any(axis=0)
-    pts, val, ids = pts[:, keep], val[:, keep], np.flatnonzero(keep)
+    return calibrate_linear_dense(*corr.dense(images), corr.planar, model, options)
+
+
+def calibrate_linear_dense(points: NDArray[np.float64], valid: NDArray[np.bool_], planar: bool, model: str,
+                           options: LinearOptions | None = None) -> LinearCalibration:
+    """:func:`calibrate_linear` on the dense observations of the chosen images (reference first):
+    ``points`` (n, n_pixels, 3), ``valid`` (n, n_pixels), as ``Correspondences.dense(images)``
+    gives them (the calibration engine's starts slice them from the one table it built)."""
+    keep = valid.any(axis=0)
+    pts, val, ids = points[:, keep], valid[:, keep], np.flatnonzero(keep)
     if model == "axial":
         from .axial import calibrate_axial_3d, calibrate_axial_planar
-        fn = calibrate_axial_planar if corr.planar else calibrate_axial_3d
-    elif corr.planar:
+        fn = calibrate_axial_planar if planar else calibrate_axial_3d
+    elif planar:
         fn = calibrate_noncentral_planar if model == "noncentral" else calibrate_central_planar
     else:
         fn = calibrate_noncentral_3d if model == "noncentral" else calibrate_central_3d

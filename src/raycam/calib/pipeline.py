@@ -304,7 +304,7 @@ def _calibrate_model(inp: _Input, model: str, rig_cameras: ArrayLike | None = No
 
 def _central(inp: _Input) -> Calibration:
     """The central calibration from its linear start."""
-    return engine.run(starts.linear(inp.corr, inp.V, "central", inp.opts), inp.P, inp.V, inp.opts)
+    return engine.run(starts.linear(inp.P, inp.V, inp.corr.planar, "central", inp.opts), inp.P, inp.V, inp.opts)
 
 
 def _noncentral(inp: _Input, cams: NDArray[np.int64] | None) -> Calibration:
@@ -314,7 +314,7 @@ def _noncentral(inp: _Input, cams: NDArray[np.int64] | None) -> Calibration:
     if cams is not None:
         return _rig(inp, cams)
     opts = inp.opts
-    start = starts.linear(inp.corr, inp.V, "noncentral", opts)
+    start = starts.linear(inp.P, inp.V, inp.corr.planar, "noncentral", opts)
     if start.use_central:
         return _from_central(inp, start.status)
     result = engine.run(start, inp.P, inp.V, opts)

@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 from ..geometry import Pose
 from ._common import LinearCalibration
 from .calibration import Calibration, CalibrationOptions, RigStart, log
-from .linear import calibrate_linear
+from .linear import calibrate_linear_dense
 
 __all__ = ["Start", "choose_initial_images", "from_central", "linear", "rig"]
 
@@ -124,8 +124,9 @@ def choose_initial_images(valid: NDArray[np.bool_], model: str, planar: bool, *,
     return [list(k) for k, _ in best[:count]]
 
 
-def linear(corr, V: NDArray[np.bool_], model: str, opts: CalibrationOptions) -> Start:
-    """The linear start of ``model`` on ``corr`` (coverage ``V``, ``corr.dense()``'s): the first
+def linear(P: NDArray[np.float64], V: NDArray[np.bool_], planar: bool, model: str, opts: CalibrationOptions) -> Start:
+    """The linear start of ``model`` on the dense observations ``P``, ``V`` (``corr.dense()``;
+    ``planar``: of planar grids): the first
     candidate image set (:func:`choose_initial_images`) the linear method calibrates; for the
     non-central model, the axial linear method when most informative candidates see axial rays.
 
@@ -136,9 +137,9 @@ def linear(corr, V: NDArray[np.bool_], model: str, opts: CalibrationOptions) -> 
     """
     n_img = V.shape[0]
     lin, initial, tried = None, None, []
-    for cand in choose_initial_images(V, model, corr.planar, count=opts.initial_candidates,
+    for cand in choose_initial_images(V, model, planar, count=opts.initial_candidates,
                                       max_partners=opts.max_planar_partners):
-        res = calibrate_linear(corr, model=model, images=cand, options=opts.linear)
+        res = calibrate_linear_dense(P[cand], V[cand], planar, model, opts.linear)
         tried.append((cand, res.status))
         log(opts, f"linear {res.method} on images {cand}: {res.status}, {int(res.valid.sum())} rays, "
                   f"RMS {res.rms_residual:.3g}")
@@ -153,7 +154,7 @@ def linear(corr, V: NDArray[np.bool_], model: str, opts: CalibrationOptions) -> 
         # the axial linear method (our own derivation, raycam.calib.axial) calibrates them from
         # scratch where it finds a set whose grid poses it can resolve
         for cand, _ in tried:
-            res = calibrate_linear(corr, model="axial", images=cand, options=opts.linear)
+            res = calibrate_linear_dense(P[cand], V[cand], planar, "axial", opts.linear)
             log(opts, f"linear {res.method} on images {cand}: {res.status}, {int(res.valid.sum())} rays")
             if res.ok:
                 lin, initial = res, cand
