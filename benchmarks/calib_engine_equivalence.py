@@ -153,6 +153,10 @@ def cases():
     yield "axial_start_exact", lambda: calibrate(ax, model="noncentral")
     axn = session("fisheye-noncentral", 14, 0.2, 4)
     yield "axial_start_noisy", lambda: calibrate(axn, model="noncentral")
+    axk = session("stereo-rig", 12, 0.01, 2)  # an axial start with noise, compared with the central one
+    yield "axial_start_noisy_compared", lambda: calibrate(axk, model="noncentral")
+    fax = session("fisheye", 12, 1.0, 2)  # CAMERA_AXIAL on a noisy central fisheye: the central start
+    yield "central_start_after_camera_axial", lambda: calibrate(fax, model="noncentral")
     sph = session("spherical-mirror", 14, 0.1, 5)
     yield "spherical_mirror_nc", lambda: calibrate(sph, model="noncentral")
     yield "spherical_mirror_auto", lambda: calibrate(sph)
