@@ -2,13 +2,18 @@
 #include "common.h"
 
 #include <stdexcept>
+#include <string>
+#include <vector>
 
 #include "raycam/spline_central.h"
+#include "raycam/spline_noncentral.h"
 
 namespace {
 
 using Vec = CArr<double, nb::shape<-1>>;
 using Out = MArr<double, nb::shape<-1>>;
+using Pix = CArr<double, nb::shape<-1, 2>>;
+using Pts = CArr<double, nb::shape<-1, 3>>;
 
 raycam::spline::Central central(double x0, double y0, double hx, double hy, int64_t nx, int64_t ny,
                                 double fx, double fy, double cx, double cy, Vec frame, Vec control) {
@@ -20,6 +25,94 @@ raycam::spline::Central central(double x0, double y0, double hx, double hy, int6
     throw std::invalid_argument("spline_central: frame must be empty or a 3x3 matrix (9 values)");
   return raycam::spline::Central{x0, y0, hx, hy, nx, ny, fx, fy, cx, cy,
                                  frame.shape(0) ? frame.data() : nullptr, control.data()};
+}
+
+
+
+/// Check the corner bundle's inputs and outputs (func names the kernel) and point c, b at them.
+void corner_arrays(const char* func, int64_t P, Pts points, Pix pixels, CArr<int64_t, nb::shape<-1>> view,
+                   CArr<double, nb::shape<-1, 3, 3>> R, CArr<double, nb::shape<-1, 3>> t, int loss, bool jacobian,
+                   bool intrinsics, Out errors, Out U, Out gk, Out W, Out Vb, Out gp, raycam::spline::Corners* c,
+                   raycam::spline::Blocks* b) {
+  const std::string f(func);
+  const int64_t n = static_cast<int64_t>(points.shape(0));
+  const int64_t V = static_cast<int64_t>(R.shape(0));
+  if (loss < 0 || loss > 2) throw std::invalid_argument(f + ": loss must be 0, 1 or 2");
+  if (static_cast<int64_t>(pixels.shape(0)) != n || static_cast<int64_t>(view.shape(0)) != n ||
+      static_cast<int64_t>(t.shape(0)) != V || static_cast<int64_t>(errors.shape(0)) != n)
+    throw std::invalid_argument(f + ": inconsistent array sizes");
+  for (int64_t i = 0; i < n; ++i)
+    if (view.data()[i] < 0 || view.data()[i] >= V) throw std::invalid_argument(f + ": view out of range");
+  if (jacobian && (static_cast<int64_t>(Vb.shape(0)) != 36 * V || static_cast<int64_t>(gp.shape(0)) != 6 * V))
+    throw std::invalid_argument(f + ": Vb, gp must hold 36 V and 6 V values");
+  if (jacobian && intrinsics &&
+      (static_cast<int64_t>(U.shape(0)) != P * P || static_cast<int64_t>(gk.shape(0)) != P ||
+       static_cast<int64_t>(W.shape(0)) != 6 * P * V))
+    throw std::invalid_argument(f + ": U, gk, W must hold P^2, P and 6 P V values");
+  *c = raycam::spline::Corners{points.data(), pixels.data(), view.data(), n, R.data(), t.data(), V};
+  b->errors = errors.data();
+  b->U = U.data();
+  b->gk = gk.data();
+  b->W = W.data();
+  b->Vb = Vb.data();
+  b->gp = gp.data();
+}
+
+/// The model: axis empty (non-central, 6 outputs) or [axis_point, axis_direction] (axial, 4).
+raycam::spline::Noncentral noncentral(const char* func, double x0, double y0, double hx, double hy, int64_t nx,
+                                      int64_t ny, Vec control, Vec axis) {
+  const std::string f(func);
+  if (nx < 4 || ny < 4 || !(hx > 0) || !(hy > 0))
+    throw std::invalid_argument(f + ": the grid needs nx, ny >= 4 and hx, hy > 0");
+  if (axis.shape(0) != 0 && axis.shape(0) != 6)
+    throw std::invalid_argument(f + ": axis must be empty or hold axis_point and axis_direction (6 values)");
+  raycam::spline::Noncentral s;
+  s.x0 = x0;
+  s.y0 = y0;
+  s.hx = hx;
+  s.hy = hy;
+  s.nx = nx;
+  s.ny = ny;
+  s.n_out = axis.shape(0) ? 4 : 6;
+  if (static_cast<int64_t>(control.shape(0)) != s.n_params())
+    throw std::invalid_argument(f + ": control must hold " + std::to_string(s.n_out) + " nx ny values");
+  s.control = control.data();
+  for (int r = 0; r < 3 && axis.shape(0); ++r) {
+    s.axis_point[r] = axis.data()[r];
+    s.axis_direction[r] = axis.data()[3 + r];
+  }
+  return s;
+}
+
+
+void set_support(raycam::spline::Noncentral* s, const char* func, Vec support, double min_support) {
+  if (support.shape(0) != 0 && static_cast<int64_t>(support.shape(0)) != s->nx * s->ny)
+    throw std::invalid_argument(std::string(func) + ": support must be empty or hold nx ny values");
+  if (support.shape(0)) {
+    s->support = support.data();
+    s->min_support = min_support;
+  }
+}
+
+void check_table(const char* func, Pix pixels, Pts origins, Pts directions) {
+  if (origins.shape(0) != pixels.shape(0) || directions.shape(0) != pixels.shape(0))
+    throw std::invalid_argument(std::string(func) + ": the table's arrays differ in length");
+}
+
+/// The start table (pixels (M,2), origins and unit directions (M,3)) as structure of arrays.
+raycam::spline::StartTable start_table(Pix pixels, Pts origins, Pts directions) {
+  raycam::spline::StartTable t;
+  t.pixels = pixels.data();
+  t.m = static_cast<int64_t>(pixels.shape(0));
+  for (int r = 0; r < 3; ++r) {
+    t.o[r].resize(t.m);
+    t.d[r].resize(t.m);
+    for (int64_t k = 0; k < t.m; ++k) {
+      t.o[r][k] = origins.data()[3 * k + r];
+      t.d[r][k] = directions.data()[3 * k + r];
+    }
+  }
+  return t;
 }
 
 }  // namespace
@@ -34,30 +127,10 @@ void bind_spline(nb::module_& m) {
          double loss_scale, bool jacobian, bool intrinsics, Out errors, Out U, Out gk, Out W, Out Vb,
          Out gp) {
         const auto s = central(x0, y0, hx, hy, nx, ny, fx, fy, cx, cy, frame, control);
-        const int64_t n = static_cast<int64_t>(points.shape(0));
-        const int64_t V = static_cast<int64_t>(R.shape(0));
-        const int64_t P = s.n_params();
-        if (loss < 0 || loss > 2) throw std::invalid_argument("spline_central_corner_blocks: loss must be 0, 1 or 2");
-        if (static_cast<int64_t>(pixels.shape(0)) != n || static_cast<int64_t>(view.shape(0)) != n ||
-            static_cast<int64_t>(t.shape(0)) != V || static_cast<int64_t>(errors.shape(0)) != n)
-          throw std::invalid_argument("spline_central_corner_blocks: inconsistent array sizes");
-        for (int64_t i = 0; i < n; ++i)
-          if (view.data()[i] < 0 || view.data()[i] >= V)
-            throw std::invalid_argument("spline_central_corner_blocks: view out of range");
-        if (jacobian && (static_cast<int64_t>(Vb.shape(0)) != 36 * V || static_cast<int64_t>(gp.shape(0)) != 6 * V))
-          throw std::invalid_argument("spline_central_corner_blocks: Vb, gp must hold 36 V and 6 V values");
-        if (jacobian && intrinsics &&
-            (static_cast<int64_t>(U.shape(0)) != P * P || static_cast<int64_t>(gk.shape(0)) != P ||
-             static_cast<int64_t>(W.shape(0)) != 6 * P * V))
-          throw std::invalid_argument("spline_central_corner_blocks: U, gk, W must hold P^2, P and 6 P V values");
-        raycam::spline::Corners c{points.data(), pixels.data(), view.data(), n, R.data(), t.data(), V};
+        raycam::spline::Corners c;
         raycam::spline::Blocks b;
-        b.errors = errors.data();
-        b.U = U.data();
-        b.gk = gk.data();
-        b.W = W.data();
-        b.Vb = Vb.data();
-        b.gp = gp.data();
+        corner_arrays("spline_central_corner_blocks", s.n_params(), points, pixels, view, R, t, loss, jacobian,
+                      intrinsics, errors, U, gk, W, Vb, gp, &c, &b);
         {
           nb::gil_scoped_release nogil;
           raycam::spline::corner_blocks(s, c, loss, loss_scale, jacobian, intrinsics, &b);
@@ -102,4 +175,110 @@ void bind_spline(nb::module_& m) {
       "valid"_a.noconvert(), "dp_dP"_a.noconvert(), "indices"_a.noconvert(), "weights"_a.noconvert(),
       "SplineCentral projection into preallocated outputs: pixels (N,2), valid (N,), dp_dP (6N, or "
       "empty: no Jacobian), indices and weights (N,16) of the compact parameter Jacobian.");
+
+  m.def(
+      "spline_noncentral_rays",
+      [](double x0, double y0, double hx, double hy, int64_t nx, int64_t ny, Vec control, Vec axis, Pix pixels,
+         MArr<double, nb::shape<-1, 3>> origins, MArr<double, nb::shape<-1, 3>> directions,
+         MArr<bool, nb::shape<-1>> valid) {
+        const auto s = noncentral("spline_noncentral_rays", x0, y0, hx, hy, nx, ny, control, axis);
+        const size_t n = pixels.shape(0);
+        if (origins.shape(0) != n || directions.shape(0) != n || valid.shape(0) != n)
+          throw std::invalid_argument("spline_noncentral_rays: inconsistent array sizes");
+        nb::gil_scoped_release nogil;
+        for (size_t i = 0; i < n; ++i)
+          valid.data()[i] = raycam::spline::ray_at(s, pixels.data() + 2 * i, origins.data() + 3 * i,
+                                                   directions.data() + 3 * i);
+      },
+      "x0"_a, "y0"_a, "hx"_a, "hy"_a, "nx"_a, "ny"_a, "control"_a.noconvert(), "axis"_a.noconvert(),
+      "pixels"_a.noconvert(), "origins"_a.noconvert(), "directions"_a.noconvert(), "valid"_a.noconvert(),
+      "SplineNoncentral / SplineAxial ray lookup into preallocated outputs: origins, unit directions "
+      "(N,3), NaN where not valid (N,).");
+
+  m.def(
+      "spline_noncentral_project",
+      [](double x0, double y0, double hx, double hy, int64_t nx, int64_t ny, Vec control, Vec axis, Vec support,
+         double min_support, Pix table_pixels, Pts table_origins, Pts table_directions, Pts points, Pix start,
+         MArr<double, nb::shape<-1, 2>> pixels, MArr<bool, nb::shape<-1>> valid, Out dp_dX, Out A, Out dk,
+         MArr<int64_t, nb::shape<-1, 16>> indices, MArr<double, nb::shape<-1, 16>> weights) {
+        auto s = noncentral("spline_noncentral_project", x0, y0, hx, hy, nx, ny, control, axis);
+        const int64_t n = static_cast<int64_t>(points.shape(0));
+        const int64_t P = s.n_params();
+        set_support(&s, "spline_noncentral_project", support, min_support);
+        check_table("spline_noncentral_project", table_pixels, table_origins, table_directions);
+        const bool jac = dp_dX.shape(0) != 0;
+        if ((start.shape(0) != 0 && static_cast<int64_t>(start.shape(0)) != n) ||
+            static_cast<int64_t>(pixels.shape(0)) != n || static_cast<int64_t>(valid.shape(0)) != n ||
+            static_cast<int64_t>(indices.shape(0)) != n || static_cast<int64_t>(weights.shape(0)) != n ||
+            (jac && static_cast<int64_t>(dp_dX.shape(0)) != 6 * n) ||
+            (jac && static_cast<int64_t>(A.shape(0)) != 2 * s.n_out * n) ||
+            (dk.shape(0) != 0 && (!jac || static_cast<int64_t>(dk.shape(0)) != 2 * P * n)))
+          throw std::invalid_argument("spline_noncentral_project: inconsistent array sizes");
+        nb::gil_scoped_release nogil;
+        const auto t = start_table(table_pixels, table_origins, table_directions);
+        const int k_out = s.n_out;
+        std::vector<double> work;
+        raycam::spline::LineProjection lp;
+        for (int64_t i = 0; i < n; ++i) {
+          raycam::spline::project_line(s, t, points.data() + 3 * i, start.shape(0) ? start.data() + 2 * i : nullptr,
+                                       jac, &work, &lp);
+          pixels.data()[2 * i] = lp.pix[0];
+          pixels.data()[2 * i + 1] = lp.pix[1];
+          valid.data()[i] = lp.valid;
+          std::copy(lp.idx, lp.idx + 16, indices.data() + 16 * i);
+          std::copy(lp.w, lp.w + 16, weights.data() + 16 * i);
+          if (!jac) continue;
+          std::copy(lp.dp_dX, lp.dp_dX + 6, dp_dX.data() + 6 * i);
+          std::copy(lp.A, lp.A + 2 * k_out, A.data() + 2 * k_out * i);
+          if (!dk.shape(0) || !lp.valid) continue;
+          for (int r = 0; r < 2; ++r) {
+            double* row = dk.data() + (2 * i + r) * P;
+            for (int j = 0; j < 16; ++j)
+              for (int c = 0; c < k_out; ++c) row[k_out * lp.idx[j] + c] += lp.w[j] * lp.A[k_out * r + c];
+          }
+        }
+      },
+      "x0"_a, "y0"_a, "hx"_a, "hy"_a, "nx"_a, "ny"_a, "control"_a.noconvert(), "axis"_a.noconvert(),
+      "support"_a.noconvert(), "min_support"_a, "table_pixels"_a.noconvert(), "table_origins"_a.noconvert(),
+      "table_directions"_a.noconvert(), "points"_a.noconvert(), "start"_a.noconvert(), "pixels"_a.noconvert(),
+      "valid"_a.noconvert(), "dp_dX"_a.noconvert(), "A"_a.noconvert(), "dk"_a.noconvert(), "indices"_a.noconvert(),
+      "weights"_a.noconvert(),
+      "SplineNoncentral / SplineAxial projection into preallocated outputs: pixels (N,2), valid (N,); "
+      "with a Jacobian (dp_dX of 6N values, else empty) A (2 n_out N), the dense dk (2 P N zeros, or "
+      "empty) filled on valid rows; indices, weights (N,16) always. start: (N,2) or (0,2); its "
+      "non-finite values are taken from the table line nearest the point.");
+
+  m.def(
+      "spline_noncentral_corner_blocks",
+      [](double x0, double y0, double hx, double hy, int64_t nx, int64_t ny, Vec control, Vec axis, Vec support,
+         double min_support, Pix table_pixels, Pts table_origins, Pts table_directions, Pix start, Pts points,
+         Pix pixels, CArr<int64_t, nb::shape<-1>> view, CArr<double, nb::shape<-1, 3, 3>> R,
+         CArr<double, nb::shape<-1, 3>> t, int loss, double loss_scale, bool jacobian, bool intrinsics, Out errors,
+         Out U, Out gk, Out W, Out Vb, Out gp) {
+        const char* func = "spline_noncentral_corner_blocks";
+        auto s = noncentral(func, x0, y0, hx, hy, nx, ny, control, axis);
+        set_support(&s, func, support, min_support);
+        check_table(func, table_pixels, table_origins, table_directions);
+        if (start.shape(0) != 0 && start.shape(0) != points.shape(0))
+          throw std::invalid_argument(std::string(func) + ": start must be empty or hold one pixel per corner");
+        raycam::spline::Corners c;
+        raycam::spline::Blocks b;
+        corner_arrays(func, s.n_params(), points, pixels, view, R, t, loss, jacobian, intrinsics, errors, U, gk, W,
+                      Vb, gp, &c, &b);
+        {
+          nb::gil_scoped_release nogil;
+          const auto tab = start_table(table_pixels, table_origins, table_directions);
+          raycam::spline::noncentral_corner_blocks(s, tab, c, start.shape(0) ? start.data() : nullptr, loss,
+                                                   loss_scale, jacobian, intrinsics, &b);
+        }
+        return b.cost;
+      },
+      "x0"_a, "y0"_a, "hx"_a, "hy"_a, "nx"_a, "ny"_a, "control"_a.noconvert(), "axis"_a.noconvert(),
+      "support"_a.noconvert(), "min_support"_a, "table_pixels"_a.noconvert(), "table_origins"_a.noconvert(),
+      "table_directions"_a.noconvert(), "start"_a.noconvert(), "points"_a.noconvert(), "pixels"_a.noconvert(),
+      "view"_a.noconvert(), "R"_a.noconvert(), "t"_a.noconvert(), "loss"_a, "loss_scale"_a, "jacobian"_a,
+      "intrinsics"_a, "errors"_a.noconvert(), "U"_a.noconvert(), "gk"_a.noconvert(), "W"_a.noconvert(),
+      "Vb"_a.noconvert(), "gp"_a.noconvert(),
+      "spline_central_corner_blocks for a SplineNoncentral / SplineAxial: each corner projected from "
+      "start (pixels (M,2), or (0,2): the table's nearest line).");
 }

@@ -75,6 +75,33 @@ inline int64_t axis(double t, int64_t n, double w[4], double dw[4], bool* inside
   return i;
 }
 
+/// A corner's pose rows Jp = [RX x a_k, a_k] (a_k row k of d pixel / d x_cam, dp_dP (2,3)
+/// row-major) and their share of the pose blocks: Vb (6,6) += w Jp^T Jp, gp (6) += Jp^T wr.
+inline void pose_blocks(const double* RX, const double* dp_dP, double w, const double* wr, double Jp[2][6],
+                        double* Vb, double* gp) {
+  for (int k = 0; k < 2; ++k) {
+    const double* a = dp_dP + 3 * k;
+    Jp[k][0] = RX[1] * a[2] - RX[2] * a[1];
+    Jp[k][1] = RX[2] * a[0] - RX[0] * a[2];
+    Jp[k][2] = RX[0] * a[1] - RX[1] * a[0];
+    Jp[k][3] = a[0];
+    Jp[k][4] = a[1];
+    Jp[k][5] = a[2];
+  }
+  for (int a = 0; a < 6; ++a) {
+    gp[a] += Jp[0][a] * wr[0] + Jp[1][a] * wr[1];
+    for (int b = 0; b < 6; ++b) Vb[6 * a + b] += w * (Jp[0][a] * Jp[0][b] + Jp[1][a] * Jp[1][b]);
+  }
+}
+
+/// x_cam = R_j X_n + t_j of corner n, with RX = R_j X_n.
+inline void corner_in_camera(const double* R, const double* t, const double* X, double* RX, double* Xc) {
+  for (int r = 0; r < 3; ++r) {
+    RX[r] = R[3 * r] * X[0] + R[3 * r + 1] * X[1] + R[3 * r + 2] * X[2];
+    Xc[r] = RX[r] + t[r];
+  }
+}
+
 }  // namespace detail
 
 /// Project one camera-frame point; dp_dP only when `jacobian`.
@@ -197,13 +224,8 @@ inline void corner_blocks(const Central& s, const Corners& c, int loss, double s
   PointProjection pp;
   for (int64_t n = 0; n < c.n; ++n) {
     const int64_t j = c.view[n];
-    const double* R = c.R + 9 * j;
-    const double* X = c.points + 3 * n;
     double RX[3], Xc[3];
-    for (int r = 0; r < 3; ++r) {
-      RX[r] = R[3 * r] * X[0] + R[3 * r + 1] * X[1] + R[3 * r + 2] * X[2];
-      Xc[r] = RX[r] + c.t[3 * j + r];
-    }
+    detail::corner_in_camera(c.R + 9 * j, c.t + 3 * j, c.points + 3 * n, RX, Xc);
     project_point(s, Xc, jacobian, &pp);
     const double r0 = pp.pix[0] - c.pixels[2 * n], r1 = pp.pix[1] - c.pixels[2 * n + 1];
     if (!(pp.valid && std::isfinite(r0) && std::isfinite(r1))) {
@@ -217,24 +239,9 @@ inline void corner_blocks(const Central& s, const Corners& c, int loss, double s
     cost += rho;
     out->errors[n] = std::sqrt(e2);
     if (!jacobian) continue;
-    // Jp rows: [RX x a_k, a_k] for a_k row k of d pixel / d x_cam
     double Jp[2][6];
-    for (int k = 0; k < 2; ++k) {
-      const double* a = pp.dp_dP + 3 * k;
-      Jp[k][0] = RX[1] * a[2] - RX[2] * a[1];
-      Jp[k][1] = RX[2] * a[0] - RX[0] * a[2];
-      Jp[k][2] = RX[0] * a[1] - RX[1] * a[0];
-      Jp[k][3] = a[0];
-      Jp[k][4] = a[1];
-      Jp[k][5] = a[2];
-    }
     const double wr[2] = {w * r0, w * r1};
-    double* Vb = out->Vb + 36 * j;
-    double* gp = out->gp + 6 * j;
-    for (int a = 0; a < 6; ++a) {
-      gp[a] += Jp[0][a] * wr[0] + Jp[1][a] * wr[1];
-      for (int b = 0; b < 6; ++b) Vb[6 * a + b] += w * (Jp[0][a] * Jp[0][b] + Jp[1][a] * Jp[1][b]);
-    }
+    detail::pose_blocks(RX, pp.dp_dP, w, wr, Jp, out->Vb + 36 * j, out->gp + 6 * j);
     if (!intrinsics) continue;
     double* Wj = out->W + 6 * P * j;
     for (int i = 0; i < 16; ++i) {

@@ -108,10 +108,34 @@ class SplineNoncentral(_SplineModel):
         J = np.einsum("njk,njl->nkl", C, dw)
         return vals[:, :3], x, J[:, :3], np.einsum("kc,nkl->ncl", B, J[:, 3:]), inside, idx, w
 
+    def _native(self) -> tuple:
+        """The arguments describing this spline to raycam._core (``spline_noncentral.h``)."""
+        g = self.grid
+        return (g.x0, g.y0, g.hx, g.hy, g.nx, g.ny, np.ascontiguousarray(self.control, dtype=float).ravel(),
+                self._native_axis())
+
+    def _native_axis(self) -> NDArray:
+        """Empty (non-central) or [axis_point, axis_direction] (axial)."""
+        return np.zeros(0)
+
     def rays(self, pixels: ArrayLike) -> tuple[Rays, NDArray[np.bool_]]:
         """Rays of pixels: unit directions, origins the foot of the perpendicular from the frame
-        origin; NaN rows where not ``valid`` (outside the grid's domain or a zero direction)."""
+        origin (:class:`SplineAxial`: the line's point on the axis); NaN rows where not
+        ``valid`` (outside the grid's domain or a zero direction). In C++
+        (``spline_noncentral.h``; :meth:`_rays_numpy` is the tests' reference)."""
+        from .. import _core
+
         q = as_float_array("SplineNoncentral.rays", "pixels", pixels, [(None, 2), (2,)])
+        Q = np.atleast_2d(q)
+        o, d, valid = np.empty((len(Q), 3)), np.empty((len(Q), 3)), np.empty(len(Q), bool)
+        _core.spline_noncentral_rays(*self._native(), Q, o, d, valid)
+        r = Rays.__new__(Rays)
+        r.origins, r.directions = o, d
+        return r, (valid[0] if q.ndim == 1 else valid)
+
+    def _rays_numpy(self, pixels: NDArray) -> tuple[Rays, NDArray[np.bool_]]:
+        """The NumPy reference of :meth:`rays` (pixels (N,2) or (2,))."""
+        q = np.asarray(pixels, dtype=float)
         h, x, _, _, valid, _, _ = self._lines(np.atleast_2d(q), False)
         n = np.linalg.norm(h, axis=1)
         valid &= n > 0
@@ -149,8 +173,9 @@ class SplineNoncentral(_SplineModel):
         Jp = -Pd @ dx + M @ dh  # dr/dp (N,3,2)
         return r, a, inside, Jp, Pd, M, idx, w
 
-    def _start(self, X: NDArray) -> NDArray:
-        """(N,2) the supported table pixel whose line passes nearest each point (in front of it)."""
+    def _start_table(self) -> tuple[NDArray, NDArray, NDArray]:
+        """The table of lines projections start from: pixels (M,2), origins and unit directions
+        (M,3) of the supported table pixels (cached)."""
         if self._table is None:
             tp = self.grid.table(_TABLE_STEP)
             rays, ok = self.rays(tp)
@@ -158,7 +183,11 @@ class SplineNoncentral(_SplineModel):
                 strict = ok & (self.support.ravel()[self.grid.weights(tp)[0]] >= self.min_support).all(axis=1)
                 ok = strict if strict.any() else ok & self.in_domain(tp)  # (or else on in_domain's)
             object.__setattr__(self, "_table", (tp[ok], rays.origins[ok], rays.directions[ok]))
-        tp, to, td = self._table
+        return self._table
+
+    def _start(self, X: NDArray) -> NDArray:
+        """(N,2) the supported table pixel whose line passes nearest each point (in front of it)."""
+        tp, to, td = self._start_table()
         best = np.zeros(len(X), dtype=np.int64)
         for s in range(0, len(X), 256):
             v = X[s:s + 256, None, :] - to[None]
@@ -206,6 +235,7 @@ class SplineNoncentral(_SplineModel):
 
         ``start``: (N,2) pixels to start the search from (e.g. the observed ones, for the
         solution nearest them); default the supported table line passing nearest each point.
+        In C++ (``spline_noncentral.h``; :meth:`_project_numpy` is the tests' reference).
 
         Returns:
             pixels: (N,2), NaN where not ``valid``.
@@ -217,6 +247,92 @@ class SplineNoncentral(_SplineModel):
         X = np.atleast_2d(P)
         if start is not None:
             start = np.atleast_2d(as_float_array("SplineNoncentral.project", "start", start, [(len(X), 2), (2,)]))
+        pix, valid, dp, _, dk = self._project_native(X, start, bool(return_jacobian), dense=True)
+        out = [pix, valid] + ([dp, dk] if return_jacobian else [])
+        _nan_where(valid, *out[:1], *out[2:])
+        return tuple(o[0] for o in out) if P.ndim == 1 else tuple(out)
+
+    def project_compact(self, points_cam: ArrayLike, *, start: ArrayLike | None = None):
+        """Projection with the parameter Jacobian in compact form (for sparse normal equations).
+
+        Args:
+            points_cam: (N,3) points; start: (N,2) or None, as :meth:`project`.
+
+        Returns:
+            pixels: (N,2), NaN where not ``valid``; valid: (N,) bool, as :meth:`project`.
+            dpixel_dpoint: (N,2,3).
+            indices: (N,16) flat control indices ``b * nx + a`` of the pixel's cell (-1 where
+                not valid).
+            weights: (N,16) their B-spline weights.
+            dpixel_doutputs: (N,2,N_OUT): ``d pixel / d params[N_OUT * indices[n, j] + k] =
+                weights[n, j] * dpixel_doutputs[n, :, k]``; every other derivative is zero.
+        """
+        X = as_float_array("SplineNoncentral.project_compact", "points_cam", points_cam, (None, 3))
+        if start is not None:
+            start = as_float_array("SplineNoncentral.project_compact", "start", start, (len(X), 2))
+        pix, valid, dp, (idx, w, A), _ = self._project_native(X, start, True, dense=False)
+        _nan_where(valid, pix, dp, w, A)
+        return pix, valid, dp, np.where(valid[:, None], idx, -1), w, A
+
+    def _native_projection(self, start: NDArray | None) -> tuple:
+        """The arguments of _core's projection after :meth:`_native`: support, min_support, the
+        start table (only without ``start``) and ``start`` ((0,2) for none)."""
+        empty = np.zeros((0, 3))
+        tp, to, td = self._start_table() if start is None else (np.zeros((0, 2)), empty, empty)
+        support = np.zeros(0) if self.support is None else np.ascontiguousarray(self.support, dtype=float).ravel()
+        return (support, self.min_support, np.ascontiguousarray(tp), np.ascontiguousarray(to),
+                np.ascontiguousarray(td), np.zeros((0, 2)) if start is None else np.ascontiguousarray(start, dtype=float))
+
+    def _project_native(self, X: NDArray, start: NDArray | None, jac: bool, dense: bool):
+        """pixels, valid, dp_dX (or None), (indices, weights, A), dense dk (or None): _core."""
+        from .. import _core
+
+        n, k = len(X), self.N_OUT
+        pix, valid = np.empty((n, 2)), np.empty(n, bool)
+        idx, w = np.empty((n, 16), np.int64), np.empty((n, 16))
+        dp = np.empty((n, 2, 3)) if jac else np.zeros(0)
+        A = np.empty((n, 2, k)) if jac else np.zeros(0)
+        dk = np.zeros((n, 2, k * self.grid.n_controls)) if jac and dense else np.zeros(0)
+        native = self._native_projection(start)
+        _core.spline_noncentral_project(*self._native(), *native[:5], X, native[5], pix, valid, dp.reshape(-1),
+                                        A.reshape(-1), dk.reshape(-1), idx, w)
+        return pix, valid, dp if jac else None, (idx, w, A), dk if jac and dense else None
+
+    def native_corner_blocks(self, points: NDArray, pixels: NDArray, view: NDArray, R: NDArray, t: NDArray,
+                             loss: int, loss_scale: float, jacobian: bool, intrinsics: bool, *,
+                             start: NDArray | None = None):
+        """The corner bundle adjustment's pass over the corners in C++, as
+        :meth:`raycam.models.SplineCentral.native_corner_blocks` (same arguments and returns;
+        P = N_OUT nx ny), each corner's projection started from ``start`` ((M,2) pixels, e.g.
+        the observed ones, as :meth:`project`; None: the table's nearest line). The NumPy
+        route of :mod:`raycam.calib.corner_bundle` through :meth:`project` is the oracle."""
+        from .. import _core
+
+        M, V, P = len(points), len(R), self.N_OUT * self.grid.n_controls
+        errors = np.empty(M)
+        z = np.zeros(0)
+        if jacobian:
+            U, gk = (np.zeros((P, P)), np.zeros(P)) if intrinsics else (z, z)
+            W, Vb, gp = np.zeros((V, P, 6)) if intrinsics else z, np.zeros((V, 6, 6)), np.zeros((V, 6))
+        else:
+            U = gk = W = Vb = gp = z
+        if start is not None:
+            start = as_float_array(f"{type(self).__name__}.native_corner_blocks", "start", start, (M, 2))
+        cost = _core.spline_noncentral_corner_blocks(
+            *self._native(), *self._native_projection(start), np.ascontiguousarray(points, dtype=float),
+            np.ascontiguousarray(pixels, dtype=float), np.ascontiguousarray(view, dtype=np.int64),
+            np.ascontiguousarray(R, dtype=float), np.ascontiguousarray(t, dtype=float), int(loss), float(loss_scale),
+            bool(jacobian), bool(intrinsics), errors, U.reshape(-1), gk, W.reshape(-1), Vb.reshape(-1), gp.reshape(-1))
+        if not jacobian:
+            return cost, errors
+        return cost, errors, U, gk, (W if intrinsics else np.zeros((V, P, 6))), Vb, gp
+
+    def _project_numpy(self, points_cam: NDArray, *, return_jacobian: bool = False, start: NDArray | None = None):
+        """The NumPy reference of :meth:`project` (points (N,3) or (3,), start (N,2) or None)."""
+        P = np.asarray(points_cam, dtype=float)
+        X = np.atleast_2d(P)
+        if start is not None:
+            start = np.atleast_2d(np.asarray(start, dtype=float))
             start = np.where(np.isfinite(start), start, self._start(X))
         p, valid = self._solve(X, start)
         r, a, inside, Jp, Pd, M, idx, w = self._residual(X, p, True)
@@ -389,6 +505,9 @@ class SplineAxial(SplineNoncentral):
         if np.any(denom < 1e-12):
             raise ValueError("SplineAxial.fit: a ray is parallel to the axis")
         return np.c_[d, (w0 @ a - b * np.sum(d * w0, axis=1)) / denom]
+
+    def _native_axis(self) -> NDArray:
+        return np.r_[self.axis_point, self.axis_direction]
 
     def _header_params(self) -> dict:
         return {**super()._header_params(), "axis_point": self.axis_point.tolist(),

@@ -1,0 +1,377 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// The continuous non-central and axial cameras of raycam.models.spline_noncentral
+// (SplineNoncentral, SplineAxial): ray lookup and projection with its Jacobians.
+//
+// Lines (the Python module docstring has the full statement): a pixel p = (u, v) has the line
+//     { x(p) + lambda h(p) / |h(p)|, lambda > 0 },   [h, y] = sum_{16} w_i(p) c_i
+// with w_i the tensor-product uniform cubic B-spline weights of the 4 x 4 controls c_i of p's
+// cell (over pixels; continued linearly beyond the domain) and c_i = [h, y] of n_out values:
+//     non-central (n_out 6): x = y (3 values);  axial (n_out 4): x = a0 + y a (y one value,
+//     a0 + s a the axis).
+// Ray lookup returns unit directions d = h / |h| and, as origin, the foot of the perpendicular
+// from the frame origin (non-central) or x itself (axial, on the axis); valid iff p is in the
+// domain and |h| > 0.
+//
+// Projection of a camera-frame point X: the pixel p whose line passes through X, i.e. the zero
+// of the offset r(p) = (I - d d^T)(X - x(p)), found by Gauss-Newton with backtracking on |r|
+// (at most 40 steps, each step halved up to 29 times until |r| does not grow) from a start
+// pixel (given, or the table line passing nearest X in front of it). Converged iff
+// |r| <= 1e-13 (1 + |X|). Valid iff converged, p in the domain, X in front of x along d
+// (a = d.(X - x) > 0), the solution regular (det(J^T J) > 1e-12 trace(J^T J)^2 for
+// J = dr/dp), and, with a support, the 4 inner controls of p's cell supported (>= min_support).
+// Jacobians at the solution (implicit function theorem, exact where X is on the line):
+//     dp/dX = G (I - d d^T),  G = -(J^T J)^-1 J^T;
+//     dp/dc_{i,k} = w_i A[:, k],  A = [G M, -G (I - d d^T) B^T]  (2, n_out)
+// with M = -(d v^T + a I)(I - d d^T) / |h| (v = X - x) and B the (n_y, 3) basis of x in y
+// (non-central: I; axial: a^T). NumPy oracles: SplineNoncentral._rays_numpy, _project_numpy;
+// for the corner blocks corner_bundle._evaluate through project (tests/models/test_spline_noncentral_native.py).
+#pragma once
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <vector>
+
+#include "raycam/spline_central.h"
+
+namespace raycam {
+namespace spline {
+
+/// The structure and parameters of a SplineNoncentral / SplineAxial (pointers are borrowed).
+struct Noncentral {
+  double x0 = 0, y0 = 0, hx = 1, hy = 1;
+  int64_t nx = 4, ny = 4;
+  int n_out = 6;                    ///< 6 non-central [h, x], 4 axial [h, s]
+  const double* control = nullptr;  ///< (ny * nx * n_out): outputs of control b * nx + a
+  double axis_point[3] = {0, 0, 0};      ///< axial only
+  double axis_direction[3] = {0, 0, 1};  ///< axial only, unit
+  const double* support = nullptr;  ///< (ny * nx) data support per control, or nullptr (none)
+  double min_support = 0;
+  bool axial() const { return n_out == 4; }
+  int64_t n_params() const { return n_out * nx * ny; }
+};
+
+/// The line of one pixel with its derivatives in the pixel.
+struct Line {
+  double h[3], x[3];
+  double dh[3][2], dx[3][2];  ///< only when asked
+  bool inside;
+  int64_t idx[16];  ///< flat control indices b * nx + a, row b (y) major
+  double w[16];
+};
+
+/// The start table: lines (unit directions, points) of pixels, structure of arrays.
+struct StartTable {
+  const double* pixels = nullptr;  ///< (m,2)
+  std::vector<double> o[3], d[3];
+  int64_t m = 0;
+};
+
+/// One point's projection with its compact Jacobians.
+struct LineProjection {
+  double pix[2];
+  bool valid;
+  double dp_dX[6];  ///< row-major (2,3)
+  double A[12];     ///< row-major (2, n_out): d pixel / d control[n_out idx[i] + k] = w[i] A[:, k]
+  int64_t idx[16];
+  double w[16];
+};
+
+inline void line_at(const Noncentral& s, const double* p, bool jac, Line* L) {
+  if (std::isnan(p[0]) || std::isnan(p[1])) {  // no cell to index: all NaN, outside
+    const double nan = std::numeric_limits<double>::quiet_NaN();
+    for (int r = 0; r < 3; ++r) {
+      L->h[r] = L->x[r] = nan;
+      L->dh[r][0] = L->dh[r][1] = L->dx[r][0] = L->dx[r][1] = nan;
+    }
+    L->inside = false;
+    std::fill(L->idx, L->idx + 16, int64_t{0});
+    std::fill(L->w, L->w + 16, nan);
+    return;
+  }
+  double wx[4], dwx[4], wy[4], dwy[4];
+  bool inx, iny;
+  const int64_t ix = detail::axis((p[0] - s.x0) / s.hx, s.nx, wx, dwx, &inx);
+  const int64_t iy = detail::axis((p[1] - s.y0) / s.hy, s.ny, wy, dwy, &iny);
+  const int k_out = s.n_out;
+  double val[6] = {0, 0, 0, 0, 0, 0}, du[6] = {0, 0, 0, 0, 0, 0}, dv[6] = {0, 0, 0, 0, 0, 0};
+  for (int b = 0; b < 4; ++b) {
+    for (int a = 0; a < 4; ++a) {
+      const int k = 4 * b + a;
+      const int64_t id = (iy + b) * s.nx + ix + a;
+      const double wk = wy[b] * wx[a];
+      const double* c = s.control + k_out * id;
+      L->idx[k] = id;
+      L->w[k] = wk;
+      for (int o = 0; o < k_out; ++o) val[o] += wk * c[o];
+      if (jac) {
+        const double ex = wy[b] * (dwx[a] / s.hx), ey = (dwy[b] / s.hy) * wx[a];
+        for (int o = 0; o < k_out; ++o) {
+          du[o] += c[o] * ex;
+          dv[o] += c[o] * ey;
+        }
+      }
+    }
+  }
+  L->inside = inx && iny;
+  for (int r = 0; r < 3; ++r) {
+    L->h[r] = val[r];
+    L->dh[r][0] = du[r];
+    L->dh[r][1] = dv[r];
+    if (s.axial()) {
+      const double a = s.axis_direction[r];
+      L->x[r] = s.axis_point[r] + val[3] * a;
+      L->dx[r][0] = a * du[3];
+      L->dx[r][1] = a * dv[3];
+    } else {
+      L->x[r] = val[3 + r];
+      L->dx[r][0] = du[3 + r];
+      L->dx[r][1] = dv[3 + r];
+    }
+  }
+}
+
+/// The ray of one pixel: origin o, unit direction d (NaN where not valid). Returns valid.
+inline bool ray_at(const Noncentral& s, const double* p, double* o, double* d) {
+  Line L;
+  line_at(s, p, false, &L);
+  const double n = std::sqrt(L.h[0] * L.h[0] + L.h[1] * L.h[1] + L.h[2] * L.h[2]);
+  const bool valid = L.inside && n > 0;
+  if (!valid) {
+    for (int r = 0; r < 3; ++r) o[r] = d[r] = std::numeric_limits<double>::quiet_NaN();
+    return false;
+  }
+  for (int r = 0; r < 3; ++r) d[r] = L.h[r] / n;
+  const double xd = s.axial() ? 0.0 : L.x[0] * d[0] + L.x[1] * d[1] + L.x[2] * d[2];
+  for (int r = 0; r < 3; ++r) o[r] = L.x[r] - xd * d[r];
+  return true;
+}
+
+/// Offset r of X from the line of p, a = d.(X - x), and with `jac` J = dr/dp (3,2), the
+/// projector Pd = I - d d^T and M (both 3x3, row-major).
+struct Offset {
+  double r[3], a, err;
+  double J[3][2], Pd[3][3], M[3][3];
+  Line L;
+};
+
+inline void offset_at(const Noncentral& s, const double* X, const double* p, bool jac, Offset* f) {
+  Line& L = f->L;
+  line_at(s, p, jac, &L);
+  const double n = std::max(std::sqrt(L.h[0] * L.h[0] + L.h[1] * L.h[1] + L.h[2] * L.h[2]), 1e-300);
+  double d[3], v[3];
+  for (int r = 0; r < 3; ++r) {
+    d[r] = L.h[r] / n;
+    v[r] = X[r] - L.x[r];
+  }
+  const double a = v[0] * d[0] + v[1] * d[1] + v[2] * d[2];
+  for (int r = 0; r < 3; ++r) f->r[r] = v[r] - a * d[r];
+  f->a = a;
+  f->err = std::sqrt(f->r[0] * f->r[0] + f->r[1] * f->r[1] + f->r[2] * f->r[2]);
+  if (!jac) return;
+  // dr = Pd dv - (d v^T + a I) dd,  dd = Pd dh / |h|,  dv = -dx
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) f->Pd[r][c] = (r == c ? 1.0 : 0.0) - d[r] * d[c];
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) {
+      double acc = 0;
+      for (int k = 0; k < 3; ++k) acc += (d[r] * v[k] + (r == k ? a : 0.0)) * f->Pd[k][c];
+      f->M[r][c] = -acc / n;
+    }
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 2; ++c) {
+      double acc = 0;
+      for (int k = 0; k < 3; ++k) acc += -f->Pd[r][k] * L.dx[k][c] + f->M[r][k] * L.dh[k][c];
+      f->J[r][c] = acc;
+    }
+}
+
+/// J^T J (2x2 symmetric: j00, j01, j11) and J^T r of an Offset.
+inline void normal_equations(const Offset& f, double* j00, double* j01, double* j11, double* g0, double* g1) {
+  *j00 = *j01 = *j11 = *g0 = *g1 = 0;
+  for (int k = 0; k < 3; ++k) {
+    *j00 += f.J[k][0] * f.J[k][0];
+    *j01 += f.J[k][0] * f.J[k][1];
+    *j11 += f.J[k][1] * f.J[k][1];
+    *g0 += f.J[k][0] * f.r[k];
+    *g1 += f.J[k][1] * f.r[k];
+  }
+}
+
+/// Gauss-Newton with backtracking from p (updated in place). Returns converged.
+inline bool solve_point(const Noncentral& s, const double* X, double* p) {
+  constexpr int kIters = 40, kHalvings = 30;
+  const double tol = 1e-13 * (1.0 + std::sqrt(X[0] * X[0] + X[1] * X[1] + X[2] * X[2]));
+  Offset f, g;
+  for (int it = 0; it < kIters; ++it) {
+    offset_at(s, X, p, true, &f);
+    if (f.err <= tol) return true;
+    double j00, j01, j11, g0, g1;
+    normal_equations(f, &j00, &j01, &j11, &g0, &g1);
+    const double det = j00 * j11 - j01 * j01;
+    const bool ok = std::abs(det) > 1e-300;
+    const double st0 = ok ? (j11 * g0 - j01 * g1) / det : 0.0;
+    const double st1 = ok ? (j00 * g1 - j01 * g0) / det : 0.0;
+    double alpha = 1.0, pn[2];
+    for (int k = 0; k < kHalvings; ++k) {
+      pn[0] = p[0] - alpha * st0;
+      pn[1] = p[1] - alpha * st1;
+      offset_at(s, X, pn, false, &g);
+      if (!(g.err > f.err)) break;
+      alpha *= 0.5;
+    }
+    p[0] = pn[0];
+    p[1] = pn[1];
+    if (!(ok && std::hypot(alpha * st0, alpha * st1) > 0)) break;
+  }
+  offset_at(s, X, p, false, &f);
+  return f.err <= tol;
+}
+
+/// The table pixel whose line passes nearest X in front of its point (the first on ties; the
+/// first of all if none is in front). Needs t.m > 0.
+inline void table_start(const StartTable& t, const double* X, std::vector<double>* work, double* p) {
+  work->resize(t.m);
+  double* dist = work->data();
+  const double *ox = t.o[0].data(), *oy = t.o[1].data(), *oz = t.o[2].data();
+  const double *dx = t.d[0].data(), *dy = t.d[1].data(), *dz = t.d[2].data();
+  const double X0 = X[0], X1 = X[1], X2 = X[2];
+  const double inf = std::numeric_limits<double>::infinity();
+  for (int64_t m = 0; m < t.m; ++m) {
+    const double v0 = X0 - ox[m], v1 = X1 - oy[m], v2 = X2 - oz[m];
+    const double a = v0 * dx[m] + v1 * dy[m] + v2 * dz[m];
+    const double r0 = v0 - a * dx[m], r1 = v1 - a * dy[m], r2 = v2 - a * dz[m];
+    dist[m] = a > 0 ? r0 * r0 + r1 * r1 + r2 * r2 : inf;
+  }
+  int64_t best = 0;
+  for (int64_t m = 1; m < t.m; ++m)
+    if (dist[m] < dist[best]) best = m;
+  p[0] = t.pixels[2 * best];
+  p[1] = t.pixels[2 * best + 1];
+}
+
+/// Project X from the start pixel p0 (non-finite: from the table). jac: dp_dX and A.
+inline void project_line(const Noncentral& s, const StartTable& t, const double* X, const double* p0, bool jac,
+                         std::vector<double>* work, LineProjection* out) {
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  double p[2] = {p0 ? p0[0] : nan, p0 ? p0[1] : nan};
+  if (!(std::isfinite(p[0]) && std::isfinite(p[1]))) {  // per component, as np.where
+    double q[2] = {nan, nan};
+    if (t.m > 0) table_start(t, X, work, q);
+    for (int k = 0; k < 2; ++k)
+      if (!std::isfinite(p[k])) p[k] = q[k];
+  }
+  const bool converged = solve_point(s, X, p);
+  Offset f;
+  offset_at(s, X, p, true, &f);
+  double j00, j01, j11, g0, g1;
+  normal_equations(f, &j00, &j01, &j11, &g0, &g1);
+  const double det = j00 * j11 - j01 * j01, tr = j00 + j11;
+  bool valid = converged && f.L.inside && f.a > 0 && det > 1e-12 * tr * tr;
+  if (valid && s.support) {
+    static constexpr int kInner[4] = {5, 6, 9, 10};  // the 4 inner controls of the cell
+    for (int k : kInner) valid = valid && s.support[f.L.idx[k]] >= s.min_support;
+  }
+  out->pix[0] = p[0];
+  out->pix[1] = p[1];
+  out->valid = valid;
+  std::copy(f.L.idx, f.L.idx + 16, out->idx);
+  std::copy(f.L.w, f.L.w + 16, out->w);
+  if (!jac) return;
+  if (!valid) {
+    std::fill(out->dp_dX, out->dp_dX + 6, nan);
+    std::fill(out->A, out->A + 12, nan);
+    return;
+  }
+  // G = -(J^T J)^-1 J^T (2,3)
+  double G[2][3];
+  for (int c = 0; c < 3; ++c) {
+    G[0][c] = -(j11 * f.J[c][0] - j01 * f.J[c][1]) / det;
+    G[1][c] = -(j00 * f.J[c][1] - j01 * f.J[c][0]) / det;
+  }
+  const int k_out = s.n_out;
+  for (int r = 0; r < 2; ++r) {
+    double GP[3], GM[3];
+    for (int c = 0; c < 3; ++c) {
+      GP[c] = G[r][0] * f.Pd[0][c] + G[r][1] * f.Pd[1][c] + G[r][2] * f.Pd[2][c];
+      GM[c] = G[r][0] * f.M[0][c] + G[r][1] * f.M[1][c] + G[r][2] * f.M[2][c];
+      out->dp_dX[3 * r + c] = GP[c];
+      out->A[k_out * r + c] = GM[c];
+    }
+    if (s.axial()) {
+      const double* ax = s.axis_direction;
+      out->A[k_out * r + 3] = -(GP[0] * ax[0] + GP[1] * ax[1] + GP[2] * ax[2]);
+    } else {
+      for (int c = 0; c < 3; ++c) out->A[k_out * r + 3 + c] = -GP[c];
+    }
+  }
+}
+
+/// Cost, errors and (optionally) the Gauss-Newton blocks of the corner bundle adjustment of a
+/// non-central / axial spline: corner_blocks of spline_central.h (its statement and outputs)
+/// with d pixel / d control[n_out idx_i + k] = w_i A[:, k], so that
+///     U[n_out idx_i + k, n_out idx_l + k'] += w_n w_i w_l (A^T A)[k, k'].
+/// Each corner's projection starts from start[n] (pixels, (n,2); nullptr: the table's line).
+inline void noncentral_corner_blocks(const Noncentral& s, const StartTable& tab, const Corners& c,
+                                     const double* start, int loss, double scale, bool jacobian, bool intrinsics,
+                                     Blocks* out) {
+  const int64_t P = s.n_params();
+  const int K = s.n_out;
+  double penalty, unused;
+  loss_weight(1e6, loss, scale, &penalty, &unused);
+  double cost = 0;
+  int64_t n_bad = 0;
+  std::vector<double> work;
+  LineProjection lp;
+  for (int64_t n = 0; n < c.n; ++n) {
+    const int64_t j = c.view[n];
+    double RX[3], Xc[3];
+    detail::corner_in_camera(c.R + 9 * j, c.t + 3 * j, c.points + 3 * n, RX, Xc);
+    project_line(s, tab, Xc, start ? start + 2 * n : nullptr, jacobian, &work, &lp);
+    const double r0 = lp.pix[0] - c.pixels[2 * n], r1 = lp.pix[1] - c.pixels[2 * n + 1];
+    if (!(lp.valid && std::isfinite(r0) && std::isfinite(r1))) {
+      ++n_bad;
+      out->errors[n] = INFINITY;
+      continue;
+    }
+    const double e2 = r0 * r0 + r1 * r1;
+    double rho, w;
+    loss_weight(e2, loss, scale, &rho, &w);
+    cost += rho;
+    out->errors[n] = std::sqrt(e2);
+    if (!jacobian) continue;
+    double Jp[2][6];
+    const double wr[2] = {w * r0, w * r1};
+    detail::pose_blocks(RX, lp.dp_dX, w, wr, Jp, out->Vb + 36 * j, out->gp + 6 * j);
+    if (!intrinsics) continue;
+    const double* A0 = lp.A;
+    const double* A1 = lp.A + K;
+    double AtA[6][6];
+    for (int a = 0; a < K; ++a)
+      for (int b = 0; b < K; ++b) AtA[a][b] = w * (A0[a] * A0[b] + A1[a] * A1[b]);
+    double* Wj = out->W + 6 * P * j;
+    for (int i = 0; i < 16; ++i) {
+      const int64_t bi = K * lp.idx[i];
+      const double wi = lp.w[i];
+      for (int a = 0; a < K; ++a) {
+        const double g0 = wi * A0[a], g1 = wi * A1[a];
+        out->gk[bi + a] += g0 * wr[0] + g1 * wr[1];
+        double* Wrow = Wj + 6 * (bi + a);
+        for (int b = 0; b < 6; ++b) Wrow[b] += w * (g0 * Jp[0][b] + g1 * Jp[1][b]);
+      }
+      for (int l = 0; l < 16; ++l) {
+        const int64_t bl = K * lp.idx[l];
+        const double wil = wi * lp.w[l];
+        for (int a = 0; a < K; ++a) {
+          double* Urow = out->U + (bi + a) * P + bl;
+          for (int b = 0; b < K; ++b) Urow[b] += wil * AtA[a][b];
+        }
+      }
+    }
+  }
+  out->cost = cost + penalty * static_cast<double>(n_bad);
+}
+
+}  // namespace spline
+}  // namespace raycam
