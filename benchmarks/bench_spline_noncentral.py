@@ -14,8 +14,9 @@ time per point (``time.process_time``; wall time on the shared machine is distur
   corner bundle adjustment does: the observed pixel), with the dense Jacobian (N,2,P) and the
   compact one (``project_compact``); the NumPy reference (``_project_numpy``) on a subset;
 - the same points through ``cv2.fisheye.projectPoints`` and ``cv2.projectPoints`` (a
-  Kannala-Brandt / pinhole + Brown camera of the same field of view, both return their
-  Jacobians): the speed of a parametric projection, not the same camera;
+  Kannala-Brandt / pinhole + Brown camera, both return their Jacobians; the mirror's points,
+  behind the camera, mirrored in front; those within 78 deg of the axis): the speed of a
+  parametric projection, not the same camera;
 - accuracy: the largest pixel error of points on calibrated lines, and the largest C++ - NumPy
   difference on the subset.
 
@@ -29,6 +30,7 @@ difference of the two results.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import time
 
 import numpy as np
@@ -75,6 +77,7 @@ def _cv2_rows(P, kb):
     except ImportError:  # pragma: no cover
         return {}
     K = np.array([[kb.fx, 0, kb.cx], [0, kb.fy, kb.cy], [0, 0, 1.0]])
+    P = P * np.where(P[:, 2:] < 0, [1.0, 1.0, -1.0], 1.0)  # the mirror's points, mirrored in front
     front = P[P[:, 2] > 0.2 * np.linalg.norm(P, axis=1)]  # OpenCV works on X/Z
     t_f = _cpu(lambda: cv2.fisheye.projectPoints(front[:, None], np.zeros(3), np.zeros(3), K, np.array(kb.k)))
     t_p = _cpu(lambda: cv2.projectPoints(front, np.zeros(3), np.zeros(3), K, np.array([-0.25, 0.08, 0.001, 0.0, 0.0])))
@@ -118,7 +121,15 @@ def _rows(n: int) -> list[dict]:
             row["valid_flags_equal"] = bool((ok[:k] == ok_np).all())
             row["cpp_minus_numpy_px"] = float(np.abs(px[:k][ok_np] - p_np[ok_np]).max())
         row["valid"] = float(ok.mean())
-        row["on_line_err_px"] = float(np.abs(px[ok] - q[ok]).max())
+        if cam.central:
+            row["on_line_err_px"] = float(np.abs(px[ok] - q[ok]).max())
+        else:  # from the table a point may reach another pixel whose line crosses it
+            err = np.abs(px - q).max(axis=1)
+            row["on_line_same_pixel"] = float(np.mean(err < 1e-9))
+            r, okr = cam.rays(px[ok])
+            row["on_line_offset_rel"] = float((r.distance_to_points(X[ok]) / np.linalg.norm(X[ok], axis=1)).max())
+            p_s, ok_s = cam.project(X, start=start)
+            row["on_line_err_start_px"] = float(np.abs(p_s[ok_s] - q[ok_s]).max())
         row.update(_cv2_rows(X, kb))
         if "cv2_fisheye_us_pt" in row:
             row["project_over_cv2_fisheye"] = row["project_us_pt"] / row["cv2_fisheye_us_pt"]
@@ -130,32 +141,46 @@ def _rows(n: int) -> list[dict]:
 
 # ------------------------------------------------------------------------------ end to end
 
+@contextlib.contextmanager
 def _numpy_patched():
-    """A context in which SplineNoncentral / SplineAxial project and rays are the NumPy references."""
-    import contextlib
+    """SplineNoncentral / SplineAxial project and rays replaced by their NumPy references."""
+    saved = SplineNoncentral.project, SplineNoncentral.rays
 
-    @contextlib.contextmanager
-    def ctx():
-        saved = SplineNoncentral.project, SplineNoncentral.rays
+    def project(self, points_cam, *, return_jacobian=False, start=None):
+        from raycam._validate import as_float_array
 
-        def project(self, points_cam, *, return_jacobian=False, start=None):
-            from raycam._validate import as_float_array
+        P = as_float_array("SplineNoncentral.project", "points_cam", points_cam, [(None, 3), (3,)])
+        return self._project_numpy(P, return_jacobian=return_jacobian, start=start)
 
-            P = as_float_array("SplineNoncentral.project", "points_cam", points_cam, [(None, 3), (3,)])
-            return self._project_numpy(P, return_jacobian=return_jacobian, start=start)
+    def rays(self, pixels):
+        from raycam._validate import as_float_array
 
-        def rays(self, pixels):
-            from raycam._validate import as_float_array
+        return self._rays_numpy(as_float_array("SplineNoncentral.rays", "pixels", pixels, [(None, 2), (2,)]))
 
-            return self._rays_numpy(as_float_array("SplineNoncentral.rays", "pixels", pixels, [(None, 2), (2,)]))
+    SplineNoncentral.project, SplineNoncentral.rays = project, rays
+    try:
+        yield
+    finally:
+        SplineNoncentral.project, SplineNoncentral.rays = saved
 
-        SplineNoncentral.project, SplineNoncentral.rays = project, rays
-        try:
-            yield
-        finally:
-            SplineNoncentral.project, SplineNoncentral.rays = saved
 
-    return ctx()
+@contextlib.contextmanager
+def _native_blocks_patched():
+    """calib.corners_noncentral.PixelPrior given ``native_corner_blocks`` (the spline's, started
+    from the observed pixels as its ``project``), so corner_bundle.adjust takes the C++ pass."""
+    from raycam.calib.corners_noncentral import PixelPrior
+
+    def native_corner_blocks(self, points, pixels, view, R, t, loss, loss_scale, jacobian, intrinsics):
+        obs = self.observed
+        start = obs if obs is not None and len(obs) == len(points) else None
+        return self.model.native_corner_blocks(points, pixels, view, R, t, loss, loss_scale, jacobian, intrinsics,
+                                               start=start)
+
+    PixelPrior.native_corner_blocks = native_corner_blocks
+    try:
+        yield
+    finally:
+        del PixelPrior.native_corner_blocks
 
 
 def _e2e_rows(views: int) -> list[dict]:
@@ -177,21 +202,18 @@ def _e2e_rows(views: int) -> list[dict]:
             cs, poses = simulate_corner_views(dev, views, rng, board=BOARD, distance=DISTANCE,
                                               max_angle_rad=max_angle, noise_px=NOISE_PX)
             cs, _ = inside_rim(cs, poses, dev)
-        out = {}
-        for route in ("cpp", "numpy"):
+        row = {"device": name, "corners": int(sum(len(v.pixels) for v in cs.views))}
+        for route, ctx in (("blocks", _native_blocks_patched), ("cpp", contextlib.nullcontext),
+                           ("numpy", _numpy_patched)):
             t0, w0 = time.process_time(), time.perf_counter()
-            if route == "cpp":
+            with ctx():
                 cal = raycam.calibrate_corners(cs, model="spline-noncentral")
-            else:
-                with _numpy_patched():
-                    cal = raycam.calibrate_corners(cs, model="spline-noncentral")
-            out[route] = (cal, time.process_time() - t0, time.perf_counter() - w0)
-        (c1, t1, w1), (c2, t2, w2) = out["cpp"], out["numpy"]
-        rows.append({"device": name, "corners": int(sum(len(v.pixels) for v in cs.views)), "status": str(c1.status),
-                     "rms_px": float(c1.rms_px), "cpp_cpu_s": t1, "numpy_cpu_s": t2, "numpy_over_cpp": t2 / t1,
-                     "cpp_wall_s": w1, "numpy_wall_s": w2, "numpy_status": str(c2.status),
-                     "numpy_rms_px": float(c2.rms_px), "rms_difference_px": abs(float(c1.rms_px) - float(c2.rms_px))})
-        print(rows[-1], flush=True)
+            row.update({f"{route}_cpu_s": time.process_time() - t0, f"{route}_wall_s": time.perf_counter() - w0,
+                        f"{route}_status": str(cal.status), f"{route}_rms_px": float(cal.rms_px)})
+            print(route, row, flush=True)
+        row["numpy_over_cpp"] = row["numpy_cpu_s"] / row["cpp_cpu_s"]
+        row["numpy_over_blocks"] = row["numpy_cpu_s"] / row["blocks_cpu_s"]
+        rows.append(row)
     return rows
 
 

@@ -177,6 +177,27 @@ void bind_spline(nb::module_& m) {
       "empty: no Jacobian), indices and weights (N,16) of the compact parameter Jacobian.");
 
   m.def(
+      "spline_central_pixels_to_q",
+      [](double x0, double y0, double hx, double hy, int64_t nx, int64_t ny, double fx, double fy, double cx,
+         double cy, Vec frame, Vec control, Pix table_q, Pix table_pixels, Pix pixels,
+         MArr<double, nb::shape<-1, 2>> q, MArr<bool, nb::shape<-1>> valid) {
+        const auto s = central(x0, y0, hx, hy, nx, ny, fx, fy, cx, cy, frame, control);
+        const size_t n = pixels.shape(0);
+        if (table_q.shape(0) != table_pixels.shape(0) || q.shape(0) != n || valid.shape(0) != n)
+          throw std::invalid_argument("spline_central_pixels_to_q: inconsistent array sizes");
+        nb::gil_scoped_release nogil;
+        const int64_t m = static_cast<int64_t>(table_q.shape(0));
+        for (size_t i = 0; i < n; ++i)
+          valid.data()[i] = raycam::spline::pixel_to_q(s, pixels.data() + 2 * i, table_q.data(),
+                                                       table_pixels.data(), m, q.data() + 2 * i);
+      },
+      "x0"_a, "y0"_a, "hx"_a, "hy"_a, "nx"_a, "ny"_a, "fx"_a, "fy"_a, "cx"_a, "cy"_a,
+      "frame"_a.noconvert(), "control"_a.noconvert(), "table_q"_a.noconvert(), "table_pixels"_a.noconvert(),
+      "pixels"_a.noconvert(), "q"_a.noconvert(), "valid"_a.noconvert(),
+      "SplineCentral's inverse warp into preallocated outputs: q (N,2) and valid (N,) of pixels (N,2), "
+      "restarting from the table (table_q, table_pixels (M,2)) where Newton from (pixel - c) / f fails.");
+
+  m.def(
       "spline_noncentral_rays",
       [](double x0, double y0, double hx, double hy, int64_t nx, int64_t ny, Vec control, Vec axis, Pix pixels,
          MArr<double, nb::shape<-1, 3>> origins, MArr<double, nb::shape<-1, 3>> directions,

@@ -304,3 +304,51 @@ class TestCornerBlocks:
             noncentral.native_corner_blocks(table.points, table.pixels, table.view + 5, R, t, 0, 1.0, True, True)
         with pytest.raises(ValueError, match="spline_noncentral_corner_blocks: loss must be 0, 1 or 2"):
             noncentral.native_corner_blocks(table.points, table.pixels, table.view, R, t, 3, 1.0, True, True)
+
+
+@pytest.fixture(scope="module")
+def central():
+    """A Kannala-Brandt fit with its controls perturbed, support from 300 pixels."""
+    from raycam.models import KannalaBrandt, SplineCentral
+
+    kb = KannalaBrandt(640, 480, 250.0, 255.0, 319.0, 241.0, k=(0.05, -0.01, 0.002, -0.0005))
+    base = SplineCentral.from_camera(kb, grid=10)
+    wobble = np.random.default_rng(7).normal(0.0, 0.5, base.params.shape)
+    return base.with_params(base.params + wobble).with_support(_pixels(base, np.random.default_rng(2), 300, 0))
+
+
+class TestSplineCentralInverse:
+    """SplineCentral's ray lookup (rays, unproject, in_domain through ``_pixels_to_q``) in C++
+    against its NumPy reference: the same q and flags, beyond the image and the domain too."""
+
+    def test_equal_numpy(self, central, rng):
+        p = _pixels(central, rng, 3000, 400.0)
+        q, valid = central._pixels_to_q(p, "test")
+        q_ref, valid_ref = central._pixels_to_q_numpy(p)
+        np.testing.assert_array_equal(valid, valid_ref)
+        assert 0.2 < valid.mean() < 0.95
+        np.testing.assert_allclose(q[valid], q_ref[valid], rtol=0, atol=1e-12)
+        # and the round trip: the pixel of the ray is the pixel, to 1e-9 px
+        d, ok = central.unproject(p[valid])
+        assert ok.all()
+        np.testing.assert_allclose(central.project(d)[0], p[valid], rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(central.in_domain(p), central.in_domain(p) & valid)
+
+    def test_restarts_from_the_table(self, central):
+        """A pixel far from (pixel - c) / f's basin (strong warp) still converges where NumPy's
+        restart does; outside the domain it is invalid in both."""
+        p = np.array([[0.0, 0.0], [639.0, 479.0], [5000.0, 5000.0], [-3000.0, 10.0]])
+        q, valid = central._pixels_to_q(p, "test")
+        q_ref, valid_ref = central._pixels_to_q_numpy(p)
+        np.testing.assert_array_equal(valid, valid_ref)
+        assert not valid[2:].any()
+        np.testing.assert_allclose(q[valid], q_ref[valid], rtol=0, atol=1e-12)
+
+    def test_exceptions(self, central):
+        with pytest.raises(ValueError, match=r"SplineCentral.unproject: pixels must have shape"):
+            central.unproject(np.zeros((2, 3)))
+        from raycam import _core
+
+        with pytest.raises(ValueError, match="spline_central_pixels_to_q: inconsistent array sizes"):
+            _core.spline_central_pixels_to_q(*central._native(), np.zeros((2, 2)), np.zeros((1, 2)), np.zeros((1, 2)),
+                                             np.empty((1, 2)), np.empty(1, bool))

@@ -30,6 +30,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 
 namespace raycam {
 namespace spline {
@@ -58,6 +59,11 @@ namespace detail {
 /// Uniform cubic weights and d/dt along one axis (t in knot intervals from the domain start,
 /// the domain [0, n - 3]); linear continuation beyond it. Returns the first control index.
 inline int64_t axis(double t, int64_t n, double w[4], double dw[4], bool* inside) {
+  if (std::isnan(t)) {  // no cell: NaN weights, outside (never an index from NaN)
+    for (int k = 0; k < 4; ++k) w[k] = dw[k] = std::numeric_limits<double>::quiet_NaN();
+    *inside = false;
+    return 0;
+  }
   const double hi = static_cast<double>(n - 3);
   const double tc = std::min(std::max(t, 0.0), hi);
   const int64_t i = std::min(static_cast<int64_t>(std::floor(tc)), n - 4);
@@ -104,6 +110,40 @@ inline void corner_in_camera(const double* R, const double* t, const double* X, 
 
 }  // namespace detail
 
+/// The warp of stereographic coordinates q: pixel = (fx q0 + cx, fy q1 + cy) + sum_16 w_i c_i,
+/// J = d pixel / d q (row-major 2x2), the cell's control indices and weights, q in the domain.
+inline void warp(const Central& s, double q0, double q1, double pix[2], double J[4], int64_t idx[16], double w[16],
+                 bool* inside) {
+  double wx[4], dwx[4], wy[4], dwy[4];
+  bool inx, iny;
+  const int64_t ix = detail::axis((q0 - s.x0) / s.hx, s.nx, wx, dwx, &inx);
+  const int64_t iy = detail::axis((q1 - s.y0) / s.hy, s.ny, wy, dwy, &iny);
+  double pu = 0, pv = 0, j00 = 0, j01 = 0, j10 = 0, j11 = 0;
+  for (int b = 0; b < 4; ++b) {
+    for (int a = 0; a < 4; ++a) {
+      const int k = 4 * b + a;
+      const int64_t id = (iy + b) * s.nx + ix + a;
+      const double wk = wy[b] * wx[a], dx = wy[b] * (dwx[a] / s.hx), dy = (dwy[b] / s.hy) * wx[a];
+      const double cu = s.control[2 * id], cv = s.control[2 * id + 1];
+      idx[k] = id;
+      w[k] = wk;
+      pu += wk * cu;
+      pv += wk * cv;
+      j00 += cu * dx;
+      j01 += cu * dy;
+      j10 += cv * dx;
+      j11 += cv * dy;
+    }
+  }
+  J[0] = j00 + s.fx;
+  J[1] = j01;
+  J[2] = j10;
+  J[3] = j11 + s.fy;
+  pix[0] = s.fx * q0 + s.cx + pu;
+  pix[1] = s.fy * q1 + s.cy + pv;
+  *inside = inx && iny;
+}
+
 /// Project one camera-frame point; dp_dP only when `jacobian`.
 inline void project_point(const Central& s, const double* P, bool jacobian, PointProjection* out) {
   double Q[3] = {P[0], P[1], P[2]};
@@ -116,32 +156,11 @@ inline void project_point(const Central& s, const double* P, bool jacobian, Poin
   const bool ok = nrm > 0 && sum > 1e-9 * nrm;
   const double ss = ok ? sum : 1.0;
   const double q0 = Q[0] / ss, q1 = Q[1] / ss;
-  double wx[4], dwx[4], wy[4], dwy[4];
-  bool inx, iny;
-  const int64_t ix = detail::axis((q0 - s.x0) / s.hx, s.nx, wx, dwx, &inx);
-  const int64_t iy = detail::axis((q1 - s.y0) / s.hy, s.ny, wy, dwy, &iny);
-  double pu = 0, pv = 0, j00 = 0, j01 = 0, j10 = 0, j11 = 0;
-  for (int b = 0; b < 4; ++b) {
-    for (int a = 0; a < 4; ++a) {
-      const int k = 4 * b + a;
-      const int64_t id = (iy + b) * s.nx + ix + a;
-      const double wk = wy[b] * wx[a], dx = wy[b] * (dwx[a] / s.hx), dy = (dwy[b] / s.hy) * wx[a];
-      const double cu = s.control[2 * id], cv = s.control[2 * id + 1];
-      out->idx[k] = id;
-      out->w[k] = wk;
-      pu += wk * cu;
-      pv += wk * cv;
-      j00 += cu * dx;
-      j01 += cu * dy;
-      j10 += cv * dx;
-      j11 += cv * dy;
-    }
-  }
-  j00 += s.fx;
-  j11 += s.fy;
-  out->pix[0] = s.fx * q0 + s.cx + pu;
-  out->pix[1] = s.fy * q1 + s.cy + pv;
-  out->valid = ok && inx && iny && (j00 * j11 - j01 * j10) > 0;
+  double J[4];
+  bool inside;
+  warp(s, q0, q1, out->pix, J, out->idx, out->w, &inside);
+  const double j00 = J[0], j01 = J[1], j10 = J[2], j11 = J[3];
+  out->valid = ok && inside && (j00 * j11 - j01 * j10) > 0;
   if (!jacobian) return;
   // dq/dQ = [I_2 | 0] / ss - q ds^T / ss with ds = Q / |Q| + e_z
   const double ns = ok ? nrm : 1.0;
@@ -165,6 +184,79 @@ inline void project_point(const Central& s, const double* P, bool jacobian, Poin
         out->dp_dP[3 * r + c] = dpQ[r][c];
       }
     }
+}
+
+/// The q of a pixel: Newton with backtracking on warp(q) = pixel (at most `iters` steps, each
+/// step halved up to 29 times until the residual does not grow) from q (updated in place);
+/// converged iff |warp(q) - pixel| <= 2e-13 (1 + max |pixel_k|). As raycam.models._newton.newton_2d.
+inline bool warp_newton(const Central& s, const double* pixel, double* q, int iters = 60) {
+  constexpr int kHalvings = 30;
+  const double tol = 2e-13 * (1.0 + std::max(std::abs(pixel[0]), std::abs(pixel[1])));
+  double pix[2], J[4], w[16], pn[2], Jn[4], zn[2];
+  int64_t idx[16];
+  bool inside;
+  auto residual = [&](const double* z, double* F, double* Jz) {
+    warp(s, z[0], z[1], F, Jz, idx, w, &inside);
+    const double r0 = F[0] - pixel[0], r1 = F[1] - pixel[1];
+    F[0] = r0;
+    F[1] = r1;
+    return std::sqrt(r0 * r0 + r1 * r1);
+  };
+  for (int it = 0; it < iters; ++it) {
+    const double err = residual(q, pix, J);
+    if (err <= tol) return true;
+    const double det = J[0] * J[3] - J[1] * J[2];
+    const bool good = std::abs(det) > 1e-300;
+    const double st0 = good ? (J[3] * pix[0] - J[1] * pix[1]) / det : 0.0;
+    const double st1 = good ? (J[0] * pix[1] - J[2] * pix[0]) / det : 0.0;
+    double alpha = 1.0;
+    for (int k = 0; k < kHalvings; ++k) {
+      zn[0] = q[0] - alpha * st0;
+      zn[1] = q[1] - alpha * st1;
+      if (!(residual(zn, pn, Jn) > err)) break;
+      alpha *= 0.5;
+    }
+    q[0] = zn[0];
+    q[1] = zn[1];
+    if (!(good && std::hypot(alpha * st0, alpha * st1) > 0)) break;
+  }
+  return residual(q, pix, J) <= tol;
+}
+
+/// The q of a pixel as SplineCentral._pixels_to_q: Newton from (pixel - c) / f, else from the
+/// table start (tq, tp: m q values and their pixels) whose pixel is nearest; valid iff
+/// converged, in the domain and det(d pixel / d q) > 0.
+inline bool pixel_to_q(const Central& s, const double* pixel, const double* tq, const double* tp, int64_t m,
+                       double* q) {
+  if (!(std::isfinite(pixel[0]) && std::isfinite(pixel[1]))) {
+    q[0] = q[1] = std::numeric_limits<double>::quiet_NaN();
+    return false;
+  }
+  q[0] = (pixel[0] - s.cx) / s.fx;
+  q[1] = (pixel[1] - s.cy) / s.fy;
+  bool ok = warp_newton(s, pixel, q);
+  if (!ok && m > 0) {
+    int64_t best = 0;
+    double bd = INFINITY;
+    for (int64_t k = 0; k < m; ++k) {
+      const double du = tp[2 * k] - pixel[0], dv = tp[2 * k + 1] - pixel[1], d2 = du * du + dv * dv;
+      if (d2 < bd) {
+        bd = d2;
+        best = k;
+      }
+    }
+    double q2[2] = {tq[2 * best], tq[2 * best + 1]};
+    if (warp_newton(s, pixel, q2)) {
+      q[0] = q2[0];
+      q[1] = q2[1];
+      ok = true;
+    }
+  }
+  double pix[2], J[4], w[16];
+  int64_t idx[16];
+  bool inside;
+  warp(s, q[0], q[1], pix, J, idx, w, &inside);
+  return ok && inside && (J[0] * J[3] - J[1] * J[2]) > 0;
 }
 
 /// Loss rho(e2) and IRLS weight rho'(e2): 0 squared, 1 Huber, 2 Cauchy (scale c, pixels).

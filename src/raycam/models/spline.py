@@ -666,7 +666,25 @@ class SplineCentral(_SplineModel):
         return newton_2d(fun, target, q, tol, iters=_NEWTON_ITERS, backtracks=30)
 
     def _pixels_to_q(self, pixels: ArrayLike, func: str):
-        """q (N,2) and valid (N,) of pixels: converged, inside the domain, one-to-one."""
+        """q (N,2) and valid (N,) of pixels: converged, inside the domain, one-to-one. In C++
+        (``spline_central.h``, ``pixel_to_q``; :meth:`_pixels_to_q_numpy` is the tests' reference)."""
+        from .. import _core
+
+        p = np.atleast_2d(as_float_array(func, "pixels", pixels, [(None, 2), (2,)]))
+        q, valid = np.empty((len(p), 2)), np.empty(len(p), bool)
+        none = np.zeros((0, 2))
+        _core.spline_central_pixels_to_q(*self._native(), none, none, p, q, valid)
+        if not valid.all():  # again with the table of restarts (built once, only when needed)
+            bad = np.flatnonzero(~valid)
+            tq, tp = self._start_table()
+            qb, vb = np.empty((len(bad), 2)), np.empty(len(bad), bool)
+            _core.spline_central_pixels_to_q(*self._native(), np.ascontiguousarray(tq), np.ascontiguousarray(tp),
+                                             np.ascontiguousarray(p[bad]), qb, vb)
+            q[bad], valid[bad] = qb, vb
+        return q, valid
+
+    def _pixels_to_q_numpy(self, pixels: ArrayLike, func: str = "SplineCentral._pixels_to_q_numpy"):
+        """The NumPy reference of :meth:`_pixels_to_q` (damped Newton, table restarts)."""
         p = np.atleast_2d(as_float_array(func, "pixels", pixels, [(None, 2), (2,)]))
         f, c = np.array([self.fx, self.fy]), np.array([self.cx, self.cy])
         q, ok = self._newton(p, (p - c) / f)
