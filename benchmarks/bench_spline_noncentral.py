@@ -9,7 +9,8 @@ reference, a :class:`raycam.models.SplineCentral` fitted to a Kannala-Brandt fis
 ``n`` points 0.5-5 along the lines of random supported pixels. Per model, this process's CPU
 time per point (``time.process_time``; wall time on the shared machine is disturbed more):
 
-- ``rays``: ray lookup (C++) and its NumPy reference (``_rays_numpy``);
+- ``rays``: ray lookup (C++) and its NumPy reference (``_rays_numpy``; the central spline's
+  ``_pixels_to_q_numpy``, its inverse warp, which is most of its ``rays``);
 - ``project``: from the table of lines (no start), from a start 1 px off the answer (as the
   corner bundle adjustment does: the observed pixel), with the dense Jacobian (N,2,P) and the
   compact one (``project_compact``); the NumPy reference (``_project_numpy``) on a subset;
@@ -21,10 +22,12 @@ time per point (``time.process_time``; wall time on the shared machine is distur
   difference on the subset.
 
 ``--e2e``: ``raycam.calibrate_corners(model="spline-noncentral")`` end to end on the corners of
-the spherical mirror (20 views, bench_spline_sim's board and distance) and of the stereo rig
-(its rig image treated as one non-central camera), once with the C++ projection and once with
-the NumPy reference patched in, in the same process: CPU seconds, status, rms and the
-difference of the two results.
+the spherical mirror (20 views, bench_spline_sim's board and distance, 0.2 px noise) and of the
+stereo rig (its rig image treated as one non-central camera), in one process three times:
+``blocks``: the C++ projection and the corner bundle's pass in C++ (PixelPrior given
+``native_corner_blocks``, patched here: calib/corners_noncentral.py is not this branch's);
+``cpp``: this branch as it is (C++ projection and ray lookup, the bundle's NumPy pass);
+``numpy``: the NumPy references patched in (the code before the port). CPU seconds, status, rms.
 """
 
 from __future__ import annotations
@@ -99,6 +102,9 @@ def _rows(n: int) -> list[dict]:
             row["project_jac_dense_us_pt"] = 1e6 * _cpu(lambda: cam.project(X, return_jacobian=True), 3) / m
             row["project_compact_us_pt"] = 1e6 * _cpu(lambda: cam.project_compact(X)) / m
             row["rays_us_pt"] = 1e6 * _cpu(lambda: cam.rays(q)) / m
+            k = min(m, 2000)
+            row["numpy_rays_us_pt"] = 1e6 * _cpu(lambda: cam._pixels_to_q_numpy(q[:k]), 3) / k
+            row["rays_numpy_over_cpp"] = row["numpy_rays_us_pt"] / row["rays_us_pt"]
             px, ok = cam.project(X)
         else:
             start = q + rng.normal(0.0, 1.0, q.shape)
@@ -143,8 +149,9 @@ def _rows(n: int) -> list[dict]:
 
 @contextlib.contextmanager
 def _numpy_patched():
-    """SplineNoncentral / SplineAxial project and rays replaced by their NumPy references."""
-    saved = SplineNoncentral.project, SplineNoncentral.rays
+    """SplineNoncentral / SplineAxial project and rays, and SplineCentral's inverse warp (its
+    rays, unproject, in_domain), replaced by their NumPy references: the code before the port."""
+    saved = SplineNoncentral.project, SplineNoncentral.rays, SplineCentral._pixels_to_q
 
     def project(self, points_cam, *, return_jacobian=False, start=None):
         from raycam._validate import as_float_array
@@ -158,10 +165,11 @@ def _numpy_patched():
         return self._rays_numpy(as_float_array("SplineNoncentral.rays", "pixels", pixels, [(None, 2), (2,)]))
 
     SplineNoncentral.project, SplineNoncentral.rays = project, rays
+    SplineCentral._pixels_to_q = SplineCentral._pixels_to_q_numpy
     try:
         yield
     finally:
-        SplineNoncentral.project, SplineNoncentral.rays = saved
+        SplineNoncentral.project, SplineNoncentral.rays, SplineCentral._pixels_to_q = saved
 
 
 @contextlib.contextmanager

@@ -16,6 +16,9 @@ in front of ``x`` along the direction.
 ``project`` solves for the pixel whose line passes through the point by Gauss-Newton on the
 point's offset from the line, started from the nearest line of a table; its Jacobians follow
 from the implicit function theorem at the solution (exact where the point is on the line).
+Ray lookup, projection and the corner bundle adjustment's pass (:meth:`native_corner_blocks`)
+run in C++ (``cpp/include/raycam/spline_noncentral.h``); ``_rays_numpy`` and
+``_project_numpy`` are their NumPy references, kept for the tests.
 """
 
 from __future__ import annotations
