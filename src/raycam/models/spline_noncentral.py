@@ -283,8 +283,9 @@ class SplineNoncentral(_SplineModel):
         empty = np.zeros((0, 3))
         tp, to, td = self._start_table() if start is None else (np.zeros((0, 2)), empty, empty)
         support = np.zeros(0) if self.support is None else np.ascontiguousarray(self.support, dtype=float).ravel()
+        start = np.zeros((0, 2)) if start is None else np.ascontiguousarray(start, dtype=float)
         return (support, self.min_support, np.ascontiguousarray(tp), np.ascontiguousarray(to),
-                np.ascontiguousarray(td), np.zeros((0, 2)) if start is None else np.ascontiguousarray(start, dtype=float))
+                np.ascontiguousarray(td), start)
 
     def _project_native(self, X: NDArray, start: NDArray | None, jac: bool, dense: bool):
         """pixels, valid, dp_dX (or None), (indices, weights, A), dense dk (or None): _core."""
