@@ -99,8 +99,10 @@ void check_table(const char* func, Pix pixels, Pts origins, Pts directions) {
     throw std::invalid_argument(std::string(func) + ": the table's arrays differ in length");
 }
 
-/// The start table (pixels (M,2), origins and unit directions (M,3)) as structure of arrays.
-raycam::spline::StartTable start_table(Pix pixels, Pts origins, Pts directions) {
+/// The start table (pixels (M,2), origins and unit directions (M,3)) as structure of arrays,
+/// in blocks of one knot interval of the model's grid.
+raycam::spline::StartTable start_table(const raycam::spline::Noncentral& s, Pix pixels, Pts origins,
+                                       Pts directions) {
   raycam::spline::StartTable t;
   t.pixels = pixels.data();
   t.m = static_cast<int64_t>(pixels.shape(0));
@@ -112,6 +114,7 @@ raycam::spline::StartTable start_table(Pix pixels, Pts origins, Pts directions) 
       t.d[r][k] = directions.data()[3 * k + r];
     }
   }
+  raycam::spline::build_blocks(&t, s.hx, s.hy);
   return t;
 }
 
@@ -236,7 +239,7 @@ void bind_spline(nb::module_& m) {
             (dk.shape(0) != 0 && (!jac || static_cast<int64_t>(dk.shape(0)) != 2 * P * n)))
           throw std::invalid_argument("spline_noncentral_project: inconsistent array sizes");
         nb::gil_scoped_release nogil;
-        const auto t = start_table(table_pixels, table_origins, table_directions);
+        const auto t = start_table(s, table_pixels, table_origins, table_directions);
         const int k_out = s.n_out;
         std::vector<double> work;
         raycam::spline::LineProjection lp;
@@ -270,6 +273,27 @@ void bind_spline(nb::module_& m) {
       "non-finite values are taken from the table line nearest the point.");
 
   m.def(
+      "spline_noncentral_table_start",
+      [](double hx, double hy, Pix table_pixels, Pts table_origins, Pts table_directions, Pts points,
+         MArr<double, nb::shape<-1, 2>> start) {
+        check_table("spline_noncentral_table_start", table_pixels, table_origins, table_directions);
+        if (table_pixels.shape(0) == 0 || start.shape(0) != points.shape(0) || !(hx > 0) || !(hy > 0))
+          throw std::invalid_argument("spline_noncentral_table_start: needs a table, hx, hy > 0 and one output per point");
+        raycam::spline::Noncentral s;
+        s.hx = hx;
+        s.hy = hy;
+        nb::gil_scoped_release nogil;
+        const auto t = start_table(s, table_pixels, table_origins, table_directions);
+        std::vector<double> work;
+        for (size_t i = 0; i < points.shape(0); ++i)
+          raycam::spline::table_start(t, points.data() + 3 * i, &work, start.data() + 2 * i);
+      },
+      "hx"_a, "hy"_a, "table_pixels"_a.noconvert(), "table_origins"_a.noconvert(),
+      "table_directions"_a.noconvert(), "points"_a.noconvert(), "start"_a.noconvert(),
+      "The start pixels of spline_noncentral_project (the table line nearest each point, in front of "
+      "it; the pruned search over blocks of hx x hy pixels), for the tests.");
+
+  m.def(
       "spline_noncentral_corner_blocks",
       [](double x0, double y0, double hx, double hy, int64_t nx, int64_t ny, Vec control, Vec axis, Vec support,
          double min_support, Pix table_pixels, Pts table_origins, Pts table_directions, Pix start, Pts points,
@@ -288,7 +312,7 @@ void bind_spline(nb::module_& m) {
                       Vb, gp, &c, &b);
         {
           nb::gil_scoped_release nogil;
-          const auto tab = start_table(table_pixels, table_origins, table_directions);
+          const auto tab = start_table(s, table_pixels, table_origins, table_directions);
           raycam::spline::noncentral_corner_blocks(s, tab, c, start.shape(0) ? start.data() : nullptr, loss,
                                                    loss_scale, jacobian, intrinsics, &b);
         }

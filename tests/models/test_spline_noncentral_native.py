@@ -126,6 +126,22 @@ class TestProject:
         np.testing.assert_array_equal(valid2, valid)
         np.testing.assert_array_equal(px2[valid], px[valid])
 
+    def test_table_start_equals_numpy(self, cam, rng):
+        """The pruned search of the start table (blocks of one knot interval) finds the same line
+        as NumPy's brute force: points on lines, near and far, random, on no line (all behind:
+        the first line)."""
+        from raycam import _core
+
+        q, X = _seen(cam, rng, 300)
+        P = np.r_[X, X[:50] * 100.0, X[:50] * 0.01, rng.normal(size=(300, 3)) * [2, 2, 1], [_NO_LINE[cam.axial]],
+                  [[0.0, 0.0, -5.0]]]
+        tp, to, td = cam._start_table()
+        out = np.empty((len(P), 2))
+        _core.spline_noncentral_table_start(cam.grid.hx, cam.grid.hy, tp, to, td, P, out)
+        np.testing.assert_array_equal(out, cam._start(P))
+        with pytest.raises(ValueError, match="spline_noncentral_table_start: needs a table"):
+            _core.spline_noncentral_table_start(1.0, 1.0, tp[:0], to[:0], td[:0], P, out)
+
     def test_support_flags_equal_numpy(self, cam, rng):
         """With a support recorded from few pixels: the unsupported cells are invalid, as NumPy."""
         q, X = _seen(cam, rng, 300)

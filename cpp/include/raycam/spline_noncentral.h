@@ -31,6 +31,7 @@
 #include <cmath>
 #include <cstdint>
 #include <limits>
+#include <utility>
 #include <vector>
 
 #include "raycam/spline_central.h"
@@ -61,12 +62,69 @@ struct Line {
   double w[16];
 };
 
-/// The start table: lines (unit directions, points) of pixels, structure of arrays.
+/// The start table: lines (unit directions, points) of pixels, structure of arrays, and its
+/// blocks (build_blocks) for the pruned search of table_start.
 struct StartTable {
   const double* pixels = nullptr;  ///< (m,2)
   std::vector<double> o[3], d[3];
   int64_t m = 0;
+  /// Block b holds the lines members[first[b]] .. members[first[b + 1] - 1]; its centre line
+  /// is centre[b], every member within rho_o[b] (points) and rho_d[b] (directions) of it.
+  std::vector<int64_t> first, members, centre;
+  std::vector<double> rho_o, rho_d;
+  double o_max = 0;  ///< max |o| over the table
 };
+
+/// Group the table's lines into blocks of cell_u x cell_v pixels (e.g. one knot interval).
+inline void build_blocks(StartTable* t, double cell_u, double cell_v) {
+  t->first.clear();
+  t->members.clear();
+  t->centre.clear();
+  t->rho_o.clear();
+  t->rho_d.clear();
+  t->o_max = 0;
+  if (t->m == 0) return;
+  double u0 = t->pixels[0], v0 = t->pixels[1];
+  for (int64_t k = 0; k < t->m; ++k) {
+    u0 = std::min(u0, t->pixels[2 * k]);
+    v0 = std::min(v0, t->pixels[2 * k + 1]);
+  }
+  std::vector<std::pair<int64_t, int64_t>> key(t->m);  // (cell, line)
+  int64_t n_cols = 1;
+  for (int64_t k = 0; k < t->m; ++k)
+    n_cols = std::max(n_cols, static_cast<int64_t>(std::floor((t->pixels[2 * k] - u0) / cell_u)) + 1);
+  for (int64_t k = 0; k < t->m; ++k) {
+    const int64_t cu = static_cast<int64_t>(std::floor((t->pixels[2 * k] - u0) / cell_u));
+    const int64_t cv = static_cast<int64_t>(std::floor((t->pixels[2 * k + 1] - v0) / cell_v));
+    key[k] = {cv * n_cols + cu, k};
+  }
+  std::sort(key.begin(), key.end());
+  for (int64_t k = 0; k < t->m; ++k) {
+    if (k == 0 || key[k].first != key[k - 1].first) t->first.push_back(k);
+    t->members.push_back(key[k].second);
+  }
+  t->first.push_back(t->m);
+  for (size_t b = 0; b + 1 < t->first.size(); ++b) {
+    const int64_t c = t->members[(t->first[b] + t->first[b + 1]) / 2];  // a middle member
+    double ro = 0, rd = 0;
+    for (int64_t i = t->first[b]; i < t->first[b + 1]; ++i) {
+      const int64_t k = t->members[i];
+      double eo = 0, ed = 0;
+      for (int r = 0; r < 3; ++r) {
+        eo += (t->o[r][k] - t->o[r][c]) * (t->o[r][k] - t->o[r][c]);
+        ed += (t->d[r][k] - t->d[r][c]) * (t->d[r][k] - t->d[r][c]);
+      }
+      ro = std::max(ro, std::sqrt(eo));
+      rd = std::max(rd, std::sqrt(ed));
+    }
+    t->centre.push_back(c);
+    t->rho_o.push_back(ro);
+    t->rho_d.push_back(rd);
+  }
+  for (int64_t k = 0; k < t->m; ++k)
+    t->o_max = std::max(t->o_max, std::sqrt(t->o[0][k] * t->o[0][k] + t->o[1][k] * t->o[1][k] +
+                                            t->o[2][k] * t->o[2][k]));
+}
 
 /// One point's projection with its compact Jacobians.
 struct LineProjection {
@@ -229,24 +287,77 @@ inline bool solve_point(const Noncentral& s, const double* X, double* p) {
   return f.err <= tol;
 }
 
-/// The table pixel whose line passes nearest X in front of its point (the first on ties; the
-/// first of all if none is in front). Needs t.m > 0.
-inline void table_start(const StartTable& t, const double* X, std::vector<double>* work, double* p) {
-  work->resize(t.m);
-  double* dist = work->data();
-  const double *ox = t.o[0].data(), *oy = t.o[1].data(), *oz = t.o[2].data();
-  const double *dx = t.d[0].data(), *dy = t.d[1].data(), *dz = t.d[2].data();
-  const double X0 = X[0], X1 = X[1], X2 = X[2];
-  const double inf = std::numeric_limits<double>::infinity();
-  for (int64_t m = 0; m < t.m; ++m) {
-    const double v0 = X0 - ox[m], v1 = X1 - oy[m], v2 = X2 - oz[m];
-    const double a = v0 * dx[m] + v1 * dy[m] + v2 * dz[m];
-    const double r0 = v0 - a * dx[m], r1 = v1 - a * dy[m], r2 = v2 - a * dz[m];
-    dist[m] = a > 0 ? r0 * r0 + r1 * r1 + r2 * r2 : inf;
-  }
+namespace detail {
+
+/// Squared distance of X from the half-line k of the table (+inf where X is not in front).
+inline double half_line_distance2(const StartTable& t, const double* X, int64_t k) {
+  const double v0 = X[0] - t.o[0][k], v1 = X[1] - t.o[1][k], v2 = X[2] - t.o[2][k];
+  const double a = v0 * t.d[0][k] + v1 * t.d[1][k] + v2 * t.d[2][k];
+  const double r0 = v0 - a * t.d[0][k], r1 = v1 - a * t.d[1][k], r2 = v2 - a * t.d[2][k];
+  return a > 0 ? r0 * r0 + r1 * r1 + r2 * r2 : std::numeric_limits<double>::infinity();
+}
+
+}  // namespace detail
+
+/// The index of the table line passing nearest X in front of its point, by brute force (the
+/// first on ties; the first of all if none is in front). Needs t.m > 0.
+inline int64_t table_nearest_brute(const StartTable& t, const double* X) {
   int64_t best = 0;
-  for (int64_t m = 1; m < t.m; ++m)
-    if (dist[m] < dist[best]) best = m;
+  double bd = detail::half_line_distance2(t, X, 0);
+  for (int64_t k = 1; k < t.m; ++k) {
+    const double d2 = detail::half_line_distance2(t, X, k);
+    if (d2 < bd) {
+      bd = d2;
+      best = k;
+    }
+  }
+  return best;
+}
+
+/// The same index, exactly, visiting only the blocks that may hold it: for a member k of a
+/// block with centre line c, dist(X, L_k) >= dist(X, L_c) - rho_o - (|X| + o_max) rho_d (the
+/// point of L_c at the parameter of X's foot on L_k), so a block whose bound exceeds the best
+/// distance found (from the block of the nearest centre first) cannot hold the answer.
+inline int64_t table_nearest(const StartTable& t, const double* X, std::vector<double>* work) {
+  const int64_t nb = static_cast<int64_t>(t.centre.size());
+  if (nb == 0) return table_nearest_brute(t, X);
+  work->resize(nb);
+  double* lb = work->data();
+  const double reach = std::sqrt(X[0] * X[0] + X[1] * X[1] + X[2] * X[2]) + t.o_max;
+  int64_t first = 0;
+  for (int64_t b = 0; b < nb; ++b) {
+    const int64_t c = t.centre[b];
+    const double v0 = X[0] - t.o[0][c], v1 = X[1] - t.o[1][c], v2 = X[2] - t.o[2][c];
+    const double a = v0 * t.d[0][c] + v1 * t.d[1][c] + v2 * t.d[2][c];
+    const double r0 = v0 - a * t.d[0][c], r1 = v1 - a * t.d[1][c], r2 = v2 - a * t.d[2][c];
+    lb[b] = std::sqrt(r0 * r0 + r1 * r1 + r2 * r2) - t.rho_o[b] - reach * t.rho_d[b];
+    if (lb[b] < lb[first]) first = b;
+  }
+  double bd = std::numeric_limits<double>::infinity();
+  int64_t best = std::numeric_limits<int64_t>::max();
+  auto visit = [&](int64_t b) {
+    for (int64_t i = t.first[b]; i < t.first[b + 1]; ++i) {
+      const int64_t k = t.members[i];
+      const double d2 = detail::half_line_distance2(t, X, k);
+      if (d2 < bd || (d2 == bd && k < best)) {
+        bd = d2;
+        best = k;
+      }
+    }
+  };
+  visit(first);
+  for (int64_t b = 0; b < nb; ++b) {
+    // a margin far above the rounding of the bound (relative 1e-9 of the reach)
+    if (b == first || (std::isfinite(bd) && lb[b] > std::sqrt(bd) + 1e-9 * (reach + 1.0))) continue;
+    visit(b);
+  }
+  return best;
+}
+
+/// The table pixel whose line passes nearest X in front of its point (table_nearest). Needs
+/// t.m > 0.
+inline void table_start(const StartTable& t, const double* X, std::vector<double>* work, double* p) {
+  const int64_t best = table_nearest(t, X, work);
   p[0] = t.pixels[2 * best];
   p[1] = t.pixels[2 * best + 1];
 }
