@@ -7,6 +7,8 @@ simulation: 8-bit captures, 2 % intensity noise), decoded, and only its correspo
 kept; the 20 x 52 x 1 MP stack never exists. Stages timed (wall clock):
 
 - render: the simulation (not part of the user's time; reported separately),
+- hash: the SHA-256 of the decoded maps (the benchmark's check of 1 against 2 threads; not the
+  user's time),
 - decode: ``decode_screen_patterns`` per position,
 - correspondences: the per-position pixel ids and screen points, and ``Correspondences``,
 - linear: the linear start (``calibrate_linear``),
@@ -22,7 +24,7 @@ Accuracy: ray angle and ray-point distance against the simulated device's true r
 (:func:`raycam.experiments.evaluation.calibration_errors`).
 
     PYTHONPATH=src python benchmarks/bench_structured_light.py [--width 1152 --height 864]
-        [--positions 20] [--threads 2] [--cases central,noncentral] [--json out.json]
+        [--positions 20] [--threads 2] [--cases central,noncentral] [--json out.json] [--save DIR]
 """
 
 from __future__ import annotations
@@ -105,7 +107,8 @@ class _Stages(_Clock):
         setattr(owner, attr, timed)
 
 
-def run_case(case: str, width: int, height: int, positions: int, threads: int, seed: int) -> dict:
+def run_case(case: str, width: int, height: int, positions: int, threads: int, seed: int,
+             save: str | None = None) -> dict:
     from raycam import sim
     from raycam.calib import pipeline
     from raycam.calib.pipeline import CalibrationOptions, calibrate
@@ -143,6 +146,8 @@ def run_case(case: str, width: int, height: int, positions: int, threads: int, s
         t0 = ck.now()
         for a in (code.valid, code.screen_xy_px, code.modulation):
             decode_hash.update(np.ascontiguousarray(a).tobytes())
+        ck.add("hash", t0)  # the benchmark's own check, not the user's time
+        t0 = ck.now()
         vv, uu = np.nonzero(code.valid)
         xy = code.screen_xy_px[vv, uu] * PITCH
         images.append(ImageCorrespondences(vv.astype(np.int64) * width + uu, np.c_[xy, np.zeros(len(xy))]))
@@ -170,7 +175,7 @@ def run_case(case: str, width: int, height: int, positions: int, threads: int, s
     rss_cal = _maxrss_mb()
     t, cpu = {}, {}
     for out, src, run in ((t, ck.wall, st.wall), (cpu, ck.cpu, st.cpu)):
-        out.update({k: src.get(k, 0.0) for k in ("render", "decode", "correspondences")})
+        out.update({k: src.get(k, 0.0) for k in ("render", "hash", "decode", "correspondences")})
         stages = ("linear", "dense", "poses", "bundle", "uncertainty")
         out.update({k: run.get(k, 0.0) for k in stages})
         out["rest"] = src["calibrate"] - sum(out[k] for k in stages)
@@ -183,6 +188,12 @@ def run_case(case: str, width: int, height: int, positions: int, threads: int, s
     for a in (cal.rays.origins, cal.rays.directions, cal.ref_from_object.R, cal.ref_from_object.t, cal.valid):
         cal_hash.update(np.ascontiguousarray(a).tobytes())
     row.update(decode_sha256=decode_hash.hexdigest(), calibration_sha256=cal_hash.hexdigest())
+    if save:  # the calibrated rays, poses and statuses, for comparing two versions of the code
+        Path(save).mkdir(parents=True, exist_ok=True)
+        tmp = Path(save) / f".{case}-{threads}.tmp.npz"
+        np.savez(tmp, origins=cal.rays.origins, directions=cal.rays.directions, R=cal.ref_from_object.R,
+                 t=cal.ref_from_object.t, valid=cal.valid, posed=cal.posed, status=str(cal.status))
+        os.replace(tmp, Path(save) / f"{case}-{threads}.npz")
     if cal.success:
         e = calibration_errors(cal, corr, dev, poses)
         row.update(calibrated=int(cal.n_calibrated), posed=int(cal.posed.sum()), rms_percent=cal.statistics.rms_percent,
@@ -215,11 +226,12 @@ def main() -> None:
     ap.add_argument("--cases", default="central,noncentral")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", default=None)
+    ap.add_argument("--save", default=None, help="folder: each case's rays, poses and status as CASE-THREADS.npz")
     ap.add_argument("--one", default=None, help=argparse.SUPPRESS)  # internal: one case in this process
     args = ap.parse_args()
     if args.one:
         case, threads = args.one.split(":")
-        print(json.dumps(run_case(case, args.width, args.height, args.positions, int(threads), args.seed)))
+        print(json.dumps(run_case(case, args.width, args.height, args.positions, int(threads), args.seed, args.save)))
         return
     meta = run_metadata()
     meta["uptime"] = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
@@ -229,6 +241,7 @@ def main() -> None:
         for threads in [int(x) for x in args.threads.split(",") if x]:
             cmd = [sys.executable, __file__, "--one", f"{case}:{threads}", "--width", str(args.width),
                    "--height", str(args.height), "--positions", str(args.positions), "--seed", str(args.seed)]
+            cmd += ["--save", args.save] if args.save else []
             out = subprocess.run(cmd, capture_output=True, text=True, env=os.environ.copy())
             if out.returncode != 0:
                 sys.stderr.write(out.stderr)

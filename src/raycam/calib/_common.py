@@ -13,6 +13,7 @@ from typing import Callable, Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .. import _core
 from .._validate import as_float_array, check_options, fmt_shape
 from ..geometry import Pose, Rays
 
@@ -293,14 +294,37 @@ def fit_lines(X: NDArray[np.float64], V: NDArray[np.bool_], min_points: int = 2)
     return o, d, ok
 
 
+def index_groups(index: NDArray[np.int64]):
+    """``(k, rows)`` for each distinct value k of ``index`` (M,), ascending, with the rows
+    where it occurs (ascending): one pass for sorted indices (observations usually come
+    sorted by image), a stable argsort otherwise; no per-value mask of all M rows."""
+    order = np.arange(index.size) if np.all(index[1:] >= index[:-1]) else np.argsort(index, kind="stable")
+    ks = index[order]
+    cuts = np.flatnonzero(ks[1:] != ks[:-1]) + 1
+    for a, b in zip(np.r_[0, cuts], np.r_[cuts, ks.size]):
+        if b > a:
+            yield int(ks[a]), order[a:b]
+
+
+def top_eigen(S: NDArray[np.float64], threads: int = 1) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The largest eigenvalue (n,) and a unit eigenvector (n,3) of it of each symmetric 3x3
+    matrix of S (n,3,3), read from its lower triangle as :func:`numpy.linalg.eigh` reads it;
+    the batched C++ kernel (``raycam/sym3_eigen.h``, 10-20x eigh's per-matrix LAPACK calls).
+    The eigenvector's sign is arbitrary (as eigh's): callers orient it. NaN for a matrix with
+    a non-finite entry."""
+    S = np.ascontiguousarray(S, dtype=np.float64)
+    w, v = np.empty(S.shape[0]), np.empty((S.shape[0], 3))
+    _core.sym3_top_eigen(S, w, v, threads)
+    return w, v
+
+
 def fit_central(X: NDArray[np.float64], V: NDArray[np.bool_], O: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
     """Line through O and each pixel's points (note section 3.2 step 5), oriented so the points
     lie in front (positive lambda)."""
     ok = V.any(axis=0)
     Y = np.where(V[..., None], X - O, 0.0)
     S = np.einsum("jna,jnb->nab", Y, Y)
-    _, vec = np.linalg.eigh(S)
-    d = vec[:, :, -1]
+    d = top_eigen(S)[1]
     sgn = np.sign(np.einsum("jna,na->n", Y, d))
     sgn[sgn == 0] = 1.0
     d = d * sgn[:, None]

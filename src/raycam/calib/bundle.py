@@ -46,6 +46,7 @@ from .._validate import (
     resolve_threads,
 )
 from ..geometry import Pose, Rays
+from ._common import index_groups
 
 __all__ = [
     "RayPointOptions",
@@ -220,8 +221,18 @@ def ray_point_distances(origins: ArrayLike, directions: ArrayLike, poses: Pose, 
     return _distances(o, d, poses.R, poses.t, obs)
 
 
+def _posed_points(R: NDArray[np.float64], t: NDArray[np.float64], pose_index: NDArray[np.int64],
+                  points: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(M,3) ``R_j P + t_j`` of each observation, one pose at a time (no (M,3,3) gather of the
+    rotations: 72 bytes per observation for 5 M observations of a dense session)."""
+    X = np.empty_like(points)
+    for k, rows in index_groups(pose_index):
+        X[rows] = points[rows] @ R[k].T + t[k]
+    return X
+
+
 def _distances(o, d, R, t, obs: _Observations) -> NDArray[np.float64]:
-    X = np.einsum("mij,mj->mi", R[obs.pose_index], obs.points) + t[obs.pose_index]
+    X = _posed_points(R, t, obs.pose_index, obs.points)
     di = d[obs.ray_index]
     return np.linalg.norm(np.cross(X - o[obs.ray_index], di), axis=1) / np.linalg.norm(di, axis=1)
 
@@ -334,7 +345,7 @@ def refine_ray_point(
     out_d = np.full((n_rays, 3), np.nan)
     out_o[ba_rays] = O if central else C
     out_d[ba_rays] = D
-    X = np.einsum("mij,mj->mi", R[obs.pose_index], obs.points) + t[obs.pose_index]
+    X = _posed_points(R, t, obs.pose_index, obs.points)
     _refit_sparse_rays(central, O, counts, obs.ray_index, X, rays.directions, in_bundle, out_o, out_d)
     valid = np.isfinite(out_d[:, 0])
     if not central and np.any(valid):

@@ -91,19 +91,25 @@ def collapse_share(cal, P: np.ndarray, V: np.ndarray) -> float:
     does not meet its points). NaN when nothing is observed.
     """
     idx = np.flatnonzero(cal.posed)
-    Vp = V[idx] & cal.valid[None]
-    if not Vp.any():
+    if not (V[idx] & cal.valid[None]).any():
         return float("nan")
-    n = cal.ref_from_object.R[idx][:, :, 2]  # (m, 3) grid normals, reference frame
-    t = cal.ref_from_object.t[idx]
-    d = cal.rays.directions / np.linalg.norm(cal.rays.directions, axis=1, keepdims=True)
-    o = cal.rays.origins
-    X = np.einsum("jab,jnb->jna", cal.ref_from_object.R[idx], P[idx]) + t[:, None]
-    size = float(np.linalg.norm(np.ptp(X[Vp], axis=0))) or 1.0
-    sine = np.abs(np.einsum("ja,na->jn", n, np.nan_to_num(d)))
-    height = np.abs(np.einsum("ja,jna->jn", n, np.nan_to_num(o)[None] - t[:, None]))
-    flat = (sine < IN_PLANE_SINE) & (height < IN_PLANE_SINE * size)
-    return float(flat[Vp].mean())
+    d = np.nan_to_num(cal.rays.directions / np.linalg.norm(cal.rays.directions, axis=1, keepdims=True))
+    o = np.nan_to_num(cal.rays.origins)
+    # per posed image, only its observed pixels (dense data: ~1/4 of the images x pixels array)
+    lo, hi, flat, seen = np.full(3, np.inf), np.full(3, -np.inf), [], 0
+    for j in idx:
+        sel = np.flatnonzero(V[j] & cal.valid)
+        if not sel.size:
+            continue
+        R, t = cal.ref_from_object.R[j], cal.ref_from_object.t[j]
+        X = P[j, sel] @ R.T + t
+        lo, hi = np.minimum(lo, X.min(axis=0)), np.maximum(hi, X.max(axis=0))
+        n = R[:, 2]  # the grid normal, reference frame
+        flat.append((np.abs(d[sel] @ n), np.abs(o[sel] @ n - n @ t)))
+        seen += sel.size
+    size = float(np.linalg.norm(hi - lo)) or 1.0
+    return sum(int(np.count_nonzero((sine < IN_PLANE_SINE) & (height < IN_PLANE_SINE * size)))
+               for sine, height in flat) / seen
 
 
 def _finite(cal) -> str | None:

@@ -107,8 +107,8 @@ class CalibrationOptions:
             direct image is ``"-z"``; a mirrored one fails with ``BOARD_SIDE_AMBIGUOUS``,
             since a lens camera on the +z side and a catadioptric camera on the -z side give
             mirror-image calibrations with the same residual.
-        threads: threads of the bundle adjustments and the pose uncertainty (None: all cores;
-            the result does not depend on it).
+        threads: threads of the bundle adjustments, the pose uncertainty and the ray fits
+            (None: all cores; the result does not depend on it).
     """
 
     min_pose_pixels: int = 20
@@ -382,7 +382,7 @@ class _Session:
         s = self._sums
         if s is None or not s.holds(self.order, self.R, self.t, self.centre):
             s = self._sums = RaySums(self.model, self.P, self.V, self.centre, self.min_extent,
-                                     MIN_RAY_OBSERVATIONS["noncentral"])
+                                     MIN_RAY_OBSERVATIONS["noncentral"], threads=self.opts.threads)
         summed = set(s.images)
         for j in self.order:
             if j not in summed:

@@ -21,6 +21,9 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from .._validate import resolve_threads
+from ._common import top_eigen
+
 #: relative margin of the span bounds below which a non-central ray's extent is measured from
 #: its points rather than decided from its variance
 _SPAN_MARGIN = 1e-7
@@ -35,11 +38,15 @@ class RaySums:
         centre: (3,) the optical centre (central; the sums are valid for this centre only).
         min_extent: non-central rays whose points span less than this along the line get no ray.
         min_points: observations a non-central ray needs.
+        threads: threads of the fits' eigen decompositions (None: all cores; the rays do not
+            depend on it).
     """
 
     def __init__(self, model: str, P: NDArray[np.float64], V: NDArray[np.bool_],
-                 centre: NDArray[np.float64] | None, min_extent: float = 0.0, min_points: int = 2):
+                 centre: NDArray[np.float64] | None, min_extent: float = 0.0, min_points: int = 2,
+                 threads: int | None = 1):
         self.model, self.P, self.V = model, P, V
+        self.threads = resolve_threads("RaySums", "threads", threads)
         self.central = model == "central"
         self.centre = None if centre is None else np.array(centre, dtype=np.float64)
         self.min_extent, self.min_points = float(min_extent), int(min_points)
@@ -103,8 +110,7 @@ class RaySums:
     def _fit(self, idx: NDArray[np.int64], n: NDArray[np.int64]) -> None:
         s1 = self.s1[idx]
         if self.central:
-            w, vec = np.linalg.eigh(self.s2[idx])
-            d = vec[:, :, -1]
+            d = top_eigen(self.s2[idx], self.threads)[1]
             sgn = np.sign(np.einsum("na,na->n", s1, d))
             sgn[sgn == 0] = 1.0
             self.d[idx] = d * sgn[:, None]
@@ -113,13 +119,12 @@ class RaySums:
             return
         m = s1 / n[:, None]
         S = self.s2[idx] - s1[:, :, None] * m[:, None, :]
-        w, vec = np.linalg.eigh(S)
-        d = vec[:, :, -1]
+        lam_max, d = top_eigen(S, self.threads)
         mean = self.c[idx] + m
         o = mean - np.einsum("na,na->n", mean, d)[:, None] * d
         keep = np.ones(idx.size, bool)
         if self.min_extent > 0:
-            keep = self._spans_enough(idx, n, d, w[:, -1])
+            keep = self._spans_enough(idx, n, d, lam_max)
         o[~keep] = np.nan
         d[~keep] = np.nan
         self.o[idx], self.d[idx], self.ok[idx] = o, d, keep

@@ -16,6 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._validate import as_float_array, as_index_array, check_same_length
 from ..geometry import Pose
+from ._common import index_groups
 from .bundle import RayPointResult
 
 __all__ = ["BundleStatistics", "bundle_statistics", "scene_size", "format_table3"]
@@ -55,7 +56,9 @@ def _hull_vertices(Q: NDArray[np.float64]) -> NDArray[np.float64]:
     if Q.shape[0] <= 8:
         return Q
     centred = Q - Q.mean(axis=0)
-    _, s, Vt = np.linalg.svd(centred, full_matrices=False)
+    # the singular values and right vectors of the (K,3) points from those of its QR factor's
+    # 3x3 R (the same up to rounding; no K x 3 U is formed)
+    _, s, Vt = np.linalg.svd(np.linalg.qr(centred, mode="r"))
     rank = int(np.sum(s > 1e-9 * max(s[0], 1e-300)))
     if rank < 2:  # collinear: the two extreme points along the line
         u = centred @ Vt[0]
@@ -87,10 +90,8 @@ def scene_size(object_points: ArrayLike, pose_index: ArrayLike, poses: Pose) -> 
     P = as_float_array(fn, "object_points", object_points, (None, 3))
     j = as_index_array(fn, "pose_index", pose_index, len(poses))
     check_same_length(fn, object_points=P, pose_index=j)
-    verts = []
-    for k in np.unique(j):
-        Q = np.unique(P[j == k], axis=0)
-        verts.append(poses[int(k)].apply(_hull_vertices(Q)))
+    # repeated points are no hull vertices twice, so they are not removed first
+    verts = [poses[k].apply(_hull_vertices(P[rows])) for k, rows in index_groups(j)]
     if not verts:
         return 0.0
     V = np.concatenate(verts)

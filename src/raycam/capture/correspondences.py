@@ -96,7 +96,8 @@ class ImageCorrespondences:
             raise ValueError(f"{f}: object_points must be finite where valid, got NaN or inf at row {int(np.argmax(bad))}")
         pts = pts.copy()
         pts[~valid] = np.nan
-        if ids.size and np.unique(ids).size != ids.size:
+        # increasing ids (a dense capture's np.nonzero order) are distinct without a sort
+        if ids.size > 1 and not np.all(ids[1:] > ids[:-1]) and np.unique(ids).size != ids.size:
             u, c = np.unique(ids, return_counts=True)
             raise ValueError(f"{f}: pixel_ids must be distinct, got id {int(u[np.argmax(c > 1)])} more than once")
         ip = None

@@ -227,11 +227,15 @@ def decode_screen_patterns(captured: ArrayLike, patterns: ScreenPatterns, *, min
     return ScreenDecoding(xy, valid, mod)
 
 
-def _median0(a: NDArray) -> NDArray:
-    """np.median(a, axis=0), the same numbers, by a sort (4x faster than its partition on axis 0)."""
-    s = np.sort(a, axis=0)
+def _median_min_max(a: NDArray) -> tuple[NDArray, NDArray, NDArray]:
+    """np.median(a, axis=0) (the same numbers), a.min(axis=0) and a.max(axis=0), from one sort
+    of the pixels' values made contiguous (4x faster than np.median's partition on axis 0,
+    and 1.6x faster again than sorting along axis 0)."""
+    s = np.ascontiguousarray(np.moveaxis(a, 0, -1))
+    s.sort(axis=-1)
     m = a.shape[0] // 2
-    return s[m] if a.shape[0] % 2 else 0.5 * (s[m - 1] + s[m])
+    med = s[..., m] if a.shape[0] % 2 else 0.5 * (s[..., m - 1] + s[..., m])
+    return med, s[..., 0], s[..., -1]
 
 
 def _decode_block(img: NDArray, span: NDArray, stack_span: float, patterns: ScreenPatterns, min_contrast: float,
@@ -275,10 +279,13 @@ def _decode_block(img: NDArray, span: NDArray, stack_span: float, patterns: Scre
         valid &= (integer >= 0) & (integer < size)
         xy[..., axis] = refined
     # consistency: one dark level and one bright level explain every pattern of the pixel
-    sums, swings = np.stack(sums), np.stack(swings)
-    swing = _median0(swings)
-    valid &= np.all(np.abs(sums - _median0(sums)) <= max_inconsistency * swing, axis=0)
-    valid &= np.all(np.abs(swings - swing) <= max_inconsistency * swing, axis=0)
+    # |x - m| <= c for every x of a pixel iff it holds for its smallest and largest x (rounding
+    # is monotonic and fl(x - m) = -fl(m - x)): the same test as on every x
+    swing, lo, hi = _median_min_max(np.stack(swings))
+    tol = max_inconsistency * swing
+    valid &= (hi - swing <= tol) & (swing - lo <= tol)
+    level, lo, hi = _median_min_max(np.stack(sums))
+    valid &= (hi - level <= tol) & (level - lo <= tol)
     valid &= mod > min_contrast
     xy[~valid] = np.nan
     return xy, valid, mod
