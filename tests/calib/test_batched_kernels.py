@@ -174,3 +174,79 @@ def test_ray_sums_identical_for_1_and_2_threads(rng, central):
     for a, b in zip(*fits):
         np.testing.assert_array_equal(a, b)
     assert fits[0][2].sum() > 0.5 * n_pix
+
+
+def test_duplicate_check_of_sorted_observations():
+    # observations sorted by image, then ray (a dense session's order) skip the pair count; a
+    # repeated pair in that order is still named (the sorted test fails, the count runs)
+    from raycam.calib.bundle import _check_observations
+
+    pi = np.array([0, 0, 0, 1, 1, 2])
+    ri = np.array([1, 4, 7, 0, 4, 4])
+    P = np.zeros((6, 3))
+    obs = _check_observations("f", 8, 3, ri, pi, P)
+    assert np.array_equal(obs.ray_index, ri) and np.array_equal(obs.pose_index, pi)
+    with pytest.raises(ValueError, match=r"^f: duplicate observation of ray 4 in image 1$"):
+        _check_observations("f", 8, 3, np.r_[ri[:5], 4, 4], np.r_[pi[:5], 1, 2], np.zeros((7, 3)))
+
+
+@pytest.mark.parametrize("central", [False, True])
+def test_ray_sums_add_moments_match_numpy(rng, central):
+    # the C++ pass (ray_sums.h) against the NumPy form it replaced: count, shift, moments
+    from raycam.calib.ray_sums import RaySums
+
+    n_img, n_pix = 3, 500
+    R = so3_exp(rng.normal(size=(n_img, 3)))
+    t = rng.normal(size=(n_img, 3))
+    P = rng.normal(size=(n_img, n_pix, 3))
+    V = rng.random((n_img, n_pix)) < 0.6
+    centre = np.array([0.1, 0.2, -0.3])
+    s = RaySums("central" if central else "noncentral", P, V, centre if central else None)
+    n, c = np.zeros(n_pix, int), (np.tile(centre, (n_pix, 1)) if central else np.full((n_pix, 3), np.nan))
+    s1, s2 = np.zeros((n_pix, 3)), np.zeros((n_pix, 3, 3))
+    for j in range(n_img):
+        s.add(j, R[j], t[j])
+        idx = np.flatnonzero(V[j])
+        X = P[j, idx] @ R[j].T + t[j]
+        if not central:
+            first = n[idx] == 0
+            c[idx[first]] = X[first]
+        Y = X - c[idx]
+        n[idx] += 1
+        s1[idx] += Y
+        s2[idx] += Y[:, :, None] * Y[:, None, :]
+    assert np.array_equal(s.n, n) and np.array_equal(s.dirty, n > 0)
+    np.testing.assert_allclose(s.c, c, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(s.s1, s1, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(s.s2, s2, rtol=0, atol=1e-13)
+    assert np.array_equal(s.s2, s.s2.transpose(0, 2, 1))  # exactly symmetric, as eigh's input was
+
+
+@pytest.mark.parametrize("index", [[2, 0, 2, 1, 0, 2], [0, 0, 1, 2, 2, 2], [5], []])
+def test_index_groups(index):
+    from raycam.calib._common import index_groups
+
+    index = np.array(index, dtype=np.int64)
+    got = [(k, np.arange(index.size)[rows].tolist()) for k, rows in index_groups(index)]
+    want = [(int(k), np.flatnonzero(index == k).tolist()) for k in np.unique(index)]
+    assert got == want
+
+
+def test_point_ray_residuals_equal_the_dense_form(rng):
+    # only the observed points are measured; the numbers are those of the (n,N) form
+    from raycam.calib._common import point_ray_residuals
+
+    n, N = 4, 3000
+    X = rng.normal(size=(n, N, 3))
+    V = rng.random((n, N)) < 0.5
+    X[~V] = np.nan
+    o = rng.normal(size=(N, 3))
+    d = rng.normal(size=(N, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    ok = rng.random(N) < 0.9
+    o[~ok] = d[~ok] = np.nan
+    r, rms = point_ray_residuals(X, V, o, d, ok)
+    dense = np.where(V & ok[None], np.linalg.norm(np.cross(X - o[None], d[None]), axis=2), np.nan)
+    assert np.array_equal(r, dense, equal_nan=True)
+    assert rms == float(np.sqrt(np.mean(dense[np.isfinite(dense)] ** 2)))
+    assert np.isnan(point_ray_residuals(X, np.zeros_like(V), o, d, ok)[1])

@@ -296,14 +296,16 @@ def fit_lines(X: NDArray[np.float64], V: NDArray[np.bool_], min_points: int = 2)
 
 def index_groups(index: NDArray[np.int64]):
     """``(k, rows)`` for each distinct value k of ``index`` (M,), ascending, with the rows
-    where it occurs (ascending): one pass for sorted indices (observations usually come
-    sorted by image), a stable argsort otherwise; no per-value mask of all M rows."""
-    order = np.arange(index.size) if np.all(index[1:] >= index[:-1]) else np.argsort(index, kind="stable")
-    ks = index[order]
+    where it occurs (ascending): for sorted indices (observations usually come sorted by
+    image) ``rows`` is a slice (no gather), otherwise an index array from a stable argsort;
+    no per-value mask of all M rows."""
+    ordered = bool(np.all(index[1:] >= index[:-1]))
+    order = None if ordered else np.argsort(index, kind="stable")
+    ks = index if ordered else index[order]
     cuts = np.flatnonzero(ks[1:] != ks[:-1]) + 1
-    for a, b in zip(np.r_[0, cuts], np.r_[cuts, ks.size]):
+    for a, b in zip(np.r_[0, cuts].tolist(), np.r_[cuts, ks.size].tolist()):
         if b > a:
-            yield int(ks[a]), order[a:b]
+            yield int(ks[a]), (slice(a, b) if ordered else order[a:b])
 
 
 def top_eigen(S: NDArray[np.float64], threads: int = 1) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -335,10 +337,13 @@ def fit_central(X: NDArray[np.float64], V: NDArray[np.bool_], O: NDArray[np.floa
 
 
 def point_ray_residuals(X: NDArray[np.float64], V: NDArray[np.bool_], o: NDArray[np.float64], d: NDArray[np.float64], ok: NDArray[np.bool_]) -> tuple[NDArray[np.float64], float]:
-    """(n,N) distances of the observed points to their rays (NaN elsewhere) and their RMS."""
-    r = np.linalg.norm(np.cross(X - o[None], d[None]), axis=2)
-    r = np.where(V & ok[None], r, np.nan)
-    fin = r[np.isfinite(r)]
+    """(n,N) distances of the observed points to their rays (NaN elsewhere) and their RMS
+    (computed at the observed points only: the same numbers as over the whole (n,N) array)."""
+    j, i = np.nonzero(V & ok[None])
+    r = np.full(V.shape, np.nan)
+    ri = np.linalg.norm(np.cross(X[j, i] - o[i], d[i]), axis=1)
+    r[j, i] = ri
+    fin = ri[np.isfinite(ri)]
     return r, float(np.sqrt(np.mean(fin**2))) if fin.size else float("nan")
 
 

@@ -181,6 +181,10 @@ def _check_observations(fn: str, n_rays: int, n_poses: int, ray_index: ArrayLike
     pi = as_index_array(fn, "pose_index", pose_index, n_poses)
     P = as_float_array(fn, "object_points", object_points, (None, 3))
     check_same_length(fn, ray_index=ri, pose_index=pi, object_points=P)
+    if ri.size < 2 or np.all((pi[1:] > pi[:-1]) | ((pi[1:] == pi[:-1]) & (ri[1:] > ri[:-1]))):
+        # sorted by image, then by ray (a dense session's order): no pair repeats, O(M) without
+        # the (rays x images) count
+        return _Observations(ri, pi, P)
     key = ri * n_poses + pi
     if n_rays * n_poses <= 16 * max(key.size, 1024):  # a count per (ray, image): O(M), no sort
         counts = np.bincount(key, minlength=n_rays * n_poses)
@@ -358,14 +362,17 @@ def refine_ray_point(
         sub = _Observations(obs.ray_index[other], obs.pose_index[other], obs.points[other])
         distances[other] = _distances(out_o, out_d, R, t, sub)
     ok_obs = np.isfinite(distances)
+    # masks that select everything (a dense session's usual case) as slices: no copies of M rows
+    use_sel = slice(None) if use.all() else use
+    ok_sel = slice(None) if ok_obs.all() else ok_obs
     sq = distances**2
-    rms_per_image = _group_rms(sq[use], obs.pose_index[use], n_poses)
-    rms_per_ray = _group_rms(sq[ok_obs], obs.ray_index[ok_obs], n_rays)
-    rms = float(np.sqrt(np.mean(sq[use]))) if np.any(use) else float("nan")
-    lam = np.full(m, np.nan)
-    lam[ok_obs] = np.einsum("mi,mi->m", X[ok_obs] - out_o[obs.ray_index[ok_obs]], out_d[obs.ray_index[ok_obs]])
-    mean_lam = _group_mean(lam[ok_obs], obs.ray_index[ok_obs], n_rays)
-    mean_sq = _group_mean(lam[ok_obs] ** 2, obs.ray_index[ok_obs], n_rays)
+    rms_per_image = _group_rms(sq[use_sel], obs.pose_index[use_sel], n_poses)
+    ri_ok = obs.ray_index[ok_sel]
+    rms_per_ray = _group_rms(sq[ok_sel], ri_ok, n_rays)
+    rms = float(np.sqrt(np.mean(sq[use_sel]))) if np.any(use) else float("nan")
+    lam_ok = np.einsum("mi,mi->m", X[ok_sel] - out_o[ri_ok], out_d[ri_ok])
+    mean_lam = _group_mean(lam_ok, ri_ok, n_rays)
+    mean_sq = _group_mean(lam_ok**2, ri_ok, n_rays)
     depth_spread = np.sqrt(np.maximum(mean_sq - mean_lam**2, 0.0))
     out = Rays.__new__(Rays)
     out.origins, out.directions = out_o, out_d  # NaN rows allowed for invalid rays

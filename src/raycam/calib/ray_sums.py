@@ -21,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from .. import _core
 from .._validate import resolve_threads
 from ._common import top_eigen
 
@@ -76,17 +77,11 @@ class RaySums:
                    for j in self.images)
 
     def add(self, j: int, R: NDArray[np.float64], t: NDArray[np.float64]) -> None:
-        """Add image ``j`` posed by ``ref_from_object = (R, t)``: O(its observations)."""
-        idx = np.flatnonzero(self.V[j])
-        X = self.P[j, idx] @ R.T + t
-        first = self.n[idx] == 0
-        if not self.central:
-            self.c[idx[first]] = X[first]
-        Y = X - self.c[idx]
-        self.n[idx] += 1
-        self.s1[idx] += Y
-        self.s2[idx] += Y[:, :, None] * Y[:, None, :]
-        self.dirty[idx] = True
+        """Add image ``j`` posed by ``ref_from_object = (R, t)``: O(its pixels), in one C++ pass
+        (``raycam/ray_sums.h``: each observed point posed, shifted, added to the pixel's sums)."""
+        R, t = np.ascontiguousarray(R, dtype=np.float64), np.ascontiguousarray(t, dtype=np.float64)
+        _core.ray_sums_add(np.ascontiguousarray(self.P[j], dtype=np.float64), np.ascontiguousarray(self.V[j]), R, t,
+                           self.central, self.n, self.c, self.s1, self.s2, self.dirty)
         self.images.append(int(j))
         self.poses[int(j)] = (np.array(R, dtype=np.float64), np.array(t, dtype=np.float64))
 

@@ -251,7 +251,7 @@ def _decode_block(img: NDArray, span: NDArray, stack_span: float, patterns: Scre
     shifts = 2 * np.pi * np.arange(patterns.n_phase) / patterns.n_phase
     for axis in (0, 1):
         nb = patterns.bits(axis)
-        code = np.zeros(img.shape[1:], dtype=np.int64)
+        code = np.zeros(img.shape[1:], dtype=np.int32)  # < 2^31 for any screen: half the int64 traffic
         for _ in range(nb):
             diff = img[k] - img[k + 1]
             swing = np.abs(diff)
