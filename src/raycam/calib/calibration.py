@@ -58,8 +58,8 @@ class CalibrationOptions:
             direct image is ``"-z"``; a mirrored one fails with ``BOARD_SIDE_AMBIGUOUS``,
             since a lens camera on the +z side and a catadioptric camera on the -z side give
             mirror-image calibrations with the same residual.
-        threads: threads of the bundle adjustments and the pose uncertainty (None: all cores;
-            the result does not depend on it).
+        threads: threads of the bundle adjustments, the pose uncertainty and the ray fits
+            (None: all cores; the result does not depend on it).
     """
 
     min_pose_pixels: int = 20

@@ -154,7 +154,7 @@ class _State:
         s = self._sums
         if s is None or not s.holds(self.order, self.R, self.t, self.centre):
             s = self._sums = RaySums(self.model, self.P, self.V, self.centre, self.min_extent,
-                                     MIN_RAY_OBSERVATIONS["noncentral"])
+                                     MIN_RAY_OBSERVATIONS["noncentral"], threads=self.opts.threads)
         summed = set(s.images)
         for j in self.order:
             if j not in summed:

@@ -10,7 +10,7 @@ when a pose changes (a bundle adjustment) the caller starts new sums.
 
 The fits are those of :func:`raycam.calib._common.fit_central` and
 :func:`raycam.calib._common.fit_lines` (with the ``min_extent`` test of
-``pipeline._fit_rays``), computed from the moments: central, ``S = sum (X - O)(X - O)^T``
+``tests/calib/test_ray_sums._fit_rays``), computed from the moments: central, ``S = sum (X - O)(X - O)^T``
 summed directly (the points are shifted by O); non-central, each pixel's points shifted by its
 first point ``c`` (``S = s2 - s1 s1^T / n``, no cancellation at the scale of the scene), so the
 rays agree with the batch fits to rounding (tests/calib/test_ray_sums.py).
@@ -20,6 +20,10 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
+
+from .. import _core
+from .._validate import resolve_threads
+from ._common import top_eigen
 
 #: relative margin of the span bounds below which a non-central ray's extent is measured from
 #: its points rather than decided from its variance
@@ -35,11 +39,15 @@ class RaySums:
         centre: (3,) the optical centre (central; the sums are valid for this centre only).
         min_extent: non-central rays whose points span less than this along the line get no ray.
         min_points: observations a non-central ray needs.
+        threads: threads of the fits' eigen decompositions (None: all cores; the rays do not
+            depend on it).
     """
 
     def __init__(self, model: str, P: NDArray[np.float64], V: NDArray[np.bool_],
-                 centre: NDArray[np.float64] | None, min_extent: float = 0.0, min_points: int = 2):
+                 centre: NDArray[np.float64] | None, min_extent: float = 0.0, min_points: int = 2,
+                 threads: int | None = 1):
         self.model, self.P, self.V = model, P, V
+        self.threads = resolve_threads("RaySums", "threads", threads)
         self.central = model == "central"
         self.centre = None if centre is None else np.array(centre, dtype=np.float64)
         self.min_extent, self.min_points = float(min_extent), int(min_points)
@@ -69,17 +77,11 @@ class RaySums:
                    for j in self.images)
 
     def add(self, j: int, R: NDArray[np.float64], t: NDArray[np.float64]) -> None:
-        """Add image ``j`` posed by ``ref_from_object = (R, t)``: O(its observations)."""
-        idx = np.flatnonzero(self.V[j])
-        X = self.P[j, idx] @ R.T + t
-        first = self.n[idx] == 0
-        if not self.central:
-            self.c[idx[first]] = X[first]
-        Y = X - self.c[idx]
-        self.n[idx] += 1
-        self.s1[idx] += Y
-        self.s2[idx] += Y[:, :, None] * Y[:, None, :]
-        self.dirty[idx] = True
+        """Add image ``j`` posed by ``ref_from_object = (R, t)``: O(its pixels), in one C++ pass
+        (``raycam/ray_sums.h``: each observed point posed, shifted, added to the pixel's sums)."""
+        R, t = np.ascontiguousarray(R, dtype=np.float64), np.ascontiguousarray(t, dtype=np.float64)
+        _core.ray_sums_add(np.ascontiguousarray(self.P[j], dtype=np.float64), np.ascontiguousarray(self.V[j]), R, t,
+                           self.central, self.n, self.c, self.s1, self.s2, self.dirty)
         self.images.append(int(j))
         self.poses[int(j)] = (np.array(R, dtype=np.float64), np.array(t, dtype=np.float64))
 
@@ -89,7 +91,7 @@ class RaySums:
 
     def fit(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
         """Origins, directions, valid of every pixel's ray (copies); refits the dirty rays only.
-        Non-central lines are not anchored (``pipeline._anchor_lines``)."""
+        Non-central lines are not anchored (``engine._anchor_lines``)."""
         idx = np.flatnonzero(self.dirty)
         self.dirty[idx] = False
         enough = self.n[idx] >= (1 if self.central else self.min_points)
@@ -103,8 +105,7 @@ class RaySums:
     def _fit(self, idx: NDArray[np.int64], n: NDArray[np.int64]) -> None:
         s1 = self.s1[idx]
         if self.central:
-            w, vec = np.linalg.eigh(self.s2[idx])
-            d = vec[:, :, -1]
+            d = top_eigen(self.s2[idx], self.threads)[1]
             sgn = np.sign(np.einsum("na,na->n", s1, d))
             sgn[sgn == 0] = 1.0
             self.d[idx] = d * sgn[:, None]
@@ -113,13 +114,12 @@ class RaySums:
             return
         m = s1 / n[:, None]
         S = self.s2[idx] - s1[:, :, None] * m[:, None, :]
-        w, vec = np.linalg.eigh(S)
-        d = vec[:, :, -1]
+        lam_max, d = top_eigen(S, self.threads)
         mean = self.c[idx] + m
         o = mean - np.einsum("na,na->n", mean, d)[:, None] * d
         keep = np.ones(idx.size, bool)
         if self.min_extent > 0:
-            keep = self._spans_enough(idx, n, d, w[:, -1])
+            keep = self._spans_enough(idx, n, d, lam_max)
         o[~keep] = np.nan
         d[~keep] = np.nan
         self.o[idx], self.d[idx], self.ok[idx] = o, d, keep
