@@ -1,25 +1,300 @@
 // SPDX-License-Identifier: BSD-3-Clause
 // The minimal 5-point relative pose: see raycam/relpose_5pt.h. Out of line so that its Eigen
 // decompositions compile in this file only (issue 14).
+//
+// The real eigenvalues of the 10 x 10 action matrix are the real roots of its characteristic
+// polynomial: a Hessenberg reduction, the polynomial by cofactor expansion along the last
+// column of each leading block, and its real roots isolated by a Sturm sequence and polished
+// by bracketed Newton steps. This replaces a general (real Schur) eigensolver, which was most
+// of the solver's time (issue 14: ~80 of ~150 us per call on the loaded machine), and all
+// matrices are fixed-size (no allocation per call).
 #include "raycam/relpose_5pt.h"
 
 #include <Eigen/Dense>
+#include <algorithm>
 #include <array>
 #include <cmath>
-#include <complex>
+#include <limits>
 
 namespace raycam {
+namespace {
 
-int relpose_5pt_essentials(const Eigen::Vector3d* y1, const Eigen::Vector3d* y2,
-                           std::array<Eigen::Matrix3d, 10>* out) {
+constexpr int kDeg = 10;
+using Poly = std::array<double, kDeg + 1>;  // ascending coefficients
+
+double horner(const Poly& p, int deg, double x) {
+  double v = p[static_cast<size_t>(deg)];
+  for (int k = deg - 1; k >= 0; --k) v = v * x + p[static_cast<size_t>(k)];
+  return v;
+}
+
+// det(H - l I) of an upper Hessenberg H: q_k (the leading k x k block) expanded along its last
+// column, q_k = (h_kk - l) q_{k-1} + sum_{i<k} (-1)^(k-i) h_ik (h_{i+1,i} ... h_{k,k-1}) q_{i-1}.
+Poly hessenberg_charpoly(const Eigen::Matrix<double, kDeg, kDeg>& H) {
+  std::array<Poly, kDeg + 1> q{};
+  q[0][0] = 1.0;
+  for (int k = 1; k <= kDeg; ++k) {
+    Poly& qk = q[static_cast<size_t>(k)];
+    const Poly& prev = q[static_cast<size_t>(k - 1)];
+    const double hkk = H(k - 1, k - 1);
+    for (int j = 0; j < k; ++j) {
+      qk[static_cast<size_t>(j)] += hkk * prev[static_cast<size_t>(j)];
+      qk[static_cast<size_t>(j + 1)] -= prev[static_cast<size_t>(j)];
+    }
+    double prod = 1.0, sign = 1.0;
+    for (int i = k - 1; i >= 1; --i) {
+      prod *= H(i, i - 1);
+      sign = -sign;
+      const double f = sign * H(i - 1, k - 1) * prod;
+      if (f == 0.0) continue;
+      const Poly& qi = q[static_cast<size_t>(i - 1)];
+      for (int j = 0; j < i; ++j) qk[static_cast<size_t>(j)] += f * qi[static_cast<size_t>(j)];
+    }
+  }
+  return q[kDeg];
+}
+
+// Sturm sequence of p (degree kDeg): p, p', and the negated remainders, each scaled to a
+// largest coefficient of 1 (a positive scale keeps the signs).
+struct SturmChain {
+  std::array<Poly, kDeg + 1> s{};
+  std::array<int, kDeg + 1> deg{};
+  int len = 0;
+
+  explicit SturmChain(const Poly& p) {
+    s[0] = p;
+    deg[0] = kDeg;
+    for (int j = 1; j <= kDeg; ++j) s[1][static_cast<size_t>(j - 1)] = j * p[static_cast<size_t>(j)];
+    deg[1] = kDeg - 1;
+    len = 2;
+    normalise(0);
+    normalise(1);
+    while (len <= kDeg && deg[static_cast<size_t>(len - 1)] > 0) {
+      Poly r = s[static_cast<size_t>(len - 2)];
+      int dr = deg[static_cast<size_t>(len - 2)];
+      const Poly& b = s[static_cast<size_t>(len - 1)];
+      const int db = deg[static_cast<size_t>(len - 1)];
+      for (; dr >= db; --dr) {  // r <- r - (r_dr / b_db) x^(dr - db) b
+        const double f = r[static_cast<size_t>(dr)] / b[static_cast<size_t>(db)];
+        for (int j = 0; j <= db; ++j) r[static_cast<size_t>(dr - db + j)] -= f * b[static_cast<size_t>(j)];
+        r[static_cast<size_t>(dr)] = 0.0;
+      }
+      // drop leading coefficients that are cancellation noise
+      double scale = 0.0;
+      for (int j = 0; j <= db; ++j) scale = std::max(scale, std::abs(s[static_cast<size_t>(len - 2)][static_cast<size_t>(j)]));
+      while (dr >= 0 && std::abs(r[static_cast<size_t>(dr)]) <= 1e-13 * scale) --dr;
+      if (dr < 0) break;  // p has a multiple root: the chain ends at the gcd
+      for (double& v : r) v = -v;
+      s[static_cast<size_t>(len)] = r;
+      deg[static_cast<size_t>(len)] = dr;
+      normalise(len);
+      ++len;
+    }
+  }
+  void normalise(int k) {
+    double m = 0.0;
+    for (int j = 0; j <= deg[static_cast<size_t>(k)]; ++j) m = std::max(m, std::abs(s[static_cast<size_t>(k)][static_cast<size_t>(j)]));
+    if (m > 0)
+      for (double& v : s[static_cast<size_t>(k)]) v /= m;
+  }
+  // sign changes of the chain at x
+  int changes(double x) const {
+    int count = 0;
+    double last = 0.0;
+    for (int k = 0; k < len; ++k) {
+      const double v = horner(s[static_cast<size_t>(k)], deg[static_cast<size_t>(k)], x);
+      if (v == 0.0) continue;
+      if (last != 0.0 && (v > 0) != (last > 0)) ++count;
+      last = v;
+    }
+    return count;
+  }
+};
+
+// The root of p in (lo, hi), where the chain counts exactly one: Newton steps kept inside the
+// bracket, bisection when a step leaves it.
+double polish_root(const Poly& p, const Poly& dp, double lo, double hi) {
+  double flo = horner(p, kDeg, lo);
+  double x = 0.5 * (lo + hi);
+  for (int it = 0; it < 100; ++it) {
+    const double fx = horner(p, kDeg, x);
+    if (fx == 0.0) return x;
+    if ((fx > 0) == (flo > 0)) { lo = x; flo = fx; } else { hi = x; }
+    const double d = horner(dp, kDeg - 1, x);
+    double xn = d != 0.0 ? x - fx / d : 0.5 * (lo + hi);
+    if (!(xn > lo && xn < hi)) xn = 0.5 * (lo + hi);
+    if (std::abs(xn - x) <= 4.0 * std::numeric_limits<double>::epsilon() * std::max(1.0, std::abs(x)) ||
+        hi - lo <= 4.0 * std::numeric_limits<double>::epsilon() * std::max(1.0, std::abs(x)))
+      return xn;
+    x = xn;
+  }
+  return x;
+}
+
+// The distinct real roots of p (degree kDeg, leading coefficient non-zero), ascending.
+int real_roots(const Poly& p, std::array<double, kDeg>* roots) {
+  const double lead = p[kDeg];
+  if (!(std::abs(lead) > 0) || !std::isfinite(lead)) return 0;
+  // Fujiwara: every root within 2 max_k |a_(n-k) / a_n|^(1/k) (a_0 halved), much tighter than
+  // Cauchy's 1 + max |a_k / a_n| when the coefficients are large: fewer bisections
+  double bound = 0.0;
+  for (int k = 1; k <= kDeg; ++k) {
+    double a = std::abs(p[static_cast<size_t>(kDeg - k)] / lead);
+    if (k == kDeg) a *= 0.5;
+    if (a > 0) bound = std::max(bound, std::pow(a, 1.0 / k));
+  }
+  bound = 2.0 * (1.0 + 1e-6) * bound + 1e-300;  // a margin: the chain counts roots inside
+  if (!std::isfinite(bound)) return 0;
+  const SturmChain chain(p);
+  Poly dp{};
+  for (int j = 1; j <= kDeg; ++j) dp[static_cast<size_t>(j - 1)] = j * p[static_cast<size_t>(j)];
+  struct Interval { double lo, hi; int clo, chi, depth; };
+  std::array<Interval, 128> stack;
+  int top = 0, count = 0;
+  stack[top++] = {-bound, bound, chain.changes(-bound), chain.changes(bound), 0};
+  while (top > 0) {
+    const Interval iv = stack[--top];
+    const int n = iv.clo - iv.chi;
+    if (n <= 0) continue;
+    if (n == 1) {
+      (*roots)[static_cast<size_t>(count++)] = polish_root(p, dp, iv.lo, iv.hi);
+      continue;
+    }
+    const double mid = 0.5 * (iv.lo + iv.hi);
+    if (iv.depth >= 60 || top + 2 > static_cast<int>(stack.size())) {  // a cluster: one root for it
+      (*roots)[static_cast<size_t>(count++)] = mid;
+      continue;
+    }
+    const int cm = chain.changes(mid);
+    stack[top++] = {mid, iv.hi, cm, iv.chi, iv.depth + 1};
+    stack[top++] = {iv.lo, mid, iv.clo, cm, iv.depth + 1};
+    if (count >= kDeg) break;
+  }
+  std::sort(roots->begin(), roots->begin() + count);
+  return count;
+}
+
+// Diagonal similarity D^-1 A D with powers of two (Parlett & Reinsch) so that each row and
+// column have comparable norms: the eigenvalues are unchanged and the characteristic
+// polynomial of the balanced matrix is computed more accurately.
+void balance(Eigen::Matrix<double, kDeg, kDeg>* A) {
+  for (int sweep = 0; sweep < 10; ++sweep) {
+    bool changed = false;
+    for (int i = 0; i < kDeg; ++i) {
+      double c = 0.0, r = 0.0;
+      for (int j = 0; j < kDeg; ++j)
+        if (j != i) { c += std::abs((*A)(j, i)); r += std::abs((*A)(i, j)); }
+      if (c == 0.0 || r == 0.0) continue;
+      double f = 1.0;
+      const double total = c + r;
+      while (c < r / 2.0) { c *= 2.0; r /= 2.0; f *= 2.0; }
+      while (c > 2.0 * r) { c /= 2.0; r *= 2.0; f /= 2.0; }
+      if (c + r < 0.95 * total) {
+        A->row(i) /= f;
+        A->col(i) *= f;
+        changed = true;
+      }
+    }
+    if (!changed) break;
+  }
+}
+
+// Gauss-Newton steps on the ten cubic constraints M m(x, y, z) = 0 (m: the 20 monomials in
+// Poly3's order) from a root (x, y, z) read off the action matrix: the root to nearly the
+// working precision, whatever the accuracy of the eigenvalue.
+void polish_xyz(const Eigen::Matrix<double, 10, 20>& M, double* x, double* y, double* z) {
+  static const std::array<std::array<int, 3>, 20> ex = [] {
+    std::array<std::array<int, 3>, 20> e{};
+    int k = 0;
+    for (int d = 0; d <= 3; ++d)
+      for (int a = d; a >= 0; --a)
+        for (int b = d - a; b >= 0; --b) e[static_cast<size_t>(k++)] = {a, b, d - a - b};
+    return e;
+  }();
+  auto eval = [&](const Eigen::Vector3d& v, Eigen::Matrix<double, 20, 1>* m, Eigen::Matrix<double, 20, 3>* dm) {
+    std::array<std::array<double, 4>, 3> pw{};
+    for (int c = 0; c < 3; ++c) {
+      pw[static_cast<size_t>(c)][0] = 1.0;
+      for (int e = 1; e < 4; ++e) pw[static_cast<size_t>(c)][static_cast<size_t>(e)] = pw[static_cast<size_t>(c)][static_cast<size_t>(e - 1)] * v(c);
+    }
+    for (int k = 0; k < 20; ++k) {
+      const auto& e = ex[static_cast<size_t>(k)];
+      (*m)(k) = pw[0][static_cast<size_t>(e[0])] * pw[1][static_cast<size_t>(e[1])] * pw[2][static_cast<size_t>(e[2])];
+      if (dm == nullptr) continue;
+      for (int c = 0; c < 3; ++c) {
+        double d = 0.0;
+        if (e[static_cast<size_t>(c)] > 0) {
+          d = e[static_cast<size_t>(c)];
+          for (int o = 0; o < 3; ++o)
+            d *= pw[static_cast<size_t>(o)][static_cast<size_t>(e[static_cast<size_t>(o)] - (o == c ? 1 : 0))];
+        }
+        (*dm)(k, c) = d;
+      }
+    }
+  };
+  Eigen::Vector3d v(*x, *y, *z);
+  Eigen::Matrix<double, 20, 1> m;
+  Eigen::Matrix<double, 20, 3> dm;
+  eval(v, &m, &dm);
+  Eigen::Matrix<double, 10, 1> r = M * m;
+  double cost = r.squaredNorm();
+  for (int it = 0; it < 3 && cost > 0; ++it) {
+    const Eigen::Matrix<double, 10, 3> J = M * dm;
+    const Eigen::Vector3d step = (J.transpose() * J).ldlt().solve(-J.transpose() * r);
+    if (!step.allFinite()) break;
+    const Eigen::Vector3d vn = v + step;
+    Eigen::Matrix<double, 20, 1> mn;
+    eval(vn, &mn, nullptr);
+    const Eigen::Matrix<double, 10, 1> rn = M * mn;
+    if (!(rn.squaredNorm() < cost)) break;
+    v = vn;
+    r = rn;
+    cost = rn.squaredNorm();
+    eval(v, &m, &dm);
+  }
+  *x = v(0); *y = v(1); *z = v(2);
+}
+
+// The solver's state for one sample: the null-space basis Q (E = x X + y Y + z Z + W from its
+// last four columns), the constraint matrix M, and per real root its (x, y, z) and essential.
+struct Essentials5 {
+  int count = 0;
+  std::array<Eigen::Vector3d, 10> xyz;
+  std::array<Eigen::Matrix3d, 10> E;  // unit Frobenius norm
+  Eigen::Matrix<double, 10, 20> M;
+  Eigen::Matrix<double, 9, 9> Q;
+
+  Eigen::Matrix3d essential(const Eigen::Vector3d& v) const {
+    Eigen::Matrix3d Ek;
+    for (int e = 0; e < 9; ++e) Ek(e / 3, e % 3) = v(0) * Q(e, 5) + v(1) * Q(e, 6) + v(2) * Q(e, 7) + Q(e, 8);
+    return Ek;
+  }
+  // root k polished (polish_xyz), as a unit essential; false if it did not stay finite
+  bool polished(int k, Eigen::Matrix3d* Ek) const {
+    Eigen::Vector3d v = xyz[static_cast<size_t>(k)];
+    polish_xyz(M, &v(0), &v(1), &v(2));
+    *Ek = essential(v);
+    const double nrm = Ek->norm();
+    if (!(nrm > 0) || !Ek->allFinite()) return false;
+    *Ek /= nrm;
+    return true;
+  }
+};
+
+// Fills *S with the real roots, unpolished (the cheirality test of relpose_5pt needs no more;
+// the roots it keeps are polished there).
+void essentials_unpolished(const Eigen::Vector3d* y1, const Eigen::Vector3d* y2, Essentials5* S) {
   using detail::Poly3;
+  S->count = 0;
+  Eigen::Matrix<double, 10, 20>& M = S->M;  // (the polynomial part below fills it)
   // null space of the 5 x 9 system: the last 4 columns of Q in A^T = Q R
-  Eigen::MatrixXd At(9, 5);
+  Eigen::Matrix<double, 9, 5> At;
   for (int k = 0; k < 5; ++k)
     for (int j = 0; j < 3; ++j)
       for (int i = 0; i < 3; ++i) At(3 * j + i, k) = y2[k](j) * y1[k](i);
-  const Eigen::HouseholderQR<Eigen::MatrixXd> qr(At);
-  const Eigen::MatrixXd Q = qr.householderQ();
+  const Eigen::HouseholderQR<Eigen::Matrix<double, 9, 5>> qr(At);
+  S->Q = qr.householderQ();
+  const Eigen::Matrix<double, 9, 9>& Q = S->Q;
   // E(x, y, z), row-major entries as linear polynomials
   std::array<Poly3, 9> E;
   for (int e = 0; e < 9; ++e) E[e] = Poly3::linear(Q(e, 5), Q(e, 6), Q(e, 7), Q(e, 8));
@@ -28,7 +303,6 @@ int relpose_5pt_essentials(const Eigen::Vector3d* y1, const Eigen::Vector3d* y2,
   for (int r = 0; r < 3; ++r)
     for (int c = 0; c < 3; ++c) EEt[3 * r + c] = at(r, 0) * at(c, 0) + at(r, 1) * at(c, 1) + at(r, 2) * at(c, 2);
   const Poly3 tr = EEt[0] + EEt[4] + EEt[8];
-  Eigen::Matrix<double, 10, 20> M;
   for (int r = 0; r < 3; ++r)
     for (int c = 0; c < 3; ++c) {
       const Poly3 p = (EEt[3 * r] * at(0, c) + EEt[3 * r + 1] * at(1, c) + EEt[3 * r + 2] * at(2, c)).scaled(2.0) -
@@ -40,43 +314,55 @@ int relpose_5pt_essentials(const Eigen::Vector3d* y1, const Eigen::Vector3d* y2,
                     at(0, 2) * (at(1, 0) * at(2, 1) - at(1, 1) * at(2, 0));
   for (int k = 0; k < 20; ++k) M(9, k) = det.c[k];
   // eliminate the cubic monomials (columns 10..19): cubic = G b
-  const Eigen::MatrixXd C = M.rightCols<10>(), Bq = M.leftCols<10>();
-  const Eigen::PartialPivLU<Eigen::MatrixXd> lu(C);
-  if (!(std::abs(lu.determinant()) > 1e-300)) return 0;
-  const Eigen::MatrixXd G = -lu.solve(Bq);
-  if (!G.allFinite()) return 0;
+  const Eigen::Matrix<double, 10, 10> C = M.rightCols<10>(), Bq = M.leftCols<10>();
+  const Eigen::PartialPivLU<Eigen::Matrix<double, 10, 10>> lu(C);
+  if (!(std::abs(lu.determinant()) > 1e-300)) return;
+  const Eigen::Matrix<double, 10, 10> G = -lu.solve(Bq);
+  if (!G.allFinite()) return;
   // action matrix of x on b = (1, x, y, z, x^2, xy, xz, y^2, yz, z^2):
   // x b = (x, x^2, xy, xz, x^3, x^2y, x^2z, xy^2, xyz, xz^2)
   Eigen::Matrix<double, 10, 10> A = Eigen::Matrix<double, 10, 10>::Zero();
   A(0, 1) = A(1, 4) = A(2, 5) = A(3, 6) = 1.0;
-  A.bottomRows<6>() = G.topRows(6);
-  // eigenvalues only (the eigenvectors cost as much again): for a real eigenvalue x the
-  // eigenvector is b = (1, x, y, z, x^2, xy, xz, y^2, yz, z^2), and rows 4..9 of A b = x b are
-  // 6 linear equations in (y, z, y^2, yz, z^2)
-  const Eigen::EigenSolver<Eigen::Matrix<double, 10, 10>> es(A, false);
-  if (es.info() != Eigen::Success) return 0;
-  int count = 0;
-  const auto ev = es.eigenvalues();
-  Eigen::MatrixXd S(6, 5);
-  Eigen::VectorXd rhs(6);
-  for (int k = 0; k < 10; ++k) {
-    if (std::abs(ev(k).imag()) > 1e-8 * (1.0 + std::abs(ev(k).real()))) continue;
-    const double x = ev(k).real();
+  A.bottomRows<6>() = G.topRows<6>();
+  // its real eigenvalues: the real roots of the characteristic polynomial (see the top of
+  // this file). For a real eigenvalue x the eigenvector is b = (1, x, y, z, x^2, xy, xz, y^2,
+  // yz, z^2), and rows 4..9 of A b = x b are 6 linear equations in (y, z, y^2, yz, z^2)
+  Eigen::Matrix<double, 10, 10> Ab = A;
+  balance(&Ab);
+  const Eigen::HessenbergDecomposition<Eigen::Matrix<double, 10, 10>> hd(Ab);
+  const Eigen::Matrix<double, 10, 10> H = hd.matrixH();
+  std::array<double, kDeg> xs{};
+  const int nx = real_roots(hessenberg_charpoly(H), &xs);
+  Eigen::Matrix<double, 6, 5> Sy;
+  Eigen::Matrix<double, 6, 1> rhs;
+  for (int k = 0; k < nx; ++k) {
+    const double x = xs[static_cast<size_t>(k)];
     for (int r = 0; r < 6; ++r) {
       const auto g = G.row(r);
-      S.row(r) << g(2) + g(5) * x, g(3) + g(6) * x, g(7), g(8), g(9);
+      Sy.row(r) << g(2) + g(5) * x, g(3) + g(6) * x, g(7), g(8), g(9);
       rhs(r) = -(g(0) + g(1) * x + g(4) * x * x);
     }
     rhs(0) += x * x * x;
-    S(1, 0) -= x * x; S(2, 1) -= x * x; S(3, 2) -= x; S(4, 3) -= x; S(5, 4) -= x;
-    const Eigen::VectorXd u = S.householderQr().solve(rhs);
-    const double y = u(0), z = u(1);
-    Eigen::Matrix3d Ek;
-    for (int e = 0; e < 9; ++e) Ek(e / 3, e % 3) = x * Q(e, 5) + y * Q(e, 6) + z * Q(e, 7) + Q(e, 8);
+    Sy(1, 0) -= x * x; Sy(2, 1) -= x * x; Sy(3, 2) -= x; Sy(4, 3) -= x; Sy(5, 4) -= x;
+    const Eigen::Matrix<double, 5, 1> u = Sy.householderQr().solve(rhs);
+    const Eigen::Vector3d v(x, u(0), u(1));
+    const Eigen::Matrix3d Ek = S->essential(v);
     const double nrm = Ek.norm();
     if (!(nrm > 0) || !Ek.allFinite()) continue;
-    (*out)[count++] = Ek / nrm;
+    S->xyz[static_cast<size_t>(S->count)] = v;
+    S->E[static_cast<size_t>(S->count++)] = Ek / nrm;
   }
+}
+
+}  // namespace
+
+int relpose_5pt_essentials(const Eigen::Vector3d* y1, const Eigen::Vector3d* y2,
+                           std::array<Eigen::Matrix3d, 10>* out) {
+  Essentials5 S;
+  essentials_unpolished(y1, y2, &S);
+  int count = 0;
+  for (int k = 0; k < S.count; ++k)
+    if (S.polished(k, &(*out)[static_cast<size_t>(count)])) ++count;
   return count;
 }
 
@@ -97,20 +383,38 @@ std::array<Pose, 4> decompose_exact_essential(const Eigen::Matrix3d& E0) {
 }
 
 int relpose_5pt(const Eigen::Vector3d* y1, const Eigen::Vector3d* y2, std::array<Pose, 10>* out) {
-  std::array<Eigen::Matrix3d, 10> Es;
-  const int ne = relpose_5pt_essentials(y1, y2, &Es);
+  Essentials5 S;
+  essentials_unpolished(y1, y2, &S);
   int count = 0;
   auto in_front = [&](const Pose& p, int k) {
     double s, u;
     return detail::closest_depths(p.t, p.R * y1[k], Eigen::Vector3d::Zero(), y2[k], &s, &u) && s > 0 && u > 0;
   };
-  for (int e = 0; e < ne; ++e) {
-    const std::array<Pose, 4> cand = decompose_exact_essential(Es[e]);
-    for (const Pose& p : cand) {
-      if (!in_front(p, 0)) continue;
+  for (int e = 0; e < S.count; ++e) {
+    const std::array<Pose, 4> cand = decompose_exact_essential(S.E[static_cast<size_t>(e)]);
+    for (size_t j = 0; j < cand.size(); ++j) {
+      if (!in_front(cand[j], 0)) continue;
       bool ok = true;
-      for (int k = 1; k < 5 && ok; ++k) ok = in_front(p, k);
-      if (ok) (*out)[count++] = p;
+      for (int k = 1; k < 5 && ok; ++k) ok = in_front(cand[j], k);
+      if (!ok) break;
+      // the root kept, polished: the same decomposition of the polished essential (unless
+      // the polishing moved it so far that the first point is no longer in front)
+      Pose q = cand[j];
+      Eigen::Matrix3d Ep;
+      if (S.polished(e, &Ep)) {
+        const Pose qp = decompose_exact_essential(Ep)[j];
+        if (qp.R.allFinite() && qp.t.allFinite() && in_front(qp, 0)) q = qp;
+      }
+      // a root left inexact gives a slightly non-orthogonal R: project it (the nearest
+      // rotation, from the SVD) so that every candidate is a pose
+      if (!((q.R * q.R.transpose() - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff() < 1e-12)) {
+        const Eigen::JacobiSVD<Eigen::Matrix3d> svd(q.R, Eigen::ComputeFullU | Eigen::ComputeFullV);
+        Eigen::Matrix3d D = Eigen::Matrix3d::Identity();
+        D(2, 2) = (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0 ? -1.0 : 1.0;
+        q.R = svd.matrixU() * D * svd.matrixV().transpose();
+        if (!q.R.allFinite()) break;
+      }
+      (*out)[count++] = q;
       break;
     }
   }
