@@ -19,7 +19,13 @@ rotation up to 20 deg about a random axis, translation 0.5-1.5 m. raycam gets th
 rig frame and ``max_error_rad = thr_px / 800``; poselib ``estimate_generalized_relative_pose``
 per-camera-pair pixel matches and ``max_epipolar_error = thr_px``. Errors: rotation (deg) and
 scale ``| |t| / |t_gt| - 1 |``; a failure is > 1 deg or > 20 % scale (or no result). First the
-issue's setting (3 px, 30 %), then the grid thresholds 1-4 px x outliers 10-70 %.
+issue's setting (3 px, 30 %), then the grid thresholds 1-4 px x outliers 10-70 %. The methods take
+turns on each problem. Each cell also reports why it takes its time: the median RANSAC
+iterations (and how many problems stopped at the 100000 cap), time per iteration, local
+optimisations, the inlier ratio found; for raycam the hypotheses scored and the time of
+sampling + minimal solving and of scoring per iteration, of local optimisation, of the final
+refinement and of the significance test (``RelativePoseResult.ransac_stats``); and at the true
+pose the share of the matches, and of the true inliers, inside the threshold.
 
 Usage: PYTHONPATH=src python benchmarks/bench_relative_pose.py [--problems 20] [--seed 12345]
        [--outliers 0.3] [--methods raycam,raycam-17pt,poselib,poselib-min20,pycolmap] [--json out.json]
@@ -172,7 +178,8 @@ def surround_raycam(data, thr_px):
     o1, d1 = surround_rays(k1, p1)
     o2, d2 = surround_rays(k2, p2)
     r = estimate_relative_pose(o1, d1, o2, d2, RelativePoseOptions(max_error_rad=thr_px / SF, **RAYCAM_OPTIONS))
-    return (r.pose.R, r.pose.t) if r.success else (None, None)
+    info = {"iterations": r.iterations, "inlier_ratio": float(r.inliers.mean()), **r.ransac_stats}
+    return ((r.pose.R, r.pose.t) if r.success else (None, None)), info
 
 
 RAYCAM_OPTIONS = {}  # surround suite: --max-iterations
@@ -190,39 +197,86 @@ def surround_poselib(data, thr_px):
         e.t = -R_RIG_CAM[c].T @ C_RIG[c]
         ext.append(e)
     cams = [{"model": "PINHOLE", "width": W, "height": H, "params": [SF, SF, CX, CY]}] * 4
-    pose, _ = poselib.estimate_generalized_relative_pose(matches, ext, cams, ext, cams, {"max_epipolar_error": thr_px}, {})
-    return pose.R, pose.t
+    pose, info = poselib.estimate_generalized_relative_pose(matches, ext, cams, ext, cams, {"max_epipolar_error": thr_px}, {})
+    return (pose.R, pose.t), {k: info[k] for k in ("iterations", "refinements", "inlier_ratio") if k in info}
+
+
+def inlier_share_at_truth(data, truth, inl, thr_px):
+    """Share of all matches, and of the true inliers, whose angular error (raycam's, at the true
+    pose) is inside the threshold: with 1 px noise and a 1 px threshold part of the true inliers
+    fall outside it, which lowers the inlier ratio both libraries' termination rules see."""
+    from raycam.geometry import Pose
+    from raycam.pose.relative import _pair_squared_errors
+
+    k1, p1, k2, p2 = data
+    o1, d1 = surround_rays(k1, p1)
+    o2, d2 = surround_rays(k2, p2)
+    inside = _pair_squared_errors(Pose(*truth, check=False), o1, d1, o2, d2) < (thr_px / SF) ** 2
+    return float(inside.mean()), float(inside[inl].mean())
 
 
 SURROUND_RUNNERS = {"raycam": surround_raycam, "poselib": surround_poselib}
 
 
 def surround_evaluate(probs, thr_px, methods):
-    out = {}
-    for name in methods:
-        eR, es, times = [], [], []
-        for data, (R, t), _ in probs:
+    # the methods take turns on each problem, so that a change of the machine's load during
+    # the cell (other jobs) weighs on all of them alike
+    runs = {name: ([], [], [], []) for name in methods}  # rotation errors, scale errors, times, infos
+    for data, (R, t), _ in probs:
+        for name in methods:
+            eR, es, times, infos = runs[name]
             t0 = time.perf_counter()
-            Re, te = SURROUND_RUNNERS[name](data, thr_px)
+            (Re, te), info = SURROUND_RUNNERS[name](data, thr_px)
             times.append(time.perf_counter() - t0)
+            infos.append(info)
             if Re is None:
                 eR.append(np.inf); es.append(np.inf)
             else:
                 eR.append(float(np.rad2deg(rotation_angle(Re @ R.T))))
                 es.append(abs(np.linalg.norm(te) / np.linalg.norm(t) - 1.0))
+    out = {}
+    for name in methods:
+        eR, es, times, infos = runs[name]
         eR, es = np.array(eR), np.array(es)
-        out[name] = {"median_time_ms": 1e3 * float(np.median(times)), "median_rot_err_deg": float(np.median(eR)),
-                     "median_scale_err_pct": 100 * float(np.median(es)),
-                     "failures": int(np.sum((eR > 1.0) | (es > 0.2))), "problems": len(probs)}
+        out[name] = v = {"median_time_ms": 1e3 * float(np.median(times)), "median_rot_err_deg": float(np.median(eR)),
+                         "median_scale_err_pct": 100 * float(np.median(es)),
+                         "failures": int(np.sum((eR > 1.0) | (es > 0.2))), "problems": len(probs)}
+        # why: the counts of the same runs (medians over the problems)
+        its = np.array([max(i.get("iterations", 0), 1) for i in infos], dtype=float)
+        v["median_iterations"] = float(np.median(its))
+        v["at_cap"] = int(np.sum(its >= 100000))
+        v["median_us_per_iteration"] = 1e6 * float(np.median(np.array(times) / its))
+        for key in ("refinements", "inlier_ratio", "models"):
+            if all(key in i for i in infos):
+                v[f"median_{key}"] = float(np.median([i[key] for i in infos]))
+        for key in ("solve_s", "score_s", "lo_s", "final_s", "significance_s"):
+            if all(key in i for i in infos):  # per iteration (us) for the loop, per call (ms) otherwise
+                vals = np.array([i[key] for i in infos])
+                v[f"median_{key[:-2]}_" + ("us_per_iteration" if key in ("solve_s", "score_s") else "ms")] = (
+                    1e6 * float(np.median(vals / its)) if key in ("solve_s", "score_s") else 1e3 * float(np.median(vals)))
+    shares = np.array([inlier_share_at_truth(d, truth, inl, thr_px) for d, truth, inl in probs])
+    out["truth"] = {"inlier_ratio_inside_threshold": float(np.median(shares[:, 0])),
+                    "true_inliers_inside_threshold": float(np.median(shares[:, 1]))}
     if "raycam" in out and "poselib" in out:
         out["raycam"]["time_vs_poselib"] = out["raycam"]["median_time_ms"] / out["poselib"]["median_time_ms"]
     return out
 
 
 def surround_fmt(tag, res):
-    return "\n".join(f"{tag} {name:8s} time {v['median_time_ms']:7.1f} ms  rot {v['median_rot_err_deg']:.4f} deg  "
-                     f"scale {v['median_scale_err_pct']:.3f} %  failures {v['failures']}/{v['problems']}"
-                     + (f"  ratio {v['time_vs_poselib']:.2f}" if "time_vs_poselib" in v else "") for name, v in res.items())
+    lines = []
+    for name, v in res.items():
+        if name == "truth":
+            lines.append(f"{tag} truth    inlier ratio inside the threshold {v['inlier_ratio_inside_threshold']:.3f}, "
+                         f"true inliers inside {v['true_inliers_inside_threshold']:.3f}")
+            continue
+        line = (f"{tag} {name:8s} time {v['median_time_ms']:7.1f} ms  rot {v['median_rot_err_deg']:.4f} deg  "
+                f"scale {v['median_scale_err_pct']:.3f} %  failures {v['failures']}/{v['problems']}"
+                + (f"  ratio {v['time_vs_poselib']:.2f}" if "time_vs_poselib" in v else ""))
+        extra = [f"iterations {v['median_iterations']:.0f} (at cap {v['at_cap']})", f"{v['median_us_per_iteration']:.1f} us/iteration"]
+        extra += [f"{k[7:]} {v[k]:.3g}" for k in v if k.startswith("median_") and k not in (
+            "median_time_ms", "median_rot_err_deg", "median_scale_err_pct", "median_iterations", "median_us_per_iteration")]
+        lines.append(line + "\n" + " " * (len(tag) + 1) + "  ".join(extra))
+    return "\n".join(lines)
 
 
 def surround_main(args) -> None:
@@ -240,6 +294,7 @@ def surround_main(args) -> None:
             for thr in (float(v) for v in args.grid_thresholds.split(",")):
                 results[f"grid/{thr:g}px/{out_ratio:.0%}"] = r = surround_evaluate(probs, thr, methods)
                 print(surround_fmt(f"grid {thr:g}px {out_ratio:.0%}", r), flush=True)
+                write_json(args.json, {"meta": run_metadata(), "results": results})  # a long run stopped early keeps its cells
     write_json(args.json, {"meta": run_metadata(), "results": results})
 
 

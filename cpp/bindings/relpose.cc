@@ -200,6 +200,11 @@ void bind_relpose(nb::module_& m) {
         out["iterations"] = r.stats.iterations;
         out["confident"] = r.stats.confident;
         out["refinements"] = r.stats.refinements;
+        out["models"] = r.stats.models;
+        out["solve_s"] = r.stats.solve_s;
+        out["score_s"] = r.stats.score_s;
+        out["lo_s"] = r.stats.lo_s;
+        out["final_s"] = r.final_s;
         out["num_inliers"] = r.stats.num_inliers;
         out["rms_error_rad"] = r.rms_error_rad;
         return out;

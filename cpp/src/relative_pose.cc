@@ -5,6 +5,7 @@
 
 #include <Eigen/Dense>
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <limits>
 #include <stdexcept>
@@ -42,6 +43,7 @@ RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const Relative
   ro.final_refinement = false;
   out.stats = ransac(est, ro, &best);
   if (!out.stats.success) return out;
+  const auto t_final = std::chrono::steady_clock::now();
   const double tau2 = opt.max_error_rad * opt.max_error_rad;
   std::vector<int64_t> inl;
   auto score = [&](const Pose& m) {
@@ -101,6 +103,7 @@ RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const Relative
   }
   out.pose = D.to_original(best);
   out.success = count >= relpose_min_pairs(est.mode);
+  out.final_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_final).count();
   return out;
 }
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from raycam.geometry import hat, rotation_angle, so3_exp
-from raycam.pose.relative import RelativePoseOptions, estimate_relative_pose, relpose_5pt
+from raycam.pose.relative import RelativePoseOptions, estimate_relative_pose, gen_relpose_17pt, relpose_5pt
 
 from raycam.sim.two_view import relpose_problem
 from rig_problems import F_PX, surround_problem
@@ -146,3 +146,28 @@ def test_significance_keeps_true_poses_and_scales_with_chance():
     lo = _chance_pair_probability(r.pose, *p[:4], 1e-3)
     hi = _chance_pair_probability(r.pose, *p[:4], 3e-2)
     assert 0 < lo < hi <= 1
+
+
+def test_row_groups_match_numpy_unique(rng):
+    from raycam.pose.relative import _row_groups
+
+    centres = rng.normal(size=(5, 3))
+    centres[0] = 0.0
+    centres[1, 0] = -0.0  # equal to 0.0, as np.unique compares
+    for a in (np.hstack([centres[rng.integers(0, 5, 500)], centres[rng.integers(0, 5, 500)]]),
+              rng.normal(size=(300, 6)), np.zeros((4, 6))):
+        expected = np.unique(a, axis=0, return_inverse=True)[1].ravel()
+        np.testing.assert_array_equal(_row_groups(a), expected)
+
+
+def test_estimator_reports_where_its_time_went(rng):
+    o1, d1, o2, d2, gt, inl = surround_problem(rng, 400, outliers=0.5, noise_px=1.0)
+    r = estimate_relative_pose(o1, d1, o2, d2, RelativePoseOptions(max_error_rad=3 / F_PX, seed=3))
+    assert r.success
+    s = r.ransac_stats
+    assert set(s) == {"refinements", "models", "solve_s", "score_s", "lo_s", "final_s", "significance_s"}
+    assert 1 <= s["refinements"] <= r.iterations and s["models"] >= 1
+    assert all(s[k] >= 0 for k in ("solve_s", "score_s", "lo_s", "final_s", "significance_s"))
+    assert s["solve_s"] > 0 and s["score_s"] > 0
+    # the linear solver runs no RANSAC
+    assert gen_relpose_17pt(o1[inl][:40], d1[inl][:40], o2[inl][:40], d2[inl][:40]).ransac_stats == {}

@@ -17,6 +17,8 @@
 //                                                         // distinct indices (default: uniform)
 //
 // Scoring (MSAC, Torr & Zisserman 2000): score = sum_i min(e_i^2, tau^2); lower is better.
+// A hypothesis' score is accumulated only while it can still beat the best one (the partial
+// sum of non-negative terms already at the best score decides "no"), which changes no result.
 // Local optimisation (Chum et al. 2003, as in PoseLib): whenever a sample gives a new best
 // model it is refined on its inliers and kept if the score improves. The number of iterations
 // adapts to the inlier ratio w: stop after k >= log(1 - p) / log(1 - w^s) iterations, bounded by
@@ -24,6 +26,7 @@
 #pragma once
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <limits>
@@ -54,6 +57,10 @@ struct RansacStats {
   // success_prob. False when max_iterations stopped the loop first (too many outliers, or a
   // poor best model): the result may then be wrong, and callers report it.
   bool confident = false;
+  // where the loop's time went (seconds): drawing samples and solving them, scoring their
+  // models (models: how many), local optimisation (refinements: how many)
+  int64_t models = 0;
+  double solve_s = 0.0, score_s = 0.0, lo_s = 0.0;
 };
 
 namespace detail {
@@ -89,15 +96,18 @@ template <class E>
 struct has_draw_sample<E, std::void_t<decltype(std::declval<const E&>().draw_sample(
                               std::declval<std::mt19937_64&>(), std::declval<int64_t*>()))>> : std::true_type {};
 
+// The MSAC score of m; stops early, returning a value >= bound (and a partial count), once the
+// partial sum reaches bound (the terms are non-negative: the full score could not be lower).
 template <class Estimator>
 double msac_score(const Estimator& est, const typename Estimator::Model& m, double tau2,
-                  int64_t* n_inliers) {
+                  int64_t* n_inliers, double bound = std::numeric_limits<double>::infinity()) {
   const int64_t n = est.num_data();
   double score = 0.0;
   int64_t count = 0;
   for (int64_t i = 0; i < n; ++i) {
     const double e = est.squared_error(m, i);
     if (e < tau2) { score += e; ++count; } else { score += tau2; }
+    if ((i & 31) == 31 && score >= bound) break;
   }
   *n_inliers = count;
   return score;
@@ -130,14 +140,23 @@ RansacStats ransac(const Estimator& est, const RansacOptions& opt,
   std::vector<Model> models;
   std::vector<int64_t> inliers;
   int64_t needed = opt.max_iterations;
+  using Clock = std::chrono::steady_clock;
+  auto seconds = [](Clock::time_point a, Clock::time_point b) { return std::chrono::duration<double>(b - a).count(); };
   for (stats.iterations = 0; stats.iterations < std::min(needed, opt.max_iterations);
        ++stats.iterations) {
+    const Clock::time_point t0 = Clock::now();
     if constexpr (detail::has_draw_sample<Estimator>::value) est.draw_sample(gen, sample.data());
     else detail::draw_sample(gen, n, s, sample.data());
     est.generate_models(sample.data(), &models);
+    Clock::time_point t1 = Clock::now();
+    stats.solve_s += seconds(t0, t1);
+    stats.models += static_cast<int64_t>(models.size());
     for (Model& m : models) {
       int64_t count = 0;
-      const double score = detail::msac_score(est, m, tau2, &count);
+      const double score = detail::msac_score(est, m, tau2, &count, stats.score);
+      const Clock::time_point t2 = Clock::now();
+      stats.score_s += seconds(t1, t2);
+      t1 = t2;
       if (score >= stats.score) continue;
       // New best: local optimisation on its inliers.
       Model refined = m;
@@ -159,6 +178,9 @@ RansacStats ransac(const Estimator& est, const RansacOptions& opt,
       const double w = static_cast<double>(stats.num_inliers) / static_cast<double>(n);
       needed = detail::ransac_required_iterations(w, s, opt.success_prob, opt.min_iterations,
                                                   opt.max_iterations);
+      const Clock::time_point t3 = Clock::now();
+      stats.lo_s += seconds(t1, t3);
+      t1 = t3;
     }
   }
   if (stats.success && opt.final_refinement) {

@@ -66,6 +66,7 @@ struct RelativePoseEstimate {
   std::vector<char> inliers;
   RansacStats stats;
   double rms_error_rad = std::numeric_limits<double>::quiet_NaN();
+  double final_s = 0.0;  // seconds in the final refinement and classification after RANSAC
 };
 
 namespace detail {

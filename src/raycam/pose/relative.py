@@ -13,7 +13,8 @@ See docs/relative_pose.md.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import time
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -80,6 +81,11 @@ class RelativePoseResult:
             local :func:`gen_relpose_minimal`). False
             when ``max_iterations`` stopped the search first (e.g. the 17-point sampler at 50 %
             outliers and more): then the pose may be wrong.
+        ransac_stats: where the estimator's time went (estimator only; empty otherwise):
+            ``refinements`` (local optimisations run), ``models`` (hypotheses scored),
+            ``solve_s``, ``score_s``, ``lo_s`` (seconds in sampling + minimal solving, in
+            scoring, in local optimisation), ``final_s`` (the final refinement and
+            classification) and ``significance_s`` (the ``min_inliers`` test).
     """
 
     success: bool
@@ -94,6 +100,11 @@ class RelativePoseResult:
     rms_error_rad: float = float("nan")
     confident: bool = False
     min_inliers: int = 0
+    ransac_stats: dict = field(default_factory=dict)
+
+
+#: the native estimator's counters copied into RelativePoseResult.ransac_stats
+_STAT_KEYS = ("refinements", "models", "solve_s", "score_s", "lo_s", "final_s")
 
 
 @dataclass(frozen=True)
@@ -380,11 +391,14 @@ def estimate_relative_pose(
     if ok and degeneracy == "central" and _homography_explains(d1[inl], d2[inl], float(op.max_error_rad)):
         ok, degeneracy = False, "planar"
     k_min = 0
+    stats = {k: r[k] for k in _STAT_KEYS if k in r}
     if ok:
+        t0 = time.perf_counter()
         p_chance = _chance_pair_probability(_pose(r["pose"]), o1, d1, o2, d2, float(op.max_error_rad))
         k_min = min_significant_inliers(o1.shape[0], p_chance, int(r["iterations"]), sample_size=_SAMPLE_PAIRS,
                                         solutions=_SAMPLE_SOLUTIONS)
         ok = int(inl.sum()) >= k_min
+        stats["significance_s"] = time.perf_counter() - t0
     return RelativePoseResult(
         success=ok,
         pose=_pose(r["pose"]) if ok else None,
@@ -396,6 +410,7 @@ def estimate_relative_pose(
         rms_error_rad=float(r["rms_error_rad"]) if ok else float("nan"),
         confident=ok and bool(r["confident"]),
         min_inliers=k_min,
+        ransac_stats=stats,
     )
 
 
@@ -424,6 +439,18 @@ def _pair_squared_errors(pose: Pose, o1, d1, o2, d2) -> NDArray[np.float64]:
     return np.where((den > 1e-12) & (ps > 0) & (pu > 0), e2, np.inf)
 
 
+def _row_groups(a: NDArray) -> NDArray[np.int64]:
+    """Index of each row of ``a`` among its distinct rows in lexicographic order (the inverse
+    of ``np.unique(a, axis=0)``, which costs ~10x more: issue 14)."""
+    order = np.lexsort(a.T[::-1])
+    srt = a[order]
+    new = np.ones(len(a), dtype=bool)
+    new[1:] = np.any(srt[1:] != srt[:-1], axis=1)
+    group = np.empty(len(a), dtype=np.int64)
+    group[order] = np.cumsum(new) - 1
+    return group
+
+
 def _chance_pair_probability(pose: Pose, o1, d1, o2, d2, max_error_rad: float) -> float:
     """Probability that a random pair is an inlier of ``pose``: the inlier share of pairs
     re-matched at random (a fixed permutation per round, so runs are reproducible), with
@@ -432,8 +459,7 @@ def _chance_pair_probability(pose: Pose, o1, d1, o2, d2, max_error_rad: float) -
     pairs of the same camera pair where rays come grouped by their origins (a rig: a wrong
     match is a wrong pixel of the same camera, and across cameras chance inliers are rarer)."""
     n = o1.shape[0]
-    _, group = np.unique(np.hstack([o1, o2]), axis=0, return_inverse=True)
-    group = group.ravel()
+    group = _row_groups(np.hstack([o1, o2]))
     if group.max() + 1 > n // 2:  # no grouping: any pair with any pair
         group = np.zeros(n, dtype=np.int64)
     order = np.argsort(group, kind="stable")
