@@ -30,6 +30,7 @@ frame of the parametric candidate it started from (:func:`anchor_frame`: its
 from __future__ import annotations
 
 import math
+import time
 import warnings as _warnings
 from dataclasses import dataclass, replace
 
@@ -40,8 +41,9 @@ from .._validate import as_float_array, check_choice, check_options, check_posit
 from ..geometry import Pose
 from ..models import KannalaBrandt, PinholeBrown, UnifiedOmni
 from .corner_bundle import CornerTable, adjust, pose_from_rays
+from .selection import NONCENTRAL_MAX_HOLDOUT_RATIO
 
-__all__ = ["CORNER_MODELS", "CornerOptions", "CornerCalibration", "CandidateScore", "anchor_frame",
+__all__ = ["AUTO_MODELS", "CORNER_MODELS", "CornerOptions", "CornerCalibration", "CandidateScore", "anchor_frame",
            "calibrate_corners", "corner_views", "equidistant_start"]
 
 #: candidate models of ``model="auto"`` (name -> builder of the start from a Kannala-Brandt fit):
@@ -51,9 +53,22 @@ __all__ = ["CORNER_MODELS", "CornerOptions", "CornerCalibration", "CandidateScor
 #: Kannala-Brandt, the unified model with (k1, k2, p1, p2) and without distortion (Geyer and
 #: Daniilidis' sphere model, exact for every central catadioptric camera), and the spline
 CORNER_MODELS = ("opencv8", "opencv5", "kannala-brandt", "unified", "unified-nodist", "spline")
-#: non-central models reachable by ``model=`` only (not candidates of ``auto``):
-#: :func:`raycam.calib.corners_noncentral.calibrate_corners_noncentral`, started from "spline"
+#: the non-central models (:func:`raycam.calib.corners_noncentral.calibrate_corners_noncentral`,
+#: started from "spline"), by ``model=`` or as candidates of ``auto``
 NONCENTRAL_CORNER_MODELS = ("spline-axial", "spline-noncentral")
+#: the per-pixel model (:func:`raycam.calibrate`), a candidate of ``auto``
+PER_PIXEL_MODEL = "per-pixel"
+#: every candidate of ``model="auto"`` (the default ``CornerOptions.candidates``): the central
+#: models, fitted and cross-validated on every call, then the non-central splines and the
+#: per-pixel model, each fitted only where the screens of :mod:`raycam.calib.selection` say it
+#: can be chosen (else reported with the screen's reason: measured, one non-central fit of 20 x
+#: 100 corners costs about as much as all the central candidates together)
+AUTO_MODELS = CORNER_MODELS + NONCENTRAL_CORNER_MODELS + (PER_PIXEL_MODEL,)
+#: a per-pixel ray needs the target at its pixel in this many posed views
+PER_PIXEL_MIN_VIEWS = 2
+#: states of a candidate: fitted and cross-validated, screened out (not fitted: it cannot be
+#: chosen), not applicable to the data, failed to calibrate
+CANDIDATE_STATES = ("scored", "screened", "not applicable", "failed")
 #: the :data:`raycam.models.fit.FIT_MODELS` family of each parametric candidate (the frame a
 #: spline started from it is anchored to)
 FIT_FAMILY = {"opencv8": "opencv8", "opencv5": "opencv5", "kannala-brandt": "kannala-brandt",
@@ -107,7 +122,9 @@ class CornerOptions:
     """Options of :func:`calibrate_corners`.
 
     Attributes:
-        candidates: models compared by ``model="auto"`` (a subset of :data:`CORNER_MODELS`).
+        candidates: models compared by ``model="auto"`` (a subset of :data:`AUTO_MODELS`, at
+            least one of :data:`CORNER_MODELS`; default all: the non-central and per-pixel ones
+            are screened before they are fitted, see :data:`AUTO_MODELS`).
         folds: cross-validation folds over views (at most the number of posed views).
         loss_scale_px: scale of the Huber pass before the final plain least-squares pass.
         max_iterations: Levenberg-Marquardt iterations per adjustment.
@@ -117,7 +134,7 @@ class CornerOptions:
             benchmarks/RESULTS.md).
     """
 
-    candidates: tuple[str, ...] = CORNER_MODELS
+    candidates: tuple[str, ...] = AUTO_MODELS
     folds: int = 5
     loss_scale_px: float = 2.0
     max_iterations: int = 200
@@ -130,7 +147,10 @@ class CornerOptions:
         if not self.candidates:
             raise ValueError(f"{fn}: candidates must name at least one model")
         for m in self.candidates:
-            check_choice(fn, "candidates", m, CORNER_MODELS)
+            check_choice(fn, "candidates", m, AUTO_MODELS)
+        if not set(self.candidates) & set(CORNER_MODELS):
+            raise ValueError(f"{fn}: candidates must name at least one central model ({', '.join(CORNER_MODELS)}): "
+                             f"the others start from one, got {self.candidates!r}")
         if isinstance(self.folds, bool) or not isinstance(self.folds, (int, np.integer)) or self.folds < 2:
             raise ValueError(f"{fn}: folds must be an integer >= 2, got {self.folds!r}")
         if isinstance(self.max_iterations, bool) or not isinstance(self.max_iterations, (int, np.integer)) \
@@ -157,6 +177,11 @@ class CandidateScore:
         setting: the spline's grid, ``"knots=K smoothness=S"``; ``""`` for the parametric models.
         heldout_se_px: standard error of ``heldout_scored_rms_px`` with the held-out views as the
             sampled units (the spread of their mean squared errors, weighted by corner count).
+        heldout_total: held-out corners to score (every corner of the posed views; 0 when
+            nothing could be held out).
+        time_s: wall time of its fit and cross-validation (NaN when not fitted).
+        state: one of :data:`CANDIDATE_STATES`.
+        note: why it was not chosen (or not fitted); ``""`` for the chosen one.
     """
 
     model: str
@@ -168,6 +193,27 @@ class CandidateScore:
     chosen: bool = False
     setting: str = ""
     heldout_se_px: float = float("nan")
+    heldout_total: int = 0
+    time_s: float = float("nan")
+    state: str = "scored"
+    note: str = ""
+
+    @property
+    def heldout_scored(self) -> int:
+        """Held-out corners scored (``heldout_total - heldout_unscored``; 0 when not fitted)."""
+        return self.heldout_total - self.heldout_unscored if self.state == "scored" else 0
+
+    def line(self) -> str:
+        """One line: label, parameters, held-out RMS with its standard error, corners scored /
+        total, time, and the note."""
+        if self.state == "scored":
+            se = f" +- {self.heldout_se_px:.2g}" if np.isfinite(self.heldout_se_px) else ""
+            core = (f"{self.n_params:>4} params  train {self.train_rms_px:.4g} px  held-out {self.heldout_rms_px:.4g}"
+                    f"{se} px  scored {self.heldout_scored}/{self.heldout_total}  {self.time_s:.1f} s")
+        else:
+            core = f"{self.state}" + (f" ({self.time_s:.1f} s)" if np.isfinite(self.time_s) else "")
+        tail = "  (chosen)" if self.chosen else (f"  - {self.note}" if self.note else "")
+        return f"{self.label:<34} {core}{tail}"
 
     @property
     def label(self) -> str:
@@ -223,7 +269,8 @@ class CornerCalibration:
     def summary(self) -> str:
         if not self.success:
             return f"corner calibration failed: {self.status}: {self.diagnosis}"
-        cands = ", ".join(f"{c.label} {c.heldout_rms_px:.4g}" for c in self.candidates)
+        cands = ", ".join(f"{c.label} {c.heldout_rms_px:.4g}" if c.state == "scored" else f"{c.label} {c.state}"
+                          for c in self.candidates)
         return (f"{self.model}: {int(self.posed.sum())}/{len(self.posed)} views posed, training RMS "
                 f"{self.rms_px:.4g} px; held-out RMS per candidate: {cands}"
                 + (f"; warnings: {', '.join(self.warnings)}" if self.warnings else ""))
@@ -275,11 +322,13 @@ class CornerCalibration:
         return {"status": self.status, "success": self.success, "diagnosis": self.diagnosis,
                 "warnings": list(self.warnings), "model": self.model, "image_size": list(self.image_size),
                 "units": self.units, "rms_px": _num(self.rms_px),
-                "candidates": [{"model": c.model, "setting": c.setting, "n_params": c.n_params, "train_rms_px": _num(c.train_rms_px),
+                "candidates": [{"model": c.model, "setting": c.setting, "label": c.label, "state": c.state,
+                                "n_params": c.n_params, "train_rms_px": _num(c.train_rms_px),
                                 "heldout_rms_px": _num(c.heldout_rms_px), "heldout_unscored": c.heldout_unscored,
+                                "heldout_scored": c.heldout_scored, "heldout_total": c.heldout_total,
                                 "heldout_scored_rms_px": _num(c.heldout_scored_rms_px),
-                                "heldout_se_px": _num(c.heldout_se_px),
-                                "chosen": c.chosen} for c in self.candidates],
+                                "heldout_se_px": _num(c.heldout_se_px), "time_s": _num(c.time_s),
+                                "chosen": c.chosen, "note": c.note} for c in self.candidates],
                 "views": views}
 
 
@@ -612,9 +661,11 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
     V = len(names)
     warn: list[str] = ["IMAGE_SIZE_GUESSED"] if guessed else []
     notes: list[str] = []
-    candidates = opts.candidates if model == "auto" else (model,)
+    central = tuple(m for m in opts.candidates if m in CORNER_MODELS)
+    candidates = central if model == "auto" else (model,)
     if model == "spline":  # a spline starts from the best parametric candidate
-        candidates = opts.candidates if "spline" in opts.candidates else opts.candidates + ("spline",)
+        candidates = central if "spline" in central else central + ("spline",)
+    extra = tuple(m for m in opts.candidates if m not in CORNER_MODELS) if model == "auto" else ()
     usable = [j for j in range(V) if len(pixels[j]) >= MIN_VIEW_CORNERS]
     planar_views = [j for j in usable if _is_planar(points[j])]
     n_corners = sum(len(pixels[j]) for j in usable)
@@ -659,6 +710,7 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
         jobs += [("spline", f"knots={k} smoothness={s:g}") for k in SPLINE_KNOTS for s in SPLINE_SMOOTHNESS]
     start_cache: dict = {}  # the spline start's samples, shared by its settings
     for name, setting in jobs:
+        t_start = time.perf_counter()
         if name == "spline":
             if not scores:
                 notes.append("spline: no parametric fit to start from")
@@ -687,14 +739,23 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
         scored = np.isfinite(e_cv) | np.isnan(e_cv)
         scores.append(CandidateScore(name, n_par, _rms(fit.errors_px), _rms(e_cv),
                                      int(np.count_nonzero(~scored)), _rms(e_cv[scored & np.isfinite(e_cv)]),
-                                     setting=setting, heldout_se_px=_rms_standard_error(e_cv, sub.view)))
+                                     setting=setting, heldout_se_px=_rms_standard_error(e_cv, sub.view),
+                                     heldout_total=len(sub.pixels) if folds >= 2 else 0,
+                                     time_s=time.perf_counter() - t_start))
     if not scores:
         return _failed(names, (w, h), units, "TOO_SPARSE", "; ".join(notes), warn)
     if model == "auto":
         chosen = _select(scores, opts.parsimony)
     else:  # the forced model; among the spline's settings the cross-validated best
         chosen = _select([sc for sc in scores if sc.model == model] or scores, opts.parsimony)
-    scores = tuple(replace(sc, chosen=sc.label == chosen) for sc in scores)
+    best = next(sc for sc in scores if sc.label == chosen)
+    others, winner = _extra_candidates(extra, corners, image_size, fits[chosen], best, sub, fold_of, opts)
+    if winner is not None:
+        chosen = winner.candidates[-1].label
+    scores = _with_notes(tuple(scores) + others, chosen)
+    if winner is not None:  # a non-central spline predicts clearly better than every central model
+        return replace(winner, candidates=scores, diagnosis=f"model {chosen} chosen by cross-validated held-out error "
+                       f"(clearly better than {best.label}); " + winner.diagnosis)
     if next(sc for sc in scores if sc.chosen).heldout_unscored:
         warn.append("HELDOUT_UNPROJECTABLE")
         notes.append(f"{chosen} (the best candidate) cannot project some held-out corners: it does not cover the "
@@ -748,6 +809,114 @@ def anchor_frame(fit, family: str):
         return fit, float("nan")
     angle = float(np.degrees(np.linalg.norm(so3_log(R))))
     return replace(fit, model=cam.rotated(R), R=R @ fit.R, t=fit.t @ R.T), angle
+
+
+def _extra_candidates(extra, corners, image_size, fit, best: CandidateScore, sub: CornerTable, fold_of, opts):
+    """The non-central and per-pixel candidates of ``model="auto"`` against the chosen central
+    model ``best`` (its adjustment ``fit`` on ``sub``): each screened first
+    (:mod:`raycam.calib.selection`), fitted and cross-validated only where it can be chosen.
+
+    Returns (their :class:`CandidateScore`, the non-central :class:`CornerCalibration` that
+    predicts clearly better than ``best``, or None)."""
+    from .selection import heldout_outside_support, heldout_uncovered, noncentral_training_floor
+
+    out, winner = [], None
+    total = len(sub.pixels)
+    w, h = fit.model.width, fit.model.height
+    if extra and best.heldout_total == 0:
+        return tuple(CandidateScore(m, 0, float("nan"), float("nan"), 0, state="not applicable",
+                                    note="not applicable: one posed view, nothing to hold out") for m in extra), None
+    nc = [m for m in extra if m in NONCENTRAL_CORNER_MODELS]
+    if nc:
+        from .corners_noncentral import NoncentralOptions, calibrate_corners_noncentral
+
+        nco = NoncentralOptions(central=replace(opts, candidates=tuple(m for m in opts.candidates
+                                                                       if m in CORNER_MODELS)), heldout=True)
+        t0 = time.perf_counter()
+        n_out = int(np.count_nonzero(heldout_outside_support(sub.pixels, sub.view, fold_of, w, h, nco.knots)))
+        floor = float("inf")
+        if n_out <= best.heldout_unscored:  # the second screen only where the first passes
+            Xc = np.einsum("mab,mb->ma", fit.R[sub.view], sub.points) + fit.t[sub.view]
+            q, ok = fit.model.project(Xc)[:2]
+            if ok.any():
+                floor = noncentral_training_floor((sub.pixels - q)[ok], np.linalg.norm(Xc[ok], axis=1), sub.pixels[ok],
+                                                  w, h, nco.knots)
+        need = NONCENTRAL_MAX_HOLDOUT_RATIO * best.heldout_scored_rms_px
+        screen_s = time.perf_counter() - t0
+        for m in nc:
+            if n_out > best.heldout_unscored:
+                note = (f"screened (not fitted): {n_out} of {total} held-out corners lie outside the support of "
+                        f"their fold's training corners, so its held-out RMS is inf")
+                out.append(CandidateScore(m, 0, float("nan"), float("inf"), n_out, heldout_total=total,
+                                          time_s=screen_s, state="screened", setting=f"knots={nco.knots}", note=note))
+                continue
+            if not floor <= need:
+                note = (f"screened (not fitted): linearised about {best.label}, a line field reaches at best "
+                        f"{floor:.4g} px on the training corners (held-out is higher), the rule needs <= "
+                        f"{NONCENTRAL_MAX_HOLDOUT_RATIO:g} x {best.heldout_scored_rms_px:.4g} = {need:.4g} px")
+                out.append(CandidateScore(m, 0, float("nan"), float("nan"), 0, heldout_total=total, time_s=screen_s,
+                                          state="screened", setting=f"knots={nco.knots}", note=note))
+                continue
+            t0 = time.perf_counter()
+            cal = calibrate_corners_noncentral(corners, image_size, model=m, options=nco)
+            own = replace(cal.candidates[-1], chosen=False, heldout_total=total,
+                          time_s=time.perf_counter() - t0 + screen_s)
+            if not cal.success or cal.candidates[-1].model != m:
+                out.append(replace(own, model=m, state="failed", note=f"failed: {cal.status}: {cal.diagnosis}"))
+                continue
+            out.append(own)
+            if _clearly_better(own, best) and (winner is None or own.heldout_rms_px < winner.candidates[-1].heldout_rms_px):
+                winner = cal
+    if PER_PIXEL_MODEL in extra:
+        t0 = time.perf_counter()
+        n_un = int(np.count_nonzero(heldout_uncovered(sub.pixels, sub.view, fold_of, PER_PIXEL_MIN_VIEWS)))
+        if n_un > best.heldout_unscored:
+            state, note = "screened", (f"screened (not calibrated): {n_un} of {total} held-out corners lie where fewer "
+                                       f"than {PER_PIXEL_MIN_VIEWS} training views of their fold see the target, so "
+                                       f"it cannot project them (held-out inf)")
+        else:
+            state, note = "not applicable", ("not applicable: every held-out corner is covered by training views, "
+                                             "but the corner route does not score the per-pixel model (raycam.calibrate "
+                                             "on interpolated correspondences, docs/real_data.md)")
+        out.append(CandidateScore(PER_PIXEL_MODEL, 0, float("nan"), float("inf") if state == "screened" else float("nan"),
+                                  n_un if state == "screened" else 0, heldout_total=total,
+                                  time_s=time.perf_counter() - t0, state=state, note=note))
+    return tuple(out), winner
+
+
+def _clearly_better(nc: CandidateScore, c: CandidateScore) -> bool:
+    """The parsimony rule of the per-pixel route (:func:`raycam.calib.selection.choose_model`):
+    a non-central candidate replaces the central ``c`` only if it projects as many held-out
+    corners, its held-out RMS is at most ``NONCENTRAL_MAX_HOLDOUT_RATIO`` times ``c``'s and the
+    gain exceeds one standard error (of the difference, the two taken as independent)."""
+    if nc.state != "scored" or nc.heldout_unscored > c.heldout_unscored:
+        return False
+    a, b = nc.heldout_scored_rms_px, c.heldout_scored_rms_px
+    se = math.hypot(np.nan_to_num(nc.heldout_se_px), np.nan_to_num(c.heldout_se_px))
+    return bool(a <= NONCENTRAL_MAX_HOLDOUT_RATIO * b and b - a > se)
+
+
+def _with_notes(scores, chosen: str):
+    """The candidates with ``chosen`` set and, for the scored ones not chosen, why."""
+    best = next(sc for sc in scores if sc.label == chosen)
+    out = []
+    for sc in scores:
+        note = sc.note
+        if sc.label == chosen:
+            note = ""
+        elif sc.state == "scored" and not note:
+            if sc.heldout_unscored > best.heldout_unscored:
+                note = f"{sc.heldout_unscored} of {sc.heldout_total} held-out corners unprojectable (held-out inf)"
+            elif sc.model in NONCENTRAL_CORNER_MODELS:
+                note = (f"not clearly better than {best.label} ({sc.heldout_scored_rms_px:.4g} vs "
+                        f"{best.heldout_scored_rms_px:.4g} px: needs <= {NONCENTRAL_MAX_HOLDOUT_RATIO:g} x and a gain "
+                        f"above one standard error)")
+            elif sc.heldout_scored_rms_px >= best.heldout_scored_rms_px:
+                note = f"held-out RMS above {best.label}'s ({sc.heldout_scored_rms_px:.4g} vs {best.heldout_scored_rms_px:.4g} px)"
+            else:
+                note = f"within parsimony of {best.label}, which has fewer parameters"
+        out.append(replace(sc, chosen=sc.label == chosen, note=note))
+    return tuple(out)
 
 
 def _select(scores, parsimony: float) -> str:

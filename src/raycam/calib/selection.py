@@ -449,3 +449,100 @@ def choose_model(central, noncentral, corr, *, options: SelectionOptions | None 
 
 def _other(model: str) -> str:
     return "noncentral" if model == "central" else "central"
+
+
+# ------------------------------------------------------------------------------ corner route screens
+#
+# ``calibrate_corners(model="auto")`` compares the central models with the non-central splines
+# and the per-pixel model. Those cost several times the central candidates together (measured:
+# one non-central adjustment of 20 x 100 corners ~4 s CPU against ~4 s for every central
+# candidate with its cross-validation), so each is run only where cheap screens say it can win:
+# a screen that fails names the reason, and the candidate is reported, not fitted.
+
+
+def _grid_model(pixels: NDArray[np.float64], width: int, height: int, knots: int):
+    """A non-central spline of ``knots`` intervals with the support of ``pixels`` (its rays are
+    placeholders: the screens need its grid and support only)."""
+    from ..models import SplineNoncentral
+
+    d = np.zeros((len(pixels), 3))
+    d[:, 2] = 1.0
+    return SplineNoncentral.fit(pixels, Rays(np.zeros_like(d), d), width, height, grid=knots)
+
+
+def heldout_outside_support(pixels: NDArray[np.float64], view: NDArray[np.int64], fold_of: NDArray[np.int64],
+                            width: int, height: int, knots: int) -> NDArray[np.bool_]:
+    """(M,) the held-out corners that a non-central spline of ``knots`` intervals, fitted on the
+    other views of their fold, cannot project: their cell's controls lack the support of that
+    fold's training corners (the rule of :func:`raycam.calib.corners_noncentral.calibrate_corners_noncentral`:
+    support from the training corners, its threshold lowered until each of them is in the domain).
+
+    Args:
+        pixels: (M,2) the corners; view: (M,) their view (0..V-1); fold_of: (V,) fold per view.
+    """
+    from .corners_noncentral import _supported
+
+    grid_model = _grid_model(pixels, width, height, knots)
+    outside = np.zeros(len(pixels), bool)
+    for k in np.unique(fold_of):
+        test = fold_of[view] == k
+        if test.all():
+            outside[test] = True
+            continue
+        outside[test] = ~_supported(grid_model, pixels[~test]).in_domain(pixels[test])
+    return outside
+
+
+def noncentral_training_floor(residuals_px: NDArray[np.float64], depth: NDArray[np.float64],
+                              pixels: NDArray[np.float64], width: int, height: int, knots: int) -> float:
+    """The RMS pixel error a non-central spline of ``knots`` intervals could at best reach on the
+    training corners, linearised about a central fit: its residuals (M,2) regressed on a cubic
+    B-spline over the image (what a central spline can still change) plus the same B-spline
+    times the corner's inverse depth (a line's offset from the centre moves its pixel by
+    offset / depth), least squares without the prior, so the floor is the lowest RMS that
+    extra freedom can give the training corners; a held-out error is at least the training one.
+
+    Args:
+        residuals_px: (M,2) observed minus projected pixels of the central fit; depth: (M,)
+            the corners' distances from its centre; pixels: (M,2) the observed corners.
+    """
+    from scipy import sparse as sp
+
+    grid = _grid_model(pixels, width, height, knots).grid
+    idx, w, _, _ = grid.weights(pixels)
+    n = grid.n_controls
+    rows = np.repeat(np.arange(len(pixels)), idx.shape[1])
+    W = sp.csr_matrix((w.ravel(), (rows, idx.ravel())), shape=(len(pixels), n))
+    s = np.median(depth) / depth
+    A = sp.hstack([W, sp.diags(s) @ W]).toarray()
+    A = A[:, np.any(A != 0.0, axis=0)]  # the controls no corner reaches do not enter
+    fitted = A @ np.linalg.lstsq(A, residuals_px, rcond=None)[0]
+    return float(np.sqrt(np.sum((residuals_px - fitted) ** 2) / len(pixels)))
+
+
+def views_covering(pixels: NDArray[np.float64], view: NDArray[np.int64], n_views: int) -> NDArray[np.bool_]:
+    """(V, M) whether corner m lies inside the convex hull of view j's corners (the region in
+    which view j can give a pixel a target point); a view with fewer than 3 corners, or all on
+    a line, covers nothing."""
+    from scipy.spatial import Delaunay, QhullError
+
+    out = np.zeros((n_views, len(pixels)), bool)
+    for j in range(n_views):
+        q = pixels[view == j]
+        if len(q) < 3:
+            continue
+        try:
+            out[j] = Delaunay(q).find_simplex(pixels) >= 0
+        except QhullError:  # collinear corners
+            continue
+    return out
+
+
+def heldout_uncovered(pixels: NDArray[np.float64], view: NDArray[np.int64], fold_of: NDArray[np.int64],
+                      min_views: int = 2) -> NDArray[np.bool_]:
+    """(M,) the held-out corners that fewer than ``min_views`` training views of their fold see
+    the target at: a per-pixel central ray needs the target at its pixel in at least two posed
+    views, so the per-pixel model calibrated on that fold cannot project them."""
+    cover = views_covering(pixels, view, len(fold_of))
+    train = fold_of[:, None] != fold_of[view][None, :]  # (V, M): view j trains corner m's fold
+    return np.count_nonzero(cover & train, axis=0) < min_views

@@ -11,8 +11,11 @@ From a corners file (``raycam-corners`` JSON, see raycam.io.corners) it calibrat
 parametric camera from the corners of every view (raycam.calibrate_corners): ``--model auto``
 (the default there) compares OpenCV's rational and 5-coefficient models, Kannala-Brandt, the
 unified model with and without distortion and a central B-spline camera by cross-validated
-held-out error. (Non-central splines and rigs of splines from corners are in the Python API:
-raycam.calibrate_corners(model="spline-axial"), raycam.calibrate_rig_corners.)
+held-out error, then the axial and non-central splines and the per-pixel model, each fitted
+only where a screen says it can be chosen (raycam.calib.corners.AUTO_MODELS); every candidate
+is printed and in report.json with its held-out RMS, standard error, corners scored / total,
+time and why it was not chosen. (Forced non-central splines and rigs of splines from corners
+are in the Python API: raycam.calibrate_corners(model="spline-axial"), raycam.calibrate_rig_corners.)
 
 SYNOPSIS
     $ raycam calibrate                                   # simulated fisheye, model auto
@@ -378,9 +381,8 @@ def _run_corners(args: argparse.Namespace, t0: float) -> int:
         _write_json(target / "report.json", report)
         save_corners(target / "corners.json", corners)  # the input, so the folder is self-contained
     print(cal.summary())
-    for c in cal.candidates:
-        print(f"  {c.label:<28} {c.n_params:>3} params  train RMS {c.train_rms_px:.4g} px  held-out RMS "
-              f"{c.heldout_rms_px:.4g} px{'  (chosen)' if c.chosen else ''}")
+    for c in cal.candidates:  # every candidate: held-out RMS +- its standard error, corners scored, time, why not
+        print(f"  {c.line()}")
     print(f"wrote {out}/ ({'camera.json, ' if cal.camera is not None else ''}report.json, corners.json) in "
           f"{time.perf_counter() - t0:.1f} s")
     return 0 if cal.success else 1

@@ -1,0 +1,180 @@
+"""``calibrate_corners(model="auto")`` beyond the central models: the non-central splines and
+the per-pixel model as candidates, their screens, and the report listing every candidate."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import raycam
+import raycam.sim as sim
+from raycam.calib.corners import AUTO_MODELS, CORNER_MODELS, CornerOptions, calibrate_corners
+from raycam.calib.corners_noncentral import NoncentralOptions, calibrate_corners_noncentral
+from raycam.calib.selection import (_grid_model, heldout_outside_support, heldout_uncovered,
+                                    noncentral_training_floor, views_covering)
+from raycam.capture.observations import CornerSet
+from raycam.models import PinholeBrown, SplineAxial
+from raycam.sim.corner_views import board_points, simulate_corner_views
+
+PINHOLE = PinholeBrown(640, 480, 500.0, 505.0, 322.0, 238.0, dist=(-0.2, 0.05, 0.001, -0.001, 0.0))
+#: a board larger than the small devices' field, so that every view covers the image
+WIDE_BOARD = board_points(20, 15, 0.03)
+#: corners this close to the image border are dropped (the non-central spline's support
+#: needs neighbours in the other views' corners, which the very border lacks)
+BORDER_PX = 10.0
+
+
+def _axial_device(pupil_shift: float):
+    """An axial camera (160 x 120, 100 deg) that a SplineAxial represents exactly: the spline
+    fitted to a fisheye whose entrance pupil moves ``pupil_shift`` (m) along the axis; 0 makes
+    it central."""
+    dev = sim.device("fisheye-noncentral", width=160, height=120, fov_deg=100.0, pupil_shift=pupil_shift)
+    return SplineAxial.from_camera(dev, np.zeros(3), np.array([0.0, 0.0, 1.0]), grid=4).with_support(None)
+
+
+def _dense_views(device, n, rng, noise_px=0.2):
+    cs, _ = simulate_corner_views(device, n, rng, board=WIDE_BOARD, distance=0.25, max_angle_rad=0.6,
+                                  tilt_rad=0.6, noise_px=noise_px, min_corners=20)
+    hi = np.array([device.width - 1.0, device.height - 1.0]) - BORDER_PX
+    keep = [np.all((v.pixels >= BORDER_PX) & (v.pixels <= hi), axis=1) for v in cs.views]
+    return CornerSet.from_arrays([v.pixels[k] for v, k in zip(cs.views, keep)],
+                                 [v.points[k] for v, k in zip(cs.views, keep)], image_size=cs.image_size, units="m")
+
+
+def _table(cs):
+    px = np.concatenate([v.pixels for v in cs.views])
+    view = np.concatenate([np.full(len(v.pixels), j) for j, v in enumerate(cs.views)])
+    return px, view
+
+
+# ------------------------------------------------------------------------------ screens
+
+def test_views_covering_and_uncovered_are_exact():
+    """Two square views and a third far away: which corners each view's hull covers, and which
+    held-out corners fewer than two training views see."""
+    sq = np.array([[0, 0], [10, 0], [10, 10], [0, 10]], float)
+    px = np.r_[sq, sq + [5, 0], sq + [100, 100], [[5.0, 5.0]]]
+    view = np.r_[[0] * 4, [1] * 4, [2] * 4, [0]]
+    cover = views_covering(px, view, 3)
+    assert cover.shape == (3, 13)
+    assert cover[0, 12] and cover[1, 12] and not cover[2, 12]  # (5, 5) inside views 0 and 1
+    assert cover[2, 8:12].all() and not cover[:2, 8:12].any()  # the far view covers only itself
+    # one view per fold: view 0's centre corner is seen by view 1 only (view 2 is elsewhere)
+    un = heldout_uncovered(px, view, np.arange(3), min_views=1)
+    assert not un[12] and un[8:12].all()
+    assert heldout_uncovered(px, view, np.arange(3), min_views=2)[12]
+    # collinear corners cover nothing (no hull), and raise nothing
+    line = np.c_[np.arange(5.0), np.zeros(5)]
+    assert not views_covering(line, np.zeros(5, int), 1).any()
+
+
+def test_noncentral_training_floor_exact_and_noise(rng):
+    """Residuals that a line field explains (a smooth shift plus a smooth shift over depth)
+    leave a floor of 0; pure noise leaves about its own RMS (less the fitted columns' share)."""
+    W, H = 160, 120
+    px = rng.uniform([0, 0], [W - 1, H - 1], size=(3000, 2))
+    depth = rng.uniform(0.2, 0.6, size=3000)
+    x = (px - [80, 60]) / 80
+    s = np.median(depth) / depth
+    explained = np.c_[0.3 * x[:, 0] ** 2 + 0.1 * x[:, 1], 0.2 * x[:, 0] * x[:, 1]] + \
+        s[:, None] * np.c_[0.5 * x[:, 1], -0.4 * x[:, 0] ** 2]
+    assert noncentral_training_floor(explained, depth, px, W, H, 8) < 1e-8
+    noise = rng.normal(scale=0.2, size=(3000, 2))
+    rms = np.sqrt(np.mean(np.sum(noise ** 2, axis=1)))
+    p = 2 * _grid_model(px, W, H, 8).grid.n_controls  # fitted columns per coordinate
+    floor = noncentral_training_floor(noise, depth, px, W, H, 8)
+    assert abs(floor / (rms * np.sqrt(1 - p / 3000)) - 1) < 0.03
+    assert noncentral_training_floor(noise + explained, depth, px, W, H, 8) == pytest.approx(floor, rel=1e-6)
+
+
+def test_support_screen_matches_a_spline_fitted_on_the_fold(rng):
+    """The corners the screen calls unprojectable are those outside the domain of the
+    non-central spline actually calibrated on the other views (calibrate_corners_noncentral)."""
+    dev = _axial_device(0.01)
+    cs, _ = simulate_corner_views(dev, 8, rng, board=board_points(8, 6, 0.03), distance=0.25, max_angle_rad=0.6,
+                                  tilt_rad=0.6, noise_px=0.1, min_corners=20)
+    px, view = _table(cs)
+    fold_of = np.arange(8) % 2
+    out = heldout_outside_support(px, view, fold_of, 160, 120, 8)
+    train = [cs.views[j] for j in range(8) if fold_of[j] == 1]
+    opts = NoncentralOptions(knots=8, max_iterations=3,
+                             central=CornerOptions(candidates=("kannala-brandt", "spline"), folds=2))
+    cal = calibrate_corners_noncentral([(v.pixels, v.points) for v in train], (160, 120), model="spline-axial",
+                                       options=opts)
+    assert cal.posed.all()
+    test = fold_of[view] == 0
+    assert out[test].any() and not out[test].all()
+    assert np.array_equal(~cal.camera.in_domain(px[test]), out[test])
+
+
+# ------------------------------------------------------------------------------ auto
+
+def test_options():
+    assert CornerOptions().candidates == AUTO_MODELS
+    assert set(AUTO_MODELS) - set(CORNER_MODELS) == {"spline-axial", "spline-noncentral", "per-pixel"}
+    with pytest.raises(ValueError, match="CornerOptions: candidates must name at least one central model"):
+        CornerOptions(candidates=("spline-axial", "per-pixel"))
+    with pytest.raises(ValueError, match="CornerOptions: candidates must be one of"):
+        CornerOptions(candidates=("spline", "per-pixels"))
+
+
+@pytest.fixture(scope="module")
+def pinhole_auto():
+    cs, _ = simulate_corner_views(PINHOLE, 12, np.random.default_rng(3), board=board_points(10, 10, 20.0),
+                                  noise_px=0.2, min_corners=60, distance=450.0, max_angle_rad=0.35)
+    return cs, calibrate_corners(cs)
+
+
+def test_auto_lists_every_candidate(pinhole_auto, tmp_path, capsys):
+    """A central camera from sparse boards: the non-central and per-pixel candidates cannot
+    project every held-out corner, so they are screened (not fitted), shown with the count;
+    the report, summary and CLI list every candidate with its fields."""
+    cs, cal = pinhole_auto
+    assert cal.success and cal.model in CORNER_MODELS
+    models = [c.model for c in cal.candidates]
+    assert set(models) == set(AUTO_MODELS) and models[-3:] == ["spline-axial", "spline-noncentral", "per-pixel"]
+    total = cs.n_corners
+    for c in cal.candidates:
+        assert c.heldout_total == total and c.state in ("scored", "screened")
+        assert c.chosen == (c.note == "")
+        if c.state == "scored":
+            assert c.heldout_scored == total - c.heldout_unscored and np.isfinite(c.heldout_se_px) and c.time_s > 0
+    extra = {c.model: c for c in cal.candidates[-3:]}
+    for c in extra.values():
+        assert c.state == "screened" and c.heldout_unscored > 0 and c.heldout_rms_px == np.inf
+        assert f"of {total} held-out corners" in c.note and c.time_s < 5
+    assert "support of their fold's training corners" in extra["spline-axial"].note
+    assert "fewer than 2 training views" in extra["per-pixel"].note
+    rep = json.loads(json.dumps(cal.report()))
+    assert [r["label"] for r in rep["candidates"]] == [c.label for c in cal.candidates]
+    r = rep["candidates"][-1]
+    assert r["state"] == "screened" and r["heldout_total"] == total and r["heldout_scored"] == 0 and r["note"]
+    assert all("time_s" in r and "heldout_se_px" in r for r in rep["candidates"])
+    assert "spline-axial (knots=8) screened" in cal.summary()
+    # the CLI prints one line per candidate
+    from raycam.cli import main
+    from raycam.io.corners import save_corners
+
+    save_corners(tmp_path / "c.json", cs)
+    main(["calibrate", "--corners", str(tmp_path / "c.json"), "--out", str(tmp_path / "out")])
+    text = capsys.readouterr().out
+    for c in cal.candidates:
+        assert c.label in text
+    assert text.count("screened (not fitted)") == 2 and "screened (not calibrated)" in text
+    assert "+-" in text and f"/{total}" in text
+
+
+def test_central_device_is_screened_by_the_floor():
+    """A central device seen densely (every held-out corner inside its fold's support): the
+    non-central splines pass the support screen, and the linearised floor says they cannot
+    predict clearly better, so they are not fitted and a central model is chosen."""
+    dev = _axial_device(0.0)
+    cs = _dense_views(dev, 24, np.random.default_rng(11))
+    opts = CornerOptions(candidates=("kannala-brandt", "spline", "spline-axial", "spline-noncentral"))
+    cal = calibrate_corners(cs, options=opts)
+    assert cal.success and cal.model in ("kannala-brandt", "spline")
+    for c in cal.candidates[-2:]:
+        assert c.state == "screened" and c.heldout_unscored == 0, c.note
+        assert "linearised" in c.note and "the rule needs <= 0.9 x" in c.note
