@@ -13,7 +13,7 @@ import raycam.sim as sim
 from raycam.calib.corners import AUTO_MODELS, CORNER_MODELS, CornerOptions, calibrate_corners
 from raycam.calib.corners_noncentral import NoncentralOptions, calibrate_corners_noncentral
 from raycam.calib.selection import (_grid_model, heldout_outside_support, heldout_uncovered,
-                                    noncentral_training_floor, views_covering)
+                                    noncentral_heldout_estimate, views_covering)
 from raycam.capture.observations import CornerSet
 from raycam.models import PinholeBrown, SplineAxial
 from raycam.sim.corner_views import board_points, simulate_corner_views
@@ -70,7 +70,7 @@ def test_views_covering_and_uncovered_are_exact():
     assert not views_covering(line, np.zeros(5, int), 1).any()
 
 
-def test_noncentral_training_floor_exact_and_noise(rng):
+def test_noncentral_heldout_estimate_exact_and_noise(rng):
     """Residuals that a line field explains (a smooth shift plus a smooth shift over depth)
     leave a floor of 0; pure noise leaves about its own RMS (less the fitted columns' share)."""
     W, H = 160, 120
@@ -80,30 +80,32 @@ def test_noncentral_training_floor_exact_and_noise(rng):
     s = np.median(depth) / depth
     explained = np.c_[0.3 * x[:, 0] ** 2 + 0.1 * x[:, 1], 0.2 * x[:, 0] * x[:, 1]] + \
         s[:, None] * np.c_[0.5 * x[:, 1], -0.4 * x[:, 0] ** 2]
-    assert noncentral_training_floor(explained, depth, px, W, H, 8) < 1e-8
+    assert max(noncentral_heldout_estimate(explained, depth, px, W, H, 8)) < 1e-8
     noise = rng.normal(scale=0.2, size=(3000, 2))
     rms = np.sqrt(np.mean(np.sum(noise ** 2, axis=1)))
     p = 2 * _grid_model(px, W, H, 8).grid.n_controls  # fitted columns per coordinate
-    floor = noncentral_training_floor(noise, depth, px, W, H, 8)
+    floor, estimate = noncentral_heldout_estimate(noise, depth, px, W, H, 8)
     assert abs(floor / (rms * np.sqrt(1 - p / 3000)) - 1) < 0.03
-    assert noncentral_training_floor(noise + explained, depth, px, W, H, 8) == pytest.approx(floor, rel=1e-6)
+    assert abs(estimate / (rms * np.sqrt(1 + p / 3000)) - 1) < 0.03  # noise: held out as sigma (1 + p/M)
+    both = noncentral_heldout_estimate(noise + explained, depth, px, W, H, 8)
+    assert both == pytest.approx((floor, estimate), rel=1e-6)
 
 
 def test_support_screen_matches_a_spline_fitted_on_the_fold(rng):
     """The corners the screen calls unprojectable are those outside the domain of the
     non-central spline actually calibrated on the other views (calibrate_corners_noncentral)."""
     dev = _axial_device(0.01)
-    cs, _ = simulate_corner_views(dev, 8, rng, board=board_points(8, 6, 0.03), distance=0.25, max_angle_rad=0.6,
+    cs, _ = simulate_corner_views(dev, 16, rng, board=board_points(8, 6, 0.03), distance=0.25, max_angle_rad=0.6,
                                   tilt_rad=0.6, noise_px=0.1, min_corners=20)
     px, view = _table(cs)
-    fold_of = np.arange(8) % 2
+    fold_of = np.arange(16) % 2
     out = heldout_outside_support(px, view, fold_of, 160, 120, 8)
-    train = [cs.views[j] for j in range(8) if fold_of[j] == 1]
+    train = [cs.views[j] for j in range(16) if fold_of[j] == 1]
     opts = NoncentralOptions(knots=8, max_iterations=3,
                              central=CornerOptions(candidates=("kannala-brandt", "spline"), folds=2))
     cal = calibrate_corners_noncentral([(v.pixels, v.points) for v in train], (160, 120), model="spline-axial",
                                        options=opts)
-    assert cal.posed.all()
+    assert cal.posed.all() and cal.model == "spline-axial"
     test = fold_of[view] == 0
     assert out[test].any() and not out[test].all()
     assert np.array_equal(~cal.camera.in_domain(px[test]), out[test])
@@ -166,15 +168,35 @@ def test_auto_lists_every_candidate(pinhole_auto, tmp_path, capsys):
     assert "+-" in text and f"/{total}" in text
 
 
-def test_central_device_is_screened_by_the_floor():
+def test_central_device_is_screened_by_the_estimate():
     """A central device seen densely (every held-out corner inside its fold's support): the
-    non-central splines pass the support screen, and the linearised floor says they cannot
+    non-central splines pass the support screen, and the linearised estimate says they cannot
     predict clearly better, so they are not fitted and a central model is chosen."""
     dev = _axial_device(0.0)
-    cs = _dense_views(dev, 24, np.random.default_rng(11))
+    cs = _dense_views(dev, 8, np.random.default_rng(5))
     opts = CornerOptions(candidates=("kannala-brandt", "spline", "spline-axial", "spline-noncentral"))
     cal = calibrate_corners(cs, options=opts)
     assert cal.success and cal.model in ("kannala-brandt", "spline")
     for c in cal.candidates[-2:]:
         assert c.state == "screened" and c.heldout_unscored == 0, c.note
         assert "linearised" in c.note and "the rule needs <= 0.9 x" in c.note
+
+
+def test_noncentral_device_chooses_the_axial_spline():
+    """An axial device (its pupil moves 1 cm) seen densely with 0.2 px noise: the axial spline
+    passes both screens, is fitted and cross-validated, predicts clearly better than every
+    central model (<= 0.9 x and by more than one standard error), and is returned."""
+    dev = _axial_device(0.01)
+    cs = _dense_views(dev, 8, np.random.default_rng(5))
+    cal = calibrate_corners(cs, options=CornerOptions(candidates=("kannala-brandt", "spline", "spline-axial")))
+    assert cal.success, cal.diagnosis
+    assert cal.model == "spline-axial" and isinstance(cal.camera, SplineAxial) and cal.posed.all()
+    nc = cal.candidates[-1]
+    assert nc.chosen and nc.state == "scored" and nc.heldout_unscored == 0 and nc.heldout_total == cs.n_corners
+    central = [c for c in cal.candidates if c.model in CORNER_MODELS]
+    best = min(c.heldout_rms_px for c in central)
+    assert nc.heldout_rms_px <= 0.9 * best and best - nc.heldout_rms_px > nc.heldout_se_px
+    assert all(not c.chosen and c.note for c in central)
+    assert "clearly better than" in cal.diagnosis
+    # measured: 0.309 px held-out against the central models' >= 0.35 (the noise's share ~0.28)
+    assert nc.heldout_rms_px < 0.33

@@ -19,6 +19,18 @@ any number of views, planar or 3D targets, partial boards) into a self-contained
    of all its corners, RMS over all held-out corners; a corner the camera cannot project counts
    as infinite. ``model="auto"`` takes the lowest held-out RMS (within ``parsimony`` of it, the
    model with the fewest parameters) and the result lists every candidate.
+5. **Beyond the central models** (:data:`AUTO_MODELS`): the axial and non-central splines and
+   the per-pixel model cost several times all the central candidates, so each is screened
+   first (:mod:`raycam.calib.selection`) and fitted only where it can be chosen: a non-central
+   spline when every held-out corner lies in the support of its fold's training corners
+   (else its held-out RMS is inf) and, linearised about the chosen central model, the line
+   field's expected held-out RMS meets the parsimony rule of the per-pixel route (at most 0.9 x
+   the central one, gain above one standard error); then it is calibrated
+   (:func:`~raycam.calib.corners_noncentral.calibrate_corners_noncentral`), cross-validated,
+   and returned if it meets that rule. The per-pixel model needs the target at a held-out
+   corner's pixel in two training views of its fold; where it is not, it is reported as
+   unable to project those corners. Every candidate is reported with its held-out RMS, its
+   standard error, corners scored / total, time and why it was not chosen (or fitted).
 
 Central cameras are returned in the frame of their parametric model (z the optical axis, x
 towards +u); a spline, whose rotation the bundle adjustment leaves free, is re-expressed in the
@@ -749,7 +761,8 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
     else:  # the forced model; among the spline's settings the cross-validated best
         chosen = _select([sc for sc in scores if sc.model == model] or scores, opts.parsimony)
     best = next(sc for sc in scores if sc.label == chosen)
-    others, winner = _extra_candidates(extra, corners, image_size, fits[chosen], best, sub, fold_of, opts)
+    others, winner = _extra_candidates(extra, corners, image_size, fits[chosen], best, sub, fold_of, opts,
+                                       any(sc.model == "spline" for sc in scores))
     if winner is not None:
         chosen = winner.candidates[-1].label
     scores = _with_notes(tuple(scores) + others, chosen)
@@ -811,14 +824,16 @@ def anchor_frame(fit, family: str):
     return replace(fit, model=cam.rotated(R), R=R @ fit.R, t=fit.t @ R.T), angle
 
 
-def _extra_candidates(extra, corners, image_size, fit, best: CandidateScore, sub: CornerTable, fold_of, opts):
+def _extra_candidates(extra, corners, image_size, fit, best: CandidateScore, sub: CornerTable, fold_of, opts,
+                      have_spline: bool):
     """The non-central and per-pixel candidates of ``model="auto"`` against the chosen central
     model ``best`` (its adjustment ``fit`` on ``sub``): each screened first
     (:mod:`raycam.calib.selection`), fitted and cross-validated only where it can be chosen.
 
     Returns (their :class:`CandidateScore`, the non-central :class:`CornerCalibration` that
-    predicts clearly better than ``best``, or None)."""
-    from .selection import heldout_outside_support, heldout_uncovered, noncentral_training_floor
+    predicts clearly better than ``best``, or None). ``have_spline``: a central spline was
+    fitted (the non-central splines start from it)."""
+    from .selection import heldout_outside_support, heldout_uncovered, noncentral_heldout_estimate
 
     out, winner = [], None
     total = len(sub.pixels)
@@ -827,6 +842,13 @@ def _extra_candidates(extra, corners, image_size, fit, best: CandidateScore, sub
         return tuple(CandidateScore(m, 0, float("nan"), float("nan"), 0, state="not applicable",
                                     note="not applicable: one posed view, nothing to hold out") for m in extra), None
     nc = [m for m in extra if m in NONCENTRAL_CORNER_MODELS]
+    if nc and not have_spline:
+        why = ("not applicable: they start from the central spline, which is not among the candidates"
+               if "spline" not in opts.candidates else "not applicable: too few corners for the central spline they "
+               "start from")
+        out += [CandidateScore(m, 0, float("nan"), float("nan"), 0, heldout_total=total, state="not applicable",
+                               note=why) for m in nc]
+        nc = []
     if nc:
         from .corners_noncentral import NoncentralOptions, calibrate_corners_noncentral
 
@@ -834,13 +856,13 @@ def _extra_candidates(extra, corners, image_size, fit, best: CandidateScore, sub
                                                                        if m in CORNER_MODELS)), heldout=True)
         t0 = time.perf_counter()
         n_out = int(np.count_nonzero(heldout_outside_support(sub.pixels, sub.view, fold_of, w, h, nco.knots)))
-        floor = float("inf")
+        floor = estimate = float("inf")
         if n_out <= best.heldout_unscored:  # the second screen only where the first passes
             Xc = np.einsum("mab,mb->ma", fit.R[sub.view], sub.points) + fit.t[sub.view]
             q, ok = fit.model.project(Xc)[:2]
             if ok.any():
-                floor = noncentral_training_floor((sub.pixels - q)[ok], np.linalg.norm(Xc[ok], axis=1), sub.pixels[ok],
-                                                  w, h, nco.knots)
+                floor, estimate = noncentral_heldout_estimate((sub.pixels - q)[ok], np.linalg.norm(Xc[ok], axis=1),
+                                                              sub.pixels[ok], w, h, nco.knots)
         need = NONCENTRAL_MAX_HOLDOUT_RATIO * best.heldout_scored_rms_px
         screen_s = time.perf_counter() - t0
         for m in nc:
@@ -850,20 +872,21 @@ def _extra_candidates(extra, corners, image_size, fit, best: CandidateScore, sub
                 out.append(CandidateScore(m, 0, float("nan"), float("inf"), n_out, heldout_total=total,
                                           time_s=screen_s, state="screened", setting=f"knots={nco.knots}", note=note))
                 continue
-            if not floor <= need:
-                note = (f"screened (not fitted): linearised about {best.label}, a line field reaches at best "
-                        f"{floor:.4g} px on the training corners (held-out is higher), the rule needs <= "
+            if not estimate <= need:
+                note = (f"screened (not fitted): linearised about {best.label}, a line field reaches {floor:.4g} px "
+                        f"on the training corners, an expected {estimate:.4g} px held out; the rule needs <= "
                         f"{NONCENTRAL_MAX_HOLDOUT_RATIO:g} x {best.heldout_scored_rms_px:.4g} = {need:.4g} px")
                 out.append(CandidateScore(m, 0, float("nan"), float("nan"), 0, heldout_total=total, time_s=screen_s,
                                           state="screened", setting=f"knots={nco.knots}", note=note))
                 continue
             t0 = time.perf_counter()
             cal = calibrate_corners_noncentral(corners, image_size, model=m, options=nco)
-            own = replace(cal.candidates[-1], chosen=False, heldout_total=total,
-                          time_s=time.perf_counter() - t0 + screen_s)
-            if not cal.success or cal.candidates[-1].model != m:
-                out.append(replace(own, model=m, state="failed", note=f"failed: {cal.status}: {cal.diagnosis}"))
+            spent = time.perf_counter() - t0 + screen_s
+            if not cal.success or not cal.candidates or cal.candidates[-1].model != m:
+                out.append(CandidateScore(m, 0, float("nan"), float("nan"), 0, heldout_total=total, time_s=spent,
+                                          state="failed", note=f"failed: {cal.status}: {cal.diagnosis}"))
                 continue
+            own = replace(cal.candidates[-1], chosen=False, heldout_total=total, time_s=spent)
             out.append(own)
             if _clearly_better(own, best) and (winner is None or own.heldout_rms_px < winner.candidates[-1].heldout_rms_px):
                 winner = cal

@@ -493,14 +493,17 @@ def heldout_outside_support(pixels: NDArray[np.float64], view: NDArray[np.int64]
     return outside
 
 
-def noncentral_training_floor(residuals_px: NDArray[np.float64], depth: NDArray[np.float64],
-                              pixels: NDArray[np.float64], width: int, height: int, knots: int) -> float:
-    """The RMS pixel error a non-central spline of ``knots`` intervals could at best reach on the
-    training corners, linearised about a central fit: its residuals (M,2) regressed on a cubic
-    B-spline over the image (what a central spline can still change) plus the same B-spline
-    times the corner's inverse depth (a line's offset from the centre moves its pixel by
-    offset / depth), least squares without the prior, so the floor is the lowest RMS that
-    extra freedom can give the training corners; a held-out error is at least the training one.
+def noncentral_heldout_estimate(residuals_px: NDArray[np.float64], depth: NDArray[np.float64],
+                                pixels: NDArray[np.float64], width: int, height: int, knots: int) -> tuple[float, float]:
+    """What a non-central spline of ``knots`` intervals could reach, linearised about a central
+    fit: its residuals (M,2) regressed on a cubic B-spline over the image (what a central
+    spline can still change) plus the same B-spline times the corner's inverse depth (a line's
+    offset from the centre moves its pixel by offset / depth), least squares without a prior.
+
+    Returns:
+        (the regression's training RMS: the lowest RMS that freedom gives the training corners;
+        its expected held-out RMS, the training one times ``sqrt((1 + p/M) / (1 - p/M))`` with p
+        fitted columns per coordinate: the least-squares optimism, an estimate, not a bound).
 
     Args:
         residuals_px: (M,2) observed minus projected pixels of the central fit; depth: (M,)
@@ -517,7 +520,9 @@ def noncentral_training_floor(residuals_px: NDArray[np.float64], depth: NDArray[
     A = sp.hstack([W, sp.diags(s) @ W]).toarray()
     A = A[:, np.any(A != 0.0, axis=0)]  # the controls no corner reaches do not enter
     fitted = A @ np.linalg.lstsq(A, residuals_px, rcond=None)[0]
-    return float(np.sqrt(np.sum((residuals_px - fitted) ** 2) / len(pixels)))
+    train = float(np.sqrt(np.sum((residuals_px - fitted) ** 2) / len(pixels)))
+    r = A.shape[1] / len(pixels)
+    return train, (train * float(np.sqrt((1 + r) / (1 - r))) if r < 1 else float("inf"))
 
 
 def views_covering(pixels: NDArray[np.float64], view: NDArray[np.int64], n_views: int) -> NDArray[np.bool_]:
