@@ -80,15 +80,17 @@ def test_noncentral_heldout_estimate_exact_and_noise(rng):
     s = np.median(depth) / depth
     explained = np.c_[0.3 * x[:, 0] ** 2 + 0.1 * x[:, 1], 0.2 * x[:, 0] * x[:, 1]] + \
         s[:, None] * np.c_[0.5 * x[:, 1], -0.4 * x[:, 0] ** 2]
-    assert max(noncentral_heldout_estimate(explained, depth, px, W, H, 8)) < 1e-8
+    train, est, central_est = noncentral_heldout_estimate(explained, depth, px, W, H, 8)
+    assert max(train, est) < 1e-8 and central_est > 0.05  # the depth terms are needed
     noise = rng.normal(scale=0.2, size=(3000, 2))
     rms = np.sqrt(np.mean(np.sum(noise ** 2, axis=1)))
     p = 2 * _grid_model(px, W, H, 8).grid.n_controls  # fitted columns per coordinate
-    floor, estimate = noncentral_heldout_estimate(noise, depth, px, W, H, 8)
+    floor, estimate, central_est = noncentral_heldout_estimate(noise, depth, px, W, H, 8)
+    assert central_est < estimate  # noise: the depth terms do not pay
     assert abs(floor / (rms * np.sqrt(1 - p / 3000)) - 1) < 0.03
     assert abs(estimate / (rms * np.sqrt(1 + p / 3000)) - 1) < 0.03  # noise: held out as sigma (1 + p/M)
     both = noncentral_heldout_estimate(noise + explained, depth, px, W, H, 8)
-    assert both == pytest.approx((floor, estimate), rel=1e-6)
+    assert both[:2] == pytest.approx((floor, estimate), rel=1e-6)
 
 
 def test_support_screen_matches_a_spline_fitted_on_the_fold(rng):
@@ -179,7 +181,7 @@ def test_central_device_is_screened_by_the_estimate():
     assert cal.success and cal.model in ("kannala-brandt", "spline")
     for c in cal.candidates[-2:]:
         assert c.state == "screened" and c.heldout_unscored == 0, c.note
-        assert "linearised" in c.note and "the rule needs <= 0.9 x" in c.note
+        assert "linearised" in c.note and "it needs <= 0.9 x" in c.note
 
 
 def test_noncentral_device_chooses_the_axial_spline():

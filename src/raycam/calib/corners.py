@@ -25,7 +25,8 @@ any number of views, planar or 3D targets, partial boards) into a self-contained
    spline when every held-out corner lies in the support of its fold's training corners
    (else its held-out RMS is inf) and, linearised about the chosen central model, the line
    field's expected held-out RMS meets the parsimony rule of the per-pixel route (at most 0.9 x
-   the central one, gain above one standard error); then it is calibrated
+   the central one, gain above one standard error) and is below the same estimate without its
+   depth-dependent terms (the non-centrality must itself predict); then it is calibrated
    (:func:`~raycam.calib.corners_noncentral.calibrate_corners_noncentral`), cross-validated,
    and returned if it meets that rule. The per-pixel model needs the target at a held-out
    corner's pixel in two training views of its fold; where it is not, it is reported as
@@ -856,12 +857,12 @@ def _extra_candidates(extra, corners, image_size, fit, best: CandidateScore, sub
                                                                        if m in CORNER_MODELS)), heldout=True)
         t0 = time.perf_counter()
         n_out = int(np.count_nonzero(heldout_outside_support(sub.pixels, sub.view, fold_of, w, h, nco.knots)))
-        floor = estimate = float("inf")
+        floor = estimate = central_estimate = float("inf")
         if n_out <= best.heldout_unscored:  # the second screen only where the first passes
             Xc = np.einsum("mab,mb->ma", fit.R[sub.view], sub.points) + fit.t[sub.view]
             q, ok = fit.model.project(Xc)[:2]
             if ok.any():
-                floor, estimate = noncentral_heldout_estimate((sub.pixels - q)[ok], np.linalg.norm(Xc[ok], axis=1),
+                floor, estimate, central_estimate = noncentral_heldout_estimate((sub.pixels - q)[ok], np.linalg.norm(Xc[ok], axis=1),
                                                               sub.pixels[ok], w, h, nco.knots)
         need = NONCENTRAL_MAX_HOLDOUT_RATIO * best.heldout_scored_rms_px
         screen_s = time.perf_counter() - t0
@@ -872,10 +873,11 @@ def _extra_candidates(extra, corners, image_size, fit, best: CandidateScore, sub
                 out.append(CandidateScore(m, 0, float("nan"), float("inf"), n_out, heldout_total=total,
                                           time_s=screen_s, state="screened", setting=f"knots={nco.knots}", note=note))
                 continue
-            if not estimate <= need:
+            if not (estimate <= need and estimate < central_estimate):
                 note = (f"screened (not fitted): linearised about {best.label}, a line field reaches {floor:.4g} px "
-                        f"on the training corners, an expected {estimate:.4g} px held out; the rule needs <= "
-                        f"{NONCENTRAL_MAX_HOLDOUT_RATIO:g} x {best.heldout_scored_rms_px:.4g} = {need:.4g} px")
+                        f"on the training corners, an expected {estimate:.4g} px held out ({central_estimate:.4g} "
+                        f"without its depth terms); it needs <= {NONCENTRAL_MAX_HOLDOUT_RATIO:g} x "
+                        f"{best.heldout_scored_rms_px:.4g} = {need:.4g} px and a gain from the depth terms")
                 out.append(CandidateScore(m, 0, float("nan"), float("nan"), 0, heldout_total=total, time_s=screen_s,
                                           state="screened", setting=f"knots={nco.knots}", note=note))
                 continue

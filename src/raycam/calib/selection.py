@@ -494,7 +494,8 @@ def heldout_outside_support(pixels: NDArray[np.float64], view: NDArray[np.int64]
 
 
 def noncentral_heldout_estimate(residuals_px: NDArray[np.float64], depth: NDArray[np.float64],
-                                pixels: NDArray[np.float64], width: int, height: int, knots: int) -> tuple[float, float]:
+                                pixels: NDArray[np.float64], width: int, height: int,
+                                knots: int) -> tuple[float, float, float]:
     """What a non-central spline of ``knots`` intervals could reach, linearised about a central
     fit: its residuals (M,2) regressed on a cubic B-spline over the image (what a central
     spline can still change) plus the same B-spline times the corner's inverse depth (a line's
@@ -503,7 +504,9 @@ def noncentral_heldout_estimate(residuals_px: NDArray[np.float64], depth: NDArra
     Returns:
         (the regression's training RMS: the lowest RMS that freedom gives the training corners;
         its expected held-out RMS, the training one times ``sqrt((1 + p/M) / (1 - p/M))`` with p
-        fitted columns per coordinate: the least-squares optimism, an estimate, not a bound).
+        fitted columns per coordinate: the least-squares optimism, an estimate, not a bound;
+        the same expected held-out RMS without the inverse-depth columns: the line field's
+        depth dependence pays only if the former is lower).
 
     Args:
         residuals_px: (M,2) observed minus projected pixels of the central fit; depth: (M,)
@@ -517,12 +520,14 @@ def noncentral_heldout_estimate(residuals_px: NDArray[np.float64], depth: NDArra
     rows = np.repeat(np.arange(len(pixels)), idx.shape[1])
     W = sp.csr_matrix((w.ravel(), (rows, idx.ravel())), shape=(len(pixels), n))
     s = np.median(depth) / depth
-    A = sp.hstack([W, sp.diags(s) @ W]).toarray()
-    A = A[:, np.any(A != 0.0, axis=0)]  # the controls no corner reaches do not enter
-    fitted = A @ np.linalg.lstsq(A, residuals_px, rcond=None)[0]
-    train = float(np.sqrt(np.sum((residuals_px - fitted) ** 2) / len(pixels)))
-    r = A.shape[1] / len(pixels)
-    return train, (train * float(np.sqrt((1 + r) / (1 - r))) if r < 1 else float("inf"))
+    out = []
+    for A in (sp.hstack([W, sp.diags(s) @ W]).toarray(), W.toarray()):
+        A = A[:, np.any(A != 0.0, axis=0)]  # the controls no corner reaches do not enter
+        fitted = A @ np.linalg.lstsq(A, residuals_px, rcond=None)[0]
+        train = float(np.sqrt(np.sum((residuals_px - fitted) ** 2) / len(pixels)))
+        r = A.shape[1] / len(pixels)
+        out += [train, train * float(np.sqrt((1 + r) / (1 - r))) if r < 1 else float("inf")]
+    return out[0], out[1], out[3]
 
 
 def views_covering(pixels: NDArray[np.float64], view: NDArray[np.int64], n_views: int) -> NDArray[np.bool_]:
