@@ -10,7 +10,7 @@ import pytest
 
 import raycam
 import raycam.sim as sim
-from raycam.calib.corners import AUTO_MODELS, CORNER_MODELS, CornerOptions, calibrate_corners
+from raycam.calib.corners import AUTO_MODELS, CORNER_MODELS, DEFAULT_CANDIDATES, CornerOptions, calibrate_corners
 from raycam.calib.corners_noncentral import NoncentralOptions, calibrate_corners_noncentral
 from raycam.calib.selection import (_grid_model, heldout_outside_support, heldout_uncovered,
                                     noncentral_heldout_estimate, views_covering)
@@ -116,7 +116,7 @@ def test_support_screen_matches_a_spline_fitted_on_the_fold(rng):
 # ------------------------------------------------------------------------------ auto
 
 def test_options():
-    assert CornerOptions().candidates == AUTO_MODELS
+    assert CornerOptions().candidates == DEFAULT_CANDIDATES == CORNER_MODELS + ("per-pixel",)
     assert set(AUTO_MODELS) - set(CORNER_MODELS) == {"spline-axial", "spline-noncentral", "per-pixel"}
     with pytest.raises(ValueError, match="CornerOptions: candidates must name at least one central model"):
         CornerOptions(candidates=("spline-axial", "per-pixel"))
@@ -128,7 +128,7 @@ def test_options():
 def pinhole_auto():
     cs, _ = simulate_corner_views(PINHOLE, 12, np.random.default_rng(3), board=board_points(10, 10, 20.0),
                                   noise_px=0.2, min_corners=60, distance=450.0, max_angle_rad=0.35)
-    return cs, calibrate_corners(cs)
+    return cs, calibrate_corners(cs, options=CornerOptions(candidates=AUTO_MODELS))
 
 
 def test_auto_lists_every_candidate(pinhole_auto, tmp_path, capsys):
@@ -157,7 +157,7 @@ def test_auto_lists_every_candidate(pinhole_auto, tmp_path, capsys):
     assert r["state"] == "screened" and r["heldout_total"] == total and r["heldout_scored"] == 0 and r["note"]
     assert all("time_s" in r and "heldout_se_px" in r for r in rep["candidates"])
     assert "spline-axial (knots=8) screened" in cal.summary()
-    # the CLI prints one line per candidate
+    # the CLI (the default candidates) prints one line per candidate, the opt-in ones too
     from raycam.cli import main
     from raycam.io.corners import save_corners
 
@@ -165,9 +165,12 @@ def test_auto_lists_every_candidate(pinhole_auto, tmp_path, capsys):
     main(["calibrate", "--corners", str(tmp_path / "c.json"), "--out", str(tmp_path / "out")])
     text = capsys.readouterr().out
     for c in cal.candidates:
-        assert c.label in text
-    assert text.count("screened (not fitted)") == 2 and "screened (not calibrated)" in text
+        assert c.model in text
+    assert "screened (not calibrated)" in text and text.count("not requested: opt-in") == 2
     assert "+-" in text and f"/{total}" in text
+    rep = json.loads((tmp_path / "out" / "report.json").read_text())
+    assert [r["model"] for r in rep["candidates"]][-3:] == ["per-pixel", "spline-axial", "spline-noncentral"]
+    assert [r["state"] for r in rep["candidates"]][-2:] == ["not requested"] * 2
 
 
 def test_central_device_is_screened_by_the_estimate():

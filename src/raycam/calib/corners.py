@@ -19,8 +19,9 @@ any number of views, planar or 3D targets, partial boards) into a self-contained
    of all its corners, RMS over all held-out corners; a corner the camera cannot project counts
    as infinite. ``model="auto"`` takes the lowest held-out RMS (within ``parsimony`` of it, the
    model with the fewest parameters) and the result lists every candidate.
-5. **Beyond the central models** (:data:`AUTO_MODELS`): the axial and non-central splines and
-   the per-pixel model cost several times all the central candidates, so each is screened
+5. **Beyond the central models** (:data:`AUTO_MODELS`): the axial and non-central splines
+   (opt-in: not in :data:`DEFAULT_CANDIDATES`, reported as "not requested") and the per-pixel
+   model cost several times all the central candidates, so each is screened
    first (:mod:`raycam.calib.selection`) and fitted only where it can be chosen: a non-central
    spline when every held-out corner lies in the support of its fold's training corners
    (else its held-out RMS is inf) and, linearised about the chosen central model, the line
@@ -56,7 +57,7 @@ from ..models import KannalaBrandt, PinholeBrown, UnifiedOmni
 from .corner_bundle import CornerTable, adjust, pose_from_rays
 from .selection import NONCENTRAL_MAX_HOLDOUT_RATIO
 
-__all__ = ["AUTO_MODELS", "CORNER_MODELS", "CornerOptions", "CornerCalibration", "CandidateScore", "anchor_frame",
+__all__ = ["AUTO_MODELS", "CORNER_MODELS", "DEFAULT_CANDIDATES", "CornerOptions", "CornerCalibration", "CandidateScore", "anchor_frame",
            "calibrate_corners", "corner_views", "equidistant_start"]
 
 #: candidate models of ``model="auto"`` (name -> builder of the start from a Kannala-Brandt fit):
@@ -71,17 +72,23 @@ CORNER_MODELS = ("opencv8", "opencv5", "kannala-brandt", "unified", "unified-nod
 NONCENTRAL_CORNER_MODELS = ("spline-axial", "spline-noncentral")
 #: the per-pixel model (:func:`raycam.calibrate`), a candidate of ``auto``
 PER_PIXEL_MODEL = "per-pixel"
-#: every candidate of ``model="auto"`` (the default ``CornerOptions.candidates``): the central
-#: models, fitted and cross-validated on every call, then the non-central splines and the
-#: per-pixel model, each fitted only where the screens of :mod:`raycam.calib.selection` say it
-#: can be chosen (else reported with the screen's reason: measured, one non-central fit of 20 x
-#: 100 corners costs about as much as all the central candidates together)
+#: every candidate ``model="auto"`` can compare: the central models, fitted and cross-validated
+#: on every call, then the non-central splines and the per-pixel model, each fitted only where
+#: the screens of :mod:`raycam.calib.selection` say it can be chosen (else reported with the
+#: screen's reason)
 AUTO_MODELS = CORNER_MODELS + NONCENTRAL_CORNER_MODELS + (PER_PIXEL_MODEL,)
+#: the default ``CornerOptions.candidates``: every model but the non-central splines, which are
+#: opt-in (name them in ``candidates``) and otherwise reported as "not requested". Measured
+#: (benchmarks/RESULTS.md, "w-auto"): one non-central fit of 20 x 100 corners costs ~4 s CPU, as
+#: much as every central candidate with its cross-validation; on the BabelCalib plane both
+#: passed the screens, were fitted for 15 minutes and lost (held-out 0.567 / 0.555 px against
+#: the central spline's 0.4227); on the other six real sets the screens rejected them
+DEFAULT_CANDIDATES = CORNER_MODELS + (PER_PIXEL_MODEL,)
 #: a per-pixel ray needs the target at its pixel in this many posed views
 PER_PIXEL_MIN_VIEWS = 2
 #: states of a candidate: fitted and cross-validated, screened out (not fitted: it cannot be
-#: chosen), not applicable to the data, failed to calibrate
-CANDIDATE_STATES = ("scored", "screened", "not applicable", "failed")
+#: chosen), not applicable to the data, failed to calibrate, not requested (opt-in)
+CANDIDATE_STATES = ("scored", "screened", "not applicable", "failed", "not requested")
 #: the :data:`raycam.models.fit.FIT_MODELS` family of each parametric candidate (the frame a
 #: spline started from it is anchored to)
 FIT_FAMILY = {"opencv8": "opencv8", "opencv5": "opencv5", "kannala-brandt": "kannala-brandt",
@@ -136,8 +143,9 @@ class CornerOptions:
 
     Attributes:
         candidates: models compared by ``model="auto"`` (a subset of :data:`AUTO_MODELS`, at
-            least one of :data:`CORNER_MODELS`; default all: the non-central and per-pixel ones
-            are screened before they are fitted, see :data:`AUTO_MODELS`).
+            least one of :data:`CORNER_MODELS`; default :data:`DEFAULT_CANDIDATES`: all but the
+            non-central splines, opt-in; the non-central and per-pixel ones are screened before
+            they are fitted, see :data:`AUTO_MODELS`).
         folds: cross-validation folds over views (at most the number of posed views).
         loss_scale_px: scale of the Huber pass before the final plain least-squares pass.
         max_iterations: Levenberg-Marquardt iterations per adjustment.
@@ -147,7 +155,7 @@ class CornerOptions:
             benchmarks/RESULTS.md).
     """
 
-    candidates: tuple[str, ...] = AUTO_MODELS
+    candidates: tuple[str, ...] = DEFAULT_CANDIDATES
     folds: int = 5
     loss_scale_px: float = 2.0
     max_iterations: int = 200
@@ -679,6 +687,9 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
     if model == "spline":  # a spline starts from the best parametric candidate
         candidates = central if "spline" in central else central + ("spline",)
     extra = tuple(m for m in opts.candidates if m not in CORNER_MODELS) if model == "auto" else ()
+    # the candidates not requested (opt-in) are listed too, with that reason
+    skipped = tuple(m for m in AUTO_MODELS if m not in opts.candidates and m not in CORNER_MODELS) \
+        if model == "auto" else ()
     usable = [j for j in range(V) if len(pixels[j]) >= MIN_VIEW_CORNERS]
     planar_views = [j for j in usable if _is_planar(points[j])]
     n_corners = sum(len(pixels[j]) for j in usable)
@@ -766,6 +777,9 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
                                        any(sc.model == "spline" for sc in scores))
     if winner is not None:
         chosen = winner.candidates[-1].label
+    others += tuple(CandidateScore(m, 0, float("nan"), float("nan"), 0, state="not requested",
+                                   note="not requested: opt-in, name it in CornerOptions.candidates")
+                    for m in skipped)
     scores = _with_notes(tuple(scores) + others, chosen)
     if winner is not None:  # a non-central spline predicts clearly better than every central model
         return replace(winner, candidates=scores, diagnosis=f"model {chosen} chosen by cross-validated held-out error "
