@@ -182,7 +182,7 @@ def test_central_device_is_screened_by_the_estimate():
     opts = CornerOptions(candidates=("kannala-brandt", "spline", "spline-axial", "spline-noncentral"))
     cal = calibrate_corners(cs, options=opts)
     assert cal.success and cal.model in ("kannala-brandt", "spline")
-    for c in cal.candidates[-2:]:
+    for c in [c for c in cal.candidates if c.model in ("spline-axial", "spline-noncentral")]:
         assert c.state == "screened" and c.heldout_unscored == 0, c.note
         assert "linearised" in c.note and "it needs <= 0.9 x" in c.note
 
@@ -196,12 +196,13 @@ def test_noncentral_device_chooses_the_axial_spline():
     cal = calibrate_corners(cs, options=CornerOptions(candidates=("kannala-brandt", "spline", "spline-axial")))
     assert cal.success, cal.diagnosis
     assert cal.model == "spline-axial" and isinstance(cal.camera, SplineAxial) and cal.posed.all()
-    nc = cal.candidates[-1]
+    nc = next(c for c in cal.candidates if c.model == "spline-axial")
+    assert cal.candidates[-1].model == "per-pixel" and cal.candidates[-1].state == "not requested"
     assert nc.chosen and nc.state == "scored" and nc.heldout_unscored == 0 and nc.heldout_total == cs.n_corners
     central = [c for c in cal.candidates if c.model in CORNER_MODELS]
     best = min(c.heldout_rms_px for c in central)
     assert nc.heldout_rms_px <= 0.9 * best and best - nc.heldout_rms_px > nc.heldout_se_px
-    assert all(not c.chosen and c.note for c in central)
+    assert all(not c.chosen and c.note for c in central) and sum(c.chosen for c in cal.candidates) == 1
     assert "clearly better than" in cal.diagnosis
     # measured: 0.309 px held-out against the central models' >= 0.35 (the noise's share ~0.28)
     assert nc.heldout_rms_px < 0.33
