@@ -204,5 +204,5 @@ def test_noncentral_device_chooses_the_axial_spline():
     assert nc.heldout_rms_px <= 0.9 * best and best - nc.heldout_rms_px > nc.heldout_se_px
     assert all(not c.chosen and c.note for c in central) and sum(c.chosen for c in cal.candidates) == 1
     assert "clearly better than" in cal.diagnosis
-    # measured: 0.309 px held-out against the central models' >= 0.35 (the noise's share ~0.28)
+    # measured: 0.309 px held-out (Kannala-Brandt 0.365; the noise's share ~0.28)
     assert nc.heldout_rms_px < 0.33

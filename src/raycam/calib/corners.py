@@ -81,8 +81,8 @@ AUTO_MODELS = CORNER_MODELS + NONCENTRAL_CORNER_MODELS + (PER_PIXEL_MODEL,)
 #: opt-in (name them in ``candidates``) and otherwise reported as "not requested". Measured
 #: (benchmarks/RESULTS.md, "w-auto"): one non-central fit of 20 x 100 corners costs ~4 s CPU, as
 #: much as every central candidate with its cross-validation; on the BabelCalib plane both
-#: passed the screens, were fitted for 15 minutes and lost (held-out 0.567 / 0.555 px against
-#: the central spline's 0.4227); on the other six real sets the screens rejected them
+#: passed the screens, were fitted for 15 minutes and lost (cross-validated 0.567 / 0.555 px
+#: against the central spline's 0.463); on the other six real sets the screens rejected them
 DEFAULT_CANDIDATES = CORNER_MODELS + (PER_PIXEL_MODEL,)
 #: a per-pixel ray needs the target at its pixel in this many posed views
 PER_PIXEL_MIN_VIEWS = 2
