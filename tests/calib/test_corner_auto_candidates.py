@@ -1,0 +1,208 @@
+"""``calibrate_corners(model="auto")`` beyond the central models: the non-central splines and
+the per-pixel model as candidates, their screens, and the report listing every candidate."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import raycam
+import raycam.sim as sim
+from raycam.calib.corners import AUTO_MODELS, CORNER_MODELS, DEFAULT_CANDIDATES, CornerOptions, calibrate_corners
+from raycam.calib.corners_noncentral import NoncentralOptions, calibrate_corners_noncentral
+from raycam.calib.selection import (_grid_model, heldout_outside_support, heldout_uncovered,
+                                    noncentral_heldout_estimate, views_covering)
+from raycam.capture.observations import CornerSet
+from raycam.models import PinholeBrown, SplineAxial
+from raycam.sim.corner_views import board_points, simulate_corner_views
+
+PINHOLE = PinholeBrown(640, 480, 500.0, 505.0, 322.0, 238.0, dist=(-0.2, 0.05, 0.001, -0.001, 0.0))
+#: a board larger than the small devices' field, so that every view covers the image
+WIDE_BOARD = board_points(20, 15, 0.03)
+#: corners this close to the image border are dropped (the non-central spline's support
+#: needs neighbours in the other views' corners, which the very border lacks)
+BORDER_PX = 10.0
+
+
+def _axial_device(pupil_shift: float):
+    """An axial camera (160 x 120, 100 deg) that a SplineAxial represents exactly: the spline
+    fitted to a fisheye whose entrance pupil moves ``pupil_shift`` (m) along the axis; 0 makes
+    it central."""
+    dev = sim.device("fisheye-noncentral", width=160, height=120, fov_deg=100.0, pupil_shift=pupil_shift)
+    return SplineAxial.from_camera(dev, np.zeros(3), np.array([0.0, 0.0, 1.0]), grid=4).with_support(None)
+
+
+def _dense_views(device, n, rng, noise_px=0.2):
+    cs, _ = simulate_corner_views(device, n, rng, board=WIDE_BOARD, distance=0.25, max_angle_rad=0.6,
+                                  tilt_rad=0.6, noise_px=noise_px, min_corners=20)
+    hi = np.array([device.width - 1.0, device.height - 1.0]) - BORDER_PX
+    keep = [np.all((v.pixels >= BORDER_PX) & (v.pixels <= hi), axis=1) for v in cs.views]
+    return CornerSet.from_arrays([v.pixels[k] for v, k in zip(cs.views, keep)],
+                                 [v.points[k] for v, k in zip(cs.views, keep)], image_size=cs.image_size, units="m")
+
+
+def _table(cs):
+    px = np.concatenate([v.pixels for v in cs.views])
+    view = np.concatenate([np.full(len(v.pixels), j) for j, v in enumerate(cs.views)])
+    return px, view
+
+
+# ------------------------------------------------------------------------------ screens
+
+def test_views_covering_and_uncovered_are_exact():
+    """Two square views and a third far away: which corners each view's hull covers, and which
+    held-out corners fewer than two training views see."""
+    sq = np.array([[0, 0], [10, 0], [10, 10], [0, 10]], float)
+    px = np.r_[sq, sq + [5, 0], sq + [100, 100], [[5.0, 5.0]]]
+    view = np.r_[[0] * 4, [1] * 4, [2] * 4, [0]]
+    cover = views_covering(px, view, 3)
+    assert cover.shape == (3, 13)
+    assert cover[0, 12] and cover[1, 12] and not cover[2, 12]  # (5, 5) inside views 0 and 1
+    assert cover[2, 8:12].all() and not cover[:2, 8:12].any()  # the far view covers only itself
+    # one view per fold: view 0's centre corner is seen by view 1 only (view 2 is elsewhere)
+    un = heldout_uncovered(px, view, np.arange(3), min_views=1)
+    assert not un[12] and un[8:12].all()
+    assert heldout_uncovered(px, view, np.arange(3), min_views=2)[12]
+    # collinear corners cover nothing (no hull), and raise nothing
+    line = np.c_[np.arange(5.0), np.zeros(5)]
+    assert not views_covering(line, np.zeros(5, int), 1).any()
+
+
+def test_noncentral_heldout_estimate_exact_and_noise(rng):
+    """Residuals that a line field explains (a smooth shift plus a smooth shift over depth)
+    leave a floor of 0; pure noise leaves about its own RMS (less the fitted columns' share)."""
+    W, H = 160, 120
+    px = rng.uniform([0, 0], [W - 1, H - 1], size=(3000, 2))
+    depth = rng.uniform(0.2, 0.6, size=3000)
+    x = (px - [80, 60]) / 80
+    s = np.median(depth) / depth
+    explained = np.c_[0.3 * x[:, 0] ** 2 + 0.1 * x[:, 1], 0.2 * x[:, 0] * x[:, 1]] + \
+        s[:, None] * np.c_[0.5 * x[:, 1], -0.4 * x[:, 0] ** 2]
+    train, est, central_est = noncentral_heldout_estimate(explained, depth, px, W, H, 8)
+    assert max(train, est) < 1e-8 and central_est > 0.05  # the depth terms are needed
+    noise = rng.normal(scale=0.2, size=(3000, 2))
+    rms = np.sqrt(np.mean(np.sum(noise ** 2, axis=1)))
+    p = 2 * _grid_model(px, W, H, 8).grid.n_controls  # fitted columns per coordinate
+    floor, estimate, central_est = noncentral_heldout_estimate(noise, depth, px, W, H, 8)
+    assert central_est < estimate  # noise: the depth terms do not pay
+    assert abs(floor / (rms * np.sqrt(1 - p / 3000)) - 1) < 0.03
+    assert abs(estimate / (rms * np.sqrt(1 + p / 3000)) - 1) < 0.03  # noise: held out as sigma (1 + p/M)
+    both = noncentral_heldout_estimate(noise + explained, depth, px, W, H, 8)
+    assert both[:2] == pytest.approx((floor, estimate), rel=1e-6)
+
+
+def test_support_screen_matches_a_spline_fitted_on_the_fold(rng):
+    """The corners the screen calls unprojectable are those outside the domain of the
+    non-central spline actually calibrated on the other views (calibrate_corners_noncentral)."""
+    dev = _axial_device(0.01)
+    cs, _ = simulate_corner_views(dev, 16, rng, board=board_points(8, 6, 0.03), distance=0.25, max_angle_rad=0.6,
+                                  tilt_rad=0.6, noise_px=0.1, min_corners=20)
+    px, view = _table(cs)
+    fold_of = np.arange(16) % 2
+    out = heldout_outside_support(px, view, fold_of, 160, 120, 8)
+    train = [cs.views[j] for j in range(16) if fold_of[j] == 1]
+    opts = NoncentralOptions(knots=8, max_iterations=3,
+                             central=CornerOptions(candidates=("kannala-brandt", "spline"), folds=2))
+    cal = calibrate_corners_noncentral([(v.pixels, v.points) for v in train], (160, 120), model="spline-axial",
+                                       options=opts)
+    assert cal.posed.all() and cal.model == "spline-axial"
+    test = fold_of[view] == 0
+    assert out[test].any() and not out[test].all()
+    assert np.array_equal(~cal.camera.in_domain(px[test]), out[test])
+
+
+# ------------------------------------------------------------------------------ auto
+
+def test_options():
+    assert CornerOptions().candidates == DEFAULT_CANDIDATES == CORNER_MODELS + ("per-pixel",)
+    assert set(AUTO_MODELS) - set(CORNER_MODELS) == {"spline-axial", "spline-noncentral", "per-pixel"}
+    with pytest.raises(ValueError, match="CornerOptions: candidates must name at least one central model"):
+        CornerOptions(candidates=("spline-axial", "per-pixel"))
+    with pytest.raises(ValueError, match="CornerOptions: candidates must be one of"):
+        CornerOptions(candidates=("spline", "per-pixels"))
+
+
+@pytest.fixture(scope="module")
+def pinhole_auto():
+    cs, _ = simulate_corner_views(PINHOLE, 12, np.random.default_rng(3), board=board_points(10, 10, 20.0),
+                                  noise_px=0.2, min_corners=60, distance=450.0, max_angle_rad=0.35)
+    return cs, calibrate_corners(cs, options=CornerOptions(candidates=AUTO_MODELS))
+
+
+def test_auto_lists_every_candidate(pinhole_auto, tmp_path, capsys):
+    """A central camera from sparse boards: the non-central and per-pixel candidates cannot
+    project every held-out corner, so they are screened (not fitted), shown with the count;
+    the report, summary and CLI list every candidate with its fields."""
+    cs, cal = pinhole_auto
+    assert cal.success and cal.model in CORNER_MODELS
+    models = [c.model for c in cal.candidates]
+    assert set(models) == set(AUTO_MODELS) and models[-3:] == ["spline-axial", "spline-noncentral", "per-pixel"]
+    total = cs.n_corners
+    for c in cal.candidates:
+        assert c.heldout_total == total and c.state in ("scored", "screened")
+        assert c.chosen == (c.note == "")
+        if c.state == "scored":
+            assert c.heldout_scored == total - c.heldout_unscored and np.isfinite(c.heldout_se_px) and c.time_s > 0
+    extra = {c.model: c for c in cal.candidates[-3:]}
+    for c in extra.values():
+        assert c.state == "screened" and c.heldout_unscored > 0 and c.heldout_rms_px == np.inf
+        assert f"of {total} held-out corners" in c.note and c.time_s < 5
+    assert "support of their fold's training corners" in extra["spline-axial"].note
+    assert "fewer than 2 training views" in extra["per-pixel"].note
+    rep = json.loads(json.dumps(cal.report()))
+    assert [r["label"] for r in rep["candidates"]] == [c.label for c in cal.candidates]
+    r = rep["candidates"][-1]
+    assert r["state"] == "screened" and r["heldout_total"] == total and r["heldout_scored"] == 0 and r["note"]
+    assert all("time_s" in r and "heldout_se_px" in r for r in rep["candidates"])
+    assert "spline-axial (knots=8) screened" in cal.summary()
+    # the CLI (the default candidates) prints one line per candidate, the opt-in ones too
+    from raycam.cli import main
+    from raycam.io.corners import save_corners
+
+    save_corners(tmp_path / "c.json", cs)
+    main(["calibrate", "--corners", str(tmp_path / "c.json"), "--out", str(tmp_path / "out")])
+    text = capsys.readouterr().out
+    for c in cal.candidates:
+        assert c.model in text
+    assert "screened (not calibrated)" in text and text.count("not requested: opt-in") == 2
+    assert "+-" in text and f"/{total}" in text
+    rep = json.loads((tmp_path / "out" / "report.json").read_text())
+    assert [r["model"] for r in rep["candidates"]][-3:] == ["per-pixel", "spline-axial", "spline-noncentral"]
+    assert [r["state"] for r in rep["candidates"]][-2:] == ["not requested"] * 2
+
+
+def test_central_device_is_screened_by_the_estimate():
+    """A central device seen densely (every held-out corner inside its fold's support): the
+    non-central splines pass the support screen, and the linearised estimate says they cannot
+    predict clearly better, so they are not fitted and a central model is chosen."""
+    dev = _axial_device(0.0)
+    cs = _dense_views(dev, 8, np.random.default_rng(5))
+    opts = CornerOptions(candidates=("kannala-brandt", "spline", "spline-axial", "spline-noncentral"))
+    cal = calibrate_corners(cs, options=opts)
+    assert cal.success and cal.model in ("kannala-brandt", "spline")
+    for c in [c for c in cal.candidates if c.model in ("spline-axial", "spline-noncentral")]:
+        assert c.state == "screened" and c.heldout_unscored == 0, c.note
+        assert "linearised" in c.note and "it needs <= 0.9 x" in c.note
+
+
+def test_noncentral_device_chooses_the_axial_spline():
+    """An axial device (its pupil moves 1 cm) seen densely with 0.2 px noise: the axial spline
+    passes both screens, is fitted and cross-validated, predicts clearly better than every
+    central model (<= 0.9 x and by more than one standard error), and is returned."""
+    dev = _axial_device(0.01)
+    cs = _dense_views(dev, 8, np.random.default_rng(5))
+    cal = calibrate_corners(cs, options=CornerOptions(candidates=("kannala-brandt", "spline", "spline-axial")))
+    assert cal.success, cal.diagnosis
+    assert cal.model == "spline-axial" and isinstance(cal.camera, SplineAxial) and cal.posed.all()
+    nc = next(c for c in cal.candidates if c.model == "spline-axial")
+    assert cal.candidates[-1].model == "per-pixel" and cal.candidates[-1].state == "not requested"
+    assert nc.chosen and nc.state == "scored" and nc.heldout_unscored == 0 and nc.heldout_total == cs.n_corners
+    central = [c for c in cal.candidates if c.model in CORNER_MODELS]
+    best = min(c.heldout_rms_px for c in central)
+    assert nc.heldout_rms_px <= 0.9 * best and best - nc.heldout_rms_px > nc.heldout_se_px
+    assert all(not c.chosen and c.note for c in central) and sum(c.chosen for c in cal.candidates) == 1
+    assert "clearly better than" in cal.diagnosis
+    # measured: 0.309 px held-out (Kannala-Brandt 0.365; the noise's share ~0.28)
+    assert nc.heldout_rms_px < 0.33
