@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -142,3 +144,30 @@ def test_convert_corners_cli(tmp_path, real_data):
                  "--out", str(out)]) == 0
     cs = load_corners(out)
     assert len(cs) == 10 and cs.image_size == (1024, 768)
+
+
+@pytest.mark.parametrize("size, message", [(None, r"does not record the image size: give --image-size WxH"),
+                                           ("640", r"--image-size must be WxH .*got '640'"),
+                                           ("640x0", r"--image-size must be WxH .*got '640x0'"),
+                                           ("axb", r"--image-size must be WxH .*got 'axb'")])
+def test_convert_corners_cli_image_size_errors(tmp_path, real_data, capsys, size, message):
+    # a MATLAB .mat without (or with a malformed) --image-size: one line naming the option, no file
+    mat = real_data / "bouguet_calib_example_mono" / "calib_data.mat"
+    out = tmp_path / "c.json"
+    argv = ["convert-corners", str(mat), "--out", str(out)] + (["--image-size", size] if size else [])
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("raycam convert-corners: error: ")
+    assert re.search(message, err) and not out.exists()
+
+
+@pytest.mark.parametrize("content", [b"garbage{\n", b"\x89PNG\r\n\x1a\n\0\0binary"])
+def test_convert_corners_cli_not_an_opencv_file(tmp_path, capsys, content):
+    # a file OpenCV's parser cannot read was a SystemError traceback (exit 1)
+    bad = tmp_path / "bad.json"
+    bad.write_bytes(content)
+    with pytest.raises(ValueError, match=r"load_opencv_corners: .*bad.json is not an OpenCV XML/YAML/JSON file"):
+        load_opencv_corners(bad)
+    assert main(["convert-corners", str(bad), "--out", str(tmp_path / "c.json")]) == 2
+    assert "is not an OpenCV XML/YAML/JSON file" in capsys.readouterr().err
+    assert not (tmp_path / "c.json").exists()

@@ -33,7 +33,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..io.corner_formats import import_corners
+    from ..io.corner_formats import corner_format_of, import_corners
     from ..io.corners import save_corners
 
     kw: dict = {}
@@ -41,8 +41,13 @@ def run(args: argparse.Namespace) -> int:
         try:
             kw["image_size"] = tuple(int(x) for x in args.image_size.lower().split("x"))
         except ValueError:
-            raise ValueError(f"--image-size must be WxH, got {args.image_size!r}") from None
-    fmt = args.format or ("orpc" if args.inputs[0].lower().endswith(".orpc") else None)
+            kw["image_size"] = ()
+        if len(kw["image_size"]) != 2 or min(kw["image_size"]) <= 0:
+            raise ValueError(f"--image-size must be WxH (two positive integers, e.g. 1280x1024), "
+                             f"got {args.image_size!r}")
+    fmt = args.format or corner_format_of(args.inputs[0])
+    if fmt in ("mrcal", "matlab") and not args.image_size:
+        raise ValueError(f"{args.inputs[0]} ({fmt} format) does not record the image size: give --image-size WxH")
     if fmt == "orpc":
         if not args.dsc:
             raise ValueError("BabelCalib .orpc files need --dsc (the target description)")

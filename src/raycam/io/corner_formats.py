@@ -35,7 +35,7 @@ from numpy.typing import NDArray
 from .._validate import check_choice
 from ..capture.observations import CornerSet
 
-__all__ = ["CORNER_FORMATS", "load_orpc", "load_mrcal_vnl", "load_matlab_corners", "load_opencv_corners",
+__all__ = ["CORNER_FORMATS", "corner_format_of", "load_orpc", "load_mrcal_vnl", "load_matlab_corners", "load_opencv_corners",
            "import_corners"]
 
 CORNER_FORMATS = ("orpc", "mrcal", "matlab", "opencv")
@@ -248,7 +248,10 @@ def load_opencv_corners(path: str | os.PathLike, image_size=None) -> CornerSet:
     import cv2
 
     func = "load_opencv_corners"
-    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    try:  # a file that is not XML/YAML/JSON makes OpenCV's parser raise (cv2.error, SystemError)
+        fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    except (cv2.error, SystemError) as exc:
+        raise ValueError(f"{func}: {path} is not an OpenCV XML/YAML/JSON file ({type(exc).__name__})") from None
     if not fs.isOpened():
         raise ValueError(f"{func}: cv2.FileStorage cannot read {path}")
     try:
@@ -271,6 +274,12 @@ def load_opencv_corners(path: str | os.PathLike, image_size=None) -> CornerSet:
                                  units="mm")
 
 
+def corner_format_of(path: str | os.PathLike) -> str:
+    """The format :func:`import_corners` reads ``path`` as by default, from its name: .orpc,
+    .vnl (mrcal), .mat (matlab), anything else opencv."""
+    return {".orpc": "orpc", ".vnl": "mrcal", ".mat": "matlab"}.get(Path(path).suffix.lower(), "opencv")
+
+
 def import_corners(path: str | os.PathLike | Sequence[str | os.PathLike], format: str | None = None, **kw) -> CornerSet:
     """Read corners from another tool's files: ``format`` one of :data:`CORNER_FORMATS`
     (default from the file name: .orpc, .vnl, .mat, .xml/.yaml/.yml/.json); the keyword
@@ -283,8 +292,7 @@ def import_corners(path: str | os.PathLike | Sequence[str | os.PathLike], format
         if not p.is_file():
             raise FileNotFoundError(f"{func}: no such file: {p}")
     if format is None:
-        ext = paths[0].suffix.lower()
-        format = {".orpc": "orpc", ".vnl": "mrcal", ".mat": "matlab"}.get(ext, "opencv")
+        format = corner_format_of(paths[0])
     check_choice(func, "format", format, CORNER_FORMATS)
     if format != "orpc" and len(paths) != 1:
         raise ValueError(f"{func}: the {format} format is one file, got {len(paths)}")
