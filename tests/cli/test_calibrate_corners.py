@@ -71,3 +71,13 @@ def test_the_output_folder_is_self_contained_for_show(tmp_path, rng):
     assert report["ray_uncertainty"]["available"] and report["ray_uncertainty"]["sigma_px"] > 0.1
     for name in ("coverage", "residuals", "residuals-per-image", "poses", "uncertainty"):
         assert (out / f"{name}.png").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("option", ["--corners", "--input"])
+def test_calibrate_cli_missing_input_names_the_option(tmp_path, capsys, option):
+    # was: "raycam calibrate: error: [Errno 2] No such file or directory: 'missing.json'"
+    out = tmp_path / "out"
+    assert main(["calibrate", option, str(tmp_path / "missing.json"), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err == f"raycam calibrate: error: {option}: No such file or directory: {tmp_path / 'missing.json'}\n"
+    assert not out.exists()

@@ -38,3 +38,14 @@ def test_detect_cli_errors(tmp_path, capsys):
     assert "no image matches" in capsys.readouterr().err
     with pytest.raises(ValueError, match="no image matches"):
         expand_images([str(tmp_path / "none*.jpg")])
+
+
+def test_detect_cli_missing_image(tmp_path, capsys):
+    # a named image that does not exist is refused before any detection, naming the argument
+    # (was: an OpenCV warning, a progress bar, then "found in none of 1 images")
+    out = tmp_path / "c.json"
+    assert main(["detect", "--board", "chessboard:9x6:25mm", str(tmp_path / "missing.png"), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err == f"raycam detect: error: IMAGE: No such file: {tmp_path / 'missing.png'}\n" and not out.exists()
+    with pytest.raises(FileNotFoundError, match="Not a file"):
+        expand_images([str(tmp_path)])

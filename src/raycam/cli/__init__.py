@@ -47,8 +47,19 @@ def build_parser() -> argparse.ArgumentParser:
         p = sub.add_parser(mod.NAME, help=mod.HELP, description=(mod.__doc__ or mod.HELP),
                            formatter_class=argparse.RawDescriptionHelpFormatter)
         mod.add_arguments(p)
-        p.set_defaults(_run=mod.run)
+        names = {a.dest: (a.option_strings[-1] if a.option_strings else a.metavar or a.dest.upper())
+                 for a in p._actions if a.dest != "help"}
+        p.set_defaults(_run=mod.run, _names=names)
     return parser
+
+
+def _option_of(args: argparse.Namespace, filename) -> str | None:
+    """The option (``--corners``) or argument (``CAMERA``) whose value is ``filename``, if any."""
+    for dest, name in getattr(args, "_names", {}).items():
+        value = getattr(args, dest, None)
+        if any(isinstance(v, str) and v == str(filename) for v in (value if isinstance(value, list) else [value])):
+            return name
+    return None
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -63,8 +74,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         # every user error (bad values, unreadable or corrupted files, an --out that cannot be
         # a folder): one line naming the problem, exit status 2
         msg = " ".join(str(exc).split()) or type(exc).__name__
-        if isinstance(exc, OSError) and exc.filename is not None and str(exc.filename) not in msg:
-            msg = f"{msg}: {exc.filename}"
+        if isinstance(exc, OSError) and exc.filename is not None:
+            if exc.strerror:  # "[Errno 2] No such file or directory: 'x'" -> "No such file or directory: x"
+                msg = f"{exc.strerror}: {exc.filename}"
+            elif str(exc.filename) not in msg:
+                msg = f"{msg}: {exc.filename}"
+            option = _option_of(args, exc.filename)
+            if option:
+                msg = f"{option}: {msg}"
         print(f"raycam {args.command}: error: {msg}", file=sys.stderr)
         return 2
 

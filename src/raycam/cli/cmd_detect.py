@@ -43,6 +43,8 @@ def expand_images(patterns: list[str]) -> list[Path]:
             if not hits:
                 raise ValueError(f"no image matches {pat!r}")
             out.extend(Path(h) for h in hits)
+        elif not Path(pat).is_file():  # refused before any work, not one unreadable image among many
+            raise FileNotFoundError(2, "No such file" if not Path(pat).exists() else "Not a file", pat)
         else:
             out.append(Path(pat))
     return out
