@@ -157,3 +157,16 @@ def test_display_draws_shows_and_writes_only_when_asked(tmp_path, rng, monkeypat
     assert shown[-1] == len(FIGURES)
     assert all((tmp_path / "both" / f"{n}.png").stat().st_size > 10_000 for n in FIGURES)
     plt.close("all")
+
+
+def test_show_refuses_a_per_pixel_output_folder_by_name(tmp_path, capsys):
+    # `raycam calibrate` (the README's main job) writes report.json with "models" and
+    # camera_<model>.json; `raycam show all` on it said "no image size in ..." (exit 2)
+    (tmp_path / "report.json").write_text(json.dumps({"models": {"central": {"success": True}},
+                                                      "chosen_model": "central"}))
+    with pytest.raises(ValueError, match=r"is a per-pixel calibration .*coverage.png"):
+        load_calibration_dir(tmp_path)
+    assert main(["show", "all", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "raycam show draws corner calibrations" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["report.json"]

@@ -144,6 +144,9 @@ def load_calibration_dir(folder: str | Path) -> CalibrationData:
     corners = load_corners(corners_path) if corners_path.is_file() else None
     if not report and corners is None:
         raise FileNotFoundError(f"show: {folder} holds neither report.json nor corners.json")
+    if camera is None and corners is None and isinstance(report.get("models"), dict):
+        raise ValueError(f"show: {folder} is a per-pixel calibration (raycam calibrate without --corners or "
+                         f"--images), whose figure is its coverage.png; raycam show draws corner calibrations")
     raw_views = _first(report, "views", "images") or []
     by_name = {v.name: v for v in corners.views} if corners is not None else {}
     views = []
