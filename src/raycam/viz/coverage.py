@@ -60,11 +60,11 @@ def coverage_figure(pixel_positions: np.ndarray, valid: np.ndarray, width: int, 
         ax.contour(np.arange(width), np.arange(height), np.asarray(mask, dtype=float), levels=[0.5],
                    colors="k", linestyles="--", linewidths=0.8)
     colors = plt.cm.tab20(np.linspace(0, 1, max(len(valid), 1)))
-    for j, mask in enumerate(np.asarray(valid, dtype=bool)):
-        if mask.sum() < 3:
+    for j, seen in enumerate(np.asarray(valid, dtype=bool)):
+        if seen.sum() < 3:
             continue
         grid = np.zeros((nv, nu))
-        grid[iv[mask], iu[mask]] = 1.0
+        grid[iv[seen], iu[seen]] = 1.0
         ax.contour(U, Vv, grid, levels=[0.5], colors=[colors[j]], linewidths=1.4)
     ax.set_xlim(-0.5, width - 0.5)
     ax.set_ylim(height - 0.5, -0.5)
@@ -72,6 +72,15 @@ def coverage_figure(pixel_positions: np.ndarray, valid: np.ndarray, width: int, 
     ax.set_xlabel("u (px)")
     ax.set_ylabel("v (px)")
     ax.set_title(title or f"regions covered by the calibration object in {len(valid)} images")
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    key = [Line2D([], [], color=colors[0], lw=1.4, label="one image's region (a colour each)")]
+    if calibrated is not None:
+        key.append(Patch(color="0.55", alpha=0.6, label="calibrated pixels"))
+    if mask is not None:
+        key.append(Line2D([], [], color="k", ls="--", lw=0.8, label="edge of the field of view"))
+    ax.legend(handles=key, loc="upper right", fontsize=7, framealpha=0.85)
     fig.tight_layout()
     from .._atomic import save_figure_atomic
 
