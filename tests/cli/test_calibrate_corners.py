@@ -81,3 +81,17 @@ def test_calibrate_cli_missing_input_names_the_option(tmp_path, capsys, option):
     err = capsys.readouterr().err
     assert err == f"raycam calibrate: error: {option}: No such file or directory: {tmp_path / 'missing.json'}\n"
     assert not out.exists()
+
+
+def test_calibrate_corners_says_what_it_starts(tmp_path, rng, capsys):
+    # the corner route printed nothing until the end (minutes with model auto); one line on
+    # stderr now says what it calibrates, and --quiet drops it
+    truth = PinholeBrown(640, 480, 500.0, 500.0, 320.0, 240.0, dist=(-0.1, 0.02, 0.0, 0.0, 0.0))
+    cs, _ = simulate_corner_views(truth, 4, rng)
+    save_corners(tmp_path / "c.json", cs)
+    assert main(["calibrate", "--corners", str(tmp_path / "c.json"), "--model", "opencv5", "--out", str(tmp_path / "a")]) == 0
+    err = capsys.readouterr().err
+    assert f"[raycam calibrate] 4 views, {cs.n_corners} corners, 640x480: calibrating (model opencv5)\n" in err
+    assert main(["calibrate", "--corners", str(tmp_path / "c.json"), "--model", "opencv5", "--quiet",
+                 "--out", str(tmp_path / "b")]) == 0
+    assert "[raycam calibrate]" not in capsys.readouterr().err

@@ -366,6 +366,10 @@ def _run_corners(args: argparse.Namespace, t0: float) -> int:
         raise ValueError(f"--model with --corners or --board must be one of {', '.join(CORNER_CHOICES)}, got {model}")
     dest = check_output_folder(args.out, CORNER_OUTPUT_FILES)  # before any work
     corners = _detect(args) if args.board else load_corners(args.corners)
+    if not args.quiet:  # the one line before a silent fit of minutes (model auto cross-validates every candidate)
+        print(f"[raycam calibrate] {len(corners)} views, {corners.n_corners} corners, {corners.width}x{corners.height}: "
+              f"calibrating (model {model}{': every candidate model, cross-validated; this can take minutes' if model == 'auto' else ''})",
+              file=sys.stderr, flush=True)
     cal = calibrate_corners(corners, model=model)
     generated = f"raycam {__version__} on {time.strftime('%Y-%m-%d %H:%M:%S')}: {' '.join(sys.argv)}"
     report = {"generated_by": generated, "input": str(args.corners), **cal.report()}
