@@ -184,3 +184,46 @@ def test_a_rotated_generic_camera_exports_in_the_model_frame(tmp_path):
     assert res.rms_px < 1e-6
     np.testing.assert_allclose([res.camera.fx, res.camera.fy, res.camera.cx, res.camera.cy], [500, 505, 320, 240],
                                atol=1e-5)
+
+
+def test_the_files_record_the_model_frame_rotation(tmp_path):
+    """The exported model's frame differs from the camera's; the rotation was only printed, so
+    the calibration's poses (in the camera's frame) did not reproject with the file (Bouguet mono:
+    0.60 px instead of 0.16). Each format now records model_from_camera_rvec, exactly."""
+    import re
+    import warnings as w
+
+    from raycam.geometry.poses import so3_exp, so3_log
+
+    truth = PinholeBrown(640, 480, 500.0, 505.0, 320.0, 240.0, dist=(-0.1, 0.02, 0.001, -0.001, 0.0))
+    gen = truth.to_generic(step=16)
+    R = so3_exp([0.02, -0.01, 0.2])  # camera_from_model
+    rotated = GenericCamera.central(np.zeros(3), gen.directions @ R.T, width=640, height=480, grid=gen.grid,
+                                    mask=gen.mask)
+    want = so3_log(R.T)  # model_from_camera
+    with w.catch_warnings():
+        w.simplefilter("ignore")
+        export_camera(rotated, "opencv", tmp_path / "cam.yaml")
+        export_camera(rotated, "colmap", tmp_path / "cameras.txt")
+        export_camera(rotated, "mrcal", tmp_path / "cam.cameramodel")
+    fs = cv2.FileStorage(str(tmp_path / "cam.yaml"), cv2.FILE_STORAGE_READ)
+    np.testing.assert_allclose(fs.getNode("model_from_camera_rvec").mat().ravel(), want, atol=1e-9)
+    fs.release()
+    for name in ("cameras.txt", "cam.cameramodel"):
+        m = re.search(r"model_from_camera_rvec (\S+) (\S+) (\S+)\n", (tmp_path / name).read_text())
+        np.testing.assert_allclose([float(x) for x in m.groups()], want, atol=1e-9)
+    # a target point seen by the camera reprojects through the file with the pose rotated by it
+    cam_yaml = import_camera(tmp_path / "cam.yaml")
+    X_cam = np.array([[0.3, -0.2, 2.0], [-0.5, 0.1, 1.5]])
+    px_file, ok = cam_yaml.project(X_cam @ so3_exp(want).T)  # x_model = exp(rvec) x_cam
+    px_direct, _ = truth.project(X_cam @ R)  # the truth, in its own (the model's) frame: R^T x_cam
+    np.testing.assert_allclose(px_file, px_direct, atol=1e-6)
+    assert ok.all()
+    # an unrotated camera records a zero rotation
+    with w.catch_warnings():
+        w.simplefilter("ignore")
+        export_camera(truth, "opencv", tmp_path / "plain.yaml")
+    fs = cv2.FileStorage(str(tmp_path / "plain.yaml"), cv2.FILE_STORAGE_READ)
+    assert not np.any(fs.getNode("model_from_camera_rvec").mat())
+    fs.release()
+    assert import_camera(tmp_path / "cameras.txt").fx == pytest.approx(500.0, abs=1e-5)
