@@ -170,3 +170,18 @@ def test_show_refuses_a_per_pixel_output_folder_by_name(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "raycam show draws corner calibrations" in err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["report.json"]
+
+
+@pytest.mark.parametrize("units, label", [("mm", "z (forward, mm)"), (None, "z (forward)")])
+def test_poses_figure_axes_carry_the_units(tmp_path, rng, units, label):
+    # the 3D axes were "x", "z (forward)", "-y (up)" with no unit
+    d = _calibration_dir(tmp_path, rng, with_residuals=True)
+    if units:
+        report = json.loads((d / "report.json").read_text())
+        (d / "report.json").write_text(json.dumps({**report, "units": units}))
+    data = load_calibration_dir(d)
+    assert data.units == (units or "")
+    fig = draw("poses", data, None)
+    ax = fig.axes[0]
+    assert ax.get_ylabel() == label and ax.get_xlabel().startswith("x (right")
+    assert ax.get_zlabel() == ("-y (up, mm)" if units else "-y (up)")

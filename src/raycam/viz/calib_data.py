@@ -56,6 +56,7 @@ class CalibrationData:
     title: str = ""
     warnings: list[str] = field(default_factory=list)
     ray_uncertainty: dict | None = None  # report.json's ``ray_uncertainty`` entry
+    units: str = ""  # of the board points and the poses (report or corners file), "" if unknown
 
     def fill_residuals(self) -> None:
         """Residuals from the camera and the poses where the report has none."""
@@ -183,6 +184,7 @@ def load_calibration_dir(folder: str | Path) -> CalibrationData:
         raise ValueError(f"show: no image size in {folder} (report image_size, camera or corners)")
     ru = report.get("ray_uncertainty")
     data = CalibrationData(w, h, views, camera, title=str(folder.name), warnings=warnings,
-                           ray_uncertainty=ru if isinstance(ru, dict) else None)
+                           ray_uncertainty=ru if isinstance(ru, dict) else None,
+                           units=str(report.get("units") or (corners.units if corners is not None else "") or ""))
     data.fill_residuals()
     return data

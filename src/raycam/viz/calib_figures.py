@@ -169,9 +169,10 @@ def poses_figure(data: CalibrationData, path: str | Path | None, *, n_rays: int 
         for a, b in zip(o, e):
             ax.plot([a[0], b[0]], [a[2], b[2]], [-a[1], -b[1]], color="0.5", lw=0.5)
         allp = np.r_[allp, e]
-    ax.set_xlabel("x")
-    ax.set_ylabel("z (forward)")
-    ax.set_zlabel("-y (up)")
+    unit = f", {data.units}" if data.units else ""
+    ax.set_xlabel(f"x (right{unit})")
+    ax.set_ylabel(f"z (forward{unit})")
+    ax.set_zlabel(f"-y (up{unit})")
     span = np.ptp(np.r_[allp, np.zeros((1, 3))], axis=0).max()
     mid = 0.5 * (allp.max(0) + np.minimum(allp.min(0), 0))
     ax.set_xlim(mid[0] - span / 2, mid[0] + span / 2)
