@@ -95,3 +95,21 @@ def test_calibrate_corners_says_what_it_starts(tmp_path, rng, capsys):
     assert main(["calibrate", "--corners", str(tmp_path / "c.json"), "--model", "opencv5", "--quiet",
                  "--out", str(tmp_path / "b")]) == 0
     assert "[raycam calibrate]" not in capsys.readouterr().err
+
+
+def test_calibrate_corners_replaces_its_own_spline_output(tmp_path, rng, capsys):
+    # a spline camera.json keeps its table in camera.<hash>.npz; re-running the same command on
+    # the same --out refused it ("holds files this command does not write (camera.<hash>.npz)")
+    truth = PinholeBrown(640, 480, 500.0, 500.0, 320.0, 240.0, dist=(-0.1, 0.02, 0.0, 0.0, 0.0))
+    cs, _ = simulate_corner_views(truth, 4, rng)
+    save_corners(tmp_path / "c.json", cs)
+    out = tmp_path / "cal"
+    out.mkdir()
+    for name in ("camera.json", "camera.34f5f8c2310e.npz", "report.json", "corners.json", "poses.png"):
+        (out / name).write_text("old")
+    assert main(["calibrate", "--corners", str(tmp_path / "c.json"), "--model", "opencv5", "--quiet",
+                 "--out", str(out)]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["camera.json", "corners.json", "report.json"]
+    (out / "notes.txt").write_text("mine")  # someone else's file is still refused
+    assert main(["calibrate", "--corners", str(tmp_path / "c.json"), "--model", "opencv5", "--out", str(out)]) == 2
+    assert "holds files this command does not write (notes.txt)" in capsys.readouterr().err

@@ -219,7 +219,7 @@ _SIM_DEFAULTS = {"images": ["20"], "step": 4, "noise_px": 0.2, "target": "grid",
 #: what the per-pixel route writes in --out (an existing folder holding anything else is not replaced)
 OUTPUT_FILES = ("report.json", "coverage.png", "camera_*.json", "camera_*.npz")
 #: what the corner route writes (and `raycam show` adds)
-CORNER_OUTPUT_FILES = ("camera.json", "report.json", "corners.json", "*.png")
+CORNER_OUTPUT_FILES = ("camera.json", "camera.*.npz", "report.json", "corners.json", "*.png")
 
 
 def _calibrate_into(args, corr, dev, poses, width: int, height: int, label: str, out: Path, dest: Path,
