@@ -99,6 +99,24 @@ CASES = [
     ("reproduce-unknown", ["reproduce", "table9"], ["invalid choice"]),
     ("export-corrupt-calibration-block", ["export", "@/badcal.json", "--format", "opencv", "--out", "@/x.yaml"],
      ["calibration.cam_from_target[0].rotvec must be a list of 3 finite numbers"]),
+    # a new user's pass (w-user): a missing input names its option, an --out file is checked first
+    ("corners-missing", ["calibrate", "--corners", "@/absent.json", "--out", "@/o"],
+     ["--corners: No such file or directory", "absent.json"]),
+    ("export-out-folder-missing", ["export", "@/badcal.json", "--format", "opencv", "--out", "@/absent/x.yaml"],
+     ["--out", "the folder", "does not exist"]),
+    ("export-out-is-folder", ["export", "@/badcal.json", "--format", "opencv", "--out", "@/withsub"],
+     ["--out", "is a folder: give a file name"]),
+    ("convert-out-folder-missing", ["convert-corners", "@/afile", "--out", "@/absent/c.json"],
+     ["--out", "does not exist"]),
+    ("convert-not-opencv", ["convert-corners", "@/afile", "--out", "@/c.json"], ["is not an OpenCV XML/YAML/JSON file"]),
+    ("convert-matlab-no-size", ["convert-corners", "@/afile", "--format", "matlab", "--out", "@/c.json"],
+     ["does not record the image size", "--image-size WxH"]),
+    ("convert-bad-size", ["convert-corners", "@/afile", "--image-size", "640", "--out", "@/c.json"],
+     ["--image-size must be WxH"]),
+    ("detect-out-folder-missing", ["detect", "--board", "chessboard:9x6:25mm", "@/afile", "--out", "@/absent/c.json"],
+     ["--out", "does not exist"]),
+    ("detect-image-missing", ["detect", "--board", "chessboard:9x6:25mm", "@/absent.png", "--out", "@/c.json"],
+     ["IMAGE: No such file", "absent.png"]),
 ]
 
 

@@ -31,6 +31,19 @@ def jsonable(x: Any, drop: Iterable[str] = ()) -> Any:
     return str(x)
 
 
+def check_output_file(out: str, option: str = "--out") -> Path:
+    """``out`` as a Path if a command may write a file there (its folder exists, it is not a
+    folder), else ValueError naming the option; call it before any work (a missing folder was
+    reported at the end, under the temporary file's name)."""
+    path = Path(out)
+    if path.is_dir():
+        raise ValueError(f"{option} {out!r} is a folder: give a file name")
+    parent = path.parent
+    if not parent.is_dir():
+        raise ValueError(f"{option} {out!r}: the folder {str(parent)!r} does not exist")
+    return path
+
+
 def write_json(path: Path, payload: Any, *, indent: int = 2, drop: Iterable[str] = ()) -> None:
     """Write ``jsonable(payload)`` to ``path`` atomically (strict JSON: no NaN)."""
     from .._atomic import write_atomic

@@ -36,6 +36,9 @@ def run(args: argparse.Namespace) -> int:
     from ..io.corner_formats import corner_format_of, import_corners
     from ..io.corners import save_corners
 
+    from ._output import check_output_file
+
+    check_output_file(args.out)  # before any work
     kw: dict = {}
     if args.image_size:
         try:

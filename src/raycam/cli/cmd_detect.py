@@ -53,8 +53,10 @@ def expand_images(patterns: list[str]) -> list[Path]:
 def run(args: argparse.Namespace) -> int:
     from ..capture.boards import detect_corners, parse_board
     from ..io.corners import save_corners
+    from ._output import check_output_file
 
     board = parse_board(args.board)
+    check_output_file(args.out)  # before any work
     images = expand_images(args.images)
     corners, report = detect_corners(images, board, names=[p.name for p in images], progress=not args.quiet)
     if not args.quiet:

@@ -50,7 +50,9 @@ def load_camera_arg(path: str):
 
 def run(args: argparse.Namespace) -> int:
     from ..io.export import export_camera
+    from ._output import check_output_file
 
+    check_output_file(args.out)  # before any work
     camera = load_camera_arg(args.camera)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # printed below from the result
