@@ -185,3 +185,18 @@ def test_poses_figure_axes_carry_the_units(tmp_path, rng, units, label):
     ax = fig.axes[0]
     assert ax.get_ylabel() == label and ax.get_xlabel().startswith("x (right")
     assert ax.get_zlabel() == ("-y (up, mm)" if units else "-y (up)")
+
+
+@pytest.mark.parametrize("held_out", [True, False])
+def test_titles_name_held_out_views_only_when_there_are_some(tmp_path, rng, held_out):
+    # the real corner route marks no view held out, yet both titles said "(dashed: held out)"
+    d = _calibration_dir(tmp_path, rng, with_residuals=True)
+    data = load_calibration_dir(d)
+    if not held_out:
+        for v in data.views:
+            v.held_out = False
+    titles = [draw(name, data, None).axes[0].get_title() for name in ("coverage", "residuals-per-image")]
+    if held_out:
+        assert titles[0].endswith("(dashed: 1 held out)") and titles[1].endswith("(grey hatched: 1 held out)")
+    else:
+        assert not any("held out" in t for t in titles), titles

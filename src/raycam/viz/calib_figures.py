@@ -42,6 +42,12 @@ def _frame(ax, data: CalibrationData) -> None:
             [-0.5, -0.5, data.height - 0.5, data.height - 0.5, -0.5], color="0.3", lw=1)
 
 
+def _held_out_key(views, mark: str) -> str:
+    """The title's key to the held-out views, only when there are some."""
+    n = sum(bool(v.held_out) for v in views)
+    return f" ({mark}: {n} held out)" if n else ""
+
+
 def corner_coverage_figure(data: CalibrationData, path: str | Path | None) -> Path:
     """Every view's corners over the image frame, each view's board outlined (its convex hull)
     in its own colour: which parts of the image the calibration has seen (seed Fig. 2)."""
@@ -63,7 +69,7 @@ def corner_coverage_figure(data: CalibrationData, path: str | Path | None) -> Pa
                 pass
     _frame(ax, data)
     n = sum(len(v.pixels) for v in data.views)
-    ax.set_title(f"{data.title}: corner coverage, {len(data.views)} views, {n} corners (dashed: held out)")
+    ax.set_title(f"{data.title}: corner coverage, {len(data.views)} views, {n} corners{_held_out_key(data.views, 'dashed')}")
     return _finish(fig, path)
 
 
@@ -126,7 +132,7 @@ def residuals_per_image_figure(data: CalibrationData, path: str | Path | None) -
     ax.set_xticks(x)
     ax.set_xticklabels([v.name for v in views], rotation=70, fontsize=7)
     ax.set_ylabel("residual (px)")
-    ax.set_title(f"{data.title}: residuals per image (grey hatched: held out)")
+    ax.set_title(f"{data.title}: residuals per image{_held_out_key(views, 'grey hatched')}")
     ax.legend()
     ax.grid(axis="y", alpha=0.3)
     return _finish(fig, path)
