@@ -71,3 +71,45 @@ def test_the_output_folder_is_self_contained_for_show(tmp_path, rng):
     assert report["ray_uncertainty"]["available"] and report["ray_uncertainty"]["sigma_px"] > 0.1
     for name in ("coverage", "residuals", "residuals-per-image", "poses", "uncertainty"):
         assert (out / f"{name}.png").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("option", ["--corners", "--input"])
+def test_calibrate_cli_missing_input_names_the_option(tmp_path, capsys, option):
+    # was: "raycam calibrate: error: [Errno 2] No such file or directory: 'missing.json'"
+    out = tmp_path / "out"
+    assert main(["calibrate", option, str(tmp_path / "missing.json"), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err == f"raycam calibrate: error: {option}: No such file or directory: {tmp_path / 'missing.json'}\n"
+    assert not out.exists()
+
+
+def test_calibrate_corners_says_what_it_starts(tmp_path, rng, capsys):
+    # the corner route printed nothing until the end (minutes with model auto); one line on
+    # stderr now says what it calibrates, and --quiet drops it
+    truth = PinholeBrown(640, 480, 500.0, 500.0, 320.0, 240.0, dist=(-0.1, 0.02, 0.0, 0.0, 0.0))
+    cs, _ = simulate_corner_views(truth, 4, rng)
+    save_corners(tmp_path / "c.json", cs)
+    assert main(["calibrate", "--corners", str(tmp_path / "c.json"), "--model", "opencv5", "--out", str(tmp_path / "a")]) == 0
+    err = capsys.readouterr().err
+    assert f"[raycam calibrate] 4 views, {cs.n_corners} corners, 640x480: calibrating (model opencv5)\n" in err
+    assert main(["calibrate", "--corners", str(tmp_path / "c.json"), "--model", "opencv5", "--quiet",
+                 "--out", str(tmp_path / "b")]) == 0
+    assert "[raycam calibrate]" not in capsys.readouterr().err
+
+
+def test_calibrate_corners_replaces_its_own_spline_output(tmp_path, rng, capsys):
+    # a spline camera.json keeps its table in camera.<hash>.npz; re-running the same command on
+    # the same --out refused it ("holds files this command does not write (camera.<hash>.npz)")
+    truth = PinholeBrown(640, 480, 500.0, 500.0, 320.0, 240.0, dist=(-0.1, 0.02, 0.0, 0.0, 0.0))
+    cs, _ = simulate_corner_views(truth, 4, rng)
+    save_corners(tmp_path / "c.json", cs)
+    out = tmp_path / "cal"
+    out.mkdir()
+    for name in ("camera.json", "camera.34f5f8c2310e.npz", "report.json", "corners.json", "poses.png"):
+        (out / name).write_text("old")
+    assert main(["calibrate", "--corners", str(tmp_path / "c.json"), "--model", "opencv5", "--quiet",
+                 "--out", str(out)]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["camera.json", "corners.json", "report.json"]
+    (out / "notes.txt").write_text("mine")  # someone else's file is still refused
+    assert main(["calibrate", "--corners", str(tmp_path / "c.json"), "--model", "opencv5", "--out", str(out)]) == 2
+    assert "holds files this command does not write (notes.txt)" in capsys.readouterr().err

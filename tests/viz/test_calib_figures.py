@@ -157,3 +157,46 @@ def test_display_draws_shows_and_writes_only_when_asked(tmp_path, rng, monkeypat
     assert shown[-1] == len(FIGURES)
     assert all((tmp_path / "both" / f"{n}.png").stat().st_size > 10_000 for n in FIGURES)
     plt.close("all")
+
+
+def test_show_refuses_a_per_pixel_output_folder_by_name(tmp_path, capsys):
+    # `raycam calibrate` (the README's main job) writes report.json with "models" and
+    # camera_<model>.json; `raycam show all` on it said "no image size in ..." (exit 2)
+    (tmp_path / "report.json").write_text(json.dumps({"models": {"central": {"success": True}},
+                                                      "chosen_model": "central"}))
+    with pytest.raises(ValueError, match=r"is a per-pixel calibration .*coverage.png"):
+        load_calibration_dir(tmp_path)
+    assert main(["show", "all", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "raycam show draws corner calibrations" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["report.json"]
+
+
+@pytest.mark.parametrize("units, label", [("mm", "z (forward, mm)"), (None, "z (forward)")])
+def test_poses_figure_axes_carry_the_units(tmp_path, rng, units, label):
+    # the 3D axes were "x", "z (forward)", "-y (up)" with no unit
+    d = _calibration_dir(tmp_path, rng, with_residuals=True)
+    if units:
+        report = json.loads((d / "report.json").read_text())
+        (d / "report.json").write_text(json.dumps({**report, "units": units}))
+    data = load_calibration_dir(d)
+    assert data.units == (units or "")
+    fig = draw("poses", data, None)
+    ax = fig.axes[0]
+    assert ax.get_ylabel() == label and ax.get_xlabel().startswith("x (right")
+    assert ax.get_zlabel() == ("-y (up, mm)" if units else "-y (up)")
+
+
+@pytest.mark.parametrize("held_out", [True, False])
+def test_titles_name_held_out_views_only_when_there_are_some(tmp_path, rng, held_out):
+    # the real corner route marks no view held out, yet both titles said "(dashed: held out)"
+    d = _calibration_dir(tmp_path, rng, with_residuals=True)
+    data = load_calibration_dir(d)
+    if not held_out:
+        for v in data.views:
+            v.held_out = False
+    titles = [draw(name, data, None).axes[0].get_title() for name in ("coverage", "residuals-per-image")]
+    if held_out:
+        assert titles[0].endswith("(dashed: 1 held out)") and titles[1].endswith("(grey hatched: 1 held out)")
+    else:
+        assert not any("held out" in t for t in titles), titles
