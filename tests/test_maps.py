@@ -160,3 +160,35 @@ def test_undistorted_bouguet_boards_are_flat(real_data):
         und.append(flatness(cv2.remap(img, mx, my, cv2.INTER_LINEAR)))
     # measured: raw median 1.09 px, undistorted median 0.18 px
     assert np.median(und) < 0.3 and np.median(raw) > 3 * np.median(und)
+
+
+class TestDefaultPinholeView:
+    """With no fov, a non-pinhole source is shown at its own scale on its optical axis."""
+
+    @pytest.mark.parametrize("cam, f", [(KB, (200.0, 201.0)), (UO, (300.0 / 1.9, 302.0 / 1.9))], ids=["kb", "unified"])
+    def test_focal_is_the_cameras_on_its_axis(self, cam, f):
+        from raycam.maps import _view
+
+        (w, h), out = _view("t", cam, "pinhole", None, None, None)
+        assert (w, h) == (cam.width, cam.height)
+        # Kannala-Brandt: r = f theta near the axis; unified (xi = 0.9): x = X / (Z + xi |X|)
+        # = theta / (1 + xi) there, so f / (1 + xi) pixels per radian
+        np.testing.assert_allclose(out[:2], f, rtol=1e-5)
+        np.testing.assert_allclose(out[2:], ((w - 1) / 2, (h - 1) / 2))
+        # the output's centre shows the source's axis pixel
+        mx, my = remap(cam, "pinhole")
+        c = np.array([[0.0, 0.0, 1.0]])
+        p = cam.project(c)[0][0]
+        assert abs(mx[(h - 1) // 2, (w - 1) // 2] - p[0]) < 1.0 and abs(my[(h - 1) // 2, (w - 1) // 2] - p[1]) < 1.0
+
+    def test_scaled_with_the_output_size(self):
+        from raycam.maps import _view
+
+        _, out = _view("t", KB, "pinhole", (1280, 960), None, None)
+        np.testing.assert_allclose(out[:2], (400.0, 402.0), rtol=1e-5)
+
+    def test_an_explicit_fov_wins(self):
+        from raycam.maps import _view
+
+        _, out = _view("t", KB, "pinhole", None, 90.0, None)
+        np.testing.assert_allclose(out[0], 320.0)

@@ -9,7 +9,10 @@ Output projections (output pixel -> direction in the output frame; ``rotation`` 
 ``out_from_cam`` turns it into the camera frame by R^T, like OpenCV's rectification R):
 
 - ``pinhole``: ((u - cx)/fx, (v - cy)/fy, 1); by default the source's own K for a pinhole
-  source (as ``cv2.initUndistortRectifyMap(K, D, None, K, ...)``), else a 90 degree view;
+  source (as ``cv2.initUndistortRectifyMap(K, D, None, K, ...)``), else the source's own scale
+  on its optical axis (pixels per radian there, scaled with the output size) centred in the
+  output, so the centre of a distorted or fisheye image keeps its resolution (a 90 degree view
+  where the camera does not see its axis);
 - ``equirectangular``: longitude (u - cx)/fx and latitude (v - cy)/fy in radians, by default
   360 x 180 degrees;
 - ``cylindrical``: longitude (u - cx)/fx, height (v - cy)/fy on the unit cylinder, by default
@@ -80,6 +83,28 @@ def _source(camera):
     return None
 
 
+def _axis_focal(camera) -> tuple[float, float] | None:
+    """(fx, fy): the camera's pixels per radian at the pixel of its optical axis (+z), from the
+    angle between the rays half a pixel either side in u and in v; None where the camera does
+    not see its axis or has no rays there (the caller then falls back to a 90 degree view)."""
+    try:
+        pix, ok = camera.project(np.array([[0.0, 0.0, 1.0]]))[:2]
+        if not bool(np.asarray(ok).reshape(-1)[0]):
+            return None
+        p = np.asarray(pix, dtype=np.float64).reshape(2)
+        probes = p + np.array([[-0.5, 0.0], [0.5, 0.0], [0.0, -0.5], [0.0, 0.5]])
+        rays, valid = camera.rays(probes)
+    except (ValueError, TypeError, AttributeError, NotImplementedError):
+        return None
+    if not np.all(valid):
+        return None
+    d = rays.directions / np.linalg.norm(rays.directions, axis=1, keepdims=True)
+    angles = [math.atan2(np.linalg.norm(np.cross(a, b)), float(a @ b)) for a, b in ((d[0], d[1]), (d[2], d[3]))]
+    if not all(np.isfinite(a) and a > 0 for a in angles):
+        return None
+    return 1.0 / angles[0], 1.0 / angles[1]
+
+
 def _view(func: str, camera, to: str, size, fov, camera_matrix) -> tuple[tuple[int, int], NDArray]:
     """Output size and (fx, fy, cx, cy) of a single (non-cube) view."""
     if to == "pinhole":
@@ -89,6 +114,12 @@ def _view(func: str, camera, to: str, size, fov, camera_matrix) -> tuple[tuple[i
             return (w, h), np.array([K[0, 0], K[1, 1], K[0, 2], K[1, 2]])
         if fov is None and isinstance(camera, PinholeBrown) and size is None:
             return (w, h), np.array([camera.fx, camera.fy, camera.cx, camera.cy])
+        native = None if fov is not None else _axis_focal(camera)
+        if native is not None:
+            # the source's own scale on its optical axis (a distorted or fisheye camera's
+            # centre keeps its resolution), scaled with the output size
+            return (w, h), np.array([native[0] * w / camera.width, native[1] * h / camera.height,
+                                     (w - 1) / 2, (h - 1) / 2])
         fh, _ = _fov_pair(func, fov, (90.0, None))
         if fh >= 180:
             raise ValueError(f"{func}: a pinhole view needs fov below 180 degrees, got {fh}")
