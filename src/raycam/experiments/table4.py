@@ -233,7 +233,7 @@ def plot(rows: list[dict], path) -> None:
     plt = pyplot()
 
     devs = _by_device(rows)
-    fig = plt.figure(figsize=(4.2 * len(devs), 4))
+    fig = plt.figure(figsize=(max(5.0, 4.2 * len(devs)), 4.8))
     for k, (cam, m) in enumerate(devs.items()):
         ax = fig.add_subplot(1, len(devs), k + 1, projection="3d")
         for model, c in (("central", "tab:blue"), ("noncentral", "tab:orange")):
@@ -241,7 +241,8 @@ def plot(rows: list[dict], path) -> None:
             if r is None or r["circle"] is None:
                 continue
             X, cf = r["positions"], r["circle"]
-            ax.scatter(*X.T, color=c, s=10, label=f"{model}: corner circle RMS {r['corner_rms_percent']:.3g} %")
+            ax.scatter(*X.T, color=c, s=10, label=f"{model}: this point's circle RMS {r['corner_rms_percent']:.3g} %"
+                       + ("" if r["circle_rms_percent"] is None else f" (all points {r['circle_rms_percent']:.3g} %)"))
             e1 = np.cross(cf.normal, [1.0, 0, 0] if abs(cf.normal[0]) < 0.9 else [0, 1.0, 0])
             e1 /= np.linalg.norm(e1)
             e2 = np.cross(cf.normal, e1)
@@ -249,8 +250,13 @@ def plot(rows: list[dict], path) -> None:
             C = cf.centre + cf.radius * (np.cos(t)[:, None] * e1 + np.sin(t)[:, None] * e2)
             ax.plot(*C.T, color=c, lw=0.8)
         ax.set_title(cam, fontsize=9)
-        ax.legend(fontsize=7)
-    fig.suptitle("Table 4: one grid point on a turntable, positions from the estimated poses, circle fits", fontsize=9)
+        for axis, name in ((ax.set_xlabel, "x"), (ax.set_ylabel, "y"), (ax.set_zlabel, "z")):
+            axis(f"{name} (m)", fontsize=7)
+        ax.tick_params(labelsize=6)
+        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.02))
+    # two lines: the title fits above a single device's panel
+    fig.suptitle("Table 4: a grid corner on a turntable, its positions from the estimated poses\n"
+                 "and the fitted circle (reference camera frame; RMS in % of the scene size)", fontsize=9)
     fig.tight_layout()
-    fig.savefig(path, dpi=80)
+    fig.savefig(path, dpi=120)
     plt.close(fig)
