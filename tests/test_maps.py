@@ -192,3 +192,14 @@ class TestDefaultPinholeView:
 
         _, out = _view("t", KB, "pinhole", None, 90.0, None)
         np.testing.assert_allclose(out[0], 320.0)
+
+
+def test_spline_repr_states_the_focal_length_on_its_axis():
+    """A spline's linear scale is about twice the focal length (stereographic q ~ theta / 2) and
+    its deviation adds to it: the printout states the pixels per radian the model has on its axis."""
+    from raycam.models import SplineCentral
+
+    kb = KannalaBrandt(640, 480, 300.0, 300.0, 320.0, 240.0, k=(0.0, 0.0, 0.0, 0.0))
+    text = repr(SplineCentral.from_camera(kb, grid=6))
+    f = [float(x) for x in text.split("focal length on the axis (")[1].split(")")[0].split(",")]
+    np.testing.assert_allclose(f, (300.0, 300.0), rtol=1e-3)

@@ -33,6 +33,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ._validate import as_float_array, check_choice
+from .models.camera import focal_on_axis
 from .models.parametric import KannalaBrandt, PinholeBrown, UnifiedOmni
 
 __all__ = ["PROJECTIONS", "remap", "output_directions"]
@@ -83,28 +84,6 @@ def _source(camera):
     return None
 
 
-def _axis_focal(camera) -> tuple[float, float] | None:
-    """(fx, fy): the camera's pixels per radian at the pixel of its optical axis (+z), from the
-    angle between the rays half a pixel either side in u and in v; None where the camera does
-    not see its axis or has no rays there (the caller then falls back to a 90 degree view)."""
-    try:
-        pix, ok = camera.project(np.array([[0.0, 0.0, 1.0]]))[:2]
-        if not bool(np.asarray(ok).reshape(-1)[0]):
-            return None
-        p = np.asarray(pix, dtype=np.float64).reshape(2)
-        probes = p + np.array([[-0.5, 0.0], [0.5, 0.0], [0.0, -0.5], [0.0, 0.5]])
-        rays, valid = camera.rays(probes)
-    except (ValueError, TypeError, AttributeError, NotImplementedError):
-        return None
-    if not np.all(valid):
-        return None
-    d = rays.directions / np.linalg.norm(rays.directions, axis=1, keepdims=True)
-    angles = [math.atan2(np.linalg.norm(np.cross(a, b)), float(a @ b)) for a, b in ((d[0], d[1]), (d[2], d[3]))]
-    if not all(np.isfinite(a) and a > 0 for a in angles):
-        return None
-    return 1.0 / angles[0], 1.0 / angles[1]
-
-
 def _view(func: str, camera, to: str, size, fov, camera_matrix) -> tuple[tuple[int, int], NDArray]:
     """Output size and (fx, fy, cx, cy) of a single (non-cube) view."""
     if to == "pinhole":
@@ -114,7 +93,7 @@ def _view(func: str, camera, to: str, size, fov, camera_matrix) -> tuple[tuple[i
             return (w, h), np.array([K[0, 0], K[1, 1], K[0, 2], K[1, 2]])
         if fov is None and isinstance(camera, PinholeBrown) and size is None:
             return (w, h), np.array([camera.fx, camera.fy, camera.cx, camera.cy])
-        native = None if fov is not None else _axis_focal(camera)
+        native = None if fov is not None else focal_on_axis(camera)
         if native is not None:
             # the source's own scale on its optical axis (a distorted or fisheye camera's
             # centre keeps its resolution), scaled with the output size

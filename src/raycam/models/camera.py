@@ -19,6 +19,7 @@ Pixels are (u, v) with (0, 0) the centre of the top-left pixel.
 
 from __future__ import annotations
 
+import math
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -26,7 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..geometry import Rays
 
-__all__ = ["Camera"]
+__all__ = ["Camera", "focal_on_axis"]
 
 
 @runtime_checkable
@@ -39,3 +40,25 @@ class Camera(Protocol):
     def rays(self, pixels: ArrayLike) -> tuple[Rays, NDArray[np.bool_]]: ...
 
     def project(self, points_cam: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.bool_]]: ...
+
+
+def focal_on_axis(camera) -> tuple[float, float] | None:
+    """(fx, fy): the camera's pixels per radian at the pixel of its optical axis (+z), from the
+    angle between the rays half a pixel either side in u and in v; None where the camera does
+    not see its axis or has no rays there."""
+    try:
+        pix, ok = camera.project(np.array([[0.0, 0.0, 1.0]]))[:2]
+        if not bool(np.asarray(ok).reshape(-1)[0]):
+            return None
+        p = np.asarray(pix, dtype=np.float64).reshape(2)
+        probes = p + np.array([[-0.5, 0.0], [0.5, 0.0], [0.0, -0.5], [0.0, 0.5]])
+        rays, valid = camera.rays(probes)
+    except (ValueError, TypeError, AttributeError, NotImplementedError):
+        return None
+    if not np.all(valid):
+        return None
+    d = rays.directions / np.linalg.norm(rays.directions, axis=1, keepdims=True)
+    angles = [math.atan2(np.linalg.norm(np.cross(a, b)), float(a @ b)) for a, b in ((d[0], d[1]), (d[2], d[3]))]
+    if not all(np.isfinite(a) and a > 0 for a in angles):
+        return None
+    return 1.0 / angles[0], 1.0 / angles[1]

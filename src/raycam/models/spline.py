@@ -50,6 +50,7 @@ from .._validate import as_float_array, check_positive
 from ..geometry.rays import Rays
 from ._checks import finite_number, positive_int
 from ._newton import newton_2d
+from .camera import focal_on_axis
 
 __all__ = ["SplineCentral", "SplineGrid", "stereographic", "stereographic_inverse"]
 
@@ -924,5 +925,9 @@ class SplineCentral(_SplineModel):
 
     def __repr__(self) -> str:
         g = self.grid
+        # the linear part's scale is not the focal length (q ~ theta / 2 near the axis, and the
+        # spline's deviation adds to it): state the pixels per radian the model has on its axis
+        f = focal_on_axis(self)
+        focal = "" if f is None else f", focal length on the axis ({f[0]:.6g}, {f[1]:.6g}) px"
         return (f"SplineCentral({self.width}x{self.height}, grid {g.nx}x{g.ny} spacing {g.hx:.4g}, "
-                f"f=({self.fx:.6g}, {self.fy:.6g}), c=({self.cx:.6g}, {self.cy:.6g}))")
+                f"stereographic scale ({self.fx:.6g}, {self.fy:.6g}), c=({self.cx:.6g}, {self.cy:.6g}){focal})")
