@@ -68,6 +68,34 @@ def test_cli_bad_arguments(capsys):
     assert main(["classify", "--device", "no-such-device"]) == 2
     assert "device: name must be one of" in capsys.readouterr().err
     assert main(["classify", "--device", "pinhole", "--noise", "-1"]) == 2
-    assert "noise_level must be finite and positive" in capsys.readouterr().err
+    assert "--noise must be a positive number" in capsys.readouterr().err
     assert main(["classify", "--device", "pinhole", "--step", "0"]) == 2
     assert "--step must be a positive integer" in capsys.readouterr().err
+
+
+def test_cli_classifies_a_camera_file(tmp_path, capsys):
+    """--camera: the rays of a saved camera as they are (a stereo rig's: axial; a fisheye: central)."""
+    from raycam import sim
+    from raycam.models import GenericCamera, KannalaBrandt
+
+    dev = sim.device("stereo-rig")
+    pix = dev.pixels(16)
+    rays, valid = dev.rays(pix)
+    cam = GenericCamera.from_rays(pix[valid], rays[valid], kind="noncentral", width=dev.width, height=dev.height)
+    cam.save(str(tmp_path / "rig.json"))
+    assert main(["classify", "--camera", str(tmp_path / "rig.json"), "--noise", "1e-6", "--step", "16"]) == 0
+    out = capsys.readouterr().out
+    assert "GenericCamera" in out and "class: axial" in out
+    KannalaBrandt(640, 480, 200.0, 200.0, 320.0, 240.0, k=(0.01, 0.0, 0.0, 0.0)).save(str(tmp_path / "kb.json"))
+    assert main(["classify", "--camera", str(tmp_path / "kb.json"), "--noise", "1e-6", "--step", "32"]) == 0
+    assert "class: central" in capsys.readouterr().out
+
+
+def test_cli_camera_file_errors(tmp_path, capsys):
+    assert main(["classify", "--camera", str(tmp_path / "none.json"), "--noise", "1e-6"]) == 2
+    assert "no camera file" in capsys.readouterr().err
+    assert main(["classify", "--camera", str(tmp_path / "none.json")]) == 2
+    assert "--noise is required with --camera" in capsys.readouterr().err
+    with pytest.raises(SystemExit):  # one source only: argparse's usage error
+        main(["classify", "--camera", "x.json", "--device", "pinhole"])
+    assert "not allowed with argument" in capsys.readouterr().err

@@ -1,13 +1,17 @@
-"""Classify a simulated device in the camera hierarchy of seed Table 1.
+"""Classify a camera in the camera hierarchy of seed Table 1: a simulated device or a camera file.
 
-Takes the device's exact rays at every K-th valid pixel, re-draws each ray through its origin
-and the point DISTANCE further along it, both displaced by N(0, SIGMA^2) per axis (the noise a
-calibration leaves), and prints the selected class, its fitted entities and the residual of
-every candidate class (docs/classify.md).
+A simulated device (``--device``): its exact rays at every K-th valid pixel, each re-drawn
+through its origin and the point DISTANCE further along it, both displaced by N(0, SIGMA^2) per
+axis (the noise a calibration leaves). A camera file (``--camera``, e.g. a calibration's
+camera.json): its rays at every K-th pixel, as calibrated; SIGMA is then the uncertainty of
+those rays in the file's length unit (e.g. from ``ray_uncertainty``), DISTANCE the scene scale.
+Prints the selected class, its fitted entities and the residual of every candidate class
+(docs/classify.md).
 
 SYNOPSIS
     $ raycam classify --device spherical-mirror
     $ raycam classify --device hyperbolic-mirror-misaligned --noise 1e-4 --step 8 --seed 1
+    $ raycam classify --camera cal/camera.json --noise 0.05 --distance 500
 """
 
 from __future__ import annotations
@@ -17,13 +21,16 @@ import argparse
 import numpy as np
 
 NAME = "classify"
-HELP = "tell the class (central, axial, x-slit, ...) of a simulated device from its rays"
+HELP = "tell the class (central, axial, x-slit, ...) of a simulated device or a camera file from its rays"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--device", required=True, metavar="NAME", help="a raycam.sim device name (raycam.sim.DEVICES)")
-    p.add_argument("--noise", type=float, default=1e-4, metavar="SIGMA",
-                   help="ray noise sigma in scene units, metres for raycam.sim (default 1e-4)")
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--device", metavar="NAME", help="a raycam.sim device name (raycam.sim.DEVICES)")
+    src.add_argument("--camera", metavar="FILE", help="a camera file (or a calibration folder holding camera.json)")
+    p.add_argument("--noise", type=float, default=None, metavar="SIGMA",
+                   help="ray noise sigma in scene units: metres for raycam.sim (default 1e-4); for --camera "
+                        "required, in the file's length unit")
     p.add_argument("--step", type=int, default=8, metavar="K", help="use every K-th pixel (default 8)")
     p.add_argument("--distance", type=float, default=1.0,
                    help="where the second point of each ray is measured, also the scene scale (default 1.0)")
@@ -59,17 +66,43 @@ def format_result(res, true_class: str | None = None) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.step < 1:
+        raise ValueError(f"--step must be a positive integer, got {args.step}")
+    if args.noise is not None and not (np.isfinite(args.noise) and args.noise > 0):
+        raise ValueError(f"--noise must be a positive number, got {args.noise}")
+    if args.camera is not None:
+        return _classify_camera(args)
     try:
         from .. import sim
     except ImportError:  # pragma: no cover - the simulator is part of raycam
         raise ValueError("--device needs raycam.sim, which is not available") from None
     from ..classify.devices import classify_device
 
-    if args.step < 1:
-        raise ValueError(f"--step must be a positive integer, got {args.step}")
+    noise = 1e-4 if args.noise is None else args.noise
     dev = sim.device(args.device)
-    res = classify_device(dev, args.noise, np.random.default_rng(args.seed), step=args.step, distance=args.distance)
+    res = classify_device(dev, noise, np.random.default_rng(args.seed), step=args.step, distance=args.distance)
     print(f"device: {args.device} ({dev.width}x{dev.height} px, every {args.step}th pixel: {res.n_rays} rays), "
-          f"noise sigma {args.noise:g}, scene scale {args.distance:g}")
+          f"noise sigma {noise:g}, scene scale {args.distance:g}")
     print(format_result(res, dev.true_class))
+    return 0
+
+
+def _classify_camera(args: argparse.Namespace) -> int:
+    """The class of a camera file's rays at every ``--step``-th pixel (no noise added)."""
+    from ..classify import classify
+    from .cmd_export import load_camera_arg
+
+    if args.noise is None:
+        raise ValueError("--noise is required with --camera: the uncertainty of the calibrated rays "
+                         "in the camera file's length unit (the test weighs residuals by it)")
+    if not (np.isfinite(args.distance) and args.distance > 0):
+        raise ValueError(f"--distance must be a positive number, got {args.distance}")
+    camera = load_camera_arg(args.camera)
+    v, u = np.mgrid[0:camera.height:args.step, 0:camera.width:args.step]
+    rays, valid = camera.rays(np.c_[u.ravel(), v.ravel()].astype(np.float64))
+    rays = rays[np.asarray(valid, dtype=bool)]
+    res = classify(rays, args.noise, scene_scale=args.distance)
+    print(f"camera: {args.camera} ({type(camera).__name__}, {camera.width}x{camera.height} px, every "
+          f"{args.step}th pixel: {res.n_rays} rays), noise sigma {args.noise:g}, scene scale {args.distance:g}")
+    print(format_result(res))
     return 0
