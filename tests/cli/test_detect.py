@@ -49,3 +49,18 @@ def test_detect_cli_missing_image(tmp_path, capsys):
     assert err == f"raycam detect: error: IMAGE: No such file: {tmp_path / 'missing.png'}\n" and not out.exists()
     with pytest.raises(FileNotFoundError, match="Not a file"):
         expand_images([str(tmp_path)])
+
+
+def test_detect_names_what_failed_per_image(tmp_path, capsys):
+    """An unreadable file is reported as such, not as a board that was not found."""
+    b = parse_board("chessboard:9x6:25mm")
+    img, _ = render_board(b, board_homography(b, 320, 240, tilt_deg=10.0), 320, 240, supersample=2)
+    cv2.imwrite(str(tmp_path / "a.png"), img)
+    cv2.imwrite(str(tmp_path / "b.png"), img)
+    cv2.imwrite(str(tmp_path / "c.png"), np.full((240, 320), 128, np.uint8))
+    (tmp_path / "d.png").write_bytes(b"not a png")
+    assert main(["detect", "--board", b.spec, str(tmp_path / "*.png"), "--out", str(tmp_path / "c.json")]) == 0
+    out = capsys.readouterr()
+    text = out.out + out.err
+    assert "d.png: skipped: cannot read the file as an image" in text
+    assert "c.png: skipped: no 9x6 chessboard found" in text

@@ -56,6 +56,7 @@ def test_subset_and_planar_flag():
     (lambda d: d["views"][0].update(ids=[0, 1]), "ids"),
     (lambda d: d["views"][0].update(name=3), "name"),
     (lambda d: d.update(views={}), "views must be a list"),
+    (lambda d: d.update(views=[]), "views must hold at least one view"),
     (lambda d: d.update(units=""), "units"),
 ])
 def test_malformed_files_name_the_field(tmp_path, edit, match):

@@ -182,7 +182,8 @@ class DetectionReport:
     reason: str = ""
 
     def __str__(self) -> str:
-        return f"{self.name}: {self.n_corners} corners" if self.found else f"{self.name}: not found ({self.reason})"
+        # the reason already says what failed (an unreadable file, another size, no board)
+        return f"{self.name}: {self.n_corners} corners" if self.found else f"{self.name}: skipped: {self.reason}"
 
 
 def _gray(cv2, image: NDArray) -> NDArray[np.uint8]:
@@ -319,7 +320,7 @@ def detect_corners(images: Sequence[str | os.PathLike | NDArray], board: str | B
         if isinstance(im, (str, os.PathLike)):
             img = cv2.imread(str(im), cv2.IMREAD_GRAYSCALE)
             if img is None:
-                report.append(DetectionReport(name, False, 0, "cannot read the image"))
+                report.append(DetectionReport(name, False, 0, "cannot read the file as an image (OpenCV cannot decode it)"))
                 continue
         else:
             img = np.asarray(im)

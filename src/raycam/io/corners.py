@@ -91,6 +91,8 @@ def corners_from_dict(data, *, source: str = "corners") -> CornerSet:
         raise ValueError(f"{func}: units must be a non-empty string, got {units!r}")
     if not isinstance(data["views"], list):
         raise ValueError(f"{func}: views must be a list, got {type(data['views']).__name__}")
+    if not data["views"]:
+        raise ValueError(f"{func}: views must hold at least one view, got an empty list")
     views = []
     for i, v in enumerate(data["views"]):
         if not isinstance(v, dict):
