@@ -2,7 +2,7 @@
 
 Usage: PYTHONPATH=src python benchmarks/bench_spline_sim.py [--devices a,b] [--seeds 3]
        [--views 20] [--json PATH] [--no-perpixel] [--knots 6]
-       [--nc-knots 8] [--nc-smoothness 0.1]
+       [--nc-knots 8] [--nc-smoothness 0.1] [--distance 0.5] [--mirror-radius 0.05]
        PYTHONPATH=src python benchmarks/bench_spline_sim.py --where --devices fisheye [--seeds 3]
        PYTHONPATH=src python benchmarks/bench_spline_sim.py --table A.json [B.json ...]
 
@@ -99,7 +99,9 @@ CENTRAL = {
     "hyperbolic-mirror": (lambda: sim.device("hyperbolic-mirror"), "unified", 1.4),
     "parabolic-mirror": (lambda: sim.device("parabolic-mirror"), "unified", 1.4),
 }
-NONCENTRAL = {"spherical-mirror": (lambda: sim.device("spherical-mirror"), 2.6)}
+#: the spherical mirror's sphere radius (m; ``--mirror-radius``; the device's default 0.05, its centre 0.15 m ahead)
+MIRROR_RADIUS = 0.05
+NONCENTRAL = {"spherical-mirror": (lambda: sim.device("spherical-mirror", radius=MIRROR_RADIUS), 2.6)}
 
 
 # ------------------------------------------------------------------------------ truth
@@ -480,7 +482,7 @@ def run_noncentral(name: str, seeds: int, views: int) -> dict:
     px = eval_pixels(dev)
     _, _, ok_dev = true_rays(dev, px)
     out = {"device": name, "kind": "axial", "views": views, "eval_pixels": int(ok_dev.sum()),
-           "knots": NC_KNOTS, "smoothness": NC_SMOOTHNESS}
+           "knots": NC_KNOTS, "smoothness": NC_SMOOTHNESS, "distance": DISTANCE, "mirror_radius": MIRROR_RADIUS}
     # the spline's representation of the device (fitted inside RIM, the corners' region)
     q = np.stack(np.meshgrid(np.arange(0.0, dev.width, 2.0), np.arange(0.0, dev.height, 2.0)), -1).reshape(-1, 2)
     c = np.array([(dev.width - 1) / 2.0, (dev.height - 1) / 2.0])
@@ -516,6 +518,7 @@ def run_noncentral(name: str, seeds: int, views: int) -> dict:
         row = {"seed": "noise-free" if seed < 0 else seed, "status": cal.status, "cpu_s": cpu,
                "axial_covered": float(ok.sum() / ok_dev.sum()), "axial_train_rms_px": cal.rms_px,
                "central_train_rms_px": cen.rms_px, "floor_train_rms_px": _rms(fl.errors_px),
+               "central_candidates_train_rms_px": {c.model: c.train_rms_px for c in cen.candidates},
                "floor_params": fl.model.params.tolist(), "posed": int(len(posed)),
                **banded({"axial_rad": ang, "axial_m": dist}, px, ok, dev),
                **banded({"central_rad": ang_c, "central_m": dist_c}, px, ok_c, dev),
@@ -601,6 +604,10 @@ def main(argv=None) -> int:
     ap.add_argument("--knots", help="the spline's knot counts compared (default the corner route's)")
     ap.add_argument("--nc-knots", type=int, default=NC_KNOTS)
     ap.add_argument("--nc-smoothness", type=float, default=NC_SMOOTHNESS)
+    ap.add_argument("--distance", type=float, default=DISTANCE,
+                    help="the boards' distance from the camera (m); the non-central position errors at this depth too")
+    ap.add_argument("--mirror-radius", type=float, default=MIRROR_RADIUS,
+                    help="the spherical mirror's radius (m; its centre 0.15 m ahead of the pinhole)")
     ap.add_argument("--table", nargs="+", type=Path, help="only print the table of saved --json files")
     ap.add_argument("--where", action="store_true",
                     help="only the central devices' spline, own and floor errors by field angle, and their bias")
@@ -614,6 +621,8 @@ def main(argv=None) -> int:
                 where_central(name, args.seeds, args.views)
         return 0
     globals()["NC_KNOTS"], globals()["NC_SMOOTHNESS"] = args.nc_knots, args.nc_smoothness
+    globals()["DISTANCE"] = globals()["DEPTH"] = args.distance
+    globals()["MIRROR_RADIUS"] = args.mirror_radius
     if args.knots:
         _corners.SPLINE_KNOTS = tuple(int(k) for k in args.knots.split(","))
     meta = run_metadata()

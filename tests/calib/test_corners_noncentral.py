@@ -8,8 +8,8 @@ import pytest
 import raycam.sim as sim
 from _align import board_alignment, line_errors
 from raycam.calib.corners import CornerOptions
-from raycam.calib.corners_noncentral import (NoncentralOptions, PixelPrior, calibrate_corners_noncentral,
-                                             scaled_lengths)
+from raycam.calib.corners_noncentral import (AXIS_PARAMS, NoncentralOptions, PixelPrior, axis_frame,
+                                             calibrate_corners_noncentral, scaled_lengths)
 from raycam.capture.observations import CornerSet
 from raycam.models import SplineAxial
 from raycam.sim.corner_views import board_points, simulate_corner_views
@@ -141,8 +141,8 @@ class TestCalibrateCornersNoncentral:
 class TestPixelPrior:
     def test_units(self, device):
         """The prior of a length change scales with 1 / length unit; a direction's does not."""
-        p = PixelPrior(device, 100.0, 0.5, 1.0)
-        big = PixelPrior(scaled_lengths(device, 1e3), 100.0, 500.0, 1.0)
+        p = PixelPrior(device, 100.0, 0.5, 1.0, free_axis=False)
+        big = PixelPrior(scaled_lengths(device, 1e3), 100.0, 500.0, 1.0, free_axis=False)
         rng = np.random.default_rng(0)
         dp = 1e-3 * rng.normal(size=len(device.params))
         r1 = p.with_params(p.params + dp).regularisation()[0]
@@ -154,7 +154,7 @@ class TestPixelPrior:
     def test_gauge(self, device):
         """A rotation about the axis and a shift along it (a gauge: no pixel changes) are
         charged by the gauge residuals; the Jacobian is the residuals' (linear)."""
-        p = PixelPrior(device, 100.0, 0.5, 0.0)
+        p = PixelPrior(device, 100.0, 0.5, 0.0, free_axis=False)
         c = device.control.copy()
         c[..., 3] += 0.01
         r, J = p.with_params(c.ravel()).regularisation()
@@ -180,3 +180,92 @@ def test_save_states_the_start_frame_and_reads_back(noise_free, tmp_path):
     j = int(np.flatnonzero(cal.posed)[0])
     pose = back.pose(cal.view_names[j])
     np.testing.assert_allclose(pose.R, cal.cam_from_target.R[j], atol=1e-12)
+
+
+class TestFreeAxis:
+    """The axial spline's axis as 4 parameters of the adjustment (its tilt and offset)."""
+
+    def test_axis_jacobian(self, device):
+        """The 4 axis columns of the projection's Jacobian against central differences."""
+        p = PixelPrior(device, 100.0, 0.5, 0.0, free_axis=True)
+        assert p.free_axis and len(p.params) == len(device.params) + AXIS_PARAMS
+        a = p.with_params(np.r_[device.params, 0.01, -0.02, 0.003, 0.002])  # off the reference axis
+        q = np.array([[70.0, 50.0], [90.0, 65.0], [100.0, 40.0]])
+        r, _ = a.rays(q)
+        X = r.origins + 0.3 * r.directions
+        pix, ok, _, J = a.project(X, return_jacobian=True)
+        assert ok.all()
+        np.testing.assert_allclose(pix, q, atol=1e-8)
+        n = len(device.params)
+        for i in range(AXIS_PARAMS):
+            h = np.zeros(len(a.params))
+            h[n + i] = 1e-6
+            up = a.with_params(a.params + h).model.project(X, start=pix)[0]
+            lo = a.with_params(a.params - h).model.project(X, start=pix)[0]
+            np.testing.assert_allclose(J[:, :, n + i], (up - lo) / 2e-6, rtol=1e-5, atol=1e-5)
+
+    def test_gauge_rows_are_rigid_motions(self, device):
+        """The gauge rows charge the 6 rigid motions of lines and axis (full rank on them)."""
+        p = PixelPrior(device, 100.0, 0.5, 0.0, free_axis=True)
+        G = p._gauge_rows()[-6:]
+        assert G.shape[1] == len(p.params) and np.linalg.matrix_rank(G, tol=1e-9 * np.abs(G).max()) == 6
+
+    def test_axis_frame(self, device):
+        """Re-expressed with its (tilted, offset) axis as z: the same lines and the same
+        pixels, the poses moved with the frame."""
+        a = PixelPrior(device, 100.0, 0.5, 0.0, free_axis=True).with_params(np.r_[device.params, 0.02, -0.01, 0.004, 0.001]).model
+        R = np.eye(3)[None]
+        t = np.array([[0.01, -0.02, 0.3]])
+        b, Rb, tb = axis_frame(a, R, t)
+        np.testing.assert_allclose(b.axis_direction, [0.0, 0.0, 1.0], atol=1e-15)
+        np.testing.assert_allclose(b.axis_point, 0.0, atol=1e-15)
+        q = np.array([[60.0, 50.0], [95.0, 70.0]])
+        ra, _ = a.rays(q)
+        rb, _ = b.rays(q)
+        X = np.array([[0.02, 0.01, 0.0], [-0.03, 0.02, 0.0]])  # target points
+        pa = a.project(X @ R[0].T + t[0])[0]
+        pb = b.project(X @ Rb[0].T + tb[0])[0]
+        np.testing.assert_allclose(pb, pa, atol=1e-8)
+        Q = Rb[0] @ R[0].T
+        np.testing.assert_allclose(rb.directions, ra.directions @ Q.T, atol=1e-12)
+        # a line's points: b's origin is a's line point moved into the new frame
+        o = ra.origins @ Q.T + (tb[0] - Q @ t[0])
+        v = rb.origins - o
+        np.testing.assert_allclose(v - np.sum(v * rb.directions, axis=1, keepdims=True) * rb.directions, 0.0,
+                                   atol=1e-12)
+
+
+def test_damping_floor_converges_near_the_truth(device):
+    """Noise-free corners, the adjustment started near the truth (a smooth perturbation of the
+    controls, 1e-3 in direction and 2e-4 in axis position, and of the poses): the line field's
+    weakest directions have curvatures ~1e-11 of the diagonal's mean, which the default damping
+    floors (Marquardt factor >= 1e-9, 1e-12 of the mean on the diagonal) turn into a linear
+    crawl (measured 7.3e-10 px after 30 steps); ILL_CONDITIONED_DAMPING converges (1.8e-11 px
+    in 25 steps) onto the exact rays."""
+    from raycam.calib.corner_bundle import ILL_CONDITIONED_DAMPING, MIN_DAMPING, CornerTable, adjust
+    from raycam.calib.corners_noncentral import _supported
+
+    cs, poses = _views(device, np.random.default_rng(5))
+    table = CornerTable.from_views([v.pixels for v in cs.views], [v.points for v in cs.views])
+    truth = _supported(device, table.pixels)  # every corner in its domain
+    rng = np.random.default_rng(1)
+    # a smooth perturbation of the controls (a low-order field) and of the poses
+    c = truth.control.copy()
+    yy, xx = np.mgrid[0:c.shape[0], 0:c.shape[1]] / max(c.shape)
+    for k in range(4):
+        c[..., k] += (1e-3 if k < 3 else 2e-4) * (rng.normal() * xx + rng.normal() * yy + rng.normal() * xx * yy)
+    prior = PixelPrior(truth, 60.0, 0.25, 0.0, observed=table.pixels).with_params(c.ravel())
+    t = poses.t + 2e-4 * rng.normal(size=poses.t.shape)
+    runs = {}
+    for name, floor in (("default", MIN_DAMPING), ("ill", ILL_CONDITIONED_DAMPING)):
+        runs[name] = adjust(prior, table, poses.R, t, max_iterations=30, tolerance=1e-15, min_damping=floor)
+    rms = {k: float(np.sqrt(np.mean(r.errors_px ** 2))) for k, r in runs.items()}
+    assert rms["ill"] < 1e-9 and rms["ill"] < 0.1 * rms["default"], rms
+    # the exact rays, after the rigid motion of the board corners
+    fit = runs["ill"]
+    A, b = board_alignment(BOARD, fit.R, fit.t, poses.R, poses.t)
+    q = np.stack(np.meshgrid(np.arange(40.0, 120.0, 8.0), np.arange(30.0, 90.0, 8.0)), -1).reshape(-1, 2)
+    ang, dist, ok = line_errors(fit.model.model, device, q, A, b, 0.25)
+    assert ok.all() and np.max(ang) < 1e-7 and np.max(dist) < 1e-8
+    with pytest.raises(ValueError, match="adjust: min_damping must be in"):
+        adjust(prior, table, poses.R, t, min_damping=0.0)

@@ -35,13 +35,20 @@ from numpy.typing import NDArray
 
 from ..geometry import hat, project_to_so3, so3_exp
 
-__all__ = ["CornerTable", "AdjustResult", "adjust", "pose_from_rays", "with_params", "LOSSES"]
+__all__ = ["CornerTable", "AdjustResult", "adjust", "MIN_DAMPING", "ILL_CONDITIONED_DAMPING", "pose_from_rays", "with_params", "LOSSES"]
 
 LOSSES = ("squared", "huber", "cauchy")
 #: pixel error charged for a corner the model cannot project (squared-loss equivalent)
 UNPROJECTABLE_PX = 1e3
 #: an adjustment whose RMS error is below this has converged (noise-free data)
 EXACT_RMS_PX = 1e-11
+#: the default smallest Marquardt factor of :func:`adjust` (well-conditioned models)
+MIN_DAMPING = 1e-9
+#: the smallest Marquardt factor for models with nearly free directions: a non-central
+#: spline's weakly supported controls and line lengths have curvatures down to ~1e-11 of the
+#: diagonal's mean (measured, benchmarks/RESULTS.md section w-ncconv), which the default
+#: floors (1e-9, and 1e-12 of the mean on the diagonal) damp into a linear crawl
+ILL_CONDITIONED_DAMPING = 1e-18
 
 
 @dataclass(frozen=True)
@@ -332,7 +339,7 @@ def _damped_step(U, dU, A, gk, W, Vb, gp, lam: float, eps: float, free_intrinsic
 def adjust(model, table: CornerTable, R: NDArray[np.float64], t: NDArray[np.float64], *,
            free_intrinsics: bool = True, free_poses: bool = True, loss: str = "squared",
            loss_scale_px: float = 2.0, max_iterations: int = 100, tolerance: float = 1e-9,
-           pairs: bool = True) -> AdjustResult:
+           pairs: bool = True, min_damping: float = MIN_DAMPING) -> AdjustResult:
     """Levenberg-Marquardt on the pixel reprojection error (see the module docstring).
 
     Args:
@@ -348,6 +355,12 @@ def adjust(model, table: CornerTable, R: NDArray[np.float64], t: NDArray[np.floa
         pairs: eliminate the intrinsics instead of the poses where their normal equations
             come in (u, v) pairs (:func:`_damped_step`); False: always the poses (the same
             steps to rounding; for tests).
+        min_damping: the smallest Marquardt factor, also the intrinsics' diagonal floor
+            relative to its mean (default :data:`MIN_DAMPING`). A direction whose curvature
+            is below ``min_damping`` times the diagonal converges only linearly, at a rate of
+            about ``min_damping / (curvature + min_damping)`` per step: a model with nearly
+            free directions (a non-central spline's line field, :data:`ILL_CONDITIONED_DAMPING`)
+            needs a smaller one to converge.
 
     Returns:
         An :class:`AdjustResult`.
@@ -361,6 +374,9 @@ def adjust(model, table: CornerTable, R: NDArray[np.float64], t: NDArray[np.floa
     P = p.size
     free = {"free_intrinsics": free_intrinsics, "free_poses": free_poses, "cache": {}}
     cost, _, blocks = _evaluate(model, table, R, t, loss, c, True, **free)
+    floor = float(min_damping)
+    if not 0.0 < floor < 1e-3:
+        raise ValueError(f"adjust: min_damping must be in (0, 1e-3), got {min_damping!r}")
     lam, it, converged = 1e-4, 0, False
     for _ in range(max_iterations):
         U, gk, W, Vb, gp = blocks
@@ -369,7 +385,7 @@ def adjust(model, table: CornerTable, R: NDArray[np.float64], t: NDArray[np.floa
         # eliminating the intrinsics pays where they outnumber the poses twice (measured: a
         # spline of 336 parameters in 20 views 2.3x faster per step, of 180 parameters 1.4x slower)
         A = _paired(U) if free_intrinsics and pairs and (P >= 12 * V or not free_poses) else None
-        eps = 1e-12 * max(np.trace(U) / P, 1e-12) if free_intrinsics else 0.0
+        eps = min(floor, 1e-12) * max(np.trace(U) / P, 1e-12) if free_intrinsics else 0.0
         while lam < 1e12:
             dk, dpose = _damped_step(U, dU, A, gk, W, Vb, gp, lam, eps, free_intrinsics, free_poses)
             try:
@@ -383,7 +399,7 @@ def adjust(model, table: CornerTable, R: NDArray[np.float64], t: NDArray[np.floa
             if np.isfinite(cost_new) and cost_new < cost:
                 decrease = (cost - cost_new) / max(cost, 1e-300)
                 model, p, R, t, cost = m_new, p + dk, R_new, t_new, cost_new
-                lam = max(lam / 5, 1e-9)
+                lam = max(lam / 5, floor)
                 it += 1
                 accepted = True
                 converged = decrease < tolerance or cost < (EXACT_RMS_PX ** 2) * max(len(table.pixels), 1)

@@ -54,11 +54,11 @@ from numpy.typing import NDArray
 
 from .._validate import check_choice, check_options, check_positive
 from ..geometry.rays import Rays
-from .corner_bundle import AdjustResult, CornerTable, adjust
+from .corner_bundle import ILL_CONDITIONED_DAMPING, AdjustResult, CornerTable, adjust
 from .corners import (NONCENTRAL_CORNER_MODELS, CandidateScore, CornerCalibration, CornerOptions, _cross_validate,
                       _length_scale, _result, _rms, _rms_standard_error, calibrate_corners, corner_views)
 
-__all__ = ["NONCENTRAL_MODELS", "NoncentralOptions", "PixelPrior", "calibrate_corners_noncentral",
+__all__ = ["NONCENTRAL_MODELS", "NoncentralOptions", "PixelPrior", "axis_frame", "calibrate_corners_noncentral",
            "spline_start", "scaled_lengths"]
 
 #: the non-central corner models (one home: :data:`raycam.calib.corners.NONCENTRAL_CORNER_MODELS`)
@@ -76,6 +76,9 @@ GAUGE_WEIGHT = 1.0
 #: along its line): nearly free, not exactly (the spline blends neighbouring controls), so a
 #: small weight that only keeps the normal equations regular
 CONTROL_GAUGE_WEIGHT = 1e-3
+#: the axial spline's axis parameters in the adjustment (:class:`PixelPrior` ``free_axis``):
+#: its tilt and its offset from the start's axis, 2 each
+AXIS_PARAMS = 4
 
 
 @dataclass(frozen=True)
@@ -91,6 +94,10 @@ class NoncentralOptions:
             (``model="spline"``).
         heldout: also cross-validate the non-central fit over views (``central.folds`` folds;
             one more non-central adjustment per fold, so off by default).
+        free_axis: the axial spline's axis (tilt and offset from the central start's optical
+            axis) adjusted too, the frame then fixed on the lines (:class:`PixelPrior`); off by
+            default: measured, it does not speed the adjustment up and the axis drifts
+            (benchmarks/RESULTS.md, section w-ncconv).
     """
 
     knots: int = 8
@@ -99,6 +106,7 @@ class NoncentralOptions:
     max_iterations: int = 100
     central: CornerOptions = field(default_factory=CornerOptions)
     heldout: bool = False
+    free_axis: bool = False
 
     def __post_init__(self) -> None:
         fn = "NoncentralOptions"
@@ -138,31 +146,65 @@ class PixelPrior:
         reference: (P,) the start's parameters (default the model's).
         observed: (M,2) the table's observed pixels: :meth:`project` of M points starts its
             search from them.
+        free_axis: (axial models) the axis' tilt and offset are 4 more parameters (after the
+            controls), and the frame is fixed on the lines instead: the mean rotation of the
+            control directions and the mean displacement of the lines' points on the axis are
+            tied to zero; :func:`axis_frame` then puts the adjusted axis back on z.
     """
 
-    def __init__(self, model, f_px: float, depth: float, smoothness: float, reference=None, observed=None):
+    def __init__(self, model, f_px: float, depth: float, smoothness: float, reference=None, observed=None,
+                 free_axis: bool = False):
         self.model, self.f_px, self.depth, self.smoothness = model, float(f_px), float(depth), float(smoothness)
         self.observed = observed
         self.reference = model.params if reference is None else np.asarray(reference, float)
         self.width, self.height = model.width, model.height
         self._gauge = None
+        self.free_axis = bool(free_axis) and bool(model.axial)
+        if self.free_axis:  # the axis moves from the start's: tilt (2) and offset (2) in the basis E
+            self._axis_ref = (model.axis_point.copy(), model.axis_direction.copy(), _plane_basis(model.axis_direction))
+            self._axis = np.zeros(AXIS_PARAMS)
 
     @property
     def params(self) -> NDArray[np.float64]:
-        return self.model.params
+        return np.r_[self.model.params, self._axis] if self.free_axis else self.model.params
 
     def with_params(self, params) -> "PixelPrior":
-        out = PixelPrior(self.model.with_params(params), self.f_px, self.depth, self.smoothness, self.reference,
-                         self.observed)
-        out._gauge = self._gauge
+        params = np.asarray(params, float)
+        n = self.model.N_OUT * self.model.grid.n_controls
+        model = self.model.with_params(params[:n])
+        if self.free_axis:
+            a0, a, E = self._axis_ref
+            tilt, offset = params[n:n + 2], params[n + 2:n + 4]
+            model = replace(model, axis_point=a0 + E @ offset, axis_direction=a + E @ tilt)
+        out = PixelPrior.__new__(PixelPrior)
+        out.__dict__.update(self.__dict__)
+        out.model = model
+        if self.free_axis:
+            out._axis = params[n:n + AXIS_PARAMS].copy()
         return out
 
     def project(self, points_cam, *, return_jacobian: bool = False):
         """The spline's projection; for the table's points (as many as ``observed``) the
-        solution nearest the observed pixels (a reprojection error is the local one)."""
+        solution nearest the observed pixels (a reprojection error is the local one). With a
+        free axis, the Jacobian has 4 more columns: a point of the axis moving by ``d a0``
+        moves each line by ``d a0``, the axis direction by ``d a``, by ``s d a`` (``s`` the
+        line's position on the axis); as the point moving the other way."""
         obs = self.observed
         start = obs if obs is not None and len(obs) == len(np.atleast_2d(points_cam)) else None
-        return self.model.project(points_cam, return_jacobian=return_jacobian, start=start)
+        out = self.model.project(points_cam, return_jacobian=return_jacobian, start=start)
+        if not (return_jacobian and self.free_axis):
+            return out
+        pix, valid, dX, dk = out
+        m = self.model
+        a0, a, E = self._axis_ref
+        n_a = np.linalg.norm(a + E @ self._axis[:2])
+        dadt = (np.eye(3) - np.outer(m.axis_direction, m.axis_direction)) @ E / n_a
+        s = np.zeros(len(pix))
+        if valid.any():
+            r, ok = m.rays(pix[valid])
+            s[np.flatnonzero(valid)[ok]] = (r.origins[ok] - m.axis_point) @ m.axis_direction
+        cols = np.concatenate([-s[:, None, None] * (dX @ dadt), -(dX @ E)], axis=2)
+        return pix, valid, dX, np.concatenate([dk, np.where(valid[:, None, None], cols, 0.0)], axis=2)
 
     def rays(self, pixels):
         return self.model.rays(pixels)
@@ -203,6 +245,14 @@ class PixelPrior:
             for i in range(n):
                 trans[:, k * i + 3:k * i + 6] = fl * np.eye(3) / n
             glob = np.r_[rot, trans]
+        elif self.free_axis:  # the mean rotation and the mean displacement of the lines' points
+            a0, a, E = self._axis_ref
+            trans = np.zeros((3, n * k + AXIS_PARAMS))
+            trans[:, 3::k][:, :n] = fl * a[:, None] / n
+            trans[:, n * k:n * k + 2] = fl * np.mean(ref[:, 3]) * E
+            trans[:, n * k + 2:] = fl * E
+            rows = [np.r_[r, np.zeros(AXIS_PARAMS)] for r in rows]
+            glob = np.r_[np.c_[rot, np.zeros((3, AXIS_PARAMS))], trans]
         else:  # axial: the rotation about the axis, the mean position along it
             a = m.axis_direction
             pos = np.zeros((1, n * k))
@@ -219,12 +269,46 @@ class PixelPrior:
         from ..models.spline import _second_differences
 
         m = self.model
-        dev = self.params - self.reference
+        dev = m.params - self.reference
         s = np.tile(self.output_scale(), m.grid.n_controls)
         Jd = _second_differences(m.grid, m.N_OUT)[1] * (self.smoothness * s)[None, :]
+        if self.free_axis:  # the prior does not charge the axis (the gauge rows place it)
+            dev = np.r_[dev, self._axis]
+            Jd = np.c_[Jd.toarray() if hasattr(Jd, "toarray") else Jd, np.zeros((Jd.shape[0], AXIS_PARAMS))]
         G = self._gauge_rows()
-        J = np.r_[Jd, G]
+        J = np.r_[Jd.toarray() if hasattr(Jd, "toarray") else Jd, G]
         return J @ dev, J
+
+
+def _plane_basis(a: NDArray) -> NDArray:
+    """(3,2) an orthonormal basis of the plane perpendicular to the unit vector ``a``."""
+    e = np.eye(3)[int(np.argmin(np.abs(a)))]
+    e1 = np.cross(a, e)
+    e1 /= np.linalg.norm(e1)
+    return np.c_[e1, np.cross(a, e1)]
+
+
+def axis_frame(model, R, t):
+    """An axial spline and poses ``cam_from_target`` re-expressed in the frame whose z axis is
+    the model's axis, its origin the axis' point nearest the old origin (the rotation is the
+    smallest one taking the axis onto z): ``x' = Q (x - c)``. Lines, and pixels, do not change."""
+    a, a0 = model.axis_direction, model.axis_point
+    c = a0 - (a0 @ a) * a
+    z = np.array([0.0, 0.0, 1.0])
+    v, cth = np.cross(a, z), float(a @ z)
+    Q = np.eye(3) + _hat(v) + _hat(v) @ _hat(v) / (1.0 + cth)  # Rodrigues; the axis is near z
+
+    def moved(ctrl):
+        if ctrl is None:
+            return None
+        ctrl = np.array(ctrl, float)
+        ctrl[..., :3] = ctrl[..., :3] @ Q.T
+        ctrl[..., 3] += a0 @ a  # the axis point moves from a0 to c along the axis
+        return ctrl
+
+    out = replace(model, control=moved(model.control), reference=moved(model.reference), axis_point=np.zeros(3),
+                  axis_direction=z)
+    return out, Q @ R, (t - c) @ Q.T
 
 
 def _hat(v: NDArray) -> NDArray:
@@ -319,12 +403,15 @@ def calibrate_corners_noncentral(corners, image_size=None, *, model: str = "spli
     R0, t0 = cen.cam_from_target.R[posed], cen.cam_from_target.t[posed] / scale
     f_px, depth = _pixels_per_radian(cen.camera, table, R0, t0)
     start = _supported(spline_start(cen.camera, model, opts.knots), table.pixels)
-    prior = PixelPrior(start, f_px, depth, opts.smoothness, observed=table.pixels)
+    prior = PixelPrior(start, f_px, depth, opts.smoothness, observed=table.pixels, free_axis=opts.free_axis)
     res = adjust(prior, table, R0, t0, loss="huber", loss_scale_px=opts.loss_scale_px,
-                 max_iterations=opts.max_iterations, tolerance=1e-7)
+                 max_iterations=opts.max_iterations, tolerance=1e-7, min_damping=ILL_CONDITIONED_DAMPING)
     res = adjust(res.model, table, res.R, res.t, loss="squared", max_iterations=opts.max_iterations,
-                 tolerance=1e-10)
-    fit = replace(res, model=scaled_lengths(res.model.model, scale), t=res.t * scale)
+                 tolerance=1e-10, min_damping=ILL_CONDITIONED_DAMPING)
+    m_fit, R_fit, t_fit = res.model.model, res.R, res.t
+    if m_fit.axial:  # the documented frame: the axis is z through the origin
+        m_fit, R_fit, t_fit = axis_frame(m_fit, R_fit, t_fit)
+    fit = replace(res, model=scaled_lengths(m_fit, scale), R=R_fit, t=t_fit * scale)
     # scored like the central candidates: training RMS, and held out over views
     e_cv = np.full(len(table.pixels), np.nan)
     if opts.heldout and len(posed) >= 2:
