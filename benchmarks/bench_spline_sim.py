@@ -365,6 +365,8 @@ def banded(values: dict, pixels, ok, dev) -> dict:
 #: :func:`raycam.calib.corners_noncentral.calibrate_corners_noncentral`
 NC_KNOTS = 8
 NC_SMOOTHNESS = 0.1
+#: prior weights chosen from by cross-validation over views (``--nc-smoothness-grid``; None: NC_SMOOTHNESS)
+NC_SMOOTHNESS_GRID = None
 
 
 def noncentral_calibration(cs, model: str = "spline-axial"):
@@ -372,6 +374,7 @@ def noncentral_calibration(cs, model: str = "spline-axial"):
     from raycam.calib.corners_noncentral import NoncentralOptions, calibrate_corners_noncentral
 
     opts = NoncentralOptions(knots=NC_KNOTS, smoothness=NC_SMOOTHNESS, heldout=False,
+                             smoothness_grid=NC_SMOOTHNESS_GRID,
                              central=CornerOptions(candidates=("unified", "spline"), folds=FOLDS))
     return calibrate_corners_noncentral(cs, model=model, options=opts)
 
@@ -482,7 +485,8 @@ def run_noncentral(name: str, seeds: int, views: int) -> dict:
     px = eval_pixels(dev)
     _, _, ok_dev = true_rays(dev, px)
     out = {"device": name, "kind": "axial", "views": views, "eval_pixels": int(ok_dev.sum()),
-           "knots": NC_KNOTS, "smoothness": NC_SMOOTHNESS, "distance": DISTANCE, "mirror_radius": MIRROR_RADIUS}
+           "knots": NC_KNOTS, "smoothness": NC_SMOOTHNESS, "smoothness_grid": NC_SMOOTHNESS_GRID,
+           "distance": DISTANCE, "mirror_radius": MIRROR_RADIUS}
     # the spline's representation of the device (fitted inside RIM, the corners' region)
     q = np.stack(np.meshgrid(np.arange(0.0, dev.width, 2.0), np.arange(0.0, dev.height, 2.0)), -1).reshape(-1, 2)
     c = np.array([(dev.width - 1) / 2.0, (dev.height - 1) / 2.0])
@@ -519,6 +523,7 @@ def run_noncentral(name: str, seeds: int, views: int) -> dict:
                "axial_covered": float(ok.sum() / ok_dev.sum()), "axial_train_rms_px": cal.rms_px,
                "central_train_rms_px": cen.rms_px, "floor_train_rms_px": _rms(fl.errors_px),
                "central_candidates_train_rms_px": {c.model: c.train_rms_px for c in cen.candidates},
+               "nc_setting": next((c.setting for c in cal.candidates if c.chosen), ""),
                "floor_params": fl.model.params.tolist(), "posed": int(len(posed)),
                **banded({"axial_rad": ang, "axial_m": dist}, px, ok, dev),
                **banded({"central_rad": ang_c, "central_m": dist_c}, px, ok_c, dev),
@@ -604,6 +609,7 @@ def main(argv=None) -> int:
     ap.add_argument("--knots", help="the spline's knot counts compared (default the corner route's)")
     ap.add_argument("--nc-knots", type=int, default=NC_KNOTS)
     ap.add_argument("--nc-smoothness", type=float, default=NC_SMOOTHNESS)
+    ap.add_argument("--nc-smoothness-grid", help="comma-separated prior weights chosen from by cross-validation")
     ap.add_argument("--distance", type=float, default=DISTANCE,
                     help="the boards' distance from the camera (m); the non-central position errors at this depth too")
     ap.add_argument("--mirror-radius", type=float, default=MIRROR_RADIUS,
@@ -623,6 +629,8 @@ def main(argv=None) -> int:
     globals()["NC_KNOTS"], globals()["NC_SMOOTHNESS"] = args.nc_knots, args.nc_smoothness
     globals()["DISTANCE"] = globals()["DEPTH"] = args.distance
     globals()["MIRROR_RADIUS"] = args.mirror_radius
+    if args.nc_smoothness_grid:
+        globals()["NC_SMOOTHNESS_GRID"] = tuple(float(w) for w in args.nc_smoothness_grid.split(","))
     if args.knots:
         _corners.SPLINE_KNOTS = tuple(int(k) for k in args.knots.split(","))
     meta = run_metadata()

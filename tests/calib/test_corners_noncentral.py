@@ -269,3 +269,22 @@ def test_damping_floor_converges_near_the_truth(device):
     assert ok.all() and np.max(ang) < 1e-7 and np.max(dist) < 1e-8
     with pytest.raises(ValueError, match="adjust: min_damping must be in"):
         adjust(prior, table, poses.R, t, min_damping=0.0)
+
+
+def test_smoothness_by_cross_validation(device):
+    """The prior weight chosen by cross-validation over views: noise-free corners of a device
+    the spline represents, a heavy weight (10 px per second difference, towards the ~1 px
+    central start) holds out worse than none, and the setting names both scores."""
+    cs, _ = _views(device, np.random.default_rng(5))
+    opts = NoncentralOptions(knots=4, smoothness_grid=(10.0, 0.0), central=CENTRAL, max_iterations=15)
+    cal = calibrate_corners_noncentral(cs, model="spline-axial", options=opts)
+    assert cal.success, cal.diagnosis
+    own = next(c for c in cal.candidates if c.chosen)
+    assert "smoothness=0 (cross-validated: 10: " in own.setting and ", 0: " in own.setting, own.setting
+    scores = dict(part.split(": ") for part in own.setting.split("(cross-validated: ")[1].rstrip(")").split(", "))
+    assert float(scores["0"].split()[0]) < 0.5 * float(scores["10"].split()[0])
+    assert np.isfinite(own.heldout_scored_rms_px) and own.heldout_unscored <= 0.05 * sum(len(v.pixels) for v in cs.views)
+    with pytest.raises(ValueError, match="NoncentralOptions: smoothness_grid must be a non-empty tuple"):
+        NoncentralOptions(smoothness_grid=())
+    with pytest.raises(ValueError, match="NoncentralOptions: smoothness_grid"):
+        NoncentralOptions(smoothness_grid=(0.1, -1.0))

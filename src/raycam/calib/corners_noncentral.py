@@ -29,20 +29,30 @@ corners, started from the central spline corner calibration
    and the mean rotation about the axis), and per control the change of the direction along
    itself (and of the point along the line) is tied to zero with a small weight
    (:data:`CONTROL_GAUGE_WEIGHT` px). The
-   axial camera's axis is its frame's z axis through the origin.
+   axial camera's axis is its frame's z axis through the origin (``free_axis``: the axis is
+   adjusted too, the frame fixed on the lines, then :func:`axis_frame` puts it back on z).
+5. **Damping.** The line field has directions of curvature down to ~1e-11 of the normal
+   equations' mean diagonal (weakly supported controls, the directions' lengths): the route's
+   Levenberg-Marquardt runs with :data:`~raycam.calib.corner_bundle.ILL_CONDITIONED_DAMPING`
+   as its smallest damping, not the default 1e-9, which turns them into a linear crawl
+   (measured near the truth: benchmarks/RESULTS.md, section w-ncconv).
+6. **Prior weight.** ``smoothness`` as given, or chosen from ``smoothness_grid`` by
+   cross-validation over views (:func:`heldout_errors`, the lowest held-out RMS over the
+   corners every weight projects).
 
 The result is a :class:`~raycam.calib.corners.CornerCalibration` whose ``camera`` is the
 non-central spline (``rays(pixels)``, ``project(points_cam)``, ``in_domain``), whose
-``candidates`` are the central route's plus the non-central fit (held-out RMS by the same
-cross-validation over views when ``NoncentralOptions.heldout``), and whose ``status`` is the
-central route's failure when that failed (e.g. ``TOO_SPARSE``), or ``NONCENTRAL_UNDETERMINED``
-when the non-central fit cannot be trusted: its training RMS more than
-:data:`UNDETERMINED_RATIO` times its central start's (a model that contains the central one
-fitting worse did not converge). Known limits (benchmarks/RESULTS.md, section w-q): the line
-field is defined only where the training corners support it, and a corner of another table
-(a held-out view) starts its projection from the table of lines rather than from its pixel, so
-held-out corners may be unprojectable; on the simulated spherical mirror the axial spline does
-not beat the central spline with 0.2 px noise.
+``candidates`` are the central route's plus the non-central fit (held-out RMS by
+:func:`heldout_errors` when ``NoncentralOptions.heldout`` or a ``smoothness_grid``), and whose
+``status`` is the central route's failure when that failed (e.g. ``TOO_SPARSE``), or
+``NONCENTRAL_UNDETERMINED`` when the non-central fit cannot be trusted: its training RMS more
+than :data:`UNDETERMINED_RATIO` times its central start's (a model that contains the central
+one fitting worse did not converge, or its prior held it at the start). Known limits
+(benchmarks/RESULTS.md, sections w-q and w-ncconv): the line field is defined only where the
+training corners support it; from the central start the adjustment of a device the spline
+represents still does not reach its exact rays (it moves slowly along a curved valley, far
+above the damping floor); the spherical mirror's rays are recovered only as well as the
+corners see its non-centrality.
 """
 
 from __future__ import annotations
@@ -55,11 +65,11 @@ from numpy.typing import NDArray
 from .._validate import check_choice, check_options, check_positive
 from ..geometry.rays import Rays
 from .corner_bundle import ILL_CONDITIONED_DAMPING, AdjustResult, CornerTable, adjust
-from .corners import (NONCENTRAL_CORNER_MODELS, CandidateScore, CornerCalibration, CornerOptions, _cross_validate,
+from .corners import (NONCENTRAL_CORNER_MODELS, CandidateScore, CornerCalibration, CornerOptions,
                       _length_scale, _result, _rms, _rms_standard_error, calibrate_corners, corner_views)
 
 __all__ = ["NONCENTRAL_MODELS", "NoncentralOptions", "PixelPrior", "axis_frame", "calibrate_corners_noncentral",
-           "spline_start", "scaled_lengths"]
+           "heldout_errors", "spline_start", "scaled_lengths"]
 
 #: the non-central corner models (one home: :data:`raycam.calib.corners.NONCENTRAL_CORNER_MODELS`)
 NONCENTRAL_MODELS = NONCENTRAL_CORNER_MODELS
@@ -94,6 +104,10 @@ class NoncentralOptions:
             (``model="spline"``).
         heldout: also cross-validate the non-central fit over views (``central.folds`` folds;
             one more non-central adjustment per fold, so off by default).
+        smoothness_grid: prior weights to choose ``smoothness`` from by cross-validation
+            over views (``central.folds`` folds, each weight's fit re-adjusted without the
+            fold's views, which are then posed with the model fixed; the weight of the lowest
+            held-out RMS wins); None: ``smoothness`` as given.
         free_axis: the axial spline's axis (tilt and offset from the central start's optical
             axis) adjusted too, the frame then fixed on the lines (:class:`PixelPrior`); off by
             default: measured, it does not speed the adjustment up and the axis drifts
@@ -107,6 +121,7 @@ class NoncentralOptions:
     central: CornerOptions = field(default_factory=CornerOptions)
     heldout: bool = False
     free_axis: bool = False
+    smoothness_grid: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
         fn = "NoncentralOptions"
@@ -118,6 +133,14 @@ class NoncentralOptions:
         if self.knots < 2:
             raise ValueError(f"{fn}: knots must be >= 2, got {self.knots!r}")
         check_positive(fn, "smoothness", self.smoothness, allow_zero=True)
+        if self.smoothness_grid is not None:
+            grid = tuple(self.smoothness_grid) if isinstance(self.smoothness_grid, (tuple, list)) else None
+            if not grid:
+                raise ValueError(f"{fn}: smoothness_grid must be a non-empty tuple of weights or None, "
+                                 f"got {self.smoothness_grid!r}")
+            for w in grid:
+                check_positive(fn, "smoothness_grid", w, allow_zero=True)
+            object.__setattr__(self, "smoothness_grid", tuple(float(w) for w in grid))
         check_positive(fn, "loss_scale_px", self.loss_scale_px)
         if not isinstance(self.central, CornerOptions):
             raise TypeError(f"{fn}: central must be a CornerOptions, got {type(self.central).__name__}")
@@ -181,6 +204,12 @@ class PixelPrior:
         out.model = model
         if self.free_axis:
             out._axis = params[n:n + AXIS_PARAMS].copy()
+        return out
+
+    def with_observed(self, observed) -> "PixelPrior":
+        """The same prior for another table's corners (their observed pixels start the search)."""
+        out = self.with_params(self.params)
+        out.observed = observed
         return out
 
     def project(self, points_cam, *, return_jacobian: bool = False):
@@ -369,6 +398,43 @@ def scaled_lengths(model, factor: float):
     return replace(model, **changes)
 
 
+# ------------------------------------------------------------------------------ fit
+
+def _fit(prior: PixelPrior, table: CornerTable, R, t, opts: NoncentralOptions) -> AdjustResult:
+    """The adjustment of the route: Huber at ``loss_scale_px``, then plain least squares."""
+    res = adjust(prior, table, R, t, loss="huber", loss_scale_px=opts.loss_scale_px,
+                 max_iterations=opts.max_iterations, tolerance=1e-7, min_damping=ILL_CONDITIONED_DAMPING)
+    return adjust(res.model, table, res.R, res.t, loss="squared", max_iterations=opts.max_iterations,
+                  tolerance=1e-10, min_damping=ILL_CONDITIONED_DAMPING)
+
+
+def heldout_errors(fit: AdjustResult, table: CornerTable, fold_of, max_iterations: int) -> NDArray[np.float64]:
+    """(M,) held-out pixel errors of a non-central fit by views: per fold, the fit re-adjusted
+    (warm) on the other views, then the fold's views posed (from the fit's poses) with that
+    model fixed; each table's projections start from its own observed pixels. inf: a corner
+    the model cannot project."""
+    errors = np.full(len(table.pixels), np.inf)
+    b = table.bounds
+    fold_of = np.asarray(fold_of)
+    for k in np.unique(fold_of):
+        test, train = np.flatnonzero(fold_of == k), np.flatnonzero(fold_of != k)
+        sub, ht = table.subset(train), table.subset(test)
+        res = adjust(fit.model.with_observed(sub.pixels), sub, fit.R[train], fit.t[train], loss="squared",
+                     max_iterations=max_iterations, tolerance=1e-10, min_damping=ILL_CONDITIONED_DAMPING)
+        held = adjust(res.model.with_observed(ht.pixels), ht, fit.R[test], fit.t[test], free_intrinsics=False,
+                      loss="squared", max_iterations=max_iterations, tolerance=1e-10)
+        hb = ht.bounds
+        for i, j in enumerate(test):
+            errors[b[j]:b[j + 1]] = held.errors_px[hb[i]:hb[i + 1]]
+    return errors
+
+
+def _common_rms(errors: dict) -> dict:
+    """RMS of each weight's held-out errors over the corners every weight projects."""
+    ok = np.logical_and.reduce([np.isfinite(e) for e in errors.values()])
+    return {w: _rms(e[ok]) if ok.any() else float("inf") for w, e in errors.items()}
+
+
 # ------------------------------------------------------------------------------ entry
 
 def calibrate_corners_noncentral(corners, image_size=None, *, model: str = "spline-axial",
@@ -403,25 +469,31 @@ def calibrate_corners_noncentral(corners, image_size=None, *, model: str = "spli
     R0, t0 = cen.cam_from_target.R[posed], cen.cam_from_target.t[posed] / scale
     f_px, depth = _pixels_per_radian(cen.camera, table, R0, t0)
     start = _supported(spline_start(cen.camera, model, opts.knots), table.pixels)
-    prior = PixelPrior(start, f_px, depth, opts.smoothness, observed=table.pixels, free_axis=opts.free_axis)
-    res = adjust(prior, table, R0, t0, loss="huber", loss_scale_px=opts.loss_scale_px,
-                 max_iterations=opts.max_iterations, tolerance=1e-7, min_damping=ILL_CONDITIONED_DAMPING)
-    res = adjust(res.model, table, res.R, res.t, loss="squared", max_iterations=opts.max_iterations,
-                 tolerance=1e-10, min_damping=ILL_CONDITIONED_DAMPING)
+    folds = min(opts.central.folds, len(posed))
+    fold_of = np.arange(len(posed)) % folds
+    weights = opts.smoothness_grid if opts.smoothness_grid is not None and folds >= 2 else (opts.smoothness,)
+    fits, cv = {}, {}
+    for w in weights:
+        fits[w] = _fit(PixelPrior(start, f_px, depth, w, observed=table.pixels, free_axis=opts.free_axis), table,
+                       R0, t0, opts)
+        if len(weights) > 1:
+            cv[w] = heldout_errors(fits[w], table, fold_of, opts.max_iterations)
+    smoothness = min(weights, key=_common_rms(cv).get) if cv else weights[0]
+    res = fits[smoothness]
     m_fit, R_fit, t_fit = res.model.model, res.R, res.t
     if m_fit.axial:  # the documented frame: the axis is z through the origin
         m_fit, R_fit, t_fit = axis_frame(m_fit, R_fit, t_fit)
     fit = replace(res, model=scaled_lengths(m_fit, scale), R=R_fit, t=t_fit * scale)
     # scored like the central candidates: training RMS, and held out over views
-    e_cv = np.full(len(table.pixels), np.nan)
-    if opts.heldout and len(posed) >= 2:
-        folds = min(opts.central.folds, len(posed))
-        fold_of = np.arange(len(posed)) % folds
-        e_cv = _cross_validate(res, table, fold_of, replace(opts.central, max_iterations=opts.max_iterations))
+    e_cv = cv.get(smoothness, np.full(len(table.pixels), np.nan))
+    if opts.heldout and not cv and folds >= 2:
+        e_cv = heldout_errors(res, table, fold_of, opts.max_iterations)
     scored = np.isfinite(e_cv) | np.isnan(e_cv)
     own = CandidateScore(model, len(start.params), _rms(res.errors_px), _rms(e_cv), int(np.count_nonzero(~scored)),
                          _rms(e_cv[scored & np.isfinite(e_cv)]), chosen=True,
-                         setting=f"knots={opts.knots} smoothness={opts.smoothness:g}",
+                         setting=f"knots={opts.knots} smoothness={smoothness:g}" + (
+                             " (cross-validated: " + ", ".join(f"{w:g}: {e:.4g} px" for w, e in _common_rms(cv).items())
+                             + ")" if cv else ""),
                          heldout_se_px=_rms_standard_error(e_cv, table.view))
     scores = tuple(replace(c, chosen=False) for c in cen.candidates) + (own,)
     notes = [f"{model} started from the central spline calibration (training RMS {cen.rms_px:.4g} px) and adjusted "
