@@ -2,7 +2,8 @@
 
 Usage: PYTHONPATH=src python benchmarks/bench_spline_sim.py [--devices a,b] [--seeds 3]
        [--views 20] [--json PATH] [--no-perpixel] [--knots 6]
-       [--nc-knots 8] [--nc-smoothness 0.1] [--distance 0.5] [--mirror-radius 0.05]
+       [--nc-knots 8] [--nc-smoothness 0.1] [--nc-smoothness-grid 0,0.01,0.1,1]
+       [--distance 0.5] [--mirror-radius 0.05]
        PYTHONPATH=src python benchmarks/bench_spline_sim.py --where --devices fisheye [--seeds 3]
        PYTHONPATH=src python benchmarks/bench_spline_sim.py --table A.json [B.json ...]
 
@@ -38,8 +39,12 @@ Non-central (spherical mirror, axial about its axis; corners within RIM of the s
 radius): :func:`raycam.calib.corners_noncentral.calibrate_corners_noncentral` (a
 :class:`raycam.models.SplineAxial`, ``--nc-knots`` intervals, prior weight ``--nc-smoothness``
 in pixels, started from the central spline calibration and adjusted with the poses on the
-pixel error of all corners). The floor: the device's own model (a pinhole f, cx, cy on the
-axis of a mirror sphere of free radius and distance, :class:`SphereFloor`) adjusted from the
+pixel error of all corners; ``--nc-smoothness-grid``: the weight chosen from these by
+cross-validation over views instead). ``--distance`` moves the boards (every device's; the
+non-central position errors are then measured at that depth) and ``--mirror-radius`` grows
+the sphere: the non-centrality the corners see grows as the boards come closer (the noise-free
+rows record the central candidates' best fit, ``central_candidates_train_rms_px``). The
+floor: the device's own model (a pinhole f, cx, cy on the axis of a mirror sphere of free radius and distance, :class:`SphereFloor`) adjusted from the
 truth on the same corners. Ray errors: after the rigid motion that best maps the calibrated
 board corners (the estimated poses) onto the true ones, the angle between rays and the
 distance of the true ray's point at 0.5 m from the calibrated line, in radial bands.
