@@ -2,7 +2,8 @@
 
 Usage: PYTHONPATH=src python benchmarks/bench_spline_sim.py [--devices a,b] [--seeds 3]
        [--views 20] [--json PATH] [--no-perpixel] [--knots 6]
-       [--nc-knots 8] [--nc-smoothness 0.1]
+       [--nc-knots 8] [--nc-smoothness 0.1] [--nc-smoothness-grid 0,0.01,0.1,1]
+       [--distance 0.5] [--mirror-radius 0.05]
        PYTHONPATH=src python benchmarks/bench_spline_sim.py --where --devices fisheye [--seeds 3]
        PYTHONPATH=src python benchmarks/bench_spline_sim.py --table A.json [B.json ...]
 
@@ -38,8 +39,12 @@ Non-central (spherical mirror, axial about its axis; corners within RIM of the s
 radius): :func:`raycam.calib.corners_noncentral.calibrate_corners_noncentral` (a
 :class:`raycam.models.SplineAxial`, ``--nc-knots`` intervals, prior weight ``--nc-smoothness``
 in pixels, started from the central spline calibration and adjusted with the poses on the
-pixel error of all corners). The floor: the device's own model (a pinhole f, cx, cy on the
-axis of a mirror sphere of free radius and distance, :class:`SphereFloor`) adjusted from the
+pixel error of all corners; ``--nc-smoothness-grid``: the weight chosen from these by
+cross-validation over views instead). ``--distance`` moves the boards (every device's; the
+non-central position errors are then measured at that depth) and ``--mirror-radius`` grows
+the sphere: the non-centrality the corners see grows as the boards come closer (the noise-free
+rows record the central candidates' best fit, ``central_candidates_train_rms_px``). The
+floor: the device's own model (a pinhole f, cx, cy on the axis of a mirror sphere of free radius and distance, :class:`SphereFloor`) adjusted from the
 truth on the same corners. Ray errors: after the rigid motion that best maps the calibrated
 board corners (the estimated poses) onto the true ones, the angle between rays and the
 distance of the true ray's point at 0.5 m from the calibrated line, in radial bands.
@@ -99,7 +104,9 @@ CENTRAL = {
     "hyperbolic-mirror": (lambda: sim.device("hyperbolic-mirror"), "unified", 1.4),
     "parabolic-mirror": (lambda: sim.device("parabolic-mirror"), "unified", 1.4),
 }
-NONCENTRAL = {"spherical-mirror": (lambda: sim.device("spherical-mirror"), 2.6)}
+#: the spherical mirror's sphere radius (m; ``--mirror-radius``; the device's default 0.05, its centre 0.15 m ahead)
+MIRROR_RADIUS = 0.05
+NONCENTRAL = {"spherical-mirror": (lambda: sim.device("spherical-mirror", radius=MIRROR_RADIUS), 2.6)}
 
 
 # ------------------------------------------------------------------------------ truth
@@ -363,6 +370,8 @@ def banded(values: dict, pixels, ok, dev) -> dict:
 #: :func:`raycam.calib.corners_noncentral.calibrate_corners_noncentral`
 NC_KNOTS = 8
 NC_SMOOTHNESS = 0.1
+#: prior weights chosen from by cross-validation over views (``--nc-smoothness-grid``; None: NC_SMOOTHNESS)
+NC_SMOOTHNESS_GRID = None
 
 
 def noncentral_calibration(cs, model: str = "spline-axial"):
@@ -370,6 +379,7 @@ def noncentral_calibration(cs, model: str = "spline-axial"):
     from raycam.calib.corners_noncentral import NoncentralOptions, calibrate_corners_noncentral
 
     opts = NoncentralOptions(knots=NC_KNOTS, smoothness=NC_SMOOTHNESS, heldout=False,
+                             smoothness_grid=NC_SMOOTHNESS_GRID,
                              central=CornerOptions(candidates=("unified", "spline"), folds=FOLDS))
     return calibrate_corners_noncentral(cs, model=model, options=opts)
 
@@ -480,7 +490,8 @@ def run_noncentral(name: str, seeds: int, views: int) -> dict:
     px = eval_pixels(dev)
     _, _, ok_dev = true_rays(dev, px)
     out = {"device": name, "kind": "axial", "views": views, "eval_pixels": int(ok_dev.sum()),
-           "knots": NC_KNOTS, "smoothness": NC_SMOOTHNESS}
+           "knots": NC_KNOTS, "smoothness": NC_SMOOTHNESS, "smoothness_grid": NC_SMOOTHNESS_GRID,
+           "distance": DISTANCE, "mirror_radius": MIRROR_RADIUS}
     # the spline's representation of the device (fitted inside RIM, the corners' region)
     q = np.stack(np.meshgrid(np.arange(0.0, dev.width, 2.0), np.arange(0.0, dev.height, 2.0)), -1).reshape(-1, 2)
     c = np.array([(dev.width - 1) / 2.0, (dev.height - 1) / 2.0])
@@ -516,6 +527,8 @@ def run_noncentral(name: str, seeds: int, views: int) -> dict:
         row = {"seed": "noise-free" if seed < 0 else seed, "status": cal.status, "cpu_s": cpu,
                "axial_covered": float(ok.sum() / ok_dev.sum()), "axial_train_rms_px": cal.rms_px,
                "central_train_rms_px": cen.rms_px, "floor_train_rms_px": _rms(fl.errors_px),
+               "central_candidates_train_rms_px": {c.model: c.train_rms_px for c in cen.candidates},
+               "nc_setting": next((c.setting for c in cal.candidates if c.chosen), ""),
                "floor_params": fl.model.params.tolist(), "posed": int(len(posed)),
                **banded({"axial_rad": ang, "axial_m": dist}, px, ok, dev),
                **banded({"central_rad": ang_c, "central_m": dist_c}, px, ok_c, dev),
@@ -601,6 +614,11 @@ def main(argv=None) -> int:
     ap.add_argument("--knots", help="the spline's knot counts compared (default the corner route's)")
     ap.add_argument("--nc-knots", type=int, default=NC_KNOTS)
     ap.add_argument("--nc-smoothness", type=float, default=NC_SMOOTHNESS)
+    ap.add_argument("--nc-smoothness-grid", help="comma-separated prior weights chosen from by cross-validation")
+    ap.add_argument("--distance", type=float, default=DISTANCE,
+                    help="the boards' distance from the camera (m); the non-central position errors at this depth too")
+    ap.add_argument("--mirror-radius", type=float, default=MIRROR_RADIUS,
+                    help="the spherical mirror's radius (m; its centre 0.15 m ahead of the pinhole)")
     ap.add_argument("--table", nargs="+", type=Path, help="only print the table of saved --json files")
     ap.add_argument("--where", action="store_true",
                     help="only the central devices' spline, own and floor errors by field angle, and their bias")
@@ -614,6 +632,10 @@ def main(argv=None) -> int:
                 where_central(name, args.seeds, args.views)
         return 0
     globals()["NC_KNOTS"], globals()["NC_SMOOTHNESS"] = args.nc_knots, args.nc_smoothness
+    globals()["DISTANCE"] = globals()["DEPTH"] = args.distance
+    globals()["MIRROR_RADIUS"] = args.mirror_radius
+    if args.nc_smoothness_grid:
+        globals()["NC_SMOOTHNESS_GRID"] = tuple(float(w) for w in args.nc_smoothness_grid.split(","))
     if args.knots:
         _corners.SPLINE_KNOTS = tuple(int(k) for k in args.knots.split(","))
     meta = run_metadata()
