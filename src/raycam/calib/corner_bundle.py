@@ -10,7 +10,9 @@ the two numerical pieces it needs:
   over the model's intrinsics and one pose per view (either may be held fixed), with a robust
   loss (Huber or Cauchy on the Euclidean pixel error) or plain least squares. The normal
   equations are solved by the Schur complement over the 6x6 pose blocks, so the cost is
-  O(P^2 M + P^3) for P intrinsics and M corners.
+  O(P^2 M + P^3) for P intrinsics and M corners. These matrices are small (a few hundred
+  rows), so an adjustment runs with one BLAS thread (:func:`raycam._threads.single_blas_thread`:
+  on 2 busy cores threaded OpenBLAS made Bouguet's 25 views 13x slower).
 
 The model is any central camera with ``params``, ``with_params(params)`` (or the class method
 ``from_params(params, width, height)``), ``project(points_cam, return_jacobian=True)`` ->
@@ -33,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from .._threads import single_blas_thread
 from ..geometry import hat, project_to_so3, so3_exp
 
 __all__ = ["CornerTable", "AdjustResult", "adjust", "pose_from_rays", "with_params", "LOSSES"]
@@ -354,6 +357,15 @@ def adjust(model, table: CornerTable, R: NDArray[np.float64], t: NDArray[np.floa
     """
     if loss not in LOSSES:
         raise ValueError(f"adjust: loss must be one of {LOSSES}, got {loss!r}")
+    # its factorisations are small: BLAS threads only wait for each other (raycam._threads)
+    with single_blas_thread():
+        return _adjust(model, table, R, t, free_intrinsics, free_poses, loss, loss_scale_px, max_iterations,
+                       tolerance, pairs)
+
+
+def _adjust(model, table: CornerTable, R, t, free_intrinsics: bool, free_poses: bool, loss: str,
+            loss_scale_px: float, max_iterations: int, tolerance: float, pairs: bool) -> AdjustResult:
+    """The body of :func:`adjust` (its arguments checked)."""
     R, t = np.array(R, float), np.array(t, float)
     c = float(loss_scale_px)
     V = table.n_views
