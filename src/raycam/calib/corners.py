@@ -125,6 +125,14 @@ FIT_TOLERANCE = 1e-7
 #: relative cost decrease that ends a cross-validation fold's adjustments (warm-started; the
 #: held-out RMS changes by far less than its own sampling error below it)
 FOLD_TOLERANCE = 1e-6
+#: Levenberg-Marquardt iterations of a cross-validation fold's training adjustment (of the central
+#: candidates). Warm-started from the fit on all views, the folds of a spline crawl along a valley
+#: its prior barely curves (measured on Bouguet's 25 views: 82 iterations a fold at smoothness 5,
+#: some at the cap of 200, each lowering the cost by just over FOLD_TOLERANCE); at 30 its
+#: held-out RMS moved by at most 6e-5 px (its standard error 0.0045 px), the cross-validation's
+#: time fell from 8 s to 4 s and the chosen models of the seven real rows did not change
+#: (benchmarks/RESULTS.md, "w-cspeed")
+FOLD_ITERATIONS = 30
 #: views (those with the most corners) scored in each step of the focal-length sweep
 SWEEP_VIEWS = 8
 #: a posed view whose RMS exceeds this many times the median view RMS (and 1 px) is named in
@@ -603,10 +611,13 @@ def _fit_model(starts, table: CornerTable, R, t, opts: CornerOptions):
                   tolerance=FIT_TOLERANCE)
 
 
-def _cross_validate(fit, table: CornerTable, fold_of: NDArray[np.int64], opts: CornerOptions):
+def _cross_validate(fit, table: CornerTable, fold_of: NDArray[np.int64], opts: CornerOptions,
+                    fold_iterations: int | None = None):
     """Held-out errors (M,) of the fitted model, view j held out in fold ``fold_of[j]``
-    (warm-started from the fit on all views; each fold re-adjusted on its training views, then
-    the held-out views posed with those intrinsics fixed)."""
+    (warm-started from the fit on all views; each fold re-adjusted on its training views, at
+    most ``fold_iterations`` iterations (default ``opts.max_iterations``), then the held-out
+    views posed with those intrinsics fixed)."""
+    train_iterations = opts.max_iterations if fold_iterations is None else min(fold_iterations, opts.max_iterations)
     V, b = table.n_views, table.bounds
     errors = np.full(len(table.pixels), np.inf)
     for k in np.unique(fold_of):
@@ -614,7 +625,7 @@ def _cross_validate(fit, table: CornerTable, fold_of: NDArray[np.int64], opts: C
         train = [j for j in range(V) if fold_of[j] != k]
         sub = table.subset(train)
         res = adjust(fit.model, sub, fit.R[train], fit.t[train], loss="squared",
-                     max_iterations=opts.max_iterations, tolerance=FOLD_TOLERANCE)
+                     max_iterations=train_iterations, tolerance=FOLD_TOLERANCE)
         ht = table.subset(test)
         _, _, e = _pose_views(res.model, ht, fit.R[test], fit.t[test], iterations=opts.max_iterations,
                               linear=False, tolerance=FOLD_TOLERANCE)
@@ -759,7 +770,8 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
         fit = _fit_model(starts, sub, R0, t0, opts)
         fits[label] = fit
         # one posed view (a 3D target) leaves nothing to hold out: selection by training error
-        e_cv = _cross_validate(fit, sub, fold_of, opts) if folds >= 2 else np.full(len(sub.pixels), np.nan)
+        e_cv = _cross_validate(fit, sub, fold_of, opts, FOLD_ITERATIONS) if folds >= 2 else \
+            np.full(len(sub.pixels), np.nan)
         scored = np.isfinite(e_cv) | np.isnan(e_cv)
         scores.append(CandidateScore(name, n_par, _rms(fit.errors_px), _rms(e_cv),
                                      int(np.count_nonzero(~scored)), _rms(e_cv[scored & np.isfinite(e_cv)]),
