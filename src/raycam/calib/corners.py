@@ -51,6 +51,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
+from .._threads import single_blas_thread
 from .._validate import as_float_array, check_choice, check_options, check_positive
 from ..geometry import Pose
 from ..models import KannalaBrandt, PinholeBrown, UnifiedOmni
@@ -656,6 +657,7 @@ def _rms_standard_error(e: NDArray[np.float64], view: NDArray[np.int64]) -> floa
 
 # ------------------------------------------------------------------------------ entry
 
+@single_blas_thread()  # its adjustments' small factorisations: one BLAS thread, set once (raycam._threads)
 def calibrate_corners(corners, image_size=None, *, model: str = "auto",
                       options: CornerOptions | None = None) -> CornerCalibration:
     """Calibrate a central camera from target corners (see the module docstring).
