@@ -5,7 +5,7 @@ matrices of a few hundred rows, thousands of times. OpenBLAS threads them over e
 on a machine whose cores are busy its threads wait for each other: measured on 2 cores under a
 load of 3 (benchmarks/RESULTS.md, "w-cspeed"), a Cholesky factorisation of size 156 took 5.7 ms
 with 2 threads and 0.2 ms with one, a solve of size 120 20 ms and 0.2 ms; Bouguet's 25 views
-took 155 s instead of 12 s. :func:`single_blas_thread` limits BLAS to one thread for its
+(profiled) took 155 s instead of 12 s. :func:`single_blas_thread` limits BLAS to one thread for its
 duration (through threadpoolctl, a dependency; without it nothing is limited) and restores the
 previous limits on exit. Nested uses cost nothing: only the outermost one calls threadpoolctl.
 """

@@ -128,10 +128,10 @@ FIT_TOLERANCE = 1e-7
 FOLD_TOLERANCE = 1e-6
 #: Levenberg-Marquardt iterations of a cross-validation fold's training adjustment (of the central
 #: candidates). Warm-started from the fit on all views, the folds of a spline crawl along a valley
-#: its prior barely curves (measured on Bouguet's 25 views: 82 iterations a fold at smoothness 5,
+#: its prior barely curves (measured on Bouguet's 25 views: 82 iterations a fold at 180 parameters,
 #: some at the cap of 200, each lowering the cost by just over FOLD_TOLERANCE); at 30 its
 #: held-out RMS moved by at most 6e-5 px (its standard error 0.0045 px), the cross-validation's
-#: time fell from 8 s to 4 s and the chosen models of the seven real rows did not change
+#: time fell from 8.0 to 2.8 s (profiled) and the chosen models of the seven real rows did not change
 #: (benchmarks/RESULTS.md, "w-cspeed")
 FOLD_ITERATIONS = 30
 #: views (those with the most corners) scored in each step of the focal-length sweep
