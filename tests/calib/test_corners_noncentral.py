@@ -243,11 +243,11 @@ def test_damping_floor_converges_near_the_truth(device):
     crawl (measured 7.3e-10 px after 30 steps); ILL_CONDITIONED_DAMPING converges (1.8e-11 px
     in 25 steps) onto the exact rays."""
     from raycam.calib.corner_bundle import ILL_CONDITIONED_DAMPING, MIN_DAMPING, CornerTable, adjust
-    from raycam.calib.corners_noncentral import _supported
+    from raycam.calib.corners_noncentral import with_corner_support
 
     cs, poses = _views(device, np.random.default_rng(5))
     table = CornerTable.from_views([v.pixels for v in cs.views], [v.points for v in cs.views])
-    truth = _supported(device, table.pixels)  # every corner in its domain
+    truth = with_corner_support(device, table.pixels)  # every corner in its domain
     rng = np.random.default_rng(1)
     # a smooth perturbation of the controls (a low-order field) and of the poses
     c = truth.control.copy()

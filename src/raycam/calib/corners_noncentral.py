@@ -69,7 +69,7 @@ from .corners import (NONCENTRAL_CORNER_MODELS, CandidateScore, CornerCalibratio
                       _length_scale, _result, _rms, _rms_standard_error, calibrate_corners, corner_views)
 
 __all__ = ["NONCENTRAL_MODELS", "NoncentralOptions", "PixelPrior", "axis_frame", "calibrate_corners_noncentral",
-           "heldout_errors", "spline_start", "scaled_lengths"]
+           "heldout_errors", "spline_start", "scaled_lengths", "with_corner_support"]
 
 #: the non-central corner models (one home: :data:`raycam.calib.corners.NONCENTRAL_CORNER_MODELS`)
 NONCENTRAL_MODELS = NONCENTRAL_CORNER_MODELS
@@ -375,7 +375,7 @@ def spline_start(central, model: str, knots: int):
     return SplineNoncentral.fit(q, Rays(np.zeros_like(d), d), W, H, grid=knots)
 
 
-def _supported(model, pixels: NDArray[np.float64]):
+def with_corner_support(model, pixels: NDArray[np.float64]):
     """The model with the corners' support, its threshold lowered (if need be) so that every
     corner is :meth:`in_domain` (the central route's margin does the same for its spline)."""
     m = model.with_support(pixels)
@@ -468,7 +468,7 @@ def calibrate_corners_noncentral(corners, image_size=None, *, model: str = "spli
     table = CornerTable.from_views([pixels[j] for j in posed], [points[j] / scale for j in posed])
     R0, t0 = cen.cam_from_target.R[posed], cen.cam_from_target.t[posed] / scale
     f_px, depth = _pixels_per_radian(cen.camera, table, R0, t0)
-    start = _supported(spline_start(cen.camera, model, opts.knots), table.pixels)
+    start = with_corner_support(spline_start(cen.camera, model, opts.knots), table.pixels)
     folds = min(opts.central.folds, len(posed))
     fold_of = np.arange(len(posed)) % folds
     weights = opts.smoothness_grid if opts.smoothness_grid is not None and folds >= 2 else (opts.smoothness,)

@@ -480,7 +480,7 @@ def heldout_outside_support(pixels: NDArray[np.float64], view: NDArray[np.int64]
     Args:
         pixels: (M,2) the corners; view: (M,) their view (0..V-1); fold_of: (V,) fold per view.
     """
-    from .corners_noncentral import _supported
+    from .corners_noncentral import with_corner_support
 
     grid_model = _grid_model(pixels, width, height, knots)
     outside = np.zeros(len(pixels), bool)
@@ -489,7 +489,7 @@ def heldout_outside_support(pixels: NDArray[np.float64], view: NDArray[np.int64]
         if test.all():
             outside[test] = True
             continue
-        outside[test] = ~_supported(grid_model, pixels[~test]).in_domain(pixels[test])
+        outside[test] = ~with_corner_support(grid_model, pixels[~test]).in_domain(pixels[test])
     return outside
 
 
