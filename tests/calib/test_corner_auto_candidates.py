@@ -206,3 +206,39 @@ def test_noncentral_device_chooses_the_axial_spline():
     assert "clearly better than" in cal.diagnosis
     # measured: 0.309 px held-out (Kannala-Brandt 0.365; the noise's share ~0.28)
     assert nc.heldout_rms_px < 0.33
+
+
+def test_auto_starts_the_noncentral_splines_from_its_own_fits(monkeypatch):
+    """``auto`` hands the non-central route the central spline calibration built from its own
+    fits (not a second run of the central route): the same camera and poses as
+    ``model="spline"`` with the central candidates, computed once for both splines."""
+    import raycam.calib.corners_noncentral as cn
+
+    dev = _axial_device(0.01)
+    cs = _dense_views(dev, 8, np.random.default_rng(5))
+    opts = CornerOptions(candidates=("kannala-brandt", "spline", "spline-axial", "spline-noncentral"))
+    seen, run = [], cn.calibrate_corners_noncentral
+    central_runs = []
+
+    def spy(*a, central_calibration=None, **k):
+        seen.append(central_calibration)
+        return run(*a, central_calibration=central_calibration, **k)
+
+    real_cc = cn.calibrate_corners
+
+    def count(*a, **k):
+        central_runs.append(k.get("model"))
+        return real_cc(*a, **k)
+
+    monkeypatch.setattr(cn, "calibrate_corners_noncentral", spy)
+    monkeypatch.setattr(cn, "calibrate_corners", count)
+    cal = calibrate_corners(cs, options=opts)
+    assert cal.success and len(seen) == 2 and seen[0] is seen[1] and central_runs == []
+    ref = calibrate_corners(cs, model="spline", options=CornerOptions(candidates=("kannala-brandt", "spline")))
+    cen = seen[0]
+    assert cen.model == ref.model == "spline" and cen.status == ref.status
+    np.testing.assert_array_equal(cen.camera.params, ref.camera.params)
+    np.testing.assert_array_equal(cen.cam_from_target.R, ref.cam_from_target.R)
+    np.testing.assert_array_equal(cen.cam_from_target.t, ref.cam_from_target.t)
+    assert cen.rms_px == ref.rms_px and cen.warnings == ref.warnings
+    assert [c.label for c in cen.candidates if c.chosen] == [c.label for c in ref.candidates if c.chosen]

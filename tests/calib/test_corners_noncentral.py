@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -76,24 +78,26 @@ class TestCalibrateCornersNoncentral:
         assert np.sqrt(np.mean(ang ** 2)) < RAY_RAD and np.sqrt(np.mean(dist ** 2)) < RAY_M
 
     def test_object_unit(self, device, noise_free):
-        """The object in millimetres instead of metres: the same camera, lengths x 1000."""
-        cs, _, a = noise_free
+        """The object in millimetres instead of metres: the same camera, lengths x 1000.
+
+        Compared after 10 iterations per pass: the adjustment then still descends (0.0034 px)
+        and the two runs agree to rounding. Run to its 100 iterations it crawls along the line
+        field's near-gauge directions, which amplify rounding: measured 8e-4 rad apart with the
+        C++ corner pass (2e-5 with the NumPy one), both 5.6e-4 rad from the true rays."""
+        cs, _, _ = noise_free
+        short = replace(NOISE_FREE, max_iterations=10)
+        a = calibrate_corners_noncentral(cs, model="spline-axial", options=short)
         mm = CornerSet.from_arrays([v.pixels for v in cs.views], [1e3 * v.points for v in cs.views], cs.image_size)
-        b = calibrate_corners_noncentral(mm, model="spline-axial", options=NOISE_FREE)
+        b = calibrate_corners_noncentral(mm, model="spline-axial", options=short)
         assert a.success and b.success
         q = np.stack(np.meshgrid(np.arange(20.0, 140.0, 10.0), np.arange(20.0, 100.0, 10.0)), -1).reshape(-1, 2)
         ra, oka = a.camera.rays(q)
         rb, okb = b.camera.rays(q)
         assert np.array_equal(oka, okb) and oka.any()
-        # neither run converges in its 100 iterations (the adjustment crawls along the line
-        # field's near-gauge directions): they end up to 2e-5 rad apart (after the merge of the
-        # intrinsics-eliminating step; 1e-6 before), against the 5.6e-4 rad of their error
-        np.testing.assert_allclose(rb.directions[oka], ra.directions[oka], atol=1e-4)
-        # the position along the axis is the adjustment's slowest direction: the two runs end
-        # 4.5 um apart (of ~250 mm) after their 100 iterations (12.6 um after the merge above)
-        np.testing.assert_allclose(rb.origins[oka], 1e3 * ra.origins[oka], atol=5e-2)
-        np.testing.assert_allclose(b.cam_from_target.t, 1e3 * a.cam_from_target.t, rtol=0, atol=5e-2)
-        assert abs(a.rms_px - b.rms_px) < 1e-3 * a.rms_px + 1e-9
+        np.testing.assert_allclose(rb.directions[oka], ra.directions[oka], atol=1e-6)  # measured 2.1e-8
+        np.testing.assert_allclose(rb.origins[oka], 1e3 * ra.origins[oka], atol=1e-3)
+        np.testing.assert_allclose(b.cam_from_target.t, 1e3 * a.cam_from_target.t, rtol=0, atol=1e-3)
+        assert abs(a.rms_px - b.rms_px) < 1e-5 * a.rms_px + 1e-12
 
     def test_noisy(self, device, noisy):
         """0.2 px noise: the training error near the noise's (less the fitted share), the

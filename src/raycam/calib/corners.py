@@ -787,8 +787,14 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
     else:  # the forced model; among the spline's settings the cross-validated best
         chosen = _select([sc for sc in scores if sc.model == model] or scores, opts.parsimony)
     best = next(sc for sc in scores if sc.label == chosen)
+    done = (sub, have, usable, names, pixels, points, (w, h), units, scale, mirrored)
+
+    def spline_calibration():  # model="spline"'s result from these fits (the non-central splines' start)
+        label = _select([sc for sc in scores if sc.model == "spline"], opts.parsimony)
+        return _finish(fits[label], _with_notes(tuple(scores), label), base_label, done, list(warn), list(notes))
+
     others, winner = _extra_candidates(extra, corners, image_size, fits[chosen], best, sub, fold_of, opts,
-                                       any(sc.model == "spline" for sc in scores))
+                                       spline_calibration if any(sc.model == "spline" for sc in scores) else None)
     if winner is not None:
         chosen = winner.candidates[-1].label
     others += tuple(CandidateScore(m, 0, float("nan"), float("nan"), 0, state="not requested",
@@ -798,11 +804,19 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
     if winner is not None:  # a non-central spline predicts clearly better than every central model
         return replace(winner, candidates=scores, diagnosis=f"model {chosen} chosen by cross-validated held-out error "
                        f"(clearly better than {best.label}); " + winner.diagnosis)
-    if next(sc for sc in scores if sc.chosen).heldout_unscored:
+    return _finish(fits[chosen], scores, base_label, done, warn, notes)
+
+
+def _finish(fit, scores, base_label, done, warn: list, notes: list) -> CornerCalibration:
+    """The :class:`CornerCalibration` of the chosen candidate of ``scores`` (its adjustment
+    ``fit``): warnings, a spline's frame anchored to ``base_label``'s family, the result over all
+    views (``done``: the table and views of :func:`calibrate_corners`). Appends to ``warn`` and
+    ``notes``."""
+    sc = next(sc for sc in scores if sc.chosen)
+    if sc.heldout_unscored:
         warn.append("HELDOUT_UNPROJECTABLE")
-        notes.append(f"{chosen} (the best candidate) cannot project some held-out corners: it does not cover the "
+        notes.append(f"{sc.label} (the best candidate) cannot project some held-out corners: it does not cover the "
                      f"whole image")
-    fit = fits[chosen]
     if hasattr(fit.model, "rotated"):  # a spline: its frame anchored to the parametric model
         angle = float("nan")
         if base_label is not None:
@@ -810,8 +824,9 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
         notes.append(f"the spline's camera frame has the axes of its best-fitting {FIT_FAMILY.get(base_label)} model "
                      f"({angle:.3g} deg from the adjustment's frame)" if np.isfinite(angle) else
                      "the spline's camera frame is the adjustment's: no parametric model could be fitted to anchor it")
-    return _result(fit, sub, have, usable, names, pixels, points, (w, h), units, scale, mirrored, warn, notes,
-                   scores, next(sc for sc in scores if sc.chosen).model)
+    sub, have, usable, names, pixels, points, size, units, scale, mirrored = done
+    return _result(fit, sub, have, usable, names, pixels, points, size, units, scale, mirrored, warn, notes,
+                   scores, sc.model)
 
 
 def anchor_frame(fit, family: str):
@@ -854,14 +869,16 @@ def anchor_frame(fit, family: str):
 
 
 def _extra_candidates(extra, corners, image_size, fit, best: CandidateScore, sub: CornerTable, fold_of, opts,
-                      have_spline: bool):
+                      spline_calibration):
     """The non-central and per-pixel candidates of ``model="auto"`` against the chosen central
     model ``best`` (its adjustment ``fit`` on ``sub``): each screened first
     (:mod:`raycam.calib.selection`), fitted and cross-validated only where it can be chosen.
 
     Returns (their :class:`CandidateScore`, the non-central :class:`CornerCalibration` that
-    predicts clearly better than ``best``, or None). ``have_spline``: a central spline was
-    fitted (the non-central splines start from it)."""
+    predicts clearly better than ``best``, or None). ``spline_calibration``: None when no
+    central spline was fitted, else a function returning ``model="spline"``'s
+    :class:`CornerCalibration` from the same fits (the non-central splines' start, computed once
+    and only if one of them is fitted)."""
     from .selection import heldout_outside_support, heldout_uncovered, noncentral_heldout_estimate
 
     out, winner = [], None
@@ -871,7 +888,7 @@ def _extra_candidates(extra, corners, image_size, fit, best: CandidateScore, sub
         return tuple(CandidateScore(m, 0, float("nan"), float("nan"), 0, state="not applicable",
                                     note="not applicable: one posed view, nothing to hold out") for m in extra), None
     nc = [m for m in extra if m in NONCENTRAL_CORNER_MODELS]
-    if nc and not have_spline:
+    if nc and spline_calibration is None:
         why = ("not applicable: they start from the central spline, which is not among the candidates"
                if "spline" not in opts.candidates else "not applicable: too few corners for the central spline they "
                "start from")
@@ -886,6 +903,7 @@ def _extra_candidates(extra, corners, image_size, fit, best: CandidateScore, sub
         t0 = time.perf_counter()
         n_out = int(np.count_nonzero(heldout_outside_support(sub.pixels, sub.view, fold_of, w, h, nco.knots)))
         floor = estimate = central_estimate = float("inf")
+        cen = None
         if n_out <= best.heldout_unscored:  # the second screen only where the first passes
             Xc = np.einsum("mab,mb->ma", fit.R[sub.view], sub.points) + fit.t[sub.view]
             q, ok = fit.model.project(Xc)[:2]
@@ -910,7 +928,9 @@ def _extra_candidates(extra, corners, image_size, fit, best: CandidateScore, sub
                                           state="screened", setting=f"knots={nco.knots}", note=note))
                 continue
             t0 = time.perf_counter()
-            cal = calibrate_corners_noncentral(corners, image_size, model=m, options=nco)
+            if cen is None:
+                cen = spline_calibration()
+            cal = calibrate_corners_noncentral(corners, image_size, model=m, options=nco, central_calibration=cen)
             spent = time.perf_counter() - t0 + screen_s
             if not cal.success or not cal.candidates or cal.candidates[-1].model != m:
                 out.append(CandidateScore(m, 0, float("nan"), float("nan"), 0, heldout_total=total, time_s=spent,

@@ -235,6 +235,21 @@ class PixelPrior:
         cols = np.concatenate([-s[:, None, None] * (dX @ dadt), -(dX @ E)], axis=2)
         return pix, valid, dX, np.concatenate([dk, np.where(valid[:, None, None], cols, 0.0)], axis=2)
 
+    @property
+    def native_corner_blocks(self):
+        """The spline's C++ pass of :func:`adjust` (cost, errors, normal-equation blocks), each
+        corner's projection started from the observed pixels as :meth:`project`; None with a
+        free axis (its 4 columns are NumPy: :func:`adjust` then takes the NumPy route)."""
+        if self.free_axis:
+            return None
+        return self._native_blocks
+
+    def _native_blocks(self, points, pixels, view, R, t, loss, loss_scale, jacobian, intrinsics):
+        obs = self.observed
+        start = obs if obs is not None and len(obs) == len(points) else None
+        return self.model.native_corner_blocks(points, pixels, view, R, t, loss, loss_scale, jacobian, intrinsics,
+                                               start=start)
+
     def rays(self, pixels):
         return self.model.rays(pixels)
 
@@ -438,13 +453,17 @@ def _common_rms(errors: dict) -> dict:
 # ------------------------------------------------------------------------------ entry
 
 def calibrate_corners_noncentral(corners, image_size=None, *, model: str = "spline-axial",
-                                 options: NoncentralOptions | None = None) -> CornerCalibration:
+                                 options: NoncentralOptions | None = None,
+                                 central_calibration: CornerCalibration | None = None) -> CornerCalibration:
     """Calibrate an axial or non-central spline camera from target corners (module docstring).
 
     Args:
         corners, image_size: as :func:`raycam.calib.corners.calibrate_corners`.
         model: ``"spline-axial"`` or ``"spline-noncentral"``.
         options: :class:`NoncentralOptions`.
+        central_calibration: the central start, ``calibrate_corners(corners, image_size,
+            model="spline", options=options.central)`` if already computed (``model="auto"``
+            has it from its own fits); None: computed here.
 
     Returns:
         A :class:`~raycam.calib.corners.CornerCalibration` whose camera is the spline (its
@@ -460,7 +479,8 @@ def calibrate_corners_noncentral(corners, image_size=None, *, model: str = "spli
         raise TypeError(f"{fn}: options must be a NoncentralOptions, got {type(opts).__name__}")
     check_choice(fn, "model", model, NONCENTRAL_MODELS)
     names, pixels, points, size, units, _ = corner_views(corners, image_size, func=fn)
-    cen = calibrate_corners(corners, image_size, model="spline", options=opts.central)
+    cen = calibrate_corners(corners, image_size, model="spline", options=opts.central) \
+        if central_calibration is None else central_calibration
     if not cen.success:
         return cen
     posed = np.flatnonzero(cen.posed)
