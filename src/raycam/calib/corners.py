@@ -788,10 +788,12 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
         chosen = _select([sc for sc in scores if sc.model == model] or scores, opts.parsimony)
     best = next(sc for sc in scores if sc.label == chosen)
     done = (sub, have, usable, names, pixels, points, (w, h), units, scale, mirrored)
+    anchored: dict = {}  # a spline's anchored fit by label, computed once
 
     def spline_calibration():  # model="spline"'s result from these fits (the non-central splines' start)
         label = _select([sc for sc in scores if sc.model == "spline"], opts.parsimony)
-        return _finish(fits[label], _with_notes(tuple(scores), label), base_label, done, list(warn), list(notes))
+        return _finish(fits[label], _with_notes(tuple(scores), label), base_label, done, list(warn), list(notes),
+                       anchored)
 
     others, winner = _extra_candidates(extra, corners, image_size, fits[chosen], best, sub, fold_of, opts,
                                        spline_calibration if any(sc.model == "spline" for sc in scores) else None)
@@ -804,14 +806,14 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
     if winner is not None:  # a non-central spline predicts clearly better than every central model
         return replace(winner, candidates=scores, diagnosis=f"model {chosen} chosen by cross-validated held-out error "
                        f"(clearly better than {best.label}); " + winner.diagnosis)
-    return _finish(fits[chosen], scores, base_label, done, warn, notes)
+    return _finish(fits[chosen], scores, base_label, done, warn, notes, anchored)
 
 
-def _finish(fit, scores, base_label, done, warn: list, notes: list) -> CornerCalibration:
+def _finish(fit, scores, base_label, done, warn: list, notes: list, anchored: dict) -> CornerCalibration:
     """The :class:`CornerCalibration` of the chosen candidate of ``scores`` (its adjustment
     ``fit``): warnings, a spline's frame anchored to ``base_label``'s family, the result over all
     views (``done``: the table and views of :func:`calibrate_corners`). Appends to ``warn`` and
-    ``notes``."""
+    ``notes``; ``anchored`` keeps the anchored fits by label (:func:`anchor_frame` once each)."""
     sc = next(sc for sc in scores if sc.chosen)
     if sc.heldout_unscored:
         warn.append("HELDOUT_UNPROJECTABLE")
@@ -820,7 +822,9 @@ def _finish(fit, scores, base_label, done, warn: list, notes: list) -> CornerCal
     if hasattr(fit.model, "rotated"):  # a spline: its frame anchored to the parametric model
         angle = float("nan")
         if base_label is not None:
-            fit, angle = anchor_frame(fit, FIT_FAMILY[base_label])
+            if sc.label not in anchored:
+                anchored[sc.label] = anchor_frame(fit, FIT_FAMILY[base_label])
+            fit, angle = anchored[sc.label]
         notes.append(f"the spline's camera frame has the axes of its best-fitting {FIT_FAMILY.get(base_label)} model "
                      f"({angle:.3g} deg from the adjustment's frame)" if np.isfinite(angle) else
                      "the spline's camera frame is the adjustment's: no parametric model could be fitted to anchor it")
@@ -903,7 +907,7 @@ def _extra_candidates(extra, corners, image_size, fit, best: CandidateScore, sub
         t0 = time.perf_counter()
         n_out = int(np.count_nonzero(heldout_outside_support(sub.pixels, sub.view, fold_of, w, h, nco.knots)))
         floor = estimate = central_estimate = float("inf")
-        cen = None
+        cen, start_cache = None, {}
         if n_out <= best.heldout_unscored:  # the second screen only where the first passes
             Xc = np.einsum("mab,mb->ma", fit.R[sub.view], sub.points) + fit.t[sub.view]
             q, ok = fit.model.project(Xc)[:2]
@@ -930,7 +934,8 @@ def _extra_candidates(extra, corners, image_size, fit, best: CandidateScore, sub
             t0 = time.perf_counter()
             if cen is None:
                 cen = spline_calibration()
-            cal = calibrate_corners_noncentral(corners, image_size, model=m, options=nco, central_calibration=cen)
+            cal = calibrate_corners_noncentral(corners, image_size, model=m, options=nco, central_calibration=cen,
+                                               start_cache=start_cache)
             spent = time.perf_counter() - t0 + screen_s
             if not cal.success or not cal.candidates or cal.candidates[-1].model != m:
                 out.append(CandidateScore(m, 0, float("nan"), float("nan"), 0, heldout_total=total, time_s=spent,

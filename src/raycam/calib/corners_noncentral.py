@@ -371,17 +371,25 @@ def _pixels_per_radian(camera, table: CornerTable, R, t) -> tuple[float, float]:
 
 # ------------------------------------------------------------------------------ start
 
-def spline_start(central, model: str, knots: int):
+def spline_start(central, model: str, knots: int, cache: dict | None = None):
     """The non-central spline of ``model`` fitted to a central camera's rays (all through the
     origin), sampled every :data:`START_STEP_PX` pixels where it is in its domain; the axial
-    one's axis is the z axis through the origin."""
+    one's axis is the z axis through the origin. ``cache``: a dict kept for one ``central``
+    camera, holding its samples once computed (the inverse warp of a whole image grid, most of
+    whose pixels outside the domain fail slowly: 3.5 s CPU on a 1280 x 800 fisheye)."""
     from ..models import SplineAxial, SplineNoncentral
 
+    samples = None if cache is None else cache.get("start_samples")
+    if samples is None:
+        W, H = central.width, central.height
+        q = np.stack(np.meshgrid(np.arange(0.0, W, START_STEP_PX), np.arange(0.0, H, START_STEP_PX)), -1).reshape(-1, 2)
+        ok = central.in_domain(q)
+        d, okd = central.unproject(q[ok])
+        samples = q[ok][okd], d[okd]
+        if cache is not None:
+            cache["start_samples"] = samples
+    q, d = samples
     W, H = central.width, central.height
-    q = np.stack(np.meshgrid(np.arange(0.0, W, START_STEP_PX), np.arange(0.0, H, START_STEP_PX)), -1).reshape(-1, 2)
-    ok = central.in_domain(q)
-    d, okd = central.unproject(q[ok])
-    q, d = q[ok][okd], d[okd]
     if model == "spline-axial":
         keep = 1.0 - d[:, 2] ** 2 > 1e-9  # a ray along the axis has no position on it
         q, d = q[keep], d[keep]
@@ -454,7 +462,8 @@ def _common_rms(errors: dict) -> dict:
 
 def calibrate_corners_noncentral(corners, image_size=None, *, model: str = "spline-axial",
                                  options: NoncentralOptions | None = None,
-                                 central_calibration: CornerCalibration | None = None) -> CornerCalibration:
+                                 central_calibration: CornerCalibration | None = None,
+                                 start_cache: dict | None = None) -> CornerCalibration:
     """Calibrate an axial or non-central spline camera from target corners (module docstring).
 
     Args:
@@ -464,6 +473,8 @@ def calibrate_corners_noncentral(corners, image_size=None, *, model: str = "spli
         central_calibration: the central start, ``calibrate_corners(corners, image_size,
             model="spline", options=options.central)`` if already computed (``model="auto"``
             has it from its own fits); None: computed here.
+        start_cache: a dict shared by the calls with the same ``central_calibration`` (the
+            central camera's samples of :func:`spline_start`, computed once).
 
     Returns:
         A :class:`~raycam.calib.corners.CornerCalibration` whose camera is the spline (its
@@ -488,7 +499,7 @@ def calibrate_corners_noncentral(corners, image_size=None, *, model: str = "spli
     table = CornerTable.from_views([pixels[j] for j in posed], [points[j] / scale for j in posed])
     R0, t0 = cen.cam_from_target.R[posed], cen.cam_from_target.t[posed] / scale
     f_px, depth = _pixels_per_radian(cen.camera, table, R0, t0)
-    start = with_corner_support(spline_start(cen.camera, model, opts.knots), table.pixels)
+    start = with_corner_support(spline_start(cen.camera, model, opts.knots, start_cache), table.pixels)
     folds = min(opts.central.folds, len(posed))
     fold_of = np.arange(len(posed)) % folds
     weights = opts.smoothness_grid if opts.smoothness_grid is not None and folds >= 2 else (opts.smoothness,)
