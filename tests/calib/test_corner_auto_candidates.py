@@ -116,7 +116,7 @@ def test_support_screen_matches_a_spline_fitted_on_the_fold(rng):
 # ------------------------------------------------------------------------------ auto
 
 def test_options():
-    assert CornerOptions().candidates == DEFAULT_CANDIDATES == CORNER_MODELS + ("per-pixel",)
+    assert CornerOptions().candidates == DEFAULT_CANDIDATES == AUTO_MODELS
     assert set(AUTO_MODELS) - set(CORNER_MODELS) == {"spline-axial", "spline-noncentral", "per-pixel"}
     with pytest.raises(ValueError, match="CornerOptions: candidates must name at least one central model"):
         CornerOptions(candidates=("spline-axial", "per-pixel"))
@@ -157,7 +157,7 @@ def test_auto_lists_every_candidate(pinhole_auto, tmp_path, capsys):
     assert r["state"] == "screened" and r["heldout_total"] == total and r["heldout_scored"] == 0 and r["note"]
     assert all("time_s" in r and "heldout_se_px" in r for r in rep["candidates"])
     assert "spline-axial (knots=8) screened" in cal.summary()
-    # the CLI (the default candidates) prints one line per candidate, the opt-in ones too
+    # the CLI (the default candidates: all of them) prints one line per candidate
     from raycam.cli import main
     from raycam.io.corners import save_corners
 
@@ -166,11 +166,12 @@ def test_auto_lists_every_candidate(pinhole_auto, tmp_path, capsys):
     text = capsys.readouterr().out
     for c in cal.candidates:
         assert c.model in text
-    assert "screened (not calibrated)" in text and text.count("not requested: opt-in") == 2
+    assert "screened (not calibrated)" in text and "not requested" not in text
+    assert text.count("screened (not fitted)") == 2
     assert "+-" in text and f"/{total}" in text
     rep = json.loads((tmp_path / "out" / "report.json").read_text())
-    assert [r["model"] for r in rep["candidates"]][-3:] == ["per-pixel", "spline-axial", "spline-noncentral"]
-    assert [r["state"] for r in rep["candidates"]][-2:] == ["not requested"] * 2
+    assert [r["model"] for r in rep["candidates"]][-3:] == ["spline-axial", "spline-noncentral", "per-pixel"]
+    assert [r["state"] for r in rep["candidates"]][-3:] == ["screened"] * 3
 
 
 def test_central_device_is_screened_by_the_estimate():

@@ -19,17 +19,18 @@ any number of views, planar or 3D targets, partial boards) into a self-contained
    of all its corners, RMS over all held-out corners; a corner the camera cannot project counts
    as infinite. ``model="auto"`` takes the lowest held-out RMS (within ``parsimony`` of it, the
    model with the fewest parameters) and the result lists every candidate.
-5. **Beyond the central models** (:data:`AUTO_MODELS`): the axial and non-central splines
-   (opt-in: not in :data:`DEFAULT_CANDIDATES`, reported as "not requested") and the per-pixel
-   model cost several times all the central candidates, so each is screened
+5. **Beyond the central models** (:data:`AUTO_MODELS`, all in :data:`DEFAULT_CANDIDATES`): the
+   axial and non-central splines and the per-pixel model cost up to a few times all the central
+   candidates, so each is screened
    first (:mod:`raycam.calib.selection`) and fitted only where it can be chosen: a non-central
    spline when every held-out corner lies in the support of its fold's training corners
    (else its held-out RMS is inf) and, linearised about the chosen central model, the line
    field's expected held-out RMS meets the parsimony rule of the per-pixel route (at most 0.9 x
    the central one, gain above one standard error) and is below the same estimate without its
    depth-dependent terms (the non-centrality must itself predict); then it is calibrated
-   (:func:`~raycam.calib.corners_noncentral.calibrate_corners_noncentral`), cross-validated,
-   and returned if it meets that rule. The per-pixel model needs the target at a held-out
+   (:func:`~raycam.calib.corners_noncentral.calibrate_corners_noncentral`, started from the
+   central spline calibration built from ``auto``'s own fits), cross-validated, and returned if
+   it meets that rule. The per-pixel model needs the target at a held-out
    corner's pixel in two training views of its fold; where it is not, it is reported as
    unable to project those corners. Every candidate is reported with its held-out RMS, its
    standard error, corners scored / total, time and why it was not chosen (or fitted).
@@ -78,17 +79,17 @@ PER_PIXEL_MODEL = "per-pixel"
 #: the screens of :mod:`raycam.calib.selection` say it can be chosen (else reported with the
 #: screen's reason)
 AUTO_MODELS = CORNER_MODELS + NONCENTRAL_CORNER_MODELS + (PER_PIXEL_MODEL,)
-#: the default ``CornerOptions.candidates``: every model but the non-central splines, which are
-#: opt-in (name them in ``candidates``) and otherwise reported as "not requested". Measured
-#: (benchmarks/RESULTS.md, "w-auto"): one non-central fit of 20 x 100 corners costs ~4 s CPU, as
-#: much as every central candidate with its cross-validation; on the BabelCalib plane both
-#: passed the screens, were fitted for 15 minutes and lost (cross-validated 0.567 / 0.555 px
-#: against the central spline's 0.463); on the other six real sets the screens rejected them
-DEFAULT_CANDIDATES = CORNER_MODELS + (PER_PIXEL_MODEL,)
+#: the default ``CornerOptions.candidates``: every model. Measured (benchmarks/RESULTS.md,
+#: "w-ncspeed"; CPU, one process, against the central candidates alone): the seven real rows
+#: unchanged; 20 x 100 simulated corners screened in 0.1 s; the BabelCalib plane, whose corners
+#: pass both screens, 16 s instead of 7 s (both splines fitted and cross-validated, both fail
+#: as NONCENTRAL_UNDETERMINED). (Before the C++ corner pass and the shared central start: 974 s
+#: there, so they were opt-in, section "w-auto".)
+DEFAULT_CANDIDATES = AUTO_MODELS
 #: a per-pixel ray needs the target at its pixel in this many posed views
 PER_PIXEL_MIN_VIEWS = 2
 #: states of a candidate: fitted and cross-validated, screened out (not fitted: it cannot be
-#: chosen), not applicable to the data, failed to calibrate, not requested (opt-in)
+#: chosen), not applicable to the data, failed to calibrate, not requested (left out of the candidates)
 CANDIDATE_STATES = ("scored", "screened", "not applicable", "failed", "not requested")
 #: the :data:`raycam.models.fit.FIT_MODELS` family of each parametric candidate (the frame a
 #: spline started from it is anchored to)
@@ -152,9 +153,9 @@ class CornerOptions:
 
     Attributes:
         candidates: models compared by ``model="auto"`` (a subset of :data:`AUTO_MODELS`, at
-            least one of :data:`CORNER_MODELS`; default :data:`DEFAULT_CANDIDATES`: all but the
-            non-central splines, opt-in; the non-central and per-pixel ones are screened before
-            they are fitted, see :data:`AUTO_MODELS`).
+            least one of :data:`CORNER_MODELS`; default :data:`DEFAULT_CANDIDATES`, all of
+            them; the non-central and per-pixel ones are screened before they are fitted,
+            see :data:`AUTO_MODELS`); a model left out is reported as "not requested".
         folds: cross-validation folds over views (at most the number of posed views).
         loss_scale_px: scale of the Huber pass before the final plain least-squares pass.
         max_iterations: Levenberg-Marquardt iterations per adjustment.
@@ -700,7 +701,7 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
     if model == "spline":  # a spline starts from the best parametric candidate
         candidates = central if "spline" in central else central + ("spline",)
     extra = tuple(m for m in opts.candidates if m not in CORNER_MODELS) if model == "auto" else ()
-    # the candidates not requested (opt-in) are listed too, with that reason
+    # the candidates not requested (left out of the options) are listed too, with that reason
     skipped = tuple(m for m in AUTO_MODELS if m not in opts.candidates and m not in CORNER_MODELS) \
         if model == "auto" else ()
     usable = [j for j in range(V) if len(pixels[j]) >= MIN_VIEW_CORNERS]
@@ -800,7 +801,7 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
     if winner is not None:
         chosen = winner.candidates[-1].label
     others += tuple(CandidateScore(m, 0, float("nan"), float("nan"), 0, state="not requested",
-                                   note="not requested: opt-in, name it in CornerOptions.candidates")
+                                   note="not requested: not in CornerOptions.candidates")
                     for m in skipped)
     scores = _with_notes(tuple(scores) + others, chosen)
     if winner is not None:  # a non-central spline predicts clearly better than every central model

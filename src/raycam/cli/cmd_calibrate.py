@@ -11,9 +11,8 @@ From a corners file (``raycam-corners`` JSON, see raycam.io.corners) it calibrat
 parametric camera from the corners of every view (raycam.calibrate_corners): ``--model auto``
 (the default there) compares OpenCV's rational and 5-coefficient models, Kannala-Brandt, the
 unified model with and without distortion and a central B-spline camera by cross-validated
-held-out error, then the per-pixel model where a screen says it can be chosen (the axial and
-non-central splines are opt-in in the Python API: CornerOptions.candidates, see
-raycam.calib.corners.DEFAULT_CANDIDATES); every candidate
+held-out error, then the axial and non-central B-spline cameras and the per-pixel model where
+a screen says they can be chosen (raycam.calib.corners.DEFAULT_CANDIDATES); every candidate
 is printed and in report.json with its held-out RMS, standard error, corners scored / total,
 time and why it was not chosen. (Forced non-central splines and rigs of splines from corners
 are in the Python API: raycam.calibrate_corners(model="spline-axial"), raycam.calibrate_rig_corners.)
