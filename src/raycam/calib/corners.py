@@ -19,17 +19,18 @@ any number of views, planar or 3D targets, partial boards) into a self-contained
    of all its corners, RMS over all held-out corners; a corner the camera cannot project counts
    as infinite. ``model="auto"`` takes the lowest held-out RMS (within ``parsimony`` of it, the
    model with the fewest parameters) and the result lists every candidate.
-5. **Beyond the central models** (:data:`AUTO_MODELS`): the axial and non-central splines
-   (opt-in: not in :data:`DEFAULT_CANDIDATES`, reported as "not requested") and the per-pixel
-   model cost several times all the central candidates, so each is screened
+5. **Beyond the central models** (:data:`AUTO_MODELS`, all in :data:`DEFAULT_CANDIDATES`): the
+   axial and non-central splines and the per-pixel model cost up to a few times all the central
+   candidates, so each is screened
    first (:mod:`raycam.calib.selection`) and fitted only where it can be chosen: a non-central
    spline when every held-out corner lies in the support of its fold's training corners
    (else its held-out RMS is inf) and, linearised about the chosen central model, the line
    field's expected held-out RMS meets the parsimony rule of the per-pixel route (at most 0.9 x
    the central one, gain above one standard error) and is below the same estimate without its
    depth-dependent terms (the non-centrality must itself predict); then it is calibrated
-   (:func:`~raycam.calib.corners_noncentral.calibrate_corners_noncentral`), cross-validated,
-   and returned if it meets that rule. The per-pixel model needs the target at a held-out
+   (:func:`~raycam.calib.corners_noncentral.calibrate_corners_noncentral`, started from the
+   central spline calibration built from ``auto``'s own fits), cross-validated, and returned if
+   it meets that rule. The per-pixel model needs the target at a held-out
    corner's pixel in two training views of its fold; where it is not, it is reported as
    unable to project those corners. Every candidate is reported with its held-out RMS, its
    standard error, corners scored / total, time and why it was not chosen (or fitted).
@@ -78,17 +79,17 @@ PER_PIXEL_MODEL = "per-pixel"
 #: the screens of :mod:`raycam.calib.selection` say it can be chosen (else reported with the
 #: screen's reason)
 AUTO_MODELS = CORNER_MODELS + NONCENTRAL_CORNER_MODELS + (PER_PIXEL_MODEL,)
-#: the default ``CornerOptions.candidates``: every model but the non-central splines, which are
-#: opt-in (name them in ``candidates``) and otherwise reported as "not requested". Measured
-#: (benchmarks/RESULTS.md, "w-auto"): one non-central fit of 20 x 100 corners costs ~4 s CPU, as
-#: much as every central candidate with its cross-validation; on the BabelCalib plane both
-#: passed the screens, were fitted for 15 minutes and lost (cross-validated 0.567 / 0.555 px
-#: against the central spline's 0.463); on the other six real sets the screens rejected them
-DEFAULT_CANDIDATES = CORNER_MODELS + (PER_PIXEL_MODEL,)
+#: the default ``CornerOptions.candidates``: every model. Measured (benchmarks/RESULTS.md,
+#: "w-ncspeed"; CPU, one process, against the central candidates alone): the seven real rows
+#: unchanged; 20 x 100 simulated corners screened in 0.1 s; the BabelCalib plane, whose corners
+#: pass both screens, 16 s instead of 7 s (both splines fitted and cross-validated, both fail
+#: as NONCENTRAL_UNDETERMINED). (Before the C++ corner pass and the shared central start: 974 s
+#: there, so they were opt-in, section "w-auto".)
+DEFAULT_CANDIDATES = AUTO_MODELS
 #: a per-pixel ray needs the target at its pixel in this many posed views
 PER_PIXEL_MIN_VIEWS = 2
 #: states of a candidate: fitted and cross-validated, screened out (not fitted: it cannot be
-#: chosen), not applicable to the data, failed to calibrate, not requested (opt-in)
+#: chosen), not applicable to the data, failed to calibrate, not requested (left out of the candidates)
 CANDIDATE_STATES = ("scored", "screened", "not applicable", "failed", "not requested")
 #: the :data:`raycam.models.fit.FIT_MODELS` family of each parametric candidate (the frame a
 #: spline started from it is anchored to)
@@ -152,9 +153,9 @@ class CornerOptions:
 
     Attributes:
         candidates: models compared by ``model="auto"`` (a subset of :data:`AUTO_MODELS`, at
-            least one of :data:`CORNER_MODELS`; default :data:`DEFAULT_CANDIDATES`: all but the
-            non-central splines, opt-in; the non-central and per-pixel ones are screened before
-            they are fitted, see :data:`AUTO_MODELS`).
+            least one of :data:`CORNER_MODELS`; default :data:`DEFAULT_CANDIDATES`, all of
+            them; the non-central and per-pixel ones are screened before they are fitted,
+            see :data:`AUTO_MODELS`); a model left out is reported as "not requested".
         folds: cross-validation folds over views (at most the number of posed views).
         loss_scale_px: scale of the Huber pass before the final plain least-squares pass.
         max_iterations: Levenberg-Marquardt iterations per adjustment.
@@ -700,7 +701,7 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
     if model == "spline":  # a spline starts from the best parametric candidate
         candidates = central if "spline" in central else central + ("spline",)
     extra = tuple(m for m in opts.candidates if m not in CORNER_MODELS) if model == "auto" else ()
-    # the candidates not requested (opt-in) are listed too, with that reason
+    # the candidates not requested (left out of the options) are listed too, with that reason
     skipped = tuple(m for m in AUTO_MODELS if m not in opts.candidates and m not in CORNER_MODELS) \
         if model == "auto" else ()
     usable = [j for j in range(V) if len(pixels[j]) >= MIN_VIEW_CORNERS]
@@ -787,31 +788,50 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
     else:  # the forced model; among the spline's settings the cross-validated best
         chosen = _select([sc for sc in scores if sc.model == model] or scores, opts.parsimony)
     best = next(sc for sc in scores if sc.label == chosen)
+    done = (sub, have, usable, names, pixels, points, (w, h), units, scale, mirrored)
+    anchored: dict = {}  # a spline's anchored fit by label, computed once
+
+    def spline_calibration():  # model="spline"'s result from these fits (the non-central splines' start)
+        label = _select([sc for sc in scores if sc.model == "spline"], opts.parsimony)
+        return _finish(fits[label], _with_notes(tuple(scores), label), base_label, done, list(warn), list(notes),
+                       anchored)
+
     others, winner = _extra_candidates(extra, corners, image_size, fits[chosen], best, sub, fold_of, opts,
-                                       any(sc.model == "spline" for sc in scores))
+                                       spline_calibration if any(sc.model == "spline" for sc in scores) else None)
     if winner is not None:
         chosen = winner.candidates[-1].label
     others += tuple(CandidateScore(m, 0, float("nan"), float("nan"), 0, state="not requested",
-                                   note="not requested: opt-in, name it in CornerOptions.candidates")
+                                   note="not requested: not in CornerOptions.candidates")
                     for m in skipped)
     scores = _with_notes(tuple(scores) + others, chosen)
     if winner is not None:  # a non-central spline predicts clearly better than every central model
         return replace(winner, candidates=scores, diagnosis=f"model {chosen} chosen by cross-validated held-out error "
                        f"(clearly better than {best.label}); " + winner.diagnosis)
-    if next(sc for sc in scores if sc.chosen).heldout_unscored:
+    return _finish(fits[chosen], scores, base_label, done, warn, notes, anchored)
+
+
+def _finish(fit, scores, base_label, done, warn: list, notes: list, anchored: dict) -> CornerCalibration:
+    """The :class:`CornerCalibration` of the chosen candidate of ``scores`` (its adjustment
+    ``fit``): warnings, a spline's frame anchored to ``base_label``'s family, the result over all
+    views (``done``: the table and views of :func:`calibrate_corners`). Appends to ``warn`` and
+    ``notes``; ``anchored`` keeps the anchored fits by label (:func:`anchor_frame` once each)."""
+    sc = next(sc for sc in scores if sc.chosen)
+    if sc.heldout_unscored:
         warn.append("HELDOUT_UNPROJECTABLE")
-        notes.append(f"{chosen} (the best candidate) cannot project some held-out corners: it does not cover the "
+        notes.append(f"{sc.label} (the best candidate) cannot project some held-out corners: it does not cover the "
                      f"whole image")
-    fit = fits[chosen]
     if hasattr(fit.model, "rotated"):  # a spline: its frame anchored to the parametric model
         angle = float("nan")
         if base_label is not None:
-            fit, angle = anchor_frame(fit, FIT_FAMILY[base_label])
+            if sc.label not in anchored:
+                anchored[sc.label] = anchor_frame(fit, FIT_FAMILY[base_label])
+            fit, angle = anchored[sc.label]
         notes.append(f"the spline's camera frame has the axes of its best-fitting {FIT_FAMILY.get(base_label)} model "
                      f"({angle:.3g} deg from the adjustment's frame)" if np.isfinite(angle) else
                      "the spline's camera frame is the adjustment's: no parametric model could be fitted to anchor it")
-    return _result(fit, sub, have, usable, names, pixels, points, (w, h), units, scale, mirrored, warn, notes,
-                   scores, next(sc for sc in scores if sc.chosen).model)
+    sub, have, usable, names, pixels, points, size, units, scale, mirrored = done
+    return _result(fit, sub, have, usable, names, pixels, points, size, units, scale, mirrored, warn, notes,
+                   scores, sc.model)
 
 
 def anchor_frame(fit, family: str):
@@ -854,14 +874,16 @@ def anchor_frame(fit, family: str):
 
 
 def _extra_candidates(extra, corners, image_size, fit, best: CandidateScore, sub: CornerTable, fold_of, opts,
-                      have_spline: bool):
+                      spline_calibration):
     """The non-central and per-pixel candidates of ``model="auto"`` against the chosen central
     model ``best`` (its adjustment ``fit`` on ``sub``): each screened first
     (:mod:`raycam.calib.selection`), fitted and cross-validated only where it can be chosen.
 
     Returns (their :class:`CandidateScore`, the non-central :class:`CornerCalibration` that
-    predicts clearly better than ``best``, or None). ``have_spline``: a central spline was
-    fitted (the non-central splines start from it)."""
+    predicts clearly better than ``best``, or None). ``spline_calibration``: None when no
+    central spline was fitted, else a function returning ``model="spline"``'s
+    :class:`CornerCalibration` from the same fits (the non-central splines' start, computed once
+    and only if one of them is fitted)."""
     from .selection import heldout_outside_support, heldout_uncovered, noncentral_heldout_estimate
 
     out, winner = [], None
@@ -871,7 +893,7 @@ def _extra_candidates(extra, corners, image_size, fit, best: CandidateScore, sub
         return tuple(CandidateScore(m, 0, float("nan"), float("nan"), 0, state="not applicable",
                                     note="not applicable: one posed view, nothing to hold out") for m in extra), None
     nc = [m for m in extra if m in NONCENTRAL_CORNER_MODELS]
-    if nc and not have_spline:
+    if nc and spline_calibration is None:
         why = ("not applicable: they start from the central spline, which is not among the candidates"
                if "spline" not in opts.candidates else "not applicable: too few corners for the central spline they "
                "start from")
@@ -886,6 +908,7 @@ def _extra_candidates(extra, corners, image_size, fit, best: CandidateScore, sub
         t0 = time.perf_counter()
         n_out = int(np.count_nonzero(heldout_outside_support(sub.pixels, sub.view, fold_of, w, h, nco.knots)))
         floor = estimate = central_estimate = float("inf")
+        cen, start_cache = None, {}
         if n_out <= best.heldout_unscored:  # the second screen only where the first passes
             Xc = np.einsum("mab,mb->ma", fit.R[sub.view], sub.points) + fit.t[sub.view]
             q, ok = fit.model.project(Xc)[:2]
@@ -910,7 +933,10 @@ def _extra_candidates(extra, corners, image_size, fit, best: CandidateScore, sub
                                           state="screened", setting=f"knots={nco.knots}", note=note))
                 continue
             t0 = time.perf_counter()
-            cal = calibrate_corners_noncentral(corners, image_size, model=m, options=nco)
+            if cen is None:
+                cen = spline_calibration()
+            cal = calibrate_corners_noncentral(corners, image_size, model=m, options=nco, central_calibration=cen,
+                                               start_cache=start_cache)
             spent = time.perf_counter() - t0 + screen_s
             if not cal.success or not cal.candidates or cal.candidates[-1].model != m:
                 out.append(CandidateScore(m, 0, float("nan"), float("nan"), 0, heldout_total=total, time_s=spent,
