@@ -130,7 +130,9 @@ def check_output_folder(out: str | os.PathLike[str], patterns: Sequence[str] | N
 
     Raises:
         ValueError: ``out`` is the working or home folder, an existing file, lies under a file,
-            is not writable, or (with ``patterns``) holds a name no pattern matches.
+            is in a folder that does not exist (the commands make their output folder, never
+            its parents, as :func:`raycam.cli._output.check_output_file` for files), is not
+            writable, or (with ``patterns``) holds a name no pattern matches.
     """
     path = Path(out)
     if str(out) in ("", ".", "..") or path.resolve() == Path.cwd().resolve() or path.resolve() == Path.home():
@@ -141,6 +143,9 @@ def check_output_folder(out: str | os.PathLike[str], patterns: Sequence[str] | N
         if anc.exists():
             if not anc.is_dir():
                 raise ValueError(f"{option} {str(out)!r} lies under {str(anc)!r}, which is not a folder")
+            if anc != path.parent:  # the folder is made, never its parents: a typo makes no tree
+                raise ValueError(f"{option} {str(out)!r}: the folder {str(path.parent)!r} does not exist; "
+                                 "create it first")
             if not os.access(anc, os.W_OK | os.X_OK):
                 raise ValueError(f"{option} {str(out)!r}: cannot write in {str(anc)!r}")
             break

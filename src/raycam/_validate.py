@@ -23,6 +23,7 @@ __all__ = [
     "as_index_array",
     "check_choice",
     "check_finite",
+    "check_options_type",
     "check_positive",
     "check_same_length",
     "finite_result",
@@ -160,6 +161,17 @@ def check_options(obj: Any) -> None:
         v = getattr(obj, f.name)
         if isinstance(v, float) and not math.isfinite(v):
             raise ValueError(f"{type(obj).__name__}: {f.name} must be finite, got {v!r}")
+
+
+def check_options_type(func: str, options: Any, cls: type, name: str = "options") -> Any:
+    """``options`` if it is a ``cls``, ``cls()`` (the defaults) for None, else TypeError naming
+    ``func`` and the argument: ``"calibrate: options must be a CalibrationOptions, got dict"``."""
+    if options is None:
+        return cls()
+    if not isinstance(options, cls):
+        article = "an" if cls.__name__[:1] in "AEIOU" else "a"
+        raise TypeError(f"{func}: {name} must be {article} {cls.__name__}, got {type(options).__name__}")
+    return options
 
 
 def resolve_threads(func: str, name: str, value: Any) -> int:

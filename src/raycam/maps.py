@@ -51,12 +51,18 @@ _CUBE_FACES = {  # out_from_cam of each face: rows are the face's x, y, z axes i
 _CHUNK = 1 << 16
 
 
+#: the largest side of a map (16384^2 pixels: two float32 maps of 2 GiB; a larger one is a typo)
+MAX_MAP_SIDE = 16384
+
+
 def _size(func: str, size, default: tuple[int, int]) -> tuple[int, int]:
     if size is None:
         return default
     s = (size, size) if isinstance(size, (int, np.integer)) else tuple(size)
-    if len(s) != 2 or not all(isinstance(x, (int, np.integer)) and not isinstance(x, bool) and x > 0 for x in s):
-        raise ValueError(f"{func}: size must be (width, height), two positive integers, got {size!r}")
+    if len(s) != 2 or not all(isinstance(x, (int, np.integer)) and not isinstance(x, bool) and 0 < x <= MAX_MAP_SIDE
+                              for x in s):
+        raise ValueError(f"{func}: size must be (width, height), two positive integers up to {MAX_MAP_SIDE}, "
+                         f"got {size!r}")
     return int(s[0]), int(s[1])
 
 

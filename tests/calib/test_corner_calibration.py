@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -179,7 +181,12 @@ def test_auto_selects_the_device_model_and_reports_all(rng):
     assert sum(c.chosen for c in cal.candidates) == 1
     assert 0.15 < scores[cal.model] < 0.35
     rep = cal.report()
-    assert rep["model"] == cal.model and len(rep["views"]) == 8 and rep["candidates"][0]["heldout_rms_px"] == "inf"
+    assert rep["model"] == cal.model and len(rep["views"]) == 8
+    # strict JSON: the infinite held-out RMS is null, told apart from "not run" by heldout_unscored
+    first = rep["candidates"][0]
+    assert first["heldout_rms_px"] is None and first["heldout_unscored"] > 0
+    json.loads(json.dumps(rep, allow_nan=False))  # no NaN, no inf, no "inf" string left
+    assert '"inf"' not in json.dumps(rep) and '"-inf"' not in json.dumps(rep)
 
 
 def test_noisy_statistics(rng):

@@ -38,7 +38,7 @@ def test_calibrate_default_device_writes_everything(tmp_path, capsys):
 
 def test_calibrate_bad_arguments(tmp_path, capsys):
     assert main(["calibrate", "--images", "2", "--out", str(tmp_path)]) == 2
-    assert "--images must be >= 3" in capsys.readouterr().err
+    assert "--images must be from 4 to 1000" in capsys.readouterr().err
     assert main(["calibrate", "--device", "nope", "--out", str(tmp_path)]) == 2
     assert "pinhole" in capsys.readouterr().err  # the error lists the device names
 
@@ -90,17 +90,22 @@ def test_calibrate_simulated_rig_uses_the_per_camera_start(tmp_path):
 
 
 def test_calibrate_unsavable_session_fails_cleanly_and_atomically(tmp_path, capsys):
-    # issue 12: this session used to exit 2 writing NaN, after half the folder was written
+    # issue 12: this session used to exit 2 writing NaN, after half the folder was written; then
+    # it wrote a folder holding only report.json (a folder that looks like a result, replacing an
+    # earlier one): a failed run now writes nothing and leaves an existing --out as it was
     out = tmp_path / "res"
-    rc = main(["calibrate", "--device", "hyperbolic-mirror-misaligned", "--images", "6", "--step", "16", "--seed",
-               "1", "--out", str(out), "--quiet", "--no-figure"])
-    assert rc == 1
+    argv = ["calibrate", "--device", "hyperbolic-mirror-misaligned", "--images", "6", "--step", "16", "--seed",
+            "1", "--out", str(out), "--quiet", "--no-figure"]
+    assert main(argv) == 1
     text = capsys.readouterr().out
-    assert "failed: TOO_FEW_POINTS" in text
-    report = json.loads((out / "report.json").read_text())
-    assert not report["models"]["central"]["success"]
-    assert sorted(p.name for p in out.iterdir()) == ["report.json"]
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["res"]  # no temporary folder left
+    assert "failed: TOO_FEW_POINTS" in text and "calibration failed: nothing written" in text
+    assert sorted(p.name for p in tmp_path.iterdir()) == []  # no folder, no temporary left
+    out.mkdir()
+    (out / "report.json").write_text('{"earlier": true}')
+    assert main(argv) == 1
+    assert "left as it was" in capsys.readouterr().out
+    assert json.loads((out / "report.json").read_text()) == {"earlier": True}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["res"]
 
 
 def test_calibrate_refuses_an_out_folder_it_does_not_own(tmp_path, capsys):
@@ -156,6 +161,9 @@ def test_pushbroom_writes_valid_json_and_every_file(tmp_path, capsys):
     rc = main(["calibrate", "--device", "pushbroom", "--images", "10", "--step", "8", "--out", str(out), "--quiet",
                "--no-figure"])
     assert rc in (0, 1)
+    if rc == 1:  # a failed run writes nothing
+        assert not out.exists() and not list(tmp_path.iterdir())
+        return
 
     def strict(text):
         return json.loads(text, parse_constant=lambda c: pytest.fail(f"non-standard JSON constant {c}"))

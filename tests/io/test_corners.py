@@ -10,7 +10,7 @@ from raycam.io.corners import load_corners, save_corners
 
 
 def _set(rng, n_views=3):
-    px = [rng.uniform(0, 640, (n, 2)) for n in (5, 0, 7)[:n_views]]
+    px = [rng.uniform(0, [639, 479], (n, 2)) for n in (5, 0, 7)[:n_views]]
     pts = [np.c_[rng.uniform(0, 100, (len(p), 2)), np.zeros(len(p))] for p in px]
     ids = [np.arange(len(p)) * 3 for p in px]
     return CornerSet.from_arrays(px, pts, (640, 480), names=["a.png", "b.png", "c.png"][:n_views], ids=ids)

@@ -191,8 +191,8 @@ def test_absolute_pose_options(kwargs, exc):
         AbsolutePoseOptions(**kwargs)
 
 
-@pytest.mark.parametrize("options", [{"max_angle_rad": 0.1}, None, 0.1, "fast"])
-def test_absolute_pose_options_type(options):
+@pytest.mark.parametrize("options", [{"max_angle_rad": 0.1}, 0.1, "fast"])
+def test_absolute_pose_options_type(options):  # None means the defaults, as for every options argument
     with pytest.raises(TypeError, match="estimate_absolute_pose: options must be an AbsolutePoseOptions"):
         estimate_absolute_pose(O20, D20, X20, options)
 

@@ -46,6 +46,7 @@ def _setup(tmp_path, name):
     np.savez(tmp_path / "foreign.npz", a=np.zeros(3))
     from raycam.models import PinholeBrown
 
+    PinholeBrown(64, 48, 50.0, 50.0, 31.5, 23.5).save(tmp_path / "goodcam.json")
     PinholeBrown(64, 48, 50.0, 50.0, 31.5, 23.5).save(tmp_path / "badcal.json")  # a corrupt calibration block
     h = json.loads((tmp_path / "badcal.json").read_text())
     h["calibration"] = {"frame": "f", "cam_from_target": [{"image": "a", "rotvec": [0, 0, "x"], "t": [0, 0, 1]}]}
@@ -71,7 +72,24 @@ CASES = [
     ("input-with-images", ["calibrate", "--input", "@/good.npz", "--images", "5"], ["--input conflicts with --images"]),
     ("input-with-seed", ["calibrate", "--input", "@/good.npz", "--seed", "1", "--noise-px", "0.1"],
      ["--noise-px", "--seed"]),
-    ("images-2", ["calibrate", "--images", "2", "--out", "@/o"], ["--images must be >= 3"]),
+    ("images-2", ["calibrate", "--images", "2", "--out", "@/o"], ["--images must be from 4 to 1000"]),
+    # a hostile user's pass (w-robust): each of these was a traceback, a hang, an internal
+    # message or an error after the work
+    ("images-3", ["calibrate", "--images", "3", "--out", "@/o"], ["--images must be from 4 to 1000, got 3"]),
+    ("images-million", ["calibrate", "--images", "1000000", "--out", "@/o"], ["--images must be from 4 to 1000"]),
+    ("threads-0-before-work", ["calibrate", "--threads", "0", "--out", "@/o"], ["--threads must be a positive integer"]),
+    ("calibrate-seed-negative", ["calibrate", "--seed", "-1", "--out", "@/o"], ["argument --seed", "from 0 to 2^63 - 1"]),
+    ("demo-seed-negative", ["demo", "--seed", "-1"], ["argument --seed", "got '-1'"]),
+    ("classify-seed-negative", ["classify", "--device", "pinhole", "--seed", "-1"], ["argument --seed"]),
+    ("reproduce-seed-negative", ["reproduce", "table3", "--quick", "--seed", "-1", "--out", "@/r"], ["argument --seed"]),
+    ("demo-points-huge", ["demo", "--points", "100000000"], ["--points must be positive and at most 1000000"]),
+    ("demo-noise-inf", ["demo", "--noise-px", "inf"], ["--noise-px must be non-negative and finite"]),
+    ("export-splined-nx-huge", ["export", "@/goodcam.json", "--format", "mrcal-splined", "--splined-nx", "100000",
+                                "--out", "@/x.cameramodel"], ["splined_nx must be an integer from 4 to 64"]),
+    ("export-warn-nan", ["export", "@/goodcam.json", "--format", "opencv", "--warn-rms-px", "nan", "--out", "@/x.yaml"],
+     ["warn_rms_px must be finite and non-negative"]),
+    ("undistort-size-huge", ["undistort", "@/goodcam.json", "@/afile", "--size", "100000x100000", "--out", "@/u"],
+     ["size must be (width, height), two positive integers up to 16384"]),
     ("step-0", ["calibrate", "--step", "0", "--out", "@/o"], ["--step must be >= 1"]),
     ("noise-negative", ["calibrate", "--noise-px", "-1", "--out", "@/o"], ["--noise-px must be non-negative"]),
     ("noise-nan", ["calibrate", "--noise-px", "nan", "--out", "@/o"], ["--noise-px must be non-negative"]),

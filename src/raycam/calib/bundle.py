@@ -41,6 +41,7 @@ from .._validate import (
     as_index_array,
     check_choice,
     check_options,
+    check_options_type,
     check_positive,
     check_same_length,
     resolve_threads,
@@ -289,9 +290,7 @@ def refine_ray_point(
             than 3 points of adjustable rays (its pose would be undetermined).
     """
     fn = "refine_ray_point"
-    opt = RayPointOptions() if options is None else options
-    if not isinstance(opt, RayPointOptions):
-        raise TypeError(f"{fn}: options must be a RayPointOptions, got {type(opt).__name__}")
+    opt = check_options_type(fn, options, RayPointOptions)
     _check_rays_poses(fn, rays, poses)
     n_rays, n_poses = len(rays), len(poses)
     if n_poses < 1:

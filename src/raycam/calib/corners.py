@@ -52,10 +52,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._threads import single_blas_thread
-from .._validate import as_float_array, check_choice, check_options, check_positive
+from .._validate import as_float_array, check_choice, check_options, check_options_type, check_positive
 from ..geometry import Pose
 from ..models import KannalaBrandt, PinholeBrown, UnifiedOmni
 from .corner_bundle import CornerTable, adjust, pose_from_rays
+from ..capture.observations import check_corner_views, check_image_size
 from .selection import NONCENTRAL_MAX_HOLDOUT_RATIO
 
 __all__ = ["AUTO_MODELS", "CORNER_MODELS", "DEFAULT_CANDIDATES", "CornerOptions", "CornerCalibration", "CandidateScore", "anchor_frame",
@@ -363,11 +364,12 @@ class CornerCalibration:
 
 
 def _num(x: float):
-    """A float for JSON: None for NaN, a string for infinities."""
+    """A float for JSON: None (JSON null) for NaN and infinities alike, so that every JSON reader
+    loads the report; which one it was, the report says beside it: a view not ``posed``, a
+    candidate's ``state`` and ``note``, ``heldout_unscored`` > 0 (held-out corners it cannot
+    project: an infinite held-out RMS)."""
     x = float(x)
-    if math.isnan(x):
-        return None
-    return x if math.isfinite(x) else ("inf" if x > 0 else "-inf")
+    return x if math.isfinite(x) else None
 
 
 # ------------------------------------------------------------------------------ input
@@ -412,12 +414,9 @@ def corner_views(corners, image_size=None, *, func: str = "calibrate_corners"):
             raise ValueError(f"{func}: image_size is needed when no view has corners")
         allq = np.concatenate(pixels)
         image_size = (int(math.ceil(allq[:, 0].max())) + 1, int(math.ceil(allq[:, 1].max())) + 1)
-    if len(image_size) != 2:
-        raise ValueError(f"{func}: image_size must be (width, height), got {image_size!r}")
-    w, h = (int(x) for x in image_size)
-    if w < 1 or h < 1 or (w, h) != tuple(image_size):
-        raise ValueError(f"{func}: image_size must be two positive integers, got {image_size!r}")
-    return names, pixels, points, (w, h), units, guessed
+    size = check_image_size(func, image_size)
+    check_corner_views(func, names, pixels, points, size, distinct_views=True)
+    return names, pixels, points, size, units, guessed
 
 
 def _length_scale(points: list[NDArray[np.float64]]) -> float:
@@ -683,9 +682,7 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
         TypeError, ValueError: malformed input (named by argument).
     """
     fn = "calibrate_corners"
-    opts = CornerOptions() if options is None else options
-    if not isinstance(opts, CornerOptions):
-        raise TypeError(f"{fn}: options must be a CornerOptions, got {type(opts).__name__}")
+    opts = check_options_type(fn, options, CornerOptions)
     check_choice(fn, "model", model, ("auto",) + CORNER_MODELS + NONCENTRAL_CORNER_MODELS)
     if model in NONCENTRAL_CORNER_MODELS:
         from .corners_noncentral import NoncentralOptions, calibrate_corners_noncentral

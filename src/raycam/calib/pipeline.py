@@ -32,7 +32,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._validate import check_choice
+from .._validate import check_choice, check_options_type
 from ..geometry import Pose, Rays
 from . import engine, starts
 from ._common import LinearCalibration
@@ -208,9 +208,7 @@ def _prepare(corr, options: CalibrationOptions | None) -> _Input:
     fn = "calibrate"
     if not isinstance(corr, Correspondences):
         raise TypeError(f"{fn}: corr must be a Correspondences, got {type(corr).__name__}")
-    opts = CalibrationOptions() if options is None else options
-    if not isinstance(opts, CalibrationOptions):
-        raise TypeError(f"{fn}: options must be a CalibrationOptions, got {type(opts).__name__}")
+    opts = check_options_type(fn, options, CalibrationOptions)
     k = unit_scale(corr)
     if k != 1.0:  # the calibration runs on the object scaled to unit size, lengths scaled back
         corr, opts = _scaled_corr(corr, 1.0 / k), _scaled_options(opts, 1.0 / k)

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._validate import as_float_array, check_options, check_positive
+from .._validate import as_float_array, check_options, check_options_type, check_positive
 from ..geometry import Pose, Rays
 from ..triangulate import triangulate_midpoint
 from .bundle import RayPointOptions, RayPointResult, _check_observations, _check_rays_poses, refine_ray_point
@@ -165,9 +165,7 @@ def select_camera_model(
             images.
     """
     fn = "select_camera_model"
-    opt = SelectionOptions() if options is None else options
-    if not isinstance(opt, SelectionOptions):
-        raise TypeError(f"{fn}: options must be a SelectionOptions, got {type(opt).__name__}")
+    opt = check_options_type(fn, options, SelectionOptions)
     _check_rays_poses(fn, rays, poses)
     n = len(poses)
     if n < 3:

@@ -34,6 +34,8 @@ __all__ = ["BoardSpec", "DetectionReport", "parse_board", "detect_board", "detec
 KINDS = ("chessboard", "charuco", "circles", "acircles")
 _UNITS_MM = {"mm": 1.0, "cm": 10.0, "m": 1000.0, "": 1.0}
 _MIN_CHARUCO_CORNERS = 4
+#: the most rows or columns a board may have (a bigger one is a typo; its corner table would not fit in memory)
+MAX_BOARD_SIDE = 1000
 
 
 def _cv2():
@@ -79,8 +81,8 @@ class BoardSpec:
         low = 2 if self.kind == "charuco" else 1
         for nm in ("cols", "rows"):
             v = getattr(self, nm)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v <= low:
-                raise ValueError(f"BoardSpec: {nm} must be an integer > {low}, got {v!r}")
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not low < v <= MAX_BOARD_SIDE:
+                raise ValueError(f"BoardSpec: {nm} must be an integer > {low} and <= {MAX_BOARD_SIDE}, got {v!r}")
         if not self.square_mm > 0:
             raise ValueError(f"BoardSpec: square_mm must be positive, got {self.square_mm!r}")
         if self.kind == "charuco":

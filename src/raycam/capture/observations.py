@@ -18,7 +18,58 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._validate import as_float_array
 
-__all__ = ["CornerView", "CornerSet"]
+__all__ = ["CornerView", "CornerSet", "check_image_size", "check_corner_views"]
+
+#: the largest image side a corner set may name (a larger one is a typo or a unit mix-up)
+MAX_IMAGE_SIDE = 1 << 20
+
+
+def check_image_size(func: str, image_size) -> tuple[int, int]:
+    """``image_size`` as ``(width, height)``: two positive integers up to 2^20 (integral floats
+    accepted), else ValueError naming ``func`` and the value."""
+    size = tuple(image_size) if isinstance(image_size, (tuple, list, np.ndarray)) else None
+    ok = size is not None and len(size) == 2 and all(
+        not isinstance(s, (bool, np.bool_)) and isinstance(s, (int, float, np.integer, np.floating))
+        and np.isfinite(s) and s == int(s) and 0 < s <= MAX_IMAGE_SIDE for s in size)
+    if not ok:
+        raise ValueError(f"{func}: image_size must be (width, height), two positive integers up to 2^20, "
+                         f"got {image_size!r}")
+    return int(size[0]), int(size[1])
+
+
+def check_corner_views(func: str, names: Sequence[str], pixels: Sequence[NDArray[np.float64]],
+                       points: Sequence[NDArray[np.float64]], image_size: tuple[int, int], *,
+                       distinct_views: bool = False) -> None:
+    """Refuse corners no camera can have produced, naming the view and the row: a pixel outside
+    the image (u in [-0.5, width - 0.5], v likewise: (0, 0) is the centre of the top-left
+    pixel), the same target point twice in one view, two views of one name, and with
+    ``distinct_views`` (a calibration's input) two views holding the same corners (one image
+    given twice: it would count as independent evidence, and be its own held-out check)."""
+    w, h = image_size
+    seen_names: dict[str, int] = {}
+    seen_views: dict[bytes, int] = {}
+    for j, (name, q, X) in enumerate(zip(names, pixels, points)):
+        if name in seen_names:
+            raise ValueError(f"{func}: views {seen_names[name]} and {j} are both named {name!r}; view names must be unique")
+        seen_names[name] = j
+        out = np.flatnonzero(~np.all((q >= -0.5) & (q <= [w - 0.5, h - 0.5]), axis=1))
+        if out.size:
+            u, v = q[out[0]]
+            raise ValueError(f"{func}: view {name!r} pixel row {out[0]} ({u:g}, {v:g}) lies outside the {w}x{h} image "
+                             f"(u in [-0.5, {w - 0.5:g}], v in [-0.5, {h - 0.5:g}])")
+        if len(X) > 1:
+            _, first, counts = np.unique(X, axis=0, return_index=True, return_counts=True)
+            if (counts > 1).any():
+                row = int(first[np.flatnonzero(counts > 1)[0]])
+                again = int(np.flatnonzero(np.all(X == X[row], axis=1))[1])
+                raise ValueError(f"{func}: view {name!r} holds the target point of row {row} again at row {again}; "
+                                 "each corner may appear once per view")
+        if distinct_views and len(q):
+            key = q.tobytes() + X.tobytes()
+            if key in seen_views:
+                raise ValueError(f"{func}: views {seen_views[key]} and {j} ({names[seen_views[key]]!r}, {name!r}) hold "
+                                 "the same corners: one image given twice")
+            seen_views[key] = j
 
 
 @dataclass(frozen=True)
@@ -45,6 +96,8 @@ class CornerView:
         pts = as_float_array(func, f"points of view {self.name!r}", self.points, (None, 3))
         if len(px) != len(pts):
             raise ValueError(f"{func}: view {self.name!r} has {len(px)} pixels but {len(pts)} points")
+        # frozen: read-only copies where the arrays are the caller's (their flags stay as they were)
+        px, pts = (a.copy() if a is b else a for a, b in ((px, self.pixels), (pts, self.points)))
         px.setflags(write=False)
         pts.setflags(write=False)
         object.__setattr__(self, "pixels", px)
@@ -83,14 +136,12 @@ class CornerSet:
 
     def __post_init__(self) -> None:
         func = "CornerSet"
-        size = tuple(self.image_size) if isinstance(self.image_size, (tuple, list, np.ndarray)) else None
-        if (size is None or len(size) != 2
-                or not all(isinstance(s, (int, np.integer)) and not isinstance(s, bool) and s > 0 for s in size)):
-            raise ValueError(f"{func}: image_size must be two positive integers (width, height), got {self.image_size!r}")
-        object.__setattr__(self, "image_size", (int(size[0]), int(size[1])))
+        size = check_image_size(func, self.image_size)
+        object.__setattr__(self, "image_size", size)
         views = tuple(self.views)
         if not all(isinstance(v, CornerView) for v in views):
             raise TypeError(f"{func}: views must be CornerView objects")
+        check_corner_views(func, [v.name for v in views], [v.pixels for v in views], [v.points for v in views], size)
         object.__setattr__(self, "views", views)
         if not isinstance(self.units, str) or not self.units:
             raise ValueError(f"{func}: units must be a non-empty str, got {self.units!r}")

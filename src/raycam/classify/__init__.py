@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validate import check_finite, check_positive
+from .._validate import check_finite, check_options_type, check_positive
 from ..geometry import Rays
 from .fits import Frame
 from .hierarchy import CLASS_NAMES, CLASSES, CandidateFit, Classification, ClassifyOptions, ClassSpec, select
@@ -75,8 +75,5 @@ def classify(rays: Rays, noise_level: float, *, scene_scale: float | None = None
             raise ValueError(f"{fn}: scene_scale is required when all ray origins coincide (got origins with spread {s:.3g})")
     else:
         s = check_positive(fn, "scene_scale", scene_scale)
-    if options is None:
-        options = ClassifyOptions()
-    elif not isinstance(options, ClassifyOptions):
-        raise TypeError(f"{fn}: options must be a ClassifyOptions, got {type(options).__name__}")
+    options = check_options_type(fn, options, ClassifyOptions)
     return select(Frame(centre=centre, scale=s, o=(o - centre) / s, d=d), sigma, options)

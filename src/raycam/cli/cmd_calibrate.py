@@ -46,7 +46,9 @@ OUTPUT (in --out, default ./raycam-calibration)
                                  (model_selection; chosen_model names its camera file)
     coverage.png                 the regions covered by the object in each image (seed Fig. 2)
     The folder is built under a temporary name and renamed at the end (complete or absent); an
-    existing --out is replaced only if it holds nothing but these files.
+    existing --out is replaced only if it holds nothing but these files. Its parent folder must
+    exist. A calibration that fails (exit status 1) writes nothing, on either route: the status
+    and its diagnosis are printed, and an existing --out (an earlier result) is left as it was.
 """
 
 from __future__ import annotations
@@ -58,6 +60,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from ._args import seed
 
 NAME = "calibrate"
 CORNER_CHOICES = ("auto", "opencv8", "opencv5", "kannala-brandt", "unified", "unified-nodist", "spline")
@@ -84,7 +88,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     sim.add_argument("--step", type=int, help="calibrate every STEP-th pixel (default 4)")
     sim.add_argument("--noise-px", type=float, help="pixel (decoding) noise sigma (default 0.2)")
     sim.add_argument("--target", choices=("grid", "object3d"), help="calibration object (default grid)")
-    sim.add_argument("--seed", type=int, help="random seed (default 0)")
+    sim.add_argument("--seed", type=seed, help="random seed (default 0)")
     p.add_argument("--side", choices=("auto", "-z", "+z"), default="auto",
                    help="per-pixel route, planar boards: the side of the boards the camera is on (default: as the "
                         "input states, else from the image orientation; a mirrored image needs it stated)")
@@ -136,8 +140,8 @@ def _simulate(args):
     from ..capture.simulated import correspondences_from_observations
     from ..experiments.sessions import calibration_session
 
-    if args.images < 3:
-        raise ValueError(f"--images must be >= 3, got {args.images}")
+    if not 4 <= args.images <= MAX_SIMULATED_IMAGES:  # the session poses 4 images about one pixel first
+        raise ValueError(f"--images must be from 4 to {MAX_SIMULATED_IMAGES}, got {args.images}")
     if args.step < 1:
         raise ValueError(f"--step must be >= 1, got {args.step}")
     if not args.noise_px >= 0:
@@ -193,6 +197,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--images must be one number of simulated images (or image files with --board), "
                          f"got {' '.join(args.images)}")
     args.images = int(args.images[0])
+    if args.threads is not None and args.threads < 1:  # before the simulation, not after it
+        raise ValueError(f"--threads must be a positive integer, got {args.threads}")
     if args.model is None or args.model == "both":
         args.model = "auto"
     if args.model not in PIXEL_CHOICES:
@@ -214,10 +220,29 @@ def run(args: argparse.Namespace) -> int:
             print(f"simulated {dev}", file=sys.stderr)
             print(f"  {corr.n_images} images of a {args.target}, {corr.n_pixels} pixels observed "
                   f"(every {args.step}th), noise {args.noise_px} px", file=sys.stderr)
-    with atomic_directory(dest) as out:  # the folder appears complete or not at all
-        return _calibrate_into(args, corr, dev, poses, width, height, label, out, dest, t0)
+    try:
+        with atomic_directory(dest) as out:  # the folder appears complete or not at all
+            rc = _calibrate_into(args, corr, dev, poses, width, height, label, out, dest, t0)
+            if rc:
+                raise _Failed(rc)  # a failed run writes nothing (see _Failed)
+    except _Failed as failed:
+        return failed.rc
+    return rc
 
 
+class _Failed(Exception):
+    """A calibration that ran but produced no usable camera (exit status 1): its staging folder
+    is dropped, so --out is not created, and an existing --out (an earlier result) is left as it
+    was. The status and diagnosis were printed; a folder holding only a failure report would
+    look like a result and replace the earlier one."""
+
+    def __init__(self, rc: int) -> None:
+        super().__init__(rc)
+        self.rc = rc
+
+
+#: the most images a simulated session may have (a million ran for minutes without output)
+MAX_SIMULATED_IMAGES = 1000
 #: the simulation's options and their defaults (None on the command line: not given)
 _SIM_DEFAULTS = {"images": ["20"], "step": 4, "noise_px": 0.2, "target": "grid", "seed": 0}
 #: what the per-pixel route writes in --out (an existing folder holding anything else is not replaced)
@@ -318,12 +343,18 @@ def _calibrate_into(args, corr, dev, poses, width: int, height: int, label: str,
     for model in models:
         e = report["models"][model]
         print(f"\n{model}: {e['diagnosis']}")
+    if chosen is not None:
+        rc = 0 if report["models"][chosen.model]["success"] else 1
+    else:
+        rc = 0 if any(report["models"][m]["success"] for m in models) else 1
+    if rc:
+        print(f"\ncalibration failed: nothing written ({dest} {'left as it was' if dest.exists() else 'not created'}) "
+              f"in {time.perf_counter() - t0:.1f} s")
+        return rc
     print(f"\nwrote {dest}/ (report.json{', coverage.png' if figure else ''}"
           f"{''.join(', camera_' + m + '.json' for m in models if report['models'][m]['success'])}) "
           f"in {time.perf_counter() - t0:.1f} s")
-    if chosen is not None:
-        return 0 if report["models"][chosen.model]["success"] else 1
-    return 0 if any(report["models"][m]["success"] for m in models) else 1
+    return rc
 
 
 def _image_names(corr) -> list[str]:
@@ -380,17 +411,20 @@ def _run_corners(args: argparse.Namespace, t0: float) -> int:
     if cal.camera is not None:
         report["ray_uncertainty"] = _ray_uncertainty(cal, corners)
     out = Path(args.out)
-    with atomic_directory(dest) as target:  # the folder appears complete or not at all
-        if cal.camera is not None:
+    if cal.success:  # a failed run writes nothing (_Failed)
+        with atomic_directory(dest) as target:  # the folder appears complete or not at all
             cal.save(target / "camera.json", generated_by=generated)
-        _write_json(target / "report.json", report)
-        save_corners(target / "corners.json", corners)  # the input, so the folder is self-contained
+            _write_json(target / "report.json", report)
+            save_corners(target / "corners.json", corners)  # the input, so the folder is self-contained
     print(cal.summary())
     for c in cal.candidates:  # every candidate: held-out RMS +- its standard error, corners scored, time, why not
         print(f"  {c.line()}")
-    print(f"wrote {out}/ ({'camera.json, ' if cal.camera is not None else ''}report.json, corners.json) in "
-          f"{time.perf_counter() - t0:.1f} s")
-    return 0 if cal.success else 1
+    if not cal.success:
+        print(f"calibration failed: nothing written ({out} {'left as it was' if dest.exists() else 'not created'}) in "
+              f"{time.perf_counter() - t0:.1f} s")
+        return 1
+    print(f"wrote {out}/ (camera.json, report.json, corners.json) in {time.perf_counter() - t0:.1f} s")
+    return 0
 
 
 def _ray_uncertainty(cal, corners) -> dict:

@@ -47,12 +47,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from .._atomic import check_output_folder
     from ..fleet import FLEET_CSV, calibrate_fleet, format_summary, load_manifest, records_of
 
     if args.workers is not None and args.workers < 0:
         raise ValueError(f"--workers must be >= 0, got {args.workers}")
     if args.scheduler and args.workers is not None:
         raise ValueError("--workers starts a local cluster; it does not go with --scheduler")
+    check_output_folder(args.out)  # before any work: its parent must exist; earlier cameras are kept
     jobs = load_manifest(args.manifest)
     t0 = time.perf_counter()
     try:

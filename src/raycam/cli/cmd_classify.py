@@ -20,6 +20,8 @@ import argparse
 
 import numpy as np
 
+from ._args import seed
+
 NAME = "classify"
 HELP = "tell the class (central, axial, x-slit, ...) of a simulated device or a camera file from its rays"
 
@@ -34,7 +36,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--step", type=int, default=8, metavar="K", help="use every K-th pixel (default 8)")
     p.add_argument("--distance", type=float, default=1.0,
                    help="where the second point of each ray is measured, also the scene scale (default 1.0)")
-    p.add_argument("--seed", type=int, default=0, help="random seed of the noise (default 0)")
+    p.add_argument("--seed", type=seed, default=0, help="random seed of the noise (default 0)")
 
 
 def _fmt(v: np.ndarray) -> str:

@@ -13,6 +13,8 @@ import argparse
 
 import numpy as np
 
+from ._args import seed
+
 NAME = "demo"
 HELP = "triangulate a simulated scene seen by a non-central camera and print the errors"
 
@@ -20,7 +22,7 @@ HELP = "triangulate a simulated scene seen by a non-central camera and print the
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--points", type=int, default=2000, help="number of scene points (default 2000)")
     p.add_argument("--noise-px", type=float, default=0.5, help="pixel noise sigma (default 0.5)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--seed", type=seed, default=0, help="random seed (default 0)")
 
 
 def _observe(device, device_from_world, X, noise_px, rng):
@@ -40,14 +42,18 @@ def _observe(device, device_from_world, X, noise_px, rng):
     return np.concatenate(origins), np.concatenate(directions), np.concatenate(track)
 
 
+#: the demo's largest scene (a few seconds)
+MAX_POINTS = 1_000_000
+
+
 def run(args: argparse.Namespace) -> int:
     from .. import sim, triangulate_midpoint
     from ..geometry import Pose
 
-    if args.points < 1:
-        raise ValueError(f"--points must be positive, got {args.points}")
-    if not args.noise_px >= 0:
-        raise ValueError(f"--noise-px must be non-negative, got {args.noise_px}")
+    if not 1 <= args.points <= MAX_POINTS:  # 1e8 points ran for minutes before running out of memory
+        raise ValueError(f"--points must be positive and at most {MAX_POINTS}, got {args.points}")
+    if not 0 <= args.noise_px < float("inf"):
+        raise ValueError(f"--noise-px must be non-negative and finite, got {args.noise_px}")
     rng = np.random.default_rng(args.seed)
     device = sim.device("three-camera-rig")
     X = rng.uniform([-2.0, -1.5, 3.0], [2.0, 1.5, 8.0], size=(args.points, 3))

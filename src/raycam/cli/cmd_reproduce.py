@@ -25,6 +25,7 @@ import sys
 import time
 from pathlib import Path
 
+from ._args import seed
 from ._output import write_json
 
 NAME = "reproduce"
@@ -43,7 +44,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("name", choices=EXPERIMENTS + ("all",), help="experiment to run")
     p.add_argument("--out", default="raycam-reproduction", help="output folder (default ./raycam-reproduction)")
     p.add_argument("--quick", action="store_true", help="a small version (seconds; used by the tests)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--seed", type=seed, default=0, help="random seed (default 0)")
     p.add_argument("--no-plot", action="store_true", help="do not draw the PNGs")
     p.add_argument("--report", metavar="DIR", default=None,
                    help="with 'all': write DIR/report.md (every table beside the seed's numbers, a verdict per "

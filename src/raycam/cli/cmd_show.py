@@ -42,6 +42,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from .._atomic import save_figure_atomic
+    from ._output import check_output_file
     from ..viz.calib_data import load_calibration_dir
     from ..viz.calib_figures import FIGURES, draw
 
@@ -53,13 +54,17 @@ def run(args: argparse.Namespace) -> int:
         from ..viz.display import interactive_pyplot
 
         plt = interactive_pyplot()
+    if args.out:
+        check_output_file(args.out)  # before any work, as every command's --out FILE
+    if args.out_dir and not Path(args.out_dir).parent.is_dir():  # the folder is made, not its parents
+        raise ValueError(f"--out-dir {args.out_dir!r}: the folder {str(Path(args.out_dir).parent)!r} does not exist")
     data = load_calibration_dir(args.dir)
     for w in data.warnings:
         print(f"warning: {w}")
     write = not args.display or args.out or args.out_dir
     folder = Path(args.out_dir or args.dir)
     if write:
-        folder.mkdir(parents=True, exist_ok=True)
+        folder.mkdir(exist_ok=True)
     shown = 0
     for name in names:
         path = (Path(args.out) if args.out else folder / f"{name}.png") if write else None

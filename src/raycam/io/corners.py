@@ -77,8 +77,9 @@ def corners_from_dict(data, *, source: str = "corners") -> CornerSet:
     if data.get("format") != CORNERS_FORMAT:
         raise ValueError(f"{func}: {source} is not a raycam corners file (format must be {CORNERS_FORMAT!r}, "
                          f"got {data.get('format')!r})")
-    if data.get("version") != CORNERS_VERSION:
-        raise ValueError(f"{func}: {source} has version {data.get('version')!r}; this raycam reads version {CORNERS_VERSION}")
+    version = data.get("version")
+    if isinstance(version, bool) or version != CORNERS_VERSION:
+        raise ValueError(f"{func}: {source} has version {version!r}; this raycam reads version {CORNERS_VERSION}")
     missing = [k for k in ("image_size", "views") if k not in data]
     if missing:
         raise ValueError(f"{func}: {source} lacks the key {missing[0]!r}")
@@ -116,7 +117,10 @@ def corners_from_dict(data, *, source: str = "corners") -> CornerSet:
                 raise ValueError(f"{func}: views[{i}].ids must be unique")
             ids = np.array(ids, dtype=np.int64)
         views.append(CornerView(name, px, pts, ids))
-    return CornerSet((size[0], size[1]), tuple(views), units)
+    try:
+        return CornerSet((size[0], size[1]), tuple(views), units)
+    except ValueError as exc:  # corners no camera produced: outside the image, repeated (named)
+        raise ValueError(f"{func}: {source}: {str(exc).removeprefix('CornerSet: ')}") from None
 
 
 def _reject_constant(name: str):

@@ -42,7 +42,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._atomic import write_atomic
-from .._validate import check_choice
+from .._validate import check_choice, check_positive
 from ..geometry.poses import so3_log
 from ..models.parametric import KannalaBrandt, PinholeBrown, UnifiedOmni
 
@@ -338,6 +338,10 @@ def _write_mrcal(path: Path, cam, rms: float, mx: float, rvec: NDArray) -> None:
     write_atomic(path, text)
 
 
+#: the most knots across a mrcal-splined export may have (mrcal's own models use 10 to 60)
+MAX_SPLINED_NX = 64
+
+
 def export_camera(camera, format: str, path: str | os.PathLike, *, colmap_model: str = "FULL_OPENCV",
                   warn_rms_px: float = 0.25, central_approximation: bool = False, splined_nx: int = 16) -> ExportResult:
     """Write ``camera`` in another tool's format.
@@ -361,6 +365,10 @@ def export_camera(camera, format: str, path: str | os.PathLike, *, colmap_model:
     """
     func = "export_camera"
     check_choice(func, "format", format, EXPORT_FORMATS)
+    check_positive(func, "warn_rms_px", warn_rms_px, allow_zero=True)
+    if (isinstance(splined_nx, bool) or not isinstance(splined_nx, (int, np.integer))
+            or not 4 <= splined_nx <= MAX_SPLINED_NX):  # the fit's design matrix grows with nx^2
+        raise ValueError(f"{func}: splined_nx must be an integer from 4 to {MAX_SPLINED_NX}, got {splined_nx!r}")
     path = Path(path)
     if format == "colmap":
         check_choice(func, "colmap_model", colmap_model, COLMAP_MODELS)

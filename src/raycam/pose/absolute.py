@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .. import _core
-from .._validate import as_float_array, check_options, check_same_length, unit_vectors
+from .._validate import as_float_array, check_options, check_options_type, check_same_length, unit_vectors
 from ..geometry import Pose
 
 __all__ = [
@@ -320,8 +320,7 @@ def estimate_absolute_pose(
         TypeError: options is not an AbsolutePoseOptions.
     """
     fn = "estimate_absolute_pose"
-    if not isinstance(options, AbsolutePoseOptions):
-        raise TypeError(f"{fn}: options must be an AbsolutePoseOptions, got {type(options).__name__}")
+    options = check_options_type(fn, options, AbsolutePoseOptions)
     o, d, X = _rays_and_points(fn, origins, directions, points_world)
     n = o.shape[0]
     if n < 3:
