@@ -260,3 +260,92 @@ def test_check_options_type():
 def test_options_of_the_wrong_type_name_function_and_class(call, message):
     with pytest.raises(TypeError, match=message + ", got dict"):
         call()
+
+
+# ------------------------------------------------------------------ convert-corners: malformed files
+
+ORPC_HEADER = "filename: a.png\nwidth: 640\nheight: 480\nnum_corners: {n}\nencoding: ascii\n"
+DSC = "0,3,2,1.0\n" + "".join(f"-1,{k},1,{x:.1f},{y:.1f},0\n" for k, (x, y) in enumerate([(0, 0), (1, 0), (2, 0),
+                                                                                           (0, 1), (1, 1), (2, 1)]))
+
+
+@pytest.mark.parametrize("body, words", [
+    (ORPC_HEADER.format(n=2) + "0,0,1,10.5,20.5\n0,1,1,30.1", "line 7 must be 5 comma-separated numbers"),  # truncated
+    (ORPC_HEADER.format(n=1) + "0,0,1,abc,20.5\n", "line 6 must be 5 comma-separated numbers"),
+    ("filename: a.png\nwidth: 640\n", "the header lacks 'height'"),
+    ("filename a.png\n", "line 1 must be a 'key: value' header line"),
+    (ORPC_HEADER.format(n=1).replace("640", "64O") + "0,0,1,1,1\n", "the header's width must be a non-negative integer"),
+], ids=["truncated", "text", "short-header", "no-colon", "bad-width"])
+def test_malformed_orpc_names_file_and_line(tmp_path, capsys, body, words):
+    # before: NumPy's "setting an array element with a sequence ...", Python's "could not
+    # convert string to float" or "dictionary update sequence element #1 has length 1"
+    (tmp_path / "t.dsc").write_text(DSC)
+    (tmp_path / "a.orpc").write_text(body)
+    assert run(["convert-corners", str(tmp_path / "a.orpc"), "--dsc", str(tmp_path / "t.dsc"),
+                "--out", str(tmp_path / "c.json")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "a.orpc" in err[0] and words in err[0], err
+    assert not (tmp_path / "c.json").exists()
+
+
+def test_mrcal_vnl_without_board_or_with_text(tmp_path, capsys):
+    vnl = tmp_path / "c.vnl"
+    vnl.write_text("# filename x y level\na.png abc 2 0\na.png 3 4 0\na.png 5 6 0\na.png 7 8 0\n")
+    # before: "load_mrcal_vnl() missing 1 required positional argument: 'board'"
+    assert run(["convert-corners", str(vnl), "--image-size", "640x480", "--out", str(tmp_path / "c.json")]) == 2
+    assert "does not record the board: give --board" in capsys.readouterr().err
+    # before: "could not convert string to float: 'abc'"
+    assert run(["convert-corners", str(vnl), "--board", "chessboard:2x2:10mm", "--image-size", "640x480",
+                "--out", str(tmp_path / "c.json")]) == 2
+    assert "load_mrcal_vnl: " in (err := capsys.readouterr().err) and "c.vnl: a.png: x, y and level must be numbers" in err
+
+
+def test_truncated_mat_file_is_named(tmp_path):
+    scipy_io = pytest.importorskip("scipy.io")
+    path = tmp_path / "full.mat"
+    scipy_io.savemat(path, {"x_1": np.zeros((2, 200)), "X_1": np.zeros((3, 200))})
+    (tmp_path / "cut.mat").write_bytes(path.read_bytes()[:300])
+    from raycam.io.corner_formats import load_matlab_corners
+
+    # before: "could not read bytes", naming no file
+    with pytest.raises(ValueError, match=r"load_matlab_corners: .*cut.mat is not a readable MATLAB .mat file"):
+        load_matlab_corners(tmp_path / "cut.mat", (640, 480))
+
+
+def test_a_view_without_corners_is_a_named_warning_not_python_noise(tmp_path, capsys):
+    # before: stderr held "contextlib.py:81: UserWarning: ..." and "return func(*args, **kwds)"
+    doc = corners_to_dict(_set())
+    doc["views"][0]["pixels"], doc["views"][0]["points"] = [], []
+    path = _file(tmp_path, doc)
+    assert run(["calibrate", "--corners", str(path), "--model", "opencv5", "--quiet", "--out", str(tmp_path / "o")]) == 0
+    cap = capsys.readouterr()
+    assert "UserWarning" not in cap.err and "return func" not in cap.err
+    assert "VIEWS_NOT_POSED" in cap.out
+
+
+# ------------------------------------------------------------------ detect: 16-bit and float images
+
+@pytest.mark.parametrize("kind", ["uint8", "uint16-10bit", "float32-tiff"])
+def test_detect_reads_deep_images_at_their_depth(tmp_path, capsys, kind):
+    # before: imread(IMREAD_GRAYSCALE) shifted 16-bit data right by 8 bits (a 10-bit camera's
+    # image became values 0-3: "no 9x6 chessboard found") and could not decode a float TIFF
+    cv2 = pytest.importorskip("cv2")
+    from raycam.sim.board_images import board_homography, render_board
+
+    b = parse_board("chessboard:9x6:25mm")
+    img, _ = render_board(b, board_homography(b, 320, 240, tilt_deg=10.0), 320, 240, supersample=2)
+    name, data = {"uint8": ("a.png", img), "uint16-10bit": ("a.png", img.astype(np.uint16) * 4),
+                  "float32-tiff": ("a.tiff", img.astype(np.float32) / 255)}[kind]
+    assert cv2.imwrite(str(tmp_path / name), data)
+    assert run(["detect", "--board", b.spec, str(tmp_path / name), "--out", str(tmp_path / "c.json")]) == 0
+    assert len(load_corners(tmp_path / "c.json").views[0]) == 54
+
+
+def test_detect_an_all_nan_float_image_is_skipped_quietly(tmp_path, capsys):
+    cv2 = pytest.importorskip("cv2")
+    cv2.imwrite(str(tmp_path / "n.tiff"), np.full((48, 64), np.nan, np.float32))
+    with np.errstate(all="raise"):  # before: "RuntimeWarning: invalid value encountered in cast"
+        assert run(["detect", "--board", "chessboard:9x6:25mm", str(tmp_path / "n.tiff"), "--out",
+                    str(tmp_path / "c.json")]) == 2
+    err = capsys.readouterr().err
+    assert "RuntimeWarning" not in err and "n.tiff: skipped: no 9x6 chessboard found" in err

@@ -194,9 +194,10 @@ def _gray(cv2, image: NDArray) -> NDArray[np.uint8]:
         img = cv2.cvtColor(img, cv2.COLOR_BGRA2GRAY if img.shape[2] == 4 else cv2.COLOR_BGR2GRAY)
     if img.ndim != 2:
         raise ValueError(f"detect_board: image must be (H,W) or (H,W,3), got shape {img.shape}")
-    if img.dtype != np.uint8:
-        lo, hi = float(np.nanmin(img)), float(np.nanmax(img))
-        img = np.clip((img - lo) * (255.0 / max(hi - lo, 1e-12)), 0, 255).astype(np.uint8)
+    if img.dtype != np.uint8:  # 16-bit or float: stretched over its range; NaN and inf pixels black
+        finite = np.isfinite(img)
+        lo, hi = (float(img[finite].min()), float(img[finite].max())) if finite.any() else (0.0, 0.0)
+        img = np.clip((np.where(finite, img, lo) - lo) * (255.0 / max(hi - lo, 1e-12)), 0, 255).astype(np.uint8)
     return np.ascontiguousarray(img)
 
 
@@ -320,7 +321,7 @@ def detect_corners(images: Sequence[str | os.PathLike | NDArray], board: str | B
     px_list, pt_list, id_list, kept, report = [], [], [], [], []
     for name, im in zip(names, tqdm(images, desc="detect", unit="image", disable=not progress)):
         if isinstance(im, (str, os.PathLike)):
-            img = cv2.imread(str(im), cv2.IMREAD_GRAYSCALE)
+            img = cv2.imread(str(im), cv2.IMREAD_GRAYSCALE | cv2.IMREAD_ANYDEPTH)  # 16-bit and float kept: _gray stretches them
             if img is None:
                 report.append(DetectionReport(name, False, 0, "cannot read the file as an image (OpenCV cannot decode it)"))
                 continue

@@ -159,14 +159,41 @@ def load_ocamcalib(name: str = "VMRImage", root: str | os.PathLike | None = None
                          raw.get("pixel_convention", "undocumented (MATLAB)"), folder, None)
 
 
+def orpc_header(path: Path, lines: list[str]) -> dict[str, str]:
+    """The five ``key: value`` header lines of a BabelCalib ``.orpc`` file, checked: ValueError
+    naming the file and the line (a truncated or foreign file said only what Python's dict or
+    int said)."""
+    header = {}
+    for k, line in enumerate(lines[:5]):
+        key, sep, value = line.partition(":")
+        if not sep:
+            raise ValueError(f"{path}: line {k + 1} must be a 'key: value' header line, got {line[:40]!r}")
+        header[key.strip()] = value.strip()
+    for key in ("filename", "width", "height", "num_corners"):
+        if key not in header:
+            raise ValueError(f"{path}: the header lacks {key!r} (an .orpc file starts with filename, width, "
+                             "height, num_corners, encoding)")
+    for key in ("width", "height", "num_corners"):
+        if not header[key].isdigit():
+            raise ValueError(f"{path}: the header's {key} must be a non-negative integer, got {header[key]!r}")
+    return header
+
+
 def _read_orpc(path: Path) -> tuple[str, NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]:
     lines = path.read_text().splitlines()
-    header = dict(line.split(":", 1) for line in lines[:5])
+    header = orpc_header(path, lines)
     n = int(header["num_corners"])
-    rows = np.array([[float(x) for x in line.split(",")] for line in lines[5:5 + n]]).reshape(-1, 5)
+    body = lines[5:5 + n]
+    rows = np.zeros((len(body), 5))
+    for k, line in enumerate(body):
+        try:
+            rows[k] = [float(x) for x in line.split(",")]
+        except ValueError:
+            raise ValueError(f"{path}: line {k + 6} must be 5 comma-separated numbers "
+                             f"(board_id, point_id, flag, x, y), got {line[:60]!r}") from None
     if len(rows) != n:
         raise ValueError(f"{path}: header says {n} corners, found {len(rows)}")
-    return header["filename"].strip(), rows[:, 0].astype(np.int64), rows[:, 1].astype(np.int64), rows[:, 3:5]
+    return header["filename"], rows[:, 0].astype(np.int64), rows[:, 1].astype(np.int64), rows[:, 3:5]
 
 
 def load_babelcalib(subset: str = "ov_plane", split: str = "train",

@@ -57,6 +57,7 @@ import argparse
 import json
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -405,7 +406,9 @@ def _run_corners(args: argparse.Namespace, t0: float) -> int:
         print(f"[raycam calibrate] {len(corners)} views, {corners.n_corners} corners, {corners.width}x{corners.height}: "
               f"calibrating (model {model}{': every candidate model, cross-validated; this can take minutes' if model == 'auto' else ''})",
               file=sys.stderr, flush=True)
-    cal = calibrate_corners(corners, model=model)
+    with warnings.catch_warnings():  # the same warnings are in cal.warnings, printed by its summary below
+        warnings.simplefilter("ignore", UserWarning)
+        cal = calibrate_corners(corners, model=model)
     generated = f"raycam {__version__} on {time.strftime('%Y-%m-%d %H:%M:%S')}: {' '.join(sys.argv)}"
     report = {"generated_by": generated, "input": str(args.corners), **cal.report()}
     if cal.camera is not None:

@@ -51,6 +51,9 @@ def run(args: argparse.Namespace) -> int:
     fmt = args.format or corner_format_of(args.inputs[0])
     if fmt in ("mrcal", "matlab") and not args.image_size:
         raise ValueError(f"{args.inputs[0]} ({fmt} format) does not record the image size: give --image-size WxH")
+    if fmt == "mrcal" and not args.board:  # it was a TypeError naming load_mrcal_vnl's parameter
+        raise ValueError(f"{args.inputs[0]} (mrcal format) does not record the board: give --board "
+                         "chessboard:COLSxROWS:SPACING")
     if fmt == "orpc":
         if not args.dsc:
             raise ValueError("BabelCalib .orpc files need --dsc (the target description)")

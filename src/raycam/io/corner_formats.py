@@ -93,14 +93,14 @@ def load_orpc(orpc_files: Sequence[str | os.PathLike], dsc: str | os.PathLike, *
     Raises:
         ValueError: a corner whose (board, point) the ``.dsc`` does not define, or sizes that differ.
     """
-    from ..capture.datasets import _read_orpc
+    from ..capture.datasets import _read_orpc, orpc_header
 
     func = "load_orpc"
     points, units = _read_dsc(Path(dsc), None if tp is None else Path(tp))
     pixels, pts, ids, names, size = [], [], [], [], None
     for f in orpc_files:
         f = Path(f)
-        header = dict(ln.split(":", 1) for ln in f.read_text().splitlines()[:5])
+        header = orpc_header(f, f.read_text().splitlines())
         wh = (int(header["width"]), int(header["height"]))
         if size is not None and wh != size:
             raise ValueError(f"{func}: {f} is {wh[0]}x{wh[1]}, the others {size[0]}x{size[1]}")
@@ -162,8 +162,11 @@ def load_mrcal_vnl(path: str | os.PathLike, board, image_size, *, min_level: int
             continue
         if len(rows) != len(P):
             raise ValueError(f"{func}: {path}: {name} has {len(rows)} points, the board {board.spec} has {len(P)}")
-        keep = [k for k, r in enumerate(rows) if r[0] != "-" and r[2] != "-" and float(r[2]) >= min_level]
-        pixels.append(np.array([[float(rows[k][0]), float(rows[k][1])] for k in keep]).reshape(-1, 2))
+        try:
+            keep = [k for k, r in enumerate(rows) if r[0] != "-" and r[2] != "-" and float(r[2]) >= min_level]
+            pixels.append(np.array([[float(rows[k][0]), float(rows[k][1])] for k in keep]).reshape(-1, 2))
+        except ValueError as exc:  # Python's own message named neither the file nor the image
+            raise ValueError(f"{func}: {path}: {name}: x, y and level must be numbers or '-' ({exc})") from None
         pts.append(P[keep])
         ids.append(np.asarray(keep, np.int64))
     if not order:
@@ -198,7 +201,10 @@ def load_matlab_corners(path: str | os.PathLike, image_size, *, layout: str | No
 
     func = "load_matlab_corners"
     size = _size(func, image_size)
-    m = scipy.io.loadmat(path, squeeze_me=True, struct_as_record=False)
+    try:
+        m = scipy.io.loadmat(path, squeeze_me=True, struct_as_record=False)
+    except (ValueError, TypeError, OSError, EOFError, NotImplementedError) as exc:  # truncated, foreign, v7.3 (HDF5)
+        raise ValueError(f"{func}: {path} is not a readable MATLAB .mat file ({type(exc).__name__}: {exc})") from None
     if layout is None:
         layout = "mei" if "gridInfo" in m else "ocamcalib" if "Xp_abs" in m else "bouguet" if "x_1" in m else None
         if layout is None:
