@@ -349,3 +349,33 @@ def test_detect_an_all_nan_float_image_is_skipped_quietly(tmp_path, capsys):
                     str(tmp_path / "c.json")]) == 2
     err = capsys.readouterr().err
     assert "RuntimeWarning" not in err and "n.tiff: skipped: no 9x6 chessboard found" in err
+
+
+# ------------------------------------------------------------------ degenerate views: parallel boards
+
+def _view(t, rotvec=(0.0, 0.0, 0.0)):
+    from raycam.geometry import so3_exp
+
+    X = POINTS @ so3_exp(np.asarray(rotvec, float)).T + t
+    return 500 * X[:, :2] / X[:, 2:] + [320, 240]
+
+
+@pytest.mark.parametrize("model", ["opencv5", "kannala-brandt", "auto"])
+def test_one_pose_many_times_fails_instead_of_a_wrong_focal_length(model):
+    # before: status OK with f = 1197 px (opencv5) for a true f of 500. (Not caught yet: a board
+    # facing the camera, or shifted without a tilt, fitted at a far degenerate minimum whose
+    # noise-fitted planes look tilted: RESULTS.md w-robust.)
+    rng = np.random.default_rng(0)
+    views = [(_view([-100, -60, 600], (0.0, -0.4, 0.0)) + rng.normal(0, 0.1, (54, 2)), POINTS) for _ in range(8)]
+    cal = raycam.calibrate_corners(views, (640, 480), model=model)
+    assert not cal.success and cal.status == "BOARD_PLANES_PARALLEL", (cal.status, cal.diagnosis)
+    assert "do not determine the focal length" in cal.diagnosis
+
+
+def test_modestly_tilted_boards_still_calibrate():
+    rng = np.random.default_rng(0)
+    views = [(_view([-100, -60, 600], (0.05 * np.sin(k), r, 0.0)) + rng.normal(0, 0.1, (54, 2)), POINTS)
+             for k, r in enumerate(np.linspace(-0.1, 0.1, 8))]  # 11 deg apart at most
+    cal = raycam.calibrate_corners(views, (640, 480), model="opencv5")
+    assert cal.success, cal.diagnosis
+    assert abs(cal.camera.fx / 500 - 1) < 0.1  # relative standard deviation 0.03 at 0.1 px noise

@@ -112,7 +112,14 @@ SPLINE_REFERENCE_QUANTILE = 0.99
 #: parameter names of the parametric models' core (never held at 0 by the reduction above)
 CORE_PARAMS = ("xi", "fx", "fy", "cx", "cy")
 #: statuses of a calibration; only "OK" is a success
-STATUSES = ("OK", "TOO_SPARSE", "POOR_FIT", "CENTRE_ON_BOARD_PLANE")
+STATUSES = ("OK", "TOO_SPARSE", "POOR_FIT", "CENTRE_ON_BOARD_PLANE", "BOARD_PLANES_PARALLEL")
+#: planar views whose fitted board planes (in the camera frame) all lie within this angle of
+#: each other do not determine the focal length (one pose photographed many times): failed as
+#: BOARD_PLANES_PARALLEL. Measured (benchmarks/RESULTS.md, w-robust): 8 noisy views of one pose
+#: gave f = 1197 px for 500 with status OK (fitted planes 0.09 deg apart); tilts of +-0.1 rad
+#: (11 deg apart) give f = 492. NOT caught: a board shifted without a tilt, fitted at a
+#: degenerate far minimum (f = 5500-49500 px) whose noise-fitted planes look 4-19 deg apart
+MIN_BOARD_TILT_SPREAD_DEG = 3.0
 #: a view needs this many corners to be posed
 MIN_VIEW_CORNERS = 6
 #: half-diagonal fields of view of the focal-length sweep (radians)
@@ -1004,7 +1011,7 @@ def _result(fit, sub, have, usable, names, pixels, points, size, units, scale, m
         view_rms[j] = rms_sub[k]
     side = []
     status, diagnosis = "OK", f"model {chosen} chosen by {'cross-validated held-out' if len(scores) > 1 else 'its'} error"
-    collapsed = []
+    collapsed, normals_cam = [], []
     for j in range(V):
         if not posed[j]:
             side.append("")
@@ -1017,6 +1024,7 @@ def _result(fit, sub, have, usable, names, pixels, points, size, units, scale, m
         # the distance of the centre from the view's board plane, against the board's size
         mu = X.mean(0)
         normal = np.linalg.svd(X - mu)[2][2]
+        normals_cam.append(R[j] @ normal)
         size_j = float(np.sqrt(np.mean(np.sum((X - mu) ** 2, axis=1))))
         if abs(float((centre - mu) @ normal)) < MIN_PLANE_DISTANCE * size_j:
             collapsed.append(names[j])
@@ -1043,6 +1051,12 @@ def _result(fit, sub, have, usable, names, pixels, points, size, units, scale, m
         status = "POOR_FIT"
         diagnosis = (f"the median training error {np.median(allerr):.3g} px exceeds "
                      f"{100 * MAX_MEDIAN_ERROR_DIAGONAL:g} % of the image diagonal: no model explains the corners")
+    spread = _plane_spread_deg(normals_cam)
+    if "3d" not in side and len(normals_cam) >= 2 and spread < MIN_BOARD_TILT_SPREAD_DEG:
+        status = "BOARD_PLANES_PARALLEL"
+        diagnosis = (f"the board planes of the {len(normals_cam)} posed views span {spread:.2g} deg (at least "
+                     f"{MIN_BOARD_TILT_SPREAD_DEG:g} needed): such views do not determine the focal length (tilt "
+                     "the board between images; is one image given many times?)")
     if collapsed:
         status = "CENTRE_ON_BOARD_PLANE"
         diagnosis = (f"the optical centre lies on the board plane of view(s) {collapsed}: a degenerate pose "
@@ -1054,6 +1068,15 @@ def _result(fit, sub, have, usable, names, pixels, points, size, units, scale, m
     return CornerCalibration(fit.model, chosen, status, diagnosis, tuple(warn), size, tuple(names),
                              Pose(R, t, check=False), posed, view_rms, tuple(errs), tuple(side), scores,
                              _rms(allerr), units)
+
+
+def _plane_spread_deg(normals) -> float:
+    """The largest angle (degrees) between two of the planes with these unit normals (inf for
+    fewer than two)."""
+    if len(normals) < 2:
+        return float("inf")
+    N = np.asarray(normals)
+    return float(np.degrees(np.arccos(np.clip(np.abs(N @ N.T).min(), 0.0, 1.0))))
 
 
 def _failed(names, size, units, status, diagnosis, warn, scores=()) -> CornerCalibration:
