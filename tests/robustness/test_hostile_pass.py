@@ -97,8 +97,12 @@ def test_the_callers_arrays_stay_writable():
 def test_a_corner_twice_in_one_view_is_refused():
     px = np.r_[VIEWS[1][0], VIEWS[1][0][5:6]]
     X = np.r_[POINTS, POINTS[5:6]]
-    with pytest.raises(ValueError, match=r"view 'v1' holds the target point of row 5 again at row 54"):
+    with pytest.raises(ValueError, match=r"view 'v1' holds the corner of row 5 \(the same pixel and target point\) "
+                                         r"again at row 54"):
         _set(VIEWS[:1] + [(px, X)] + VIEWS[2:])
+    # one point at two pixels is a rig's two sub-images (or a mirror's two images): accepted
+    px[54] = [10.0, 10.0]
+    assert len(_set(VIEWS[:1] + [(px, X)] + VIEWS[2:]).views[1]) == 55
 
 
 def test_one_image_given_twice_is_refused():

@@ -42,7 +42,7 @@ def check_corner_views(func: str, names: Sequence[str], pixels: Sequence[NDArray
                        distinct_views: bool = False) -> None:
     """Refuse corners no camera can have produced, naming the view and the row: a pixel outside
     the image (u in [-0.5, width - 0.5], v likewise: (0, 0) is the centre of the top-left
-    pixel), the same target point twice in one view, two views of one name, and with
+    pixel), the same corner (pixel and target point) twice in one view, two views of one name, and with
     ``distinct_views`` (a calibration's input) two views holding the same corners (one image
     given twice: it would count as independent evidence, and be its own held-out check)."""
     w, h = image_size
@@ -57,13 +57,14 @@ def check_corner_views(func: str, names: Sequence[str], pixels: Sequence[NDArray
             u, v = q[out[0]]
             raise ValueError(f"{func}: view {name!r} pixel row {out[0]} ({u:g}, {v:g}) lies outside the {w}x{h} image "
                              f"(u in [-0.5, {w - 0.5:g}], v in [-0.5, {h - 0.5:g}])")
-        if len(X) > 1:
-            _, first, counts = np.unique(X, axis=0, return_index=True, return_counts=True)
+        if len(X) > 1:  # the same point at two pixels is allowed: a rig's sub-images, a mirror's two images
+            rows = np.c_[q, X]
+            _, first, counts = np.unique(rows, axis=0, return_index=True, return_counts=True)
             if (counts > 1).any():
                 row = int(first[np.flatnonzero(counts > 1)[0]])
-                again = int(np.flatnonzero(np.all(X == X[row], axis=1))[1])
-                raise ValueError(f"{func}: view {name!r} holds the target point of row {row} again at row {again}; "
-                                 "each corner may appear once per view")
+                again = int(np.flatnonzero(np.all(rows == rows[row], axis=1))[1])
+                raise ValueError(f"{func}: view {name!r} holds the corner of row {row} (the same pixel and target "
+                                 f"point) again at row {again}; a corner may appear once per view")
         if distinct_views and len(q):
             key = q.tobytes() + X.tobytes()
             if key in seen_views:
