@@ -53,10 +53,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._threads import single_blas_thread
-from .._validate import as_float_array, check_choice, check_options, check_positive
+from .._validate import as_float_array, check_choice, check_options, check_options_type, check_positive
 from ..geometry import Pose
 from ..models import KannalaBrandt, PinholeBrown, UnifiedOmni
 from .corner_bundle import CornerTable, adjust, pose_from_rays
+from ..capture.observations import check_corner_views, check_image_size
 from .selection import NONCENTRAL_MAX_HOLDOUT_RATIO
 
 __all__ = ["AUTO_MODELS", "CORNER_MODELS", "DEFAULT_CANDIDATES", "CornerOptions", "CornerCalibration", "CandidateScore", "anchor_frame",
@@ -112,7 +113,14 @@ SPLINE_REFERENCE_QUANTILE = 0.99
 #: parameter names of the parametric models' core (never held at 0 by the reduction above)
 CORE_PARAMS = ("xi", "fx", "fy", "cx", "cy")
 #: statuses of a calibration; only "OK" is a success
-STATUSES = ("OK", "TOO_SPARSE", "POOR_FIT", "CENTRE_ON_BOARD_PLANE")
+STATUSES = ("OK", "TOO_SPARSE", "POOR_FIT", "CENTRE_ON_BOARD_PLANE", "BOARD_PLANES_PARALLEL")
+#: planar views whose fitted board planes (in the camera frame) all lie within this angle of
+#: each other do not determine the focal length (one pose photographed many times): failed as
+#: BOARD_PLANES_PARALLEL. Measured (benchmarks/RESULTS.md, w-robust): 8 noisy views of one pose
+#: gave f = 1197 px for 500 with status OK (fitted planes 0.09 deg apart); tilts of +-0.1 rad
+#: (11 deg apart) give f = 492. NOT caught: a board shifted without a tilt, fitted at a
+#: degenerate far minimum (f = 5500-49500 px) whose noise-fitted planes look 4-19 deg apart
+MIN_BOARD_TILT_SPREAD_DEG = 3.0
 #: a view needs this many corners to be posed
 MIN_VIEW_CORNERS = 6
 #: half-diagonal fields of view of the focal-length sweep (radians)
@@ -364,11 +372,12 @@ class CornerCalibration:
 
 
 def _num(x: float):
-    """A float for JSON: None for NaN, a string for infinities."""
+    """A float for JSON: None (JSON null) for NaN and infinities alike, so that every JSON reader
+    loads the report; which one it was, the report says beside it: a view not ``posed``, a
+    candidate's ``state`` and ``note``, ``heldout_unscored`` > 0 (held-out corners it cannot
+    project: an infinite held-out RMS)."""
     x = float(x)
-    if math.isnan(x):
-        return None
-    return x if math.isfinite(x) else ("inf" if x > 0 else "-inf")
+    return x if math.isfinite(x) else None
 
 
 # ------------------------------------------------------------------------------ input
@@ -413,12 +422,9 @@ def corner_views(corners, image_size=None, *, func: str = "calibrate_corners"):
             raise ValueError(f"{func}: image_size is needed when no view has corners")
         allq = np.concatenate(pixels)
         image_size = (int(math.ceil(allq[:, 0].max())) + 1, int(math.ceil(allq[:, 1].max())) + 1)
-    if len(image_size) != 2:
-        raise ValueError(f"{func}: image_size must be (width, height), got {image_size!r}")
-    w, h = (int(x) for x in image_size)
-    if w < 1 or h < 1 or (w, h) != tuple(image_size):
-        raise ValueError(f"{func}: image_size must be two positive integers, got {image_size!r}")
-    return names, pixels, points, (w, h), units, guessed
+    size = check_image_size(func, image_size)
+    check_corner_views(func, names, pixels, points, size, distinct_views=True)
+    return names, pixels, points, size, units, guessed
 
 
 def _length_scale(points: list[NDArray[np.float64]]) -> float:
@@ -684,9 +690,7 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
         TypeError, ValueError: malformed input (named by argument).
     """
     fn = "calibrate_corners"
-    opts = CornerOptions() if options is None else options
-    if not isinstance(opts, CornerOptions):
-        raise TypeError(f"{fn}: options must be a CornerOptions, got {type(opts).__name__}")
+    opts = check_options_type(fn, options, CornerOptions)
     check_choice(fn, "model", model, ("auto",) + CORNER_MODELS + NONCENTRAL_CORNER_MODELS)
     if model in NONCENTRAL_CORNER_MODELS:
         from .corners_noncentral import NoncentralOptions, calibrate_corners_noncentral
@@ -1033,7 +1037,7 @@ def _result(fit, sub, have, usable, names, pixels, points, size, units, scale, m
         view_rms[j] = rms_sub[k]
     side = []
     status, diagnosis = "OK", f"model {chosen} chosen by {'cross-validated held-out' if len(scores) > 1 else 'its'} error"
-    collapsed = []
+    collapsed, normals_cam = [], []
     for j in range(V):
         if not posed[j]:
             side.append("")
@@ -1046,6 +1050,7 @@ def _result(fit, sub, have, usable, names, pixels, points, size, units, scale, m
         # the distance of the centre from the view's board plane, against the board's size
         mu = X.mean(0)
         normal = np.linalg.svd(X - mu)[2][2]
+        normals_cam.append(R[j] @ normal)
         size_j = float(np.sqrt(np.mean(np.sum((X - mu) ** 2, axis=1))))
         if abs(float((centre - mu) @ normal)) < MIN_PLANE_DISTANCE * size_j:
             collapsed.append(names[j])
@@ -1072,6 +1077,12 @@ def _result(fit, sub, have, usable, names, pixels, points, size, units, scale, m
         status = "POOR_FIT"
         diagnosis = (f"the median training error {np.median(allerr):.3g} px exceeds "
                      f"{100 * MAX_MEDIAN_ERROR_DIAGONAL:g} % of the image diagonal: no model explains the corners")
+    spread = _plane_spread_deg(normals_cam)
+    if "3d" not in side and len(normals_cam) >= 2 and spread < MIN_BOARD_TILT_SPREAD_DEG:
+        status = "BOARD_PLANES_PARALLEL"
+        diagnosis = (f"the board planes of the {len(normals_cam)} posed views span {spread:.2g} deg (at least "
+                     f"{MIN_BOARD_TILT_SPREAD_DEG:g} needed): such views do not determine the focal length (tilt "
+                     "the board between images; is one image given many times?)")
     if collapsed:
         status = "CENTRE_ON_BOARD_PLANE"
         diagnosis = (f"the optical centre lies on the board plane of view(s) {collapsed}: a degenerate pose "
@@ -1083,6 +1094,15 @@ def _result(fit, sub, have, usable, names, pixels, points, size, units, scale, m
     return CornerCalibration(fit.model, chosen, status, diagnosis, tuple(warn), size, tuple(names),
                              Pose(R, t, check=False), posed, view_rms, tuple(errs), tuple(side), scores,
                              _rms(allerr), units)
+
+
+def _plane_spread_deg(normals) -> float:
+    """The largest angle (degrees) between two of the planes with these unit normals (inf for
+    fewer than two)."""
+    if len(normals) < 2:
+        return float("inf")
+    N = np.asarray(normals)
+    return float(np.degrees(np.arccos(np.clip(np.abs(N @ N.T).min(), 0.0, 1.0))))
 
 
 def _failed(names, size, units, status, diagnosis, warn, scores=()) -> CornerCalibration:
