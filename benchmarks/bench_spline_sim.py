@@ -304,7 +304,7 @@ def where_central(name: str, seeds: int, views: int) -> None:
             bands.append(f"{k} " + " ".join(f"{1e3 * _rms(e[ok & (angle >= a) & (angle < b)]):.2f}"
                                             for a, b in zip(ANGLE_BANDS[:-1], ANGLE_BANDS[1:])))
         chosen = next(c.label for c in cal_s.candidates if c.chosen)
-        notes = [n for n in cal_s.diagnosis.split("; ") if n.startswith("spline: started")]
+        notes = [n for n in cal_s.diagnosis.split("; ") if n.startswith("spline:")]
         print(f"{name} seed {seed} (mrad by field angle {ANGLE_BANDS} deg): " + " | ".join(bands)
               + f" | chosen {chosen}; {'; '.join(notes)}", flush=True)
     for k, vs in vectors.items():

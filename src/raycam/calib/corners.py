@@ -18,7 +18,12 @@ any number of views, planar or 3D targets, partial boards) into a self-contained
    protocol: each fold's intrinsics fixed, one pose per held-out view fitted on the pixel error
    of all its corners, RMS over all held-out corners; a corner the camera cannot project counts
    as infinite. ``model="auto"`` takes the lowest held-out RMS (within ``parsimony`` of it, the
-   model with the fewest parameters) and the result lists every candidate.
+   model with the fewest parameters) and the result lists every candidate. When that is a
+   spline, its setting (:data:`SPLINE_KNOTS` x :data:`SPLINE_SMOOTHNESS`) is chosen by the
+   one-standard-error rule: the most regularised setting (the strongest prior, then the fewest
+   knots) whose held-out RMS exceeds the best setting's by at most one standard error of the
+   difference, paired over the held-out views; the diagnosis says which ("within one standard
+   error of ...").
 5. **Beyond the central models** (:data:`AUTO_MODELS`): the axial and non-central splines
    (opt-in: not in :data:`DEFAULT_CANDIDATES`, reported as "not requested") and the per-pixel
    model cost several times all the central candidates, so each is screened
@@ -100,6 +105,15 @@ FIT_FAMILY = {"opencv8": "opencv8", "opencv5": "opencv5", "kannala-brandt": "kan
 #: parametric fit it starts from (:meth:`raycam.models.spline.SplineCentral.regularisation`)
 SPLINE_KNOTS = (6, 10)
 SPLINE_SMOOTHNESS = (0.5, 5.0)
+#: the spline's setting is chosen among these grid points by the one-standard-error rule
+#: (:func:`_one_standard_error`): the most regularised setting, the strongest prior first, then
+#: the fewest knots, whose held-out RMS exceeds the best setting's by at most one standard error
+#: of that difference, paired over the held-out views. Held-out pixel error cannot see the ray
+#: error a weaker prior leaves (the poses absorb it): on the simulated 190 deg fisheye the lowest
+#: held-out RMS chose smoothness 0.5, 0.00045 px below smoothness 5 (paired standard error
+#: 0.0006 px), and left 2.3 mrad against 1.6. The unpaired standard error (``heldout_se_px``,
+#: 0.004 px there) was measured too loose: 0.013 px margins moved BabelCalib's plane from 0.423 to
+#: 0.446 px held out (benchmarks/RESULTS.md, "w-onese")
 #: the spline covers the image within this share of the diagonal from an observed corner
 SPLINE_MARGIN = 0.05
 #: the spline's start (its prior's reference) is its parametric base with the fewest leading
@@ -640,19 +654,25 @@ def _rms(e: NDArray[np.float64]) -> float:
     return float(np.sqrt(np.mean(e * e))) if e.size else float("nan")
 
 
-def _rms_standard_error(e: NDArray[np.float64], view: NDArray[np.int64]) -> float:
+def _rms_standard_error(e: NDArray[np.float64], view: NDArray[np.int64],
+                        reference: NDArray[np.float64] | None = None) -> float:
     """Standard error of the RMS of the finite errors ``e``, the views being the sampled units:
-    the weighted spread of the per-view mean squared errors (delta method for the root)."""
-    ok = np.isfinite(e)
+    the weighted spread of the per-view mean squared errors (delta method for the root). With
+    ``reference`` (errors of the same corners under another model): the standard error of
+    ``RMS(e) - RMS(reference)``, paired over the views (the spread of their per-view differences
+    of mean squared error, divided by ``RMS(e) + RMS(reference)``), on the corners finite in both."""
+    ok = np.isfinite(e) if reference is None else np.isfinite(e) & np.isfinite(reference)
     views, inv = np.unique(view[ok], return_inverse=True)
     if len(views) < 2:
         return float("nan")
     n = np.bincount(inv).astype(float)
-    mse = np.bincount(inv, weights=e[ok] ** 2) / n
+    sq = e[ok] ** 2 if reference is None else e[ok] ** 2 - reference[ok] ** 2
+    mse = np.bincount(inv, weights=sq) / n
     w = n / n.sum()
     mean = float(w @ mse)
     var = len(views) / (len(views) - 1) * float(np.sum(w * w * (mse - mean) ** 2))
-    return float(np.sqrt(var) / (2 * np.sqrt(mean))) if mean > 0 else 0.0
+    scale = 2 * np.sqrt(mean) if reference is None else _rms(e[ok]) + _rms(reference[ok])
+    return float(np.sqrt(var) / scale) if scale > 0 else 0.0
 
 
 # ------------------------------------------------------------------------------ entry
@@ -739,7 +759,7 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
     sub = table.subset(have)
     folds = min(opts.folds, len(have))
     fold_of = np.arange(len(have)) % max(folds, 1)
-    fits, scores = {}, []
+    fits, scores, heldout = {}, [], {}  # heldout: label -> held-out error per corner
     base_label = None  # the parametric candidate the spline starts from, and is anchored to
     # parametric candidates first: the spline starts from the best of them
     jobs = [(m, "") for m in candidates if m != "spline"]
@@ -757,8 +777,8 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
                 base, kept = _spline_reference(fits[base_label], sub)
                 notes.append(f"spline: started from {base_label} with its first {kept} of "
                              f"{len(fits[base_label].model.params)} parameters")
-            knots, smooth = (float(x.split("=")[1]) for x in setting.split())
-            starts, R0, t0 = [_spline_start(base.model, sub.pixels, int(knots), smooth, start_cache)], base.R, base.t
+            knots, smooth = _setting_values(setting)
+            starts, R0, t0 = [_spline_start(base.model, sub.pixels, knots, smooth, start_cache)], base.R, base.t
         else:
             # every candidate, Kannala-Brandt too, starts from the start fit and the views re-posed
             # with it (measured: refitting Kannala-Brandt from there lowered mei_para's held-out RMS
@@ -775,6 +795,7 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
         e_cv = _cross_validate(fit, sub, fold_of, opts, FOLD_ITERATIONS) if folds >= 2 else \
             np.full(len(sub.pixels), np.nan)
         scored = np.isfinite(e_cv) | np.isnan(e_cv)
+        heldout[label] = e_cv
         scores.append(CandidateScore(name, n_par, _rms(fit.errors_px), _rms(e_cv),
                                      int(np.count_nonzero(~scored)), _rms(e_cv[scored & np.isfinite(e_cv)]),
                                      setting=setting, heldout_se_px=_rms_standard_error(e_cv, sub.view),
@@ -784,8 +805,13 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
         return _failed(names, (w, h), units, "TOO_SPARSE", "; ".join(notes), warn)
     if model == "auto":
         chosen = _select(scores, opts.parsimony)
-    else:  # the forced model; among the spline's settings the cross-validated best
+    else:  # the forced model; among the spline's settings by the one-standard-error rule below
         chosen = _select([sc for sc in scores if sc.model == model] or scores, opts.parsimony)
+    spline_best, margin = None, {}  # the spline's lowest held-out setting (when the spline is chosen), its margins
+    if next(sc for sc in scores if sc.label == chosen).model == "spline":
+        chosen, spline_best, margin = _one_standard_error([sc for sc in scores if sc.model == "spline"], heldout,
+                                                          sub.view)
+        notes.append(_one_standard_error_note(scores, chosen, spline_best, margin))
     best = next(sc for sc in scores if sc.label == chosen)
     others, winner = _extra_candidates(extra, corners, image_size, fits[chosen], best, sub, fold_of, opts,
                                        any(sc.model == "spline" for sc in scores))
@@ -794,7 +820,7 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
     others += tuple(CandidateScore(m, 0, float("nan"), float("nan"), 0, state="not requested",
                                    note="not requested: opt-in, name it in CornerOptions.candidates")
                     for m in skipped)
-    scores = _with_notes(tuple(scores) + others, chosen)
+    scores = _with_notes(tuple(scores) + others, chosen, spline_best, margin if spline_best else None)
     if winner is not None:  # a non-central spline predicts clearly better than every central model
         return replace(winner, candidates=scores, diagnosis=f"model {chosen} chosen by cross-validated held-out error "
                        f"(clearly better than {best.label}); " + winner.diagnosis)
@@ -949,16 +975,29 @@ def _clearly_better(nc: CandidateScore, c: CandidateScore) -> bool:
     return bool(a <= NONCENTRAL_MAX_HOLDOUT_RATIO * b and b - a > se)
 
 
-def _with_notes(scores, chosen: str):
-    """The candidates with ``chosen`` set and, for the scored ones not chosen, why."""
-    best = next(sc for sc in scores if sc.label == chosen)
+def _with_notes(scores, chosen: str, spline_best: str | None = None, margin: dict | None = None):
+    """The candidates with ``chosen`` set and, for the scored ones not chosen, why.
+    ``spline_best``: the spline's lowest held-out setting, from which the one-standard-error
+    rule chose ``chosen`` (the other candidates are compared with it); ``margin``: the rule's
+    paired standard error of each spline setting's difference from it."""
+    best = next(sc for sc in scores if sc.label == (spline_best or chosen))
+    pick = next(sc for sc in scores if sc.label == chosen)
     out = []
     for sc in scores:
         note = sc.note
         if sc.label == chosen:
             note = ""
         elif sc.state == "scored" and not note:
-            if sc.heldout_unscored > best.heldout_unscored:
+            if spline_best is not None and sc.model == "spline" and sc.heldout_unscored == best.heldout_unscored:
+                se = margin.get(sc.label, float("nan"))
+                gap = f"{sc.heldout_scored_rms_px:.4g} vs {best.heldout_scored_rms_px:.4g} px, paired standard error {se:.2g} px"
+                note = (f"the lowest held-out RMS, but {pick.setting}, within one standard error of it, is more "
+                        f"regularised (stronger prior, then fewer knots)" if sc.label == best.label else
+                        f"within one standard error of {best.label} ({gap}), but {pick.setting} is more regularised "
+                        f"(stronger prior, then fewer knots)" if sc.label in margin and
+                        sc.heldout_scored_rms_px - best.heldout_scored_rms_px <= se else
+                        f"held-out RMS more than one standard error above {best.label}'s ({gap})")
+            elif sc.heldout_unscored > best.heldout_unscored:
                 note = f"{sc.heldout_unscored} of {sc.heldout_total} held-out corners unprojectable (held-out inf)"
             elif sc.model in NONCENTRAL_CORNER_MODELS:
                 note = (f"not clearly better than {best.label} ({sc.heldout_scored_rms_px:.4g} vs "
@@ -983,6 +1022,53 @@ def _select(scores, parsimony: float) -> str:
     near = [sc for sc in scores if sc.heldout_unscored == best.heldout_unscored
             and key(sc)[1] <= (1 + parsimony) * key(best)[1]]
     return min(near, key=lambda sc: (sc.n_params, key(sc)[1])).label
+
+
+def _setting_values(setting: str) -> tuple[int, float]:
+    """(knots, smoothness) of a spline setting ``"knots=K smoothness=S"``."""
+    knots, smooth = (float(x.split("=")[1]) for x in setting.split())
+    return int(knots), smooth
+
+
+def _one_standard_error(settings, heldout: dict, view: NDArray[np.int64]) -> tuple[str, str, dict]:
+    """The one-standard-error rule among one model's settings (the spline's grid points).
+
+    Among the settings with the fewest unprojectable held-out corners, the best is the lowest
+    held-out RMS (training RMS when nothing was held out); the chosen is the most regularised
+    setting, ordered by the strongest prior (largest smoothness) first, then the fewest knots,
+    whose held-out RMS exceeds the best's by at most one standard error of that difference,
+    paired over the held-out views (:func:`_rms_standard_error` with the best's errors as
+    ``reference``; the settings are scored on the same corners, so the pairing removes the
+    spread between views that both share). ``heldout``: label -> held-out error per corner;
+    ``view``: the view of each corner.
+
+    Returns (the chosen label, the best label, label -> paired standard error of its difference
+    from the best, for the settings compared)."""
+    best = next(sc for sc in settings if sc.label == _select(settings, 0.0))
+    ref = heldout.get(best.label)
+    if ref is None or not np.isfinite(best.heldout_scored_rms_px):  # nothing held out
+        return best.label, best.label, {}
+    margin = {sc.label: _rms_standard_error(heldout[sc.label], view, ref) for sc in settings
+              if sc.heldout_unscored == best.heldout_unscored and sc.label in heldout}
+    near = [sc for sc in settings if sc.label in margin
+            and sc.heldout_scored_rms_px - best.heldout_scored_rms_px <= np.nan_to_num(margin[sc.label])]
+
+    def order(sc):
+        knots, smooth = _setting_values(sc.setting)
+        return -smooth, knots, sc.heldout_scored_rms_px
+
+    return min(near, key=order).label, best.label, margin
+
+
+def _one_standard_error_note(scores, chosen: str, best: str, margin: dict) -> str:
+    """The diagnosis' sentence on the spline setting the one-standard-error rule chose."""
+    c, b = (next(sc for sc in scores if sc.label == x) for x in (chosen, best))
+    if chosen == best:
+        return (f"spline: {c.setting} chosen: the lowest held-out RMS ({c.heldout_scored_rms_px:.4g} px), no more "
+                f"regularised setting within one standard error of it")
+    return (f"spline: {c.setting} chosen: the most regularised setting (strongest prior, then fewest knots) within "
+            f"one standard error of {b.setting} ({c.heldout_scored_rms_px:.4g} vs {b.heldout_scored_rms_px:.4g} px "
+            f"held out, paired standard error {margin.get(chosen, float('nan')):.2g} px)")
 
 
 def _count_posed(R) -> int:

@@ -1,0 +1,134 @@
+"""The spline's setting by the one-standard-error rule (calib.corners._one_standard_error): the
+most regularised grid point (strongest prior, then fewest knots) whose held-out RMS exceeds
+the best one's by at most one standard error of the difference, paired over the held-out views.
+
+Cause measured (benchmarks/RESULTS.md, "w-r" and "w-onese"): on the simulated 190 deg fisheye,
+seed 1, the lowest held-out RMS chose smoothness 0.5 (0.2789 px) over smoothness 5 (0.2793 px,
+paired standard error of the difference 0.0006 px), and left 2.3 mrad of ray error against
+1.6: the poses absorb it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import raycam
+import raycam.calib.corners as corners
+import raycam.sim as sim
+from raycam.calib.corners import CandidateScore, CornerOptions, _one_standard_error, _rms, _rms_standard_error
+from raycam.sim.corner_views import board_points, simulate_corner_views
+from test_spline_reference import _ray_error  # the RMS ray angle after the best rotation
+
+
+#: six views of 20 corners; the best setting's held-out error is 1 px at every corner
+VIEW = np.repeat(np.arange(6), 20)
+BASE = np.ones(len(VIEW))
+
+
+def _errors(shift):
+    """Held-out errors whose per-view mean squared error is 1 + shift[view]."""
+    return np.sqrt(1.0 + np.asarray(shift, float)[VIEW])
+
+
+#: both raise the held-out RMS by the same 0.0025 px (to 1.0025): IN with a spread of +-0.015
+#: between views (paired standard error 0.0034 px), OUT with +-0.001 (0.00022 px)
+IN = _errors([0.02, -0.01, 0.02, -0.01, 0.02, -0.01])
+OUT = _errors([0.006, 0.004, 0.006, 0.004, 0.006, 0.004])
+
+
+def _table(*rows):
+    """(scores, held-out errors): rows of (knots, smoothness, errors[, unscored])."""
+    scores, heldout = [], {}
+    for knots, smooth, e, *unscored in rows:
+        sc = CandidateScore("spline", 10 * knots, 0.9, _rms(e), unscored[0] if unscored else 0, _rms(e),
+                            setting=f"knots={knots} smoothness={smooth:g}",
+                            heldout_se_px=_rms_standard_error(e, VIEW))
+        scores.append(sc)
+        heldout[sc.label] = e
+    return scores, heldout
+
+
+def test_paired_standard_error_of_a_difference():
+    assert _rms(IN) == pytest.approx(1.0025, abs=1e-4) and _rms(OUT) == pytest.approx(_rms(IN), abs=1e-12)
+    # per-view differences +0.02 / -0.01: weighted variance 6/5 * 6 * (1/6)^2 * 0.015^2
+    assert _rms_standard_error(IN, VIEW, BASE) == pytest.approx(np.sqrt(6 / 5 / 6 * 0.015 ** 2) / (1 + _rms(IN)))
+    assert _rms_standard_error(OUT, VIEW, BASE) < 0.1 * _rms_standard_error(IN, VIEW, BASE)
+    assert _rms_standard_error(BASE, VIEW, BASE) == 0.0
+    assert np.isnan(_rms_standard_error(BASE[:20], VIEW[:20], BASE[:20]))  # one view
+
+
+def test_rule_picks_the_stronger_prior_within_one_standard_error():
+    scores, heldout = _table((10, 0.5, BASE), (10, 5.0, IN), (6, 5.0, 1.05 * BASE))
+    chosen, best, margin = _one_standard_error(scores, heldout, VIEW)
+    assert (chosen, best) == ("spline (knots=10 smoothness=5)", "spline (knots=10 smoothness=0.5)")
+    assert margin[chosen] == pytest.approx(_rms_standard_error(IN, VIEW, BASE))
+
+
+def test_rule_keeps_the_best_when_the_stronger_prior_is_outside():
+    # the same rise of the held-out RMS, but the same on every view: a real loss
+    scores, heldout = _table((10, 0.5, BASE), (10, 5.0, OUT))
+    assert _one_standard_error(scores, heldout, VIEW)[:2] == ("spline (knots=10 smoothness=0.5)",) * 2
+
+
+def test_rule_order_prior_first_then_fewest_knots():
+    rows = [(10, 0.5, BASE), (6, 0.5, IN), (10, 5.0, IN), (6, 5.0, IN)]
+    pick = [_one_standard_error(*_table(*r), VIEW)[0] for r in (rows, rows[:3], rows[:2])]
+    assert pick == ["spline (knots=6 smoothness=5)", "spline (knots=10 smoothness=5)", "spline (knots=6 smoothness=0.5)"]
+
+
+def test_rule_never_picks_a_setting_with_more_unprojectable_corners():
+    scores, heldout = _table((10, 0.5, BASE), (10, 5.0, 0.9 * BASE, 3))
+    assert _one_standard_error(scores, heldout, VIEW)[0] == "spline (knots=10 smoothness=0.5)"
+
+
+def test_rule_without_a_standard_error_or_held_out_views():
+    # one view held out: no standard error, only an exact tie may move the choice
+    one = VIEW[:20]
+    scores, heldout = _table((10, 0.5, BASE), (10, 5.0, IN))
+    heldout = {k: v[:20] for k, v in heldout.items()}
+    assert _one_standard_error(scores, heldout, one)[0] == "spline (knots=10 smoothness=0.5)"
+    # nothing held out (one posed 3D view): the lowest training RMS, as before
+    nothing = [CandidateScore("spline", 60, tr, float("nan"), 0, float("nan"), setting=f"knots=6 smoothness={s:g}")
+               for tr, s in ((0.30, 0.5), (0.29, 5.0))]
+    nan = {sc.label: np.full(10, np.nan) for sc in nothing}
+    assert _one_standard_error(nothing, nan, VIEW[:10])[:2] == ("spline (knots=6 smoothness=5)",) * 2
+
+
+def test_simulated_fisheye_chooses_the_stronger_prior(monkeypatch):
+    """Seeded (benchmarks/bench_spline_sim.py's fisheye, seed 1: 20 views of a 10 x 8 board,
+    0.2 px): the rule chooses smoothness 5 where the lowest held-out RMS is smoothness 0.5,
+    says so in the diagnosis, and the chosen spline's rays are closer to the device's."""
+    dev = sim.device("fisheye")
+    cs, _ = simulate_corner_views(dev, 20, np.random.default_rng(1), board=board_points(10, 8, 0.03), distance=0.5,
+                                  max_angle_rad=1.5, noise_px=0.2)
+    opts = CornerOptions(candidates=("kannala-brandt", "spline"), folds=3)
+    cal = raycam.calibrate_corners(cs, model="spline", options=opts)
+    assert cal.success
+    splines = {c.setting: c for c in cal.candidates if c.model == "spline"}
+    chosen = next(c for c in cal.candidates if c.chosen)
+    best = min(splines.values(), key=lambda c: c.heldout_scored_rms_px)
+    assert chosen.setting == "knots=10 smoothness=5" and best.setting == "knots=10 smoothness=0.5"
+    assert best.heldout_scored_rms_px < chosen.heldout_scored_rms_px <= best.heldout_scored_rms_px + 0.001
+    assert "within one standard error of knots=10 smoothness=0.5" in cal.diagnosis
+    assert "is more regularised" in best.note
+    # the lowest held-out setting alone: its rays are farther from the device's
+    monkeypatch.setattr(corners, "SPLINE_KNOTS", (10,))
+    monkeypatch.setattr(corners, "SPLINE_SMOOTHNESS", (0.5,))
+    weak = raycam.calibrate_corners(cs, model="spline", options=opts)
+    e_chosen, e_weak = _ray_error(cal.camera, dev), _ray_error(weak.camera, dev)
+    print(f"ray error chosen {e_chosen:.3e} rad, smoothness 0.5 {e_weak:.3e} rad")
+    assert e_chosen < 0.8 * e_weak, (e_chosen, e_weak)
+
+
+def test_rule_is_stated_in_the_diagnosis():
+    """Whichever setting the rule chooses, the diagnosis states it and the rule."""
+    dev = sim.device("pinhole")
+    cs, _ = simulate_corner_views(dev, 12, np.random.default_rng(0), board=board_points(10, 8, 0.03),
+                                  distance=0.5, max_angle_rad=0.45, noise_px=0.2)
+    cal = raycam.calibrate_corners(cs, model="spline", options=CornerOptions(candidates=("opencv5", "spline"),
+                                                                             folds=3))
+    chosen = next(c for c in cal.candidates if c.chosen)
+    assert chosen.model == "spline"
+    assert f"spline: {chosen.setting} chosen:" in cal.diagnosis and "one standard error" in cal.diagnosis
+    # a parametric model forced: no spline sentence
+    assert "one standard error" not in raycam.calibrate_corners(cs, model="opencv5").diagnosis
