@@ -10,10 +10,11 @@ paired standard error of the difference 0.0006 px), and left 2.3 mrad of ray err
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import raycam
-import raycam.calib.corners as corners
 import raycam.sim as sim
 from raycam.calib.corners import CandidateScore, CornerOptions, _one_standard_error, _rms, _rms_standard_error
 from raycam.sim.corner_views import board_points, simulate_corner_views
@@ -94,7 +95,7 @@ def test_rule_without_a_standard_error_or_held_out_views():
     assert _one_standard_error(nothing, nan, VIEW[:10])[:2] == ("spline (knots=6 smoothness=5)",) * 2
 
 
-def test_simulated_fisheye_chooses_the_stronger_prior(monkeypatch):
+def test_simulated_fisheye_chooses_the_stronger_prior():
     """Seeded (benchmarks/bench_spline_sim.py's fisheye, seed 1: 20 views of a 10 x 8 board,
     0.2 px): the rule chooses smoothness 5 where the lowest held-out RMS is smoothness 0.5,
     says so in the diagnosis, and the chosen spline's rays are closer to the device's."""
@@ -111,10 +112,10 @@ def test_simulated_fisheye_chooses_the_stronger_prior(monkeypatch):
     assert best.heldout_scored_rms_px < chosen.heldout_scored_rms_px <= best.heldout_scored_rms_px + 0.001
     assert "within one standard error of knots=10 smoothness=0.5" in cal.diagnosis
     assert "is more regularised" in best.note
-    # the lowest held-out setting alone: its rays are farther from the device's
-    monkeypatch.setattr(corners, "SPLINE_KNOTS", (10,))
-    monkeypatch.setattr(corners, "SPLINE_SMOOTHNESS", (0.5,))
-    weak = raycam.calibrate_corners(cs, model="spline", options=opts)
+    # the lowest held-out setting (CornerOptions.spline_rule="lowest"): its rays are farther
+    weak = raycam.calibrate_corners(cs, model="spline", options=replace(opts, spline_rule="lowest"))
+    assert next(c for c in weak.candidates if c.chosen).setting == "knots=10 smoothness=0.5"
+    assert "one standard error" not in weak.diagnosis
     e_chosen, e_weak = _ray_error(cal.camera, dev), _ray_error(weak.camera, dev)
     print(f"ray error chosen {e_chosen:.3e} rad, smoothness 0.5 {e_weak:.3e} rad")
     assert e_chosen < 0.8 * e_weak, (e_chosen, e_weak)
@@ -132,3 +133,8 @@ def test_rule_is_stated_in_the_diagnosis():
     assert f"spline: {chosen.setting} chosen:" in cal.diagnosis and "one standard error" in cal.diagnosis
     # a parametric model forced: no spline sentence
     assert "one standard error" not in raycam.calibrate_corners(cs, model="opencv5").diagnosis
+
+
+def test_spline_rule_option_is_checked():
+    with pytest.raises(ValueError, match="CornerOptions: spline_rule"):
+        CornerOptions(spline_rule="fewest")

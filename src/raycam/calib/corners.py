@@ -114,6 +114,12 @@ SPLINE_SMOOTHNESS = (0.5, 5.0)
 #: 0.0006 px), and left 2.3 mrad against 1.6. The unpaired standard error (``heldout_se_px``,
 #: 0.004 px there) was measured too loose: 0.013 px margins moved BabelCalib's plane from 0.423 to
 #: 0.446 px held out (benchmarks/RESULTS.md, "w-onese")
+#: ``CornerOptions.spline_rule``: the rule above, or the lowest held-out RMS (the start of the
+#: non-central splines: they relax the central spline, and a start more regularised than the
+#: data need costs them; measured on the axial test device, noise-free, 15 iterations: held-out
+#: 1.25 px from the one-standard-error start against 0.59 px from the lowest, tests/calib/
+#: test_corners_noncentral.py::test_smoothness_by_cross_validation)
+SPLINE_RULES = ("one-standard-error", "lowest")
 #: the spline covers the image within this share of the diagonal from an observed corner
 SPLINE_MARGIN = 0.05
 #: the spline's start (its prior's reference) is its parametric base with the fewest leading
@@ -176,6 +182,11 @@ class CornerOptions:
             their number of parameters (fewest wins). Default 0: the lowest held-out RMS wins
             (a 1 % margin and the one-standard-error rule chose worse cameras on the real sets,
             benchmarks/RESULTS.md).
+        spline_rule: how the spline's setting is chosen among its grid points
+            (:data:`SPLINE_RULES`): ``"one-standard-error"`` (default: the most regularised
+            setting within one standard error of the best, :func:`_one_standard_error`) or
+            ``"lowest"`` (the lowest held-out RMS; the non-central splines start from that one,
+            :func:`raycam.calib.corners_noncentral.calibrate_corners_noncentral`).
     """
 
     candidates: tuple[str, ...] = DEFAULT_CANDIDATES
@@ -183,9 +194,11 @@ class CornerOptions:
     loss_scale_px: float = 2.0
     max_iterations: int = 200
     parsimony: float = 0.0
+    spline_rule: str = "one-standard-error"
 
     def __post_init__(self) -> None:
         fn = "CornerOptions"
+        check_choice(fn, "spline_rule", self.spline_rule, SPLINE_RULES)
         check_options(self)
         object.__setattr__(self, "candidates", tuple(self.candidates))
         if not self.candidates:
@@ -808,7 +821,7 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
     else:  # the forced model; among the spline's settings by the one-standard-error rule below
         chosen = _select([sc for sc in scores if sc.model == model] or scores, opts.parsimony)
     spline_best, margin = None, {}  # the spline's lowest held-out setting (when the spline is chosen), its margins
-    if next(sc for sc in scores if sc.label == chosen).model == "spline":
+    if opts.spline_rule == "one-standard-error" and next(sc for sc in scores if sc.label == chosen).model == "spline":
         chosen, spline_best, margin = _one_standard_error([sc for sc in scores if sc.model == "spline"], heldout,
                                                           sub.view)
         notes.append(_one_standard_error_note(scores, chosen, spline_best, margin))

@@ -3,7 +3,8 @@
 :func:`calibrate_corners_noncentral` fits a :class:`~raycam.models.SplineAxial` or a
 :class:`~raycam.models.SplineNoncentral` jointly with one pose per view on the pixel error of all
 corners, started from the central spline corner calibration
-(:func:`raycam.calib.corners.calibrate_corners` with ``model="spline"``):
+(:func:`raycam.calib.corners.calibrate_corners` with ``model="spline"``, its setting the lowest
+held-out RMS: ``CornerOptions.spline_rule="lowest"``, whatever ``central`` says):
 
 1. **Start.** The central calibration's camera (in the frame of its best-fitting parametric
    model: centre at the origin, z the optical axis) and poses. The non-central spline (``knots``
@@ -460,7 +461,8 @@ def calibrate_corners_noncentral(corners, image_size=None, *, model: str = "spli
         raise TypeError(f"{fn}: options must be a NoncentralOptions, got {type(opts).__name__}")
     check_choice(fn, "model", model, NONCENTRAL_MODELS)
     names, pixels, points, size, units, _ = corner_views(corners, image_size, func=fn)
-    cen = calibrate_corners(corners, image_size, model="spline", options=opts.central)
+    # the start: the central spline of the lowest held-out RMS (CornerOptions.spline_rule)
+    cen = calibrate_corners(corners, image_size, model="spline", options=replace(opts.central, spline_rule="lowest"))
     if not cen.success:
         return cen
     posed = np.flatnonzero(cen.posed)
