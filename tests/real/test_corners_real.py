@@ -13,7 +13,7 @@ import raycam
 
 #: data set -> upper bound of the held-out RMS (px) with model="auto"
 BOUNDS = {
-    "bouguet_mono": 0.174,  # 0.1736 (spline 10/5, one-standard-error rule; 0.1695 before); best peer 0.1779
+    "bouguet_mono": 0.1779,  # at the best peer (3 % above 0.1736 is past it): 0.1736 (spline 10/5, one-standard-error rule; 0.1695 before); best peer 0.1779
     "bouguet_stereo_left": 0.223,  # 0.2163 (spline); best peer 0.2227
     "bouguet_stereo_right": 0.222,  # 0.2156 (spline); best peer 0.2170
     "ocam_vmr": 0.384,  # 0.3721 (unified)
