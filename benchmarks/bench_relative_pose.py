@@ -26,6 +26,9 @@ optimisations, the inlier ratio found; for raycam the hypotheses scored and the 
 sampling + minimal solving and of scoring per iteration, of local optimisation, of the final
 refinement and of the significance test (``RelativePoseResult.ransac_stats``); and at the true
 pose the share of the matches, and of the true inliers, inside the threshold.
+Method ``raycam-px`` (surround suite, ``--methods raycam,raycam-px,poselib``): raycam with
+per-ray error scales that weight the pairs as a pixel error does (``pixel_ray_scales``:
+``cos(theta)^1.5``, the square root of a pixel's solid angle times f).
 
 Usage: PYTHONPATH=src python benchmarks/bench_relative_pose.py [--problems 20] [--seed 12345]
        [--outliers 0.3] [--methods raycam,raycam-17pt,poselib,poselib-min20,pycolmap] [--json out.json]
@@ -173,11 +176,20 @@ def surround_problem(rng, n=1000, outliers=0.3, noise_px=1.0):
     return (k1, p1, k2, p2), (R, t), inl
 
 
-def surround_raycam(data, thr_px):
+def pixel_ray_scales(px):
+    """Per-ray error scales that weight the pairs as a pixel error does (estimate_relative_pose's
+    ray_scales): the square root of a pixel's solid angle at that ray, times f (1 at the image
+    centre): cos(theta)^1.5 for a pinhole pixel theta off the axis."""
+    x, y = (px[:, 0] - CX) / SF, (px[:, 1] - CY) / SF
+    return (1.0 + x * x + y * y) ** -0.75
+
+
+def surround_raycam(data, thr_px, pixel_weights=False):
     k1, p1, k2, p2 = data
     o1, d1 = surround_rays(k1, p1)
     o2, d2 = surround_rays(k2, p2)
-    r = estimate_relative_pose(o1, d1, o2, d2, RelativePoseOptions(max_error_rad=thr_px / SF, **RAYCAM_OPTIONS))
+    scales = {"ray_scales1": pixel_ray_scales(p1), "ray_scales2": pixel_ray_scales(p2)} if pixel_weights else {}
+    r = estimate_relative_pose(o1, d1, o2, d2, RelativePoseOptions(max_error_rad=thr_px / SF, **RAYCAM_OPTIONS), **scales)
     info = {"iterations": r.iterations, "inlier_ratio": float(r.inliers.mean()), **r.ransac_stats}
     return ((r.pose.R, r.pose.t) if r.success else (None, None)), info
 
@@ -215,7 +227,8 @@ def inlier_share_at_truth(data, truth, inl, thr_px):
     return float(inside.mean()), float(inside[inl].mean())
 
 
-SURROUND_RUNNERS = {"raycam": surround_raycam, "poselib": surround_poselib}
+SURROUND_RUNNERS = {"raycam": surround_raycam, "raycam-px": lambda d, thr: surround_raycam(d, thr, pixel_weights=True),
+                    "poselib": surround_poselib}
 
 
 def surround_evaluate(probs, thr_px, methods):
@@ -257,8 +270,9 @@ def surround_evaluate(probs, thr_px, methods):
     shares = np.array([inlier_share_at_truth(d, truth, inl, thr_px) for d, truth, inl in probs])
     out["truth"] = {"inlier_ratio_inside_threshold": float(np.median(shares[:, 0])),
                     "true_inliers_inside_threshold": float(np.median(shares[:, 1]))}
-    if "raycam" in out and "poselib" in out:
-        out["raycam"]["time_vs_poselib"] = out["raycam"]["median_time_ms"] / out["poselib"]["median_time_ms"]
+    for name in ("raycam", "raycam-px"):
+        if name in out and "poselib" in out:
+            out[name]["time_vs_poselib"] = out[name]["median_time_ms"] / out["poselib"]["median_time_ms"]
     return out
 
 

@@ -4,6 +4,8 @@
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
+#include <string>
+#include <vector>
 
 #include "raycam/gen_relpose_17pt.h"
 #include "raycam/gen_relpose_minimal.h"
@@ -19,6 +21,25 @@ raycam::RelposeData prepare(const char* fn, Vec3s o1, Vec3s d1, Vec3s o2, Vec3s 
   if (d1.shape(0) != n || o2.shape(0) != n || d2.shape(0) != n)
     throw std::invalid_argument(std::string(fn) + ": inconsistent array sizes");
   return raycam::prepare_relpose_data(o1.data(), d1.data(), o2.data(), d2.data(), static_cast<int64_t>(n));
+}
+
+using Scales = CArr<double, nb::shape<-1>>;
+
+// The per-ray error scales k (relative_pose.h) as squares; size 0: none (plain angles).
+void set_ray_scales(const char* fn, Scales k1, Scales k2, raycam::RelposeData* D) {
+  const size_t n = static_cast<size_t>(D->size());
+  auto put = [&](const Scales& k, std::vector<double>* out) {
+    if (k.shape(0) == 0) return;
+    if (k.shape(0) != n) throw std::invalid_argument(std::string(fn) + ": ray scales have the wrong size");
+    out->resize(n);
+    for (size_t i = 0; i < n; ++i) {
+      const double v = k.data()[i];
+      if (!(v > 0) || !std::isfinite(v)) throw std::invalid_argument(std::string(fn) + ": ray scales must be finite and > 0");
+      (*out)[i] = v * v;
+    }
+  };
+  put(k1, &D->k1sq);
+  put(k2, &D->k2sq);
 }
 
 nb::dict pose_dict(const raycam::Pose& p) {
@@ -101,8 +122,9 @@ void bind_relpose(nb::module_& m) {
       "_relpose_residual_jacobian",
       [](Vec3s o1, Vec3s d1, Vec3s o2, Vec3s d2, CArr<double, nb::shape<3, 3>> R,
          CArr<double, nb::shape<3>> t, MArr<double, nb::shape<-1>> r,
-         MArr<double, nb::shape<-1, 6>> J) {
-        const raycam::RelposeData D = prepare("_relpose_residual_jacobian", o1, d1, o2, d2);
+         MArr<double, nb::shape<-1, 6>> J, Scales k1, Scales k2) {
+        raycam::RelposeData D = prepare("_relpose_residual_jacobian", o1, d1, o2, d2);
+        set_ray_scales("_relpose_residual_jacobian", k1, k2, &D);
         if (r.shape(0) != o1.shape(0) || J.shape(0) != o1.shape(0))
           throw std::invalid_argument("_relpose_residual_jacobian: inconsistent array sizes");
         raycam::Pose p;
@@ -117,7 +139,7 @@ void bind_relpose(nb::module_& m) {
       },
       "origins1"_a.noconvert(), "directions1"_a.noconvert(), "origins2"_a.noconvert(),
       "directions2"_a.noconvert(), "R"_a.noconvert(), "t"_a.noconvert(), "r"_a.noconvert(),
-      "J"_a.noconvert(),
+      "J"_a.noconvert(), "ray_scales1"_a.noconvert(), "ray_scales2"_a.noconvert(),
       "Testing: the refinement's residuals and analytic Jacobians (w, tau) for a pose in the "
       "normalised frame of the data.");
   m.def(
@@ -170,7 +192,7 @@ void bind_relpose(nb::module_& m) {
       "estimate_relative_pose",
       [](Vec3s o1, Vec3s d1, Vec3s o2, Vec3s d2, double max_error_rad, int64_t max_iterations,
          int64_t min_iterations, double success_prob, uint64_t seed, int refine_iterations,
-         int lo_iterations, int minimal_pairs, MArr<bool, nb::shape<-1>> inliers) {
+         int lo_iterations, int minimal_pairs, MArr<bool, nb::shape<-1>> inliers, Scales k1, Scales k2) {
         if (inliers.shape(0) != o1.shape(0))
           throw std::invalid_argument("estimate_relative_pose: inliers has the wrong size");
         if (minimal_pairs != 0 && (minimal_pairs < 6 || minimal_pairs > raycam::detail::kMinimalRelposeMaxPairs))
@@ -189,6 +211,7 @@ void bind_relpose(nb::module_& m) {
         {
           nb::gil_scoped_release nogil;
           D = prepare("estimate_relative_pose", o1, d1, o2, d2);
+          set_ray_scales("estimate_relative_pose", k1, k2, &D);
           r = raycam::estimate_relative_pose(D, opt);
           for (size_t i = 0; i < r.inliers.size(); ++i) inliers.data()[i] = r.inliers[i] != 0;
         }
@@ -212,6 +235,6 @@ void bind_relpose(nb::module_& m) {
       "origins1"_a.noconvert(), "directions1"_a.noconvert(), "origins2"_a.noconvert(),
       "directions2"_a.noconvert(), "max_error_rad"_a, "max_iterations"_a, "min_iterations"_a,
       "success_prob"_a, "seed"_a, "refine_iterations"_a, "lo_iterations"_a,
-      "minimal_pairs"_a, "inliers"_a.noconvert(),
+      "minimal_pairs"_a, "inliers"_a.noconvert(), "ray_scales1"_a.noconvert(), "ray_scales2"_a.noconvert(),
       "LO-RANSAC generalized relative pose with LM refinement (dict result).");
 }

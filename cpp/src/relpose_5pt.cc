@@ -16,6 +16,24 @@
 #include <cmath>
 #include <limits>
 
+// Stage timers for benchmarks/relpose_5pt_stages.cc only (compiled with RAYCAM_5PT_STAGES);
+// in the module the macros expand to nothing.
+#ifdef RAYCAM_5PT_STAGES
+#include <chrono>
+namespace raycam::stages5 {
+inline std::array<double, 10> seconds{};
+inline std::chrono::steady_clock::time_point last;
+inline void mark(int k) {
+  const auto now = std::chrono::steady_clock::now();
+  if (k >= 0) seconds[static_cast<size_t>(k)] += std::chrono::duration<double>(now - last).count();
+  last = std::chrono::steady_clock::now();
+}
+}  // namespace raycam::stages5
+#define RC5_MARK(k) ::raycam::stages5::mark(k)
+#else
+#define RC5_MARK(k) ((void)0)
+#endif
+
 namespace raycam {
 namespace {
 
@@ -126,6 +144,13 @@ double polish_root(const Poly& p, const Poly& dp, double lo, double hi) {
     if (std::abs(xn - x) <= 4.0 * std::numeric_limits<double>::epsilon() * std::max(1.0, std::abs(x)) ||
         hi - lo <= 4.0 * std::numeric_limits<double>::epsilon() * std::max(1.0, std::abs(x)))
       return xn;
+    // a Newton step of 1e-8 (relative) leaves the next one at the rounding level: take that
+    // one unchecked and stop (the roots kept are polished on the constraints afterwards)
+    if (d != 0.0 && std::abs(xn - x) <= 1e-8 * std::max(1.0, std::abs(x))) {
+      const double d2 = horner(dp, kDeg - 1, xn);
+      const double xf = d2 != 0.0 ? xn - horner(p, kDeg, xn) / d2 : xn;
+      return xf > lo && xf < hi ? xf : xn;
+    }
     x = xn;
   }
   return x;
@@ -203,34 +228,21 @@ void balance(Eigen::Matrix<double, kDeg, kDeg>* A) {
 // Poly3's order) from a root (x, y, z) read off the action matrix: the root to nearly the
 // working precision, whatever the accuracy of the eigenvalue.
 void polish_xyz(const Eigen::Matrix<double, 10, 20>& M, double* x, double* y, double* z) {
-  static const std::array<std::array<int, 3>, 20> ex = [] {
-    std::array<std::array<int, 3>, 20> e{};
-    int k = 0;
-    for (int d = 0; d <= 3; ++d)
-      for (int a = d; a >= 0; --a)
-        for (int b = d - a; b >= 0; --b) e[static_cast<size_t>(k++)] = {a, b, d - a - b};
-    return e;
-  }();
-  auto eval = [&](const Eigen::Vector3d& v, Eigen::Matrix<double, 20, 1>* m, Eigen::Matrix<double, 20, 3>* dm) {
-    std::array<std::array<double, 4>, 3> pw{};
-    for (int c = 0; c < 3; ++c) {
-      pw[static_cast<size_t>(c)][0] = 1.0;
-      for (int e = 1; e < 4; ++e) pw[static_cast<size_t>(c)][static_cast<size_t>(e)] = pw[static_cast<size_t>(c)][static_cast<size_t>(e - 1)] * v(c);
-    }
-    for (int k = 0; k < 20; ++k) {
-      const auto& e = ex[static_cast<size_t>(k)];
-      (*m)(k) = pw[0][static_cast<size_t>(e[0])] * pw[1][static_cast<size_t>(e[1])] * pw[2][static_cast<size_t>(e[2])];
-      if (dm == nullptr) continue;
-      for (int c = 0; c < 3; ++c) {
-        double d = 0.0;
-        if (e[static_cast<size_t>(c)] > 0) {
-          d = e[static_cast<size_t>(c)];
-          for (int o = 0; o < 3; ++o)
-            d *= pw[static_cast<size_t>(o)][static_cast<size_t>(e[static_cast<size_t>(o)] - (o == c ? 1 : 0))];
-        }
-        (*dm)(k, c) = d;
-      }
-    }
+  // the 20 monomials of Poly3's order and their derivatives in (x, y, z), written out
+  auto eval = [](const Eigen::Vector3d& v, Eigen::Matrix<double, 20, 1>* m, Eigen::Matrix<double, 20, 3>* dm) {
+    const double X = v(0), Y = v(1), Z = v(2);
+    const double xx = X * X, xy = X * Y, xz = X * Z, yy = Y * Y, yz = Y * Z, zz = Z * Z;
+    *m << 1.0, X, Y, Z, xx, xy, xz, yy, yz, zz, xx * X, xx * Y, xx * Z, X * yy, xy * Z, X * zz, yy * Y, yy * Z,
+        Y * zz, zz * Z;
+    if (dm == nullptr) return;
+    // columns d/dx, d/dy, d/dz of each monomial (rows in the same order)
+    *dm << 0, 0, 0,                       //
+        1, 0, 0, 0, 1, 0, 0, 0, 1,          // x y z
+        2 * X, 0, 0, Y, X, 0, Z, 0, X,      // x^2 xy xz
+        0, 2 * Y, 0, 0, Z, Y, 0, 0, 2 * Z,  // y^2 yz z^2
+        3 * xx, 0, 0, 2 * xy, xx, 0, 2 * xz, 0, xx,            // x^3 x^2y x^2z
+        yy, 2 * xy, 0, yz, xz, xy, zz, 0, 2 * xz,              // xy^2 xyz xz^2
+        0, 3 * yy, 0, 0, 2 * yz, yy, 0, zz, 2 * yz, 0, 0, 3 * zz;  // y^3 y^2z yz^2 z^3
   };
   Eigen::Vector3d v(*x, *y, *z);
   Eigen::Matrix<double, 20, 1> m;
@@ -250,6 +262,9 @@ void polish_xyz(const Eigen::Matrix<double, 10, 20>& M, double* x, double* y, do
     v = vn;
     r = rn;
     cost = rn.squaredNorm();
+    // Gauss-Newton converges quadratically: after a step of 1e-9 the next one is at the
+    // rounding level, so it is not taken (it cost a second Jacobian per root)
+    if (step.norm() <= 1e-9 * (1.0 + v.norm())) break;
     eval(v, &m, &dm);
   }
   *x = v(0); *y = v(1); *z = v(2);
@@ -284,7 +299,10 @@ struct Essentials5 {
 // Fills *S with the real roots, unpolished (the cheirality test of relpose_5pt needs no more;
 // the roots it keeps are polished there).
 void essentials_unpolished(const Eigen::Vector3d* y1, const Eigen::Vector3d* y2, Essentials5* S) {
-  using detail::Poly3;
+  using P1 = detail::Poly3<1>;
+  using P2 = detail::Poly3<2>;
+  using P3 = detail::Poly3<3>;
+  RC5_MARK(-1);
   S->count = 0;
   Eigen::Matrix<double, 10, 20>& M = S->M;  // (the polynomial part below fills it)
   // null space of the 5 x 9 system: the last 4 columns of Q in A^T = Q R
@@ -295,30 +313,33 @@ void essentials_unpolished(const Eigen::Vector3d* y1, const Eigen::Vector3d* y2,
   const Eigen::HouseholderQR<Eigen::Matrix<double, 9, 5>> qr(At);
   S->Q = qr.householderQ();
   const Eigen::Matrix<double, 9, 9>& Q = S->Q;
+  RC5_MARK(0);
   // E(x, y, z), row-major entries as linear polynomials
-  std::array<Poly3, 9> E;
-  for (int e = 0; e < 9; ++e) E[e] = Poly3::linear(Q(e, 5), Q(e, 6), Q(e, 7), Q(e, 8));
-  auto at = [&](int r, int c) -> const Poly3& { return E[3 * r + c]; };
-  std::array<Poly3, 9> EEt;
+  std::array<P1, 9> E;
+  for (int e = 0; e < 9; ++e) E[e] = P1::linear(Q(e, 5), Q(e, 6), Q(e, 7), Q(e, 8));
+  auto at = [&](int r, int c) -> const P1& { return E[3 * r + c]; };
+  std::array<P2, 9> EEt;
   for (int r = 0; r < 3; ++r)
     for (int c = 0; c < 3; ++c) EEt[3 * r + c] = at(r, 0) * at(c, 0) + at(r, 1) * at(c, 1) + at(r, 2) * at(c, 2);
-  const Poly3 tr = EEt[0] + EEt[4] + EEt[8];
+  const P2 tr = EEt[0] + EEt[4] + EEt[8];
   for (int r = 0; r < 3; ++r)
     for (int c = 0; c < 3; ++c) {
-      const Poly3 p = (EEt[3 * r] * at(0, c) + EEt[3 * r + 1] * at(1, c) + EEt[3 * r + 2] * at(2, c)).scaled(2.0) -
+      const P3 p = (EEt[3 * r] * at(0, c) + EEt[3 * r + 1] * at(1, c) + EEt[3 * r + 2] * at(2, c)).scaled(2.0) -
                       tr * at(r, c);
       for (int k = 0; k < 20; ++k) M(3 * r + c, k) = p.c[k];
     }
-  const Poly3 det = at(0, 0) * (at(1, 1) * at(2, 2) - at(1, 2) * at(2, 1)) -
+  const P3 det = at(0, 0) * (at(1, 1) * at(2, 2) - at(1, 2) * at(2, 1)) -
                     at(0, 1) * (at(1, 0) * at(2, 2) - at(1, 2) * at(2, 0)) +
                     at(0, 2) * (at(1, 0) * at(2, 1) - at(1, 1) * at(2, 0));
   for (int k = 0; k < 20; ++k) M(9, k) = det.c[k];
+  RC5_MARK(1);
   // eliminate the cubic monomials (columns 10..19): cubic = G b
   const Eigen::Matrix<double, 10, 10> C = M.rightCols<10>(), Bq = M.leftCols<10>();
   const Eigen::PartialPivLU<Eigen::Matrix<double, 10, 10>> lu(C);
   if (!(std::abs(lu.determinant()) > 1e-300)) return;
   const Eigen::Matrix<double, 10, 10> G = -lu.solve(Bq);
   if (!G.allFinite()) return;
+  RC5_MARK(2);
   // action matrix of x on b = (1, x, y, z, x^2, xy, xz, y^2, yz, z^2):
   // x b = (x, x^2, xy, xz, x^3, x^2y, x^2z, xy^2, xyz, xz^2)
   Eigen::Matrix<double, 10, 10> A = Eigen::Matrix<double, 10, 10>::Zero();
@@ -331,8 +352,12 @@ void essentials_unpolished(const Eigen::Vector3d* y1, const Eigen::Vector3d* y2,
   balance(&Ab);
   const Eigen::HessenbergDecomposition<Eigen::Matrix<double, 10, 10>> hd(Ab);
   const Eigen::Matrix<double, 10, 10> H = hd.matrixH();
+  RC5_MARK(3);
+  const Poly cp = hessenberg_charpoly(H);
+  RC5_MARK(4);
   std::array<double, kDeg> xs{};
-  const int nx = real_roots(hessenberg_charpoly(H), &xs);
+  const int nx = real_roots(cp, &xs);
+  RC5_MARK(5);
   Eigen::Matrix<double, 6, 5> Sy;
   Eigen::Matrix<double, 6, 1> rhs;
   for (int k = 0; k < nx; ++k) {
@@ -352,6 +377,7 @@ void essentials_unpolished(const Eigen::Vector3d* y1, const Eigen::Vector3d* y2,
     S->xyz[static_cast<size_t>(S->count)] = v;
     S->E[static_cast<size_t>(S->count++)] = Ek / nrm;
   }
+  RC5_MARK(6);
 }
 
 }  // namespace
@@ -383,6 +409,11 @@ std::array<Pose, 4> decompose_exact_essential(const Eigen::Matrix3d& E0) {
 }
 
 int relpose_5pt(const Eigen::Vector3d* y1, const Eigen::Vector3d* y2, std::array<Pose, 10>* out) {
+  return relpose_5pt(y1, y2, out, nullptr, nullptr);
+}
+
+int relpose_5pt(const Eigen::Vector3d* y1, const Eigen::Vector3d* y2, std::array<Pose, 10>* out,
+                Relpose5ptKeep keep, const void* ctx) {
   Essentials5 S;
   essentials_unpolished(y1, y2, &S);
   int count = 0;
@@ -396,7 +427,8 @@ int relpose_5pt(const Eigen::Vector3d* y1, const Eigen::Vector3d* y2, std::array
       if (!in_front(cand[j], 0)) continue;
       bool ok = true;
       for (int k = 1; k < 5 && ok; ++k) ok = in_front(cand[j], k);
-      if (!ok) break;
+      if (!ok || (keep != nullptr && !keep(cand[j], ctx))) break;
+      RC5_MARK(7);
       // the root kept, polished: the same decomposition of the polished essential (unless
       // the polishing moved it so far that the first point is no longer in front)
       Pose q = cand[j];
@@ -405,6 +437,7 @@ int relpose_5pt(const Eigen::Vector3d* y1, const Eigen::Vector3d* y2, std::array
         const Pose qp = decompose_exact_essential(Ep)[j];
         if (qp.R.allFinite() && qp.t.allFinite() && in_front(qp, 0)) q = qp;
       }
+      RC5_MARK(8);
       // a root left inexact gives a slightly non-orthogonal R: project it (the nearest
       // rotation, from the SVD) so that every candidate is a pose
       if (!((q.R * q.R.transpose() - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff() < 1e-12)) {
@@ -414,10 +447,12 @@ int relpose_5pt(const Eigen::Vector3d* y1, const Eigen::Vector3d* y2, std::array
         q.R = svd.matrixU() * D * svd.matrixV().transpose();
         if (!q.R.allFinite()) break;
       }
+      RC5_MARK(9);
       (*out)[count++] = q;
       break;
     }
   }
+  RC5_MARK(7);
   return count;
 }
 

@@ -71,6 +71,9 @@ struct SideGeometry {
 struct RelposeData {
   std::vector<Eigen::Vector3d> o1, d1, m1, o2, d2, m2;
   std::vector<char> local;  // pair is locally central
+  // Squared per-ray error scales k^2 of the robust estimator's error (relative_pose.h): ray i
+  // of side 1 has angular noise k1_i times the reference one. Empty: all 1 (plain angle).
+  std::vector<double> k1sq, k2sq;
   Eigen::Vector3d shift = Eigen::Vector3d::Zero();
   double scale = 1.0;
   SideGeometry side1, side2;

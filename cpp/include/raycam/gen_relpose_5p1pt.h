@@ -88,30 +88,53 @@ inline void draw_5p1_sample(const RelposePairGroups& G, std::mt19937_64& gen, in
   }
 }
 
+namespace detail {
+
+// The metric pose of a central 5-point pose (R, u) of the cameras at c with pair j fixing
+// the scale along u; false if the pair puts it at a non-positive or non-finite scale.
+inline bool scale_by_pair(const RelposeData& D, int64_t j, const Eigen::Vector3d& c, const Pose& central, Pose* out) {
+  const Eigen::Matrix3d& R = central.R;
+  const Eigen::Vector3d Rd1 = R * D.d1[j];
+  const Eigen::Vector3d nj = Rd1.cross(D.d2[j]);
+  const double b = D.d2[j].dot(R * D.m1[j]) + D.m2[j].dot(Rd1);
+  const Eigen::Vector3d shift = c - R * c;
+  const double den = central.t.dot(nj);
+  // den = 0 (e.g. pure translation: every camera moves along t, and pair j's epipolar
+  // plane holds t): the pair says nothing about the scale; keep the unit one, which the
+  // scoring judges and the final classification reports unobservable
+  const double l = std::abs(den) <= 1e-9 * nj.norm() ? 1.0 : -(b + shift.dot(nj)) / den;
+  if (!(l > 0) || !std::isfinite(l)) return false;
+  *out = Pose{R, l * central.t + shift};
+  return true;
+}
+
+}  // namespace detail
+
 // The poses (normalised frame) of a 5 + 1 sample: pairs sample[0..5) share the origin c, pair
-// sample[5] has another one. Returns their number (<= 10).
+// sample[5] has another one. Returns their number (<= 10). With keep, a candidate whose metric
+// pose (from the unpolished central one) fails keep(pose, ctx) is dropped before the 5-point
+// solver polishes it (relpose_5pt's filtered form); the poses returned are the polished ones.
 inline int gen_relpose_5p1pt(const RelposeData& D, const int64_t* sample, const Eigen::Vector3d& c,
-                             std::array<Pose, 10>* out) {
+                             std::array<Pose, 10>* out, Relpose5ptKeep keep = nullptr, const void* ctx = nullptr) {
   Eigen::Vector3d y1[5], y2[5];
   for (int k = 0; k < 5; ++k) { y1[k] = D.d1[sample[k]]; y2[k] = D.d2[sample[k]]; }
+  struct Filter {
+    const RelposeData* D;
+    int64_t j;
+    const Eigen::Vector3d* c;
+    Relpose5ptKeep keep;
+    const void* ctx;
+  } const f{&D, sample[5], &c, keep, ctx};
+  auto metric_keep = [](const Pose& central, const void* p) {
+    const Filter& F = *static_cast<const Filter*>(p);
+    Pose m;
+    return detail::scale_by_pair(*F.D, F.j, *F.c, central, &m) && (F.keep == nullptr || F.keep(m, F.ctx));
+  };
   std::array<Pose, 10> central;
-  const int nc = relpose_5pt(y1, y2, &central);
-  const int64_t j = sample[5];
+  const int nc = relpose_5pt(y1, y2, &central, metric_keep, &f);
   int count = 0;
-  for (int k = 0; k < nc; ++k) {
-    const Eigen::Matrix3d& R = central[k].R;
-    const Eigen::Vector3d Rd1 = R * D.d1[j];
-    const Eigen::Vector3d nj = Rd1.cross(D.d2[j]);
-    const double b = D.d2[j].dot(R * D.m1[j]) + D.m2[j].dot(Rd1);
-    const Eigen::Vector3d shift = c - R * c;
-    const double den = central[k].t.dot(nj);
-    // den = 0 (e.g. pure translation: every camera moves along t, and pair j's epipolar
-    // plane holds t): the pair says nothing about the scale; keep the unit one, which the
-    // scoring judges and the final classification reports unobservable
-    const double l = std::abs(den) <= 1e-9 * nj.norm() ? 1.0 : -(b + shift.dot(nj)) / den;
-    if (!(l > 0) || !std::isfinite(l)) continue;
-    (*out)[count++] = Pose{R, l * central[k].t + shift};
-  }
+  for (int k = 0; k < nc; ++k)
+    if (detail::scale_by_pair(D, sample[5], c, central[k], &(*out)[count])) ++count;
   return count;
 }
 

@@ -14,6 +14,15 @@
 //     e^2 = r^2 / (s^2 + u^2)   [rad^2]. Pairs with s <= 0
 // or u <= 0 (behind a camera) get e^2 = kBehind. Nearly parallel rays (points at infinity)
 // get e^2 = 1 - (d1'.d2)^2, the squared sine of their angle.
+// This is also the Sampson error of the generalized epipolar residual g = w.(d1' x d2) with
+// respect to the two unit directions on their tangent planes (|dg/dd1| = s sin, |dg/dd2| =
+// u sin, g = r sin to first order), so each ray's angle counts alike.
+// Per-ray scales (RelposeData::k1sq, k2sq): when ray i's angular noise is k_i times the
+// reference (e.g. the angle of one pixel at that ray over the angle of one pixel at the image
+// centre), the same first-order argument in units of each ray's noise gives
+//     e^2 = r^2 / (k1^2 s^2 + k2^2 u^2),
+// an error that weights the pairs as a pixel error does, with the threshold in reference
+// radians (thr_px / f for the centre pixel's f). Scoring, LO and the final refinement use it.
 //
 // Sampling: the class of the whole data set picks the solver. Generic rays (degeneracy none):
 // minimal_pairs pairs (default 6) for gen_relpose_minimal, started from RANSAC's best model so
@@ -75,6 +84,9 @@ constexpr double kBehind = 1e6;
 
 // e^2 without square roots (the scoring hot loop): r^2 = (w.(d1' x d2))^2 / den and
 // s = (c bw - aw) / den, u = (bw - c aw) / den.
+inline double ray_k1sq(const RelposeData& D, int64_t i) { return D.k1sq.empty() ? 1.0 : D.k1sq[static_cast<size_t>(i)]; }
+inline double ray_k2sq(const RelposeData& D, int64_t i) { return D.k2sq.empty() ? 1.0 : D.k2sq[static_cast<size_t>(i)]; }
+
 inline double relpose_squared_error(const RelposeData& D, const Pose& p, int64_t i) {
   const Eigen::Vector3d d1 = p.R * D.d1[i];
   const Eigen::Vector3d w = p.R * D.o1[i] + p.t - D.o2[i];
@@ -85,7 +97,7 @@ inline double relpose_squared_error(const RelposeData& D, const Pose& p, int64_t
   const double ps = c * bw - aw, pu = bw - c * aw;  // s * den, u * den
   if (!(ps > 0 && pu > 0)) return kBehind;
   const double g = w.dot(d1.cross(d2));
-  return g * g * den / (ps * ps + pu * pu);
+  return g * g * den / (ray_k1sq(D, i) * ps * ps + ray_k2sq(D, i) * pu * pu);
 }
 
 inline double relpose_residual(const RelposeData& D, const Pose& p, int64_t i, bool* behind) {
@@ -100,7 +112,7 @@ inline double relpose_residual(const RelposeData& D, const Pose& p, int64_t i, b
   const double s = (c * bw - aw) / den, u = (bw - c * aw) / den;
   *behind = !(s > 0 && u > 0);
   const double r = w.dot(d1.cross(d2)) / std::sqrt(den);
-  return r / std::sqrt(s * s + u * u);
+  return r / std::sqrt(ray_k1sq(D, i) * s * s + ray_k2sq(D, i) * u * u);
 }
 
 // The residual and its derivative J (6) with respect to (w, tau) of the perturbation
@@ -137,10 +149,11 @@ inline double relpose_residual_jacobian(const RelposeData& D, const Pose& pose, 
   const V6 daw = lin(d.cross(w) + p.cross(d), d);
   const V6 dps = bw * dc + c * dbw - daw;
   const V6 dpu = dbw - aw * dc - c * daw;
-  const double q = ps * ps + pu * pu, sq = std::sqrt(q), sden = std::sqrt(den);
+  const double a1 = ray_k1sq(D, i), a2 = ray_k2sq(D, i);
+  const double q = a1 * ps * ps + a2 * pu * pu, sq = std::sqrt(q), sden = std::sqrt(den);
   const double r = g * sden / sq;
-  // dr = dg sden / sq + g (-c dc / sden) / sq - g sden (ps dps + pu dpu) / q^(3/2)
-  *J = (sden / sq) * dg - (g * c / (sden * sq)) * dc - (g * sden / (q * sq)) * (ps * dps + pu * dpu);
+  // dr = dg sden / sq + g (-c dc / sden) / sq - g sden (a1 ps dps + a2 pu dpu) / q^(3/2)
+  *J = (sden / sq) * dg - (g * c / (sden * sq)) * dc - (g * sden / (q * sq)) * (a1 * ps * dps + a2 * pu * dpu);
   return r;
 }
 
@@ -263,7 +276,15 @@ struct RelposeEstimator {
     const int s = solver_pairs();
     if (five_one()) {
       std::array<Pose, 10> poses;
-      const int np = gen_relpose_5p1pt(*D, sample, groups->centre[static_cast<size_t>(groups->group[sample[0]])], &poses);
+      // the scale pair in front (a pre-test on the unpolished pose, so that the ~98 % of
+      // candidates it rejects are not polished), then again on the polished pose
+      struct Pair { const RelposeData* D; int64_t j; } const pre{D, sample[5]};
+      auto in_front = [](const Pose& m, const void* p) {
+        const Pair& q = *static_cast<const Pair*>(p);
+        return relpose_squared_error(*q.D, m, q.j) < kBehind;
+      };
+      const int np = gen_relpose_5p1pt(*D, sample, groups->centre[static_cast<size_t>(groups->group[sample[0]])], &poses,
+                                       in_front, &pre);
       for (int k = 0; k < np; ++k)
         if (squared_error(poses[k], sample[5]) < kBehind) models->push_back(poses[k]);
       return;

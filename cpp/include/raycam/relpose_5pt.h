@@ -35,57 +35,66 @@ namespace detail {
 
 // Polynomials in (x, y, z) of degree <= 3, coefficients on the monomials in graded order:
 // 1 | x y z | x^2 xy xz y^2 yz z^2 | x^3 x^2y x^2z xy^2 xyz xz^2 y^3 y^2z yz^2 z^3.
-struct Poly3 {
-  static constexpr int kTerms[4] = {1, 4, 10, 20};  // monomials of degree <= d
-  std::array<double, 20> c{};
-  int deg = 0;
+// The degree is a template parameter, so that a product's loops have constant bounds and
+// constant indices (the product table is computed at compile time): the compiler unrolls them
+// into the explicit expansion.
+constexpr int kPoly3Terms[4] = {1, 4, 10, 20};  // monomials of degree <= d
 
-  // exponents (a, b, c) of monomial k, and the index of the product of monomials i and j
-  static const std::array<std::array<int, 20>, 20>& product_table() {
-    static const std::array<std::array<int, 20>, 20> tab = [] {
-      std::array<std::array<int, 3>, 20> ex{};
-      int k = 0;
-      for (int d = 0; d <= 3; ++d)
-        for (int a = d; a >= 0; --a)
-          for (int b = d - a; b >= 0; --b) ex[k++] = {a, b, d - a - b};
-      std::array<std::array<int, 20>, 20> t{};
-      for (int i = 0; i < 20; ++i)
-        for (int j = 0; j < 20; ++j) {
-          t[i][j] = -1;
-          for (int m = 0; m < 20; ++m)
-            if (ex[m][0] == ex[i][0] + ex[j][0] && ex[m][1] == ex[i][1] + ex[j][1] &&
-                ex[m][2] == ex[i][2] + ex[j][2])
-              t[i][j] = m;
+struct Poly3Table {
+  int idx[20][20];  // index of the product of monomials i and j (-1: degree > 3)
+  constexpr Poly3Table() : idx() {
+    int ex[20][3] = {};
+    int k = 0;
+    for (int d = 0; d <= 3; ++d)
+      for (int a = d; a >= 0; --a)
+        for (int b = d - a; b >= 0; --b) {
+          ex[k][0] = a; ex[k][1] = b; ex[k][2] = d - a - b;
+          ++k;
         }
-      return t;
-    }();
-    return tab;
+    for (int i = 0; i < 20; ++i)
+      for (int j = 0; j < 20; ++j) {
+        idx[i][j] = -1;
+        for (int m = 0; m < 20; ++m)
+          if (ex[m][0] == ex[i][0] + ex[j][0] && ex[m][1] == ex[i][1] + ex[j][1] &&
+              ex[m][2] == ex[i][2] + ex[j][2])
+            idx[i][j] = m;
+      }
   }
+};
+inline constexpr Poly3Table kPoly3Table{};
+
+template <int D>
+struct Poly3 {
+  static_assert(D >= 0 && D <= 3, "Poly3: degree 0 to 3");
+  std::array<double, 20> c{};
 
   static Poly3 linear(double cx, double cy, double cz, double c1) {
     Poly3 p;
     p.c[0] = c1; p.c[1] = cx; p.c[2] = cy; p.c[3] = cz;
-    p.deg = 1;
     return p;
   }
-  Poly3 operator*(const Poly3& q) const {
-    const auto& tab = product_table();
-    Poly3 r;
-    r.deg = deg + q.deg;  // callers keep it <= 3
-    for (int i = 0; i < kTerms[deg]; ++i)
-      for (int j = 0; j < kTerms[q.deg]; ++j) r.c[tab[i][j]] += c[i] * q.c[j];
+  template <int E>
+  Poly3<D + E> operator*(const Poly3<E>& q) const {
+    Poly3<D + E> r;
+    for (int i = 0; i < kPoly3Terms[D]; ++i)
+      for (int j = 0; j < kPoly3Terms[E]; ++j) r.c[kPoly3Table.idx[i][j]] += c[i] * q.c[j];
     return r;
   }
-  Poly3 operator+(const Poly3& q) const {
-    Poly3 r;
-    r.deg = std::max(deg, q.deg);
-    for (int k = 0; k < 20; ++k) r.c[k] = c[k] + q.c[k];
+  template <int E>
+  Poly3<(D > E ? D : E)> operator+(const Poly3<E>& q) const {
+    Poly3<(D > E ? D : E)> r;
+    for (int k = 0; k < kPoly3Terms[(D > E ? D : E)]; ++k) r.c[k] = c[k] + q.c[k];
     return r;
   }
-  Poly3 operator-(const Poly3& q) const { return *this + q.scaled(-1.0); }
+  template <int E>
+  Poly3<(D > E ? D : E)> operator-(const Poly3<E>& q) const {
+    Poly3<(D > E ? D : E)> r;
+    for (int k = 0; k < kPoly3Terms[(D > E ? D : E)]; ++k) r.c[k] = c[k] - q.c[k];
+    return r;
+  }
   Poly3 scaled(double s) const {
     Poly3 r = *this;
-    for (double& v : r.c) v *= s;
+    for (int k = 0; k < kPoly3Terms[D]; ++k) r.c[k] *= s;
     return r;
   }
 };
@@ -108,5 +117,13 @@ std::array<Pose, 4> decompose_exact_essential(const Eigen::Matrix3d& E0);
 // each essential's decomposition with all five points in front of both cameras (the first
 // pair's cheirality picks the candidate, the other four confirm). Returns their number (<= 10).
 int relpose_5pt(const Eigen::Vector3d* y1, const Eigen::Vector3d* y2, std::array<Pose, 10>* out);
+
+// The same, but a candidate is polished and returned only if keep(its unpolished pose, ctx) holds:
+// a RANSAC pre-test (e.g. the scale pair of the 5 + 1 sampler, which rejects ~98 % of the
+// candidates) then saves their polishing, a fifth of the solver's time (issue 14). The poses
+// returned are those relpose_5pt returns, minus the rejected ones.
+using Relpose5ptKeep = bool (*)(const Pose& unpolished, const void* ctx);
+int relpose_5pt(const Eigen::Vector3d* y1, const Eigen::Vector3d* y2, std::array<Pose, 10>* out,
+                Relpose5ptKeep keep, const void* ctx);
 
 }  // namespace raycam

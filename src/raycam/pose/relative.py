@@ -344,6 +344,9 @@ def estimate_relative_pose(
     origins2: ArrayLike,
     directions2: ArrayLike,
     options: RelativePoseOptions | None = None,
+    *,
+    ray_scales1: ArrayLike | None = None,
+    ray_scales2: ArrayLike | None = None,
 ) -> RelativePoseResult:
     """Robust generalized relative pose: LO-RANSAC, then Levenberg-Marquardt.
 
@@ -366,13 +369,24 @@ def estimate_relative_pose(
             scene in front (positive depth along the directions).
         origins2, directions2: (N,3) the matching rays of camera 2 (frame 2).
         options: RelativePoseOptions (defaults if None).
+        ray_scales1, ray_scales2: optional (N,) positive per-ray error scales k: ray i's
+            angular noise is k_i times the reference noise. The error of a pair then counts
+            each ray's angle in units of its own noise, ``e^2 = r^2 / (k1^2 s^2 + k2^2 u^2)``
+            (docs/relative_pose.md, "Per-ray scales"), in scoring, local optimisation and the
+            final refinement, and ``max_error_rad`` is the threshold at k = 1. To weight the
+            pairs as a pixel error does, pass the angle of one pixel at each ray divided by
+            the angle of one pixel at the image centre (``1 / f``): for a pinhole pixel at
+            angle theta off the axis ``cos(theta)**1.5`` (the square root of the pixel's solid
+            angle, ``sqrt(|dd/du x dd/dv|)``, times ``f``; any camera model's ray Jacobians give
+            it). None: 1 for every ray (the plain angular error).
 
     Returns:
         RelativePoseResult: pose cam2_from_cam1, inliers (N,) bool, iterations, degeneracy
         and scale observability of the final inlier set.
 
     Raises:
-        ValueError: bad shapes, NaN/inf, zero directions, N < 8.
+        ValueError: bad shapes, NaN/inf, zero directions, N < 8, ray scales not (N,) or
+            not > 0.
         TypeError: options of the wrong type.
     """
     fn = "estimate_relative_pose"
@@ -381,11 +395,13 @@ def estimate_relative_pose(
     if not isinstance(options, RelativePoseOptions):
         raise TypeError(f"{fn}: options must be a RelativePoseOptions, got {type(options).__name__}")
     o1, d1, o2, d2 = _rays(fn, origins1, directions1, origins2, directions2, 8)
+    k1, k2 = (_ray_scales(fn, name, k, o1.shape[0]) for name, k in (("ray_scales1", ray_scales1), ("ray_scales2", ray_scales2)))
     inl = np.zeros(o1.shape[0], dtype=bool)
     op = options
     r = _core.estimate_relative_pose(
         o1, d1, o2, d2, float(op.max_error_rad), int(op.max_iterations), int(op.min_iterations), float(op.success_prob),
-        int(op.seed), int(op.refine_iterations), int(op.lo_iterations), int(op.minimal_pairs) if op.sampler == "minimal" else 0, inl)
+        int(op.seed), int(op.refine_iterations), int(op.lo_iterations), int(op.minimal_pairs) if op.sampler == "minimal" else 0, inl,
+        np.empty(0) if k1 is None else k1, np.empty(0) if k2 is None else k2)
     ok = bool(r["success"])
     degeneracy = DEGENERACIES[r["degeneracy"]]
     if ok and degeneracy == "central" and _homography_explains(d1[inl], d2[inl], float(op.max_error_rad)):
@@ -394,7 +410,7 @@ def estimate_relative_pose(
     stats = {k: r[k] for k in _STAT_KEYS if k in r}
     if ok:
         t0 = time.perf_counter()
-        p_chance = _chance_pair_probability(_pose(r["pose"]), o1, d1, o2, d2, float(op.max_error_rad))
+        p_chance = _chance_pair_probability(_pose(r["pose"]), o1, d1, o2, d2, float(op.max_error_rad), k1, k2)
         k_min = min_significant_inliers(o1.shape[0], p_chance, int(r["iterations"]), sample_size=_SAMPLE_PAIRS,
                                         solutions=_SAMPLE_SOLUTIONS)
         ok = int(inl.sum()) >= k_min
@@ -423,9 +439,21 @@ _SAMPLE_SOLUTIONS = 10
 _CHANCE_PAIRS = 2000
 
 
-def _pair_squared_errors(pose: Pose, o1, d1, o2, d2) -> NDArray[np.float64]:
-    """The estimator's squared angular error e^2 = r^2 / (s^2 + u^2) per pair (docs/
-    relative_pose.md, "Error"); inf for pairs behind a camera or parallel rays."""
+def _ray_scales(fn: str, name: str, k, n: int) -> NDArray[np.float64] | None:
+    """(N,) finite positive per-ray error scales, or None."""
+    if k is None:
+        return None
+    k = as_float_array(fn, name, k, (n,))
+    bad = np.flatnonzero(~(k > 0))
+    if bad.size:
+        raise ValueError(f"{fn}: {name} must be > 0, got {float(k[bad[0]])!r} at row {int(bad[0])}")
+    return k
+
+
+def _pair_squared_errors(pose: Pose, o1, d1, o2, d2, k1=None, k2=None) -> NDArray[np.float64]:
+    """The estimator's squared angular error e^2 = r^2 / (k1^2 s^2 + k2^2 u^2) per pair (docs/
+    relative_pose.md, "Error"; k = 1 without per-ray scales); inf for pairs behind a camera
+    or parallel rays."""
     a = d1 / np.linalg.norm(d1, axis=1, keepdims=True) @ pose.R.T
     b = d2 / np.linalg.norm(d2, axis=1, keepdims=True)
     w = o1 @ pose.R.T + pose.t - o2
@@ -434,8 +462,10 @@ def _pair_squared_errors(pose: Pose, o1, d1, o2, d2) -> NDArray[np.float64]:
     bw, aw = np.einsum("ij,ij->i", b, w), np.einsum("ij,ij->i", a, w)
     ps, pu = c * bw - aw, bw - c * aw  # depths times den
     g = np.einsum("ij,ij->i", w, np.cross(a, b))
+    a1 = 1.0 if k1 is None else k1 * k1
+    a2 = 1.0 if k2 is None else k2 * k2
     with np.errstate(divide="ignore", invalid="ignore"):
-        e2 = g * g * den / (ps * ps + pu * pu)
+        e2 = g * g * den / (a1 * ps * ps + a2 * pu * pu)
     return np.where((den > 1e-12) & (ps > 0) & (pu > 0), e2, np.inf)
 
 
@@ -451,7 +481,7 @@ def _row_groups(a: NDArray) -> NDArray[np.int64]:
     return group
 
 
-def _chance_pair_probability(pose: Pose, o1, d1, o2, d2, max_error_rad: float) -> float:
+def _chance_pair_probability(pose: Pose, o1, d1, o2, d2, max_error_rad: float, k1=None, k2=None) -> float:
     """Probability that a random pair is an inlier of ``pose``: the inlier share of pairs
     re-matched at random (a fixed permutation per round, so runs are reproducible), with
     Laplace's (k + 1) / (m + 2) so that a count of zero does not claim certainty, widened by
@@ -472,7 +502,8 @@ def _chance_pair_probability(pose: Pose, o1, d1, o2, d2, max_error_rad: float) -
         pi = np.empty(n, dtype=np.int64)
         pi[order] = j
         keep = pi != np.arange(n)
-        e2 = _pair_squared_errors(pose, o1[keep], d1[keep], o2[pi[keep]], d2[pi[keep]])
+        e2 = _pair_squared_errors(pose, o1[keep], d1[keep], o2[pi[keep]], d2[pi[keep]],
+                                  None if k1 is None else k1[keep], None if k2 is None else k2[pi[keep]])
         hits += int(np.count_nonzero(e2 < max_error_rad**2))
         tried += int(keep.sum())
     return min(1.0, _LO_FACTOR * (hits + 1) / (tried + 2))
