@@ -14,9 +14,10 @@ top to bottom.
 better (:func:`raycam.calib.selection.choose_model`). Call graph (no function re-enters
 itself)::
 
-    calibrate -> _prepare, _calibrate_model (x2 for "auto", then choose_model)
+    calibrate -> _prepare, [_with_parametric_start -> calibrate_corners, starts.parametric],
+                 _calibrate_model (x2 for "auto", then choose_model)
     _calibrate_model -> _central | _noncentral, then _deliver
-    _central -> starts.linear -> engine.run
+    _central -> starts.linear (or the prepared starts.parametric) -> engine.run
     _noncentral -> starts.linear -> engine.run [axial: also _from_central, the better kept]
                  | _from_central | _rig
     _from_central -> _central_calibration -> starts.from_central -> engine.run
@@ -57,10 +58,19 @@ AXIAL_START_POSED_SHARE = 0.75
 #: the turn of a board by 180 degrees about x, (x, y, z) -> (x, -y, -z): puts a camera on the
 #: +z side of a board on its -z side (a rotation: the camera is not mirrored)
 BOARD_TURN = np.diag([1.0, -1.0, -1.0])
+#: ``calibrate``'s starts: the seed's linear methods, or a parametric camera and its poses
+START_CHOICES = ("linear", "parametric")
+#: ``start="parametric"``: the corner route's model fitted to the correspondences (the
+#: corner route's own start; it covers fields of view past 180 deg)
+PARAMETRIC_START_MODEL = "kannala-brandt"
+#: ``start="parametric"``: at most this many observations per image enter the parametric fit
+#: (evenly spread over the image's list; a dense table of 1 MP needs no more for 8 parameters)
+PARAMETRIC_START_MAX_POINTS = 300
 
 
 def calibrate(corr, *, model: Model = "auto", options: CalibrationOptions | None = None,
-              rig_cameras: ArrayLike | None = None, image_size: tuple[int, int] | None = None) -> Calibration:
+              rig_cameras: ArrayLike | None = None, image_size: tuple[int, int] | None = None,
+              start="linear") -> Calibration:
     """Calibrate a generic camera from images of a calibration object (seed section 3.2).
 
     Non-central cameras for which the non-central linear methods are degenerate (note
@@ -89,17 +99,33 @@ def calibrate(corr, *, model: Model = "auto", options: CalibrationOptions | None
         image_size: (width, height) of the images in pixels, kept in the result so that
             ``cal.camera`` is the calibrated camera with no further argument; default the
             correspondences' ``metadata["image_size"]`` (None if absent).
+        start: where the central calibration begins: ``"linear"`` (default: the seed's linear
+            methods on the images that share the most pixels), ``"parametric"`` (a
+            Kannala-Brandt camera fitted by the corner route,
+            :func:`raycam.calib.corners.calibrate_corners`, to the correspondences
+            (:data:`PARAMETRIC_START_MAX_POINTS` per image) and its poses: for captures
+            whose images overlap too little for the linear methods), or a calibrated camera
+            with its poses: any object with ``camera`` (a central camera in its own frame,
+            ``rays(pixels)``), ``cam_from_target`` (a batch of ``n_images`` poses in the
+            unit and target frame of ``corr``, NaN where not posed) and ``success`` (e.g. a
+            :class:`~raycam.calib.corners.CornerCalibration` of the same images). Anything
+            but ``"linear"`` needs ``model="central"`` and pixel positions
+            (:func:`raycam.calib.starts.parametric`).
 
     Returns:
         A :class:`Calibration`; when the linear initialisation fails on every candidate set the
         result has ``success`` False and the linear method's status and diagnosis.
 
     Raises:
-        TypeError: corr is not a Correspondences. ValueError: unknown model, too few images.
+        TypeError: corr is not a Correspondences, or ``start`` is neither a name nor a
+            calibrated camera. ValueError: unknown model, too few images, a ``start`` other than
+            ``"linear"`` with another model, poses of another number of images.
     """
     size = _image_size(corr, image_size)
     check_choice("calibrate", "model", model, MODEL_CHOICES)
     inp = _prepare(corr, options)
+    if not (isinstance(start, str) and start == "linear"):
+        inp = _with_parametric_start(inp, corr, model, start, size)
     if model != "auto":
         cal = _calibrate_model(inp, model, rig_cameras)
     elif corr.n_images < 3 and rig_cameras is None:
@@ -188,6 +214,7 @@ class _Input:
     how: str = ""
     orientations: NDArray[np.int64] | None = None
     ambiguous: str | None = None
+    parametric: "starts.Start | None" = None
 
     def nested(self) -> "_Input":
         """The same data as a calibration of it: already unit-sized and on the -z side (the
@@ -240,6 +267,49 @@ def _prepare(corr, options: CalibrationOptions | None) -> _Input:
         corr = replace(corr, images=tuple(replace(im, object_points=im.object_points @ BOARD_TURN)
                                           for im in corr.images))
     return _Input(corr, side_opts, *corr.dense(), _Frame(k, F), side, how, orient)
+
+
+def _with_parametric_start(inp: _Input, corr, model: str, start, size) -> _Input:
+    """``inp`` with the central start from a parametric camera (``calibrate``'s ``start``):
+    fitted here for ``"parametric"``, else the given camera and poses; put in the calibration's
+    unit and frame (:class:`_Frame`: ``x -> k F x``, so ``cam_from_object`` becomes
+    ``(R F, t / k)``)."""
+    fn = "calibrate"
+    if isinstance(start, str):
+        check_choice(fn, "start", start, START_CHOICES)
+    elif not all(hasattr(start, a) for a in ("camera", "cam_from_target", "success")):
+        raise TypeError(f"{fn}: start must be one of {START_CHOICES} or a calibrated camera with camera, "
+                        f"cam_from_target and success (e.g. a CornerCalibration), got {type(start).__name__}")
+    if model != "central":
+        raise ValueError(f"{fn}: start other than 'linear' needs model='central', got model={model!r}")
+    if corr.pixel_positions is None:
+        raise ValueError(f"{fn}: start other than 'linear' needs corr.pixel_positions (the pixels' image positions)")
+    if inp.P is None:  # the board side is ambiguous: nothing is calibrated
+        return inp
+    name = "given camera"
+    if isinstance(start, str):
+        from .corners import calibrate_corners
+
+        views = []
+        for im in corr.images:
+            ok = np.flatnonzero(im.valid if im.valid is not None else np.ones(len(im.pixel_ids), bool))
+            ok = ok[np.unique(np.linspace(0, len(ok) - 1, min(len(ok), PARAMETRIC_START_MAX_POINTS)).astype(int))] \
+                if len(ok) else ok
+            views.append((corr.pixel_positions[im.pixel_ids[ok]], im.object_points[ok]))
+        start, name = calibrate_corners(views, size, model=PARAMETRIC_START_MODEL), PARAMETRIC_START_MODEL
+    if not start.success:
+        return replace(inp, parametric=starts.Start("central", start.status,
+                                                    f"the parametric start failed: {start.diagnosis}"))
+    poses = start.cam_from_target
+    if len(np.atleast_3d(poses.R)) != corr.n_images or np.asarray(poses.R).shape[1:] != (3, 3):
+        raise ValueError(f"{fn}: start.cam_from_target must hold {corr.n_images} poses (one per image), got "
+                         f"R of shape {np.asarray(poses.R).shape}")
+    k, F = inp.frame.k, inp.frame.F
+    rays, ok = start.camera.rays(corr.pixel_positions)
+    scaled = Rays.__new__(Rays)
+    scaled.origins, scaled.directions = rays.origins / k, rays.directions
+    cam_from_object = Pose(np.asarray(poses.R) @ F, np.asarray(poses.t) / k, check=False)
+    return replace(inp, parametric=starts.parametric(scaled, ok, cam_from_object, inp.V, name))
 
 
 def _rig_labels(rig_cameras, model: str, n_pix: int) -> NDArray[np.int64] | None:
@@ -303,8 +373,11 @@ def _calibrate_model(inp: _Input, model: str, rig_cameras: ArrayLike | None = No
 
 
 def _central(inp: _Input) -> Calibration:
-    """The central calibration from its linear start."""
-    return engine.run(starts.linear(inp.P, inp.V, inp.corr.planar, "central", inp.opts), inp.P, inp.V, inp.opts)
+    """The central calibration from its linear start, or the parametric one (``calibrate``'s
+    ``start``)."""
+    start = inp.parametric if inp.parametric is not None else \
+        starts.linear(inp.P, inp.V, inp.corr.planar, "central", inp.opts)
+    return engine.run(start, inp.P, inp.V, inp.opts)
 
 
 def _noncentral(inp: _Input, cams: NDArray[np.int64] | None) -> Calibration:

@@ -7,7 +7,10 @@ history entries, or the status of why there is none).
   axial linear method (:mod:`raycam.calib.axial`) when most candidates see axial rays;
 - :func:`from_central`: a non-central start from a central calibration (the non-central linear
   methods are degenerate for (nearly) central cameras);
-- :func:`rig`: a non-central start from the central calibrations of the cameras of a rig.
+- :func:`rig`: a non-central start from the central calibrations of the cameras of a rig;
+- :func:`parametric`: a central start from a calibrated parametric camera and its board poses
+  (e.g. the corner route's fit), for captures whose images overlap too little for the linear
+  methods.
 """
 
 from __future__ import annotations
@@ -17,12 +20,12 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from ..geometry import Pose
+from ..geometry import Pose, Rays
 from ._common import LinearCalibration
 from .calibration import Calibration, CalibrationOptions, RigStart, log
 from .linear import calibrate_linear_dense
 
-__all__ = ["Start", "choose_initial_images", "from_central", "linear", "rig"]
+__all__ = ["Start", "choose_initial_images", "from_central", "linear", "parametric", "rig"]
 
 #: linear statuses meaning "the rays are (nearly) central or axial": the non-central linear
 #: methods are degenerate, so initialise with the central model and refine non-centrally
@@ -253,3 +256,38 @@ def rig(cameras: tuple[Calibration, ...], labels: NDArray[np.int64]) -> Start:
                  Pose(R, t, check=False), posed, order, None, history, cameras[0].linear,
                  rejected=frozenset(j for j in range(n_img) if not posed[j]), fallback=(o, d, ok),
                  pixels=labels >= 0, rig=RigStart(tuple(cameras), Pose(rig_R, rig_t, check=False), centres))
+
+
+def parametric(rays: Rays, valid: NDArray[np.bool_], cam_from_object: Pose, V: NDArray[np.bool_],
+               name: str = "parametric") -> Start:
+    """The central start from a calibrated camera (e.g. a parametric fit of the same images):
+    ``rays`` (n_pixels,) of the dense table's pixels in the camera's frame (``valid`` where the
+    camera has one) and its poses ``cam_from_object`` (n_images,), NaN for images it did not
+    pose, in the frames and unit the engine sees; ``V`` the dense coverage (n_images, n_pixels).
+
+    The reference (the gauge) is the posed image that sees the most pixels; the centre is the
+    camera's origin. The engine adjusts the posed images, then poses the others incrementally
+    (``extend``); the camera's rays are the ``fallback`` of the pixels the posed images observe
+    (a ray seen twice whose points turn it more than
+    :data:`raycam.calib.engine.MAX_TWO_POINT_DEVIATION_RAD` keeps the camera's). A start with
+    fewer than 2 posed images fails with ``TOO_FEW_POINTS``.
+    """
+    n_img = V.shape[0]
+    R, t = np.asarray(cam_from_object.R, dtype=np.float64), np.asarray(cam_from_object.t, dtype=np.float64)
+    posed = np.all(np.isfinite(R.reshape(n_img, -1)), axis=1) & np.all(np.isfinite(t), axis=1) & V.any(axis=1)
+    if posed.sum() < 2:
+        return Start("central", "TOO_FEW_POINTS", f"the {name} start posed {int(posed.sum())} image(s) with "
+                                                  f"observations: it needs at least 2")
+    ref = int(np.flatnonzero(posed)[np.argmax(V[posed].sum(axis=1))])
+    ref_from_cam = Pose(R[ref], t[ref]).inverse()
+    Rr, tr = np.full((n_img, 3, 3), np.nan), np.full((n_img, 3), np.nan)
+    Rr[posed] = ref_from_cam.R @ R[posed]
+    tr[posed] = t[posed] @ ref_from_cam.R.T + ref_from_cam.t
+    ok = np.asarray(valid, bool) & V[posed].any(axis=0)
+    o = np.where(ok[:, None], rays.origins @ ref_from_cam.R.T + ref_from_cam.t, np.nan)
+    d = np.where(ok[:, None], rays.directions @ ref_from_cam.R.T, np.nan)
+    order = (ref,) + tuple(int(j) for j in np.flatnonzero(posed) if j != ref)
+    return Start("central", "OK", f"{name} start: {int(posed.sum())} of {n_img} images posed by it, reference {ref}",
+                 Pose(Rr, tr, check=False), posed, order, ref_from_cam.t.copy(),
+                 (dict(step="parametric start", model=name, images=list(order), rays=int(ok.sum())),),
+                 None, extend=True, fallback=(o, d, ok))
