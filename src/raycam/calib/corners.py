@@ -613,11 +613,12 @@ def _fit_model(starts, table: CornerTable, R, t, opts: CornerOptions):
 
 
 def _cross_validate(fit, table: CornerTable, fold_of: NDArray[np.int64], opts: CornerOptions,
-                    fold_iterations: int | None = None):
+                    fold_iterations: int | None = None, fold_fits: dict | None = None):
     """Held-out errors (M,) of the fitted model, view j held out in fold ``fold_of[j]``
     (warm-started from the fit on all views; each fold re-adjusted on its training views, at
     most ``fold_iterations`` iterations (default ``opts.max_iterations``), then the held-out
-    views posed with those intrinsics fixed)."""
+    views posed with those intrinsics fixed). ``fold_fits``: filled with fold -> (its training
+    views, their adjustment), the start of the per-pixel candidate's folds."""
     train_iterations = opts.max_iterations if fold_iterations is None else min(fold_iterations, opts.max_iterations)
     V, b = table.n_views, table.bounds
     errors = np.full(len(table.pixels), np.inf)
@@ -627,6 +628,8 @@ def _cross_validate(fit, table: CornerTable, fold_of: NDArray[np.int64], opts: C
         sub = table.subset(train)
         res = adjust(fit.model, sub, fit.R[train], fit.t[train], loss="squared",
                      max_iterations=train_iterations, tolerance=FOLD_TOLERANCE)
+        if fold_fits is not None:
+            fold_fits[int(k)] = (train, res)
         ht = table.subset(test)
         _, _, e = _pose_views(res.model, ht, fit.R[test], fit.t[test], iterations=opts.max_iterations,
                               linear=False, tolerance=FOLD_TOLERANCE)
@@ -739,7 +742,7 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
     sub = table.subset(have)
     folds = min(opts.folds, len(have))
     fold_of = np.arange(len(have)) % max(folds, 1)
-    fits, scores = {}, []
+    fits, scores, fold_fits = {}, [], {}
     base_label = None  # the parametric candidate the spline starts from, and is anchored to
     # parametric candidates first: the spline starts from the best of them
     jobs = [(m, "") for m in candidates if m != "spline"]
@@ -772,7 +775,8 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
         fit = _fit_model(starts, sub, R0, t0, opts)
         fits[label] = fit
         # one posed view (a 3D target) leaves nothing to hold out: selection by training error
-        e_cv = _cross_validate(fit, sub, fold_of, opts, FOLD_ITERATIONS) if folds >= 2 else \
+        fold_fits[label] = {}
+        e_cv = _cross_validate(fit, sub, fold_of, opts, FOLD_ITERATIONS, fold_fits[label]) if folds >= 2 else \
             np.full(len(sub.pixels), np.nan)
         scored = np.isfinite(e_cv) | np.isnan(e_cv)
         scores.append(CandidateScore(name, n_par, _rms(fit.errors_px), _rms(e_cv),
@@ -787,10 +791,13 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
     else:  # the forced model; among the spline's settings the cross-validated best
         chosen = _select([sc for sc in scores if sc.model == model] or scores, opts.parsimony)
     best = next(sc for sc in scores if sc.label == chosen)
-    others, winner = _extra_candidates(extra, corners, image_size, fits[chosen], best, sub, fold_of, opts,
-                                       any(sc.model == "spline" for sc in scores))
+    others, winner, per_pixel = _extra_candidates(extra, corners, image_size, fits[chosen], best, sub, fold_of, opts,
+                                                  any(sc.model == "spline" for sc in scores), fold_fits[chosen])
     if winner is not None:
         chosen = winner.candidates[-1].label
+    elif per_pixel is not None:  # the per-pixel model predicts held-out corners best
+        fits[PER_PIXEL_MODEL] = per_pixel
+        chosen = next(sc.label for sc in others if sc.model == PER_PIXEL_MODEL)
     others += tuple(CandidateScore(m, 0, float("nan"), float("nan"), 0, state="not requested",
                                    note="not requested: opt-in, name it in CornerOptions.candidates")
                     for m in skipped)
@@ -802,8 +809,10 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
         warn.append("HELDOUT_UNPROJECTABLE")
         notes.append(f"{chosen} (the best candidate) cannot project some held-out corners: it does not cover the "
                      f"whole image")
-    fit = fits[chosen]
-    if hasattr(fit.model, "rotated"):  # a spline: its frame anchored to the parametric model
+    fit = fits[PER_PIXEL_MODEL] if per_pixel is not None and winner is None else fits[chosen]
+    if per_pixel is not None and winner is None:
+        notes.append(f"the per-pixel camera's frame has the centre and axes of {best.label} (its start)")
+    elif hasattr(fit.model, "rotated"):  # a spline: its frame anchored to the parametric model
         angle = float("nan")
         if base_label is not None:
             fit, angle = anchor_frame(fit, FIT_FAMILY[base_label])
@@ -854,22 +863,24 @@ def anchor_frame(fit, family: str):
 
 
 def _extra_candidates(extra, corners, image_size, fit, best: CandidateScore, sub: CornerTable, fold_of, opts,
-                      have_spline: bool):
+                      have_spline: bool, fold_fits: dict):
     """The non-central and per-pixel candidates of ``model="auto"`` against the chosen central
-    model ``best`` (its adjustment ``fit`` on ``sub``): each screened first
-    (:mod:`raycam.calib.selection`), fitted and cross-validated only where it can be chosen.
+    model ``best`` (its adjustment ``fit`` on ``sub``, ``fold_fits`` its folds' adjustments):
+    each screened first (:mod:`raycam.calib.selection`), fitted and cross-validated only where
+    it can be chosen.
 
     Returns (their :class:`CandidateScore`, the non-central :class:`CornerCalibration` that
-    predicts clearly better than ``best``, or None). ``have_spline``: a central spline was
-    fitted (the non-central splines start from it)."""
+    predicts clearly better than ``best`` or None, the per-pixel model's adjustment on all views
+    (its camera and poses) where it predicts better than ``best`` (:func:`_select`) or None).
+    ``have_spline``: a central spline was fitted (the non-central splines start from it)."""
     from .selection import heldout_outside_support, heldout_uncovered, noncentral_heldout_estimate
 
-    out, winner = [], None
+    out, winner, per_pixel = [], None, None
     total = len(sub.pixels)
     w, h = fit.model.width, fit.model.height
     if extra and best.heldout_total == 0:
         return tuple(CandidateScore(m, 0, float("nan"), float("nan"), 0, state="not applicable",
-                                    note="not applicable: one posed view, nothing to hold out") for m in extra), None
+                                    note="not applicable: one posed view, nothing to hold out") for m in extra), None, None
     nc = [m for m in extra if m in NONCENTRAL_CORNER_MODELS]
     if nc and not have_spline:
         why = ("not applicable: they start from the central spline, which is not among the candidates"
@@ -924,17 +935,65 @@ def _extra_candidates(extra, corners, image_size, fit, best: CandidateScore, sub
         t0 = time.perf_counter()
         n_un = int(np.count_nonzero(heldout_uncovered(sub.pixels, sub.view, fold_of, PER_PIXEL_MIN_VIEWS)))
         if n_un > best.heldout_unscored:
-            state, note = "screened", (f"screened (not calibrated): {n_un} of {total} held-out corners lie where fewer "
-                                       f"than {PER_PIXEL_MIN_VIEWS} training views of their fold see the target, so "
-                                       f"it cannot project them (held-out inf)")
+            note = (f"screened (not calibrated): {n_un} of {total} held-out corners lie where fewer than "
+                    f"{PER_PIXEL_MIN_VIEWS} training views of their fold see the target, so it cannot project them "
+                    f"(held-out inf)")
+            out.append(CandidateScore(PER_PIXEL_MODEL, 0, float("nan"), float("inf"), n_un, heldout_total=total,
+                                      time_s=time.perf_counter() - t0, state="screened", note=note))
         else:
-            state, note = "not applicable", ("not applicable: every held-out corner is covered by training views, "
-                                             "but the corner route does not score the per-pixel model (raycam.calibrate "
-                                             "on interpolated correspondences, docs/real_data.md)")
-        out.append(CandidateScore(PER_PIXEL_MODEL, 0, float("nan"), float("inf") if state == "screened" else float("nan"),
-                                  n_un if state == "screened" else 0, heldout_total=total,
-                                  time_s=time.perf_counter() - t0, state=state, note=note))
-    return tuple(out), winner
+            sc, per_pixel = _per_pixel_candidate(fit, best, sub, fold_of, fold_fits, opts, t0)
+            out.append(sc)
+    return tuple(out), winner, per_pixel
+
+
+def _per_pixel_candidate(fit, best: CandidateScore, sub: CornerTable, fold_of, fold_fits: dict, opts, t0: float):
+    """The per-pixel candidate calibrated per fold from the fold's central fit and scored on its
+    held-out corners (:mod:`raycam.calib.corners_perpixel`; the held-out views posed as the
+    central candidates' are, :func:`_cross_validate`). Returns (its :class:`CandidateScore`,
+    its adjustment on all views where it predicts better than ``best`` by :func:`_select`,
+    else None)."""
+    from .corners_perpixel import FixedRays, calibrate_fold, grid_step
+
+    w, h = fit.model.width, fit.model.height
+    b, total = sub.bounds, len(sub.pixels)
+    views = range(sub.n_views)
+    px = [sub.pixels[b[j]:b[j + 1]] for j in views]
+    X = [sub.points[b[j]:b[j + 1]] for j in views]
+    errors, rays, failed = np.full(total, np.inf), [], []
+    setting = f"step={grid_step(w, h)}"
+    for k, (train, res) in sorted(fold_fits.items()):
+        test = [j for j in views if fold_of[j] == k]
+        try:
+            cal, cam, n = calibrate_fold(res.model, res.R, res.t, [px[j] for j in train], [X[j] for j in train], w, h)
+        except ValueError as exc:  # corners that are no lattice: nothing to interpolate
+            return CandidateScore(PER_PIXEL_MODEL, 0, float("nan"), float("nan"), 0, heldout_total=total,
+                                  time_s=time.perf_counter() - t0, state="failed", setting=setting,
+                                  note=f"failed: the corners cannot be interpolated to pixels ({exc})"), None
+        if cam is None:
+            failed.append(f"fold {k}: {cal.status}")
+            continue
+        rays.append(n)
+        ht = sub.subset(test)
+        _, _, e = _pose_views(FixedRays(cam), ht, fit.R[test], fit.t[test], iterations=opts.max_iterations,
+                              linear=False, tolerance=FOLD_TOLERANCE)
+        hb = ht.bounds
+        for i, j in enumerate(test):
+            errors[b[j]:b[j + 1]] = e[hb[i]:hb[i + 1]]
+    fin = np.isfinite(errors)
+    note = f"calibration failed in {', '.join(failed)} (its held-out corners inf)" if failed else ""
+    sc = CandidateScore(PER_PIXEL_MODEL, 2 * max(rays, default=0), float("nan"), _rms(errors),
+                        int(np.count_nonzero(~fin)), _rms(errors[fin]), setting=setting,
+                        heldout_se_px=_rms_standard_error(errors, sub.view), heldout_total=total,
+                        time_s=time.perf_counter() - t0, note=note)
+    if _select([best, sc], opts.parsimony) != sc.label:
+        return sc, None
+    # it predicts best: the per-pixel camera of all views, from the chosen fit, and their poses
+    cal, cam, _ = calibrate_fold(fit.model, fit.R, fit.t, px, X, w, h)
+    if cam is None:
+        return replace(sc, note=f"predicts best, but its calibration on all views failed ({cal.status})"), None
+    res = adjust(FixedRays(cam), sub, fit.R, fit.t, free_intrinsics=False, loss="squared",
+                 max_iterations=opts.max_iterations, tolerance=FIT_TOLERANCE)
+    return replace(sc, train_rms_px=_rms(res.errors_px), time_s=time.perf_counter() - t0), replace(res, model=cam)
 
 
 def _clearly_better(nc: CandidateScore, c: CandidateScore) -> bool:

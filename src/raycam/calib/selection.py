@@ -533,8 +533,12 @@ def noncentral_heldout_estimate(residuals_px: NDArray[np.float64], depth: NDArra
 def views_covering(pixels: NDArray[np.float64], view: NDArray[np.int64], n_views: int) -> NDArray[np.bool_]:
     """(V, M) whether corner m lies inside the convex hull of view j's corners (the region in
     which view j can give a pixel a target point); a view with fewer than 3 corners, or all on
-    a line, covers nothing."""
-    from scipy.spatial import Delaunay, QhullError
+    a line, covers nothing.
+
+    Inside means on the inner side of every facet line of the hull (to 1e-12 of the corners'
+    extent): the same test as ``Delaunay(q).find_simplex(p) >= 0``, which was measured at
+    3 ms per query point with SciPy 1.17 (10 s for 3000 points, the screen's whole time)."""
+    from scipy.spatial import ConvexHull, QhullError
 
     out = np.zeros((n_views, len(pixels)), bool)
     for j in range(n_views):
@@ -542,9 +546,11 @@ def views_covering(pixels: NDArray[np.float64], view: NDArray[np.int64], n_views
         if len(q) < 3:
             continue
         try:
-            out[j] = Delaunay(q).find_simplex(pixels) >= 0
+            eq = ConvexHull(q).equations  # (F,3): unit outward normal n, offset c; inside n.p + c <= 0
         except QhullError:  # collinear corners
             continue
+        tol = 1e-12 * max(float(np.ptp(q, axis=0).max()), 1.0)
+        out[j] = np.all(pixels @ eq[:, :2].T + eq[:, 2] <= tol, axis=1)
     return out
 
 
