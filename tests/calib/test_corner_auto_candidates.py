@@ -206,3 +206,56 @@ def test_noncentral_device_chooses_the_axial_spline():
     assert "clearly better than" in cal.diagnosis
     # measured: 0.309 px held-out (Kannala-Brandt 0.365; the noise's share ~0.28)
     assert nc.heldout_rms_px < 0.33
+
+
+# ------------------------------------------------------------------------------ per-pixel scored
+
+@pytest.fixture(scope="module")
+def repeated_shots():
+    """A static camera shooting each of 6 board poses 3 times (noise-free, so the shots' corners
+    coincide): every held-out corner lies in the corner hull of 2 training views of its fold,
+    so the per-pixel coverage screen passes."""
+    cs0 = _dense_views(_axial_device(0.0), 6, np.random.default_rng(5), noise_px=0.0)
+    views = list(cs0.views) * 3
+    return CornerSet.from_arrays([v.pixels for v in views], [v.points for v in views], image_size=cs0.image_size,
+                                 units="m")
+
+
+def test_per_pixel_candidate_is_calibrated_and_scored(repeated_shots):
+    """Where the screen passes the per-pixel model is calibrated per fold (from the fold's central
+    fit) and scored on the held-out corners with the central candidates' protocol; the corners at
+    the boards' edges lie outside its calibrated region (unprojectable), so it is not chosen."""
+    cs = repeated_shots
+    cal = calibrate_corners(cs, options=CornerOptions(candidates=("kannala-brandt", "per-pixel")))
+    assert cal.success and cal.model == "kannala-brandt"
+    pp = next(c for c in cal.candidates if c.model == "per-pixel")
+    kb = next(c for c in cal.candidates if c.model == "kannala-brandt")
+    assert pp.state == "scored" and pp.setting == "step=4" and pp.heldout_total == cs.n_corners
+    assert 0 < pp.heldout_unscored < cs.n_corners / 2 and pp.heldout_rms_px == np.inf
+    assert 0 < pp.heldout_scored_rms_px < 1.0 and np.isfinite(pp.heldout_se_px) and pp.time_s > 0
+    assert pp.n_params > 500 and not pp.chosen
+    assert pp.note == f"{pp.heldout_unscored} of {cs.n_corners} held-out corners unprojectable (held-out inf)"
+    assert kb.chosen and kb.heldout_unscored == 0
+
+
+def test_per_pixel_candidate_returned_when_it_wins(repeated_shots, monkeypatch):
+    """Where it predicts best (forced here: the rule is the central candidates' own), the result
+    is the per-pixel camera of all views, a GenericCamera in its start's frame, every view posed
+    on pixel error with its rays fixed."""
+    import raycam.calib.corners as corners
+    from raycam.models import GenericCamera
+
+    monkeypatch.setattr(corners, "_per_pixel_wins", lambda best, sc, parsimony: True)
+    cs = repeated_shots
+    cal = calibrate_corners(cs, options=CornerOptions(candidates=("kannala-brandt", "per-pixel")))
+    assert cal.success and cal.model == "per-pixel" and isinstance(cal.camera, GenericCamera)
+    assert cal.posed.all() and cal.camera.central
+    pp = next(c for c in cal.candidates if c.model == "per-pixel")
+    # the training corners at the boards' edges are outside the calibrated region too (inf)
+    assert pp.chosen and pp.train_rms_px == np.inf and cal.rms_px == np.inf
+    assert "the per-pixel camera's frame has the centre and axes of kannala-brandt" in cal.diagnosis
+    # its poses reproject the corners it covers as the adjustment left them
+    v = cs.views[0]
+    q, ok = cal.camera.project(cal.cam_from_target[0].apply(v.points))
+    e = np.linalg.norm(q[ok] - v.pixels[ok], axis=1)
+    assert ok.mean() > 0.5 and np.sqrt(np.mean(e ** 2)) < 1.0

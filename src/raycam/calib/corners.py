@@ -985,7 +985,7 @@ def _per_pixel_candidate(fit, best: CandidateScore, sub: CornerTable, fold_of, f
                         int(np.count_nonzero(~fin)), _rms(errors[fin]), setting=setting,
                         heldout_se_px=_rms_standard_error(errors, sub.view), heldout_total=total,
                         time_s=time.perf_counter() - t0, note=note)
-    if _select([best, sc], opts.parsimony) != sc.label:
+    if not _per_pixel_wins(best, sc, opts.parsimony):
         return sc, None
     # it predicts best: the per-pixel camera of all views, from the chosen fit, and their poses
     cal, cam, _ = calibrate_fold(fit.model, fit.R, fit.t, px, X, w, h)
@@ -994,6 +994,12 @@ def _per_pixel_candidate(fit, best: CandidateScore, sub: CornerTable, fold_of, f
     res = adjust(FixedRays(cam), sub, fit.R, fit.t, free_intrinsics=False, loss="squared",
                  max_iterations=opts.max_iterations, tolerance=FIT_TOLERANCE)
     return replace(sc, train_rms_px=_rms(res.errors_px), time_s=time.perf_counter() - t0), replace(res, model=cam)
+
+
+def _per_pixel_wins(best: CandidateScore, per_pixel: CandidateScore, parsimony: float) -> bool:
+    """The per-pixel candidate replaces the chosen central ``best`` on the central candidates'
+    own rule (:func:`_select`: fewest unprojectable held-out corners, then the lowest RMS)."""
+    return _select([best, per_pixel], parsimony) == per_pixel.label
 
 
 def _clearly_better(nc: CandidateScore, c: CandidateScore) -> bool:

@@ -49,9 +49,11 @@ class FixedRays:
         self.width, self.height = camera.width, camera.height
 
     def project(self, points, *, return_jacobian: bool = False):
+        # the native grid path only: corners outside the calibrated region are tried at every
+        # iteration, and the NumPy retry on them was 92 % of a held-out pose's time
         if not return_jacobian:
-            return self.camera.project(points)
-        p, ok, J = self.camera.project(points, return_jacobian=True)
+            return self.camera.project(points, retry=False)
+        p, ok, J = self.camera.project(points, return_jacobian=True, retry=False)
         return p, ok, J, np.zeros((len(p), 2, 0))
 
     def unproject(self, pixels):

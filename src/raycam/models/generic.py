@@ -667,7 +667,7 @@ class GenericCamera:
         return p, dist, valid
 
     def project(self, points: ArrayLike, *, max_distance: float | None = None, return_jacobian: bool = False,
-                return_distance: bool = False):
+                return_distance: bool = False, retry: bool = True):
         """The pixel whose interpolated ray passes through each point.
 
         On a grid, the native path (``cpp/include/raycam/generic_camera.h``) starts from the
@@ -688,6 +688,10 @@ class GenericCamera:
                 ``np.inf`` returns the closest pixel whatever the miss.
             return_jacobian: also return d pixel / d point (native on a grid, in the same pass).
             return_distance: also return the remaining ray-point distance.
+            retry: on a grid, retry the points the native path fails on with the NumPy
+                multi-start path (default). False: those points are invalid (the native path
+                alone; a caller that projects many points outside the calibrated region many
+                times, as a pose adjustment, measured the retry at 92 % of its time).
 
         Returns:
             pixels: (N,2) (u, v), NaN where not ``valid``.
@@ -709,7 +713,8 @@ class GenericCamera:
         if max_distance is not None:
             max_distance = check_positive(func, "max_distance", max_distance, allow_zero=True) \
                 if max_distance != np.inf else np.inf
-        for name, flag in (("return_jacobian", return_jacobian), ("return_distance", return_distance)):
+        for name, flag in (("return_jacobian", return_jacobian), ("return_distance", return_distance),
+                           ("retry", retry)):
             if not isinstance(flag, (bool, np.bool_)):
                 raise TypeError(f"{func}: {name} must be a bool, got {type(flag).__name__}")
         X = np.ascontiguousarray(np.atleast_2d(X0))
@@ -725,7 +730,7 @@ class GenericCamera:
                                        -1.0 if max_distance is None else float(max_distance), p, dist, valid, jac)
             # no start in the table, or its refinement failed: the multi-start NumPy path, which
             # squares distances, so not for points beyond 1e100 (the native path scales them)
-            retry = np.flatnonzero(~valid & (np.abs(X).max(axis=1) < _FAR))
+            retry = np.flatnonzero(~valid & (np.abs(X).max(axis=1) < _FAR)) if retry else np.zeros(0, np.int64)
             if retry.size:
                 p[retry], valid[retry], dist[retry] = self._project_numpy(X[retry], max_distance)
             retry = retry[valid[retry]]
