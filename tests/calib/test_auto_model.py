@@ -90,3 +90,28 @@ def test_bad_model_names_the_choices():
     _, _, corr = session("pinhole", 4, 0.0, 20)
     with pytest.raises(ValueError, match="calibrate: model must be one of.*auto"):
         calibrate(corr, model="both")
+
+
+def test_auto_calibrates_the_central_model_once(monkeypatch):
+    """The non-central candidate of a (nearly) central camera starts from the central
+    calibration, which is the central candidate too: made once. Its diagnosis, quoted by the
+    non-central one, states the side of the boards as the central candidate does (a copy made
+    for a nested input said "(as given)")."""
+    import raycam.calib.pipeline as pipeline
+
+    _, _, corr = session("pinhole", 8, 0.2, 8)
+    calls = []
+    real = pipeline._central
+    monkeypatch.setattr(pipeline, "_central", lambda inp: calls.append(1) or real(inp))
+    cal = calibrate(corr)
+    ch = _check_report(cal)
+    assert len(calls) == 1
+    central, nc = ch.candidates["central"], ch.candidates["noncentral"]
+    assert "initialised with the central model" in nc.diagnosis
+    side = "camera on the -z side of the boards (as the correspondences state)"
+    assert central.diagnosis.count(side) == 1 and nc.diagnosis.count(side) == 2  # its own, and the start's
+    assert "(as given)" not in nc.diagnosis
+    # an explicit central calibration is the same as auto's candidate
+    alone = calibrate(corr, model="central")
+    assert alone.diagnosis == central.diagnosis
+    assert np.array_equal(alone.rays.directions, central.rays.directions, equal_nan=True)

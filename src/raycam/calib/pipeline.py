@@ -11,8 +11,9 @@ top to bottom.
    unit and frames (:func:`_deliver`, the one place).
 
 ``model="auto"`` calibrates both models and keeps the one that predicts held-out images
-better (:func:`raycam.calib.selection.choose_model`). Call graph (no function re-enters
-itself)::
+better (:func:`raycam.calib.selection.choose_model`); the central calibration is made once
+per input (:meth:`_Input.central`), for the non-central start and the central candidate. Call
+graph (no function re-enters itself)::
 
     calibrate -> _prepare, [_with_parametric_start -> calibrate_corners, starts.parametric],
                  _calibrate_model (x2 for "auto", then choose_model)
@@ -20,14 +21,15 @@ itself)::
     _central -> starts.linear (or the prepared starts.parametric) -> engine.run
     _noncentral -> starts.linear -> engine.run [axial: also _from_central, the better kept]
                  | _from_central | _rig
-    _from_central -> _central_calibration -> starts.from_central -> engine.run
+    _calibrate_model("central") -> _Input.central -> _central (once per input), then _to_caller
+    _from_central -> _Input.central -> starts.from_central -> engine.run
     _rig -> _central_calibration per camera -> starts.rig -> engine.run
-    _central_calibration -> _central, _deliver
+    _central_calibration -> _Input.central, _to_caller
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import numpy as np
@@ -215,15 +217,20 @@ class _Input:
     orientations: NDArray[np.int64] | None = None
     ambiguous: str | None = None
     parametric: "starts.Start | None" = None
+    #: the central calibration once made (:meth:`central`); shared by the copies ``replace`` makes
+    cache: dict = field(default_factory=dict, repr=False)
 
-    def nested(self) -> "_Input":
-        """The same data as a calibration of it: already unit-sized and on the -z side (the
-        central calibration a non-central start is derived from)."""
-        orient = self.orientations
-        if orient is not None and self.side == "+z":
-            orient = -orient  # the turned boards: every image's orientation flips
-        return replace(self, frame=_Frame(), side=self.side if self.side == "3d" else "-z", how="as given",
-                       orientations=orient)
+    def central(self) -> Calibration:
+        """The central calibration of this input, checked and with its side stated
+        (:func:`_stated`), in the calibration's unit and frame, with the pixel positions and
+        image size: made once, both for the start of a non-central calibration
+        (:func:`_from_central`) and for the central candidate of ``model="auto"`` (the
+        calibration is deterministic, so the second one was the first again)."""
+        if "central" not in self.cache:
+            cal = _stated(self, _central(self))
+            self.cache["central"] = replace(cal, pixel_positions=self.corr.pixel_positions,
+                                            image_size=_image_size(self.corr, None))
+        return self.cache["central"]
 
 
 def _prepare(corr, options: CalibrationOptions | None) -> _Input:
@@ -368,8 +375,9 @@ def _calibrate_model(inp: _Input, model: str, rig_cameras: ArrayLike | None = No
         raise ValueError(f"calibrate: corr must hold at least {need} images for a {model} calibration, "
                          f"got {corr.n_images}")
     cams = _rig_labels(rig_cameras, model, corr.n_pixels)
-    cal = _central(inp) if model == "central" else _noncentral(inp, cams)
-    return _deliver(inp, cal)
+    if model == "central":  # calibrate() sets the pixel positions and image size of the result
+        return _to_caller(inp, replace(inp.central(), pixel_positions=None, image_size=None))
+    return _deliver(inp, _noncentral(inp, cams))
 
 
 def _central(inp: _Input) -> Calibration:
@@ -409,10 +417,9 @@ def _noncentral(inp: _Input, cams: NDArray[np.int64] | None) -> Calibration:
 
 
 def _central_calibration(inp: _Input) -> Calibration:
-    """A central calibration made for a start (of a non-central one, of a rig): checked, with
-    the pixel positions and image size of its input."""
-    cal = _deliver(inp, _central(inp))
-    return replace(cal, pixel_positions=inp.corr.pixel_positions, image_size=_image_size(inp.corr, None))
+    """A central calibration made for a start (of a rig's camera): checked, with the pixel
+    positions and image size of its input, in its input's frame."""
+    return _to_caller(inp, inp.central())
 
 
 def _from_central(inp: _Input, status: str) -> Calibration:
@@ -420,7 +427,11 @@ def _from_central(inp: _Input, status: str) -> Calibration:
     methods are degenerate for (nearly) central cameras): central rays and poses, then the
     engine; pixels whose free line is not determined keep their central ray."""
     log(inp.opts, f"the non-central linear method reports {status}: starting from the central model")
-    central = _central_calibration(inp.nested())
+    # the input's own central calibration (in the calibration's frame), whose diagnosis states
+    # the side of the boards as the central candidate's does (a copy delivered to a nested
+    # input, as before, said "camera on the -z side of the boards (as given)" even for boards
+    # turned from +z or a side read from the image orientation)
+    central = inp.central()
     if not central.success:
         return replace(central, model="noncentral", diagnosis=f"the central start failed: {central.diagnosis}")
     return engine.run(starts.from_central(central, status), inp.P, inp.V, inp.opts)
@@ -442,9 +453,20 @@ def _rig(inp: _Input, cams: NDArray[np.int64]) -> Calibration:
 # 4. the result, checked and in the caller's unit and frames -----------------------------------
 
 def _deliver(inp: _Input, cal: Calibration) -> Calibration:
+    """``success`` means usable, the side of the boards stated (:func:`_stated`); the result in
+    the caller's unit and frames (:func:`_to_caller`)."""
+    return _to_caller(inp, _stated(inp, cal))
+
+
+def _to_caller(inp: _Input, cal: Calibration) -> Calibration:
+    """``cal`` in the caller's unit and frames."""
+    return cal if inp.frame.identity else inp.frame.calibration(cal)
+
+
+def _stated(inp: _Input, cal: Calibration) -> Calibration:
     """``success`` means usable (:func:`raycam.calib.checks.usable`); the side of the boards
-    stated (and ``BOARD_SIDES_MIXED`` when some images show the board the other way); the
-    result in the caller's unit and frames."""
+    stated (and ``BOARD_SIDES_MIXED`` when some images show the board the other way); in the
+    calibration's unit and frame."""
     if cal.success:
         cal = usable(cal, inp.P, inp.V, inp.corr.planar)
     if inp.side == "3d":
@@ -461,7 +483,7 @@ def _deliver(inp: _Input, cal: Calibration) -> Calibration:
             diag += (f"; WARNING: image(s) {minority} show the board with the other orientation than the rest (a "
                      f"board with mirrored coordinates, or seen from behind): check them")
         cal = replace(cal, board_side=inp.side, warnings=warnings, diagnosis=diag)
-    return cal if inp.frame.identity else inp.frame.calibration(cal)
+    return cal
 
 
 #: history entries in object units (scaled back with the result)
