@@ -11,46 +11,12 @@ import pytest
 
 from raycam.calib import starts
 from raycam.calib.pipeline import calibrate
-from raycam.capture import Correspondences
-from raycam.capture.correspondences import ImageCorrespondences
-from raycam.geometry import Pose, so3_exp
+from raycam.geometry import Pose
 from raycam.models import KannalaBrandt
+from raycam.sim.board_ring import board_correspondences as _capture
+from raycam.sim.board_ring import ring_poses as _ring_poses
 
 CAM = KannalaBrandt(320, 240, 120.0, 121.0, 161.0, 118.0, k=(0.05, -0.01, 0.002, 0.0))
-
-
-def _ring_poses(rng, n, spread=0.6, depth=1.0, tilt=0.3):
-    """cam_from_board poses of ``n`` boards around the optical axis, ``spread`` rad off it, each
-    facing the camera (camera on the boards' -z side) and tilted at random."""
-    R, t = [], []
-    for j in range(n):
-        a = 2 * np.pi * j / n
-        z = np.array([np.sin(spread) * np.cos(a), np.sin(spread) * np.sin(a), np.cos(spread)])
-        x = np.cross([0.0, 1.0, 0.0], z)
-        x /= np.linalg.norm(x)
-        R.append(np.stack([x, np.cross(z, x), z], 1) @ so3_exp(rng.normal(size=3) * tilt))
-        t.append(depth * z)
-    return Pose(np.stack(R), np.stack(t))
-
-
-def _capture(cam, poses, half, step=4, scale=1.0):
-    """Noise-free dense correspondences: every ``step``-th pixel's ray meets each square board
-    (side ``2 half``, z = 0) at its object point; ``scale`` multiplies the object's unit."""
-    us, vs = np.arange(step // 2, cam.width, step, float), np.arange(step // 2, cam.height, step, float)
-    U, W = np.meshgrid(us, vs)
-    px = np.c_[U.ravel(), W.ravel()]
-    rays, ok = cam.rays(px)
-    ims = []
-    for R, t in zip(poses.R, poses.t):
-        o, d = -R.T @ t, rays.directions @ R  # the rays in the board frame
-        lam = -o[2] / d[:, 2]
-        X = o + lam[:, None] * d
-        seen = ok & (lam > 0) & np.all(np.abs(X[:, :2]) <= half, axis=1)
-        X[:, 2] = 0.0
-        ids = np.flatnonzero(seen)
-        ims.append(ImageCorrespondences(ids, scale * X[ids]))
-    return Correspondences(tuple(ims), len(px), planar=True, pixel_positions=px,
-                           metadata={"image_size": [cam.width, cam.height]})
 
 
 def _errors(cal, poses, scale=1.0):

@@ -71,7 +71,9 @@ CORNER_MODELS = ("opencv8", "opencv5", "kannala-brandt", "unified", "unified-nod
 #: the non-central models (:func:`raycam.calib.corners_noncentral.calibrate_corners_noncentral`,
 #: started from "spline"), by ``model=`` or as candidates of ``auto``
 NONCENTRAL_CORNER_MODELS = ("spline-axial", "spline-noncentral")
-#: the per-pixel model (:func:`raycam.calibrate`), a candidate of ``auto``
+#: the per-pixel model (:func:`raycam.calibrate`), a candidate of ``auto``: where its coverage
+#: screen passes, calibrated per fold from the fold's central fit (the parametric start) and
+#: scored like the central models (:mod:`raycam.calib.corners_perpixel`)
 PER_PIXEL_MODEL = "per-pixel"
 #: every candidate ``model="auto"`` can compare: the central models, fitted and cross-validated
 #: on every call, then the non-central splines and the per-pixel model, each fitted only where
