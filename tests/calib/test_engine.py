@@ -48,7 +48,9 @@ def test_the_noncentral_route_from_central_is_the_engine_on_the_central_result(f
     _, _, corr = fisheye
     nc = calibrate(corr, model="noncentral")
     assert nc.success and "CAMERA_CENTRAL" in nc.diagnosis
-    central = calibrate(corr, model="central", options=CalibrationOptions(board_side="-z"))
+    # the side of the boards read as the non-central route reads it: its start's diagnosis
+    # states it as this central calibration does
+    central = calibrate(corr, model="central")
     P, V = corr.dense()
     start = starts.from_central(central, "CAMERA_CENTRAL")
     assert not start.extend and start.fallback[0] is central.rays.origins and start.central is central
