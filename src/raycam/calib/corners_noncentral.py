@@ -63,7 +63,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from .._validate import check_choice, check_options, check_positive
+from .._validate import check_choice, check_options, check_options_type, check_positive
 from ..geometry.rays import Rays
 from .corner_bundle import ILL_CONDITIONED_DAMPING, AdjustResult, CornerTable, adjust
 from .corners import (NONCENTRAL_CORNER_MODELS, CandidateScore, CornerCalibration, CornerOptions,
@@ -486,9 +486,7 @@ def calibrate_corners_noncentral(corners, image_size=None, *, model: str = "spli
         TypeError, ValueError: malformed input (named by argument).
     """
     fn = "calibrate_corners_noncentral"
-    opts = NoncentralOptions() if options is None else options
-    if not isinstance(opts, NoncentralOptions):
-        raise TypeError(f"{fn}: options must be a NoncentralOptions, got {type(opts).__name__}")
+    opts = check_options_type(fn, options, NoncentralOptions)
     check_choice(fn, "model", model, NONCENTRAL_MODELS)
     names, pixels, points, size, units, _ = corner_views(corners, image_size, func=fn)
     # the start: the central spline of the lowest held-out RMS (CornerOptions.spline_rule)

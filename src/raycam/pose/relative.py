@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .. import _core
-from .._validate import as_float_array, check_choice, check_options, check_positive, fmt_shape
+from .._validate import as_float_array, check_choice, check_options, check_options_type, check_positive, fmt_shape
 from ..geometry import Pose
 from .absolute import _LO_FACTOR, min_significant_inliers
 
@@ -390,10 +390,7 @@ def estimate_relative_pose(
         TypeError: options of the wrong type.
     """
     fn = "estimate_relative_pose"
-    if options is None:
-        options = RelativePoseOptions()
-    if not isinstance(options, RelativePoseOptions):
-        raise TypeError(f"{fn}: options must be a RelativePoseOptions, got {type(options).__name__}")
+    options = check_options_type(fn, options, RelativePoseOptions)
     o1, d1, o2, d2 = _rays(fn, origins1, directions1, origins2, directions2, 8)
     k1, k2 = (_ray_scales(fn, name, k, o1.shape[0]) for name, k in (("ray_scales1", ray_scales1), ("ray_scales2", ray_scales2)))
     inl = np.zeros(o1.shape[0], dtype=bool)
