@@ -9,10 +9,20 @@ Problem (issue 4, section 4): 10,000 non-central rays (4-DOF lines) and 20 poses
 
     PYTHONPATH=src python benchmarks/bench_bundle.py [--repeats 3] [--scaling 1e4,1e5,1e6] [--json out.json]
     PYTHONPATH=src python benchmarks/bench_bundle.py --ceres 1e4,1e5   # only raycam against Ceres
+    PYTHONPATH=src python benchmarks/bench_bundle.py --peers 1e4,1e5 --stages 1e6   # Ceres C++ and SciPy
 
 Ceres (``--ceres``, pyceres from the bench extra; skipped when it is not installed): the same
 problem, start, residual and cost in Ceres' Levenberg-Marquardt with DENSE_SCHUR
 (benchmarks/ceres_ray_point.py), one thread each, in one process.
+
+``--peers``: raycam against Ceres' C++ API (ceres_ray_point.cc, built on first use against the
+system's libceres-dev and loaded with ctypes into this process; skipped without it), pyceres
+with its Python cost (up to ``--pyceres-max`` rays) and SciPy's trf/lsmr with the sparse
+analytic Jacobian and with ``jac_sparsity`` finite differences (up to ``--scipy-max`` rays):
+same start, final cost, CPU time, iterations and CPU per iteration, ratios to raycam's CPU.
+``--stages``: raycam's CPU per stage (RayPointResult.stage_cpu_s) and memory at these sizes,
+with one SciPy Jacobian and cost evaluation there (its time and memory; a whole SciPy solve
+at 1e6 rays does not fit the session).
 """
 
 from __future__ import annotations
@@ -25,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import run_metadata, single_thread, time_call, write_json  # noqa: E402
+from common import peak_rss_mb, rss_mb, run_metadata, single_thread, time_call, write_json  # noqa: E402
 
 single_thread()
 
@@ -120,6 +130,10 @@ class ScipyProblem:
         J = np.concatenate([J_dd, J_dc, J_w, Pi], 2)  # (m, 3, 10)
         return sp.csr_matrix((J[self.mask3], self.indices, self.indptr), shape=self.shape)
 
+    def sparsity(self):
+        """The Jacobian's structure (for ``jac_sparsity``: finite differences by column groups)."""
+        return sp.csr_matrix((np.ones(self.indices.size, np.int8), self.indices, self.indptr), shape=self.shape)
+
 
 #: SciPy set-ups: x_scale="jac" is needed (without it trf/lsmr had not converged after 60
 #: evaluations); "tight" also tightens lsmr's inner tolerances, which it needs to reach the optimum.
@@ -159,7 +173,15 @@ def main() -> None:
     ap.add_argument("--incremental", action="store_true", help="only the incremental calibration and drift report")
     ap.add_argument("--chain-noise", type=float, default=3e-5, help="object-point noise of the drift chain (m)")
     ap.add_argument("--ceres", default=None, help="only raycam against Ceres (pyceres) at these ray counts, e.g. 1e4,1e5")
+    ap.add_argument("--peers", default=None, help="raycam against Ceres C++, pyceres and SciPy at these ray counts")
+    ap.add_argument("--stages", default=None, help="raycam's CPU per stage and memory at these ray counts, e.g. 1e6")
+    ap.add_argument("--pyceres-max", type=float, default=1e4, help="--peers: pyceres (Python cost) up to this many rays")
+    ap.add_argument("--scipy-max", type=float, default=1e5, help="--peers: SciPy up to this many rays")
+    ap.add_argument("--ceres-max", type=float, default=1e6, help="--peers: Ceres C++ up to this many rays")
     args = ap.parse_args()
+    if args.peers or args.stages:
+        peers_report(_sizes(args.peers), _sizes(args.stages), args)
+        return
     if args.ceres:
         ceres_report([int(float(x)) for x in args.ceres.split(",") if x], args.seed, args.json)
         return
@@ -270,6 +292,120 @@ def ceres_report(sizes: list[int], seed: int, json_path: str | None) -> None:
           f"Ceres' own time = its total minus its residual and Jacobian evaluations (Python callbacks); its own CPU is "
           f"estimated as the solve's CPU times that share")
     write_json(json_path, {"meta": meta, "ceres": rows})
+
+
+def _sizes(text: str | None) -> list[int]:
+    return [int(float(x)) for x in (text or "").split(",") if x]
+
+
+def _scipy_setups(sc: ScipyProblem) -> dict:
+    """The SciPy set-ups of --peers: trf/lsmr, x_scale="jac", tolerances 1e-10 (the set-up that
+    reaches the optimum at 1e4 rays), with the analytic sparse Jacobian and with finite
+    differences over ``jac_sparsity``."""
+    kw = SCIPY["scipy trf/lsmr, x_scale=jac, tol 1e-10, lsmr atol/btol 1e-10"]
+    return {"scipy trf/lsmr, analytic sparse J": dict(jac=sc.jac, **kw),
+            "scipy trf/lsmr, 2-point J over jac_sparsity": dict(jac="2-point", jac_sparsity=sc.sparsity(), **kw)}
+
+
+def _measure(fn):
+    """(result, wall s, CPU s, peak RSS MB after) of fn()."""
+    t0, c0 = time.perf_counter(), time.process_time()
+    out = fn()
+    return out, time.perf_counter() - t0, time.process_time() - c0, peak_rss_mb()
+
+
+def peers_report(sizes: list[int], stage_sizes: list[int], args) -> None:
+    """--peers and --stages (see the module docstring): one process, one thread each."""
+    from ceres_ray_point import ceres_cpp_library, pyceres, solve_ceres, solve_ceres_cpp
+
+    meta = run_metadata()
+    meta["load_average"] = list(__import__("os").getloadavg())
+    have_cpp = ceres_cpp_library() is not None
+    if not have_cpp:
+        print("Ceres' C++ headers (libceres-dev) or a compiler are missing: Ceres C++ skipped")
+    rows = []
+    hdr = ("| rays | observations | solver | wall (s) | CPU (s) | iterations | CPU / iteration (s) | CPU / raycam's "
+           "| final cost | rel. diff to raycam's | max pose diff (rad, m) | peak RSS after (MB) |")
+    if sizes:
+        print(hdr + "\n|" + "---|" * 12, flush=True)
+    for n in sizes:
+        pb = planar_target_problem(np.random.default_rng(args.seed + n), n)
+        pargs = (pb.rays_start, pb.poses_start, pb.ray_index, pb.pose_index, pb.object_points)
+        m = int(pb.ray_index.size)
+        r, w, c, rss = _measure(lambda: run_raycam(pb))
+        ref = dict(cost=r.final_cost, R=r.poses.R, t=r.poses.t, cpu=c)
+
+        def emit(name, wall, cpu, its, cost, R, t, rss, extra=None):
+            dR, dt = float(np.max(np.abs(R - ref["R"]))), float(np.max(np.abs(t - ref["t"])))
+            rel = abs(cost - ref["cost"]) / ref["cost"]
+            row = dict(rays=n, observations=m, solver=name, wall_s=wall, cpu_s=cpu, iterations=its,
+                       cpu_per_iteration_s=cpu / max(its, 1), cpu_ratio=cpu / ref["cpu"], final_cost=cost,
+                       rel_cost_diff=rel, pose_diff_rad=dR, pose_diff_m=dt, peak_rss_mb=rss, **(extra or {}))
+            rows.append(row)
+            print(f"| {n} | {m} | {name} | {wall:.2f} | {cpu:.2f} | {its} | {cpu / max(its, 1):.3f} | "
+                  f"{cpu / ref['cpu']:.1f}x | {cost:.12e} | {rel:.1e} | {dR:.1e}, {dt:.1e} | {rss:.0f} |", flush=True)
+
+        emit("raycam LM + Schur (C++)", w, c, r.iterations, r.final_cost, r.poses.R, r.poses.t, rss,
+             dict(stage_cpu_s=getattr(r, "stage_cpu_s", {}), initial_cost=r.initial_cost))  # (a parent has none)
+        if have_cpp and n <= args.ceres_max:
+            o, w, c, rss = _measure(lambda: solve_ceres_cpp(*pargs))
+            emit("Ceres 2.1 C++ (analytic cost), LM + DENSE_SCHUR", w, c, o["iterations"], o["final_cost"], o["R"],
+                 o["t"], rss, {k: o[k] for k in ("setup_s", "total_s", "residual_eval_s", "jacobian_eval_s",
+                                                 "linear_solver_s", "initial_cost", "termination", "trace")})
+        if pyceres is not None and n <= args.pyceres_max:
+            o, w, c, rss = _measure(lambda: solve_ceres(*pargs))
+            emit(f"pyceres {getattr(pyceres, '__version__', '')} (Python cost), LM + DENSE_SCHUR", w, c,
+                 o["iterations"], o["final_cost"], o["R"], o["t"], rss,
+                 {k: o[k] for k in ("setup_s", "total_s", "residual_eval_s", "jacobian_eval_s", "linear_solver_s")})
+        if n <= args.scipy_max:
+            sc = ScipyProblem(*pargs)
+            for name, kw in _scipy_setups(sc).items():
+                o, w, c, rss = _measure(lambda: least_squares(sc.fun, sc.x0, method="trf", tr_solver="lsmr",
+                                                              max_nfev=100, **kw))
+                P = _scipy_poses(pb, o.x)
+                emit(name, w, c, int(o.njev), float(o.cost), P.R, P.t, rss, dict(nfev=int(o.nfev), status=int(o.status)))
+            del sc
+        del pb, r
+
+    stage_rows = []
+    for n in stage_sizes:
+        pb = planar_target_problem(np.random.default_rng(args.seed + n), n)
+        pargs = (pb.rays_start, pb.poses_start, pb.ray_index, pb.pose_index, pb.object_points)
+        base, peak0 = rss_mb(), peak_rss_mb()
+        r, w, c, rss = _measure(lambda: run_raycam(pb))
+        row = dict(rays=n, observations=int(pb.ray_index.size), wall_s=w, cpu_s=c, iterations=r.iterations,
+                   accepted=r.accepted, status=r.status, final_cost=r.final_cost, rss_before_mb=base,
+                   peak_rss_mb=rss, peak_rss_grew=rss > peak0, stage_cpu_s=r.stage_cpu_s)
+        del r
+        if n <= args.scipy_max * 10:  # one SciPy evaluation at this size: its time and memory
+            sc = ScipyProblem(*pargs)
+            _, _, c_f, _ = _measure(lambda: sc.fun(sc.x0))
+            base_s = rss_mb()
+            J, _, c_j, rss_j = _measure(lambda: sc.jac(sc.x0))
+            row.update(scipy_fun_cpu_s=c_f, scipy_jac_cpu_s=c_j, scipy_jac_nnz=int(J.nnz),
+                       scipy_jac_mb=(J.data.nbytes + J.indices.nbytes + J.indptr.nbytes) / 2**20,
+                       scipy_rss_before_jac_mb=base_s, scipy_peak_rss_mb=rss_j)
+            del J, sc
+        stage_rows.append(row)
+        print(f"\nraycam at {n} rays ({row['observations']} observations): wall {w:.2f} s, CPU {c:.2f} s, "
+              f"{r_its(row)}; RSS before {base:.0f} MB, peak after {rss:.0f} MB"
+              f"{'' if row['peak_rss_grew'] else ' (the peak was set before the call)'}")
+        print("| stage | CPU (s) | share |\n|---|---|---|")
+        tot = sum(row["stage_cpu_s"].values())
+        for k, v in row["stage_cpu_s"].items():
+            print(f"| {k} | {v:.3f} | {100 * v / tot:.1f} % |")
+        if "scipy_jac_cpu_s" in row:
+            print(f"SciPy at {n} rays: one cost evaluation {row['scipy_fun_cpu_s']:.2f} s CPU, one analytic sparse "
+                  f"Jacobian {row['scipy_jac_cpu_s']:.2f} s CPU ({row['scipy_jac_nnz']} non-zeros, "
+                  f"{row['scipy_jac_mb']:.0f} MB as CSR; process peak RSS {row['scipy_peak_rss_mb']:.0f} MB)", flush=True)
+        del pb
+    print(f"\nmachine: {meta['cpu']}, {meta['cores']} cores, one thread each; commit {meta['commit']}; "
+          f"load average at the start {meta['load_average']}, at the end {list(__import__('os').getloadavg())}")
+    write_json(args.json, {"meta": meta, "peers": rows, "stages": stage_rows})
+
+
+def r_its(row: dict) -> str:
+    return f"{row['iterations']} linear solves ({row['accepted']} accepted), {row['status']}"
 
 
 def selection_report(seed: int) -> None:

@@ -10,14 +10,30 @@ definition). One Ceres residual block per ray (its 3 k residuals over the ray's 
 analytic Jacobians, Levenberg-Marquardt with DENSE_SCHUR (the rays eliminated, the 6 (n-1)
 pose parameters dense: raycam's algorithm).
 
-The cost function is Python (pyceres has no C++ ray-point cost): Ceres' summary separates
-the time spent in the Python residual and Jacobian evaluations from its own (linear solver,
-Schur elimination, bookkeeping), and both are reported.
+Two routes to Ceres:
+
+- ``solve_ceres``: pyceres with a Python cost function (pyceres has no C++ ray-point cost):
+  Ceres' summary separates the time spent in the Python residual and Jacobian evaluations from
+  its own (linear solver, Schur elimination, bookkeeping), and both are reported. About 2 ms per
+  ray and evaluation: impractical beyond 1e4 rays.
+- ``solve_ceres_cpp``: the same problem in Ceres' C++ API (ceres_ray_point.cc: one residual
+  block of 3 residuals per observation, analytic Jacobians), compiled on first use against the
+  system Ceres (Debian's ``libceres-dev``) into a shared library that ctypes loads into this
+  process. pyceres cannot carry it: it has no evaluation callback to batch the Python
+  evaluations, and the Schur solvers need one eliminated block per residual block, so the rays
+  cannot be grouped into one Python call.
 """
 
 from __future__ import annotations
 
+import ctypes
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -155,3 +171,59 @@ def solve_ceres(rays, poses, ray_index, pose_index, points, *, max_iterations: i
                 iterations=int(summary.num_successful_steps + summary.num_unsuccessful_steps),
                 initial_cost=float(summary.initial_cost), final_cost=float(summary.final_cost),
                 termination=str(summary.termination_type), trace=trace.rows, R=E @ R0, t=pose[:, 3:].copy())
+
+
+_CC = Path(__file__).resolve().with_name("ceres_ray_point.cc")
+_CERES_HEADER = Path("/usr/include/ceres/ceres.h")
+
+
+def ceres_cpp_library() -> ctypes.CDLL | None:
+    """The compiled ceres_ray_point.cc (built once per source version into the temp folder,
+    written to a temporary name and renamed); None when Ceres' headers or a compiler are absent."""
+    cxx = shutil.which(os.environ.get("CXX", "c++")) or shutil.which("g++")
+    if cxx is None or not _CERES_HEADER.exists():
+        return None
+    tag = hashlib.sha256(_CC.read_bytes()).hexdigest()[:12]
+    lib = Path(tempfile.gettempdir()) / f"raycam-bench-ceres-{tag}.so"
+    if not lib.exists():
+        tmp = lib.with_name(f".{lib.name}.{os.getpid()}.tmp")
+        subprocess.run([cxx, "-std=c++17", "-O2", "-DNDEBUG", "-shared", "-fPIC", "-I/usr/include/eigen3",
+                        str(_CC), "-o", str(tmp), "-lceres", "-lglog"], check=True)
+        os.replace(tmp, lib)
+    so = ctypes.CDLL(str(lib))
+    i64, dbl, ptr = ctypes.c_int64, ctypes.c_double, ctypes.c_void_p
+    so.rp_ceres_solve.argtypes = [i64, i64, i64] + [ptr] * 9 + [ctypes.c_int, dbl, ctypes.c_int, ptr, ptr,
+                                                                  ctypes.c_int]
+    so.rp_ceres_solve.restype = ctypes.c_int
+    return so
+
+
+def solve_ceres_cpp(rays, poses, ray_index, pose_index, points, *, max_iterations: int = 100,
+                    tolerance: float = 1e-12, threads: int = 1) -> dict:
+    """Ceres' C++ API on the problem (see ``solve_ceres`` for the returned dict; the
+    evaluation times are C++ here, and ``setup_s`` includes building the Ceres problem)."""
+    so = ceres_cpp_library()
+    if so is None:
+        raise RuntimeError("solve_ceres_cpp: Ceres' C++ headers (libceres-dev) or a C++ compiler are missing")
+    c = np.ascontiguousarray
+    D0, C0 = c(rays.directions), c(rays.origins)
+    B0 = c(tangent_basis(D0))
+    R0, t0 = c(poses.R), poses.t
+    n = R0.shape[0]
+    ri, pj, P = c(ray_index, dtype=np.int64), c(pose_index, dtype=np.int64), c(points, dtype=np.float64)
+    xr = np.zeros((D0.shape[0], 4))
+    pose = c(np.hstack([np.zeros((n, 3)), t0]))
+    stats = np.zeros(12)
+    cap = max_iterations + 2
+    trace = np.zeros((cap, 2))
+    p = lambda a: a.ctypes.data  # noqa: E731
+    t_all, c0 = time.perf_counter(), time.process_time()
+    so.rp_ceres_solve(D0.shape[0], n, ri.size, p(ri), p(pj), p(P), p(D0), p(C0), p(B0), p(R0), p(xr), p(pose),
+                      int(max_iterations), float(tolerance), int(threads), p(stats), p(trace), cap)
+    wall, cpu = time.perf_counter() - t_all, time.process_time() - c0
+    E, _ = _exp_and_left_jacobian(pose[:, :3])
+    rows = [(float(a), float(b)) for a, b in trace[: int(stats[10])]]
+    return dict(setup_s=float(stats[9]), wall_s=wall, cpu_s=cpu, total_s=float(stats[4]),
+                residual_eval_s=float(stats[6]), jacobian_eval_s=float(stats[7]), linear_solver_s=float(stats[5]),
+                iterations=int(stats[2] + stats[3]), initial_cost=float(stats[0]), final_cost=float(stats[1]),
+                termination=int(stats[8]), usable=bool(stats[11]), trace=rows, R=E @ R0, t=pose[:, 3:].copy())

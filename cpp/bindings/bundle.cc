@@ -72,27 +72,32 @@ void bind_bundle(nb::module_& m) {
       [](bool central, I64s ray_start, I64s obs_pose, Vec3s obs_point,
          MArr<double, nb::shape<-1, 3>> D, MArr<double, nb::shape<-1, 3>> C,
          MArr<double, nb::shape<-1, 3, 3>> R, MArr<double, nb::shape<-1, 3>> t,
-         MArr<double, nb::shape<3>> O, MArr<double, nb::shape<-1>> dist, int max_iterations,
+         MArr<double, nb::shape<3>> O, MArr<double, nb::shape<-1>> dist, MArr<double, nb::shape<-1>> lam,
+         int max_iterations,
          int loss, double loss_scale, double ftol, double gtol, double xtol, double mu0, int threads) {
         Views v = make_views(central, ray_start, obs_pose, obs_point, D, C, R, t, O);
-        if (dist.shape(0) != obs_pose.shape(0))
-          throw std::invalid_argument("ray_point_ba: dist has the wrong size");
+        if (dist.shape(0) != obs_pose.shape(0) || lam.shape(0) != obs_pose.shape(0))
+          throw std::invalid_argument("ray_point_ba: dist and lam must have one entry per observation");
         const auto opt =
             make_options(central, max_iterations, loss, loss_scale, ftol, gtol, xtol, mu0, threads);
         raycam::ba::Report r;
         {
           nb::gil_scoped_release nogil;
-          r = raycam::ba::ray_point_ba(v.pb, v.p, opt, dist.data());
+          r = raycam::ba::ray_point_ba(v.pb, v.p, opt, dist.data(), lam.data());
         }
-        return nb::make_tuple(r.iterations, r.accepted, r.initial_cost, r.final_cost, r.status);
+        const double* st = r.stage_cpu_s;
+        return nb::make_tuple(r.iterations, r.accepted, r.initial_cost, r.final_cost, r.status,
+                              nb::make_tuple(st[0], st[1], st[2], st[3], st[4], st[5]));
       },
       "central"_a, "ray_start"_a.noconvert(), "obs_pose"_a.noconvert(), "obs_point"_a.noconvert(),
       "D"_a.noconvert(), "C"_a.noconvert(), "R"_a.noconvert(), "t"_a.noconvert(), "O"_a.noconvert(),
-      "dist"_a.noconvert(), "max_iterations"_a, "loss"_a, "loss_scale"_a, "function_tolerance"_a,
+      "dist"_a.noconvert(), "lam"_a.noconvert(), "max_iterations"_a, "loss"_a, "loss_scale"_a, "function_tolerance"_a,
       "gradient_tolerance"_a, "parameter_tolerance"_a, "initial_damping"_a, "threads"_a = 1,
       "Ray-point LM bundle adjustment in place (observations sorted by ray), on `threads` threads "
+      "(final distances and positions along the rays into dist and lam), "
       "over fixed ray blocks (the result does not depend on it); returns "
-      "(iterations, accepted, initial_cost, final_cost, status).");
+      "(iterations, accepted, initial_cost, final_cost, status, stage CPU seconds: (linearize, "
+      "schur, solve, back_substitute, trial, cost)).");
 
   m.def(
       "ray_point_ba_step",

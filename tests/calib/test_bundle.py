@@ -372,6 +372,35 @@ def test_depth_spread_flags_undetermined_rays(rng):
     assert np.all(res.depth_spread > 0.01)
 
 
+def test_statistics_match_numpy_for_adjusted_and_refitted_rays(rng):
+    """distances, depth spread and RMS per ray against NumPy from the returned rays and poses,
+    for adjusted rays (the core's distances and lambdas) and re-fitted ones (posed in Python),
+    in a shuffled observation order; and the stage profile's keys."""
+    pb = planar_target_problem(rng, 150, n_poses=5, noise=1e-4)
+    keep = np.ones(pb.ray_index.size, bool)
+    keep[np.flatnonzero(pb.ray_index == 0)[2:]] = False  # re-fitted from 2 points
+    keep[np.flatnonzero(pb.ray_index == 1)[1:]] = False  # one point: no ray
+    order = rng.permutation(np.flatnonzero(keep))
+    ri, pj, P = pb.ray_index[order], pb.pose_index[order], pb.object_points[order]
+    res = refine_ray_point(pb.rays_start, pb.poses_start, ri, pj, P)
+    assert res.success and not res.in_bundle[0] and res.valid[0] and not res.valid[1]
+    X = np.einsum("mij,mj->mi", res.poses.R[pj], P) + res.poses.t[pj]
+    o, d = res.rays.origins[ri], res.rays.directions[ri]
+    ok = res.valid[ri]
+    dist = np.linalg.norm(np.cross(X - o, d), axis=1)
+    lam = np.einsum("mi,mi->m", X - o, d)
+    np.testing.assert_allclose(res.distances[ok], dist[ok], rtol=1e-9, atol=1e-15)
+    assert np.isnan(res.distances[~ok]).all()
+    for i in (0, 2, 77, 149):
+        sel = ri == i
+        np.testing.assert_allclose(res.depth_spread[i], np.std(lam[sel]), rtol=1e-8)
+        np.testing.assert_allclose(res.rms_per_ray[i], np.sqrt(np.mean(dist[sel] ** 2)), rtol=1e-9)
+    assert np.isnan(res.depth_spread[1])
+    assert list(res.stage_cpu_s) == ["prepare", "linearize", "schur", "solve", "back_substitute", "trial", "cost",
+                                     "finish"]
+    assert all(v >= 0.0 for v in res.stage_cpu_s.values())
+
+
 def test_scene_size_3d_object_and_degenerate(rng):
     P = rng.normal(size=(200, 3))
     j = rng.integers(0, 3, size=200)
@@ -387,7 +416,8 @@ def test_scene_size_3d_object_and_degenerate(rng):
 def test_core_rejects_inconsistent_sizes(rng):
     ref = small_ref(rng, False)
     ray_start = np.concatenate([[0], np.cumsum(np.bincount(ref.ri, minlength=ref.nr))]).astype(np.int64)
-    args = [ref.pj, ref.P, ref.D.copy(), ref.C.copy(), ref.R.copy(), ref.t.copy(), ref.O.copy(), np.zeros(ref.ri.size)]
+    args = [ref.pj, ref.P, ref.D.copy(), ref.C.copy(), ref.R.copy(), ref.t.copy(), ref.O.copy(), np.zeros(ref.ri.size),
+            np.zeros(ref.ri.size)]
     opts = (10, 0, 1.0, 1e-12, 1e-14, 1e-12, 1e-4)
     with pytest.raises(ValueError, match="ray_point_ba: ray_start must run from 0"):
         _core.ray_point_ba(False, ray_start + 1, *args, *opts)
@@ -397,6 +427,8 @@ def test_core_rejects_inconsistent_sizes(rng):
     bad_pose[0] = ref.n
     with pytest.raises(ValueError, match="ray_point_ba: obs_pose out of range"):
         _core.ray_point_ba(False, ray_start, bad_pose, *args[1:], *opts)
+    with pytest.raises(ValueError, match="ray_point_ba: dist and lam must have one entry per observation"):
+        _core.ray_point_ba(False, ray_start, *args[:-1], np.zeros(ref.ri.size - 1), *opts)
 
 
 def _full_jacobian_pose_covariance(res, pr, noise_sigma):

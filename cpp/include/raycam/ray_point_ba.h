@@ -54,6 +54,8 @@
 #include <atomic>
 #include <cmath>
 #include <cstdint>
+#include <ctime>
+#include <optional>
 #include <thread>
 #include <vector>
 
@@ -84,12 +86,19 @@ struct Options {
   int threads = 1;  // worker threads over the ray blocks (the result does not depend on it)
 };
 
+// Stages of a run, for Report::stage_cpu_s: linearisation (each ray's blocks, U and g),
+// Schur complement (every damping tried), Cholesky solve of S, back substitution, the trial
+// of each step (step norm, candidate parameters and their cost), the initial and final costs.
+enum Stage : int { kLinearize = 0, kSchur = 1, kSolve = 2, kBackSubstitute = 3, kTrial = 4, kCost = 5,
+                   kNumStages = 6 };
+
 struct Report {
   int iterations = 0;  // linear solves (accepted and rejected steps)
   int accepted = 0;
   double initial_cost = 0.0;
   double final_cost = 0.0;
   int status = kMaxIterations;
+  double stage_cpu_s[kNumStages] = {0, 0, 0, 0, 0, 0};  // process CPU seconds per Stage
 };
 
 // Observations, sorted by ray (views into caller memory).
@@ -162,6 +171,19 @@ void for_each_block(int64_t nb, int threads, const F& f) {
   for (auto& th : pool) th.join();
 }
 
+// Adds the process CPU time of its lifetime (all threads; std::clock) to *acc.
+class StageClock {
+ public:
+  explicit StageClock(double* acc) : acc_(acc), c0_(std::clock()) {}
+  ~StageClock() { *acc_ += static_cast<double>(std::clock() - c0_) / CLOCKS_PER_SEC; }
+  StageClock(const StageClock&) = delete;
+  StageClock& operator=(const StageClock&) = delete;
+
+ private:
+  double* acc_;
+  std::clock_t c0_;
+};
+
 // IRLS weight rho'(s) and loss rho(s) of a squared residual norm s.
 inline double loss_weight(int loss, double k, double s, double* rho) {
   switch (loss) {
@@ -198,16 +220,14 @@ struct RayLin {
   Eigen::Matrix<double, 2, K> G;
   VecK q;                               // sum w u (central O coupling)
   Mat32 B;                              // tangent basis of the ray
-  std::vector<Vec3> RP;                 // R_j P_a per observation with a free pose
-  std::vector<VecK> wu;                 // w_a u_a for those observations
-  std::vector<int64_t> col;             // first global column of their pose
 };
 
 // The linearisation of a block of rays, kept while the parameters stay: a rejected LM step
 // changes only the damping, so its Schur complement and every back substitution reuse it
 // instead of linearising each ray again. Per ray A, G, q, B and the range of its observations;
 // per observation with a free pose R_j P (its pose Jacobian is rebuilt from it, bit for bit),
-// w u and the pose's first column; the block's U and g_g and max |g_i| (damping-free).
+// w u and the pose's first column; the block's U (lower triangle) and g_g and max |g_i|
+// (damping-free).
 template <int K>
 struct BlockLin {
   std::vector<Eigen::Matrix<double, K, K>> A;
@@ -248,14 +268,15 @@ class Solver {
 
   int64_t global_size() const { return G_; }
 
-  // Cost 1/2 sum rho at parameters (D, C, R, t, O); optionally the per-observation distances.
+  // Cost 1/2 sum rho at parameters (D, C, R, t, O); optionally the per-observation distances
+  // and positions along the ray lambda = D . (R P + t - C) (the caller's depth spread).
   double cost(const double* D, const double* C, const double* R, const double* t, const double* O,
-              double* dist) const {
+              double* dist, double* lam = nullptr) const {
     const int64_t nb = ray_blocks(pb_.n_rays);
     std::vector<double> part(static_cast<size_t>(nb), 0.0);
     for_each_block(nb, opt_.threads, [&](int64_t b) {
       part[b] = cost_block(block_begin(pb_.n_rays, nb, b), block_begin(pb_.n_rays, nb, b + 1), D, C, R,
-                           t, O, dist);
+                           t, O, dist, lam);
     });
     double F = 0.0;
     for (double x : part) F += x;
@@ -264,7 +285,7 @@ class Solver {
 
   // sum rho over the observations of rays [i0, i1).
   double cost_block(int64_t i0, int64_t i1, const double* D, const double* C, const double* R,
-                    const double* t, const double* O, double* dist) const {
+                    const double* t, const double* O, double* dist, double* lam) const {
     double F = 0.0;
     for (int64_t i = i0; i < i1; ++i) {
       const Vec3 d(D + 3 * i);
@@ -278,15 +299,21 @@ class Solver {
         loss_weight(opt_.loss, opt_.loss_scale, s, &rho);
         F += rho;
         if (dist) dist[a] = std::sqrt(s);
+        if (lam) lam[a] = d.dot(v);
       }
     }
     return F;
   }
 
-  double cost_current(double* dist) const { return cost(p_.D, p_.C, p_.R, p_.t, p_.O, dist); }
+  double cost_current(double* dist, double* lam = nullptr) const {
+    return cost(p_.D, p_.C, p_.R, p_.t, p_.O, dist, lam);
+  }
 
-  // Linearise ray i at the current parameters into L; accumulates U and g_g when given.
-  void linearize_ray(int64_t i, Lin& L, Eigen::MatrixXd* U, Eigen::VectorXd* gg) const {
+  // Linearise ray i at the current parameters into L; appends its observations with a free
+  // pose (R_j P, w u, column) to bl and accumulates bl's U (lower triangle) and g_g.
+  void linearize_ray(int64_t i, Lin& L, BlockLin<K>& bl) const {
+    Eigen::MatrixXd* U = &bl.U;
+    Eigen::VectorXd* gg = &bl.gg;
     const Vec3 d(p_.D + 3 * i);
     const Vec3 c = kCentral ? Vec3(p_.O) : Vec3(p_.C + 3 * i);
     L.B = tangent_basis(d);
@@ -294,9 +321,6 @@ class Solver {
     L.A.setZero();
     L.G.setZero();
     L.q.setZero();
-    L.RP.clear();
-    L.wu.clear();
-    L.col.clear();
     const int64_t o = 6 * nfree_;
     for (int64_t a = pb_.ray_start[i]; a < pb_.ray_start[i + 1]; ++a) {
       const int64_t j = pb_.obs_pose[a];
@@ -318,22 +342,19 @@ class Solver {
       if (j > 0) {
         Jp = pose_jacobian(L.B, RP);
         const int64_t col = 6 * (j - 1);
-        L.RP.push_back(RP);
-        L.wu.push_back(wu);
-        L.col.push_back(col);
-        if (U) {
-          U->block<6, 6>(col, col).noalias() += w * Jp.transpose() * Jp;
-          gg->segment<6>(col).noalias() += w * Jp.transpose() * r;
-        }
+        bl.RP.push_back(RP);
+        bl.wu.push_back(wu);
+        bl.col.push_back(col);
+        // the lower triangle of w Jp^T Jp only (what every reader of U uses)
+        const Mat26 wJp = w * Jp;
+        for (int c = 0; c < 6; ++c)
+          for (int rr = c; rr < 6; ++rr) (*U)(col + rr, col + c) += wJp.col(rr).dot(Jp.col(c));
+        gg->segment<6>(col).noalias() += wJp.transpose() * r;
       }
-      if (kCentral && U) {  // JO = -B^T
+      if (kCentral) {  // JO = -B^T
         U->block<3, 3>(o, o).noalias() += w * L.B * Bt;
         gg->segment<3>(o).noalias() -= w * L.B * r;
-        if (j > 0) {
-          const Eigen::Matrix<double, 3, 6> UOj = -w * L.B * Jp;
-          U->block<3, 6>(o, 6 * (j - 1)) += UOj;
-          U->block<6, 3>(6 * (j - 1), o) += UOj.transpose();
-        }
+        if (j > 0) U->block<3, 6>(o, 6 * (j - 1)).noalias() -= w * L.B * Jp;  // lower (o is last)
       }
     }
   }
@@ -341,9 +362,6 @@ class Solver {
   // The linearisation of rays [i0, i1) into bl (U, g_g and max |g_i| of the block included).
   void linearize_block(int64_t i0, int64_t i1, BlockLin<K>& bl) const {
     Lin L;
-    L.RP.reserve(64);
-    L.wu.reserve(64);
-    L.col.reserve(64);
     const size_t nr = static_cast<size_t>(i1 - i0);
     bl.A.resize(nr);
     bl.G.resize(nr);
@@ -362,16 +380,13 @@ class Solver {
     bl.gg = Eigen::VectorXd::Zero(G_);
     bl.gmax = 0.0;
     for (int64_t i = i0; i < i1; ++i) {
-      linearize_ray(i, L, &bl.U, &bl.gg);
+      linearize_ray(i, L, bl);
       bl.gmax = std::max(bl.gmax, L.G.cwiseAbs().maxCoeff());
       const size_t r = static_cast<size_t>(i - i0);
       bl.A[r] = L.A;
       bl.G[r] = L.G;
       bl.q[r] = L.q;
       bl.B[r] = L.B;
-      bl.RP.insert(bl.RP.end(), L.RP.begin(), L.RP.end());
-      bl.wu.insert(bl.wu.end(), L.wu.begin(), L.wu.end());
-      bl.col.insert(bl.col.end(), L.col.begin(), L.col.end());
       bl.start.push_back(static_cast<int64_t>(bl.col.size()));
     }
   }
@@ -442,7 +457,7 @@ class Solver {
       U += lin_[b].U;
       S += Sb[b];
     }
-    S += U;  // S holds the lower triangle of the Schur terms; U is full
+    S += U;  // S and U hold their lower triangles
     Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> out(S_out, G_, G_);
     out = S.selfadjointView<Eigen::Lower>();
   }
@@ -453,7 +468,12 @@ class Solver {
   bool step(double mu, double* d_rays, double* d_glob, double* grad_max, double* g_dot_d,
             double* dDd) const {
     const int64_t n = pb_.n_rays, nb = ray_blocks(n);
-    ensure_linearized();  // U, g_g, max |g_i| per block: the same for every damping
+    {
+      StageClock clk(&stage_[kLinearize]);
+      ensure_linearized();  // U, g_g, max |g_i| per block: the same for every damping
+    }
+    std::optional<StageClock> clk;
+    clk.emplace(&stage_[kSchur]);
     // per block: S (- sum W^T V^-1 W), rhs (+ sum W^T V^-1 g), success
     struct Part {
       Eigen::MatrixXd S;
@@ -482,8 +502,10 @@ class Solver {
       gmax = std::max(gmax, lin_[b].gmax);
     }
     parts.clear();
+    clk.reset();
+    clk.emplace(&stage_[kSolve]);
     if (G_ > 0) gmax = std::max(gmax, gg.cwiseAbs().maxCoeff());
-    S += U;  // (U's upper triangle is added too; LLT reads only the lower one)
+    S += U;  // U holds its lower triangle (LLT reads only that one)
     Eigen::VectorXd diagU = U.diagonal();
     double gd = 0.0, dd = 0.0;
     Eigen::Map<Eigen::VectorXd> dg(d_glob, G_);
@@ -496,6 +518,8 @@ class Solver {
       gd += gg.dot(dg);
       for (int64_t k = 0; k < G_; ++k) dd += clamp_diag(diagU(k)) * dg(k) * dg(k);
     }
+    clk.reset();
+    clk.emplace(&stage_[kBackSubstitute]);
     std::vector<double> gdp(static_cast<size_t>(nb), 0.0), ddp(static_cast<size_t>(nb), 0.0);
     const Eigen::VectorXd dgv = dg;
     for_each_block(nb, opt_.threads, [&](int64_t b) {
@@ -516,9 +540,19 @@ class Solver {
   // of each ray's block (information).
   bool schur_block(double mu, const BlockLin<K>& bl, Eigen::MatrixXd& S,
                    Eigen::VectorXd& rhs) const {
-    std::vector<Mat26> Jp;
+    // Jp_a = [Q_a, B^T] with Q_a = -B^T [R P_a]x, so with Pi = B B^T and E_a = Q_a^T B^T
+    // (= [R P_a]x Pi) the pair block Jp_a^T Jp_b is [[Q_a^T Q_b, E_a], [E_b^T, Pi]]: Pi once
+    // per ray and E once per observation leave 18 products per pair for Q_a^T Q_b (the 2 x 6
+    // by 2 x 6 product took 72). The pose-pair blocks are summed in contiguous 6 x 6 matrices
+    // (the lower block triangle, pair (ja >= jb) at ja (ja + 1) / 2 + jb) and added to S at the
+    // end, instead of strided 3 x 3 pieces of the G x G matrix per pair.
+    using Mat66 = Eigen::Matrix<double, 6, 6>;
+    std::vector<Mat66> Sp(static_cast<size_t>(nfree_ * (nfree_ + 1) / 2), Mat66::Zero());
+    std::vector<Mat23> Q;
+    std::vector<Mat3> E;
     std::vector<VecK> Aw;  // A^-1 w_a u_a
-    Jp.reserve(64);
+    Q.reserve(64);
+    E.reserve(64);
     Aw.reserve(64);
     const int64_t o = 6 * nfree_;
     for (size_t r = 0; r < bl.A.size(); ++r) {
@@ -532,35 +566,48 @@ class Solver {
       const size_t k = static_cast<size_t>(bl.start[r + 1] - a0);
       const VecK* wu = bl.wu.data() + a0;
       const int64_t* col = bl.col.data() + a0;
-      Jp.resize(k);
+      const Mat32& B = bl.B[r];
+      const Mat23 Bt = B.transpose();
+      const Mat3 Pi = B * Bt;
+      Q.resize(k);
+      E.resize(k);
       Aw.resize(k);
       for (size_t a = 0; a < k; ++a) {
-        Jp[a] = pose_jacobian(bl.B[r], bl.RP[a0 + a]);
+        Q[a] = -Bt * hat(bl.RP[a0 + a]);
+        E[a] = Q[a].transpose() * Bt;
         Aw[a] = Ai * wu[a];
       }
       for (size_t a = 0; a < k; ++a) {
-        const Eigen::Matrix<double, 6, 2> JaT = Jp[a].transpose();
-        rhs.segment<6>(col[a]).noalias() -= JaT * (Y * wu[a]);
-        for (size_t b = a; b < k; ++b) {  // the lower block triangle only (what LLT reads)
-          const double cab = wu[a].dot(Aw[b]);
-          const Eigen::Matrix<double, 6, 6> blk = cab * JaT * Jp[b];
-          if (col[a] >= col[b])
-            S.block<6, 6>(col[a], col[b]) -= blk;
-          else
-            S.block<6, 6>(col[b], col[a]) -= blk.transpose();
+        const Vec2 ya = Y * wu[a];
+        rhs.segment<3>(col[a]).noalias() -= Q[a].transpose() * ya;
+        rhs.segment<3>(col[a] + 3).noalias() -= B * ya;
+        for (size_t b = a; b < k; ++b) {
+          // block (col_x, col_y) -= c Jp_x^T Jp_y with col_x >= col_y (the lower block triangle)
+          const double c = wu[a].dot(Aw[b]);
+          const bool fwd = col[a] >= col[b];
+          const size_t x = fwd ? a : b, y = fwd ? b : a;
+          const int64_t jx = col[x] / 6, jy = col[y] / 6;
+          Mat66& blk = Sp[static_cast<size_t>(jx * (jx + 1) / 2 + jy)];
+          const Eigen::Matrix<double, 3, 2> cQx = c * Q[x].transpose();
+          blk.topLeftCorner<3, 3>().noalias() -= cQx * Q[y];
+          blk.topRightCorner<3, 3>() -= c * E[x];
+          blk.bottomLeftCorner<3, 3>() -= c * E[y].transpose();
+          blk.bottomRightCorner<3, 3>() -= c * Pi;
         }
       }
-      if (kCentral) {  // W_O = q (x) B^T
-        const Mat32& B = bl.B[r];
+      if (kCentral) {  // W_O = q (x) B^T; B Jp_a = [E_a^T, Pi]
         const VecK Aq = Ai * bl.q[r];
         rhs.segment<3>(o).noalias() += B * (Y * bl.q[r]);
-        S.block<3, 3>(o, o).noalias() -= bl.q[r].dot(Aq) * B * B.transpose();
+        S.block<3, 3>(o, o).noalias() -= bl.q[r].dot(Aq) * Pi;
         for (size_t a = 0; a < k; ++a) {
-          const Eigen::Matrix<double, 3, 6> blk = -Aq.dot(wu[a]) * B * Jp[a];
-          S.block<3, 6>(o, col[a]) -= blk;  // lower triangle (o is the last block)
+          const double c = -Aq.dot(wu[a]);
+          S.block<3, 3>(o, col[a]) -= c * E[a].transpose();  // lower triangle (o is the last block)
+          S.block<3, 3>(o, col[a] + 3) -= c * Pi;
         }
       }
     }
+    for (int64_t ja = 0; ja < nfree_; ++ja)
+      for (int64_t jb = 0; jb <= ja; ++jb) S.block<6, 6>(6 * ja, 6 * jb) += Sp[static_cast<size_t>(ja * (ja + 1) / 2 + jb)];
     return true;
   }
 
@@ -637,13 +684,17 @@ class Solver {
     return std::sqrt(s);
   }
 
-  Report run(double* dist) {
+  Report run(double* dist, double* lam) {
     Report rep;
     const int64_t nr = pb_.n_rays, np = pb_.n_poses;
     std::vector<double> dr(static_cast<size_t>(DOF * nr)), dgl(static_cast<size_t>(G_));
     std::vector<double> D2(3 * nr), C2(kCentral ? 0 : 3 * nr), R2(9 * np), t2(3 * np);
     double O2[3] = {0, 0, 0};
-    double F = cost_current(nullptr);
+    double F;
+    {
+      StageClock clk(&stage_[kCost]);
+      F = cost_current(nullptr);
+    }
     rep.initial_cost = F;
     double mu = opt_.initial_damping, nu = 2.0;
     bool relinearize = true;
@@ -663,6 +714,7 @@ class Solver {
         if (mu > 1e32) { rep.status = kNoDecrease; break; }
         continue;
       }
+      StageClock clk(&stage_[kTrial]);
       double step2 = 0.0;
       for (double x : dr) step2 += x * x;
       for (double x : dgl) step2 += x * x;
@@ -697,7 +749,11 @@ class Solver {
         if (mu > 1e32) { rep.status = kNoDecrease; break; }
       }
     }
-    rep.final_cost = cost_current(dist);
+    {
+      StageClock clk(&stage_[kCost]);
+      rep.final_cost = cost_current(dist, lam);
+    }
+    std::copy(stage_, stage_ + kNumStages, rep.stage_cpu_s);
     return rep;
   }
 
@@ -709,15 +765,18 @@ class Solver {
   int64_t G_;
   mutable std::vector<BlockLin<K>> lin_;  // the linearisation at the current parameters
   mutable bool lin_valid_ = false;
+  mutable double stage_[kNumStages] = {0, 0, 0, 0, 0, 0};  // CPU seconds per Stage
 };
 
 }  // namespace detail
 
-// Runs the bundle adjustment in place on p; dist (m, may be nullptr) receives the final
-// ray-point distance |e_ij| of every observation (in the sorted order).
-inline Report ray_point_ba(const Problem& pb, Params p, const Options& opt, double* dist) {
-  if (opt.central) return detail::Solver<2>(pb, p, opt).run(dist);
-  return detail::Solver<4>(pb, p, opt).run(dist);
+// Runs the bundle adjustment in place on p; dist and lam (m, each may be nullptr) receive the
+// final ray-point distance |e_ij| and position along the ray D_i . (R_j P + t_j - C_i) of every
+// observation (in the sorted order).
+inline Report ray_point_ba(const Problem& pb, Params p, const Options& opt, double* dist,
+                           double* lam = nullptr) {
+  if (opt.central) return detail::Solver<2>(pb, p, opt).run(dist, lam);
+  return detail::Solver<4>(pb, p, opt).run(dist, lam);
 }
 
 // One damped step (for tests): d_rays (n_rays x DOF), d_glob (6(n-1) [+3]); returns the cost

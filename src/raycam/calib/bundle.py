@@ -29,7 +29,8 @@ size 6(n-1) (+3), independent of the number of rays.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import time
+from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
@@ -68,6 +69,10 @@ _STATUS = {
     3: "converged_step",
     4: "no_decrease",
 }
+
+#: RayPointResult.stage_cpu_s's keys: Python's preparation, the C++ stages (ray_point_ba.h
+#: ``Stage``, in its order), Python's finish.
+_STAGES = ("prepare", "linearize", "schur", "solve", "back_substitute", "trial", "cost", "finish")
 
 
 @dataclass(frozen=True)
@@ -142,6 +147,11 @@ class RayPointResult:
         iterations: linear solves; accepted: accepted steps.
         status: ``converged_function``, ``converged_gradient``, ``converged_step``,
             ``max_iterations``, ``no_decrease`` or ``no_rays`` (nothing to adjust).
+        stage_cpu_s: process CPU seconds of the call's stages (a profile, not part of the
+            result): ``prepare`` (validation, sorting), the adjustment's ``linearize``,
+            ``schur``, ``solve`` (Cholesky of the reduced system), ``back_substitute``,
+            ``trial`` (each step's candidate and its cost) and ``cost`` (initial and final),
+            and ``finish`` (re-fitted rays, distances, statistics).
     """
 
     rays: Rays
@@ -161,6 +171,7 @@ class RayPointResult:
     iterations: int
     accepted: int
     status: str
+    stage_cpu_s: dict[str, float] = field(default_factory=dict, compare=False, repr=False)
 
     @property
     def success(self) -> bool:
@@ -237,8 +248,12 @@ def _posed_points(R: NDArray[np.float64], t: NDArray[np.float64], pose_index: ND
 
 def _distances(o, d, R, t, obs: _Observations) -> NDArray[np.float64]:
     X = _posed_points(R, t, obs.pose_index, obs.points)
-    di = d[obs.ray_index]
-    return np.linalg.norm(np.cross(X - o[obs.ray_index], di), axis=1) / np.linalg.norm(di, axis=1)
+    return _line_distances(X - o[obs.ray_index], d[obs.ray_index])
+
+
+def _line_distances(V: NDArray[np.float64], d: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(M,) distance of each point o + V from the line {o + lambda d}."""
+    return np.linalg.norm(np.cross(V, d), axis=1) / np.linalg.norm(d, axis=1)
 
 
 def _group_mean(x: NDArray[np.float64], group: NDArray[np.int64], n: int) -> NDArray[np.float64]:
@@ -289,6 +304,7 @@ def refine_ray_point(
             than 3 points of adjustable rays (its pose would be undetermined).
     """
     fn = "refine_ray_point"
+    c_start = time.process_time()
     opt = RayPointOptions() if options is None else options
     if not isinstance(opt, RayPointOptions):
         raise TypeError(f"{fn}: options must be a RayPointOptions, got {type(opt).__name__}")
@@ -324,43 +340,63 @@ def refine_ray_point(
     renum = np.full(n_rays, -1, dtype=np.int64)
     renum[ba_rays] = np.arange(ba_rays.size)
     obs_ids = np.flatnonzero(use)
-    obs_ids = obs_ids[np.argsort(renum[obs.ray_index[obs_ids]], kind="stable")]
+    keys = renum[obs.ray_index[obs_ids]]
+    if keys.size > 1 and not np.all(keys[1:] >= keys[:-1]):  # (a stable sort of sorted keys is the identity)
+        obs_ids = obs_ids[np.argsort(keys, kind="stable")]
     ray_start = np.concatenate([[0], np.cumsum(counts[ba_rays])]).astype(np.int64)
-    obs_pose = np.ascontiguousarray(obs.pose_index[obs_ids])
-    obs_point = np.ascontiguousarray(obs.points[obs_ids])
+    if obs_ids.size == m and (m == 0 or obs_ids[-1] == m - 1):  # every observation, in input order: no copies
+        obs_pose, obs_point = np.ascontiguousarray(obs.pose_index), np.ascontiguousarray(obs.points)
+    else:
+        obs_pose = np.ascontiguousarray(obs.pose_index[obs_ids])
+        obs_point = np.ascontiguousarray(obs.points[obs_ids])
     D = np.ascontiguousarray(rays.directions[ba_rays])
     C = np.ascontiguousarray(rays.origins[ba_rays] - np.einsum("ij,ij->i", rays.origins[ba_rays], D)[:, None] * D)
     R = poses.R.copy()
     t = poses.t.copy()
-    dist_sorted = np.empty(obs_ids.size)
+    dist_sorted, lam_sorted = np.empty(obs_ids.size), np.empty(obs_ids.size)
+    stages = dict.fromkeys(_STAGES, 0.0)
+    c_core = time.process_time()
+    stages["prepare"] = c_core - c_start
     if ba_rays.size:
-        iterations, accepted, F0, F1, code = _core.ray_point_ba(
-            central, ray_start, obs_pose, obs_point, D, C, R, t, O, dist_sorted,
+        iterations, accepted, F0, F1, code, core_stages = _core.ray_point_ba(
+            central, ray_start, obs_pose, obs_point, D, C, R, t, O, dist_sorted, lam_sorted,
             int(opt.max_iterations), LOSSES[opt.loss], float(opt.loss_scale),
             float(opt.function_tolerance), float(opt.gradient_tolerance),
             float(opt.parameter_tolerance), float(opt.initial_damping), resolve_threads(fn, "threads", opt.threads),
         )
         status = _STATUS[code]
+        stages.update(zip(_STAGES[1:-1], core_stages))
     else:
         iterations, accepted, F0, F1, status = 0, 0, 0.0, 0.0, "no_rays"
+    c_finish = time.process_time()
 
     # assemble all rays: adjusted ones, then the re-fitted ones from the refined poses
     out_o = np.full((n_rays, 3), np.nan)
     out_d = np.full((n_rays, 3), np.nan)
     out_o[ba_rays] = O if central else C
     out_d[ba_rays] = D
-    X = _posed_points(R, t, obs.pose_index, obs.points)
-    _refit_sparse_rays(central, O, counts, obs.ray_index, X, rays.directions, in_bundle, out_o, out_d)
+    # the posed points of the observations outside the adjustment only (the adjustment's own
+    # distances and positions along the rays come from the core)
+    rest = np.flatnonzero(~use)
+    ri_rest = obs.ray_index[rest]
+    X_rest = _posed_points(R, t, obs.pose_index[rest], obs.points[rest])
+    _refit_sparse_rays(central, O, counts, ri_rest, X_rest, rays.directions, in_bundle, out_o, out_d)
     valid = np.isfinite(out_d[:, 0])
     if not central and np.any(valid):
         out_o[valid] = anchor_origins(out_o[valid], out_d[valid])
 
     distances = np.full(m, np.nan)
     distances[obs_ids] = dist_sorted
-    other = ~use & valid[obs.ray_index]
-    if np.any(other):
-        sub = _Observations(obs.ray_index[other], obs.pose_index[other], obs.points[other])
-        distances[other] = _distances(out_o, out_d, R, t, sub)
+    # lambda along each ray: from C_i (the core's) for adjusted rays, from the origin for the
+    # others; the depth spread below does not depend on where on its line a ray's origin is
+    lam = np.full(m, np.nan)
+    lam[obs_ids] = lam_sorted
+    ok_rest = valid[ri_rest]
+    if np.any(ok_rest):
+        ri_o = ri_rest[ok_rest]
+        V, d = X_rest[ok_rest] - out_o[ri_o], out_d[ri_o]
+        distances[rest[ok_rest]] = _line_distances(V, d)
+        lam[rest[ok_rest]] = np.einsum("mi,mi->m", V, d)
     ok_obs = np.isfinite(distances)
     # masks that select everything (a dense session's usual case) as slices: no copies of M rows
     use_sel = slice(None) if use.all() else use
@@ -370,7 +406,7 @@ def refine_ray_point(
     ri_ok = obs.ray_index[ok_sel]
     rms_per_ray = _group_rms(sq[ok_sel], ri_ok, n_rays)
     rms = float(np.sqrt(np.mean(sq[use_sel]))) if np.any(use) else float("nan")
-    lam_ok = np.einsum("mi,mi->m", X[ok_sel] - out_o[ri_ok], out_d[ri_ok])
+    lam_ok = lam[ok_sel]
     mean_lam = _group_mean(lam_ok, ri_ok, n_rays)
     mean_sq = _group_mean(lam_ok**2, ri_ok, n_rays)
     depth_spread = np.sqrt(np.maximum(mean_sq - mean_lam**2, 0.0))
@@ -381,6 +417,7 @@ def refine_ray_point(
         centre=O if central else None, model=opt.model, initial_cost=float(F0), final_cost=float(F1),
         distances=distances, in_bundle_observation=use, rms_per_image=rms_per_image,
         rms_per_ray=rms_per_ray, depth_spread=depth_spread, rms=rms, iterations=int(iterations), accepted=int(accepted), status=status,
+        stage_cpu_s={**stages, "finish": time.process_time() - c_finish},
     )
 
 
