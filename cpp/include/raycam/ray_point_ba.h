@@ -540,19 +540,9 @@ class Solver {
   // of each ray's block (information).
   bool schur_block(double mu, const BlockLin<K>& bl, Eigen::MatrixXd& S,
                    Eigen::VectorXd& rhs) const {
-    // Jp_a = [Q_a, B^T] with Q_a = -B^T [R P_a]x, so with Pi = B B^T and E_a = Q_a^T B^T
-    // (= [R P_a]x Pi) the pair block Jp_a^T Jp_b is [[Q_a^T Q_b, E_a], [E_b^T, Pi]]: Pi once
-    // per ray and E once per observation leave 18 products per pair for Q_a^T Q_b (the 2 x 6
-    // by 2 x 6 product took 72). The pose-pair blocks are summed in contiguous 6 x 6 matrices
-    // (the lower block triangle, pair (ja >= jb) at ja (ja + 1) / 2 + jb) and added to S at the
-    // end, instead of strided 3 x 3 pieces of the G x G matrix per pair.
-    using Mat66 = Eigen::Matrix<double, 6, 6>;
-    std::vector<Mat66> Sp(static_cast<size_t>(nfree_ * (nfree_ + 1) / 2), Mat66::Zero());
-    std::vector<Mat23> Q;
-    std::vector<Mat3> E;
+    std::vector<Mat26> Jp;
     std::vector<VecK> Aw;  // A^-1 w_a u_a
-    Q.reserve(64);
-    E.reserve(64);
+    Jp.reserve(64);
     Aw.reserve(64);
     const int64_t o = 6 * nfree_;
     for (size_t r = 0; r < bl.A.size(); ++r) {
@@ -566,48 +556,35 @@ class Solver {
       const size_t k = static_cast<size_t>(bl.start[r + 1] - a0);
       const VecK* wu = bl.wu.data() + a0;
       const int64_t* col = bl.col.data() + a0;
-      const Mat32& B = bl.B[r];
-      const Mat23 Bt = B.transpose();
-      const Mat3 Pi = B * Bt;
-      Q.resize(k);
-      E.resize(k);
+      Jp.resize(k);
       Aw.resize(k);
       for (size_t a = 0; a < k; ++a) {
-        Q[a] = -Bt * hat(bl.RP[a0 + a]);
-        E[a] = Q[a].transpose() * Bt;
+        Jp[a] = pose_jacobian(bl.B[r], bl.RP[a0 + a]);
         Aw[a] = Ai * wu[a];
       }
       for (size_t a = 0; a < k; ++a) {
-        const Vec2 ya = Y * wu[a];
-        rhs.segment<3>(col[a]).noalias() -= Q[a].transpose() * ya;
-        rhs.segment<3>(col[a] + 3).noalias() -= B * ya;
-        for (size_t b = a; b < k; ++b) {
-          // block (col_x, col_y) -= c Jp_x^T Jp_y with col_x >= col_y (the lower block triangle)
-          const double c = wu[a].dot(Aw[b]);
-          const bool fwd = col[a] >= col[b];
-          const size_t x = fwd ? a : b, y = fwd ? b : a;
-          const int64_t jx = col[x] / 6, jy = col[y] / 6;
-          Mat66& blk = Sp[static_cast<size_t>(jx * (jx + 1) / 2 + jy)];
-          const Eigen::Matrix<double, 3, 2> cQx = c * Q[x].transpose();
-          blk.topLeftCorner<3, 3>().noalias() -= cQx * Q[y];
-          blk.topRightCorner<3, 3>() -= c * E[x];
-          blk.bottomLeftCorner<3, 3>() -= c * E[y].transpose();
-          blk.bottomRightCorner<3, 3>() -= c * Pi;
+        const Eigen::Matrix<double, 6, 2> JaT = Jp[a].transpose();
+        rhs.segment<6>(col[a]).noalias() -= JaT * (Y * wu[a]);
+        for (size_t b = a; b < k; ++b) {  // the lower block triangle only (what LLT reads)
+          const double cab = wu[a].dot(Aw[b]);
+          const Eigen::Matrix<double, 6, 6> blk = cab * JaT * Jp[b];
+          if (col[a] >= col[b])
+            S.block<6, 6>(col[a], col[b]) -= blk;
+          else
+            S.block<6, 6>(col[b], col[a]) -= blk.transpose();
         }
       }
-      if (kCentral) {  // W_O = q (x) B^T; B Jp_a = [E_a^T, Pi]
+      if (kCentral) {  // W_O = q (x) B^T
+        const Mat32& B = bl.B[r];
         const VecK Aq = Ai * bl.q[r];
         rhs.segment<3>(o).noalias() += B * (Y * bl.q[r]);
-        S.block<3, 3>(o, o).noalias() -= bl.q[r].dot(Aq) * Pi;
+        S.block<3, 3>(o, o).noalias() -= bl.q[r].dot(Aq) * B * B.transpose();
         for (size_t a = 0; a < k; ++a) {
-          const double c = -Aq.dot(wu[a]);
-          S.block<3, 3>(o, col[a]) -= c * E[a].transpose();  // lower triangle (o is the last block)
-          S.block<3, 3>(o, col[a] + 3) -= c * Pi;
+          const Eigen::Matrix<double, 3, 6> blk = -Aq.dot(wu[a]) * B * Jp[a];
+          S.block<3, 6>(o, col[a]) -= blk;  // lower triangle (o is the last block)
         }
       }
     }
-    for (int64_t ja = 0; ja < nfree_; ++ja)
-      for (int64_t jb = 0; jb <= ja; ++jb) S.block<6, 6>(6 * ja, 6 * jb) += Sp[static_cast<size_t>(ja * (ja + 1) / 2 + jb)];
     return true;
   }
 
