@@ -401,6 +401,26 @@ def test_statistics_match_numpy_for_adjusted_and_refitted_rays(rng):
     assert all(v >= 0.0 for v in res.stage_cpu_s.values())
 
 
+def test_input_order_does_not_change_the_result(rng):
+    """Every observation used, in a shuffled order whose last row is of the last ray (the
+    core's by-ray order is then a permutation ending at the last row, not the identity): the
+    same adjustment as sorted."""
+    pb = planar_target_problem(rng, 120, n_poses=5, noise=1e-4)
+    m = pb.ray_index.size
+    perm = rng.permutation(m)
+    last = int(np.flatnonzero(pb.ray_index[perm] == pb.ray_index.max())[-1])
+    perm = np.concatenate([np.delete(perm, last), perm[[last]]])
+    sorted_ = np.argsort(pb.ray_index, kind="stable")
+    args = lambda o: (pb.rays_start, pb.poses_start, pb.ray_index[o], pb.pose_index[o], pb.object_points[o])  # noqa: E731
+    a, b = refine_ray_point(*args(sorted_)), refine_ray_point(*args(perm))
+    assert a.success and b.success and a.in_bundle_observation.all()
+    np.testing.assert_allclose(b.poses.t, a.poses.t, atol=1e-12)
+    np.testing.assert_allclose(b.rays.directions, a.rays.directions, atol=1e-12)
+    inv = np.empty(m, int)
+    inv[sorted_] = np.arange(m)
+    np.testing.assert_allclose(b.distances, a.distances[inv[perm]], rtol=1e-9, atol=1e-15)
+
+
 def test_scene_size_3d_object_and_degenerate(rng):
     P = rng.normal(size=(200, 3))
     j = rng.integers(0, 3, size=200)

@@ -341,10 +341,11 @@ def refine_ray_point(
     renum[ba_rays] = np.arange(ba_rays.size)
     obs_ids = np.flatnonzero(use)
     keys = renum[obs.ray_index[obs_ids]]
-    if keys.size > 1 and not np.all(keys[1:] >= keys[:-1]):  # (a stable sort of sorted keys is the identity)
+    in_order = keys.size < 2 or bool(np.all(keys[1:] >= keys[:-1]))  # (a stable sort of sorted keys is the identity)
+    if not in_order:
         obs_ids = obs_ids[np.argsort(keys, kind="stable")]
     ray_start = np.concatenate([[0], np.cumsum(counts[ba_rays])]).astype(np.int64)
-    if obs_ids.size == m and (m == 0 or obs_ids[-1] == m - 1):  # every observation, in input order: no copies
+    if in_order and obs_ids.size == m:  # every observation, in input order: no copies
         obs_pose, obs_point = np.ascontiguousarray(obs.pose_index), np.ascontiguousarray(obs.points)
     else:
         obs_pose = np.ascontiguousarray(obs.pose_index[obs_ids])
