@@ -4,8 +4,14 @@
 # slowest compile steps of the first build (ninja's log) and how many steps the second
 # command recompiled (0 when it reuses the first's build), with the load average before and
 # after (on a shared machine wall time follows the load; CPU time much less).
-# Usage: benchmarks/bench_install.sh [python3]   (pip's wheel cache is used as it is)
+# With --breakdown the first command runs as its parts, each timed alone: the build tools, the
+# runtime dependencies, raycam's own build (every compile and the link timed through a
+# CMake launcher: CPU user + sys per translation unit; pip's configure / wheel / install steps
+# are the rest), and `raycam calibrate`.
+# Usage: benchmarks/bench_install.sh [--breakdown] [python3]   (pip's wheel cache is used as it is)
 set -euo pipefail
+breakdown=0
+if [ "${1:-}" = --breakdown ]; then breakdown=1; shift; fi
 repo=$(cd "$(dirname "$0")/.." && pwd)
 py=${1:-python3}
 work=$(mktemp -d)
@@ -24,6 +30,28 @@ timed() {  # label, command...: wall and CPU (user + sys of the children) second
     { tail -40 "$work/$label.log"; exit 1; }
   tail -1 "$work/$label.log"
 }
+if [ "$breakdown" = 1 ]; then
+  tus=$work/tu-times.txt
+  # the launcher: CPU user, sys and wall of each compile (named by its source) and of the link
+  cat >"$work/launch.sh" <<LAUNCH
+#!/bin/sh
+what=link; for a; do case \$a in *.cc|*.cpp) what=\$a;; esac; done
+exec /usr/bin/time -a -o "$tus" -f "%U %S %e \$what" "\$@"
+LAUNCH
+  chmod +x "$work/launch.sh"
+  deps=$(python -c "import tomllib; p = tomllib.load(open('pyproject.toml', 'rb'))['project']; print(' '.join(p['dependencies'] + p['optional-dependencies']['plot']))")
+  timed tools pip install -q -r requirements-build.txt
+  # shellcheck disable=SC2086
+  timed deps pip install -q $deps
+  CMAKE_ARGS="-DCMAKE_CXX_COMPILER_LAUNCHER=$work/launch.sh -DCMAKE_CXX_LINKER_LAUNCHER=$work/launch.sh" \
+    timed raycam-build pip install -q --no-build-isolation ".[plot]"
+  timed calibrate raycam calibrate --out "$work/cal"
+  echo "compiles and link (CPU user + sys, wall; s), slowest first:"
+  awk '{sub(".*/cpp/", "cpp/", $4); sub(".*/nanobind/", "nanobind/", $4);
+        printf "  %6.1f %6.1f %s\n", $1 + $2, $3, $4; cpu += $1 + $2}
+       END {printf "  %6.1f        all compiles and the link\n", cpu}' "$tus" | sort -rn
+  exit 0
+fi
 timed command1 bash -c 'pip install -q -r requirements-build.txt && pip install -q --no-build-isolation ".[plot]" && raycam calibrate'
 log=$(ls build/*/.ninja_log)
 steps1=$(grep -vc '^#' "$log")

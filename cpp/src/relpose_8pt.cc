@@ -20,7 +20,10 @@ void tall_svd(const Eigen::Matrix<double, Eigen::Dynamic, Cols>& A,
   } else {
     Rs.topRows(A.rows()) = A;
   }
-  Eigen::JacobiSVD<Eigen::Matrix<double, Cols, Cols>> svd(Rs, Eigen::ComputeFullV);
+  // The dynamic-size SVD for all five sizes, the one copy of raycam/eigen_instances.h (each
+  // fixed-size JacobiSVD cost seconds of compile time, issue 14). Rs is square, so its QR
+  // preconditioner does not run: the same arithmetic as the fixed-size one.
+  const Eigen::JacobiSVD<Eigen::MatrixXd> svd(Rs, Eigen::ComputeFullV);
   *sv = svd.singularValues();
   *V = svd.matrixV();
 }

@@ -17,6 +17,7 @@
 #include <array>
 #include <cstdint>
 
+#include "raycam/eigen_instances.h"
 #include "raycam/pose.h"
 
 namespace raycam {
@@ -27,7 +28,8 @@ namespace detail {
 // Householder QR first so that the SVD runs on a small square matrix (accurate and cheap).
 // The QR is Eigen's dynamic-size one whatever Cols is (the rows are dynamic anyway, and the QR
 // copies A in both cases): every fixed-size instantiation of Eigen's Householder QR costs tens
-// of seconds of -O3 compile time (issue 14), and this way the whole library shares one.
+// of seconds of -O3 compile time (issue 14), and this way the whole library shares one; the
+// SVD of the square R factor is likewise the dynamic-size JacobiSVD for every Cols.
 template <int Cols>
 void tall_svd(const Eigen::Matrix<double, Eigen::Dynamic, Cols>& A,
               Eigen::Matrix<double, Cols, 1>* sv, Eigen::Matrix<double, Cols, Cols>* V);

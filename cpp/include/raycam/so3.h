@@ -7,6 +7,8 @@
 #include <Eigen/SVD>
 #include <cmath>
 
+#include "raycam/eigen_instances.h"
+
 namespace raycam {
 namespace detail {
 

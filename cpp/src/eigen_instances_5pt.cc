@@ -1,0 +1,9 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// The one compiled copy of the 5-point solver's fixed-size Eigen decompositions declared in
+// raycam/eigen_instances.h.
+#include "raycam/eigen_instances.h"
+
+template class Eigen::HouseholderQR<Eigen::Matrix<double, 9, 5>>;
+template class Eigen::HouseholderQR<Eigen::Matrix<double, 6, 5>>;
+template class Eigen::PartialPivLU<Eigen::Matrix<double, 10, 10>>;
+template class Eigen::HessenbergDecomposition<Eigen::Matrix<double, 10, 10>>;

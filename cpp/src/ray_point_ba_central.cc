@@ -1,0 +1,14 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// The ray-point bundle adjustment of the central model (every ray through one centre, DOF 2),
+// compiled here only: see raycam/ray_point_ba.h (detail::Entry).
+#include "raycam/ray_point_ba.h"
+
+namespace raycam {
+namespace ba {
+namespace detail {
+
+template struct Entry<2>;
+
+}  // namespace detail
+}  // namespace ba
+}  // namespace raycam
