@@ -29,20 +29,21 @@ find_package(nanobind CONFIG REQUIRED)
 file(GLOB RAYCAM_BINDINGS CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/cpp/bindings/*.cc")
 file(GLOB RAYCAM_SOURCES CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/cpp/src/*.cc")
 # The longest compiles first (issue 14): on a fresh build ninja has no timings and starts the
-# files in this order, and the build waits for the last file to finish, so the two cores stay
-# busy to the end when the long ones are not left for last. (CPU s per file, quiet machine,
-# benchmarks/RESULTS.md "w-install"; a file named here that no longer exists is skipped.)
-set(RAYCAM_LONGEST_FIRST relpose_5pt gen_relpose_17pt eigen_instances_5pt eigen_instances
-    relpose_8pt ray_point_ba_central ray_point_ba_noncentral relative_pose gp3p)
+# files in the order given here, and the build waits for the last file to finish, so the two
+# cores stay busy to the end when the long ones are not left for last (CPU per file:
+# benchmarks/RESULTS.md "w-install"; a file named here that no longer exists is skipped).
+set(RAYCAM_LONGEST_FIRST src/gen_relpose_17pt src/relpose_5pt bindings/bundle src/eigen_instances_5pt
+    src/eigen_instances src/relative_pose bindings/relpose bindings/pose src/gp3p)
+set(RAYCAM_FILES ${RAYCAM_SOURCES} ${RAYCAM_BINDINGS})
 set(RAYCAM_ORDERED "")
 foreach(name IN LISTS RAYCAM_LONGEST_FIRST)
-  set(file "${CMAKE_CURRENT_SOURCE_DIR}/cpp/src/${name}.cc")
-  if(file IN_LIST RAYCAM_SOURCES)
+  set(file "${CMAKE_CURRENT_SOURCE_DIR}/cpp/${name}.cc")
+  if(file IN_LIST RAYCAM_FILES)
     list(APPEND RAYCAM_ORDERED "${file}")
-    list(REMOVE_ITEM RAYCAM_SOURCES "${file}")
+    list(REMOVE_ITEM RAYCAM_FILES "${file}")
   endif()
 endforeach()
-nanobind_add_module(_core NB_STATIC ${RAYCAM_ORDERED} ${RAYCAM_SOURCES} ${RAYCAM_BINDINGS})
+nanobind_add_module(_core NB_STATIC ${RAYCAM_ORDERED} ${RAYCAM_FILES})
 target_include_directories(_core PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}/cpp/include")
 target_link_libraries(_core PRIVATE Eigen3::Eigen)
 target_compile_definitions(_core PRIVATE EIGEN_MPL2_ONLY)

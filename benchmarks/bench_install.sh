@@ -24,11 +24,13 @@ export PIP_DISABLE_PIP_VERSION_CHECK=1 MPLBACKEND=Agg
 cd "$work/raycam"
 git log -1 --format='commit %h %s'
 echo "before: $(uptime)"
-timed() {  # label, command...: wall and CPU (user + sys of the children) seconds
+timed() {  # label, command...: wall and CPU (user + sys of the children) seconds, peak RSS
   local label=$1; shift
-  /usr/bin/time -f "$label: wall %e s, CPU user %U s + sys %S s" "$@" >"$work/$label.log" 2>&1 ||
+  /usr/bin/time -v -o "$work/$label.time" "$@" >"$work/$label.log" 2>&1 ||
     { tail -40 "$work/$label.log"; exit 1; }
-  tail -1 "$work/$label.log"
+  awk -v label="$label" -F': ' '/User time/ {u = $2} /System time/ {s = $2} /Elapsed/ {w = $2}
+    /Maximum resident/ {m = $2} END {n = split(w, a, ":"); w = n == 3 ? a[1] * 3600 + a[2] * 60 + a[3] : a[1] * 60 + a[2]
+    printf "%s: wall %.1f s, CPU user %s s + sys %s s, peak RSS %.0f MB\n", label, w, u, s, m / 1024}' "$work/$label.time"
 }
 if [ "$breakdown" = 1 ]; then
   tus=$work/tu-times.txt

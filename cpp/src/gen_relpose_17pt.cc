@@ -162,15 +162,7 @@ Relpose17Result gen_relpose_17pt(const RelposeData& D, const int64_t* idx, int64
       // minimal sample: null(A) (A 17 x 18 of rank 18 - k) is spanned by the last k columns
       // of Q in A^T P = Q R (pivoted QR reveals the rank in the degenerate cases). Dynamic
       // sizes: fixed 18 x 17 QRs cost minutes of compile time and gain nothing (see tall_svd).
-      const Eigen::MatrixXd At = A.transpose();
-      if (res.expected_null_dim == 1) {
-        const Eigen::HouseholderQR<Eigen::MatrixXd> qr(At);
-        V.col(17) = qr.householderQ() * Eigen::VectorXd::Unit(18, 17);
-      } else {
-        const Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr(At);
-        const Eigen::MatrixXd Q = qr.householderQ();
-        V.rightCols(res.expected_null_dim) = Q.rightCols(res.expected_null_dim);
-      }
+      V.rightCols(res.expected_null_dim) = detail::qr_null_space(A.transpose(), res.expected_null_dim);
     }
   }
 

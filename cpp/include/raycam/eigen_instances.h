@@ -24,3 +24,14 @@ extern template class Eigen::HouseholderQR<Eigen::Matrix<double, 9, 5>>;
 extern template class Eigen::HouseholderQR<Eigen::Matrix<double, 6, 5>>;
 extern template class Eigen::PartialPivLU<Eigen::Matrix<double, 10, 10>>;
 extern template class Eigen::HessenbergDecomposition<Eigen::Matrix<double, 10, 10>>;
+
+namespace raycam {
+namespace detail {
+
+// The last k columns of Q in At = Q R (At tall, rows >= columns + k): for k = 1 Householder QR,
+// else column-pivoted (it reveals the rank of degenerate samples). Compiled in
+// eigen_instances.cc beside the QRs, so that their Householder products compile once too.
+Eigen::MatrixXd qr_null_space(const Eigen::MatrixXd& At, int k);
+
+}  // namespace detail
+}  // namespace raycam

@@ -711,66 +711,42 @@ class Solver {
   mutable bool lin_valid_ = false;
 };
 
-// The three entry points for one model (DOF 2 central, 4 non-central). Their members are
-// defined below but compiled only in cpp/src/ray_point_ba_central.cc and
-// ray_point_ba_noncentral.cc (explicit instantiations; `extern template` here keeps every
-// other file from compiling the solver again), so the build's two cores share the solver
-// (issue 14: it was one file's 28 s of CPU, the build's longest).
-template <int DOF>
-struct Entry {
-  static Report run(const Problem& pb, const Params& p, const Options& opt, double* dist);
-  static double step(const Problem& pb, const Params& p, const Options& opt, double mu,
-                     double* d_rays, double* d_glob, bool* ok);
-  static double information(const Problem& pb, const Params& p, const Options& opt, double* S);
-};
-
-template <int DOF>
-Report Entry<DOF>::run(const Problem& pb, const Params& p, const Options& opt, double* dist) {
-  return Solver<DOF>(pb, p, opt).run(dist);
-}
-
-template <int DOF>
-double Entry<DOF>::step(const Problem& pb, const Params& p, const Options& opt, double mu,
-                        double* d_rays, double* d_glob, bool* ok) {
-  double gm, gd, dd;
-  Solver<DOF> s(pb, p, opt);
-  *ok = s.step(mu, d_rays, d_glob, &gm, &gd, &dd);
-  return s.cost_current(nullptr);
-}
-
-template <int DOF>
-double Entry<DOF>::information(const Problem& pb, const Params& p, const Options& opt, double* S) {
-  Solver<DOF> s(pb, p, opt);
-  s.information(S);
-  return s.cost_current(nullptr);
-}
-
-extern template struct Entry<2>;
-extern template struct Entry<4>;
-
 }  // namespace detail
 
 // Runs the bundle adjustment in place on p; dist (m, may be nullptr) receives the final
 // ray-point distance |e_ij| of every observation (in the sorted order).
 inline Report ray_point_ba(const Problem& pb, Params p, const Options& opt, double* dist) {
-  if (opt.central) return detail::Entry<2>::run(pb, p, opt, dist);
-  return detail::Entry<4>::run(pb, p, opt, dist);
+  if (opt.central) return detail::Solver<2>(pb, p, opt).run(dist);
+  return detail::Solver<4>(pb, p, opt).run(dist);
 }
 
 // One damped step (for tests): d_rays (n_rays x DOF), d_glob (6(n-1) [+3]); returns the cost
 // and false in ok if a factorisation failed.
 inline double ray_point_ba_step(const Problem& pb, Params p, const Options& opt, double mu,
                                 double* d_rays, double* d_glob, bool* ok) {
-  if (opt.central) return detail::Entry<2>::step(pb, p, opt, mu, d_rays, d_glob, ok);
-  return detail::Entry<4>::step(pb, p, opt, mu, d_rays, d_glob, ok);
+  double gm, gd, dd;
+  if (opt.central) {
+    detail::Solver<2> s(pb, p, opt);
+    *ok = s.step(mu, d_rays, d_glob, &gm, &gd, &dd);
+    return s.cost_current(nullptr);
+  }
+  detail::Solver<4> s(pb, p, opt);
+  *ok = s.step(mu, d_rays, d_glob, &gm, &gd, &dd);
+  return s.cost_current(nullptr);
 }
 
 // The information about the poses (and centre) at p: the undamped Gauss-Newton matrix with
 // the rays eliminated (Solver::information), G x G row-major into S; returns the cost 1/2 sum
 // rho. opt.loss should be kSquared for the plain J^T J.
 inline double ray_point_information(const Problem& pb, Params p, const Options& opt, double* S) {
-  if (opt.central) return detail::Entry<2>::information(pb, p, opt, S);
-  return detail::Entry<4>::information(pb, p, opt, S);
+  if (opt.central) {
+    detail::Solver<2> s(pb, p, opt);
+    s.information(S);
+    return s.cost_current(nullptr);
+  }
+  detail::Solver<4> s(pb, p, opt);
+  s.information(S);
+  return s.cost_current(nullptr);
 }
 
 }  // namespace ba
