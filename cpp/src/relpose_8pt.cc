@@ -4,6 +4,7 @@
 #include "raycam/relpose_8pt.h"
 
 #include <Eigen/Dense>
+#include <type_traits>
 #include <vector>
 
 namespace raycam {
@@ -20,10 +21,13 @@ void tall_svd(const Eigen::Matrix<double, Eigen::Dynamic, Cols>& A,
   } else {
     Rs.topRows(A.rows()) = A;
   }
-  // The dynamic-size SVD for all five sizes, the one copy of raycam/eigen_instances.h (each
-  // fixed-size JacobiSVD cost seconds of compile time, issue 14). Rs is square, so its QR
-  // preconditioner does not run: the same arithmetic as the fixed-size one.
-  const Eigen::JacobiSVD<Eigen::MatrixXd> svd(Rs, Eigen::ComputeFullV);
+  // The dynamic-size SVD, the one copy of raycam/eigen_instances.h, for the small sizes (each
+  // fixed-size JacobiSVD cost seconds of compile time, issue 14; Rs is square, so its QR
+  // preconditioner does not run: the same arithmetic as the fixed-size one). 18 x 18 keeps
+  // its fixed size: the dynamic one made gen_relpose_17pt on 17 pairs 10 % slower.
+  using Svd = std::conditional_t<Cols == 18, Eigen::JacobiSVD<Eigen::Matrix<double, Cols, Cols>>,
+                                 Eigen::JacobiSVD<Eigen::MatrixXd>>;
+  const Svd svd(Rs, Eigen::ComputeFullV);
   *sv = svd.singularValues();
   *V = svd.matrixV();
 }

@@ -29,7 +29,7 @@ namespace detail {
 // The QR is Eigen's dynamic-size one whatever Cols is (the rows are dynamic anyway, and the QR
 // copies A in both cases): every fixed-size instantiation of Eigen's Householder QR costs tens
 // of seconds of -O3 compile time (issue 14), and this way the whole library shares one; the
-// SVD of the square R factor is likewise the dynamic-size JacobiSVD for every Cols.
+// SVD of the square R factor is likewise the dynamic-size JacobiSVD, but for Cols = 18.
 template <int Cols>
 void tall_svd(const Eigen::Matrix<double, Eigen::Dynamic, Cols>& A,
               Eigen::Matrix<double, Cols, 1>* sv, Eigen::Matrix<double, Cols, Cols>* V);
