@@ -69,3 +69,7 @@ def test_every_held_out_corner_scored(real_data, name):
         q, d, _ = camera_samples(cal.camera)
         fit = fit_parametric(q, d, family, cal.camera.width, cal.camera.height, fit_rotation=True)
         assert np.abs(fit.rotation - np.eye(3)).max() < 1e-6
+    for c in cal.candidates:  # every family is listed; a failed one says why, never that it was chosen
+        assert c.state in ("scored", "screened", "not applicable", "failed"), (c.label, c.state)
+        if c.state == "failed":
+            assert not c.chosen and "chosen" not in c.note, c.note

@@ -535,7 +535,8 @@ def calibrate_corners_noncentral(corners, image_size=None, *, model: str = "spli
                                fit.converged), table, np.arange(len(posed)), usable, names, pixels, points, size,
                   units, scale, False, list(cen.warnings), notes, scores, model)
     if out.success and not out.rms_px <= UNDETERMINED_RATIO * cen.rms_px + 1e-9:
+        rest = out.diagnosis.removeprefix(f"model {model} chosen by cross-validated held-out error; ")  # not chosen
         out = replace(out, status=UNDETERMINED,
                       diagnosis=f"the {model} fit reprojects the training corners worse ({out.rms_px:.4g} px) than "
-                                f"its central start ({cen.rms_px:.4g} px): not a calibration; " + out.diagnosis)
+                                f"its central start ({cen.rms_px:.4g} px): not a calibration; " + rest)
     return out
