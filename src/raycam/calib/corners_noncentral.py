@@ -517,7 +517,9 @@ def calibrate_corners_noncentral(corners, image_size=None, *, model: str = "spli
     fit = replace(res, model=scaled_lengths(m_fit, scale), R=R_fit, t=t_fit * scale)
     # scored like the central candidates: training RMS, and held out over views
     e_cv = cv.get(smoothness, np.full(len(table.pixels), np.nan))
-    if opts.heldout and not cv and folds >= 2:
+    # a fit that reprojects worse than its start is refused below (UNDETERMINED): its folds are not run
+    worse = not _rms(res.errors_px) <= UNDETERMINED_RATIO * cen.rms_px + 1e-9
+    if opts.heldout and not cv and folds >= 2 and not worse:
         e_cv = heldout_errors(res, table, fold_of, opts.max_iterations)
     scored = np.isfinite(e_cv) | np.isnan(e_cv)
     own = CandidateScore(model, len(start.params), _rms(res.errors_px), _rms(e_cv), int(np.count_nonzero(~scored)),
