@@ -138,3 +138,22 @@ def test_rule_is_stated_in_the_diagnosis():
 def test_spline_rule_option_is_checked():
     with pytest.raises(ValueError, match="CornerOptions: spline_rule"):
         CornerOptions(spline_rule="fewest")
+
+
+def test_a_better_candidate_passed_over_for_a_forced_model_says_so():
+    # before: "within parsimony of spline ..., which has fewer parameters" for a model with fewer
+    # parameters and a lower held-out RMS than the forced spline
+    from raycam.calib.corners import CandidateScore, _with_notes
+
+    kb = CandidateScore("kannala-brandt", 8, 0.30, 0.31, 0, 0.31)
+    small = CandidateScore("opencv5", 9, 0.30, 0.32, 0, 0.32)
+    spline = CandidateScore("spline", 364, 0.29, 0.33, 0, 0.33, setting="knots=10 smoothness=5")
+    notes = {sc.model: sc.note for sc in _with_notes((kb, small, spline), spline.label)}
+    assert notes["spline"] == ""
+    assert notes["kannala-brandt"] == ("held-out RMS below spline (knots=10 smoothness=5)'s (0.31 vs 0.33 px), "
+                                       "but model 'spline' was requested")
+    # the parsimony note stays for a candidate that lost to a model with fewer parameters
+    auto = {sc.model: sc.note for sc in _with_notes((kb, spline), kb.label)}
+    assert auto["spline"].startswith("held-out RMS above kannala-brandt's")
+    tie = CandidateScore("unified", 9, 0.30, 0.305, 0, 0.305)
+    assert _with_notes((kb, tie), kb.label)[1].note == "within parsimony of kannala-brandt, which has fewer parameters"

@@ -299,3 +299,16 @@ def test_cli_calibrate_dataset(real_data, tmp_path, capsys):
     assert (tmp_path / "camera_central.json").exists() and (tmp_path / "report.json").exists()
     assert "central" in capsys.readouterr().out
     assert main(["calibrate-dataset", "vmrimage", "--step", "0", "--root", str(real_data), "--out", str(tmp_path)]) == 2
+
+
+def test_cli_calibrate_dataset_that_fails_writes_nothing(real_data, tmp_path, capsys, monkeypatch):
+    # before: report.json of the failure written into --out, as if it were a result
+    import raycam.cli._output as output
+    from raycam.cli import main
+
+    monkeypatch.setattr(output, "usable", lambda cal: (False, "TOO_SPARSE", "forced by the test"))
+    out = tmp_path / "cal"
+    rc = main(["calibrate-dataset", "vmrimage", "--model", "central", "--step", "16", "--quiet",
+               "--root", str(real_data), "--out", str(out)])
+    assert rc == 1 and not out.exists()
+    assert "calibration failed: nothing written" in capsys.readouterr().out

@@ -1115,8 +1115,11 @@ def _with_notes(scores, chosen: str, spline_best: str | None = None, margin: dic
                         f"above one standard error)")
             elif sc.heldout_scored_rms_px >= best.heldout_scored_rms_px:
                 note = f"held-out RMS above {best.label}'s ({sc.heldout_scored_rms_px:.4g} vs {best.heldout_scored_rms_px:.4g} px)"
-            else:
+            elif best.n_params < sc.n_params:
                 note = f"within parsimony of {best.label}, which has fewer parameters"
+            else:  # a lower held-out RMS than the chosen model with as many parameters: a forced model
+                note = (f"held-out RMS below {best.label}'s ({sc.heldout_scored_rms_px:.4g} vs "
+                        f"{best.heldout_scored_rms_px:.4g} px), but model {best.model!r} was requested")
         out.append(replace(sc, chosen=sc.label == chosen, note=note))
     return tuple(out)
 

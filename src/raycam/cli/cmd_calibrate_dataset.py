@@ -135,6 +135,9 @@ def run(args: argparse.Namespace) -> int:
         report["models"][model] = entry
     for model in models:
         print(f"\n{model}: {report['models'][model]['diagnosis']}")
+    if not cameras:  # as `raycam calibrate`: a failed run writes nothing
+        print(f"\ncalibration failed: nothing written ({out} {'left as it was' if out.exists() else 'not created'})")
+        return 1
     _write_outputs(out, cameras, report)
     print(f"\nwrote {out}/ in {time.perf_counter() - t0:.1f} s (RMS in {ds.unit})")
     return 0 if any(report["models"][m]["success"] for m in models) else 1
