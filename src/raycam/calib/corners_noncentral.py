@@ -517,7 +517,7 @@ def calibrate_corners_noncentral(corners, image_size=None, *, model: str = "spli
     fit = replace(res, model=scaled_lengths(m_fit, scale), R=R_fit, t=t_fit * scale)
     # scored like the central candidates: training RMS, and held out over views
     e_cv = cv.get(smoothness, np.full(len(table.pixels), np.nan))
-    # a fit that reprojects worse than its start is refused below (UNDETERMINED): its folds are not run
+    # a fit that reprojects worse than its start is refused (UNDETERMINED, below): its folds are not run
     worse = not _rms(res.errors_px) <= UNDETERMINED_RATIO * cen.rms_px + 1e-9
     if opts.heldout and not cv and folds >= 2 and not worse:
         e_cv = heldout_errors(res, table, fold_of, opts.max_iterations)
@@ -536,7 +536,7 @@ def calibrate_corners_noncentral(corners, image_size=None, *, model: str = "spli
     out = _result(AdjustResult(fit.model, fit.R, fit.t / scale, fit.errors_px, fit.cost, fit.iterations,
                                fit.converged), table, np.arange(len(posed)), usable, names, pixels, points, size,
                   units, scale, False, list(cen.warnings), notes, scores, model)
-    if out.success and not out.rms_px <= UNDETERMINED_RATIO * cen.rms_px + 1e-9:
+    if out.success and worse:  # out.rms_px is res's training RMS
         rest = out.diagnosis.removeprefix(f"model {model} chosen by cross-validated held-out error; ")  # not chosen
         out = replace(out, status=UNDETERMINED,
                       diagnosis=f"the {model} fit reprojects the training corners worse ({out.rms_px:.4g} px) than "
