@@ -60,7 +60,7 @@ void corner_arrays(const char* func, int64_t P, Pts points, Pix pixels, CArr<int
 
 /// The model: axis empty (non-central, 6 outputs) or [axis_point, axis_direction] (axial, 4).
 raycam::spline::Noncentral noncentral(const char* func, double x0, double y0, double hx, double hy, int64_t nx,
-                                      int64_t ny, Vec control, Vec axis) {
+                                      int64_t ny, Vec control, Vec axis, Vec base) {
   const std::string f(func);
   if (nx < 4 || ny < 4 || !(hx > 0) || !(hy > 0))
     throw std::invalid_argument(f + ": the grid needs nx, ny >= 4 and hx, hy > 0");
@@ -80,6 +80,13 @@ raycam::spline::Noncentral noncentral(const char* func, double x0, double y0, do
   for (int r = 0; r < 3 && axis.shape(0); ++r) {
     s.axis_point[r] = axis.data()[r];
     s.axis_direction[r] = axis.data()[3 + r];
+  }
+  if (base.shape(0) != 0) {  // [fx, fy, cx, cy, frame (9, row-major), control (2 nx ny)] on the same grid
+    if (static_cast<int64_t>(base.shape(0)) != 13 + 2 * nx * ny)
+      throw std::invalid_argument(f + ": base must be empty or hold fx, fy, cx, cy, a 3x3 frame and 2 nx ny controls");
+    const double* b = base.data();
+    s.has_base = true;
+    s.base = raycam::spline::Central{x0, y0, hx, hy, nx, ny, b[0], b[1], b[2], b[3], b + 4, b + 13};
   }
   return s;
 }
@@ -202,10 +209,10 @@ void bind_spline(nb::module_& m) {
 
   m.def(
       "spline_noncentral_rays",
-      [](double x0, double y0, double hx, double hy, int64_t nx, int64_t ny, Vec control, Vec axis, Pix pixels,
-         MArr<double, nb::shape<-1, 3>> origins, MArr<double, nb::shape<-1, 3>> directions,
+      [](double x0, double y0, double hx, double hy, int64_t nx, int64_t ny, Vec control, Vec axis, Vec base,
+         Pix pixels, MArr<double, nb::shape<-1, 3>> origins, MArr<double, nb::shape<-1, 3>> directions,
          MArr<bool, nb::shape<-1>> valid) {
-        const auto s = noncentral("spline_noncentral_rays", x0, y0, hx, hy, nx, ny, control, axis);
+        const auto s = noncentral("spline_noncentral_rays", x0, y0, hx, hy, nx, ny, control, axis, base);
         const size_t n = pixels.shape(0);
         if (origins.shape(0) != n || directions.shape(0) != n || valid.shape(0) != n)
           throw std::invalid_argument("spline_noncentral_rays: inconsistent array sizes");
@@ -215,17 +222,18 @@ void bind_spline(nb::module_& m) {
                                                    directions.data() + 3 * i);
       },
       "x0"_a, "y0"_a, "hx"_a, "hy"_a, "nx"_a, "ny"_a, "control"_a.noconvert(), "axis"_a.noconvert(),
-      "pixels"_a.noconvert(), "origins"_a.noconvert(), "directions"_a.noconvert(), "valid"_a.noconvert(),
+      "base"_a.noconvert(), "pixels"_a.noconvert(), "origins"_a.noconvert(), "directions"_a.noconvert(), "valid"_a.noconvert(),
       "SplineNoncentral / SplineAxial ray lookup into preallocated outputs: origins, unit directions "
       "(N,3), NaN where not valid (N,).");
 
   m.def(
       "spline_noncentral_project",
-      [](double x0, double y0, double hx, double hy, int64_t nx, int64_t ny, Vec control, Vec axis, Vec support,
-         double min_support, Pix table_pixels, Pts table_origins, Pts table_directions, Pts points, Pix start,
+      [](double x0, double y0, double hx, double hy, int64_t nx, int64_t ny, Vec control, Vec axis, Vec base,
+         Vec support, double min_support, Pix table_pixels, Pts table_origins, Pts table_directions, Pts points,
+         Pix start,
          MArr<double, nb::shape<-1, 2>> pixels, MArr<bool, nb::shape<-1>> valid, Out dp_dX, Out A, Out dk,
          MArr<int64_t, nb::shape<-1, 16>> indices, MArr<double, nb::shape<-1, 16>> weights) {
-        auto s = noncentral("spline_noncentral_project", x0, y0, hx, hy, nx, ny, control, axis);
+        auto s = noncentral("spline_noncentral_project", x0, y0, hx, hy, nx, ny, control, axis, base);
         const int64_t n = static_cast<int64_t>(points.shape(0));
         const int64_t P = s.n_params();
         set_support(&s, "spline_noncentral_project", support, min_support);
@@ -263,8 +271,8 @@ void bind_spline(nb::module_& m) {
         }
       },
       "x0"_a, "y0"_a, "hx"_a, "hy"_a, "nx"_a, "ny"_a, "control"_a.noconvert(), "axis"_a.noconvert(),
-      "support"_a.noconvert(), "min_support"_a, "table_pixels"_a.noconvert(), "table_origins"_a.noconvert(),
-      "table_directions"_a.noconvert(), "points"_a.noconvert(), "start"_a.noconvert(), "pixels"_a.noconvert(),
+      "base"_a.noconvert(), "support"_a.noconvert(), "min_support"_a, "table_pixels"_a.noconvert(),
+      "table_origins"_a.noconvert(), "table_directions"_a.noconvert(), "points"_a.noconvert(), "start"_a.noconvert(), "pixels"_a.noconvert(),
       "valid"_a.noconvert(), "dp_dX"_a.noconvert(), "A"_a.noconvert(), "dk"_a.noconvert(), "indices"_a.noconvert(),
       "weights"_a.noconvert(),
       "SplineNoncentral / SplineAxial projection into preallocated outputs: pixels (N,2), valid (N,); "
@@ -295,13 +303,14 @@ void bind_spline(nb::module_& m) {
 
   m.def(
       "spline_noncentral_corner_blocks",
-      [](double x0, double y0, double hx, double hy, int64_t nx, int64_t ny, Vec control, Vec axis, Vec support,
-         double min_support, Pix table_pixels, Pts table_origins, Pts table_directions, Pix start, Pts points,
+      [](double x0, double y0, double hx, double hy, int64_t nx, int64_t ny, Vec control, Vec axis, Vec base,
+         Vec support, double min_support, Pix table_pixels, Pts table_origins, Pts table_directions, Pix start,
+         Pts points,
          Pix pixels, CArr<int64_t, nb::shape<-1>> view, CArr<double, nb::shape<-1, 3, 3>> R,
          CArr<double, nb::shape<-1, 3>> t, int loss, double loss_scale, bool jacobian, bool intrinsics, Out errors,
          Out U, Out gk, Out W, Out Vb, Out gp) {
         const char* func = "spline_noncentral_corner_blocks";
-        auto s = noncentral(func, x0, y0, hx, hy, nx, ny, control, axis);
+        auto s = noncentral(func, x0, y0, hx, hy, nx, ny, control, axis, base);
         set_support(&s, func, support, min_support);
         check_table(func, table_pixels, table_origins, table_directions);
         if (start.shape(0) != 0 && start.shape(0) != points.shape(0))
@@ -319,8 +328,8 @@ void bind_spline(nb::module_& m) {
         return b.cost;
       },
       "x0"_a, "y0"_a, "hx"_a, "hy"_a, "nx"_a, "ny"_a, "control"_a.noconvert(), "axis"_a.noconvert(),
-      "support"_a.noconvert(), "min_support"_a, "table_pixels"_a.noconvert(), "table_origins"_a.noconvert(),
-      "table_directions"_a.noconvert(), "start"_a.noconvert(), "points"_a.noconvert(), "pixels"_a.noconvert(),
+      "base"_a.noconvert(), "support"_a.noconvert(), "min_support"_a, "table_pixels"_a.noconvert(),
+      "table_origins"_a.noconvert(), "table_directions"_a.noconvert(), "start"_a.noconvert(), "points"_a.noconvert(), "pixels"_a.noconvert(),
       "view"_a.noconvert(), "R"_a.noconvert(), "t"_a.noconvert(), "loss"_a, "loss_scale"_a, "jacobian"_a,
       "intrinsics"_a, "errors"_a.noconvert(), "U"_a.noconvert(), "gk"_a.noconvert(), "W"_a.noconvert(),
       "Vb"_a.noconvert(), "gp"_a.noconvert(),

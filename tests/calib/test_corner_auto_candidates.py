@@ -103,7 +103,7 @@ def test_support_screen_matches_a_spline_fitted_on_the_fold(rng):
     fold_of = np.arange(16) % 2
     out = heldout_outside_support(px, view, fold_of, 160, 120, 8)
     train = [cs.views[j] for j in range(16) if fold_of[j] == 1]
-    opts = NoncentralOptions(knots=8, max_iterations=3,
+    opts = NoncentralOptions(knots=8, start="refit", max_iterations=3,  # the screen's pixel grid
                              central=CornerOptions(candidates=("kannala-brandt", "spline"), folds=2))
     cal = calibrate_corners_noncentral([(v.pixels, v.points) for v in train], (160, 120), model="spline-axial",
                                        options=opts)

@@ -48,8 +48,11 @@ def _ray_errors(cal, device, poses):
     return line_errors(cal.camera, device, q, A, b, 0.25)
 
 
-NOISE_FREE = NoncentralOptions(knots=4, smoothness=0.0, central=CENTRAL, heldout=False, max_iterations=100)
-NOISY = NoncentralOptions(knots=4, central=CENTRAL, max_iterations=60)
+#: the device is a 4-knot pixel-grid spline: the "refit" start's family (start="central" puts the
+#: line field on the central spline's grid, which represents it only to ~1.2 px: TestBaseStart)
+NOISE_FREE = NoncentralOptions(knots=4, start="refit", smoothness=0.0, central=CENTRAL, heldout=False,
+                               max_iterations=100)
+NOISY = NoncentralOptions(knots=4, start="refit", central=CENTRAL, max_iterations=60)
 
 
 @pytest.fixture(scope="module")
@@ -280,7 +283,7 @@ def test_smoothness_by_cross_validation(device):
     the spline represents, a heavy weight (10 px per second difference, towards the ~1 px
     central start) holds out worse than none, and the setting names both scores."""
     cs, _ = _views(device, np.random.default_rng(5))
-    opts = NoncentralOptions(knots=4, smoothness_grid=(10.0, 0.0), central=CENTRAL, max_iterations=15)
+    opts = NoncentralOptions(knots=4, start="refit", smoothness_grid=(10.0, 0.0), central=CENTRAL, max_iterations=15)
     cal = calibrate_corners_noncentral(cs, model="spline-axial", options=opts)
     assert cal.success, cal.diagnosis
     own = next(c for c in cal.candidates if c.chosen)
@@ -292,3 +295,60 @@ def test_smoothness_by_cross_validation(device):
         NoncentralOptions(smoothness_grid=())
     with pytest.raises(ValueError, match="NoncentralOptions: smoothness_grid"):
         NoncentralOptions(smoothness_grid=(0.1, -1.0))
+
+
+@pytest.fixture(scope="module")
+def pupil():
+    """A physical axial device (its entrance pupil moves 1 cm along the axis), noise-free
+    corners inside its image circle, and the central spline calibration of them."""
+    from raycam.calib.corners import calibrate_corners
+
+    dev = sim.device("fisheye-noncentral", width=160, height=120, fov_deg=100.0, pupil_shift=0.01)
+    cs, _ = _views(dev, np.random.default_rng(5))
+    cen = calibrate_corners(cs, model="spline", options=replace(CENTRAL, spline_rule="lowest"))
+    assert cen.success
+    return cs, cen
+
+
+class TestBaseStart:
+    """start="central" (the default): the line field on the central spline's grid, on top of its
+    rays (SplineNoncentral.from_central), so the adjustment begins at the central cost."""
+
+    @pytest.mark.parametrize("model", ["spline-axial", "spline-noncentral"])
+    def test_starts_at_the_central_fit_and_goes_down(self, pupil, model):
+        """The start's reprojection equals the central fit's (the same rays, every line through
+        the origin); the noise-free fit goes far below it (measured axial 0.0532 -> 6.9e-5 px)."""
+        from raycam.calib.corners_noncentral import START_CHOICES, spline_start, with_corner_support
+
+        cs, cen = pupil
+        assert START_CHOICES[0] == NoncentralOptions().start == "central"
+        start = with_corner_support(spline_start(cen.camera, model, 8, start="central"),
+                                    np.concatenate([v.pixels for v in cs.views]))
+        q = np.concatenate([v.pixels for v in cs.views])
+        r, ok = start.rays(q)
+        d, okc = cen.camera.unproject(q)
+        assert ok.all() and okc.all()
+        assert np.linalg.norm(np.cross(r.directions, d), axis=1).max() < 1e-9
+        np.testing.assert_allclose(r.origins, 0.0, atol=1e-15)
+        opts = NoncentralOptions(smoothness=0.0, central=CENTRAL, max_iterations=100)
+        cal = calibrate_corners_noncentral(cs, model=model, options=opts, central_calibration=cen)
+        assert cal.success, cal.diagnosis
+        assert cal.camera.base is not None and "grid=central" in cal.candidates[-1].setting
+        assert cal.rms_px < 0.01 * cen.rms_px, (cal.rms_px, cen.rms_px)
+
+    def test_never_worse_than_the_start(self, device):
+        """The pixel-grid device of this module is represented on the central grid only to
+        ~1.2 px (its 4-knot field continued into the fisheye's dark corners, where the corners
+        are), yet the fit does not end above its central start (measured 1.284 -> 1.242 px),
+        while the "refit" start reaches 0.0025 px (test_noise_free)."""
+        from raycam.calib.corners import calibrate_corners
+
+        cs, _ = _views(device, np.random.default_rng(5))
+        cen = calibrate_corners(cs, model="spline", options=replace(CENTRAL, spline_rule="lowest"))
+        opts = NoncentralOptions(smoothness=0.0, central=CENTRAL, max_iterations=20)
+        cal = calibrate_corners_noncentral(cs, model="spline-axial", options=opts, central_calibration=cen)
+        assert cal.success and cal.rms_px <= cen.rms_px
+
+    def test_options(self):
+        with pytest.raises(ValueError, match="NoncentralOptions: start must be one of"):
+            NoncentralOptions(start="pixels")

@@ -220,9 +220,13 @@ class TestProject:
         out = (np.empty((3, 2)), np.empty(3, bool), np.zeros(0), np.zeros(0), np.zeros(0),
                np.empty((3, 16), np.int64), np.empty((3, 16)))
         with pytest.raises(ValueError, match="spline_noncentral_project: control must hold 6 nx ny values"):
-            _core.spline_noncentral_project(*args[:6], args[6][:-1], args[7], np.zeros(0), 0.0, z2, z3, z3, P, z2, *out)
+            _core.spline_noncentral_project(*args[:6], args[6][:-1], *args[7:], np.zeros(0), 0.0, z2, z3, z3, P, z2,
+                                            *out)
         with pytest.raises(ValueError, match="spline_noncentral_rays: axis must be empty or hold"):
-            _core.spline_noncentral_rays(*args[:7], np.zeros(3), np.zeros((1, 2)), np.empty((1, 3)),
+            _core.spline_noncentral_rays(*args[:7], np.zeros(3), args[8], np.zeros((1, 2)), np.empty((1, 3)),
+                                         np.empty((1, 3)), np.empty(1, bool))
+        with pytest.raises(ValueError, match="spline_noncentral_rays: base must be empty or hold fx, fy, cx, cy"):
+            _core.spline_noncentral_rays(*args[:8], np.zeros(13), np.zeros((1, 2)), np.empty((1, 3)),
                                          np.empty((1, 3)), np.empty(1, bool))
         with pytest.raises(ValueError, match="spline_noncentral_project: inconsistent array sizes"):
             _core.spline_noncentral_project(*args, np.zeros(0), 0.0, z2, z3, z3, P, np.zeros((2, 2)), *out)

@@ -73,3 +73,25 @@ def test_every_held_out_corner_scored(real_data, name):
         assert c.state in ("scored", "screened", "not applicable", "failed"), (c.label, c.state)
         if c.state == "failed":
             assert not c.chosen and "chosen" not in c.note, c.note
+
+
+def test_noncentral_splines_start_at_the_central_fit(real_data):
+    """BabelCalib plane: both non-central splines start from the central spline's rays exactly
+    (the line field on its grid) and end at or below its training RMS (before: 0.516 / 0.494 px
+    against 0.433, refused as NONCENTRAL_UNDETERMINED; measured now 0.3974 / 0.4105)."""
+    from dataclasses import replace
+
+    from raycam.calib.corners import CornerOptions, calibrate_corners
+    from raycam.calib.corners_noncentral import calibrate_corners_noncentral
+
+    ds = _shared(real_data, "datasets").load("babel_ov_plane")
+    views = [{"name": ds.views[i].name, "pixels": ds.views[i].corners, "points": ds.views[i].object_points}
+             for i in ds.train]
+    cen = calibrate_corners(views, tuple(ds.image_size), model="spline",
+                            options=replace(CornerOptions(), spline_rule="lowest"))
+    assert cen.success
+    for model in ("spline-noncentral", "spline-axial"):
+        cal = calibrate_corners_noncentral(views, tuple(ds.image_size), model=model, central_calibration=cen)
+        assert cal.success, cal.diagnosis
+        assert cal.posed.all() and cal.rms_px <= cen.rms_px
+        assert cal.rms_px < 0.97 * cen.rms_px  # it also goes down (measured 0.917x, 0.948x)

@@ -23,7 +23,17 @@
 //     dp/dX = G (I - d d^T),  G = -(J^T J)^-1 J^T;
 //     dp/dc_{i,k} = w_i A[:, k],  A = [G M, -G (I - d d^T) B^T]  (2, n_out)
 // with M = -(d v^T + a I)(I - d d^T) / |h| (v = X - x) and B the (n_y, 3) basis of x in y
-// (non-central: I; axial: a^T). NumPy oracles: SplineNoncentral._rays_numpy, _project_numpy;
+// (non-central: I; axial: a^T).
+//
+// Base mode (has_base; SplineNoncentral.from_central): the grid is a central spline's grid over its
+// stereographic plane q (the Central `base`, same x0, y0, hx, hy, nx, ny), the line of q adds the
+// base's direction to the spline, h(q) = F^T s^-1(q) + sum_16 w_i(q) c_i[h] (F the base's frame
+// spline_from_camera, s^-1(q) = (2 q0, 2 q1, 1 - |q|^2) / (1 + |q|^2)), so zero controls are the
+// base camera's rays exactly. Ray lookup then takes q (the caller inverts the warp); projection
+// solves for q (started from the base's q of X, s(F X), when no start is given) and returns
+// pixel = warp(q) of the base, valid also iff q is in the domain with det(d warp / d q) > 0, its
+// Jacobians chained through W = d warp / d q: dp/dX = W G (I - d d^T), A = W [G M, ...].
+// NumPy oracles: SplineNoncentral._rays_numpy, _project_numpy;
 // for the corner blocks corner_bundle._evaluate through project (tests/models/test_spline_noncentral_native.py).
 #pragma once
 
@@ -49,6 +59,8 @@ struct Noncentral {
   double axis_direction[3] = {0, 0, 1};  ///< axial only, unit
   const double* support = nullptr;  ///< (ny * nx) data support per control, or nullptr (none)
   double min_support = 0;
+  bool has_base = false;  ///< base mode (header comment): lines over the base's q
+  Central base;           ///< the base central spline (its grid the same as this one)
   bool axial() const { return n_out == 4; }
   int64_t n_params() const { return n_out * nx * ny; }
 };
@@ -136,6 +148,38 @@ struct LineProjection {
   double w[16];
 };
 
+/// Base mode: add the base's direction F^T s^-1(q) at q and its derivatives to h (val, du, dv).
+inline void add_base_direction(const Noncentral& s, const double* q, double* val, double* du, double* dv) {
+  const double r2 = q[0] * q[0] + q[1] * q[1], D = 1.0 + r2, D2 = D * D;
+  const double d[3] = {2 * q[0] / D, 2 * q[1] / D, (1.0 - r2) / D};
+  const double j0[3] = {2 / D - 4 * q[0] * q[0] / D2, -4 * q[0] * q[1] / D2, -4 * q[0] / D2};  // d/dq0
+  const double j1[3] = {-4 * q[0] * q[1] / D2, 2 / D - 4 * q[1] * q[1] / D2, -4 * q[1] / D2};  // d/dq1
+  const double* F = s.base.frame;
+  for (int r = 0; r < 3; ++r) {  // camera frame: F^T
+    double a = 0, b = 0, c = 0;
+    for (int k = 0; k < 3; ++k) {
+      const double f = F ? F[3 * k + r] : (k == r ? 1.0 : 0.0);
+      a += f * d[k];
+      b += f * j0[k];
+      c += f * j1[k];
+    }
+    val[r] += a;
+    du[r] += b;
+    dv[r] += c;
+  }
+}
+
+/// Base mode: the base's q of a camera-frame point, s(F X) (NaN straight backwards).
+inline void base_start(const Noncentral& s, const double* X, double* q) {
+  double Q[3] = {X[0], X[1], X[2]};
+  if (const double* F = s.base.frame)
+    for (int r = 0; r < 3; ++r) Q[r] = F[3 * r] * X[0] + F[3 * r + 1] * X[1] + F[3 * r + 2] * X[2];
+  const double n = std::sqrt(Q[0] * Q[0] + Q[1] * Q[1] + Q[2] * Q[2]), den = n + Q[2];
+  const bool ok = n > 0 && den > 1e-9 * n;
+  q[0] = ok ? Q[0] / den : std::numeric_limits<double>::quiet_NaN();
+  q[1] = ok ? Q[1] / den : std::numeric_limits<double>::quiet_NaN();
+}
+
 inline void line_at(const Noncentral& s, const double* p, bool jac, Line* L) {
   if (std::isnan(p[0]) || std::isnan(p[1])) {  // no cell to index: all NaN, outside
     const double nan = std::numeric_limits<double>::quiet_NaN();
@@ -173,6 +217,7 @@ inline void line_at(const Noncentral& s, const double* p, bool jac, Line* L) {
     }
   }
   L->inside = inx && iny;
+  if (s.has_base) add_base_direction(s, p, val, du, dv);
   for (int r = 0; r < 3; ++r) {
     L->h[r] = val[r];
     L->dh[r][0] = du[r];
@@ -369,7 +414,10 @@ inline void project_line(const Noncentral& s, const StartTable& t, const double*
   double p[2] = {p0 ? p0[0] : nan, p0 ? p0[1] : nan};
   if (!(std::isfinite(p[0]) && std::isfinite(p[1]))) {  // per component, as np.where
     double q[2] = {nan, nan};
-    if (t.m > 0) table_start(t, X, work, q);
+    if (s.has_base)
+      base_start(s, X, q);
+    else if (t.m > 0)
+      table_start(t, X, work, q);
     for (int k = 0; k < 2; ++k)
       if (!std::isfinite(p[k])) p[k] = q[k];
   }
@@ -384,8 +432,16 @@ inline void project_line(const Noncentral& s, const StartTable& t, const double*
     static constexpr int kInner[4] = {5, 6, 9, 10};  // the 4 inner controls of the cell
     for (int k : kInner) valid = valid && s.support[f.L.idx[k]] >= s.min_support;
   }
+  double W[4] = {1, 0, 0, 1};  // d pixel / d p (base mode: of the warp)
   out->pix[0] = p[0];
   out->pix[1] = p[1];
+  if (s.has_base) {
+    double wq[16];
+    int64_t iq[16];
+    bool in_base;
+    warp(s.base, p[0], p[1], out->pix, W, iq, wq, &in_base);
+    valid = valid && in_base && (W[0] * W[3] - W[1] * W[2]) > 0;
+  }
   out->valid = valid;
   std::copy(f.L.idx, f.L.idx + 16, out->idx);
   std::copy(f.L.w, f.L.w + 16, out->w);
@@ -395,11 +451,15 @@ inline void project_line(const Noncentral& s, const StartTable& t, const double*
     std::fill(out->A, out->A + 12, nan);
     return;
   }
-  // G = -(J^T J)^-1 J^T (2,3)
-  double G[2][3];
+  // G = -(J^T J)^-1 J^T (2,3), then W G (base mode: through the warp)
+  double G0[2][3], G[2][3];
   for (int c = 0; c < 3; ++c) {
-    G[0][c] = -(j11 * f.J[c][0] - j01 * f.J[c][1]) / det;
-    G[1][c] = -(j00 * f.J[c][1] - j01 * f.J[c][0]) / det;
+    G0[0][c] = -(j11 * f.J[c][0] - j01 * f.J[c][1]) / det;
+    G0[1][c] = -(j00 * f.J[c][1] - j01 * f.J[c][0]) / det;
+  }
+  for (int c = 0; c < 3; ++c) {
+    G[0][c] = W[0] * G0[0][c] + W[1] * G0[1][c];
+    G[1][c] = W[2] * G0[0][c] + W[3] * G0[1][c];
   }
   const int k_out = s.n_out;
   for (int r = 0; r < 2; ++r) {

@@ -7,9 +7,16 @@ corners, started from the central spline corner calibration
 held-out RMS: ``CornerOptions.spline_rule="lowest"``, whatever ``central`` says):
 
 1. **Start.** The central calibration's camera (in the frame of its best-fitting parametric
-   model: centre at the origin, z the optical axis) and poses. The non-central spline (``knots``
-   intervals along the longer image side) is fitted to its rays, all through the origin; the
-   axial one has its axis on the central frame's optical axis (the z axis).
+   model: centre at the origin, z the optical axis) and poses. ``start="central"`` (default):
+   the non-central spline in base mode on that central spline
+   (:meth:`~raycam.models.SplineNoncentral.from_central`: its grid over the stereographic plane,
+   direction corrections and line points on top of the central rays, all zero), which
+   reproduces the central camera exactly, so the adjustment starts at the central cost and
+   can only go down; ``start="refit"``: a pixel-grid spline (``knots`` intervals along the
+   longer image side) fitted to its rays, all through the origin (measured on BabelCalib
+   plane: its start reprojects at 0.71 px against the central 0.433, and still 0.49 px with
+   24 knots; benchmarks/RESULTS.md, section w-nc). The axial one has its axis on the central
+   frame's optical axis (the z axis).
 2. **Units.** Lengths are divided by the target's size (as the central route does), so the
    result does not depend on the object's unit; poses and the model's lengths are returned in
    the input's unit.
@@ -87,6 +94,8 @@ GAUGE_WEIGHT = 1.0
 #: along its line): nearly free, not exactly (the spline blends neighbouring controls), so a
 #: small weight that only keeps the normal equations regular
 CONTROL_GAUGE_WEIGHT = 1e-3
+#: the starts of :class:`NoncentralOptions` (``start``)
+START_CHOICES = ("central", "refit")
 #: the axial spline's axis parameters in the adjustment (:class:`PixelPrior` ``free_axis``):
 #: its tilt and its offset from the start's axis, 2 each
 AXIS_PARAMS = 4
@@ -97,7 +106,11 @@ class NoncentralOptions:
     """Options of :func:`calibrate_corners_noncentral`.
 
     Attributes:
-        knots: knot intervals of the non-central spline along the longer image side.
+        start: ``"central"``: the spline in base mode on the central start (its grid, exact
+            central rays at the start); ``"refit"``: a pixel-grid spline of ``knots`` fitted to
+            the central rays (module docstring, step 1).
+        knots: knot intervals of the ``"refit"`` spline along the longer image side (the
+            screens of ``model="auto"`` also use it).
         smoothness: weight of the pixel-unit prior (:class:`PixelPrior`) towards the start.
         loss_scale_px: scale of the Huber pass before the plain least-squares pass.
         max_iterations: Levenberg-Marquardt iterations of each pass.
@@ -116,6 +129,7 @@ class NoncentralOptions:
     """
 
     knots: int = 8
+    start: str = "central"
     smoothness: float = 0.1
     loss_scale_px: float = 2.0
     max_iterations: int = 100
@@ -133,6 +147,7 @@ class NoncentralOptions:
                 raise ValueError(f"{fn}: {name} must be a positive integer, got {v!r}")
         if self.knots < 2:
             raise ValueError(f"{fn}: knots must be >= 2, got {self.knots!r}")
+        check_choice(fn, "start", self.start, START_CHOICES)
         check_positive(fn, "smoothness", self.smoothness, allow_zero=True)
         if self.smoothness_grid is not None:
             grid = tuple(self.smoothness_grid) if isinstance(self.smoothness_grid, (tuple, list)) else None
@@ -269,7 +284,7 @@ class PixelPrior:
         m = self.model
         k, n = m.N_OUT, m.grid.n_controls
         ref = self.reference.reshape(n, k)
-        h = ref[:, :3]
+        h = m.control_directions(ref)  # base mode: the base's direction at the control plus its h
         d = h / np.maximum(np.linalg.norm(h, axis=1, keepdims=True), 1e-300)
         fx, fl = self.f_px, self.f_px / self.depth
         rows = []
@@ -351,8 +366,9 @@ def axis_frame(model, R, t):
         ctrl[..., 3] += a0 @ a  # the axis point moves from a0 to c along the axis
         return ctrl
 
+    base = None if model.base is None else model.base.rotated(Q)  # its rays turn with the lines'
     out = replace(model, control=moved(model.control), reference=moved(model.reference), axis_point=np.zeros(3),
-                  axis_direction=z)
+                  axis_direction=z, base=base)
     return out, Q @ R, (t - c) @ Q.T
 
 
@@ -372,14 +388,20 @@ def _pixels_per_radian(camera, table: CornerTable, R, t) -> tuple[float, float]:
 
 # ------------------------------------------------------------------------------ start
 
-def spline_start(central, model: str, knots: int, cache: dict | None = None):
-    """The non-central spline of ``model`` fitted to a central camera's rays (all through the
+def spline_start(central, model: str, knots: int, cache: dict | None = None, start: str = "refit"):
+    """``start="central"``: the spline of ``model`` in base mode on the central spline
+    (:meth:`~raycam.models.SplineNoncentral.from_central`, exact). ``"refit"``: the
+    non-central spline of ``model`` fitted to a central camera's rays (all through the
     origin), sampled every :data:`START_STEP_PX` pixels where it is in its domain; the axial
     one's axis is the z axis through the origin. ``cache``: a dict kept for one ``central``
     camera, holding its samples once computed (the inverse warp of a whole image grid, most of
     whose pixels outside the domain fail slowly: 3.5 s CPU on a 1280 x 800 fisheye)."""
     from ..models import SplineAxial, SplineNoncentral
 
+    if start == "central":
+        if model == "spline-axial":
+            return SplineAxial.from_central(central, np.zeros(3), np.array([0.0, 0.0, 1.0]))
+        return SplineNoncentral.from_central(central)
     samples = None if cache is None else cache.get("start_samples")
     if samples is None:
         W, H = central.width, central.height
@@ -403,7 +425,8 @@ def with_corner_support(model, pixels: NDArray[np.float64]):
     """The model with the corners' support, its threshold lowered (if need be) so that every
     corner is :meth:`in_domain` (the central route's margin does the same for its spline)."""
     m = model.with_support(pixels)
-    s = m.support.ravel()[m.grid.cell_controls(pixels)].min(axis=1)
+    g, ok = m.grid_coords(pixels)
+    s = m.support.ravel()[m.grid.cell_controls(g[ok])].min(axis=1)
     return replace(m, min_support=float(min(m.min_support, 0.999 * s.min())))
 
 
@@ -499,7 +522,7 @@ def calibrate_corners_noncentral(corners, image_size=None, *, model: str = "spli
     table = CornerTable.from_views([pixels[j] for j in posed], [points[j] / scale for j in posed])
     R0, t0 = cen.cam_from_target.R[posed], cen.cam_from_target.t[posed] / scale
     f_px, depth = _pixels_per_radian(cen.camera, table, R0, t0)
-    start = with_corner_support(spline_start(cen.camera, model, opts.knots, start_cache), table.pixels)
+    start = with_corner_support(spline_start(cen.camera, model, opts.knots, start_cache, opts.start), table.pixels)
     folds = min(opts.central.folds, len(posed))
     fold_of = np.arange(len(posed)) % folds
     weights = opts.smoothness_grid if opts.smoothness_grid is not None and folds >= 2 else (opts.smoothness,)
@@ -524,7 +547,8 @@ def calibrate_corners_noncentral(corners, image_size=None, *, model: str = "spli
     scored = np.isfinite(e_cv) | np.isnan(e_cv)
     own = CandidateScore(model, len(start.params), _rms(res.errors_px), _rms(e_cv), int(np.count_nonzero(~scored)),
                          _rms(e_cv[scored & np.isfinite(e_cv)]), chosen=True,
-                         setting=f"knots={opts.knots} smoothness={smoothness:g}" + (
+                         setting=(f"knots={opts.knots}" if opts.start == "refit" else "grid=central") +
+                         f" smoothness={smoothness:g}" + (
                              " (cross-validated: " + ", ".join(f"{w:g}: {e:.4g} px" for w, e in _common_rms(cv).items())
                              + ")" if cv else ""),
                          heldout_se_px=_rms_standard_error(e_cv, table.view))

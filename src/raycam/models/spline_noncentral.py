@@ -13,6 +13,15 @@ frame origin, and :meth:`regularisation` (second differences of ``control - refe
 ties the free directions to the fitted reference. Lines are half-rays: a point projects only
 in front of ``x`` along the direction.
 
+Base mode (:meth:`SplineNoncentral.from_central`): the field lives on a central spline's grid
+over its stereographic plane ``q`` (the :class:`~raycam.models.SplineCentral` ``base``, fixed),
+each line's direction is the base's plus the spline, ``h(q) = F^T s^-1(q) + S_h(q)`` (``F`` the
+base's ``frame_rotation``, ``s^-1`` the inverse stereographic map), and a pixel is the base's
+warp of ``q``. Zero controls are then the base camera exactly (every line through the origin
+along the base's ray), so a non-central fit started there begins at the central cost; ray
+lookup inverts the base's warp first, and projection solves for ``q`` (from the ``q`` of the
+``start`` pixels, else the base's ``q`` of the point).
+
 ``project`` solves for the pixel whose line passes through the point by Gauss-Newton on the
 point's offset from the line, started from the nearest line of a table; its Jacobians follow
 from the implicit function theorem at the solution (exact where the point is on the line).
@@ -68,7 +77,19 @@ class SplineNoncentral(_SplineModel):
 
     N_OUT: ClassVar[int] = 6
 
+    base: Any = field(default=None, kw_only=True)
     _table: Any = field(init=False, repr=False, default=None)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.base is not None:
+            from .spline import SplineCentral
+
+            if not isinstance(self.base, SplineCentral):
+                raise TypeError(f"{type(self).__name__}: base must be a SplineCentral or None, "
+                                f"got {type(self.base).__name__}")
+            if self.base.grid != self.grid or (self.base.width, self.base.height) != (self.width, self.height):
+                raise ValueError(f"{type(self).__name__}: base must have the model's grid and image size")
 
     # ------------------------------------------------------------ parameters
 
@@ -82,7 +103,40 @@ class SplineNoncentral(_SplineModel):
         if pixels is None:
             return self._replace(support=None)
         p = as_float_array("SplineNoncentral.with_support", "pixels", pixels, (None, 2))
-        return self._replace(support=grid_support(self.grid, p[self.grid.weights(p)[3]]))
+        g, ok = self.grid_coords(p)
+        g = g[ok]
+        return self._replace(support=grid_support(self.grid, g[self.grid.weights(g)[3]]))
+
+    def grid_coords(self, pixels: NDArray) -> tuple[NDArray, NDArray]:
+        """(N,2) the grid coordinates of pixels (N,2) and where they exist: the pixels themselves,
+        or in base mode the base's ``q`` (its warp inverted; NaN where it does not invert)."""
+        if self.base is None:
+            return pixels, np.ones(len(pixels), bool)
+        q, ok = self.base._pixels_to_q(pixels, f"{type(self).__name__}.grid_coords")
+        q[~ok] = np.nan
+        return q, ok
+
+    def _base_directions(self, q: NDArray, jac: bool):
+        """Base mode: the base's unit directions F^T s^-1(q) (N,3) in the camera frame, and
+        their derivatives (N,3,2) or None."""
+        from .spline import stereographic_inverse
+
+        d, J = stereographic_inverse(q, jac)
+        F = self.base.frame_rotation
+        if F is None:
+            return d, J
+        return d @ F, (np.einsum("kr,nkc->nrc", F, J) if jac else None)
+
+    def control_directions(self, control: NDArray | None = None) -> NDArray:
+        """(n_controls, 3) each control's direction: its h, plus in base mode the base's
+        direction at the control's grid position (``control`` default the model's)."""
+        c = (self.control if control is None else np.asarray(control, float)).reshape(-1, self.N_OUT)[:, :3]
+        if self.base is None:
+            return c.copy()
+        g = self.grid
+        a, b = np.meshgrid(np.arange(g.nx), np.arange(g.ny))
+        q = np.c_[g.x0 + (a.ravel() - 1) * g.hx, g.y0 + (b.ravel() - 1) * g.hy]
+        return c + self._base_directions(q, False)[0]
 
     # ------------------------------------------------------------ lines
 
@@ -106,16 +160,29 @@ class SplineNoncentral(_SplineModel):
         vals = np.einsum("nj,njk->nk", w, C)
         x0, B = self._x_basis()
         x = x0 + vals[:, 3:] @ B
+        h = vals[:, :3]
+        if self.base is not None:
+            d0, J0 = self._base_directions(p, jac)
+            h = h + d0
         if not jac:
-            return vals[:, :3], x, None, None, inside, idx, w
+            return h, x, None, None, inside, idx, w
         J = np.einsum("njk,njl->nkl", C, dw)
-        return vals[:, :3], x, J[:, :3], np.einsum("kc,nkl->ncl", B, J[:, 3:]), inside, idx, w
+        dh = J[:, :3] if self.base is None else J[:, :3] + J0
+        return h, x, dh, np.einsum("kc,nkl->ncl", B, J[:, 3:]), inside, idx, w
 
     def _native(self) -> tuple:
         """The arguments describing this spline to raycam._core (``spline_noncentral.h``)."""
         g = self.grid
         return (g.x0, g.y0, g.hx, g.hy, g.nx, g.ny, np.ascontiguousarray(self.control, dtype=float).ravel(),
-                self._native_axis())
+                self._native_axis(), self._native_base())
+
+    def _native_base(self) -> NDArray:
+        """Empty, or in base mode [fx, fy, cx, cy, frame (9), base control (2 nx ny)]."""
+        b = self.base
+        if b is None:
+            return np.zeros(0)
+        F = np.eye(3) if b.frame_rotation is None else b.frame_rotation
+        return np.ascontiguousarray(np.r_[b.fx, b.fy, b.cx, b.cy, F.ravel(), b.control.ravel()], dtype=float)
 
     def _native_axis(self) -> NDArray:
         """Empty (non-central) or [axis_point, axis_direction] (axial)."""
@@ -129,9 +196,9 @@ class SplineNoncentral(_SplineModel):
         from .. import _core
 
         q = as_float_array("SplineNoncentral.rays", "pixels", pixels, [(None, 2), (2,)])
-        Q = np.atleast_2d(q)
+        Q, ok = self.grid_coords(np.atleast_2d(q))
         o, d, valid = np.empty((len(Q), 3)), np.empty((len(Q), 3)), np.empty(len(Q), bool)
-        _core.spline_noncentral_rays(*self._native(), Q, o, d, valid)
+        _core.spline_noncentral_rays(*self._native(), np.ascontiguousarray(Q), o, d, valid)
         r = Rays.__new__(Rays)
         r.origins, r.directions = o, d
         return r, (valid[0] if q.ndim == 1 else valid)
@@ -139,7 +206,9 @@ class SplineNoncentral(_SplineModel):
     def _rays_numpy(self, pixels: NDArray) -> tuple[Rays, NDArray[np.bool_]]:
         """The NumPy reference of :meth:`rays` (pixels (N,2) or (2,))."""
         q = np.asarray(pixels, dtype=float)
-        h, x, _, _, valid, _, _ = self._lines(np.atleast_2d(q), False)
+        g, ok = self.grid_coords(np.atleast_2d(q))
+        h, x, _, _, valid, _, _ = self._lines(np.where(ok[:, None], g, [self.grid.x0, self.grid.y0]), False)
+        valid &= ok
         n = np.linalg.norm(h, axis=1)
         valid &= n > 0
         d = h / np.where(valid, n, 1.0)[:, None]
@@ -152,7 +221,8 @@ class SplineNoncentral(_SplineModel):
     def in_domain(self, pixels: ArrayLike) -> NDArray[np.bool_]:
         """Inside the grid's domain and the 4 inner controls of the cell supported."""
         q = np.atleast_2d(as_float_array("SplineNoncentral.in_domain", "pixels", pixels, [(None, 2), (2,)]))
-        valid = self.grid.weights(q)[3]
+        q, valid = self.grid_coords(q)
+        valid[valid] = self.grid.weights(q[valid])[3]
         if self.support is not None and valid.any():
             s = self.support.ravel()[self.grid.cell_controls(q[valid])]
             valid[np.flatnonzero(valid)] = (s >= self.min_support).all(axis=1)
@@ -189,7 +259,13 @@ class SplineNoncentral(_SplineModel):
         return self._table
 
     def _start(self, X: NDArray) -> NDArray:
-        """(N,2) the supported table pixel whose line passes nearest each point (in front of it)."""
+        """(N,2) the supported table pixel whose line passes nearest each point (in front of it);
+        base mode: the base's q of each point."""
+        if self.base is not None:
+            from .spline import stereographic
+
+            F = self.base.frame_rotation
+            return stereographic(X if F is None else X @ F.T, False)[0]
         tp, to, td = self._start_table()
         best = np.zeros(len(X), dtype=np.int64)
         for s in range(0, len(X), 256):
@@ -281,7 +357,9 @@ class SplineNoncentral(_SplineModel):
         """The arguments of _core's projection after :meth:`_native`: support, min_support, the
         start table (only without ``start``) and ``start`` ((0,2) for none)."""
         empty = np.zeros((0, 3))
-        tp, to, td = self._start_table() if start is None else (np.zeros((0, 2)), empty, empty)
+        if self.base is not None and start is not None:  # base mode: the start in q (NaN: the base's q of the point)
+            start = self.grid_coords(np.where(np.isfinite(start), start, np.nan))[0]
+        tp, to, td = self._start_table() if start is None and self.base is None else (np.zeros((0, 2)), empty, empty)
         support = np.zeros(0) if self.support is None else np.ascontiguousarray(self.support, dtype=float).ravel()
         start = np.zeros((0, 2)) if start is None else np.ascontiguousarray(start, dtype=float)
         return (support, self.min_support, np.ascontiguousarray(tp), np.ascontiguousarray(to),
@@ -337,6 +415,8 @@ class SplineNoncentral(_SplineModel):
         X = np.atleast_2d(P)
         if start is not None:
             start = np.atleast_2d(np.asarray(start, dtype=float))
+            if self.base is not None:  # in q; where the warp does not invert, the base's q of the point
+                start = self.grid_coords(start)[0]
             start = np.where(np.isfinite(start), start, self._start(X))
         p, valid = self._solve(X, start)
         r, a, inside, Jp, Pd, M, idx, w = self._residual(X, p, True)
@@ -344,11 +424,16 @@ class SplineNoncentral(_SplineModel):
         det = np.linalg.det(JtJ)
         valid &= inside & (a > 0) & (det > 1e-12 * np.einsum("nii->n", JtJ) ** 2)
         if self.support is not None and valid.any():  # a line the data did not support
-            valid[valid] = self.in_domain(p[valid])
+            s = self.support.ravel()[self.grid.cell_controls(p[valid])]
+            valid[np.flatnonzero(valid)] = (s >= self.min_support).all(axis=1)
+        Wq = np.broadcast_to(np.eye(2), (len(X), 2, 2))
+        if self.base is not None:  # the pixel is the base's warp of q
+            p, in_base, Wq = self.base._warp(p, True)[:3]
+            valid &= in_base & (self.base._det(Wq) > 0)
         out = [p, valid]
         if return_jacobian:
-            G = np.zeros((len(X), 2, 3))  # -(J^T J)^-1 J^T
-            G[valid] = -np.linalg.solve(JtJ[valid], np.swapaxes(Jp[valid], 1, 2))
+            G = np.zeros((len(X), 2, 3))  # -(J^T J)^-1 J^T, through the warp (base mode)
+            G[valid] = -Wq[valid] @ np.linalg.solve(JtJ[valid], np.swapaxes(Jp[valid], 1, 2))
             dp = G @ Pd  # dr/dX = I - d d^T
             B = self._x_basis()[1]
             A = np.concatenate([G @ M, -(G @ Pd) @ B.T], axis=2)  # (N,2,N_OUT): per unit weight
@@ -406,6 +491,29 @@ class SplineNoncentral(_SplineModel):
                    min_support=min_support, reference=control)
 
     @classmethod
+    def from_central(cls, central, *structure, smoothness: float = _DEFAULT_SMOOTHNESS,
+                     min_support: float = _MIN_SUPPORT) -> "SplineNoncentral":
+        """The non-central (or axial) spline in base mode on a central spline (module docstring):
+        its grid, zero direction controls and every line through the frame origin, so its rays
+        are the central camera's exactly (origins at 0). ``structure``: :class:`SplineAxial`'s
+        axis (it must pass through the origin, the central camera's centre)."""
+        from .spline import SplineCentral
+
+        func = f"{cls.__name__}.from_central"
+        if not isinstance(central, SplineCentral):
+            raise TypeError(f"{func}: central must be a SplineCentral, got {type(central).__name__}")
+        g = central.grid
+        control = np.zeros((g.ny, g.nx, cls.N_OUT))
+        control[..., 3:] = cls._origin_outputs(func, *structure)
+        return cls(central.width, central.height, g, control, *structure, smoothness=smoothness,
+                   min_support=min_support, reference=control, base=central)
+
+    @staticmethod
+    def _origin_outputs(func: str) -> NDArray:
+        """The point outputs of a line through the frame origin."""
+        return np.zeros(3)
+
+    @classmethod
     def from_camera(cls, camera, *structure, grid: SplineGrid | int | None = None, step: float = 4.0,
                     **fit_options) -> "SplineNoncentral":
         """Fit to any camera's ``rays(pixels)`` sampled every ``step`` pixels (valid ones);
@@ -423,12 +531,20 @@ class SplineNoncentral(_SplineModel):
         """Camera file with model ``"spline-noncentral"``; exact round trip through :meth:`load`."""
         from ..io.camera_file import write_camera_file
 
+        arrays = spline_arrays(self)
+        if self.base is not None:
+            arrays["base_control"] = np.asarray(self.base.control)
         write_camera_file(path, {"model": self.MODEL, "width": self.width, "height": self.height,
                                  "grid": self.grid.to_dict(),
-                                 "params": self._header_params()}, spline_arrays(self))
+                                 "params": self._header_params()}, arrays)
 
     def _header_params(self) -> dict:
-        return {"smoothness": self.smoothness, "min_support": self.min_support}
+        out = {"smoothness": self.smoothness, "min_support": self.min_support}
+        if self.base is not None:
+            b = self.base
+            out["base"] = {"fx": b.fx, "fy": b.fy, "cx": b.cx, "cy": b.cy,
+                           "frame_rotation": None if b.frame_rotation is None else b.frame_rotation.tolist()}
+        return out
 
     @classmethod
     def load(cls, path) -> "SplineNoncentral":
@@ -440,16 +556,32 @@ class SplineNoncentral(_SplineModel):
             raise ValueError(f"{func}: model must be {cls.MODEL!r}, got {header['model']!r}")
         grid = grid_from_header(func, header)
         extra = ("axis_point", "axis_direction") if cls.axial else ()
-        check_header_keys(func, header, arrays, {"smoothness", "min_support", *extra})
-        structure = [header["params"][k] for k in extra]
+        params = header.get("params")
+        has_base = isinstance(params, dict) and "base" in params
+        arrays = dict(arrays)
+        base_control = arrays.pop("base_control", None)
+        if has_base != (base_control is not None):
+            raise ValueError(f"{func}: params 'base' and the array 'base_control' go together")
+        check_header_keys(func, header, arrays, {"smoothness", "min_support", *extra, *(("base",) if has_base else ())})
+        structure = [params[k] for k in extra]
+        base = None
+        if has_base:
+            from .spline import SplineCentral
+
+            b = params["base"]
+            if not isinstance(b, dict) or set(b) != {"fx", "fy", "cx", "cy", "frame_rotation"}:
+                raise ValueError(f"{func}: params 'base' must have the keys cx, cy, frame_rotation, fx, fy")
+            base = SplineCentral(header["width"], header["height"], grid, base_control, b["fx"], b["fy"], b["cx"],
+                                 b["cy"], frame_rotation=b["frame_rotation"])
         return cls(header["width"], header["height"], grid, arrays["control"], *structure,
-                   smoothness=header["params"]["smoothness"],
-                   support=arrays.get("support"), min_support=header["params"]["min_support"],
-                   reference=arrays.get("reference"))
+                   smoothness=params["smoothness"],
+                   support=arrays.get("support"), min_support=params["min_support"],
+                   reference=arrays.get("reference"), base=base)
 
     def __repr__(self) -> str:
         g = self.grid
-        return f"{type(self).__name__}({self.width}x{self.height}, grid {g.nx}x{g.ny} spacing {g.hx:.4g} px)"
+        on = "px" if self.base is None else "in the base's q"
+        return f"{type(self).__name__}({self.width}x{self.height}, grid {g.nx}x{g.ny} spacing {g.hx:.4g} {on})"
 
 
 @dataclass(frozen=True, eq=False, repr=False)
@@ -512,6 +644,17 @@ class SplineAxial(SplineNoncentral):
 
     def _native_axis(self) -> NDArray:
         return np.r_[self.axis_point, self.axis_direction]
+
+    @staticmethod
+    def _origin_outputs(func: str, axis_point=None, axis_direction=None) -> NDArray:
+        """The axis position of the frame origin, which must be on the axis."""
+        a0 = as_float_array(func, "axis_point", axis_point, (3,))
+        a = as_float_array(func, "axis_direction", axis_direction, (3,))
+        a = a / np.linalg.norm(a)
+        s = -float(a0 @ a)
+        if np.linalg.norm(a0 + s * a) > 1e-12 * (1.0 + np.linalg.norm(a0)):
+            raise ValueError(f"{func}: the axis must pass through the frame origin (the central camera's centre)")
+        return np.array([s])
 
     def _header_params(self) -> dict:
         return {**super()._header_params(), "axis_point": self.axis_point.tolist(),
