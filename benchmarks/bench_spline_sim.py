@@ -2,7 +2,7 @@
 
 Usage: PYTHONPATH=src python benchmarks/bench_spline_sim.py [--devices a,b] [--seeds 3]
        [--views 20] [--json PATH] [--no-perpixel] [--knots 6]
-       [--nc-knots 8] [--nc-smoothness 0.1] [--nc-smoothness-grid 0,0.01,0.1,1]
+       [--nc-knots 8] [--nc-start central|refit] [--nc-smoothness 0.1] [--nc-smoothness-grid 0,0.01,0.1,1]
        [--distance 0.5] [--mirror-radius 0.05]
        PYTHONPATH=src python benchmarks/bench_spline_sim.py --where --devices fisheye [--seeds 3]
        PYTHONPATH=src python benchmarks/bench_spline_sim.py --table A.json [B.json ...]
@@ -370,6 +370,8 @@ def banded(values: dict, pixels, ok, dev) -> dict:
 #: :func:`raycam.calib.corners_noncentral.calibrate_corners_noncentral`
 NC_KNOTS = 8
 NC_SMOOTHNESS = 0.1
+#: the non-central start (``--nc-start``: NoncentralOptions.start, "central" or "refit")
+NC_START = "central"
 #: prior weights chosen from by cross-validation over views (``--nc-smoothness-grid``; None: NC_SMOOTHNESS)
 NC_SMOOTHNESS_GRID = None
 
@@ -378,7 +380,7 @@ def noncentral_calibration(cs, model: str = "spline-axial"):
     """The library's non-central corner route, central start as the central devices' spline."""
     from raycam.calib.corners_noncentral import NoncentralOptions, calibrate_corners_noncentral
 
-    opts = NoncentralOptions(knots=NC_KNOTS, smoothness=NC_SMOOTHNESS, heldout=False,
+    opts = NoncentralOptions(knots=NC_KNOTS, start=NC_START, smoothness=NC_SMOOTHNESS, heldout=False,
                              smoothness_grid=NC_SMOOTHNESS_GRID,
                              central=CornerOptions(candidates=("unified", "spline"), folds=FOLDS))
     return calibrate_corners_noncentral(cs, model=model, options=opts)
@@ -490,7 +492,7 @@ def run_noncentral(name: str, seeds: int, views: int) -> dict:
     px = eval_pixels(dev)
     _, _, ok_dev = true_rays(dev, px)
     out = {"device": name, "kind": "axial", "views": views, "eval_pixels": int(ok_dev.sum()),
-           "knots": NC_KNOTS, "smoothness": NC_SMOOTHNESS, "smoothness_grid": NC_SMOOTHNESS_GRID,
+           "knots": NC_KNOTS, "start": NC_START, "smoothness": NC_SMOOTHNESS, "smoothness_grid": NC_SMOOTHNESS_GRID,
            "distance": DISTANCE, "mirror_radius": MIRROR_RADIUS}
     # the spline's representation of the device (fitted inside RIM, the corners' region)
     q = np.stack(np.meshgrid(np.arange(0.0, dev.width, 2.0), np.arange(0.0, dev.height, 2.0)), -1).reshape(-1, 2)
@@ -614,6 +616,7 @@ def main(argv=None) -> int:
     ap.add_argument("--knots", help="the spline's knot counts compared (default the corner route's)")
     ap.add_argument("--nc-knots", type=int, default=NC_KNOTS)
     ap.add_argument("--nc-smoothness", type=float, default=NC_SMOOTHNESS)
+    ap.add_argument("--nc-start", default=NC_START, help="the non-central start: central (its grid) or refit")
     ap.add_argument("--nc-smoothness-grid", help="comma-separated prior weights chosen from by cross-validation")
     ap.add_argument("--distance", type=float, default=DISTANCE,
                     help="the boards' distance from the camera (m); the non-central position errors at this depth too")
@@ -632,6 +635,7 @@ def main(argv=None) -> int:
                 where_central(name, args.seeds, args.views)
         return 0
     globals()["NC_KNOTS"], globals()["NC_SMOOTHNESS"] = args.nc_knots, args.nc_smoothness
+    globals()["NC_START"] = args.nc_start
     globals()["DISTANCE"] = globals()["DEPTH"] = args.distance
     globals()["MIRROR_RADIUS"] = args.mirror_radius
     if args.nc_smoothness_grid:

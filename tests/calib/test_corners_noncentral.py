@@ -315,7 +315,7 @@ class TestBaseStart:
     rays (SplineNoncentral.from_central), so the adjustment begins at the central cost."""
 
     @pytest.mark.parametrize("model", ["spline-axial", "spline-noncentral"])
-    def test_starts_at_the_central_fit_and_goes_down(self, pupil, model):
+    def test_starts_at_the_central_fit_and_goes_down(self, pupil, model, tmp_path):
         """The start's reprojection equals the central fit's (the same rays, every line through
         the origin); the noise-free fit goes far below it (measured axial 0.0532 -> 6.9e-5 px)."""
         from raycam.calib.corners_noncentral import START_CHOICES, spline_start, with_corner_support
@@ -335,6 +335,15 @@ class TestBaseStart:
         assert cal.success, cal.diagnosis
         assert cal.camera.base is not None and "grid=central" in cal.candidates[-1].setting
         assert cal.rms_px < 0.01 * cen.rms_px, (cal.rms_px, cen.rms_px)
+        from raycam import load_calibration
+
+        cal.save(tmp_path / "cam.json")  # the base travels with the camera
+        back = load_calibration(tmp_path / "cam.json")
+        r0, ok0 = cal.camera.rays(q)
+        r1, ok1 = back.camera.rays(q)
+        assert back.camera.base is not None and np.array_equal(ok0, ok1) and ok0.all()
+        np.testing.assert_allclose(r1.directions, r0.directions, atol=1e-12)
+        np.testing.assert_allclose(r1.origins, r0.origins, atol=1e-12)
 
     def test_never_worse_than_the_start(self, device):
         """The pixel-grid device of this module is represented on the central grid only to

@@ -55,12 +55,17 @@ non-central spline (``rays(pixels)``, ``project(points_cam)``, ``in_domain``), w
 ``status`` is the central route's failure when that failed (e.g. ``TOO_SPARSE``), or
 ``NONCENTRAL_UNDETERMINED`` when the non-central fit cannot be trusted: its training RMS more
 than :data:`UNDETERMINED_RATIO` times its central start's (a model that contains the central
-one fitting worse did not converge, or its prior held it at the start). Known limits
-(benchmarks/RESULTS.md, sections w-q and w-ncconv): the line field is defined only where the
-training corners support it; from the central start the adjustment of a device the spline
-represents still does not reach its exact rays (it moves slowly along a curved valley, far
-above the damping floor); the spherical mirror's rays are recovered only as well as the
-corners see its non-centrality.
+one fitting worse did not converge, or its prior held it at the start; with
+``start="central"`` the fit begins at the central cost, so this now means a prior or a robust
+pass that ended above it). Known limits (benchmarks/RESULTS.md, sections w-q, w-ncconv and
+w-nc): the line field is defined only where the training corners support it; a field on the
+central grid represents a device only as well as that grid does (a device that is itself a
+pixel-grid spline, continued where its lens sees nothing, is represented to ~1.2 px: use
+``start="refit"`` with its knots); from the ``"refit"`` start the adjustment of a device that
+spline represents still does not reach its exact rays (a curved valley: the accepted
+Marquardt factor stays at 1e-7..1e-8, and 1000 iterations per pass leave the rays at
+5-7e-4 rad); the spherical mirror's rays are recovered only as well as the corners see its
+non-centrality.
 """
 
 from __future__ import annotations
