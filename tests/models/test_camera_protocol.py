@@ -25,6 +25,8 @@ def _cameras():
     yield "spline-central", SplineCentral.from_camera(kb, 8)
     yield "spline-noncentral", SplineNoncentral.from_camera(sim.device("spherical-mirror"), grid=6, step=16)
     yield "spline-axial", SplineAxial.from_camera(sim.device("spherical-mirror"), [0, 0, 0], [0, 0, 1], grid=6, step=16)
+    base = SplineNoncentral.from_central(SplineCentral.from_camera(kb, 6))  # on the central grid, controls off zero
+    yield "spline-noncentral-base", base.with_params(base.params + np.random.default_rng(3).normal(0, 1e-3, base.params.shape))
     yield "sim-fisheye", sim.device("fisheye")
     yield "sim-rig", rig
 
