@@ -8,11 +8,18 @@ central spline's grid) and the pixel-grid refits (``start="refit"``) at several 
 with the RMS angle between the refit's rays and the central ones at the corners; then the full
 ``calibrate_corners_noncentral`` of each start (training RMS, status, wall and CPU time).
 
+``exact`` (``--exact``): a device the base mode holds exactly (a SplineAxial on a Kannala-Brandt
+central spline's grid, its lines moved off that spline: directions by ~1e-2, the pupil 5 cm x
+|q|^2 along the axis), noise-free corners (10 views per board distance), adjusted from zero
+controls on that same central spline (the central spline's best poses): training RMS and ray
+error inside the corners' support after 30-1000 iterations, for boards at 0.25 m or at
+0.15 / 0.25 / 0.5 m and per-control gauge weights 1e-3 / 1e-6.
+
 ``valley`` (``--valley``): the axial test device of tests/calib/test_corners_noncentral.py (a
 4-knot pixel-grid SplineAxial, noise-free corners): the "refit" fit's training RMS and ray error
 after 100 / 300 / 1000 iterations per pass, and with other per-control gauge weights.
 
-    PYTHONPATH=src RAYCAM_REAL_DATA=/work/shared/data/real python benchmarks/bench_noncentral_start.py [--set babel_ov_plane] [--knots 8,10,12,16,24] [--valley | --valley-only]
+    PYTHONPATH=src RAYCAM_REAL_DATA=/work/shared/data/real python benchmarks/bench_noncentral_start.py [--set babel_ov_plane] [--knots 8,10,12,16,24] [--valley | --valley-only | --exact]
 """
 
 from __future__ import annotations
@@ -83,6 +90,67 @@ def start_rows(name: str, knots: list[int]) -> list[dict]:
     return rows
 
 
+def exact_rows() -> list[dict]:
+    from types import SimpleNamespace
+
+    import raycam.calib.corners_noncentral as nc
+    from raycam.calib.corner_bundle import ILL_CONDITIONED_DAMPING, CornerTable, adjust
+    from raycam.models import KannalaBrandt, SplineAxial, SplineCentral
+    from raycam.sim.corner_views import board_points, simulate_corner_views
+
+    sys.path.insert(0, str(HERE.parent / "tests" / "calib"))
+    from _align import board_alignment, line_errors
+
+    kb = KannalaBrandt(160, 120, 55.0, 55.0, 79.5, 59.5, k=(0.02, -0.01, 0.002, 0.0))
+    base = SplineCentral.from_camera(kb, 6)
+    axis = (np.zeros(3), np.array([0.0, 0.0, 1.0]))
+    g = base.grid
+    a, b = np.meshgrid(np.arange(g.nx), np.arange(g.ny))
+    qc = np.c_[g.x0 + (a.ravel() - 1) * g.hx, g.y0 + (b.ravel() - 1) * g.hy]
+    r2 = np.sum(qc ** 2, axis=1)
+    c = np.zeros((g.n_controls, 4))
+    c[:, :3] = 0.01 * np.c_[qc[:, 0] * qc[:, 1], 0.5 * r2, 0 * r2]
+    c[:, 3] = 0.05 * r2
+    device = SplineAxial.from_central(base, *axis).with_params(c.ravel()).with_support(None)
+    board = board_points(8, 6, 0.03)
+    q = np.stack(np.meshgrid(np.arange(20.0, 140.0, 6.0), np.arange(15.0, 105.0, 6.0)), -1).reshape(-1, 2)
+    rows, default = [], nc.CONTROL_GAUGE_WEIGHT
+    for dists, weight in [((0.25,), default), ((0.15, 0.25, 0.5), default), ((0.15, 0.25, 0.5), 1e-6)]:
+        views, Rs, ts = [], [], []
+        for i, dd in enumerate(dists):
+            cs, poses = simulate_corner_views(device, 10, np.random.default_rng(5 + i), board=board, distance=dd,
+                                              max_angle_rad=0.6, tilt_rad=0.6, noise_px=0.0, min_corners=20)
+            views += list(cs.views)
+            Rs.append(poses.R)
+            ts.append(poses.t)
+        poses = SimpleNamespace(R=np.concatenate(Rs), t=np.concatenate(ts))
+        table = CornerTable.from_views([v.pixels for v in views], [v.points for v in views])
+        seen = SplineAxial.from_central(base, *axis).with_support(table.pixels).in_domain(q)
+        res0 = adjust(base, table, poses.R, poses.t, free_intrinsics=False, max_iterations=50)
+        start = nc.with_corner_support(SplineAxial.from_central(base, *axis), table.pixels)
+        f_px, depth = nc._pixels_per_radian(base, table, res0.R, res0.t)
+        prior, R, t, total = nc.PixelPrior(start, f_px, depth, 0.0, observed=table.pixels), res0.R, res0.t, 0
+        print(f"exact: boards at {dists} m, {len(views)} views, {len(table.pixels)} corners, per-control gauge "
+              f"weight {weight:g}; the central spline at its best poses {_rms(res0.errors_px):.4f} px", flush=True)
+        nc.CONTROL_GAUGE_WEIGHT = weight
+        try:
+            for k in (30, 70, 200, 700):
+                res = adjust(prior, table, R, t, max_iterations=k, tolerance=1e-15, min_damping=ILL_CONDITIONED_DAMPING)
+                prior, R, t, total = res.model, res.R, res.t, total + res.iterations
+                A, bb = board_alignment(board, R, t, poses.R, poses.t)
+                ang, dist, ok = line_errors(prior.model, device, q, A, bb, 0.25)
+                ok &= seen
+                row = {"distances_m": dists, "control_gauge_weight": weight, "iterations": total,
+                       "train_rms_px": _rms(res.errors_px), "ray_rms_rad": float(np.sqrt(np.mean(ang[ok] ** 2))),
+                       "ray_max_rad": float(ang[ok].max()), "ray_rms_m": float(np.sqrt(np.mean(dist[ok] ** 2)))}
+                rows.append(row)
+                print(f"  {total} iterations: {row['train_rms_px']:.3e} px, rays {row['ray_rms_rad']:.2e} rad "
+                      f"(max {row['ray_max_rad']:.2e}), {row['ray_rms_m']:.2e} m", flush=True)
+        finally:
+            nc.CONTROL_GAUGE_WEIGHT = default
+    return rows
+
+
 def valley_rows() -> list[dict]:
     import raycam.calib.corners_noncentral as nc
     import raycam.sim as sim
@@ -132,13 +200,16 @@ def main() -> int:
     ap.add_argument("--knots", default="8,10,12,16,24")
     ap.add_argument("--valley", action="store_true")
     ap.add_argument("--valley-only", action="store_true", help="the valley rows only")
+    ap.add_argument("--exact", action="store_true", help="only the base-mode device's rows")
     ap.add_argument("--json")
     a = ap.parse_args()
     single_thread()
     import bench_realdata as br
 
     out = {"meta": run_metadata()}
-    if a.valley_only:
+    if a.exact:
+        out["exact"] = exact_rows()
+    elif a.valley_only:
         a.valley = True
     elif br.SHARED_BENCH.is_dir():
         sys.path.append(str(br.SHARED_BENCH))

@@ -325,6 +325,9 @@ class TestBaseStart:
         start = with_corner_support(spline_start(cen.camera, model, 8, start="central"),
                                     np.concatenate([v.pixels for v in cs.views]))
         q = np.concatenate([v.pixels for v in cs.views])
+        # its domain is the central spline's: the same grid and support
+        assert start.grid == cen.camera.grid and np.array_equal(start.support, cen.camera.support)
+        assert start.min_support <= cen.camera.min_support and start.in_domain(q).all()
         r, ok = start.rays(q)
         d, okc = cen.camera.unproject(q)
         assert ok.all() and okc.all()

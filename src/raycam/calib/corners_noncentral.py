@@ -428,8 +428,13 @@ def spline_start(central, model: str, knots: int, cache: dict | None = None, sta
 
 def with_corner_support(model, pixels: NDArray[np.float64]):
     """The model with the corners' support, its threshold lowered (if need be) so that every
-    corner is :meth:`in_domain` (the central route's margin does the same for its spline)."""
-    m = model.with_support(pixels)
+    corner is :meth:`in_domain` (the central route's margin does the same for its spline). In
+    base mode the support is its central spline's (the same grid; that route's margin), so the
+    non-central camera covers what the central one covers (measured: every held-out corner of
+    the seven real sets, against 780 of 936 on Bouguet mono with the corners' own support)."""
+    b = model.base
+    m = model.with_support(pixels) if b is None or b.support is None else \
+        model._replace(support=b.support, min_support=b.min_support)
     g, ok = m.grid_coords(pixels)
     s = m.support.ravel()[m.grid.cell_controls(g[ok])].min(axis=1)
     return replace(m, min_support=float(min(m.min_support, 0.999 * s.min())))
