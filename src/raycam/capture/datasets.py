@@ -102,7 +102,7 @@ def real_data_dir(root: str | os.PathLike | None = None) -> Path:
         if c.is_dir():
             return c
     raise FileNotFoundError("real data not found; looked in " + ", ".join(str(c) for c in candidates)
-                            + " (set RAYCAM_REAL_DATA)")
+                            + " (give the folder: --root DIR on the command line, root= in Python, or set RAYCAM_REAL_DATA)")
 
 
 def _grid_views(folder: Path, file: str) -> tuple[list[TargetView], NDArray[np.float64], dict]:

@@ -30,6 +30,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from pathlib import Path
 
 NAME = "calibrate-fleet"
 HELP = "calibrate many cameras from a manifest, one Dask task per camera (resumable)"
@@ -65,5 +66,5 @@ def run(args: argparse.Namespace) -> int:
         return 2
     records = records_of(table)
     print(format_summary(records, elapsed_s=time.perf_counter() - t0))
-    print(f"\nwrote {args.out}/{FLEET_CSV}")
+    print(f"\nwrote {Path(args.out) / FLEET_CSV}")
     return 0 if any(r["status"] == "ok" for r in records) else 1

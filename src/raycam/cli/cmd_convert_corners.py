@@ -15,6 +15,7 @@ SYNOPSIS
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 NAME = "convert-corners"
 HELP = "convert BabelCalib / mrcal / MATLAB / OpenCV corner files to corners.json"
@@ -23,11 +24,11 @@ HELP = "convert BabelCalib / mrcal / MATLAB / OpenCV corner files to corners.jso
 def add_arguments(p: argparse.ArgumentParser) -> None:
     from ..io.corner_formats import CORNER_FORMATS
 
-    p.add_argument("inputs", nargs="+", metavar="FILE")
-    p.add_argument("--out", required=True, metavar="FILE")
-    p.add_argument("--format", choices=CORNER_FORMATS)
+    p.add_argument("inputs", nargs="+", metavar="FILE", help="the corner file(s) to convert")
+    p.add_argument("--out", required=True, metavar="FILE", help="the raycam corners file to write (JSON)")
+    p.add_argument("--format", choices=CORNER_FORMATS, help="the input format (default: from the file name)")
     p.add_argument("--board", metavar="SPEC", help="board geometry (mrcal .vnl, OCamCalib .mat)")
-    p.add_argument("--image-size", metavar="WxH")
+    p.add_argument("--image-size", metavar="WxH", help="image size in pixels (mrcal .vnl, MATLAB .mat)")
     p.add_argument("--dsc", metavar="FILE", help="BabelCalib target description (.orpc)")
     p.add_argument("--tp", metavar="FILE", help="BabelCalib board poses (.orpc, multi-board targets)")
 
@@ -39,6 +40,9 @@ def run(args: argparse.Namespace) -> int:
     from ._output import check_output_file
 
     check_output_file(args.out)  # before any work
+    for name in args.inputs:  # a missing file was reported as a missing --image-size
+        if not Path(name).is_file():
+            raise FileNotFoundError(2, "No such file", name)
     kw: dict = {}
     if args.image_size:
         try:

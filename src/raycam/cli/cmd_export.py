@@ -42,6 +42,9 @@ def load_camera_arg(path: str):
 
     p = Path(path)
     if p.is_dir():
+        others = sorted(q.name for q in p.glob("camera_*.json"))
+        if others and not (p / "camera.json").is_file():  # a per-pixel folder: camera_central.json, ...
+            raise FileNotFoundError(f"{p} holds no camera.json but {', '.join(others)}: name one of them")
         p = p / "camera.json"
     if not p.is_file():
         raise FileNotFoundError(f"no camera file {p}")

@@ -2,8 +2,8 @@
 
 DIR is a calibration output folder (camera.json, report.json; corners.json is also used
 when present). WHAT is one of: coverage (each view's corners and board outline over the
-image), residuals (residual vectors over the image), residuals-per-image (RMS and max per
-image; --view NAME for one image's), poses (the boards and a fan of rays in the camera
+image), residuals (residual vectors over the image; --view NAME for one image's),
+residuals-per-image (RMS and max per image), poses (the boards and a fan of rays in the camera
 frame, 3D), uncertainty (each pixel's ray-direction standard deviation over the image, from
 report.json's ray_uncertainty, which the corner route of raycam calibrate writes), or all.
 PNG by default, written to DIR/<what>.png unless --out.
@@ -49,6 +49,8 @@ def run(args: argparse.Namespace) -> int:
     names = list(FIGURES) if args.what == "all" else [args.what]
     if args.out and len(names) > 1:
         raise ValueError("--out names one file; use --out-dir with 'all'")
+    if args.view and args.what not in ("residuals", "all"):  # it was ignored
+        raise ValueError(f"--view draws one image's residuals: use it with 'residuals', not {args.what!r}")
     plt = None
     if args.display:  # before any work: a headless session is an error, not a traceback
         from ..viz.display import interactive_pyplot

@@ -78,6 +78,6 @@ def run(args: argparse.Namespace) -> int:
             if not ok:
                 raise ValueError(f"cannot encode {path.name}")
             write_atomic(target / path.name, np.asarray(buf).tobytes())
-    print(f"{len(images)} images -> {out}/ ({args.to}, {map_x.shape[1]}x{map_x.shape[0]})")
+    print(f"{len(images)} image{'' if len(images) == 1 else 's'} -> {out}/ ({args.to}, {map_x.shape[1]}x{map_x.shape[0]})")
     return 0
 

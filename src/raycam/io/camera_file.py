@@ -160,6 +160,9 @@ def read_camera_file(path: str | os.PathLike) -> tuple[dict[str, Any], dict[str,
         raise ValueError(f"{func}: {path} is not valid JSON ({type(exc).__name__}: {exc})") from None
     if not isinstance(header, dict):
         raise ValueError(f"{func}: {path} must hold a JSON object, got {type(header).__name__}")
+    if "format_version" not in header:  # e.g. a report.json or a corners file given as the camera
+        raise ValueError(f"{func}: {path} is not a raycam camera file (it has no format_version; camera "
+                         "files are the camera.json / camera_<model>.json that raycam calibrate writes)")
     ver = header.get("format_version")
     if isinstance(ver, bool) or not isinstance(ver, int) or ver < 1:
         raise ValueError(f"{func}: {path}: format_version must be a positive integer, got {ver!r}")
