@@ -1,0 +1,87 @@
+"""What a new user met doing what README.md and docs/ say, with the obvious mistakes: each is
+one line naming the problem (exit status 2), or the output the docs promise."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from raycam.cli import main
+
+
+def _error(capsys, argv) -> str:
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    return err
+
+
+def test_convert_corners_missing_file_is_named_before_the_image_size(tmp_path, capsys):
+    # it said "nope.mat (matlab format) does not record the image size: give --image-size WxH"
+    err = _error(capsys, ["convert-corners", str(tmp_path / "nope.mat"), "--out", str(tmp_path / "c.json")])
+    assert err.startswith("raycam convert-corners: error: FILE: No such file") and "nope.mat" in err
+    assert "image-size" not in err and not (tmp_path / "c.json").exists()
+
+
+def test_convert_corners_help_describes_every_option(capsys):
+    with pytest.raises(SystemExit):
+        main(["convert-corners", "--help"])
+    out = capsys.readouterr().out
+    for text in ("the raycam corners file to write", "image size in pixels", "default: from the file name"):
+        assert text in out
+
+
+@pytest.fixture
+def per_pixel_folder(tmp_path):
+    """A folder as `raycam calibrate` (per-pixel route) writes: camera_<model>.json, no camera.json."""
+    from raycam.models import PinholeBrown
+
+    folder = tmp_path / "raycam-calibration"
+    folder.mkdir()
+    cam = PinholeBrown(64, 48, 50, 50, 31.5, 23.5).to_generic(step=8)
+    cam.save(str(folder / "camera_central.json"))
+    (folder / "report.json").write_text(json.dumps({"models": {"central": {}}}))
+    return folder
+
+
+@pytest.mark.parametrize("argv", [["export", "{d}", "--format", "opencv", "--out", "{d}/../x.yaml"],
+                                  ["undistort", "{d}", "{d}/report.json", "--out", "{d}/../u"],
+                                  ["classify", "--camera", "{d}", "--noise", "0.1"]])
+def test_a_per_pixel_folder_names_its_camera_files(per_pixel_folder, capsys, argv):
+    # it said "no camera file raycam-calibration/camera.json"
+    err = _error(capsys, [a.format(d=per_pixel_folder) for a in argv])
+    assert "holds no camera.json but camera_central.json: name one of them" in err
+
+
+@pytest.mark.parametrize("name", ["report.json", "corners.json"])
+def test_a_json_that_is_not_a_camera_says_so(tmp_path, capsys, name):
+    # it said "format_version must be a positive integer, got None"
+    path = tmp_path / name
+    path.write_text(json.dumps({"format": "raycam-corners"} if name == "corners.json" else {"models": {}}))
+    err = _error(capsys, ["export", str(path), "--format", "opencv", "--out", str(tmp_path / "x.yaml")])
+    assert f"{path} is not a raycam camera file (it has no format_version" in err
+
+
+def test_show_view_goes_with_residuals_only(tmp_path, capsys):
+    # it was ignored: --view with residuals-per-image drew every image
+    err = _error(capsys, ["show", "residuals-per-image", str(tmp_path), "--view", "Image1.tif"])
+    assert "--view draws one image's residuals: use it with 'residuals', not 'residuals-per-image'" in err
+
+
+def test_real_data_not_found_names_root(tmp_path, capsys):
+    err = _error(capsys, ["calibrate-dataset", "mei", "--root", str(tmp_path / "absent"), "--out", str(tmp_path / "o")])
+    assert "real data not found" in err and "--root DIR" in err and "RAYCAM_REAL_DATA" in err
+
+
+def test_undistort_one_image_says_image(tmp_path, capsys):
+    import cv2
+
+    from raycam.models import PinholeBrown
+
+    PinholeBrown(64, 48, 50, 50, 31.5, 23.5, dist=(-0.1, 0, 0, 0, 0)).to_generic(step=4).save(str(tmp_path / "cam.json"))
+    cv2.imwrite(str(tmp_path / "a.png"), (np.arange(48 * 64) % 256).astype(np.uint8).reshape(48, 64))
+    assert main(["undistort", str(tmp_path / "cam.json"), str(tmp_path / "a.png"), "--out", str(tmp_path / "u")]) == 0
+    assert f"1 image -> {tmp_path / 'u'}/ (pinhole, 64x48)" in capsys.readouterr().out
+    assert (tmp_path / "u" / "a.png").is_file()
