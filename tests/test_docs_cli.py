@@ -85,3 +85,14 @@ def test_undistort_one_image_says_image(tmp_path, capsys):
     assert main(["undistort", str(tmp_path / "cam.json"), str(tmp_path / "a.png"), "--out", str(tmp_path / "u")]) == 0
     assert f"1 image -> {tmp_path / 'u'}/ (pinhole, 64x48)" in capsys.readouterr().out
     assert (tmp_path / "u" / "a.png").is_file()
+
+
+@pytest.mark.parametrize("command", ["calibrate", "classify"])
+def test_help_lists_every_device_unbroken(capsys, command):
+    # README: "`raycam calibrate --help` lists the devices"; it said only "see raycam.sim.DEVICES"
+    from raycam.sim import DEVICES
+
+    with pytest.raises(SystemExit):
+        main([command, "--help"])
+    words = capsys.readouterr().out.replace(",", " ").split()
+    assert all(name in words for name in DEVICES), [n for n in DEVICES if n not in words]

@@ -71,8 +71,10 @@ HELP = "calibrate a camera: from board corners (--corners), images (--images --b
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from ..sim import DEVICES
+
     src = p.add_argument_group("input (one of)")
-    src.add_argument("--device", help="simulated device (default fisheye); see raycam.sim.DEVICES")
+    src.add_argument("--device", help=f"simulated device (default fisheye): {', '.join(DEVICES)}")
     src.add_argument("--input", help="correspondence file written by raycam.capture.save_correspondences")
     src.add_argument("--corners", help="corners file (raycam-corners JSON, raycam.io.save_corners)")
     src.add_argument("--board", metavar="SPEC",

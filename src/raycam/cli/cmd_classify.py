@@ -27,8 +27,10 @@ HELP = "tell the class (central, axial, x-slit, ...) of a simulated device or a 
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from ..sim import DEVICES
+
     src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--device", metavar="NAME", help="a raycam.sim device name (raycam.sim.DEVICES)")
+    src.add_argument("--device", metavar="NAME", help=f"a simulated device: {', '.join(DEVICES)}")
     src.add_argument("--camera", metavar="FILE", help="a camera file (or a calibration folder holding camera.json)")
     p.add_argument("--noise", type=float, default=None, metavar="SIGMA",
                    help="ray noise sigma in scene units: metres for raycam.sim (default 1e-4); for --camera "
