@@ -96,3 +96,9 @@ def test_help_lists_every_device_unbroken(capsys, command):
         main([command, "--help"])
     words = capsys.readouterr().out.replace(",", " ").split()
     assert all(name in words for name in DEVICES), [n for n in DEVICES if n not in words]
+
+
+def test_show_out_with_an_unknown_suffix_fails_before_the_work(tmp_path, capsys):
+    # it was matplotlib's "Format 'bmpx' is not supported", after the figure was drawn
+    err = _error(capsys, ["show", "coverage", str(tmp_path / "absent"), "--out", str(tmp_path / "x.bmpx")])
+    assert "--out" in err and "the suffix names no figure format; one of" in err and "png" in err

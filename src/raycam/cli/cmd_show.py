@@ -58,6 +58,12 @@ def run(args: argparse.Namespace) -> int:
         plt = interactive_pyplot()
     if args.out:
         check_output_file(args.out)  # before any work, as every command's --out FILE
+        from matplotlib.backend_bases import FigureCanvasBase
+
+        formats = FigureCanvasBase.get_supported_filetypes()
+        suffix = Path(args.out).suffix.lstrip(".").lower()
+        if suffix and suffix not in formats:  # it was matplotlib's message, after the work
+            raise ValueError(f"--out {args.out!r}: the suffix names no figure format; one of {', '.join(sorted(formats))}")
     if args.out_dir and not Path(args.out_dir).parent.is_dir():  # the folder is made, not its parents
         raise ValueError(f"--out-dir {args.out_dir!r}: the folder {str(Path(args.out_dir).parent)!r} does not exist")
     data = load_calibration_dir(args.dir)
