@@ -280,3 +280,58 @@ def test_inline_command_names_real_options(page, command):
         for option in w.split("/"):
             if option.startswith("--"):
                 assert option.split("=")[0] in known, f"{page}: `raycam {command}`: {words[0]} has no option {option}"
+
+
+# ---- the names and files the pages point to ----------------------------------------------------
+
+def _pages():
+    return [DOCS.parent / "README.md", *sorted(DOCS.glob("*.md"))]
+
+
+def _resolve(dotted: str):
+    """``raycam.calib.pipeline.calibrate`` -> the object: the longest importable module, then
+    attributes."""
+    import importlib
+
+    parts = dotted.split(".")
+    for i in range(len(parts), 0, -1):
+        try:
+            obj = importlib.import_module(".".join(parts[:i]))
+            break
+        except ImportError:
+            continue
+    for name in parts[i:]:
+        obj = getattr(obj, name)
+    return obj
+
+
+def test_every_raycam_name_the_docs_cite_exists():
+    names = {(page.name, n) for page in _pages() for span in re.findall(r"`([^`]*)`", page.read_text())
+             for n in re.findall(r"\braycam(?:\.[A-Za-z_]\w*)+", span)}
+    assert len(names) > 100
+    missing = []
+    for page, name in sorted(names):
+        try:
+            _resolve(name)
+        except AttributeError:
+            missing.append(f"{page}: {name}")
+    assert not missing, missing
+
+
+def test_every_file_and_test_the_docs_cite_exists():
+    root = DOCS.parent
+    cited = re.compile(r"(?<![\w/.])((?:src|tests|cpp|benchmarks|examples|tools|docs|raycam)/[\w./*-]*\w(?:::[\w:]+)?)")
+    missing, n = [], 0
+    for page in _pages():
+        for ref in cited.findall(page.read_text()):
+            n += 1
+            path, _, test = ref.partition("::")
+            bases = [root, root / "src", root / "cpp" / "include", page.parent]
+            files = [f for b in bases for f in (sorted((b / path).parent.glob((b / path).name)) if "*" in path
+                                               else [b / path]) if f.exists()]
+            if not files:
+                missing.append(f"{page.name}: {ref}")
+            for name in filter(None, test.split("::")):
+                if not any(re.search(rf"(def|class) {name}\b", f.read_text()) for f in files if f.is_file()):
+                    missing.append(f"{page.name}: {ref} ({name})")
+    assert n > 100 and not missing, missing
