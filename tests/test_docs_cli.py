@@ -102,3 +102,18 @@ def test_show_out_with_an_unknown_suffix_fails_before_the_work(tmp_path, capsys)
     # it was matplotlib's "Format 'bmpx' is not supported", after the figure was drawn
     err = _error(capsys, ["show", "coverage", str(tmp_path / "absent"), "--out", str(tmp_path / "x.bmpx")])
     assert "--out" in err and "the suffix names no figure format; one of" in err and "png" in err
+
+
+@pytest.mark.parametrize("extra, named", [(["--images", "5"], "--images"), (["--step", "8", "--seed", "1"], "--step, --seed")])
+def test_corners_with_simulation_options_is_an_error(tmp_path, capsys, extra, named):
+    # `raycam calibrate --corners c.json --images 5` calibrated the corners and ignored --images
+    corners = tmp_path / "c.json"
+    corners.write_text("{}")
+    err = _error(capsys, ["calibrate", "--corners", str(corners), *extra, "--out", str(tmp_path / "o")])
+    assert f"--corners conflicts with {named}: those describe a simulation" in err
+
+
+def test_board_with_simulation_options_is_an_error(tmp_path, capsys):
+    err = _error(capsys, ["calibrate", "--images", str(tmp_path / "a.png"), "--board", "chessboard:9x6:25mm",
+                          "--noise-px", "0.3", "--out", str(tmp_path / "o")])
+    assert "--board conflicts with --noise-px: those describe a simulation" in err

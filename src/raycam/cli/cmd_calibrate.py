@@ -398,6 +398,11 @@ def _run_corners(args: argparse.Namespace, t0: float) -> int:
         raise ValueError("--device conflicts with --corners / --board: those calibrate your own camera")
     if args.board and not args.images:
         raise ValueError("--board needs --images: the image files (or quoted globs) to detect it in")
+    simulation = [f"--{k.replace('_', '-')}" for k in _SIM_DEFAULTS  # they were ignored
+                  if getattr(args, k) is not None and not (k == "images" and args.board)]
+    if simulation:
+        raise ValueError(f"--{'board' if args.board else 'corners'} conflicts with {', '.join(simulation)}: "
+                         "those describe a simulation")
     model = args.model or "auto"
     if model not in CORNER_CHOICES:
         raise ValueError(f"--model with --corners or --board must be one of {', '.join(CORNER_CHOICES)}, got {model}")
