@@ -117,3 +117,14 @@ def test_board_with_simulation_options_is_an_error(tmp_path, capsys):
     err = _error(capsys, ["calibrate", "--images", str(tmp_path / "a.png"), "--board", "chessboard:9x6:25mm",
                           "--noise-px", "0.3", "--out", str(tmp_path / "o")])
     assert "--board conflicts with --noise-px: those describe a simulation" in err
+
+
+def test_reproduce_tables_print_whole_headers_and_cells():
+    # `raycam reproduce overlap` printed "pixels seen" for "pixels seen >= 3 times" and
+    # "ray angle median / p9": headers were cut to the column width
+    from raycam.experiments.common import text_table
+
+    text = text_table(["device", "pixels seen >= 3 times", "x"], [["seed-hyperbolic-mirror", "8 %", None]], [4, 12, 3])
+    head, row = text.splitlines()
+    assert "pixels seen >= 3 times  x" in head and row.startswith("seed-hyperbolic-mirror  8 %")
+    assert head.index("pixels") == row.index("8 %")        # the columns still line up

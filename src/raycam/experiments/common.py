@@ -148,10 +148,14 @@ def markdown_table(header: list[str], rows: list[list]) -> str:
 
 
 def text_table(header: list[str], rows: list[list], widths: list[int]) -> str:
-    """A fixed-width text table (columns of ``widths`` characters; None as an empty cell)."""
-    lines = ["".join(f"{h[:w - 1]:<{w}}" for h, w in zip(header, widths))]
-    lines += ["".join(f"{'' if c is None else str(c):<{w}}" for c, w in zip(r, widths)) for r in rows]
-    return "\n".join(lines)
+    """A fixed-width text table (columns of at least ``widths`` characters, wider where a header
+    or a cell needs it: headers were cut, "ray angle median / p9"; None as an empty cell)."""
+    cells = [["" if c is None else str(c) for c in r] for r in rows]
+    widths = [max([w, len(h) + 2] + [len(r[i]) + 2 for r in cells if i < len(r)])
+              for i, (h, w) in enumerate(zip(header, widths))]
+    lines = ["".join(f"{h:<{w}}" for h, w in zip(header, widths))]
+    lines += ["".join(f"{c:<{w}}" for c, w in zip(r, widths)) for r in cells]
+    return "\n".join(line.rstrip() for line in lines)
 
 
 def pyplot():
