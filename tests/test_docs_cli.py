@@ -128,3 +128,10 @@ def test_reproduce_tables_print_whole_headers_and_cells():
     head, row = text.splitlines()
     assert "pixels seen >= 3 times  x" in head and row.startswith("seed-hyperbolic-mirror  8 %")
     assert head.index("pixels") == row.index("8 %")        # the columns still line up
+
+
+def test_corners_with_per_pixel_options_is_an_error(tmp_path, capsys):
+    corners = tmp_path / "c.json"
+    corners.write_text("{}")
+    err = _error(capsys, ["calibrate", "--corners", str(corners), "--side", "+z", "--threads", "2", "--out", str(tmp_path / "o")])
+    assert "--corners conflicts with --side, --threads: options of the per-pixel route" in err

@@ -403,6 +403,10 @@ def _run_corners(args: argparse.Namespace, t0: float) -> int:
     if simulation:
         raise ValueError(f"--{'board' if args.board else 'corners'} conflicts with {', '.join(simulation)}: "
                          "those describe a simulation")
+    per_pixel = [o for o, given in (("--side", args.side != "auto"), ("--threads", args.threads is not None)) if given]
+    if per_pixel:  # they were ignored too
+        raise ValueError(f"--{'board' if args.board else 'corners'} conflicts with {', '.join(per_pixel)}: "
+                         "options of the per-pixel route (a simulation or --input)")
     model = args.model or "auto"
     if model not in CORNER_CHOICES:
         raise ValueError(f"--model with --corners or --board must be one of {', '.join(CORNER_CHOICES)}, got {model}")
