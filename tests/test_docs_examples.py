@@ -335,3 +335,8 @@ def test_every_file_and_test_the_docs_cite_exists():
                 if not any(re.search(rf"(def|class) {name}\b", f.read_text()) for f in files if f.is_file()):
                     missing.append(f"{page.name}: {ref} ({name})")
     assert n > 100 and not missing, missing
+
+
+def test_the_index_lists_every_page():
+    linked = set(re.findall(r"\]\(([\w-]+\.md)\)", (DOCS / "index.md").read_text()))
+    assert linked == {p.name for p in DOCS.glob("*.md")} - {"index.md"}
