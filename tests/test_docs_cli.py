@@ -135,3 +135,11 @@ def test_corners_with_per_pixel_options_is_an_error(tmp_path, capsys):
     corners.write_text("{}")
     err = _error(capsys, ["calibrate", "--corners", str(corners), "--side", "+z", "--threads", "2", "--out", str(tmp_path / "o")])
     assert "--corners conflicts with --side, --threads: options of the per-pixel route" in err
+
+
+def test_a_bad_manifest_value_names_the_manifest_and_the_job(tmp_path, capsys):
+    # it said only "FleetJob: device must be one of ..."
+    manifest = tmp_path / "cameras.csv"
+    manifest.write_text("camera_id,device\ncam1,pinhole\ncam2,nosuch\n")
+    err = _error(capsys, ["calibrate-fleet", str(manifest), "--out", str(tmp_path / "r")])
+    assert f"load_manifest: {manifest}: job 1: FleetJob: device must be one of" in err and "'nosuch'" in err

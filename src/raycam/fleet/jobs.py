@@ -172,7 +172,10 @@ class FleetJob:
         if unknown:
             raise ValueError(f"{where}: unknown field(s) {', '.join(map(repr, unknown))}; "
                              f"known: {', '.join(sorted(names))}")
-        return cls(**d)
+        try:
+            return cls(**d)
+        except (ValueError, TypeError) as exc:  # which manifest and job: it named only FleetJob
+            raise type(exc)(f"{where}: {exc}") from None
 
 
 _CSV_TYPES = {"images": int, "step": int, "seed": int, "noise_px": float}
