@@ -71,8 +71,10 @@ HELP = "calibrate a camera: from board corners (--corners), images (--images --b
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from ..sim import DEVICES
+
     src = p.add_argument_group("input (one of)")
-    src.add_argument("--device", help="simulated device (default fisheye); see raycam.sim.DEVICES")
+    src.add_argument("--device", help=f"simulated device (default fisheye): {', '.join(DEVICES)}")
     src.add_argument("--input", help="correspondence file written by raycam.capture.save_correspondences")
     src.add_argument("--corners", help="corners file (raycam-corners JSON, raycam.io.save_corners)")
     src.add_argument("--board", metavar="SPEC",
@@ -396,6 +398,15 @@ def _run_corners(args: argparse.Namespace, t0: float) -> int:
         raise ValueError("--device conflicts with --corners / --board: those calibrate your own camera")
     if args.board and not args.images:
         raise ValueError("--board needs --images: the image files (or quoted globs) to detect it in")
+    simulation = [f"--{k.replace('_', '-')}" for k in _SIM_DEFAULTS  # they were ignored
+                  if getattr(args, k) is not None and not (k == "images" and args.board)]
+    if simulation:
+        raise ValueError(f"--{'board' if args.board else 'corners'} conflicts with {', '.join(simulation)}: "
+                         "those describe a simulation")
+    per_pixel = [o for o, given in (("--side", args.side != "auto"), ("--threads", args.threads is not None)) if given]
+    if per_pixel:  # they were ignored too
+        raise ValueError(f"--{'board' if args.board else 'corners'} conflicts with {', '.join(per_pixel)}: "
+                         "options of the per-pixel route (a simulation or --input)")
     model = args.model or "auto"
     if model not in CORNER_CHOICES:
         raise ValueError(f"--model with --corners or --board must be one of {', '.join(CORNER_CHOICES)}, got {model}")
