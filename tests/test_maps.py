@@ -66,6 +66,30 @@ class TestRemapReference:
         # bilinear ray interpolation on an 8 px grid: within a few hundredths of a pixel
         assert np.abs(mx[ok] - ref_x[ok]).max() < 0.05 and np.abs(my[ok] - ref_y[ok]).max() < 0.05
 
+    def test_generic_source_retries_only_next_to_the_projected_region(self):
+        """A wide output view of a generic camera: most output directions lie outside its
+        calibrated region. The map equals the one that retries every native failure with the
+        NumPy path (which recovers pixels here, so dropping the retry fails this test), while
+        retrying a small share of the failures."""
+        g = PB5.to_generic(step=8)
+        retried = []
+        numpy_path = g._project_numpy
+
+        def counted(X, max_distance):
+            out = numpy_path(X, max_distance)
+            retried.append((len(X), int(out[1].sum())))
+            return out
+
+        g._project_numpy = counted
+        mx, my = remap(g, "pinhole", size=(160, 120), fov=120.0, progress=False)
+        grown = list(retried)
+        retried.clear()
+        g.project = lambda X, **kwargs: type(g).project(g, X)  # every failure retried
+        ref_x, ref_y = remap(g, "pinhole", size=(160, 120), fov=120.0, progress=False)
+        assert np.array_equal(mx, ref_x, equal_nan=True) and np.array_equal(my, ref_y, equal_nan=True)
+        assert sum(k for _, k in retried) > 0  # the retry matters on this camera
+        assert sum(n for n, _ in grown) < 0.05 * sum(n for n, _ in retried)
+
     def test_exceptions(self, rng):
         with pytest.raises(ValueError, match="to must be one of"):
             remap(PB, "mercator")

@@ -34,6 +34,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ._validate import as_float_array, check_choice
 from .models.camera import focal_on_axis
+from .models.generic import GenericCamera
 from .models.parametric import KannalaBrandt, PinholeBrown, UnifiedOmni
 
 __all__ = ["PROJECTIONS", "remap", "output_directions"]
@@ -163,12 +164,36 @@ def _single(camera, to: str, out_params: NDArray, R: NDArray, w: int, h: int, pr
     centre = getattr(camera, "center", None)
     origin = np.zeros(3) if centre is None else np.asarray(centre, float)
     fx, fy = map_x.reshape(-1), map_y.reshape(-1)
+    # A GenericCamera's native projection fails on every direction outside its calibrated region
+    # and on a few inside it; its multi-start NumPy retry costs ~0.15 ms a point, so retrying
+    # every failure spent 35 of 36 s CPU on a 640 x 480 map where all but ~1e-3 of the failures
+    # lie outside. Only failures next to a projected pixel are retried, growing until a ring
+    # adds none: the same map unless a region is cut off from the rest by native failures.
+    fast = {"retry": False} if isinstance(camera, GenericCamera) else {}
     for s in tqdm(range(0, len(d), _CHUNK), desc="remap", unit="chunk", disable=not progress):
-        res = camera.project(origin + d[s:s + _CHUNK])
-        pix, ok = res[0], res[1]
-        pix = np.where(ok[:, None], pix, np.nan)
-        fx[s:s + _CHUNK], fy[s:s + _CHUNK] = pix[:, 0], pix[:, 1]
+        _project_into(camera, origin + d[s:s + _CHUNK], fx[s:s + _CHUNK], fy[s:s + _CHUNK], **fast)
+    if fast:
+        from scipy.ndimage import binary_dilation
+
+        tried = np.isfinite(map_x)
+        while True:
+            ring = np.flatnonzero((binary_dilation(np.isfinite(map_x), np.ones((3, 3), bool)) & ~tried).ravel())
+            if ring.size == 0:
+                break
+            tried.ravel()[ring] = True
+            if not _project_into(camera, origin + d[ring], fx, fy, at=ring):
+                break
     return map_x, map_y
+
+
+def _project_into(camera, X: NDArray, fx: NDArray, fy: NDArray, *, at: NDArray | None = None, **kwargs) -> int:
+    """Project the (N,3) points ``X`` and write the pixels into the flat maps ``fx, fy`` (all of
+    them, or at the indices ``at``), NaN where not projected; returns how many were."""
+    pix, ok = camera.project(X, **kwargs)[:2]
+    pix = np.where(ok[:, None], pix, np.nan)
+    sel = slice(None) if at is None else at
+    fx[sel], fy[sel] = pix[:, 0], pix[:, 1]
+    return int(np.count_nonzero(ok))
 
 
 def remap(camera, to: str = "pinhole", size=None, fov=None, *, camera_matrix: ArrayLike | None = None,
