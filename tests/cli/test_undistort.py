@@ -38,3 +38,17 @@ def test_undistort_cli(tmp_path, rng, capsys):
     assert main(["undistort", str(tmp_path / "cam.yaml"), str(tmp_path / "a.png"), "--out", str(tmp_path)]) == 2
     assert "holds files this command does not write" in capsys.readouterr().err
     assert (tmp_path / "a.png").exists() and (tmp_path / "cam.yaml").exists()
+
+
+def test_undistort_refuses_an_unreadable_image_before_building_maps(tmp_path, capsys, monkeypatch):
+    export_camera(CAM, "opencv", tmp_path / "cam.yaml")
+    (tmp_path / "notes.png").write_text("not an image")
+
+    def no_maps(*args, **kwargs):
+        raise AssertionError("the maps were built before the images were checked")
+
+    monkeypatch.setattr("raycam.maps.remap", no_maps)
+    assert main(["undistort", str(tmp_path / "cam.yaml"), str(tmp_path / "notes.png"), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "cannot read the image" in err and "notes.png" in err
+    assert not (tmp_path / "o").exists()
