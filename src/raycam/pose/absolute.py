@@ -274,14 +274,34 @@ def min_significant_inliers(n: int, p_chance: float, iterations: int, *, sample_
         sample_size: correspondences per sample (3 for gP3P).
         solutions: most solutions a sample gives (8 for gP3P).
     """
-    from scipy.stats import binom
-
     hypotheses = float(solutions) * max(1, min(int(iterations), math.comb(int(n), int(sample_size))))
     m = max(int(n) - int(sample_size), 0)
     # the smallest q with P(X >= q) = sf(q - 1) <= alpha / hypotheses, X ~ Binomial(m, p)
-    k = binom.isf(_CHANCE_ALPHA / hypotheses, m, min(max(p_chance, 0.0), 1.0))
-    q_min = m + 1 if not np.isfinite(k) else int(k) + 1
+    q_min = binomial_isf(_CHANCE_ALPHA / hypotheses, m, min(max(p_chance, 0.0), 1.0)) + 1
     return max(sample_size + 1, sample_size + q_min)
+
+
+def binomial_isf(alpha: float, m: int, p: float) -> int:
+    """The smallest k in [0, m] with ``P(X > k) <= alpha`` for X ~ Binomial(m, p), 0 < alpha < 1.
+
+    The same number as ``scipy.stats.binom.isf(alpha, m, p)``, summed in closed form from the
+    probability mass function (log-binomial coefficients by a running sum, the upper tail added
+    from its smallest terms), so that the first robust pose in a process does not import
+    scipy.stats (about 1 s warm, 9 s from a cold disk).
+    """
+    m = int(m)
+    if p <= 0.0 or m == 0:
+        return 0
+    if p >= 1.0:
+        return m
+    j = np.arange(m, dtype=np.float64)
+    log_c = np.concatenate(([0.0], np.cumsum(np.log((m - j) / (j + 1.0)))))  # log C(m, j), j = 0..m
+    jj = np.arange(m + 1, dtype=np.float64)
+    log_pmf = log_c + jj * math.log(p) + (m - jj) * math.log1p(-p)
+    w = np.exp(log_pmf - log_pmf.max())
+    tail = np.cumsum(w[::-1])[::-1] / w.sum()  # tail[j] = P(X >= j)
+    sf = np.append(tail[1:], 0.0)  # sf[k] = P(X > k)
+    return int(np.argmax(sf <= alpha))
 
 
 def estimate_absolute_pose(
