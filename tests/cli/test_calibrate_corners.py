@@ -1,6 +1,7 @@
 """``raycam calibrate --corners FILE``: camera.json + report.json, atomically."""
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -91,7 +92,14 @@ def test_calibrate_corners_says_what_it_starts(tmp_path, rng, capsys):
     save_corners(tmp_path / "c.json", cs)
     assert main(["calibrate", "--corners", str(tmp_path / "c.json"), "--model", "opencv5", "--out", str(tmp_path / "a")]) == 0
     err = capsys.readouterr().err
-    assert f"[raycam calibrate] 4 views, {cs.n_corners} corners, 640x480: calibrating (model opencv5)\n" in err
+    lines = err.splitlines()
+    assert re.fullmatch(rf"\[raycam calibrate\] +\d+\.\d s  4 views, {cs.n_corners} corners, 640x480: calibrating "
+                        r"\(model opencv5\)", lines[0]), lines[0]
+    # then a line per stage, each after the seconds elapsed (a fit of 1e6 corners was silent for 600 s)
+    stages = [re.sub(r"^\[raycam calibrate\] +\d+\.\d s  ", "", ln) for ln in lines if ln.startswith("[raycam calibrate]")]
+    for want in ("start: equidistant focal-length sweep", "start: Kannala-Brandt fit on 4 posed views",
+                 "opencv5: fitting 9 parameters and 4 poses", "opencv5: training RMS", "ray uncertainty", "writing"):
+        assert any(st.startswith(want) for st in stages), (want, stages)
     assert main(["calibrate", "--corners", str(tmp_path / "c.json"), "--model", "opencv5", "--quiet",
                  "--out", str(tmp_path / "b")]) == 0
     assert "[raycam calibrate]" not in capsys.readouterr().err

@@ -30,11 +30,13 @@ rejected unless it gains far more elsewhere.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
+from .._progress import heartbeat
 from .._threads import single_blas_thread
 from ..geometry import hat, project_to_so3, so3_exp
 
@@ -183,62 +185,121 @@ def _evaluate(model, table: CornerTable, R, t, loss: str, c: float, jacobian: bo
     return cost, errors, (U, gk, W, Vb, gp)
 
 
+#: corners per pass of the NumPy route (whole views): the Jacobians of one pass stay in cache
+#: (measured: 1e5 corners of OpenCV's 5-coefficient model, one pass 0.52 s, passes of 4096 0.16 s)
+CHUNK_CORNERS = 4096
+
+
+def _view_groups(b: NDArray[np.int64], size: int) -> list[tuple[int, int]]:
+    """Consecutive view ranges [j0, j1) of about ``size`` corners each (a larger view alone)."""
+    groups, j0 = [], 0
+    V = len(b) - 1
+    for j in range(V):
+        if b[j + 1] - b[j0] >= size:
+            groups.append((j0, j + 1))
+            j0 = j + 1
+    if j0 < V or not groups:
+        groups.append((j0, V))
+    return groups
+
+
 def _evaluate_numpy(model, table: CornerTable, R, t, loss: str, c: float, jacobian: bool,
                     free_intrinsics: bool, free_poses: bool):
     """The NumPy route of :func:`_evaluate` (without the regularisation): cost, errors and with
-    ``jacobian`` the blocks U, gk (None when the intrinsics are fixed), W, Vb, gp."""
-    X = table.points
-    RX = np.einsum("mab,mb->ma", R[table.view], X)
-    Xc = RX + t[table.view]
-    if jacobian:
-        pix, valid, dp_dX, dp_dk = model.project(Xc, return_jacobian=True)
-    else:
-        pix, valid = model.project(Xc)
-    r = pix - table.pixels
-    valid = valid & np.all(np.isfinite(r), axis=1)
-    r[~valid] = 0.0
-    e2 = np.einsum("ma,ma->m", r, r)
-    rho, w = _rho(e2, loss, c)
+    ``jacobian`` the blocks U, gk (None when the intrinsics are fixed), W, Vb, gp, summed over
+    passes of whole views of about :data:`CHUNK_CORNERS` corners."""
+    b, V = table.bounds, table.n_views
+    P = len(model.params)
     penalty = _rho(np.array([UNPROJECTABLE_PX ** 2]), loss, c)[0][0]
-    cost = float(rho[valid].sum() + penalty * np.count_nonzero(~valid))
-    errors = np.where(valid, np.sqrt(e2), np.inf)
+    RX = _rotate_views(R, table)
+    Xc = RX + t[table.view]
+    cost, errors = 0.0, np.empty(len(table.pixels))
+    if jacobian:
+        U, gk = (np.zeros((P, P)), np.zeros(P)) if free_intrinsics else (None, None)
+        W, Vb, gp = np.zeros((V, P, 6)), np.zeros((V, 6, 6)), np.zeros((V, 6))
+    for j0, j1 in _view_groups(b, CHUNK_CORNERS):
+        rows = slice(b[j0], b[j1])
+        if jacobian:
+            pix, valid, dp_dX, dp_dk = model.project(Xc[rows], return_jacobian=True)
+        else:
+            pix, valid = model.project(Xc[rows])
+        r = pix - table.pixels[rows]
+        valid = valid & np.isfinite(r[:, 0]) & np.isfinite(r[:, 1])
+        every = bool(valid.all())
+        if not every:
+            r[~valid] = 0.0
+        e2 = r[:, 0] * r[:, 0] + r[:, 1] * r[:, 1]
+        rho, w = _rho(e2, loss, c)
+        cost += float((rho.sum() if every else rho[valid].sum()) + penalty * np.count_nonzero(~valid))
+        errors[rows] = np.sqrt(e2) if every else np.where(valid, np.sqrt(e2), np.inf)
+        if not jacobian:
+            continue
+        if not every:
+            w = np.where(valid, w, 0.0)
+            dp_dX = np.where(valid[:, None, None], dp_dX, 0.0)
+            dp_dk = np.where(valid[:, None, None], dp_dk, 0.0)
+        blocks = _blocks(r, w, _pose_jacobian(RX[rows], dp_dX), dp_dk, b[j0:j1 + 1] - b[j0], free_intrinsics,
+                         free_poses)
+        if free_intrinsics:
+            U += blocks[0]
+            gk += blocks[1]
+        W[j0:j1], Vb[j0:j1], gp[j0:j1] = blocks[2:]
     if not jacobian:
         return cost, errors
-    w = np.where(valid, w, 0.0)
-    dp_dX = np.where(valid[:, None, None], dp_dX, 0.0)
-    dp_dk = np.where(valid[:, None, None], dp_dk, 0.0)
-    # x_cam = exp(w) R X + t + dt: d x_cam / d w = -[R X]_x, d x_cam / d t = I; a row a of
-    # dpixel/dx_cam gives -a^T [R X]_x = (R X x a)^T
-    dp_dpose = np.concatenate([np.cross(RX[:, None, :], dp_dX), dp_dX], axis=2)
-    return (cost, errors) + _blocks(r, w, dp_dpose, dp_dk, table.bounds, free_intrinsics, free_poses)
+    return cost, errors, U, gk, W, Vb, gp
+
+
+def _pose_jacobian(RX: NDArray[np.float64], dp_dX: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(M,2,6) d pixel / d (w, dt) of ``x_cam = exp(w) R X + t + dt`` from d pixel / d x_cam:
+    d x_cam / d w = -[R X]_x, so a row a of dp_dX gives -a^T [R X]_x = (R X x a)^T."""
+    Jp = np.empty(dp_dX.shape[:2] + (6,))
+    a0, a1, a2 = dp_dX[:, :, 0], dp_dX[:, :, 1], dp_dX[:, :, 2]
+    x0, x1, x2 = RX[:, 0, None], RX[:, 1, None], RX[:, 2, None]
+    Jp[:, :, 0] = x1 * a2 - x2 * a1
+    Jp[:, :, 1] = x2 * a0 - x0 * a2
+    Jp[:, :, 2] = x0 * a1 - x1 * a0
+    Jp[:, :, 3:] = dp_dX
+    return Jp
+
+
+def _rotate_views(R, table: CornerTable) -> NDArray[np.float64]:
+    """(M,3) ``R[view] @ X`` of every corner, one matrix product per view (the views' rows are
+    contiguous: ``table.bounds``)."""
+    X, b = table.points, table.bounds
+    RX = np.empty_like(X)
+    for j in range(len(b) - 1):
+        if b[j + 1] > b[j]:
+            np.matmul(X[b[j]:b[j + 1]], R[j].T, out=RX[b[j]:b[j + 1]])
+    return RX
 
 
 def _blocks(r, w, Jp, Jk, b, free_intrinsics: bool, free_poses: bool):
     """The Gauss-Newton normal equations from residuals r (M,2), IRLS weights w (M,), the pose
     Jacobian Jp (M,2,6) and the dense parameter Jacobian Jk (M,2,P): the intrinsics' block U
     (P,P) and gradient gk (P,) (None when the intrinsics are fixed), the cross blocks W
-    (V,P,6) (zero unless both are free), the pose blocks Vb (V,6,6) and gradients gp (V,6)."""
+    (V,P,6) (zero unless both are free), the pose blocks Vb (V,6,6) and gradients gp (V,6).
+
+    One matrix product per view and block over the view's contiguous rows (``b``), so the cost
+    is that of the products (a Python loop over the views, none over the corners)."""
     V, P = len(b) - 1, Jk.shape[2]
-    wr = w[:, None] * r
+    w2 = np.repeat(w, 2)
+    wr = (w[:, None] * r).ravel()
+    Jp2 = Jp.reshape(-1, 6)
+    Jp2w = w2[:, None] * Jp2
     U = gk = None
-    W = np.zeros((V, P, 6))
+    W, Vb, gp = np.zeros((V, P, 6)), np.zeros((V, 6, 6)), np.zeros((V, 6))
+    cross = free_intrinsics and free_poses
     if free_intrinsics:
-        w2 = np.repeat(w, 2)
         Jk2 = Jk.reshape(-1, P)
         U = Jk2.T @ (w2[:, None] * Jk2)
-        gk = Jk2.T @ wr.ravel()
-        if free_poses:
-            Jp2 = (w2[:, None] * Jp.reshape(-1, 6))
-            for j in range(V):
-                if b[j + 1] > b[j]:
-                    s = slice(2 * b[j], 2 * b[j + 1])
-                    W[j] = Jk2[s].T @ Jp2[s]
-    Vb = np.matmul(np.swapaxes(Jp, 1, 2) * w[:, None, None], Jp)
-    Vb = np.add.reduceat(Vb, b[:-1], axis=0) if len(Jp) else np.zeros((V, 6, 6))
-    gp = np.einsum("mai,ma->mi", Jp, wr)
-    gp = np.add.reduceat(gp, b[:-1], axis=0) if len(Jp) else np.zeros((V, 6))
-    empty = b[1:] == b[:-1]  # reduceat copies the next row for empty segments
-    Vb[empty], gp[empty] = 0.0, 0.0
+        gk = Jk2.T @ wr
+    for j in range(V):
+        if b[j + 1] > b[j]:
+            s = slice(2 * b[j], 2 * b[j + 1])
+            Vb[j] = Jp2[s].T @ Jp2w[s]
+            gp[j] = wr[s] @ Jp2[s]
+            if cross:
+                W[j] = Jk2[s].T @ Jp2w[s]
     return U, gk, W, Vb, gp
 
 
@@ -420,11 +481,20 @@ def _adjust(model, table: CornerTable, R, t, free_intrinsics: bool, free_poses: 
         if not accepted:
             converged = True  # no step lowers the cost: a (local) minimum at machine precision
             break
+        heartbeat(lambda: _progress_line(table, free_intrinsics, free_poses, it, cost, loss))
         blocks = _evaluate(model, table, R, t, loss, c, True, **free)[2]
         if converged:
             break
     errors = _evaluate(model, table, R, t, "squared", c, False)[1]
     return AdjustResult(model, R, t, errors, float(cost), it, converged)
+
+
+def _progress_line(table: CornerTable, free_intrinsics: bool, free_poses: bool, it: int, cost: float, loss: str) -> str:
+    """The heartbeat of a long adjustment (raycam._progress): what it adjusts, its iteration and cost."""
+    what = " and ".join(n for n, f in (("the intrinsics", free_intrinsics), ("the poses", free_poses)) if f)
+    M = len(table.pixels)
+    return (f"  adjusting {what} on {M} corners of {table.n_views} views: iteration {it}, cost as RMS "
+            f"{math.sqrt(cost / max(M, 1)):.4g} px ({loss} loss)")
 
 
 def pose_from_rays(points: NDArray[np.float64], directions: NDArray[np.float64]):

@@ -57,6 +57,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
+from .._progress import report, report_to
 from .._threads import single_blas_thread
 from .._validate import as_float_array, check_choice, check_options, check_options_type, check_positive
 from ..geometry import Pose
@@ -704,7 +705,7 @@ def _rms_standard_error(e: NDArray[np.float64], view: NDArray[np.int64],
 
 @single_blas_thread()  # its adjustments' small factorisations: one BLAS thread, set once (raycam._threads)
 def calibrate_corners(corners, image_size=None, *, model: str = "auto",
-                      options: CornerOptions | None = None) -> CornerCalibration:
+                      options: CornerOptions | None = None, progress=None) -> CornerCalibration:
     """Calibrate a central camera from target corners (see the module docstring).
 
     Args:
@@ -719,6 +720,9 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
             non-central spline started from the central spline calibration, with the
             defaults of :class:`~raycam.calib.corners_noncentral.NoncentralOptions`).
         options: :class:`CornerOptions`.
+        progress: None, or a function of one str called with a line per stage (the start,
+            each candidate's fit and folds, the non-central and per-pixel screens) and one at
+            least every 10 s inside a long adjustment (``raycam calibrate`` prints them).
 
     Returns:
         A :class:`CornerCalibration`; a failure (too few corners, no model fits, a collapsed
@@ -728,6 +732,9 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
         TypeError, ValueError: malformed input (named by argument).
     """
     fn = "calibrate_corners"
+    if progress is not None:
+        with report_to(progress):
+            return calibrate_corners(corners, image_size, model=model, options=options)
     opts = check_options_type(fn, options, CornerOptions)
     check_choice(fn, "model", model, ("auto",) + CORNER_MODELS + NONCENTRAL_CORNER_MODELS)
     if model in NONCENTRAL_CORNER_MODELS:
@@ -760,6 +767,8 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
     scale = _length_scale([points[j] for j in usable])
     mirrored = False
     table = CornerTable.from_views([pixels[j] for j in usable], [points[j] / scale for j in usable])
+    report(f"start: equidistant focal-length sweep on {min(SWEEP_VIEWS, len(usable))} views, then all "
+           f"{len(usable)} views posed ({len(table.pixels)} corners)")
     kb0, R, t = equidistant_start(table, w, h)
     if len(planar_views) < len(usable) and _count_posed(R) < len(usable) / 2:
         # a 3D target whose points the rays see mirrored (a left-handed target frame)
@@ -774,6 +783,7 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
     have = np.flatnonzero(np.isfinite(R[:, 0, 0]))
     # the Kannala-Brandt fit is the start of every candidate; views posed after it are re-posed
     sub = table.subset(have)
+    report(f"start: Kannala-Brandt fit on {len(have)} posed views")
     kb = _fit_model(_start_for("kannala-brandt", kb0), sub, R[have], t[have], opts)
     Rk, tk = np.full_like(R, np.nan), np.full_like(t, np.nan)
     Rk[have], tk[have] = kb.R, kb.t
@@ -812,8 +822,11 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
         if 2 * len(sub.pixels) < 2 * (n_par + 6 * len(have)):
             notes.append(f"{label}: too few corners for its {n_par} parameters")
             continue
+        report(f"{label}: fitting {n_par} parameters and {len(have)} poses ({len(sub.pixels)} corners)")
         fit = _fit_model(starts, sub, R0, t0, opts)
         fits[label] = fit
+        if folds >= 2:
+            report(f"{label}: training RMS {_rms(fit.errors_px):.4g} px; cross-validating ({folds} folds)")
         # one posed view (a 3D target) leaves nothing to hold out: selection by training error
         fold_fits[label] = {}
         e_cv = _cross_validate(fit, sub, fold_of, opts, FOLD_ITERATIONS, fold_fits[label]) if folds >= 2 else \
@@ -845,6 +858,8 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
         return _finish(fits[label], _with_notes(tuple(scores), label), base_label, done, list(warn), list(notes),
                        anchored)
 
+    if extra:
+        report(f"{', '.join(extra)}: screening against {chosen}")
     others, winner, per_pixel = _extra_candidates(
         extra, corners, image_size, fits[chosen], best, sub, fold_of, opts,
         spline_calibration if any(sc.model == "spline" for sc in scores) else None, fold_fits[chosen])
@@ -1218,7 +1233,7 @@ def _result(fit, sub, have, usable, names, pixels, points, size, units, scale, m
             continue
         # the distance of the centre from the view's board plane, against the board's size
         mu = X.mean(0)
-        normal = np.linalg.svd(X - mu)[2][2]
+        normal = np.linalg.svd(X - mu, full_matrices=False)[2][2]  # thin: the same V, no (N,N) U
         normals_cam.append(R[j] @ normal)
         size_j = float(np.sqrt(np.mean(np.sum((X - mu) ** 2, axis=1))))
         if abs(float((centre - mu) @ normal)) < MIN_PLANE_DISTANCE * size_j:

@@ -401,19 +401,20 @@ def _run_corners(args: argparse.Namespace, t0: float) -> int:
         raise ValueError(f"--model with --corners or --board must be one of {', '.join(CORNER_CHOICES)}, got {model}")
     dest = check_output_folder(args.out, CORNER_OUTPUT_FILES)  # before any work
     corners = _detect(args) if args.board else load_corners(args.corners)
-    if not args.quiet:  # the one line before a silent fit of minutes (model auto cross-validates every candidate)
-        print(f"[raycam calibrate] {len(corners)} views, {corners.n_corners} corners, {corners.width}x{corners.height}: "
-              f"calibrating (model {model}{': every candidate model, cross-validated; this can take minutes' if model == 'auto' else ''})",
-              file=sys.stderr, flush=True)
+    say = _progress_printer(args.quiet, t0)
+    say(f"{len(corners)} views, {corners.n_corners} corners, {corners.width}x{corners.height}: calibrating (model "
+        f"{model}{': every candidate model, cross-validated; this can take minutes' if model == 'auto' else ''})")
     with warnings.catch_warnings():  # the same warnings are in cal.warnings, printed by its summary below
         warnings.simplefilter("ignore", UserWarning)
-        cal = calibrate_corners(corners, model=model)
+        cal = calibrate_corners(corners, model=model, progress=None if args.quiet else say)
     generated = f"raycam {__version__} on {time.strftime('%Y-%m-%d %H:%M:%S')}: {' '.join(sys.argv)}"
     report = {"generated_by": generated, "input": str(args.corners), **cal.report()}
     if cal.camera is not None:
+        say("ray uncertainty of the chosen model (covariance of the final adjustment)")
         report["ray_uncertainty"] = _ray_uncertainty(cal, corners)
     out = Path(args.out)
     if cal.success:  # a failed run writes nothing (_Failed)
+        say(f"writing {out}/")
         with atomic_directory(dest) as target:  # the folder appears complete or not at all
             cal.save(target / "camera.json", generated_by=generated)
             _write_json(target / "report.json", report)
@@ -427,6 +428,17 @@ def _run_corners(args: argparse.Namespace, t0: float) -> int:
         return 1
     print(f"wrote {out}/ (camera.json, report.json, corners.json) in {time.perf_counter() - t0:.1f} s")
     return 0
+
+
+def _progress_printer(quiet: bool, t0: float):
+    """The corner route's progress lines: each on stderr after the seconds elapsed since ``t0``
+    (nothing with --quiet)."""
+    if quiet:
+        return lambda line: None
+
+    def say(line: str) -> None:
+        print(f"[raycam calibrate] {time.perf_counter() - t0:6.1f} s  {line}", file=sys.stderr, flush=True)
+    return say
 
 
 def _ray_uncertainty(cal, corners) -> dict:

@@ -18,7 +18,7 @@ from .calib_data import CalibrationData
 from .coverage import _pyplot
 
 __all__ = ["FIGURES", "corner_coverage_figure", "residual_vectors_figure", "residuals_per_image_figure",
-           "poses_figure", "ray_uncertainty_figure", "draw"]
+           "poses_figure", "ray_uncertainty_figure", "scene_box", "calibrated_cells", "draw"]
 
 
 def _finish(fig, path):
@@ -138,54 +138,147 @@ def residuals_per_image_figure(data: CalibrationData, path: str | Path | None) -
     return _finish(fig, path)
 
 
-def poses_figure(data: CalibrationData, path: str | Path | None, *, n_rays: int = 9) -> Path:
-    """3D, camera frame: the boards at their poses (cam_from_target), the camera at the origin
-    with its axes and a fan of rays through a grid of pixels (seed Fig. 4)."""
+def scene_box(points: np.ndarray, *, margin: float = 0.08) -> tuple[np.ndarray, np.ndarray]:
+    """(lo (3,), hi (3,)): the box of ``points`` (N,3) and the camera centre (the origin),
+    widened on every side by ``margin`` times its largest side: the limits of the poses figure."""
+    P = np.r_[np.asarray(points, float).reshape(-1, 3), np.zeros((1, 3))]
+    P = P[np.all(np.isfinite(P), axis=1)]
+    lo, hi = P.min(axis=0), P.max(axis=0)
+    pad = margin * max(float((hi - lo).max()), 1e-12)
+    return lo - pad, hi + pad
+
+
+def _to_box(o: np.ndarray, d: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """(N,) the distance along each ray (origin o inside the box, direction d) to where it
+    leaves the box [lo, hi]."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.where(d > 0, (hi - o) / d, np.where(d < 0, (lo - o) / d, np.inf))
+    return np.min(s, axis=1)
+
+
+def _board_outline(points: np.ndarray) -> np.ndarray | None:
+    """Indices of the convex hull of a view's target points in their plane (a closed loop), or
+    None (fewer than 3 points, collinear, or not planar)."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    if len(points) < 3:
+        return None
+    X = points - points.mean(axis=0)
+    _, sv, Vt = np.linalg.svd(X, full_matrices=False)
+    if sv[1] <= 1e-9 * sv[0] or sv[2] > 1e-6 * sv[0]:
+        return None
+    try:
+        hull = ConvexHull(X @ Vt[:2].T)
+    except QhullError:
+        return None
+    return np.r_[hull.vertices, hull.vertices[:1]]
+
+
+def poses_figure(data: CalibrationData, path: str | Path | None, *, n_rays: int = 7) -> Path:
+    """3D, camera frame: the boards at their poses (cam_from_target), outlined and filled in
+    their colour and named, the camera at the origin with its axes, and a fan of rays through a
+    grid of pixels (seed Fig. 4), drawn up to the edge of the scene. The axes span the boards and
+    the camera with an 8 % margin (:func:`scene_box`), in true proportions."""
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
     plt = _pyplot()
     posed = [v for v in data.views if v.pose is not None and v.points is not None and len(v.points)]
     if not posed:
         raise ValueError("show: no poses (cam_from_target) in the report")
-    fig = plt.figure(figsize=(8, 7))
-    ax = fig.add_subplot(projection="3d")
+    fig = plt.figure(figsize=(8.5, 7.5))
+    # drawn in order (boards, rays, then the camera on top), not sorted by depth: the camera at
+    # the origin stays visible in front of boards a few centimetres away
+    ax = fig.add_subplot(projection="3d", computed_zorder=False)
     cmap = plt.get_cmap("tab20")
-    allp = []
-    for i, v in enumerate(posed):
-        R, t = v.pose
-        P = v.points @ R.T + t
-        allp.append(P)
-        ax.scatter(P[:, 0], P[:, 2], -P[:, 1], s=2, color=cmap(i % 20))
-        c = P.mean(axis=0)
-        ax.text(c[0], c[2], -c[1], v.name, fontsize=6)
-    allp = np.concatenate(allp)
-    depth = float(np.percentile(allp[:, 2], 90))
-    L = 0.25 * depth
-    for axis, col in zip(np.eye(3), ("r", "g", "b")):
-        a = axis * L
-        ax.plot([0, a[0]], [0, a[2]], [0, -a[1]], color=col, lw=2)
+    boards = [v.points @ v.pose[0].T + v.pose[1] for v in posed]
+    origins = np.zeros((0, 3))
+    fan = None
     if data.camera is not None and (hasattr(data.camera, "rays") or hasattr(data.camera, "unproject")):
         U, V = np.meshgrid(np.linspace(0, data.width - 1, n_rays), np.linspace(0, data.height - 1, n_rays))
         q = np.c_[U.ravel(), V.ravel()]
         if hasattr(data.camera, "rays"):
             rays, ok = data.camera.rays(q)
-            o, d = rays.origins[ok], rays.directions[ok]
+            fan = rays.origins[ok], rays.directions[ok]
         else:
             d, ok = data.camera.unproject(q)
-            d, o = d[ok], np.zeros((int(ok.sum()), 3))
-        e = o + d * depth / np.maximum(d[:, 2:3], 0.2)
+            fan = np.zeros((int(ok.sum()), 3)), d[ok]
+        origins = fan[0]
+    lo, hi = scene_box(np.concatenate(boards + [origins]))
+    size = hi - lo
+
+    def xyz(P):  # camera frame (x right, y down, z forward) -> plot axes (x, z, -y)
+        P = np.atleast_2d(P)
+        return P[:, 0], P[:, 2], -P[:, 1]
+
+    for i, (v, P) in enumerate(zip(posed, boards)):
+        c = cmap(i % 20)
+        loop = _board_outline(v.points)
+        if loop is not None:
+            x, y, z = xyz(P[loop])
+            ax.add_collection3d(Poly3DCollection([np.c_[x, y, z]], facecolor=(*c[:3], 0.15), edgecolor=c, lw=1.0))
+        ax.scatter(*xyz(P), s=1, color=c, depthshade=False)
+        label = v.name if len(posed) <= 12 and len(v.name) <= 16 else str(i)
+        ax.text(*(a[0] for a in xyz(P.mean(axis=0))), label, fontsize=6)
+    if fan is not None and len(fan[0]):
+        o, d = fan
+        d = d / np.linalg.norm(d, axis=1, keepdims=True)
+        # to a little beyond the far boards, or to the edge of the scene where a ray leaves it first
+        reach = 1.1 * float(np.percentile(np.linalg.norm(np.concatenate(boards), axis=1), 90))
+        e = o + d * np.minimum(0.999 * _to_box(o, d, lo, hi), reach)[:, None]
         for a, b in zip(o, e):
-            ax.plot([a[0], b[0]], [a[2], b[2]], [-a[1], -b[1]], color="0.5", lw=0.5)
-        allp = np.r_[allp, e]
+            x, y, z = xyz(np.array([a, b]))
+            ax.plot(x, y, z, color="0.45", lw=0.5, alpha=0.6)
+    L = 0.12 * float(size.max())
+    ax.scatter([0], [0], [0], s=40, color="k", marker="o", depthshade=False)
+    for axis, col, name in zip(np.eye(3), ("r", "g", "b"), ("x", "y", "z")):
+        x, y, z = xyz(np.array([np.zeros(3), axis * L]))
+        ax.plot(x, y, z, color=col, lw=2.5)
+        ax.text(x[1], y[1], z[1], name, color=col, fontsize=9, fontweight="bold")
     unit = f", {data.units}" if data.units else ""
     ax.set_xlabel(f"x (right{unit})")
     ax.set_ylabel(f"z (forward{unit})")
     ax.set_zlabel(f"-y (up{unit})")
-    span = np.ptp(np.r_[allp, np.zeros((1, 3))], axis=0).max()
-    mid = 0.5 * (allp.max(0) + np.minimum(allp.min(0), 0))
-    ax.set_xlim(mid[0] - span / 2, mid[0] + span / 2)
-    ax.set_ylim(mid[2] - span / 2, mid[2] + span / 2)
-    ax.set_zlim(-mid[1] - span / 2, -mid[1] + span / 2)
-    ax.set_title(f"{data.title}: {len(posed)} board poses in the camera frame")
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[2], hi[2])
+    ax.set_zlim(-hi[1], -lo[1])
+    ax.set_box_aspect((size[0], size[2], size[1]))
+    ax.view_init(elev=20, azim=-65)
+    names = "" if len(posed) <= 12 and all(len(v.name) <= 16 for v in posed) else " (numbered in report order)"
+    ax.set_title(f"{data.title}: {len(posed)} board poses in the camera frame{names}\n"
+                 "(black: the camera centre, its x y z axes; grey: rays of a grid of pixels)", fontsize=10)
     return _finish(fig, path)
+
+
+def calibrated_cells(data: CalibrationData, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """(len(v), len(u)) bool: the grid cells (centres u x v) of the region the calibration's
+    corners support: within half a cell of the convex hull of every view's corners, and where the
+    camera says a pixel is in its domain (a spline's data support, ``camera.in_domain``). Beyond
+    it an uncertainty is an extrapolation of the model, not a measurement."""
+    from matplotlib.path import Path as _Path
+    from scipy.spatial import ConvexHull, QhullError
+
+    U, V = np.meshgrid(u, v)
+    q = np.c_[U.ravel(), V.ravel()]
+    pts = np.concatenate([vw.pixels for vw in data.views if len(vw.pixels)] or [np.zeros((0, 2))])
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    if len(pts) < 3:
+        return np.zeros(U.shape, bool)
+    try:
+        loop = pts[ConvexHull(pts).vertices]
+    except QhullError:
+        return np.zeros(U.shape, bool)
+    inside = _Path(loop).contains_points(q)
+    pad = 0.5 * max(float(np.max(np.diff(u))) if len(u) > 1 else 0.0, float(np.max(np.diff(v))) if len(v) > 1 else 0.0)
+    a, b = loop, np.roll(loop, -1, axis=0)  # the hull's edges a -> b
+    ab = b - a
+    s = np.clip(np.einsum("nek,ek->ne", q[:, None, :] - a[None], ab) / np.maximum(np.sum(ab * ab, axis=1), 1e-300),
+                0.0, 1.0)
+    near = np.min(np.linalg.norm(q[:, None, :] - (a[None] + s[..., None] * ab[None]), axis=2), axis=1) <= pad
+    keep = inside | near
+    in_domain = getattr(data.camera, "in_domain", None)
+    if callable(in_domain):
+        keep &= np.asarray(in_domain(q), bool)
+    return keep.reshape(U.shape)
 
 
 def ray_uncertainty_figure(data: CalibrationData, path: str | Path | None) -> Path:
@@ -210,14 +303,19 @@ def ray_uncertainty_figure(data: CalibrationData, path: str | Path | None) -> Pa
     if sig.shape != (len(v), len(u)) or sig.size == 0 or not np.isfinite(sig).any() or np.nanmin(sig) <= 0:
         raise ValueError(f"show: the report's ray_uncertainty is malformed: sigma_deg {sig.shape} on a "
                          f"{len(u)} x {len(v)} grid, needs positive values")
+    keep = calibrated_cells(data, u, v)
+    if not (keep & np.isfinite(sig)).any():
+        raise ValueError("show: the report's ray_uncertainty has no value inside the region of the corners")
+    sig = np.where(keep, sig, np.nan)  # extrapolated beyond the corners: not shown
     fig, ax = plt.subplots(figsize=(8.8, 8 * data.height / data.width + 0.8))
+    ax.set_facecolor("0.85")
     lo, hi = float(np.nanmin(sig)), float(np.nanmax(sig))
     norm = LogNorm(lo, max(hi, lo * 1.01))
-    mesh = ax.pcolormesh(u, v, sig, shading="nearest", cmap="magma", norm=norm)
+    mesh = ax.pcolormesh(u, v, np.ma.masked_invalid(sig), shading="nearest", cmap="magma", norm=norm)
     fig.colorbar(mesh, ax=ax, label="ray direction 1 sigma (deg, log scale)", shrink=0.8)
     levels = np.geomspace(lo, hi, 7)[1:-1] if hi > lo * 1.05 else []
     if len(levels):
-        cs = ax.contour(u, v, sig, levels=levels, colors="w", linewidths=0.7)
+        cs = ax.contour(u, v, np.ma.masked_invalid(sig), levels=levels, colors="w", linewidths=0.7)
         ax.clabel(cs, fmt=lambda x: f"{x:.2g}", fontsize=7)
     for view in data.views:
         ax.plot(view.pixels[:, 0], view.pixels[:, 1], ".", ms=1.0, color="c", alpha=0.5)
@@ -226,7 +324,8 @@ def ray_uncertainty_figure(data: CalibrationData, path: str | Path | None) -> Pa
     noise = ru.get("sigma_px")
     note = f", corner noise {noise:.3g} px" if isinstance(noise, (int, float)) else ""
     ax.set_title(f"{data.title}: ray uncertainty (1 sigma), median {med:.3g} deg, max {hi:.3g} deg{note}\n"
-                 "(cyan: the calibration's corners)", fontsize=10)
+                 "(cyan: the calibration's corners; grey: beyond them or where the camera has no ray, not shown)",
+                 fontsize=10)
     return _finish(fig, path)
 
 
