@@ -10,7 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from raycam.pose.absolute import binomial_isf, min_significant_inliers
+from raycam._stats import binomial_isf
+from raycam.pose.absolute import min_significant_inliers
 
 SRC = str(Path(__file__).resolve().parents[2] / "src")
 
@@ -61,3 +62,14 @@ def test_binomial_isf_edges_and_definition():
     assert min_significant_inliers(50, 1.0, 100) == 51
     got = [min_significant_inliers(n, p, it) for n in (20, 200, 1000, 5000) for p in (1e-5, 1e-3, 0.05) for it in (100, 10**4)]
     assert got == [5, 5, 6, 6, 10, 11, 5, 6, 8, 9, 29, 33, 6, 7, 11, 13, 85, 93, 7, 8, 21, 24, 321, 337]
+
+
+def test_chi2_helpers_are_scipy_stats_bit_for_bit():
+    chi2 = pytest.importorskip("scipy.stats").chi2
+    from raycam._stats import chi2_ppf, chi2_sf
+
+    for dof in (1, 2, 3, 7, 40, 333):
+        for q in (0.0, 1e-9, 0.05, 0.5, 0.95, 0.99, 1 - 1e-9, 1.0):
+            assert chi2_ppf(q, dof) == float(chi2.ppf(q, dof))
+        for x in (0.0, 1e-3, 1.0, 10.0, 400.0, np.inf):
+            assert chi2_sf(x, dof) == float(chi2.sf(x, dof))

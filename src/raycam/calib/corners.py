@@ -58,6 +58,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._progress import report, report_to
+from .._stats import chi2_ppf
 from .._threads import single_blas_thread
 from .._validate import as_float_array, check_choice, check_options, check_options_type, check_positive
 from ..geometry import Pose
@@ -168,6 +169,12 @@ FOLD_TOLERANCE = 1e-6
 FOLD_ITERATIONS = 30
 #: views (those with the most corners) scored in each step of the focal-length sweep
 SWEEP_VIEWS = 8
+#: the start (the sweep's poses and the Kannala-Brandt fit every candidate starts from) uses every
+#: k-th view of a set of more corners than this (and at least START_MIN_VIEWS views); every view is
+#: then posed with that start and every candidate fitted on all of them. A start needs no more:
+#: measured on 1000 views x 1000 corners it was 19 of the 37 CPU seconds of model opencv5
+START_MAX_CORNERS = 100_000
+START_MIN_VIEWS = 40
 #: a posed view whose RMS exceeds this many times the median view RMS (and 1 px) is named in
 #: the warning VIEWS_POORLY_FIT (it stays in the calibration)
 OUTLIER_VIEW_RATIO = 5.0
@@ -512,17 +519,27 @@ def _pose_views(camera, table: CornerTable, R0=None, t0=None, *, iterations: int
     return R, t, errors
 
 
-def equidistant_start(table: CornerTable, width: int, height: int):
+def _start_views(table: CornerTable) -> NDArray[np.int64]:
+    """The views of the start: all of them, or every k-th of a set of more than
+    :data:`START_MAX_CORNERS` corners (at least :data:`START_MIN_VIEWS` views)."""
+    V, total = table.n_views, len(table.pixels)
+    stride = max(1, min(math.ceil(total / START_MAX_CORNERS), V // START_MIN_VIEWS))
+    return np.arange(0, V, stride)
+
+
+def equidistant_start(table: CornerTable, width: int, height: int, views=None):
     """The focal-length sweep of an equidistant camera (see the module docstring).
 
     Returns (camera, R (V,3,3), t (V,3)) of the best focal length, the poses refined on a
-    robust pixel error (NaN for views that could not be posed).
+    robust pixel error (NaN for views that could not be posed, and for views not in ``views``
+    (default all): the sweep scores the views of most corners among those).
     """
     cx, cy = (width - 1) / 2.0, (height - 1) / 2.0
     rmax = math.hypot(width, height) / 2.0
     c = 0.01 * rmax  # robust scale of the sweep: 1 % of the half diagonal
-    counts = np.diff(table.bounds)
-    few = table.subset(np.sort(np.argsort(-counts, kind="stable")[:SWEEP_VIEWS]))
+    views = np.arange(table.n_views) if views is None else np.asarray(views)
+    counts = np.diff(table.bounds)[views]
+    few = table.subset(views[np.sort(np.argsort(-counts, kind="stable")[:SWEEP_VIEWS])])
     best = None
     for theta in SWEEP_HALF_FOV_RAD:
         f = rmax / theta
@@ -532,7 +549,8 @@ def equidistant_start(table: CornerTable, width: int, height: int):
         score = float(np.sum(np.where(e <= c, e * e, 2 * c * e - c * c)))
         if best is None or score < best[0]:
             best = (score, cam)
-    R, t, _ = _pose_views(best[1], table, iterations=10, loss="huber", loss_scale_px=c)
+    R, t = np.full((table.n_views, 3, 3), np.nan), np.full((table.n_views, 3), np.nan)
+    R[views], t[views], _ = _pose_views(best[1], table.subset(views), iterations=10, loss="huber", loss_scale_px=c)
     return best[1], R, t
 
 
@@ -580,8 +598,6 @@ def _spline_reference(base, table: CornerTable):
     """The spline's start: the parametric fit ``base`` (an adjustment result on ``table``)
     reduced to its fewest leading parameters that fit as well (:data:`SPLINE_REFERENCE_QUANTILE`).
     Returns (adjustment result, parameters kept)."""
-    from scipy.stats import chi2
-
     model = base.model
     P = len(model.params)
     n_core = sum(nm in CORE_PARAMS for nm in getattr(model, "param_names", ()))
@@ -597,7 +613,7 @@ def _spline_reference(base, table: CornerTable):
         res = adjust(_Truncated(model, n), table, base.R, base.t, loss="squared", max_iterations=START_ITERATIONS,
                      tolerance=FIT_TOLERANCE)
         e = res.errors_px
-        if np.all(np.isfinite(e)) and (float(np.sum(e * e)) - rss) / var <= chi2.ppf(SPLINE_REFERENCE_QUANTILE, P - n):
+        if np.all(np.isfinite(e)) and (float(np.sum(e * e)) - rss) / var <= chi2_ppf(SPLINE_REFERENCE_QUANTILE, P - n):
             return replace(res, model=res.model.model), n
     return base, P
 
@@ -767,14 +783,16 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
     scale = _length_scale([points[j] for j in usable])
     mirrored = False
     table = CornerTable.from_views([pixels[j] for j in usable], [points[j] / scale for j in usable])
-    report(f"start: equidistant focal-length sweep on {min(SWEEP_VIEWS, len(usable))} views, then all "
-           f"{len(usable)} views posed ({len(table.pixels)} corners)")
-    kb0, R, t = equidistant_start(table, w, h)
-    if len(planar_views) < len(usable) and _count_posed(R) < len(usable) / 2:
+    start = _start_views(table)
+    report(f"start: equidistant focal-length sweep on {min(SWEEP_VIEWS, len(usable))} views, then "
+           f"{'all ' + str(len(usable)) if len(start) == len(usable) else f'{len(start)} of {len(usable)}'} views "
+           f"posed ({int(np.sum(np.diff(table.bounds)[start]))} corners)")
+    kb0, R, t = equidistant_start(table, w, h, start)
+    if len(planar_views) < len(usable) and _count_posed(R) < len(start) / 2:
         # a 3D target whose points the rays see mirrored (a left-handed target frame)
         flip = np.array([1.0, -1.0, 1.0])
         table_m = CornerTable(table.pixels, table.points * flip, table.view, table.n_views)
-        kb_m, R_m, t_m = equidistant_start(table_m, w, h)
+        kb_m, R_m, t_m = equidistant_start(table_m, w, h, start)
         if _count_posed(R_m) > _count_posed(R):
             table, kb0, R, t, mirrored = table_m, kb_m, R_m, t_m, True
             warn.append("TARGET_MIRRORED")

@@ -36,16 +36,11 @@ from typing import Callable
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.special import chdtrc, gammaincinv  # chi2.sf, chi2.ppf without scipy.stats (1 s to import)
 
+from .._stats import chi2_ppf, chi2_sf
 from .._validate import check_options
 from . import fits
 from .fits import Fit, Frame
-
-def _chi2_ppf(q: float, dof: int) -> float:
-    """``scipy.stats.chi2.ppf(q, dof)``, as scipy computes it, for 0 <= q <= 1."""
-    return float(2.0 * gammaincinv(dof / 2.0, q))
-
 
 __all__ = ["ClassSpec", "CLASSES", "CLASS_NAMES", "ClassifyOptions", "CandidateFit", "Classification", "select"]
 
@@ -238,8 +233,8 @@ def select(fr: Frame, sigma: float, options: ClassifyOptions = ClassifyOptions()
             expected_rms_sigma=math.sqrt(spec.codim),
             chi2=float(x2.sum()),
             dof=dof,
-            p_value=float(chdtrc(dof, x2.sum())) if dof > 0 else float("nan"),
-            threshold=(t := widen * _chi2_ppf(1.0 - options.alpha, dof) if dof > 0 else float("nan")),
+            p_value=chi2_sf(x2.sum(), dof) if dof > 0 else float("nan"),
+            threshold=(t := widen * chi2_ppf(1.0 - options.alpha, dof) if dof > 0 else float("nan")),
             valid=f.valid,
             accepted=spec.fit is None or (f.valid and dof > 0 and float(x2.sum()) <= t),
         ))

@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .. import _core
+from .._stats import binomial_isf
 from .._validate import as_float_array, check_options, check_options_type, check_same_length, unit_vectors
 from ..geometry import Pose
 
@@ -279,29 +280,6 @@ def min_significant_inliers(n: int, p_chance: float, iterations: int, *, sample_
     # the smallest q with P(X >= q) = sf(q - 1) <= alpha / hypotheses, X ~ Binomial(m, p)
     q_min = binomial_isf(_CHANCE_ALPHA / hypotheses, m, min(max(p_chance, 0.0), 1.0)) + 1
     return max(sample_size + 1, sample_size + q_min)
-
-
-def binomial_isf(alpha: float, m: int, p: float) -> int:
-    """The smallest k in [0, m] with ``P(X > k) <= alpha`` for X ~ Binomial(m, p), 0 < alpha < 1.
-
-    The same number as ``scipy.stats.binom.isf(alpha, m, p)``, summed in closed form from the
-    probability mass function (log-binomial coefficients by a running sum, the upper tail added
-    from its smallest terms), so that the first robust pose in a process does not import
-    scipy.stats (about 1 s warm, 9 s from a cold disk).
-    """
-    m = int(m)
-    if p <= 0.0 or m == 0:
-        return 0
-    if p >= 1.0:
-        return m
-    j = np.arange(m, dtype=np.float64)
-    log_c = np.concatenate(([0.0], np.cumsum(np.log((m - j) / (j + 1.0)))))  # log C(m, j), j = 0..m
-    jj = np.arange(m + 1, dtype=np.float64)
-    log_pmf = log_c + jj * math.log(p) + (m - jj) * math.log1p(-p)
-    w = np.exp(log_pmf - log_pmf.max())
-    tail = np.cumsum(w[::-1])[::-1] / w.sum()  # tail[j] = P(X >= j)
-    sf = np.append(tail[1:], 0.0)  # sf[k] = P(X > k)
-    return int(np.argmax(sf <= alpha))
 
 
 def estimate_absolute_pose(

@@ -249,23 +249,31 @@ def poses_figure(data: CalibrationData, path: str | Path | None, *, n_rays: int 
     return _finish(fig, path)
 
 
+def _corner_hull(data: CalibrationData) -> np.ndarray | None:
+    """(K,2) the convex hull (counter-clockwise vertices) of every view's finite corners, or None."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    pts = np.concatenate([vw.pixels for vw in data.views if len(vw.pixels)] or [np.zeros((0, 2))])
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    if len(pts) < 3:
+        return None
+    try:
+        return pts[ConvexHull(pts).vertices]
+    except QhullError:
+        return None
+
+
 def calibrated_cells(data: CalibrationData, u: np.ndarray, v: np.ndarray) -> np.ndarray:
     """(len(v), len(u)) bool: the grid cells (centres u x v) of the region the calibration's
     corners support: within half a cell of the convex hull of every view's corners, and where the
     camera says a pixel is in its domain (a spline's data support, ``camera.in_domain``). Beyond
     it an uncertainty is an extrapolation of the model, not a measurement."""
     from matplotlib.path import Path as _Path
-    from scipy.spatial import ConvexHull, QhullError
 
     U, V = np.meshgrid(u, v)
     q = np.c_[U.ravel(), V.ravel()]
-    pts = np.concatenate([vw.pixels for vw in data.views if len(vw.pixels)] or [np.zeros((0, 2))])
-    pts = pts[np.all(np.isfinite(pts), axis=1)]
-    if len(pts) < 3:
-        return np.zeros(U.shape, bool)
-    try:
-        loop = pts[ConvexHull(pts).vertices]
-    except QhullError:
+    loop = _corner_hull(data)
+    if loop is None:
         return np.zeros(U.shape, bool)
     inside = _Path(loop).contains_points(q)
     pad = 0.5 * max(float(np.max(np.diff(u))) if len(u) > 1 else 0.0, float(np.max(np.diff(v))) if len(v) > 1 else 0.0)
@@ -319,12 +327,15 @@ def ray_uncertainty_figure(data: CalibrationData, path: str | Path | None) -> Pa
         ax.clabel(cs, fmt=lambda x: f"{x:.2g}", fontsize=7)
     for view in data.views:
         ax.plot(view.pixels[:, 0], view.pixels[:, 1], ".", ms=1.0, color="c", alpha=0.5)
+    hull = _corner_hull(data)
+    if hull is not None:
+        ax.plot(*np.r_[hull, hull[:1]].T, color="c", lw=0.8, ls="--")
     _frame(ax, data)
     med = float(np.nanmedian(sig))
     noise = ru.get("sigma_px")
     note = f", corner noise {noise:.3g} px" if isinstance(noise, (int, float)) else ""
     ax.set_title(f"{data.title}: ray uncertainty (1 sigma), median {med:.3g} deg, max {hi:.3g} deg{note}\n"
-                 "(cyan: the calibration's corners; grey: beyond them or where the camera has no ray, not shown)",
+                 "(cyan: the calibration's corners and their hull; grey: beyond them or where the camera has no ray)",
                  fontsize=10)
     return _finish(fig, path)
 
