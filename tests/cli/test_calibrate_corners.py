@@ -93,8 +93,9 @@ def test_calibrate_corners_says_what_it_starts(tmp_path, rng, capsys):
     assert main(["calibrate", "--corners", str(tmp_path / "c.json"), "--model", "opencv5", "--out", str(tmp_path / "a")]) == 0
     err = capsys.readouterr().err
     lines = err.splitlines()
+    assert re.fullmatch(r"\[raycam calibrate\] +\d+\.\d s  reading .*c\.json", lines[0]), lines[0]
     assert re.fullmatch(rf"\[raycam calibrate\] +\d+\.\d s  4 views, {cs.n_corners} corners, 640x480: calibrating "
-                        r"\(model opencv5\)", lines[0]), lines[0]
+                        r"\(model opencv5\)", lines[1]), lines[1]
     # then a line per stage, each after the seconds elapsed (a fit of 1e6 corners was silent for 600 s)
     stages = [re.sub(r"^\[raycam calibrate\] +\d+\.\d s  ", "", ln) for ln in lines if ln.startswith("[raycam calibrate]")]
     for want in ("start: equidistant focal-length sweep", "start: Kannala-Brandt fit on 4 posed views",

@@ -57,7 +57,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from .._progress import report, report_to
+from .._progress import heartbeat, report, report_to
 from .._stats import chi2_ppf
 from .._threads import single_blas_thread
 from .._validate import as_float_array, check_choice, check_options, check_options_type, check_positive
@@ -490,6 +490,7 @@ def _pose_views(camera, table: CornerTable, R0=None, t0=None, *, iterations: int
     d, ok = camera.unproject(table.pixels)
     Rl, tl = np.full((V, 3, 3), np.nan), np.full((V, 3), np.nan)
     for j in range(V if linear or R0 is None else 0):
+        heartbeat(lambda: f"  linear poses: view {j + 1} of {V}")
         s = slice(b[j], b[j + 1])
         sol = pose_from_rays(table.points[s], np.where(ok[s, None], d[s], np.nan))
         if sol is not None:

@@ -400,8 +400,10 @@ def _run_corners(args: argparse.Namespace, t0: float) -> int:
     if model not in CORNER_CHOICES:
         raise ValueError(f"--model with --corners or --board must be one of {', '.join(CORNER_CHOICES)}, got {model}")
     dest = check_output_folder(args.out, CORNER_OUTPUT_FILES)  # before any work
-    corners = _detect(args) if args.board else load_corners(args.corners)
     say = _progress_printer(args.quiet, t0)
+    if not args.board:
+        say(f"reading {args.corners}")
+    corners = _detect(args) if args.board else load_corners(args.corners)
     say(f"{len(corners)} views, {corners.n_corners} corners, {corners.width}x{corners.height}: calibrating (model "
         f"{model}{': every candidate model, cross-validated; this can take minutes' if model == 'auto' else ''})")
     with warnings.catch_warnings():  # the same warnings are in cal.warnings, printed by its summary below
