@@ -94,3 +94,17 @@ def test_uncertainty_map_with_no_value_near_the_corners_is_one_error(rng):
                                                                    "sigma_deg": sig.tolist()})
     with pytest.raises(ValueError, match="show: the report's ray_uncertainty has no value inside the region"):
         ray_uncertainty_figure(data, None)
+
+
+def test_per_image_names_end_at_their_bars(rng):
+    from raycam.viz.calib_figures import residuals_per_image_figure
+
+    cam = PinholeBrown(640, 480, 500.0, 500.0, 319.5, 239.5)
+    data = _data(cam, rng, n=4)
+    data.fill_residuals()
+    fig = residuals_per_image_figure(data, None)
+    labels = fig.axes[0].get_xticklabels()
+    assert [t.get_text() for t in labels] == ["img0", "img1", "img2", "img3"]
+    # slanted names anchored at their right end (centred, each read as the next bar's)
+    assert all(t.get_ha() == "right" and t.get_rotation_mode() == "anchor" for t in labels)
+    fig.clf()
