@@ -72,3 +72,24 @@ def test_view_groups_cover_the_views_in_order():
     groups = cb._view_groups(b, 20)
     assert groups == [(0, 3), (3, 5), (5, 6)]
     assert cb._view_groups(np.array([0]), 20) == [(0, 0)]
+
+
+def test_a_model_bound_to_the_table_rows_sees_every_row_at_once(monkeypatch):
+    """A rig model (camera per row) or a prior (observed pixel per row) projects the whole table:
+    only parametric models (and wrappers of one) are projected in passes."""
+    table, R, t = _problem(np.random.default_rng(5), [30, 30, 30])
+    inner = PinholeBrown(640, 480, 500.0, 505.0, 322.0, 238.0, dist=(-0.2, 0.05, 0.001, -0.001, 0.0))
+
+    class Bound:
+        params = inner.params
+
+        def project(self, points, *, return_jacobian=False):
+            assert len(points) == len(table.pixels)  # e.g. rows indexed by a per-row camera array
+            return inner.project(points, return_jacobian=return_jacobian)
+
+    monkeypatch.setattr(cb, "CHUNK_CORNERS", 10)
+    bound = cb._evaluate(Bound(), table, R, t, "squared", 2.0, True)
+    ref = cb._evaluate(inner, table, R, t, "squared", 2.0, True)  # in passes of one view
+    assert bound[0] == pytest.approx(ref[0], rel=1e-13)
+    for got, want in zip(bound[2], ref[2]):
+        assert np.allclose(got, want, rtol=1e-11, atol=1e-9 * np.abs(want).max())

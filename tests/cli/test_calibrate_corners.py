@@ -93,9 +93,8 @@ def test_calibrate_corners_says_what_it_starts(tmp_path, rng, capsys):
     assert main(["calibrate", "--corners", str(tmp_path / "c.json"), "--model", "opencv5", "--out", str(tmp_path / "a")]) == 0
     err = capsys.readouterr().err
     lines = err.splitlines()
-    assert re.fullmatch(r"\[raycam calibrate\] +\d+\.\d s  reading .*c\.json", lines[0]), lines[0]
     assert re.fullmatch(rf"\[raycam calibrate\] +\d+\.\d s  4 views, {cs.n_corners} corners, 640x480: calibrating "
-                        r"\(model opencv5\)", lines[1]), lines[1]
+                        r"\(model opencv5\)", lines[0]), lines[0]
     # then a line per stage, each after the seconds elapsed (a fit of 1e6 corners was silent for 600 s)
     stages = [re.sub(r"^\[raycam calibrate\] +\d+\.\d s  ", "", ln) for ln in lines if ln.startswith("[raycam calibrate]")]
     for want in ("start: equidistant focal-length sweep", "start: Kannala-Brandt fit on 4 posed views",
@@ -122,3 +121,16 @@ def test_calibrate_corners_replaces_its_own_spline_output(tmp_path, rng, capsys)
     (out / "notes.txt").write_text("mine")  # someone else's file is still refused
     assert main(["calibrate", "--corners", str(tmp_path / "c.json"), "--model", "opencv5", "--out", str(out)]) == 2
     assert "holds files this command does not write (notes.txt)" in capsys.readouterr().err
+
+
+def test_calibrate_corners_announces_reading_a_large_file(tmp_path, rng, capsys, monkeypatch):
+    # 1e6 corners are a 61 MB file read for 15 s before the first line; a large file is announced
+    from raycam.cli import cmd_calibrate
+
+    truth = PinholeBrown(640, 480, 500.0, 500.0, 320.0, 240.0, dist=(-0.1, 0.02, 0.0, 0.0, 0.0))
+    cs, _ = simulate_corner_views(truth, 4, rng)
+    save_corners(tmp_path / "c.json", cs)
+    monkeypatch.setattr(cmd_calibrate, "READ_NOTE_BYTES", 1000)
+    assert main(["calibrate", "--corners", str(tmp_path / "c.json"), "--model", "opencv5", "--out", str(tmp_path / "a")]) == 0
+    first = capsys.readouterr().err.splitlines()[0]
+    assert re.fullmatch(r"\[raycam calibrate\] +\d+\.\d s  reading .*c\.json \(\d+ MB\)", first), first

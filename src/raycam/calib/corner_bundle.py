@@ -207,17 +207,18 @@ def _evaluate_numpy(model, table: CornerTable, R, t, loss: str, c: float, jacobi
                     free_intrinsics: bool, free_poses: bool):
     """The NumPy route of :func:`_evaluate` (without the regularisation): cost, errors and with
     ``jacobian`` the blocks U, gk (None when the intrinsics are fixed), W, Vb, gp, summed over
-    passes of whole views of about :data:`CHUNK_CORNERS` corners."""
+    passes of whole views of about :data:`CHUNK_CORNERS` corners (one pass for a model that is not
+    :func:`_row_wise`)."""
     b, V = table.bounds, table.n_views
     P = len(model.params)
     penalty = _rho(np.array([UNPROJECTABLE_PX ** 2]), loss, c)[0][0]
-    RX = _rotate_views(R, table)
+    RX = np.einsum("mab,mb->ma", R[table.view], table.points)
     Xc = RX + t[table.view]
     cost, errors = 0.0, np.empty(len(table.pixels))
     if jacobian:
         U, gk = (np.zeros((P, P)), np.zeros(P)) if free_intrinsics else (None, None)
         W, Vb, gp = np.zeros((V, P, 6)), np.zeros((V, 6, 6)), np.zeros((V, 6))
-    for j0, j1 in _view_groups(b, CHUNK_CORNERS):
+    for j0, j1 in _view_groups(b, CHUNK_CORNERS) if _row_wise(model) else [(0, V)]:
         rows = slice(b[j0], b[j1])
         if jacobian:
             pix, valid, dp_dX, dp_dk = model.project(Xc[rows], return_jacobian=True)
@@ -262,15 +263,13 @@ def _pose_jacobian(RX: NDArray[np.float64], dp_dX: NDArray[np.float64]) -> NDArr
     return Jp
 
 
-def _rotate_views(R, table: CornerTable) -> NDArray[np.float64]:
-    """(M,3) ``R[view] @ X`` of every corner, one matrix product per view (the views' rows are
-    contiguous: ``table.bounds``)."""
-    X, b = table.points, table.bounds
-    RX = np.empty_like(X)
-    for j in range(len(b) - 1):
-        if b[j + 1] > b[j]:
-            np.matmul(X[b[j]:b[j + 1]], R[j].T, out=RX[b[j]:b[j + 1]])
-    return RX
+def _row_wise(model) -> bool:
+    """Whether ``model.project`` treats each point alone (a parametric model, or a wrapper of one
+    as the corner route's truncated models), so that the corners may be projected in passes.
+    Models bound to a table's rows (a rig's camera per row, a prior's observed pixels) are not."""
+    from ..models.parametric import _Parametric
+
+    return isinstance(getattr(model, "model", model), _Parametric)
 
 
 def _blocks(r, w, Jp, Jk, b, free_intrinsics: bool, free_poses: bool):

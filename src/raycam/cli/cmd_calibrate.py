@@ -64,6 +64,8 @@ import numpy as np
 from ._args import seed
 
 NAME = "calibrate"
+#: a corners file larger than this is announced before it is read (1e6 corners: 61 MB, 15 s)
+READ_NOTE_BYTES = 5_000_000
 CORNER_CHOICES = ("auto", "opencv8", "opencv5", "kannala-brandt", "unified", "unified-nodist", "spline")
 #: the per-pixel route's models (``both``: the same as ``auto``, kept for existing scripts)
 PIXEL_CHOICES = ("auto", "central", "noncentral", "both")
@@ -401,8 +403,8 @@ def _run_corners(args: argparse.Namespace, t0: float) -> int:
         raise ValueError(f"--model with --corners or --board must be one of {', '.join(CORNER_CHOICES)}, got {model}")
     dest = check_output_folder(args.out, CORNER_OUTPUT_FILES)  # before any work
     say = _progress_printer(args.quiet, t0)
-    if not args.board:
-        say(f"reading {args.corners}")
+    if not args.board and Path(args.corners).is_file() and Path(args.corners).stat().st_size > READ_NOTE_BYTES:
+        say(f"reading {args.corners} ({Path(args.corners).stat().st_size / 1e6:.0f} MB)")
     corners = _detect(args) if args.board else load_corners(args.corners)
     say(f"{len(corners)} views, {corners.n_corners} corners, {corners.width}x{corners.height}: calibrating (model "
         f"{model}{': every candidate model, cross-validated; this can take minutes' if model == 'auto' else ''})")
