@@ -93,3 +93,8 @@ def test_a_model_bound_to_the_table_rows_sees_every_row_at_once(monkeypatch):
     assert bound[0] == pytest.approx(ref[0], rel=1e-13)
     for got, want in zip(bound[2], ref[2]):
         assert np.allclose(got, want, rtol=1e-11, atol=1e-9 * np.abs(want).max())
+
+
+def test_rotated_points_are_the_batched_einsum_bit_for_bit():
+    table, R, t = _problem(np.random.default_rng(9), [40, 0, 25, 60, 1, 33])
+    assert np.array_equal(cb._rotate_views(R, table), np.einsum("mab,mb->ma", R[table.view], table.points))

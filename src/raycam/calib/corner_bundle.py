@@ -212,7 +212,7 @@ def _evaluate_numpy(model, table: CornerTable, R, t, loss: str, c: float, jacobi
     b, V = table.bounds, table.n_views
     P = len(model.params)
     penalty = _rho(np.array([UNPROJECTABLE_PX ** 2]), loss, c)[0][0]
-    RX = np.einsum("mab,mb->ma", R[table.view], table.points)
+    RX = _rotate_views(R, table)
     Xc = RX + t[table.view]
     cost, errors = 0.0, np.empty(len(table.pixels))
     if jacobian:
@@ -261,6 +261,19 @@ def _pose_jacobian(RX: NDArray[np.float64], dp_dX: NDArray[np.float64]) -> NDArr
     Jp[:, :, 2] = x0 * a1 - x1 * a0
     Jp[:, :, 3:] = dp_dX
     return Jp
+
+
+def _rotate_views(R, table: CornerTable) -> NDArray[np.float64]:
+    """(M,3) ``R[view] @ X`` of every corner, one einsum per view (its rows are contiguous:
+    ``table.bounds``): the same numbers as the einsum over ``R[table.view]`` (a BLAS product
+    rounds differently, and a rig's noise-free calibration noticed), without the (M,3,3)
+    gather (1e6 corners: 0.13 CPU s a pass, now 0.03)."""
+    X, b = table.points, table.bounds
+    RX = np.empty_like(X)
+    for j in range(len(b) - 1):
+        if b[j + 1] > b[j]:
+            RX[b[j]:b[j + 1]] = np.einsum("ab,mb->ma", R[j], X[b[j]:b[j + 1]])
+    return RX
 
 
 def _row_wise(model) -> bool:
