@@ -36,8 +36,8 @@ from typing import Callable
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.stats import chi2
 
+from .._stats import chi2_ppf, chi2_sf
 from .._validate import check_options
 from . import fits
 from .fits import Fit, Frame
@@ -233,8 +233,8 @@ def select(fr: Frame, sigma: float, options: ClassifyOptions = ClassifyOptions()
             expected_rms_sigma=math.sqrt(spec.codim),
             chi2=float(x2.sum()),
             dof=dof,
-            p_value=float(chi2.sf(x2.sum(), dof)) if dof > 0 else float("nan"),
-            threshold=(t := widen * float(chi2.ppf(1.0 - options.alpha, dof)) if dof > 0 else float("nan")),
+            p_value=chi2_sf(x2.sum(), dof) if dof > 0 else float("nan"),
+            threshold=(t := widen * chi2_ppf(1.0 - options.alpha, dof) if dof > 0 else float("nan")),
             valid=f.valid,
             accepted=spec.fit is None or (f.valid and dof > 0 and float(x2.sum()) <= t),
         ))

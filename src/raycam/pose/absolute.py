@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .. import _core
+from .._stats import binomial_isf
 from .._validate import as_float_array, check_options, check_options_type, check_same_length, unit_vectors
 from ..geometry import Pose
 
@@ -274,13 +275,10 @@ def min_significant_inliers(n: int, p_chance: float, iterations: int, *, sample_
         sample_size: correspondences per sample (3 for gP3P).
         solutions: most solutions a sample gives (8 for gP3P).
     """
-    from scipy.stats import binom
-
     hypotheses = float(solutions) * max(1, min(int(iterations), math.comb(int(n), int(sample_size))))
     m = max(int(n) - int(sample_size), 0)
     # the smallest q with P(X >= q) = sf(q - 1) <= alpha / hypotheses, X ~ Binomial(m, p)
-    k = binom.isf(_CHANCE_ALPHA / hypotheses, m, min(max(p_chance, 0.0), 1.0))
-    q_min = m + 1 if not np.isfinite(k) else int(k) + 1
+    q_min = binomial_isf(_CHANCE_ALPHA / hypotheses, m, min(max(p_chance, 0.0), 1.0)) + 1
     return max(sample_size + 1, sample_size + q_min)
 
 
