@@ -164,12 +164,17 @@ def test_show_refuses_a_per_pixel_output_folder_by_name(tmp_path, capsys):
     # camera_<model>.json; `raycam show all` on it said "no image size in ..." (exit 2)
     (tmp_path / "report.json").write_text(json.dumps({"models": {"central": {"success": True}},
                                                       "chosen_model": "central"}))
-    with pytest.raises(ValueError, match=r"is a per-pixel calibration .*coverage.png"):
+    # calibrate-dataset writes no coverage.png: the message points to one only where it exists
+    with pytest.raises(ValueError, match=r"is a per-pixel calibration \(raycam calibrate-dataset, or .*\); raycam") as e:
         load_calibration_dir(tmp_path)
+    assert "coverage.png" not in str(e.value)
     assert main(["show", "all", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "raycam show draws corner calibrations" in err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["report.json"]
+    (tmp_path / "coverage.png").write_bytes(b"")
+    with pytest.raises(ValueError, match=r"is a per-pixel calibration .*whose figure is its coverage.png"):
+        load_calibration_dir(tmp_path)
 
 
 @pytest.mark.parametrize("units, label", [("mm", "z (forward, mm)"), (None, "z (forward)")])

@@ -146,8 +146,9 @@ def load_calibration_dir(folder: str | Path) -> CalibrationData:
     if not report and corners is None:
         raise FileNotFoundError(f"show: {folder} holds neither report.json nor corners.json")
     if camera is None and corners is None and isinstance(report.get("models"), dict):
-        raise ValueError(f"show: {folder} is a per-pixel calibration (raycam calibrate without --corners or "
-                         f"--images), whose figure is its coverage.png; raycam show draws corner calibrations")
+        figure = ", whose figure is its coverage.png" if (folder / "coverage.png").is_file() else ""
+        raise ValueError(f"show: {folder} is a per-pixel calibration (raycam calibrate-dataset, or raycam calibrate "
+                         f"without --corners or --images){figure}; raycam show draws corner calibrations")
     raw_views = _first(report, "views", "images") or []
     by_name = {v.name: v for v in corners.views} if corners is not None else {}
     views = []
