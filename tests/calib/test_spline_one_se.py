@@ -154,6 +154,20 @@ def test_a_better_candidate_passed_over_for_a_forced_model_says_so():
                                        "but model 'spline' was requested")
     # the parsimony note stays for a candidate that lost to a model with fewer parameters
     auto = {sc.model: sc.note for sc in _with_notes((kb, spline), kb.label)}
-    assert auto["spline"].startswith("held-out RMS above kannala-brandt's")
+    assert auto["spline"].startswith("held-out RMS above that of kannala-brandt (")
     tie = CandidateScore("unified", 9, 0.30, 0.305, 0, 0.305)
     assert _with_notes((kb, tie), kb.label)[1].note == "within parsimony of kannala-brandt, which has fewer parameters"
+
+
+def test_other_families_are_compared_with_the_splines_lowest_setting_by_name():
+    # the rule chose knots=6 but the parametric note named knots=10 as if it were the chosen one
+    from raycam.calib.corners import CandidateScore, _with_notes
+
+    kb = CandidateScore("kannala-brandt", 8, 0.30, 0.35, 0, 0.35)
+    low = CandidateScore("spline", 364, 0.29, 0.330, 0, 0.330, setting="knots=10 smoothness=5")
+    pick = CandidateScore("spline", 148, 0.29, 0.332, 0, 0.332, setting="knots=6 smoothness=5")
+    notes = {sc.label: sc.note for sc in _with_notes((kb, low, pick), pick.label, low.label, {pick.label: 0.01})}
+    assert notes[kb.label] == ("held-out RMS above that of spline (knots=10 smoothness=5) (0.35 vs 0.33 px); "
+                               "knots=10 smoothness=5 is the spline's lowest setting, from which the "
+                               "one-standard-error rule chose knots=6 smoothness=5")
+    assert notes[pick.label] == ""

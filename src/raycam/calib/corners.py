@@ -1126,6 +1126,10 @@ def _with_notes(scores, chosen: str, spline_best: str | None = None, margin: dic
     paired standard error of each spline setting's difference from it."""
     best = next(sc for sc in scores if sc.label == (spline_best or chosen))
     pick = next(sc for sc in scores if sc.label == chosen)
+    # the other families are compared with the spline's lowest setting, which won the family
+    # its place; named as such where the rule then chose another setting
+    lowest = "" if best is pick else (f"; {best.setting} is the spline's lowest setting, from which the "
+                                      f"one-standard-error rule chose {pick.setting}")
     out = []
     for sc in scores:
         note = sc.note
@@ -1146,9 +1150,10 @@ def _with_notes(scores, chosen: str, spline_best: str | None = None, margin: dic
             elif sc.model in NONCENTRAL_CORNER_MODELS:
                 note = (f"not clearly better than {best.label} ({sc.heldout_scored_rms_px:.4g} vs "
                         f"{best.heldout_scored_rms_px:.4g} px: needs <= {NONCENTRAL_MAX_HOLDOUT_RATIO:g} x and a gain "
-                        f"above one standard error)")
+                        f"above one standard error){lowest}")
             elif sc.heldout_scored_rms_px >= best.heldout_scored_rms_px:
-                note = f"held-out RMS above {best.label}'s ({sc.heldout_scored_rms_px:.4g} vs {best.heldout_scored_rms_px:.4g} px)"
+                note = (f"held-out RMS above that of {best.label} ({sc.heldout_scored_rms_px:.4g} vs "
+                        f"{best.heldout_scored_rms_px:.4g} px){lowest}")
             elif best.n_params < sc.n_params:
                 note = f"within parsimony of {best.label}, which has fewer parameters"
             else:  # a lower held-out RMS than the chosen model with as many parameters: a forced model
