@@ -101,7 +101,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "does not depend on it)")
     p.add_argument("--out", default="raycam-calibration", help="output folder (default ./raycam-calibration)")
     p.add_argument("--no-figure", action="store_true", help="do not draw coverage.png")
-    p.add_argument("--quiet", action="store_true", help="no progress lines (by default each stage prints one on stderr, with the elapsed time, and long fits a line at least every 10 s)")
+    p.add_argument("--quiet", action="store_true", help="no progress lines (by default on stderr: each stage, and with --corners or --images a line at least every 10 s of a long fit, with the elapsed time)")
 
 
 def _input_size(corr) -> tuple[int, int]:
