@@ -63,6 +63,7 @@ from ..geometry import Pose
 from ..models import KannalaBrandt, PinholeBrown, UnifiedOmni
 from .corner_bundle import CornerTable, adjust, pose_from_rays
 from ..capture.observations import check_corner_views, check_image_size
+from .focal_profile import FOCAL_UNDETERMINED, FOCAL_WEAKLY_DETERMINED, focal_profile
 from .selection import NONCENTRAL_MAX_HOLDOUT_RATIO
 
 __all__ = ["AUTO_MODELS", "CORNER_MODELS", "DEFAULT_CANDIDATES", "CornerOptions", "CornerCalibration", "CandidateScore", "anchor_frame",
@@ -135,13 +136,14 @@ SPLINE_REFERENCE_QUANTILE = 0.99
 #: parameter names of the parametric models' core (never held at 0 by the reduction above)
 CORE_PARAMS = ("xi", "fx", "fy", "cx", "cy")
 #: statuses of a calibration; only "OK" is a success
-STATUSES = ("OK", "TOO_SPARSE", "POOR_FIT", "CENTRE_ON_BOARD_PLANE", "BOARD_PLANES_PARALLEL")
+STATUSES = ("OK", "TOO_SPARSE", "POOR_FIT", "CENTRE_ON_BOARD_PLANE", "BOARD_PLANES_PARALLEL", FOCAL_UNDETERMINED)
 #: planar views whose fitted board planes (in the camera frame) all lie within this angle of
 #: each other do not determine the focal length (one pose photographed many times): failed as
 #: BOARD_PLANES_PARALLEL. Measured (benchmarks/RESULTS.md, w-robust): 8 noisy views of one pose
 #: gave f = 1197 px for 500 with status OK (fitted planes 0.09 deg apart); tilts of +-0.1 rad
-#: (11 deg apart) give f = 492. NOT caught: a board shifted without a tilt, fitted at a
-#: degenerate far minimum (f = 5500-49500 px) whose noise-fitted planes look 4-19 deg apart
+#: (11 deg apart) give f = 492. A board shifted without a tilt, fitted at a degenerate far
+#: minimum (f = 5500-49500 px) whose noise-fitted planes look 4-19 deg apart, is caught by the
+#: profile of the focal length instead (:mod:`raycam.calib.focal_profile`: FOCAL_UNDETERMINED)
 MIN_BOARD_TILT_SPREAD_DEG = 3.0
 #: a view needs this many corners to be posed
 MIN_VIEW_CORNERS = 6
@@ -301,7 +303,7 @@ class CornerCalibration:
         diagnosis: a sentence on what happened.
         warnings: named doubts (``VIEWS_NOT_POSED``, ``IMAGE_SIZE_GUESSED``,
             ``BOARD_SIDES_MIXED``, ``TARGET_MIRRORED``, ``HELDOUT_UNPROJECTABLE``,
-            ``VIEWS_POORLY_FIT``).
+            ``VIEWS_POORLY_FIT``, ``FOCAL_WEAKLY_DETERMINED``).
         image_size: (width, height).
         view_names: (V,) names of the views.
         cam_from_target: (V,) batch of poses (input length unit); NaN for views not posed.
@@ -837,7 +839,10 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
                                                           sub.view)
         notes.append(_one_standard_error_note(scores, chosen, spline_best, margin))
     best = next(sc for sc in scores if sc.label == chosen)
-    done = (sub, have, usable, names, pixels, points, (w, h), units, scale, mirrored)
+    # does the best parametric fit (the spline's base when a spline is chosen) determine f?
+    par_label = base_label if best.model == "spline" else chosen
+    focal = focal_profile(fits[par_label], sub) if len(planar_views) == len(usable) and par_label else None
+    done = (sub, have, usable, names, pixels, points, (w, h), units, scale, mirrored, focal)
     anchored: dict = {}  # a spline's anchored fit by label, computed once
 
     def spline_calibration():  # model="spline"'s result from these fits (the non-central splines' start)
@@ -883,9 +888,9 @@ def _finish(fit, scores, base_label, done, warn: list, notes: list, anchored: di
         notes.append(f"the spline's camera frame has the axes of its best-fitting {FIT_FAMILY.get(base_label)} model "
                      f"({angle:.3g} deg from the adjustment's frame)" if np.isfinite(angle) else
                      "the spline's camera frame is the adjustment's: no parametric model could be fitted to anchor it")
-    sub, have, usable, names, pixels, points, size, units, scale, mirrored = done
+    sub, have, usable, names, pixels, points, size, units, scale, mirrored, focal = done
     return _result(fit, sub, have, usable, names, pixels, points, size, units, scale, mirrored, warn, notes,
-                   scores, sc.model)
+                   scores, sc.model, focal)
 
 
 def anchor_frame(fit, family: str):
@@ -1189,7 +1194,9 @@ def _count_posed(R) -> int:
 
 
 def _result(fit, sub, have, usable, names, pixels, points, size, units, scale, mirrored, warn, notes, scores,
-            chosen) -> CornerCalibration:
+            chosen, focal=None) -> CornerCalibration:
+    """The :class:`CornerCalibration` of ``fit``, its status and warnings; ``focal``: the
+    :class:`~raycam.calib.focal_profile.FocalProfile` of the best parametric fit (None: not run)."""
     V = len(names)
     R, t = np.full((V, 3, 3), np.nan), np.full((V, 3), np.nan)
     posed = np.zeros(V, bool)
@@ -1246,6 +1253,16 @@ def _result(fit, sub, have, usable, names, pixels, points, size, units, scale, m
         status = "POOR_FIT"
         diagnosis = (f"the median training error {np.median(allerr):.3g} px exceeds "
                      f"{100 * MAX_MEDIAN_ERROR_DIAGONAL:g} % of the image diagonal: no model explains the corners")
+    if focal is not None and not focal.determined and status == "OK":
+        status = FOCAL_UNDETERMINED
+        diagnosis = ("the views do not determine the focal length: " + focal.sentence() + ": a focal length half or "
+                     "twice the fitted one explains the corners as well (boards shifted between images but never "
+                     "tilted, one orientation in every view, fit a whole family of focal lengths): tilt the board "
+                     "by 20-45 deg about different axes between images")
+    elif focal is not None and focal.weak:
+        warn.append(FOCAL_WEAKLY_DETERMINED)
+        notes.append(f"the focal length is only weakly determined (the profile's standard deviation of ln f is "
+                     f"{focal.relative_sd:.2g}): {focal.sentence()}; tilt the board more between images")
     spread = _plane_spread_deg(normals_cam)
     if "3d" not in side and len(normals_cam) >= 2 and spread < MIN_BOARD_TILT_SPREAD_DEG:
         status = "BOARD_PLANES_PARALLEL"

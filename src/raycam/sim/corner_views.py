@@ -3,6 +3,9 @@
 :func:`simulate_corner_views` places a board at random across a camera's field of view (up to
 beyond 180 degrees), facing the camera with a random tilt, and returns the corners that fall in
 the image as a :class:`raycam.capture.CornerSet`, with the true poses.
+:func:`simulate_shifted_corner_views` is the degenerate capture of issue 10: the board in one
+orientation in every view, only translated (optionally a tiny tilt jitter), which does not
+determine the focal length of a pinhole (every view's homography shares ``K r1`` and ``K r2``).
 """
 
 from __future__ import annotations
@@ -12,7 +15,7 @@ from numpy.typing import NDArray
 
 from ..geometry import Pose, so3_exp
 
-__all__ = ["board_points", "simulate_corner_views", "simulate_rig_corner_views"]
+__all__ = ["board_points", "simulate_corner_views", "simulate_shifted_corner_views", "simulate_rig_corner_views"]
 
 
 def board_points(nx: int = 10, ny: int = 8, spacing: float = 30.0) -> NDArray[np.float64]:
@@ -57,26 +60,65 @@ def simulate_corner_views(camera, n_views: int, rng: np.random.Generator, *, boa
     Raises:
         RuntimeError: fewer than ``n_views`` views found in ``max_tries`` attempts.
     """
-    from ..capture.observations import CornerSet
-
     X = board_points() if board is None else np.asarray(board, float)
     sign = 1.0 if side == "-z" else -1.0
+    return _simulate(camera, n_views, rng, X, lambda: _board_pose(rng, max_angle_rad, tilt_rad, distance, sign),
+                     noise_px, min_corners, max_tries, "simulate_corner_views")
+
+
+def simulate_shifted_corner_views(camera, n_views: int, rng: np.random.Generator, *, board: NDArray | None = None,
+                                  rotvec_rad=(0.0, 0.0, 0.0), max_angle_rad: float = 0.3, distance: float = 500.0,
+                                  distance_spread: float = 0.0, tilt_jitter_rad: float = 0.0, noise_px: float = 0.0,
+                                  min_corners: int = 20, side: str = "-z", max_tries: int = 10000):
+    """Corner views of a board shifted, never tilted: one orientation in every view, different
+    translations (the degenerate capture of issue 10: a pinhole's focal length is not determined).
+
+    The board's orientation ``cam_from_target`` is ``so3_exp(rotvec_rad)`` applied to the board
+    facing the camera (its axes along the camera's, the camera on its ``side``), times a random
+    rotation of ``tilt_jitter_rad`` per axis (standard deviation; 0: exactly parallel boards).
+    Its centre lies up to ``max_angle_rad`` from the optical axis, ``distance`` (plus a uniform
+    ``+-distance_spread``) from the camera. Other arguments as :func:`simulate_corner_views`.
+
+    Returns:
+        (CornerSet, Pose batch cam_from_target of the views).
+    """
+    X = board_points() if board is None else np.asarray(board, float)
+    facing = np.eye(3) if side == "-z" else np.diag([1.0, -1.0, -1.0])
+    R0 = so3_exp(np.asarray(rotvec_rad, float)) @ facing
+
+    def pose():
+        th, ph = np.arccos(1 - rng.uniform(0, 1 - np.cos(max_angle_rad))), rng.uniform(0, 2 * np.pi)
+        view = np.array([np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)])
+        R = so3_exp(rng.normal(size=3) * tilt_jitter_rad) @ R0 if tilt_jitter_rad else R0
+        return R, (distance + rng.uniform(-1, 1) * distance_spread) * view
+
+    return _simulate(camera, n_views, rng, X, pose, noise_px, min_corners, max_tries, "simulate_shifted_corner_views")
+
+
+def _simulate(camera, n_views: int, rng: np.random.Generator, X, pose, noise_px: float, min_corners: int,
+              max_tries: int, func: str):
+    """The views of board ``X`` at the poses ``pose()`` draws (``cam_from_target``) that keep
+    ``min_corners`` corners in the image, with pixel noise: (CornerSet, Pose batch)."""
+    from ..capture.observations import CornerSet
+
     px, pts, Rs, ts = [], [], [], []
     for _ in range(max_tries):
         if len(px) == n_views:
             break
-        R, t = _board_pose(rng, max_angle_rad, tilt_rad, distance, sign)
+        R, t = pose()
         q, ok = camera.project(X @ R.T + t)
         ok &= np.all(np.isfinite(q), axis=1)
         ok &= (q[:, 0] >= 0) & (q[:, 0] <= camera.width - 1) & (q[:, 1] >= 0) & (q[:, 1] <= camera.height - 1)
         if ok.sum() < min_corners:
             continue
-        px.append(q[ok] + rng.normal(size=(int(ok.sum()), 2)) * noise_px)
-        pts.append(X[ok])
+        q = q[ok] + rng.normal(size=(int(ok.sum()), 2)) * noise_px
+        inside = np.all((q >= -0.5) & (q <= [camera.width - 0.5, camera.height - 0.5]), axis=1)  # noise moved out
+        px.append(q[inside])
+        pts.append(X[ok][inside])
         Rs.append(R)
         ts.append(t)
     if len(px) < n_views:
-        raise RuntimeError(f"simulate_corner_views: found {len(px)} of {n_views} views in {max_tries} tries")
+        raise RuntimeError(f"{func}: found {len(px)} of {n_views} views in {max_tries} tries")
     cs = CornerSet.from_arrays(px, pts, (camera.width, camera.height))
     return cs, Pose(np.array(Rs), np.array(ts), check=False)
 

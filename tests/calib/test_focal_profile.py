@@ -1,0 +1,183 @@
+"""Boards shifted, never tilted (issue 10, "no confident wrong answer"): the focal length's
+profile (:mod:`raycam.calib.focal_profile`) fails them as FOCAL_UNDETERMINED.
+
+Before: ``calibrate_corners(model="opencv5")`` on 10 views of a board facing a 500 px pinhole,
+only shifted, returned status OK with f = 3660-20024 px at 0.2 and 1 px noise (seeds 0-2)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import raycam
+from raycam.calib.corner_bundle import CornerTable, adjust
+from raycam.calib.corners import STATUSES
+from raycam.calib.focal_profile import (FOCAL_UNDETERMINED, FOCAL_WEAKLY_DETERMINED, FocalProfile, _FocalHeld,
+                                        focal_profile)
+from raycam.geometry import so3_exp, so3_log
+from raycam.models import KannalaBrandt, PinholeBrown, UnifiedOmni
+from raycam.sim.corner_views import simulate_corner_views, simulate_shifted_corner_views
+
+PINHOLE = PinholeBrown(640, 480, 500.0, 500.0, 319.5, 239.5, dist=(0.0,) * 5)
+FISHEYE = KannalaBrandt(800, 800, 250.0, 250.0, 399.5, 399.5, k=(0.02, -0.01, 0.0, 0.0))
+
+
+def _shifted(seed, noise, camera=PINHOLE, jitter=0.0, rotvec=(0.0, 0.0, 0.0), n=10):
+    wide = camera is FISHEYE
+    cs, _ = simulate_shifted_corner_views(camera, n, np.random.default_rng(seed), noise_px=noise, rotvec_rad=rotvec,
+                                          max_angle_rad=1.2 if wide else 0.35, tilt_jitter_rad=jitter)
+    return cs
+
+
+# ------------------------------------------------------------------ the generator
+
+def test_shifted_views_share_one_orientation_and_project_exactly(rng):
+    rv = np.array([0.1, -0.4, 0.05])
+    cs, poses = simulate_shifted_corner_views(PINHOLE, 6, rng, rotvec_rad=rv, distance=600.0, distance_spread=100.0)
+    assert len(cs.views) == 6
+    assert np.allclose(poses.R, so3_exp(rv)[None], atol=1e-15)  # never tilted
+    d = np.linalg.norm(poses.t, axis=1)
+    assert np.ptp(poses.t[:, 0]) > 10 and np.all((d >= 500 - 1e-9) & (d <= 700 + 1e-9))
+    for v, R, t in zip(cs.views, poses.R, poses.t):
+        q, ok = PINHOLE.project(v.points @ R.T + t)
+        assert ok.all() and np.abs(q - v.pixels).max() < 1e-9
+
+
+def test_shifted_views_jitter_and_side(rng):
+    cs, poses = simulate_shifted_corner_views(PINHOLE, 8, rng, tilt_jitter_rad=0.01, side="+z")
+    angles = [np.linalg.norm(so3_log(R @ poses.R[0].T)) for R in poses.R[1:]]
+    assert 0 < min(angles) and max(angles) < 0.1
+    centres = np.einsum("vji,vj->vi", poses.R, -poses.t)  # the camera centre in the target frame
+    assert np.all(centres[:, 2] > 0)  # the camera on the board's +z side
+    noisy, _ = simulate_shifted_corner_views(PINHOLE, 8, np.random.default_rng(1), noise_px=1.0, max_angle_rad=0.6)
+    for v in noisy.views:  # noise never moves a corner out of the image
+        assert np.all((v.pixels >= -0.5) & (v.pixels <= [639.5, 479.5]))
+
+
+# ------------------------------------------------------------------ the held model
+
+@pytest.mark.parametrize("model", [PinholeBrown(640, 480, 510.0, 490.0, 320.0, 240.0, dist=(0.1, -0.02, 0.001, 0.0, 0.0)),
+                                   UnifiedOmni(640, 480, 0.8, 900.0, 880.0, 320.0, 240.0, dist=(0.01, 0.0, 0.0, 0.0))])
+def test_held_model_jacobian_and_focal_length(model, rng):
+    held = _FocalHeld(model, 2.0)
+    names = list(model.param_names)
+    g = 1 + (model.params[names.index("xi")] if "xi" in names else 0.0)
+    p = held.params + rng.normal(size=len(held.params)) * 1e-3
+    moved = held.with_params(p)
+    g2 = 1 + (moved.model.params[names.index("xi")] if "xi" in names else 0.0)
+    # the focal length near the axis (fx / (1 + xi) for the unified model) stays twice the start's
+    assert np.isclose(moved.model.fx / g2, 2 * model.fx / g, rtol=1e-12)
+    assert np.isclose(moved.model.fy / g2, 2 * model.fy / g, rtol=1e-12)
+    X = np.c_[rng.uniform(-0.3, 0.3, (20, 2)), np.ones(20)]
+    q, ok, _, J = moved.project(X, return_jacobian=True)
+    assert ok.all() and J.shape == (20, 2, len(p))
+    for k in range(len(p)):
+        dp = np.zeros(len(p))
+        dp[k] = 1e-6
+        num = (held.with_params(p + dp).project(X)[0] - held.with_params(p - dp).project(X)[0]) / 2e-6
+        assert np.allclose(J[:, :, k], num, atol=1e-4 * max(1.0, np.abs(num).max()))
+
+
+# ------------------------------------------------------------------ the profile itself
+
+def test_profile_of_an_ordinary_set_rejects_half_and_twice_the_focal_length():
+    cs, poses = simulate_corner_views(PINHOLE, 8, np.random.default_rng(0), noise_px=0.2, max_angle_rad=0.35)
+    table = CornerTable.from_views([v.pixels for v in cs.views], [v.points for v in cs.views])
+    fit = adjust(PINHOLE, table, poses.R, poses.t, max_iterations=50)
+    prof = focal_profile(fit, table)
+    assert isinstance(prof, FocalProfile) and prof.determined and not prof.weak
+    assert min(prof.rises) > 1e3 and abs(prof.noise_px / 0.2 - 1) < 0.1  # the fit's noise estimate
+    assert prof.relative_sd < 0.03
+
+
+def test_profile_of_a_shifted_set_does_not():
+    cs, poses = simulate_shifted_corner_views(PINHOLE, 10, np.random.default_rng(0), noise_px=0.2)
+    table = CornerTable.from_views([v.pixels for v in cs.views], [v.points for v in cs.views])
+    fit = adjust(PINHOLE, table, poses.R, poses.t, max_iterations=50)  # started at the truth
+    prof = focal_profile(fit, table)
+    assert not prof.determined and prof.weak and min(prof.rises) < prof.threshold
+    assert "0.5x" in prof.sentence() and "2x" in prof.sentence()
+
+
+def test_profile_does_not_apply_without_degrees_of_freedom_or_a_focal_length():
+    cs, poses = simulate_corner_views(PINHOLE, 2, np.random.default_rng(0), noise_px=0.2)
+    table = CornerTable.from_views([v.pixels[:5] for v in cs.views], [v.points[:5] for v in cs.views])
+    fit = adjust(PINHOLE, table, poses.R, poses.t, max_iterations=5)
+    assert focal_profile(fit, table) is None  # 20 coordinates for 9 + 2 x 6 unknowns
+
+    class NoFocal:
+        param_names = ("a",)
+        params = np.zeros(1)
+
+    assert focal_profile(type("Fit", (), {"model": NoFocal(), "errors_px": np.zeros(40)})(), table) is None
+
+
+# ------------------------------------------------------------------ calibrate_corners
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("noise", [0.0, 0.2, 1.0])
+def test_boards_shifted_never_tilted_fail(seed, noise, tmp_path):
+    # before: status OK with f = 3660-20024 px for 500 at 0.2 and 1 px (noise-free: already
+    # BOARD_PLANES_PARALLEL, the exact fit's planes being parallel)
+    cal = raycam.calibrate_corners(_shifted(seed, noise), model="opencv5")
+    assert not cal.success, (cal.status, cal.camera.fx)
+    assert cal.status == (FOCAL_UNDETERMINED if noise else "BOARD_PLANES_PARALLEL"), cal.diagnosis
+    assert "do not determine the focal length" in cal.diagnosis
+    if noise:
+        assert "tilt the board" in cal.diagnosis and "0.5x" in cal.diagnosis
+        with pytest.raises(ValueError, match="the calibration failed \\(FOCAL_UNDETERMINED\\)"):
+            cal.save(tmp_path / "camera.json")
+
+
+@pytest.mark.parametrize("seed", [0, 2])
+@pytest.mark.parametrize("noise", [0.2, 1.0])
+def test_boards_shifted_with_a_tiny_tilt_jitter_fail(seed, noise):
+    # 0.02 rad of jitter (noise-free: exact, OK); before: OK with f = 350-1132 px for 500
+    cal = raycam.calibrate_corners(_shifted(seed, noise, jitter=0.02), model="opencv5")
+    assert cal.status == FOCAL_UNDETERMINED, (cal.status, cal.camera.fx)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("noise", [0.0, 0.2, 1.0])
+def test_tilts_of_a_tenth_of_a_radian_calibrate(seed, noise):
+    cal = raycam.calibrate_corners(_shifted(seed, noise, jitter=0.1), model="opencv5")
+    assert cal.success, cal.diagnosis
+    err = abs(cal.camera.fx / 500 - 1)
+    if noise <= 0.2:
+        assert err < (1e-6 if noise == 0 else 0.03) and FOCAL_WEAKLY_DETERMINED not in cal.warnings
+    else:  # measured 2-11 %: within 3 % or named as weak, never a silent error
+        assert err < 0.03 or FOCAL_WEAKLY_DETERMINED in cal.warnings, (cal.camera.fx, cal.warnings)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+@pytest.mark.parametrize("noise", [0.0, 1.0])
+def test_ordinary_sets_unchanged(seed, noise):
+    cs, _ = simulate_corner_views(PINHOLE, 10, np.random.default_rng(seed), noise_px=noise, max_angle_rad=0.35)
+    cal = raycam.calibrate_corners(cs, model="opencv5")
+    assert cal.success and not any("FOCAL" in w for w in cal.warnings), cal.diagnosis
+    assert abs(cal.camera.fx / 500 - 1) < (1e-6 if noise == 0 else 0.01)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_fisheye_boards_shifted_never_tilted_fail(seed):
+    for noise in (0.2, 1.0):
+        cal = raycam.calibrate_corners(_shifted(seed, noise, camera=FISHEYE), model="kannala-brandt")
+        assert not cal.success, (noise, cal.camera.fx)
+        assert cal.status in (FOCAL_UNDETERMINED, "BOARD_PLANES_PARALLEL")
+
+
+def test_auto_fails_a_shifted_set_too():
+    cal = raycam.calibrate_corners(_shifted(0, 0.2))
+    assert cal.status == FOCAL_UNDETERMINED, cal.diagnosis
+
+
+def test_status_is_listed_and_the_cli_writes_nothing(tmp_path, capsys):
+    from raycam.cli import main
+    from raycam.io.corners import save_corners
+
+    assert FOCAL_UNDETERMINED in STATUSES
+    save_corners(tmp_path / "c.json", _shifted(1, 0.2))
+    out = tmp_path / "res"
+    assert main(["calibrate", "--corners", str(tmp_path / "c.json"), "--model", "opencv5", "--out", str(out)]) == 1
+    text = capsys.readouterr()
+    assert FOCAL_UNDETERMINED in text.out + text.err and not out.exists()
