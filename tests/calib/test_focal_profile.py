@@ -96,7 +96,7 @@ def test_profile_of_a_shifted_set_does_not():
     fit = adjust(PINHOLE, table, poses.R, poses.t, max_iterations=50)  # started at the truth
     prof = focal_profile(fit, table)
     assert not prof.determined and prof.weak and min(prof.rises) < prof.threshold
-    assert "0.5x" in prof.sentence() and "2x" in prof.sentence()
+    assert prof.scales == (0.5,) and "held at 0.5x the fitted one" in prof.sentence()  # 2x not needed
 
 
 def test_profile_does_not_apply_without_degrees_of_freedom_or_a_focal_length():
@@ -124,7 +124,7 @@ def test_boards_shifted_never_tilted_fail(seed, noise, tmp_path):
     assert cal.status == (FOCAL_UNDETERMINED if noise else "BOARD_PLANES_PARALLEL"), cal.diagnosis
     assert "do not determine the focal length" in cal.diagnosis
     if noise:
-        assert "tilt the board" in cal.diagnosis and "0.5x" in cal.diagnosis
+        assert "tilt the board" in cal.diagnosis and "held at 0.5x" in cal.diagnosis
         with pytest.raises(ValueError, match="the calibration failed \\(FOCAL_UNDETERMINED\\)"):
             cal.save(tmp_path / "camera.json")
 

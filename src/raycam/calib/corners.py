@@ -63,7 +63,7 @@ from ..geometry import Pose
 from ..models import KannalaBrandt, PinholeBrown, UnifiedOmni
 from .corner_bundle import CornerTable, adjust, pose_from_rays
 from ..capture.observations import check_corner_views, check_image_size
-from .focal_profile import FOCAL_UNDETERMINED, FOCAL_WEAKLY_DETERMINED, focal_profile
+from .focal_profile import FOCAL_UNDETERMINED, FOCAL_WEAKLY_DETERMINED, PROFILE_PARSIMONY, focal_profile
 from .selection import NONCENTRAL_MAX_HOLDOUT_RATIO
 
 __all__ = ["AUTO_MODELS", "CORNER_MODELS", "DEFAULT_CANDIDATES", "CornerOptions", "CornerCalibration", "CandidateScore", "anchor_frame",
@@ -839,9 +839,15 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
                                                           sub.view)
         notes.append(_one_standard_error_note(scores, chosen, spline_best, margin))
     best = next(sc for sc in scores if sc.label == chosen)
-    # does the best parametric fit (the spline's base when a spline is chosen) determine f?
-    par_label = base_label if best.model == "spline" else chosen
-    focal = focal_profile(fits[par_label], sub) if len(planar_views) == len(usable) and par_label else None
+    # do the views determine f? Profiled on the parametric fit with the fewest parameters within
+    # PROFILE_PARSIMONY of the best parametric held-out RMS (focal_profile's docstring), else the best
+    focal = None
+    if len(planar_views) == len(usable):
+        par = [sc for sc in scores if sc.model != "spline"]
+        for label in dict.fromkeys(_select(par, p) for p in (PROFILE_PARSIMONY, 0.0)) if par else ():
+            focal = focal_profile(fits[label], sub)
+            if focal is not None:
+                break
     done = (sub, have, usable, names, pixels, points, (w, h), units, scale, mirrored, focal)
     anchored: dict = {}  # a spline's anchored fit by label, computed once
 

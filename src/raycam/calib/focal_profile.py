@@ -18,6 +18,13 @@ but only mildly gives the profile's standard deviation of log f (its quadratic t
 fit and the lower rise, ``ln s / sqrt(rise)``); above :data:`WEAK_RELATIVE_SD` that is the
 warning :data:`FOCAL_WEAKLY_DETERMINED`.
 
+Which fit: :func:`raycam.calib.corners.calibrate_corners` profiles the parametric candidate
+with the fewest parameters whose held-out RMS is within :data:`PROFILE_PARSIMONY` of the best
+parametric one (the degeneracy is the data's; a model with nearly redundant terms absorbs part
+of a focal change and converges slowly: measured on 20 views x 100 corners, OpenCV's rational
+model rose by 423 and 1385 noise variances at 0.5x and 2x in 0.85 s of CPU, the unified model
+without distortion by 9.4e5 and 3.2e5 in 0.36 s).
+
 The unified model's focal length near its axis is ``fx / (1 + xi)`` (the parameter ``fx``
 alone trades against ``xi``), so that quotient is what is held there.
 """
@@ -31,22 +38,31 @@ import numpy as np
 
 from .corner_bundle import CornerTable, adjust
 
-__all__ = ["FOCAL_UNDETERMINED", "FOCAL_WEAKLY_DETERMINED", "PROFILE_SCALES", "PROFILE_QUANTILE",
+__all__ = ["FOCAL_UNDETERMINED", "FOCAL_WEAKLY_DETERMINED", "PROFILE_PARSIMONY", "PROFILE_SCALES", "PROFILE_QUANTILE",
            "WEAK_RELATIVE_SD", "PROFILE_ITERATIONS", "FocalProfile", "focal_profile"]
 
 #: the failed status when the focal length is not determined
 FOCAL_UNDETERMINED = "FOCAL_UNDETERMINED"
 #: the warning when it is determined only weakly
 FOCAL_WEAKLY_DETERMINED = "FOCAL_WEAKLY_DETERMINED"
+#: the profiled fit: the fewest parameters among the parametric candidates whose held-out RMS
+#: is within this fraction of the best one's (``corners._select``'s parsimony)
+PROFILE_PARSIMONY = 0.2
 #: the focal lengths held at these multiples of the fitted ones
 PROFILE_SCALES = (0.5, 2.0)
 #: chi-square (1 degree of freedom) quantile a rise must exceed at every scale
 PROFILE_QUANTILE = 0.99
 #: the profile's standard deviation of ln f above which the focal length is weakly determined
 WEAK_RELATIVE_SD = 0.1
-#: Levenberg-Marquardt iterations of each held fit (along a degenerate valley the fit crawls:
-#: measured at 30, rises of 5-8 noise variances that 100 iterations bring to 2-4)
+#: Levenberg-Marquardt iterations of each held fit at most (along a degenerate valley the fit
+#: crawls: measured at 30, rises of 5-8 noise variances that 100 iterations bring to 2-4), run
+#: in chunks of PROFILE_CHUNK: a held fit stops early once its rise (an upper bound: each
+#: accepted step lowers the cost) is below the test's quantile. Measured (benchmarks/RESULTS.md,
+#: "w-flatf"): neither a stop extrapolated from the last chunks' decrease nor holding the
+#: distortion too (only cx, cy and the poses free: cheaper, 0.32 against 0.85 s CPU on 20 views x
+#: 100 corners, opencv8) is safe: the latter passed a shifted-only set with f = 10607 px for 500
 PROFILE_ITERATIONS = 100
+PROFILE_CHUNK = 10
 #: relative cost decrease that ends a held fit
 PROFILE_TOLERANCE = 1e-6
 
@@ -87,15 +103,24 @@ class FocalProfile:
         return self.relative_sd > WEAK_RELATIVE_SD
 
     def sentence(self) -> str:
-        parts = ", ".join(f"{s:g}x: {r:.3g}" for s, r in zip(self.scales, self.rises))
-        return (f"refitted with the focal length held at {parts} noise variances of cost rise "
-                f"(chi-square quantile {self.threshold:.3g}; noise {self.noise_px:.3g} px)")
+        """The profile in words (the diagnosis' and the warning's)."""
+        return (f"refitted with the focal length held at {' and '.join(f'{s:g}x' for s in self.scales)} the fitted "
+                f"one, the squared pixel error rose by {' and '.join(f'{r:.3g}' for r in self.rises)} noise variances "
+                f"(significant above {self.threshold:.3g}, chi-square's {PROFILE_QUANTILE:g} quantile; noise "
+                f"{self.noise_px:.3g} px)")
+
+
+#: powers of the normalised radius in OpenCV's (Brown-Conrady) distortion terms, the unified
+#: model's too: with the focal length times s and the normalised coordinates divided by s, the
+#: coefficients times s to these powers map every pixel as before (the held fit's start)
+BROWN_POWERS = {"k1": 2, "k2": 4, "k3": 6, "k4": 2, "k5": 4, "k6": 6, "p1": 1, "p2": 1}
 
 
 class _FocalHeld:
-    """A parametric model with its focal lengths held (``fx``, ``fy``; for a model with ``xi``,
-    ``fx / (1 + xi)`` and ``fy / (1 + xi)``): its ``params`` are the others, the interface
-    :func:`~raycam.calib.corner_bundle.adjust` fits."""
+    """A parametric model with its focal lengths held at ``scale`` times the model's (``fx``,
+    ``fy``; for a model with ``xi``, ``fx / (1 + xi)`` and ``fy / (1 + xi)``): its ``params``
+    are the others, the interface :func:`~raycam.calib.corner_bundle.adjust` fits. Brown-Conrady
+    coefficients start scaled by :data:`BROWN_POWERS` (the distortion of the same pixels)."""
 
     def __init__(self, model, scale: float):
         names = list(model.param_names)
@@ -103,6 +128,9 @@ class _FocalHeld:
         self._xi = names.index("xi") if "xi" in names else None
         self._free = [i for i in range(len(names)) if i not in (self._fx, self._fy)]
         p = np.array(model.params, float)
+        if "p1" in names:  # Brown-Conrady terms (a Kannala-Brandt k_i is a power of the angle: kept)
+            for i, name in enumerate(names):
+                p[i] *= scale ** BROWN_POWERS.get(name, 0)
         g = 1.0 + (p[self._xi] if self._xi is not None else 0.0)
         self._held = (scale * p[self._fx] / g, scale * p[self._fy] / g)
         self._p = p
@@ -146,7 +174,7 @@ def focal_profile(fit, table: CornerTable, *, scales=PROFILE_SCALES) -> FocalPro
     with ``param_names`` holding ``fx`` and ``fy``, poses ``R``, ``t``, ``errors_px``) of the
     corners ``table``. None when it does not apply (no focal length among the parameters,
     unprojectable corners, no degrees of freedom left)."""
-    from scipy.stats import chi2
+    from scipy.special import ndtri
 
     from .corners import _pose_views
 
@@ -158,16 +186,28 @@ def focal_profile(fit, table: CornerTable, *, scales=PROFILE_SCALES) -> FocalPro
         return None
     rss = float(np.sum(e * e))
     var = max(rss / dof, 1e-300)
+    threshold = float(ndtri(0.5 + 0.5 * PROFILE_QUANTILE)) ** 2  # chi-square's quantile, 1 degree of freedom
     rises = []
     for s in scales:
         held = _FocalHeld(model, s)
         R, t, _ = _pose_views(held.model, table, fit.R, fit.t, iterations=10)
-        ok = np.isfinite(R[:, 0, 0])
-        if not ok.all():  # a view the held camera cannot pose: its corners are lost at this scale
+        if not np.all(np.isfinite(R[:, 0, 0])):  # a view the held camera cannot pose: lost at this scale
             rises.append(float("inf"))
             continue
-        res = adjust(held, table, R, t, loss="squared", max_iterations=PROFILE_ITERATIONS,
-                     tolerance=PROFILE_TOLERANCE)
-        rises.append((float(np.sum(res.errors_px ** 2)) - rss) / var)
-    return FocalProfile(tuple(float(s) for s in scales), tuple(rises), math.sqrt(var),
-                        float(chi2.ppf(PROFILE_QUANTILE, 1)))
+        rises.append(_held_rise(held, table, R, t, rss, var, threshold))
+        if rises[-1] <= threshold:  # undetermined already: the other scales cannot change that
+            break
+    return FocalProfile(tuple(float(s) for s in scales[:len(rises)]), tuple(rises), math.sqrt(var), threshold)
+
+
+def _held_rise(held, table: CornerTable, R, t, rss: float, var: float, below: float) -> float:
+    """The rise (in noise variances) of the held fit, adjusted in chunks of :data:`PROFILE_CHUNK`
+    iterations up to :data:`PROFILE_ITERATIONS`, stopped early once it is at most ``below``."""
+    rise = float("inf")
+    for _ in range(PROFILE_ITERATIONS // PROFILE_CHUNK):
+        res = adjust(held, table, R, t, loss="squared", max_iterations=PROFILE_CHUNK, tolerance=PROFILE_TOLERANCE)
+        rise = (res.cost - rss) / var  # a lost corner costs a large constant (corner_bundle.UNPROJECTABLE_PX)
+        if res.converged or rise <= below:
+            break
+        held, R, t = res.model, res.R, res.t
+    return float(rise)
