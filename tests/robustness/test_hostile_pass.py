@@ -366,9 +366,9 @@ def _view(t, rotvec=(0.0, 0.0, 0.0)):
 
 @pytest.mark.parametrize("model", ["opencv5", "kannala-brandt", "auto"])
 def test_one_pose_many_times_fails_instead_of_a_wrong_focal_length(model):
-    # before: status OK with f = 1197 px (opencv5) for a true f of 500. (Not caught yet: a board
-    # facing the camera, or shifted without a tilt, fitted at a far degenerate minimum whose
-    # noise-fitted planes look tilted: RESULTS.md w-robust.)
+    # before: status OK with f = 1197 px (opencv5) for a true f of 500. (A board shifted without a
+    # tilt, fitted at a far degenerate minimum whose noise-fitted planes look tilted, fails as
+    # FOCAL_UNDETERMINED: tests/calib/test_focal_profile.py.)
     rng = np.random.default_rng(0)
     views = [(_view([-100, -60, 600], (0.0, -0.4, 0.0)) + rng.normal(0, 0.1, (54, 2)), POINTS) for _ in range(8)]
     cal = raycam.calibrate_corners(views, (640, 480), model=model)
