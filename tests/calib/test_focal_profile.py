@@ -181,3 +181,14 @@ def test_status_is_listed_and_the_cli_writes_nothing(tmp_path, capsys):
     assert main(["calibrate", "--corners", str(tmp_path / "c.json"), "--model", "opencv5", "--out", str(out)]) == 1
     text = capsys.readouterr()
     assert FOCAL_UNDETERMINED in text.out + text.err and not out.exists()
+
+
+def test_a_clearly_better_held_fit_is_not_an_undetermined_focal_length():
+    # measured: a Kannala-Brandt fit of an axial device rose by 315 at 0.5x and fell by 14.6 noise
+    # variances at 2x (a local minimum of a model that does not fit): a warning, not a failure
+    prof = FocalProfile((0.5, 2.0), (315.0, -14.6), 1.31, 6.63)
+    assert prof.determined and prof.better and prof.weak
+    flat = FocalProfile((0.5, 2.0), (10.8, -1.5), 0.2, 6.63)
+    assert not flat.determined and not flat.better
+    good = FocalProfile((0.5, 2.0), (5e4, 2e4), 0.2, 6.63)
+    assert good.determined and not good.better and not good.weak and np.isclose(good.relative_sd, np.log(2) / np.sqrt(2e4))

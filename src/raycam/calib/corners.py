@@ -1265,6 +1265,10 @@ def _result(fit, sub, have, usable, names, pixels, points, size, units, scale, m
                      "twice the fitted one explains the corners as well (boards shifted between images but never "
                      "tilted, one orientation in every view, fit a whole family of focal lengths): tilt the board "
                      "by 20-45 deg about different axes between images")
+    elif focal is not None and focal.better:
+        warn.append(FOCAL_WEAKLY_DETERMINED)
+        notes.append(f"the focal length may be wrong: {focal.sentence()}, a lower cost than the fit's (a local "
+                     "minimum, or a model that does not fit the camera)")
     elif focal is not None and focal.weak:
         warn.append(FOCAL_WEAKLY_DETERMINED)
         notes.append(f"the focal length is only weakly determined (the profile's standard deviation of ln f is "

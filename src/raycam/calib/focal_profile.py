@@ -57,7 +57,8 @@ WEAK_RELATIVE_SD = 0.1
 #: Levenberg-Marquardt iterations of each held fit at most (along a degenerate valley the fit
 #: crawls: measured at 30, rises of 5-8 noise variances that 100 iterations bring to 2-4), run
 #: in chunks of PROFILE_CHUNK: a held fit stops early once its rise (an upper bound: each
-#: accepted step lowers the cost) is below the test's quantile. Measured (benchmarks/RESULTS.md,
+#: accepted step lowers the cost) is below minus the test's quantile (a clearly better fit, as
+#: a central model's of an axial device was, tests/calib/test_corner_auto_candidates.py). Measured (benchmarks/RESULTS.md,
 #: "w-flatf"): neither a stop extrapolated from the last chunks' decrease nor holding the
 #: distortion too (only cx, cy and the poses free: cheaper, 0.32 against 0.85 s CPU on 20 views x
 #: 100 corners, opencv8) is safe: the latter passed a shifted-only set with f = 10607 px for 500
@@ -87,8 +88,15 @@ class FocalProfile:
 
     @property
     def determined(self) -> bool:
-        """Every held scale is rejected (its rise above ``threshold``)."""
-        return all(r > self.threshold for r in self.rises)
+        """No held scale fits as well as the fit: every rise is above ``threshold`` or below
+        ``-threshold`` (a clearly better fit at that scale: the fit is not the minimum along f,
+        e.g. a central model of a non-central camera; :attr:`better`)."""
+        return all(abs(r) > self.threshold for r in self.rises)
+
+    @property
+    def better(self) -> bool:
+        """A held scale fits clearly better than the fit (a rise below ``-threshold``)."""
+        return any(r < -self.threshold for r in self.rises)
 
     @property
     def relative_sd(self) -> float:
@@ -195,19 +203,20 @@ def focal_profile(fit, table: CornerTable, *, scales=PROFILE_SCALES) -> FocalPro
             rises.append(float("inf"))
             continue
         rises.append(_held_rise(held, table, R, t, rss, var, threshold))
-        if rises[-1] <= threshold:  # undetermined already: the other scales cannot change that
+        if abs(rises[-1]) <= threshold:  # undetermined already: the other scales cannot change that
             break
     return FocalProfile(tuple(float(s) for s in scales[:len(rises)]), tuple(rises), math.sqrt(var), threshold)
 
 
 def _held_rise(held, table: CornerTable, R, t, rss: float, var: float, below: float) -> float:
     """The rise (in noise variances) of the held fit, adjusted in chunks of :data:`PROFILE_CHUNK`
-    iterations up to :data:`PROFILE_ITERATIONS`, stopped early once it is at most ``below``."""
+    iterations up to :data:`PROFILE_ITERATIONS`, stopped early once it is below ``-below`` (a
+    clearly better fit; a rise within ``below`` of 0 may still fall that far)."""
     rise = float("inf")
     for _ in range(PROFILE_ITERATIONS // PROFILE_CHUNK):
         res = adjust(held, table, R, t, loss="squared", max_iterations=PROFILE_CHUNK, tolerance=PROFILE_TOLERANCE)
         rise = (res.cost - rss) / var  # a lost corner costs a large constant (corner_bundle.UNPROJECTABLE_PX)
-        if res.converged or rise <= below:
+        if res.converged or rise < -below:
             break
         held, R, t = res.model, res.R, res.t
     return float(rise)
