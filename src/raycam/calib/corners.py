@@ -1202,7 +1202,7 @@ def _count_posed(R) -> int:
 def _result(fit, sub, have, usable, names, pixels, points, size, units, scale, mirrored, warn, notes, scores,
             chosen, focal=None) -> CornerCalibration:
     """The :class:`CornerCalibration` of ``fit``, its status and warnings; ``focal``: the
-    :class:`~raycam.calib.focal_profile.FocalProfile` of the best parametric fit (None: not run)."""
+    :class:`~raycam.calib.focal_profile.FocalProfile` of the profiled parametric fit (None: not run)."""
     V = len(names)
     R, t = np.full((V, 3, 3), np.nan), np.full((V, 3), np.nan)
     posed = np.zeros(V, bool)
