@@ -40,15 +40,17 @@ def test_undistort_cli(tmp_path, rng, capsys):
     assert (tmp_path / "a.png").exists() and (tmp_path / "cam.yaml").exists()
 
 
-def test_undistort_refuses_an_unreadable_image_before_building_maps(tmp_path, capsys, monkeypatch):
+def test_undistort_checks_every_image_before_remapping_any(tmp_path, rng, capsys, monkeypatch):
     export_camera(CAM, "opencv", tmp_path / "cam.yaml")
+    cv2.imwrite(str(tmp_path / "a.png"), rng.integers(0, 255, (120, 160), dtype=np.uint8))
     (tmp_path / "notes.png").write_text("not an image")
 
-    def no_maps(*args, **kwargs):
-        raise AssertionError("the maps were built before the images were checked")
+    def no_remap(*args, **kwargs):
+        raise AssertionError("an image was remapped before every image was checked")
 
-    monkeypatch.setattr("raycam.maps.remap", no_maps)
-    assert main(["undistort", str(tmp_path / "cam.yaml"), str(tmp_path / "notes.png"), "--out", str(tmp_path / "o")]) == 2
+    monkeypatch.setattr(cv2, "remap", no_remap)
+    argv = ["undistort", str(tmp_path / "cam.yaml"), str(tmp_path / "a.png"), str(tmp_path / "notes.png")]
+    assert main(argv + ["--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
-    assert "cannot read the image" in err and "notes.png" in err
+    assert "cannot read the image" in err and "notes.png" in err and "a.png" not in err
     assert not (tmp_path / "o").exists()

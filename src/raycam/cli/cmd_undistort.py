@@ -63,12 +63,13 @@ def run(args: argparse.Namespace) -> int:
     camera = _load(args.camera)
     images = expand_images(args.images)
     out = check_output_folder(args.out, [p.name for p in images])  # before any work
-    unreadable = [str(p) for p in images if not cv2.haveImageReader(str(p))]  # the file's signature only
+    fov = None if args.fov is None else (args.fov[0] if len(args.fov) == 1 else tuple(args.fov))
+    map_x, map_y = remap(camera, args.to, _parse_size(args.size), fov)  # validates size and fov first
+    # every image's format before the first is remapped (the file's signature only)
+    unreadable = [str(p) for p in images if not cv2.haveImageReader(str(p))]
     if unreadable:
         raise ValueError(f"cannot read the image{'s' if len(unreadable) > 1 else ''} {', '.join(unreadable[:5])}"
                          f"{' ...' if len(unreadable) > 5 else ''} (not an image format OpenCV reads)")
-    fov = None if args.fov is None else (args.fov[0] if len(args.fov) == 1 else tuple(args.fov))
-    map_x, map_y = remap(camera, args.to, _parse_size(args.size), fov)
     with atomic_directory(out) as target:
         for path in tqdm(images, desc="undistort", unit="image"):
             img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
