@@ -13,6 +13,10 @@
 
 namespace raycam {
 
+namespace {
+constexpr double kRefineWindowSigmas = 4.0;
+}  // namespace
+
 RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const RelativePoseOptions& opt) {
   RelativePoseEstimate out;
   const int64_t n = D.size();
@@ -41,6 +45,7 @@ RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const Relative
   ro.success_prob = opt.success_prob;
   ro.seed = opt.seed;
   ro.final_refinement = false;
+  ro.noise_corrected_ratio = opt.noise_corrected_ratio;
   out.stats = ransac(est, ro, &best);
   if (!out.stats.success) return out;
   const auto t_final = std::chrono::steady_clock::now();
@@ -51,11 +56,26 @@ RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const Relative
     for (int64_t i = 0; i < n; ++i) sc += std::min(est.squared_error(m, i), tau2);
     return sc;
   };
-  for (int pass = 0; pass < 2; ++pass) {  // refine, re-select inliers, refine again
+  // The refinement's pairs: those within max(tau, 4 sigma) of the model, sigma the noise level
+  // (robust sigma of the inliers at tau). A threshold near the noise level (1 px threshold,
+  // 1 px noise) leaves a fifth of the true inliers outside it, and the cut-off ones are the
+  // pairs whose errors pull the weak rotation/scale direction back; the Cauchy losses below
+  // keep the few chance pairs of the wider window at low weight. No change when tau >= 4 sigma.
+  // (benchmarks/RESULTS.md, branch w-relpose3: 1 px, 70 % outliers.)
+  double window2 = tau2;
+  auto select = [&](double e2_max) {
     inl.clear();
     for (int64_t i = 0; i < n; ++i)
-      if (est.squared_error(best, i) < tau2) inl.push_back(i);
+      if (est.squared_error(best, i) < e2_max) inl.push_back(i);
+  };
+  for (int pass = 0; pass < 2; ++pass) {  // refine, re-select inliers, refine again
+    select(tau2);
     if (static_cast<int>(inl.size()) < relpose_min_pairs(est.mode)) break;
+    if (pass == 0) {
+      const double sigma = detail::robust_sigma(D, best, inl);
+      window2 = std::max(tau2, kRefineWindowSigmas * kRefineWindowSigmas * sigma * sigma);
+    }
+    if (window2 > tau2) select(window2);
     // Pass 0 uses a Cauchy scale at the noise level (robust sigma of the inliers' errors), so
     // that the few outliers straddling the threshold get little weight: with the loose scale
     // tau they can drag the weakly constrained rotation/scale direction into a

@@ -165,7 +165,8 @@ def test_estimator_reports_where_its_time_went(rng):
     r = estimate_relative_pose(o1, d1, o2, d2, RelativePoseOptions(max_error_rad=3 / F_PX, seed=3))
     assert r.success
     s = r.ransac_stats
-    assert set(s) == {"refinements", "models", "solve_s", "score_s", "lo_s", "final_s", "significance_s"}
+    assert set(s) == {"refinements", "models", "solve_s", "score_s", "lo_s", "final_s", "significance_s", "termination_ratio"}
+    assert 0.0 < s["termination_ratio"] <= 1.0
     assert 1 <= s["refinements"] <= r.iterations and s["models"] >= 1
     assert all(s[k] >= 0 for k in ("solve_s", "score_s", "lo_s", "final_s", "significance_s"))
     assert s["solve_s"] > 0 and s["score_s"] > 0

@@ -23,6 +23,11 @@
 // model it is refined on its inliers and kept if the score improves. The number of iterations
 // adapts to the inlier ratio w: stop after k >= log(1 - p) / log(1 - w^s) iterations, bounded by
 // [min_iterations, max_iterations], so no input can make the loop run forever.
+// With RansacOptions::noise_corrected_ratio, w is not the share of the data inside tau but an
+// estimate of the true inliers' share (ransac_true_inliers): with a threshold near the noise
+// level a good part of the true inliers falls outside tau, and a sample of them is as good as
+// any other clean sample, so the share inside tau would ask for too many iterations (at
+// 1 px noise and a 1 px threshold, 78 % of the true inliers inside it: (1/0.78)^6 = 4.4x).
 #pragma once
 
 #include <algorithm>
@@ -44,6 +49,9 @@ struct RansacOptions {
   double success_prob = 0.9999;  // p: probability of drawing one all-inlier sample
   uint64_t seed = 0;
   bool final_refinement = true;  // refine the best model on its final inlier set
+  // the adaptive bound (and `confident`) use the estimated share of true inliers
+  // (detail::ransac_true_inliers) instead of the share inside max_error
+  bool noise_corrected_ratio = false;
 };
 
 struct RansacStats {
@@ -51,6 +59,9 @@ struct RansacStats {
   int64_t num_inliers = 0;
   int64_t refinements = 0;
   double inlier_ratio = 0.0;
+  // the ratio the adaptive bound used last (inlier_ratio, or with noise_corrected_ratio the
+  // estimated true inliers' share of the best model)
+  double termination_ratio = 0.0;
   double score = std::numeric_limits<double>::infinity();
   bool success = false;
   // The iterations run reach the count the best model's inlier ratio requires for
@@ -111,6 +122,25 @@ double msac_score(const Estimator& est, const typename Estimator::Model& m, doub
   }
   *n_inliers = count;
   return score;
+}
+
+// The number of true inliers of m, estimated for the adaptive bound: the data within 3 tau,
+// less the chance data among them. Wrong data land anywhere, so near the model their errors
+// e = sqrt(e^2) have a flat density and the band [3 tau, 4 tau) holds as many chance data as
+// each tau-wide band below it; true inliers of noise sigma <= tau lie beyond 3 tau with
+// probability 0.3 %. So n(3 tau) - 3 n([3 tau, 4 tau)). A larger noise puts true inliers in the
+// band too and lowers the estimate (more iterations, the safe side); never below n(tau).
+template <class Estimator>
+int64_t ransac_true_inliers(const Estimator& est, const typename Estimator::Model& m, double tau2) {
+  const int64_t n = est.num_data();
+  int64_t n1 = 0, n3 = 0, n4 = 0;
+  for (int64_t i = 0; i < n; ++i) {
+    const double e = est.squared_error(m, i);
+    n1 += e < tau2;
+    n3 += e < 9.0 * tau2;
+    n4 += e < 16.0 * tau2;
+  }
+  return std::max(n1, n3 - 3 * (n4 - n3));
 }
 
 template <class Estimator>
@@ -175,7 +205,9 @@ RansacStats ransac(const Estimator& est, const RansacOptions& opt,
         *best = m; stats.score = score; stats.num_inliers = count;
       }
       stats.success = true;
-      const double w = static_cast<double>(stats.num_inliers) / static_cast<double>(n);
+      const int64_t counted = opt.noise_corrected_ratio ? detail::ransac_true_inliers(est, *best, tau2) : stats.num_inliers;
+      const double w = static_cast<double>(counted) / static_cast<double>(n);
+      stats.termination_ratio = w;
       needed = detail::ransac_required_iterations(w, s, opt.success_prob, opt.min_iterations,
                                                   opt.max_iterations);
       const Clock::time_point t3 = Clock::now();
@@ -194,8 +226,9 @@ RansacStats ransac(const Estimator& est, const RansacOptions& opt,
     }
   }
   stats.inlier_ratio = static_cast<double>(stats.num_inliers) / static_cast<double>(n);
+  if (!opt.noise_corrected_ratio) stats.termination_ratio = stats.inlier_ratio;
   stats.confident = stats.success &&
-                    detail::ransac_required_iterations(stats.inlier_ratio, s, opt.success_prob, opt.min_iterations,
+                    detail::ransac_required_iterations(stats.termination_ratio, s, opt.success_prob, opt.min_iterations,
                                                        std::numeric_limits<int64_t>::max() / 2) <= stats.iterations;
   return stats;
 }

@@ -65,6 +65,9 @@ struct RelativePoseOptions {
   // pairs per sample of the near-minimal solver (gen_relpose_minimal.h) for generic rays;
   // 0 samples the linear 17-point solver instead. Degenerate data always uses the latter.
   int minimal_pairs = 6;
+  // the adaptive bound counts the estimated true inliers, not those inside max_error_rad
+  // (RansacOptions::noise_corrected_ratio, raycam/ransac.h)
+  bool noise_corrected_ratio = true;
 };
 
 struct RelativePoseEstimate {

@@ -85,7 +85,9 @@ class RelativePoseResult:
             ``refinements`` (local optimisations run), ``models`` (hypotheses scored),
             ``solve_s``, ``score_s``, ``lo_s`` (seconds in sampling + minimal solving, in
             scoring, in local optimisation), ``final_s`` (the final refinement and
-            classification) and ``significance_s`` (the ``min_inliers`` test).
+            classification), ``significance_s`` (the ``min_inliers`` test) and
+            ``termination_ratio`` (the inlier ratio the adaptive iteration count used last;
+            see ``RelativePoseOptions.noise_corrected_ratio``).
     """
 
     success: bool
@@ -104,7 +106,7 @@ class RelativePoseResult:
 
 
 #: the native estimator's counters copied into RelativePoseResult.ransac_stats
-_STAT_KEYS = ("refinements", "models", "solve_s", "score_s", "lo_s", "final_s")
+_STAT_KEYS = ("refinements", "models", "solve_s", "score_s", "lo_s", "final_s", "termination_ratio")
 
 
 @dataclass(frozen=True)
@@ -128,6 +130,13 @@ class RelativePoseOptions:
             generic data; central, axial and other locally central data sample the linear
             solver and its reductions (8 pairs when both sides are central).
         minimal_pairs: pairs per sample of the minimal sampler, 6 (minimal) to 16.
+        noise_corrected_ratio: the adaptive iteration count uses the estimated share of true
+            inliers of the best model (the pairs within 3 ``max_error_rad`` less the chance
+            pairs among them, counted in the band from 3 to 4 ``max_error_rad``; never below
+            the share inside the threshold) instead of the share inside the threshold, which
+            misses the true inliers whose noise puts them outside a tight threshold (1 px noise,
+            1 px threshold: 78 % inside, so 4.4x the samples a 6-pair sample needs;
+            docs/relative_pose.md, "Termination"). False: the share inside the threshold.
     """
 
     max_error_rad: float = 1e-3
@@ -139,6 +148,7 @@ class RelativePoseOptions:
     lo_iterations: int = 3
     sampler: str = "minimal"
     minimal_pairs: int = 6
+    noise_corrected_ratio: bool = True
 
     def __post_init__(self) -> None:
         fn = "RelativePoseOptions"
@@ -157,6 +167,8 @@ class RelativePoseOptions:
         check_choice(fn, "sampler", self.sampler, SAMPLERS)
         if not 6 <= self.minimal_pairs <= 16:
             raise ValueError(f"{fn}: minimal_pairs must be in [6, 16], got {self.minimal_pairs}")
+        if not isinstance(self.noise_corrected_ratio, (bool, np.bool_)):
+            raise TypeError(f"{fn}: noise_corrected_ratio must be a bool, got {type(self.noise_corrected_ratio).__name__}")
 
 
 def _rays(fn: str, origins1, directions1, origins2, directions2, min_pairs: int):
@@ -398,7 +410,7 @@ def estimate_relative_pose(
     r = _core.estimate_relative_pose(
         o1, d1, o2, d2, float(op.max_error_rad), int(op.max_iterations), int(op.min_iterations), float(op.success_prob),
         int(op.seed), int(op.refine_iterations), int(op.lo_iterations), int(op.minimal_pairs) if op.sampler == "minimal" else 0, inl,
-        np.empty(0) if k1 is None else k1, np.empty(0) if k2 is None else k2)
+        np.empty(0) if k1 is None else k1, np.empty(0) if k2 is None else k2, bool(op.noise_corrected_ratio))
     ok = bool(r["success"])
     degeneracy = DEGENERACIES[r["degeneracy"]]
     if ok and degeneracy == "central" and _homography_explains(d1[inl], d2[inl], float(op.max_error_rad)):
