@@ -256,9 +256,10 @@ def surround_evaluate(probs, thr_px, methods):
     for name in methods:
         eR, es, times, infos = runs[name]
         eR, es = np.array(eR), np.array(es)
+        failed = np.flatnonzero((eR > 1.0) | (es > 0.2))
         out[name] = v = {"median_time_ms": 1e3 * float(np.median(times)), "median_rot_err_deg": float(np.median(eR)),
                          "median_scale_err_pct": 100 * float(np.median(es)),
-                         "failures": int(np.sum((eR > 1.0) | (es > 0.2))), "problems": len(probs)}
+                         "failures": len(failed), "problems": len(probs), "failed_problems": failed.tolist()}
         # why: the counts of the same runs (medians over the problems)
         its = np.array([max(i.get("iterations", 0), 1) for i in infos], dtype=float)
         v["median_iterations"] = float(np.median(its))
@@ -272,6 +273,17 @@ def surround_evaluate(probs, thr_px, methods):
                 vals = np.array([i[key] for i in infos])
                 v[f"median_{key[:-2]}_" + ("us_per_iteration" if key in ("solve_s", "score_s") else "ms")] = (
                     1e6 * float(np.median(vals / its)) if key in ("solve_s", "score_s") else 1e3 * float(np.median(vals)))
+    # why problems fail: the scale of a rig whose cameras each match with themselves is
+    # observable through the rotation only (a pure translation moves every camera alike), so
+    # the failures' true rotation angles, against the cell's
+    angles = np.array([float(np.rad2deg(rotation_angle(R))) for _, (R, _), _ in probs])
+    for name in methods:
+        out[name]["failed_rotation_deg"] = [round(float(a), 2) for a in angles[out[name]["failed_problems"]]]
+    if "poselib" in methods:
+        for name in (m for m in methods if m != "poselib"):
+            out[name]["failures_shared_with_poselib"] = len(set(out[name]["failed_problems"]) & set(out["poselib"]["failed_problems"]))
+    out["motion"] = {"median_rotation_deg": float(np.median(angles)),
+                     "problems_below_5deg": int(np.sum(angles < 5.0))}
     shares = np.array([inlier_share_at_truth(d, truth, inl, thr_px) for d, truth, inl in probs])
     out["truth"] = {"inlier_ratio_inside_threshold": float(np.median(shares[:, 0])),
                     "true_inliers_inside_threshold": float(np.median(shares[:, 1]))}
@@ -284,13 +296,19 @@ def surround_evaluate(probs, thr_px, methods):
 def surround_fmt(tag, res):
     lines = []
     for name, v in res.items():
+        if name == "motion":
+            lines.append(f"{tag} motion   true rotation median {v['median_rotation_deg']:.1f} deg, "
+                         f"{v['problems_below_5deg']} problems below 5 deg")
+            continue
         if name == "truth":
             lines.append(f"{tag} truth    inlier ratio inside the threshold {v['inlier_ratio_inside_threshold']:.3f}, "
                          f"true inliers inside {v['true_inliers_inside_threshold']:.3f}")
             continue
         line = (f"{tag} {name:8s} time {v['median_time_ms']:7.1f} ms  rot {v['median_rot_err_deg']:.4f} deg  "
                 f"scale {v['median_scale_err_pct']:.3f} %  failures {v['failures']}/{v['problems']}"
-                + (f"  ratio {v['time_vs_poselib']:.2f}" if "time_vs_poselib" in v else ""))
+                + (f"  ratio {v['time_vs_poselib']:.2f}" if "time_vs_poselib" in v else "")
+                + (f" (shared with poselib {v['failures_shared_with_poselib']})" if "failures_shared_with_poselib" in v else "")
+                + (f"  failed at rotation {v['failed_rotation_deg']} deg" if v["failed_rotation_deg"] else ""))
         extra = [f"iterations {v['median_iterations']:.0f} (at cap {v['at_cap']})", f"{v['median_us_per_iteration']:.1f} us/iteration"]
         extra += [f"{k[7:]} {v[k]:.3g}" for k in v if k.startswith("median_") and k not in (
             "median_time_ms", "median_rot_err_deg", "median_scale_err_pct", "median_iterations", "median_us_per_iteration")]

@@ -64,3 +64,23 @@ def test_all_outliers_still_end_unsuccessful():
 def test_noise_corrected_ratio_must_be_a_bool():
     with pytest.raises(TypeError, match="RelativePoseOptions: noise_corrected_ratio must be a bool, got int"):
         RelativePoseOptions(noise_corrected_ratio=1)
+
+
+def test_refinement_keeps_the_true_inliers_outside_a_tight_threshold():
+    # 1 px threshold at 1 px noise: the refinement on the pairs inside the threshold only
+    # (kRefineWindowSigmas = 0) gave a median rotation error of 0.119 deg over these 8
+    # problems and scale errors up to 42 %; within 4 sigma 0.034 deg and at most 4.4 %
+    rot, scale = [], []
+    for seed in range(8):
+        rng = np.random.default_rng(200 + seed)
+        o1, d1, o2, d2, gt, inl = surround_problem(rng, 500, outliers=0.5, noise_px=1.0)
+        r = estimate_relative_pose(o1, d1, o2, d2, RelativePoseOptions(max_error_rad=1 / F_PX, seed=1))
+        assert r.success
+        rot.append(np.rad2deg(rotation_angle(r.pose.R @ gt.R.T)))
+        scale.append(abs(np.linalg.norm(r.pose.t) / np.linalg.norm(gt.t) - 1))
+        # the reported inliers stay those inside the threshold
+        e2 = _pair_squared_errors(r.pose, o1, d1, o2, d2)
+        tau2 = (1 / F_PX) ** 2
+        assert r.inliers[e2 < 0.999 * tau2].all() and not r.inliers[e2 > 1.001 * tau2].any()
+    assert np.median(rot) < 0.06, rot
+    assert max(scale) < 0.1, scale
