@@ -40,6 +40,96 @@ namespace {
 constexpr int kDeg = 10;
 using Poly = std::array<double, kDeg + 1>;  // ascending coefficients
 
+// Fixed-size dense kernels of the solver, written out: at these sizes Eigen's QR and LU take
+// their dynamic-block paths (issue 14, w-relpose3's profile of the 1 px, 70 % cell: the 6 x 5
+// back-substitution QR, the 10 x 10 LU solve and the 9 x 9 Q were 36 % of a RANSAC
+// iteration). The same algorithms as Eigen's (Householder with beta = -sign(a_kk) |a|,
+// partial pivoting), so the results agree to rounding.
+
+// Householder QR of the R x C matrix A (R > C) in place: on return A's upper triangle is R and
+// column k below the diagonal, with v0[k], is reflector k's vector v (H_k = I - 2 v v^T / |v|^2).
+// False if a column is zero below its diagonal (rank deficient).
+template <int R, int C>
+bool householder_qr(double (&A)[R][C], double (&v0)[C], double (&vv)[C]) {
+  for (int k = 0; k < C; ++k) {
+    double nrm2 = 0.0;
+    for (int i = k; i < R; ++i) nrm2 += A[i][k] * A[i][k];
+    if (!(nrm2 > 0.0)) return false;
+    const double akk = A[k][k], alpha = akk >= 0.0 ? -std::sqrt(nrm2) : std::sqrt(nrm2);
+    v0[k] = akk - alpha;
+    vv[k] = -2.0 * alpha * v0[k];  // |v|^2 = nrm2 - akk^2 + (akk - alpha)^2
+    for (int j = k + 1; j < C; ++j) {
+      double d = v0[k] * A[k][j];
+      for (int i = k + 1; i < R; ++i) d += A[i][k] * A[i][j];
+      const double f = 2.0 * d / vv[k];
+      A[k][j] -= f * v0[k];
+      for (int i = k + 1; i < R; ++i) A[i][j] -= f * A[i][k];
+    }
+    A[k][k] = alpha;
+  }
+  return true;
+}
+
+// x <- H_k x for reflector k of householder_qr.
+template <int R, int C>
+void apply_reflector(const double (&A)[R][C], const double (&v0)[C], const double (&vv)[C], int k, double (&x)[R]) {
+  double d = v0[k] * x[k];
+  for (int i = k + 1; i < R; ++i) d += A[i][k] * x[i];
+  const double f = 2.0 * d / vv[k];
+  x[k] -= f * v0[k];
+  for (int i = k + 1; i < R; ++i) x[i] -= f * A[i][k];
+}
+
+// The least-squares solution u of the R x C system A u = b (A, b overwritten); false if rank
+// deficient or not finite.
+template <int R, int C>
+bool householder_lstsq(double (&A)[R][C], double (&b)[R], double (&u)[C]) {
+  double v0[C], vv[C];
+  if (!householder_qr(A, v0, vv)) return false;
+  for (int k = 0; k < C; ++k) apply_reflector(A, v0, vv, k, b);
+  for (int k = C - 1; k >= 0; --k) {
+    double r = b[k];
+    for (int j = k + 1; j < C; ++j) r -= A[k][j] * u[j];
+    u[k] = r / A[k][k];
+    if (!std::isfinite(u[k])) return false;
+  }
+  return true;
+}
+
+// X = C^-1 B for 10 x 10 C and B (Gaussian elimination with partial pivoting on [C | B]);
+// false when |det C| <= 1e-300 (as PartialPivLU's determinant) or X is not finite.
+bool lu_solve_10(const Eigen::Matrix<double, 10, 10>& Cm, const Eigen::Matrix<double, 10, 10>& Bm,
+                 Eigen::Matrix<double, 10, 10>* X) {
+  double a[10][20];
+  for (int i = 0; i < 10; ++i)
+    for (int j = 0; j < 10; ++j) { a[i][j] = Cm(i, j); a[i][10 + j] = Bm(i, j); }
+  double det = 1.0;
+  for (int k = 0; k < 10; ++k) {
+    int p = k;
+    for (int i = k + 1; i < 10; ++i)
+      if (std::abs(a[i][k]) > std::abs(a[p][k])) p = i;
+    if (p != k) {
+      for (int j = k; j < 20; ++j) std::swap(a[k][j], a[p][j]);
+      det = -det;
+    }
+    const double piv = a[k][k];
+    det *= piv;
+    if (piv == 0.0) return false;
+    for (int i = k + 1; i < 10; ++i) {
+      const double l = a[i][k] / piv;
+      for (int j = k + 1; j < 20; ++j) a[i][j] -= l * a[k][j];
+    }
+  }
+  if (!(std::abs(det) > 1e-300)) return false;
+  for (int c = 10; c < 20; ++c)
+    for (int k = 9; k >= 0; --k) {
+      double r = a[k][c];
+      for (int j = k + 1; j < 10; ++j) r -= a[k][j] * (*X)(j, c - 10);
+      (*X)(k, c - 10) = r / a[k][k];
+    }
+  return X->allFinite();
+}
+
 double horner(const Poly& p, int deg, double x) {
   double v = p[static_cast<size_t>(deg)];
   for (int k = deg - 1; k >= 0; --k) v = v * x + p[static_cast<size_t>(k)];
@@ -306,12 +396,18 @@ void essentials_unpolished(const Eigen::Vector3d* y1, const Eigen::Vector3d* y2,
   S->count = 0;
   Eigen::Matrix<double, 10, 20>& M = S->M;  // (the polynomial part below fills it)
   // null space of the 5 x 9 system: the last 4 columns of Q in A^T = Q R
-  Eigen::Matrix<double, 9, 5> At;
+  double At[9][5], v0[5], vv[5];
   for (int k = 0; k < 5; ++k)
     for (int j = 0; j < 3; ++j)
-      for (int i = 0; i < 3; ++i) At(3 * j + i, k) = y2[k](j) * y1[k](i);
-  const Eigen::HouseholderQR<Eigen::Matrix<double, 9, 5>> qr(At);
-  S->Q = qr.householderQ();
+      for (int i = 0; i < 3; ++i) At[3 * j + i][k] = y2[k](j) * y1[k](i);
+  if (!householder_qr(At, v0, vv)) return;
+  // columns 5..8 of Q = H_0 ... H_4 (the others are not used)
+  for (int c = 5; c < 9; ++c) {
+    double q[9] = {};
+    q[c] = 1.0;
+    for (int k = 4; k >= 0; --k) apply_reflector(At, v0, vv, k, q);
+    for (int e = 0; e < 9; ++e) S->Q(e, c) = q[e];
+  }
   const Eigen::Matrix<double, 9, 9>& Q = S->Q;
   RC5_MARK(0);
   // E(x, y, z), row-major entries as linear polynomials
@@ -335,10 +431,9 @@ void essentials_unpolished(const Eigen::Vector3d* y1, const Eigen::Vector3d* y2,
   RC5_MARK(1);
   // eliminate the cubic monomials (columns 10..19): cubic = G b
   const Eigen::Matrix<double, 10, 10> C = M.rightCols<10>(), Bq = M.leftCols<10>();
-  const Eigen::PartialPivLU<Eigen::Matrix<double, 10, 10>> lu(C);
-  if (!(std::abs(lu.determinant()) > 1e-300)) return;
-  const Eigen::Matrix<double, 10, 10> G = -lu.solve(Bq);
-  if (!G.allFinite()) return;
+  Eigen::Matrix<double, 10, 10> G;
+  if (!lu_solve_10(C, Bq, &G)) return;
+  G = -G;
   RC5_MARK(2);
   // action matrix of x on b = (1, x, y, z, x^2, xy, xz, y^2, yz, z^2):
   // x b = (x, x^2, xy, xz, x^3, x^2y, x^2z, xy^2, xyz, xz^2)
@@ -358,19 +453,18 @@ void essentials_unpolished(const Eigen::Vector3d* y1, const Eigen::Vector3d* y2,
   std::array<double, kDeg> xs{};
   const int nx = real_roots(cp, &xs);
   RC5_MARK(5);
-  Eigen::Matrix<double, 6, 5> Sy;
-  Eigen::Matrix<double, 6, 1> rhs;
+  double Sy[6][5], rhs[6], u[5];
   for (int k = 0; k < nx; ++k) {
     const double x = xs[static_cast<size_t>(k)];
     for (int r = 0; r < 6; ++r) {
       const auto g = G.row(r);
-      Sy.row(r) << g(2) + g(5) * x, g(3) + g(6) * x, g(7), g(8), g(9);
-      rhs(r) = -(g(0) + g(1) * x + g(4) * x * x);
+      Sy[r][0] = g(2) + g(5) * x; Sy[r][1] = g(3) + g(6) * x; Sy[r][2] = g(7); Sy[r][3] = g(8); Sy[r][4] = g(9);
+      rhs[r] = -(g(0) + g(1) * x + g(4) * x * x);
     }
-    rhs(0) += x * x * x;
-    Sy(1, 0) -= x * x; Sy(2, 1) -= x * x; Sy(3, 2) -= x; Sy(4, 3) -= x; Sy(5, 4) -= x;
-    const Eigen::Matrix<double, 5, 1> u = Sy.householderQr().solve(rhs);
-    const Eigen::Vector3d v(x, u(0), u(1));
+    rhs[0] += x * x * x;
+    Sy[1][0] -= x * x; Sy[2][1] -= x * x; Sy[3][2] -= x; Sy[4][3] -= x; Sy[5][4] -= x;
+    if (!householder_lstsq(Sy, rhs, u)) continue;
+    const Eigen::Vector3d v(x, u[0], u[1]);
     const Eigen::Matrix3d Ek = S->essential(v);
     const double nrm = Ek.norm();
     if (!(nrm > 0) || !Ek.allFinite()) continue;

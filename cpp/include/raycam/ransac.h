@@ -27,7 +27,7 @@
 // estimate of the true inliers' share (ransac_true_inliers): with a threshold near the noise
 // level a good part of the true inliers falls outside tau, and a sample of them is as good as
 // any other clean sample, so the share inside tau would ask for too many iterations (at
-// 1 px noise and a 1 px threshold, 78 % of the true inliers inside it: (1/0.78)^6 = 4.4x).
+// 1 px noise and a 1 px threshold, 75 % of the true inliers inside it: (1/0.75)^6 = 5.5x).
 #pragma once
 
 #include <algorithm>

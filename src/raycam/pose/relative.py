@@ -135,7 +135,7 @@ class RelativePoseOptions:
             pairs among them, counted in the band from 3 to 4 ``max_error_rad``; never below
             the share inside the threshold) instead of the share inside the threshold, which
             misses the true inliers whose noise puts them outside a tight threshold (1 px noise,
-            1 px threshold: 78 % inside, so 4.4x the samples a 6-pair sample needs;
+            1 px threshold: 75 % inside, so 5.5x the samples a 6-pair sample needs;
             docs/relative_pose.md, "Termination"). False: the share inside the threshold.
     """
 
