@@ -28,7 +28,8 @@ refinement and of the significance test (``RelativePoseResult.ransac_stats``); a
 pose the share of the matches, and of the true inliers, inside the threshold.
 Method ``raycam-px`` (surround suite, ``--methods raycam,raycam-px,poselib``): raycam with
 per-ray error scales that weight the pairs as a pixel error does (``pixel_ray_scales``:
-``cos(theta)^1.5``, the square root of a pixel's solid angle times f). Method ``raycam-thr``:
+``cos(theta)^1.5``, the square root of a pixel's solid angle times f); ``raycam-pxref``: the same
+scales in the final refinement only (``ray_scales_in="refinement"``). Method ``raycam-thr``:
 raycam whose adaptive iteration count uses the share of the pairs inside the threshold
 (``noise_corrected_ratio=False``, the rule before branch w-relpose3) instead of the estimated
 true inliers' share (``termination_ratio`` in the report).
@@ -187,11 +188,12 @@ def pixel_ray_scales(px):
     return (1.0 + x * x + y * y) ** -0.75
 
 
-def surround_raycam(data, thr_px, pixel_weights=False, **options):
+def surround_raycam(data, thr_px, pixel_weights=False, scales_in="all", **options):
     k1, p1, k2, p2 = data
     o1, d1 = surround_rays(k1, p1)
     o2, d2 = surround_rays(k2, p2)
-    scales = {"ray_scales1": pixel_ray_scales(p1), "ray_scales2": pixel_ray_scales(p2)} if pixel_weights else {}
+    scales = ({"ray_scales1": pixel_ray_scales(p1), "ray_scales2": pixel_ray_scales(p2), "ray_scales_in": scales_in}
+              if pixel_weights else {})
     r = estimate_relative_pose(o1, d1, o2, d2, RelativePoseOptions(max_error_rad=thr_px / SF, **RAYCAM_OPTIONS, **options),
                                **scales)
     info = {"iterations": r.iterations, "inlier_ratio": float(r.inliers.mean()), **r.ransac_stats}
@@ -232,6 +234,7 @@ def inlier_share_at_truth(data, truth, inl, thr_px):
 
 
 SURROUND_RUNNERS = {"raycam": surround_raycam, "raycam-px": lambda d, thr: surround_raycam(d, thr, pixel_weights=True),
+                    "raycam-pxref": lambda d, thr: surround_raycam(d, thr, pixel_weights=True, scales_in="refinement"),
                     "raycam-thr": lambda d, thr: surround_raycam(d, thr, noise_corrected_ratio=False),
                     "poselib": surround_poselib}
 
@@ -287,7 +290,7 @@ def surround_evaluate(probs, thr_px, methods):
     shares = np.array([inlier_share_at_truth(d, truth, inl, thr_px) for d, truth, inl in probs])
     out["truth"] = {"inlier_ratio_inside_threshold": float(np.median(shares[:, 0])),
                     "true_inliers_inside_threshold": float(np.median(shares[:, 1]))}
-    for name in ("raycam", "raycam-px", "raycam-thr"):
+    for name in ("raycam", "raycam-px", "raycam-pxref", "raycam-thr"):
         if name in out and "poselib" in out:
             out[name]["time_vs_poselib"] = out[name]["median_time_ms"] / out["poselib"]["median_time_ms"]
     return out

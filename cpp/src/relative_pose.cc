@@ -36,7 +36,17 @@ RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const Relative
   if (out.degeneracy == RelDegeneracy::locally_central || (out.degeneracy == RelDegeneracy::none && opt.minimal_pairs > 0))
     groups = group_relpose_pairs(D);
   const bool use_5p1 = groups.usable() && 2 * groups.num_grouped >= n;
-  const detail::RelposeEstimator est{&D, out.degeneracy, opt.lo_iterations, opt.max_error_rad * opt.max_error_rad,
+  // per-ray scales in the final refinement only: the search, every selection of pairs and
+  // the reported inliers on the plain angle (S), the refinement's residuals scaled (D)
+  RelposeData plain;
+  const bool refine_only = !opt.scales_in_scoring && !(D.k1sq.empty() && D.k2sq.empty());
+  if (refine_only) {
+    plain = D;
+    plain.k1sq.clear();
+    plain.k2sq.clear();
+  }
+  const RelposeData& S = refine_only ? plain : D;
+  const detail::RelposeEstimator est{&S, out.degeneracy, opt.lo_iterations, opt.max_error_rad * opt.max_error_rad,
                                      opt.minimal_pairs, &best, use_5p1 ? &groups : nullptr};
   RansacOptions ro;
   ro.max_iterations = opt.max_iterations;
@@ -72,7 +82,7 @@ RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const Relative
     select(tau2);
     if (static_cast<int>(inl.size()) < relpose_min_pairs(est.mode)) break;
     if (pass == 0) {
-      const double sigma = detail::robust_sigma(D, best, inl);
+      const double sigma = detail::robust_sigma(S, best, inl);
       window2 = std::max(tau2, kRefineWindowSigmas * kRefineWindowSigmas * sigma * sigma);
     }
     if (window2 > tau2) select(window2);

@@ -92,3 +92,42 @@ def test_bad_scales(rng):
         k = np.ones(40)
         k[3] = np.nan
         estimate_relative_pose(o1, d1, o2, d2, ray_scales1=k)
+
+
+def test_scales_in_the_refinement_only(rng):
+    o1, d1, o2, d2, gt, inl = surround_problem(rng, 400, outliers=0.3, noise_px=1.0)
+    opt = RelativePoseOptions(max_error_rad=3 / F_PX, seed=3)
+    plain = estimate_relative_pose(o1, d1, o2, d2, opt)
+    # unit scales in the refinement only: the unscaled result exactly
+    unit = estimate_relative_pose(o1, d1, o2, d2, opt, ray_scales1=np.ones(400), ray_scales2=np.ones(400),
+                                  ray_scales_in="refinement")
+    np.testing.assert_array_equal(unit.pose.R, plain.pose.R)
+    np.testing.assert_array_equal(unit.pose.t, plain.pose.t)
+    np.testing.assert_array_equal(unit.inliers, plain.inliers)
+    # other scales: the same search (iterations), the reported inliers on the plain angle of
+    # the refined pose, a pose within the noise of the plain one
+    k1, k2 = rng.uniform(0.5, 2.0, 400), rng.uniform(0.5, 2.0, 400)
+    r = estimate_relative_pose(o1, d1, o2, d2, opt, ray_scales1=k1, ray_scales2=k2, ray_scales_in="refinement")
+    assert r.success and r.iterations == plain.iterations
+    e2 = _pair_squared_errors(r.pose, o1, d1, o2, d2)
+    tau2 = (3 / F_PX) ** 2
+    assert r.inliers[e2 < 0.999 * tau2].all() and not r.inliers[e2 > 1.001 * tau2].any()
+    assert not np.array_equal(r.pose.t, plain.pose.t)
+    assert _errors(r, gt)[0] < 0.1 and _errors(r, gt)[1] < 0.05
+
+
+def test_scales_in_the_refinement_noise_free_exact(rng):
+    o1, d1, o2, d2, gt, inl = surround_problem(rng, 400, outliers=0.3)
+    k1, k2 = rng.uniform(0.3, 3.0, 400), rng.uniform(0.3, 3.0, 400)
+    r = estimate_relative_pose(o1, d1, o2, d2, RelativePoseOptions(max_error_rad=1e-5, seed=1), ray_scales1=k1,
+                               ray_scales2=k2, ray_scales_in="refinement")
+    assert r.success
+    np.testing.assert_allclose(r.pose.R, gt.R, atol=1e-8)
+    np.testing.assert_allclose(r.pose.t, gt.t, atol=1e-8)
+    np.testing.assert_array_equal(r.inliers, inl)
+
+
+def test_ray_scales_in_must_be_a_known_choice(rng):
+    o1, d1, o2, d2, gt, inl = surround_problem(rng, 60, outliers=0.0)
+    with pytest.raises(ValueError, match="estimate_relative_pose: ray_scales_in must be one of 'all', 'refinement', got 'lo'"):
+        estimate_relative_pose(o1, d1, o2, d2, ray_scales_in="lo")

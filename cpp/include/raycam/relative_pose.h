@@ -68,6 +68,9 @@ struct RelativePoseOptions {
   // the adaptive bound counts the estimated true inliers, not those inside max_error_rad
   // (RansacOptions::noise_corrected_ratio, raycam/ransac.h)
   bool noise_corrected_ratio = true;
+  // with per-ray scales (RelposeData::k1sq, k2sq): false uses them in the final refinement
+  // only (scoring, local optimisation, inlier selection on the plain angle)
+  bool scales_in_scoring = true;
 };
 
 struct RelativePoseEstimate {

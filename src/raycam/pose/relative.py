@@ -359,6 +359,7 @@ def estimate_relative_pose(
     *,
     ray_scales1: ArrayLike | None = None,
     ray_scales2: ArrayLike | None = None,
+    ray_scales_in: str = "all",
 ) -> RelativePoseResult:
     """Robust generalized relative pose: LO-RANSAC, then Levenberg-Marquardt.
 
@@ -391,6 +392,11 @@ def estimate_relative_pose(
             angle theta off the axis ``cos(theta)**1.5`` (the square root of the pixel's solid
             angle, ``sqrt(|dd/du x dd/dv|)``, times ``f``; any camera model's ray Jacobians give
             it). None: 1 for every ray (the plain angular error).
+        ray_scales_in: where the scales weigh: ``"all"`` (scoring, local optimisation, the
+            final refinement and the significance test) or ``"refinement"`` (the final
+            refinement only: the search, the inlier sets and the reported inliers on the plain
+            angle, so a pixel-like weighting does not tighten the threshold at the image
+            edge; benchmarks/RESULTS.md, branch w-relpose3).
 
     Returns:
         RelativePoseResult: pose cam2_from_cam1, inliers (N,) bool, iterations, degeneracy
@@ -405,12 +411,16 @@ def estimate_relative_pose(
     options = check_options_type(fn, options, RelativePoseOptions)
     o1, d1, o2, d2 = _rays(fn, origins1, directions1, origins2, directions2, 8)
     k1, k2 = (_ray_scales(fn, name, k, o1.shape[0]) for name, k in (("ray_scales1", ray_scales1), ("ray_scales2", ray_scales2)))
+    check_choice(fn, "ray_scales_in", ray_scales_in, ("all", "refinement"))
     inl = np.zeros(o1.shape[0], dtype=bool)
     op = options
     r = _core.estimate_relative_pose(
         o1, d1, o2, d2, float(op.max_error_rad), int(op.max_iterations), int(op.min_iterations), float(op.success_prob),
         int(op.seed), int(op.refine_iterations), int(op.lo_iterations), int(op.minimal_pairs) if op.sampler == "minimal" else 0, inl,
-        np.empty(0) if k1 is None else k1, np.empty(0) if k2 is None else k2, bool(op.noise_corrected_ratio))
+        np.empty(0) if k1 is None else k1, np.empty(0) if k2 is None else k2, bool(op.noise_corrected_ratio),
+        ray_scales_in == "all")
+    if ray_scales_in == "refinement":
+        k1 = k2 = None  # the significance test counts chance inliers as the scoring does
     ok = bool(r["success"])
     degeneracy = DEGENERACIES[r["degeneracy"]]
     if ok and degeneracy == "central" and _homography_explains(d1[inl], d2[inl], float(op.max_error_rad)):
