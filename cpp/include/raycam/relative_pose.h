@@ -65,6 +65,12 @@ struct RelativePoseOptions {
   // pairs per sample of the near-minimal solver (gen_relpose_minimal.h) for generic rays;
   // 0 samples the linear 17-point solver instead. Degenerate data always uses the latter.
   int minimal_pairs = 6;
+  // the adaptive bound counts the estimated true inliers, not those inside max_error_rad
+  // (RansacOptions::noise_corrected_ratio, raycam/ransac.h)
+  bool noise_corrected_ratio = true;
+  // with per-ray scales (RelposeData::k1sq, k2sq): false uses them in the final refinement
+  // only (scoring, local optimisation, inlier selection on the plain angle)
+  bool scales_in_scoring = true;
 };
 
 struct RelativePoseEstimate {
