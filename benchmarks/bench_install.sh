@@ -5,9 +5,9 @@
 # command recompiled (0 when it reuses the first's build), with the load average before and
 # after (on a shared machine wall time follows the load; CPU time much less).
 # With --breakdown the first command runs as its parts, each timed alone: the build tools, the
-# runtime dependencies, raycam's own build (every compile and the link timed through a
-# CMake launcher: CPU user + sys per translation unit; pip's configure / wheel / install steps
-# are the rest), and `raycam calibrate`.
+# runtime dependencies, raycam's own build (every compile, the precompiled header's too, and
+# the link timed through a CMake launcher: CPU user + sys per translation unit; pip's
+# configure / wheel / install steps are the rest), and `raycam calibrate`.
 # Usage: benchmarks/bench_install.sh [--breakdown] [python3]   (pip's wheel cache is used as it is)
 set -euo pipefail
 breakdown=0
@@ -37,7 +37,7 @@ if [ "$breakdown" = 1 ]; then
   # the launcher: CPU user, sys and wall of each compile (named by its source) and of the link
   cat >"$work/launch.sh" <<LAUNCH
 #!/bin/sh
-what=link; for a; do case \$a in *.cc|*.cpp) what=\$a;; esac; done
+what=link; for a; do case \$a in *.cc|*.cpp|*.cxx) what=\$a;; esac; done
 exec /usr/bin/time -a -o "$tus" -f "%U %S %e \$what" "\$@"
 LAUNCH
   chmod +x "$work/launch.sh"
@@ -49,7 +49,7 @@ LAUNCH
     timed raycam-build pip install -q --no-build-isolation ".[plot]"
   timed calibrate raycam calibrate --out "$work/cal"
   echo "compiles and link (CPU user + sys, wall; s), slowest first:"
-  awk '{sub(".*/cpp/", "cpp/", $4); sub(".*/nanobind/", "nanobind/", $4);
+  awk '{sub(".*/cpp/", "cpp/", $4); sub(".*/nanobind/", "nanobind/", $4); sub(".*/cmake_pch", "cmake_pch", $4);
         printf "  %6.1f %6.1f %s\n", $1 + $2, $3, $4; cpu += $1 + $2}
        END {printf "  %6.1f        all compiles and the link\n", cpu}' "$tus" | sort -rn
   exit 0

@@ -5,7 +5,6 @@
 
 template class Eigen::JacobiSVD<Eigen::Matrix3d>;
 template class Eigen::JacobiSVD<Eigen::MatrixXd>;
-template class Eigen::HouseholderQR<Eigen::MatrixXd>;
 template class Eigen::ColPivHouseholderQR<Eigen::MatrixXd>;
 
 namespace raycam {
@@ -14,8 +13,9 @@ namespace detail {
 Eigen::MatrixXd qr_null_space(const Eigen::MatrixXd& At, int k) {
   const Eigen::Index n = At.rows();
   if (k == 1) {
-    const Eigen::HouseholderQR<Eigen::MatrixXd> qr(At);
-    return qr.householderQ() * Eigen::VectorXd::Unit(n, n - 1);
+    Eigen::VectorXd e = Eigen::VectorXd::Unit(n, n - 1);
+    SmallQR<Eigen::MatrixXd>(At).apply_q(&e, false);
+    return e;
   }
   const Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr(At);
   const Eigen::MatrixXd Q = qr.householderQ();

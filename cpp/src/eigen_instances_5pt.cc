@@ -3,7 +3,5 @@
 // raycam/eigen_instances.h.
 #include "raycam/eigen_instances.h"
 
-template class Eigen::HouseholderQR<Eigen::Matrix<double, 9, 5>>;
-template class Eigen::HouseholderQR<Eigen::Matrix<double, 6, 5>>;
 template class Eigen::PartialPivLU<Eigen::Matrix<double, 10, 10>>;
 template class Eigen::HessenbergDecomposition<Eigen::Matrix<double, 10, 10>>;

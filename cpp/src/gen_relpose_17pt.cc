@@ -214,10 +214,14 @@ Relpose17Result gen_relpose_17pt(const RelposeData& D, const int64_t* idx, int64
     double best = std::numeric_limits<double>::infinity();
     for (int c = 0; c < 4; c += 2) {
       const Eigen::Matrix3d& R = ep[c].R;
-      Eigen::Matrix2d G;
+      Eigen::MatrixXd G(2, 2);
       G << 3.0, R.trace(), R.trace(), 3.0;
       const Eigen::Vector2d rhs((B.cwiseProduct(R)).sum(), B.trace());
-      const Eigen::Vector2d ab = G.completeOrthogonalDecomposition().solve(rhs);
+      // the least-squares (alpha, beta), of minimum norm when G is singular (R = I), by the
+      // shared dynamic-size SVD of raycam/eigen_instances.h: the fixed 2 x 2 complete
+      // orthogonal decomposition this replaced cost ~15 s of -O3 compile time (issue 14)
+      const Eigen::JacobiSVD<Eigen::MatrixXd> svd(G, Eigen::ComputeFullU | Eigen::ComputeFullV);
+      const Eigen::Vector2d ab = svd.solve(rhs);
       const double r = (B - ab(0) * R - ab(1) * Eigen::Matrix3d::Identity()).norm();
       if (r < best) { best = r; cand[0] = R; }
     }

@@ -310,8 +310,7 @@ void essentials_unpolished(const Eigen::Vector3d* y1, const Eigen::Vector3d* y2,
   for (int k = 0; k < 5; ++k)
     for (int j = 0; j < 3; ++j)
       for (int i = 0; i < 3; ++i) At(3 * j + i, k) = y2[k](j) * y1[k](i);
-  const Eigen::HouseholderQR<Eigen::Matrix<double, 9, 5>> qr(At);
-  S->Q = qr.householderQ();
+  S->Q = detail::SmallQR<Eigen::Matrix<double, 9, 5>>(At).q();
   const Eigen::Matrix<double, 9, 9>& Q = S->Q;
   RC5_MARK(0);
   // E(x, y, z), row-major entries as linear polynomials
@@ -369,7 +368,7 @@ void essentials_unpolished(const Eigen::Vector3d* y1, const Eigen::Vector3d* y2,
     }
     rhs(0) += x * x * x;
     Sy(1, 0) -= x * x; Sy(2, 1) -= x * x; Sy(3, 2) -= x; Sy(4, 3) -= x; Sy(5, 4) -= x;
-    const Eigen::Matrix<double, 5, 1> u = Sy.householderQr().solve(rhs);
+    const Eigen::Matrix<double, 5, 1> u = detail::SmallQR<Eigen::Matrix<double, 6, 5>>(Sy).solve(rhs);
     const Eigen::Vector3d v(x, u(0), u(1));
     const Eigen::Matrix3d Ek = S->essential(v);
     const double nrm = Ek.norm();

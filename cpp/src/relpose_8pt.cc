@@ -16,8 +16,8 @@ void tall_svd(const Eigen::Matrix<double, Eigen::Dynamic, Cols>& A,
               Eigen::Matrix<double, Cols, 1>* sv, Eigen::Matrix<double, Cols, Cols>* V) {
   Eigen::Matrix<double, Cols, Cols> Rs = Eigen::Matrix<double, Cols, Cols>::Zero();
   if (A.rows() >= Cols) {
-    const Eigen::HouseholderQR<Eigen::MatrixXd> qr(A);
-    Rs = qr.matrixQR().template topLeftCorner<Cols, Cols>().template triangularView<Eigen::Upper>();
+    const SmallQR<Eigen::MatrixXd> qr(A);
+    Rs = qr.qr.template topLeftCorner<Cols, Cols>().template triangularView<Eigen::Upper>();
   } else {
     Rs.topRows(A.rows()) = A;
   }

@@ -26,7 +26,8 @@ namespace detail {
 
 // Right singular vectors (columns of V) and singular values (descending) of a tall A, via a
 // Householder QR first so that the SVD runs on a small square matrix (accurate and cheap).
-// The QR is Eigen's dynamic-size one whatever Cols is (the rows are dynamic anyway, and the QR
+// The QR is the dynamic-size SmallQR (raycam/eigen_instances.h: Eigen's Householder QR
+// without its blocked branches) whatever Cols is (the rows are dynamic anyway, and the QR
 // copies A in both cases): every fixed-size instantiation of Eigen's Householder QR costs tens
 // of seconds of -O3 compile time (issue 14), and this way the whole library shares one; the
 // SVD of the square R factor is likewise the dynamic-size JacobiSVD, but for Cols = 18.
