@@ -3,5 +3,4 @@
 // raycam/eigen_instances.h.
 #include "raycam/eigen_instances.h"
 
-template class Eigen::PartialPivLU<Eigen::Matrix<double, 10, 10>>;
 template class Eigen::HessenbergDecomposition<Eigen::Matrix<double, 10, 10>>;

@@ -5,7 +5,9 @@
 // instead of compiling its own); cpp/src/eigen_instances.cc holds the explicit instantiations
 // of the shared ones, eigen_instances_5pt.cc those of the 5-point solver's fixed sizes (out of
 // relpose_5pt.cc, the build's longest file, so that the two cores share it). Householder QRs
-// of at most 48 columns use SmallQR below instead of the class (no instance needed).
+// of at most 48 columns use SmallQR below instead of the class (no instance needed), and the
+// 5-point solver's 10 x 10 LU compiles where it is used: an explicit instance compiles every
+// member (its inverse, rcond, reconstructedMatrix), ~3 s more than the three it calls.
 // Same code either way, so the same results. A new type here needs its line there too (else the
 // module fails to load with an undefined symbol).
 #pragma once
@@ -20,7 +22,6 @@ extern template class Eigen::JacobiSVD<Eigen::Matrix3d>;
 extern template class Eigen::JacobiSVD<Eigen::MatrixXd>;
 extern template class Eigen::ColPivHouseholderQR<Eigen::MatrixXd>;
 
-extern template class Eigen::PartialPivLU<Eigen::Matrix<double, 10, 10>>;
 extern template class Eigen::HessenbergDecomposition<Eigen::Matrix<double, 10, 10>>;
 
 namespace raycam {
