@@ -210,8 +210,12 @@ Relpose17Result gen_relpose_17pt(const RelposeData& D, const int64_t* idx, int64
     const Eigen::Matrix<double, 18, 1> x = N * s9.matrixV().col(0);
     const std::array<Pose, 4> ep = decompose_essential(detail::block(x, 0));
     const Eigen::Matrix3d B = detail::block(x, 1);
-    // choose between the two rotations by the fit B ~ alpha R + beta I
+    // order the two rotations of E by the fit B ~ alpha R + beta I; both go on to the
+    // cheirality test below, because the fit cannot tell them apart when the motion is a pure
+    // translation (B ~ I fits R = I and its twist about t exactly): choosing by the fit alone
+    // returned the twist, 180 deg off, as a success
     double best = std::numeric_limits<double>::infinity();
+    int first = 0;
     for (int c = 0; c < 4; c += 2) {
       const Eigen::Matrix3d& R = ep[c].R;
       Eigen::MatrixXd G(2, 2);
@@ -223,9 +227,10 @@ Relpose17Result gen_relpose_17pt(const RelposeData& D, const int64_t* idx, int64
       const Eigen::JacobiSVD<Eigen::MatrixXd> svd(G, Eigen::ComputeFullU | Eigen::ComputeFullV);
       const Eigen::Vector2d ab = svd.solve(rhs);
       const double r = (B - ab(0) * R - ab(1) * Eigen::Matrix3d::Identity()).norm();
-      if (r < best) { best = r; cand[0] = R; }
+      if (r < best) { best = r; first = c; }
     }
-    cand[1] = cand[0];
+    cand[0] = ep[first].R;
+    cand[1] = ep[2 - first].R;
   } else {
     const bool use1 = p1 == 1;
     const Eigen::Vector3d a = use1 ? D.side1.axis : D.side2.axis;
@@ -242,24 +247,28 @@ Relpose17Result gen_relpose_17pt(const RelposeData& D, const int64_t* idx, int64
     detail::rotations_from_axial_block(use1 ? B : Eigen::Matrix3d(B.transpose()), a, cand);
     if (!use1) { cand[0].transposeInPlace(); cand[1].transposeInPlace(); }
   }
-  // t with R fixed, for each candidate; cheirality (then the residual) decides.
+  // t with R fixed, for each candidate; cheirality (then the residual) decides. Where the
+  // scale is unobservable t is a direction of either sign, so both signs are tried (one sign
+  // only put every point behind the cameras for the right rotation and returned its twist)
   int64_t best_front = -1;
   double best_res = std::numeric_limits<double>::infinity();
   for (int c = 0; c < 2; ++c) {
     Pose p{cand[c], Eigen::Vector3d::Zero()};
     bool obs = false;
     const double r = detail::solve_translation(D, idx, n, p.R, &p.t, &obs);
-    int64_t front = 0;
-    for (int64_t k = 0; k < n; ++k) {
-      double s, u;
-      const int64_t i = idx[k];
-      if (detail::closest_depths(p.R * D.o1[i] + p.t, p.R * D.d1[i], D.o2[i], D.d2[i], &s, &u) && s > 0 && u > 0)
-        ++front;
-    }
-    if (front > best_front || (front == best_front && r < best_res)) {
-      best_front = front; best_res = r;
-      res.pose = D.to_original(p);
-      res.scale_observable = obs;
+    for (int sign = 0; sign < (obs ? 1 : 2); ++sign, p.t = -p.t) {
+      int64_t front = 0;
+      for (int64_t k = 0; k < n; ++k) {
+        double s, u;
+        const int64_t i = idx[k];
+        if (detail::closest_depths(p.R * D.o1[i] + p.t, p.R * D.d1[i], D.o2[i], D.d2[i], &s, &u) && s > 0 && u > 0)
+          ++front;
+      }
+      if (front > best_front || (front == best_front && r < best_res)) {
+        best_front = front; best_res = r;
+        res.pose = D.to_original(p);
+        res.scale_observable = obs;
+      }
     }
   }
   res.success = best_front > 0 && res.pose.t.allFinite();

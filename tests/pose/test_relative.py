@@ -94,6 +94,18 @@ def test_locally_central_pure_translation_has_no_scale(rng):
     assert not r.scale_observable
 
 
+@pytest.mark.parametrize("seed", range(12))
+def test_locally_central_pure_translation_rotation_and_direction(seed):
+    # the rotation fit cannot tell R = I from its twist about t, and t's sign is free: choosing
+    # by the fit and one sign returned the twist (180 deg off) as a success for seeds 0 and 7,
+    # and no pose for seeds 1-4
+    o1, d1, o2, d2, gt, X, _ = relpose_problem(np.random.default_rng(seed), 60, "locally-central", max_angle=0.0)
+    r = gen_relpose_17pt(o1, d1, o2, d2)
+    assert r.success and not r.scale_observable
+    assert _err(r.pose, gt)[0] < 1e-9
+    assert r.pose.t @ gt.t / (np.linalg.norm(r.pose.t) * np.linalg.norm(gt.t)) > 1 - 1e-12
+
+
 def test_locally_central_axial_rig_is_reported_without_pose(rng):
     # a moving 2-camera rig (axial) whose matches all stay inside one camera: no reduction
     # here, so the solver must say so instead of answering
