@@ -10,10 +10,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import raycam
 from raycam._stats import binomial_isf
 from raycam.pose.absolute import min_significant_inliers
 
-SRC = str(Path(__file__).resolve().parents[2] / "src")
+# the raycam under test (the checkout with PYTHONPATH=src, or the installed one in CI, whose
+# source folder has no compiled core)
+SRC = str(Path(raycam.__file__).resolve().parents[1])
 
 
 def _modules_after(code: str) -> set[str]:
