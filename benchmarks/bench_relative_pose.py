@@ -196,7 +196,8 @@ def surround_raycam(data, thr_px, pixel_weights=False, scales_in="all", **option
               if pixel_weights else {})
     r = estimate_relative_pose(o1, d1, o2, d2, RelativePoseOptions(max_error_rad=thr_px / SF, **RAYCAM_OPTIONS, **options),
                                **scales)
-    info = {"iterations": r.iterations, "inlier_ratio": float(r.inliers.mean()), **r.ransac_stats}
+    info = {"iterations": r.iterations, "inlier_ratio": float(r.inliers.mean()), **r.ransac_stats,
+            "scale_observable": r.scale_observable}
     return ((r.pose.R, r.pose.t) if r.success else (None, None)), info
 
 
@@ -263,6 +264,12 @@ def surround_evaluate(probs, thr_px, methods):
         out[name] = v = {"median_time_ms": 1e3 * float(np.median(times)), "median_rot_err_deg": float(np.median(eR)),
                          "median_scale_err_pct": 100 * float(np.median(es)),
                          "failures": len(failed), "problems": len(probs), "failed_problems": failed.tolist()}
+        # a failure on the scale alone where the result said its scale is not determined
+        # (raycam's scale_observable, from the scale's standard deviation; PoseLib claims every
+        # scale) is flagged, not confident: the failures that remain claimed a wrong answer
+        claimed = np.array([i.get("scale_observable", True) for i in infos], dtype=bool)
+        v["failures_claimed"] = int(np.sum(((eR > 1.0) | ((es > 0.2) & claimed))))
+        v["scale_not_claimed"] = int(np.sum(~claimed & np.isfinite(es)))
         # why: the counts of the same runs (medians over the problems)
         its = np.array([max(i.get("iterations", 0), 1) for i in infos], dtype=float)
         v["median_iterations"] = float(np.median(its))
@@ -309,6 +316,7 @@ def surround_fmt(tag, res):
             continue
         line = (f"{tag} {name:8s} time {v['median_time_ms']:7.1f} ms  rot {v['median_rot_err_deg']:.4f} deg  "
                 f"scale {v['median_scale_err_pct']:.3f} %  failures {v['failures']}/{v['problems']}"
+                f" (claimed {v['failures_claimed']}; scale not claimed in {v['scale_not_claimed']})"
                 + (f"  ratio {v['time_vs_poselib']:.2f}" if "time_vs_poselib" in v else "")
                 + (f" (shared with poselib {v['failures_shared_with_poselib']})" if "failures_shared_with_poselib" in v else "")
                 + (f"  failed at rotation {v['failed_rotation_deg']} deg" if v["failed_rotation_deg"] else ""))

@@ -60,11 +60,14 @@ def test_bad_input():
         reconstruct_two_view(cam, cam, np.zeros((5, 2)), np.arange(4), np.zeros((5, 2)), np.arange(5))
 
 
-@pytest.mark.parametrize("first, scale", [("stereo-rig", True), ("pinhole", False)])
-def test_with_raycam_sim_devices(rng, first, scale):
+# the stereo rig + fisheye (the seed's Fig. 6) is metric with 800 points at 0.25 px (scale
+# standard deviation ~0.08); with 200 it is ~0.15-0.19 and the scale came out 15 % off, which
+# the relative pose now reports as not determined (test_sparse_hybrid_scene_does_not_claim_its_scale)
+@pytest.mark.parametrize("first, n, scale", [("stereo-rig", 800, True), ("pinhole", 200, False)])
+def test_with_raycam_sim_devices(rng, first, n, scale):
     sim = pytest.importorskip("raycam.sim")
     cam1, cam2 = sim.device(first), sim.device("fisheye")
-    X = hybrid_scene(rng, 200)
+    X = hybrid_scene(rng, n)
     q1, id1 = observe(cam1, X, rng, 0.25)
     q2, id2 = observe(cam2, GT.apply(X), rng, 0.25)
     rec = reconstruct_two_view(cam1, cam2, q1, id1, q2, id2)
@@ -72,3 +75,18 @@ def test_with_raycam_sim_devices(rng, first, scale):
     assert np.rad2deg(rotation_angle(rec.cam2_from_cam1.R @ GT.R.T)) < 1.0
     s = 1.0 if scale else np.linalg.norm(GT.t)
     assert np.linalg.norm(s * rec.cam2_from_cam1.t - GT.t) < 0.15 * np.linalg.norm(GT.t)
+
+
+def test_sparse_hybrid_scene_does_not_claim_its_scale():
+    sim = pytest.importorskip("raycam.sim")
+    for seed in range(3):
+        rng = np.random.default_rng(seed)
+        cam1, cam2 = sim.device("stereo-rig"), sim.device("fisheye")
+        X = hybrid_scene(rng, 200)
+        q1, id1 = observe(cam1, X, rng, 0.25)
+        q2, id2 = observe(cam2, GT.apply(X), rng, 0.25)
+        rec = reconstruct_two_view(cam1, cam2, q1, id1, q2, id2)
+        sigma = rec.relative_pose.scale_sigma
+        assert rec.success and not rec.scale_observable and 0.1 < sigma < 0.5
+        # the direction of the motion is still right
+        assert np.rad2deg(rotation_angle(rec.cam2_from_cam1.R @ GT.R.T)) < 1.0

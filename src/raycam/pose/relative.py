@@ -54,9 +54,14 @@ class RelativePoseResult:
     Attributes:
         success: a pose was found; ``pose`` is None otherwise.
         pose: cam2_from_cam1 (x2 = R x1 + t). When ``scale_observable`` is False only the
-            direction of the baseline is known: the pose is scaled so that the two camera
-            centres (central case) are one unit apart.
-        scale_observable: the metric length of t is determined by the data.
+            direction of the baseline is known: where the geometry has no scale (central) the
+            pose is scaled so that the two camera centres are one unit apart; where the scale
+            is only too uncertain (``scale_sigma`` above the option's bound) it keeps its
+            estimate.
+        scale_observable: the metric length of t is determined by the data: the geometry
+            fixes it (not central, not a pure translation of a locally central rig) and its
+            relative standard deviation ``scale_sigma`` is at most
+            ``RelativePoseOptions.max_scale_sigma`` (estimator only).
         degeneracy: ``"none"`` (generic rays, 17-point), ``"central"`` (both sides central:
             essential matrix on bearings), ``"locally-central"`` (every pair inside one camera
             of a rig: the reduced problem of Li, Hartley & Kim 2008), ``"axial"`` (a side whose
@@ -81,6 +86,12 @@ class RelativePoseResult:
             local :func:`gen_relpose_minimal`). False
             when ``max_iterations`` stopped the search first (e.g. the 17-point sampler at 50 %
             outliers and more): then the pose may be wrong.
+        scale_sigma: relative standard deviation of the metric scale (of the translation of
+            the rays' centroid, from the final inliers' Gauss-Newton covariance with the noise
+            variance of their residuals; estimator only, NaN where the geometry leaves the scale
+            free or for the linear solver). A rig whose matches all stay inside one camera sees
+            the scale only through the rotation: at 1 px noise and a rotation under ~1 deg it
+            exceeds 0.1 (benchmarks/RESULTS.md, session 8).
         ransac_stats: where the estimator's time went (estimator only; empty otherwise):
             ``refinements`` (local optimisations run), ``models`` (hypotheses scored),
             ``solve_s``, ``score_s``, ``lo_s`` (seconds in sampling + minimal solving, in
@@ -103,6 +114,7 @@ class RelativePoseResult:
     confident: bool = False
     min_inliers: int = 0
     ransac_stats: dict = field(default_factory=dict)
+    scale_sigma: float = float("nan")
 
 
 #: the native estimator's counters copied into RelativePoseResult.ransac_stats
@@ -137,6 +149,11 @@ class RelativePoseOptions:
             misses the true inliers whose noise puts them outside a tight threshold (1 px noise,
             1 px threshold: 75 % inside, so 5.5x the samples a 6-pair sample needs;
             docs/relative_pose.md, "Termination"). False: the share inside the threshold.
+        max_scale_sigma: the largest relative standard deviation of the metric scale
+            (``RelativePoseResult.scale_sigma``) at which ``scale_observable`` is True; a
+            larger one leaves the pose usable up to scale. Measured on the surround rig of
+            issue 14 (1 px noise): every problem whose scale came out more than 20 % off had a
+            sigma of 0.10 or more. A large value (1e9): the geometry alone decides.
     """
 
     max_error_rad: float = 1e-3
@@ -149,11 +166,13 @@ class RelativePoseOptions:
     sampler: str = "minimal"
     minimal_pairs: int = 6
     noise_corrected_ratio: bool = True
+    max_scale_sigma: float = 0.1
 
     def __post_init__(self) -> None:
         fn = "RelativePoseOptions"
         check_options(self)
         check_positive(fn, "max_error_rad", self.max_error_rad)
+        check_positive(fn, "max_scale_sigma", self.max_scale_sigma)
         for name in ("max_iterations", "min_iterations", "seed", "refine_iterations", "lo_iterations", "minimal_pairs"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
@@ -434,10 +453,16 @@ def estimate_relative_pose(
                                         solutions=_SAMPLE_SOLUTIONS)
         ok = int(inl.sum()) >= k_min
         stats["significance_s"] = time.perf_counter() - t0
+    scale_obs, sigma = bool(r["scale_observable"]) and ok, float("nan")
+    if scale_obs:
+        sigma = _scale_sigma(o1[inl], d1[inl], o2[inl], d2[inl], _pose(r["pose"]),
+                             None if k1 is None else k1[inl], None if k2 is None else k2[inl])
+        scale_obs = bool(sigma <= op.max_scale_sigma)
     return RelativePoseResult(
         success=ok,
         pose=_pose(r["pose"]) if ok else None,
-        scale_observable=bool(r["scale_observable"]) and ok,
+        scale_observable=scale_obs,
+        scale_sigma=sigma,
         degeneracy=degeneracy,
         inliers=inl if ok else np.zeros_like(inl),
         iterations=int(r["iterations"]),
@@ -568,3 +593,34 @@ def gec_residuals(pose: Pose, origins1: ArrayLike, directions1: ArrayLike, origi
     R, t = pose.R, pose.t
     E = np.cross(t, R.T).T  # [t]x R, column by column
     return np.einsum("ni,ij,nj->n", d2, E, d1) + np.einsum("ni,ij,nj->n", d2, R, m1) + np.einsum("ni,ij,nj->n", m2, R, d1)
+
+
+def _scale_sigma(o1, d1, o2, d2, pose: Pose, k1=None, k2=None) -> float:
+    """Relative standard deviation of the metric scale of ``pose`` (cam2_from_cam1) on the
+    inlier pairs given: the Gauss-Newton covariance ``s^2 (J^T J)^-1`` of the refinement's
+    residuals (the native estimator's, in its normalised frame: centroid of all origins, RMS
+    distance from it), ``s^2`` their variance, projected on the direction of t. inf where
+    the normal matrix is singular."""
+    o1, d1, o2, d2 = (np.ascontiguousarray(a) for a in (o1, d1, o2, d2))
+    n = len(o1)
+    if n <= 6:
+        return float("inf")
+    O = np.vstack([o1, o2])
+    c = O.mean(axis=0)
+    s = float(np.sqrt(np.mean(np.sum((O - c) ** 2, axis=1))))
+    if not s > 1e-9 * (1.0 + np.linalg.norm(c)):
+        return float("inf")  # coincident origins: no metric unit
+    R = np.ascontiguousarray(pose.R)
+    t = (pose.t - c + R @ c) / s
+    res, J = np.empty(n), np.empty((n, 6))
+    _core._relpose_residual_jacobian(o1, d1, o2, d2, R, np.ascontiguousarray(t), res, J,
+                                     np.empty(0) if k1 is None else np.ascontiguousarray(k1),
+                                     np.empty(0) if k2 is None else np.ascontiguousarray(k2))
+    norm_t = float(np.linalg.norm(t))
+    try:
+        cov = np.linalg.inv(J.T @ J) * float(res @ res) / (n - 6)
+    except np.linalg.LinAlgError:
+        return float("inf")
+    u = t / norm_t if norm_t > 0 else t
+    var = float(u @ cov[3:, 3:] @ u)
+    return float(np.sqrt(var) / norm_t) if norm_t > 0 and var >= 0 and np.isfinite(var) else float("inf")
