@@ -182,8 +182,7 @@ def focal_profile(fit, table: CornerTable, *, scales=PROFILE_SCALES) -> FocalPro
     with ``param_names`` holding ``fx`` and ``fy``, poses ``R``, ``t``, ``errors_px``) of the
     corners ``table``. None when it does not apply (no focal length among the parameters,
     unprojectable corners, no degrees of freedom left)."""
-    from scipy.special import ndtri
-
+    from .._stats import chi2_ppf
     from .corners import _pose_views
 
     model = fit.model
@@ -194,7 +193,7 @@ def focal_profile(fit, table: CornerTable, *, scales=PROFILE_SCALES) -> FocalPro
         return None
     rss = float(np.sum(e * e))
     var = max(rss / dof, 1e-300)
-    threshold = float(ndtri(0.5 + 0.5 * PROFILE_QUANTILE)) ** 2  # chi-square's quantile, 1 degree of freedom
+    threshold = chi2_ppf(PROFILE_QUANTILE, 1)
     rises = []
     for s in scales:
         held = _FocalHeld(model, s)

@@ -617,10 +617,12 @@ def _scale_sigma(o1, d1, o2, d2, pose: Pose, k1=None, k2=None) -> float:
                                      np.empty(0) if k1 is None else np.ascontiguousarray(k1),
                                      np.empty(0) if k2 is None else np.ascontiguousarray(k2))
     norm_t = float(np.linalg.norm(t))
+    if not norm_t > 0:
+        return float("inf")
     try:
         cov = np.linalg.inv(J.T @ J) * float(res @ res) / (n - 6)
     except np.linalg.LinAlgError:
         return float("inf")
-    u = t / norm_t if norm_t > 0 else t
+    u = t / norm_t
     var = float(u @ cov[3:, 3:] @ u)
-    return float(np.sqrt(var) / norm_t) if norm_t > 0 and var >= 0 and np.isfinite(var) else float("inf")
+    return float(np.sqrt(var) / norm_t) if var >= 0 and np.isfinite(var) else float("inf")
