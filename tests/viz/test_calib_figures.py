@@ -200,7 +200,8 @@ def test_titles_name_held_out_views_only_when_there_are_some(tmp_path, rng, held
     if not held_out:
         for v in data.views:
             v.held_out = False
-    titles = [draw(name, data, None).axes[0].get_title() for name in ("coverage", "residuals-per-image")]
+    titles = [draw(name, data, None).axes[0].get_title(loc) for name, loc in (("coverage", "center"),
+                                                                              ("residuals-per-image", "left"))]
     if held_out:
         assert titles[0].endswith("(dashed: 1 held out)") and titles[1].endswith("(grey hatched: 1 held out)")
     else:

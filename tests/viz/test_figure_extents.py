@@ -65,7 +65,7 @@ def test_uncertainty_map_is_masked_beyond_the_corners(rng):
     # corners only in the middle of the image (u 200-440, v 150-330)
     views = [ViewData("a", np.c_[rng.uniform(200, 440, 300), rng.uniform(150, 330, 300)])]
     u, v = np.linspace(0, 639, 40), np.linspace(0, 479, 30)
-    sig = 0.01 + 0.001 * np.hypot(*np.meshgrid(u - 320, v - 240))  # finite everywhere, like a model's extrapolation
+    sig = 0.01 * (1 + np.hypot(*np.meshgrid(u - 320, v - 240)) ** 2 / 300**2)  # finite everywhere, like a model's
     data = CalibrationData(640, 480, views, cam, title="t",
                            ray_uncertainty={"available": True, "u": u.tolist(), "v": v.tolist(),
                                             "sigma_deg": sig.tolist()})
@@ -76,12 +76,40 @@ def test_uncertainty_map_is_masked_beyond_the_corners(rng):
     far = (U < 200 - 1.5 * cell) | (U > 440 + 1.5 * cell) | (V < 150 - 1.5 * cell) | (V > 330 + 1.5 * cell)
     assert not keep[far].any()
     fig = ray_uncertainty_figure(data, None)
-    mesh = next(c for c in fig.axes[0].collections if hasattr(c, "get_array") and c.get_array() is not None
-                and np.size(c.get_array()) == sig.size)
-    shown = ~np.ma.getmaskarray(mesh.get_array()).reshape(sig.shape)
-    assert np.array_equal(shown, keep)
-    assert "beyond them" in fig.axes[0].get_title()
+    image = fig.axes[0].images[0]  # drawn on a finer grid than the report's (smooth, not blocky)
+    shown = ~np.ma.getmaskarray(image.get_array())
+    x0, x1, y1, y0 = image.get_extent()
+    fu = np.linspace(x0, x1, shown.shape[1] + 1)[:-1] + (x1 - x0) / shown.shape[1] / 2
+    fv = np.linspace(y0, y1, shown.shape[0] + 1)[:-1] + (y1 - y0) / shown.shape[0] / 2
+    assert shown.shape[1] >= 4 * len(u) and abs(fu[0] - u[0]) < 1e-9 and abs(fv[-1] - v[-1]) < 1e-9
+    assert np.array_equal(shown, calibrated_cells(data, fu, fv))
+    FU, FV = np.meshgrid(fu, fv)
+    assert shown[(FU > 215) & (FU < 425) & (FV > 165) & (FV < 315)].all()
+    assert not shown[(FU < 195) | (FU > 445) | (FV < 145) | (FV > 335)].any()  # the fine edge is tight
+    # the colours: the report's grid interpolated, within 1 % of this smooth sigma between its nodes
+    vals = np.ma.getdata(image.get_array())[shown]
+    truth = (0.01 * (1 + np.hypot(FU - 320, FV - 240) ** 2 / 300**2))[shown]
+    assert np.max(np.abs(vals / truth - 1)) < 0.01
+    assert "beyond it" in fig.axes[0].get_title()
     fig.clf()
+
+
+def test_uncertainty_map_leaves_out_a_hole_no_board_covers(rng):
+    """A ring of boards around the blind centre of a catadioptric image: the centre is not
+    'calibrated', although the convex hull of all the corners covers it."""
+    cam = PinholeBrown(640, 480, 500.0, 500.0, 319.5, 239.5)
+    views = []
+    for k in range(8):  # eight small boards on a ring of radius 150 px around the centre
+        a = 2 * np.pi * k / 8
+        c = np.array([320 + 150 * np.cos(a), 240 + 150 * np.sin(a)])
+        views.append(ViewData(f"b{k}", c + rng.uniform(-40, 40, (60, 2))))
+    data = CalibrationData(640, 480, views, cam, title="t")
+    u, v = np.linspace(0, 639, 40), np.linspace(0, 479, 30)
+    keep = calibrated_cells(data, u, v)
+    U, V = np.meshgrid(u, v)
+    r = np.hypot(U - 320, V - 240)
+    assert not keep[r < 60].any()
+    assert keep[(abs(r - 150) < 15) & (np.abs(np.arctan2(V - 240, U - 320)) < 0.1)].all()
 
 
 def test_uncertainty_map_with_no_value_near_the_corners_is_one_error(rng):

@@ -260,6 +260,9 @@ class CandidateScore:
         time_s: wall time of its fit and cross-validation (NaN when not fitted).
         state: one of :data:`CANDIDATE_STATES`.
         note: why it was not chosen (or not fitted); ``""`` for the chosen one.
+        train_unscored: training corners the model could not project (the reason of an inf
+            ``train_rms_px``: e.g. OpenCV's pinhole models beyond 90 deg off the axis).
+        train_scored_rms_px: training RMS over the corners it could project.
     """
 
     model: str
@@ -275,6 +278,8 @@ class CandidateScore:
     time_s: float = float("nan")
     state: str = "scored"
     note: str = ""
+    train_unscored: int = 0
+    train_scored_rms_px: float = float("nan")
 
     @property
     def heldout_scored(self) -> int:
@@ -286,8 +291,13 @@ class CandidateScore:
         total, time, and the note."""
         if self.state == "scored":
             se = f" +- {self.heldout_se_px:.2g}" if np.isfinite(self.heldout_se_px) else ""
-            core = (f"{self.n_params:>4} params  train {self.train_rms_px:.4g} px  held-out {self.heldout_rms_px:.4g}"
-                    f"{se} px  scored {self.heldout_scored}/{self.heldout_total}  {self.time_s:.1f} s")
+            # an inf RMS says only that some corners are unprojectable: the RMS of the others beside it
+            train = (f"inf ({self.train_unscored} unprojectable, {self.train_scored_rms_px:.4g} px on the rest)"
+                     if self.train_unscored else f"{self.train_rms_px:.4g} px")
+            held = (f"inf ({self.heldout_scored_rms_px:.4g}{se} px on the scored)" if np.isinf(self.heldout_rms_px)
+                    else f"{self.heldout_rms_px:.4g}{se} px")
+            core = (f"{self.n_params:>4} params  train {train}  held-out {held}  scored {self.heldout_scored}/"
+                    f"{self.heldout_total}  {self.time_s:.1f} s")
         else:
             core = f"{self.state}" + (f" ({self.time_s:.1f} s)" if np.isfinite(self.time_s) else "")
         tail = "  (chosen)" if self.chosen else (f"  - {self.note}" if self.note else "")
@@ -402,6 +412,7 @@ class CornerCalibration:
                 "units": self.units, "rms_px": _num(self.rms_px),
                 "candidates": [{"model": c.model, "setting": c.setting, "label": c.label, "state": c.state,
                                 "n_params": c.n_params, "train_rms_px": _num(c.train_rms_px),
+                                "train_unscored": c.train_unscored, "train_scored_rms_px": _num(c.train_scored_rms_px),
                                 "heldout_rms_px": _num(c.heldout_rms_px), "heldout_unscored": c.heldout_unscored,
                                 "heldout_scored": c.heldout_scored, "heldout_total": c.heldout_total,
                                 "heldout_scored_rms_px": _num(c.heldout_scored_rms_px),
@@ -854,11 +865,13 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
             np.full(len(sub.pixels), np.nan)
         scored = np.isfinite(e_cv) | np.isnan(e_cv)
         heldout[label] = e_cv
+        fin = np.isfinite(fit.errors_px)
         scores.append(CandidateScore(name, n_par, _rms(fit.errors_px), _rms(e_cv),
                                      int(np.count_nonzero(~scored)), _rms(e_cv[scored & np.isfinite(e_cv)]),
                                      setting=setting, heldout_se_px=_rms_standard_error(e_cv, sub.view),
                                      heldout_total=len(sub.pixels) if folds >= 2 else 0,
-                                     time_s=time.perf_counter() - t_start))
+                                     time_s=time.perf_counter() - t_start, train_unscored=int(np.count_nonzero(~fin)),
+                                     train_scored_rms_px=_rms(fit.errors_px[fin])))
     if not scores:
         return _failed(names, (w, h), units, "TOO_SPARSE", "; ".join(notes), warn)
     if model == "auto":

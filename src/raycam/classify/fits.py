@@ -32,7 +32,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import least_squares
 
 from ..geometry import closest_points
 from ..triangulate import triangulate_midpoint
@@ -149,6 +148,8 @@ def _unit(v: NDArray[np.float64]) -> NDArray[np.float64]:
 def _refine(fun, x0: NDArray[np.float64], jac=None) -> NDArray[np.float64]:
     """Levenberg-Marquardt on a residual function (gauge freedoms are damped, not removed);
     ``jac`` is the analytic Jacobian, forward differences without it."""
+    from scipy.optimize import least_squares  # here, not at import: scipy.optimize costs 0.3-2 s to import
+
     r0 = fun(x0)
     if not np.all(np.isfinite(r0)) or r0.size < x0.size:
         return x0

@@ -9,6 +9,7 @@ shows is described in docs/images_in_camera_out.md.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +19,7 @@ from .calib_data import CalibrationData
 from .coverage import _pyplot
 
 __all__ = ["FIGURES", "corner_coverage_figure", "residual_vectors_figure", "residuals_per_image_figure",
-           "poses_figure", "ray_uncertainty_figure", "scene_box", "calibrated_cells", "draw"]
+           "poses_figure", "ray_uncertainty_figure", "scene_box", "calibrated_cells", "nice_levels", "draw"]
 
 
 def _finish(fig, path):
@@ -27,7 +28,8 @@ def _finish(fig, path):
     fig.tight_layout()
     if path is None:
         return fig
-    out = save_figure_atomic(fig, path, dpi=110)
+    # "tight": a key beside the plot or a long title is never cut at the edge of the image
+    out = save_figure_atomic(fig, path, dpi=110, bbox_inches="tight")
     _pyplot().close(fig)
     return out
 
@@ -100,15 +102,19 @@ def residual_vectors_figure(data: CalibrationData, path: str | Path | None, *, s
     if scale is None:
         med = float(np.median(mag)) if mag.size else 1.0
         scale = 0.02 * data.width / max(med, 1e-12)
+        scale = float(max(v for v in nice_levels(scale / 2.01, scale * 1.0001, most=99) if v <= scale))  # 1-2-5 x 10^k
     fig, ax = plt.subplots(figsize=(8.8, 8 * data.height / data.width + 0.8))
     vmax = float(np.percentile(mag, 99)) if mag.size else 1.0
     qv = ax.quiver(q[:, 0], q[:, 1], r[:, 0] * scale, r[:, 1] * scale, mag, angles="xy", scale_units="xy",
                    scale=1.0, cmap="viridis", clim=(0, vmax), width=0.0025)
-    fig.colorbar(qv, ax=ax, label="residual (px)", shrink=0.8)
+    # the colours saturate at the 99th percentile: the bar's arrow says so
+    fig.colorbar(qv, ax=ax, label="residual length (px)", shrink=0.8,
+                 extend="max" if mag.size and float(mag.max()) > vmax else "neither")
     _frame(ax, data)
     rms = float(np.sqrt(np.mean(mag**2))) if mag.size else float("nan")
     which = f" of {view}" if view is not None else ""
-    ax.set_title(f"{data.title}: residuals{which} x{scale:.0f}, RMS {rms:.3f} px over {len(mag)} corners")
+    ax.set_title(f"{data.title}: residuals{which} (arrows drawn {scale:.3g}x their length), RMS {rms:.3f} px over "
+                 f"{len(mag)} corners", fontsize=10)
     return _finish(fig, path)
 
 
@@ -133,8 +139,9 @@ def residuals_per_image_figure(data: CalibrationData, path: str | Path | None) -
     # the end of each slanted name at its bar (centred names read as the next bar's)
     ax.set_xticklabels([v.name for v in views], rotation=70, fontsize=7, ha="right", rotation_mode="anchor")
     ax.set_ylabel("residual (px)")
-    ax.set_title(f"{data.title}: residuals per image{_held_out_key(views, 'grey hatched')}")
-    ax.legend()
+    ax.set_title(f"{data.title}: residuals per image{_held_out_key(views, 'grey hatched')}", loc="left")
+    # above the bars, beside the title: inside the axes it covered the tallest dots
+    ax.legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), ncol=2, fontsize=8, frameon=False, borderaxespad=0.2)
     ax.grid(axis="y", alpha=0.3)
     return _finish(fig, path)
 
@@ -211,6 +218,8 @@ def poses_figure(data: CalibrationData, path: str | Path | None, *, n_rays: int 
         P = np.atleast_2d(P)
         return P[:, 0], P[:, 2], -P[:, 1]
 
+    named = len(posed) <= 12 and all(len(v.name) <= 16 for v in posed)
+    anchors = []  # per board, where its label may go: its centre, its outline's corners, their midpoints
     for i, (v, P) in enumerate(zip(posed, boards)):
         c = cmap(i % 20)
         loop = _board_outline(v.points)
@@ -218,8 +227,10 @@ def poses_figure(data: CalibrationData, path: str | Path | None, *, n_rays: int 
             x, y, z = xyz(P[loop])
             ax.add_collection3d(Poly3DCollection([np.c_[x, y, z]], facecolor=(*c[:3], 0.15), edgecolor=c, lw=1.0))
         ax.scatter(*xyz(P), s=1, color=c, depthshade=False)
-        label = v.name if len(posed) <= 12 and len(v.name) <= 16 else str(i)
-        ax.text(*(a[0] for a in xyz(P.mean(axis=0))), label, fontsize=6)
+        centre = P.mean(axis=0)
+        rim = P[loop[:-1]] if loop is not None else P
+        rim = np.r_[rim, 0.5 * (rim + np.roll(rim, -1, axis=0))] if loop is not None else rim
+        anchors.append(np.c_[xyz(np.r_[centre[None], 0.8 * rim + 0.2 * centre])])
     if fan is not None and len(fan[0]):
         o, d = fan
         d = d / np.linalg.norm(d, axis=1, keepdims=True)
@@ -243,59 +254,146 @@ def poses_figure(data: CalibrationData, path: str | Path | None, *, n_rays: int 
     ax.set_ylim(lo[2], hi[2])
     ax.set_zlim(-hi[1], -lo[1])
     ax.set_box_aspect((size[0], size[2], size[1]))
+    from matplotlib.ticker import MaxNLocator
+
+    for axis, side in zip((ax.xaxis, ax.yaxis, ax.zaxis), size[[0, 2, 1]]):
+        # ticks in proportion to the side: a short side had its labels run together
+        axis.set_major_locator(MaxNLocator(nbins=int(np.clip(round(8 * side / size.max()), 3, 8))))
     ax.view_init(elev=20, azim=-65)
-    names = "" if len(posed) <= 12 and all(len(v.name) <= 16 for v in posed) else " (numbered in report order)"
-    ax.set_title(f"{data.title}: {len(posed)} board poses in the camera frame{names}\n"
+    for i, (v, at) in enumerate(zip(posed, _spread_labels(ax, anchors))):
+        ax.text(*at, v.name if named else str(i + 1), fontsize=7, ha="center", va="center",
+                bbox=dict(boxstyle="round,pad=0.15", fc="white", ec=cmap(i % 20), lw=0.8, alpha=0.85))
+    if not named:  # the key from number to image name, beside the plot
+        from matplotlib.patches import Patch
+
+        key = [Patch(facecolor=(*cmap(i % 20)[:3], 0.5), edgecolor=cmap(i % 20), label=f"{i + 1}: {v.name}")
+               for i, v in enumerate(posed)]
+        ax.legend(handles=key, loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=6,
+                  ncol=1 + (len(key) - 1) // 30, title="boards", title_fontsize=7, frameon=False)
+    ax.set_title(f"{data.title}: {len(posed)} board poses in the camera frame\n"
                  "(black: the camera centre, its x y z axes; grey: rays of a grid of pixels)", fontsize=10)
     return _finish(fig, path)
 
 
-def _corner_hull(data: CalibrationData) -> np.ndarray | None:
-    """(K,2) the convex hull (counter-clockwise vertices) of every view's finite corners, or None."""
+def _spread_labels(ax, anchors: list[np.ndarray], *, clear: float = 20.0) -> list[np.ndarray]:
+    """One position per board (plot coordinates) among its candidates ``anchors`` (K_i,3), the
+    first its centre: greedily, the centre when no label placed before lies within ``clear``
+    (display px, about a label's size), else the candidate farthest on screen from them (boards
+    seen edge-on or stacked had their labels printed on top of each other)."""
+    from mpl_toolkits.mplot3d import proj3d
+
+    M = ax.get_proj()
+    placed: list[np.ndarray] = []
+    out = []
+    for cand in anchors:
+        x, y, _ = proj3d.proj_transform(cand[:, 0], cand[:, 1], cand[:, 2], M)
+        screen = ax.transData.transform(np.c_[x, y])
+        k = 0
+        if placed:
+            gap = np.min(np.linalg.norm(screen[:, None, :] - np.asarray(placed)[None], axis=2), axis=1)
+            k = 0 if gap[0] >= clear else int(np.argmax(gap))
+        placed.append(screen[k])
+        out.append(cand[k])
+    return out
+
+
+def _view_hulls(data: CalibrationData) -> list[np.ndarray]:
+    """Per view, (K,2) the convex hull (vertices in order) of its finite corners: the image
+    region its board covers (views with fewer than 3 corners, or collinear ones, have none)."""
     from scipy.spatial import ConvexHull, QhullError
 
-    pts = np.concatenate([vw.pixels for vw in data.views if len(vw.pixels)] or [np.zeros((0, 2))])
-    pts = pts[np.all(np.isfinite(pts), axis=1)]
-    if len(pts) < 3:
-        return None
-    try:
-        return pts[ConvexHull(pts).vertices]
-    except QhullError:
-        return None
+    hulls = []
+    for vw in data.views:
+        pts = vw.pixels[np.all(np.isfinite(vw.pixels), axis=1)]
+        if len(pts) >= 3:
+            try:
+                hulls.append(pts[ConvexHull(pts).vertices])
+            except QhullError:
+                pass
+    return hulls
+
+
+def _near_polygon(q: np.ndarray, loop: np.ndarray, pad: float) -> np.ndarray:
+    """(N,) bool: the points ``q`` (N,2) within ``pad`` of the polygon ``loop``'s edges."""
+    a, b = loop, np.roll(loop, -1, axis=0)  # the edges a -> b
+    ab = b - a
+    s = np.clip(np.einsum("nek,ek->ne", q[:, None, :] - a[None], ab) / np.maximum(np.sum(ab * ab, axis=1), 1e-300),
+                0.0, 1.0)
+    return np.min(np.linalg.norm(q[:, None, :] - (a[None] + s[..., None] * ab[None]), axis=2), axis=1) <= pad
 
 
 def calibrated_cells(data: CalibrationData, u: np.ndarray, v: np.ndarray) -> np.ndarray:
     """(len(v), len(u)) bool: the grid cells (centres u x v) of the region the calibration's
-    corners support: within half a cell of the convex hull of every view's corners, and where the
-    camera says a pixel is in its domain (a spline's data support, ``camera.in_domain``). Beyond
-    it an uncertainty is an extrapolation of the model, not a measurement."""
+    corners support: within half a cell of the image region of some view's board (the convex
+    hull of its corners; the union over the views, so a hole no board covers, such as the
+    blind centre of a catadioptric image, stays out), and where the camera says a pixel is in
+    its domain (a spline's data support, ``camera.in_domain``). Beyond it an uncertainty is an
+    extrapolation of the model, not a measurement."""
     from matplotlib.path import Path as _Path
 
     U, V = np.meshgrid(u, v)
     q = np.c_[U.ravel(), V.ravel()]
-    loop = _corner_hull(data)
-    if loop is None:
-        return np.zeros(U.shape, bool)
-    inside = _Path(loop).contains_points(q)
     pad = 0.5 * max(float(np.max(np.diff(u))) if len(u) > 1 else 0.0, float(np.max(np.diff(v))) if len(v) > 1 else 0.0)
-    a, b = loop, np.roll(loop, -1, axis=0)  # the hull's edges a -> b
-    ab = b - a
-    s = np.clip(np.einsum("nek,ek->ne", q[:, None, :] - a[None], ab) / np.maximum(np.sum(ab * ab, axis=1), 1e-300),
-                0.0, 1.0)
-    near = np.min(np.linalg.norm(q[:, None, :] - (a[None] + s[..., None] * ab[None]), axis=2), axis=1) <= pad
-    keep = inside | near
+    keep = np.zeros(len(q), bool)
+    for loop in _view_hulls(data):
+        near_box = np.all((q >= loop.min(axis=0) - pad) & (q <= loop.max(axis=0) + pad), axis=1) & ~keep
+        i = np.flatnonzero(near_box)
+        inside = _Path(loop).contains_points(q[i])
+        keep[i[inside]] = True
+        rest = i[~inside]
+        keep[rest[_near_polygon(q[rest], loop, pad)]] = True
     in_domain = getattr(data.camera, "in_domain", None)
     if callable(in_domain):
         keep &= np.asarray(in_domain(q), bool)
     return keep.reshape(U.shape)
 
 
+def nice_levels(lo: float, hi: float, *, most: int = 6) -> np.ndarray:
+    """Round values (1, 2, 3, 5 times a power of ten; finer steps when too few fall inside)
+    strictly between ``lo`` and ``hi`` (0 < lo < hi), at most ``most`` of them, evenly thinned:
+    the contour levels and colour-bar ticks of a log-scaled map."""
+    for mantissas in ((1, 2, 5), (1, 2, 3, 5), (1, 1.5, 2, 3, 5, 7), (1, 1.2, 1.5, 2, 2.5, 3, 4, 5, 6, 8)):
+        decades = np.arange(math.floor(math.log10(lo)), math.ceil(math.log10(hi)) + 1)
+        vals = np.array([m * 10.0**d for d in decades for m in mantissas])
+        vals = vals[(vals > lo * (1 + 1e-9)) & (vals < hi * (1 - 1e-9))]
+        if len(vals) >= 3:
+            break
+    if len(vals) > most:
+        vals = vals[np.round(np.linspace(0, len(vals) - 1, most)).astype(int)]
+    return vals
+
+
+def _fine_map(data: CalibrationData, u: np.ndarray, v: np.ndarray, sig: np.ndarray):
+    """The coarse sigma grid (v x u) on a grid of about 320 cells across the image: log(sigma)
+    interpolated bilinearly (sigma is smooth over the image; drawn per coarse cell, the map
+    looked blocky), masked where the nearest coarse cell has no value and beyond the corners'
+    region (:func:`calibrated_cells` on the fine grid, so its edge follows the boards' outlines).
+    Returns (fu, fv, sigma (len(fv), len(fu)) with NaN where not shown, the coarse mask kept)."""
+    from scipy.interpolate import RegularGridInterpolator
+    from scipy.ndimage import distance_transform_edt
+
+    finite = np.isfinite(sig)
+    _, (iv, iu) = distance_transform_edt(~finite, return_indices=True)  # NaN cells take their nearest value
+    logsig = np.log(sig[iv, iu])
+    step = max(1.0, max(data.width, data.height) / 320.0)
+    fu = np.linspace(u[0], u[-1], max(2, int(math.ceil((u[-1] - u[0]) / step)) + 1))
+    fv = np.linspace(v[0], v[-1], max(2, int(math.ceil((v[-1] - v[0]) / step)) + 1))
+    FU, FV = np.meshgrid(fu, fv)
+    q = np.c_[FV.ravel(), FU.ravel()]
+    val = RegularGridInterpolator((v, u), logsig, method="linear")(q).reshape(FU.shape)
+    has = RegularGridInterpolator((v, u), finite.astype(float), method="nearest")(q).reshape(FU.shape) > 0.5
+    keep = calibrated_cells(data, fu, fv) & has
+    return fu, fv, np.where(keep, np.exp(val), np.nan)
+
+
 def ray_uncertainty_figure(data: CalibrationData, path: str | Path | None) -> Path:
     """The first-order angular standard deviation of each pixel's ray over the image (the
-    report's ``ray_uncertainty`` grid, raycam.calib.ray_uncertainty), as colour with contour
-    lines, the calibration's corners as small dots: where the camera is known well (inside the
-    boards' coverage) and where it is extrapolated."""
+    report's ``ray_uncertainty`` grid, raycam.calib.ray_uncertainty, interpolated smoothly), as
+    colour with contour lines at round values, the calibration's corners as small dots: where
+    the camera is known well (inside the boards' coverage) and where it is extrapolated (not
+    drawn)."""
     from matplotlib.colors import LogNorm
+    from matplotlib.ticker import FuncFormatter, NullFormatter
 
     plt = _pyplot()
     ru = data.ray_uncertainty
@@ -309,35 +407,40 @@ def ray_uncertainty_figure(data: CalibrationData, path: str | Path | None) -> Pa
         sig = np.array([[np.nan if x is None else x for x in row] for row in ru["sigma_deg"]], float)
     except (KeyError, TypeError, ValueError) as exc:
         raise ValueError(f"show: the report's ray_uncertainty is malformed ({type(exc).__name__}: {exc})") from None
-    if sig.shape != (len(v), len(u)) or sig.size == 0 or not np.isfinite(sig).any() or np.nanmin(sig) <= 0:
+    if (sig.shape != (len(v), len(u)) or len(u) < 2 or len(v) < 2 or not np.isfinite(sig).any()
+            or np.nanmin(sig) <= 0 or np.any(np.diff(u) <= 0) or np.any(np.diff(v) <= 0)):
         raise ValueError(f"show: the report's ray_uncertainty is malformed: sigma_deg {sig.shape} on a "
-                         f"{len(u)} x {len(v)} grid, needs positive values")
-    keep = calibrated_cells(data, u, v)
-    if not (keep & np.isfinite(sig)).any():
+                         f"{len(u)} x {len(v)} grid, needs positive values on increasing u and v")
+    fu, fv, fine = _fine_map(data, u, v, sig)
+    if not (np.isfinite(np.where(calibrated_cells(data, u, v), sig, np.nan)).any() and np.isfinite(fine).any()):
         raise ValueError("show: the report's ray_uncertainty has no value inside the region of the corners")
-    sig = np.where(keep, sig, np.nan)  # extrapolated beyond the corners: not shown
     fig, ax = plt.subplots(figsize=(8.8, 8 * data.height / data.width + 0.8))
     ax.set_facecolor("0.85")
-    lo, hi = float(np.nanmin(sig)), float(np.nanmax(sig))
+    lo, hi = float(np.nanmin(fine)), float(np.nanmax(fine))
     norm = LogNorm(lo, max(hi, lo * 1.01))
-    mesh = ax.pcolormesh(u, v, np.ma.masked_invalid(sig), shading="nearest", cmap="magma", norm=norm)
-    fig.colorbar(mesh, ax=ax, label="ray direction 1 sigma (deg, log scale)", shrink=0.8)
-    levels = np.geomspace(lo, hi, 7)[1:-1] if hi > lo * 1.05 else []
+    su, sv = (fu[-1] - fu[0]) / (len(fu) - 1), (fv[-1] - fv[0]) / (len(fv) - 1)
+    image = ax.imshow(np.ma.masked_invalid(fine), extent=(fu[0] - su / 2, fu[-1] + su / 2, fv[-1] + sv / 2,
+                                                          fv[0] - sv / 2),
+                      origin="upper", interpolation="nearest", cmap="magma", norm=norm)
+    bar = fig.colorbar(image, ax=ax, label="ray direction 1 sigma (deg, log scale)", shrink=0.8)
+    levels = nice_levels(lo, hi) if hi > lo * 1.05 else np.zeros(0)
+    if len(levels):  # the same round values on the bar as on the contours, in decimals
+        bar.set_ticks(np.r_[lo, levels, hi] if len(levels) < 2 else levels)
+    bar.ax.yaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x:.2g}"))
+    bar.ax.yaxis.set_minor_formatter(NullFormatter())
     if len(levels):
-        cs = ax.contour(u, v, np.ma.masked_invalid(sig), levels=levels, colors="w", linewidths=0.7)
+        cs = ax.contour(fu, fv, np.ma.masked_invalid(fine), levels=levels, colors="w", linewidths=0.7)
         ax.clabel(cs, fmt=lambda x: f"{x:.2g}", fontsize=7)
     for view in data.views:
         ax.plot(view.pixels[:, 0], view.pixels[:, 1], ".", ms=1.0, color="c", alpha=0.5)
-    hull = _corner_hull(data)
-    if hull is not None:
-        ax.plot(*np.r_[hull, hull[:1]].T, color="c", lw=0.8, ls="--")
+    ax.contour(fu, fv, np.isfinite(fine).astype(float), levels=[0.5], colors="c", linewidths=0.8,
+               linestyles="--")
     _frame(ax, data)
-    med = float(np.nanmedian(sig))
     noise = ru.get("sigma_px")
     note = f", corner noise {noise:.3g} px" if isinstance(noise, (int, float)) else ""
-    ax.set_title(f"{data.title}: ray uncertainty (1 sigma), median {med:.3g} deg, max {hi:.3g} deg{note}\n"
-                 "(cyan: the calibration's corners and their hull; grey: beyond them or where the camera has no ray)",
-                 fontsize=10)
+    ax.set_title(f"{data.title}: ray uncertainty (1 sigma) over the boards' region, median {np.nanmedian(fine):.3g} "
+                 f"deg, max {hi:.3g} deg{note}\n(cyan dots: the corners; dashed: the edge of the boards' region; "
+                 "grey: beyond it, or no ray)", fontsize=9)
     return _finish(fig, path)
 
 
