@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .common import markdown_table, pyplot, simulate_calibration, text_table
+from .common import decimal_log_axis, markdown_table, pyplot, save_figure, simulate_calibration, text_table
 from .table3 import run_device
 
 __all__ = ["DEVICES", "run", "format_table", "to_markdown", "plot"]
@@ -77,24 +77,56 @@ def to_markdown(rows: list[dict]) -> str:
     return markdown_table(_header(), [_cells(r) for r in rows])
 
 
-def plot(rows: list[dict], path) -> None:
-    """Median ray angle error per device, central and non-central, at each noise level."""
-    plt = pyplot()
+#: the noise-free errors that are 0 or below it are drawn at this floor, as "exact"
+EXACT_DEG = 1e-6
 
-    ok = [r for r in rows if r["success"]]
-    devices = list(dict.fromkeys(r["device"] for r in ok))
-    noises = sorted({r["noise_px"] for r in ok})
-    fig, axes = plt.subplots(1, len(noises), figsize=(5 * len(noises), 3.8), squeeze=False)
+
+def plot(rows: list[dict], path) -> None:
+    """Median ray angle error per device and model (central, non-central, and the rig model where
+    one was run), one panel per noise level, on a log scale. Errors below :data:`EXACT_DEG` (0 to
+    rounding noise-free) are drawn on the "exact" line, not as bars down to an invented 1e-12;
+    failed calibrations are named in their slot (they were empty)."""
+    from matplotlib.lines import Line2D
+
+    plt = pyplot()
+    devices = list(dict.fromkeys(r["device"] for r in rows))
+    noises = sorted({r["noise_px"] for r in rows})
+    styles = {"central": ("tab:blue", "o"), "noncentral": ("tab:orange", "s"), "noncentral-rig": ("tab:green", "D")}
+    models = [m for m in styles if any(r["model"] == m for r in rows)]
+    width = 0.8 / max(len(models), 1)
+    fig, axes = plt.subplots(1, len(noises), figsize=(6 * len(noises), 4.6), squeeze=False)
     for ax, noise in zip(axes[0], noises):
-        for k, (model, c) in enumerate((("central", "tab:blue"), ("noncentral", "tab:orange"))):
-            vals = [next((max(r["ray_angle_deg"], 1e-12) for r in ok if r["device"] == d and r["model"] == model
-                          and r["noise_px"] == noise), np.nan) for d in devices]
-            ax.bar(np.arange(len(devices)) + 0.4 * k - 0.2, vals, width=0.4, color=c, label=model)
+        exact = False
+        for k, model in enumerate(models):
+            c, marker = styles[model]
+            for i, d in enumerate(devices):
+                r = next((r for r in rows if r["device"] == d and r["model"] == model and r["noise_px"] == noise), None)
+                if r is None:
+                    continue
+                xi = i + width * (k - (len(models) - 1) / 2)
+                if not r["success"]:
+                    ax.text(xi, 0.03, f"failed: {r['status']}", transform=ax.get_xaxis_transform(), rotation=90,
+                            ha="center", va="bottom", fontsize=6.5, color=c)
+                    continue
+                err = float(r["ray_angle_deg"])
+                exact |= err < EXACT_DEG
+                ax.plot(xi, max(err, EXACT_DEG), marker, color=c, ms=6, mfc=c if err >= EXACT_DEG else "white")
         ax.set_yscale("log")
-        ax.set_xticks(range(len(devices)), devices, rotation=60, ha="right", fontsize=7)
+        if exact:
+            ax.axhline(EXACT_DEG, color="0.5", lw=0.8, ls=":")
+            ax.set_ylim(EXACT_DEG / 3, None)
+        lo, hi = ax.get_ylim()
+        decimal_log_axis(ax.yaxis, subs=(1.0, 2.0, 5.0) if hi / lo < 300 else (1.0,))
+        ax.set_ylabel("median ray angle error vs truth (deg)")
+        ax.set_xticks(range(len(devices)), devices, rotation=55, ha="right", rotation_mode="anchor", fontsize=8)
+        ax.set_xlim(-0.6, len(devices) - 0.4)
+        ax.grid(axis="y", alpha=0.3)
         ax.set_title(f"pixel noise {noise:g} px", fontsize=9)
-        ax.set_ylabel("median ray angle error (deg)")
-        ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=80)
-    plt.close(fig)
+    key = [Line2D([], [], ls="", marker=styles[m][1], color=styles[m][0], label=m) for m in models]
+    key.append(Line2D([], [], ls="", marker="o", color="0.4", mfc="white",
+                      label=f"exact (below {EXACT_DEG:g} deg)"))
+    fig.suptitle("Calibration accuracy per device against the simulator's truth", fontsize=10, y=0.99)
+    fig.legend(handles=key, loc="upper center", bbox_to_anchor=(0.5, 0.95), ncol=len(key), fontsize=8,
+               frameon=False)
+    fig.tight_layout(rect=(0, 0, 1, 0.9))
+    save_figure(fig, path)

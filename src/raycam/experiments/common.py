@@ -166,3 +166,26 @@ def pyplot():
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def save_figure(fig, path, *, dpi: int = 110) -> None:
+    """Write an experiment's figure atomically (:func:`raycam._atomic.save_figure_atomic`) with
+    a tight box (nothing at the edge cut: labels, keys beside the axes) and close it."""
+    from .._atomic import save_figure_atomic
+
+    try:
+        save_figure_atomic(fig, path, dpi=dpi, bbox_inches="tight")
+    finally:
+        pyplot().close(fig)
+
+
+def decimal_log_axis(axis, *, subs=(1.0, 2.0, 5.0)) -> None:
+    """Label a log-scaled axis (``ax.yaxis``) in plain decimals at ``subs`` times its decades
+    (``(1.0,)`` for a long range) and no minor labels (matplotlib's default wrote "3x10^-1" at
+    every minor tick of a short range)."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    axis.set_major_locator(LogLocator(base=10, subs=subs, numticks=12))
+    axis.set_major_formatter(FuncFormatter(lambda x, _: f"{x:.3g}"))
+    axis.set_minor_formatter(NullFormatter())
+

@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..geometry import Pose, so3_exp
-from .common import markdown_table, pyplot, text_table
+from .common import markdown_table, pyplot, save_figure, text_table
 
 __all__ = ["SETUPS", "run", "format_table", "to_markdown", "plot"]
 
@@ -143,8 +143,6 @@ def to_markdown(rows: list[dict]) -> str:
 
 def plot(rows: list[dict], path) -> None:
     """Top views (x, z) of the reconstructed points (aligned) over the true ones, and the cameras."""
-    from .._atomic import save_figure_atomic
-
     plt = pyplot()
     ok = [r for r in rows if r["success"]]
     fig, axes = plt.subplots(1, max(len(ok), 1), figsize=(5 * max(len(ok), 1), 4.2), squeeze=False)
@@ -161,5 +159,4 @@ def plot(rows: list[dict], path) -> None:
                      fontsize=9)
         ax.legend(fontsize=6)
     fig.tight_layout()
-    save_figure_atomic(fig, path, dpi=90)
-    plt.close(fig)
+    save_figure(fig, path)

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .common import markdown_table, pyplot, simulate_calibration, text_table
+from .common import decimal_log_axis, markdown_table, pyplot, save_figure, simulate_calibration, text_table
 from .table3 import run_device
 
 __all__ = ["SESSIONS", "DEVICES", "run", "format_table", "to_markdown", "plot"]
@@ -66,20 +66,36 @@ def to_markdown(rows: list[dict]) -> str:
 
 
 def plot(rows: list[dict], path) -> None:
-    """Median pose rotation error, C and NC, for the two overlaps."""
-    plt = pyplot()
+    """Median pose rotation error, C beside NC, per device and overlap (reach). Each bar sits in
+    its own (device, reach) slot, a failed calibration named there: the non-central bars were
+    drawn in the order of the successful rows, so one failure shifted every later one a slot
+    left, under another device's label."""
+    from matplotlib.patches import Patch
 
-    ok = [r for r in rows if r["success"]]
-    labels = [f"{r['device']}\nreach {r['reach']}" for r in ok if r["model"] == "central"]
-    fig, ax = plt.subplots(figsize=(7, 3.5))
-    for k, (model, c) in enumerate((("central", "tab:blue"), ("noncentral", "tab:orange"))):
-        vals = [max(r["rotation_deg"], 1e-12) for r in ok if r["model"] == model]
-        ax.bar(np.arange(len(vals)) + 0.4 * k - 0.2, vals, width=0.4, color=c, label=model)
-    ax.set_xticks(range(len(labels)), labels, fontsize=7)
+    plt = pyplot()
+    slots = list(dict.fromkeys((r["device"], r["reach"]) for r in rows))
+    fig, ax = plt.subplots(figsize=(max(7.0, 0.9 * len(slots) + 1.5), 4.4))
+    styles = (("central", "tab:blue"), ("noncentral", "tab:orange"))
+    for k, (model, c) in enumerate(styles):
+        for i, slot in enumerate(slots):
+            r = next((r for r in rows if (r["device"], r["reach"]) == slot and r["model"] == model), None)
+            if r is None:
+                continue
+            xi = i + 0.4 * k - 0.2
+            if r["success"]:
+                ax.bar(xi, max(r["rotation_deg"], 1e-12), width=0.4, color=c)
+            else:
+                ax.text(xi, 0.03, f"failed: {r['status']}", transform=ax.get_xaxis_transform(), rotation=90,
+                        ha="center", va="bottom", fontsize=7, color=c)
+    ax.set_xticks(range(len(slots)), [f"{d}\nreach {reach}" for d, reach in slots], fontsize=7, rotation=45,
+                  ha="right", rotation_mode="anchor")
     ax.set_yscale("log")
+    decimal_log_axis(ax.yaxis)
+    ax.grid(axis="y", alpha=0.3)
     ax.set_ylabel("median pose rotation error (deg)")
-    ax.legend(fontsize=7)
-    ax.set_title("session overlap and the non-central model (noise 0.2 px)", fontsize=9)
+    ax.legend(handles=[Patch(color=c, label=m) for m, c in styles], fontsize=7, loc="lower right",
+              bbox_to_anchor=(1.0, 1.0), ncol=2, frameon=False)
+    ax.set_title("session overlap and the non-central model (noise 0.2 px;\nreach: how far a new grid may "
+                 "be from the used ones, in image radii)", fontsize=9, loc="left")
     fig.tight_layout()
-    fig.savefig(path, dpi=80)
-    plt.close(fig)
+    save_figure(fig, path)

@@ -129,8 +129,7 @@ def to_markdown(rows: list[dict]) -> str:
 
 def plot(rows: list[dict], path) -> None:
     """Median and p90 ray angle error per device, screen patterns beside grid corners."""
-    from .._atomic import save_figure_atomic
-    from .common import pyplot
+    from .common import decimal_log_axis, pyplot, save_figure
 
     plt = pyplot()
     ok = [r for r in rows if r["success"]]
@@ -145,9 +144,10 @@ def plot(rows: list[dict], path) -> None:
         ax.scatter(x, p90, marker="_", s=200, color="k")
     ax.set_xticks(range(len(devs)), devs)
     ax.set_yscale("log")
+    decimal_log_axis(ax.yaxis)
+    ax.grid(axis="y", alpha=0.3)
     ax.set_ylabel("ray angle error vs truth (deg)")
     ax.set_title("Footnote 1: structured-light screen vs grid corners", fontsize=9)
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.0, 1.0), frameon=False)  # inside, it hid a p90 tick
     fig.tight_layout()
-    save_figure_atomic(fig, path, dpi=90)
-    plt.close(fig)
+    save_figure(fig, path)

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .common import GRID, markdown_table, pyplot, simulate_calibration
+from .common import GRID, decimal_log_axis, markdown_table, pyplot, save_figure, simulate_calibration
 
 __all__ = ["DEVICES", "SEED", "run_device", "run_pair", "run", "findings", "format_table", "to_markdown", "plot"]
 
@@ -235,22 +235,40 @@ def to_markdown(rows: list[dict]) -> str:
 
 
 def plot(rows: list[dict], path) -> None:
-    """Bars: bundle-adjustment RMS (% of scene) and median ray angle error, C beside NC."""
-    plt = pyplot()
+    """Bars: the bundle adjustment's RMS (% of scene; the table's RMS column, with the seed's value
+    as a black tick) and the median ray angle error against the truth, C beside NC; failed
+    calibrations named in their slot (they were left out, unnoticed)."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
 
-    ok = [r for r in rows if r["success"]]
-    labels = [f"{r['camera']} ({_tag(r['model'])})" for r in ok]
-    colors = ["tab:blue" if r["model"] == "central" else "tab:orange" for r in ok]
-    fig, ax = plt.subplots(1, 2, figsize=(10, 3.6))
-    ax[0].bar(range(len(ok)), [r["rms_percent"] for r in ok], color=colors)
+    plt = pyplot()
+    labels = [f"{r['camera']} ({_tag(r['model'])})" for r in rows]
+    colors = ["tab:blue" if r["model"] == "central" else "tab:orange" for r in rows]
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4.6))
+    x = np.arange(len(rows))
+    ok = np.array([bool(r["success"]) for r in rows], bool)
+    ours = [_ours(r)[3] if r["success"] else np.nan for r in rows]
+    ax[0].bar(x[ok], np.asarray(ours)[ok], color=np.asarray(colors)[ok])
+    for i, r in enumerate(rows):
+        seed = SEED.get((r["camera"], r["model"]))
+        if seed is not None:
+            ax[0].plot([i - 0.4, i + 0.4], [seed[3]] * 2, color="k", lw=2)
     ax[0].set_ylabel("BA RMS ray-point distance (% of scene)")
-    ax[1].bar(range(len(ok)), [max(r["ray_angle_deg"], 1e-12) for r in ok], color=colors)
+    ax[0].set_title("residual: what the seed measured (C / NC pairs on their common rays)", fontsize=9)
+    ax[1].bar(x[ok], [max(r["ray_angle_deg"], 1e-12) for r in rows if r["success"]], color=np.asarray(colors)[ok])
     ax[1].set_ylabel("median ray angle error vs truth (deg)")
-    ax[1].set_yscale("log")
+    ax[1].set_title("error against the simulator's truth (the seed could not measure it)", fontsize=9)
     for a in ax:
-        a.set_xticks(range(len(ok)), labels, fontsize=7, rotation=60, ha="right")
-    fig.suptitle("Table 3: residual (left, what the seed saw) and error against the truth (right); blue C, orange NC",
-                 fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=80)
-    plt.close(fig)
+        a.set_yscale("log")
+        decimal_log_axis(a.yaxis)
+        a.set_xticks(x, labels, fontsize=8, rotation=55, ha="right", rotation_mode="anchor")
+        a.grid(axis="y", alpha=0.3)
+        for i in np.flatnonzero(~ok):
+            a.text(i, 0.03, f"failed: {rows[i]['status']}", transform=a.get_xaxis_transform(), rotation=90,
+                   ha="center", va="bottom", fontsize=7, color="0.3")
+    key = [Patch(color="tab:blue", label="central (C)"), Patch(color="tab:orange", label="non-central (NC)"),
+           Line2D([], [], color="k", lw=2, label="the seed's Table 3")]
+    fig.suptitle("Table 3: bundle adjustment of the seed's cameras, central vs non-central", fontsize=10, y=0.99)
+    fig.legend(handles=key, loc="upper center", bbox_to_anchor=(0.5, 0.95), ncol=3, fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0, 1, 0.9))
+    save_figure(fig, path)

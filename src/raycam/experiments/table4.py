@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..geometry import Pose, so3_exp
-from .common import fit_circle_3d, markdown_table, percent, pyplot, simulate_calibration
+from .common import fit_circle_3d, markdown_table, percent, pyplot, save_figure, simulate_calibration
 
 __all__ = ["DEVICES", "SEED", "turntable_poses", "turntable_errors", "run", "findings", "format_table", "to_markdown", "plot"]
 
@@ -229,34 +229,48 @@ def to_markdown(rows: list[dict]) -> str:
 
 
 def plot(rows: list[dict], path) -> None:
-    """Recovered positions of the grid point and the fitted circles (seed Fig. 3, bottom right)."""
+    """Per device, in the plane of the fitted circle (true proportions): the grid point's
+    positions from the estimated poses and the fitted circles, central and non-central (seed
+    Fig. 3, bottom right). In 3D with unequal axes the circles were drawn as ellipses or, seen
+    edge-on, as lines; the two models' markers hid each other."""
     plt = pyplot()
 
     devs = _by_device(rows)
-    fig = plt.figure(figsize=(max(5.0, 4.2 * len(devs)), 4.8))
-    for k, (cam, m) in enumerate(devs.items()):
-        ax = fig.add_subplot(1, len(devs), k + 1, projection="3d")
-        for model, c in (("central", "tab:blue"), ("noncentral", "tab:orange")):
+    fig, axes = plt.subplots(1, max(len(devs), 1), figsize=(max(5.0, 4.4 * len(devs)), 5.2), squeeze=False)
+    styles = {"central": ("tab:blue", "o"), "noncentral": ("tab:orange", "x")}
+    for ax, (cam, m) in zip(axes[0], devs.items()):
+        fitted = [m[k] for k in ("noncentral", "central") if m.get(k) is not None and m[k]["circle"] is not None]
+        if not fitted:
+            ax.text(0.5, 0.5, "no circle fitted", ha="center", va="center", transform=ax.transAxes)
+            ax.set_title(cam, fontsize=9)
+            continue
+        ref = fitted[0]["circle"]  # one plane for both models, so that they overlay
+        e1 = np.cross(ref.normal, [1.0, 0, 0] if abs(ref.normal[0]) < 0.9 else [0, 1.0, 0])
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(ref.normal, e1)
+        for model, (c, marker) in styles.items():
             r = m.get(model)
             if r is None or r["circle"] is None:
                 continue
             X, cf = r["positions"], r["circle"]
-            ax.scatter(*X.T, color=c, s=10, label=f"{model}: this point's circle RMS {r['corner_rms_percent']:.3g} %"
-                       + ("" if r["circle_rms_percent"] is None else f" (all points {r['circle_rms_percent']:.3g} %)"))
-            e1 = np.cross(cf.normal, [1.0, 0, 0] if abs(cf.normal[0]) < 0.9 else [0, 1.0, 0])
-            e1 /= np.linalg.norm(e1)
-            e2 = np.cross(cf.normal, e1)
-            t = np.linspace(0, 2 * np.pi, 200)
+            rel = X - ref.centre
+            look = dict(facecolors="none", edgecolors=c) if marker == "o" else dict(color=c)
+            ax.scatter(rel @ e1, rel @ e2, s=22, marker=marker, lw=0.9, **look,
+                       label=f"{model}: this point's circle RMS {r['corner_rms_percent']:.3g} %"
+                       + ("" if r["circle_rms_percent"] is None else f"\n  (all points {r['circle_rms_percent']:.3g} %)"))
+            t = np.linspace(0, 2 * np.pi, 361)
             C = cf.centre + cf.radius * (np.cos(t)[:, None] * e1 + np.sin(t)[:, None] * e2)
-            ax.plot(*C.T, color=c, lw=0.8)
+            ax.plot((C - ref.centre) @ e1, (C - ref.centre) @ e2, color=c, lw=0.8)
+        ax.plot([0], [0], "+", color="0.4", ms=8)
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_xlabel("in the circle's plane, e1 (m)", fontsize=8)
+        ax.set_ylabel("e2 (m)", fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.grid(alpha=0.3)
         ax.set_title(cam, fontsize=9)
-        for axis, name in ((ax.set_xlabel, "x"), (ax.set_ylabel, "y"), (ax.set_zlabel, "z")):
-            axis(f"{name} (m)", fontsize=7)
-        ax.tick_params(labelsize=6)
-        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.02))
+        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.14), frameon=False)
     # two lines: the title fits above a single device's panel
     fig.suptitle("Table 4: a grid corner on a turntable, its positions from the estimated poses\n"
-                 "and the fitted circle (reference camera frame; RMS in % of the scene size)", fontsize=9)
+                 "and the fitted circle, in its plane (+: the centre; RMS in % of the scene size)", fontsize=9)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path, dpi=110)

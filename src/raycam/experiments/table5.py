@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..geometry import Pose, so3_exp
-from .common import GRID, markdown_table, percent, pyplot, simulate_calibration
+from .common import GRID, markdown_table, percent, pyplot, save_figure, simulate_calibration
 
 __all__ = ["rig_poses", "plane_based", "rig_centres", "run", "format_table", "to_markdown", "plot"]
 
@@ -198,25 +198,41 @@ def to_markdown(res: dict) -> str:
 
 
 def plot(res: dict, path) -> None:
-    """Recovered rays of each sub-camera and the grid poses (seed Fig. 4, right)."""
+    """Recovered rays of each sub-camera and the grid poses (seed Fig. 4, right), in the first
+    grid's frame (metres), in true proportions, with a key; a failed calibration says so."""
+    from matplotlib.lines import Line2D
+
     plt = pyplot()
 
-    fig = plt.figure(figsize=(5, 4.5))
+    fig = plt.figure(figsize=(7.5, 6.5))
     ax = fig.add_subplot(projection="3d")
     cal, corr, dev, target = res["cal"], res["corr"], res["dev"], res["target"]
+    key, pts = [], []
     if cal.success:
         g1 = cal.ref_from_object[0].inverse()
         u = corr.pixel_positions[:, 0]
-        for (lo, hi), c in zip(dev.sub_image_bounds(), ("tab:red", "tab:green", "tab:blue")):
+        for k, ((lo, hi), c) in enumerate(zip(dev.sub_image_bounds(), ("tab:red", "tab:green", "tab:blue"))):
             idx = np.flatnonzero(cal.valid & (u >= lo) & (u <= hi))[::25]
             o = g1.apply(cal.rays.origins[idx])
             d = g1.apply_rotation(cal.rays.directions[idx])
             for a, b in zip(o - 0.1 * d, o + 0.6 * d):
                 ax.plot(*np.stack([a, b]).T, color=c, lw=0.4)
+            pts += [o - 0.1 * d, o + 0.6 * d]
+            key.append(Line2D([], [], color=c, lw=1.2, label=f"camera {k + 1}: rays (every 25th calibrated pixel)"))
         for j in np.flatnonzero(cal.posed):
             X = (g1 @ cal.ref_from_object[int(j)]).apply(target.points)
-            ax.scatter(*X.T, s=1, color="k")
-    ax.set_title("three-camera rig as one non-central camera: rays per camera, grids", fontsize=8)
+            ax.scatter(*X.T, s=1, color="k", depthshade=False)
+            pts.append(X)
+        key.append(Line2D([], [], ls="", marker=".", color="k", label=f"{int(np.sum(cal.posed))} grids at their poses"))
+        P = np.concatenate(pts)
+        lo3, hi3 = P.min(axis=0), P.max(axis=0)
+        ax.set_box_aspect(tuple(np.maximum(hi3 - lo3, 1e-9 * float(np.max(hi3 - lo3)))))
+        ax.legend(handles=key, loc="upper left", fontsize=7, frameon=False)
+    else:
+        ax.text2D(0.5, 0.5, f"calibration failed: {cal.status}", ha="center", transform=ax.transAxes)
+    for label, name in ((ax.set_xlabel, "x"), (ax.set_ylabel, "y"), (ax.set_zlabel, "z")):
+        label(f"{name} (m, first grid's frame)", fontsize=8)
+    ax.tick_params(labelsize=7)
+    ax.set_title("Table 5: the three-camera rig calibrated as one non-central camera", fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=80)
-    plt.close(fig)
+    save_figure(fig, path)

@@ -33,14 +33,15 @@ def format_summary(table, *, elapsed_s: float | None = None) -> str:
     reused = sum(bool(r["reused"]) for r in recs)
     head = (f"{len(recs)} camera{'s' if len(recs) != 1 else ''}: {len(ok)} ok, {len(failed)} failed; {reused} reused from a previous run, "
             f"{len(recs) - reused} computed now" + (f", in {elapsed_s:.1f} s" if elapsed_s is not None else ""))
-    lines = [head, "", f"{'model':<14}{'unit':<8}{'cameras':>8}{'held-out error':>30}{'time (s)':>10}",
-             f"{'':<14}{'':<8}{'':>8}{'median':>10}{'p90':>10}{'max':>10}{'median':>10}"]
     groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
     for r in ok:
         groups.setdefault((r["model"], r["heldout_unit"]), []).append(r)
+    w = max([14] + [len(m) + 2 for m, _ in groups])  # "kannala-brandt" ran into its unit
+    lines = [head, "", f"{'model':<{w}}{'unit':<8}{'cameras':>8}{'held-out error':>30}{'time (s)':>10}",
+             f"{'':<{w}}{'':<8}{'':>8}{'median':>10}{'p90':>10}{'max':>10}{'median':>10}"]
     for (model, unit), rs in sorted(groups.items()):
         times = [r["time_s"] for r in rs if not math.isnan(r["time_s"])]
-        lines.append(f"{model:<14}{unit:<8}{len(rs):>8d}{_stats(r['heldout_error'] for r in rs)}"
+        lines.append(f"{model:<{w}}{unit:<8}{len(rs):>8d}{_stats(r['heldout_error'] for r in rs)}"
                      f"{(np.median(times) if times else math.nan):>10.2f}")
     if failed:
         lines += ["", "failed cameras:"]

@@ -349,10 +349,11 @@ def calibrated_cells(data: CalibrationData, u: np.ndarray, v: np.ndarray) -> np.
 
 
 def nice_levels(lo: float, hi: float, *, most: int = 6) -> np.ndarray:
-    """Round values (1, 2, 3, 5 times a power of ten; finer steps when too few fall inside)
-    strictly between ``lo`` and ``hi`` (0 < lo < hi), at most ``most`` of them, evenly thinned:
-    the contour levels and colour-bar ticks of a log-scaled map."""
-    for mantissas in ((1, 2, 5), (1, 2, 3, 5), (1, 1.5, 2, 3, 5, 7), (1, 1.2, 1.5, 2, 2.5, 3, 4, 5, 6, 8)):
+    """Round values strictly between ``lo`` and ``hi`` (0 < lo < hi): powers of ten, else 1, 2, 5
+    times them, else finer steps, the first series with 3 values inside (the finest one when none
+    has); at most ``most`` of them, evenly thinned: the contour levels and colour-bar ticks of a
+    log-scaled map."""
+    for mantissas in ((1,), (1, 2, 5), (1, 2, 3, 5), (1, 1.5, 2, 3, 5, 7), (1, 1.2, 1.5, 2, 2.5, 3, 4, 5, 6, 8)):
         decades = np.arange(math.floor(math.log10(lo)), math.ceil(math.log10(hi)) + 1)
         vals = np.array([m * 10.0**d for d in decades for m in mantissas])
         vals = vals[(vals > lo * (1 + 1e-9)) & (vals < hi * (1 - 1e-9))]

@@ -77,13 +77,14 @@ def coverage_figure(pixel_positions: np.ndarray, valid: np.ndarray, width: int, 
 
     key = [Line2D([], [], color=colors[0], lw=1.4, label="one image's region (a colour each)")]
     if calibrated is not None:
-        key.append(Patch(color="0.55", alpha=0.6, label="calibrated pixels"))
+        key.append(Patch(color=plt.cm.Greys(1 / 4), alpha=0.6, label="calibrated pixels"))  # the shading's colour
     if mask is not None:
         key.append(Line2D([], [], color="k", ls="--", lw=0.8, label="edge of the field of view"))
-    ax.legend(handles=key, loc="upper right", fontsize=7, framealpha=0.85)
+    # below the image: inside it, the key covered regions and the edge of the field of view
+    ax.legend(handles=key, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=len(key), fontsize=7, frameon=False)
     fig.tight_layout()
     from .._atomic import save_figure_atomic
 
-    save_figure_atomic(fig, path)
+    save_figure_atomic(fig, path, bbox_inches="tight")
     plt.close(fig)
     return path

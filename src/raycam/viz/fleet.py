@@ -25,6 +25,8 @@ def heldout_histogram(records: list[dict[str, Any]], path: str | Path) -> Path:
     Returns:
         The path written.
     """
+    from matplotlib.ticker import MaxNLocator
+
     plt = _pyplot()
     ok = [r for r in records if r["status"] == "ok"]
     units = sorted({r["heldout_unit"] for r in ok if math.isfinite(r["heldout_error"])}) or ["%scene"]
@@ -39,15 +41,18 @@ def heldout_histogram(records: list[dict[str, Any]], path: str | Path) -> Path:
             ax.hist(values, bins=bins, stacked=True, label=[f"{m} ({len(v)})" for m, v in zip(models, values)])
             med = float(np.median(allv))
             ax.axvline(med, color="k", linestyle="--", linewidth=1, label=f"median {med:.3g}")
-            ax.legend(fontsize=8)
+            ax.set_ylim(0, max(np.histogram(allv, bins=bins)[0]) * 1.08)
+            # above the axes: inside, it covered the bars
+            ax.legend(fontsize=8, loc="lower left", bbox_to_anchor=(0.0, 1.0), ncol=3, frameon=False)
         else:
             ax.text(0.5, 0.5, "no held-out errors", ha="center", va="center", transform=ax.transAxes)
         ax.set_xlabel(_UNITS.get(unit, f"held-out error ({unit})"))
         ax.set_ylabel("cameras")
+        ax.yaxis.set_major_locator(MaxNLocator(integer=True))  # counts: no 0.5 camera on the axis
     n_failed = sum(r["status"] != "ok" for r in records)
     fig.suptitle(f"Fleet: {len(ok)} cameras calibrated, {n_failed} failed")
     fig.tight_layout()
     try:
-        return save_figure_atomic(fig, path)
+        return save_figure_atomic(fig, path, bbox_inches="tight")
     finally:
         plt.close(fig)
