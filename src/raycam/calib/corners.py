@@ -857,15 +857,17 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
         report(f"{label}: fitting {n_par} parameters and {len(have)} poses ({len(sub.pixels)} corners)")
         fit = _fit_model(starts, sub, R0, t0, opts)
         fits[label] = fit
+        fin = np.isfinite(fit.errors_px)  # not: corners the model cannot project (beyond 90 deg for a pinhole)
         if folds >= 2:
-            report(f"{label}: training RMS {_rms(fit.errors_px):.4g} px; cross-validating ({folds} folds)")
+            report(f"{label}: training RMS {_rms(fit.errors_px[fin]):.4g} px"
+                   f"{'' if fin.all() else f' ({np.count_nonzero(~fin)} corners unprojectable)'}; cross-validating "
+                   f"({folds} folds)")
         # one posed view (a 3D target) leaves nothing to hold out: selection by training error
         fold_fits[label] = {}
         e_cv = _cross_validate(fit, sub, fold_of, opts, FOLD_ITERATIONS, fold_fits[label]) if folds >= 2 else \
             np.full(len(sub.pixels), np.nan)
         scored = np.isfinite(e_cv) | np.isnan(e_cv)
         heldout[label] = e_cv
-        fin = np.isfinite(fit.errors_px)
         scores.append(CandidateScore(name, n_par, _rms(fit.errors_px), _rms(e_cv),
                                      int(np.count_nonzero(~scored)), _rms(e_cv[scored & np.isfinite(e_cv)]),
                                      setting=setting, heldout_se_px=_rms_standard_error(e_cv, sub.view),
