@@ -43,6 +43,18 @@ def test_classify_import_does_not_import_scipy_stats():
     assert "scipy.stats" not in _modules_after("import raycam.classify")
 
 
+def test_classify_raycam_and_help_import_neither_scipy_optimize_nor_matplotlib():
+    # scipy.optimize was 0.35 s of the 0.43 s of "import raycam.classify" quiet (2.5-3.2 s loaded);
+    # only raycam.classify.fits._refine needs it, and imports it there
+    for code in ("import raycam.classify", "import raycam",
+                 "from raycam.cli import main\ntry:\n    main(['--help'])\nexcept SystemExit:\n    pass"):
+        assert not {"scipy.optimize", "matplotlib"} & _modules_after(code), code
+    from raycam.classify.fits import _refine
+
+    x = _refine(lambda p: np.array([p[0] - 2.0, p[1] + 1.0, p[0] + p[1] - 1.0]), np.zeros(2))
+    np.testing.assert_allclose(x, [2.0, -1.0], atol=1e-8)
+
+
 def test_binomial_isf_equals_scipy_off_exact_ties():
     binom = pytest.importorskip("scipy.stats").binom
     rng = np.random.default_rng(7)
