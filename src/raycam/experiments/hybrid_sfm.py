@@ -149,14 +149,14 @@ def plot(rows: list[dict], path) -> None:
     for ax, r in zip(axes[0], ok):
         p = r["_plot"]
         ax.scatter(p["Xt"][:, 0], p["Xt"][:, 2], s=14, facecolors="none", edgecolors="0.6", label="true points")
-        ax.scatter(p["X"][:, 0], p["X"][:, 2], s=4, color="tab:blue", label="reconstructed (aligned)")
+        ax.scatter(p["X"][:, 0], p["X"][:, 2], s=4, color="tab:blue", label="reconstructed (aligned to the truth)")
         ax.scatter(*p["c1"][[0, 2]], marker="^", s=60, color="tab:red", label=f"camera 1 ({r['camera1']})")
         ax.scatter(*p["c2"][[0, 2]], marker="^", s=60, color="tab:green", label=f"camera 2 ({r['camera2']})")
         ax.set_aspect("equal")
-        ax.set_xlabel("x (m, camera 1 frame; points aligned to the truth)")
+        ax.set_xlabel("x (m, camera 1 frame)")
         ax.set_ylabel("z (m)")
         ax.set_title(f"{r['figure']}: {r['camera1']} + {r['camera2']}, point RMS {r['point_rms_percent']:.2g} %",
                      fontsize=9)
-        ax.legend(fontsize=6)
+        ax.legend(fontsize=7, loc="lower center", bbox_to_anchor=(0.5, 0.1))  # between the cameras and the scene
     fig.tight_layout()
     save_figure(fig, path)
