@@ -31,10 +31,21 @@ def _stacked(rng, n):
 
 
 def _label_boxes(fig):
+    """The board labels and their boxes on screen (a 3D text's own extent is of its unprojected
+    position: placed at its projection here)."""
+    from matplotlib.transforms import Bbox
+    from mpl_toolkits.mplot3d import proj3d
+
     fig.canvas.draw()
     ax = fig.axes[0]
     texts = [t for t in ax.texts if t.get_text() and t.get_text() not in ("x", "y", "z")]
-    return texts, [t.get_window_extent() for t in texts]
+    boxes = []
+    for t in texts:
+        x, y, _ = proj3d.proj_transform(*t.get_position_3d(), ax.get_proj())
+        cx, cy = ax.transData.transform((x, y))
+        e = t.get_window_extent()
+        boxes.append(Bbox.from_bounds(cx - e.width / 2, cy - e.height / 2, e.width, e.height))
+    return texts, boxes
 
 
 def test_pose_labels_do_not_overlap_and_are_keyed(rng):
@@ -43,7 +54,7 @@ def test_pose_labels_do_not_overlap_and_are_keyed(rng):
     texts, boxes = _label_boxes(fig)
     assert sorted(int(t.get_text()) for t in texts) == list(range(1, 15))  # numbered from 1
     overlaps = sum(a.overlaps(b) for i, a in enumerate(boxes) for b in boxes[i + 1:])
-    assert overlaps <= 1, overlaps  # at their centres: 40+ of the 91 pairs
+    assert overlaps <= 1, overlaps  # at their centres: 16-20 of the 91 pairs (seeds 0-2; 0 spread)
     key = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
     assert key == [f"{i + 1}: Image{i + 1}.tif" for i in range(14)]
     fig.clf()
@@ -191,3 +202,31 @@ def test_experiment_figures_are_written_atomically(monkeypatch, tmp_path):
     assert calls == [tmp_path / "o.png"]
     assert (tmp_path / "o.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["o.png"]
+
+
+def test_figures_are_deterministic(tmp_path, rng):
+    data = _stacked(rng, 5)
+    u, v = np.linspace(0, 639, 40), np.linspace(0, 479, 30)
+    data.ray_uncertainty = {"available": True, "u": u.tolist(), "v": v.tolist(),
+                            "sigma_deg": (0.002 + 1e-5 * np.hypot(*np.meshgrid(u - 320, v - 240))).tolist()}
+    for what in ("coverage", "residuals", "residuals-per-image", "poses", "uncertainty"):
+        a, b = draw(what, data, tmp_path / f"a_{what}.png"), draw(what, data, tmp_path / f"b_{what}.png")
+        assert a.read_bytes() == b.read_bytes(), what
+
+
+def test_coverage_key_is_beside_the_image(tmp_path, monkeypatch):
+    import raycam.viz.coverage as C
+
+    drawn = []
+    monkeypatch.setattr("raycam._atomic.save_figure_atomic", lambda fig, path, **kw: drawn.append(fig) or path)
+    U, V = np.meshgrid(np.arange(0, 736, 16.0), np.arange(0, 240, 16.0))
+    px = np.c_[U.ravel(), V.ravel()]
+    valid = np.array([px[:, 0] < 300, px[:, 0] > 200])
+    C.coverage_figure(px, valid, 736, 240, tmp_path / "c.png", calibrated=valid.any(axis=0))
+    fig = drawn[0]
+    fig.canvas.draw()
+    ax = fig.axes[0]
+    key = ax.get_legend().get_window_extent()
+    assert key.x0 >= ax.get_window_extent().x1 - 1  # not over the image, nor over the u axis label
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["one image's region (a colour each)",
+                                                                   "calibrated pixels"]

@@ -50,7 +50,7 @@ def coverage_figure(pixel_positions: np.ndarray, valid: np.ndarray, width: int, 
     nu, nv = iu.max() + 1, iv.max() + 1
     U = us[0] + step * np.arange(nu)
     Vv = vs[0] + step * np.arange(nv)
-    fig, ax = plt.subplots(figsize=(6.4, 6.4 * height / max(width, 1) + 0.6), dpi=110)
+    fig, ax = plt.subplots(figsize=(8.8, 6.4 * height / max(width, 1) + 0.6), dpi=110)  # 2.4 in for the key
     if calibrated is not None:
         grid = np.zeros((nv, nu))
         grid[iv, iu] = np.asarray(calibrated, dtype=float)
@@ -71,7 +71,7 @@ def coverage_figure(pixel_positions: np.ndarray, valid: np.ndarray, width: int, 
     ax.set_aspect("equal")
     ax.set_xlabel("u (px)")
     ax.set_ylabel("v (px)")
-    ax.set_title(title or f"regions covered by the calibration object in {len(valid)} images")
+    ax.set_title(title or f"regions covered by the calibration object in {len(valid)} images", fontsize=10)
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
@@ -80,8 +80,9 @@ def coverage_figure(pixel_positions: np.ndarray, valid: np.ndarray, width: int, 
         key.append(Patch(color=plt.cm.Greys(1 / 4), alpha=0.6, label="calibrated pixels"))  # the shading's colour
     if mask is not None:
         key.append(Line2D([], [], color="k", ls="--", lw=0.8, label="edge of the field of view"))
-    # below the image: inside it, the key covered regions and the edge of the field of view
-    ax.legend(handles=key, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=len(key), fontsize=7, frameon=False)
+    # beside the image: inside it, the key covered regions and the edge of the field of view (and
+    # below a wide one, a rig's, it ran into the axis label)
+    ax.legend(handles=key, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, frameon=False)
     fig.tight_layout()
     from .._atomic import save_figure_atomic
 
