@@ -43,3 +43,5 @@ def test_line_formats():
                          time_s=0.4, train_unscored=142, train_scored_rms_px=2.864)
     assert ("train inf (142 unprojectable, 2.864 px on the rest)  held-out inf (3 +- 0.13 px on the scored)  "
             "scored 1090/1232") in inf.line()
+    per_pixel = CandidateScore("per-pixel", 2000, math.nan, 0.5, 3, 0.49, heldout_total=1232, time_s=1.0)
+    assert "train not computed  held-out 0.5 px" in per_pixel.line()  # was "train nan px"

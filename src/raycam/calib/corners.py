@@ -260,8 +260,8 @@ class CandidateScore:
         time_s: wall time of its fit and cross-validation (NaN when not fitted).
         state: one of :data:`CANDIDATE_STATES`.
         note: why it was not chosen (or not fitted); ``""`` for the chosen one.
-        train_unscored: training corners the model could not project (the reason of an inf
-            ``train_rms_px``: e.g. OpenCV's pinhole models beyond 90 deg off the axis).
+        train_unscored: training corners the model could not project (why ``train_rms_px`` is
+            inf: e.g. OpenCV's pinhole models beyond 90 deg off the axis).
         train_scored_rms_px: training RMS over the corners it could project.
     """
 
@@ -293,7 +293,8 @@ class CandidateScore:
             se = f" +- {self.heldout_se_px:.2g}" if np.isfinite(self.heldout_se_px) else ""
             # an inf RMS says only that some corners are unprojectable: the RMS of the others beside it
             train = (f"inf ({self.train_unscored} unprojectable, {self.train_scored_rms_px:.4g} px on the rest)"
-                     if self.train_unscored else f"{self.train_rms_px:.4g} px")
+                     if self.train_unscored else "not computed" if np.isnan(self.train_rms_px)
+                     else f"{self.train_rms_px:.4g} px")
             held = (f"inf ({self.heldout_scored_rms_px:.4g}{se} px on the scored)" if np.isinf(self.heldout_rms_px)
                     else f"{self.heldout_rms_px:.4g}{se} px")
             core = (f"{self.n_params:>4} params  train {train}  held-out {held}  scored {self.heldout_scored}/"
@@ -857,7 +858,7 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
         report(f"{label}: fitting {n_par} parameters and {len(have)} poses ({len(sub.pixels)} corners)")
         fit = _fit_model(starts, sub, R0, t0, opts)
         fits[label] = fit
-        fin = np.isfinite(fit.errors_px)  # not: corners the model cannot project (beyond 90 deg for a pinhole)
+        fin = np.isfinite(fit.errors_px)  # False: corners it cannot project (beyond 90 deg for a pinhole)
         if folds >= 2:
             report(f"{label}: training RMS {_rms(fit.errors_px[fin]):.4g} px"
                    f"{'' if fin.all() else f' ({np.count_nonzero(~fin)} corners unprojectable)'}; cross-validating "
