@@ -230,3 +230,20 @@ def test_coverage_key_is_beside_the_image(tmp_path, monkeypatch):
     assert key.x0 >= ax.get_window_extent().x1 - 1  # not over the image, nor over the u axis label
     assert [t.get_text() for t in ax.get_legend().get_texts()] == ["one image's region (a colour each)",
                                                                    "calibrated pixels"]
+
+
+def test_per_image_names_lose_a_long_common_prefix(rng):
+    data = _stacked(rng, 3)
+    for v, stamp in zip(data.views, ("13-01-07", "14-05-28", "14-11-48")):
+        v.name = f"br0_cam01-2020-05-07-{stamp}.png"
+    fig = residuals_per_image_figure(data, None)
+    ax = fig.axes[0]
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["13-01-07.png", "14-05-28.png", "14-11-48.png"]
+    assert ax.get_xlabel() == "image (after the common prefix 'br0_cam01-2020-05-07-')"  # not "...-1"
+    fig.clf()
+    for v, name in zip(data.views, ("KaidanOmni1.jpg", "KaidanOmni2.jpg", "KaidanOmni13.jpg")):
+        v.name = name  # their common "KaidanOmni" ends at no separator: the names as they are
+    fig = residuals_per_image_figure(data, None)
+    assert fig.axes[0].get_xticklabels()[2].get_text() == "KaidanOmni13.jpg" and fig.axes[0].get_xlabel() == ""
+    fig.clf()
+

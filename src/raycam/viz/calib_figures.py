@@ -136,14 +136,30 @@ def residuals_per_image_figure(data: CalibrationData, path: str | Path | None) -
             b.set_hatch("//")
     ax.plot(x, mx, "o", color="tab:red", ms=4, label="max")
     ax.set_xticks(x)
+    names, prefix = _without_common_prefix([v.name for v in views])
     # the end of each slanted name at its bar (centred names read as the next bar's)
-    ax.set_xticklabels([v.name for v in views], rotation=70, fontsize=7, ha="right", rotation_mode="anchor")
+    ax.set_xticklabels(names, rotation=70, fontsize=7, ha="right", rotation_mode="anchor")
+    if prefix:
+        ax.set_xlabel(f"image (after the common prefix {prefix!r})", fontsize=8)
     ax.set_ylabel("residual (px)")
     ax.set_title(f"{data.title}: residuals per image{_held_out_key(views, 'grey hatched')}", loc="left")
     # above the bars, beside the title: inside the axes it covered the tallest dots
     ax.legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), ncol=2, fontsize=8, frameon=False, borderaxespad=0.2)
     ax.grid(axis="y", alpha=0.3)
     return _finish(fig, path)
+
+
+def _without_common_prefix(names: list[str], *, shortest: int = 8) -> tuple[list[str], str]:
+    """(the names without the prefix they all share, that prefix) when it is at least
+    ``shortest`` characters, ends at a separator, and leaves every name 2 or more (BabelCalib's
+    "br0_cam01-2020-05-07-14-01-07.png" x 18 took half the figure), else (names, "")."""
+    import os.path
+
+    prefix = os.path.commonprefix(names) if len(names) > 1 else ""
+    prefix = prefix[:max(prefix.rfind(c) for c in "-_ ./") + 1]  # whole fields: "13-08" not "3-08"
+    if len(prefix) < shortest or min(len(n) for n in names) - len(prefix) < 2:
+        return list(names), ""
+    return [n[len(prefix):] for n in names], prefix
 
 
 def scene_box(points: np.ndarray, *, margin: float = 0.08) -> tuple[np.ndarray, np.ndarray]:
