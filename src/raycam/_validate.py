@@ -9,8 +9,10 @@ they already are.
 from __future__ import annotations
 
 import dataclasses
+import errno
 import math
 import os
+import stat
 from typing import Any, Iterable, Sequence
 
 import numpy as np
@@ -28,6 +30,7 @@ __all__ = [
     "check_same_length",
     "finite_result",
     "fmt_shape",
+    "read_input_file",
     "unit_vectors",
 ]
 
@@ -212,3 +215,22 @@ def finite_result(func: str, what: str, arr: NDArray[np.float64], hint: str) -> 
         where = _where(bad) if len(bad) else "the input"
         raise ValueError(f"{func}: {what} overflows the float64 range at {where}; {hint}")
     return arr
+
+
+def read_input_file(func: str, path: str | os.PathLike[str], *, max_bytes: int | None = None) -> bytes:
+    """The bytes of an input file, refusing before opening it what would hang or exhaust memory.
+
+    A named pipe blocks ``open`` until a writer comes and a device (``/dev/zero``) reads
+    forever: both were a hang. Raises FileNotFoundError (no such path), IsADirectoryError, or
+    OSError ``"<func>: not a regular file (a pipe, a socket or a device)"`` with the path as
+    ``filename``; ValueError when the file is larger than ``max_bytes``.
+    """
+    st = os.stat(path)  # FileNotFoundError, PermissionError as they are
+    if stat.S_ISDIR(st.st_mode):
+        raise IsADirectoryError(errno.EISDIR, os.strerror(errno.EISDIR), str(path))
+    if not stat.S_ISREG(st.st_mode):
+        raise OSError(errno.EINVAL, f"{func}: not a regular file (a pipe, a socket or a device)", str(path))
+    if max_bytes is not None and st.st_size > max_bytes:
+        raise ValueError(f"{func}: {path} is {st.st_size} bytes, more than the {max_bytes} such a file can be")
+    with open(path, "rb") as fh:
+        return fh.read()

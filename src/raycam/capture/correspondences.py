@@ -33,7 +33,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._atomic import write_atomic
 from .._npz import arrays_digest, read_npz
-from .._validate import as_float_array, as_index_array
+from .._validate import as_float_array, as_index_array, read_input_file
 
 __all__ = [
     "FORMAT_NAME",
@@ -304,7 +304,7 @@ def load_correspondences(path: str | os.PathLike[str]) -> Correspondences:
     """
     f = "load_correspondences"
     where = repr(str(path))
-    data = Path(path).read_bytes()
+    data = read_input_file(f, path)
     if data.lstrip()[:1] in (b"{", b"["):
         raise ValueError(f"{f}: {where} is a JSON file (a camera file?), not a correspondence file; those are "
                          "NPZ archives written by raycam.capture.save_correspondences")

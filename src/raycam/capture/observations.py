@@ -73,6 +73,9 @@ def check_corner_views(func: str, names: Sequence[str], pixels: Sequence[NDArray
             seen_views[key] = j
 
 
+MAX_VIEW_NAME = 4096  # the longest image name a calibration file records (raycam.io.calibration_file)
+
+
 @dataclass(frozen=True)
 class CornerView:
     """The corners seen in one image.
@@ -93,6 +96,9 @@ class CornerView:
         func = "CornerView"
         if not isinstance(self.name, str):
             raise TypeError(f"{func}: name must be a str, got {type(self.name).__name__}")
+        if not self.name or len(self.name) > MAX_VIEW_NAME:  # what a calibration file can record
+            raise ValueError(f"{func}: name must be a non-empty string of at most {MAX_VIEW_NAME} characters, "
+                             f"got {len(self.name)} characters")
         px = as_float_array(func, f"pixels of view {self.name!r}", self.pixels, (None, 2))
         pts = as_float_array(func, f"points of view {self.name!r}", self.points, (None, 3))
         if len(px) != len(pts):

@@ -5,7 +5,7 @@ One subcommand per module ``raycam/cli/cmd_<name>.py``; each module defines ``NA
 so adding a command is adding a file.
 
 Status: 0 success, 1 the work ran but produced no usable result (e.g. every calibration
-failed), 2 a user error (bad option, unreadable input, unusable --out), printed as one line
+failed), 130 interrupted (Ctrl-C: one line, no traceback), 2 a user error (bad option, unreadable input, unusable --out), printed as one line
 ``raycam <command>: error: <problem>``. Output folders are written whole or not at all
 (:func:`raycam._atomic.atomic_directory`), checked before any work
 (:func:`raycam._atomic.check_output_folder`).
@@ -80,6 +80,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         return int(args._run(args) or 0)
+    except KeyboardInterrupt:
+        # Ctrl-C: one line, not a traceback from wherever the work was; every output is written
+        # whole or not at all, so what an interrupted run leaves is its earlier state
+        print(f"raycam {args.command}: interrupted; every output is as it was before this run "
+              "(a fleet keeps the cameras it finished)", file=sys.stderr)
+        return 130
     except (ValueError, TypeError, OSError) as exc:
         # every user error (bad values, unreadable or corrupted files, an --out that cannot be
         # a folder): one line naming the problem, exit status 2

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
-from .._validate import check_choice
+from .._validate import check_choice, read_input_file
 
 __all__ = ["FleetJob", "load_manifest", "as_jobs", "SIMULATED_MODELS"]
 
@@ -238,7 +238,10 @@ def load_manifest(path: str | os.PathLike[str]) -> list[FleetJob]:
     """
     path = Path(path)
     where = f"load_manifest: {path}"
-    text = path.read_text(encoding="utf-8")
+    try:
+        text = read_input_file("load_manifest", path).decode("utf-8")
+    except UnicodeDecodeError:
+        raise ValueError(f"{where} is not UTF-8 text") from None
     entries = _jobs_from_csv(text, where) if path.suffix.lower() == ".csv" else _jobs_from_json(text, where)
     if not entries:
         raise ValueError(f"{where}: no jobs")

@@ -44,6 +44,7 @@ from numpy.typing import NDArray
 
 from .._atomic import sweep_temporaries, write_atomic
 from .._npz import read_npz
+from .._validate import read_input_file
 
 __all__ = ["FORMAT_VERSION", "write_camera_file", "read_camera_file"]
 
@@ -155,7 +156,7 @@ def read_camera_file(path: str | os.PathLike) -> tuple[dict[str, Any], dict[str,
     func = "read_camera_file"
     path = Path(path)
     try:
-        header = json.loads(path.read_bytes().decode("utf-8"))
+        header = json.loads(read_input_file(func, path).decode("utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
         raise ValueError(f"{func}: {path} is not valid JSON ({type(exc).__name__}: {exc})") from None
     if not isinstance(header, dict):
@@ -195,7 +196,7 @@ def read_camera_file(path: str | os.PathLike) -> tuple[dict[str, Any], dict[str,
         side = path.parent / name
         if not side.exists():
             raise FileNotFoundError(f"{func}: the sidecar {side} named by {path} is missing")
-        data = side.read_bytes()
+        data = read_input_file(func, side)
         if hashlib.sha256(data).hexdigest() != spec["sha256"]:
             raise ValueError(f"{func}: the sidecar {side} does not match the digest in {path}")
         arrays = {k: np.array(v) for k, v in read_npz(func, f"the sidecar {side}", data).items()}  # writeable copies

@@ -32,7 +32,7 @@ from typing import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from .._validate import check_choice
+from .._validate import check_choice, read_input_file
 from ..capture.observations import CornerSet
 
 __all__ = ["CORNER_FORMATS", "corner_format_of", "load_orpc", "load_mrcal_vnl", "load_matlab_corners", "load_opencv_corners",
@@ -50,13 +50,18 @@ def _size(func: str, image_size) -> tuple[int, int]:
     return s
 
 
+def _text(path) -> str:
+    """A side file's text (``--dsc``, ``--tp``): a pipe or a device is refused, not read forever."""
+    return read_input_file("import_corners", path).decode("utf-8", errors="replace")
+
+
 # ---------------------------------------------------------------- BabelCalib
 
 def _read_dsc(path: Path, tp: Path | None) -> tuple[dict[tuple[int, int], NDArray[np.float64]], str]:
     """(board id, point id) -> target point, from a .dsc (and its boards' poses in a .tp)."""
     poses: dict[int, tuple[NDArray, NDArray]] = {}
     if tp is not None:
-        rows = [ln.split() for ln in Path(tp).read_text().splitlines() if ln.strip() and not ln.startswith("#")]
+        rows = [ln.split() for ln in _text(tp).splitlines() if ln.strip() and not ln.startswith("#")]
         i = 0
         while i + 3 < len(rows) and len(rows[i]) == 1:
             Rt = np.array([[float(x) for x in r] for r in rows[i + 1:i + 4]])
@@ -69,7 +74,7 @@ def _read_dsc(path: Path, tp: Path | None) -> tuple[dict[tuple[int, int], NDArra
     # "tag_id or -1, i, j, X, Y, Z"; the point id is the line's index in its section
     points: dict[tuple[int, int], NDArray[np.float64]] = {}
     board, n = None, 0
-    for ln in path.read_text().splitlines():
+    for ln in _text(path).splitlines():
         f = [x.strip() for x in ln.split(",")]
         if len(f) == 4:
             board, n = int(f[0]), 0

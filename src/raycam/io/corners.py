@@ -23,7 +23,8 @@ from pathlib import Path
 import numpy as np
 
 from .._atomic import write_atomic
-from ..capture.observations import CornerSet, CornerView
+from .._validate import read_input_file
+from ..capture.observations import MAX_VIEW_NAME, CornerSet, CornerView
 
 __all__ = ["CORNERS_FORMAT", "CORNERS_VERSION", "load_corners", "save_corners", "corners_to_dict",
            "corners_from_dict"]
@@ -99,8 +100,10 @@ def corners_from_dict(data, *, source: str = "corners") -> CornerSet:
         if not isinstance(v, dict):
             raise ValueError(f"{func}: views[{i}] must be an object, got {type(v).__name__}")
         name = v.get("name", f"view{i}")
-        if not isinstance(name, str):
-            raise ValueError(f"{func}: views[{i}].name must be a string, got {type(name).__name__}")
+        if not isinstance(name, str) or not name or len(name) > MAX_VIEW_NAME:
+            got = f"{len(name)} characters" if isinstance(name, str) else type(name).__name__
+            raise ValueError(f"{func}: views[{i}].name must be a non-empty string of at most {MAX_VIEW_NAME} "
+                             f"characters, got {got}")
         for k in ("pixels", "points"):
             if k not in v:
                 raise ValueError(f"{func}: views[{i}] ({name!r}) lacks {k!r}")
@@ -135,10 +138,7 @@ def load_corners(path: str | os.PathLike[str]) -> CornerSet:
         ValueError: not a raycam corners file, or any malformed field (named).
     """
     path = Path(path)
-    size = path.stat().st_size
-    if size > _MAX_BYTES:
-        raise ValueError(f"load_corners: {path} is {size} bytes, more than a corners file can be")
-    raw = path.read_bytes()
+    raw = read_input_file("load_corners", path, max_bytes=_MAX_BYTES)
     try:
         data = json.loads(raw.decode("utf-8"), parse_constant=_reject_constant)
     except UnicodeDecodeError:
