@@ -148,3 +148,76 @@ def test_ctrl_c_is_one_line_exit_130_and_leaves_no_folder(tmp_path, corners, cap
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1].startswith("raycam calibrate: interrupted;") and "Traceback" not in "".join(err)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["c.json"]
+
+
+# ------------------------------------------------------------------ image files
+
+def _board_images(folder, names, size=(320, 240)):
+    cv2 = pytest.importorskip("cv2")
+    from raycam.capture.boards import parse_board
+    from raycam.sim.board_images import board_homography, render_board
+
+    b = parse_board("chessboard:9x6:25mm")
+    folder.mkdir(exist_ok=True)
+    paths = []
+    for name, tilt in zip(names, (0.0, 20.0, 30.0, -30.0, -20.0, 40.0)):
+        img, _ = render_board(b, board_homography(b, size[0], size[1], tilt_deg=tilt), size[0], size[1], supersample=2)
+        ok, buf = cv2.imencode(".png", img)
+        path = os.path.join(os.fsencode(folder), os.fsencode(name))  # bytes: a name that is not UTF-8 too
+        with open(path, "wb") as fh:
+            fh.write(buf.tobytes())
+        paths.append(os.fsdecode(path))
+    return b.spec, paths
+
+
+def test_two_images_of_one_name_are_refused_before_any_work(tmp_path, capsys):
+    spec, a = _board_images(tmp_path / "a", ["x.png"])
+    _, b = _board_images(tmp_path / "b", ["x.png"])
+    assert run(["detect", "--board", spec, a[0], b[0], "--out", str(tmp_path / "c.json"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert f"IMAGE: {a[0]} and {b[0]} have the same file name 'x.png'" in err and not (tmp_path / "c.json").exists()
+
+
+def test_undistort_no_longer_writes_one_image_over_another(tmp_path, corners, capsys):
+    """Two images of one name from two folders: one output file was written over the other
+    and "2 images" reported."""
+    cam = PinholeBrown(320, 240, 250.0, 250.0, 160.0, 120.0)
+    cam.save(str(tmp_path / "cam.json"))
+    _, a = _board_images(tmp_path / "a", ["x.png"])
+    _, b = _board_images(tmp_path / "b", ["x.png"])
+    assert run(["undistort", str(tmp_path / "cam.json"), a[0], b[0], "--out", str(tmp_path / "u")]) == 2
+    assert "have the same file name 'x.png'" in capsys.readouterr().err and not (tmp_path / "u").exists()
+
+
+def test_the_same_image_named_twice_is_used_once(tmp_path, capsys):
+    spec, paths = _board_images(tmp_path / "a", ["s0.png", "s1.png"])
+    out = tmp_path / "c.json"
+    assert run(["detect", "--board", spec, paths[0], str(tmp_path / "a" / "*.png"), "--out", str(out), "--quiet"]) == 0
+    assert [v.name for v in load_corners(out).views] == ["s0.png", "s1.png"]
+
+
+def test_image_names_that_are_not_utf8_do_not_crash_detect_or_undistort(tmp_path):
+    """A Latin-1 file name (b'caf\\xe9.png') made OpenCV's imread and haveImageReader crash
+    the process with a segmentation fault; run in a child process so a crash fails this test,
+    with a strict output encoding (printing the name was an error too)."""
+    import subprocess
+
+    pytest.importorskip("cv2")
+    spec, paths = _board_images(tmp_path / "im", [b"caf\xe9.png".decode("utf-8", "surrogateescape"),
+                                                  "b.png", "c.png", "d.png"])
+    cam = PinholeBrown(320, 240, 250.0, 250.0, 160.0, 120.0)
+    cam.save(str(tmp_path / "cam.json"))
+    src = os.path.dirname(os.path.dirname(raycam.__file__))
+    env = dict(os.environ, PYTHONPATH=src + os.pathsep + os.environ.get("PYTHONPATH", ""), PYTHONIOENCODING="utf-8")
+    glob = str(tmp_path / "im" / "*.png")
+    stdout = []
+    for argv in (["detect", "--board", spec, glob, "--out", "c.json"],
+                 ["undistort", str(tmp_path / "cam.json"), glob, "--out", "u"]):
+        p = subprocess.run([sys.executable, "-m", "raycam", *argv], cwd=tmp_path, env=env, capture_output=True,
+                           timeout=300)
+        assert p.returncode == 0, p.stderr.decode(errors="replace")[-500:]
+        stdout.append(p.stdout)
+    assert b"caf\\udce9.png: 54 corners" in stdout[0]  # printed as an escape
+    names = [v.name for v in load_corners(tmp_path / "c.json").views]
+    assert b"caf\xe9.png".decode("utf-8", "surrogateescape") in names and len(names) == 4
+    assert b"caf\xe9.png" in os.listdir(os.fsencode(tmp_path / "u"))

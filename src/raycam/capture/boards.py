@@ -283,6 +283,24 @@ def detect_board(image: NDArray, board: str | BoardSpec) -> tuple[NDArray[np.flo
     return corners.reshape(-1, 2).astype(np.float64), ids.ravel().astype(np.int64), ""
 
 
+def read_image(path: str | os.PathLike, flags: int) -> NDArray | None:
+    """The image in the file ``path`` decoded by OpenCV with ``flags`` (``cv2.IMREAD_*``), or None
+    when it cannot be read or decoded (missing, empty, truncated, not an image; as ``cv2.imread``).
+
+    The bytes are read by Python and decoded in memory: ``cv2.imread`` given a file name that is
+    not UTF-8 (a Latin-1 ``café.png`` on a UTF-8 system) crashed the process (a segmentation
+    fault); a pipe or a device is not read (:func:`raycam._validate.read_input_file`)."""
+    from .._validate import read_input_file
+
+    try:
+        data = read_input_file("read_image", path)
+    except OSError:
+        return None
+    if not data:
+        return None
+    return _cv2().imdecode(np.frombuffer(data, np.uint8), flags)
+
+
 def detect_corners(images: Sequence[str | os.PathLike | NDArray], board: str | BoardSpec, *,
                    names: Sequence[str] | None = None, progress: bool = True):
     """Detect a board in every image and collect the corners.
@@ -321,7 +339,7 @@ def detect_corners(images: Sequence[str | os.PathLike | NDArray], board: str | B
     px_list, pt_list, id_list, kept, report = [], [], [], [], []
     for name, im in zip(names, tqdm(images, desc="detect", unit="image", disable=not progress)):
         if isinstance(im, (str, os.PathLike)):
-            img = cv2.imread(str(im), cv2.IMREAD_GRAYSCALE | cv2.IMREAD_ANYDEPTH)  # 16-bit and float kept: _gray stretches them
+            img = read_image(im, cv2.IMREAD_GRAYSCALE | cv2.IMREAD_ANYDEPTH)  # 16-bit and float kept: _gray stretches them
             if img is None:
                 report.append(DetectionReport(name, False, 0, "cannot read the file as an image (OpenCV cannot decode it)"))
                 continue

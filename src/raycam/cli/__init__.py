@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import io
 import pkgutil
 import sys
 from typing import Sequence
@@ -72,7 +73,17 @@ def _option_of(args: argparse.Namespace, filename) -> str | None:
     return None
 
 
+def _printable_output() -> None:
+    """Print what cannot be encoded (a file name that is not UTF-8 holds surrogates) as escapes:
+    with a strict encoding such as ``PYTHONIOENCODING=utf-8`` printing it was an error after the
+    work had run."""
+    for stream in (sys.stdout, sys.stderr):
+        if isinstance(stream, io.TextIOWrapper):
+            stream.reconfigure(errors="backslashreplace")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    _printable_output()
     parser = build_parser()
     args = parser.parse_args(argv)  # --help, --version and usage errors raise SystemExit (0, 0, 2)
     if not getattr(args, "_run", None):

@@ -35,7 +35,22 @@ def _natural_key(name: str) -> list:
 
 def expand_images(patterns: list[str]) -> list[Path]:
     """Files named or matched by the patterns, in order (a glob's matches in natural order:
-    Image2 before Image10)."""
+    Image2 before Image10), each once (a file named again, e.g. by a glob and by name, is
+    dropped). Two files of one name in different folders are refused before any work: each
+    image is known by its file name (a view in the corners file, an undistorted image in
+    ``--out``); they were refused after the detection, or written over one another."""
+    out = _expand(patterns)
+    unique = list(dict.fromkeys(out))  # the same path twice: once
+    seen: dict[str, Path] = {}
+    for p in unique:
+        if p.name in seen:
+            raise ValueError(f"IMAGE: {seen[p.name]} and {p} have the same file name {p.name!r}; each image is "
+                             "known by its file name: rename one, or run once per folder")
+        seen[p.name] = p
+    return unique
+
+
+def _expand(patterns: list[str]) -> list[Path]:
     out: list[Path] = []
     for pat in patterns:
         if any(ch in pat for ch in "*?["):

@@ -51,12 +51,25 @@ def _parse_size(text: str | None):
     return vals[0] if len(vals) == 1 else tuple(vals)
 
 
+def _readable(cv2, path: Path) -> bool:
+    """Whether OpenCV has a reader for the file's signature; a file name that is not UTF-8 (which
+    ``cv2.haveImageReader`` would crash on) is decoded instead."""
+    try:
+        name = str(path).encode("utf-8")
+    except UnicodeEncodeError:
+        from ..capture.boards import read_image
+
+        return read_image(path, cv2.IMREAD_UNCHANGED) is not None
+    return bool(name) and cv2.haveImageReader(str(path))
+
+
 def run(args: argparse.Namespace) -> int:
     import cv2
     import numpy as np
     from tqdm import tqdm
 
     from .._atomic import atomic_directory, check_output_folder, write_atomic
+    from ..capture.boards import read_image
     from ..maps import remap
     from .cmd_detect import expand_images
 
@@ -66,13 +79,13 @@ def run(args: argparse.Namespace) -> int:
     fov = None if args.fov is None else (args.fov[0] if len(args.fov) == 1 else tuple(args.fov))
     map_x, map_y = remap(camera, args.to, _parse_size(args.size), fov)  # validates size and fov first
     # every image's format before the first is remapped (the file's signature only)
-    unreadable = [str(p) for p in images if not cv2.haveImageReader(str(p))]
+    unreadable = [str(p) for p in images if not _readable(cv2, p)]
     if unreadable:
         raise ValueError(f"cannot read the image{'s' if len(unreadable) > 1 else ''} {', '.join(unreadable[:5])}"
                          f"{' ...' if len(unreadable) > 5 else ''} (not an image format OpenCV reads)")
     with atomic_directory(out) as target:
         for path in tqdm(images, desc="undistort", unit="image"):
-            img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+            img = read_image(path, cv2.IMREAD_UNCHANGED)
             if img is None:
                 raise ValueError(f"cannot read the image {path}")
             if (img.shape[1], img.shape[0]) != (camera.width, camera.height):
