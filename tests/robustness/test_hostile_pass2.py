@@ -221,3 +221,36 @@ def test_image_names_that_are_not_utf8_do_not_crash_detect_or_undistort(tmp_path
     names = [v.name for v in load_corners(tmp_path / "c.json").views]
     assert b"caf\xe9.png".decode("utf-8", "surrogateescape") in names and len(names) == 4
     assert b"caf\xe9.png" in os.listdir(os.fsencode(tmp_path / "u"))
+
+
+def test_opencv_files_of_names_that_are_not_utf8_do_not_crash(tmp_path):
+    """``export --out`` a name that is not UTF-8 crashed in cv2's writeComment (the header line
+    quotes the command line); reading such a YAML (undistort's CAMERA, import_camera) or an
+    OpenCV corners XML (convert-corners) crashed in cv2.FileStorage. In a child process."""
+    import subprocess
+
+    pytest.importorskip("cv2")
+    cam = PinholeBrown(320, 240, 250.0, 250.0, 160.0, 120.0, dist=(-0.1, 0.01, 0.0, 0.0, 0.0))
+    cam.save(str(tmp_path / "cam.json"))
+    name = b"cam\xe9.yaml".decode("utf-8", "surrogateescape")
+    src = os.path.dirname(os.path.dirname(raycam.__file__))
+    env = dict(os.environ, PYTHONPATH=src + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    code = f"""
+import sys
+from raycam.cli import main
+from raycam.io.export import import_camera
+assert main(["export", "cam.json", "--format", "opencv", "--out", {name!r}]) == 0
+back = import_camera({name!r})
+print(back.fx, back.dist[0])
+from raycam.io.corner_formats import load_opencv_corners
+try:
+    load_opencv_corners({name!r})
+except ValueError as exc:
+    print(exc)
+"""
+    p = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, timeout=300)
+    assert p.returncode == 0, p.stderr.decode(errors="replace")[-800:]
+    lines = p.stdout.decode(errors="replace").splitlines()
+    fx, k1 = map(float, lines[-2].split())  # after export's own line
+    assert abs(fx - 250.0) < 1e-6 and abs(k1 + 0.1) < 1e-6
+    assert "load_opencv_corners: cam\\udce9.yaml has no sequence 'objectPoints'" in lines[-1]

@@ -256,15 +256,10 @@ def load_opencv_corners(path: str | os.PathLike, image_size=None) -> CornerSet:
     """OpenCV calibration data (``omni_calib_data.xml`` style) read with ``cv2.FileStorage``:
     ``objectPoints`` and ``imagePoints`` (sequences of Mats, one per image, N x 1 three- and
     two-channel or N x 3 / N x 2) and ``imageSize`` ([w, h]); OpenCV's pixels need no shift."""
-    import cv2
+    from ._opencv import open_file_storage
 
     func = "load_opencv_corners"
-    try:  # a file that is not XML/YAML/JSON makes OpenCV's parser raise (cv2.error, SystemError)
-        fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
-    except (cv2.error, SystemError) as exc:
-        raise ValueError(f"{func}: {path} is not an OpenCV XML/YAML/JSON file ({type(exc).__name__})") from None
-    if not fs.isOpened():
-        raise ValueError(f"{func}: cv2.FileStorage cannot read {path}")
+    fs = open_file_storage(func, path)
     try:
         def seq(key: str, ch: int) -> list[NDArray]:
             node = fs.getNode(key)
