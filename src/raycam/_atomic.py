@@ -19,6 +19,7 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import ctypes.util
+import errno
 import fnmatch
 import io
 import os
@@ -86,10 +87,17 @@ def _tmp_prefix(path: Path) -> str:
 
 
 def write_atomic(path: str | os.PathLike[str], data: bytes | str) -> Path:
-    """Write ``data`` (bytes, or text as UTF-8) to ``path`` atomically; returns the path."""
+    """Write ``data`` (bytes, or text as UTF-8) to ``path`` atomically; returns the path.
+
+    Raises IsADirectoryError when ``path`` is a folder and FileNotFoundError when its folder
+    does not exist, both naming ``path`` (they named the temporary file)."""
     path = Path(path)
     raw = data.encode() if isinstance(data, str) else data
     parent = path.parent if str(path.parent) else Path(".")
+    if path.is_dir():
+        raise IsADirectoryError(errno.EISDIR, os.strerror(errno.EISDIR), str(path))
+    if not parent.is_dir():
+        raise FileNotFoundError(errno.ENOENT, f"the folder {str(parent)!r} does not exist", str(path))
     sweep_temporaries(parent, path.name)
     fd, tmp = tempfile.mkstemp(dir=parent, prefix=_tmp_prefix(path), suffix=".tmp")
     try:

@@ -192,7 +192,7 @@ class TestCommand:
         assert "device must be one of" in capsys.readouterr().err
         assert main(["calibrate-fleet", str(tmp_path / "none.csv"), "--out", str(tmp_path / "o")]) == 2
         assert main(["calibrate-fleet", str(bad), "--out", str(tmp_path / "o"), "--workers", "-1"]) == 2
-        assert "--workers must be >= 0" in capsys.readouterr().err
+        assert "--workers must be from 0 to" in capsys.readouterr().err
         assert main(["calibrate-fleet", str(bad), "--out", str(tmp_path / "o"), "--workers", "2",
                      "--scheduler", "tcp://127.0.0.1:1"]) == 2
         assert "does not go with --scheduler" in capsys.readouterr().err

@@ -30,7 +30,7 @@ class TestFleetJob:
         ({"camera_id": "a", "device": "pinhole", "corners": "c.json"}, ValueError, "got device, corners"),
         ({"camera_id": "a", "device": "nope"}, ValueError, "device must be one of .*'pinhole'"),
         ({"camera_id": "a", "device": "pinhole", "model": "auto"}, ValueError, "model must be one of"),
-        ({"camera_id": "a", "device": "pinhole", "images": 2}, ValueError, "images must be >= 3"),
+        ({"camera_id": "a", "device": "pinhole", "images": 3}, ValueError, "images must be >= 4"),
         ({"camera_id": "a", "device": "pinhole", "images": 6.0}, TypeError, "images must be an integer"),
         ({"camera_id": "a", "device": "pinhole", "step": 0}, ValueError, "step must be >= 1"),
         ({"camera_id": "a", "device": "pinhole", "noise_px": -1.0}, ValueError, "noise_px must be finite"),
@@ -38,7 +38,7 @@ class TestFleetJob:
         ({"camera_id": "a", "device": "pinhole", "target": "cube"}, ValueError, "target must be one of"),
         ({"camera_id": "a", "corners": "c.json", "seed": 1}, ValueError, "seed apply to simulated jobs only"),
         ({"camera_id": "a", "corners": ""}, ValueError, "corners / image_glob must be a path"),
-        ({"camera_id": "a", "corners": "c.json", "model": ""}, ValueError, "model must not be empty"),
+        ({"camera_id": "a", "corners": "c.json", "model": ""}, ValueError, "model must be one of .auto., .opencv8."),
     ])
     def test_exceptions(self, kwargs, exc, match):
         with pytest.raises(exc, match=match):

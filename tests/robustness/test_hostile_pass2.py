@@ -254,3 +254,62 @@ except ValueError as exc:
     fx, k1 = map(float, lines[-2].split())  # after export's own line
     assert abs(fx - 250.0) < 1e-6 and abs(k1 + 0.1) < 1e-6
     assert "load_opencv_corners: cam\\udce9.yaml has no sequence 'objectPoints'" in lines[-1]
+
+
+# ------------------------------------------------------------------ fleet
+
+@posix_only
+def test_a_fleet_job_whose_corners_file_is_a_pipe_is_a_failed_row_not_a_hang(tmp_path, fifo, corners):
+    raycam.save_corners(tmp_path / "good.json", corners)
+    manifest = tmp_path / "m.csv"
+    manifest.write_text(f"camera_id,corners,model\npiped,{fifo},opencv5\ngood,good.json,opencv5\n")
+    assert run(["calibrate-fleet", str(manifest), "--out", str(tmp_path / "o"), "--workers", "0", "--quiet",
+                "--no-figure"]) == 0
+    from raycam.fleet.store import read_fleet_csv
+
+    rows = {r["camera_id"]: r for r in read_fleet_csv(tmp_path / "o" / "fleet.csv")}
+    assert rows["good"]["status"] == "ok" and rows["piped"]["status"] == "failed"
+    assert "not a regular file" in rows["piped"]["reason"]
+
+
+@pytest.mark.parametrize("row, words", [
+    ("c1,,good.json,bogus,", r"camera 'c1': model must be one of 'auto', 'opencv8'"),  # was: a failed row after the run
+    ("c1,pinhole,,,99999999", "images must be from 4 to 1000, got 99999999"),       # was: a failed row
+])
+def test_fleet_jobs_the_worker_would_refuse_are_refused_with_the_manifest(tmp_path, capsys, row, words):
+    manifest = tmp_path / "m.csv"
+    manifest.write_text("camera_id,device,corners,model,images\n" + row + "\n")
+    assert run(["calibrate-fleet", str(manifest), "--out", str(tmp_path / "o"), "--workers", "0"]) == 2
+    assert words in capsys.readouterr().err and not (tmp_path / "o").exists()
+
+
+def test_fleet_workers_beyond_the_machine_are_refused(tmp_path, capsys):
+    """--workers 100000 started processes until it was killed (no output for minutes)."""
+    manifest = tmp_path / "m.csv"
+    manifest.write_text("camera_id,device\nc1,pinhole\n")
+    assert run(["calibrate-fleet", str(manifest), "--out", str(tmp_path / "o"), "--workers", "100000"]) == 2
+    assert "--workers must be from 0 to" in capsys.readouterr().err and not (tmp_path / "o").exists()
+
+
+# ------------------------------------------------------------------ writing files from the API
+
+def test_writing_onto_a_folder_or_into_a_missing_one_names_the_path_not_a_temporary(tmp_path):
+    from raycam.io.export import export_camera
+
+    cam = PinholeBrown(320, 240, 250.0, 250.0, 160.0, 120.0)
+    with pytest.raises(IsADirectoryError) as info:
+        export_camera(cam, "opencv", tmp_path)
+    assert info.value.filename == str(tmp_path) and ".tmp" not in str(info.value)
+    with pytest.raises(FileNotFoundError, match=r"the folder '.*nodir' does not exist") as info:
+        raycam.save_corners(tmp_path / "nodir" / "c.json", raycam.CornerSet.from_arrays(
+            [np.zeros((1, 2))], [np.zeros((1, 3))], (320, 240)))
+    assert info.value.filename == str(tmp_path / "nodir" / "c.json")
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("poses", [None, np.eye(3), (np.eye(3)[None],)])
+def test_save_calibration_names_poses_of_the_wrong_kind(tmp_path, poses):
+    cam = PinholeBrown(320, 240, 250.0, 250.0, 160.0, 120.0)
+    with pytest.raises(TypeError, match=r"save_calibration: cam_from_target must be a Pose batch or a pair"):
+        raycam.save_calibration(tmp_path / "c.json", cam, frame="f", image_names=["a"], cam_from_target=poses)
+    assert list(tmp_path.iterdir()) == []

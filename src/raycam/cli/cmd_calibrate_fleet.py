@@ -51,8 +51,12 @@ def run(args: argparse.Namespace) -> int:
     from .._atomic import check_output_folder
     from ..fleet import FLEET_CSV, calibrate_fleet, format_summary, load_manifest, records_of
 
-    if args.workers is not None and args.workers < 0:
-        raise ValueError(f"--workers must be >= 0, got {args.workers}")
+    if args.workers is not None:
+        from .._validate import resolve_threads
+
+        most = 4 * resolve_threads("calibrate-fleet", "--workers", None)  # 100000 started processes until killed
+        if not 0 <= args.workers <= most:
+            raise ValueError(f"--workers must be from 0 to {most} (4 per core of this machine), got {args.workers}")
     if args.scheduler and args.workers is not None:
         raise ValueError("--workers starts a local cluster; it does not go with --scheduler")
     check_output_folder(args.out)  # before any work: its parent must exist; earlier cameras are kept

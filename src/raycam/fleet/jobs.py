@@ -43,11 +43,13 @@ _ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,127}")
 _MANIFEST_FORMAT = "raycam-fleet-manifest"
 
 
-def _check_int(fn: str, name: str, value: Any, low: int) -> int:
+def _check_int(fn: str, name: str, value: Any, low: int, high: int | None = None) -> int:
     if isinstance(value, bool) or not isinstance(value, int):
         raise TypeError(f"{fn}: {name} must be an integer, got {type(value).__name__}")
     if value < low:
         raise ValueError(f"{fn}: {name} must be >= {low}, got {value}")
+    if high is not None and value > high:
+        raise ValueError(f"{fn}: {name} must be from {low} to {high}, got {value}")
     return value
 
 
@@ -109,8 +111,11 @@ class FleetJob:
                 raise ValueError(f"{fn}: camera {self.camera_id!r}: {', '.join(given)} apply to simulated jobs only")
             if not (self.corners or self.image_glob):
                 raise ValueError(f"{fn}: camera {self.camera_id!r}: corners / image_glob must be a path, got ''")
-            if self.model is not None and not self.model:
-                raise ValueError(f"{fn}: camera {self.camera_id!r}: model must not be empty")
+            if self.model is not None:  # checked with the manifest, not by the worker after the others ran
+                from ..calib.corners import CORNER_MODELS, NONCENTRAL_CORNER_MODELS
+
+                check_choice(f"{fn}: camera {self.camera_id!r}", "model", self.model,
+                             ("auto",) + CORNER_MODELS + NONCENTRAL_CORNER_MODELS)
             return
         from ..sim import DEVICES
 
@@ -120,7 +125,9 @@ class FleetJob:
         if self.target is not None:
             check_choice(fn, "target", self.target, ("grid", "object3d"))
         if self.images is not None:
-            _check_int(fn, "images", self.images, 3)
+            from ..cli.cmd_calibrate import MAX_SIMULATED_IMAGES
+
+            _check_int(fn, "images", self.images, 4, MAX_SIMULATED_IMAGES)  # raycam calibrate --images
         if self.step is not None:
             _check_int(fn, "step", self.step, 1)
         if self.seed is not None:

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Mapping
 
+from .._validate import read_input_file
 from .jobs import FleetJob, as_jobs, load_manifest
 from .store import commit_camera, load_complete, remove_stale, write_fleet_csv
 from .worker import RECORD_FIELDS, failed_record, image_listing, run_job
@@ -160,7 +161,7 @@ def calibrate_fleet(jobs: str | os.PathLike[str] | Iterable[FleetJob | Mapping[s
         data = None
         if job.kind == "corners":
             try:
-                data = Path(job.corners).read_bytes()
+                data = read_input_file("calibrate_fleet", job.corners)  # a pipe hung the whole fleet
             except OSError as exc:
                 records[job.camera_id] = failed_record(resolved, f"cannot read the corners file: {exc}")
                 continue

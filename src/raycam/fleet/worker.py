@@ -22,6 +22,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from .._validate import read_input_file
+
 __all__ = ["run_job", "failed_record", "image_listing", "RECORD_FIELDS"]
 
 #: the columns of fleet.csv, in order
@@ -92,7 +94,8 @@ def image_listing(pattern: str) -> bytes:
     from ..cli.cmd_detect import expand_images
 
     paths = expand_images([pattern])
-    files = [{"path": str(p), "sha256": hashlib.sha256(p.read_bytes()).hexdigest()} for p in paths]
+    files = [{"path": str(p), "sha256": hashlib.sha256(read_input_file("calibrate_fleet", p)).hexdigest()}
+             for p in paths]  # a pipe matched by the glob is refused, not read forever
     return json.dumps({"images": files}).encode()
 
 

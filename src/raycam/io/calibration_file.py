@@ -186,9 +186,12 @@ def _pose_entries(func: str, arg: str, label: str, keys: Sequence, R, t, posed) 
     return out
 
 
-def _as_rt(cam_from: Any) -> tuple[ArrayLike, ArrayLike]:
+def _as_rt(func: str, name: str, cam_from: Any) -> tuple[ArrayLike, ArrayLike]:
     if hasattr(cam_from, "R") and hasattr(cam_from, "t"):
         return cam_from.R, cam_from.t
+    if not isinstance(cam_from, (tuple, list)) or len(cam_from) != 2:  # None said "cannot unpack NoneType"
+        raise TypeError(f"{func}: {name} must be a Pose batch or a pair (R (V,3,3), t (V,3)), "
+                        f"got {type(cam_from).__name__}")
     R, t = cam_from
     return R, t
 
@@ -224,12 +227,12 @@ def save_calibration(path: str | os.PathLike, camera, *, frame: str, image_names
     block: dict[str, Any] = {"frame": frame}
     if units is not None:
         block["units"] = units
-    block["cam_from_target"] = _pose_entries(func, "cam_from_target", "image", names, *_as_rt(cam_from_target), posed)
+    block["cam_from_target"] = _pose_entries(func, "cam_from_target", "image", names, *_as_rt(func, "cam_from_target", cam_from_target), posed)
     if (rig_cameras is None) != (cam_from_rig is None):
         raise ValueError(f"{func}: rig_cameras and cam_from_rig go together, got only one of them")
     if rig_cameras is not None:
         labels = [int(k) if isinstance(k, (int, np.integer)) and not isinstance(k, bool) else k for k in rig_cameras]
-        block["cam_from_rig"] = _pose_entries(func, "cam_from_rig", "camera", labels, *_as_rt(cam_from_rig),
+        block["cam_from_rig"] = _pose_entries(func, "cam_from_rig", "camera", labels, *_as_rt(func, "cam_from_rig", cam_from_rig),
                                               np.ones(len(labels), bool))
     check_calibration_block(func, block)
     path = Path(path)
