@@ -313,3 +313,26 @@ def test_save_calibration_names_poses_of_the_wrong_kind(tmp_path, poses):
     with pytest.raises(TypeError, match=r"save_calibration: cam_from_target must be a Pose batch or a pair"):
         raycam.save_calibration(tmp_path / "c.json", cam, frame="f", image_names=["a"], cam_from_target=poses)
     assert list(tmp_path.iterdir()) == []
+
+
+# ------------------------------------------------------------------ poses that are not rotations
+
+@pytest.mark.parametrize("bad, words", [
+    (np.diag([2.0, 1.0, 1.0, 1.0]), r"\|R\^T R - I\| = 3\.00e\+00"),    # a scaled R: tensors were returned
+    (np.diag([1.0, 1.0, -1.0, 1.0]), r"det -1\.000"),                   # a reflection
+    (np.r_[np.eye(4)[:3], [[0.0, 0.0, 1.0, 1.0]]], r"last row \[0\.0, 0\.0, 1\.0, 1\.0\]"),
+])
+def test_matching_tensors_refuse_a_4x4_that_is_not_a_rigid_motion(bad, words):
+    from raycam.tensors import matching_tensors
+
+    with pytest.raises(ValueError, match=r"matching_tensors: cams_from_world\[1\] must be a rigid motion.*" + words):
+        matching_tensors(np.stack([np.eye(4), bad]))
+
+
+def test_matching_tensors_of_rigid_4x4_matrices_equal_those_of_the_poses():
+    from raycam.geometry import Pose
+    from raycam.tensors import matching_tensors
+
+    poses = Pose.from_rotvec([[0.0, 0.0, 0.0], [0.1, -0.2, 0.3]], [[0.0, 0.0, 0.0], [1.0, 0.5, -0.2]])
+    a, b = matching_tensors(poses), matching_tensors(poses.matrix4())
+    assert all(np.array_equal(x, y) for x, y in zip(a.tensors, b.tensors)) and a.patterns == b.patterns

@@ -83,6 +83,19 @@ def dm_signs(n_views: int) -> NDArray[np.float64]:
     return out
 
 
+def _check_rigid(func: str, mats: NDArray[np.float64]) -> None:
+    """Refuse a 4x4 matrix that is not a rigid motion [R t; 0 0 0 1], naming its index."""
+    R = mats[:, :3, :3]
+    err = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max(axis=(1, 2)) if len(R) else np.zeros(0)
+    bottom = np.abs(mats[:, 3] - [0.0, 0.0, 0.0, 1.0]).max(axis=1) if len(R) else np.zeros(0)
+    bad = np.flatnonzero((err > 1e-6) | (np.linalg.det(R) < 0) | (bottom > 1e-12))
+    if bad.size:
+        i = int(bad[0])
+        raise ValueError(f"{func}: cams_from_world[{i}] must be a rigid motion [R t; 0 0 0 1] with R a rotation "
+                         f"(orthonormal, det +1); |R^T R - I| = {err[i]:.2e}, det {np.linalg.det(R[i]):+.3f}, "
+                         f"last row {mats[i, 3].tolist()}")
+
+
 def _pose_stack(func: str, poses: Pose | Sequence[Pose] | ArrayLike, rows: int) -> NDArray[np.float64]:
     """(n, rows, 4) matrices: 4x4 pose matrices (rows=4) or 3x4 projections (rows=3)."""
     if isinstance(poses, Pose):
@@ -95,6 +108,8 @@ def _pose_stack(func: str, poses: Pose | Sequence[Pose] | ArrayLike, rows: int) 
         mats = np.stack([p.matrix4() if rows == 4 else p.matrix() for p in poses])
     else:
         mats = as_float_array(func, "cams_from_world", poses, (None, rows, 4))
+        if rows == 4:  # rigid motions: any 4x4 was taken (a scaled R gave tensors of no camera pair)
+            _check_rigid(func, mats)
     if mats.shape[0] < 2:
         raise ValueError(f"{func}: need at least 2 views, got {mats.shape[0]}")
     return mats
