@@ -336,3 +336,11 @@ def test_matching_tensors_of_rigid_4x4_matrices_equal_those_of_the_poses():
     poses = Pose.from_rotvec([[0.0, 0.0, 0.0], [0.1, -0.2, 0.3]], [[0.0, 0.0, 0.0], [1.0, 0.5, -0.2]])
     a, b = matching_tensors(poses), matching_tensors(poses.matrix4())
     assert all(np.array_equal(x, y) for x, y in zip(a.tensors, b.tensors)) and a.patterns == b.patterns
+
+
+def test_demo_that_triangulates_nothing_exits_1(capsys):
+    """--noise-px 1e9 moves every pixel off the image: 0 points triangulated, and exit 0."""
+    assert run(["demo", "--points", "200", "--noise-px", "1e9"]) == 1
+    captured = capsys.readouterr()
+    assert "triangulated        0" in captured.out and "no point was triangulated" in captured.err
+    assert run(["demo", "--points", "200"]) == 0

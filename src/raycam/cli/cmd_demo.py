@@ -10,6 +10,7 @@ SYNOPSIS
 from __future__ import annotations
 
 import argparse
+import sys
 
 import numpy as np
 
@@ -77,4 +78,7 @@ def run(args: argparse.Namespace) -> int:
             sel = valid & (counts == k)
             if sel.any():
                 print(f"    {k} rays: {sel.sum():5d} points, median error {np.median(np.linalg.norm(P[sel] - X[sel], axis=1)) * 1000:.2f} mm")
-    return 0
+        return 0
+    # e.g. --noise-px 1e9 moves every pixel off the image: exit 0 said the demo had worked
+    print("raycam demo: no point was triangulated (no point seen by two rays); nothing to measure", file=sys.stderr)
+    return 1
