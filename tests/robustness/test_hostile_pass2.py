@@ -344,3 +344,28 @@ def test_demo_that_triangulates_nothing_exits_1(capsys):
     captured = capsys.readouterr()
     assert "triangulated        0" in captured.out and "no point was triangulated" in captured.err
     assert run(["demo", "--points", "200"]) == 0
+
+
+@pytest.mark.parametrize("rotvec", [[1e300, 0.0, 0.0], [2e154, 2e154, 0.0]])
+def test_a_rotation_vector_too_large_is_refused_not_a_nan_rotation(rotvec):
+    from raycam.geometry import Pose, so3_exp
+
+    with pytest.raises(ValueError, match=r"so3_exp: rotvec must have components of at most 1e\+150 rad"):
+        so3_exp(rotvec)
+    with pytest.raises(ValueError, match=r"so3_exp: rotvec .* at index \(1,\)"):
+        Pose.from_rotvec([[0.0, 0.0, 0.0], rotvec], np.zeros((2, 3)))
+    R = so3_exp([1e150, 0.0, 0.0])  # the largest taken: a rotation
+    assert np.allclose(R.T @ R, np.eye(3)) and np.isfinite(R).all()
+
+
+def test_a_calibration_file_with_a_huge_rotation_vector_is_refused_naming_the_entry(tmp_path, corners):
+    """It loaded, with every entry of that view's R NaN."""
+    raycam.save_corners(tmp_path / "c.json", corners)
+    assert run(["calibrate", "--corners", str(tmp_path / "c.json"), "--model", "opencv5", "--out",
+                str(tmp_path / "o"), "--quiet"]) == 0
+    path = tmp_path / "o" / "camera.json"
+    doc = json.loads(path.read_text())
+    doc["calibration"]["cam_from_target"][2]["rotvec"] = [1e308, 0.0, 0.0]
+    path.write_text(json.dumps(doc))
+    with pytest.raises(ValueError, match=r"cam_from_target\[2\]\.rotvec must have components of at most 1e\+150"):
+        raycam.load_calibration(path)

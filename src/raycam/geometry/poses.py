@@ -24,7 +24,12 @@ __all__ = [
     "rotation_angle",
     "quat_wxyz_to_matrix",
     "matrix_to_quat_wxyz",
+    "MAX_ROTVEC_COMPONENT",
 ]
+
+#: the largest rotation-vector component so3_exp takes: beyond ~1.3e154 rad the squared angle
+#: overflows and the rotation was NaN, silently (a finite angle that large means nothing anyway)
+MAX_ROTVEC_COMPONENT = 1e150
 
 
 def hat(v: ArrayLike) -> NDArray[np.float64]:
@@ -45,13 +50,18 @@ def so3_exp(rotvec: ArrayLike) -> NDArray[np.float64]:
     w = as_float_array("so3_exp", "rotvec", rotvec)
     if w.shape[-1:] != (3,):
         raise ValueError(f"so3_exp: rotvec must have shape (...,3), got {w.shape}")
+    if w.size and np.abs(w).max() > MAX_ROTVEC_COMPONENT:
+        bad = np.argwhere(np.abs(w) > MAX_ROTVEC_COMPONENT)[0][:-1]
+        raise ValueError(f"so3_exp: rotvec must have components of at most {MAX_ROTVEC_COMPONENT:g} rad, got "
+                         f"{np.abs(w).max():g} at index {tuple(int(i) for i in bad)}")
     theta2 = np.einsum("...i,...i->...", w, w)
     theta = np.sqrt(theta2)
     small = theta2 < 1e-8
     safe = np.where(small, 1.0, theta)
     # sin(x)/x and (1-cos x)/x^2, with series where x is tiny (errors below 1e-17 there)
-    a = np.where(small, 1.0 - theta2 / 6.0 + theta2**2 / 120.0, np.sin(safe) / safe)
-    b = np.where(small, 0.5 - theta2 / 24.0 + theta2**2 / 720.0, (1.0 - np.cos(safe)) / (safe * safe))
+    with np.errstate(over="ignore"):  # the series' theta2**2, discarded where theta is large
+        a = np.where(small, 1.0 - theta2 / 6.0 + theta2**2 / 120.0, np.sin(safe) / safe)
+        b = np.where(small, 0.5 - theta2 / 24.0 + theta2**2 / 720.0, (1.0 - np.cos(safe)) / (safe * safe))
     K = hat(w)
     KK = K @ K
     eye = np.broadcast_to(np.eye(3), K.shape)

@@ -42,6 +42,8 @@ from typing import Any, Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..geometry.poses import MAX_ROTVEC_COMPONENT
+
 __all__ = ["CameraCalibration", "check_calibration_block", "load_calibration", "save_calibration"]
 
 _KEYS = {"frame", "units", "cam_from_target", "cam_from_rig"}
@@ -84,7 +86,9 @@ def _entries(where: str, v: Any, label: str, allow_unposed: bool) -> list[dict]:
         seen.add(key)
         if allow_unposed and e["rotvec"] is None and e["t"] is None:
             continue
-        _vec3(f"{w}.rotvec", e["rotvec"])
+        rotvec = _vec3(f"{w}.rotvec", e["rotvec"])
+        if max(map(abs, rotvec)) > MAX_ROTVEC_COMPONENT:  # its rotation was NaN, silently
+            raise ValueError(f"{w}.rotvec must have components of at most {MAX_ROTVEC_COMPONENT:g} rad, got {rotvec}")
         _vec3(f"{w}.t", e["t"])
     return v
 
