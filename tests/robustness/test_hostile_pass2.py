@@ -369,3 +369,15 @@ def test_a_calibration_file_with_a_huge_rotation_vector_is_refused_naming_the_en
     path.write_text(json.dumps(doc))
     with pytest.raises(ValueError, match=r"cam_from_target\[2\]\.rotvec must have components of at most 1e\+150"):
         raycam.load_calibration(path)
+
+
+def test_the_image_size_is_that_of_most_boards_not_of_the_first_image(tmp_path):
+    """A first image of another size (a thumbnail) made every other image 'differ' and left one view."""
+    from raycam.capture.boards import detect_corners
+
+    _, small = _board_images(tmp_path / "a", ["a0_thumb.png"], size=(160, 120))
+    spec, full = _board_images(tmp_path / "b", ["b1.png", "b2.png", "b3.png"])
+    corners, report = detect_corners(small + full, spec, progress=False)
+    assert corners.image_size == (320, 240) and [v.name for v in corners.views] == ["b1.png", "b2.png", "b3.png"]
+    assert not report[0].found and "size 160x120 differs from 320x240, the size of 3 image(s)" in report[0].reason
+    assert [r.found for r in report[1:]] == [True, True, True]

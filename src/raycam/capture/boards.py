@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import os
 import re
+from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
@@ -307,7 +308,8 @@ def detect_corners(images: Sequence[str | os.PathLike | NDArray], board: str | B
 
     Args:
         images: image files, or (H,W[,3]) arrays (then ``names`` names them, default
-            ``image0``, ``image1``, ...). All must have one size.
+            ``image0``, ``image1``, ...). The corner set's image size is that of most
+            images where the board was found; images of another size are left out (reported).
         board: spec string or :class:`BoardSpec`.
         names: optional view names (default: the file names).
         progress: show a progress bar (tqdm, on stderr).
@@ -335,31 +337,40 @@ def detect_corners(images: Sequence[str | os.PathLike | NDArray], board: str | B
     elif len(names) != len(images):
         raise ValueError(f"detect_corners: names must have {len(images)} entries, got {len(names)}")
     points = board.points()
-    size = None
-    px_list, pt_list, id_list, kept, report = [], [], [], [], []
+    # every image is searched; the image size is that of most images where the board was found
+    # (it was the first image's: one odd first image, a thumbnail, left out all the others)
+    found: list[tuple[str, tuple[int, int], NDArray, NDArray] | None] = []
+    report = []
     for name, im in zip(names, tqdm(images, desc="detect", unit="image", disable=not progress)):
         if isinstance(im, (str, os.PathLike)):
             img = read_image(im, cv2.IMREAD_GRAYSCALE | cv2.IMREAD_ANYDEPTH)  # 16-bit and float kept: _gray stretches them
             if img is None:
                 report.append(DetectionReport(name, False, 0, "cannot read the file as an image (OpenCV cannot decode it)"))
+                found.append(None)
                 continue
         else:
             img = np.asarray(im)
         wh = (int(img.shape[1]), int(img.shape[0]))
-        if size is None:
-            size = wh
-        elif wh != size:
-            report.append(DetectionReport(name, False, 0, f"size {wh[0]}x{wh[1]} differs from {size[0]}x{size[1]}"))
-            continue
         px, ids, reason = detect_board(img, board)
         report.append(DetectionReport(name, not reason, len(ids), reason))
-        if not reason:
+        found.append((name, wh, px, ids) if not reason else (name, wh, None, None))
+    sizes = Counter(f[1] for f in found if f is not None and f[2] is not None)
+    if not sizes:
+        raise ValueError(f"detect_corners: board {board.spec} found in none of {len(images)} images: "
+                         + "; ".join(str(r) for r in report[:5]) + ("; ..." if len(report) > 5 else ""))
+    size = sizes.most_common(1)[0][0]  # ties: the first size seen
+    px_list, pt_list, id_list, kept = [], [], [], []
+    for i, f in enumerate(found):
+        if f is None:
+            continue
+        name, wh, px, ids = f
+        if wh != size:
+            report[i] = DetectionReport(name, False, 0, f"size {wh[0]}x{wh[1]} differs from {size[0]}x{size[1]}, the "
+                                                         f"size of {sizes[size]} image(s) where the board was found")
+        elif px is not None:
             px_list.append(px)
             pt_list.append(points[ids])
             id_list.append(ids)
             kept.append(name)
-    if not kept:
-        raise ValueError(f"detect_corners: board {board.spec} found in none of {len(images)} images: "
-                         + "; ".join(str(r) for r in report[:5]) + ("; ..." if len(report) > 5 else ""))
     corners = CornerSet.from_arrays(px_list, pt_list, size, names=kept, ids=id_list, units="mm")
     return corners, report
