@@ -381,3 +381,19 @@ def test_the_image_size_is_that_of_most_boards_not_of_the_first_image(tmp_path):
     assert corners.image_size == (320, 240) and [v.name for v in corners.views] == ["b1.png", "b2.png", "b3.png"]
     assert not report[0].found and "size 160x120 differs from 320x240, the size of 3 image(s)" in report[0].reason
     assert [r.found for r in report[1:]] == [True, True, True]
+
+
+def test_calibrate_refuses_an_image_size_its_pixels_do_not_fit():
+    """calibrate(corr, image_size=(10, 10)) with pixels up to 640 succeeded, keeping 10x10."""
+    import raycam.sim as sim
+    from raycam.capture.simulated import correspondences_from_observations
+    from raycam.experiments.sessions import calibration_session
+
+    rng = np.random.default_rng(0)
+    dev, grid = sim.device("pinhole"), sim.PlanarGrid(8, 6, 0.03)
+    obs = sim.observe(dev, grid, calibration_session(dev, grid, 6, rng), rng, dense=True, step=16, pixel_noise_px=0.2)
+    corr = correspondences_from_observations(obs, dev.width, height=dev.height, planar=True)
+    with pytest.raises(ValueError, match=r"calibrate: image_size 10x10 does not hold the correspondences' pixels: "
+                                         r"pixel 0 is at \(48, 0\)"):
+        raycam.calibrate(corr, image_size=(10, 10))
+    assert raycam.calibrate(corr, image_size=(dev.width, dev.height), model="central").image_size == (640, 480)

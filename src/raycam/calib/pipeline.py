@@ -357,6 +357,13 @@ def _image_size(corr, image_size) -> tuple[int, int] | None:
         ok = False
     if not ok:
         raise ValueError(f"calibrate: image_size must be (width, height), two positive integers, got {image_size!r}")
+    px = getattr(corr, "pixel_positions", None)
+    if px is not None and len(px):  # a size the pixels do not fit was kept in the camera, silently
+        out = np.flatnonzero(~np.all((px >= -0.5) & (px <= [w - 0.5, h - 0.5]), axis=1))
+        if out.size:
+            u, v = px[out[0]]
+            raise ValueError(f"calibrate: image_size {w}x{h} does not hold the correspondences' pixels: pixel "
+                             f"{out[0]} is at ({u:g}, {v:g})")
     return int(w), int(h)
 
 
