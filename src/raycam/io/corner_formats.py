@@ -32,7 +32,7 @@ from typing import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from .._validate import check_choice
+from .._validate import check_choice, read_input_file
 from ..capture.observations import CornerSet
 
 __all__ = ["CORNER_FORMATS", "corner_format_of", "load_orpc", "load_mrcal_vnl", "load_matlab_corners", "load_opencv_corners",
@@ -50,13 +50,18 @@ def _size(func: str, image_size) -> tuple[int, int]:
     return s
 
 
+def _text(path) -> str:
+    """A side file's text (``--dsc``, ``--tp``): a pipe or a device is refused, not read forever."""
+    return read_input_file("import_corners", path).decode("utf-8", errors="replace")
+
+
 # ---------------------------------------------------------------- BabelCalib
 
 def _read_dsc(path: Path, tp: Path | None) -> tuple[dict[tuple[int, int], NDArray[np.float64]], str]:
     """(board id, point id) -> target point, from a .dsc (and its boards' poses in a .tp)."""
     poses: dict[int, tuple[NDArray, NDArray]] = {}
     if tp is not None:
-        rows = [ln.split() for ln in Path(tp).read_text().splitlines() if ln.strip() and not ln.startswith("#")]
+        rows = [ln.split() for ln in _text(tp).splitlines() if ln.strip() and not ln.startswith("#")]
         i = 0
         while i + 3 < len(rows) and len(rows[i]) == 1:
             Rt = np.array([[float(x) for x in r] for r in rows[i + 1:i + 4]])
@@ -69,7 +74,7 @@ def _read_dsc(path: Path, tp: Path | None) -> tuple[dict[tuple[int, int], NDArra
     # "tag_id or -1, i, j, X, Y, Z"; the point id is the line's index in its section
     points: dict[tuple[int, int], NDArray[np.float64]] = {}
     board, n = None, 0
-    for ln in path.read_text().splitlines():
+    for ln in _text(path).splitlines():
         f = [x.strip() for x in ln.split(",")]
         if len(f) == 4:
             board, n = int(f[0]), 0
@@ -251,15 +256,10 @@ def load_opencv_corners(path: str | os.PathLike, image_size=None) -> CornerSet:
     """OpenCV calibration data (``omni_calib_data.xml`` style) read with ``cv2.FileStorage``:
     ``objectPoints`` and ``imagePoints`` (sequences of Mats, one per image, N x 1 three- and
     two-channel or N x 3 / N x 2) and ``imageSize`` ([w, h]); OpenCV's pixels need no shift."""
-    import cv2
+    from ._opencv import open_file_storage
 
     func = "load_opencv_corners"
-    try:  # a file that is not XML/YAML/JSON makes OpenCV's parser raise (cv2.error, SystemError)
-        fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
-    except (cv2.error, SystemError) as exc:
-        raise ValueError(f"{func}: {path} is not an OpenCV XML/YAML/JSON file ({type(exc).__name__})") from None
-    if not fs.isOpened():
-        raise ValueError(f"{func}: cv2.FileStorage cannot read {path}")
+    fs = open_file_storage(func, path)
     try:
         def seq(key: str, ch: int) -> list[NDArray]:
             node = fs.getNode(key)
