@@ -26,7 +26,6 @@ import os
 import re
 import shutil
 import tempfile
-import uuid
 from pathlib import Path, PurePosixPath
 from typing import Iterator, Mapping, Sequence
 

@@ -141,6 +141,19 @@ def test_an_empty_view_name_is_refused_by_the_api_before_any_work(corners):
         raycam.CornerSet.from_arrays(px, pts, corners.image_size, names=["a", "", "c", "d", "e", "f"])
 
 
+@pytest.mark.parametrize("what, value", [("points", 1e300), ("points", -2e12), ("pixels", 1e13)])
+def test_coordinates_beyond_any_unit_are_refused_before_any_work(tmp_path, corners, capsys, what, value):
+    """1e300 mm overflowed in the linear start and came back as TOO_SPARSE, the wrong cause."""
+    doc = corners_to_dict(corners)
+    doc["views"][2][what][0][0] = value
+    path = tmp_path / "c.json"
+    path.write_text(json.dumps(doc))
+    with pytest.raises(ValueError, match=rf"{what} of view .* must be at most 1e\+12 in magnitude, got"):
+        load_corners(path)
+    assert run(["calibrate", "--corners", str(path), "--out", str(tmp_path / "o"), "--quiet"]) == 2
+    assert "at most 1e+12 in magnitude" in capsys.readouterr().err and not (tmp_path / "o").exists()
+
+
 def test_the_longest_view_name_still_calibrates_and_saves(tmp_path, corners):
     doc = corners_to_dict(corners)
     doc["views"][0]["name"] = "v" * 4096

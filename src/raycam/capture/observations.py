@@ -74,6 +74,9 @@ def check_corner_views(func: str, names: Sequence[str], pixels: Sequence[NDArray
 
 
 MAX_VIEW_NAME = 4096  # the longest image name a calibration file records (raycam.io.calibration_file)
+#: the largest |coordinate| of a pixel or a target point: beyond it squared distances lose all
+#: precision (1e300 overflowed in the linear start and was reported as TOO_SPARSE)
+MAX_COORDINATE = 1e12
 
 
 @dataclass(frozen=True)
@@ -103,6 +106,10 @@ class CornerView:
         pts = as_float_array(func, f"points of view {self.name!r}", self.points, (None, 3))
         if len(px) != len(pts):
             raise ValueError(f"{func}: view {self.name!r} has {len(px)} pixels but {len(pts)} points")
+        for what, a in (("pixels", px), ("points", pts)):
+            if a.size and float(np.max(np.abs(a))) > MAX_COORDINATE:
+                raise ValueError(f"{func}: {what} of view {self.name!r} must be at most {MAX_COORDINATE:g} in "
+                                 f"magnitude, got {float(np.max(np.abs(a))):.3g} (a unit mix-up?)")
         # frozen: read-only copies where the arrays are the caller's (their flags stay as they were)
         px, pts = (a.copy() if a is b else a for a, b in ((px, self.pixels), (pts, self.points)))
         px.setflags(write=False)

@@ -53,7 +53,6 @@ OUTPUT (in --out, default ./raycam-calibration)
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 import warnings
