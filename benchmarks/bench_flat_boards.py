@@ -10,9 +10,11 @@ candidate instead:
 - ``jitter-0.02`` / ``jitter-0.1``: facing, with a random tilt of that many radians per axis;
 - ``ordinary``: :func:`~raycam.sim.corner_views.simulate_corner_views` (0.5 rad tilts).
 
-Per row: the status, the relative focal error, the FOCAL_* warnings and the CPU time of the
-calibration. A confident wrong answer is status OK, no FOCAL_WEAKLY_DETERMINED warning and a
-focal error above 5 %; the summary counts them.
+Per row: the status, the relative focal error, the FOCAL_* and BOARD_PLANES_PARALLEL warnings
+and the CPU time of the calibration. A confident wrong answer is status OK, no
+FOCAL_WEAKLY_DETERMINED warning and a focal error above 5 %; a conservative failure is a failed
+status with a focal error within 5 % (whether the data determine f is for the profile to say:
+some are honest); the summary counts and lists both.
 
     PYTHONPATH=src python benchmarks/bench_flat_boards.py [--devices pinhole,fisheye] [--seeds 3] [--model forced|auto]
 """
@@ -62,9 +64,9 @@ def main() -> int:
 
     warnings.simplefilter("ignore")
     print(f"load average {os.getloadavg()[0]:.1f}; model {a.model}")
-    print("| device | capture | seed | noise px | status | model | f error | FOCAL warnings | CPU s |")
+    print("| device | capture | seed | noise px | status | model | f error | warnings (FOCAL, planes) | CPU s |")
     print("|---|---|---|---|---|---|---|---|---|")
-    wrong = []
+    wrong, failed = [], []
     for device in a.devices.split(","):
         for kind in a.kinds.split(","):
             for seed in range(a.seeds):
@@ -77,13 +79,17 @@ def main() -> int:
                     if getattr(cal.camera, "xi", None) is not None:  # the unified model: f near the axis
                         f = f / (1 + cal.camera.xi)
                     err = f / f_true - 1
-                    warn = ",".join(w for w in cal.warnings if w.startswith("FOCAL")) or "-"
+                    warn = ",".join(w for w in cal.warnings if w.startswith(("FOCAL", "BOARD_PLANES"))) or "-"
                     print(f"| {device} | {kind} | {seed} | {noise:g} | {cal.status} | {cal.model} | {100 * err:+.1f} % "
                           f"| {warn} | {cpu:.1f} |", flush=True)
-                    if cal.success and warn == "-" and not abs(err) <= 0.05:
-                        wrong.append(f"{device} {kind} seed {seed} noise {noise:g}: f {100 * err:+.1f} %")
+                    run = f"{device} {kind} seed {seed} noise {noise:g}: f {100 * err:+.1f} %"
+                    if cal.success and "FOCAL" not in warn and not abs(err) <= 0.05:
+                        wrong.append(run)
+                    if not cal.success and abs(err) <= 0.05:
+                        failed.append(f"{run}, {cal.status}")
     print(f"confident wrong answers (OK, no FOCAL warning, |f error| > 5 %): {len(wrong)}"
           + "".join(f"\n- {w}" for w in wrong))
+    print(f"conservative failures (failed, |f error| <= 5 %): {len(failed)}" + "".join(f"\n- {w}" for w in failed))
     return 0
 
 

@@ -65,9 +65,11 @@ def test_held_model_jacobian_and_focal_length(model, rng):
     p = held.params + rng.normal(size=len(held.params)) * 1e-3
     moved = held.with_params(p)
     g2 = 1 + (moved.model.params[names.index("xi")] if "xi" in names else 0.0)
-    # the focal length near the axis (fx / (1 + xi) for the unified model) stays twice the start's
-    assert np.isclose(moved.model.fx / g2, 2 * model.fx / g, rtol=1e-12)
-    assert np.isclose(moved.model.fy / g2, 2 * model.fy / g, rtol=1e-12)
+    # the focal length near the axis (sqrt(fx fy) / (1 + xi) for the unified model) stays twice
+    # the start's; the aspect is free (its last parameter, ln(fx / fy) / 2)
+    assert np.isclose(np.sqrt(moved.model.fx * moved.model.fy) / g2, 2 * np.sqrt(model.fx * model.fy) / g, rtol=1e-12)
+    assert np.isclose(held.params[-1], 0.5 * np.log(model.fx / model.fy), rtol=1e-12)
+    assert np.isclose(moved.model.fx / moved.model.fy, np.exp(2 * p[-1]), rtol=1e-12)
     X = np.c_[rng.uniform(-0.3, 0.3, (20, 2)), np.ones(20)]
     q, ok, _, J = moved.project(X, return_jacobian=True)
     assert ok.all() and J.shape == (20, 2, len(p))
@@ -192,3 +194,113 @@ def test_a_clearly_better_held_fit_is_not_an_undetermined_focal_length():
     assert not flat.determined and not flat.better
     good = FocalProfile((0.5, 2.0), (5e4, 2e4), 0.2, 6.63)
     assert good.determined and not good.better and not good.weak and np.isclose(good.relative_sd, np.log(2) / np.sqrt(2e4))
+
+
+# ------------------------------------------------------------------ the profile's near probes, the aspect, the floor
+
+def test_near_probes_count_for_the_weak_test_only():
+    # a fisheye's profile measured flat to 1.25x behind a cliff at 0.5x (0.5x: 8e7, 2x: 134):
+    # the far probes alone claim sd(ln f) = 0.06; the near ones say 0.24
+    prof = FocalProfile((0.5, 2.0), (8.26e7, 134.0), 0.2, 6.63, near_scales=(0.8, 1.25), near_rises=(0.875, 3.67))
+    assert prof.determined and not prof.better and prof.weak
+    assert np.isclose(prof.relative_sd, np.log(1.25) / np.sqrt(0.875))
+    far_only = FocalProfile((0.5, 2.0), (8.26e7, 134.0), 0.2, 6.63)
+    assert not far_only.weak and np.isclose(far_only.relative_sd, np.log(2) / np.sqrt(134.0))
+    assert "at 0.8x and 1.25x the fitted one, the squared pixel error rose by 0.875 and 3.67" in prof.sentence()
+    lower = FocalProfile((0.5, 2.0), (5e4, 2e4), 0.2, 6.63, near_scales=(0.8, 1.25), near_rises=(-9.0, 40.0))
+    assert lower.determined and lower.better and lower.relative_sd == float("inf")  # a clearly better fit near
+
+
+def _fit(cs, poses, camera=PINHOLE):
+    table = CornerTable.from_views([v.pixels for v in cs.views], [v.points for v in cs.views])
+    return adjust(camera, table, poses.R, poses.t, max_iterations=50), table
+
+
+def test_near_scales_probed_once_the_far_ones_reject():
+    cs, poses = simulate_corner_views(PINHOLE, 8, np.random.default_rng(0), noise_px=0.2, max_angle_rad=0.35)
+    prof = focal_profile(*_fit(cs, poses))
+    assert prof.near_scales == (0.8, 1.25) and min(prof.near_rises) > 100 and not prof.weak
+    assert focal_profile(*_fit(cs, poses), near_scales=()).near_scales == ()
+    cs, poses = simulate_shifted_corner_views(PINHOLE, 10, np.random.default_rng(0), noise_px=0.2)
+    assert focal_profile(*_fit(cs, poses)).near_scales == ()  # undetermined already: not probed
+
+
+def test_noise_free_rises_are_measured_against_the_noise_floor():
+    from raycam.calib.focal_profile import NOISE_FLOOR_PX
+
+    cs, poses = simulate_corner_views(PINHOLE, 8, np.random.default_rng(1), max_angle_rad=0.35)
+    prof = focal_profile(*_fit(cs, poses))
+    assert prof.noise_px == NOISE_FLOOR_PX and prof.determined and not prof.weak
+
+
+def test_held_unified_model_stays_on_its_xi_bound(rng):
+    model = UnifiedOmni(640, 480, 0.0, 900.0, 880.0, 320.0, 240.0)
+    held = _FocalHeld(model, 1.5)
+    k = list(model.param_names).index("xi")  # xi's place among the free parameters (fx, fy held)
+    p = held.params.copy()
+    p[k] = -0.01  # a step below the bound is the step along it
+    moved = held.with_params(p)
+    assert moved.model.xi == 0.0 and np.isclose(np.sqrt(moved.model.fx * moved.model.fy), 1.5 * np.sqrt(900 * 880))
+    X = np.c_[rng.uniform(-0.3, 0.3, (10, 2)), np.ones(10)]
+    J = moved.project(X, return_jacobian=True)[3]
+    assert np.all(J[:, :, k] == 0) and np.any(held.project(X, return_jacobian=True)[3][:, :, k] != 0)
+
+
+@pytest.mark.parametrize("start", [(500.0, 500.0, 319.5, 239.5), (673.4, 633.9, 315.9, 246.2)])
+def test_the_parallel_family_with_the_aspect_free_is_undetermined(start):
+    # boards rotated 0.4 rad from facing, only shifted, noise-free, fitted by the unified model from
+    # the truth and from where auto's fit ended (fx / fy = 1.06, f 35 % off), xi at its bound 0:
+    # exact at both. Before (the aspect held, xi's step below 0 refused, no noise floor) the
+    # profile rose by 1e29-1e31 noise variances at 0.5x and 2x: a determined f
+    cs, poses = simulate_shifted_corner_views(PINHOLE, 10, np.random.default_rng(1), max_angle_rad=0.35,
+                                              rotvec_rad=(0.0, -0.4, 0.1))
+    table = CornerTable.from_views([v.pixels for v in cs.views], [v.points for v in cs.views])
+    fit = adjust(UnifiedOmni(640, 480, 0.0, *start), table, poses.R, poses.t, max_iterations=200)
+    assert fit.model.xi < 1e-12 and np.sqrt(np.mean(fit.errors_px ** 2)) < 1e-9
+    prof = focal_profile(fit, table)
+    assert not prof.determined and prof.scales == (0.5,), prof.sentence()
+
+
+# ------------------------------------------------------------------ parallel boards: the profile decides
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("noise", [0.0, 0.2])
+def test_fisheye_boards_rotated_and_shifted_calibrate_with_a_warning(seed, noise):
+    # before: BOARD_PLANES_PARALLEL although f was within 0-2.1 % (a perspective rule on a fisheye)
+    cal = raycam.calibrate_corners(_shifted(seed, noise, camera=FISHEYE, rotvec=(0.0, -0.4, 0.1)),
+                                   model="kannala-brandt")
+    assert cal.success and "BOARD_PLANES_PARALLEL" in cal.warnings, cal.diagnosis
+    assert "yet the focal length is determined" in cal.diagnosis
+    assert abs(cal.camera.fx / 250 - 1) < (1e-6 if noise == 0 else 0.03)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_fisheye_boards_rotated_and_shifted_at_one_pixel_are_never_confidently_wrong(seed):
+    cal = raycam.calibrate_corners(_shifted(seed, 1.0, camera=FISHEYE, rotvec=(0.0, -0.4, 0.1)),
+                                   model="kannala-brandt")
+    err = abs(cal.camera.fx / 250 - 1)
+    assert not cal.success or err < 0.05 or FOCAL_WEAKLY_DETERMINED in cal.warnings, (cal.status, err)
+
+
+@pytest.mark.parametrize("model", ["opencv5", "auto"])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_pinhole_boards_rotated_and_shifted_still_fail(model, seed):
+    # one orientation: 2 constraints on 4 intrinsics; the profile says so, the status stays
+    cal = raycam.calibrate_corners(_shifted(seed, 0.2, rotvec=(0.0, -0.4, 0.1)), model=model)
+    assert cal.status == "BOARD_PLANES_PARALLEL", (cal.status, cal.model, cal.camera.fx)
+
+
+def test_a_fisheye_flat_up_to_a_cliff_is_not_a_confident_answer():
+    # before: OK with f +20.8 % and no warning (rises 8e7 at 0.5x, 134 at 2x; the truth at 0.83x)
+    cal = raycam.calibrate_corners(_shifted(2, 0.2, camera=FISHEYE, jitter=0.02), model="kannala-brandt")
+    assert not cal.success or FOCAL_WEAKLY_DETERMINED in cal.warnings, (cal.status, cal.camera.fx)
+
+
+def test_spread_of_directions_and_of_planes():
+    from raycam.calib.corners import _spread_deg
+
+    assert _spread_deg([[0, 0, 1.0]]) == float("inf")
+    up, tilted = [0, 0, 1.0], [0, np.sin(0.1), np.cos(0.1)]
+    assert np.isclose(_spread_deg([up, tilted]), np.degrees(0.1))
+    assert np.isclose(_spread_deg([up, [0, 0, -2.0]]), 0.0)  # one plane, either normal
+    assert np.isclose(_spread_deg([up, [0, 0, -2.0]], axial=False), 180.0)  # opposite directions

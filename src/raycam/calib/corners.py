@@ -140,13 +140,28 @@ CORE_PARAMS = ("xi", "fx", "fy", "cx", "cy")
 #: statuses of a calibration; only "OK" is a success
 STATUSES = ("OK", "TOO_SPARSE", "POOR_FIT", "CENTRE_ON_BOARD_PLANE", "BOARD_PLANES_PARALLEL", FOCAL_UNDETERMINED)
 #: planar views whose fitted board planes (in the camera frame) all lie within this angle of
-#: each other do not determine the focal length (one pose photographed many times): failed as
-#: BOARD_PLANES_PARALLEL. Measured (benchmarks/RESULTS.md, w-robust): 8 noisy views of one pose
-#: gave f = 1197 px for 500 with status OK (fitted planes 0.09 deg apart); tilts of +-0.1 rad
-#: (11 deg apart) give f = 492. A board shifted without a tilt, fitted at a degenerate far
-#: minimum (f = 5500-49500 px) whose noise-fitted planes look 4-19 deg apart, is caught by the
-#: profile of the focal length instead (:mod:`raycam.calib.focal_profile`: FOCAL_UNDETERMINED)
+#: each other do not determine a pinhole's focal length (one pose photographed many times):
+#: failed as BOARD_PLANES_PARALLEL unless the focal length's profile (:mod:`raycam.calib.focal_profile`)
+#: of the chosen model itself rejects 0.5x and 2x (no clearly better held fit) and the boards'
+#: centres spread over MIN_BOARD_SHIFT_SPREAD_DEG or more: then the warning of that name. The
+#: rule is perspective's, and a fisheye's parallel boards spread across its field can determine
+#: f (measured: boards rotated 0.4 rad from facing, only shifted, f within 0-8.7 %,
+#: benchmarks/RESULTS.md "w-flat2"). Another model's profile does not speak for the chosen one:
+#: with ``model="auto"`` the unified model's profile rejected 0.5x and 2x on a fisheye's shifted
+#: boards that the Kannala-Brandt profile left undetermined, and the spline chosen was 67 % off
+#: (the same file). Measured (w-robust): 8 noisy views of one pose gave
+#: f = 1197 px for 500 with status OK (fitted planes 0.09 deg apart); tilts of +-0.1 rad (11 deg
+#: apart) give f = 492. A board shifted without a tilt, fitted at a degenerate far minimum
+#: (f = 5500-49500 px) whose noise-fitted planes look 4-19 deg apart, is caught by the profile
+#: alone (FOCAL_UNDETERMINED)
 MIN_BOARD_TILT_SPREAD_DEG = 3.0
+#: parallel boards whose centres are all seen within this angle of each other are one pose
+#: photographed many times (one view's information): BOARD_PLANES_PARALLEL fails them whatever
+#: the profile says. Measured on 8 copies of one pinhole view (tests/robustness/
+#: test_hostile_pass.py): a profile holding the aspect fx / fy too rejected 0.5x and 2x by 2e3-5e4
+#: noise variances for the unified and Kannala-Brandt fits (f = 1095-2244 px for 500); the
+#: profile with the aspect free leaves f undetermined there, this rule is the second guard
+MIN_BOARD_SHIFT_SPREAD_DEG = 3.0
 #: a view needs this many corners to be posed
 MIN_VIEW_CORNERS = 6
 #: half-diagonal fields of view of the focal-length sweep (radians)
@@ -311,7 +326,7 @@ class CornerCalibration:
         diagnosis: a sentence on what happened.
         warnings: named doubts (``VIEWS_NOT_POSED``, ``IMAGE_SIZE_GUESSED``,
             ``BOARD_SIDES_MIXED``, ``TARGET_MIRRORED``, ``HELDOUT_UNPROJECTABLE``,
-            ``VIEWS_POORLY_FIT``, ``FOCAL_WEAKLY_DETERMINED``).
+            ``VIEWS_POORLY_FIT``, ``FOCAL_WEAKLY_DETERMINED``, ``BOARD_PLANES_PARALLEL``).
         image_size: (width, height).
         view_names: (V,) names of the views.
         cam_from_target: (V,) batch of poses (input length unit); NaN for views not posed.
@@ -879,6 +894,7 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
         for label in dict.fromkeys(_select(par, p) for p in (PROFILE_PARSIMONY, 0.0)) if par else ():
             focal = focal_profile(fits[label], sub)
             if focal is not None:
+                focal = replace(focal, model=next(sc.model for sc in par if sc.label == label))
                 break
     done = (sub, have, usable, names, pixels, points, (w, h), units, scale, mirrored, focal)
     anchored: dict = {}  # a spline's anchored fit by label, computed once
@@ -1258,7 +1274,7 @@ def _result(fit, sub, have, usable, names, pixels, points, size, units, scale, m
         view_rms[j] = rms_sub[k]
     side = []
     status, diagnosis = "OK", f"model {chosen} chosen by {'cross-validated held-out' if len(scores) > 1 else 'its'} error"
-    collapsed, normals_cam = [], []
+    collapsed, normals_cam, centres_cam = [], [], []
     for j in range(V):
         if not posed[j]:
             side.append("")
@@ -1272,6 +1288,7 @@ def _result(fit, sub, have, usable, names, pixels, points, size, units, scale, m
         mu = X.mean(0)
         normal = np.linalg.svd(X - mu, full_matrices=False)[2][2]  # thin: the same V, no (N,N) U
         normals_cam.append(R[j] @ normal)
+        centres_cam.append(R[j] @ mu + t[j])
         size_j = float(np.sqrt(np.mean(np.sum((X - mu) ** 2, axis=1))))
         if abs(float((centre - mu) @ normal)) < MIN_PLANE_DISTANCE * size_j:
             collapsed.append(names[j])
@@ -1312,12 +1329,20 @@ def _result(fit, sub, have, usable, names, pixels, points, size, units, scale, m
         warn.append(FOCAL_WEAKLY_DETERMINED)
         notes.append(f"the focal length is only weakly determined (the profile's standard deviation of ln f is "
                      f"{focal.relative_sd:.2g}): {focal.sentence()}; tilt the board more between images")
-    spread = _plane_spread_deg(normals_cam)
+    spread = _spread_deg(normals_cam)
     if "3d" not in side and len(normals_cam) >= 2 and spread < MIN_BOARD_TILT_SPREAD_DEG:
-        status = "BOARD_PLANES_PARALLEL"
-        diagnosis = (f"the board planes of the {len(normals_cam)} posed views span {spread:.2g} deg (at least "
-                     f"{MIN_BOARD_TILT_SPREAD_DEG:g} needed): such views do not determine the focal length (tilt "
-                     "the board between images; is one image given many times?)")
+        planes = f"the board planes of the {len(normals_cam)} posed views span {spread:.2g} deg"
+        # the profile speaks for the chosen camera's f only when it profiled that model (a rigid
+        # model's profile can pin an f the data leave free: module constants above)
+        own = focal is not None and focal.model == chosen and focal.determined and not focal.better
+        if not own or _spread_deg(centres_cam, axial=False) < MIN_BOARD_SHIFT_SPREAD_DEG:
+            status = "BOARD_PLANES_PARALLEL"
+            diagnosis = (f"{planes} (at least {MIN_BOARD_TILT_SPREAD_DEG:g} needed): such views do not determine the "
+                         "focal length (tilt the board between images; is one image given many times?)")
+        else:  # a perspective rule: a wide lens's parallel boards across its field can determine f
+            warn.append("BOARD_PLANES_PARALLEL")
+            notes.append(f"{planes} (a pinhole needs {MIN_BOARD_TILT_SPREAD_DEG:g}), yet the focal length is "
+                         f"determined: {focal.sentence()}; tilt the board between images to be sure")
     if collapsed:
         status = "CENTRE_ON_BOARD_PLANE"
         diagnosis = (f"the optical centre lies on the board plane of view(s) {collapsed}: a degenerate pose "
@@ -1331,13 +1356,15 @@ def _result(fit, sub, have, usable, names, pixels, points, size, units, scale, m
                              _rms(allerr), units)
 
 
-def _plane_spread_deg(normals) -> float:
-    """The largest angle (degrees) between two of the planes with these unit normals (inf for
-    fewer than two)."""
-    if len(normals) < 2:
+def _spread_deg(vectors, axial: bool = True) -> float:
+    """The largest angle (degrees) between two of these vectors (inf for fewer than two);
+    ``axial``: between the lines along them (the planes with these unit normals)."""
+    if len(vectors) < 2:
         return float("inf")
-    N = np.asarray(normals)
-    return float(np.degrees(np.arccos(np.clip(np.abs(N @ N.T).min(), 0.0, 1.0))))
+    N = np.asarray(vectors, float)
+    N = N / np.linalg.norm(N, axis=1, keepdims=True)
+    c = N @ N.T
+    return float(np.degrees(np.arccos(np.clip((np.abs(c) if axial else c).min(), -1.0, 1.0))))
 
 
 def _failed(names, size, units, status, diagnosis, warn, scores=()) -> CornerCalibration:
