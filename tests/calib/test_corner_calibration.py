@@ -374,3 +374,20 @@ def test_heldout_standard_error_and_selection_rule():
               CandidateScore("spline", 200, 0.28, 0.297, 0, 0.297, setting="knots=6 smoothness=0.5")]
     assert _select(scores, 0.0) == "spline (knots=6 smoothness=0.5)"
     assert _select(scores, 0.02) == "kannala-brandt"
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_two_posed_planar_views_warn_few_views_and_three_do_not(seed):
+    """Two board orientations barely fix a zero-skew pinhole (f came out up to 18 % off with
+    status OK and no warning): FEW_VIEWS names it; three posed views do not warn."""
+    truth = PinholeBrown(640, 480, 500.0, 500.0, 320.0, 240.0, dist=(-0.1, 0.02, 0.0, 0.0, 0.0))
+    cs, _ = simulate_corner_views(truth, 8, np.random.default_rng(seed), noise_px=0.2)
+    for n_full, expect in ((2, True), (3, False)):
+        px = [v.pixels if i < n_full else v.pixels[:2] for i, v in enumerate(cs.views)]
+        pts = [v.points if i < n_full else v.points[:2] for i, v in enumerate(cs.views)]
+        with pytest.warns(UserWarning, match="could not be posed"):
+            cal = calibrate_corners(CornerSet.from_arrays(px, pts, cs.image_size), model="opencv5")
+        assert int(cal.posed.sum()) == n_full
+        assert ("FEW_VIEWS" in cal.warnings) == expect
+        if expect:
+            assert "only 2 planar view(s) posed" in cal.diagnosis

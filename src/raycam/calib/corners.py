@@ -138,6 +138,10 @@ SPLINE_REFERENCE_QUANTILE = 0.99
 #: parameter names of the parametric models' core (never held at 0 by the reduction above)
 CORE_PARAMS = ("xi", "fx", "fy", "cx", "cy")
 #: statuses of a calibration; only "OK" is a success
+#: fewer posed planar views than this give the warning FEW_VIEWS: two views fix a zero-skew
+#: pinhole only barely (2 + 2 constraints for fx fy cx cy); measured: 2 posed views of 8, 0.2 px,
+#: f 1-18 % off (4 seeds) with status OK and held-out RMS 2-6x the training one
+MIN_PLANAR_VIEWS = 3
 STATUSES = ("OK", "TOO_SPARSE", "POOR_FIT", "CENTRE_ON_BOARD_PLANE", "BOARD_PLANES_PARALLEL", FOCAL_UNDETERMINED)
 #: planar views whose fitted board planes (in the camera frame) all lie within this angle of
 #: each other do not determine a pinhole's focal length (one pose photographed many times):
@@ -337,7 +341,7 @@ class CornerCalibration:
         diagnosis: a sentence on what happened.
         warnings: named doubts (``VIEWS_NOT_POSED``, ``IMAGE_SIZE_GUESSED``,
             ``BOARD_SIDES_MIXED``, ``TARGET_MIRRORED``, ``HELDOUT_UNPROJECTABLE``,
-            ``VIEWS_POORLY_FIT``, ``FOCAL_WEAKLY_DETERMINED``, ``BOARD_PLANES_PARALLEL``).
+            ``VIEWS_POORLY_FIT``, ``FOCAL_WEAKLY_DETERMINED``, ``BOARD_PLANES_PARALLEL``, ``FEW_VIEWS``).
         image_size: (width, height).
         view_names: (V,) names of the views.
         cam_from_target: (V,) batch of poses (input length unit); NaN for views not posed.
@@ -1325,6 +1329,12 @@ def _result(fit, sub, have, usable, names, pixels, points, size, units, scale, m
     if not_posed:
         warn.append("VIEWS_NOT_POSED")
         notes.append(f"view(s) {not_posed} not posed (too few corners, or no pose fits them)")
+    n_planar = sum(s in ("+z", "-z", "plane") for s in side)
+    if 0 < n_planar < MIN_PLANAR_VIEWS and "3d" not in side:
+        warn.append("FEW_VIEWS")
+        notes.append(f"only {n_planar} planar view(s) posed: the intrinsics rest on {n_planar} board orientation(s) "
+                     f"(2 constraints each), so the focal length and distortion are weakly determined; calibrate "
+                     f"from at least {MIN_PLANAR_VIEWS} views, the board tilted differently in each")
     allerr = np.concatenate([errs[j] for j in range(V) if posed[j]])
     diag = math.hypot(*size)
     if np.median(allerr) > MAX_MEDIAN_ERROR_DIAGONAL * diag:
