@@ -63,13 +63,14 @@ def raycam_views(ds, indices):
 def run_raycam(ds, model: str = "auto") -> dict:
     import raycam
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     cal = raycam.calibrate_corners(raycam_views(ds, ds.train), tuple(ds.image_size), model=model)
-    elapsed = time.perf_counter() - t0
-    out = {"status": cal.status, "model": cal.model, "time_s": elapsed, "train_rms_px": cal.rms_px,
+    elapsed, cpu = time.perf_counter() - t0, time.process_time() - c0
+    out = {"status": cal.status, "model": cal.model, "time_s": elapsed, "cpu_s": cpu, "train_rms_px": cal.rms_px,
            "posed": f"{int(cal.posed.sum())}/{len(cal.posed)}", "warnings": list(cal.warnings),
            "candidates": {c.label: {"cv_rms_px": c.heldout_rms_px, "cv_se_px": c.heldout_se_px,
-                                    "n_params": c.n_params, "train_rms_px": c.train_rms_px}
+                                    "n_params": c.n_params, "train_rms_px": c.train_rms_px,
+                                    "state": c.state, "time_s": c.time_s, "note": c.note}
                           for c in cal.candidates}}
     if cal.camera is not None:
         h = _shared("common").holdout(ProtocolCamera(cal.camera), ds)

@@ -11,9 +11,7 @@ import pytest
 import raycam
 import raycam.sim as sim
 from raycam.calib.corners import AUTO_MODELS, CORNER_MODELS, DEFAULT_CANDIDATES, CornerOptions, calibrate_corners
-from raycam.calib.corners_noncentral import NoncentralOptions, calibrate_corners_noncentral
-from raycam.calib.selection import (_grid_model, heldout_outside_support, heldout_uncovered,
-                                    noncentral_heldout_estimate, views_covering)
+from raycam.calib.selection import heldout_uncovered, views_covering
 from raycam.capture.observations import CornerSet
 from raycam.models import PinholeBrown, SplineAxial
 from raycam.sim.corner_views import board_points, simulate_corner_views
@@ -70,49 +68,6 @@ def test_views_covering_and_uncovered_are_exact():
     assert not views_covering(line, np.zeros(5, int), 1).any()
 
 
-def test_noncentral_heldout_estimate_exact_and_noise(rng):
-    """Residuals that a line field explains (a smooth shift plus a smooth shift over depth)
-    leave a floor of 0; pure noise leaves about its own RMS (less the fitted columns' share)."""
-    W, H = 160, 120
-    px = rng.uniform([0, 0], [W - 1, H - 1], size=(3000, 2))
-    depth = rng.uniform(0.2, 0.6, size=3000)
-    x = (px - [80, 60]) / 80
-    s = np.median(depth) / depth
-    explained = np.c_[0.3 * x[:, 0] ** 2 + 0.1 * x[:, 1], 0.2 * x[:, 0] * x[:, 1]] + \
-        s[:, None] * np.c_[0.5 * x[:, 1], -0.4 * x[:, 0] ** 2]
-    train, est, central_est = noncentral_heldout_estimate(explained, depth, px, W, H, 8)
-    assert max(train, est) < 1e-8 and central_est > 0.05  # the depth terms are needed
-    noise = rng.normal(scale=0.2, size=(3000, 2))
-    rms = np.sqrt(np.mean(np.sum(noise ** 2, axis=1)))
-    p = 2 * _grid_model(px, W, H, 8).grid.n_controls  # fitted columns per coordinate
-    floor, estimate, central_est = noncentral_heldout_estimate(noise, depth, px, W, H, 8)
-    assert central_est < estimate  # noise: the depth terms do not pay
-    assert abs(floor / (rms * np.sqrt(1 - p / 3000)) - 1) < 0.03
-    assert abs(estimate / (rms * np.sqrt(1 + p / 3000)) - 1) < 0.03  # noise: held out as sigma (1 + p/M)
-    both = noncentral_heldout_estimate(noise + explained, depth, px, W, H, 8)
-    assert both[:2] == pytest.approx((floor, estimate), rel=1e-6)
-
-
-def test_support_screen_matches_a_spline_fitted_on_the_fold(rng):
-    """The corners the screen calls unprojectable are those outside the domain of the
-    non-central spline actually calibrated on the other views (calibrate_corners_noncentral)."""
-    dev = _axial_device(0.01)
-    cs, _ = simulate_corner_views(dev, 16, rng, board=board_points(8, 6, 0.03), distance=0.25, max_angle_rad=0.6,
-                                  tilt_rad=0.6, noise_px=0.1, min_corners=20)
-    px, view = _table(cs)
-    fold_of = np.arange(16) % 2
-    out = heldout_outside_support(px, view, fold_of, 160, 120, 8)
-    train = [cs.views[j] for j in range(16) if fold_of[j] == 1]
-    opts = NoncentralOptions(knots=8, start="refit", max_iterations=3,  # the screen's pixel grid
-                             central=CornerOptions(candidates=("kannala-brandt", "spline"), folds=2))
-    cal = calibrate_corners_noncentral([(v.pixels, v.points) for v in train], (160, 120), model="spline-axial",
-                                       options=opts)
-    assert cal.posed.all() and cal.model == "spline-axial"
-    test = fold_of[view] == 0
-    assert out[test].any() and not out[test].all()
-    assert np.array_equal(~cal.camera.in_domain(px[test]), out[test])
-
-
 # ------------------------------------------------------------------------------ auto
 
 def test_options():
@@ -132,9 +87,10 @@ def pinhole_auto():
 
 
 def test_auto_lists_every_candidate(pinhole_auto, tmp_path, capsys):
-    """A central camera from sparse boards: the non-central and per-pixel candidates cannot
-    project every held-out corner, so they are screened (not fitted), shown with the count;
-    the report, summary and CLI list every candidate with its fields."""
+    """A central camera from sparse boards: the per-pixel candidate cannot project every
+    held-out corner, and the non-central splines predict their first fold no better than the
+    central model, so all three are screened (not fitted), each with its reason; the report,
+    summary and CLI list every candidate with its fields."""
     cs, cal = pinhole_auto
     assert cal.success and cal.model in CORNER_MODELS
     models = [c.model for c in cal.candidates]
@@ -147,16 +103,21 @@ def test_auto_lists_every_candidate(pinhole_auto, tmp_path, capsys):
             assert c.heldout_scored == total - c.heldout_unscored and np.isfinite(c.heldout_se_px) and c.time_s > 0
     extra = {c.model: c for c in cal.candidates[-3:]}
     for c in extra.values():
-        assert c.state == "screened" and c.heldout_unscored > 0 and c.heldout_rms_px == np.inf
-        assert f"of {total} held-out corners" in c.note and c.time_s < 5
-    assert "support of their fold's training corners" in extra["spline-axial"].note
-    assert "fewer than 2 training views" in extra["per-pixel"].note
+        assert c.state == "screened" and c.time_s < 5
+    pp = extra["per-pixel"]
+    assert pp.heldout_unscored > 0 and pp.heldout_rms_px == np.inf and f"of {total} held-out corners" in pp.note
+    assert "fewer than 2 training views" in pp.note
+    for m in ("spline-axial", "spline-noncentral"):
+        c = extra[m]
+        assert c.heldout_unscored == 0 and np.isnan(c.heldout_rms_px) and c.setting == "grid=central"
+        assert "predicts that fold's 3 held-out views no better than" in c.note, c.note
+        assert "the other 4 folds not run" in c.note
     rep = json.loads(json.dumps(cal.report()))
     assert [r["label"] for r in rep["candidates"]] == [c.label for c in cal.candidates]
     r = rep["candidates"][-1]
     assert r["state"] == "screened" and r["heldout_total"] == total and r["heldout_scored"] == 0 and r["note"]
     assert all("time_s" in r and "heldout_se_px" in r for r in rep["candidates"])
-    assert "spline-axial (knots=8) screened" in cal.summary()
+    assert "spline-axial (grid=central) screened" in cal.summary()
     # the CLI (the default candidates: all of them) prints one line per candidate
     from raycam.cli import main
     from raycam.io.corners import save_corners
@@ -167,31 +128,33 @@ def test_auto_lists_every_candidate(pinhole_auto, tmp_path, capsys):
     for c in cal.candidates:
         assert c.model in text
     assert "screened (not calibrated)" in text and "not requested" not in text
-    assert text.count("screened (not fitted)") == 2
+    assert text.count("screened (not fitted on all views)") == 2
     assert "+-" in text and f"/{total}" in text
     rep = json.loads((tmp_path / "out" / "report.json").read_text())
     assert [r["model"] for r in rep["candidates"]][-3:] == ["spline-axial", "spline-noncentral", "per-pixel"]
     assert [r["state"] for r in rep["candidates"]][-3:] == ["screened"] * 3
 
 
-def test_central_device_is_screened_by_the_estimate():
-    """A central device seen densely (every held-out corner inside its fold's support): the
-    non-central splines pass the support screen, and the linearised estimate says they cannot
-    predict clearly better, so they are not fitted and a central model is chosen."""
+def test_central_device_keeps_a_central_model():
+    """A central device seen densely: the non-central splines are either screened by their
+    first fold or cross-validated and refused by the paired rule; a central model is chosen and
+    each non-central note says which, with its numbers."""
     dev = _axial_device(0.0)
     cs = _dense_views(dev, 8, np.random.default_rng(5))
     opts = CornerOptions(candidates=("kannala-brandt", "spline", "spline-axial", "spline-noncentral"))
     cal = calibrate_corners(cs, options=opts)
     assert cal.success and cal.model in ("kannala-brandt", "spline")
     for c in [c for c in cal.candidates if c.model in ("spline-axial", "spline-noncentral")]:
-        assert c.state == "screened" and c.heldout_unscored == 0, c.note
-        assert "linearised" in c.note and "it needs <= 0.9 x" in c.note
+        assert c.state in ("screened", "scored") and c.heldout_unscored == 0, c.note
+        assert ("no better than" in c.note if c.state == "screened" else
+                "not clearly better than" in c.note and "paired standard errors" in c.note), c.note
 
 
 def test_noncentral_device_chooses_the_axial_spline():
     """An axial device (its pupil moves 1 cm) seen densely with 0.2 px noise: the axial spline
-    passes both screens, is fitted and cross-validated, predicts clearly better than every
-    central model (<= 0.9 x and by more than one standard error), and is returned."""
+    passes its one-fold screen, is fitted and cross-validated, predicts clearly better than the
+    chosen central model (by more than 2 standard errors paired over the held-out views), and
+    is returned."""
     dev = _axial_device(0.01)
     cs = _dense_views(dev, 8, np.random.default_rng(5))
     cal = calibrate_corners(cs, options=CornerOptions(candidates=("kannala-brandt", "spline", "spline-axial")))
@@ -202,9 +165,10 @@ def test_noncentral_device_chooses_the_axial_spline():
     assert nc.chosen and nc.state == "scored" and nc.heldout_unscored == 0 and nc.heldout_total == cs.n_corners
     central = [c for c in cal.candidates if c.model in CORNER_MODELS]
     best = min(c.heldout_rms_px for c in central)
-    assert nc.heldout_rms_px <= 0.9 * best and best - nc.heldout_rms_px > nc.heldout_se_px
+    assert best - nc.heldout_rms_px > nc.heldout_se_px  # clear even unpaired here
     assert all(not c.chosen and c.note for c in central) and sum(c.chosen for c in cal.candidates) == 1
-    assert "clearly better than" in cal.diagnosis
+    assert "chosen by cross-validated held-out error, clearly better than" in cal.diagnosis
+    assert "paired standard errors" in cal.diagnosis
     # measured: 0.309 px held-out (Kannala-Brandt 0.365; the noise's share ~0.28)
     assert nc.heldout_rms_px < 0.33
 

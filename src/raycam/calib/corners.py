@@ -26,19 +26,23 @@ any number of views, planar or 3D targets, partial boards) into a self-contained
    error of ...").
 5. **Beyond the central models** (:data:`AUTO_MODELS`, all in :data:`DEFAULT_CANDIDATES`): the
    axial and non-central splines and the per-pixel model cost up to a few times all the central
-   candidates, so each is screened
-   first (:mod:`raycam.calib.selection`) and fitted only where it can be chosen: a non-central
-   spline when every held-out corner lies in the support of its fold's training corners
-   (else its held-out RMS is inf) and, linearised about the chosen central model, the line
-   field's expected held-out RMS meets the parsimony rule of the per-pixel route (at most 0.9 x
-   the central one, gain above one standard error) and is below the same estimate without its
-   depth-dependent terms (the non-centrality must itself predict); then it is calibrated
-   (:func:`~raycam.calib.corners_noncentral.calibrate_corners_noncentral`, started from the
-   central spline calibration built from ``auto``'s own fits), cross-validated, and returned if
-   it meets that rule. The per-pixel model needs the target at a held-out
-   corner's pixel in two training views of its fold; where it is not, it is reported as
-   unable to project those corners. Every candidate is reported with its held-out RMS, its
-   standard error, corners scored / total, time and why it was not chosen (or fitted).
+   candidates, so each is screened first and fitted only where it can be chosen. The axial and
+   non-central splines start in base mode on the central spline calibration built from
+   ``auto``'s own fits (its grid and support: every corner the central spline projects, they
+   project). The screen is one fold
+   (:func:`~raycam.calib.corners_noncentral.first_fold_errors`: the spline adjusted from that
+   start on the first fold's training views, the fold's views then posed with it fixed): one
+   that does not predict those views better than the chosen central model on the same corners
+   is not fitted further. The others are calibrated on all views
+   (:func:`~raycam.calib.corners_noncentral.calibrate_corners_noncentral`), cross-validated on
+   every fold, and returned only when they predict clearly better: no more unprojectable
+   held-out corners and a held-out RMS lower by more than :data:`NONCENTRAL_MIN_GAIN_SE`
+   standard errors of the difference, paired over the held-out views (the per-view
+   differences of the two models' mean squared errors on the same corners). The per-pixel
+   model needs the target at a held-out corner's pixel in two training views of its fold;
+   where it is not, it is reported as unable to project those corners. Every candidate is
+   reported with its held-out RMS, its standard error, corners scored / total, time and why it
+   was not chosen (or fitted).
 
 Central cameras are returned in the frame of their parametric model (z the optical axis, x
 towards +u); a spline, whose rotation the bundle adjustment leaves free, is re-expressed in the
@@ -66,7 +70,6 @@ from ..models import KannalaBrandt, PinholeBrown, UnifiedOmni
 from .corner_bundle import CornerTable, adjust, pose_from_rays
 from ..capture.observations import check_corner_views, check_image_size
 from .focal_profile import FOCAL_UNDETERMINED, FOCAL_WEAKLY_DETERMINED, PROFILE_PARSIMONY, focal_profile
-from .selection import NONCENTRAL_MAX_HOLDOUT_RATIO
 
 __all__ = ["AUTO_MODELS", "CORNER_MODELS", "DEFAULT_CANDIDATES", "CornerOptions", "CornerCalibration", "CandidateScore", "anchor_frame",
            "calibrate_corners", "corner_views", "equidistant_start"]
@@ -86,9 +89,9 @@ NONCENTRAL_CORNER_MODELS = ("spline-axial", "spline-noncentral")
 #: scored like the central models (:mod:`raycam.calib.corners_perpixel`)
 PER_PIXEL_MODEL = "per-pixel"
 #: every candidate ``model="auto"`` can compare: the central models, fitted and cross-validated
-#: on every call, then the non-central splines and the per-pixel model, each fitted only where
-#: the screens of :mod:`raycam.calib.selection` say it can be chosen (else reported with the
-#: screen's reason)
+#: on every call, then the non-central splines (screened by one fold, :func:`_extra_candidates`)
+#: and the per-pixel model (screened by its coverage, :mod:`raycam.calib.selection`), each fitted
+#: only where its screen says it can be chosen (else reported with the screen's reason)
 AUTO_MODELS = CORNER_MODELS + NONCENTRAL_CORNER_MODELS + (PER_PIXEL_MODEL,)
 #: the default ``CornerOptions.candidates``: every model. Measured (benchmarks/RESULTS.md,
 #: "w-ncspeed"; CPU, one process, against the central candidates alone): the seven real rows
@@ -97,6 +100,14 @@ AUTO_MODELS = CORNER_MODELS + NONCENTRAL_CORNER_MODELS + (PER_PIXEL_MODEL,)
 #: as NONCENTRAL_UNDETERMINED). (Before the C++ corner pass and the shared central start: 974 s
 #: there, so they were opt-in, section "w-auto".)
 DEFAULT_CANDIDATES = AUTO_MODELS
+#: the parsimony rule of ``auto`` for the axial and non-central splines (:func:`_clearly_better`):
+#: chosen only when their held-out RMS is below the central model's by more than this many
+#: standard errors of the difference, paired over the held-out views
+NONCENTRAL_MIN_GAIN_SE = 2.0
+#: ``auto`` screens the axial and non-central splines by their first fold before fitting them
+#: on all views (:func:`_extra_candidates`); False fits and cross-validates them everywhere
+#: (the measurement of what the screen saves and costs, benchmarks/RESULTS.md "w-ncauto")
+NONCENTRAL_FOLD_SCREEN = True
 #: a per-pixel ray needs the target at its pixel in this many posed views
 PER_PIXEL_MIN_VIEWS = 2
 #: states of a candidate: fitted and cross-validated, screened out (not fitted: it cannot be
@@ -890,20 +901,24 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
 
     if extra:
         report(f"{', '.join(extra)}: screening against {chosen}")
-    others, winner, per_pixel = _extra_candidates(
+    others, (winner, gain), per_pixel = _extra_candidates(
         extra, corners, image_size, fits[chosen], best, sub, fold_of, opts,
-        spline_calibration if any(sc.model == "spline" for sc in scores) else None, fold_fits[chosen])
-    if winner is not None:
-        chosen = winner.candidates[-1].label
-    elif per_pixel is not None:  # the per-pixel model predicts held-out corners best
+        spline_calibration if any(sc.model == "spline" for sc in scores) else None, fold_fits[chosen],
+        heldout[chosen], np.asarray(usable)[have])
+    if per_pixel is not None and winner is None:  # the per-pixel model predicts held-out corners best
         chosen = next(sc.label for sc in others if sc.model == PER_PIXEL_MODEL)
     others += tuple(CandidateScore(m, 0, float("nan"), float("nan"), 0, state="not requested",
                                    note="not requested: not in CornerOptions.candidates")
                     for m in skipped)
     scores = _with_notes(tuple(scores) + others, chosen, spline_best, margin if spline_best else None)
-    if winner is not None:  # a non-central spline predicts clearly better than every central model
-        return replace(winner, candidates=scores, diagnosis=f"model {chosen} chosen by cross-validated held-out error "
-                       f"(clearly better than {best.label}); " + winner.diagnosis)
+    if winner is not None:  # a non-central spline predicts clearly better than the chosen central model
+        won = winner.candidates[-1].label
+        scores = tuple(replace(sc, chosen=sc.label == won, note="" if sc.label == won else
+                               f"{won} predicts clearly better ({gain})" if sc.label == chosen else sc.note)
+                       for sc in scores)
+        rest = winner.diagnosis.removeprefix(f"model {winner.model} chosen by cross-validated held-out error; ")
+        return replace(winner, candidates=scores, diagnosis=f"model {won} chosen by cross-validated held-out error, "
+                       f"clearly better than {best.label} ({gain}); " + rest)
     if per_pixel is not None:
         notes.append(f"the per-pixel camera's frame has the centre and axes of {best.label} (its start)")
     return _finish(fits[chosen] if per_pixel is None else per_pixel, scores, base_label, done, warn, notes, anchored)
@@ -973,26 +988,37 @@ def anchor_frame(fit, family: str):
 
 
 def _extra_candidates(extra, corners, image_size, fit, best: CandidateScore, sub: CornerTable, fold_of, opts,
-                      spline_calibration, fold_fits: dict):
+                      spline_calibration, fold_fits: dict, best_errors, views):
     """The non-central and per-pixel candidates of ``model="auto"`` against the chosen central
-    model ``best`` (its adjustment ``fit`` on ``sub``, ``fold_fits`` its folds' adjustments):
-    each screened first (:mod:`raycam.calib.selection`), fitted and cross-validated only where
-    it can be chosen.
+    model ``best`` (its adjustment ``fit`` on ``sub``, ``fold_fits`` its folds' adjustments,
+    ``best_errors`` its held-out error per corner of ``sub``; ``views``: the input's view of
+    each of ``sub``'s views).
 
-    Returns (their :class:`CandidateScore`, the non-central :class:`CornerCalibration` that
-    predicts clearly better than ``best`` or None, the per-pixel model's adjustment on all views
-    (its camera and poses) where it predicts better than ``best`` (:func:`_select`) or None).
+    The axial and non-central splines (base mode on the central spline: every corner the
+    central spline projects, they project) are screened by one fold
+    (:func:`~raycam.calib.corners_noncentral.first_fold_errors`: adjusted from the central start
+    on that fold's training views, its held-out views posed): a spline that does not predict
+    them better than ``best`` on the same corners is not fitted further (the fit on all views
+    and the other folds, most of its cost). The others are fitted on all views,
+    cross-validated on every fold and chosen by :func:`_clearly_better`. The per-pixel model
+    is screened by its coverage (:func:`raycam.calib.selection.heldout_uncovered`), then
+    calibrated per fold.
+
+    Returns (their :class:`CandidateScore`, (the non-central :class:`CornerCalibration` that
+    predicts clearly better than ``best`` or None, the sentence of its gain), the per-pixel
+    model's adjustment on all views (its camera and poses) where it predicts better than
+    ``best`` (:func:`_select`) or None).
     ``spline_calibration``: None when no central spline was fitted, else a function returning
     ``model="spline"``'s :class:`CornerCalibration` from the same fits (the non-central splines'
     start, computed once and only if one of them is fitted)."""
-    from .selection import heldout_outside_support, heldout_uncovered, noncentral_heldout_estimate
+    from .selection import heldout_uncovered
 
-    out, winner, per_pixel = [], None, None
+    out, winner, gain, per_pixel = [], None, "", None
     total = len(sub.pixels)
     w, h = fit.model.width, fit.model.height
     if extra and best.heldout_total == 0:
         return tuple(CandidateScore(m, 0, float("nan"), float("nan"), 0, state="not applicable",
-                                    note="not applicable: one posed view, nothing to hold out") for m in extra), None, None
+                                    note="not applicable: one posed view, nothing to hold out") for m in extra), (None, ""), None
     nc = [m for m in extra if m in NONCENTRAL_CORNER_MODELS]
     if nc and spline_calibration is None:
         why = ("not applicable: they start from the central spline, which is not among the candidates"
@@ -1002,51 +1028,45 @@ def _extra_candidates(extra, corners, image_size, fit, best: CandidateScore, sub
                                note=why) for m in nc]
         nc = []
     if nc:
-        from .corners_noncentral import NoncentralOptions, calibrate_corners_noncentral
+        from .corners_noncentral import NoncentralOptions, calibrate_corners_noncentral, first_fold_errors
 
         nco = NoncentralOptions(central=replace(opts, candidates=tuple(m for m in opts.candidates
                                                                        if m in CORNER_MODELS)), heldout=True)
-        t0 = time.perf_counter()
-        n_out = int(np.count_nonzero(heldout_outside_support(sub.pixels, sub.view, fold_of, w, h, nco.knots)))
-        floor = estimate = central_estimate = float("inf")
         cen, start_cache = None, {}
-        if n_out <= best.heldout_unscored:  # the second screen only where the first passes
-            Xc = np.einsum("mab,mb->ma", fit.R[sub.view], sub.points) + fit.t[sub.view]
-            q, ok = fit.model.project(Xc)[:2]
-            if ok.any():
-                floor, estimate, central_estimate = noncentral_heldout_estimate((sub.pixels - q)[ok], np.linalg.norm(Xc[ok], axis=1),
-                                                              sub.pixels[ok], w, h, nco.knots)
-        need = NONCENTRAL_MAX_HOLDOUT_RATIO * best.heldout_scored_rms_px
-        screen_s = time.perf_counter() - t0
         for m in nc:
-            if n_out > best.heldout_unscored:
-                note = (f"screened (not fitted): {n_out} of {total} held-out corners lie outside the support of "
-                        f"their fold's training corners, so its held-out RMS is inf")
-                out.append(CandidateScore(m, 0, float("nan"), float("inf"), n_out, heldout_total=total,
-                                          time_s=screen_s, state="screened", setting=f"knots={nco.knots}", note=note))
-                continue
-            if not (estimate <= need and estimate < central_estimate):
-                note = (f"screened (not fitted): linearised about {best.label}, a line field reaches {floor:.4g} px "
-                        f"on the training corners, an expected {estimate:.4g} px held out ({central_estimate:.4g} "
-                        f"without its depth terms); it needs <= {NONCENTRAL_MAX_HOLDOUT_RATIO:g} x "
-                        f"{best.heldout_scored_rms_px:.4g} = {need:.4g} px and a gain from the depth terms")
-                out.append(CandidateScore(m, 0, float("nan"), float("nan"), 0, heldout_total=total, time_s=screen_s,
-                                          state="screened", setting=f"knots={nco.knots}", note=note))
-                continue
             t0 = time.perf_counter()
             if cen is None:
                 cen = spline_calibration()
+            if NONCENTRAL_FOLD_SCREEN:
+                report(f"{m}: screening on one fold against {best.label}")
+                g = _paired_gain(*first_fold_errors(corners, image_size, cen, model=m, options=nco,
+                                                    start_cache=start_cache), best_errors, views[sub.view])
+            if NONCENTRAL_FOLD_SCREEN and not (g.n_views and g.gain > 0.0):  # the fit on all views not made
+                out.append(CandidateScore(m, 0, float("nan"), float("nan"), 0, heldout_total=total,
+                                          time_s=time.perf_counter() - t0, state="screened", setting="grid=central",
+                                          note=_screen_note(g, best.label, nco.central.folds)))
+                continue
+            details: dict = {}
             cal = calibrate_corners_noncentral(corners, image_size, model=m, options=nco, central_calibration=cen,
-                                               start_cache=start_cache)
-            spent = time.perf_counter() - t0 + screen_s
+                                               start_cache=start_cache, details=details)
+            spent = time.perf_counter() - t0
             if not cal.success or not cal.candidates or cal.candidates[-1].model != m:
                 out.append(CandidateScore(m, 0, float("nan"), float("nan"), 0, heldout_total=total, time_s=spent,
                                           state="failed", note=f"failed: {cal.status}: {cal.diagnosis}"))
                 continue
             own = replace(cal.candidates[-1], chosen=False, heldout_total=total, time_s=spent)
+            g = _paired_gain(details["heldout_errors"], details["views"], best_errors, views[sub.view])
+            clear = _clearly_better(own, best, g)
+            own = replace(own, note=f"clearly better than {best.label} ({_gain_text(g, best.label)})" if clear else
+                          _not_clearly_better_note(own, best, g))
             out.append(own)
-            if _clearly_better(own, best) and (winner is None or own.heldout_rms_px < winner.candidates[-1].heldout_rms_px):
-                winner = cal
+            if clear and (winner is None or own.heldout_rms_px < winner.candidates[-1].heldout_rms_px):
+                winner, gain = cal, _gain_text(g, best.label)
+        if winner is not None:  # a second spline clearly better too: the winner predicts better still
+            won = winner.candidates[-1].label
+            out = [replace(sc, note=f"{sc.note}, but {won} has the lower held-out RMS ({sc.heldout_rms_px:.4g} vs "
+                                    f"{winner.candidates[-1].heldout_rms_px:.4g} px)")
+                   if sc.model in nc and sc.note.startswith("clearly better") and sc.label != won else sc for sc in out]
     if PER_PIXEL_MODEL in extra:
         t0 = time.perf_counter()
         n_un = int(np.count_nonzero(heldout_uncovered(sub.pixels, sub.view, fold_of, PER_PIXEL_MIN_VIEWS)))
@@ -1059,7 +1079,7 @@ def _extra_candidates(extra, corners, image_size, fit, best: CandidateScore, sub
         else:
             sc, per_pixel = _per_pixel_candidate(fit, best, sub, fold_of, fold_fits, opts, t0)
             out.append(sc)
-    return tuple(out), winner, per_pixel
+    return tuple(out), (winner, gain), per_pixel
 
 
 def _per_pixel_candidate(fit, best: CandidateScore, sub: CornerTable, fold_of, fold_fits: dict, opts, t0: float):
@@ -1118,16 +1138,76 @@ def _per_pixel_wins(best: CandidateScore, per_pixel: CandidateScore, parsimony: 
     return _select([best, per_pixel], parsimony) == per_pixel.label
 
 
-def _clearly_better(nc: CandidateScore, c: CandidateScore) -> bool:
-    """The parsimony rule of the per-pixel route (:func:`raycam.calib.selection.choose_model`):
-    a non-central candidate replaces the central ``c`` only if it projects as many held-out
-    corners, its held-out RMS is at most ``NONCENTRAL_MAX_HOLDOUT_RATIO`` times ``c``'s and the
-    gain exceeds one standard error (of the difference, the two taken as independent)."""
-    if nc.state != "scored" or nc.heldout_unscored > c.heldout_unscored:
+@dataclass(frozen=True)
+class PairedGain:
+    """A candidate's held-out RMS against a reference's on the same corners (the views both
+    scored), and the standard error of their difference paired over those views."""
+
+    rms: float
+    rms_ref: float
+    se: float
+    n_corners: int
+    n_views: int
+
+    @property
+    def gain(self) -> float:
+        """The reference's RMS minus the candidate's (positive: the candidate predicts better)."""
+        return self.rms_ref - self.rms
+
+
+def _paired_gain(e, views, e_ref, views_ref) -> PairedGain:
+    """:class:`PairedGain` of the held-out errors ``e`` (M,) of the corners of the views
+    ``views`` (M,) (indices into the input's views) against ``e_ref`` (M',) on ``views_ref``
+    (M',), on the corners finite in both of the views both hold. The two tables are built view
+    by view from the same corners in the same order, so a view's corners pair one to one; a
+    view whose corner counts differ is left out."""
+    e, views, e_ref, views_ref = (np.asarray(x) for x in (e, views, e_ref, views_ref))
+    common = [v for v in np.intersect1d(views, views_ref)
+              if np.count_nonzero(views == v) == np.count_nonzero(views_ref == v)]
+    a, b = e[np.isin(views, common)], e_ref[np.isin(views_ref, common)]
+    view = views[np.isin(views, common)]
+    ok = np.isfinite(a) & np.isfinite(b)
+    if not ok.any():
+        return PairedGain(float("nan"), float("nan"), float("nan"), 0, 0)
+    return PairedGain(_rms(a[ok]), _rms(b[ok]), _rms_standard_error(a, view, b), int(np.count_nonzero(ok)),
+                      len(np.unique(view[ok])))
+
+
+def _clearly_better(nc: CandidateScore, c: CandidateScore, g: PairedGain) -> bool:
+    """The parsimony rule of the corner route: a non-central candidate replaces the central
+    ``c`` only if it projects as many held-out corners and, on the corners both project, its
+    held-out RMS is lower by more than :data:`NONCENTRAL_MIN_GAIN_SE` standard errors of the
+    difference, paired over the held-out views (``g``: the per-view differences of their mean
+    squared errors, so the spread between views, which both share, cancels)."""
+    if nc.state != "scored" or nc.heldout_unscored > c.heldout_unscored or g.n_views < 2:
         return False
-    a, b = nc.heldout_scored_rms_px, c.heldout_scored_rms_px
-    se = math.hypot(np.nan_to_num(nc.heldout_se_px), np.nan_to_num(c.heldout_se_px))
-    return bool(a <= NONCENTRAL_MAX_HOLDOUT_RATIO * b and b - a > se)
+    return bool(np.isfinite(g.se) and g.gain > NONCENTRAL_MIN_GAIN_SE * g.se)
+
+
+def _screen_note(g: PairedGain, ref: str, folds: int) -> str:
+    """Why a non-central spline was screened by its first fold (:func:`_extra_candidates`)."""
+    if not g.n_views:
+        return f"screened (not fitted): no held-out corner of its first fold scored by both it and {ref}"
+    return (f"screened (not fitted on all views): adjusted from the central start on the views of its first fold's "
+            f"training set, it predicts that fold's {g.n_views} held-out views no better than {ref} ({g.rms:.4g} vs "
+            f"{g.rms_ref:.4g} px on the same {g.n_corners} corners), so it cannot be clearly better; the other "
+            f"{folds - 1} folds not run")
+
+
+def _gain_text(g: PairedGain, ref: str) -> str:
+    z = g.gain / g.se if g.se > 0 else float("inf")
+    return (f"held out {g.rms:.4g} px against {g.rms_ref:.4g} px of {ref} on the same {g.n_corners} corners of "
+            f"{g.n_views} views: gain {g.gain:.3g} px, {z:.2g} paired standard errors ({g.se:.2g} px)")
+
+
+def _not_clearly_better_note(nc: CandidateScore, c: CandidateScore, g: PairedGain) -> str:
+    """Why the scored non-central ``nc`` is not chosen over ``c`` (:func:`_clearly_better`)."""
+    if nc.heldout_unscored > c.heldout_unscored:
+        return f"{nc.heldout_unscored} of {nc.heldout_total} held-out corners unprojectable (held-out inf)"
+    if g.n_views < 2 or not np.isfinite(g.se):
+        return f"not comparable with {c.label}: fewer than 2 held-out views scored by both"
+    return (f"not clearly better than {c.label}: {_gain_text(g, c.label)}; it needs a gain above "
+            f"{NONCENTRAL_MIN_GAIN_SE:g} paired standard errors")
 
 
 def _with_notes(scores, chosen: str, spline_best: str | None = None, margin: dict | None = None):
@@ -1158,10 +1238,6 @@ def _with_notes(scores, chosen: str, spline_best: str | None = None, margin: dic
                         f"held-out RMS more than one standard error above {best.label}'s ({gap})")
             elif sc.heldout_unscored > best.heldout_unscored:
                 note = f"{sc.heldout_unscored} of {sc.heldout_total} held-out corners unprojectable (held-out inf)"
-            elif sc.model in NONCENTRAL_CORNER_MODELS:
-                note = (f"not clearly better than {best.label} ({sc.heldout_scored_rms_px:.4g} vs "
-                        f"{best.heldout_scored_rms_px:.4g} px: needs <= {NONCENTRAL_MAX_HOLDOUT_RATIO:g} x and a gain "
-                        f"above one standard error){lowest}")
             elif sc.heldout_scored_rms_px >= best.heldout_scored_rms_px:
                 note = (f"held-out RMS above that of {best.label} ({sc.heldout_scored_rms_px:.4g} vs "
                         f"{best.heldout_scored_rms_px:.4g} px){lowest}")

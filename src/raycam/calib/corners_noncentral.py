@@ -82,7 +82,7 @@ from .corners import (NONCENTRAL_CORNER_MODELS, CandidateScore, CornerCalibratio
                       _length_scale, _result, _rms, _rms_standard_error, calibrate_corners, corner_views)
 
 __all__ = ["NONCENTRAL_MODELS", "NoncentralOptions", "PixelPrior", "axis_frame", "calibrate_corners_noncentral",
-           "heldout_errors", "spline_start", "scaled_lengths", "with_corner_support"]
+           "first_fold_errors", "heldout_errors", "spline_start", "scaled_lengths", "with_corner_support"]
 
 #: the non-central corner models (one home: :data:`raycam.calib.corners.NONCENTRAL_CORNER_MODELS`)
 NONCENTRAL_MODELS = NONCENTRAL_CORNER_MODELS
@@ -465,15 +465,18 @@ def _fit(prior: PixelPrior, table: CornerTable, R, t, opts: NoncentralOptions) -
                   tolerance=1e-10, min_damping=ILL_CONDITIONED_DAMPING)
 
 
-def heldout_errors(fit: AdjustResult, table: CornerTable, fold_of, max_iterations: int) -> NDArray[np.float64]:
+def heldout_errors(fit: AdjustResult, table: CornerTable, fold_of, max_iterations: int,
+                   folds=None) -> NDArray[np.float64]:
     """(M,) held-out pixel errors of a non-central fit by views: per fold, the fit re-adjusted
     (warm) on the other views, then the fold's views posed (from the fit's poses) with that
     model fixed; each table's projections start from its own observed pixels. inf: a corner
-    the model cannot project."""
-    errors = np.full(len(table.pixels), np.inf)
-    b = table.bounds
+    the model cannot project. ``folds``: the folds to run (default all); the corners of the
+    others are NaN."""
     fold_of = np.asarray(fold_of)
-    for k in np.unique(fold_of):
+    run = np.unique(fold_of) if folds is None else np.asarray(folds)
+    errors = np.where(np.isin(fold_of[table.view], run), np.inf, np.nan)
+    b = table.bounds
+    for k in run:
         test, train = np.flatnonzero(fold_of == k), np.flatnonzero(fold_of != k)
         sub, ht = table.subset(train), table.subset(test)
         res = adjust(fit.model.with_observed(sub.pixels), sub, fit.R[train], fit.t[train], loss="squared",
@@ -492,12 +495,55 @@ def _common_rms(errors: dict) -> dict:
     return {w: _rms(e[ok]) if ok.any() else float("inf") for w, e in errors.items()}
 
 
+def _problem(pixels, points, cen: CornerCalibration, model: str, opts: NoncentralOptions, start_cache):
+    """The adjustment's data from the central start ``cen``: (its posed views, the length
+    scale, their table (lengths divided by it), the poses, pixels per radian, the corners'
+    depth, the start model of ``model``, the fold of each posed view)."""
+    posed = np.flatnonzero(cen.posed)
+    scale = _length_scale([points[j] for j in posed])
+    table = CornerTable.from_views([pixels[j] for j in posed], [points[j] / scale for j in posed])
+    R0, t0 = cen.cam_from_target.R[posed], cen.cam_from_target.t[posed] / scale
+    f_px, depth = _pixels_per_radian(cen.camera, table, R0, t0)
+    start = with_corner_support(spline_start(cen.camera, model, opts.knots, start_cache, opts.start), table.pixels)
+    fold_of = np.arange(len(posed)) % min(opts.central.folds, len(posed))
+    return posed, scale, table, R0, t0, f_px, depth, start, fold_of
+
+
+def first_fold_errors(corners, image_size, central_calibration: CornerCalibration, *, model: str,
+                      options: NoncentralOptions | None = None, start_cache: dict | None = None,
+                      max_iterations: int | None = None):
+    """The cheap screen of ``model="auto"``: the held-out errors of the first fold (views 0,
+    ``folds``, 2 ``folds``, ... of the central start's posed views) of ``model`` adjusted from
+    its start (the central camera, :func:`spline_start`) and the central poses on the other
+    views only (plain least squares, at most ``max_iterations``, default
+    ``options.max_iterations``), the fold's views then posed with that model fixed: what one
+    fold of :func:`heldout_errors` measures, without the fit on all views first.
+
+    Returns:
+        (errors (M,) per corner of the posed views, NaN outside the first fold and inf where
+        the model cannot project; the view of each corner (M,), an index into ``corners``'
+        views); (empty, empty) when fewer than 2 views are posed.
+    """
+    opts = check_options_type("first_fold_errors", options, NoncentralOptions)
+    _, pixels, points, _, _, _ = corner_views(corners, image_size, func="first_fold_errors")
+    posed, _, table, R0, t0, f_px, depth, start, fold_of = _problem(pixels, points, central_calibration, model,
+                                                                   opts, start_cache)
+    if len(posed) < 2:
+        return np.zeros(0), np.zeros(0, np.int64)
+    prior = PixelPrior(start, f_px, depth, opts.smoothness, observed=table.pixels, free_axis=opts.free_axis)
+    fit = AdjustResult(prior, R0, t0, np.zeros(0), 0.0, 0, False)
+    e = heldout_errors(fit, table, fold_of, opts.max_iterations if max_iterations is None else max_iterations,
+                       folds=[0])
+    return e, posed[table.view]
+
+
 # ------------------------------------------------------------------------------ entry
 
 def calibrate_corners_noncentral(corners, image_size=None, *, model: str = "spline-axial",
                                  options: NoncentralOptions | None = None,
                                  central_calibration: CornerCalibration | None = None,
-                                 start_cache: dict | None = None) -> CornerCalibration:
+                                 start_cache: dict | None = None,
+                                 details: dict | None = None) -> CornerCalibration:
     """Calibrate an axial or non-central spline camera from target corners (module docstring).
 
     Args:
@@ -509,6 +555,9 @@ def calibrate_corners_noncentral(corners, image_size=None, *, model: str = "spli
             has it from its own fits); None: computed here.
         start_cache: a dict shared by the calls with the same ``central_calibration`` (the
             central camera's samples of :func:`spline_start`, computed once).
+        details: None, or a dict filled with ``"heldout_errors"`` (M,) (the held-out error of
+            every corner of the posed views, NaN where not computed) and ``"views"`` (M,)
+            (each corner's view, an index into ``corners``' views).
 
     Returns:
         A :class:`~raycam.calib.corners.CornerCalibration` whose camera is the spline (its
@@ -527,14 +576,8 @@ def calibrate_corners_noncentral(corners, image_size=None, *, model: str = "spli
         if central_calibration is None else central_calibration
     if not cen.success:
         return cen
-    posed = np.flatnonzero(cen.posed)
-    scale = _length_scale([points[j] for j in posed])
-    table = CornerTable.from_views([pixels[j] for j in posed], [points[j] / scale for j in posed])
-    R0, t0 = cen.cam_from_target.R[posed], cen.cam_from_target.t[posed] / scale
-    f_px, depth = _pixels_per_radian(cen.camera, table, R0, t0)
-    start = with_corner_support(spline_start(cen.camera, model, opts.knots, start_cache, opts.start), table.pixels)
-    folds = min(opts.central.folds, len(posed))
-    fold_of = np.arange(len(posed)) % folds
+    posed, scale, table, R0, t0, f_px, depth, start, fold_of = _problem(pixels, points, cen, model, opts, start_cache)
+    folds = len(np.unique(fold_of))
     weights = opts.smoothness_grid if opts.smoothness_grid is not None and folds >= 2 else (opts.smoothness,)
     fits, cv = {}, {}
     for w in weights:
@@ -554,6 +597,8 @@ def calibrate_corners_noncentral(corners, image_size=None, *, model: str = "spli
     worse = not _rms(res.errors_px) <= UNDETERMINED_RATIO * cen.rms_px + 1e-9
     if opts.heldout and not cv and folds >= 2 and not worse:
         e_cv = heldout_errors(res, table, fold_of, opts.max_iterations)
+    if details is not None:
+        details.update(heldout_errors=e_cv, views=posed[table.view])
     scored = np.isfinite(e_cv) | np.isnan(e_cv)
     own = CandidateScore(model, len(start.params), _rms(res.errors_px), _rms(e_cv), int(np.count_nonzero(~scored)),
                          _rms(e_cv[scored & np.isfinite(e_cv)]), chosen=True,

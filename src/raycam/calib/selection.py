@@ -452,80 +452,11 @@ def _other(model: str) -> str:
 # ------------------------------------------------------------------------------ corner route screens
 #
 # ``calibrate_corners(model="auto")`` compares the central models with the non-central splines
-# and the per-pixel model. Those cost several times the central candidates together (measured:
-# one non-central adjustment of 20 x 100 corners ~4 s CPU against ~4 s for every central
-# candidate with its cross-validation), so each is run only where cheap screens say it can win:
-# a screen that fails names the reason, and the candidate is reported, not fitted.
-
-
-def _grid_model(pixels: NDArray[np.float64], width: int, height: int, knots: int):
-    """A non-central spline of ``knots`` intervals with the support of ``pixels`` (its rays are
-    placeholders: the screens need its grid and support only)."""
-    from ..models import SplineNoncentral
-
-    d = np.zeros((len(pixels), 3))
-    d[:, 2] = 1.0
-    return SplineNoncentral.fit(pixels, Rays(np.zeros_like(d), d), width, height, grid=knots)
-
-
-def heldout_outside_support(pixels: NDArray[np.float64], view: NDArray[np.int64], fold_of: NDArray[np.int64],
-                            width: int, height: int, knots: int) -> NDArray[np.bool_]:
-    """(M,) the held-out corners that a non-central spline of ``knots`` intervals, fitted on the
-    other views of their fold, cannot project: their cell's controls lack the support of that
-    fold's training corners (the rule of :func:`raycam.calib.corners_noncentral.calibrate_corners_noncentral`:
-    support from the training corners, its threshold lowered until each of them is in the domain).
-
-    Args:
-        pixels: (M,2) the corners; view: (M,) their view (0..V-1); fold_of: (V,) fold per view.
-    """
-    from .corners_noncentral import with_corner_support
-
-    grid_model = _grid_model(pixels, width, height, knots)
-    outside = np.zeros(len(pixels), bool)
-    for k in np.unique(fold_of):
-        test = fold_of[view] == k
-        if test.all():
-            outside[test] = True
-            continue
-        outside[test] = ~with_corner_support(grid_model, pixels[~test]).in_domain(pixels[test])
-    return outside
-
-
-def noncentral_heldout_estimate(residuals_px: NDArray[np.float64], depth: NDArray[np.float64],
-                                pixels: NDArray[np.float64], width: int, height: int,
-                                knots: int) -> tuple[float, float, float]:
-    """What a non-central spline of ``knots`` intervals could reach, linearised about a central
-    fit: its residuals (M,2) regressed on a cubic B-spline over the image (what a central
-    spline can still change) plus the same B-spline times the corner's inverse depth (a line's
-    offset from the centre moves its pixel by offset / depth), least squares without a prior.
-
-    Returns:
-        (the regression's training RMS: the lowest RMS that freedom gives the training corners;
-        its expected held-out RMS, the training one times ``sqrt((1 + p/M) / (1 - p/M))`` with p
-        fitted columns per coordinate: the least-squares optimism, an estimate, not a bound;
-        the same expected held-out RMS without the inverse-depth columns: the line field's
-        depth dependence pays only if the former is lower).
-
-    Args:
-        residuals_px: (M,2) observed minus projected pixels of the central fit; depth: (M,)
-            the corners' distances from its centre; pixels: (M,2) the observed corners.
-    """
-    from scipy import sparse as sp
-
-    grid = _grid_model(pixels, width, height, knots).grid
-    idx, w, _, _ = grid.weights(pixels)
-    n = grid.n_controls
-    rows = np.repeat(np.arange(len(pixels)), idx.shape[1])
-    W = sp.csr_matrix((w.ravel(), (rows, idx.ravel())), shape=(len(pixels), n))
-    s = np.median(depth) / depth
-    out = []
-    for A in (sp.hstack([W, sp.diags(s) @ W]).toarray(), W.toarray()):
-        A = A[:, np.any(A != 0.0, axis=0)]  # the controls no corner reaches do not enter
-        fitted = A @ np.linalg.lstsq(A, residuals_px, rcond=None)[0]
-        train = float(np.sqrt(np.sum((residuals_px - fitted) ** 2) / len(pixels)))
-        r = A.shape[1] / len(pixels)
-        out += [train, train * float(np.sqrt((1 + r) / (1 - r))) if r < 1 else float("inf")]
-    return out[0], out[1], out[3]
+# and the per-pixel model. The per-pixel model is screened here by its coverage (it cannot project
+# a held-out corner that fewer than two training views see). The non-central splines start in
+# base mode on the central spline, whose support covers every corner, so a support screen has
+# nothing to say about them; they are screened by one fold instead
+# (:func:`raycam.calib.corners_noncentral.first_fold_errors`, in ``calib.corners``).
 
 
 def views_covering(pixels: NDArray[np.float64], view: NDArray[np.int64], n_views: int) -> NDArray[np.bool_]:
