@@ -153,7 +153,7 @@ def test_central_device_keeps_a_central_model():
 def test_noncentral_device_chooses_the_axial_spline():
     """An axial device (its pupil moves 1 cm) seen densely with 0.2 px noise: the axial spline
     passes its one-fold screen, is fitted and cross-validated, predicts clearly better than the
-    chosen central model (by more than 2 standard errors paired over the held-out views), and
+    chosen central model (by more than one standard error paired over the held-out views), and
     is returned."""
     dev = _axial_device(0.01)
     cs = _dense_views(dev, 8, np.random.default_rng(5))

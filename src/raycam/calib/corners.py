@@ -102,8 +102,14 @@ AUTO_MODELS = CORNER_MODELS + NONCENTRAL_CORNER_MODELS + (PER_PIXEL_MODEL,)
 DEFAULT_CANDIDATES = AUTO_MODELS
 #: the parsimony rule of ``auto`` for the axial and non-central splines (:func:`_clearly_better`):
 #: chosen only when their held-out RMS is below the central model's by more than this many
-#: standard errors of the difference, paired over the held-out views
-NONCENTRAL_MIN_GAIN_SE = 2.0
+#: standard errors of the difference, paired over the held-out views (the one-standard-error
+#: rule, as among the spline's settings). Measured with every spline fitted (no screen,
+#: benchmarks/RESULTS.md "w-ncauto"): on 18 simulated central cameras at 0.2 px (5 devices and
+#: the 20 x 100 set, 3 seeds) the 36 gains were -6.5 to -1.9 standard errors (a line field
+#: overfits: it predicts worse), so one standard error leaves a margin of ~3; the real sets: -3.2
+#: to -0.55 where no spline is chosen, BabelCalib plane +1.7 (chosen: 0.396 px on its test views
+#: against the central 0.423; at 2 standard errors it was refused), cube +2.8
+NONCENTRAL_MIN_GAIN_SE = 1.0
 #: ``auto`` screens the axial and non-central splines by their first fold before fitting them
 #: on all views (:func:`_extra_candidates`); False fits and cross-validates them everywhere
 #: (the measurement of what the screen saves and costs, benchmarks/RESULTS.md "w-ncauto")
