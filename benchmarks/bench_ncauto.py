@@ -55,7 +55,7 @@ def _corner_set_20x100(seed: int):
 
 def corner_sets(name: str, seed: int):
     """(kind, CornerSet) of device ``name`` with ``seed``."""
-    import raycam.sim as sim
+    from raycam import sim
     from raycam.sim.corner_views import simulate_corner_views, simulate_rig_corner_views
 
     rng = np.random.default_rng(seed)
@@ -110,7 +110,7 @@ def main() -> int:
     a = ap.parse_args()
     single_thread()
     if a.no_screen:
-        import raycam.calib.corners as corners
+        from raycam.calib import corners
 
         corners.NONCENTRAL_FOLD_SCREEN = False
     rows = []

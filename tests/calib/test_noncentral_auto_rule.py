@@ -7,9 +7,17 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import raycam.sim as sim
-from raycam.calib.corners import (CORNER_MODELS, NONCENTRAL_MIN_GAIN_SE, CandidateScore, CornerOptions, PairedGain,
-                                  _clearly_better, _paired_gain, calibrate_corners)
+from raycam import sim
+from raycam.calib.corners import (
+    CORNER_MODELS,
+    NONCENTRAL_MIN_GAIN_SE,
+    CandidateScore,
+    CornerOptions,
+    PairedGain,
+    _clearly_better,
+    _paired_gain,
+    calibrate_corners,
+)
 from raycam.calib.corners_noncentral import NoncentralOptions, first_fold_errors
 from raycam.models import PinholeBrown
 from raycam.sim.corner_views import board_points, simulate_corner_views

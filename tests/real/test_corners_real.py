@@ -44,6 +44,8 @@ class _Protocol:
         return self.cam.project(np.asarray(P, float))[0]
 
     def unproject(self, q):
+        if not hasattr(self.cam, "unproject"):  # a non-central camera (auto's choice): its lines' directions
+            return self.cam.rays(np.asarray(q, float))[0].directions
         return self.cam.unproject(np.asarray(q, float))[0]
 
 

@@ -99,6 +99,9 @@ AUTO_MODELS = CORNER_MODELS + NONCENTRAL_CORNER_MODELS + (PER_PIXEL_MODEL,)
 #: pass both screens, 16 s instead of 7 s (both splines fitted and cross-validated, both fail
 #: as NONCENTRAL_UNDETERMINED). (Before the C++ corner pass and the shared central start: 974 s
 #: there, so they were opt-in, section "w-auto".)
+#: Since "w-ncauto" (the one-fold screen, load 5-8, CPU): 20 x 100 simulated corners 4.4 s with
+#: both splines screened; the seven real rows 56 s in all (76 s with every spline fitted);
+#: BabelCalib plane 13.4 s, its non-central spline chosen.
 DEFAULT_CANDIDATES = AUTO_MODELS
 #: the parsimony rule of ``auto`` for the axial and non-central splines (:func:`_clearly_better`):
 #: chosen only when their held-out RMS is below the central model's by more than this many
@@ -1021,7 +1024,6 @@ def _extra_candidates(extra, corners, image_size, fit, best: CandidateScore, sub
 
     out, winner, gain, per_pixel = [], None, "", None
     total = len(sub.pixels)
-    w, h = fit.model.width, fit.model.height
     if extra and best.heldout_total == 0:
         return tuple(CandidateScore(m, 0, float("nan"), float("nan"), 0, state="not applicable",
                                     note="not applicable: one posed view, nothing to hold out") for m in extra), (None, ""), None
@@ -1213,7 +1215,7 @@ def _not_clearly_better_note(nc: CandidateScore, c: CandidateScore, g: PairedGai
     if g.n_views < 2 or not np.isfinite(g.se):
         return f"not comparable with {c.label}: fewer than 2 held-out views scored by both"
     return (f"not clearly better than {c.label}: {_gain_text(g, c.label)}; it needs a gain above "
-            f"{NONCENTRAL_MIN_GAIN_SE:g} paired standard errors")
+            f"{NONCENTRAL_MIN_GAIN_SE:g} paired standard error{'' if NONCENTRAL_MIN_GAIN_SE == 1 else 's'}")
 
 
 def _with_notes(scores, chosen: str, spline_best: str | None = None, margin: dict | None = None):
