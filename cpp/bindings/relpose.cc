@@ -143,6 +143,23 @@ void bind_relpose(nb::module_& m) {
       "Testing: the refinement's residuals and analytic Jacobians (w, tau) for a pose in the "
       "normalised frame of the data.");
   m.def(
+      "_relpose_scale_sigma",
+      [](Vec3s o1, Vec3s d1, Vec3s o2, Vec3s d2, CArr<double, nb::shape<3, 3>> R, CArr<double, nb::shape<3>> t,
+         Scales k1, Scales k2) {
+        raycam::RelposeData D = prepare("_relpose_scale_sigma", o1, d1, o2, d2);
+        set_ray_scales("_relpose_scale_sigma", k1, k2, &D);
+        raycam::Pose p;
+        p.R = Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(R.data());
+        p.t = Eigen::Vector3d(t(0), t(1), t(2));
+        std::vector<int64_t> all(static_cast<size_t>(D.size()));
+        for (int64_t i = 0; i < D.size(); ++i) all[static_cast<size_t>(i)] = i;
+        return raycam::relpose_scale_sigma(D, all, D.to_normalised(p));
+      },
+      "origins1"_a.noconvert(), "directions1"_a.noconvert(), "origins2"_a.noconvert(),
+      "directions2"_a.noconvert(), "R"_a.noconvert(), "t"_a.noconvert(), "ray_scales1"_a.noconvert(),
+      "ray_scales2"_a.noconvert(),
+      "Testing: relpose_scale_sigma of all pairs for a pose cam2_from_cam1 in the original frame.");
+  m.def(
       "relpose_5pt",
       [](CArr<double, nb::shape<5, 3>> y1, CArr<double, nb::shape<5, 3>> y2) {
         Eigen::Vector3d a[5], b[5];
@@ -234,6 +251,8 @@ void bind_relpose(nb::module_& m) {
         out["final_s"] = r.final_s;
         out["num_inliers"] = r.stats.num_inliers;
         out["rms_error_rad"] = r.rms_error_rad;
+        out["scale_sigma"] = r.scale_sigma;
+        out["scale_pairs"] = r.scale_pairs;
         return out;
       },
       "origins1"_a.noconvert(), "directions1"_a.noconvert(), "origins2"_a.noconvert(),

@@ -90,16 +90,10 @@ RelposeData prepare_relpose_data(const double* o1, const double* d1, const doubl
   RelposeData D;
   D.tol = tol;
   using V3 = Eigen::Map<const Eigen::Vector3d>;
-  Eigen::Vector3d c = Eigen::Vector3d::Zero();
-  for (int64_t i = 0; i < n; ++i) c += V3(o1 + 3 * i) + V3(o2 + 3 * i);
-  c /= static_cast<double>(std::max<int64_t>(2 * n, 1));
-  double ss = 0.0;
-  for (int64_t i = 0; i < n; ++i) ss += (V3(o1 + 3 * i) - c).squaredNorm() + (V3(o2 + 3 * i) - c).squaredNorm();
-  const double s = std::sqrt(ss / static_cast<double>(std::max<int64_t>(2 * n, 1)));
-  D.shift = c;
-  // coincident origins (one central camera at the same place): keep the unit, since s is
-  // then rounding noise and dividing by it would scramble the origins
-  D.scale = s > 1e-9 * (1.0 + c.norm()) ? s : 1.0;
+  const OriginFrame f = origin_frame(n, [&](int64_t k) { return V3(o1 + 3 * k); }, [&](int64_t k) { return V3(o2 + 3 * k); });
+  const Eigen::Vector3d c = f.shift;
+  D.shift = f.shift;
+  D.scale = f.scale;
   for (auto* v : {&D.o1, &D.d1, &D.m1, &D.o2, &D.d2, &D.m2}) v->resize(static_cast<size_t>(n));
   D.local.resize(static_cast<size_t>(n));
   for (int64_t i = 0; i < n; ++i) {

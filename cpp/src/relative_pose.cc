@@ -17,6 +17,47 @@ namespace {
 constexpr double kRefineWindowSigmas = 4.0;
 }  // namespace
 
+double relpose_scale_sigma(const RelposeData& D, const std::vector<int64_t>& idx, const Pose& p) {
+  constexpr double inf = std::numeric_limits<double>::infinity();
+  const int64_t n = static_cast<int64_t>(idx.size());
+  if (n <= 6) return inf;
+  const OriginFrame f = origin_frame(n, [&](int64_t k) { return D.o1[idx[k]]; }, [&](int64_t k) { return D.o2[idx[k]]; });
+  if (f.coincident) return inf;  // no metric unit
+  // the pairs in their own frame (the residual is invariant to it, the rotation's parametrisation not)
+  RelposeData L;
+  for (auto* v : {&L.o1, &L.d1, &L.o2, &L.d2}) v->resize(static_cast<size_t>(n));
+  if (!D.k1sq.empty()) L.k1sq.resize(static_cast<size_t>(n));
+  if (!D.k2sq.empty()) L.k2sq.resize(static_cast<size_t>(n));
+  for (int64_t k = 0; k < n; ++k) {
+    const int64_t i = idx[k];
+    L.o1[k] = (D.o1[i] - f.shift) / f.scale;
+    L.o2[k] = (D.o2[i] - f.shift) / f.scale;
+    L.d1[k] = D.d1[i];
+    L.d2[k] = D.d2[i];
+    if (!D.k1sq.empty()) L.k1sq[k] = D.k1sq[i];
+    if (!D.k2sq.empty()) L.k2sq[k] = D.k2sq[i];
+  }
+  const Pose q{p.R, (p.t - f.shift + p.R * f.shift) / f.scale};
+  Eigen::Matrix<double, 6, 6> H = Eigen::Matrix<double, 6, 6>::Zero();
+  Eigen::Matrix<double, 6, 1> Jk;
+  double rr = 0.0;
+  bool behind;
+  for (int64_t k = 0; k < n; ++k) {
+    const double r = detail::relpose_residual_jacobian(L, q, k, &behind, &Jk);
+    H.selfadjointView<Eigen::Lower>().rankUpdate(Jk);
+    rr += r * r;
+  }
+  H = H.selfadjointView<Eigen::Lower>();
+  const double norm_t = q.t.norm();
+  if (!(norm_t > 0)) return inf;
+  const Eigen::FullPivLU<Eigen::Matrix<double, 6, 6>> lu(H);
+  if (!lu.isInvertible()) return inf;
+  const Eigen::Matrix<double, 6, 6> cov = lu.inverse() * (rr / static_cast<double>(n - 6));
+  const Eigen::Vector3d u = q.t / norm_t;
+  const double var = u.dot(cov.bottomRightCorner<3, 3>() * u);
+  return var >= 0 && std::isfinite(var) ? std::sqrt(var) / norm_t : inf;
+}
+
 RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const RelativePoseOptions& opt) {
   RelativePoseEstimate out;
   const int64_t n = D.size();
@@ -130,6 +171,16 @@ RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const Relative
   } else {
     Eigen::Vector3d t;
     detail::solve_translation(D, inl.data(), static_cast<int64_t>(inl.size()), best.R, &t, &out.scale_observable);
+  }
+  if (out.scale_observable) {
+    // The scale's standard deviation on the pairs the refinement fitted (its window), not on
+    // the inliers inside tau: at a threshold near the noise level (1 px, 1 px) those are a
+    // truncated sample whose residual variance, and so sigma, comes out 1.5x too small
+    // (benchmarks/RESULTS.md, branch w-relpose4). On the plain angle where the scales weigh in
+    // the refinement only, as the significance test counts.
+    select(window2);
+    out.scale_pairs = inl;
+    out.scale_sigma = relpose_scale_sigma(S, inl, best);
   }
   out.pose = D.to_original(best);
   out.success = count >= relpose_min_pairs(est.mode);

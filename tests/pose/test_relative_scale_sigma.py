@@ -5,8 +5,35 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from raycam import _core
+from raycam.geometry import Pose
 from raycam.pose.relative import RelativePoseOptions, estimate_relative_pose
 from raycam.sim.two_view import relpose_problem
+
+
+def _scale_sigma_reference(o1, d1, o2, d2, pose: Pose, k1=None, k2=None) -> float:
+    """NumPy reference of the native relpose_scale_sigma: the Gauss-Newton covariance
+    s^2 (J^T J)^-1 of the refinement's residuals in the frame of the pairs' origins (centroid,
+    RMS distance), s^2 = |r|^2 / (n - 6), projected on the direction of t there, over |t|."""
+    o1, d1, o2, d2 = (np.ascontiguousarray(a) for a in (o1, d1, o2, d2))
+    n = len(o1)
+    if n <= 6:
+        return float("inf")
+    O = np.vstack([o1, o2])
+    c = O.mean(axis=0)
+    s = float(np.sqrt(np.mean(np.sum((O - c) ** 2, axis=1))))
+    if not s > 1e-9 * (1.0 + np.linalg.norm(c)):
+        return float("inf")
+    R = np.ascontiguousarray(pose.R)
+    t = (pose.t - c + R @ c) / s  # the residual kernel normalises the rays it is given alike
+    res, J = np.empty(n), np.empty((n, 6))
+    _core._relpose_residual_jacobian(o1, d1, o2, d2, R, np.ascontiguousarray(t), res, J,
+                                     np.empty(0) if k1 is None else np.ascontiguousarray(k1),
+                                     np.empty(0) if k2 is None else np.ascontiguousarray(k2))
+    norm_t = float(np.linalg.norm(t))
+    cov = np.linalg.inv(J.T @ J) * float(res @ res) / (n - 6)
+    u = t / norm_t
+    return float(np.sqrt(float(u @ cov[3:, 3:] @ u)) / norm_t)
 
 
 def _noisy(rng, d, sigma):
@@ -71,3 +98,48 @@ def test_geometry_without_scale_reports_no_sigma():
 def test_max_scale_sigma_is_checked(bad):
     with pytest.raises(ValueError, match="RelativePoseOptions: max_scale_sigma"):
         RelativePoseOptions(max_scale_sigma=bad)
+
+
+@pytest.mark.parametrize("kind", ["rig", "locally-central", "generic"])
+@pytest.mark.parametrize("scaled", [False, True])
+def test_native_scale_sigma_equals_the_numpy_reference(kind, scaled):
+    rng = np.random.default_rng(5)
+    o1, d1, o2, d2, gt, _, _ = relpose_problem(rng, 150, kind, noise_rad=1e-3, max_angle=0.3)
+    o1, o2 = o1 * 3.0 + 10.0, o2 * 3.0 + 10.0  # far from the origin, not unit scale: the frame matters
+    gt = Pose(gt.R, gt.t * 3.0 + 10.0 - gt.R @ np.full(3, 10.0))
+    k1, k2 = (rng.uniform(0.5, 1.5, 150), rng.uniform(0.5, 1.5, 150)) if scaled else (None, None)
+    pose = Pose(gt.R, gt.t * 1.01)  # off the optimum: residuals of both signs
+    ref = _scale_sigma_reference(o1, d1, o2, d2, pose, k1, k2)
+    got = _core._relpose_scale_sigma(o1, d1, o2, d2, np.ascontiguousarray(pose.R), np.ascontiguousarray(pose.t),
+                                     np.empty(0) if k1 is None else k1, np.empty(0) if k2 is None else k2)
+    assert np.isfinite(ref) and ref > 0
+    assert abs(got / ref - 1.0) < 1e-9, (got, ref)
+
+
+def test_native_scale_sigma_degenerate_inputs_are_inf():
+    o1, d1, o2, d2, gt, _, _ = relpose_problem(np.random.default_rng(6), 20, "rig", max_angle=0.3)
+    none = np.empty(0)
+    R, t = np.ascontiguousarray(gt.R), np.ascontiguousarray(gt.t)
+    # six pairs leave no degree of freedom for the noise variance
+    assert _core._relpose_scale_sigma(o1[:6], d1[:6], o2[:6], d2[:6], R, t, none, none) == np.inf
+    # one centre for every ray: no metric unit
+    z = np.zeros_like(o1)
+    assert _core._relpose_scale_sigma(z, d1, z, d2, R, t, none, none) == np.inf
+
+
+def test_estimator_scale_sigma_is_the_reference_on_its_refinement_pairs():
+    # the reported sigma is relpose_scale_sigma on the final refinement's pairs (the window
+    # max(tau, 4 sigma) at the final pose), which hold every inlier inside tau
+    rng = np.random.default_rng(7)
+    o1, d1, o2, d2, gt, _, _ = relpose_problem(rng, 400, "locally-central", noise_rad=1e-3, max_angle=0.3,
+                                               outlier_ratio=0.3)
+    for thr in (1e-3, 4e-3):
+        inl = np.zeros(len(o1), dtype=bool)
+        r = _core.estimate_relative_pose(o1, d1, o2, d2, thr, 100000, 20, 0.999, 0, 20, 3, 6, inl,
+                                         np.empty(0), np.empty(0), True, True)
+        pairs = np.asarray(r["scale_pairs"], dtype=np.int64)
+        assert r["scale_observable"] and len(pairs) >= inl.sum() and np.all(np.isin(np.flatnonzero(inl), pairs))
+        ref = _scale_sigma_reference(o1[pairs], d1[pairs], o2[pairs], d2[pairs], Pose(np.reshape(r["pose"]["R"], (3, 3)), np.asarray(r["pose"]["t"])))
+        assert abs(r["scale_sigma"] / ref - 1.0) < 1e-9
+        res = estimate_relative_pose(o1, d1, o2, d2, RelativePoseOptions(max_error_rad=thr))
+        assert res.scale_sigma == r["scale_sigma"]

@@ -60,17 +60,21 @@ def test_bad_input():
         reconstruct_two_view(cam, cam, np.zeros((5, 2)), np.arange(4), np.zeros((5, 2)), np.arange(5))
 
 
-# the stereo rig + fisheye (the seed's Fig. 6) is metric with 800 points at 0.25 px (scale
-# standard deviation ~0.08); with 200 it is ~0.15-0.19 and the scale came out 15 % off, which
-# the relative pose now reports as not determined (test_sparse_hybrid_scene_does_not_claim_its_scale)
+# the stereo rig + fisheye (the seed's Fig. 6) with 800 points at 0.25 px has a scale standard
+# deviation of ~0.07-0.10 (errors 0.5-8 % over 8 seeds): metric when the caller accepts 0.1, not
+# under the default 0.06 (a 20 % error at 3.3 sigma); with 200 points sigma is ~0.12-0.19 and the
+# scale came out up to 15 % off, which the relative pose reports as not determined
+# (test_sparse_hybrid_scene_does_not_claim_its_scale)
 @pytest.mark.parametrize("first, n, scale", [("stereo-rig", 800, True), ("pinhole", 200, False)])
 def test_with_raycam_sim_devices(rng, first, n, scale):
+    from raycam.pose.relative import RelativePoseOptions
+
     sim = pytest.importorskip("raycam.sim")
     cam1, cam2 = sim.device(first), sim.device("fisheye")
     X = hybrid_scene(rng, n)
     q1, id1 = observe(cam1, X, rng, 0.25)
     q2, id2 = observe(cam2, GT.apply(X), rng, 0.25)
-    rec = reconstruct_two_view(cam1, cam2, q1, id1, q2, id2)
+    rec = reconstruct_two_view(cam1, cam2, q1, id1, q2, id2, options=RelativePoseOptions(max_error_rad=5e-3, max_scale_sigma=0.1))
     assert rec.success and rec.scale_observable is scale
     assert np.rad2deg(rotation_angle(rec.cam2_from_cam1.R @ GT.R.T)) < 1.0
     s = 1.0 if scale else np.linalg.norm(GT.t)

@@ -34,6 +34,7 @@
 #pragma once
 
 #include <Eigen/Dense>
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <vector>
@@ -66,6 +67,32 @@ struct SideGeometry {
   Eigen::Vector3d axis = Eigen::Vector3d::Zero();    // unit axis direction (axial sides)
   Eigen::Matrix<double, 6, 1> sv = Eigen::Matrix<double, 6, 1>::Zero();  // descending
 };
+
+// The normalised frame of a set of origins: x' = (x - shift) / scale with shift their centroid
+// and scale their RMS distance from it. Coincident origins (one central camera at one place:
+// the RMS distance at rounding level) keep the unit, since dividing by rounding noise would
+// scramble them. The one home of the normalisation: prepare_relpose_data and the scale's
+// covariance (relative_pose.h) use it. origin1(k), origin2(k), k < pairs: the two origins of
+// pair k.
+struct OriginFrame {
+  Eigen::Vector3d shift = Eigen::Vector3d::Zero();
+  double scale = 1.0;
+  bool coincident = false;  // no metric unit: scale kept at 1
+};
+
+template <class Origin1, class Origin2>
+OriginFrame origin_frame(int64_t pairs, Origin1&& origin1, Origin2&& origin2) {
+  OriginFrame f;
+  const double m = static_cast<double>(std::max<int64_t>(2 * pairs, 1));
+  for (int64_t k = 0; k < pairs; ++k) f.shift += origin1(k) + origin2(k);
+  f.shift /= m;
+  double ss = 0.0;
+  for (int64_t k = 0; k < pairs; ++k) ss += (origin1(k) - f.shift).squaredNorm() + (origin2(k) - f.shift).squaredNorm();
+  const double s = std::sqrt(ss / m);
+  f.coincident = !(s > 1e-9 * (1.0 + f.shift.norm()));
+  f.scale = f.coincident ? 1.0 : s;
+  return f;
+}
 
 // Ray pairs in the normalised frame x' = (x - shift) / scale (same for both sides).
 struct RelposeData {

@@ -82,6 +82,10 @@ struct RelativePoseEstimate {
   RansacStats stats;
   double rms_error_rad = std::numeric_limits<double>::quiet_NaN();
   double final_s = 0.0;  // seconds in the final refinement and classification after RANSAC
+  // relative standard deviation of the metric scale (relpose_scale_sigma on scale_pairs);
+  // NaN where the scale is not observable
+  double scale_sigma = std::numeric_limits<double>::quiet_NaN();
+  std::vector<int64_t> scale_pairs;  // the pairs of the final refinement's window
 };
 
 namespace detail {
@@ -393,6 +397,13 @@ struct RelposeEstimator {
 };
 
 }  // namespace detail
+
+// Relative standard deviation of the metric scale of p (cam2_from_cam1 in the normalised frame
+// of D) on the pairs idx: the Gauss-Newton covariance s^2 (J^T J)^-1 of the residuals
+// relpose_residual, with s^2 = |r|^2 / (n - 6) their variance, in the frame of these pairs'
+// origins (origin_frame: centroid, RMS distance), projected on the direction of t there and
+// divided by |t|. inf for 6 pairs or fewer, coincident origins, t = 0 or a singular J^T J.
+double relpose_scale_sigma(const RelposeData& D, const std::vector<int64_t>& idx, const Pose& p);
 
 // The robust estimator on prepared data (see prepare_relpose_data).
 RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const RelativePoseOptions& opt);

@@ -87,11 +87,15 @@ class RelativePoseResult:
             when ``max_iterations`` stopped the search first (e.g. the 17-point sampler at 50 %
             outliers and more): then the pose may be wrong.
         scale_sigma: relative standard deviation of the metric scale (of the translation of
-            the rays' centroid, from the final inliers' Gauss-Newton covariance with the noise
-            variance of their residuals; estimator only, NaN where the geometry leaves the scale
-            free or for the linear solver). A rig whose matches all stay inside one camera sees
-            the scale only through the rotation: at 1 px noise and a rotation under ~1 deg it
-            exceeds 0.1 (benchmarks/RESULTS.md, session 8).
+            the rays' centroid, from the Gauss-Newton covariance of the final refinement's pairs,
+            those within max(tau, 4 noise sigma) of the pose, with the noise variance of their
+            residuals: the inliers inside a threshold near the noise level are a truncated
+            sample whose variance comes out too small; computed natively,
+            ``relpose_scale_sigma`` in ``cpp/include/raycam/relative_pose.h``; estimator only,
+            NaN where the geometry leaves the scale free or for the linear solver). A rig whose
+            matches all stay inside one camera sees the scale only through the rotation: at
+            1 px noise and a rotation under ~1 deg it exceeds 0.1 (benchmarks/RESULTS.md,
+            session 8).
         ransac_stats: where the estimator's time went (estimator only; empty otherwise):
             ``refinements`` (local optimisations run), ``models`` (hypotheses scored),
             ``solve_s``, ``score_s``, ``lo_s`` (seconds in sampling + minimal solving, in
@@ -151,9 +155,12 @@ class RelativePoseOptions:
             docs/relative_pose.md, "Termination"). False: the share inside the threshold.
         max_scale_sigma: the largest relative standard deviation of the metric scale
             (``RelativePoseResult.scale_sigma``) at which ``scale_observable`` is True; a
-            larger one leaves the pose usable up to scale. Measured on the surround rig of
-            issue 14 (1 px noise): every problem whose scale came out more than 20 % off had a
-            sigma of 0.10 or more. A large value (1e9): the geometry alone decides.
+            larger one leaves the pose usable up to scale. 0.06 puts a 20 % error at 3.3
+            sigma: on the surround rig of issue 14 (1 px noise, 400 results at 1 and 3 px, 30 %
+            and 70 % outliers) the two problems whose claimed scale came out 22-27 % off had a
+            sigma of 0.065-0.084 (0.1 claimed them), and 31 of 365 results within 20 % lose
+            their claim (benchmarks/RESULTS.md, branch w-relpose4). A large value (1e9): the
+            geometry alone decides.
     """
 
     max_error_rad: float = 1e-3
@@ -166,7 +173,7 @@ class RelativePoseOptions:
     sampler: str = "minimal"
     minimal_pairs: int = 6
     noise_corrected_ratio: bool = True
-    max_scale_sigma: float = 0.1
+    max_scale_sigma: float = 0.06
 
     def __post_init__(self) -> None:
         fn = "RelativePoseOptions"
@@ -455,8 +462,7 @@ def estimate_relative_pose(
         stats["significance_s"] = time.perf_counter() - t0
     scale_obs, sigma = bool(r["scale_observable"]) and ok, float("nan")
     if scale_obs:
-        sigma = _scale_sigma(o1[inl], d1[inl], o2[inl], d2[inl], _pose(r["pose"]),
-                             None if k1 is None else k1[inl], None if k2 is None else k2[inl])
+        sigma = float(r["scale_sigma"])
         scale_obs = bool(sigma <= op.max_scale_sigma)
     return RelativePoseResult(
         success=ok,
@@ -593,36 +599,3 @@ def gec_residuals(pose: Pose, origins1: ArrayLike, directions1: ArrayLike, origi
     R, t = pose.R, pose.t
     E = np.cross(t, R.T).T  # [t]x R, column by column
     return np.einsum("ni,ij,nj->n", d2, E, d1) + np.einsum("ni,ij,nj->n", d2, R, m1) + np.einsum("ni,ij,nj->n", m2, R, d1)
-
-
-def _scale_sigma(o1, d1, o2, d2, pose: Pose, k1=None, k2=None) -> float:
-    """Relative standard deviation of the metric scale of ``pose`` (cam2_from_cam1) on the
-    inlier pairs given: the Gauss-Newton covariance ``s^2 (J^T J)^-1`` of the refinement's
-    residuals (the native estimator's, in its normalised frame: centroid of all origins, RMS
-    distance from it), ``s^2`` their variance, projected on the direction of t. inf where
-    the normal matrix is singular."""
-    o1, d1, o2, d2 = (np.ascontiguousarray(a) for a in (o1, d1, o2, d2))
-    n = len(o1)
-    if n <= 6:
-        return float("inf")
-    O = np.vstack([o1, o2])
-    c = O.mean(axis=0)
-    s = float(np.sqrt(np.mean(np.sum((O - c) ** 2, axis=1))))
-    if not s > 1e-9 * (1.0 + np.linalg.norm(c)):
-        return float("inf")  # coincident origins: no metric unit
-    R = np.ascontiguousarray(pose.R)
-    t = (pose.t - c + R @ c) / s
-    res, J = np.empty(n), np.empty((n, 6))
-    _core._relpose_residual_jacobian(o1, d1, o2, d2, R, np.ascontiguousarray(t), res, J,
-                                     np.empty(0) if k1 is None else np.ascontiguousarray(k1),
-                                     np.empty(0) if k2 is None else np.ascontiguousarray(k2))
-    norm_t = float(np.linalg.norm(t))
-    if not norm_t > 0:
-        return float("inf")
-    try:
-        cov = np.linalg.inv(J.T @ J) * float(res @ res) / (n - 6)
-    except np.linalg.LinAlgError:
-        return float("inf")
-    u = t / norm_t
-    var = float(u @ cov[3:, 3:] @ u)
-    return float(np.sqrt(var) / norm_t) if var >= 0 and np.isfinite(var) else float("inf")
