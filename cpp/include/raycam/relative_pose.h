@@ -33,9 +33,7 @@
 // 5 pairs of one camera + 1 of another, no probe pair.
 // Otherwise 17 pairs (17-point, reduced per sample when the sample is locally central or a
 // side is axial). Each sample has one more probe pair (T(1,1) pre-test). Refinement: the linear
-// 17-point solution on all inliers is a second LM start; where the scale is observable a last
-// pass leaves out the pairs that alone move the scale by more than 0.4 of its standard
-// deviation (relpose_scale_influential). The iteration count is bounded by
+// 17-point solution on all inliers is a second LM start. The iteration count is bounded by
 // max_iterations, so every input terminates: samples that give no model count as iterations.
 #pragma once
 
@@ -406,13 +404,6 @@ struct RelposeEstimator {
 // origins (origin_frame: centroid, RMS distance), projected on the direction of t there and
 // divided by |t|. inf for 6 pairs or fewer, coincident origins, t = 0 or a singular J^T J.
 double relpose_scale_sigma(const RelposeData& D, const std::vector<int64_t>& idx, const Pose& p);
-
-// The pairs of idx whose own Gauss-Newton share of the relative scale at p, |g . J_k| |r_k|
-// with g the scale's gradient through the normal equations, exceeds max_share times the scale's
-// standard deviation (relpose_scale_sigma): the pairs that alone move a weakly observed scale.
-// Empty where relpose_scale_sigma is inf.
-std::vector<int64_t> relpose_scale_influential(const RelposeData& D, const std::vector<int64_t>& idx, const Pose& p,
-                                               double max_share);
 
 // The robust estimator on prepared data (see prepare_relpose_data).
 RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const RelativePoseOptions& opt);
