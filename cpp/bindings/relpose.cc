@@ -160,6 +160,21 @@ void bind_relpose(nb::module_& m) {
       "ray_scales2"_a.noconvert(),
       "Testing: relpose_scale_sigma of all pairs for a pose cam2_from_cam1 in the original frame.");
   m.def(
+      "_relpose_scale_influential",
+      [](Vec3s o1, Vec3s d1, Vec3s o2, Vec3s d2, CArr<double, nb::shape<3, 3>> R, CArr<double, nb::shape<3>> t,
+         double max_share) {
+        const raycam::RelposeData D = prepare("_relpose_scale_influential", o1, d1, o2, d2);
+        raycam::Pose p;
+        p.R = Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(R.data());
+        p.t = Eigen::Vector3d(t(0), t(1), t(2));
+        std::vector<int64_t> all(static_cast<size_t>(D.size()));
+        for (int64_t i = 0; i < D.size(); ++i) all[static_cast<size_t>(i)] = i;
+        return raycam::relpose_scale_influential(D, all, D.to_normalised(p), max_share);
+      },
+      "origins1"_a.noconvert(), "directions1"_a.noconvert(), "origins2"_a.noconvert(),
+      "directions2"_a.noconvert(), "R"_a.noconvert(), "t"_a.noconvert(), "max_share"_a,
+      "Testing: relpose_scale_influential of all pairs for a pose cam2_from_cam1 in the original frame.");
+  m.def(
       "relpose_5pt",
       [](CArr<double, nb::shape<5, 3>> y1, CArr<double, nb::shape<5, 3>> y2) {
         Eigen::Vector3d a[5], b[5];
@@ -253,6 +268,7 @@ void bind_relpose(nb::module_& m) {
         out["rms_error_rad"] = r.rms_error_rad;
         out["scale_sigma"] = r.scale_sigma;
         out["scale_pairs"] = r.scale_pairs;
+        out["scale_shift"] = r.scale_shift;
         return out;
       },
       "origins1"_a.noconvert(), "directions1"_a.noconvert(), "origins2"_a.noconvert(),

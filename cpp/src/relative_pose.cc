@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <iterator>
 #include <limits>
 #include <stdexcept>
 #include <vector>
@@ -15,15 +16,30 @@ namespace raycam {
 
 namespace {
 constexpr double kRefineWindowSigmas = 4.0;
+// a pair whose own Gauss-Newton share of the scale exceeds this many standard deviations of
+// the scale is left out of the stability refit (relpose_scale_influential)
+constexpr double kMaxScaleShare = 0.4;
 }  // namespace
 
-double relpose_scale_sigma(const RelposeData& D, const std::vector<int64_t>& idx, const Pose& p) {
-  constexpr double inf = std::numeric_limits<double>::infinity();
+namespace {
+
+// The pairs idx in their own frame (origin_frame: the residual is invariant to it, the
+// parametrisation of the rotation not): residuals r, Jacobians J (6 x n), the pose's t there,
+// and H = J J^T. ok false for 6 pairs or fewer or coincident origins.
+struct ScaleFit {
+  bool ok = false;
+  Eigen::Matrix<double, 6, Eigen::Dynamic> J;
+  Eigen::VectorXd r;
+  Eigen::Vector3d t = Eigen::Vector3d::Zero();
+  Eigen::Matrix<double, 6, 6> H = Eigen::Matrix<double, 6, 6>::Zero();
+};
+
+ScaleFit scale_fit(const RelposeData& D, const std::vector<int64_t>& idx, const Pose& p) {
+  ScaleFit out;
   const int64_t n = static_cast<int64_t>(idx.size());
-  if (n <= 6) return inf;
+  if (n <= 6) return out;
   const OriginFrame f = origin_frame(n, [&](int64_t k) { return D.o1[idx[k]]; }, [&](int64_t k) { return D.o2[idx[k]]; });
-  if (f.coincident) return inf;  // no metric unit
-  // the pairs in their own frame (the residual is invariant to it, the rotation's parametrisation not)
+  if (f.coincident) return out;  // no metric unit
   RelposeData L;
   for (auto* v : {&L.o1, &L.d1, &L.o2, &L.d2}) v->resize(static_cast<size_t>(n));
   if (!D.k1sq.empty()) L.k1sq.resize(static_cast<size_t>(n));
@@ -38,24 +54,59 @@ double relpose_scale_sigma(const RelposeData& D, const std::vector<int64_t>& idx
     if (!D.k2sq.empty()) L.k2sq[k] = D.k2sq[i];
   }
   const Pose q{p.R, (p.t - f.shift + p.R * f.shift) / f.scale};
-  Eigen::Matrix<double, 6, 6> H = Eigen::Matrix<double, 6, 6>::Zero();
+  out.J.resize(6, n);
+  out.r.resize(n);
   Eigen::Matrix<double, 6, 1> Jk;
-  double rr = 0.0;
   bool behind;
   for (int64_t k = 0; k < n; ++k) {
-    const double r = detail::relpose_residual_jacobian(L, q, k, &behind, &Jk);
-    H.selfadjointView<Eigen::Lower>().rankUpdate(Jk);
-    rr += r * r;
+    out.r[k] = detail::relpose_residual_jacobian(L, q, k, &behind, &Jk);
+    out.J.col(k) = Jk;
+    out.H.selfadjointView<Eigen::Lower>().rankUpdate(Jk);
   }
-  H = H.selfadjointView<Eigen::Lower>();
-  const double norm_t = q.t.norm();
-  if (!(norm_t > 0)) return inf;
-  const Eigen::FullPivLU<Eigen::Matrix<double, 6, 6>> lu(H);
-  if (!lu.isInvertible()) return inf;
-  const Eigen::Matrix<double, 6, 6> cov = lu.inverse() * (rr / static_cast<double>(n - 6));
-  const Eigen::Vector3d u = q.t / norm_t;
-  const double var = u.dot(cov.bottomRightCorner<3, 3>() * u);
-  return var >= 0 && std::isfinite(var) ? std::sqrt(var) / norm_t : inf;
+  out.H = out.H.selfadjointView<Eigen::Lower>();
+  out.t = q.t;
+  out.ok = true;
+  return out;
+}
+
+// H^-1 [0; t / |t|] / |t|: the gradient of the relative scale |t| / |t0| through the normal
+// equations (a pair's Gauss-Newton step moves the scale by g . J_k r_k). false where H is
+// singular or t = 0.
+bool scale_gradient(const ScaleFit& F, Eigen::Matrix<double, 6, 1>* g) {
+  const double norm_t = F.t.norm();
+  if (!(norm_t > 0)) return false;
+  const Eigen::FullPivLU<Eigen::Matrix<double, 6, 6>> lu(F.H);
+  if (!lu.isInvertible()) return false;
+  Eigen::Matrix<double, 6, 1> v;
+  v << Eigen::Vector3d::Zero(), F.t / (norm_t * norm_t);
+  *g = lu.solve(v);
+  return true;
+}
+
+}  // namespace
+
+double relpose_scale_sigma(const RelposeData& D, const std::vector<int64_t>& idx, const Pose& p) {
+  constexpr double inf = std::numeric_limits<double>::infinity();
+  const ScaleFit F = scale_fit(D, idx, p);
+  Eigen::Matrix<double, 6, 1> g;
+  if (!F.ok || !scale_gradient(F, &g)) return inf;
+  const double s2 = F.r.squaredNorm() / static_cast<double>(F.r.size() - 6);
+  const double var = s2 * g.dot(F.H * g);
+  return var >= 0 && std::isfinite(var) ? std::sqrt(var) : inf;
+}
+
+std::vector<int64_t> relpose_scale_influential(const RelposeData& D, const std::vector<int64_t>& idx, const Pose& p,
+                                               double max_share) {
+  std::vector<int64_t> out;
+  const ScaleFit F = scale_fit(D, idx, p);
+  Eigen::Matrix<double, 6, 1> g;
+  if (!F.ok || !scale_gradient(F, &g)) return out;
+  const double s2 = F.r.squaredNorm() / static_cast<double>(F.r.size() - 6);
+  const double sigma = std::sqrt(std::max(s2 * g.dot(F.H * g), 0.0));
+  for (size_t k = 0; k < idx.size(); ++k)
+    if (std::abs(g.dot(F.J.col(static_cast<Eigen::Index>(k))) * F.r[static_cast<Eigen::Index>(k)]) > max_share * sigma)
+      out.push_back(idx[k]);
+  return out;
 }
 
 RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const RelativePoseOptions& opt) {
@@ -181,6 +232,25 @@ RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const Relative
     select(window2);
     out.scale_pairs = inl;
     out.scale_sigma = relpose_scale_sigma(S, inl, best);
+    // Whether the scale hinges on a few pairs: refit without those that alone move it by more
+    // than kMaxScaleShare of its sigma, and report how far the scale moves (the pose stays:
+    // leaving such pairs out of the estimate raised the grid's scale medians 10-21 %). A few
+    // chance pairs inside the window can hold a weakly observed scale in a wrong basin with a
+    // small sigma (surround rig, 3 px, 70 % outliers: 59 % off at sigma 0.018, 6 % off
+    // without them; benchmarks/RESULTS.md, branch w-relpose4).
+    const std::vector<int64_t> drop = relpose_scale_influential(S, inl, best, kMaxScaleShare);
+    if (std::isfinite(out.scale_sigma) && !drop.empty()) {
+      std::vector<int64_t> keep;
+      std::set_difference(inl.begin(), inl.end(), drop.begin(), drop.end(), std::back_inserter(keep));
+      Pose alt = best;
+      detail::refine_relpose(D, keep, opt.refine_iterations, opt.max_error_rad, &alt);
+      const OriginFrame f = origin_frame(static_cast<int64_t>(inl.size()), [&](int64_t k) { return D.o1[inl[k]]; },
+                                         [&](int64_t k) { return D.o2[inl[k]]; });
+      auto length = [&](const Pose& q) { return (q.t - f.shift + q.R * f.shift).norm(); };
+      out.scale_shift = std::abs(length(alt) / length(best) - 1.0);
+    } else if (std::isfinite(out.scale_sigma)) {
+      out.scale_shift = 0.0;
+    }
   }
   out.pose = D.to_original(best);
   out.success = count >= relpose_min_pairs(est.mode);

@@ -143,3 +143,70 @@ def test_estimator_scale_sigma_is_the_reference_on_its_refinement_pairs():
         assert abs(r["scale_sigma"] / ref - 1.0) < 1e-9
         res = estimate_relative_pose(o1, d1, o2, d2, RelativePoseOptions(max_error_rad=thr))
         assert res.scale_sigma == r["scale_sigma"]
+
+
+def test_scale_sigma_at_a_threshold_near_the_noise_is_not_truncated():
+    # threshold = noise level: the inliers inside it are a truncated sample (residuals < tau),
+    # whose variance underestimates the noise; the reported sigma uses the refinement's window
+    # max(tau, 4 sigma) and stays the spread of the scale, where the inliers alone fall short
+    o1, d1, o2, d2, gt, _, _ = relpose_problem(np.random.default_rng(1), 300, "locally-central", max_angle=0.3)
+    rng = np.random.default_rng(8)
+    noise = 1e-3
+    scales, sigmas, truncated = [], [], []
+    for _ in range(40):
+        n1, n2 = _noisy(rng, d1, noise), _noisy(rng, d2, noise)
+        r = estimate_relative_pose(o1, n1, o2, n2, RelativePoseOptions(max_error_rad=noise))
+        assert r.success
+        scales.append(np.linalg.norm(r.pose.t) / np.linalg.norm(gt.t))
+        sigmas.append(r.scale_sigma)
+        i = r.inliers
+        truncated.append(_scale_sigma_reference(o1[i], n1[i], o2[i], n2[i], r.pose))
+    spread = float(np.std(scales))
+    assert 1 / 1.5 < float(np.median(sigmas)) / spread < 1.5, (np.median(sigmas), spread)
+    assert float(np.median(truncated)) < 0.8 * float(np.median(sigmas))
+
+
+def _scale_shares_reference(o1, d1, o2, d2, pose: Pose):
+    """Each pair's Gauss-Newton share of the relative scale over the scale's standard deviation
+    (NumPy reference of relpose_scale_influential): g . J_k r_k / sigma, g = H^-1 [0; t/|t|^2]."""
+    n = len(o1)
+    O = np.vstack([o1, o2])
+    c = O.mean(axis=0)
+    s = float(np.sqrt(np.mean(np.sum((O - c) ** 2, axis=1))))
+    t = (pose.t - c + pose.R @ c) / s
+    res, J = np.empty(n), np.empty((n, 6))
+    none = np.empty(0)
+    _core._relpose_residual_jacobian(o1, d1, o2, d2, np.ascontiguousarray(pose.R), np.ascontiguousarray(t), res, J, none, none)
+    H = J.T @ J
+    g = np.linalg.solve(H, np.concatenate([np.zeros(3), t / (t @ t)]))
+    sigma = np.sqrt(float(res @ res) / (n - 6) * g @ H @ g)
+    return (J @ g) * res / sigma
+
+
+def test_influential_pairs_are_those_of_the_reference():
+    rng = np.random.default_rng(9)
+    o1, d1, o2, d2, gt, _, _ = relpose_problem(rng, 300, "locally-central", noise_rad=1e-3, max_angle=0.05)
+    right = _scale_shares_reference(o1, d1, o2, d2, gt)
+    # a wrong match: ray 2 of pair 0 turned by 10 noise sigmas about an axis normal to it
+    axis = np.cross(d2[0], [0.0, 0.0, 1.0])
+    d2 = d2.copy()
+    d2[0] = d2[0] + 1e-2 * axis / np.linalg.norm(axis)
+    d2[0] /= np.linalg.norm(d2[0])
+    shares = _scale_shares_reference(o1, d1, o2, d2, gt)
+    assert abs(shares[0]) > 3 * abs(right[0]) and abs(shares[0]) > 5 * np.median(np.abs(shares))
+    for max_share in (0.05, 0.1, 0.4):
+        got = np.asarray(_core._relpose_scale_influential(o1, d1, o2, d2, np.ascontiguousarray(gt.R),
+                                                          np.ascontiguousarray(gt.t), max_share), dtype=np.int64)
+        want = np.flatnonzero(np.abs(shares) > max_share)
+        np.testing.assert_array_equal(got, want)
+        assert max_share == 0.4 or (0 in got and len(got) < 100)
+
+
+def test_scale_shift_is_zero_without_noise_and_nan_without_scale():
+    o1, d1, o2, d2, _, _, _ = relpose_problem(np.random.default_rng(0), 200, "rig", max_angle=0.3)
+    r = estimate_relative_pose(o1, d1, o2, d2, RelativePoseOptions(max_error_rad=1e-6))
+    assert r.scale_observable and 0.0 <= r.scale_shift < 1e-9
+    o1, d1, o2, d2, _, _, _ = relpose_problem(np.random.default_rng(4), 200, "central", max_angle=0.3)
+    r = estimate_relative_pose(o1, d1, o2, d2, RelativePoseOptions(max_error_rad=1e-6))
+    assert np.isnan(r.scale_shift)
+

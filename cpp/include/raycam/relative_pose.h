@@ -33,7 +33,10 @@
 // 5 pairs of one camera + 1 of another, no probe pair.
 // Otherwise 17 pairs (17-point, reduced per sample when the sample is locally central or a
 // side is axial). Each sample has one more probe pair (T(1,1) pre-test). Refinement: the linear
-// 17-point solution on all inliers is a second LM start. The iteration count is bounded by
+// 17-point solution on all inliers is a second LM start. Where the scale is observable, its
+// standard deviation on the refinement's pairs (relpose_scale_sigma) and a refit without the
+// pairs that alone move it by more than 0.4 sigma (relpose_scale_influential), whose relative
+// change of the scale is reported (scale_shift). The iteration count is bounded by
 // max_iterations, so every input terminates: samples that give no model count as iterations.
 #pragma once
 
@@ -86,6 +89,9 @@ struct RelativePoseEstimate {
   // NaN where the scale is not observable
   double scale_sigma = std::numeric_limits<double>::quiet_NaN();
   std::vector<int64_t> scale_pairs;  // the pairs of the final refinement's window
+  // relative change of the scale when refitted without the pairs of outsized influence on it
+  // (0 when there are none; NaN where scale_sigma is not finite)
+  double scale_shift = std::numeric_limits<double>::quiet_NaN();
 };
 
 namespace detail {
@@ -404,6 +410,13 @@ struct RelposeEstimator {
 // origins (origin_frame: centroid, RMS distance), projected on the direction of t there and
 // divided by |t|. inf for 6 pairs or fewer, coincident origins, t = 0 or a singular J^T J.
 double relpose_scale_sigma(const RelposeData& D, const std::vector<int64_t>& idx, const Pose& p);
+
+// The pairs of idx whose own Gauss-Newton share of the relative scale at p, |g . J_k| |r_k|
+// with g the scale's gradient through the normal equations, exceeds max_share times the scale's
+// standard deviation (relpose_scale_sigma): the pairs that alone move a weakly observed scale.
+// Empty where relpose_scale_sigma is inf.
+std::vector<int64_t> relpose_scale_influential(const RelposeData& D, const std::vector<int64_t>& idx, const Pose& p,
+                                               double max_share);
 
 // The robust estimator on prepared data (see prepare_relpose_data).
 RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const RelativePoseOptions& opt);

@@ -61,7 +61,10 @@ class RelativePoseResult:
         scale_observable: the metric length of t is determined by the data: the geometry
             fixes it (not central, not a pure translation of a locally central rig) and its
             relative standard deviation ``scale_sigma`` is at most
-            ``RelativePoseOptions.max_scale_sigma`` (estimator only).
+            ``RelativePoseOptions.max_scale_sigma`` (estimator only), and it does not hinge on a
+            few pairs: refitted without the pairs that alone move it by more than 0.4 sigma
+            (``relpose_scale_influential``, ``cpp/include/raycam/relative_pose.h``), it moves by
+            at most twice ``max_scale_sigma`` (``scale_shift``).
         degeneracy: ``"none"`` (generic rays, 17-point), ``"central"`` (both sides central:
             essential matrix on bearings), ``"locally-central"`` (every pair inside one camera
             of a rig: the reduced problem of Li, Hartley & Kim 2008), ``"axial"`` (a side whose
@@ -96,6 +99,10 @@ class RelativePoseResult:
             matches all stay inside one camera sees the scale only through the rotation: at
             1 px noise and a rotation under ~1 deg it exceeds 0.1 (benchmarks/RESULTS.md,
             session 8).
+        scale_shift: relative change of the metric scale when refitted without the pairs that
+            alone move it by more than 0.4 ``scale_sigma`` (0 where there are none; NaN where
+            ``scale_sigma`` is): a few chance pairs can hold a weak scale in a wrong basin with
+            a small sigma (benchmarks/RESULTS.md, branch w-relpose4).
         ransac_stats: where the estimator's time went (estimator only; empty otherwise):
             ``refinements`` (local optimisations run), ``models`` (hypotheses scored),
             ``solve_s``, ``score_s``, ``lo_s`` (seconds in sampling + minimal solving, in
@@ -119,6 +126,7 @@ class RelativePoseResult:
     min_inliers: int = 0
     ransac_stats: dict = field(default_factory=dict)
     scale_sigma: float = float("nan")
+    scale_shift: float = float("nan")
 
 
 #: the native estimator's counters copied into RelativePoseResult.ransac_stats
@@ -460,15 +468,17 @@ def estimate_relative_pose(
                                         solutions=_SAMPLE_SOLUTIONS)
         ok = int(inl.sum()) >= k_min
         stats["significance_s"] = time.perf_counter() - t0
-    scale_obs, sigma = bool(r["scale_observable"]) and ok, float("nan")
+    scale_obs, sigma, shift = bool(r["scale_observable"]) and ok, float("nan"), float("nan")
     if scale_obs:
         sigma = float(r["scale_sigma"])
-        scale_obs = bool(sigma <= op.max_scale_sigma)
+        shift = float(r["scale_shift"])
+        scale_obs = bool(sigma <= op.max_scale_sigma) and bool(shift <= _MAX_SCALE_SHIFT * op.max_scale_sigma)
     return RelativePoseResult(
         success=ok,
         pose=_pose(r["pose"]) if ok else None,
         scale_observable=scale_obs,
         scale_sigma=sigma,
+        scale_shift=shift,
         degeneracy=degeneracy,
         inliers=inl if ok else np.zeros_like(inl),
         iterations=int(r["iterations"]),
@@ -480,6 +490,9 @@ def estimate_relative_pose(
     )
 
 
+#: a scale whose refit without its most influential pairs moves by more than this many
+#: ``max_scale_sigma`` is not claimed (RelativePoseResult.scale_shift)
+_MAX_SCALE_SHIFT = 2.0
 #: the significance test of :func:`estimate_relative_pose` counts a sample as 6 pairs (the
 #: 5 + 1 and near-minimal samplers; the larger linear samples make it conservative) with up
 #: to 10 solutions (the 5-point solver's bound)
