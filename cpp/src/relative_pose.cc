@@ -19,9 +19,6 @@ constexpr double kRefineWindowSigmas = 4.0;
 // a pair whose own Gauss-Newton share of the scale exceeds this many standard deviations of
 // the scale is left out of the stability refit (relpose_scale_influential)
 constexpr double kMaxScaleShare = 0.4;
-}  // namespace
-
-namespace {
 
 // The pairs idx in their own frame (origin_frame: the residual is invariant to it, the
 // parametrisation of the rotation not): residuals r, Jacobians J (6 x n), the pose's t there,
