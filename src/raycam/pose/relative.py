@@ -166,9 +166,9 @@ class RelativePoseOptions:
             larger one leaves the pose usable up to scale. 0.06 puts a 20 % error at 3.3
             sigma: on the surround rig of issue 14 (1 px noise, 400 results at 1 and 3 px, 30 %
             and 70 % outliers) the two problems whose claimed scale came out 22-27 % off had a
-            sigma of 0.065-0.084 (0.1 claimed them), and 31 of 365 results within 20 % lose
-            their claim (benchmarks/RESULTS.md, branch w-relpose4). A large value (1e9): the
-            geometry alone decides.
+            sigma of 0.065-0.084 (0.1 claimed them); claims fell 365 -> 328, 35 of the 37
+            results that lost theirs within 20 % (benchmarks/RESULTS.md, branch w-relpose4). A
+            large value (1e9): the geometry alone decides.
     """
 
     max_error_rad: float = 1e-3
