@@ -34,3 +34,16 @@ def test_align_recovers_a_similarity():
     Y = 2.5 * X @ so3_exp([0.3, -0.2, 0.1]).T + [1.0, 2.0, 3.0]
     assert np.abs(hybrid_sfm._align(X, Y, scale=True) - Y).max() < 1e-12
     assert np.abs(hybrid_sfm._align(X, Y, scale=False) - Y).max() > 0.1
+
+
+def test_a_scale_too_uncertain_to_claim_is_reported_with_its_sigma():
+    """Fig. 6's stereo rig carries a scale; when its sigma is above the bound the table and the
+    finding say so instead of a bare "up to scale" (two central cameras: no sigma at all)."""
+    row = dict(figure="Fig. 6", camera1="stereo-rig", camera2="seed-fisheye", success=True, matches=226,
+               points=143, scale_observable=False, scale_sigma=0.153, rotation_deg=0.2, translation_dir_deg=3.0,
+               baseline_ratio=1.0, point_rms_percent=3.7)
+    assert hybrid_sfm._scale_cell(row) == "up to scale (sigma 0.15)"
+    assert hybrid_sfm._scale_cell(dict(row, scale_sigma=float("nan"))) == "up to scale"
+    assert hybrid_sfm._scale_cell(dict(row, scale_observable=True)) == "metric"
+    (f,) = hybrid_findings([row])
+    assert f["reproduced"] and "relative standard deviation 0.15 is above the bound 0.06" in f["raycam"]

@@ -93,6 +93,7 @@ def run(*, quick: bool = False, seed: int = 0, progress=None, cache: dict | None
         q2, id2 = observe_points(run2.dev, dev2_from_dev1.apply(X1), rng, MATCH_NOISE_PX)
         rec = reconstruct_two_view(cam1, cam2, q1, id1, q2, id2)
         row.update(success=rec.success, status=rec.degeneracy, scale_observable=rec.scale_observable,
+                   scale_sigma=float(rec.relative_pose.scale_sigma),
                    matches=int(np.intersect1d(id1, id2).size), rms_angle_deg=float(np.degrees(rec.rms_angle_rad)))
         if not rec.success:
             continue
@@ -128,13 +129,22 @@ def _cells(r):
     head = [r["figure"], f"{r['camera1']} + {r['camera2']}"]
     if not r["success"]:
         return head + [r.get("matches"), f"failed: {r.get('status')}"] + [None] * 5
-    return head + [r["matches"], r["points"], "metric" if r["scale_observable"] else "up to scale",
+    return head + [r["matches"], r["points"], _scale_cell(r),
                    f"{r['rotation_deg']:.3g}", f"{r['translation_dir_deg']:.3g}",
                    f"{r['baseline_ratio']:.4g}" if r["scale_observable"] else "-", f"{r['point_rms_percent']:.3g}"]
 
 
+def _scale_cell(r) -> str:
+    """"metric", or "up to scale" with the scale's relative standard deviation where the rays
+    carry one (a non-central camera) but too little of it to claim (``max_scale_sigma``)."""
+    if r["scale_observable"]:
+        return "metric"
+    sigma = r.get("scale_sigma", float("nan"))
+    return f"up to scale (sigma {sigma:.2g})" if np.isfinite(sigma) else "up to scale"
+
+
 def format_table(rows: list[dict]) -> str:
-    return text_table(_header(), [_cells(r) for r in rows], [8, 28, 8, 7, 12, 10, 12, 12, 10])
+    return text_table(_header(), [_cells(r) for r in rows], [8, 28, 8, 7, 24, 10, 12, 12, 10])
 
 
 def to_markdown(rows: list[dict]) -> str:

@@ -60,6 +60,10 @@ def hybrid_findings(rows: list[dict]) -> list[dict]:
         if r["success"] and r["scale_observable"]:
             ok = ok and abs(r["baseline_ratio"] - 1) < 0.1
             metric = f", baseline {r['baseline_ratio']:.3g}x the true one (metric)"
+        elif r["success"] and np.isfinite(r.get("scale_sigma", np.nan)):
+            from ..pose.relative import RelativePoseOptions
+            metric = (f", up to scale: the scale's relative standard deviation {r['scale_sigma']:.2g} is above "
+                      f"the bound {RelativePoseOptions().max_scale_sigma:g} for claiming it")
         out.append(dict(finding=f"{r['figure']}: {r['camera1']} + {r['camera2']}, both calibrated by raycam: motion "
                                 f"and structure qualitatively correct",
                         seed="qualitatively correct (no numbers)",
