@@ -25,6 +25,18 @@ def board_points(nx: int = 10, ny: int = 8, spacing: float = 30.0) -> NDArray[np
     return np.c_[g, np.zeros(len(g))]
 
 
+def _image_box(width: int, height: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The corners of the image's pixel box: (0, 0) is the centre of the top-left pixel, so the
+    image spans [-0.5, width - 0.5] x [-0.5, height - 0.5] (what CornerSet accepts)."""
+    return np.array([-0.5, -0.5]), np.array([width - 0.5, height - 0.5])
+
+
+def _in_box(q: NDArray, lo: NDArray, hi: NDArray) -> NDArray[np.bool_]:
+    """(N,) bool: the pixels q (N,2) that are finite and inside [lo, hi] (per coordinate)."""
+    with np.errstate(invalid="ignore"):
+        return np.all((q >= lo) & (q <= hi), axis=1)
+
+
 def _board_pose(rng: np.random.Generator, max_angle_rad: float, tilt_rad: float, distance: float, sign: float):
     """A random board pose ``cam_from_target``: its centre ``distance`` away, up to
     ``max_angle_rad`` from the z axis, its normal tilted from the viewing direction."""
@@ -101,18 +113,20 @@ def _simulate(camera, n_views: int, rng: np.random.Generator, X, pose, noise_px:
     ``min_corners`` corners in the image, with pixel noise: (CornerSet, Pose batch)."""
     from ..capture.observations import CornerSet
 
+    lo, hi = _image_box(camera.width, camera.height)
     px, pts, Rs, ts = [], [], [], []
     for _ in range(max_tries):
         if len(px) == n_views:
             break
         R, t = pose()
         q, ok = camera.project(X @ R.T + t)
-        ok &= np.all(np.isfinite(q), axis=1)
-        ok &= (q[:, 0] >= 0) & (q[:, 0] <= camera.width - 1) & (q[:, 1] >= 0) & (q[:, 1] <= camera.height - 1)
+        ok &= _in_box(q, lo + 0.5, hi - 0.5)  # noise-free corners on the pixel centres' grid extent
         if ok.sum() < min_corners:
             continue
         q = q[ok] + rng.normal(size=(int(ok.sum()), 2)) * noise_px
-        inside = np.all((q >= -0.5) & (q <= [camera.width - 0.5, camera.height - 0.5]), axis=1)  # noise moved out
+        inside = _in_box(q, lo, hi)  # the noise may move a corner out
+        if inside.sum() < min_corners:
+            continue
         px.append(q[inside])
         pts.append(X[ok][inside])
         Rs.append(R)
@@ -139,21 +153,28 @@ def simulate_rig_corner_views(rig, n_views: int, rng: np.random.Generator, *, bo
     from ..capture.observations import CornerSet
 
     X = board_points() if board is None else np.asarray(board, float)
+    lo, hi = _image_box(rig.width, rig.height)
     px, pts, Rs, ts = [], [], [], []
     for _ in range(max_tries):
         if len(px) == n_views:
             break
         R, t = _board_pose(rng, max_angle_rad, tilt_rad, distance, 1.0)
-        q, Y = [], []
-        for uv, ok in rig.project_all(X @ R.T + t):
+        q, Y, box_lo, box_hi = [], [], [], []
+        for (uv, ok), (u_lo, u_hi) in zip(rig.project_all(X @ R.T + t), rig.sub_image_bounds()):
             ok &= (uv[:, 1] >= 0) & (uv[:, 1] <= rig.height - 1)
             q.append(uv[ok])
             Y.append(X[ok])
+            box_lo.append(np.tile([u_lo, lo[1]], (int(ok.sum()), 1)))
+            box_hi.append(np.tile([u_hi, hi[1]], (int(ok.sum()), 1)))
         q, Y = np.concatenate(q), np.concatenate(Y)
         if len(q) < min_corners:
             continue
-        px.append(q + rng.normal(size=q.shape) * noise_px)
-        pts.append(Y)
+        q = q + rng.normal(size=q.shape) * noise_px
+        inside = _in_box(q, np.concatenate(box_lo), np.concatenate(box_hi))  # each in its own sub-image
+        if inside.sum() < min_corners:
+            continue
+        px.append(q[inside])
+        pts.append(Y[inside])
         Rs.append(R)
         ts.append(t)
     if len(px) < n_views:
