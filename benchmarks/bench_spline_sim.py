@@ -572,8 +572,8 @@ def run_rig(name: str, seeds: int, views: int) -> dict:
                                           cal.rig_from_target.t[posed], poses.R[posed], poses.t[posed])
         # the floor
         table, cam = rig_table([cs.views[j].pixels for j in posed], [cs.views[j].points for j in posed], sub)
-        pins = [Subset(PinholeBrown(c.width, c.height, c.K[0, 0], c.K[1, 1], c.K[0, 2], c.K[1, 2],
-                                    dist=(0.0,) * 5), np.arange(4)) for c in dev.cams]
+        pins = [_Truncated(PinholeBrown(c.width, c.height, c.K[0, 0], c.K[1, 1], c.K[0, 2], c.K[1, 2],
+                                    dist=(0.0,) * 5), 4) for c in dev.cams]
         cfr = [p.inverse() for p in dev.rig_from_cams]
         fl = adjust(_RigModel(pins, np.array([p.R for p in cfr]), np.array([p.t for p in cfr]), cam), table,
                     poses.R[posed], poses.t[posed], loss="squared", max_iterations=50, tolerance=1e-12)

@@ -7,9 +7,9 @@ import pytest
 
 import raycam.sim as sim
 from _align import board_alignment, line_errors
-from raycam.calib.corners import CornerOptions
+from raycam.calib.corners import CornerOptions, calibrate_corners
 from raycam.calib.corners_rig import SplineRig, calibrate_rig_corners
-from raycam.sim.corner_views import board_points, simulate_rig_corner_views
+from raycam.sim.corner_views import board_points, simulate_corner_views, simulate_rig_corner_views
 
 BOARD = board_points(8, 6, 0.04)
 OPTIONS = CornerOptions(candidates=("opencv5",), folds=2)
@@ -76,3 +76,48 @@ class TestCalibrateRigCorners:
         cs, _ = simulate_rig_corner_views(rig, 2, rng, board=BOARD, distance=0.4, max_angle_rad=0.3)
         with pytest.raises(ValueError, match="calibrate_rig_corners: sub_images must name at least one camera"):
             calibrate_rig_corners(cs, sub_images=[])
+
+
+def test_three_camera_rig_from_corners():
+    """The three divergent cameras: exact noise-free, and at 0.2 px the seeded ray error small
+    (at 120 x 120 px, f 120, 10 views the 9 coefficients per camera leave cx, cy 1-2.5 px off: 6.5
+    mrad at seed 6; at 240 x 240, f 240, 1.8 mrad)."""
+    rig = sim.device("three-camera-rig", width=240, height=240, f=240.0)
+    for noise, seed in ((0.0, 5), (0.2, 6)):
+        cs, poses = simulate_rig_corner_views(rig, 10, np.random.default_rng(seed), board=BOARD, distance=0.4,
+                                              max_angle_rad=0.4, noise_px=noise)
+        cal = calibrate_rig_corners(cs, sub_images=_sub(rig), model="opencv5", options=OPTIONS)
+        assert cal.success, cal.diagnosis
+        assert len(cal.camera.cam_from_rig) == 3
+        ang, dist, ok = _errors(cal, rig, poses)
+        assert ok.mean() > 0.8
+        if noise == 0:
+            assert cal.rms_px < 1e-8 and ang.max() < 1e-7 and dist.max() < 1e-9  # (arccos: 1.5e-8 rad resolution)
+            for k, truth in enumerate(rig.rig_from_cams):  # the calibrated rig frame is camera 0's
+                rel, rel_true = cal.camera.cam_from_rig[k], truth.inverse() @ rig.rig_from_cams[0]
+                assert np.abs(rel.t - rel_true.t).max() < 1e-9 and np.abs(rel.R - rel_true.R).max() < 1e-9
+        else:
+            assert 0.2 < cal.rms_px < 0.3
+            assert np.sqrt(np.mean(ang ** 2)) < 3e-3
+
+
+def test_one_camera_model_on_a_rig_image_names_the_rig_route(rig):
+    """calibrate_corners given a rig image: POOR_FIT (about 120 px), and the diagnosis says why
+    and which route to take."""
+    cs, _ = simulate_rig_corner_views(rig, 6, np.random.default_rng(0), board=BOARD, distance=0.4,
+                                      max_angle_rad=0.3, noise_px=0.2)
+    cal = calibrate_corners(cs, options=OPTIONS)
+    assert cal.status == "POOR_FIT" and not cal.success
+    assert "6 of 6 views (view0, view1, view2, ...) hold the same board point at two pixels" in cal.diagnosis
+    assert "raycam.calibrate_rig_corners(corners, sub_images=" in cal.diagnosis
+
+
+def test_poor_fit_of_one_camera_only_asks_about_a_rig(rng):
+    """Shuffled corners of one camera: no board point twice, so no claim that it is a rig."""
+    cs, _ = simulate_corner_views(sim.device("pinhole"), 5, rng, board=BOARD, distance=0.6)
+    shuffled = [(rng.permutation(v.pixels), v.points) for v in cs.views]
+    cal = calibrate_corners(shuffled, cs.image_size, options=OPTIONS)
+    assert cal.status == "POOR_FIT"
+    assert "two pixels" not in cal.diagnosis
+    assert "is the image several cameras side by side? then calibrate it with raycam.calibrate_rig_corners" \
+        in cal.diagnosis

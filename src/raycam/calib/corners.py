@@ -1424,7 +1424,8 @@ def _result(fit, sub, have, usable, names, pixels, points, size, units, scale, m
     if np.median(allerr) > MAX_MEDIAN_ERROR_DIAGONAL * diag:
         status = "POOR_FIT"
         diagnosis = (f"the median training error {np.median(allerr):.3g} px exceeds "
-                     f"{100 * MAX_MEDIAN_ERROR_DIAGONAL:g} % of the image diagonal: no model explains the corners")
+                     f"{100 * MAX_MEDIAN_ERROR_DIAGONAL:g} % of the image diagonal: no model explains the corners"
+                     + _rig_hint(names, points))
     if focal is not None and not focal.determined and status == "OK":
         status = FOCAL_UNDETERMINED
         diagnosis = ("the views do not determine the focal length: " + focal.sentence() + ": a focal length half or "
@@ -1475,6 +1476,19 @@ def _spread_deg(vectors, axial: bool = True) -> float:
     N = N / np.linalg.norm(N, axis=1, keepdims=True)
     c = N @ N.T
     return float(np.degrees(np.arccos(np.clip((np.abs(c) if axial else c).min(), -1.0, 1.0))))
+
+
+def _rig_hint(names, points) -> str:
+    """The POOR_FIT diagnosis' pointer to the rig route: a board point twice in one view is a
+    rig image (several cameras side by side, a corner seen by two of them)."""
+    twice = [nm for nm, X in zip(names, points) if len(np.unique(X, axis=0)) < len(X)]
+    route = ("calibrate it with raycam.calibrate_rig_corners(corners, sub_images=[(x0, width), ...]), one camera "
+             "per sub-image (docs/corner_calibration.md, 'Rigs')")
+    if twice:
+        eg = ", ".join(twice[:3]) + (", ..." if len(twice) > 3 else "")
+        return (f" ({len(twice)} of {len(names)} views ({eg}) hold the same board point at two pixels: a rig of "
+                f"cameras side by side in one image, which no single camera model fits: {route})")
+    return f" (is the image several cameras side by side? then {route})"
 
 
 def _failed(names, size, units, status, diagnosis, warn, scores=()) -> CornerCalibration:
