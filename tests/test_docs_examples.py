@@ -80,6 +80,7 @@ GIVEN = {
         raycam.save_corners("corners.json", _cs)
         points_cam = np.array([[0.1, 0.05, 1.0], [-0.2, 0.1, 2.0]])
     """,
+    ("corner_calibration.md", "import numpy as np, raycam, raycam.sim"): "",
     ("devices.md", "import raycam.sim as sim"): """
         pixels = np.array([[320.0, 240.0], [100.0, 90.0], [-5.0, 3.0]])
         points = np.array([[0.5, 0.2, 2.0], [-1.0, 0.3, 3.0]])
@@ -138,6 +139,11 @@ CHECK = {
         px, ok = cal.camera.project(points_cam)
         assert px.shape == (2, 2) and ok.all()
         assert len(cal.cam_from_target) == 6
+    """,
+    ("corner_calibration.md", "import numpy as np, raycam, raycam.sim"): """
+        assert capsys.readouterr().out.strip() == "True OK 0.27"
+        assert len(cal.camera.cam_from_rig) == 2 and ok.all() and cal.posed.all()
+        assert abs(np.linalg.norm(cal.camera.cam_from_rig[1].t) - 0.12) < 2e-3   # the 0.12 m baseline
     """,
     ("devices.md", "import raycam.sim as sim"): """
         assert rays.origins.shape == (3, 3)                    # (N,2) -> Rays (N)
