@@ -80,12 +80,7 @@ def run(name: str, seed: int) -> dict:
     import raycam
     from raycam.calib.corners import NONCENTRAL_CORNER_MODELS
 
-    try:
-        kind, cs = corner_sets(name, seed)
-    except ValueError as exc:  # the simulator's corner landed outside the image
-        return {"device": name, "kind": "non-central" if name in RIGS or name in NONCENTRAL else "central",
-                "seed": seed, "status": f"not simulated: {exc}", "model": "-", "posed": "-", "noncentral": {},
-                "wall_s": float("nan"), "cpu_s": float("nan")}
+    kind, cs = corner_sets(name, seed)  # (the rigs' corners inside the image since w-simrig)
     t0, c0 = time.perf_counter(), time.process_time()
     cal = raycam.calibrate_corners(cs)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
