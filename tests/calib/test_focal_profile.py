@@ -6,6 +6,8 @@ only shifted, returned status OK with f = 3660-20024 px at 0.2 and 1 px noise (s
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -304,3 +306,37 @@ def test_spread_of_directions_and_of_planes():
     assert np.isclose(_spread_deg([up, tilted]), np.degrees(0.1))
     assert np.isclose(_spread_deg([up, [0, 0, -2.0]]), 0.0)  # one plane, either normal
     assert np.isclose(_spread_deg([up, [0, 0, -2.0]], axial=False), 180.0)  # opposite directions
+
+
+# ------------------------------------------------------------------ auto: the chosen model is profiled too
+
+def test_the_weaker_verdict_is_kept_and_the_other_profile_with_it():
+    from raycam.calib.focal_profile import weaker
+
+    flat = FocalProfile((0.5,), (1.2,), 0.2, 6.63, model="kannala-brandt")
+    better = FocalProfile((0.5, 2.0), (315.0, -14.6), 0.2, 6.63, model="b")
+    weak = FocalProfile((0.5, 2.0), (1e8, 6.7), 0.2, 6.63, model="kannala-brandt")  # sd ln 2 / sqrt(6.7) = 0.27
+    good = FocalProfile((0.5, 2.0), (5e7, 3.6e4), 0.2, 6.63, model="unified-nodist")
+    order = [flat, better, weak, good]  # undetermined, a clearly better held fit, weak, determined
+    for i, a in enumerate(order):
+        for b in order[i + 1:]:
+            for first, second in ((a, b), (b, a)):
+                out = weaker(first, second)
+                assert out.model == a.model and out.rises == a.rises and out.others == (b,)
+    tie = weaker(good, dataclasses.replace(good, model="other"))
+    assert tie.model == "unified-nodist" and tie.others[0].model == "other"  # the first on a tie
+    assert weaker(weaker(good, weak), flat).others == (weak, good)  # every profile kept
+    assert "unified-nodist refitted with the focal length held at 0.5x and 2x" in good.sentence()
+
+
+@pytest.mark.parametrize("noise, status", [(0.2, "OK"), (1.0, FOCAL_UNDETERMINED)])
+def test_auto_profiles_the_model_it_chose(noise, status):
+    # before: auto chose Kannala-Brandt with f -16.8 % / -31.4 % and status OK, no warning: the
+    # profiled unified-nodist rejected 0.5x and 2x (sd(ln f) 0.009 / 0.045), Kannala-Brandt's own
+    # profile rises by 6.7 / 2.9 noise variances at 2x
+    cal = raycam.calibrate_corners(_shifted(1, noise, camera=FISHEYE, jitter=0.02))
+    assert cal.model == "kannala-brandt" and cal.status == status, (cal.status, cal.model)
+    assert abs(cal.camera.fx / 250 - 1) > 0.05  # f is wrong here: the verdict must say so
+    if status == "OK":
+        assert FOCAL_WEAKLY_DETERMINED in cal.warnings
+    assert "kannala-brandt refitted with the focal length held at 0.5x" in cal.diagnosis, cal.diagnosis

@@ -69,7 +69,8 @@ from ..geometry import Pose
 from ..models import KannalaBrandt, PinholeBrown, UnifiedOmni
 from .corner_bundle import CornerTable, adjust, pose_from_rays
 from ..capture.observations import check_corner_views, check_image_size
-from .focal_profile import FOCAL_UNDETERMINED, FOCAL_WEAKLY_DETERMINED, PROFILE_PARSIMONY, focal_profile
+from .focal_profile import (FOCAL_UNDETERMINED, FOCAL_WEAKLY_DETERMINED, OTHER_PROFILE_SD, PROFILE_PARSIMONY,
+                            focal_profile, weaker)
 
 __all__ = ["AUTO_MODELS", "CORNER_MODELS", "DEFAULT_CANDIDATES", "CornerOptions", "CornerCalibration", "CandidateScore", "anchor_frame",
            "calibrate_corners", "corner_views", "equidistant_start"]
@@ -927,15 +928,25 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
         notes.append(_one_standard_error_note(scores, chosen, spline_best, margin))
     best = next(sc for sc in scores if sc.label == chosen)
     # do the views determine f? Profiled on the parametric fit with the fewest parameters within
-    # PROFILE_PARSIMONY of the best parametric held-out RMS (focal_profile's docstring), else the best
+    # PROFILE_PARSIMONY of the best parametric held-out RMS (focal_profile's docstring), else the best;
+    # then on the chosen model too (a spline: the parametric model it starts from), the weaker verdict kept
     focal = None
     if len(planar_views) == len(usable):
         par = [sc for sc in scores if sc.model != "spline"]
+
+        def profile(of):
+            prof = focal_profile(fits[of], sub)
+            return prof if prof is None else replace(prof, model=next(sc.model for sc in par if sc.label == of))
+
         for label in dict.fromkeys(_select(par, p) for p in (PROFILE_PARSIMONY, 0.0)) if par else ():
-            focal = focal_profile(fits[label], sub)
+            focal = profile(label)
             if focal is not None:
-                focal = replace(focal, model=next(sc.model for sc in par if sc.label == label))
                 break
+        own = base_label if best.model == "spline" else chosen
+        if focal is not None and own in fits and own != label and focal.determined and \
+                focal.relative_sd > OTHER_PROFILE_SD:  # else that profile is taken to be determined too
+            mine = profile(own)
+            focal = focal if mine is None else weaker(mine, focal)
     done = (sub, have, usable, names, pixels, points, (w, h), units, scale, mirrored, focal)
     anchored: dict = {}  # a spline's anchored fit by label, computed once
 
@@ -1425,6 +1436,9 @@ def _result(fit, sub, have, usable, names, pixels, points, size, units, scale, m
         status = "POOR_FIT"
         diagnosis = (f"the median training error {np.median(allerr):.3g} px exceeds "
                      f"{100 * MAX_MEDIAN_ERROR_DIAGONAL:g} % of the image diagonal: no model explains the corners")
+    if focal is not None and chosen == "spline":  # say which model's f the verdict is about
+        focal = replace(focal, model=f"{focal.model} (the parametric model the spline starts from, or the simplest "
+                        f"good one: the spline itself is not profiled)")
     if focal is not None and not focal.determined and status == "OK":
         status = FOCAL_UNDETERMINED
         diagnosis = ("the views do not determine the focal length: " + focal.sentence() + ": a focal length half or "
@@ -1444,7 +1458,8 @@ def _result(fit, sub, have, usable, names, pixels, points, size, units, scale, m
         planes = f"the board planes of the {len(normals_cam)} posed views span {spread:.2g} deg"
         # the profile speaks for the chosen camera's f only when it profiled that model (a rigid
         # model's profile can pin an f the data leave free: module constants above)
-        own = focal is not None and focal.model == chosen and focal.determined and not focal.better
+        own = focal is not None and focal.determined and not focal.better and \
+            any(p.model == chosen for p in (focal, *focal.others))
         if not own or _spread_deg(centres_cam, axial=False) < MIN_BOARD_SHIFT_SPREAD_DEG:
             status = "BOARD_PLANES_PARALLEL"
             diagnosis = (f"{planes} (at least {MIN_BOARD_TILT_SPREAD_DEG:g} needed): such views do not determine the "

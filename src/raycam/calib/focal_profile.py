@@ -48,7 +48,8 @@ import numpy as np
 from .corner_bundle import CornerTable, adjust
 
 __all__ = ["FOCAL_UNDETERMINED", "FOCAL_WEAKLY_DETERMINED", "PROFILE_PARSIMONY", "PROFILE_SCALES", "NEAR_SCALES",
-           "PROFILE_QUANTILE", "WEAK_RELATIVE_SD", "PROFILE_ITERATIONS", "FocalProfile", "focal_profile"]
+           "PROFILE_QUANTILE", "WEAK_RELATIVE_SD", "PROFILE_ITERATIONS", "OTHER_PROFILE_SD", "FocalProfile",
+           "focal_profile", "weaker"]
 
 #: the failed status when the focal length is not determined
 FOCAL_UNDETERMINED = "FOCAL_UNDETERMINED"
@@ -68,6 +69,15 @@ NEAR_SCALES = (0.8, 1.25)
 PROFILE_QUANTILE = 0.99
 #: the profile's standard deviation of ln f above which the focal length is weakly determined
 WEAK_RELATIVE_SD = 0.1
+#: :func:`~raycam.calib.corners.calibrate_corners` profiles the chosen model too (a spline: the
+#: parametric model it starts from) when it is not the profiled one and the profile's standard
+#: deviation of ln f is above this: a more flexible model's profile was measured flatter by a
+#: factor of 9-30 (unified-nodist 0.0089 / 0.045 against Kannala-Brandt 0.27 / 0.41 on a fisheye's
+#: boards with 0.02 rad tilts; 0.0012 against opencv8's 0.027 on 20 views x 100 corners of a
+#: pinhole), so below WEAK_RELATIVE_SD / 30 it is taken to stay below WEAK_RELATIVE_SD. Measured:
+#: the rational model's profile costs 0.8-2 s of CPU there, above that set's budget (benchmarks/
+#: RESULTS.md "w-focal2")
+OTHER_PROFILE_SD = WEAK_RELATIVE_SD / 30
 #: Levenberg-Marquardt iterations of each held fit at most (along a degenerate valley the fit
 #: crawls: measured at 30, rises of 5-8 noise variances that 100 iterations bring to 2-4), run
 #: in chunks of PROFILE_CHUNK: a held fit stops early once its rise (an upper bound: each
@@ -105,6 +115,7 @@ class FocalProfile:
         near_rises: their rises.
         model: the profiled candidate's model (set by :func:`~raycam.calib.corners.calibrate_corners`;
             "" when not known).
+        others: the other models' profiles whose verdict was not weaker (see :func:`weaker`).
     """
 
     scales: tuple[float, ...]
@@ -114,6 +125,7 @@ class FocalProfile:
     near_scales: tuple[float, ...] = ()
     near_rises: tuple[float, ...] = ()
     model: str = ""
+    others: tuple["FocalProfile", ...] = ()
 
     @property
     def determined(self) -> bool:
@@ -148,8 +160,24 @@ class FocalProfile:
                     f"{' and '.join(f'{r:.3g}' for r in rises)} noise variances")
 
         near = f"; at {held(self.near_scales, self.near_rises)}" if self.near_scales else ""
-        return (f"refitted with the focal length held at {held(self.scales, self.rises)}{near} (significant above "
+        return (f"{self.model + ' ' if self.model else ''}refitted with the focal length held at {held(self.scales, self.rises)}{near} (significant above "
                 f"{self.threshold:.3g}, chi-square's {PROFILE_QUANTILE:g} quantile; noise {self.noise_px:.3g} px)")
+
+
+def _verdict(prof: FocalProfile) -> int:
+    """0 undetermined, 1 a clearly better held fit, 2 weak, 3 determined (the order of :func:`weaker`)."""
+    return 0 if not prof.determined else 1 if prof.better else 2 if prof.weak else 3
+
+
+def weaker(first: FocalProfile, second: FocalProfile) -> FocalProfile:
+    """The profile with the weaker verdict (undetermined, then a clearly better held fit, then
+    weak, then determined; ``first`` on a tie), the other kept in its :attr:`~FocalProfile.others`.
+    Two models' profiles of one capture can disagree: a rigid model's can pin an f that a more
+    flexible model's data leave free (measured: ``auto`` chose Kannala-Brandt with f 16.8 % and
+    31.4 % off, status OK, while the profile of ``unified-nodist`` rejected 0.5x and 2x;
+    benchmarks/RESULTS.md "w-flat2", "w-focal2")."""
+    a, b = (first, second) if _verdict(first) <= _verdict(second) else (second, first)
+    return dataclasses.replace(a, others=a.others + (dataclasses.replace(b, others=()),) + b.others)
 
 
 #: powers of the normalised radius in OpenCV's (Brown-Conrady) distortion terms, the unified
