@@ -340,3 +340,13 @@ def test_auto_profiles_the_model_it_chose(noise, status):
     if status == "OK":
         assert FOCAL_WEAKLY_DETERMINED in cal.warnings
     assert "kannala-brandt refitted with the focal length held at 0.5x" in cal.diagnosis, cal.diagnosis
+
+
+def test_auto_rotated_and_shifted_fisheye_calibrates_when_its_chosen_model_is_determined():
+    # before: BOARD_PLANES_PARALLEL with opencv8 chosen and f +2.5 %: only unified-nodist was
+    # profiled (sd(ln f) 0.0055), and another model's profile does not speak for the chosen one;
+    # opencv8's own profile rejects 0.5x and 2x (rises 473 and 1594 noise variances)
+    cal = raycam.calibrate_corners(_shifted(0, 0.2, camera=FISHEYE, rotvec=(0.0, -0.4, 0.1)))
+    assert cal.model == "opencv8" and cal.success and "BOARD_PLANES_PARALLEL" in cal.warnings, cal.diagnosis
+    assert "yet the focal length is determined: opencv8 refitted" in cal.diagnosis
+    assert abs(cal.camera.fx / 250 - 1) < 0.03
