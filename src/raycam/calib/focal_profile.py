@@ -28,7 +28,9 @@ with the fewest parameters whose held-out RMS is within :data:`PROFILE_PARSIMONY
 parametric one (the degeneracy is the data's; a model with nearly redundant terms absorbs part
 of a focal change and converges slowly: measured on 20 views x 100 corners, OpenCV's rational
 model rose by 423 and 1385 noise variances at 0.5x and 2x in 0.85 s of CPU, the unified model
-without distortion by 9.4e5 and 3.2e5 in 0.36 s).
+without distortion by 9.4e5 and 3.2e5 in 0.36 s). With ``model="auto"`` the chosen model (a
+spline: the parametric model it starts from) is profiled too where that profile is not steep
+(:data:`OTHER_PROFILE_SD`), and the weaker verdict kept (:func:`weaker`).
 
 The unified model's focal length near its axis is ``sqrt(fx fy) / (1 + xi)`` (the parameter
 ``fx`` alone trades against ``xi``), so that quotient is what is held there; a held fit keeps
@@ -125,7 +127,7 @@ class FocalProfile:
     near_scales: tuple[float, ...] = ()
     near_rises: tuple[float, ...] = ()
     model: str = ""
-    others: tuple["FocalProfile", ...] = ()
+    others: tuple[FocalProfile, ...] = ()
 
     @property
     def determined(self) -> bool:
