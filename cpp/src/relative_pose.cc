@@ -82,28 +82,29 @@ bool scale_gradient(const ScaleFit& F, Eigen::Matrix<double, 6, 1>* g) {
 
 }  // namespace
 
-double relpose_scale_sigma(const RelposeData& D, const std::vector<int64_t>& idx, const Pose& p) {
-  constexpr double inf = std::numeric_limits<double>::infinity();
-  const ScaleFit F = scale_fit(D, idx, p);
-  Eigen::Matrix<double, 6, 1> g;
-  if (!F.ok || !scale_gradient(F, &g)) return inf;
-  const double s2 = F.r.squaredNorm() / static_cast<double>(F.r.size() - 6);
-  const double var = s2 * g.dot(F.H * g);
-  return var >= 0 && std::isfinite(var) ? std::sqrt(var) : inf;
-}
-
-std::vector<int64_t> relpose_scale_influential(const RelposeData& D, const std::vector<int64_t>& idx, const Pose& p,
-                                               double max_share) {
-  std::vector<int64_t> out;
+ScaleStats relpose_scale_stats(const RelposeData& D, const std::vector<int64_t>& idx, const Pose& p,
+                               double max_share) {
+  ScaleStats out;
   const ScaleFit F = scale_fit(D, idx, p);
   Eigen::Matrix<double, 6, 1> g;
   if (!F.ok || !scale_gradient(F, &g)) return out;
   const double s2 = F.r.squaredNorm() / static_cast<double>(F.r.size() - 6);
-  const double sigma = std::sqrt(std::max(s2 * g.dot(F.H * g), 0.0));
+  const double var = s2 * g.dot(F.H * g);
+  if (!(var >= 0 && std::isfinite(var))) return out;
+  out.sigma = std::sqrt(var);
   for (size_t k = 0; k < idx.size(); ++k)
-    if (std::abs(g.dot(F.J.col(static_cast<Eigen::Index>(k))) * F.r[static_cast<Eigen::Index>(k)]) > max_share * sigma)
-      out.push_back(idx[k]);
+    if (std::abs(g.dot(F.J.col(static_cast<Eigen::Index>(k))) * F.r[static_cast<Eigen::Index>(k)]) > max_share * out.sigma)
+      out.influential.push_back(idx[k]);
   return out;
+}
+
+double relpose_scale_sigma(const RelposeData& D, const std::vector<int64_t>& idx, const Pose& p) {
+  return relpose_scale_stats(D, idx, p, std::numeric_limits<double>::infinity()).sigma;
+}
+
+std::vector<int64_t> relpose_scale_influential(const RelposeData& D, const std::vector<int64_t>& idx, const Pose& p,
+                                               double max_share) {
+  return relpose_scale_stats(D, idx, p, max_share).influential;
 }
 
 RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const RelativePoseOptions& opt) {
@@ -228,14 +229,15 @@ RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const Relative
     // the refinement only, as the significance test counts.
     select(window2);
     out.scale_pairs = inl;
-    out.scale_sigma = relpose_scale_sigma(S, inl, best);
+    const ScaleStats stats = relpose_scale_stats(S, inl, best, kMaxScaleShare);  // one covariance for both
+    out.scale_sigma = stats.sigma;
     // Whether the scale hinges on a few pairs: refit without those that alone move it by more
     // than kMaxScaleShare of its sigma, and report how far the scale moves (the pose stays:
     // leaving such pairs out of the estimate raised the grid's scale medians 10-21 %). A few
     // chance pairs inside the window can hold a weakly observed scale in a wrong basin with a
     // small sigma (surround rig, 3 px, 70 % outliers: 59 % off at sigma 0.018, 6 % off
     // without them; benchmarks/RESULTS.md, branch w-relpose4).
-    const std::vector<int64_t> drop = relpose_scale_influential(S, inl, best, kMaxScaleShare);
+    const std::vector<int64_t>& drop = stats.influential;
     if (std::isfinite(out.scale_sigma) && !drop.empty()) {
       std::vector<int64_t> keep;
       std::set_difference(inl.begin(), inl.end(), drop.begin(), drop.end(), std::back_inserter(keep));

@@ -45,6 +45,7 @@
 #include <cmath>
 #include <array>
 #include <cstdint>
+#include <limits>
 #include <stdexcept>
 #include <utility>
 #include <vector>
@@ -417,6 +418,15 @@ double relpose_scale_sigma(const RelposeData& D, const std::vector<int64_t>& idx
 // Empty where relpose_scale_sigma is inf.
 std::vector<int64_t> relpose_scale_influential(const RelposeData& D, const std::vector<int64_t>& idx, const Pose& p,
                                                double max_share);
+
+// Both of the above from one covariance: sigma (inf as there) and the influential pairs (empty
+// where sigma is inf).
+struct ScaleStats {
+  double sigma = std::numeric_limits<double>::infinity();
+  std::vector<int64_t> influential;
+};
+ScaleStats relpose_scale_stats(const RelposeData& D, const std::vector<int64_t>& idx, const Pose& p,
+                               double max_share);
 
 // The robust estimator on prepared data (see prepare_relpose_data).
 RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const RelativePoseOptions& opt);
