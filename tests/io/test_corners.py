@@ -57,7 +57,12 @@ def test_subset_and_planar_flag():
     (lambda d: d["views"][0].update(name=3), "name"),
     (lambda d: d.update(views={}), "views must be a list"),
     (lambda d: d.update(views=[]), "views must hold at least one view"),
-    (lambda d: d.update(units=""), "units"),
+    (lambda d: d.update(units=""), "units must be one of mm, cm, m, in"),
+    (lambda d: d.update(units="metres"), "units must be one of mm, cm, m, in"),
+    (lambda d: d.update(units=" mm"), "got ' mm'"),
+    (lambda d: d.update(units="px"), "units"),
+    (lambda d: d.update(units=25), "got 25"),
+    (lambda d: d.update(units=None), "got None"),
 ])
 def test_malformed_files_name_the_field(tmp_path, edit, match):
     cs = _set(np.random.default_rng(2))
@@ -100,3 +105,26 @@ def test_cornerset_checks():
         CornerView("a", np.zeros((3, 2)), np.zeros((2, 3)))
     with pytest.raises(TypeError, match="integers"):
         CornerView("a", np.zeros((1, 2)), np.zeros((1, 3)), ids=[0.5])
+
+
+@pytest.mark.parametrize("given, stored", [("mm", "mm"), ("MM", "mm"), ("Cm", "cm"), ("m", "m"), ("M", "m"),
+                                           ("in", "in"), ("IN", "in"), (None, "mm")])
+def test_units_are_a_documented_set_read_in_any_case(tmp_path, given, stored):
+    """Every unit of CORNER_UNITS in any case; no key: mm; written back lower-case."""
+    path = save_corners(tmp_path / "c.json", _set(np.random.default_rng(3)))
+    d = json.loads(path.read_text())
+    if given is None:
+        d.pop("units")
+    else:
+        d["units"] = given
+    path.write_text(json.dumps(d))
+    back = load_corners(path)
+    assert back.units == stored
+    assert json.loads(save_corners(tmp_path / "d.json", back).read_text())["units"] == stored
+
+
+def test_save_refuses_an_undocumented_unit(tmp_path):
+    cs = CornerSet.from_arrays([np.zeros((1, 2))], [np.zeros((1, 3))], (10, 10), units="furlong")
+    with pytest.raises(ValueError, match="save_corners: units must be one of mm, cm, m, in .*'furlong'"):
+        save_corners(tmp_path / "c.json", cs)
+    assert not list(tmp_path.iterdir())

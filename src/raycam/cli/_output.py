@@ -69,3 +69,14 @@ def usable(cal) -> tuple[bool, str, str]:
     if cal.success and not (cal.statistics is not None and math.isfinite(cal.statistics.rms)):
         return False, "NOT_USABLE", f"the calibration has no finite RMS (images posed: {cal.statistics.images if cal.statistics else 0}); {cal.diagnosis}"
     return bool(cal.success), cal.status, cal.diagnosis
+
+
+def print_outcome(out: Path, dest: Path, elapsed_s: float, written: Iterable[str] | None) -> int:
+    """A calibration's last line and exit status: what was written in ``out`` (0), or, with
+    ``written`` None, that nothing was (1; ``dest`` left as it was or not created)."""
+    if written is None:
+        print(f"calibration failed: nothing written ({out} {'left as it was' if dest.exists() else 'not created'}) in "
+              f"{elapsed_s:.1f} s")
+        return 1
+    print(f"wrote {out}/ ({', '.join(written)}) in {elapsed_s:.1f} s")
+    return 0

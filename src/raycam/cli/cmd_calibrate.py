@@ -78,6 +78,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     src.add_argument("--device", help=f"simulated device (default fisheye): {', '.join(DEVICES)}")
     src.add_argument("--input", help="correspondence file written by raycam.capture.save_correspondences")
     src.add_argument("--corners", help="corners file (raycam-corners JSON, raycam.io.save_corners)")
+    p.add_argument("--rig", action="store_true",
+                   help="with --corners: the file is a rig's (every view names its \"camera\", \"frame\" groups the "
+                        "views of one instant): one camera file per camera and the rig poses in report.json")
     src.add_argument("--board", metavar="SPEC",
                      help="detect this board in --images first (e.g. chessboard:9x6:25mm; see raycam detect --help)")
     p.add_argument("--model", choices=PIXEL_CHOICES + CORNER_CHOICES[1:], default=None,
@@ -188,6 +191,8 @@ def run(args: argparse.Namespace) -> int:
     from .._atomic import check_output_folder
 
     t0 = time.perf_counter()
+    if args.rig and not (args.board or args.corners):
+        raise ValueError("--rig needs --corners FILE: a rig corners file whose views name their camera and frame")
     if args.board or args.corners:
         return _run_corners(args, t0)
     given = [f"--{k.replace('_', '-')}" for k in _SIM_DEFAULTS if getattr(args, k) is not None]
@@ -252,6 +257,8 @@ _SIM_DEFAULTS = {"images": ["20"], "step": 4, "noise_px": 0.2, "target": "grid",
 OUTPUT_FILES = ("report.json", "coverage.png", "camera_*.json", "camera_*.npz")
 #: what the corner route writes (and `raycam show` adds)
 CORNER_OUTPUT_FILES = ("camera.json", "camera.*.npz", "report.json", "corners.json", "*.png")
+#: what the rig route writes (one camera file per camera)
+RIG_OUTPUT_FILES = ("camera_*.json", "camera_*.npz", "report.json", "corners.json", "*.png")
 
 
 def _calibrate_into(args, corr, dev, poses, width: int, height: int, label: str, out: Path, dest: Path,
@@ -408,6 +415,8 @@ def _run_corners(args: argparse.Namespace, t0: float) -> int:
     if per_pixel:  # they were ignored too
         raise ValueError(f"--{'board' if args.board else 'corners'} conflicts with {', '.join(per_pixel)}: "
                          "options of the per-pixel route (a simulation or --input)")
+    if args.rig:
+        return _run_rig(args, t0)
     model = args.model or "auto"
     if model not in CORNER_CHOICES:
         raise ValueError(f"--model with --corners or --board must be one of {', '.join(CORNER_CHOICES)}, got {model}")
@@ -436,12 +445,28 @@ def _run_corners(args: argparse.Namespace, t0: float) -> int:
     print(cal.summary())
     for c in cal.candidates:  # every candidate: held-out RMS +- its standard error, corners scored, time, why not
         print(f"  {c.line()}")
-    if not cal.success:
-        print(f"calibration failed: nothing written ({out} {'left as it was' if dest.exists() else 'not created'}) in "
-              f"{time.perf_counter() - t0:.1f} s")
-        return 1
-    print(f"wrote {out}/ (camera.json, report.json, corners.json) in {time.perf_counter() - t0:.1f} s")
-    return 0
+    from ._output import print_outcome
+
+    return print_outcome(out, dest, time.perf_counter() - t0,
+                         ("camera.json", "report.json", "corners.json") if cal.success else None)
+
+
+def _run_rig(args: argparse.Namespace, t0: float) -> int:
+    """--corners FILE --rig: the rig route (raycam.cli._rig), its options checked first."""
+    from .. import __version__
+    from .._atomic import check_output_folder
+    from ._rig import RIG_MODELS, run_rig
+
+    if args.board:
+        raise ValueError("--rig takes --corners FILE (a rig corners file), not --images/--board: detect each "
+                         "camera's images with raycam detect and name each view's camera and frame in one file")
+    model = args.model or "spline"
+    if model not in RIG_MODELS:
+        raise ValueError(f"--model with --rig must be one of {', '.join(RIG_MODELS)} (one central model per camera; "
+                         f"default spline), got {model}")
+    dest = check_output_folder(args.out, RIG_OUTPUT_FILES)  # before any work
+    generated = f"raycam {__version__} on {time.strftime('%Y-%m-%d %H:%M:%S')}: {' '.join(sys.argv)}"
+    return run_rig(args, dest, model, _progress_printer(args.quiet, t0), t0, generated)
 
 
 def _progress_printer(quiet: bool, t0: float):

@@ -10,6 +10,22 @@
 target frame (planar boards have z = 0), in ``units``; ``ids`` (optional) are integer point ids.
 A view may hold a partial board, or no corner at all (an image where detection failed).
 
+``units`` (optional, default ``"mm"``) is one of :data:`CORNER_UNITS` (``mm``, ``cm``, ``m``,
+``in``), read whatever its case (``"MM"`` is ``"mm"``) and written lower-case; anything else
+(``"metres"``, ``"px"``, ``" mm"``) is refused, naming ``units`` and the choices.
+
+A rig (several cameras, each with its own images) names each view's camera, and groups the
+views taken at the same instant by ``frame`` (a string or an integer; ``1`` and ``"1"`` are one
+frame)::
+
+     "views": [{"name": "left01.jpg", "camera": "left", "frame": 1, "pixels": ..., "points": ...},
+               {"name": "right01.jpg", "camera": "right", "frame": 1, ...}, ...]
+
+Either every view names its camera or none does; a frame holds at most one view per camera; a
+view with a camera and no frame is an instant of its own (it calibrates its camera only).
+Every camera has the file's ``image_size``. :func:`load_corners` reads a file of one camera
+(a rig file of one camera too), :func:`load_rig_corners` a rig file (:class:`RigCorners`).
+
 Loading checks everything and raises only ``ValueError`` (bad content) or ``OSError``
 (unreadable file), naming the view and the field.
 """
@@ -18,34 +34,52 @@ from __future__ import annotations
 
 import json
 import os
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import NDArray
 
 from .._atomic import write_atomic
 from .._validate import read_input_file
 from ..capture.observations import MAX_VIEW_NAME, CornerSet, CornerView
 
-__all__ = ["CORNERS_FORMAT", "CORNERS_VERSION", "load_corners", "save_corners", "corners_to_dict",
-           "corners_from_dict"]
+__all__ = ["CORNERS_FORMAT", "CORNERS_VERSION", "CORNER_UNITS", "RigCorners", "load_corners", "load_rig_corners",
+           "save_corners", "save_rig_corners", "corners_to_dict", "corners_from_dict", "rig_corners_from_dict"]
 
 CORNERS_FORMAT = "raycam-corners"
 CORNERS_VERSION = 1
 _MAX_BYTES = 1 << 30  # a corners file is text of at most a few hundred MB; refuse more before reading
+#: the length units of ``units`` (millimetres, centimetres, metres, inches); case is ignored on reading
+CORNER_UNITS = ("mm", "cm", "m", "in")
+#: columns between two cameras' sub-images in :meth:`RigCorners.composite` (no pixel of one is in another)
+RIG_GAP_PX = 8
+
+
+def check_units(func: str, units) -> str:
+    """``units`` as stored: one of :data:`CORNER_UNITS`, lower-case (any case accepted)."""
+    if isinstance(units, str) and units.lower() in CORNER_UNITS:
+        return units.lower()
+    raise ValueError(f"{func}: units must be one of {', '.join(CORNER_UNITS)} (any case), got {units!r}")
 
 
 def corners_to_dict(corners: CornerSet) -> dict:
     """The JSON-ready dict of a :class:`CornerSet` (lists of floats, exact round trip)."""
     if not isinstance(corners, CornerSet):
         raise TypeError(f"save_corners: corners must be a CornerSet, got {type(corners).__name__}")
-    views = []
-    for v in corners.views:
-        d = {"name": v.name, "pixels": v.pixels.tolist(), "points": v.points.tolist()}
-        if v.ids is not None:
-            d["ids"] = v.ids.tolist()
-        views.append(d)
-    return {"format": CORNERS_FORMAT, "version": CORNERS_VERSION, "image_size": list(corners.image_size),
-            "units": corners.units, "views": views}
+    return _document(corners.image_size, check_units("save_corners", corners.units), [_view_dict(v) for v in corners.views])
+
+
+def _view_dict(v: CornerView) -> dict:
+    d = {"name": v.name, "pixels": v.pixels.tolist(), "points": v.points.tolist()}
+    if v.ids is not None:
+        d["ids"] = v.ids.tolist()
+    return d
+
+
+def _document(image_size, units: str, views: list) -> dict:
+    return {"format": CORNERS_FORMAT, "version": CORNERS_VERSION, "image_size": list(image_size), "units": units,
+            "views": views}
 
 
 def save_corners(path: str | os.PathLike[str], corners: CornerSet) -> Path:
@@ -70,9 +104,16 @@ def _array(func: str, where: str, value, cols: int) -> np.ndarray:
     return arr
 
 
-def corners_from_dict(data, *, source: str = "corners") -> CornerSet:
-    """Validate a parsed corners document and build the :class:`CornerSet`."""
-    func = "load_corners"
+def _frame_key(func: str, i: int, frame) -> str:
+    if isinstance(frame, bool) or not isinstance(frame, (str, int)) or (isinstance(frame, str) and not frame) \
+            or len(str(frame)) > MAX_VIEW_NAME:
+        raise ValueError(f"{func}: views[{i}].frame must be a non-empty string or an integer, got {frame!r}")
+    return str(frame)
+
+
+def _parse(data, source: str, func: str):
+    """The checked content of a corners document: (image size, units, views, per view its camera
+    name or None, per view its frame key or None)."""
     if not isinstance(data, dict):
         raise ValueError(f"{func}: {source} must hold a JSON object, got {type(data).__name__}")
     if data.get("format") != CORNERS_FORMAT:
@@ -88,14 +129,12 @@ def corners_from_dict(data, *, source: str = "corners") -> CornerSet:
     if (not isinstance(size, list) or len(size) != 2
             or not all(isinstance(s, int) and not isinstance(s, bool) and 0 < s <= 1 << 20 for s in size)):
         raise ValueError(f"{func}: image_size must be [width, height], two positive integers up to 2^20, got {size!r}")
-    units = data.get("units", "mm")
-    if not isinstance(units, str) or not units:
-        raise ValueError(f"{func}: units must be a non-empty string, got {units!r}")
+    units = check_units(func, data.get("units", "mm"))
     if not isinstance(data["views"], list):
         raise ValueError(f"{func}: views must be a list, got {type(data['views']).__name__}")
     if not data["views"]:
         raise ValueError(f"{func}: views must hold at least one view, got an empty list")
-    views = []
+    views, cams, frames = [], [], []
     for i, v in enumerate(data["views"]):
         if not isinstance(v, dict):
             raise ValueError(f"{func}: views[{i}] must be an object, got {type(v).__name__}")
@@ -119,33 +158,175 @@ def corners_from_dict(data, *, source: str = "corners") -> CornerSet:
             if len(set(ids)) != len(ids):
                 raise ValueError(f"{func}: views[{i}].ids must be unique")
             ids = np.array(ids, dtype=np.int64)
+        cam = v.get("camera")
+        if cam is not None and (not isinstance(cam, str) or not cam or len(cam) > MAX_VIEW_NAME):
+            raise ValueError(f"{func}: views[{i}].camera must be a non-empty string, got {cam!r}")
+        if cams and (cam is None) != (cams[0] is None):
+            raise ValueError(f"{func}: views[{i}] ({name!r}) {'lacks' if cam is None else 'names'} a camera but "
+                             f"views[0] {'does not' if cam is not None else 'does'}: either every view names its "
+                             "camera or none does")
+        frame = v.get("frame")
+        if frame is not None and cam is None:
+            raise ValueError(f"{func}: views[{i}] ({name!r}) has a frame but no camera; a frame groups the views "
+                             "of several cameras taken at the same instant")
+        frames.append(None if frame is None else _frame_key(func, i, frame))
+        cams.append(cam)
         views.append(CornerView(name, px, pts, ids))
+    seen: dict[tuple[str, str], int] = {}
+    for i, key in enumerate(zip(cams, frames)):
+        if key[1] is not None and seen.setdefault(key, i) != i:
+            raise ValueError(f"{func}: views[{i}] and views[{seen[key]}] are both camera {key[0]!r} in frame "
+                             f"{key[1]!r}; a frame holds one view per camera")
+    return (size[0], size[1]), units, views, cams, frames
+
+
+def _corner_set(func: str, source: str, size, views, units: str) -> CornerSet:
     try:
-        return CornerSet((size[0], size[1]), tuple(views), units)
+        return CornerSet(size, tuple(views), units)
     except ValueError as exc:  # corners no camera produced: outside the image, repeated (named)
         raise ValueError(f"{func}: {source}: {str(exc).removeprefix('CornerSet: ')}") from None
+
+
+def corners_from_dict(data, *, source: str = "corners") -> CornerSet:
+    """Validate a parsed corners document of one camera and build the :class:`CornerSet`.
+
+    Raises:
+        ValueError: a malformed field (named), or views of several cameras (a rig file: read it
+            with :func:`rig_corners_from_dict`; calibrating it as one camera would mix them).
+    """
+    size, units, views, cams, _ = _parse(data, source, "load_corners")
+    names = list(dict.fromkeys(c for c in cams if c is not None))
+    if len(names) > 1:
+        raise ValueError(f"load_corners: {source} holds the views of {len(names)} cameras ({', '.join(map(repr, names[:4]))}"
+                         f"{', ...' if len(names) > 4 else ''}): a rig; read it with load_rig_corners "
+                         "(raycam calibrate --corners FILE --rig)")
+    return _corner_set("load_corners", source, size, views, units)
+
+
+@dataclass(frozen=True, eq=False)
+class RigCorners:
+    """The corners of a rig file: every view as in the file, with its camera and frame.
+
+    Attributes:
+        image_size: (width, height) of every camera.
+        units: the unit of the target points.
+        cameras: (K,) camera names, in the order they first appear (camera 0 gives the rig frame).
+        frames: (F,) frame names: the file's frames in order of appearance, then one per view
+            without a frame (its view's name).
+        views: (V,) the views.
+        camera_index: (V,) each view's camera.
+        frame_index: (V,) each view's frame.
+    """
+
+    image_size: tuple[int, int]
+    units: str
+    cameras: tuple[str, ...]
+    frames: tuple[str, ...]
+    views: tuple[CornerView, ...]
+    camera_index: NDArray[np.int64]
+    frame_index: NDArray[np.int64]
+
+    @property
+    def sub_images(self) -> tuple[tuple[int, int], ...]:
+        """(K,) ``(first column, width)`` of each camera in :meth:`composite`."""
+        w = self.image_size[0]
+        return tuple((k * (w + RIG_GAP_PX), w) for k in range(len(self.cameras)))
+
+    def composite(self) -> CornerSet:
+        """One view per frame, the cameras' images side by side (:attr:`sub_images`), as
+        :func:`raycam.calibrate_rig_corners` takes a rig; its view names are :attr:`frames`."""
+        x0 = [x for x, _ in self.sub_images]
+        views = []
+        for f, name in enumerate(self.frames):
+            sel = [j for j in np.flatnonzero(self.frame_index == f)]
+            px = [self.views[j].pixels + [x0[self.camera_index[j]], 0.0] for j in sel]
+            pts = [self.views[j].points for j in sel]
+            views.append(CornerView(name, np.concatenate(px) if px else np.zeros((0, 2)),
+                                    np.concatenate(pts) if pts else np.zeros((0, 3))))
+        width = len(self.cameras) * (self.image_size[0] + RIG_GAP_PX) - RIG_GAP_PX
+        return _corner_set("RigCorners.composite", "the rig", (width, self.image_size[1]), views, self.units)
+
+    def camera_set(self, k: int) -> CornerSet:
+        """Camera ``k``'s own views (its pixels, its image size)."""
+        return CornerSet(self.image_size, tuple(v for v, c in zip(self.views, self.camera_index) if c == k), self.units)
+
+
+def rig_corners_from_dict(data, *, source: str = "corners") -> RigCorners:
+    """Validate a parsed rig corners document (every view names its camera) and build the
+    :class:`RigCorners`."""
+    func = "load_rig_corners"
+    size, units, views, cams, frames = _parse(data, source, func)
+    if cams[0] is None:
+        raise ValueError(f"{func}: {source} names no camera: a rig file gives every view a \"camera\" "
+                         "(and a \"frame\" grouping the views taken at the same instant)")
+    cam_names = tuple(dict.fromkeys(cams))
+    frame_names = list(dict.fromkeys(f for f in frames if f is not None))
+    frame_index = []
+    for v, f in zip(views, frames):
+        if f is None:
+            frame_names.append(v.name)
+            frame_index.append(len(frame_names) - 1)
+        else:
+            frame_index.append(frame_names.index(f))
+    if len(set(frame_names)) != len(frame_names):
+        dup = next(n for n in frame_names if frame_names.count(n) > 1)
+        raise ValueError(f"{func}: {source}: the frame {dup!r} is also the name of a view without a frame; "
+                         "rename one of them")
+    for name in cam_names:  # each camera's corners inside its own image, none repeated
+        _corner_set(func, f"{source}, camera {name!r}", size, [v for v, c in zip(views, cams) if c == name], units)
+    return RigCorners(size, units, cam_names, tuple(frame_names), tuple(views),
+                      np.array([cam_names.index(c) for c in cams], np.int64), np.array(frame_index, np.int64))
+
+
+def save_rig_corners(path: str | os.PathLike[str], rig: RigCorners) -> Path:
+    """Write ``rig`` as a rig corners file (every view with its camera and frame), atomically."""
+    views = []
+    for v, k, f in zip(rig.views, rig.camera_index, rig.frame_index):
+        d = _view_dict(v)
+        d["camera"] = rig.cameras[k]
+        if rig.frames[f] != v.name or int(np.sum(rig.frame_index == f)) > 1:
+            d["frame"] = rig.frames[f]
+        views.append(d)
+    text = json.dumps(_document(rig.image_size, check_units("save_rig_corners", rig.units), views), allow_nan=False)
+    return write_atomic(path, text + "\n")
 
 
 def _reject_constant(name: str):
     raise ValueError(f"load_corners: the file holds {name}, which is not a number JSON allows")
 
 
+def _read(func: str, path: Path):
+    raw = read_input_file(func, path, max_bytes=_MAX_BYTES)
+    try:
+        return json.loads(raw.decode("utf-8"), parse_constant=_reject_constant)
+    except UnicodeDecodeError:
+        raise ValueError(f"{func}: {path} is not UTF-8 text") from None
+    except RecursionError:
+        raise ValueError(f"{func}: {path} is nested too deeply to be a corners file") from None
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{func}: {path} is not valid JSON ({exc.msg} at line {exc.lineno})") from None
+
+
 def load_corners(path: str | os.PathLike[str]) -> CornerSet:
-    """Read a corners file written by :func:`save_corners` or by hand.
+    """Read a corners file of one camera, written by :func:`save_corners` or by hand.
 
     Raises:
         OSError: the file cannot be read (FileNotFoundError when it does not exist).
-        ValueError: not a raycam corners file, or any malformed field (named).
+        ValueError: not a raycam corners file, any malformed field (named), or a rig file of
+            several cameras (read it with :func:`load_rig_corners`).
     """
     path = Path(path)
-    raw = read_input_file("load_corners", path, max_bytes=_MAX_BYTES)
-    try:
-        data = json.loads(raw.decode("utf-8"), parse_constant=_reject_constant)
-    except UnicodeDecodeError:
-        raise ValueError(f"load_corners: {path} is not UTF-8 text") from None
-    except RecursionError:
-        raise ValueError(f"load_corners: {path} is nested too deeply to be a corners file") from None
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"load_corners: {path} is not valid JSON ({exc.msg} at line {exc.lineno})") from None
-    return corners_from_dict(data, source=str(path))
+    return corners_from_dict(_read("load_corners", path), source=str(path))
 
+
+def load_rig_corners(path: str | os.PathLike[str]) -> RigCorners:
+    """Read a rig corners file (every view names its ``camera``; ``frame`` groups the views
+    taken at the same instant; module docstring).
+
+    Raises:
+        OSError: the file cannot be read.
+        ValueError: as :func:`load_corners`, and a view without a camera, a camera twice in one
+            frame (named).
+    """
+    path = Path(path)
+    return rig_corners_from_dict(_read("load_rig_corners", path), source=str(path))
