@@ -31,10 +31,41 @@ def _commands():
 
 
 class _Parser(argparse.ArgumentParser):
-    """argparse, with a usage error as one line (the usage is in ``--help``)."""
+    """argparse, with a usage error as one line (the usage is in ``--help``), and an option's
+    value that starts with ``-`` taken as its value (``--size -5x10``, ``--fov -inf``: argparse
+    took them for unknown options and said only "expected one argument"), so that the option's
+    own check names it and the accepted form."""
 
     def error(self, message: str):  # type: ignore[override]
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+    def parse_known_args(self, args=None, namespace=None):  # type: ignore[override]
+        args = list(sys.argv[1:] if args is None else args)
+        return super().parse_known_args(self._dash_values(args), namespace)
+
+    def _dash_values(self, args: list[str]) -> list[str]:
+        """``--opt -x`` as ``--opt=-x`` where ``--opt`` takes a value and ``-x`` is neither an
+        option (nor an abbreviation of one) nor a number argparse reads as a value already."""
+        out, i = [], 0
+        while i < len(args):
+            a = args[i]
+            if a == "--":
+                return out + args[i:]
+            act = self._option_string_actions.get(a)
+            nxt = args[i + 1] if i + 1 < len(args) else None
+            if (act is not None and act.nargs != 0 and nxt is not None and nxt.startswith("-") and nxt != "-"
+                    and not self._negative_number_matcher.match(nxt) and not self._names_option(nxt)):
+                out.append(f"{a}={nxt}")
+                i += 2
+                continue
+            out.append(a)
+            i += 1
+        return out
+
+    def _names_option(self, text: str) -> bool:
+        head = text.split("=", 1)[0]
+        return head in self._option_string_actions or (
+            head.startswith("--") and any(o.startswith(head) for o in self._option_string_actions))
 
 
 class _HelpFormatter(argparse.RawDescriptionHelpFormatter):

@@ -60,7 +60,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._args import seed
+from ._args import check_step, check_threads, seed
 
 NAME = "calibrate"
 #: a corners file larger than this is announced before it is read (1e6 corners: 61 MB, 15 s)
@@ -148,8 +148,7 @@ def _simulate(args):
 
     if not 4 <= args.images <= MAX_SIMULATED_IMAGES:  # the session poses 4 images about one pixel first
         raise ValueError(f"--images must be from 4 to {MAX_SIMULATED_IMAGES}, got {args.images}")
-    if args.step < 1:
-        raise ValueError(f"--step must be >= 1, got {args.step}")
+    check_step(args.step)
     if not args.noise_px >= 0:
         raise ValueError(f"--noise-px must be non-negative, got {args.noise_px}")
     rng = np.random.default_rng(args.seed)
@@ -205,8 +204,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--images must be one number of simulated images (or image files with --board), "
                          f"got {' '.join(args.images)}")
     args.images = int(args.images[0])
-    if args.threads is not None and args.threads < 1:  # before the simulation, not after it
-        raise ValueError(f"--threads must be a positive integer, got {args.threads}")
+    check_threads("--threads", args.threads)  # before the simulation, not after it
     if args.model is None or args.model == "both":
         args.model = "auto"
     if args.model not in PIXEL_CHOICES:

@@ -35,6 +35,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ._args import check_step
+
 NAME = "calibrate-dataset"
 HELP = "calibrate generically from a real data set in ../shared/data/real (Bouguet, OCamCalib, BabelCalib)"
 DATASETS = ("bouguet-mono", "babelcalib-plane", "babelcalib-cube", "vmrimage", "mei", "bouguet-stereo")
@@ -79,8 +81,7 @@ def run(args: argparse.Namespace) -> int:
     from .._atomic import check_output_folder
     from ._output import usable
 
-    if args.step < 1:
-        raise ValueError(f"--step must be >= 1, got {args.step}")
+    check_step(args.step)
     t0 = time.perf_counter()
     out = check_output_folder(args.out or f"raycam-{args.name}")  # before any work
     data, train, held_out = _load(args.name, args.root)

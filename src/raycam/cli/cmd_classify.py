@@ -20,7 +20,7 @@ import argparse
 
 import numpy as np
 
-from ._args import seed
+from ._args import check_step, seed
 
 NAME = "classify"
 HELP = "tell the class (central, axial, x-slit, ...) of a simulated device or a camera file from its rays"
@@ -70,8 +70,7 @@ def format_result(res, true_class: str | None = None) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.step < 1:
-        raise ValueError(f"--step must be a positive integer, got {args.step}")
+    check_step(args.step, "a positive integer up to")
     if args.noise is not None and not (np.isfinite(args.noise) and args.noise > 0):
         raise ValueError(f"--noise must be a positive number, got {args.noise}")
     if args.camera is not None:

@@ -20,14 +20,17 @@ HELP = "remap images through a camera: undistorted pinhole, equirectangular, cyl
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from ..maps import PROJECTIONS
+    from ..maps import MAX_MAP_SIDE, PROJECTIONS
 
     p.add_argument("camera", metavar="CAMERA")
     p.add_argument("images", nargs="+", metavar="IMAGE", help="image files or quoted globs")
     p.add_argument("--to", default="pinhole", choices=PROJECTIONS)
     p.add_argument("--out", required=True, metavar="DIR")
-    p.add_argument("--size", metavar="WxH", help="output size (cubemap: the face size S or SxS)")
-    p.add_argument("--fov", type=float, nargs="+", metavar="DEG", help="field of view in degrees (one or two)")
+    p.add_argument("--size", metavar="WxH", help=f"output size in pixels, each side 1 to {MAX_MAP_SIDE} (e.g. "
+                                                 "1280x720; cubemap: the face size S or SxS; default: from the "
+                                                 "camera and --to)")
+    p.add_argument("--fov", type=float, nargs="+", metavar="DEG",
+                   help="field of view in degrees, in (0, 360]: one (horizontal) or two (horizontal vertical)")
 
 
 def _load(path: str):
@@ -41,14 +44,27 @@ def _load(path: str):
 
 
 def _parse_size(text: str | None):
+    """``--size``: ``WxH`` (or ``S``, a cube face), each a positive integer up to the largest map side."""
     if text is None:
         return None
+    from ..maps import MAX_MAP_SIDE
+
     parts = text.lower().split("x")
-    try:
-        vals = [int(x) for x in parts]
-    except ValueError:
-        raise ValueError(f"--size must be WxH (or S for a cube face), got {text!r}") from None
+    vals = [int(x) if x.isascii() and x.isdigit() and len(x) <= 6 else 0 for x in parts]  # no sign, space, 1e3
+    if len(vals) > 2 or not all(0 < v <= MAX_MAP_SIDE for v in vals):
+        raise ValueError(f"--size must be (width, height), two positive integers up to {MAX_MAP_SIDE}, written WxH "
+                         f"(e.g. 1280x720; cubemap: the face size S or SxS), got {text!r}")
     return vals[0] if len(vals) == 1 else tuple(vals)
+
+
+def _parse_fov(values: list[float] | None):
+    """``--fov``: one or two angles in degrees, each in (0, 360]."""
+    if values is None:
+        return None
+    if len(values) > 2 or not all(0 < v <= 360 for v in values):  # NaN fails the comparison
+        shown = " ".join(f"{v:g}" for v in values)
+        raise ValueError(f"--fov must be one or two angles in degrees in (0, 360] (horizontal, vertical), got {shown}")
+    return values[0] if len(values) == 1 else tuple(values)
 
 
 def _readable(cv2, path: Path) -> bool:
@@ -73,11 +89,11 @@ def run(args: argparse.Namespace) -> int:
     from ..maps import remap
     from .cmd_detect import expand_images
 
+    size, fov = _parse_size(args.size), _parse_fov(args.fov)  # before reading anything
     camera = _load(args.camera)
     images = expand_images(args.images)
     out = check_output_folder(args.out, [p.name for p in images])  # before any work
-    fov = None if args.fov is None else (args.fov[0] if len(args.fov) == 1 else tuple(args.fov))
-    map_x, map_y = remap(camera, args.to, _parse_size(args.size), fov)  # validates size and fov first
+    map_x, map_y = remap(camera, args.to, size, fov)
     # every image's format before the first is remapped (the file's signature only)
     unreadable = [str(p) for p in images if not _readable(cv2, p)]
     if unreadable:
