@@ -403,6 +403,56 @@ def _fine_map(data: CalibrationData, u: np.ndarray, v: np.ndarray, sig: np.ndarr
     return fu, fv, np.where(keep, np.exp(val), np.nan)
 
 
+#: contour labels (fractions of the image's longer side): a contour piece shorter than
+#: LABEL_MIN_LENGTH gets none, a label keeps LABEL_EDGE_CLEARANCE from the edge of the drawn
+#: region, LABEL_GAP from every other label and LABEL_SPACING from the labels of its own level
+#: (matplotlib's own placement put them on the short pieces where the contours meet the rim of a
+#: catadioptric image's boards, over the edge)
+LABEL_MIN_LENGTH, LABEL_EDGE_CLEARANCE, LABEL_GAP, LABEL_SPACING = 0.06, 0.02, 0.05, 0.25
+
+
+def contour_label_positions(fu: np.ndarray, fv: np.ndarray, shown: np.ndarray, allsegs, size: float) -> list:
+    """Where to label contour lines: on each piece at least ``LABEL_MIN_LENGTH * size`` long,
+    its point farthest inside the drawn region (``shown``, (len(fv), len(fu)) bool on the grid
+    fu x fv) among those ``LABEL_GAP * size`` from every label placed before (the longest pieces
+    first) and ``LABEL_SPACING * size`` from those of its level, if that point is
+    ``LABEL_EDGE_CLEARANCE * size`` inside.
+
+    Args:
+        allsegs: per level, the (N,2) vertex arrays of its pieces (``QuadContourSet.allsegs``).
+        size: the image's longer side in pixels.
+
+    Returns:
+        [(u, v), ...] for ``Axes.clabel(..., manual=...)``.
+    """
+    from scipy.ndimage import distance_transform_edt
+
+    step = max(float(fu[1] - fu[0]), float(fv[1] - fv[0]))
+    inside = distance_transform_edt(np.pad(shown, 1))[1:-1, 1:-1] * step  # px to the nearest cell not drawn
+
+    def length(seg):
+        return float(np.sum(np.linalg.norm(np.diff(seg, axis=0), axis=1)))
+
+    pieces = [(lev, seg) for lev, segs in enumerate(allsegs) for seg in segs
+              if len(seg) >= 2 and length(seg) >= LABEL_MIN_LENGTH * size]
+    pieces.sort(key=lambda p: -length(p[1]))
+    out: list[tuple[float, float]] = []
+    levels: list[int] = []
+    for lev, seg in pieces:
+        iu = np.clip(np.rint((seg[:, 0] - fu[0]) / (fu[1] - fu[0])).astype(int), 0, len(fu) - 1)
+        iv = np.clip(np.rint((seg[:, 1] - fv[0]) / (fv[1] - fv[0])).astype(int), 0, len(fv) - 1)
+        clear = inside[iv, iu].astype(float)
+        if out:
+            d = np.linalg.norm(seg[:, None, :] - np.array(out)[None], axis=2)
+            near = np.where(np.array(levels) == lev, LABEL_SPACING, LABEL_GAP) * size
+            clear = np.where(np.all(d >= near, axis=1), clear, 0.0)
+        k = int(np.argmax(clear))
+        if clear[k] >= LABEL_EDGE_CLEARANCE * size:
+            out.append((float(seg[k, 0]), float(seg[k, 1])))
+            levels.append(lev)
+    return out
+
+
 def ray_uncertainty_figure(data: CalibrationData, path: str | Path | None) -> Path:
     """The first-order angular standard deviation of each pixel's ray over the image (the
     report's ``ray_uncertainty`` grid, raycam.calib.ray_uncertainty, interpolated smoothly), as
@@ -447,7 +497,9 @@ def ray_uncertainty_figure(data: CalibrationData, path: str | Path | None) -> Pa
     bar.ax.yaxis.set_minor_formatter(NullFormatter())
     if len(levels):
         cs = ax.contour(fu, fv, np.ma.masked_invalid(fine), levels=levels, colors="w", linewidths=0.7)
-        ax.clabel(cs, fmt=lambda x: f"{x:.2g}", fontsize=7)
+        where = contour_label_positions(fu, fv, np.isfinite(fine), cs.allsegs, max(data.width, data.height))
+        if where:
+            ax.clabel(cs, fmt=lambda x: f"{x:.2g}", fontsize=7, manual=where)
     for view in data.views:
         ax.plot(view.pixels[:, 0], view.pixels[:, 1], ".", ms=1.0, color="c", alpha=0.5)
     ax.contour(fu, fv, np.isfinite(fine).astype(float), levels=[0.5], colors="c", linewidths=0.8,
@@ -455,7 +507,7 @@ def ray_uncertainty_figure(data: CalibrationData, path: str | Path | None) -> Pa
     _frame(ax, data)
     noise = ru.get("sigma_px")
     note = f", corner noise {noise:.3g} px" if isinstance(noise, (int, float)) else ""
-    ax.set_title(f"{data.title}: ray uncertainty (1 sigma) over the boards' region, median {np.nanmedian(fine):.3g} "
+    ax.set_title(f"{data.title}: ray uncertainty (1 sigma) over the boards' region\nmedian {np.nanmedian(fine):.3g} "
                  f"deg, max {hi:.3g} deg{note}\n(cyan dots: the corners; dashed: the edge of the boards' region; "
                  "grey: beyond it, or no ray)", fontsize=9)
     return _finish(fig, path)
