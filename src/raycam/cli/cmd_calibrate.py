@@ -14,14 +14,22 @@ unified model with and without distortion and a central B-spline camera by cross
 held-out error, then the axial and non-central B-spline cameras and the per-pixel model where
 a screen says they can be chosen (raycam.calib.corners.DEFAULT_CANDIDATES); every candidate
 is printed and in report.json with its held-out RMS, standard error, corners scored / total,
-time and why it was not chosen. (Forced non-central splines and rigs of splines from corners
-are in the Python API: raycam.calibrate_corners(model="spline-axial"), raycam.calibrate_rig_corners.)
+time and why it was not chosen. (Forced non-central splines are in the Python API:
+raycam.calibrate_corners(model="spline-axial").) The file's units are mm, cm, m or in (any
+case; docs/corner_calibration.md, "The corners file").
+
+With --rig the corners file is a rig's: every view names its "camera", and views taken at the
+same instant share a "frame" (a string or an integer). One central model per camera (--model
+spline, the default, or opencv8, opencv5, kannala-brandt, unified, unified-nodist) and every
+cam_from_rig are adjusted jointly (raycam.calibrate_rig_corners); camera 0, the first named,
+gives the rig frame.
 
 SYNOPSIS
     $ raycam calibrate                                   # simulated fisheye, model auto
     $ raycam calibrate --device spherical-mirror --images 24 --noise-px 0.3
     $ raycam calibrate --input corr.npz --model central --out results/
     $ raycam calibrate --corners corners.json --out results/          # model auto
+    $ raycam calibrate --corners rig.json --rig --out results/      # a rig: views name camera and frame
     $ raycam calibrate --images 'shots/*.png' --board chessboard:9x6:25mm --out results/
 
 OUTPUT of --corners (in --out, written atomically)
@@ -34,6 +42,14 @@ OUTPUT of --corners (in --out, written atomically)
                                  ray uncertainty over the image (ray_uncertainty: 1 sigma in
                                  degrees on a grid; raycam show uncertainty)
     corners.json                 the corners calibrated from (detected with --images/--board)
+
+OUTPUT of --corners FILE --rig (in --out, written atomically)
+    camera_<name>.json           one per camera (camera_<k>.json where a name is not a plain file
+                                 name), in its own frame, with its views' cam_from_target and the
+                                 rig's cam_from_rig (raycam.load_calibration)
+    report.json                  status, each camera's cam_from_rig and start, each frame's
+                                 rig_from_target, each view's RMS
+    corners.json                 the rig corners file
 
 OUTPUT (in --out, default ./raycam-calibration)
     camera_<model>.json + .npz   the calibrated GenericCamera (rays in the reference object frame)
@@ -86,7 +102,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--model", choices=PIXEL_CHOICES + CORNER_CHOICES[1:], default=None,
                    help="camera model: auto (default: both, the better one by held-out error; both is a "
                         "synonym), central or noncentral for the per-pixel route; auto (default) or one of "
-                        + ", ".join(CORNER_CHOICES[1:]) + " with --corners")
+                        + ", ".join(CORNER_CHOICES[1:]) + " with --corners; with --rig, each camera's: spline (default) or a "
+                        "parametric one")
     sim = p.add_argument_group("simulation")
     sim.add_argument("--images", nargs="+", metavar="N | IMAGE",
                      help="simulation: the number of images of the target (default 20); with --board: "
