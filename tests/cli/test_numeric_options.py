@@ -14,6 +14,7 @@ def inputs(tmp_path, monkeypatch):
     PinholeBrown(64, 48, 50.0, 50.0, 31.5, 23.5).save(tmp_path / "cam.json")
     cv2 = pytest.importorskip("cv2")
     cv2.imwrite(str(tmp_path / "img.png"), np.zeros((48, 64, 3), np.uint8))
+    (tmp_path / "a.mat").write_bytes(b"")  # the size is checked before the file is read
     return tmp_path
 
 
@@ -48,6 +49,9 @@ UNDISTORT = ["undistort", "cam.json", "img.png", "--out", "ud"]
     (["demo", "--noise-px", "-inf"], "--noise-px must be non-negative and finite"),
     (["demo", "--points", "99999999999999999999"], "--points must be positive and at most"),
     (["export", "cam.json", "--format", "opencv", "--out", "e.yaml", "--warn-rms-px", "-inf"], "warn_rms_px must be finite"),
+    (["convert-corners", "a.mat", "--out", "c.json", "--image-size", "-5x10"],
+     "--image-size must be WxH (two positive integers up to 2^20, e.g. 1280x1024), got '-5x10'"),
+    (["convert-corners", "a.mat", "--out", "c.json", "--image-size", "99999999x10"], "got '99999999x10'"),
     (["calibrate-dataset", "bouguet-mono", "--step", "99999999999999999999"], "--step must be >= 1 and at most 1024"),
 ])
 def test_bad_numbers_are_one_line_naming_the_option(inputs, capsys, argv, expected):

@@ -49,8 +49,8 @@ def run(args: argparse.Namespace) -> int:
             kw["image_size"] = tuple(int(x) for x in args.image_size.lower().split("x"))
         except ValueError:
             kw["image_size"] = ()
-        if len(kw["image_size"]) != 2 or min(kw["image_size"]) <= 0:
-            raise ValueError(f"--image-size must be WxH (two positive integers, e.g. 1280x1024), "
+        if len(kw["image_size"]) != 2 or not all(0 < x <= 1 << 20 for x in kw["image_size"]):
+            raise ValueError(f"--image-size must be WxH (two positive integers up to 2^20, e.g. 1280x1024), "
                              f"got {args.image_size!r}")
     fmt = args.format or corner_format_of(args.inputs[0])
     if fmt in ("mrcal", "matlab") and not args.image_size:
