@@ -47,21 +47,21 @@ using Poly = std::array<double, kDeg + 1>;  // ascending coefficients
 // partial pivoting), so the results agree to rounding.
 
 // Householder QR of the R x C matrix A (R > C) in place: on return A's upper triangle is R and
-// column k below the diagonal, with v0[k], is reflector k's vector v (H_k = I - 2 v v^T / |v|^2).
-// False if a column is zero below its diagonal (rank deficient).
+// column k below the diagonal, with v0[k], is reflector k's vector v (H_k = I - w v v^T with
+// w[k] = 2 / |v|^2). False if a column is zero below its diagonal (rank deficient).
 template <int R, int C>
-bool householder_qr(double (&A)[R][C], double (&v0)[C], double (&vv)[C]) {
+bool householder_qr(double (&A)[R][C], double (&v0)[C], double (&w)[C]) {
   for (int k = 0; k < C; ++k) {
     double nrm2 = 0.0;
     for (int i = k; i < R; ++i) nrm2 += A[i][k] * A[i][k];
     if (!(nrm2 > 0.0)) return false;
     const double akk = A[k][k], alpha = akk >= 0.0 ? -std::sqrt(nrm2) : std::sqrt(nrm2);
     v0[k] = akk - alpha;
-    vv[k] = -2.0 * alpha * v0[k];  // |v|^2 = nrm2 - akk^2 + (akk - alpha)^2
+    w[k] = 2.0 / (-2.0 * alpha * v0[k]);  // |v|^2 = nrm2 - akk^2 + (akk - alpha)^2
     for (int j = k + 1; j < C; ++j) {
       double d = v0[k] * A[k][j];
       for (int i = k + 1; i < R; ++i) d += A[i][k] * A[i][j];
-      const double f = 2.0 * d / vv[k];
+      const double f = d * w[k];
       A[k][j] -= f * v0[k];
       for (int i = k + 1; i < R; ++i) A[i][j] -= f * A[i][k];
     }
@@ -72,10 +72,10 @@ bool householder_qr(double (&A)[R][C], double (&v0)[C], double (&vv)[C]) {
 
 // x <- H_k x for reflector k of householder_qr.
 template <int R, int C>
-void apply_reflector(const double (&A)[R][C], const double (&v0)[C], const double (&vv)[C], int k, double (&x)[R]) {
+void apply_reflector(const double (&A)[R][C], const double (&v0)[C], const double (&w)[C], int k, double (&x)[R]) {
   double d = v0[k] * x[k];
   for (int i = k + 1; i < R; ++i) d += A[i][k] * x[i];
-  const double f = 2.0 * d / vv[k];
+  const double f = d * w[k];
   x[k] -= f * v0[k];
   for (int i = k + 1; i < R; ++i) x[i] -= f * A[i][k];
 }
@@ -84,9 +84,9 @@ void apply_reflector(const double (&A)[R][C], const double (&v0)[C], const doubl
 // deficient or not finite.
 template <int R, int C>
 bool householder_lstsq(double (&A)[R][C], double (&b)[R], double (&u)[C]) {
-  double v0[C], vv[C];
-  if (!householder_qr(A, v0, vv)) return false;
-  for (int k = 0; k < C; ++k) apply_reflector(A, v0, vv, k, b);
+  double v0[C], w[C];
+  if (!householder_qr(A, v0, w)) return false;
+  for (int k = 0; k < C; ++k) apply_reflector(A, v0, w, k, b);
   for (int k = C - 1; k >= 0; --k) {
     double r = b[k];
     for (int j = k + 1; j < C; ++j) r -= A[k][j] * u[j];
@@ -96,14 +96,15 @@ bool householder_lstsq(double (&A)[R][C], double (&b)[R], double (&u)[C]) {
   return true;
 }
 
-// X = C^-1 B for 10 x 10 C and B (Gaussian elimination with partial pivoting on [C | B]);
-// false when |det C| <= 1e-300 (as PartialPivLU's determinant) or X is not finite.
+// X = C^-1 B for 10 x 10 C and B (Gaussian elimination with partial pivoting on [C | B],
+// multiplying by each pivot's reciprocal); false when |det C| <= 1e-300 (as PartialPivLU's
+// determinant) or X is not finite.
 bool lu_solve_10(const Eigen::Matrix<double, 10, 10>& Cm, const Eigen::Matrix<double, 10, 10>& Bm,
                  Eigen::Matrix<double, 10, 10>* X) {
   double a[10][20];
   for (int i = 0; i < 10; ++i)
     for (int j = 0; j < 10; ++j) { a[i][j] = Cm(i, j); a[i][10 + j] = Bm(i, j); }
-  double det = 1.0;
+  double det = 1.0, inv[10];
   for (int k = 0; k < 10; ++k) {
     int p = k;
     for (int i = k + 1; i < 10; ++i)
@@ -115,18 +116,24 @@ bool lu_solve_10(const Eigen::Matrix<double, 10, 10>& Cm, const Eigen::Matrix<do
     const double piv = a[k][k];
     det *= piv;
     if (piv == 0.0) return false;
+    inv[k] = 1.0 / piv;
     for (int i = k + 1; i < 10; ++i) {
-      const double l = a[i][k] / piv;
+      const double l = a[i][k] * inv[k];
       for (int j = k + 1; j < 20; ++j) a[i][j] -= l * a[k][j];
     }
   }
   if (!(std::abs(det) > 1e-300)) return false;
-  for (int c = 10; c < 20; ++c)
-    for (int k = 9; k >= 0; --k) {
-      double r = a[k][c];
-      for (int j = k + 1; j < 10; ++j) r -= a[k][j] * (*X)(j, c - 10);
-      (*X)(k, c - 10) = r / a[k][k];
-    }
+  // back-substitution, all ten right-hand sides at once (rows of x are contiguous)
+  double x[10][10];
+  for (int k = 9; k >= 0; --k) {
+    double r[10];
+    for (int c = 0; c < 10; ++c) r[c] = a[k][10 + c];
+    for (int j = k + 1; j < 10; ++j)
+      for (int c = 0; c < 10; ++c) r[c] -= a[k][j] * x[j][c];
+    for (int c = 0; c < 10; ++c) x[k][c] = r[c] * inv[k];
+  }
+  for (int i = 0; i < 10; ++i)
+    for (int c = 0; c < 10; ++c) (*X)(i, c) = x[i][c];
   return X->allFinite();
 }
 
@@ -221,24 +228,42 @@ struct SturmChain {
 
 // The root of p in (lo, hi), where the chain counts exactly one: Newton steps kept inside the
 // bracket, bisection when a step leaves it.
+// p(x) and p'(x) (dp: p's derivative) by the same two Horner recurrences as horner(), fused in
+// one loop so that the two dependency chains overlap (the same roundings).
+void horner2(const Poly& p, const Poly& dp, double x, double* fx, double* dx) {
+  double v = p[kDeg], d = dp[kDeg - 1];
+  for (int k = kDeg - 1; k >= 1; --k) {
+    v = v * x + p[static_cast<size_t>(k)];
+    d = d * x + dp[static_cast<size_t>(k - 1)];
+  }
+  *fx = v * x + p[0];
+  *dx = d;
+}
+
 double polish_root(const Poly& p, const Poly& dp, double lo, double hi) {
   double flo = horner(p, kDeg, lo);
   double x = 0.5 * (lo + hi);
+  // the step before the last: far from the roots Newton on a degree-10 polynomial shrinks its
+  // steps by ~10 % only; a step not below half of that one is replaced by a bisection
+  double step_old = hi - lo, step = step_old;
   for (int it = 0; it < 100; ++it) {
-    const double fx = horner(p, kDeg, x);
+    double fx, d;
+    horner2(p, dp, x, &fx, &d);
     if (fx == 0.0) return x;
     if ((fx > 0) == (flo > 0)) { lo = x; flo = fx; } else { hi = x; }
-    const double d = horner(dp, kDeg - 1, x);
     double xn = d != 0.0 ? x - fx / d : 0.5 * (lo + hi);
-    if (!(xn > lo && xn < hi)) xn = 0.5 * (lo + hi);
+    if (!(xn > lo && xn < hi) || 2.0 * std::abs(xn - x) > std::abs(step_old)) xn = 0.5 * (lo + hi);
+    step_old = step;
+    step = xn - x;
     if (std::abs(xn - x) <= 4.0 * std::numeric_limits<double>::epsilon() * std::max(1.0, std::abs(x)) ||
         hi - lo <= 4.0 * std::numeric_limits<double>::epsilon() * std::max(1.0, std::abs(x)))
       return xn;
     // a Newton step of 1e-8 (relative) leaves the next one at the rounding level: take that
     // one unchecked and stop (the roots kept are polished on the constraints afterwards)
     if (d != 0.0 && std::abs(xn - x) <= 1e-8 * std::max(1.0, std::abs(x))) {
-      const double d2 = horner(dp, kDeg - 1, xn);
-      const double xf = d2 != 0.0 ? xn - horner(p, kDeg, xn) / d2 : xn;
+      double f2, d2;
+      horner2(p, dp, xn, &f2, &d2);
+      const double xf = d2 != 0.0 ? xn - f2 / d2 : xn;
       return xf > lo && xf < hi ? xf : xn;
     }
     x = xn;
@@ -314,40 +339,78 @@ void balance(Eigen::Matrix<double, kDeg, kDeg>* A) {
   }
 }
 
+// Upper Hessenberg form of A in place by Householder similarities (the algorithm of Eigen's
+// HessenbergDecomposition: reflector i zeroes column i below the subdiagonal, applied on the
+// left to the trailing block and on the right to the trailing columns), written out for the
+// fixed size and column by column; the reflectors are not kept (only H's entries on and above
+// its subdiagonal are read afterwards).
+void hessenberg_in_place(Eigen::Matrix<double, kDeg, kDeg>* Ap) {
+  Eigen::Matrix<double, kDeg, kDeg>& A = *Ap;
+  for (int i = 0; i + 2 < kDeg; ++i) {
+    const double c0 = A(i + 1, i);
+    double tail = 0.0;
+    for (int r = i + 2; r < kDeg; ++r) tail += A(r, i) * A(r, i);
+    if (tail <= std::numeric_limits<double>::min()) continue;  // already reduced: no reflector
+    const double beta = c0 >= 0.0 ? -std::sqrt(c0 * c0 + tail) : std::sqrt(c0 * c0 + tail);
+    const double tau = (beta - c0) / beta, inv = 1.0 / (c0 - beta);
+    double ess[kDeg];  // the reflector's vector (1, ess[i+2..]) over rows/columns i+1..
+    for (int r = i + 2; r < kDeg; ++r) { ess[r] = A(r, i) * inv; A(r, i) = 0.0; }
+    A(i + 1, i) = beta;
+    // left: rows i+1.. of columns i+1..
+    for (int j = i + 1; j < kDeg; ++j) {
+      double t = A(i + 1, j);
+      for (int r = i + 2; r < kDeg; ++r) t += ess[r] * A(r, j);
+      t *= tau;
+      A(i + 1, j) -= t;
+      for (int r = i + 2; r < kDeg; ++r) A(r, j) -= ess[r] * t;
+    }
+    // right: columns i+1.. of every row
+    Eigen::Matrix<double, kDeg, 1> t = A.col(i + 1);
+    for (int c = i + 2; c < kDeg; ++c) t += ess[c] * A.col(c);
+    t *= tau;
+    A.col(i + 1) -= t;
+    for (int c = i + 2; c < kDeg; ++c) A.col(c) -= ess[c] * t;
+  }
+}
+
 // Gauss-Newton steps on the ten cubic constraints M m(x, y, z) = 0 (m: the 20 monomials in
 // Poly3's order) from a root (x, y, z) read off the action matrix: the root to nearly the
 // working precision, whatever the accuracy of the eigenvalue.
 void polish_xyz(const Eigen::Matrix<double, 10, 20>& M, double* x, double* y, double* z) {
-  // the 20 monomials of Poly3's order and their derivatives in (x, y, z), written out
-  auto eval = [](const Eigen::Vector3d& v, Eigen::Matrix<double, 20, 1>* m, Eigen::Matrix<double, 20, 3>* dm) {
+  using Vec10 = Eigen::Matrix<double, 10, 1>;
+  // M m(v): the 20 monomials of Poly3's order, written out, times M's columns
+  auto residual = [&M](const Eigen::Vector3d& v) -> Vec10 {
     const double X = v(0), Y = v(1), Z = v(2);
     const double xx = X * X, xy = X * Y, xz = X * Z, yy = Y * Y, yz = Y * Z, zz = Z * Z;
-    *m << 1.0, X, Y, Z, xx, xy, xz, yy, yz, zz, xx * X, xx * Y, xx * Z, X * yy, xy * Z, X * zz, yy * Y, yy * Z,
+    Eigen::Matrix<double, 20, 1> m;
+    m << 1.0, X, Y, Z, xx, xy, xz, yy, yz, zz, xx * X, xx * Y, xx * Z, X * yy, xy * Z, X * zz, yy * Y, yy * Z,
         Y * zz, zz * Z;
-    if (dm == nullptr) return;
-    // columns d/dx, d/dy, d/dz of each monomial (rows in the same order)
-    *dm << 0, 0, 0,                       //
-        1, 0, 0, 0, 1, 0, 0, 0, 1,          // x y z
-        2 * X, 0, 0, Y, X, 0, Z, 0, X,      // x^2 xy xz
-        0, 2 * Y, 0, 0, Z, Y, 0, 0, 2 * Z,  // y^2 yz z^2
-        3 * xx, 0, 0, 2 * xy, xx, 0, 2 * xz, 0, xx,            // x^3 x^2y x^2z
-        yy, 2 * xy, 0, yz, xz, xy, zz, 0, 2 * xz,              // xy^2 xyz xz^2
-        0, 3 * yy, 0, 0, 2 * yz, yy, 0, zz, 2 * yz, 0, 0, 3 * zz;  // y^3 y^2z yz^2 z^3
+    return M * m;
+  };
+  // the Jacobian M dm/dv: each column the sum over the ten monomials that contain its variable
+  // (the other ten derivatives are zero)
+  auto jacobian = [&M](const Eigen::Vector3d& v) -> Eigen::Matrix<double, 10, 3> {
+    const double X = v(0), Y = v(1), Z = v(2);
+    const double xx = X * X, xy = X * Y, xz = X * Z, yy = Y * Y, yz = Y * Z, zz = Z * Z;
+    Eigen::Matrix<double, 10, 3> J;
+    J.col(0) = M.col(1) + (2 * X) * M.col(4) + Y * M.col(5) + Z * M.col(6) + (3 * xx) * M.col(10) +
+               (2 * xy) * M.col(11) + (2 * xz) * M.col(12) + yy * M.col(13) + yz * M.col(14) + zz * M.col(15);
+    J.col(1) = M.col(2) + X * M.col(5) + (2 * Y) * M.col(7) + Z * M.col(8) + xx * M.col(11) +
+               (2 * xy) * M.col(13) + xz * M.col(14) + (3 * yy) * M.col(16) + (2 * yz) * M.col(17) + zz * M.col(18);
+    J.col(2) = M.col(3) + X * M.col(6) + Y * M.col(8) + (2 * Z) * M.col(9) + xx * M.col(12) + xy * M.col(14) +
+               (2 * xz) * M.col(15) + yy * M.col(17) + (2 * yz) * M.col(18) + (3 * zz) * M.col(19);
+    return J;
   };
   Eigen::Vector3d v(*x, *y, *z);
-  Eigen::Matrix<double, 20, 1> m;
-  Eigen::Matrix<double, 20, 3> dm;
-  eval(v, &m, &dm);
-  Eigen::Matrix<double, 10, 1> r = M * m;
+  Vec10 r = residual(v);
   double cost = r.squaredNorm();
   for (int it = 0; it < 3 && cost > 0; ++it) {
-    const Eigen::Matrix<double, 10, 3> J = M * dm;
-    const Eigen::Vector3d step = (J.transpose() * J).ldlt().solve(-J.transpose() * r);
+    const Eigen::Matrix<double, 10, 3> J = jacobian(v);
+    const Eigen::Matrix3d JtJ = J.transpose() * J;
+    const Eigen::Vector3d step = JtJ.ldlt().solve(-J.transpose() * r);
     if (!step.allFinite()) break;
     const Eigen::Vector3d vn = v + step;
-    Eigen::Matrix<double, 20, 1> mn;
-    eval(vn, &mn, nullptr);
-    const Eigen::Matrix<double, 10, 1> rn = M * mn;
+    const Vec10 rn = residual(vn);
     if (!(rn.squaredNorm() < cost)) break;
     v = vn;
     r = rn;
@@ -355,7 +418,6 @@ void polish_xyz(const Eigen::Matrix<double, 10, 20>& M, double* x, double* y, do
     // Gauss-Newton converges quadratically: after a step of 1e-9 the next one is at the
     // rounding level, so it is not taken (it cost a second Jacobian per root)
     if (step.norm() <= 1e-9 * (1.0 + v.norm())) break;
-    eval(v, &m, &dm);
   }
   *x = v(0); *y = v(1); *z = v(2);
 }
@@ -396,16 +458,16 @@ void essentials_unpolished(const Eigen::Vector3d* y1, const Eigen::Vector3d* y2,
   S->count = 0;
   Eigen::Matrix<double, 10, 20>& M = S->M;  // (the polynomial part below fills it)
   // null space of the 5 x 9 system: the last 4 columns of Q in A^T = Q R
-  double At[9][5], v0[5], vv[5];
+  double At[9][5], v0[5], w[5];
   for (int k = 0; k < 5; ++k)
     for (int j = 0; j < 3; ++j)
       for (int i = 0; i < 3; ++i) At[3 * j + i][k] = y2[k](j) * y1[k](i);
-  if (!householder_qr(At, v0, vv)) return;
+  if (!householder_qr(At, v0, w)) return;
   // columns 5..8 of Q = H_0 ... H_4 (the others are not used)
   for (int c = 5; c < 9; ++c) {
     double q[9] = {};
     q[c] = 1.0;
-    for (int k = 4; k >= 0; --k) apply_reflector(At, v0, vv, k, q);
+    for (int k = 4; k >= 0; --k) apply_reflector(At, v0, w, k, q);
     for (int e = 0; e < 9; ++e) S->Q(e, c) = q[e];
   }
   const Eigen::Matrix<double, 9, 9>& Q = S->Q;
@@ -445,8 +507,8 @@ void essentials_unpolished(const Eigen::Vector3d* y1, const Eigen::Vector3d* y2,
   // yz, z^2), and rows 4..9 of A b = x b are 6 linear equations in (y, z, y^2, yz, z^2)
   Eigen::Matrix<double, 10, 10> Ab = A;
   balance(&Ab);
-  const Eigen::HessenbergDecomposition<Eigen::Matrix<double, 10, 10>> hd(Ab);
-  const Eigen::Matrix<double, 10, 10> H = hd.matrixH();
+  hessenberg_in_place(&Ab);
+  const Eigen::Matrix<double, 10, 10>& H = Ab;
   RC5_MARK(3);
   const Poly cp = hessenberg_charpoly(H);
   RC5_MARK(4);

@@ -172,3 +172,84 @@ def test_estimator_reports_where_its_time_went(rng):
     assert s["solve_s"] > 0 and s["score_s"] > 0
     # the linear solver runs no RANSAC
     assert gen_relpose_17pt(o1[inl][:40], d1[inl][:40], o2[inl][:40], d2[inl][:40]).ransac_stats == {}
+
+
+# A reference of the 5-point solver's maths in NumPy (the null space by SVD, the ten cubic
+# constraints by explicit polynomial products, the action matrix's eigenvalues by LAPACK and
+# each root's essential decomposed by SVD): independent numerics, the same real solutions.
+_EXPS = [(a, b, d - a - b) for d in range(4) for a in range(d, -1, -1) for b in range(d - a, -1, -1)]
+_IDX = {e: i for i, e in enumerate(_EXPS)}
+
+
+def _pmul(p, q):
+    r = np.zeros(20)
+    for i in np.flatnonzero(p):
+        for j in np.flatnonzero(q):
+            r[_IDX[tuple(np.add(_EXPS[i], _EXPS[j]))]] += p[i] * q[j]
+    return r
+
+
+def _reference_5pt_pose_counts(y1, y2, far=1000.0):
+    """(sure, marginal): roots whose pose has all five points in front, and those where only
+    points farther than ``far`` baselines decide it (their depth's sign is ill-conditioned)."""
+    A = np.array([np.outer(b, a).ravel() for a, b in zip(y1, y2)])  # y2^T E y1, E row-major
+    N = np.linalg.svd(A)[2][5:]  # E = x N0 + y N1 + z N2 + N3
+    E = [np.zeros(20) for _ in range(9)]
+    for e in range(9):
+        E[e][[1, 2, 3, 0]] = N[:, e]
+    at = lambda r, c: E[3 * r + c]  # noqa: E731
+    EEt = [[sum(_pmul(at(r, k), at(c, k)) for k in range(3)) for c in range(3)] for r in range(3)]
+    tr = EEt[0][0] + EEt[1][1] + EEt[2][2]
+    rows = [2 * sum(_pmul(EEt[r][k], at(k, c)) for k in range(3)) - _pmul(tr, at(r, c)) for r in range(3) for c in range(3)]
+    rows.append(sum(s * _pmul(at(0, c0), _pmul(at(1, c1), at(2, c2)))
+                    for (c0, c1, c2), s in [((0, 1, 2), 1), ((1, 2, 0), 1), ((2, 0, 1), 1), ((0, 2, 1), -1), ((1, 0, 2), -1), ((2, 1, 0), -1)]))
+    M = np.array(rows)
+    G = -np.linalg.solve(M[:, 10:], M[:, :10])
+    act = np.zeros((10, 10))
+    act[0, 1] = act[1, 4] = act[2, 5] = act[3, 6] = 1.0
+    act[4:] = G[:6]
+    lam, vec = np.linalg.eig(act)
+    sure = marginal = 0
+    for k in np.flatnonzero(np.abs(lam.imag) <= 1e-8 * (1 + np.abs(lam.real))):
+        b = vec[:, k].real / vec[0, k].real
+        Ek = (b[1] * N[0] + b[2] * N[1] + b[3] * N[2] + N[3]).reshape(3, 3)
+        U, _, Vt = np.linalg.svd(Ek)
+        U, Vt = U * np.linalg.det(U), Vt * np.linalg.det(Vt)
+        W = np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]])
+        kinds = set()
+        for R in (U @ W @ Vt, U @ W.T @ Vt):
+            for t in (U[:, 2], -U[:, 2]):
+                # depths s, u with s R y1 + t = u y2 (least squares)
+                d = np.array([np.linalg.lstsq(np.column_stack([R @ a, -b2]), -t, rcond=None)[0] for a, b2 in zip(y1, y2)])
+                near = np.abs(d).max(axis=1) <= far
+                if (d[near] > 0).all():
+                    kinds.add("sure" if near.all() else "marginal")
+        sure += "sure" in kinds
+        marginal += kinds == {"marginal"}
+    return sure, marginal
+
+
+@pytest.mark.parametrize("case", ["generic", "near-planar", "small-baseline", "forward", "sideways", "planar"])
+def test_5pt_as_many_real_solutions_as_the_reference(case):
+    # near-degenerate samples where the solutions are still isolated: the C++ root finding
+    # (characteristic polynomial, Sturm chain, bracketed Newton) keeps every real root that the
+    # eigenvalues of the action matrix give, and the cheirality test keeps the same ones
+    rng = np.random.default_rng(["generic", "near-planar", "small-baseline", "forward", "sideways", "planar"].index(case))
+    agree, n = 0, 60
+    for _ in range(n):
+        R = so3_exp(_unit(rng.normal(size=3)) * rng.uniform(0.0, 0.5))
+        t = {"forward": [0.0, 0.0, 1.0], "sideways": [1.0, 0.0, 0.0]}.get(case, _unit(rng.normal(size=3)))
+        t = np.asarray(t) * (0.05 if case == "small-baseline" else 1.0)
+        X = np.column_stack([rng.uniform(-2, 2, (5, 2)), 5.0 + rng.normal(size=5)])
+        if case in ("near-planar", "planar"):
+            X[:, 2] = 5.0 + (1e-6 if case == "near-planar" else 0.0) * rng.normal(size=5)
+        y1, y2 = _unit(X), _unit(X @ R.T + t)
+        poses = relpose_5pt(y1, y2)
+        sure, marginal = _reference_5pt_pose_counts(y1, y2)
+        agree += sure <= len(poses) <= sure + marginal
+        # and the true motion is among them
+        assert min(rotation_angle(p.R @ R.T) for p in poses) < 1e-6
+    # exactly planar scenes: 1 sample in 60 has 5 real roots (and a complex pair) within 0.2 of
+    # each other, whose count from the characteristic polynomial changes with 1e-14 changes of
+    # the input (4, 5 or 6 poses; the solver before the issue-14 kernels alike)
+    assert agree >= n - (1 if case == "planar" else 0), f"{n - agree} of {n} samples with another number of solutions"
