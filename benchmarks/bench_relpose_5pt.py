@@ -7,7 +7,7 @@ raycam's native call without the public function's validation, so the binding's 
 With ``--stages`` it also builds and runs the C++ stage profile (benchmarks/relpose_5pt_stages.cc:
 where one call's time goes).
 
-Usage: PYTHONPATH=src python benchmarks/bench_relpose_5pt.py [--samples 5000] [--batches 20] [--stages]
+Usage: PYTHONPATH=src python benchmarks/bench_relpose_5pt.py [--samples 5000] [--batches 20] [--repeats 1] [--stages]
 """
 
 from __future__ import annotations
@@ -63,6 +63,7 @@ def main() -> None:
     ap.add_argument("--samples", type=int, default=5000)
     ap.add_argument("--batches", type=int, default=20)
     ap.add_argument("--seed", type=int, default=5)
+    ap.add_argument("--repeats", type=int, default=1, help="the whole interleaved timing this many times: medians")
     ap.add_argument("--stages", action="store_true", help="also build and run the C++ stage profile")
     args = ap.parse_args()
     import poselib
@@ -73,15 +74,18 @@ def main() -> None:
         "raycam _core.relpose_5pt": lambda y1, y2: _core.relpose_5pt(y1, y2),
         "poselib relpose_5pt": lambda y1, y2: poselib.relpose_5pt(y1, y2),
     }
-    best = {k: np.inf for k in runners}
     size = max(1, args.samples // args.batches)
-    for b in range(args.batches):
-        chunk = data[b * size:(b + 1) * size]
-        for name, fn in runners.items():
-            t0 = time.perf_counter()
-            for y1, y2, _, _ in chunk:
-                fn(y1, y2)
-            best[name] = min(best[name], (time.perf_counter() - t0) / len(chunk))
+    runs = []  # per repeat: each runner's least-disturbed batch
+    for _ in range(args.repeats):
+        best = {k: np.inf for k in runners}
+        for b in range(args.batches):
+            chunk = data[b * size:(b + 1) * size]
+            for name, fn in runners.items():
+                t0 = time.perf_counter()
+                for y1, y2, _, _ in chunk:
+                    fn(y1, y2)
+                best[name] = min(best[name], (time.perf_counter() - t0) / len(chunk))
+        runs.append(best)
     # accuracy on the same samples: the true rotation among the candidates
     errs = {"raycam": [], "poselib": []}
     counts = {"raycam": 0, "poselib": 0}
@@ -92,9 +96,14 @@ def main() -> None:
         errs["poselib"].append(rot_err([q.R for q in p], R))
         counts["raycam"] += len(a)
         counts["poselib"] += len(p)
-    print(f"load average {os.getloadavg()[0]:.1f}; {args.samples} samples, least-disturbed of {args.batches} batches")
-    for name, v in best.items():
-        print(f"{name:26s} {1e6 * v:8.2f} us per call  ({v / best['poselib relpose_5pt']:.2f}x poselib)")
+    print(f"load average {os.getloadavg()[0]:.1f}; {args.samples} samples, least-disturbed of {args.batches} batches"
+          + (f", median of {args.repeats} repeats" if args.repeats > 1 else ""))
+    peer = "poselib relpose_5pt"
+    for name in runners:
+        v = float(np.median([r[name] for r in runs]))
+        ratio = float(np.median([r[name] / r[peer] for r in runs]))
+        each = "" if args.repeats == 1 else "  repeats: " + ", ".join(f"{r[name] / r[peer]:.2f}x" for r in runs)
+        print(f"{name:26s} {1e6 * v:8.2f} us per call  ({ratio:.2f}x poselib){each}")
     for name in errs:
         e = np.array(errs[name])
         print(f"{name:8s} poses per sample {counts[name] / len(data):.2f}, true rotation among them: "

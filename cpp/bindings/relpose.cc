@@ -188,13 +188,20 @@ void bind_relpose(nb::module_& m) {
           nb::gil_scoped_release nogil;
           np = raycam::relpose_5pt(a, b, &poses);
         }
-        nb::list out;
-        for (int k = 0; k < np; ++k) out.append(pose_dict(poses[k]));
-        return out;
+        // one (n, 3, 4) array [R | t] (row-major R): a single allocation per call, where a
+        // list of dicts of lists made ~40 Python objects
+        auto* buf = new double[static_cast<size_t>(std::max(np, 1)) * 12];
+        for (int k = 0; k < np; ++k)
+          for (int r = 0; r < 3; ++r) {
+            for (int c = 0; c < 3; ++c) buf[12 * k + 4 * r + c] = poses[k].R(r, c);
+            buf[12 * k + 4 * r + 3] = poses[k].t(r);
+          }
+        nb::capsule owner(buf, [](void* p) noexcept { delete[] static_cast<double*>(p); });
+        return nb::ndarray<nb::numpy, double, nb::shape<-1, 3, 4>>(buf, {static_cast<size_t>(np), 3, 4}, owner);
       },
       "bearings1"_a.noconvert(), "bearings2"_a.noconvert(),
       "Minimal 5-point essential-matrix relative pose of two central cameras: the poses "
-      "(|t| = 1) with all five points in front (list of dicts).");
+      "(|t| = 1) with all five points in front, as an (n, 3, 4) array of [R | t].");
   m.def(
       "gen_relpose_minimal",
       [](Vec3s o1, Vec3s d1, Vec3s o2, Vec3s d2, CArr<double, nb::shape<3, 3>> R0, int max_iterations) {

@@ -72,6 +72,27 @@ def test_5pt_bad_input():
         relpose_5pt(np.full((5, 3), np.nan), y)
 
 
+def test_5pt_any_array_like_gives_the_same_poses(rng):
+    # the float64 (5, 3) fast path and as_float_array's coercions agree; each pose owns its arrays
+    y1, y2, R, _ = _central_sample(rng, "random", "fov77")
+    ref = relpose_5pt(y1, y2)
+    assert len(ref) >= 1
+    wide = np.zeros((5, 6))
+    wide[:, ::2] = y2
+    for a, b in ((y1.tolist(), y2.tolist()), (y1, wide[:, ::2]), (3.0 * y1, y2)):
+        got = relpose_5pt(a, b)
+        assert len(got) == len(ref)
+        for p, q in zip(got, ref):
+            np.testing.assert_allclose(p.R, q.R, atol=1e-12)
+            np.testing.assert_allclose(p.t, q.t, atol=1e-12)
+    for p in ref:
+        assert p.R.shape == (3, 3) and p.t.shape == (3,) and p.R.flags.c_contiguous and p.R.base is None
+    with pytest.raises(ValueError, match=r"relpose_5pt: bearings2 must be finite, got NaN or inf at row 2"):
+        bad = y2.copy()
+        bad[2, 1] = np.inf
+        relpose_5pt(y1, bad)
+
+
 def _errors(r, gt):
     return float(np.rad2deg(rotation_angle(r.pose.R @ gt.R.T))), abs(np.linalg.norm(r.pose.t) / np.linalg.norm(gt.t) - 1)
 

@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .. import _core
-from .._validate import as_float_array, check_choice, check_options, check_options_type, check_positive, fmt_shape
+from .._validate import as_float_array, check_choice, check_finite, check_options, check_options_type, check_positive, fmt_shape
 from ..geometry import Pose
 from .absolute import _LO_FACTOR, min_significant_inliers
 
@@ -222,6 +222,14 @@ def _rays(fn: str, origins1, directions1, origins2, directions2, min_pairs: int)
     return arrs
 
 
+def _trusted_pose(R: NDArray[np.float64], t: NDArray[np.float64]) -> Pose:
+    """A Pose of float64 arrays this module computed, (3,3) and (3,): what ``Pose(R, t,
+    check=False)`` makes, without its coercions (they were most of relpose_5pt's time)."""
+    p = Pose.__new__(Pose)
+    p.R, p.t = R, t
+    return p
+
+
 def _pose(d: dict) -> Pose:
     return Pose(np.asarray(d["R"]).reshape(3, 3), np.asarray(d["t"]), check=False)
 
@@ -376,12 +384,18 @@ def relpose_5pt(bearings1: ArrayLike, bearings2: ArrayLike) -> list[Pose]:
     fn = "relpose_5pt"
     ys = []
     for name, v in (("bearings1", bearings1), ("bearings2", bearings2)):
-        y = as_float_array(fn, name, v, (5, 3))
-        norm = np.linalg.norm(y, axis=1)
-        if np.any(norm == 0):
-            raise ValueError(f"{fn}: {name} must be non-zero, got a zero vector at row {int(np.argmin(norm))}")
+        if type(v) is np.ndarray and v.dtype == np.float64 and v.shape == (5, 3) and v.flags.c_contiguous:
+            y = v  # what as_float_array returns for it, without its generic checks (a RANSAC's inner call)
+            if not np.isfinite(y).all():
+                check_finite(fn, name, y)
+        else:
+            y = as_float_array(fn, name, v, (5, 3))
+        sq = np.einsum("ij,ij->i", y, y)
+        if not sq.all():
+            raise ValueError(f"{fn}: {name} must be non-zero, got a zero vector at row {int(np.argmin(sq))}")
         ys.append(y)
-    return [_pose(d) for d in _core.relpose_5pt(ys[0], ys[1])]
+    Rt = _core.relpose_5pt(ys[0], ys[1])  # (n, 3, 4): [R | t], computed here: no checks
+    return [_trusted_pose(Rt[k, :, :3].copy(), Rt[k, :, 3].copy()) for k in range(Rt.shape[0])]
 
 
 def estimate_relative_pose(
