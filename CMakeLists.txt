@@ -33,7 +33,7 @@ file(GLOB RAYCAM_SOURCES CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/cpp/src/
 # cores stay busy to the end when the long ones are not left for last (CPU per file:
 # benchmarks/RESULTS.md "w-install2"; a file named here that no longer exists is skipped).
 set(RAYCAM_LONGEST_FIRST bindings/bundle src/relpose_5pt src/eigen_instances src/relative_pose
-    bindings/relpose src/gen_relpose_17pt bindings/pose src/eigen_instances_5pt src/gp3p)
+    bindings/relpose src/gen_relpose_17pt bindings/pose src/gp3p)
 set(RAYCAM_FILES ${RAYCAM_SOURCES} ${RAYCAM_BINDINGS})
 set(RAYCAM_ORDERED "")
 foreach(name IN LISTS RAYCAM_LONGEST_FIRST)

@@ -53,7 +53,7 @@ def stages() -> str:
     root = HERE.parent
     subprocess.run(["g++", "-O3", "-std=c++17", "-DRAYCAM_5PT_STAGES", f"-I{root / 'cpp/include'}", f"-I{eigen}",
                     str(HERE / "relpose_5pt_stages.cc"),
-                    *(str(root / "cpp/src" / f) for f in ("relpose_8pt.cc", "eigen_instances.cc", "eigen_instances_5pt.cc")),
+                    *(str(root / "cpp/src" / f) for f in ("relpose_8pt.cc", "eigen_instances.cc")),
                     "-o", str(exe)], check=True)
     return subprocess.run([str(exe), "20000"], check=True, capture_output=True, text=True).stdout
 

@@ -3,7 +3,7 @@
 // (RAYCAM_5PT_STAGES, see cpp/src/relpose_5pt.cc) on random noise-free samples.
 // Build and run (benchmarks/bench_relpose_5pt.py does both):
 //   g++ -O3 -std=c++17 -DRAYCAM_5PT_STAGES -Icpp/include -I<eigen3> \
-//       benchmarks/relpose_5pt_stages.cc cpp/src/{relpose_8pt,eigen_instances,eigen_instances_5pt}.cc \
+//       benchmarks/relpose_5pt_stages.cc cpp/src/{relpose_8pt,eigen_instances}.cc \
 //       -o /tmp/relpose_5pt_stages && /tmp/relpose_5pt_stages 20000 [poses.bin]
 #include "../cpp/src/relpose_5pt.cc"
 

@@ -2,12 +2,9 @@
 // The Eigen decompositions the solvers share, compiled once for the whole core (issue 14: each
 // is seconds of -O3 compile time, and the relative-pose files compiled them again each). This
 // header only declares them (`extern template`: a file that includes it calls the one copy
-// instead of compiling its own); cpp/src/eigen_instances.cc holds the explicit instantiations
-// of the shared ones, eigen_instances_5pt.cc those of the 5-point solver's fixed sizes (out of
-// relpose_5pt.cc, the build's longest file, so that the two cores share it). Householder QRs
-// of at most 48 columns use SmallQR below instead of the class (no instance needed), and the
-// 5-point solver's 10 x 10 LU compiles where it is used: an explicit instance compiles every
-// member (its inverse, rcond, reconstructedMatrix), ~3 s more than the three it calls.
+// instead of compiling its own); cpp/src/eigen_instances.cc holds their explicit instantiations.
+// Householder QRs of at most 48 columns use SmallQR below instead of the class (no instance
+// needed); the 5-point solver writes its fixed-size 10 x 10 kernels itself (relpose_5pt.cc).
 // Same code either way, so the same results. A new type here needs its line there too (else the
 // module fails to load with an undefined symbol).
 #pragma once
@@ -21,8 +18,6 @@
 extern template class Eigen::JacobiSVD<Eigen::Matrix3d>;
 extern template class Eigen::JacobiSVD<Eigen::MatrixXd>;
 extern template class Eigen::ColPivHouseholderQR<Eigen::MatrixXd>;
-
-extern template class Eigen::HessenbergDecomposition<Eigen::Matrix<double, 10, 10>>;
 
 namespace raycam {
 namespace detail {
