@@ -220,6 +220,19 @@ START_MIN_VIEWS = 40
 #: a posed view whose RMS exceeds this many times the median view RMS (and 1 px) is named in
 #: the warning VIEWS_POORLY_FIT (it stays in the calibration)
 OUTLIER_VIEW_RATIO = 5.0
+#: a corner whose error after the robust pass exceeds GROSS_SIGMAS noise standard deviations
+#: (per coordinate, from the median error: a Gaussian's Euclidean error has the median
+#: sigma sqrt(2 ln 2)) and GROSS_MIN_PX is a gross outlier (a mislabelled or misdetected
+#: corner): left out of the final plain least-squares pass and named in the warning
+#: CORNERS_REJECTED. Gaussian noise reaches 8 sigma once in 1e14 corners; the margin is for the
+#: heavier tails of real residuals (4.3 sigma, a 1e-4 tail, flagged one clean corner of 2038 at
+#: 0.5 px noise). Not where more than GROSS_MAX_SHARE of the corners would go: that is a model
+#: that does not fit, not a few bad detections (the cross-validation judges it). Measured
+#: (benchmarks/bench_unseen.py, w-unseen): 3 % of the corners shifted 5-50 px raised the
+#: held-out RMS from 0.274 to 0.421 px with the plain pass on every corner
+GROSS_SIGMAS = 8.0
+GROSS_MIN_PX = 1.0
+GROSS_MAX_SHARE = 0.1
 #: a calibration whose median training error exceeds this share of the image diagonal failed
 MAX_MEDIAN_ERROR_DIAGONAL = 0.01
 #: a planar view whose board plane passes closer than this share of the board's size to the
@@ -361,7 +374,7 @@ class CornerCalibration:
         status: ``"OK"`` or a failure code of :data:`STATUSES`; ``success`` is ``status == "OK"``.
         diagnosis: a sentence on what happened.
         warnings: named doubts (``VIEWS_NOT_POSED``, ``IMAGE_SIZE_GUESSED``,
-            ``BOARD_SIDES_MIXED``, ``TARGET_MIRRORED``, ``HELDOUT_UNPROJECTABLE``,
+            ``BOARD_SIDES_MIXED``, ``TARGET_MIRRORED``, ``HELDOUT_UNPROJECTABLE``, ``CORNERS_REJECTED``,
             ``VIEWS_POORLY_FIT``, ``FOCAL_WEAKLY_DETERMINED``, ``BOARD_PLANES_PARALLEL``, ``FEW_VIEWS``).
         image_size: (width, height).
         view_names: (V,) names of the views.
@@ -673,6 +686,14 @@ def _spline_reference(base, table: CornerTable):
     return base, P
 
 
+#: the spline's start samples its parametric model every SPLINE_START_STEP_PX pixels, on images of
+#: more than SPLINE_START_PIXELS pixels at a step that keeps that many samples (the spline's few
+#: knots need no more; measured on 4000 x 3000 at 4 px: 129 of the 141 s of model "auto",
+#: benchmarks/bench_unseen.py, w-unseen). Up to 1280 x 1024 (every real set) the step is 4 px.
+SPLINE_START_STEP_PX = 4.0
+SPLINE_START_PIXELS = 1280 * 1024
+
+
 def _spline_start(camera, pixels: NDArray[np.float64], knots: int, smoothness: float, cache: dict | None = None):
     """The central B-spline (:class:`raycam.models.spline.SplineCentral`) through a parametric
     fit's projection over the image region near the observed corners (within
@@ -686,19 +707,24 @@ def _spline_start(camera, pixels: NDArray[np.float64], knots: int, smoothness: f
     from ..models.spline import SplineCentral, image_grid, stereographic
 
     cache = {} if cache is None else cache
+    w, h = camera.width, camera.height
+    step = SPLINE_START_STEP_PX * max(1.0, math.sqrt(w * h / SPLINE_START_PIXELS))
     if "mask" not in cache:
-        w, h = camera.width, camera.height
-        vv, uu = np.mgrid[0:h, 0:w]
-        dist = cKDTree(pixels).query(np.c_[uu.ravel(), vv.ravel()], k=1)[0]
-        cache["mask"] = (dist <= SPLINE_MARGIN * math.hypot(w, h)).reshape(h, w)
         # the control values are fitted to the parametric start over every pixel whose direction
         # lies in the grid's domain, so that the prior's reference carries the parametric shape
         # where the corners are sparse (not the spline's continuation of it from near the corners)
-        W, H, q = image_grid("calibrate_corners", camera, "unproject", 4.0)
+        W, H, q = image_grid("calibrate_corners", camera, "unproject", step)
+        # the pixels near a corner, at the samples (the only pixels from_camera reads of the mask)
+        near_corner = cKDTree(pixels).query(q, k=1)[0] <= SPLINE_MARGIN * math.hypot(w, h)
+        mask = np.zeros((h, w), bool)
+        mask[q[near_corner, 1].astype(int), q[near_corner, 0].astype(int)] = True
+        cache["mask"] = mask
         d, ok = camera.unproject(q)
         qs, okq, _ = stereographic(np.where(ok[:, None], d, 1.0), False)
         cache["samples"] = (W, H, q, d, ok & okq, qs)
-    near = SplineCentral.from_camera(camera, knots, mask=cache["mask"], smoothness=smoothness)
+    near = SplineCentral.from_camera(camera, knots, mask=cache["mask"], smoothness=smoothness, step=step)
+    # the support counted in samples every SPLINE_START_STEP_PX pixels, whatever the step
+    near = near._replace(support=near.support * (step / SPLINE_START_STEP_PX) ** 2)
     W, H, q, d, ok, qs = cache["samples"]
     keep = ok & near.grid.weights(qs)[3]
     return SplineCentral.fit(q[keep], d[keep], W, H, grid=near.grid, smoothness=smoothness)._replace(support=near.support)
@@ -716,8 +742,41 @@ def _fit_model(starts, table: CornerTable, R, t, opts: CornerOptions):
         best = adjust(best.model, table, R, t, free_poses=False, loss="squared", max_iterations=START_ITERATIONS)
     res = adjust(best.model, table, R, t, loss="huber", loss_scale_px=opts.loss_scale_px,
                  max_iterations=START_ITERATIONS, tolerance=FIT_TOLERANCE)
-    return adjust(res.model, table, res.R, res.t, loss="squared", max_iterations=opts.max_iterations,
-                  tolerance=FIT_TOLERANCE)
+    gross = gross_outliers(res.errors_px)
+    if not gross.any():
+        return adjust(res.model, table, res.R, res.t, loss="squared", max_iterations=opts.max_iterations,
+                      tolerance=FIT_TOLERANCE)
+    # the plain pass without the gross outliers; their errors from its result
+    fit = adjust(res.model, _rows(table, ~gross), res.R, res.t, loss="squared", max_iterations=opts.max_iterations,
+                 tolerance=FIT_TOLERANCE)
+    every = adjust(fit.model, table, fit.R, fit.t, free_intrinsics=False, free_poses=False, max_iterations=0)
+    return replace(fit, errors_px=every.errors_px)
+
+
+def _rows(table: CornerTable, keep: NDArray[np.bool_]) -> CornerTable:
+    """The corners ``keep`` of ``table`` (every view kept, perhaps empty)."""
+    return CornerTable(table.pixels[keep], table.points[keep], table.view[keep], table.n_views)
+
+
+def _without_gross(fit, table: CornerTable):
+    """(fit, table) without the gross outliers of ``fit`` (its errors on ``table``): what the
+    final pass of :func:`_fit_model` adjusted."""
+    keep = ~gross_outliers(fit.errors_px)
+    return (fit, table) if keep.all() else (replace(fit, errors_px=fit.errors_px[keep]), _rows(table, keep))
+
+
+def gross_outliers(errors_px: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """(M,) bool: the corners whose pixel error is a gross outlier (:data:`GROSS_SIGMAS`;
+    none where more than :data:`GROSS_MAX_SHARE` would be)."""
+    e = np.asarray(errors_px, float)
+    fin = np.isfinite(e)
+    if not fin.any():
+        return np.zeros(len(e), bool)
+    sigma = float(np.median(e[fin])) / math.sqrt(2 * math.log(2))  # the Rayleigh median
+    limit = max(GROSS_SIGMAS * sigma, GROSS_MIN_PX)
+    with np.errstate(invalid="ignore"):
+        out = fin & (e > limit)
+    return out if out.sum() <= GROSS_MAX_SHARE * fin.sum() else np.zeros(len(e), bool)
 
 
 def _cross_validate(fit, table: CornerTable, fold_of: NDArray[np.int64], opts: CornerOptions,
@@ -935,7 +994,7 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
         par = [sc for sc in scores if sc.model != "spline"]
 
         def profile(of):
-            prof = focal_profile(fits[of], sub)
+            prof = focal_profile(*_without_gross(fits[of], sub))
             return prof if prof is None else replace(prof, model=next(sc.model for sc in par if sc.label == of))
 
         for label in dict.fromkeys(_select(par, p) for p in (PROFILE_PARSIMONY, 0.0)) if par else ():
@@ -1431,6 +1490,10 @@ def _result(fit, sub, have, usable, names, pixels, points, size, units, scale, m
                      f"(2 constraints each), so the focal length and distortion are weakly determined; calibrate "
                      f"from at least {MIN_PLANAR_VIEWS} views, the board tilted differently in each")
     allerr = np.concatenate([errs[j] for j in range(V) if posed[j]])
+    rejected = _rejected_corners([names[j] for j in range(V) if posed[j]], [errs[j] for j in range(V) if posed[j]])
+    if rejected:
+        warn += [] if "CORNERS_REJECTED" in warn else ["CORNERS_REJECTED"]  # a non-central fit inherits its start's
+        notes.append(rejected)
     diag = math.hypot(*size)
     if np.median(allerr) > MAX_MEDIAN_ERROR_DIAGONAL * diag:
         status = "POOR_FIT"
@@ -1480,6 +1543,20 @@ def _result(fit, sub, have, usable, names, pixels, points, size, units, scale, m
     return CornerCalibration(fit.model, chosen, status, diagnosis, tuple(warn), size, tuple(names),
                              Pose(R, t, check=False), posed, view_rms, tuple(errs), tuple(side), scores,
                              _rms(allerr), units)
+
+
+def _rejected_corners(names, errors) -> str:
+    """The note of the warning CORNERS_REJECTED: the gross outliers (:func:`gross_outliers`) of
+    the views ``names`` (their per-corner ``errors``), by view and row; ``""`` when none."""
+    flags = np.split(gross_outliers(np.concatenate(errors)), np.cumsum([len(e) for e in errors])[:-1])
+    bad = [(n, np.flatnonzero(f)) for n, f in zip(names, flags) if f.any()]
+    if not bad:
+        return ""
+    shown = "; ".join(f"{n!r} rows {', '.join(map(str, rows[:8]))}{', ...' if len(rows) > 8 else ''}"
+                      for n, rows in bad[:10]) + ("; ..." if len(bad) > 10 else "")
+    return (f"{sum(len(r) for _, r in bad)} corner(s) in {len(bad)} view(s) lie far off the calibrated camera "
+            f"(gross outliers: a mislabelled or misdetected corner?), left out of the final adjustment of the "
+            f"central models: {shown}")
 
 
 def _spread_deg(vectors, axial: bool = True) -> float:

@@ -1,0 +1,107 @@
+"""Gross outlier corners (a detector's mislabelled or shifted corners): left out of the final
+adjustment and named in the warning CORNERS_REJECTED (benchmarks/bench_unseen.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import raycam
+from raycam.calib import corners as corners_mod
+from raycam.calib.corners import GROSS_MAX_SHARE, GROSS_MIN_PX, GROSS_SIGMAS, gross_outliers
+from raycam.models import PinholeBrown
+from raycam.sim.corner_views import board_points, simulate_corner_views
+
+TRUTH = PinholeBrown(640, 480, 500.0, 505.0, 322.0, 238.0, dist=(-0.2, 0.05, 0.001, -0.001, 0.0))
+
+
+def _views(noise_px=0.2, seed=0):
+    cs, _ = simulate_corner_views(TRUTH, 20, np.random.default_rng(seed), board=board_points(10, 10, 20.0),
+                                  noise_px=noise_px, min_corners=60, distance=450.0, max_angle_rad=0.35)
+    return [{"name": v.name, "pixels": np.array(v.pixels), "points": np.array(v.points)} for v in cs.views]
+
+
+def _shifted(views, share, rng):
+    """``share`` of each view's corners moved 5-50 px (kept in the image); their rows by view."""
+    out, bad = [], {}
+    for v in views:
+        q = v["pixels"].copy()
+        idx = rng.choice(len(q), max(1, round(share * len(q))), replace=False)
+        a = rng.uniform(0, 2 * np.pi, len(idx))
+        q[idx] += rng.uniform(5, 50, (len(idx), 1)) * np.c_[np.cos(a), np.sin(a)]
+        out.append({**v, "pixels": np.clip(q, -0.5, [639.5, 479.5])})
+        bad[v["name"]] = idx
+    return out, bad
+
+
+def _ray_error_deg(cam) -> float:
+    """Median ray angle against the truth over the image's middle (where the boards are);
+    an unprojectable pixel counts as 180 deg."""
+    q = np.random.default_rng(1).uniform([100, 80], [539, 399], (3000, 2))
+    d, d0 = cam.unproject(q)[0], TRUTH.unproject(q)[0]
+    a = np.degrees(np.arccos(np.clip(np.sum(d * d0, 1), -1, 1)))
+    return float(np.median(np.where(np.isfinite(a), a, 180.0)))
+
+
+def test_gross_outliers_rule():
+    rng = np.random.default_rng(3)
+    e = np.linalg.norm(rng.normal(size=(200_000, 2)) * 0.3, axis=1)
+    assert not gross_outliers(e).any()  # Gaussian noise never reaches 8 sigma
+    e[[5, 77]] = [12.0, np.inf]  # an unprojectable corner is not an outlier here
+    assert np.flatnonzero(gross_outliers(e)).tolist() == [5]
+    # a noise-free fit: the pixel floor, not 8 x 1e-12 px
+    tiny = np.full(1000, 1e-12)
+    tiny[3] = 0.5 * GROSS_MIN_PX
+    assert not gross_outliers(tiny).any()
+    # more than GROSS_MAX_SHARE beyond the limit: a misfit model, not bad detections
+    wide = np.r_[np.full(1000, 0.2), np.full(int(0.2 * 1000), 30.0)]
+    assert 0.2 / 1.2 > GROSS_MAX_SHARE and not gross_outliers(wide).any()
+    assert GROSS_SIGMAS >= 5
+
+
+@pytest.mark.parametrize("model", ["opencv5", "auto"])
+def test_shifted_corners_keep_the_clean_camera(model):
+    views = _views()
+    clean = raycam.calibrate_corners(views, (640, 480), model=model)
+    assert clean.success and "CORNERS_REJECTED" not in clean.warnings
+    bad_views, bad = _shifted(views, 0.03, np.random.default_rng(7))
+    cal = raycam.calibrate_corners(bad_views, (640, 480), model=model)
+    assert cal.success, cal.diagnosis
+    e_clean, e_bad = _ray_error_deg(clean.camera), _ray_error_deg(cal.camera)
+    # measured with the plain pass on every corner (opencv5): 0.0076 deg for a clean 0.0021
+    assert e_bad < 1.5 * e_clean + 1e-3, (e_bad, e_clean)
+    assert "CORNERS_REJECTED" in cal.warnings
+    # the diagnosis names the views and rows of the shifted corners
+    for name in list(bad)[:3]:
+        rows = sorted(int(i) for i in bad[name])
+        assert f"{name!r} rows {', '.join(map(str, rows[:8]))}" in cal.diagnosis, cal.diagnosis
+    assert f"{sum(len(i) for i in bad.values())} corner(s) in 20 view(s)" in cal.diagnosis
+
+
+def test_without_rejection_the_shift_pulls_the_fit(monkeypatch):
+    """The test above can fail: with the rule disabled the same data give a worse camera."""
+    views = _views()
+    clean = raycam.calibrate_corners(views, (640, 480), model="opencv5")
+    bad_views, _ = _shifted(views, 0.03, np.random.default_rng(7))
+    monkeypatch.setattr(corners_mod, "GROSS_SIGMAS", np.inf)
+    monkeypatch.setattr(corners_mod, "GROSS_MIN_PX", np.inf)
+    cal = raycam.calibrate_corners(bad_views, (640, 480), model="opencv5")
+    assert "CORNERS_REJECTED" not in cal.warnings
+    assert _ray_error_deg(cal.camera) > 1.5 * _ray_error_deg(clean.camera) + 1e-3
+
+
+def test_mislabelled_corners_named():
+    views = _views(seed=2)
+    j = 5  # two corners of one view take a neighbouring board point (20 mm off)
+    X = views[j]["points"].copy()
+    X[[10, 40]] += [20.0, 0.0, 0.0]
+    views[j] = {**views[j], "points": X}
+    cal = raycam.calibrate_corners(views, (640, 480), model="opencv5")
+    assert cal.success and "CORNERS_REJECTED" in cal.warnings
+    assert "2 corner(s) in 1 view(s)" in cal.diagnosis and f"'{views[j]['name']}' rows 10, 40" in cal.diagnosis
+
+
+def test_noise_free_and_clean_sets_reject_nothing():
+    for noise in (0.0, 0.5):
+        cal = raycam.calibrate_corners(_views(noise_px=noise, seed=5), (640, 480), model="opencv5")
+        assert cal.success and "CORNERS_REJECTED" not in cal.warnings
