@@ -54,11 +54,9 @@ PROTOCOL = _shared("common") if SHARED_BENCH.is_dir() else None
 def heldout_rms(camera, test) -> float:
     """The protocol's RMS over every held-out corner (inf where a view cannot be posed)."""
     if PROTOCOL is None or camera is None:
-        return float("nan")
-    errs = []
-    for v in test:
-        errs.append(PROTOCOL.best_pose(ProtocolCamera(camera), v["points"], v["pixels"])[2])
-    return PROTOCOL.rms(np.concatenate(errs))
+        return float("nan"), float("nan"), 0, 0
+    e = np.concatenate([PROTOCOL.best_pose(ProtocolCamera(camera), v["points"], v["pixels"])[2] for v in test])
+    return PROTOCOL.rms(e), PROTOCOL.rms(e[np.isfinite(e)]), int(np.isfinite(e).sum()), len(e)
 
 
 # ------------------------------------------------------------------------------ cameras and sets
@@ -160,8 +158,11 @@ def run_calibration(train, size, truth=None, test=None, **kw) -> dict:
     row.update(status=cal.status, model=cal.model, warnings=list(cal.warnings), diagnosis=cal.diagnosis[:200],
                posed=f"{int(cal.posed.sum())}/{len(cal.posed)}", train_rms_px=cal.rms_px, cal=cal)
     if test is not None:
-        row["heldout_px"] = heldout_rms(cal.camera, test) if cal.success else float("nan")
-        row["floor_px"] = heldout_rms(truth, test) if truth is not None else float("nan")
+        if cal.success:
+            row["heldout_px"], scored_rms, n_ok, n = heldout_rms(cal.camera, test)
+            if n_ok < n:
+                row["note"] = f"held-out scored {n_ok}/{n} corners, {scored_rms:.3g} px on those"
+        row["floor_px"] = heldout_rms(truth, test)[0] if truth is not None else float("nan")
     return row
 
 
@@ -284,9 +285,10 @@ def case_one_quadrant():
     cs, _ = simulate_corner_views(cam, 200, rng, board=board_points(6, 6, 15.0), noise_px=0.2, distance=450.0,
                                   max_angle_rad=0.45, min_corners=20)
     train = [v for v in views_of(cs) if np.all(v["pixels"] < [320, 240])][:20]
-    _, test = base_set()
+    _, _, test = base_set()
     row = run_calibration(train, (640, 480), cam, test)
-    row["note"] = f"{len(train)} views all in the top-left quadrant; held out over the whole image"
+    row["note"] = (f"{len(train)} views all in the top-left quadrant; held out over the whole image; "
+                   + row.get("note", ""))
     return row
 
 
@@ -296,7 +298,7 @@ def case_same_pose():
     cs, _ = simulate_shifted_corner_views(cam, 20, rng, board=board_points(10, 10, 20.0), rotvec_rad=(0.3, 0.2, 0.0),
                                           max_angle_rad=0.02, distance=450.0, tilt_jitter_rad=0.01, noise_px=0.2,
                                           min_corners=60)
-    _, test = base_set()
+    _, _, test = base_set()
     return run_calibration(views_of(cs), (640, 480), cam, test)
 
 
