@@ -261,10 +261,16 @@ def case_strip():
     return run_calibration(train, (2048, 256), cam, test)
 
 
-def case_many_views(n=100):
+def case_many_views(n=100, board=None, min_corners=60):
     cam = brown()
-    train, test = simulate(cam, n, 8, distance=450.0, max_angle_rad=0.35, min_corners=60)
-    return run_calibration(train, (640, 480), cam, test)
+    train, test = simulate(cam, n, 8, board=board, distance=450.0, max_angle_rad=0.35, min_corners=min_corners)
+    row = run_calibration(train, (640, 480), cam, test)
+    row["note"] = f"{len(train)} views, {sum(len(v['pixels']) for v in train)} corners"
+    return row
+
+
+def case_many_views_150():
+    return case_many_views(150, board_points(12, 12, 16.0), 100)
 
 
 def case_partial_boards():
@@ -353,15 +359,15 @@ def case_swapped_size():
     return run_calibration(train, (480, 640), cam, test)
 
 
-def _cli(views, size, units="mm"):
-    from raycam.io.corners import save_corners
-    from raycam.capture.observations import CornerSet
-
-    cs = CornerSet.from_arrays([v["pixels"] for v in views], [v["points"] for v in views], size,
-                               names=[v["name"] for v in views], units=units)
+def _cli(views, size):
+    """``raycam calibrate --corners FILE --out DIR`` on a corners file of ``views`` with the
+    header's image size ``size`` (written as JSON directly: it may disagree with the pixels)."""
+    doc = {"format": "raycam-corners", "version": 1, "image_size": list(size), "units": "mm",
+           "views": [{"name": v["name"], "pixels": v["pixels"].tolist(), "points": v["points"].tolist()}
+                     for v in views]}
     with tempfile.TemporaryDirectory() as d:
         f = Path(d) / "corners.json"
-        save_corners(f, cs)
+        f.write_text(json.dumps(doc))
         t0 = time.perf_counter()
         env = {**os.environ, "PYTHONPATH": str(HERE.parent / "src")}
         p = subprocess.run([sys.executable, "-m", "raycam", "calibrate", "--corners", str(f), "--out",
@@ -372,43 +378,32 @@ def _cli(views, size, units="mm"):
     tb = "Traceback" in p.stderr
     return {"status": r.get("status", f"exit {p.returncode}"), "model": r.get("model", "-"),
             "warnings": r.get("warnings", []), "wall_s": wall, "cpu_s": float("nan"),
-            "note": f"exit {p.returncode}{', TRACEBACK' if tb else ''}; stderr: {p.stderr.strip()[-120:]!r}"}
+            "note": f"exit {p.returncode}{', TRACEBACK' if tb else ''}; stderr ends {p.stderr.strip()[-120:]!r}"}
 
 
 def case_cli_clean():
-    _, train, _ = base_set()
-    return _cli(train, (640, 480))
+    return _cli(base_set()[1], (640, 480))
 
 
 def case_cli_swapped():
-    _, train, _ = base_set()
-    from raycam.io.corners import corners_to_dict  # noqa: F401 - the file is written with the true size
+    return _cli(base_set()[1], (480, 640))
 
-    with tempfile.TemporaryDirectory() as d:
-        f = Path(d) / "corners.json"
-        doc = {"format": "raycam-corners", "version": 1, "image_size": [480, 640], "units": "mm",
-               "views": [{"name": v["name"], "pixels": v["pixels"].tolist(), "points": v["points"].tolist()}
-                         for v in train]}
-        f.write_text(json.dumps(doc))
-        t0 = time.perf_counter()
-        env = {**os.environ, "PYTHONPATH": str(HERE.parent / "src")}
-        p = subprocess.run([sys.executable, "-m", "raycam", "calibrate", "--corners", str(f), "--out",
-                            str(Path(d) / "out")], capture_output=True, text=True, env=env, cwd=d, timeout=900)
-        wall = time.perf_counter() - t0
-    tb = "Traceback" in p.stderr
-    return {"status": f"exit {p.returncode}", "model": "-", "warnings": [], "wall_s": wall, "cpu_s": float("nan"),
-            "note": f"{'TRACEBACK; ' if tb else ''}stderr: {p.stderr.strip()[-160:]!r}"}
+
+def case_cli_outliers():
+    views, _ = shift(base_set()[1], 0.03, np.random.default_rng(7), (640, 480))
+    return _cli(views, (640, 480))
 
 
 CASES = {
     "base": case_base, "mislabel-2pct": case_mislabel_2pct, "shift-3pct": case_shift_3pct,
     "metres": case_metres, "inches": case_inches, "tiny-board": case_tiny_board, "huge-board": case_huge_board,
     "telephoto": case_telephoto, "12mp": case_12mp, "fisheye-230": case_fisheye_230, "strip-2048x256": case_strip,
-    "many-views-100": case_many_views, "partial-6-12": case_partial_boards, "one-quadrant": case_one_quadrant,
+    "many-views-100": case_many_views, "many-views-150": case_many_views_150, "partial-6-12": case_partial_boards,
+    "one-quadrant": case_one_quadrant,
     "same-pose": case_same_pose, "cube-corner": case_cube, "cube+planar": case_cube_mixed,
     "nan-pixel": case_nan_pixels, "3-corner-view": case_three_corner_view, "dup-point": case_duplicated_points,
     "1-based": case_one_based, "swapped-size": case_swapped_size, "cli-clean": case_cli_clean,
-    "cli-swapped": case_cli_swapped,
+    "cli-swapped": case_cli_swapped, "cli-outliers": case_cli_outliers,
 }
 QUICK = ("base", "mislabel-2pct", "metres", "3-corner-view", "nan-pixel", "swapped-size")
 

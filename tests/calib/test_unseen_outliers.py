@@ -3,6 +3,8 @@ adjustment and named in the warning CORNERS_REJECTED (benchmarks/bench_unseen.py
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -43,20 +45,38 @@ def _ray_error_deg(cam) -> float:
     return float(np.median(np.where(np.isfinite(a), a, 180.0)))
 
 
+def _flag(e, pixels=None):
+    pixels = np.random.default_rng(0).uniform(0, 640, (len(e), 2)) if pixels is None else pixels
+    return gross_outliers(np.asarray(e, float), pixels, np.zeros(len(e), np.int64))
+
+
 def test_gross_outliers_rule():
     rng = np.random.default_rng(3)
     e = np.linalg.norm(rng.normal(size=(200_000, 2)) * 0.3, axis=1)
-    assert not gross_outliers(e).any()  # Gaussian noise never reaches 8 sigma
+    assert not _flag(e).any()  # Gaussian noise never reaches 8 sigma
     e[[5, 77]] = [12.0, np.inf]  # an unprojectable corner is not an outlier here
-    assert np.flatnonzero(gross_outliers(e)).tolist() == [5]
+    assert np.flatnonzero(_flag(e)).tolist() == [5]
     # a noise-free fit: the pixel floor, not 8 x 1e-12 px
     tiny = np.full(1000, 1e-12)
     tiny[3] = 0.5 * GROSS_MIN_PX
-    assert not gross_outliers(tiny).any()
+    assert not _flag(tiny).any()
     # more than GROSS_MAX_SHARE beyond the limit: a misfit model, not bad detections
     wide = np.r_[np.full(1000, 0.2), np.full(int(0.2 * 1000), 30.0)]
-    assert 0.2 / 1.2 > GROSS_MAX_SHARE and not gross_outliers(wide).any()
+    assert 0.2 / 1.2 > GROSS_MAX_SHARE and not _flag(wide).any()
     assert GROSS_SIGMAS >= 5
+
+
+def test_smooth_misfit_is_no_outlier():
+    """A model that does not fit errs smoothly: the image's edge 3-6 px off, its neighbours as
+    much; one corner off by as much among small errors is an outlier."""
+    g = np.stack(np.meshgrid(np.arange(0.0, 640, 20), np.arange(0.0, 480, 20)), -1).reshape(-1, 2)
+    r = np.linalg.norm(g - [320, 240], axis=1)
+    e = 0.1 + 6.0 * (r / r.max()) ** 6  # up to 6 px at the image corners, 0.1 px in the middle
+    assert (e > 8 * np.median(e) / np.sqrt(2 * np.log(2))).sum() > 0  # the bare threshold would reject them
+    assert not _flag(e, g).any()
+    i = int(np.argmin(np.linalg.norm(g - [300, 200], axis=1)))
+    e[i] = 6.0
+    assert np.flatnonzero(_flag(e, g)).tolist() == [i]
 
 
 @pytest.mark.parametrize("model", ["opencv5", "auto"])
@@ -71,11 +91,14 @@ def test_shifted_corners_keep_the_clean_camera(model):
     # measured with the plain pass on every corner (opencv5): 0.0076 deg for a clean 0.0021
     assert e_bad < 1.5 * e_clean + 1e-3, (e_bad, e_clean)
     assert "CORNERS_REJECTED" in cal.warnings
-    # the diagnosis names the views and rows of the shifted corners
-    for name in list(bad)[:3]:
-        rows = sorted(int(i) for i in bad[name])
-        assert f"{name!r} rows {', '.join(map(str, rows[:8]))}" in cal.diagnosis, cal.diagnosis
-    assert f"{sum(len(i) for i in bad.values())} corner(s) in 20 view(s)" in cal.diagnosis
+    # the diagnosis names the views and rows of the shifted corners, and no other
+    n, n_views = map(int, re.search(r"(\d+) corner\(s\) in (\d+) view\(s\) lie far off", cal.diagnosis).groups())
+    total = sum(len(i) for i in bad.values())
+    assert 0.95 * total <= n <= total and n_views <= 20
+    named = re.findall(r"'(view\d+)' rows ([\d, ]+)", cal.diagnosis)
+    assert len(named) == 10  # the first ten views
+    for name, rows in named:
+        assert set(map(int, rows.split(", "))) <= set(bad[name].tolist()), (name, rows)
 
 
 def test_without_rejection_the_shift_pulls_the_fit(monkeypatch):
@@ -105,3 +128,15 @@ def test_noise_free_and_clean_sets_reject_nothing():
     for noise in (0.0, 0.5):
         cal = raycam.calibrate_corners(_views(noise_px=noise, seed=5), (640, 480), model="opencv5")
         assert cal.success and "CORNERS_REJECTED" not in cal.warnings
+
+
+def test_reject_outliers_option():
+    views, _ = _shifted(_views(), 0.03, np.random.default_rng(7))
+    kept = raycam.calibrate_corners(views, (640, 480), model="opencv5",
+                                    options=raycam.calib.corners.CornerOptions(reject_outliers=False))
+    # the warning names them either way; the camera is the fit on every corner
+    assert "CORNERS_REJECTED" in kept.warnings
+    assert _ray_error_deg(kept.camera) > 1.5 * _ray_error_deg(
+        raycam.calibrate_corners(views, (640, 480), model="opencv5").camera) + 1e-3
+    with pytest.raises(TypeError, match="CornerOptions: reject_outliers must be a bool"):
+        raycam.calib.corners.CornerOptions(reject_outliers=1)

@@ -13,7 +13,8 @@ any number of views, planar or 3D targets, partial boards) into a self-contained
    focal length with the lowest robust cost is kept. Nothing is set per data set.
 3. **Models** (:data:`CORNER_MODELS`): each candidate is fitted to the start's poses (intrinsics
    only), then bundle-adjusted jointly with all poses (Huber at 2 px, then plain least squares,
-   :func:`~raycam.calib.corner_bundle.adjust`).
+   :func:`~raycam.calib.corner_bundle.adjust`); the chosen one is adjusted again without its
+   gross outliers (:func:`gross_outliers`, named in the warning CORNERS_REJECTED).
 4. **Selection**: k-fold cross-validation over views, scored like the shared real-data
    protocol: each fold's intrinsics fixed, one pose per held-out view fitted on the pixel error
    of all its corners, RMS over all held-out corners; a corner the camera cannot project counts
@@ -220,18 +221,23 @@ START_MIN_VIEWS = 40
 #: a posed view whose RMS exceeds this many times the median view RMS (and 1 px) is named in
 #: the warning VIEWS_POORLY_FIT (it stays in the calibration)
 OUTLIER_VIEW_RATIO = 5.0
-#: a corner whose error after the robust pass exceeds GROSS_SIGMAS noise standard deviations
+#: a corner of the chosen central fit whose error exceeds GROSS_SIGMAS noise standard deviations
 #: (per coordinate, from the median error: a Gaussian's Euclidean error has the median
-#: sigma sqrt(2 ln 2)) and GROSS_MIN_PX is a gross outlier (a mislabelled or misdetected
-#: corner): left out of the final plain least-squares pass and named in the warning
-#: CORNERS_REJECTED. Gaussian noise reaches 8 sigma once in 1e14 corners; the margin is for the
-#: heavier tails of real residuals (4.3 sigma, a 1e-4 tail, flagged one clean corner of 2038 at
-#: 0.5 px noise). Not where more than GROSS_MAX_SHARE of the corners would go: that is a model
-#: that does not fit, not a few bad detections (the cross-validation judges it). Measured
-#: (benchmarks/bench_unseen.py, w-unseen): 3 % of the corners shifted 5-50 px raised the
-#: held-out RMS from 0.274 to 0.421 px with the plain pass on every corner
+#: sigma sqrt(2 ln 2)) and GROSS_MIN_PX, and the median error of its GROSS_NEIGHBOURS nearest
+#: corners in its view by as much (a jump: a model that does not fit errs smoothly across the
+#: image), is a gross outlier (a mislabelled or misdetected corner): the chosen central camera
+#: is adjusted again without them, and the warning CORNERS_REJECTED names them. Gaussian noise
+#: reaches 8 sigma once in 1e14 corners; the margin is for the heavier tails of real residuals
+#: (4.3 sigma, a 1e-4 tail, flagged one clean corner of 2038 at 0.5 px noise). Not where more
+#: than GROSS_MAX_SHARE of the corners would go: a model that does not fit, not a few bad
+#: detections. The candidates' scores and the non-central splines' start keep every corner
+#: (measured: a start without one 30 px corner of an axial device's noise-free set left its
+#: axial spline at 0.40 px, with it below 0.016 px). Measured (benchmarks/bench_unseen.py,
+#: w-unseen): 3 % of the corners shifted 5-50 px raised the held-out RMS from 0.274 to 0.421 px
+#: with every corner in the final pass
 GROSS_SIGMAS = 8.0
 GROSS_MIN_PX = 1.0
+GROSS_NEIGHBOURS = 4
 GROSS_MAX_SHARE = 0.1
 #: a calibration whose median training error exceeds this share of the image diagonal failed
 MAX_MEDIAN_ERROR_DIAGONAL = 0.01
@@ -261,6 +267,9 @@ class CornerOptions:
             setting within one standard error of the best, :func:`_one_standard_error`) or
             ``"lowest"`` (the lowest held-out RMS; the non-central splines start from that one,
             :func:`raycam.calib.corners_noncentral.calibrate_corners_noncentral`).
+        reject_outliers: adjust the chosen central camera again without its gross outlier
+            corners (:func:`gross_outliers`; the warning CORNERS_REJECTED names them either
+            way). False: the fit on every corner (the non-central splines start from that).
     """
 
     candidates: tuple[str, ...] = DEFAULT_CANDIDATES
@@ -269,6 +278,7 @@ class CornerOptions:
     max_iterations: int = 200
     parsimony: float = 0.0
     spline_rule: str = "one-standard-error"
+    reject_outliers: bool = True
 
     def __post_init__(self) -> None:
         fn = "CornerOptions"
@@ -289,6 +299,8 @@ class CornerOptions:
             raise ValueError(f"{fn}: max_iterations must be a positive integer, got {self.max_iterations!r}")
         check_positive(fn, "loss_scale_px", self.loss_scale_px)
         check_positive(fn, "parsimony", self.parsimony, allow_zero=True)
+        if not isinstance(self.reject_outliers, (bool, np.bool_)):
+            raise TypeError(f"{fn}: reject_outliers must be a bool, got {type(self.reject_outliers).__name__}")
 
 
 @dataclass(frozen=True)
@@ -742,15 +754,8 @@ def _fit_model(starts, table: CornerTable, R, t, opts: CornerOptions):
         best = adjust(best.model, table, R, t, free_poses=False, loss="squared", max_iterations=START_ITERATIONS)
     res = adjust(best.model, table, R, t, loss="huber", loss_scale_px=opts.loss_scale_px,
                  max_iterations=START_ITERATIONS, tolerance=FIT_TOLERANCE)
-    gross = gross_outliers(res.errors_px)
-    if not gross.any():
-        return adjust(res.model, table, res.R, res.t, loss="squared", max_iterations=opts.max_iterations,
-                      tolerance=FIT_TOLERANCE)
-    # the plain pass without the gross outliers; their errors from its result
-    fit = adjust(res.model, _rows(table, ~gross), res.R, res.t, loss="squared", max_iterations=opts.max_iterations,
-                 tolerance=FIT_TOLERANCE)
-    every = adjust(fit.model, table, fit.R, fit.t, free_intrinsics=False, free_poses=False, max_iterations=0)
-    return replace(fit, errors_px=every.errors_px)
+    return adjust(res.model, table, res.R, res.t, loss="squared", max_iterations=opts.max_iterations,
+                  tolerance=FIT_TOLERANCE)
 
 
 def _rows(table: CornerTable, keep: NDArray[np.bool_]) -> CornerTable:
@@ -758,25 +763,49 @@ def _rows(table: CornerTable, keep: NDArray[np.bool_]) -> CornerTable:
     return CornerTable(table.pixels[keep], table.points[keep], table.view[keep], table.n_views)
 
 
-def _without_gross(fit, table: CornerTable):
-    """(fit, table) without the gross outliers of ``fit`` (its errors on ``table``): what the
-    final pass of :func:`_fit_model` adjusted."""
-    keep = ~gross_outliers(fit.errors_px)
-    return (fit, table) if keep.all() else (replace(fit, errors_px=fit.errors_px[keep]), _rows(table, keep))
+def _without_gross(fit, table: CornerTable, opts: CornerOptions):
+    """The chosen central candidate's ``fit`` (an adjustment on ``table``) adjusted again by
+    plain least squares without its gross outliers (:func:`gross_outliers`; their errors from
+    the result); ``fit`` itself where there are none. Only the returned camera: the candidates'
+    scores and the non-central splines' start are the fits on every corner."""
+    gross = gross_outliers(fit.errors_px, table.pixels, table.view)
+    if not gross.any():
+        return fit
+    res = adjust(fit.model, _rows(table, ~gross), fit.R, fit.t, loss="squared", max_iterations=opts.max_iterations,
+                 tolerance=FIT_TOLERANCE)
+    every = adjust(res.model, table, res.R, res.t, free_intrinsics=False, free_poses=False, max_iterations=0)
+    return replace(res, errors_px=every.errors_px)
 
 
-def gross_outliers(errors_px: NDArray[np.float64]) -> NDArray[np.bool_]:
-    """(M,) bool: the corners whose pixel error is a gross outlier (:data:`GROSS_SIGMAS`;
-    none where more than :data:`GROSS_MAX_SHARE` would be)."""
+def gross_outliers(errors_px: NDArray[np.float64], pixels: NDArray[np.float64],
+                   view: NDArray[np.int64]) -> NDArray[np.bool_]:
+    """(M,) bool: the corners whose pixel error is a gross outlier: above the limit
+    (:data:`GROSS_SIGMAS`) and above the median error of its :data:`GROSS_NEIGHBOURS` nearest
+    corners (by pixel) in its view by that limit again, a jump (a model that does not fit
+    errs smoothly across the image: neighbouring corners share its error); none where more
+    than :data:`GROSS_MAX_SHARE` would be. ``pixels`` (M,2) and ``view`` (M,) of the corners."""
+    from scipy.spatial import cKDTree
+
     e = np.asarray(errors_px, float)
     fin = np.isfinite(e)
+    out = np.zeros(len(e), bool)
     if not fin.any():
-        return np.zeros(len(e), bool)
+        return out
     sigma = float(np.median(e[fin])) / math.sqrt(2 * math.log(2))  # the Rayleigh median
     limit = max(GROSS_SIGMAS * sigma, GROSS_MIN_PX)
     with np.errstate(invalid="ignore"):
-        out = fin & (e > limit)
-    return out if out.sum() <= GROSS_MAX_SHARE * fin.sum() else np.zeros(len(e), bool)
+        high = np.flatnonzero(fin & (e > limit))
+    if len(high) > GROSS_MAX_SHARE * fin.sum():
+        return out
+    for j in np.unique(view[high]):
+        rows = np.flatnonzero((view == j) & fin)
+        k = min(GROSS_NEIGHBOURS + 1, len(rows))
+        if k < 2:
+            continue
+        mine = high[view[high] == j]
+        nb = rows[cKDTree(pixels[rows]).query(pixels[mine], k=k)[1][:, 1:]]  # the first is the corner itself
+        out[mine] = e[mine] > np.median(e[nb], axis=1) + limit
+    return out
 
 
 def _cross_validate(fit, table: CornerTable, fold_of: NDArray[np.int64], opts: CornerOptions,
@@ -994,7 +1023,7 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
         par = [sc for sc in scores if sc.model != "spline"]
 
         def profile(of):
-            prof = focal_profile(*_without_gross(fits[of], sub))
+            prof = focal_profile(fits[of], sub)
             return prof if prof is None else replace(prof, model=next(sc.model for sc in par if sc.label == of))
 
         for label in dict.fromkeys(_select(par, p) for p in (PROFILE_PARSIMONY, 0.0)) if par else ():
@@ -1036,7 +1065,10 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
                        f"clearly better than {best.label} ({gain}); " + rest)
     if per_pixel is not None:
         notes.append(f"the per-pixel camera's frame has the centre and axes of {best.label} (its start)")
-    return _finish(fits[chosen] if per_pixel is None else per_pixel, scores, base_label, done, warn, notes, anchored)
+    if per_pixel is not None:
+        return _finish(per_pixel, scores, base_label, done, warn, notes, anchored)
+    clean = _without_gross(fits[chosen], sub, opts) if opts.reject_outliers else fits[chosen]  # a new fit: anchored afresh (not the non-central start's)
+    return _finish(clean, scores, base_label, done, warn, notes, anchored if clean is fits[chosen] else {})
 
 
 def _finish(fit, scores, base_label, done, warn: list, notes: list, anchored: dict) -> CornerCalibration:
@@ -1490,7 +1522,8 @@ def _result(fit, sub, have, usable, names, pixels, points, size, units, scale, m
                      f"(2 constraints each), so the focal length and distortion are weakly determined; calibrate "
                      f"from at least {MIN_PLANAR_VIEWS} views, the board tilted differently in each")
     allerr = np.concatenate([errs[j] for j in range(V) if posed[j]])
-    rejected = _rejected_corners([names[j] for j in range(V) if posed[j]], [errs[j] for j in range(V) if posed[j]])
+    rejected = _rejected_corners([names[j] for j in range(V) if posed[j]], [errs[j] for j in range(V) if posed[j]],
+                                 [pixels[j] for j in range(V) if posed[j]])
     if rejected:
         warn += [] if "CORNERS_REJECTED" in warn else ["CORNERS_REJECTED"]  # a non-central fit inherits its start's
         notes.append(rejected)
@@ -1545,18 +1578,20 @@ def _result(fit, sub, have, usable, names, pixels, points, size, units, scale, m
                              _rms(allerr), units)
 
 
-def _rejected_corners(names, errors) -> str:
+def _rejected_corners(names, errors, pixels) -> str:
     """The note of the warning CORNERS_REJECTED: the gross outliers (:func:`gross_outliers`) of
     the views ``names`` (their per-corner ``errors``), by view and row; ``""`` when none."""
-    flags = np.split(gross_outliers(np.concatenate(errors)), np.cumsum([len(e) for e in errors])[:-1])
+    view = np.concatenate([np.full(len(e), j) for j, e in enumerate(errors)])
+    flags = np.split(gross_outliers(np.concatenate(errors), np.concatenate(pixels), view),
+                     np.cumsum([len(e) for e in errors])[:-1])
     bad = [(n, np.flatnonzero(f)) for n, f in zip(names, flags) if f.any()]
     if not bad:
         return ""
     shown = "; ".join(f"{n!r} rows {', '.join(map(str, rows[:8]))}{', ...' if len(rows) > 8 else ''}"
                       for n, rows in bad[:10]) + ("; ..." if len(bad) > 10 else "")
     return (f"{sum(len(r) for _, r in bad)} corner(s) in {len(bad)} view(s) lie far off the calibrated camera "
-            f"(gross outliers: a mislabelled or misdetected corner?), left out of the final adjustment of the "
-            f"central models: {shown}")
+            f"(gross outliers: a mislabelled or misdetected corner?; a central camera chosen is adjusted again "
+            f"without them): {shown}")
 
 
 def _spread_deg(vectors, axial: bool = True) -> float:
