@@ -88,8 +88,13 @@ def test_shifted_corners_keep_the_clean_camera(model):
     cal = raycam.calibrate_corners(bad_views, (640, 480), model=model)
     assert cal.success, cal.diagnosis
     e_clean, e_bad = _ray_error_deg(clean.camera), _ray_error_deg(cal.camera)
-    # measured with the plain pass on every corner (opencv5): 0.0076 deg for a clean 0.0021
+    # measured with the plain pass on every corner (opencv5): 0.0076 deg for a clean 0.0021;
+    # auto's cross-validation scored the shifted corners too (every candidate 5.34 +- 0.27 px,
+    # the choice left to chance: a spline 2.1x the floor on held-out views)
     assert e_bad < 1.5 * e_clean + 1e-3, (e_bad, e_clean)
+    if model == "auto":  # the held-out scores leave them out (NaN), near the clean set's
+        best = min(c.heldout_rms_px for c in cal.candidates if c.state == "scored")
+        assert best < 1.1 * min(c.heldout_rms_px for c in clean.candidates if c.state == "scored")
     assert "CORNERS_REJECTED" in cal.warnings
     # the diagnosis names the views and rows of the shifted corners, and no other
     n, n_views = map(int, re.search(r"(\d+) corner\(s\) in (\d+) view\(s\) lie far off", cal.diagnosis).groups())

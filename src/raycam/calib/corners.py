@@ -12,9 +12,9 @@ any number of views, planar or 3D targets, partial boards) into a self-contained
    (:func:`~raycam.calib.corner_bundle.pose_from_rays`) and refined on pixel error, and the
    focal length with the lowest robust cost is kept. Nothing is set per data set.
 3. **Models** (:data:`CORNER_MODELS`): each candidate is fitted to the start's poses (intrinsics
-   only), then bundle-adjusted jointly with all poses (Huber at 2 px, then plain least squares,
-   :func:`~raycam.calib.corner_bundle.adjust`); the chosen one is adjusted again without its
-   gross outliers (:func:`gross_outliers`, named in the warning CORNERS_REJECTED).
+   only), then bundle-adjusted jointly with all poses (Huber at 2 px, then plain least squares
+   without the gross outliers the Huber pass leaves, :func:`gross_outliers`, named in the
+   warning CORNERS_REJECTED; :func:`~raycam.calib.corner_bundle.adjust`).
 4. **Selection**: k-fold cross-validation over views, scored like the shared real-data
    protocol: each fold's intrinsics fixed, one pose per held-out view fitted on the pixel error
    of all its corners, RMS over all held-out corners; a corner the camera cannot project counts
@@ -221,20 +221,22 @@ START_MIN_VIEWS = 40
 #: a posed view whose RMS exceeds this many times the median view RMS (and 1 px) is named in
 #: the warning VIEWS_POORLY_FIT (it stays in the calibration)
 OUTLIER_VIEW_RATIO = 5.0
-#: a corner of the chosen central fit whose error exceeds GROSS_SIGMAS noise standard deviations
-#: (per coordinate, from the median error: a Gaussian's Euclidean error has the median
-#: sigma sqrt(2 ln 2)) and GROSS_MIN_PX, and the median error of its GROSS_NEIGHBOURS nearest
-#: corners in its view by as much (a jump: a model that does not fit errs smoothly across the
-#: image), is a gross outlier (a mislabelled or misdetected corner): the chosen central camera
-#: is adjusted again without them, and the warning CORNERS_REJECTED names them. Gaussian noise
-#: reaches 8 sigma once in 1e14 corners; the margin is for the heavier tails of real residuals
-#: (4.3 sigma, a 1e-4 tail, flagged one clean corner of 2038 at 0.5 px noise). Not where more
-#: than GROSS_MAX_SHARE of the corners would go: a model that does not fit, not a few bad
-#: detections. The candidates' scores and the non-central splines' start keep every corner
-#: (measured: a start without one 30 px corner of an axial device's noise-free set left its
-#: axial spline at 0.40 px, with it below 0.016 px). Measured (benchmarks/bench_unseen.py,
-#: w-unseen): 3 % of the corners shifted 5-50 px raised the held-out RMS from 0.274 to 0.421 px
-#: with every corner in the final pass
+#: a corner whose error after a candidate's robust pass exceeds GROSS_SIGMAS noise standard
+#: deviations (per coordinate, from the median error: a Gaussian's Euclidean error has the
+#: median sigma sqrt(2 ln 2)) and GROSS_MIN_PX, and the median error of its GROSS_NEIGHBOURS
+#: nearest corners in its view by as much (a jump: a model that does not fit errs smoothly
+#: across the image), is a gross outlier (a mislabelled or misdetected corner): left out of the
+#: candidate's final plain least-squares pass, and the warning CORNERS_REJECTED names them.
+#: Gaussian noise reaches 8 sigma once in 1e14 corners; the margin is for the heavier tails of
+#: real residuals (4.3 sigma, a 1e-4 tail, flagged one clean corner of 2038 at 0.5 px noise).
+#: Not where more than GROSS_MAX_SHARE of the corners would go: a model that does not fit, not a
+#: few bad detections. Measured (benchmarks/bench_unseen.py, w-unseen): 3 % of the corners
+#: shifted 5-50 px raised the held-out RMS from 0.274 to 0.421 px with every corner in the final
+#: pass; rejecting them only in the chosen camera's refit was not enough (OpenCV's rational model,
+#: chosen on the polluted fits, then could not project 100 of 777 held-out corners). The forced
+#: non-central route starts from the fit on every corner (``CornerOptions.reject_outliers``
+#: False): its central start without an axial device's one 30 px noise-free corner left the
+#: axial spline at 0.40 px instead of below 0.016 px
 GROSS_SIGMAS = 8.0
 GROSS_MIN_PX = 1.0
 GROSS_NEIGHBOURS = 4
@@ -267,9 +269,10 @@ class CornerOptions:
             setting within one standard error of the best, :func:`_one_standard_error`) or
             ``"lowest"`` (the lowest held-out RMS; the non-central splines start from that one,
             :func:`raycam.calib.corners_noncentral.calibrate_corners_noncentral`).
-        reject_outliers: adjust the chosen central camera again without its gross outlier
-            corners (:func:`gross_outliers`; the warning CORNERS_REJECTED names them either
-            way). False: the fit on every corner (the non-central splines start from that).
+        reject_outliers: the final plain pass of every central candidate leaves out the gross
+            outlier corners of its robust pass (:func:`gross_outliers`; the warning
+            CORNERS_REJECTED names them either way). False: every corner (the forced
+            non-central splines' start, :data:`GROSS_SIGMAS`).
     """
 
     candidates: tuple[str, ...] = DEFAULT_CANDIDATES
@@ -742,8 +745,11 @@ def _spline_start(camera, pixels: NDArray[np.float64], knots: int, smoothness: f
     return SplineCentral.fit(q[keep], d[keep], W, H, grid=near.grid, smoothness=smoothness)._replace(support=near.support)
 
 
-def _fit_model(starts, table: CornerTable, R, t, opts: CornerOptions):
-    """Intrinsics to the start's poses (robust), then the joint adjustment (robust, then plain)."""
+def _fit_model(starts, table: CornerTable, R, t, opts: CornerOptions, keep: NDArray[np.bool_] | None = None):
+    """Intrinsics to the start's poses (robust), then the joint adjustment (robust, then plain
+    on the rows ``keep`` of ``table``, default all but the gross outliers the robust pass leaves,
+    :func:`gross_outliers`, unless ``opts.reject_outliers`` is False; every corner's error from
+    the result)."""
     best = None
     for m in starts:  # a few iterations from each start, then the best one continued
         res = adjust(m, table, R, t, free_poses=False, loss="squared",
@@ -754,27 +760,20 @@ def _fit_model(starts, table: CornerTable, R, t, opts: CornerOptions):
         best = adjust(best.model, table, R, t, free_poses=False, loss="squared", max_iterations=START_ITERATIONS)
     res = adjust(best.model, table, R, t, loss="huber", loss_scale_px=opts.loss_scale_px,
                  max_iterations=START_ITERATIONS, tolerance=FIT_TOLERANCE)
-    return adjust(res.model, table, res.R, res.t, loss="squared", max_iterations=opts.max_iterations,
-                  tolerance=FIT_TOLERANCE)
+    if keep is None:
+        keep = ~gross_outliers(res.errors_px, table.pixels, table.view) if opts.reject_outliers else \
+            np.ones(len(table.pixels), bool)
+    if keep.all():
+        return adjust(res.model, table, res.R, res.t, loss="squared", max_iterations=opts.max_iterations,
+                      tolerance=FIT_TOLERANCE)
+    fit = adjust(res.model, _rows(table, keep), res.R, res.t, loss="squared", max_iterations=opts.max_iterations,
+                 tolerance=FIT_TOLERANCE)
+    return replace(fit, errors_px=_errors(fit.model, table, fit.R, fit.t))
 
 
 def _rows(table: CornerTable, keep: NDArray[np.bool_]) -> CornerTable:
     """The corners ``keep`` of ``table`` (every view kept, perhaps empty)."""
     return CornerTable(table.pixels[keep], table.points[keep], table.view[keep], table.n_views)
-
-
-def _without_gross(fit, table: CornerTable, opts: CornerOptions):
-    """The chosen central candidate's ``fit`` (an adjustment on ``table``) adjusted again by
-    plain least squares without its gross outliers (:func:`gross_outliers`; their errors from
-    the result); ``fit`` itself where there are none. Only the returned camera: the candidates'
-    scores and the non-central splines' start are the fits on every corner."""
-    gross = gross_outliers(fit.errors_px, table.pixels, table.view)
-    if not gross.any():
-        return fit
-    res = adjust(fit.model, _rows(table, ~gross), fit.R, fit.t, loss="squared", max_iterations=opts.max_iterations,
-                 tolerance=FIT_TOLERANCE)
-    every = adjust(res.model, table, res.R, res.t, free_intrinsics=False, free_poses=False, max_iterations=0)
-    return replace(res, errors_px=every.errors_px)
 
 
 def gross_outliers(errors_px: NDArray[np.float64], pixels: NDArray[np.float64],
@@ -809,30 +808,46 @@ def gross_outliers(errors_px: NDArray[np.float64], pixels: NDArray[np.float64],
 
 
 def _cross_validate(fit, table: CornerTable, fold_of: NDArray[np.int64], opts: CornerOptions,
-                    fold_iterations: int | None = None, fold_fits: dict | None = None):
+                    fold_iterations: int | None = None, fold_fits: dict | None = None,
+                    keep: NDArray[np.bool_] | None = None):
     """Held-out errors (M,) of the fitted model, view j held out in fold ``fold_of[j]``
     (warm-started from the fit on all views; each fold re-adjusted on its training views, at
     most ``fold_iterations`` iterations (default ``opts.max_iterations``), then the held-out
     views posed with those intrinsics fixed). ``fold_fits``: filled with fold -> (its training
-    views, their adjustment), the start of the per-pixel candidate's folds."""
+    views, their adjustment), the start of the per-pixel candidate's folds. ``keep``: the rows
+    adjusted and posed on (default all); the others' held-out errors are NaN (not scored)."""
     train_iterations = opts.max_iterations if fold_iterations is None else min(fold_iterations, opts.max_iterations)
     V, b = table.n_views, table.bounds
     errors = np.full(len(table.pixels), np.inf)
+    some = table if keep is None or keep.all() else _rows(table, keep)
     for k in np.unique(fold_of):
         test = [j for j in range(V) if fold_of[j] == k]
         train = [j for j in range(V) if fold_of[j] != k]
-        sub = table.subset(train)
-        res = adjust(fit.model, sub, fit.R[train], fit.t[train], loss="squared",
+        res = adjust(fit.model, some.subset(train), fit.R[train], fit.t[train], loss="squared",
                      max_iterations=train_iterations, tolerance=FOLD_TOLERANCE)
+        if some is not table:  # every training corner's error, as without keep
+            res = replace(res, errors_px=_errors(res.model, table.subset(train), res.R, res.t))
         if fold_fits is not None:
             fold_fits[int(k)] = (train, res)
         ht = table.subset(test)
-        _, _, e = _pose_views(res.model, ht, fit.R[test], fit.t[test], iterations=opts.max_iterations,
+        R, t, e = _pose_views(res.model, some.subset(test), fit.R[test], fit.t[test], iterations=opts.max_iterations,
                               linear=False, tolerance=FOLD_TOLERANCE)
+        if some is not table:
+            posed = np.isfinite(R[:, 0, 0])
+            e = np.full(len(ht.pixels), np.inf)
+            if posed.any():
+                e[posed[ht.view]] = _errors(res.model, ht.subset(np.flatnonzero(posed)), R[posed], t[posed])
         hb = ht.bounds
         for i, j in enumerate(test):
             errors[b[j]:b[j + 1]] = e[hb[i]:hb[i + 1]]
+    if some is not table:
+        errors[~keep] = np.nan
     return errors
+
+
+def _errors(model, table: CornerTable, R, t) -> NDArray[np.float64]:
+    """(M,) pixel error of every corner of ``table`` at these poses (inf where not projectable)."""
+    return adjust(model, table, R, t, free_intrinsics=False, free_poses=False, max_iterations=0).errors_px
 
 
 def _rms(e: NDArray[np.float64]) -> float:
@@ -951,6 +966,10 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
     Rk, tk, _ = _pose_views(kb.model, table, Rk, tk, loss="huber", loss_scale_px=opts.loss_scale_px)
     have = np.flatnonzero(np.isfinite(Rk[:, 0, 0]))
     sub = table.subset(have)
+    # the gross outliers of the start (every candidate's start): left out of every candidate's
+    # final pass, of its folds' adjustments and of its held-out scores (NaN there)
+    clean = ~gross_outliers(_errors(kb.model, sub, Rk[have], tk[have]), sub.pixels, sub.view) \
+        if opts.reject_outliers else np.ones(len(sub.pixels), bool)
     folds = min(opts.folds, len(have))
     fold_of = np.arange(len(have)) % max(folds, 1)
     fits, scores, heldout, fold_fits = {}, [], {}, {}  # heldout: label -> held-out error per corner
@@ -984,7 +1003,7 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
             notes.append(f"{label}: too few corners for its {n_par} parameters")
             continue
         report(f"{label}: fitting {n_par} parameters and {len(have)} poses ({len(sub.pixels)} corners)")
-        fit = _fit_model(starts, sub, R0, t0, opts)
+        fit = _fit_model(starts, sub, R0, t0, opts, clean)
         fits[label] = fit
         fin = np.isfinite(fit.errors_px)  # False: corners it cannot project (beyond 90 deg for a pinhole)
         if folds >= 2:
@@ -993,11 +1012,11 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
                    f"({folds} folds)")
         # one posed view (a 3D target) leaves nothing to hold out: selection by training error
         fold_fits[label] = {}
-        e_cv = _cross_validate(fit, sub, fold_of, opts, FOLD_ITERATIONS, fold_fits[label]) if folds >= 2 else \
+        e_cv = _cross_validate(fit, sub, fold_of, opts, FOLD_ITERATIONS, fold_fits[label], clean) if folds >= 2 else \
             np.full(len(sub.pixels), np.nan)
         scored = np.isfinite(e_cv) | np.isnan(e_cv)
         heldout[label] = e_cv
-        scores.append(CandidateScore(name, n_par, _rms(fit.errors_px), _rms(e_cv),
+        scores.append(CandidateScore(name, n_par, _rms(fit.errors_px), _rms(e_cv[~np.isnan(e_cv)]),
                                      int(np.count_nonzero(~scored)), _rms(e_cv[scored & np.isfinite(e_cv)]),
                                      setting=setting, heldout_se_px=_rms_standard_error(e_cv, sub.view),
                                      heldout_total=len(sub.pixels) if folds >= 2 else 0,
@@ -1023,7 +1042,8 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
         par = [sc for sc in scores if sc.model != "spline"]
 
         def profile(of):
-            prof = focal_profile(fits[of], sub)
+            # the profile of the corners the fit adjusted
+            prof = focal_profile(replace(fits[of], errors_px=fits[of].errors_px[clean]), _rows(sub, clean))
             return prof if prof is None else replace(prof, model=next(sc.model for sc in par if sc.label == of))
 
         for label in dict.fromkeys(_select(par, p) for p in (PROFILE_PARSIMONY, 0.0)) if par else ():
@@ -1065,10 +1085,7 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
                        f"clearly better than {best.label} ({gain}); " + rest)
     if per_pixel is not None:
         notes.append(f"the per-pixel camera's frame has the centre and axes of {best.label} (its start)")
-    if per_pixel is not None:
-        return _finish(per_pixel, scores, base_label, done, warn, notes, anchored)
-    clean = _without_gross(fits[chosen], sub, opts) if opts.reject_outliers else fits[chosen]  # a new fit: anchored afresh (not the non-central start's)
-    return _finish(clean, scores, base_label, done, warn, notes, anchored if clean is fits[chosen] else {})
+    return _finish(fits[chosen] if per_pixel is None else per_pixel, scores, base_label, done, warn, notes, anchored)
 
 
 def _finish(fit, scores, base_label, done, warn: list, notes: list, anchored: dict) -> CornerCalibration:
@@ -1590,8 +1607,8 @@ def _rejected_corners(names, errors, pixels) -> str:
     shown = "; ".join(f"{n!r} rows {', '.join(map(str, rows[:8]))}{', ...' if len(rows) > 8 else ''}"
                       for n, rows in bad[:10]) + ("; ..." if len(bad) > 10 else "")
     return (f"{sum(len(r) for _, r in bad)} corner(s) in {len(bad)} view(s) lie far off the calibrated camera "
-            f"(gross outliers: a mislabelled or misdetected corner?; a central camera chosen is adjusted again "
-            f"without them): {shown}")
+            f"(gross outliers: a mislabelled or misdetected corner?), left out of the central models' final "
+            f"adjustment: {shown}")
 
 
 def _spread_deg(vectors, axial: bool = True) -> float:

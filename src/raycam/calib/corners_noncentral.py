@@ -572,7 +572,7 @@ def calibrate_corners_noncentral(corners, image_size=None, *, model: str = "spli
     check_choice(fn, "model", model, NONCENTRAL_MODELS)
     names, pixels, points, size, units, _ = corner_views(corners, image_size, func=fn)
     # the start: the central spline of the lowest held-out RMS (CornerOptions.spline_rule)
-    cen = calibrate_corners(corners, image_size, model="spline",  # the fit on every corner, as auto's start
+    cen = calibrate_corners(corners, image_size, model="spline",  # on every corner (corners.GROSS_SIGMAS)
                             options=replace(opts.central, spline_rule="lowest", reject_outliers=False)) \
         if central_calibration is None else central_calibration
     if not cen.success:
