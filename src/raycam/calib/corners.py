@@ -221,22 +221,23 @@ START_MIN_VIEWS = 40
 #: a posed view whose RMS exceeds this many times the median view RMS (and 1 px) is named in
 #: the warning VIEWS_POORLY_FIT (it stays in the calibration)
 OUTLIER_VIEW_RATIO = 5.0
-#: a corner whose error after a candidate's robust pass exceeds GROSS_SIGMAS noise standard
-#: deviations (per coordinate, from the median error: a Gaussian's Euclidean error has the
-#: median sigma sqrt(2 ln 2)) and GROSS_MIN_PX, and the median error of its GROSS_NEIGHBOURS
-#: nearest corners in its view by as much (a jump: a model that does not fit errs smoothly
-#: across the image), is a gross outlier (a mislabelled or misdetected corner): left out of the
-#: candidate's final plain least-squares pass, and the warning CORNERS_REJECTED names them.
-#: Gaussian noise reaches 8 sigma once in 1e14 corners; the margin is for the heavier tails of
-#: real residuals (4.3 sigma, a 1e-4 tail, flagged one clean corner of 2038 at 0.5 px noise).
-#: Not where more than GROSS_MAX_SHARE of the corners would go: a model that does not fit, not a
-#: few bad detections. Measured (benchmarks/bench_unseen.py, w-unseen): 3 % of the corners
-#: shifted 5-50 px raised the held-out RMS from 0.274 to 0.421 px with every corner in the final
-#: pass; rejecting them only in the chosen camera's refit was not enough (OpenCV's rational model,
-#: chosen on the polluted fits, then could not project 100 of 777 held-out corners). The forced
-#: non-central route starts from the fit on every corner (``CornerOptions.reject_outliers``
-#: False): its central start without an axial device's one 30 px noise-free corner left the
-#: axial spline at 0.40 px instead of below 0.016 px
+#: a corner whose error under the start fit (Kannala-Brandt, every candidate's start, its views
+#: re-posed) exceeds GROSS_SIGMAS noise standard deviations (per coordinate, from the median
+#: error: a Gaussian's Euclidean error has the median sigma sqrt(2 ln 2)) and GROSS_MIN_PX, and
+#: the median error of its GROSS_NEIGHBOURS nearest corners in its view by as much (a jump: a
+#: model that does not fit errs smoothly across the image), is a gross outlier (a mislabelled or
+#: misdetected corner): left out of every candidate's final plain least-squares pass, of its
+#: cross-validation folds and of its held-out scores, and named in the warning CORNERS_REJECTED
+#: (found again on the chosen camera's errors). Gaussian noise reaches 8 sigma once in 1e14
+#: corners; the margin is for the heavier tails of real residuals (4.3 sigma, a 1e-4 tail,
+#: flagged one clean corner of 2038 at 0.5 px noise). Not where more than GROSS_MAX_SHARE of the
+#: corners would go: a model that does not fit, not a few bad detections. Measured
+#: (benchmarks/bench_unseen.py, w-unseen): 3 % of the corners shifted 5-50 px raised the
+#: held-out RMS from 0.274 to 0.421 px with every corner in the final pass; left out of the fits
+#: but scored, they dominated every candidate's held-out RMS (5.34 +- 0.27 px) and auto chose a
+#: spline at 0.573 px. The forced non-central route starts from the fit on every corner
+#: (``CornerOptions.reject_outliers`` False): its central start without an axial device's one
+#: 30 px noise-free corner left the axial spline at 0.40 px instead of below 0.016 px
 GROSS_SIGMAS = 8.0
 GROSS_MIN_PX = 1.0
 GROSS_NEIGHBOURS = 4
