@@ -228,7 +228,7 @@ OUTLIER_VIEW_RATIO = 5.0
 #: model that does not fit errs smoothly across the image), is a gross outlier (a mislabelled or
 #: misdetected corner): left out of every candidate's final plain least-squares pass, of its
 #: cross-validation folds and of its held-out scores, and named in the warning CORNERS_REJECTED
-#: (found again on the chosen camera's errors). Gaussian noise reaches 8 sigma once in 1e14
+#: (from that mask). Gaussian noise reaches 8 sigma once in 1e14
 #: corners; the margin is for the heavier tails of real residuals (4.3 sigma, a 1e-4 tail,
 #: flagged one clean corner of 2038 at 0.5 px noise). Not where more than GROSS_MAX_SHARE of the
 #: corners would go: a model that does not fit, not a few bad detections. Measured
@@ -969,8 +969,8 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
     sub = table.subset(have)
     # the gross outliers of the start (every candidate's start): left out of every candidate's
     # final pass, of its folds' adjustments and of its held-out scores (NaN there)
-    clean = ~gross_outliers(_errors(kb.model, sub, Rk[have], tk[have]), sub.pixels, sub.view) \
-        if opts.reject_outliers else np.ones(len(sub.pixels), bool)
+    gross = gross_outliers(_errors(kb.model, sub, Rk[have], tk[have]), sub.pixels, sub.view)
+    clean = ~gross if opts.reject_outliers else np.ones(len(sub.pixels), bool)
     folds = min(opts.folds, len(have))
     fold_of = np.arange(len(have)) % max(folds, 1)
     fits, scores, heldout, fold_fits = {}, [], {}, {}  # heldout: label -> held-out error per corner
@@ -1056,7 +1056,8 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
                 focal.relative_sd > OTHER_PROFILE_SD:  # else that profile is taken to be determined too
             mine = profile(own)
             focal = focal if mine is None else weaker(mine, focal)
-    done = (sub, have, usable, names, pixels, points, (w, h), units, scale, mirrored, focal)
+    done = (sub, have, usable, names, pixels, points, (w, h), units, scale, mirrored, focal,
+            (gross, opts.reject_outliers))
     anchored: dict = {}  # a spline's anchored fit by label, computed once
 
     def spline_calibration():  # model="spline"'s result from these fits (the non-central splines' start)
@@ -1108,9 +1109,9 @@ def _finish(fit, scores, base_label, done, warn: list, notes: list, anchored: di
         notes.append(f"the spline's camera frame has the axes of its best-fitting {FIT_FAMILY.get(base_label)} model "
                      f"({angle:.3g} deg from the adjustment's frame)" if np.isfinite(angle) else
                      "the spline's camera frame is the adjustment's: no parametric model could be fitted to anchor it")
-    sub, have, usable, names, pixels, points, size, units, scale, mirrored, focal = done
+    sub, have, usable, names, pixels, points, size, units, scale, mirrored, focal, rejected = done
     return _result(fit, sub, have, usable, names, pixels, points, size, units, scale, mirrored, warn, notes,
-                   scores, sc.model, focal)
+                   scores, sc.model, focal, rejected)
 
 
 def anchor_frame(fit, family: str):
@@ -1479,9 +1480,11 @@ def _count_posed(R) -> int:
 
 
 def _result(fit, sub, have, usable, names, pixels, points, size, units, scale, mirrored, warn, notes, scores,
-            chosen, focal=None) -> CornerCalibration:
+            chosen, focal=None, rejected=None) -> CornerCalibration:
     """The :class:`CornerCalibration` of ``fit``, its status and warnings; ``focal``: the
-    :class:`~raycam.calib.focal_profile.FocalProfile` of the profiled parametric fit (None: not run)."""
+    :class:`~raycam.calib.focal_profile.FocalProfile` of the profiled parametric fit (None: not run);
+    ``rejected``: (the gross outliers (M,) of ``sub``, whether the fits left them out), for the
+    warning CORNERS_REJECTED (None: not looked for)."""
     V = len(names)
     R, t = np.full((V, 3, 3), np.nan), np.full((V, 3), np.nan)
     posed = np.zeros(V, bool)
@@ -1540,11 +1543,10 @@ def _result(fit, sub, have, usable, names, pixels, points, size, units, scale, m
                      f"(2 constraints each), so the focal length and distortion are weakly determined; calibrate "
                      f"from at least {MIN_PLANAR_VIEWS} views, the board tilted differently in each")
     allerr = np.concatenate([errs[j] for j in range(V) if posed[j]])
-    rejected = _rejected_corners([names[j] for j in range(V) if posed[j]], [errs[j] for j in range(V) if posed[j]],
-                                 [pixels[j] for j in range(V) if posed[j]])
-    if rejected:
-        warn += [] if "CORNERS_REJECTED" in warn else ["CORNERS_REJECTED"]  # a non-central fit inherits its start's
-        notes.append(rejected)
+    if rejected is not None and rejected[0].any():
+        warn.append("CORNERS_REJECTED")
+        notes.append(_rejected_corners([(names[usable[i]], np.flatnonzero(rejected[0][b[k]:b[k + 1]]))
+                                        for k, i in enumerate(have)], rejected[1]))
     diag = math.hypot(*size)
     if np.median(allerr) > MAX_MEDIAN_ERROR_DIAGONAL * diag:
         status = "POOR_FIT"
@@ -1596,20 +1598,16 @@ def _result(fit, sub, have, usable, names, pixels, points, size, units, scale, m
                              _rms(allerr), units)
 
 
-def _rejected_corners(names, errors, pixels) -> str:
-    """The note of the warning CORNERS_REJECTED: the gross outliers (:func:`gross_outliers`) of
-    the views ``names`` (their per-corner ``errors``), by view and row; ``""`` when none."""
-    view = np.concatenate([np.full(len(e), j) for j, e in enumerate(errors)])
-    flags = np.split(gross_outliers(np.concatenate(errors), np.concatenate(pixels), view),
-                     np.cumsum([len(e) for e in errors])[:-1])
-    bad = [(n, np.flatnonzero(f)) for n, f in zip(names, flags) if f.any()]
-    if not bad:
-        return ""
+def _rejected_corners(rows_by_view, left_out: bool) -> str:
+    """The note of the warning CORNERS_REJECTED: the gross outliers (:func:`gross_outliers`),
+    ``rows_by_view`` (view name, rows); ``left_out``: whether the fits left them out."""
+    bad = [(n, rows) for n, rows in rows_by_view if len(rows)]
     shown = "; ".join(f"{n!r} rows {', '.join(map(str, rows[:8]))}{', ...' if len(rows) > 8 else ''}"
                       for n, rows in bad[:10]) + ("; ..." if len(bad) > 10 else "")
     return (f"{sum(len(r) for _, r in bad)} corner(s) in {len(bad)} view(s) lie far off the calibrated camera "
-            f"(gross outliers: a mislabelled or misdetected corner?), left out of the central models' final "
-            f"adjustment: {shown}")
+            f"(gross outliers: a mislabelled or misdetected corner?), "
+            f"{'left out of the central models and their scores' if left_out else 'kept (reject_outliers False)'}: "
+            f"{shown}")
 
 
 def _spread_deg(vectors, axial: bool = True) -> float:
