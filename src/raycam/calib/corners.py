@@ -12,9 +12,10 @@ any number of views, planar or 3D targets, partial boards) into a self-contained
    (:func:`~raycam.calib.corner_bundle.pose_from_rays`) and refined on pixel error, and the
    focal length with the lowest robust cost is kept. Nothing is set per data set.
 3. **Models** (:data:`CORNER_MODELS`): each candidate is fitted to the start's poses (intrinsics
-   only), then bundle-adjusted jointly with all poses (Huber at 2 px, then plain least squares
-   without the gross outliers the Huber pass leaves, :func:`gross_outliers`, named in the
-   warning CORNERS_REJECTED; :func:`~raycam.calib.corner_bundle.adjust`).
+   only), then bundle-adjusted jointly with all poses (Huber at 2 px, then plain least squares,
+   :func:`~raycam.calib.corner_bundle.adjust`), without the start fit's gross outlier corners
+   (:func:`gross_outliers`: left out of the fits and the scores below, named in the warning
+   CORNERS_REJECTED).
 4. **Selection**: k-fold cross-validation over views, scored like the shared real-data
    protocol: each fold's intrinsics fixed, one pose per held-out view fitted on the pixel error
    of all its corners, RMS over all held-out corners; a corner the camera cannot project counts
@@ -270,10 +271,10 @@ class CornerOptions:
             setting within one standard error of the best, :func:`_one_standard_error`) or
             ``"lowest"`` (the lowest held-out RMS; the non-central splines start from that one,
             :func:`raycam.calib.corners_noncentral.calibrate_corners_noncentral`).
-        reject_outliers: the final plain pass of every central candidate leaves out the gross
-            outlier corners of its robust pass (:func:`gross_outliers`; the warning
-            CORNERS_REJECTED names them either way). False: every corner (the forced
-            non-central splines' start, :data:`GROSS_SIGMAS`).
+        reject_outliers: every central candidate's final plain pass, cross-validation folds
+            and held-out score leave out the gross outlier corners of the start fit
+            (:func:`gross_outliers`, :data:`GROSS_SIGMAS`; the warning CORNERS_REJECTED names
+            them either way). False: every corner (the forced non-central splines' start).
     """
 
     candidates: tuple[str, ...] = DEFAULT_CANDIDATES
