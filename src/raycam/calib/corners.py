@@ -13,7 +13,9 @@ any number of views, planar or 3D targets, partial boards) into a self-contained
    focal length with the lowest robust cost is kept. Nothing is set per data set.
 3. **Models** (:data:`CORNER_MODELS`): each candidate is fitted to the start's poses (intrinsics
    only), then bundle-adjusted jointly with all poses (Huber at 2 px, then plain least squares,
-   :func:`~raycam.calib.corner_bundle.adjust`).
+   :func:`~raycam.calib.corner_bundle.adjust`), without the start fit's gross outlier corners
+   (:func:`gross_outliers`: left out of the fits and the scores below, named in the warning
+   CORNERS_REJECTED).
 4. **Selection**: k-fold cross-validation over views, scored like the shared real-data
    protocol: each fold's intrinsics fixed, one pose per held-out view fitted on the pixel error
    of all its corners, RMS over all held-out corners; a corner the camera cannot project counts
@@ -220,6 +222,27 @@ START_MIN_VIEWS = 40
 #: a posed view whose RMS exceeds this many times the median view RMS (and 1 px) is named in
 #: the warning VIEWS_POORLY_FIT (it stays in the calibration)
 OUTLIER_VIEW_RATIO = 5.0
+#: a corner whose error under the start fit (Kannala-Brandt, every candidate's start, its views
+#: re-posed) exceeds GROSS_SIGMAS noise standard deviations (per coordinate, from the median
+#: error: a Gaussian's Euclidean error has the median sigma sqrt(2 ln 2)) and GROSS_MIN_PX, and
+#: the median error of its GROSS_NEIGHBOURS nearest corners in its view by as much (a jump: a
+#: model that does not fit errs smoothly across the image), is a gross outlier (a mislabelled or
+#: misdetected corner): left out of every candidate's final plain least-squares pass, of its
+#: cross-validation folds and of its held-out scores, and named in the warning CORNERS_REJECTED
+#: (from that mask). Gaussian noise reaches 8 sigma once in 1e14
+#: corners; the margin is for the heavier tails of real residuals (4.3 sigma, a 1e-4 tail,
+#: flagged one clean corner of 2038 at 0.5 px noise). Not where more than GROSS_MAX_SHARE of the
+#: corners would go: a model that does not fit, not a few bad detections. Measured
+#: (benchmarks/bench_unseen.py, w-unseen): 3 % of the corners shifted 5-50 px raised the
+#: held-out RMS from 0.274 to 0.421 px with every corner in the final pass; left out of the fits
+#: but scored, they dominated every candidate's held-out RMS (5.34 +- 0.27 px) and auto chose a
+#: spline at 0.573 px. The forced non-central route starts from the fit on every corner
+#: (``CornerOptions.reject_outliers`` False): its central start without an axial device's one
+#: 30 px noise-free corner left the axial spline at 0.40 px instead of below 0.016 px
+GROSS_SIGMAS = 8.0
+GROSS_MIN_PX = 1.0
+GROSS_NEIGHBOURS = 4
+GROSS_MAX_SHARE = 0.1
 #: a calibration whose median training error exceeds this share of the image diagonal failed
 MAX_MEDIAN_ERROR_DIAGONAL = 0.01
 #: a planar view whose board plane passes closer than this share of the board's size to the
@@ -248,6 +271,10 @@ class CornerOptions:
             setting within one standard error of the best, :func:`_one_standard_error`) or
             ``"lowest"`` (the lowest held-out RMS; the non-central splines start from that one,
             :func:`raycam.calib.corners_noncentral.calibrate_corners_noncentral`).
+        reject_outliers: every central candidate's final plain pass, cross-validation folds
+            and held-out score leave out the gross outlier corners of the start fit
+            (:func:`gross_outliers`, :data:`GROSS_SIGMAS`; the warning CORNERS_REJECTED names
+            them either way). False: every corner (the forced non-central splines' start).
     """
 
     candidates: tuple[str, ...] = DEFAULT_CANDIDATES
@@ -256,6 +283,7 @@ class CornerOptions:
     max_iterations: int = 200
     parsimony: float = 0.0
     spline_rule: str = "one-standard-error"
+    reject_outliers: bool = True
 
     def __post_init__(self) -> None:
         fn = "CornerOptions"
@@ -276,6 +304,8 @@ class CornerOptions:
             raise ValueError(f"{fn}: max_iterations must be a positive integer, got {self.max_iterations!r}")
         check_positive(fn, "loss_scale_px", self.loss_scale_px)
         check_positive(fn, "parsimony", self.parsimony, allow_zero=True)
+        if not isinstance(self.reject_outliers, (bool, np.bool_)):
+            raise TypeError(f"{fn}: reject_outliers must be a bool, got {type(self.reject_outliers).__name__}")
 
 
 @dataclass(frozen=True)
@@ -361,7 +391,7 @@ class CornerCalibration:
         status: ``"OK"`` or a failure code of :data:`STATUSES`; ``success`` is ``status == "OK"``.
         diagnosis: a sentence on what happened.
         warnings: named doubts (``VIEWS_NOT_POSED``, ``IMAGE_SIZE_GUESSED``,
-            ``BOARD_SIDES_MIXED``, ``TARGET_MIRRORED``, ``HELDOUT_UNPROJECTABLE``,
+            ``BOARD_SIDES_MIXED``, ``TARGET_MIRRORED``, ``HELDOUT_UNPROJECTABLE``, ``CORNERS_REJECTED``,
             ``VIEWS_POORLY_FIT``, ``FOCAL_WEAKLY_DETERMINED``, ``BOARD_PLANES_PARALLEL``, ``FEW_VIEWS``).
         image_size: (width, height).
         view_names: (V,) names of the views.
@@ -673,6 +703,14 @@ def _spline_reference(base, table: CornerTable):
     return base, P
 
 
+#: the spline's start samples its parametric model every SPLINE_START_STEP_PX pixels, on images of
+#: more than SPLINE_START_PIXELS pixels at a step that keeps that many samples (the spline's few
+#: knots need no more; measured on 4000 x 3000 at 4 px: 129 of the 141 s of model "auto",
+#: benchmarks/bench_unseen.py, w-unseen). Up to 1280 x 1024 (every real set) the step is 4 px.
+SPLINE_START_STEP_PX = 4.0
+SPLINE_START_PIXELS = 1280 * 1024
+
+
 def _spline_start(camera, pixels: NDArray[np.float64], knots: int, smoothness: float, cache: dict | None = None):
     """The central B-spline (:class:`raycam.models.spline.SplineCentral`) through a parametric
     fit's projection over the image region near the observed corners (within
@@ -686,26 +724,34 @@ def _spline_start(camera, pixels: NDArray[np.float64], knots: int, smoothness: f
     from ..models.spline import SplineCentral, image_grid, stereographic
 
     cache = {} if cache is None else cache
+    w, h = camera.width, camera.height
+    step = SPLINE_START_STEP_PX * max(1.0, math.sqrt(w * h / SPLINE_START_PIXELS))
     if "mask" not in cache:
-        w, h = camera.width, camera.height
-        vv, uu = np.mgrid[0:h, 0:w]
-        dist = cKDTree(pixels).query(np.c_[uu.ravel(), vv.ravel()], k=1)[0]
-        cache["mask"] = (dist <= SPLINE_MARGIN * math.hypot(w, h)).reshape(h, w)
         # the control values are fitted to the parametric start over every pixel whose direction
         # lies in the grid's domain, so that the prior's reference carries the parametric shape
         # where the corners are sparse (not the spline's continuation of it from near the corners)
-        W, H, q = image_grid("calibrate_corners", camera, "unproject", 4.0)
+        W, H, q = image_grid("calibrate_corners", camera, "unproject", step)
+        # the pixels near a corner, at the samples (the only pixels from_camera reads of the mask)
+        near_corner = cKDTree(pixels).query(q, k=1)[0] <= SPLINE_MARGIN * math.hypot(w, h)
+        mask = np.zeros((h, w), bool)
+        mask[q[near_corner, 1].astype(int), q[near_corner, 0].astype(int)] = True
+        cache["mask"] = mask
         d, ok = camera.unproject(q)
         qs, okq, _ = stereographic(np.where(ok[:, None], d, 1.0), False)
         cache["samples"] = (W, H, q, d, ok & okq, qs)
-    near = SplineCentral.from_camera(camera, knots, mask=cache["mask"], smoothness=smoothness)
+    near = SplineCentral.from_camera(camera, knots, mask=cache["mask"], smoothness=smoothness, step=step)
+    # the support counted in samples every SPLINE_START_STEP_PX pixels, whatever the step
+    near = near._replace(support=near.support * (step / SPLINE_START_STEP_PX) ** 2)
     W, H, q, d, ok, qs = cache["samples"]
     keep = ok & near.grid.weights(qs)[3]
     return SplineCentral.fit(q[keep], d[keep], W, H, grid=near.grid, smoothness=smoothness)._replace(support=near.support)
 
 
-def _fit_model(starts, table: CornerTable, R, t, opts: CornerOptions):
-    """Intrinsics to the start's poses (robust), then the joint adjustment (robust, then plain)."""
+def _fit_model(starts, table: CornerTable, R, t, opts: CornerOptions, keep: NDArray[np.bool_] | None = None):
+    """Intrinsics to the start's poses (robust), then the joint adjustment (robust, then plain
+    on the rows ``keep`` of ``table``, default all but the gross outliers the robust pass leaves,
+    :func:`gross_outliers`, unless ``opts.reject_outliers`` is False; every corner's error from
+    the result)."""
     best = None
     for m in starts:  # a few iterations from each start, then the best one continued
         res = adjust(m, table, R, t, free_poses=False, loss="squared",
@@ -716,35 +762,94 @@ def _fit_model(starts, table: CornerTable, R, t, opts: CornerOptions):
         best = adjust(best.model, table, R, t, free_poses=False, loss="squared", max_iterations=START_ITERATIONS)
     res = adjust(best.model, table, R, t, loss="huber", loss_scale_px=opts.loss_scale_px,
                  max_iterations=START_ITERATIONS, tolerance=FIT_TOLERANCE)
-    return adjust(res.model, table, res.R, res.t, loss="squared", max_iterations=opts.max_iterations,
-                  tolerance=FIT_TOLERANCE)
+    if keep is None:
+        keep = ~gross_outliers(res.errors_px, table.pixels, table.view) if opts.reject_outliers else \
+            np.ones(len(table.pixels), bool)
+    if keep.all():
+        return adjust(res.model, table, res.R, res.t, loss="squared", max_iterations=opts.max_iterations,
+                      tolerance=FIT_TOLERANCE)
+    fit = adjust(res.model, _rows(table, keep), res.R, res.t, loss="squared", max_iterations=opts.max_iterations,
+                 tolerance=FIT_TOLERANCE)
+    return replace(fit, errors_px=_errors(fit.model, table, fit.R, fit.t))
+
+
+def _rows(table: CornerTable, keep: NDArray[np.bool_]) -> CornerTable:
+    """The corners ``keep`` of ``table`` (every view kept, perhaps empty)."""
+    return CornerTable(table.pixels[keep], table.points[keep], table.view[keep], table.n_views)
+
+
+def gross_outliers(errors_px: NDArray[np.float64], pixels: NDArray[np.float64],
+                   view: NDArray[np.int64]) -> NDArray[np.bool_]:
+    """(M,) bool: the corners whose pixel error is a gross outlier: above the limit
+    (:data:`GROSS_SIGMAS`) and above the median error of its :data:`GROSS_NEIGHBOURS` nearest
+    corners (by pixel) in its view by that limit again, a jump (a model that does not fit
+    errs smoothly across the image: neighbouring corners share its error); none where more
+    than :data:`GROSS_MAX_SHARE` would be. ``pixels`` (M,2) and ``view`` (M,) of the corners."""
+    from scipy.spatial import cKDTree
+
+    e = np.asarray(errors_px, float)
+    fin = np.isfinite(e)
+    out = np.zeros(len(e), bool)
+    if not fin.any():
+        return out
+    sigma = float(np.median(e[fin])) / math.sqrt(2 * math.log(2))  # the Rayleigh median
+    limit = max(GROSS_SIGMAS * sigma, GROSS_MIN_PX)
+    with np.errstate(invalid="ignore"):
+        high = np.flatnonzero(fin & (e > limit))
+    if len(high) > GROSS_MAX_SHARE * fin.sum():
+        return out
+    for j in np.unique(view[high]):
+        rows = np.flatnonzero((view == j) & fin)
+        k = min(GROSS_NEIGHBOURS + 1, len(rows))
+        if k < 2:
+            continue
+        mine = high[view[high] == j]
+        nb = rows[cKDTree(pixels[rows]).query(pixels[mine], k=k)[1][:, 1:]]  # the first is the corner itself
+        out[mine] = e[mine] > np.median(e[nb], axis=1) + limit
+    return out
 
 
 def _cross_validate(fit, table: CornerTable, fold_of: NDArray[np.int64], opts: CornerOptions,
-                    fold_iterations: int | None = None, fold_fits: dict | None = None):
+                    fold_iterations: int | None = None, fold_fits: dict | None = None,
+                    keep: NDArray[np.bool_] | None = None):
     """Held-out errors (M,) of the fitted model, view j held out in fold ``fold_of[j]``
     (warm-started from the fit on all views; each fold re-adjusted on its training views, at
     most ``fold_iterations`` iterations (default ``opts.max_iterations``), then the held-out
     views posed with those intrinsics fixed). ``fold_fits``: filled with fold -> (its training
-    views, their adjustment), the start of the per-pixel candidate's folds."""
+    views, their adjustment), the start of the per-pixel candidate's folds. ``keep``: the rows
+    adjusted and posed on (default all); the others' held-out errors are NaN (not scored)."""
     train_iterations = opts.max_iterations if fold_iterations is None else min(fold_iterations, opts.max_iterations)
     V, b = table.n_views, table.bounds
     errors = np.full(len(table.pixels), np.inf)
+    some = table if keep is None or keep.all() else _rows(table, keep)
     for k in np.unique(fold_of):
         test = [j for j in range(V) if fold_of[j] == k]
         train = [j for j in range(V) if fold_of[j] != k]
-        sub = table.subset(train)
-        res = adjust(fit.model, sub, fit.R[train], fit.t[train], loss="squared",
+        res = adjust(fit.model, some.subset(train), fit.R[train], fit.t[train], loss="squared",
                      max_iterations=train_iterations, tolerance=FOLD_TOLERANCE)
+        if some is not table:  # every training corner's error, as without keep
+            res = replace(res, errors_px=_errors(res.model, table.subset(train), res.R, res.t))
         if fold_fits is not None:
             fold_fits[int(k)] = (train, res)
         ht = table.subset(test)
-        _, _, e = _pose_views(res.model, ht, fit.R[test], fit.t[test], iterations=opts.max_iterations,
+        R, t, e = _pose_views(res.model, some.subset(test), fit.R[test], fit.t[test], iterations=opts.max_iterations,
                               linear=False, tolerance=FOLD_TOLERANCE)
+        if some is not table:
+            posed = np.isfinite(R[:, 0, 0])
+            e = np.full(len(ht.pixels), np.inf)
+            if posed.any():
+                e[posed[ht.view]] = _errors(res.model, ht.subset(np.flatnonzero(posed)), R[posed], t[posed])
         hb = ht.bounds
         for i, j in enumerate(test):
             errors[b[j]:b[j + 1]] = e[hb[i]:hb[i + 1]]
+    if some is not table:
+        errors[~keep] = np.nan
     return errors
+
+
+def _errors(model, table: CornerTable, R, t) -> NDArray[np.float64]:
+    """(M,) pixel error of every corner of ``table`` at these poses (inf where not projectable)."""
+    return adjust(model, table, R, t, free_intrinsics=False, free_poses=False, max_iterations=0).errors_px
 
 
 def _rms(e: NDArray[np.float64]) -> float:
@@ -863,6 +968,10 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
     Rk, tk, _ = _pose_views(kb.model, table, Rk, tk, loss="huber", loss_scale_px=opts.loss_scale_px)
     have = np.flatnonzero(np.isfinite(Rk[:, 0, 0]))
     sub = table.subset(have)
+    # the gross outliers of the start (every candidate's start): left out of every candidate's
+    # final pass, of its folds' adjustments and of its held-out scores (NaN there)
+    gross = gross_outliers(_errors(kb.model, sub, Rk[have], tk[have]), sub.pixels, sub.view)
+    clean = ~gross if opts.reject_outliers else np.ones(len(sub.pixels), bool)
     folds = min(opts.folds, len(have))
     fold_of = np.arange(len(have)) % max(folds, 1)
     fits, scores, heldout, fold_fits = {}, [], {}, {}  # heldout: label -> held-out error per corner
@@ -896,7 +1005,7 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
             notes.append(f"{label}: too few corners for its {n_par} parameters")
             continue
         report(f"{label}: fitting {n_par} parameters and {len(have)} poses ({len(sub.pixels)} corners)")
-        fit = _fit_model(starts, sub, R0, t0, opts)
+        fit = _fit_model(starts, sub, R0, t0, opts, clean)
         fits[label] = fit
         fin = np.isfinite(fit.errors_px)  # False: corners it cannot project (beyond 90 deg for a pinhole)
         if folds >= 2:
@@ -905,11 +1014,11 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
                    f"({folds} folds)")
         # one posed view (a 3D target) leaves nothing to hold out: selection by training error
         fold_fits[label] = {}
-        e_cv = _cross_validate(fit, sub, fold_of, opts, FOLD_ITERATIONS, fold_fits[label]) if folds >= 2 else \
+        e_cv = _cross_validate(fit, sub, fold_of, opts, FOLD_ITERATIONS, fold_fits[label], clean) if folds >= 2 else \
             np.full(len(sub.pixels), np.nan)
         scored = np.isfinite(e_cv) | np.isnan(e_cv)
         heldout[label] = e_cv
-        scores.append(CandidateScore(name, n_par, _rms(fit.errors_px), _rms(e_cv),
+        scores.append(CandidateScore(name, n_par, _rms(fit.errors_px), _rms(e_cv[~np.isnan(e_cv)]),
                                      int(np.count_nonzero(~scored)), _rms(e_cv[scored & np.isfinite(e_cv)]),
                                      setting=setting, heldout_se_px=_rms_standard_error(e_cv, sub.view),
                                      heldout_total=len(sub.pixels) if folds >= 2 else 0,
@@ -935,7 +1044,8 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
         par = [sc for sc in scores if sc.model != "spline"]
 
         def profile(of):
-            prof = focal_profile(fits[of], sub)
+            # the profile of the corners the fit adjusted
+            prof = focal_profile(replace(fits[of], errors_px=fits[of].errors_px[clean]), _rows(sub, clean))
             return prof if prof is None else replace(prof, model=next(sc.model for sc in par if sc.label == of))
 
         for label in dict.fromkeys(_select(par, p) for p in (PROFILE_PARSIMONY, 0.0)) if par else ():
@@ -947,7 +1057,8 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
                 focal.relative_sd > OTHER_PROFILE_SD:  # else that profile is taken to be determined too
             mine = profile(own)
             focal = focal if mine is None else weaker(mine, focal)
-    done = (sub, have, usable, names, pixels, points, (w, h), units, scale, mirrored, focal)
+    done = (sub, have, usable, names, pixels, points, (w, h), units, scale, mirrored, focal,
+            (gross, opts.reject_outliers))
     anchored: dict = {}  # a spline's anchored fit by label, computed once
 
     def spline_calibration():  # model="spline"'s result from these fits (the non-central splines' start)
@@ -999,9 +1110,9 @@ def _finish(fit, scores, base_label, done, warn: list, notes: list, anchored: di
         notes.append(f"the spline's camera frame has the axes of its best-fitting {FIT_FAMILY.get(base_label)} model "
                      f"({angle:.3g} deg from the adjustment's frame)" if np.isfinite(angle) else
                      "the spline's camera frame is the adjustment's: no parametric model could be fitted to anchor it")
-    sub, have, usable, names, pixels, points, size, units, scale, mirrored, focal = done
+    sub, have, usable, names, pixels, points, size, units, scale, mirrored, focal, rejected = done
     return _result(fit, sub, have, usable, names, pixels, points, size, units, scale, mirrored, warn, notes,
-                   scores, sc.model, focal)
+                   scores, sc.model, focal, rejected)
 
 
 def anchor_frame(fit, family: str):
@@ -1370,9 +1481,11 @@ def _count_posed(R) -> int:
 
 
 def _result(fit, sub, have, usable, names, pixels, points, size, units, scale, mirrored, warn, notes, scores,
-            chosen, focal=None) -> CornerCalibration:
+            chosen, focal=None, rejected=None) -> CornerCalibration:
     """The :class:`CornerCalibration` of ``fit``, its status and warnings; ``focal``: the
-    :class:`~raycam.calib.focal_profile.FocalProfile` of the profiled parametric fit (None: not run)."""
+    :class:`~raycam.calib.focal_profile.FocalProfile` of the profiled parametric fit (None: not run);
+    ``rejected``: (the gross outliers (M,) of ``sub``, whether the fits left them out), for the
+    warning CORNERS_REJECTED (None: not looked for)."""
     V = len(names)
     R, t = np.full((V, 3, 3), np.nan), np.full((V, 3), np.nan)
     posed = np.zeros(V, bool)
@@ -1431,6 +1544,10 @@ def _result(fit, sub, have, usable, names, pixels, points, size, units, scale, m
                      f"(2 constraints each), so the focal length and distortion are weakly determined; calibrate "
                      f"from at least {MIN_PLANAR_VIEWS} views, the board tilted differently in each")
     allerr = np.concatenate([errs[j] for j in range(V) if posed[j]])
+    if rejected is not None and rejected[0].any():
+        warn.append("CORNERS_REJECTED")
+        notes.append(_rejected_corners([(names[usable[i]], np.flatnonzero(rejected[0][b[k]:b[k + 1]]))
+                                        for k, i in enumerate(have)], rejected[1]))
     diag = math.hypot(*size)
     if np.median(allerr) > MAX_MEDIAN_ERROR_DIAGONAL * diag:
         status = "POOR_FIT"
@@ -1480,6 +1597,18 @@ def _result(fit, sub, have, usable, names, pixels, points, size, units, scale, m
     return CornerCalibration(fit.model, chosen, status, diagnosis, tuple(warn), size, tuple(names),
                              Pose(R, t, check=False), posed, view_rms, tuple(errs), tuple(side), scores,
                              _rms(allerr), units)
+
+
+def _rejected_corners(rows_by_view, left_out: bool) -> str:
+    """The note of the warning CORNERS_REJECTED: the gross outliers (:func:`gross_outliers`),
+    ``rows_by_view`` (view name, rows); ``left_out``: whether the fits left them out."""
+    bad = [(n, rows) for n, rows in rows_by_view if len(rows)]
+    shown = "; ".join(f"{n!r} rows {', '.join(map(str, rows[:8]))}{', ...' if len(rows) > 8 else ''}"
+                      for n, rows in bad[:10]) + ("; ..." if len(bad) > 10 else "")
+    return (f"{sum(len(r) for _, r in bad)} corner(s) in {len(bad)} view(s) lie far off the calibrated camera "
+            f"(gross outliers: a mislabelled or misdetected corner?), "
+            f"{'left out of the central models and their scores' if left_out else 'kept (reject_outliers False)'}: "
+            f"{shown}")
 
 
 def _spread_deg(vectors, axial: bool = True) -> float:
