@@ -680,7 +680,10 @@ def _spline_start(camera, pixels: NDArray[np.float64], knots: int, smoothness: f
     longer side of its stereographic domain, its prior of weight ``smoothness`` towards that fit. (Over the whole image of a fisheye the domain
     reaches directions far beyond the data and the knots become too coarse where it is.)
     ``cache``: a dict kept across the settings of one calibration (same camera and pixels),
-    which holds the pixel mask and the camera's samples (they do not depend on the setting)."""
+    which holds the pixel mask and the camera's samples (they do not depend on the setting) and
+    the fitted start of each knot count: the smoothness is only the model's prior weight (the
+    control values, grid and support of :meth:`SplineCentral.fit` do not depend on it), so the
+    settings of one knot count share one fit (the same start, half the fits)."""
     from scipy.spatial import cKDTree
 
     from ..models.spline import SplineCentral, image_grid, stereographic
@@ -698,10 +701,12 @@ def _spline_start(camera, pixels: NDArray[np.float64], knots: int, smoothness: f
         d, ok = camera.unproject(q)
         qs, okq, _ = stereographic(np.where(ok[:, None], d, 1.0), False)
         cache["samples"] = (W, H, q, d, ok & okq, qs)
-    near = SplineCentral.from_camera(camera, knots, mask=cache["mask"], smoothness=smoothness)
-    W, H, q, d, ok, qs = cache["samples"]
-    keep = ok & near.grid.weights(qs)[3]
-    return SplineCentral.fit(q[keep], d[keep], W, H, grid=near.grid, smoothness=smoothness)._replace(support=near.support)
+    if ("knots", knots) not in cache:
+        near = SplineCentral.from_camera(camera, knots, mask=cache["mask"])
+        W, H, q, d, ok, qs = cache["samples"]
+        keep = ok & near.grid.weights(qs)[3]
+        cache["knots", knots] = SplineCentral.fit(q[keep], d[keep], W, H, grid=near.grid)._replace(support=near.support)
+    return cache["knots", knots]._replace(smoothness=smoothness)
 
 
 def _fit_model(starts, table: CornerTable, R, t, opts: CornerOptions):
