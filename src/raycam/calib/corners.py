@@ -217,6 +217,16 @@ SWEEP_VIEWS = 8
 #: measured on 1000 views x 1000 corners it was 19 of the 37 CPU seconds of model opencv5
 START_MAX_CORNERS = 100_000
 START_MIN_VIEWS = 40
+#: ``model="auto"`` on more posed corners than this compares its candidates (fits, folds, the
+#: spline's grid, the focal profile, the non-central screens) on a subset of the posed views,
+#: evenly spread over the set's order (:func:`_compared_views`: at least AUTO_COMPARE_MIN_VIEWS
+#: views and about this many corners), then fits the chosen model once on every posed view; the
+#: result's ``compared_views`` names them and its diagnosis says so. The comparison is then as
+#: fair as on a set of that size (the 20 x 100 benchmark set has 2000 corners, the largest real set
+#: ~1.9e4); every candidate fitted and cross-validated on all 1e5 corners took 79.5 s
+#: (benchmarks/RESULTS.md, "Corners at scale"). The per-pixel model is not a candidate there
+AUTO_COMPARE_CORNERS = 20_000
+AUTO_COMPARE_MIN_VIEWS = 20
 #: a posed view whose RMS exceeds this many times the median view RMS (and 1 px) is named in
 #: the warning VIEWS_POORLY_FIT (it stays in the calibration)
 OUTLIER_VIEW_RATIO = 5.0
@@ -373,6 +383,9 @@ class CornerCalibration:
             the camera is on; ``"3d"`` for a non-planar target; ``""`` where not posed.
         candidates: every candidate's :class:`CandidateScore`.
         rms_px: RMS over all training corners of the posed views.
+        units: the input's length unit.
+        compared_views: names of the views ``model="auto"`` compared the candidates on when
+            that was a subset (:data:`AUTO_COMPARE_CORNERS`); empty: all posed views.
     """
 
     camera: object
@@ -390,6 +403,7 @@ class CornerCalibration:
     candidates: tuple[CandidateScore, ...]
     rms_px: float
     units: str = "mm"
+    compared_views: tuple[str, ...] = ()
 
     @property
     def success(self) -> bool:
@@ -459,7 +473,7 @@ class CornerCalibration:
                                 "heldout_scored_rms_px": _num(c.heldout_scored_rms_px),
                                 "heldout_se_px": _num(c.heldout_se_px), "time_s": _num(c.time_s),
                                 "chosen": c.chosen, "note": c.note} for c in self.candidates],
-                "views": views}
+                "compared_views": list(self.compared_views), "views": views}
 
 
 def _num(x: float):
@@ -572,6 +586,27 @@ def _pose_views(camera, table: CornerTable, R0=None, t0=None, *, iterations: int
                 R[j], t[j] = res.R[k], res.t[k]
                 errors[b[j]:b[j + 1]] = res.errors_px[bs[k]:bs[k + 1]]
     return R, t, errors
+
+
+def _index_ranges(indices) -> str:
+    """Sorted indices as runs and strides: ``0-4, 10, 15, 20`` (a run of consecutive
+    indices as ``a-b``; a stride of three or more as ``a, a+k, ..., b`` when it is long)."""
+    idx = sorted(int(i) for i in indices)
+    if len(idx) > 4 and len(set(np.diff(idx))) == 1:
+        k = idx[1] - idx[0]
+        return f"{idx[0]}-{idx[-1]}" if k == 1 else f"{idx[0]}, {idx[1]}, ..., {idx[-1]} (every {k}th)"
+    return ", ".join(str(i) for i in idx)
+
+
+def _compared_views(table: CornerTable) -> NDArray[np.int64]:
+    """The views ``model="auto"`` compares its candidates on: all of them, or, above
+    :data:`AUTO_COMPARE_CORNERS` corners, about that many corners' worth of views (at least
+    :data:`AUTO_COMPARE_MIN_VIEWS`) evenly spread over the views' order (deterministic)."""
+    V, total = table.n_views, len(table.pixels)
+    if total <= AUTO_COMPARE_CORNERS or V <= AUTO_COMPARE_MIN_VIEWS:
+        return np.arange(V)
+    n = min(V, max(AUTO_COMPARE_MIN_VIEWS, math.ceil(V * AUTO_COMPARE_CORNERS / total)))
+    return np.unique(np.round(np.linspace(0, V - 1, n)).astype(np.int64))
 
 
 def _start_views(table: CornerTable) -> NDArray[np.int64]:
@@ -868,8 +903,21 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
     Rk, tk, _ = _pose_views(kb.model, table, Rk, tk, loss="huber", loss_scale_px=opts.loss_scale_px)
     have = np.flatnonzero(np.isfinite(Rk[:, 0, 0]))
     sub = table.subset(have)
-    folds = min(opts.folds, len(have))
-    fold_of = np.arange(len(have)) % max(folds, 1)
+    # model="auto" on a large set compares its candidates on a spread subset of the posed views
+    # (their positions cmp in have), then fits the chosen one on all of them (AUTO_COMPARE_CORNERS)
+    cmp = _compared_views(sub) if model == "auto" else np.arange(len(have))
+    whole = len(cmp) == len(have)
+    csub, Rc, tc = (sub, Rk[have], tk[have]) if whole else (sub.subset(cmp), Rk[have[cmp]], tk[have[cmp]])
+    compared = () if whole else tuple(names[usable[have[i]]] for i in cmp)
+    if not whole:
+        report(f"auto: comparing the candidates on {len(cmp)} of the {len(have)} posed views "
+               f"({len(csub.pixels)} of {len(sub.pixels)} corners), spread over the set")
+        notes.append(f"the candidates were compared on {len(cmp)} of the {len(have)} posed views ({len(csub.pixels)} "
+                     f"of {len(sub.pixels)} corners, more than {AUTO_COMPARE_CORNERS}: input views "
+                     f"{_index_ranges([usable[have[i]] for i in cmp])}, the result's compared_views), the chosen "
+                     f"model then fitted on every posed view")
+    folds = min(opts.folds, len(cmp))
+    fold_of = np.arange(len(cmp)) % max(folds, 1)
     fits, scores, heldout, fold_fits = {}, [], {}, {}  # heldout: label -> held-out error per corner
     base_label = None  # the parametric candidate the spline starts from, and is anchored to
     # parametric candidates first: the spline starts from the best of them
@@ -885,23 +933,24 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
                 break
             if base_label is None:
                 base_label = _select([sc for sc in scores if sc.model != "spline"], opts.parsimony)
-                base, kept = _spline_reference(fits[base_label], sub)
+                report(f"spline: starting from {base_label} (its reduced reference, the start's samples)")
+                base, kept = _spline_reference(fits[base_label], csub)
                 notes.append(f"spline: started from {base_label} with its first {kept} of "
                              f"{len(fits[base_label].model.params)} parameters")
             knots, smooth = _setting_values(setting)
-            starts, R0, t0 = [_spline_start(base.model, sub.pixels, knots, smooth, start_cache)], base.R, base.t
+            starts, R0, t0 = [_spline_start(base.model, csub.pixels, knots, smooth, start_cache)], base.R, base.t
         else:
             # every candidate, Kannala-Brandt too, starts from the start fit and the views re-posed
             # with it (measured: refitting Kannala-Brandt from there lowered mei_para's held-out RMS
             # from 3.4 to 0.42 px, the first fit having stopped in a poor minimum)
-            starts, R0, t0 = _start_for(name, kb.model), Rk[have], tk[have]
+            starts, R0, t0 = _start_for(name, kb.model), Rc, tc
         label = CandidateScore(name, 0, 0.0, 0.0, 0, setting=setting).label
         n_par = len(starts[0].params)
-        if 2 * len(sub.pixels) < 2 * (n_par + 6 * len(have)):
+        if 2 * len(csub.pixels) < 2 * (n_par + 6 * len(cmp)):
             notes.append(f"{label}: too few corners for its {n_par} parameters")
             continue
-        report(f"{label}: fitting {n_par} parameters and {len(have)} poses ({len(sub.pixels)} corners)")
-        fit = _fit_model(starts, sub, R0, t0, opts)
+        report(f"{label}: fitting {n_par} parameters and {len(cmp)} poses ({len(csub.pixels)} corners)")
+        fit = _fit_model(starts, csub, R0, t0, opts)
         fits[label] = fit
         fin = np.isfinite(fit.errors_px)  # False: corners it cannot project (beyond 90 deg for a pinhole)
         if folds >= 2:
@@ -910,14 +959,14 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
                    f"({folds} folds)")
         # one posed view (a 3D target) leaves nothing to hold out: selection by training error
         fold_fits[label] = {}
-        e_cv = _cross_validate(fit, sub, fold_of, opts, FOLD_ITERATIONS, fold_fits[label]) if folds >= 2 else \
-            np.full(len(sub.pixels), np.nan)
+        e_cv = _cross_validate(fit, csub, fold_of, opts, FOLD_ITERATIONS, fold_fits[label]) if folds >= 2 else \
+            np.full(len(csub.pixels), np.nan)
         scored = np.isfinite(e_cv) | np.isnan(e_cv)
         heldout[label] = e_cv
         scores.append(CandidateScore(name, n_par, _rms(fit.errors_px), _rms(e_cv),
                                      int(np.count_nonzero(~scored)), _rms(e_cv[scored & np.isfinite(e_cv)]),
-                                     setting=setting, heldout_se_px=_rms_standard_error(e_cv, sub.view),
-                                     heldout_total=len(sub.pixels) if folds >= 2 else 0,
+                                     setting=setting, heldout_se_px=_rms_standard_error(e_cv, csub.view),
+                                     heldout_total=len(csub.pixels) if folds >= 2 else 0,
                                      time_s=time.perf_counter() - t_start, train_unscored=int(np.count_nonzero(~fin)),
                                      train_scored_rms_px=_rms(fit.errors_px[fin])))
     if not scores:
@@ -929,7 +978,7 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
     spline_best, margin = None, {}  # the spline's lowest held-out setting (when the spline is chosen), its margins
     if opts.spline_rule == "one-standard-error" and next(sc for sc in scores if sc.label == chosen).model == "spline":
         chosen, spline_best, margin = _one_standard_error([sc for sc in scores if sc.model == "spline"], heldout,
-                                                          sub.view)
+                                                          csub.view)
         notes.append(_one_standard_error_note(scores, chosen, spline_best, margin))
     best = next(sc for sc in scores if sc.label == chosen)
     # do the views determine f? Profiled on the parametric fit with the fewest parameters within
@@ -940,7 +989,7 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
         par = [sc for sc in scores if sc.model != "spline"]
 
         def profile(of):
-            prof = focal_profile(fits[of], sub)
+            prof = focal_profile(fits[of], csub)
             return prof if prof is None else replace(prof, model=next(sc.model for sc in par if sc.label == of))
 
         for label in dict.fromkeys(_select(par, p) for p in (PROFILE_PARSIMONY, 0.0)) if par else ():
@@ -953,36 +1002,78 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
             mine = profile(own)
             focal = focal if mine is None else weaker(mine, focal)
     done = (sub, have, usable, names, pixels, points, (w, h), units, scale, mirrored, focal)
+    # the compared views' result (the non-central splines' start and screens): every posed view, or the subset
+    done_cmp = done if whole else (csub, have[cmp]) + done[2:]
     anchored: dict = {}  # a spline's anchored fit by label, computed once
 
-    def spline_calibration():  # model="spline"'s result from these fits (the non-central splines' start)
+    def spline_calibration(fit=None, on=done_cmp, anchor=anchored):
+        """model="spline"'s result from these fits (the non-central splines' start); ``fit``:
+        the chosen setting's fit on the views of ``on`` instead of that on the compared views."""
         label = _select([sc for sc in scores if sc.model == "spline"], opts.parsimony)
-        return _finish(fits[label], _with_notes(tuple(scores), label), base_label, done, list(warn), list(notes),
-                       anchored)
+        with _warnings.catch_warnings():  # the views left out of a comparison are not "not posed"
+            if not whole and on is done_cmp:
+                _warnings.simplefilter("ignore")
+            return _finish(fits[label] if fit is None else fit, _with_notes(tuple(scores), label), base_label, on,
+                           list(warn), list(notes), anchor)
 
+    def fitted_on_all(label):
+        """The central candidate ``label`` fitted on every posed view (the comparison having run
+        on a subset): from its fit there (a spline: from its parametric start, over every corner),
+        every view re-posed with it, then the joint adjustment of :func:`_fit_model`."""
+        sc = next(sc for sc in scores if sc.label == label)
+        report(f"{label}: fitting on all {len(have)} posed views ({len(sub.pixels)} corners)")
+        start = base.model if sc.model == "spline" else fits[label].model
+        R, t, _ = _pose_views(start, sub, Rk[have], tk[have], linear=False, iterations=10)
+        lost = ~np.isfinite(R[:, 0, 0])
+        R[lost], t[lost] = Rk[have][lost], tk[have][lost]
+        if sc.model == "spline":
+            start = _spline_start(start, sub.pixels, *_setting_values(sc.setting))
+        return _fit_model([start], sub, R, t, opts)
+
+    if not whole and PER_PIXEL_MODEL in extra:
+        extra = tuple(m for m in extra if m != PER_PIXEL_MODEL)
+        skipped += (PER_PIXEL_MODEL,)
     if extra:
         report(f"{', '.join(extra)}: screening against {chosen}")
     others, (winner, gain), per_pixel = _extra_candidates(
-        extra, corners, image_size, fits[chosen], best, sub, fold_of, opts,
+        extra, corners, image_size, fits[chosen], best, csub, fold_of, opts,
         spline_calibration if any(sc.model == "spline" for sc in scores) else None, fold_fits[chosen],
-        heldout[chosen], np.asarray(usable)[have])
+        heldout[chosen], np.asarray(usable)[have[cmp]])
     if per_pixel is not None and winner is None:  # the per-pixel model predicts held-out corners best
         chosen = next(sc.label for sc in others if sc.model == PER_PIXEL_MODEL)
     others += tuple(CandidateScore(m, 0, float("nan"), float("nan"), 0, state="not requested",
-                                   note="not requested: not in CornerOptions.candidates")
+                                   note="not requested: not in CornerOptions.candidates") if m not in opts.candidates
+                    else CandidateScore(m, 0, float("nan"), float("nan"), 0, state="not applicable", note=(
+                        f"not applicable: auto compared the candidates on a subset of the views (more than "
+                        f"{AUTO_COMPARE_CORNERS} corners), and the per-pixel model is not refitted on all views"))
                     for m in skipped)
     scores = _with_notes(tuple(scores) + others, chosen, spline_best, margin if spline_best else None)
     if winner is not None:  # a non-central spline predicts clearly better than the chosen central model
         won = winner.candidates[-1].label
+        if not whole:  # fitted on every posed view, from the central spline fitted there
+            from .corners_noncentral import NoncentralOptions, calibrate_corners_noncentral
+
+            label = _select([sc for sc in scores if sc.model == "spline"], opts.parsimony)
+            cen = spline_calibration(fitted_on_all(label), done, {})
+            report(f"{winner.model}: fitting on all {len(have)} posed views ({len(sub.pixels)} corners)")
+            winner = calibrate_corners_noncentral(corners, image_size, model=winner.model, options=NoncentralOptions(
+                central=replace(opts, candidates=tuple(m for m in opts.candidates if m in CORNER_MODELS))),
+                central_calibration=cen)
         scores = tuple(replace(sc, chosen=sc.label == won, note="" if sc.label == won else
                                f"{won} predicts clearly better ({gain})" if sc.label == chosen else sc.note)
                        for sc in scores)
         rest = winner.diagnosis.removeprefix(f"model {winner.model} chosen by cross-validated held-out error; ")
-        return replace(winner, candidates=scores, diagnosis=f"model {won} chosen by cross-validated held-out error, "
+        return replace(winner, candidates=scores, compared_views=compared,
+                       diagnosis=f"model {won} chosen by cross-validated held-out error, "
                        f"clearly better than {best.label} ({gain}); " + rest)
     if per_pixel is not None:
         notes.append(f"the per-pixel camera's frame has the centre and axes of {best.label} (its start)")
-    return _finish(fits[chosen] if per_pixel is None else per_pixel, scores, base_label, done, warn, notes, anchored)
+    if per_pixel is not None:
+        final = per_pixel
+    else:
+        final = fits[chosen] if whole else fitted_on_all(chosen)
+    cal = _finish(final, scores, base_label, done, warn, notes, anchored if whole else {})
+    return replace(cal, compared_views=compared) if compared else cal
 
 
 def _finish(fit, scores, base_label, done, warn: list, notes: list, anchored: dict) -> CornerCalibration:
