@@ -148,6 +148,15 @@ SPLINE_SMOOTHNESS = (0.5, 5.0)
 #: 1.25 px from the one-standard-error start against 0.59 px from the lowest, tests/calib/
 #: test_corners_noncentral.py::test_smoothness_by_cross_validation)
 SPLINE_RULES = ("one-standard-error", "lowest")
+#: the spline's most flexible setting (the most knots, the weakest prior) is fitted only when the
+#: held-out curve has not turned at the most regularised one (:func:`_spline_turned`): when
+#: neither more knots (at its prior) nor a weaker prior (at its knots) predicts better than it,
+#: the setting with both is left out (state "screened"). Either rule then chooses as with it
+#: unless it would have had the lowest held-out RMS of all settings, against the trend of both
+#: of its neighbours. Measured (benchmarks/RESULTS.md, "w-budget"): 0.7 of the 3.4 CPU s of
+#: ``auto`` on 20 x 100 corners (its weakly held 336 parameters crawl), the seven real rows'
+#: choices and held-out RMS unchanged
+SPLINE_SKIP_TURNED = True
 #: the spline covers the image within this share of the diagonal from an observed corner
 SPLINE_MARGIN = 0.05
 #: the spline's start (its prior's reference) is its parametric base with the fewest leading
@@ -923,7 +932,9 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
     # parametric candidates first: the spline starts from the best of them
     jobs = [(m, "") for m in candidates if m != "spline"]
     if "spline" in candidates:
-        jobs += [("spline", f"knots={k} smoothness={s:g}") for k in SPLINE_KNOTS for s in SPLINE_SMOOTHNESS]
+        flexible = f"knots={max(SPLINE_KNOTS)} smoothness={min(SPLINE_SMOOTHNESS):g}"  # fitted last, if at all
+        jobs += [("spline", g) for g in _SPLINE_GRID if g != flexible] + [("spline", flexible)]
+    deferred = []  # the spline settings left out (SPLINE_SKIP_TURNED)
     start_cache: dict = {}  # the spline start's samples, shared by its settings
     for name, setting in jobs:
         t_start = time.perf_counter()
@@ -931,6 +942,11 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
             if not scores:
                 notes.append("spline: no parametric fit to start from")
                 break
+            turned = _spline_turned(scores) if SPLINE_SKIP_TURNED and setting == flexible else ""
+            if turned:
+                deferred.append(CandidateScore(name, 0, float("nan"), float("nan"), 0, setting=setting,
+                                               heldout_total=len(csub.pixels), state="screened", note=turned))
+                continue
             if base_label is None:
                 base_label = _select([sc for sc in scores if sc.model != "spline"], opts.parsimony)
                 report(f"spline: starting from {base_label} (its reduced reference, the start's samples)")
@@ -1009,7 +1025,7 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
     def spline_calibration(fit=None, on=done_cmp, anchor=anchored):
         """model="spline"'s result from these fits (the non-central splines' start); ``fit``:
         the chosen setting's fit on the views of ``on`` instead of that on the compared views."""
-        label = _select([sc for sc in scores if sc.model == "spline"], opts.parsimony)
+        label = _select([sc for sc in scores if sc.model == "spline" and sc.state == "scored"], opts.parsimony)
         with _warnings.catch_warnings():  # the views left out of a comparison are not "not posed"
             if not whole and on is done_cmp:
                 _warnings.simplefilter("ignore")
@@ -1047,13 +1063,14 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
                         f"not applicable: auto compared the candidates on a subset of the views (more than "
                         f"{AUTO_COMPARE_CORNERS} corners), and the per-pixel model is not refitted on all views"))
                     for m in skipped)
-    scores = _with_notes(tuple(scores) + others, chosen, spline_best, margin if spline_best else None)
+    scores = _with_notes(_grid_order(tuple(scores) + tuple(deferred)) + others, chosen, spline_best,
+                         margin if spline_best else None)
     if winner is not None:  # a non-central spline predicts clearly better than the chosen central model
         won = winner.candidates[-1].label
         if not whole:  # fitted on every posed view, from the central spline fitted there
             from .corners_noncentral import NoncentralOptions, calibrate_corners_noncentral
 
-            label = _select([sc for sc in scores if sc.model == "spline"], opts.parsimony)
+            label = _select([sc for sc in scores if sc.model == "spline" and sc.state == "scored"], opts.parsimony)
             cen = spline_calibration(fitted_on_all(label), done, {})
             report(f"{winner.model}: fitting on all {len(have)} posed views ({len(sub.pixels)} corners)")
             winner = calibrate_corners_noncentral(corners, image_size, model=winner.model, options=NoncentralOptions(
@@ -1412,6 +1429,42 @@ def _select(scores, parsimony: float) -> str:
     near = [sc for sc in scores if sc.heldout_unscored == best.heldout_unscored
             and key(sc)[1] <= (1 + parsimony) * key(best)[1]]
     return min(near, key=lambda sc: (sc.n_params, key(sc)[1])).label
+
+
+#: the spline's settings in the report's order
+_SPLINE_GRID = tuple(f"knots={k} smoothness={s:g}" for k in SPLINE_KNOTS for s in SPLINE_SMOOTHNESS)
+
+
+def _grid_order(scores: tuple) -> tuple:
+    """The candidates with the spline's settings (contiguous, fitted in another order) in grid order."""
+    spl = [i for i, sc in enumerate(scores) if sc.model == "spline"]
+    if not spl:
+        return scores
+    ordered = sorted((scores[i] for i in spl), key=lambda sc: _SPLINE_GRID.index(sc.setting))
+    return scores[:spl[0]] + tuple(ordered) + scores[spl[-1] + 1:]
+
+
+def _spline_turned(scores) -> str:
+    """Why the spline's most flexible setting is not fitted (:data:`SPLINE_SKIP_TURNED`), or ""
+    where it is: its two neighbours of the most regularised setting, more knots and a weaker
+    prior, each predict no better than that one (no fewer unprojectable held-out corners and
+    no lower held-out RMS)."""
+    by = {sc.setting: sc for sc in scores if sc.model == "spline" and sc.state == "scored"}
+    lo, hi = min(SPLINE_SMOOTHNESS), max(SPLINE_SMOOTHNESS)
+    ref, knots, prior = (by.get(f"knots={k} smoothness={sm:g}") for k, sm in
+                         ((min(SPLINE_KNOTS), hi), (max(SPLINE_KNOTS), hi), (min(SPLINE_KNOTS), lo)))
+    if ref is None or knots is None or prior is None or len({ref.label, knots.label, prior.label}) < 3:
+        return ""
+
+    def key(sc):
+        return sc.heldout_unscored, sc.heldout_scored_rms_px
+
+    if not (key(knots) >= key(ref) and key(prior) >= key(ref)):
+        return ""
+    return (f"screened (not fitted): the held-out curve has turned at {ref.setting} ({ref.heldout_scored_rms_px:.4g} "
+            f"px): neither more knots ({knots.setting}: {knots.heldout_scored_rms_px:.4g} px) nor a weaker prior "
+            f"({prior.setting}: {prior.heldout_scored_rms_px:.4g} px) predicts better, so the setting with both is "
+            f"not fitted")
 
 
 def _setting_values(setting: str) -> tuple[int, float]:
