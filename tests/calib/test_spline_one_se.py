@@ -171,3 +171,48 @@ def test_other_families_are_compared_with_the_splines_lowest_setting_by_name():
                                "knots=10 smoothness=5 is the spline's lowest setting, from which the "
                                "one-standard-error rule chose knots=6 smoothness=5")
     assert notes[pick.label] == ""
+
+
+# ------------------------------------------------------------------ the most flexible setting, fitted only where the curve has not turned
+
+def _setting(knots, smooth, rms, unscored=0):
+    return CandidateScore("spline", 10 * knots, rms, rms, unscored, rms, setting=f"knots={knots} smoothness={smooth:g}")
+
+
+def test_most_flexible_setting_left_out_where_both_neighbours_predict_no_better():
+    from raycam.calib.corners import _spline_turned
+
+    ref, knots, prior = _setting(6, 5, 0.30), _setting(10, 5, 0.301), _setting(6, 0.5, 0.30)
+    why = _spline_turned([ref, knots, prior])
+    assert why.startswith("screened (not fitted): the held-out curve has turned at knots=6 smoothness=5 (0.3 px)")
+    assert "knots=10 smoothness=5: 0.301 px" in why and "knots=6 smoothness=0.5: 0.3 px" in why
+    # either neighbour predicting better (or projecting more held-out corners): fitted
+    assert _spline_turned([ref, _setting(10, 5, 0.2999), prior]) == ""
+    assert _spline_turned([ref, knots, _setting(6, 0.5, 0.2999)]) == ""
+    assert _spline_turned([_setting(6, 5, 0.30, unscored=3), knots, prior]) == ""
+    assert _spline_turned([ref, knots, _setting(6, 0.5, 0.2, unscored=1)]) != ""  # more unprojectable: no better
+    assert _spline_turned([ref, knots]) == ""  # a neighbour missing (too few corners): fitted
+    assert _spline_turned([ref, knots, replace(prior, heldout_scored_rms_px=float("nan"))]) == ""
+
+
+def test_leaving_out_the_most_flexible_setting_keeps_the_calibration(monkeypatch):
+    """The 20 x 100 set of benchmarks/bench_corners.py: the setting is left out, the report keeps
+    the grid's order, and the calibration is the one with every setting fitted, bit for bit."""
+    from raycam.calib import corners as cc
+    from raycam.models import PinholeBrown
+
+    truth = PinholeBrown(640, 480, 500.0, 505.0, 322.0, 238.0, dist=(-0.2, 0.05, 0.001, -0.001, 0.0))
+    cs, _ = simulate_corner_views(truth, 20, np.random.default_rng(0), board=board_points(10, 10, 20.0), noise_px=0.2,
+                                  min_corners=100, distance=450.0, max_angle_rad=0.35)
+    opts = CornerOptions(candidates=("opencv5", "spline"))
+    cal = raycam.calibrate_corners(cs, options=opts)
+    monkeypatch.setattr(cc, "SPLINE_SKIP_TURNED", False)
+    every = raycam.calibrate_corners(cs, options=opts)
+    assert [c.setting for c in cal.candidates] == [c.setting for c in every.candidates]  # the grid's order
+    left = next(c for c in cal.candidates if c.setting == "knots=10 smoothness=0.5")
+    assert left.state == "screened" and "the held-out curve has turned" in left.note and not left.chosen
+    assert next(c for c in every.candidates if c.setting == "knots=10 smoothness=0.5").state == "scored"
+    assert cal.model == every.model and np.array_equal(cal.camera.params, every.camera.params)
+    assert cal.rms_px == every.rms_px and cal.status == every.status == "OK"
+    assert [c.heldout_rms_px for c in cal.candidates if c.state == "scored"] == \
+        [c.heldout_rms_px for c in every.candidates if c.state == "scored" and c.setting != "knots=10 smoothness=0.5"]
