@@ -23,7 +23,9 @@ any number of views, planar or 3D targets, partial boards) into a self-contained
    one-standard-error rule: the most regularised setting (the strongest prior, then the fewest
    knots) whose held-out RMS exceeds the best setting's by at most one standard error of the
    difference, paired over the held-out views; the diagnosis says which ("within one standard
-   error of ...").
+   error of ..."). The most flexible setting is fitted only where the held-out curve has not
+   turned (:data:`SPLINE_SKIP_TURNED`). Above :data:`AUTO_COMPARE_CORNERS` corners ``auto``
+   compares the candidates on a spread subset of the views and fits the chosen one on all.
 5. **Beyond the central models** (:data:`AUTO_MODELS`, all in :data:`DEFAULT_CANDIDATES`): the
    axial and non-central splines and the per-pixel model cost up to a few times all the central
    candidates, so each is screened first and fitted only where it can be chosen. The axial and
@@ -231,9 +233,11 @@ START_MIN_VIEWS = 40
 #: evenly spread over the set's order (:func:`_compared_views`: at least AUTO_COMPARE_MIN_VIEWS
 #: views and about this many corners), then fits the chosen model once on every posed view; the
 #: result's ``compared_views`` names them and its diagnosis says so. The comparison is then as
-#: fair as on a set of that size (the 20 x 100 benchmark set has 2000 corners, the largest real set
-#: ~1.9e4); every candidate fitted and cross-validated on all 1e5 corners took 79.5 s
-#: (benchmarks/RESULTS.md, "Corners at scale"). The per-pixel model is not a candidate there
+#: fair as on a set of that size (20 views; the 20 x 100 benchmark set has 2000 corners, the seven
+#: real rows are all below the threshold). Measured (benchmarks/RESULTS.md, "w-budget"): on 100
+#: views x 1000 corners 64.6 CPU s with every candidate fitted and cross-validated on all corners,
+#: 24 with the comparison on 20 views, the same model chosen (opencv8) and the same RMS. The
+#: per-pixel model is not a candidate there (it is not refitted on all views)
 AUTO_COMPARE_CORNERS = 20_000
 AUTO_COMPARE_MIN_VIEWS = 20
 #: a posed view whose RMS exceeds this many times the median view RMS (and 1 px) is named in
@@ -734,14 +738,15 @@ def _spline_start(camera, pixels: NDArray[np.float64], knots: int, smoothness: f
 
     cache = {} if cache is None else cache
     if "mask" not in cache:
-        w, h = camera.width, camera.height
-        vv, uu = np.mgrid[0:h, 0:w]
-        dist = cKDTree(pixels).query(np.c_[uu.ravel(), vv.ravel()], k=1)[0]
-        cache["mask"] = (dist <= SPLINE_MARGIN * math.hypot(w, h)).reshape(h, w)
         # the control values are fitted to the parametric start over every pixel whose direction
         # lies in the grid's domain, so that the prior's reference carries the parametric shape
         # where the corners are sparse (not the spline's continuation of it from near the corners)
         W, H, q = image_grid("calibrate_corners", camera, "unproject", 4.0)
+        # the pixels near a corner; from_camera reads the mask at these samples only (its default step)
+        iu, iv = q[:, 0].astype(int), q[:, 1].astype(int)
+        mask = np.zeros((H, W), bool)
+        mask[iv, iu] = cKDTree(pixels).query(np.c_[iu, iv].astype(float), k=1)[0] <= SPLINE_MARGIN * math.hypot(W, H)
+        cache["mask"] = mask
         d, ok = camera.unproject(q)
         qs, okq, _ = stereographic(np.where(ok[:, None], d, 1.0), False)
         cache["samples"] = (W, H, q, d, ok & okq, qs)
