@@ -116,11 +116,12 @@ def main() -> int:
     n_views = len(cs.views)
     print(f"{n_views} views x {cs.n_corners // n_views} corners, {title}; BLAS threads {a.blas_threads}; load "
           f"average {os.getloadavg()[0]:.1f}; commit {meta.get('commit', '?')}")
-    print("| method | median wall s | CPU s (mean) | wall ratio vs cv2 | model | train RMS px | median ray error deg |")
-    print("|---|---|---|---|---|---|---|")
-    t_cv = rows[-1][1] if rows[-1][0].startswith("cv2") else float("nan")
+    print("| method | median wall s | CPU s (mean) | wall ratio vs cv2 | CPU ratio vs cv2 | model | train RMS px | "
+          "median ray error deg |")
+    print("|---|---|---|---|---|---|---|---|")
+    t_cv, c_cv = rows[-1][1:3] if rows[-1][0].startswith("cv2") else (float("nan"), float("nan"))
     for label, t, cpu, m, r, e in rows:
-        print(f"| {label} | {t:.2f} | {cpu:.2f} | {t / t_cv:.1f}x | {m} | {r:.4f} | {e:.2e} |")
+        print(f"| {label} | {t:.2f} | {cpu:.2f} | {t / t_cv:.1f}x | {cpu / c_cv:.1f}x | {m} | {r:.4f} | {e:.2e} |")
     return 0
 
 
