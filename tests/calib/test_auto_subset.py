@@ -92,3 +92,21 @@ def test_small_sets_and_forced_models_compare_on_every_view(rng, monkeypatch):
 @pytest.mark.parametrize("n_views", [1, 6])
 def test_compared_views_keeps_every_view_of_few_views(n_views):
     assert np.array_equal(cc._compared_views(_table([10**5] * n_views)), np.arange(n_views))
+
+
+def test_subset_non_central_winner_refitted_on_every_view(rng, monkeypatch):
+    """A non-central spline that wins on the compared views (forced here: no screen, every gain
+    clear) is fitted on every posed view from the central spline fitted there, silently."""
+    import warnings
+
+    cs, _ = simulate_corner_views(TRUTH, 12, rng, noise_px=0.2)
+    monkeypatch.setattr(cc, "AUTO_COMPARE_MIN_VIEWS", 4)
+    monkeypatch.setattr(cc, "AUTO_COMPARE_CORNERS", cs.n_corners // 2)
+    monkeypatch.setattr(cc, "NONCENTRAL_FOLD_SCREEN", False)
+    monkeypatch.setattr(cc, "_clearly_better", lambda nc, c, g: True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no "could not be posed" for the views left out of the comparison
+        cal = cc.calibrate_corners(cs, options=cc.CornerOptions(candidates=("opencv5", "spline", "spline-axial")))
+    assert cal.model == "spline-axial" and cal.status == "OK" and cal.posed.all()
+    assert len(cal.compared_views) == 6 and "candidates were compared on 6 of the 12 posed views" in cal.diagnosis
+    assert all(np.all(np.isfinite(e)) for e in cal.view_errors_px) and cal.rms_px < 0.35

@@ -930,6 +930,7 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
                      f"of {len(sub.pixels)} corners, more than {AUTO_COMPARE_CORNERS}: input views "
                      f"{_index_ranges([usable[have[i]] for i in cmp])}, the result's compared_views), the chosen "
                      f"model then fitted on every posed view")
+        compared_note = notes[-1]
     folds = min(opts.folds, len(cmp))
     fold_of = np.arange(len(cmp)) % max(folds, 1)
     fits, scores, heldout, fold_fits = {}, [], {}, {}  # heldout: label -> held-out error per corner
@@ -1031,11 +1032,8 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
         """model="spline"'s result from these fits (the non-central splines' start); ``fit``:
         the chosen setting's fit on the views of ``on`` instead of that on the compared views."""
         label = _select([sc for sc in scores if sc.model == "spline" and sc.state == "scored"], opts.parsimony)
-        with _warnings.catch_warnings():  # the views left out of a comparison are not "not posed"
-            if not whole and on is done_cmp:
-                _warnings.simplefilter("ignore")
-            return _finish(fits[label] if fit is None else fit, _with_notes(tuple(scores), label), base_label, on,
-                           list(warn), list(notes), anchor)
+        return _finish(fits[label] if fit is None else fit, _with_notes(tuple(scores), label), base_label, on,
+                       list(warn), list(notes), anchor)
 
     def fitted_on_all(label):
         """The central candidate ``label`` fitted on every posed view (the comparison having run
@@ -1056,10 +1054,13 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
         skipped += (PER_PIXEL_MODEL,)
     if extra:
         report(f"{', '.join(extra)}: screening against {chosen}")
-    others, (winner, gain), per_pixel = _extra_candidates(
-        extra, corners, image_size, fits[chosen], best, csub, fold_of, opts,
-        spline_calibration if any(sc.model == "spline" for sc in scores) else None, fold_fits[chosen],
-        heldout[chosen], np.asarray(usable)[have[cmp]])
+    with _warnings.catch_warnings():  # on a subset, the views left out of the comparison are not "not posed"
+        if not whole:
+            _warnings.simplefilter("ignore")
+        others, (winner, gain), per_pixel = _extra_candidates(
+            extra, corners, image_size, fits[chosen], best, csub, fold_of, opts,
+            spline_calibration if any(sc.model == "spline" for sc in scores) else None, fold_fits[chosen],
+            heldout[chosen], np.asarray(usable)[have[cmp]])
     if per_pixel is not None and winner is None:  # the per-pixel model predicts held-out corners best
         chosen = next(sc.label for sc in others if sc.model == PER_PIXEL_MODEL)
     others += tuple(CandidateScore(m, 0, float("nan"), float("nan"), 0, state="not requested",
@@ -1087,7 +1088,7 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
         rest = winner.diagnosis.removeprefix(f"model {winner.model} chosen by cross-validated held-out error; ")
         return replace(winner, candidates=scores, compared_views=compared,
                        diagnosis=f"model {won} chosen by cross-validated held-out error, "
-                       f"clearly better than {best.label} ({gain}); " + rest)
+                       f"clearly better than {best.label} ({gain}); " + ("" if whole else compared_note + "; ") + rest)
     if per_pixel is not None:
         notes.append(f"the per-pixel camera's frame has the centre and axes of {best.label} (its start)")
     if per_pixel is not None:
