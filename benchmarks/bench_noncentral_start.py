@@ -8,18 +8,21 @@ central spline's grid) and the pixel-grid refits (``start="refit"``) at several 
 with the RMS angle between the refit's rays and the central ones at the corners; then the full
 ``calibrate_corners_noncentral`` of each start (training RMS, status, wall and CPU time).
 
-``exact`` (``--exact``): a device the base mode holds exactly (a SplineAxial on a Kannala-Brandt
-central spline's grid, its lines moved off that spline: directions by ~1e-2, the pupil 5 cm x
-|q|^2 along the axis), noise-free corners (10 views per board distance), adjusted from zero
-controls on that same central spline (the central spline's best poses): training RMS and ray
-error inside the corners' support after 30-1000 iterations, for boards at 0.25 m or at
-0.15 / 0.25 / 0.5 m and per-control gauge weights 1e-3 / 1e-6.
+``null`` (``--null``, branch w-ncexact): the data Jacobian's null space at the truth of four
+devices (axial / non-central, base mode / pixel grid) against the derived exact gauges
+(docs/noncentral_gauge.md).
+
+``exact`` (``--exact``): a device the base mode holds exactly (a SplineAxial or SplineNoncentral
+on a Kannala-Brandt central spline's grid, its lines moved off that spline), noise-free corners
+(10 views per board distance), adjusted by the route's passes from near the truth and from zero
+controls on that same central spline (its best poses): training RMS and ray errors where the
+data determine the lines, for boards at 0.25 m or at 0.15 / 0.25 / 0.5 m.
 
 ``valley`` (``--valley``): the axial test device of tests/calib/test_corners_noncentral.py (a
 4-knot pixel-grid SplineAxial, noise-free corners): the "refit" fit's training RMS and ray error
 after 100 / 300 / 1000 iterations per pass, and with other per-control gauge weights.
 
-    PYTHONPATH=src RAYCAM_REAL_DATA=/work/shared/data/real python benchmarks/bench_noncentral_start.py [--set babel_ov_plane] [--knots 8,10,12,16,24] [--valley | --valley-only | --exact]
+    PYTHONPATH=src RAYCAM_REAL_DATA=/work/shared/data/real python benchmarks/bench_noncentral_start.py [--set babel_ov_plane] [--knots 8,10,12,16,24] [--valley | --valley-only | --exact | --null]
 """
 
 from __future__ import annotations
@@ -90,64 +93,103 @@ def start_rows(name: str, knots: list[int]) -> list[dict]:
     return rows
 
 
-def exact_rows() -> list[dict]:
-    from types import SimpleNamespace
-
-    import raycam.calib.corners_noncentral as nc
-    from raycam.calib.corner_bundle import ILL_CONDITIONED_DAMPING, CornerTable, adjust
-    from raycam.models import KannalaBrandt, SplineAxial, SplineCentral
-    from raycam.sim.corner_views import board_points, simulate_corner_views
+def null_rows() -> list[dict]:
+    """The data Jacobian's null space at the truth (docs/noncentral_gauge.md): four devices
+    (axial / non-central, base mode / pixel grid), noise-free corners at one or three board
+    distances, boards tilted 0.6 or 0.2 rad: singular values of the column-scaled Jacobian
+    (controls and poses, no prior), the derived gauges' |J g|, the null dimension and the first
+    singular value above it, the rank left with the gauge rows appended."""
+    import raycam.sim as sim
+    from raycam.calib.corners_noncentral import NULL_RTOL, PixelPrior
+    from raycam.models import SplineAxial
 
     sys.path.insert(0, str(HERE.parent / "tests" / "calib"))
-    from _align import board_alignment, line_errors
+    import test_corners_noncentral as T
 
-    kb = KannalaBrandt(160, 120, 55.0, 55.0, 79.5, 59.5, k=(0.02, -0.01, 0.002, 0.0))
-    base = SplineCentral.from_camera(kb, 6)
-    axis = (np.zeros(3), np.array([0.0, 0.0, 1.0]))
-    g = base.grid
-    a, b = np.meshgrid(np.arange(g.nx), np.arange(g.ny))
-    qc = np.c_[g.x0 + (a.ravel() - 1) * g.hx, g.y0 + (b.ravel() - 1) * g.hy]
-    r2 = np.sum(qc ** 2, axis=1)
-    c = np.zeros((g.n_controls, 4))
-    c[:, :3] = 0.01 * np.c_[qc[:, 0] * qc[:, 1], 0.5 * r2, 0 * r2]
-    c[:, 3] = 0.05 * r2
-    device = SplineAxial.from_central(base, *axis).with_params(c.ravel()).with_support(None)
-    board = board_points(8, 6, 0.03)
-    q = np.stack(np.meshgrid(np.arange(20.0, 140.0, 6.0), np.arange(15.0, 105.0, 6.0)), -1).reshape(-1, 2)
-    rows, default = [], nc.CONTROL_GAUGE_WEIGHT
-    for dists, weight in [((0.25,), default), ((0.15, 0.25, 0.5), default), ((0.15, 0.25, 0.5), 1e-6)]:
-        views, Rs, ts = [], [], []
-        for i, dd in enumerate(dists):
-            cs, poses = simulate_corner_views(device, 10, np.random.default_rng(5 + i), board=board, distance=dd,
-                                              max_angle_rad=0.6, tilt_rad=0.6, noise_px=0.0, min_corners=20)
-            views += list(cs.views)
-            Rs.append(poses.R)
-            ts.append(poses.t)
-        poses = SimpleNamespace(R=np.concatenate(Rs), t=np.concatenate(ts))
-        table = CornerTable.from_views([v.pixels for v in views], [v.points for v in views])
-        seen = SplineAxial.from_central(base, *axis).with_support(table.pixels).in_domain(q)
-        res0 = adjust(base, table, poses.R, poses.t, free_intrinsics=False, max_iterations=50)
-        start = nc.with_corner_support(SplineAxial.from_central(base, *axis), table.pixels)
-        f_px, depth = nc._pixels_per_radian(base, table, res0.R, res0.t)
-        prior, R, t, total = nc.PixelPrior(start, f_px, depth, 0.0, observed=table.pixels), res0.R, res0.t, 0
-        print(f"exact: boards at {dists} m, {len(views)} views, {len(table.pixels)} corners, per-control gauge "
-              f"weight {weight:g}; the central spline at its best poses {_rms(res0.errors_px):.4f} px", flush=True)
-        nc.CONTROL_GAUGE_WEIGHT = weight
-        try:
-            for k in (30, 70, 200, 700):
-                res = adjust(prior, table, R, t, max_iterations=k, tolerance=1e-15, min_damping=ILL_CONDITIONED_DAMPING)
-                prior, R, t, total = res.model, res.R, res.t, total + res.iterations
-                A, bb = board_alignment(board, R, t, poses.R, poses.t)
-                ang, dist, ok = line_errors(prior.model, device, q, A, bb, 0.25)
-                ok &= seen
-                row = {"distances_m": dists, "control_gauge_weight": weight, "iterations": total,
-                       "train_rms_px": _rms(res.errors_px), "ray_rms_rad": float(np.sqrt(np.mean(ang[ok] ** 2))),
-                       "ray_max_rad": float(ang[ok].max()), "ray_rms_m": float(np.sqrt(np.mean(dist[ok] ** 2)))}
+    dev4 = SplineAxial.from_camera(sim.device("fisheye-noncentral", width=160, height=120, fov_deg=100.0,
+                                              pupil_shift=0.01), np.zeros(3), np.array([0.0, 0.0, 1.0]),
+                                   grid=4).with_support(None)
+    rows = []
+    for kind, mode in T.GAUGES:
+        dev = T._base_device(kind)[0] if mode == "base" else (dev4 if kind == "axial" else T._pixel_noncentral())
+        for dists, tilt in [((0.25,), 0.6), ((0.15, 0.25, 0.5), 0.6), ((0.15, 0.25, 0.5), 0.2)]:
+            table, R, t = T._depth_views(dev, dists, tilt)
+            prior = PixelPrior(dev, 60.0, 0.25, 0.0, observed=table.pixels)
+            J = prior.data_jacobian(table, R, t)
+            Gd = prior.gauge_directions(R, t)
+            smax = np.linalg.norm(J, 2)
+            touched = np.any(J != 0.0, axis=0)
+            s = np.linalg.svd(J[:, touched], compute_uv=False) / smax
+            null = int(np.sum(s < NULL_RTOL))
+            G = prior._global_gauge_rows()
+            G = np.c_[G / np.tile(prior.output_scale(), dev.grid.n_controls), np.zeros((len(G), J.shape[1] - G.shape[1]))]
+            s2 = np.linalg.svd(np.r_[J, G][:, touched], compute_uv=False) / smax
+            row = {"model": kind, "mode": mode, "distances_m": dists, "tilt_rad": tilt, "corners": len(table.pixels),
+                   "columns": int(J.shape[1]), "touched": int(touched.sum()), "gauges": len(Gd),
+                   "gauge_residual": float(np.linalg.norm(J @ Gd.T, axis=0).max() / smax),
+                   "null": null, "largest_null": float(s[len(s) - null]) if null else None,
+                   "next": float(s[len(s) - null - 1]), "null_with_gauge_rows": int(np.sum(s2 < NULL_RTOL)),
+                   "below_1e-8": int(np.sum(s < 1e-8)), "below_1e-6": int(np.sum(s < 1e-6))}
+            rows.append(row)
+            print(f"  {kind} {mode} boards at {dists} m tilt {tilt}: {row['corners']} corners, {row['touched']}/"
+                  f"{row['columns']} columns touched; gauges {len(Gd)} (|J g| {row['gauge_residual']:.1e}); null "
+                  f"{null} (largest {row['largest_null']:.1e}, next {row['next']:.1e}), with the gauge rows "
+                  f"{row['null_with_gauge_rows']}; below 1e-8: {row['below_1e-8']}, 1e-6: {row['below_1e-6']}",
+                  flush=True)
+    return rows
+
+
+def exact_rows() -> list[dict]:
+    """The base-mode device of tests/calib/test_corners_noncentral.py (a SplineAxial, and a
+    SplineNoncentral, on a Kannala-Brandt central spline's grid, its lines moved off it),
+    noise-free corners at one or three board distances, adjusted by the route's passes
+    (``corners_noncentral._fit``, no smoothness) from near the truth (controls + 1e-4, poses +
+    1e-5) and from the route's start (zero controls on the central spline, its best poses): the
+    training RMS, the ties of the data's null space, the ray errors (atan2) where every control of
+    a pixel is supported and over the start's domain."""
+    import raycam.calib.corners_noncentral as nc
+    from raycam.calib.corner_bundle import adjust
+
+    sys.path.insert(0, str(HERE.parent / "tests" / "calib"))
+    import test_corners_noncentral as T
+    from _align import board_alignment
+
+    rows = []
+    for kind in ("axial", "noncentral"):
+        dev, start_model, base = T._base_device(kind)
+        for dists in [(0.25,), (0.15, 0.25, 0.5)]:
+            table, Rt, tt = T._depth_views(dev, dists)
+            s0 = nc.with_corner_support(start_model, table.pixels)
+            central = adjust(base, table, Rt, tt, free_intrinsics=False, max_iterations=50)
+            f_px, depth = nc._pixels_per_radian(base, table, central.R, central.t)
+            q = T._determined_pixels(s0, table)
+            qd = T._determined_pixels(s0, table, 0.0)
+            qd = qd[s0.with_support(table.pixels).in_domain(qd)]
+            for start in ("near", "route"):
+                R, t, m0 = central.R, central.t, s0
+                if start == "near":
+                    rng = np.random.default_rng(1)
+                    m0 = s0.with_params(dev.params + 1e-4 * rng.normal(size=dev.params.size))
+                    R, t = Rt, tt + 1e-5 * rng.normal(size=tt.shape)
+                w0, c0 = time.perf_counter(), time.process_time()
+                fit = nc._fit(nc.PixelPrior(m0, f_px, depth, 0.0, observed=table.pixels), table, R, t,
+                              nc.NoncentralOptions(smoothness=0.0, max_iterations=400))
+                A, b = board_alignment(T.BOARD, fit.R, fit.t, Rt, tt)
+                ang, dist = T._angles(fit.model.model, dev, q, A, b)
+                ang_d, _ = T._angles(fit.model.model, dev, qd, A, b)
+                row = {"model": kind, "distances_m": dists, "start": start, "corners": len(table.pixels),
+                       "iterations": fit.iterations, "train_rms_px": _rms(fit.errors_px),
+                       "null_ties": fit.model.null_dimension, "determined_pixels": len(q),
+                       "ray_rms_rad": float(np.sqrt(np.mean(ang ** 2))), "ray_max_rad": float(ang.max()),
+                       "ray_max_m": float(dist.max()), "domain_pixels": len(qd),
+                       "domain_ray_rms_rad": float(np.sqrt(np.mean(ang_d ** 2))),
+                       "wall_s": time.perf_counter() - w0, "cpu_s": time.process_time() - c0}
                 rows.append(row)
-                print(f"  {total} iterations: {row['train_rms_px']:.3e} px, rays {row['ray_rms_rad']:.2e} rad "
-                      f"(max {row['ray_max_rad']:.2e}), {row['ray_rms_m']:.2e} m", flush=True)
-        finally:
-            nc.CONTROL_GAUGE_WEIGHT = default
+                print(f"  {kind} boards at {dists} m from {start}: {row['train_rms_px']:.2e} px, {row['null_ties']} "
+                      f"ties; rays on {len(q)} determined pixels rms {row['ray_rms_rad']:.2e} max "
+                      f"{row['ray_max_rad']:.2e} rad ({row['ray_max_m']:.1e} m); on the {len(qd)} of the domain rms "
+                      f"{row['domain_ray_rms_rad']:.2e} rad ({row['wall_s']:.0f} s wall, {row['cpu_s']:.0f} s CPU)",
+                      flush=True)
     return rows
 
 
@@ -201,13 +243,16 @@ def main() -> int:
     ap.add_argument("--valley", action="store_true")
     ap.add_argument("--valley-only", action="store_true", help="the valley rows only")
     ap.add_argument("--exact", action="store_true", help="only the base-mode device's rows")
+    ap.add_argument("--null", action="store_true", help="only the null-space rows at the truth")
     ap.add_argument("--json")
     a = ap.parse_args()
     single_thread()
     import bench_realdata as br
 
     out = {"meta": run_metadata()}
-    if a.exact:
+    if a.null:
+        out["null"] = null_rows()
+    elif a.exact:
         out["exact"] = exact_rows()
     elif a.valley_only:
         a.valley = True

@@ -10,7 +10,7 @@ import pytest
 import raycam.sim as sim
 from _align import board_alignment, line_errors
 from raycam.calib.corners import CornerOptions
-from raycam.calib.corners_noncentral import (AXIS_PARAMS, NoncentralOptions, PixelPrior, axis_frame,
+from raycam.calib.corners_noncentral import (AXIS_PARAMS, NULL_RTOL, NoncentralOptions, PixelPrior, axis_frame,
                                              calibrate_corners_noncentral, scaled_lengths)
 from raycam.capture.observations import CornerSet
 from raycam.models import SplineAxial
@@ -364,3 +364,149 @@ class TestBaseStart:
     def test_options(self):
         with pytest.raises(ValueError, match="NoncentralOptions: start must be one of"):
             NoncentralOptions(start="pixels")
+
+
+# ------------------------------------------------------------------ the null space (docs/noncentral_gauge.md)
+
+def _base_device(kind):
+    """A device the base mode holds exactly (benchmarks/bench_noncentral_start.py --exact): a
+    Kannala-Brandt central spline's grid, its lines moved off it (directions by ~1e-2, the
+    points by up to 5 cm x |q|^2), and that central spline (the route's start: zero controls)."""
+    from raycam.models import KannalaBrandt, SplineCentral, SplineNoncentral
+
+    base = SplineCentral.from_camera(KannalaBrandt(160, 120, 55.0, 55.0, 79.5, 59.5, k=(0.02, -0.01, 0.002, 0.0)), 6)
+    g = base.grid
+    a, b = np.meshgrid(np.arange(g.nx), np.arange(g.ny))
+    qc = np.c_[g.x0 + (a.ravel() - 1) * g.hx, g.y0 + (b.ravel() - 1) * g.hy]
+    r2 = np.sum(qc ** 2, axis=1)
+    dh = 0.01 * np.c_[qc[:, 0] * qc[:, 1], 0.5 * r2, 0 * r2]
+    if kind == "axial":
+        start = SplineAxial.from_central(base, np.zeros(3), np.array([0.0, 0.0, 1.0]))
+        c = np.c_[dh, 0.05 * r2]
+    else:
+        start = SplineNoncentral.from_central(base)
+        c = np.c_[dh, 0.01 * np.c_[qc[:, 1], -qc[:, 0], 5 * r2]]
+    return start.with_params(c.ravel()).with_support(None), start, base
+
+
+def _depth_views(device, distances=(0.15, 0.25, 0.5), tilt_rad=0.6):
+    """Noise-free corners of 10 views per board distance, the table and the true poses."""
+    from raycam.calib.corner_bundle import CornerTable
+
+    views, R, t = [], [], []
+    for i, d in enumerate(distances):
+        cs, poses = simulate_corner_views(device, 10, np.random.default_rng(5 + i), board=BOARD, distance=d,
+                                          max_angle_rad=0.6, tilt_rad=tilt_rad, noise_px=0.0, min_corners=20)
+        views += list(cs.views)
+        R.append(poses.R)
+        t.append(poses.t)
+    table = CornerTable.from_views([v.pixels for v in views], [v.points for v in views])
+    return table, np.concatenate(R), np.concatenate(t)
+
+
+def _pixel_noncentral():
+    from raycam.models import SplineNoncentral
+
+    dev = sim.device("fisheye-noncentral", width=160, height=120, fov_deg=100.0, pupil_shift=0.01)
+    return SplineNoncentral.from_camera(dev, grid=4).with_support(None)
+
+
+#: the exact gauges derived in docs/noncentral_gauge.md, by model and mode
+GAUGES = {("axial", "base"): 1, ("noncentral", "base"): 3, ("axial", "pixel"): 3, ("noncentral", "pixel"): 8}
+
+
+@pytest.mark.parametrize("kind,mode", list(GAUGES))
+def test_null_space_at_the_truth(device, kind, mode):
+    """At the truth, noise-free, boards at three distances: the derived exact gauges are null
+    directions of the data Jacobian (controls and poses; no prior), the null space holds
+    exactly them besides the directions of controls the corners barely touch (the rank drops
+    by exactly their count when the gauge rows are appended, and the gap below the null space
+    is clean), and what was tied before as if it were a gauge is seen by the data: in base mode
+    the rotation of the camera frame, on any grid a single control's direction length."""
+    if mode == "base":
+        dev = _base_device(kind)[0]
+    else:
+        dev = device if kind == "axial" else _pixel_noncentral()
+    table, R, t = _depth_views(dev)
+    prior = PixelPrior(dev, 60.0, 0.25, 0.0, observed=table.pixels)
+    J = prior.data_jacobian(table, R, t)
+    Gd = prior.gauge_directions(R, t)
+    assert len(Gd) == GAUGES[kind, mode]
+    sv_max = np.linalg.norm(J, 2)
+    assert np.linalg.norm(J @ Gd.T, axis=0).max() < 1e-11 * sv_max
+    touched = np.any(J != 0.0, axis=0)
+    s = np.linalg.svd(J[:, touched], compute_uv=False) / sv_max
+    null = int(np.sum(s < NULL_RTOL))  # measured: the null space at <= 2.3e-16, the next at >= 2.9e-14
+    assert null >= len(Gd) and s[len(s) - null - 1] > 10 * NULL_RTOL, s[len(s) - null - 2:len(s) - null + 1]
+    rows = prior._global_gauge_rows()[:, :J.shape[1]]  # the rows that fix the exact gauges
+    rows = np.c_[rows / np.tile(prior.output_scale(), dev.grid.n_controls), np.zeros((len(rows), J.shape[1] - rows.shape[1]))]
+    s2 = np.linalg.svd(np.r_[J, rows][:, touched], compute_uv=False) / sv_max
+    assert int(np.sum(s2 < NULL_RTOL)) == null - len(Gd)
+    # not gauges: one control's direction along itself (a well-supported one), and in base mode a rotation
+    k, n = dev.N_OUT, dev.grid.n_controls
+    i = int(np.argmax(prior.model.with_support(table.pixels).support.ravel()))
+    v = np.zeros(J.shape[1])
+    v[k * i:k * i + 3] = dev.control_directions()[i] * prior.output_scale()[:3]
+    assert np.linalg.norm(J @ v) > 1e-6 * sv_max * np.linalg.norm(v)
+    if mode == "base":
+        a = np.array([0.0, 0.0, 1.0])
+        w = np.zeros((n, k))
+        w[:, :3] = np.cross(a, dev.control_directions())
+        if k == 6:
+            w[:, 3:] = np.cross(a, dev.control[..., 3:].reshape(n, 3))
+        v = np.r_[(w * prior.output_scale()).ravel(), np.c_[np.tile(a, (len(R), 1)), np.cross(a, t) / 0.25].ravel()]
+        assert np.linalg.norm(J @ v) > 1e-6 * sv_max * np.linalg.norm(v)
+
+
+def _determined_pixels(model, table, threshold=0.5):
+    """Image pixels (every 3 px) all 16 of whose controls the corners support (B-spline weight
+    sums >= threshold): where the data determine the lines (docs/noncentral_gauge.md)."""
+    q = np.stack(np.meshgrid(np.arange(2.0, 160.0, 3.0), np.arange(2.0, 120.0, 3.0)), -1).reshape(-1, 2)
+    m = model.with_support(table.pixels)
+    g, ok = m.grid_coords(q)
+    idx, _, _, inside = m.grid.weights(np.where(ok[:, None], g, [m.grid.x0, m.grid.y0]))
+    return q[ok & inside & (m.support.ravel()[idx] >= threshold).all(axis=1)]
+
+
+def _angles(camera, device, q, A, b):
+    """Angles (rad, by atan2: arccos loses everything below 1.5e-8) between the device's rays
+    and the camera's mapped by (A, b), and distances of the true rays' points at 0.25 m."""
+    rt, okt = device.rays(q)
+    re, oke = camera.rays(q)
+    assert okt.all() and oke.all()
+    de, oe = re.directions @ A.T, re.origins @ A.T + b
+    ang = np.arctan2(np.linalg.norm(np.cross(de, rt.directions), axis=1), np.sum(de * rt.directions, axis=1))
+    v = rt.origins + 0.25 * rt.directions - oe
+    return ang, np.linalg.norm(v - np.sum(v * de, axis=1, keepdims=True) * de, axis=1)
+
+
+@pytest.mark.parametrize("start", ["near", "route"])
+def test_exact_rays_where_the_data_determine_the_lines(start):
+    """Noise-free corners at three board distances of a device in the model's own family (base
+    mode): the route's adjustment (no smoothness: the exact gauge fixed by its row, the data's
+    null space tied where it is, corners_noncentral._fit) recovers the rays exactly where every
+    control of a pixel is supported, from a start near the truth and from the route's start
+    (zero controls on the central spline, the central spline's best poses). Measured: 9.6e-12 px,
+    rays 1.0e-12 rad (max 2.8e-12) from the route's start; with the per-control rows of before,
+    4.0e-6 px and 1.8e-7 rad."""
+    from raycam.calib.corner_bundle import adjust
+    from raycam.calib.corners_noncentral import _fit, _pixels_per_radian, with_corner_support
+
+    dev, start_model, base = _base_device("axial")
+    table, Rt, tt = _depth_views(dev)
+    s0 = with_corner_support(start_model, table.pixels)
+    central = adjust(base, table, Rt, tt, free_intrinsics=False, max_iterations=50)
+    f_px, depth = _pixels_per_radian(base, table, central.R, central.t)
+    R, t = central.R, central.t
+    if start == "near":
+        rng = np.random.default_rng(1)
+        s0, R, t = s0.with_params(dev.params + 1e-4 * rng.normal(size=dev.params.size)), Rt, tt + 1e-5 * rng.normal(size=tt.shape)
+    prior = PixelPrior(s0, f_px, depth, 0.0, observed=table.pixels)
+    fit = _fit(prior, table, R, t, NoncentralOptions(smoothness=0.0, max_iterations=400))
+    assert fit.model.null_dimension > 0  # the corners leave some border controls undetermined
+    assert np.sqrt(np.mean(fit.errors_px ** 2)) < 1e-10
+    q = _determined_pixels(s0, table)
+    assert len(q) > 300
+    A, b = board_alignment(BOARD, fit.R, fit.t, Rt, tt)
+    ang, dist = _angles(fit.model.model, dev, q, A, b)
+    assert ang.max() < 1e-9 and dist.max() < 1e-10, (ang.max(), dist.max())

@@ -28,15 +28,16 @@ held-out RMS: ``CornerOptions.spline_rule="lowest"``, whatever ``central`` says)
    (line points, axis positions) times ``f / depth`` (``depth`` the median distance of the
    corners from the camera), i.e. the pixel shift that a length change makes at the corners'
    depth. A prior residual of 1 therefore weighs like a 1 px corner error, whatever the unit.
-4. **Gauge.** A non-central line field and every pose can move together by a rigid motion
-   without changing a pixel (the axial field: a rotation about its axis and a translation
-   along it), and each control's direction has a free length (a non-central control's point a
-   free position along its line). The prior fixes them: the frame is the central start's
-   (the mean displacement of the control points and the mean rotation of the control
-   directions from the start are zero: for :class:`SplineAxial` the mean axis position change
-   and the mean rotation about the axis), and per control the change of the direction along
-   itself (and of the point along the line) is tied to zero with a small weight
-   (:data:`CONTROL_GAUGE_WEIGHT` px). The
+4. **Gauge** (derived and measured in docs/noncentral_gauge.md). The exact gauges (changes
+   that move no line of any pixel) are fixed by rows that charge nothing: the mean displacement
+   of the control points (:class:`SplineAxial`: the mean axis position) and, on a pixel grid only
+   (not base mode, whose base directions do not turn with a rotation), the mean rotation of the
+   control directions (axial: about the axis), their mean length change and (non-central) their
+   points' mean slide along them; the frame is the central start's. A single control's direction
+   length or point along its line is not a gauge (the spline blends neighbouring controls) and is
+   not tied. Without smoothness, the data's null space besides the gauges (border controls that
+   a handful of corners touch) is tied where it is (:meth:`PixelPrior.with_null_ties`, weight
+   :data:`CONTROL_GAUGE_WEIGHT` px), at the start and again where the Huber pass converged. The
    axial camera's axis is its frame's z axis through the origin (``free_axis``: the axis is
    adjusted too, the frame fixed on the lines, then :func:`axis_frame` puts it back on z).
 5. **Damping.** The line field has directions of curvature down to ~1e-11 of the normal
@@ -64,7 +65,9 @@ pixel-grid spline, continued where its lens sees nothing, is represented to ~1.2
 ``start="refit"`` with its knots); from the ``"refit"`` start the adjustment of a device that
 spline represents still does not reach its exact rays (a curved valley: the accepted
 Marquardt factor stays at 1e-7..1e-8, and 1000 iterations per pass leave the rays at
-5-7e-4 rad); the spherical mirror's rays are recovered only as well as the corners see its
+5-7e-4 rad); a device of the base mode's own family, boards at three distances, is recovered
+from the base-mode start to 1e-12 rad where every control of a pixel is supported
+(docs/noncentral_gauge.md); the spherical mirror's rays are recovered only as well as the corners see its
 non-centrality.
 """
 
@@ -95,10 +98,16 @@ START_STEP_PX = 4.0
 #: weight (in pixels) of the global gauge residuals of :class:`PixelPrior` (exact gauge
 #: directions: any weight fixes them without changing a pixel)
 GAUGE_WEIGHT = 1.0
-#: weight (in pixels) of the per-control residuals (a direction's length, a point's position
-#: along its line): nearly free, not exactly (the spline blends neighbouring controls), so a
-#: small weight that only keeps the normal equations regular
+#: weight (in pixels per unit of an output's pixel scale) of the ties of the data's null space
+#: besides the exact gauges (:meth:`PixelPrior.with_null_ties`) to the start; no other direction
+#: is charged (a direction's length and a point's position along its line are not gauges of a
+#: B-spline field, which blends neighbouring controls: docs/noncentral_gauge.md)
 CONTROL_GAUGE_WEIGHT = 1e-3
+#: a direction is in the data's null space when its singular value of the column-scaled data
+#: Jacobian is below this fraction of the largest (measured at the truth of four devices,
+#: boards at three distances: the null space at <= 2.3e-16, the next singular value at >= 2.9e-14;
+#: at the route's start 8.6e-17 and 1.2e-11; docs/noncentral_gauge.md)
+NULL_RTOL = 1e-15
 #: the starts of :class:`NoncentralOptions` (``start``)
 START_CHOICES = ("central", "refit")
 #: the axial spline's axis parameters in the adjustment (:class:`PixelPrior` ``free_axis``):
@@ -203,6 +212,9 @@ class PixelPrior:
         self.reference = model.params if reference is None else np.asarray(reference, float)
         self.width, self.height = model.width, model.height
         self._gauge = None
+        self.null_dimension = 0  # the ties of with_null_ties
+        self._null_offset = np.zeros(0)
+        self._null = np.zeros((0, len(self.reference) + (AXIS_PARAMS if free_axis and model.axial else 0)))
         self.free_axis = bool(free_axis) and bool(model.axial)
         if self.free_axis:  # the axis moves from the start's: tilt (2) and offset (2) in the basis E
             self._axis_ref = (model.axis_point.copy(), model.axis_direction.copy(), _plane_basis(model.axis_direction))
@@ -282,50 +294,175 @@ class PixelPrior:
         """(N_OUT,) pixels per unit of each output."""
         return np.where(_length_outputs(self.model), self.f_px / self.depth, self.f_px)
 
+    def data_jacobian(self, table: CornerTable, R, t) -> NDArray[np.float64]:
+        """(2M, P + 6V) the pixel errors' Jacobian over the controls (then each view's pose
+        update ``(w, dt)`` of :func:`~raycam.calib.corner_bundle.adjust`) at poses (R, t), each
+        corner projected from its observed pixel, columns in pixels per unit of
+        :meth:`output_scale` (controls) and per radian / per ``depth`` (poses); zero rows where
+        a corner does not project. No prior, no gauge rows."""
+        from .corner_bundle import _pose_jacobian, _rotate_views
+
+        m = self.model
+        R, t = np.asarray(R, float), np.asarray(t, float)
+        RX = _rotate_views(R, table)
+        _, ok, dX, dk = m.project(RX + t[table.view], return_jacobian=True, start=table.pixels)
+        dX, dk = np.where(ok[:, None, None], dX, 0.0), np.where(ok[:, None, None], dk, 0.0)
+        Jp = _pose_jacobian(RX, dX) * np.r_[np.ones(3), np.full(3, self.depth)]
+        M, V, P = len(table.pixels), len(R), dk.shape[2]
+        J = np.zeros((M, 2, P + 6 * V))
+        J[:, :, :P] = dk / np.tile(self.output_scale(), m.grid.n_controls)
+        cols = P + 6 * table.view[:, None] + np.arange(6)
+        J[np.arange(M)[:, None, None], np.arange(2)[None, :, None], cols[:, None, :]] = Jp
+        return J.reshape(2 * M, -1)
+
+    def gauge_directions(self, R, t) -> NDArray[np.float64]:
+        """(g, P + 6V) the exact gauges at poses (R, t), in the coordinates of
+        :meth:`data_jacobian`: motions of the controls and the poses that move no line of any
+        pixel (docs/noncentral_gauge.md). The camera frame moved by a translation (non-central:
+        3; axial: along the axis, 1) and, on a pixel grid (not base mode), turned (non-central:
+        3; axial: about the axis, 1), every direction scaled (1) and (non-central) every point
+        slid along its unnormalised direction (1). Not with a free axis."""
+        m = self.model
+        if self.free_axis:
+            raise ValueError("PixelPrior.gauge_directions: not with a free axis")
+        k, n = m.N_OUT, m.grid.n_controls
+        C = m.control.reshape(n, k)
+        h = m.control_directions(C)
+        R, t = np.asarray(R, float), np.asarray(t, float)
+        V = len(R)
+        a0 = m.axis_point if m.axial else np.zeros(3)
+        out = []
+
+        def direction(dc, w, dt):
+            v = np.r_[(dc * self.output_scale()).ravel(), np.c_[w, dt / self.depth].ravel()]
+            return v / np.linalg.norm(v)
+
+        axes = [m.axis_direction] if m.axial else list(np.eye(3))
+        for a in axes:  # translations: the lines' points and every pose move by a
+            dc = np.zeros((n, k))
+            if m.axial:
+                dc[:, 3] = 1.0
+            else:
+                dc[:, 3:] = a
+            out.append(direction(dc, np.zeros((V, 3)), np.tile(a, (V, 1))))
+        if m.base is None:
+            for a in axes:  # rotations about a (axial: about the axis line)
+                dc = np.zeros((n, k))
+                dc[:, :3] = np.cross(a, h)
+                if not m.axial:
+                    dc[:, 3:] = np.cross(a, C[:, 3:])
+                out.append(direction(dc, np.tile(a, (V, 1)), np.cross(a, t - a0)))
+            dc = np.zeros((n, k))
+            dc[:, :3] = h  # the directions' common length
+            out.append(direction(dc, np.zeros((V, 3)), np.zeros((V, 3))))
+            if not m.axial:
+                dc = np.zeros((n, k))
+                dc[:, 3:] = h  # the points slid along the (unnormalised) directions
+                out.append(direction(dc, np.zeros((V, 3)), np.zeros((V, 3))))
+        return np.array(out)
+
+    def with_null_ties(self, table: CornerTable, R, t) -> "PixelPrior":
+        """The prior with ties of the data's null space at poses (R, t) when it has no
+        smoothness and is in base mode (a prior with smoothness charges every direction, a pixel
+        grid has its per-control rows, :meth:`_control_rows`: returned as they are): the
+        directions of the controls that the corners of ``table`` leave undetermined besides the
+        exact gauges (docs/noncentral_gauge.md), the right singular vectors of
+        :meth:`data_jacobian` with the exact gauge rows appended whose singular value is below
+        :data:`NULL_RTOL` of the largest, tied with :data:`CONTROL_GAUGE_WEIGHT` to where they
+        are now (their control part; a control no corner touches has no column and needs none:
+        a step never moves it). Called again at a later point, the ties move there: the null
+        space of the start is not quite the truth's, and ties held at the start would charge
+        the directions the data see at the truth."""
+        m = self.model
+        if self.smoothness > 0 or m.base is None:  # (a pixel grid keeps its per-control rows)
+            return self
+        P = m.N_OUT * m.grid.n_controls
+        J = self.data_jacobian(table, R, t)
+        scale = np.tile(self.output_scale(), m.grid.n_controls)
+        G = GAUGE_WEIGHT * np.sqrt(m.grid.n_controls) * self._global_gauge_rows()[:, :P] / scale
+        touched = np.flatnonzero(np.any(J != 0.0, axis=0))
+        A = np.r_[J, np.c_[G, np.zeros((len(G), J.shape[1] - P))]][:, touched]
+        _, sv, Vt = np.linalg.svd(A, full_matrices=False)
+        null = Vt[sv < NULL_RTOL * sv[0]]
+        rows = np.zeros((len(null), P + (AXIS_PARAMS if self.free_axis else 0)))
+        ctrl = touched < P
+        rows[:, touched[ctrl]] = null[:, ctrl] * scale[touched[ctrl]]
+        out = self.with_params(self.params)
+        out._null, out._gauge, out.null_dimension = rows, None, len(rows)
+        dev = self.params - (np.r_[self.reference, np.zeros(AXIS_PARAMS)] if self.free_axis else self.reference)
+        out._null_offset = CONTROL_GAUGE_WEIGHT * (rows @ dev)  # tied where they are, not to the reference
+        return out
+
     def _gauge_rows(self) -> NDArray[np.float64]:
-        """(G,P) the gauge residuals' Jacobian (constant: linear in params - reference)."""
+        """(G,P) the gauge residuals' Jacobian (constant: linear in params - reference): the
+        ties of the controls the corners leave undetermined, then the exact gauges'
+        (docs/noncentral_gauge.md)."""
         if self._gauge is not None:
             return self._gauge
+        m = self.model
+        glob = self._global_gauge_rows()
+        ties = self._null
+        if m.base is None:  # a pixel grid: the per-control rows of before, which its "refit" start needs
+            ties, glob = self._control_rows(), glob[1 + (m.N_OUT == 6):]  # (they fix the lengths: rows dropped)
+        G = np.r_[CONTROL_GAUGE_WEIGHT * ties, GAUGE_WEIGHT * np.sqrt(m.grid.n_controls) * glob]
+        self._gauge = G
+        return G
+
+    def _control_rows(self) -> NDArray[np.float64]:
+        """Pixel grid: per control, the change of its direction along itself (and of its point
+        along its line). Not gauges (docs/noncentral_gauge.md), a weak regularisation kept for
+        the ``"refit"`` start: measured without it, the axial test device's noise-free rays end
+        at 1.5e-3 rad instead of 5.6e-4 (its curved valley) and the weight 0 cross-validates
+        worse than 10."""
+        m = self.model
+        k, n = m.N_OUT, m.grid.n_controls
+        h = m.control_directions(self.reference.reshape(n, k))
+        d = h / np.maximum(np.linalg.norm(h, axis=1, keepdims=True), 1e-300)
+        rows = np.zeros((n, 1 + (k == 6), n * k + (AXIS_PARAMS if self.free_axis else 0)))
+        for i in range(n):
+            rows[i, 0, k * i:k * i + 3] = self.f_px * d[i]
+            if k == 6:
+                rows[i, 1, k * i + 3:k * i + 6] = self.f_px / self.depth * d[i]
+        return rows.reshape(-1, rows.shape[2])
+
+    def _global_gauge_rows(self) -> NDArray[np.float64]:
+        """The rows that fix the exact gauges, means over the controls (docs/noncentral_gauge.md):
+        the mean displacement of the lines' points (axial: the mean axis position) and, on a
+        pixel grid (not base mode, whose base directions turn only approximately with a
+        rotation), the mean rotation of the directions (axial: about the axis) and the mean
+        change of the directions' lengths and (non-central) of the points along them. With a
+        free axis: the mean rotation and the mean displacement (6), after the length row."""
         m = self.model
         k, n = m.N_OUT, m.grid.n_controls
         ref = self.reference.reshape(n, k)
         h = m.control_directions(ref)  # base mode: the base's direction at the control plus its h
         d = h / np.maximum(np.linalg.norm(h, axis=1, keepdims=True), 1e-300)
         fx, fl = self.f_px, self.f_px / self.depth
-        rows = []
-        for i in range(n):  # a direction's own length; a non-central control's point along its line
-            r = np.zeros(n * k)
-            r[k * i:k * i + 3] = fx * d[i]
-            rows.append(r)
-            if k == 6:
-                r = np.zeros(n * k)
-                r[k * i + 3:k * i + 6] = fl * d[i]
-                rows.append(r)
-        # the mean rotation of the directions: mean over controls of d x dh (per axis)
+        pixel_grid = m.base is None
         rot = np.zeros((3, n * k))
+        length = np.zeros((2, n * k))  # a direction's length; a non-central point along its line
         for i in range(n):
             rot[:, k * i:k * i + 3] = fx * _hat(d[i]) / n
+            length[0, k * i:k * i + 3] = fx * d[i] / n
+            if k == 6:
+                length[1, k * i + 3:k * i + 6] = fl * d[i] / n
+        length = length[:1 + (k == 6)] if pixel_grid else length[:0]
         if k == 6:
             trans = np.zeros((3, n * k))
             for i in range(n):
                 trans[:, k * i + 3:k * i + 6] = fl * np.eye(3) / n
-            glob = np.r_[rot, trans]
-        elif self.free_axis:  # the mean rotation and the mean displacement of the lines' points
+            return np.r_[length, rot, trans] if pixel_grid else trans
+        if self.free_axis:  # the mean rotation and the mean displacement of the lines' points
             a0, a, E = self._axis_ref
             trans = np.zeros((3, n * k + AXIS_PARAMS))
             trans[:, 3::k][:, :n] = fl * a[:, None] / n
             trans[:, n * k:n * k + 2] = fl * np.mean(ref[:, 3]) * E
             trans[:, n * k + 2:] = fl * E
-            rows = [np.r_[r, np.zeros(AXIS_PARAMS)] for r in rows]
-            glob = np.r_[np.c_[rot, np.zeros((3, AXIS_PARAMS))], trans]
-        else:  # axial: the rotation about the axis, the mean position along it
-            a = m.axis_direction
-            pos = np.zeros((1, n * k))
-            pos[0, 3::k] = fl / n
-            glob = np.r_[(a @ rot)[None], pos]
-        G = np.r_[CONTROL_GAUGE_WEIGHT * np.array(rows), GAUGE_WEIGHT * np.sqrt(n) * glob]
-        self._gauge = G
-        return G
+            return np.r_[np.c_[length, np.zeros((len(length), AXIS_PARAMS))],
+                         np.c_[rot, np.zeros((3, AXIS_PARAMS))], trans]
+        pos = np.zeros((1, n * k))  # axial: the mean position along the axis, the rotation about it
+        pos[0, 3::k] = fl / n
+        return np.r_[length, (m.axis_direction @ rot)[None], pos] if pixel_grid else pos
 
     def regularisation(self, *, sparse: bool = False):
         """(residuals (R,), d residuals / d params (R,P)): the smoothness rows in pixels and the
@@ -342,7 +479,9 @@ class PixelPrior:
             Jd = np.c_[Jd.toarray() if hasattr(Jd, "toarray") else Jd, np.zeros((Jd.shape[0], AXIS_PARAMS))]
         G = self._gauge_rows()
         J = np.r_[Jd.toarray() if hasattr(Jd, "toarray") else Jd, G]
-        return J @ dev, J
+        r = J @ dev
+        r[Jd.shape[0]:Jd.shape[0] + len(self._null)] -= self._null_offset  # the ties hold their own point
+        return r, J
 
 
 def _plane_basis(a: NDArray) -> NDArray:
@@ -458,10 +597,16 @@ def scaled_lengths(model, factor: float):
 # ------------------------------------------------------------------------------ fit
 
 def _fit(prior: PixelPrior, table: CornerTable, R, t, opts: NoncentralOptions) -> AdjustResult:
-    """The adjustment of the route: Huber at ``loss_scale_px``, then plain least squares."""
-    res = adjust(prior, table, R, t, loss="huber", loss_scale_px=opts.loss_scale_px,
+    """The adjustment of the route: Huber at ``loss_scale_px``, then plain least squares; without
+    smoothness, the data's null space tied (:meth:`PixelPrior.with_null_ties`) at the start, and
+    again where the Huber pass converged (measured: ties kept at the start charge the truth,
+    4.5e-8 px and rays 1.5e-9 rad, re-tied there 9.6e-12 px and 1.0e-12 rad; re-tied where it
+    had not converged, 0.3 px, it stalls: docs/noncentral_gauge.md)."""
+    res = adjust(prior.with_null_ties(table, R, t), table, R, t, loss="huber", loss_scale_px=opts.loss_scale_px,
                  max_iterations=opts.max_iterations, tolerance=1e-7, min_damping=ILL_CONDITIONED_DAMPING)
-    return adjust(res.model, table, res.R, res.t, loss="squared", max_iterations=opts.max_iterations,
+    # converged, the ties move to the null space there (the truth's, noise-free), else stay
+    model = res.model.with_null_ties(table, res.R, res.t) if res.converged else res.model
+    return adjust(model, table, res.R, res.t, loss="squared", max_iterations=opts.max_iterations,
                   tolerance=1e-10, min_damping=ILL_CONDITIONED_DAMPING)
 
 
