@@ -374,7 +374,7 @@ class PixelPrior:
         space of the start is not quite the truth's, and ties held at the start would charge
         the directions the data see at the truth."""
         m = self.model
-        if self.smoothness > 0 or m.base is None:  # (a pixel grid keeps its per-control rows)
+        if self._per_control():
             return self
         P = m.N_OUT * m.grid.n_controls
         J = self.data_jacobian(table, R, t)
@@ -400,20 +400,29 @@ class PixelPrior:
         if self._gauge is not None:
             return self._gauge
         m = self.model
-        glob = self._global_gauge_rows()
-        ties = self._null
-        if m.base is None:  # a pixel grid: the per-control rows of before, which its "refit" start needs
-            ties, glob = self._control_rows(), glob[1 + (m.N_OUT == 6):]  # (they fix the lengths: rows dropped)
+        if self._per_control():  # the rows of before: per control, and the frame's mean motion
+            ties, glob = self._control_rows(), self._global_gauge_rows(exact=False)
+        else:
+            ties, glob = self._null, self._global_gauge_rows()
         G = np.r_[CONTROL_GAUGE_WEIGHT * ties, GAUGE_WEIGHT * np.sqrt(m.grid.n_controls) * glob]
         self._gauge = G
         return G
 
+    def _per_control(self) -> bool:
+        """Whether the gauge rows are the per-control ones of before (:meth:`_control_rows`,
+        the frame's mean motion): with smoothness (the prior charges the truth anyway), or on a
+        pixel grid; else (base mode, no smoothness) only the exact gauges are fixed and the
+        data's null space tied (:meth:`with_null_ties`). Measured (benchmarks/RESULTS.md,
+        section w-ncexact): the exact rows alone with smoothness 0.1 leave every real row
+        unchanged but take 3.7-7x the Levenberg-Marquardt iterations in ``auto``'s screen (the
+        nearly free lengths crawl), and the mirror 6.88 against 6.84 mrad; on the pixel grid's
+        "refit" start the axial test device's noise-free rays end at 1.5e-3 rad instead of
+        5.6e-4 (its curved valley)."""
+        return self.smoothness > 0 or self.model.base is None
+
     def _control_rows(self) -> NDArray[np.float64]:
-        """Pixel grid: per control, the change of its direction along itself (and of its point
-        along its line). Not gauges (docs/noncentral_gauge.md), a weak regularisation kept for
-        the ``"refit"`` start: measured without it, the axial test device's noise-free rays end
-        at 1.5e-3 rad instead of 5.6e-4 (its curved valley) and the weight 0 cross-validates
-        worse than 10."""
+        """Per control, the change of its direction along itself (and of its point along its
+        line): not gauges (docs/noncentral_gauge.md), a weak regularisation (:meth:`_per_control`)."""
         m = self.model
         k, n = m.N_OUT, m.grid.n_controls
         h = m.control_directions(self.reference.reshape(n, k))
@@ -425,20 +434,22 @@ class PixelPrior:
                 rows[i, 1, k * i + 3:k * i + 6] = self.f_px / self.depth * d[i]
         return rows.reshape(-1, rows.shape[2])
 
-    def _global_gauge_rows(self) -> NDArray[np.float64]:
+    def _global_gauge_rows(self, exact: bool = True) -> NDArray[np.float64]:
         """The rows that fix the exact gauges, means over the controls (docs/noncentral_gauge.md):
         the mean displacement of the lines' points (axial: the mean axis position) and, on a
         pixel grid (not base mode, whose base directions turn only approximately with a
         rotation), the mean rotation of the directions (axial: about the axis) and the mean
         change of the directions' lengths and (non-central) of the points along them. With a
-        free axis: the mean rotation and the mean displacement (6), after the length row."""
+        free axis: the mean rotation and the mean displacement (6), after the length row.
+        ``exact=False``: the rows of before (with :meth:`_control_rows`): the mean rotation in
+        either mode, no length rows."""
         m = self.model
         k, n = m.N_OUT, m.grid.n_controls
         ref = self.reference.reshape(n, k)
         h = m.control_directions(ref)  # base mode: the base's direction at the control plus its h
         d = h / np.maximum(np.linalg.norm(h, axis=1, keepdims=True), 1e-300)
         fx, fl = self.f_px, self.f_px / self.depth
-        pixel_grid = m.base is None
+        pixel_grid = m.base is None or not exact  # (the rotation rows)
         rot = np.zeros((3, n * k))
         length = np.zeros((2, n * k))  # a direction's length; a non-central point along its line
         for i in range(n):
@@ -446,7 +457,7 @@ class PixelPrior:
             length[0, k * i:k * i + 3] = fx * d[i] / n
             if k == 6:
                 length[1, k * i + 3:k * i + 6] = fl * d[i] / n
-        length = length[:1 + (k == 6)] if pixel_grid else length[:0]
+        length = length[:1 + (k == 6)] if m.base is None and exact else length[:0]
         if k == 6:
             trans = np.zeros((3, n * k))
             for i in range(n):
