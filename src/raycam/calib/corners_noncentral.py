@@ -28,16 +28,22 @@ held-out RMS: ``CornerOptions.spline_rule="lowest"``, whatever ``central`` says)
    (line points, axis positions) times ``f / depth`` (``depth`` the median distance of the
    corners from the camera), i.e. the pixel shift that a length change makes at the corners'
    depth. A prior residual of 1 therefore weighs like a 1 px corner error, whatever the unit.
-4. **Gauge** (derived and measured in docs/noncentral_gauge.md). The exact gauges (changes
-   that move no line of any pixel) are fixed by rows that charge nothing: the mean displacement
-   of the control points (:class:`SplineAxial`: the mean axis position) and, on a pixel grid only
-   (not base mode, whose base directions do not turn with a rotation), the mean rotation of the
-   control directions (axial: about the axis), their mean length change and (non-central) their
-   points' mean slide along them; the frame is the central start's. A single control's direction
-   length or point along its line is not a gauge (the spline blends neighbouring controls) and is
-   not tied. Without smoothness, the data's null space besides the gauges (border controls that
-   a handful of corners touch) is tied where it is (:meth:`PixelPrior.with_null_ties`, weight
-   :data:`CONTROL_GAUGE_WEIGHT` px), at the start and again where the Huber pass converged. The
+4. **Gauge** (derived and measured in docs/noncentral_gauge.md). A non-central line field and
+   every pose can move together by a translation (axial: along its axis) without changing a
+   pixel; on a pixel grid also by a rotation (axial: about the axis), and all directions can
+   be scaled together (non-central: all points slid along them); in base mode the rotation is
+   no gauge (the base directions are no B-spline), and a single control's direction length or
+   point along its line is no gauge anywhere (the spline blends neighbouring controls). With
+   smoothness, or on a pixel grid, the prior ties: the frame is the central start's (the mean
+   displacement of the control points and the mean rotation of the control directions are
+   zero; axial: the mean axis position change and the mean rotation about the axis), and per
+   control the change of the direction along itself (and of the point along the line) with a
+   small weight (:data:`CONTROL_GAUGE_WEIGHT` px), which keeps the adjustment fast (measured).
+   In base mode without smoothness only the exact gauges are fixed, and the data's null space
+   besides them (border controls that a handful of corners touch) is tied where it is
+   (:meth:`PixelPrior.with_null_ties`), at the start and again where the Huber pass converged:
+   noise-free, a device of that family is then recovered exactly where the data determine its
+   lines. The
    axial camera's axis is its frame's z axis through the origin (``free_axis``: the axis is
    adjusted too, the frame fixed on the lines, then :func:`axis_frame` puts it back on z).
 5. **Damping.** The line field has directions of curvature down to ~1e-11 of the normal
@@ -98,10 +104,10 @@ START_STEP_PX = 4.0
 #: weight (in pixels) of the global gauge residuals of :class:`PixelPrior` (exact gauge
 #: directions: any weight fixes them without changing a pixel)
 GAUGE_WEIGHT = 1.0
-#: weight (in pixels per unit of an output's pixel scale) of the ties of the data's null space
-#: besides the exact gauges (:meth:`PixelPrior.with_null_ties`) to the start; no other direction
-#: is charged (a direction's length and a point's position along its line are not gauges of a
-#: B-spline field, which blends neighbouring controls: docs/noncentral_gauge.md)
+#: weight (in pixels) of the per-control residuals (a direction's length, a point's position
+#: along its line: not gauges, the spline blends neighbouring controls; with smoothness or on a
+#: pixel grid, a small weight that keeps the adjustment fast) and, in base mode without
+#: smoothness, of the ties of the data's null space (:meth:`PixelPrior.with_null_ties`)
 CONTROL_GAUGE_WEIGHT = 1e-3
 #: a direction is in the data's null space when its singular value of the column-scaled data
 #: Jacobian is below this fraction of the largest (measured at the truth of four devices,
@@ -395,7 +401,7 @@ class PixelPrior:
 
     def _gauge_rows(self) -> NDArray[np.float64]:
         """(G,P) the gauge residuals' Jacobian (constant: linear in params - reference): the
-        ties of the controls the corners leave undetermined, then the exact gauges'
+        per-control rows or the null-space ties (:meth:`_per_control`), then the frame's rows
         (docs/noncentral_gauge.md)."""
         if self._gauge is not None:
             return self._gauge
