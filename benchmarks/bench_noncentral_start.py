@@ -175,7 +175,8 @@ def exact_rows() -> list[dict]:
                 fit = nc._fit(nc.PixelPrior(m0, f_px, depth, 0.0, observed=table.pixels), table, R, t,
                               nc.NoncentralOptions(smoothness=0.0, max_iterations=400))
                 A, b = board_alignment(T.BOARD, fit.R, fit.t, Rt, tt)
-                ang, dist = T._angles(fit.model.model, dev, q, A, b)
+                # (one board distance: no pixel may have all 16 controls supported; NaN then)
+                ang, dist = T._angles(fit.model.model, dev, q, A, b) if len(q) else (np.full(1, np.nan),) * 2
                 ang_d, _ = T._angles(fit.model.model, dev, qd, A, b)
                 row = {"model": kind, "distances_m": dists, "start": start, "corners": len(table.pixels),
                        "iterations": fit.iterations, "train_rms_px": _rms(fit.errors_px),
