@@ -26,6 +26,8 @@ def line_errors(camera, device, pixels, A, b, depth):
         ok &= camera.in_domain(pixels)
     de = re.directions[ok] @ A.T
     oe = re.origins[ok] @ A.T + b
-    ang = np.arccos(np.clip(np.sum(de * rt.directions[ok], axis=1), -1.0, 1.0))
+    # atan2 of |cross| and dot: arccos of the dot cannot resolve angles below ~1.5e-8 rad
+    dt = rt.directions[ok]
+    ang = np.arctan2(np.linalg.norm(np.cross(de, dt), axis=1), np.sum(de * dt, axis=1))
     v = rt.origins[ok] + depth * rt.directions[ok] - oe
     return ang, np.linalg.norm(v - np.sum(v * de, axis=1, keepdims=True) * de, axis=1), ok
