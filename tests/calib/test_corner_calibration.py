@@ -391,3 +391,19 @@ def test_two_posed_planar_views_warn_few_views_and_three_do_not(seed):
         assert ("FEW_VIEWS" in cal.warnings) == expect
         if expect:
             assert "only 2 planar view(s) posed" in cal.diagnosis
+
+
+def test_corners_in_one_quadrant_warn_cover_part_and_full_boards_do_not():
+    """Boards seen only in the top-left quadrant calibrate (status OK) but say the camera beyond
+    them is extrapolated (CORNERS_COVER_PART); the same views' full boards do not warn."""
+    truth = PinholeBrown(640, 480, 500.0, 500.0, 320.0, 240.0, dist=(-0.1, 0.02, 0.0, 0.0, 0.0))
+    cs, _ = simulate_corner_views(truth, 12, np.random.default_rng(3), noise_px=0.2)
+    full = calibrate_corners(cs, model="opencv5")
+    assert full.success and "CORNERS_COVER_PART" not in full.warnings
+    keep = [(v.pixels[:, 0] < 320) & (v.pixels[:, 1] < 240) for v in cs.views]
+    views = [(v.pixels[k], v.points[k]) for v, k in zip(cs.views, keep) if k.sum() >= 8]
+    assert len(views) >= 6
+    part = calibrate_corners(CornerSet.from_arrays([p for p, _ in views], [x for _, x in views], cs.image_size),
+                             model="opencv5")
+    assert "CORNERS_COVER_PART" in part.warnings
+    assert "of the image (their convex hull)" in part.diagnosis

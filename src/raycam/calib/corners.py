@@ -176,6 +176,12 @@ CORE_PARAMS = ("xi", "fx", "fy", "cx", "cy")
 #: pinhole only barely (2 + 2 constraints for fx fy cx cy); measured: 2 posed views of 8, 0.2 px,
 #: f 1-18 % off (4 seeds) with status OK and held-out RMS 2-6x the training one
 MIN_PLANAR_VIEWS = 3
+#: a convex hull of the posed views' corners below this share of the image gives the warning
+#: CORNERS_COVER_PART: beyond the hull every model extrapolates (measured: boards in one quadrant
+#: scored 100 of 777 held-out corners over the image with status OK; the shared real sets span
+#: 0.36-0.72 of their images, Mei's paracatadioptric 0.15, where 46 % of the held-out corners lie
+#: outside it)
+MIN_COVERED_SHARE = 0.25
 STATUSES = ("OK", "TOO_SPARSE", "POOR_FIT", "CENTRE_ON_BOARD_PLANE", "BOARD_PLANES_PARALLEL", FOCAL_UNDETERMINED)
 #: planar views whose fitted board planes (in the camera frame) all lie within this angle of
 #: each other do not determine a pinhole's focal length (one pose photographed many times):
@@ -415,7 +421,8 @@ class CornerCalibration:
         diagnosis: a sentence on what happened.
         warnings: named doubts (``VIEWS_NOT_POSED``, ``IMAGE_SIZE_GUESSED``,
             ``BOARD_SIDES_MIXED``, ``TARGET_MIRRORED``, ``HELDOUT_UNPROJECTABLE``, ``CORNERS_REJECTED``,
-            ``VIEWS_POORLY_FIT``, ``FOCAL_WEAKLY_DETERMINED``, ``BOARD_PLANES_PARALLEL``, ``FEW_VIEWS``).
+            ``VIEWS_POORLY_FIT``, ``FOCAL_WEAKLY_DETERMINED``, ``BOARD_PLANES_PARALLEL``, ``FEW_VIEWS``,
+            ``CORNERS_COVER_PART``).
         image_size: (width, height).
         view_names: (V,) names of the views.
         cam_from_target: (V,) batch of poses (input length unit); NaN for views not posed.
@@ -1637,6 +1644,19 @@ def _count_posed(R) -> int:
     return int(np.count_nonzero(np.isfinite(R[:, 0, 0])))
 
 
+def _hull_share(pixels: NDArray[np.float64], size) -> float:
+    """The area of the convex hull of ``pixels`` (M,2) over the image's ``size`` (w, h); 0 for
+    fewer than 3 points or collinear ones."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    if len(pixels) < 3:
+        return 0.0
+    try:
+        return float(ConvexHull(pixels).volume) / (size[0] * size[1])  # in 2-D, volume is the area
+    except QhullError:
+        return 0.0
+
+
 def _result(fit, sub, have, usable, names, pixels, points, size, units, scale, mirrored, warn, notes, scores,
             chosen, focal=None, rejected=None) -> CornerCalibration:
     """The :class:`CornerCalibration` of ``fit``, its status and warnings; ``focal``: the
@@ -1700,6 +1720,11 @@ def _result(fit, sub, have, usable, names, pixels, points, size, units, scale, m
         notes.append(f"only {n_planar} planar view(s) posed: the intrinsics rest on {n_planar} board orientation(s) "
                      f"(2 constraints each), so the focal length and distortion are weakly determined; calibrate "
                      f"from at least {MIN_PLANAR_VIEWS} views, the board tilted differently in each")
+    covered = _hull_share(sub.pixels, size)
+    if covered < MIN_COVERED_SHARE:
+        warn.append("CORNERS_COVER_PART")
+        notes.append(f"the posed views' corners span {100 * covered:.0f} % of the image (their convex hull): beyond "
+                     f"it the camera is extrapolated; calibrate with boards reaching the image's edges and corners")
     allerr = np.concatenate([errs[j] for j in range(V) if posed[j]])
     if rejected is not None and rejected[0].any():
         warn.append("CORNERS_REJECTED")
