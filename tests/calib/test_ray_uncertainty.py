@@ -92,3 +92,18 @@ def test_grid_and_degenerate_inputs(rng):
     R, t = poses.R.copy(), poses.t.copy()
     R[1] = np.nan
     assert intrinsics_covariance(TRUTH, P, X, R, t).n_views == 2
+
+
+def test_a_noncentral_camera_is_refused_by_name():
+    """A non-central camera has a line per pixel, not a direction: the ray-direction uncertainty
+    refuses it by name (raycam calibrate --corners caught this as 'not available' only after
+    this check; before, an AttributeError traceback on BabelCalib plane, where auto chooses
+    spline-noncentral)."""
+    from raycam.models import SplineNoncentral
+
+    kb = KannalaBrandt(640, 480, 300.0, 300.0, 320.0, 240.0, (0.0, 0.0, 0.0, 0.0))
+    cam = SplineNoncentral.from_central(SplineCentral.from_camera(kb, 6))
+    with pytest.raises(ValueError, match="ray_jacobian: camera must be central.*SplineNoncentral"):
+        ray_jacobian(cam, [[320.0, 240.0]])
+    with pytest.raises(ValueError, match="camera must be central"):
+        ray_uncertainty_grid(cam, np.eye(cam.params.size))

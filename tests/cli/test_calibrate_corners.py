@@ -134,3 +134,17 @@ def test_calibrate_corners_announces_reading_a_large_file(tmp_path, rng, capsys,
     assert main(["calibrate", "--corners", str(tmp_path / "c.json"), "--model", "opencv5", "--out", str(tmp_path / "a")]) == 0
     first = capsys.readouterr().err.splitlines()[0]
     assert re.fullmatch(r"\[raycam calibrate\] +\d+\.\d s  reading .*c\.json \(\d+ MB\)", first), first
+
+
+
+def test_a_noncentral_choice_says_why_there_is_no_ray_uncertainty(rng):
+    """A non-central camera (auto's choice on BabelCalib plane) has no per-pixel direction to
+    propagate the covariance to: report.json's ray_uncertainty says why (this was an
+    AttributeError traceback of raycam calibrate --corners)."""
+    from raycam.cli.cmd_calibrate import _ray_uncertainty
+
+    truth = PinholeBrown(640, 480, 500.0, 500.0, 320.0, 240.0, dist=(-0.1, 0.02, 0.0, 0.0, 0.0))
+    cs, _ = simulate_corner_views(truth, 24, rng, noise_px=0.2)  # more coordinates than its 1008 intrinsics
+    cal = raycam.calibrate_corners(cs, model="spline-noncentral")
+    entry = _ray_uncertainty(cal, cs)
+    assert entry["available"] is False and "camera must be central" in entry["reason"]

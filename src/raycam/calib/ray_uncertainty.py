@@ -96,6 +96,9 @@ def ray_jacobian(camera, pixels) -> tuple[NDArray[np.float64], NDArray[np.float6
         dd_dk: (N,3,P), NaN where not valid.
         valid: (N,) the camera unprojects the pixel and projects the direction back.
     """
+    if not callable(getattr(camera, "unproject", None)):  # a non-central camera: a line per pixel, not a direction
+        raise ValueError(f"ray_jacobian: camera must be central (a direction per pixel, unproject); "
+                         f"{type(camera).__name__} is not")
     pixels = np.asarray(pixels, float)
     d, valid = camera.unproject(pixels)
     d = np.where(valid[:, None], d, [0.0, 0.0, 1.0])
