@@ -226,8 +226,6 @@ struct SturmChain {
   }
 };
 
-// The root of p in (lo, hi), where the chain counts exactly one: Newton steps kept inside the
-// bracket, bisection when a step leaves it.
 // p(x) and p'(x) (dp: p's derivative) by the same two Horner recurrences as horner(), fused in
 // one loop so that the two dependency chains overlap (the same roundings).
 void horner2(const Poly& p, const Poly& dp, double x, double* fx, double* dx) {
@@ -240,6 +238,8 @@ void horner2(const Poly& p, const Poly& dp, double x, double* fx, double* dx) {
   *dx = d;
 }
 
+// The root of p in (lo, hi), where the chain counts exactly one: Newton steps kept inside the
+// bracket, bisection when a step leaves it or does not shrink below half the step before last.
 double polish_root(const Poly& p, const Poly& dp, double lo, double hi) {
   double flo = horner(p, kDeg, lo);
   double x = 0.5 * (lo + hi);

@@ -218,13 +218,17 @@ class PixelPrior:
         self.reference = model.params if reference is None else np.asarray(reference, float)
         self.width, self.height = model.width, model.height
         self._gauge = None
-        self.null_dimension = 0  # the ties of with_null_ties
-        self._null_offset = np.zeros(0)
-        self._null = np.zeros((0, len(self.reference) + (AXIS_PARAMS if free_axis and model.axial else 0)))
         self.free_axis = bool(free_axis) and bool(model.axial)
+        self._null_offset = np.zeros(0)
+        self._null = np.zeros((0, len(self.reference) + (AXIS_PARAMS if self.free_axis else 0)))
         if self.free_axis:  # the axis moves from the start's: tilt (2) and offset (2) in the basis E
             self._axis_ref = (model.axis_point.copy(), model.axis_direction.copy(), _plane_basis(model.axis_direction))
             self._axis = np.zeros(AXIS_PARAMS)
+
+    @property
+    def null_dimension(self) -> int:
+        """The ties of :meth:`with_null_ties` (0 without them)."""
+        return len(self._null)
 
     @property
     def params(self) -> NDArray[np.float64]:
@@ -394,7 +398,7 @@ class PixelPrior:
         ctrl = touched < P
         rows[:, touched[ctrl]] = null[:, ctrl] * scale[touched[ctrl]]
         out = self.with_params(self.params)
-        out._null, out._gauge, out.null_dimension = rows, None, len(rows)
+        out._null, out._gauge = rows, None
         dev = self.params - (np.r_[self.reference, np.zeros(AXIS_PARAMS)] if self.free_axis else self.reference)
         out._null_offset = CONTROL_GAUGE_WEIGHT * (rows @ dev)  # tied where they are, not to the reference
         return out

@@ -23,6 +23,7 @@ from .. import _core
 from .._validate import as_float_array, check_choice, check_finite, check_options, check_options_type, check_positive, fmt_shape
 from ..geometry import Pose
 from .absolute import _LO_FACTOR, min_significant_inliers
+from .absolute import _pose as _trusted_pose  # a Pose without Pose()'s coercions (most of relpose_5pt's time)
 
 __all__ = [
     "DEGENERACIES",
@@ -222,14 +223,6 @@ def _rays(fn: str, origins1, directions1, origins2, directions2, min_pairs: int)
     return arrs
 
 
-def _trusted_pose(R: NDArray[np.float64], t: NDArray[np.float64]) -> Pose:
-    """A Pose of float64 arrays this module computed, (3,3) and (3,): what ``Pose(R, t,
-    check=False)`` makes, without its coercions (they were most of relpose_5pt's time)."""
-    p = Pose.__new__(Pose)
-    p.R, p.t = R, t
-    return p
-
-
 def _pose(d: dict) -> Pose:
     return Pose(np.asarray(d["R"]).reshape(3, 3), np.asarray(d["t"]), check=False)
 
@@ -386,8 +379,7 @@ def relpose_5pt(bearings1: ArrayLike, bearings2: ArrayLike) -> list[Pose]:
     for name, v in (("bearings1", bearings1), ("bearings2", bearings2)):
         if type(v) is np.ndarray and v.dtype == np.float64 and v.shape == (5, 3) and v.flags.c_contiguous:
             y = v  # what as_float_array returns for it, without its generic checks (a RANSAC's inner call)
-            if not np.isfinite(y).all():
-                check_finite(fn, name, y)
+            check_finite(fn, name, y)
         else:
             y = as_float_array(fn, name, v, (5, 3))
         sq = np.einsum("ij,ij->i", y, y)
