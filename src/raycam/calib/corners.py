@@ -696,7 +696,7 @@ def equidistant_start(table: CornerTable, width: int, height: int, views=None):
 
 def _start_for(name: str, kb: KannalaBrandt):
     """Start models of candidate ``name`` from the Kannala-Brandt fit (same centre and scale)."""
-    w, h, f = kb.width, kb.height, 0.5 * (kb.fx + kb.fy)
+    w, h = kb.width, kb.height
     if name == "kannala-brandt":
         return [kb]
     if name in ("opencv8", "opencv5"):
@@ -887,8 +887,6 @@ def _cross_validate(fit, table: CornerTable, fold_of: NDArray[np.int64], opts: C
         train = [j for j in range(V) if fold_of[j] != k]
         res = adjust(fit.model, some.subset(train), fit.R[train], fit.t[train], loss="squared",
                      max_iterations=train_iterations, tolerance=FOLD_TOLERANCE)
-        if some is not table:  # every training corner's error, as without keep
-            res = replace(res, errors_px=_errors(res.model, table.subset(train), res.R, res.t))
         if fold_fits is not None:
             fold_fits[int(k)] = (train, res)
         ht = table.subset(test)
@@ -1037,8 +1035,7 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
     cmp = _compared_views(sub) if model == "auto" else np.arange(len(have))
     whole = len(cmp) == len(have)
     csub, Rc, tc = (sub, Rk[have], tk[have]) if whole else (sub.subset(cmp), Rk[have[cmp]], tk[have[cmp]])
-    rows_c = np.arange(len(sub.pixels)) if whole else \
-        np.concatenate([np.arange(sub.bounds[j], sub.bounds[j + 1]) for j in cmp])
+    rows_c = np.flatnonzero(np.isin(sub.view, cmp))  # csub's rows in sub (cmp ascending)
     clean_c = clean[rows_c]  # the compared corners' outlier mask (csub's rows)
     compared = () if whole else tuple(names[usable[have[i]]] for i in cmp)
     if not whole:
