@@ -80,3 +80,17 @@ def test_dash_values_are_values_but_options_stay_options(capsys):
     with pytest.raises(SystemExit):
         p.parse_args(["calibrate", "--corners", "--mod", "auto"])  # an abbreviation is an option
     assert "--corners: expected one argument" in capsys.readouterr().err
+
+
+def test_a_glob_skips_what_is_not_a_regular_file(tmp_path):
+    """A named pipe matched by a glob would block the image reader: globs list regular files only."""
+    import os
+
+    from raycam.cli.cmd_detect import _expand
+
+    (tmp_path / "a.png").write_bytes(b"x")
+    os.mkfifo(tmp_path / "b.png")
+    (tmp_path / "c.png").mkdir()
+    assert [p.name for p in _expand([str(tmp_path / "*.png")])] == ["a.png"]
+    with pytest.raises(ValueError, match="no image matches"):
+        _expand([str(tmp_path / "[bc].png")])

@@ -312,3 +312,18 @@ def test_images_job_checks(tmp_path):
     rec = _run([FleetJob("cam", image_glob=str(tmp_path / "none*.png"), board="chessboard:7x5:20mm")],
                tmp_path / "out")[0]
     assert rec["status"] == "failed" and "cannot read the images: no image matches" in rec["reason"]
+
+
+def test_ctrl_c_inside_an_in_process_camera_stops_the_fleet(tmp_path, monkeypatch):
+    """raycam calibrate turns Ctrl-C into exit 130 (no traceback); run in-process by a fleet
+    worker, that must stop the fleet, not be recorded as one failed camera."""
+    import io
+
+    import raycam.cli
+    from raycam.fleet import worker
+
+    monkeypatch.setattr(raycam.cli, "main", lambda argv: 130)
+    job = {"camera_id": "c0", "kind": "simulated", "device": "pinhole", "images": 8, "step": 4, "noise_px": 0.2,
+           "target": "grid", "seed": 0, "model": "central"}
+    with pytest.raises(KeyboardInterrupt):
+        worker._simulated(job, tmp_path, io.StringIO())

@@ -33,6 +33,7 @@ class TestFleetJob:
         ({"camera_id": "a", "device": "pinhole", "images": 3}, ValueError, "images must be >= 4"),
         ({"camera_id": "a", "device": "pinhole", "images": 6.0}, TypeError, "images must be an integer"),
         ({"camera_id": "a", "device": "pinhole", "step": 0}, ValueError, "step must be >= 1"),
+        ({"camera_id": "a", "device": "pinhole", "step": 5000}, ValueError, "step must be from 1 to 1024"),
         ({"camera_id": "a", "device": "pinhole", "noise_px": -1.0}, ValueError, "noise_px must be finite"),
         ({"camera_id": "a", "device": "pinhole", "noise_px": float("nan")}, ValueError, "noise_px must be finite"),
         ({"camera_id": "a", "device": "pinhole", "target": "cube"}, ValueError, "target must be one of"),

@@ -54,7 +54,8 @@ def _expand(patterns: list[str]) -> list[Path]:
     out: list[Path] = []
     for pat in patterns:
         if any(ch in pat for ch in "*?["):
-            hits = sorted(glob.glob(pat), key=_natural_key)
+            # regular files only: a pipe (it would block the reader) or a folder matched is no image
+            hits = sorted((h for h in glob.glob(pat) if Path(h).is_file()), key=_natural_key)
             if not hits:
                 raise ValueError(f"no image matches {pat!r}")
             out.extend(Path(h) for h in hits)

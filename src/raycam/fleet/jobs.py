@@ -129,7 +129,9 @@ class FleetJob:
 
             _check_int(fn, "images", self.images, 4, MAX_SIMULATED_IMAGES)  # raycam calibrate --images
         if self.step is not None:
-            _check_int(fn, "step", self.step, 1)
+            from ..cli._args import MAX_STEP_PX
+
+            _check_int(fn, "step", self.step, 1, MAX_STEP_PX)  # raycam calibrate --step
         if self.seed is not None:
             _check_int(fn, "seed", self.seed, 0)
         if self.noise_px is not None:

@@ -61,6 +61,8 @@ def _simulated(job: dict[str, Any], tmp: Path, log: io.StringIO) -> dict[str, An
         rc = main(argv)
     finally:
         sys.argv = saved
+    if rc == 130:  # Ctrl-C inside main (which reports it as exit 130): stop the fleet, do not record a failed camera
+        raise KeyboardInterrupt
     report_path = tmp / "report.json"
     if rc == 2 or not report_path.exists():
         said = [ln for ln in log.getvalue().splitlines() if ln.strip()]
