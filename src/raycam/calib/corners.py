@@ -72,6 +72,7 @@ from .._validate import as_float_array, check_choice, check_options, check_optio
 from ..geometry import Pose
 from ..models import KannalaBrandt, PinholeBrown, UnifiedOmni
 from .corner_bundle import CornerTable, adjust, pose_from_rays
+from .determinacy import MAX_PREDICTED_RATIO, predicted_heldout
 from ..capture.observations import check_corner_views, check_image_size
 from .focal_profile import (FOCAL_UNDETERMINED, FOCAL_WEAKLY_DETERMINED, OTHER_PROFILE_SD, PROFILE_PARSIMONY,
                             focal_profile, weaker)
@@ -422,7 +423,7 @@ class CornerCalibration:
         warnings: named doubts (``VIEWS_NOT_POSED``, ``IMAGE_SIZE_GUESSED``,
             ``BOARD_SIDES_MIXED``, ``TARGET_MIRRORED``, ``HELDOUT_UNPROJECTABLE``, ``CORNERS_REJECTED``,
             ``VIEWS_POORLY_FIT``, ``FOCAL_WEAKLY_DETERMINED``, ``BOARD_PLANES_PARALLEL``, ``FEW_VIEWS``,
-            ``CORNERS_COVER_PART``).
+            ``CORNERS_COVER_PART``, ``INTRINSICS_UNCERTAIN``).
         image_size: (width, height).
         view_names: (V,) names of the views.
         cam_from_target: (V,) batch of poses (input length unit); NaN for views not posed.
@@ -1769,6 +1770,15 @@ def _result(fit, sub, have, usable, names, pixels, points, size, units, scale, m
         status = "CENTRE_ON_BOARD_PLANE"
         diagnosis = (f"the optical centre lies on the board plane of view(s) {collapsed}: a degenerate pose "
                      f"(every corner on one image line), not a calibration")
+    if status == "OK" and callable(getattr(fit.model, "unproject", None)):  # central: its covariance
+        clean = sub if rejected is None or not rejected[1] else _rows(sub, ~rejected[0])
+        pred = predicted_heldout(fit.model, clean, fit.R, fit.t)
+        if pred is not None and pred.ratio > MAX_PREDICTED_RATIO:
+            warn.append("INTRINSICS_UNCERTAIN")
+            notes.append(f"the corners leave the camera uncertain: a whole target at the training poses is predicted "
+                         f"to reproject at {pred.heldout_px:.3g} px RMS, {pred.ratio:.2f}x the corner noise's "
+                         f"{math.sqrt(2) * pred.sigma_px:.3g} px (the intrinsics' uncertainty adds "
+                         f"{pred.excess_px:.3g} px): calibrate from more views, or views holding more of the target")
     if notes:
         diagnosis += "; " + "; ".join(notes)
     if not_posed:
