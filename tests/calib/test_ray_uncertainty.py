@@ -96,14 +96,14 @@ def test_grid_and_degenerate_inputs(rng):
 
 def test_a_noncentral_camera_is_refused_by_name():
     """A non-central camera has a line per pixel, not a direction: the ray-direction uncertainty
-    refuses it by name (raycam calibrate --corners caught this as 'not available' only after
-    this check; before, an AttributeError traceback on BabelCalib plane, where auto chooses
-    spline-noncentral)."""
+    refuses it by name (before, an AttributeError traceback on BabelCalib plane, where auto
+    chooses spline-noncentral); the grid takes its lines' route, which needs a reference depth
+    (tests/calib/test_ray_uncertainty_lines.py)."""
     from raycam.models import SplineNoncentral
 
     kb = KannalaBrandt(640, 480, 300.0, 300.0, 320.0, 240.0, (0.0, 0.0, 0.0, 0.0))
     cam = SplineNoncentral.from_central(SplineCentral.from_camera(kb, 6))
     with pytest.raises(ValueError, match="ray_jacobian: camera must be central.*SplineNoncentral"):
         ray_jacobian(cam, [[320.0, 240.0]])
-    with pytest.raises(ValueError, match="camera must be central"):
+    with pytest.raises(ValueError, match="ray_uncertainty_grid: depth must be a positive distance for a non-central"):
         ray_uncertainty_grid(cam, np.eye(cam.params.size))

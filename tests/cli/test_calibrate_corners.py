@@ -137,14 +137,23 @@ def test_calibrate_corners_announces_reading_a_large_file(tmp_path, rng, capsys,
 
 
 
-def test_a_noncentral_choice_says_why_there_is_no_ray_uncertainty(rng):
-    """A non-central camera (auto's choice on BabelCalib plane) has no per-pixel direction to
-    propagate the covariance to: report.json's ray_uncertainty says why (this was an
-    AttributeError traceback of raycam calibrate --corners)."""
+def test_a_noncentral_choice_reports_its_lines_uncertainty(rng):
+    """A non-central camera (auto's choice on BabelCalib plane) has a line per pixel: report.json's
+    ray_uncertainty holds the direction's and the position's sigma at the corners' depth, the
+    frame's rigid motion removed (this was an AttributeError traceback of raycam calibrate
+    --corners, then 'not available')."""
     from raycam.cli.cmd_calibrate import _ray_uncertainty
 
     truth = PinholeBrown(640, 480, 500.0, 500.0, 320.0, 240.0, dist=(-0.1, 0.02, 0.0, 0.0, 0.0))
     cs, _ = simulate_corner_views(truth, 24, rng, noise_px=0.2)  # more coordinates than its 1008 intrinsics
     cal = raycam.calibrate_corners(cs, model="spline-noncentral")
     entry = _ray_uncertainty(cal, cs)
-    assert entry["available"] is False and "camera must be central" in entry["reason"]
+    assert entry["available"] is True, entry.get("reason")
+    assert entry["model"] == "spline-noncentral" and 0.15 < entry["sigma_px"] < 0.25
+    sig = np.array(entry["sigma_deg"], float)
+    pos = np.array(entry["position_sigma"], float)
+    frame = np.array(entry["position_sigma_camera_frame"], float)
+    assert sig.shape == pos.shape == frame.shape and np.isfinite(pos).any()
+    assert np.nanmedian(pos) < np.nanmedian(frame)  # the frame's rigid motion removed
+    assert entry["reference_depth"] > 0 and "position_sigma" in entry["method"]
+    json.dumps(entry)

@@ -21,6 +21,31 @@ every ray alike, and the poses turn the other way; the data cannot tell. So the 
 number removes, for each perturbation, the rotation that best fits the change of the rays where
 the corners were seen (:func:`ray_sigma` with ``align``): the uncertainty of the rays relative
 to one another, the part that moves a projected point. Both are stored.
+
+**Non-central and axial cameras** (:class:`~raycam.models.SplineNoncentral`,
+:class:`~raycam.models.SplineAxial`): a pixel's ray is a line (a unit direction d through a
+point; Plücker ``[d, o x d]``), 4 degrees of freedom, reported as two numbers per pixel:
+
+- ``sigma_direction`` (rad): ``sqrt(trace(Jd Sigma_k Jd^T))``, ``Jd = dd/dk`` at the fixed
+  pixel, the RMS angle between the perturbed and the nominal direction;
+- ``sigma_position`` (the set's length unit) at the reference depth ``D``: with ``o`` the foot of
+  the perpendicular from the frame origin to the line and ``X = o + D d`` its reference point,
+  the RMS displacement of the line at X perpendicular to it, ``(I - d d^T)(dx + s dd)`` (``x``
+  any point of the line, ``s = (X - x) . d``). ``D`` defaults to the corners' median distance
+  from the camera (:attr:`IntrinsicsCovariance.depth`): the line's error where the boards
+  were, its direction's error included (``D`` times the angle for a central-like line).
+
+Both come from :meth:`~raycam.models.SplineNoncentral.line_jacobian` (the line is linear in the
+16 controls of its cell) and :func:`line_sigma`. The covariance is :func:`intrinsics_covariance`
+under the cost the non-central corner route minimises: the spline wrapped in its pixel-unit
+prior (:class:`~raycam.calib.corners_noncentral.PixelPrior`, smoothness and gauge rows), each
+corner projected from its observed pixel. The frame gauge of a line field is a rigid motion
+``x -> x + w x x + tau`` of the whole camera (the poses absorb it): it turns every direction by
+``w x d`` and moves each line at X by ``(I - d d^T)(w x X + tau)``. With ``align``, for every
+perturbation of the parameters the rigid motion (6 dof) that best fits its change of the lines
+over the ``align`` pixels is removed (least squares over the stacked ``D dd`` and the
+displacements at X: both lengths at the reference depth); ``sigma_position`` is then what
+moves a projected point at that depth.
 """
 
 from __future__ import annotations
@@ -32,7 +57,8 @@ from numpy.typing import NDArray
 
 from ..geometry import hat
 
-__all__ = ["IntrinsicsCovariance", "intrinsics_covariance", "ray_jacobian", "ray_sigma", "ray_uncertainty_grid"]
+__all__ = ["IntrinsicsCovariance", "intrinsics_covariance", "line_sigma", "ray_jacobian", "ray_sigma",
+           "ray_uncertainty_grid"]
 
 
 @dataclass(frozen=True)
@@ -45,6 +71,8 @@ class IntrinsicsCovariance:
         n_corners: corners used (M).
         n_views: posed views used (V).
         dof: 2M - P - 6V.
+        depth: the corners' median distance from the camera (the set's length unit): the
+            reference depth of a non-central camera's ``sigma_position``.
     """
 
     covariance: NDArray[np.float64]
@@ -52,17 +80,23 @@ class IntrinsicsCovariance:
     n_corners: int
     n_views: int
     dof: int
+    depth: float = float("nan")
 
 
-def intrinsics_covariance(camera, pixels_list, points_list, R, t) -> IntrinsicsCovariance:
+def intrinsics_covariance(camera, pixels_list, points_list, R, t, *,
+                          smoothness: float | None = None) -> IntrinsicsCovariance:
     """The covariance of ``camera.params`` after a bundle adjustment (module docstring).
 
     Args:
-        camera: the adjusted central model: ``params``, ``project(points, return_jacobian=True)``
-            -> (pixels, valid, dpixel_dpoint, dpixel_dparams), optionally ``regularisation()``.
+        camera: the adjusted model: ``params``, ``project(points, return_jacobian=True)``
+            -> (pixels, valid, dpixel_dpoint, dpixel_dparams), optionally ``regularisation()``;
+            a non-central spline (``line_jacobian``) is wrapped in the corner route's
+            :class:`~raycam.calib.corners_noncentral.PixelPrior` (module docstring).
         pixels_list, points_list: per view, the observed corners (N_j,2) and target points (N_j,3).
         R, t: (V,3,3), (V,3) the adjusted poses ``cam_from_target``; views with a NaN pose are
             left out.
+        smoothness: a non-central spline's prior weight (None: the route's default,
+            :class:`~raycam.calib.corners_noncentral.NoncentralOptions`).
 
     Raises:
         ValueError: fewer corner coordinates than unknowns (no residual degree of freedom).
@@ -72,7 +106,12 @@ def intrinsics_covariance(camera, pixels_list, points_list, R, t) -> IntrinsicsC
     posed = [j for j, (Rj, tj) in enumerate(zip(R, t)) if np.isfinite(Rj).all() and np.isfinite(tj).all()]
     table = CornerTable.from_views([np.asarray(pixels_list[j], float) for j in posed],
                                    [np.asarray(points_list[j], float) for j in posed])
-    S, rss, M, V = intrinsics_information(camera, table, np.asarray(R, float)[posed], np.asarray(t, float)[posed])
+    R, t = np.asarray(R, float)[posed], np.asarray(t, float)[posed]
+    Xc = np.einsum("mab,mb->ma", R[table.view], table.points) + t[table.view]
+    depth = float(np.median(np.linalg.norm(Xc, axis=1))) if len(Xc) else float("nan")
+    if callable(getattr(camera, "line_jacobian", None)):
+        camera = _with_prior(camera, table, Xc, depth, smoothness)
+    S, rss, M, V = intrinsics_information(camera, table, R, t)
     P = len(camera.params)
     dof = 2 * M - P - 6 * V
     if dof <= 0:
@@ -80,7 +119,23 @@ def intrinsics_covariance(camera, pixels_list, points_list, R, t) -> IntrinsicsC
                          f"intrinsics and {6 * V} pose unknowns: no residual degree of freedom")
     sigma2 = rss / dof
     cov = sigma2 * np.linalg.pinv(0.5 * (S + S.T), hermitian=True, rcond=1e-12)
-    return IntrinsicsCovariance(cov, float(np.sqrt(sigma2)), M, V, dof)
+    return IntrinsicsCovariance(cov, float(np.sqrt(sigma2)), M, V, dof, depth)
+
+
+def _with_prior(camera, table, Xc, depth: float, smoothness: float | None):
+    """A non-central spline in the corner route's pixel-unit prior, its reference the model's
+    own (the route's start), pixels per radian the median at the corners (the projection's
+    derivative across the line of sight times the distance)."""
+    from .corners_noncentral import NoncentralOptions, PixelPrior
+
+    _, ok, dX, _ = camera.project(Xc, return_jacobian=True, start=table.pixels)
+    r = np.linalg.norm(Xc, axis=1)
+    f = np.linalg.norm(dX[ok], axis=(1, 2)) / np.sqrt(2.0) * r[ok]
+    if not ok.any():
+        raise ValueError("intrinsics_covariance: the camera projects none of the corners")
+    ref = None if camera.reference is None else np.asarray(camera.reference, float).ravel()
+    w = NoncentralOptions().smoothness if smoothness is None else float(smoothness)
+    return PixelPrior(camera, float(np.median(f)), depth, w, reference=ref, observed=table.pixels)
 
 
 def ray_jacobian(camera, pixels) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
@@ -149,18 +204,69 @@ def _sigma(d, J, valid, covariance, align):
     return np.where(valid, np.sqrt(np.maximum(var, 0.0)), np.nan), valid
 
 
-def ray_uncertainty_grid(camera, covariance, *, observed=None, columns: int = 40) -> dict:
+def line_sigma(camera, pixels, covariance, depth: float, *, align: NDArray[np.bool_] | None = None):
+    """Standard deviations of the lines of ``pixels`` (N,2) of a non-central camera (module
+    docstring): the direction's angle and the line's displacement at ``depth``.
+
+    Args:
+        camera: a model with ``line_jacobian(pixels, depth)``
+            (:meth:`~raycam.models.SplineNoncentral.line_jacobian`).
+        covariance: (P,P) covariance of its ``params``.
+        depth: the reference distance along each line from its foot (the model's unit).
+        align: (N,) bool, the pixels over which the best-fitting rigid motion of the camera
+            frame is removed; None: nothing removed.
+
+    Returns:
+        sigma_direction: (N,) radians; sigma_position: (N,) the model's length unit; NaN where
+        not valid; valid: (N,) bool.
+    """
+    if not callable(getattr(camera, "line_jacobian", None)):
+        raise ValueError(f"line_sigma: camera must be non-central (a line per pixel, line_jacobian); "
+                         f"{type(camera).__name__} is not")
+    return _line_sigma(*camera.line_jacobian(pixels, depth), covariance, depth, align)
+
+
+def _line_sigma(d, X, J, valid, covariance, depth: float, align):
+    """:func:`line_sigma` from the directions, reference points, line Jacobians (N,6,P) and validity."""
+    J = np.where(valid[:, None, None], J, 0.0)
+    if align is not None:
+        use = np.asarray(align, bool) & valid
+        if use.sum() < 3:
+            raise ValueError(f"line_sigma: align selects {int(use.sum())} valid pixels, need 3")
+        # a rigid motion (w, tau) turns d by w x d and moves the line at X by (I - d d^T)(w x X + tau)
+        d0, X0 = np.where(valid[:, None], d, 0.0), np.where(valid[:, None], X, 0.0)
+        Pd = np.eye(3) - d0[:, :, None] * d0[:, None, :]
+        G = np.zeros((len(d), 6, 6))
+        G[:, :3, :3] = -hat(d0)
+        G[:, 3:, :3] = -Pd @ hat(X0)
+        G[:, 3:, 3:] = Pd
+        wt = np.r_[np.full(3, depth), np.ones(3)][:, None]  # both as lengths at the reference depth
+        g = np.linalg.lstsq((wt * G[use]).reshape(-1, 6), (wt * J[use]).reshape(-1, J.shape[2]), rcond=None)[0]
+        J = J - G @ g
+    J2 = J.reshape(-1, J.shape[2])
+    var = np.sum((J2 @ np.asarray(covariance, float)) * J2, axis=1).reshape(len(J), 6)  # one BLAS product
+    var_d, var_x = var[:, :3].sum(axis=1), var[:, 3:].sum(axis=1)
+    return (np.where(valid, np.sqrt(np.maximum(var_d, 0.0)), np.nan),
+            np.where(valid, np.sqrt(np.maximum(var_x, 0.0)), np.nan), valid)
+
+
+def ray_uncertainty_grid(camera, covariance, *, observed=None, columns: int = 40, depth: float | None = None) -> dict:
     """The ray uncertainty on a grid over the image, JSON-ready (the report.json entry).
 
     Args:
         observed: (M,2) the calibration's corners; the common rotation is removed over the grid
             cells that hold one (all valid cells when None).
 
+        depth: a non-central camera's reference depth (required for one; the model's unit).
+
     Returns:
         ``{"u": (nu,), "v": (nv,), "sigma_deg": (nv, nu), "sigma_camera_frame_deg": (nv, nu)}``:
         pixel centres from 0 to width - 1 and height - 1; ``sigma_deg`` with the common rotation
         removed (:func:`ray_sigma`), ``sigma_camera_frame_deg`` in the camera's own frame; None
-        where the camera does not unproject.
+        where the camera does not unproject. A non-central camera (:func:`line_sigma`): the
+        direction's angle in those two, the common rigid motion removed, and besides
+        ``"position_sigma"`` and ``"position_sigma_camera_frame"`` (nv, nu), the line's
+        displacement at ``"reference_depth"``.
     """
     W, H = camera.width, camera.height
     nu = max(2, int(columns))
@@ -175,12 +281,23 @@ def ray_uncertainty_grid(camera, covariance, *, observed=None, columns: int = 40
         iv = np.clip(np.rint(obs[:, 1] / (H - 1) * (nv - 1)).astype(int), 0, nv - 1)
         cells[:] = False
         cells[iv, iu] = True
+
+    def table(sig, scale=1.0):
+        val = (scale * sig).reshape(nv, nu)
+        return [[float(x) if np.isfinite(x) else None for x in row] for row in val]
+
+    deg = np.degrees(1.0)
+    if callable(getattr(camera, "line_jacobian", None)):
+        if depth is None or not np.isfinite(depth) or depth <= 0:
+            raise ValueError(f"ray_uncertainty_grid: depth must be a positive distance for a non-central camera, "
+                             f"got {depth!r}")
+        lines = camera.line_jacobian(q, depth)  # once for both
+        rel_d, rel_x, _ = _line_sigma(*lines, covariance, depth, cells.ravel())
+        abs_d, abs_x, _ = _line_sigma(*lines, covariance, depth, None)
+        return {"u": u.tolist(), "v": v.tolist(), "sigma_deg": table(rel_d, deg),
+                "sigma_camera_frame_deg": table(abs_d, deg), "position_sigma": table(rel_x),
+                "position_sigma_camera_frame": table(abs_x), "reference_depth": float(depth)}
     rays = ray_jacobian(camera, q)  # once: an unprojection is the slow part
     rel, _ = _sigma(*rays, covariance, cells.ravel())
     absolute, _ = _sigma(*rays, covariance, None)
-
-    def table(sig):
-        deg = np.degrees(sig).reshape(nv, nu)
-        return [[float(x) if np.isfinite(x) else None for x in row] for row in deg]
-
-    return {"u": u.tolist(), "v": v.tolist(), "sigma_deg": table(rel), "sigma_camera_frame_deg": table(absolute)}
+    return {"u": u.tolist(), "v": v.tolist(), "sigma_deg": table(rel, deg), "sigma_camera_frame_deg": table(absolute, deg)}

@@ -40,7 +40,9 @@ OUTPUT of --corners (in --out, written atomically)
     report.json                  status, warnings, per-view poses and residuals, every
                                  candidate's held-out error and the chosen model, and the
                                  ray uncertainty over the image (ray_uncertainty: 1 sigma in
-                                 degrees on a grid; raycam show uncertainty)
+                                 degrees on a grid; a non-central or axial model also the
+                                 lines' position 1 sigma at the corners' median distance, in
+                                 the corners' unit; raycam show uncertainty)
     corners.json                 the corners calibrated from (detected with --images/--board)
 
 OUTPUT of --corners FILE --rig (in --out, written atomically)
@@ -503,18 +505,39 @@ def _ray_uncertainty(cal, corners) -> dict:
     from ..calib.ray_uncertainty import intrinsics_covariance, ray_uncertainty_grid
 
     _, pixels, points, *_ = corner_views(corners)
+    lines = callable(getattr(cal.camera, "line_jacobian", None))  # non-central / axial: a line per pixel
     try:
-        cov = intrinsics_covariance(cal.camera, pixels, points, cal.cam_from_target.R, cal.cam_from_target.t)
+        cov = intrinsics_covariance(cal.camera, pixels, points, cal.cam_from_target.R, cal.cam_from_target.t,
+                                    smoothness=_prior_weight(cal) if lines else None)
         seen = [q for q, ok in zip(pixels, cal.posed) if ok]
-        grid = ray_uncertainty_grid(cal.camera, cov.covariance, observed=np.concatenate(seen) if seen else None)
+        grid = ray_uncertainty_grid(cal.camera, cov.covariance, observed=np.concatenate(seen) if seen else None,
+                                    depth=cov.depth if lines else None)
     except (ValueError, np.linalg.LinAlgError) as exc:
         return {"available": False, "reason": str(exc)}
+    method = ("first order: covariance of the intrinsics from the final bundle adjustment (Schur complement over "
+              "the poses, corner noise estimated from the residuals), propagated to each ray's direction; 1 sigma "
+              "in degrees; sigma_deg with the rotation common to the rays where corners were seen removed, "
+              "sigma_camera_frame_deg without")
+    if lines:
+        method = ("first order: covariance of the line field's controls from the final bundle adjustment (its pixel "
+                  "prior included; Schur complement over the poses, corner noise estimated from the residuals), "
+                  "propagated to each pixel's line: sigma_deg the direction's angle (1 sigma, degrees), "
+                  f"position_sigma the line's displacement at reference_depth along it ({cal.units}; the corners' "
+                  "median distance), both with the rigid motion of the camera frame that best "
+                  "fits the lines where corners were seen removed, the *_camera_frame entries without")
     return {"available": True, "model": cal.model, "sigma_px": cov.sigma_px, "n_corners": cov.n_corners,
-            "n_views": cov.n_views, "dof": cov.dof,
-            "method": "first order: covariance of the intrinsics from the final bundle adjustment (Schur "
-                      "complement over the poses, corner noise estimated from the residuals), propagated to "
-                      "each ray's direction; 1 sigma in degrees; sigma_deg with the rotation common to the rays "
-                      "where corners were seen removed, sigma_camera_frame_deg without", **grid}
+            "n_views": cov.n_views, "dof": cov.dof, "method": method, **grid}
+
+
+def _prior_weight(cal) -> float | None:
+    """The smoothness of the chosen non-central fit (its candidate's ``setting``), None if not stated."""
+    import re
+
+    for c in cal.candidates:
+        found = re.search(r"smoothness=([0-9.eE+-]+)", c.setting) if c.chosen else None
+        if found:
+            return float(found.group(1))
+    return None
 
 
 def _detect(args: argparse.Namespace):

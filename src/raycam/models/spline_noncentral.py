@@ -228,6 +228,78 @@ class SplineNoncentral(_SplineModel):
             valid[np.flatnonzero(valid)] = (s >= self.min_support).all(axis=1)
         return valid[0] if np.ndim(pixels) == 1 else valid
 
+    # ------------------------------------------------------------ uncertainty
+
+    def line_jacobian(self, pixels: ArrayLike, depth: float):
+        """Each pixel's line and its derivatives by :attr:`params` (the pixel fixed).
+
+        The line of a pixel is linear in the 16 controls of its cell: ``h = sum_j w_j h_j``
+        (plus the base direction in base mode, which does not move), ``x = x0 + sum_j w_j x_j B``.
+        With ``d = h / |h|``, ``o`` the foot of the perpendicular from the frame origin and the
+        reference point ``X = o + depth d``: ``dd = (I - d d^T) dh / |h|`` and the line's
+        displacement at X, perpendicular to it, ``(I - d d^T) (dx + s dd)`` with
+        ``s = (X - x) . d`` (:mod:`raycam.calib.ray_uncertainty`).
+
+        Args:
+            pixels: (N,2) pixels.
+            depth: distance along each line, from its foot, of the reference point (the
+                model's length unit).
+
+        Returns:
+            directions: (N,3) unit; points: (N,3) the reference points X; jacobian: (N,6,P),
+            rows 0-2 ``dd/dparams`` and 3-5 the displacement at X; NaN where not ``valid``;
+            valid: (N,) as :meth:`rays`.
+        """
+        func = f"{type(self).__name__}.line_jacobian"
+        q = as_float_array(func, "pixels", pixels, (None, 2))
+        depth = check_positive(func, "depth", depth)
+        g, ok = self.grid_coords(q)
+        h, x, _, _, valid, idx, w = self._lines(np.where(ok[:, None], g, [self.grid.x0, self.grid.y0]), False)
+        n = np.linalg.norm(h, axis=1)
+        valid &= ok & (n > 0)
+        d = h / np.where(valid, n, 1.0)[:, None]
+        X = x + (depth - np.sum(x * d, axis=1))[:, None] * d  # the foot (axial too), then depth along d
+        s = np.sum((X - x) * d, axis=1)
+        Pd = _perp(d)
+        B = self._x_basis()[1]
+        k = self.N_OUT
+        per = np.zeros((len(q), 6, k))  # the line's change per unit of one control's outputs (weight 1)
+        per[:, :3, :3] = Pd / np.where(valid, n, 1.0)[:, None, None]
+        per[:, 3:, :3] = s[:, None, None] * per[:, :3, :3]
+        per[:, 3:, 3:] = Pd @ B.T
+        J = np.zeros((len(q), 6, k * self.grid.n_controls))
+        rows = np.flatnonzero(valid)
+        for j in range(16):
+            cols = k * idx[rows, j][:, None] + np.arange(k)
+            J[rows[:, None, None], np.arange(6)[None, :, None], cols[:, None, :]] += w[rows, j][:, None, None] * per[rows]
+        _nan_where(valid, d, X, J)
+        return d, X, J, valid
+
+    def ray_uncertainty(self, pixels: ArrayLike, param_covariance: ArrayLike, *, depth: float, align=None):
+        """First-order standard deviation of each pixel's line (:mod:`raycam.calib.ray_uncertainty`):
+        the angle of its direction and its displacement at ``depth`` along it.
+
+        Args:
+            pixels: (N,2) or (2,) pixels.
+            param_covariance: (P,P) covariance of :attr:`params`.
+            depth: the reference distance (the model's length unit), e.g. the corners' median
+                distance (:func:`raycam.calib.ray_uncertainty.intrinsics_covariance` ``depth``).
+            align: (N,) bool or None: the pixels over which the best-fitting rigid motion of the
+                camera frame is removed (None: in the camera's own frame).
+
+        Returns:
+            sigma_direction_rad: (N,); sigma_position: (N,) in the model's length unit; NaN
+            where not ``valid``; valid: (N,) bool, as :meth:`rays`.
+        """
+        from ..calib.ray_uncertainty import line_sigma
+
+        func = f"{type(self).__name__}.ray_uncertainty"
+        P = self.N_OUT * self.grid.n_controls
+        cov = as_float_array(func, "param_covariance", param_covariance, (P, P))
+        q = as_float_array(func, "pixels", pixels, [(None, 2), (2,)])
+        out = line_sigma(self, np.atleast_2d(q), cov, depth, align=align)
+        return tuple(o[0] for o in out) if q.ndim == 1 else out
+
     # ------------------------------------------------------------ projection
 
     def _residual(self, X: NDArray, p: NDArray, jac: bool):

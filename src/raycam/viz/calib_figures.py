@@ -458,10 +458,9 @@ def ray_uncertainty_figure(data: CalibrationData, path: str | Path | None) -> Pa
     report's ``ray_uncertainty`` grid, raycam.calib.ray_uncertainty, interpolated smoothly), as
     colour with contour lines at round values, the calibration's corners as small dots: where
     the camera is known well (inside the boards' coverage) and where it is extrapolated (not
-    drawn)."""
-    from matplotlib.colors import LogNorm
-    from matplotlib.ticker import FuncFormatter, NullFormatter
-
+    drawn). A non-central or axial camera (the grid has ``position_sigma``): a second panel
+    beside it, the standard deviation of each pixel's line position at the report's
+    ``reference_depth`` (the corners' median distance)."""
     plt = _pyplot()
     ru = data.ray_uncertainty
     if not isinstance(ru, dict) or not ru.get("available", "sigma_deg" in ru):
@@ -469,19 +468,49 @@ def ray_uncertainty_figure(data: CalibrationData, path: str | Path | None) -> Pa
             "the report has no ray_uncertainty (written by the corner route of raycam calibrate, --corners or "
             "--images; a per-pixel calibration has no intrinsics covariance)")
         raise ValueError(f"show: the ray uncertainty is not available: {why}")
+    keys = ["sigma_deg"] + (["position_sigma"] if "position_sigma" in ru else [])
     try:
         u, v = np.asarray(ru["u"], float), np.asarray(ru["v"], float)
-        sig = np.array([[np.nan if x is None else x for x in row] for row in ru["sigma_deg"]], float)
+        grids = [np.array([[np.nan if x is None else x for x in row] for row in ru[k]], float) for k in keys]
+        depth = float(ru["reference_depth"]) if len(keys) > 1 else None
     except (KeyError, TypeError, ValueError) as exc:
         raise ValueError(f"show: the report's ray_uncertainty is malformed ({type(exc).__name__}: {exc})") from None
-    if (sig.shape != (len(v), len(u)) or len(u) < 2 or len(v) < 2 or not np.isfinite(sig).any()
-            or np.nanmin(sig) <= 0 or np.any(np.diff(u) <= 0) or np.any(np.diff(v) <= 0)):
-        raise ValueError(f"show: the report's ray_uncertainty is malformed: sigma_deg {sig.shape} on a "
-                         f"{len(u)} x {len(v)} grid, needs positive values on increasing u and v")
-    fu, fv, fine = _fine_map(data, u, v, sig)
-    if not (np.isfinite(np.where(calibrated_cells(data, u, v), sig, np.nan)).any() and np.isfinite(fine).any()):
-        raise ValueError("show: the report's ray_uncertainty has no value inside the region of the corners")
-    fig, ax = plt.subplots(figsize=(8.8, 8 * data.height / data.width + 0.8))
+    if depth is not None and not (np.isfinite(depth) and depth > 0):
+        raise ValueError(f"show: the report's ray_uncertainty is malformed: reference_depth {depth!r}, needs a "
+                         "positive distance")
+    fines = []
+    for key, sig in zip(keys, grids):
+        if (sig.shape != (len(v), len(u)) or len(u) < 2 or len(v) < 2 or not np.isfinite(sig).any()
+                or np.nanmin(sig) <= 0 or np.any(np.diff(u) <= 0) or np.any(np.diff(v) <= 0)):
+            raise ValueError(f"show: the report's ray_uncertainty is malformed: {key} {sig.shape} on a "
+                             f"{len(u)} x {len(v)} grid, needs positive values on increasing u and v")
+        fu, fv, fine = _fine_map(data, u, v, sig)
+        if not (np.isfinite(np.where(calibrated_cells(data, u, v), sig, np.nan)).any() and np.isfinite(fine).any()):
+            raise ValueError("show: the report's ray_uncertainty has no value inside the region of the corners")
+        fines.append((fu, fv, fine))
+    n = len(fines)
+    fig, axes = plt.subplots(1, n, figsize=(8.8 * n, 8 * data.height / data.width + 0.8), squeeze=False)
+    noise = ru.get("sigma_px")
+    note = f", corner noise {noise:.3g} px" if isinstance(noise, (int, float)) else ""
+    units = data.units or "length unit"
+    what = [("ray direction 1 sigma (deg, log scale)", "ray uncertainty (1 sigma)", "deg")]
+    if depth is not None:
+        what.append((f"line position 1 sigma at {depth:.4g} {units} (log scale)",
+                     f"line position uncertainty (1 sigma) at the corners' depth, {depth:.4g} {units},", units))
+    for ax, (fu, fv, fine), (label, title, unit) in zip(axes[0], fines, what):
+        _uncertainty_panel(fig, ax, data, fu, fv, fine, label)
+        ax.set_title(f"{data.title}: {title} over the boards' region\nmedian {np.nanmedian(fine):.3g} {unit}, max "
+                     f"{np.nanmax(fine):.3g} {unit}{note}" + ("; the frame's rigid motion removed" if n > 1 else "") +
+                     "\n(cyan dots: the corners; dashed: the edge of the boards' region; grey: beyond it, or no ray)",
+                     fontsize=9)
+    return _finish(fig, path)
+
+
+def _uncertainty_panel(fig, ax, data: CalibrationData, fu, fv, fine, label: str) -> None:
+    """One map of :func:`ray_uncertainty_figure`: log colour, round contours, corners, region edge."""
+    from matplotlib.colors import LogNorm
+    from matplotlib.ticker import FuncFormatter, NullFormatter
+
     ax.set_facecolor("0.85")
     lo, hi = float(np.nanmin(fine)), float(np.nanmax(fine))
     norm = LogNorm(lo, max(hi, lo * 1.01))
@@ -489,7 +518,7 @@ def ray_uncertainty_figure(data: CalibrationData, path: str | Path | None) -> Pa
     image = ax.imshow(np.ma.masked_invalid(fine), extent=(fu[0] - su / 2, fu[-1] + su / 2, fv[-1] + sv / 2,
                                                           fv[0] - sv / 2),
                       origin="upper", interpolation="nearest", cmap="magma", norm=norm)
-    bar = fig.colorbar(image, ax=ax, label="ray direction 1 sigma (deg, log scale)", shrink=0.8)
+    bar = fig.colorbar(image, ax=ax, label=label, shrink=0.8)
     levels = nice_levels(lo, hi) if hi > lo * 1.05 else np.zeros(0)
     if len(levels):  # the same round values on the bar as on the contours, in decimals
         bar.set_ticks(np.r_[lo, levels, hi] if len(levels) < 2 else levels)
@@ -505,12 +534,6 @@ def ray_uncertainty_figure(data: CalibrationData, path: str | Path | None) -> Pa
     ax.contour(fu, fv, np.isfinite(fine).astype(float), levels=[0.5], colors="c", linewidths=0.8,
                linestyles="--")
     _frame(ax, data)
-    noise = ru.get("sigma_px")
-    note = f", corner noise {noise:.3g} px" if isinstance(noise, (int, float)) else ""
-    ax.set_title(f"{data.title}: ray uncertainty (1 sigma) over the boards' region\nmedian {np.nanmedian(fine):.3g} "
-                 f"deg, max {hi:.3g} deg{note}\n(cyan dots: the corners; dashed: the edge of the boards' region; "
-                 "grey: beyond it, or no ray)", fontsize=9)
-    return _finish(fig, path)
 
 
 #: name -> figure function, for ``raycam show``

@@ -1,0 +1,142 @@
+"""The first-order line uncertainty of non-central and axial splines: the line Jacobian against
+finite differences, and the predicted spread of the aligned lines against a seeded Monte Carlo
+of the corner bundle adjustment (re-noised corners refitted)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import raycam.sim as sim
+from raycam.calib.corner_bundle import ILL_CONDITIONED_DAMPING, CornerTable, adjust
+from raycam.calib.ray_uncertainty import _with_prior, intrinsics_covariance, line_sigma, ray_uncertainty_grid
+from raycam.geometry import hat
+from raycam.models import KannalaBrandt, SplineAxial, SplineCentral, SplineNoncentral
+from raycam.sim.corner_views import board_points, simulate_corner_views
+
+BOARD = board_points(8, 6, 0.03)
+DEVICE = sim.device("fisheye-noncentral", width=160, height=120, fov_deg=100.0, pupil_shift=0.01)
+Q = np.stack(np.meshgrid(np.arange(8.0, 160.0, 12.0), np.arange(8.0, 120.0, 12.0)), -1).reshape(-1, 2)
+Q = Q[np.linalg.norm(Q - [79.5, 59.5], axis=1) < 45.0]  # where the corners are
+
+
+def _truth(kind):
+    if kind == "axial":
+        return SplineAxial.from_camera(DEVICE, np.zeros(3), np.array([0.0, 0.0, 1.0]), grid=4)
+    return SplineNoncentral.from_camera(DEVICE, grid=4)
+
+
+def _base_mode(rng):
+    kb = KannalaBrandt(640, 480, 300.0, 300.0, 320.0, 240.0, (0.0, 0.0, 0.0, 0.0))
+    cam = SplineNoncentral.from_central(SplineCentral.from_camera(kb, 6))
+    return cam.with_params(cam.params + 1e-3 * rng.normal(size=cam.params.size))
+
+
+@pytest.mark.parametrize("kind", ["axial", "noncentral", "base"])
+def test_line_jacobian_matches_finite_differences(kind, rng):
+    cam = _base_mode(rng) if kind == "base" else _truth(kind).with_support(None)
+    W, H = cam.width, cam.height
+    U, V = np.meshgrid(np.linspace(30, W - 30, 5), np.linspace(30, H - 30, 4))
+    q = np.c_[U.ravel(), V.ravel()]
+    d, X, J, ok = cam.line_jacobian(q, 0.25)
+    assert ok.all() and J.shape == (len(q), 6, len(cam.params))
+    r, _ = cam.rays(q)
+    np.testing.assert_allclose(d, r.directions, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(X - r.origins - np.sum((X - r.origins) * d, 1)[:, None] * d, axis=1),
+                               0.0, atol=1e-12)  # X is on the line
+    p0 = cam.params
+
+    def line_change(p):  # direction, and the line's displacement at X perpendicular to it
+        rr, _ = cam.with_params(p).rays(q)
+        v = X - rr.origins
+        return np.c_[rr.directions, -(v - np.sum(v * rr.directions, 1)[:, None] * rr.directions)]
+
+    for k in rng.choice(len(p0), 10, replace=False):
+        e = np.zeros_like(p0)
+        e[k] = 1e-6
+        fd = (line_change(p0 + e) - line_change(p0 - e)) / 2e-6
+        np.testing.assert_allclose(J[:, :, k], fd, atol=1e-7 * max(1.0, np.abs(fd).max()))
+
+
+def _rigid_basis(d, X):
+    """(N,6,6): a rigid motion (w, tau) of the frame moves direction and line at X by G @ [w, tau]."""
+    Pd = np.eye(3) - d[:, :, None] * d[:, None, :]
+    G = np.zeros((len(d), 6, 6))
+    G[:, :3, :3], G[:, 3:, :3], G[:, 3:, 3:] = -hat(d), -Pd @ hat(X), Pd
+    return G
+
+
+@pytest.mark.parametrize("kind", ["axial", "noncentral"])
+def test_prediction_matches_monte_carlo(kind):
+    """20 seeded re-noised (0.2 px) corner sets of a device of the model's class, each refitted
+    with the route's prior from the truth: the RMS change of each line after the best-fitting
+    rigid motion of the frame (direction angle; displacement at the corners' median depth)
+    against the first-order sigma with the gauge removed. Measured (medians over the pixels):
+    the prediction is 1.22-1.50 times the sampled spread (the residual-based corner noise
+    estimate is 0.227 / 0.244 px, 1.14 / 1.22 times the true 0.2, and the prior pulls every
+    refit towards the truth); every pixel within 0.99-1.90. Without the gauge removal the
+    prediction is 3.5-32 times larger (the test then fails)."""
+    rng = np.random.default_rng(3)
+    truth = _truth(kind)
+    cs, poses = simulate_corner_views(truth.with_support(None), 10, rng, board=BOARD, distance=0.25,
+                                      max_angle_rad=0.6, tilt_rad=0.6, noise_px=0.0, min_corners=20)
+    P = [np.asarray(v.pixels) for v in cs.views]
+    X = [np.asarray(v.points) for v in cs.views]
+    truth = truth.with_support(np.concatenate(P))
+    table = CornerTable.from_views(P, X)
+    Xc = np.einsum("mab,mb->ma", poses.R[table.view], table.points) + poses.t[table.view]
+    depth = float(np.median(np.linalg.norm(Xc, axis=1)))
+    prior = _with_prior(truth, table, Xc, depth, 0.1)
+    d0, X0, _, ok = truth.line_jacobian(Q, depth)
+    assert ok.all()
+    G = _rigid_basis(d0, X0)
+    wt = np.r_[np.full(3, depth), np.ones(3)][:, None]
+    aligned, pred = [], None
+    for it in range(20):
+        noisy = [p + rng.normal(0, 0.2, p.shape) for p in P]
+        tab = CornerTable.from_views(noisy, X)
+        res = adjust(prior.with_observed(tab.pixels), tab, poses.R, poses.t, loss="squared", max_iterations=100,
+                     tolerance=1e-12, min_damping=ILL_CONDITIONED_DAMPING)
+        r, _ = res.model.model.rays(Q)
+        v = X0 - r.origins
+        delta = np.c_[r.directions - d0, -(v - np.sum(v * r.directions, 1)[:, None] * r.directions)]
+        g = np.linalg.lstsq((wt * G).reshape(-1, 6), (wt[:, 0] * delta).ravel(), rcond=None)[0]
+        aligned.append(delta - G @ g)
+        if it == 0:
+            c = intrinsics_covariance(res.model.model, noisy, X, res.R, res.t, smoothness=0.1)
+            assert abs(c.depth - depth) < 0.05 * depth and 0.2 < c.sigma_px < 0.26
+            everywhere = np.ones(len(Q), bool)
+            pred = line_sigma(res.model.model, Q, c.covariance, c.depth, align=everywhere)
+            frame = line_sigma(res.model.model, Q, c.covariance, c.depth)
+    aligned = np.array(aligned)
+    mc_dir = np.sqrt(np.mean(np.sum(aligned[:, :, :3] ** 2, axis=2), axis=0))
+    mc_pos = np.sqrt(np.mean(np.sum(aligned[:, :, 3:] ** 2, axis=2), axis=0))
+    for p, mc in ((pred[0], mc_dir), (pred[1], mc_pos)):  # without the gauge removal: 5-17 times
+        ratio = p / mc
+        assert 1.0 < np.median(ratio) < 1.7 and np.all((ratio > 0.7) & (ratio < 2.5)), ratio
+    assert np.median(frame[0]) > 3 * np.median(pred[0]) and np.median(frame[1]) > 10 * np.median(pred[1])
+
+
+def test_grid_and_degenerate_inputs(rng):
+    truth = _truth("axial")
+    cs, poses = simulate_corner_views(truth.with_support(None), 4, rng, board=BOARD, distance=0.25,
+                                      max_angle_rad=0.6, tilt_rad=0.6, noise_px=0.2, min_corners=20)
+    P = [np.asarray(v.pixels) for v in cs.views]
+    X = [np.asarray(v.points) for v in cs.views]
+    c = intrinsics_covariance(truth, P, X, poses.R, poses.t)
+    g = ray_uncertainty_grid(truth, c.covariance, observed=np.concatenate(P), columns=8, depth=c.depth)
+    assert np.shape(g["sigma_deg"]) == (6, 8) and np.shape(g["position_sigma"]) == (6, 8)
+    assert g["reference_depth"] == c.depth
+    s, x, ok = line_sigma(truth, Q, c.covariance, c.depth, align=np.ones(len(Q), bool))
+    one = truth.ray_uncertainty(Q[3], c.covariance, depth=c.depth, align=None)
+    np.testing.assert_allclose(one[:2], [v[3] for v in line_sigma(truth, Q, c.covariance, c.depth)[:2]])
+    with pytest.raises(ValueError, match="ray_uncertainty_grid: depth must be a positive distance"):
+        ray_uncertainty_grid(truth, c.covariance)
+    with pytest.raises(ValueError, match="line_sigma: align selects 2 valid pixels, need 3"):
+        line_sigma(truth, Q, c.covariance, c.depth, align=np.arange(len(Q)) < 2)
+    with pytest.raises(ValueError, match="SplineAxial.ray_uncertainty: param_covariance must have shape"):
+        truth.ray_uncertainty(Q, np.eye(3), depth=1.0)
+    with pytest.raises(ValueError, match="SplineAxial.line_jacobian: depth"):
+        truth.line_jacobian(Q, -1.0)
+    with pytest.raises(ValueError, match="line_sigma: camera must be non-central.*KannalaBrandt"):
+        line_sigma(KannalaBrandt(640, 480, 300.0, 300.0, 320.0, 240.0, (0.0,) * 4), Q, np.eye(8), 1.0)
