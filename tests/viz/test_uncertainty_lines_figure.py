@@ -8,6 +8,8 @@ import pytest
 
 pytest.importorskip("matplotlib")
 
+import matplotlib.pyplot as plt  # noqa: E402
+
 from raycam.models import PinholeBrown  # noqa: E402
 from raycam.viz.calib_data import CalibrationData, ViewData  # noqa: E402
 from raycam.viz.calib_figures import ray_uncertainty_figure  # noqa: E402
@@ -33,6 +35,7 @@ def test_two_panels_direction_and_position(rng):
     assert 0.2 <= shown.min() and shown.max() <= 0.2 * 3 + 1e-9  # the position grid, not the direction's
     bars = [ax.get_ylabel() for ax in fig.axes if not ax.images]
     assert any("line position 1 sigma at 500 mm" in b for b in bars)
+    plt.close(fig)
 
 
 def test_a_central_report_keeps_one_panel(rng):
@@ -40,6 +43,7 @@ def test_a_central_report_keeps_one_panel(rng):
     del data.ray_uncertainty["position_sigma"], data.ray_uncertainty["reference_depth"]
     fig = ray_uncertainty_figure(data, None)
     assert len([ax for ax in fig.axes if ax.images]) == 1
+    plt.close(fig)
 
 
 @pytest.mark.parametrize("extra, match", [({"reference_depth": -1.0}, "reference_depth -1.0, needs a positive"),

@@ -5,7 +5,8 @@ when present). WHAT is one of: coverage (each view's corners and board outline o
 image), residuals (residual vectors over the image; --view NAME for one image's),
 residuals-per-image (RMS and max per image), poses (the boards and a fan of rays in the camera
 frame, 3D), uncertainty (each pixel's ray-direction standard deviation over the image, from
-report.json's ray_uncertainty, which the corner route of raycam calibrate writes), or all.
+report.json's ray_uncertainty, which the corner route of raycam calibrate writes; a non-central
+or axial camera also its lines' position at the corners' depth, beside it), or all.
 PNG by default, written to DIR/<what>.png unless --out.
 
 On screen only when asked: --display opens the figures in a window (matplotlib's interactive
