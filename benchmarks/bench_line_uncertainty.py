@@ -53,16 +53,15 @@ def main() -> None:
             print(f"| {model} | {t1 - t0:.1f} | not available: {e['reason']} |")
             continue
         seen = _seen_cells(e, pixels)
-
-        def stat(key, agg):
-            a = np.array(e[key], float)[seen]
-            return agg(a[np.isfinite(a)])
-        pos = (f"{stat('position_sigma', np.median):.3g} / {stat('position_sigma', np.max):.3g} {cal.units}",
-               f"{stat('position_sigma_camera_frame', np.median):.3g}") if "position_sigma" in e else ("-", "-")
+        stat = {key: np.array(e[key], float)[seen] for key in e if key.startswith(("sigma_deg", "sigma_camera",
+                                                                                    "position_sigma"))}
+        stat = {key: a[np.isfinite(a)] for key, a in stat.items()}
+        pos = (f"{np.median(stat['position_sigma']):.3g} / {np.max(stat['position_sigma']):.3g} {cal.units}",
+               f"{np.median(stat['position_sigma_camera_frame']):.3g}") if "position_sigma" in e else ("-", "-")
         depth = f"{e['reference_depth']:.4g} {cal.units}" if "reference_depth" in e else "-"
         print(f"| {model} | {t1 - t0:.1f} | {t2 - t1:.2f} | {c2 - c1:.2f} | {e['sigma_px']:.4g} | {depth} | "
-              f"{stat('sigma_deg', np.median):.3g} / {stat('sigma_deg', np.max):.3g} | "
-              f"{stat('sigma_camera_frame_deg', np.median):.3g} | {pos[0]} | {pos[1]} |")
+              f"{np.median(stat['sigma_deg']):.3g} / {np.max(stat['sigma_deg']):.3g} | "
+              f"{np.median(stat['sigma_camera_frame_deg']):.3g} | {pos[0]} | {pos[1]} |")
 
 
 if __name__ == "__main__":

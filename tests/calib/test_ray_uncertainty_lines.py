@@ -128,8 +128,11 @@ def test_grid_and_degenerate_inputs(rng):
     assert np.shape(g["sigma_deg"]) == (6, 8) and np.shape(g["position_sigma"]) == (6, 8)
     assert g["reference_depth"] == c.depth
     s, x, ok = line_sigma(truth, Q, c.covariance, c.depth, align=np.ones(len(Q), bool))
+    s0, x0, _ = line_sigma(truth, Q, c.covariance, c.depth)
+    assert ok.all() and np.all(s > 0) and np.all(x > 0)
+    assert np.median(s) < np.median(s0) and np.median(x) < np.median(x0)  # the frame's motion removed
     one = truth.ray_uncertainty(Q[3], c.covariance, depth=c.depth, align=None)
-    np.testing.assert_allclose(one[:2], [v[3] for v in line_sigma(truth, Q, c.covariance, c.depth)[:2]])
+    np.testing.assert_allclose(one[:2], [s0[3], x0[3]])
     with pytest.raises(ValueError, match="ray_uncertainty_grid: depth must be a positive distance"):
         ray_uncertainty_grid(truth, c.covariance)
     with pytest.raises(ValueError, match="line_sigma: align selects 2 valid pixels, need 3"):

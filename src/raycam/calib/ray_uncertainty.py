@@ -129,10 +129,9 @@ def _with_prior(camera, table, Xc, depth: float, smoothness: float | None):
     from .corners_noncentral import NoncentralOptions, PixelPrior
 
     _, ok, dX, _ = camera.project(Xc, return_jacobian=True, start=table.pixels)
-    r = np.linalg.norm(Xc, axis=1)
-    f = np.linalg.norm(dX[ok], axis=(1, 2)) / np.sqrt(2.0) * r[ok]
     if not ok.any():
         raise ValueError("intrinsics_covariance: the camera projects none of the corners")
+    f = np.linalg.norm(dX[ok], axis=(1, 2)) / np.sqrt(2.0) * np.linalg.norm(Xc[ok], axis=1)
     ref = None if camera.reference is None else np.asarray(camera.reference, float).ravel()
     w = NoncentralOptions().smoothness if smoothness is None else float(smoothness)
     return PixelPrior(camera, float(np.median(f)), depth, w, reference=ref, observed=table.pixels)
@@ -256,7 +255,6 @@ def ray_uncertainty_grid(camera, covariance, *, observed=None, columns: int = 40
     Args:
         observed: (M,2) the calibration's corners; the common rotation is removed over the grid
             cells that hold one (all valid cells when None).
-
         depth: a non-central camera's reference depth (required for one; the model's unit).
 
     Returns:
