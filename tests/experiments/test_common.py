@@ -46,3 +46,17 @@ def test_markdown_table_and_percent():
     t = markdown_table(["a", "b"], [[1, 0.123456], [None, float("nan")]])
     assert t.splitlines()[0] == "| a | b |" and "0.1235" in t and "nan" in t
     assert percent(0.5, 2.0) == 25.0
+
+
+def test_failed_label_writes_the_status_upright_in_the_slot():
+    pytest.importorskip("matplotlib")
+    from raycam.experiments.common import failed_label, pyplot
+
+    plt = pyplot()
+    fig, ax = plt.subplots()
+    ax.set_yscale("log")
+    failed_label(ax, 2.0, "NOT_CONVERGED", color="r")
+    (t,) = ax.texts
+    assert t.get_text() == "failed: NOT_CONVERGED" and t.get_position() == (2.0, 0.03)
+    assert t.get_rotation() == 90 and t.get_transform() == ax.get_xaxis_transform()
+    plt.close(fig)

@@ -292,3 +292,28 @@ def test_absolute_orientation_with_exactly_three_points(rng):
     assert est.distance_to(gt)[0] < 1e-10  # the zero-weight outlier is ignored
     with pytest.raises(ValueError, match="needs at least 3 points with non-zero weight, got 2"):
         absolute_orientation(a, gt.apply(a), weights=[1.0, 1.0, 0.0])
+
+
+def test_rotation_defect_is_the_one_check_of_pose_and_pose_matrices(rng):
+    """Pose and the tensors' 4x4 pose matrices refuse the same matrices (one home for the check)."""
+    from raycam.geometry import rotation_defect
+    from raycam.tensors.construction import _check_rigid
+
+    R = so3_exp(rng.normal(size=(4, 3)))
+    R[1] *= 1.0 + 1e-5                       # not orthonormal
+    R[2] = R[2] @ np.diag([1.0, 1.0, -1.0])  # a reflection: orthonormal, det -1
+    R[3] *= 1.0 + 1e-7                       # within the tolerance
+    bad, err = rotation_defect(R)
+    assert bad.tolist() == [False, True, True, False]
+    assert err[0] < 1e-14 and err[2] < 1e-14 and 1.9e-5 < err[1] < 2.1e-5
+    for k in range(4):
+        M = np.tile(np.eye(4), (2, 1, 1))
+        M[1, :3, :3] = R[k]
+        if bad[k]:
+            with pytest.raises(ValueError, match=r"Pose: R must be a rotation"):
+                Pose(R[k])
+            with pytest.raises(ValueError, match=r"f: cams_from_world\[1\] must be a rigid motion"):
+                _check_rigid("f", M)
+        else:
+            Pose(R[k])
+            _check_rigid("f", M)

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .common import decimal_log_axis, markdown_table, pyplot, save_figure, simulate_calibration, text_table
+from .common import decimal_log_axis, failed_label, markdown_table, pyplot, save_figure, simulate_calibration, text_table
 from .table3 import run_device
 
 __all__ = ["DEVICES", "run", "format_table", "to_markdown", "plot"]
@@ -105,8 +105,7 @@ def plot(rows: list[dict], path) -> None:
                     continue
                 xi = i + width * (k - (len(models) - 1) / 2)
                 if not r["success"]:
-                    ax.text(xi, 0.03, f"failed: {r['status']}", transform=ax.get_xaxis_transform(), rotation=90,
-                            ha="center", va="bottom", fontsize=6.5, color=c)
+                    failed_label(ax, xi, r["status"], color=c, fontsize=6.5)
                     continue
                 err = float(r["ray_angle_deg"])
                 exact |= err < EXACT_DEG

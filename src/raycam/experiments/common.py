@@ -179,6 +179,13 @@ def save_figure(fig, path, *, dpi: int = 110) -> None:
         pyplot().close(fig)
 
 
+def failed_label(ax, x: float, status, *, color, fontsize: float = 7) -> None:
+    """Write ``failed: <status>`` upright in a figure's slot at ``x`` where a run failed (no bar
+    or marker to draw), from just above the axis' bottom edge whatever its scale."""
+    ax.text(x, 0.03, f"failed: {status}", transform=ax.get_xaxis_transform(), rotation=90,
+            ha="center", va="bottom", fontsize=fontsize, color=color)
+
+
 def decimal_log_axis(axis, *, subs=(1.0, 2.0, 5.0)) -> None:
     """Label a log-scaled axis (``ax.yaxis``) in plain decimals at ``subs`` times its decades
     (``(1.0,)`` for a long range) and no minor labels (matplotlib's default wrote "3x10^-1" at

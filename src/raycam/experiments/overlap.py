@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .common import decimal_log_axis, markdown_table, pyplot, save_figure, simulate_calibration, text_table
+from .common import decimal_log_axis, failed_label, markdown_table, pyplot, save_figure, simulate_calibration, text_table
 from .table3 import run_device
 
 __all__ = ["SESSIONS", "DEVICES", "run", "format_table", "to_markdown", "plot"]
@@ -85,8 +85,7 @@ def plot(rows: list[dict], path) -> None:
             if r["success"]:
                 ax.bar(xi, max(r["rotation_deg"], 1e-12), width=0.4, color=c)
             else:
-                ax.text(xi, 0.03, f"failed: {r['status']}", transform=ax.get_xaxis_transform(), rotation=90,
-                        ha="center", va="bottom", fontsize=7, color=c)
+                failed_label(ax, xi, r["status"], color=c)
     ax.set_xticks(range(len(slots)), [f"{d}\nreach {reach}" for d, reach in slots], fontsize=7, rotation=45,
                   ha="right", rotation_mode="anchor")
     ax.set_yscale("log")

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .common import GRID, decimal_log_axis, markdown_table, pyplot, save_figure, simulate_calibration
+from .common import GRID, decimal_log_axis, failed_label, markdown_table, pyplot, save_figure, simulate_calibration
 
 __all__ = ["DEVICES", "SEED", "run_device", "run_pair", "run", "findings", "format_table", "to_markdown", "plot"]
 
@@ -264,8 +264,7 @@ def plot(rows: list[dict], path) -> None:
         a.set_xticks(x, labels, fontsize=8, rotation=55, ha="right", rotation_mode="anchor")
         a.grid(axis="y", alpha=0.3)
         for i in np.flatnonzero(~ok):
-            a.text(i, 0.03, f"failed: {rows[i]['status']}", transform=a.get_xaxis_transform(), rotation=90,
-                   ha="center", va="bottom", fontsize=7, color="0.3")
+            failed_label(a, i, rows[i]["status"], color="0.3")
     key = [Patch(color="tab:blue", label="central (C)"), Patch(color="tab:orange", label="non-central (NC)"),
            Line2D([], [], color="k", lw=2, label="the seed's Table 3")]
     fig.suptitle("Table 3: bundle adjustment of the seed's cameras, central vs non-central", fontsize=10, y=0.99)

@@ -26,6 +26,7 @@ from .poses import (
     project_to_so3,
     quat_wxyz_to_matrix,
     rotation_angle,
+    rotation_defect,
     so3_exp,
     so3_log,
 )

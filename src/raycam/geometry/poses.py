@@ -25,6 +25,7 @@ __all__ = [
     "quat_wxyz_to_matrix",
     "matrix_to_quat_wxyz",
     "MAX_ROTVEC_COMPONENT",
+    "rotation_defect",
 ]
 
 #: the largest rotation-vector component so3_exp takes: beyond ~1.3e154 rad the squared angle
@@ -162,6 +163,16 @@ def matrix_to_quat_wxyz(R: ArrayLike) -> NDArray[np.float64]:
     return q
 
 
+def rotation_defect(R: NDArray[np.float64]) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:
+    """Which of the matrices ``R`` (...,3,3) are no rotation, and each one's ``|R^T R - I|``.
+
+    A matrix is refused (True) when ``|R^T R - I| > 1e-6`` (not orthonormal) or its determinant
+    is negative (a reflection): the check of :class:`Pose` and of every pose matrix a user gives.
+    """
+    err = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max(axis=(-2, -1))
+    return (err > 1e-6) | (np.linalg.det(R) < 0), err
+
+
 class Pose:
     """A rigid transform ``b_from_a``: ``x_b = R @ x_a + t``.
 
@@ -189,9 +200,9 @@ class Pose:
         if R.shape[:-1] != t.shape:
             raise ValueError(f"Pose: R {R.shape} and t {t.shape} do not describe the same number of poses")
         if check:
-            err = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max() if R.size else 0.0
-            if err > 1e-6 or np.any(np.linalg.det(R) < 0):
-                raise ValueError(f"Pose: R must be a rotation matrix (orthonormal, det +1); |R^T R - I| = {err:.2e}")
+            bad, err = rotation_defect(R)
+            if np.any(bad):
+                raise ValueError(f"Pose: R must be a rotation matrix (orthonormal, det +1); |R^T R - I| = {err.max():.2e}")
         self.R = R
         self.t = t
 

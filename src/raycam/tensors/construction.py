@@ -50,7 +50,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .._validate import as_float_array, check_choice
-from ..geometry.poses import Pose, hat
+from ..geometry.poses import Pose, hat, rotation_defect
 
 __all__ = [
     "SEED_PLUCKER_PAIRS",
@@ -86,9 +86,9 @@ def dm_signs(n_views: int) -> NDArray[np.float64]:
 def _check_rigid(func: str, mats: NDArray[np.float64]) -> None:
     """Refuse a 4x4 matrix that is not a rigid motion [R t; 0 0 0 1], naming its index."""
     R = mats[:, :3, :3]
-    err = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max(axis=(1, 2)) if len(R) else np.zeros(0)
+    not_rotation, err = rotation_defect(R)
     bottom = np.abs(mats[:, 3] - [0.0, 0.0, 0.0, 1.0]).max(axis=1) if len(R) else np.zeros(0)
-    bad = np.flatnonzero((err > 1e-6) | (np.linalg.det(R) < 0) | (bottom > 1e-12))
+    bad = np.flatnonzero(not_rotation | (bottom > 1e-12))
     if bad.size:
         i = int(bad[0])
         raise ValueError(f"{func}: cams_from_world[{i}] must be a rigid motion [R t; 0 0 0 1] with R a rotation "
