@@ -30,7 +30,11 @@ __all__ = [
     "check_same_length",
     "finite_result",
     "fmt_shape",
+    "check_input_file",
+    "parse_float",
+    "parse_image_side",
     "read_input_file",
+    "read_input_text",
     "unit_vectors",
 ]
 
@@ -217,20 +221,82 @@ def finite_result(func: str, what: str, arr: NDArray[np.float64], hint: str) -> 
     return arr
 
 
-def read_input_file(func: str, path: str | os.PathLike[str], *, max_bytes: int | None = None) -> bytes:
-    """The bytes of an input file, refusing before opening it what would hang or exhaust memory.
+#: the most a text input file (corners, a camera model, another tool's files) may hold: refused before reading
+MAX_TEXT_BYTES = 1 << 30
+#: the largest image side a file may give (as :data:`raycam.capture.observations.MAX_IMAGE_SIDE`)
+MAX_FILE_IMAGE_SIDE = 1 << 20
 
-    A named pipe blocks ``open`` until a writer comes and a device (``/dev/zero``) reads
-    forever: both were a hang. Raises FileNotFoundError (no such path), IsADirectoryError, or
-    OSError ``"<func>: not a regular file (a pipe, a socket or a device)"`` with the path as
-    ``filename``; ValueError when the file is larger than ``max_bytes``.
-    """
-    st = os.stat(path)  # FileNotFoundError, PermissionError as they are
+
+def _refuse_kind(func: str, path, st: os.stat_result, max_bytes: int | None) -> None:
     if stat.S_ISDIR(st.st_mode):
         raise IsADirectoryError(errno.EISDIR, os.strerror(errno.EISDIR), str(path))
     if not stat.S_ISREG(st.st_mode):
         raise OSError(errno.EINVAL, f"{func}: not a regular file (a pipe, a socket or a device)", str(path))
     if max_bytes is not None and st.st_size > max_bytes:
         raise ValueError(f"{func}: {path} is {st.st_size} bytes, more than the {max_bytes} such a file can be")
-    with open(path, "rb") as fh:
-        return fh.read()
+
+
+def check_input_file(func: str, path: str | os.PathLike[str], *, max_bytes: int | None = None) -> None:
+    """Refuse, before any work, a path that :func:`read_input_file` would refuse (a missing
+    file, a folder, a pipe, a device, a file larger than ``max_bytes``), with its errors."""
+    _refuse_kind(func, path, os.stat(path), max_bytes)  # FileNotFoundError, PermissionError as they are
+
+
+def read_input_file(func: str, path: str | os.PathLike[str], *, max_bytes: int | None = None) -> bytes:
+    """The bytes of an input file, refusing what would hang or exhaust memory.
+
+    A named pipe blocks ``open`` until a writer comes and a device (``/dev/zero``) reads
+    forever: both were a hang. The file is opened without blocking and what was opened is
+    checked (``fstat`` of the descriptor, not a look at the name before opening it: a name
+    swapped for a pipe in between was read). Raises FileNotFoundError (no such path),
+    IsADirectoryError, or OSError ``"<func>: not a regular file (a pipe, a socket or a
+    device)"`` with the path as ``filename``; ValueError when the file is larger than ``max_bytes``.
+    """
+    fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_BINARY", 0))
+    try:
+        _refuse_kind(func, path, os.fstat(fd), max_bytes)
+        if hasattr(os, "set_blocking"):
+            os.set_blocking(fd, True)
+        with os.fdopen(fd, "rb", closefd=False) as fh:
+            return fh.read()
+    finally:
+        os.close(fd)
+
+
+def read_input_text(func: str, path: str | os.PathLike[str], *, max_bytes: int = MAX_TEXT_BYTES) -> str:
+    """The text of an input file (:func:`read_input_file`), UTF-8: ValueError naming ``func``
+    and the file when it is empty, or not UTF-8 (where the first bad byte is)."""
+    raw = read_input_file(func, path, max_bytes=max_bytes)
+    if not raw.strip():
+        raise ValueError(f"{func}: {path} is empty")
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{func}: {path} is not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start})") from None
+
+
+def parse_float(func: str, where: str, text: str) -> float:
+    """A finite number written in a file: ValueError naming ``where`` for text that is not a
+    number and for one that overflows (``1e999``) or is NaN."""
+    try:
+        x = float(text)
+    except (TypeError, ValueError):
+        raise ValueError(f"{func}: {where} must be a number, got {str(text)[:40]!r}") from None
+    if not math.isfinite(x):
+        raise ValueError(f"{func}: {where} must be a finite number, got {str(text)[:40]!r}")
+    return x
+
+
+def parse_image_side(func: str, where: str, value: Any) -> int:
+    """An image width or height written in a file (text or a number): a whole number from 1 to
+    :data:`MAX_FILE_IMAGE_SIDE`, else ValueError naming ``where``."""
+    try:
+        n = int(value) if isinstance(value, str) else value
+    except ValueError:
+        n = None
+    if isinstance(n, float) and n.is_integer():
+        n = int(n)
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 0 < n <= MAX_FILE_IMAGE_SIDE:
+        raise ValueError(f"{func}: {where} must be a whole number of pixels from 1 to {MAX_FILE_IMAGE_SIDE}, "
+                         f"got {str(value)[:40]!r}")
+    return int(n)

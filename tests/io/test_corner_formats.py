@@ -130,7 +130,7 @@ class TestSyntheticFiles:
             np.testing.assert_array_equal(v.pixels, q)
 
     def test_exceptions(self, tmp_path):
-        with pytest.raises(FileNotFoundError, match="no such file"):
+        with pytest.raises(FileNotFoundError, match="No such file"):
             import_corners(tmp_path / "x.mat")
         (tmp_path / "x.txt").write_text("")
         with pytest.raises(ValueError, match="format must be one of"):

@@ -75,7 +75,7 @@ def test_malformed_files_name_the_field(tmp_path, edit, match):
 
 
 @pytest.mark.parametrize("text, match", [
-    ("", "not valid JSON"), ("[1, 2]", "JSON object"), ("{\"a\": NaN}", "not a number JSON allows"),
+    ("", r"load_corners: .*c.json is empty"), ("[1, 2]", "JSON object"), ("{\"a\": NaN}", "not a number JSON allows"),
     ("[" * 100000, "JSON"),
 ])
 def test_not_json(tmp_path, text, match):

@@ -156,7 +156,7 @@ class TestExportErrors:
         ("c.yaml", "%YAML:1.0\n---\nimage_width: 640\n", "no 3x3 camera_matrix"),
     ])
     def test_bad_imports(self, tmp_path, name, text, match):
-        with pytest.raises(FileNotFoundError, match="no such file"):
+        with pytest.raises(FileNotFoundError, match="No such file"):
             import_camera(tmp_path / "none.yaml")
         (tmp_path / name).write_text(text)
         with pytest.raises(ValueError, match=match):

@@ -278,7 +278,7 @@ DSC = "0,3,2,1.0\n" + "".join(f"-1,{k},1,{x:.1f},{y:.1f},0\n" for k, (x, y) in e
     (ORPC_HEADER.format(n=1) + "0,0,1,abc,20.5\n", "line 6 must be 5 comma-separated numbers"),
     ("filename: a.png\nwidth: 640\n", "the header lacks 'height'"),
     ("filename a.png\n", "line 1 must be a 'key: value' header line"),
-    (ORPC_HEADER.format(n=1).replace("640", "64O") + "0,0,1,1,1\n", "the header's width must be a non-negative integer"),
+    (ORPC_HEADER.format(n=1).replace("640", "64O") + "0,0,1,1,1\n", "the header's width must be a whole number of pixels"),
 ], ids=["truncated", "text", "short-header", "no-colon", "bad-width"])
 def test_malformed_orpc_names_file_and_line(tmp_path, capsys, body, words):
     # before: NumPy's "setting an array element with a sequence ...", Python's "could not
@@ -301,7 +301,7 @@ def test_mrcal_vnl_without_board_or_with_text(tmp_path, capsys):
     # before: "could not convert string to float: 'abc'"
     assert run(["convert-corners", str(vnl), "--board", "chessboard:2x2:10mm", "--image-size", "640x480",
                 "--out", str(tmp_path / "c.json")]) == 2
-    assert "load_mrcal_vnl: " in (err := capsys.readouterr().err) and "c.vnl: a.png: x, y and level must be numbers" in err
+    assert "load_mrcal_vnl: " in (err := capsys.readouterr().err) and "c.vnl: a.png: x, y and level ('-' where missing) must be a number, got 'abc'" in err
 
 
 def test_truncated_mat_file_is_named(tmp_path):

@@ -38,33 +38,6 @@ def corners():
     return cs
 
 
-@pytest.fixture
-def fifo(tmp_path):
-    """A named pipe: opening it for reading blocks until a writer comes (the hang). A watchdog
-    thread plays the writer should a reader ever open it (a regression): it then closes at
-    once, the reader sees an empty file, and the test fails instead of hanging pytest."""
-    import errno
-    import threading
-    import time
-
-    path = tmp_path / "pipe.json"
-    os.mkfifo(path)
-    done = threading.Event()
-
-    def writer():
-        while not done.is_set():
-            try:
-                os.close(os.open(path, os.O_WRONLY | os.O_NONBLOCK))  # ENXIO while no reader
-            except OSError as exc:
-                if exc.errno != errno.ENXIO:
-                    return
-            time.sleep(0.05)
-
-    threading.Thread(target=writer, daemon=True).start()
-    yield path
-    done.set()
-
-
 # ------------------------------------------------------------------ pipes and devices
 
 @posix_only
@@ -99,7 +72,7 @@ def test_read_input_file(tmp_path):
     (["calibrate", "--corners", "{p}", "--out", "{o}"], "--corners: load_corners"),
     (["calibrate", "--input", "{p}", "--out", "{o}"], "--input: load_correspondences"),
     (["calibrate-fleet", "{p}", "--out", "{o}"], "MANIFEST: load_manifest"),
-    (["export", "{p}", "--format", "opencv", "--out", "{o}.yaml"], "no camera file"),  # was already so
+    (["export", "{p}", "--format", "opencv", "--out", "{o}.yaml"], "CAMERA: read_camera_file: not a regular file"),  # was "no camera file"
 ])
 def test_cli_names_the_pipe_and_exits_2(tmp_path, fifo, capsys, argv, option):
     pytest.importorskip("dask") if argv[0] == "calibrate-fleet" else None
@@ -117,7 +90,7 @@ def test_convert_corners_refuses_a_pipe_as_the_target_description(tmp_path, fifo
     orpc.write_text("x\n")
     assert run(["convert-corners", str(orpc), "--dsc", str(fifo), "--out", str(tmp_path / "c.json")]) == 2
     err = capsys.readouterr().err
-    assert "--dsc: import_corners: not a regular file" in err and not (tmp_path / "c.json").exists()
+    assert "--dsc: load_orpc: not a regular file" in err and not (tmp_path / "c.json").exists()
 
 
 # ------------------------------------------------------------------ view names

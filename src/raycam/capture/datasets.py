@@ -13,6 +13,7 @@ the convention in ``TargetDataset.pixel_convention``; the tests settle it by rep
 
 from __future__ import annotations
 
+import io
 import json
 import os
 from dataclasses import dataclass, field
@@ -20,6 +21,8 @@ from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
+
+from .._validate import parse_image_side, read_input_file, read_input_text
 
 __all__ = [
     "TargetView",
@@ -105,8 +108,16 @@ def real_data_dir(root: str | os.PathLike | None = None) -> Path:
                             + " (give the folder: --root DIR on the command line, root= in Python, or set RAYCAM_REAL_DATA)")
 
 
-def _grid_views(folder: Path, file: str) -> tuple[list[TargetView], NDArray[np.float64], dict]:
-    raw = json.loads((folder / file).read_text())
+def _json(func: str, path: Path):
+    """A data set's JSON file (:func:`raycam._validate.read_input_text`), named when it is not JSON."""
+    try:
+        return json.loads(read_input_text(func, path))
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{func}: {path} is not valid JSON ({exc.msg} at line {exc.lineno})") from None
+
+
+def _grid_views(folder: Path, file: str, func: str) -> tuple[list[TargetView], NDArray[np.float64], dict]:
+    raw = _json(func, folder / file)
     views = []
     all_points: dict[tuple, int] = {}
     for v in raw["views"]:
@@ -124,8 +135,8 @@ def load_bouguet_mono(root: str | os.PathLike | None = None) -> TargetDataset:
     """Bouguet's first calibration example: 25 views of a 30 mm checkerboard, 640x480, with the
     toolbox's reference intrinsics (``reference['20img']``, ``reference['25img']``)."""
     folder = real_data_dir(root) / "bouguet_calib_example_mono"
-    views, target, raw = _grid_views(folder, "corners.json")
-    ref = json.loads((folder / "reference_calibration.json").read_text())
+    views, target, raw = _grid_views(folder, "corners.json", "load_bouguet_mono")
+    ref = _json("load_bouguet_mono", folder / "reference_calibration.json")
     w, h = raw["image_size_wh"]
     return TargetDataset("bouguet_calib_example_mono", int(w), int(h), views, target, "mm",
                          raw.get("pixel_convention", "Bouguet toolbox"), folder, ref)
@@ -135,10 +146,10 @@ def load_bouguet_stereo(root: str | os.PathLike | None = None) -> tuple[TargetDa
     """Bouguet's stereo example (the OpenCV left/right images): (left, right) data sets with
     the stereo reference (``reference['stereo_results']``: X_right = R(om) X_left + T, mm)."""
     folder = real_data_dir(root) / "bouguet_stereo_example"
-    ref = json.loads((folder / "reference_calibration.json").read_text())
+    ref = _json("load_bouguet_stereo", folder / "reference_calibration.json")
     out = []
     for side in ("left", "right"):
-        views, target, raw = _grid_views(folder, f"corners_{side}.json")
+        views, target, raw = _grid_views(folder, f"corners_{side}.json", "load_bouguet_stereo")
         w, h = raw.get("image_size_wh", (640, 480))
         out.append(TargetDataset(f"bouguet_stereo_example/{side}", int(w), int(h), views, target, "mm",
                                  raw.get("pixel_convention", "Bouguet toolbox"), folder, ref))
@@ -154,34 +165,39 @@ def load_ocamcalib(name: str = "VMRImage", root: str | os.PathLike | None = None
         raise ValueError(f"load_ocamcalib: name must be one of {', '.join(map(repr, files))}, got {name!r}")
     sub, file, (w, h) = files[name]
     folder = real_data_dir(root) / "ocamcalib_catadioptric" / sub
-    views, target, raw = _grid_views(folder, file)
+    views, target, raw = _grid_views(folder, file, "load_ocamcalib")
     return TargetDataset(f"ocamcalib/{name}", w, h, views, target, "mm",
                          raw.get("pixel_convention", "undocumented (MATLAB)"), folder, None)
 
 
-def orpc_header(path: Path, lines: list[str]) -> dict[str, str]:
+def orpc_header(path: Path, lines: list[str], func: str = "load_babelcalib") -> dict[str, str]:
     """The five ``key: value`` header lines of a BabelCalib ``.orpc`` file, checked: ValueError
     naming the file and the line (a truncated or foreign file said only what Python's dict or
-    int said)."""
+    int said); width and height are image sides (1 to 2^20 pixels)."""
     header = {}
     for k, line in enumerate(lines[:5]):
         key, sep, value = line.partition(":")
         if not sep:
-            raise ValueError(f"{path}: line {k + 1} must be a 'key: value' header line, got {line[:40]!r}")
+            raise ValueError(f"{func}: {path}: line {k + 1} must be a 'key: value' header line, got {line[:40]!r}")
         header[key.strip()] = value.strip()
     for key in ("filename", "width", "height", "num_corners"):
         if key not in header:
-            raise ValueError(f"{path}: the header lacks {key!r} (an .orpc file starts with filename, width, "
+            raise ValueError(f"{func}: {path}: the header lacks {key!r} (an .orpc file starts with filename, width, "
                              "height, num_corners, encoding)")
-    for key in ("width", "height", "num_corners"):
-        if not header[key].isdigit():
-            raise ValueError(f"{path}: the header's {key} must be a non-negative integer, got {header[key]!r}")
+    for key in ("width", "height"):
+        parse_image_side(func, f"{path}: the header's {key}", header[key])
+    if not header["num_corners"].isdigit():
+        raise ValueError(f"{func}: {path}: the header's num_corners must be a non-negative integer, "
+                         f"got {header['num_corners'][:40]!r}")
     return header
 
 
-def _read_orpc(path: Path) -> tuple[str, NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]:
-    lines = path.read_text().splitlines()
-    header = orpc_header(path, lines)
+def read_orpc(path: Path, func: str = "load_babelcalib"):
+    """One ``.orpc`` file, read once (:func:`raycam._validate.read_input_text`: a pipe, a folder,
+    an empty file or one that is not UTF-8 is a named error): its header, image name, and per
+    corner the board id, the point id and the pixel (each number finite, or the line is named)."""
+    lines = read_input_text(func, path).splitlines()
+    header = orpc_header(path, lines, func)
     n = int(header["num_corners"])
     body = lines[5:5 + n]
     rows = np.zeros((len(body), 5))
@@ -189,11 +205,13 @@ def _read_orpc(path: Path) -> tuple[str, NDArray[np.int64], NDArray[np.int64], N
         try:
             rows[k] = [float(x) for x in line.split(",")]
         except ValueError:
-            raise ValueError(f"{path}: line {k + 6} must be 5 comma-separated numbers "
-                             f"(board_id, point_id, flag, x, y), got {line[:60]!r}") from None
+            rows[k] = np.nan
+        if not np.isfinite(rows[k]).all():  # text, too few fields, or a number that overflows (1e999)
+            raise ValueError(f"{func}: {path}: line {k + 6} must be 5 comma-separated numbers "
+                             f"(board_id, point_id, flag, x, y), each finite, got {line[:60]!r}")
     if len(rows) != n:
-        raise ValueError(f"{path}: header says {n} corners, found {len(rows)}")
-    return header["filename"], rows[:, 0].astype(np.int64), rows[:, 1].astype(np.int64), rows[:, 3:5]
+        raise ValueError(f"{func}: {path}: header says {n} corners, found {len(rows)} (a truncated file?)")
+    return header, header["filename"], rows[:, 0].astype(np.int64), rows[:, 1].astype(np.int64), rows[:, 3:5]
 
 
 def load_babelcalib(subset: str = "ov_plane", split: str = "train",
@@ -209,7 +227,8 @@ def load_babelcalib(subset: str = "ov_plane", split: str = "train",
     if split not in ("train", "test"):
         raise ValueError(f"load_babelcalib: split must be 'train' or 'test', got {split!r}")
     folder = real_data_dir(root) / "babelcalib_ov_fisheye" / subset
-    mat = scipy.io.loadmat(folder / f"{split}.mat", squeeze_me=True, struct_as_record=False)
+    mat = scipy.io.loadmat(io.BytesIO(read_input_file("load_babelcalib", folder / f"{split}.mat")),
+                           squeeze_me=True, struct_as_record=False)
     boards = np.atleast_1d(mat["boards"])
     # board b (0-based) has points X_b (2,K) on its plane; its pose Rt_b maps them into the target frame
     board_points, offsets = [], [0]
@@ -223,7 +242,7 @@ def load_babelcalib(subset: str = "ov_plane", split: str = "train",
     # the .orpc board id b indexes BabelCalib's board list (its .mat uses b + 1)
     views = []
     for f in sorted((folder / "corners" / split).glob("*.orpc")):
-        name, board_id, point_id, px = _read_orpc(f)
+        _, name, board_id, point_id, px = read_orpc(f)
         if board_id.size and (board_id.max() >= len(boards) or point_id.max() >= max(np.diff(offsets))):
             raise ValueError(f"{f}: board or point ids out of range of {folder / (split + '.mat')}")
         ids = np.asarray(offsets)[board_id] + point_id

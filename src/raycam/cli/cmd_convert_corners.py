@@ -15,7 +15,6 @@ SYNOPSIS
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 NAME = "convert-corners"
 HELP = "convert BabelCalib / mrcal / MATLAB / OpenCV corner files to corners.json"
@@ -40,9 +39,10 @@ def run(args: argparse.Namespace) -> int:
     from ._output import check_output_file
 
     check_output_file(args.out)  # before any work
-    for name in args.inputs:  # a missing file was reported as a missing --image-size
-        if not Path(name).is_file():
-            raise FileNotFoundError(2, "No such file", name)
+    from .._validate import check_input_file
+
+    for name in args.inputs:  # a missing file was reported as a missing --image-size, a pipe as "No such file"
+        check_input_file("import_corners", name)
     kw: dict = {}
     if args.image_size:
         try:

@@ -46,7 +46,7 @@ def load_camera_arg(path: str):
         if others and not (p / "camera.json").is_file():  # a per-pixel folder: camera_central.json, ...
             raise FileNotFoundError(f"{p} holds no camera.json but {', '.join(others)}: name one of them")
         p = p / "camera.json"
-    if not p.is_file():
+    if not p.exists():  # a pipe or a device: load_camera refuses it by name (it was "no camera file")
         raise FileNotFoundError(f"no camera file {p}")
     return load_camera(p)
 

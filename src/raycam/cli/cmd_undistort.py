@@ -38,7 +38,7 @@ def _load(path: str):
     from .cmd_export import load_camera_arg
 
     p = Path(path)
-    if p.is_file() and p.suffix.lower() in (".yaml", ".yml", ".xml", ".txt", ".cameramodel"):
+    if not p.is_dir() and p.suffix.lower() in (".yaml", ".yml", ".xml", ".txt", ".cameramodel"):
         return import_camera(p)
     return load_camera_arg(path)
 

@@ -25,6 +25,7 @@ writes the result as a corners file.
 
 from __future__ import annotations
 
+import io
 import os
 from pathlib import Path
 from typing import Sequence
@@ -32,7 +33,7 @@ from typing import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from .._validate import check_choice, read_input_file
+from .._validate import check_choice, check_input_file, parse_float, read_input_file, read_input_text
 from ..capture.observations import CornerSet
 
 __all__ = ["CORNER_FORMATS", "corner_format_of", "load_orpc", "load_mrcal_vnl", "load_matlab_corners", "load_opencv_corners",
@@ -50,42 +51,48 @@ def _size(func: str, image_size) -> tuple[int, int]:
     return s
 
 
-def _text(path) -> str:
-    """A side file's text (``--dsc``, ``--tp``): a pipe or a device is refused, not read forever."""
-    return read_input_file("import_corners", path).decode("utf-8", errors="replace")
+def _numbers(func: str, where: str, fields) -> list[float]:
+    """Finite numbers of a line of a file, else ValueError naming the file and the line."""
+    return [parse_float(func, where, x) for x in fields]
 
 
 # ---------------------------------------------------------------- BabelCalib
 
-def _read_dsc(path: Path, tp: Path | None) -> tuple[dict[tuple[int, int], NDArray[np.float64]], str]:
+def _board_id(func: str, path: Path, text: str) -> int:
+    if not text.lstrip("-").isdigit() or len(text) > 18:
+        raise ValueError(f"{func}: {path}: a board id must be an integer, got {text[:20]!r}")
+    return int(text)
+
+
+def _read_dsc(path: Path, tp: Path | None, func: str = "load_orpc") -> tuple[dict[tuple[int, int], NDArray[np.float64]], str]:
     """(board id, point id) -> target point, from a .dsc (and its boards' poses in a .tp)."""
     poses: dict[int, tuple[NDArray, NDArray]] = {}
     if tp is not None:
-        rows = [ln.split() for ln in _text(tp).splitlines() if ln.strip() and not ln.startswith("#")]
+        rows = [ln.split() for ln in read_input_text(func, tp).splitlines() if ln.strip() and not ln.startswith("#")]
         i = 0
         while i + 3 < len(rows) and len(rows[i]) == 1:
-            Rt = np.array([[float(x) for x in r] for r in rows[i + 1:i + 4]])
-            if Rt.shape != (3, 4):
-                raise ValueError(f"load_orpc: {tp}: board {rows[i][0]} needs a 3x4 [R|t]")
+            if any(len(r) != 4 for r in rows[i + 1:i + 4]):
+                raise ValueError(f"{func}: {tp}: board {rows[i][0][:20]} needs a 3x4 [R|t]")
+            Rt = np.array([_numbers(func, f"{tp}: board {rows[i][0][:20]}'s [R|t]", r) for r in rows[i + 1:i + 4]])
             # BabelCalib's loader scales the .tp translations by 1/10 into the .dsc's unit
-            poses[int(rows[i][0])] = (Rt[:, :3], Rt[:, 3] / 10.0)
+            poses[_board_id(func, tp, rows[i][0])] = (Rt[:, :3], Rt[:, 3] / 10.0)
             i += 4
     # a board section: "board_id,rows,cols,size", "family,size", then one line per point
     # "tag_id or -1, i, j, X, Y, Z"; the point id is the line's index in its section
     points: dict[tuple[int, int], NDArray[np.float64]] = {}
     board, n = None, 0
-    for ln in _text(path).splitlines():
+    for k, ln in enumerate(read_input_text(func, path).splitlines()):
         f = [x.strip() for x in ln.split(",")]
         if len(f) == 4:
-            board, n = int(f[0]), 0
+            board, n = _board_id(func, path, f[0]), 0
         elif len(f) == 6:
             if board is None:
-                raise ValueError(f"load_orpc: {path}: a point comes before any board header")
+                raise ValueError(f"{func}: {path}: a point comes before any board header")
             R, t = poses.get(board, (np.eye(3), np.zeros(3)))
-            points[(board, n)] = R @ np.array([float(x) for x in f[3:6]]) + t
+            points[(board, n)] = R @ np.array(_numbers(func, f"{path}: line {k + 1}'s X, Y, Z", f[3:6])) + t
             n += 1
     if not points:
-        raise ValueError(f"load_orpc: {path} holds no target points (lines -1,id,flag,X,Y,Z)")
+        raise ValueError(f"{func}: {path} holds no target points (lines -1,id,flag,X,Y,Z)")
     return points, "cm"
 
 
@@ -98,24 +105,24 @@ def load_orpc(orpc_files: Sequence[str | os.PathLike], dsc: str | os.PathLike, *
     Raises:
         ValueError: a corner whose (board, point) the ``.dsc`` does not define, or sizes that differ.
     """
-    from ..capture.datasets import _read_orpc, orpc_header
+    from ..capture.datasets import read_orpc
 
     func = "load_orpc"
-    points, units = _read_dsc(Path(dsc), None if tp is None else Path(tp))
+    points, units = _read_dsc(Path(dsc), None if tp is None else Path(tp), func)
     pixels, pts, ids, names, size = [], [], [], [], None
     for f in orpc_files:
         f = Path(f)
-        header = orpc_header(f, f.read_text().splitlines())
+        header, name, board_id, point_id, px = read_orpc(f, func)  # each file read once
         wh = (int(header["width"]), int(header["height"]))
         if size is not None and wh != size:
             raise ValueError(f"{func}: {f} is {wh[0]}x{wh[1]}, the others {size[0]}x{size[1]}")
         size = wh
-        name, board_id, point_id, px = _read_orpc(f)
-        missing = [(int(b), int(p)) for b, p in zip(board_id, point_id) if (int(b), int(p)) not in points]
+        keys = list(zip(board_id.tolist(), point_id.tolist()))
+        missing = [key for key in keys if key not in points]
         if missing:
             raise ValueError(f"{func}: {f}: board {missing[0][0]} point {missing[0][1]} is not in {dsc}")
         pixels.append(px)
-        pts.append(np.array([points[(int(b), int(p))] for b, p in zip(board_id, point_id)]).reshape(-1, 3))
+        pts.append(np.array([points[key] for key in keys]).reshape(-1, 3))
         ids.append(board_id * 100000 + point_id)
         names.append(Path(name).name)
     if size is None:
@@ -147,7 +154,7 @@ def load_mrcal_vnl(path: str | os.PathLike, board, image_size, *, min_level: int
     P = board.points()
     per: dict[str, list] = {}
     order: list[str] = []
-    for ln in Path(path).read_text().splitlines():
+    for ln in read_input_text(func, path).splitlines():
         if not ln.strip() or ln.lstrip().startswith("#"):
             continue
         f = ln.split()
@@ -167,11 +174,10 @@ def load_mrcal_vnl(path: str | os.PathLike, board, image_size, *, min_level: int
             continue
         if len(rows) != len(P):
             raise ValueError(f"{func}: {path}: {name} has {len(rows)} points, the board {board.spec} has {len(P)}")
-        try:
-            keep = [k for k, r in enumerate(rows) if r[0] != "-" and r[2] != "-" and float(r[2]) >= min_level]
-            pixels.append(np.array([[float(rows[k][0]), float(rows[k][1])] for k in keep]).reshape(-1, 2))
-        except ValueError as exc:  # Python's own message named neither the file nor the image
-            raise ValueError(f"{func}: {path}: {name}: x, y and level must be numbers or '-' ({exc})") from None
+        # Python's own message named neither the file nor the image; 1e999 was an infinite pixel
+        where = f"{path}: {name}: x, y and level ('-' where missing)"
+        keep = [k for k, r in enumerate(rows) if r[0] != "-" and r[2] != "-" and parse_float(func, where, r[2]) >= min_level]
+        pixels.append(np.array([_numbers(func, where, rows[k][:2]) for k in keep]).reshape(-1, 2))
         pts.append(P[keep])
         ids.append(np.asarray(keep, np.int64))
     if not order:
@@ -206,8 +212,9 @@ def load_matlab_corners(path: str | os.PathLike, image_size, *, layout: str | No
 
     func = "load_matlab_corners"
     size = _size(func, image_size)
+    raw = io.BytesIO(read_input_file(func, path))  # a pipe, a folder: refused as such, not as a bad .mat
     try:
-        m = scipy.io.loadmat(path, squeeze_me=True, struct_as_record=False)
+        m = scipy.io.loadmat(raw, squeeze_me=True, struct_as_record=False)
     except (ValueError, TypeError, OSError, EOFError, NotImplementedError) as exc:  # truncated, foreign, v7.3 (HDF5)
         raise ValueError(f"{func}: {path} is not a readable MATLAB .mat file ({type(exc).__name__}: {exc})") from None
     if layout is None:
@@ -294,9 +301,8 @@ def import_corners(path: str | os.PathLike | Sequence[str | os.PathLike], format
     paths = [Path(p) for p in ([path] if isinstance(path, (str, os.PathLike)) else path)]
     if not paths:
         raise ValueError(f"{func}: path must name at least one file")
-    for p in paths:
-        if not p.is_file():
-            raise FileNotFoundError(f"{func}: no such file: {p}")
+    for p in paths:  # a pipe or a folder was "no such file"
+        check_input_file(func, p)
     if format is None:
         format = corner_format_of(paths[0])
     check_choice(func, "format", format, CORNER_FORMATS)

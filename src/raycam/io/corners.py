@@ -41,7 +41,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._atomic import write_atomic
-from .._validate import read_input_file
+from .._validate import read_input_text
 from ..capture.observations import MAX_VIEW_NAME, CornerSet, CornerView
 
 __all__ = ["CORNERS_FORMAT", "CORNERS_VERSION", "CORNER_UNITS", "RigCorners", "load_corners", "load_rig_corners",
@@ -296,11 +296,9 @@ def _reject_constant(name: str):
 
 
 def _read(func: str, path: Path):
-    raw = read_input_file(func, path, max_bytes=_MAX_BYTES)
+    text = read_input_text(func, path, max_bytes=_MAX_BYTES)  # a pipe, empty, not UTF-8: named errors
     try:
-        return json.loads(raw.decode("utf-8"), parse_constant=_reject_constant)
-    except UnicodeDecodeError:
-        raise ValueError(f"{func}: {path} is not UTF-8 text") from None
+        return json.loads(text, parse_constant=_reject_constant)
     except RecursionError:
         raise ValueError(f"{func}: {path} is nested too deeply to be a corners file") from None
     except json.JSONDecodeError as exc:

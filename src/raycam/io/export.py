@@ -42,7 +42,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._atomic import write_atomic
-from .._validate import check_choice, check_positive
+from .._validate import check_choice, check_input_file, check_positive, parse_float, parse_image_side, read_input_text
 from ..geometry.poses import so3_log
 from ..models.parametric import KannalaBrandt, PinholeBrown, UnifiedOmni
 from ._opencv import open_file_storage, printable
@@ -453,14 +453,18 @@ def _read_opencv(path: Path, func: str):
 
 
 def _read_colmap(path: Path, func: str, camera_id: int | None):
-    for line in path.read_text().splitlines():
+    for k, line in enumerate(read_input_text(func, path).splitlines()):
         if not line.strip() or line.lstrip().startswith("#"):
             continue
         parts = line.split()
+        where = f"{path}: line {k + 1}"
+        if len(parts) < 4 or not parts[0].isdigit():  # a truncated line was an IndexError
+            raise ValueError(f"{func}: {where} must be 'CAMERA_ID MODEL WIDTH HEIGHT PARAMS...', got {line[:60]!r}")
         if camera_id is not None and int(parts[0]) != camera_id:
             continue
-        model, w, h = parts[1], int(parts[2]), int(parts[3])
-        p = np.array([float(x) for x in parts[4:]])
+        model = parts[1]
+        w, h = (parse_image_side(func, f"{where}: {name}", x) for name, x in (("WIDTH", parts[2]), ("HEIGHT", parts[3])))
+        p = np.array([parse_float(func, f"{where}: PARAMS", x) for x in parts[4:]])
         if model not in COLMAP_MODELS and model not in ("PINHOLE", "SIMPLE_PINHOLE"):
             raise ValueError(f"{func}: COLMAP model must be one of "
                              f"{', '.join(list(COLMAP_MODELS) + ['PINHOLE', 'SIMPLE_PINHOLE'])}, got {model!r}")
@@ -479,14 +483,24 @@ def _read_colmap(path: Path, func: str, camera_id: int | None):
 
 
 def _read_mrcal(path: Path, func: str):
-    text = re.sub(r"#[^\n]*", "", path.read_text())
+    text = re.sub(r"#[^\n]*", "", read_input_text(func, path))
     try:
         d = ast.literal_eval(text.strip())
-    except (ValueError, SyntaxError) as exc:
-        raise ValueError(f"{func}: {path} is not an mrcal .cameramodel ({exc})") from None
+    except (ValueError, TypeError, SyntaxError, MemoryError, RecursionError) as exc:  # truncated, foreign, nested
+        raise ValueError(f"{func}: {path} is not an mrcal .cameramodel ({type(exc).__name__}: "
+                         f"{' '.join(str(exc).split())[:80]})") from None
     if not isinstance(d, dict) or not {"lensmodel", "intrinsics", "imagersize"} <= set(d):
         raise ValueError(f"{func}: {path} needs the keys lensmodel, intrinsics, imagersize")
-    lens, p = d["lensmodel"], np.asarray(d["intrinsics"], float)
+    size = d["imagersize"]
+    if not isinstance(size, (list, tuple)) or len(size) != 2:
+        raise ValueError(f"{func}: {path}: imagersize must be [width, height], got {str(size)[:40]}")
+    d["imagersize"] = [parse_image_side(func, f"{path}: imagersize", x) for x in size]
+    p = d["intrinsics"]
+    if not isinstance(p, (list, tuple)) or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in p):
+        raise ValueError(f"{func}: {path}: intrinsics must be a list of numbers")
+    lens, p = d["lensmodel"], np.array(p, float)
+    if not np.isfinite(p).all():  # 1e999 reads as inf
+        raise ValueError(f"{func}: {path}: intrinsics must be finite, got {p[~np.isfinite(p)][0]}")
     if isinstance(lens, str) and lens.startswith("LENSMODEL_SPLINED_STEREOGRAPHIC_"):
         from .mrcal_splined import MrcalSplined
 
@@ -525,8 +539,7 @@ def import_camera(path: str | os.PathLike, format: str | None = None, *, camera_
     """
     func = "import_camera"
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{func}: no such file: {path}")
+    check_input_file(func, path)  # a pipe or a folder was "no such file"
     fmt = _guess_format(path) if format is None else check_choice(func, "format", format,
                                                                   ("opencv", "opencv-fisheye", "omnidir", "colmap", "mrcal"))
     if fmt in ("opencv", "opencv-fisheye", "omnidir"):

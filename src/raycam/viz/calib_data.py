@@ -28,6 +28,8 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from .._validate import read_input_text
+
 __all__ = ["ViewData", "CalibrationData", "load_calibration_dir", "pose_from_json"]
 
 
@@ -135,7 +137,7 @@ def load_calibration_dir(folder: str | Path) -> CalibrationData:
     report: dict = {}
     if (folder / "report.json").is_file():
         try:
-            report = json.loads((folder / "report.json").read_text())
+            report = json.loads(read_input_text("show", folder / "report.json"))
         except json.JSONDecodeError as exc:
             raise ValueError(f"show: {folder / 'report.json'} is not JSON ({exc})") from None
     if report.get("rig") is True:  # raycam calibrate --corners FILE --rig: one camera file per camera
