@@ -149,3 +149,56 @@ def test_disconnected_rig_fails_and_writes_nothing(tmp_path, capsys):
     assert main(["calibrate", "--corners", str(tmp_path / "rig.json"), "--rig", "--model", "opencv5",
                  "--out", str(tmp_path / "res"), "--quiet"]) == 1
     assert "RIG_DISCONNECTED" in capsys.readouterr().out and not (tmp_path / "res").exists()
+
+
+def test_cameras_of_their_own_image_sizes(tmp_path, capsys):
+    """``cameras`` gives the right camera a larger image (its corners the same): noise-free still
+    exact, and each camera file has its own camera's size (--rig took one size for all)."""
+    rig, _ = _rig_file(tmp_path / "rig.json", 0.0)
+    doc = json.loads((tmp_path / "rig.json").read_text())
+    del doc["image_size"]
+    doc["cameras"] = {"left": {"image_size": [320, 240]}, "right": {"image_size": [400, 300]}}
+    (tmp_path / "rig.json").write_text(json.dumps(doc))
+    out = tmp_path / "res"
+    assert main(["calibrate", "--corners", str(tmp_path / "rig.json"), "--rig", "--model", "opencv5",
+                 "--out", str(out), "--quiet"]) == 0
+    report = json.loads((out / "report.json").read_text())
+    assert report["success"] and report["rms_px"] < 1e-4
+    assert [c["image_size"] for c in report["cameras"]] == [[320, 240], [400, 300]]
+    R_true, t_true = _cam1_from_cam0(rig)
+    c1 = report["cameras"][1]["cam_from_rig"]
+    assert np.allclose(c1["t"], t_true, atol=1e-6) and np.allclose(c1["rotvec"], so3_log(R_true), atol=1e-6)
+    for name, size in (("left", (320, 240)), ("right", (400, 300))):
+        cal = raycam.load_calibration(out / f"camera_{name}.json")
+        assert (cal.camera.width, cal.camera.height) == size
+        assert read_camera_file(out / f"camera_{name}.json")[0]["metadata"]["image_size"] == list(size)
+    assert load_rig_corners(out / "corners.json").camera_sizes == ((320, 240), (400, 300))
+    # a camera with no size, and no file size: one line naming the camera and the two places
+    del doc["cameras"]["right"]
+    (tmp_path / "rig.json").write_text(json.dumps(doc))
+    assert main(["calibrate", "--corners", str(tmp_path / "rig.json"), "--rig", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "camera 'right' has no image size" in err and not (tmp_path / "x").exists()
+
+
+def test_an_unposed_view_is_named_by_its_frame_not_its_index(tmp_path):
+    """The right camera sees frame 'shot4' with too few corners: its start's diagnosis names the
+    frame ('shot4'), not 'view4', and the cameras are named in the diagnoses."""
+    _rig_file(tmp_path / "rig.json", 0.0)
+    doc = json.loads((tmp_path / "rig.json").read_text())
+    for v in doc["views"]:
+        v["frame"] = f"shot{v['frame']}"
+        if v["name"] == "right04.png":
+            v["pixels"], v["points"] = v["pixels"][:3], v["points"][:3]
+    (tmp_path / "rig.json").write_text(json.dumps(doc))
+    out = tmp_path / "res"
+    assert main(["calibrate", "--corners", str(tmp_path / "rig.json"), "--rig", "--model", "opencv5",
+                 "--out", str(out), "--quiet"]) == 0
+    report = json.loads((out / "report.json").read_text())
+    right = report["cameras"][1]["start"]["diagnosis"]
+    assert "['shot4'] not posed" in right and "view4" not in right
+    # a camera that cannot be calibrated (a third one that sees nothing) is named by its name
+    rig = load_rig_corners(tmp_path / "rig.json")
+    cal = raycam.calibrate_rig_corners(rig.composite().views, (1100, 240), sub_images=rig.sub_images + ((1000, 100),),
+                                       model="opencv5", camera_names=rig.cameras + ("ghost",))
+    assert cal.status == "CAMERA_FAILED" and cal.diagnosis.startswith("camera 2 ('ghost'): ")

@@ -34,7 +34,7 @@ def test_frames_group_cameras_into_side_by_side_shots(tmp_path):
     rig = load_rig_corners(_write(tmp_path, _doc(views)))
     assert rig.cameras == ("left", "right") and rig.frames == ("1", "2", "l_alone")
     assert rig.camera_index.tolist() == [0, 1, 1, 0, 0] and rig.frame_index.tolist() == [0, 0, 1, 2, 1]
-    assert rig.sub_images == ((0, 100), (100 + RIG_GAP_PX, 100))
+    assert rig.sub_images == ((0, 100, 50), (100 + RIG_GAP_PX, 100, 50))
     cs = rig.composite()
     assert cs.image_size == (200 + RIG_GAP_PX, 50) and [v.name for v in cs.views] == ["1", "2", "l_alone"]
     # frame 1: left's pixels as they are, right's shifted by its sub-image's first column
@@ -83,3 +83,58 @@ def test_frame_without_camera_and_rig_read_as_one_camera(tmp_path):
         load_rig_corners(_write(tmp_path, _doc([{"name": "a", "pixels": [[1, 1]], "points": [[0, 0, 0]]}])))
     with pytest.raises(ValueError, match="load_rig_corners: units must be one of"):
         load_rig_corners(_write(tmp_path, _doc([_view("a", "l", 1, [[1, 1]])], units="yards")))
+
+
+def test_cameras_of_different_sizes_each_give_their_own(tmp_path):
+    """``cameras``: a camera's own image_size; the file's image_size then only where one has none."""
+    views = [_view("l1", "left", 1, [[0, 0], [150, 90]]), _view("r1", "right", 1, [[99, 49]]),
+             _view("r2", "right", 2, [[5, 5]])]
+    doc = {k: v for k, v in _doc(views).items() if k != "image_size"}
+    doc["cameras"] = {"left": {"image_size": [160, 100]}, "right": {"image_size": [100, 50]}}
+    rig = load_rig_corners(_write(tmp_path, doc))
+    assert rig.image_size is None and rig.camera_sizes == ((160, 100), (100, 50))
+    assert rig.sub_images == ((0, 160, 100), (160 + RIG_GAP_PX, 100, 50))
+    cs = rig.composite()
+    assert cs.image_size == (260 + RIG_GAP_PX, 100)
+    np.testing.assert_array_equal(cs.views[0].pixels, [[0, 0], [150, 90], [99 + 160 + RIG_GAP_PX, 49]])
+    assert rig.camera_set(0).image_size == (160, 100) and rig.camera_set(1).image_size == (100, 50)
+    back = load_rig_corners(save_rig_corners(tmp_path / "back.json", rig))
+    assert back.camera_sizes == rig.camera_sizes and back.image_size is None
+    # a file's image_size for the cameras cameras leaves out; only the one that differs is written back
+    doc["image_size"] = [100, 50]
+    del doc["cameras"]["right"]
+    rig = load_rig_corners(_write(tmp_path, doc))
+    assert rig.image_size == (100, 50) and rig.camera_sizes == ((160, 100), (100, 50))
+    saved = json.loads(save_rig_corners(tmp_path / "back.json", rig).read_text())
+    assert saved["image_size"] == [100, 50] and saved["cameras"] == {"left": {"image_size": [160, 100]}}
+    # a one-camera file may give its size under cameras too
+    one = {"format": "raycam-corners", "version": 1, "cameras": {"cam": {"image_size": [20, 10]}},
+           "views": [_view("a", "cam", 1, [[19, 9]])]}
+    assert load_corners(_write(tmp_path, one)).image_size == (20, 10)
+
+
+@pytest.mark.parametrize("cameras, image_size, match", [
+    ({"left": {"image_size": [160, 100]}}, None,
+     r"load_rig_corners: .*rig.json: camera 'right' has no image size: give the file's \"image_size\" or "
+     r"cameras\['right'\]\.image_size"),
+    ({"left": {"image_size": [160, 100]}, "middle": {"image_size": [10, 10]}}, [100, 50],
+     r"cameras names 'middle', which no view names"),
+    ({"left": {"image_size": [0, 100]}}, [100, 50], r"cameras\['left'\]\.image_size must be \[width, height\]"),
+    ({"left": [160, 100]}, [100, 50], r"cameras must map each camera's name to \{\"image_size\""),
+    ({"left": {"image_size": [50, 50]}}, [100, 50], r"camera 'left': view 'l1' pixel row 1 .* lies outside the 50x50"),
+])
+def test_a_camera_without_a_size_or_a_bad_size_is_named(tmp_path, cameras, image_size, match):
+    views = [_view("l1", "left", 1, [[0, 0], [150, 40]]), _view("r1", "right", 1, [[99, 49]])]
+    doc = {k: v for k, v in _doc(views).items() if k != "image_size"}
+    doc["cameras"] = cameras
+    if image_size is not None:
+        doc["image_size"] = image_size
+    with pytest.raises(ValueError, match=match):
+        load_rig_corners(_write(tmp_path, doc))
+
+
+def test_frame_views_groups_in_one_pass_in_file_order(tmp_path):
+    views = [_view(f"v{i}", c, f, [[i, i]]) for i, (c, f) in enumerate(zip("llrlrr", [3, 1, 3, 2, 1, 2]))]
+    rig = load_rig_corners(_write(tmp_path, _doc(views)))
+    assert rig.frames == ("3", "1", "2")
+    assert [s.tolist() for s in rig.frame_views()] == [[0, 2], [1, 4], [3, 5]]

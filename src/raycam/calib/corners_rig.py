@@ -228,18 +228,36 @@ def _chordal_mean(Rs, ts):
     return project_to_so3(np.sum(Rs, axis=0)), np.mean(ts, axis=0)
 
 
+def _sub_images(fn: str, sub_images, H: int) -> list[tuple[float, int, int]]:
+    """``(x0, width, height)`` per camera from ``(x0, width)`` (the rig image's height) or ``(x0, width, height)``."""
+    sub = []
+    for k, s in enumerate(sub_images):
+        s = tuple(s)
+        if len(s) not in (2, 3):
+            raise ValueError(f"{fn}: sub_images[{k}] must be (x0, width) or (x0, width, height), got {s!r}")
+        sub.append((float(s[0]), int(s[1]), int(s[2]) if len(s) == 3 else H))
+    if not sub:
+        raise ValueError(f"{fn}: sub_images must name at least one camera")
+    return sub
+
+
 def calibrate_rig_corners(corners, image_size=None, *, sub_images, model: str = "spline",
-                          options: CornerOptions | None = None, max_iterations: int = 100) -> RigCornerCalibration:
+                          options: CornerOptions | None = None, max_iterations: int = 100,
+                          camera_names=None) -> RigCornerCalibration:
     """Calibrate a rig of central cameras side by side in one image (module docstring).
 
     Args:
         corners, image_size: as :func:`raycam.calib.corners.calibrate_corners`; a view is one
             rig shot, its corners in any sub-images (a corner seen twice appears twice).
         sub_images: (K,) ``(x0, width)`` per camera: its sub-image's first column and width
-            (e.g. ``raycam.sim`` rigs: ``zip(rig.x0, [c.width for c in rig.cams])``).
+            (e.g. ``raycam.sim`` rigs: ``zip(rig.x0, [c.width for c in rig.cams])``), or
+            ``(x0, width, height)`` for cameras of different heights
+            (:attr:`raycam.io.corners.RigCorners.sub_images`).
         model: the central model of every camera (``calibrate_corners``' ``model``).
         options: :class:`~raycam.calib.corners.CornerOptions` of the per-camera calibrations.
         max_iterations: of each pass of the joint adjustment.
+        camera_names: (K,) names the diagnoses give the cameras (default ``camera 0``, ...);
+            the views are named by ``corners``' names (a rig file's frames).
 
     Returns:
         A :class:`RigCornerCalibration`; a camera that fails (``CAMERA_FAILED``) or is linked
@@ -247,10 +265,13 @@ def calibrate_rig_corners(corners, image_size=None, *, sub_images, model: str = 
     """
     fn = "calibrate_rig_corners"
     names, pixels, points, (W, H), _, _ = corner_views(corners, image_size, func=fn)
-    sub = [(float(x0), int(w)) for x0, w in sub_images]
-    if not sub:
-        raise ValueError(f"{fn}: sub_images must name at least one camera")
+    sub3 = _sub_images(fn, sub_images, H)
+    sub = [(x0, w) for x0, w, _ in sub3]
     V, K = len(names), len(sub)
+    label = [f"camera {k}" for k in range(K)] if camera_names is None else \
+        [f"camera {k} ({str(n)!r})" for k, n in enumerate(camera_names)]
+    if len(label) != K:
+        raise ValueError(f"{fn}: camera_names must name the {K} cameras of sub_images, got {len(label)}")
     nan_pose = Pose(np.full((V, 3, 3), np.nan), np.full((V, 3), np.nan), check=False)
 
     def failed(status, why, cals=()):
@@ -259,12 +280,14 @@ def calibrate_rig_corners(corners, image_size=None, *, sub_images, model: str = 
     # 1. every camera alone, on its own corners
     rows = [[_in_image(q - [x0, 0.0], w, np.inf) for q in pixels] for x0, w in sub]
     cals = []
-    for k, (x0, w) in enumerate(sub):
-        views = [(pixels[j][rows[k][j]] - [x0, 0.0], points[j][rows[k][j]]) for j in range(V)]
-        cal = calibrate_corners(views, (w, H), model=model, options=options)
+    for k, (x0, w, h) in enumerate(sub3):
+        # each view by its name (a rig file's frame), not "view3": the camera's diagnosis names its unposed views
+        views = [{"name": names[j], "pixels": pixels[j][rows[k][j]] - [x0, 0.0], "points": points[j][rows[k][j]]}
+                 for j in range(V)]
+        cal = calibrate_corners(views, (w, h), model=model, options=options)
         cals.append(cal)
         if not cal.success:
-            return failed("CAMERA_FAILED", f"camera {k}: {cal.status}: {cal.diagnosis}", cals)
+            return failed("CAMERA_FAILED", f"{label[k]}: {cal.status}: {cal.diagnosis}", cals)
     scale = _length_scale([X for X in points if len(X) >= 2])
     # 2. cam_from_rig by a walk over the views two cameras share
     Rc, tc = np.full((K, 3, 3), np.nan), np.full((K, 3), np.nan)
@@ -286,8 +309,9 @@ def calibrate_rig_corners(corners, image_size=None, *, sub_images, model: str = 
                 placed.add(k)
                 grew = True
         if not grew:
-            return failed("RIG_DISCONNECTED", f"camera(s) {sorted(set(range(K)) - placed)} share no posed view with "
-                                              f"camera 0 (or a camera linked to it)", cals)
+            alone = ", ".join(label[k] for k in sorted(set(range(K)) - placed))
+            return failed("RIG_DISCONNECTED", f"{alone} share(s) no posed view with {label[0]} (or a camera "
+                                              "linked to it)", cals)
     # 3. one rig_from_target per view (the mean over the cameras that posed it), then jointly adjusted
     posed = np.zeros(V, bool)
     Rv, tv = np.full((V, 3, 3), np.nan), np.full((V, 3), np.nan)

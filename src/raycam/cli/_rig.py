@@ -42,19 +42,43 @@ def _pose_entry(R, t) -> dict | None:
     return {"rotvec": so3_log(R).tolist(), "t": np.asarray(t, float).tolist()}
 
 
+def _cam_from_target(cal, rig, k: int, views):
+    """``cam_from_target`` of camera ``k`` in ``views`` (its own): ``cam_from_rig[k] @ rig_from_target``."""
+    return cal.camera.cam_from_rig[int(k)] @ cal.rig_from_target[rig.frame_index[views]]
+
+
 def _view_errors(cal, rig) -> list[float]:
     """(V,) RMS pixel error of each view of the file through its own camera (NaN: not posed)."""
-    out = []
-    cam_from_rig = cal.camera.cam_from_rig
-    for v, k, f in zip(rig.views, rig.camera_index, rig.frame_index):
-        if not cal.posed[f] or not len(v):
-            out.append(float("nan"))
-            continue
-        X = v.points @ cal.rig_from_target.R[f].T + cal.rig_from_target.t[f]
-        q, ok = cal.camera.cameras[k].project(X @ cam_from_rig.R[k].T + cam_from_rig.t[k])
-        err = np.where(ok, np.linalg.norm(q - v.pixels, axis=1), np.inf)
-        out.append(float(np.sqrt(np.mean(err ** 2))))
+    out = [float("nan")] * len(rig.views)
+    if cal.camera is None:
+        return out
+    for k, cam in enumerate(cal.camera.cameras):
+        mine = np.flatnonzero(rig.camera_index == k)
+        for j, pose in zip(mine, _cam_from_target(cal, rig, k, mine)):
+            v = rig.views[j]
+            if not cal.posed[rig.frame_index[j]] or not len(v):
+                continue
+            q, ok = cam.project(pose.apply(v.points))
+            err = np.where(ok, np.linalg.norm(q - v.pixels, axis=1), np.inf)
+            out[j] = float(np.sqrt(np.mean(err ** 2)))
     return out
+
+
+def rig_report(rig, cal=None) -> tuple[list[dict], list[dict]]:
+    """report.json's ``frames`` and ``views`` of ``rig`` (calibrated by ``cal``; None: the file
+    alone): the views of each frame grouped in one pass (a pass over every view per frame was
+    quadratic: 1.2 s for a 4000-view file, benchmarks/bench_rig_load.py)."""
+    posed = np.zeros(len(rig.frames), bool) if cal is None else cal.posed
+    poses = [None] * len(rig.frames) if cal is None else \
+        [_pose_entry(R, t) for R, t in zip(cal.rig_from_target.R, cal.rig_from_target.t)]
+    errors = [float("nan")] * len(rig.views) if cal is None else _view_errors(cal, rig)
+    frames = [{"name": name, "posed": bool(posed[f]), "rig_from_target": poses[f],
+               "views": {rig.cameras[rig.camera_index[j]]: rig.views[j].name for j in sel}}
+              for f, (name, sel) in enumerate(zip(rig.frames, rig.frame_views()))]
+    views = [{"name": v.name, "camera": rig.cameras[k], "frame": rig.frames[f], "corners": len(v),
+              "posed": bool(posed[f]), "rms_px": e}
+             for v, k, f, e in zip(rig.views, rig.camera_index, rig.frame_index, errors)]
+    return frames, views
 
 
 def run_rig(args, dest: Path, model: str, say, t0: float, generated: str) -> int:
@@ -69,31 +93,25 @@ def run_rig(args, dest: Path, model: str, say, t0: float, generated: str) -> int
     rig = load_rig_corners(args.corners)
     composite = rig.composite()
     K = len(rig.cameras)
+    sizes = ", ".join(f"{w}x{h}" for w, h in rig.camera_sizes) if len(set(rig.camera_sizes)) > 1 else \
+        f"{rig.camera_sizes[0][0]}x{rig.camera_sizes[0][1]} each"
     say(f"{len(rig.views)} views of {K} cameras ({', '.join(rig.cameras)}) in {len(rig.frames)} frames, "
-        f"{composite.n_corners} corners, {rig.image_size[0]}x{rig.image_size[1]} each: calibrating the rig "
-        f"(model {model} per camera)")
+        f"{composite.n_corners} corners, {sizes}: calibrating the rig (model {model} per camera)")
     with warnings.catch_warnings():  # the same facts are in each camera's status, printed below
         warnings.simplefilter("ignore", UserWarning)
-        cal = calibrate_rig_corners(composite, sub_images=rig.sub_images, model=model)
+        cal = calibrate_rig_corners(composite, sub_images=rig.sub_images, model=model, camera_names=rig.cameras)
     files = camera_files(rig.cameras)
     cam_from_rig = cal.camera.cam_from_rig if cal.camera is not None else None
-    errors = _view_errors(cal, rig) if cal.camera is not None else [float("nan")] * len(rig.views)
     cameras = []
     for k, name in enumerate(rig.cameras):
         start = cal.cameras[k] if k < len(cal.cameras) else None
         cameras.append({
-            "name": name, "index": k, "file": files[k] if cal.success else None, "image_size": list(rig.image_size),
+            "name": name, "index": k, "file": files[k] if cal.success else None,
+            "image_size": list(rig.camera_sizes[k]),
             "cam_from_rig": None if cam_from_rig is None else _pose_entry(cam_from_rig.R[k], cam_from_rig.t[k]),
             "start": None if start is None else {"status": start.status, "model": start.model,
                                                  "diagnosis": start.diagnosis}})
-    frames = [{"name": name, "posed": bool(cal.posed[f]),
-               "rig_from_target": _pose_entry(cal.rig_from_target.R[f], cal.rig_from_target.t[f]),
-               "views": {rig.cameras[k]: v.name for v, k, g in zip(rig.views, rig.camera_index, rig.frame_index)
-                         if g == f}}
-              for f, name in enumerate(rig.frames)]
-    views = [{"name": v.name, "camera": rig.cameras[k], "frame": rig.frames[f], "corners": len(v),
-              "posed": bool(cal.posed[f]), "rms_px": e}
-             for v, k, f, e in zip(rig.views, rig.camera_index, rig.frame_index, errors)]
+    frames, views = rig_report(rig, cal)
     report = {"generated_by": generated, "input": str(args.corners), "rig": True, "success": cal.success,
               "status": cal.status, "diagnosis": cal.diagnosis, "model": model, "units": rig.units,
               "rms_px": cal.rms_px, "rig_frame": f"the frame of camera 0 ({rig.cameras[0]!r}): x_cam = R x_rig + t",
@@ -105,9 +123,8 @@ def run_rig(args, dest: Path, model: str, say, t0: float, generated: str) -> int
             for k, name in enumerate(rig.cameras):
                 mine = np.flatnonzero(rig.camera_index == k)
                 f = rig.frame_index[mine]
-                R = np.einsum("ij,vjk->vik", cam_from_rig.R[k], cal.rig_from_target.R[f])
-                t = cal.rig_from_target.t[f] @ cam_from_rig.R[k].T + cam_from_rig.t[k]
-                meta = {"image_size": list(rig.image_size), "units": rig.units, "model": model, "status": cal.status,
+                pose = _cam_from_target(cal, rig, k, mine)
+                meta = {"image_size": list(rig.camera_sizes[k]), "units": rig.units, "model": model, "status": cal.status,
                         "rig_camera": name, "rig_camera_index": k, "rig_cameras": list(rig.cameras),
                         "generated_by": generated}
                 save_calibration(target / files[k], cal.camera.cameras[k],
@@ -115,7 +132,7 @@ def run_rig(args, dest: Path, model: str, say, t0: float, generated: str) -> int
                                        "axes as its model's project() takes them (z its optical axis); "
                                        "cam_from_target maps the target's frame into it, cam_from_rig the rig "
                                        "frame (camera 0's) into each camera's",
-                                 image_names=[rig.views[j].name for j in mine], cam_from_target=(R, t),
+                                 image_names=[rig.views[j].name for j in mine], cam_from_target=(pose.R, pose.t),
                                  posed=cal.posed[f], units=rig.units, rig_cameras=list(range(K)),
                                  cam_from_rig=cam_from_rig, metadata=meta)
             write_json(target / "report.json", report)

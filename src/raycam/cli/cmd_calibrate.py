@@ -19,10 +19,12 @@ raycam.calibrate_corners(model="spline-axial").) The file's units are mm, cm, m 
 case; docs/corner_calibration.md, "The corners file").
 
 With --rig the corners file is a rig's: every view names its "camera", and views taken at the
-same instant share a "frame" (a string or an integer). One central model per camera (--model
-spline, the default, or opencv8, opencv5, kannala-brandt, unified, unified-nodist) and every
-cam_from_rig are adjusted jointly (raycam.calibrate_rig_corners); camera 0, the first named,
-gives the rig frame.
+same instant share a "frame" (a string or an integer). Every camera has the file's
+"image_size" unless "cameras" gives it its own ("cameras": {"left": {"image_size": [1280,
+1024]}, "right": {"image_size": [640, 480]}}; a camera with neither is an error). One central
+model per camera (--model spline, the default, or opencv8, opencv5, kannala-brandt, unified,
+unified-nodist) and every cam_from_rig are adjusted jointly (raycam.calibrate_rig_corners);
+camera 0, the first named, gives the rig frame.
 
 SYNOPSIS
     $ raycam calibrate                                   # simulated fisheye, model auto
@@ -96,7 +98,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     src.add_argument("--corners", help="corners file (raycam-corners JSON, raycam.io.save_corners)")
     p.add_argument("--rig", action="store_true",
                    help="with --corners: the file is a rig's (every view names its \"camera\", \"frame\" groups the "
-                        "views of one instant): one camera file per camera and the rig poses in report.json")
+                        "views of one instant; a camera's own size in \"cameras\": {NAME: {\"image_size\": [W, H]}}, "
+                        "else the file's image_size): one camera file per camera and the rig poses in report.json")
     src.add_argument("--board", metavar="SPEC",
                      help="detect this board in --images first (e.g. chessboard:9x6:25mm; see raycam detect --help)")
     p.add_argument("--model", choices=PIXEL_CHOICES + CORNER_CHOICES[1:], default=None,

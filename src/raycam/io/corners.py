@@ -23,8 +23,13 @@ frame)::
 
 Either every view names its camera or none does; a frame holds at most one view per camera; a
 view with a camera and no frame is an instant of its own (it calibrates its camera only).
-Every camera has the file's ``image_size``. :func:`load_corners` reads a file of one camera
-(a rig file of one camera too), :func:`load_rig_corners` a rig file (:class:`RigCorners`).
+Every camera has the file's ``image_size``, unless ``cameras`` gives it its own (cameras of
+different sizes; the file's ``image_size`` may then be left out, when every camera has one)::
+
+     "cameras": {"left": {"image_size": [1280, 1024]}, "right": {"image_size": [640, 480]}},
+
+:func:`load_corners` reads a file of one camera (a rig file of one camera too),
+:func:`load_rig_corners` a rig file (:class:`RigCorners`).
 
 Loading checks everything and raises only ``ValueError`` (bad content) or ``OSError``
 (unreadable file), naming the view and the field.
@@ -122,13 +127,15 @@ def _parse(data, source: str, func: str):
     version = data.get("version")
     if isinstance(version, bool) or version != CORNERS_VERSION:
         raise ValueError(f"{func}: {source} has version {version!r}; this raycam reads version {CORNERS_VERSION}")
-    missing = [k for k in ("image_size", "views") if k not in data]
+    missing = [k for k in ("image_size", "views") if k not in data and not (k == "image_size" and "cameras" in data)]
     if missing:
         raise ValueError(f"{func}: {source} lacks the key {missing[0]!r}")
-    size = data["image_size"]
-    if (not isinstance(size, list) or len(size) != 2
-            or not all(isinstance(s, int) and not isinstance(s, bool) and 0 < s <= 1 << 20 for s in size)):
-        raise ValueError(f"{func}: image_size must be [width, height], two positive integers up to 2^20, got {size!r}")
+    size = _image_size(func, "image_size", data["image_size"]) if "image_size" in data else None
+    sizes = data.get("cameras", {})
+    if not isinstance(sizes, dict) or not all(isinstance(c, dict) and set(c) <= {"image_size"} for c in sizes.values()):
+        raise ValueError(f"{func}: cameras must map each camera's name to {{\"image_size\": [width, height]}}")
+    sizes = {name: _image_size(func, f"cameras[{name!r}].image_size", c["image_size"])
+             for name, c in sizes.items() if "image_size" in c}
     units = check_units(func, data.get("units", "mm"))
     if not isinstance(data["views"], list):
         raise ValueError(f"{func}: views must be a list, got {type(data['views']).__name__}")
@@ -177,7 +184,26 @@ def _parse(data, source: str, func: str):
         if key[1] is not None and seen.setdefault(key, i) != i:
             raise ValueError(f"{func}: views[{i}] and views[{seen[key]}] are both camera {key[0]!r} in frame "
                              f"{key[1]!r}; a frame holds one view per camera")
-    return (size[0], size[1]), units, views, cams, frames
+    return size, units, views, cams, frames, sizes
+
+
+def _image_size(func: str, where: str, size) -> tuple[int, int]:
+    if (not isinstance(size, list) or len(size) != 2
+            or not all(isinstance(s, int) and not isinstance(s, bool) and 0 < s <= 1 << 20 for s in size)):
+        raise ValueError(f"{func}: {where} must be [width, height], two positive integers up to 2^20, got {size!r}")
+    return size[0], size[1]
+
+
+def _sizes_of(func: str, source: str, names, size, sizes: dict) -> tuple[tuple[int, int], ...]:
+    """Each named camera's image size: its own from ``cameras``, else the file's."""
+    unknown = sorted(set(sizes) - set(names), key=str)
+    if unknown:
+        raise ValueError(f"{func}: {source}: cameras names {unknown[0]!r}, which no view names")
+    for name in names:
+        if name not in sizes and size is None:
+            raise ValueError(f"{func}: {source}: camera {name!r} has no image size: give the file's "
+                             f"\"image_size\" or cameras[{name!r}].image_size")
+    return tuple(sizes.get(name, size) for name in names)
 
 
 def _corner_set(func: str, source: str, size, views, units: str) -> CornerSet:
@@ -194,12 +220,14 @@ def corners_from_dict(data, *, source: str = "corners") -> CornerSet:
         ValueError: a malformed field (named), or views of several cameras (a rig file: read it
             with :func:`rig_corners_from_dict`; calibrating it as one camera would mix them).
     """
-    size, units, views, cams, _ = _parse(data, source, "load_corners")
+    size, units, views, cams, _, sizes = _parse(data, source, "load_corners")
     names = list(dict.fromkeys(c for c in cams if c is not None))
     if len(names) > 1:
         raise ValueError(f"load_corners: {source} holds the views of {len(names)} cameras ({', '.join(map(repr, names[:4]))}"
                          f"{', ...' if len(names) > 4 else ''}): a rig; read it with load_rig_corners "
                          "(raycam calibrate --corners FILE --rig)")
+    if sizes or size is None:  # a rig file of one camera with its own image size
+        (size,) = _sizes_of("load_corners", source, names or [None], size, sizes)
     return _corner_set("load_corners", source, size, views, units)
 
 
@@ -208,7 +236,8 @@ class RigCorners:
     """The corners of a rig file: every view as in the file, with its camera and frame.
 
     Attributes:
-        image_size: (width, height) of every camera.
+        image_size: the file's (width, height): every camera's unless :attr:`camera_sizes` says
+            otherwise (None when every camera gives its own).
         units: the unit of the target points.
         cameras: (K,) camera names, in the order they first appear (camera 0 gives the rig frame).
         frames: (F,) frame names: the file's frames in order of appearance, then one per view
@@ -216,78 +245,103 @@ class RigCorners:
         views: (V,) the views.
         camera_index: (V,) each view's camera.
         frame_index: (V,) each view's frame.
+        camera_sizes: (K,) each camera's (width, height) (default: :attr:`image_size` for all).
     """
 
-    image_size: tuple[int, int]
+    image_size: tuple[int, int] | None
     units: str
     cameras: tuple[str, ...]
     frames: tuple[str, ...]
     views: tuple[CornerView, ...]
     camera_index: NDArray[np.int64]
     frame_index: NDArray[np.int64]
+    camera_sizes: tuple[tuple[int, int], ...] = ()
+
+    def __post_init__(self):
+        if not self.camera_sizes:
+            object.__setattr__(self, "camera_sizes", (tuple(self.image_size),) * len(self.cameras))
 
     @property
-    def sub_images(self) -> tuple[tuple[int, int], ...]:
-        """(K,) ``(first column, width)`` of each camera in :meth:`composite`."""
-        w = self.image_size[0]
-        return tuple((k * (w + RIG_GAP_PX), w) for k in range(len(self.cameras)))
+    def sub_images(self) -> tuple[tuple[int, int, int], ...]:
+        """(K,) ``(first column, width, height)`` of each camera in :meth:`composite` (as
+        :func:`raycam.calibrate_rig_corners` takes them), ``RIG_GAP_PX`` columns apart."""
+        x0 = np.r_[0, np.cumsum([w + RIG_GAP_PX for w, _ in self.camera_sizes])]
+        return tuple((int(x), w, h) for x, (w, h) in zip(x0, self.camera_sizes))
+
+    def frame_views(self) -> list[NDArray[np.int64]]:
+        """(F,) the views of each frame, in file order (one pass over the views, not one per frame)."""
+        order = np.argsort(self.frame_index, kind="stable")
+        return np.split(order, np.cumsum(np.bincount(self.frame_index, minlength=len(self.frames)))[:-1])
 
     def composite(self) -> CornerSet:
         """One view per frame, the cameras' images side by side (:attr:`sub_images`), as
         :func:`raycam.calibrate_rig_corners` takes a rig; its view names are :attr:`frames`."""
-        x0 = [x for x, _ in self.sub_images]
+        x0 = [x for x, _, _ in self.sub_images]
         views = []
-        for f, name in enumerate(self.frames):
-            sel = [j for j in np.flatnonzero(self.frame_index == f)]
+        for name, sel in zip(self.frames, self.frame_views()):
             px = [self.views[j].pixels + [x0[self.camera_index[j]], 0.0] for j in sel]
             pts = [self.views[j].points for j in sel]
             views.append(CornerView(name, np.concatenate(px) if px else np.zeros((0, 2)),
                                     np.concatenate(pts) if pts else np.zeros((0, 3))))
-        width = len(self.cameras) * (self.image_size[0] + RIG_GAP_PX) - RIG_GAP_PX
-        return _corner_set("RigCorners.composite", "the rig", (width, self.image_size[1]), views, self.units)
+        x, w, _ = self.sub_images[-1]
+        height = max(h for _, h in self.camera_sizes)
+        return _corner_set("RigCorners.composite", "the rig", (x + w, height), views, self.units)
 
     def camera_set(self, k: int) -> CornerSet:
         """Camera ``k``'s own views (its pixels, its image size)."""
-        return CornerSet(self.image_size, tuple(v for v, c in zip(self.views, self.camera_index) if c == k), self.units)
+        return CornerSet(self.camera_sizes[k], tuple(v for v, c in zip(self.views, self.camera_index) if c == k),
+                         self.units)
 
 
 def rig_corners_from_dict(data, *, source: str = "corners") -> RigCorners:
     """Validate a parsed rig corners document (every view names its camera) and build the
     :class:`RigCorners`."""
     func = "load_rig_corners"
-    size, units, views, cams, frames = _parse(data, source, func)
+    size, units, views, cams, frames, sizes = _parse(data, source, func)
     if cams[0] is None:
         raise ValueError(f"{func}: {source} names no camera: a rig file gives every view a \"camera\" "
                          "(and a \"frame\" grouping the views taken at the same instant)")
-    cam_names = tuple(dict.fromkeys(cams))
-    frame_names = list(dict.fromkeys(f for f in frames if f is not None))
+    cam_of = {name: k for k, name in enumerate(dict.fromkeys(cams))}  # dicts: a list's index() per view
+    frame_of = {f: k for k, f in enumerate(dict.fromkeys(f for f in frames if f is not None))}  # was quadratic
+    frame_names = list(frame_of)
     frame_index = []
     for v, f in zip(views, frames):
         if f is None:
+            if v.name in frame_of:
+                raise ValueError(f"{func}: {source}: the frame {v.name!r} is also the name of a view without a "
+                                 "frame; rename one of them")
+            frame_of[v.name] = len(frame_names)
             frame_names.append(v.name)
-            frame_index.append(len(frame_names) - 1)
-        else:
-            frame_index.append(frame_names.index(f))
-    if len(set(frame_names)) != len(frame_names):
-        dup = next(n for n in frame_names if frame_names.count(n) > 1)
-        raise ValueError(f"{func}: {source}: the frame {dup!r} is also the name of a view without a frame; "
-                         "rename one of them")
-    for name in cam_names:  # each camera's corners inside its own image, none repeated
-        _corner_set(func, f"{source}, camera {name!r}", size, [v for v, c in zip(views, cams) if c == name], units)
-    return RigCorners(size, units, cam_names, tuple(frame_names), tuple(views),
-                      np.array([cam_names.index(c) for c in cams], np.int64), np.array(frame_index, np.int64))
+            f = v.name
+        frame_index.append(frame_of[f])
+    cam_names = tuple(cam_of)
+    camera_sizes = _sizes_of(func, source, cam_names, size, sizes)
+    camera_index = np.array([cam_of[c] for c in cams], np.int64)
+    for k, name in enumerate(cam_names):  # each camera's corners inside its own image, none repeated
+        _corner_set(func, f"{source}, camera {name!r}", camera_sizes[k], [views[j] for j in np.flatnonzero(camera_index == k)],
+                    units)
+    return RigCorners(size, units, cam_names, tuple(frame_names), tuple(views), camera_index,
+                      np.array(frame_index, np.int64), camera_sizes)
 
 
 def save_rig_corners(path: str | os.PathLike[str], rig: RigCorners) -> Path:
     """Write ``rig`` as a rig corners file (every view with its camera and frame), atomically."""
     views = []
+    per_frame = np.bincount(rig.frame_index, minlength=len(rig.frames))  # a sum over every view per view was quadratic
     for v, k, f in zip(rig.views, rig.camera_index, rig.frame_index):
         d = _view_dict(v)
         d["camera"] = rig.cameras[k]
-        if rig.frames[f] != v.name or int(np.sum(rig.frame_index == f)) > 1:
+        if rig.frames[f] != v.name or per_frame[f] > 1:
             d["frame"] = rig.frames[f]
         views.append(d)
-    text = json.dumps(_document(rig.image_size, check_units("save_rig_corners", rig.units), views), allow_nan=False)
+    doc = _document(rig.image_size or (0, 0), check_units("save_rig_corners", rig.units), views)
+    own = {name: {"image_size": list(wh)} for name, wh in zip(rig.cameras, rig.camera_sizes)
+           if rig.image_size is None or tuple(wh) != tuple(rig.image_size)}
+    if rig.image_size is None:
+        del doc["image_size"]
+    if own:
+        doc["cameras"] = own
+    text = json.dumps(doc, allow_nan=False)
     return write_atomic(path, text + "\n")
 
 
