@@ -79,10 +79,11 @@ def test_noise_free_rig_is_exact(tmp_path, capsys):
     left = raycam.load_calibration(out / "camera_left.json")
     rv = report["frames"][5]["rig_from_target"]
     assert np.allclose(so3_log(left.cam_from_target.R[5]), rv["rotvec"], atol=1e-9)
-    # the other commands on the folder: show says it draws no rig yet, export takes a camera file
+    # the other commands on the folder: show draws the rig (only), export takes a camera file
     capsys.readouterr()
-    assert main(["show", "all", str(out)]) == 2
-    assert "is a rig calibration (camera_left.json, camera_right.json)" in capsys.readouterr().err
+    assert main(["show", "all", str(out)]) == 0 and (out / "rig.png").is_file()
+    assert main(["show", "coverage", str(out)]) == 2
+    assert "is a rig calibration: raycam show rig" in capsys.readouterr().err
     assert main(["export", str(out / "camera_right.json"), "--format", "opencv", "--out", str(tmp_path / "r.yaml")]) == 0
 
 

@@ -142,9 +142,8 @@ def load_calibration_dir(folder: str | Path) -> CalibrationData:
             raise ValueError(f"show: {folder / 'report.json'} is not JSON ({exc})") from None
     if report.get("rig") is True:  # raycam calibrate --corners FILE --rig: one camera file per camera
         files = sorted(q.name for q in folder.glob("camera_*.json"))
-        raise ValueError(f"show: {folder} is a rig calibration ({', '.join(files) or 'no camera file'}); raycam show "
-                         "draws one camera's corner calibration, not a rig's yet (report.json holds the rig poses "
-                         "and every view's RMS)")
+        raise ValueError(f"show: {folder} is a rig calibration ({', '.join(files) or 'no camera file'}): its figure "
+                         "is raycam show rig (raycam.viz.rig_figure); load one camera's file with raycam.load_calibration")
     corners_path = folder / "corners.json"
     named = report.get("corners") if isinstance(report.get("corners"), str) else None
     if named and (folder / named).is_file():
