@@ -19,7 +19,7 @@ from .calib_data import CalibrationData
 from .coverage import _pyplot
 
 __all__ = ["FIGURES", "corner_coverage_figure", "residual_vectors_figure", "residuals_per_image_figure",
-           "poses_figure", "ray_uncertainty_figure", "scene_box", "calibrated_cells", "nice_levels", "draw"]
+           "poses_figure", "ray_uncertainty_figure", "plot_xyz", "camera_frame_axes", "scene_box", "calibrated_cells", "nice_levels", "draw"]
 
 
 def _finish(fig, path):
@@ -198,6 +198,33 @@ def _board_outline(points: np.ndarray) -> np.ndarray | None:
     return np.r_[hull.vertices, hull.vertices[:1]]
 
 
+def plot_xyz(P) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Points (N,3) of a camera frame (x right, y down, z forward) as the 3D plot's x, y, z
+    (x, z, -y: the camera's up drawn up)."""
+    P = np.atleast_2d(P)
+    return P[:, 0], P[:, 2], -P[:, 1]
+
+
+def camera_frame_axes(ax, lo: np.ndarray, hi: np.ndarray, units: str | None) -> None:
+    """A 3D axes over the box ``lo``..``hi`` (camera frame, :func:`plot_xyz`) in true
+    proportions: labelled sides, ticks in proportion to each side, the figures' viewpoint."""
+    from matplotlib.ticker import MaxNLocator
+
+    size = hi - lo
+    unit = f", {units}" if units else ""
+    ax.set_xlabel(f"x (right{unit})")
+    ax.set_ylabel(f"z (forward{unit})")
+    ax.set_zlabel(f"-y (up{unit})")
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[2], hi[2])
+    ax.set_zlim(-hi[1], -lo[1])
+    ax.set_box_aspect(tuple(np.maximum(size[[0, 2, 1]], 1e-3 * size.max())))
+    for axis, side in zip((ax.xaxis, ax.yaxis, ax.zaxis), size[[0, 2, 1]]):
+        # ticks in proportion to the side: a short side had its labels run together
+        axis.set_major_locator(MaxNLocator(nbins=int(np.clip(round(8 * side / size.max()), 3, 8))))
+    ax.view_init(elev=20, azim=-65)
+
+
 def poses_figure(data: CalibrationData, path: str | Path | None, *, n_rays: int = 7) -> Path:
     """3D, camera frame: the boards at their poses (cam_from_target), outlined and filled in
     their colour and named, the camera at the origin with its axes, and a fan of rays through a
@@ -230,10 +257,7 @@ def poses_figure(data: CalibrationData, path: str | Path | None, *, n_rays: int 
     lo, hi = scene_box(np.concatenate(boards + [origins]))
     size = hi - lo
 
-    def xyz(P):  # camera frame (x right, y down, z forward) -> plot axes (x, z, -y)
-        P = np.atleast_2d(P)
-        return P[:, 0], P[:, 2], -P[:, 1]
-
+    xyz = plot_xyz
     named = len(posed) <= 12 and all(len(v.name) <= 16 for v in posed)
     anchors = []  # per board, where its label may go: its centre, its outline's corners, their midpoints
     for i, (v, P) in enumerate(zip(posed, boards)):
@@ -262,20 +286,7 @@ def poses_figure(data: CalibrationData, path: str | Path | None, *, n_rays: int 
         x, y, z = xyz(np.array([np.zeros(3), axis * L]))
         ax.plot(x, y, z, color=col, lw=2.5)
         ax.text(x[1], y[1], z[1], name, color=col, fontsize=9, fontweight="bold")
-    unit = f", {data.units}" if data.units else ""
-    ax.set_xlabel(f"x (right{unit})")
-    ax.set_ylabel(f"z (forward{unit})")
-    ax.set_zlabel(f"-y (up{unit})")
-    ax.set_xlim(lo[0], hi[0])
-    ax.set_ylim(lo[2], hi[2])
-    ax.set_zlim(-hi[1], -lo[1])
-    ax.set_box_aspect((size[0], size[2], size[1]))
-    from matplotlib.ticker import MaxNLocator
-
-    for axis, side in zip((ax.xaxis, ax.yaxis, ax.zaxis), size[[0, 2, 1]]):
-        # ticks in proportion to the side: a short side had its labels run together
-        axis.set_major_locator(MaxNLocator(nbins=int(np.clip(round(8 * side / size.max()), 3, 8))))
-    ax.view_init(elev=20, azim=-65)
+    camera_frame_axes(ax, lo, hi, data.units)
     for i, (v, at) in enumerate(zip(posed, _spread_labels(ax, anchors))):
         ax.text(*at, v.name if named else str(i + 1), fontsize=7, ha="center", va="center",
                 bbox=dict(boxstyle="round,pad=0.15", fc="white", ec=cmap(i % 20), lw=0.8, alpha=0.85))

@@ -115,7 +115,7 @@ def load_rig_dir(folder: str | Path) -> RigData:
 def rig_figure(data: RigData, path: str | Path | None) -> Path:
     """3D, rig frame: each camera's centre (a dot), its x y z axes (red, green, blue) and its
     name; the boards at the posed frames as grey dots. Written as :mod:`raycam.viz.calib_figures`' figures."""
-    from .calib_figures import _finish, scene_box
+    from .calib_figures import _finish, camera_frame_axes, plot_xyz, scene_box
     from .coverage import _pyplot
 
     plt = _pyplot()
@@ -123,10 +123,7 @@ def rig_figure(data: RigData, path: str | Path | None) -> Path:
     fig = plt.figure(figsize=(8.5, 7.5))
     ax = fig.add_subplot(projection="3d", computed_zorder=False)
 
-    def xyz(P):  # rig frame (camera 0's: x right, y down, z forward) -> plot axes (x, z, -y)
-        P = np.atleast_2d(P)
-        return P[:, 0], P[:, 2], -P[:, 1]
-
+    xyz = plot_xyz  # the rig frame is camera 0's
     boards = [b for b in data.boards if len(b)]
     for P in boards:
         ax.scatter(*xyz(P), s=1, color="0.6", depthshade=False)
@@ -136,7 +133,6 @@ def rig_figure(data: RigData, path: str | Path | None) -> Path:
     L = max(0.35 * span, 0.1 * scene) or 1.0
     axes_ends = [centres[k] + data.cam_from_rig.R[k] * L for k in range(len(centres))]  # rows: the camera's axes
     lo, hi = scene_box(np.concatenate([centres, *axes_ends, *boards]))
-    size = hi - lo
     cmap = plt.get_cmap("tab10")
     for k, (name, c) in enumerate(zip(data.names, centres)):
         ax.scatter(*xyz(c), s=40, color=cmap(k % 10), marker="o", depthshade=False, zorder=5)
@@ -149,15 +145,7 @@ def rig_figure(data: RigData, path: str | Path | None) -> Path:
         ax.text(*[a[0] for a in xyz(c + 1.3 * L * data.cam_from_rig.R[k][1])], f"{k}: {name}", fontsize=9,
                 ha="center", va="top", zorder=6,
                 bbox=dict(boxstyle="round,pad=0.2", fc="white", ec=cmap(k % 10), lw=0.8, alpha=0.9))
-    unit = f", {data.units}" if data.units else ""
-    ax.set_xlabel(f"x (right{unit})")
-    ax.set_ylabel(f"z (forward{unit})")
-    ax.set_zlabel(f"-y (up{unit})")
-    ax.set_xlim(lo[0], hi[0])
-    ax.set_ylim(lo[2], hi[2])
-    ax.set_zlim(-hi[1], -lo[1])
-    ax.set_box_aspect(tuple(np.maximum(size[[0, 2, 1]], 1e-3 * size.max())))
-    ax.view_init(elev=20, azim=-65)
+    camera_frame_axes(ax, lo, hi, data.units)
     base = "" if len(centres) < 2 else \
         f"; camera 1 at {np.linalg.norm(centres[1] - centres[0]):.4g}{' ' + data.units if data.units else ''} from camera 0"
     ax.set_title(f"{data.title}: a rig of {len(centres)} cameras in the rig frame (camera 0's){base}\n"
