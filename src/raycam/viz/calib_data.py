@@ -28,6 +28,8 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from .._validate import read_input_text
+
 __all__ = ["ViewData", "CalibrationData", "load_calibration_dir", "pose_from_json"]
 
 
@@ -135,14 +137,13 @@ def load_calibration_dir(folder: str | Path) -> CalibrationData:
     report: dict = {}
     if (folder / "report.json").is_file():
         try:
-            report = json.loads((folder / "report.json").read_text())
+            report = json.loads(read_input_text("show", folder / "report.json"))
         except json.JSONDecodeError as exc:
             raise ValueError(f"show: {folder / 'report.json'} is not JSON ({exc})") from None
     if report.get("rig") is True:  # raycam calibrate --corners FILE --rig: one camera file per camera
         files = sorted(q.name for q in folder.glob("camera_*.json"))
-        raise ValueError(f"show: {folder} is a rig calibration ({', '.join(files) or 'no camera file'}); raycam show "
-                         "draws one camera's corner calibration, not a rig's yet (report.json holds the rig poses "
-                         "and every view's RMS)")
+        raise ValueError(f"show: {folder} is a rig calibration ({', '.join(files) or 'no camera file'}): its figure "
+                         "is raycam show rig (raycam.viz.rig_figure); load one camera's file with raycam.load_calibration")
     corners_path = folder / "corners.json"
     named = report.get("corners") if isinstance(report.get("corners"), str) else None
     if named and (folder / named).is_file():
