@@ -190,7 +190,7 @@ def _outlier_row(make, label):
             worst = set(np.argsort(-np.nan_to_num(e, nan=0.0))[:len(idx)].tolist())
             hits += len(worst & set(idx))
             total += len(idx)
-        row["note"] = f"{label}; worst-corner recall {hits}/{total}"
+        row["note"] = f"{label}; worst-corner recall {hits}/{total}; clean set {clean['cpu_s']:.1f} s CPU"
     return row
 
 
@@ -271,6 +271,20 @@ def case_many_views(n=100, board=None, min_corners=60):
 
 def case_many_views_150():
     return case_many_views(150, board_points(12, 12, 16.0), 100)
+
+
+def case_many_views_150_shift():
+    """The 150 views of ``many-views-150`` with 3 % of their corners shifted 5-50 px (through
+    the subset comparison, AUTO_COMPARE_CORNERS), beside the clean set's held-out RMS and CPU."""
+    cam = brown()
+    train, test = simulate(cam, 150, 8, board=board_points(12, 12, 16.0), distance=450.0, max_angle_rad=0.35,
+                           min_corners=100)
+    clean = run_calibration(train, (640, 480), cam, test)
+    row = run_calibration(shift(train, 0.03, np.random.default_rng(7), (640, 480))[0], (640, 480), cam, test)
+    row["clean_px"] = clean.get("heldout_px", float("nan"))
+    row["note"] = (f"{len(train)} views, {sum(len(v['pixels']) for v in train)} corners, 3 % shifted 5-50 px; "
+                   f"clean set {clean['cpu_s']:.1f} s CPU ({clean['model']})")
+    return row
 
 
 def case_partial_boards():
@@ -398,7 +412,8 @@ CASES = {
     "base": case_base, "mislabel-2pct": case_mislabel_2pct, "shift-3pct": case_shift_3pct,
     "metres": case_metres, "inches": case_inches, "tiny-board": case_tiny_board, "huge-board": case_huge_board,
     "telephoto": case_telephoto, "12mp": case_12mp, "fisheye-230": case_fisheye_230, "strip-2048x256": case_strip,
-    "many-views-100": case_many_views, "many-views-150": case_many_views_150, "partial-6-12": case_partial_boards,
+    "many-views-100": case_many_views, "many-views-150": case_many_views_150,
+    "many-views-150-shift": case_many_views_150_shift, "partial-6-12": case_partial_boards,
     "one-quadrant": case_one_quadrant,
     "same-pose": case_same_pose, "cube-corner": case_cube, "cube+planar": case_cube_mixed,
     "nan-pixel": case_nan_pixels, "3-corner-view": case_three_corner_view, "dup-point": case_duplicated_points,

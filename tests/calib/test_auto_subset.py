@@ -110,3 +110,56 @@ def test_subset_non_central_winner_refitted_on_every_view(rng, monkeypatch):
     assert cal.model == "spline-axial" and cal.status == "OK" and cal.posed.all()
     assert len(cal.compared_views) == 6 and "candidates were compared on 6 of the 12 posed views" in cal.diagnosis
     assert all(np.all(np.isfinite(e)) for e in cal.view_errors_px) and cal.rms_px < 0.35
+
+
+def test_subset_screen_start_names_no_view_as_not_posed(rng, monkeypatch):
+    """On a subset the non-central screens start from the central spline of the compared views:
+    the views left out on purpose are not in its warnings as VIEWS_NOT_POSED (they used to be,
+    the Python warning hidden by a filter), and its compared_views names the subset."""
+    import warnings
+
+    from raycam.calib import corners_noncentral as cn
+
+    cs, _ = simulate_corner_views(TRUTH, 12, rng, noise_px=0.2)
+    monkeypatch.setattr(cc, "AUTO_COMPARE_MIN_VIEWS", 4)
+    monkeypatch.setattr(cc, "AUTO_COMPARE_CORNERS", cs.n_corners // 2)
+    seen, real = [], cn.first_fold_errors
+    monkeypatch.setattr(cn, "first_fold_errors", lambda *a, **k: seen.append(a[2]) or real(*a, **k))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        cal = cc.calibrate_corners(cs, options=cc.CornerOptions(candidates=("opencv5", "spline", "spline-axial")))
+    assert cal.success and len(cal.compared_views) == 6 and len(seen) == 1
+    cen = seen[0]
+    assert int(cen.posed.sum()) == 6 and cen.compared_views == cal.compared_views
+    assert "VIEWS_NOT_POSED" not in cen.warnings and "not posed" not in cen.diagnosis
+
+
+def test_subset_failed_non_central_refit_falls_back_to_the_central_model(rng, monkeypatch):
+    """A non-central winner of the compared views whose fit on every view fails is not returned:
+    the central model is, fitted on every view, with the warning NONCENTRAL_REFIT_FAILED and a
+    note saying why."""
+    from dataclasses import replace
+
+    from raycam.calib import corners_noncentral as cn
+
+    cs, _ = simulate_corner_views(TRUTH, 12, rng, noise_px=0.2)
+    monkeypatch.setattr(cc, "AUTO_COMPARE_MIN_VIEWS", 4)
+    monkeypatch.setattr(cc, "AUTO_COMPARE_CORNERS", cs.n_corners // 2)
+    monkeypatch.setattr(cc, "NONCENTRAL_FOLD_SCREEN", False)
+    monkeypatch.setattr(cc, "_clearly_better", lambda nc, c, g: True)
+    real = cn.calibrate_corners_noncentral
+
+    def failing_refit(*a, details=None, **k):
+        if details is not None:  # the candidate's fit on the compared views
+            return real(*a, details=details, **k)
+        return replace(k["central_calibration"], status="NONCENTRAL_UNDETERMINED", diagnosis="refused for the test")
+
+    monkeypatch.setattr(cn, "calibrate_corners_noncentral", failing_refit)
+    cal = cc.calibrate_corners(cs, options=cc.CornerOptions(candidates=("opencv5", "spline", "spline-axial")))
+    assert cal.status == "OK" and cal.model in ("opencv5", "spline") and cal.posed.all()
+    assert "NONCENTRAL_REFIT_FAILED" in cal.warnings and len(cal.compared_views) == 6
+    assert "its fit on all 12 posed views failed (NONCENTRAL_UNDETERMINED: refused for the test)" in cal.diagnosis
+    nc = next(c for c in cal.candidates if c.model == "spline-axial")
+    assert not nc.chosen and "failed (NONCENTRAL_UNDETERMINED" in nc.note
+    assert next(c for c in cal.candidates if c.chosen).model == cal.model
+    assert all(np.all(np.isfinite(e)) for e in cal.view_errors_px) and cal.rms_px < 0.35

@@ -266,3 +266,23 @@ def test_per_pixel_candidate_returned_when_it_wins(repeated_shots, monkeypatch):
     q, ok = cal.camera.project(cal.cam_from_target[0].apply(v.points))
     e = np.linalg.norm(q[ok] - v.pixels[ok], axis=1)
     assert ok.mean() > 0.5 and np.sqrt(np.mean(e ** 2)) < 1.0
+
+
+def test_per_pixel_candidate_leaves_out_the_rejected_corners(repeated_shots):
+    """The per-pixel candidate is calibrated and scored without the gross outliers the central
+    candidates leave out (it used to interpolate and score them: its held-out RMS then held 20 px
+    errors the central one did not)."""
+    pixels = [v.pixels.copy() for v in repeated_shots.views]
+    for j in (0, 7, 14):  # one inner corner of three views, 20 px off
+        pixels[j][len(pixels[j]) // 3] += [20.0, 0.0]
+    cs = CornerSet.from_arrays(pixels, [v.points for v in repeated_shots.views], image_size=repeated_shots.image_size,
+                               units="m")
+    cal = calibrate_corners(cs, options=CornerOptions(candidates=("kannala-brandt", "per-pixel")))
+    assert cal.success and "CORNERS_REJECTED" in cal.warnings
+    n = int(sum(np.count_nonzero(m) for m in cal.rejected))
+    assert all(cal.rejected[j][len(pixels[j]) // 3] for j in (0, 7, 14)) and n < 0.02 * cs.n_corners
+    pp = next(c for c in cal.candidates if c.model == "per-pixel")
+    kb = next(c for c in cal.candidates if c.model == "kannala-brandt")
+    assert pp.state == "scored" and pp.heldout_rejected == kb.heldout_rejected == n
+    assert pp.heldout_scored == cs.n_corners - pp.heldout_unscored - n
+    assert 0 < pp.heldout_scored_rms_px < 1.0 and kb.heldout_scored_rms_px < 1.0

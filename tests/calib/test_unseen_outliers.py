@@ -145,3 +145,84 @@ def test_reject_outliers_option():
         raycam.calibrate_corners(views, (640, 480), model="opencv5").camera) + 1e-3
     with pytest.raises(TypeError, match="CornerOptions: reject_outliers must be a bool"):
         raycam.calib.corners.CornerOptions(reject_outliers=1)
+
+
+# ------------------------------------------------------------------------------ every candidate on the same corners
+
+def _rejected_rows(cal) -> int:
+    return int(sum(np.count_nonzero(m) for m in cal.rejected))
+
+
+def test_rejected_corners_are_not_counted_as_scored():
+    """The central candidates' held-out scores leave the gross outliers out (NaN): they are
+    counted as rejected, not as scored; the result names them per view (``rejected``)."""
+    bad_views, bad = _shifted(_views(), 0.03, np.random.default_rng(7))
+    cal = raycam.calibrate_corners(bad_views, (640, 480), model="opencv5")
+    n = _rejected_rows(cal)
+    assert cal.success and n > 0 and len(cal.rejected) == len(bad_views)
+    for v, m in zip(bad_views, cal.rejected):
+        assert set(np.flatnonzero(m).tolist()) <= set(bad[v["name"]].tolist())
+    c = next(c for c in cal.candidates if c.chosen)
+    total = sum(len(v["pixels"]) for v in bad_views)
+    assert c.heldout_total == total and c.heldout_rejected == n
+    assert c.heldout_scored == total - c.heldout_unscored - n
+    assert f"scored {total - n}/{total} ({n} rejected)" in c.line()
+    r = next(r for r in cal.report()["candidates"] if r["chosen"])
+    assert r["heldout_rejected"] == n and r["heldout_scored"] == total - n
+    clean = raycam.calibrate_corners(_views(), (640, 480), model="opencv5")  # nothing rejected
+    assert clean.rejected == () and all(c.heldout_rejected == 0 for c in clean.candidates)
+    kept = raycam.calibrate_corners(bad_views, (640, 480), model="opencv5",
+                                    options=corners_mod.CornerOptions(reject_outliers=False))
+    assert kept.rejected == () and "CORNERS_REJECTED" in kept.warnings
+
+
+def test_noncentral_screen_leaves_out_the_rejected_corners(monkeypatch):
+    """The non-central splines' one-fold screen adjusts and scores the corners the central
+    candidates do: its errors are NaN at every rejected row (the old screen adjusted every
+    corner, outliers included, and scored them)."""
+    from raycam.calib import corners_noncentral as cn
+
+    bad_views, _ = _shifted(_views(), 0.03, np.random.default_rng(7))
+    seen, real = [], cn.first_fold_errors
+
+    def spy(*a, **k):
+        out = real(*a, **k)
+        seen.append((a[2], out))
+        return out
+
+    monkeypatch.setattr(cn, "first_fold_errors", spy)
+    cal = raycam.calibrate_corners(bad_views, (640, 480),
+                                   options=corners_mod.CornerOptions(candidates=("opencv5", "spline", "spline-axial")))
+    assert cal.success and len(seen) == 1
+    cen, (e, views) = seen[0]
+    assert _rejected_rows(cen) > 0 and [len(m) for m in cen.rejected] == [len(v["pixels"]) for v in bad_views]
+    rej = np.concatenate([cen.rejected[j] for j in np.flatnonzero(cen.posed)])
+    first = np.isin(views, np.flatnonzero(cen.posed)[::5])  # the first fold's views
+    assert np.all(np.isnan(e[rej])) and rej[first].any()
+    assert np.all(np.isfinite(e[first & ~rej])) and np.all(np.isnan(e[~first]))
+    # scored on the clean corners, the shifted ones (5-50 px) out: near the noise's level
+    assert np.sqrt(np.mean(e[first & ~rej] ** 2)) < 0.5
+
+
+def test_noncentral_winner_scored_and_named_like_the_central(monkeypatch):
+    """A non-central spline chosen over the central model (forced here: no screen, every gain
+    clear) is fitted and cross-validated without the rejected corners, counts them as rejected,
+    and its diagnosis names their rows as the central one does."""
+    monkeypatch.setattr(corners_mod, "NONCENTRAL_FOLD_SCREEN", False)
+    monkeypatch.setattr(corners_mod, "_clearly_better", lambda nc, c, g: True)
+    bad_views, bad = _shifted(_views(), 0.03, np.random.default_rng(7))
+    cal = raycam.calibrate_corners(bad_views, (640, 480),
+                                   options=corners_mod.CornerOptions(candidates=("opencv5", "spline", "spline-axial")))
+    assert cal.success and cal.model == "spline-axial", cal.diagnosis
+    n, total = _rejected_rows(cal), sum(len(v["pixels"]) for v in bad_views)
+    assert n > 0 and cal.warnings.count("CORNERS_REJECTED") == 1
+    named = re.findall(r"'(view\d+)' rows ([\d, ]+)", cal.diagnosis)
+    assert len(named) == 10 and f"{n} corner(s) in" in cal.diagnosis
+    for name, rows in named:
+        assert set(map(int, rows.split(", "))) <= set(bad[name].tolist()), (name, rows)
+    nc = next(c for c in cal.candidates if c.model == "spline-axial")
+    cen = next(c for c in cal.candidates if c.model == "opencv5")
+    assert nc.chosen and nc.heldout_rejected == cen.heldout_rejected == n and nc.heldout_total == total
+    assert nc.heldout_scored == total - n and nc.heldout_unscored == 0
+    # its held-out RMS over the clean corners (with the shifted ones scored it was ~5 px)
+    assert nc.heldout_rms_px < 1.5 * cen.heldout_rms_px and nc.heldout_rms_px < 0.5

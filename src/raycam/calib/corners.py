@@ -61,6 +61,7 @@ import math
 import time
 import warnings as _warnings
 from dataclasses import dataclass, replace
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -257,8 +258,10 @@ OUTLIER_VIEW_RATIO = 5.0
 #: the median error of its GROSS_NEIGHBOURS nearest corners in its view by as much (a jump: a
 #: model that does not fit errs smoothly across the image), is a gross outlier (a mislabelled or
 #: misdetected corner): left out of every candidate's final plain least-squares pass, of its
-#: cross-validation folds and of its held-out scores, and named in the warning CORNERS_REJECTED
-#: (from that mask). Gaussian noise reaches 8 sigma once in 1e14
+#: cross-validation folds and of its held-out scores (the non-central splines' screens and fits,
+#: through their central start's ``rejected``, and the per-pixel model's folds too: every
+#: candidate is scored on the same corners), counted as ``heldout_rejected`` and named in the
+#: warning CORNERS_REJECTED (from that mask). Gaussian noise reaches 8 sigma once in 1e14
 #: corners; the margin is for the heavier tails of real residuals (4.3 sigma, a 1e-4 tail,
 #: flagged one clean corner of 2038 at 0.5 px noise). Not where more than GROSS_MAX_SHARE of the
 #: corners would go: a model that does not fit, not a few bad detections. Measured
@@ -362,6 +365,9 @@ class CandidateScore:
         train_unscored: training corners the model could not project (why ``train_rms_px`` is
             inf: e.g. OpenCV's pinhole models beyond 90 deg off the axis).
         train_scored_rms_px: training RMS over the corners it could project.
+        heldout_rejected: held-out corners left out of its score as gross outliers
+            (:func:`gross_outliers`, ``CornerOptions.reject_outliers``): neither scored nor
+            unprojectable.
     """
 
     model: str
@@ -379,11 +385,13 @@ class CandidateScore:
     note: str = ""
     train_unscored: int = 0
     train_scored_rms_px: float = float("nan")
+    heldout_rejected: int = 0
 
     @property
     def heldout_scored(self) -> int:
-        """Held-out corners scored (``heldout_total - heldout_unscored``; 0 when not fitted)."""
-        return self.heldout_total - self.heldout_unscored if self.state == "scored" else 0
+        """Held-out corners scored (``heldout_total - heldout_unscored - heldout_rejected``; 0
+        when not fitted)."""
+        return self.heldout_total - self.heldout_unscored - self.heldout_rejected if self.state == "scored" else 0
 
     def line(self) -> str:
         """One line: label, parameters, held-out RMS with its standard error, corners scored /
@@ -396,8 +404,9 @@ class CandidateScore:
                      else f"{self.train_rms_px:.4g} px")
             held = (f"inf ({self.heldout_scored_rms_px:.4g}{se} px on the scored)" if np.isinf(self.heldout_rms_px)
                     else f"{self.heldout_rms_px:.4g}{se} px")
+            rejected = f" ({self.heldout_rejected} rejected)" if self.heldout_rejected else ""
             core = (f"{self.n_params:>4} params  train {train}  held-out {held}  scored {self.heldout_scored}/"
-                    f"{self.heldout_total}  {self.time_s:.1f} s")
+                    f"{self.heldout_total}{rejected}  {self.time_s:.1f} s")
         else:
             core = f"{self.state}" + (f" ({self.time_s:.1f} s)" if np.isfinite(self.time_s) else "")
         tail = "  (chosen)" if self.chosen else (f"  - {self.note}" if self.note else "")
@@ -422,7 +431,7 @@ class CornerCalibration:
         warnings: named doubts (``VIEWS_NOT_POSED``, ``IMAGE_SIZE_GUESSED``,
             ``BOARD_SIDES_MIXED``, ``TARGET_MIRRORED``, ``HELDOUT_UNPROJECTABLE``, ``CORNERS_REJECTED``,
             ``VIEWS_POORLY_FIT``, ``FOCAL_WEAKLY_DETERMINED``, ``BOARD_PLANES_PARALLEL``, ``FEW_VIEWS``,
-            ``CORNERS_COVER_PART``).
+            ``CORNERS_COVER_PART``, ``NONCENTRAL_REFIT_FAILED``).
         image_size: (width, height).
         view_names: (V,) names of the views.
         cam_from_target: (V,) batch of poses (input length unit); NaN for views not posed.
@@ -436,6 +445,10 @@ class CornerCalibration:
         units: the input's length unit.
         compared_views: names of the views ``model="auto"`` compared the candidates on when
             that was a subset (:data:`AUTO_COMPARE_CORNERS`); empty: all posed views.
+        rejected: per view, (N_j,) bool: the corners the fits and scores left out as gross
+            outliers (:func:`gross_outliers`, named in the warning CORNERS_REJECTED); empty
+            when none were left out (or ``CornerOptions.reject_outliers`` is False). The
+            non-central splines started from this calibration leave out the same corners.
     """
 
     camera: object
@@ -454,6 +467,7 @@ class CornerCalibration:
     rms_px: float
     units: str = "mm"
     compared_views: tuple[str, ...] = ()
+    rejected: tuple[NDArray[np.bool_], ...] = ()
 
     @property
     def success(self) -> bool:
@@ -520,6 +534,7 @@ class CornerCalibration:
                                 "train_unscored": c.train_unscored, "train_scored_rms_px": _num(c.train_scored_rms_px),
                                 "heldout_rms_px": _num(c.heldout_rms_px), "heldout_unscored": c.heldout_unscored,
                                 "heldout_scored": c.heldout_scored, "heldout_total": c.heldout_total,
+                                "heldout_rejected": c.heldout_rejected,
                                 "heldout_scored_rms_px": _num(c.heldout_scored_rms_px),
                                 "heldout_se_px": _num(c.heldout_se_px), "time_s": _num(c.time_s),
                                 "chosen": c.chosen, "note": c.note} for c in self.candidates],
@@ -833,9 +848,21 @@ def _fit_model(starts, table: CornerTable, R, t, opts: CornerOptions, keep: NDAr
     return replace(fit, errors_px=_errors(fit.model, table, fit.R, fit.t))
 
 
-def _rows(table: CornerTable, keep: NDArray[np.bool_]) -> CornerTable:
-    """The corners ``keep`` of ``table`` (every view kept, perhaps empty)."""
+def _rows(table: CornerTable, keep: NDArray[np.bool_] | None) -> CornerTable:
+    """The corners ``keep`` of ``table`` (every view kept, perhaps empty); ``table`` itself
+    when ``keep`` is None or keeps every corner."""
+    if keep is None or keep.all():
+        return table
     return CornerTable(table.pixels[keep], table.points[keep], table.view[keep], table.n_views)
+
+
+def _heldout_fields(e: NDArray[np.float64], view: NDArray[np.int64], rejected: int = 0) -> dict:
+    """The held-out fields of a :class:`CandidateScore` from its held-out errors ``e`` (M,)
+    (inf: a corner it cannot project; NaN: not scored, e.g. one of the ``rejected`` gross
+    outliers left out) of the corners of the views ``view`` (M,)."""
+    return {"heldout_rms_px": _rms(e[~np.isnan(e)]), "heldout_unscored": int(np.count_nonzero(np.isinf(e))),
+            "heldout_scored_rms_px": _rms(e[np.isfinite(e)]), "heldout_se_px": _rms_standard_error(e, view),
+            "heldout_rejected": rejected}
 
 
 def gross_outliers(errors_px: NDArray[np.float64], pixels: NDArray[np.float64],
@@ -881,7 +908,7 @@ def _cross_validate(fit, table: CornerTable, fold_of: NDArray[np.int64], opts: C
     train_iterations = opts.max_iterations if fold_iterations is None else min(fold_iterations, opts.max_iterations)
     V, b = table.n_views, table.bounds
     errors = np.full(len(table.pixels), np.inf)
-    some = table if keep is None or keep.all() else _rows(table, keep)
+    some = _rows(table, keep)
     for k in np.unique(fold_of):
         test = [j for j in range(V) if fold_of[j] == k]
         train = [j for j in range(V) if fold_of[j] != k]
@@ -1098,14 +1125,12 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
         fold_fits[label] = {}
         e_cv = _cross_validate(fit, csub, fold_of, opts, FOLD_ITERATIONS, fold_fits[label], clean_c) if folds >= 2 \
             else np.full(len(csub.pixels), np.nan)
-        scored = np.isfinite(e_cv) | np.isnan(e_cv)
         heldout[label] = e_cv
-        scores.append(CandidateScore(name, n_par, _rms(fit.errors_px), _rms(e_cv[~np.isnan(e_cv)]),
-                                     int(np.count_nonzero(~scored)), _rms(e_cv[scored & np.isfinite(e_cv)]),
-                                     setting=setting, heldout_se_px=_rms_standard_error(e_cv, csub.view),
+        held = _heldout_fields(e_cv, csub.view, int(np.count_nonzero(~clean_c)) if folds >= 2 else 0)
+        scores.append(CandidateScore(name, n_par, _rms(fit.errors_px), setting=setting,
                                      heldout_total=len(csub.pixels) if folds >= 2 else 0,
                                      time_s=time.perf_counter() - t_start, train_unscored=int(np.count_nonzero(~fin)),
-                                     train_scored_rms_px=_rms(fit.errors_px[fin])))
+                                     train_scored_rms_px=_rms(fit.errors_px[fin]), **held))
     if not scores:
         return _failed(names, (w, h), units, "TOO_SPARSE", "; ".join(notes), warn)
     if model == "auto":
@@ -1139,10 +1164,13 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
                 focal.relative_sd > OTHER_PROFILE_SD:  # else that profile is taken to be determined too
             mine = profile(own)
             focal = focal if mine is None else weaker(mine, focal)
-    done = (sub, have, usable, names, pixels, points, (w, h), units, scale, mirrored, focal,
-            (gross, opts.reject_outliers))
-    # the compared views' result (the non-central splines' start and screens): every posed view, or the subset
-    done_cmp = done if whole else (csub, have[cmp]) + done[2:-1] + ((gross[rows_c], opts.reject_outliers),)
+    done = _ResultViews(sub, have, usable, names, pixels, points, (w, h), units, scale, mirrored, focal,
+                        (gross, opts.reject_outliers))
+    # the compared views' result (the non-central splines' start and screens): every posed view, or the
+    # subset, the other posed views left out on purpose (its compared_views names the subset)
+    done_cmp = done if whole else done._replace(
+        sub=csub, have=have[cmp], rejected=(gross[rows_c], opts.reject_outliers),
+        omitted=frozenset(int(usable[have[i]]) for i in np.setdiff1d(np.arange(len(have)), cmp)))
     anchored: dict = {}  # a spline's anchored fit by label, computed once
 
     def spline_calibration(fit=None, on=done_cmp, anchor=anchored):
@@ -1171,13 +1199,10 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
         skipped += (PER_PIXEL_MODEL,)
     if extra:
         report(f"{', '.join(extra)}: screening against {chosen}")
-    with _warnings.catch_warnings():  # on a subset, the views left out of the comparison are not "not posed"
-        if not whole:
-            _warnings.simplefilter("ignore")
-        others, (winner, gain), per_pixel = _extra_candidates(
-            extra, corners, image_size, fits[chosen], best, csub, fold_of, opts,
-            spline_calibration if any(sc.model == "spline" for sc in scores) else None, fold_fits[chosen],
-            heldout[chosen], np.asarray(usable)[have[cmp]])
+    others, (winner, gain), per_pixel = _extra_candidates(
+        extra, corners, image_size, fits[chosen], best, csub, fold_of, opts,
+        spline_calibration if any(sc.model == "spline" for sc in scores) else None, fold_fits[chosen],
+        heldout[chosen], np.asarray(usable)[have[cmp]], clean_c)
     if per_pixel is not None and winner is None:  # the per-pixel model predicts held-out corners best
         chosen = next(sc.label for sc in others if sc.model == PER_PIXEL_MODEL)
     others += tuple(CandidateScore(m, 0, float("nan"), float("nan"), 0, state="not requested",
@@ -1188,17 +1213,29 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
                     for m in skipped)
     scores = _with_notes(_grid_order(tuple(scores) + tuple(deferred)) + others, chosen, spline_best,
                          margin if spline_best else None)
+    spline_on_all = None  # the central spline fitted on every posed view (a subset's non-central winner's start)
+    if winner is not None and not whole:  # fitted on every posed view, from the central spline fitted there
+        from .corners_noncentral import NoncentralOptions, calibrate_corners_noncentral
+
+        won = winner.candidates[-1].label
+        label = _select([sc for sc in scores if sc.model == "spline" and sc.state == "scored"], opts.parsimony)
+        spline_on_all = label, fitted_on_all(label)
+        cen = spline_calibration(spline_on_all[1], done, {})
+        report(f"{winner.model}: fitting on all {len(have)} posed views ({len(sub.pixels)} corners)")
+        refit = calibrate_corners_noncentral(corners, image_size, model=winner.model, options=NoncentralOptions(
+            central=replace(opts, candidates=tuple(m for m in opts.candidates if m in CORNER_MODELS))),
+            central_calibration=cen)
+        if refit.success and refit.candidates and refit.candidates[-1].model == winner.model:
+            winner = refit
+        else:  # the central model stays: its fit on every view below
+            why = (f"{won} predicted clearly better on the compared views ({gain}), but its fit on all {len(have)} "
+                   f"posed views failed ({refit.status}: {refit.diagnosis}), so {chosen} is returned")
+            warn.append("NONCENTRAL_REFIT_FAILED")
+            notes.append(why)
+            scores = tuple(replace(sc, note=why) if sc.label == won else sc for sc in scores)
+            winner = None
     if winner is not None:  # a non-central spline predicts clearly better than the chosen central model
         won = winner.candidates[-1].label
-        if not whole:  # fitted on every posed view, from the central spline fitted there
-            from .corners_noncentral import NoncentralOptions, calibrate_corners_noncentral
-
-            label = _select([sc for sc in scores if sc.model == "spline" and sc.state == "scored"], opts.parsimony)
-            cen = spline_calibration(fitted_on_all(label), done, {})
-            report(f"{winner.model}: fitting on all {len(have)} posed views ({len(sub.pixels)} corners)")
-            winner = calibrate_corners_noncentral(corners, image_size, model=winner.model, options=NoncentralOptions(
-                central=replace(opts, candidates=tuple(m for m in opts.candidates if m in CORNER_MODELS))),
-                central_calibration=cen)
         scores = tuple(replace(sc, chosen=sc.label == won, note="" if sc.label == won else
                                f"{won} predicts clearly better ({gain})" if sc.label == chosen else sc.note)
                        for sc in scores)
@@ -1210,8 +1247,10 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
         notes.append(f"the per-pixel camera's frame has the centre and axes of {best.label} (its start)")
     if per_pixel is not None:
         final = per_pixel
+    elif whole:
+        final = fits[chosen]
     else:
-        final = fits[chosen] if whole else fitted_on_all(chosen)
+        final = spline_on_all[1] if spline_on_all and spline_on_all[0] == chosen else fitted_on_all(chosen)
     cal = _finish(final, scores, base_label, done, warn, notes, anchored if whole else {})
     return replace(cal, compared_views=compared) if compared else cal
 
@@ -1235,9 +1274,7 @@ def _finish(fit, scores, base_label, done, warn: list, notes: list, anchored: di
         notes.append(f"the spline's camera frame has the axes of its best-fitting {FIT_FAMILY.get(base_label)} model "
                      f"({angle:.3g} deg from the adjustment's frame)" if np.isfinite(angle) else
                      "the spline's camera frame is the adjustment's: no parametric model could be fitted to anchor it")
-    sub, have, usable, names, pixels, points, size, units, scale, mirrored, focal, rejected = done
-    return _result(fit, sub, have, usable, names, pixels, points, size, units, scale, mirrored, warn, notes,
-                   scores, sc.model, focal, rejected)
+    return _result(fit, done, warn, notes, scores, sc.model)
 
 
 def anchor_frame(fit, family: str):
@@ -1280,11 +1317,13 @@ def anchor_frame(fit, family: str):
 
 
 def _extra_candidates(extra, corners, image_size, fit, best: CandidateScore, sub: CornerTable, fold_of, opts,
-                      spline_calibration, fold_fits: dict, best_errors, views):
+                      spline_calibration, fold_fits: dict, best_errors, views, keep: NDArray[np.bool_]):
     """The non-central and per-pixel candidates of ``model="auto"`` against the chosen central
     model ``best`` (its adjustment ``fit`` on ``sub``, ``fold_fits`` its folds' adjustments,
     ``best_errors`` its held-out error per corner of ``sub``; ``views``: the input's view of
-    each of ``sub``'s views).
+    each of ``sub``'s views; ``keep``: the rows of ``sub`` the central candidates were fitted
+    and scored on, all but the gross outliers: every candidate here leaves out the same, the
+    non-central splines through their central start's ``rejected``).
 
     The axial and non-central splines (base mode on the central spline: every corner the
     central spline projects, they project) are screened by one fold
@@ -1368,25 +1407,28 @@ def _extra_candidates(extra, corners, image_size, fit, best: CandidateScore, sub
             out.append(CandidateScore(PER_PIXEL_MODEL, 0, float("nan"), float("inf"), n_un, heldout_total=total,
                                       time_s=time.perf_counter() - t0, state="screened", note=note))
         else:
-            sc, per_pixel = _per_pixel_candidate(fit, best, sub, fold_of, fold_fits, opts, t0)
+            sc, per_pixel = _per_pixel_candidate(fit, best, sub, fold_of, fold_fits, opts, t0, keep)
             out.append(sc)
     return tuple(out), (winner, gain), per_pixel
 
 
-def _per_pixel_candidate(fit, best: CandidateScore, sub: CornerTable, fold_of, fold_fits: dict, opts, t0: float):
+def _per_pixel_candidate(fit, best: CandidateScore, sub: CornerTable, fold_of, fold_fits: dict, opts, t0: float,
+                         keep: NDArray[np.bool_] | None = None):
     """The per-pixel candidate calibrated per fold from the fold's central fit and scored on its
     held-out corners (:mod:`raycam.calib.corners_perpixel`; the held-out views posed as the
-    central candidates' are, :func:`_cross_validate`). Returns (its :class:`CandidateScore`,
-    its adjustment on all views where it predicts better than ``best`` by :func:`_select`,
-    else None)."""
+    central candidates' are, :func:`_cross_validate`), on the rows ``keep`` of ``sub`` (default
+    all; the others' held-out errors NaN, not scored, as the central candidates'). Returns (its
+    :class:`CandidateScore`, its adjustment on all views (every row's error) where it predicts
+    better than ``best`` by :func:`_select`, else None)."""
     from .corners_perpixel import FixedRays, calibrate_fold, grid_step
 
     w, h = fit.model.width, fit.model.height
-    b, total = sub.bounds, len(sub.pixels)
+    total, some = len(sub.pixels), _rows(sub, keep)
+    b = some.bounds
     views = range(sub.n_views)
-    px = [sub.pixels[b[j]:b[j + 1]] for j in views]
-    X = [sub.points[b[j]:b[j + 1]] for j in views]
-    errors, rays, failed = np.full(total, np.inf), [], []
+    px = [some.pixels[b[j]:b[j + 1]] for j in views]
+    X = [some.points[b[j]:b[j + 1]] for j in views]
+    errors, rays, failed = np.full(len(some.pixels), np.inf), [], []
     setting = f"step={grid_step(w, h)}"
     for k, (train, res) in sorted(fold_fits.items()):
         test = [j for j in views if fold_of[j] == k]
@@ -1400,26 +1442,29 @@ def _per_pixel_candidate(fit, best: CandidateScore, sub: CornerTable, fold_of, f
             failed.append(f"fold {k}: {cal.status}")
             continue
         rays.append(n)
-        ht = sub.subset(test)
+        ht = some.subset(test)
         _, _, e = _pose_views(FixedRays(cam), ht, fit.R[test], fit.t[test], iterations=opts.max_iterations,
                               linear=False, tolerance=FOLD_TOLERANCE)
         hb = ht.bounds
         for i, j in enumerate(test):
             errors[b[j]:b[j + 1]] = e[hb[i]:hb[i + 1]]
-    fin = np.isfinite(errors)
+    if some is not sub:  # the rejected rows not scored (NaN)
+        errors, kept = np.full(total, np.nan), errors
+        errors[keep] = kept
     note = f"calibration failed in {', '.join(failed)} (its held-out corners inf)" if failed else ""
-    sc = CandidateScore(PER_PIXEL_MODEL, 2 * max(rays, default=0), float("nan"), _rms(errors),
-                        int(np.count_nonzero(~fin)), _rms(errors[fin]), setting=setting,
-                        heldout_se_px=_rms_standard_error(errors, sub.view), heldout_total=total,
-                        time_s=time.perf_counter() - t0, note=note)
+    sc = CandidateScore(PER_PIXEL_MODEL, 2 * max(rays, default=0), float("nan"), setting=setting, heldout_total=total,
+                        time_s=time.perf_counter() - t0, note=note,
+                        **_heldout_fields(errors, sub.view, total - len(some.pixels)))
     if not _per_pixel_wins(best, sc, opts.parsimony):
         return sc, None
     # it predicts best: the per-pixel camera of all views, from the chosen fit, and their poses
     cal, cam, _ = calibrate_fold(fit.model, fit.R, fit.t, px, X, w, h)
     if cam is None:
         return replace(sc, note=f"predicts best, but its calibration on all views failed ({cal.status})"), None
-    res = adjust(FixedRays(cam), sub, fit.R, fit.t, free_intrinsics=False, loss="squared",
+    res = adjust(FixedRays(cam), some, fit.R, fit.t, free_intrinsics=False, loss="squared",
                  max_iterations=opts.max_iterations, tolerance=FIT_TOLERANCE)
+    if some is not sub:  # every row's error, the rejected ones too (as the central fits')
+        res = replace(res, errors_px=_errors(FixedRays(cam), sub, res.R, res.t))
     return replace(sc, train_rms_px=_rms(res.errors_px), time_s=time.perf_counter() - t0), replace(res, model=cam)
 
 
@@ -1654,12 +1699,36 @@ def _hull_share(pixels: NDArray[np.float64], size) -> float:
         return 0.0
 
 
-def _result(fit, sub, have, usable, names, pixels, points, size, units, scale, mirrored, warn, notes, scores,
-            chosen, focal=None, rejected=None) -> CornerCalibration:
-    """The :class:`CornerCalibration` of ``fit``, its status and warnings; ``focal``: the
-    :class:`~raycam.calib.focal_profile.FocalProfile` of the profiled parametric fit (None: not run);
-    ``rejected``: (the gross outliers (M,) of ``sub``, whether the fits left them out), for the
-    warning CORNERS_REJECTED (None: not looked for)."""
+class _ResultViews(NamedTuple):
+    """What :func:`_result` needs besides the fit: the fit's table and the input's views.
+
+    ``sub``: the fitted table (its views ``have``, positions in ``usable``, the input views with
+    enough corners); ``names``, ``pixels``, ``points``: the input's views; ``size``: (w, h);
+    ``units``, ``scale`` (the table's lengths times it are the input's), ``mirrored`` (a 3D
+    target's frame flipped in y); ``focal``: the
+    :class:`~raycam.calib.focal_profile.FocalProfile` of the profiled parametric fit (None: not
+    run); ``rejected``: (the gross outliers (M,) of ``sub``, whether the fits left them out), for
+    the warning CORNERS_REJECTED (None: not looked for); ``omitted``: input views left out of
+    the fit on purpose (``model="auto"``'s comparison on a subset): not named as not posed."""
+
+    sub: CornerTable
+    have: NDArray[np.int64]
+    usable: list
+    names: list
+    pixels: list
+    points: list
+    size: tuple
+    units: str
+    scale: float
+    mirrored: bool
+    focal: object = None
+    rejected: tuple | None = None
+    omitted: frozenset = frozenset()
+
+
+def _result(fit, done: _ResultViews, warn, notes, scores, chosen) -> CornerCalibration:
+    """The :class:`CornerCalibration` of ``fit`` on the views of ``done``, its status and warnings."""
+    sub, have, usable, names, pixels, points, size, units, scale, mirrored, focal, rejected, omitted = done
     V = len(names)
     R, t = np.full((V, 3, 3), np.nan), np.full((V, 3), np.nan)
     posed = np.zeros(V, bool)
@@ -1707,7 +1776,7 @@ def _result(fit, sub, have, usable, names, pixels, points, size, units, scale, m
         warn.append("VIEWS_POORLY_FIT")
         notes.append(f"view(s) {outliers} reproject more than {OUTLIER_VIEW_RATIO:g}x the median view RMS "
                      f"({med:.3g} px) and above 1 px: check their corners (wrong ordering, a moved board)")
-    not_posed = [names[j] for j in range(V) if not posed[j]]
+    not_posed = [names[j] for j in range(V) if not posed[j] and j not in omitted]
     if not_posed:
         warn.append("VIEWS_NOT_POSED")
         notes.append(f"view(s) {not_posed} not posed (too few corners, or no pose fits them)")
@@ -1723,6 +1792,10 @@ def _result(fit, sub, have, usable, names, pixels, points, size, units, scale, m
         notes.append(f"the posed views' corners span {100 * covered:.0f} % of the image (their convex hull): beyond "
                      f"it the camera is extrapolated; calibrate with boards reaching the image's edges and corners")
     allerr = np.concatenate([errs[j] for j in range(V) if posed[j]])
+    left = [np.zeros(len(q), bool) for q in pixels]  # the corners the fits left out, per view
+    if rejected is not None and rejected[1]:
+        for k, i in enumerate(have):
+            left[usable[i]] = rejected[0][b[k]:b[k + 1]].copy()
     if rejected is not None and rejected[0].any():
         warn.append("CORNERS_REJECTED")
         notes.append(_rejected_corners([(names[usable[i]], np.flatnonzero(rejected[0][b[k]:b[k + 1]]))
@@ -1773,9 +1846,10 @@ def _result(fit, sub, have, usable, names, pixels, points, size, units, scale, m
         diagnosis += "; " + "; ".join(notes)
     if not_posed:
         _warnings.warn(f"calibrate_corners: view(s) {not_posed} could not be posed", stacklevel=3)
-    return CornerCalibration(fit.model, chosen, status, diagnosis, tuple(warn), size, tuple(names),
+    return CornerCalibration(fit.model, chosen, status, diagnosis, tuple(dict.fromkeys(warn)), size, tuple(names),
                              Pose(R, t, check=False), posed, view_rms, tuple(errs), tuple(side), scores,
-                             _rms(allerr), units)
+                             _rms(allerr), units, tuple(names[j] for j in range(V) if posed[j]) if omitted else (),
+                             tuple(left) if any(m.any() for m in left) else ())
 
 
 def _rejected_corners(rows_by_view, left_out: bool) -> str:
@@ -1784,10 +1858,9 @@ def _rejected_corners(rows_by_view, left_out: bool) -> str:
     bad = [(n, rows) for n, rows in rows_by_view if len(rows)]
     shown = "; ".join(f"{n!r} rows {', '.join(map(str, rows[:8]))}{', ...' if len(rows) > 8 else ''}"
                       for n, rows in bad[:10]) + ("; ..." if len(bad) > 10 else "")
+    fate = "left out of every candidate's fits and scores" if left_out else "kept (reject_outliers False)"
     return (f"{sum(len(r) for _, r in bad)} corner(s) in {len(bad)} view(s) lie far off the calibrated camera "
-            f"(gross outliers: a mislabelled or misdetected corner?), "
-            f"{'left out of the central models and their scores' if left_out else 'kept (reject_outliers False)'}: "
-            f"{shown}")
+            f"(gross outliers: a mislabelled or misdetected corner?), {fate}: {shown}")
 
 
 def _spread_deg(vectors, axial: bool = True) -> float:

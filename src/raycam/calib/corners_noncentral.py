@@ -87,8 +87,9 @@ from numpy.typing import NDArray
 from .._validate import check_choice, check_options, check_options_type, check_positive
 from ..geometry.rays import Rays
 from .corner_bundle import ILL_CONDITIONED_DAMPING, AdjustResult, CornerTable, adjust
-from .corners import (NONCENTRAL_CORNER_MODELS, CandidateScore, CornerCalibration, CornerOptions,
-                      _length_scale, _result, _rms, _rms_standard_error, calibrate_corners, corner_views)
+from .corners import (NONCENTRAL_CORNER_MODELS, CandidateScore, CornerCalibration, CornerOptions, _errors,
+                      _heldout_fields, _length_scale, _result, _ResultViews, _rms, _rows, calibrate_corners,
+                      corner_views)
 
 __all__ = ["NONCENTRAL_MODELS", "NoncentralOptions", "PixelPrior", "axis_frame", "calibrate_corners_noncentral",
            "first_fold_errors", "heldout_errors", "spline_start", "scaled_lengths", "with_corner_support"]
@@ -632,19 +633,22 @@ def _fit(prior: PixelPrior, table: CornerTable, R, t, opts: NoncentralOptions) -
 
 
 def heldout_errors(fit: AdjustResult, table: CornerTable, fold_of, max_iterations: int,
-                   folds=None) -> NDArray[np.float64]:
+                   folds=None, keep: NDArray[np.bool_] | None = None) -> NDArray[np.float64]:
     """(M,) held-out pixel errors of a non-central fit by views: per fold, the fit re-adjusted
     (warm) on the other views, then the fold's views posed (from the fit's poses) with that
     model fixed; each table's projections start from its own observed pixels. inf: a corner
     the model cannot project. ``folds``: the folds to run (default all); the corners of the
+    others are NaN. ``keep``: the rows of ``table`` adjusted, posed and scored (default all:
+    the central route's gross outliers left out, :attr:`CornerCalibration.rejected`); the
     others are NaN."""
     fold_of = np.asarray(fold_of)
     run = np.unique(fold_of) if folds is None else np.asarray(folds)
-    errors = np.where(np.isin(fold_of[table.view], run), np.inf, np.nan)
-    b = table.bounds
+    some = _rows(table, keep)
+    errors = np.where(np.isin(fold_of[some.view], run), np.inf, np.nan)
+    b = some.bounds
     for k in run:
         test, train = np.flatnonzero(fold_of == k), np.flatnonzero(fold_of != k)
-        sub, ht = table.subset(train), table.subset(test)
+        sub, ht = some.subset(train), some.subset(test)
         res = adjust(fit.model.with_observed(sub.pixels), sub, fit.R[train], fit.t[train], loss="squared",
                      max_iterations=max_iterations, tolerance=1e-10, min_damping=ILL_CONDITIONED_DAMPING)
         held = adjust(res.model.with_observed(ht.pixels), ht, fit.R[test], fit.t[test], free_intrinsics=False,
@@ -652,7 +656,11 @@ def heldout_errors(fit: AdjustResult, table: CornerTable, fold_of, max_iteration
         hb = ht.bounds
         for i, j in enumerate(test):
             errors[b[j]:b[j + 1]] = held.errors_px[hb[i]:hb[i + 1]]
-    return errors
+    if some is table:
+        return errors
+    full = np.full(len(table.pixels), np.nan)
+    full[keep] = errors
+    return full
 
 
 def _common_rms(errors: dict) -> dict:
@@ -664,15 +672,23 @@ def _common_rms(errors: dict) -> dict:
 def _problem(pixels, points, cen: CornerCalibration, model: str, opts: NoncentralOptions, start_cache):
     """The adjustment's data from the central start ``cen``: (its posed views, the length
     scale, their table (lengths divided by it), the poses, pixels per radian, the corners'
-    depth, the start model of ``model``, the fold of each posed view)."""
+    depth, the start model of ``model``, the fold of each posed view, the rows of the table
+    to fit and score: all but the gross outliers ``cen`` left out (None: every row))."""
     posed = np.flatnonzero(cen.posed)
     scale = _length_scale([points[j] for j in posed])
     table = CornerTable.from_views([pixels[j] for j in posed], [points[j] / scale for j in posed])
+    keep = None
+    if cen.rejected:
+        if [len(cen.rejected[j]) for j in posed] != [len(pixels[j]) for j in posed]:
+            raise ValueError("calibrate_corners_noncentral: central_calibration.rejected does not match the corners "
+                             "(a central calibration of other corners?)")
+        keep = ~np.concatenate([cen.rejected[j] for j in posed])
+        keep = None if keep.all() else keep
     R0, t0 = cen.cam_from_target.R[posed], cen.cam_from_target.t[posed] / scale
     f_px, depth = _pixels_per_radian(cen.camera, table, R0, t0)
     start = with_corner_support(spline_start(cen.camera, model, opts.knots, start_cache, opts.start), table.pixels)
     fold_of = np.arange(len(posed)) % min(opts.central.folds, len(posed))
-    return posed, scale, table, R0, t0, f_px, depth, start, fold_of
+    return posed, scale, table, R0, t0, f_px, depth, start, fold_of, keep
 
 
 def first_fold_errors(corners, image_size, central_calibration: CornerCalibration, *, model: str,
@@ -686,20 +702,21 @@ def first_fold_errors(corners, image_size, central_calibration: CornerCalibratio
     fold of :func:`heldout_errors` measures, without the fit on all views first.
 
     Returns:
-        (errors (M,) per corner of the posed views, NaN outside the first fold and inf where
-        the model cannot project; the view of each corner (M,), an index into ``corners``'
+        (errors (M,) per corner of the posed views, NaN outside the first fold and at the
+        gross outliers the central calibration left out (:attr:`CornerCalibration.rejected`:
+        neither fitted nor scored), inf where the model cannot project; the view of each corner (M,), an index into ``corners``'
         views); (empty, empty) when fewer than 2 views are posed.
     """
     opts = check_options_type("first_fold_errors", options, NoncentralOptions)
     _, pixels, points, _, _, _ = corner_views(corners, image_size, func="first_fold_errors")
-    posed, _, table, R0, t0, f_px, depth, start, fold_of = _problem(pixels, points, central_calibration, model,
-                                                                   opts, start_cache)
+    posed, _, table, R0, t0, f_px, depth, start, fold_of, keep = _problem(pixels, points, central_calibration, model,
+                                                                         opts, start_cache)
     if len(posed) < 2:
         return np.zeros(0), np.zeros(0, np.int64)
     prior = PixelPrior(start, f_px, depth, opts.smoothness, observed=table.pixels, free_axis=opts.free_axis)
     fit = AdjustResult(prior, R0, t0, np.zeros(0), 0.0, 0, False)
     e = heldout_errors(fit, table, fold_of, opts.max_iterations if max_iterations is None else max_iterations,
-                       folds=[0])
+                       folds=[0], keep=keep)
     return e, posed[table.view]
 
 
@@ -743,48 +760,62 @@ def calibrate_corners_noncentral(corners, image_size=None, *, model: str = "spli
         if central_calibration is None else central_calibration
     if not cen.success:
         return cen
-    posed, scale, table, R0, t0, f_px, depth, start, fold_of = _problem(pixels, points, cen, model, opts, start_cache)
+    posed, scale, table, R0, t0, f_px, depth, start, fold_of, keep = _problem(pixels, points, cen, model, opts,
+                                                                             start_cache)
+    # the corners fitted and scored: all but the central start's rejected gross outliers
+    kept = _rows(table, keep)
     folds = len(np.unique(fold_of))
     weights = opts.smoothness_grid if opts.smoothness_grid is not None and folds >= 2 else (opts.smoothness,)
     fits, cv = {}, {}
     for w in weights:
-        fits[w] = _fit(PixelPrior(start, f_px, depth, w, observed=table.pixels, free_axis=opts.free_axis), table,
+        fits[w] = _fit(PixelPrior(start, f_px, depth, w, observed=kept.pixels, free_axis=opts.free_axis), kept,
                        R0, t0, opts)
         if len(weights) > 1:
-            cv[w] = heldout_errors(fits[w], table, fold_of, opts.max_iterations)
+            cv[w] = heldout_errors(fits[w], table, fold_of, opts.max_iterations, keep=keep)
     smoothness = min(weights, key=_common_rms(cv).get) if cv else weights[0]
     res = fits[smoothness]
+    # every corner's error (the rejected ones too, as the central route's), and the central start's
+    # training RMS on the corners fitted (what the fit is compared with)
+    errors, cen_rms = res.errors_px, cen.rms_px
+    if keep is not None:
+        errors = _errors(res.model.with_observed(table.pixels), table, res.R, res.t)
+        cen_rms = _rms(np.concatenate([cen.view_errors_px[j] for j in posed])[keep])
     m_fit, R_fit, t_fit = res.model.model, res.R, res.t
     if m_fit.axial:  # the documented frame: the axis is z through the origin
         m_fit, R_fit, t_fit = axis_frame(m_fit, R_fit, t_fit)
-    fit = replace(res, model=scaled_lengths(m_fit, scale), R=R_fit, t=t_fit * scale)
+    fit = replace(res, model=scaled_lengths(m_fit, scale), R=R_fit, t=t_fit * scale, errors_px=errors)
     # scored like the central candidates: training RMS, and held out over views
     e_cv = cv.get(smoothness, np.full(len(table.pixels), np.nan))
     # a fit that reprojects worse than its start is refused (UNDETERMINED, below): its folds are not run
-    worse = not _rms(res.errors_px) <= UNDETERMINED_RATIO * cen.rms_px + 1e-9
+    worse = not _rms(res.errors_px) <= UNDETERMINED_RATIO * cen_rms + 1e-9
     if opts.heldout and not cv and folds >= 2 and not worse:
-        e_cv = heldout_errors(res, table, fold_of, opts.max_iterations)
+        e_cv = heldout_errors(res, table, fold_of, opts.max_iterations, keep=keep)
     if details is not None:
         details.update(heldout_errors=e_cv, views=posed[table.view])
-    scored = np.isfinite(e_cv) | np.isnan(e_cv)
-    own = CandidateScore(model, len(start.params), _rms(res.errors_px), _rms(e_cv), int(np.count_nonzero(~scored)),
-                         _rms(e_cv[scored & np.isfinite(e_cv)]), chosen=True,
+    held_out = bool(cv) or not np.isnan(e_cv).all()
+    own = CandidateScore(model, len(start.params), _rms(errors), chosen=True,
+                         heldout_total=len(table.pixels) if held_out else 0,
+                         **_heldout_fields(e_cv, table.view, len(table.pixels) - len(kept.pixels) if held_out else 0),
                          setting=(f"knots={opts.knots}" if opts.start == "refit" else "grid=central") +
                          f" smoothness={smoothness:g}" + (
                              " (cross-validated: " + ", ".join(f"{w:g}: {e:.4g} px" for w, e in _common_rms(cv).items())
-                             + ")" if cv else ""),
-                         heldout_se_px=_rms_standard_error(e_cv, table.view))
+                             + ")" if cv else ""))
     scores = tuple(replace(c, chosen=False) for c in cen.candidates) + (own,)
     notes = [f"{model} started from the central spline calibration (training RMS {cen.rms_px:.4g} px) and adjusted "
              f"with the poses; its frame: the central start's (see raycam.calib.corners_noncentral)"]
-    # the table holds the posed views only: rebuild the result over all views
-    usable = list(posed)
+    # the table holds the posed views only: rebuild the result over all views (those the central
+    # start left out on purpose, model="auto"'s comparison on a subset, not named as not posed);
+    # the rejected gross outliers named as the central route names them (CORNERS_REJECTED)
+    compared = set(cen.compared_views)
+    omitted = frozenset(j for j, n in enumerate(names) if compared and n not in compared)
+    done = _ResultViews(table, np.arange(len(posed)), list(posed), names, pixels, points, size, units, scale, False,
+                        rejected=None if keep is None else (~keep, True), omitted=omitted)
+    warn = [x for x in cen.warnings if keep is None or x != "CORNERS_REJECTED"]
     out = _result(AdjustResult(fit.model, fit.R, fit.t / scale, fit.errors_px, fit.cost, fit.iterations,
-                               fit.converged), table, np.arange(len(posed)), usable, names, pixels, points, size,
-                  units, scale, False, list(cen.warnings), notes, scores, model)
-    if out.success and worse:  # out.rms_px is res's training RMS
+                               fit.converged), done, warn, notes, scores, model)
+    if out.success and worse:
         rest = out.diagnosis.removeprefix(f"model {model} chosen by cross-validated held-out error; ")  # not chosen
         out = replace(out, status=UNDETERMINED,
-                      diagnosis=f"the {model} fit reprojects the training corners worse ({out.rms_px:.4g} px) than "
-                                f"its central start ({cen.rms_px:.4g} px): not a calibration; " + rest)
+                      diagnosis=f"the {model} fit reprojects the training corners worse ({_rms(res.errors_px):.4g} px) "
+                                f"than its central start ({cen_rms:.4g} px): not a calibration; " + rest)
     return out
