@@ -226,3 +226,16 @@ def test_noncentral_winner_scored_and_named_like_the_central(monkeypatch):
     assert nc.heldout_scored == total - n and nc.heldout_unscored == 0
     # its held-out RMS over the clean corners (with the shifted ones scored it was ~5 px)
     assert nc.heldout_rms_px < 1.5 * cen.heldout_rms_px and nc.heldout_rms_px < 0.5
+
+
+def test_noncentral_start_of_other_corners_refused():
+    from dataclasses import replace
+
+    from raycam.calib.corners_noncentral import first_fold_errors
+
+    bad_views, _ = _shifted(_views(), 0.03, np.random.default_rng(7))
+    cen = raycam.calibrate_corners(bad_views, (640, 480), model="spline")
+    assert _rejected_rows(cen) > 0
+    other = replace(cen, rejected=tuple(np.zeros(len(m) + 1, bool) for m in cen.rejected))
+    with pytest.raises(ValueError, match="first_fold_errors: central_calibration.rejected does not match"):
+        first_fold_errors(bad_views, (640, 480), other, model="spline-axial")

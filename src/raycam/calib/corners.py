@@ -749,15 +749,17 @@ class _Truncated:
         return self.model.unproject(pixels)
 
 
-def _spline_reference(base, table: CornerTable):
+def _spline_reference(base, table: CornerTable, keep: NDArray[np.bool_] | None = None):
     """The spline's start: the parametric fit ``base`` (an adjustment result on ``table``)
-    reduced to its fewest leading parameters that fit as well (:data:`SPLINE_REFERENCE_QUANTILE`).
+    reduced to its fewest leading parameters that fit as well (:data:`SPLINE_REFERENCE_QUANTILE`),
+    on the rows ``keep`` of ``table`` (default all; the gross outliers left out, as the fit did).
     Returns (adjustment result, parameters kept)."""
     model = base.model
     P = len(model.params)
     n_core = sum(nm in CORE_PARAMS for nm in getattr(model, "param_names", ()))
-    ok = np.isfinite(base.errors_px)
-    rss = float(np.sum(base.errors_px[ok] ** 2))
+    table, e_base = _rows(table, keep), base.errors_px if keep is None else base.errors_px[keep]
+    ok = np.isfinite(e_base)
+    rss = float(np.sum(e_base[ok] ** 2))
     dof = 2 * int(ok.sum()) - P - 6 * table.n_views
     if not 0 < n_core < P or dof <= 0 or rss <= 0:
         return base, P
@@ -823,19 +825,22 @@ def _spline_start(camera, pixels: NDArray[np.float64], knots: int, smoothness: f
 
 
 def _fit_model(starts, table: CornerTable, R, t, opts: CornerOptions, keep: NDArray[np.bool_] | None = None):
-    """Intrinsics to the start's poses (robust), then the joint adjustment (robust, then plain
-    on the rows ``keep`` of ``table``, default all but the gross outliers the robust pass leaves,
-    :func:`gross_outliers`, unless ``opts.reject_outliers`` is False; every corner's error from
-    the result)."""
+    """Intrinsics to the start's poses, then the joint adjustment (robust, then plain) on the
+    rows ``keep`` of ``table``; default (None): every row, the plain pass on all but the gross
+    outliers the robust pass leaves (:func:`gross_outliers`) unless ``opts.reject_outliers`` is
+    False. Every corner's error from the result. (A known ``keep`` leaves the outliers out of
+    the first passes too: measured, 150 views with 3 % of the corners shifted 5-50 px, they made
+    opencv8's fit 4.9x slower, benchmarks/RESULTS.md "w-outl".)"""
+    fitted = _rows(table, keep)
     best = None
     for m in starts:  # a few iterations from each start, then the best one continued
-        res = adjust(m, table, R, t, free_poses=False, loss="squared",
+        res = adjust(m, fitted, R, t, free_poses=False, loss="squared",
                      max_iterations=START_ITERATIONS // 3 if len(starts) > 1 else START_ITERATIONS)
         if best is None or res.cost < best.cost:
             best = res
     if len(starts) > 1 and not best.converged:
-        best = adjust(best.model, table, R, t, free_poses=False, loss="squared", max_iterations=START_ITERATIONS)
-    res = adjust(best.model, table, R, t, loss="huber", loss_scale_px=opts.loss_scale_px,
+        best = adjust(best.model, fitted, R, t, free_poses=False, loss="squared", max_iterations=START_ITERATIONS)
+    res = adjust(best.model, fitted, R, t, loss="huber", loss_scale_px=opts.loss_scale_px,
                  max_iterations=START_ITERATIONS, tolerance=FIT_TOLERANCE)
     if keep is None:
         keep = ~gross_outliers(res.errors_px, table.pixels, table.view) if opts.reject_outliers else \
@@ -1098,7 +1103,7 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
             if base_label is None:
                 base_label = _select([sc for sc in scores if sc.model != "spline"], opts.parsimony)
                 report(f"spline: starting from {base_label} (its reduced reference, the start's samples)")
-                base, kept = _spline_reference(fits[base_label], csub)
+                base, kept = _spline_reference(fits[base_label], csub, clean_c)
                 notes.append(f"spline: started from {base_label} with its first {kept} of "
                              f"{len(fits[base_label].model.params)} parameters")
             knots, smooth = _setting_values(setting)

@@ -669,7 +669,7 @@ def _common_rms(errors: dict) -> dict:
     return {w: _rms(e[ok]) if ok.any() else float("inf") for w, e in errors.items()}
 
 
-def _problem(pixels, points, cen: CornerCalibration, model: str, opts: NoncentralOptions, start_cache):
+def _problem(pixels, points, cen: CornerCalibration, model: str, opts: NoncentralOptions, start_cache, fn: str):
     """The adjustment's data from the central start ``cen``: (its posed views, the length
     scale, their table (lengths divided by it), the poses, pixels per radian, the corners'
     depth, the start model of ``model``, the fold of each posed view, the rows of the table
@@ -680,8 +680,8 @@ def _problem(pixels, points, cen: CornerCalibration, model: str, opts: Noncentra
     keep = None
     if cen.rejected:
         if [len(cen.rejected[j]) for j in posed] != [len(pixels[j]) for j in posed]:
-            raise ValueError("calibrate_corners_noncentral: central_calibration.rejected does not match the corners "
-                             "(a central calibration of other corners?)")
+            raise ValueError(f"{fn}: central_calibration.rejected does not match the corners' views (a central "
+                             f"calibration of other corners?)")
         keep = ~np.concatenate([cen.rejected[j] for j in posed])
         keep = None if keep.all() else keep
     R0, t0 = cen.cam_from_target.R[posed], cen.cam_from_target.t[posed] / scale
@@ -710,7 +710,7 @@ def first_fold_errors(corners, image_size, central_calibration: CornerCalibratio
     opts = check_options_type("first_fold_errors", options, NoncentralOptions)
     _, pixels, points, _, _, _ = corner_views(corners, image_size, func="first_fold_errors")
     posed, _, table, R0, t0, f_px, depth, start, fold_of, keep = _problem(pixels, points, central_calibration, model,
-                                                                         opts, start_cache)
+                                                                         opts, start_cache, "first_fold_errors")
     if len(posed) < 2:
         return np.zeros(0), np.zeros(0, np.int64)
     prior = PixelPrior(start, f_px, depth, opts.smoothness, observed=table.pixels, free_axis=opts.free_axis)
@@ -761,7 +761,7 @@ def calibrate_corners_noncentral(corners, image_size=None, *, model: str = "spli
     if not cen.success:
         return cen
     posed, scale, table, R0, t0, f_px, depth, start, fold_of, keep = _problem(pixels, points, cen, model, opts,
-                                                                             start_cache)
+                                                                             start_cache, fn)
     # the corners fitted and scored: all but the central start's rejected gross outliers
     kept = _rows(table, keep)
     folds = len(np.unique(fold_of))
