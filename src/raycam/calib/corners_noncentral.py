@@ -704,8 +704,9 @@ def first_fold_errors(corners, image_size, central_calibration: CornerCalibratio
     Returns:
         (errors (M,) per corner of the posed views, NaN outside the first fold and at the
         gross outliers the central calibration left out (:attr:`CornerCalibration.rejected`:
-        neither fitted nor scored), inf where the model cannot project; the view of each corner (M,), an index into ``corners``'
-        views); (empty, empty) when fewer than 2 views are posed.
+        neither fitted nor scored), inf where the model cannot project; the view of each
+        corner (M,), an index into ``corners``' views); (empty, empty) when fewer than 2 views
+        are posed.
     """
     opts = check_options_type("first_fold_errors", options, NoncentralOptions)
     _, pixels, points, _, _, _ = corner_views(corners, image_size, func="first_fold_errors")
