@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <memory>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -57,6 +58,25 @@ nb::dict geometry_dict(const raycam::RelposeData& D) {
   d["n_locally_central"] = static_cast<int64_t>(std::count(D.local.begin(), D.local.end(), 1));
   return d;
 }
+
+// The testing entries on the scale's covariance: the prepared data (with the per-ray scales k1,
+// k2 where given), all pair indices and the pose cam2_from_cam1 moved into the data's normalised frame.
+struct ScaleProblem {
+  raycam::RelposeData D;
+  std::vector<int64_t> all;
+  raycam::Pose pose;
+  ScaleProblem(const char* fn, Vec3s o1, Vec3s d1, Vec3s o2, Vec3s d2, CArr<double, nb::shape<3, 3>> R,
+               CArr<double, nb::shape<3>> t, const Scales* k1, const Scales* k2)
+      : D(prepare(fn, o1, d1, o2, d2)) {
+    if (k1 != nullptr && k2 != nullptr) set_ray_scales(fn, *k1, *k2, &D);
+    raycam::Pose p;
+    p.R = Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(R.data());
+    p.t = Eigen::Vector3d(t(0), t(1), t(2));
+    pose = D.to_normalised(p);
+    all.resize(static_cast<size_t>(D.size()));
+    for (int64_t i = 0; i < D.size(); ++i) all[static_cast<size_t>(i)] = i;
+  }
+};
 
 }  // namespace
 
@@ -146,14 +166,8 @@ void bind_relpose(nb::module_& m) {
       "_relpose_scale_sigma",
       [](Vec3s o1, Vec3s d1, Vec3s o2, Vec3s d2, CArr<double, nb::shape<3, 3>> R, CArr<double, nb::shape<3>> t,
          Scales k1, Scales k2) {
-        raycam::RelposeData D = prepare("_relpose_scale_sigma", o1, d1, o2, d2);
-        set_ray_scales("_relpose_scale_sigma", k1, k2, &D);
-        raycam::Pose p;
-        p.R = Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(R.data());
-        p.t = Eigen::Vector3d(t(0), t(1), t(2));
-        std::vector<int64_t> all(static_cast<size_t>(D.size()));
-        for (int64_t i = 0; i < D.size(); ++i) all[static_cast<size_t>(i)] = i;
-        return raycam::relpose_scale_sigma(D, all, D.to_normalised(p));
+        const ScaleProblem P("_relpose_scale_sigma", o1, d1, o2, d2, R, t, &k1, &k2);
+        return raycam::relpose_scale_sigma(P.D, P.all, P.pose);
       },
       "origins1"_a.noconvert(), "directions1"_a.noconvert(), "origins2"_a.noconvert(),
       "directions2"_a.noconvert(), "R"_a.noconvert(), "t"_a.noconvert(), "ray_scales1"_a.noconvert(),
@@ -163,13 +177,8 @@ void bind_relpose(nb::module_& m) {
       "_relpose_scale_influential",
       [](Vec3s o1, Vec3s d1, Vec3s o2, Vec3s d2, CArr<double, nb::shape<3, 3>> R, CArr<double, nb::shape<3>> t,
          double max_share) {
-        const raycam::RelposeData D = prepare("_relpose_scale_influential", o1, d1, o2, d2);
-        raycam::Pose p;
-        p.R = Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(R.data());
-        p.t = Eigen::Vector3d(t(0), t(1), t(2));
-        std::vector<int64_t> all(static_cast<size_t>(D.size()));
-        for (int64_t i = 0; i < D.size(); ++i) all[static_cast<size_t>(i)] = i;
-        return raycam::relpose_scale_influential(D, all, D.to_normalised(p), max_share);
+        const ScaleProblem P("_relpose_scale_influential", o1, d1, o2, d2, R, t, nullptr, nullptr);
+        return raycam::relpose_scale_influential(P.D, P.all, P.pose, max_share);
       },
       "origins1"_a.noconvert(), "directions1"_a.noconvert(), "origins2"_a.noconvert(),
       "directions2"_a.noconvert(), "R"_a.noconvert(), "t"_a.noconvert(), "max_share"_a,
@@ -190,14 +199,17 @@ void bind_relpose(nb::module_& m) {
         }
         // one (n, 3, 4) array [R | t] (row-major R): a single allocation per call, where a
         // list of dicts of lists made ~40 Python objects
-        auto* buf = new double[static_cast<size_t>(std::max(np, 1)) * 12];
+        // (a vector that the capsule owns once it exists: nothing leaks if the capsule throws)
+        auto buf = std::make_unique<std::vector<double>>(static_cast<size_t>(std::max(np, 1)) * 12);
+        double* v = buf->data();
         for (int k = 0; k < np; ++k)
           for (int r = 0; r < 3; ++r) {
-            for (int c = 0; c < 3; ++c) buf[12 * k + 4 * r + c] = poses[k].R(r, c);
-            buf[12 * k + 4 * r + 3] = poses[k].t(r);
+            for (int c = 0; c < 3; ++c) v[12 * k + 4 * r + c] = poses[k].R(r, c);
+            v[12 * k + 4 * r + 3] = poses[k].t(r);
           }
-        nb::capsule owner(buf, [](void* p) noexcept { delete[] static_cast<double*>(p); });
-        return nb::ndarray<nb::numpy, double, nb::shape<-1, 3, 4>>(buf, {static_cast<size_t>(np), 3, 4}, owner);
+        nb::capsule owner(buf.get(), [](void* p) noexcept { delete static_cast<std::vector<double>*>(p); });
+        buf.release();
+        return nb::ndarray<nb::numpy, double, nb::shape<-1, 3, 4>>(v, {static_cast<size_t>(np), 3, 4}, owner);
       },
       "bearings1"_a.noconvert(), "bearings2"_a.noconvert(),
       "Minimal 5-point essential-matrix relative pose of two central cameras: the poses "

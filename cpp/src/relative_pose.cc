@@ -25,6 +25,7 @@ constexpr double kMaxScaleShare = 0.4;
 // and H = J J^T. ok false for 6 pairs or fewer or coincident origins.
 struct ScaleFit {
   bool ok = false;
+  OriginFrame frame;
   Eigen::Matrix<double, 6, Eigen::Dynamic> J;
   Eigen::VectorXd r;
   Eigen::Vector3d t = Eigen::Vector3d::Zero();
@@ -35,7 +36,8 @@ ScaleFit scale_fit(const RelposeData& D, const std::vector<int64_t>& idx, const 
   ScaleFit out;
   const int64_t n = static_cast<int64_t>(idx.size());
   if (n <= 6) return out;
-  const OriginFrame f = origin_frame(n, [&](int64_t k) { return D.o1[idx[k]]; }, [&](int64_t k) { return D.o2[idx[k]]; });
+  out.frame = origin_frame(n, [&](int64_t k) { return D.o1[idx[k]]; }, [&](int64_t k) { return D.o2[idx[k]]; });
+  const OriginFrame& f = out.frame;
   if (f.coincident) return out;  // no metric unit
   RelposeData L;
   for (auto* v : {&L.o1, &L.d1, &L.o2, &L.d2}) v->resize(static_cast<size_t>(n));
@@ -86,6 +88,7 @@ ScaleStats relpose_scale_stats(const RelposeData& D, const std::vector<int64_t>&
                                double max_share) {
   ScaleStats out;
   const ScaleFit F = scale_fit(D, idx, p);
+  out.frame = F.frame;
   Eigen::Matrix<double, 6, 1> g;
   if (!F.ok || !scale_gradient(F, &g)) return out;
   const double s2 = F.r.squaredNorm() / static_cast<double>(F.r.size() - 6);
@@ -243,8 +246,7 @@ RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const Relative
       std::set_difference(inl.begin(), inl.end(), drop.begin(), drop.end(), std::back_inserter(keep));
       Pose alt = best;
       detail::refine_relpose(D, keep, opt.refine_iterations, opt.max_error_rad, &alt);
-      const OriginFrame f = origin_frame(static_cast<int64_t>(inl.size()), [&](int64_t k) { return D.o1[inl[k]]; },
-                                         [&](int64_t k) { return D.o2[inl[k]]; });
+      const OriginFrame& f = stats.frame;  // the frame of these pairs, built once by the covariance
       auto length = [&](const Pose& q) { return (q.t - f.shift + q.R * f.shift).norm(); };
       out.scale_shift = std::abs(length(alt) / length(best) - 1.0);
     } else if (std::isfinite(out.scale_sigma)) {

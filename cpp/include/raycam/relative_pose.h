@@ -419,11 +419,13 @@ double relpose_scale_sigma(const RelposeData& D, const std::vector<int64_t>& idx
 std::vector<int64_t> relpose_scale_influential(const RelposeData& D, const std::vector<int64_t>& idx, const Pose& p,
                                                double max_share);
 
-// Both of the above from one covariance: sigma (inf as there) and the influential pairs (empty
-// where sigma is inf).
+// Both of the above from one covariance: sigma (inf as there), the influential pairs (empty
+// where sigma is inf) and the origin frame of the pairs idx that the covariance was taken in
+// (origin_frame; default for 6 pairs or fewer).
 struct ScaleStats {
   double sigma = std::numeric_limits<double>::infinity();
   std::vector<int64_t> influential;
+  OriginFrame frame;
 };
 ScaleStats relpose_scale_stats(const RelposeData& D, const std::vector<int64_t>& idx, const Pose& p,
                                double max_share);
