@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <memory>
 #include <stdexcept>
 #include <string>
@@ -184,6 +185,24 @@ void bind_relpose(nb::module_& m) {
       "directions2"_a.noconvert(), "R"_a.noconvert(), "t"_a.noconvert(), "max_share"_a,
       "Testing: relpose_scale_influential of all pairs for a pose cam2_from_cam1 in the original frame.");
   m.def(
+      "_relpose_contested_scale_shift",
+      [](Vec3s o1, Vec3s d1, Vec3s o2, Vec3s d2, CArr<double, nb::shape<3, 3>> R, CArr<double, nb::shape<3>> t,
+         double window_rad, double loss_scale, int iterations) {
+        const ScaleProblem P("_relpose_contested_scale_shift", o1, d1, o2, d2, R, t, nullptr, nullptr);
+        const double window2 = window_rad * window_rad;
+        std::vector<int64_t> idx;
+        for (int64_t i = 0; i < P.D.size(); ++i)
+          if (raycam::detail::relpose_squared_error(P.D, P.pose, i) < window2) idx.push_back(i);
+        const raycam::ScaleStats stats =
+            raycam::relpose_scale_stats(P.D, idx, P.pose, std::numeric_limits<double>::infinity());
+        return raycam::relpose_contested_scale_shift(P.D, idx, P.pose, stats, window2, loss_scale, iterations);
+      },
+      "origins1"_a.noconvert(), "directions1"_a.noconvert(), "origins2"_a.noconvert(),
+      "directions2"_a.noconvert(), "R"_a.noconvert(), "t"_a.noconvert(), "window_rad"_a, "loss_scale"_a,
+      "iterations"_a,
+      "Testing: relpose_contested_scale_shift for a pose cam2_from_cam1 in the original frame, its "
+      "window the pairs within window_rad.");
+  m.def(
       "relpose_5pt",
       [](CArr<double, nb::shape<5, 3>> y1, CArr<double, nb::shape<5, 3>> y2) {
         Eigen::Vector3d a[5], b[5];
@@ -288,6 +307,7 @@ void bind_relpose(nb::module_& m) {
         out["scale_sigma"] = r.scale_sigma;
         out["scale_pairs"] = r.scale_pairs;
         out["scale_shift"] = r.scale_shift;
+        out["scale_refit_sigma"] = r.scale_refit_sigma;
         return out;
       },
       "origins1"_a.noconvert(), "directions1"_a.noconvert(), "origins2"_a.noconvert(),

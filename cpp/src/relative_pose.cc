@@ -19,6 +19,34 @@ constexpr double kRefineWindowSigmas = 4.0;
 // a pair whose own Gauss-Newton share of the scale exceeds this many standard deviations of
 // the scale is left out of the stability refit (relpose_scale_influential)
 constexpr double kMaxScaleShare = 0.4;
+// relpose_contested_scale_shift: the largest first-order relative scale change that a
+// contesting pair may need, how many pairs are tried, and the factor by which the refit to it
+// must shrink the scale's standard deviation
+constexpr double kMaxContestScale = 0.5;
+constexpr int kContestPairs = 3;
+constexpr double kContestInformation = 3.0;
+
+// The pairs idx of D in the frame f (origins centred and divided by its unit, directions and
+// ray scales as they are), and a pose between the normalised frame of D and f.
+RelposeData in_frame(const RelposeData& D, const std::vector<int64_t>& idx, const OriginFrame& f) {
+  const size_t n = idx.size();
+  RelposeData L;
+  for (auto* v : {&L.o1, &L.d1, &L.o2, &L.d2}) v->resize(n);
+  if (!D.k1sq.empty()) L.k1sq.resize(n);
+  if (!D.k2sq.empty()) L.k2sq.resize(n);
+  for (size_t k = 0; k < n; ++k) {
+    const int64_t i = idx[k];
+    L.o1[k] = (D.o1[i] - f.shift) / f.scale;
+    L.o2[k] = (D.o2[i] - f.shift) / f.scale;
+    L.d1[k] = D.d1[i];
+    L.d2[k] = D.d2[i];
+    if (!D.k1sq.empty()) L.k1sq[k] = D.k1sq[i];
+    if (!D.k2sq.empty()) L.k2sq[k] = D.k2sq[i];
+  }
+  return L;
+}
+Pose pose_in_frame(const Pose& p, const OriginFrame& f) { return Pose{p.R, (p.t - f.shift + p.R * f.shift) / f.scale}; }
+Pose pose_from_frame(const Pose& q, const OriginFrame& f) { return Pose{q.R, f.scale * q.t + f.shift - q.R * f.shift}; }
 
 // The pairs idx in their own frame (origin_frame: the residual is invariant to it, the
 // parametrisation of the rotation not): residuals r, Jacobians J (6 x n), the pose's t there,
@@ -39,20 +67,8 @@ ScaleFit scale_fit(const RelposeData& D, const std::vector<int64_t>& idx, const 
   out.frame = origin_frame(n, [&](int64_t k) { return D.o1[idx[k]]; }, [&](int64_t k) { return D.o2[idx[k]]; });
   const OriginFrame& f = out.frame;
   if (f.coincident) return out;  // no metric unit
-  RelposeData L;
-  for (auto* v : {&L.o1, &L.d1, &L.o2, &L.d2}) v->resize(static_cast<size_t>(n));
-  if (!D.k1sq.empty()) L.k1sq.resize(static_cast<size_t>(n));
-  if (!D.k2sq.empty()) L.k2sq.resize(static_cast<size_t>(n));
-  for (int64_t k = 0; k < n; ++k) {
-    const int64_t i = idx[k];
-    L.o1[k] = (D.o1[i] - f.shift) / f.scale;
-    L.o2[k] = (D.o2[i] - f.shift) / f.scale;
-    L.d1[k] = D.d1[i];
-    L.d2[k] = D.d2[i];
-    if (!D.k1sq.empty()) L.k1sq[k] = D.k1sq[i];
-    if (!D.k2sq.empty()) L.k2sq[k] = D.k2sq[i];
-  }
-  const Pose q{p.R, (p.t - f.shift + p.R * f.shift) / f.scale};
+  const RelposeData L = in_frame(D, idx, f);
+  const Pose q = pose_in_frame(p, f);
   out.J.resize(6, n);
   out.r.resize(n);
   Eigen::Matrix<double, 6, 1> Jk;
@@ -95,6 +111,7 @@ ScaleStats relpose_scale_stats(const RelposeData& D, const std::vector<int64_t>&
   const double var = s2 * g.dot(F.H * g);
   if (!(var >= 0 && std::isfinite(var))) return out;
   out.sigma = std::sqrt(var);
+  out.profile = g / g.tail<3>().dot(F.t / F.t.squaredNorm());  // g / (u . g), u = [0; t / |t|^2]
   for (size_t k = 0; k < idx.size(); ++k)
     if (std::abs(g.dot(F.J.col(static_cast<Eigen::Index>(k))) * F.r[static_cast<Eigen::Index>(k)]) > max_share * out.sigma)
       out.influential.push_back(idx[k]);
@@ -108,6 +125,57 @@ double relpose_scale_sigma(const RelposeData& D, const std::vector<int64_t>& idx
 std::vector<int64_t> relpose_scale_influential(const RelposeData& D, const std::vector<int64_t>& idx, const Pose& p,
                                                double max_share) {
   return relpose_scale_stats(D, idx, p, max_share).influential;
+}
+
+double relpose_contested_scale_shift(const RelposeData& D, const std::vector<int64_t>& idx, const Pose& p,
+                                     const ScaleStats& stats, double window2, double loss_scale, int iterations) {
+  if (!std::isfinite(stats.sigma)) return 0.0;
+  const OriginFrame& f = stats.frame;
+  const int64_t n = D.size();
+  std::vector<char> in(static_cast<size_t>(n), 0);
+  for (const int64_t i : idx) in[static_cast<size_t>(i)] = 1;
+  std::vector<int64_t> outside;
+  for (int64_t i = 0; i < n; ++i)
+    if (!in[static_cast<size_t>(i)]) outside.push_back(i);
+  const RelposeData L = in_frame(D, outside, f);
+  const Pose q = pose_in_frame(p, f);
+  std::vector<std::pair<double, int64_t>> starts;  // (first-order relative scale change, pair)
+  Eigen::Matrix<double, 6, 1> Jk;
+  bool behind;
+  for (size_t k = 0; k < outside.size(); ++k) {
+    const double r = detail::relpose_residual_jacobian(L, q, static_cast<int64_t>(k), &behind, &Jk);
+    const double ds = -r / Jk.dot(stats.profile);
+    if (!behind && std::abs(ds) < kMaxContestScale) starts.emplace_back(ds, outside[k]);
+  }
+  const size_t m = std::min<size_t>(starts.size(), kContestPairs);
+  std::partial_sort(starts.begin(), starts.begin() + static_cast<std::ptrdiff_t>(m), starts.end(),
+                    [](const auto& a, const auto& b) { return std::abs(a.first) < std::abs(b.first); });
+  auto score = [&](const Pose& x) {
+    double sc = 0.0;
+    for (int64_t i = 0; i < n; ++i) sc += std::min(detail::relpose_squared_error(D, x, i), window2);
+    return sc;
+  };
+  auto window = [&](const Pose& x) {
+    std::vector<int64_t> w;
+    for (int64_t i = 0; i < n; ++i)
+      if (detail::relpose_squared_error(D, x, i) < window2) w.push_back(i);
+    return w;
+  };
+  auto length = [&](const Pose& x) { return pose_in_frame(x, f).t.norm(); };
+  const double score0 = score(p), length0 = length(p);
+  double shift = 0.0;
+  for (size_t s = 0; s < m; ++s) {
+    const auto [ds, k] = starts[s];
+    const Eigen::Matrix<double, 6, 1> step = ds * stats.profile;
+    Pose alt = pose_from_frame(Pose{detail::so3_exp(step.head<3>()) * q.R, q.t + step.tail<3>()}, f);
+    std::vector<int64_t> pairs = window(alt);
+    if (!std::binary_search(pairs.begin(), pairs.end(), k)) pairs.insert(std::lower_bound(pairs.begin(), pairs.end(), k), k);
+    detail::refine_relpose(D, pairs, iterations, loss_scale, &alt);
+    if (!(detail::relpose_squared_error(D, alt, k) < window2) || score(alt) > score0 + window2) continue;
+    if (!(relpose_scale_sigma(D, window(alt), alt) * kContestInformation <= stats.sigma)) continue;
+    shift = std::max(shift, std::abs(length(alt) / length0 - 1.0));
+  }
+  return shift;
 }
 
 RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const RelativePoseOptions& opt) {
@@ -241,17 +309,29 @@ RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const Relative
     // small sigma (surround rig, 3 px, 70 % outliers: 59 % off at sigma 0.018, 6 % off
     // without them; benchmarks/RESULTS.md, branch w-relpose4).
     const std::vector<int64_t>& drop = stats.influential;
+    if (std::isfinite(out.scale_sigma)) {
+      out.scale_shift = 0.0;
+      out.scale_refit_sigma = out.scale_sigma;
+    }
     if (std::isfinite(out.scale_sigma) && !drop.empty()) {
       std::vector<int64_t> keep;
       std::set_difference(inl.begin(), inl.end(), drop.begin(), drop.end(), std::back_inserter(keep));
       Pose alt = best;
       detail::refine_relpose(D, keep, opt.refine_iterations, opt.max_error_rad, &alt);
-      const OriginFrame& f = stats.frame;  // the frame of these pairs, built once by the covariance
-      auto length = [&](const Pose& q) { return (q.t - f.shift + q.R * f.shift).norm(); };
+      // (lengths in the frame of these pairs, built once by the covariance)
+      auto length = [&](const Pose& q) { return pose_in_frame(q, stats.frame).t.norm(); };
       out.scale_shift = std::abs(length(alt) / length(best) - 1.0);
-    } else if (std::isfinite(out.scale_sigma)) {
-      out.scale_shift = 0.0;
+      // the claim must hold without them too: their refit's sigma (surround rig, 3 px, 70 %
+      // outliers: 25 % off at sigma 0.060, shift 0.113, and sigma 0.090 without them;
+      // benchmarks/RESULTS.md, branch w-relfail)
+      out.scale_refit_sigma = relpose_scale_sigma(S, keep, alt);
     }
+    // Whether one pair outside the window holds another scale that fits as well (surround rig,
+    // 3 px, 70 % outliers: 20 % off at sigma 0.052 with no cross-camera inlier; the one true
+    // cross-camera pair, 21 px off, fits a scale 17 % away as well and with sigma 0.006 there).
+    if (std::isfinite(out.scale_sigma))
+      out.scale_shift = std::max(out.scale_shift, relpose_contested_scale_shift(S, inl, best, stats, window2,
+                                                                                opt.max_error_rad, opt.refine_iterations));
   }
   out.pose = D.to_original(best);
   out.success = count >= relpose_min_pairs(est.mode);

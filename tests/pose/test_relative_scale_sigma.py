@@ -210,3 +210,80 @@ def test_scale_shift_is_zero_without_noise_and_nan_without_scale():
     r = estimate_relative_pose(o1, d1, o2, d2, RelativePoseOptions(max_error_rad=1e-6))
     assert np.isnan(r.scale_shift)
 
+
+
+def _weak_scale_rig_with_a_cross_pair(cross: bool):
+    """Matches inside the cameras of a rig that barely rotates (the scale shows through the
+    rotation only: weak), plus, if ``cross``, one noise-free pair from camera 0 at time 1 to
+    camera 1 at time 2, which fixes the scale; and a pose whose scale is 20 % off (in the frame
+    of the pairs' origins, where the weak direction is the scale alone)."""
+    o1, d1, o2, d2, gt, _, _ = relpose_problem(np.random.default_rng(11), 300, "locally-central",
+                                               noise_rad=1e-3, max_angle=0.02)
+    c1, c2 = np.array([0.3, 0.0, 0.0]), np.array([-0.3, 0.0, 0.0])  # rig cameras 0 and 1
+    X1 = np.array([0.5, 0.2, 3.0])
+    if cross:
+        e1, e2 = X1 - c1, gt.apply(X1[None])[0] - c2
+        o1, d1 = np.vstack([o1, c1]), np.vstack([d1, e1 / np.linalg.norm(e1)])
+        o2, d2 = np.vstack([o2, c2]), np.vstack([d2, e2 / np.linalg.norm(e2)])
+    O = np.vstack([o1, o2])
+    c = O.mean(axis=0)
+    s = float(np.sqrt(np.mean(np.sum((O - c) ** 2, axis=1))))
+    t_frame = (gt.t - c + gt.R @ c) / s
+    wrong = Pose(gt.R, 1.2 * s * t_frame + c - gt.R @ c)
+    return o1, d1, o2, d2, gt, wrong
+
+
+def test_contested_scale_shift_finds_the_scale_one_pair_fixes():
+    # at the pose 20 % off the cross pair is far outside the window; moved along the scale's
+    # profile to where it fits, the refit takes it in, fits the other pairs as well and pins the
+    # scale: the shift is the way back to the truth, |1 / 1.2 - 1| = 0.167
+    o1, d1, o2, d2, gt, wrong = _weak_scale_rig_with_a_cross_pair(cross=True)
+    from raycam.pose.relative import _pair_squared_errors
+
+    e2 = _pair_squared_errors(wrong, o1, d1, o2, d2)
+    assert np.sqrt(e2[-1]) > 3 * 4e-3  # the cross pair is an outlier of the wrong scale
+    shift = _core._relpose_contested_scale_shift(o1, d1, o2, d2, np.ascontiguousarray(wrong.R),
+                                                 np.ascontiguousarray(wrong.t), 4e-3, 4e-3, 20)
+    assert 0.15 < shift < 0.18, shift
+    # at the truth the cross pair is inside the window: nothing contests the scale
+    assert _core._relpose_contested_scale_shift(o1, d1, o2, d2, np.ascontiguousarray(gt.R), np.ascontiguousarray(gt.t),
+                                                4e-3, 4e-3, 20) == 0.0
+
+
+def test_contested_scale_shift_is_zero_without_a_pair_that_fixes_the_scale():
+    o1, d1, o2, d2, _, wrong = _weak_scale_rig_with_a_cross_pair(cross=False)
+    assert _core._relpose_contested_scale_shift(o1, d1, o2, d2, np.ascontiguousarray(wrong.R),
+                                                np.ascontiguousarray(wrong.t), 4e-3, 4e-3, 20) == 0.0
+
+
+def test_estimator_with_the_cross_pair_finds_the_scale_and_claims_it():
+    o1, d1, o2, d2, gt, _ = _weak_scale_rig_with_a_cross_pair(cross=True)
+    r = estimate_relative_pose(o1, d1, o2, d2, RelativePoseOptions(max_error_rad=4e-3))
+    assert r.success and r.inliers[-1]
+    assert _scale_error(r, gt) < 0.02 and r.scale_observable and r.scale_shift == 0.0
+    # without it the scale is seen through a 0.02 rad rotation only: not claimed
+    o1, d1, o2, d2, gt, _ = _weak_scale_rig_with_a_cross_pair(cross=False)
+    r = estimate_relative_pose(o1, d1, o2, d2, RelativePoseOptions(max_error_rad=4e-3))
+    assert r.success and not r.scale_observable and r.scale_sigma > 0.06
+
+
+def test_scale_refit_sigma_gates_the_claim(monkeypatch):
+    import raycam.pose.relative as rel
+
+    o1, d1, o2, d2, gt, _, _ = relpose_problem(np.random.default_rng(9), 300, "locally-central", noise_rad=1e-3,
+                                               max_angle=0.3)
+    opts = RelativePoseOptions(max_error_rad=4e-3)
+    r = estimate_relative_pose(o1, d1, o2, d2, opts)
+    assert r.success and r.scale_observable and _scale_error(r, gt) < 0.05
+    assert np.isfinite(r.scale_refit_sigma) and r.scale_refit_sigma >= 0.9 * r.scale_sigma
+    assert r.scale_refit_sigma <= rel._MAX_REFIT_SIGMA * opts.max_scale_sigma
+    monkeypatch.setattr(rel, "_MAX_REFIT_SIGMA", 0.5 * r.scale_refit_sigma / opts.max_scale_sigma)
+    r2 = estimate_relative_pose(o1, d1, o2, d2, opts)
+    assert not r2.scale_observable and r2.scale_sigma == r.scale_sigma and r2.scale_shift == r.scale_shift
+    # noise-free: no influential pair, the refit sigma is the sigma; central: NaN
+    o1, d1, o2, d2, _, _, _ = relpose_problem(np.random.default_rng(0), 200, "rig", max_angle=0.3)
+    r = estimate_relative_pose(o1, d1, o2, d2, RelativePoseOptions(max_error_rad=1e-6))
+    assert r.scale_refit_sigma == r.scale_sigma
+    o1, d1, o2, d2, _, _, _ = relpose_problem(np.random.default_rng(4), 200, "central", max_angle=0.3)
+    r = estimate_relative_pose(o1, d1, o2, d2, RelativePoseOptions(max_error_rad=1e-6))
+    assert np.isnan(r.scale_refit_sigma)

@@ -90,9 +90,13 @@ struct RelativePoseEstimate {
   // NaN where the scale is not observable
   double scale_sigma = std::numeric_limits<double>::quiet_NaN();
   std::vector<int64_t> scale_pairs;  // the pairs of the final refinement's window
-  // relative change of the scale when refitted without the pairs of outsized influence on it
-  // (0 when there are none; NaN where scale_sigma is not finite)
+  // the largest relative change of the scale among the refits that test it (0 when none
+  // applies; NaN where scale_sigma is not finite): without the pairs of outsized influence on
+  // it, and to a contesting pair (relpose_contested_scale_shift)
   double scale_shift = std::numeric_limits<double>::quiet_NaN();
+  // scale_sigma at the refit without the pairs of outsized influence (scale_sigma where there
+  // are none; NaN where scale_sigma is not finite)
+  double scale_refit_sigma = std::numeric_limits<double>::quiet_NaN();
 };
 
 namespace detail {
@@ -420,15 +424,30 @@ std::vector<int64_t> relpose_scale_influential(const RelposeData& D, const std::
                                                double max_share);
 
 // Both of the above from one covariance: sigma (inf as there), the influential pairs (empty
-// where sigma is inf) and the origin frame of the pairs idx that the covariance was taken in
-// (origin_frame; default for 6 pairs or fewer).
+// where sigma is inf), the origin frame of the pairs idx that the covariance was taken in
+// (origin_frame; default for 6 pairs or fewer) and the scale's profile there: the step of
+// (rotation vector on the left, t in that frame) per unit of relative scale along which the
+// other parameters follow the scale through the normal equations (zero where sigma is inf).
 struct ScaleStats {
   double sigma = std::numeric_limits<double>::infinity();
   std::vector<int64_t> influential;
   OriginFrame frame;
+  Eigen::Matrix<double, 6, 1> profile = Eigen::Matrix<double, 6, 1>::Zero();
 };
 ScaleStats relpose_scale_stats(const RelposeData& D, const std::vector<int64_t>& idx, const Pose& p,
                                double max_share);
+
+// Whether the scale at p hinges on one pair outside the pairs idx (p cam2_from_cam1 in the
+// normalised frame of D, stats = relpose_scale_stats(D, idx, p, .), window2 the squared error
+// bound of idx): the pairs outside whose residual the scale's profile zeroes within a relative
+// scale change of 0.5 (first order; at most the 3 nearest) are each a start: the pose moved
+// along the profile, refitted (LM, Cauchy scale loss_scale) on the pairs within window2 there and
+// the contesting pair. The largest relative change of the scale to a refit that takes the pair
+// in, fits all pairs about as well as p (its sum of min(e^2, window2) within one window2 of
+// p's) and determines the scale with at most a third of stats.sigma (the one pair then carries
+// most of the scale's information); 0 where no start does. iterations: the refits' LM bound.
+double relpose_contested_scale_shift(const RelposeData& D, const std::vector<int64_t>& idx, const Pose& p,
+                                     const ScaleStats& stats, double window2, double loss_scale, int iterations);
 
 // The robust estimator on prepared data (see prepare_relpose_data).
 RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const RelativePoseOptions& opt);

@@ -65,7 +65,10 @@ class RelativePoseResult:
             ``RelativePoseOptions.max_scale_sigma`` (estimator only), and it does not hinge on a
             few pairs: refitted without the pairs that alone move it by more than 0.4 sigma
             (``relpose_scale_influential``, ``cpp/include/raycam/relative_pose.h``), it moves by
-            at most twice ``max_scale_sigma`` (``scale_shift``).
+            at most twice ``max_scale_sigma`` and its sigma there is at most 1.25
+            ``max_scale_sigma`` (``scale_refit_sigma``), and no single pair outside the
+            refinement's window holds a scale more than twice ``max_scale_sigma`` away that fits
+            the pairs as well (``scale_shift``; ``relpose_contested_scale_shift``).
         degeneracy: ``"none"`` (generic rays, 17-point), ``"central"`` (both sides central:
             essential matrix on bearings), ``"locally-central"`` (every pair inside one camera
             of a rig: the reduced problem of Li, Hartley & Kim 2008), ``"axial"`` (a side whose
@@ -100,10 +103,18 @@ class RelativePoseResult:
             matches all stay inside one camera sees the scale only through the rotation: at
             1 px noise and a rotation under ~1 deg it exceeds 0.1 (benchmarks/RESULTS.md,
             session 8).
-        scale_shift: relative change of the metric scale when refitted without the pairs that
-            alone move it by more than 0.4 ``scale_sigma`` (0 where there are none; NaN where
-            ``scale_sigma`` is): a few chance pairs can hold a weak scale in a wrong basin with
-            a small sigma (benchmarks/RESULTS.md, branch w-relpose4).
+        scale_shift: the largest relative change of the metric scale among the refits that test
+            it (0 where none applies; NaN where ``scale_sigma`` is): refitted without the pairs
+            that alone move it by more than 0.4 ``scale_sigma`` (a few chance pairs can hold a
+            weak scale in a wrong basin with a small sigma; benchmarks/RESULTS.md, branch
+            w-relpose4), and refitted to a pair outside the refinement's window that the scale's
+            profile brings within it, where that refit takes the pair in, fits all pairs as well
+            (its sum of errors truncated at the window within one window of the estimate's) and
+            determines the scale with at most a third of ``scale_sigma`` (one true pair across
+            the cameras of a rig, left out by a scale 20 % off, fixes it: branch w-relfail).
+        scale_refit_sigma: ``scale_sigma`` at the refit without those influential pairs
+            (``scale_sigma`` where there are none, NaN where it is NaN): a scale held by a few
+            pairs must be determined without them too (at most 1.25 ``max_scale_sigma``).
         ransac_stats: where the estimator's time went (estimator only; empty otherwise):
             ``refinements`` (local optimisations run), ``models`` (hypotheses scored),
             ``solve_s``, ``score_s``, ``lo_s`` (seconds in sampling + minimal solving, in
@@ -128,6 +139,7 @@ class RelativePoseResult:
     ransac_stats: dict = field(default_factory=dict)
     scale_sigma: float = float("nan")
     scale_shift: float = float("nan")
+    scale_refit_sigma: float = float("nan")
 
 
 #: the native estimator's counters copied into RelativePoseResult.ransac_stats
@@ -474,17 +486,18 @@ def estimate_relative_pose(
                                         solutions=_SAMPLE_SOLUTIONS)
         ok = int(inl.sum()) >= k_min
         stats["significance_s"] = time.perf_counter() - t0
-    scale_obs, sigma, shift = bool(r["scale_observable"]) and ok, float("nan"), float("nan")
+    scale_obs, sigma, shift, refit_sigma = bool(r["scale_observable"]) and ok, float("nan"), float("nan"), float("nan")
     if scale_obs:
-        sigma = float(r["scale_sigma"])
-        shift = float(r["scale_shift"])
-        scale_obs = bool(sigma <= op.max_scale_sigma) and bool(shift <= _MAX_SCALE_SHIFT * op.max_scale_sigma)
+        sigma, shift, refit_sigma = float(r["scale_sigma"]), float(r["scale_shift"]), float(r["scale_refit_sigma"])
+        scale_obs = (bool(sigma <= op.max_scale_sigma) and bool(shift <= _MAX_SCALE_SHIFT * op.max_scale_sigma)
+                     and bool(refit_sigma <= _MAX_REFIT_SIGMA * op.max_scale_sigma))
     return RelativePoseResult(
         success=ok,
         pose=_pose(r["pose"]) if ok else None,
         scale_observable=scale_obs,
         scale_sigma=sigma,
         scale_shift=shift,
+        scale_refit_sigma=refit_sigma,
         degeneracy=degeneracy,
         inliers=inl if ok else np.zeros_like(inl),
         iterations=int(r["iterations"]),
@@ -499,6 +512,11 @@ def estimate_relative_pose(
 #: a scale whose refit without its most influential pairs moves by more than this many
 #: ``max_scale_sigma`` is not claimed (RelativePoseResult.scale_shift)
 _MAX_SCALE_SHIFT = 2.0
+#: nor one whose sigma at that refit exceeds this many ``max_scale_sigma``
+#: (RelativePoseResult.scale_refit_sigma; on the surround grid of issue 14, 1700 problems, the
+#: refits of correct claims reach 1.07 and the 25 % wrong one 1.49: benchmarks/RESULTS.md,
+#: branch w-relfail)
+_MAX_REFIT_SIGMA = 1.25
 #: the significance test of :func:`estimate_relative_pose` counts a sample as 6 pairs (the
 #: 5 + 1 and near-minimal samplers; the larger linear samples make it conservative) with up
 #: to 10 solutions (the 5-point solver's bound)
