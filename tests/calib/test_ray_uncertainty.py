@@ -66,7 +66,7 @@ def test_prediction_matches_monte_carlo():
         relative.append(np.linalg.norm(delta - Bm @ w, axis=1))
         if it == 0:
             c = intrinsics_covariance(res.model, noisy, X, res.R, res.t)
-            assert abs(c.sigma_px - 0.3) < 0.03 and c.dof == 2 * c.n_corners - 9 - 6 * 8
+            assert abs(c.sigma_px - 0.3) < 0.03 and abs(c.dof - (2 * c.n_corners - 9 - 6 * 8)) < 1e-6
             pred = (ray_sigma(res.model, PIX, c.covariance)[0],
                     ray_sigma(res.model, PIX, c.covariance, align=np.ones(len(PIX), bool))[0])
     for mc, p in zip((absolute, relative), pred):

@@ -72,10 +72,10 @@ def test_prediction_matches_monte_carlo(kind):
     with the route's prior from the truth: the RMS change of each line after the best-fitting
     rigid motion of the frame (direction angle; displacement at the corners' median depth)
     against the first-order sigma with the gauge removed. Measured (medians over the pixels):
-    the prediction is 1.22-1.50 times the sampled spread (the residual-based corner noise
-    estimate is 0.227 / 0.244 px, 1.14 / 1.22 times the true 0.2, and the prior pulls every
-    refit towards the truth); every pixel within 0.99-1.90. Without the gauge removal the
-    prediction is 3.5-32 times larger (the test then fails)."""
+    the prediction is 0.98-1.07 times the sampled spread, every pixel within 0.75-1.53 (the
+    covariance the data's information between two inverses of the whole, the noise over the
+    parameters the data fit; counting every control and sigma^2 S^+ gave 1.22-1.50). Without
+    the gauge removal the prediction is several times larger (the test then fails)."""
     rng = np.random.default_rng(3)
     truth = _truth(kind)
     cs, poses = simulate_corner_views(truth.with_support(None), 10, rng, board=BOARD, distance=0.25,
@@ -104,7 +104,7 @@ def test_prediction_matches_monte_carlo(kind):
         aligned.append(delta - G @ g)
         if it == 0:
             c = intrinsics_covariance(res.model.model, noisy, X, res.R, res.t, smoothness=0.1)
-            assert abs(c.depth - depth) < 0.05 * depth and 0.2 < c.sigma_px < 0.26
+            assert abs(c.depth - depth) < 0.05 * depth and 0.18 < c.sigma_px < 0.22  # noise 0.2 px
             everywhere = np.ones(len(Q), bool)
             pred = line_sigma(res.model.model, Q, c.covariance, c.depth, align=everywhere)
             frame = line_sigma(res.model.model, Q, c.covariance, c.depth)
@@ -113,8 +113,8 @@ def test_prediction_matches_monte_carlo(kind):
     mc_pos = np.sqrt(np.mean(np.sum(aligned[:, :, 3:] ** 2, axis=2), axis=0))
     for p, mc in ((pred[0], mc_dir), (pred[1], mc_pos)):  # without the gauge removal: 5-17 times
         ratio = p / mc
-        assert 1.0 < np.median(ratio) < 1.7 and np.all((ratio > 0.7) & (ratio < 2.5)), ratio
-    assert np.median(frame[0]) > 3 * np.median(pred[0]) and np.median(frame[1]) > 10 * np.median(pred[1])
+        assert 0.75 < np.median(ratio) < 1.33 and np.all((ratio > 0.5) & (ratio < 2.0)), ratio
+    assert np.median(frame[0]) > 2 * np.median(pred[0]) and np.median(frame[1]) > 10 * np.median(pred[1])
 
 
 def test_grid_and_degenerate_inputs(rng):

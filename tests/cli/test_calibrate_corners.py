@@ -157,3 +157,26 @@ def test_a_noncentral_choice_reports_its_lines_uncertainty(rng):
     assert np.nanmedian(pos) < np.nanmedian(frame)  # the frame's rigid motion removed
     assert entry["reference_depth"] > 0 and "position_sigma" in entry["method"]
     json.dumps(entry)
+
+
+def test_the_ray_uncertainty_leaves_out_the_rejected_corners(tmp_path):
+    """report.json's ray uncertainty estimates the noise from the corners the fit kept: with 3 %
+    of the corners shifted 15 px (CORNERS_REJECTED) its sigma_px is the clean noise (it was
+    2.18 px for 0.2 px, every ray's sigma ~11x too large)."""
+    truth = PinholeBrown(640, 480, 500.0, 500.0, 320.0, 240.0, dist=(-0.1, 0.02, 0.0, 0.0, 0.0))
+    rng = np.random.default_rng(4)
+    cs, _ = simulate_corner_views(truth, 12, rng, noise_px=0.2)
+    pixels = []
+    for v in cs.views:
+        q = v.pixels.copy()
+        bad = rng.choice(len(q), max(1, round(0.03 * len(q))), replace=False)
+        q[bad] += 15.0 * np.array([0.6, 0.8])
+        pixels.append(np.clip(q, 0.0, [639.0, 479.0]))
+    path = tmp_path / "corners.json"
+    save_corners(path, type(cs).from_arrays(pixels, [v.points for v in cs.views], cs.image_size))
+    out = tmp_path / "res"
+    assert main(["calibrate", "--corners", str(path), "--model", "opencv5", "--out", str(out), "--quiet"]) == 0
+    report = json.loads((out / "report.json").read_text())
+    assert "CORNERS_REJECTED" in report["warnings"]
+    assert report["ray_uncertainty"]["available"]
+    assert 0.15 < report["ray_uncertainty"]["sigma_px"] < 0.3

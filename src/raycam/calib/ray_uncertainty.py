@@ -5,13 +5,16 @@ The bundle adjustment of the corner route minimises the pixel error of every cor
 intrinsics ``k`` and one pose per view. At its minimum, with corner noise of standard
 deviation ``sigma`` per coordinate, the intrinsics' covariance is, to first order,
 
-    Sigma_k = sigma^2 S^+,   S = U - sum_j W_j V_j^-1 W_j^T
+    Sigma_k = sigma^2 S^+ S_d S^+,   S = S_d + L,   S_d = U - sum_j W_j V_j^-1 W_j^T
 
-(the Schur complement over the 6x6 pose blocks: ``U = Jk^T Jk`` plus the model's
-regularisation ``Jr^T Jr`` if it has one, ``W_j = Jk_j^T Jp_j``, ``V_j = Jp_j^T Jp_j``), with
-``sigma^2`` estimated from the residuals, ``RSS / (2M - P - 6V)``. ``S^+`` is the
-pseudo-inverse (a direction the data and the regularisation leave free, such as a gauge,
-adds nothing). A pixel's ray then has the angular standard deviation
+(the Schur complement over the 6x6 pose blocks of the data: ``U = Jk^T Jk``,
+``W_j = Jk_j^T Jp_j``, ``V_j = Jp_j^T Jp_j``; ``L = Jr^T Jr`` the model's regularisation if it
+has one), the spread of the estimate over re-noised corners (the data's information between
+two inverses of the whole; without a prior it is ``sigma^2 S^+``), with ``sigma^2`` estimated
+from the residuals, ``RSS / (2M - p - 6V)``, ``p = trace(S^+ S_d)`` the parameters the data fit
+(a spline's prior holds most of its controls: counting all of them overstated sigma 1.17-1.24x on
+the non-central test devices). ``S^+`` is the pseudo-inverse (a direction the data and the
+regularisation leave free, such as a gauge, adds nothing). A pixel's ray then has the angular standard deviation
 ``sqrt(trace(J Sigma_k J^T))`` with ``J`` the derivative of its unit direction by ``k``
 (:func:`ray_jacobian`, from one ``project`` call with its Jacobians, for any model).
 
@@ -70,7 +73,7 @@ class IntrinsicsCovariance:
         sigma_px: the corner noise estimated from the residuals (px, per coordinate).
         n_corners: corners used (M).
         n_views: posed views used (V).
-        dof: 2M - P - 6V.
+        dof: 2M - p - 6V, p = trace(S^+ S_d) the parameters the data fit (P without a prior).
         depth: the corners' median distance from the camera (the set's length unit): the
             reference depth of a non-central camera's ``sigma_position``.
     """
@@ -79,7 +82,7 @@ class IntrinsicsCovariance:
     sigma_px: float
     n_corners: int
     n_views: int
-    dof: int
+    dof: float
     depth: float = float("nan")
 
 
@@ -96,7 +99,9 @@ def intrinsics_covariance(camera, pixels_list, points_list, R, t, *,
         R, t: (V,3,3), (V,3) the adjusted poses ``cam_from_target``; views with a NaN pose are
             left out.
         smoothness: a non-central spline's prior weight (None: the route's default,
-            :class:`~raycam.calib.corners_noncentral.NoncentralOptions`).
+            :class:`~raycam.calib.corners_noncentral.NoncentralOptions`). An axial spline's
+            axis is held, as the route holds it by default (``NoncentralOptions.free_axis``
+            False); after a free-axis fit its uncertainty is understated by the axis' share.
 
     Raises:
         ValueError: fewer corner coordinates than unknowns (no residual degree of freedom).
@@ -112,14 +117,29 @@ def intrinsics_covariance(camera, pixels_list, points_list, R, t, *,
     if callable(getattr(camera, "line_jacobian", None)):
         camera = _with_prior(camera, table, Xc, depth, smoothness)
     S, rss, M, V = intrinsics_information(camera, table, R, t)
-    P = len(camera.params)
-    dof = 2 * M - P - 6 * V
+    S = 0.5 * (S + S.T)
+    S_inv = np.linalg.pinv(S, hermitian=True, rcond=1e-12)
+    S_data = S - _prior_information(camera, len(S))
+    # the parameters the data fit (the rest the prior holds): trace of the hat matrix
+    p_eff = float(np.trace(S_inv @ S_data))
+    dof = 2 * M - p_eff - 6 * V
     if dof <= 0:
-        raise ValueError(f"intrinsics_covariance: {M} corners in {V} views give {2 * M} coordinates for {P} "
-                         f"intrinsics and {6 * V} pose unknowns: no residual degree of freedom")
+        raise ValueError(f"intrinsics_covariance: {M} corners in {V} views give {2 * M} coordinates for "
+                         f"{p_eff:.4g} effective intrinsics and {6 * V} pose unknowns: no residual degree of freedom")
     sigma2 = rss / dof
-    cov = sigma2 * np.linalg.pinv(0.5 * (S + S.T), hermitian=True, rcond=1e-12)
-    return IntrinsicsCovariance(cov, float(np.sqrt(sigma2)), M, V, dof, depth)
+    cov = sigma2 * (S_inv @ S_data @ S_inv)
+    return IntrinsicsCovariance(0.5 * (cov + cov.T), float(np.sqrt(sigma2)), M, V, dof, depth)
+
+
+def _prior_information(camera, P: int) -> NDArray[np.float64]:
+    """``Jr^T Jr`` (P,P) of the model's regularisation rows (its smoothness prior, a
+    non-central spline's gauge rows); zeros without one."""
+    reg = getattr(camera, "regularisation", None)
+    out = reg(sparse=True) if reg is not None else None
+    if out is None:
+        return np.zeros((P, P))
+    JtJ = out[1].T @ out[1]
+    return JtJ.toarray() if hasattr(JtJ, "toarray") else np.asarray(JtJ, float)
 
 
 def _with_prior(camera, table, Xc, depth: float, smoothness: float | None):

@@ -508,6 +508,9 @@ def _ray_uncertainty(cal, corners) -> dict:
     from ..calib.ray_uncertainty import intrinsics_covariance, ray_uncertainty_grid
 
     _, pixels, points, *_ = corner_views(corners)
+    if cal.rejected:  # the gross outliers the fits left out would inflate the noise estimate ~10x
+        pixels = [q[~r] for q, r in zip(pixels, cal.rejected)]
+        points = [x[~r] for x, r in zip(points, cal.rejected)]
     lines = callable(getattr(cal.camera, "line_jacobian", None))  # non-central / axial: a line per pixel
     try:
         cov = intrinsics_covariance(cal.camera, pixels, points, cal.cam_from_target.R, cal.cam_from_target.t,
