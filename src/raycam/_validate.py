@@ -252,7 +252,12 @@ def read_input_file(func: str, path: str | os.PathLike[str], *, max_bytes: int |
     IsADirectoryError, or OSError ``"<func>: not a regular file (a pipe, a socket or a
     device)"`` with the path as ``filename``; ValueError when the file is larger than ``max_bytes``.
     """
-    fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_BINARY", 0))
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_BINARY", 0))
+    except OSError as exc:  # a socket cannot be opened (ENXIO): refuse it as the other kinds
+        if exc.errno != errno.ENXIO:
+            raise
+        raise OSError(errno.EINVAL, f"{func}: not a regular file (a pipe, a socket or a device)", str(path)) from None
     try:
         _refuse_kind(func, path, os.fstat(fd), max_bytes)
         if hasattr(os, "set_blocking"):
@@ -270,7 +275,7 @@ def read_input_text(func: str, path: str | os.PathLike[str], *, max_bytes: int =
     if not raw.strip():
         raise ValueError(f"{func}: {path} is empty")
     try:
-        return raw.decode("utf-8")
+        return raw.decode("utf-8-sig")  # a byte-order mark some editors write is not content
     except UnicodeDecodeError as exc:
         raise ValueError(f"{func}: {path} is not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start})") from None
 

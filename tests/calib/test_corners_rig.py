@@ -121,3 +121,14 @@ def test_poor_fit_of_one_camera_only_asks_about_a_rig(rng):
     assert "two pixels" not in cal.diagnosis
     assert "is the image several cameras side by side? then calibrate it with raycam.calibrate_rig_corners" \
         in cal.diagnosis
+
+
+def test_a_camera_shorter_than_the_image_names_its_corners_below_it():
+    """sub_images with a camera's own height: a corner below that camera's image is an error
+    naming calibrate_rig_corners and the camera (it failed inside calibrate_corners)."""
+    rig = sim.registry.stereo_rig()
+    cs = simulate_rig_corner_views(rig, 6, np.random.default_rng(0), noise_px=0.2)
+    cs = cs[0] if isinstance(cs, tuple) else cs
+    sub = [(x0, c.width, 200) for x0, c in zip(rig.x0, rig.cams)]
+    with pytest.raises(ValueError, match=r"calibrate_rig_corners: camera 0 \('left'\): view .* below the camera's"):
+        calibrate_rig_corners(cs, sub_images=sub, model="opencv5", camera_names=["left", "right"])

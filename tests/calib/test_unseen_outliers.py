@@ -239,3 +239,12 @@ def test_noncentral_start_of_other_corners_refused():
     other = replace(cen, rejected=tuple(np.zeros(len(m) + 1, bool) for m in cen.rejected))
     with pytest.raises(ValueError, match="first_fold_errors: central_calibration.rejected does not match"):
         first_fold_errors(bad_views, (640, 480), other, model="spline-axial")
+
+
+def test_a_forced_noncentral_fit_says_it_keeps_the_start_s_outliers():
+    """The forced non-central route keeps every corner (its central start runs with
+    reject_outliers False): it warned CORNERS_REJECTED with nothing left out and no note."""
+    bad_views, _ = _shifted(_views(), 0.03, np.random.default_rng(7))
+    cal = raycam.calibrate_corners(bad_views, (640, 480), model="spline-axial")
+    assert "CORNERS_REJECTED" in cal.warnings and cal.rejected == ()
+    assert "this fit keeps every corner" in cal.diagnosis

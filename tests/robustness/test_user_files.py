@@ -148,3 +148,41 @@ def test_an_orpc_of_too_many_digits_names_the_line(tmp_path):
     with pytest.raises(ValueError, match=r"load_babelcalib: .*a\.orpc: line 6 must be 5 comma-separated numbers"):
         read_orpc(path)
     assert np.isfinite(read_orpc(_write(tmp_path / "b.orpc", ORPC))[4]).all()
+
+
+def test_a_whole_number_too_large_for_a_float_is_named(tmp_path):
+    """A 400-digit integer passes the 'is a number' check and overflowed in NumPy: a traceback."""
+    big = "9" * 400
+    with pytest.raises(ValueError, match=r"import_camera: .*intrinsics must be finite numbers, got one too large"):
+        import_camera(_write(tmp_path / "m.cameramodel", MRCAL.replace("500, 500", f"{big}, 500")), "mrcal")
+    from raycam.io.corners import load_corners
+
+    doc = ('{"format": "raycam-corners", "version": 1, "image_size": [640, 480], "views": [{"name": "a", '
+           f'"pixels": [[1, 2], [3, 4], [5, 6], [7, 8]], "points": [[{big}, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]]}}]}}')
+    with pytest.raises(ValueError, match="load_corners: .*too large for a float"):
+        load_corners(_write(tmp_path / "c.json", doc))
+    assert main(["calibrate", "--corners", str(tmp_path / "c.json"), "--out", str(tmp_path / "out")]) == 2
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_byte_order_mark_is_not_content(tmp_path):
+    cam = import_camera(_write(tmp_path / "cameras.txt", b"\xef\xbb\xbf" + COLMAP.encode()), "colmap")
+    assert cam.width == 640
+
+
+def test_a_socket_is_refused_as_not_a_regular_file(tmp_path):
+    import socket
+
+    path = tmp_path / "s.sock"
+    with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as s:
+        s.bind(str(path))
+        with pytest.raises(OSError, match="f: not a regular file"):
+            read_input_file("f", path)
+
+
+@pytest.mark.parametrize("text", ["--5", "5-", "", "1" * 18, "x"])
+def test_a_bad_board_id_is_named(text):
+    from raycam.io.corner_formats import _board_id
+
+    with pytest.raises(ValueError, match="a board id must be an integer"):
+        _board_id("load_orpc", Path("b.dsc"), text)

@@ -62,6 +62,9 @@ def test_the_rig_figure_puts_each_camera_at_its_centre_with_its_name(tmp_path):
 def test_show_rig_writes_the_figure_and_refuses_the_wrong_folder(tmp_path, capsys):
     folder, *_ = _rig_dir(tmp_path / "rig")
     assert main(["show", "rig", str(folder), "--out", str(tmp_path / "r.png")]) == 0
+    # 'all' on a rig's folder is that one figure, so --out names it (it was refused as several)
+    assert main(["show", "all", str(folder), "--out", str(tmp_path / "all.png")]) == 0
+    assert (tmp_path / "all.png").stat().st_size > 0
     assert (tmp_path / "r.png").stat().st_size > 1000
     assert main(["show", "residuals", str(folder)]) == 2
     assert "is a rig calibration: raycam show rig" in capsys.readouterr().err

@@ -811,7 +811,18 @@ def calibrate_corners_noncentral(corners, image_size=None, *, model: str = "spli
     omitted = frozenset(j for j, n in enumerate(names) if compared and n not in compared)
     done = _ResultViews(table, np.arange(len(posed)), list(posed), names, pixels, points, size, units, scale, False,
                         rejected=None if keep is None else (~keep, True), omitted=omitted)
-    warn = [x for x in cen.warnings if keep is None or x != "CORNERS_REJECTED"]
+    # the central start's warnings stand, but those about its own fit's corners and covariance:
+    # CORNERS_REJECTED is named again by _result where this fit left corners out, and said to be
+    # kept where it did not (a line field may explain a corner a central model cannot)
+    warn = [x for x in cen.warnings if x not in ("CORNERS_REJECTED", "INTRINSICS_UNCERTAIN")]
+    if keep is None and "CORNERS_REJECTED" in cen.warnings:
+        warn.append("CORNERS_REJECTED")
+        notes.append("the central start found gross outliers (CORNERS_REJECTED; its diagnosis names them); this fit "
+                     "keeps every corner (the start's reject_outliers was False)")
+    if "INTRINSICS_UNCERTAIN" in cen.warnings:
+        warn.append("INTRINSICS_UNCERTAIN")
+        notes.append("the central start is uncertain (INTRINSICS_UNCERTAIN: a whole target at the training poses "
+                     "predicted well above the corner noise); a line field, with more parameters, is no better determined")
     out = _result(AdjustResult(fit.model, fit.R, fit.t / scale, fit.errors_px, fit.cost, fit.iterations,
                                fit.converged), done, warn, notes, scores, model)
     if out.success and worse:

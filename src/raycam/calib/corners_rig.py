@@ -279,6 +279,12 @@ def calibrate_rig_corners(corners, image_size=None, *, sub_images, model: str = 
 
     # 1. every camera alone, on its own corners
     rows = [[_in_image(q - [x0, 0.0], w, np.inf) for q in pixels] for x0, w in sub]
+    for k, (x0, w, h) in enumerate(sub3):  # a camera shorter than the composite image: its corners in its own rows
+        for j in range(V):
+            low = pixels[j][rows[k][j], 1] > h - 0.5
+            if low.any():
+                raise ValueError(f"{fn}: {label[k]}: view {names[j]!r} has a corner at v = {pixels[j][rows[k][j]][low][0, 1]:.6g}, "
+                                 f"below the camera's {w}x{h} image")
     cals = []
     for k, (x0, w, h) in enumerate(sub3):
         # each view by its name (a rig file's frame), not "view3": the camera's diagnosis names its unposed views

@@ -53,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
     from ..viz.rig_figure import is_rig_dir, load_rig_dir, rig_figure
 
     names = list(FIGURES) if args.what == "all" else [args.what]
-    if args.out and len(names) > 1:
+    if args.out and len(names) > 1 and not is_rig_dir(args.dir):  # a rig's 'all' is one figure
         raise ValueError("--out names one file; use --out-dir with 'all'")
     if args.view and args.what not in ("residuals", "all"):  # it was ignored
         raise ValueError(f"--view draws one image's residuals: use it with 'residuals', not {args.what!r}")

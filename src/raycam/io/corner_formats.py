@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import io
 import os
+import re
 from pathlib import Path
 from typing import Sequence
 
@@ -59,7 +60,7 @@ def _numbers(func: str, where: str, fields) -> list[float]:
 # ---------------------------------------------------------------- BabelCalib
 
 def _board_id(func: str, path: Path, text: str) -> int:
-    if not text.lstrip("-").isdigit() or len(text) > 18:
+    if not re.fullmatch(r"-?[0-9]{1,17}", text):
         raise ValueError(f"{func}: {path}: a board id must be an integer, got {text[:20]!r}")
     return int(text)
 

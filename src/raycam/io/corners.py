@@ -102,7 +102,10 @@ def _array(func: str, where: str, value, cols: int) -> np.ndarray:
         raise ValueError(f"{func}: {where} must be a list of rows of {cols} numbers")
     if not all(isinstance(x, (int, float)) and not isinstance(x, bool) for r in value for x in r):
         raise ValueError(f"{func}: {where} must hold only numbers")
-    arr = np.array(value, dtype=np.float64)
+    try:
+        arr = np.array(value, dtype=np.float64)
+    except OverflowError:  # a whole number of hundreds of digits
+        raise ValueError(f"{func}: {where} holds a number too large for a float") from None
     bad = np.flatnonzero(~np.isfinite(arr).all(axis=1))
     if bad.size:
         raise ValueError(f"{func}: {where} row {bad[0]} is not finite")

@@ -498,7 +498,10 @@ def _read_mrcal(path: Path, func: str):
     p = d["intrinsics"]
     if not isinstance(p, (list, tuple)) or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in p):
         raise ValueError(f"{func}: {path}: intrinsics must be a list of numbers")
-    lens, p = d["lensmodel"], np.array(p, float)
+    try:
+        lens, p = d["lensmodel"], np.array(p, float)
+    except OverflowError:  # a whole number of hundreds of digits
+        raise ValueError(f"{func}: {path}: intrinsics must be finite numbers, got one too large for a float") from None
     if not np.isfinite(p).all():  # 1e999 reads as inf
         raise ValueError(f"{func}: {path}: intrinsics must be finite, got {p[~np.isfinite(p)][0]}")
     if isinstance(lens, str) and lens.startswith("LENSMODEL_SPLINED_STEREOGRAPHIC_"):
