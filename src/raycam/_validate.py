@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import errno
+import json
 import math
 import os
 import stat
@@ -278,6 +279,20 @@ def read_input_text(func: str, path: str | os.PathLike[str], *, max_bytes: int =
         return raw.decode("utf-8-sig")  # a byte-order mark some editors write is not content
     except UnicodeDecodeError as exc:
         raise ValueError(f"{func}: {path} is not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start})") from None
+
+
+def read_input_json(func: str, path: str | os.PathLike[str], *, max_bytes: int = MAX_TEXT_BYTES,
+                    parse_constant=None):
+    """The JSON document of an input file (:func:`read_input_text`): ValueError naming ``func``
+    and the file when it is not valid JSON (the parser's message and line) or nested too
+    deeply to parse; ``parse_constant`` as :func:`json.loads` (e.g. to refuse NaN)."""
+    text = read_input_text(func, path, max_bytes=max_bytes)
+    try:
+        return json.loads(text, parse_constant=parse_constant)
+    except RecursionError:
+        raise ValueError(f"{func}: {path} is nested too deeply to parse") from None
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{func}: {path} is not valid JSON ({exc.msg} at line {exc.lineno})") from None
 
 
 def parse_float(func: str, where: str, text: str) -> float:

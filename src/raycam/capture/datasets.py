@@ -14,7 +14,6 @@ the convention in ``TargetDataset.pixel_convention``; the tests settle it by rep
 from __future__ import annotations
 
 import io
-import json
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,7 +21,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from .._validate import parse_image_side, read_input_file, read_input_text
+from .._validate import parse_image_side, read_input_file, read_input_json, read_input_text
 
 __all__ = [
     "TargetView",
@@ -110,10 +109,7 @@ def real_data_dir(root: str | os.PathLike | None = None) -> Path:
 
 def _json(func: str, path: Path):
     """A data set's JSON file (:func:`raycam._validate.read_input_text`), named when it is not JSON."""
-    try:
-        return json.loads(read_input_text(func, path))
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{func}: {path} is not valid JSON ({exc.msg} at line {exc.lineno})") from None
+    return read_input_json(func, path)
 
 
 def _grid_views(folder: Path, file: str, func: str) -> tuple[list[TargetView], NDArray[np.float64], dict]:

@@ -46,7 +46,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._atomic import write_atomic
-from .._validate import read_input_text
+from .._validate import read_input_json
 from ..capture.observations import MAX_VIEW_NAME, CornerSet, CornerView
 
 __all__ = ["CORNERS_FORMAT", "CORNERS_VERSION", "CORNER_UNITS", "RigCorners", "load_corners", "load_rig_corners",
@@ -353,13 +353,8 @@ def _reject_constant(name: str):
 
 
 def _read(func: str, path: Path):
-    text = read_input_text(func, path, max_bytes=_MAX_BYTES)  # a pipe, empty, not UTF-8: named errors
-    try:
-        return json.loads(text, parse_constant=_reject_constant)
-    except RecursionError:
-        raise ValueError(f"{func}: {path} is nested too deeply to be a corners file") from None
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{func}: {path} is not valid JSON ({exc.msg} at line {exc.lineno})") from None
+    # a pipe, empty, not UTF-8, not JSON, NaN: named errors
+    return read_input_json(func, path, max_bytes=_MAX_BYTES, parse_constant=_reject_constant)
 
 
 def load_corners(path: str | os.PathLike[str]) -> CornerSet:

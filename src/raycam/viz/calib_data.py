@@ -21,14 +21,13 @@ Python.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
 
-from .._validate import read_input_text
+from .._validate import read_input_json
 
 __all__ = ["ViewData", "CalibrationData", "load_calibration_dir", "pose_from_json"]
 
@@ -136,10 +135,7 @@ def load_calibration_dir(folder: str | Path) -> CalibrationData:
             warnings.append(f"camera.json not read: {exc}")
     report: dict = {}
     if (folder / "report.json").is_file():
-        try:
-            report = json.loads(read_input_text("show", folder / "report.json"))
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"show: {folder / 'report.json'} is not JSON ({exc})") from None
+        report = read_input_json("show", folder / "report.json")
     if report.get("rig") is True:  # raycam calibrate --corners FILE --rig: one camera file per camera
         files = sorted(q.name for q in folder.glob("camera_*.json"))
         raise ValueError(f"show: {folder} is a rig calibration ({', '.join(files) or 'no camera file'}): its figure "

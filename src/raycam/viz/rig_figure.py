@@ -9,14 +9,13 @@ scale. Axes in true proportions, as the poses figure of one camera.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
 
-from .._validate import read_input_text
+from .._validate import read_input_json
 from ..geometry import Pose
 
 __all__ = ["RigData", "is_rig_dir", "load_rig_dir", "rig_figure"]
@@ -47,10 +46,7 @@ def _report(folder: Path) -> dict | None:
     path = folder / "report.json"
     if not path.is_file():
         return None
-    try:
-        report = json.loads(read_input_text("show", path))
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"show: {path} is not JSON ({exc.msg} at line {exc.lineno})") from None
+    report = read_input_json("show", path)
     return report if isinstance(report, dict) else None
 
 
