@@ -3,7 +3,7 @@
 Usage: PYTHONPATH=src python benchmarks/bench_spline_sim.py [--devices a,b] [--seeds 3]
        [--views 20] [--json PATH] [--no-perpixel] [--knots 6]
        [--nc-knots 8] [--nc-start central|refit] [--nc-smoothness 0.1] [--nc-smoothness-grid 0,0.01,0.1,1]
-       [--distance 0.5] [--mirror-radius 0.05]
+       [--distance 0.5] [--distances 0.3,0.5,0.8] [--mirror-radius 0.05] [--auto]
        PYTHONPATH=src python benchmarks/bench_spline_sim.py --where --devices fisheye [--seeds 3]
        PYTHONPATH=src python benchmarks/bench_spline_sim.py --table A.json [B.json ...]
 
@@ -41,7 +41,11 @@ radius): :func:`raycam.calib.corners_noncentral.calibrate_corners_noncentral` (a
 in pixels, started from the central spline calibration and adjusted with the poses on the
 pixel error of all corners; ``--nc-smoothness-grid``: the weight chosen from these by
 cross-validation over views instead). ``--distance`` moves the boards (every device's; the
-non-central position errors are then measured at that depth) and ``--mirror-radius`` grows
+non-central position errors are then measured at that depth); ``--distances`` puts them at
+several distances instead, the views split over them in turn (:func:`board_views`; the
+position errors still at ``--distance``'s depth); ``--auto`` adds, per run, what
+``calibrate_corners(model="auto")`` (its default options) chooses and the held-out RMS of
+its candidates; ``--mirror-radius`` grows
 the sphere: the non-centrality the corners see grows as the boards come closer (the noise-free
 rows record the central candidates' best fit, ``central_candidates_train_rms_px``). The
 floor: the device's own model (a pinhole f, cx, cy on the axis of a mirror sphere of free radius and distance, :class:`SphereFloor`) adjusted from the
@@ -88,6 +92,8 @@ EVAL_STEP = 8
 FOLDS = 3
 BOARD = board_points(10, 8, 0.03)
 DISTANCE = 0.5
+#: boards at several distances (``--distances``; None: every board at DISTANCE)
+DISTANCES = None
 #: scene depth at which a non-central ray's position error is measured (m)
 DEPTH = 0.5
 
@@ -149,6 +155,23 @@ def rotation_aligned_angles(d_est: np.ndarray, d_true: np.ndarray) -> np.ndarray
 def _rms(x) -> float:
     x = np.asarray(x, float)
     return float(np.sqrt(np.mean(x * x))) if x.size else float("nan")
+
+
+def board_views(simulate, camera, views: int, rng, **kwargs):
+    """``simulate(camera, views, rng, board=BOARD, distance=DISTANCE, **kwargs)`` (a simulator of
+    :mod:`raycam.sim.corner_views`); with DISTANCES (``--distances``) the views split as evenly
+    as possible over those distances in their order, each part drawn in turn from ``rng``, and
+    concatenated: (CornerSet, Pose batch cam_from_target)."""
+    if not DISTANCES:
+        return simulate(camera, views, rng, board=BOARD, distance=DISTANCE, **kwargs)
+    from raycam.capture.observations import CornerSet
+
+    counts = np.diff(np.round(np.linspace(0, views, len(DISTANCES) + 1)).astype(int))
+    parts = [simulate(camera, int(n), rng, board=BOARD, distance=d, **kwargs) for d, n in zip(DISTANCES, counts) if n]
+    views_ = [v for cs, _ in parts for v in cs.views]
+    cs = CornerSet.from_arrays([v.pixels for v in views_], [v.points for v in views_], parts[0][0].image_size)
+    return cs, raycam.Pose(np.concatenate([p.R for _, p in parts]), np.concatenate([p.t for _, p in parts]),
+                           check=False)
 
 
 # ------------------------------------------------------------------------------ central
@@ -221,8 +244,7 @@ def run_central(name: str, seeds: int, views: int, perpixel: bool = True) -> dic
     px = eval_pixels(dev)
     _, _, ok_dev = true_rays(dev, px)
     out = {"device": name, "own": own, "kind": "central", "views": views, "eval_pixels": int(ok_dev.sum())}
-    cs, _ = simulate_corner_views(dev, views, np.random.default_rng(100), board=BOARD, distance=DISTANCE,
-                                  max_angle_rad=max_angle)
+    cs, _ = board_views(simulate_corner_views, dev, views, np.random.default_rng(100), max_angle_rad=max_angle)
     out["corners"] = int(sum(len(v.pixels) for v in cs.views))
     for model in (own, "spline"):
         t0 = time.process_time()
@@ -235,8 +257,7 @@ def run_central(name: str, seeds: int, views: int, perpixel: bool = True) -> dic
     runs = []
     for seed in range(seeds):
         rng = np.random.default_rng(seed)
-        cs, _ = simulate_corner_views(dev, views, rng, board=BOARD, distance=DISTANCE, max_angle_rad=max_angle,
-                                      noise_px=NOISE_PX)
+        cs, _ = board_views(simulate_corner_views, dev, views, rng, max_angle_rad=max_angle, noise_px=NOISE_PX)
         r = {"seed": seed}
         cal_s = corner_calibration(cs, "spline", own)
         cal_o = corner_calibration(cs, own, own)
@@ -288,8 +309,8 @@ def where_central(name: str, seeds: int, views: int) -> None:
     angle = np.degrees(np.arccos(np.clip(dt[:, 2], -1.0, 1.0)))
     vectors = {k: [] for k in ("spline", "own", "floor")}
     for seed in range(seeds):
-        cs, _ = simulate_corner_views(dev, views, np.random.default_rng(seed), board=BOARD, distance=DISTANCE,
-                                      max_angle_rad=max_angle, noise_px=NOISE_PX)
+        cs, _ = board_views(simulate_corner_views, dev, views, np.random.default_rng(seed), max_angle_rad=max_angle,
+                            noise_px=NOISE_PX)
         cal_s, cal_o = corner_calibration(cs, "spline", own), corner_calibration(cs, own, own)
         cams = {"spline": cal_s.camera, "own": cal_o.camera, "floor": floor_calibration(cal_o, cs, own, name)}
         covered = ok_dev & central_directions(cal_s.camera, px)[1]
@@ -366,6 +387,23 @@ def banded(values: dict, pixels, ok, dev) -> dict:
     return {f"{k}_r<{b:g}": _rms(v[rr < b]) for k, v in values.items() for b in BANDS}
 
 
+#: a pixel is "near the corners" (``*_near`` rows: inside 80 % of the radius, at least
+#: NEAR_CORNERS training corners within NEAR_PX pixels), where the data themselves hold the rays
+NEAR_PX, NEAR_CORNERS = 16.0, 3
+
+
+def near_corners(values: dict, pixels, ok, dev, cs) -> dict:
+    """RMS of each array of ``values`` (over the pixels ``ok``) on the pixels near the corners of ``cs``
+    inside 80 % of the radius, and the share of those pixels (``near_share``)."""
+    c = np.array([(dev.width - 1) / 2.0, (dev.height - 1) / 2.0])
+    q = pixels[ok]
+    corners = np.concatenate([v.pixels for v in cs.views])
+    count = np.array([np.count_nonzero(np.sum((corners - p) ** 2, axis=1) < NEAR_PX ** 2) for p in q])
+    inner = np.linalg.norm(q - c, axis=1) < 0.8 * dev.image_radius
+    near = inner & (count >= NEAR_CORNERS)
+    return {"near_share": float(near.sum() / max(inner.sum(), 1)), **{f"{k}_near": _rms(v[near]) for k, v in values.items()}}
+
+
 #: the non-central spline's knots and prior weight (``--nc-knots``, ``--nc-smoothness``):
 #: :func:`raycam.calib.corners_noncentral.calibrate_corners_noncentral`
 NC_KNOTS = 8
@@ -376,14 +414,18 @@ NC_START = "central"
 NC_SMOOTHNESS_GRID = None
 
 
-def noncentral_calibration(cs, model: str = "spline-axial"):
+#: the non-central model fitted (``--nc-model``: spline-axial or spline-noncentral)
+NC_MODEL = "spline-axial"
+
+
+def noncentral_calibration(cs, model: str | None = None):
     """The library's non-central corner route, central start as the central devices' spline."""
     from raycam.calib.corners_noncentral import NoncentralOptions, calibrate_corners_noncentral
 
     opts = NoncentralOptions(knots=NC_KNOTS, start=NC_START, smoothness=NC_SMOOTHNESS, heldout=False,
                              smoothness_grid=NC_SMOOTHNESS_GRID,
                              central=CornerOptions(candidates=("unified", "spline"), folds=FOLDS))
-    return calibrate_corners_noncentral(cs, model=model, options=opts)
+    return calibrate_corners_noncentral(cs, model=model or NC_MODEL, options=opts)
 
 
 def sphere_device(f, cx, cy, radius, distance, width=480, height=480):
@@ -493,7 +535,7 @@ def run_noncentral(name: str, seeds: int, views: int) -> dict:
     _, _, ok_dev = true_rays(dev, px)
     out = {"device": name, "kind": "axial", "views": views, "eval_pixels": int(ok_dev.sum()),
            "knots": NC_KNOTS, "start": NC_START, "smoothness": NC_SMOOTHNESS, "smoothness_grid": NC_SMOOTHNESS_GRID,
-           "distance": DISTANCE, "mirror_radius": MIRROR_RADIUS}
+           "model": NC_MODEL, "distance": DISTANCE, "distances": DISTANCES, "mirror_radius": MIRROR_RADIUS}
     # the spline's representation of the device (fitted inside RIM, the corners' region)
     q = np.stack(np.meshgrid(np.arange(0.0, dev.width, 2.0), np.arange(0.0, dev.height, 2.0)), -1).reshape(-1, 2)
     c = np.array([(dev.width - 1) / 2.0, (dev.height - 1) / 2.0])
@@ -509,8 +551,8 @@ def run_noncentral(name: str, seeds: int, views: int) -> dict:
     runs = []
     for seed in range(-1, seeds):
         rng = np.random.default_rng(100 if seed < 0 else seed)
-        cs, poses = simulate_corner_views(dev, views, rng, board=BOARD, distance=DISTANCE, max_angle_rad=max_angle,
-                                          noise_px=0.0 if seed < 0 else NOISE_PX)
+        cs, poses = board_views(simulate_corner_views, dev, views, rng, max_angle_rad=max_angle,
+                                noise_px=0.0 if seed < 0 else NOISE_PX)
         cs, poses = inside_rim(cs, poses, dev)
         t0 = time.process_time()
         cal = noncentral_calibration(cs)
@@ -535,6 +577,14 @@ def run_noncentral(name: str, seeds: int, views: int) -> dict:
                **banded({"axial_rad": ang, "axial_m": dist}, px, ok, dev),
                **banded({"central_rad": ang_c, "central_m": dist_c}, px, ok_c, dev),
                **banded({"floor_rad": ang_f, "floor_m": dist_f}, px[ok], ok_f, dev)}
+        ok_both = ok.copy()
+        ok_both[ok] = ok_f  # the axial pixels the floor covers too (all, in practice)
+        row.update(near_corners({"axial_rad": ang[ok_f], "axial_m": dist[ok_f], "floor_rad": ang_f, "floor_m": dist_f},
+                                px, ok_both, dev, cs))
+        row.update({k: v for k, v in near_corners({"central_rad": ang_c, "central_m": dist_c}, px, ok_c, dev, cs).items()
+                    if k != "near_share"})
+        if AUTO:
+            row["auto"] = auto_row(cs, dev, px, poses)
         runs.append(row)
         print(f"  {name} seed {row['seed']}: {json.dumps(row)}", flush=True)
     out["runs"] = runs
@@ -561,8 +611,8 @@ def run_rig(name: str, seeds: int, views: int) -> dict:
     runs = []
     for seed in range(-1, seeds):
         rng = np.random.default_rng(100 if seed < 0 else seed)
-        cs, poses = simulate_rig_corner_views(dev, views, rng, board=BOARD, distance=DISTANCE, max_angle_rad=0.5,
-                                              noise_px=0.0 if seed < 0 else NOISE_PX)
+        cs, poses = board_views(simulate_rig_corner_views, dev, views, rng, max_angle_rad=0.5,
+                                noise_px=0.0 if seed < 0 else NOISE_PX)
         t0 = time.process_time()
         cal = calibrate_rig_corners(cs, sub_images=sub, options=CornerOptions(candidates=("opencv5", "spline"),
                                                                               folds=FOLDS))
@@ -590,6 +640,27 @@ def run_rig(name: str, seeds: int, views: int) -> dict:
     return out
 
 
+#: also run ``calibrate_corners(model="auto")`` on the non-central device's corners (``--auto``)
+AUTO = False
+
+
+def auto_row(cs, dev, px, poses) -> dict:
+    """What ``auto`` (default options) chooses on these corners, every candidate's held-out
+    RMS (px; its state where not scored) and the chosen camera's ray errors as the others'."""
+    from raycam.calib.corners import NONCENTRAL_CORNER_MODELS
+
+    c0 = time.process_time()
+    cal = raycam.calibrate_corners(cs)
+    cpu = time.process_time() - c0
+    posed = np.flatnonzero(cal.posed)
+    cam = cal.camera if cal.model in NONCENTRAL_CORNER_MODELS else _CentralAsRays(cal.camera)
+    ang, dist, ok = noncentral_errors(cam, dev, px, cal.cam_from_target.R[posed], cal.cam_from_target.t[posed],
+                                      poses.R[posed], poses.t[posed])
+    return {"model": cal.model, "chosen": next((c.label for c in cal.candidates if c.chosen), ""), "status": cal.status, "posed": f"{len(posed)}/{len(cal.posed)}", "cpu_s": cpu,
+            "heldout_px": {c.label: (c.heldout_rms_px if c.state == "scored" else c.state) for c in cal.candidates},
+            **banded({"rad": ang, "m": dist}, px, ok, dev)}
+
+
 class _CentralAsRays:
     """A central camera seen through rays / in_domain (origins at its centre)."""
 
@@ -603,7 +674,9 @@ class _CentralAsRays:
         return r, ok
 
     def in_domain(self, pixels):
-        return self.cam.in_domain(pixels)
+        if hasattr(self.cam, "in_domain"):
+            return self.cam.in_domain(pixels)
+        return self.cam.unproject(pixels)[1]
 
 
 def main(argv=None) -> int:
@@ -616,10 +689,16 @@ def main(argv=None) -> int:
     ap.add_argument("--knots", help="the spline's knot counts compared (default the corner route's)")
     ap.add_argument("--nc-knots", type=int, default=NC_KNOTS)
     ap.add_argument("--nc-smoothness", type=float, default=NC_SMOOTHNESS)
+    ap.add_argument("--nc-model", default=NC_MODEL, choices=("spline-axial", "spline-noncentral"),
+                    help="the spherical mirror's non-central model (its rows keep the names axial_*)")
     ap.add_argument("--nc-start", default=NC_START, help="the non-central start: central (its grid) or refit")
     ap.add_argument("--nc-smoothness-grid", help="comma-separated prior weights chosen from by cross-validation")
     ap.add_argument("--distance", type=float, default=DISTANCE,
                     help="the boards' distance from the camera (m); the non-central position errors at this depth too")
+    ap.add_argument("--distances", help="comma-separated board distances (m), the views split over them "
+                    "(instead of --distance; the non-central position errors still at --distance's depth)")
+    ap.add_argument("--auto", action="store_true",
+                    help="also run calibrate_corners(model='auto') on the non-central device's corners")
     ap.add_argument("--mirror-radius", type=float, default=MIRROR_RADIUS,
                     help="the spherical mirror's radius (m; its centre 0.15 m ahead of the pinhole)")
     ap.add_argument("--table", nargs="+", type=Path, help="only print the table of saved --json files")
@@ -638,6 +717,9 @@ def main(argv=None) -> int:
     globals()["NC_START"] = args.nc_start
     globals()["DISTANCE"] = globals()["DEPTH"] = args.distance
     globals()["MIRROR_RADIUS"] = args.mirror_radius
+    globals()["AUTO"], globals()["NC_MODEL"] = args.auto, args.nc_model
+    if args.distances:
+        globals()["DISTANCES"] = tuple(float(d) for d in args.distances.split(","))
     if args.nc_smoothness_grid:
         globals()["NC_SMOOTHNESS_GRID"] = tuple(float(w) for w in args.nc_smoothness_grid.split(","))
     if args.knots:
@@ -661,6 +743,8 @@ def main(argv=None) -> int:
             tmp.replace(args.json)
     print_summary(results)
     print_noncentral(results)
+    print_near(results)
+    print_auto(results)
     return 0
 
 
@@ -700,6 +784,9 @@ def print_noncentral(results) -> None:
     for r in results:
         if r["kind"] not in ("axial", "rig"):
             continue
+        name = r["device"]
+        if r.get("distances"):
+            name += f" ({r.get('model', 'spline-axial')}, boards at {', '.join(f'{d:g}' for d in r['distances'])} m)"
         sfx = "_r<0.8" if r["kind"] == "axial" else ""
         pre = "axial_" if r["kind"] == "axial" else "rig_"
         for label, rows in (("noise-free", [x for x in r["runs"] if x["seed"] == "noise-free"]),
@@ -710,9 +797,50 @@ def print_noncentral(results) -> None:
             f, fm = _mc(rows, f"floor_rad{sfx}"), _mc(rows, f"floor_m{sfx}")
             c, cm = _mc(rows, f"central_rad{sfx}"), _mc(rows, f"central_m{sfx}")
             tr = _mc(rows, "axial_train_rms_px" if r["kind"] == "axial" else "train_rms_px")
-            print(f"| {r['device']} | {label} ({len(rows)}) | {','.join(sorted({x['status'] for x in rows}))} | "
+            print(f"| {name} | {label} ({len(rows)}) | {','.join(sorted({x['status'] for x in rows}))} | "
                   f"{1e3 * a:.3g} / {1e3 * am:.3g} | {1e3 * f:.3g} / {1e3 * fm:.3g} | {a / f if f > 0 else float('nan'):.2f} | "
                   f"{1e3 * c:.3g} / {1e3 * cm:.3g} | {tr:.3g} / {_mc(rows, 'floor_train_rms_px'):.3g} |")
+
+
+def print_near(results) -> None:
+    """The spherical mirror's errors near its corners (``*_near``: RMS over the seeds)."""
+    rows = [r for r in results if r["kind"] == "axial" and any("axial_rad_near" in x for x in r["runs"])]
+    if not rows:
+        return
+    print(f"\n| device | run | pixels near corners (>= {NEAR_CORNERS} within {NEAR_PX:g} px, of r < 0.8) | "
+          "spline near (mrad / mm) | floor near (mrad / mm) | spline / floor near | central spline near (mrad / mm) |")
+    print("|---|---|---|---|---|---|---|")
+    for r in rows:
+        for label, runs in (("noise-free", [x for x in r["runs"] if x["seed"] == "noise-free"]),
+                            ("0.2 px (MC)", [x for x in r["runs"] if x["seed"] != "noise-free"])):
+            if not runs:
+                continue
+            a, f = _mc(runs, "axial_rad_near"), _mc(runs, "floor_rad_near")
+            print(f"| {r['device']} ({', '.join(f'{d:g}' for d in r.get('distances') or [r['distance']])} m) | "
+                  f"{label} ({len(runs)}) | {np.mean([x['near_share'] for x in runs]):.2f} | "
+                  f"{1e3 * a:.3g} / {1e3 * _mc(runs, 'axial_m_near'):.3g} | {1e3 * f:.3g} / {1e3 * _mc(runs, 'floor_m_near'):.3g} | "
+                  f"{a / f if f > 0 else float('nan'):.2f} | {1e3 * _mc(runs, 'central_rad_near'):.3g} / "
+                  f"{1e3 * _mc(runs, 'central_m_near'):.3g} |")
+
+
+def print_auto(results) -> None:
+    """``--auto``'s rows: the model ``auto`` chose, its rays (mrad / mm inside 80 % of the
+    mirror's radius) and the held-out RMS (px) of the chosen and the central spline candidates."""
+    rows = [(r, x) for r in results if r["kind"] == "axial" for x in r["runs"] if "auto" in x]
+    if not rows:
+        return
+    print("\n| device | seed | auto chose (status, posed) | its rays (mrad / mm) | held-out px: chosen / spline / "
+          "spline-axial / spline-noncentral | CPU s |")
+    print("|---|---|---|---|---|---|")
+    for r, x in rows:
+        a = x["auto"]
+        held = a["heldout_px"]
+        spline = min((v for k, v in held.items() if (k == "spline" or k.startswith("spline (")) and isinstance(v, float)),
+                     default=float("nan"))
+        cells = [f"{v:.4g}" if isinstance(v, float) else str(v) for v in (held.get(a["chosen"], "-"), spline,
+                           held.get("spline-axial", "-"), held.get("spline-noncentral", "-"))]
+        print(f"| {r['device']} | {x['seed']} | {a['chosen']} ({a['status']}, {a['posed']}) | "
+              f"{1e3 * a['rad_r<0.8']:.3g} / {1e3 * a['m_r<0.8']:.3g} | {' / '.join(cells)} | {a['cpu_s']:.1f} |")
 
 
 def print_tables(paths) -> None:
@@ -721,6 +849,8 @@ def print_tables(paths) -> None:
         results += json.loads(Path(p).read_text())["results"]
     print_summary(results)
     print_noncentral(results)
+    print_near(results)
+    print_auto(results)
 
 
 if __name__ == "__main__":
