@@ -724,6 +724,9 @@ def main(argv=None) -> int:
         globals()["NC_SMOOTHNESS_GRID"] = tuple(float(w) for w in args.nc_smoothness_grid.split(","))
     if args.knots:
         _corners.SPLINE_KNOTS = tuple(int(k) for k in args.knots.split(","))
+        # the grid of settings the route fits and orders (built from SPLINE_KNOTS at import)
+        _corners._SPLINE_GRID = tuple(f"knots={k} smoothness={s:g}" for k in _corners.SPLINE_KNOTS
+                                      for s in _corners.SPLINE_SMOOTHNESS)
     meta = run_metadata()
     print(f"machine: {meta['cpu']}, commit {meta['commit']}, one thread; shared with other jobs")
     results = []
