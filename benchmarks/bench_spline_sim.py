@@ -805,6 +805,11 @@ def print_noncentral(results) -> None:
                   f"{1e3 * c:.3g} / {1e3 * cm:.3g} | {tr:.3g} / {_mc(rows, 'floor_train_rms_px'):.3g} |")
 
 
+def _boards(r) -> str:
+    """The device with its views and board distances."""
+    return f"{r['device']} ({r['views']} views at {', '.join(f'{d:g}' for d in r.get('distances') or [r['distance']])} m)"
+
+
 def print_near(results) -> None:
     """The spherical mirror's errors near its corners (``*_near``: RMS over the seeds)."""
     rows = [r for r in results if r["kind"] == "axial" and any("axial_rad_near" in x for x in r["runs"])]
@@ -819,8 +824,7 @@ def print_near(results) -> None:
             if not runs:
                 continue
             a, f = _mc(runs, "axial_rad_near"), _mc(runs, "floor_rad_near")
-            print(f"| {r['device']} ({', '.join(f'{d:g}' for d in r.get('distances') or [r['distance']])} m) | "
-                  f"{label} ({len(runs)}) | {np.mean([x['near_share'] for x in runs]):.2f} | "
+            print(f"| {_boards(r)} | {label} ({len(runs)}) | {np.mean([x['near_share'] for x in runs]):.2f} | "
                   f"{1e3 * a:.3g} / {1e3 * _mc(runs, 'axial_m_near'):.3g} | {1e3 * f:.3g} / {1e3 * _mc(runs, 'floor_m_near'):.3g} | "
                   f"{a / f if f > 0 else float('nan'):.2f} | {1e3 * _mc(runs, 'central_rad_near'):.3g} / "
                   f"{1e3 * _mc(runs, 'central_m_near'):.3g} |")
@@ -841,8 +845,9 @@ def print_auto(results) -> None:
         spline = min((v for k, v in held.items() if (k == "spline" or k.startswith("spline (")) and isinstance(v, float)),
                      default=float("nan"))
         cells = [f"{v:.4g}" if isinstance(v, float) else str(v) for v in (held.get(a["chosen"], "-"), spline,
-                           held.get("spline-axial", "-"), held.get("spline-noncentral", "-"))]
-        print(f"| {r['device']} | {x['seed']} | {a['chosen']} ({a['status']}, {a['posed']}) | "
+                           *(next((v for k, v in held.items() if k.split(" (")[0] == m), "-")
+                             for m in ("spline-axial", "spline-noncentral")))]
+        print(f"| {_boards(r)} | {x['seed']} | {a['chosen']} ({a['status']}, {a['posed']}) | "
               f"{1e3 * a['rad_r<0.8']:.3g} / {1e3 * a['m_r<0.8']:.3g} | {' / '.join(cells)} | {a['cpu_s']:.1f} |")
 
 
