@@ -80,8 +80,8 @@ def predicted_heldout(camera, table, R: NDArray[np.float64], t: NDArray[np.float
         The prediction, or None where it is not defined (no residual degree of freedom, fewer
         than 2 posed views, the target seen nowhere).
     """
-    from .corner_bundle import CornerTable, _evaluate
-    from .ray_uncertainty import intrinsics_covariance
+    from .corner_bundle import CornerTable, intrinsics_information
+    from .ray_uncertainty import _prior_information, intrinsics_covariance
 
     R, t = np.asarray(R, float), np.asarray(t, float)
     b = table.bounds
@@ -113,12 +113,7 @@ def predicted_heldout(camera, table, R: NDArray[np.float64], t: NDArray[np.float
     if not pix:
         return None
     whole = CornerTable.from_views(pix, pts)
-    _, _, (U, _, Wb, Vb, _) = _evaluate(camera, whole, np.array(Rs), np.array(ts), "squared", 1.0, True)
-    reg = getattr(camera, "regularisation", None)
-    reg_out = reg(sparse=True) if reg is not None else None
-    if reg_out is not None:  # the data's information only: the prior is not an error of a view
-        JtJ = reg_out[1].T @ reg_out[1]
-        U = U - (JtJ.toarray() if hasattr(JtJ, "toarray") else np.asarray(JtJ))
-    S = U - sum(Wj @ np.linalg.pinv(Vj) @ Wj.T for Wj, Vj in zip(Wb, Vb))
+    S = intrinsics_information(camera, whole, np.array(Rs), np.array(ts))[0]
+    S = S - _prior_information(camera, len(S))  # the data's information only: the prior is not an error of a view
     excess2 = max(float(np.trace(cov.covariance @ S)), 0.0) / len(whole.pixels)
     return HeldoutPrediction(cov.sigma_px, math.sqrt(excess2), len(whole.pixels))
