@@ -173,16 +173,21 @@ def _evaluate(model, table: CornerTable, R, t, loss: str, c: float, jacobian: bo
     if not free_intrinsics:
         U = gk = None
     elif reg_out is not None:
-        Jr = reg_out[1]  # sparse (second differences): J^T J costs O(P), not O(R P^2)
         JtJ = None if cache is None else cache.get("reg_JtJ")
         if JtJ is None:
-            JtJ = Jr.T @ Jr
-            JtJ = JtJ.toarray() if hasattr(JtJ, "toarray") else np.asarray(JtJ)
+            JtJ = regularisation_information(reg_out[1])
             if cache is not None:
                 cache["reg_JtJ"] = JtJ
         U += JtJ
-        gk += Jr.T @ reg_out[0]
+        gk += reg_out[1].T @ reg_out[0]
     return cost, errors, (U, gk, W, Vb, gp)
+
+
+def regularisation_information(Jr) -> NDArray[np.float64]:
+    """``Jr^T Jr`` (P,P), dense, of a model's regularisation rows ``Jr`` (R,P) (sparse second
+    differences: J^T J costs O(P), not O(R P^2); or dense)."""
+    JtJ = Jr.T @ Jr
+    return JtJ.toarray() if hasattr(JtJ, "toarray") else np.asarray(JtJ)
 
 
 #: corners per pass of the NumPy route (whole views): the Jacobians of one pass stay in cache

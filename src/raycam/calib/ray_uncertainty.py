@@ -134,12 +134,11 @@ def intrinsics_covariance(camera, pixels_list, points_list, R, t, *,
 def _prior_information(camera, P: int) -> NDArray[np.float64]:
     """``Jr^T Jr`` (P,P) of the model's regularisation rows (its smoothness prior, a
     non-central spline's gauge rows); zeros without one."""
+    from .corner_bundle import regularisation_information
+
     reg = getattr(camera, "regularisation", None)
     out = reg(sparse=True) if reg is not None else None
-    if out is None:
-        return np.zeros((P, P))
-    JtJ = out[1].T @ out[1]
-    return JtJ.toarray() if hasattr(JtJ, "toarray") else np.asarray(JtJ, float)
+    return np.zeros((P, P)) if out is None else regularisation_information(out[1])
 
 
 def _with_prior(camera, table, Xc, depth: float, smoothness: float | None):
