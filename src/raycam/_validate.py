@@ -224,8 +224,8 @@ def finite_result(func: str, what: str, arr: NDArray[np.float64], hint: str) -> 
 
 #: the most a text input file (corners, a camera model, another tool's files) may hold: refused before reading
 MAX_TEXT_BYTES = 1 << 30
-#: the largest image side a file may give (as :data:`raycam.capture.observations.MAX_IMAGE_SIDE`)
-MAX_FILE_IMAGE_SIDE = 1 << 20
+#: the largest image side a corner set or a file may name (a larger one is a typo or a unit mix-up)
+MAX_IMAGE_SIDE = 1 << 20
 
 
 def _refuse_kind(func: str, path, st: os.stat_result, max_bytes: int | None) -> None:
@@ -309,14 +309,14 @@ def parse_float(func: str, where: str, text: str) -> float:
 
 def parse_image_side(func: str, where: str, value: Any) -> int:
     """An image width or height written in a file (text or a number): a whole number from 1 to
-    :data:`MAX_FILE_IMAGE_SIDE`, else ValueError naming ``where``."""
+    :data:`MAX_IMAGE_SIDE`, else ValueError naming ``where``."""
     try:
         n = int(value) if isinstance(value, str) else value
     except ValueError:
         n = None
     if isinstance(n, float) and n.is_integer():
         n = int(n)
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 0 < n <= MAX_FILE_IMAGE_SIDE:
-        raise ValueError(f"{func}: {where} must be a whole number of pixels from 1 to {MAX_FILE_IMAGE_SIDE}, "
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 0 < n <= MAX_IMAGE_SIDE:
+        raise ValueError(f"{func}: {where} must be a whole number of pixels from 1 to {MAX_IMAGE_SIDE}, "
                          f"got {str(value)[:40]!r}")
     return int(n)

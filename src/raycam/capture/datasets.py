@@ -107,13 +107,8 @@ def real_data_dir(root: str | os.PathLike | None = None) -> Path:
                             + " (give the folder: --root DIR on the command line, root= in Python, or set RAYCAM_REAL_DATA)")
 
 
-def _json(func: str, path: Path):
-    """A data set's JSON file (:func:`raycam._validate.read_input_text`), named when it is not JSON."""
-    return read_input_json(func, path)
-
-
 def _grid_views(folder: Path, file: str, func: str) -> tuple[list[TargetView], NDArray[np.float64], dict]:
-    raw = _json(func, folder / file)
+    raw = read_input_json(func, folder / file)
     views = []
     all_points: dict[tuple, int] = {}
     for v in raw["views"]:
@@ -132,7 +127,7 @@ def load_bouguet_mono(root: str | os.PathLike | None = None) -> TargetDataset:
     toolbox's reference intrinsics (``reference['20img']``, ``reference['25img']``)."""
     folder = real_data_dir(root) / "bouguet_calib_example_mono"
     views, target, raw = _grid_views(folder, "corners.json", "load_bouguet_mono")
-    ref = _json("load_bouguet_mono", folder / "reference_calibration.json")
+    ref = read_input_json("load_bouguet_mono", folder / "reference_calibration.json")
     w, h = raw["image_size_wh"]
     return TargetDataset("bouguet_calib_example_mono", int(w), int(h), views, target, "mm",
                          raw.get("pixel_convention", "Bouguet toolbox"), folder, ref)
@@ -142,7 +137,7 @@ def load_bouguet_stereo(root: str | os.PathLike | None = None) -> tuple[TargetDa
     """Bouguet's stereo example (the OpenCV left/right images): (left, right) data sets with
     the stereo reference (``reference['stereo_results']``: X_right = R(om) X_left + T, mm)."""
     folder = real_data_dir(root) / "bouguet_stereo_example"
-    ref = _json("load_bouguet_stereo", folder / "reference_calibration.json")
+    ref = read_input_json("load_bouguet_stereo", folder / "reference_calibration.json")
     out = []
     for side in ("left", "right"):
         views, target, raw = _grid_views(folder, f"corners_{side}.json", "load_bouguet_stereo")

@@ -16,12 +16,10 @@ from typing import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._validate import as_float_array
+from .._validate import MAX_IMAGE_SIDE, as_float_array
 
 __all__ = ["CornerView", "CornerSet", "check_image_size", "check_corner_views"]
 
-#: the largest image side a corner set may name (a larger one is a typo or a unit mix-up)
-MAX_IMAGE_SIDE = 1 << 20
 
 
 def check_image_size(func: str, image_size) -> tuple[int, int]:

@@ -39,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
     from ._output import check_output_file
 
     check_output_file(args.out)  # before any work
-    from .._validate import check_input_file
+    from .._validate import MAX_IMAGE_SIDE, check_input_file
 
     for name in args.inputs:  # a missing file was reported as a missing --image-size, a pipe as "No such file"
         check_input_file("import_corners", name)
@@ -49,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
             kw["image_size"] = tuple(int(x) for x in args.image_size.lower().split("x"))
         except ValueError:
             kw["image_size"] = ()
-        if len(kw["image_size"]) != 2 or not all(0 < x <= 1 << 20 for x in kw["image_size"]):
+        if len(kw["image_size"]) != 2 or not all(0 < x <= MAX_IMAGE_SIDE for x in kw["image_size"]):
             raise ValueError(f"--image-size must be WxH (two positive integers up to 2^20, e.g. 1280x1024), "
                              f"got {args.image_size!r}")
     fmt = args.format or corner_format_of(args.inputs[0])

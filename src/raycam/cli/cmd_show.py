@@ -53,7 +53,8 @@ def run(args: argparse.Namespace) -> int:
     from ..viz.rig_figure import is_rig_dir, load_rig_dir, rig_figure
 
     names = list(FIGURES) if args.what == "all" else [args.what]
-    if args.out and len(names) > 1 and not is_rig_dir(args.dir):  # a rig's 'all' is one figure
+    rig = is_rig_dir(args.dir)  # its report.json read once
+    if args.out and len(names) > 1 and not rig:  # a rig's 'all' is one figure
         raise ValueError("--out names one file; use --out-dir with 'all'")
     if args.view and args.what not in ("residuals", "all"):  # it was ignored
         raise ValueError(f"--view draws one image's residuals: use it with 'residuals', not {args.what!r}")
@@ -72,7 +73,6 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError(f"--out {args.out!r}: the suffix names no figure format; one of {', '.join(sorted(formats))}")
     if args.out_dir and not Path(args.out_dir).parent.is_dir():  # the folder is made, not its parents
         raise ValueError(f"--out-dir {args.out_dir!r}: the folder {str(Path(args.out_dir).parent)!r} does not exist")
-    rig = is_rig_dir(args.dir)
     if rig and args.what not in ("rig", "all"):
         raise ValueError(f"{args.dir} is a rig calibration: raycam show rig {args.dir} draws its cameras "
                          f"({args.what!r} is a figure of one camera's calibration)")

@@ -46,7 +46,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._atomic import write_atomic
-from .._validate import read_input_json
+from .._validate import MAX_IMAGE_SIDE, read_input_json
 from ..capture.observations import MAX_VIEW_NAME, CornerSet, CornerView
 
 __all__ = ["CORNERS_FORMAT", "CORNERS_VERSION", "CORNER_UNITS", "RigCorners", "load_corners", "load_rig_corners",
@@ -54,7 +54,6 @@ __all__ = ["CORNERS_FORMAT", "CORNERS_VERSION", "CORNER_UNITS", "RigCorners", "l
 
 CORNERS_FORMAT = "raycam-corners"
 CORNERS_VERSION = 1
-_MAX_BYTES = 1 << 30  # a corners file is text of at most a few hundred MB; refuse more before reading
 #: the length units of ``units`` (millimetres, centimetres, metres, inches); case is ignored on reading
 CORNER_UNITS = ("mm", "cm", "m", "in")
 #: columns between two cameras' sub-images in :meth:`RigCorners.composite` (no pixel of one is in another)
@@ -192,7 +191,7 @@ def _parse(data, source: str, func: str):
 
 def _image_size(func: str, where: str, size) -> tuple[int, int]:
     if (not isinstance(size, list) or len(size) != 2
-            or not all(isinstance(s, int) and not isinstance(s, bool) and 0 < s <= 1 << 20 for s in size)):
+            or not all(isinstance(s, int) and not isinstance(s, bool) and 0 < s <= MAX_IMAGE_SIDE for s in size)):
         raise ValueError(f"{func}: {where} must be [width, height], two positive integers up to 2^20, got {size!r}")
     return size[0], size[1]
 
@@ -354,7 +353,7 @@ def _reject_constant(name: str):
 
 def _read(func: str, path: Path):
     # a pipe, empty, not UTF-8, not JSON, NaN: named errors
-    return read_input_json(func, path, max_bytes=_MAX_BYTES, parse_constant=_reject_constant)
+    return read_input_json(func, path, parse_constant=_reject_constant)
 
 
 def load_corners(path: str | os.PathLike[str]) -> CornerSet:

@@ -87,7 +87,7 @@ def _check_rigid(func: str, mats: NDArray[np.float64]) -> None:
     """Refuse a 4x4 matrix that is not a rigid motion [R t; 0 0 0 1], naming its index."""
     R = mats[:, :3, :3]
     not_rotation, err = rotation_defect(R)
-    bottom = np.abs(mats[:, 3] - [0.0, 0.0, 0.0, 1.0]).max(axis=1) if len(R) else np.zeros(0)
+    bottom = np.abs(mats[:, 3] - [0.0, 0.0, 0.0, 1.0]).max(axis=1, initial=0.0)
     bad = np.flatnonzero(not_rotation | (bottom > 1e-12))
     if bad.size:
         i = int(bad[0])
