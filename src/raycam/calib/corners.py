@@ -912,9 +912,10 @@ def _cross_validate(fit, table: CornerTable, fold_of: NDArray[np.int64], opts: C
     views, their adjustment), the start of the per-pixel candidate's folds. ``keep``: the rows
     adjusted and posed on (default all); the others' held-out errors are NaN (not scored)."""
     train_iterations = opts.max_iterations if fold_iterations is None else min(fold_iterations, opts.max_iterations)
-    V, b = table.n_views, table.bounds
+    V = table.n_views
     errors = np.full(len(table.pixels), np.inf)
     some = _rows(table, keep)
+    table_row = np.arange(len(table.pixels)) if keep is None else np.flatnonzero(keep)  # of each row of some
     for k in np.unique(fold_of):
         test = [j for j in range(V) if fold_of[j] == k]
         train = [j for j in range(V) if fold_of[j] != k]
@@ -922,18 +923,10 @@ def _cross_validate(fit, table: CornerTable, fold_of: NDArray[np.int64], opts: C
                      max_iterations=train_iterations, tolerance=FOLD_TOLERANCE)
         if fold_fits is not None:
             fold_fits[int(k)] = (train, res)
-        ht = table.subset(test)
-        R, t, e = _pose_views(res.model, some.subset(test), fit.R[test], fit.t[test], iterations=opts.max_iterations,
+        _, _, e = _pose_views(res.model, some.subset(test), fit.R[test], fit.t[test], iterations=opts.max_iterations,
                               linear=False, tolerance=FOLD_TOLERANCE)
-        if some is not table:
-            posed = np.isfinite(R[:, 0, 0])
-            e = np.full(len(ht.pixels), np.inf)
-            if posed.any():
-                e[posed[ht.view]] = _errors(res.model, ht.subset(np.flatnonzero(posed)), R[posed], t[posed])
-        hb = ht.bounds
-        for i, j in enumerate(test):
-            errors[b[j]:b[j + 1]] = e[hb[i]:hb[i + 1]]
-    if some is not table:
+        errors[table_row[np.isin(some.view, test)]] = e  # subset keeps the rows' order (views ascending)
+    if keep is not None:
         errors[~keep] = np.nan
     return errors
 
@@ -1056,12 +1049,12 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
     kb = _fit_model(_start_for("kannala-brandt", kb0), sub, R[have], t[have], opts)
     Rk, tk = np.full_like(R, np.nan), np.full_like(t, np.nan)
     Rk[have], tk[have] = kb.R, kb.t
-    Rk, tk, _ = _pose_views(kb.model, table, Rk, tk, loss="huber", loss_scale_px=opts.loss_scale_px)
+    Rk, tk, e_kb = _pose_views(kb.model, table, Rk, tk, loss="huber", loss_scale_px=opts.loss_scale_px)
     have = np.flatnonzero(np.isfinite(Rk[:, 0, 0]))
     sub = table.subset(have)
     # the gross outliers of the start (every candidate's start): left out of every candidate's
     # final pass, of its folds' adjustments and of its held-out scores (NaN there)
-    gross = gross_outliers(_errors(kb.model, sub, Rk[have], tk[have]), sub.pixels, sub.view)
+    gross = gross_outliers(e_kb[np.isin(table.view, have)], sub.pixels, sub.view)
     clean = ~gross if opts.reject_outliers else np.ones(len(sub.pixels), bool)
     # model="auto" on a large set compares its candidates on a spread subset of the posed views
     # (their positions cmp in have), then fits the chosen one on all of them (AUTO_COMPARE_CORNERS)
