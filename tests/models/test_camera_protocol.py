@@ -76,3 +76,11 @@ def test_generic_project_extra_outputs_only_behind_keywords():
     assert J.shape == (1, 2, 3) and dist.shape == (1,) and ok[0] and dist[0] < 1e-9
     with pytest.raises(TypeError, match="return_distance must be a bool"):
         cam.project(X, return_distance=1)
+
+
+def test_in_image_is_the_pixel_convention_edges_included_nan_outside():
+    from raycam.models.camera import in_image
+    q = np.array([[-0.5, -0.5], [639.5, 479.5], [-0.5001, 0.0], [0.0, 479.5001], [np.nan, 1.0], [3.0, np.nan],
+                  [320.0, 1e9]])
+    assert in_image(q, 640, 480).tolist() == [True, True, False, False, False, False, False]
+    assert in_image(q, 640, np.inf).tolist() == [True, True, False, True, False, False, True]

@@ -34,6 +34,7 @@ from numpy.typing import NDArray
 from .._validate import as_float_array
 from ..geometry import Pose, project_to_so3, so3_exp
 from ..geometry.rays import Rays
+from ..models.camera import in_image
 from .corner_bundle import CornerTable, adjust
 from .corners import CornerOptions, _length_scale, _rms, calibrate_corners, corner_views
 
@@ -41,12 +42,6 @@ __all__ = ["SplineRig", "RigCornerCalibration", "calibrate_rig_corners", "rig_ta
 
 #: statuses of a rig calibration; only "OK" is a success
 RIG_STATUSES = ("OK", "CAMERA_FAILED", "RIG_DISCONNECTED")
-
-
-def _in_image(q: NDArray, width: float, height: float) -> NDArray[np.bool_]:
-    """(N,) pixels (N,2) inside an image of width x height (edges at -0.5, size - 0.5)."""
-    with np.errstate(invalid="ignore"):
-        return (q[:, 0] >= -0.5) & (q[:, 0] <= width - 0.5) & (q[:, 1] >= -0.5) & (q[:, 1] <= height - 0.5)
 
 
 @dataclass(frozen=True, eq=False)
@@ -74,7 +69,7 @@ class SplineRig:
         q = np.atleast_2d(as_float_array("SplineRig.camera_of", "pixels", pixels, [(None, 2), (2,)]))
         out = np.full(len(q), -1, np.int64)
         for k, cam in enumerate(self.cameras):
-            out[_in_image(q - [self.x0[k], 0.0], cam.width, np.inf)] = k
+            out[in_image(q - [self.x0[k], 0.0], cam.width, np.inf)] = k
         return out
 
     def rays(self, pixels) -> tuple[Rays, NDArray[np.bool_]]:
@@ -110,7 +105,7 @@ class SplineRig:
         for k in reversed(range(len(self.cameras))):
             cam = self.cameras[k]
             q, ok = cam.project(X @ self.cam_from_rig.R[k].T + self.cam_from_rig.t[k])
-            ok &= _in_image(q, cam.width, cam.height)
+            ok &= in_image(q, cam.width, cam.height)
             if hasattr(cam, "in_domain"):
                 ok[ok] = cam.in_domain(q[ok])
             uv[ok], valid = q[ok] + [self.x0[k], 0.0], valid | ok
@@ -215,7 +210,7 @@ def rig_table(pixels, points, sub_images):
     q, X, cam, view = [], [], [], []
     for j, (pj, Xj) in enumerate(zip(pixels, points)):
         for k, (x0, w) in enumerate(sub_images):
-            r = _in_image(pj - [x0, 0.0], w, np.inf)
+            r = in_image(pj - [x0, 0.0], w, np.inf)
             q.append(pj[r] - [x0, 0.0])
             X.append(Xj[r])
             cam.append(np.full(int(r.sum()), k))
@@ -278,7 +273,7 @@ def calibrate_rig_corners(corners, image_size=None, *, sub_images, model: str = 
         return RigCornerCalibration(None, status, why, nan_pose, np.zeros(V, bool), float("nan"), tuple(cals))
 
     # 1. every camera alone, on its own corners
-    rows = [[_in_image(q - [x0, 0.0], w, np.inf) for q in pixels] for x0, w in sub]
+    rows = [[in_image(q - [x0, 0.0], w, np.inf) for q in pixels] for x0, w in sub]
     for k, (x0, w, h) in enumerate(sub3):  # a camera shorter than the composite image: its corners in its own rows
         for j in range(V):
             low = pixels[j][rows[k][j], 1] > h - 0.5

@@ -44,6 +44,7 @@ from numpy.typing import NDArray
 from .._atomic import write_atomic
 from .._validate import check_choice, check_input_file, check_positive, parse_float, parse_image_side, read_input_text
 from ..geometry.poses import so3_log
+from ..models.camera import in_image
 from ..models.parametric import KannalaBrandt, PinholeBrown, UnifiedOmni
 from ._opencv import open_file_storage, printable
 
@@ -115,7 +116,7 @@ def camera_samples(camera, *, step: int | None = None) -> tuple[NDArray[np.float
     else:
         raise TypeError(f"export_camera: camera must be a GenericCamera or a central camera with width, height and "
                         f"unproject, got {type(camera).__name__}")
-    inside = (q[:, 0] >= -0.5) & (q[:, 0] <= camera.width - 0.5) & (q[:, 1] >= -0.5) & (q[:, 1] <= camera.height - 0.5)
+    inside = in_image(q, camera.width, camera.height)
     keep = np.flatnonzero(inside)
     if len(keep) > _MAX_RAYS:  # a dense per-pixel camera: an even subset is plenty for 12 parameters
         keep = keep[np.linspace(0, len(keep) - 1, _MAX_RAYS).astype(int)]

@@ -27,7 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..geometry import Rays
 
-__all__ = ["Camera", "focal_on_axis"]
+__all__ = ["Camera", "focal_on_axis", "in_image"]
 
 
 @runtime_checkable
@@ -62,3 +62,12 @@ def focal_on_axis(camera) -> tuple[float, float] | None:
     if not all(np.isfinite(a) and a > 0 for a in angles):
         return None
     return 1.0 / angles[0], 1.0 / angles[1]
+
+
+def in_image(pixels: NDArray[np.float64], width: float, height: float) -> NDArray[np.bool_]:
+    """(N,) whether each pixel (N,2) lies in an image of ``width`` x ``height``: its edges are
+    at -0.5 and ``width - 0.5`` (``height - 0.5``), (0, 0) being the centre of the top-left
+    pixel; False for NaN rows. ``height=np.inf`` tests u only."""
+    q = np.asarray(pixels, dtype=np.float64)
+    with np.errstate(invalid="ignore"):
+        return (q[:, 0] >= -0.5) & (q[:, 0] <= width - 0.5) & (q[:, 1] >= -0.5) & (q[:, 1] <= height - 0.5)

@@ -28,6 +28,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._validate import as_float_array, check_positive
 from ..geometry import Pose, Rays, plucker_from_rays
+from ..models.camera import in_image
 
 __all__ = [
     "Device",
@@ -88,10 +89,6 @@ class Device:
         return {"points": np.zeros((0, 3)), "lines": np.zeros((0, 6))}
 
     # public interface ------------------------------------------------------------------------
-    def _in_image(self, uv: _F) -> _B:
-        u, v = uv[:, 0], uv[:, 1]
-        return (u >= -0.5) & (u <= self.width - 0.5) & (v >= -0.5) & (v <= self.height - 0.5)
-
     def rays(self, pixels: ArrayLike) -> tuple[Rays, _B]:
         """Rays of pixel positions.
 
@@ -108,7 +105,7 @@ class Device:
         return Rays.masked(o, d, valid), valid
 
     def _trace_checked(self, uv: _F) -> tuple[_F, _F, _B]:
-        inside = self._in_image(uv)
+        inside = in_image(uv, self.width, self.height)
         o = np.full((len(uv), 3), np.nan)
         d = np.full((len(uv), 3), np.nan)
         valid = np.zeros(len(uv), dtype=bool)

@@ -11,6 +11,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..geometry import Pose, Rays, so3_exp
+from ..models.camera import in_image
 
 __all__ = ["ToyPinhole", "ToyFisheye", "ToyRig", "relpose_problem", "RELPOSE_KINDS", "perturb_directions", "observe", "hybrid_scene"]
 
@@ -33,7 +34,7 @@ class ToyPinhole:
         z = X[:, 2]
         with np.errstate(divide="ignore", invalid="ignore"):
             q = np.column_stack([self.f * X[:, 0] / z + self.cx, self.f * X[:, 1] / z + self.cy])
-        valid = (z > 1e-9) & (q[:, 0] >= -0.5) & (q[:, 0] <= self.width - 0.5) & (q[:, 1] >= -0.5) & (q[:, 1] <= self.height - 0.5)
+        valid = (z > 1e-9) & in_image(q, self.width, self.height)
         q[~valid] = np.nan
         return q, valid
 
