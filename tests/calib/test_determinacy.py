@@ -12,20 +12,14 @@ from raycam.calib.corners import _pose_views, calibrate_corners
 from raycam.calib.determinacy import MAX_PREDICTED_RATIO, HeldoutPrediction, predicted_heldout
 from raycam.capture.observations import CornerSet
 from raycam.models import PinholeBrown
-from raycam.sim.corner_views import simulate_corner_views
+from raycam.sim.corner_views import patch_views, simulate_corner_views
 
 TRUTH = PinholeBrown(640, 480, 500.0, 500.0, 320.0, 240.0, dist=(-0.1, 0.02, 0.0, 0.0, 0.0))
 
 
 def _patches(views, rng):
     """Each view cut to a contiguous patch of 6-12 corners around a random corner."""
-    out = []
-    for v in views:
-        k = int(rng.integers(6, 13))
-        c = v.pixels[rng.integers(len(v.pixels))]
-        idx = np.argsort(np.linalg.norm(v.pixels - c, axis=1))[:k]
-        out.append((v.pixels[idx], v.points[idx]))
-    return out
+    return list(zip(*patch_views(views, rng)))
 
 
 def _heldout_ms(camera, views, poses) -> float:

@@ -73,7 +73,7 @@ from .._validate import as_float_array, check_choice, check_options, check_optio
 from ..geometry import Pose
 from ..models import KannalaBrandt, PinholeBrown, UnifiedOmni
 from .corner_bundle import CornerTable, adjust, pose_from_rays
-from .determinacy import MAX_PREDICTED_RATIO, predicted_heldout
+from .determinacy import predicted_heldout
 from ..capture.observations import check_corner_views, check_image_size
 from .focal_profile import (FOCAL_UNDETERMINED, FOCAL_WEAKLY_DETERMINED, OTHER_PROFILE_SD, PROFILE_PARSIMONY,
                             focal_profile, weaker)
@@ -1851,12 +1851,9 @@ def _result(fit, done: _ResultViews, warn, notes, scores, chosen) -> CornerCalib
     if status == "OK" and callable(getattr(fit.model, "unproject", None)):  # central: its covariance
         clean = sub if rejected is None or not rejected[1] else _rows(sub, ~rejected[0])
         pred = predicted_heldout(fit.model, clean, fit.R, fit.t)
-        if pred is not None and pred.ratio > MAX_PREDICTED_RATIO:
+        if pred is not None and pred.uncertain:
             warn.append("INTRINSICS_UNCERTAIN")
-            notes.append(f"the corners leave the camera uncertain: a whole target at the training poses is predicted "
-                         f"to reproject at {pred.heldout_px:.3g} px RMS, {pred.ratio:.2f}x the corner noise's "
-                         f"{math.sqrt(2) * pred.sigma_px:.3g} px (the intrinsics' uncertainty adds "
-                         f"{pred.excess_px:.3g} px): calibrate from more views, or views holding more of the target")
+            notes.append(pred.note())
     if notes:
         diagnosis += "; " + "; ".join(notes)
     if not_posed:

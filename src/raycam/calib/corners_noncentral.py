@@ -90,6 +90,7 @@ from .corner_bundle import ILL_CONDITIONED_DAMPING, AdjustResult, CornerTable, a
 from .corners import (NONCENTRAL_CORNER_MODELS, CandidateScore, CornerCalibration, CornerOptions, _errors,
                       _heldout_fields, _length_scale, _result, _ResultViews, _rms, _rows, calibrate_corners,
                       corner_views)
+from .determinacy import predicted_heldout
 
 __all__ = ["NONCENTRAL_MODELS", "NoncentralOptions", "PixelPrior", "axis_frame", "calibrate_corners_noncentral",
            "first_fold_errors", "heldout_errors", "spline_start", "scaled_lengths", "with_corner_support"]
@@ -761,6 +762,10 @@ def calibrate_corners_noncentral(corners, image_size=None, *, model: str = "spli
         if central_calibration is None else central_calibration
     if not cen.success:
         return cen
+    if cen.model != "spline":  # the spline had too few corners: the forced model fell back to a parametric one
+        return replace(cen, camera=None, status="TOO_SPARSE",
+                       diagnosis=f"{model} starts from a central spline, and the corners are too few for one (the "
+                                 f"central route chose {cen.model}: {cen.diagnosis})")
     posed, scale, table, R0, t0, f_px, depth, start, fold_of, keep = _problem(pixels, points, cen, model, opts,
                                                                              start_cache, fn)
     # the corners fitted and scored: all but the central start's rejected gross outliers
@@ -819,10 +824,11 @@ def calibrate_corners_noncentral(corners, image_size=None, *, model: str = "spli
         warn.append("CORNERS_REJECTED")
         notes.append("the central start found gross outliers (CORNERS_REJECTED; its diagnosis names them); this fit "
                      "keeps every corner (the start's reject_outliers was False)")
-    if "INTRINSICS_UNCERTAIN" in cen.warnings:
+    # the fit's own determinacy (raycam.calib.determinacy), under the cost and gauge it was adjusted with
+    pred = None if worse else predicted_heldout(res.model, kept, res.R, res.t)
+    if pred is not None and pred.uncertain:
         warn.append("INTRINSICS_UNCERTAIN")
-        notes.append("the central start is uncertain (INTRINSICS_UNCERTAIN: a whole target at the training poses "
-                     "predicted well above the corner noise); a line field, with more parameters, is no better determined")
+        notes.append(pred.note(model))
     out = _result(AdjustResult(fit.model, fit.R, fit.t / scale, fit.errors_px, fit.cost, fit.iterations,
                                fit.converged), done, warn, notes, scores, model)
     if out.success and worse:

@@ -112,10 +112,7 @@ def intrinsics_covariance(camera, pixels_list, points_list, R, t, *,
     table = CornerTable.from_views([np.asarray(pixels_list[j], float) for j in posed],
                                    [np.asarray(points_list[j], float) for j in posed])
     R, t = np.asarray(R, float)[posed], np.asarray(t, float)[posed]
-    Xc = np.einsum("mab,mb->ma", R[table.view], table.points) + t[table.view]
-    depth = float(np.median(np.linalg.norm(Xc, axis=1))) if len(Xc) else float("nan")
-    if callable(getattr(camera, "line_jacobian", None)):
-        camera = _with_prior(camera, table, Xc, depth, smoothness)
+    camera, depth = corner_cost_model(camera, table, R, t, smoothness)
     S, rss, M, V = intrinsics_information(camera, table, R, t)
     S = 0.5 * (S + S.T)
     S_inv = np.linalg.pinv(S, hermitian=True, rcond=1e-12)
@@ -129,6 +126,27 @@ def intrinsics_covariance(camera, pixels_list, points_list, R, t, *,
     sigma2 = rss / dof
     cov = sigma2 * (S_inv @ S_data @ S_inv)
     return IntrinsicsCovariance(0.5 * (cov + cov.T), float(np.sqrt(sigma2)), M, V, dof, depth)
+
+
+def corner_cost_model(camera, table, R, t, smoothness: float | None = None):
+    """The model whose cost the corner route minimised, and the corners' median distance from
+    the camera: ``camera`` itself, a non-central spline (``line_jacobian``) wrapped in the
+    route's pixel-unit prior (:func:`_with_prior`, module docstring), its projections started
+    from ``table``'s observed pixels.
+
+    Args:
+        table: the :class:`~raycam.calib.corner_bundle.CornerTable` of the posed views.
+        R, t: (V,3,3), (V,3) their poses ``cam_from_target``.
+        smoothness: as :func:`intrinsics_covariance`.
+
+    Returns:
+        (model, depth).
+    """
+    Xc = np.einsum("mab,mb->ma", R[table.view], table.points) + t[table.view]
+    depth = float(np.median(np.linalg.norm(Xc, axis=1))) if len(Xc) else float("nan")
+    if callable(getattr(camera, "line_jacobian", None)):
+        camera = _with_prior(camera, table, Xc, depth, smoothness)
+    return camera, depth
 
 
 def _prior_information(camera, P: int) -> NDArray[np.float64]:

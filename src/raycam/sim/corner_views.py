@@ -15,7 +15,8 @@ from numpy.typing import NDArray
 
 from ..geometry import Pose, so3_exp
 
-__all__ = ["board_points", "simulate_corner_views", "simulate_shifted_corner_views", "simulate_rig_corner_views"]
+__all__ = ["board_points", "patch_views", "simulate_corner_views", "simulate_shifted_corner_views",
+           "simulate_rig_corner_views"]
 
 
 def board_points(nx: int = 10, ny: int = 8, spacing: float = 30.0) -> NDArray[np.float64]:
@@ -23,6 +24,19 @@ def board_points(nx: int = 10, ny: int = 8, spacing: float = 30.0) -> NDArray[np
     g = np.stack(np.meshgrid(np.arange(nx), np.arange(ny)), -1).reshape(-1, 2) * float(spacing)
     g -= g.mean(axis=0)
     return np.c_[g, np.zeros(len(g))]
+
+
+def patch_views(views, rng: np.random.Generator, smallest: int = 6, largest: int = 12):
+    """Partial detections: each view (``pixels``, ``points``) cut to the ``smallest``-``largest``
+    corners (uniform) nearest one of its corners drawn at random: (pixels list, points list)."""
+    pixels, points = [], []
+    for v in views:
+        k = int(rng.integers(smallest, largest + 1))
+        c = v.pixels[rng.integers(len(v.pixels))]
+        idx = np.argsort(np.linalg.norm(v.pixels - c, axis=1))[:k]
+        pixels.append(v.pixels[idx])
+        points.append(v.points[idx])
+    return pixels, points
 
 
 def _image_box(width: int, height: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
