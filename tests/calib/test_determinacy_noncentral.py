@@ -40,7 +40,7 @@ def test_whole_boards_do_not_warn_and_patches_do(kind):
     assert cal.success and cal.model == kind, cal.diagnosis
     assert "INTRINSICS_UNCERTAIN" in cal.warnings
     assert f"the corners leave the camera uncertain ({kind}: its own covariance)" in cal.diagnosis
-    assert "the central start is uncertain" not in cal.diagnosis  # the start's verdict is not inherited
+    assert cal.diagnosis.count("leave the camera uncertain") == 1  # its own verdict only, not its start's too
     p = predicted_heldout(cal.camera, table, cal.cam_from_target.R, cal.cam_from_target.t)
     own = float(re.search(r"RMS, ([0-9.]+)x the corner noise", cal.diagnosis).group(1))
     assert own > MAX_PREDICTED_RATIO and abs(p.ratio - own) < 0.02
