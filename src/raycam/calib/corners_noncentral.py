@@ -59,12 +59,15 @@ The result is a :class:`~raycam.calib.corners.CornerCalibration` whose ``camera`
 non-central spline (``rays(pixels)``, ``project(points_cam)``, ``in_domain``), whose
 ``candidates`` are the central route's plus the non-central fit (held-out RMS by
 :func:`heldout_errors` when ``NoncentralOptions.heldout`` or a ``smoothness_grid``), and whose
-``status`` is the central route's failure when that failed (e.g. ``TOO_SPARSE``), or
+``status`` is the central route's failure when that failed (e.g. ``TOO_SPARSE``; also when the
+corners are too few for the central spline it starts from), or
 ``NONCENTRAL_UNDETERMINED`` when the non-central fit cannot be trusted: its training RMS more
 than :data:`UNDETERMINED_RATIO` times its central start's (a model that contains the central
 one fitting worse did not converge, or its prior held it at the start; with
 ``start="central"`` the fit begins at the central cost, so this now means a prior or a robust
-pass that ended above it). Known limits (benchmarks/RESULTS.md, sections w-q, w-ncconv and
+pass that ended above it). Its warning INTRINSICS_UNCERTAIN is its own
+(:func:`~raycam.calib.determinacy.predicted_heldout` of the adjusted line field under this cost and
+prior), not its central start's. Known limits (benchmarks/RESULTS.md, sections w-q, w-ncconv and
 w-nc): the line field is defined only where the training corners support it; a field on the
 central grid represents a device only as well as that grid does (a device that is itself a
 pixel-grid spline, continued where its lens sees nothing, is represented to ~1.2 px: use
@@ -763,7 +766,7 @@ def calibrate_corners_noncentral(corners, image_size=None, *, model: str = "spli
     if not cen.success:
         return cen
     if cen.model != "spline":  # the spline had too few corners: the forced model fell back to a parametric one
-        return replace(cen, camera=None, status="TOO_SPARSE",
+        return replace(cen, camera=None, model="", status="TOO_SPARSE",
                        diagnosis=f"{model} starts from a central spline, and the corners are too few for one (the "
                                  f"central route chose {cen.model}: {cen.diagnosis})")
     posed, scale, table, R0, t0, f_px, depth, start, fold_of, keep = _problem(pixels, points, cen, model, opts,
