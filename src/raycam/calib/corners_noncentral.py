@@ -59,12 +59,15 @@ The result is a :class:`~raycam.calib.corners.CornerCalibration` whose ``camera`
 non-central spline (``rays(pixels)``, ``project(points_cam)``, ``in_domain``), whose
 ``candidates`` are the central route's plus the non-central fit (held-out RMS by
 :func:`heldout_errors` when ``NoncentralOptions.heldout`` or a ``smoothness_grid``), and whose
-``status`` is the central route's failure when that failed (e.g. ``TOO_SPARSE``), or
+``status`` is the central route's failure when that failed (e.g. ``TOO_SPARSE``; also when the
+corners are too few for the central spline it starts from), or
 ``NONCENTRAL_UNDETERMINED`` when the non-central fit cannot be trusted: its training RMS more
 than :data:`UNDETERMINED_RATIO` times its central start's (a model that contains the central
 one fitting worse did not converge, or its prior held it at the start; with
 ``start="central"`` the fit begins at the central cost, so this now means a prior or a robust
-pass that ended above it). Known limits (benchmarks/RESULTS.md, sections w-q, w-ncconv and
+pass that ended above it). Its warning INTRINSICS_UNCERTAIN is its own
+(:func:`~raycam.calib.determinacy.predicted_heldout` of the adjusted line field under this cost and
+prior), not its central start's. Known limits (benchmarks/RESULTS.md, sections w-q, w-ncconv and
 w-nc): the line field is defined only where the training corners support it; a field on the
 central grid represents a device only as well as that grid does (a device that is itself a
 pixel-grid spline, continued where its lens sees nothing, is represented to ~1.2 px: use
@@ -90,6 +93,7 @@ from .corner_bundle import ILL_CONDITIONED_DAMPING, AdjustResult, CornerTable, a
 from .corners import (NONCENTRAL_CORNER_MODELS, CandidateScore, CornerCalibration, CornerOptions, _errors,
                       _heldout_fields, _length_scale, _result, _ResultViews, _rms, _rows, calibrate_corners,
                       corner_views)
+from .determinacy import predicted_heldout
 
 __all__ = ["NONCENTRAL_MODELS", "NoncentralOptions", "PixelPrior", "axis_frame", "calibrate_corners_noncentral",
            "first_fold_errors", "heldout_errors", "spline_start", "scaled_lengths", "with_corner_support"]
@@ -761,6 +765,10 @@ def calibrate_corners_noncentral(corners, image_size=None, *, model: str = "spli
         if central_calibration is None else central_calibration
     if not cen.success:
         return cen
+    if cen.model != "spline":  # the spline had too few corners: the forced model fell back to a parametric one
+        return replace(cen, camera=None, model="", status="TOO_SPARSE",
+                       diagnosis=f"{model} starts from a central spline, and the corners are too few for one (the "
+                                 f"central route chose {cen.model}: {cen.diagnosis})")
     posed, scale, table, R0, t0, f_px, depth, start, fold_of, keep = _problem(pixels, points, cen, model, opts,
                                                                              start_cache, fn)
     # the corners fitted and scored: all but the central start's rejected gross outliers
@@ -819,10 +827,11 @@ def calibrate_corners_noncentral(corners, image_size=None, *, model: str = "spli
         warn.append("CORNERS_REJECTED")
         notes.append("the central start found gross outliers (CORNERS_REJECTED; its diagnosis names them); this fit "
                      "keeps every corner (the start's reject_outliers was False)")
-    if "INTRINSICS_UNCERTAIN" in cen.warnings:
+    # the fit's own determinacy (raycam.calib.determinacy), under the cost and gauge it was adjusted with
+    pred = None if worse else predicted_heldout(res.model, kept, res.R, res.t)
+    if pred is not None and pred.uncertain:
         warn.append("INTRINSICS_UNCERTAIN")
-        notes.append("the central start is uncertain (INTRINSICS_UNCERTAIN: a whole target at the training poses "
-                     "predicted well above the corner noise); a line field, with more parameters, is no better determined")
+        notes.append(pred.note(model))
     out = _result(AdjustResult(fit.model, fit.R, fit.t / scale, fit.errors_px, fit.cost, fit.iterations,
                                fit.converged), done, warn, notes, scores, model)
     if out.success and worse:
