@@ -76,6 +76,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from ..models.camera import in_image
+
 __all__ = ["HeldoutPrediction", "predicted_heldout", "MAX_PREDICTED_RATIO"]
 
 #: warn (INTRINSICS_UNCERTAIN) above this predicted whole-target held-out RMS over the noise's:
@@ -176,7 +178,7 @@ def predicted_heldout(camera, table, R: NDArray[np.float64], t: NDArray[np.float
         Xc = target @ R[j].T + t[j]
         q, ok = free.project(Xc)[:2]
         ok = ok & (Xc[:, 2] > 0) & np.all(np.isfinite(q), axis=1)
-        ok &= (q[:, 0] >= -0.5) & (q[:, 0] <= W - 0.5) & (q[:, 1] >= -0.5) & (q[:, 1] <= H - 0.5)
+        ok &= in_image(q, W, H)
         if ok.sum() >= 4:  # a pose needs more corners than its 6 unknowns / 2 coordinates
             pix.append(q[ok])
             pts.append(target[ok])
