@@ -32,7 +32,12 @@ per-ray error scales that weight the pairs as a pixel error does (``pixel_ray_sc
 scales in the final refinement only (``ray_scales_in="refinement"``). Method ``raycam-thr``:
 raycam whose adaptive iteration count uses the share of the pairs inside the threshold
 (``noise_corrected_ratio=False``, the rule before branch w-relpose3) instead of the estimated
-true inliers' share (``termination_ratio`` in the report).
+true inliers' share (``termination_ratio`` in the report). Method ``raycam-sampson``: raycam
+with per-ray direction covariances of 1 px image noise (``ray_covariances1/2``, from the rig's
+pinholes' analytic ``d pixel / d point`` through ``raycam.pose.relative_noise``), the Sampson
+error of the generalized epipolar constraint under image-plane noise, in scoring, local
+optimisation and the final refinement; ``raycam-sampsonref``: the same in the final refinement
+only (``ray_scales_in="refinement"``).
 
 Usage: PYTHONPATH=src python benchmarks/bench_relative_pose.py [--problems 20] [--seed 12345]
        [--outliers 0.3] [--methods raycam,raycam-17pt,poselib,poselib-min20,pycolmap] [--json out.json]
@@ -188,16 +193,33 @@ def pixel_ray_scales(px):
     return (1.0 + x * x + y * y) ** -0.75
 
 
-def surround_raycam(data, thr_px, pixel_weights=False, scales_in="all", **options):
+def pixel_ray_covariances(k, d_rig):
+    """Direction covariances (rig frame, units of (1 / f)^2) of 1 px noise at the rays d_rig of
+    cameras k: the pinhole's d pixel / d point at the unit point, f / z [[1, 0, -x/z], [0, 1, -y/z]]
+    in the camera frame, times d x_cam / d x_rig = R_rig_cam^T."""
+    from raycam.pose.relative_noise import ray_covariances_from_jacobians
+
+    x = np.einsum("nji,nj->ni", R_RIG_CAM[k], d_rig)  # R^T d: the camera frame
+    z = x[:, 2]
+    J = np.zeros((len(x), 2, 3))
+    J[:, 0, 0] = J[:, 1, 1] = SF / z
+    J[:, 0, 2], J[:, 1, 2] = -SF * x[:, 0] / z**2, -SF * x[:, 1] / z**2
+    return ray_covariances_from_jacobians(J @ R_RIG_CAM[k].transpose(0, 2, 1), d_rig, pixel_rad=1.0 / SF)
+
+
+def surround_raycam(data, thr_px, pixel_weights=False, scales_in="all", sampson=False, **options):
     k1, p1, k2, p2 = data
     o1, d1 = surround_rays(k1, p1)
     o2, d2 = surround_rays(k2, p2)
     scales = ({"ray_scales1": pixel_ray_scales(p1), "ray_scales2": pixel_ray_scales(p2), "ray_scales_in": scales_in}
               if pixel_weights else {})
+    if sampson:
+        scales = {"ray_covariances1": pixel_ray_covariances(k1, d1), "ray_covariances2": pixel_ray_covariances(k2, d2),
+                  "ray_scales_in": scales_in}
     r = estimate_relative_pose(o1, d1, o2, d2, RelativePoseOptions(max_error_rad=thr_px / SF, **RAYCAM_OPTIONS, **options),
                                **scales)
     info = {"iterations": r.iterations, "inlier_ratio": float(r.inliers.mean()), **r.ransac_stats,
-            "scale_observable": r.scale_observable}
+            "scale_observable": r.scale_observable, "scale_refused_by": r.scale_refused_by}
     return ((r.pose.R, r.pose.t) if r.success else (None, None)), info
 
 
@@ -237,6 +259,8 @@ def inlier_share_at_truth(data, truth, inl, thr_px):
 SURROUND_RUNNERS = {"raycam": surround_raycam, "raycam-px": lambda d, thr: surround_raycam(d, thr, pixel_weights=True),
                     "raycam-pxref": lambda d, thr: surround_raycam(d, thr, pixel_weights=True, scales_in="refinement"),
                     "raycam-thr": lambda d, thr: surround_raycam(d, thr, noise_corrected_ratio=False),
+                    "raycam-sampson": lambda d, thr: surround_raycam(d, thr, sampson=True),
+                    "raycam-sampsonref": lambda d, thr: surround_raycam(d, thr, sampson=True, scales_in="refinement"),
                     "poselib": surround_poselib}
 
 
@@ -270,6 +294,10 @@ def surround_evaluate(probs, thr_px, methods):
         claimed = np.array([i.get("scale_observable", True) for i in infos], dtype=bool)
         v["failures_claimed"] = int(np.sum(((eR > 1.0) | ((es > 0.2) & claimed))))
         v["scale_not_claimed"] = int(np.sum(~claimed & np.isfinite(es)))
+        # which of raycam's scale tests refused (RelativePoseResult.scale_refused_by), over the problems
+        refusals = [name for i in infos for name in i.get("scale_refused_by", ())]
+        if refusals:
+            v["scale_refused_by"] = {name: refusals.count(name) for name in sorted(set(refusals))}
         # why: the counts of the same runs (medians over the problems)
         its = np.array([max(i.get("iterations", 0), 1) for i in infos], dtype=float)
         v["median_iterations"] = float(np.median(its))
@@ -297,7 +325,7 @@ def surround_evaluate(probs, thr_px, methods):
     shares = np.array([inlier_share_at_truth(d, truth, inl, thr_px) for d, truth, inl in probs])
     out["truth"] = {"inlier_ratio_inside_threshold": float(np.median(shares[:, 0])),
                     "true_inliers_inside_threshold": float(np.median(shares[:, 1]))}
-    for name in ("raycam", "raycam-px", "raycam-pxref", "raycam-thr"):
+    for name in ("raycam", "raycam-px", "raycam-pxref", "raycam-thr", "raycam-sampson", "raycam-sampsonref"):
         if name in out and "poselib" in out:
             out[name]["time_vs_poselib"] = out[name]["median_time_ms"] / out["poselib"]["median_time_ms"]
     return out
@@ -319,6 +347,7 @@ def surround_fmt(tag, res):
                 f" (claimed {v['failures_claimed']}; scale not claimed in {v['scale_not_claimed']})"
                 + (f"  ratio {v['time_vs_poselib']:.2f}" if "time_vs_poselib" in v else "")
                 + (f" (shared with poselib {v['failures_shared_with_poselib']})" if "failures_shared_with_poselib" in v else "")
+                + (f"  refused by {v['scale_refused_by']}" if "scale_refused_by" in v else "")
                 + (f"  failed at rotation {v['failed_rotation_deg']} deg" if v["failed_rotation_deg"] else ""))
         extra = [f"iterations {v['median_iterations']:.0f} (at cap {v['at_cap']})", f"{v['median_us_per_iteration']:.1f} us/iteration"]
         extra += [f"{k[7:]} {v[k]:.3g}" for k in v if k.startswith("median_") and k not in (

@@ -44,6 +44,25 @@ void set_ray_scales(const char* fn, Scales k1, Scales k2, raycam::RelposeData* D
   put(k2, &D->k2sq);
 }
 
+using Covs = CArr<double, nb::shape<-1, 3, 3>>;
+
+// The per-ray direction covariances (relative_pose.h, "Sampson"), row-major 3 x 3 each; size 0:
+// none (that side's scales). Symmetry and positivity are checked by the Python caller.
+void set_ray_covariances(const char* fn, Covs c1, Covs c2, raycam::RelposeData* D) {
+  const size_t n = static_cast<size_t>(D->size());
+  auto put = [&](const Covs& c, std::vector<Eigen::Matrix3d>* out) {
+    if (c.shape(0) == 0) return;
+    if (c.shape(0) != n) throw std::invalid_argument(std::string(fn) + ": ray covariances have the wrong size");
+    out->resize(n);
+    for (size_t i = 0; i < n; ++i) {
+      (*out)[i] = Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(c.data() + 9 * i);
+      if (!(*out)[i].allFinite()) throw std::invalid_argument(std::string(fn) + ": ray covariances must be finite");
+    }
+  };
+  put(c1, &D->cov1);
+  put(c2, &D->cov2);
+}
+
 nb::dict pose_dict(const raycam::Pose& p) {
   nb::dict d;
   std::vector<double> t(p.t.data(), p.t.data() + 3);
@@ -143,9 +162,10 @@ void bind_relpose(nb::module_& m) {
       "_relpose_residual_jacobian",
       [](Vec3s o1, Vec3s d1, Vec3s o2, Vec3s d2, CArr<double, nb::shape<3, 3>> R,
          CArr<double, nb::shape<3>> t, MArr<double, nb::shape<-1>> r,
-         MArr<double, nb::shape<-1, 6>> J, Scales k1, Scales k2) {
+         MArr<double, nb::shape<-1, 6>> J, Scales k1, Scales k2, Covs c1, Covs c2) {
         raycam::RelposeData D = prepare("_relpose_residual_jacobian", o1, d1, o2, d2);
         set_ray_scales("_relpose_residual_jacobian", k1, k2, &D);
+        set_ray_covariances("_relpose_residual_jacobian", c1, c2, &D);
         if (r.shape(0) != o1.shape(0) || J.shape(0) != o1.shape(0))
           throw std::invalid_argument("_relpose_residual_jacobian: inconsistent array sizes");
         raycam::Pose p;
@@ -161,6 +181,7 @@ void bind_relpose(nb::module_& m) {
       "origins1"_a.noconvert(), "directions1"_a.noconvert(), "origins2"_a.noconvert(),
       "directions2"_a.noconvert(), "R"_a.noconvert(), "t"_a.noconvert(), "r"_a.noconvert(),
       "J"_a.noconvert(), "ray_scales1"_a.noconvert(), "ray_scales2"_a.noconvert(),
+      "ray_covariances1"_a.noconvert(), "ray_covariances2"_a.noconvert(),
       "Testing: the refinement's residuals and analytic Jacobians (w, tau) for a pose in the "
       "normalised frame of the data.");
   m.def(
@@ -263,7 +284,7 @@ void bind_relpose(nb::module_& m) {
       [](Vec3s o1, Vec3s d1, Vec3s o2, Vec3s d2, double max_error_rad, int64_t max_iterations,
          int64_t min_iterations, double success_prob, uint64_t seed, int refine_iterations,
          int lo_iterations, int minimal_pairs, MArr<bool, nb::shape<-1>> inliers, Scales k1, Scales k2,
-         bool noise_corrected_ratio, bool scales_in_scoring) {
+         bool noise_corrected_ratio, bool scales_in_scoring, Covs c1, Covs c2) {
         if (inliers.shape(0) != o1.shape(0))
           throw std::invalid_argument("estimate_relative_pose: inliers has the wrong size");
         if (minimal_pairs != 0 && (minimal_pairs < 6 || minimal_pairs > raycam::detail::kMinimalRelposeMaxPairs))
@@ -285,6 +306,7 @@ void bind_relpose(nb::module_& m) {
           nb::gil_scoped_release nogil;
           D = prepare("estimate_relative_pose", o1, d1, o2, d2);
           set_ray_scales("estimate_relative_pose", k1, k2, &D);
+          set_ray_covariances("estimate_relative_pose", c1, c2, &D);
           r = raycam::estimate_relative_pose(D, opt);
           for (size_t i = 0; i < r.inliers.size(); ++i) inliers.data()[i] = r.inliers[i] != 0;
         }
@@ -307,6 +329,8 @@ void bind_relpose(nb::module_& m) {
         out["scale_sigma"] = r.scale_sigma;
         out["scale_pairs"] = r.scale_pairs;
         out["scale_shift"] = r.scale_shift;
+        out["scale_shift_influential"] = r.scale_shift_influential;
+        out["scale_shift_contested"] = r.scale_shift_contested;
         out["scale_refit_sigma"] = r.scale_refit_sigma;
         return out;
       },
@@ -314,6 +338,7 @@ void bind_relpose(nb::module_& m) {
       "directions2"_a.noconvert(), "max_error_rad"_a, "max_iterations"_a, "min_iterations"_a,
       "success_prob"_a, "seed"_a, "refine_iterations"_a, "lo_iterations"_a,
       "minimal_pairs"_a, "inliers"_a.noconvert(), "ray_scales1"_a.noconvert(), "ray_scales2"_a.noconvert(),
-      "noise_corrected_ratio"_a = true, "scales_in_scoring"_a = true,
+      "noise_corrected_ratio"_a, "scales_in_scoring"_a, "ray_covariances1"_a.noconvert(),
+      "ray_covariances2"_a.noconvert(),
       "LO-RANSAC generalized relative pose with LM refinement (dict result).");
 }

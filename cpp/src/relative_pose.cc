@@ -26,14 +26,16 @@ constexpr double kMaxContestScale = 0.5;
 constexpr int kContestPairs = 3;
 constexpr double kContestInformation = 3.0;
 
-// The pairs idx of D in the frame f (origins centred and divided by its unit, directions and
-// ray scales as they are), and a pose between the normalised frame of D and f.
+// The pairs idx of D in the frame f (origins centred and divided by its unit, directions, ray
+// scales and covariances as they are), and a pose between the normalised frame of D and f.
 RelposeData in_frame(const RelposeData& D, const std::vector<int64_t>& idx, const OriginFrame& f) {
   const size_t n = idx.size();
   RelposeData L;
   for (auto* v : {&L.o1, &L.d1, &L.o2, &L.d2}) v->resize(n);
   if (!D.k1sq.empty()) L.k1sq.resize(n);
   if (!D.k2sq.empty()) L.k2sq.resize(n);
+  if (!D.cov1.empty()) L.cov1.resize(n);
+  if (!D.cov2.empty()) L.cov2.resize(n);
   for (size_t k = 0; k < n; ++k) {
     const int64_t i = idx[k];
     L.o1[k] = (D.o1[i] - f.shift) / f.scale;
@@ -42,6 +44,8 @@ RelposeData in_frame(const RelposeData& D, const std::vector<int64_t>& idx, cons
     L.d2[k] = D.d2[i];
     if (!D.k1sq.empty()) L.k1sq[k] = D.k1sq[i];
     if (!D.k2sq.empty()) L.k2sq[k] = D.k2sq[i];
+    if (!D.cov1.empty()) L.cov1[k] = D.cov1[static_cast<size_t>(i)];
+    if (!D.cov2.empty()) L.cov2[k] = D.cov2[static_cast<size_t>(i)];
   }
   return L;
 }
@@ -150,29 +154,30 @@ double relpose_contested_scale_shift(const RelposeData& D, const std::vector<int
   const size_t m = std::min<size_t>(starts.size(), kContestPairs);
   std::partial_sort(starts.begin(), starts.begin() + static_cast<std::ptrdiff_t>(m), starts.end(),
                     [](const auto& a, const auto& b) { return std::abs(a.first) < std::abs(b.first); });
-  auto score = [&](const Pose& x) {
+  // the sum of min(e^2, window2) over all pairs at x, and the pairs within window2 (one pass)
+  auto score_window = [&](const Pose& x, std::vector<int64_t>* w) {
     double sc = 0.0;
-    for (int64_t i = 0; i < n; ++i) sc += std::min(detail::relpose_squared_error(D, x, i), window2);
+    w->clear();
+    for (int64_t i = 0; i < n; ++i) {
+      const double e2 = detail::relpose_squared_error(D, x, i);
+      sc += std::min(e2, window2);
+      if (e2 < window2) w->push_back(i);
+    }
     return sc;
   };
-  auto window = [&](const Pose& x) {
-    std::vector<int64_t> w;
-    for (int64_t i = 0; i < n; ++i)
-      if (detail::relpose_squared_error(D, x, i) < window2) w.push_back(i);
-    return w;
-  };
   auto length = [&](const Pose& x) { return pose_in_frame(x, f).t.norm(); };
-  const double score0 = score(p), length0 = length(p);
+  std::vector<int64_t> pairs;
+  const double score0 = score_window(p, &pairs), length0 = length(p);
   double shift = 0.0;
   for (size_t s = 0; s < m; ++s) {
     const auto [ds, k] = starts[s];
     const Eigen::Matrix<double, 6, 1> step = ds * stats.profile;
     Pose alt = pose_from_frame(Pose{detail::so3_exp(step.head<3>()) * q.R, q.t + step.tail<3>()}, f);
-    std::vector<int64_t> pairs = window(alt);
+    score_window(alt, &pairs);
     if (!std::binary_search(pairs.begin(), pairs.end(), k)) pairs.insert(std::lower_bound(pairs.begin(), pairs.end(), k), k);
     detail::refine_relpose(D, pairs, iterations, loss_scale, &alt);
-    if (!(detail::relpose_squared_error(D, alt, k) < window2) || score(alt) > score0 + window2) continue;
-    if (!(relpose_scale_sigma(D, window(alt), alt) * kContestInformation <= stats.sigma)) continue;
+    if (!(detail::relpose_squared_error(D, alt, k) < window2) || score_window(alt, &pairs) > score0 + window2) continue;
+    if (!(relpose_scale_sigma(D, pairs, alt) * kContestInformation <= stats.sigma)) continue;
     shift = std::max(shift, std::abs(length(alt) / length0 - 1.0));
   }
   return shift;
@@ -200,11 +205,13 @@ RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const Relative
   // per-ray scales in the final refinement only: the search, every selection of pairs and
   // the reported inliers on the plain angle (S), the refinement's residuals scaled (D)
   RelposeData plain;
-  const bool refine_only = !opt.scales_in_scoring && !(D.k1sq.empty() && D.k2sq.empty());
+  const bool refine_only = !opt.scales_in_scoring && !(D.k1sq.empty() && D.k2sq.empty() && !detail::has_covariances(D));
   if (refine_only) {
     plain = D;
     plain.k1sq.clear();
     plain.k2sq.clear();
+    plain.cov1.clear();
+    plain.cov2.clear();
   }
   const RelposeData& S = refine_only ? plain : D;
   const detail::RelposeEstimator est{&S, out.degeneracy, opt.lo_iterations, opt.max_error_rad * opt.max_error_rad,
@@ -310,7 +317,7 @@ RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const Relative
     // without them; benchmarks/RESULTS.md, branch w-relpose4).
     const std::vector<int64_t>& drop = stats.influential;
     if (std::isfinite(out.scale_sigma)) {
-      out.scale_shift = 0.0;
+      out.scale_shift = out.scale_shift_influential = 0.0;
       out.scale_refit_sigma = out.scale_sigma;
     }
     if (std::isfinite(out.scale_sigma) && !drop.empty()) {
@@ -320,7 +327,7 @@ RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const Relative
       detail::refine_relpose(D, keep, opt.refine_iterations, opt.max_error_rad, &alt);
       // (lengths in the frame of these pairs, built once by the covariance)
       auto length = [&](const Pose& q) { return pose_in_frame(q, stats.frame).t.norm(); };
-      out.scale_shift = std::abs(length(alt) / length(best) - 1.0);
+      out.scale_shift = out.scale_shift_influential = std::abs(length(alt) / length(best) - 1.0);
       // the claim must hold without them too: their refit's sigma (surround rig, 3 px, 70 %
       // outliers: 25 % off at sigma 0.060, shift 0.113, and sigma 0.090 without them;
       // benchmarks/RESULTS.md, branch w-relfail)
@@ -329,9 +336,11 @@ RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const Relative
     // Whether one pair outside the window holds another scale that fits as well (surround rig,
     // 3 px, 70 % outliers: 20 % off at sigma 0.052 with no cross-camera inlier; the one true
     // cross-camera pair, 21 px off, fits a scale 17 % away as well and with sigma 0.006 there).
-    if (std::isfinite(out.scale_sigma))
-      out.scale_shift = std::max(out.scale_shift, relpose_contested_scale_shift(S, inl, best, stats, window2,
-                                                                                opt.max_error_rad, opt.refine_iterations));
+    if (std::isfinite(out.scale_sigma)) {
+      out.scale_shift_contested = relpose_contested_scale_shift(S, inl, best, stats, window2, opt.max_error_rad,
+                                                                opt.refine_iterations);
+      out.scale_shift = std::max(out.scale_shift, out.scale_shift_contested);
+    }
   }
   out.pose = D.to_original(best);
   out.success = count >= relpose_min_pairs(est.mode);

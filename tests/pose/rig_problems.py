@@ -59,3 +59,15 @@ def surround_problem(rng, n, *, cameras=(0, 1, 2, 3), outliers=0.0, noise_px=0.0
 
 def _unit(v):
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def random_covariances(rng, n, directions=None):
+    """(n,3,3) random anisotropic SPD matrices (variances 0.1-10 along random axes), for
+    estimate_relative_pose's ray_covariances; rank 2 across the given directions."""
+    Q = np.linalg.qr(rng.normal(size=(n, 3, 3)))[0]
+    C = np.einsum("nij,nj,nkj->nik", Q, rng.uniform(0.1, 10.0, (n, 3)), Q)
+    if directions is not None:
+        u = directions / np.linalg.norm(directions, axis=1, keepdims=True)
+        P = np.eye(3) - u[:, :, None] * u[:, None, :]
+        C = P @ C @ P
+    return 0.5 * (C + C.transpose(0, 2, 1))

@@ -9,6 +9,8 @@ from raycam.geometry import Pose, hat, plucker_from_rays, rotation_angle
 from raycam.pose.relative import RelativePoseOptions, estimate_relative_pose, gec_residuals, gen_relpose_17pt
 from raycam.sim.two_view import relpose_problem
 
+from rig_problems import random_covariances
+
 
 def _err(pose, gt):
     return float(rotation_angle(pose.R @ gt.R.T)), float(np.linalg.norm(pose.t - gt.t))
@@ -254,27 +256,37 @@ def test_17pt_batch_matches_single_calls(rng):
         gen_relpose_17pt_batch(o1[:, :5], d1[:, :5], o2[:, :5], d2[:, :5])
 
 
-@pytest.mark.parametrize("scaled", [False, True])
-def test_refinement_jacobian_matches_finite_differences(rng, scaled):
+@pytest.mark.parametrize("mode", ["plain", "scaled", "covariances", "covariances1", "covariances2"])
+def test_refinement_jacobian_matches_finite_differences(rng, mode):
     from raycam import _core
     from raycam.geometry import so3_exp
 
     o1, d1, o2, d2, gt, _, _ = relpose_problem(rng, 50, "rig", noise_rad=1e-3)
     R0, t0 = so3_exp([0.01, -0.02, 0.005]) @ gt.R, gt.t * 0.3 + 0.01
-    # per-ray error scales (estimate_relative_pose's ray_scales1/2), or none
-    k1, k2 = (rng.uniform(0.3, 3.0, 50), rng.uniform(0.3, 3.0, 50)) if scaled else (np.empty(0), np.empty(0))
-    r, J = np.empty(50), np.empty((50, 6))
-    _core._relpose_residual_jacobian(o1, d1, o2, d2, np.ascontiguousarray(R0), t0, r, J, k1, k2)
+    # per-ray error scales (estimate_relative_pose's ray_scales1/2), direction covariances
+    # (ray_covariances1/2, on both sides or one), or none
+    k1, k2 = (rng.uniform(0.3, 3.0, 50), rng.uniform(0.3, 3.0, 50)) if mode == "scaled" else (np.empty(0), np.empty(0))
+    none = np.empty((0, 3, 3))
+    c1 = random_covariances(rng, 50) if mode in ("covariances", "covariances1") else none
+    c2 = random_covariances(rng, 50, d2) if mode in ("covariances", "covariances2") else none
+
+    def residuals(R, t):
+        r, J = np.empty(50), np.empty((50, 6))
+        _core._relpose_residual_jacobian(o1, d1, o2, d2, np.ascontiguousarray(R), t, r, J, k1, k2, c1, c2)
+        return r, J
+
+    r, J = residuals(R0, t0)
     h = 1e-6
     for k in range(6):
         dx = np.zeros(6)
         dx[k] = h
-        rp, rm, Jd = np.empty(50), np.empty(50), np.empty((50, 6))
-        _core._relpose_residual_jacobian(o1, d1, o2, d2, np.ascontiguousarray(so3_exp(dx[:3]) @ R0), t0 + dx[3:], rp, Jd, k1, k2)
-        _core._relpose_residual_jacobian(o1, d1, o2, d2, np.ascontiguousarray(so3_exp(-dx[:3]) @ R0), t0 - dx[3:], rm, Jd, k1, k2)
-        fd = (rp - rm) / (2 * h)
+        fd = (residuals(so3_exp(dx[:3]) @ R0, t0 + dx[3:])[0] - residuals(so3_exp(-dx[:3]) @ R0, t0 - dx[3:])[0]) / (2 * h)
         np.testing.assert_allclose(J[:, k], fd, rtol=1e-5, atol=1e-7 * np.abs(J).max())
     assert np.abs(r).max() > 0 and np.abs(J).max() > 0
+    if mode.startswith("covariances"):  # the covariances change the residuals (the test sees them)
+        c1, c2 = none, none
+        plain = residuals(R0, t0)[0]
+        assert np.abs(r - plain).max() > 1e-3 * np.abs(plain).max()
 
 
 def test_ransac_locally_central_pure_translation(rng):

@@ -29,7 +29,8 @@ def _scale_sigma_reference(o1, d1, o2, d2, pose: Pose, k1=None, k2=None) -> floa
     res, J = np.empty(n), np.empty((n, 6))
     _core._relpose_residual_jacobian(o1, d1, o2, d2, R, np.ascontiguousarray(t), res, J,
                                      np.empty(0) if k1 is None else np.ascontiguousarray(k1),
-                                     np.empty(0) if k2 is None else np.ascontiguousarray(k2))
+                                     np.empty(0) if k2 is None else np.ascontiguousarray(k2), np.empty((0, 3, 3)),
+                                     np.empty((0, 3, 3)))
     norm_t = float(np.linalg.norm(t))
     cov = np.linalg.inv(J.T @ J) * float(res @ res) / (n - 6)
     u = t / norm_t
@@ -136,7 +137,7 @@ def test_estimator_scale_sigma_is_the_reference_on_its_refinement_pairs():
     for thr in (1e-3, 4e-3):
         inl = np.zeros(len(o1), dtype=bool)
         r = _core.estimate_relative_pose(o1, d1, o2, d2, thr, 100000, 20, 0.999, 0, 20, 3, 6, inl,
-                                         np.empty(0), np.empty(0), True, True)
+                                         np.empty(0), np.empty(0), True, True, np.empty((0, 3, 3)), np.empty((0, 3, 3)))
         pairs = np.asarray(r["scale_pairs"], dtype=np.int64)
         assert r["scale_observable"] and len(pairs) >= inl.sum() and np.all(np.isin(np.flatnonzero(inl), pairs))
         ref = _scale_sigma_reference(o1[pairs], d1[pairs], o2[pairs], d2[pairs], Pose(np.reshape(r["pose"]["R"], (3, 3)), np.asarray(r["pose"]["t"])))
@@ -176,7 +177,7 @@ def _scale_shares_reference(o1, d1, o2, d2, pose: Pose):
     t = (pose.t - c + pose.R @ c) / s
     res, J = np.empty(n), np.empty((n, 6))
     none = np.empty(0)
-    _core._relpose_residual_jacobian(o1, d1, o2, d2, np.ascontiguousarray(pose.R), np.ascontiguousarray(t), res, J, none, none)
+    _core._relpose_residual_jacobian(o1, d1, o2, d2, np.ascontiguousarray(pose.R), np.ascontiguousarray(t), res, J, none, none, np.empty((0, 3, 3)), np.empty((0, 3, 3)))
     H = J.T @ J
     g = np.linalg.solve(H, np.concatenate([np.zeros(3), t / (t @ t)]))
     sigma = np.sqrt(float(res @ res) / (n - 6) * g @ H @ g)

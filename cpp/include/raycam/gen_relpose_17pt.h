@@ -101,6 +101,10 @@ struct RelposeData {
   // Squared per-ray error scales k^2 of the robust estimator's error (relative_pose.h): ray i
   // of side 1 has angular noise k1_i times the reference one. Empty: all 1 (plain angle).
   std::vector<double> k1sq, k2sq;
+  // Per-ray direction covariances (relative_pose.h, "Sampson"): cov1[i] in frame 1, cov2[i] in
+  // frame 2, symmetric, in squared reference radians (k^2 I is the scale k). Empty: that side's
+  // k1sq / k2sq. The normalisation moves origins only, so they hold in the normalised frame.
+  std::vector<Eigen::Matrix3d> cov1, cov2;
   Eigen::Vector3d shift = Eigen::Vector3d::Zero();
   double scale = 1.0;
   SideGeometry side1, side2;

@@ -23,6 +23,16 @@
 //     e^2 = r^2 / (k1^2 s^2 + k2^2 u^2),
 // an error that weights the pairs as a pixel error does, with the threshold in reference
 // radians (thr_px / f for the centre pixel's f). Scoring, LO and the final refinement use it.
+// Sampson (RelposeData::cov1, cov2): with a covariance S_i of each ray's direction (in frame 1
+// for side 1; squared reference radians), only its variance along the common normal of the
+// pair moves the gap: closing r takes a1 s + a2 u = r with a_j the angles of the rays towards
+// each other, so the first-order ML error (the Sampson error of g under these covariances, with
+// g's gradients s n and -u n, n = d1' x d2, those at the rays' nearest meeting configuration) is
+//     e^2 = r^2 / (s^2 n^T S1' n + u^2 n^T S2 n) |n|^2 / |n|^2 = g^2 / (s^2 N1 + u^2 N2),
+// N1 = n^T R S1 R^T n, N2 = n^T S2 n: the scales' error with k1^2 = N1 / |n|^2, k2^2 = N2 / |n|^2,
+// which depend on R. S = k^2 I (or k^2 (I - d d^T)) gives the scales' error; pixel noise through
+// a camera's Jacobian gives the anisotropic S (a pinhole pixel theta off the axis: cos^2(theta)
+// radially, cos(theta) tangentially, times 1 / f).
 //
 // Sampling: the class of the whole data set picks the solver. Generic rays (degeneracy none):
 // minimal_pairs pairs (default 6) for gen_relpose_minimal, started from RANSAC's best model so
@@ -94,6 +104,10 @@ struct RelativePoseEstimate {
   // applies; NaN where scale_sigma is not finite): without the pairs of outsized influence on
   // it, and to a contesting pair (relpose_contested_scale_shift)
   double scale_shift = std::numeric_limits<double>::quiet_NaN();
+  // its two parts: the refit without the influential pairs (0 where there are none) and the
+  // contesting pairs' (relpose_contested_scale_shift); NaN where scale_sigma is not finite
+  double scale_shift_influential = std::numeric_limits<double>::quiet_NaN();
+  double scale_shift_contested = std::numeric_limits<double>::quiet_NaN();
   // scale_sigma at the refit without the pairs of outsized influence (scale_sigma where there
   // are none; NaN where scale_sigma is not finite)
   double scale_refit_sigma = std::numeric_limits<double>::quiet_NaN();
@@ -108,6 +122,22 @@ constexpr double kBehind = 1e6;
 inline double ray_k1sq(const RelposeData& D, int64_t i) { return D.k1sq.empty() ? 1.0 : D.k1sq[static_cast<size_t>(i)]; }
 inline double ray_k2sq(const RelposeData& D, int64_t i) { return D.k2sq.empty() ? 1.0 : D.k2sq[static_cast<size_t>(i)]; }
 
+// The squared noise scales k1^2, k2^2 of pair i's rays along the common normal n = R d1 x d2
+// (nn = |n|^2 > 0): n^T R S1 R^T n / nn and n^T S2 n / nn where the covariances are given
+// ("Sampson" above), else the per-ray scales (1 without them).
+inline void ray_noise(const RelposeData& D, const Eigen::Matrix3d& R, int64_t i, const Eigen::Vector3d& n, double nn,
+                      double* a1, double* a2) {
+  const size_t j = static_cast<size_t>(i);
+  if (D.cov1.empty()) {
+    *a1 = ray_k1sq(D, i);
+  } else {
+    const Eigen::Vector3d m = R.transpose() * n;
+    *a1 = m.dot(D.cov1[j] * m) / nn;
+  }
+  *a2 = D.cov2.empty() ? ray_k2sq(D, i) : n.dot(D.cov2[j] * n) / nn;
+}
+inline bool has_covariances(const RelposeData& D) { return !(D.cov1.empty() && D.cov2.empty()); }
+
 inline double relpose_squared_error(const RelposeData& D, const Pose& p, int64_t i) {
   const Eigen::Vector3d d1 = p.R * D.d1[i];
   const Eigen::Vector3d w = p.R * D.o1[i] + p.t - D.o2[i];
@@ -117,8 +147,12 @@ inline double relpose_squared_error(const RelposeData& D, const Pose& p, int64_t
   const double bw = d2.dot(w), aw = d1.dot(w);
   const double ps = c * bw - aw, pu = bw - c * aw;  // s * den, u * den
   if (!(ps > 0 && pu > 0)) return kBehind;
-  const double g = w.dot(d1.cross(d2));
-  return g * g * den / (ray_k1sq(D, i) * ps * ps + ray_k2sq(D, i) * pu * pu);
+  const Eigen::Vector3d n = d1.cross(d2);
+  const double g = w.dot(n);
+  if (!has_covariances(D)) return g * g * den / (ray_k1sq(D, i) * ps * ps + ray_k2sq(D, i) * pu * pu);
+  double a1, a2;
+  ray_noise(D, p.R, i, n, n.squaredNorm(), &a1, &a2);
+  return g * g * den / (a1 * ps * ps + a2 * pu * pu);
 }
 
 inline double relpose_residual(const RelposeData& D, const Pose& p, int64_t i, bool* behind) {
@@ -132,15 +166,22 @@ inline double relpose_residual(const RelposeData& D, const Pose& p, int64_t i, b
   const double bw = d2.dot(w), aw = d1.dot(w);
   const double s = (c * bw - aw) / den, u = (bw - c * aw) / den;
   *behind = !(s > 0 && u > 0);
-  const double r = w.dot(d1.cross(d2)) / std::sqrt(den);
-  return r / std::sqrt(ray_k1sq(D, i) * s * s + ray_k2sq(D, i) * u * u);
+  const Eigen::Vector3d n = d1.cross(d2);
+  const double r = w.dot(n) / std::sqrt(den);
+  if (!has_covariances(D)) return r / std::sqrt(ray_k1sq(D, i) * s * s + ray_k2sq(D, i) * u * u);
+  double a1, a2;
+  ray_noise(D, p.R, i, n, n.squaredNorm(), &a1, &a2);
+  return r / std::sqrt(a1 * s * s + a2 * u * u);
 }
 
 // The residual and its derivative J (6) with respect to (w, tau) of the perturbation
 // R <- exp([w]x) R, t <- t + tau. With p = R o1, d = R d1, w = p + t - o2 the perturbation moves
 // d by w x d and w by w x p + tau; r = g sqrt(den) / sqrt(ps^2 + pu^2) with g = w.(d x d2),
 // den = 1 - c^2, ps = c bw - aw, pu = bw - c aw (c = d.d2, bw = d2.w, aw = d.w), each
-// differentiated in closed form.
+// differentiated in closed form. With covariances the noise scales a_j = N_j / |n|^2 (ray_noise)
+// move with R too (rotation vector om): dN1 = 2 (v1.dn + om.(v1 x n)) with v1 = R S1 R^T n (the
+// covariance turns with R), dN2 = 2 v2.dn with v2 = S2 n, dn = (om x d) x d2 = d (om.d2) - c om,
+// and d|n|^2 = -2 c dc.
 inline double relpose_residual_jacobian(const RelposeData& D, const Pose& pose, int64_t i, bool* behind,
                                         Eigen::Matrix<double, 6, 1>* J) {
   const Eigen::Vector3d p = pose.R * D.o1[i], d = pose.R * D.d1[i];
@@ -170,11 +211,26 @@ inline double relpose_residual_jacobian(const RelposeData& D, const Pose& pose, 
   const V6 daw = lin(d.cross(w) + p.cross(d), d);
   const V6 dps = bw * dc + c * dbw - daw;
   const V6 dpu = dbw - aw * dc - c * daw;
-  const double a1 = ray_k1sq(D, i), a2 = ray_k2sq(D, i);
+  const bool cov = has_covariances(D);
+  double a1 = ray_k1sq(D, i), a2 = ray_k2sq(D, i);
+  const double nn = n.squaredNorm();
+  if (cov) ray_noise(D, pose.R, i, n, nn, &a1, &a2);
   const double q = a1 * ps * ps + a2 * pu * pu, sq = std::sqrt(q), sden = std::sqrt(den);
   const double r = g * sden / sq;
   // dr = dg sden / sq + g (-c dc / sden) / sq - g sden (a1 ps dps + a2 pu dpu) / q^(3/2)
   *J = (sden / sq) * dg - (g * c / (sden * sq)) * dc - (g * sden / (q * sq)) * (a1 * ps * dps + a2 * pu * dpu);
+  if (cov) {  // - g sden (ps^2 da1 + pu^2 da2) / (2 q^(3/2)), da_j = dN_j / nn + 2 c a_j dc / nn (rotation only)
+    Eigen::Vector3d da1 = Eigen::Vector3d::Zero(), da2 = Eigen::Vector3d::Zero();
+    if (!D.cov1.empty()) {
+      const Eigen::Vector3d v = pose.R * (D.cov1[static_cast<size_t>(i)] * (pose.R.transpose() * n));
+      da1 = (2.0 * (v.dot(d) * d2 - c * v + v.cross(n)) + 2.0 * c * a1 * n) / nn;
+    }
+    if (!D.cov2.empty()) {
+      const Eigen::Vector3d v = D.cov2[static_cast<size_t>(i)] * n;
+      da2 = (2.0 * (v.dot(d) * d2 - c * v) + 2.0 * c * a2 * n) / nn;
+    }
+    J->head<3>() -= (0.5 * g * sden / (q * sq)) * (ps * ps * da1 + pu * pu * da2);
+  }
   return r;
 }
 

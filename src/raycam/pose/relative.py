@@ -115,6 +115,13 @@ class RelativePoseResult:
         scale_refit_sigma: ``scale_sigma`` at the refit without those influential pairs
             (``scale_sigma`` where there are none, NaN where it is NaN): a scale held by a few
             pairs must be determined without them too (at most 1.25 ``max_scale_sigma``).
+        scale_refused_by: the tests that refused the scale where the geometry fixes it
+            (empty where it is claimed or the geometry leaves it free): ``"sigma"``
+            (``scale_sigma`` above ``max_scale_sigma``), ``"influential"`` (the refit without
+            the influential pairs moved it too far), ``"contested"`` (a pair outside the window
+            holds another scale: the two parts of ``scale_shift``), ``"refit-sigma"``
+            (``scale_refit_sigma`` too large); in this order. A test that is not run (where the
+            sigma is not finite) does not refuse.
         ransac_stats: where the estimator's time went (estimator only; empty otherwise):
             ``refinements`` (local optimisations run), ``models`` (hypotheses scored),
             ``solve_s``, ``score_s``, ``lo_s`` (seconds in sampling + minimal solving, in
@@ -140,6 +147,7 @@ class RelativePoseResult:
     scale_sigma: float = float("nan")
     scale_shift: float = float("nan")
     scale_refit_sigma: float = float("nan")
+    scale_refused_by: tuple[str, ...] = ()
 
 
 #: the native estimator's counters copied into RelativePoseResult.ransac_stats
@@ -412,6 +420,8 @@ def estimate_relative_pose(
     ray_scales1: ArrayLike | None = None,
     ray_scales2: ArrayLike | None = None,
     ray_scales_in: str = "all",
+    ray_covariances1: ArrayLike | None = None,
+    ray_covariances2: ArrayLike | None = None,
 ) -> RelativePoseResult:
     """Robust generalized relative pose: LO-RANSAC, then Levenberg-Marquardt.
 
@@ -444,7 +454,18 @@ def estimate_relative_pose(
             angle theta off the axis ``cos(theta)**1.5`` (the square root of the pixel's solid
             angle, ``sqrt(|dd/du x dd/dv|)``, times ``f``; any camera model's ray Jacobians give
             it). None: 1 for every ray (the plain angular error).
-        ray_scales_in: where the scales weigh: ``"all"`` (scoring, local optimisation, the
+        ray_covariances1, ray_covariances2: optional (N,3,3) per-ray covariances of the
+            directions (side 1 in frame 1, side 2 in frame 2), symmetric, positive on the ray's
+            tangent plane (the part along the ray is ignored), in units of the reference noise
+            squared (``k**2 * np.eye(3)`` is the scale k). The error becomes the Sampson error of
+            the generalized epipolar constraint under them (first-order ML; docs/
+            relative_pose.md, "Sampson error"): each ray counts its variance along the common
+            normal of the pair, so a pixel's anisotropic angle (a pinhole pixel theta off the
+            axis spans ``cos(theta)**2 / f`` radially, ``cos(theta) / f`` tangentially) is
+            weighted as image-plane noise. :func:`raycam.pose.relative_noise.ray_covariances`
+            gives them from a camera. Not with ``ray_scales`` on the same call; a side without
+            them has the plain angle. ``ray_scales_in`` says where they weigh.
+        ray_scales_in: where the scales (or covariances) weigh: ``"all"`` (scoring, local optimisation, the
             final refinement and the significance test) or ``"refinement"`` (the final
             refinement only: the search, the inlier sets and the reported inliers on the plain
             angle, so a pixel-like weighting does not tighten the threshold at the image
@@ -456,13 +477,18 @@ def estimate_relative_pose(
 
     Raises:
         ValueError: bad shapes, NaN/inf, zero directions, N < 8, ray scales not (N,) or
-            not > 0.
+            not > 0, ray covariances not (N,3,3), not symmetric or not positive on the tangent
+            plane, or given together with ray scales.
         TypeError: options of the wrong type.
     """
     fn = "estimate_relative_pose"
     options = check_options_type(fn, options, RelativePoseOptions)
     o1, d1, o2, d2 = _rays(fn, origins1, directions1, origins2, directions2, 8)
     k1, k2 = (_ray_scales(fn, name, k, o1.shape[0]) for name, k in (("ray_scales1", ray_scales1), ("ray_scales2", ray_scales2)))
+    c1, c2 = (_ray_covariances(fn, name, c, d) for name, c, d in (("ray_covariances1", ray_covariances1, d1),
+                                                                    ("ray_covariances2", ray_covariances2, d2)))
+    if (c1 is not None or c2 is not None) and (k1 is not None or k2 is not None):
+        raise ValueError(f"{fn}: give ray_scales1/2 or ray_covariances1/2, not both")
     check_choice(fn, "ray_scales_in", ray_scales_in, ("all", "refinement"))
     inl = np.zeros(o1.shape[0], dtype=bool)
     op = options
@@ -470,9 +496,9 @@ def estimate_relative_pose(
         o1, d1, o2, d2, float(op.max_error_rad), int(op.max_iterations), int(op.min_iterations), float(op.success_prob),
         int(op.seed), int(op.refine_iterations), int(op.lo_iterations), int(op.minimal_pairs) if op.sampler == "minimal" else 0, inl,
         np.empty(0) if k1 is None else k1, np.empty(0) if k2 is None else k2, bool(op.noise_corrected_ratio),
-        ray_scales_in == "all")
+        ray_scales_in == "all", _NO_COVARIANCES if c1 is None else c1, _NO_COVARIANCES if c2 is None else c2)
     if ray_scales_in == "refinement":
-        k1 = k2 = None  # the significance test counts chance inliers as the scoring does
+        k1 = k2 = c1 = c2 = None  # the significance test counts chance inliers as the scoring does
     ok = bool(r["success"])
     degeneracy = DEGENERACIES[r["degeneracy"]]
     if ok and degeneracy == "central" and _homography_explains(d1[inl], d2[inl], float(op.max_error_rad)):
@@ -481,16 +507,23 @@ def estimate_relative_pose(
     stats = {k: r[k] for k in _STAT_KEYS if k in r}
     if ok:
         t0 = time.perf_counter()
-        p_chance = _chance_pair_probability(_pose(r["pose"]), o1, d1, o2, d2, float(op.max_error_rad), k1, k2)
+        p_chance = _chance_pair_probability(_pose(r["pose"]), o1, d1, o2, d2, float(op.max_error_rad), k1, k2, c1, c2)
         k_min = min_significant_inliers(o1.shape[0], p_chance, int(r["iterations"]), sample_size=_SAMPLE_PAIRS,
                                         solutions=_SAMPLE_SOLUTIONS)
         ok = int(inl.sum()) >= k_min
         stats["significance_s"] = time.perf_counter() - t0
     scale_obs, sigma, shift, refit_sigma = bool(r["scale_observable"]) and ok, float("nan"), float("nan"), float("nan")
+    refused: tuple[str, ...] = ()
     if scale_obs:
         sigma, shift, refit_sigma = float(r["scale_sigma"]), float(r["scale_shift"]), float(r["scale_refit_sigma"])
-        scale_obs = (bool(sigma <= op.max_scale_sigma) and bool(shift <= _MAX_SCALE_SHIFT * op.max_scale_sigma)
-                     and bool(refit_sigma <= _MAX_REFIT_SIGMA * op.max_scale_sigma))
+        max_shift = _MAX_SCALE_SHIFT * op.max_scale_sigma
+        run = bool(np.isfinite(sigma))  # the other tests run where sigma is finite (NaN otherwise)
+        gates = (("sigma", not sigma <= op.max_scale_sigma),
+                 ("influential", run and not float(r["scale_shift_influential"]) <= max_shift),
+                 ("contested", run and not float(r["scale_shift_contested"]) <= max_shift),
+                 ("refit-sigma", run and not refit_sigma <= _MAX_REFIT_SIGMA * op.max_scale_sigma))
+        refused = tuple(name for name, fails in gates if fails)
+        scale_obs = not refused
     return RelativePoseResult(
         success=ok,
         pose=_pose(r["pose"]) if ok else None,
@@ -498,6 +531,7 @@ def estimate_relative_pose(
         scale_sigma=sigma,
         scale_shift=shift,
         scale_refit_sigma=refit_sigma,
+        scale_refused_by=refused,
         degeneracy=degeneracy,
         inliers=inl if ok else np.zeros_like(inl),
         iterations=int(r["iterations"]),
@@ -537,10 +571,36 @@ def _ray_scales(fn: str, name: str, k, n: int) -> NDArray[np.float64] | None:
     return k
 
 
-def _pair_squared_errors(pose: Pose, o1, d1, o2, d2, k1=None, k2=None) -> NDArray[np.float64]:
+#: the native estimator's "no covariances" (a (0,3,3) array)
+_NO_COVARIANCES = np.empty((0, 3, 3))
+
+
+def _ray_covariances(fn: str, name: str, c, directions: NDArray[np.float64]) -> NDArray[np.float64] | None:
+    """(N,3,3) finite symmetric per-ray direction covariances, positive on each ray's tangent
+    plane (its smallest variance across the ray > 0), or None."""
+    if c is None:
+        return None
+    n = directions.shape[0]
+    c = as_float_array(fn, name, c, (n, 3, 3))
+    scale = np.abs(c).max(axis=(1, 2))
+    asym = np.flatnonzero(np.abs(c - c.transpose(0, 2, 1)).max(axis=(1, 2)) > 1e-9 * scale)
+    if asym.size:
+        raise ValueError(f"{fn}: {name} must be symmetric, got an asymmetric matrix at row {int(asym[0])}")
+    u = directions / np.linalg.norm(directions, axis=1, keepdims=True)
+    P = np.eye(3) - u[:, :, None] * u[:, None, :]  # the tangent plane's projector
+    across = np.linalg.eigvalsh(P @ c @ P)[:, 1]  # [0]: along the ray (zero), [1], [2]: across it
+    bad = np.flatnonzero(~(across > 1e-12 * scale))
+    if bad.size:
+        raise ValueError(f"{fn}: {name} must be positive across each ray, got a smallest variance across the ray of "
+                         f"{float(across[bad[0]])!r} at row {int(bad[0])}")
+    return c
+
+
+def _pair_squared_errors(pose: Pose, o1, d1, o2, d2, k1=None, k2=None, c1=None, c2=None) -> NDArray[np.float64]:
     """The estimator's squared angular error e^2 = r^2 / (k1^2 s^2 + k2^2 u^2) per pair (docs/
-    relative_pose.md, "Error"; k = 1 without per-ray scales); inf for pairs behind a camera
-    or parallel rays."""
+    relative_pose.md, "Error"; k = 1 without per-ray scales; with direction covariances c1, c2
+    k_j^2 = n^T C_j n / |n|^2 along the common normal n, C1 turned into frame 2: the Sampson
+    error); inf for pairs behind a camera or parallel rays."""
     a = d1 / np.linalg.norm(d1, axis=1, keepdims=True) @ pose.R.T
     b = d2 / np.linalg.norm(d2, axis=1, keepdims=True)
     w = o1 @ pose.R.T + pose.t - o2
@@ -548,10 +608,17 @@ def _pair_squared_errors(pose: Pose, o1, d1, o2, d2, k1=None, k2=None) -> NDArra
     den = 1.0 - c * c
     bw, aw = np.einsum("ij,ij->i", b, w), np.einsum("ij,ij->i", a, w)
     ps, pu = c * bw - aw, bw - c * aw  # depths times den
-    g = np.einsum("ij,ij->i", w, np.cross(a, b))
+    n = np.cross(a, b)
+    g = np.einsum("ij,ij->i", w, n)
     a1 = 1.0 if k1 is None else k1 * k1
     a2 = 1.0 if k2 is None else k2 * k2
     with np.errstate(divide="ignore", invalid="ignore"):
+        nn = np.einsum("ij,ij->i", n, n)
+        if c1 is not None:
+            m = n @ pose.R  # R^T n: the normal in frame 1
+            a1 = np.einsum("ni,nij,nj->n", m, c1, m) / nn
+        if c2 is not None:
+            a2 = np.einsum("ni,nij,nj->n", n, c2, n) / nn
         e2 = g * g * den / (a1 * ps * ps + a2 * pu * pu)
     return np.where((den > 1e-12) & (ps > 0) & (pu > 0), e2, np.inf)
 
@@ -568,7 +635,8 @@ def _row_groups(a: NDArray) -> NDArray[np.int64]:
     return group
 
 
-def _chance_pair_probability(pose: Pose, o1, d1, o2, d2, max_error_rad: float, k1=None, k2=None) -> float:
+def _chance_pair_probability(pose: Pose, o1, d1, o2, d2, max_error_rad: float, k1=None, k2=None, c1=None,
+                             c2=None) -> float:
     """Probability that a random pair is an inlier of ``pose``: the inlier share of pairs
     re-matched at random (a fixed permutation per round, so runs are reproducible), with
     Laplace's (k + 1) / (m + 2) so that a count of zero does not claim certainty, widened by
@@ -590,7 +658,8 @@ def _chance_pair_probability(pose: Pose, o1, d1, o2, d2, max_error_rad: float, k
         pi[order] = j
         keep = pi != np.arange(n)
         e2 = _pair_squared_errors(pose, o1[keep], d1[keep], o2[pi[keep]], d2[pi[keep]],
-                                  None if k1 is None else k1[keep], None if k2 is None else k2[pi[keep]])
+                                  None if k1 is None else k1[keep], None if k2 is None else k2[pi[keep]],
+                                  None if c1 is None else c1[keep], None if c2 is None else c2[pi[keep]])
         hits += int(np.count_nonzero(e2 < max_error_rad**2))
         tried += int(keep.sum())
     return min(1.0, _LO_FACTOR * (hits + 1) / (tried + 2))
