@@ -362,13 +362,19 @@ def surround_main(args) -> None:
         RAYCAM_OPTIONS["max_iterations"] = args.max_iterations
     rng = np.random.default_rng(args.seed)
     results = {}
+    # --cells: only these cells are evaluated; every problem set is still drawn, so the cells
+    # keep the problems of the full run
+    cells = None if args.cells is None else set(args.cells.split(","))
     probs = [surround_problem(rng, outliers=args.outliers) for _ in range(args.problems)]
-    results[f"issue/3px/{args.outliers:.0%}"] = r = surround_evaluate(probs, 3.0, methods)
-    print(surround_fmt(f"issue 3px {args.outliers:.0%}", r), flush=True)
+    if cells is None or "issue" in cells:
+        results[f"issue/3px/{args.outliers:.0%}"] = r = surround_evaluate(probs, 3.0, methods)
+        print(surround_fmt(f"issue 3px {args.outliers:.0%}", r), flush=True)
     if not args.no_grid:
         for out_ratio in (float(v) for v in args.grid_outliers.split(",")):
             probs = [surround_problem(rng, outliers=out_ratio) for _ in range(args.grid_problems)]
             for thr in (float(v) for v in args.grid_thresholds.split(",")):
+                if cells is not None and f"{thr:g}px/{out_ratio:.0%}" not in cells:
+                    continue
                 results[f"grid/{thr:g}px/{out_ratio:.0%}"] = r = surround_evaluate(probs, thr, methods)
                 print(surround_fmt(f"grid {thr:g}px {out_ratio:.0%}", r), flush=True)
                 write_json(args.json, {"meta": run_metadata(), "results": results})  # a long run stopped early keeps its cells
@@ -405,6 +411,9 @@ def main() -> None:
     ap.add_argument("--no-grid", action="store_true", help="surround suite: the issue's setting only")
     ap.add_argument("--grid-outliers", default="0.1,0.3,0.5,0.7", help="surround suite: outlier ratios of the grid")
     ap.add_argument("--grid-thresholds", default="1,2,3,4", help="surround suite: thresholds (px) of the grid")
+    ap.add_argument("--cells", default=None,
+                    help="surround suite: evaluate only these cells, e.g. 'issue,3px/30%%,1px/70%%' (all problems are "
+                         "still drawn, so each cell has the problems of the full run)")
     ap.add_argument("--max-iterations", type=int, default=None,
                     help="surround suite: raycam's max_iterations (default: RelativePoseOptions')")
     args = ap.parse_args()

@@ -46,21 +46,40 @@ void set_ray_scales(const char* fn, Scales k1, Scales k2, raycam::RelposeData* D
 
 using Covs = CArr<double, nb::shape<-1, 3, 3>>;
 
-// The per-ray direction covariances (relative_pose.h, "Sampson"), row-major 3 x 3 each; size 0:
-// none (that side's scales). Symmetry and positivity are checked by the Python caller.
+// The per-ray direction covariances (relative_pose.h, "Sampson"), row-major 3 x 3 each, of the
+// rays of D (unit directions); size 0: none (that side's scales). Each must be finite, symmetric
+// and positive across its ray (its 2 x 2 block on the ray's tangent plane positive definite; the
+// part along the ray is ignored); the messages name the Python arguments.
 void set_ray_covariances(const char* fn, Covs c1, Covs c2, raycam::RelposeData* D) {
   const size_t n = static_cast<size_t>(D->size());
-  auto put = [&](const Covs& c, std::vector<Eigen::Matrix3d>* out) {
+  auto put = [&](const Covs& c, const char* name, const std::vector<Eigen::Vector3d>& dirs,
+                 std::vector<Eigen::Matrix3d>* out) {
     if (c.shape(0) == 0) return;
-    if (c.shape(0) != n) throw std::invalid_argument(std::string(fn) + ": ray covariances have the wrong size");
+    const std::string what = std::string(fn) + ": " + name;
+    if (c.shape(0) != n) throw std::invalid_argument(what + " has the wrong size");
     out->resize(n);
     for (size_t i = 0; i < n; ++i) {
-      (*out)[i] = Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(c.data() + 9 * i);
-      if (!(*out)[i].allFinite()) throw std::invalid_argument(std::string(fn) + ": ray covariances must be finite");
+      const Eigen::Matrix3d C = Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(c.data() + 9 * i);
+      auto row = [i] { return " at row " + std::to_string(i); };
+      if (!C.allFinite()) throw std::invalid_argument(what + " must be finite, got NaN or inf" + row());
+      const double scale = C.cwiseAbs().maxCoeff();
+      if (!((C - C.transpose()).cwiseAbs().maxCoeff() <= 1e-9 * scale))
+        throw std::invalid_argument(what + " must be symmetric, got an asymmetric matrix" + row());
+      const Eigen::Vector3d& u = dirs[i];
+      const Eigen::Vector3d e1 = u.cross(std::abs(u.x()) < 0.9 ? Eigen::Vector3d::UnitX() : Eigen::Vector3d::UnitY()).normalized();
+      const Eigen::Vector3d e2 = u.cross(e1);
+      const double a = e1.dot(C * e1), b = e1.dot(C * e2), d = e2.dot(C * e2);
+      const double tr = a + d, det = a * d - b * b;
+      // the smaller eigenvalue of the tangent block
+      const double low = 0.5 * (tr - std::sqrt(std::max(tr * tr - 4.0 * det, 0.0)));
+      if (!(low > 1e-12 * scale))
+        throw std::invalid_argument(what + " must be positive across each ray, got a smallest variance across the ray of " +
+                                    std::to_string(low) + row());
+      (*out)[i] = C;
     }
   };
-  put(c1, &D->cov1);
-  put(c2, &D->cov2);
+  put(c1, "ray_covariances1", D->d1, &D->cov1);
+  put(c2, "ray_covariances2", D->d2, &D->cov2);
 }
 
 nb::dict pose_dict(const raycam::Pose& p) {

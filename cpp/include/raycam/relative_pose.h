@@ -213,24 +213,28 @@ inline double relpose_residual_jacobian(const RelposeData& D, const Pose& pose, 
   const V6 dpu = dbw - aw * dc - c * daw;
   const bool cov = has_covariances(D);
   double a1 = ray_k1sq(D, i), a2 = ray_k2sq(D, i);
-  const double nn = n.squaredNorm();
-  if (cov) ray_noise(D, pose.R, i, n, nn, &a1, &a2);
-  const double q = a1 * ps * ps + a2 * pu * pu, sq = std::sqrt(q), sden = std::sqrt(den);
-  const double r = g * sden / sq;
-  // dr = dg sden / sq + g (-c dc / sden) / sq - g sden (a1 ps dps + a2 pu dpu) / q^(3/2)
-  *J = (sden / sq) * dg - (g * c / (sden * sq)) * dc - (g * sden / (q * sq)) * (a1 * ps * dps + a2 * pu * dpu);
-  if (cov) {  // - g sden (ps^2 da1 + pu^2 da2) / (2 q^(3/2)), da_j = dN_j / nn + 2 c a_j dc / nn (rotation only)
-    Eigen::Vector3d da1 = Eigen::Vector3d::Zero(), da2 = Eigen::Vector3d::Zero();
+  // with covariances: v_j = S_j' n (S1' = R S1 R^T), a_j = n.v_j / nn and their rotation
+  // derivatives da_j = dN_j / nn + 2 c a_j dc / nn
+  Eigen::Vector3d da1 = Eigen::Vector3d::Zero(), da2 = Eigen::Vector3d::Zero();
+  if (cov) {
+    const double nn = n.squaredNorm();
     if (!D.cov1.empty()) {
       const Eigen::Vector3d v = pose.R * (D.cov1[static_cast<size_t>(i)] * (pose.R.transpose() * n));
+      a1 = n.dot(v) / nn;
       da1 = (2.0 * (v.dot(d) * d2 - c * v + v.cross(n)) + 2.0 * c * a1 * n) / nn;
     }
     if (!D.cov2.empty()) {
       const Eigen::Vector3d v = D.cov2[static_cast<size_t>(i)] * n;
+      a2 = n.dot(v) / nn;
       da2 = (2.0 * (v.dot(d) * d2 - c * v) + 2.0 * c * a2 * n) / nn;
     }
-    J->head<3>() -= (0.5 * g * sden / (q * sq)) * (ps * ps * da1 + pu * pu * da2);
   }
+  const double q = a1 * ps * ps + a2 * pu * pu, sq = std::sqrt(q), sden = std::sqrt(den);
+  const double r = g * sden / sq;
+  // dr = dg sden / sq + g (-c dc / sden) / sq - g sden (a1 ps dps + a2 pu dpu) / q^(3/2)
+  *J = (sden / sq) * dg - (g * c / (sden * sq)) * dc - (g * sden / (q * sq)) * (a1 * ps * dps + a2 * pu * dpu);
+  // - g sden (ps^2 da1 + pu^2 da2) / (2 q^(3/2)) (rotation only)
+  if (cov) J->head<3>() -= (0.5 * g * sden / (q * sq)) * (ps * ps * da1 + pu * pu * da2);
   return r;
 }
 

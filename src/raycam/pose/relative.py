@@ -485,8 +485,8 @@ def estimate_relative_pose(
     options = check_options_type(fn, options, RelativePoseOptions)
     o1, d1, o2, d2 = _rays(fn, origins1, directions1, origins2, directions2, 8)
     k1, k2 = (_ray_scales(fn, name, k, o1.shape[0]) for name, k in (("ray_scales1", ray_scales1), ("ray_scales2", ray_scales2)))
-    c1, c2 = (_ray_covariances(fn, name, c, d) for name, c, d in (("ray_covariances1", ray_covariances1, d1),
-                                                                    ("ray_covariances2", ray_covariances2, d2)))
+    c1, c2 = (_ray_covariances(fn, name, c, o1.shape[0]) for name, c in (("ray_covariances1", ray_covariances1),
+                                                                            ("ray_covariances2", ray_covariances2)))
     if (c1 is not None or c2 is not None) and (k1 is not None or k2 is not None):
         raise ValueError(f"{fn}: give ray_scales1/2 or ray_covariances1/2, not both")
     check_choice(fn, "ray_scales_in", ray_scales_in, ("all", "refinement"))
@@ -575,25 +575,10 @@ def _ray_scales(fn: str, name: str, k, n: int) -> NDArray[np.float64] | None:
 _NO_COVARIANCES = np.empty((0, 3, 3))
 
 
-def _ray_covariances(fn: str, name: str, c, directions: NDArray[np.float64]) -> NDArray[np.float64] | None:
-    """(N,3,3) finite symmetric per-ray direction covariances, positive on each ray's tangent
-    plane (its smallest variance across the ray > 0), or None."""
-    if c is None:
-        return None
-    n = directions.shape[0]
-    c = as_float_array(fn, name, c, (n, 3, 3))
-    scale = np.abs(c).max(axis=(1, 2))
-    asym = np.flatnonzero(np.abs(c - c.transpose(0, 2, 1)).max(axis=(1, 2)) > 1e-9 * scale)
-    if asym.size:
-        raise ValueError(f"{fn}: {name} must be symmetric, got an asymmetric matrix at row {int(asym[0])}")
-    u = directions / np.linalg.norm(directions, axis=1, keepdims=True)
-    P = np.eye(3) - u[:, :, None] * u[:, None, :]  # the tangent plane's projector
-    across = np.linalg.eigvalsh(P @ c @ P)[:, 1]  # [0]: along the ray (zero), [1], [2]: across it
-    bad = np.flatnonzero(~(across > 1e-12 * scale))
-    if bad.size:
-        raise ValueError(f"{fn}: {name} must be positive across each ray, got a smallest variance across the ray of "
-                         f"{float(across[bad[0]])!r} at row {int(bad[0])}")
-    return c
+def _ray_covariances(fn: str, name: str, c, n: int) -> NDArray[np.float64] | None:
+    """(N,3,3) finite per-ray direction covariances, or None (symmetry and positivity across each
+    ray are checked natively, ``set_ray_covariances`` in cpp/bindings/relpose.cc)."""
+    return None if c is None else as_float_array(fn, name, c, (n, 3, 3))
 
 
 def _pair_squared_errors(pose: Pose, o1, d1, o2, d2, k1=None, k2=None, c1=None, c2=None) -> NDArray[np.float64]:
@@ -616,9 +601,9 @@ def _pair_squared_errors(pose: Pose, o1, d1, o2, d2, k1=None, k2=None, c1=None, 
         nn = np.einsum("ij,ij->i", n, n)
         if c1 is not None:
             m = n @ pose.R  # R^T n: the normal in frame 1
-            a1 = np.einsum("ni,nij,nj->n", m, c1, m) / nn
+            a1 = np.einsum("ni,ni->n", m, np.einsum("nij,nj->ni", c1, m)) / nn
         if c2 is not None:
-            a2 = np.einsum("ni,nij,nj->n", n, c2, n) / nn
+            a2 = np.einsum("ni,ni->n", n, np.einsum("nij,nj->ni", c2, n)) / nn
         e2 = g * g * den / (a1 * ps * ps + a2 * pu * pu)
     return np.where((den > 1e-12) & (ps > 0) & (pu > 0), e2, np.inf)
 

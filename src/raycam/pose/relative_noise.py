@@ -74,14 +74,17 @@ def ray_covariances_from_jacobians(dpixel_dpoint: ArrayLike, directions: ArrayLi
         raise ValueError(f"{fn}: directions must be non-zero, got a zero vector at row {int(np.argmin(norm))}")
     T = _tangent_bases(d / norm[:, None])
     A = J @ T  # (N,2,2): d pixel / d angle across the ray
-    det = np.linalg.det(A)
-    scale = np.abs(A).max(axis=(1, 2)) ** 2
-    bad = np.flatnonzero(~(np.abs(det) > 1e-12 * scale))
+    a, b, c, e = A[:, 0, 0], A[:, 0, 1], A[:, 1, 0], A[:, 1, 1]
+    det = a * e - b * c
+    bad = np.flatnonzero(~(np.abs(det) > 1e-12 * np.abs(A).max(axis=(1, 2)) ** 2))
     if bad.size:
         raise ValueError(f"{fn}: dpixel_dpoint must be invertible across its ray, got a singular one at row {int(bad[0])}")
-    B = T @ np.linalg.inv(A)  # (N,3,2): d direction / d pixel
-    C = (pixel_sigma / pixel_rad) ** 2 * (B @ B.transpose(0, 2, 1))
-    return 0.5 * (C + C.transpose(0, 2, 1))
+    # A^-1 A^-T in closed form (A^-1 = [[e, -b], [-c, a]] / det), times the noise in reference units
+    w = (pixel_sigma / pixel_rad) ** 2 / (det * det)
+    M = np.empty_like(A)
+    M[:, 0, 0], M[:, 1, 1] = w * (e * e + b * b), w * (c * c + a * a)
+    M[:, 0, 1] = M[:, 1, 0] = -w * (e * c + b * a)
+    return T @ M @ T.transpose(0, 2, 1)
 
 
 def ray_covariances(camera, directions: ArrayLike, origins: ArrayLike | None = None, *, pixel_rad: float | None = None,
