@@ -36,8 +36,10 @@ true inliers' share (``termination_ratio`` in the report). Method ``raycam-samps
 with per-ray direction covariances of 1 px image noise (``ray_covariances1/2``, from the rig's
 pinholes' analytic ``d pixel / d point`` through ``raycam.pose.relative_noise``), the Sampson
 error of the generalized epipolar constraint under image-plane noise, in scoring, local
-optimisation and the final refinement; ``raycam-sampsonref``: the same in the final refinement
-only (``ray_scales_in="refinement"``).
+optimisation and the final stage; ``raycam-sampsonfin``: the search on the plain angle, the final
+stage (its selections of pairs, refinement, inliers, scale and significance tests) with them
+(``ray_scales_in="final"``); ``raycam-sampsonref``: in the final refinement's LM only
+(``ray_scales_in="refinement"``).
 
 Usage: PYTHONPATH=src python benchmarks/bench_relative_pose.py [--problems 20] [--seed 12345]
        [--outliers 0.3] [--methods raycam,raycam-17pt,poselib,poselib-min20,pycolmap] [--json out.json]
@@ -260,6 +262,7 @@ SURROUND_RUNNERS = {"raycam": surround_raycam, "raycam-px": lambda d, thr: surro
                     "raycam-pxref": lambda d, thr: surround_raycam(d, thr, pixel_weights=True, scales_in="refinement"),
                     "raycam-thr": lambda d, thr: surround_raycam(d, thr, noise_corrected_ratio=False),
                     "raycam-sampson": lambda d, thr: surround_raycam(d, thr, sampson=True),
+                    "raycam-sampsonfin": lambda d, thr: surround_raycam(d, thr, sampson=True, scales_in="final"),
                     "raycam-sampsonref": lambda d, thr: surround_raycam(d, thr, sampson=True, scales_in="refinement"),
                     "poselib": surround_poselib}
 
@@ -325,7 +328,8 @@ def surround_evaluate(probs, thr_px, methods):
     shares = np.array([inlier_share_at_truth(d, truth, inl, thr_px) for d, truth, inl in probs])
     out["truth"] = {"inlier_ratio_inside_threshold": float(np.median(shares[:, 0])),
                     "true_inliers_inside_threshold": float(np.median(shares[:, 1]))}
-    for name in ("raycam", "raycam-px", "raycam-pxref", "raycam-thr", "raycam-sampson", "raycam-sampsonref"):
+    for name in ("raycam", "raycam-px", "raycam-pxref", "raycam-thr", "raycam-sampson", "raycam-sampsonfin",
+                 "raycam-sampsonref"):
         if name in out and "poselib" in out:
             out[name]["time_vs_poselib"] = out[name]["median_time_ms"] / out["poselib"]["median_time_ms"]
     return out

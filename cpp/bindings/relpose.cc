@@ -303,7 +303,7 @@ void bind_relpose(nb::module_& m) {
       [](Vec3s o1, Vec3s d1, Vec3s o2, Vec3s d2, double max_error_rad, int64_t max_iterations,
          int64_t min_iterations, double success_prob, uint64_t seed, int refine_iterations,
          int lo_iterations, int minimal_pairs, MArr<bool, nb::shape<-1>> inliers, Scales k1, Scales k2,
-         bool noise_corrected_ratio, bool scales_in_scoring, Covs c1, Covs c2) {
+         bool noise_corrected_ratio, int scales_in, Covs c1, Covs c2) {
         if (inliers.shape(0) != o1.shape(0))
           throw std::invalid_argument("estimate_relative_pose: inliers has the wrong size");
         if (minimal_pairs != 0 && (minimal_pairs < 6 || minimal_pairs > raycam::detail::kMinimalRelposeMaxPairs))
@@ -318,7 +318,9 @@ void bind_relpose(nb::module_& m) {
         opt.lo_iterations = lo_iterations;
         opt.minimal_pairs = minimal_pairs;
         opt.noise_corrected_ratio = noise_corrected_ratio;
-        opt.scales_in_scoring = scales_in_scoring;
+        if (scales_in < 0 || scales_in > 2)
+          throw std::invalid_argument("estimate_relative_pose: scales_in must be 0 (all), 1 (final) or 2 (refinement)");
+        opt.scales_in = static_cast<raycam::RelativePoseOptions::ScalesIn>(scales_in);
         raycam::RelativePoseEstimate r;
         raycam::RelposeData D;
         {
@@ -357,7 +359,7 @@ void bind_relpose(nb::module_& m) {
       "directions2"_a.noconvert(), "max_error_rad"_a, "max_iterations"_a, "min_iterations"_a,
       "success_prob"_a, "seed"_a, "refine_iterations"_a, "lo_iterations"_a,
       "minimal_pairs"_a, "inliers"_a.noconvert(), "ray_scales1"_a.noconvert(), "ray_scales2"_a.noconvert(),
-      "noise_corrected_ratio"_a, "scales_in_scoring"_a, "ray_covariances1"_a.noconvert(),
+      "noise_corrected_ratio"_a, "scales_in"_a, "ray_covariances1"_a.noconvert(),
       "ray_covariances2"_a.noconvert(),
       "LO-RANSAC generalized relative pose with LM refinement (dict result).");
 }

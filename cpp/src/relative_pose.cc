@@ -202,18 +202,23 @@ RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const Relative
   if (out.degeneracy == RelDegeneracy::locally_central || (out.degeneracy == RelDegeneracy::none && opt.minimal_pairs > 0))
     groups = group_relpose_pairs(D);
   const bool use_5p1 = groups.usable() && 2 * groups.num_grouped >= n;
-  // per-ray scales in the final refinement only: the search, every selection of pairs and
-  // the reported inliers on the plain angle (S), the refinement's residuals scaled (D)
+  // where the per-ray scales or covariances weigh (RelativePoseOptions::scales_in): the search on
+  // S, the final stage's selections of pairs, reported inliers and scale tests on F (each the
+  // plain angle where they do not weigh there), the refinement's residuals on D
+  using ScalesIn = RelativePoseOptions::ScalesIn;
   RelposeData plain;
-  const bool refine_only = !opt.scales_in_scoring && !(D.k1sq.empty() && D.k2sq.empty() && !detail::has_covariances(D));
-  if (refine_only) {
+  const bool weighted = !(D.k1sq.empty() && D.k2sq.empty() && !detail::has_covariances(D));
+  const bool plain_search = weighted && opt.scales_in != ScalesIn::all;
+  const bool plain_final = weighted && opt.scales_in == ScalesIn::refinement;
+  if (plain_search) {
     plain = D;
     plain.k1sq.clear();
     plain.k2sq.clear();
     plain.cov1.clear();
     plain.cov2.clear();
   }
-  const RelposeData& S = refine_only ? plain : D;
+  const RelposeData& S = plain_search ? plain : D;
+  const RelposeData& F = plain_final ? plain : D;
   const detail::RelposeEstimator est{&S, out.degeneracy, opt.lo_iterations, opt.max_error_rad * opt.max_error_rad,
                                      opt.minimal_pairs, &best, use_5p1 ? &groups : nullptr};
   RansacOptions ro;
@@ -231,7 +236,7 @@ RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const Relative
   std::vector<int64_t> inl;
   auto score = [&](const Pose& m) {
     double sc = 0.0;
-    for (int64_t i = 0; i < n; ++i) sc += std::min(est.squared_error(m, i), tau2);
+    for (int64_t i = 0; i < n; ++i) sc += std::min(detail::relpose_squared_error(F, m, i), tau2);
     return sc;
   };
   // The refinement's pairs: those within max(tau, 4 sigma) of the model, sigma the noise level
@@ -244,13 +249,13 @@ RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const Relative
   auto select = [&](double e2_max) {
     inl.clear();
     for (int64_t i = 0; i < n; ++i)
-      if (est.squared_error(best, i) < e2_max) inl.push_back(i);
+      if (detail::relpose_squared_error(F, best, i) < e2_max) inl.push_back(i);
   };
   for (int pass = 0; pass < 2; ++pass) {  // refine, re-select inliers, refine again
     select(tau2);
     if (static_cast<int>(inl.size()) < relpose_min_pairs(est.mode)) break;
     if (pass == 0) {
-      const double sigma = detail::robust_sigma(S, best, inl);
+      const double sigma = detail::robust_sigma(F, best, inl);
       window2 = std::max(tau2, kRefineWindowSigmas * kRefineWindowSigmas * sigma * sigma);
     }
     if (window2 > tau2) select(window2);
@@ -274,7 +279,7 @@ RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const Relative
   double ss = 0.0;
   int64_t count = 0;
   for (int64_t i = 0; i < n; ++i) {
-    const double e2 = est.squared_error(best, i);
+    const double e2 = detail::relpose_squared_error(F, best, i);
     if (e2 < tau2) { out.inliers[i] = 1; ss += e2; ++count; }
   }
   out.stats.num_inliers = count;
@@ -307,7 +312,7 @@ RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const Relative
     // the refinement only, as the significance test counts.
     select(window2);
     out.scale_pairs = inl;
-    const ScaleStats stats = relpose_scale_stats(S, inl, best, kMaxScaleShare);  // one covariance for both
+    const ScaleStats stats = relpose_scale_stats(F, inl, best, kMaxScaleShare);  // one covariance for both
     out.scale_sigma = stats.sigma;
     // Whether the scale hinges on a few pairs: refit without those that alone move it by more
     // than kMaxScaleShare of its sigma, and report how far the scale moves (the pose stays:
@@ -331,13 +336,13 @@ RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const Relative
       // the claim must hold without them too: their refit's sigma (surround rig, 3 px, 70 %
       // outliers: 25 % off at sigma 0.060, shift 0.113, and sigma 0.090 without them;
       // benchmarks/RESULTS.md, branch w-relfail)
-      out.scale_refit_sigma = relpose_scale_sigma(S, keep, alt);
+      out.scale_refit_sigma = relpose_scale_sigma(F, keep, alt);
     }
     // Whether one pair outside the window holds another scale that fits as well (surround rig,
     // 3 px, 70 % outliers: 20 % off at sigma 0.052 with no cross-camera inlier; the one true
     // cross-camera pair, 21 px off, fits a scale 17 % away as well and with sigma 0.006 there).
     if (std::isfinite(out.scale_sigma)) {
-      out.scale_shift_contested = relpose_contested_scale_shift(S, inl, best, stats, window2, opt.max_error_rad,
+      out.scale_shift_contested = relpose_contested_scale_shift(F, inl, best, stats, window2, opt.max_error_rad,
                                                                 opt.refine_iterations);
       out.scale_shift = std::max(out.scale_shift, out.scale_shift_contested);
     }

@@ -129,5 +129,5 @@ def test_scales_in_the_refinement_noise_free_exact(rng):
 
 def test_ray_scales_in_must_be_a_known_choice(rng):
     o1, d1, o2, d2, gt, inl = surround_problem(rng, 60, outliers=0.0)
-    with pytest.raises(ValueError, match="estimate_relative_pose: ray_scales_in must be one of 'all', 'refinement', got 'lo'"):
+    with pytest.raises(ValueError, match="estimate_relative_pose: ray_scales_in must be one of 'all', 'final', 'refinement', got 'lo'"):
         estimate_relative_pose(o1, d1, o2, d2, ray_scales_in="lo")

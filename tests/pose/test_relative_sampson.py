@@ -105,7 +105,7 @@ def test_absent_covariances_are_the_plain_estimator_bit_for_bit(rng):
     inl = np.zeros(300, dtype=bool)
     n = _core.estimate_relative_pose(o1, d1, o2, d2, opt.max_error_rad, opt.max_iterations, opt.min_iterations,
                                      opt.success_prob, opt.seed, opt.refine_iterations, opt.lo_iterations,
-                                     opt.minimal_pairs, inl, np.empty(0), np.empty(0), True, True, NONE, NONE)
+                                     opt.minimal_pairs, inl, np.empty(0), np.empty(0), True, 0, NONE, NONE)
     assert a.success
     for r in (b,):
         np.testing.assert_array_equal(r.pose.R, a.pose.R)
@@ -121,7 +121,7 @@ def test_absent_covariances_are_the_plain_estimator_bit_for_bit(rng):
     np.testing.assert_allclose(_native_residuals(o1, d1, o2, d2, a.pose)[front] ** 2, e2[front], rtol=1e-9)
 
 
-@pytest.mark.parametrize("where", ["all", "refinement"])
+@pytest.mark.parametrize("where", ["all", "final", "refinement"])
 def test_noise_free_exact_with_random_anisotropic_covariances(rng, where):
     o1, d1, o2, d2, gt, inl = surround_problem(rng, 400, outliers=0.3)
     c1, c2 = random_covariances(rng, 400), random_covariances(rng, 400, d2)
@@ -131,6 +131,23 @@ def test_noise_free_exact_with_random_anisotropic_covariances(rng, where):
     np.testing.assert_allclose(r.pose.R, gt.R, atol=1e-8)
     np.testing.assert_allclose(r.pose.t, gt.t, atol=1e-8)
     np.testing.assert_array_equal(r.inliers, inl)
+
+
+def test_final_stage_covariances_search_on_the_plain_angle(rng):
+    # ray_scales_in="final": RANSAC's model is the plain estimator's (same samples, same count),
+    # the reported inliers are those of the Sampson error at the final pose
+    o1, d1, o2, d2, _, _ = surround_problem(rng, 300, outliers=0.3, noise_px=1.0)
+    c1, c2 = random_covariances(rng, 300, d1), random_covariances(rng, 300, d2)
+    opt = RelativePoseOptions(max_error_rad=3 / F_PX, seed=5)
+    plain = estimate_relative_pose(o1, d1, o2, d2, opt)
+    r = estimate_relative_pose(o1, d1, o2, d2, opt, ray_covariances1=c1, ray_covariances2=c2, ray_scales_in="final")
+    ref = estimate_relative_pose(o1, d1, o2, d2, opt, ray_covariances1=c1, ray_covariances2=c2, ray_scales_in="refinement")
+    assert plain.success and r.success and r.iterations == plain.iterations == ref.iterations
+    assert r.ransac_stats["models"] == plain.ransac_stats["models"]
+    e2 = _pair_squared_errors(r.pose, o1, d1, o2, d2, c1=c1, c2=c2)
+    np.testing.assert_array_equal(r.inliers, e2 < opt.max_error_rad**2)
+    assert np.abs(r.pose.t - plain.pose.t).max() > 1e-4  # the covariances weigh in the fit
+    np.testing.assert_array_equal(ref.inliers, _pair_squared_errors(ref.pose, o1, d1, o2, d2) < opt.max_error_rad**2)
 
 
 def _pinhole_rig_pairs(rng, cam, n=3000, noise_px=1.0):

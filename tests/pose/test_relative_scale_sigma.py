@@ -137,7 +137,7 @@ def test_estimator_scale_sigma_is_the_reference_on_its_refinement_pairs():
     for thr in (1e-3, 4e-3):
         inl = np.zeros(len(o1), dtype=bool)
         r = _core.estimate_relative_pose(o1, d1, o2, d2, thr, 100000, 20, 0.999, 0, 20, 3, 6, inl,
-                                         np.empty(0), np.empty(0), True, True, np.empty((0, 3, 3)), np.empty((0, 3, 3)))
+                                         np.empty(0), np.empty(0), True, 0, np.empty((0, 3, 3)), np.empty((0, 3, 3)))
         pairs = np.asarray(r["scale_pairs"], dtype=np.int64)
         assert r["scale_observable"] and len(pairs) >= inl.sum() and np.all(np.isin(np.flatnonzero(inl), pairs))
         ref = _scale_sigma_reference(o1[pairs], d1[pairs], o2[pairs], d2[pairs], Pose(np.reshape(r["pose"]["R"], (3, 3)), np.asarray(r["pose"]["t"])))

@@ -82,9 +82,12 @@ struct RelativePoseOptions {
   // the adaptive bound counts the estimated true inliers, not those inside max_error_rad
   // (RansacOptions::noise_corrected_ratio, raycam/ransac.h)
   bool noise_corrected_ratio = true;
-  // with per-ray scales (RelposeData::k1sq, k2sq): false uses them in the final refinement
-  // only (scoring, local optimisation, inlier selection on the plain angle)
-  bool scales_in_scoring = true;
+  // with per-ray scales or covariances (RelposeData::k1sq, k2sq, cov1, cov2), where they weigh:
+  // all (scoring, local optimisation, the final stage), final (the search on the plain angle, the
+  // final stage with them: its selection of pairs, refinement, reported inliers and scale tests)
+  // or refinement (the final refinement's LM only: every selection of pairs on the plain angle)
+  enum class ScalesIn { all = 0, final_stage = 1, refinement = 2 };
+  ScalesIn scales_in = ScalesIn::all;
 };
 
 struct RelativePoseEstimate {

@@ -464,12 +464,16 @@ def estimate_relative_pose(
             axis spans ``cos(theta)**2 / f`` radially, ``cos(theta) / f`` tangentially) is
             weighted as image-plane noise. :func:`raycam.pose.relative_noise.ray_covariances`
             gives them from a camera. Not with ``ray_scales`` on the same call; a side without
-            them has the plain angle. ``ray_scales_in`` says where they weigh.
-        ray_scales_in: where the scales (or covariances) weigh: ``"all"`` (scoring, local optimisation, the
-            final refinement and the significance test) or ``"refinement"`` (the final
-            refinement only: the search, the inlier sets and the reported inliers on the plain
-            angle, so a pixel-like weighting does not tighten the threshold at the image
-            edge; benchmarks/RESULTS.md, branch w-relpose3).
+            them has the plain angle. ``ray_scales_in`` says where they weigh (``"final"``
+            recommended: benchmarks/RESULTS.md, branch w-samp).
+        ray_scales_in: where the scales (or covariances) weigh: ``"all"`` (scoring, local
+            optimisation, the final refinement and the significance test), ``"final"`` (the
+            search, RANSAC and its local optimisation, on the plain angle, so its model is the
+            plain estimator's; the final stage with them: its selections of pairs, the
+            refinement, the reported inliers, the scale tests and the significance test) or
+            ``"refinement"`` (the final refinement only: the search, the inlier sets and the
+            reported inliers on the plain angle, so a pixel-like weighting does not tighten the
+            threshold at the image edge; benchmarks/RESULTS.md, branch w-relpose3).
 
     Returns:
         RelativePoseResult: pose cam2_from_cam1, inliers (N,) bool, iterations, degeneracy
@@ -489,14 +493,14 @@ def estimate_relative_pose(
                                                                             ("ray_covariances2", ray_covariances2)))
     if (c1 is not None or c2 is not None) and (k1 is not None or k2 is not None):
         raise ValueError(f"{fn}: give ray_scales1/2 or ray_covariances1/2, not both")
-    check_choice(fn, "ray_scales_in", ray_scales_in, ("all", "refinement"))
+    check_choice(fn, "ray_scales_in", ray_scales_in, _SCALES_IN)
     inl = np.zeros(o1.shape[0], dtype=bool)
     op = options
     r = _core.estimate_relative_pose(
         o1, d1, o2, d2, float(op.max_error_rad), int(op.max_iterations), int(op.min_iterations), float(op.success_prob),
         int(op.seed), int(op.refine_iterations), int(op.lo_iterations), int(op.minimal_pairs) if op.sampler == "minimal" else 0, inl,
         np.empty(0) if k1 is None else k1, np.empty(0) if k2 is None else k2, bool(op.noise_corrected_ratio),
-        ray_scales_in == "all", _NO_COVARIANCES if c1 is None else c1, _NO_COVARIANCES if c2 is None else c2)
+        _SCALES_IN.index(ray_scales_in), _NO_COVARIANCES if c1 is None else c1, _NO_COVARIANCES if c2 is None else c2)
     if ray_scales_in == "refinement":
         k1 = k2 = c1 = c2 = None  # the significance test counts chance inliers as the scoring does
     ok = bool(r["success"])
@@ -571,6 +575,9 @@ def _ray_scales(fn: str, name: str, k, n: int) -> NDArray[np.float64] | None:
     return k
 
 
+#: where the per-ray scales or covariances weigh (estimate_relative_pose's ray_scales_in), in the
+#: native estimator's order (RelativePoseOptions::ScalesIn)
+_SCALES_IN = ("all", "final", "refinement")
 #: the native estimator's "no covariances" (a (0,3,3) array)
 _NO_COVARIANCES = np.empty((0, 3, 3))
 
