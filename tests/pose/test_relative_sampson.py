@@ -176,7 +176,7 @@ def test_pixel_noise_gives_unit_sampson_errors():
     cam = PinholeBrown(1280, 960, F_PX, F_PX, 639.5, 479.5)
     (o1, d1, c1, o2, d2, c2), gt = _pinhole_rig_pairs(rng, cam)
     e2 = _pair_squared_errors(gt, o1, d1, o2, d2, c1=c1, c2=c2) * F_PX**2
-    plain = _pair_squared_errors(gt, o1, d1, o2, d2) * F_PX**2 / 2  # per ray: two rays of unit variance
+    plain = _pair_squared_errors(gt, o1, d1, o2, d2) * F_PX**2  # 0.74: off-axis pixels are smaller angles
     assert abs(e2.mean() - 1.0) < 0.08 and abs(np.median(e2) - 0.455) < 0.05  # chi-square(1): mean 1, median 0.455
     assert plain.mean() < 0.85
 
