@@ -84,7 +84,9 @@ class RelativePoseResult:
         expected_null_dim: the dimension the ray geometry predicts (1 generic).
         side_nullity: per side, the dimension of the space of lines meeting all its rays
             (0 generic, 1 axial, >= 3 central).
-        rms_error_rad: RMS angular error of the inliers (estimator only, NaN otherwise).
+        rms_error_rad: RMS angular error of the inliers (estimator only, NaN otherwise; the
+            error of the final stage: in reference radians where per-ray scales or covariances
+            weigh there).
         min_inliers: the smallest inlier count that random pairs reach with probability below
             1 % over the hypotheses tried (estimator only; 0 otherwise): a pose with fewer
             inliers is not told apart from chance, and ``success`` is False.
