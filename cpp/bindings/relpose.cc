@@ -44,6 +44,44 @@ void set_ray_scales(const char* fn, Scales k1, Scales k2, raycam::RelposeData* D
   put(k2, &D->k2sq);
 }
 
+using Covs = CArr<double, nb::shape<-1, 3, 3>>;
+
+// The per-ray direction covariances (relative_pose.h, "Sampson"), row-major 3 x 3 each, of the
+// rays of D (unit directions); size 0: none (that side's scales). Each must be finite, symmetric
+// and positive across its ray (its 2 x 2 block on the ray's tangent plane positive definite; the
+// part along the ray is ignored); the messages name the Python arguments.
+void set_ray_covariances(const char* fn, Covs c1, Covs c2, raycam::RelposeData* D) {
+  const size_t n = static_cast<size_t>(D->size());
+  auto put = [&](const Covs& c, const char* name, const std::vector<Eigen::Vector3d>& dirs,
+                 std::vector<Eigen::Matrix3d>* out) {
+    if (c.shape(0) == 0) return;
+    const std::string what = std::string(fn) + ": " + name;
+    if (c.shape(0) != n) throw std::invalid_argument(what + " has the wrong size");
+    out->resize(n);
+    for (size_t i = 0; i < n; ++i) {
+      const Eigen::Matrix3d C = Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(c.data() + 9 * i);
+      auto row = [i] { return " at row " + std::to_string(i); };
+      if (!C.allFinite()) throw std::invalid_argument(what + " must be finite, got NaN or inf" + row());
+      const double scale = C.cwiseAbs().maxCoeff();
+      if (!((C - C.transpose()).cwiseAbs().maxCoeff() <= 1e-9 * scale))
+        throw std::invalid_argument(what + " must be symmetric, got an asymmetric matrix" + row());
+      const Eigen::Vector3d& u = dirs[i];
+      const Eigen::Vector3d e1 = u.cross(std::abs(u.x()) < 0.9 ? Eigen::Vector3d::UnitX() : Eigen::Vector3d::UnitY()).normalized();
+      const Eigen::Vector3d e2 = u.cross(e1);
+      const double a = e1.dot(C * e1), b = e1.dot(C * e2), d = e2.dot(C * e2);
+      const double tr = a + d, det = a * d - b * b;
+      // the smaller eigenvalue of the tangent block
+      const double low = 0.5 * (tr - std::sqrt(std::max(tr * tr - 4.0 * det, 0.0)));
+      if (!(low > 1e-12 * scale))
+        throw std::invalid_argument(what + " must be positive across each ray, got a smallest variance across the ray of " +
+                                    std::to_string(low) + row());
+      (*out)[i] = C;
+    }
+  };
+  put(c1, "ray_covariances1", D->d1, &D->cov1);
+  put(c2, "ray_covariances2", D->d2, &D->cov2);
+}
+
 nb::dict pose_dict(const raycam::Pose& p) {
   nb::dict d;
   std::vector<double> t(p.t.data(), p.t.data() + 3);
@@ -143,9 +181,10 @@ void bind_relpose(nb::module_& m) {
       "_relpose_residual_jacobian",
       [](Vec3s o1, Vec3s d1, Vec3s o2, Vec3s d2, CArr<double, nb::shape<3, 3>> R,
          CArr<double, nb::shape<3>> t, MArr<double, nb::shape<-1>> r,
-         MArr<double, nb::shape<-1, 6>> J, Scales k1, Scales k2) {
+         MArr<double, nb::shape<-1, 6>> J, Scales k1, Scales k2, Covs c1, Covs c2) {
         raycam::RelposeData D = prepare("_relpose_residual_jacobian", o1, d1, o2, d2);
         set_ray_scales("_relpose_residual_jacobian", k1, k2, &D);
+        set_ray_covariances("_relpose_residual_jacobian", c1, c2, &D);
         if (r.shape(0) != o1.shape(0) || J.shape(0) != o1.shape(0))
           throw std::invalid_argument("_relpose_residual_jacobian: inconsistent array sizes");
         raycam::Pose p;
@@ -161,6 +200,7 @@ void bind_relpose(nb::module_& m) {
       "origins1"_a.noconvert(), "directions1"_a.noconvert(), "origins2"_a.noconvert(),
       "directions2"_a.noconvert(), "R"_a.noconvert(), "t"_a.noconvert(), "r"_a.noconvert(),
       "J"_a.noconvert(), "ray_scales1"_a.noconvert(), "ray_scales2"_a.noconvert(),
+      "ray_covariances1"_a.noconvert(), "ray_covariances2"_a.noconvert(),
       "Testing: the refinement's residuals and analytic Jacobians (w, tau) for a pose in the "
       "normalised frame of the data.");
   m.def(
@@ -263,7 +303,7 @@ void bind_relpose(nb::module_& m) {
       [](Vec3s o1, Vec3s d1, Vec3s o2, Vec3s d2, double max_error_rad, int64_t max_iterations,
          int64_t min_iterations, double success_prob, uint64_t seed, int refine_iterations,
          int lo_iterations, int minimal_pairs, MArr<bool, nb::shape<-1>> inliers, Scales k1, Scales k2,
-         bool noise_corrected_ratio, bool scales_in_scoring) {
+         bool noise_corrected_ratio, int scales_in, Covs c1, Covs c2) {
         if (inliers.shape(0) != o1.shape(0))
           throw std::invalid_argument("estimate_relative_pose: inliers has the wrong size");
         if (minimal_pairs != 0 && (minimal_pairs < 6 || minimal_pairs > raycam::detail::kMinimalRelposeMaxPairs))
@@ -278,13 +318,16 @@ void bind_relpose(nb::module_& m) {
         opt.lo_iterations = lo_iterations;
         opt.minimal_pairs = minimal_pairs;
         opt.noise_corrected_ratio = noise_corrected_ratio;
-        opt.scales_in_scoring = scales_in_scoring;
+        if (scales_in < 0 || scales_in > 2)
+          throw std::invalid_argument("estimate_relative_pose: scales_in must be 0 (all), 1 (final) or 2 (refinement)");
+        opt.scales_in = static_cast<raycam::RelativePoseOptions::ScalesIn>(scales_in);
         raycam::RelativePoseEstimate r;
         raycam::RelposeData D;
         {
           nb::gil_scoped_release nogil;
           D = prepare("estimate_relative_pose", o1, d1, o2, d2);
           set_ray_scales("estimate_relative_pose", k1, k2, &D);
+          set_ray_covariances("estimate_relative_pose", c1, c2, &D);
           r = raycam::estimate_relative_pose(D, opt);
           for (size_t i = 0; i < r.inliers.size(); ++i) inliers.data()[i] = r.inliers[i] != 0;
         }
@@ -307,6 +350,8 @@ void bind_relpose(nb::module_& m) {
         out["scale_sigma"] = r.scale_sigma;
         out["scale_pairs"] = r.scale_pairs;
         out["scale_shift"] = r.scale_shift;
+        out["scale_shift_influential"] = r.scale_shift_influential;
+        out["scale_shift_contested"] = r.scale_shift_contested;
         out["scale_refit_sigma"] = r.scale_refit_sigma;
         return out;
       },
@@ -314,6 +359,7 @@ void bind_relpose(nb::module_& m) {
       "directions2"_a.noconvert(), "max_error_rad"_a, "max_iterations"_a, "min_iterations"_a,
       "success_prob"_a, "seed"_a, "refine_iterations"_a, "lo_iterations"_a,
       "minimal_pairs"_a, "inliers"_a.noconvert(), "ray_scales1"_a.noconvert(), "ray_scales2"_a.noconvert(),
-      "noise_corrected_ratio"_a = true, "scales_in_scoring"_a = true,
+      "noise_corrected_ratio"_a, "scales_in"_a, "ray_covariances1"_a.noconvert(),
+      "ray_covariances2"_a.noconvert(),
       "LO-RANSAC generalized relative pose with LM refinement (dict result).");
 }

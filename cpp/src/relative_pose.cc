@@ -26,14 +26,16 @@ constexpr double kMaxContestScale = 0.5;
 constexpr int kContestPairs = 3;
 constexpr double kContestInformation = 3.0;
 
-// The pairs idx of D in the frame f (origins centred and divided by its unit, directions and
-// ray scales as they are), and a pose between the normalised frame of D and f.
+// The pairs idx of D in the frame f (origins centred and divided by its unit, directions, ray
+// scales and covariances as they are), and a pose between the normalised frame of D and f.
 RelposeData in_frame(const RelposeData& D, const std::vector<int64_t>& idx, const OriginFrame& f) {
   const size_t n = idx.size();
   RelposeData L;
   for (auto* v : {&L.o1, &L.d1, &L.o2, &L.d2}) v->resize(n);
   if (!D.k1sq.empty()) L.k1sq.resize(n);
   if (!D.k2sq.empty()) L.k2sq.resize(n);
+  if (!D.cov1.empty()) L.cov1.resize(n);
+  if (!D.cov2.empty()) L.cov2.resize(n);
   for (size_t k = 0; k < n; ++k) {
     const int64_t i = idx[k];
     L.o1[k] = (D.o1[i] - f.shift) / f.scale;
@@ -42,6 +44,8 @@ RelposeData in_frame(const RelposeData& D, const std::vector<int64_t>& idx, cons
     L.d2[k] = D.d2[i];
     if (!D.k1sq.empty()) L.k1sq[k] = D.k1sq[i];
     if (!D.k2sq.empty()) L.k2sq[k] = D.k2sq[i];
+    if (!D.cov1.empty()) L.cov1[k] = D.cov1[static_cast<size_t>(i)];
+    if (!D.cov2.empty()) L.cov2[k] = D.cov2[static_cast<size_t>(i)];
   }
   return L;
 }
@@ -150,29 +154,30 @@ double relpose_contested_scale_shift(const RelposeData& D, const std::vector<int
   const size_t m = std::min<size_t>(starts.size(), kContestPairs);
   std::partial_sort(starts.begin(), starts.begin() + static_cast<std::ptrdiff_t>(m), starts.end(),
                     [](const auto& a, const auto& b) { return std::abs(a.first) < std::abs(b.first); });
-  auto score = [&](const Pose& x) {
+  // the sum of min(e^2, window2) over all pairs at x, and the pairs within window2 (one pass)
+  auto score_window = [&](const Pose& x, std::vector<int64_t>* w) {
     double sc = 0.0;
-    for (int64_t i = 0; i < n; ++i) sc += std::min(detail::relpose_squared_error(D, x, i), window2);
+    w->clear();
+    for (int64_t i = 0; i < n; ++i) {
+      const double e2 = detail::relpose_squared_error(D, x, i);
+      sc += std::min(e2, window2);
+      if (e2 < window2) w->push_back(i);
+    }
     return sc;
   };
-  auto window = [&](const Pose& x) {
-    std::vector<int64_t> w;
-    for (int64_t i = 0; i < n; ++i)
-      if (detail::relpose_squared_error(D, x, i) < window2) w.push_back(i);
-    return w;
-  };
   auto length = [&](const Pose& x) { return pose_in_frame(x, f).t.norm(); };
-  const double score0 = score(p), length0 = length(p);
+  std::vector<int64_t> pairs;
+  const double score0 = score_window(p, &pairs), length0 = length(p);
   double shift = 0.0;
   for (size_t s = 0; s < m; ++s) {
     const auto [ds, k] = starts[s];
     const Eigen::Matrix<double, 6, 1> step = ds * stats.profile;
     Pose alt = pose_from_frame(Pose{detail::so3_exp(step.head<3>()) * q.R, q.t + step.tail<3>()}, f);
-    std::vector<int64_t> pairs = window(alt);
+    score_window(alt, &pairs);
     if (!std::binary_search(pairs.begin(), pairs.end(), k)) pairs.insert(std::lower_bound(pairs.begin(), pairs.end(), k), k);
     detail::refine_relpose(D, pairs, iterations, loss_scale, &alt);
-    if (!(detail::relpose_squared_error(D, alt, k) < window2) || score(alt) > score0 + window2) continue;
-    if (!(relpose_scale_sigma(D, window(alt), alt) * kContestInformation <= stats.sigma)) continue;
+    if (!(detail::relpose_squared_error(D, alt, k) < window2) || score_window(alt, &pairs) > score0 + window2) continue;
+    if (!(relpose_scale_sigma(D, pairs, alt) * kContestInformation <= stats.sigma)) continue;
     shift = std::max(shift, std::abs(length(alt) / length0 - 1.0));
   }
   return shift;
@@ -197,16 +202,23 @@ RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const Relative
   if (out.degeneracy == RelDegeneracy::locally_central || (out.degeneracy == RelDegeneracy::none && opt.minimal_pairs > 0))
     groups = group_relpose_pairs(D);
   const bool use_5p1 = groups.usable() && 2 * groups.num_grouped >= n;
-  // per-ray scales in the final refinement only: the search, every selection of pairs and
-  // the reported inliers on the plain angle (S), the refinement's residuals scaled (D)
+  // where the per-ray scales or covariances weigh (RelativePoseOptions::scales_in): the search on
+  // S, the final stage's selections of pairs, reported inliers and scale tests on F (each the
+  // plain angle where they do not weigh there), the refinement's residuals on D
+  using ScalesIn = RelativePoseOptions::ScalesIn;
   RelposeData plain;
-  const bool refine_only = !opt.scales_in_scoring && !(D.k1sq.empty() && D.k2sq.empty());
-  if (refine_only) {
+  const bool weighted = !(D.k1sq.empty() && D.k2sq.empty() && !detail::has_covariances(D));
+  const bool plain_search = weighted && opt.scales_in != ScalesIn::all;
+  const bool plain_final = weighted && opt.scales_in == ScalesIn::refinement;
+  if (plain_search) {
     plain = D;
     plain.k1sq.clear();
     plain.k2sq.clear();
+    plain.cov1.clear();
+    plain.cov2.clear();
   }
-  const RelposeData& S = refine_only ? plain : D;
+  const RelposeData& S = plain_search ? plain : D;
+  const RelposeData& F = plain_final ? plain : D;
   const detail::RelposeEstimator est{&S, out.degeneracy, opt.lo_iterations, opt.max_error_rad * opt.max_error_rad,
                                      opt.minimal_pairs, &best, use_5p1 ? &groups : nullptr};
   RansacOptions ro;
@@ -224,7 +236,7 @@ RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const Relative
   std::vector<int64_t> inl;
   auto score = [&](const Pose& m) {
     double sc = 0.0;
-    for (int64_t i = 0; i < n; ++i) sc += std::min(est.squared_error(m, i), tau2);
+    for (int64_t i = 0; i < n; ++i) sc += std::min(detail::relpose_squared_error(F, m, i), tau2);
     return sc;
   };
   // The refinement's pairs: those within max(tau, 4 sigma) of the model, sigma the noise level
@@ -237,13 +249,13 @@ RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const Relative
   auto select = [&](double e2_max) {
     inl.clear();
     for (int64_t i = 0; i < n; ++i)
-      if (est.squared_error(best, i) < e2_max) inl.push_back(i);
+      if (detail::relpose_squared_error(F, best, i) < e2_max) inl.push_back(i);
   };
   for (int pass = 0; pass < 2; ++pass) {  // refine, re-select inliers, refine again
     select(tau2);
     if (static_cast<int>(inl.size()) < relpose_min_pairs(est.mode)) break;
     if (pass == 0) {
-      const double sigma = detail::robust_sigma(S, best, inl);
+      const double sigma = detail::robust_sigma(F, best, inl);
       window2 = std::max(tau2, kRefineWindowSigmas * kRefineWindowSigmas * sigma * sigma);
     }
     if (window2 > tau2) select(window2);
@@ -267,7 +279,7 @@ RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const Relative
   double ss = 0.0;
   int64_t count = 0;
   for (int64_t i = 0; i < n; ++i) {
-    const double e2 = est.squared_error(best, i);
+    const double e2 = detail::relpose_squared_error(F, best, i);
     if (e2 < tau2) { out.inliers[i] = 1; ss += e2; ++count; }
   }
   out.stats.num_inliers = count;
@@ -300,7 +312,7 @@ RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const Relative
     // the refinement only, as the significance test counts.
     select(window2);
     out.scale_pairs = inl;
-    const ScaleStats stats = relpose_scale_stats(S, inl, best, kMaxScaleShare);  // one covariance for both
+    const ScaleStats stats = relpose_scale_stats(F, inl, best, kMaxScaleShare);  // one covariance for both
     out.scale_sigma = stats.sigma;
     // Whether the scale hinges on a few pairs: refit without those that alone move it by more
     // than kMaxScaleShare of its sigma, and report how far the scale moves (the pose stays:
@@ -310,7 +322,7 @@ RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const Relative
     // without them; benchmarks/RESULTS.md, branch w-relpose4).
     const std::vector<int64_t>& drop = stats.influential;
     if (std::isfinite(out.scale_sigma)) {
-      out.scale_shift = 0.0;
+      out.scale_shift = out.scale_shift_influential = 0.0;
       out.scale_refit_sigma = out.scale_sigma;
     }
     if (std::isfinite(out.scale_sigma) && !drop.empty()) {
@@ -320,18 +332,20 @@ RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const Relative
       detail::refine_relpose(D, keep, opt.refine_iterations, opt.max_error_rad, &alt);
       // (lengths in the frame of these pairs, built once by the covariance)
       auto length = [&](const Pose& q) { return pose_in_frame(q, stats.frame).t.norm(); };
-      out.scale_shift = std::abs(length(alt) / length(best) - 1.0);
+      out.scale_shift = out.scale_shift_influential = std::abs(length(alt) / length(best) - 1.0);
       // the claim must hold without them too: their refit's sigma (surround rig, 3 px, 70 %
       // outliers: 25 % off at sigma 0.060, shift 0.113, and sigma 0.090 without them;
       // benchmarks/RESULTS.md, branch w-relfail)
-      out.scale_refit_sigma = relpose_scale_sigma(S, keep, alt);
+      out.scale_refit_sigma = relpose_scale_sigma(F, keep, alt);
     }
     // Whether one pair outside the window holds another scale that fits as well (surround rig,
     // 3 px, 70 % outliers: 20 % off at sigma 0.052 with no cross-camera inlier; the one true
     // cross-camera pair, 21 px off, fits a scale 17 % away as well and with sigma 0.006 there).
-    if (std::isfinite(out.scale_sigma))
-      out.scale_shift = std::max(out.scale_shift, relpose_contested_scale_shift(S, inl, best, stats, window2,
-                                                                                opt.max_error_rad, opt.refine_iterations));
+    if (std::isfinite(out.scale_sigma)) {
+      out.scale_shift_contested = relpose_contested_scale_shift(F, inl, best, stats, window2, opt.max_error_rad,
+                                                                opt.refine_iterations);
+      out.scale_shift = std::max(out.scale_shift, out.scale_shift_contested);
+    }
   }
   out.pose = D.to_original(best);
   out.success = count >= relpose_min_pairs(est.mode);
