@@ -19,6 +19,7 @@ from .relative import (
     gen_relpose_minimal,
     relpose_5pt,
 )
+from .relative_noise import ray_covariances, ray_covariances_from_jacobians
 
 __all__ = [
     "DEGENERACIES",
@@ -30,6 +31,8 @@ __all__ = [
     "gen_relpose_17pt_batch",
     "gen_relpose_minimal",
     "relpose_5pt",
+    "ray_covariances",
+    "ray_covariances_from_jacobians",
     "AbsolutePoseOptions",
     "AbsolutePoseResult",
     "estimate_absolute_pose",
