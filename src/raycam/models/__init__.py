@@ -2,7 +2,7 @@
 
 from .camera import Camera
 from .generic import KINDS, GenericCamera, PixelGrid
-from .parametric import PARAMETRIC_MODELS, KannalaBrandt, PinholeBrown, UnifiedOmni
+from .parametric import PARAMETRIC_MODELS, KannalaBrandt, KannalaBrandtAxial, PinholeBrown, UnifiedOmni
 from .spline import SplineCentral, SplineGrid
 from .spline_noncentral import SplineAxial, SplineNoncentral
 
@@ -27,5 +27,5 @@ def load_camera(path):
     return PARAMETRIC_MODELS[model].load(path)
 
 
-__all__ = ["Camera", "GenericCamera", "KINDS", "KannalaBrandt", "PARAMETRIC_MODELS", "PinholeBrown", "PixelGrid",
+__all__ = ["Camera", "GenericCamera", "KINDS", "KannalaBrandt", "KannalaBrandtAxial", "PARAMETRIC_MODELS", "PinholeBrown", "PixelGrid",
            "SplineAxial", "SplineCentral", "SplineGrid", "SplineNoncentral", "UnifiedOmni", "load_camera"]

@@ -21,7 +21,7 @@ model's injective region.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, ClassVar
 
 import numpy as np
@@ -32,7 +32,7 @@ from ..geometry import Rays
 from ._checks import finite_number, positive_int
 from ._newton import newton_2d
 
-__all__ = ["PinholeBrown", "KannalaBrandt", "UnifiedOmni", "PARAMETRIC_MODELS"]
+__all__ = ["PinholeBrown", "KannalaBrandt", "KannalaBrandtAxial", "UnifiedOmni", "PARAMETRIC_MODELS"]
 
 _NEWTON_ITERS = 50
 _SCAN = 20000  # samples used to find where a radial distortion stops being monotonic
@@ -185,6 +185,8 @@ class _Parametric:
 
     MODEL: str  # the camera file's model string
     _NAME_SETS: tuple  # the parameter names, one tuple per allowed size of ``params``
+    central: ClassVar[bool] = True  # every ray through the origin (KannalaBrandtAxial: False)
+    axial: ClassVar[bool] = False  # every ray meets the z axis (and the rays are not all central)
 
     @property
     def param_names(self) -> tuple[str, ...]:
@@ -432,7 +434,20 @@ class PinholeBrown(_Parametric):
 # ---------------------------------------------------------------- Kannala-Brandt
 
 @dataclass(frozen=True)
-class KannalaBrandt(_Parametric):
+class _KannalaBrandtFields(_Parametric):
+    """The fields of :class:`KannalaBrandt` and :class:`KannalaBrandtAxial`."""
+
+    width: int
+    height: int
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    k: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class KannalaBrandt(_KannalaBrandtFields):
     """Kannala-Brandt fisheye, OpenCV's ``cv2.fisheye`` model (skew alpha = 0).
 
     With theta the angle between the point and the optical axis (atan2, so points behind the
@@ -452,13 +467,6 @@ class KannalaBrandt(_Parametric):
 
     MODEL: ClassVar[str] = "kannala-brandt"
     _NAME_SETS: ClassVar[tuple] = (("fx", "fy", "cx", "cy", "k1", "k2", "k3", "k4"),)
-    width: int
-    height: int
-    fx: float
-    fy: float
-    cx: float
-    cy: float
-    k: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
     _theta_max: float = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -486,12 +494,22 @@ class KannalaBrandt(_Parametric):
         return 1 + t2 * (3 * k1 + t2 * (5 * k2 + t2 * (7 * k3 + t2 * 9 * k4)))
 
     def _project(self, P, jac=True):
-        X, Y, Z = P[:, 0], P[:, 1], P[:, 2]
-        rho = np.hypot(X, Y)
+        rho, Z = np.hypot(P[:, 0], P[:, 1]), P[:, 2]
         n2 = rho * rho + Z * Z
-        valid = n2 > 0
-        theta = np.arctan2(rho, Z)
-        valid &= theta < self._theta_max
+        n2s = np.where(n2 > 0, n2, 1.0)
+        # d theta / d rho and d theta / dZ of theta = atan2(rho, Z)
+        out = self._at_angle(P, np.arctan2(rho, Z), n2 > 0, (Z / n2s, -rho / n2s) if jac else None)
+        return out[:4]
+
+    def _at_angle(self, P, theta, valid, dtheta):
+        """Pixels of the points ``P`` (N,3) seen at the polar angle ``theta`` (N,) on their
+        azimuth, and ``valid`` (N,) (a copy, also False at or beyond the fold ``_theta_max``).
+        ``dtheta``: None (no Jacobians), or (d theta / d rho, d theta / dZ), each (N,), rho the
+        point's distance from the axis. Returns pix (N,2), valid, dpixel_dpoint (N,2,3),
+        dpixel_dparams (N,2,8) and dpixel_dtheta (N,2) (None for each without ``dtheta``)."""
+        X, Y = P[:, 0], P[:, 1]
+        rho = np.hypot(X, Y)
+        valid = valid & (theta < self._theta_max)
         on_axis = rho == 0
         rs = np.where(on_axis, 1.0, rho)
         cphi, sphi = np.where(on_axis, 0.0, X / rs), np.where(on_axis, 0.0, Y / rs)
@@ -499,28 +517,29 @@ class KannalaBrandt(_Parametric):
         f = np.array([self.fx, self.fy])
         c = np.stack([cphi, sphi], axis=1)
         pix = f * td[:, None] * c + np.array([self.cx, self.cy])
-        if not jac:
-            return pix, valid, None, None
+        if dtheta is None:
+            return pix, valid, None, None, None
         # d theta / dP and d(cos phi, sin phi) / dP
-        n2s = np.where(valid, n2, 1.0)
-        dth = np.stack([Z * cphi, Z * sphi, -rho], axis=1) / n2s[:, None]
+        dth_drho, dth_dz = (np.where(valid, d, 0.0) for d in dtheta)
+        dth = np.stack([dth_drho * cphi, dth_drho * sphi, dth_dz], axis=1)
         dc = np.zeros((len(P), 2, 3))
         r3 = rs**3
         dc[:, 0, 0], dc[:, 0, 1] = Y * Y / r3, -X * Y / r3
         dc[:, 1, 0], dc[:, 1, 1] = -X * Y / r3, X * X / r3
-        dtd = self._dtheta_d(theta)
-        dp = f[None, :, None] * (dtd[:, None, None] * c[:, :, None] * dth[:, None, :] + td[:, None, None] * dc)
-        # on the axis the azimuth is undefined but the limit is a pinhole: d(x',y')/d(X,Y) = I/Z
+        dpix_dth = f * self._dtheta_d(theta)[:, None] * c
+        dp = dpix_dth[:, :, None] * dth[:, None, :] + f[None, :, None] * td[:, None, None] * dc
+        # on the axis the azimuth is undefined but the limit is a pinhole: d(x',y')/d(X,Y) =
+        # I d theta / d rho (1 / Z for a central camera)
         ax = np.flatnonzero(on_axis & valid)
         dp[ax] = 0.0
-        dp[ax, 0, 0], dp[ax, 1, 1] = self.fx / Z[ax], self.fy / Z[ax]
+        dp[ax, 0, 0], dp[ax, 1, 1] = self.fx * dth_drho[ax], self.fy * dth_drho[ax]
         dk = np.zeros((len(P), 2, 8))
         dk[:, 0, 0], dk[:, 1, 1] = td * cphi, td * sphi
         dk[:, 0, 2] = dk[:, 1, 3] = 1.0
         for i in range(4):
             tp = theta ** (2 * i + 3)
             dk[:, :, 4 + i] = f * tp[:, None] * c
-        return pix, valid, dp, dk
+        return pix, valid, dp, dk, dpix_dth
 
     def _unproject(self, q):
         m = np.stack([(q[:, 0] - self.cx) / self.fx, (q[:, 1] - self.cy) / self.fy], axis=1)
@@ -545,6 +564,164 @@ class KannalaBrandt(_Parametric):
         s = np.where(td > 0, np.sin(t) / tds, 0.0)
         d = np.stack([m[:, 0] * s, m[:, 1] * s, np.cos(t)], axis=1)
         return d, ok
+
+
+# ---------------------------------------------------------------- Kannala-Brandt, moving entrance pupil
+
+@dataclass(frozen=True)
+class KannalaBrandtAxial(_KannalaBrandtFields):
+    """Axial Kannala-Brandt camera: the rays leave from a point that moves along the optical axis
+    with the ray's angle (the entrance pupil of a wide-angle lens, Gennery 2006; a mirror of
+    revolution on the camera's axis is of the same class).
+
+    A pixel's ray has the polar angle theta and the azimuth phi of :class:`KannalaBrandt` (its
+    pixel -> theta, the same parameters) and leaves from the point of the z axis::
+
+        origin = (0, 0, s(theta)),  s(theta) = e1 theta^2 + e2 theta^4
+        direction = (sin theta cos phi, sin theta sin phi, cos theta)
+
+    s has no constant term: a constant shift of every origin along z is the frame's gauge (the
+    poses take it), so the camera frame has the pupil of the axis ray (theta = 0) at the origin,
+    z the optical axis, x towards +u. e1, e2 are lengths (the unit of the points; a corner
+    calibration's target unit). e1 = e2 = 0 is exactly :class:`KannalaBrandt`.
+
+    Projection of a point (X, Y, Z): on its azimuth's half-plane (rho = hypot(X, Y), Z), theta
+    solves ``F(theta) = rho cos theta - (Z - s(theta)) sin theta = 0`` with the point ahead of
+    the origin (``lam = rho sin theta + (Z - s) cos theta > 0``); Newton from the central angle
+    atan2(rho, Z), then KB's pixel of theta. ``valid`` is False (outputs NaN) where Newton does
+    not converge, the point is not ahead of its ray's origin, ``F`` does not decrease at the
+    root (``dF/dtheta = -lam + s'(theta) sin theta < 0``: else neighbouring rays cross there
+    and the projection is not locally one-to-one), or theta is at or beyond KB's fold. The
+    Jacobians follow from the implicit function theorem on ``F``. Where the pupil moves by as
+    much as a point's distance the family's rays cross and a point may lie on several of them
+    (the model is not one-to-one there): the root reached from the central angle is returned.
+
+    Args:
+        width, height: image size in pixels.
+        fx, fy, cx, cy: in pixels.
+        k: (k1, k2, k3, k4), as :class:`KannalaBrandt`.
+        e: (e1, e2), the pupil's shift along z (length units).
+
+    ``params`` = (fx, fy, cx, cy, k1, k2, k3, k4, e1, e2), P = 10. ``unproject`` gives the unit
+    directions only; ``rays`` the lines (origins on the z axis).
+    """
+
+    MODEL: ClassVar[str] = "kannala-brandt-axial"
+    _NAME_SETS: ClassVar[tuple] = (("fx", "fy", "cx", "cy", "k1", "k2", "k3", "k4", "e1", "e2"),)
+    central: ClassVar[bool] = False
+    axial: ClassVar[bool] = True
+    #: the axis every ray meets (the camera frame's z axis)
+    axis_point: ClassVar[tuple] = (0.0, 0.0, 0.0)
+    axis_direction: ClassVar[tuple] = (0.0, 0.0, 1.0)
+    e: tuple[float, float] = (0.0, 0.0)
+    _kb: Any = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        kb = KannalaBrandt(self.width, self.height, self.fx, self.fy, self.cx, self.cy, k=self.k)
+        for nm in ("width", "height", "fx", "fy", "cx", "cy", "k"):
+            object.__setattr__(self, nm, getattr(kb, nm))
+        object.__setattr__(self, "e", _check_coeffs("KannalaBrandtAxial", "e", self.e, (2,)))
+        object.__setattr__(self, "_kb", kb)
+
+    @property
+    def params(self) -> NDArray[np.float64]:
+        return np.array([self.fx, self.fy, self.cx, self.cy, *self.k, *self.e])
+
+    @classmethod
+    def from_params(cls, params: ArrayLike, width: int, height: int) -> "KannalaBrandtAxial":
+        p = as_float_array("KannalaBrandtAxial.from_params", "params", params, (10,))
+        return cls(width, height, *p[:4], k=tuple(p[4:8]), e=tuple(p[8:]))
+
+    def scaled_lengths(self, factor: float) -> "KannalaBrandtAxial":
+        """The same camera with lengths in a unit ``factor`` times smaller (e times ``factor``):
+        its pixels of points times ``factor`` are this camera's pixels of the points."""
+        factor = check_positive("KannalaBrandtAxial.scaled_lengths", "factor", factor)
+        return replace(self, e=tuple(factor * x for x in self.e))
+
+    def pupil(self, theta: ArrayLike) -> NDArray[np.float64]:
+        """s(theta) (N,): the z of the origin of the rays at polar angle ``theta`` (N,) (rad)."""
+        t2 = np.asarray(theta, dtype=np.float64) ** 2
+        return t2 * (self.e[0] + t2 * self.e[1])
+
+    def _dpupil(self, t):
+        t2 = t * t
+        return t * (2 * self.e[0] + 4 * self.e[1] * t2)
+
+    def _project(self, P, jac=True):
+        rho, Z = np.hypot(P[:, 0], P[:, 1]), P[:, 2]
+        theta = np.arctan2(rho, Z)
+        valid = rho * rho + Z * Z > 0
+        if any(self.e):  # else the central angle is the root
+            theta, ok = self._solve(rho, Z, theta)
+            valid &= ok
+        s = self.pupil(theta)
+        sin, cos = np.sin(theta), np.cos(theta)
+        dF = -(rho * sin + (Z - s) * cos) + self._dpupil(theta) * sin  # dF / d theta at the root
+        valid &= dF < 0
+        dFs = np.where(valid, dF, -1.0)
+        # implicit function theorem on F(theta; rho, Z, e) = 0
+        dtheta = (-cos / dFs, sin / dFs) if jac else None
+        pix, valid, dp, dk, dpix_dth = self._kb._at_angle(P, theta, valid, dtheta)
+        if not jac:
+            return pix, valid, None, None
+        de = -(sin / dFs)[:, None] * np.stack([theta**2, theta**4], axis=1)  # d theta / d(e1, e2)
+        dk = np.concatenate([dk, dpix_dth[:, :, None] * de[:, None, :]], axis=2)
+        return pix, valid, dp, dk
+
+    def _solve(self, rho, Z, theta):
+        """Newton on F(theta) = 0 from ``theta`` (the central angle), kept in [0, pi]. Returns
+        theta (N,) and converged (N,) (|F| within 1e-12 of the point's distance from the origin)."""
+        t = theta.copy()
+        active = np.arange(len(t))
+        for _ in range(_NEWTON_ITERS):
+            ta, r, z = t[active], rho[active], Z[active]
+            s, sin, cos = self.pupil(ta), np.sin(ta), np.cos(ta)
+            F = r * cos - (z - s) * sin
+            dF = -(r * sin + (z - s) * cos) + self._dpupil(ta) * sin
+            step = np.where(dF != 0, F / np.where(dF != 0, dF, 1.0), 0.0)
+            tn = np.clip(ta - step, 0.0, math.pi)
+            t[active] = tn
+            active = active[np.abs(tn - ta) > 1e-15 * (1.0 + ta)]
+            if not active.size:
+                break
+        s = self.pupil(t)
+        F = rho * np.cos(t) - (Z - s) * np.sin(t)
+        lam = rho * np.sin(t) + (Z - s) * np.cos(t)
+        ok = np.isfinite(t) & (np.abs(F) <= 1e-12 * np.hypot(rho, Z - s)) & (lam > 0)
+        return t, ok
+
+    def _unproject(self, q):
+        return self._kb._unproject(q)
+
+    def rays(self, pixels: ArrayLike) -> tuple[Rays, NDArray[np.bool_]]:
+        """Rays of pixels (the Camera protocol's lookup): origins (0, 0, s(theta)) on the z axis,
+        the unit directions of :meth:`unproject`; NaN rows where not ``valid``.
+
+        Args:
+            pixels: (N,2) or (2,) pixel positions (u, v).
+
+        Returns:
+            rays: (N) :class:`raycam.geometry.Rays` in the camera frame.
+            valid: (N,) bool (a bool for one pixel), as :meth:`unproject`.
+        """
+        q, single = _pixels("KannalaBrandtAxial.rays", pixels)
+        d, valid = self._unproject(q)
+        o = np.zeros_like(d)
+        o[:, 2] = self.pupil(np.arctan2(np.hypot(d[:, 0], d[:, 1]), d[:, 2]))
+        r = Rays.masked(o, d, valid)
+        return r, (bool(valid[0]) if single else valid)
+
+    def to_generic(self, step: int = 1, mask: ArrayLike | None = None):
+        """Sample this model as an axial :class:`~raycam.models.GenericCamera` (axis z through the
+        origin) on the grid of :meth:`KannalaBrandt.to_generic` (same ``step`` and ``mask``)."""
+        from .generic import GenericCamera
+
+        cen = self._kb.to_generic(step, mask)
+        d = cen.directions
+        pos = self.pupil(np.arctan2(np.hypot(d[..., 0], d[..., 1]), d[..., 2]))
+        return GenericCamera.axial(np.zeros(3), np.array([0.0, 0.0, 1.0]), pos, d, width=self.width,
+                                   height=self.height, grid=cen.grid, mask=cen.mask, ref_direction=(0.0, 0.0, 1.0),
+                                   metadata={"source_model": repr(self)})
 
 
 # ---------------------------------------------------------------- unified (Mei)
@@ -637,4 +814,4 @@ class UnifiedOmni(_Parametric):
         return s / np.linalg.norm(s, axis=1, keepdims=True), ok
 
 
-PARAMETRIC_MODELS = {cls.MODEL: cls for cls in (PinholeBrown, KannalaBrandt, UnifiedOmni)}
+PARAMETRIC_MODELS = {cls.MODEL: cls for cls in (PinholeBrown, KannalaBrandt, KannalaBrandtAxial, UnifiedOmni)}
