@@ -419,9 +419,15 @@ NC_MODEL = "spline-axial"
 
 
 def noncentral_calibration(cs, model: str | None = None):
-    """The library's non-central corner route, central start as the central devices' spline."""
+    """The library's non-central corner route, central start as the central devices' spline; a
+    parametric axial model (``--nc-model kannala-brandt-axial``): ``calibrate_corners`` forced
+    to it (started from its Kannala-Brandt fit)."""
+    from raycam.calib.corners import AXIAL_PARAMETRIC_MODELS
     from raycam.calib.corners_noncentral import NoncentralOptions, calibrate_corners_noncentral
 
+    if (model or NC_MODEL) in AXIAL_PARAMETRIC_MODELS:
+        return raycam.calibrate_corners(cs, model=model or NC_MODEL,
+                                        options=CornerOptions(candidates=("kannala-brandt",), folds=FOLDS))
     opts = NoncentralOptions(knots=NC_KNOTS, start=NC_START, smoothness=NC_SMOOTHNESS, heldout=False,
                              smoothness_grid=NC_SMOOTHNESS_GRID,
                              central=CornerOptions(candidates=("unified", "spline"), folds=FOLDS))
@@ -558,7 +564,8 @@ def run_noncentral(name: str, seeds: int, views: int) -> dict:
         cal = noncentral_calibration(cs)
         cpu = time.process_time() - t0
         posed = np.flatnonzero(cal.posed)
-        ang, dist, ok = noncentral_errors(cal.camera, dev, px, cal.cam_from_target.R[posed],
+        cam = cal.camera if hasattr(cal.camera, "in_domain") else _CentralAsRays(cal.camera)
+        ang, dist, ok = noncentral_errors(cam, dev, px, cal.cam_from_target.R[posed],
                                           cal.cam_from_target.t[posed], poses.R[posed], poses.t[posed])
         # the central spline, scored the same way (its rays all start at its centre)
         cen = corner_calibration(cs, "spline", "unified")
@@ -662,12 +669,15 @@ def auto_row(cs, dev, px, poses) -> dict:
 
 
 class _CentralAsRays:
-    """A central camera seen through rays / in_domain (origins at its centre)."""
+    """A central camera seen through rays / in_domain (origins at its centre); a parametric
+    axial one (no ``in_domain``) through its own rays."""
 
     def __init__(self, cam):
         self.cam = cam
 
     def rays(self, pixels):
+        if not getattr(self.cam, "central", True):
+            return self.cam.rays(pixels)
         d, ok = self.cam.unproject(pixels)
         r = raycam.Rays.__new__(raycam.Rays)
         r.origins, r.directions = np.where(ok[:, None], 0.0, np.nan) * np.ones_like(d), d
@@ -689,7 +699,7 @@ def main(argv=None) -> int:
     ap.add_argument("--knots", help="the spline's knot counts compared (default the corner route's)")
     ap.add_argument("--nc-knots", type=int, default=NC_KNOTS)
     ap.add_argument("--nc-smoothness", type=float, default=NC_SMOOTHNESS)
-    ap.add_argument("--nc-model", default=NC_MODEL, choices=("spline-axial", "spline-noncentral"),
+    ap.add_argument("--nc-model", default=NC_MODEL, choices=("spline-axial", "spline-noncentral", "kannala-brandt-axial"),
                     help="the spherical mirror's non-central model (its rows keep the names axial_*)")
     ap.add_argument("--nc-start", default=NC_START, help="the non-central start: central (its grid) or refit")
     ap.add_argument("--nc-smoothness-grid", help="comma-separated prior weights chosen from by cross-validation")

@@ -71,14 +71,14 @@ from .._stats import chi2_ppf
 from .._threads import single_blas_thread
 from .._validate import as_float_array, check_choice, check_options, check_options_type, check_positive
 from ..geometry import Pose
-from ..models import KannalaBrandt, PinholeBrown, UnifiedOmni
+from ..models import KannalaBrandt, KannalaBrandtAxial, PinholeBrown, UnifiedOmni
 from .corner_bundle import CornerTable, adjust, pose_from_rays
 from .determinacy import MAX_PREDICTED_RATIO, predicted_heldout
 from ..capture.observations import check_corner_views, check_image_size
 from .focal_profile import (FOCAL_UNDETERMINED, FOCAL_WEAKLY_DETERMINED, OTHER_PROFILE_SD, PROFILE_PARSIMONY,
                             focal_profile, weaker)
 
-__all__ = ["AUTO_MODELS", "CORNER_MODELS", "DEFAULT_CANDIDATES", "CornerOptions", "CornerCalibration", "CandidateScore", "anchor_frame",
+__all__ = ["AUTO_MODELS", "AXIAL_PARAMETRIC_MODELS", "CORNER_MODELS", "DEFAULT_CANDIDATES", "CornerOptions", "CornerCalibration", "CandidateScore", "anchor_frame",
            "calibrate_corners", "corner_views", "equidistant_start"]
 
 #: candidate models of ``model="auto"`` (name -> builder of the start from a Kannala-Brandt fit):
@@ -91,6 +91,11 @@ CORNER_MODELS = ("opencv8", "opencv5", "kannala-brandt", "unified", "unified-nod
 #: the non-central models (:func:`raycam.calib.corners_noncentral.calibrate_corners_noncentral`,
 #: started from "spline"), by ``model=`` or as candidates of ``auto``
 NONCENTRAL_CORNER_MODELS = ("spline-axial", "spline-noncentral")
+#: parametric non-central models, fitted like the central ones but only by ``model=`` (not in
+#: ``auto``): Kannala-Brandt with a pupil moving along its axis
+#: (:class:`~raycam.models.KannalaBrandtAxial`, started from the Kannala-Brandt fit with e = 0;
+#: measured in benchmarks/RESULTS.md, section w-kbax)
+AXIAL_PARAMETRIC_MODELS = ("kannala-brandt-axial",)
 #: the per-pixel model (:func:`raycam.calibrate`), a candidate of ``auto``: where its coverage
 #: screen passes, calibrated per fold from the fold's central fit (the parametric start) and
 #: scored like the central models (:mod:`raycam.calib.corners_perpixel`)
@@ -132,7 +137,7 @@ CANDIDATE_STATES = ("scored", "screened", "not applicable", "failed", "not reque
 #: the :data:`raycam.models.fit.FIT_MODELS` family of each parametric candidate (the frame a
 #: spline started from it is anchored to)
 FIT_FAMILY = {"opencv8": "opencv8", "opencv5": "opencv5", "kannala-brandt": "kannala-brandt",
-              "unified": "unified", "unified-nodist": "unified"}
+              "unified": "unified", "unified-nodist": "unified", "kannala-brandt-axial": "kannala-brandt"}
 #: the spline candidate's grid, compared by the same cross-validation as the models: knot
 #: intervals along the longer side of the data's stereographic extent (a spacing relative to the
 #: data, so nothing depends on the set), times the weight of its smoothness prior towards the
@@ -495,7 +500,10 @@ class CornerCalibration:
 
         if not self.success:
             raise ValueError(f"CornerCalibration.save: the calibration failed ({self.status}); there is no camera")
-        if self.model in NONCENTRAL_CORNER_MODELS:  # no centre: the central start's frame (corners_noncentral)
+        if self.model in AXIAL_PARAMETRIC_MODELS:
+            frame = (f"the camera frame of the calibrated {self.model} model: z its optical axis (every ray meets "
+                     "it), the pupil of the axis ray at the origin, x towards +u; poses map the target's frame into it")
+        elif self.model in NONCENTRAL_CORNER_MODELS:  # no centre: the central start's frame (corners_noncentral)
             frame = (f"the camera frame of the {self.model} model: the frame of the central calibration it started "
                      "from (that model's centre at the origin, z its optical axis; an axial camera's axis is the z "
                      "axis); poses map the target's frame into it")
@@ -715,13 +723,15 @@ def _start_for(name: str, kb: KannalaBrandt):
     w, h = kb.width, kb.height
     if name == "kannala-brandt":
         return [kb]
+    if name == "kannala-brandt-axial":  # the central fit itself at e = 0, the joint adjustment frees e
+        return [KannalaBrandtAxial(w, h, kb.fx, kb.fy, kb.cx, kb.cy, k=kb.k)]
     if name in ("opencv8", "opencv5"):
         return [PinholeBrown(w, h, kb.fx, kb.fy, kb.cx, kb.cy, dist=(0.0,) * int(name[-1]))]
     if name in ("unified", "unified-nodist"):
         # near the axis the unified model's focal length is (1 + xi) times the equidistant one
         return [UnifiedOmni(w, h, xi, (1 + xi) * kb.fx, (1 + xi) * kb.fy, kb.cx, kb.cy,
                             dist=(0.0,) * 4 if name == "unified" else ()) for xi in (0.5, 1.0, 2.0)]
-    raise ValueError(f"calibrate_corners: unknown model {name!r}; known: {', '.join(CORNER_MODELS)}")
+    raise ValueError(f"calibrate_corners: unknown model {name!r}; known: {', '.join(CORNER_MODELS + AXIAL_PARAMETRIC_MODELS)}")
 
 
 class _Truncated:
@@ -1003,7 +1013,7 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
         with report_to(progress):
             return calibrate_corners(corners, image_size, model=model, options=options)
     opts = check_options_type(fn, options, CornerOptions)
-    check_choice(fn, "model", model, ("auto",) + CORNER_MODELS + NONCENTRAL_CORNER_MODELS)
+    check_choice(fn, "model", model, ("auto",) + CORNER_MODELS + AXIAL_PARAMETRIC_MODELS + NONCENTRAL_CORNER_MODELS)
     if model in NONCENTRAL_CORNER_MODELS:
         from .corners_noncentral import NoncentralOptions, calibrate_corners_noncentral
 
@@ -1257,6 +1267,8 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
         final = fits[chosen]
     else:
         final = spline_on_all[1] if spline_on_all and spline_on_all[0] == chosen else fitted_on_all(chosen)
+    if hasattr(final.model, "scaled_lengths"):  # an axial model's pupil, in the input's length unit
+        final = replace(final, model=final.model.scaled_lengths(scale))
     cal = _finish(final, scores, base_label, done, warn, notes, anchored if whole else {})
     return replace(cal, compared_views=compared) if compared else cal
 
