@@ -1,0 +1,59 @@
+"""calibrate_corners(model="kannala-brandt-axial"): the forced axial parametric candidate."""
+
+import numpy as np
+import pytest
+
+import raycam
+from raycam.calib.corners import AUTO_MODELS, CornerOptions
+from raycam.models import KannalaBrandtAxial, load_camera
+from raycam.sim.corner_views import simulate_corner_views
+
+TRUTH = KannalaBrandtAxial(640, 480, 250.0, 252.0, 321.0, 239.0, k=(0.01, -0.002, 0.0, 0.0), e=(20.0, -3.0))
+OPTS = CornerOptions(reject_outliers=False)  # noise-free: the central start's systematic error is no outlier
+
+
+@pytest.fixture(scope="module")
+def views_mm():
+    rng = np.random.default_rng(7)
+    views = []
+    for d in (250.0, 500.0):  # boards at two depths (mm): the pupil's motion is seen
+        cs, _ = simulate_corner_views(TRUTH, 5, rng, max_angle_rad=0.9, distance=d)
+        views += [(v.pixels, v.points) for v in cs.views]
+    return views
+
+
+@pytest.fixture(scope="module")
+def cal_mm(views_mm):
+    return raycam.calibrate_corners(views_mm, (640, 480), model="kannala-brandt-axial", options=OPTS)
+
+
+def test_noise_free_exact(cal_mm):
+    assert cal_mm.success and cal_mm.model == "kannala-brandt-axial"
+    assert isinstance(cal_mm.camera, KannalaBrandtAxial) and cal_mm.camera.axial
+    assert cal_mm.rms_px < 1e-9
+    np.testing.assert_allclose(cal_mm.camera.params, TRUTH.params, rtol=1e-8, atol=1e-9)
+    assert [c.model for c in cal_mm.candidates] == ["kannala-brandt-axial"]
+
+
+def test_pupil_in_the_input_unit(views_mm, cal_mm):
+    metres = [(q, X / 1000.0) for q, X in views_mm]
+    cal = raycam.calibrate_corners(metres, (640, 480), model="kannala-brandt-axial", options=OPTS)
+    assert cal.success
+    np.testing.assert_allclose(cal.camera.e, np.array(cal_mm.camera.e) / 1000.0, rtol=1e-7)
+    np.testing.assert_allclose(cal.cam_from_target.t, cal_mm.cam_from_target.t / 1000.0, rtol=1e-7, atol=1e-9)
+
+
+def test_save_load(cal_mm, tmp_path):
+    path = tmp_path / "camera.json"
+    cal_mm.save(path)
+    back = load_camera(path)
+    assert isinstance(back, KannalaBrandtAxial)
+    np.testing.assert_array_equal(back.params, cal_mm.camera.params)
+
+
+def test_forced_only():
+    assert "kannala-brandt-axial" not in AUTO_MODELS
+    with pytest.raises(ValueError, match="CornerOptions: candidates must be one of"):
+        CornerOptions(candidates=("kannala-brandt", "kannala-brandt-axial"))
+    with pytest.raises(ValueError, match="calibrate_corners: model must be one of.*kannala-brandt-axial"):
+        raycam.calibrate_corners([(np.zeros((6, 2)), np.zeros((6, 3)))], (640, 480), model="kb-axial")
