@@ -534,6 +534,33 @@ def inside_rim(cs, poses, dev, min_corners: int = 20):
     return CornerSet.from_arrays(px, pts, cs.image_size), poses[np.array(keep)]
 
 
+def kb_axial_representation(dev, q, rays, depths=(0.3, 0.8)) -> dict:
+    """How well the Kannala-Brandt axial family holds the device: the model adjusted (pixel
+    error, one pose) to points at ``depths`` (m) on the device's true rays of the pixels ``q``
+    (noise-free, every corner known). The mirror's image is a reflection of a camera's, so the
+    points enter in the frame (x, y, -z), its origin at the mirror's paraxial virtual pupil
+    (the sphere's centre distance less half its radius); errors as :func:`_line_errors`."""
+    from raycam.models import KannalaBrandtAxial
+
+    flip = np.array([1.0, 1.0, -1.0])
+    D, r = -dev.Q[2, 3], np.sqrt(dev.Q[2, 3] ** 2 - dev.Q[3, 3])
+    X = np.concatenate([(rays.origins + z * rays.directions) * flip for z in depths])
+    table = CornerTable.from_views([np.concatenate([q] * len(depths))], [X])
+    R0, t0 = np.eye(3)[None], np.array([[0.0, 0.0, D - r / 2]])
+    c = np.array([(dev.width - 1) / 2.0, (dev.height - 1) / 2.0])
+    near = np.argmin(np.linalg.norm(q - c - [10.0, 0.0], axis=1))  # about 10 px off the centre
+    f = np.linalg.norm(q[near] - c) / np.arccos(-rays.directions[near, 2])
+    start = adjust(KannalaBrandtAxial(dev.width, dev.height, f, f, *c), table, R0, t0, free_poses=False,
+                   loss="squared", max_iterations=50)
+    res = adjust(start.model, table, R0, t0, loss="squared", max_iterations=500, tolerance=1e-14)
+    o, ok = res.model.rays(q)
+    Rt, tt = res.R[0], res.t[0]
+    oe, de = ((o.origins - tt) @ Rt) * flip, (o.directions @ Rt) * flip
+    ang, dist = _line_errors(oe[ok], de[ok], rays.origins[ok], rays.directions[ok])
+    return {"train_rms_px": _rms(res.errors_px), "params": res.model.params.tolist(),
+            **banded({"rad": ang, "m": dist}, q, ok, dev)}
+
+
 def run_noncentral(name: str, seeds: int, views: int) -> dict:
     build, max_angle = NONCENTRAL[name]
     dev = build()
@@ -547,6 +574,9 @@ def run_noncentral(name: str, seeds: int, views: int) -> dict:
     c = np.array([(dev.width - 1) / 2.0, (dev.height - 1) / 2.0])
     r, okq = dev.rays(q)
     sel = np.flatnonzero(okq & (np.linalg.norm(q - c, axis=1) < RIM * dev.image_radius))
+    if NC_MODEL == "kannala-brandt-axial":  # the parametric family's own representation, inside RIM too
+        out["representation_kb_axial"] = kb_axial_representation(dev, q[sel], r[sel])
+        print(f"  {name}: Kannala-Brandt axial representation {json.dumps(out['representation_kb_axial'])}")
     rep = SplineAxial.fit(q[sel], r[sel], dev.width, dev.height, np.zeros(3), np.array([0.0, 0.0, 1.0]),
                           grid=NC_KNOTS)
     ot, dt, okt = true_rays(dev, px)

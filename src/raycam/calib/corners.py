@@ -995,7 +995,10 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
         model: ``"auto"`` (cross-validated choice among ``options.candidates``) or one of
             :data:`CORNER_MODELS`, or of :data:`NONCENTRAL_CORNER_MODELS` (an axial or
             non-central spline started from the central spline calibration, with the
-            defaults of :class:`~raycam.calib.corners_noncentral.NoncentralOptions`).
+            defaults of :class:`~raycam.calib.corners_noncentral.NoncentralOptions`), or of
+            :data:`AXIAL_PARAMETRIC_MODELS` (fitted as the central models are, from the
+            Kannala-Brandt fit with the pupil fixed, e = 0, then every parameter free; its
+            pupil ``e`` in the input's length unit).
         options: :class:`CornerOptions`.
         progress: None, or a function of one str called with a line per stage (the start,
             each candidate's fit and folds, the non-central and per-pixel screens) and one at
