@@ -497,15 +497,18 @@ class KannalaBrandt(_KannalaBrandtFields):
         rho, Z = np.hypot(P[:, 0], P[:, 1]), P[:, 2]
         n2 = rho * rho + Z * Z
         n2s = np.where(n2 > 0, n2, 1.0)
-        # d theta / d rho and d theta / dZ of theta = atan2(rho, Z)
-        out = self._at_angle(P, np.arctan2(rho, Z), n2 > 0, (Z / n2s, -rho / n2s) if jac else None)
-        return out[:4]
+
+        def dtheta(cphi, sphi):  # d theta / dP of theta = atan2(rho, Z), and 1 / (d theta / d rho) on the axis
+            return np.stack([Z * cphi, Z * sphi, -rho], axis=1) / n2s[:, None], Z
+
+        return self._at_angle(P, np.arctan2(rho, Z), n2 > 0, dtheta if jac else None)[:4]
 
     def _at_angle(self, P, theta, valid, dtheta):
         """Pixels of the points ``P`` (N,3) seen at the polar angle ``theta`` (N,) on their
         azimuth, and ``valid`` (N,) (a copy, also False at or beyond the fold ``_theta_max``).
-        ``dtheta``: None (no Jacobians), or (d theta / d rho, d theta / dZ), each (N,), rho the
-        point's distance from the axis. Returns pix (N,2), valid, dpixel_dpoint (N,2,3),
+        ``dtheta``: None (no Jacobians), or a function of (cos phi, sin phi) (N,) each returning
+        d theta / dP (N,3) and, for the points on the axis, d rho / d theta (N,) (the limit there
+        is a pinhole of that depth). Returns pix (N,2), valid, dpixel_dpoint (N,2,3),
         dpixel_dparams (N,2,8) and dpixel_dtheta (N,2) (None for each without ``dtheta``)."""
         X, Y = P[:, 0], P[:, 1]
         rho = np.hypot(X, Y)
@@ -520,26 +523,25 @@ class KannalaBrandt(_KannalaBrandtFields):
         if dtheta is None:
             return pix, valid, None, None, None
         # d theta / dP and d(cos phi, sin phi) / dP
-        dth_drho, dth_dz = (np.where(valid, d, 0.0) for d in dtheta)
-        dth = np.stack([dth_drho * cphi, dth_drho * sphi, dth_dz], axis=1)
+        dth, axis_depth = dtheta(cphi, sphi)
         dc = np.zeros((len(P), 2, 3))
         r3 = rs**3
         dc[:, 0, 0], dc[:, 0, 1] = Y * Y / r3, -X * Y / r3
         dc[:, 1, 0], dc[:, 1, 1] = -X * Y / r3, X * X / r3
-        dpix_dth = f * self._dtheta_d(theta)[:, None] * c
-        dp = dpix_dth[:, :, None] * dth[:, None, :] + f[None, :, None] * td[:, None, None] * dc
-        # on the axis the azimuth is undefined but the limit is a pinhole: d(x',y')/d(X,Y) =
-        # I d theta / d rho (1 / Z for a central camera)
+        dtd = self._dtheta_d(theta)
+        dp = f[None, :, None] * (dtd[:, None, None] * c[:, :, None] * dth[:, None, :] + td[:, None, None] * dc)
+        # on the axis the azimuth is undefined but the limit is a pinhole: d(x',y')/d(X,Y) = I / depth
+        # (Z for a central camera)
         ax = np.flatnonzero(on_axis & valid)
         dp[ax] = 0.0
-        dp[ax, 0, 0], dp[ax, 1, 1] = self.fx * dth_drho[ax], self.fy * dth_drho[ax]
+        dp[ax, 0, 0], dp[ax, 1, 1] = self.fx / axis_depth[ax], self.fy / axis_depth[ax]
         dk = np.zeros((len(P), 2, 8))
         dk[:, 0, 0], dk[:, 1, 1] = td * cphi, td * sphi
         dk[:, 0, 2] = dk[:, 1, 3] = 1.0
         for i in range(4):
             tp = theta ** (2 * i + 3)
             dk[:, :, 4 + i] = f * tp[:, None] * c
-        return pix, valid, dp, dk, dpix_dth
+        return pix, valid, dp, dk, f * dtd[:, None] * c
 
     def _unproject(self, q):
         m = np.stack([(q[:, 0] - self.cx) / self.fx, (q[:, 1] - self.cy) / self.fy], axis=1)
@@ -659,9 +661,12 @@ class KannalaBrandtAxial(_KannalaBrandtFields):
         dF = -(rho * sin + (Z - s) * cos) + self._dpupil(theta) * sin  # dF / d theta at the root
         valid &= dF < 0
         dFs = np.where(valid, dF, -1.0)
-        # implicit function theorem on F(theta; rho, Z, e) = 0
-        dtheta = (-cos / dFs, sin / dFs) if jac else None
-        pix, valid, dp, dk, dpix_dth = self._kb._at_angle(P, theta, valid, dtheta)
+
+        def dtheta(cphi, sphi):  # the implicit function theorem on F(theta; rho, Z, e) = 0
+            drho = -cos / dFs
+            return np.stack([drho * cphi, drho * sphi, sin / dFs], axis=1), -dFs
+
+        pix, valid, dp, dk, dpix_dth = self._kb._at_angle(P, theta, valid, dtheta if jac else None)
         if not jac:
             return pix, valid, None, None
         de = -(sin / dFs)[:, None] * np.stack([theta**2, theta**4], axis=1)  # d theta / d(e1, e2)
