@@ -419,9 +419,15 @@ NC_MODEL = "spline-axial"
 
 
 def noncentral_calibration(cs, model: str | None = None):
-    """The library's non-central corner route, central start as the central devices' spline."""
+    """The library's non-central corner route, central start as the central devices' spline; a
+    parametric axial model (``--nc-model kannala-brandt-axial``): ``calibrate_corners`` forced
+    to it (started from its Kannala-Brandt fit)."""
+    from raycam.calib.corners import AXIAL_PARAMETRIC_MODELS
     from raycam.calib.corners_noncentral import NoncentralOptions, calibrate_corners_noncentral
 
+    if (model or NC_MODEL) in AXIAL_PARAMETRIC_MODELS:
+        return raycam.calibrate_corners(cs, model=model or NC_MODEL,
+                                        options=CornerOptions(candidates=("kannala-brandt",), folds=FOLDS))
     opts = NoncentralOptions(knots=NC_KNOTS, start=NC_START, smoothness=NC_SMOOTHNESS, heldout=False,
                              smoothness_grid=NC_SMOOTHNESS_GRID,
                              central=CornerOptions(candidates=("unified", "spline"), folds=FOLDS))
@@ -528,6 +534,33 @@ def inside_rim(cs, poses, dev, min_corners: int = 20):
     return CornerSet.from_arrays(px, pts, cs.image_size), poses[np.array(keep)]
 
 
+def kb_axial_representation(dev, q, rays, depths=(0.3, 0.8)) -> dict:
+    """How well the Kannala-Brandt axial family holds the device: the model adjusted (pixel
+    error, one pose) to points at ``depths`` (m) on the device's true rays of the pixels ``q``
+    (noise-free, every corner known). The mirror's image is a reflection of a camera's, so the
+    points enter in the frame (x, y, -z), its origin at the mirror's paraxial virtual pupil
+    (the sphere's centre distance less half its radius); errors as :func:`_line_errors`."""
+    from raycam.models import KannalaBrandtAxial
+
+    flip = np.array([1.0, 1.0, -1.0])
+    D, r = -dev.Q[2, 3], np.sqrt(dev.Q[2, 3] ** 2 - dev.Q[3, 3])
+    X = np.concatenate([(rays.origins + z * rays.directions) * flip for z in depths])
+    table = CornerTable.from_views([np.concatenate([q] * len(depths))], [X])
+    R0, t0 = np.eye(3)[None], np.array([[0.0, 0.0, D - r / 2]])
+    c = np.array([(dev.width - 1) / 2.0, (dev.height - 1) / 2.0])
+    near = np.argmin(np.linalg.norm(q - c - [10.0, 0.0], axis=1))  # about 10 px off the centre
+    f = np.linalg.norm(q[near] - c) / np.arccos(-rays.directions[near, 2])
+    start = adjust(KannalaBrandtAxial(dev.width, dev.height, f, f, *c), table, R0, t0, free_poses=False,
+                   loss="squared", max_iterations=50)
+    res = adjust(start.model, table, R0, t0, loss="squared", max_iterations=500, tolerance=1e-14)
+    o, ok = res.model.rays(q)
+    Rt, tt = res.R[0], res.t[0]
+    oe, de = ((o.origins - tt) @ Rt) * flip, (o.directions @ Rt) * flip
+    ang, dist = _line_errors(oe[ok], de[ok], rays.origins[ok], rays.directions[ok])
+    return {"train_rms_px": _rms(res.errors_px), "params": res.model.params.tolist(),
+            **banded({"rad": ang, "m": dist}, q, ok, dev)}
+
+
 def run_noncentral(name: str, seeds: int, views: int) -> dict:
     build, max_angle = NONCENTRAL[name]
     dev = build()
@@ -541,6 +574,9 @@ def run_noncentral(name: str, seeds: int, views: int) -> dict:
     c = np.array([(dev.width - 1) / 2.0, (dev.height - 1) / 2.0])
     r, okq = dev.rays(q)
     sel = np.flatnonzero(okq & (np.linalg.norm(q - c, axis=1) < RIM * dev.image_radius))
+    if NC_MODEL == "kannala-brandt-axial":  # the parametric family's own representation, inside RIM too
+        out["representation_kb_axial"] = kb_axial_representation(dev, q[sel], r[sel])
+        print(f"  {name}: Kannala-Brandt axial representation {json.dumps(out['representation_kb_axial'])}")
     rep = SplineAxial.fit(q[sel], r[sel], dev.width, dev.height, np.zeros(3), np.array([0.0, 0.0, 1.0]),
                           grid=NC_KNOTS)
     ot, dt, okt = true_rays(dev, px)
@@ -558,7 +594,8 @@ def run_noncentral(name: str, seeds: int, views: int) -> dict:
         cal = noncentral_calibration(cs)
         cpu = time.process_time() - t0
         posed = np.flatnonzero(cal.posed)
-        ang, dist, ok = noncentral_errors(cal.camera, dev, px, cal.cam_from_target.R[posed],
+        cam = cal.camera if hasattr(cal.camera, "in_domain") else _CentralAsRays(cal.camera)
+        ang, dist, ok = noncentral_errors(cam, dev, px, cal.cam_from_target.R[posed],
                                           cal.cam_from_target.t[posed], poses.R[posed], poses.t[posed])
         # the central spline, scored the same way (its rays all start at its centre)
         cen = corner_calibration(cs, "spline", "unified")
@@ -662,12 +699,15 @@ def auto_row(cs, dev, px, poses) -> dict:
 
 
 class _CentralAsRays:
-    """A central camera seen through rays / in_domain (origins at its centre)."""
+    """A central camera seen through rays / in_domain (origins at its centre); a parametric
+    axial one (no ``in_domain``) through its own rays."""
 
     def __init__(self, cam):
         self.cam = cam
 
     def rays(self, pixels):
+        if not getattr(self.cam, "central", True):
+            return self.cam.rays(pixels)
         d, ok = self.cam.unproject(pixels)
         r = raycam.Rays.__new__(raycam.Rays)
         r.origins, r.directions = np.where(ok[:, None], 0.0, np.nan) * np.ones_like(d), d
@@ -689,7 +729,7 @@ def main(argv=None) -> int:
     ap.add_argument("--knots", help="the spline's knot counts compared (default the corner route's)")
     ap.add_argument("--nc-knots", type=int, default=NC_KNOTS)
     ap.add_argument("--nc-smoothness", type=float, default=NC_SMOOTHNESS)
-    ap.add_argument("--nc-model", default=NC_MODEL, choices=("spline-axial", "spline-noncentral"),
+    ap.add_argument("--nc-model", default=NC_MODEL, choices=("spline-axial", "spline-noncentral", "kannala-brandt-axial"),
                     help="the spherical mirror's non-central model (its rows keep the names axial_*)")
     ap.add_argument("--nc-start", default=NC_START, help="the non-central start: central (its grid) or refit")
     ap.add_argument("--nc-smoothness-grid", help="comma-separated prior weights chosen from by cross-validation")
