@@ -22,7 +22,7 @@ from .triangulate import refine_points_angular, triangulate_midpoint  # noqa: E4
 # The rest is imported on first use (PEP 562): the classifier and the calibration pull in
 # scipy.stats / scipy.optimize, which cost seconds of start-up on a small machine.
 _LAZY = {
-    "Camera": "models", "GenericCamera": "models", "KannalaBrandt": "models", "PinholeBrown": "models", "PixelGrid": "models",
+    "Camera": "models", "GenericCamera": "models", "KannalaBrandt": "models", "KannalaBrandtAxial": "models", "PinholeBrown": "models", "PixelGrid": "models",
     "UnifiedOmni": "models", "load_camera": "models", "SplineCentral": "models", "SplineNoncentral": "models",
     "SplineAxial": "models",
     "Correspondences": "capture", "ImageCorrespondences": "capture", "load_correspondences": "capture",
@@ -69,6 +69,7 @@ __all__ = [
     "GenericCamera",
     "ImageCorrespondences",
     "KannalaBrandt",
+    "KannalaBrandtAxial",
     "PinholeBrown",
     "PixelGrid",
     "Pose",

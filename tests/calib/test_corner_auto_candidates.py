@@ -72,9 +72,11 @@ def test_views_covering_and_uncovered_are_exact():
 
 def test_options():
     assert CornerOptions().candidates == DEFAULT_CANDIDATES == AUTO_MODELS
-    assert set(AUTO_MODELS) - set(CORNER_MODELS) == {"spline-axial", "spline-noncentral", "per-pixel"}
+    assert set(AUTO_MODELS) - set(CORNER_MODELS) == {"kannala-brandt-axial", "spline-axial", "spline-noncentral", "per-pixel"}
     with pytest.raises(ValueError, match="CornerOptions: candidates must name at least one central model"):
         CornerOptions(candidates=("spline-axial", "per-pixel"))
+    with pytest.raises(ValueError, match="CornerOptions: candidates must name at least one central model"):
+        CornerOptions(candidates=("kannala-brandt-axial",))
     with pytest.raises(ValueError, match="CornerOptions: candidates must be one of"):
         CornerOptions(candidates=("spline", "per-pixels"))
 

@@ -169,7 +169,7 @@ def test_auto_selects_the_device_model_and_reports_all(rng):
 
     names = [c.model for c in cal.candidates]
     # the spline's grid (knot spacing x smoothness) is cross-validated like the models
-    assert names == ["opencv8", "opencv5", "kannala-brandt", "unified", "unified-nodist"] + \
+    assert names == ["opencv8", "opencv5", "kannala-brandt", "unified", "unified-nodist", "kannala-brandt-axial"] + \
         ["spline"] * (len(SPLINE_KNOTS) * len(SPLINE_SMOOTHNESS)) + ["spline-axial", "spline-noncentral", "per-pixel"]
     labels = [c.label for c in cal.candidates]
     assert len(set(labels)) == len(labels) and "spline (knots=6 smoothness=0.5)" in labels

@@ -51,9 +51,42 @@ def test_save_load(cal_mm, tmp_path):
     np.testing.assert_array_equal(back.params, cal_mm.camera.params)
 
 
-def test_forced_only():
-    assert "kannala-brandt-axial" not in AUTO_MODELS
-    with pytest.raises(ValueError, match="CornerOptions: candidates must be one of"):
-        CornerOptions(candidates=("kannala-brandt", "kannala-brandt-axial"))
+def _noisy(views, rng, sigma=0.2):
+    return [(q + rng.normal(0.0, sigma, q.shape), X) for q, X in views]
+
+
+def test_auto_lists_it_and_its_choice_needs_a_clear_gain():
+    assert "kannala-brandt-axial" in AUTO_MODELS
+    assert CornerOptions(candidates=("kannala-brandt", "kannala-brandt-axial")).candidates[-1] == "kannala-brandt-axial"
     with pytest.raises(ValueError, match="calibrate_corners: model must be one of.*kannala-brandt-axial"):
         raycam.calibrate_corners([(np.zeros((6, 2)), np.zeros((6, 3)))], (640, 480), model="kb-axial")
+
+
+def test_auto_chooses_it_where_the_pupil_moves(views_mm):
+    """A lens whose pupil moves 20 mm over its field, boards at 250 and 500 mm, 0.2 px noise: every
+    central model leaves a systematic error that the axial model fits, clearly (paired SE)."""
+    cal = raycam.calibrate_corners(_noisy(views_mm, np.random.default_rng(3)), (640, 480))
+    assert cal.success and cal.model == "kannala-brandt-axial" and isinstance(cal.camera, KannalaBrandtAxial)
+    by = {c.label: c for c in cal.candidates}
+    assert by["kannala-brandt-axial"].chosen and not by["kannala-brandt-axial"].note
+    # the central model auto would have returned says why it was replaced, and only it
+    replaced = [c for c in cal.candidates if c.note.startswith("kannala-brandt-axial predicts clearly better")]
+    assert len(replaced) == 1 and replaced[0].model in ("opencv8", "opencv5", "kannala-brandt", "unified", "spline")
+    assert "kannala-brandt-axial chosen: clearly better than" in cal.diagnosis
+    np.testing.assert_allclose(cal.camera.e[0], TRUTH.e[0], rtol=0.1)
+
+
+def test_auto_keeps_the_central_model_of_a_central_lens():
+    """The same lens with a fixed pupil (e = 0): the axial model fits no better; auto keeps a
+    central model and says why the axial one was not chosen."""
+    central = KannalaBrandtAxial(640, 480, 250.0, 252.0, 321.0, 239.0, k=(0.01, -0.002, 0.0, 0.0), e=(0.0, 0.0))
+    rng = np.random.default_rng(11)
+    views = []
+    for d in (250.0, 500.0):
+        cs, _ = simulate_corner_views(central, 5, rng, max_angle_rad=0.9, distance=d)
+        views += [(v.pixels, v.points) for v in cs.views]
+    cal = raycam.calibrate_corners(_noisy(views, rng), (640, 480))
+    assert cal.success and cal.model != "kannala-brandt-axial" and getattr(cal.camera, "central", True)
+    kb_ax = [c for c in cal.candidates if c.model == "kannala-brandt-axial"][0]
+    assert kb_ax.state == "scored" and not kb_ax.chosen
+    assert kb_ax.note.startswith("not clearly better than"), kb_ax.note

@@ -140,12 +140,26 @@ class TestExportErrors:
             res = export_camera(cam, "opencv", tmp_path / "c.yaml", central_approximation=True)
         assert any("RMS" in w for w in res.warnings) and (tmp_path / "c.yaml").exists()
 
+    def test_an_axial_model_is_exported_as_its_central_approximation_when_asked(self, tmp_path):
+        from raycam.models import KannalaBrandtAxial
+        cam = KannalaBrandtAxial(640, 480, 250.0, 252.0, 321.0, 239.0, k=(0.01, -0.002, 0.0, 0.0), e=(20.0, -3.0))
+        with pytest.raises(ValueError, match="the camera is axial, and kannala-brandt describes central cameras only"):
+            export_camera(cam, "opencv-fisheye", tmp_path / "c.yaml")
+        assert not (tmp_path / "c.yaml").exists()
+        with pytest.warns(UserWarning, match="central approximation"):
+            res = export_camera(cam, "opencv-fisheye", tmp_path / "c.yaml", central_approximation=True)
+        # its directions are Kannala-Brandt's (the pupil moves only the origins): fitted exactly, and
+        # the origins' spread about their best common point is stated (up to e1 theta^2 + e2 theta^4)
+        assert res.rms_px < 1e-6
+        spread = [w for w in res.warnings if "best common point" in w]
+        assert len(spread) == 1 and float(spread[0].split("point by ")[1].split(" RMS")[0]) > 0.5
+
     def test_bad_options(self, tmp_path):
         with pytest.raises(ValueError, match="format must be one of"):
             export_camera(PB, "kalibr", tmp_path / "c.yaml")
         with pytest.raises(ValueError, match="colmap_model must be one of"):
             export_camera(PB, "colmap", tmp_path / "c.txt", colmap_model="RADIAL")
-        with pytest.raises(TypeError, match="camera must be a GenericCamera or a central camera"):
+        with pytest.raises(TypeError, match="camera must be a GenericCamera, a central camera"):
             export_camera("cam", "opencv", tmp_path / "c.yaml")
 
     @pytest.mark.parametrize("name, text, match", [

@@ -44,8 +44,11 @@ any number of views, planar or 3D targets, partial boards) into a self-contained
    standard errors of the difference, paired over the held-out views (the per-view
    differences of the two models' mean squared errors on the same corners). The per-pixel
    model needs the target at a held-out corner's pixel in two training views of its fold;
-   where it is not, it is reported as unable to project those corners. Every candidate is
-   reported with its held-out RMS, its standard error, corners scored / total, time and why it
+   where it is not, it is reported as unable to project those corners. The axial parametric
+   model (:data:`AXIAL_PARAMETRIC_MODELS`, a Kannala-Brandt whose pupil moves along its axis)
+   is fitted and cross-validated with the central candidates on their folds, and returned by
+   the same clearly-better rule (and only over a clearly better spline of higher held-out RMS).
+   Every candidate is reported with its held-out RMS, its standard error, corners scored / total, time and why it
    was not chosen (or fitted).
 
 Central cameras are returned in the frame of their parametric model (z the optical axis, x
@@ -91,10 +94,12 @@ CORNER_MODELS = ("opencv8", "opencv5", "kannala-brandt", "unified", "unified-nod
 #: the non-central models (:func:`raycam.calib.corners_noncentral.calibrate_corners_noncentral`,
 #: started from "spline"), by ``model=`` or as candidates of ``auto``
 NONCENTRAL_CORNER_MODELS = ("spline-axial", "spline-noncentral")
-#: parametric non-central models, fitted like the central ones but only by ``model=`` (not in
-#: ``auto``): Kannala-Brandt with a pupil moving along its axis
-#: (:class:`~raycam.models.KannalaBrandtAxial`, started from the Kannala-Brandt fit with e = 0;
-#: measured in benchmarks/RESULTS.md, section w-kbax)
+#: parametric non-central models, fitted and cross-validated like the central ones (by ``model=``,
+#: and by ``auto`` on the central candidates' folds): Kannala-Brandt with a pupil moving along its
+#: axis (:class:`~raycam.models.KannalaBrandtAxial`, started from the Kannala-Brandt fit with
+#: e = 0; measured in benchmarks/RESULTS.md, section w-kbax). ``auto`` returns one only where it
+#: predicts clearly better than the chosen central model (:func:`_clearly_better`, as the
+#: non-central splines) and better than a clearly better non-central spline
 AXIAL_PARAMETRIC_MODELS = ("kannala-brandt-axial",)
 #: the per-pixel model (:func:`raycam.calibrate`), a candidate of ``auto``: where its coverage
 #: screen passes, calibrated per fold from the fold's central fit (the parametric start) and
@@ -104,7 +109,7 @@ PER_PIXEL_MODEL = "per-pixel"
 #: on every call, then the non-central splines (screened by one fold, :func:`_extra_candidates`)
 #: and the per-pixel model (screened by its coverage, :mod:`raycam.calib.selection`), each fitted
 #: only where its screen says it can be chosen (else reported with the screen's reason)
-AUTO_MODELS = CORNER_MODELS + NONCENTRAL_CORNER_MODELS + (PER_PIXEL_MODEL,)
+AUTO_MODELS = CORNER_MODELS + AXIAL_PARAMETRIC_MODELS + NONCENTRAL_CORNER_MODELS + (PER_PIXEL_MODEL,)
 #: the default ``CornerOptions.candidates``: every model. Measured (benchmarks/RESULTS.md,
 #: "w-ncspeed"; CPU, one process, against the central candidates alone): the seven real rows
 #: unchanged; 20 x 100 simulated corners screened in 0.1 s; the BabelCalib plane, whose corners
@@ -1019,10 +1024,12 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
     warn: list[str] = ["IMAGE_SIZE_GUESSED"] if guessed else []
     notes: list[str] = []
     central = tuple(m for m in opts.candidates if m in CORNER_MODELS)
-    candidates = central if model == "auto" else (model,)
+    axial_parametric = tuple(m for m in opts.candidates if m in AXIAL_PARAMETRIC_MODELS) if model == "auto" else ()
+    candidates = central + axial_parametric if model == "auto" else (model,)
     if model == "spline":  # a spline starts from the best parametric candidate
         candidates = central if "spline" in central else central + ("spline",)
-    extra = tuple(m for m in opts.candidates if m not in CORNER_MODELS) if model == "auto" else ()
+    extra = tuple(m for m in opts.candidates if m not in CORNER_MODELS + AXIAL_PARAMETRIC_MODELS) \
+        if model == "auto" else ()
     # the candidates not requested (left out of the options) are listed too, with that reason
     skipped = tuple(m for m in AUTO_MODELS if m not in opts.candidates and m not in CORNER_MODELS) \
         if model == "auto" else ()
@@ -1108,7 +1115,7 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
                                                heldout_total=len(csub.pixels), state="screened", note=turned))
                 continue
             if base_label is None:
-                base_label = _select([sc for sc in scores if sc.model != "spline"], opts.parsimony)
+                base_label = _select([sc for sc in scores if sc.model in CORNER_MODELS], opts.parsimony)
                 report(f"spline: starting from {base_label} (its reduced reference, the start's samples)")
                 base, kept = _spline_reference(fits[base_label], csub, clean_c)
                 notes.append(f"spline: started from {base_label} with its first {kept} of "
@@ -1145,8 +1152,8 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
                                      train_scored_rms_px=_rms(fit.errors_px[fin]), **held))
     if not scores:
         return _failed(names, (w, h), units, "TOO_SPARSE", "; ".join(notes), warn)
-    if model == "auto":
-        chosen = _select(scores, opts.parsimony)
+    if model == "auto":  # among the central models (an axial parametric one must be clearly better: below)
+        chosen = _select([sc for sc in scores if sc.model in CORNER_MODELS] or scores, opts.parsimony)
     else:  # the forced model; among the spline's settings by the one-standard-error rule below
         chosen = _select([sc for sc in scores if sc.model == model] or scores, opts.parsimony)
     spline_best, margin = None, {}  # the spline's lowest held-out setting (when the spline is chosen), its margins
@@ -1160,7 +1167,7 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
     # then on the chosen model too (a spline: the parametric model it starts from), the weaker verdict kept
     focal = None
     if len(planar_views) == len(usable):
-        par = [sc for sc in scores if sc.model != "spline"]
+        par = [sc for sc in scores if sc.model != "spline" and (model != "auto" or sc.model in CORNER_MODELS)]
 
         def profile(of):
             # the profile of the corners the fit adjusted
@@ -1217,6 +1224,33 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
         heldout[chosen], np.asarray(usable)[have[cmp]], clean_c)
     if per_pixel is not None and winner is None:  # the per-pixel model predicts held-out corners best
         chosen = next(sc.label for sc in others if sc.model == PER_PIXEL_MODEL)
+    axial_won = ""  # an axial parametric candidate clearly better than the central choice and the splines
+    for k, sc in enumerate(scores):
+        if sc.model not in axial_parametric or sc.state != "scored":
+            continue
+        if focal is not None and (not focal.determined or focal.better or focal.weak):
+            # a pupil moving along the axis trades with f and the boards' distances: where the views
+            # leave f loose (boards shifted, never tilted) they cannot tell a moving pupil either
+            scores[k] = replace(sc, note=f"not applicable: the views do not determine the focal length well "
+                                         f"({focal.sentence()}), so they cannot determine a moving pupil")
+            continue
+        g = _paired_gain(heldout[sc.label], csub.view, heldout[best.label], csub.view)
+        clear = _clearly_better(sc, best, g)
+        rival = winner.candidates[-1] if winner is not None else \
+            next(o for o in others if o.model == PER_PIXEL_MODEL) if per_pixel is not None else None
+        if clear and rival is not None and rival.heldout_rms_px <= sc.heldout_rms_px:
+            scores[k] = replace(sc, note=f"clearly better than {best.label} ({_gain_text(g, best.label)}), but "
+                                         f"{rival.label} has the lower held-out RMS ({sc.heldout_rms_px:.4g} vs "
+                                         f"{rival.heldout_rms_px:.4g} px)")
+        elif clear:
+            axial_won, gain = sc.label, _gain_text(g, best.label)
+        else:
+            scores[k] = replace(sc, note=_not_clearly_better_note(sc, best, g))
+    if axial_won:  # it replaces the central choice and any non-central spline or per-pixel model
+        others = tuple(replace(o, note=f"{o.note}, but {axial_won} has the lower held-out RMS")
+                       if o.note.startswith("clearly better") else o for o in others)
+        winner, per_pixel = None, None
+        notes.append(f"{axial_won} chosen: clearly better than {best.label} ({gain})")
     others += tuple(CandidateScore(m, 0, float("nan"), float("nan"), 0, state="not requested",
                                    note="not requested: not in CornerOptions.candidates") if m not in opts.candidates
                     else CandidateScore(m, 0, float("nan"), float("nan"), 0, state="not applicable", note=(
@@ -1225,6 +1259,11 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
                     for m in skipped)
     scores = _with_notes(_grid_order(tuple(scores) + tuple(deferred)) + others, chosen, spline_best,
                          margin if spline_best else None)
+    if axial_won:  # it replaces the choice, whose note says why
+        scores = tuple(replace(sc, chosen=sc.label == axial_won, note="" if sc.label == axial_won else
+                               f"{axial_won} predicts clearly better ({gain})" if sc.label == chosen else sc.note)
+                       for sc in scores)
+        chosen = axial_won
     spline_on_all = None  # the central spline fitted on every posed view (a subset's non-central winner's start)
     if winner is not None and not whole:  # fitted on every posed view, from the central spline fitted there
         from .corners_noncentral import NoncentralOptions, calibrate_corners_noncentral

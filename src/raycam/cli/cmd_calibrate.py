@@ -85,7 +85,8 @@ from ._args import check_step, check_threads, seed
 NAME = "calibrate"
 #: a corners file larger than this is announced before it is read (1e6 corners: 61 MB, 15 s)
 READ_NOTE_BYTES = 5_000_000
-CORNER_CHOICES = ("auto", "opencv8", "opencv5", "kannala-brandt", "unified", "unified-nodist", "spline")
+CORNER_CHOICES = ("auto", "opencv8", "opencv5", "kannala-brandt", "unified", "unified-nodist", "spline",
+                  "kannala-brandt-axial")
 #: the per-pixel route's models (``both``: the same as ``auto``, kept for existing scripts)
 PIXEL_CHOICES = ("auto", "central", "noncentral", "both")
 HELP = "calibrate a camera: from board corners (--corners), images (--images --board), a correspondence file, or a simulated device (the default)"

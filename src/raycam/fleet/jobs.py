@@ -112,10 +112,10 @@ class FleetJob:
             if not (self.corners or self.image_glob):
                 raise ValueError(f"{fn}: camera {self.camera_id!r}: corners / image_glob must be a path, got ''")
             if self.model is not None:  # checked with the manifest, not by the worker after the others ran
-                from ..calib.corners import CORNER_MODELS, NONCENTRAL_CORNER_MODELS
+                from ..calib.corners import AXIAL_PARAMETRIC_MODELS, CORNER_MODELS, NONCENTRAL_CORNER_MODELS
 
                 check_choice(f"{fn}: camera {self.camera_id!r}", "model", self.model,
-                             ("auto",) + CORNER_MODELS + NONCENTRAL_CORNER_MODELS)
+                             ("auto",) + CORNER_MODELS + AXIAL_PARAMETRIC_MODELS + NONCENTRAL_CORNER_MODELS)
             return
         from ..sim import DEVICES
 

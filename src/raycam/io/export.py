@@ -113,9 +113,17 @@ def camera_samples(camera, *, step: int | None = None) -> tuple[NDArray[np.float
             ok &= np.asarray(camera.in_domain(q), bool)
         q, d = q[ok], d[ok]
         o = np.zeros_like(d)
+    elif hasattr(camera, "rays") and not getattr(camera, "central", True):
+        # a continuous or parametric axial / non-central camera: its lines on the same grid
+        _, _, q = image_grid("export_camera", camera, "rays", step or max(1, max(camera.width, camera.height) // 40))
+        rays, ok = camera.rays(q)
+        if hasattr(camera, "in_domain"):
+            ok &= np.asarray(camera.in_domain(q), bool)
+        d = rays.directions[ok]
+        q, d, o = q[ok], d / np.linalg.norm(d, axis=1, keepdims=True), rays.origins[ok]
     else:
-        raise TypeError(f"export_camera: camera must be a GenericCamera or a central camera with width, height and "
-                        f"unproject, got {type(camera).__name__}")
+        raise TypeError(f"export_camera: camera must be a GenericCamera, a central camera with width, height and "
+                        f"unproject, or a non-central one with rays, got {type(camera).__name__}")
     inside = in_image(q, camera.width, camera.height)
     keep = np.flatnonzero(inside)
     if len(keep) > _MAX_RAYS:  # a dense per-pixel camera: an even subset is plenty for 12 parameters
@@ -237,19 +245,28 @@ def _splined_for(camera, *, nx: int, central_approximation: bool, func: str):
     return (cam, *_error_summary(cam, qe, de, "splined", notes), notes, np.eye(3))
 
 
+def _kind(camera) -> str:
+    """``camera``'s kind, one of :data:`raycam.models.generic.KINDS`: a GenericCamera's own, else
+    from the model's ``central`` and ``axial`` flags (a model without them is central)."""
+    from ..models.generic import GenericCamera
+
+    if isinstance(camera, GenericCamera):
+        return camera.kind
+    return "central" if getattr(camera, "central", True) else "axial" if getattr(camera, "axial", False) else "noncentral"
+
+
 def _central_samples(camera, model: str, *, central_approximation: bool, func: str):
     """(pixels, directions, notes): the camera's calibrated samples; a non-central camera is
     refused unless ``central_approximation`` (then the rays' spread is noted)."""
-    from ..models.generic import GenericCamera
-
     notes: list[str] = []
-    if isinstance(camera, GenericCamera) and camera.kind != "central":
+    kind = _kind(camera)
+    if kind != "central":
         if not central_approximation:
-            raise ValueError(f"{func}: the camera is {camera.kind}, and {model} describes central cameras only; "
+            raise ValueError(f"{func}: the camera is {kind}, and {model} describes central cameras only; "
                              "pass central_approximation=True (CLI: --central-approximation) to export the best "
                              "central approximation with its error stated")
     q, d, o = camera_samples(camera)
-    if isinstance(camera, GenericCamera) and camera.kind != "central":
+    if kind != "central":
         # the point nearest to all rays (least squares), and how far the rays pass from it
         P = np.eye(3)[None] - d[:, :, None] * d[:, None, :]
         c = np.linalg.lstsq(P.sum(0), np.einsum("nij,nj->i", P, o), rcond=None)[0]
