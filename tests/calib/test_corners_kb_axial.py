@@ -90,3 +90,17 @@ def test_auto_keeps_the_central_model_of_a_central_lens():
     kb_ax = [c for c in cal.candidates if c.model == "kannala-brandt-axial"][0]
     assert kb_ax.state == "scored" and not kb_ax.chosen
     assert kb_ax.note.startswith("not clearly better than"), kb_ax.note
+
+
+def test_auto_ignores_a_gain_no_detector_resolves():
+    """Noise-free corners of a central fisheye: every model fits to ~1e-11 px and the axial one's
+    "gain" (1 paired standard error of numerical noise here) is no information; auto keeps the
+    central model and says why (without the floor it returned the axial model)."""
+    from raycam.models import KannalaBrandt
+    cam = KannalaBrandt(800, 800, 250.0, 250.0, 399.5, 399.5, k=(0.02, -0.01, 0.0, 0.0))
+    cs, _ = simulate_corner_views(cam, 10, np.random.default_rng(1), noise_px=0.0, max_angle_rad=1.2)
+    cal = raycam.calibrate_corners(cs)
+    assert cal.success and cal.model == "kannala-brandt"
+    kb_ax = [c for c in cal.candidates if c.model == "kannala-brandt-axial"][0]
+    assert kb_ax.heldout_rms_px < 1e-6 and not kb_ax.chosen
+    assert kb_ax.note.startswith("not chosen: its gain over kannala-brandt") and kb_ax.note.endswith("below 0.001 px")

@@ -101,6 +101,10 @@ NONCENTRAL_CORNER_MODELS = ("spline-axial", "spline-noncentral")
 #: predicts clearly better than the chosen central model (:func:`_clearly_better`, as the
 #: non-central splines) and better than a clearly better non-central spline
 AXIAL_PARAMETRIC_MODELS = ("kannala-brandt-axial",)
+#: and only with a held-out gain of at least this many pixels: below what corner detection
+#: resolves (noise-free corners of a central lens gave "clear" gains of 1e-6 px, 0.01-0.3 paired
+#: standard errors of numerical noise; the simulated spherical mirror's gains are 0.008-0.08 px)
+AXIAL_PARAMETRIC_MIN_GAIN_PX = 1e-3
 #: the per-pixel model (:func:`raycam.calibrate`), a candidate of ``auto``: where its coverage
 #: screen passes, calibrated per fold from the fold's central fit (the parametric start) and
 #: scored like the central models (:mod:`raycam.calib.corners_perpixel`)
@@ -1235,7 +1239,7 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
                                          f"({focal.sentence()}), so they cannot determine a moving pupil")
             continue
         g = _paired_gain(heldout[sc.label], csub.view, heldout[best.label], csub.view)
-        clear = _clearly_better(sc, best, g)
+        clear = _clearly_better(sc, best, g) and g.gain >= AXIAL_PARAMETRIC_MIN_GAIN_PX
         rival = winner.candidates[-1] if winner is not None else \
             next(o for o in others if o.model == PER_PIXEL_MODEL) if per_pixel is not None else None
         if clear and rival is not None and rival.heldout_rms_px <= sc.heldout_rms_px:
@@ -1244,6 +1248,9 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
                                          f"{rival.heldout_rms_px:.4g} px)")
         elif clear:
             axial_won, gain = sc.label, _gain_text(g, best.label)
+        elif _clearly_better(sc, best, g):  # by a gain no detector resolves
+            scores[k] = replace(sc, note=f"not chosen: its gain over {best.label} ({_gain_text(g, best.label)}) is "
+                                         f"below {AXIAL_PARAMETRIC_MIN_GAIN_PX:g} px")
         else:
             scores[k] = replace(sc, note=_not_clearly_better_note(sc, best, g))
     if axial_won:  # it replaces the central choice and any non-central spline or per-pixel model
