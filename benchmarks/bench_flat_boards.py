@@ -61,6 +61,7 @@ def main() -> int:
     import warnings
 
     import raycam
+    from raycam.models.camera import focal_on_axis
 
     warnings.simplefilter("ignore")
     print(f"load average {os.getloadavg()[0]:.1f}; model {a.model}")
@@ -75,9 +76,10 @@ def main() -> int:
                     t0 = time.process_time()
                     cal = raycam.calibrate_corners(cs, model=model if a.model == "forced" else "auto")
                     cpu = time.process_time() - t0
-                    f = getattr(cal.camera, "fx", float("nan")) if cal.camera is not None else float("nan")
-                    if getattr(cal.camera, "xi", None) is not None:  # the unified model: f near the axis
-                        f = f / (1 + cal.camera.xi)
+                    # pixels per radian on the axis: every model's f comparable (a spline's fx is the
+                    # scale of its stereographic domain, the unified model's f is (1 + xi) times it)
+                    on_axis = focal_on_axis(cal.camera) if cal.camera is not None else None
+                    f = on_axis[0] if on_axis else float("nan")
                     err = f / f_true - 1
                     warn = ",".join(w for w in cal.warnings if w.startswith(("FOCAL", "BOARD_PLANES"))) or "-"
                     print(f"| {device} | {kind} | {seed} | {noise:g} | {cal.status} | {cal.model} | {100 * err:+.1f} % "
