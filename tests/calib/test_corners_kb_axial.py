@@ -104,3 +104,22 @@ def test_auto_ignores_a_gain_no_detector_resolves():
     kb_ax = [c for c in cal.candidates if c.model == "kannala-brandt-axial"][0]
     assert kb_ax.heldout_rms_px < 1e-6 and not kb_ax.chosen
     assert kb_ax.note.startswith("not chosen: its gain over kannala-brandt") and kb_ax.note.endswith("below 0.001 px")
+
+
+def test_the_cli_reports_its_ray_uncertainty_as_not_computed(views_mm, tmp_path):
+    """report.json must not hold a ray-uncertainty grid the propagation cannot compute for an axial
+    parametric model (it came out at 1e5 deg): it says so, and raycam show skips the figure."""
+    import json
+
+    from raycam.cli import main
+    from raycam.io import save_corners
+
+    rng = np.random.default_rng(3)
+    cs = raycam.CornerSet.from_arrays([q + rng.normal(0, 0.2, q.shape) for q, _ in views_mm],
+                                      [X for _, X in views_mm], (640, 480))
+    save_corners(tmp_path / "c.json", cs)
+    assert main(["calibrate", "--corners", str(tmp_path / "c.json"), "--model", "kannala-brandt-axial",
+                 "--out", str(tmp_path / "cal"), "--quiet"]) == 0
+    unc = json.loads((tmp_path / "cal" / "report.json").read_text())["ray_uncertainty"]
+    assert unc == {"available": False, "reason": "the ray uncertainty of a kannala-brandt-axial camera is not "
+                                                 "computed yet (central models and the non-central splines only)"}

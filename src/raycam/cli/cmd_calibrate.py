@@ -513,6 +513,11 @@ def _ray_uncertainty(cal, corners) -> dict:
         pixels = [q[~r] for q, r in zip(pixels, cal.rejected)]
         points = [x[~r] for x, r in zip(points, cal.rejected)]
     lines = callable(getattr(cal.camera, "line_jacobian", None))  # non-central / axial: a line per pixel
+    if not lines and not getattr(cal.camera, "central", True):
+        # the propagation knows central directions and the splines' lines; an axial parametric
+        # model's grid came out as nonsense (1e5 deg), so it is not reported
+        return {"available": False, "reason": f"the ray uncertainty of a {cal.model} camera is not computed yet "
+                                              "(central models and the non-central splines only)"}
     try:
         cov = intrinsics_covariance(cal.camera, pixels, points, cal.cam_from_target.R, cal.cam_from_target.t,
                                     smoothness=_prior_weight(cal) if lines else None)
