@@ -106,9 +106,10 @@ def test_auto_ignores_a_gain_no_detector_resolves():
     assert kb_ax.note.startswith("not chosen: its gain over kannala-brandt") and kb_ax.note.endswith("below 0.001 px")
 
 
-def test_the_cli_reports_its_ray_uncertainty_as_not_computed(views_mm, tmp_path):
-    """report.json must not hold a ray-uncertainty grid the propagation cannot compute for an axial
-    parametric model (it came out at 1e5 deg): it says so, and raycam show skips the figure."""
+def test_the_cli_reports_its_line_uncertainty(views_mm, tmp_path):
+    """report.json holds the axial model's line uncertainty (direction and position at the corners'
+    depth, the frame's rigid motion removed; it was a 1e5 deg nonsense grid from the central
+    propagation, then "not computed"), and raycam show draws it."""
     import json
 
     from raycam.cli import main
@@ -121,5 +122,12 @@ def test_the_cli_reports_its_ray_uncertainty_as_not_computed(views_mm, tmp_path)
     assert main(["calibrate", "--corners", str(tmp_path / "c.json"), "--model", "kannala-brandt-axial",
                  "--out", str(tmp_path / "cal"), "--quiet"]) == 0
     unc = json.loads((tmp_path / "cal" / "report.json").read_text())["ray_uncertainty"]
-    assert unc == {"available": False, "reason": "the ray uncertainty of a kannala-brandt-axial camera is not "
-                                                 "computed yet (central models and the non-central splines only)"}
+    assert unc["available"] and unc["model"] == "kannala-brandt-axial" and 0.18 < unc["sigma_px"] < 0.22
+    assert "covariance of the intrinsics" in unc["method"] and 300 < unc["reference_depth"] < 500
+    sig, pos = (np.array([[np.nan if x is None else x for x in row] for row in unc[k]], float)
+                for k in ("sigma_deg", "position_sigma"))
+    # 0.2 px at 250 px/rad is 0.05 deg per corner; the lines are known to a fraction of a mm at 460 mm
+    assert 0.005 < np.nanmedian(sig) < 0.1 and 0.02 < np.nanmedian(pos) < 1.0 and np.nanmin(pos) > 0
+    pytest.importorskip("matplotlib")
+    assert main(["show", "uncertainty", str(tmp_path / "cal"), "--out", str(tmp_path / "u.png")]) == 0
+    assert (tmp_path / "u.png").stat().st_size > 10_000

@@ -26,7 +26,7 @@ the corners were seen (:func:`ray_sigma` with ``align``): the uncertainty of the
 to one another, the part that moves a projected point. Both are stored.
 
 **Non-central and axial cameras** (:class:`~raycam.models.SplineNoncentral`,
-:class:`~raycam.models.SplineAxial`): a pixel's ray is a line (a unit direction d through a
+:class:`~raycam.models.SplineAxial`, :class:`~raycam.models.KannalaBrandtAxial`): a pixel's ray is a line (a unit direction d through a
 point; Plücker ``[d, o x d]``), 4 degrees of freedom, reported as two numbers per pixel:
 
 - ``sigma_direction`` (rad): ``sqrt(trace(Jd Sigma_k Jd^T))``, ``Jd = dd/dk`` at the fixed
@@ -38,17 +38,23 @@ point; Plücker ``[d, o x d]``), 4 degrees of freedom, reported as two numbers p
   from the camera (:attr:`IntrinsicsCovariance.depth`): the line's error where the boards
   were, its direction's error included (``D`` times the angle for a central-like line).
 
-Both come from :meth:`~raycam.models.SplineNoncentral.line_jacobian` (the line is linear in the
-16 controls of its cell) and :func:`line_sigma`. The covariance is :func:`intrinsics_covariance`
-under the cost the non-central corner route minimises: the spline wrapped in its pixel-unit
-prior (:class:`~raycam.calib.corners_noncentral.PixelPrior`, smoothness and gauge rows), each
-corner projected from its observed pixel. The frame gauge of a line field is a rigid motion
+Both come from the model's ``line_jacobian`` (:meth:`~raycam.models.SplineNoncentral.line_jacobian`:
+the line is linear in the 16 controls of its cell;
+:meth:`~raycam.models.KannalaBrandtAxial.line_jacobian`: Kannala-Brandt's direction and the
+pupil's shift along the axis) and :func:`line_sigma`. The covariance is
+:func:`intrinsics_covariance` under the cost the corner route minimises: a spline wrapped in its
+pixel-unit prior (:class:`~raycam.calib.corners_noncentral.PixelPrior`, smoothness and gauge
+rows), each corner projected from its observed pixel; the axial Kannala-Brandt as it is (its
+frame is fixed by its parameters: the axis ray's pupil at the origin). The frame gauge of a line field is a rigid motion
 ``x -> x + w x x + tau`` of the whole camera (the poses absorb it): it turns every direction by
 ``w x d`` and moves each line at X by ``(I - d d^T)(w x X + tau)``. With ``align``, for every
 perturbation of the parameters the rigid motion (6 dof) that best fits its change of the lines
 over the ``align`` pixels is removed (least squares over the stacked ``D dd`` and the
 displacements at X: both lengths at the reference depth); ``sigma_position`` is then what
-moves a projected point at that depth.
+moves a projected point at that depth. The removal is a projection onto the complement of the
+rigid motions, so the numbers do not depend on how a model fixes its frame (an axial camera's
+origin on its axis, a spline's gauge rows): adding any rigid motion to a perturbation leaves
+them unchanged.
 """
 
 from __future__ import annotations
@@ -93,7 +99,7 @@ def intrinsics_covariance(camera, pixels_list, points_list, R, t, *,
     Args:
         camera: the adjusted model: ``params``, ``project(points, return_jacobian=True)``
             -> (pixels, valid, dpixel_dpoint, dpixel_dparams), optionally ``regularisation()``;
-            a non-central spline (``line_jacobian``) is wrapped in the corner route's
+            a non-central spline (:class:`~raycam.models.SplineNoncentral`) is wrapped in the corner route's
             :class:`~raycam.calib.corners_noncentral.PixelPrior` (module docstring).
         pixels_list, points_list: per view, the observed corners (N_j,2) and target points (N_j,3).
         R, t: (V,3,3), (V,3) the adjusted poses ``cam_from_target``; views with a NaN pose are
@@ -130,7 +136,7 @@ def intrinsics_covariance(camera, pixels_list, points_list, R, t, *,
 
 def corner_cost_model(camera, table, R, t, smoothness: float | None = None):
     """The model whose cost the corner route minimised, and the corners' median distance from
-    the camera: ``camera`` itself, a non-central spline (``line_jacobian``) wrapped in the
+    the camera: ``camera`` itself, a non-central spline (:class:`~raycam.models.SplineNoncentral`) wrapped in the
     route's pixel-unit prior (:func:`_with_prior`, module docstring), its projections started
     from ``table``'s observed pixels.
 
@@ -144,7 +150,9 @@ def corner_cost_model(camera, table, R, t, smoothness: float | None = None):
     """
     Xc = np.einsum("mab,mb->ma", R[table.view], table.points) + t[table.view]
     depth = float(np.median(np.linalg.norm(Xc, axis=1))) if len(Xc) else float("nan")
-    if callable(getattr(camera, "line_jacobian", None)):
+    from ..models import SplineNoncentral
+
+    if isinstance(camera, SplineNoncentral):  # its route's prior (a parametric axial model has none)
         camera = _with_prior(camera, table, Xc, depth, smoothness)
     return camera, depth
 
@@ -246,7 +254,8 @@ def line_sigma(camera, pixels, covariance, depth: float, *, align: NDArray[np.bo
 
     Args:
         camera: a model with ``line_jacobian(pixels, depth)``
-            (:meth:`~raycam.models.SplineNoncentral.line_jacobian`).
+            (:meth:`~raycam.models.SplineNoncentral.line_jacobian`,
+            :meth:`~raycam.models.KannalaBrandtAxial.line_jacobian`).
         covariance: (P,P) covariance of its ``params``.
         depth: the reference distance along each line from its foot (the model's unit).
         align: (N,) bool, the pixels over which the best-fitting rigid motion of the camera

@@ -507,17 +507,13 @@ def _ray_uncertainty(cal, corners) -> dict:
     (raycam.calib.ray_uncertainty), or why it is not available."""
     from ..calib.corners import corner_views
     from ..calib.ray_uncertainty import intrinsics_covariance, ray_uncertainty_grid
+    from ..models import SplineNoncentral
 
     _, pixels, points, *_ = corner_views(corners)
     if cal.rejected:  # the gross outliers the fits left out would inflate the noise estimate ~10x
         pixels = [q[~r] for q, r in zip(pixels, cal.rejected)]
         points = [x[~r] for x, r in zip(points, cal.rejected)]
     lines = callable(getattr(cal.camera, "line_jacobian", None))  # non-central / axial: a line per pixel
-    if not lines and not getattr(cal.camera, "central", True):
-        # the propagation knows central directions and the splines' lines; an axial parametric
-        # model's grid came out as nonsense (1e5 deg), so it is not reported
-        return {"available": False, "reason": f"the ray uncertainty of a {cal.model} camera is not computed yet "
-                                              "(central models and the non-central splines only)"}
     try:
         cov = intrinsics_covariance(cal.camera, pixels, points, cal.cam_from_target.R, cal.cam_from_target.t,
                                     smoothness=_prior_weight(cal) if lines else None)
@@ -531,9 +527,10 @@ def _ray_uncertainty(cal, corners) -> dict:
               "in degrees; sigma_deg with the rotation common to the rays where corners were seen removed, "
               "sigma_camera_frame_deg without")
     if lines:
-        method = ("first order: covariance of the line field's controls from the final bundle adjustment (its pixel "
-                  "prior included; Schur complement over the poses, corner noise estimated from the residuals), "
-                  "propagated to each pixel's line: sigma_deg the direction's angle (1 sigma, degrees), "
+        what = ("the line field's controls from the final bundle adjustment (its pixel prior included; "
+                if isinstance(cal.camera, SplineNoncentral) else "the intrinsics from the final bundle adjustment (")
+        method = (f"first order: covariance of {what}Schur complement over the poses, corner noise estimated from "
+                  "the residuals), propagated to each pixel's line: sigma_deg the direction's angle (1 sigma, degrees), "
                   f"position_sigma the line's displacement at reference_depth along it ({cal.units}; the corners' "
                   "median distance), both with the rigid motion of the camera frame that best "
                   "fits the lines where corners were seen removed, the *_camera_frame entries without")

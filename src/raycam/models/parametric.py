@@ -716,6 +716,54 @@ class KannalaBrandtAxial(_KannalaBrandtFields):
         r = Rays.masked(o, d, valid)
         return r, (bool(valid[0]) if single else valid)
 
+    def line_jacobian(self, pixels: ArrayLike, depth: float):
+        """Each pixel's line and its derivatives by :attr:`params` (the pixel fixed), in the
+        layout of :meth:`raycam.models.SplineNoncentral.line_jacobian` (the line uncertainty of
+        :mod:`raycam.calib.ray_uncertainty`).
+
+        The direction d is Kannala-Brandt's (``dd/dk`` by the implicit function theorem,
+        :func:`~raycam.calib.ray_uncertainty.ray_jacobian`; e1, e2 do not move it); the origin
+        ``o = (0, 0, s(theta))`` moves along z by ``ds = s'(theta) dtheta`` with
+        ``dtheta = -dd_z / sin(theta)`` (``s'(theta) / sin(theta)`` is finite on the axis)
+        plus ``(theta^2, theta^4)`` for (e1, e2). With the reference point
+        ``X = o + (depth - o . d) d`` (``depth`` along d from the foot of the perpendicular from
+        the frame origin), the line's displacement at X perpendicular to it is
+        ``(I - d d^T) do + ((X - o) . d) dd``.
+
+        Args:
+            pixels: (N,2) pixels.
+            depth: the reference distance along each line (the model's length unit).
+
+        Returns:
+            directions: (N,3) unit; points: (N,3) the reference points X; jacobian: (N,6,10),
+            rows 0-2 ``dd/dparams`` and 3-5 the displacement at X; NaN where not ``valid``;
+            valid: (N,) as :meth:`rays`.
+        """
+        from ..calib.ray_uncertainty import ray_jacobian
+
+        func = "KannalaBrandtAxial.line_jacobian"
+        q = as_float_array(func, "pixels", pixels, (None, 2))
+        depth = check_positive(func, "depth", depth)
+        d, dd, valid = ray_jacobian(self._kb, q)
+        d0 = np.where(valid[:, None], d, [0.0, 0.0, 1.0])
+        theta = np.arctan2(np.hypot(d0[:, 0], d0[:, 1]), d0[:, 2])
+        s = self.pupil(theta)
+        e1, e2 = self.e
+        # s'(theta) / sin(theta) = (2 e1 + 4 e2 theta^2) theta / sin(theta), np.sinc(x) = sin(pi x) / (pi x)
+        ds = np.zeros((len(q), 10))
+        ds[:, :8] = -((2 * e1 + 4 * e2 * theta**2) / np.sinc(theta / np.pi))[:, None] * np.where(
+            valid[:, None], dd[:, 2, :], 0.0)
+        ds[:, 8], ds[:, 9] = theta**2, theta**4
+        J = np.zeros((len(q), 6, 10))
+        J[:, :3, :8] = np.where(valid[:, None, None], dd, 0.0)
+        along = depth - s * d0[:, 2]  # (X - o) . d
+        Pd = np.eye(3) - d0[:, :, None] * d0[:, None, :]
+        J[:, 3:] = Pd[:, :, 2:3] * ds[:, None, :] + along[:, None, None] * J[:, :3]  # dd is already across d
+        X = along[:, None] * d0
+        X[:, 2] += s
+        _nan_where(valid, d0, X, J)
+        return d0, X, J, valid
+
     def to_generic(self, step: int = 1, mask: ArrayLike | None = None):
         """Sample this model as an axial :class:`~raycam.models.GenericCamera` (axis z through the
         origin) on the grid of :meth:`KannalaBrandt.to_generic` (same ``step`` and ``mask``)."""
