@@ -107,3 +107,65 @@ def test_a_noncentral_camera_is_refused_by_name():
         ray_jacobian(cam, [[320.0, 240.0]])
     with pytest.raises(ValueError, match="ray_uncertainty_grid: depth must be a positive distance for a non-central"):
         ray_uncertainty_grid(cam, np.eye(cam.params.size))
+
+
+def test_a_nearly_redundant_model_has_a_covariance_stable_to_rounding():
+    """OpenCV's rational model fitted to a lens of little distortion (its numerator and denominator
+    nearly cancel: the column-scaled Jacobian's condition ~1e11; the corners of the CLI test that
+    found it). The intrinsics' information from the normal equations (U - W V^-1 W^T cancels to
+    ~1e-6 of U) was indefinite, so was the covariance (eigenvalues to -1e-2 of its largest), and a
+    ray along a negative direction had a negative variance, clipped to an exact 0: one-ulp changes
+    of the parameters put 0.0 cells into the grid (raycam show refuses them) in 8 of 10 tries and
+    moved others by up to 160 %. Now: positive semi-definite to rounding, no zero cell, one ulp
+    moves the grid by < 1e-4 (measured 4e-6)."""
+    import raycam
+
+    rng = np.random.default_rng(5966728501280261310)
+    cs, _ = simulate_corner_views(TRUTH, 5, rng, noise_px=0.3)
+    cal = raycam.calibrate_corners(cs, model="opencv8")
+    P = [np.asarray(v.pixels) for v in cs.views]
+    X = [np.asarray(v.points) for v in cs.views]
+
+    def grid(camera):
+        c = intrinsics_covariance(camera, P, X, cal.cam_from_target.R, cal.cam_from_target.t)
+        g = ray_uncertainty_grid(camera, c.covariance, observed=np.concatenate(P), columns=20)
+        return c.covariance, np.array([[np.nan if x is None else x for x in row] for row in g["sigma_deg"]], float)
+
+    cov, sig = grid(cal.camera)
+    ev = np.linalg.eigvalsh(cov)
+    assert ev[0] > -1e-12 * ev[-1] and np.nanmin(sig) > 0.05 * np.nanmedian(sig)
+    ulp = np.random.default_rng(0)
+    for _ in range(5):
+        p = cal.camera.params.copy()
+        p = np.nextafter(p, np.where(ulp.random(len(p)) < 0.5, np.inf, -np.inf))
+        _, s1 = grid(cal.camera.with_params(p))
+        assert np.nanmax(np.abs(s1 - sig) / sig) < 1e-4
+
+
+def test_the_covariance_is_the_jacobians_own():
+    """The intrinsics' covariance against an independent route: the SVD of the whole column-scaled
+    corner Jacobian (intrinsics and every pose), sigma^2 times the intrinsics' block of its
+    pseudo-inverse, for a well-posed model (Kannala-Brandt, nothing cut)."""
+    from raycam.calib.corner_bundle import _pose_jacobian
+
+    kb = KannalaBrandt(640, 480, 250.0, 251.0, 320.0, 240.0, k=(0.01, -0.005, 0.0, 0.0))
+    rng = np.random.default_rng(2)
+    cs, poses = simulate_corner_views(kb, 6, rng, noise_px=0.0)
+    P = [np.asarray(v.pixels) + rng.normal(0, 0.2, np.shape(v.pixels)) for v in cs.views]
+    X = [np.asarray(v.points) for v in cs.views]
+    table = CornerTable.from_views(P, X)
+    res = adjust(kb, table, poses.R, poses.t, tolerance=1e-14)
+    c = intrinsics_covariance(res.model, P, X, res.R, res.t)
+    RX = np.einsum("mab,mb->ma", res.R[table.view], table.points)
+    _, ok, dX, dk = res.model.project(RX + res.t[table.view], return_jacobian=True)
+    assert ok.all()
+    n = len(kb.params)
+    J = np.zeros((2 * len(RX), n + 6 * len(P)))
+    J[:, :n] = dk.reshape(-1, n)
+    Jp = _pose_jacobian(RX, dX)
+    for m, j in enumerate(table.view):
+        J[2 * m:2 * m + 2, n + 6 * j:n + 6 * j + 6] = Jp[m]
+    s = 1.0 / np.linalg.norm(J, axis=0)
+    _, sv, Vt = np.linalg.svd(J * s, full_matrices=False)
+    ref = ((Vt.T / sv**2) @ Vt)[:n, :n] * s[:n, None] * s[None, :n] * c.sigma_px**2
+    np.testing.assert_allclose(c.covariance, ref, rtol=1e-7, atol=1e-9 * np.abs(ref).max())

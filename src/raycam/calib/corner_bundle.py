@@ -326,14 +326,51 @@ def intrinsics_information(model, table: CornerTable, R: NDArray[np.float64], t:
     the undamped normal equations (the regularisation included), with the residual sum of
     squares, the number of projected corners and of views holding one.
 
+    A model of the NumPy route (a parametric one: few parameters, its (M,2,P) Jacobian small)
+    has S formed from the Jacobian itself, ``sum_j Kr_j^T Kr_j`` with ``Kr_j`` view j's
+    intrinsics Jacobian less its projection on the view's pose columns (an orthonormal basis by
+    SVD): the normal equations' difference cancels to ~1e-6 of U (a focal length against the
+    boards' distance), which left a nearly redundant model (OpenCV's rational one, whose
+    Jacobian's scaled condition is ~1e11) with an indefinite S and a covariance of negative
+    variances. A model with ``native_corner_blocks`` (a spline) takes the blocks.
+
     Returns:
         (S, rss, n_corners, n_views).
     """
-    _, errors, (U, _, W, Vb, _) = _evaluate(model, table, R, t, "squared", 1.0, True)
-    S = U - sum(Wj @ np.linalg.pinv(Vj) @ Wj.T for Wj, Vj in zip(W, Vb))
+    if getattr(model, "native_corner_blocks", None) is not None:
+        _, errors, (U, _, W, Vb, _) = _evaluate(model, table, R, t, "squared", 1.0, True)
+        S = U - sum(Wj @ np.linalg.pinv(Vj) @ Wj.T for Wj, Vj in zip(W, Vb))
+    else:
+        errors = _evaluate(model, table, R, t, "squared", 1.0, False)[1]
+        S = _reduced_information(model, table, R, t, np.isfinite(errors))
     seen = np.isfinite(errors)
     n_views = int(np.count_nonzero(np.bincount(table.view[seen], minlength=table.n_views)))
     return S, float(np.sum(errors[seen] ** 2)), int(seen.sum()), n_views
+
+
+def _reduced_information(model, table: CornerTable, R, t, seen: NDArray[np.bool_]) -> NDArray[np.float64]:
+    """:func:`intrinsics_information`'s S of a NumPy-route model from its Jacobian at the
+    corners ``seen`` (M,): per view, the intrinsics' columns less their least-squares fit by
+    the pose columns, plus the regularisation's ``Jr^T Jr``."""
+    RX = _rotate_views(R, table)
+    _, _, dX, dk = model.project(RX + t[table.view], return_jacobian=True)
+    P = dk.shape[2]
+    K = np.where(seen[:, None, None], dk, 0.0).reshape(-1, P)
+    A = _pose_jacobian(RX, np.where(seen[:, None, None], dX, 0.0)).reshape(-1, 6)
+    reg = getattr(model, "regularisation", None)
+    out = reg(sparse=True) if reg is not None else None
+    S = np.zeros((P, P)) if out is None else regularisation_information(out[1])
+    b = 2 * table.bounds
+    for j in range(table.n_views):
+        Kj, Aj = K[b[j]:b[j + 1]], A[b[j]:b[j + 1]]
+        n = np.linalg.norm(Aj, axis=0)
+        if not n.any():
+            continue
+        Uj, sv, _ = np.linalg.svd(Aj / np.where(n > 0, n, 1.0), full_matrices=False)  # columns scaled: rad vs length
+        Uj = Uj[:, sv > 1e-12 * sv[0]]
+        Kr = Kj - Uj @ (Uj.T @ Kj)
+        S += Kr.T @ Kr
+    return S
 
 
 def _solve(A: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:

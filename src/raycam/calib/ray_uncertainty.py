@@ -120,18 +120,42 @@ def intrinsics_covariance(camera, pixels_list, points_list, R, t, *,
     R, t = np.asarray(R, float)[posed], np.asarray(t, float)[posed]
     camera, depth = corner_cost_model(camera, table, R, t, smoothness)
     S, rss, M, V = intrinsics_information(camera, table, R, t)
-    S = 0.5 * (S + S.T)
-    S_inv = np.linalg.pinv(S, hermitian=True, rcond=1e-12)
-    S_data = S - _prior_information(camera, len(S))
-    # the parameters the data fit (the rest the prior holds): trace of the hat matrix
-    p_eff = float(np.trace(S_inv @ S_data))
+    prior = _prior_information(camera, len(S))
+    F, p_eff = _covariance_factor(S, prior)
     dof = 2 * M - p_eff - 6 * V
     if dof <= 0:
         raise ValueError(f"intrinsics_covariance: {M} corners in {V} views give {2 * M} coordinates for "
                          f"{p_eff:.4g} effective intrinsics and {6 * V} pose unknowns: no residual degree of freedom")
     sigma2 = rss / dof
-    cov = sigma2 * (S_inv @ S_data @ S_inv)
-    return IntrinsicsCovariance(0.5 * (cov + cov.T), float(np.sqrt(sigma2)), M, V, dof, depth)
+    return IntrinsicsCovariance(sigma2 * (F @ F.T), float(np.sqrt(sigma2)), M, V, dof, depth)
+
+
+#: directions of the (Jacobi-scaled) information below this fraction of its largest eigenvalue
+#: are left free (a gauge, or a combination the data do not determine in double precision)
+_RCOND = 1e-12
+
+
+def _covariance_factor(S, prior) -> tuple[NDArray[np.float64], float]:
+    """F (P,r) with ``S^+ S_d S^+ = F F^T`` (``S_d = S - prior``), and ``p = trace(S^+ S_d)``.
+
+    Positive semi-definite by construction: in the eigenbasis of the Jacobi-scaled S (the
+    parameters' units differ by 1e6 and more) the kept eigenvalues ``lam`` give
+    ``S^+ S_d S^+ = D V lam^-1 (V^T S_d V) lam^-1 V^T D``, and the middle factor's rounding
+    (negative eigenvalues of a PSD matrix) is clipped. The product of two pseudo-inverses and an
+    unscaled pinv (as before) came out indefinite for OpenCV's rational model (eigenvalues of
+    -1e-2 times its largest), and a ray along such a direction had a negative variance, shown as
+    an exact 0."""
+    S = 0.5 * (S + S.T)
+    d = np.sqrt(np.diag(S))
+    d = 1.0 / np.where(d > 0, d, 1.0)
+    lam, Vs = np.linalg.eigh(S * d[:, None] * d[None, :])
+    keep = lam > _RCOND * max(lam[-1], 0.0)
+    lam, B = lam[keep], (d[:, None] * Vs[:, keep]) / lam[keep]  # B = D V lam^-1
+    if not np.any(prior):
+        return B * np.sqrt(lam), float(keep.sum())  # S_d = S: V^T S_d V = lam
+    middle = Vs[:, keep].T @ ((S - prior) * d[:, None] * d[None, :]) @ Vs[:, keep]
+    mu, W = np.linalg.eigh(0.5 * (middle + middle.T))
+    return B @ (W * np.sqrt(np.maximum(mu, 0.0))), float(np.sum(np.diag(middle) / lam))
 
 
 def corner_cost_model(camera, table, R, t, smoothness: float | None = None):
