@@ -10,7 +10,8 @@ import pytest
 
 import raycam.sim as sim
 from raycam.calib.corner_bundle import ILL_CONDITIONED_DAMPING, CornerTable, adjust
-from raycam.calib.ray_uncertainty import _with_prior, intrinsics_covariance, line_sigma, ray_uncertainty_grid
+from raycam.calib.ray_uncertainty import (_with_prior, intrinsics_covariance, line_difference, line_sigma,
+                                         ray_uncertainty_grid)
 from raycam.geometry import hat
 from raycam.models import KannalaBrandt, KannalaBrandtAxial, SplineAxial, SplineCentral, SplineNoncentral
 from raycam.sim.corner_views import board_points, simulate_corner_views
@@ -198,13 +199,18 @@ def test_kb_axial_prediction_matches_monte_carlo():
     G = _rigid_basis(d0, X0)
     wt = np.r_[np.full(3, c.depth), np.ones(3)][:, None]
     aligned, raw = [], []
-    for _ in range(40):
-        r, _ = _kb_axial_fit(P, X, R, t, rng, 0.2)[0].model.rays(q)
+    for it in range(40):
+        refit = _kb_axial_fit(P, X, R, t, rng, 0.2)[0].model
+        r, _ = refit.rays(q)
         v = X0 - r.origins
         delta = np.c_[r.directions - d0, -(v - np.sum(v * r.directions, 1)[:, None] * r.directions)]
         g = np.linalg.lstsq((wt * G).reshape(-1, 6), (wt[:, 0] * delta).ravel(), rcond=None)[0]
         aligned.append(delta - G @ g)
         raw.append(delta)
+        if it == 0:  # the library's sample of the same (benchmarks/bench_line_uncertainty.py uses it)
+            change, ok = line_difference(KB_AXIAL, refit, q, c.depth, align=everywhere)
+            assert ok.all()
+            np.testing.assert_allclose(change, aligned[0], atol=1e-12 * c.depth)
     for sig, spread in ((pred, np.array(aligned)), (frame, np.array(raw))):
         for p, mc in ((sig[0], spread[:, :, :3]), (sig[1], spread[:, :, 3:])):
             ratio = p / np.sqrt(np.mean(np.sum(mc**2, axis=2), axis=0))

@@ -13,8 +13,13 @@ has one), the spread of the estimate over re-noised corners (the data's informat
 two inverses of the whole; without a prior it is ``sigma^2 S^+``), with ``sigma^2`` estimated
 from the residuals, ``RSS / (2M - p - 6V)``, ``p = trace(S^+ S_d)`` the parameters the data fit
 (a spline's prior holds most of its controls: counting all of them overstated sigma 1.17-1.24x on
-the non-central test devices). ``S^+`` is the pseudo-inverse (a direction the data and the
-regularisation leave free, such as a gauge, adds nothing). A pixel's ray then has the angular standard deviation
+the non-central test devices). ``S^+`` is the pseudo-inverse of the Jacobi-scaled S (a
+direction the data and the regularisation leave free, such as a gauge, adds nothing; cut below
+1e-12 of the largest eigenvalue), and the covariance is formed as ``F F^T``, positive
+semi-definite by construction (:func:`_covariance_factor`); a parametric model's S comes from its
+Jacobian, not from the normal equations, whose Schur complement cancels to ~1e-6
+(:func:`~raycam.calib.corner_bundle.intrinsics_information`): both were needed for a nearly
+redundant model, whose ray variances had come out negative. A pixel's ray then has the angular standard deviation
 ``sqrt(trace(J Sigma_k J^T))`` with ``J`` the derivative of its unit direction by ``k``
 (:func:`ray_jacobian`, from one ``project`` call with its Jacobians, for any model).
 
@@ -66,8 +71,8 @@ from numpy.typing import NDArray
 
 from ..geometry import hat
 
-__all__ = ["IntrinsicsCovariance", "intrinsics_covariance", "line_sigma", "ray_jacobian", "ray_sigma",
-           "ray_uncertainty_grid"]
+__all__ = ["IntrinsicsCovariance", "intrinsics_covariance", "line_difference", "line_sigma", "ray_jacobian",
+           "ray_sigma", "ray_uncertainty_grid"]
 
 
 @dataclass(frozen=True)
@@ -297,26 +302,58 @@ def line_sigma(camera, pixels, covariance, depth: float, *, align: NDArray[np.bo
 
 def _line_sigma(d, X, J, valid, covariance, depth: float, align):
     """:func:`line_sigma` from the directions, reference points, line Jacobians (N,6,P) and validity."""
-    J = np.where(valid[:, None, None], J, 0.0)
-    if align is not None:
-        use = np.asarray(align, bool) & valid
-        if use.sum() < 3:
-            raise ValueError(f"line_sigma: align selects {int(use.sum())} valid pixels, need 3")
-        # a rigid motion (w, tau) turns d by w x d and moves the line at X by (I - d d^T)(w x X + tau)
-        d0, X0 = np.where(valid[:, None], d, 0.0), np.where(valid[:, None], X, 0.0)
-        Pd = np.eye(3) - d0[:, :, None] * d0[:, None, :]
-        G = np.zeros((len(d), 6, 6))
-        G[:, :3, :3] = -hat(d0)
-        G[:, 3:, :3] = -Pd @ hat(X0)
-        G[:, 3:, 3:] = Pd
-        wt = np.r_[np.full(3, depth), np.ones(3)][:, None]  # both as lengths at the reference depth
-        g = np.linalg.lstsq((wt * G[use]).reshape(-1, 6), (wt * J[use]).reshape(-1, J.shape[2]), rcond=None)[0]
-        J = J - G @ g
+    J = _without_rigid_motion(d, X, np.where(valid[:, None, None], J, 0.0), valid, depth, align, "line_sigma")
     J2 = J.reshape(-1, J.shape[2])
     var = np.sum((J2 @ np.asarray(covariance, float)) * J2, axis=1).reshape(len(J), 6)  # one BLAS product
     var_d, var_x = var[:, :3].sum(axis=1), var[:, 3:].sum(axis=1)
     return (np.where(valid, np.sqrt(np.maximum(var_d, 0.0)), np.nan),
             np.where(valid, np.sqrt(np.maximum(var_x, 0.0)), np.nan), valid)
+
+
+def _without_rigid_motion(d, X, J, valid, depth: float, align, func: str):
+    """``J`` (N,6,K), changes of the lines (d, X) (N,3) (direction; displacement at X), less the
+    rigid motion of the frame that best fits them over the ``align`` pixels (least squares, each
+    of the K columns alone; None: ``J`` as it is)."""
+    if align is None:
+        return J
+    use = np.asarray(align, bool) & valid
+    if use.sum() < 3:
+        raise ValueError(f"{func}: align selects {int(use.sum())} valid pixels, need 3")
+    # a rigid motion (w, tau) turns d by w x d and moves the line at X by (I - d d^T)(w x X + tau)
+    d0, X0 = np.where(valid[:, None], d, 0.0), np.where(valid[:, None], X, 0.0)
+    Pd = np.eye(3) - d0[:, :, None] * d0[:, None, :]
+    G = np.zeros((len(d), 6, 6))
+    G[:, :3, :3] = -hat(d0)
+    G[:, 3:, :3] = -Pd @ hat(X0)
+    G[:, 3:, 3:] = Pd
+    wt = np.r_[np.full(3, depth), np.ones(3)][:, None]  # both as lengths at the reference depth
+    g = np.linalg.lstsq((wt * G[use]).reshape(-1, 6), (wt * J[use]).reshape(-1, J.shape[2]), rcond=None)[0]
+    return J - G @ g
+
+
+def line_difference(camera, other, pixels, depth: float, *, align: NDArray[np.bool_] | None = None):
+    """How each pixel's line moves from ``camera`` to ``other`` (e.g. a refit): the sample of
+    what :func:`line_sigma` predicts, in its two numbers.
+
+    Args:
+        camera: the nominal model (``line_jacobian``); other: any model with ``rays`` (in its
+            own camera frame).
+        pixels: (N,2); depth: the reference distance of :func:`line_sigma`.
+        align: (N,) bool, the pixels over which the rigid motion of the frame that best fits
+            the change is removed (:func:`line_sigma`'s); None: in the camera frame.
+
+    Returns:
+        change: (N,6) the change of the unit direction and the displacement of ``other``'s line
+        at ``camera``'s reference point X, perpendicular to it; zeros where not valid;
+        valid: (N,) both models have the pixel's line.
+    """
+    d, X, _, ok = camera.line_jacobian(pixels, depth)
+    r, ok_other = other.rays(pixels)
+    valid = ok & np.asarray(ok_other, bool)
+    v = X - r.origins
+    change = np.c_[r.directions - d, -(v - np.sum(v * r.directions, axis=1)[:, None] * r.directions)]
+    change = np.where(valid[:, None], change, 0.0)
+    return _without_rigid_motion(d, X, change[:, :, None], valid, depth, align, "line_difference")[:, :, 0], valid
 
 
 def ray_uncertainty_grid(camera, covariance, *, observed=None, columns: int = 40, depth: float | None = None) -> dict:
