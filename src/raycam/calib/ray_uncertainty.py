@@ -13,8 +13,13 @@ has one), the spread of the estimate over re-noised corners (the data's informat
 two inverses of the whole; without a prior it is ``sigma^2 S^+``), with ``sigma^2`` estimated
 from the residuals, ``RSS / (2M - p - 6V)``, ``p = trace(S^+ S_d)`` the parameters the data fit
 (a spline's prior holds most of its controls: counting all of them overstated sigma 1.17-1.24x on
-the non-central test devices). ``S^+`` is the pseudo-inverse (a direction the data and the
-regularisation leave free, such as a gauge, adds nothing). A pixel's ray then has the angular standard deviation
+the non-central test devices). ``S^+`` is the pseudo-inverse of the Jacobi-scaled S (a
+direction the data and the regularisation leave free, such as a gauge, adds nothing; cut below
+1e-12 of the largest eigenvalue), and the covariance is formed as ``F F^T``, positive
+semi-definite by construction (:func:`_covariance_factor`); a parametric model's S comes from its
+Jacobian, not from the normal equations, whose Schur complement cancels to ~1e-6
+(:func:`~raycam.calib.corner_bundle.intrinsics_information`): both were needed for a nearly
+redundant model, whose ray variances had come out negative. A pixel's ray then has the angular standard deviation
 ``sqrt(trace(J Sigma_k J^T))`` with ``J`` the derivative of its unit direction by ``k``
 (:func:`ray_jacobian`, from one ``project`` call with its Jacobians, for any model).
 
@@ -26,7 +31,7 @@ the corners were seen (:func:`ray_sigma` with ``align``): the uncertainty of the
 to one another, the part that moves a projected point. Both are stored.
 
 **Non-central and axial cameras** (:class:`~raycam.models.SplineNoncentral`,
-:class:`~raycam.models.SplineAxial`): a pixel's ray is a line (a unit direction d through a
+:class:`~raycam.models.SplineAxial`, :class:`~raycam.models.KannalaBrandtAxial`): a pixel's ray is a line (a unit direction d through a
 point; Plücker ``[d, o x d]``), 4 degrees of freedom, reported as two numbers per pixel:
 
 - ``sigma_direction`` (rad): ``sqrt(trace(Jd Sigma_k Jd^T))``, ``Jd = dd/dk`` at the fixed
@@ -38,17 +43,23 @@ point; Plücker ``[d, o x d]``), 4 degrees of freedom, reported as two numbers p
   from the camera (:attr:`IntrinsicsCovariance.depth`): the line's error where the boards
   were, its direction's error included (``D`` times the angle for a central-like line).
 
-Both come from :meth:`~raycam.models.SplineNoncentral.line_jacobian` (the line is linear in the
-16 controls of its cell) and :func:`line_sigma`. The covariance is :func:`intrinsics_covariance`
-under the cost the non-central corner route minimises: the spline wrapped in its pixel-unit
-prior (:class:`~raycam.calib.corners_noncentral.PixelPrior`, smoothness and gauge rows), each
-corner projected from its observed pixel. The frame gauge of a line field is a rigid motion
+Both come from the model's ``line_jacobian`` (:meth:`~raycam.models.SplineNoncentral.line_jacobian`:
+the line is linear in the 16 controls of its cell;
+:meth:`~raycam.models.KannalaBrandtAxial.line_jacobian`: Kannala-Brandt's direction and the
+pupil's shift along the axis) and :func:`line_sigma`. The covariance is
+:func:`intrinsics_covariance` under the cost the corner route minimises: a spline wrapped in its
+pixel-unit prior (:class:`~raycam.calib.corners_noncentral.PixelPrior`, smoothness and gauge
+rows), each corner projected from its observed pixel; the axial Kannala-Brandt as it is (its
+frame is fixed by its parameters: the axis ray's pupil at the origin). The frame gauge of a line field is a rigid motion
 ``x -> x + w x x + tau`` of the whole camera (the poses absorb it): it turns every direction by
 ``w x d`` and moves each line at X by ``(I - d d^T)(w x X + tau)``. With ``align``, for every
 perturbation of the parameters the rigid motion (6 dof) that best fits its change of the lines
 over the ``align`` pixels is removed (least squares over the stacked ``D dd`` and the
 displacements at X: both lengths at the reference depth); ``sigma_position`` is then what
-moves a projected point at that depth.
+moves a projected point at that depth. The removal is a projection onto the complement of the
+rigid motions, so the numbers do not depend on how a model fixes its frame (an axial camera's
+origin on its axis, a spline's gauge rows): adding any rigid motion to a perturbation leaves
+them unchanged.
 """
 
 from __future__ import annotations
@@ -60,8 +71,8 @@ from numpy.typing import NDArray
 
 from ..geometry import hat
 
-__all__ = ["IntrinsicsCovariance", "intrinsics_covariance", "line_sigma", "ray_jacobian", "ray_sigma",
-           "ray_uncertainty_grid"]
+__all__ = ["IntrinsicsCovariance", "intrinsics_covariance", "line_difference", "line_sigma", "ray_jacobian",
+           "ray_sigma", "ray_uncertainty_grid"]
 
 
 @dataclass(frozen=True)
@@ -93,7 +104,7 @@ def intrinsics_covariance(camera, pixels_list, points_list, R, t, *,
     Args:
         camera: the adjusted model: ``params``, ``project(points, return_jacobian=True)``
             -> (pixels, valid, dpixel_dpoint, dpixel_dparams), optionally ``regularisation()``;
-            a non-central spline (``line_jacobian``) is wrapped in the corner route's
+            a non-central spline (:class:`~raycam.models.SplineNoncentral`) is wrapped in the corner route's
             :class:`~raycam.calib.corners_noncentral.PixelPrior` (module docstring).
         pixels_list, points_list: per view, the observed corners (N_j,2) and target points (N_j,3).
         R, t: (V,3,3), (V,3) the adjusted poses ``cam_from_target``; views with a NaN pose are
@@ -114,23 +125,47 @@ def intrinsics_covariance(camera, pixels_list, points_list, R, t, *,
     R, t = np.asarray(R, float)[posed], np.asarray(t, float)[posed]
     camera, depth = corner_cost_model(camera, table, R, t, smoothness)
     S, rss, M, V = intrinsics_information(camera, table, R, t)
-    S = 0.5 * (S + S.T)
-    S_inv = np.linalg.pinv(S, hermitian=True, rcond=1e-12)
-    S_data = S - _prior_information(camera, len(S))
-    # the parameters the data fit (the rest the prior holds): trace of the hat matrix
-    p_eff = float(np.trace(S_inv @ S_data))
+    prior = _prior_information(camera, len(S))
+    F, p_eff = _covariance_factor(S, prior)
     dof = 2 * M - p_eff - 6 * V
     if dof <= 0:
         raise ValueError(f"intrinsics_covariance: {M} corners in {V} views give {2 * M} coordinates for "
                          f"{p_eff:.4g} effective intrinsics and {6 * V} pose unknowns: no residual degree of freedom")
     sigma2 = rss / dof
-    cov = sigma2 * (S_inv @ S_data @ S_inv)
-    return IntrinsicsCovariance(0.5 * (cov + cov.T), float(np.sqrt(sigma2)), M, V, dof, depth)
+    return IntrinsicsCovariance(sigma2 * (F @ F.T), float(np.sqrt(sigma2)), M, V, dof, depth)
+
+
+#: directions of the (Jacobi-scaled) information below this fraction of its largest eigenvalue
+#: are left free (a gauge, or a combination the data do not determine in double precision)
+_RCOND = 1e-12
+
+
+def _covariance_factor(S, prior) -> tuple[NDArray[np.float64], float]:
+    """F (P,r) with ``S^+ S_d S^+ = F F^T`` (``S_d = S - prior``), and ``p = trace(S^+ S_d)``.
+
+    Positive semi-definite by construction: in the eigenbasis of the Jacobi-scaled S (the
+    parameters' units differ by 1e6 and more) the kept eigenvalues ``lam`` give
+    ``S^+ S_d S^+ = D V lam^-1 (V^T S_d V) lam^-1 V^T D``, and the middle factor's rounding
+    (negative eigenvalues of a PSD matrix) is clipped. The product of two pseudo-inverses and an
+    unscaled pinv (as before) came out indefinite for OpenCV's rational model (eigenvalues of
+    -1e-2 times its largest), and a ray along such a direction had a negative variance, shown as
+    an exact 0."""
+    S = 0.5 * (S + S.T)
+    d = np.sqrt(np.diag(S))
+    d = 1.0 / np.where(d > 0, d, 1.0)
+    lam, Vs = np.linalg.eigh(S * d[:, None] * d[None, :])
+    keep = lam > _RCOND * max(lam[-1], 0.0)
+    lam, B = lam[keep], (d[:, None] * Vs[:, keep]) / lam[keep]  # B = D V lam^-1
+    if not np.any(prior):
+        return B * np.sqrt(lam), float(keep.sum())  # S_d = S: V^T S_d V = lam
+    middle = Vs[:, keep].T @ ((S - prior) * d[:, None] * d[None, :]) @ Vs[:, keep]
+    mu, W = np.linalg.eigh(0.5 * (middle + middle.T))
+    return B @ (W * np.sqrt(np.maximum(mu, 0.0))), float(np.sum(np.diag(middle) / lam))
 
 
 def corner_cost_model(camera, table, R, t, smoothness: float | None = None):
     """The model whose cost the corner route minimised, and the corners' median distance from
-    the camera: ``camera`` itself, a non-central spline (``line_jacobian``) wrapped in the
+    the camera: ``camera`` itself, a non-central spline (:class:`~raycam.models.SplineNoncentral`) wrapped in the
     route's pixel-unit prior (:func:`_with_prior`, module docstring), its projections started
     from ``table``'s observed pixels.
 
@@ -144,7 +179,9 @@ def corner_cost_model(camera, table, R, t, smoothness: float | None = None):
     """
     Xc = np.einsum("mab,mb->ma", R[table.view], table.points) + t[table.view]
     depth = float(np.median(np.linalg.norm(Xc, axis=1))) if len(Xc) else float("nan")
-    if callable(getattr(camera, "line_jacobian", None)):
+    from ..models import SplineNoncentral
+
+    if isinstance(camera, SplineNoncentral):  # its route's prior (a parametric axial model has none)
         camera = _with_prior(camera, table, Xc, depth, smoothness)
     return camera, depth
 
@@ -246,7 +283,8 @@ def line_sigma(camera, pixels, covariance, depth: float, *, align: NDArray[np.bo
 
     Args:
         camera: a model with ``line_jacobian(pixels, depth)``
-            (:meth:`~raycam.models.SplineNoncentral.line_jacobian`).
+            (:meth:`~raycam.models.SplineNoncentral.line_jacobian`,
+            :meth:`~raycam.models.KannalaBrandtAxial.line_jacobian`).
         covariance: (P,P) covariance of its ``params``.
         depth: the reference distance along each line from its foot (the model's unit).
         align: (N,) bool, the pixels over which the best-fitting rigid motion of the camera
@@ -264,26 +302,58 @@ def line_sigma(camera, pixels, covariance, depth: float, *, align: NDArray[np.bo
 
 def _line_sigma(d, X, J, valid, covariance, depth: float, align):
     """:func:`line_sigma` from the directions, reference points, line Jacobians (N,6,P) and validity."""
-    J = np.where(valid[:, None, None], J, 0.0)
-    if align is not None:
-        use = np.asarray(align, bool) & valid
-        if use.sum() < 3:
-            raise ValueError(f"line_sigma: align selects {int(use.sum())} valid pixels, need 3")
-        # a rigid motion (w, tau) turns d by w x d and moves the line at X by (I - d d^T)(w x X + tau)
-        d0, X0 = np.where(valid[:, None], d, 0.0), np.where(valid[:, None], X, 0.0)
-        Pd = np.eye(3) - d0[:, :, None] * d0[:, None, :]
-        G = np.zeros((len(d), 6, 6))
-        G[:, :3, :3] = -hat(d0)
-        G[:, 3:, :3] = -Pd @ hat(X0)
-        G[:, 3:, 3:] = Pd
-        wt = np.r_[np.full(3, depth), np.ones(3)][:, None]  # both as lengths at the reference depth
-        g = np.linalg.lstsq((wt * G[use]).reshape(-1, 6), (wt * J[use]).reshape(-1, J.shape[2]), rcond=None)[0]
-        J = J - G @ g
+    J = _without_rigid_motion(d, X, np.where(valid[:, None, None], J, 0.0), valid, depth, align, "line_sigma")
     J2 = J.reshape(-1, J.shape[2])
     var = np.sum((J2 @ np.asarray(covariance, float)) * J2, axis=1).reshape(len(J), 6)  # one BLAS product
     var_d, var_x = var[:, :3].sum(axis=1), var[:, 3:].sum(axis=1)
     return (np.where(valid, np.sqrt(np.maximum(var_d, 0.0)), np.nan),
             np.where(valid, np.sqrt(np.maximum(var_x, 0.0)), np.nan), valid)
+
+
+def _without_rigid_motion(d, X, J, valid, depth: float, align, func: str):
+    """``J`` (N,6,K), changes of the lines (d, X) (N,3) (direction; displacement at X), less the
+    rigid motion of the frame that best fits them over the ``align`` pixels (least squares, each
+    of the K columns alone; None: ``J`` as it is)."""
+    if align is None:
+        return J
+    use = np.asarray(align, bool) & valid
+    if use.sum() < 3:
+        raise ValueError(f"{func}: align selects {int(use.sum())} valid pixels, need 3")
+    # a rigid motion (w, tau) turns d by w x d and moves the line at X by (I - d d^T)(w x X + tau)
+    d0, X0 = np.where(valid[:, None], d, 0.0), np.where(valid[:, None], X, 0.0)
+    Pd = np.eye(3) - d0[:, :, None] * d0[:, None, :]
+    G = np.zeros((len(d), 6, 6))
+    G[:, :3, :3] = -hat(d0)
+    G[:, 3:, :3] = -Pd @ hat(X0)
+    G[:, 3:, 3:] = Pd
+    wt = np.r_[np.full(3, depth), np.ones(3)][:, None]  # both as lengths at the reference depth
+    g = np.linalg.lstsq((wt * G[use]).reshape(-1, 6), (wt * J[use]).reshape(-1, J.shape[2]), rcond=None)[0]
+    return J - G @ g
+
+
+def line_difference(camera, other, pixels, depth: float, *, align: NDArray[np.bool_] | None = None):
+    """How each pixel's line moves from ``camera`` to ``other`` (e.g. a refit): the sample of
+    what :func:`line_sigma` predicts, in its two numbers.
+
+    Args:
+        camera: the nominal model (``line_jacobian``); other: any model with ``rays`` (in its
+            own camera frame).
+        pixels: (N,2); depth: the reference distance of :func:`line_sigma`.
+        align: (N,) bool, the pixels over which the rigid motion of the frame that best fits
+            the change is removed (:func:`line_sigma`'s); None: in the camera frame.
+
+    Returns:
+        change: (N,6) the change of the unit direction and the displacement of ``other``'s line
+        at ``camera``'s reference point X, perpendicular to it; zeros where not valid;
+        valid: (N,) both models have the pixel's line.
+    """
+    d, X, _, ok = camera.line_jacobian(pixels, depth)
+    r, ok_other = other.rays(pixels)
+    valid = ok & np.asarray(ok_other, bool)
+    v = X - r.origins
+    change = np.c_[r.directions - d, -(v - np.sum(v * r.directions, axis=1)[:, None] * r.directions)]
+    change = np.where(valid[:, None], change, 0.0)
+    return _without_rigid_motion(d, X, change[:, :, None], valid, depth, align, "line_difference")[:, :, 0], valid
 
 
 def ray_uncertainty_grid(camera, covariance, *, observed=None, columns: int = 40, depth: float | None = None) -> dict:
