@@ -225,6 +225,21 @@ void bind_relpose(nb::module_& m) {
       "directions2"_a.noconvert(), "R"_a.noconvert(), "t"_a.noconvert(), "max_share"_a,
       "Testing: relpose_scale_influential of all pairs for a pose cam2_from_cam1 in the original frame.");
   m.def(
+      "_relpose_refine_mixture",
+      [](Vec3s o1, Vec3s d1, Vec3s o2, Vec3s d2, CArr<double, nb::shape<3, 3>> R, CArr<double, nb::shape<3>> t,
+         double tau, int iterations) {
+        const ScaleProblem P("_relpose_refine_mixture", o1, d1, o2, d2, R, t, nullptr, nullptr);
+        raycam::Pose q = P.pose;
+        const double sigma = raycam::relpose_refine_mixture(P.D, tau, iterations, &q);
+        nb::dict d = pose_dict(P.D.to_original(q));
+        d["sigma"] = sigma;
+        return d;
+      },
+      "origins1"_a.noconvert(), "directions1"_a.noconvert(), "origins2"_a.noconvert(),
+      "directions2"_a.noconvert(), "R"_a.noconvert(), "t"_a.noconvert(), "tau"_a, "iterations"_a,
+      "Testing: relpose_refine_mixture from a pose cam2_from_cam1 in the original frame: the refined "
+      "pose (R, t, original frame) and the noise sigma (NaN where it did not run).");
+  m.def(
       "_relpose_contested_scale_shift",
       [](Vec3s o1, Vec3s d1, Vec3s o2, Vec3s d2, CArr<double, nb::shape<3, 3>> R, CArr<double, nb::shape<3>> t,
          double window_rad, double loss_scale, int iterations) {

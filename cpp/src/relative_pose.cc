@@ -25,6 +25,12 @@ constexpr double kMaxScaleShare = 0.4;
 constexpr double kMaxContestScale = 0.5;
 constexpr int kContestPairs = 3;
 constexpr double kContestInformation = 3.0;
+// relpose_refine_mixture: the band (in noise sigmas) where the chance pairs' density is counted
+// (an inlier lies beyond 5 sigma with probability 6e-7), and the EM rounds' bound
+constexpr double kChanceBandSigmas[2] = {5.0, 15.0};
+constexpr int kMixtureRounds = 10;
+constexpr double kMixtureTolerance = 1e-3;  // relative change of sigma that ends the rounds
+constexpr double kSqrt2Pi = 2.5066282746310002;
 
 // The pairs idx of D in the frame f (origins centred and divided by its unit, directions, ray
 // scales and covariances as they are), and a pose between the normalised frame of D and f.
@@ -103,6 +109,59 @@ bool scale_gradient(const ScaleFit& F, Eigen::Matrix<double, 6, 1>* g) {
 }
 
 }  // namespace
+
+// (relative_pose.h) The Cauchy loss at tau alone keeps the chance pairs inside a wide threshold
+// (3-4 px at 1 px noise) at weight 0.5-1, and at 70 % outliers they hold the weak scale off; the
+// posterior takes them down where the chance density is high and leaves the fit alone where it
+// is low (benchmarks/RESULTS.md, branch w-relwin). (Noise-free data: sigma is floored at 1e-6 tau
+// as in the passes before.)
+double relpose_refine_mixture(const RelposeData& D, double tau, int iterations, Pose* best) {
+  const int64_t n = D.size();
+  std::vector<double> e2(static_cast<size_t>(n));
+  std::vector<int64_t> win;
+  for (int64_t i = 0; i < n; ++i) e2[i] = detail::relpose_squared_error(D, *best, i);
+  for (int64_t i = 0; i < n; ++i)
+    if (e2[i] < tau * tau) win.push_back(i);
+  if (win.size() < 7) return std::numeric_limits<double>::quiet_NaN();
+  std::vector<double> a(win.size());
+  for (size_t k = 0; k < win.size(); ++k) a[k] = e2[win[k]];
+  std::nth_element(a.begin(), a.begin() + static_cast<std::ptrdiff_t>(a.size() / 2), a.end());
+  double sigma = std::max(1.4826 * std::sqrt(a[a.size() / 2]), 1e-6 * tau);
+  for (int round = 0; round < kMixtureRounds; ++round) {
+    const double s2 = sigma * sigma, w2 = std::max(tau * tau, kRefineWindowSigmas * kRefineWindowSigmas * s2);
+    const double lo2 = kChanceBandSigmas[0] * kChanceBandSigmas[0] * s2, hi2 = kChanceBandSigmas[1] * kChanceBandSigmas[1] * s2;
+    int64_t band = 0;
+    win.clear();
+    for (int64_t i = 0; i < n; ++i) {
+      band += e2[i] >= lo2 && e2[i] < hi2;
+      if (e2[i] < w2) win.push_back(i);
+    }
+    // chance pairs per sigma of the signed residual, and the inliers in the window less them
+    const double chance = static_cast<double>(band) / (2.0 * (kChanceBandSigmas[1] - kChanceBandSigmas[0]));
+    const double inliers = static_cast<double>(win.size()) - chance * 2.0 * std::sqrt(w2 / s2);
+    if (win.size() < 7 || !(inliers > 6.0)) break;
+    // E step: the posterior inlier probabilities; M step: the pose, then sigma
+    const double beta = chance * kSqrt2Pi / inliers;
+    std::vector<double> w(win.size());
+    for (size_t k = 0; k < win.size(); ++k) {
+      const double g = std::exp(-0.5 * e2[win[k]] / s2);
+      w[k] = g / (g + beta);
+    }
+    detail::refine_relpose(D, win, iterations, tau, best, &w);
+    double sw = 0.0, swe = 0.0;
+    for (int64_t i = 0; i < n; ++i) e2[i] = detail::relpose_squared_error(D, *best, i);
+    for (size_t k = 0; k < win.size(); ++k) {
+      sw += w[k];
+      swe += w[k] * e2[win[k]];
+    }
+    if (!(sw > 0)) break;
+    const double next = std::max(std::sqrt(swe / sw), 1e-6 * tau);
+    const bool settled = std::abs(next / sigma - 1.0) < kMixtureTolerance;
+    sigma = next;
+    if (settled) break;
+  }
+  return sigma;
+}
 
 ScaleStats relpose_scale_stats(const RelposeData& D, const std::vector<int64_t>& idx, const Pose& p,
                                double max_share) {
@@ -276,6 +335,7 @@ RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const Relative
       if (score(alt) < score(best)) best = alt;
     }
   }
+  relpose_refine_mixture(D, opt.max_error_rad, opt.refine_iterations, &best);
   double ss = 0.0;
   int64_t count = 0;
   for (int64_t i = 0; i < n; ++i) {

@@ -241,14 +241,17 @@ inline double relpose_residual_jacobian(const RelposeData& D, const Pose& pose, 
   return r;
 }
 
-// Levenberg-Marquardt on the robust cost sum_i c^2 log(1 + e_i^2 / c^2) (Cauchy loss, scale c)
-// over the pairs idx (pose in the normalised frame), by iteratively reweighted Gauss-Newton
-// with weights 1 / (1 + e_i^2 / c^2); analytic Jacobian in (rotation vector applied on the
-// left, t) (relpose_residual_jacobian).
+// Levenberg-Marquardt on the robust cost sum_i w_i c^2 log(1 + e_i^2 / c^2) (Cauchy loss, scale
+// c; least squares sum_i w_i e_i^2 for c = inf) over the pairs idx (pose in the normalised frame),
+// by iteratively reweighted Gauss-Newton with weights w_i / (1 + e_i^2 / c^2); w_i the fixed
+// pair weights (weights[k] for idx[k]; 1 without them); analytic Jacobian in (rotation vector
+// applied on the left, t) (relpose_residual_jacobian).
 inline double refine_relpose(const RelposeData& D, const std::vector<int64_t>& idx, int iterations,
-                             double loss_scale, Pose* pose) {
+                             double loss_scale, Pose* pose, const std::vector<double>* weights = nullptr) {
   const int64_t n = static_cast<int64_t>(idx.size());
   const double c2 = loss_scale * loss_scale;
+  const bool ls = std::isinf(loss_scale);
+  auto pair_weight = [&](int64_t k) { return weights ? (*weights)[static_cast<size_t>(k)] : 1.0; };
   Eigen::VectorXd r(n), rp(n);
   // the residual is blind to cheirality (a mirrored pose fits as well), so a step may not
   // put more pairs behind a camera: with a free scale (central data) LM could else jump to -t
@@ -259,7 +262,8 @@ inline double refine_relpose(const RelposeData& D, const std::vector<int64_t>& i
     int64_t nb = 0;
     for (int64_t k = 0; k < n; ++k) {
       (*out)(k) = relpose_residual(D, p, idx[k], &behind);
-      cost += c2 * std::log1p((*out)(k) * (*out)(k) / c2);
+      const double e2 = (*out)(k) * (*out)(k);
+      cost += pair_weight(k) * (ls ? e2 : c2 * std::log1p(e2 / c2));
       nb += behind;
     }
     if (behind_count) *behind_count = nb;
@@ -276,7 +280,7 @@ inline double refine_relpose(const RelposeData& D, const std::vector<int64_t>& i
     bool behind;
     for (int64_t k = 0; k < n; ++k) {
       const double rk = relpose_residual_jacobian(D, *pose, idx[k], &behind, &Jk);
-      const double wk = 1.0 / (1.0 + rk * rk / c2);
+      const double wk = pair_weight(k) * (ls ? 1.0 : 1.0 / (1.0 + rk * rk / c2));
       H.selfadjointView<Eigen::Lower>().rankUpdate(Jk, wk);
       g += (wk * rk) * Jk;
     }
@@ -511,6 +515,19 @@ ScaleStats relpose_scale_stats(const RelposeData& D, const std::vector<int64_t>&
 // most of the scale's information); 0 where no start does. iterations: the refits' LM bound.
 double relpose_contested_scale_shift(const RelposeData& D, const std::vector<int64_t>& idx, const Pose& p,
                                      const ScaleStats& stats, double window2, double loss_scale, int iterations);
+
+// The final fit of the estimator (p cam2_from_cam1 in the normalised frame of D, refined in
+// place), EM on a mixture of inliers, whose residual e is Gaussian of the noise sigma, and chance
+// pairs (wrong matches), whose e is locally uniform around 0 with a density counted in the band
+// 5-15 sigma where no inlier lies. Each round takes the pairs within max(tau, 4 sigma), weighs
+// each by its posterior probability of being an inlier, g / (g + beta) with g = exp(-e^2 / 2
+// sigma^2) and beta the chance density over the inliers' density at e = 0, refits the pose on
+// the weighted Cauchy loss of scale tau (refine_relpose with these pair weights; LM, at most
+// iterations; the inliers' own heavy tail keeps the Cauchy loss) and takes sigma as the
+// posterior-weighted RMS residual, until sigma settles (1e-3 relative; at most 10 rounds). sigma
+// starts as the robust sigma of the pairs within tau. Returns the last sigma; NaN where it did
+// not run (fewer than 7 pairs within tau) and p is unchanged.
+double relpose_refine_mixture(const RelposeData& D, double tau, int iterations, Pose* p);
 
 // The robust estimator on prepared data (see prepare_relpose_data).
 RelativePoseEstimate estimate_relative_pose(const RelposeData& D, const RelativePoseOptions& opt);
