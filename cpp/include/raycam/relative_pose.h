@@ -242,15 +242,14 @@ inline double relpose_residual_jacobian(const RelposeData& D, const Pose& pose, 
 }
 
 // Levenberg-Marquardt on the robust cost sum_i w_i c^2 log(1 + e_i^2 / c^2) (Cauchy loss, scale
-// c; least squares sum_i w_i e_i^2 for c = inf) over the pairs idx (pose in the normalised frame),
-// by iteratively reweighted Gauss-Newton with weights w_i / (1 + e_i^2 / c^2); w_i the fixed
-// pair weights (weights[k] for idx[k]; 1 without them); analytic Jacobian in (rotation vector
-// applied on the left, t) (relpose_residual_jacobian).
+// c) over the pairs idx (pose in the normalised frame), by iteratively reweighted Gauss-Newton
+// with weights w_i / (1 + e_i^2 / c^2); w_i the fixed pair weights (weights[k] for idx[k]; 1
+// without them); analytic Jacobian in (rotation vector applied on the left, t)
+// (relpose_residual_jacobian).
 inline double refine_relpose(const RelposeData& D, const std::vector<int64_t>& idx, int iterations,
                              double loss_scale, Pose* pose, const std::vector<double>* weights = nullptr) {
   const int64_t n = static_cast<int64_t>(idx.size());
   const double c2 = loss_scale * loss_scale;
-  const bool ls = std::isinf(loss_scale);
   auto pair_weight = [&](int64_t k) { return weights ? (*weights)[static_cast<size_t>(k)] : 1.0; };
   Eigen::VectorXd r(n), rp(n);
   // the residual is blind to cheirality (a mirrored pose fits as well), so a step may not
@@ -263,7 +262,7 @@ inline double refine_relpose(const RelposeData& D, const std::vector<int64_t>& i
     for (int64_t k = 0; k < n; ++k) {
       (*out)(k) = relpose_residual(D, p, idx[k], &behind);
       const double e2 = (*out)(k) * (*out)(k);
-      cost += pair_weight(k) * (ls ? e2 : c2 * std::log1p(e2 / c2));
+      cost += pair_weight(k) * (c2 * std::log1p(e2 / c2));
       nb += behind;
     }
     if (behind_count) *behind_count = nb;
@@ -280,7 +279,7 @@ inline double refine_relpose(const RelposeData& D, const std::vector<int64_t>& i
     bool behind;
     for (int64_t k = 0; k < n; ++k) {
       const double rk = relpose_residual_jacobian(D, *pose, idx[k], &behind, &Jk);
-      const double wk = pair_weight(k) * (ls ? 1.0 : 1.0 / (1.0 + rk * rk / c2));
+      const double wk = pair_weight(k) * (1.0 / (1.0 + rk * rk / c2));
       H.selfadjointView<Eigen::Lower>().rankUpdate(Jk, wk);
       g += (wk * rk) * Jk;
     }
