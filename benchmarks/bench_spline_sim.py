@@ -694,6 +694,11 @@ def auto_row(cs, dev, px, poses) -> dict:
     ang, dist, ok = noncentral_errors(cam, dev, px, cal.cam_from_target.R[posed], cal.cam_from_target.t[posed],
                                       poses.R[posed], poses.t[posed])
     return {"model": cal.model, "chosen": next((c.label for c in cal.candidates if c.chosen), ""), "status": cal.status, "posed": f"{len(posed)}/{len(cal.posed)}", "cpu_s": cpu,
+            "rejected": int(sum(int(r.sum()) for r in cal.rejected)), "warnings": list(cal.warnings),
+            # the rejected corners' distance from the image centre, in image radii (the edge: 1)
+            "rejected_r": [round(float(np.linalg.norm(v.pixels[r] - [(dev.width - 1) / 2, (dev.height - 1) / 2], axis=1)
+                                       .max(initial=0.0)) / dev.image_radius, 3) for v, r in zip(cs.views, cal.rejected)
+                           if r.any()],
             "heldout_px": {c.label: (c.heldout_rms_px if c.state == "scored" else c.state) for c in cal.candidates},
             **banded({"rad": ang, "m": dist}, px, ok, dev)}
 

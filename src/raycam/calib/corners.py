@@ -15,7 +15,9 @@ any number of views, planar or 3D targets, partial boards) into a self-contained
    only), then bundle-adjusted jointly with all poses (Huber at 2 px, then plain least squares,
    :func:`~raycam.calib.corner_bundle.adjust`), without the start fit's gross outlier corners
    (:func:`gross_outliers`: left out of the fits and the scores below, named in the warning
-   CORNERS_REJECTED).
+   CORNERS_REJECTED), but for those the candidate that predicts best (fitted without them)
+   fits by the same rule (:func:`readmitted`): every candidate is then fitted and scored again
+   with them.
 4. **Selection**: k-fold cross-validation over views, scored like the shared real-data
    protocol: each fold's intrinsics fixed, one pose per held-out view fitted on the pixel error
    of all its corners, RMS over all held-out corners; a corner the camera cannot project counts
@@ -272,7 +274,11 @@ OUTLIER_VIEW_RATIO = 5.0
 #: error: a Gaussian's Euclidean error has the median sigma sqrt(2 ln 2)) and GROSS_MIN_PX, and
 #: the median error of its GROSS_NEIGHBOURS nearest corners in its view by as much (a jump: a
 #: model that does not fit errs smoothly across the image), is a gross outlier (a mislabelled or
-#: misdetected corner): left out of every candidate's final plain least-squares pass, of its
+#: misdetected corner), unless the candidate of lowest held-out RMS, fitted without it, fits it
+#: by the same rule (:func:`readmitted`: a central start's systematic misfit of a lens whose pupil
+#: moves is largest at the image edge, and jumps there; the corners that tell the pupil's motion
+#: best): those are kept and every candidate fitted and scored again with them. A gross outlier is
+#: left out of every candidate's final plain least-squares pass, of its
 #: cross-validation folds and of its held-out scores (the non-central splines' screens and fits,
 #: through their central start's ``rejected``, and the per-pixel model's folds too: every
 #: candidate is scored on the same corners), counted as ``heldout_rejected`` and named in the
@@ -865,6 +871,12 @@ def _fit_model(starts, table: CornerTable, R, t, opts: CornerOptions, keep: NDAr
     if keep is None:
         keep = ~gross_outliers(res.errors_px, table.pixels, table.view) if opts.reject_outliers else \
             np.ones(len(table.pixels), bool)
+    return _plain_pass(res, table, keep, opts)
+
+
+def _plain_pass(res, table: CornerTable, keep: NDArray[np.bool_], opts: CornerOptions):
+    """The joint plain least-squares adjustment from the adjustment ``res`` on the rows ``keep``
+    of ``table``; every corner's error from the result."""
     if keep.all():
         return adjust(res.model, table, res.R, res.t, loss="squared", max_iterations=opts.max_iterations,
                       tolerance=FIT_TOLERANCE)
@@ -891,12 +903,12 @@ def _heldout_fields(e: NDArray[np.float64], view: NDArray[np.int64], rejected: i
 
 
 def gross_outliers(errors_px: NDArray[np.float64], pixels: NDArray[np.float64],
-                   view: NDArray[np.int64]) -> NDArray[np.bool_]:
+                   view: NDArray[np.int64], max_share: float = GROSS_MAX_SHARE) -> NDArray[np.bool_]:
     """(M,) bool: the corners whose pixel error is a gross outlier: above the limit
     (:data:`GROSS_SIGMAS`) and above the median error of its :data:`GROSS_NEIGHBOURS` nearest
     corners (by pixel) in its view by that limit again, a jump (a model that does not fit
     errs smoothly across the image: neighbouring corners share its error); none where more
-    than :data:`GROSS_MAX_SHARE` would be. ``pixels`` (M,2) and ``view`` (M,) of the corners."""
+    than ``max_share`` of them would be. ``pixels`` (M,2) and ``view`` (M,) of the corners."""
     from scipy.spatial import cKDTree
 
     e = np.asarray(errors_px, float)
@@ -908,7 +920,7 @@ def gross_outliers(errors_px: NDArray[np.float64], pixels: NDArray[np.float64],
     limit = max(GROSS_SIGMAS * sigma, GROSS_MIN_PX)
     with np.errstate(invalid="ignore"):
         high = np.flatnonzero(fin & (e > limit))
-    if len(high) > GROSS_MAX_SHARE * fin.sum():
+    if len(high) > max_share * fin.sum():
         return out
     for j in np.unique(view[high]):
         rows = np.flatnonzero((view == j) & fin)
@@ -921,15 +933,27 @@ def gross_outliers(errors_px: NDArray[np.float64], pixels: NDArray[np.float64],
     return out
 
 
+def readmitted(gross: NDArray[np.bool_], model, table: CornerTable, R0, t0, loss_scale_px: float) -> NDArray[np.bool_]:
+    """(M,) bool: the corners of ``gross`` (the start fit's gross outliers among the M corners of
+    ``table``) that ``model`` fits: every view re-posed with its intrinsics fixed (Huber, from the
+    poses R0 (V,3,3), t0 (V,3) and the linear ones, as the start's screen), projectable and no gross
+    outlier by the same rule (:func:`gross_outliers`; its share limit aside: only the start's
+    few corners are judged again)."""
+    _, _, e = _pose_views(model, table, R0, t0, loss="huber", loss_scale_px=loss_scale_px)
+    return gross & np.isfinite(e) & ~gross_outliers(e, table.pixels, table.view, max_share=1.0)
+
+
 def _cross_validate(fit, table: CornerTable, fold_of: NDArray[np.int64], opts: CornerOptions,
                     fold_iterations: int | None = None, fold_fits: dict | None = None,
-                    keep: NDArray[np.bool_] | None = None):
+                    keep: NDArray[np.bool_] | None = None, warm: dict | None = None):
     """Held-out errors (M,) of the fitted model, view j held out in fold ``fold_of[j]``
     (warm-started from the fit on all views; each fold re-adjusted on its training views, at
     most ``fold_iterations`` iterations (default ``opts.max_iterations``), then the held-out
     views posed with those intrinsics fixed). ``fold_fits``: filled with fold -> (its training
     views, their adjustment), the start of the per-pixel candidate's folds. ``keep``: the rows
-    adjusted and posed on (default all); the others' held-out errors are NaN (not scored)."""
+    adjusted and posed on (default all); the others' held-out errors are NaN (not scored).
+    ``warm``: a ``fold_fits`` of the same folds, each fold's adjustment started from its own there
+    (the same candidate on nearly the same corners) instead of the fit on all views."""
     train_iterations = opts.max_iterations if fold_iterations is None else min(fold_iterations, opts.max_iterations)
     V = table.n_views
     errors = np.full(len(table.pixels), np.inf)
@@ -938,8 +962,10 @@ def _cross_validate(fit, table: CornerTable, fold_of: NDArray[np.int64], opts: C
     for k in np.unique(fold_of):
         test = [j for j in range(V) if fold_of[j] == k]
         train = [j for j in range(V) if fold_of[j] != k]
-        res = adjust(fit.model, some.subset(train), fit.R[train], fit.t[train], loss="squared",
-                     max_iterations=train_iterations, tolerance=FOLD_TOLERANCE)
+        m0, R0, t0 = (fit.model, fit.R[train], fit.t[train]) if warm is None else \
+            (warm[int(k)][1].model, warm[int(k)][1].R, warm[int(k)][1].t)
+        res = adjust(m0, some.subset(train), R0, t0, loss="squared", max_iterations=train_iterations,
+                     tolerance=FOLD_TOLERANCE)
         if fold_fits is not None:
             fold_fits[int(k)] = (train, res)
         _, _, e = _pose_views(res.model, some.subset(test), fit.R[test], fit.t[test], iterations=opts.max_iterations,
@@ -1106,6 +1132,29 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
         flexible = f"knots={max(SPLINE_KNOTS)} smoothness={min(SPLINE_SMOOTHNESS):g}"  # fitted last, if at all
         jobs += [("spline", g) for g in _SPLINE_GRID if g != flexible] + [("spline", flexible)]
     deferred = []  # the spline settings left out (SPLINE_SKIP_TURNED)
+
+    def scored(name, setting, fit, t_start, warm=None):
+        """The candidate's adjustment ``fit`` on the compared corners but the gross outliers
+        (``clean_c``), cross-validated (into fits, fold_fits and heldout by its label; its folds
+        started from ``warm``'s, :func:`_cross_validate`); its :class:`CandidateScore`
+        (``t_start``: the clock when its work began)."""
+        label = CandidateScore(name, 0, 0.0, 0.0, 0, setting=setting).label
+        fits[label] = fit
+        fin = np.isfinite(fit.errors_px)  # False: corners it cannot project (beyond 90 deg for a pinhole)
+        if folds >= 2:
+            report(f"{label}: training RMS {_rms(fit.errors_px[fin]):.4g} px"
+                   f"{'' if fin.all() else f' ({np.count_nonzero(~fin)} corners unprojectable)'}; cross-validating "
+                   f"({folds} folds)")
+        # one posed view (a 3D target) leaves nothing to hold out: selection by training error
+        fold_fits[label] = {}
+        e_cv = heldout[label] = _cross_validate(fit, csub, fold_of, opts, FOLD_ITERATIONS, fold_fits[label],
+                                                clean_c, warm) if folds >= 2 else np.full(len(csub.pixels), np.nan)
+        held = _heldout_fields(e_cv, csub.view, int(np.count_nonzero(~clean_c)) if folds >= 2 else 0)
+        return CandidateScore(name, len(fit.model.params), _rms(fit.errors_px), setting=setting,
+                              heldout_total=len(csub.pixels) if folds >= 2 else 0,
+                              time_s=time.perf_counter() - t_start, train_unscored=int(np.count_nonzero(~fin)),
+                              train_scored_rms_px=_rms(fit.errors_px[fin]), **held)
+
     start_cache: dict = {}  # the spline start's samples, shared by its settings
     for name, setting in jobs:
         t_start = time.perf_counter()
@@ -1137,25 +1186,29 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
             notes.append(f"{label}: too few corners for its {n_par} parameters")
             continue
         report(f"{label}: fitting {n_par} parameters and {len(cmp)} poses ({len(csub.pixels)} corners)")
-        fit = _fit_model(starts, csub, R0, t0, opts, clean_c)
-        fits[label] = fit
-        fin = np.isfinite(fit.errors_px)  # False: corners it cannot project (beyond 90 deg for a pinhole)
-        if folds >= 2:
-            report(f"{label}: training RMS {_rms(fit.errors_px[fin]):.4g} px"
-                   f"{'' if fin.all() else f' ({np.count_nonzero(~fin)} corners unprojectable)'}; cross-validating "
-                   f"({folds} folds)")
-        # one posed view (a 3D target) leaves nothing to hold out: selection by training error
-        fold_fits[label] = {}
-        e_cv = _cross_validate(fit, csub, fold_of, opts, FOLD_ITERATIONS, fold_fits[label], clean_c) if folds >= 2 \
-            else np.full(len(csub.pixels), np.nan)
-        heldout[label] = e_cv
-        held = _heldout_fields(e_cv, csub.view, int(np.count_nonzero(~clean_c)) if folds >= 2 else 0)
-        scores.append(CandidateScore(name, n_par, _rms(fit.errors_px), setting=setting,
-                                     heldout_total=len(csub.pixels) if folds >= 2 else 0,
-                                     time_s=time.perf_counter() - t_start, train_unscored=int(np.count_nonzero(~fin)),
-                                     train_scored_rms_px=_rms(fit.errors_px[fin]), **held))
+        scores.append(scored(name, setting, _fit_model(starts, csub, R0, t0, opts, clean_c), t_start))
     if not scores:
         return _failed(names, (w, h), units, "TOO_SPARSE", "; ".join(notes), warn)
+    # a corner the start flagged is a gross outlier only if the candidate that predicts best, fitted
+    # without it, does not fit it either (the start's central misfit of a non-central lens is no outlier,
+    # and its corners at the image edge tell the most about the pupil's motion); then every candidate is
+    # fitted and scored again, from its own fit, on the corners kept (each compared on the same corners)
+    judge = _select(scores, 0.0)
+    back = readmitted(gross, fits[judge].model, sub, Rk[have], tk[have], opts.loss_scale_px) if gross.any() \
+        else np.zeros_like(gross)
+    if back.any():
+        gross = gross & ~back
+        notes.append(f"{np.count_nonzero(back)} corner(s) the start flagged as gross outliers fit {judge} (the lowest "
+                     f"held-out RMS): kept" + (", every candidate fitted again with them" if opts.reject_outliers
+                                               else ""))
+    if back.any() and opts.reject_outliers:
+        clean = ~gross
+        clean_c = clean[rows_c]
+        report(f"{np.count_nonzero(back)} corner(s) the start flagged fit {judge}: every candidate fitted again "
+               f"with them")
+        for k, sc in enumerate(scores):  # its plain pass and folds again, each from its own (robust passes done)
+            scores[k] = scored(sc.model, sc.setting, _plain_pass(fits[sc.label], csub, clean_c, opts),
+                               time.perf_counter() - sc.time_s, fold_fits[sc.label] or None)
     if model == "auto":  # among the central models (an axial parametric one must be clearly better: below)
         chosen = _select([sc for sc in scores if sc.model in CORNER_MODELS] or scores, opts.parsimony)
     else:  # the forced model; among the spline's settings by the one-standard-error rule below
