@@ -68,6 +68,7 @@ def run_raycam(ds, model: str = "auto") -> dict:
     elapsed, cpu = time.perf_counter() - t0, time.process_time() - c0
     out = {"status": cal.status, "model": cal.model, "time_s": elapsed, "cpu_s": cpu, "train_rms_px": cal.rms_px,
            "posed": f"{int(cal.posed.sum())}/{len(cal.posed)}", "warnings": list(cal.warnings),
+           "rejected": int(sum(int(r.sum()) for r in cal.rejected)),
            "candidates": {c.label: {"cv_rms_px": c.heldout_rms_px, "cv_se_px": c.heldout_se_px,
                                     "n_params": c.n_params, "train_rms_px": c.train_rms_px,
                                     "state": c.state, "time_s": c.time_s, "note": c.note}

@@ -1196,11 +1196,13 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
     judge = _select(scores, 0.0)
     back = readmitted(gross, fits[judge].model, sub, Rk[have], tk[have], opts.loss_scale_px) if gross.any() \
         else np.zeros_like(gross)
+    readmit_note = ""  # also in a non-central winner's diagnosis (built from its own notes)
     if back.any():
         gross = gross & ~back
-        notes.append(f"{np.count_nonzero(back)} corner(s) the start flagged as gross outliers fit {judge} (the lowest "
-                     f"held-out RMS): kept" + (", every candidate fitted again with them" if opts.reject_outliers
-                                               else ""))
+        readmit_note = (f"{np.count_nonzero(back)} corner(s) the start flagged as gross outliers fit {judge} (the "
+                        f"lowest held-out RMS): kept" + (", every candidate fitted again with them"
+                                                         if opts.reject_outliers else ""))
+        notes.append(readmit_note)
     if back.any() and opts.reject_outliers:
         clean = ~gross
         clean_c = clean[rows_c]
@@ -1353,7 +1355,8 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
         rest = winner.diagnosis.removeprefix(f"model {winner.model} chosen by cross-validated held-out error; ")
         return replace(winner, candidates=scores, compared_views=compared,
                        diagnosis=f"model {won} chosen by cross-validated held-out error, "
-                       f"clearly better than {best.label} ({gain}); " + ("" if whole else compared_note + "; ") + rest)
+                       f"clearly better than {best.label} ({gain}); " + ("" if whole else compared_note + "; ") +
+                       (readmit_note + "; " if readmit_note else "") + rest)
     if per_pixel is not None:
         notes.append(f"the per-pixel camera's frame has the centre and axes of {best.label} (its start)")
     if per_pixel is not None:
