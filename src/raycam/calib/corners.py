@@ -1190,9 +1190,8 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
     if not scores:
         return _failed(names, (w, h), units, "TOO_SPARSE", "; ".join(notes), warn)
     # a corner the start flagged is a gross outlier only if the candidate that predicts best, fitted
-    # without it, does not fit it either (the start's central misfit of a non-central lens is no outlier,
-    # and its corners at the image edge tell the most about the pupil's motion); then every candidate is
-    # fitted and scored again, from its own fit, on the corners kept (each compared on the same corners)
+    # without it, does not fit it either (GROSS_SIGMAS); where some are kept, every candidate is fitted
+    # and scored again, from its own fit, on the corners kept (each compared on the same corners)
     judge = _select(scores, 0.0)
     back = readmitted(gross, fits[judge].model, sub, Rk[have], tk[have], opts.loss_scale_px) if gross.any() \
         else np.zeros_like(gross)
