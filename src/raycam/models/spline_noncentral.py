@@ -50,6 +50,23 @@ _GN_ITERS = 40
 _TABLE_STEP = 4  # table lines per knot interval and axis, to start the projection
 
 
+def least_squares_controls(grid: SplineGrid, coords: NDArray, targets: NDArray,
+                           fit_smoothness: float = _FIT_SMOOTHNESS) -> NDArray:
+    """(ny, nx, K) the controls of the B-spline over ``grid`` nearest ``targets`` (N,K) at the
+    grid coordinates ``coords`` (N,2) (inside its domain), plus ``fit_smoothness`` times the
+    second differences (so the controls the coordinates barely touch follow their neighbours):
+    one sparse solve for every output."""
+    from scipy import sparse as sp
+    from scipy.sparse.linalg import spsolve
+
+    idx, w, _, _ = grid.weights(coords)
+    W = sp.csr_matrix((w.ravel(), (np.repeat(np.arange(len(coords)), 16), idx.ravel())),
+                      shape=(len(coords), grid.n_controls))
+    D = grid.second_differences()
+    N = (W.T @ W + fit_smoothness * fit_smoothness * (D.T @ D)).tocsc()
+    return np.stack([spsolve(N, W.T @ t) for t in np.asarray(targets).T], axis=1).reshape(grid.ny, grid.nx, -1)
+
+
 def _perp(d: NDArray) -> NDArray:
     """(N,3,3) projectors I - d d^T."""
     return np.eye(3)[None] - d[:, :, None] * d[:, None, :]
@@ -535,9 +552,6 @@ class SplineNoncentral(_SplineModel):
         :class:`SplineGrid` over pixels, or a knot count along the longer image side (default
         8) for a grid covering the image with half a spacing of margin.
         """
-        from scipy import sparse as sp
-        from scipy.sparse.linalg import spsolve
-
         func = f"{cls.__name__}.fit"
         q = as_float_array(func, "pixels", pixels, (None, 2), min_rows=3)
         if not isinstance(rays, Rays) or len(rays) != len(q):
@@ -551,14 +565,10 @@ class SplineNoncentral(_SplineModel):
             grid = SplineGrid(float(start[0]), float(start[1]), h, h, int(n_int[0]) + 3, int(n_int[1]) + 3)
         d = rays.directions
         o = rays.origins - np.sum(rays.origins * d, axis=1, keepdims=True) * d
-        idx, w, _, inside = grid.weights(q)
-        if not inside.all():
-            raise ValueError(f"{func}: grid must cover the pixels, got {int((~inside).sum())} outside its domain")
-        W = sp.csr_matrix((w.ravel(), (np.repeat(np.arange(len(q)), 16), idx.ravel())), shape=(len(q), grid.n_controls))
-        D = grid.second_differences()
-        N = (W.T @ W + fs * fs * (D.T @ D)).tocsc()
-        target = cls._fit_targets(d, o, *structure)
-        control = np.stack([spsolve(N, W.T @ t) for t in target.T], axis=1).reshape(grid.ny, grid.nx, -1)
+        if not grid.weights(q)[3].all():
+            raise ValueError(f"{func}: grid must cover the pixels, got {int((~grid.weights(q)[3]).sum())} outside "
+                             f"its domain")
+        control = least_squares_controls(grid, q, cls._fit_targets(d, o, *structure), fs)
         return cls(width, height, grid, control, *structure, smoothness=smoothness, support=grid_support(grid, q),
                    min_support=min_support, reference=control)
 
