@@ -7,9 +7,11 @@ import numpy as np
 
 
 def board_alignment(board, R_est, t_est, R_true, t_true):
-    """(A, b) with A rotation: true corners ~ A @ estimated + b, over every view given."""
-    Pe = np.concatenate([board @ R.T + t for R, t in zip(R_est, t_est)])
-    Pt = np.concatenate([board @ R.T + t for R, t in zip(R_true, t_true)])
+    """(A, b) with A rotation: true corners ~ A @ estimated + b, over every view given; ``board``
+    (N,3), or a list of each view's corners (N_j,3)."""
+    boards = board if isinstance(board, (list, tuple)) else [board] * len(R_est)
+    Pe = np.concatenate([X @ R.T + t for X, R, t in zip(boards, R_est, t_est)])
+    Pt = np.concatenate([X @ R.T + t for X, R, t in zip(boards, R_true, t_true)])
     ma, mb = Pe.mean(0), Pt.mean(0)
     U, _, Vt = np.linalg.svd((Pt - mb).T @ (Pe - ma))
     A = U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt

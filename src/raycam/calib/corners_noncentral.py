@@ -83,6 +83,7 @@ non-centrality.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -95,8 +96,8 @@ from .corners import (NONCENTRAL_CORNER_MODELS, CandidateScore, CornerCalibratio
                       corner_views)
 from .determinacy import predicted_heldout
 
-__all__ = ["NONCENTRAL_MODELS", "NoncentralOptions", "PixelPrior", "axis_frame", "calibrate_corners_noncentral",
-           "first_fold_errors", "heldout_errors", "spline_start", "scaled_lengths", "with_corner_support"]
+__all__ = ["NONCENTRAL_MODELS", "AxialStart", "NoncentralOptions", "PixelPrior", "axis_frame", "calibrate_corners_noncentral",
+           "auto_options", "axial_spline_start", "first_fold_errors", "heldout_errors", "spline_start", "scaled_lengths", "with_corner_support"]
 
 #: the non-central corner models (one home: :data:`raycam.calib.corners.NONCENTRAL_CORNER_MODELS`)
 NONCENTRAL_MODELS = NONCENTRAL_CORNER_MODELS
@@ -119,8 +120,14 @@ CONTROL_GAUGE_WEIGHT = 1e-3
 #: boards at three distances: the null space at <= 2.3e-16, the next singular value at >= 2.9e-14;
 #: at the route's start 8.6e-17 and 1.2e-11; docs/noncentral_gauge.md)
 NULL_RTOL = 1e-15
+#: knot intervals of the grid of :func:`axial_start` (the longer side of its stereographic domain)
+AXIAL_START_KNOTS = 12
+#: the prior weights ``model="auto"`` cross-validates for a spline started from an axial parametric
+#: fit (``start="axial"``, its anchored prior; measured on the spherical mirror, 0.2 px: weight 0.1
+#: lets the field drift from the fit, 1 and above keep its rays: benchmarks/RESULTS.md, w-splkb)
+AXIAL_SMOOTHNESS_GRID = (0.1, 1.0, 10.0)
 #: the starts of :class:`NoncentralOptions` (``start``)
-START_CHOICES = ("central", "refit")
+START_CHOICES = ("central", "refit", "axial")
 #: the axial spline's axis parameters in the adjustment (:class:`PixelPrior` ``free_axis``):
 #: its tilt and its offset from the start's axis, 2 each
 AXIS_PARAMS = 4
@@ -133,7 +140,10 @@ class NoncentralOptions:
     Attributes:
         start: ``"central"``: the spline in base mode on the central start (its grid, exact
             central rays at the start); ``"refit"``: a pixel-grid spline of ``knots`` fitted to
-            the central rays (module docstring, step 1).
+            the central rays (module docstring, step 1); ``"axial"``: the spline in base mode
+            whose lines are an axial parametric calibration's (:func:`axial_spline_start`; the
+            ``axial_start`` given, else ``calibrate_corners(model="kannala-brandt-axial")``),
+            with its poses, so that the prior pulls towards it.
         knots: knot intervals of the ``"refit"`` spline along the longer image side (the
             screens of ``model="auto"`` also use it).
         smoothness: weight of the pixel-unit prior (:class:`PixelPrior`) towards the start.
@@ -214,11 +224,15 @@ class PixelPrior:
             controls), and the frame is fixed on the lines instead: the mean rotation of the
             control directions and the mean displacement of the lines' points on the axis are
             tied to zero; :func:`axis_frame` then puts the adjusted axis back on z.
+        anchored: the prior also charges the deviation itself, ``smoothness * scale * (params -
+            reference)`` per output of every control (``start="axial"``: the second differences
+            alone leave every affine change of the field free, so no weight holds the start).
     """
 
     def __init__(self, model, f_px: float, depth: float, smoothness: float, reference=None, observed=None,
-                 free_axis: bool = False):
+                 free_axis: bool = False, anchored: bool = False):
         self.model, self.f_px, self.depth, self.smoothness = model, float(f_px), float(depth), float(smoothness)
+        self.anchored = bool(anchored)
         self.observed = observed
         self.reference = model.params if reference is None else np.asarray(reference, float)
         self.width, self.height = model.width, model.height
@@ -500,6 +514,8 @@ class PixelPrior:
         dev = m.params - self.reference
         s = np.tile(self.output_scale(), m.grid.n_controls)
         Jd = _second_differences(m.grid, m.N_OUT)[1] * (self.smoothness * s)[None, :]
+        if self.anchored:  # the deviation itself too: a large weight holds the start, not only its curvature
+            Jd = np.r_[Jd.toarray() if hasattr(Jd, "toarray") else Jd, np.diag(self.smoothness * s)]
         if self.free_axis:  # the prior does not charge the axis (the gauge rows place it)
             dev = np.r_[dev, self._axis]
             Jd = np.c_[Jd.toarray() if hasattr(Jd, "toarray") else Jd, np.zeros((Jd.shape[0], AXIS_PARAMS))]
@@ -558,6 +574,21 @@ def _pixels_per_radian(camera, table: CornerTable, R, t) -> tuple[float, float]:
 
 # ------------------------------------------------------------------------------ start
 
+def _start_samples(central, cache: dict | None) -> tuple[NDArray, NDArray]:
+    """The central camera's pixels every :data:`START_STEP_PX` where it is in its domain (M,2)
+    and their ray directions (M,3), from ``cache`` when there (:func:`spline_start`)."""
+    samples = None if cache is None else cache.get("start_samples")
+    if samples is None:
+        W, H = central.width, central.height
+        q = np.stack(np.meshgrid(np.arange(0.0, W, START_STEP_PX), np.arange(0.0, H, START_STEP_PX)), -1).reshape(-1, 2)
+        ok = central.in_domain(q)
+        d, okd = central.unproject(q[ok])
+        samples = q[ok][okd], d[okd]
+        if cache is not None:
+            cache["start_samples"] = samples
+    return samples
+
+
 def spline_start(central, model: str, knots: int, cache: dict | None = None, start: str = "refit"):
     """``start="central"``: the spline of ``model`` in base mode on the central spline
     (:meth:`~raycam.models.SplineNoncentral.from_central`, exact). ``"refit"``: the
@@ -572,16 +603,7 @@ def spline_start(central, model: str, knots: int, cache: dict | None = None, sta
         if model == "spline-axial":
             return SplineAxial.from_central(central, np.zeros(3), np.array([0.0, 0.0, 1.0]))
         return SplineNoncentral.from_central(central)
-    samples = None if cache is None else cache.get("start_samples")
-    if samples is None:
-        W, H = central.width, central.height
-        q = np.stack(np.meshgrid(np.arange(0.0, W, START_STEP_PX), np.arange(0.0, H, START_STEP_PX)), -1).reshape(-1, 2)
-        ok = central.in_domain(q)
-        d, okd = central.unproject(q[ok])
-        samples = q[ok][okd], d[okd]
-        if cache is not None:
-            cache["start_samples"] = samples
-    q, d = samples
+    q, d = _start_samples(central, cache)
     W, H = central.width, central.height
     if model == "spline-axial":
         keep = 1.0 - d[:, 2] ** 2 > 1e-9  # a ray along the axis has no position on it
@@ -589,6 +611,47 @@ def spline_start(central, model: str, knots: int, cache: dict | None = None, sta
         return SplineAxial.fit(q, Rays(np.zeros_like(d), d), W, H, np.zeros(3), np.array([0.0, 0.0, 1.0]),
                                grid=knots)
     return SplineNoncentral.fit(q, Rays(np.zeros_like(d), d), W, H, grid=knots)
+
+
+class AxialStart(NamedTuple):
+    """An axial parametric calibration the splines start from (``start="axial"``): its camera
+    (e.g. a :class:`~raycam.models.KannalaBrandtAxial`, lengths in the input's unit) and its
+    poses ``cam_from_target`` per view of the corners, ``R`` (V,3,3) and ``t`` (V,3) (NaN: not
+    posed)."""
+
+    camera: object
+    R: NDArray[np.float64]
+    t: NDArray[np.float64]
+
+
+def axial_spline_start(central, axial, model: str, cache: dict | None = None):
+    """The spline of ``model`` in base mode whose lines are the axial camera ``axial``'s, in
+    its frame (axial: its axis, the z axis through the origin), sampled where the central
+    spline ``central`` is in its domain (:func:`spline_start`'s samples, every
+    :data:`START_STEP_PX` pixels, where ``axial`` has a ray): the base a central spline fitted to
+    ``axial``'s directions on a grid of :data:`AXIAL_START_KNOTS` intervals over them (the
+    central start's grid is too coarse for a parametric model's: measured on the spherical
+    mirror's Kannala-Brandt axial fit, 0.74 mrad RMS on the central grid, 0.32 on 12 knots), then
+    every output's controls the least-squares B-spline
+    (:func:`~raycam.models.spline_noncentral.least_squares_controls`) of what is left: the
+    direction corrections ``d_axial - d_base`` and the points, ``axial``'s origins (axial: their
+    position on the axis). The result is the prior's reference, so the prior pulls towards
+    ``axial``'s lines, not towards a central camera."""
+    from ..models import SplineCentral
+    from ..models.spline import SplineGrid
+    from ..models.spline_noncentral import least_squares_controls
+
+    q = _start_samples(central, cache)[0]
+    r, ok = axial.rays(q)
+    q, r = q[ok], r[np.flatnonzero(ok)]
+    base = SplineCentral.fit(q, r.directions, central.width, central.height,
+                             grid=SplineGrid.covering(r.directions, count=AXIAL_START_KNOTS))
+    m = spline_start(base, model, 0, start="central")
+    g, ok = m.grid_coords(q)
+    h = r.directions[ok] - m._base_directions(g[ok], False)[0]
+    points = r.origins[ok][:, 2:] if m.axial else r.origins[ok]  # axial: on the z axis through the origin
+    control = least_squares_controls(m.grid, g[ok], np.c_[h, points])
+    return replace(m, control=control, reference=control)
 
 
 def with_corner_support(model, pixels: NDArray[np.float64]):
@@ -673,11 +736,14 @@ def _common_rms(errors: dict) -> dict:
     return {w: _rms(e[ok]) if ok.any() else float("inf") for w, e in errors.items()}
 
 
-def _problem(pixels, points, cen: CornerCalibration, model: str, opts: NoncentralOptions, start_cache, fn: str):
+def _problem(pixels, points, cen: CornerCalibration, model: str, opts: NoncentralOptions, start_cache, fn: str,
+             axial: AxialStart | None = None):
     """The adjustment's data from the central start ``cen``: (its posed views, the length
     scale, their table (lengths divided by it), the poses, pixels per radian, the corners'
     depth, the start model of ``model``, the fold of each posed view, the rows of the table
-    to fit and score: all but the gross outliers ``cen`` left out (None: every row))."""
+    to fit and score: all but the gross outliers ``cen`` left out (None: every row)).
+    ``axial`` (``start="axial"``): the start model is :func:`axial_spline_start` of its camera and
+    the poses its own (it must pose every view ``cen`` posed)."""
     posed = np.flatnonzero(cen.posed)
     scale = _length_scale([points[j] for j in posed])
     table = CornerTable.from_views([pixels[j] for j in posed], [points[j] / scale for j in posed])
@@ -688,22 +754,32 @@ def _problem(pixels, points, cen: CornerCalibration, model: str, opts: Noncentra
                              f"calibration of other corners?)")
         keep = ~np.concatenate([cen.rejected[j] for j in posed])
         keep = None if keep.all() else keep
-    R0, t0 = cen.cam_from_target.R[posed], cen.cam_from_target.t[posed] / scale
+    if opts.start == "axial":
+        if axial is None or not np.isfinite(axial.R[posed]).all() or not np.isfinite(axial.t[posed]).all():
+            raise ValueError(f"{fn}: start='axial' needs an axial_start that poses every view the central "
+                             f"calibration posed")
+        R0, t0 = axial.R[posed], axial.t[posed] / scale
+        start = axial_spline_start(cen.camera, axial.camera.scaled_lengths(1.0 / scale), model, start_cache)
+    else:
+        R0, t0 = cen.cam_from_target.R[posed], cen.cam_from_target.t[posed] / scale
+        start = spline_start(cen.camera, model, opts.knots, start_cache, opts.start)
     f_px, depth = _pixels_per_radian(cen.camera, table, R0, t0)
-    start = with_corner_support(spline_start(cen.camera, model, opts.knots, start_cache, opts.start), table.pixels)
+    start = with_corner_support(start, table.pixels)
     fold_of = np.arange(len(posed)) % min(opts.central.folds, len(posed))
     return posed, scale, table, R0, t0, f_px, depth, start, fold_of, keep
 
 
 def first_fold_errors(corners, image_size, central_calibration: CornerCalibration, *, model: str,
                       options: NoncentralOptions | None = None, start_cache: dict | None = None,
-                      max_iterations: int | None = None):
+                      max_iterations: int | None = None, axial_start: AxialStart | None = None):
     """The cheap screen of ``model="auto"``: the held-out errors of the first fold (views 0,
     ``folds``, 2 ``folds``, ... of the central start's posed views) of ``model`` adjusted from
     its start (the central camera, :func:`spline_start`) and the central poses on the other
     views only (plain least squares, at most ``max_iterations``, default
     ``options.max_iterations``), the fold's views then posed with that model fixed: what one
     fold of :func:`heldout_errors` measures, without the fit on all views first.
+    ``axial_start``: with ``options.start="axial"``, the axial calibration the spline starts
+    from (:func:`axial_spline_start`, its poses), as :func:`calibrate_corners_noncentral`'s.
 
     Returns:
         (errors (M,) per corner of the posed views, NaN outside the first fold and at the
@@ -715,14 +791,26 @@ def first_fold_errors(corners, image_size, central_calibration: CornerCalibratio
     opts = check_options_type("first_fold_errors", options, NoncentralOptions)
     _, pixels, points, _, _, _ = corner_views(corners, image_size, func="first_fold_errors")
     posed, _, table, R0, t0, f_px, depth, start, fold_of, keep = _problem(pixels, points, central_calibration, model,
-                                                                         opts, start_cache, "first_fold_errors")
+                                                                         opts, start_cache, "first_fold_errors",
+                                                                         axial_start)
     if len(posed) < 2:
         return np.zeros(0), np.zeros(0, np.int64)
-    prior = PixelPrior(start, f_px, depth, opts.smoothness, observed=table.pixels, free_axis=opts.free_axis)
+    prior = PixelPrior(start, f_px, depth, opts.smoothness, observed=table.pixels, free_axis=opts.free_axis,
+                       anchored=opts.start == "axial")
     fit = AdjustResult(prior, R0, t0, np.zeros(0), 0.0, 0, False)
     e = heldout_errors(fit, table, fold_of, opts.max_iterations if max_iterations is None else max_iterations,
                        folds=[0], keep=keep)
     return e, posed[table.view]
+
+
+def auto_options(central: CornerOptions, axial: bool) -> NoncentralOptions:
+    """``model="auto"``'s options of the non-central splines (cross-validated over views): with
+    ``axial`` (an axial parametric fit predicts clearly better than the central choice) started
+    from it with :data:`AXIAL_SMOOTHNESS_GRID` cross-validated (how far the data move the field
+    from the fit), else from the central spline at the default weight."""
+    opts = NoncentralOptions(central=central, heldout=True)
+    return replace(opts, start="axial", smoothness=AXIAL_SMOOTHNESS_GRID[1],
+                   smoothness_grid=AXIAL_SMOOTHNESS_GRID) if axial else opts
 
 
 # ------------------------------------------------------------------------------ entry
@@ -731,7 +819,8 @@ def calibrate_corners_noncentral(corners, image_size=None, *, model: str = "spli
                                  options: NoncentralOptions | None = None,
                                  central_calibration: CornerCalibration | None = None,
                                  start_cache: dict | None = None,
-                                 details: dict | None = None) -> CornerCalibration:
+                                 details: dict | None = None,
+                                 axial_start: AxialStart | None = None) -> CornerCalibration:
     """Calibrate an axial or non-central spline camera from target corners (module docstring).
 
     Args:
@@ -746,6 +835,9 @@ def calibrate_corners_noncentral(corners, image_size=None, *, model: str = "spli
         details: None, or a dict filled with ``"heldout_errors"`` (M,) (the held-out error of
             every corner of the posed views, NaN where not computed) and ``"views"`` (M,)
             (each corner's view, an index into ``corners``' views).
+        axial_start: with ``options.start="axial"``, the :class:`AxialStart` to start from
+            (``model="auto"`` has its Kannala-Brandt axial fit); None: calibrated here
+            (``calibrate_corners(model="kannala-brandt-axial", options=options.central)``).
 
     Returns:
         A :class:`~raycam.calib.corners.CornerCalibration` whose camera is the spline (its
@@ -769,15 +861,23 @@ def calibrate_corners_noncentral(corners, image_size=None, *, model: str = "spli
         return replace(cen, camera=None, model="", status="TOO_SPARSE",
                        diagnosis=f"{model} starts from a central spline, and the corners are too few for one (the "
                                  f"central route chose {cen.model}: {cen.diagnosis})")
+    if opts.start == "axial" and axial_start is None:
+        ax = calibrate_corners(corners, image_size, model="kannala-brandt-axial",
+                               options=replace(opts.central, reject_outliers=False))
+        if not ax.success:
+            return replace(ax, camera=None, model="", diagnosis=f"{model} starts from a Kannala-Brandt axial "
+                                                                 f"calibration, which failed: {ax.diagnosis}")
+        axial_start = AxialStart(ax.camera, ax.cam_from_target.R, ax.cam_from_target.t)
     posed, scale, table, R0, t0, f_px, depth, start, fold_of, keep = _problem(pixels, points, cen, model, opts,
-                                                                             start_cache, fn)
+                                                                             start_cache, fn, axial_start)
     # the corners fitted and scored: all but the central start's rejected gross outliers
     kept = _rows(table, keep)
     folds = len(np.unique(fold_of))
     weights = opts.smoothness_grid if opts.smoothness_grid is not None and folds >= 2 else (opts.smoothness,)
     fits, cv = {}, {}
     for w in weights:
-        fits[w] = _fit(PixelPrior(start, f_px, depth, w, observed=kept.pixels, free_axis=opts.free_axis), kept,
+        fits[w] = _fit(PixelPrior(start, f_px, depth, w, observed=kept.pixels, free_axis=opts.free_axis,
+                                  anchored=opts.start == "axial"), kept,
                        R0, t0, opts)
         if len(weights) > 1:
             cv[w] = heldout_errors(fits[w], table, fold_of, opts.max_iterations, keep=keep)
@@ -805,13 +905,18 @@ def calibrate_corners_noncentral(corners, image_size=None, *, model: str = "spli
     own = CandidateScore(model, len(start.params), _rms(errors), chosen=True,
                          heldout_total=len(table.pixels) if held_out else 0,
                          **_heldout_fields(e_cv, table.view, len(table.pixels) - len(kept.pixels) if held_out else 0),
-                         setting=(f"knots={opts.knots}" if opts.start == "refit" else "grid=central") +
+                         setting={"refit": f"knots={opts.knots}", "central": "grid=central",
+                                  "axial": f"start=kannala-brandt-axial knots={AXIAL_START_KNOTS}"}[opts.start] +
                          f" smoothness={smoothness:g}" + (
                              " (cross-validated: " + ", ".join(f"{w:g}: {e:.4g} px" for w, e in _common_rms(cv).items())
                              + ")" if cv else ""))
     scores = tuple(replace(c, chosen=False) for c in cen.candidates) + (own,)
     notes = [f"{model} started from the central spline calibration (training RMS {cen.rms_px:.4g} px) and adjusted "
-             f"with the poses; its frame: the central start's (see raycam.calib.corners_noncentral)"]
+             f"with the poses; its frame: the central start's (see raycam.calib.corners_noncentral)"
+             if opts.start != "axial" else
+             f"{model} started from the lines and poses of an axial parametric calibration "
+             f"({axial_start.camera.MODEL}), its prior pulling towards them, and adjusted with the poses; its frame: "
+             f"that calibration's (see raycam.calib.corners_noncentral)"]
     # the table holds the posed views only: rebuild the result over all views (those the central
     # start left out on purpose, model="auto"'s comparison on a subset, not named as not posed);
     # the rejected gross outliers named as the central route names them (CORNERS_REJECTED)
