@@ -116,3 +116,4 @@ def test_axial_start_needs_its_calibration(noisy):
         first_fold_errors(views, (640, 480), cen, model="spline-axial", options=NoncentralOptions(start="axial"))
     with pytest.raises(ValueError, match="NoncentralOptions: start must be one of"):
         NoncentralOptions(start="kb")
+

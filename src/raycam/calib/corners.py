@@ -1220,44 +1220,26 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
     if not whole and PER_PIXEL_MODEL in extra:
         extra = tuple(m for m in extra if m != PER_PIXEL_MODEL)
         skipped += (PER_PIXEL_MODEL,)
-    # an axial parametric candidate's paired gain over the central choice, where the views let it be judged
-    loose = focal is not None and (not focal.determined or focal.better or focal.weak)
-    axial_gain = {sc.label: _paired_gain(heldout[sc.label], csub.view, heldout[best.label], csub.view)
-                  for sc in scores if sc.model in axial_parametric and sc.state == "scored" and not loose}
-    axial_clear = [sc for sc in scores if sc.label in axial_gain and _clearly_better(sc, best, axial_gain[sc.label])
-                   and axial_gain[sc.label].gain >= AXIAL_PARAMETRIC_MIN_GAIN_PX]
-    # the non-central splines start from the clearly better axial parametric fit, their prior pulling
-    # towards it (corners_noncentral.axial_spline_start), else from the central spline
-    axial_start = None
-    if axial_clear:
-        ax_label = min(axial_clear, key=lambda sc: sc.heldout_rms_px).label
-        ax = fits[ax_label]
-        views_c = np.asarray(usable)[have[cmp]]
-        R_ax, t_ax = np.full((V, 3, 3), np.nan), np.full((V, 3), np.nan)
-        R_ax[views_c], t_ax[views_c] = ax.R, ax.t * scale
-        from .corners_noncentral import AxialStart
-
-        axial_start = (AxialStart(ax.model.scaled_lengths(scale), R_ax, t_ax), ax_label, heldout[ax_label])
     if extra:
         report(f"{', '.join(extra)}: screening against {chosen}")
     others, (winner, gain), per_pixel = _extra_candidates(
         extra, corners, image_size, fits[chosen], best, csub, fold_of, opts,
         spline_calibration if any(sc.model == "spline" for sc in scores) else None, fold_fits[chosen],
-        heldout[chosen], np.asarray(usable)[have[cmp]], clean_c, axial_start)
+        heldout[chosen], np.asarray(usable)[have[cmp]], clean_c)
     if per_pixel is not None and winner is None:  # the per-pixel model predicts held-out corners best
         chosen = next(sc.label for sc in others if sc.model == PER_PIXEL_MODEL)
     axial_won = ""  # an axial parametric candidate clearly better than the central choice and the splines
     for k, sc in enumerate(scores):
         if sc.model not in axial_parametric or sc.state != "scored":
             continue
-        if loose:
+        if focal is not None and (not focal.determined or focal.better or focal.weak):
             # a pupil moving along the axis trades with f and the boards' distances: where the views
             # leave f loose (boards shifted, never tilted) they cannot tell a moving pupil either
             scores[k] = replace(sc, note=f"not applicable: the views do not determine the focal length well "
                                          f"({focal.sentence()}), so they cannot determine a moving pupil")
             continue
-        g = axial_gain[sc.label]
-        clear = any(c.label == sc.label for c in axial_clear)
+        g = _paired_gain(heldout[sc.label], csub.view, heldout[best.label], csub.view)
+        clear = _clearly_better(sc, best, g) and g.gain >= AXIAL_PARAMETRIC_MIN_GAIN_PX
         rival = winner.candidates[-1] if winner is not None else \
             next(o for o in others if o.model == PER_PIXEL_MODEL) if per_pixel is not None else None
         if clear and rival is not None and rival.heldout_rms_px <= sc.heldout_rms_px:
@@ -1291,17 +1273,16 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
         chosen = axial_won
     spline_on_all = None  # the central spline fitted on every posed view (a subset's non-central winner's start)
     if winner is not None and not whole:  # fitted on every posed view, from the central spline fitted there
-        from .corners_noncentral import auto_options, calibrate_corners_noncentral
+        from .corners_noncentral import NoncentralOptions, calibrate_corners_noncentral
 
         won = winner.candidates[-1].label
         label = _select([sc for sc in scores if sc.model == "spline" and sc.state == "scored"], opts.parsimony)
         spline_on_all = label, fitted_on_all(label)
         cen = spline_calibration(spline_on_all[1], done, {})
         report(f"{winner.model}: fitting on all {len(have)} posed views ({len(sub.pixels)} corners)")
-        # (the axial start: its own fit on every view)
-        refit = calibrate_corners_noncentral(corners, image_size, model=winner.model, options=replace(auto_options(
-            replace(opts, candidates=tuple(m for m in opts.candidates if m in CORNER_MODELS)), axial_start is not None),
-            heldout=False), central_calibration=cen)
+        refit = calibrate_corners_noncentral(corners, image_size, model=winner.model, options=NoncentralOptions(
+            central=replace(opts, candidates=tuple(m for m in opts.candidates if m in CORNER_MODELS))),
+            central_calibration=cen)
         if refit.success and refit.candidates and refit.candidates[-1].model == winner.model:
             winner = refit
         else:  # the central model stays: its fit on every view below
@@ -1396,8 +1377,7 @@ def anchor_frame(fit, family: str):
 
 
 def _extra_candidates(extra, corners, image_size, fit, best: CandidateScore, sub: CornerTable, fold_of, opts,
-                      spline_calibration, fold_fits: dict, best_errors, views, keep: NDArray[np.bool_],
-                      axial_start=None):
+                      spline_calibration, fold_fits: dict, best_errors, views, keep: NDArray[np.bool_]):
     """The non-central and per-pixel candidates of ``model="auto"`` against the chosen central
     model ``best`` (its adjustment ``fit`` on ``sub``, ``fold_fits`` its folds' adjustments,
     ``best_errors`` its held-out error per corner of ``sub``; ``views``: the input's view of
@@ -1421,12 +1401,7 @@ def _extra_candidates(extra, corners, image_size, fit, best: CandidateScore, sub
     ``best`` (:func:`_select`) or None).
     ``spline_calibration``: None when no central spline was fitted, else a function returning
     ``model="spline"``'s :class:`CornerCalibration` from the same fits (the non-central splines'
-    start, computed once and only if one of them is fitted). ``axial_start``: None, or (the
-    :class:`~raycam.calib.corners_noncentral.AxialStart` of an axial parametric fit clearly
-    better than ``best``, its label, its held-out error per corner of ``sub``): the non-central
-    splines then start from its lines and poses (``NoncentralOptions.start="axial"``), on the
-    central spline's samples, and their screen is against it (a spline that does not predict
-    the first fold better than the fit it started from cannot replace it)."""
+    start, computed once and only if one of them is fitted)."""
     from .selection import heldout_uncovered
 
     out, winner, gain, per_pixel = [], None, "", None
@@ -1443,30 +1418,27 @@ def _extra_candidates(extra, corners, image_size, fit, best: CandidateScore, sub
                                note=why) for m in nc]
         nc = []
     if nc:
-        from .corners_noncentral import auto_options, calibrate_corners_noncentral, first_fold_errors
+        from .corners_noncentral import NoncentralOptions, calibrate_corners_noncentral, first_fold_errors
 
-        nco = auto_options(replace(opts, candidates=tuple(m for m in opts.candidates if m in CORNER_MODELS)),
-                           axial_start is not None)
-        start, screen_label, screen_errors = (None, best.label, best_errors) if axial_start is None else axial_start
+        nco = NoncentralOptions(central=replace(opts, candidates=tuple(m for m in opts.candidates
+                                                                       if m in CORNER_MODELS)), heldout=True)
         cen, start_cache = None, {}
         for m in nc:
             t0 = time.perf_counter()
             if cen is None:
                 cen = spline_calibration()
             if NONCENTRAL_FOLD_SCREEN:
-                report(f"{m}: screening on one fold against {screen_label}")
+                report(f"{m}: screening on one fold against {best.label}")
                 g = _paired_gain(*first_fold_errors(corners, image_size, cen, model=m, options=nco,
-                                                    start_cache=start_cache, axial_start=start),
-                                 screen_errors, views[sub.view])
+                                                    start_cache=start_cache), best_errors, views[sub.view])
             if NONCENTRAL_FOLD_SCREEN and not (g.n_views and g.gain > 0.0):  # the fit on all views not made
                 out.append(CandidateScore(m, 0, float("nan"), float("nan"), 0, heldout_total=total,
-                                          time_s=time.perf_counter() - t0, state="screened",
-                                          setting="grid=central" if axial_start is None else "start=kannala-brandt-axial",
-                                          note=_screen_note(g, screen_label, nco.central.folds, nco.start)))
+                                          time_s=time.perf_counter() - t0, state="screened", setting="grid=central",
+                                          note=_screen_note(g, best.label, nco.central.folds)))
                 continue
             details: dict = {}
             cal = calibrate_corners_noncentral(corners, image_size, model=m, options=nco, central_calibration=cen,
-                                               start_cache=start_cache, details=details, axial_start=start)
+                                               start_cache=start_cache, details=details)
             spent = time.perf_counter() - t0
             if not cal.success or not cal.candidates or cal.candidates[-1].model != m:
                 out.append(CandidateScore(m, 0, float("nan"), float("nan"), 0, heldout_total=total, time_s=spent,
@@ -1608,12 +1580,11 @@ def _clearly_better(nc: CandidateScore, c: CandidateScore, g: PairedGain) -> boo
     return bool(np.isfinite(g.se) and g.gain > NONCENTRAL_MIN_GAIN_SE * g.se)
 
 
-def _screen_note(g: PairedGain, ref: str, folds: int, start: str = "central") -> str:
+def _screen_note(g: PairedGain, ref: str, folds: int) -> str:
     """Why a non-central spline was screened by its first fold (:func:`_extra_candidates`)."""
     if not g.n_views:
         return f"screened (not fitted): no held-out corner of its first fold scored by both it and {ref}"
-    return (f"screened (not fitted on all views): adjusted from the {'central' if start == 'central' else ref} start "
-            f"on the views of its first fold's "
+    return (f"screened (not fitted on all views): adjusted from the central start on the views of its first fold's "
             f"training set, it predicts that fold's {g.n_views} held-out views no better than {ref} ({g.rms:.4g} vs "
             f"{g.rms_ref:.4g} px on the same {g.n_corners} corners), so it cannot be clearly better; the other "
             f"{folds - 1} folds not run")

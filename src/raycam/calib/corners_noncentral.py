@@ -97,7 +97,7 @@ from .corners import (NONCENTRAL_CORNER_MODELS, CandidateScore, CornerCalibratio
 from .determinacy import predicted_heldout
 
 __all__ = ["NONCENTRAL_MODELS", "AxialStart", "NoncentralOptions", "PixelPrior", "axis_frame", "calibrate_corners_noncentral",
-           "auto_options", "axial_spline_start", "first_fold_errors", "heldout_errors", "spline_start", "scaled_lengths", "with_corner_support"]
+           "axial_spline_start", "first_fold_errors", "heldout_errors", "spline_start", "scaled_lengths", "with_corner_support"]
 
 #: the non-central corner models (one home: :data:`raycam.calib.corners.NONCENTRAL_CORNER_MODELS`)
 NONCENTRAL_MODELS = NONCENTRAL_CORNER_MODELS
@@ -122,10 +122,6 @@ CONTROL_GAUGE_WEIGHT = 1e-3
 NULL_RTOL = 1e-15
 #: knot intervals of the grid of :func:`axial_start` (the longer side of its stereographic domain)
 AXIAL_START_KNOTS = 12
-#: the prior weights ``model="auto"`` cross-validates for a spline started from an axial parametric
-#: fit (``start="axial"``, its anchored prior; measured on the spherical mirror, 0.2 px: weight 0.1
-#: lets the field drift from the fit, 1 and above keep its rays: benchmarks/RESULTS.md, w-splkb)
-AXIAL_SMOOTHNESS_GRID = (0.1, 1.0, 10.0)
 #: the starts of :class:`NoncentralOptions` (``start``)
 START_CHOICES = ("central", "refit", "axial")
 #: the axial spline's axis parameters in the adjustment (:class:`PixelPrior` ``free_axis``):
@@ -143,7 +139,11 @@ class NoncentralOptions:
             the central rays (module docstring, step 1); ``"axial"``: the spline in base mode
             whose lines are an axial parametric calibration's (:func:`axial_spline_start`; the
             ``axial_start`` given, else ``calibrate_corners(model="kannala-brandt-axial")``),
-            with its poses, so that the prior pulls towards it.
+            with its poses, so that the prior (anchored: :class:`PixelPrior`) pulls towards it.
+            Known limit: the folds of :func:`heldout_errors` keep that start, fitted on every
+            view, as the prior's reference, so its held-out RMS is optimistic (measured on a lens
+            of the Kannala-Brandt axial family, 0.2 px: the spline held out 0.2754 px against
+            that calibration's own cross-validated 0.2784); ``model="auto"`` does not use it.
         knots: knot intervals of the ``"refit"`` spline along the longer image side (the
             screens of ``model="auto"`` also use it).
         smoothness: weight of the pixel-unit prior (:class:`PixelPrior`) towards the start.
@@ -803,16 +803,6 @@ def first_fold_errors(corners, image_size, central_calibration: CornerCalibratio
     return e, posed[table.view]
 
 
-def auto_options(central: CornerOptions, axial: bool) -> NoncentralOptions:
-    """``model="auto"``'s options of the non-central splines (cross-validated over views): with
-    ``axial`` (an axial parametric fit predicts clearly better than the central choice) started
-    from it with :data:`AXIAL_SMOOTHNESS_GRID` cross-validated (how far the data move the field
-    from the fit), else from the central spline at the default weight."""
-    opts = NoncentralOptions(central=central, heldout=True)
-    return replace(opts, start="axial", smoothness=AXIAL_SMOOTHNESS_GRID[1],
-                   smoothness_grid=AXIAL_SMOOTHNESS_GRID) if axial else opts
-
-
 # ------------------------------------------------------------------------------ entry
 
 def calibrate_corners_noncentral(corners, image_size=None, *, model: str = "spline-axial",
@@ -836,7 +826,7 @@ def calibrate_corners_noncentral(corners, image_size=None, *, model: str = "spli
             every corner of the posed views, NaN where not computed) and ``"views"`` (M,)
             (each corner's view, an index into ``corners``' views).
         axial_start: with ``options.start="axial"``, the :class:`AxialStart` to start from
-            (``model="auto"`` has its Kannala-Brandt axial fit); None: calibrated here
+            (e.g. a Kannala-Brandt axial calibration already made); None: calibrated here
             (``calibrate_corners(model="kannala-brandt-axial", options=options.central)``).
 
     Returns:
