@@ -16,7 +16,11 @@ held-out RMS: ``CornerOptions.spline_rule="lowest"``, whatever ``central`` says)
    longer image side) fitted to its rays, all through the origin (measured on BabelCalib
    plane: its start reprojects at 0.71 px against the central 0.433, and still 0.49 px with
    24 knots; benchmarks/RESULTS.md, section w-nc). The axial one has its axis on the central
-   frame's optical axis (the z axis).
+   frame's optical axis (the z axis). ``start="axial"``: the spline in base mode on the lines
+   and poses of an axial parametric calibration (:func:`axial_spline_start`), in its frame,
+   with an anchored prior (step 3) towards them (on the spherical mirror, 20 views at three
+   distances: the axial spline at the Kannala-Brandt axial fit's accuracy instead of 5.5x the
+   floor; benchmarks/RESULTS.md, section w-splkb).
 2. **Units.** Lengths are divided by the target's size (as the central route does), so the
    result does not depend on the object's unit; poses and the model's lengths are returned in
    the input's unit.
@@ -28,6 +32,8 @@ held-out RMS: ``CornerOptions.spline_rule="lowest"``, whatever ``central`` says)
    (line points, axis positions) times ``f / depth`` (``depth`` the median distance of the
    corners from the camera), i.e. the pixel shift that a length change makes at the corners'
    depth. A prior residual of 1 therefore weighs like a 1 px corner error, whatever the unit.
+   ``start="axial"`` anchors the prior: the deviation ``control - start`` itself is charged too
+   (same weight and scale), since the second differences leave its affine part free.
 4. **Gauge** (derived and measured in docs/noncentral_gauge.md). A non-central line field and
    every pose can move together by a translation (axial: along its axis) without changing a
    pixel; on a pixel grid also by a rotation (axial: about the axis), and all directions can
