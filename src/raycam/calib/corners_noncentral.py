@@ -520,13 +520,14 @@ class PixelPrior:
         dev = m.params - self.reference
         s = np.tile(self.output_scale(), m.grid.n_controls)
         Jd = _second_differences(m.grid, m.N_OUT)[1] * (self.smoothness * s)[None, :]
+        Jd = Jd.toarray() if hasattr(Jd, "toarray") else Jd  # dense: the gauge rows below are
         if self.anchored:  # the deviation itself too: a large weight holds the start, not only its curvature
-            Jd = np.r_[Jd.toarray() if hasattr(Jd, "toarray") else Jd, np.diag(self.smoothness * s)]
+            Jd = np.r_[Jd, np.diag(self.smoothness * s)]
         if self.free_axis:  # the prior does not charge the axis (the gauge rows place it)
             dev = np.r_[dev, self._axis]
-            Jd = np.c_[Jd.toarray() if hasattr(Jd, "toarray") else Jd, np.zeros((Jd.shape[0], AXIS_PARAMS))]
+            Jd = np.c_[Jd, np.zeros((Jd.shape[0], AXIS_PARAMS))]
         G = self._gauge_rows()
-        J = np.r_[Jd.toarray() if hasattr(Jd, "toarray") else Jd, G]
+        J = np.r_[Jd, G]
         r = J @ dev
         r[Jd.shape[0]:Jd.shape[0] + len(self._null)] -= self._null_offset  # the ties hold their own point
         return r, J
