@@ -504,8 +504,9 @@ def _adjust(model, table: CornerTable, R, t, free_intrinsics: bool, free_poses: 
     P = p.size
     free = {"free_intrinsics": free_intrinsics, "free_poses": free_poses, "cache": {}}
     cost, _, blocks = _evaluate(model, table, R, t, loss, c, True, **free)
+    errors = None  # the errors at the last accepted step (from its cost-only pass: what a new pass gives)
     lam, it, converged = 1e-4, 0, False
-    for _ in range(max_iterations):
+    for k in range(max_iterations):
         U, gk, W, Vb, gp = blocks
         dU = None if U is None else np.diag(U).copy()
         accepted = False
@@ -522,10 +523,10 @@ def _adjust(model, table: CornerTable, R, t, free_intrinsics: bool, free_poses: 
                 continue
             R_new = so3_exp(dpose[:, :3]) @ R
             t_new = t + dpose[:, 3:]
-            cost_new, _ = _evaluate(m_new, table, R_new, t_new, loss, c, False)
+            cost_new, errors_new = _evaluate(m_new, table, R_new, t_new, loss, c, False)
             if np.isfinite(cost_new) and cost_new < cost:
                 decrease = (cost - cost_new) / max(cost, 1e-300)
-                model, p, R, t, cost = m_new, p + dk, R_new, t_new, cost_new
+                model, p, R, t, cost, errors = m_new, p + dk, R_new, t_new, cost_new, errors_new
                 lam = max(lam / 5, floor)
                 it += 1
                 accepted = True
@@ -536,10 +537,11 @@ def _adjust(model, table: CornerTable, R, t, free_intrinsics: bool, free_poses: 
             converged = True  # no step lowers the cost: a (local) minimum at machine precision
             break
         heartbeat(lambda: _progress_line(table, free_intrinsics, free_poses, it, cost, loss))
-        blocks = _evaluate(model, table, R, t, loss, c, True, **free)[2]
-        if converged:
+        if converged or k == max_iterations - 1:  # no further step: its blocks would be thrown away
             break
-    errors = _evaluate(model, table, R, t, "squared", c, False)[1]
+        blocks = _evaluate(model, table, R, t, loss, c, True, **free)[2]
+    if errors is None:  # no step accepted: the start's errors (a pass without the Jacobian, as the steps')
+        errors = _evaluate(model, table, R, t, loss, c, False)[1]
     return AdjustResult(model, R, t, errors, float(cost), it, converged)
 
 
