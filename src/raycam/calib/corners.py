@@ -1482,6 +1482,11 @@ def _extra_candidates(extra, corners, image_size, fit, best: CandidateScore, sub
             t0 = time.perf_counter()
             if cen is None:
                 cen = spline_calibration()
+            if not cen.success:  # calibrate_corners_noncentral returns a failed start as it is: nothing to screen
+                out.append(CandidateScore(m, 0, float("nan"), float("nan"), 0, heldout_total=total,
+                                          state="not applicable", note=f"not applicable: the central spline it "
+                                          f"starts from failed ({cen.status})"))
+                continue
             if NONCENTRAL_FOLD_SCREEN:
                 report(f"{m}: screening on one fold against {best.label}")
                 g = _paired_gain(*first_fold_errors(corners, image_size, cen, model=m, options=nco,
