@@ -502,6 +502,9 @@ def _adjust(model, table: CornerTable, R, t, free_intrinsics: bool, free_poses: 
     V = table.n_views
     p = np.array(model.params, float)
     P = p.size
+    if max_iterations == 0:  # the start's cost and errors only: no Jacobian pass
+        cost, errors = _evaluate(model, table, R, t, loss, c, False)
+        return AdjustResult(model, R, t, errors, float(cost), 0, False)
     free = {"free_intrinsics": free_intrinsics, "free_poses": free_poses, "cache": {}}
     cost, _, blocks = _evaluate(model, table, R, t, loss, c, True, **free)
     errors = None  # the errors at the last accepted step (from its cost-only pass: what a new pass gives)

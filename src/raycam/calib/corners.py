@@ -1255,7 +1255,7 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
         the chosen setting's fit on the views of ``on`` instead of that on the compared views."""
         label = _select([sc for sc in scores if sc.model == "spline" and sc.state == "scored"], opts.parsimony)
         return _finish(fits[label] if fit is None else fit, _with_notes(tuple(scores), label), base_label, on,
-                       list(warn), list(notes), anchor)
+                       list(warn), list(notes), anchor, determinacy=False)
 
     def fitted_on_all(label):
         """The central candidate ``label`` fitted on every posed view (the comparison having run
@@ -1370,11 +1370,13 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
     return replace(cal, compared_views=compared) if compared else cal
 
 
-def _finish(fit, scores, base_label, done, warn: list, notes: list, anchored: dict) -> CornerCalibration:
+def _finish(fit, scores, base_label, done, warn: list, notes: list, anchored: dict, *,
+            determinacy: bool = True) -> CornerCalibration:
     """The :class:`CornerCalibration` of the chosen candidate of ``scores`` (its adjustment
     ``fit``): warnings, a spline's frame anchored to ``base_label``'s family, the result over all
     views (``done``: the table and views of :func:`calibrate_corners`). Appends to ``warn`` and
-    ``notes``; ``anchored`` keeps the anchored fits by label (:func:`anchor_frame` once each)."""
+    ``notes``; ``anchored`` keeps the anchored fits by label (:func:`anchor_frame` once each);
+    ``determinacy``: as :func:`_result`'s."""
     sc = next(sc for sc in scores if sc.chosen)
     if sc.heldout_unscored:
         warn.append("HELDOUT_UNPROJECTABLE")
@@ -1389,7 +1391,7 @@ def _finish(fit, scores, base_label, done, warn: list, notes: list, anchored: di
         notes.append(f"the spline's camera frame has the axes of its best-fitting {FIT_FAMILY.get(base_label)} model "
                      f"({angle:.3g} deg from the adjustment's frame)" if np.isfinite(angle) else
                      "the spline's camera frame is the adjustment's: no parametric model could be fitted to anchor it")
-    return _result(fit, done, warn, notes, scores, sc.model)
+    return _result(fit, done, warn, notes, scores, sc.model, determinacy=determinacy)
 
 
 def anchor_frame(fit, family: str):
@@ -1846,8 +1848,10 @@ class _ResultViews(NamedTuple):
     omitted: frozenset = frozenset()
 
 
-def _result(fit, done: _ResultViews, warn, notes, scores, chosen) -> CornerCalibration:
-    """The :class:`CornerCalibration` of ``fit`` on the views of ``done``, its status and warnings."""
+def _result(fit, done: _ResultViews, warn, notes, scores, chosen, *, determinacy: bool = True) -> CornerCalibration:
+    """The :class:`CornerCalibration` of ``fit`` on the views of ``done``, its status and warnings.
+    ``determinacy`` False: INTRINSICS_UNCERTAIN not looked for (the non-central splines' central
+    start, whose own prediction they drop: :func:`~raycam.calib.corners_noncentral.calibrate_corners_noncentral`)."""
     sub, have, usable, names, pixels, points, size, units, scale, mirrored, focal, rejected, omitted = done
     V = len(names)
     R, t = np.full((V, 3, 3), np.nan), np.full((V, 3), np.nan)
@@ -1962,7 +1966,7 @@ def _result(fit, done: _ResultViews, warn, notes, scores, chosen) -> CornerCalib
         status = "CENTRE_ON_BOARD_PLANE"
         diagnosis = (f"the optical centre lies on the board plane of view(s) {collapsed}: a degenerate pose "
                      f"(every corner on one image line), not a calibration")
-    if status == "OK" and callable(getattr(fit.model, "unproject", None)):  # central: its covariance
+    if determinacy and status == "OK" and callable(getattr(fit.model, "unproject", None)):  # central: its covariance
         clean = sub if rejected is None or not rejected[1] else _rows(sub, ~rejected[0])
         pred = predicted_heldout(fit.model, clean, fit.R, fit.t)
         if pred is not None and pred.uncertain:

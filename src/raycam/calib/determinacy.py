@@ -190,5 +190,6 @@ def predicted_heldout(camera, table, R: NDArray[np.float64], t: NDArray[np.float
     S = intrinsics_information(camera if observed is None else observed(whole.pixels), whole, np.array(Rs),
                                np.array(ts))[0]
     S = S - _prior_information(camera, len(S))  # the data's information only: the prior is not an error of a view
-    excess2 = max(float(np.trace(cov.covariance @ S)), 0.0) / len(whole.pixels)
+    # trace(Sigma_k S_T) as the sum of an elementwise product: O(P^2), where the product's trace is O(P^3)
+    excess2 = max(float(np.sum(cov.covariance * S.T)), 0.0) / len(whole.pixels)
     return HeldoutPrediction(cov.sigma_px, math.sqrt(excess2), len(whole.pixels))
