@@ -1448,7 +1448,10 @@ def _extra_candidates(extra, corners, image_size, fit, best: CandidateScore, sub
     on that fold's training views, its held-out views posed): a spline that does not predict
     them better than ``best`` on the same corners is not fitted further (the fit on all views
     and the other folds, most of its cost). The others are fitted on all views,
-    cross-validated on every fold and chosen by :func:`_clearly_better`. The per-pixel model
+    cross-validated on every fold and chosen by :func:`_clearly_better`. Where the central
+    spline's calibration (their start) failed, they are not applicable and not screened
+    (:func:`~raycam.calib.corners_noncentral.calibrate_corners_noncentral` returns that
+    failure as it is: parallel boards fail fast). The per-pixel model
     is screened by its coverage (:func:`raycam.calib.selection.heldout_uncovered`), then
     calibrated per fold.
 
