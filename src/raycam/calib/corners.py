@@ -1255,7 +1255,7 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
         the chosen setting's fit on the views of ``on`` instead of that on the compared views."""
         label = _select([sc for sc in scores if sc.model == "spline" and sc.state == "scored"], opts.parsimony)
         return _finish(fits[label] if fit is None else fit, _with_notes(tuple(scores), label), base_label, on,
-                       list(warn), list(notes), anchor)
+                       list(warn), list(notes), anchor, determinacy=False)
 
     def fitted_on_all(label):
         """The central candidate ``label`` fitted on every posed view (the comparison having run
@@ -1370,11 +1370,13 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
     return replace(cal, compared_views=compared) if compared else cal
 
 
-def _finish(fit, scores, base_label, done, warn: list, notes: list, anchored: dict) -> CornerCalibration:
+def _finish(fit, scores, base_label, done, warn: list, notes: list, anchored: dict, *,
+            determinacy: bool = True) -> CornerCalibration:
     """The :class:`CornerCalibration` of the chosen candidate of ``scores`` (its adjustment
     ``fit``): warnings, a spline's frame anchored to ``base_label``'s family, the result over all
     views (``done``: the table and views of :func:`calibrate_corners`). Appends to ``warn`` and
-    ``notes``; ``anchored`` keeps the anchored fits by label (:func:`anchor_frame` once each)."""
+    ``notes``; ``anchored`` keeps the anchored fits by label (:func:`anchor_frame` once each);
+    ``determinacy``: as :func:`_result`'s."""
     sc = next(sc for sc in scores if sc.chosen)
     if sc.heldout_unscored:
         warn.append("HELDOUT_UNPROJECTABLE")
@@ -1389,7 +1391,7 @@ def _finish(fit, scores, base_label, done, warn: list, notes: list, anchored: di
         notes.append(f"the spline's camera frame has the axes of its best-fitting {FIT_FAMILY.get(base_label)} model "
                      f"({angle:.3g} deg from the adjustment's frame)" if np.isfinite(angle) else
                      "the spline's camera frame is the adjustment's: no parametric model could be fitted to anchor it")
-    return _result(fit, done, warn, notes, scores, sc.model)
+    return _result(fit, done, warn, notes, scores, sc.model, determinacy=determinacy)
 
 
 def anchor_frame(fit, family: str):
@@ -1446,7 +1448,10 @@ def _extra_candidates(extra, corners, image_size, fit, best: CandidateScore, sub
     on that fold's training views, its held-out views posed): a spline that does not predict
     them better than ``best`` on the same corners is not fitted further (the fit on all views
     and the other folds, most of its cost). The others are fitted on all views,
-    cross-validated on every fold and chosen by :func:`_clearly_better`. The per-pixel model
+    cross-validated on every fold and chosen by :func:`_clearly_better`. Where the central
+    spline's calibration (their start) failed, they are not applicable and not screened
+    (:func:`~raycam.calib.corners_noncentral.calibrate_corners_noncentral` returns that
+    failure as it is: parallel boards fail fast). The per-pixel model
     is screened by its coverage (:func:`raycam.calib.selection.heldout_uncovered`), then
     calibrated per fold.
 
@@ -1482,6 +1487,11 @@ def _extra_candidates(extra, corners, image_size, fit, best: CandidateScore, sub
             t0 = time.perf_counter()
             if cen is None:
                 cen = spline_calibration()
+            if not cen.success:  # calibrate_corners_noncentral returns a failed start as it is: nothing to screen
+                out.append(CandidateScore(m, 0, float("nan"), float("nan"), 0, heldout_total=total,
+                                          state="not applicable", note=f"not applicable: the central spline it "
+                                          f"starts from failed ({cen.status})"))
+                continue
             if NONCENTRAL_FOLD_SCREEN:
                 report(f"{m}: screening on one fold against {best.label}")
                 g = _paired_gain(*first_fold_errors(corners, image_size, cen, model=m, options=nco,
@@ -1841,8 +1851,10 @@ class _ResultViews(NamedTuple):
     omitted: frozenset = frozenset()
 
 
-def _result(fit, done: _ResultViews, warn, notes, scores, chosen) -> CornerCalibration:
-    """The :class:`CornerCalibration` of ``fit`` on the views of ``done``, its status and warnings."""
+def _result(fit, done: _ResultViews, warn, notes, scores, chosen, *, determinacy: bool = True) -> CornerCalibration:
+    """The :class:`CornerCalibration` of ``fit`` on the views of ``done``, its status and warnings.
+    ``determinacy`` False: INTRINSICS_UNCERTAIN not looked for (the non-central splines' central
+    start, whose own prediction they drop: :func:`~raycam.calib.corners_noncentral.calibrate_corners_noncentral`)."""
     sub, have, usable, names, pixels, points, size, units, scale, mirrored, focal, rejected, omitted = done
     V = len(names)
     R, t = np.full((V, 3, 3), np.nan), np.full((V, 3), np.nan)
@@ -1957,7 +1969,7 @@ def _result(fit, done: _ResultViews, warn, notes, scores, chosen) -> CornerCalib
         status = "CENTRE_ON_BOARD_PLANE"
         diagnosis = (f"the optical centre lies on the board plane of view(s) {collapsed}: a degenerate pose "
                      f"(every corner on one image line), not a calibration")
-    if status == "OK" and callable(getattr(fit.model, "unproject", None)):  # central: its covariance
+    if determinacy and status == "OK" and callable(getattr(fit.model, "unproject", None)):  # central: its covariance
         clean = sub if rejected is None or not rejected[1] else _rows(sub, ~rejected[0])
         pred = predicted_heldout(fit.model, clean, fit.R, fit.t)
         if pred is not None and pred.uncertain:
