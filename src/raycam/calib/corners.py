@@ -107,6 +107,11 @@ AXIAL_PARAMETRIC_MODELS = ("kannala-brandt-axial",)
 #: resolves (noise-free corners of a central lens gave "clear" gains of 1e-6 px, 0.01-0.3 paired
 #: standard errors of numerical noise; the simulated spherical mirror's gains are 0.008-0.08 px)
 AXIAL_PARAMETRIC_MIN_GAIN_PX = 1e-3
+#: where an axial parametric candidate is clearly better than the central choice, ``auto``'s
+#: non-central splines start from it (:func:`_axial_start`) with the anchored prior's weight
+#: cross-validated over these (measured on the spherical mirror, 0.2 px: weight 0.1 lets the
+#: field drift from the fit, 1 and above keep its rays: benchmarks/RESULTS.md, w-splkb)
+AXIAL_SMOOTHNESS_GRID = (0.1, 1.0, 10.0)
 #: the per-pixel model (:func:`raycam.calibrate`), a candidate of ``auto``: where its coverage
 #: screen passes, calibrated per fold from the fold's central fit (the parametric start) and
 #: scored like the central models (:mod:`raycam.calib.corners_perpixel`)
@@ -1274,19 +1279,23 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
     if not whole and PER_PIXEL_MODEL in extra:
         extra = tuple(m for m in extra if m != PER_PIXEL_MODEL)
         skipped += (PER_PIXEL_MODEL,)
+    loose = focal is not None and (not focal.determined or focal.better or focal.weak)
+    # the non-central splines' start: a clearly better axial parametric fit (its folds' own fits), else the central
+    ax_start = None if loose or not extra else _axial_start(scores, best, fits, fold_fits, heldout, csub,
+                                                            np.asarray(usable)[have[cmp]], V, scale)
     if extra:
         report(f"{', '.join(extra)}: screening against {chosen}")
     others, (winner, gain), per_pixel = _extra_candidates(
         extra, corners, image_size, fits[chosen], best, csub, fold_of, opts,
         spline_calibration if any(sc.model == "spline" for sc in scores) else None, fold_fits[chosen],
-        heldout[chosen], np.asarray(usable)[have[cmp]], clean_c)
+        heldout[chosen], np.asarray(usable)[have[cmp]], clean_c, ax_start)
     if per_pixel is not None and winner is None:  # the per-pixel model predicts held-out corners best
         chosen = next(sc.label for sc in others if sc.model == PER_PIXEL_MODEL)
     axial_won = ""  # an axial parametric candidate clearly better than the central choice and the splines
     for k, sc in enumerate(scores):
         if sc.model not in axial_parametric or sc.state != "scored":
             continue
-        if focal is not None and (not focal.determined or focal.better or focal.weak):
+        if loose:
             # a pupil moving along the axis trades with f and the boards' distances: where the views
             # leave f loose (boards shifted, never tilted) they cannot tell a moving pupil either
             scores[k] = replace(sc, note=f"not applicable: the views do not determine the focal length well "
@@ -1327,16 +1336,22 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
         chosen = axial_won
     spline_on_all = None  # the central spline fitted on every posed view (a subset's non-central winner's start)
     if winner is not None and not whole:  # fitted on every posed view, from the central spline fitted there
-        from .corners_noncentral import NoncentralOptions, calibrate_corners_noncentral
+        from .corners_noncentral import calibrate_corners_noncentral
 
         won = winner.candidates[-1].label
         label = _select([sc for sc in scores if sc.model == "spline" and sc.state == "scored"], opts.parsimony)
         spline_on_all = label, fitted_on_all(label)
         cen = spline_calibration(spline_on_all[1], done, {})
         report(f"{winner.model}: fitting on all {len(have)} posed views ({len(sub.pixels)} corners)")
-        refit = calibrate_corners_noncentral(corners, image_size, model=winner.model, options=NoncentralOptions(
-            central=replace(opts, candidates=tuple(m for m in opts.candidates if m in CORNER_MODELS))),
-            central_calibration=cen)
+        # (from the axial start: the axial parametric model fitted on every posed view there, at the
+        # prior weight the compared views' folds chose: "... smoothness=W (cross-validated: ...)")
+        nco = replace(_noncentral_options(replace(opts, candidates=tuple(m for m in opts.candidates
+                                                                         if m in CORNER_MODELS)), ax_start is not None),
+                      heldout=False, smoothness_grid=None)
+        if ax_start is not None:
+            nco = replace(nco, smoothness=float(winner.candidates[-1].setting.split("smoothness=")[1].split()[0]))
+        refit = calibrate_corners_noncentral(corners, image_size, model=winner.model, options=nco,
+                                             central_calibration=cen)
         if refit.success and refit.candidates and refit.candidates[-1].model == winner.model:
             winner = refit
         else:  # the central model stays: its fit on every view below
@@ -1431,8 +1446,52 @@ def anchor_frame(fit, family: str):
     return replace(fit, model=cam.rotated(R), R=R @ fit.R, t=fit.t @ R.T), angle
 
 
+def _axial_start(scores, best: CandidateScore, fits: dict, fold_fits: dict, heldout: dict, sub: CornerTable,
+                 views, n_views: int, scale: float):
+    """The axial parametric candidate the non-central splines of ``model="auto"`` start from, or
+    None: the one of lowest held-out RMS among those clearly better than the central choice
+    ``best`` (:func:`_clearly_better`, by :data:`AXIAL_PARAMETRIC_MIN_GAIN_PX` at least), as
+    (its :class:`~raycam.calib.corners_noncentral.AxialStart`, with each fold's own fit on its
+    training views in ``folds``, from ``fold_fits``; its :class:`CandidateScore`; its held-out
+    error per corner of ``sub``). ``views``: the input's view of each of ``sub``'s views;
+    ``n_views``: the input's views; ``scale``: the length unit of ``fits`` (input units per
+    unit), as :func:`calibrate_corners` divides the points."""
+    from .corners_noncentral import AxialStart
+
+    clear = []
+    for sc in scores:
+        if sc.model in AXIAL_PARAMETRIC_MODELS and sc.state == "scored" and fold_fits.get(sc.label):
+            g = _paired_gain(heldout[sc.label], sub.view, heldout[best.label], sub.view)
+            if _clearly_better(sc, best, g) and g.gain >= AXIAL_PARAMETRIC_MIN_GAIN_PX:
+                clear.append(sc)
+    if not clear:
+        return None
+    sc = min(clear, key=lambda c: c.heldout_rms_px)
+
+    def posed(fit, of):  # a fit of sub's views ``of`` as an AxialStart over the input's views
+        R, t = np.full((n_views, 3, 3), np.nan), np.full((n_views, 3), np.nan)
+        R[views[of]], t[views[of]] = fit.R, fit.t * scale
+        return AxialStart(fit.model.scaled_lengths(scale), R, t)
+
+    folds = {k: posed(res, np.asarray(train)) for k, (train, res) in fold_fits[sc.label].items()}
+    return posed(fits[sc.label], np.arange(len(views)))._replace(folds=folds), sc, heldout[sc.label]
+
+
+def _noncentral_options(central: "CornerOptions", axial: bool):
+    """``model="auto"``'s :class:`~raycam.calib.corners_noncentral.NoncentralOptions` for its
+    non-central splines (cross-validated over views): from the central spline at the default
+    weight, or (``axial``) from an axial parametric fit with its anchored prior's weight
+    cross-validated over :data:`AXIAL_SMOOTHNESS_GRID`."""
+    from .corners_noncentral import NoncentralOptions
+
+    opts = NoncentralOptions(central=central, heldout=True)
+    return replace(opts, start="axial", smoothness=AXIAL_SMOOTHNESS_GRID[1],
+                   smoothness_grid=AXIAL_SMOOTHNESS_GRID) if axial else opts
+
+
 def _extra_candidates(extra, corners, image_size, fit, best: CandidateScore, sub: CornerTable, fold_of, opts,
-                      spline_calibration, fold_fits: dict, best_errors, views, keep: NDArray[np.bool_]):
+                      spline_calibration, fold_fits: dict, best_errors, views, keep: NDArray[np.bool_],
+                      axial_start=None):
     """The non-central and per-pixel candidates of ``model="auto"`` against the chosen central
     model ``best`` (its adjustment ``fit`` on ``sub``, ``fold_fits`` its folds' adjustments,
     ``best_errors`` its held-out error per corner of ``sub``; ``views``: the input's view of
@@ -1456,7 +1515,12 @@ def _extra_candidates(extra, corners, image_size, fit, best: CandidateScore, sub
     ``best`` (:func:`_select`) or None).
     ``spline_calibration``: None when no central spline was fitted, else a function returning
     ``model="spline"``'s :class:`CornerCalibration` from the same fits (the non-central splines'
-    start, computed once and only if one of them is fitted)."""
+    start, computed once and only if one of them is fitted). ``axial_start``: None, or
+    :func:`_axial_start`'s (an axial parametric fit clearly better than ``best``): the
+    non-central splines then start from its lines and poses, each fold from its own fold's fit
+    (``NoncentralOptions.start="axial"``), and are screened and judged against it, not
+    ``best``: a spline anchored to that fit replaces it only where it predicts clearly better
+    than it."""
     from .selection import heldout_uncovered
 
     out, winner, gain, per_pixel = [], None, "", None
@@ -1473,40 +1537,45 @@ def _extra_candidates(extra, corners, image_size, fit, best: CandidateScore, sub
                                note=why) for m in nc]
         nc = []
     if nc:
-        from .corners_noncentral import NoncentralOptions, calibrate_corners_noncentral, first_fold_errors
+        from .corners_noncentral import calibrate_corners_noncentral, first_fold_errors
 
-        nco = NoncentralOptions(central=replace(opts, candidates=tuple(m for m in opts.candidates
-                                                                       if m in CORNER_MODELS)), heldout=True)
+        nco = _noncentral_options(replace(opts, candidates=tuple(m for m in opts.candidates if m in CORNER_MODELS)),
+                                  axial_start is not None)
+        # the reference a spline must beat: the fit it starts from (an axial one), else the central choice
+        start, ref, ref_errors = (None, best, best_errors) if axial_start is None else axial_start
         cen, start_cache = None, {}
         for m in nc:
             t0 = time.perf_counter()
             if cen is None:
                 cen = spline_calibration()
             if NONCENTRAL_FOLD_SCREEN:
-                report(f"{m}: screening on one fold against {best.label}")
+                report(f"{m}: screening on one fold against {ref.label}")
                 g = _paired_gain(*first_fold_errors(corners, image_size, cen, model=m, options=nco,
-                                                    start_cache=start_cache), best_errors, views[sub.view])
+                                                    start_cache=start_cache, axial_start=start),
+                                 ref_errors, views[sub.view])
             if NONCENTRAL_FOLD_SCREEN and not (g.n_views and g.gain > 0.0):  # the fit on all views not made
                 out.append(CandidateScore(m, 0, float("nan"), float("nan"), 0, heldout_total=total,
-                                          time_s=time.perf_counter() - t0, state="screened", setting="grid=central",
-                                          note=_screen_note(g, best.label, nco.central.folds)))
+                                          time_s=time.perf_counter() - t0, state="screened",
+                                          setting="grid=central" if start is None else f"start={ref.label}",
+                                          note=_screen_note(g, ref.label, nco.central.folds,
+                                                            "central" if start is None else ref.label)))
                 continue
             details: dict = {}
             cal = calibrate_corners_noncentral(corners, image_size, model=m, options=nco, central_calibration=cen,
-                                               start_cache=start_cache, details=details)
+                                               start_cache=start_cache, details=details, axial_start=start)
             spent = time.perf_counter() - t0
             if not cal.success or not cal.candidates or cal.candidates[-1].model != m:
                 out.append(CandidateScore(m, 0, float("nan"), float("nan"), 0, heldout_total=total, time_s=spent,
                                           state="failed", note=f"failed: {cal.status}: {cal.diagnosis}"))
                 continue
             own = replace(cal.candidates[-1], chosen=False, heldout_total=total, time_s=spent)
-            g = _paired_gain(details["heldout_errors"], details["views"], best_errors, views[sub.view])
-            clear = _clearly_better(own, best, g)
-            own = replace(own, note=f"clearly better than {best.label} ({_gain_text(g, best.label)})" if clear else
-                          _not_clearly_better_note(own, best, g))
+            g = _paired_gain(details["heldout_errors"], details["views"], ref_errors, views[sub.view])
+            clear = _clearly_better(own, ref, g)
+            own = replace(own, note=f"clearly better than {ref.label} ({_gain_text(g, ref.label)})" if clear else
+                          _not_clearly_better_note(own, ref, g))
             out.append(own)
             if clear and (winner is None or own.heldout_rms_px < winner.candidates[-1].heldout_rms_px):
-                winner, gain = cal, _gain_text(g, best.label)
+                winner, gain = cal, _gain_text(g, ref.label)
         if winner is not None:  # a second spline clearly better too: the winner predicts better still
             won = winner.candidates[-1].label
             out = [replace(sc, note=f"{sc.note}, but {won} has the lower held-out RMS ({sc.heldout_rms_px:.4g} vs "
@@ -1635,11 +1704,12 @@ def _clearly_better(nc: CandidateScore, c: CandidateScore, g: PairedGain) -> boo
     return bool(np.isfinite(g.se) and g.gain > NONCENTRAL_MIN_GAIN_SE * g.se)
 
 
-def _screen_note(g: PairedGain, ref: str, folds: int) -> str:
-    """Why a non-central spline was screened by its first fold (:func:`_extra_candidates`)."""
+def _screen_note(g: PairedGain, ref: str, folds: int, start: str = "central") -> str:
+    """Why a non-central spline was screened by its first fold (:func:`_extra_candidates`;
+    ``start``: what it started from)."""
     if not g.n_views:
         return f"screened (not fitted): no held-out corner of its first fold scored by both it and {ref}"
-    return (f"screened (not fitted on all views): adjusted from the central start on the views of its first fold's "
+    return (f"screened (not fitted on all views): adjusted from the {start} start on the views of its first fold's "
             f"training set, it predicts that fold's {g.n_views} held-out views no better than {ref} ({g.rms:.4g} vs "
             f"{g.rms_ref:.4g} px on the same {g.n_corners} corners), so it cannot be clearly better; the other "
             f"{folds - 1} folds not run")

@@ -146,10 +146,12 @@ class NoncentralOptions:
             whose lines are an axial parametric calibration's (:func:`axial_spline_start`; the
             ``axial_start`` given, else ``calibrate_corners(model="kannala-brandt-axial")``),
             with its poses, so that the prior (anchored: :class:`PixelPrior`) pulls towards it.
-            Known limit: the folds of :func:`heldout_errors` keep that start, fitted on every
-            view, as the prior's reference, so its held-out RMS is optimistic (measured on a lens
-            of the Kannala-Brandt axial family, 0.2 px: the spline held out 0.2754 px against
-            that calibration's own cross-validated 0.2784); ``model="auto"`` does not use it.
+            The folds of :func:`heldout_errors` start from, and are anchored to, each fold's own
+            axial calibration where ``axial_start.folds`` has them (``model="auto"``: its
+            candidate's fold fits); otherwise they keep the start fitted on every view as the
+            prior's reference, and the held-out RMS is optimistic (measured on a lens of the
+            Kannala-Brandt axial family, 0.2 px: the spline held out 0.2754 px against that
+            calibration's own cross-validated 0.2784; benchmarks/RESULTS.md, w-splkb).
         knots: knot intervals of the ``"refit"`` spline along the longer image side (the
             screens of ``model="auto"`` also use it).
         smoothness: weight of the pixel-unit prior (:class:`PixelPrior`) towards the start.
@@ -249,6 +251,12 @@ class PixelPrior:
         if self.free_axis:  # the axis moves from the start's: tilt (2) and offset (2) in the basis E
             self._axis_ref = (model.axis_point.copy(), model.axis_direction.copy(), _plane_basis(model.axis_direction))
             self._axis = np.zeros(AXIS_PARAMS)
+
+    def restarted(self, model) -> "PixelPrior":
+        """This prior (weight, scales, axis freedom, anchoring) on another start ``model``, its
+        reference (a fold's own start, :func:`heldout_errors`); no null-space ties."""
+        return PixelPrior(model, self.f_px, self.depth, self.smoothness, free_axis=self.free_axis,
+                          anchored=self.anchored)
 
     @property
     def null_dimension(self) -> int:
@@ -624,11 +632,17 @@ class AxialStart(NamedTuple):
     """An axial parametric calibration the splines start from (``start="axial"``): its camera
     (e.g. a :class:`~raycam.models.KannalaBrandtAxial`, lengths in the input's unit) and its
     poses ``cam_from_target`` per view of the corners, ``R`` (V,3,3) and ``t`` (V,3) (NaN: not
-    posed)."""
+    posed). ``folds``: None, or fold -> the :class:`AxialStart` of the same model fitted on that
+    fold's training views only (fold ``j % folds`` of the ``j``-th posed view of the central
+    start; NaN poses at its held-out views): each fold of :func:`heldout_errors` then starts
+    from, and is anchored to, its own (``model="auto"`` has them: its candidates' fold fits);
+    without them the folds keep the start fitted on every view, so the held-out views leak
+    into every fold (its held-out RMS optimistic: benchmarks/RESULTS.md, section w-splkb)."""
 
     camera: object
     R: NDArray[np.float64]
     t: NDArray[np.float64]
+    folds: dict | None = None
 
 
 def axial_spline_start(central, axial, model: str, cache: dict | None = None):
@@ -707,14 +721,17 @@ def _fit(prior: PixelPrior, table: CornerTable, R, t, opts: NoncentralOptions) -
 
 
 def heldout_errors(fit: AdjustResult, table: CornerTable, fold_of, max_iterations: int,
-                   folds=None, keep: NDArray[np.bool_] | None = None) -> NDArray[np.float64]:
+                   folds=None, keep: NDArray[np.bool_] | None = None, starts: dict | None = None) -> NDArray[np.float64]:
     """(M,) held-out pixel errors of a non-central fit by views: per fold, the fit re-adjusted
     (warm) on the other views, then the fold's views posed (from the fit's poses) with that
     model fixed; each table's projections start from its own observed pixels. inf: a corner
     the model cannot project. ``folds``: the folds to run (default all); the corners of the
     others are NaN. ``keep``: the rows of ``table`` adjusted, posed and scored (default all:
     the central route's gross outliers left out, :attr:`CornerCalibration.rejected`); the
-    others are NaN."""
+    others are NaN. ``starts``: None, or fold -> (its own start model, poses R (V,3,3) and t
+    (V,3) of the table's views) from a fit on its training views only (:func:`_fold_starts`):
+    the fold is adjusted from there, its prior anchored to that start (:meth:`PixelPrior.restarted`)
+    instead of the fit's, so no held-out view enters the fold's reference."""
     fold_of = np.asarray(fold_of)
     run = np.unique(fold_of) if folds is None else np.asarray(folds)
     some = _rows(table, keep)
@@ -723,7 +740,10 @@ def heldout_errors(fit: AdjustResult, table: CornerTable, fold_of, max_iteration
     for k in run:
         test, train = np.flatnonzero(fold_of == k), np.flatnonzero(fold_of != k)
         sub, ht = some.subset(train), some.subset(test)
-        res = adjust(fit.model.with_observed(sub.pixels), sub, fit.R[train], fit.t[train], loss="squared",
+        m0, R0, t0 = (fit.model, fit.R, fit.t) if starts is None else \
+            (fit.model.restarted(starts[int(k)][0]).with_null_ties(sub, starts[int(k)][1][train], starts[int(k)][2][train]),
+             starts[int(k)][1], starts[int(k)][2])
+        res = adjust(m0.with_observed(sub.pixels), sub, R0[train], t0[train], loss="squared",
                      max_iterations=max_iterations, tolerance=1e-10, min_damping=ILL_CONDITIONED_DAMPING)
         held = adjust(res.model.with_observed(ht.pixels), ht, fit.R[test], fit.t[test], free_intrinsics=False,
                       loss="squared", max_iterations=max_iterations, tolerance=1e-10)
@@ -748,9 +768,10 @@ def _problem(pixels, points, cen: CornerCalibration, model: str, opts: Noncentra
     """The adjustment's data from the central start ``cen``: (its posed views, the length
     scale, their table (lengths divided by it), the poses, pixels per radian, the corners'
     depth, the start model of ``model``, the fold of each posed view, the rows of the table
-    to fit and score: all but the gross outliers ``cen`` left out (None: every row)).
+    to fit and score: all but the gross outliers ``cen`` left out (None: every row), the folds'
+    own starts (:func:`_fold_starts`, None: the folds start from the fit on all views)).
     ``axial`` (``start="axial"``): the start model is :func:`axial_spline_start` of its camera and
-    the poses its own (it must pose every view ``cen`` posed)."""
+    the poses its own (it must pose every view ``cen`` posed); its ``folds``, the folds' starts."""
     posed = np.flatnonzero(cen.posed)
     scale = _length_scale([points[j] for j in posed])
     table = CornerTable.from_views([pixels[j] for j in posed], [points[j] / scale for j in posed])
@@ -773,7 +794,32 @@ def _problem(pixels, points, cen: CornerCalibration, model: str, opts: Noncentra
     f_px, depth = _pixels_per_radian(cen.camera, table, R0, t0)
     start = with_corner_support(start, table.pixels)
     fold_of = np.arange(len(posed)) % min(opts.central.folds, len(posed))
-    return posed, scale, table, R0, t0, f_px, depth, start, fold_of, keep
+    starts = None
+    if opts.start == "axial" and axial.folds is not None:
+        starts = _fold_starts(axial.folds, cen.camera, model, posed, scale, table, fold_of, R0, t0, start_cache, fn)
+    return posed, scale, table, R0, t0, f_px, depth, start, fold_of, keep, starts
+
+
+def _fold_starts(folds: dict, central, model: str, posed, scale: float, table: CornerTable, fold_of, R0, t0,
+                 cache, fn: str) -> dict:
+    """fold -> (the spline start of ``model`` on that fold's axial calibration
+    (:func:`axial_spline_start`, the corners' support), its poses R (V,3,3) and t (V,3) of the
+    posed views, lengths divided by ``scale``; at the fold's held-out views, which it does not
+    pose, the poses ``R0``, ``t0`` of the fit on all views: only where posing them starts).
+    Raises ValueError (naming ``axial_start``) unless each fold's calibration poses exactly its
+    training views: one that posed a held-out view was fitted with it."""
+    out = {}
+    for k in np.unique(fold_of):
+        fa = folds.get(int(k))
+        test = fold_of == k
+        ok = None if fa is None else np.isfinite(fa.R[posed][:, 0, 0]) & np.isfinite(fa.t[posed][:, 0])
+        if fa is None or not ok[~test].all() or ok[test].any():
+            raise ValueError(f"{fn}: axial_start.folds[{int(k)}] must pose exactly the training views of fold "
+                             f"{int(k)} (posed view j is in fold j % {len(np.unique(fold_of))})")
+        R, t = np.where(test[:, None, None], R0, fa.R[posed]), np.where(test[:, None], t0, fa.t[posed] / scale)
+        m = axial_spline_start(central, fa.camera.scaled_lengths(1.0 / scale), model, cache)
+        out[int(k)] = (with_corner_support(m, table.pixels), R, t)
+    return out
 
 
 def first_fold_errors(corners, image_size, central_calibration: CornerCalibration, *, model: str,
@@ -797,16 +843,15 @@ def first_fold_errors(corners, image_size, central_calibration: CornerCalibratio
     """
     opts = check_options_type("first_fold_errors", options, NoncentralOptions)
     _, pixels, points, _, _, _ = corner_views(corners, image_size, func="first_fold_errors")
-    posed, _, table, R0, t0, f_px, depth, start, fold_of, keep = _problem(pixels, points, central_calibration, model,
-                                                                         opts, start_cache, "first_fold_errors",
-                                                                         axial_start)
+    posed, _, table, R0, t0, f_px, depth, start, fold_of, keep, starts = _problem(
+        pixels, points, central_calibration, model, opts, start_cache, "first_fold_errors", axial_start)
     if len(posed) < 2:
         return np.zeros(0), np.zeros(0, np.int64)
     prior = PixelPrior(start, f_px, depth, opts.smoothness, observed=table.pixels, free_axis=opts.free_axis,
                        anchored=opts.start == "axial")
     fit = AdjustResult(prior, R0, t0, np.zeros(0), 0.0, 0, False)
     e = heldout_errors(fit, table, fold_of, opts.max_iterations if max_iterations is None else max_iterations,
-                       folds=[0], keep=keep)
+                       folds=[0], keep=keep, starts=starts)
     return e, posed[table.view]
 
 
@@ -865,8 +910,8 @@ def calibrate_corners_noncentral(corners, image_size=None, *, model: str = "spli
             return replace(ax, camera=None, model="", diagnosis=f"{model} starts from a Kannala-Brandt axial "
                                                                  f"calibration, which failed: {ax.diagnosis}")
         axial_start = AxialStart(ax.camera, ax.cam_from_target.R, ax.cam_from_target.t)
-    posed, scale, table, R0, t0, f_px, depth, start, fold_of, keep = _problem(pixels, points, cen, model, opts,
-                                                                             start_cache, fn, axial_start)
+    posed, scale, table, R0, t0, f_px, depth, start, fold_of, keep, starts = _problem(pixels, points, cen, model, opts,
+                                                                                     start_cache, fn, axial_start)
     # the corners fitted and scored: all but the central start's rejected gross outliers
     kept = _rows(table, keep)
     folds = len(np.unique(fold_of))
@@ -877,7 +922,7 @@ def calibrate_corners_noncentral(corners, image_size=None, *, model: str = "spli
                                   anchored=opts.start == "axial"), kept,
                        R0, t0, opts)
         if len(weights) > 1:
-            cv[w] = heldout_errors(fits[w], table, fold_of, opts.max_iterations, keep=keep)
+            cv[w] = heldout_errors(fits[w], table, fold_of, opts.max_iterations, keep=keep, starts=starts)
     smoothness = min(weights, key=_common_rms(cv).get) if cv else weights[0]
     res = fits[smoothness]
     # every corner's error (the rejected ones too, as the central route's), and the central start's
@@ -895,7 +940,7 @@ def calibrate_corners_noncentral(corners, image_size=None, *, model: str = "spli
     # a fit that reprojects worse than its start is refused (UNDETERMINED, below): its folds are not run
     worse = not _rms(res.errors_px) <= UNDETERMINED_RATIO * cen_rms + 1e-9
     if opts.heldout and not cv and folds >= 2 and not worse:
-        e_cv = heldout_errors(res, table, fold_of, opts.max_iterations, keep=keep)
+        e_cv = heldout_errors(res, table, fold_of, opts.max_iterations, keep=keep, starts=starts)
     if details is not None:
         details.update(heldout_errors=e_cv, views=posed[table.view])
     held_out = bool(cv) or not np.isnan(e_cv).all()
