@@ -55,7 +55,7 @@ def test_a_folds_reference_does_not_see_its_heldout_views(views):
     def errors(corners, honest):
         ax = _axial(corners)
         e, view = first_fold_errors(corners, SIZE, cen, model="spline-axial", options=opts,
-                                    axial_start=ax._replace(folds=folds) if honest else ax)
+                                    axial_start=ax, fold_starts=folds if honest else None)
         return e[others[view]]
 
     e0, e1 = errors(views, True), errors(moved, True)
@@ -70,9 +70,9 @@ def test_a_fold_start_that_saw_its_heldout_views_is_refused(views):
     given as a fold's is refused, naming axial_start."""
     cen = raycam.calibrate_corners(views, SIZE, model="spline", options=CENTRAL)
     ax = _axial(views)
-    with pytest.raises(ValueError, match=r"axial_start\.folds\[0\] must pose exactly the training views"):
+    with pytest.raises(ValueError, match=r"fold_starts\[0\] must pose exactly the training views"):
         first_fold_errors(views, SIZE, cen, model="spline-axial", options=NoncentralOptions(start="axial", central=CENTRAL),
-                          axial_start=ax._replace(folds={k: ax for k in range(FOLDS)}))
+                          axial_start=ax, fold_starts={k: ax for k in range(FOLDS)})
 
 
 def test_auto_keeps_the_axial_lens_parametric(views):

@@ -1262,6 +1262,17 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
         return _finish(fits[label] if fit is None else fit, _with_notes(tuple(scores), label), base_label, on,
                        list(warn), list(notes), anchor)
 
+    def spline_fold_starts():
+        """fold -> the chosen central spline setting's fit on that fold's training views (an
+        :class:`~raycam.calib.corners_noncentral.AxialStart`: camera, poses over the input's
+        views, NaN elsewhere, input units), in the frame :func:`spline_calibration` anchored
+        (its rotation, a gauge of a central camera): the non-central splines' folds start from
+        them (after spline_calibration())."""
+        label = _select([sc for sc in scores if sc.model == "spline" and sc.state == "scored"], opts.parsimony)
+        R_g = anchored[label][0].R[0] @ fits[label].R[0].T if label in anchored else np.eye(3)
+        return {k: _as_start(replace(res, model=res.model.rotated(R_g), R=R_g @ res.R, t=res.t @ R_g.T),
+                             views_c[train], V, scale) for k, (train, res) in fold_fits[label].items()}
+
     def fitted_on_all(label):
         """The central candidate ``label`` fitted on every posed view (the comparison having run
         on a subset): from its fit there (a spline: from its parametric start, over every corner),
@@ -1281,14 +1292,15 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
         skipped += (PER_PIXEL_MODEL,)
     loose = focal is not None and (not focal.determined or focal.better or focal.weak)
     # the non-central splines' start: a clearly better axial parametric fit (its folds' own fits), else the central
-    ax_start = None if loose or not extra else _axial_start(scores, best, fits, fold_fits, heldout, csub,
-                                                            np.asarray(usable)[have[cmp]], V, scale)
+    views_c = np.asarray(usable)[have[cmp]]  # the input's view of each compared view
+    ax_start = None if loose or not extra else _axial_start(scores, best, fits, fold_fits, heldout, csub, views_c,
+                                                            V, scale)
     if extra:
         report(f"{', '.join(extra)}: screening against {chosen}")
     others, (winner, gain), per_pixel = _extra_candidates(
         extra, corners, image_size, fits[chosen], best, csub, fold_of, opts,
         spline_calibration if any(sc.model == "spline" for sc in scores) else None, fold_fits[chosen],
-        heldout[chosen], np.asarray(usable)[have[cmp]], clean_c, ax_start)
+        heldout[chosen], views_c, clean_c, ax_start, spline_fold_starts)
     if per_pixel is not None and winner is None:  # the per-pixel model predicts held-out corners best
         chosen = next(sc.label for sc in others if sc.model == PER_PIXEL_MODEL)
     axial_won = ""  # an axial parametric candidate clearly better than the central choice and the splines
@@ -1456,8 +1468,6 @@ def _axial_start(scores, best: CandidateScore, fits: dict, fold_fits: dict, held
     error per corner of ``sub``). ``views``: the input's view of each of ``sub``'s views;
     ``n_views``: the input's views; ``scale``: the length unit of ``fits`` (input units per
     unit), as :func:`calibrate_corners` divides the points."""
-    from .corners_noncentral import AxialStart
-
     clear = []
     for sc in scores:
         if sc.model in AXIAL_PARAMETRIC_MODELS and sc.state == "scored" and fold_fits.get(sc.label):
@@ -1467,14 +1477,20 @@ def _axial_start(scores, best: CandidateScore, fits: dict, fold_fits: dict, held
     if not clear:
         return None
     sc = min(clear, key=lambda c: c.heldout_rms_px)
+    folds = {k: _as_start(res, views[train], n_views, scale) for k, (train, res) in fold_fits[sc.label].items()}
+    return _as_start(fits[sc.label], views, n_views, scale), folds, sc, heldout[sc.label]
 
-    def posed(fit, of):  # a fit of sub's views ``of`` as an AxialStart over the input's views
-        R, t = np.full((n_views, 3, 3), np.nan), np.full((n_views, 3), np.nan)
-        R[views[of]], t[views[of]] = fit.R, fit.t * scale
-        return AxialStart(fit.model.scaled_lengths(scale), R, t)
 
-    folds = {k: posed(res, np.asarray(train)) for k, (train, res) in fold_fits[sc.label].items()}
-    return posed(fits[sc.label], np.arange(len(views)))._replace(folds=folds), sc, heldout[sc.label]
+def _as_start(fit, views, n_views: int, scale: float):
+    """An adjustment ``fit`` of the input's views ``views`` (lengths in units of ``scale``) as
+    an :class:`~raycam.calib.corners_noncentral.AxialStart` over the ``n_views`` input views
+    (NaN poses elsewhere), in the input's length unit."""
+    from .corners_noncentral import AxialStart
+
+    R, t = np.full((n_views, 3, 3), np.nan), np.full((n_views, 3), np.nan)
+    R[views], t[views] = fit.R, fit.t * scale
+    m = fit.model
+    return AxialStart(m.scaled_lengths(scale) if hasattr(m, "scaled_lengths") else m, R, t)
 
 
 def _noncentral_options(central: "CornerOptions", axial: bool):
@@ -1491,7 +1507,7 @@ def _noncentral_options(central: "CornerOptions", axial: bool):
 
 def _extra_candidates(extra, corners, image_size, fit, best: CandidateScore, sub: CornerTable, fold_of, opts,
                       spline_calibration, fold_fits: dict, best_errors, views, keep: NDArray[np.bool_],
-                      axial_start=None):
+                      axial_start=None, spline_folds=None):
     """The non-central and per-pixel candidates of ``model="auto"`` against the chosen central
     model ``best`` (its adjustment ``fit`` on ``sub``, ``fold_fits`` its folds' adjustments,
     ``best_errors`` its held-out error per corner of ``sub``; ``views``: the input's view of
@@ -1520,7 +1536,9 @@ def _extra_candidates(extra, corners, image_size, fit, best: CandidateScore, sub
     non-central splines then start from its lines and poses, each fold from its own fold's fit
     (``NoncentralOptions.start="axial"``), and are screened and judged against it, not
     ``best``: a spline anchored to that fit replaces it only where it predicts clearly better
-    than it."""
+    than it. ``spline_folds``: None, or (the central start) a function returning fold -> the
+    central spline fitted on that fold's training views (after ``spline_calibration()``), each
+    fold's start."""
     from .selection import heldout_uncovered
 
     out, winner, gain, per_pixel = [], None, "", None
@@ -1542,16 +1560,18 @@ def _extra_candidates(extra, corners, image_size, fit, best: CandidateScore, sub
         nco = _noncentral_options(replace(opts, candidates=tuple(m for m in opts.candidates if m in CORNER_MODELS)),
                                   axial_start is not None)
         # the reference a spline must beat: the fit it starts from (an axial one), else the central choice
-        start, ref, ref_errors = (None, best, best_errors) if axial_start is None else axial_start
+        start, folds, ref, ref_errors = (None, None, best, best_errors) if axial_start is None else axial_start
         cen, start_cache = None, {}
         for m in nc:
             t0 = time.perf_counter()
             if cen is None:
                 cen = spline_calibration()
+                if start is None and spline_folds is not None:
+                    folds = spline_folds()
             if NONCENTRAL_FOLD_SCREEN:
                 report(f"{m}: screening on one fold against {ref.label}")
                 g = _paired_gain(*first_fold_errors(corners, image_size, cen, model=m, options=nco,
-                                                    start_cache=start_cache, axial_start=start),
+                                                    start_cache=start_cache, axial_start=start, fold_starts=folds),
                                  ref_errors, views[sub.view])
             if NONCENTRAL_FOLD_SCREEN and not (g.n_views and g.gain > 0.0):  # the fit on all views not made
                 out.append(CandidateScore(m, 0, float("nan"), float("nan"), 0, heldout_total=total,
@@ -1562,7 +1582,8 @@ def _extra_candidates(extra, corners, image_size, fit, best: CandidateScore, sub
                 continue
             details: dict = {}
             cal = calibrate_corners_noncentral(corners, image_size, model=m, options=nco, central_calibration=cen,
-                                               start_cache=start_cache, details=details, axial_start=start)
+                                               start_cache=start_cache, details=details, axial_start=start,
+                                               fold_starts=folds)
             spent = time.perf_counter() - t0
             if not cal.success or not cal.candidates or cal.candidates[-1].model != m:
                 out.append(CandidateScore(m, 0, float("nan"), float("nan"), 0, heldout_total=total, time_s=spent,

@@ -147,11 +147,12 @@ class NoncentralOptions:
             ``axial_start`` given, else ``calibrate_corners(model="kannala-brandt-axial")``),
             with its poses, so that the prior (anchored: :class:`PixelPrior`) pulls towards it.
             The folds of :func:`heldout_errors` start from, and are anchored to, each fold's own
-            axial calibration where ``axial_start.folds`` has them (``model="auto"``: its
-            candidate's fold fits); otherwise they keep the start fitted on every view as the
-            prior's reference, and the held-out RMS is optimistic (measured on a lens of the
-            Kannala-Brandt axial family, 0.2 px: the spline held out 0.2754 px against that
-            calibration's own cross-validated 0.2784; benchmarks/RESULTS.md, w-splkb).
+            calibration where :func:`calibrate_corners_noncentral`'s ``fold_starts`` are given
+            (``model="auto"``: its candidates' fold fits); otherwise they keep the start fitted
+            on every view as the prior's reference, and the held-out RMS is optimistic (measured
+            on a lens of the Kannala-Brandt axial family, 0.2 px: the spline held out 0.2754 px
+            against that calibration's own cross-validated 0.2784; benchmarks/RESULTS.md,
+            w-splkb).
         knots: knot intervals of the ``"refit"`` spline along the longer image side (the
             screens of ``model="auto"`` also use it).
         smoothness: weight of the pixel-unit prior (:class:`PixelPrior`) towards the start.
@@ -632,17 +633,11 @@ class AxialStart(NamedTuple):
     """An axial parametric calibration the splines start from (``start="axial"``): its camera
     (e.g. a :class:`~raycam.models.KannalaBrandtAxial`, lengths in the input's unit) and its
     poses ``cam_from_target`` per view of the corners, ``R`` (V,3,3) and ``t`` (V,3) (NaN: not
-    posed). ``folds``: None, or fold -> the :class:`AxialStart` of the same model fitted on that
-    fold's training views only (fold ``j % folds`` of the ``j``-th posed view of the central
-    start; NaN poses at its held-out views): each fold of :func:`heldout_errors` then starts
-    from, and is anchored to, its own (``model="auto"`` has them: its candidates' fold fits);
-    without them the folds keep the start fitted on every view, so the held-out views leak
-    into every fold (its held-out RMS optimistic: benchmarks/RESULTS.md, section w-splkb)."""
+    posed)."""
 
     camera: object
     R: NDArray[np.float64]
     t: NDArray[np.float64]
-    folds: dict | None = None
 
 
 def axial_spline_start(central, axial, model: str, cache: dict | None = None):
@@ -764,14 +759,14 @@ def _common_rms(errors: dict) -> dict:
 
 
 def _problem(pixels, points, cen: CornerCalibration, model: str, opts: NoncentralOptions, start_cache, fn: str,
-             axial: AxialStart | None = None):
+             axial: AxialStart | None = None, fold_starts: dict | None = None):
     """The adjustment's data from the central start ``cen``: (its posed views, the length
     scale, their table (lengths divided by it), the poses, pixels per radian, the corners'
     depth, the start model of ``model``, the fold of each posed view, the rows of the table
     to fit and score: all but the gross outliers ``cen`` left out (None: every row), the folds'
-    own starts (:func:`_fold_starts`, None: the folds start from the fit on all views)).
-    ``axial`` (``start="axial"``): the start model is :func:`axial_spline_start` of its camera and
-    the poses its own (it must pose every view ``cen`` posed); its ``folds``, the folds' starts."""
+    own starts (:func:`_fold_starts` of ``fold_starts``; None: the folds start from the fit on
+    all views)). ``axial`` (``start="axial"``): the start model is :func:`axial_spline_start` of
+    its camera and the poses its own (it must pose every view ``cen`` posed)."""
     posed = np.flatnonzero(cen.posed)
     scale = _length_scale([points[j] for j in posed])
     table = CornerTable.from_views([pixels[j] for j in posed], [points[j] / scale for j in posed])
@@ -794,37 +789,40 @@ def _problem(pixels, points, cen: CornerCalibration, model: str, opts: Noncentra
     f_px, depth = _pixels_per_radian(cen.camera, table, R0, t0)
     start = with_corner_support(start, table.pixels)
     fold_of = np.arange(len(posed)) % min(opts.central.folds, len(posed))
-    starts = None
-    if opts.start == "axial" and axial.folds is not None:
-        starts = _fold_starts(axial.folds, cen.camera, model, posed, scale, table, fold_of, R0, t0, start_cache, fn)
+    starts = None if fold_starts is None else \
+        _fold_starts(fold_starts, cen.camera, model, opts, posed, scale, table, fold_of, R0, t0, start_cache, fn)
     return posed, scale, table, R0, t0, f_px, depth, start, fold_of, keep, starts
 
 
-def _fold_starts(folds: dict, central, model: str, posed, scale: float, table: CornerTable, fold_of, R0, t0,
-                 cache, fn: str) -> dict:
-    """fold -> (the spline start of ``model`` on that fold's axial calibration
-    (:func:`axial_spline_start`, the corners' support), its poses R (V,3,3) and t (V,3) of the
+def _fold_starts(fold_starts: dict, central, model: str, opts: NoncentralOptions, posed, scale: float,
+                 table: CornerTable, fold_of, R0, t0, cache, fn: str) -> dict:
+    """fold -> (the spline start of ``model`` on that fold's own calibration (``fold_starts``:
+    fold -> :class:`AxialStart`-like (camera, R, t); ``opts.start``: of the axial model,
+    :func:`axial_spline_start` on the central samples; else of the central spline,
+    :func:`spline_start`), with the corners' support; its poses R (V,3,3) and t (V,3) of the
     posed views, lengths divided by ``scale``; at the fold's held-out views, which it does not
     pose, the poses ``R0``, ``t0`` of the fit on all views: only where posing them starts).
-    Raises ValueError (naming ``axial_start``) unless each fold's calibration poses exactly its
+    Raises ValueError (naming ``fold_starts``) unless each fold's calibration poses exactly its
     training views: one that posed a held-out view was fitted with it."""
     out = {}
     for k in np.unique(fold_of):
-        fa = folds.get(int(k))
+        fa = fold_starts.get(int(k))
         test = fold_of == k
         ok = None if fa is None else np.isfinite(fa.R[posed][:, 0, 0]) & np.isfinite(fa.t[posed][:, 0])
         if fa is None or not ok[~test].all() or ok[test].any():
-            raise ValueError(f"{fn}: axial_start.folds[{int(k)}] must pose exactly the training views of fold "
-                             f"{int(k)} (posed view j is in fold j % {len(np.unique(fold_of))})")
+            raise ValueError(f"{fn}: fold_starts[{int(k)}] must pose exactly the training views of fold {int(k)} "
+                             f"(posed view j is in fold j % {len(np.unique(fold_of))})")
         R, t = np.where(test[:, None, None], R0, fa.R[posed]), np.where(test[:, None], t0, fa.t[posed] / scale)
-        m = axial_spline_start(central, fa.camera.scaled_lengths(1.0 / scale), model, cache)
+        m = axial_spline_start(central, fa.camera.scaled_lengths(1.0 / scale), model, cache) \
+            if opts.start == "axial" else spline_start(fa.camera, model, opts.knots, None, opts.start)
         out[int(k)] = (with_corner_support(m, table.pixels), R, t)
     return out
 
 
 def first_fold_errors(corners, image_size, central_calibration: CornerCalibration, *, model: str,
                       options: NoncentralOptions | None = None, start_cache: dict | None = None,
-                      max_iterations: int | None = None, axial_start: AxialStart | None = None):
+                      max_iterations: int | None = None, axial_start: AxialStart | None = None,
+                      fold_starts: dict | None = None):
     """The cheap screen of ``model="auto"``: the held-out errors of the first fold (views 0,
     ``folds``, 2 ``folds``, ... of the central start's posed views) of ``model`` adjusted from
     its start (the central camera, :func:`spline_start`) and the central poses on the other
@@ -832,7 +830,8 @@ def first_fold_errors(corners, image_size, central_calibration: CornerCalibratio
     ``options.max_iterations``), the fold's views then posed with that model fixed: what one
     fold of :func:`heldout_errors` measures, without the fit on all views first.
     ``axial_start``: with ``options.start="axial"``, the axial calibration the spline starts
-    from (:func:`axial_spline_start`, its poses), as :func:`calibrate_corners_noncentral`'s.
+    from (:func:`axial_spline_start`, its poses), as :func:`calibrate_corners_noncentral`'s;
+    ``fold_starts``: as there (the first fold's own start).
 
     Returns:
         (errors (M,) per corner of the posed views, NaN outside the first fold and at the
@@ -844,7 +843,7 @@ def first_fold_errors(corners, image_size, central_calibration: CornerCalibratio
     opts = check_options_type("first_fold_errors", options, NoncentralOptions)
     _, pixels, points, _, _, _ = corner_views(corners, image_size, func="first_fold_errors")
     posed, _, table, R0, t0, f_px, depth, start, fold_of, keep, starts = _problem(
-        pixels, points, central_calibration, model, opts, start_cache, "first_fold_errors", axial_start)
+        pixels, points, central_calibration, model, opts, start_cache, "first_fold_errors", axial_start, fold_starts)
     if len(posed) < 2:
         return np.zeros(0), np.zeros(0, np.int64)
     prior = PixelPrior(start, f_px, depth, opts.smoothness, observed=table.pixels, free_axis=opts.free_axis,
@@ -862,7 +861,8 @@ def calibrate_corners_noncentral(corners, image_size=None, *, model: str = "spli
                                  central_calibration: CornerCalibration | None = None,
                                  start_cache: dict | None = None,
                                  details: dict | None = None,
-                                 axial_start: AxialStart | None = None) -> CornerCalibration:
+                                 axial_start: AxialStart | None = None,
+                                 fold_starts: dict | None = None) -> CornerCalibration:
     """Calibrate an axial or non-central spline camera from target corners (module docstring).
 
     Args:
@@ -880,6 +880,15 @@ def calibrate_corners_noncentral(corners, image_size=None, *, model: str = "spli
         axial_start: with ``options.start="axial"``, the :class:`AxialStart` to start from
             (e.g. a Kannala-Brandt axial calibration already made); None: calibrated here
             (``calibrate_corners(model="kannala-brandt-axial", options=options.central)``).
+        fold_starts: None, or fold -> the calibration (an :class:`AxialStart`: camera, poses R
+            (V,3,3) and t (V,3) over ``corners``' views) of the start's model (the axial one with
+            ``start="axial"``, else the central spline, in ``central_calibration``'s frame)
+            fitted on that fold's training views only (fold ``j % central.folds`` of the
+            ``j``-th view ``central_calibration`` posed; NaN poses at the fold's held-out
+            views): each fold of the cross-validation then starts from, and its prior is
+            anchored to, its own (:func:`heldout_errors`), so no held-out view enters a fold.
+            None: the folds keep the start fitted on every view (``model="auto"`` passes its
+            candidates' fold fits).
 
     Returns:
         A :class:`~raycam.calib.corners.CornerCalibration` whose camera is the spline (its
@@ -911,7 +920,8 @@ def calibrate_corners_noncentral(corners, image_size=None, *, model: str = "spli
                                                                  f"calibration, which failed: {ax.diagnosis}")
         axial_start = AxialStart(ax.camera, ax.cam_from_target.R, ax.cam_from_target.t)
     posed, scale, table, R0, t0, f_px, depth, start, fold_of, keep, starts = _problem(pixels, points, cen, model, opts,
-                                                                                     start_cache, fn, axial_start)
+                                                                                     start_cache, fn, axial_start,
+                                                                                     fold_starts)
     # the corners fitted and scored: all but the central start's rejected gross outliers
     kept = _rows(table, keep)
     folds = len(np.unique(fold_of))
