@@ -29,40 +29,50 @@ def views():
     return out
 
 
-def _axial(views, only=None) -> AxialStart:
-    """The Kannala-Brandt axial calibration of ``views`` (of the views ``only`` alone, the
-    others' poses NaN), as an AxialStart over all of them."""
+def _calibration(views, model, only=None) -> AxialStart:
+    """The ``model`` calibration of ``views`` (of the views ``only`` alone, the others' poses
+    NaN), as an AxialStart (camera, poses) over all of them."""
     idx = np.arange(len(views)) if only is None else np.asarray(only)
-    cal = raycam.calibrate_corners([views[j] for j in idx], SIZE, model="kannala-brandt-axial", options=CENTRAL)
+    cal = raycam.calibrate_corners([views[j] for j in idx], SIZE, model=model, options=CENTRAL)
     assert cal.success, cal.diagnosis
     R, t = np.full((len(views), 3, 3), np.nan), np.full((len(views), 3), np.nan)
     R[idx], t[idx] = cal.cam_from_target.R, cal.cam_from_target.t
     return AxialStart(cal.camera, R, t)
 
 
-def test_a_folds_reference_does_not_see_its_heldout_views(views):
+def _axial(views, only=None) -> AxialStart:
+    return _calibration(views, "kannala-brandt-axial", only)
+
+
+@pytest.mark.parametrize("start", ["axial", "central"])
+def test_a_folds_reference_does_not_see_its_heldout_views(views, start):
     """Moving the corners of one held-out view of fold 0 (view 0, by 1 px) leaves the fold's
-    errors at its other held-out views unchanged with the fold's own start, where the start
-    fitted on every view (the old folds) moves them: its reference saw the moved view."""
-    cen = raycam.calibrate_corners(views, SIZE, model="spline", options=CENTRAL)  # the same central start for both
+    errors at its other held-out views unchanged with the fold's own start (the axial or the
+    central spline calibration of its training views), where the start fitted on every view
+    (the old folds) moves them: its reference saw the moved view."""
     fold_of = np.arange(len(views)) % FOLDS
-    folds = {k: _axial(views, np.flatnonzero(fold_of != k)) for k in range(FOLDS)}
+    own = "kannala-brandt-axial" if start == "axial" else "spline"
+    folds = {k: _calibration(views, own, np.flatnonzero(fold_of != k)) for k in range(FOLDS)}
     moved = list(views)
     moved[0] = (views[0][0] + np.array([1.0, -0.5]), views[0][1])
-    opts = NoncentralOptions(start="axial", smoothness=10.0, central=CENTRAL)
+    opts = NoncentralOptions(start=start, smoothness=10.0, central=CENTRAL)
     others = np.isin(np.arange(len(views)), np.flatnonzero(fold_of == 0)[1:])
 
     def errors(corners, honest):
-        ax = _axial(corners)
-        e, view = first_fold_errors(corners, SIZE, cen, model="spline-axial", options=opts,
-                                    axial_start=ax, fold_starts=folds if honest else None)
+        # the central start (the axial start's samples) fitted on these corners, every view
+        cen = raycam.calibrate_corners(corners, SIZE, model="spline", options=CENTRAL)
+        ax = _axial(corners) if start == "axial" else None
+        e, view = first_fold_errors(corners, SIZE, cen, model="spline-axial", options=opts, axial_start=ax,
+                                    fold_starts=folds if honest else None)
         return e[others[view]]
 
     e0, e1 = errors(views, True), errors(moved, True)
     assert np.isfinite(e0).all() and len(e0) > 100
-    np.testing.assert_allclose(e1, e0, rtol=0, atol=1e-6)
-    # the test can fail: the start fitted on every view moves them
-    assert np.abs(errors(moved, False) - errors(views, False)).max() > 1e-4
+    # what is left moves with the central start refitted on the moved corners: the prior's units
+    # (pixels per radian, depth) and the held-out poses' start (measured 2.5e-6 / 1.7e-5 px)
+    np.testing.assert_allclose(e1, e0, rtol=0, atol=1e-4)
+    # the test can fail: the start fitted on every view moves them (measured 0.011 / 0.028 px)
+    assert np.abs(errors(moved, False) - errors(views, False)).max() > 3e-3
 
 
 def test_a_fold_start_that_saw_its_heldout_views_is_refused(views):
