@@ -35,7 +35,11 @@ any number of views, planar or 3D targets, partial boards) into a self-contained
    candidates, so each is screened first and fitted only where it can be chosen. The axial and
    non-central splines start in base mode on the central spline calibration built from
    ``auto``'s own fits (its grid and support: every corner the central spline projects, they
-   project). The screen is one fold
+   project), or, where an axial parametric candidate is clearly better than the central
+   choice, on that fit's lines (``NoncentralOptions.start="axial"``), and must then be clearly
+   better than it. Each of their folds starts from, and is anchored to, the start model's fit
+   on that fold's own training views (``auto``'s fold fits), so no held-out view enters a
+   fold's reference. The screen is one fold
    (:func:`~raycam.calib.corners_noncentral.first_fold_errors`: the spline adjusted from that
    start on the first fold's training views, the fold's views then posed with it fixed): one
    that does not predict those views better than the chosen central model on the same corners
@@ -1463,9 +1467,9 @@ def _axial_start(scores, best: CandidateScore, fits: dict, fold_fits: dict, held
     """The axial parametric candidate the non-central splines of ``model="auto"`` start from, or
     None: the one of lowest held-out RMS among those clearly better than the central choice
     ``best`` (:func:`_clearly_better`, by :data:`AXIAL_PARAMETRIC_MIN_GAIN_PX` at least), as
-    (its :class:`~raycam.calib.corners_noncentral.AxialStart`, with each fold's own fit on its
-    training views in ``folds``, from ``fold_fits``; its :class:`CandidateScore`; its held-out
-    error per corner of ``sub``). ``views``: the input's view of each of ``sub``'s views;
+    (its :class:`~raycam.calib.corners_noncentral.AxialStart`; fold -> its fit on that fold's
+    training views, from ``fold_fits``, as an AxialStart: the folds' own starts; its
+    :class:`CandidateScore`; its held-out error per corner of ``sub``). ``views``: the input's view of each of ``sub``'s views;
     ``n_views``: the input's views; ``scale``: the length unit of ``fits`` (input units per
     unit), as :func:`calibrate_corners` divides the points."""
     clear = []
