@@ -1385,7 +1385,8 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
         rest = winner.diagnosis.removeprefix(f"model {winner.model} chosen by cross-validated held-out error; ")
         return replace(winner, candidates=scores, compared_views=compared,
                        diagnosis=f"model {won} chosen by cross-validated held-out error, "
-                       f"clearly better than {best.label} ({gain}); " + ("" if whole else compared_note + "; ") +
+                       f"clearly better than {best.label if ax_start is None else ax_start[2].label} ({gain}); " +
+                       ("" if whole else compared_note + "; ") +
                        (readmit_note + "; " if readmit_note else "") + rest)
     if per_pixel is not None:
         notes.append(f"the per-pixel camera's frame has the centre and axes of {best.label} (its start)")
@@ -1469,9 +1470,9 @@ def _axial_start(scores, best: CandidateScore, fits: dict, fold_fits: dict, held
     ``best`` (:func:`_clearly_better`, by :data:`AXIAL_PARAMETRIC_MIN_GAIN_PX` at least), as
     (its :class:`~raycam.calib.corners_noncentral.AxialStart`; fold -> its fit on that fold's
     training views, from ``fold_fits``, as an AxialStart: the folds' own starts; its
-    :class:`CandidateScore`; its held-out error per corner of ``sub``). ``views``: the input's view of each of ``sub``'s views;
-    ``n_views``: the input's views; ``scale``: the length unit of ``fits`` (input units per
-    unit), as :func:`calibrate_corners` divides the points."""
+    :class:`CandidateScore`; its held-out error per corner of ``sub``). ``views``: the input's
+    view of each of ``sub``'s views; ``n_views``: the input's views; ``scale``: the length unit
+    of ``fits`` (input units per unit), as :func:`calibrate_corners` divides the points."""
     clear = []
     for sc in scores:
         if sc.model in AXIAL_PARAMETRIC_MODELS and sc.state == "scored" and fold_fits.get(sc.label):

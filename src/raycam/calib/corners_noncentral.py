@@ -716,7 +716,8 @@ def _fit(prior: PixelPrior, table: CornerTable, R, t, opts: NoncentralOptions) -
 
 
 def heldout_errors(fit: AdjustResult, table: CornerTable, fold_of, max_iterations: int,
-                   folds=None, keep: NDArray[np.bool_] | None = None, starts: dict | None = None) -> NDArray[np.float64]:
+                   folds=None, keep: NDArray[np.bool_] | None = None,
+                   starts: dict | None = None) -> NDArray[np.float64]:
     """(M,) held-out pixel errors of a non-central fit by views: per fold, the fit re-adjusted
     (warm) on the other views, then the fold's views posed (from the fit's poses) with that
     model fixed; each table's projections start from its own observed pixels. inf: a corner
@@ -725,7 +726,7 @@ def heldout_errors(fit: AdjustResult, table: CornerTable, fold_of, max_iteration
     the central route's gross outliers left out, :attr:`CornerCalibration.rejected`); the
     others are NaN. ``starts``: None, or fold -> (its own start model, poses R (V,3,3) and t
     (V,3) of the table's views) from a fit on its training views only (:func:`_fold_starts`):
-    the fold is adjusted from there, its prior anchored to that start (:meth:`PixelPrior.restarted`)
+    the fold is adjusted from there, that start its prior's reference (:meth:`PixelPrior.restarted`)
     instead of the fit's, so no held-out view enters the fold's reference."""
     fold_of = np.asarray(fold_of)
     run = np.unique(fold_of) if folds is None else np.asarray(folds)
@@ -735,9 +736,9 @@ def heldout_errors(fit: AdjustResult, table: CornerTable, fold_of, max_iteration
     for k in run:
         test, train = np.flatnonzero(fold_of == k), np.flatnonzero(fold_of != k)
         sub, ht = some.subset(train), some.subset(test)
-        m0, R0, t0 = (fit.model, fit.R, fit.t) if starts is None else \
-            (fit.model.restarted(starts[int(k)][0]).with_null_ties(sub, starts[int(k)][1][train], starts[int(k)][2][train]),
-             starts[int(k)][1], starts[int(k)][2])
+        m0, R0, t0 = (fit.model, fit.R, fit.t) if starts is None else starts[int(k)]
+        if starts is not None:  # the fit's prior on the fold's own start (ties: without smoothness only)
+            m0 = fit.model.restarted(m0).with_null_ties(sub, R0[train], t0[train])
         res = adjust(m0.with_observed(sub.pixels), sub, R0[train], t0[train], loss="squared",
                      max_iterations=max_iterations, tolerance=1e-10, min_damping=ILL_CONDITIONED_DAMPING)
         held = adjust(res.model.with_observed(ht.pixels), ht, fit.R[test], fit.t[test], free_intrinsics=False,
