@@ -19,9 +19,11 @@ def test_readme_set_up_commands_are_what_ci_runs():
     text = README.read_text()
     ci = (README.parent / ".ci" / "run").read_text()
     build = "pip install -r requirements-build.txt && pip install --no-build-isolation"
-    assert f'{build} ".[test,bench,vision,plot]" && python -m pytest -q' in text
+    tests = re.search(rf'{re.escape(build)} "\.\[test,bench,vision,plot\]" && (python -m pytest[^\n]*)\n', text)
+    assert tests, "the README's test set-up command"
     assert 'pip install -q -r requirements-build.txt && pip install -q --no-build-isolation ".[test,bench,vision,plot]"' in ci
-    assert "python -m pytest -q" in ci
+    # CI runs the README's test command as written (its cache kept out of the clone)
+    assert re.search(rf"^{re.escape(tests.group(1))} -p no:cacheprovider$", ci, re.M), tests.group(1)
     assert f'{build} ".[plot]" && raycam calibrate' in text
 
 
