@@ -26,10 +26,31 @@ def _check_report(cal):
     return ch
 
 
-def test_central_pinhole_chooses_central():
-    """0.2 px on a central pinhole: non-central fits better yet predicts worse (measured 16x)."""
+@pytest.fixture(scope="module")
+def pinhole_auto():
+    """0.2 px on a central pinhole, calibrated with the default (auto) once for the module, the
+    calls of the central calibration counted (test_auto_calibrates_the_central_model_once)."""
+    import raycam.calib.pipeline as pipeline
+
     dev, poses, corr = session("pinhole", 8, 0.2, 8)
-    cal = calibrate(corr)  # the default is auto
+    calls = []
+    real = pipeline._central
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(pipeline, "_central", lambda inp: calls.append(1) or real(inp))
+        cal = calibrate(corr)  # the default is auto
+    return dev, poses, corr, cal, len(calls)
+
+
+@pytest.fixture(scope="module")
+def mirror_auto():
+    """The seed's spherical mirror without noise, calibrated with model="auto" once for the module."""
+    dev, poses, corr = session("seed-spherical-mirror", 10, 0.0, 8)
+    return dev, poses, corr, calibrate(corr, model="auto")
+
+
+def test_central_pinhole_chooses_central(pinhole_auto):
+    """0.2 px on a central pinhole: non-central fits better yet predicts worse (measured 16x)."""
+    dev, poses, corr, cal, _ = pinhole_auto
     ch = _check_report(cal)
     assert cal.success and cal.model == "central" and cal.centre is not None
     nc = ch.candidates["noncentral"]
@@ -40,11 +61,10 @@ def test_central_pinhole_chooses_central():
     assert err["ray_angle_deg"]["median"] < 0.1
 
 
-def test_noncentral_mirror_noise_free_chooses_noncentral():
+def test_noncentral_mirror_noise_free_chooses_noncentral(mirror_auto):
     """The seed's spherical mirror without noise: the non-central model is exact (held-out RMS
     ~1e-14), the central one is not (~1e-4 of a 0.4 m scene)."""
-    dev, poses, corr = session("seed-spherical-mirror", 10, 0.0, 8)
-    cal = calibrate(corr, model="auto")
+    dev, poses, corr, cal = mirror_auto
     ch = _check_report(cal)
     assert cal.success and cal.model == "noncentral"
     assert ch.holdout_rms["noncentral"] < 1e-9 < 1e-5 < ch.holdout_rms["central"]
@@ -53,12 +73,12 @@ def test_noncentral_mirror_noise_free_chooses_noncentral():
     assert err["ray_angle_deg"]["max"] < 1e-5 and err["rotation_deg"]["max"] < 1e-6  # measured 1.5e-6 deg
 
 
-def test_explicit_noncentral_is_the_auto_candidate_unchanged():
+def test_explicit_noncentral_is_the_auto_candidate_unchanged(mirror_auto):
     """model="noncentral" behaves as before: no selection, the same calibration auto compares."""
-    _, _, corr = session("seed-spherical-mirror", 10, 0.0, 8)
+    _, _, corr, cal = mirror_auto
     nc = calibrate(corr, model="noncentral")
     assert nc.model_selection is None and "model auto" not in nc.diagnosis
-    auto = calibrate(corr).model_selection.candidates["noncentral"]
+    auto = cal.model_selection.candidates["noncentral"]
     np.testing.assert_array_equal(nc.rays.directions, auto.rays.directions)
     np.testing.assert_array_equal(nc.ref_from_object.t, auto.ref_from_object.t)
 
@@ -92,20 +112,14 @@ def test_bad_model_names_the_choices():
         calibrate(corr, model="both")
 
 
-def test_auto_calibrates_the_central_model_once(monkeypatch):
+def test_auto_calibrates_the_central_model_once(pinhole_auto):
     """The non-central candidate of a (nearly) central camera starts from the central
     calibration, which is the central candidate too: made once. Its diagnosis, quoted by the
     non-central one, states the side of the boards as the central candidate does (a copy made
     for a nested input said "(as given)")."""
-    import raycam.calib.pipeline as pipeline
-
-    _, _, corr = session("pinhole", 8, 0.2, 8)
-    calls = []
-    real = pipeline._central
-    monkeypatch.setattr(pipeline, "_central", lambda inp: calls.append(1) or real(inp))
-    cal = calibrate(corr)
+    _, _, corr, cal, central_calls = pinhole_auto
     ch = _check_report(cal)
-    assert len(calls) == 1
+    assert central_calls == 1
     central, nc = ch.candidates["central"], ch.candidates["noncentral"]
     assert "initialised with the central model" in nc.diagnosis
     side = "camera on the -z side of the boards (as the correspondences state)"
