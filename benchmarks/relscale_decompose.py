@@ -10,7 +10,8 @@ a time:
   Cauchy at tau, angular error) on the true inliers from the truth / on PoseLib's inliers from
   PoseLib's pose;
 - ``pl@true`` / ``pl@rc``: PoseLib's final refinement (``refine_generalized_relative_pose``:
-  Sampson error per camera pair in normalised coordinates, Cauchy at 1 px) on the true inliers
+  Sampson error per camera pair in normalised coordinates, Cauchy at half the threshold, as
+  PoseLib 2.0.5's ``estimate_generalized_relative_pose`` sets it) on the true inliers
   from the truth / on raycam's inliers from raycam's pose; ``plLS@true``: the same cost without
   the loss (least squares);
 - ``ml@true``: the maximum-likelihood estimate of the bench's noise model on the true inliers
@@ -26,7 +27,7 @@ over every problem of the cell (a failure counts as infinite), claimed or not.
 
 Usage: OPENBLAS_NUM_THREADS=1 PYTHONPATH=src python benchmarks/relscale_decompose.py
        [--cells 3px/30%,4px/30%,3px/70%,4px/70%,2px/10%] [--problems 100]
-       [--set grid|C] [--seed 12345] [--json out.json]
+       [--set grid|C] [--seed 12345] [--known-inliers] [--json out.json]
 Set ``grid``: the problem sets of the full grid (``--problems 1 --grid-outliers
 0.1,0.3,0.5,0.7``); set ``C``: the held-out set of branch w-relfail (``--problems 1
 --grid-outliers 0.3,0.7``).
@@ -173,15 +174,46 @@ def poselib_estimate(data, thr_px):
     return pose.R, pose.t, inl
 
 
-def poselib_refine(data, subset, R, t, loss="CAUCHY"):
-    """PoseLib's final refinement (Sampson per camera pair, loss of scale 1 px) on the subset."""
+def poselib_refine(data, subset, R, t, loss_px=None):
+    """PoseLib's final refinement on the subset: Sampson error per camera pair, Cauchy loss of
+    scale loss_px (PoseLib 2.0.5's estimate_generalized_relative_pose uses half its
+    max_epipolar_error), least squares where None."""
     import poselib
 
     matches, _, ext, cams = _poselib_setup(data, subset)
     start = poselib.CameraPose()
     start.R, start.t = R, t
-    pose, _ = poselib.refine_generalized_relative_pose(matches, start, ext, cams, ext, cams, {"loss_type": loss})
+    opt = {"loss_type": "TRIVIAL"} if loss_px is None else {"loss_type": "CAUCHY", "loss_scale": float(loss_px)}
+    pose, _ = poselib.refine_generalized_relative_pose(matches, start, ext, cams, ext, cams, opt)
     return pose.R, pose.t
+
+
+def scipy_fit(data, subset, R, t, loss_px=None, sampson=False):
+    """raycam's pair error (angular, or with the pinholes' 1 px covariances the Sampson error of
+    the generalized epipolar constraint) minimised by scipy on the subset: least squares, or
+    Cauchy of scale loss_px; the cost decomposition's fits."""
+    from scipy.optimize import least_squares
+
+    from raycam.geometry import Pose
+    from raycam.pose.relative import _pair_squared_errors
+
+    k1, p1, k2, p2 = (a[subset] for a in data)
+    o1, d1 = bench.surround_rays(k1, p1)
+    o2, d2 = bench.surround_rays(k2, p2)
+    cov = {"c1": bench.pixel_ray_covariances(k1, d1), "c2": bench.pixel_ray_covariances(k2, d2)} if sampson else {}
+
+    def pose(x):
+        return so3_exp(x[:3]) @ R, t + x[3:]
+
+    def residuals(x):
+        Rx, tx = pose(x)
+        e2 = _pair_squared_errors(Pose(Rx, tx, check=False), o1, d1, o2, d2, **cov)
+        g = np.einsum("ij,ij->i", o1 @ Rx.T + tx - o2, np.cross(d1 @ Rx.T, d2))  # the gap's sign
+        return np.sign(g) * np.sqrt(np.minimum(e2, 1.0)) * bench.SF  # in px at the image centre
+
+    r = least_squares(residuals, np.zeros(6), x_scale=np.r_[1e-3 * np.ones(3), 1e-2 * np.ones(3)],
+                      loss="linear" if loss_px is None else "cauchy", f_scale=1.0 if loss_px is None else loss_px)
+    return pose(r.x)
 
 
 def raycam_refine(data, subset, R, t, thr_px):
@@ -211,13 +243,13 @@ def evaluate(probs, thr_px):
             from raycam.pose.relative import _pair_squared_errors
 
             rc_inl = _pair_squared_errors(Pose(Rr, tr, check=False), o1, d1, o2, d2) < (thr_px / bench.SF) ** 2
-            est["pl@rc"] = poselib_refine(data, rc_inl, Rr, tr)
+            est["pl@rc"] = poselib_refine(data, rc_inl, Rr, tr, 0.5 * thr_px)
         Rp, tp, pl_inl = poselib_estimate(data, thr_px)
         est["poselib"] = (Rp, tp)
         est["rc@pl"] = raycam_refine(data, pl_inl, Rp, tp, thr_px)
         est["rc@true"] = raycam_refine(data, true_inl, Rg, tg, thr_px)
-        est["pl@true"] = poselib_refine(data, true_inl, Rg, tg)
-        est["plLS@true"] = poselib_refine(data, true_inl, Rg, tg, loss="TRIVIAL")
+        est["pl@true"] = poselib_refine(data, true_inl, Rg, tg, 0.5 * thr_px)
+        est["plLS@true"] = poselib_refine(data, true_inl, Rg, tg)
         Rm, tm, rms = two_view_ml(tuple(a[true_inl] for a in data), Rg, tg)
         est["ml@true"] = (Rm, tm)
         row["ml_rms_px"] = rms
@@ -228,6 +260,42 @@ def evaluate(probs, thr_px):
         row["rot_deg"] = {k: float(np.rad2deg(rotation_angle(R @ Rg.T))) for k, (R, _) in est.items()}
         rows.append(row)
     return rows
+
+
+def known_inlier_fits(probs, thresholds):
+    """The costs alone, on the true inliers from the truth (no search, no inlier selection):
+    signed scale errors of the ML estimate; PoseLib's Sampson refinement by least squares
+    (``plLS``) and with its Cauchy at half each threshold (``pl{thr}px``); raycam's final fit at
+    each threshold (``rc{thr}px``); raycam's angular error by least squares (``angLS``) and
+    Cauchy at half the threshold (``ang{thr}px/2``), its Sampson error by least squares
+    (``rcSampLS``)."""
+    rows = []
+    for data, (Rg, tg), true_inl in probs:
+        est = {"ml": two_view_ml(tuple(a[true_inl] for a in data), Rg, tg)[:2],
+               "plLS": poselib_refine(data, true_inl, Rg, tg), "angLS": scipy_fit(data, true_inl, Rg, tg),
+               "rcSampLS": scipy_fit(data, true_inl, Rg, tg, sampson=True)}
+        for thr in thresholds:
+            est[f"rc{thr:g}px"] = raycam_refine(data, true_inl, Rg, tg, thr)
+            est[f"pl{thr:g}px"] = poselib_refine(data, true_inl, Rg, tg, 0.5 * thr)
+            est[f"ang{thr:g}px/2"] = scipy_fit(data, true_inl, Rg, tg, 0.5 * thr)
+        rows.append({k: float(np.linalg.norm(t) / np.linalg.norm(tg) - 1.0) for k, (_, t) in est.items()})
+    return rows
+
+
+def summarise_known(rows, rng):
+    """Median |scale error| (%) of each fit, and each against the ML estimate paired per
+    problem: the median of |e| / |e_ml| and a bootstrap 90 % interval of the medians' ratio."""
+    keys = list(rows[0])
+    a = {k: np.abs([r[k] for r in rows]) for k in keys}
+    boot = rng.integers(0, len(rows), (2000, len(rows)))
+    out = {}
+    for k in keys:
+        ratio = np.median(a[k][boot], axis=1) / np.median(a["ml"][boot], axis=1)
+        out[k] = {"median_pct": 100 * float(np.median(a[k])), "rms_pct": 100 * float(np.sqrt(np.mean(a[k] ** 2))),
+                  "median_ratio_to_ml": float(np.median(a[k]) / np.median(a["ml"])),
+                  "median_ratio_to_ml_90ci": [float(v) for v in np.quantile(ratio, [0.05, 0.95])],
+                  "smaller_than_ml_share": float(np.mean(a[k] < a["ml"]))}
+    return out
 
 
 def _abs(rows, key):
@@ -268,11 +336,23 @@ def main() -> None:
     ap.add_argument("--problems", type=int, default=100)
     ap.add_argument("--set", choices=sorted(SETS), default="grid")
     ap.add_argument("--seed", type=int, default=12345, help="the bench's seed (another: problems beyond the grid)")
+    ap.add_argument("--known-inliers", action="store_true",
+                    help="the costs alone on the true inliers (known_inlier_fits), every threshold of --cells per ratio")
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
     sets = problem_sets(args.set, args.problems, args.seed)
     rng = np.random.default_rng(0)
     results = {}
+    if args.known_inliers:
+        cells = [c.split("/") for c in args.cells.split(",")]
+        for ratio in sorted({float(r.rstrip("%")) / 100 for _, r in cells}):
+            thresholds = sorted({float(t.rstrip("px")) for t, r in cells if float(r.rstrip("%")) / 100 == ratio})
+            rows = known_inlier_fits(sets[ratio], thresholds)
+            results[f"known/{ratio:.0%}"] = s = summarise_known(rows, rng)
+            print(f"known inliers, {ratio:.0%} outliers", s, flush=True)
+            s["rows"] = rows
+            write_json(args.json, {"meta": run_metadata(), "results": results})
+        return
     for cell in args.cells.split(","):
         thr, ratio = cell.split("/")
         rows = evaluate(sets[float(ratio.rstrip("%")) / 100], float(thr.rstrip("px")))

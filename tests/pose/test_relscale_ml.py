@@ -46,8 +46,22 @@ def test_its_cost_is_not_above_the_sampson_fits():
     rng = np.random.default_rng(8)
     data, (R, t), inl = bench.surround_problem(rng, n=400, outliers=0.0, noise_px=1.0)
     Rm, tm, rms = decompose.two_view_ml(data, R, t)
-    Rs, ts = decompose.poselib_refine(data, inl, R, t, loss="TRIVIAL")
+    Rs, ts = decompose.poselib_refine(data, inl, R, t)
     _, _, rms_at_sampson = decompose.two_view_ml(data, Rs, ts, pose_fixed=True)
     assert rms <= rms_at_sampson + 1e-12
     # and the two agree to first order: well inside the scale's noise (~1 %)
     assert abs(np.linalg.norm(tm) / np.linalg.norm(ts) - 1.0) < 2e-3
+
+
+def test_poselib_estimate_is_its_refinement_at_half_the_threshold():
+    # what the decomposition says PoseLib minimises (PoseLib 2.0.5): its estimate is a fixed
+    # point of the Sampson refinement with a Cauchy loss at half max_epipolar_error on its
+    # inliers, and not of the same refinement at 1 px
+    pytest.importorskip("poselib")
+    rng = np.random.default_rng(11)
+    data, (R, t), _ = bench.surround_problem(rng, n=600, outliers=0.3, noise_px=1.0)
+    Rp, tp, inl = decompose.poselib_estimate(data, 3.0)
+    _, th = decompose.poselib_refine(data, inl, Rp, tp, 1.5)
+    _, t1 = decompose.poselib_refine(data, inl, Rp, tp, 1.0)
+    assert np.linalg.norm(th - tp) < 1e-6 * np.linalg.norm(tp)
+    assert np.linalg.norm(t1 - tp) > 1e-4 * np.linalg.norm(tp)
