@@ -27,7 +27,7 @@ over every problem of the cell (a failure counts as infinite), claimed or not.
 
 Usage: OPENBLAS_NUM_THREADS=1 PYTHONPATH=src python benchmarks/relscale_decompose.py
        [--cells 3px/30%,4px/30%,3px/70%,4px/70%,2px/10%] [--problems 100]
-       [--set grid|C] [--seed 12345] [--known-inliers] [--json out.json]
+       [--set grid|C] [--seed 12345] [--known-inliers | --no-refits] [--json out.json]
 Set ``grid``: the problem sets of the full grid (``--problems 1 --grid-outliers
 0.1,0.3,0.5,0.7``); set ``C``: the held-out set of branch w-relfail (``--problems 1
 --grid-outliers 0.3,0.7``).
@@ -226,9 +226,9 @@ def raycam_refine(data, subset, R, t, thr_px):
     return np.asarray(r["R"]).reshape(3, 3), np.asarray(r["t"])
 
 
-def evaluate(probs, thr_px):
-    """Per problem: signed scale errors (|t| / |t_gt| - 1) of every estimate, rotation errors of
-    the two estimators, raycam's claim and both inlier sets' sizes."""
+def evaluate(probs, thr_px, refits=True):
+    """Per problem: signed scale errors (|t| / |t_gt| - 1) of every estimate (the two estimators
+    alone where not refits), rotation errors, raycam's claim and both inlier sets' sizes."""
     rows = []
     for data, (Rg, tg), true_inl in probs:
         (Rr, tr), info = bench.surround_raycam(data, thr_px)
@@ -243,9 +243,18 @@ def evaluate(probs, thr_px):
             from raycam.pose.relative import _pair_squared_errors
 
             rc_inl = _pair_squared_errors(Pose(Rr, tr, check=False), o1, d1, o2, d2) < (thr_px / bench.SF) ** 2
-            est["pl@rc"] = poselib_refine(data, rc_inl, Rr, tr, 0.5 * thr_px)
+            if refits:
+                est["pl@rc"] = poselib_refine(data, rc_inl, Rr, tr, 0.5 * thr_px)
         Rp, tp, pl_inl = poselib_estimate(data, thr_px)
         est["poselib"] = (Rp, tp)
+        row["pl_inliers"], row["pl_true_share"] = int(pl_inl.sum()), float(true_inl[pl_inl].mean())
+        if Rr is not None:
+            row["rc_inliers"], row["rc_true_share"] = int(rc_inl.sum()), float(true_inl[rc_inl].mean())
+        if not refits:
+            row["scale"] = {k: float(np.linalg.norm(t) / np.linalg.norm(tg) - 1.0) for k, (_, t) in est.items()}
+            row["rot_deg"] = {k: float(np.rad2deg(rotation_angle(R @ Rg.T))) for k, (R, _) in est.items()}
+            rows.append(row)
+            continue
         est["rc@pl"] = raycam_refine(data, pl_inl, Rp, tp, thr_px)
         est["rc@true"] = raycam_refine(data, true_inl, Rg, tg, thr_px)
         est["pl@true"] = poselib_refine(data, true_inl, Rg, tg, 0.5 * thr_px)
@@ -253,9 +262,6 @@ def evaluate(probs, thr_px):
         Rm, tm, rms = two_view_ml(tuple(a[true_inl] for a in data), Rg, tg)
         est["ml@true"] = (Rm, tm)
         row["ml_rms_px"] = rms
-        row["pl_inliers"], row["pl_true_share"] = int(pl_inl.sum()), float(true_inl[pl_inl].mean())
-        if Rr is not None:
-            row["rc_inliers"], row["rc_true_share"] = int(rc_inl.sum()), float(true_inl[rc_inl].mean())
         row["scale"] = {k: float(np.linalg.norm(t) / np.linalg.norm(tg) - 1.0) for k, (_, t) in est.items()}
         row["rot_deg"] = {k: float(np.rad2deg(rotation_angle(R @ Rg.T))) for k, (R, _) in est.items()}
         rows.append(row)
@@ -303,7 +309,8 @@ def _abs(rows, key):
 
 
 def summarise(rows, rng):
-    keys = ["raycam", "poselib", "rc@true", "pl@true", "plLS@true", "ml@true", "rc@pl", "pl@rc"]
+    keys = [k for k in ("raycam", "poselib", "rc@true", "pl@true", "plLS@true", "ml@true", "rc@pl", "pl@rc")
+            if any(k in r["scale"] for r in rows)]
     out = {f"median_{k}": 100 * float(np.median(_abs(rows, k))) for k in keys}
     a, b = _abs(rows, "raycam"), _abs(rows, "poselib")
     boot = rng.integers(0, len(rows), (2000, len(rows)))
@@ -316,13 +323,17 @@ def summarise(rows, rng):
     claimed = np.array([r["claimed"] for r in rows])
     out["claimed"] = int(claimed.sum())
     out["median_claimed_only"] = {k: 100 * float(np.median(_abs(rows, k)[claimed])) for k in ("raycam", "poselib")}
+    cb = [np.flatnonzero(claimed)[rng.integers(0, claimed.sum(), claimed.sum())] for _ in range(2000)]
+    out["median_diff_claimed_only_90ci"] = [100 * float(v) for v in np.quantile(
+        [np.median(a[i]) - np.median(b[i]) for i in cb], [0.05, 0.95])]
     out["median_refused_only"] = {k: 100 * float(np.median(_abs(rows, k)[~claimed])) for k in ("raycam", "poselib")}
-    rot = {k: np.array([r["rot_deg"].get(k, np.inf) for r in rows]) for k in ("raycam", "poselib", "ml@true")}
+    rot = {k: np.array([r["rot_deg"].get(k, np.inf) for r in rows]) for k in ("raycam", "poselib", "ml@true") if k in keys}
     out["median_rot_deg"] = {k: float(np.median(v)) for k, v in rot.items()}
     out["raycam_rot_smaller_share"] = float(np.mean(rot["raycam"][both] < rot["poselib"][both]))
     out["signed_median"] = {k: 100 * float(np.median([r["scale"].get(k, np.nan) for r in rows])) for k in keys}
-    out["ml_vs_poselib_smaller_share"] = float(np.mean(_abs(rows, "ml@true") < b))
-    out["ml_rms_px"] = float(np.median([r["ml_rms_px"] for r in rows]))
+    if "ml@true" in keys:
+        out["ml_vs_poselib_smaller_share"] = float(np.mean(_abs(rows, "ml@true") < b))
+        out["ml_rms_px"] = float(np.median([r["ml_rms_px"] for r in rows]))
     for side in ("rc", "pl"):
         out[f"{side}_true_share"] = float(np.median([r[f"{side}_true_share"] for r in rows if f"{side}_true_share" in r]))
         out[f"{side}_inliers"] = float(np.median([r[f"{side}_inliers"] for r in rows if f"{side}_inliers" in r]))
@@ -338,6 +349,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=12345, help="the bench's seed (another: problems beyond the grid)")
     ap.add_argument("--known-inliers", action="store_true",
                     help="the costs alone on the true inliers (known_inlier_fits), every threshold of --cells per ratio")
+    ap.add_argument("--no-refits", action="store_true", help="raycam and PoseLib alone (paired records, fast)")
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
     sets = problem_sets(args.set, args.problems, args.seed)
@@ -355,7 +367,7 @@ def main() -> None:
         return
     for cell in args.cells.split(","):
         thr, ratio = cell.split("/")
-        rows = evaluate(sets[float(ratio.rstrip("%")) / 100], float(thr.rstrip("px")))
+        rows = evaluate(sets[float(ratio.rstrip("%")) / 100], float(thr.rstrip("px")), refits=not args.no_refits)
         results[cell] = s = summarise(rows, rng)
         s["rows"] = rows
         print(cell, {k: v for k, v in s.items() if k != "rows"}, flush=True)
