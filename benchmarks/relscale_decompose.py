@@ -48,8 +48,8 @@ import numpy as np  # noqa: E402
 
 import bench_relative_pose as bench  # noqa: E402
 from raycam import _core  # noqa: E402
-from raycam.geometry import rotation_angle, so3_exp  # noqa: E402
-from raycam.pose.relative import RelativePoseOptions  # noqa: E402
+from raycam.geometry import Pose, rotation_angle, so3_exp  # noqa: E402
+from raycam.pose.relative import RelativePoseOptions, _pair_squared_errors  # noqa: E402
 
 SETS = {"grid": (0.1, 0.3, 0.5, 0.7), "C": (0.3, 0.7)}
 
@@ -194,9 +194,6 @@ def scipy_fit(data, subset, R, t, loss_px=None, sampson=False):
     Cauchy of scale loss_px; the cost decomposition's fits."""
     from scipy.optimize import least_squares
 
-    from raycam.geometry import Pose
-    from raycam.pose.relative import _pair_squared_errors
-
     k1, p1, k2, p2 = (a[subset] for a in data)
     o1, d1 = bench.surround_rays(k1, p1)
     o2, d2 = bench.surround_rays(k2, p2)
@@ -239,9 +236,6 @@ def evaluate(probs, thr_px, refits=True):
             k1, p1, k2, p2 = data
             o1, d1 = bench.surround_rays(k1, p1)
             o2, d2 = bench.surround_rays(k2, p2)
-            from raycam.geometry import Pose
-            from raycam.pose.relative import _pair_squared_errors
-
             rc_inl = _pair_squared_errors(Pose(Rr, tr, check=False), o1, d1, o2, d2) < (thr_px / bench.SF) ** 2
             if refits:
                 est["pl@rc"] = poselib_refine(data, rc_inl, Rr, tr, 0.5 * thr_px)
@@ -250,18 +244,13 @@ def evaluate(probs, thr_px, refits=True):
         row["pl_inliers"], row["pl_true_share"] = int(pl_inl.sum()), float(true_inl[pl_inl].mean())
         if Rr is not None:
             row["rc_inliers"], row["rc_true_share"] = int(rc_inl.sum()), float(true_inl[rc_inl].mean())
-        if not refits:
-            row["scale"] = {k: float(np.linalg.norm(t) / np.linalg.norm(tg) - 1.0) for k, (_, t) in est.items()}
-            row["rot_deg"] = {k: float(np.rad2deg(rotation_angle(R @ Rg.T))) for k, (R, _) in est.items()}
-            rows.append(row)
-            continue
-        est["rc@pl"] = raycam_refine(data, pl_inl, Rp, tp, thr_px)
-        est["rc@true"] = raycam_refine(data, true_inl, Rg, tg, thr_px)
-        est["pl@true"] = poselib_refine(data, true_inl, Rg, tg, 0.5 * thr_px)
-        est["plLS@true"] = poselib_refine(data, true_inl, Rg, tg)
-        Rm, tm, rms = two_view_ml(tuple(a[true_inl] for a in data), Rg, tg)
-        est["ml@true"] = (Rm, tm)
-        row["ml_rms_px"] = rms
+        if refits:
+            est["rc@pl"] = raycam_refine(data, pl_inl, Rp, tp, thr_px)
+            est["rc@true"] = raycam_refine(data, true_inl, Rg, tg, thr_px)
+            est["pl@true"] = poselib_refine(data, true_inl, Rg, tg, 0.5 * thr_px)
+            est["plLS@true"] = poselib_refine(data, true_inl, Rg, tg)
+            Rm, tm, row["ml_rms_px"] = two_view_ml(tuple(a[true_inl] for a in data), Rg, tg)
+            est["ml@true"] = (Rm, tm)
         row["scale"] = {k: float(np.linalg.norm(t) / np.linalg.norm(tg) - 1.0) for k, (_, t) in est.items()}
         row["rot_deg"] = {k: float(np.rad2deg(rotation_angle(R @ Rg.T))) for k, (R, _) in est.items()}
         rows.append(row)
