@@ -27,10 +27,11 @@ over every problem of the cell (a failure counts as infinite), claimed or not.
 
 Usage: OPENBLAS_NUM_THREADS=1 PYTHONPATH=src python benchmarks/relscale_decompose.py
        [--cells 3px/30%,4px/30%,3px/70%,4px/70%,2px/10%] [--problems 100]
-       [--set grid|C] [--seed 12345] [--known-inliers | --no-refits] [--json out.json]
+       [--set grid|A|B|C] [--seed 12345] [--known-inliers | --no-refits] [--json out.json]
 Set ``grid``: the problem sets of the full grid (``--problems 1 --grid-outliers
-0.1,0.3,0.5,0.7``); set ``C``: the held-out set of branch w-relfail (``--problems 1
---grid-outliers 0.3,0.7``).
+0.1,0.3,0.5,0.7``); ``A`` / ``B``: the sets of branches w-relfail and w-relwin (``--problems 100
+--grid-outliers 0.7`` / ``--problems 1 --grid-outliers 0.5,0.3,0.1``); ``C``: w-relfail's held-out
+set (``--problems 1 --grid-outliers 0.3,0.7``).
 """
 
 from __future__ import annotations
@@ -51,14 +52,17 @@ from raycam import _core  # noqa: E402
 from raycam.geometry import Pose, rotation_angle, so3_exp  # noqa: E402
 from raycam.pose.relative import RelativePoseOptions, _pair_squared_errors  # noqa: E402
 
-SETS = {"grid": (0.1, 0.3, 0.5, 0.7), "C": (0.3, 0.7)}
+#: the bench's problem sets: (issue problems drawn first, the outlier ratios in the bench's order)
+SETS = {"grid": (1, (0.1, 0.3, 0.5, 0.7)), "A": (100, (0.7,)), "B": (1, (0.5, 0.3, 0.1)), "C": (1, (0.3, 0.7))}
 
 
 def problem_sets(which: str, n: int, seed: int = 12345) -> dict[float, list]:
-    """The bench's problems: one issue problem (30 %), then n per outlier ratio, in its order."""
+    """The bench's problems: its issue problems (30 %), then n per outlier ratio, in its order."""
     rng = np.random.default_rng(seed)
-    bench.surround_problem(rng, outliers=0.3)
-    return {r: [bench.surround_problem(rng, outliers=r) for _ in range(n)] for r in SETS[which]}
+    issue, ratios = SETS[which]
+    for _ in range(issue):
+        bench.surround_problem(rng, outliers=0.3)
+    return {r: [bench.surround_problem(rng, outliers=r) for _ in range(n)] for r in ratios}
 
 
 def _project(A, c, X):
