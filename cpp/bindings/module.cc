@@ -9,6 +9,7 @@ void bind_relpose(nb::module_& m);
 void bind_remap(nb::module_& m);
 void bind_generic(nb::module_& m);
 void bind_spline(nb::module_& m);
+void bind_parametric(nb::module_& m);
 void bind_batched(nb::module_& m);
 
 NB_MODULE(_core, m) {
@@ -20,5 +21,6 @@ NB_MODULE(_core, m) {
   bind_remap(m);
   bind_generic(m);
   bind_spline(m);
+  bind_parametric(m);
   bind_batched(m);
 }

@@ -303,24 +303,28 @@ struct Blocks {
   double* gp;        ///< (n_views,6)
 };
 
-/// Cost, errors and (optionally) the Gauss-Newton blocks of the corner bundle adjustment.
-inline void corner_blocks(const Central& s, const Corners& c, int loss, double scale, bool jacobian,
-                          bool intrinsics, Blocks* out) {
-  const int64_t P = s.n_params(), nc = s.nx * s.ny;
+/// The pass over the corners every model's corner_blocks shares: for corner n of view j,
+/// x_cam = R_j X_n + t_j, the model's `project(n, Xc, pix, &dp_dP) -> valid` (pix (2); dp_dP
+/// row-major (2,3) d pixel / d x_cam, read only with `jacobian`), the residual, loss, error and
+/// cost (rho(1e6) per corner that does not project, which adds nothing else), then with
+/// `jacobian` the pose blocks and, with `intrinsics`, `model_rows(j, w, wr, Jp)`: the model's
+/// own share of U, gk and W_j (w the IRLS weight, wr = w r, Jp the corner's pose rows).
+/// Sets out->cost and out->errors.
+template <class Project, class ModelRows>
+void corner_pass(const Corners& c, int loss, double scale, bool jacobian, bool intrinsics, Blocks* out,
+                 Project&& project, ModelRows&& model_rows) {
   double penalty, unused;
   loss_weight(1e6, loss, scale, &penalty, &unused);
-  Eigen::MatrixXd A;
-  if (jacobian && intrinsics) A.setZero(nc, nc);
   double cost = 0;
   int64_t n_bad = 0;
-  PointProjection pp;
   for (int64_t n = 0; n < c.n; ++n) {
     const int64_t j = c.view[n];
-    double RX[3], Xc[3];
+    double RX[3], Xc[3], pix[2];
+    const double* dp_dP = nullptr;
     detail::corner_in_camera(c.R + 9 * j, c.t + 3 * j, c.points + 3 * n, RX, Xc);
-    project_point(s, Xc, jacobian, &pp);
-    const double r0 = pp.pix[0] - c.pixels[2 * n], r1 = pp.pix[1] - c.pixels[2 * n + 1];
-    if (!(pp.valid && std::isfinite(r0) && std::isfinite(r1))) {
+    const bool valid = project(n, Xc, pix, &dp_dP);
+    const double r0 = pix[0] - c.pixels[2 * n], r1 = pix[1] - c.pixels[2 * n + 1];
+    if (!(valid && std::isfinite(r0) && std::isfinite(r1))) {
       ++n_bad;
       out->errors[n] = INFINITY;
       continue;
@@ -333,8 +337,27 @@ inline void corner_blocks(const Central& s, const Corners& c, int loss, double s
     if (!jacobian) continue;
     double Jp[2][6];
     const double wr[2] = {w * r0, w * r1};
-    detail::pose_blocks(RX, pp.dp_dP, w, wr, Jp, out->Vb + 36 * j, out->gp + 6 * j);
-    if (!intrinsics) continue;
+    detail::pose_blocks(RX, dp_dP, w, wr, Jp, out->Vb + 36 * j, out->gp + 6 * j);
+    if (intrinsics) model_rows(j, w, wr, Jp);
+  }
+  out->cost = cost + penalty * static_cast<double>(n_bad);
+}
+
+/// Cost, errors and (optionally) the Gauss-Newton blocks of the corner bundle adjustment.
+inline void corner_blocks(const Central& s, const Corners& c, int loss, double scale, bool jacobian,
+                          bool intrinsics, Blocks* out) {
+  const int64_t P = s.n_params(), nc = s.nx * s.ny;
+  Eigen::MatrixXd A;
+  if (jacobian && intrinsics) A.setZero(nc, nc);
+  PointProjection pp;
+  auto project = [&](int64_t, const double* Xc, double pix[2], const double** dp_dP) {
+    project_point(s, Xc, jacobian, &pp);
+    pix[0] = pp.pix[0];
+    pix[1] = pp.pix[1];
+    *dp_dP = pp.dp_dP;
+    return pp.valid;
+  };
+  auto model_rows = [&](int64_t j, double w, const double wr[2], const double Jp[2][6]) {
     double* Wj = out->W + 6 * P * j;
     for (int i = 0; i < 16; ++i) {
       const int64_t id = pp.idx[i];
@@ -349,8 +372,8 @@ inline void corner_blocks(const Central& s, const Corners& c, int loss, double s
       }
       for (int k = 0; k < 16; ++k) A(id, pp.idx[k]) += ww * pp.w[k];
     }
-  }
-  out->cost = cost + penalty * static_cast<double>(n_bad);
+  };
+  corner_pass(c, loss, scale, jacobian, intrinsics, out, project, model_rows);
   if (!(jacobian && intrinsics)) return;
   for (int64_t a = 0; a < nc; ++a)
     for (int64_t b = 0; b < nc; ++b) {

@@ -489,33 +489,16 @@ inline void noncentral_corner_blocks(const Noncentral& s, const StartTable& tab,
                                      Blocks* out) {
   const int64_t P = s.n_params();
   const int K = s.n_out;
-  double penalty, unused;
-  loss_weight(1e6, loss, scale, &penalty, &unused);
-  double cost = 0;
-  int64_t n_bad = 0;
   std::vector<double> work;
   LineProjection lp;
-  for (int64_t n = 0; n < c.n; ++n) {
-    const int64_t j = c.view[n];
-    double RX[3], Xc[3];
-    detail::corner_in_camera(c.R + 9 * j, c.t + 3 * j, c.points + 3 * n, RX, Xc);
+  auto project = [&](int64_t n, const double* Xc, double pix[2], const double** dp_dX) {
     project_line(s, tab, Xc, start ? start + 2 * n : nullptr, jacobian, &work, &lp);
-    const double r0 = lp.pix[0] - c.pixels[2 * n], r1 = lp.pix[1] - c.pixels[2 * n + 1];
-    if (!(lp.valid && std::isfinite(r0) && std::isfinite(r1))) {
-      ++n_bad;
-      out->errors[n] = INFINITY;
-      continue;
-    }
-    const double e2 = r0 * r0 + r1 * r1;
-    double rho, w;
-    loss_weight(e2, loss, scale, &rho, &w);
-    cost += rho;
-    out->errors[n] = std::sqrt(e2);
-    if (!jacobian) continue;
-    double Jp[2][6];
-    const double wr[2] = {w * r0, w * r1};
-    detail::pose_blocks(RX, lp.dp_dX, w, wr, Jp, out->Vb + 36 * j, out->gp + 6 * j);
-    if (!intrinsics) continue;
+    pix[0] = lp.pix[0];
+    pix[1] = lp.pix[1];
+    *dp_dX = lp.dp_dX;
+    return lp.valid;
+  };
+  auto model_rows = [&](int64_t j, double w, const double wr[2], const double Jp[2][6]) {
     const double* A0 = lp.A;
     const double* A1 = lp.A + K;
     double AtA[6][6];
@@ -540,8 +523,8 @@ inline void noncentral_corner_blocks(const Noncentral& s, const StartTable& tab,
         }
       }
     }
-  }
-  out->cost = cost + penalty * static_cast<double>(n_bad);
+  };
+  corner_pass(c, loss, scale, jacobian, intrinsics, out, project, model_rows);
 }
 
 }  // namespace spline

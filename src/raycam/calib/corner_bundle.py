@@ -18,10 +18,11 @@ The model is any central camera with ``params``, ``with_params(params)`` (or the
 ``from_params(params, width, height)``), ``project(points_cam, return_jacobian=True)`` ->
 (pixels, valid, dpixel_dpoint, dpixel_dparams), and optionally ``regularisation(sparse=True)`` ->
 (residuals (R,), d_residuals_dparams (R,P), dense or scipy sparse) appended to the cost. A model may also offer
-``native_corner_blocks`` (:class:`raycam.models.spline.SplineCentral` does): the cost, errors
+``native_corner_blocks`` (the splines and the parametric models do): the cost, errors
 and normal-equation blocks computed in C++ in one pass over the corners, so an iteration of a
 spline of a few hundred parameters costs a few dense products instead of the NumPy route's
-(M,2,P) Jacobian; the NumPy route stays the tests' oracle.
+(M,2,P) Jacobian (and a parametric model's pass no NumPy temporaries); the NumPy route stays
+the tests' oracle.
 
 A corner whose point the model cannot project (behind a pinhole, beyond a fold) adds a
 constant penalty to the cost and nothing to the Jacobian, so a step that loses corners is
@@ -151,8 +152,9 @@ def _evaluate(model, table: CornerTable, R, t, loss: str, c: float, jacobian: bo
     kept by one adjustment, whose models share their structure) holds the regularisation's
     constant J^T J once computed.
 
-    A model with ``native_corner_blocks`` (a spline: :mod:`raycam._core` computes cost, errors
-    and blocks in one pass, ``cpp/include/raycam/spline_central.h``) takes that route unless
+    A model with ``native_corner_blocks`` (a spline or a parametric model: :mod:`raycam._core`
+    computes cost, errors and blocks in one pass, ``cpp/include/raycam/spline_central.h``,
+    ``parametric.h``) takes that route unless
     ``native`` is False; every other model, and the tests' oracle, the NumPy route through
     ``project(return_jacobian=True)``."""
     kernel = getattr(model, "native_corner_blocks", None) if native else None
@@ -332,12 +334,12 @@ def intrinsics_information(model, table: CornerTable, R: NDArray[np.float64], t:
     SVD): the normal equations' difference cancels to ~1e-6 of U (a focal length against the
     boards' distance), which left a nearly redundant model (OpenCV's rational one, whose
     Jacobian's scaled condition is ~1e11) with an indefinite S and a covariance of negative
-    variances. A model with ``native_corner_blocks`` (a spline) takes the blocks.
+    variances. A spline (``native_corner_blocks`` and not :func:`_row_wise`) takes the blocks.
 
     Returns:
         (S, rss, n_corners, n_views).
     """
-    if getattr(model, "native_corner_blocks", None) is not None:
+    if getattr(model, "native_corner_blocks", None) is not None and not _row_wise(model):
         _, errors, (U, _, W, Vb, _) = _evaluate(model, table, R, t, "squared", 1.0, True)
         S = U - sum(Wj @ np.linalg.pinv(Vj) @ Wj.T for Wj, Vj in zip(W, Vb))
     else:

@@ -187,6 +187,7 @@ class _Parametric:
     _NAME_SETS: tuple  # the parameter names, one tuple per allowed size of ``params``
     central: ClassVar[bool] = True  # every ray through the origin (KannalaBrandtAxial: False)
     axial: ClassVar[bool] = False  # every ray meets the z axis (and the rays are not all central)
+    _KIND: ClassVar[int]  # the model's kind in cpp/include/raycam/parametric.h
 
     @property
     def param_names(self) -> tuple[str, ...]:
@@ -197,6 +198,43 @@ class _Parametric:
     def with_params(self, params: ArrayLike):
         """A model of the same kind and image size with other :attr:`params` (same length)."""
         return type(self).from_params(params, self.width, self.height)
+
+    def _native(self) -> tuple:
+        """(kind, params, fold limit): this model to :mod:`raycam._core` (``parametric.h``)."""
+        return self._KIND, np.ascontiguousarray(self.params, dtype=float), float(self._fold_limit)
+
+    def native_corner_blocks(self, points: NDArray, pixels: NDArray, view: NDArray, R: NDArray, t: NDArray,
+                             loss: int, loss_scale: float, jacobian: bool, intrinsics: bool):
+        """The corner bundle adjustment's pass over the corners, in C++ (``parametric.h``;
+        :mod:`raycam.calib.corner_bundle`, whose NumPy route through :meth:`project` is the
+        oracle): as :meth:`raycam.models.SplineCentral.native_corner_blocks`.
+
+        Args:
+            points, pixels: (M,3) target points, (M,2) observed pixels.
+            view: (M,) int64 view of each corner; R, t: (V,3,3), (V,3) poses cam_from_target.
+            loss: 0 squared, 1 Huber, 2 Cauchy (scale ``loss_scale`` px).
+            jacobian: also the Gauss-Newton blocks; intrinsics: with those of the parameters.
+
+        Returns:
+            cost, errors (M,) (inf where not projectable), and with ``jacobian`` U (P,P), gk (P,),
+            W (V,P,6), Vb (V,6,6), gp (V,6) (U, gk, W zero unless ``intrinsics``).
+        """
+        from .. import _core
+
+        M, V, P = len(points), len(R), len(self.params)
+        errors, z = np.empty(M), np.zeros(0)
+        if jacobian:
+            U, gk = (np.zeros((P, P)), np.zeros(P)) if intrinsics else (z, z)
+            W, Vb, gp = np.zeros((V, P, 6)), np.zeros((V, 6, 6)), np.zeros((V, 6))
+        else:
+            U = gk = W = Vb = gp = z
+        cost = _core.parametric_corner_blocks(
+            *self._native(), points, pixels, view, np.ascontiguousarray(R, dtype=float),
+            np.ascontiguousarray(t, dtype=float), int(loss), float(loss_scale), bool(jacobian), bool(intrinsics),
+            errors, U.reshape(-1), gk, W.reshape(-1), Vb.reshape(-1), gp.reshape(-1))
+        if not jacobian:
+            return cost, errors
+        return cost, errors, U, gk, W, Vb, gp
 
     def save(self, path, *, metadata: dict | None = None) -> None:
         """Write the model as a camera file (JSON header only: ``params`` by name).
@@ -367,6 +405,7 @@ class PinholeBrown(_Parametric):
     """
 
     MODEL: ClassVar[str] = "pinhole-brown"
+    _KIND: ClassVar[int] = 0
     _NAME_SETS: ClassVar[tuple] = (("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3"),
                                    ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6"))
     width: int
@@ -398,6 +437,10 @@ class PinholeBrown(_Parametric):
         """Inverse of :attr:`params`; P = 9 or 12."""
         p = as_float_array("PinholeBrown.from_params", "params", params, [(9,), (12,)])
         return cls(width, height, *p[:4], dist=tuple(p[4:]))
+
+    @property
+    def _fold_limit(self) -> float:  # the fold the C++ projection tests against (parametric.h)
+        return self._max_r2
 
     def camera_matrix(self) -> NDArray[np.float64]:
         """The 3x3 OpenCV camera matrix K."""
@@ -466,6 +509,7 @@ class KannalaBrandt(_KannalaBrandtFields):
     """
 
     MODEL: ClassVar[str] = "kannala-brandt"
+    _KIND: ClassVar[int] = 1
     _NAME_SETS: ClassVar[tuple] = (("fx", "fy", "cx", "cy", "k1", "k2", "k3", "k4"),)
     _theta_max: float = field(init=False, repr=False, compare=False)
 
@@ -482,6 +526,10 @@ class KannalaBrandt(_KannalaBrandtFields):
     def from_params(cls, params: ArrayLike, width: int, height: int) -> "KannalaBrandt":
         p = as_float_array("KannalaBrandt.from_params", "params", params, (8,))
         return cls(width, height, *p[:4], k=tuple(p[4:]))
+
+    @property
+    def _fold_limit(self) -> float:  # the fold the C++ projection tests against (parametric.h)
+        return self._theta_max
 
     def _theta_d(self, t):
         k1, k2, k3, k4 = self.k
@@ -609,6 +657,7 @@ class KannalaBrandtAxial(_KannalaBrandtFields):
     """
 
     MODEL: ClassVar[str] = "kannala-brandt-axial"
+    _KIND: ClassVar[int] = 2
     _NAME_SETS: ClassVar[tuple] = (("fx", "fy", "cx", "cy", "k1", "k2", "k3", "k4", "e1", "e2"),)
     central: ClassVar[bool] = False
     axial: ClassVar[bool] = True
@@ -633,6 +682,10 @@ class KannalaBrandtAxial(_KannalaBrandtFields):
     def from_params(cls, params: ArrayLike, width: int, height: int) -> "KannalaBrandtAxial":
         p = as_float_array("KannalaBrandtAxial.from_params", "params", params, (10,))
         return cls(width, height, *p[:4], k=tuple(p[4:8]), e=tuple(p[8:]))
+
+    @property
+    def _fold_limit(self) -> float:  # the fold the C++ projection tests against (parametric.h)
+        return self._kb._theta_max
 
     def scaled_lengths(self, factor: float) -> "KannalaBrandtAxial":
         """The same camera with lengths in a unit ``factor`` times smaller (e times ``factor``):
@@ -803,6 +856,7 @@ class UnifiedOmni(_Parametric):
     """
 
     MODEL: ClassVar[str] = "unified-omni"
+    _KIND: ClassVar[int] = 3
     _NAME_SETS: ClassVar[tuple] = (("xi", "fx", "fy", "cx", "cy"), ("xi", "fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2"))
     width: int
     height: int
@@ -831,6 +885,10 @@ class UnifiedOmni(_Parametric):
     def from_params(cls, params: ArrayLike, width: int, height: int) -> "UnifiedOmni":
         p = as_float_array("UnifiedOmni.from_params", "params", params, [(5,), (9,)])
         return cls(width, height, *p[:5], dist=tuple(p[5:]))
+
+    @property
+    def _fold_limit(self) -> float:  # the fold the C++ projection tests against (parametric.h)
+        return self._pin._max_r2
 
     @property
     def _w(self) -> float:
