@@ -28,6 +28,20 @@ raycam::parametric::Model model(const char* func, int kind, Vec params, double l
 
 void bind_parametric(nb::module_& m) {
   m.def(
+      "parametric_fold",
+      [](int kind, Vec coeffs) {
+        const int n = static_cast<int>(coeffs.shape(0));
+        if (!((kind == 0 && n == 8) || (kind == 1 && n == 4)))
+          throw std::invalid_argument(
+              "parametric_fold: kind 0 takes Brown's 8 coefficients, kind 1 Kannala-Brandt's 4");
+        return kind == 0 ? raycam::parametric::brown_max_r2(coeffs.data())
+                         : raycam::parametric::kb_theta_max(coeffs.data());
+      },
+      "kind"_a, "coeffs"_a.noconvert(),
+      "The fold of a radial profile: Brown's max r^2 (kind 0, k1 k2 p1 p2 k3 k4 k5 k6) or "
+      "Kannala-Brandt's theta_max (kind 1, k1..k4), as parametric._first_fold.");
+
+  m.def(
       "parametric_corner_blocks",
       [](int kind, Vec params, double limit, CArr<double, nb::shape<-1, 3>> points,
          CArr<double, nb::shape<-1, 2>> pixels, CArr<int64_t, nb::shape<-1>> view,

@@ -129,6 +129,25 @@ def test_corner_blocks_equal_numpy(name, loss, rng):
     assert cost == a[0] and np.array_equal(errors, a[1])
 
 
+def test_folds_equal_numpy(rng):
+    """The C++ fold scans give the NumPy scans' float exactly (Brown's max r^2 and
+    Kannala-Brandt's theta_max), for profiles that fold early, late, never, or at once."""
+    from raycam.models.parametric import _brown_max_r2
+
+    scales = np.array([0.3, 0.1, 0.003, 0.003, 0.03, 0.3, 0.1, 0.03])
+    for i in range(300):
+        k = rng.normal(size=8) * scales * (10.0 if i % 10 == 0 else 1.0)
+        if i % 3 == 0:
+            k[5:] = 0.0  # OpenCV's 5 coefficients
+        assert _brown_max_r2(k) == _brown_max_r2(k, native=False)
+        kb = KannalaBrandt(W, H, 300.0, 300.0, 320.0, 240.0, k=tuple(rng.normal(size=4) * [0.1, 0.05, 0.01, 0.003]))
+        assert kb._theta_max == kb._fold(native=False)
+    assert _brown_max_r2(np.zeros(8)) == 400.0 and _brown_max_r2(np.r_[-3.0, np.zeros(7)]) < 0.2
+    assert KannalaBrandt(W, H, 300.0, 300.0, 320.0, 240.0)._theta_max == np.pi
+    with pytest.raises(ValueError, match="parametric_fold: kind 0 takes"):
+        _core.parametric_fold(0, np.zeros(5))
+
+
 def test_native_checks_arguments():
     """A kind with the wrong number of parameters, or outputs of the wrong size, are errors
     naming the kernel, not a read out of bounds."""

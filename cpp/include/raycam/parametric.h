@@ -198,6 +198,52 @@ inline bool axial_solve(const double* e, double rho, double Z, double* theta) {
 
 }  // namespace detail
 
+/// The first t in (0, hi] where g'(t) stops being positive (g'(0) > 0 assumed), else hi:
+/// parametric._first_fold to the bit (the samples of np.linspace(0, hi, n + 1), the first that is
+/// not positive, then at most 60 halvings between it and the sample before, keeping the last
+/// positive end). g: the derivative, the same arithmetic in the same order as the Python.
+template <class G>
+double first_fold(G&& g, double hi, int n = 20000) {
+  const double step = hi / static_cast<double>(n);
+  int first = -1;
+  for (int i = 1; i <= n && first < 0; ++i) {
+    const double t = i == n ? hi : static_cast<double>(i) * step + 0.0;
+    if (!(g(t) > 0)) first = i;
+  }
+  if (first < 0) return hi;
+  double lo = static_cast<double>(first - 1) * step + 0.0;
+  double up = first == n ? hi : static_cast<double>(first) * step + 0.0;
+  for (int it = 0; it < 60; ++it) {
+    const double mid = 0.5 * (lo + up);
+    if (!(lo < mid && mid < up)) break;  // one float wide
+    if (g(mid) > 0)
+      lo = mid;
+    else
+      up = mid;
+  }
+  return lo;
+}
+
+/// parametric._brown_max_r2: the largest r^2 (up to 400) on which r rad(r^2) increases, k the 8
+/// coefficients (k1, k2, p1, p2, k3, k4, k5, k6).
+inline double brown_max_r2(const double* k) {
+  const double k1 = k[0], k2 = k[1], k3 = k[4], k4 = k[5], k5 = k[6], k6 = k[7];
+  return first_fold(
+      [&](double r2) {
+        const double A = 1 + r2 * (k1 + r2 * (k2 + r2 * k3));
+        const double B = 1 + r2 * (k4 + r2 * (k5 + r2 * k6));
+        const double dA = k1 + r2 * (2 * k2 + 3 * k3 * r2);
+        const double dB = k4 + r2 * (2 * k5 + 3 * k6 * r2);
+        return B > 0 ? A / B + 2 * r2 * (dA * B - A * dB) / (B * B) : -1.0;
+      },
+      400.0);
+}
+
+/// KannalaBrandt's theta_max: the first angle in (0, pi] where theta_d stops increasing, k (4).
+inline double kb_theta_max(const double* k) {
+  return first_fold([&](double t) { return detail::dtheta_d(k, t); }, kPi);
+}
+
 /// Project one camera-frame point P (3); the Jacobians only with `jac`.
 inline void project(const Model& m, const double* P, bool jac, Projection* out) {
   const double* p = m.params;
@@ -293,11 +339,14 @@ inline void corner_blocks(const Model& m, const spline::Corners& c, int loss, do
       out->gk[a] += J0[a] * wr[0] + J1[a] * wr[1];
       const double g0 = w * J0[a], g1 = w * J1[a];
       double* Ua = out->U + a * P;
-      for (int b = 0; b < P; ++b) Ua[b] += g0 * J0[b] + g1 * J1[b];
+      for (int b = a; b < P; ++b) Ua[b] += g0 * J0[b] + g1 * J1[b];  // the upper triangle
       for (int b = 0; b < 6; ++b) Wj[6 * a + b] += g0 * Jp[0][b] + g1 * Jp[1][b];
     }
   };
   spline::corner_pass(c, loss, scale, jacobian, intrinsics, out, project_corner, model_rows);
+  if (!(jacobian && intrinsics)) return;
+  for (int a = 0; a < P; ++a)
+    for (int b = 0; b < a; ++b) out->U[a * P + b] = out->U[b * P + a];
 }
 
 }  // namespace parametric

@@ -154,9 +154,8 @@ def _evaluate(model, table: CornerTable, R, t, loss: str, c: float, jacobian: bo
 
     A model with ``native_corner_blocks`` (a spline or a parametric model: :mod:`raycam._core`
     computes cost, errors and blocks in one pass, ``cpp/include/raycam/spline_central.h``,
-    ``parametric.h``) takes that route unless
-    ``native`` is False; every other model, and the tests' oracle, the NumPy route through
-    ``project(return_jacobian=True)``."""
+    ``parametric.h``) takes that route unless ``native`` is False; every other model, and the
+    tests' oracle, the NumPy route through ``project(return_jacobian=True)``."""
     kernel = getattr(model, "native_corner_blocks", None) if native else None
     if kernel is not None:
         out = kernel(table.points, table.pixels, table.view, R, t, LOSSES.index(loss), c, jacobian,

@@ -11,7 +11,10 @@ Every model offers
   of ``params``);
 - ``unproject(pixels)`` -> ``(unit directions (N,3), valid (N,))``, inverting the distortion
   by a vectorised safeguarded Newton iteration;
-- ``to_generic(step=1, mask=None)`` -> a central :class:`~raycam.models.GenericCamera`.
+- ``to_generic(step=1, mask=None)`` -> a central :class:`~raycam.models.GenericCamera`;
+- ``native_corner_blocks(...)``: the corner bundle adjustment's pass in C++
+  (``cpp/include/raycam/parametric.h``: the same projection, validity rules and Jacobians, the
+  NumPy ``_project`` its oracle in tests/models/test_parametric_native.py).
 
 ``valid`` is False (and the outputs NaN) where the model is not one-to-one: points behind a
 pinhole, beyond the radius where the radial distortion folds back, or outside the unified
@@ -130,8 +133,16 @@ def _brown_distort(x: NDArray, y: NDArray, k: NDArray, with_dk: bool = True):
     return xd, yd, J, Dk
 
 
-def _brown_max_r2(k: NDArray) -> float:
-    """Largest r^2 (up to 400, i.e. 87 degrees off axis) on which r * rad(r^2) increases."""
+def _brown_max_r2(k: NDArray, native: bool = True) -> float:
+    """Largest r^2 (up to 400, i.e. 87 degrees off axis) on which r * rad(r^2) increases.
+
+    ``native``: the scan in C++ (``parametric.h``, the same samples and arithmetic, so the same
+    float: every ``with_params`` of an adjustment's step runs it, and the NumPy scan took longer
+    than the step's corner pass); False: this NumPy scan, the tests' oracle."""
+    if native:
+        from .. import _core
+
+        return _core.parametric_fold(0, np.ascontiguousarray(k, dtype=float))
     k1, k2, _, _, k3, k4, k5, k6 = k
 
     def g_prime(r2):
@@ -516,7 +527,7 @@ class KannalaBrandt(_KannalaBrandtFields):
     def __post_init__(self) -> None:
         self._check_intrinsics()
         object.__setattr__(self, "k", _check_coeffs("KannalaBrandt", "k", self.k, (4,)))
-        object.__setattr__(self, "_theta_max", _first_fold(self._dtheta_d, math.pi))
+        object.__setattr__(self, "_theta_max", self._fold())
 
     @property
     def params(self) -> NDArray[np.float64]:
@@ -530,6 +541,15 @@ class KannalaBrandt(_KannalaBrandtFields):
     @property
     def _fold_limit(self) -> float:  # the fold the C++ projection tests against (parametric.h)
         return self._theta_max
+
+    def _fold(self, native: bool = True) -> float:
+        """The first angle in (0, pi] where theta_d stops increasing: in C++ (``parametric.h``,
+        the same float as this NumPy scan, ``native`` False: the tests' oracle)."""
+        if native:
+            from .. import _core
+
+            return _core.parametric_fold(1, np.array(self.k, dtype=float))
+        return _first_fold(self._dtheta_d, math.pi)
 
     def _theta_d(self, t):
         k1, k2, k3, k4 = self.k
