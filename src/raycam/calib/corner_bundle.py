@@ -376,9 +376,17 @@ def _reduced_information(model, table: CornerTable, R, t, seen: NDArray[np.bool_
 def _solve(A: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
     """Solve the symmetric positive (semi)definite A x = b, Jacobi-scaled first: intrinsics
     span units from pixels (focal lengths ~1e3) to distortion coefficients (~1e-3), and an
-    unscaled solve loses the digits a nearly redundant model (OpenCV's rational one) needs."""
+    unscaled solve loses the digits a nearly redundant model (OpenCV's rational one) needs.
+    Cholesky (half the flops of LU: the damped normal equations are positive definite); LU where
+    rounding leaves the matrix not positive definite, least squares where it is singular."""
+    from scipy.linalg import LinAlgError, cho_factor, cho_solve
+
     d = np.sqrt(np.maximum(np.diag(A), 1e-300))
     As = A / d[:, None] / d[None, :]
+    try:
+        return cho_solve(cho_factor(As, check_finite=False), b / d, check_finite=False) / d
+    except LinAlgError:
+        pass
     try:
         return np.linalg.solve(As, b / d) / d
     except np.linalg.LinAlgError:
