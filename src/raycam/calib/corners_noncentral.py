@@ -59,7 +59,10 @@ held-out RMS: ``CornerOptions.spline_rule="lowest"``, whatever ``central`` says)
    (measured near the truth: benchmarks/RESULTS.md, section w-ncconv).
 6. **Prior weight.** ``smoothness`` as given, or chosen from ``smoothness_grid`` by
    cross-validation over views (:func:`heldout_errors`, the lowest held-out RMS over the
-   corners every weight projects).
+   corners every weight projects). With the folds' own starts (``fold_starts``) only the folds
+   are run per weight (the first fold of every weight, then every fold of the
+   :data:`WEIGHT_FINALISTS` best on it; the chosen weight's RMS is that of all its folds), and
+   the fit on every view is made once, at the chosen weight (benchmarks/RESULTS.md, w-nccost).
 
 The result is a :class:`~raycam.calib.corners.CornerCalibration` whose ``camera`` is the
 non-central spline (``rays(pixels)``, ``project(points_cam)``, ``in_domain``), whose
@@ -128,6 +131,10 @@ CONTROL_GAUGE_WEIGHT = 1e-3
 NULL_RTOL = 1e-15
 #: knot intervals of the grid of :func:`axial_start` (the longer side of its stereographic domain)
 AXIAL_START_KNOTS = 12
+#: with the folds' own starts, a ``smoothness_grid`` is screened by its first fold: every fold is
+#: run for this many weights only, those of the lowest first-fold RMS (the cube's two splines:
+#: 15 fold adjustments each over three weights, 11 with two finalists; benchmarks/RESULTS.md, w-nccost)
+WEIGHT_FINALISTS = 2
 #: the starts of :class:`NoncentralOptions` (``start``)
 START_CHOICES = ("central", "refit", "axial")
 #: the axial spline's axis parameters in the adjustment (:class:`PixelPrior` ``free_axis``):
@@ -163,9 +170,9 @@ class NoncentralOptions:
         heldout: also cross-validate the non-central fit over views (``central.folds`` folds;
             one more non-central adjustment per fold, so off by default).
         smoothness_grid: prior weights to choose ``smoothness`` from by cross-validation
-            over views (``central.folds`` folds, each weight's fit re-adjusted without the
-            fold's views, which are then posed with the model fixed; the weight of the lowest
-            held-out RMS wins); None: ``smoothness`` as given.
+            over views (``central.folds`` folds, each adjusted without the fold's views, which
+            are then posed with the model fixed; the weight of the lowest held-out RMS wins;
+            module docstring, item 6); None: ``smoothness`` as given.
         free_axis: the axial spline's axis (tilt and offset from the central start's optical
             axis) adjusted too, the frame then fixed on the lines (:class:`PixelPrior`); off by
             default: measured, it does not speed the adjustment up and the axis drifts
@@ -245,7 +252,7 @@ class PixelPrior:
         self.observed = observed
         self.reference = model.params if reference is None else np.asarray(reference, float)
         self.width, self.height = model.width, model.height
-        self._gauge = None
+        self._gauge = self._reg_J = None  # the gauge rows, the regularisation's Jacobian: computed once
         self.free_axis = bool(free_axis) and bool(model.axial)
         self._null_offset = np.zeros(0)
         self._null = np.zeros((0, len(self.reference) + (AXIS_PARAMS if self.free_axis else 0)))
@@ -432,7 +439,7 @@ class PixelPrior:
         ctrl = touched < P
         rows[:, touched[ctrl]] = null[:, ctrl] * scale[touched[ctrl]]
         out = self.with_params(self.params)
-        out._null, out._gauge = rows, None
+        out._null, out._gauge, out._reg_J = rows, None, None
         dev = self.params - (np.r_[self.reference, np.zeros(AXIS_PARAMS)] if self.free_axis else self.reference)
         out._null_offset = CONTROL_GAUGE_WEIGHT * (rows @ dev)  # tied where they are, not to the reference
         return out
@@ -522,24 +529,36 @@ class PixelPrior:
     def regularisation(self, *, sparse: bool = False):
         """(residuals (R,), d residuals / d params (R,P)): the smoothness rows in pixels and the
         gauge rows; dense whatever ``sparse`` asks (the gauge rows are dense), as
-        :func:`raycam.calib.corner_bundle.adjust` accepts."""
+        :func:`raycam.calib.corner_bundle.adjust` accepts. The Jacobian is constant (the residuals
+        are linear in ``params - reference``): built once, then shared by :meth:`with_params`'
+        copies (each pass of an adjustment asks for it; building it was a fifth of a non-central
+        ``auto``'s time)."""
+        m = self.model
+        dev = m.params - self.reference
+        if self.free_axis:  # the prior does not charge the axis (the gauge rows place it)
+            dev = np.r_[dev, self._axis]
+        if self._reg_J is None:
+            self._reg_J = self._regularisation_jacobian()
+        J, n_prior = self._reg_J
+        r = J @ dev
+        r[n_prior:n_prior + len(self._null)] -= self._null_offset  # the ties hold their own point
+        return r, J
+
+    def _regularisation_jacobian(self) -> tuple[NDArray[np.float64], int]:
+        """(:meth:`regularisation`'s Jacobian (R,P), dense; its number of prior rows, before the gauge rows)."""
         from ..models.spline import _second_differences
 
         m = self.model
-        dev = m.params - self.reference
         s = np.tile(self.output_scale(), m.grid.n_controls)
         Jd = _second_differences(m.grid, m.N_OUT)[1] * (self.smoothness * s)[None, :]
         Jd = Jd.toarray() if hasattr(Jd, "toarray") else Jd  # dense: the gauge rows below are
         if self.anchored:  # the deviation itself too: a large weight holds the start, not only its curvature
             Jd = np.r_[Jd, np.diag(self.smoothness * s)]
-        if self.free_axis:  # the prior does not charge the axis (the gauge rows place it)
-            dev = np.r_[dev, self._axis]
+        if self.free_axis:
             Jd = np.c_[Jd, np.zeros((Jd.shape[0], AXIS_PARAMS))]
-        G = self._gauge_rows()
-        J = np.r_[Jd, G]
-        r = J @ dev
-        r[Jd.shape[0]:Jd.shape[0] + len(self._null)] -= self._null_offset  # the ties hold their own point
-        return r, J
+        J = np.r_[Jd, self._gauge_rows()]
+        J.setflags(write=False)  # shared by the copies
+        return J, Jd.shape[0]
 
 
 def _plane_basis(a: NDArray) -> NDArray:
@@ -652,11 +671,18 @@ def axial_spline_start(central, axial, model: str, cache: dict | None = None):
     (:func:`~raycam.models.spline_noncentral.least_squares_controls`) of what is left: the
     direction corrections ``d_axial - d_base`` and the points, ``axial``'s origins (axial: their
     position on the axis). The result is the prior's reference, so the prior pulls towards
-    ``axial``'s lines, not towards a central camera."""
+    ``axial``'s lines, not towards a central camera. ``cache``: as :func:`spline_start`'s, also
+    holding each result by ``model`` and ``axial``'s class, size and parameters (``auto``'s
+    screen and fit of each spline start from the same fold fits: 1 s CPU each on the BabelCalib
+    cube)."""
     from ..models import SplineCentral
     from ..models.spline import SplineGrid
     from ..models.spline_noncentral import least_squares_controls
 
+    key = None if cache is None or not hasattr(axial, "params") else \
+        ("axial_spline_start", model, type(axial), axial.width, axial.height, np.asarray(axial.params).tobytes())
+    if key is not None and key in cache:
+        return cache[key]
     q = _start_samples(central, cache)[0]
     r, ok = axial.rays(q)
     q, r = q[ok], r[np.flatnonzero(ok)]
@@ -667,7 +693,10 @@ def axial_spline_start(central, axial, model: str, cache: dict | None = None):
     h = r.directions[ok] - m._base_directions(g[ok], False)[0]
     points = r.origins[ok][:, 2:] if m.axial else r.origins[ok]  # axial: on the z axis through the origin
     control = least_squares_controls(m.grid, g[ok], np.c_[h, points])
-    return replace(m, control=control, reference=control)
+    out = replace(m, control=control, reference=control)
+    if key is not None:
+        cache[key] = out
+    return out
 
 
 def with_corner_support(model, pixels: NDArray[np.float64]):
@@ -927,15 +956,33 @@ def calibrate_corners_noncentral(corners, image_size=None, *, model: str = "spli
     kept = _rows(table, keep)
     folds = len(np.unique(fold_of))
     weights = opts.smoothness_grid if opts.smoothness_grid is not None and folds >= 2 else (opts.smoothness,)
-    fits, cv = {}, {}
-    for w in weights:
-        fits[w] = _fit(PixelPrior(start, f_px, depth, w, observed=kept.pixels, free_axis=opts.free_axis,
-                                  anchored=opts.start == "axial"), kept,
-                       R0, t0, opts)
-        if len(weights) > 1:
-            cv[w] = heldout_errors(fits[w], table, fold_of, opts.max_iterations, keep=keep, starts=starts)
-    smoothness = min(weights, key=_common_rms(cv).get) if cv else weights[0]
-    res = fits[smoothness]
+
+    def prior(w: float) -> PixelPrior:
+        return PixelPrior(start, f_px, depth, w, observed=kept.pixels, free_axis=opts.free_axis,
+                          anchored=opts.start == "axial")
+
+    fits, cv, first = {}, {}, {}  # first: the first-fold RMS of the weights screened out by it
+    if len(weights) > 1 and starts is not None:
+        # the folds alone choose the weight (each from its own start: no fit on every view needed,
+        # the held-out views posed from the start's poses, as in first_fold_errors): the first fold
+        # of every weight, then the other folds of the WEIGHT_FINALISTS best on it
+        unfit = {w: AdjustResult(prior(w), R0, t0, np.zeros(0), 0.0, 0, False) for w in weights}
+        e0 = {w: heldout_errors(unfit[w], table, fold_of, opts.max_iterations, folds=[0], keep=keep, starts=starts)
+              for w in weights}
+        first = _common_rms(e0)
+        finalists = sorted(weights, key=first.get)[:WEIGHT_FINALISTS]
+        for w in weights:
+            if w in finalists:
+                e = heldout_errors(unfit[w], table, fold_of, opts.max_iterations, folds=np.unique(fold_of)[1:],
+                                   keep=keep, starts=starts)
+                cv[w] = np.where(fold_of[table.view] == 0, e0[w], e)
+        first = {w: r for w, r in first.items() if w not in cv}
+    elif len(weights) > 1:  # the folds start from the fit on every view at their weight
+        for w in weights:
+            fits[w] = _fit(prior(w), kept, R0, t0, opts)
+            cv[w] = heldout_errors(fits[w], table, fold_of, opts.max_iterations, keep=keep)
+    smoothness = min(cv, key=_common_rms(cv).get) if cv else weights[0]
+    res = fits[smoothness] if smoothness in fits else _fit(prior(smoothness), kept, R0, t0, opts)
     # every corner's error (the rejected ones too, as the central route's), and the central start's
     # training RMS on the corners fitted (what the fit is compared with)
     errors, cen_rms = res.errors_px, cen.rms_px
@@ -955,14 +1002,15 @@ def calibrate_corners_noncentral(corners, image_size=None, *, model: str = "spli
     if details is not None:
         details.update(heldout_errors=e_cv, views=posed[table.view])
     held_out = bool(cv) or not np.isnan(e_cv).all()
-    own = CandidateScore(model, len(start.params), _rms(errors), chosen=True,
+    own = CandidateScore(model, len(start.params), _rms(errors), chosen=True, smoothness=smoothness,
                          heldout_total=len(table.pixels) if held_out else 0,
                          **_heldout_fields(e_cv, table.view, len(table.pixels) - len(kept.pixels) if held_out else 0),
                          setting={"refit": f"knots={opts.knots}", "central": "grid=central",
                                   "axial": f"start=kannala-brandt-axial knots={AXIAL_START_KNOTS}"}[opts.start] +
                          f" smoothness={smoothness:g}" + (
                              " (cross-validated: " + ", ".join(f"{w:g}: {e:.4g} px" for w, e in _common_rms(cv).items())
-                             + ")" if cv else ""))
+                             + "".join(f"; {w:g}: first fold {e:.4g} px" for w, e in first.items()) + ")"
+                             if cv else ""))
     scores = tuple(replace(c, chosen=False) for c in cen.candidates) + (own,)
     notes = [f"{model} started from the central spline calibration (training RMS {cen.rms_px:.4g} px) and adjusted "
              f"with the poses; its frame: the central start's (see raycam.calib.corners_noncentral)"
