@@ -398,6 +398,8 @@ class CandidateScore:
         heldout_rejected: held-out corners left out of its score as gross outliers
             (:func:`gross_outliers`, ``CornerOptions.reject_outliers``): neither scored nor
             unprojectable.
+        smoothness: the prior weight a non-central spline was fitted with (the one its folds
+            chose, where cross-validated; also in ``setting``, for reading); NaN for the others.
     """
 
     model: str
@@ -416,6 +418,7 @@ class CandidateScore:
     train_unscored: int = 0
     train_scored_rms_px: float = float("nan")
     heldout_rejected: int = 0
+    smoothness: float = float("nan")
 
     @property
     def heldout_scored(self) -> int:
@@ -1351,21 +1354,21 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
                        for sc in scores)
         chosen = axial_won
     spline_on_all = None  # the central spline fitted on every posed view (a subset's non-central winner's start)
+    # the winner's label among the scores: its fit's on the compared views (a refit on every view is not
+    # cross-validated, so its setting lacks the weights' held-out RMS)
+    won = winner.candidates[-1].label if winner is not None else ""
     if winner is not None and not whole:  # fitted on every posed view, from the central spline fitted there
         from .corners_noncentral import calibrate_corners_noncentral
 
-        won = winner.candidates[-1].label
         label = _select([sc for sc in scores if sc.model == "spline" and sc.state == "scored"], opts.parsimony)
         spline_on_all = label, fitted_on_all(label)
         cen = spline_calibration(spline_on_all[1], done, {})
         report(f"{winner.model}: fitting on all {len(have)} posed views ({len(sub.pixels)} corners)")
-        # (from the axial start: the axial parametric model fitted on every posed view there, at the
-        # prior weight the compared views' folds chose: "... smoothness=W (cross-validated: ...)")
+        # at the prior weight of its fit on the compared views (from the axial start: the one their
+        # folds chose; the axial parametric model fitted on every posed view there)
         nco = replace(_noncentral_options(replace(opts, candidates=tuple(m for m in opts.candidates
                                                                          if m in CORNER_MODELS)), ax_start is not None),
-                      heldout=False, smoothness_grid=None)
-        if ax_start is not None:
-            nco = replace(nco, smoothness=float(winner.candidates[-1].setting.split("smoothness=")[1].split()[0]))
+                      heldout=False, smoothness_grid=None, smoothness=winner.candidates[-1].smoothness)
         refit = calibrate_corners_noncentral(corners, image_size, model=winner.model, options=nco,
                                              central_calibration=cen)
         if refit.success and refit.candidates and refit.candidates[-1].model == winner.model:
@@ -1378,7 +1381,6 @@ def calibrate_corners(corners, image_size=None, *, model: str = "auto",
             scores = tuple(replace(sc, note=why) if sc.label == won else sc for sc in scores)
             winner = None
     if winner is not None:  # a non-central spline predicts clearly better than the chosen central model
-        won = winner.candidates[-1].label
         scores = tuple(replace(sc, chosen=sc.label == won, note="" if sc.label == won else
                                f"{won} predicts clearly better ({gain})" if sc.label == chosen else sc.note)
                        for sc in scores)
