@@ -528,11 +528,11 @@ class PixelPrior:
 
     def regularisation(self, *, sparse: bool = False):
         """(residuals (R,), d residuals / d params (R,P)): the smoothness rows in pixels and the
-        gauge rows; dense whatever ``sparse`` asks (the gauge rows are dense), as
-        :func:`raycam.calib.corner_bundle.adjust` accepts. The Jacobian is constant (the residuals
-        are linear in ``params - reference``): built once, then shared by :meth:`with_params`'
-        copies (each pass of an adjustment asks for it; building it was a fifth of a non-central
-        ``auto``'s time)."""
+        gauge rows; the Jacobian CSR with ``sparse`` (as :func:`raycam.calib.corner_bundle.adjust`
+        asks: its ``J^T J`` then costs little), else dense. It is constant (the residuals are
+        linear in ``params - reference``): built once, then shared by :meth:`with_params`' copies
+        (each pass of an adjustment asks for it; building it dense was a fifth of a non-central
+        ``auto``'s time, and the dense ``J^T J`` of each adjustment a tenth)."""
         m = self.model
         dev = m.params - self.reference
         if self.free_axis:  # the prior does not charge the axis (the gauge rows place it)
@@ -542,22 +542,23 @@ class PixelPrior:
         J, n_prior = self._reg_J
         r = J @ dev
         r[n_prior:n_prior + len(self._null)] -= self._null_offset  # the ties hold their own point
-        return r, J
+        return r, (J if sparse else J.toarray())
 
-    def _regularisation_jacobian(self) -> tuple[NDArray[np.float64], int]:
-        """(:meth:`regularisation`'s Jacobian (R,P), dense; its number of prior rows, before the gauge rows)."""
+    def _regularisation_jacobian(self):
+        """(:meth:`regularisation`'s Jacobian (R,P), CSR; its number of prior rows, before the gauge rows)."""
+        from scipy import sparse as sp
+
         from ..models.spline import _second_differences
 
         m = self.model
-        s = np.tile(self.output_scale(), m.grid.n_controls)
-        Jd = _second_differences(m.grid, m.N_OUT)[1] * (self.smoothness * s)[None, :]
-        Jd = Jd.toarray() if hasattr(Jd, "toarray") else Jd  # dense: the gauge rows below are
+        w = sp.diags(self.smoothness * np.tile(self.output_scale(), m.grid.n_controls))
+        Jd = _second_differences(m.grid, m.N_OUT)[0] @ w
         if self.anchored:  # the deviation itself too: a large weight holds the start, not only its curvature
-            Jd = np.r_[Jd, np.diag(self.smoothness * s)]
+            Jd = sp.vstack([Jd, w])
         if self.free_axis:
-            Jd = np.c_[Jd, np.zeros((Jd.shape[0], AXIS_PARAMS))]
-        J = np.r_[Jd, self._gauge_rows()]
-        J.setflags(write=False)  # shared by the copies
+            Jd = sp.hstack([Jd, sp.csr_matrix((Jd.shape[0], AXIS_PARAMS))])
+        J = sp.vstack([Jd, sp.csr_matrix(self._gauge_rows())], format="csr")
+        J.data.flags.writeable = False  # shared by the copies
         return J, Jd.shape[0]
 
 
