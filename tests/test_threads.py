@@ -53,6 +53,10 @@ def test_adjust_runs_with_one_blas_thread():
             seen.append(set(_blas_threads()))
             return super().project(points, return_jacobian=return_jacobian)
 
+        def native_corner_blocks(self, *args):  # the adjustment's pass (C++), where BLAS threads matter around it
+            seen.append(set(_blas_threads()))
+            return super().native_corner_blocks(*args)
+
     cam = Recording(640, 480, 500.0, 500.0, 320.0, 240.0)
     g = np.mgrid[0:5, 0:5].reshape(2, -1).T * 0.1 - 0.2
     X = np.c_[g, np.zeros(len(g))]
