@@ -288,6 +288,10 @@ def test_smoothness_by_cross_validation(device):
     assert cal.success, cal.diagnosis
     own = next(c for c in cal.candidates if c.chosen)
     assert "smoothness=0 (cross-validated: 10: " in own.setting and ", 0: " in own.setting, own.setting
+    assert own.smoothness == 0.0  # the field the CLI's line uncertainty and auto's refit read
+    from raycam.cli.cmd_calibrate import _prior_weight
+
+    assert _prior_weight(cal) == 0.0
     scores = dict(part.split(": ") for part in own.setting.split("(cross-validated: ")[1].rstrip(")").split(", "))
     assert float(scores["0"].split()[0]) < 0.5 * float(scores["10"].split()[0])
     assert np.isfinite(own.heldout_scored_rms_px) and own.heldout_unscored <= 0.05 * sum(len(v.pixels) for v in cs.views)

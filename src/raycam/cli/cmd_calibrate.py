@@ -539,13 +539,11 @@ def _ray_uncertainty(cal, corners) -> dict:
 
 
 def _prior_weight(cal) -> float | None:
-    """The smoothness of the chosen non-central fit (its candidate's ``setting``), None if not stated."""
-    import re
-
+    """The prior weight of the chosen non-central spline (``CandidateScore.smoothness``), None for a
+    model fitted without one (NaN there: e.g. the axial Kannala-Brandt)."""
     for c in cal.candidates:
-        found = re.search(r"smoothness=([0-9.eE+-]+)", c.setting) if c.chosen else None
-        if found:
-            return float(found.group(1))
+        if c.chosen and np.isfinite(c.smoothness):
+            return float(c.smoothness)
     return None
 
 
