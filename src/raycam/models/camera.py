@@ -71,3 +71,37 @@ def in_image(pixels: NDArray[np.float64], width: float, height: float) -> NDArra
     q = np.asarray(pixels, dtype=np.float64)
     with np.errstate(invalid="ignore"):
         return (q[:, 0] >= -0.5) & (q[:, 0] <= width - 0.5) & (q[:, 1] >= -0.5) & (q[:, 1] <= height - 0.5)
+
+
+def native_corner_pass(kernel, model_args: tuple, n_params: int, points: NDArray, pixels: NDArray, view: NDArray,
+                       R: NDArray, t: NDArray, loss: int, loss_scale: float, jacobian: bool, intrinsics: bool):
+    """One C++ pass of the corner bundle adjustment (:mod:`raycam.calib.corner_bundle`) for a
+    model's ``native_corner_blocks``: ``kernel(*model_args, points, pixels, view, R, t, loss,
+    loss_scale, jacobian, intrinsics, errors, U, gk, W, Vb, gp) -> cost`` fills the buffers
+    allocated here (``cpp/bindings/corners.h`` checks them).
+
+    Args:
+        kernel: the :mod:`raycam._core` binding; model_args: the model's own leading arguments.
+        n_params: P, the model's number of parameters.
+        points, pixels: (M,3) target points, (M,2) observed pixels.
+        view: (M,) int view of each corner; R, t: (V,3,3), (V,3) poses cam_from_target.
+        loss: 0 squared, 1 Huber, 2 Cauchy (scale ``loss_scale`` px).
+        jacobian: also the Gauss-Newton blocks; intrinsics: with those of the parameters.
+
+    Returns:
+        cost (without a regularisation), errors (M,) (inf where not projectable), and with
+        ``jacobian`` U (P,P), gk (P,), W (V,P,6), Vb (V,6,6), gp (V,6) (U, gk empty and W zero
+        unless ``intrinsics``).
+    """
+    M, V, P = len(points), len(R), n_params
+    errors, z = np.empty(M), np.zeros(0)
+    if jacobian:
+        U, gk = (np.zeros((P, P)), np.zeros(P)) if intrinsics else (z, z)
+        W, Vb, gp = np.zeros((V, P, 6)), np.zeros((V, 6, 6)), np.zeros((V, 6))
+    else:
+        U = gk = W = Vb = gp = z
+    cost = kernel(*model_args, np.ascontiguousarray(points, dtype=float), np.ascontiguousarray(pixels, dtype=float),
+                  np.ascontiguousarray(view, dtype=np.int64), np.ascontiguousarray(R, dtype=float),
+                  np.ascontiguousarray(t, dtype=float), int(loss), float(loss_scale), bool(jacobian),
+                  bool(intrinsics), errors, U.reshape(-1), gk, W.reshape(-1), Vb.reshape(-1), gp.reshape(-1))
+    return (cost, errors, U, gk, W, Vb, gp) if jacobian else (cost, errors)

@@ -34,6 +34,7 @@ from .._validate import as_float_array, check_positive
 from ..geometry import Rays
 from ._checks import finite_number, positive_int
 from ._newton import newton_2d
+from .camera import native_corner_pass
 
 __all__ = ["PinholeBrown", "KannalaBrandt", "KannalaBrandtAxial", "UnifiedOmni", "PARAMETRIC_MODELS"]
 
@@ -232,20 +233,8 @@ class _Parametric:
         """
         from .. import _core
 
-        M, V, P = len(points), len(R), len(self.params)
-        errors, z = np.empty(M), np.zeros(0)
-        if jacobian:
-            U, gk = (np.zeros((P, P)), np.zeros(P)) if intrinsics else (z, z)
-            W, Vb, gp = np.zeros((V, P, 6)), np.zeros((V, 6, 6)), np.zeros((V, 6))
-        else:
-            U = gk = W = Vb = gp = z
-        cost = _core.parametric_corner_blocks(
-            *self._native(), points, pixels, view, np.ascontiguousarray(R, dtype=float),
-            np.ascontiguousarray(t, dtype=float), int(loss), float(loss_scale), bool(jacobian), bool(intrinsics),
-            errors, U.reshape(-1), gk, W.reshape(-1), Vb.reshape(-1), gp.reshape(-1))
-        if not jacobian:
-            return cost, errors
-        return cost, errors, U, gk, W, Vb, gp
+        return native_corner_pass(_core.parametric_corner_blocks, self._native(), len(self.params), points, pixels,
+                                  view, R, t, loss, loss_scale, jacobian, intrinsics)
 
     def save(self, path, *, metadata: dict | None = None) -> None:
         """Write the model as a camera file (JSON header only: ``params`` by name).

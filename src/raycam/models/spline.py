@@ -50,7 +50,7 @@ from .._validate import as_float_array, check_positive
 from ..geometry.rays import Rays
 from ._checks import finite_number, positive_int
 from ._newton import newton_2d
-from .camera import focal_on_axis
+from .camera import focal_on_axis, native_corner_pass
 
 __all__ = ["SplineCentral", "SplineGrid", "stereographic", "stereographic_inverse"]
 
@@ -560,20 +560,8 @@ class SplineCentral(_SplineModel):
         """
         from .. import _core
 
-        M, V, P = len(points), len(R), 2 * self.grid.n_controls
-        errors = np.empty(M)
-        z = np.zeros(0)
-        if jacobian:
-            U, gk, W = (np.zeros((P, P)), np.zeros(P), np.zeros((V, P, 6))) if intrinsics else \
-                (z, z, np.zeros((V, P, 6)))
-            Vb, gp = np.zeros((V, 6, 6)), np.zeros((V, 6))
-        else:
-            U = gk = W = Vb = gp = z
-        cost = _core.spline_central_corner_blocks(
-            *self._native(), points, pixels, view, np.ascontiguousarray(R, dtype=float),
-            np.ascontiguousarray(t, dtype=float), int(loss), float(loss_scale), bool(jacobian), bool(intrinsics),
-            errors, U.reshape(-1), gk, W.reshape(-1), Vb.reshape(-1), gp.reshape(-1))
-        return (cost, errors) if not jacobian else (cost, errors, U, gk, W, Vb, gp)
+        return native_corner_pass(_core.spline_central_corner_blocks, self._native(), 2 * self.grid.n_controls,
+                                  points, pixels, view, R, t, loss, loss_scale, jacobian, intrinsics)
 
     # ------------------------------------------------------------ projection
 

@@ -41,6 +41,7 @@ from numpy.typing import ArrayLike, NDArray
 from .._validate import as_float_array, check_positive
 from ..geometry.rays import Rays
 from ._checks import positive_int
+from .camera import native_corner_pass
 from .spline import (_DEFAULT_SMOOTHNESS, _FIT_SMOOTHNESS, _MIN_SUPPORT, SplineGrid, _nan_where, _SplineModel,
                      check_header_keys, grid_from_header, grid_support, image_grid, spline_arrays)
 
@@ -479,24 +480,12 @@ class SplineNoncentral(_SplineModel):
         route of :mod:`raycam.calib.corner_bundle` through :meth:`project` is the oracle."""
         from .. import _core
 
-        M, V, P = len(points), len(R), self.N_OUT * self.grid.n_controls
-        errors = np.empty(M)
-        z = np.zeros(0)
-        if jacobian:
-            U, gk = (np.zeros((P, P)), np.zeros(P)) if intrinsics else (z, z)
-            W, Vb, gp = np.zeros((V, P, 6)) if intrinsics else z, np.zeros((V, 6, 6)), np.zeros((V, 6))
-        else:
-            U = gk = W = Vb = gp = z
         if start is not None:
-            start = as_float_array(f"{type(self).__name__}.native_corner_blocks", "start", start, (M, 2))
-        cost = _core.spline_noncentral_corner_blocks(
-            *self._native(), *self._native_projection(start), np.ascontiguousarray(points, dtype=float),
-            np.ascontiguousarray(pixels, dtype=float), np.ascontiguousarray(view, dtype=np.int64),
-            np.ascontiguousarray(R, dtype=float), np.ascontiguousarray(t, dtype=float), int(loss), float(loss_scale),
-            bool(jacobian), bool(intrinsics), errors, U.reshape(-1), gk, W.reshape(-1), Vb.reshape(-1), gp.reshape(-1))
-        if not jacobian:
-            return cost, errors
-        return cost, errors, U, gk, (W if intrinsics else np.zeros((V, P, 6))), Vb, gp
+            start = as_float_array(f"{type(self).__name__}.native_corner_blocks", "start", start, (len(points), 2))
+        return native_corner_pass(_core.spline_noncentral_corner_blocks,
+                                  (*self._native(), *self._native_projection(start)),
+                                  self.N_OUT * self.grid.n_controls, points, pixels, view, R, t, loss, loss_scale,
+                                  jacobian, intrinsics)
 
     def _project_numpy(self, points_cam: NDArray, *, return_jacobian: bool = False, start: NDArray | None = None):
         """The NumPy reference of :meth:`project` (points (N,3) or (3,), start (N,2) or None)."""
